@@ -1,0 +1,328 @@
+"""Typed configuration: the scenario (map, episode, target) and the aircraft profiles.
+
+Both are TOML files. A scenario lives in ``fdm_explorer/scenarios/`` (or any path);
+aircraft profiles live in the repository's ``aircraft/`` folder (installed with the
+package). Every value is checked at load: a missing key, an unknown key, a wrong
+type or a value out of range fails at once with one line naming the field and the
+allowed range, e.g.::
+
+    ValueError: scenario 'explorer': episode.level = 7 is out of range [1, 4]
+
+Values the paper does not print (SPEC: *reconstructed*) live here, not in code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, get_args, get_type_hints
+
+#: Standard gravity used by the paper's overload bounds [m/s^2].
+G_MPS2 = 9.8
+
+BOUNDARY_RULES = ("clip", "terminate")
+TARGET_MODELS = ("random", "straight", "weave", "evasive")
+DYNAMICS = ("kinematic", "jsbsim")
+
+
+def _spec(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+          hi_open: bool = False, choices: tuple[str, ...] | None = None,
+          default: Any = dataclasses.MISSING) -> Any:
+    """A dataclass field with its allowed range (closed unless ``*_open``) or choices."""
+    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "choices": choices}
+    if default is dataclasses.MISSING:
+        return field(metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _range_text(meta: Mapping[str, Any]) -> str:
+    if meta.get("choices"):
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    lo, hi = meta.get("lo"), meta.get("hi")
+    left = "(" if meta.get("lo_open") or lo is None else "["
+    right = ")" if meta.get("hi_open") or hi is None else "]"
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    return f"{left}{lo_s}, {hi_s}{right}"
+
+
+def _check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> Any:
+    if typ is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{where} = {value!r} must be a number")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError(f"{where} = {value!r} must be finite")
+    elif typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{where} = {value!r} must be an integer")
+    elif typ is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{where} = {value!r} must be a string")
+    elif typ is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{where} = {value!r} must be true or false")
+    choices = meta.get("choices")
+    if choices and value not in choices:
+        raise ValueError(f"{where} = {value!r} is not {_range_text(meta)}")
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if typ in (int, float):
+        bad_lo = lo is not None and (value <= lo if meta.get("lo_open") else value < lo)
+        bad_hi = hi is not None and (value >= hi if meta.get("hi_open") else value > hi)
+        if bad_lo or bad_hi:
+            raise ValueError(f"{where} = {value!r} is out of range {_range_text(meta)}")
+    return value
+
+
+def build(cls: type, table: Mapping[str, Any], where: str) -> Any:
+    """Build dataclass ``cls`` from a TOML table, validating every field.
+
+    ``where`` prefixes the error messages (``"scenario 'explorer': episode"``).
+    Nested dataclasses are built from sub-tables; ``dict`` fields are taken as
+    given (validated by their consumer).
+    """
+    if not isinstance(table, Mapping):
+        raise ValueError(f"{where} must be a table, got {table!r}")
+    hints = get_type_hints(cls)
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ValueError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(sorted(known))})")
+    kwargs: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        sep = "." if not where.endswith(":") else " "
+        name = f"{where}{sep}{f.name}"
+        typ = hints[f.name]
+        if f.name not in table:
+            has_default = (f.default is not dataclasses.MISSING
+                           or f.default_factory is not dataclasses.MISSING)
+            if has_default:
+                continue
+            raise ValueError(f"{name} is missing")
+        value = table[f.name]
+        typ = next((t for t in get_args(typ) if dataclasses.is_dataclass(t)), typ)
+        if dataclasses.is_dataclass(typ):
+            kwargs[f.name] = build(typ, value, name)
+        elif typ in (float, int, str, bool):
+            kwargs[f.name] = _check_value(value, typ, f.metadata, name)
+        else:  # free-form table, validated by the component that owns it
+            if not isinstance(value, Mapping):
+                raise ValueError(f"{name} must be a table")
+            kwargs[f.name] = dict(value)
+    obj = cls(**kwargs)
+    check = getattr(obj, "_check", None)
+    if check is not None:
+        check(where)
+    return obj
+
+
+# --------------------------------------------------------------------------- aircraft
+
+
+@dataclass(frozen=True)
+class JsbsimSettings:
+    """Which JSBSim model flies this profile, and at what rate."""
+
+    model: str = _spec()
+    fdm_rate_hz: float = _spec(1.0, 10_000.0, default=120.0)
+
+
+@dataclass(frozen=True)
+class AircraftProfile:
+    """Limits of one aircraft (SPEC §3, §4). Loaded from ``aircraft/<name>.toml``."""
+
+    name: str = _spec()
+    n_f: float = _spec(1.0, 20.0, lo_open=True)          # normal overload limit [g]
+    n_g: float = _spec(1.0, 20.0, lo_open=True)          # radial (tangential) overload [g]
+    v_max_mps: float = _spec(0.0, 2000.0, lo_open=True)  # maximum speed [m/s]
+    v_min_mps: float = _spec(0.0, 2000.0, default=0.0)   # minimum speed [m/s]
+    initial_speed_mps: float = _spec(0.0, 2000.0, default=0.0)  # 0 -> v_max
+    description: str = _spec(default="")
+    jsbsim: JsbsimSettings | None = None
+    autopilot: dict[str, float] = field(default_factory=dict)
+
+    def _check(self, where: str) -> None:
+        if self.v_min_mps > self.v_max_mps:
+            raise ValueError(f"{where} v_min_mps = {self.v_min_mps:g} must be <= "
+                             f"v_max_mps = {self.v_max_mps:g}")
+        if self.initial_speed_mps and not (
+                self.v_min_mps <= self.initial_speed_mps <= self.v_max_mps):
+            raise ValueError(f"{where} initial_speed_mps = {self.initial_speed_mps:g} must be in "
+                             f"[v_min_mps, v_max_mps] = [{self.v_min_mps:g}, {self.v_max_mps:g}]")
+
+    @property
+    def start_speed_mps(self) -> float:
+        """Initial speed: ``initial_speed_mps`` or, when 0, ``v_max_mps`` (authors' code)."""
+        return self.initial_speed_mps or self.v_max_mps
+
+
+def aircraft_dirs() -> list[Path]:
+    """Folders searched for aircraft profiles: the checkout's ``aircraft/``, then the installed copy."""
+    dirs = []
+    repo = Path(__file__).resolve().parent.parent / "aircraft"
+    if repo.is_dir():
+        dirs.append(repo)
+    try:
+        installed = Path(str(resources.files("fdm_explorer.aircraft")))
+        if installed.is_dir() and installed not in dirs:
+            dirs.append(installed)
+    except (ModuleNotFoundError, TypeError):
+        pass
+    return dirs
+
+
+def available_aircraft() -> list[str]:
+    return sorted({p.stem for d in aircraft_dirs() for p in d.glob("*.toml")})
+
+
+def load_aircraft(name_or_path: str | Path) -> AircraftProfile:
+    """Load an aircraft profile by name (``paper-ucav``, ``f16``) or by path to a TOML file."""
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        found = [d / f"{name_or_path}.toml" for d in aircraft_dirs()]
+        found = [p for p in found if p.is_file()]
+        if not found:
+            raise ValueError(f"unknown aircraft profile {str(name_or_path)!r} "
+                             f"(available: {', '.join(available_aircraft())})")
+        path = found[0]
+    if not path.is_file():
+        raise ValueError(f"aircraft profile file not found: {path}")
+    with path.open("rb") as fh:
+        table = tomllib.load(fh)
+    table = dict(table)
+    table.setdefault("name", path.stem)
+    return build(AircraftProfile, table, f"aircraft '{path.stem}':")
+
+
+# --------------------------------------------------------------------------- scenario
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """The Explorer map (SPEC §2): a square centred on the origin and an altitude band."""
+
+    half_width_m: float = _spec(100.0, 1e6, default=7500.0)   # x, y in [-hw, hw]
+    h_min_m: float = _spec(0.0, 1e5, default=500.0)
+    h_max_m: float = _spec(0.0, 1e5, default=8000.0)
+    earth_radius_m: float = _spec(1e5, 1e8, default=6_371_000.0)
+    boundary: str = _spec(choices=BOUNDARY_RULES, default="clip")
+    spawn_margin_m: float = _spec(0.0, 1e5, default=500.0)  # initial states keep off the faces
+
+    def _check(self, where: str) -> None:
+        if self.h_max_m <= self.h_min_m:
+            raise ValueError(f"{where}.h_max_m = {self.h_max_m:g} must be > "
+                             f"h_min_m = {self.h_min_m:g}")
+        if 2 * self.spawn_margin_m >= min(self.width_m, self.height_m):
+            raise ValueError(f"{where}.spawn_margin_m = {self.spawn_margin_m:g} leaves no room "
+                             "to place aircraft in the map")
+
+    @property
+    def width_m(self) -> float:
+        return 2.0 * self.half_width_m
+
+    @property
+    def height_m(self) -> float:
+        return self.h_max_m - self.h_min_m
+
+
+@dataclass(frozen=True)
+class OriginConfig:
+    """Geodetic origin of the map frame (WGS-84) for JSBSim and MAVLink."""
+
+    lat_deg: float = _spec(-89.0, 89.0, default=47.0)
+    lon_deg: float = _spec(-180.0, 180.0, default=8.5)
+    ground_alt_m: float = _spec(-500.0, 9000.0, default=0.0)
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Episode length and difficulty (SPEC §7). ``tau_s`` > 0 overrides the level's cycle."""
+
+    duration_s: float = _spec(0.0, 1e5, lo_open=True, default=400.0)
+    level: int = _spec(1, 4, default=3)
+    level_tau_s: dict[str, float] = field(
+        default_factory=lambda: {"1": 1.0, "2": 0.8, "3": 0.4, "4": 0.2})
+    tau_s: float = _spec(0.0, 60.0, default=0.0)
+    capture_distance_m: float = _spec(0.0, 1e6, lo_open=True, default=3000.0)
+    success_hold_ratio: float = _spec(0.0, 1.0, default=0.9)
+    initial_flight_path_max_deg: float = _spec(0.0, 89.0, default=0.0)
+
+    def _check(self, where: str) -> None:
+        for key, tau in self.level_tau_s.items():
+            if not isinstance(tau, (int, float)) or not 0 < tau <= 60:
+                raise ValueError(f"{where}.level_tau_s.{key} = {tau!r} is out of range (0, 60]")
+        if str(self.level) not in self.level_tau_s:
+            raise ValueError(f"{where}.level = {self.level} has no entry in level_tau_s "
+                             f"(levels: {', '.join(sorted(self.level_tau_s))})")
+
+    @property
+    def cycle_s(self) -> float:
+        """The operating cycle tau [s]."""
+        return self.tau_s if self.tau_s > 0 else float(self.level_tau_s[str(self.level)])
+
+    @property
+    def max_steps(self) -> int:
+        return max(1, int(round(self.duration_s / self.cycle_s)))
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """The target's motion model (SPEC §6); always a point mass."""
+
+    model: str = _spec(choices=TARGET_MODELS, default="random")
+    speed_mps: float = _spec(0.0, 2000.0, lo_open=True, default=300.0)
+    evasive_speed_mps: float = _spec(0.0, 2000.0, lo_open=True, default=200.0)
+    n_f: float = _spec(1.0, 20.0, lo_open=True, default=8.0)
+    n_g: float = _spec(1.0, 20.0, lo_open=True, default=8.0)
+    weave_period_s: float = _spec(0.0, 1e4, lo_open=True, default=40.0)
+    weave_amplitude: float = _spec(0.0, 1.0, default=0.5)
+    evasive_gain: float = _spec(0.0, 100.0, default=3.0)
+
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One complete task description; see ``fdm_explorer/scenarios/explorer.toml``."""
+
+    name: str = _spec(default="explorer")
+    aircraft: str = _spec(default="paper-ucav")
+    map: MapConfig = field(default_factory=MapConfig)
+    origin: OriginConfig = field(default_factory=OriginConfig)
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+
+    def replace(self, **sections: Mapping[str, Any]) -> Scenario:
+        """Copy with some fields changed, validated: ``replace(episode={"level": 2})``."""
+        table = to_table(self)
+        for section, values in sections.items():
+            if isinstance(table.get(section), dict):
+                table[section] = {**table[section], **values}
+            else:
+                table[section] = values
+        return build(Scenario, table, f"scenario '{self.name}':")
+
+
+def to_table(obj: Any) -> dict[str, Any]:
+    """A dataclass as a plain nested dict (TOML/JSON-ready)."""
+    return dataclasses.asdict(obj)
+
+
+def load_scenario(name_or_path: str | Path = "explorer") -> Scenario:
+    """Load a scenario by name (files in ``fdm_explorer/scenarios``) or by path."""
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        path = Path(__file__).resolve().parent / "scenarios" / f"{name_or_path}.toml"
+        if not path.is_file():
+            avail = sorted(p.stem for p in path.parent.glob("*.toml"))
+            raise ValueError(f"unknown scenario {str(name_or_path)!r} (available: {', '.join(avail)})")
+    if not path.is_file():
+        raise ValueError(f"scenario file not found: {path}")
+    with path.open("rb") as fh:
+        table = tomllib.load(fh)
+    table.setdefault("name", path.stem)
+    return build(Scenario, table, f"scenario '{table['name']}':")

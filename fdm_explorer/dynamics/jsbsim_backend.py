@@ -1,0 +1,361 @@
+"""JSBSim 6-DoF back end: JSBSim's own F-16 flown by the acceleration autopilot.
+
+One ``FGFDMExec`` per aircraft, created once and reused across resets. Each agent step
+hands the shared ENU acceleration command (SPEC section 3) to :class:`Autopilot`, which
+sets its targets once and then runs its inner loops every FDM step; ``tau / dt`` FDM
+steps make one agent step. JSBSim property names live in this module only; the hot ones
+are cached as property nodes, so the 120 Hz loop does no string look-ups.
+
+Frames: the map frame is ENU about the geodetic origin ``(lat0, lon0, ground_alt_m)``
+(pymap3d); JSBSim's terrain is set to ``ground_alt_m`` so its height above ground is the
+map's height.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any
+
+import jsbsim
+import numpy as np
+import pymap3d
+
+from fdm_explorer.autopilot import Autopilot, AutopilotGains
+from fdm_explorer.dynamics.base import Status
+
+if TYPE_CHECKING:  # the profile types live in fdm_explorer.config
+    from fdm_explorer.config import AircraftProfile
+    from fdm_explorer.config import OriginConfig as GeodeticOrigin
+
+FT_PER_M = 1.0 / 0.3048
+M_PER_FT = 0.3048
+PA_PER_PSF = 47.880258889
+# Beyond these the state is physically absurd for an F-16 (Mach ~2 top speed, ~15 km
+# ceiling): JSBSim has blown up even if the numbers are still finite.
+MAX_PLAUSIBLE_SPEED_MPS = 1500.0
+MAX_PLAUSIBLE_HEIGHT_M = 40_000.0
+# Relative tolerance for "the FDM rate divides tau" (tau * rate must be an integer).
+STEP_RATIO_RTOL = 1e-9
+
+# JSBSim properties read every FDM step
+_READ_PROPS = {
+    "bank_rad": "attitude/phi-rad",
+    "nz_g": "accelerations/Nz",
+    "ny_g": "accelerations/Ny",
+    "beta_rad": "aero/beta-rad",
+    "vt_fps": "velocities/vt-fps",
+    "h_agl_ft": "position/h-agl-ft",
+}
+# JSBSim properties written every FDM step (the autopilot's outputs, in this order)
+_WRITE_PROPS = (
+    "fcs/aileron-cmd-norm",
+    "fcs/elevator-cmd-norm",
+    "fcs/rudder-cmd-norm",
+    "fcs/throttle-cmd-norm",
+    "fcs/speedbrake-cmd-norm",
+)
+# read once per agent step
+_STATE_PROPS = {
+    "lat_deg": "position/lat-geod-deg",
+    "lon_deg": "position/long-gc-deg",
+    "alt_ft": "position/geod-alt-ft",
+    "v_north_fps": "velocities/v-north-fps",
+    "v_east_fps": "velocities/v-east-fps",
+    "v_down_fps": "velocities/v-down-fps",
+    "qbar_psf": "aero/qbar-psf",
+}
+
+
+@contextmanager
+def _quiet_jsbsim() -> Iterator[None]:
+    """JSBSim prints its banner from the FGFDMExec constructor unless JSBSIM_DEBUG=0."""
+    old = os.environ.get("JSBSIM_DEBUG")
+    os.environ["JSBSIM_DEBUG"] = "0"
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["JSBSIM_DEBUG"]
+        else:
+            os.environ["JSBSIM_DEBUG"] = old
+
+
+class _Aircraft:
+    """One FGFDMExec with its cached property nodes and its autopilot."""
+
+    def __init__(self, root_dir: str, model: str, dt_s: float, autopilot: Autopilot) -> None:
+        with _quiet_jsbsim():
+            fdm = jsbsim.FGFDMExec(root_dir)
+        fdm.set_debug_level(0)
+        if not fdm.load_model(model):
+            raise ValueError(f"JSBSim could not load model {model!r} from {root_dir!r}")
+        fdm.disable_output()  # no CSV/socket output, whatever the model file declares
+        fdm.set_dt(dt_s)
+        self.fdm = fdm
+        pm = fdm.get_property_manager()
+        self.read_nodes = {k: pm.get_node(p, False) for k, p in _READ_PROPS.items()}
+        self.write_nodes = tuple(pm.get_node(p, True) for p in _WRITE_PROPS)
+        self.state_nodes = {k: pm.get_node(p, False) for k, p in _STATE_PROPS.items()}
+        missing = [_READ_PROPS[k] for k, node in self.read_nodes.items() if not node]
+        if missing:
+            raise ValueError(f"JSBSim model {model!r} lacks properties {missing}")
+        self.autopilot = autopilot
+
+
+class JsbsimDynamics:
+    """N independent JSBSim aircraft behind the acceleration-command interface.
+
+    Args:
+        n: number of aircraft (one FGFDMExec each).
+        tau_s: agent step [s]; ``tau_s * fdm_rate_hz`` must be an integer.
+        profile: aircraft profile (``profile.jsbsim`` gives the model and FDM rate,
+            ``profile.autopilot`` the raw gains).
+        geo: geodetic origin of the map frame.
+        root_dir: JSBSim data root; default ``jsbsim.get_default_root_dir()``.
+
+    Arrays (float64, updated in place): ``pos_m`` (n, 3) map ENU [m] (h above the map's
+    ground), ``vel_mps`` (n, 3) ENU [m/s], ``acc_mps2`` (n, 3) mean ENU acceleration over
+    the last agent step [m/s^2], ``nz``/``ny`` (n,) max-|.| signed load factors over the
+    last agent step [g], ``status`` (n,) int8 :class:`Status`.
+    """
+
+    can_clip = False  # a real aircraft cannot be clipped to the map
+
+    def __init__(
+        self,
+        n: int,
+        tau_s: float,
+        profile: AircraftProfile,
+        geo: GeodeticOrigin,
+        *,
+        root_dir: str | None = None,
+    ) -> None:
+        settings = profile.jsbsim
+        if settings is None:
+            raise ValueError(f"aircraft profile {profile.name!r} has no [jsbsim] table")
+        if n < 1:
+            raise ValueError(f"number of aircraft must be >= 1, got {n}")
+        rate_hz = float(settings.fdm_rate_hz)
+        ratio = tau_s * rate_hz
+        steps = round(ratio)
+        if steps < 1 or abs(ratio - steps) > STEP_RATIO_RTOL * max(ratio, 1.0):
+            raise ValueError(
+                f"FDM rate {rate_hz} Hz does not divide the agent step tau = {tau_s} s "
+                f"(tau * rate = {ratio:g}, must be a whole number of FDM steps)"
+            )
+        root = root_dir if root_dir is not None else jsbsim.get_default_root_dir()
+        model = settings.model
+        model_file = os.path.join(root, "aircraft", model, f"{model}.xml")
+        if not os.path.isfile(model_file):
+            raise ValueError(f"unknown JSBSim model {model!r} (no {model_file})")
+        gains = AutopilotGains.from_mapping(profile.autopilot, profile.name)
+        self.n = n
+        self.tau_s = float(tau_s)
+        self.dt_s = 1.0 / rate_hz
+        self.steps_per_agent_step = steps
+        self.profile = profile
+        self.geo = geo
+        self._aircraft = [
+            _Aircraft(
+                root,
+                model,
+                self.dt_s,
+                Autopilot(gains, profile.n_f, profile.v_min_mps, profile.v_max_mps, self.dt_s),
+            )
+            for _ in range(n)
+        ]
+        self.pos_m = np.zeros((n, 3))
+        self.vel_mps = np.zeros((n, 3))
+        self.acc_mps2 = np.zeros((n, 3))
+        self.nz = np.ones(n)
+        self.ny = np.zeros(n)
+        self.status = np.zeros(n, dtype=np.int8)
+        self.trimmed = np.zeros(n, dtype=bool)  # did JSBSim's trim succeed at the last reset
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray, mask: np.ndarray | None = None) -> None:
+        """Place aircraft at ``pos_m`` (n, 3) map ENU [m] flying ``vel_mps`` (n, 3) ENU [m/s].
+
+        Heading, flight-path angle and speed come from ``vel_mps``; the aircraft is trimmed
+        (JSBSim full trim, wings level) with the engine running and the gear up.
+        """
+        pos = np.asarray(pos_m, dtype=np.float64).reshape(self.n, 3)
+        vel = np.asarray(vel_mps, dtype=np.float64).reshape(self.n, 3)
+        idx = range(self.n) if mask is None else np.flatnonzero(mask)
+        for i in idx:
+            self._reset_one(int(i), pos[i], vel[i])
+
+    def _reset_one(self, i: int, pos: np.ndarray, vel: np.ndarray) -> None:
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+            raise ValueError(f"reset of aircraft {i}: non-finite pos {pos} or vel {vel}")
+        speed = float(np.linalg.norm(vel))
+        if speed <= 0.0:
+            raise ValueError(f"reset of aircraft {i}: zero velocity {vel}")
+        craft = self._aircraft[i]
+        geo = self.geo
+        lat, lon, alt = pymap3d.enu2geodetic(
+            pos[0], pos[1], pos[2], geo.lat_deg, geo.lon_deg, geo.ground_alt_m
+        )
+        heading_deg = math.degrees(math.atan2(vel[0], vel[1])) % 360.0
+        gamma_deg = math.degrees(math.asin(max(-1.0, min(1.0, vel[2] / speed))))
+        fdm = craft.fdm
+        for prop, value in (
+            ("ic/lat-geod-deg", float(lat)),
+            ("ic/long-gc-deg", float(lon)),
+            ("ic/terrain-elevation-ft", geo.ground_alt_m * FT_PER_M),
+            ("ic/h-sl-ft", float(alt) * FT_PER_M),
+            ("ic/vt-fps", speed * FT_PER_M),
+            ("ic/gamma-deg", gamma_deg),
+            ("ic/psi-true-deg", heading_deg),
+            ("ic/phi-deg", 0.0),
+            ("ic/beta-deg", 0.0),
+            ("ic/p-rad_sec", 0.0),
+            ("ic/q-rad_sec", 0.0),
+            ("ic/r-rad_sec", 0.0),
+        ):
+            fdm[prop] = value
+        fdm.reset_to_initial_conditions(0)
+        fdm["propulsion/set-running"] = -1
+        fdm["gear/gear-cmd-norm"] = 0.0
+        fdm["gear/gear-pos-norm"] = 0.0
+        for node in craft.write_nodes:
+            node.set_double_value(0.0)
+        try:
+            fdm.do_trim(1)  # full trim: steady flight at this gamma, wings level
+            self.trimmed[i] = True
+        except jsbsim.TrimFailureError:
+            self.trimmed[i] = False  # fly on untrimmed: the autopilot settles it
+        craft.autopilot.reset(speed, float(fdm["fcs/throttle-cmd-norm"]))
+        self.status[i] = Status.OK
+        self._read_state(i)
+        self.acc_mps2[i] = 0.0
+        self.nz[i] = craft.read_nodes["nz_g"].get_double_value()
+        self.ny[i] = craft.read_nodes["ny_g"].get_double_value()
+
+    def _read_state(self, i: int) -> None:
+        s = self._aircraft[i].state_nodes
+        geo = self.geo
+        e, n, u = pymap3d.geodetic2enu(
+            s["lat_deg"].get_double_value(),
+            s["lon_deg"].get_double_value(),
+            s["alt_ft"].get_double_value() * M_PER_FT,
+            geo.lat_deg,
+            geo.lon_deg,
+            geo.ground_alt_m,
+        )
+        self.pos_m[i] = (e, n, u)
+        self.vel_mps[i] = (
+            s["v_east_fps"].get_double_value() * M_PER_FT,
+            s["v_north_fps"].get_double_value() * M_PER_FT,
+            -s["v_down_fps"].get_double_value() * M_PER_FT,
+        )
+
+    # ------------------------------------------------------------------ step
+    def step(self, accel_cmd_enu: np.ndarray) -> None:
+        """Fly one agent step: ``accel_cmd_enu`` (n, 3) ENU acceleration command [m/s^2]."""
+        cmd = np.asarray(accel_cmd_enu, dtype=np.float64).reshape(self.n, 3)
+        for i in range(self.n):
+            if self.status[i] != Status.OK:
+                continue  # frozen until reset
+            self._step_one(i, cmd[i])
+
+    def step_hold_targets(self) -> None:
+        """Fly one agent step on the autopilots' current targets, without a new command.
+
+        For step-response tests: set ``autopilots[i].nz_target_g`` etc., then call this.
+        """
+        for i in range(self.n):
+            if self.status[i] == Status.OK:
+                self._fly_one(i)
+
+    @property
+    def autopilots(self) -> list[Autopilot]:
+        """The per-aircraft autopilots (read their targets; set them for step responses)."""
+        return [craft.autopilot for craft in self._aircraft]
+
+    def _step_one(self, i: int, cmd: np.ndarray) -> None:
+        v = self.vel_mps[i]
+        self._aircraft[i].autopilot.set_command(
+            (float(cmd[0]), float(cmd[1]), float(cmd[2])), (float(v[0]), float(v[1]), float(v[2]))
+        )
+        self._fly_one(i)
+
+    def _fly_one(self, i: int) -> None:
+        """tau/dt FDM steps with the inner loops closed; then update the state arrays."""
+        craft = self._aircraft[i]
+        ap = craft.autopilot
+        v_start = self.vel_mps[i].copy()
+        ap.schedule(craft.state_nodes["qbar_psf"].get_double_value() * PA_PER_PSF)
+        r = craft.read_nodes
+        get_bank = r["bank_rad"].get_double_value
+        get_nz = r["nz_g"].get_double_value
+        get_ny = r["ny_g"].get_double_value
+        get_beta = r["beta_rad"].get_double_value
+        get_vt = r["vt_fps"].get_double_value
+        get_h = r["h_agl_ft"].get_double_value
+        set_ail, set_elev, set_rud, set_thr, set_sb = (
+            node.set_double_value for node in craft.write_nodes
+        )
+        run = craft.fdm.run
+        ap_step = ap.step
+        nz_peak = 0.0
+        ny_peak = 0.0
+        nz = get_nz()
+        crashed = False
+        for _ in range(self.steps_per_agent_step):
+            ail, elev, rud, thr, sb = ap_step(get_bank(), nz, get_beta(), get_vt() * M_PER_FT)
+            set_ail(ail)
+            set_elev(elev)
+            set_rud(rud)
+            set_thr(thr)
+            set_sb(sb)
+            run()
+            nz = get_nz()
+            ny = get_ny()
+            if abs(nz) > abs(nz_peak):
+                nz_peak = nz
+            if abs(ny) > abs(ny_peak):
+                ny_peak = ny
+            if not get_h() > 0.0:  # ground contact, or NaN
+                crashed = True
+                break
+        self._finish_step(i, v_start, nz_peak, ny_peak, crashed)
+
+    def _finish_step(
+        self, i: int, v_start: np.ndarray, nz_peak: float, ny_peak: float, crashed: bool
+    ) -> None:
+        pos_prev = self.pos_m[i].copy()
+        self._read_state(i)
+        finite = (
+            np.all(np.isfinite(self.pos_m[i]))
+            and np.all(np.isfinite(self.vel_mps[i]))
+            and math.isfinite(nz_peak)
+            and math.isfinite(ny_peak)
+        )
+        absurd = finite and (
+            float(np.linalg.norm(self.vel_mps[i])) > MAX_PLAUSIBLE_SPEED_MPS
+            or self.pos_m[i, 2] > MAX_PLAUSIBLE_HEIGHT_M
+        )
+        if not finite or absurd:
+            self.status[i] = Status.DIVERGED
+            self.pos_m[i] = pos_prev  # keep the last finite values
+            self.vel_mps[i] = v_start
+            self.acc_mps2[i] = 0.0
+            return
+        self.acc_mps2[i] = (self.vel_mps[i] - v_start) / self.tau_s
+        self.nz[i] = nz_peak
+        self.ny[i] = ny_peak
+        if crashed or self.pos_m[i, 2] <= 0.0:
+            self.status[i] = Status.CRASHED
+
+    # ------------------------------------------------------------------ introspection
+    def property_value(self, i: int, prop: str) -> float:
+        """Read any JSBSim property of aircraft ``i`` (diagnostics and tests; not hot)."""
+        return float(self._aircraft[i].fdm[prop])
+
+    def _fdm(self, i: int) -> Any:
+        """The FGFDMExec of aircraft ``i`` (tests and diagnostics only)."""
+        return self._aircraft[i].fdm

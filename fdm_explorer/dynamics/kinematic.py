@@ -1,0 +1,132 @@
+"""The paper's point-mass model (SPEC §4): constant acceleration over each cycle.
+
+State ``X = [p, v, a]`` per aircraft, in the paper's Earth-centred Cartesian form (the
+map at the pole of a sphere of radius R; local axes x east, y north, z up), and::
+
+    X_{k+1} = Phi_CA X_k,   Phi_CA = [[I, tau I, tau^2/2 I], [0, I, tau I], [0, 0, I]]
+
+After the velocity update the speed is kept in ``[v_min, v_max]`` by rescaling, and the
+effective acceleration ``a = (v_{k+1} - v_k) / tau`` replaces the command, so position,
+velocity and acceleration always satisfy ``Phi_CA`` exactly. With ``clip=True`` (the
+paper's map rule) x, y are then clamped to the map and h to the altitude band (the
+velocity is kept); otherwise the caller checks the map (rule ``terminate``).
+
+One call advances ``n`` independent aircraft (arrays of shape (n, 3)); a single
+environment is the case n = 1 of the same code.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fdm_explorer._jit import kernel
+from fdm_explorer.config import G_MPS2, MapConfig
+from fdm_explorer.dynamics.base import Status
+from fdm_explorer.geometry import frame_of, z_from_h
+
+
+def ca_transition(tau_s: float) -> np.ndarray:
+    """The 9x9 matrix ``Phi_CA`` acting on ``[p, v, a]`` (reference for tests)."""
+    eye = np.eye(3)
+    zero = np.zeros((3, 3))
+    return np.block([[eye, tau_s * eye, 0.5 * tau_s**2 * eye],
+                     [zero, eye, tau_s * eye],
+                     [zero, zero, eye]])
+
+
+class KinematicDynamics:
+    """``n`` point-mass aircraft under the CA model, speed clamp and the map rule."""
+
+    can_clip = True
+
+    def __init__(self, n: int, tau_s: float, *, v_max_mps: float | np.ndarray,
+                 v_min_mps: float | np.ndarray = 0.0, map_cfg: MapConfig,
+                 clip: bool | None = None) -> None:
+        if n < 1:
+            raise ValueError(f"n = {n} aircraft: need at least 1")
+        if not tau_s > 0:
+            raise ValueError(f"tau_s = {tau_s} must be > 0")
+        self.n = n
+        self.tau_s = float(tau_s)
+        self.v_max = np.broadcast_to(np.asarray(v_max_mps, dtype=float), (n,)).copy()
+        self.v_min = np.broadcast_to(np.asarray(v_min_mps, dtype=float), (n,)).copy()
+        self.map = map_cfg
+        self.clip = (map_cfg.boundary == "clip") if clip is None else clip
+        self.radius_m = map_cfg.earth_radius_m
+        self.p_ec = np.zeros((n, 3))    # Earth-centred position [m]
+        self.pos_m = np.zeros((n, 3))   # map frame (x, y, h) [m]
+        self.vel_mps = np.zeros((n, 3))
+        self.acc_mps2 = np.zeros((n, 3))
+        self.nz = np.ones(n)
+        self.ny = np.zeros(n)
+        self.status = np.zeros(n, dtype=np.int8)
+        lim = (map_cfg.half_width_m, map_cfg.h_min_m, map_cfg.h_max_m)
+        self._clip_lim = np.tile(lim if self.clip else (np.nan,) * 3, (n, 1))
+
+    def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray,
+              mask: np.ndarray | None = None) -> None:
+        idx = slice(None) if mask is None else mask
+        pos = np.asarray(pos_m, dtype=float)
+        pos = pos if mask is None else pos[mask] if pos.shape[0] == self.n else pos
+        vel = np.asarray(vel_mps, dtype=float)
+        vel = vel if mask is None else vel[mask] if vel.shape[0] == self.n else vel
+        self.pos_m[idx] = pos
+        self.p_ec[idx, 0] = pos[:, 0]
+        self.p_ec[idx, 1] = pos[:, 1]
+        self.p_ec[idx, 2] = z_from_h(pos[:, 0], pos[:, 1], pos[:, 2], self.radius_m)
+        self.vel_mps[idx] = vel
+        self.acc_mps2[idx] = 0.0
+        self.nz[idx] = 1.0
+        self.ny[idx] = 0.0
+        self.status[idx] = Status.OK
+
+    def step(self, accel_cmd_enu: np.ndarray) -> None:
+        ca_step_rows(self.p_ec, self.vel_mps, self.acc_mps2, accel_cmd_enu, self.v_min,
+                     self.v_max, self.tau_s, self.radius_m, self._clip_lim, self.pos_m,
+                     self.nz, self.ny)
+
+
+@kernel
+def ca_step_rows(p_ec: np.ndarray, vel: np.ndarray, acc: np.ndarray, a_cmd: np.ndarray,
+                 v_min: np.ndarray, v_max: np.ndarray, tau: float, radius: float,
+                 clip_lim: np.ndarray, pos_m: np.ndarray, nz: np.ndarray,
+                 ny: np.ndarray) -> None:
+    """Row kernel: CA update, speed clamp, load factors and the clip map rule, in place.
+
+    ``clip_lim[i] = (half_width, h_min, h_max)`` for rows that clip, NaN for rows that don't.
+    """
+    for i in range(p_ec.shape[0]):
+        v0x, v0y, v0z = vel[i, 0], vel[i, 1], vel[i, 2]
+        v1x = v0x + tau * a_cmd[i, 0]
+        v1y = v0y + tau * a_cmd[i, 1]
+        v1z = v0z + tau * a_cmd[i, 2]
+        speed = math.sqrt(v1x * v1x + v1y * v1y + v1z * v1z)
+        if speed > 0.0:
+            k = min(max(speed, v_min[i]), v_max[i]) / speed
+            v1x *= k
+            v1y *= k
+            v1z *= k
+        ax = (v1x - v0x) / tau
+        ay = (v1y - v0y) / tau
+        az = (v1z - v0z) / tau
+        px = p_ec[i, 0] + 0.5 * tau * (v0x + v1x)
+        py = p_ec[i, 1] + 0.5 * tau * (v0y + v1y)
+        pz = p_ec[i, 2] + 0.5 * tau * (v0z + v1z)
+        # achieved load factors: specific force (a - g) on the command frame's X_c, Z_c
+        st, ct, sp, cp = frame_of(v0x, v0y, v0z)
+        fz = az + G_MPS2
+        ny[i] = (ax * sp - ay * cp) / G_MPS2
+        nz[i] = (fz * ct - (ax * cp + ay * sp) * st) / G_MPS2
+        h = math.sqrt(px * px + py * py + pz * pz) - radius
+        hw = clip_lim[i, 0]
+        if hw == hw:  # not NaN: this row clips to the map
+            px = min(max(px, -hw), hw)
+            py = min(max(py, -hw), hw)
+            h = min(max(h, clip_lim[i, 1]), clip_lim[i, 2])
+            pz = math.sqrt((radius + h) ** 2 - px * px - py * py)
+        p_ec[i, 0], p_ec[i, 1], p_ec[i, 2] = px, py, pz
+        pos_m[i, 0], pos_m[i, 1], pos_m[i, 2] = px, py, h
+        vel[i, 0], vel[i, 1], vel[i, 2] = v1x, v1y, v1z
+        acc[i, 0], acc[i, 1], acc[i, 2] = ax, ay, az

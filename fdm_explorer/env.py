@@ -1,0 +1,187 @@
+"""The Gymnasium environment ``fdm_explorer/Explorer-v0``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from fdm_explorer.config import DYNAMICS, Scenario, load_aircraft, load_scenario
+from fdm_explorer.sim import TrackingSim
+from fdm_explorer.task import OBS_SIZE
+
+#: Aircraft profile each back end flies unless ``aircraft=`` says otherwise.
+DEFAULT_AIRCRAFT = {"kinematic": None, "jsbsim": "f16"}  # None: the scenario's profile
+
+
+def build_scenario(scenario: str | Path | Scenario = "explorer", *, level: int | None = None,
+                   tau: float | None = None, target: str | None = None,
+                   boundary: str | None = None, dynamics: str = "kinematic") -> Scenario:
+    """Load a scenario and apply the keyword overrides shared by the env and the CLI."""
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    episode: dict[str, Any] = {}
+    if level is not None:
+        episode["level"] = level
+    if tau is not None:
+        episode["tau_s"] = tau
+    changes: dict[str, Any] = {}
+    if episode:
+        changes["episode"] = episode
+    if target is not None:
+        changes["target"] = {"model": target}
+    if boundary is not None:
+        changes["map"] = {"boundary": boundary}
+    elif dynamics == "jsbsim" and sc.map.boundary == "clip":
+        changes["map"] = {"boundary": "terminate"}  # a real aircraft cannot be clipped
+    return sc.replace(**changes) if changes else sc
+
+
+class ExplorerEnv(gym.Env):
+    """A UCAV tracks a moving target in the 15 km x 15 km "Explorer" map.
+
+    Reproduces Chen et al., "Soft Actor-Critic-Based Continuous Control Optimization for
+    Moving Target Tracking" (ICIG 2019) on the paper's point-mass model, and offers
+    JSBSim's 6-DoF F-16 flown by an acceleration autopilot as a drop-in back end.
+
+    ## Action space
+
+    ``Box(-1, 1, (3,), float32)``: the fractions ``(lateral, tangential, normal)`` of the
+    overload-limited accelerations of the UCAV's constraint frame (see
+    :mod:`fdm_explorer.command`): ``g sqrt(n_f^2 - 1)``, ``g (n_g - sin theta)``,
+    ``g (n_f - cos theta)``. Out-of-range components are clipped; a NaN/inf action
+    raises ``ValueError``.
+
+    ## Observation space
+
+    ``Box(low, high, (12,), float32)``:
+
+    ====== ========================================================= ==============
+    index  observation                                               range
+    ====== ========================================================= ==============
+    0      (x_target - x_ucav) / map width (15 km)                   [-1, 1]
+    1      (y_target - y_ucav) / map width                           [-1, 1]
+    2      (h_target - h_ucav) / altitude band (7.5 km)              [-1, 1]
+    3-5    (v_target - v_ucav) / v_max, east, north, up              [-v_rel, v_rel]
+    6      x_ucav / map width + 0.5                                  [0, 1]
+    7      y_ucav / map width + 0.5                                  [0, 1]
+    8      (h_ucav - h_min) / altitude band                          [0, 1]
+    9-11   v_ucav / v_max, east, north, up                           [-1, 1]
+    ====== ========================================================= ==============
+
+    ``v_rel = 1 + target speed / v_max`` (2 for the paper's 300 m/s target). Values are
+    clipped to the box.
+
+    ## Rewards
+
+    With ``d`` the UCAV-target distance and ``d_th`` = 3 km: ``1 - d / d_th`` inside the
+    threshold, ``-|(dx / 15 km, dy / 15 km, dh / 7.5 km)|`` outside, plus a boundary term
+    from 0 to -1 over the last cycle of travel (``v_max * tau``) before any map face.
+    Range ``[-sqrt(3) - 1, 1]``.
+
+    ## Starting state
+
+    UCAV and target at uniformly random positions in the map (0.5 km off every face),
+    random headings, level (``initial_flight_path_max_deg`` in the scenario), the UCAV at
+    its profile's initial speed (v_max for the paper), the target at its model's speed.
+
+    ## Episode end
+
+    - truncated at 400 s of simulated time (``400 / tau`` steps: 1000 at level 3);
+    - terminated when the UCAV leaves the map under the ``terminate`` rule (always for
+      ``jsbsim``), or, for ``jsbsim``, on ground contact (``crashed``) or a NaN/diverged
+      FDM state (``diverged``).
+
+    Every step's ``info`` holds ``distance_m``, ``time_s``, ``in_track`` and the achieved
+    load factors ``nz``/``ny`` [g]; the last step's adds ``episode_metrics`` (see
+    :mod:`fdm_explorer.metrics`: ``captured``, ``time_to_capture_s``, ``hold_ratio``,
+    ``tracking_success``, ``mean_distance_m``, ``final_distance_m``, ``bha_mean``,
+    ``termination`` and more).
+
+    ## Arguments
+
+    ``gymnasium.make("fdm_explorer/Explorer-v0", dynamics="kinematic", level=3,
+    target="random", tau=None, aircraft=None, scenario="explorer", boundary=None)``
+
+    - ``dynamics``: ``"kinematic"`` (paper) or ``"jsbsim"`` (F-16);
+    - ``level``: difficulty 1-4 (tau 1.0 / 0.8 / 0.4 / 0.2 s); ``tau`` overrides it [s];
+    - ``target``: ``random``, ``straight``, ``weave`` or ``evasive``;
+    - ``aircraft``: a profile name in ``aircraft/`` or a TOML path (default ``paper-ucav``
+      for kinematic, ``f16`` for jsbsim);
+    - ``scenario``: a scenario name, TOML path or :class:`~fdm_explorer.config.Scenario`;
+    - ``boundary``: ``clip`` or ``terminate`` (default: the scenario's, ``terminate`` for
+      jsbsim).
+
+    ``reset(options={"ucav_state": (pos_m, vel_mps), "target_state": (pos_m, vel_mps)})``
+    places the aircraft instead of drawing them (arrays of shape (3,) or (1, 3)).
+
+    ## Version history
+
+    - v0: first release.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, dynamics: str = "kinematic", level: int | None = None,
+                 target: str | None = None, tau: float | None = None,
+                 aircraft: str | None = None, scenario: str | Path | Scenario = "explorer",
+                 boundary: str | None = None, render_mode: str | None = None) -> None:
+        if dynamics not in DYNAMICS:
+            raise ValueError(f"unknown dynamics {dynamics!r} (available: {', '.join(DYNAMICS)})")
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported; use "
+                             "fdm_explorer.plotting for trajectory figures")
+        self.scenario = build_scenario(scenario, level=level, tau=tau, target=target,
+                                       boundary=boundary, dynamics=dynamics)
+        name = aircraft or DEFAULT_AIRCRAFT[dynamics] or self.scenario.aircraft
+        self.profile = load_aircraft(name)
+        self.sim = TrackingSim(self.scenario, self.profile, dynamics, 1)
+        self.tau_s = self.sim.tau_s
+        self.max_steps = self.sim.max_steps
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.observation_space = spaces.Box(self.sim.task.obs_low, self.sim.task.obs_high,
+                                            shape=(OBS_SIZE,), dtype=np.float32)
+        self.render_mode = None
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = options or {}
+        states = {}
+        for key in ("ucav_state", "target_state"):
+            if key in options:
+                pos, vel = options[key]
+                states[key] = (np.asarray(pos, dtype=float).reshape(1, 3),
+                               np.asarray(vel, dtype=float).reshape(1, 3))
+        obs = self.sim.reset(self.np_random, **states)
+        rel = self.sim.target.pos_m[0] - self.sim.ucav.pos_m[0]
+        return obs[0], {"distance_m": float(np.sqrt(rel @ rel)), "time_s": 0.0}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        res = self.sim.step(action)
+        d = float(res.distance_m[0])
+        info: dict[str, Any] = {
+            "distance_m": d,
+            "time_s": float(self.sim.step_count[0] * self.tau_s),
+            "in_track": d <= self.scenario.episode.capture_distance_m,
+            "nz": float(self.sim.ucav.nz[0]),
+            "ny": float(self.sim.ucav.ny[0]),
+        }
+        if res.episode_metrics:
+            info["episode_metrics"] = res.episode_metrics[0]
+        return (res.obs[0], float(res.reward[0]), bool(res.terminated[0]),
+                bool(res.truncated[0]), info)
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Current UCAV and target states (map frame positions, ENU velocities), copies."""
+        return {"ucav_pos_m": self.sim.ucav.pos_m[0].copy(),
+                "ucav_vel_mps": self.sim.ucav.vel_mps[0].copy(),
+                "target_pos_m": self.sim.target.pos_m[0].copy(),
+                "target_vel_mps": self.sim.target.vel_mps[0].copy()}
+
+    def close(self) -> None:
+        close = getattr(self.sim.ucav, "close", None)
+        if close is not None:
+            close()

@@ -1,0 +1,135 @@
+"""Benchmark the JSBSim back end against a bare ``fdm.run()`` loop (and jsbgym, if present).
+
+Prints, in one run:
+
+1. ``JsbsimDynamics.step`` agent-steps/s at tau = 0.4 s (48 FDM steps at 120 Hz), the
+   autopilot's inner loops closed, no gym env;
+2. the cost of the same number of bare ``fdm.run()`` calls on a trimmed F-16;
+3. their ratio (aim: <= 1.3x);
+4. jsbgym's cost per FDM step, when a separate venv at ``/tmp/jsbgym-venv`` has it
+   (run there as a subprocess; jsbgym is never a dependency of this project);
+5. the full gym env, once :func:`bench_env` is filled in.
+
+Usage::
+
+    python scripts/bench_jsbsim.py [--agent-steps N] [--jsbgym-python PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from fdm_explorer.config import OriginConfig, load_aircraft  # noqa: E402
+from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics  # noqa: E402
+
+TAU_S = 0.4
+START_HEIGHT_M = 3000.0
+START_SPEED_MPS = 250.0
+JSBGYM_PYTHON = "/tmp/jsbgym-venv/bin/python"
+# Run inside the jsbgym venv: per-FDM-step cost of its Simulation.run() on its F-16.
+JSBGYM_SNIPPET = r"""
+import sys, time
+import jsbgym.aircraft as ac
+from jsbgym.simulation import Simulation
+n = int(sys.argv[1])
+sim = Simulation(sim_frequency_hz=120.0, aircraft=ac.f16, init_conditions=None,
+                 allow_flightgear_output=False)
+sim.start_engines()
+sim.raise_landing_gear()
+for _ in range(120):
+    sim.run()
+t0 = time.perf_counter()
+for _ in range(n):
+    sim.run()
+print((time.perf_counter() - t0) / n)
+"""
+
+
+def bench_dynamics(agent_steps: int) -> tuple[float, float, int]:
+    """Returns (seconds per agent step through JsbsimDynamics.step, seconds per bare
+    fdm.run() x 48, FDM steps per agent step)."""
+    profile = load_aircraft("f16")
+    dyn = JsbsimDynamics(1, TAU_S, profile, OriginConfig())
+    pos = np.array([[0.0, 0.0, START_HEIGHT_M]])
+    vel = np.array([[START_SPEED_MPS, 0.0, 0.0]])
+    rng = np.random.default_rng(0)
+    # a gently varying command, as a learner would give (level turns both ways)
+    cmds = np.zeros((agent_steps, 1, 3))
+    cmds[:, 0, :2] = rng.uniform(-5.0, 5.0, size=(agent_steps, 2))
+    dyn.reset(pos, vel)
+    dyn.step(np.zeros((1, 3)))  # warm up
+    t0 = time.perf_counter()
+    for k in range(agent_steps):
+        dyn.step(cmds[k])
+    t_dyn = (time.perf_counter() - t0) / agent_steps
+
+    steps = dyn.steps_per_agent_step
+    dyn.reset(pos, vel)
+    fdm = dyn._fdm(0)
+    run = fdm.run
+    t0 = time.perf_counter()
+    for _ in range(agent_steps):
+        for _ in range(steps):
+            run()
+    t_bare = (time.perf_counter() - t0) / agent_steps
+    return t_dyn, t_bare, steps
+
+
+def bench_jsbgym(python: str, fdm_steps: int) -> float | None:
+    """Seconds per FDM step of jsbgym's Simulation.run(), or None when not available."""
+    if not os.path.exists(python):
+        return None
+    with tempfile.TemporaryDirectory() as tmp:  # jsbgym may write files: keep them out
+        proc = subprocess.run(
+            [python, "-c", JSBGYM_SNIPPET, str(fdm_steps)],
+            capture_output=True, text=True, cwd=tmp, timeout=300,
+        )
+    if proc.returncode != 0:
+        print(f"jsbgym run failed: {proc.stderr.strip().splitlines()[-1:]}")
+        return None
+    return float(proc.stdout.strip().splitlines()[-1])
+
+
+def bench_env(agent_steps: int) -> float | None:
+    """HOOK for the full gym env: return seconds per env.step(), or None (not yet wired)."""
+    return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--agent-steps", type=int, default=500)
+    parser.add_argument("--jsbgym-python", default=JSBGYM_PYTHON)
+    args = parser.parse_args(argv)
+    t_dyn, t_bare, steps = bench_dynamics(args.agent_steps)
+    print(f"JsbsimDynamics.step  tau={TAU_S} s ({steps} FDM steps): "
+          f"{1.0 / t_dyn:8.1f} agent-steps/s"
+          f"  ({t_dyn * 1e3:.3f} ms/agent-step, {t_dyn / steps * 1e6:.1f} us/FDM step)")
+    print(f"bare fdm.run() x {steps}:{'':17s}{1.0 / t_bare:8.1f} agent-steps/s"
+          f"  ({t_bare * 1e3:.3f} ms/agent-step, {t_bare / steps * 1e6:.1f} us/FDM step)")
+    print(f"ratio dynamics / bare loop: {t_dyn / t_bare:.2f}x (aim <= 1.3x)")
+    t_gym = bench_jsbgym(args.jsbgym_python, args.agent_steps * steps)
+    if t_gym is None:
+        print(f"jsbgym: not available (no {args.jsbgym_python})")
+    else:
+        print(f"jsbgym Simulation.run(): {t_gym * 1e6:.1f} us/FDM step "
+              f"({t_gym / (t_bare / steps):.2f}x our bare loop)")
+    t_env = bench_env(args.agent_steps)
+    if t_env is None:
+        print("gym env: not benchmarked yet (bench_env hook)")
+    else:
+        print(f"gym env step: {1.0 / t_env:8.1f} agent-steps/s ({t_env / t_dyn:.2f}x the dynamics)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,135 @@
+"""Autopilot: gains validation, command -> targets geometry, and step responses in JSBSim."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fdm_explorer.autopilot import Autopilot, AutopilotGains
+from fdm_explorer.config import G_MPS2, load_aircraft
+
+SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
+
+
+@pytest.fixture(scope="module")
+def profile():
+    return load_aircraft("f16")
+
+
+@pytest.fixture()
+def ap(profile):
+    gains = AutopilotGains.from_mapping(profile.autopilot)
+    return Autopilot(gains, profile.n_f, profile.v_min_mps, profile.v_max_mps, 1.0 / 120.0)
+
+
+def test_profile_gains_validate(profile):
+    gains = AutopilotGains.from_mapping(profile.autopilot)
+    assert gains.nz_kp_per_g > 0
+
+
+def test_unknown_gain_one_line_error(profile):
+    with pytest.raises(ValueError, match=r"aircraft profile 'f16': unknown autopilot gain 'xyz'"
+                       r" \(known: .*bank_kp_per_rad") as err:
+        AutopilotGains.from_mapping({**profile.autopilot, "xyz": 1.0})
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, "1.0"])
+def test_non_finite_gain(profile, bad):
+    with pytest.raises(ValueError, match="nz_kp_per_g"):
+        AutopilotGains.from_mapping({**profile.autopilot, "nz_kp_per_g": bad})
+
+
+def test_missing_gain(profile):
+    table = dict(profile.autopilot)
+    del table["speed_kp_per_mps"]
+    with pytest.raises(ValueError, match="missing.*speed_kp_per_mps"):
+        AutopilotGains.from_mapping(table)
+
+
+def test_zero_command_targets_level(ap):
+    ap.reset(250.0, 0.3)
+    ap.set_command((0.0, 0.0, 0.0), (250.0, 0.0, 0.0))
+    assert ap.nz_target_g == pytest.approx(1.0)
+    assert ap.bank_target_rad == pytest.approx(0.0)
+    assert ap.speed_rate_mps2 == pytest.approx(0.0)
+
+
+def test_zero_command_in_a_climb(ap):
+    v = 250.0 * np.array([math.cos(0.3), 0.0, math.sin(0.3)])
+    ap.set_command((0.0, 0.0, 0.0), tuple(v))
+    assert ap.nz_target_g == pytest.approx(math.cos(0.3))  # straight line: nz = cos(gamma)
+    assert ap.bank_target_rad == pytest.approx(0.0, abs=1e-12)
+    assert ap.speed_rate_mps2 == pytest.approx(0.0, abs=1e-9)
+
+
+def test_right_turn_banks_right(ap):
+    # flying north, accelerate east (right) by 3 g: a level 3 g turn needs sqrt(10) g at
+    # bank atan(3) to the right
+    ap.set_command((3 * G_MPS2, 0.0, 0.0), (0.0, 250.0, 0.0))
+    assert ap.bank_target_rad == pytest.approx(math.atan(3.0))
+    assert ap.nz_target_g == pytest.approx(math.sqrt(10.0))
+
+
+def test_perpendicular_force_clamped(ap, profile):
+    # a corner of the command box asks for sqrt(2) n_f; the target stops at the ceiling
+    a_lat = G_MPS2 * math.sqrt(profile.n_f**2 - 1)
+    ap.set_command((a_lat, 0.0, G_MPS2 * (profile.n_f - 1)), (0.0, 250.0, 0.0))
+    assert ap.nz_target_g == pytest.approx(profile.n_f - ap.gains.nz_margin_g)
+
+
+def test_small_downward_force_pushes(ap):
+    ap.set_command((0.0, 0.0, -2.0 * G_MPS2), (250.0, 0.0, 0.0))  # f_perp = 1 g down
+    assert ap.nz_target_g == pytest.approx(-1.0)
+    assert ap.bank_target_rad == pytest.approx(0.0)
+
+
+def test_large_downward_force_rolls_inverted(ap):
+    ap.set_command((0.0, 0.0, -6.0 * G_MPS2), (250.0, 0.0, 0.0))  # 5 g down
+    assert ap.nz_target_g == pytest.approx(5.0)
+    assert abs(ap.bank_target_rad) == pytest.approx(math.pi)
+
+
+def test_inner_loop_signs(ap):
+    ap.reset(250.0, 0.3)
+    ap.bank_target_rad = 0.5
+    ap.nz_target_g = 3.0
+    ap.speed_ref_mps = 260.0
+    ail, elev, rud, thr, sb = ap.step(0.0, 1.0, 0.0, 250.0)
+    assert ail > 0  # roll right
+    assert elev < 0  # JSBSim: negative elevator pulls
+    assert thr > 0.3 and sb == 0.0
+
+
+def test_step_responses_meet_targets():
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        import autopilot_steps as steps
+    finally:
+        sys.path.remove(str(SCRIPTS))
+    pytest.importorskip("jsbsim")
+    dyn = steps.make_dynamics({})
+    for kind, target in steps.TARGETS.items():
+        t, y, y0, y1 = steps.fly(dyn, kind)
+        m = steps.step_metrics(t, y, y0, y1)
+        assert m.rise_s <= target.rise_max_s, (kind, m)
+        assert m.overshoot_pct <= target.overshoot_max_pct, (kind, m)
+        assert m.settling_s <= target.settling_max_s, (kind, m)
+
+
+def test_step_metrics_on_known_signal():
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        import autopilot_steps as steps
+    finally:
+        sys.path.remove(str(SCRIPTS))
+    t = np.linspace(0.0, 10.0, 10001)
+    y = 1.0 - np.exp(-t)  # first order, time constant 1 s
+    m = steps.step_metrics(t, y, 0.0, 1.0)
+    assert m.rise_s == pytest.approx(math.log(9.0), abs=2e-3)
+    assert m.overshoot_pct == 0.0
+    assert m.settling_s == pytest.approx(-math.log(0.05), abs=2e-3)
