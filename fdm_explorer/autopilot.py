@@ -242,7 +242,8 @@ class Autopilot:
         rudder = -1.0 if rudder < -1.0 else 1.0 if rudder > 1.0 else rudder
         # speed reference ramps with the commanded tangential acceleration
         ref = self.speed_ref_mps + self.speed_rate_mps2 * self.dt_s
-        ref = self.v_min_mps if ref < self.v_min_mps else self.v_max_mps if ref > self.v_max_mps else ref
+        v_lo, v_hi = self.v_min_mps, self.v_max_mps
+        ref = v_lo if ref < v_lo else v_hi if ref > v_hi else ref
         self.speed_ref_mps = ref
         v_err = ref - speed_mps
         throttle = self.throttle_integral + self._speed_kp * v_err

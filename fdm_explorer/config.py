@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any, get_args, get_type_hints
+
+import tomllib
 
 #: Standard gravity used by the paper's overload bounds [m/s^2].
 G_MPS2 = 9.8
@@ -162,7 +163,8 @@ class AircraftProfile:
 
 
 def aircraft_dirs() -> list[Path]:
-    """Folders searched for aircraft profiles: the checkout's ``aircraft/``, then the installed copy."""
+    """Folders searched for aircraft profiles: the checkout's ``aircraft/``, then the
+    installed copy."""
     dirs = []
     repo = Path(__file__).resolve().parent.parent / "aircraft"
     if repo.is_dir():
@@ -319,7 +321,8 @@ def load_scenario(name_or_path: str | Path = "explorer") -> Scenario:
         path = Path(__file__).resolve().parent / "scenarios" / f"{name_or_path}.toml"
         if not path.is_file():
             avail = sorted(p.stem for p in path.parent.glob("*.toml"))
-            raise ValueError(f"unknown scenario {str(name_or_path)!r} (available: {', '.join(avail)})")
+            raise ValueError(f"unknown scenario {str(name_or_path)!r} "
+                             f"(available: {', '.join(avail)})")
     if not path.is_file():
         raise ValueError(f"scenario file not found: {path}")
     with path.open("rb") as fh:

@@ -17,10 +17,9 @@ Per episode:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from typing import Any
-
-import math
 
 import numpy as np
 

@@ -301,9 +301,10 @@ class JsbsimDynamics:
         )
         run = craft.fdm.run
         ap_step = ap.step
-        nz_peak = 0.0
-        ny_peak = 0.0
         nz = get_nz()
+        nz_hi = nz_lo = nz  # extremes over the FDM steps (signed max-|.| taken after)
+        ny_hi = ny_lo = get_ny()
+        speedbrake = -1.0  # last written speed-brake command (written on change only)
         crashed = False
         for _ in range(self.steps_per_agent_step):
             ail, elev, rud, thr, sb = ap_step(get_bank(), nz, get_beta(), get_vt() * M_PER_FT)
@@ -311,17 +312,25 @@ class JsbsimDynamics:
             set_elev(elev)
             set_rud(rud)
             set_thr(thr)
-            set_sb(sb)
+            if sb != speedbrake:
+                set_sb(sb)
+                speedbrake = sb
             run()
             nz = get_nz()
             ny = get_ny()
-            if abs(nz) > abs(nz_peak):
-                nz_peak = nz
-            if abs(ny) > abs(ny_peak):
-                ny_peak = ny
+            if nz > nz_hi:
+                nz_hi = nz
+            elif nz < nz_lo:
+                nz_lo = nz
+            if ny > ny_hi:
+                ny_hi = ny
+            elif ny < ny_lo:
+                ny_lo = ny
             if not get_h() > 0.0:  # ground contact, or NaN
                 crashed = True
                 break
+        nz_peak = nz_hi if nz_hi >= -nz_lo else nz_lo
+        ny_peak = ny_hi if ny_hi >= -ny_lo else ny_lo
         self._finish_step(i, v_start, nz_peak, ny_peak, crashed)
 
     def _finish_step(

@@ -1,0 +1,177 @@
+"""Guidance baselines with the same action contract as a learned policy.
+
+Every policy maps a batch of observations ``(n, 12)`` to actions ``(n, 3)`` in
+``[-1, 1]^3`` (a single ``(12,)`` observation gives a ``(3,)`` action) and offers the
+stable-baselines3 ``predict`` signature, so evaluation treats SAC and the baselines
+alike. The baselines read only the observation (decoded with the task's scales) and
+express their guidance law as a desired acceleration, turned into an action by the
+inverse of the shared command layer.
+
+- ``random``: uniform actions (the paper's reference).
+- ``pursuit``: pure pursuit: turn the velocity onto the line of sight as fast as the
+  overloads allow (dead-beat over one cycle), full thrust.
+- ``pn``: proportional navigation ``a = N * V_c * (omega x los^)`` (N = 4) while the
+  target is inside a +-60 deg cone ahead; pure-pursuit turns outside it (PN alone cannot
+  bring a target from behind into view); full thrust.
+- ``pursuit-speed``: lead pursuit (aim at the target's position predicted over the
+  time to go, at most 10 s ahead) that also regulates speed: it flies at the target's
+  speed plus a term proportional to the distance beyond 30 % of the capture distance,
+  so it settles on the target instead of overshooting it.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+from fdm_explorer.command import AccelerationCommand
+from fdm_explorer.config import AircraftProfile, Scenario
+
+BASELINES = ("random", "pursuit", "pn", "pursuit-speed")
+
+
+class Policy(Protocol):
+    """What evaluation needs of a policy."""
+
+    name: str
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """``(n, 12)`` observations -> ``(n, 3)`` actions in [-1, 1]."""
+
+
+class _Base:
+    name = "base"
+
+    def __init__(self, scenario: Scenario, profile: AircraftProfile,
+                 seed: int | None = None) -> None:
+        m = scenario.map
+        self.scale_rel = np.array([m.width_m, m.width_m, m.height_m])
+        self.v_max = profile.v_max_mps
+        self.v_min = profile.v_min_mps
+        self.tau_s = scenario.episode.cycle_s
+        self.d_th = scenario.episode.capture_distance_m
+        self.command = AccelerationCommand(profile.n_f, profile.n_g)
+        self.rng = np.random.default_rng(seed)
+
+    def decode(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(rel_m, ucav_vel_mps, target_vel_mps)`` from observations ``(n, 12)``."""
+        o = np.asarray(obs, dtype=float)
+        rel = o[:, 0:3] * self.scale_rel
+        vel = o[:, 9:12] * self.v_max
+        tvel = o[:, 3:6] * self.v_max + vel
+        return rel, vel, tvel
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs, dtype=np.float32)
+        single = o.ndim == 1
+        a = self._act(o.reshape(1, -1) if single else o)
+        return a[0] if single else a
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """stable-baselines3 signature."""
+        return self.act(obs).astype(np.float32), None
+
+    # shared guidance pieces -------------------------------------------------
+
+    def turn_toward(self, direction: np.ndarray, vel: np.ndarray) -> np.ndarray:
+        """Acceleration (n, 3) perpendicular to ``vel`` that turns it onto ``direction``
+        within one cycle (dead-beat), before the overload limits."""
+        speed = np.linalg.norm(vel, axis=1, keepdims=True)
+        v_hat = np.divide(vel, speed, out=np.zeros_like(vel), where=speed > 0)
+        d_norm = np.linalg.norm(direction, axis=1, keepdims=True)
+        d_hat = np.divide(direction, d_norm, out=np.zeros_like(direction), where=d_norm > 0)
+        cos = np.clip(np.sum(v_hat * d_hat, axis=1, keepdims=True), -1.0, 1.0)
+        perp = d_hat - cos * v_hat
+        p_norm = np.linalg.norm(perp, axis=1, keepdims=True)
+        # target straight behind: any perpendicular will do; pick the horizontal right
+        behind = (p_norm[:, 0] < 1e-9) & (cos[:, 0] < 0)
+        if behind.any():
+            perp[behind] = np.stack([v_hat[behind, 1], -v_hat[behind, 0],
+                                     np.zeros(int(behind.sum()))], axis=1)
+            p_norm[behind] = np.linalg.norm(perp[behind], axis=1, keepdims=True)
+        perp = np.divide(perp, p_norm, out=np.zeros_like(perp), where=p_norm > 1e-12)
+        angle = np.arccos(cos)
+        return perp * (speed * angle / self.tau_s)
+
+    def full_thrust(self, accel: np.ndarray, vel: np.ndarray) -> np.ndarray:
+        a = self.command.to_action(accel, vel)
+        a[:, 1] = 1.0
+        return a
+
+
+class RandomPolicy(_Base):
+    name = "random"
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, size=(obs.shape[0], 3))
+
+
+class PursuitPolicy(_Base):
+    name = "pursuit"
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        rel, vel, _ = self.decode(obs)
+        return self.full_thrust(self.turn_toward(rel, vel), vel)
+
+
+class ProportionalNavigation(_Base):
+    name = "pn"
+    gain = 4.0
+    cone_cos = np.cos(np.radians(60.0))
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        rel, vel, tvel = self.decode(obs)
+        v_rel = tvel - vel
+        r2 = np.sum(rel * rel, axis=1, keepdims=True)
+        r = np.sqrt(r2)
+        los = np.divide(rel, r, out=np.zeros_like(rel), where=r > 0)
+        omega = np.divide(np.cross(rel, v_rel), r2, out=np.zeros_like(rel), where=r2 > 0)
+        closing = -np.sum(los * v_rel, axis=1, keepdims=True)
+        accel = self.gain * np.maximum(closing, 0.0) * np.cross(omega, los)
+        speed = np.linalg.norm(vel, axis=1, keepdims=True)
+        look = np.sum(los * vel, axis=1) / np.maximum(speed[:, 0], 1e-9)
+        outside = look < self.cone_cos
+        if outside.any():
+            accel[outside] = self.turn_toward(rel[outside], vel[outside])
+        return self.full_thrust(accel, vel)
+
+
+class PursuitSpeedPolicy(_Base):
+    name = "pursuit-speed"
+    hold_fraction = 0.3      # settle at 30 % of the capture distance
+    speed_gain_per_s = 0.05  # extra speed [m/s] per metre beyond the hold distance
+    max_lead_s = 10.0
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        rel, vel, tvel = self.decode(obs)
+        d = np.linalg.norm(rel, axis=1, keepdims=True)
+        speed = np.linalg.norm(vel, axis=1, keepdims=True)
+        t_go = np.minimum(d / np.maximum(speed, 1.0), self.max_lead_s)
+        aim = rel + tvel * t_go
+        accel = self.turn_toward(aim, vel)
+        a = self.command.to_action(accel, vel)
+        t_speed = np.linalg.norm(tvel, axis=1)
+        want = t_speed + self.speed_gain_per_s * (d[:, 0] - self.hold_fraction * self.d_th)
+        want = np.clip(want, self.v_min, self.v_max)
+        bound_tan = self.command.bounds(vel)[:, 1]
+        a[:, 1] = np.clip((want - speed[:, 0]) / (bound_tan * self.tau_s), -1.0, 1.0)
+        return a
+
+
+_POLICIES = {cls.name: cls for cls in (RandomPolicy, PursuitPolicy, ProportionalNavigation,
+                                      PursuitSpeedPolicy)}
+
+
+def make_baseline(name: str, scenario: Scenario, profile: AircraftProfile,
+                  seed: int | None = None) -> _Base:
+    """A baseline policy by name (see :data:`BASELINES`)."""
+    try:
+        cls = _POLICIES[name]
+    except KeyError:
+        raise ValueError(f"unknown policy {name!r} (available: {', '.join(BASELINES)})") from None
+    return cls(scenario, profile, seed)
