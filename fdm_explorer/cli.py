@@ -24,7 +24,7 @@ ROWS = [  # (label, key, format)
     ("final distance [m]", "final_distance_m", "{:.0f}"),
     ("MAR (mean reward)", "mar", "{:.3f}"),
     ("BHA mean", "bha_mean", "{:.3f}"),
-    ("max |nz| [g]", "nz_max_abs", "{:.2f}"),
+    ("max abs nz [g]", "nz_max_abs", "{:.2f}"),
 ]
 
 
