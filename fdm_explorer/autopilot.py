@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from fdm_explorer.config import G_MPS2  # the g of the shared command layer (SPEC section 3)
@@ -49,6 +49,10 @@ class AutopilotGains:
     nz_margin_g: float  # nz target ceiling is n_f - nz_margin_g (room for loop overshoot)
     nz_min_g: float  # most negative nz target [g]; larger downward forces roll inverted
     nz_target_rate_g_per_s: float  # slew-rate limit of the nz reference [g/s]
+    nz_limit_margin_g: float  # g-limiter acts when predicted |nz| passes n_f - this margin [g]
+    nz_limit_lead_s: float  # predicted nz = nz + lead * d(nz)/dt [s]
+    nz_limit_gain_per_g: float  # nose-down elevator per g of predicted excess (scheduled)
+    nz_rate_filter_s: float  # time constant of the first-order filter on d(nz)/dt [s]
     roll_unload_power: float  # nz target x cos(bank error)**power while rolling (0: no unload)
     bank_hold_below_g: float  # |f_perp| below this [g]: bank target is held (direction undefined)
     beta_kp_per_rad: float  # rudder cmd per rad of sideslip
@@ -56,6 +60,9 @@ class AutopilotGains:
     speed_ki_per_mps_s: float  # throttle integrator gain per (m/s s)
     speed_ref_window_mps: float  # speed reference stays within this of the actual speed
     speedbrake_below_error_mps: float  # speed brake out when speed error < -this [m/s]
+    speed_ref_margin_mps: float  # speed reference kept in [v_min + m, v_max - m] [m/s]
+    v_protect_band_mps: float  # nz ceiling ramps down over [v_min, v_min + band] [m/s]
+    nz_max_at_v_min_g: float  # nz ceiling at (and below) v_min [g]
 
     @classmethod
     def from_mapping(cls, d: Mapping[str, float], profile_name: str = "f16") -> AutopilotGains:
@@ -100,37 +107,46 @@ class Autopilot:
     Args:
         gains: validated gains.
         n_f: normal overload limit [g].
-        v_min_mps, v_max_mps: speed reference limits [m/s].
+        v_min_mps, v_max_mps: speed limits [m/s] the autopilot protects.
         dt_s: FDM step [s] (the inner loops' sample time).
+
+    Load-factor protection (every FDM step): a g-limiter predicts
+    ``nz + nz_limit_lead_s * d(nz)/dt`` and, when that passes ``+-(n_f - nz_limit_margin_g)``,
+    adds nose-down (nose-up) elevator in proportion and freezes the nz integrator; the nz
+    target itself stops at ``n_f - nz_margin_g``. Measured over randomized saturated
+    commands (``tests/test_jsbsim_backend.py``) this holds ``|Nz| <= n_f + 0.25 g``.
+
+    Speed protection: the speed reference stays within
+    ``[v_min + speed_ref_margin_mps, v_max - speed_ref_margin_mps]`` (the throttle goes to
+    full afterburner before the speed reaches v_min), and the nz ceiling ramps down from
+    ``n_f - nz_margin_g`` at ``v_min + v_protect_band_mps`` to ``nz_max_at_v_min_g`` at
+    v_min, so sustained hard turns cannot bleed the speed far below v_min.
     """
 
     def __init__(
         self, gains: AutopilotGains, n_f: float, v_min_mps: float, v_max_mps: float, dt_s: float
     ) -> None:
         self.gains = gains
+        self.n_f = n_f
         self.nz_max_g = n_f - gains.nz_margin_g
         self._inv_nf_minus_1 = 1.0 / max(n_f - 1.0, 1e-9)
         # pre-multiplied constants of the 120 Hz loop
         self._aileron_drop = 1.0 - gains.aileron_max_at_nf
-        self._bank_kp = gains.bank_kp_per_rad
-        self._unload_power = gains.roll_unload_power
         self._nz_step_g = gains.nz_target_rate_g_per_s * dt_s
-        self._nz_ki_dt = gains.nz_ki_per_g_s * dt_s
-        self._nz_kp = gains.nz_kp_per_g
-        self._nz_ff = gains.nz_ff_per_g
-        self._nz_int_limit = gains.nz_integrator_limit
-        self._beta_kp = gains.beta_kp_per_rad
-        self._speed_kp = gains.speed_kp_per_mps
-        self._speed_ki_dt = gains.speed_ki_per_mps_s * dt_s
+        self._nz_limit_g = n_f - gains.nz_limit_margin_g
+        self._nz_rate_alpha = dt_s / (gains.nz_rate_filter_s + dt_s)
         self._speedbrake_below = -gains.speedbrake_below_error_mps
         self.v_min_mps = v_min_mps
         self.v_max_mps = v_max_mps
+        self._ref_lo = min(v_min_mps + gains.speed_ref_margin_mps, v_max_mps)
+        self._ref_hi = max(v_max_mps - gains.speed_ref_margin_mps, self._ref_lo)
         self.dt_s = dt_s
         self.reset()
 
-    def reset(self, speed_mps: float = 0.0, throttle_norm: float = 0.0) -> None:
-        """Clear integrators; start the speed reference at ``speed_mps`` and the throttle
-        integrator at ``throttle_norm`` (e.g. the trimmed throttle)."""
+    def reset(self, speed_mps: float = 0.0, throttle_norm: float = 0.0, nz_g: float = 1.0) -> None:
+        """Clear integrators; start the speed reference at ``speed_mps``, the throttle
+        integrator at ``throttle_norm`` (e.g. the trimmed throttle) and the nz-rate estimate
+        at rest at ``nz_g``."""
         self.nz_integral = 0.0
         self.throttle_integral = throttle_norm
         self.speed_ref_mps = speed_mps
@@ -138,18 +154,26 @@ class Autopilot:
         self.nz_ref_g = 1.0  # slew-limited nz reference the elevator loop follows [g]
         self.bank_target_rad = 0.0
         self.speed_rate_mps2 = 0.0
-        self.nz_gain_scale = 1.0
+        self.nz_prev_g = nz_g  # last measured nz [g] (for d(nz)/dt)
+        self.nz_rate_g_per_s = 0.0  # filtered d(nz)/dt [g/s]
+        self.nz_ceiling_g = self.nz_max_g  # nz target ceiling after speed protection [g]
+        self.schedule(0.0)
 
     def schedule(self, qbar_pa: float) -> None:
         """Scale the nz loop's gains with dynamic pressure ``qbar_pa`` [Pa] (once per agent step).
 
         Elevator effectiveness grows with dynamic pressure, so the gains are held at
-        ``nz_gain_ref_qbar_pa`` and scaled by ``qref / qbar`` (clamped).
+        ``nz_gain_ref_qbar_pa`` and scaled by ``qref / qbar`` (clamped); ``qbar <= 0`` gives
+        the unscaled gains.
         """
         g = self.gains
+        scale = 1.0
         if qbar_pa > 0.0:
-            scale = g.nz_gain_ref_qbar_pa / qbar_pa
-            self.nz_gain_scale = _clip(scale, g.nz_gain_scale_min, g.nz_gain_scale_max)
+            scale = _clip(g.nz_gain_ref_qbar_pa / qbar_pa, g.nz_gain_scale_min, g.nz_gain_scale_max)
+        self.nz_gain_scale = scale
+        self._nz_kp = scale * g.nz_kp_per_g
+        self._nz_ki_dt = scale * g.nz_ki_per_g_s * self.dt_s
+        self._nz_klim = scale * g.nz_limit_gain_per_g
 
     def set_command(
         self, accel_cmd_enu: tuple[float, float, float], vel_enu_mps: tuple[float, float, float]
@@ -157,13 +181,23 @@ class Autopilot:
         """Turn one ENU acceleration command [m/s^2] into targets (once per agent step).
 
         ``vel_enu_mps`` is the current ENU velocity [m/s]. The perpendicular specific force
-        ``|a_perp - g_perp|`` is clamped to ``(n_f - nz_margin_g) g``.
+        ``|a_perp - g_perp|`` is clamped to the nz ceiling (``n_f - nz_margin_g``, lower
+        near v_min: see the class docstring).
         """
         ax, ay, az = accel_cmd_enu
         vx, vy, vz = vel_enu_mps
         speed = math.sqrt(vx * vx + vy * vy + vz * vz)
         if speed <= 0.0:
             return
+        g = self.gains
+        # speed protection: the nz ceiling ramps down over [v_min, v_min + band]
+        ceiling = self.nz_max_g
+        above = speed - self.v_min_mps
+        if above < g.v_protect_band_mps:
+            frac = above / g.v_protect_band_mps if above > 0.0 else 0.0
+            low = min(g.nz_max_at_v_min_g, ceiling)
+            ceiling = low + (ceiling - low) * frac
+        self.nz_ceiling_g = ceiling
         ux, uy, uz = vx / speed, vy / speed, vz / speed
         # specific force f = a - g_enu with g_enu = (0, 0, -g)
         fx, fy, fz = ax, ay, az + G_MPS2
@@ -179,7 +213,6 @@ class Autopilot:
         # Z_c = X_c x Y_c = (-cos phi sin theta, -sin phi sin theta, cos theta)
         f_nor = (-(px * ux + py * uy) * uz) / horiz + pz * horiz
         f_perp_g = math.hypot(f_lat, f_nor) / G_MPS2
-        g = self.gains
         if f_perp_g >= g.bank_hold_below_g:
             if f_nor < 0.0 and f_perp_g <= -g.nz_min_g:
                 # small downward force: push (negative nz) rather than roll inverted
@@ -187,7 +220,7 @@ class Autopilot:
                 self.nz_target_g = -f_perp_g
             else:
                 self.bank_target_rad = math.atan2(f_lat, f_nor)
-                self.nz_target_g = min(f_perp_g, self.nz_max_g)
+                self.nz_target_g = min(f_perp_g, ceiling)
         else:
             # direction of the required lift undefined: hold the bank target, signed nz
             self.nz_target_g = math.copysign(f_perp_g, f_nor * math.cos(self.bank_target_rad))
@@ -200,57 +233,165 @@ class Autopilot:
     def step(
         self, bank_rad: float, nz_g: float, beta_rad: float, speed_mps: float
     ) -> tuple[float, float, float, float, float]:
-        """One inner-loop update (every FDM step).
+        """One inner-loop update (every FDM step), for tests and diagnostics.
 
         Args: Euler bank [rad], normal load factor [g], sideslip [rad], true airspeed [m/s].
         Returns: (aileron, elevator, rudder, throttle, speedbrake) JSBSim normalised commands
-        (elevator negative = nose up, JSBSim's sign).
+        (elevator negative = nose up, JSBSim's sign). Same code as :meth:`fly` (one step of
+        it with these measurements and no FDM).
         """
-        # (hot path, 120 Hz: constants are pre-multiplied in __init__, clips are inlined)
-        # bank -> aileron (roll-rate demand); wrap the error to (-pi, pi]
-        err = self.bank_target_rad - bank_rad
-        cos_err = math.cos(err)
-        err = math.atan2(math.sin(err), cos_err)
-        # roll authority shrinks with load factor (as in the F-16 FLCS): rolling fast at
-        # high g couples into nz above n_f
-        load = (abs(nz_g) - 1.0) * self._inv_nf_minus_1
-        load = 0.0 if load < 0.0 else 1.0 if load > 1.0 else load
-        ail_max = 1.0 - self._aileron_drop * load
-        aileron = self._bank_kp * err
-        aileron = -ail_max if aileron < -ail_max else ail_max if aileron > ail_max else aileron
-        # roll, then pull: while the lift points away from the target direction, unload
-        # (nz target scaled by cos(bank error)**p, 0 beyond 90 deg); rolling at high g
-        # otherwise couples into nz spikes above n_f
-        nz_target = self.nz_target_g * cos_err**self._unload_power if cos_err > 0.0 else 0.0
-        # slew-limit the nz reference: the F-16's tail makes nz non-minimum-phase, a sudden
-        # push from high g first spikes nz upwards
-        lo = self.nz_ref_g - self._nz_step_g
-        hi = self.nz_ref_g + self._nz_step_g
-        nz_target = lo if nz_target < lo else hi if nz_target > hi else nz_target
-        self.nz_ref_g = nz_target
-        # nz -> elevator: feed-forward + PI with a clamped integrator
-        nz_err = nz_target - nz_g
-        k = self.nz_gain_scale
-        integral = self.nz_integral + k * self._nz_ki_dt * nz_err
-        lim = self._nz_int_limit
-        integral = -lim if integral < -lim else lim if integral > lim else integral
-        self.nz_integral = integral
-        elevator = -(self._nz_ff * (nz_target - 1.0) + k * self._nz_kp * nz_err + integral)
-        elevator = -1.0 if elevator < -1.0 else 1.0 if elevator > 1.0 else elevator
-        # sideslip -> rudder
-        rudder = self._beta_kp * beta_rad
-        rudder = -1.0 if rudder < -1.0 else 1.0 if rudder > 1.0 else rudder
-        # speed reference ramps with the commanded tangential acceleration
-        ref = self.speed_ref_mps + self.speed_rate_mps2 * self.dt_s
-        v_lo, v_hi = self.v_min_mps, self.v_max_mps
-        ref = v_lo if ref < v_lo else v_hi if ref > v_hi else ref
+        out: list[float] = [0.0] * 5
+
+        def put(k: int):
+            def setter(x: float) -> None:
+                out[k] = x
+            return setter
+
+        self.fly(
+            1, lambda: None,
+            lambda: bank_rad, lambda: nz_g, lambda: 0.0, lambda: beta_rad, lambda: speed_mps, 1.0,
+            lambda: 1.0, put(0), put(1), put(2), put(3), put(4),
+        )
+        return out[0], out[1], out[2], out[3], out[4]
+
+    def fly(
+        self,
+        n_steps: int,
+        run: Callable[[], object],
+        get_bank: Callable[[], float],
+        get_nz: Callable[[], float],
+        get_ny: Callable[[], float],
+        get_beta: Callable[[], float],
+        get_speed: Callable[[], float],
+        speed_scale: float,
+        get_height: Callable[[], float],
+        set_aileron: Callable[[float], object],
+        set_elevator: Callable[[float], object],
+        set_rudder: Callable[[float], object],
+        set_throttle: Callable[[float], object],
+        set_speedbrake: Callable[[float], object],
+    ) -> tuple[float, float, float, float, bool]:
+        """Close the inner loops for ``n_steps`` FDM steps (the 120 Hz hot path).
+
+        Each step reads bank [rad], nz [g], sideslip [rad] and speed (``get_speed() *
+        speed_scale`` [m/s]), writes the five commands (throttle and speed brake only when
+        they change), calls ``run()``, then reads nz, ny [g] and the height; it stops early
+        when ``not get_height() > 0`` (ground contact or NaN).
+
+        Returns ``(nz_max, nz_min, ny_max, ny_min, stopped)``: the extremes of nz and ny
+        over the start and after every step, and whether the height check stopped it.
+        All state lives in locals during the loop (written back at the end).
+        """
+        # (hot path: every attribute is bound to a local; clips are inlined)
+        cos, sin, atan2 = math.cos, math.sin, math.atan2
+        g = self.gains
+        bank_t = self.bank_target_rad
+        nz_target_g = self.nz_target_g
+        unload_p = g.roll_unload_power
+        inv_nf1 = self._inv_nf_minus_1
+        ail_drop = self._aileron_drop
+        bank_kp = g.bank_kp_per_rad
+        nz_step = self._nz_step_g
+        nz_ref = self.nz_ref_g
+        kp, ki_dt, klim = self._nz_kp, self._nz_ki_dt, self._nz_klim
+        ff = g.nz_ff_per_g
+        int_lim = g.nz_integrator_limit
+        integ = self.nz_integral
+        lim_hi = self._nz_limit_g
+        lim_lo = -lim_hi
+        lead = g.nz_limit_lead_s
+        rate_a = self._nz_rate_alpha
+        inv_dt = 1.0 / self.dt_s
+        nz_prev = self.nz_prev_g
+        nz_rate = self.nz_rate_g_per_s
+        beta_kp = g.beta_kp_per_rad
+        speed_kp = g.speed_kp_per_mps
+        speed_ki_dt = g.speed_ki_per_mps_s * self.dt_s
+        t_int = self.throttle_integral
+        ref = self.speed_ref_mps
+        ref_step = self.speed_rate_mps2 * self.dt_s
+        ref_lo, ref_hi = self._ref_lo, self._ref_hi
+        sb_below = self._speedbrake_below
+        thr_last = sb_last = -1.0
+
+        nz = get_nz()
+        nz_hi = nz_lo = nz
+        ny_hi = ny_lo = get_ny()
+        stopped = False
+        for _ in range(n_steps):
+            # bank -> aileron (roll-rate demand); bank error wrapped to (-pi, pi]
+            err = bank_t - get_bank()
+            c = cos(err)
+            err = atan2(sin(err), c)
+            # roll authority shrinks with load factor (as in the F-16 FLCS)
+            load = ((nz if nz >= 0.0 else -nz) - 1.0) * inv_nf1
+            ail_max = 1.0 - ail_drop * (0.0 if load < 0.0 else 1.0 if load > 1.0 else load)
+            ail = bank_kp * err
+            ail = -ail_max if ail < -ail_max else ail_max if ail > ail_max else ail
+            # roll, then pull: nz target x cos(bank error)**p, 0 beyond 90 deg
+            nzt = nz_target_g * c**unload_p if c > 0.0 else 0.0
+            # slew-limited nz reference (the F-16's nz is non-minimum-phase)
+            lo = nz_ref - nz_step
+            hi = nz_ref + nz_step
+            nz_ref = lo if nzt < lo else hi if nzt > hi else nzt
+            # filtered d(nz)/dt and the predicted nz the g-limiter watches
+            nz_rate += rate_a * ((nz - nz_prev) * inv_dt - nz_rate)
+            nz_prev = nz
+            nz_pred = nz + lead * nz_rate
+            # nz -> elevator (nose-up positive here): feed-forward + PI + g-limiter
+            e = nz_ref - nz
+            u = ff * (nz_ref - 1.0) + kp * e + integ
+            if nz_pred > lim_hi:
+                u -= klim * (nz_pred - lim_hi)
+                if e < 0.0:  # only unwind while limiting
+                    integ += ki_dt * e
+            elif nz_pred < lim_lo:
+                u += klim * (lim_lo - nz_pred)
+                if e > 0.0:
+                    integ += ki_dt * e
+            elif (u < 1.0 or e < 0.0) and (u > -1.0 or e > 0.0):  # no wind-up when saturated
+                integ += ki_dt * e
+            integ = -int_lim if integ < -int_lim else int_lim if integ > int_lim else integ
+            set_elevator(1.0 if u < -1.0 else -1.0 if u > 1.0 else -u)
+            set_aileron(ail)
+            # sideslip -> rudder
+            rud = beta_kp * get_beta()
+            set_rudder(-1.0 if rud < -1.0 else 1.0 if rud > 1.0 else rud)
+            # speed reference ramps with the commanded tangential acceleration
+            ref += ref_step
+            ref = ref_lo if ref < ref_lo else ref_hi if ref > ref_hi else ref
+            v_err = ref - get_speed() * speed_scale
+            thr = t_int + speed_kp * v_err
+            if 0.0 < thr < 1.0 or (thr >= 1.0) != (v_err > 0.0):
+                # conditional integration: no wind-up while saturated in the error's direction
+                t_int += speed_ki_dt * v_err
+                t_int = 0.0 if t_int < 0.0 else 1.0 if t_int > 1.0 else t_int
+            thr = 0.0 if thr < 0.0 else 1.0 if thr > 1.0 else thr
+            if thr != thr_last:
+                set_throttle(thr)
+                thr_last = thr
+            sb = 1.0 if v_err < sb_below else 0.0
+            if sb != sb_last:
+                set_speedbrake(sb)
+                sb_last = sb
+            run()
+            nz = get_nz()
+            ny = get_ny()
+            if nz > nz_hi:
+                nz_hi = nz
+            elif nz < nz_lo:
+                nz_lo = nz
+            if ny > ny_hi:
+                ny_hi = ny
+            elif ny < ny_lo:
+                ny_lo = ny
+            if not get_height() > 0.0:  # ground contact, or NaN
+                stopped = True
+                break
+        self.nz_ref_g = nz_ref
+        self.nz_integral = integ
+        self.nz_prev_g = nz_prev
+        self.nz_rate_g_per_s = nz_rate
+        self.throttle_integral = t_int
         self.speed_ref_mps = ref
-        v_err = ref - speed_mps
-        throttle = self.throttle_integral + self._speed_kp * v_err
-        if 0.0 < throttle < 1.0 or (throttle >= 1.0) != (v_err > 0.0):
-            # conditional integration: no wind-up while saturated in the error's direction
-            ti = self.throttle_integral + self._speed_ki_dt * v_err
-            self.throttle_integral = 0.0 if ti < 0.0 else 1.0 if ti > 1.0 else ti
-        throttle = 0.0 if throttle < 0.0 else 1.0 if throttle > 1.0 else throttle
-        speedbrake = 1.0 if v_err < self._speedbrake_below else 0.0
-        return aileron, elevator, rudder, throttle, speedbrake
+        return nz_hi, nz_lo, ny_hi, ny_lo, stopped

@@ -7,6 +7,7 @@ import json
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from fdm_explorer.config import DYNAMICS, TARGET_MODELS
@@ -122,6 +123,41 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from fdm_explorer.compare import BACKENDS, compare_dynamics, comparison_table
+    from fdm_explorer.config import load_scenario
+    from fdm_explorer.plotting import plot_trajectories
+
+    t0 = time.perf_counter()
+    res = compare_dynamics(args.policies, level=args.level, target=args.target,
+                           episodes=args.episodes, seed=args.seed, aircraft=args.aircraft,
+                           boundary=args.boundary)
+    wall = time.perf_counter() - t0
+    command = ("fdm-explorer compare-dynamics --policies " + " ".join(args.policies)
+               + f" --level {args.level} --target {args.target} --episodes {args.episodes}"
+               f" --seed {args.seed} --aircraft {args.aircraft} --boundary {args.boundary}")
+    print(f"{command}  ({wall:.0f} s)")
+    print(comparison_table(res))
+    first = args.policies[0]
+    ex = res["policies"][first]["example"]
+    fig = plot_trajectories([(f"{dyn} ({first})", ex[dyn]) for dyn in BACKENDS],
+                            load_scenario(args.scenario).map, args.figure,
+                            title=f"same policy, same start: kinematic vs JSBSim F-16 "
+                                  f"(level {args.level}, episode 0)",
+                            capture_distance_m=load_scenario(args.scenario)
+                            .episode.capture_distance_m)
+    print(f"trajectory figure: {fig}")
+    if args.json:
+        for per in res["policies"].values():
+            per.pop("example")
+        res["command"] = command
+        res["wall_s"] = round(wall, 1)
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
+        print(f"results: {args.json}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fdm-explorer", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -142,6 +178,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--markdown", action="store_true", help="print a Markdown table")
     p.add_argument("--json", action="store_true", help="print a JSON list")
     p.set_defaults(func=_cmd_baselines)
+
+    p = sub.add_parser("compare-dynamics",
+                       help="same policies and initial states through both back ends")
+    p.add_argument("--policies", nargs="+", choices=BASELINES, default=list(BASELINES))
+    p.add_argument("--level", type=int, default=3)
+    p.add_argument("--target", choices=TARGET_MODELS, default="random")
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--aircraft", default="f16", help="profile flown by both back ends")
+    p.add_argument("--boundary", choices=("clip", "terminate"), default="terminate")
+    p.add_argument("--scenario", default="explorer")
+    p.add_argument("--figure", default="out/compare_dynamics.png")
+    p.add_argument("--json", default=None, help="write the results to this JSON file")
+    p.set_defaults(func=_cmd_compare)
     return parser
 
 

@@ -130,11 +130,22 @@ class AccelerationCommand:
         accel_enu_rows(action, vel_enu, n_f, n_g, out)
         return out
 
-    def to_action(self, accel_enu: np.ndarray, vel_enu: np.ndarray) -> np.ndarray:
-        """Inverse: a desired local-frame acceleration -> the clipped action that best gives it."""
+    def to_action(self, accel_enu: np.ndarray, vel_enu: np.ndarray, *,
+                  keep_turn_direction: bool = False) -> np.ndarray:
+        """Inverse: a desired local-frame acceleration -> the action that best gives it.
+
+        Each component is clipped to [-1, 1]; with ``keep_turn_direction`` the
+        (lateral, normal) pair is instead scaled down together, so a saturated turn keeps
+        the direction asked for (the tangential component is still clipped alone).
+        """
         st, ct, sp, cp = frame_angles(vel_enu)
         a_c = local_to_constraint(accel_enu, st, ct, sp, cp)
-        return np.clip(a_c / accel_bounds(st, ct, self.n_f, self.n_g), -1.0, 1.0)
+        act = a_c / accel_bounds(st, ct, self.n_f, self.n_g)
+        if keep_turn_direction:
+            big = np.maximum(np.maximum(np.abs(act[:, 0]), np.abs(act[:, 2])), 1.0)
+            act[:, 0] /= big
+            act[:, 2] /= big
+        return np.clip(act, -1.0, 1.0)
 
 
 def accel_command_enu(action: np.ndarray, vel_enu: np.ndarray, n_f: float,

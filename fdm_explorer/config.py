@@ -52,19 +52,25 @@ def _range_text(meta: Mapping[str, Any]) -> str:
     return f"{left}{lo_s}, {hi_s}{right}"
 
 
+def _allowed(meta: Mapping[str, Any]) -> str:
+    """`` (allowed: <range>)`` for a field with a range or choices, else ``""``."""
+    has = meta.get("choices") or meta.get("lo") is not None or meta.get("hi") is not None
+    return f" (allowed: {_range_text(meta)})" if has else ""
+
+
 def _check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> Any:
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{where} = {value!r} must be a number")
+            raise ValueError(f"{where} = {value!r} must be a number{_allowed(meta)}")
         value = float(value)
         if not math.isfinite(value):
             raise ValueError(f"{where} = {value!r} must be finite")
     elif typ is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"{where} = {value!r} must be an integer")
+            raise ValueError(f"{where} = {value!r} must be an integer{_allowed(meta)}")
     elif typ is str:
         if not isinstance(value, str):
-            raise ValueError(f"{where} = {value!r} must be a string")
+            raise ValueError(f"{where} = {value!r} must be a string{_allowed(meta)}")
     elif typ is bool:
         if not isinstance(value, bool):
             raise ValueError(f"{where} = {value!r} must be true or false")
@@ -104,7 +110,7 @@ def build(cls: type, table: Mapping[str, Any], where: str) -> Any:
                            or f.default_factory is not dataclasses.MISSING)
             if has_default:
                 continue
-            raise ValueError(f"{name} is missing")
+            raise ValueError(f"{name} is missing{_allowed(f.metadata)}")
         value = table[f.name]
         typ = next((t for t in get_args(typ) if dataclasses.is_dataclass(t)), typ)
         if dataclasses.is_dataclass(typ):

@@ -31,6 +31,7 @@ class Trajectory:
     distance_m: list[float] = field(default_factory=list)
     accel_cmd_enu: list[np.ndarray] = field(default_factory=list)
     accel_enu: list[np.ndarray] = field(default_factory=list)
+    vel_before_mps: list[np.ndarray] = field(default_factory=list)
     nz: list[float] = field(default_factory=list)
     metrics: dict[str, Any] = field(default_factory=dict)
 
@@ -59,12 +60,12 @@ def initial_states(scenario: Scenario, profile: AircraftProfile, episodes: int,
 
 
 def run_episodes(policy: Policy, scenario: Scenario, profile: AircraftProfile,
-                 dynamics: str, episodes: int, seed: int, *,
-                 record: int = 0) -> tuple[list[dict[str, Any]], list[Trajectory]]:
+                 dynamics: str, episodes: int, seed: int, *, record: int = 0,
+                 chunk: int | None = None) -> tuple[list[dict[str, Any]], list[Trajectory]]:
     """Fly ``episodes`` episodes; returns their metrics and the trajectories of the first
-    ``record`` of them."""
+    ``record`` of them. ``chunk`` episodes are stepped together (default per back end)."""
     starts = initial_states(scenario, profile, episodes, seed)
-    chunk = CHUNK.get(dynamics, 8)
+    chunk = chunk or CHUNK.get(dynamics, 8)
     results: list[dict[str, Any]] = []
     trajs: list[Trajectory] = []
     for lo in range(0, episodes, chunk):
@@ -78,6 +79,7 @@ def run_episodes(policy: Policy, scenario: Scenario, profile: AircraftProfile,
         done: dict[int, dict[str, Any]] = {}
         while len(done) < n:
             action = policy.act(obs)
+            vel_before = sim.ucav.vel_mps.copy() if rec else None
             res = sim.step(action)
             for j, tr in enumerate(rec):
                 if j in done:
@@ -88,6 +90,7 @@ def run_episodes(policy: Policy, scenario: Scenario, profile: AircraftProfile,
                 tr.distance_m.append(float(res.distance_m[j]))
                 tr.accel_cmd_enu.append(res.accel_cmd_enu[j].copy())
                 tr.accel_enu.append(sim.ucav.acc_mps2[j].copy())
+                tr.vel_before_mps.append(vel_before[j])
                 tr.nz.append(float(sim.ucav.nz[j]))
             for i, m in res.episode_metrics.items():
                 done.setdefault(i, m)

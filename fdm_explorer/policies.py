@@ -7,6 +7,18 @@ alike. The baselines read only the observation (decoded with the task's scales) 
 express their guidance law as a desired acceleration, turned into an action by the
 inverse of the shared command layer.
 
+Where leaving the map ends the episode (the ``terminate`` rule, always for JSBSim) the
+guided laws aim at the target's position held inside the map by a margin of one turn
+radius plus one cycle of travel at the UCAV's current speed, ``v^2 / (g (n_f - 1)) +
+v tau`` (capped at 40 % of the map's extent): a target pressed against a face is
+followed from inside instead of through it; the aim's elevation is also limited to
++-30 deg, so that circling a close aim point happens in the horizontal plane; a UCAV
+whose straight path over one turn time would cross a face flies its velocity mirrored
+off that face; and saturated turns keep their direction (lateral and normal scaled
+together). Under ``clip`` they aim at the target itself. These keep-inside rules are
+simple and leave many episodes ``out_of_bounds`` (see the README's comparison): the
+baselines are references, not a solution of the bounded task.
+
 - ``random``: uniform actions (the paper's reference).
 - ``pursuit``: pure pursuit: turn the velocity onto the line of sight as fast as the
   overloads allow (dead-beat over one cycle), full thrust.
@@ -26,7 +38,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from fdm_explorer.command import AccelerationCommand
-from fdm_explorer.config import AircraftProfile, Scenario
+from fdm_explorer.config import G_MPS2, AircraftProfile, Scenario
 
 BASELINES = ("random", "pursuit", "pn", "pursuit-speed")
 
@@ -53,14 +65,47 @@ class _Base:
         self.d_th = scenario.episode.capture_distance_m
         self.command = AccelerationCommand(profile.n_f, profile.n_g)
         self.rng = np.random.default_rng(seed)
+        self.h_min = m.h_min_m
+        self.keep_inside = m.boundary == "terminate"
+        self.box_lo = np.array([-m.half_width_m, -m.half_width_m, m.h_min_m])
+        self.box_hi = np.array([m.half_width_m, m.half_width_m, m.h_max_m])
+        self.max_margin = 0.4 * (self.box_hi - self.box_lo)
+        self.turn_accel = G_MPS2 * (profile.n_f - 1.0)
 
-    def decode(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(rel_m, ucav_vel_mps, target_vel_mps)`` from observations ``(n, 12)``."""
+    def decode(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(rel_m, own_pos_m, ucav_vel_mps, target_vel_mps)`` from observations ``(n, 12)``."""
         o = np.asarray(obs, dtype=float)
         rel = o[:, 0:3] * self.scale_rel
+        own = (o[:, 6:9] - [0.5, 0.5, 0.0]) * self.scale_rel + [0.0, 0.0, self.h_min]
         vel = o[:, 9:12] * self.v_max
         tvel = o[:, 3:6] * self.v_max + vel
-        return rel, vel, tvel
+        return rel, own, vel, tvel
+
+    def inside(self, own: np.ndarray, point_rel: np.ndarray, vel: np.ndarray) -> np.ndarray:
+        """``point_rel`` (relative to the UCAV at ``own``) held inside the map by the turn
+        margin of the current speed (unchanged under the ``clip`` rule)."""
+        if not self.keep_inside:
+            return point_rel
+        speed = np.linalg.norm(vel, axis=1, keepdims=True)
+        margin = np.minimum(speed**2 / self.turn_accel + speed * self.tau_s, self.max_margin)
+        aim = np.clip(own + point_rel, self.box_lo + margin, self.box_hi - margin) - own
+        horiz = np.hypot(aim[:, 0], aim[:, 1])
+        lim = self.max_elevation_tan * horiz
+        aim[:, 2] = np.clip(aim[:, 2], -lim, lim)
+        # about to leave: where the straight path over one turn time crosses a face,
+        # fly the velocity mirrored off that face instead
+        ahead = own + vel * (speed / self.turn_accel + self.tau_s)
+        out_hi = ahead > self.box_hi
+        out_lo = ahead < self.box_lo
+        danger = (out_hi | out_lo).any(axis=1)
+        if danger.any():
+            escape = vel[danger].copy()
+            escape[out_hi[danger]] = -np.abs(escape[out_hi[danger]])
+            escape[out_lo[danger]] = np.abs(escape[out_lo[danger]])
+            aim[danger] = escape
+        return aim
+
+    max_elevation_tan = float(np.tan(np.radians(30.0)))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
@@ -99,7 +144,7 @@ class _Base:
         return perp * (speed * angle / self.tau_s)
 
     def full_thrust(self, accel: np.ndarray, vel: np.ndarray) -> np.ndarray:
-        a = self.command.to_action(accel, vel)
+        a = self.command.to_action(accel, vel, keep_turn_direction=self.keep_inside)
         a[:, 1] = 1.0
         return a
 
@@ -115,8 +160,8 @@ class PursuitPolicy(_Base):
     name = "pursuit"
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
-        rel, vel, _ = self.decode(obs)
-        return self.full_thrust(self.turn_toward(rel, vel), vel)
+        rel, own, vel, _ = self.decode(obs)
+        return self.full_thrust(self.turn_toward(self.inside(own, rel, vel), vel), vel)
 
 
 class ProportionalNavigation(_Base):
@@ -125,7 +170,8 @@ class ProportionalNavigation(_Base):
     cone_cos = np.cos(np.radians(60.0))
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
-        rel, vel, tvel = self.decode(obs)
+        rel, own, vel, tvel = self.decode(obs)
+        rel = self.inside(own, rel, vel)
         v_rel = tvel - vel
         r2 = np.sum(rel * rel, axis=1, keepdims=True)
         r = np.sqrt(r2)
@@ -148,13 +194,12 @@ class PursuitSpeedPolicy(_Base):
     max_lead_s = 10.0
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
-        rel, vel, tvel = self.decode(obs)
+        rel, own, vel, tvel = self.decode(obs)
         d = np.linalg.norm(rel, axis=1, keepdims=True)
         speed = np.linalg.norm(vel, axis=1, keepdims=True)
         t_go = np.minimum(d / np.maximum(speed, 1.0), self.max_lead_s)
-        aim = rel + tvel * t_go
-        accel = self.turn_toward(aim, vel)
-        a = self.command.to_action(accel, vel)
+        accel = self.turn_toward(self.inside(own, rel + tvel * t_go, vel), vel)
+        a = self.command.to_action(accel, vel, keep_turn_direction=self.keep_inside)
         t_speed = np.linalg.norm(tvel, axis=1)
         want = t_speed + self.speed_gain_per_s * (d[:, 0] - self.hold_fraction * self.d_th)
         want = np.clip(want, self.v_min, self.v_max)

@@ -76,6 +76,9 @@ class Target:
             dist = np.linalg.norm(away, axis=1, keepdims=True)
             away = np.divide(away, dist, out=np.zeros_like(away), where=dist > 0)
             a[:] = self.command.to_action(self.cfg.evasive_gain * G_MPS2 * away, self.vel_mps)
+            # flying straight at the UCAV, "away" lies behind and has no turning part: break right
+            head_on = (np.abs(a[:, 0]) + np.abs(a[:, 2]) < 1e-6) & (a[:, 1] < 0)
+            a[head_on, 0] = 1.0
             a[:, 1] = 1.0
         return a
 

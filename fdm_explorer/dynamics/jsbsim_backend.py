@@ -13,8 +13,10 @@ map's height.
 
 from __future__ import annotations
 
+import atexit
 import math
 import os
+import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
@@ -57,6 +59,8 @@ _WRITE_PROPS = (
     "fcs/throttle-cmd-norm",
     "fcs/speedbrake-cmd-norm",
 )
+# trim commands, zeroed before each trim
+_TRIM_PROPS = ("fcs/pitch-trim-cmd-norm", "fcs/roll-trim-cmd-norm", "fcs/yaw-trim-cmd-norm")
 # read once per agent step
 _STATE_PROPS = {
     "lat_deg": "position/lat-geod-deg",
@@ -67,6 +71,56 @@ _STATE_PROPS = {
     "v_down_fps": "velocities/v-down-fps",
     "qbar_psf": "aero/qbar-psf",
 }
+
+
+# A complete JSBSim initial condition, every value assigned rather than derived (format v2:
+# ECEF position as x/y/z, local orientation, local-frame velocity so the IC's implied wind is
+# exactly zero; 10 000 ft over lat 0, lon 0, flying north at 800 fps). Loaded before every
+# reset so that the ``ic/*`` setters start from one IC state whatever was flown before.
+# Without it the setters start from the last episode's IC: each derives the "wind" as
+# (airspeed vector - ground velocity) of that state and updates the position from the
+# previous one, so round-off residues (~1e-13 fps, 1 ulp of longitude) leak into the next
+# episode and, through the trim's iterations, grow to ~1e-9 m differences in the trajectory.
+_CANONICAL_IC_XML = """<?xml version="1.0"?>
+<initialize name="fdm_explorer-canonical" version="2.0">
+  <position frame="ECEF" unit="FT">
+    <x> 20935646.0 </x>
+    <y> 0.0 </y>
+    <z> 0.0 </z>
+  </position>
+  <orientation unit="DEG" frame="LOCAL">
+    <roll> 0.0 </roll>
+    <pitch> 0.0 </pitch>
+    <yaw> 0.0 </yaw>
+  </orientation>
+  <velocity unit="FT/SEC" frame="LOCAL">
+    <x> 800.0 </x>
+    <y> 0.0 </y>
+    <z> 0.0 </z>
+  </velocity>
+</initialize>
+"""
+_canonical_ic_file: str | None = None
+
+
+def _canonical_ic_path() -> str:
+    """Path of the canonical IC file: written once per process to the system temp dir
+    (never the working directory), removed at exit."""
+    global _canonical_ic_file
+    if _canonical_ic_file is None or not os.path.isfile(_canonical_ic_file):
+        fd, path = tempfile.mkstemp(prefix="fdm_explorer_ic_", suffix=".xml")
+        with os.fdopen(fd, "w") as f:
+            f.write(_CANONICAL_IC_XML)
+        atexit.register(_remove_quietly, path)
+        _canonical_ic_file = path
+    return _canonical_ic_file
+
+
+def _remove_quietly(path: str) -> None:
+    try:
+        os.remove(path)
+    except OSError:
+        pass
 
 
 @contextmanager
@@ -103,6 +157,20 @@ class _Aircraft:
         if missing:
             raise ValueError(f"JSBSim model {model!r} lacks properties {missing}")
         self.autopilot = autopilot
+        r = self.read_nodes
+        # bound node methods, in Autopilot.fly's argument order (looked up once, not per step)
+        self.loop_io = (
+            fdm.run,
+            r["bank_rad"].get_double_value,
+            r["nz_g"].get_double_value,
+            r["ny_g"].get_double_value,
+            r["beta_rad"].get_double_value,
+            r["vt_fps"].get_double_value,
+            M_PER_FT,
+            r["h_agl_ft"].get_double_value,
+            *(node.set_double_value for node in self.write_nodes),
+        )
+        self.get_qbar_psf = self.state_nodes["qbar_psf"].get_double_value
 
 
 class JsbsimDynamics:
@@ -202,6 +270,9 @@ class JsbsimDynamics:
         heading_deg = math.degrees(math.atan2(vel[0], vel[1])) % 360.0
         gamma_deg = math.degrees(math.asin(max(-1.0, min(1.0, vel[2] / speed))))
         fdm = craft.fdm
+        # Start from one canonical IC state (see _CANONICAL_IC_XML), then set ours: the same
+        # (pos, vel) then gives bit-identical trajectories whatever was flown before.
+        fdm.get_ic().load(_canonical_ic_path(), False)
         for prop, value in (
             ("ic/lat-geod-deg", float(lat)),
             ("ic/long-gc-deg", float(lon)),
@@ -218,21 +289,25 @@ class JsbsimDynamics:
         ):
             fdm[prop] = value
         fdm.reset_to_initial_conditions(0)
+        fdm["simulation/frame"] = 0  # the frame counter is not reset by JSBSim
         fdm["propulsion/set-running"] = -1
         fdm["gear/gear-cmd-norm"] = 0.0
         fdm["gear/gear-pos-norm"] = 0.0
         for node in craft.write_nodes:
             node.set_double_value(0.0)
+        for prop in _TRIM_PROPS:  # the trim starts from zero trims, not the last episode's
+            fdm[prop] = 0.0
         try:
             fdm.do_trim(1)  # full trim: steady flight at this gamma, wings level
             self.trimmed[i] = True
         except jsbsim.TrimFailureError:
             self.trimmed[i] = False  # fly on untrimmed: the autopilot settles it
-        craft.autopilot.reset(speed, float(fdm["fcs/throttle-cmd-norm"]))
+        nz = craft.read_nodes["nz_g"].get_double_value()
+        craft.autopilot.reset(speed, float(fdm["fcs/throttle-cmd-norm"]), nz)
         self.status[i] = Status.OK
         self._read_state(i)
         self.acc_mps2[i] = 0.0
-        self.nz[i] = craft.read_nodes["nz_g"].get_double_value()
+        self.nz[i] = nz
         self.ny[i] = craft.read_nodes["ny_g"].get_double_value()
 
     def _read_state(self, i: int) -> None:
@@ -286,49 +361,10 @@ class JsbsimDynamics:
     def _fly_one(self, i: int) -> None:
         """tau/dt FDM steps with the inner loops closed; then update the state arrays."""
         craft = self._aircraft[i]
-        ap = craft.autopilot
         v_start = self.vel_mps[i].copy()
-        ap.schedule(craft.state_nodes["qbar_psf"].get_double_value() * PA_PER_PSF)
-        r = craft.read_nodes
-        get_bank = r["bank_rad"].get_double_value
-        get_nz = r["nz_g"].get_double_value
-        get_ny = r["ny_g"].get_double_value
-        get_beta = r["beta_rad"].get_double_value
-        get_vt = r["vt_fps"].get_double_value
-        get_h = r["h_agl_ft"].get_double_value
-        set_ail, set_elev, set_rud, set_thr, set_sb = (
-            node.set_double_value for node in craft.write_nodes
-        )
-        run = craft.fdm.run
-        ap_step = ap.step
-        nz = get_nz()
-        nz_hi = nz_lo = nz  # extremes over the FDM steps (signed max-|.| taken after)
-        ny_hi = ny_lo = get_ny()
-        speedbrake = -1.0  # last written speed-brake command (written on change only)
-        crashed = False
-        for _ in range(self.steps_per_agent_step):
-            ail, elev, rud, thr, sb = ap_step(get_bank(), nz, get_beta(), get_vt() * M_PER_FT)
-            set_ail(ail)
-            set_elev(elev)
-            set_rud(rud)
-            set_thr(thr)
-            if sb != speedbrake:
-                set_sb(sb)
-                speedbrake = sb
-            run()
-            nz = get_nz()
-            ny = get_ny()
-            if nz > nz_hi:
-                nz_hi = nz
-            elif nz < nz_lo:
-                nz_lo = nz
-            if ny > ny_hi:
-                ny_hi = ny
-            elif ny < ny_lo:
-                ny_lo = ny
-            if not get_h() > 0.0:  # ground contact, or NaN
-                crashed = True
-                break
+        ap = craft.autopilot
+        ap.schedule(craft.get_qbar_psf() * PA_PER_PSF)
+        nz_hi, nz_lo, ny_hi, ny_lo, crashed = ap.fly(self.steps_per_agent_step, *craft.loop_io)
         nz_peak = nz_hi if nz_hi >= -nz_lo else nz_lo
         ny_peak = ny_hi if ny_hi >= -ny_lo else ny_lo
         self._finish_step(i, v_start, nz_peak, ny_peak, crashed)

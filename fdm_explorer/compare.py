@@ -1,0 +1,118 @@
+"""How much does fidelity change the result? The same policies, the same initial states,
+through the kinematic point mass and the JSBSim F-16, side by side.
+
+Both back ends fly the same aircraft profile (limits n_f, n_g, v_min, v_max; the
+kinematic model ignores the profile's JSBSim part), the same map rule (``terminate``:
+a real aircraft cannot be clipped), the same initial states and the same target random
+stream (episodes are stepped in chunks of the same size, so a ``random`` target draws
+the same actions in both). Reported per back end: capture and tracking-success rates,
+mean distance, commanded-vs-achieved acceleration (RMS error per constraint-frame axis),
+max |n_z|, and how far the two UCAV trajectories of the same episode drift apart over
+time.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fdm_explorer.evaluate import Trajectory, resolve, run_episodes
+from fdm_explorer.geometry import frame_angles, local_to_constraint
+from fdm_explorer.metrics import summarize
+from fdm_explorer.policies import make_baseline
+
+BACKENDS = ("kinematic", "jsbsim")
+#: Times [s] at which the trajectory divergence is reported.
+DIVERGENCE_TIMES_S = (10.0, 30.0, 60.0, 120.0, 240.0, 400.0)
+#: Episodes stepped together; the same for both back ends (same target random stream).
+COMPARE_CHUNK = 8
+
+
+def accel_error_rms(tr: Trajectory) -> np.ndarray:
+    """RMS of (achieved - commanded) acceleration per axis (lateral, tangential, normal)
+    [m/s^2], both projected on the constraint frame of the velocity at command time."""
+    pos = np.asarray(tr.ucav_pos_m)
+    if len(pos) < 2:
+        return np.zeros(3)
+    cmd = np.asarray(tr.accel_cmd_enu)
+    ach = np.asarray(tr.accel_enu)
+    vel = np.asarray(tr.vel_before_mps)
+    st, ct, sp, cp = frame_angles(vel)
+    err = local_to_constraint(ach - cmd, st, ct, sp, cp)
+    return np.sqrt(np.mean(err**2, axis=0))
+
+
+def divergence(a: Trajectory, b: Trajectory, times_s: tuple[float, ...]) -> list[float | None]:
+    """Distance [m] between the two UCAV positions at each time (None once either ended)."""
+    pa, pb = np.asarray(a.ucav_pos_m), np.asarray(b.ucav_pos_m)
+    ta = np.asarray(a.time_s)
+    out: list[float | None] = []
+    for t in times_s:
+        k = int(np.searchsorted(ta, t - 1e-9))
+        out.append(float(np.linalg.norm(pa[k] - pb[k])) if k < min(len(pa), len(pb)) else None)
+    return out
+
+
+def compare_dynamics(policies: list[str], *, level: int = 3, target: str = "random",
+                     episodes: int = 200, seed: int = 0, aircraft: str = "f16",
+                     boundary: str = "terminate") -> dict[str, Any]:
+    """Fly every policy through both back ends; returns a JSON-ready result."""
+    result: dict[str, Any] = {"level": level, "target": target, "episodes": episodes,
+                              "seed": seed, "aircraft": aircraft, "boundary": boundary,
+                              "divergence_times_s": list(DIVERGENCE_TIMES_S), "policies": {}}
+    for name in policies:
+        per: dict[str, Any] = {}
+        trajs: dict[str, list[Trajectory]] = {}
+        for dyn in BACKENDS:
+            sc, prof = resolve(dyn, level, target, None, aircraft, "explorer", boundary)
+            policy = make_baseline(name, sc, prof, seed=seed)
+            eps, trs = run_episodes(policy, sc, prof, dyn, episodes, seed, record=episodes,
+                                    chunk=COMPARE_CHUNK)
+            s = summarize(eps)
+            rms = np.mean([accel_error_rms(t) for t in trs], axis=0)
+            per[dyn] = {
+                "capture_rate": s["capture_rate"],
+                "tracking_success_rate": s["tracking_success_rate"],
+                "mean_distance_m": s["mean_distance_m"],
+                "nz_max_abs": s["nz_max_abs"],
+                "accel_error_rms_mps2": {"lateral": float(rms[0]), "tangential": float(rms[1]),
+                                         "normal": float(rms[2])},
+                "terminations": s["terminations"],
+            }
+            trajs[dyn] = trs
+        div = np.array([[np.nan if d is None else d for d in
+                         divergence(a, b, DIVERGENCE_TIMES_S)]
+                        for a, b in zip(trajs["kinematic"], trajs["jsbsim"], strict=True)])
+        with np.errstate(all="ignore"):
+            med = np.nanmedian(div, axis=0) if len(div) else np.full(len(DIVERGENCE_TIMES_S),
+                                                                    np.nan)
+        per["divergence_median_m"] = [None if np.isnan(x) else float(x) for x in med]
+        per["example"] = {dyn: trajs[dyn][0] for dyn in BACKENDS}
+        result["policies"][name] = per
+    return result
+
+
+def comparison_table(result: dict[str, Any]) -> str:
+    """A Markdown table of :func:`compare_dynamics`'s result."""
+    lines = ["| policy | back end | capture | tracking success | mean distance [m] | "
+             "max abs nz [g] | accel RMS error lat/tan/nor [m/s^2] | terminations |",
+             "|---|---|---:|---:|---:|---:|---|---|"]
+    for name, per in result["policies"].items():
+        for dyn in BACKENDS:
+            r = per[dyn]
+            e = r["accel_error_rms_mps2"]
+            terms = ", ".join(f"{k} {v}" for k, v in sorted(r["terminations"].items()))
+            lines.append(f"| {name} | {dyn} | {r['capture_rate']:.1%} | "
+                         f"{r['tracking_success_rate']:.1%} | {r['mean_distance_m']:.0f} | "
+                         f"{r['nz_max_abs']:.2f} | {e['lateral']:.1f} / {e['tangential']:.1f} / "
+                         f"{e['normal']:.1f} | {terms} |")
+    lines.append("")
+    times = result["divergence_times_s"]
+    lines.append("| policy | " + " | ".join(f"t = {t:g} s" for t in times) + " |")
+    lines.append("|---|" + "---:|" * len(times))
+    for name, per in result["policies"].items():
+        cells = ["n/a" if x is None else f"{x:.0f}" for x in per["divergence_median_m"]]
+        lines.append(f"| {name} (median UCAV separation kinematic vs JSBSim [m]) | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines)

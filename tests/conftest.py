@@ -1,0 +1,63 @@
+"""Shared fixtures and settings of the core test suite."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, settings
+
+from fdm_explorer.config import load_aircraft, load_scenario
+from fdm_explorer.env import ExplorerEnv
+
+# numba compiles on first call (cached afterwards): no per-example deadline.
+settings.register_profile("fdm", deadline=None, max_examples=100,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("fdm")
+
+#: Back ends every generic env-level test runs on.
+DYNAMICS = ("kinematic", "jsbsim")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "slow: a test that flies many or long episodes")
+    config.addinivalue_line("markers", "jsbsim: a test that flies the JSBSim back end")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark every test parametrized with ``dynamics='jsbsim'`` as ``jsbsim``."""
+    for item in items:
+        params = getattr(item, "callspec", None)
+        if params is not None and params.params.get("dynamics") == "jsbsim":
+            item.add_marker(pytest.mark.jsbsim)
+
+
+@pytest.fixture(scope="session")
+def scenario():
+    """The paper's Explorer scenario as shipped."""
+    return load_scenario("explorer")
+
+
+@pytest.fixture(scope="session")
+def profile():
+    """The paper's point-mass UCAV profile."""
+    return load_aircraft("paper-ucav")
+
+
+@pytest.fixture
+def make_env():
+    """Factory of :class:`ExplorerEnv` objects, closed at teardown."""
+    envs: list[ExplorerEnv] = []
+
+    def _make(**kwargs) -> ExplorerEnv:
+        env = ExplorerEnv(**kwargs)
+        envs.append(env)
+        return env
+
+    yield _make
+    for env in envs:
+        env.close()
+
+
+def level_vel(speed_mps: float, heading_rad: float) -> np.ndarray:
+    """A level ENU velocity of ``speed_mps`` towards ``heading_rad`` (from east, counter-clockwise)."""
+    return np.array([speed_mps * np.cos(heading_rad), speed_mps * np.sin(heading_rad), 0.0])

@@ -1,0 +1,188 @@
+"""The paper's point-mass model: Phi_CA, the speed clamp, load factors and the clip rule."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from fdm_explorer.command import AccelerationCommand, validate_action
+from fdm_explorer.config import G_MPS2, MapConfig
+from fdm_explorer.dynamics import make_dynamics
+from fdm_explorer.dynamics.base import Status
+from fdm_explorer.dynamics.kinematic import KinematicDynamics, ca_transition
+
+MAP = MapConfig()
+TAU = st.sampled_from([0.2, 0.4, 0.8, 1.0])
+action = arrays(np.float64, 3, elements=st.floats(-1.0, 1.0, allow_nan=False))
+unit = st.floats(-1.0, 1.0, allow_nan=False)
+
+
+def dyn(tau: float = 0.4, *, v_max: float = 300.0, v_min: float = 0.0, clip: bool = True,
+        n: int = 1) -> KinematicDynamics:
+    return KinematicDynamics(n, tau, v_max_mps=v_max, v_min_mps=v_min, map_cfg=MAP, clip=clip)
+
+
+@st.composite
+def start_velocity(draw, lo: float, hi: float) -> np.ndarray:
+    d = np.array([draw(unit), draw(unit), draw(unit)])
+    norm = np.linalg.norm(d)
+    d = d / norm if norm > 1e-3 else np.array([1.0, 0.0, 0.0])
+    return d * draw(st.floats(lo, hi))
+
+
+@given(TAU, start_velocity(100.0, 300.0), st.lists(action, min_size=1, max_size=30))
+def test_speed_stays_in_band(tau, v0, actions):
+    """v_min <= |v| <= v_max after any sequence of overload-limited commands."""
+    d = dyn(tau, v_min=100.0)
+    d.reset(np.array([[0.0, 0.0, 4000.0]]), v0[None, :])
+    cmd = AccelerationCommand(8.0, 8.0)
+    for a in actions:
+        d.step(cmd.to_enu(validate_action(a, 1), d.vel_mps))
+        s = np.linalg.norm(d.vel_mps[0])
+        assert 100.0 * (1 - 1e-12) <= s <= 300.0 * (1 + 1e-12)
+
+
+@given(start_velocity(0.0, 300.0), arrays(np.float64, 3, elements=st.floats(-1e4, 1e4)))
+def test_speed_clamp_rescales_and_keeps_phi_ca(v0, a_cmd):
+    """Any command: |v1| <= v_max, and the effective acceleration satisfies v1 = v0 + tau a."""
+    d = dyn(0.4)
+    d.reset(np.array([[0.0, 0.0, 4000.0]]), v0[None, :])
+    d.step(a_cmd[None, :])
+    v1 = d.vel_mps[0]
+    assert np.linalg.norm(v1) <= 300.0 * (1 + 1e-12)
+    np.testing.assert_allclose(v1, v0 + 0.4 * d.acc_mps2[0], atol=1e-9)
+    v_free = v0 + 0.4 * a_cmd
+    if np.linalg.norm(v_free) > 300.0:  # rescaled along the unclamped velocity
+        np.testing.assert_allclose(v1, v_free * 300.0 / np.linalg.norm(v_free), atol=1e-9)
+
+
+@given(TAU, st.floats(-5000.0, 5000.0), st.floats(-5000.0, 5000.0), st.floats(1000.0, 7000.0),
+       start_velocity(0.0, 250.0), action, st.booleans())
+def test_phi_ca_exact_for_constant_acceleration(tau, x, y, h, v0, a, clip):
+    """Without the speed clamp, [p_ec, v, a] after a step is Phi_CA(tau) @ [p_ec, v, a_cmd]."""
+    d = dyn(tau, v_max=1e4, clip=clip)  # v_max far away: the clamp never binds
+    d.reset(np.array([[x, y, h]]), v0[None, :])
+    a_cmd = AccelerationCommand(8.0, 8.0).to_enu(a[None, :], v0[None, :])
+    x0 = np.concatenate([d.p_ec[0], v0, a_cmd[0]])
+    d.step(a_cmd)
+    x1 = ca_transition(tau) @ x0
+    np.testing.assert_allclose(d.p_ec[0], x1[:3], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(d.vel_mps[0], x1[3:6], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(d.acc_mps2[0], x1[6:], rtol=0, atol=1e-9)
+    # and the map-frame height is that of the Earth-centred point
+    assert d.pos_m[0, 2] == pytest.approx(np.linalg.norm(d.p_ec[0]) - MAP.earth_radius_m,
+                                          abs=1e-6)
+
+
+def test_ca_transition_structure():
+    phi = ca_transition(0.5)
+    x = np.arange(9.0)
+    p, v, a = x[:3], x[3:6], x[6:]
+    np.testing.assert_allclose(phi @ x, np.concatenate([p + 0.5 * v + 0.125 * a, v + 0.5 * a, a]))
+
+
+def test_straight_level_flight_follows_curvature():
+    """Zero command for 20 s: constant velocity, nz = 1, ny = 0, and h rises as the tangent
+    line leaves the sphere (the Earth-centred model)."""
+    d = dyn(0.4)
+    d.reset(np.array([[0.0, 0.0, 3000.0]]), np.array([[300.0, 0.0, 0.0]]))
+    for _ in range(50):
+        d.step(np.zeros((1, 3)))
+    np.testing.assert_allclose(d.vel_mps[0], [300.0, 0, 0])
+    assert d.pos_m[0, 0] == pytest.approx(6000.0)
+    assert d.nz[0] == pytest.approx(1.0) and d.ny[0] == pytest.approx(0.0)
+    rise = d.pos_m[0, 2] - 3000.0
+    assert rise == pytest.approx(6000.0**2 / (2 * (MAP.earth_radius_m + 3000.0)), rel=1e-3)
+
+
+def test_load_factors_of_a_turn_and_a_pull():
+    """Pure lateral command of k g gives ny = k; a pull of k g (normal) gives nz = 1 + k."""
+    d = dyn(0.4, v_max=1e4)
+    d.reset(np.array([[0.0, 0.0, 3000.0]]), np.array([[300.0, 0.0, 0.0]]))
+    d.step(np.array([[0.0, -3 * G_MPS2, 0.0]]))  # east flight: south is the right
+    assert d.ny[0] == pytest.approx(3.0) and d.nz[0] == pytest.approx(1.0)
+    d.reset(np.array([[0.0, 0.0, 3000.0]]), np.array([[300.0, 0.0, 0.0]]))
+    d.step(np.array([[0.0, 0.0, 4 * G_MPS2]]))
+    assert d.nz[0] == pytest.approx(5.0) and d.ny[0] == pytest.approx(0.0)
+
+
+@given(action)
+def test_zero_velocity_step_is_finite(a):
+    """A UCAV at rest (zero velocity) takes any command without NaN."""
+    d = dyn(0.4)
+    d.reset(np.array([[0.0, 0.0, 3000.0]]), np.zeros((1, 3)))
+    d.step(AccelerationCommand(8.0, 8.0).to_enu(a[None, :], d.vel_mps))
+    for arr in (d.pos_m, d.vel_mps, d.acc_mps2, d.nz, d.ny, d.p_ec):
+        assert np.isfinite(arr).all()
+    d.reset(np.array([[0.0, 0.0, 3000.0]]), np.zeros((1, 3)))
+    d.step(np.zeros((1, 3)))
+    np.testing.assert_array_equal(d.vel_mps, 0.0)
+    assert d.pos_m[0, 2] == pytest.approx(3000.0)
+
+
+@pytest.mark.parametrize("pos, vel, axis, limit", [
+    ([7400.0, 0.0, 3000.0], [300.0, 0.0, 0.0], 0, MAP.half_width_m),
+    ([-7400.0, 0.0, 3000.0], [-300.0, 0.0, 0.0], 0, -MAP.half_width_m),
+    ([0.0, 7400.0, 3000.0], [0.0, 300.0, 0.0], 1, MAP.half_width_m),
+    ([0.0, 0.0, 7900.0], [0.0, 0.0, 300.0], 2, MAP.h_max_m),
+    ([0.0, 0.0, 600.0], [0.0, 0.0, -300.0], 2, MAP.h_min_m),
+])
+def test_clip_rule_pins_to_each_face(pos, vel, axis, limit):
+    """Under ``clip`` the aircraft stops on the face it flies into; its velocity is kept."""
+    d = dyn(0.4)
+    d.reset(np.array([pos]), np.array([vel]))
+    for _ in range(5):
+        d.step(np.zeros((1, 3)))
+        p = d.pos_m[0]
+        assert abs(p[0]) <= MAP.half_width_m and abs(p[1]) <= MAP.half_width_m
+        assert MAP.h_min_m <= p[2] <= MAP.h_max_m
+    assert d.pos_m[0, axis] == pytest.approx(limit)
+    np.testing.assert_allclose(d.vel_mps[0], vel)
+    assert d.status[0] == Status.OK
+
+
+def test_no_clip_leaves_the_map():
+    """Without clipping (rule ``terminate``) the position is not clamped."""
+    d = dyn(0.4, clip=False)
+    d.reset(np.array([[7400.0, 0.0, 3000.0]]), np.array([[300.0, 0.0, 0.0]]))
+    d.step(np.zeros((1, 3)))
+    assert d.pos_m[0, 0] == pytest.approx(7520.0)
+
+
+def test_batch_rows_independent_and_mask_reset():
+    """Rows of a batch evolve as separate aircraft; a masked reset touches only its rows."""
+    pos = np.array([[0.0, 0.0, 3000.0], [1000.0, -2000.0, 5000.0], [-3000.0, 100.0, 1500.0]])
+    vel = np.array([[300.0, 0.0, 0.0], [0.0, -200.0, 10.0], [-100.0, 100.0, -50.0]])
+    acc = np.array([[0.0, 10.0, 0.0], [5.0, 0.0, -3.0], [-20.0, 0.0, 4.0]])
+    batch = dyn(0.4, n=3)
+    batch.reset(pos, vel)
+    batch.step(acc)
+    for i in range(3):
+        one = dyn(0.4)
+        one.reset(pos[i:i + 1], vel[i:i + 1])
+        one.step(acc[i:i + 1])
+        np.testing.assert_array_equal(batch.pos_m[i], one.pos_m[0])
+        np.testing.assert_array_equal(batch.vel_mps[i], one.vel_mps[0])
+    moved = batch.pos_m.copy()
+    mask = np.array([False, True, False])
+    batch.reset(pos, vel, mask)
+    np.testing.assert_array_equal(batch.pos_m[1], pos[1])
+    np.testing.assert_array_equal(batch.pos_m[[0, 2]], moved[[0, 2]])
+
+
+def test_make_dynamics(scenario, profile):
+    d = make_dynamics("kinematic", 2, scenario, profile)
+    assert isinstance(d, KinematicDynamics) and d.n == 2 and d.tau_s == 0.4 and d.clip
+    with pytest.raises(ValueError, match="unknown dynamics 'x'.*kinematic, jsbsim"):
+        make_dynamics("x", 1, scenario, profile)
+
+
+@pytest.mark.parametrize("kwargs, match", [({"n": 0}, "at least 1"), ({"tau_s": 0.0}, "> 0"),
+                                           ({"tau_s": -1.0}, "> 0")])
+def test_bad_arguments(kwargs, match):
+    args = {"n": 1, "tau_s": 0.4} | kwargs
+    with pytest.raises(ValueError, match=match):
+        KinematicDynamics(args["n"], args["tau_s"], v_max_mps=300.0, map_cfg=MAP)

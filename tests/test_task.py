@@ -1,0 +1,136 @@
+"""Observation and reward of the tracking task (SPEC section 7)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from fdm_explorer.config import MapConfig
+from fdm_explorer.task import OBS_SIZE, REWARD_MAX, REWARD_MIN, TrackingTask
+
+MAP = MapConfig()
+W, H = MAP.width_m, MAP.height_m
+TAU = 0.4
+V_MAX = 300.0
+
+
+def task(n: int = 1) -> TrackingTask:
+    return TrackingTask(MAP, v_max_mps=V_MAX, target_speed_mps=300.0, capture_distance_m=3000.0,
+                        tau_s=TAU, n=n)
+
+
+def observe(u_pos, u_vel, t_pos, t_vel):
+    obs, rel, dist, reward = task().observe(*(np.array([x], dtype=float)
+                                              for x in (u_pos, u_vel, t_pos, t_vel)))
+    return obs[0].copy(), rel[0].copy(), float(dist[0]), float(reward[0])
+
+
+CENTRE = [0.0, 0.0, 4250.0]  # middle of the altitude band: far from every face
+EAST = [300.0, 0.0, 0.0]
+
+# in the map and up to 1 km outside it
+xy = st.floats(-MAP.half_width_m - 1000, MAP.half_width_m + 1000, allow_nan=False)
+hh = st.floats(MAP.h_min_m - 1000, MAP.h_max_m + 1000, allow_nan=False)
+vc = st.floats(-450.0, 450.0, allow_nan=False)
+pos = st.tuples(xy, xy, hh)
+vel = st.tuples(vc, vc, vc)
+
+
+@given(pos, vel, pos, vel)
+def test_reward_and_obs_bounded(u_pos, u_vel, t_pos, t_vel):
+    """Reward in [REWARD_MIN, REWARD_MAX] and obs finite inside the box, for positions in
+    and slightly outside the map and any velocities."""
+    t = task()
+    obs, _, dist, reward = t.observe(*(np.array([x]) for x in (u_pos, u_vel, t_pos, t_vel)))
+    assert REWARD_MIN <= reward[0] <= REWARD_MAX
+    assert obs.shape == (1, OBS_SIZE) and obs.dtype == np.float32
+    assert np.isfinite(obs).all()
+    assert (obs[0] >= t.obs_low).all() and (obs[0] <= t.obs_high).all()
+    assert dist[0] == pytest.approx(math.dist(u_pos, t_pos))
+
+
+@given(st.floats(0.0, 3000.0))
+def test_reward_inside_threshold(d):
+    """Inside d_th (and away from the faces) the reward is 1 - d / d_th."""
+    _, _, dist, r = observe(CENTRE, EAST, [d, 0.0, CENTRE[2]], EAST)
+    assert dist == pytest.approx(d)
+    assert r == pytest.approx(1.0 - d / 3000.0)
+
+
+@given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-0.4, 0.4))
+def test_reward_outside_threshold(fx, fy, fh):
+    """Outside d_th the reward is minus the normalised distance |(dx/W, dy/W, dh/H)|."""
+    rel = np.array([fx * 6000.0, fy * 6000.0, fh * 3000.0])
+    norm = np.linalg.norm(rel)
+    if norm <= 3000.0:  # push it outside the threshold, same direction
+        rel = rel / norm * 3500.0 if norm > 1.0 else np.array([3500.0, 0.0, 0.0])
+    _, _, _, r = observe(CENTRE, EAST, np.array(CENTRE) + rel, EAST)
+    assert r == pytest.approx(-np.linalg.norm(rel / [W, W, H]))
+    assert r < 0
+
+
+def test_reward_grows_as_ucav_closes():
+    rs = [observe(CENTRE, EAST, [d, 0.0, CENTRE[2]], EAST)[3] for d in (5000, 3001, 2000, 10, 0)]
+    assert rs == sorted(rs) and rs[-1] == 1.0
+
+
+def test_observation_components():
+    """Each component is the documented scaled quantity."""
+    u_pos, u_vel = [1500.0, -3000.0, 2000.0], [100.0, -200.0, 30.0]
+    t_pos, t_vel = [4500.0, 0.0, 5000.0], [-300.0, 0.0, 0.0]
+    obs, rel, _, _ = observe(u_pos, u_vel, t_pos, t_vel)
+    expected = [3000 / W, 3000 / W, 3000 / H,
+                -400 / V_MAX, 200 / V_MAX, -30 / V_MAX,
+                1500 / W + 0.5, -3000 / W + 0.5, (2000 - 500) / H,
+                100 / V_MAX, -200 / V_MAX, 30 / V_MAX]
+    np.testing.assert_allclose(obs, expected, rtol=1e-6)
+    np.testing.assert_allclose(rel, [3000.0, 3000.0, 3000.0])
+
+
+def test_same_point_no_nan():
+    """UCAV and target at the same point: d = 0, reward 1, finite observation."""
+    obs, rel, d, r = observe(CENTRE, EAST, CENTRE, EAST)
+    assert d == 0.0 and r == 1.0
+    assert np.isfinite(obs).all()
+    np.testing.assert_array_equal(obs[:6], 0.0)
+
+
+def test_boundary_term_ramps_over_one_cycle():
+    """The boundary term is 0 a cycle of travel from a face, -1 on it, linear between."""
+    t = task()
+    ramp = V_MAX * TAU
+    hw = MAP.half_width_m
+    xs = np.array([0.0, hw - 2 * ramp, hw - ramp, hw - ramp / 2, hw, hw + 100.0])
+    p = np.column_stack([xs, np.zeros_like(xs), np.full_like(xs, 4250.0)])
+    np.testing.assert_allclose(t.boundary_term(p), [0, 0, 0, -0.5, -1, -1], atol=1e-12)
+    for face in ([0.0, -hw, 4250.0], [0.0, 0.0, MAP.h_min_m], [0.0, 0.0, MAP.h_max_m]):
+        assert t.boundary_term(np.array([face]))[0] == -1.0
+
+
+def test_reward_includes_boundary_term():
+    """At a face the reward is the distance reward minus 1 (the kernel uses the same rule)."""
+    hw = MAP.half_width_m
+    u = [hw, 0.0, 4250.0]
+    _, _, _, r = observe(u, EAST, [hw - 1500.0, 0.0, 4250.0], EAST)
+    assert r == pytest.approx((1 - 1500 / 3000) - 1.0)
+    t = task()
+    ramp_pos = np.array([[hw - 30.0, 0.0, 4250.0]])
+    _, _, _, r2 = t.observe(ramp_pos, np.array([EAST]), ramp_pos, np.array([EAST]))
+    assert r2[0] == pytest.approx(1.0 + t.boundary_term(ramp_pos)[0])
+
+
+def test_obs_box_matches_target_speed():
+    """Relative velocity bound is 1 + target speed / v_max; the rest is [-1, 1] / [0, 1]."""
+    t = TrackingTask(MAP, v_max_mps=300.0, target_speed_mps=150.0, capture_distance_m=3000.0,
+                     tau_s=TAU, n=1)
+    np.testing.assert_allclose(t.obs_high[3:6], 1.5)
+    np.testing.assert_allclose(t.obs_low[6:9], 0.0)
+    assert (t.obs_high[[0, 1, 2, 6, 7, 8, 9, 10, 11]] == 1.0).all()
+
+
+def test_reward_range_constants():
+    assert REWARD_MAX == 1.0 and REWARD_MIN == pytest.approx(-math.sqrt(3) - 1.0)
