@@ -53,7 +53,7 @@ class AutopilotGains:
     nz_limit_lead_s: float  # predicted nz = nz + lead * d(nz)/dt [s]
     nz_limit_gain_per_g: float  # nose-down elevator per g of predicted excess (scheduled)
     nz_rate_filter_s: float  # time constant of the first-order filter on d(nz)/dt [s]
-    roll_unload_power: float  # nz target x cos(bank error)**power while rolling (0: no unload)
+    roll_unload_power: float  # while rolling, nz target above 1 g x cos(bank error)**power
     bank_hold_below_g: float  # |f_perp| below this [g]: bank target is held (direction undefined)
     beta_kp_per_rad: float  # rudder cmd per rad of sideslip
     speed_kp_per_mps: float  # throttle cmd per m/s of speed error
@@ -250,7 +250,7 @@ class Autopilot:
         self.fly(
             1, lambda: None,
             lambda: bank_rad, lambda: nz_g, lambda: 0.0, lambda: beta_rad, lambda: speed_mps, 1.0,
-            lambda: 1.0, put(0), put(1), put(2), put(3), put(4),
+            lambda: 1.0, 0.0, put(0), put(1), put(2), put(3), put(4),
         )
         return out[0], out[1], out[2], out[3], out[4]
 
@@ -265,6 +265,7 @@ class Autopilot:
         get_speed: Callable[[], float],
         speed_scale: float,
         get_height: Callable[[], float],
+        min_height: float,
         set_aileron: Callable[[float], object],
         set_elevator: Callable[[float], object],
         set_rudder: Callable[[float], object],
@@ -276,17 +277,20 @@ class Autopilot:
         Each step reads bank [rad], nz [g], sideslip [rad] and speed (``get_speed() *
         speed_scale`` [m/s]), writes the five commands (throttle and speed brake only when
         they change), calls ``run()``, then reads nz, ny [g] and the height; it stops early
-        when ``not get_height() > 0`` (ground contact or NaN).
+        when ``not get_height() > min_height`` (ground contact or NaN).
 
         Returns ``(nz_max, nz_min, ny_max, ny_min, stopped)``: the extremes of nz and ny
         over the start and after every step, and whether the height check stopped it.
         All state lives in locals during the loop (written back at the end).
         """
         # (hot path: every attribute is bound to a local; clips are inlined)
-        cos, sin, atan2 = math.cos, math.sin, math.atan2
+        cos, pi = math.cos, math.pi
+        two_pi = 2.0 * pi
         g = self.gains
         bank_t = self.bank_target_rad
         nz_target_g = self.nz_target_g
+        nz_base = nz_target_g if nz_target_g < 1.0 else 1.0
+        nz_excess = nz_target_g - nz_base
         unload_p = g.roll_unload_power
         inv_nf1 = self._inv_nf_minus_1
         ail_drop = self._aileron_drop
@@ -320,16 +324,23 @@ class Autopilot:
         stopped = False
         for _ in range(n_steps):
             # bank -> aileron (roll-rate demand); bank error wrapped to (-pi, pi]
-            err = bank_t - get_bank()
-            c = cos(err)
-            err = atan2(sin(err), c)
+            err = bank_t - get_bank()  # both in [-pi, pi]
+            if err > pi:
+                err -= two_pi
+            elif err < -pi:
+                err += two_pi
             # roll authority shrinks with load factor (as in the F-16 FLCS)
             load = ((nz if nz >= 0.0 else -nz) - 1.0) * inv_nf1
             ail_max = 1.0 - ail_drop * (0.0 if load < 0.0 else 1.0 if load > 1.0 else load)
             ail = bank_kp * err
             ail = -ail_max if ail < -ail_max else ail_max if ail > ail_max else ail
-            # roll, then pull: nz target x cos(bank error)**p, 0 beyond 90 deg
-            nzt = nz_target_g * c**unload_p if c > 0.0 else 0.0
+            # roll, then pull: the nz target's part above 1 g x cos(bank error)**p (none of
+            # it beyond 90 deg); rolling at high g couples into nz spikes above n_f
+            if nz_excess > 0.0:
+                c = cos(err)
+                nzt = nz_base + nz_excess * c**unload_p if c > 0.0 else nz_base
+            else:
+                nzt = nz_base
             # slew-limited nz reference (the F-16's nz is non-minimum-phase)
             lo = nz_ref - nz_step
             hi = nz_ref + nz_step
@@ -385,7 +396,7 @@ class Autopilot:
                 ny_hi = ny
             elif ny < ny_lo:
                 ny_lo = ny
-            if not get_height() > 0.0:  # ground contact, or NaN
+            if not get_height() > min_height:  # ground contact, or NaN
                 stopped = True
                 break
         self.nz_ref_g = nz_ref

@@ -84,10 +84,9 @@ def compare_dynamics(policies: list[str], *, level: int = 3, target: str = "rand
         div = np.array([[np.nan if d is None else d for d in
                          divergence(a, b, DIVERGENCE_TIMES_S)]
                         for a, b in zip(trajs["kinematic"], trajs["jsbsim"], strict=True)])
-        with np.errstate(all="ignore"):
-            med = np.nanmedian(div, axis=0) if len(div) else np.full(len(DIVERGENCE_TIMES_S),
-                                                                    np.nan)
-        per["divergence_median_m"] = [None if np.isnan(x) else float(x) for x in med]
+        per["divergence_median_m"] = [
+            float(np.median(col[~np.isnan(col)])) if (~np.isnan(col)).any() else None
+            for col in div.reshape(-1, len(DIVERGENCE_TIMES_S)).T]
         per["example"] = {dyn: trajs[dyn][0] for dyn in BACKENDS}
         result["policies"][name] = per
     return result

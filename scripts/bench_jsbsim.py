@@ -8,7 +8,8 @@ Prints, in one run:
 3. their ratio (aim: <= 1.3x);
 4. jsbgym's cost per FDM step, when a separate venv at ``/tmp/jsbgym-venv`` has it
    (run there as a subprocess; jsbgym is never a dependency of this project);
-5. the full gym env, once :func:`bench_env` is filled in.
+5. the full gym env (``Explorer-v0``, jsbsim, level 3) under a constant action:
+   agent-steps/s and its ratio to the bare loop.
 
 Usage::
 
@@ -101,8 +102,27 @@ def bench_jsbgym(python: str, fdm_steps: int) -> float | None:
 
 
 def bench_env(agent_steps: int) -> float | None:
-    """HOOK for the full gym env: return seconds per env.step(), or None (not yet wired)."""
-    return None
+    """Seconds per ``env.step()`` of ``fdm_explorer/Explorer-v0`` (jsbsim, level 3) under a
+    constant action, resetting when an episode ends (reset time excluded)."""
+    import gymnasium as gym
+
+    import fdm_explorer  # noqa: F401  (registers the env)
+
+    env = gym.make("fdm_explorer/Explorer-v0", dynamics="jsbsim", level=3)
+    try:
+        action = np.array([0.2, 0.0, 0.3], dtype=np.float32)  # a gentle climbing right turn
+        env.reset(seed=0)
+        env.step(action)  # warm up
+        total = 0.0
+        for _ in range(agent_steps):
+            t0 = time.perf_counter()
+            _, _, terminated, truncated, _ = env.step(action)
+            total += time.perf_counter() - t0
+            if terminated or truncated:
+                env.reset()
+    finally:
+        env.close()
+    return total / agent_steps
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -127,7 +147,9 @@ def main(argv: list[str] | None = None) -> int:
     if t_env is None:
         print("gym env: not benchmarked yet (bench_env hook)")
     else:
-        print(f"gym env step: {1.0 / t_env:8.1f} agent-steps/s ({t_env / t_dyn:.2f}x the dynamics)")
+        print(f"gym env step (jsbsim, level 3): {1.0 / t_env:8.1f} agent-steps/s "
+              f"({t_env * 1e3:.3f} ms/agent-step; {t_env / t_bare:.2f}x the bare loop, "
+              f"{t_env / t_dyn:.2f}x the dynamics)")
     return 0
 
 

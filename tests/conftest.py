@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
+import os
+
 import pytest
 from hypothesis import HealthCheck, settings
 
@@ -12,7 +13,8 @@ from fdm_explorer.env import ExplorerEnv
 # numba compiles on first call (cached afterwards): no per-example deadline.
 settings.register_profile("fdm", deadline=None, max_examples=100,
                           suppress_health_check=[HealthCheck.too_slow])
-settings.load_profile("fdm")
+settings.register_profile("thorough", parent=settings.get_profile("fdm"), max_examples=3000)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fdm"))
 
 #: Back ends every generic env-level test runs on.
 DYNAMICS = ("kinematic", "jsbsim")
@@ -57,7 +59,3 @@ def make_env():
     for env in envs:
         env.close()
 
-
-def level_vel(speed_mps: float, heading_rad: float) -> np.ndarray:
-    """A level ENU velocity of ``speed_mps`` towards ``heading_rad`` (from east, counter-clockwise)."""
-    return np.array([speed_mps * np.cos(heading_rad), speed_mps * np.sin(heading_rad), 0.0])

@@ -64,6 +64,20 @@ def test_to_action_inverts_to_enu(v, a, n_f, n_g):
                                atol=1e-9)
 
 
+@given(velocity.filter(lambda v: np.linalg.norm(v) > 1.0),
+       arrays(np.float64, 3, elements=st.floats(-500.0, 500.0, allow_nan=False)))
+def test_to_action_keep_turn_direction(v, accel):
+    """``keep_turn_direction`` scales (lateral, normal) together: in range, same direction."""
+    cmd = AccelerationCommand(8.0, 8.0)
+    a = cmd.to_action(accel[None, :], v[None, :], keep_turn_direction=True)[0]
+    assert (np.abs(a) <= 1.0).all()
+    want = constraint_frame(v)[0].T @ accel / cmd.bounds(v[None, :])[0]
+    if max(abs(want[0]), abs(want[2])) > 1e-9:
+        np.testing.assert_allclose(np.cross([a[0], a[2]], [want[0], want[2]]), 0.0, atol=1e-9)
+        assert np.dot([a[0], a[2]], [want[0], want[2]]) > 0
+    assert a[1] == pytest.approx(np.clip(want[1], -1, 1), abs=1e-12)
+
+
 def test_level_flight_bounds():
     """Level flight at n_f = n_g = 8: lateral g sqrt(63), tangential 8 g, normal 7 g."""
     b = AccelerationCommand(8.0, 8.0).bounds(np.array([[300.0, 0.0, 0.0]]))[0]

@@ -4,6 +4,7 @@ boundary rules, bad input and edge cases."""
 from __future__ import annotations
 
 import math
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -58,12 +59,7 @@ def test_gym_make(dynamics):
         env.close()
 
 
-@pytest.mark.parametrize("dynamics", [
-    "kinematic",
-    pytest.param("jsbsim", marks=pytest.mark.xfail(
-        strict=False, reason="JSBSim reset is not yet deterministic for the same seed "
-                             "(being fixed in the JSBSim back end)")),
-])
+@pytest.mark.parametrize("dynamics", DYNAMICS)
 def test_gymnasium_check_env(dynamics, make_env):
     check_env(make_env(dynamics=dynamics), skip_close_check=True)
 
@@ -241,9 +237,10 @@ def test_non_finite_action_rejected(dynamics, bad, make_env):
 @pytest.mark.parametrize("dynamics", DYNAMICS)
 @pytest.mark.parametrize("shape", [(2,), (4,), (1, 2), (2, 3), ()])
 def test_wrong_shape_action_rejected(dynamics, shape, make_env):
+    """A mis-shaped action raises ValueError naming its shape; nothing is integrated."""
     env = make_env(dynamics=dynamics)
     env.reset(seed=0, options=centre_start())
-    with pytest.raises(ValueError, match=rf"shape {__import__('re').escape(str(shape))}"):
+    with pytest.raises(ValueError, match=rf"shape {re.escape(str(shape))}"):
         env.step(np.zeros(shape))
     assert env.sim.step_count[0] == 0
 
@@ -285,8 +282,8 @@ def test_ucav_on_target(dynamics, make_env):
     env = make_env(dynamics=dynamics, scenario=short_scenario(2.0), target="straight")
     p, v = [0.0, 0.0, 3000.0], [250.0, 0.0, 0.0]
     obs, info = env.reset(seed=0, options={"ucav_state": (p, v), "target_state": (p, v)})
-    assert info["distance_m"] == 0.0 and np.isfinite(obs).all()
-    np.testing.assert_array_equal(obs[:3], 0.0)
+    assert info["distance_m"] < 0.5 and np.isfinite(obs).all()  # JSBSim: geodetic round trip
+    np.testing.assert_allclose(obs[:3], 0.0, atol=1e-4)
     done = False
     while not done:
         obs, reward, term, trunc, info = env.step(np.array([0.0, 1.0, 0.0]))

@@ -24,6 +24,7 @@ def single_env_metrics(env, policy, starts, i):
             return info["episode_metrics"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("policy, target, level", [("pursuit", "straight", 2),
                                                   ("pn", "evasive", 1)])
 def test_batched_equals_single_env(policy, target, level, make_env):

@@ -13,7 +13,7 @@ pytest.importorskip("jsbsim")
 from fdm_explorer.command import AccelerationCommand  # noqa: E402
 from fdm_explorer.config import JsbsimSettings, OriginConfig, load_aircraft  # noqa: E402
 from fdm_explorer.dynamics.base import Status  # noqa: E402
-from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics  # noqa: E402
+from fdm_explorer.dynamics.jsbsim_backend import CRASH_HEIGHT_M, JsbsimDynamics  # noqa: E402
 
 TAU_S = 0.4
 POS_M = np.array([[0.0, 0.0, 3000.0]])
@@ -23,11 +23,14 @@ VEL_MPS = np.array([[250.0, 0.0, 0.0]])  # east
 LEVEL_DH_TOL_M = 15.0
 LEVEL_HEADING_TOL_DEG = 0.5
 LEVEL_SPEED_TOL_MPS = 1.0
-# Achieved |Nz| may pass n_f by this much under saturated commands: the nz reference
-# stops at n_f - nz_margin_g, but the F-16's tail makes nz non-minimum-phase, so fast
-# reversals spike nz briefly (measured up to ~0.7 g above n_f); n_f + 1 g = 9 g is the
-# F-16 FBW's own limit.
-NZ_TOL_G = 1.0
+# Achieved |Nz| may pass n_f by this much under saturated commands: the nz target stops
+# at n_f - nz_margin_g and the autopilot's g-limiter acts above n_f - nz_limit_margin_g, but
+# the F-16's tail makes nz non-minimum-phase (a push from high g first spikes nz upwards)
+# and rolling at high g couples into pitch. Measured worst over 144 randomized 40 s
+# episodes of saturated commands (150-350 m/s, 1.5-7 km): 8.27 g, i.e. n_f + 0.27 g.
+NZ_TOL_G = 0.35
+# |Ny| under the same commands (sideslip -> rudder loop): measured worst 2.02 g.
+NY_MAX_G = 2.5
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +108,7 @@ def test_ground_contact_crashes(dyn):
         if dyn.status[0] != Status.OK:
             break
     assert dyn.status[0] == Status.CRASHED
-    assert np.all(np.isfinite(dyn.pos_m)) and dyn.pos_m[0, 2] < 5.0
+    assert np.all(np.isfinite(dyn.pos_m)) and dyn.pos_m[0, 2] <= CRASH_HEIGHT_M
     frozen = dyn.pos_m.copy()
     dyn.step(push)
     np.testing.assert_array_equal(dyn.pos_m, frozen)
@@ -134,18 +137,72 @@ def test_two_aircraft_and_mask(profile):
     np.testing.assert_array_equal(d.pos_m[1], other)
 
 
-@pytest.mark.parametrize("speed_mps, seed", [(250.0, 1), (350.0, 2)])
-def test_saturated_commands_respect_nz_limit(profile, dyn, speed_mps, seed):
-    """Random corners of the command box, held 3 agent steps each, for 30 s."""
+def _fly(d: JsbsimDynamics, cmds: np.ndarray) -> np.ndarray:
+    """Fly the (k, 3) ENU commands; every state array after every step, stacked."""
+    out = []
+    for c in cmds:
+        d.step(c[None])
+        out.append(np.concatenate([d.pos_m[0], d.vel_mps[0], d.acc_mps2[0],
+                                   [d.nz[0], d.ny[0], d.status[0]]]))
+    return np.array(out)
+
+
+def test_reset_is_bit_identical_whatever_was_flown_before(profile, dyn):
+    """Same (pos, vel) -> identical trajectory, after another episode, a NaN divergence or
+    a crash, and identical to a fresh FGFDMExec's."""
+    rng = np.random.default_rng(3)
+    state = (np.array([[2552.9, -6246.5, 2432.3]]), np.array([[-100.2, -229.0, 10.0]]))
+    cmds = rng.uniform(-60.0, 60.0, size=(20, 3))
+    fresh = JsbsimDynamics(1, TAU_S, profile, OriginConfig())
+    fresh.reset(*state)
+    reference = _fly(fresh, cmds)
+    dyn.reset(np.array([[0.0, 0.0, 6000.0]]), np.array([[350.0, 0.0, 0.0]]))
+    _fly(dyn, rng.uniform(-80.0, 80.0, size=(15, 3)))  # episode A
+    for dirty in ("none", "nan", "crash"):
+        if dirty == "nan":
+            dyn._fdm(0)["position/h-sl-ft"] = math.nan
+            _fly(dyn, np.zeros((2, 3)))
+        elif dirty == "crash":
+            dyn.reset(np.array([[0.0, 0.0, 150.0]]), np.array([[200.0, 0.0, -80.0]]))
+            _fly(dyn, np.tile([0.0, 0.0, -9.8], (20, 1)))
+        dyn.reset(*state)
+        np.testing.assert_array_equal(_fly(dyn, cmds), reference, err_msg=dirty)
+
+
+def test_gym_env_checker_passes():
+    gym = pytest.importorskip("gymnasium")
+    from gymnasium.utils.env_checker import check_env
+
+    import fdm_explorer  # noqa: F401  (registers the env)
+
+    env = gym.make("fdm_explorer/Explorer-v0", dynamics="jsbsim", level=3)
+    try:
+        check_env(env.unwrapped, skip_render_check=True)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("speed_mps, height_m, seed, hold", [
+    (250.0, 6000.0, 1, 3), (350.0, 6000.0, 2, 3), (250.0, 1500.0, 2, 1),
+    (150.0, 4000.0, 1003, 3), (250.0, 4000.0, 1001, 3), (250.0, 1500.0, 2002, 3),
+])
+def test_saturated_commands_respect_load_limits(profile, dyn, speed_mps, height_m, seed, hold):
+    """Random corners (70 %) or interior points of the command box, held ``hold`` agent
+    steps each, for 30 s (a subset of the kind of episodes NZ_TOL_G was measured on)."""
     rng = np.random.default_rng(seed)
     box = AccelerationCommand(profile.n_f, profile.n_g)
-    dyn.reset(np.array([[0.0, 0.0, 6000.0]]), np.array([[speed_mps, 0.0, 0.0]]))
-    peak = 0.0
+    dyn.reset(np.array([[0.0, 0.0, height_m]]), np.array([[speed_mps, 0.0, 0.0]]))
+    peak = peak_y = 0.0
     for k in range(round(30.0 / TAU_S)):
-        if k % 3 == 0:
-            action = rng.choice([-1.0, 1.0], size=(1, 3))
+        if k % hold == 0:
+            action = (rng.choice([-1.0, 1.0], size=(1, 3)) if rng.random() < 0.7
+                      else rng.uniform(-1.0, 1.0, size=(1, 3)))
         dyn.step(box.to_enu(action, dyn.vel_mps))
+        if dyn.status[0] == Status.CRASHED:
+            break  # random commands may fly into the ground (the contact step is not counted)
         assert dyn.status[0] == Status.OK
         peak = max(peak, abs(dyn.nz[0]))
+        peak_y = max(peak_y, abs(dyn.ny[0]))
     assert peak <= profile.n_f + NZ_TOL_G
-    assert peak > 0.7 * profile.n_f  # it did pull hard
+    assert peak_y <= NY_MAX_G
+    assert peak > 0.6 * profile.n_f  # it did pull hard (less at 150 m/s: alpha limit)

@@ -39,6 +39,11 @@ PA_PER_PSF = 47.880258889
 # ceiling): JSBSim has blown up even if the numbers are still finite.
 MAX_PLAUSIBLE_SPEED_MPS = 1500.0
 MAX_PLAUSIBLE_HEIGHT_M = 40_000.0
+# Ground contact: the CG below this height [m]. Larger than the distance from the CG of
+# any of the F-16's structural contact points (fin tip ~3.3 m, wing tips ~4.9 m), so a
+# structure strike ends the episode as "crashed" instead of flying on through contact
+# forces (which show up as 15-20 g spikes in Nz/Ny on the last step).
+CRASH_HEIGHT_M = 6.0
 # Relative tolerance for "the FDM rate divides tau" (tau * rate must be an integer).
 STEP_RATIO_RTOL = 1e-9
 
@@ -168,6 +173,7 @@ class _Aircraft:
             r["vt_fps"].get_double_value,
             M_PER_FT,
             r["h_agl_ft"].get_double_value,
+            CRASH_HEIGHT_M * FT_PER_M,
             *(node.set_double_value for node in self.write_nodes),
         )
         self.get_qbar_psf = self.state_nodes["qbar_psf"].get_double_value
@@ -393,7 +399,7 @@ class JsbsimDynamics:
         self.acc_mps2[i] = (self.vel_mps[i] - v_start) / self.tau_s
         self.nz[i] = nz_peak
         self.ny[i] = ny_peak
-        if crashed or self.pos_m[i, 2] <= 0.0:
+        if crashed or self.pos_m[i, 2] <= CRASH_HEIGHT_M:
             self.status[i] = Status.CRASHED
 
     # ------------------------------------------------------------------ introspection
