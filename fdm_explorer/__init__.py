@@ -7,6 +7,7 @@ JSBSim F-16 back end, as a Gymnasium environment.
     import fdm_explorer  # noqa: F401
 
     env = gym.make("fdm_explorer/Explorer-v0", dynamics="kinematic", level=3, target="random")
+    envs = gym.make_vec("fdm_explorer/Explorer-v0", num_envs=1024)  # one batched core
 """
 
 from gymnasium.envs.registration import register, registry
@@ -16,6 +17,7 @@ __version__ = "0.1.0"
 ENV_ID = "fdm_explorer/Explorer-v0"
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="fdm_explorer.env:ExplorerEnv")
+    register(id=ENV_ID, entry_point="fdm_explorer.env:ExplorerEnv",
+             vector_entry_point="fdm_explorer.vector_env:ExplorerVectorEnv")
 
 __all__ = ["ENV_ID", "__version__"]

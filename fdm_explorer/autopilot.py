@@ -63,6 +63,11 @@ class AutopilotGains:
     speed_ref_margin_mps: float  # speed reference kept in [v_min + m, v_max - m] [m/s]
     v_protect_band_mps: float  # nz ceiling ramps down over [v_min, v_min + band] [m/s]
     nz_max_at_v_min_g: float  # nz ceiling at (and below) v_min [g]
+    v_protect_lead_s: float  # protections use v + lead * min(dv/dt, 0), dv/dt measured [s]
+    gamma_protect_band_mps: float  # climb limit ramps over [v_min, v_min + band] [m/s]
+    gamma_max_at_v_min_deg: float  # flight-path angle limit at (and below) v_min [deg]
+    gamma_recovery_time_s: float  # above the limit: d(gamma)/dt = -(gamma - limit) / this [s]
+    gamma_push_rate_max_deg_s: float  # fastest nose-down d(gamma)/dt the protection asks [deg/s]
 
     @classmethod
     def from_mapping(cls, d: Mapping[str, float], profile_name: str = "f16") -> AutopilotGains:
@@ -157,6 +162,9 @@ class Autopilot:
         self.nz_prev_g = nz_g  # last measured nz [g] (for d(nz)/dt)
         self.nz_rate_g_per_s = 0.0  # filtered d(nz)/dt [g/s]
         self.nz_ceiling_g = self.nz_max_g  # nz target ceiling after speed protection [g]
+        self.speed_trend_mps2 = 0.0  # measured dv/dt over the last fly() call [m/s^2]
+        self.gamma_limit_rad = 0.5 * math.pi  # flight-path angle limit of the protection [rad]
+        self.gamma_protect_active = False  # did the last command's climb get limited
         self.schedule(0.0)
 
     def schedule(self, qbar_pa: float) -> None:
@@ -190,14 +198,24 @@ class Autopilot:
         if speed <= 0.0:
             return
         g = self.gains
-        # speed protection: the nz ceiling ramps down over [v_min, v_min + band]
+        # energy protection works on the speed predicted a little ahead (decelerating only)
+        trend = self.speed_trend_mps2
+        v_pred = speed + g.v_protect_lead_s * (trend if trend < 0.0 else 0.0)
+        above = v_pred - self.v_min_mps
+        # (1) load-factor ceiling ramps down over [v_min, v_min + band] to ~what thrust holds
         ceiling = self.nz_max_g
-        above = speed - self.v_min_mps
         if above < g.v_protect_band_mps:
             frac = above / g.v_protect_band_mps if above > 0.0 else 0.0
             low = min(g.nz_max_at_v_min_g, ceiling)
             ceiling = low + (ceiling - low) * frac
         self.nz_ceiling_g = ceiling
+        # (2) flight-path angle limit ramps from +90 deg at v_min + band to its v_min value
+        gamma_lim = 0.5 * math.pi
+        if above < g.gamma_protect_band_mps:
+            frac = above / g.gamma_protect_band_mps if above > 0.0 else 0.0
+            low = math.radians(g.gamma_max_at_v_min_deg)
+            gamma_lim = low + (gamma_lim - low) * frac
+        self.gamma_limit_rad = gamma_lim
         ux, uy, uz = vx / speed, vy / speed, vz / speed
         # specific force f = a - g_enu with g_enu = (0, 0, -g)
         fx, fy, fz = ax, ay, az + G_MPS2
@@ -212,6 +230,17 @@ class Autopilot:
         f_lat = px * lat_x + py * lat_y
         # Z_c = X_c x Y_c = (-cos phi sin theta, -sin phi sin theta, cos theta)
         f_nor = (-(px * ux + py * uy) * uz) / horiz + pz * horiz
+        # climb protection: the normal specific force may not turn the flight path up faster
+        # than d(gamma)/dt = -(gamma - limit) / T (nose toward the horizon when slow and high)
+        gamma = math.asin(uz if uz < 1.0 else 1.0)
+        gamma_rate_max = (gamma_lim - gamma) / g.gamma_recovery_time_s
+        push_max = -math.radians(g.gamma_push_rate_max_deg_s)
+        if gamma_rate_max < push_max:
+            gamma_rate_max = push_max
+        f_nor_max = speed * gamma_rate_max + G_MPS2 * horiz  # kinematic a_nor = f_nor - g cos
+        self.gamma_protect_active = f_nor > f_nor_max
+        if self.gamma_protect_active:
+            f_nor = f_nor_max
         f_perp_g = math.hypot(f_lat, f_nor) / G_MPS2
         if f_perp_g >= g.bank_hold_below_g:
             if f_nor < 0.0 and f_perp_g <= -g.nz_min_g:
@@ -322,7 +351,10 @@ class Autopilot:
         nz_hi = nz_lo = nz
         ny_hi = ny_lo = get_ny()
         stopped = False
+        v_start = get_speed() * speed_scale
+        n_done = 0
         for _ in range(n_steps):
+            n_done += 1
             # bank -> aileron (roll-rate demand); bank error wrapped to (-pi, pi]
             err = bank_t - get_bank()  # both in [-pi, pi]
             if err > pi:
@@ -371,13 +403,16 @@ class Autopilot:
             # speed reference ramps with the commanded tangential acceleration
             ref += ref_step
             ref = ref_lo if ref < ref_lo else ref_hi if ref > ref_hi else ref
-            v_err = ref - get_speed() * speed_scale
+            v_now = get_speed() * speed_scale
+            v_err = ref - v_now
             thr = t_int + speed_kp * v_err
             if 0.0 < thr < 1.0 or (thr >= 1.0) != (v_err > 0.0):
                 # conditional integration: no wind-up while saturated in the error's direction
                 t_int += speed_ki_dt * v_err
                 t_int = 0.0 if t_int < 0.0 else 1.0 if t_int > 1.0 else t_int
             thr = 0.0 if thr < 0.0 else 1.0 if thr > 1.0 else thr
+            if v_now < ref_lo:  # below the speed floor: full afterburner, whatever the PI says
+                thr = 1.0
             if thr != thr_last:
                 set_throttle(thr)
                 thr_last = thr
@@ -405,4 +440,7 @@ class Autopilot:
         self.nz_rate_g_per_s = nz_rate
         self.throttle_integral = t_int
         self.speed_ref_mps = ref
+        v_end = get_speed() * speed_scale
+        if n_done > 0 and v_end == v_end:  # (not NaN)
+            self.speed_trend_mps2 = (v_end - v_start) / (n_done * self.dt_s)
         return nz_hi, nz_lo, ny_hi, ny_lo, stopped

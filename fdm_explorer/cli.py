@@ -115,6 +115,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
           f"(tau {sc.episode.cycle_s} s), target {sc.target.model}, "
           f"{args.episodes} episodes, seed {args.seed}, {time.perf_counter() - t0:.1f} s")
     print(metrics_table([s]))
+    print("terminations:", s["terminations"])
     path = plot_trajectories([(f"UCAV ({DEMO_POLICY})", trajs[0])], sc.map, args.out,
                              title=f"Explorer, level {sc.episode.level}, episode 0 "
                                    f"(captured: {trajs[0].metrics['captured']})",

@@ -4,7 +4,8 @@ Prints, in one run:
 
 - single-env steps/s of ``gymnasium.make("fdm_explorer/Explorer-v0")`` (wrappers included)
   and of the unwrapped env, random target, constant action, resets included;
-- batched env-steps/s of the vectorised core (``TrackingSim``) at N = 1024 (and others);
+- batched env-steps/s of the vectorised core (``TrackingSim``) at N = 1024 (and others),
+  and of the native vector env ``gymnasium.make_vec`` over it (autoreset included);
 - the same for a bare numpy loop that only does the CA update ``p += tau v + tau^2/2 a;
   v += tau a`` on arrays of the same shape, and each env figure as a ratio to it.
 
@@ -68,6 +69,13 @@ def bench_batched(n: int, seconds: float) -> float:
     return _rate(one, seconds, n)
 
 
+def bench_vector(n: int, seconds: float) -> float:
+    envs = gym.make_vec("fdm_explorer/Explorer-v0", num_envs=n, level=3, target="random")
+    envs.reset(seed=0)
+    action = np.tile(np.array([0.3, 0.5, -0.2], dtype=np.float32), (n, 1))
+    return _rate(lambda: envs.step(action), seconds, n)
+
+
 def bench_bare(n: int, seconds: float, tau: float = 0.4) -> float:
     p = np.zeros((n, 3))
     v = np.full((n, 3), 100.0)
@@ -100,8 +108,11 @@ def main() -> None:
         bare = bench_bare(n, args.seconds)
         batched = bench_batched(n, args.seconds)
         print(f"bare numpy CA loop, N={n:<5d}        {bare:12,.0f} env-steps/s")
+        vector = bench_vector(n, args.seconds)
         print(f"batched env core, N={n:<5d}          {batched:12,.0f} env-steps/s  "
               f"ratio to bare {batched / bare:.3f}  (aim >= 2,000,000 at N=1024)")
+        print(f"gym.make_vec vector env, N={n:<5d}   {vector:12,.0f} env-steps/s  "
+              f"ratio to bare {vector / bare:.3f}")
 
 
 if __name__ == "__main__":

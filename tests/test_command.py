@@ -73,7 +73,8 @@ def test_to_action_keep_turn_direction(v, accel):
     assert (np.abs(a) <= 1.0).all()
     want = constraint_frame(v)[0].T @ accel / cmd.bounds(v[None, :])[0]
     if max(abs(want[0]), abs(want[2])) > 1e-9:
-        np.testing.assert_allclose(np.cross([a[0], a[2]], [want[0], want[2]]), 0.0, atol=1e-9)
+        cross_2d = a[0] * want[2] - a[2] * want[0]
+        assert cross_2d == pytest.approx(0.0, abs=1e-9)
         assert np.dot([a[0], a[2]], [want[0], want[2]]) > 0
     assert a[1] == pytest.approx(np.clip(want[1], -1, 1), abs=1e-12)
 

@@ -44,6 +44,8 @@ MAX_PLAUSIBLE_HEIGHT_M = 40_000.0
 # structure strike ends the episode as "crashed" instead of flying on through contact
 # forces (which show up as 15-20 g spikes in Nz/Ny on the last step).
 CRASH_HEIGHT_M = 6.0
+# 1: JSBSim burns no fuel (see _reset_one).
+FUEL_FREEZE = 1.0
 # Relative tolerance for "the FDM rate divides tau" (tau * rate must be an integer).
 STEP_RATIO_RTOL = 1e-9
 
@@ -297,6 +299,10 @@ class JsbsimDynamics:
         fdm.reset_to_initial_conditions(0)
         fdm["simulation/frame"] = 0  # the frame counter is not reset by JSBSim
         fdm["propulsion/set-running"] = -1
+        # Fuel frozen at the model's initial load (3000 lb): at full afterburner it lasts
+        # ~270 s, less than a 400 s episode, and a flame-out glide is not what the env is
+        # about; a constant mass also keeps the dynamics the same all episode long.
+        fdm["propulsion/fuel_freeze"] = FUEL_FREEZE
         fdm["gear/gear-cmd-norm"] = 0.0
         fdm["gear/gear-pos-norm"] = 0.0
         for node in craft.write_nodes:
