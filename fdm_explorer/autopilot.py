@@ -16,6 +16,35 @@ Two layers, in the spirit of PyFlyt's controllers:
   sideslip -> ``fcs/rudder-cmd-norm`` (P), speed -> ``fcs/throttle-cmd-norm`` (PI, the
   F-16's afterburner is the upper half of the throttle range) plus the speed brake.
 
+Protections (the acceleration command stays the input; the autopilot decides what of it
+it can honour, as a fly-by-wire control law does):
+
+* Load factor: the nz target stops at ``n_f - nz_margin_g`` and a predictive g-limiter
+  acts above ``n_f - nz_limit_margin_g``; achieved ``|Nz| <= n_f + 0.35 g`` (``NZ_TOL_G`` in
+  the tests; measured worst n_f + 0.27 g).
+* Speed floor (energy / alpha protection), on the *predicted* speed
+  ``v_p = v + v_protect_lead_s * min(dv/dt, 0)`` (dv/dt measured over the last agent step):
+
+  - the nz ceiling ramps from ``n_f - nz_margin_g`` at ``v_min + v_protect_band_mps`` down
+    to ``nz_max_at_v_min_g`` (about what thrust sustains near v_min) at v_min;
+  - the flight-path angle is limited: the limit ramps from +90 deg at
+    ``v_min + gamma_protect_band_mps`` to ``gamma_max_at_v_min_deg`` (negative: a shallow
+    dive) at v_min; above it the normal force is cut so that the flight path turns down
+    at ``(gamma - limit) / gamma_recovery_time_s`` (at most ``gamma_push_rate_max_deg_s``),
+    i.e. the nose goes toward the horizon when slow and nose-high;
+  - the speed reference stays at or above ``v_min + speed_ref_margin_mps`` and below it
+    the throttle goes straight to full afterburner.
+
+  Measured with the baselines (pursuit, pursuit-speed, pn, random; 400 s episodes) and
+  saturated pull-ups from 150-250 m/s: speed >= ~140 m/s against v_min = 120 m/s; the
+  tests allow v_min - 10 m/s. Even with the engine out the -10 deg dive holds ~v_min.
+* Speed ceiling: the speed reference stays at or below ``v_max - speed_ref_margin_mps``
+  (speed brake out when 10 m/s too fast); measured maximum ~387 m/s against 400 m/s.
+
+The back end freezes JSBSim's fuel (see ``jsbsim_backend``): the F-16's 3000 lb last
+only ~270 s at full afterburner, after which no protection can hold the speed in level
+flight.
+
 The controller knows no JSBSim property names; the back end reads and writes them.
 Every gain and limit comes from the aircraft profile's ``[autopilot]`` table.
 """
@@ -121,11 +150,12 @@ class Autopilot:
     target itself stops at ``n_f - nz_margin_g``. Measured over randomized saturated
     commands (``tests/test_jsbsim_backend.py``) this holds ``|Nz| <= n_f + 0.25 g``.
 
-    Speed protection: the speed reference stays within
-    ``[v_min + speed_ref_margin_mps, v_max - speed_ref_margin_mps]`` (the throttle goes to
-    full afterburner before the speed reaches v_min), and the nz ceiling ramps down from
-    ``n_f - nz_margin_g`` at ``v_min + v_protect_band_mps`` to ``nz_max_at_v_min_g`` at
-    v_min, so sustained hard turns cannot bleed the speed far below v_min.
+    Speed protection (module docstring): the speed reference stays within
+    ``[v_min + speed_ref_margin_mps, v_max - speed_ref_margin_mps]`` (full afterburner below
+    that floor); on the speed predicted ``v_protect_lead_s`` ahead, the nz ceiling ramps
+    down to ``nz_max_at_v_min_g`` and the flight-path angle limit down to
+    ``gamma_max_at_v_min_deg`` as it approaches v_min, so sustained hard turns and steep
+    climbs cannot bleed the speed below v_min.
     """
 
     def __init__(
@@ -190,7 +220,8 @@ class Autopilot:
 
         ``vel_enu_mps`` is the current ENU velocity [m/s]. The perpendicular specific force
         ``|a_perp - g_perp|`` is clamped to the nz ceiling (``n_f - nz_margin_g``, lower
-        near v_min: see the class docstring).
+        near v_min) after its upward (flight-path) part has been limited by the climb
+        protection (see the module docstring).
         """
         ax, ay, az = accel_cmd_enu
         vx, vy, vz = vel_enu_mps

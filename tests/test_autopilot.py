@@ -133,3 +133,41 @@ def test_step_metrics_on_known_signal():
     assert m.rise_s == pytest.approx(math.log(9.0), abs=2e-3)
     assert m.overshoot_pct == 0.0
     assert m.settling_s == pytest.approx(-math.log(0.05), abs=2e-3)
+
+
+def test_climb_protection_pushes_when_slow_and_nose_high(ap, profile):
+    # 30 deg climb at v_min + 10 m/s with a full pull-up command: the flight path must
+    # turn down (nz target below the straight-line cos(gamma)), not up
+    gamma = math.radians(30.0)
+    speed = profile.v_min_mps + 10.0
+    v = speed * np.array([math.cos(gamma), 0.0, math.sin(gamma)])
+    ap.set_command((0.0, 0.0, G_MPS2 * profile.n_f), tuple(v))
+    assert ap.gamma_protect_active
+    assert ap.gamma_limit_rad < gamma
+    assert ap.nz_target_g < math.cos(gamma)
+    assert ap.nz_ceiling_g < ap.nz_max_g
+
+
+def test_protections_idle_when_fast(ap, profile):
+    gamma = math.radians(30.0)
+    v = 300.0 * np.array([math.cos(gamma), 0.0, math.sin(gamma)])
+    ap.set_command((0.0, 0.0, 3.0 * G_MPS2), tuple(v))
+    assert not ap.gamma_protect_active
+    assert ap.nz_ceiling_g == pytest.approx(ap.nz_max_g)
+
+
+def test_speed_trend_anticipates_the_floor(ap, profile):
+    # same speed, decelerating: the predicted speed is lower, so the nz ceiling is lower
+    v = (0.0, profile.v_min_mps + 30.0, 0.0)
+    ap.set_command((3.0 * G_MPS2, 0.0, 0.0), v)
+    steady = ap.nz_ceiling_g
+    ap.speed_trend_mps2 = -5.0
+    ap.set_command((3.0 * G_MPS2, 0.0, 0.0), v)
+    assert ap.nz_ceiling_g < steady
+
+
+def test_full_throttle_below_speed_floor(ap, profile):
+    ap.reset(profile.v_min_mps, 0.0)
+    ap.speed_ref_mps = profile.v_min_mps  # even a reference at the floor: full throttle
+    *_, thr, _ = ap.step(0.0, 1.0, 0.0, profile.v_min_mps)
+    assert thr == 1.0
