@@ -13,20 +13,19 @@ map's height.
 
 from __future__ import annotations
 
-import atexit
 import math
 import os
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
 import jsbsim
 import numpy as np
-import pymap3d
 
 from fdm_explorer.autopilot import Autopilot, AutopilotGains
+from fdm_explorer.config import aircraft_dirs
 from fdm_explorer.dynamics.base import Status
+from fdm_explorer.geometry import geodetic_to_map, map_to_geodetic
 
 if TYPE_CHECKING:  # the profile types live in fdm_explorer.config
     from fdm_explorer.config import AircraftProfile
@@ -88,46 +87,17 @@ _STATE_PROPS = {
 # (airspeed vector - ground velocity) of that state and updates the position from the
 # previous one, so round-off residues (~1e-13 fps, 1 ulp of longitude) leak into the next
 # episode and, through the trim's iterations, grow to ~1e-9 m differences in the trajectory.
-_CANONICAL_IC_XML = """<?xml version="1.0"?>
-<initialize name="fdm_explorer-canonical" version="2.0">
-  <position frame="ECEF" unit="FT">
-    <x> 20935646.0 </x>
-    <y> 0.0 </y>
-    <z> 0.0 </z>
-  </position>
-  <orientation unit="DEG" frame="LOCAL">
-    <roll> 0.0 </roll>
-    <pitch> 0.0 </pitch>
-    <yaw> 0.0 </yaw>
-  </orientation>
-  <velocity unit="FT/SEC" frame="LOCAL">
-    <x> 800.0 </x>
-    <y> 0.0 </y>
-    <z> 0.0 </z>
-  </velocity>
-</initialize>
-"""
-_canonical_ic_file: str | None = None
-
-
 def _canonical_ic_path() -> str:
-    """Path of the canonical IC file: written once per process to the system temp dir
-    (never the working directory), removed at exit."""
-    global _canonical_ic_file
-    if _canonical_ic_file is None or not os.path.isfile(_canonical_ic_file):
-        fd, path = tempfile.mkstemp(prefix="fdm_explorer_ic_", suffix=".xml")
-        with os.fdopen(fd, "w") as f:
-            f.write(_CANONICAL_IC_XML)
-        atexit.register(_remove_quietly, path)
-        _canonical_ic_file = path
-    return _canonical_ic_file
+    """``aircraft/canonical-ic.xml``: the project's own IC file (not a JSBSim data file)."""
+    for folder in aircraft_dirs():
+        path = folder / CANONICAL_IC_FILE
+        if path.is_file():
+            return str(path)
+    raise ValueError(f"missing initial-condition file {CANONICAL_IC_FILE!r} in "
+                     f"{', '.join(str(d) for d in aircraft_dirs())}")
 
 
-def _remove_quietly(path: str) -> None:
-    try:
-        os.remove(path)
-    except OSError:
-        pass
+CANONICAL_IC_FILE = "canonical-ic.xml"
 
 
 @contextmanager
@@ -272,9 +242,7 @@ class JsbsimDynamics:
             raise ValueError(f"reset of aircraft {i}: zero velocity {vel}")
         craft = self._aircraft[i]
         geo = self.geo
-        lat, lon, alt = pymap3d.enu2geodetic(
-            pos[0], pos[1], pos[2], geo.lat_deg, geo.lon_deg, geo.ground_alt_m
-        )
+        lat, lon, alt = map_to_geodetic(pos[0], pos[1], pos[2], geo)
         heading_deg = math.degrees(math.atan2(vel[0], vel[1])) % 360.0
         gamma_deg = math.degrees(math.asin(max(-1.0, min(1.0, vel[2] / speed))))
         fdm = craft.fdm
@@ -285,7 +253,7 @@ class JsbsimDynamics:
             ("ic/lat-geod-deg", float(lat)),
             ("ic/long-gc-deg", float(lon)),
             ("ic/terrain-elevation-ft", geo.ground_alt_m * FT_PER_M),
-            ("ic/h-sl-ft", float(alt) * FT_PER_M),
+            ("ic/h-sl-ft", float(alt) * FT_PER_M),  # reads back as geod-alt within 5 cm at 8 km
             ("ic/vt-fps", speed * FT_PER_M),
             ("ic/gamma-deg", gamma_deg),
             ("ic/psi-true-deg", heading_deg),
@@ -325,15 +293,13 @@ class JsbsimDynamics:
     def _read_state(self, i: int) -> None:
         s = self._aircraft[i].state_nodes
         geo = self.geo
-        e, n, u = pymap3d.geodetic2enu(
+        x, y, h = geodetic_to_map(
             s["lat_deg"].get_double_value(),
             s["lon_deg"].get_double_value(),
             s["alt_ft"].get_double_value() * M_PER_FT,
-            geo.lat_deg,
-            geo.lon_deg,
-            geo.ground_alt_m,
+            geo,
         )
-        self.pos_m[i] = (e, n, u)
+        self.pos_m[i] = (x, y, h)
         self.vel_mps[i] = (
             s["v_east_fps"].get_double_value() * M_PER_FT,
             s["v_north_fps"].get_double_value() * M_PER_FT,
