@@ -13,8 +13,8 @@ radius plus one cycle of travel at the UCAV's current speed, ``v^2 / (g (n_f - 1
 v tau`` (capped at 40 % of the map's extent): a target pressed against a face is
 followed from inside instead of through it; the aim's elevation is also limited to
 +-30 deg, so that circling a close aim point happens in the horizontal plane; a UCAV
-whose straight path over one turn time would cross a face flies its velocity mirrored
-off that face; and saturated turns keep their direction (lateral and normal scaled
+too close to a face to turn away later turns away at full rate (:meth:`_Base.escape`);
+and saturated turns keep their direction (lateral and normal scaled
 together). Under ``clip`` they aim at the target itself. These keep-inside rules are
 simple and leave many episodes ``out_of_bounds`` (see the README's comparison): the
 baselines are references, not a solution of the bounded task.
@@ -92,20 +92,46 @@ class _Base:
         horiz = np.hypot(aim[:, 0], aim[:, 1])
         lim = self.max_elevation_tan * horiz
         aim[:, 2] = np.clip(aim[:, 2], -lim, lim)
-        # about to leave: where the straight path over one turn time crosses a face,
-        # fly the velocity mirrored off that face instead
-        ahead = own + vel * (speed / self.turn_accel + self.tau_s)
-        out_hi = ahead > self.box_hi
-        out_lo = ahead < self.box_lo
-        danger = (out_hi | out_lo).any(axis=1)
-        if danger.any():
-            escape = vel[danger].copy()
-            escape[out_hi[danger]] = -np.abs(escape[out_hi[danger]])
-            escape[out_lo[danger]] = np.abs(escape[out_lo[danger]])
-            aim[danger] = escape
         return aim
 
     max_elevation_tan = float(np.tan(np.radians(30.0)))
+    escape_buffer_m = 300.0
+
+    def escape(self, own: np.ndarray, vel: np.ndarray,
+               accel: np.ndarray) -> np.ndarray:
+        """Override ``accel`` where a face is too close to turn away from later.
+
+        A face at distance ``s`` approached at angle ``alpha`` from its normal needs
+        ``r (1 - sin alpha)`` to turn away with radius ``r = v^2 / (g (n_f - 1))``; when
+        ``s`` is within that plus two cycles of travel and a buffer, the UCAV turns at
+        full rate toward the middle of the map, perpendicular to its velocity.
+        """
+        if not self.keep_inside:
+            return accel
+        speed = np.linalg.norm(vel, axis=1, keepdims=True)
+        v_hat = np.divide(vel, speed, out=np.zeros_like(vel), where=speed > 0)
+        radius = speed[:, 0] ** 2 / self.turn_accel
+        urgent = np.zeros(len(vel), dtype=bool)
+        for axis in range(3):
+            for sign, dist in ((1.0, self.box_hi[axis] - own[:, axis]),
+                               (-1.0, own[:, axis] - self.box_lo[axis])):
+                cos_a = np.clip(sign * v_hat[:, axis], 0.0, 1.0)
+                need = radius * (1.0 - np.sqrt(1.0 - cos_a**2))
+                urgent |= (cos_a > 0.0) & (
+                    dist < 1.5 * need + 2.0 * speed[:, 0] * self.tau_s + self.escape_buffer_m)
+        if not urgent.any():
+            return accel
+        # turn toward the middle of the map (handles corners: one face's escape never
+        # points at the next face), perpendicular to the velocity
+        inward = 0.5 * (self.box_lo + self.box_hi) - own[urgent]
+        vu = v_hat[urgent]
+        away = inward - np.sum(inward * vu, axis=1, keepdims=True) * vu
+        norm = np.linalg.norm(away, axis=1, keepdims=True)
+        right = np.stack([vu[:, 1], -vu[:, 0], np.zeros(len(vu))], axis=1)
+        away = np.where(norm > 1e-6, away / np.maximum(norm, 1e-12), right)
+        out = accel.copy()
+        out[urgent] = away * (10.0 * self.turn_accel)  # saturates: a full-rate turn
+        return out
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
@@ -133,8 +159,19 @@ class _Base:
         cos = np.clip(np.sum(v_hat * d_hat, axis=1, keepdims=True), -1.0, 1.0)
         perp = d_hat - cos * v_hat
         p_norm = np.linalg.norm(perp, axis=1, keepdims=True)
-        # target straight behind: any perpendicular will do; pick the horizontal right
+        # target straight behind: any perpendicular will do; pick the horizontal right.
+        # Keeping inside the map, any aim behind is turned to in the horizontal plane
+        # (toward its side): a vertical loop would leave the 7.5 km altitude band.
         behind = (p_norm[:, 0] < 1e-9) & (cos[:, 0] < 0)
+        if self.keep_inside:
+            flat = (cos[:, 0] < 0) & ~behind
+            if flat.any():
+                right = np.stack([v_hat[flat, 1], -v_hat[flat, 0], np.zeros(int(flat.sum()))],
+                                 axis=1)
+                side = np.where(np.sum(right * d_hat[flat], axis=1, keepdims=True) < 0,
+                                -1.0, 1.0)
+                perp[flat] = side * right
+                p_norm[flat] = np.linalg.norm(perp[flat], axis=1, keepdims=True)
         if behind.any():
             perp[behind] = np.stack([v_hat[behind, 1], -v_hat[behind, 0],
                                      np.zeros(int(behind.sum()))], axis=1)
@@ -161,7 +198,8 @@ class PursuitPolicy(_Base):
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         rel, own, vel, _ = self.decode(obs)
-        return self.full_thrust(self.turn_toward(self.inside(own, rel, vel), vel), vel)
+        accel = self.turn_toward(self.inside(own, rel, vel), vel)
+        return self.full_thrust(self.escape(own, vel, accel), vel)
 
 
 class ProportionalNavigation(_Base):
@@ -184,7 +222,7 @@ class ProportionalNavigation(_Base):
         outside = look < self.cone_cos
         if outside.any():
             accel[outside] = self.turn_toward(rel[outside], vel[outside])
-        return self.full_thrust(accel, vel)
+        return self.full_thrust(self.escape(own, vel, accel), vel)
 
 
 class PursuitSpeedPolicy(_Base):
@@ -199,6 +237,7 @@ class PursuitSpeedPolicy(_Base):
         speed = np.linalg.norm(vel, axis=1, keepdims=True)
         t_go = np.minimum(d / np.maximum(speed, 1.0), self.max_lead_s)
         accel = self.turn_toward(self.inside(own, rel + tvel * t_go, vel), vel)
+        accel = self.escape(own, vel, accel)
         a = self.command.to_action(accel, vel, keep_turn_direction=self.keep_inside)
         t_speed = np.linalg.norm(tvel, axis=1)
         want = t_speed + self.speed_gain_per_s * (d[:, 0] - self.hold_fraction * self.d_th)
