@@ -17,7 +17,6 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any, get_args, get_type_hints
 
@@ -169,19 +168,10 @@ class AircraftProfile:
 
 
 def aircraft_dirs() -> list[Path]:
-    """Folders searched for aircraft profiles: the checkout's ``aircraft/``, then the
-    installed copy."""
-    dirs = []
-    repo = Path(__file__).resolve().parent.parent / "aircraft"
-    if repo.is_dir():
-        dirs.append(repo)
-    try:
-        installed = Path(str(resources.files("fdm_explorer.aircraft")))
-        if installed.is_dir() and installed not in dirs:
-            dirs.append(installed)
-    except (ModuleNotFoundError, TypeError):
-        pass
-    return dirs
+    """Folders searched for aircraft profiles: the checkout's ``aircraft/``, then the copy a
+    wheel installs as ``fdm_explorer/aircraft/``."""
+    here = Path(__file__).resolve().parent
+    return [d for d in (here.parent / "aircraft", here / "aircraft") if d.is_dir()]
 
 
 def available_aircraft() -> list[str]:

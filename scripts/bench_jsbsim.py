@@ -53,6 +53,20 @@ t0 = time.perf_counter()
 for _ in range(n):
     sim.run()
 print((time.perf_counter() - t0) / n)
+# its gym environment (heading task, F-16, no FlightGear): seconds per FDM step
+import numpy as np
+from jsbgym.environment import NoFGJsbSimEnv
+from jsbgym.tasks import HeadingControlTask
+env = NoFGJsbSimEnv(aircraft=ac.f16, task_type=HeadingControlTask, agent_interaction_freq=5)
+env.reset(seed=0)
+action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+steps = max(1, n // env.sim_steps_per_agent_step)
+t0 = time.perf_counter()
+for _ in range(steps):
+    out = env.step(action)
+    if out[2] or (len(out) > 4 and out[3]):
+        env.reset()
+print((time.perf_counter() - t0) / (steps * env.sim_steps_per_agent_step))
 """
 
 
@@ -86,8 +100,17 @@ def bench_dynamics(agent_steps: int) -> tuple[float, float, int]:
     return t_dyn, t_bare, steps
 
 
-def bench_jsbgym(python: str, fdm_steps: int) -> float | None:
-    """Seconds per FDM step of jsbgym's Simulation.run(), or None when not available."""
+def install_jsbgym(python: str) -> None:
+    """Create the separate venv of ``python`` and ``pip install jsbgym`` into it."""
+    venv = Path(python).parent.parent
+    print(f"installing jsbgym into {venv} (a separate venv; never a project dependency)")
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    subprocess.run([python, "-m", "pip", "install", "--quiet", "jsbgym"], check=True)
+
+
+def bench_jsbgym(python: str, fdm_steps: int) -> tuple[float, float | None] | None:
+    """Seconds per FDM step of jsbgym's Simulation.run() and of its gym env's step (None
+    where that part failed), or None when jsbgym is not available."""
     if not os.path.exists(python):
         return None
     with tempfile.TemporaryDirectory() as tmp:  # jsbgym may write files: keep them out
@@ -95,10 +118,19 @@ def bench_jsbgym(python: str, fdm_steps: int) -> float | None:
             [python, "-c", JSBGYM_SNIPPET, str(fdm_steps)],
             capture_output=True, text=True, cwd=tmp, timeout=300,
         )
-    if proc.returncode != 0:
+    lines = [ln for ln in proc.stdout.strip().splitlines() if ln.strip()]
+    values = []
+    for ln in lines[-2:]:
+        try:
+            values.append(float(ln))
+        except ValueError:
+            pass
+    if not values:
         print(f"jsbgym run failed: {proc.stderr.strip().splitlines()[-1:]}")
         return None
-    return float(proc.stdout.strip().splitlines()[-1])
+    if proc.returncode != 0:
+        print(f"jsbgym env step failed: {proc.stderr.strip().splitlines()[-1:]}")
+    return values[0], (values[1] if len(values) > 1 and proc.returncode == 0 else None)
 
 
 def bench_env(agent_steps: int) -> float | None:
@@ -129,7 +161,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--agent-steps", type=int, default=500)
     parser.add_argument("--jsbgym-python", default=JSBGYM_PYTHON)
+    parser.add_argument("--install-jsbgym", action="store_true",
+                        help="pip install jsbgym into the --jsbgym-python venv if missing")
     args = parser.parse_args(argv)
+    if args.install_jsbgym and not os.path.exists(args.jsbgym_python):
+        install_jsbgym(args.jsbgym_python)
     t_dyn, t_bare, steps = bench_dynamics(args.agent_steps)
     print(f"JsbsimDynamics.step  tau={TAU_S} s ({steps} FDM steps): "
           f"{1.0 / t_dyn:8.1f} agent-steps/s"
@@ -137,12 +173,17 @@ def main(argv: list[str] | None = None) -> int:
     print(f"bare fdm.run() x {steps}:{'':17s}{1.0 / t_bare:8.1f} agent-steps/s"
           f"  ({t_bare * 1e3:.3f} ms/agent-step, {t_bare / steps * 1e6:.1f} us/FDM step)")
     print(f"ratio dynamics / bare loop: {t_dyn / t_bare:.2f}x (aim <= 1.3x)")
-    t_gym = bench_jsbgym(args.jsbgym_python, args.agent_steps * steps)
-    if t_gym is None:
-        print(f"jsbgym: not available (no {args.jsbgym_python})")
+    jsbgym = bench_jsbgym(args.jsbgym_python, args.agent_steps * steps)
+    if jsbgym is None:
+        print(f"jsbgym: not available (no {args.jsbgym_python}; --install-jsbgym makes it)")
     else:
-        print(f"jsbgym Simulation.run(): {t_gym * 1e6:.1f} us/FDM step "
-              f"({t_gym / (t_bare / steps):.2f}x our bare loop)")
+        t_sim, t_genv = jsbgym
+        print(f"jsbgym Simulation.run(): {t_sim * 1e6:.1f} us/FDM step "
+              f"({t_sim / (t_bare / steps):.2f}x our bare loop)")
+        if t_genv is not None:
+            print(f"jsbgym env step (F-16 heading task): {t_genv * 1e6:.1f} us/FDM step "
+                  f"({t_genv / (t_bare / steps):.2f}x our bare loop; ours: "
+                  f"{t_dyn / steps * 1e6:.1f} us/FDM step through JsbsimDynamics)")
     t_env = bench_env(args.agent_steps)
     if t_env is None:
         print("gym env: not benchmarked yet (bench_env hook)")
