@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
@@ -112,6 +113,23 @@ def _quiet_jsbsim() -> Iterator[None]:
             del os.environ["JSBSIM_DEBUG"]
         else:
             os.environ["JSBSIM_DEBUG"] = old
+
+
+@contextmanager
+def _stdout_fd_silenced() -> Iterator[None]:
+    """Send file descriptor 1 to /dev/null: JSBSim's C++ trim reports ("Sorry, udot doesn't
+    appear to be trimmable") go to std::cout whatever the debug level; the outcome is kept
+    in ``JsbsimDynamics.trimmed`` instead."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
 
 
 class _Aircraft:
@@ -278,7 +296,8 @@ class JsbsimDynamics:
         for prop in _TRIM_PROPS:  # the trim starts from zero trims, not the last episode's
             fdm[prop] = 0.0
         try:
-            fdm.do_trim(1)  # full trim: steady flight at this gamma, wings level
+            with _stdout_fd_silenced():
+                fdm.do_trim(1)  # full trim: steady flight at this gamma, wings level
             self.trimmed[i] = True
         except jsbsim.TrimFailureError:
             self.trimmed[i] = False  # fly on untrimmed: the autopilot settles it
