@@ -5,7 +5,8 @@ Per episode:
 - ``captured``: ``d <= d_th`` reached before the time limit (the paper's "success");
 - ``time_to_capture_s``: simulated time of the first step in capture (None if never);
 - ``hold_ratio``: share of the steps from capture on with ``d <= d_th`` (0 if never);
-- ``tracking_success``: captured, in track at the end and ``hold_ratio >= 0.9``;
+- ``tracking_success``: captured, still in track when the 400 s run out (an episode ended
+  by leaving the map, a crash or a divergence is no success) and ``hold_ratio >= 0.9``;
 - ``mean_reward``, ``episode_return``, ``mean_distance_m``, ``final_distance_m``;
 - ``bha_mean``: mean behaviour angle ``arccos(u . n) / pi`` in [0, 1] with ``u`` the unit
   acceleration command and ``n`` the unit line of sight; < 0.5 means toward the target.
@@ -114,7 +115,8 @@ class EpisodeStats:
             "time_to_capture_s": capture_step * self.tau_s if captured else None,
             "hold_ratio": float(hold),
             "in_track_at_end": in_track_end,
-            "tracking_success": bool(captured and in_track_end and hold >= self.success_hold),
+            "tracking_success": bool(captured and in_track_end and hold >= self.success_hold
+                                     and termination == "time_limit"),
             "steps": n_steps,
             "episode_return": float(s[0]),
             "mean_reward": float(s[0] / steps),

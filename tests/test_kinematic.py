@@ -45,6 +45,20 @@ def test_speed_stays_in_band(tau, v0, actions):
         assert 100.0 * (1 - 1e-12) <= s <= 300.0 * (1 + 1e-12)
 
 
+@given(TAU, start_velocity(120.0, 400.0), st.lists(action, min_size=1, max_size=20))
+def test_speed_floor_never_inflates_the_load_factor(tau, v0, actions):
+    """With a speed floor the achieved load factors stay inside the overload bounds:
+    |nz| <= n_f and |ny| <= sqrt(n_f^2 - 1) (the floor restores speed along the track)."""
+    d = dyn(tau, v_min=120.0, v_max=400.0)
+    d.reset(np.array([[0.0, 0.0, 4000.0]]), v0[None, :])
+    cmd = AccelerationCommand(8.0, 8.0)
+    for a in actions:
+        d.step(cmd.to_enu(validate_action(a, 1), d.vel_mps))
+        assert abs(d.nz[0]) <= 8.0 + 1e-9
+        assert abs(d.ny[0]) <= np.sqrt(63.0) + 1e-9
+        assert np.linalg.norm(d.vel_mps[0]) >= 120.0 * (1 - 1e-12)
+
+
 @given(start_velocity(0.0, 300.0), arrays(np.float64, 3, elements=st.floats(-1e4, 1e4)))
 def test_speed_clamp_rescales_and_keeps_phi_ca(v0, a_cmd):
     """Any command: |v1| <= v_max, and the effective acceleration satisfies v1 = v0 + tau a."""

@@ -148,7 +148,8 @@ def test_summarize():
         assert key in s
     assert s["episodes"] == 3
     assert s["capture_rate"] == pytest.approx(2 / 3)
-    assert s["tracking_success_rate"] == pytest.approx(2 / 3)
+    # the crashed episode held the target but did not last: no tracking success
+    assert s["tracking_success_rate"] == pytest.approx(1 / 3)
     assert s["hold_ratio"] == pytest.approx(1.0)  # over captured episodes only
     assert s["time_to_capture_s"] == pytest.approx((1 + 2) * TAU / 2)
     assert s["mean_distance_m"] == pytest.approx((1000 + 5000 + 1300) / 3)
@@ -157,3 +158,12 @@ def test_summarize():
     assert summarize([run([5000])])["time_to_capture_s"] is None
     with pytest.raises(ValueError, match="no episodes"):
         summarize([])
+
+
+def test_an_episode_cut_short_is_no_tracking_success():
+    """Captured and in track to the end, but ended by leaving the map: not a success."""
+    for word, success in (("time_limit", True), ("out_of_bounds", False), ("crashed", False),
+                          ("diverged", False)):
+        m = run([1000] * 10, termination=word)
+        assert m["captured"] and m["in_track_at_end"]
+        assert m["tracking_success"] is success

@@ -5,9 +5,12 @@ map at the pole of a sphere of radius R; local axes x east, y north, z up), and:
 
     X_{k+1} = Phi_CA X_k,   Phi_CA = [[I, tau I, tau^2/2 I], [0, I, tau I], [0, 0, I]]
 
-After the velocity update the speed is kept in ``[v_min, v_max]`` by rescaling, and the
-effective acceleration ``a = (v_{k+1} - v_k) / tau`` replaces the command, so position,
-velocity and acceleration always satisfy ``Phi_CA`` exactly. With ``clip=True`` (the
+After the velocity update the speed is kept in ``[v_min, v_max]``: above v_max the
+velocity is rescaled (the paper's rule); below v_min (0 in the paper's profile) the part
+across the old velocity is kept and the along-track part restored, so the speed floor
+never inflates a turn beyond the overload bounds. The effective acceleration
+``a = (v_{k+1} - v_k) / tau`` replaces the command, so position, velocity and
+acceleration always satisfy ``Phi_CA`` exactly. With ``clip=True`` (the
 paper's map rule) x, y are then clamped to the map and h to the altitude band (the
 velocity is kept); otherwise the caller checks the map (rule ``terminate``).
 
@@ -103,8 +106,28 @@ def ca_step_rows(p_ec: np.ndarray, vel: np.ndarray, acc: np.ndarray, a_cmd: np.n
         v1y = v0y + tau * a_cmd[i, 1]
         v1z = v0z + tau * a_cmd[i, 2]
         speed = math.sqrt(v1x * v1x + v1y * v1y + v1z * v1z)
-        if speed > 0.0:
-            k = min(max(speed, v_min[i]), v_max[i]) / speed
+        s0 = math.sqrt(v0x * v0x + v0y * v0y + v0z * v0z)
+        if speed > v_max[i]:  # the paper's rule: rescale onto v_max
+            k = v_max[i] / speed
+            v1x *= k
+            v1y *= k
+            v1z *= k
+        elif speed < v_min[i] and s0 > 0.0:
+            # speed floor: keep the turn (the part across the old velocity) and give the
+            # along-track part what brings the speed back to v_min; rescaling would inflate
+            # the turn beyond the overload bounds
+            ux, uy, uz = v0x / s0, v0y / s0, v0z / s0
+            along = v1x * ux + v1y * uy + v1z * uz
+            px, py, pz = v1x - along * ux, v1y - along * uy, v1z - along * uz
+            perp = math.sqrt(px * px + py * py + pz * pz)
+            if perp >= v_min[i]:
+                k = v_min[i] / perp
+                v1x, v1y, v1z = px * k, py * k, pz * k
+            else:
+                along = math.sqrt(v_min[i] * v_min[i] - perp * perp)
+                v1x, v1y, v1z = px + along * ux, py + along * uy, pz + along * uz
+        elif speed < v_min[i] and speed > 0.0:
+            k = v_min[i] / speed
             v1x *= k
             v1y *= k
             v1z *= k
