@@ -75,6 +75,7 @@ def compare_dynamics(policies: list[str], *, level: int = 3, target: str = "rand
                 "capture_rate": s["capture_rate"],
                 "tracking_success_rate": s["tracking_success_rate"],
                 "mean_distance_m": s["mean_distance_m"],
+                "mean_length_s": float(np.mean([e["steps"] for e in eps]) * sc.episode.cycle_s),
                 "nz_max_abs": s["nz_max_abs"],
                 "accel_error_rms_mps2": {"lateral": float(rms[0]), "tangential": float(rms[1]),
                                          "normal": float(rms[2])},
@@ -95,8 +96,9 @@ def compare_dynamics(policies: list[str], *, level: int = 3, target: str = "rand
 def comparison_table(result: dict[str, Any]) -> str:
     """A Markdown table of :func:`compare_dynamics`'s result."""
     lines = ["| policy | back end | capture | tracking success | mean distance [m] | "
-             "max abs nz [g] | accel RMS error lat/tan/nor [m/s^2] | terminations |",
-             "|---|---|---:|---:|---:|---:|---|---|"]
+             "mean length [s] | max abs nz [g] | accel RMS error lat/tan/nor [m/s^2] | "
+             "terminations |",
+             "|---|---|---:|---:|---:|---:|---:|---|---|"]
     for name, per in result["policies"].items():
         for dyn in BACKENDS:
             r = per[dyn]
@@ -104,8 +106,9 @@ def comparison_table(result: dict[str, Any]) -> str:
             terms = ", ".join(f"{k} {v}" for k, v in sorted(r["terminations"].items()))
             lines.append(f"| {name} | {dyn} | {r['capture_rate']:.1%} | "
                          f"{r['tracking_success_rate']:.1%} | {r['mean_distance_m']:.0f} | "
-                         f"{r['nz_max_abs']:.2f} | {e['lateral']:.1f} / {e['tangential']:.1f} / "
-                         f"{e['normal']:.1f} | {terms} |")
+                         f"{r['mean_length_s']:.0f} | {r['nz_max_abs']:.2f} | "
+                         f"{e['lateral']:.1f} / {e['tangential']:.1f} / {e['normal']:.1f} | "
+                         f"{terms} |")
     lines.append("")
     times = result["divergence_times_s"]
     lines.append("| policy | " + " | ".join(f"t = {t:g} s" for t in times) + " |")
