@@ -21,7 +21,43 @@ it can honour, as a fly-by-wire control law does):
 
 * Load factor: the nz target stops at ``n_f - nz_margin_g`` and a predictive g-limiter
   acts above ``n_f - nz_limit_margin_g``; achieved ``|Nz| <= n_f + 0.35 g`` (``NZ_TOL_G`` in
-  the tests; measured worst n_f + 0.27 g).
+  the tests; measured worst n_f + 0.27 g under saturated commands). Over the 200-episode
+  guidance evaluations below (seed 0): pursuit 7.68 g, pn 7.76 g; pursuit-speed
+  still 8.62 g in one episode (272 m/s, level, ~35 kPa, a 5.4 -> 8.6 -> 4.6 g swing in one
+  agent step: not the mechanism below, and not fixed here).
+
+  JSBSim's F-16 has no 9 g limiter of its own: ``fcs/elevator-cmd-norm`` goes almost
+  straight to the stabilator (plus a pitch-rate/g PID and an alpha term, 0.3 s full-travel
+  actuator), so whatever holds the limit is this law. Pursuit/PN baselines over 200
+  episodes (``compare-dynamics``) used to reach 12.8 g: near-vertical dives at 380 m/s,
+  then a saturated pull-out toward the map's floor at ~400-450 m. Per FDM step that was an
+  elevator limit cycle, not a pull beyond the ceiling (the nz target sat at 6.75 g): the
+  elevator command banged between -1 and +1, the rate-limited stabilator lagged half a
+  period and nz swung between -3 g and 12.8 g every 0.4 s. Two causes:
+
+  - trigger: near the vertical the Euler bank the bank loop follows is singular
+    (``d(phi)/dt = p + tan(theta) (q sin(phi) + r cos(phi))``, tan(theta) ~ 10 at 84 deg),
+    so pitching swings the measured bank, the bank loop rolls hard at 7 g and the
+    roll-pitch coupling kicks nz (8.5-8.6 g peaks where it stopped there);
+  - sustainer: at ~80 kPa the nz loop's proportional gain, scaled only by ``qref / qbar``,
+    was still high enough to keep a large oscillation going through the actuator's rate
+    limit (small disturbances died out, which is why trimmed pull-outs were fine).
+    Dropping kp alone (``nz_kp_per_g`` x 0.25) ended an established cycle; the limiter,
+    its lead, the integrator and the roll unloading did not.
+
+  Fixes: above ``nz_kp_knee_qbar_pa`` (40 kPa) the proportional gain's scale falls as
+  ``(qref / knee) (knee / qbar) ** nz_gain_scale_power`` instead of ``qref / qbar`` (power
+  3: 0.09 instead of 0.35 at 80 kPa; the integrator and the g-limiter keep ``qref /
+  qbar``, so the pull-out nz holds, and nothing changes below the knee, the step
+  responses at qref included; a power-2 law from qref on was tried and left nz creeping
+  0.7 g over its target at 45 kPa, kicked to 8.6 g by a roll). And above
+  ``vertical_above_gamma_deg`` of flight-path angle the bank loop leaves the Euler bank
+  ("vertical mode"): the roll error is the angle about the velocity from the body's up
+  axis to the required perpendicular force (vectors, well defined in vertical flight),
+  rolled ``vertical_roll_fraction`` of it per agent step at a constant roll-rate demand,
+  with the nz target that force's magnitude (so the nz loop alone, with its limiter,
+  holds the limit there). |Ny| (rudder loop unchanged) stays
+  under the tests' 2.5 g.
 * Speed floor (energy / alpha protection), on the *predicted* speed
   ``v_p = v + v_protect_lead_s * min(dv/dt, 0)`` (dv/dt measured over the last agent step):
 
@@ -71,6 +107,8 @@ class AutopilotGains:
     nz_kp_per_g: float  # elevator cmd (nose-up positive here) per g of nz error
     nz_ki_per_g_s: float  # elevator integrator gain per (g s)
     nz_gain_ref_qbar_pa: float  # nz_kp/nz_ki hold at this dynamic pressure [Pa]; scaled by qref/q
+    nz_kp_knee_qbar_pa: float  # above this dynamic pressure nz_kp falls faster than 1/q [Pa]
+    nz_gain_scale_power: float  # ... as (qref/knee) (knee/q)**power (>= 1; see schedule)
     nz_gain_scale_min: float  # lower clamp of the qref/q gain scale (high speed)
     nz_gain_scale_max: float  # upper clamp of the qref/q gain scale (low speed)
     nz_ff_per_g: float  # elevator feed-forward per g of nz target above 1 g
@@ -84,6 +122,8 @@ class AutopilotGains:
     nz_rate_filter_s: float  # time constant of the first-order filter on d(nz)/dt [s]
     roll_unload_power: float  # while rolling, nz target above 1 g x cos(bank error)**power
     bank_hold_below_g: float  # |f_perp| below this [g]: bank target is held (direction undefined)
+    vertical_above_gamma_deg: float  # |flight-path angle| above this: vertical mode [deg]
+    vertical_roll_fraction: float  # vertical mode: part of the roll error taken per agent step
     beta_kp_per_rad: float  # rudder cmd per rad of sideslip
     speed_kp_per_mps: float  # throttle cmd per m/s of speed error
     speed_ki_per_mps_s: float  # throttle integrator gain per (m/s s)
@@ -124,6 +164,9 @@ class AutopilotGains:
                 raise ValueError(f"{where}: autopilot gain {key!r} must be finite, got {raw!r}")
             values[key] = value
         gains = cls(**values)
+        if gains.nz_gain_scale_power < 1.0:
+            raise ValueError(f"{where}: autopilot gain 'nz_gain_scale_power' must be >= 1, "
+                             f"got {gains.nz_gain_scale_power}")
         if gains.nz_min_g > 0.0:
             raise ValueError(
                 f"{where}: autopilot gain 'nz_min_g' must be <= 0, got {gains.nz_min_g}"
@@ -171,6 +214,7 @@ class Autopilot:
         self._nz_limit_g = n_f - gains.nz_limit_margin_g
         self._nz_rate_alpha = dt_s / (gains.nz_rate_filter_s + dt_s)
         self._speedbrake_below = -gains.speedbrake_below_error_mps
+        self._vertical_below_cos = math.cos(math.radians(gains.vertical_above_gamma_deg))
         self.v_min_mps = v_min_mps
         self.v_max_mps = v_max_mps
         self._ref_lo = min(v_min_mps + gains.speed_ref_margin_mps, v_max_mps)
@@ -195,33 +239,54 @@ class Autopilot:
         self.speed_trend_mps2 = 0.0  # measured dv/dt over the last fly() call [m/s^2]
         self.gamma_limit_rad = 0.5 * math.pi  # flight-path angle limit of the protection [rad]
         self.gamma_protect_active = False  # did the last command's climb get limited
+        self.vertical_mode = False  # near-vertical flight: roll on the body axis, not Euler bank
+        self.vertical_roll_err_rad = 0.0  # vertical mode: roll error about the velocity [rad]
         self.schedule(0.0)
 
     def schedule(self, qbar_pa: float) -> None:
         """Scale the nz loop's gains with dynamic pressure ``qbar_pa`` [Pa] (once per agent step).
 
         Elevator effectiveness grows with dynamic pressure, so the gains are held at
-        ``nz_gain_ref_qbar_pa`` and scaled by ``qref / qbar`` (clamped); ``qbar <= 0`` gives
-        the unscaled gains.
+        ``nz_gain_ref_qbar_pa`` and scaled by ``qref / qbar`` (clamped); above qref the
+        proportional gain falls faster, as ``(qref / qbar) ** nz_gain_scale_power``
+        (clamped): with 1/q alone it sustained an elevator limit cycle through the
+        stabilator's rate limit at ~80 kPa (module docstring). ``qbar <= 0`` gives the
+        unscaled gains.
         """
         g = self.gains
-        scale = 1.0
+        scale = kp_scale = 1.0
         if qbar_pa > 0.0:
-            scale = _clip(g.nz_gain_ref_qbar_pa / qbar_pa, g.nz_gain_scale_min, g.nz_gain_scale_max)
+            ratio = g.nz_gain_ref_qbar_pa / qbar_pa
+            scale = _clip(ratio, g.nz_gain_scale_min, g.nz_gain_scale_max)
+            kp_scale = scale
+            knee = g.nz_kp_knee_qbar_pa
+            if qbar_pa > knee:  # above the knee kp falls faster than 1/q (module docstring)
+                kp_scale = _clip(
+                    g.nz_gain_ref_qbar_pa / knee * (knee / qbar_pa) ** g.nz_gain_scale_power,
+                    g.nz_gain_scale_min,
+                    g.nz_gain_scale_max,
+                )
         self.nz_gain_scale = scale
-        self._nz_kp = scale * g.nz_kp_per_g
+        self._nz_kp = kp_scale * g.nz_kp_per_g
         self._nz_ki_dt = scale * g.nz_ki_per_g_s * self.dt_s
         self._nz_klim = scale * g.nz_limit_gain_per_g
 
     def set_command(
-        self, accel_cmd_enu: tuple[float, float, float], vel_enu_mps: tuple[float, float, float]
+        self,
+        accel_cmd_enu: tuple[float, float, float],
+        vel_enu_mps: tuple[float, float, float],
+        lift_dir_enu: tuple[float, float, float] | None = None,
     ) -> None:
         """Turn one ENU acceleration command [m/s^2] into targets (once per agent step).
 
         ``vel_enu_mps`` is the current ENU velocity [m/s]. The perpendicular specific force
         ``|a_perp - g_perp|`` is clamped to the nz ceiling (``n_f - nz_margin_g``, lower
         near v_min) after its upward (flight-path) part has been limited by the climb
-        protection (see the module docstring).
+        protection (see the module docstring). Near vertical flight (``|gamma| >
+        vertical_above_gamma_deg``, vertical mode) the bank target is not used: the roll
+        error is the angle about the velocity from ``lift_dir_enu``, the body's up axis
+        (-z_body) in ENU, to that force (see :meth:`_vertical_targets`; targets held when
+        it is None).
         """
         ax, ay, az = accel_cmd_enu
         vx, vy, vz = vel_enu_mps
@@ -256,39 +321,90 @@ class Autopilot:
         horiz = math.hypot(ux, uy)
         if horiz > 1e-9:
             lat_x, lat_y = uy / horiz, -ux / horiz  # (sin phi, -cos phi, 0)
-        else:  # vertical flight: keep the previous bank, lateral axis undefined
-            return
-        f_lat = px * lat_x + py * lat_y
-        # Z_c = X_c x Y_c = (-cos phi sin theta, -sin phi sin theta, cos theta)
-        f_nor = (-(px * ux + py * uy) * uz) / horiz + pz * horiz
-        # climb protection: the normal specific force may not turn the flight path up faster
-        # than d(gamma)/dt = -(gamma - limit) / T (nose toward the horizon when slow and high)
-        gamma = math.asin(uz if uz < 1.0 else 1.0)
-        gamma_rate_max = (gamma_lim - gamma) / g.gamma_recovery_time_s
-        push_max = -math.radians(g.gamma_push_rate_max_deg_s)
-        if gamma_rate_max < push_max:
-            gamma_rate_max = push_max
-        f_nor_max = speed * gamma_rate_max + G_MPS2 * horiz  # kinematic a_nor = f_nor - g cos
-        self.gamma_protect_active = f_nor > f_nor_max
-        if self.gamma_protect_active:
-            f_nor = f_nor_max
-        f_perp_g = math.hypot(f_lat, f_nor) / G_MPS2
-        if f_perp_g >= g.bank_hold_below_g:
-            if f_nor < 0.0 and f_perp_g <= -g.nz_min_g:
-                # small downward force: push (negative nz) rather than roll inverted
-                self.bank_target_rad = math.atan2(-f_lat, -f_nor)
-                self.nz_target_g = -f_perp_g
-            else:
-                self.bank_target_rad = math.atan2(f_lat, f_nor)
-                self.nz_target_g = min(f_perp_g, ceiling)
+            f_lat = px * lat_x + py * lat_y
+            # Z_c = X_c x Y_c = (-cos phi sin theta, -sin phi sin theta, cos theta)
+            f_nor = (-(px * ux + py * uy) * uz) / horiz + pz * horiz
+            # climb protection: the normal specific force may not turn the flight path up
+            # faster than d(gamma)/dt = -(gamma - limit) / T (nose toward the horizon when
+            # slow and high)
+            gamma = math.asin(uz if uz < 1.0 else 1.0)
+            gamma_rate_max = (gamma_lim - gamma) / g.gamma_recovery_time_s
+            push_max = -math.radians(g.gamma_push_rate_max_deg_s)
+            if gamma_rate_max < push_max:
+                gamma_rate_max = push_max
+            f_nor_max = speed * gamma_rate_max + G_MPS2 * horiz  # kinematic a_nor = f_nor - g cos
+            self.gamma_protect_active = f_nor > f_nor_max
+            if self.gamma_protect_active:
+                # the protected perpendicular force, back in ENU
+                dn = f_nor_max - f_nor
+                px -= dn * uz * ux / horiz
+                py -= dn * uz * uy / horiz
+                pz += dn * horiz
+                f_nor = f_nor_max
+        else:  # exactly vertical: lateral axis undefined (vertical mode below)
+            f_lat = f_nor = 0.0
+            self.gamma_protect_active = False
+        self.vertical_mode = horiz < self._vertical_below_cos
+        if self.vertical_mode:
+            # near-vertical flight: the Euler bank is singular (d(phi)/dt = p + tan(theta) x
+            # (q sin(phi) + r cos(phi))): pitching makes the measured bank swing, the bank loop
+            # rolls the aircraft at high g and that couples into a pitch limit cycle. Here
+            # the roll error comes from vectors instead (see _vertical_targets)
+            self._vertical_targets(px, py, pz, ux, uy, uz, lift_dir_enu, ceiling)
         else:
-            # direction of the required lift undefined: hold the bank target, signed nz
-            self.nz_target_g = math.copysign(f_perp_g, f_nor * math.cos(self.bank_target_rad))
+            f_perp_g = math.hypot(f_lat, f_nor) / G_MPS2
+            if f_perp_g >= g.bank_hold_below_g:
+                if f_nor < 0.0 and f_perp_g <= -g.nz_min_g:
+                    # small downward force: push (negative nz) rather than roll inverted
+                    self.bank_target_rad = math.atan2(-f_lat, -f_nor)
+                    self.nz_target_g = -f_perp_g
+                else:
+                    self.bank_target_rad = math.atan2(f_lat, f_nor)
+                    self.nz_target_g = min(f_perp_g, ceiling)
+            else:
+                # direction of the required lift undefined: hold the bank target, signed nz
+                self.nz_target_g = math.copysign(f_perp_g, f_nor * math.cos(self.bank_target_rad))
         # tangential acceleration moves the speed reference; kinematic a_tan = f_tan - g_tan
         self.speed_rate_mps2 = f_tan - G_MPS2 * uz
         self.speed_ref_mps = _clip(
             self.speed_ref_mps, speed - g.speed_ref_window_mps, speed + g.speed_ref_window_mps
         )
+
+    def _vertical_targets(
+        self, px: float, py: float, pz: float, ux: float, uy: float, uz: float,
+        lift_dir_enu: tuple[float, float, float] | None, ceiling: float,
+    ) -> None:
+        """Vertical mode: targets from the required perpendicular specific force ``p``
+        [m/s^2] and the body's up axis ``lift_dir_enu`` (ENU), both made perpendicular to
+        the velocity ``u``: the roll error is the angle about ``u`` from the up axis to
+        ``p`` (to ``-p`` for a small downward force, pushed with negative nz, as in
+        :meth:`set_command`) and the nz target is ``|p|`` (clamped as there). Below
+        ``bank_hold_below_g`` of force, or without ``lift_dir_enu``: no roll, nz target
+        ``p`` along the up axis."""
+        g = self.gains
+        self.vertical_roll_err_rad = 0.0
+        if lift_dir_enu is None:
+            return
+        lx, ly, lz = lift_dir_enu
+        along = lx * ux + ly * uy + lz * uz
+        lx, ly, lz = lx - along * ux, ly - along * uy, lz - along * uz
+        norm = math.sqrt(lx * lx + ly * ly + lz * lz)
+        if norm < 0.5:  # (|alpha| or |beta| > 60 deg: no lift direction to speak of)
+            return
+        lx, ly, lz = lx / norm, ly / norm, lz / norm
+        f_up = (px * lx + py * ly + pz * lz) / G_MPS2  # along the up axis [g]
+        # (up x p) . u: positive when p is to the right of the up axis (roll right)
+        f_side = ((ly * pz - lz * py) * ux + (lz * px - lx * pz) * uy
+                  + (lx * py - ly * px) * uz) / G_MPS2
+        f_perp_g = math.hypot(f_up, f_side)
+        if f_perp_g < g.bank_hold_below_g:
+            self.nz_target_g = f_up
+        elif f_up < 0.0 and f_perp_g <= -g.nz_min_g:
+            self.vertical_roll_err_rad = math.atan2(-f_side, -f_up)
+            self.nz_target_g = -f_perp_g
+        else:
+            self.vertical_roll_err_rad = math.atan2(f_side, f_up)
+            self.nz_target_g = min(f_perp_g, ceiling)
 
     def step(
         self, bank_rad: float, nz_g: float, beta_rad: float, speed_mps: float
@@ -348,6 +464,11 @@ class Autopilot:
         two_pi = 2.0 * pi
         g = self.gains
         bank_t = self.bank_target_rad
+        vertical = self.vertical_mode
+        # vertical mode: constant roll-rate demand that takes vertical_roll_fraction of the
+        # roll error in one agent step (F-16 FBW: aileron cmd 1 = pi rad/s)
+        vert_err = self.vertical_roll_err_rad
+        vert_ail = g.vertical_roll_fraction * vert_err / (pi * max(n_steps, 1) * self.dt_s)
         nz_target_g = self.nz_target_g
         nz_base = nz_target_g if nz_target_g < 1.0 else 1.0
         nz_excess = nz_target_g - nz_base
@@ -387,15 +508,18 @@ class Autopilot:
         for _ in range(n_steps):
             n_done += 1
             # bank -> aileron (roll-rate demand); bank error wrapped to (-pi, pi]
-            err = bank_t - get_bank()  # both in [-pi, pi]
-            if err > pi:
-                err -= two_pi
-            elif err < -pi:
-                err += two_pi
+            if vertical:
+                err = vert_err
+            else:
+                err = bank_t - get_bank()  # both in [-pi, pi]
+                if err > pi:
+                    err -= two_pi
+                elif err < -pi:
+                    err += two_pi
             # roll authority shrinks with load factor (as in the F-16 FLCS)
             load = ((nz if nz >= 0.0 else -nz) - 1.0) * inv_nf1
             ail_max = 1.0 - ail_drop * (0.0 if load < 0.0 else 1.0 if load > 1.0 else load)
-            ail = bank_kp * err
+            ail = vert_ail if vertical else bank_kp * err
             ail = -ail_max if ail < -ail_max else ail_max if ail > ail_max else ail
             # roll, then pull: the nz target's part above 1 g x cos(bank error)**p (none of
             # it beyond 90 deg); rolling at high g couples into nz spikes above n_f

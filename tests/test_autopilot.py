@@ -171,3 +171,51 @@ def test_full_throttle_below_speed_floor(ap, profile):
     ap.speed_ref_mps = profile.v_min_mps  # even a reference at the floor: full throttle
     *_, thr, _ = ap.step(0.0, 1.0, 0.0, profile.v_min_mps)
     assert thr == 1.0
+
+
+def test_kp_falls_faster_than_one_over_qbar_above_knee(ap):
+    g = ap.gains
+    qref, knee = g.nz_gain_ref_qbar_pa, g.nz_kp_knee_qbar_pa
+    ap.schedule(qref)
+    assert ap._nz_kp == pytest.approx(g.nz_kp_per_g)
+    ap.schedule(0.5 * qref)  # below qref: 1/q (clamped)
+    assert ap._nz_kp == pytest.approx(min(2.0, g.nz_gain_scale_max) * g.nz_kp_per_g)
+    ap.schedule(knee)  # still 1/q at the knee
+    assert ap._nz_kp == pytest.approx(qref / knee * g.nz_kp_per_g)
+    q = 80000.0  # ~380 m/s near sea level: faster than 1/q for kp, 1/q for the rest
+    ap.schedule(q)
+    expected = qref / knee * (knee / q) ** g.nz_gain_scale_power
+    assert ap._nz_kp == pytest.approx(max(expected, g.nz_gain_scale_min) * g.nz_kp_per_g)
+    assert ap._nz_kp < qref / q * g.nz_kp_per_g
+    assert ap._nz_ki_dt == pytest.approx(qref / q * g.nz_ki_per_g_s * ap.dt_s)
+    assert ap._nz_klim == pytest.approx(qref / q * g.nz_limit_gain_per_g)
+
+
+def test_gain_scale_power_below_one_rejected(profile):
+    with pytest.raises(ValueError, match="nz_gain_scale_power"):
+        AutopilotGains.from_mapping({**profile.autopilot, "nz_gain_scale_power": 0.5})
+
+
+def test_vertical_dive_rolls_on_vectors_not_euler_bank(ap, profile):
+    # straight down (Euler bank undefined), body up axis pointing north; a command to
+    # accelerate east needs the lift east: roll 90 deg right (north -> east about "down")
+    v = (0.0, 1.0, -380.0)
+    ap.set_command((5.0 * G_MPS2, 0.0, 0.0), v, lift_dir_enu=(0.0, 1.0, 0.0))
+    assert ap.vertical_mode
+    assert ap.vertical_roll_err_rad == pytest.approx(math.pi / 2, abs=0.01)
+    assert ap.nz_target_g == pytest.approx(5.0, abs=0.05)
+    # lift already east: no roll, nz target the (clamped) force
+    ap.set_command((profile.n_f * G_MPS2, 0.0, 0.0), v, lift_dir_enu=(1.0, 0.0, 0.0))
+    assert ap.vertical_roll_err_rad == pytest.approx(0.0, abs=0.01)
+    assert ap.nz_target_g == pytest.approx(ap.nz_max_g)
+    # inner loop: constant roll-rate demand to the right, no Euler bank used
+    ap.set_command((5.0 * G_MPS2, 0.0, 0.0), v, lift_dir_enu=(0.0, 1.0, 0.0))
+    ail, *_ = ap.step(-3.0, 1.0, 0.0, 380.0)  # (a wild Euler bank is ignored)
+    assert ail > 0.0
+
+
+def test_not_vertical_below_threshold(ap):
+    gamma = math.radians(ap.gains.vertical_above_gamma_deg - 5.0)
+    v = 380.0 * np.array([0.0, math.cos(gamma), -math.sin(gamma)])
+    ap.set_command((0.0, 0.0, 5.0 * G_MPS2), tuple(v), lift_dir_enu=(0.0, 0.0, 1.0))
+    assert not ap.vertical_mode

@@ -206,3 +206,35 @@ def test_saturated_commands_respect_load_limits(profile, dyn, speed_mps, height_
     assert peak <= profile.n_f + NZ_TOL_G
     assert peak_y <= NY_MAX_G
     assert peak > 0.6 * profile.n_f  # it did pull hard (less at 150 m/s: alpha limit)
+
+
+@pytest.mark.parametrize("dive_deg, height_m, rotate_rad", [
+    (45.0, 1500.0, 0.0), (60.0, 2000.0, 0.0), (60.0, 3000.0, 0.2), (84.0, 3500.0, 0.2),
+])
+def test_steep_fast_dive_pull_out_respects_load_limits(profile, dyn, dive_deg, height_m,
+                                                       rotate_rad):
+    """Saturated upward command from a steep dive at 380 m/s and low altitude (dynamic
+    pressure up to ~85 kPa, three times the nz gains' reference): the case of guidance
+    pulling out toward the map's floor. The lift direction may first rotate (``rotate_rad``
+    per agent step, as guidance turning in the dive does), which near the vertical is
+    where the Euler bank is singular. The back end's ``nz``/``ny`` are the largest |.| over
+    each agent step's FDM steps, so every FDM step is checked. Before the fix, the nz loop's
+    proportional gain at this dynamic pressure sustained an elevator limit cycle (nz
+    swinging between -3 g and 12.8 g every 0.4 s) once a large transient had excited it."""
+    box = AccelerationCommand(profile.n_f, profile.n_g)
+    gamma = math.radians(-dive_deg)
+    dyn.reset(np.array([[0.0, 0.0, height_m]]),
+              np.array([[0.0, 380.0 * math.cos(gamma), 380.0 * math.sin(gamma)]]))
+    peak = peak_y = 0.0
+    for k in range(30):
+        ang = rotate_rad * min(k, 10)
+        action = (np.array([[math.sin(ang), 0.0, math.cos(ang)]]) if k < 10
+                  else np.array([[0.0, 0.0, 1.0]]))
+        dyn.step(box.to_enu(action, dyn.vel_mps))
+        assert dyn.status[0] == Status.OK, (k, dyn.pos_m[0])
+        peak = max(peak, abs(dyn.nz[0]))
+        peak_y = max(peak_y, abs(dyn.ny[0]))
+    assert peak <= profile.n_f + NZ_TOL_G
+    assert peak_y <= NY_MAX_G
+    assert peak > 0.8 * profile.n_f  # it did pull hard
+    assert dyn.vel_mps[0, 2] > -0.1 * np.linalg.norm(dyn.vel_mps[0])  # and pulled out

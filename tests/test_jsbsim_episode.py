@@ -64,3 +64,39 @@ def test_pursuit_episode_runs_to_time_limit_within_limits():
     assert speed_arr.min() >= profile.v_min_mps - V_MIN_TOL_MPS, speed_arr.min()
     assert speed_arr.max() <= profile.v_max_mps + V_MAX_TOL_MPS, speed_arr.max()
     assert nz_arr.max() > 0.6 * profile.n_f  # it did pull hard
+
+
+# Episodes 104-111 of the 200-episode `compare-dynamics` evaluation (seed 0, level 3,
+# random target, pursuit; episode i is row i % 8 of chunk i // 8): in episode 108 (row 4)
+# guidance rolls the lift around in a near-vertical dive at 380 m/s, then pulls out toward
+# the map's 500 m floor with a saturated upward command. Before the fix the Euler-bank
+# singularity made the bank loop roll at 7 g, which excited an elevator limit cycle that
+# the nz loop's proportional gain at ~80 kPa kept going: 12.75 g here (12.84 g worst of the
+# 200 episodes). Now 7.35 g (7.4 g worst of the chunk).
+CHUNK_LO, CHUNK_N, CHUNK_STEPS, EVAL_EPISODES = 104, 8, 160, 200
+
+
+def test_guidance_dive_pull_out_chunk_within_load_limits():
+    from fdm_explorer.dynamics.base import Status
+    from fdm_explorer.evaluate import initial_states, resolve
+    from fdm_explorer.sim import TrackingSim
+
+    scenario, profile = resolve("jsbsim", 3, "random", None, "f16", "explorer", "terminate")
+    starts = initial_states(scenario, profile, EVAL_EPISODES, SEED)
+    rows = slice(CHUNK_LO, CHUNK_LO + CHUNK_N)
+    sim = TrackingSim(scenario, profile, "jsbsim", CHUNK_N)
+    obs = sim.reset(np.random.default_rng([SEED, CHUNK_LO]),
+                    ucav_state=(starts["ucav_pos"][rows], starts["ucav_vel"][rows]),
+                    target_state=(starts["target_pos"][rows], starts["target_vel"][rows]))
+    policy = make_baseline("pursuit", scenario, profile, SEED)
+    peak = np.zeros(CHUNK_N)
+    crashed = np.zeros(CHUNK_N, dtype=bool)
+    for _ in range(CHUNK_STEPS):
+        res = sim.step(policy.act(obs))
+        flying = sim.ucav.status != Status.CRASHED  # (a contact step has contact forces)
+        crashed |= ~flying
+        peak = np.where(flying, np.maximum(peak, np.abs(sim.ucav.nz)), peak)
+        obs = res.obs
+    assert not crashed.any()
+    assert peak.max() <= profile.n_f + NZ_TOL_G, peak.round(2)
+    assert peak[4] > 0.8 * profile.n_f  # episode 108 did pull hard

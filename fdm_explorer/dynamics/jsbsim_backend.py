@@ -77,6 +77,8 @@ _STATE_PROPS = {
     "v_east_fps": "velocities/v-east-fps",
     "v_down_fps": "velocities/v-down-fps",
     "qbar_psf": "aero/qbar-psf",
+    "theta_rad": "attitude/theta-rad",
+    "psi_rad": "attitude/psi-rad",
 }
 
 
@@ -350,10 +352,26 @@ class JsbsimDynamics:
 
     def _step_one(self, i: int, cmd: np.ndarray) -> None:
         v = self.vel_mps[i]
-        self._aircraft[i].autopilot.set_command(
-            (float(cmd[0]), float(cmd[1]), float(cmd[2])), (float(v[0]), float(v[1]), float(v[2]))
+        craft = self._aircraft[i]
+        craft.autopilot.set_command(
+            (float(cmd[0]), float(cmd[1]), float(cmd[2])),
+            (float(v[0]), float(v[1]), float(v[2])),
+            self._body_up_enu(i),
         )
         self._fly_one(i)
+
+    def _body_up_enu(self, i: int) -> tuple[float, float, float]:
+        """The body's up axis (-z_body, the positive-nz lift direction) in ENU: a vector
+        that stays well defined in vertical flight, where the Euler bank does not."""
+        s = self._aircraft[i].state_nodes
+        phi = self._aircraft[i].read_nodes["bank_rad"].get_double_value()
+        theta = s["theta_rad"].get_double_value()
+        psi = s["psi_rad"].get_double_value()
+        sf, cf = math.sin(phi), math.cos(phi)
+        st, ct = math.sin(theta), math.cos(theta)
+        sp, cp = math.sin(psi), math.cos(psi)
+        # z_body in NED = (cf st cp + sf sp, cf st sp - sf cp, cf ct); up = -z_body, in ENU
+        return (sf * cp - cf * st * sp, -(cf * st * cp + sf * sp), cf * ct)
 
     def _fly_one(self, i: int) -> None:
         """tau/dt FDM steps with the inner loops closed; then update the state arrays."""
