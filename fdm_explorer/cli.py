@@ -139,7 +139,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                f" --seed {args.seed} --aircraft {args.aircraft} --boundary {args.boundary}")
     print(f"{command}  ({wall:.0f} s)")
     print(comparison_table(res))
-    first = args.policies[0]
+    first = args.figure_policy if args.figure_policy in args.policies else args.policies[-1]
     ex = res["policies"][first]["example"]
     fig = plot_trajectories([(f"{dyn} ({first})", ex[dyn]) for dyn in BACKENDS],
                             load_scenario(args.scenario).map, args.figure,
@@ -191,6 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--boundary", choices=("clip", "terminate"), default="terminate")
     p.add_argument("--scenario", default="explorer")
     p.add_argument("--figure", default="out/compare_dynamics.png")
+    p.add_argument("--figure-policy", default="pursuit-speed",
+                   help="whose episode 0 the figure overlays (default: pursuit-speed)")
     p.add_argument("--json", default=None, help="write the results to this JSON file")
     p.set_defaults(func=_cmd_compare)
     return parser
