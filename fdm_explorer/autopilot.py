@@ -354,13 +354,8 @@ class Autopilot:
         else:
             f_perp_g = math.hypot(f_lat, f_nor) / G_MPS2
             if f_perp_g >= g.bank_hold_below_g:
-                if f_nor < 0.0 and f_perp_g <= -g.nz_min_g:
-                    # small downward force: push (negative nz) rather than roll inverted
-                    self.bank_target_rad = math.atan2(-f_lat, -f_nor)
-                    self.nz_target_g = -f_perp_g
-                else:
-                    self.bank_target_rad = math.atan2(f_lat, f_nor)
-                    self.nz_target_g = min(f_perp_g, ceiling)
+                self.bank_target_rad, self.nz_target_g = self._roll_and_pull(
+                    f_lat, f_nor, f_perp_g, ceiling)
             else:
                 # direction of the required lift undefined: hold the bank target, signed nz
                 self.nz_target_g = math.copysign(f_perp_g, f_nor * math.cos(self.bank_target_rad))
@@ -399,12 +394,19 @@ class Autopilot:
         f_perp_g = math.hypot(f_up, f_side)
         if f_perp_g < g.bank_hold_below_g:
             self.nz_target_g = f_up
-        elif f_up < 0.0 and f_perp_g <= -g.nz_min_g:
-            self.vertical_roll_err_rad = math.atan2(-f_side, -f_up)
-            self.nz_target_g = -f_perp_g
         else:
-            self.vertical_roll_err_rad = math.atan2(f_side, f_up)
-            self.nz_target_g = min(f_perp_g, ceiling)
+            self.vertical_roll_err_rad, self.nz_target_g = self._roll_and_pull(
+                f_side, f_up, f_perp_g, ceiling)
+
+    def _roll_and_pull(self, f_side: float, f_up: float, f_perp_g: float,
+                       ceiling: float) -> tuple[float, float]:
+        """``(roll angle [rad], nz target [g])`` that give the perpendicular force with
+        components ``f_side`` (to the right) and ``f_up`` (any one unit) and size
+        ``f_perp_g`` [g]: a small downward force is pushed with negative nz rather than
+        rolled inverted; a pull is clamped to ``ceiling``."""
+        if f_up < 0.0 and f_perp_g <= -self.gains.nz_min_g:
+            return math.atan2(-f_side, -f_up), -f_perp_g
+        return math.atan2(f_side, f_up), min(f_perp_g, ceiling)
 
     def step(
         self, bank_rad: float, nz_g: float, beta_rad: float, speed_mps: float
