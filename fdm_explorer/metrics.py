@@ -9,8 +9,12 @@ Per episode:
   by leaving the map, a crash or a divergence is no success) and ``hold_ratio >= 0.9``;
 - ``mean_reward``, ``episode_return``, ``mean_distance_m``, ``final_distance_m``;
 - ``bha_mean``: mean behaviour angle ``arccos(u . n) / pi`` in [0, 1] with ``u`` the unit
-  acceleration command and ``n`` the unit line of sight; < 0.5 means toward the target.
-  Where either is undefined (zero command, UCAV on the target) the step counts 0.5;
+  acceleration command and ``n`` the unit line of sight to the target after the move (as
+  the authors compute it); < 0.5 means toward the target. Where either is undefined (zero
+  command, UCAV on the target) the step counts 0.5;
+- ``face_share``: share of the steps that end with the UCAV on a map face (or beyond it,
+  the last step of an ``out_of_bounds`` episode); under ``clip`` the authors' random
+  agent spends ~7.5 % of its steps there;
 - ``nz_max_abs``, ``ny_max_abs``: largest achieved load factors [g];
 - ``control_effort``: mean squared action norm per step;
 - ``termination``: ``time_limit``, ``out_of_bounds``, ``crashed`` or ``diverged``.
@@ -43,7 +47,7 @@ def bha_of(ax: float, ay: float, az: float, lx: float, ly: float, lz: float) -> 
 @kernel
 def update_rows(sums: np.ndarray, counts: np.ndarray, reward: np.ndarray, dist: np.ndarray,
                 accel: np.ndarray, los: np.ndarray, action: np.ndarray, nz: np.ndarray,
-                ny: np.ndarray, d_th: float) -> None:
+                ny: np.ndarray, on_face: np.ndarray, d_th: float) -> None:
     """Row kernel of :meth:`EpisodeStats.update`."""
     for i in range(sums.shape[0]):
         counts[i, 0] += 1
@@ -55,6 +59,8 @@ def update_rows(sums: np.ndarray, counts: np.ndarray, reward: np.ndarray, dist: 
         sums[i, 4] = dist[i]
         sums[i, 5] = max(sums[i, 5], abs(nz[i]))
         sums[i, 6] = max(sums[i, 6], abs(ny[i]))
+        if on_face[i]:
+            sums[i, 7] += 1.0
         inside = dist[i] <= d_th
         if inside and counts[i, 1] < 0:
             counts[i, 1] = counts[i, 0]
@@ -84,8 +90,9 @@ class EpisodeStats:
         self.d_th = capture_distance_m
         self.tau_s = tau_s
         self.success_hold = success_hold_ratio
-        # float sums: reward, distance, bha, effort, last distance, max|nz|, max|ny|
-        self.sums = np.zeros((n, 7))
+        # float sums: reward, distance, bha, effort, last distance, max|nz|, max|ny|,
+        # steps on a face
+        self.sums = np.zeros((n, 8))
         # counts: steps, capture step (-1: not yet), steps from capture on, in track among them
         self.counts = np.zeros((n, 4), dtype=np.int64)
         self.reset()
@@ -97,10 +104,12 @@ class EpisodeStats:
         self.counts[idx, 1] = -1
 
     def update(self, reward: np.ndarray, distance_m: np.ndarray, accel_cmd_enu: np.ndarray,
-               los_m: np.ndarray, action: np.ndarray, nz: np.ndarray, ny: np.ndarray) -> None:
-        """Add one step: ``los_m`` is the line of sight (target - UCAV) the command saw."""
+               los_m: np.ndarray, action: np.ndarray, nz: np.ndarray, ny: np.ndarray,
+               on_face: np.ndarray) -> None:
+        """Add one step: ``los_m`` is the line of sight (target - UCAV) after the move,
+        ``on_face`` (n,) bool whether the UCAV ended the step on a map face."""
         update_rows(self.sums, self.counts, reward, distance_m, accel_cmd_enu, los_m, action,
-                    nz, ny, self.d_th)
+                    nz, ny, on_face, self.d_th)
 
     def episode(self, i: int, termination: str) -> dict[str, Any]:
         """The finished episode ``i``'s metrics as a plain dict (JSON-ready)."""
@@ -126,6 +135,7 @@ class EpisodeStats:
             "nz_max_abs": float(s[5]),
             "ny_max_abs": float(s[6]),
             "control_effort": float(s[3] / steps),
+            "face_share": float(s[7] / steps),
             "termination": termination,
         }
 
@@ -166,5 +176,6 @@ def summarize(episodes: Iterable[dict[str, Any]]) -> dict[str, Any]:
         "bha_mean": mean("bha_mean"),
         "nz_max_abs": float(max(e["nz_max_abs"] for e in eps)),
         "control_effort": mean("control_effort"),
+        "face_share": mean("face_share"),
         "terminations": terms,
     }

@@ -19,7 +19,12 @@ together). Under ``clip`` they aim at the target itself. These keep-inside rules
 simple and leave many episodes ``out_of_bounds`` (see the README's comparison): the
 baselines are references, not a solution of the bounded task.
 
-- ``random``: uniform actions (the paper's reference).
+- ``random``: the paper's reference, the authors' benchmark agent: each cycle a random
+  direction (uniform on the sphere, in the constraint frame's physical acceleration
+  space) at the full magnitude of the overload box along it, i.e. where the ray leaves
+  the ``a_max`` box: one action component is always +-1.
+- ``uniform``: each action component drawn uniformly from [-1, 1] (a weaker, smaller
+  random reference: the mean command is a third of the box).
 - ``pursuit``: pure pursuit: turn the velocity onto the line of sight as fast as the
   overloads allow (dead-beat over one cycle), full thrust.
 - ``pn``: proportional navigation ``a = N * V_c * (omega x los^)`` (N = 4) while the
@@ -40,7 +45,7 @@ import numpy as np
 from fdm_explorer.command import AccelerationCommand
 from fdm_explorer.config import G_MPS2, AircraftProfile, Scenario
 
-BASELINES = ("random", "pursuit", "pn", "pursuit-speed")
+BASELINES = ("random", "uniform", "pursuit", "pn", "pursuit-speed")
 
 
 class Policy(Protocol):
@@ -187,7 +192,25 @@ class _Base:
 
 
 class RandomPolicy(_Base):
+    """The authors' benchmark agent: a random direction at the full magnitude of the box."""
+
     name = "random"
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        _, _, vel, _ = self.decode(obs)
+        # isotropic direction u of the physical acceleration (constraint frame); the ray
+        # t u leaves the box |a_j| <= b_j at t = min_j b_j / |u_j|, i.e. at the action
+        # (u_j / b_j) / max_k |u_k / b_k|
+        u = self.rng.standard_normal((obs.shape[0], 3))
+        frac = u / self.command.bounds(vel)
+        big = np.max(np.abs(frac), axis=1, keepdims=True)
+        return frac / np.maximum(big, 1e-300)
+
+
+class UniformPolicy(_Base):
+    """Each action component uniform in [-1, 1] (not the paper's reference)."""
+
+    name = "uniform"
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         return self.rng.uniform(-1.0, 1.0, size=(obs.shape[0], 3))
@@ -247,8 +270,8 @@ class PursuitSpeedPolicy(_Base):
         return a
 
 
-_POLICIES = {cls.name: cls for cls in (RandomPolicy, PursuitPolicy, ProportionalNavigation,
-                                      PursuitSpeedPolicy)}
+_POLICIES = {cls.name: cls for cls in (RandomPolicy, UniformPolicy, PursuitPolicy,
+                                      ProportionalNavigation, PursuitSpeedPolicy)}
 
 
 def make_baseline(name: str, scenario: Scenario, profile: AircraftProfile,

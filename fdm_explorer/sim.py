@@ -57,7 +57,6 @@ class TrackingSim:
         self.stats = EpisodeStats(n, ep.capture_distance_m, self.tau_s, ep.success_hold_ratio)
         self.check_map = not (scenario.map.boundary == "clip" and self.ucav.can_clip)
         self.step_count = np.zeros(n, dtype=np.int64)
-        self._los = np.zeros((n, 3))  # line of sight seen by the last command [m]
         self.rng = np.random.default_rng()
 
     # ---------------------------------------------------------------- reset
@@ -97,8 +96,7 @@ class TrackingSim:
         self.stats.reset(mask)
         idx = slice(None) if mask is None else mask
         self.step_count[idx] = 0
-        obs, rel, dist, _ = self._observe()
-        self._los[:] = rel
+        obs, _, _, _ = self._observe()
         return obs.copy()
 
     def _observe(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -120,8 +118,9 @@ class TrackingSim:
         if self.check_map:
             self._flag_out_of_map(status)
         obs, rel, dist, reward = self._observe()
-        self.stats.update(reward, dist, a_cmd, self._los, act, self.ucav.nz, self.ucav.ny)
-        np.copyto(self._los, rel)
+        # BHA: the command against the line of sight after the move (authors' code)
+        self.stats.update(reward, dist, a_cmd, rel, act, self.ucav.nz, self.ucav.ny,
+                          self.task.on_face)
         terminated = np.empty(self.n, dtype=bool)
         truncated = np.empty(self.n, dtype=bool)
         finished: dict[int, dict[str, Any]] = {}

@@ -3,10 +3,16 @@
 Each model chooses an action in ``[-1, 1]^3`` every cycle, turned into an acceleration
 by the same command layer as the UCAV's (with the target's own overloads) and
 integrated by the same CA model. The target always obeys the ``clip`` map rule (it is
-the UCAV whose leaving the map may end an episode).
+the UCAV whose leaving the map may end an episode): at a face its outward velocity is
+removed, so it slides along the face or turns off it.
 
-- ``random``: a uniformly random action each cycle (the paper's target); speed in
-  ``[0, speed_mps]``.
+Every model holds its speed (``speed_mps``; ``evasive_speed_mps`` for the evader): the
+CA model's speed clamp and floor both sit at that speed. Only on the cycle it meets a map
+face can a target fly slower (the outward part of its velocity is removed there); the next
+cycle restores the speed along its track.
+
+- ``random``: the paper's target: a random turn each cycle, lateral and normal command
+  fractions drawn uniformly from ``[-1, 1)``, at constant speed.
 - ``straight``: zero action: constant velocity at ``speed_mps``.
 - ``weave``: periodic turns, lateral command ``amplitude * sin(2 pi t / period + phase)``
   with a random phase; constant speed.
@@ -33,8 +39,8 @@ class Target:
         self.n = n
         self.tau_s = tau_s
         self.speed_mps = cfg.evasive_speed_mps if cfg.model == "evasive" else cfg.speed_mps
-        v_min = 0.0 if cfg.model == "random" else self.speed_mps
-        self.dyn = KinematicDynamics(n, tau_s, v_max_mps=self.speed_mps, v_min_mps=v_min,
+        self.dyn = KinematicDynamics(n, tau_s, v_max_mps=self.speed_mps,
+                                     v_min_mps=self.speed_mps,
                                      map_cfg=map_cfg, clip=True)
         self.command = AccelerationCommand(cfg.n_f, cfg.n_g)
         self.phase = np.zeros(n)
@@ -62,7 +68,7 @@ class Target:
                rng: np.random.Generator) -> np.ndarray:
         """The target's action ``(n, 3)`` at times ``t_s`` (n,) given the UCAV positions."""
         a = self._action
-        if self.model == "random":
+        if self.model == "random":  # random turns; the speed is held by the CA speed limits
             rng.random(out=a)
             _to_signed(a)
         elif self.model == "straight":
@@ -89,7 +95,9 @@ class Target:
 
 @kernel
 def _to_signed(a: np.ndarray) -> None:
-    """Map uniform [0, 1) draws to [-1, 1) in place."""
+    """Map uniform [0, 1) draws to [-1, 1) in place; the tangential column to 0 (the
+    speed is held)."""
     for i in range(a.shape[0]):
-        for j in range(a.shape[1]):
-            a[i, j] = 2.0 * a[i, j] - 1.0
+        a[i, 0] = 2.0 * a[i, 0] - 1.0
+        a[i, 1] = 0.0
+        a[i, 2] = 2.0 * a[i, 2] - 1.0

@@ -137,15 +137,21 @@ def test_zero_velocity_step_is_finite(a):
     assert d.pos_m[0, 2] == pytest.approx(3000.0)
 
 
-@pytest.mark.parametrize("pos, vel, axis, limit", [
-    ([7400.0, 0.0, 3000.0], [300.0, 0.0, 0.0], 0, MAP.half_width_m),
-    ([-7400.0, 0.0, 3000.0], [-300.0, 0.0, 0.0], 0, -MAP.half_width_m),
-    ([0.0, 7400.0, 3000.0], [0.0, 300.0, 0.0], 1, MAP.half_width_m),
-    ([0.0, 0.0, 7900.0], [0.0, 0.0, 300.0], 2, MAP.h_max_m),
-    ([0.0, 0.0, 600.0], [0.0, 0.0, -300.0], 2, MAP.h_min_m),
-])
-def test_clip_rule_pins_to_each_face(pos, vel, axis, limit):
-    """Under ``clip`` the aircraft stops on the face it flies into; its velocity is kept."""
+FACES = [  # (start position, velocity into the face at 45 deg, axis, face value)
+    ([7400.0, 0.0, 3000.0], [212.0, 212.0, 0.0], 0, MAP.half_width_m),
+    ([-7400.0, 0.0, 3000.0], [-212.0, 212.0, 0.0], 0, -MAP.half_width_m),
+    ([0.0, 7400.0, 3000.0], [212.0, 212.0, 0.0], 1, MAP.half_width_m),
+    ([0.0, -7400.0, 3000.0], [212.0, -212.0, 0.0], 1, -MAP.half_width_m),
+    ([0.0, 0.0, 7900.0], [212.0, 0.0, 212.0], 2, MAP.h_max_m),
+    ([0.0, 0.0, 600.0], [212.0, 0.0, -212.0], 2, MAP.h_min_m),
+]
+
+
+@pytest.mark.parametrize("pos, vel, axis, limit", FACES)
+def test_clip_rule_slides_along_each_face(pos, vel, axis, limit):
+    """Under ``clip`` an aircraft flown into a face stops on it with its outward velocity
+    removed (authors' code: v = clipped displacement / tau): it slides along the face at
+    the speed of its along-face velocity, and the map holds it."""
     d = dyn(0.4)
     d.reset(np.array([pos]), np.array([vel]))
     for _ in range(5):
@@ -153,9 +159,59 @@ def test_clip_rule_pins_to_each_face(pos, vel, axis, limit):
         p = d.pos_m[0]
         assert abs(p[0]) <= MAP.half_width_m and abs(p[1]) <= MAP.half_width_m
         assert MAP.h_min_m <= p[2] <= MAP.h_max_m
-    assert d.pos_m[0, axis] == pytest.approx(limit)
-    np.testing.assert_allclose(d.vel_mps[0], vel)
+    # (a straight Earth-centred path rises above the floor's sphere by ~x^2 / 2R)
+    assert d.pos_m[0, axis] == pytest.approx(limit, abs=0.01)
+    along = np.array(vel, dtype=float)
+    along[axis] = 0.0
+    # the altitude faces are spheres: "up" turns by ~x / R over the slide
+    np.testing.assert_allclose(d.vel_mps[0], along, atol=1.0 if axis == 2 else 1e-9)
     assert d.status[0] == Status.OK
+    assert np.isfinite(d.acc_mps2).all()
+
+
+@pytest.mark.parametrize("pos, vel, axis, limit", FACES)
+def test_clip_rule_turning_away_leaves_the_face_in_one_cycle(pos, vel, axis, limit):
+    """On a face, a full command turning the aircraft away takes it off the face within
+    one cycle, and it keeps moving away (it never sticks to the face)."""
+    d = dyn(0.4)
+    cmd = AccelerationCommand(8.0, 8.0)
+    d.reset(np.array([pos]), np.array([vel]))
+    for _ in range(3):
+        d.step(np.zeros((1, 3)))
+    assert d.pos_m[0, axis] == pytest.approx(limit)
+    inward = np.zeros((1, 3))
+    inward[0, axis] = -np.sign(limit - (MAP.h_min_m + MAP.h_max_m) / 2 if axis == 2 else limit)
+    away = cmd.to_action(inward * 1e3, d.vel_mps, keep_turn_direction=True)
+    gaps = []
+    for _ in range(3):
+        d.step(cmd.to_enu(away, d.vel_mps))
+        gaps.append(abs(d.pos_m[0, axis] - limit))
+    assert gaps[0] > 1.0, gaps  # off the face after one cycle
+    assert gaps[0] < gaps[1] < gaps[2]  # and moving away
+
+
+def test_clip_rule_corner_removes_both_outward_components():
+    """Flown into a corner of the map, both outward components go: the aircraft stops in
+    the corner (speed 0) instead of pressing on."""
+    d = dyn(0.4)
+    d.reset(np.array([[7400.0, 7400.0, 3000.0]]), np.array([[212.0, 212.0, 0.0]]))
+    for _ in range(3):
+        d.step(np.zeros((1, 3)))
+    np.testing.assert_allclose(d.pos_m[0, :2], [MAP.half_width_m] * 2)
+    np.testing.assert_allclose(d.vel_mps[0], 0.0, atol=1e-9)
+
+
+def test_clip_rule_approach_velocity_is_the_clipped_displacement():
+    """Meeting a face part-way through a cycle: the velocity across it is the distance
+    actually flown to the face over tau; the load factors are the command's, not the
+    face's reaction."""
+    d = dyn(0.4)
+    d.reset(np.array([[MAP.half_width_m - 50.0, 0.0, 3000.0]]), np.array([[300.0, 0.0, 0.0]]))
+    d.step(np.zeros((1, 3)))
+    assert d.pos_m[0, 0] == MAP.half_width_m
+    assert d.vel_mps[0, 0] == pytest.approx(50.0 / 0.4)
+    assert d.acc_mps2[0, 0] == pytest.approx((50.0 / 0.4 - 300.0) / 0.4)
+    assert d.nz[0] == pytest.approx(1.0) and d.ny[0] == pytest.approx(0.0)
 
 
 def test_no_clip_leaves_the_map():

@@ -23,14 +23,15 @@ TAU = 0.4
 
 
 def run(distances, rewards=None, accel=(1.0, 0.0, 0.0), los=(1.0, 0.0, 0.0),
-        termination="time_limit", hold=0.9):
+        termination="time_limit", hold=0.9, faces=None):
     """Feed one episode's distance sequence through :class:`EpisodeStats`."""
     stats = EpisodeStats(1, D_TH, TAU, hold)
     rewards = rewards if rewards is not None else [0.0] * len(distances)
-    for d, r in zip(distances, rewards, strict=True):
+    faces = faces if faces is not None else [False] * len(distances)
+    for d, r, f in zip(distances, rewards, faces, strict=True):
         stats.update(np.array([r]), np.array([float(d)]), np.array([accel], dtype=float),
                      np.array([los], dtype=float), np.array([[0.5, 0.5, 0.0]]),
-                     np.array([2.0]), np.array([-3.0]))
+                     np.array([2.0]), np.array([-3.0]), np.array([f]))
     return stats.episode(0, termination)
 
 
@@ -75,6 +76,14 @@ def test_sums_and_extremes():
     assert m["nz_max_abs"] == 2.0 and m["ny_max_abs"] == 3.0
     assert m["control_effort"] == pytest.approx(0.5)
     assert m["termination"] == "out_of_bounds"
+    assert m["face_share"] == 0.0
+
+
+def test_face_share_counts_steps_on_a_face():
+    m = run([4000, 2000, 2000, 1000], faces=[False, True, True, False])
+    assert m["face_share"] == pytest.approx(0.5)
+    assert summarize([m, run([1000, 1000], faces=[True, True])])["face_share"] == \
+        pytest.approx(0.75)
 
 
 @pytest.mark.parametrize("accel, los, expected", [
@@ -118,13 +127,14 @@ def test_batched_rows_and_masked_reset():
     s = EpisodeStats(2, D_TH, TAU, 0.9)
     z = np.zeros((2, 3))
     s.update(np.array([1.0, -1.0]), np.array([1000.0, 9000.0]), z, z, z, np.ones(2),
-             np.zeros(2))
+             np.zeros(2), np.array([True, True]))
     s.reset(np.array([True, False]))
     s.update(np.array([0.5, -1.0]), np.array([8000.0, 1000.0]), z, z, z, np.ones(2),
-             np.zeros(2))
+             np.zeros(2), np.array([False, False]))
     a, b = s.episode(0, "time_limit"), s.episode(1, "time_limit")
     assert a["steps"] == 1 and not a["captured"] and a["mean_reward"] == 0.5
     assert b["steps"] == 2 and b["captured"] and b["time_to_capture_s"] == pytest.approx(2 * TAU)
+    assert a["face_share"] == 0.0 and b["face_share"] == 0.5
 
 
 def test_mar_blocks_of_forty():
@@ -144,7 +154,7 @@ def test_summarize():
     s = summarize(eps)
     for key in ("episodes", "capture_rate", "tracking_success_rate", "hold_ratio",
                 "time_to_capture_s", "mean_distance_m", "final_distance_m", "mar", "mar_blocks",
-                "bha_mean", "nz_max_abs", "control_effort", "terminations"):
+                "bha_mean", "nz_max_abs", "control_effort", "face_share", "terminations"):
         assert key in s
     assert s["episodes"] == 3
     assert s["capture_rate"] == pytest.approx(2 / 3)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fdm_explorer.command import AccelerationCommand
 from fdm_explorer.evaluate import resolve, run_episodes
 from fdm_explorer.metrics import summarize
 from fdm_explorer.policies import BASELINES, make_baseline
@@ -44,7 +45,7 @@ def test_action_contract(name, setup):
     assert pred.shape == (64, 3) and pred.dtype == np.float32 and state is None
 
 
-@pytest.mark.parametrize("name", [n for n in BASELINES if n != "random"])
+@pytest.mark.parametrize("name", [n for n in BASELINES if n not in ("random", "uniform")])
 def test_deterministic_and_row_independent(name, setup):
     """Guidance laws are deterministic and act on each row alone."""
     sc, prof = setup
@@ -56,12 +57,38 @@ def test_deterministic_and_row_independent(name, setup):
         np.testing.assert_allclose(pol.act(obs[i]), batch[i], atol=1e-12)
 
 
-def test_random_policy_seeded(setup):
+@pytest.mark.parametrize("name", ["random", "uniform"])
+def test_random_policies_seeded(name, setup):
     sc, prof = setup
     obs = random_obs(8)
-    a = make_baseline("random", sc, prof, seed=5).act(obs)
-    np.testing.assert_array_equal(a, make_baseline("random", sc, prof, seed=5).act(obs))
-    assert not np.array_equal(a, make_baseline("random", sc, prof, seed=6).act(obs))
+    a = make_baseline(name, sc, prof, seed=5).act(obs)
+    np.testing.assert_array_equal(a, make_baseline(name, sc, prof, seed=5).act(obs))
+    assert not np.array_equal(a, make_baseline(name, sc, prof, seed=6).act(obs))
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, 40.0, -70.0])
+def test_random_reference_is_a_random_direction_at_full_box_magnitude(pitch_deg, setup):
+    """The authors' benchmark agent: every command lies on the surface of the overload
+    box (one component at +-1), and its physical direction in the constraint frame is
+    isotropic (uniform on the sphere: mean 0, a third of the squared length on each
+    axis), whatever the box's proportions at this flight-path angle."""
+    sc, prof = setup
+    n = 20000
+    obs = np.zeros((n, OBS_SIZE), dtype=np.float32)
+    obs[:, 6:9] = 0.5
+    g = np.radians(pitch_deg)
+    obs[:, 9:12] = [np.cos(g), 0.0, np.sin(g)]  # east at v_max, climbing/diving
+    a = make_baseline("random", sc, prof, seed=0).act(obs)
+    np.testing.assert_allclose(np.abs(a).max(axis=1), 1.0)
+    bounds = AccelerationCommand(prof.n_f, prof.n_g).bounds(obs[:, 9:12] * prof.v_max_mps)
+    assert not np.allclose(bounds[0], bounds[0, 0])  # a box, not a cube
+    phys = a * bounds
+    u = phys / np.linalg.norm(phys, axis=1, keepdims=True)
+    np.testing.assert_allclose(u.mean(axis=0), 0.0, atol=0.03)
+    np.testing.assert_allclose((u**2).mean(axis=0), 1 / 3, atol=0.02)
+    # the uniform-fraction policy is smaller on average: not the paper's reference
+    b = make_baseline("uniform", sc, prof, seed=0).act(obs)
+    assert np.linalg.norm(b, axis=1).mean() < 0.8 * np.linalg.norm(a, axis=1).mean()
 
 
 def test_pursuit_turns_toward_target(setup):

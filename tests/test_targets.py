@@ -85,26 +85,74 @@ def test_evasive_is_slower_than_paper_ucav(scenario, profile):
     assert tgt.speed_mps == scenario.target.evasive_speed_mps < profile.v_max_mps
 
 
-def test_random_bounded_speed_and_seeded():
-    """``random``: speed within [0, speed_mps], a different path per seed, same per seed."""
+def on_a_face(ps: np.ndarray) -> np.ndarray:
+    """(steps,) bool: the position is on a map face."""
+    return ((np.abs(ps[:, :2]) >= MAP.half_width_m - 1e-9).any(axis=1)
+            | (ps[:, 2] <= MAP.h_min_m + 1e-6) | (ps[:, 2] >= MAP.h_max_m - 1e-6))
+
+
+def test_random_flies_at_its_speed_and_is_seeded():
+    """``random``: the paper's target holds its configured speed (300 m/s) while it
+    turns at random; a different path per seed, the same path for the same seed."""
     ps1, vs1 = fly("random", [0.0, 0.0, 4000.0], [300.0, 0.0, 0.0], 100, seed=3)
     ps2, _ = fly("random", [0.0, 0.0, 4000.0], [300.0, 0.0, 0.0], 100, seed=3)
     ps3, _ = fly("random", [0.0, 0.0, 4000.0], [300.0, 0.0, 0.0], 100, seed=4)
-    assert (np.linalg.norm(vs1, axis=1) <= 300.0 * (1 + 1e-12)).all()
+    free = ~on_a_face(ps1)
+    assert free.mean() > 0.5
+    np.testing.assert_allclose(np.linalg.norm(vs1[free], axis=1), 300.0, rtol=1e-12)
     np.testing.assert_array_equal(ps1, ps2)
     assert not np.allclose(ps1, ps3)
     accel = np.diff(vs1, axis=0) / TAU
     assert np.std(accel[:, 0]) > 1.0  # it does manoeuvre
+    # it turns both ways and climbs and dives: random lateral and normal commands
+    turn = np.cross(vs1[:-1], vs1[1:])[:, 2]
+    assert (turn > 1.0).any() and (turn < -1.0).any()
+    assert (np.diff(vs1[:, 2]) > 1.0).any() and (np.diff(vs1[:, 2]) < -1.0).any()
 
 
-def test_random_actions_cover_the_box():
-    """The random model draws actions uniformly from [-1, 1)^3."""
+def test_random_speed_over_long_flights_with_faces():
+    """Over 400 s and many targets the speed is the configured one on every step that does
+    not meet a face (the paper's target does not drift between 0 and its speed)."""
+    tgt = Target(TargetConfig(model="random", speed_mps=250.0), 64, TAU, MAP)
+    rng = np.random.default_rng(1)
+    pos = np.column_stack([rng.uniform(-7000, 7000, (64, 2)), rng.uniform(1000, 7500, 64)])
+    heading = rng.uniform(-np.pi, np.pi, 64)
+    vel = 250.0 * np.column_stack([np.cos(heading), np.sin(heading), np.zeros(64)])
+    tgt.reset(pos, vel, rng)
+    speeds, faces = [], []
+    for k in range(1000):
+        tgt.step(np.full(64, k * TAU), np.zeros((64, 3)), rng)
+        speeds.append(np.linalg.norm(tgt.vel_mps, axis=1))
+        faces.append(on_a_face(tgt.pos_m))
+    speeds, faces = np.array(speeds), np.array(faces)
+    np.testing.assert_allclose(speeds[~faces], 250.0, rtol=1e-9)
+    assert speeds.mean() > 0.97 * 250.0
+    assert faces.mean() < 0.2  # it slides along faces and leaves them, it is not stuck
+
+
+def test_random_actions_are_random_turns():
+    """The random model draws lateral and normal fractions uniformly from [-1, 1); no
+    tangential command (its speed is held)."""
     tgt = Target(TargetConfig(model="random"), 500, TAU, MAP)
     rng = np.random.default_rng(0)
     a = tgt.action(np.zeros(500), np.zeros((500, 3)), rng).copy()
-    assert a.min() >= -1.0 and a.max() < 1.0
-    assert a.min() < -0.95 and a.max() > 0.95
-    assert abs(a.mean()) < 0.05
+    turn = a[:, [0, 2]]
+    assert turn.min() >= -1.0 and turn.max() < 1.0
+    assert turn.min() < -0.95 and turn.max() > 0.95
+    assert abs(turn.mean()) < 0.05
+    np.testing.assert_array_equal(a[:, 1], 0.0)
+
+
+@pytest.mark.parametrize("model", ["straight", "weave"])
+def test_targets_slide_along_a_wall_not_into_it(model):
+    """A target flown into the east wall at 45 deg stays on the map, loses only the
+    outward part of its velocity and slides north along the wall."""
+    ps, vs = fly(model, [7400.0, 0.0, 4000.0], [212.1, 212.1, 0.0], 6, speed_mps=300.0,
+                 weave_amplitude=0.0)
+    assert ps[-1, 0] == MAP.half_width_m
+    assert vs[-1, 0] == pytest.approx(0.0, abs=1e-9)
+    assert ps[-1, 1] > ps[1, 1] + 4 * 0.9 * 300.0 * TAU  # moving along the wall
+    assert np.linalg.norm(vs[-1]) == pytest.approx(300.0, rel=1e-9)  # speed restored
 
 
 @pytest.mark.parametrize("model", ["random", "straight", "weave", "evasive"])

@@ -99,16 +99,63 @@ def test_same_point_no_nan():
     np.testing.assert_array_equal(obs[:6], 0.0)
 
 
-def test_boundary_term_ramps_over_one_cycle():
-    """The boundary term is 0 a cycle of travel from a face, -1 on it, linear between."""
-    t = task()
+FACE_POINTS = {  # a point on each face, mid-way along the others
+    "x+": [MAP.half_width_m, 0.0, 4250.0], "x-": [-MAP.half_width_m, 0.0, 4250.0],
+    "y+": [0.0, MAP.half_width_m, 4250.0], "y-": [0.0, -MAP.half_width_m, 4250.0],
+    "floor": [0.0, 0.0, MAP.h_min_m], "ceiling": [0.0, 0.0, MAP.h_max_m],
+}
+INWARD = {"x+": [-1, 0, 0], "x-": [1, 0, 0], "y+": [0, -1, 0], "y-": [0, 1, 0],
+          "floor": [0, 0, 1], "ceiling": [0, 0, -1]}
+
+
+def reward_at(u_pos) -> float:
+    """Reward of a UCAV at ``u_pos`` with the target on it (distance reward exactly 1), so
+    the reward minus 1 is the boundary term the kernel applied."""
+    return observe(u_pos, EAST, u_pos, EAST)[3]
+
+
+@pytest.mark.parametrize("face", FACE_POINTS)
+def test_boundary_term_ramps_over_one_cycle_before_each_face(face):
+    """In the reward itself (the kernel), each of the six faces costs 0 a cycle of travel
+    from it, -1 on it and beyond it, linear between."""
     ramp = V_MAX * TAU
-    hw = MAP.half_width_m
-    xs = np.array([0.0, hw - 2 * ramp, hw - ramp, hw - ramp / 2, hw, hw + 100.0])
-    p = np.column_stack([xs, np.zeros_like(xs), np.full_like(xs, 4250.0)])
-    np.testing.assert_allclose(t.boundary_term(p), [0, 0, 0, -0.5, -1, -1], atol=1e-12)
-    for face in ([0.0, -hw, 4250.0], [0.0, 0.0, MAP.h_min_m], [0.0, 0.0, MAP.h_max_m]):
-        assert t.boundary_term(np.array([face]))[0] == -1.0
+    on = np.array(FACE_POINTS[face])
+    inward = np.array(INWARD[face], dtype=float)
+    for depth, cost in ((2 * ramp, 0.0), (ramp, 0.0), (ramp / 2, -0.5), (ramp / 4, -0.75),
+                        (0.0, -1.0), (-100.0, -1.0)):
+        p = on + depth * inward
+        assert reward_at(p) - 1.0 == pytest.approx(cost, abs=1e-12), (face, depth)
+        assert task().boundary_term(p[None, :])[0] == pytest.approx(cost, abs=1e-12)
+
+
+@pytest.mark.parametrize("faces", [("x+", "y+"), ("x-", "y-"), ("x+", "ceiling"),
+                                   ("y-", "floor"), ("x+", "y-", "ceiling"),
+                                   ("x-", "y+", "floor")])
+def test_boundary_term_sums_over_faces_in_a_corner(faces):
+    """A corner costs every face it touches (authors' code), not only the nearest one:
+    -1 per face on it, and the ramps add up near it."""
+    p = np.array([0.0, 0.0, 4250.0])
+    for f in faces:
+        axis = int(np.flatnonzero(INWARD[f])[0])
+        p[axis] = FACE_POINTS[f][axis]
+    assert reward_at(p) - 1.0 == pytest.approx(-len(faces))
+    ramp = V_MAX * TAU
+    near = p + sum(0.5 * ramp * np.array(INWARD[f], dtype=float) for f in faces)
+    assert reward_at(near) - 1.0 == pytest.approx(-0.5 * len(faces))
+    t = task()
+    assert t.boundary_term(np.array([p, near])) == pytest.approx([-len(faces),
+                                                                  -0.5 * len(faces)])
+    assert reward_at(p) >= REWARD_MIN
+
+
+def test_on_face_flag():
+    """``on_face`` marks a UCAV on or beyond a face, not one a metre inside."""
+    t = task(3)
+    pos = np.array([FACE_POINTS["ceiling"], [0.0, 0.0, MAP.h_max_m - 1.0],
+                    [MAP.half_width_m + 5.0, 0.0, 4250.0]])
+    vel = np.tile(EAST, (3, 1))
+    t.observe(pos, vel, pos, vel)
+    assert t.on_face.tolist() == [True, False, True]
 
 
 def test_reward_includes_boundary_term():
@@ -133,4 +180,23 @@ def test_obs_box_matches_target_speed():
 
 
 def test_reward_range_constants():
-    assert REWARD_MAX == 1.0 and REWARD_MIN == pytest.approx(-math.sqrt(3) - 1.0)
+    """The worst reward: the largest distance penalty in a corner of three faces."""
+    assert REWARD_MAX == 1.0 and REWARD_MIN == pytest.approx(-math.sqrt(3) - 3.0)
+    assert task().reward_min == REWARD_MIN
+    corner = [MAP.half_width_m, MAP.half_width_m, MAP.h_max_m]
+    far = [-MAP.half_width_m, -MAP.half_width_m, MAP.h_min_m]
+    assert observe(corner, EAST, far, EAST)[3] == pytest.approx(REWARD_MIN)
+
+
+def test_reward_min_of_a_map_narrower_than_the_ramp():
+    """Across a map narrower than a cycle of travel both opposite faces cost at once:
+    ``reward_min`` says how low the reward can go, and it does go there."""
+    small = MapConfig(half_width_m=100.0, h_min_m=500.0, h_max_m=800.0, spawn_margin_m=10.0)
+    t = TrackingTask(small, v_max_mps=300.0, target_speed_mps=300.0,
+                     capture_distance_m=3000.0, tau_s=1.0, n=1)  # ramp 300 m > 200 m
+    assert t.reward_min < REWARD_MIN
+    p = np.array([[100.0, 100.0, 800.0]])
+    _, _, _, r = t.observe(p, np.array([EAST]), p, np.array([EAST]))
+    # each axis: 1 on its face + (1 - extent / ramp) from the opposite face
+    expected = 1.0 - sum(1.0 + (1.0 - e / 300.0) for e in (200.0, 200.0, 300.0))
+    assert r[0] == pytest.approx(expected) and r[0] >= t.reward_min

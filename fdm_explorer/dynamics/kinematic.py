@@ -10,9 +10,22 @@ velocity is rescaled (the paper's rule); below v_min (0 in the paper's profile) 
 across the old velocity is kept and the along-track part restored, so the speed floor
 never inflates a turn beyond the overload bounds. The effective acceleration
 ``a = (v_{k+1} - v_k) / tau`` replaces the command, so position, velocity and
-acceleration always satisfy ``Phi_CA`` exactly. With ``clip=True`` (the
-paper's map rule) x, y are then clamped to the map and h to the altitude band (the
-velocity is kept); otherwise the caller checks the map (rule ``terminate``).
+acceleration satisfy ``Phi_CA`` exactly away from the map faces.
+
+With ``clip=True`` (the paper's map rule) x, y are then clamped to the map and h to the
+altitude band, and, as in the authors' code, the velocity of each clamped axis is rebuilt
+from the clamped displacement, ``v_{k+1} = (p_{k+1, clipped} - p_k) / tau``: its outward
+part disappears, so an aircraft slides along a face or turns off it within one cycle; it
+never sticks to it. The stored acceleration becomes ``(v_{k+1} - v_k) / tau`` (the face
+included); the load factors ``nz``/``ny`` are those of the flown command, before the face.
+Without clipping the caller checks the map (rule ``terminate``).
+
+Position update: the paper's ``Phi_CA`` moves the position by ``v_k tau + a tau^2 / 2``
+(the mean of the old and new velocity times tau); the authors' code moves it by
+``v_{k+1} tau``. The two differ by ``|v_{k+1} - v_k| tau / 2 <= v_max tau`` per cycle
+(reached only by a full reversal; for an overload-limited command it is at most
+``|a| tau^2 / 2``, under 11.3 m at level 3 with the paper's 8 g box). The project keeps
+the paper's form.
 
 One call advances ``n`` independent aircraft (arrays of shape (n, 3)); a single
 environment is the case n = 1 of the same code.
@@ -145,10 +158,24 @@ def ca_step_rows(p_ec: np.ndarray, vel: np.ndarray, acc: np.ndarray, a_cmd: np.n
         h = math.sqrt(px * px + py * py + pz * pz) - radius
         hw = clip_lim[i, 0]
         if hw == hw:  # not NaN: this row clips to the map
-            px = min(max(px, -hw), hw)
-            py = min(max(py, -hw), hw)
-            h = min(max(h, clip_lim[i, 1]), clip_lim[i, 2])
-            pz = math.sqrt((radius + h) ** 2 - px * px - py * py)
+            cx = min(max(px, -hw), hw)
+            cy = min(max(py, -hw), hw)
+            ch = min(max(h, clip_lim[i, 1]), clip_lim[i, 2])
+            if cx != px or cy != py or ch != h:
+                cz = math.sqrt((radius + ch) ** 2 - cx * cx - cy * cy)
+                # authors' code: the velocity of a clipped axis is the clipped displacement
+                # over the cycle, so its outward part is gone (slide along the face or turn
+                # off it at once, never stick to it)
+                if cx != px:
+                    v1x = (cx - p_ec[i, 0]) / tau
+                if cy != py:
+                    v1y = (cy - p_ec[i, 1]) / tau
+                if ch != h:
+                    v1z = (cz - p_ec[i, 2]) / tau
+                ax = (v1x - v0x) / tau
+                ay = (v1y - v0y) / tau
+                az = (v1z - v0z) / tau
+                px, py, pz, h = cx, cy, cz, ch
         p_ec[i, 0], p_ec[i, 1], p_ec[i, 2] = px, py, pz
         pos_m[i, 0], pos_m[i, 1], pos_m[i, 2] = px, py, h
         vel[i, 0], vel[i, 1], vel[i, 2] = v1x, v1y, v1z
