@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -219,3 +220,98 @@ def test_not_vertical_below_threshold(ap):
     v = 380.0 * np.array([0.0, math.cos(gamma), -math.sin(gamma)])
     ap.set_command((0.0, 0.0, 5.0 * G_MPS2), tuple(v), lift_dir_enu=(0.0, 0.0, 1.0))
     assert not ap.vertical_mode
+
+
+# ------------------------------------------------------------------ gain ranges
+
+# One value just outside each gain's documented range (n_f = 8 for the F-16): written out
+# here, not derived from the code's ranges, so a range that went missing or got wider fails.
+BAD_GAINS = {
+    "bank_kp_per_rad": 0.0,
+    "aileron_max_at_nf": 1.1,
+    "nz_kp_per_g": -0.1,
+    "nz_ki_per_g_s": -0.1,
+    "nz_gain_ref_qbar_pa": 0.0,
+    "nz_kp_knee_qbar_pa": 0.0,
+    "nz_gain_scale_power": 0.9,
+    "nz_gain_scale_min": 0.0,
+    "nz_gain_scale_max": 0.0,
+    "nz_ff_per_g": -0.1,
+    "nz_integrator_limit": 1.5,
+    "nz_margin_g": 7.5,           # n_f - margin < 1 g: cannot hold level flight
+    "nz_min_g": 0.5,
+    "nz_target_rate_g_per_s": 0.0,
+    "nz_limit_margin_g": 7.5,
+    "nz_limit_lead_s": -0.05,
+    "nz_limit_gain_per_g": -1.0,
+    "nz_rate_filter_s": -0.02,    # dt / (T + dt) divides by zero at T = -dt
+    "roll_unload_power": -1.0,
+    "bank_hold_below_g": -0.1,
+    "vertical_above_gamma_deg": 0.0,
+    "vertical_roll_fraction": 0.0,
+    "beta_kp_per_rad": 0.5,
+    "speed_kp_per_mps": -0.1,
+    "speed_ki_per_mps_s": -0.01,
+    "speed_ref_window_mps": 0.0,
+    "speedbrake_below_error_mps": -1.0,
+    "speed_ref_margin_mps": -1.0,
+    "v_protect_band_mps": 0.0,     # divides above / band
+    "nz_max_at_v_min_g": -1.0,
+    "v_protect_lead_s": -1.0,
+    "gamma_protect_band_mps": 0.0,  # divides above / band
+    "gamma_max_at_v_min_deg": -91.0,
+    "gamma_recovery_time_s": 0.0,  # divides (gamma_lim - gamma) / T
+    "gamma_push_rate_max_deg_s": 0.0,
+}
+# Values on a closed bound of the range: accepted.
+EDGE_GAINS = {"nz_rate_filter_s": 0.0, "nz_integrator_limit": 1.0, "nz_margin_g": 7.0,
+              "aileron_max_at_nf": 1.0, "vertical_above_gamma_deg": 90.0,
+              "gamma_max_at_v_min_deg": 90.0, "nz_min_g": 0.0, "beta_kp_per_rad": 0.0,
+              "nz_gain_scale_power": 1.0, "nz_kp_per_g": 0.0}
+
+
+def test_every_gain_has_a_bad_value_case():
+    assert set(BAD_GAINS) == {f.name for f in dataclasses.fields(AutopilotGains)}
+
+
+@pytest.mark.parametrize("key", sorted(BAD_GAINS))
+def test_gain_out_of_range_fails_at_construction(profile, key):
+    """Each gain outside its range fails when the JSBSim back end is built (before any
+    FDM), with one line naming profile, gain, value and range."""
+    from fdm_explorer.config import OriginConfig
+    from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
+
+    bad = dataclasses.replace(profile, autopilot={**profile.autopilot, key: BAD_GAINS[key]})
+    with pytest.raises(ValueError) as err:
+        JsbsimDynamics(1, 0.4, bad, OriginConfig())
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert "'f16'" in msg and repr(key) in msg and f"{BAD_GAINS[key]:g}" in msg, msg
+    assert "range" in msg and ("inf" in msg or "]" in msg), msg
+
+
+def test_range_bounds_are_documented_in_the_message(profile):
+    with pytest.raises(ValueError, match=r"'gamma_recovery_time_s' = 0 is out of range \(0, inf\)"):
+        AutopilotGains.from_mapping({**profile.autopilot, "gamma_recovery_time_s": 0.0})
+    with pytest.raises(ValueError, match=r"'nz_margin_g' = 7.5 .*\[0, n_f - 1\] = \[0, 7\]"):
+        AutopilotGains.from_mapping({**profile.autopilot, "nz_margin_g": 7.5}, n_f=8.0)
+
+
+@pytest.mark.parametrize("key", sorted(EDGE_GAINS))
+def test_gain_on_closed_bound_accepted(profile, key):
+    gains = AutopilotGains.from_mapping({**profile.autopilot, key: EDGE_GAINS[key]}, n_f=8.0)
+    assert getattr(gains, key) == EDGE_GAINS[key]
+
+
+def test_gain_scale_min_above_max_rejected(profile):
+    with pytest.raises(ValueError, match=r"nz_gain_scale_min' = 2 must be <= nz_gain_scale_max"):
+        AutopilotGains.from_mapping({**profile.autopilot, "nz_gain_scale_min": 2.0})
+
+
+def test_shipped_f16_gains_in_range(profile):
+    from fdm_explorer.config import OriginConfig
+    from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
+
+    gains = AutopilotGains.from_mapping(profile.autopilot, "f16", n_f=profile.n_f)
+    assert gains.gamma_recovery_time_s == profile.autopilot["gamma_recovery_time_s"]
+    assert JsbsimDynamics(1, 0.4, profile, OriginConfig()).n == 1

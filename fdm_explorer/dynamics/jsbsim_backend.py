@@ -217,7 +217,7 @@ class JsbsimDynamics:
         model_file = os.path.join(root, "aircraft", model, f"{model}.xml")
         if not os.path.isfile(model_file):
             raise ValueError(f"unknown JSBSim model {model!r} (no {model_file})")
-        gains = AutopilotGains.from_mapping(profile.autopilot, profile.name)
+        gains = AutopilotGains.from_mapping(profile.autopilot, profile.name, n_f=profile.n_f)
         self.n = n
         self.tau_s = float(tau_s)
         self.dt_s = 1.0 / rate_hz
