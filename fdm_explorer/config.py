@@ -136,6 +136,8 @@ class JsbsimSettings:
 
     model: str = _spec()
     fdm_rate_hz: float = _spec(1.0, 10_000.0, default=120.0)
+    # highest start altitude above mean sea level [m]; 0: none (the back end's own limit)
+    ceiling_m: float = _spec(0.0, 1e5, default=0.0)
 
 
 @dataclass(frozen=True)

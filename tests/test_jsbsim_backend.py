@@ -12,8 +12,12 @@ pytest.importorskip("jsbsim")
 
 from fdm_explorer.command import AccelerationCommand  # noqa: E402
 from fdm_explorer.config import JsbsimSettings, OriginConfig, load_aircraft  # noqa: E402
-from fdm_explorer.dynamics.base import Status  # noqa: E402
-from fdm_explorer.dynamics.jsbsim_backend import CRASH_HEIGHT_M, JsbsimDynamics  # noqa: E402
+from fdm_explorer.dynamics.base import ResetNeeded, Status  # noqa: E402
+from fdm_explorer.dynamics.jsbsim_backend import (  # noqa: E402
+    CRASH_HEIGHT_M,
+    MAX_PLAUSIBLE_HEIGHT_M,
+    JsbsimDynamics,
+)
 
 TAU_S = 0.4
 POS_M = np.array([[0.0, 0.0, 3000.0]])
@@ -238,3 +242,101 @@ def test_steep_fast_dive_pull_out_respects_load_limits(profile, dyn, dive_deg, h
     assert peak_y <= NY_MAX_G
     assert peak > 0.8 * profile.n_f  # it did pull hard
     assert dyn.vel_mps[0, 2] > -0.1 * np.linalg.norm(dyn.vel_mps[0])  # and pulled out
+
+
+# ------------------------------------------------------------------ reset contract, envelope
+
+
+def test_masked_reset_takes_rows_of_the_mask(profile):
+    """The Dynamics contract: with a mask of k rows, (k, 3) arrays are those rows in order
+    (what TrackingSim's partial reset passes; it used to fail with a reshape error), and
+    (n, 3) arrays have their other rows ignored."""
+    d = JsbsimDynamics(3, TAU_S, profile, OriginConfig())
+    d.reset(np.array([[0.0, 0.0, 3000.0], [1000.0, 0.0, 4000.0], [0.0, 1000.0, 5000.0]]),
+            np.array([[250.0, 0.0, 0.0], [0.0, 250.0, 0.0], [-250.0, 0.0, 0.0]]))
+    d.step(np.zeros((3, 3)))
+    middle = d.pos_m[1].copy()
+    mask = np.array([True, False, True])
+    d.reset(np.array([[10.0, 20.0, 2000.0], [30.0, 40.0, 6000.0]]),
+            np.array([[0.0, 200.0, 0.0], [200.0, 0.0, 0.0]]), mask)
+    np.testing.assert_allclose(d.pos_m[[0, 2]], [[10.0, 20.0, 2000.0], [30.0, 40.0, 6000.0]],
+                               atol=0.5)
+    np.testing.assert_allclose(d.vel_mps[0], [0.0, 200.0, 0.0], atol=0.5)
+    np.testing.assert_array_equal(d.pos_m[1], middle)
+    with pytest.raises(ValueError, match=r"shape \(1, 3\), expected \(3, 3\) or \(2, 3\)"):
+        d.reset(np.zeros((1, 3)), np.zeros((1, 3)), mask)
+    with pytest.raises(ValueError, match="bool array of shape"):
+        d.reset(np.zeros((2, 3)), np.zeros((2, 3)), np.array([0, 2]))
+
+
+def test_step_before_reset_raises(profile):
+    """A fresh back end has no initial state (JSBSim would fly from the Earth's centre)."""
+    d = JsbsimDynamics(2, TAU_S, profile, OriginConfig())
+    with pytest.raises(ResetNeeded, match=r"aircraft \[0, 1\] were never reset.*reset\("):
+        d.step(np.zeros((2, 3)))
+    d.reset(POS_M, VEL_MPS, np.array([True, False]))
+    with pytest.raises(ValueError, match=r"aircraft \[1\] were never reset"):
+        d.step(np.zeros((2, 3)))
+    with pytest.raises(ResetNeeded):
+        d.step_hold_targets()
+    d.reset(POS_M, VEL_MPS, np.array([False, True]))
+    d.step(np.zeros((2, 3)))
+    assert (d.status == Status.OK).all()
+
+
+@pytest.mark.parametrize("pos, vel, words", [
+    ([0.0, 0.0, -100.0], [250.0, 0.0, 0.0], ["h = -100 m", "ground contact", "(6, 15240]"]),
+    ([0.0, 0.0, CRASH_HEIGHT_M], [250.0, 0.0, 0.0], ["h = 6 m", "ground contact"]),
+    ([0.0, 0.0, 15300.0], [250.0, 0.0, 0.0], ["h = 15300 m", "above the ceiling", "15240"]),
+    ([0.0, 0.0, 3000.0], [100.0, 0.0, 0.0], ["speed 100 m/s", "[120, 400]"]),
+    ([0.0, 0.0, 3000.0], [0.0, 0.0, 450.0], ["speed 450 m/s", "[120, 400]"]),
+    ([0.0, 0.0, 3000.0], [0.0, 0.0, 0.0], ["zero velocity"]),
+    ([0.0, math.nan, 3000.0], [250.0, 0.0, 0.0], ["non-finite"]),
+])
+def test_start_outside_envelope_rejected(profile, pos, vel, words):
+    """Underground, above the profile's ceiling, outside [v_min, v_max]: one line, and no
+    aircraft changed (the good row 0 of the same reset is not applied either)."""
+    d = JsbsimDynamics(2, TAU_S, profile, OriginConfig())
+    d.reset(np.array([[0.0, 0.0, 3000.0]] * 2), np.array([[250.0, 0.0, 0.0]] * 2))
+    before = d.pos_m.copy()
+    with pytest.raises(ValueError) as err:
+        d.reset(np.array([[500.0, 0.0, 2000.0], pos]), np.array([[250.0, 0.0, 0.0], vel]))
+    msg = str(err.value)
+    assert "\n" not in msg and "aircraft 1" in msg and all(w in msg for w in words), msg
+    np.testing.assert_array_equal(d.pos_m, before)
+
+
+def test_envelope_edges_accepted(profile):
+    d = JsbsimDynamics(1, TAU_S, profile, OriginConfig())
+    d.check_start(np.array([[0.0, 0.0, 15240.0]]), np.array([[400.0, 0.0, 0.0]]))
+    d.check_start(np.array([[0.0, 0.0, CRASH_HEIGHT_M + 0.01]]), np.array([[120.0, 0.0, 0.0]]))
+
+
+def test_ceiling_is_above_sea_level(profile):
+    """The ceiling is an altitude: over high ground less height above the map is flyable."""
+    d = JsbsimDynamics(1, TAU_S, profile, OriginConfig(ground_alt_m=5000.0))
+    assert d.start_h_max_m == pytest.approx(10240.0)
+    with pytest.raises(ValueError, match="h = 11000 m is above the ceiling"):
+        d.check_start(np.array([[0.0, 0.0, 11000.0]]), np.array([[250.0, 0.0, 0.0]]))
+    no_ceiling = dataclasses.replace(profile, jsbsim=JsbsimSettings(model="f16"))
+    assert JsbsimDynamics(1, TAU_S, no_ceiling, OriginConfig()).start_h_max_m == (
+        MAX_PLAUSIBLE_HEIGHT_M)
+
+
+@pytest.mark.parametrize("change, kwargs, words", [
+    ({}, {"start_heights_m": (1000.0, 16000.0)}, ["start heights [1000, 16000] m",
+                                                  "(6, 15240]"]),
+    ({}, {"start_heights_m": (0.0, 7500.0)}, ["start heights [0, 7500] m"]),
+    ({"initial_speed_mps": 100.0}, {}, ["start speed 100 m/s", "[120, 400]"]),
+    ({"jsbsim": JsbsimSettings(model="f16", ceiling_m=3000.0)}, {"geo": 4000.0},
+     ["ceiling_m = 3000 m", "no start height"]),
+])
+def test_unflyable_setup_fails_at_construction(profile, change, kwargs, words):
+    """A spawn band or start speed the aircraft can never start at fails when the back end
+    is built, not at some random reset."""
+    bad = dataclasses.replace(profile, **change)
+    geo = OriginConfig(ground_alt_m=kwargs.pop("geo", 0.0))
+    with pytest.raises(ValueError) as err:
+        JsbsimDynamics(1, TAU_S, bad, geo, **kwargs)
+    msg = str(err.value)
+    assert "\n" not in msg and "'f16'" in msg and all(w in msg for w in words), msg

@@ -19,5 +19,7 @@ def make_dynamics(name: str, n: int, scenario: Scenario, profile: AircraftProfil
     if name == "jsbsim":
         from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
 
-        return JsbsimDynamics(n, tau, profile, scenario.origin)
+        m = scenario.map  # random starts are drawn in the spawn band (TrackingSim)
+        band = (m.h_min_m + m.spawn_margin_m, m.h_max_m - m.spawn_margin_m)
+        return JsbsimDynamics(n, tau, profile, scenario.origin, start_heights_m=band)
     raise ValueError(f"unknown dynamics {name!r} (available: kinematic, jsbsim)")

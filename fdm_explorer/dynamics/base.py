@@ -6,6 +6,7 @@ import enum
 from typing import Protocol
 
 import numpy as np
+from gymnasium.error import ResetNeeded as _GymResetNeeded
 
 
 class Status(enum.IntEnum):
@@ -25,6 +26,46 @@ TERMINATION_WORDS = {
 }
 
 
+class ResetNeeded(_GymResetNeeded, ValueError):
+    """A step of an aircraft or episode that was never started, or whose episode has ended.
+
+    Both a :class:`gymnasium.error.ResetNeeded` (what Gymnasium's ``OrderEnforcing``
+    wrapper raises for a step before ``reset()``) and a ``ValueError`` (the project's
+    error for misuse): catch either. The message says which ``reset()`` to call.
+    """
+
+
+def check_mask(mask: np.ndarray | None, n: int, name: str = "reset mask") -> np.ndarray | None:
+    """``mask`` as an ``(n,)`` bool array (None stays None); one-line ``ValueError`` for
+    another shape or dtype (integer indices are not a mask)."""
+    if mask is None:
+        return None
+    arr = np.asarray(mask)
+    if arr.dtype != np.bool_ or arr.shape != (n,):
+        raise ValueError(f"{name} must be a bool array of shape ({n},), got dtype {arr.dtype} "
+                         f"and shape {arr.shape}")
+    return arr
+
+
+def mask_rows(values: np.ndarray, n: int, mask: np.ndarray | None, name: str) -> np.ndarray:
+    """The ``(k, 3)`` rows that a masked reset of ``n`` aircraft applies (the contract of
+    :meth:`Dynamics.reset`): ``values`` is ``(n, 3)`` (rows outside ``mask`` ignored) or,
+    with a mask of ``k`` True rows, ``(k, 3)`` (those rows in order). One-line
+    ``ValueError`` naming ``name`` and the allowed shapes otherwise."""
+    arr = np.asarray(values, dtype=np.float64)
+    if mask is None:
+        if arr.shape != (n, 3):
+            raise ValueError(f"{name} has shape {arr.shape}, expected ({n}, 3)")
+        return arr
+    k = int(np.count_nonzero(mask))
+    if arr.shape == (n, 3):
+        return arr[mask]
+    if arr.shape != (k, 3):
+        raise ValueError(f"{name} has shape {arr.shape}, expected ({n}, 3) or ({k}, 3) "
+                         f"(one row per aircraft, or per reset aircraft of the mask)")
+    return arr
+
+
 class Dynamics(Protocol):
     """A batch of ``n`` independent aircraft flown by acceleration commands.
 
@@ -36,6 +77,11 @@ class Dynamics(Protocol):
     - ``nz``, ``ny`` (n,): achieved normal / lateral load factor [g] (largest magnitude
       over the step, sign kept)
     - ``status`` (n,) int8: :class:`Status` after the last step
+
+    A back end with a start envelope (JSBSim: ground, ceiling, speeds) also offers
+    ``check_start(pos_m, vel_mps)`` on ``(k, 3)`` rows: the checks of :meth:`reset`,
+    raising the same one-line ``ValueError`` and changing nothing (callers validate a
+    whole reset before changing anything).
     """
 
     n: int
@@ -50,7 +96,16 @@ class Dynamics(Protocol):
 
     def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray,
               mask: np.ndarray | None = None) -> None:
-        """Place aircraft ``mask`` (all when None) at ``pos_m`` flying ``vel_mps``."""
+        """Place aircraft ``mask`` (``(n,)`` bool; all when None) at ``pos_m`` flying
+        ``vel_mps``; their status becomes OK, the other aircraft are untouched.
+
+        ``pos_m`` [m] and ``vel_mps`` [m/s] are ``(n, 3)`` (rows outside ``mask`` are
+        ignored) or, with a mask of ``k`` True rows, ``(k, 3)`` for those rows in order
+        (see :func:`mask_rows`). A state the back end cannot start from raises a one-line
+        ``ValueError`` before any aircraft is changed.
+        """
 
     def step(self, accel_cmd_enu: np.ndarray) -> None:
-        """Advance every aircraft one operating cycle under the ENU acceleration command."""
+        """Advance every aircraft one operating cycle under the ``(n, 3)`` ENU acceleration
+        command [m/s^2]. Aircraft whose status is not OK may be frozen or flown on (the
+        caller ignores them until their reset)."""

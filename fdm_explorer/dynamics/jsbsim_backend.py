@@ -25,7 +25,7 @@ import numpy as np
 
 from fdm_explorer.autopilot import Autopilot, AutopilotGains
 from fdm_explorer.config import aircraft_dirs
-from fdm_explorer.dynamics.base import Status
+from fdm_explorer.dynamics.base import ResetNeeded, Status, check_mask, mask_rows
 from fdm_explorer.geometry import geodetic_to_map, map_to_geodetic
 
 if TYPE_CHECKING:  # the profile types live in fdm_explorer.config
@@ -182,10 +182,21 @@ class JsbsimDynamics:
         geo: geodetic origin of the map frame.
         root_dir: JSBSim data root; default ``jsbsim.get_default_root_dir()``.
 
+        start_heights_m: ``(lowest, highest)`` height [m] the caller will start aircraft at
+            (e.g. the scenario's spawn band); checked against the start envelope here, so
+            that a band the aircraft can never be flown in fails at construction.
+
     Arrays (float64, updated in place): ``pos_m`` (n, 3) map ENU [m] (h above the map's
     ground), ``vel_mps`` (n, 3) ENU [m/s], ``acc_mps2`` (n, 3) mean ENU acceleration over
     the last agent step [m/s^2], ``nz``/``ny`` (n,) max-|.| signed load factors over the
     last agent step [g], ``status`` (n,) int8 :class:`Status`.
+
+    Start envelope (:meth:`check_start`, every :meth:`reset`): height above the map's
+    ground in ``(CRASH_HEIGHT_M, start_h_max_m]`` (``start_h_max_m``: the profile's
+    ``jsbsim.ceiling_m`` above sea level less ``geo.ground_alt_m``, at most
+    ``MAX_PLAUSIBLE_HEIGHT_M``) and speed in the profile's ``[v_min_mps, v_max_mps]``.
+    Construction also checks ``start_heights_m`` and the profile's start speed against it.
+    :meth:`step` before every aircraft has been reset once raises :class:`ResetNeeded`.
     """
 
     can_clip = False  # a real aircraft cannot be clipped to the map
@@ -198,6 +209,7 @@ class JsbsimDynamics:
         geo: GeodeticOrigin,
         *,
         root_dir: str | None = None,
+        start_heights_m: tuple[float, float] | None = None,
     ) -> None:
         settings = profile.jsbsim
         if settings is None:
@@ -224,6 +236,10 @@ class JsbsimDynamics:
         self.steps_per_agent_step = steps
         self.profile = profile
         self.geo = geo
+        self.start_h_max_m = MAX_PLAUSIBLE_HEIGHT_M
+        if settings.ceiling_m > 0.0:
+            self.start_h_max_m = min(settings.ceiling_m - geo.ground_alt_m, MAX_PLAUSIBLE_HEIGHT_M)
+        self._check_envelope(start_heights_m)
         self._aircraft = [
             _Aircraft(
                 root,
@@ -240,26 +256,84 @@ class JsbsimDynamics:
         self.ny = np.zeros(n)
         self.status = np.zeros(n, dtype=np.int8)
         self.trimmed = np.zeros(n, dtype=bool)  # did JSBSim's trim succeed at the last reset
+        self._placed = np.zeros(n, dtype=bool)  # reset at least once (else: at Earth's centre)
+
+    def _check_envelope(self, start_heights_m: tuple[float, float] | None) -> None:
+        """Fail at construction when no start, or not every start the caller plans, can fly."""
+        p = self.profile
+        where = f"aircraft profile {p.name!r} (JSBSim)"
+        h_top = self.start_h_max_m
+        if h_top <= CRASH_HEIGHT_M:
+            raise ValueError(
+                f"{where}: ceiling_m = {p.jsbsim.ceiling_m:g} m above sea level is at or below "
+                f"the ground (ground_alt_m = {self.geo.ground_alt_m:g} m): no start height"
+            )
+        if start_heights_m is not None:
+            lo, hi = (float(h) for h in start_heights_m)
+            if not (CRASH_HEIGHT_M < lo and hi <= h_top):
+                raise ValueError(
+                    f"{where}: start heights [{lo:g}, {hi:g}] m (the scenario's spawn band) "
+                    f"leave the start envelope {self._height_range()} m above the map ground"
+                )
+        v0 = p.start_speed_mps
+        if not (0.0 < v0 and p.v_min_mps <= v0 <= p.v_max_mps):
+            raise ValueError(
+                f"{where}: start speed {v0:g} m/s is outside the speed envelope "
+                f"[{p.v_min_mps:g}, {p.v_max_mps:g}] m/s (v_min_mps, v_max_mps), or not > 0"
+            )
+
+    def _height_range(self) -> str:
+        return f"({CRASH_HEIGHT_M:g}, {self.start_h_max_m:g}]"
 
     # ------------------------------------------------------------------ reset
     def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray, mask: np.ndarray | None = None) -> None:
-        """Place aircraft at ``pos_m`` (n, 3) map ENU [m] flying ``vel_mps`` (n, 3) ENU [m/s].
+        """Place aircraft ``mask`` (all when None) at ``pos_m`` map ENU [m] flying
+        ``vel_mps`` ENU [m/s]: ``(n, 3)`` arrays, or ``(k, 3)`` for the ``k`` rows of the
+        mask (the :class:`~fdm_explorer.dynamics.base.Dynamics` contract).
 
         Heading, flight-path angle and speed come from ``vel_mps``; the aircraft is trimmed
-        (JSBSim full trim, wings level) with the engine running and the gear up.
+        (JSBSim full trim, wings level) with the engine running and the gear up. Every row
+        is checked first (:meth:`check_start`): a rejected reset changes no aircraft.
         """
-        pos = np.asarray(pos_m, dtype=np.float64).reshape(self.n, 3)
-        vel = np.asarray(vel_mps, dtype=np.float64).reshape(self.n, 3)
-        idx = range(self.n) if mask is None else np.flatnonzero(mask)
-        for i in idx:
-            self._reset_one(int(i), pos[i], vel[i])
+        mask = check_mask(mask, self.n)
+        pos = mask_rows(pos_m, self.n, mask, "reset pos_m")
+        vel = mask_rows(vel_mps, self.n, mask, "reset vel_mps")
+        idx = np.arange(self.n) if mask is None else np.flatnonzero(mask)
+        self.check_start(pos, vel, idx)
+        for j, i in enumerate(idx):
+            self._reset_one(int(i), pos[j], vel[j])
+
+    def check_start(self, pos_m: np.ndarray, vel_mps: np.ndarray,
+                    rows: np.ndarray | None = None) -> None:
+        """Raise a one-line ``ValueError`` unless every ``(k, 3)`` start state is finite and
+        inside the start envelope (class docstring); ``rows`` labels them (default 0..k-1).
+        Changes nothing."""
+        pos = np.asarray(pos_m, dtype=np.float64).reshape(-1, 3)
+        vel = np.asarray(vel_mps, dtype=np.float64).reshape(-1, 3)
+        p = self.profile
+        for j in range(pos.shape[0]):
+            i = j if rows is None else int(rows[j])
+            where = f"JSBSim start of aircraft {i}"
+            if not (np.all(np.isfinite(pos[j])) and np.all(np.isfinite(vel[j]))):
+                raise ValueError(f"{where}: non-finite pos {pos[j]} or vel {vel[j]}")
+            speed = float(np.linalg.norm(vel[j]))
+            if speed <= 0.0:
+                raise ValueError(f"{where}: zero velocity {vel[j]}")
+            if not p.v_min_mps <= speed <= p.v_max_mps:
+                raise ValueError(
+                    f"{where}: speed {speed:g} m/s is outside the {p.name!r} speed envelope "
+                    f"[{p.v_min_mps:g}, {p.v_max_mps:g}] m/s (v_min_mps, v_max_mps)"
+                )
+            h = float(pos[j, 2])
+            if not CRASH_HEIGHT_M < h <= self.start_h_max_m:
+                what = "at or below ground contact" if h <= CRASH_HEIGHT_M else "above the ceiling"
+                raise ValueError(
+                    f"{where}: height h = {h:g} m is {what} (allowed: {self._height_range()} m "
+                    f"above the map ground, ceiling_m = {p.jsbsim.ceiling_m:g} m above sea level)"
+                )
 
     def _reset_one(self, i: int, pos: np.ndarray, vel: np.ndarray) -> None:
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
-            raise ValueError(f"reset of aircraft {i}: non-finite pos {pos} or vel {vel}")
         speed = float(np.linalg.norm(vel))
-        if speed <= 0.0:
-            raise ValueError(f"reset of aircraft {i}: zero velocity {vel}")
         craft = self._aircraft[i]
         geo = self.geo
         lat, lon, alt = map_to_geodetic(pos[0], pos[1], pos[2], geo)
@@ -306,6 +380,7 @@ class JsbsimDynamics:
         nz = craft.read_nodes["nz_g"].get_double_value()
         craft.autopilot.reset(speed, float(fdm["fcs/throttle-cmd-norm"]), nz)
         self.status[i] = Status.OK
+        self._placed[i] = True
         self._read_state(i)
         self.acc_mps2[i] = 0.0
         self.nz[i] = nz
@@ -330,6 +405,7 @@ class JsbsimDynamics:
     # ------------------------------------------------------------------ step
     def step(self, accel_cmd_enu: np.ndarray) -> None:
         """Fly one agent step: ``accel_cmd_enu`` (n, 3) ENU acceleration command [m/s^2]."""
+        self._check_placed("step")
         cmd = np.asarray(accel_cmd_enu, dtype=np.float64).reshape(self.n, 3)
         for i in range(self.n):
             if self.status[i] != Status.OK:
@@ -341,9 +417,16 @@ class JsbsimDynamics:
 
         For step-response tests: set ``autopilots[i].nz_target_g`` etc., then call this.
         """
+        self._check_placed("step_hold_targets")
         for i in range(self.n):
             if self.status[i] == Status.OK:
                 self._fly_one(i)
+
+    def _check_placed(self, what: str) -> None:
+        if not self._placed.all():
+            never = np.flatnonzero(~self._placed).tolist()
+            raise ResetNeeded(f"JsbsimDynamics.{what}: aircraft {never} were never reset "
+                              "(no initial state): call reset(pos_m, vel_mps) first")
 
     @property
     def autopilots(self) -> list[Autopilot]:
