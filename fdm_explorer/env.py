@@ -10,7 +10,8 @@ import numpy as np
 from gymnasium import spaces
 
 from fdm_explorer.config import DYNAMICS, Scenario, load_aircraft, load_scenario
-from fdm_explorer.sim import TrackingSim
+from fdm_explorer.dynamics.base import ResetNeeded
+from fdm_explorer.sim import TrackingSim, check_option_keys
 from fdm_explorer.task import OBS_SIZE
 
 #: Aircraft profile each back end flies unless ``aircraft=`` says otherwise.
@@ -144,22 +145,33 @@ class ExplorerEnv(gym.Env):
         self.observation_space = spaces.Box(self.sim.task.obs_low, self.sim.task.obs_high,
                                             shape=(OBS_SIZE,), dtype=np.float32)
         self.render_mode = None
+        # why step() must raise ResetNeeded, or None
+        self._needs_reset: str | None = "ExplorerEnv.step before reset(): call reset() first"
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``options`` may place the aircraft: ``{"ucav_state": (pos_m,
+        vel_mps), "target_state": (pos_m, vel_mps)}``, arrays of shape (3,) or (1, 3).
+
+        Unknown keys, non-finite or mis-shaped states, positions outside the map (faces
+        inclusive) and, for ``jsbsim``, UCAV states outside the F-16's start envelope
+        raise a one-line ``ValueError``; a rejected reset changes nothing (not even the
+        seed).
+        """
+        states = self.sim.check_reset(**check_option_keys(options))[1:]
         super().reset(seed=seed)
-        options = options or {}
-        states = {}
-        for key in ("ucav_state", "target_state"):
-            if key in options:
-                pos, vel = options[key]
-                states[key] = (np.asarray(pos, dtype=float).reshape(1, 3),
-                               np.asarray(vel, dtype=float).reshape(1, 3))
-        obs = self.sim.reset(self.np_random, **states)
+        obs = self.sim.reset(self.np_random, ucav_state=states[0], target_state=states[1])
+        self._needs_reset = None
         rel = self.sim.target.pos_m[0] - self.sim.ucav.pos_m[0]
         return obs[0], {"distance_m": float(np.sqrt(rel @ rel)), "time_s": 0.0}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One operating cycle. Raises ``ValueError`` for a NaN/inf or mis-shaped action
+        (nothing advances) and :class:`~fdm_explorer.dynamics.base.ResetNeeded` (a
+        ``gymnasium.error.ResetNeeded`` and a ``ValueError``) before the first ``reset()``
+        or after the episode has terminated or been truncated."""
+        if self._needs_reset is not None:
+            raise ResetNeeded(self._needs_reset)
         res = self.sim.step(action)
         d = float(res.distance_m[0])
         info: dict[str, Any] = {
@@ -171,6 +183,8 @@ class ExplorerEnv(gym.Env):
         }
         if res.episode_metrics:
             info["episode_metrics"] = res.episode_metrics[0]
+            self._needs_reset = ("ExplorerEnv.step: the episode has ended: call reset() "
+                                 "before stepping again")
         return (res.obs[0], float(res.reward[0]), bool(res.terminated[0]),
                 bool(res.truncated[0]), info)
 

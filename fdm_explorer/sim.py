@@ -8,6 +8,7 @@ states -> observation, reward, termination, metrics.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,11 +16,86 @@ import numpy as np
 
 from fdm_explorer._jit import kernel
 from fdm_explorer.command import AccelerationCommand, validate_action
-from fdm_explorer.config import AircraftProfile, Scenario
+from fdm_explorer.config import AircraftProfile, MapConfig, Scenario
 from fdm_explorer.dynamics import TERMINATION_WORDS, Dynamics, Status, make_dynamics
+from fdm_explorer.dynamics.base import ResetNeeded, check_mask
 from fdm_explorer.metrics import EpisodeStats
 from fdm_explorer.targets import Target
 from fdm_explorer.task import TrackingTask
+
+#: ``reset(options=...)`` keys of both environments (the vector env adds ``reset_mask``).
+STATE_OPTIONS = ("ucav_state", "target_state")
+
+#: A start state: ``(pos_m, vel_mps)``, map frame position [m] and ENU velocity [m/s].
+State = tuple[np.ndarray, np.ndarray]
+
+
+def check_option_keys(options: Mapping[str, Any] | None,
+                      allowed: tuple[str, ...] = STATE_OPTIONS) -> dict[str, Any]:
+    """``reset(options=...)`` as a new dict (the caller's is not changed); one-line
+    ``ValueError`` for a non-mapping or an unknown key, naming the allowed keys."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"reset options = {options!r} must be a dict with keys "
+                         f"{', '.join(allowed)}")
+    unknown = [key for key in options if key not in allowed]
+    if unknown:
+        raise ValueError(f"unknown reset option {unknown[0]!r} (allowed: {', '.join(allowed)})")
+    return dict(options)
+
+
+def _fmt(row: np.ndarray) -> str:
+    return "(" + ", ".join(f"{x:g}" for x in row) + ")"
+
+
+def check_state(name: str, state: Any, n: int, mask: np.ndarray | None,
+                map_cfg: MapConfig) -> State:
+    """Validate the start state option ``name`` = ``(pos_m, vel_mps)`` of a reset of the
+    episodes ``mask`` (``(n,)`` bool, all when None) and return it as two ``(k, 3)``
+    float arrays (k reset episodes).
+
+    Each array is ``(n, 3)`` (rows outside the mask ignored), ``(k, 3)`` (the reset
+    episodes in order) or, when ``k == 1``, ``(3,)``. Values must be finite and positions
+    in the map: ``|x|, |y| <= half_width_m``, ``h_min_m <= h <= h_max_m`` (faces
+    inclusive). Anything else: a one-line ``ValueError`` naming the option, the value and
+    what is allowed.
+    """
+    k = n if mask is None else int(np.count_nonzero(mask))
+    if not (isinstance(state, (tuple, list)) and len(state) == 2):
+        raise ValueError(f"reset option {name!r} = {state!r} must be a pair (pos_m, vel_mps)")
+    rows = np.arange(n) if mask is None else np.flatnonzero(mask)
+    shapes = [(n, 3), (k, 3)] + ([(3,)] if k == 1 else [])
+    allowed = " or ".join(str(sh) for sh in dict.fromkeys(shapes))
+    out = []
+    for part, raw in zip(("pos_m", "vel_mps"), state, strict=True):
+        try:
+            arr = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"reset option {name!r}: {part} = {raw!r} is not an array of "
+                             f"numbers of shape {allowed}") from None
+        if arr.shape not in shapes:
+            raise ValueError(f"reset option {name!r}: {part} has shape {arr.shape}, "
+                             f"expected {allowed}")
+        arr = arr.reshape(-1, 3)
+        if arr.shape[0] != k:  # (n, 3) with a mask of fewer rows
+            arr = arr[mask]
+        bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
+        if bad.size:
+            j = int(bad[0])
+            raise ValueError(f"reset option {name!r}: {part} of episode {int(rows[j])} = "
+                             f"{_fmt(arr[j])} must be finite")
+        out.append(arr)
+    pos = out[0]
+    hw, h_lo, h_hi = map_cfg.half_width_m, map_cfg.h_min_m, map_cfg.h_max_m
+    outside = ((np.abs(pos[:, 0]) > hw) | (np.abs(pos[:, 1]) > hw) | (pos[:, 2] < h_lo)
+               | (pos[:, 2] > h_hi))
+    if outside.any():
+        j = int(np.flatnonzero(outside)[0])
+        raise ValueError(f"reset option {name!r}: pos_m of episode {int(rows[j])} = "
+                         f"{_fmt(pos[j])} is outside the map (x, y in [{-hw:g}, {hw:g}] m, "
+                         f"h in [{h_lo:g}, {h_hi:g}] m)")
+    return out[0], out[1]
 
 
 @dataclass
@@ -57,6 +133,8 @@ class TrackingSim:
         self.stats = EpisodeStats(n, ep.capture_distance_m, self.tau_s, ep.success_hold_ratio)
         self.check_map = not (scenario.map.boundary == "clip" and self.ucav.can_clip)
         self.step_count = np.zeros(n, dtype=np.int64)
+        self._started = np.zeros(n, dtype=bool)  # reset at least once (step guard)
+        self._all_started = False
         self._los = np.zeros((n, 3))  # line of sight seen by the last command [m]
         self.rng = np.random.default_rng()
 
@@ -78,25 +156,56 @@ class TrackingSim:
                                     np.cos(gamma) * np.sin(heading), np.sin(gamma)], axis=1)
         return pos, vel
 
+    def check_reset(self, mask: np.ndarray | None = None, *, ucav_state: Any = None,
+                    target_state: Any = None) -> tuple[np.ndarray | None, State | None,
+                                                       State | None]:
+        """Validate the arguments of :meth:`reset` without changing anything; returns them
+        normalised: ``(mask, ucav_state, target_state)`` with ``(k, 3)`` arrays.
+
+        ``mask``: ``(n,)`` bool or None. States: see :func:`check_state`; the UCAV's are
+        also checked against the back end's start envelope (``check_start``, JSBSim).
+        One-line ``ValueError`` naming the option, the value and what is allowed.
+        """
+        mask = check_mask(mask, self.n)
+        m = self.scenario.map
+        u = None if ucav_state is None else check_state("ucav_state", ucav_state, self.n,
+                                                         mask, m)
+        t = None if target_state is None else check_state("target_state", target_state,
+                                                           self.n, mask, m)
+        check_start = getattr(self.ucav, "check_start", None)
+        if u is not None and check_start is not None:
+            rows = np.arange(self.n) if mask is None else np.flatnonzero(mask)
+            try:
+                check_start(u[0], u[1], rows)
+            except ValueError as exc:
+                raise ValueError(f"reset option 'ucav_state': {exc}") from None
+        return mask, u, t
+
     def reset(self, rng: np.random.Generator | None = None, mask: np.ndarray | None = None,
-              *, ucav_state: tuple[np.ndarray, np.ndarray] | None = None,
-              target_state: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+              *, ucav_state: State | None = None,
+              target_state: State | None = None) -> np.ndarray:
         """Start new episodes for ``mask`` (all when None); returns the ``(n, 12)`` observation.
 
         ``ucav_state`` / ``target_state`` = ``(pos_m, vel_mps)`` for the reset episodes
         replace the random draw (used to fly the same initial states through both back ends).
+        Every argument is checked first (:meth:`check_reset`): a rejected reset changes
+        nothing, the random generator included.
         """
+        mask, ucav_state, target_state = self.check_reset(mask, ucav_state=ucav_state,
+                                                          target_state=target_state)
         if rng is not None:
             self.rng = rng
         k = self.n if mask is None else int(np.count_nonzero(mask))
         u_pos, u_vel = ucav_state or self.initial_states(self.rng, k,
                                                          self.profile.start_speed_mps)
+        self.ucav.reset(u_pos, u_vel, mask)  # (draws nothing: the target's draw follows)
         t_pos, t_vel = target_state or self.initial_states(self.rng, k, self.target.speed_mps)
-        self.ucav.reset(u_pos, u_vel, mask)
         self.target.reset(t_pos, t_vel, self.rng, mask)
         self.stats.reset(mask)
         idx = slice(None) if mask is None else mask
         self.step_count[idx] = 0
+        self._started[idx] = True
+        self._all_started = bool(self._started.all())
         obs, rel, dist, _ = self._observe()
         self._los[:] = rel
         return obs.copy()
@@ -110,8 +219,15 @@ class TrackingSim:
     def step(self, action: np.ndarray) -> StepResult:
         """Advance all ``n`` episodes one cycle. ``action`` is ``(n, 3)`` (or ``(3,)`` if n = 1).
 
-        Raises ``ValueError`` for a non-finite or mis-shaped action (nothing is advanced).
+        Raises ``ValueError`` for a non-finite or mis-shaped action (nothing is advanced) and
+        :class:`~fdm_explorer.dynamics.base.ResetNeeded` before every episode has been
+        reset once. Episodes that have ended are advanced on (their rows report again);
+        the environments stop or reset them.
         """
+        if not self._all_started:
+            never = np.flatnonzero(~self._started).tolist()
+            raise ResetNeeded(f"TrackingSim.step: episodes {never} were never reset: call "
+                              "reset() first")
         act = validate_action(action, self.n)
         a_cmd = self.command.to_enu(act, self.ucav.vel_mps)
         self.target.step(self.step_count * self.tau_s, self.ucav.pos_m, self.rng)

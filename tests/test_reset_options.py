@@ -1,0 +1,191 @@
+"""reset(options=...) validation and the step-order errors, single and vector env, both
+back ends: bad options fail with one line before anything changes; stepping before
+reset() or after an episode's end raises ResetNeeded."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from conftest import DYNAMICS
+
+import fdm_explorer
+from fdm_explorer.config import load_scenario
+from fdm_explorer.dynamics.base import ResetNeeded
+from fdm_explorer.env import ExplorerEnv
+from fdm_explorer.sim import TrackingSim
+
+P0, V0 = [0.0, 0.0, 3000.0], [250.0, 0.0, 0.0]  # a start every back end can fly
+T0 = [0.0, 2000.0, 3000.0]
+
+
+def short_scenario(duration_s: float):
+    return load_scenario("explorer").replace(episode={"duration_s": duration_s})
+
+
+# Options that must be rejected, with the words the one-line message must contain.
+BAD_OPTIONS = [
+    ({"ucav_stat": (P0, V0)}, ["unknown reset option 'ucav_stat'", "ucav_state",
+                               "target_state"]),
+    ({"ucav_state": ([0.0, math.nan, 3000.0], V0)}, ["'ucav_state'", "pos_m", "nan",
+                                                       "finite"]),
+    ({"ucav_state": (P0, [250.0, math.inf, 0.0])}, ["'ucav_state'", "vel_mps", "inf",
+                                                      "finite"]),
+    ({"target_state": (T0, [-math.inf, 0.0, 0.0])}, ["'target_state'", "vel_mps", "-inf"]),
+    ({"ucav_state": ([7500.5, 0.0, 3000.0], V0)}, ["'ucav_state'", "(7500.5, 0, 3000)",
+                                                     "outside the map", "[-7500, 7500]",
+                                                     "[500, 8000]"]),
+    ({"ucav_state": ([0.0, -7600.0, 3000.0], V0)}, ["'ucav_state'", "-7600", "outside"]),
+    ({"ucav_state": ([0.0, 0.0, 499.0], V0)}, ["'ucav_state'", "499", "[500, 8000]"]),
+    ({"target_state": ([0.0, 0.0, 8000.5], V0)}, ["'target_state'", "8000.5", "outside"]),
+    ({"ucav_state": ([0.0, 0.0], V0)}, ["'ucav_state'", "pos_m", "shape (2,)", "(3,)"]),
+    ({"target_state": (T0, np.zeros((2, 3)))}, ["'target_state'", "vel_mps", "shape (2, 3)"]),
+    ({"ucav_state": P0}, ["'ucav_state'", "pair (pos_m, vel_mps)"]),
+    ({"ucav_state": ("east", V0)}, ["'ucav_state'", "pos_m", "'east'", "array of numbers"]),
+]
+
+
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+@pytest.mark.parametrize("options, words", BAD_OPTIONS)
+def test_bad_reset_option_one_line_error(dynamics, options, words, make_env):
+    env = make_env(dynamics=dynamics)
+    with pytest.raises(ValueError) as err:
+        env.reset(seed=0, options=options)
+    msg = str(err.value)
+    assert "\n" not in msg and all(w in msg for w in words), msg
+
+
+def test_options_must_be_a_mapping(make_env):
+    with pytest.raises(ValueError, match="reset options = .* must be a dict"):
+        make_env().reset(options=[("ucav_state", (P0, V0))])
+
+
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+def test_map_faces_are_inclusive(dynamics, make_env):
+    """A start on the map's corner faces is accepted (both back ends)."""
+    env = make_env(dynamics=dynamics)
+    hw = env.scenario.map.half_width_m
+    for pos, vel in (([hw, -hw, 500.0], [-200.0, 150.0, 0.0]),
+                     ([-hw, hw, 8000.0], [200.0, -150.0, 0.0])):
+        env.reset(seed=0, options={"ucav_state": (pos, vel), "target_state": (pos, vel)})
+        np.testing.assert_allclose(env.state()["ucav_pos_m"], pos, atol=0.5)
+        np.testing.assert_array_equal(env.state()["target_pos_m"], pos)
+
+
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+def test_rejected_reset_leaves_env_as_it_was(dynamics, make_env):
+    """A rejected reset (even with a new seed) changes nothing: a twin env that never saw
+    it flies on identically."""
+    a, b = make_env(dynamics=dynamics), make_env(dynamics=dynamics)
+    act = np.array([0.3, -0.2, 0.5], dtype=np.float32)
+    for env in (a, b):
+        env.reset(seed=5)
+        env.step(act)
+    before = a.state()
+    bad = {"ucav_state": (P0, V0), "target_state": ([0.0, 0.0, 9000.0], V0)}
+    with pytest.raises(ValueError, match="target_state"):
+        a.reset(seed=99, options=bad)
+    for key, value in a.state().items():
+        np.testing.assert_array_equal(value, before[key])
+    assert a.sim.step_count[0] == 1
+    assert a.np_random.bit_generator.state == b.np_random.bit_generator.state  # not reseeded
+    for _ in range(3):
+        oa, ra, *_ = a.step(act)
+        ob, rb, *_ = b.step(act)
+        np.testing.assert_array_equal(oa, ob)
+        assert ra == rb
+    np.testing.assert_array_equal(a.reset()[0], b.reset()[0])  # same draws next episode
+
+
+@pytest.mark.parametrize("speed", [100.0, 450.0])
+def test_jsbsim_start_speed_outside_envelope_names_the_option(speed, make_env):
+    env = make_env(dynamics="jsbsim")
+    with pytest.raises(ValueError) as err:
+        env.reset(options={"ucav_state": (P0, [speed, 0.0, 0.0])})
+    msg = str(err.value)
+    assert "\n" not in msg and "'ucav_state'" in msg and f"speed {speed:g} m/s" in msg
+    assert "[120, 400]" in msg
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"map": {"h_max_m": 20000.0}}, ["start heights [1000, 19500] m", "15240"]),
+    ({"origin": {"ground_alt_m": 9000.0}}, ["start heights [1000, 7500] m", "(6, 6240]"]),
+])
+def test_jsbsim_scenario_band_above_ceiling_fails_at_construction(change, words):
+    """A spawn band the F-16 cannot start in (its ceiling is an altitude above sea level)
+    fails when the env is built."""
+    with pytest.raises(ValueError) as err:
+        ExplorerEnv(dynamics="jsbsim", scenario=load_scenario("explorer").replace(**change))
+    msg = str(err.value)
+    assert "\n" not in msg and all(w in msg for w in words), msg
+
+
+# ------------------------------------------------------------------ step order
+
+
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+def test_step_before_reset_raises(dynamics, make_env):
+    env = make_env(dynamics=dynamics)
+    with pytest.raises(ResetNeeded, match=r"before reset\(\): call reset\(\) first"):
+        env.step(np.zeros(3))
+    with pytest.raises(gym.error.ResetNeeded):  # also Gymnasium's own exception
+        env.step(np.zeros(3))
+    env.reset(seed=0)
+    env.step(np.zeros(3))
+
+
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+def test_step_after_episode_end_raises_until_reset(dynamics, make_env):
+    env = make_env(dynamics=dynamics, scenario=short_scenario(0.8))  # 2 steps
+    env.reset(seed=0, options={"ucav_state": (P0, V0), "target_state": (T0, V0)})
+    for _ in range(2):
+        *_, trunc, info = env.step(np.zeros(3))
+    assert trunc and "episode_metrics" in info
+    with pytest.raises(ValueError, match=r"episode has ended: call reset\(\)"):
+        env.step(np.zeros(3))
+    with pytest.raises(ResetNeeded):
+        env.step(np.zeros(3))
+    env.reset(seed=1)
+    *_, trunc, info = env.step(np.zeros(3))
+    assert not trunc and info["time_s"] == pytest.approx(0.4)
+
+
+def test_step_after_end_raises_through_gym_make():
+    """gym.make's wrappers leave our step-after-end error to us: it still raises."""
+    env = gym.make(fdm_explorer.ENV_ID, scenario=short_scenario(0.4))
+    try:
+        with pytest.raises(gym.error.ResetNeeded):  # (OrderEnforcing's)
+            env.step(np.zeros(3, dtype=np.float32))
+        env.reset(seed=0)
+        assert env.step(np.zeros(3, dtype=np.float32))[3]
+        with pytest.raises(ResetNeeded, match="episode has ended"):
+            env.step(np.zeros(3, dtype=np.float32))
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+def test_tracking_sim_step_before_reset_raises(dynamics, scenario):
+    from fdm_explorer.config import load_aircraft
+
+    profile = load_aircraft("f16" if dynamics == "jsbsim" else "paper-ucav")
+    sc = scenario.replace(map={"boundary": "terminate"})
+    sim = TrackingSim(sc, profile, dynamics, 2)
+    with pytest.raises(ResetNeeded, match=r"episodes \[0, 1\] were never reset"):
+        sim.step(np.zeros((2, 3)))
+    sim.reset(np.random.default_rng(0), np.array([False, True]))
+    with pytest.raises(ResetNeeded, match=r"episodes \[0\] were never reset"):
+        sim.step(np.zeros((2, 3)))
+    sim.reset(mask=np.array([True, False]))
+    assert not sim.step(np.zeros((2, 3))).terminated.any()
+
+
+def test_tracking_sim_rejected_reset_keeps_its_generator(scenario, profile):
+    sim = TrackingSim(scenario, profile, "kinematic", 1)
+    rng = np.random.default_rng(0)
+    sim.reset(rng)
+    with pytest.raises(ValueError, match="ucav_state"):
+        sim.reset(np.random.default_rng(1), ucav_state=([0.0, 0.0, 0.0], V0))
+    assert sim.rng is rng
