@@ -182,6 +182,102 @@ def test_tracking_sim_step_before_reset_raises(dynamics, scenario):
     assert not sim.step(np.zeros((2, 3))).terminated.any()
 
 
+# ------------------------------------------------------------------ vector env
+
+
+def _vec(dynamics: str, n: int = 3, **kwargs):
+    return gym.make_vec(fdm_explorer.ENV_ID, num_envs=n, dynamics=dynamics, **kwargs)
+
+
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+def test_vector_reset_options_place_and_partial_reset(dynamics):
+    """ucav_state/target_state with (n, 3) arrays place every sub-env; with a reset_mask,
+    (k, 3) or (n, 3) arrays place only the masked ones and the others fly on untouched."""
+    envs = _vec(dynamics)
+    try:
+        sim = envs.unwrapped.sim
+        pos = np.array([[0.0, 0.0, 3000.0], [1000.0, 0.0, 4000.0], [0.0, -1000.0, 5000.0]])
+        vel = np.tile(V0, (3, 1))
+        tgt = pos + [0.0, 1500.0, 0.0]
+        _, info = envs.reset(seed=0, options={"ucav_state": (pos, vel),
+                                              "target_state": (tgt, vel)})
+        np.testing.assert_allclose(sim.ucav.pos_m, pos, atol=0.5)
+        np.testing.assert_allclose(info["distance_m"], 1500.0, atol=0.5)
+        envs.step(np.zeros((3, 3), dtype=np.float32))
+        mask = np.array([False, True, False])
+        for form in (pos[1:2] + 100.0, pos + 100.0):  # (k, 3) and (n, 3)
+            others = sim.ucav.pos_m[~mask].copy()
+            options = {"reset_mask": mask, "ucav_state": (form, vel[: len(form)])}
+            obs, info = envs.reset(options=options)
+            assert set(options) == {"reset_mask", "ucav_state"}  # caller's dict untouched
+            np.testing.assert_allclose(sim.ucav.pos_m[1], pos[1] + 100.0, atol=0.5)
+            np.testing.assert_array_equal(sim.ucav.pos_m[~mask], others)
+            assert sim.step_count.tolist() == [1, 0, 1] and obs.shape == (3, 12)
+    finally:
+        envs.close()
+
+
+@pytest.mark.parametrize("options, words", [
+    ({"seed": 3}, ["unknown reset option 'seed'", "reset_mask", "ucav_state"]),
+    ({"reset_mask": [True, False, True]}, ["'reset_mask'", "numpy bool array", "(3,)",
+                                           "list"]),
+    ({"reset_mask": np.array([1, 0, 1])}, ["'reset_mask'", "dtype int64"]),
+    ({"reset_mask": np.array([True, False])}, ["'reset_mask'", "shape (2,)"]),
+    ({"reset_mask": np.zeros(3, dtype=bool)}, ["'reset_mask'", "at least one True"]),
+    ({"ucav_state": (np.zeros((2, 3)) + P0, np.zeros((2, 3)) + V0)},
+     ["'ucav_state'", "shape (2, 3)", "(3, 3)"]),
+    ({"reset_mask": np.array([True, False, True]),
+      "target_state": (np.array([P0, [0.0, 0.0, 9000.0]]), np.array([V0, V0]))},
+     ["'target_state'", "episode 2", "9000", "outside the map"]),
+])
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+def test_vector_bad_reset_options_rejected_and_nothing_changes(dynamics, options, words):
+    envs = _vec(dynamics)
+    try:
+        envs.reset(seed=0)
+        envs.step(np.zeros((3, 3), dtype=np.float32))
+        sim = envs.unwrapped.sim
+        before = (sim.ucav.pos_m.copy(), sim.target.pos_m.copy(), sim.step_count.copy())
+        with pytest.raises(ValueError) as err:
+            envs.reset(seed=1, options=options)
+        msg = str(err.value)
+        assert "\n" not in msg and all(w in msg for w in words), msg
+        for a, b in zip(before, (sim.ucav.pos_m, sim.target.pos_m, sim.step_count),
+                        strict=True):
+            np.testing.assert_array_equal(a, b)
+    finally:
+        envs.close()
+
+
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+def test_vector_step_before_reset_raises(dynamics):
+    envs = _vec(dynamics, n=2)
+    try:
+        with pytest.raises(ResetNeeded, match=r"sub-environments \[0, 1\] were never reset"):
+            envs.step(np.zeros((2, 3), dtype=np.float32))
+        envs.reset(seed=0)
+        envs.step(np.zeros((2, 3), dtype=np.float32))
+    finally:
+        envs.close()
+
+
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+def test_vector_rejected_reset_keeps_the_random_stream(dynamics):
+    """A rejected reset with a new seed neither reseeds nor draws: the next reset draws
+    what a twin that never saw it draws."""
+    a, b = _vec(dynamics, n=2), _vec(dynamics, n=2)
+    try:
+        for envs in (a, b):
+            envs.reset(seed=4)
+        with pytest.raises(ValueError, match="target_state"):
+            a.reset(seed=1, options={"target_state": (np.array([P0, [0.0, 0.0, 0.0]]),
+                                                      np.array([V0, V0]))})
+        np.testing.assert_array_equal(a.reset()[0], b.reset()[0])
+    finally:
+        a.close()
+        b.close()
+
+
 def test_tracking_sim_rejected_reset_keeps_its_generator(scenario, profile):
     sim = TrackingSim(scenario, profile, "kinematic", 1)
     rng = np.random.default_rng(0)
