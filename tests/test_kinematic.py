@@ -35,8 +35,9 @@ def start_velocity(draw, lo: float, hi: float) -> np.ndarray:
 
 @given(TAU, start_velocity(100.0, 300.0), st.lists(action, min_size=1, max_size=30))
 def test_speed_stays_in_band(tau, v0, actions):
-    """v_min <= |v| <= v_max after any sequence of overload-limited commands."""
-    d = dyn(tau, v_min=100.0)
+    """v_min <= |v| <= v_max after any sequence of overload-limited commands (away from the
+    map faces, where ``clip`` removes the outward part of the velocity for a cycle)."""
+    d = dyn(tau, v_min=100.0, clip=False)
     d.reset(np.array([[0.0, 0.0, 4000.0]]), v0[None, :])
     cmd = AccelerationCommand(8.0, 8.0)
     for a in actions:
@@ -49,7 +50,7 @@ def test_speed_stays_in_band(tau, v0, actions):
 def test_speed_floor_never_inflates_the_load_factor(tau, v0, actions):
     """With a speed floor the achieved load factors stay inside the overload bounds:
     |nz| <= n_f and |ny| <= sqrt(n_f^2 - 1) (the floor restores speed along the track)."""
-    d = dyn(tau, v_min=120.0, v_max=400.0)
+    d = dyn(tau, v_min=120.0, v_max=400.0, clip=False)
     d.reset(np.array([[0.0, 0.0, 4000.0]]), v0[None, :])
     cmd = AccelerationCommand(8.0, 8.0)
     for a in actions:
