@@ -2,11 +2,20 @@
 
 Both are TOML files. A scenario lives in ``fdm_explorer/scenarios/`` (or any path);
 aircraft profiles live in the repository's ``aircraft/`` folder (installed with the
-package). Every value is checked at load: a missing key, an unknown key, a wrong
-type or a value out of range fails at once with one line naming the field and the
-allowed range, e.g.::
+package). Every value is checked at load: an unknown key, a wrong type, a value out of
+range or values that do not fit together fail at once with one line naming the fields
+and what is allowed, e.g.::
 
     ValueError: scenario 'explorer': episode.level = 7 is out of range [1, 4]
+
+Missing keys: a scenario file may leave out any key (or whole section); it then takes
+the default of the dataclasses below, which are the values of the shipped
+``scenarios/explorer.toml`` (a test keeps the two equal). An aircraft profile must give
+``n_f``, ``n_g`` and ``v_max_mps`` (and ``model`` in a ``[jsbsim]`` table); a missing
+one fails with one line naming it. ``name`` defaults to the file's stem.
+
+Combinations that are each in range but do not fit together are rejected too (see
+:data:`MAX_CORNER_FRACTION_OF_R`, :data:`MAX_EPISODE_STEPS` and :func:`check_fits`).
 
 Values the paper does not print (SPEC: *reconstructed*) live here, not in code.
 """
@@ -26,6 +35,22 @@ import tomllib
 G_MPS2 = 9.8
 
 BOUNDARY_RULES = ("clip", "terminate")
+#: The map's corner must lie within this fraction of the Earth radius R from the map
+#: centre. The kinematic model puts the map at the pole of a sphere
+#: (``z = sqrt((R + h)^2 - x^2 - y^2)``, NaN once the corner reaches R + h) and refers
+#: every velocity, pitch angle and overload bound to the pole's axes: at a distance r from
+#: the centre the local vertical leans asin(r / R) away from them. Within 5 % of R that
+#: lean stays below 2.9 deg everywhere in the map (0.1 deg for the paper's 15 km map,
+#: 1.9 deg for a 300 km map on the Earth) and the square root stays far from its NaN.
+MAX_CORNER_FRACTION_OF_R = 0.05
+#: Most agent steps one episode may have (``duration_s / tau``): 2500 times the paper's
+#: level-3 episode, ~45 s of one kinematic env and ~30 min of one JSBSim env. More is a
+#: typo (a tiny tau or a huge duration), not an experiment.
+MAX_EPISODE_STEPS = 1_000_000
+#: Difficulty levels (SPEC §7); ``episode.level_tau_s`` gives the cycle of each.
+LEVELS = ("1", "2", "3", "4")
+#: Longest operating cycle [s].
+MAX_TAU_S = 60.0
 TARGET_MODELS = ("random", "straight", "weave", "evasive")
 DYNAMICS = ("kinematic", "jsbsim")
 
@@ -127,6 +152,18 @@ def build(cls: type, table: Mapping[str, Any], where: str) -> Any:
     return obj
 
 
+def _read_toml(path: Path, what: str) -> dict[str, Any]:
+    """The TOML table of ``path``; an unreadable file or a syntax or encoding error becomes
+    a one-line ``ValueError`` naming it."""
+    try:
+        with path.open("rb") as fh:
+            return dict(tomllib.load(fh))
+    except OSError as exc:
+        raise ValueError(f"{what} file {path} cannot be read ({exc.strerror or exc})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{what} file {path}: not valid TOML ({exc})") from None
+
+
 # --------------------------------------------------------------------------- aircraft
 
 
@@ -190,9 +227,7 @@ def load_aircraft(name_or_path: str | Path) -> AircraftProfile:
         path = found[0]
     if not path.is_file():
         raise ValueError(f"aircraft profile file not found: {path}")
-    with path.open("rb") as fh:
-        table = tomllib.load(fh)
-    table = dict(table)
+    table = _read_toml(path, "aircraft profile")
     table.setdefault("name", path.stem)
     return build(AircraftProfile, table, f"aircraft '{path.stem}':")
 
@@ -217,15 +252,30 @@ class MapConfig:
                              f"h_min_m = {self.h_min_m:g}")
         if 2 * self.spawn_margin_m >= min(self.width_m, self.height_m):
             raise ValueError(f"{where}.spawn_margin_m = {self.spawn_margin_m:g} leaves no room "
-                             "to place aircraft in the map")
+                             f"to place aircraft in the map (must be < half of min(width "
+                             f"{self.width_m:g}, altitude band {self.height_m:g}) m)")
+        corner = math.sqrt(2.0) * self.half_width_m
+        if corner > MAX_CORNER_FRACTION_OF_R * self.earth_radius_m:
+            limit = MAX_CORNER_FRACTION_OF_R * self.earth_radius_m / math.sqrt(2.0)
+            raise ValueError(f"{where}.half_width_m = {self.half_width_m:g} is too wide for "
+                             f"earth_radius_m = {self.earth_radius_m:g}: the map's corner must "
+                             f"be within {MAX_CORNER_FRACTION_OF_R:g} R of its centre "
+                             f"(half_width_m <= {limit:.0f})")
 
     @property
     def width_m(self) -> float:
+        """Side of the square map [m]."""
         return 2.0 * self.half_width_m
 
     @property
     def height_m(self) -> float:
+        """Height of the altitude band [m]."""
         return self.h_max_m - self.h_min_m
+
+    @property
+    def diagonal_m(self) -> float:
+        """Largest distance between two points of the map [m]."""
+        return math.sqrt(2.0 * self.width_m**2 + self.height_m**2)
 
 
 @dataclass(frozen=True)
@@ -245,26 +295,43 @@ class EpisodeConfig:
     level: int = _spec(1, 4, default=3)
     level_tau_s: dict[str, float] = field(
         default_factory=lambda: {"1": 1.0, "2": 0.8, "3": 0.4, "4": 0.2})
-    tau_s: float = _spec(0.0, 60.0, default=0.0)
+    tau_s: float = _spec(0.0, MAX_TAU_S, default=0.0)
     capture_distance_m: float = _spec(0.0, 1e6, lo_open=True, default=3000.0)
     success_hold_ratio: float = _spec(0.0, 1.0, default=0.9)
     initial_flight_path_max_deg: float = _spec(0.0, 89.0, default=0.0)
 
     def _check(self, where: str) -> None:
+        keys = set(self.level_tau_s)
+        if keys != set(LEVELS):
+            wrong = sorted(keys - set(LEVELS)) or sorted(set(LEVELS) - keys)
+            what = "unknown" if keys - set(LEVELS) else "missing"
+            raise ValueError(f"{where}.level_tau_s: {what} level {wrong[0]!r} (give the cycle of "
+                             f"each level {', '.join(LEVELS)}, e.g. {{ \"1\" = 1.0, ... }})")
         for key, tau in self.level_tau_s.items():
-            if not isinstance(tau, (int, float)) or not 0 < tau <= 60:
-                raise ValueError(f"{where}.level_tau_s.{key} = {tau!r} is out of range (0, 60]")
-        if str(self.level) not in self.level_tau_s:
-            raise ValueError(f"{where}.level = {self.level} has no entry in level_tau_s "
-                             f"(levels: {', '.join(sorted(self.level_tau_s))})")
+            if (isinstance(tau, bool) or not isinstance(tau, (int, float))
+                    or not 0 < tau <= MAX_TAU_S):
+                raise ValueError(f"{where}.level_tau_s.{key} = {tau!r} is out of range "
+                                 f"(0, {MAX_TAU_S:g}] s")
+        tau = self.cycle_s
+        source = f"tau_s = {self.tau_s:g}" if self.tau_s > 0 else (
+            f"level {self.level}: tau = {tau:g}")
+        if self.duration_s < tau:
+            raise ValueError(f"{where}.duration_s = {self.duration_s:g} is shorter than one "
+                             f"cycle ({source} s)")
+        steps = self.duration_s / tau
+        if steps > MAX_EPISODE_STEPS:
+            raise ValueError(f"{where}.duration_s = {self.duration_s:g} at {source} s makes "
+                             f"{steps:.3g} steps per episode, more than the limit "
+                             f"{MAX_EPISODE_STEPS:,} (use a larger tau or a shorter duration)")
 
     @property
     def cycle_s(self) -> float:
-        """The operating cycle tau [s]."""
+        """The operating cycle tau [s]: ``tau_s`` if > 0, else the level's."""
         return self.tau_s if self.tau_s > 0 else float(self.level_tau_s[str(self.level)])
 
     @property
     def max_steps(self) -> int:
+        """Agent steps per episode: ``round(duration_s / tau)``."""
         return max(1, int(round(self.duration_s / self.cycle_s)))
 
 
@@ -294,6 +361,17 @@ class Scenario:
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     target: TargetConfig = field(default_factory=TargetConfig)
 
+    def _check(self, where: str) -> None:
+        m, ep, tg = self.map, self.episode, self.target
+        if ep.capture_distance_m >= m.diagonal_m:
+            raise ValueError(f"{where} episode.capture_distance_m = {ep.capture_distance_m:g} "
+                             f"must be < the map's diagonal {m.diagonal_m:.0f} m (map.half_width_m"
+                             ", h_min_m, h_max_m): every start would be a capture")
+        if tg.model == "weave" and tg.weave_period_s < 2.0 * ep.cycle_s:
+            raise ValueError(f"{where} target.weave_period_s = {tg.weave_period_s:g} must be >= "
+                             f"2 cycles (2 tau = {2.0 * ep.cycle_s:g} s) or the weave is "
+                             "sampled below its Nyquist rate")
+
     def replace(self, **sections: Mapping[str, Any]) -> Scenario:
         """Copy with some fields changed, validated: ``replace(episode={"level": 2})``."""
         table = to_table(self)
@@ -303,6 +381,25 @@ class Scenario:
             else:
                 table[section] = values
         return build(Scenario, table, f"scenario '{self.name}':")
+
+
+def check_fits(scenario: Scenario, profile: AircraftProfile) -> None:
+    """Reject an aircraft that crosses too much of the map in one cycle.
+
+    The reward's boundary term ramps over the last ``v_max * tau`` of travel before each
+    face; once that ramp reaches half the altitude band or half the map width, no point of
+    the map is free of it (and one cycle jumps across the band). Raises a one-line
+    ``ValueError`` naming ``v_max_mps``, ``tau`` and the map size.
+    """
+    m = scenario.map
+    ramp = profile.v_max_mps * scenario.episode.cycle_s
+    room = 0.5 * min(m.width_m, m.height_m)
+    if ramp >= room:
+        raise ValueError(
+            f"aircraft '{profile.name}' v_max_mps = {profile.v_max_mps:g} x tau = "
+            f"{scenario.episode.cycle_s:g} s = {ramp:g} m of travel per cycle must be < half "
+            f"the map's smallest extent ({room:g} m, scenario '{scenario.name}' map): use a "
+            f"smaller tau (< {room / profile.v_max_mps:.3g} s) or a larger map")
 
 
 def to_table(obj: Any) -> dict[str, Any]:
@@ -321,7 +418,6 @@ def load_scenario(name_or_path: str | Path = "explorer") -> Scenario:
                              f"(available: {', '.join(avail)})")
     if not path.is_file():
         raise ValueError(f"scenario file not found: {path}")
-    with path.open("rb") as fh:
-        table = tomllib.load(fh)
+    table = _read_toml(path, "scenario")
     table.setdefault("name", path.stem)
     return build(Scenario, table, f"scenario '{table['name']}':")

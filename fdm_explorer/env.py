@@ -1,4 +1,11 @@
-"""The Gymnasium environment ``fdm_explorer/Explorer-v0``."""
+"""The Gymnasium environment ``fdm_explorer/Explorer-v0`` (one episode at a time).
+
+:class:`ExplorerEnv` translates between Gymnasium and the batched engine
+(:class:`~fdm_explorer.sim.TrackingSim` with ``n = 1``); :func:`build_scenario` applies the
+keyword overrides (level, tau, target, boundary) that the env, the vector env and the
+command line share. Numbers quoted in the docstrings are the shipped scenario's
+(``fdm_explorer/scenarios/explorer.toml``); another scenario brings its own.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from fdm_explorer.config import DYNAMICS, Scenario, load_aircraft, load_scenario
+from fdm_explorer.config import DYNAMICS, Scenario, check_fits, load_aircraft, load_scenario
 from fdm_explorer.sim import TrackingSim
 from fdm_explorer.task import OBS_SIZE
 
@@ -20,8 +27,26 @@ DEFAULT_AIRCRAFT = {"kinematic": None, "jsbsim": "f16"}  # None: the scenario's 
 def build_scenario(scenario: str | Path | Scenario = "explorer", *, level: int | None = None,
                    tau: float | None = None, target: str | None = None,
                    boundary: str | None = None, dynamics: str = "kinematic") -> Scenario:
-    """Load a scenario and apply the keyword overrides shared by the env and the CLI."""
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    """Load a scenario and apply the keyword overrides shared by the env and the CLI.
+
+    ``None`` keeps the scenario's value. ``tau`` [s] overrides the level's cycle. The
+    map rule: ``boundary=None`` keeps the scenario's, except that for ``dynamics="jsbsim"``
+    a scenario saying ``clip`` flies ``terminate`` (a real aircraft cannot be clipped to
+    the map; the returned scenario says ``terminate``); an explicit ``boundary="clip"``
+    with ``"jsbsim"`` is a ``ValueError``. Every value is validated (one-line errors).
+    """
+    if dynamics not in DYNAMICS:
+        raise ValueError(f"unknown dynamics {dynamics!r} (available: {', '.join(DYNAMICS)})")
+    if boundary == "clip" and dynamics == "jsbsim":
+        raise ValueError("boundary 'clip' is not available with dynamics 'jsbsim' (a real "
+                         "aircraft cannot be clipped to the map): use 'terminate' or leave "
+                         "boundary unset")
+    if isinstance(scenario, Scenario):
+        sc = scenario
+    elif isinstance(scenario, (str, Path)):
+        sc = load_scenario(scenario)
+    else:
+        raise ValueError(f"scenario must be a name, a TOML path or a Scenario, got {scenario!r}")
     episode: dict[str, Any] = {}
     if level is not None:
         episode["level"] = level
@@ -40,11 +65,17 @@ def build_scenario(scenario: str | Path | Scenario = "explorer", *, level: int |
 
 
 class ExplorerEnv(gym.Env):
-    """A UCAV tracks a moving target in the 15 km x 15 km "Explorer" map.
+    """A UCAV tracks a moving target in the "Explorer" map.
 
     Reproduces Chen et al., "Soft Actor-Critic-Based Continuous Control Optimization for
     Moving Target Tracking" (ICIG 2019) on the paper's point-mass model, and offers
     JSBSim's 6-DoF F-16 flown by an acceleration autopilot as a drop-in back end.
+
+    Every size, distance and time below comes from the scenario; the numbers in
+    parentheses are those of the shipped ``explorer`` scenario. ``W`` is the map width
+    ``2 * map.half_width_m`` (15 km), ``H`` the altitude band
+    ``map.h_max_m - map.h_min_m`` (7.5 km, from 500 m to 8000 m), ``v_max`` the aircraft
+    profile's ``v_max_mps`` (300 m/s for ``paper-ucav``, 400 m/s for ``f16``).
 
     ## Action space
 
@@ -61,58 +92,72 @@ class ExplorerEnv(gym.Env):
     ====== ========================================================= ==============
     index  observation                                               range
     ====== ========================================================= ==============
-    0      (x_target - x_ucav) / map width (15 km)                   [-1, 1]
-    1      (y_target - y_ucav) / map width                           [-1, 1]
-    2      (h_target - h_ucav) / altitude band (7.5 km)              [-1, 1]
+    0      (x_target - x_ucav) / W                                   [-1, 1]
+    1      (y_target - y_ucav) / W                                   [-1, 1]
+    2      (h_target - h_ucav) / H                                   [-1, 1]
     3-5    (v_target - v_ucav) / v_max, east, north, up              [-v_rel, v_rel]
-    6      x_ucav / map width + 0.5                                  [0, 1]
-    7      y_ucav / map width + 0.5                                  [0, 1]
-    8      (h_ucav - h_min) / altitude band                          [0, 1]
+    6      x_ucav / W + 0.5                                          [0, 1]
+    7      y_ucav / W + 0.5                                          [0, 1]
+    8      (h_ucav - h_min) / H                                      [0, 1]
     9-11   v_ucav / v_max, east, north, up                           [-1, 1]
     ====== ========================================================= ==============
 
-    ``v_rel = 1 + target speed / v_max`` (2 for the paper's 300 m/s target). Values are
-    clipped to the box.
+    ``v_rel = 1 + target speed / v_max`` (2 for the paper's 300 m/s target and UCAV).
+    Values are clipped to the box.
 
     ## Rewards
 
-    With ``d`` the UCAV-target distance and ``d_th`` = 3 km: ``1 - d / d_th`` inside the
-    threshold, ``-|(dx / 15 km, dy / 15 km, dh / 7.5 km)|`` outside, plus a boundary term
-    from 0 to -1 over the last cycle of travel (``v_max * tau``) before any map face.
-    Range ``[-sqrt(3) - 1, 1]``.
+    With ``d`` the UCAV-target distance and ``d_th`` the scenario's
+    ``episode.capture_distance_m`` (3000 m): ``1 - d / d_th`` inside the threshold,
+    ``-|(dx / W, dy / W, dh / H)|`` outside, plus a boundary term for each map face that
+    ramps from 0 to -1 over the last cycle of travel (``v_max * tau``) before it, summed
+    over the faces (a corner costs each face it is near). The range is
+    ``[fdm_explorer.task.REWARD_MIN, 1]``.
 
     ## Starting state
 
-    UCAV and target at uniformly random positions in the map (0.5 km off every face),
-    random headings, level (``initial_flight_path_max_deg`` in the scenario), the UCAV at
-    its profile's initial speed (v_max for the paper), the target at its model's speed.
+    UCAV and target at uniformly random positions in the map, ``map.spawn_margin_m``
+    (500 m) off every face, random headings, flight-path angles drawn in
+    ``+-episode.initial_flight_path_max_deg`` (0 deg: level), the UCAV at its profile's
+    initial speed (v_max for ``paper-ucav``), the target at its model's speed
+    (``target.speed_mps``, 300 m/s; ``target.evasive_speed_mps`` for ``evasive``, 200 m/s).
 
     ## Episode end
 
-    - truncated at 400 s of simulated time (``400 / tau`` steps: 1000 at level 3);
+    - truncated at ``episode.duration_s`` (400 s) of simulated time, i.e.
+      ``duration_s / tau`` steps (1000 at level 3);
     - terminated when the UCAV leaves the map under the ``terminate`` rule (always for
       ``jsbsim``), or, for ``jsbsim``, on ground contact (``crashed``) or a NaN/diverged
-      FDM state (``diverged``).
+      FDM state (``diverged``). Under ``clip`` (the paper's rule, kinematic only) the
+      position is clamped to the map and the velocity's outward component removed at a
+      face, so the aircraft slides along it.
 
     Every step's ``info`` holds ``distance_m``, ``time_s``, ``in_track`` and the achieved
     load factors ``nz``/``ny`` [g]; the last step's adds ``episode_metrics`` (see
     :mod:`fdm_explorer.metrics`: ``captured``, ``time_to_capture_s``, ``hold_ratio``,
-    ``tracking_success``, ``mean_distance_m``, ``final_distance_m``, ``bha_mean``,
+    ``tracking_success``, ``mean_distance_m``, ``final_distance_m``, ``bha_mean`` (the
+    behaviour angle between the command and the line of sight after the move),
     ``termination`` and more).
 
     ## Arguments
 
-    ``gymnasium.make("fdm_explorer/Explorer-v0", dynamics="kinematic", level=3,
-    target="random", tau=None, aircraft=None, scenario="explorer", boundary=None)``
+    ``gymnasium.make("fdm_explorer/Explorer-v0", dynamics="kinematic", level=None,
+    target=None, tau=None, aircraft=None, scenario="explorer", boundary=None)``;
+    ``None`` means the scenario's value:
 
     - ``dynamics``: ``"kinematic"`` (paper) or ``"jsbsim"`` (F-16);
-    - ``level``: difficulty 1-4 (tau 1.0 / 0.8 / 0.4 / 0.2 s); ``tau`` overrides it [s];
-    - ``target``: ``random``, ``straight``, ``weave`` or ``evasive``;
-    - ``aircraft``: a profile name in ``aircraft/`` or a TOML path (default ``paper-ucav``
-      for kinematic, ``f16`` for jsbsim);
+    - ``level``: difficulty 1-4, the cycle ``episode.level_tau_s`` of each (1.0 / 0.8 /
+      0.4 / 0.2 s); default ``episode.level`` (3); ``tau`` [s] overrides the level's cycle;
+    - ``target``: ``random``, ``straight``, ``weave`` or ``evasive`` (default
+      ``target.model``, ``random``);
+    - ``aircraft``: a profile name in ``aircraft/`` or a TOML path (default: the
+      scenario's ``aircraft``, ``paper-ucav``, for kinematic; ``f16`` for jsbsim);
     - ``scenario``: a scenario name, TOML path or :class:`~fdm_explorer.config.Scenario`;
-    - ``boundary``: ``clip`` or ``terminate`` (default: the scenario's, ``terminate`` for
-      jsbsim).
+    - ``boundary``: ``clip`` or ``terminate`` (default ``map.boundary``, ``clip``;
+      ``jsbsim`` turns a scenario's ``clip`` into ``terminate`` and rejects an explicit
+      ``clip``).
+
+    Bad values raise a one-line ``ValueError`` naming them.
 
     ``reset(options={"ucav_state": (pos_m, vel_mps), "target_state": (pos_m, vel_mps)})``
     places the aircraft instead of drawing them (arrays of shape (3,) or (1, 3)).
@@ -137,6 +182,7 @@ class ExplorerEnv(gym.Env):
                                        boundary=boundary, dynamics=dynamics)
         name = aircraft or DEFAULT_AIRCRAFT[dynamics] or self.scenario.aircraft
         self.profile = load_aircraft(name)
+        check_fits(self.scenario, self.profile)
         self.sim = TrackingSim(self.scenario, self.profile, dynamics, 1)
         self.tau_s = self.sim.tau_s
         self.max_steps = self.sim.max_steps

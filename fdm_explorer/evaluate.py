@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from fdm_explorer.config import AircraftProfile, Scenario, load_aircraft
+from fdm_explorer.config import AircraftProfile, Scenario, check_fits, load_aircraft
 from fdm_explorer.env import DEFAULT_AIRCRAFT, build_scenario
 from fdm_explorer.policies import Policy, make_baseline
 from fdm_explorer.sim import TrackingSim
@@ -43,10 +43,13 @@ def resolve(dynamics: str = "kinematic", level: int | None = None, target: str |
             tau: float | None = None, aircraft: str | None = None,
             scenario: str | Scenario = "explorer",
             boundary: str | None = None) -> tuple[Scenario, AircraftProfile]:
-    """Scenario and aircraft profile exactly as the env would build them."""
+    """Scenario and aircraft profile exactly as the env would build them, checked to fit
+    together (:func:`~fdm_explorer.config.check_fits`); ``None`` keeps the scenario's."""
     sc = build_scenario(scenario, level=level, tau=tau, target=target, boundary=boundary,
                         dynamics=dynamics)
-    return sc, load_aircraft(aircraft or DEFAULT_AIRCRAFT[dynamics] or sc.aircraft)
+    prof = load_aircraft(aircraft or DEFAULT_AIRCRAFT[dynamics] or sc.aircraft)
+    check_fits(sc, prof)
+    return sc, prof
 
 
 def initial_states(scenario: Scenario, profile: AircraftProfile, episodes: int,
@@ -105,18 +108,26 @@ def run_episodes(policy: Policy, scenario: Scenario, profile: AircraftProfile,
     return results, trajs
 
 
-def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int = 3,
-             target: str = "random", episodes: int = 100, seed: int = 0,
+def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None = None,
+             target: str | None = None, episodes: int = 100, seed: int = 0,
              scenario: str | Scenario = "explorer", aircraft: str | None = None,
-             tau: float | None = None, policy: Policy | None = None) -> dict[str, Any]:
-    """Evaluate a baseline (by name) or a given ``policy`` and return the summary dict."""
+             tau: float | None = None, boundary: str | None = None,
+             policy: Policy | None = None) -> dict[str, Any]:
+    """Evaluate a baseline (by name) or a given ``policy`` and return the summary dict.
+
+    ``level``, ``target``, ``tau`` and ``boundary`` of ``None`` keep the scenario's (see
+    :func:`~fdm_explorer.env.build_scenario`). The summary records what was flown:
+    ``scenario``, ``dynamics``, ``aircraft``, ``level``, ``tau_s``, ``target``,
+    ``boundary`` (the map rule actually used) and ``seed``.
+    """
     from fdm_explorer.metrics import summarize
 
-    sc, prof = resolve(dynamics, level, target, tau, aircraft, scenario)
+    sc, prof = resolve(dynamics, level, target, tau, aircraft, scenario, boundary)
     pol = policy or make_baseline(policy_name, sc, prof, seed=seed)
     eps, _ = run_episodes(pol, sc, prof, dynamics, episodes, seed)
     summary = summarize(eps)
-    summary.update({"policy": policy_name, "dynamics": dynamics, "level": sc.episode.level,
-                    "tau_s": sc.episode.cycle_s, "target": sc.target.model, "seed": seed,
+    summary.update({"policy": policy_name, "scenario": sc.name, "dynamics": dynamics,
+                    "level": sc.episode.level, "tau_s": sc.episode.cycle_s,
+                    "target": sc.target.model, "boundary": sc.map.boundary, "seed": seed,
                     "aircraft": prof.name})
     return summary
