@@ -1,20 +1,66 @@
-"""The ``fdm-explorer`` command line: demo, evaluate, baselines, compare-dynamics."""
+"""The ``fdm-explorer`` command line: ``demo``, ``evaluate``, ``baselines``, ``compare-dynamics``.
+
+Every subcommand takes the scenario options (``--scenario``, ``--level``, ``--tau``,
+``--target``, ``--boundary``, ``--aircraft``, ``--episodes``, ``--seed``); a value left out
+is the scenario's. Flag names mean one thing everywhere: ``--json`` prints JSON to stdout,
+``--json-out PATH`` writes it to a file, ``--figure PATH`` names the figure written.
+
+Errors: bad input (an option or configuration value out of range, an unknown name, an
+output path that cannot be written, checked before anything flies) ends with one line
+``fdm-explorer: error: ...`` on stderr and exit status 2; a failure while running (a
+file system or JSBSim error) one line and status 1; Ctrl-C one line and status 130. An
+unexpected exception (a bug) prints one line too, with the hint to rerun with
+``FDM_EXPLORER_TRACEBACK=1`` set, which shows the full traceback of any error.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
+import shlex
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.config import DYNAMICS, TARGET_MODELS
-from fdm_explorer.policies import BASELINES
+from fdm_explorer import __version__
+from fdm_explorer.config import BOUNDARY_RULES, DYNAMICS, LEVELS, TARGET_MODELS, Scenario
 
 #: The policy ``demo`` flies until a trained agent ships in ``data/``.
 DEMO_POLICY = "pursuit-speed"
+#: Most episodes one command flies per policy and back end.
+MAX_EPISODES = 100_000
+#: Most agent steps (episodes x steps per episode) one policy may take on each back end:
+#: ~10 min per policy for the batched kinematic model (~1.5 M agent steps/s with a
+#: guidance baseline), ~1 h for JSBSim (~600 agent steps/s).
+MAX_POLICY_STEPS = {"kinematic": 1_000_000_000, "jsbsim": 2_000_000}
+#: compare-dynamics keeps the trajectory of every episode of a policy in memory, ~0.85 kB
+#: per agent step and back end: at most this many agent steps per back end (~1.7 GB).
+MAX_COMPARE_STEPS = 1_000_000
+#: Seeds accepted by ``--seed`` (unsigned 32 bit).
+MAX_SEED = 2**32 - 1
+#: Figure formats ``--figure`` may name (by the file's suffix).
+FIGURE_FORMATS = ("png", "pdf", "svg", "eps", "jpg", "jpeg")
+#: Set to 1 to see the Python traceback of any error.
+TRACEBACK_ENV = "FDM_EXPLORER_TRACEBACK"
+#: Exit statuses.
+EXIT_USAGE, EXIT_FAILURE, EXIT_INTERRUPTED = 2, 1, 130
+
+DESCRIPTION = """\
+UCAV moving-target tracking (Chen et al., ICIG 2019, the "Explorer" map) on the paper's
+kinematic point mass or JSBSim's F-16 flown by an acceleration autopilot.
+
+Options left out take the scenario's values (the shipped scenario 'explorer': level
+{level}, {target} target, map rule '{boundary}'; the jsbsim back end always flies
+'terminate'). Run 'fdm-explorer COMMAND --help' for the options of a command."""
+
+EPILOG = f"""\
+exit status: 0 done, 2 bad input (one line on stderr), 1 a failure while running,
+130 interrupted. Set {TRACEBACK_ENV}=1 to see the Python traceback of an error."""
 
 ROWS = [  # (label, key, format)
     ("capture rate", "capture_rate", "{:.1%}"),
@@ -51,163 +97,416 @@ def metrics_table(summaries: Sequence[dict[str, Any]], markdown: bool = False) -
     return "\n".join(out)
 
 
-def _common(p: argparse.ArgumentParser, episodes: int) -> None:
-    p.add_argument("--dynamics", choices=DYNAMICS, default="kinematic")
-    p.add_argument("--level", type=int, default=3, help="difficulty 1-4 (tau 1.0/0.8/0.4/0.2 s)")
-    p.add_argument("--tau", type=float, default=None, help="operating cycle [s], overrides --level")
-    p.add_argument("--target", choices=TARGET_MODELS, default="random")
-    p.add_argument("--episodes", type=int, default=episodes)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--scenario", default="explorer", help="scenario name or TOML path")
-    p.add_argument("--aircraft", default=None, help="aircraft profile name or TOML path")
+# --------------------------------------------------------------------------- checks
+
+
+def _int_in(lo: int, hi: int) -> Any:
+    """An argparse type: an integer in ``[lo, hi]``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{value} is out of range [{lo}, {hi:,}]")
+        return value
+    return parse
+
+
+def _tau(text: str) -> float:
+    """An argparse type: an operating cycle > 0 [s] (the scenario checks the upper limit)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text} s must be a finite number > 0 (leave "
+                                         "--tau out to fly the level's cycle)")
+    return value
+
+
+def check_work(episodes: int, scenario: Scenario, dynamics: str, *,
+               limit: int | None = None, what: str | None = None) -> None:
+    """Reject a run of more than ``limit`` agent steps per policy (default: the back end's
+    :data:`MAX_POLICY_STEPS`); one line naming ``--episodes``, the episode length and the
+    limit."""
+    limit = MAX_POLICY_STEPS[dynamics] if limit is None else limit
+    ep = scenario.episode
+    steps = episodes * ep.max_steps
+    if steps > limit:
+        raise ValueError(
+            f"--episodes {episodes} x {ep.max_steps} steps per episode (duration_s "
+            f"{ep.duration_s:g} / tau {ep.cycle_s:g} s) = {steps:,} agent steps per policy, more "
+            f"than the {what or dynamics + ' back end'} allows ({limit:,}): use fewer episodes, "
+            "a larger --tau or a shorter episode")
+
+
+def check_output(path_text: str, flag: str, *, figure: bool = False) -> Path:
+    """Check, before the run, that ``path_text`` can be written (creating its folder);
+    a figure must end in one of :data:`FIGURE_FORMATS`. One-line ``ValueError`` if not."""
+    path = Path(path_text)
+    if path.is_dir():
+        raise ValueError(f"{flag} {path_text!r} is a directory: give a file name")
+    if figure and path.suffix[1:].lower() not in FIGURE_FORMATS:
+        raise ValueError(f"{flag} {path_text!r}: name a file ending in "
+                         + ", ".join("." + f for f in FIGURE_FORMATS))
+    parents = path.absolute().parents
+    folder = next((p for p in parents if p.exists()), None)
+    if folder is not None and not folder.is_dir():
+        raise ValueError(f"{flag} {path_text!r} cannot be written ({folder} is not a directory)")
+    made = [p for p in parents if not p.exists()]  # deepest first
+    try:
+        for p in reversed(made):
+            p.mkdir()
+        existed = path.exists()
+        with path.open("ab"):
+            pass
+        if not existed:
+            path.unlink()
+    except OSError as exc:
+        raise ValueError(f"{flag} {path_text!r} cannot be written ({exc.strerror or exc})"
+                         ) from None
+    finally:  # leave no trace: the command makes its folders when it writes
+        for p in made:
+            if p.is_dir():
+                p.rmdir()
+    return path
+
+
+def _resolve(args: argparse.Namespace, dynamics: str) -> tuple[Any, Any]:
+    """Scenario and profile of the options; a JSBSim aircraft is built once to check the
+    back end's own requirements (model, FDM rate vs tau) before anything flies."""
+    from fdm_explorer.dynamics import make_dynamics
+    from fdm_explorer.evaluate import resolve
+
+    sc, prof = resolve(dynamics, args.level, args.target, args.tau, args.aircraft,
+                       args.scenario, args.boundary)
+    if dynamics == "jsbsim":
+        make_dynamics(dynamics, 1, sc, prof)
+    return sc, prof
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def _flown(s: dict[str, Any]) -> str:
+    """What an evaluation flew, in words."""
+    return (f"scenario {s['scenario']}, {s['dynamics']} back end ({s['aircraft']}), level "
+            f"{s['level']} (tau {s['tau_s']:g} s), target {s['target']}, map rule "
+            f"{s['boundary']}, seed {s['seed']}")
+
+
+def _evaluate_all(args: argparse.Namespace, policies: Sequence[str]) -> list[dict[str, Any]]:
+    from fdm_explorer.evaluate import evaluate
+
+    sc, _ = _resolve(args, args.dynamics)
+    check_work(args.episodes, sc, args.dynamics)
+    out = []
+    for name in policies:
+        t0 = time.perf_counter()
+        s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
+                     episodes=args.episodes, seed=args.seed, scenario=args.scenario,
+                     aircraft=args.aircraft, tau=args.tau, boundary=args.boundary)
+        s["wall_s"] = round(time.perf_counter() - t0, 3)
+        out.append(s)
+    return out
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from fdm_explorer.evaluate import evaluate
-
-    t0 = time.perf_counter()
-    s = evaluate(args.policy, dynamics=args.dynamics, level=args.level, target=args.target,
-                 episodes=args.episodes, seed=args.seed, scenario=args.scenario,
-                 aircraft=args.aircraft, tau=args.tau)
-    s["wall_s"] = round(time.perf_counter() - t0, 3)
+    (s,) = _evaluate_all(args, [args.policy])
     if args.json:
         print(json.dumps(s))
-    else:
-        print(f"{args.policy} on {s['dynamics']} ({s['aircraft']}), level {s['level']} "
-              f"(tau {s['tau_s']} s), target {s['target']}, seed {s['seed']}: "
-              f"{s['episodes']} episodes in {s['wall_s']} s")
-        print(metrics_table([s]))
-        print("terminations:", s["terminations"])
+        return 0
+    print(f"{args.policy}: {_flown(s)}; {s['episodes']} episodes in {s['wall_s']} s")
+    print(metrics_table([s]))
+    print("terminations:", s["terminations"])
     return 0
 
 
 def _cmd_baselines(args: argparse.Namespace) -> int:
-    from fdm_explorer.evaluate import evaluate
+    from fdm_explorer.policies import BASELINES
 
-    out = [evaluate(p, dynamics=args.dynamics, level=args.level, target=args.target,
-                    episodes=args.episodes, seed=args.seed, scenario=args.scenario,
-                    aircraft=args.aircraft, tau=args.tau) for p in BASELINES]
+    out = _evaluate_all(args, BASELINES)
     if args.json:
         print(json.dumps(out))
         return 0
-    print(f"baselines on {args.dynamics}, level {args.level}, target {args.target}, "
-          f"{args.episodes} episodes, seed {args.seed}")
+    print(f"baselines: {_flown(out[0])}; {args.episodes} episodes each")
     print(metrics_table(out, markdown=args.markdown))
     return 0
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from fdm_explorer.evaluate import resolve, run_episodes
+    from fdm_explorer.evaluate import run_episodes
     from fdm_explorer.metrics import summarize
-    from fdm_explorer.plotting import plot_trajectories
     from fdm_explorer.policies import make_baseline
 
-    sc, prof = resolve(args.dynamics, args.level, args.target, args.tau, args.aircraft,
-                       args.scenario)
+    sc, prof = _resolve(args, args.dynamics)
+    check_work(args.episodes, sc, args.dynamics)
+    figure = check_output(args.figure, "--figure", figure=True)
     policy = make_baseline(DEMO_POLICY, sc, prof, seed=args.seed)
     t0 = time.perf_counter()
     eps, trajs = run_episodes(policy, sc, prof, args.dynamics, args.episodes, args.seed,
                               record=1)
     s = summarize(eps)
-    s["policy"] = DEMO_POLICY
-    print(f"fdm-explorer demo: policy {DEMO_POLICY} (no trained agent ships yet), "
-          f"{args.dynamics} back end ({prof.name}), level {sc.episode.level} "
-          f"(tau {sc.episode.cycle_s} s), target {sc.target.model}, "
-          f"{args.episodes} episodes, seed {args.seed}, {time.perf_counter() - t0:.1f} s")
+    s.update(policy=DEMO_POLICY, scenario=sc.name, dynamics=args.dynamics, aircraft=prof.name,
+             level=sc.episode.level, tau_s=sc.episode.cycle_s, target=sc.target.model,
+             boundary=sc.map.boundary, seed=args.seed)
+    print(f"fdm-explorer demo: policy {DEMO_POLICY} (no trained agent ships yet); "
+          f"{_flown(s)}; {args.episodes} episodes in {time.perf_counter() - t0:.1f} s")
     print(metrics_table([s]))
     print("terminations:", s["terminations"])
-    path = plot_trajectories([(f"UCAV ({DEMO_POLICY})", trajs[0])], sc.map, args.out,
-                             title=f"Explorer, level {sc.episode.level}, episode 0 "
+    from fdm_explorer.plotting import plot_trajectories
+
+    path = plot_trajectories([(f"UCAV ({DEMO_POLICY})", trajs[0])], sc.map, figure,
+                             title=f"{sc.name}, level {sc.episode.level}, episode 0 "
                                    f"(captured: {trajs[0].metrics['captured']})",
                              capture_distance_m=sc.episode.capture_distance_m)
     print(f"trajectory figure: {path}")
     return 0
 
 
+def _compare_command(args: argparse.Namespace, sc: Scenario) -> str:
+    """The command line that reproduces this comparison (every value spelt out)."""
+    parts = ["fdm-explorer", "compare-dynamics", "--policies", *args.policies,
+             "--scenario", args.scenario, "--level", str(sc.episode.level),
+             "--target", sc.target.model, "--boundary", sc.map.boundary,
+             "--aircraft", args.aircraft, "--episodes", str(args.episodes),
+             "--seed", str(args.seed)]
+    if args.tau is not None:
+        parts += ["--tau", f"{args.tau:g}"]
+    return shlex.join(parts)
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from fdm_explorer.compare import BACKENDS, compare_dynamics, comparison_table
-    from fdm_explorer.config import load_scenario
+    from fdm_explorer.compare import BACKENDS, compare_dynamics, comparison_table, setups
+
+    if len(set(args.policies)) != len(args.policies):
+        raise ValueError(f"--policies {' '.join(args.policies)}: each policy once")
+    figure_policy = args.figure_policy
+    if figure_policy is None:
+        figure_policy = DEMO_POLICY if DEMO_POLICY in args.policies else args.policies[-1]
+    elif figure_policy not in args.policies:
+        raise ValueError(f"--figure-policy {figure_policy} is not among --policies "
+                         f"({' '.join(args.policies)})")
+    runs = setups(scenario=args.scenario, level=args.level, target=args.target, tau=args.tau,
+                  aircraft=args.aircraft, boundary=args.boundary)
+    sc = runs["kinematic"][0]
+    check_work(args.episodes, sc, "jsbsim", what="compare-dynamics (every trajectory kept)",
+               limit=min(MAX_COMPARE_STEPS, MAX_POLICY_STEPS["jsbsim"]))
+    figure = check_output(args.figure, "--figure", figure=True)
+    json_out = None if args.json_out is None else check_output(args.json_out, "--json-out")
+    if json_out is not None and json_out.resolve() == figure.resolve():
+        raise ValueError(f"--figure and --json-out name the same file {args.figure!r}")
+    command = _compare_command(args, sc)
+    t0 = time.perf_counter()
+    res = compare_dynamics(args.policies, scenario=args.scenario, level=args.level,
+                           target=args.target, tau=args.tau, episodes=args.episodes,
+                           seed=args.seed, aircraft=args.aircraft, boundary=args.boundary)
+    wall = time.perf_counter() - t0
     from fdm_explorer.plotting import plot_trajectories
 
-    t0 = time.perf_counter()
-    res = compare_dynamics(args.policies, level=args.level, target=args.target,
-                           episodes=args.episodes, seed=args.seed, aircraft=args.aircraft,
-                           boundary=args.boundary)
-    wall = time.perf_counter() - t0
-    command = ("fdm-explorer compare-dynamics --policies " + " ".join(args.policies)
-               + f" --level {args.level} --target {args.target} --episodes {args.episodes}"
-               f" --seed {args.seed} --aircraft {args.aircraft} --boundary {args.boundary}")
+    ex = res["policies"][figure_policy]["example"]
+    fig = plot_trajectories([(f"{dyn} ({figure_policy})", ex[dyn]) for dyn in BACKENDS],
+                            sc.map, figure,
+                            title=f"same policy, same start: kinematic vs JSBSim F-16 "
+                                  f"({sc.name}, level {sc.episode.level}, episode 0)",
+                            capture_distance_m=sc.episode.capture_distance_m)
+    for per in res["policies"].values():
+        per.pop("example")
+    res["command"] = command
+    res["wall_s"] = round(wall, 1)
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(res, indent=1) + "\n")
+    if args.json:
+        print(json.dumps(res))
+        return 0
     print(f"{command}  ({wall:.0f} s)")
     print(comparison_table(res))
-    first = args.figure_policy if args.figure_policy in args.policies else args.policies[-1]
-    ex = res["policies"][first]["example"]
-    fig = plot_trajectories([(f"{dyn} ({first})", ex[dyn]) for dyn in BACKENDS],
-                            load_scenario(args.scenario).map, args.figure,
-                            title=f"same policy, same start: kinematic vs JSBSim F-16 "
-                                  f"(level {args.level}, episode 0)",
-                            capture_distance_m=load_scenario(args.scenario)
-                            .episode.capture_distance_m)
     print(f"trajectory figure: {fig}")
-    if args.json:
-        for per in res["policies"].values():
-            per.pop("example")
-        res["command"] = command
-        res["wall_s"] = round(wall, 1)
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
-        print(f"results: {args.json}")
+    if json_out is not None:
+        print(f"results: {json_out}")
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="fdm-explorer", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+# --------------------------------------------------------------------------- parser
 
-    p = sub.add_parser("demo", help="fly the best available policy, print metrics, draw a track")
-    _common(p, episodes=20)
-    p.add_argument("--out", default="out/demo_trajectory.png", help="trajectory figure path")
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (no usage block)."""
+
+    def error(self, message: str) -> Any:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _scenario_options(p: argparse.ArgumentParser, ex: Scenario, *, episodes: int,
+                      dynamics: bool = True, boundary_default: str | None = None,
+                      aircraft_default: str | None = None) -> None:
+    """The scenario options; ``ex`` (the shipped scenario) gives the defaults quoted."""
+    from fdm_explorer.env import DEFAULT_AIRCRAFT
+
+    taus = ", ".join(f"{ex.episode.level_tau_s[k]:g}" for k in LEVELS)
+    if dynamics:
+        p.add_argument("--dynamics", choices=DYNAMICS, default="kinematic",
+                       help="dynamics back end: the paper's point mass or JSBSim's F-16 "
+                            "(default: %(default)s)")
+    p.add_argument("--scenario", default="explorer", metavar="NAME_OR_TOML",
+                   help="scenario name (in fdm_explorer/scenarios) or path to a scenario "
+                        "TOML file (default: %(default)s)")
+    p.add_argument("--level", type=int, choices=[int(k) for k in LEVELS], default=None,
+                   help=f"difficulty, sets the operating cycle tau ({ex.name}: {taus} s) "
+                        f"(default: the scenario's, {ex.episode.level} in {ex.name})")
+    p.add_argument("--tau", type=_tau, default=None, metavar="SECONDS",
+                   help="operating cycle [s]; overrides --level's (default: the level's)")
+    p.add_argument("--target", choices=TARGET_MODELS, default=None,
+                   help=f"target motion (default: the scenario's, {ex.target.model} in "
+                        f"{ex.name})")
+    if boundary_default is None:
+        p.add_argument("--boundary", choices=BOUNDARY_RULES, default=None,
+                       help="map rule: clip (the paper's, kinematic only) or terminate "
+                            "(leaving the map ends the episode) (default: the scenario's, "
+                            f"{ex.map.boundary} in {ex.name}; terminate for jsbsim)")
+        p.add_argument("--aircraft", default=None, metavar="NAME_OR_TOML",
+                       help="aircraft profile name (in aircraft/) or TOML path (default: "
+                            f"the scenario's, {ex.aircraft} in {ex.name}; "
+                            f"{DEFAULT_AIRCRAFT['jsbsim']} for jsbsim)")
+    else:
+        p.add_argument("--boundary", choices=BOUNDARY_RULES, default=boundary_default,
+                       help="map rule of both back ends; JSBSim cannot fly clip "
+                            "(default: %(default)s)")
+        p.add_argument("--aircraft", default=aircraft_default, metavar="NAME_OR_TOML",
+                       help="aircraft profile flown by both back ends, name or TOML path "
+                            "(default: %(default)s)")
+    p.add_argument("--episodes", type=_int_in(1, MAX_EPISODES), default=episodes,
+                   help=f"episodes per policy, 1 to {MAX_EPISODES:,} (default: %(default)s)")
+    p.add_argument("--seed", type=_int_in(0, MAX_SEED), default=0,
+                   help=f"seed of the initial states and random policies, 0 to {MAX_SEED} "
+                        "(default: %(default)s)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``fdm-explorer`` argument parser."""
+    from fdm_explorer.config import load_scenario
+    from fdm_explorer.policies import BASELINES
+
+    ex = load_scenario("explorer")
+    fmt = argparse.RawDescriptionHelpFormatter
+    description = "\n\n".join(
+        textwrap.fill(" ".join(par.split()), 88) for par in DESCRIPTION.format(
+            level=ex.episode.level, target=ex.target.model, boundary=ex.map.boundary
+        ).split("\n\n"))
+    parser = _Parser(prog="fdm-explorer", description=description, epilog=EPILOG,
+                     formatter_class=fmt, allow_abbrev=False)
+    parser.add_argument("--version", action="version", version=f"fdm-explorer {__version__}",
+                        help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def add(name: str, summary: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=summary, description=textwrap.fill(summary, 80),
+                              epilog=EPILOG,
+                              formatter_class=fmt, allow_abbrev=False)
+
+    p = add("demo", f"fly the best available policy ({DEMO_POLICY}), print its metrics and "
+                    "draw episode 0")
+    _scenario_options(p, ex, episodes=20)
+    p.add_argument("--figure", default="out/demo_trajectory.png", metavar="PATH",
+                   help="trajectory figure to write, " + "/".join(FIGURE_FORMATS)
+                        + " (default: %(default)s)")
     p.set_defaults(func=_cmd_demo)
 
-    p = sub.add_parser("evaluate", help="evaluate a policy over many episodes")
-    p.add_argument("--policy", required=True, choices=BASELINES)
-    _common(p, episodes=100)
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p = add("evaluate", "evaluate one guidance policy over many episodes")
+    p.add_argument("--policy", required=True, choices=BASELINES,
+                   help="the policy to fly (required)")
+    _scenario_options(p, ex, episodes=100)
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object instead of the table (default: off)")
     p.set_defaults(func=_cmd_evaluate)
 
-    p = sub.add_parser("baselines", help="evaluate every guidance baseline, side by side")
-    _common(p, episodes=1000)
-    p.add_argument("--markdown", action="store_true", help="print a Markdown table")
-    p.add_argument("--json", action="store_true", help="print a JSON list")
+    p = add("baselines", "evaluate every guidance policy, side by side")
+    _scenario_options(p, ex, episodes=1000)
+    out = p.add_mutually_exclusive_group()
+    out.add_argument("--markdown", action="store_true",
+                     help="print the table as Markdown (default: off)")
+    out.add_argument("--json", action="store_true",
+                     help="print a JSON list, one object per policy (default: off)")
     p.set_defaults(func=_cmd_baselines)
 
-    p = sub.add_parser("compare-dynamics",
-                       help="same policies and initial states through both back ends")
-    p.add_argument("--policies", nargs="+", choices=BASELINES, default=list(BASELINES))
-    p.add_argument("--level", type=int, default=3)
-    p.add_argument("--target", choices=TARGET_MODELS, default="random")
-    p.add_argument("--episodes", type=int, default=200)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--aircraft", default="f16", help="profile flown by both back ends")
-    p.add_argument("--boundary", choices=("clip", "terminate"), default="terminate")
-    p.add_argument("--scenario", default="explorer")
-    p.add_argument("--figure", default="out/compare_dynamics.png")
-    p.add_argument("--figure-policy", default="pursuit-speed",
-                   help="whose episode 0 the figure overlays (default: pursuit-speed)")
-    p.add_argument("--json", default=None, help="write the results to this JSON file")
+    p = add("compare-dynamics", "the same policies and initial states through the kinematic "
+                                "model and JSBSim's F-16, side by side")
+    p.add_argument("--policies", nargs="+", choices=BASELINES, default=list(BASELINES),
+                   metavar="POLICY",
+                   help=f"policies to fly, each once: {', '.join(BASELINES)} "
+                        "(default: all)")
+    _scenario_options(p, ex, episodes=200, dynamics=False, boundary_default="terminate",
+                      aircraft_default="f16")
+    p.add_argument("--figure", default="out/compare_dynamics.png", metavar="PATH",
+                   help="figure of one episode through both back ends, "
+                        + "/".join(FIGURE_FORMATS) + " (default: %(default)s)")
+    p.add_argument("--figure-policy", default=None, choices=BASELINES, metavar="POLICY",
+                   help=f"whose episode 0 the figure shows, one of --policies (default: "
+                        f"{DEMO_POLICY} if flown, else the last of --policies)")
+    p.add_argument("--json", action="store_true",
+                   help="print the results as one JSON object instead of the tables "
+                        "(default: off)")
+    p.add_argument("--json-out", default=None, metavar="PATH",
+                   help="also write the results to this JSON file (default: none)")
     p.set_defaults(func=_cmd_compare)
     return parser
 
 
+# --------------------------------------------------------------------------- main
+
+
+def _say(message: object, prefix: str = "error") -> None:
+    """One line on stderr."""
+    text = " ".join(str(message).split())
+    print(f"fdm-explorer: {prefix}: {text}", file=sys.stderr)
+
+
+def _is_jsbsim_error(exc: BaseException) -> bool:
+    jsbsim = sys.modules.get("jsbsim")
+    return jsbsim is not None and isinstance(exc, jsbsim.BaseError)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if getattr(args, "episodes", 1) < 1:
-        print("fdm-explorer: error: --episodes must be >= 1", file=sys.stderr)
-        return 2
+    """Run the command line; returns the exit status (see :data:`EPILOG`)."""
+    traceback = os.environ.get(TRACEBACK_ENV, "") not in ("", "0")
     try:
+        args = build_parser().parse_args(argv)
         return int(args.func(args))
-    except ValueError as exc:  # configuration and input errors: one clear line
-        print(f"fdm-explorer: error: {exc}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        if traceback:
+            raise
+        print("fdm-explorer: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:  # stdout closed early (``| head``): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_FAILURE
+    except ValueError as exc:  # bad input: options, configuration, output paths
+        if traceback:
+            raise
+        _say(exc)
+        return EXIT_USAGE
+    except OSError as exc:  # the file system refused while running
+        if traceback:
+            raise
+        _say(exc)
+        return EXIT_FAILURE
+    except MemoryError as exc:
+        if traceback:
+            raise
+        _say(f"out of memory {exc}: use fewer --episodes")
+        return EXIT_FAILURE
+    except Exception as exc:
+        if traceback:
+            raise
+        if _is_jsbsim_error(exc):
+            _say(f"JSBSim: {exc}")
+        else:
+            _say(f"{type(exc).__name__}: {exc} (a bug: rerun with {TRACEBACK_ENV}=1 for the "
+                 "traceback and please report it)", prefix="internal error")
+        return EXIT_FAILURE
 
 
 if __name__ == "__main__":

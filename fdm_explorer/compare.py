@@ -1,9 +1,10 @@
 """How much does fidelity change the result? The same policies, the same initial states,
 through the kinematic point mass and the JSBSim F-16, side by side.
 
-Both back ends fly the same aircraft profile (limits n_f, n_g, v_min, v_max; the
-kinematic model ignores the profile's JSBSim part), the same map rule (``terminate``:
-a real aircraft cannot be clipped), the same initial states and the same target random
+Both back ends fly the same scenario and aircraft profile (limits n_f, n_g, v_min,
+v_max; the kinematic model ignores the profile's JSBSim part), the same map rule
+(``terminate``: a real aircraft cannot be clipped, so ``clip`` is rejected), the same
+initial states and the same target random
 stream (episodes are stepped in chunks of the same size, so a ``random`` target draws
 the same actions in both). Reported per back end: capture and tracking-success rates,
 mean distance, commanded-vs-achieved acceleration (RMS error per constraint-frame axis),
@@ -17,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from fdm_explorer.config import AircraftProfile, Scenario
+from fdm_explorer.dynamics import make_dynamics
 from fdm_explorer.evaluate import Trajectory, resolve, run_episodes
 from fdm_explorer.geometry import frame_angles, local_to_constraint
 from fdm_explorer.metrics import summarize
@@ -54,18 +57,53 @@ def divergence(a: Trajectory, b: Trajectory, times_s: tuple[float, ...]) -> list
     return out
 
 
-def compare_dynamics(policies: list[str], *, level: int = 3, target: str = "random",
-                     episodes: int = 200, seed: int = 0, aircraft: str = "f16",
-                     boundary: str = "terminate") -> dict[str, Any]:
-    """Fly every policy through both back ends; returns a JSON-ready result."""
-    result: dict[str, Any] = {"level": level, "target": target, "episodes": episodes,
-                              "seed": seed, "aircraft": aircraft, "boundary": boundary,
-                              "divergence_times_s": list(DIVERGENCE_TIMES_S), "policies": {}}
+def setups(*, scenario: str | Scenario = "explorer", level: int | None = None,
+           target: str | None = None, tau: float | None = None, aircraft: str = "f16",
+           boundary: str = "terminate") -> dict[str, tuple[Scenario, AircraftProfile]]:
+    """Scenario and profile of each back end, checked before anything flies.
+
+    Both back ends must fly the same map rule, so ``clip`` (which JSBSim cannot fly) is
+    rejected. A JSBSim aircraft is built once here, so that an unknown JSBSim model, a
+    profile without a ``[jsbsim]`` table or an FDM rate that does not divide tau fails
+    now, not after the kinematic runs.
+    """
+    out = {dyn: resolve(dyn, level, target, tau, aircraft, scenario, boundary)
+           for dyn in BACKENDS}
+    rules = {dyn: sc.map.boundary for dyn, (sc, _) in out.items()}
+    if len(set(rules.values())) != 1:
+        raise ValueError(f"the back ends would fly different map rules {rules}: pass "
+                         "boundary='terminate'")
+    make_dynamics("jsbsim", 1, *out["jsbsim"])
+    return out
+
+
+def compare_dynamics(policies: list[str], *, scenario: str | Scenario = "explorer",
+                     level: int | None = None, target: str | None = None,
+                     tau: float | None = None, episodes: int = 200, seed: int = 0,
+                     aircraft: str = "f16", boundary: str = "terminate") -> dict[str, Any]:
+    """Fly every policy through both back ends; returns a JSON-ready result.
+
+    ``level``, ``target`` and ``tau`` of ``None`` keep the scenario's. The result records
+    what was flown: ``scenario``, ``level``, ``tau_s``, ``target``, ``boundary`` and, per
+    back end, ``backends[dyn]`` = the map rule, aircraft profile and cycle actually used.
+    """
+    if len(set(policies)) != len(policies) or not policies:
+        raise ValueError(f"policies must be distinct and at least one, got {policies}")
+    runs = setups(scenario=scenario, level=level, target=target, tau=tau, aircraft=aircraft,
+                  boundary=boundary)
+    sc0 = runs["kinematic"][0]
+    result: dict[str, Any] = {
+        "scenario": sc0.name, "level": sc0.episode.level, "tau_s": sc0.episode.cycle_s,
+        "target": sc0.target.model, "episodes": episodes, "seed": seed, "aircraft": aircraft,
+        "boundary": sc0.map.boundary,
+        "backends": {dyn: {"boundary": sc.map.boundary, "aircraft": prof.name,
+                           "tau_s": sc.episode.cycle_s} for dyn, (sc, prof) in runs.items()},
+        "divergence_times_s": list(DIVERGENCE_TIMES_S), "policies": {}}
     for name in policies:
         per: dict[str, Any] = {}
         trajs: dict[str, list[Trajectory]] = {}
         for dyn in BACKENDS:
-            sc, prof = resolve(dyn, level, target, None, aircraft, "explorer", boundary)
+            sc, prof = runs[dyn]
             policy = make_baseline(name, sc, prof, seed=seed)
             eps, trs = run_episodes(policy, sc, prof, dyn, episodes, seed, record=episodes,
                                     chunk=COMPARE_CHUNK)

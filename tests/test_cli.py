@@ -1,84 +1,93 @@
-"""The ``fdm-explorer`` command line: evaluate --json, argument errors, demo figure."""
+"""The ``fdm-explorer`` command line: outputs, one meaning per flag, help text, and bad
+input of every kind ending in one line on stderr (through the real console script too)."""
 
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
+import jsbsim
 import pytest
+import tomllib
 
+import fdm_explorer
+from fdm_explorer import cli
 from fdm_explorer.cli import main
 from fdm_explorer.policies import BASELINES
 
+ROOT = Path(__file__).resolve().parents[1]
 JSON_KEYS = ("capture_rate", "tracking_success_rate", "hold_ratio", "mean_distance_m", "mar",
              "bha_mean", "episodes")
+COMMANDS = ("demo", "evaluate", "baselines", "compare-dynamics")
+SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'  # 20 steps at level 3
 
 
-def error_lines(err: str) -> list[str]:
-    return [line for line in err.splitlines() if "error:" in line]
+def short_scenario(tmp_path: Path, text: str = SHORT) -> str:
+    path = tmp_path / "short.toml"
+    path.write_text(text)
+    return str(path)
+
+
+# ------------------------------------------------------------------ outputs
 
 
 def test_evaluate_json(capsys):
-    """``evaluate --json`` prints exactly one JSON object with the reported figures."""
+    """``evaluate --json`` prints exactly one JSON object with the reported figures and
+    what was flown (scenario, map rule)."""
     assert main(["evaluate", "--policy", "pursuit", "--episodes", "20", "--json"]) == 0
     out = capsys.readouterr().out
     assert len(out.strip().splitlines()) == 1
     s = json.loads(out)
     assert isinstance(s, dict) and all(k in s for k in JSON_KEYS)
     assert s["episodes"] == 20 and s["policy"] == "pursuit" and s["level"] == 3
+    assert (s["scenario"], s["boundary"], s["dynamics"]) == ("explorer", "clip", "kinematic")
     assert 0.0 <= s["capture_rate"] <= 1.0 and 0.0 <= s["bha_mean"] <= 1.0
 
 
 def test_evaluate_json_follows_arguments(capsys):
     assert main(["evaluate", "--policy", "random", "--episodes", "3", "--level", "1",
-                 "--target", "weave", "--seed", "9", "--json"]) == 0
+                 "--target", "weave", "--seed", "9", "--boundary", "terminate", "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
-    assert (s["episodes"], s["level"], s["tau_s"], s["target"], s["seed"]) == (
-        3, 1, 1.0, "weave", 9)
+    assert (s["episodes"], s["level"], s["tau_s"], s["target"], s["seed"], s["boundary"]) == (
+        3, 1, 1.0, "weave", 9, "terminate")
+
+
+def test_options_left_out_are_the_scenarios(tmp_path, capsys):
+    """--level, --target and --boundary left out take the scenario file's values."""
+    path = short_scenario(tmp_path, SHORT + 'level = 2\n[target]\nmodel = "straight"\n'
+                                            '[map]\nboundary = "terminate"\n')
+    assert main(["evaluate", "--policy", "pn", "--episodes", "2", "--scenario", path,
+                 "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert (s["scenario"], s["level"], s["tau_s"], s["target"], s["boundary"]) == (
+        "short", 2, 0.8, "straight", "terminate")
+
+
+def test_jsbsim_records_the_rule_it_flies(tmp_path, capsys):
+    """JSBSim flies 'terminate' when the scenario says 'clip', and the summary says so."""
+    assert main(["evaluate", "--policy", "pursuit", "--dynamics", "jsbsim", "--episodes", "1",
+                 "--scenario", short_scenario(tmp_path), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert (s["dynamics"], s["aircraft"], s["boundary"]) == ("jsbsim", "f16", "terminate")
 
 
 def test_evaluate_table(capsys):
     assert main(["evaluate", "--policy", "pn", "--episodes", "2", "--level", "1"]) == 0
     out = capsys.readouterr().out
     assert "capture rate" in out and "MAR" in out and "pn" in out
-
-
-@pytest.mark.parametrize("argv, words", [
-    (["evaluate", "--policy", "pursuit", "--episodes", "0"], ["--episodes", ">= 1"]),
-    (["evaluate", "--policy", "pursuit", "--level", "9"], ["level", "[1, 4]"]),
-    (["evaluate", "--policy", "pursuit", "--tau", "-1"], ["tau_s", "[0, 60]"]),
-    (["evaluate", "--policy", "pursuit", "--aircraft", "concorde"], ["concorde", "paper-ucav"]),
-    (["evaluate", "--policy", "pursuit", "--scenario", "moon"], ["moon", "explorer"]),
-])
-def test_bad_values_exit_2_one_line(argv, words, capsys):
-    """Bad values: exit code 2, one line on stderr naming the problem, nothing on stdout."""
-    assert main(argv) == 2
-    cap = capsys.readouterr()
-    assert cap.out == ""
-    lines = cap.err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("fdm-explorer: error: ")
-    assert all(w in lines[0] for w in words), lines[0]
-
-
-@pytest.mark.parametrize("argv, words", [
-    (["evaluate", "--policy", "greedy"], ["--policy", "greedy"]),
-    (["evaluate"], ["--policy"]),
-    (["evaluate", "--policy", "pursuit", "--target", "zigzag"], ["--target", "zigzag"]),
-    (["evaluate", "--policy", "pursuit", "--episodes", "many"], ["--episodes", "many"]),
-    (["fly"], ["fly"]),
-])
-def test_bad_arguments_exit_2(argv, words, capsys):
-    """Unparseable arguments: exit code 2 with a single error line (after the usage)."""
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    assert exc.value.code == 2
-    errs = error_lines(capsys.readouterr().err)
-    assert len(errs) == 1 and all(w in errs[0] for w in words), errs
+    assert "map rule clip" in out and "scenario explorer" in out
 
 
 def test_demo_writes_figure(tmp_path, capsys):
     """``demo`` writes its trajectory figure to the path it prints."""
     path = tmp_path / "figs" / "demo.png"
-    assert main(["demo", "--episodes", "2", "--level", "1", "--out", str(path)]) == 0
+    assert main(["demo", "--episodes", "2", "--level", "1", "--figure", str(path)]) == 0
     out = capsys.readouterr().out
     printed = [line.split(":", 1)[1].strip() for line in out.splitlines()
                if line.startswith("trajectory figure:")]
@@ -91,3 +100,262 @@ def test_baselines_json(capsys):
     assert main(["baselines", "--episodes", "2", "--level", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert [s["policy"] for s in out] == list(BASELINES)
+    assert {s["boundary"] for s in out} == {"clip"}
+
+
+def test_compare_honours_scenario_and_records_rules(tmp_path, capsys):
+    """compare-dynamics flies the given scenario (8 s episodes here) and records, in the
+    JSON it prints and writes, the scenario and the map rule of each back end."""
+    out = tmp_path / "res" / "cmp.json"
+    fig = tmp_path / "cmp.png"
+    assert main(["compare-dynamics", "--policies", "pursuit", "--episodes", "1", "--scenario",
+                 short_scenario(tmp_path), "--json-out", str(out), "--figure", str(fig),
+                 "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    written = json.loads(out.read_text())
+    assert printed == written
+    assert written["scenario"] == "short" and written["boundary"] == "terminate"
+    assert {d: b["boundary"] for d, b in written["backends"].items()} == {
+        "kinematic": "terminate", "jsbsim": "terminate"}
+    for dyn in ("kinematic", "jsbsim"):
+        assert written["policies"]["pursuit"][dyn]["mean_length_s"] <= 8.0
+    assert "--scenario" in written["command"] and fig.stat().st_size > 10_000
+
+
+def test_version(capsys):
+    """--version prints the package version, which is pyproject's."""
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"fdm-explorer {fdm_explorer.__version__}"
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert project["version"] == fdm_explorer.__version__
+
+
+# ------------------------------------------------------------------ help text
+
+
+def subparsers():
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.choices and "demo" in a.choices)
+    return parser, sub.choices
+
+
+def test_help_is_for_humans(capsys):
+    """No reStructuredText markup in any --help; every option says its default."""
+    parser, subs = subparsers()
+    assert set(subs) == set(COMMANDS)
+    for p in (parser, *subs.values()):
+        text = p.format_help()
+        assert "``" not in text and ":mod:" not in text and ":class:" not in text, p.prog
+        for action in p._actions:
+            if action.option_strings and action.dest not in ("help", "version"):
+                assert action.help and ("default" in action.help or action.required), (
+                    p.prog, action.option_strings)
+
+
+def test_one_meaning_per_flag():
+    """A flag name takes the same kind of value in every subcommand (``--json`` is always a
+    switch; files are ``--figure`` / ``--json-out``)."""
+    _, subs = subparsers()
+    kinds: dict[str, set[str]] = {}
+    for p in subs.values():
+        for action in p._actions:
+            for name in action.option_strings:
+                kind = "switch" if action.nargs == 0 else "value"
+                kinds.setdefault(name, set()).add(kind)
+    assert all(len(k) == 1 for k in kinds.values()), kinds
+    assert kinds["--json"] == {"switch"} and kinds["--json-out"] == {"value"}
+    assert "--out" not in kinds
+    for name in ("demo", "evaluate", "baselines", "compare-dynamics"):
+        opts = {o for a in subs[name]._actions for o in a.option_strings}
+        assert {"--scenario", "--level", "--tau", "--target", "--boundary", "--aircraft",
+                "--episodes", "--seed"} <= opts, name
+
+
+# ------------------------------------------------------------------ bad input
+
+#: (argv, words the one error line must contain). ``{tmp}`` is a writable folder.
+BAD_INPUT = {
+    "unknown choice": (["evaluate", "--policy", "greedy"], ["--policy", "greedy"]),
+    "missing option": (["evaluate"], ["--policy"]),
+    "unknown command": (["fly"], ["fly"]),
+    "unknown option": (["demo", "--out", "x.png"], ["unrecognized", "--out"]),
+    "level choice": (["evaluate", "--policy", "pursuit", "--level", "9"], ["--level", "9"]),
+    "not an integer": (["evaluate", "--policy", "pn", "--episodes", "many"],
+                       ["--episodes", "many"]),
+    "episodes 0": (["evaluate", "--policy", "pursuit", "--episodes", "0"],
+                   ["--episodes", "[1, 100,000]"]),
+    "episodes negative": (["baselines", "--episodes", "-5"], ["--episodes", "-5"]),
+    "episodes huge": (["demo", "--episodes", "100000000"], ["--episodes", "[1, 100,000]"]),
+    "jsbsim work": (["evaluate", "--policy", "pn", "--dynamics", "jsbsim", "--episodes",
+                     "5000"], ["--episodes 5000", "5,000,000 agent steps", "2,000,000"]),
+    "compare work": (["compare-dynamics", "--episodes", "2000"],
+                     ["--episodes 2000", "compare-dynamics", "1,000,000"]),
+    "seed negative": (["evaluate", "--policy", "pn", "--seed", "-1"], ["--seed", "-1"]),
+    "seed huge": (["evaluate", "--policy", "pn", "--seed", str(2**40)], ["--seed"]),
+    "tau zero": (["evaluate", "--policy", "pn", "--tau", "0"], ["--tau", "> 0"]),
+    "tau nan": (["demo", "--tau", "nan"], ["--tau", "nan"]),
+    "tau tiny": (["evaluate", "--policy", "pn", "--tau", "1e-7"],
+                 ["duration_s", "tau_s = 1e-07", "1,000,000"]),
+    "tau large": (["evaluate", "--policy", "pn", "--tau", "61"], ["tau_s", "[0, 60]"]),
+    "tau vs map": (["evaluate", "--policy", "pn", "--tau", "30"], ["v_max_mps", "tau = 30"]),
+    "unknown aircraft": (["evaluate", "--policy", "pn", "--aircraft", "concorde"],
+                         ["concorde", "paper-ucav"]),
+    "unknown scenario": (["evaluate", "--policy", "pn", "--scenario", "moon"],
+                         ["moon", "explorer"]),
+    "scenario file": (["demo", "--scenario", "{tmp}/none.toml"], ["not found", "none.toml"]),
+    "jsbsim clip": (["evaluate", "--policy", "pn", "--dynamics", "jsbsim", "--boundary",
+                     "clip"], ["boundary 'clip'", "jsbsim"]),
+    "compare clip": (["compare-dynamics", "--boundary", "clip"], ["boundary 'clip'", "jsbsim"]),
+    "no jsbsim part": (["compare-dynamics", "--aircraft", "paper-ucav"],
+                       ["paper-ucav", "[jsbsim]"]),
+    "fdm rate": (["demo", "--dynamics", "jsbsim", "--tau", "0.33"], ["FDM rate", "0.33"]),
+    "markdown and json": (["baselines", "--markdown", "--json"], ["--json", "--markdown"]),
+    "figure policy": (["compare-dynamics", "--policies", "pn", "--figure-policy", "random"],
+                      ["--figure-policy random", "--policies"]),
+    "policies twice": (["compare-dynamics", "--policies", "pn", "pn"], ["--policies", "once"]),
+    "figure is json": (["compare-dynamics", "--figure", "{tmp}/a.png", "--json-out",
+                        "{tmp}/a.png"], ["--figure", "--json-out", "same file"]),
+    "figure directory": (["demo", "--figure", "{tmp}"], ["--figure", "is a directory"]),
+    "figure format": (["demo", "--figure", "{tmp}/track.xyz"], ["--figure", ".png"]),
+    "figure under a file": (["demo", "--figure", "{tmp}/file.txt/track.png"],
+                            ["--figure", "file.txt is not a directory"]),
+    "figure not writable": (["demo", "--figure", "/sys/fdm-explorer-test.png"],
+                            ["--figure", "cannot be written"]),
+    "second output bad": (["compare-dynamics", "--figure", "{tmp}/new/fig.png", "--json-out",
+                           "/sys/fdm/x.json"], ["--json-out", "cannot be written"]),
+    "json-out directory": (["compare-dynamics", "--json-out", "{tmp}"],
+                           ["--json-out", "is a directory"]),
+    "json-out not writable": (["compare-dynamics", "--json-out", "/sys/fdm/x.json"],
+                              ["--json-out", "cannot be written"]),
+}
+#: One case of each kind, run through the console script in a subprocess.
+SUBPROCESS_CASES = ("unknown choice", "episodes 0", "jsbsim work", "seed negative", "tau tiny",
+                    "jsbsim clip", "markdown and json", "figure directory",
+                    "figure not writable")
+
+
+def fill(argv: list[str], tmp: Path) -> list[str]:
+    return [a.replace("{tmp}", str(tmp)) for a in argv]
+
+
+@pytest.fixture
+def tmp(tmp_path: Path) -> Path:
+    (tmp_path / "file.txt").write_text("not a folder")
+    return tmp_path
+
+
+def assert_one_error_line(err: str, words: list[str]) -> None:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and "error: " in lines[0], err
+    assert all(w in lines[0] for w in words), lines[0]
+
+
+@pytest.mark.parametrize("case", BAD_INPUT)
+def test_bad_input_is_one_line(case, tmp, capsys, monkeypatch):
+    """Every kind of bad input: exit status 2, one line on stderr naming the problem,
+    nothing on stdout, and nothing flown or written (not even a folder)."""
+    argv, words = BAD_INPUT[case]
+    monkeypatch.chdir(tmp)
+
+    def fly(*args, **kwargs):
+        raise AssertionError("bad input must fail before anything flies")
+
+    for module in ("fdm_explorer.evaluate", "fdm_explorer.compare"):
+        monkeypatch.setattr(f"{module}.run_episodes", fly)
+    if "/sys/" in " ".join(argv) and not Path("/sys").is_dir():
+        pytest.skip("no /sys")
+    try:
+        rc = main(fill(argv, tmp))
+    except SystemExit as exc:  # argparse
+        rc = exc.code
+    cap = capsys.readouterr()
+    assert rc == 2 and cap.out == ""
+    assert_one_error_line(cap.err, words)
+    assert sorted(p.name for p in tmp.iterdir()) == ["file.txt"]
+
+
+@pytest.fixture(scope="module")
+def console_runs(tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
+    """The subprocess cases, run concurrently through ``python -m fdm_explorer.cli``."""
+    tmp = tmp_path_factory.mktemp("console")
+    (tmp / "file.txt").write_text("not a folder")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
+        "PYTHONPATH", "")])}
+    env.pop(cli.TRACEBACK_ENV, None)
+
+    def run(case: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "fdm_explorer.cli",
+                               *fill(BAD_INPUT[case][0], tmp)], capture_output=True, text=True,
+                              env=env, cwd=tmp, timeout=120)
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        return dict(zip(SUBPROCESS_CASES, pool.map(run, SUBPROCESS_CASES), strict=True))
+
+
+@pytest.mark.parametrize("case", SUBPROCESS_CASES)
+def test_console_script_bad_input(case, console_runs):
+    """The same through the real console script: non-zero exit, no traceback, exactly one
+    stderr line naming the problem."""
+    if "/sys/" in " ".join(BAD_INPUT[case][0]) and not Path("/sys").is_dir():
+        pytest.skip("no /sys")
+    res = console_runs[case]
+    assert res.returncode == 2 and res.stdout == ""
+    assert_one_error_line(res.stderr, BAD_INPUT[case][1])
+
+
+def test_console_script_interrupt(tmp_path):
+    """Ctrl-C (SIGINT) during a run: one line on stderr, exit status 130."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
+        "PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", "baselines",
+                             "--episodes", "100000", "--level", "4"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and out == ""
+    assert err.strip().splitlines() == ["fdm-explorer: interrupted"], err
+
+
+ERROR = "fdm-explorer: error: "
+
+
+@pytest.mark.parametrize("exc, rc, words", [
+    (PermissionError(13, "Permission denied", "out/x.png"), 1,
+     [ERROR, "Permission denied", "x.png"]),
+    (OSError(28, "No space left on device"), 1, [ERROR, "No space left"]),
+    (jsbsim.BaseError("FGTrim: model not loaded"), 1, [ERROR, "JSBSim", "model not loaded"]),
+    (MemoryError(), 1, [ERROR, "out of memory", "--episodes"]),
+    (KeyboardInterrupt(), 130, ["fdm-explorer: interrupted"]),
+    (TypeError("unsupported operand"), 1, ["fdm-explorer: internal error: TypeError",
+                                           "unsupported operand", cli.TRACEBACK_ENV + "=1"]),
+])
+def test_failures_while_running_are_one_line(monkeypatch, capsys, exc, rc, words):
+    """Errors raised while running (file system, JSBSim, memory, Ctrl-C, a bug) end in one
+    line and a non-zero status, no traceback."""
+    def boom(*args, **kwargs):
+        raise exc
+
+    monkeypatch.delenv(cli.TRACEBACK_ENV, raising=False)
+    monkeypatch.setattr("fdm_explorer.evaluate.evaluate", boom)
+    assert main(["evaluate", "--policy", "pn", "--episodes", "1"]) == rc
+    cap = capsys.readouterr()
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1 and all(w in lines[0] for w in words), cap.err
+    assert cap.out == ""
+
+
+def test_traceback_on_request(monkeypatch):
+    """With FDM_EXPLORER_TRACEBACK=1 the exception propagates (full traceback)."""
+    def boom(*args, **kwargs):
+        raise TypeError("bug")
+
+    monkeypatch.setenv(cli.TRACEBACK_ENV, "1")
+    monkeypatch.setattr("fdm_explorer.evaluate.evaluate", boom)
+    with pytest.raises(TypeError, match="bug"):
+        main(["evaluate", "--policy", "pn", "--episodes", "1"])
+    with pytest.raises(ValueError, match="concorde"):
+        main(["evaluate", "--policy", "pn", "--aircraft", "concorde"])

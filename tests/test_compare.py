@@ -55,7 +55,7 @@ def test_accel_error_of_a_perfect_follower_is_zero() -> None:
 def test_cli_writes_results_and_figure(tmp_path, capsys) -> None:
     out = tmp_path / "cmp.json"
     fig = tmp_path / "cmp.png"
-    rc = main(["compare-dynamics", "--policies", "random", "--episodes", "1", "--json",
+    rc = main(["compare-dynamics", "--policies", "random", "--episodes", "1", "--json-out",
                str(out), "--figure", str(fig)])
     assert rc == 0
     data = json.loads(out.read_text())
