@@ -28,7 +28,14 @@ from pathlib import Path
 from typing import Any
 
 from fdm_explorer import __version__
-from fdm_explorer.config import BOUNDARY_RULES, DYNAMICS, LEVELS, TARGET_MODELS, Scenario
+from fdm_explorer.config import (
+    BOUNDARY_RULES,
+    DYNAMICS,
+    LEVELS,
+    TARGET_MODELS,
+    AircraftProfile,
+    Scenario,
+)
 
 #: The policy ``demo`` flies until a trained agent ships in ``data/``.
 DEMO_POLICY = "pursuit-speed"
@@ -142,8 +149,9 @@ def check_work(episodes: int, scenario: Scenario, dynamics: str, *,
 
 
 def check_output(path_text: str, flag: str, *, figure: bool = False) -> Path:
-    """Check, before the run, that ``path_text`` can be written (creating its folder);
-    a figure must end in one of :data:`FIGURE_FORMATS`. One-line ``ValueError`` if not."""
+    """Check, before the run, that ``path_text`` can be written (its folder created if need
+    be); a figure must end in one of :data:`FIGURE_FORMATS`. One-line ``ValueError`` if not.
+    Leaves the file system as it was: the command writes the file (and folders) at the end."""
     path = Path(path_text)
     if path.is_dir():
         raise ValueError(f"{flag} {path_text!r} is a directory: give a file name")
@@ -168,12 +176,14 @@ def check_output(path_text: str, flag: str, *, figure: bool = False) -> Path:
                          ) from None
     finally:  # leave no trace: the command makes its folders when it writes
         for p in made:
-            if p.is_dir():
+            try:
                 p.rmdir()
+            except OSError:
+                pass
     return path
 
 
-def _resolve(args: argparse.Namespace, dynamics: str) -> tuple[Any, Any]:
+def _resolve(args: argparse.Namespace, dynamics: str) -> tuple[Scenario, AircraftProfile]:
     """Scenario and profile of the options; a JSBSim aircraft is built once to check the
     back end's own requirements (model, FDM rate vs tau) before anything flies."""
     from fdm_explorer.dynamics import make_dynamics
