@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from fdm_explorer.config import DYNAMICS, Scenario, check_fits, load_aircraft, load_scenario
+from fdm_explorer.config import DYNAMICS, Scenario, load_aircraft, load_scenario
 from fdm_explorer.dynamics.base import ResetNeeded
 from fdm_explorer.sim import TrackingSim, check_option_keys
 from fdm_explorer.task import OBS_SIZE
@@ -183,7 +183,6 @@ class ExplorerEnv(gym.Env):
                                        boundary=boundary, dynamics=dynamics)
         name = aircraft or DEFAULT_AIRCRAFT[dynamics] or self.scenario.aircraft
         self.profile = load_aircraft(name)
-        check_fits(self.scenario, self.profile)
         self.sim = TrackingSim(self.scenario, self.profile, dynamics, 1)
         self.tau_s = self.sim.tau_s
         self.max_steps = self.sim.max_steps

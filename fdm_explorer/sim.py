@@ -16,7 +16,7 @@ import numpy as np
 
 from fdm_explorer._jit import kernel
 from fdm_explorer.command import AccelerationCommand, validate_action
-from fdm_explorer.config import AircraftProfile, MapConfig, Scenario
+from fdm_explorer.config import AircraftProfile, MapConfig, Scenario, check_fits
 from fdm_explorer.dynamics import TERMINATION_WORDS, Dynamics, Status, make_dynamics
 from fdm_explorer.dynamics.base import ResetNeeded, check_mask
 from fdm_explorer.metrics import EpisodeStats
@@ -120,6 +120,7 @@ class TrackingSim:
         self.profile = profile
         self.dynamics_name = dynamics
         self.n = n
+        check_fits(scenario, profile)  # (every environment and evaluation builds one)
         ep = scenario.episode
         self.tau_s = ep.cycle_s
         self.max_steps = ep.max_steps

@@ -25,9 +25,10 @@ Reward, with ``d`` the UCAV-target distance and ``d_th`` the capture distance:
   ramps from 0 to -1 over the last cycle of travel before it, and a corner costs every
   face it touches, as in the authors' code (down to -3 in a corner of the map).
 
-The reward lies in ``[TrackingTask.reward_min, 1]``; ``REWARD_MIN`` = ``-sqrt(3) - 3`` is
-that bound for any map at least one cycle of travel across in each direction (a
-narrower one lets opposite faces both cost, and ``reward_min`` says how much).
+The reward lies in ``[REWARD_MIN, 1]``, ``REWARD_MIN = -sqrt(3) - 3`` (the largest distance
+penalty in a corner of three faces): opposite faces never cost together, since
+:func:`~fdm_explorer.config.check_fits` keeps a cycle of travel under half the map's
+smallest extent.
 
 :meth:`TrackingTask.observe` also flags the UCAVs on (or beyond) a map face, for the
 share-of-steps-on-a-face metric.
@@ -67,11 +68,6 @@ class TrackingTask:
         self._par = np.array([1.0 / map_cfg.width_m, 1.0 / map_cfg.height_m, map_cfg.h_min_m,
                               1.0 / self.v_max, self.d_th, map_cfg.half_width_m,
                               map_cfg.h_max_m, self.ramp_m])
-        # opposite faces cost together only across a map narrower than the ramp
-        pair = [1.0 + max(0.0, 1.0 - e / self.ramp_m) for e in (map_cfg.width_m,
-                                                                 map_cfg.width_m,
-                                                                 map_cfg.height_m)]
-        self.reward_min = -SQRT3 - sum(pair)
         self._obs = np.zeros((n, OBS_SIZE), dtype=np.float32)
         self._rel = np.zeros((n, 3))
         self._dist = np.zeros(n)

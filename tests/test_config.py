@@ -281,6 +281,8 @@ def test_travel_per_cycle_must_fit_the_map(scenario, profile):
     assert all(w in msg for w in ("v_max_mps = 300", "tau = 12.5", "3750 m", "< 12.5 s")), msg
     with pytest.raises(ValueError, match="v_max_mps = 300 x tau = 20"):
         ExplorerEnv(tau=20.0)
+    with pytest.raises(ValueError, match="v_max_mps = 300 x tau = 20"):
+        gym.make_vec("fdm_explorer/Explorer-v0", num_envs=2, tau=20.0)
 
 
 def test_bad_toml_is_one_line(tmp_path):

@@ -182,21 +182,6 @@ def test_obs_box_matches_target_speed():
 def test_reward_range_constants():
     """The worst reward: the largest distance penalty in a corner of three faces."""
     assert REWARD_MAX == 1.0 and REWARD_MIN == pytest.approx(-math.sqrt(3) - 3.0)
-    assert task().reward_min == REWARD_MIN
     corner = [MAP.half_width_m, MAP.half_width_m, MAP.h_max_m]
     far = [-MAP.half_width_m, -MAP.half_width_m, MAP.h_min_m]
     assert observe(corner, EAST, far, EAST)[3] == pytest.approx(REWARD_MIN)
-
-
-def test_reward_min_of_a_map_narrower_than_the_ramp():
-    """Across a map narrower than a cycle of travel both opposite faces cost at once:
-    ``reward_min`` says how low the reward can go, and it does go there."""
-    small = MapConfig(half_width_m=100.0, h_min_m=500.0, h_max_m=800.0, spawn_margin_m=10.0)
-    t = TrackingTask(small, v_max_mps=300.0, target_speed_mps=300.0,
-                     capture_distance_m=3000.0, tau_s=1.0, n=1)  # ramp 300 m > 200 m
-    assert t.reward_min < REWARD_MIN
-    p = np.array([[100.0, 100.0, 800.0]])
-    _, _, _, r = t.observe(p, np.array([EAST]), p, np.array([EAST]))
-    # each axis: 1 on its face + (1 - extent / ramp) from the opposite face
-    expected = 1.0 - sum(1.0 + (1.0 - e / 300.0) for e in (200.0, 200.0, 300.0))
-    assert r[0] == pytest.approx(expected) and r[0] >= t.reward_min
