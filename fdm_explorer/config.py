@@ -24,12 +24,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_args, get_type_hints
-
-import tomllib
 
 #: Standard gravity used by the paper's overload bounds [m/s^2].
 G_MPS2 = 9.8

@@ -9,12 +9,12 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import jsbsim
 import pytest
-import tomllib
 
 import fdm_explorer
 from fdm_explorer import cli
