@@ -177,15 +177,53 @@ def test_reset_reseeds_same_env(make_env):
 # ------------------------------------------------------------------ boundary rules
 
 
+# Each face of the map, approached from 30 m inside it at 250 m/s (20 deg climb or dive for
+# the altitude faces): (name, start position, start velocity). Every start crosses its face
+# within the first one or two agent steps (tau = 0.4 s).
+_CLIMB = (250.0 * math.cos(math.radians(20.0)), 250.0 * math.sin(math.radians(20.0)))
+FACES = [
+    ("+x", [7470.0, 0.0, 3000.0], [250.0, 0.0, 0.0]),
+    ("-x", [-7470.0, 0.0, 3000.0], [-250.0, 0.0, 0.0]),
+    ("+y", [0.0, 7470.0, 3000.0], [0.0, 250.0, 0.0]),
+    ("-y", [0.0, -7470.0, 3000.0], [0.0, -250.0, 0.0]),
+    ("h_max", [0.0, 0.0, 7970.0], [_CLIMB[0], 0.0, _CLIMB[1]]),
+    ("h_min", [0.0, 0.0, 530.0], [_CLIMB[0], 0.0, -_CLIMB[1]]),
+]
+FACE_IDS = [f[0] for f in FACES]
+
+
 @pytest.mark.parametrize("dynamics", DYNAMICS)
-def test_flying_out_terminates(dynamics, make_env):
-    """Under ``terminate`` leaving the map ends the episode with ``out_of_bounds``."""
-    env = make_env(dynamics=dynamics, boundary="terminate")
-    env.reset(seed=0, options={"ucav_state": ([7450.0, 0.0, 3000.0], [250.0, 0.0, 0.0]),
-                               "target_state": ([0.0, 0.0, 3000.0], [300.0, 0.0, 0.0])})
-    _, _, term, trunc, info = env.step(np.zeros(3))
-    assert term and not trunc
+@pytest.mark.parametrize("face, pos, vel", FACES, ids=FACE_IDS)
+def test_flying_out_of_each_face_terminates(dynamics, face, pos, vel, make_env):
+    """Under ``terminate`` leaving the map through any of its six faces ends the episode
+    with ``out_of_bounds``, on the step the UCAV is first outside (and not before)."""
+    env = make_env(dynamics=dynamics, boundary="terminate", target="straight")
+    m = env.scenario.map
+    env.reset(seed=0, options={"ucav_state": (pos, vel),
+                               "target_state": ([0.0, 0.0, 4000.0], [300.0, 0.0, 0.0])})
+    for k in range(4):
+        _, _, term, trunc, info = env.step(np.zeros(3))
+        p = env.state()["ucav_pos_m"]
+        outside = (abs(p[0]) > m.half_width_m or abs(p[1]) > m.half_width_m
+                   or not m.h_min_m <= p[2] <= m.h_max_m)
+        assert term == outside and not trunc, (face, k, p)
+        if term:
+            break
+    assert term, f"never left the map through {face}: {p}"
     assert info["episode_metrics"]["termination"] == "out_of_bounds"
+
+
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+@pytest.mark.parametrize("face, pos, vel", FACES, ids=FACE_IDS)
+def test_flying_along_each_face_inside_does_not_terminate(dynamics, face, pos, vel, make_env):
+    """30 m inside a face, flying parallel to it, is inside the map: no termination."""
+    env = make_env(dynamics=dynamics, boundary="terminate", target="straight")
+    along = [0.0, 250.0, 0.0] if face in ("+x", "-x") else [250.0, 0.0, 0.0]
+    env.reset(seed=0, options={"ucav_state": (pos, along),
+                               "target_state": ([0.0, 0.0, 4000.0], [300.0, 0.0, 0.0])})
+    for _ in range(5):
+        _, _, term, trunc, _ = env.step(np.zeros(3))
+        assert not (term or trunc), (face, env.state()["ucav_pos_m"])
 
 
 def test_jsbsim_defaults_to_terminate(make_env):
