@@ -238,3 +238,53 @@ def test_steep_fast_dive_pull_out_respects_load_limits(profile, dyn, dive_deg, h
     assert peak_y <= NY_MAX_G
     assert peak > 0.8 * profile.n_f  # it did pull hard
     assert dyn.vel_mps[0, 2] > -0.1 * np.linalg.norm(dyn.vel_mps[0])  # and pulled out
+
+
+# ------------------------------------------------------------------ g-limiter (mutation audit)
+# The nz target stops at n_f - nz_margin_g = 6.75 g, so ordinary saturated commands rarely
+# bring the measured nz near n_f, and a removed g-limiter went unnoticed. These scenarios do:
+# a descending turn at the command box's corner at ~60-70 kPa whose lift direction rolls
+# 5 deg per agent step (as guidance turning in a dive does), then a full deceleration
+# command (throttle idle, speed brake out). The speed brake's pitch-up, on a nz loop
+# whose proportional gain is small at this dynamic pressure, kicks nz upward; what holds
+# the limit then is the predictive g-limiter. Measured (seed-free, deterministic):
+# 7.92 g / 8.05 g with the limiter, 8.67 g / 8.72 g with its upper branch removed.
+
+
+@pytest.mark.parametrize("speed_mps, height_m, gamma_deg, lift_deg, pull_steps", [
+    (375.0, 3500.0, -40.0, 150.0, 4),
+    (360.0, 2500.0, -20.0, 120.0, 6),
+])
+def test_g_limiter_holds_brake_pitch_up_in_rolling_dive(profile, dyn, speed_mps, height_m,
+                                                         gamma_deg, lift_deg, pull_steps):
+    box = AccelerationCommand(profile.n_f, profile.n_g)
+    gamma = math.radians(gamma_deg)
+    dyn.reset(np.array([[0.0, 0.0, height_m]]),
+              np.array([[0.0, speed_mps * math.cos(gamma), speed_mps * math.sin(gamma)]]))
+    nz = []
+    for k in range(pull_steps + 4):
+        lift = math.radians(lift_deg - 5.0 * k)  # lift direction from "up", rolling left
+        tangential = 1.0 if k < pull_steps else -1.0
+        action = np.array([[math.sin(lift), tangential, math.cos(lift)]])
+        dyn.step(box.to_enu(action, dyn.vel_mps))
+        assert dyn.status[0] == Status.OK, (k, dyn.pos_m[0])
+        nz.append(abs(dyn.nz[0]))
+    assert max(nz) <= profile.n_f + NZ_TOL_G, np.round(nz, 2)
+    assert max(nz[:pull_steps]) > profile.n_f - 2.0  # it pulled at the ceiling ...
+    assert max(nz[pull_steps:]) > max(nz[:pull_steps])  # ... and the brake kicked nz up
+
+
+@pytest.mark.parametrize("gamma_deg", [-10.0, 10.0])
+def test_climb_and_dive_read_back_with_their_sign(dyn, gamma_deg):
+    """A reset in a 10 deg climb (dive) at 250 m/s reads back +43 m/s (-43 m/s) up, and a
+    zero command keeps the straight line: the height changes by about that rate."""
+    gamma = math.radians(gamma_deg)
+    vel = np.array([[0.0, 250.0 * math.cos(gamma), 250.0 * math.sin(gamma)]])
+    dyn.reset(POS_M, vel)
+    np.testing.assert_allclose(dyn.vel_mps[0], vel[0], atol=0.5)
+    h0 = dyn.pos_m[0, 2]
+    for _ in range(5):  # 2 s
+        dyn.step(np.zeros((1, 3)))
+        assert dyn.status[0] == Status.OK
+    assert dyn.pos_m[0, 2] - h0 == pytest.approx(2.0 * vel[0, 2], rel=0.15)
+    assert dyn.vel_mps[0, 2] == pytest.approx(vel[0, 2], abs=3.0)
