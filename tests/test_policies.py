@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from fdm_explorer.command import AccelerationCommand
+from fdm_explorer.config import G_MPS2
 from fdm_explorer.evaluate import resolve, run_episodes
 from fdm_explorer.metrics import summarize
 from fdm_explorer.policies import BASELINES, make_baseline
-from fdm_explorer.task import OBS_SIZE
+from fdm_explorer.task import OBS_SIZE, TrackingTask
 
 
 @pytest.fixture(scope="module")
@@ -101,3 +105,167 @@ def test_pursuit_captures_straight_target(setup):
     assert rates["pursuit"]["mean_distance_m"] < rates["random"]["mean_distance_m"]
     assert rates["pursuit"]["tracking_success_rate"] > rates["random"]["tracking_success_rate"]
     assert rates["pursuit"]["bha_mean"] < min(0.5, rates["random"]["bha_mean"])  # toward it
+
+
+# ------------------------------------------------------------------ decoding the observation
+
+coord = st.floats(-0.98, 0.98)
+
+
+@given(h_min=st.floats(0.0, 4000.0), band=st.floats(2000.0, 9000.0),
+       half_width=st.floats(2000.0, 12000.0),
+       own=st.tuples(coord, coord, st.floats(0.01, 0.99)),
+       tgt=st.tuples(coord, coord, st.floats(0.01, 0.99)),
+       u_vel=st.tuples(coord, coord, coord), t_vel=st.tuples(coord, coord, coord))
+@settings(max_examples=60)
+def test_decode_returns_the_true_state(scenario, profile, h_min, band, half_width, own, tgt,
+                                       u_vel, t_vel):
+    """An observation built by the task from known states decodes, for any map (h_min
+    included), to the UCAV's position, the relative position and both velocities."""
+    sc = scenario.replace(map={"h_min_m": h_min, "h_max_m": h_min + band,
+                               "half_width_m": half_width, "boundary": "terminate"})
+    m = sc.map
+
+    def place(f):  # fractions of the map -> map-frame point
+        return [f[0] * m.half_width_m, f[1] * m.half_width_m, m.h_min_m + f[2] * m.height_m]
+
+    u_pos, t_pos = np.array([place(own)]), np.array([place(tgt)])
+    u_v = np.array([u_vel]) * 0.57 * profile.v_max_mps  # |v| < v_max, inside the obs box
+    t_v = np.array([t_vel]) * 0.57 * sc.target.speed_mps
+    task = TrackingTask(m, v_max_mps=profile.v_max_mps, target_speed_mps=sc.target.speed_mps,
+                        capture_distance_m=sc.episode.capture_distance_m,
+                        tau_s=sc.episode.cycle_s, n=1)
+    obs = task.observe(u_pos, u_v, t_pos, t_v)[0].copy()
+    for name in BASELINES:
+        rel, pos, vel, tvel = make_baseline(name, sc, profile).decode(obs)
+        # float32 observation: ~1e-7 of the map's extent
+        np.testing.assert_allclose(pos, u_pos, rtol=0, atol=0.01, err_msg=name)
+        np.testing.assert_allclose(rel, t_pos - u_pos, rtol=0, atol=0.01, err_msg=name)
+        np.testing.assert_allclose(vel, u_v, rtol=0, atol=1e-3, err_msg=name)
+        np.testing.assert_allclose(tvel, t_v, rtol=0, atol=1e-3, err_msg=name)
+
+
+@pytest.mark.parametrize("h_min", [500.0, 3000.0])
+@pytest.mark.parametrize("name", ["pursuit", "pn", "pursuit-speed"])
+def test_keep_inside_turns_down_below_the_ceiling(scenario, profile, name, h_min):
+    """Under ``terminate``, 400 m below the ceiling climbing at 20 deg toward a target just
+    under the ceiling, the guided baselines turn the UCAV down (whatever the band's floor:
+    the own height decoded from the observation must be the true one)."""
+    sc = scenario.replace(map={"h_min_m": h_min, "boundary": "terminate"},
+                          target={"model": "straight"})
+    m = sc.map
+    g = np.radians(20.0)
+    u_pos = np.array([[0.0, 0.0, m.h_max_m - 400.0]])
+    u_vel = 300.0 * np.array([[np.cos(g), 0.0, np.sin(g)]])
+    t_pos = np.array([[4000.0, 0.0, m.h_max_m - 100.0]])
+    t_vel = np.array([[300.0, 0.0, 0.0]])
+    task = TrackingTask(m, v_max_mps=profile.v_max_mps, target_speed_mps=300.0,
+                        capture_distance_m=3000.0, tau_s=sc.episode.cycle_s, n=1)
+    obs = task.observe(u_pos, u_vel, t_pos, t_vel)[0]
+    pol = make_baseline(name, sc, profile)
+    accel = AccelerationCommand(profile.n_f, profile.n_g).to_enu(pol.act(obs), u_vel)
+    assert accel[0, 2] < -G_MPS2, accel  # more than 1 g of downward acceleration
+
+
+# ------------------------------------------------------------------ behaviour of the laws
+
+
+def observation(sc, profile, u_pos, u_vel, t_pos, t_vel) -> np.ndarray:
+    """The (12,) observation the task builds from these states."""
+    task = TrackingTask(sc.map, v_max_mps=profile.v_max_mps, target_speed_mps=sc.target.speed_mps,
+                        capture_distance_m=sc.episode.capture_distance_m,
+                        tau_s=sc.episode.cycle_s, n=1)
+    return task.observe(*(np.array([x], dtype=float) for x in (u_pos, u_vel, t_pos, t_vel))
+                        )[0][0].copy()
+
+
+@pytest.mark.parametrize("u_speed, t_speed, gap_m, sign", [
+    (300.0, 150.0, 1000.0, -1),   # faster than a slower target close ahead: slow down
+    (300.0, 150.0, 900.0, -1),    # at the hold distance, still too fast
+    (100.0, 200.0, 1000.0, 1),    # slower than the target: speed up
+    (200.0, 150.0, 10000.0, 1),   # far behind a slower target: speed up to close in
+])
+def test_pursuit_speed_regulates_speed(scenario, profile, u_speed, t_speed, gap_m, sign):
+    """Behind a target flying the same way, pursuit-speed decelerates when it is faster than
+    it should be and accelerates when slower (tangential action sign), whatever the map rule."""
+    for boundary in ("clip", "terminate"):
+        sc = scenario.replace(map={"boundary": boundary},
+                              target={"model": "straight", "speed_mps": t_speed})
+        obs = observation(sc, profile, [-5000.0, 0.0, 4000.0], [u_speed, 0.0, 0.0],
+                          [-5000.0 + gap_m, 0.0, 4000.0], [t_speed, 0.0, 0.0])
+        a = make_baseline("pursuit-speed", sc, profile).act(obs)
+        assert np.sign(a[1]) == sign, (boundary, a)
+        assert abs(a[0]) < 1e-6 and abs(a[2]) < 1e-6  # straight ahead: no turn
+
+
+def test_pursuit_speed_settles_behind_a_slower_target(scenario, profile, make_env):
+    """Closed loop (kinematic): starting 2 km behind a straight 200 m/s target at 300 m/s,
+    pursuit-speed slows to the target's speed and closes in on it without flying past it
+    (the target stays clear of the map's faces for the 50 s)."""
+    sc = scenario.replace(target={"model": "straight", "speed_mps": 200.0},
+                          episode={"duration_s": 50.0})
+    env = make_env(scenario=sc)
+    pol = make_baseline("pursuit-speed", env.scenario, env.profile)
+    obs, info = env.reset(seed=0, options={
+        "ucav_state": ([-7000.0, 0.0, 4000.0], [300.0, 0.0, 0.0]),
+        "target_state": ([-5000.0, 0.0, 4000.0], [200.0, 0.0, 0.0])})
+    ahead = []
+    done = False
+    while not done:
+        obs, _, term, trunc, info = env.step(pol.act(obs))
+        done = term or trunc
+        s = env.state()
+        ahead.append(s["target_pos_m"][0] - s["ucav_pos_m"][0])
+    assert trunc and not term
+    assert min(ahead) > 0.0  # never passed the target
+    assert 0.0 < info["distance_m"] < 0.6 * 2000.0  # closed in ...
+    assert np.linalg.norm(s["ucav_vel_mps"]) == pytest.approx(200.0, abs=10.0)  # ... and slowed
+
+
+def test_pursuit_turn_is_dead_beat(scenario, profile):
+    """A small heading error is taken out in one cycle: after the kinematic step of the
+    pursuit command the velocity points at the target (within the CA step's geometry)."""
+    from fdm_explorer.dynamics.kinematic import KinematicDynamics
+
+    sc = scenario.replace(target={"model": "straight"})
+    for bearing_deg in (-5.0, 2.0, 4.0):  # within one cycle's lateral bound (~5.9 deg)
+        b = np.radians(bearing_deg)
+        los = 20000.0 * np.array([np.cos(b), np.sin(b), 0.0])  # far: the LOS barely moves
+        u_pos = np.array([-7000.0, 0.0, 4000.0])
+        obs = observation(sc, profile, u_pos, [300.0, 0.0, 0.0], u_pos + los * 0.5,
+                          [0.0, 0.0, 0.0])
+        a = make_baseline("pursuit", sc, profile).act(obs)
+        dyn = KinematicDynamics(1, sc.episode.cycle_s, v_max_mps=300.0, map_cfg=sc.map)
+        dyn.reset(u_pos[None], np.array([[300.0, 0.0, 0.0]]))
+        dyn.step(AccelerationCommand(profile.n_f, profile.n_g).to_enu(a[None],
+                                                                       dyn.vel_mps))
+        heading = np.degrees(np.arctan2(dyn.vel_mps[0, 1], dyn.vel_mps[0, 0]))
+        assert heading == pytest.approx(bearing_deg, abs=0.5), a
+
+
+@pytest.mark.parametrize("name", ["pursuit", "pn"])
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_guidance_turns_toward_a_crossing_target(scenario, profile, name, side):
+    """A target ahead crossing from one side to the other: pursuit turns toward it, PN
+    leads it (both to the side the line of sight rotates to)."""
+    sc = scenario.replace(target={"model": "straight"})
+    # UCAV flies east; target 5 km ahead, on the centre line, moving north (side 1) or south
+    obs = observation(sc, profile, [-3000.0, 0.0, 4000.0], [300.0, 0.0, 0.0],
+                      [2000.0, 100.0 * side, 4000.0], [0.0, 250.0 * side, 0.0])
+    a = make_baseline(name, sc, profile).act(obs)
+    # east flight: +lateral is to the right (south); turning north is lateral < 0
+    assert np.sign(a[0]) == -side, a
+
+
+def test_pn_flies_straight_on_a_collision_course(scenario, profile):
+    """Constant bearing (a collision course): the line of sight does not rotate, PN asks
+    for no turn."""
+    sc = scenario.replace(target={"model": "straight"})
+    # target 4 km north-east crossing west at the speed that keeps the bearing constant
+    u_pos = np.array([-2000.0, -2000.0, 4000.0])
+    u_vel = np.array([300.0, 0.0, 0.0])
+    t_pos = u_pos + [2000.0, 2000.0, 0.0]
+    t_vel = np.array([150.0, -150.0, 0.0])  # v_rel = (-150, -150) along -LOS
+    obs = observation(sc, profile, u_pos, u_vel, t_pos, t_vel)
+    a = make_baseline("pn", sc, profile).act(obs)
+    np.testing.assert_allclose(a[[0, 2]], 0.0, atol=1e-6)
