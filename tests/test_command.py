@@ -152,3 +152,40 @@ def test_wrong_shape_nan_reports_shape():
 def test_bad_overloads(n_f, n_g):
     with pytest.raises(ValueError, match="overloads"):
         AccelerationCommand(n_f, n_g)
+
+
+# ------------------------------------------------------------------ physical meaning of the bounds
+
+
+@given(velocity.filter(lambda v: math.hypot(v[0], v[1]) > 1e-3), overload, overload)
+def test_full_commands_give_the_overloads_as_specific_force(v, n_f, n_g):
+    """What the bounds mean, for any flight-path angle: at full normal command the specific
+    force (a - g_enu, g_enu pointing down) along the upward normal Z_c is n_f g; at full
+    tangential command the specific force along the velocity is n_g g; the full lateral
+    command with no normal command leaves a total load of n_f g (sqrt(lat^2 + cos^2) at
+    the most, level flight). (Not exactly vertical: there the heading is a convention.)"""
+    up_g = np.array([0.0, 0.0, G_MPS2])
+    u = v / np.linalg.norm(v)
+    c = constraint_frame(v)[0]
+    nor = accel_command_enu(np.array([0.0, 0.0, 1.0]), v, n_f, n_g)[0]
+    assert (nor + up_g) @ c[:, 2] == pytest.approx(n_f * G_MPS2, rel=1e-9, abs=1e-9)
+    tan = accel_command_enu(np.array([0.0, 1.0, 0.0]), v, n_f, n_g)[0]
+    assert (tan + up_g) @ u == pytest.approx(n_g * G_MPS2, rel=1e-9, abs=1e-9)
+    lat = accel_command_enu(np.array([1.0, 0.0, 0.0]), v, n_f, n_g)[0]
+    level = np.hypot(np.linalg.norm(lat), G_MPS2)  # lateral part and 1 g of lift
+    assert level == pytest.approx(n_f * G_MPS2, rel=1e-9)
+    assert lat @ u == pytest.approx(0.0, abs=1e-9)  # the turn does not change the speed
+
+
+def test_axes_directions_in_a_climb():
+    """Flying north in a 30 deg climb: +normal points up and back (toward south),
+    +lateral east (the right), +tangential along the climb."""
+    g = math.radians(30.0)
+    v = np.array([[0.0, 300.0 * math.cos(g), 300.0 * math.sin(g)]])
+    expected = ([1.0, 0.0, 0.0], [0.0, math.cos(g), math.sin(g)],
+                [0.0, -math.sin(g), math.cos(g)])
+    for i, direction in enumerate(expected):
+        a = np.zeros((1, 3))
+        a[0, i] = 1.0
+        out = accel_command_enu(a, v, 8.0, 8.0)[0]
+        np.testing.assert_allclose(out / np.linalg.norm(out), direction, atol=1e-12)

@@ -154,3 +154,41 @@ def test_ned_enu():
     v = np.array([[1.0, 2.0, 3.0]])
     np.testing.assert_array_equal(ned_to_enu(v), [[2.0, 1.0, -3.0]])
     np.testing.assert_array_equal(enu_to_ned(ned_to_enu(v)), v)
+
+
+# ------------------------------------------------------------------ independent references
+
+
+@given(nonzero_velocity.filter(lambda v: math.hypot(v[0], v[1]) > 1e-3))
+def test_constraint_frame_equals_cross_product_construction(v):
+    """C built another way, from vectors only: Y_c = v^, X_c = (v^ x up) / |.| (to the right,
+    horizontal), Z_c = X_c x Y_c (upward normal)."""
+    y = v / np.linalg.norm(v)
+    x = np.cross(y, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    z = np.cross(x, y)
+    np.testing.assert_allclose(constraint_frame(v)[0], np.column_stack([x, y, z]), atol=1e-9)
+
+
+@pytest.mark.parametrize("lat0", [0.0, 47.0, -60.0])
+def test_geodetic_scale(lat0):
+    """1 km east / north of the origin is 1 km on the ellipsoid: the longitude step times
+    the parallel's radius N cos(lat), the latitude step times the meridian radius M
+    (WGS-84), to 2 mm (the ENU plane vs the ellipsoid over 1 km: < 1 mm)."""
+    a, f = 6378137.0, 1.0 / 298.257223563
+    e2 = f * (2.0 - f)
+    s = math.sin(math.radians(lat0))
+    n_rad = a / math.sqrt(1.0 - e2 * s * s)
+    m_rad = a * (1.0 - e2) / (1.0 - e2 * s * s) ** 1.5
+    o = OriginConfig(lat_deg=lat0, lon_deg=10.0, ground_alt_m=0.0)
+    lat, lon, _ = map_to_geodetic(np.array([1000.0, 0.0]), np.array([0.0, 1000.0]),
+                                  np.zeros(2), o)
+    east_m = math.radians(lon[0] - 10.0) * n_rad * math.cos(math.radians(lat0))
+    north_m = math.radians(lat[1] - lat0) * m_rad
+    assert east_m == pytest.approx(1000.0, abs=2e-3)
+    assert north_m == pytest.approx(1000.0, abs=2e-3)
+
+
+def test_enu_to_ned_known_vector():
+    """East 1, north 2, up 3 is north 2, east 1, down -3."""
+    np.testing.assert_array_equal(enu_to_ned(np.array([1.0, 2.0, 3.0])), [2.0, 1.0, -3.0])
