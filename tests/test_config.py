@@ -49,7 +49,7 @@ def test_tau_overrides_level(scenario):
     """A positive ``tau_s`` replaces the level's cycle; max steps follow 400 / tau."""
     e = scenario.replace(episode={"level": 1, "tau_s": 0.25}).episode
     assert e.cycle_s == 0.25
-    assert e.max_steps == round(e.duration_s / 0.25)
+    assert e.max_steps == 1600  # 400 s / 0.25 s
 
 
 def test_paper_profile(profile):

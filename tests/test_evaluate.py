@@ -55,8 +55,12 @@ def test_chunks_do_not_change_results(monkeypatch):
     monkeypatch.setitem(evaluate_module.CHUNK, "kinematic", 2)
     parts, _ = run_episodes(pol, sc, prof, "kinematic", 5, 3)
     for a, b in zip(whole, parts, strict=True):
-        assert a["mean_distance_m"] == pytest.approx(b["mean_distance_m"], rel=1e-9)
-        assert a["captured"] == b["captured"] and a["steps"] == b["steps"]
+        assert a.keys() == b.keys()
+        for key, value in a.items():
+            if isinstance(value, float):
+                assert b[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+            else:
+                assert b[key] == value, key
 
 
 def test_initial_states_seeded_and_back_end_free():
@@ -71,6 +75,21 @@ def test_initial_states_seeded_and_back_end_free():
     assert not np.array_equal(a["ucav_pos"], c["ucav_pos"])
     np.testing.assert_allclose(np.linalg.norm(a["ucav_vel"], axis=1), prof.start_speed_mps)
     np.testing.assert_allclose(np.linalg.norm(a["target_vel"], axis=1), sc.target.speed_mps)
+    m = sc.map
+    for key in ("ucav_pos", "target_pos"):  # inside the map, off the faces by the margin
+        p = a[key]
+        assert (np.abs(p[:, :2]) <= m.half_width_m - m.spawn_margin_m).all()
+        assert ((p[:, 2] >= m.h_min_m + m.spawn_margin_m)
+                & (p[:, 2] <= m.h_max_m - m.spawn_margin_m)).all()
+    # the JSBSim back end's scenario (terminate rule) and aircraft (F-16, another start
+    # speed) get the same positions and directions for the same seed
+    sc_j, prof_j = resolve("jsbsim", level=3, target="random")
+    assert prof_j.start_speed_mps != prof.start_speed_mps
+    j = initial_states(sc_j, prof_j, 10, 1)
+    for key in ("ucav_pos", "target_pos", "target_vel"):
+        np.testing.assert_array_equal(j[key], a[key])
+    np.testing.assert_allclose(j["ucav_vel"] / prof_j.start_speed_mps,
+                               a["ucav_vel"] / prof.start_speed_mps, atol=1e-12)
 
 
 def test_recorded_trajectory_matches_metrics():
