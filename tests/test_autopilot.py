@@ -219,3 +219,60 @@ def test_not_vertical_below_threshold(ap):
     v = 380.0 * np.array([0.0, math.cos(gamma), -math.sin(gamma)])
     ap.set_command((0.0, 0.0, 5.0 * G_MPS2), tuple(v), lift_dir_enu=(0.0, 0.0, 1.0))
     assert not ap.vertical_mode
+
+
+# ------------------------------------------------------------------ mutation audit (properties)
+# Behavioural checks added by the test-suite audit of issue 6 ("tests that catch real bugs"):
+# properties of the gain schedule and of the command -> targets geometry, not the formulas.
+
+
+def test_gain_schedule_properties(ap):
+    """The nz loop's gains: their profile values at the reference dynamic pressure; the
+    integrator and g-limiter gains scale as 1/qbar between the clamps (gain x qbar is
+    constant); the proportional gain is continuous at the knee and, above it, falls faster
+    than 1/qbar (kp x qbar decreases); every gain stays within the clamps at any qbar."""
+    g = ap.gains
+    qref, knee = g.nz_gain_ref_qbar_pa, g.nz_kp_knee_qbar_pa
+
+    def gains(q: float) -> np.ndarray:
+        ap.schedule(q)
+        return np.array([ap._nz_kp / g.nz_kp_per_g, ap._nz_ki_dt / (g.nz_ki_per_g_s * ap.dt_s),
+                         ap._nz_klim / g.nz_limit_gain_per_g])  # scale of each gain
+
+    np.testing.assert_allclose(gains(qref), 1.0)
+    for q in (0.8 * qref, 1.5 * qref, 2.5 * qref, 3.5 * qref):  # inside the clamps
+        np.testing.assert_allclose(gains(q)[1:] * q, qref, rtol=1e-12)
+    below, above = gains(knee * (1 - 1e-9)), gains(knee * (1 + 1e-9))
+    np.testing.assert_allclose(below, above, rtol=1e-6)
+    kp_q = [gains(q)[0] * q for q in (1.1 * knee, 1.4 * knee, 1.8 * knee)]
+    assert kp_q[0] > kp_q[1] > kp_q[2]
+    for q in (0.0, 1.0, 1e3, 1e5, 1e7):  # clamped, never zero, negative or huge
+        s = gains(q)
+        assert (s >= g.nz_gain_scale_min * (1 - 1e-12)).all()
+        assert (s <= g.nz_gain_scale_max * (1 + 1e-12)).all()
+
+
+@pytest.mark.parametrize("heading_deg", [0.0, 90.0, 200.0, 315.0])
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_level_turn_bank_for_any_heading(ap, heading_deg, side):
+    """A level turn of 3 g to the right (left) of any heading banks right (left) by
+    atan(3) with sqrt(10) g: the geometry does not depend on the heading."""
+    h = math.radians(heading_deg)
+    v = (250.0 * math.sin(h), 250.0 * math.cos(h), 0.0)  # heading from north, clockwise
+    right = (math.cos(h), -math.sin(h), 0.0)
+    a = tuple(side * 3.0 * G_MPS2 * c for c in right)
+    ap.set_command(a, v)
+    assert ap.bank_target_rad == pytest.approx(side * math.atan(3.0))
+    assert ap.nz_target_g == pytest.approx(math.sqrt(10.0))
+    assert ap.speed_rate_mps2 == pytest.approx(0.0, abs=1e-9)
+
+
+def test_tangential_command_moves_the_speed_reference(ap):
+    """Accelerating (decelerating) along the velocity ramps the speed reference up (down),
+    in a climb too (the command is the kinematic acceleration, gravity excluded)."""
+    gamma = math.radians(20.0)
+    u = (0.0, math.cos(gamma), math.sin(gamma))
+    for sign in (1.0, -1.0):
+        ap.set_command(tuple(sign * 5.0 * c for c in u), tuple(250.0 * c for c in u))
+        assert ap.speed_rate_mps2 == pytest.approx(sign * 5.0)
+        assert ap.nz_target_g == pytest.approx(math.cos(gamma))  # no turn: straight line
