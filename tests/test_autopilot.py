@@ -276,3 +276,24 @@ def test_tangential_command_moves_the_speed_reference(ap):
         ap.set_command(tuple(sign * 5.0 * c for c in u), tuple(250.0 * c for c in u))
         assert ap.speed_rate_mps2 == pytest.approx(sign * 5.0)
         assert ap.nz_target_g == pytest.approx(math.cos(gamma))  # no turn: straight line
+
+
+def test_idle_and_speed_brake_when_well_above_the_reference(ap):
+    """50 m/s faster than the speed reference: throttle idle and the speed brake out (and in
+    again once the speed is back near the reference)."""
+    ap.reset(300.0, 0.5)
+    ap.speed_ref_mps = 250.0
+    *_, thr, sb = ap.step(0.0, 1.0, 0.0, 300.0)
+    assert thr == 0.0 and sb == 1.0
+    *_, thr, sb = ap.step(0.0, 1.0, 0.0, 252.0)
+    assert sb == 0.0
+
+
+def test_full_throttle_just_below_the_speed_floor_whatever_the_pi(ap, profile):
+    """1 m/s below the speed floor (v_min + speed_ref_margin_mps), with an idle throttle
+    integrator, the speed PI alone would ask for a little throttle: the floor gives full
+    afterburner."""
+    floor = profile.v_min_mps + ap.gains.speed_ref_margin_mps
+    ap.reset(floor - 1.0, 0.0)
+    *_, thr, _ = ap.step(0.0, 1.0, 0.0, floor - 1.0)
+    assert thr == 1.0

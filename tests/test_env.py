@@ -192,12 +192,14 @@ FACES = [
 FACE_IDS = [f[0] for f in FACES]
 
 
-@pytest.mark.parametrize("dynamics", DYNAMICS)
+@pytest.mark.parametrize("dynamics, boundary", [("kinematic", "terminate"),
+                                               ("jsbsim", "terminate"), ("jsbsim", "clip")])
 @pytest.mark.parametrize("face, pos, vel", FACES, ids=FACE_IDS)
-def test_flying_out_of_each_face_terminates(dynamics, face, pos, vel, make_env):
-    """Under ``terminate`` leaving the map through any of its six faces ends the episode
-    with ``out_of_bounds``, on the step the UCAV is first outside (and not before)."""
-    env = make_env(dynamics=dynamics, boundary="terminate", target="straight")
+def test_flying_out_of_each_face_terminates(dynamics, boundary, face, pos, vel, make_env):
+    """Under ``terminate`` (and always for JSBSim, whose aircraft cannot be clipped)
+    leaving the map through any of its six faces ends the episode with ``out_of_bounds``,
+    on the step the UCAV is first outside (and not before)."""
+    env = make_env(dynamics=dynamics, boundary=boundary, target="straight")
     m = env.scenario.map
     env.reset(seed=0, options={"ucav_state": (pos, vel),
                                "target_state": ([0.0, 0.0, 4000.0], [300.0, 0.0, 0.0])})
@@ -224,6 +226,23 @@ def test_flying_along_each_face_inside_does_not_terminate(dynamics, face, pos, v
     for _ in range(5):
         _, _, term, trunc, _ = env.step(np.zeros(3))
         assert not (term or trunc), (face, env.state()["ucav_pos_m"])
+
+
+def test_formation_at_exactly_the_capture_distance_is_in_track(make_env):
+    """Kinematic: UCAV and target flying the same straight line 3 km (= d_th) apart stay
+    exactly d_th apart: in track at every step (reward 1 - d / d_th = 0, the threshold is
+    inside), captured at the first step, hold ratio 1."""
+    env = make_env(target="straight", scenario=short_scenario(4.0))
+    env.reset(seed=0, options={"ucav_state": ([0.0, -1500.0, 4000.0], [300.0, 0.0, 0.0]),
+                               "target_state": ([0.0, 1500.0, 4000.0], [300.0, 0.0, 0.0])})
+    done = False
+    while not done:
+        _, reward, term, trunc, info = env.step(np.zeros(3))
+        done = term or trunc
+        assert info["distance_m"] == 3000.0 and info["in_track"] and reward == 0.0
+    m = info["episode_metrics"]
+    assert m["captured"] and m["time_to_capture_s"] == pytest.approx(env.tau_s)
+    assert m["hold_ratio"] == 1.0 and m["tracking_success"]
 
 
 def test_jsbsim_defaults_to_terminate(make_env):

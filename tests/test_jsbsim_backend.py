@@ -288,3 +288,34 @@ def test_climb_and_dive_read_back_with_their_sign(dyn, gamma_deg):
         assert dyn.status[0] == Status.OK
     assert dyn.pos_m[0, 2] - h0 == pytest.approx(2.0 * vel[0, 2], rel=0.15)
     assert dyn.vel_mps[0, 2] == pytest.approx(vel[0, 2], abs=3.0)
+
+
+@pytest.mark.parametrize("speed_mps, height_m", [(300.0, 3000.0), (380.0, 2000.0)])
+def test_g_limiter_holds_an_nz_target_beyond_the_limit(profile, dyn, speed_mps, height_m):
+    """The g-limiter is the last line: with the autopilot's nz target forced to 11 g (past
+    the command clamp, which cannot ask for it), the achieved |Nz| stays within n_f + the
+    tolerance (without the limiter it reaches 10.7 g at 380 m/s)."""
+    dyn.reset(np.array([[0.0, 0.0, height_m]]), np.array([[speed_mps, 0.0, 0.0]]))
+    ap = dyn.autopilots[0]
+    peak = 0.0
+    for _ in range(8):
+        ap.nz_target_g, ap.bank_target_rad = 11.0, 0.0
+        dyn.step_hold_targets()
+        assert dyn.status[0] == Status.OK
+        peak = max(peak, abs(dyn.nz[0]))
+    assert profile.n_f - 0.5 < peak <= profile.n_f + NZ_TOL_G
+
+
+def test_reported_load_factor_is_the_largest_magnitude_with_its_sign(dyn):
+    """``nz`` is the extreme of the agent step, sign kept: pushing from level flight to
+    -1.5 g and pulling back, it is never smaller in magnitude than Nz at the end of the step
+    (a step from -1 g to -1.8 g reports -1.8 g, not the -1 g it started at), and negative
+    while the push lasts."""
+    dyn.reset(POS_M, VEL_MPS)
+    f_push = (-1.5 - 1.0) * 9.8  # kinematic normal acceleration of a -1.5 g push
+    for k, a_up in enumerate((f_push, f_push, f_push, f_push, 3.0 * 9.8, 3.0 * 9.8)):
+        dyn.step(np.array([[0.0, 0.0, a_up]]))
+        nz_end = dyn.property_value(0, "accelerations/Nz")
+        assert abs(dyn.nz[0]) >= abs(nz_end) - 1e-12, (k, dyn.nz[0], nz_end)
+        if 0 < k < 4:
+            assert dyn.nz[0] < -1.0, (k, dyn.nz[0])

@@ -109,6 +109,16 @@ def test_pursuit_captures_straight_target(setup):
 
 # ------------------------------------------------------------------ decoding the observation
 
+
+def observation(sc, profile, u_pos, u_vel, t_pos, t_vel) -> np.ndarray:
+    """The (12,) observation the task builds from these states."""
+    task = TrackingTask(sc.map, v_max_mps=profile.v_max_mps, target_speed_mps=sc.target.speed_mps,
+                        capture_distance_m=sc.episode.capture_distance_m,
+                        tau_s=sc.episode.cycle_s, n=1)
+    return task.observe(*(np.array([x], dtype=float) for x in (u_pos, u_vel, t_pos, t_vel))
+                        )[0][0].copy()
+
+
 coord = st.floats(-0.98, 0.98)
 
 
@@ -147,36 +157,43 @@ def test_decode_returns_the_true_state(scenario, profile, h_min, band, half_widt
 
 @pytest.mark.parametrize("h_min", [500.0, 3000.0])
 @pytest.mark.parametrize("name", ["pursuit", "pn", "pursuit-speed"])
-def test_keep_inside_turns_down_below_the_ceiling(scenario, profile, name, h_min):
-    """Under ``terminate``, 400 m below the ceiling climbing at 20 deg toward a target just
-    under the ceiling, the guided baselines turn the UCAV down (whatever the band's floor:
-    the own height decoded from the observation must be the true one)."""
+def test_keep_inside_aims_below_the_ceiling(scenario, profile, name, h_min):
+    """Under ``terminate``, flying level 400 m below the ceiling toward a slower target
+    above it (2 km ahead, 50 m under the ceiling), the guided baselines aim at the target
+    held a turn margin inside the map, i.e. below the UCAV: they turn down, whatever the
+    band's floor (the own height decoded from the observation must be the true one)."""
     sc = scenario.replace(map={"h_min_m": h_min, "boundary": "terminate"},
                           target={"model": "straight"})
     m = sc.map
-    g = np.radians(20.0)
-    u_pos = np.array([[0.0, 0.0, m.h_max_m - 400.0]])
-    u_vel = 300.0 * np.array([[np.cos(g), 0.0, np.sin(g)]])
-    t_pos = np.array([[4000.0, 0.0, m.h_max_m - 100.0]])
-    t_vel = np.array([[300.0, 0.0, 0.0]])
-    task = TrackingTask(m, v_max_mps=profile.v_max_mps, target_speed_mps=300.0,
-                        capture_distance_m=3000.0, tau_s=sc.episode.cycle_s, n=1)
-    obs = task.observe(u_pos, u_vel, t_pos, t_vel)[0]
+    u_pos, u_vel = [0.0, 0.0, m.h_max_m - 400.0], [300.0, 0.0, 0.0]
+    obs = observation(sc, profile, u_pos, u_vel, [2000.0, 0.0, m.h_max_m - 50.0],
+                      [150.0, 0.0, 0.0])
     pol = make_baseline(name, sc, profile)
-    accel = AccelerationCommand(profile.n_f, profile.n_g).to_enu(pol.act(obs), u_vel)
+    accel = AccelerationCommand(profile.n_f, profile.n_g).to_enu(pol.act(obs)[None],
+                                                                  np.array([u_vel]))
     assert accel[0, 2] < -G_MPS2, accel  # more than 1 g of downward acceleration
+    # under clip the target itself is the aim: up
+    clip = scenario.replace(map={"h_min_m": h_min}, target={"model": "straight"})
+    accel = AccelerationCommand(profile.n_f, profile.n_g).to_enu(
+        make_baseline(name, clip, profile).act(obs)[None], np.array([u_vel]))
+    assert accel[0, 2] > 0.0, accel
+
+
+@pytest.mark.parametrize("name", ["pursuit", "pn", "pursuit-speed"])
+def test_escape_turns_away_at_full_rate(scenario, profile, name):
+    """Under ``terminate``, 400 m below the ceiling and climbing, even as slowly as 0.5 deg
+    (no turn radius needed, but two cycles of travel and the buffer are not there), the
+    guided baselines turn away from the face at full rate: a saturated push, no lateral."""
+    sc = scenario.replace(map={"boundary": "terminate"}, target={"model": "straight"})
+    g = np.radians(0.5)
+    u_vel = [300.0 * np.cos(g), 0.0, 300.0 * np.sin(g)]
+    obs = observation(sc, profile, [-7000.0, 0.0, sc.map.h_max_m - 400.0], u_vel,
+                      [7000.0, 0.0, sc.map.h_max_m - 400.0], [300.0, 0.0, 0.0])
+    a = make_baseline(name, sc, profile).act(obs)
+    assert a[2] == pytest.approx(-1.0) and abs(a[0]) < 1e-9, a
 
 
 # ------------------------------------------------------------------ behaviour of the laws
-
-
-def observation(sc, profile, u_pos, u_vel, t_pos, t_vel) -> np.ndarray:
-    """The (12,) observation the task builds from these states."""
-    task = TrackingTask(sc.map, v_max_mps=profile.v_max_mps, target_speed_mps=sc.target.speed_mps,
-                        capture_distance_m=sc.episode.capture_distance_m,
-                        tau_s=sc.episode.cycle_s, n=1)
-    return task.observe(*(np.array([x], dtype=float) for x in (u_pos, u_vel, t_pos, t_vel))
-                        )[0][0].copy()
 
 
 @pytest.mark.parametrize("u_speed, t_speed, gap_m, sign", [
@@ -255,6 +272,16 @@ def test_guidance_turns_toward_a_crossing_target(scenario, profile, name, side):
     a = make_baseline(name, sc, profile).act(obs)
     # east flight: +lateral is to the right (south); turning north is lateral < 0
     assert np.sign(a[0]) == -side, a
+
+
+def test_pursuit_speed_leads_a_crossing_target(scenario, profile):
+    """A target 5 km ahead, 300 m to the right, crossing to the left at 250 m/s: pure
+    pursuit turns right (where it is), lead pursuit left (where it will be)."""
+    sc = scenario.replace(target={"model": "straight"})
+    obs = observation(sc, profile, [-3000.0, 0.0, 4000.0], [300.0, 0.0, 0.0],
+                      [2000.0, -300.0, 4000.0], [0.0, 250.0, 0.0])
+    assert make_baseline("pursuit", sc, profile).act(obs)[0] > 0.0  # right (south)
+    assert make_baseline("pursuit-speed", sc, profile).act(obs)[0] < 0.0  # left (north)
 
 
 def test_pn_flies_straight_on_a_collision_course(scenario, profile):
