@@ -111,11 +111,11 @@ def test_final_step_has_episode_metrics(dynamics, make_env):
 
 
 @pytest.mark.parametrize("dynamics", DYNAMICS)
-@pytest.mark.parametrize("tau, level", [(1.0, 3), (0.5, 1), (0.25, 4)])
-def test_tau_overrides_level(dynamics, tau, level, make_env):
+@pytest.mark.parametrize("tau, level, steps", [(1.0, 3, 400), (0.5, 1, 800), (0.25, 4, 1600)])
+def test_tau_overrides_level(dynamics, tau, level, steps, make_env):
     """``tau=`` replaces the level's cycle: max steps = 400 / tau."""
     env = make_env(dynamics=dynamics, level=level, tau=tau)
-    assert env.tau_s == tau and env.max_steps == round(400 / tau)
+    assert env.tau_s == tau and env.max_steps == steps
     assert env.scenario.episode.level == level
 
 
