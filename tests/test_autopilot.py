@@ -315,3 +315,81 @@ def test_shipped_f16_gains_in_range(profile):
     gains = AutopilotGains.from_mapping(profile.autopilot, "f16", n_f=profile.n_f)
     assert gains.gamma_recovery_time_s == profile.autopilot["gamma_recovery_time_s"]
     assert JsbsimDynamics(1, 0.4, profile, OriginConfig()).n == 1
+
+
+# ------------------------------------------------------------------ mutation audit (properties)
+# Behavioural checks added by the test-suite audit of issue 6 ("tests that catch real bugs"):
+# properties of the gain schedule and of the command -> targets geometry, not the formulas.
+
+
+def test_gain_schedule_properties(ap):
+    """The nz loop's gains: their profile values at the reference dynamic pressure; the
+    integrator and g-limiter gains scale as 1/qbar between the clamps (gain x qbar is
+    constant); the proportional gain is continuous at the knee and, above it, falls faster
+    than 1/qbar (kp x qbar decreases); every gain stays within the clamps at any qbar."""
+    g = ap.gains
+    qref, knee = g.nz_gain_ref_qbar_pa, g.nz_kp_knee_qbar_pa
+
+    def gains(q: float) -> np.ndarray:
+        ap.schedule(q)
+        return np.array([ap._nz_kp / g.nz_kp_per_g, ap._nz_ki_dt / (g.nz_ki_per_g_s * ap.dt_s),
+                         ap._nz_klim / g.nz_limit_gain_per_g])  # scale of each gain
+
+    np.testing.assert_allclose(gains(qref), 1.0)
+    for q in (0.8 * qref, 1.5 * qref, 2.5 * qref, 3.5 * qref):  # inside the clamps
+        np.testing.assert_allclose(gains(q)[1:] * q, qref, rtol=1e-12)
+    below, above = gains(knee * (1 - 1e-9)), gains(knee * (1 + 1e-9))
+    np.testing.assert_allclose(below, above, rtol=1e-6)
+    kp_q = [gains(q)[0] * q for q in (1.1 * knee, 1.4 * knee, 1.8 * knee)]
+    assert kp_q[0] > kp_q[1] > kp_q[2]
+    for q in (0.0, 1.0, 1e3, 1e5, 1e7):  # clamped, never zero, negative or huge
+        s = gains(q)
+        assert (s >= g.nz_gain_scale_min * (1 - 1e-12)).all()
+        assert (s <= g.nz_gain_scale_max * (1 + 1e-12)).all()
+
+
+@pytest.mark.parametrize("heading_deg", [0.0, 90.0, 200.0, 315.0])
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_level_turn_bank_for_any_heading(ap, heading_deg, side):
+    """A level turn of 3 g to the right (left) of any heading banks right (left) by
+    atan(3) with sqrt(10) g: the geometry does not depend on the heading."""
+    h = math.radians(heading_deg)
+    v = (250.0 * math.sin(h), 250.0 * math.cos(h), 0.0)  # heading from north, clockwise
+    right = (math.cos(h), -math.sin(h), 0.0)
+    a = tuple(side * 3.0 * G_MPS2 * c for c in right)
+    ap.set_command(a, v)
+    assert ap.bank_target_rad == pytest.approx(side * math.atan(3.0))
+    assert ap.nz_target_g == pytest.approx(math.sqrt(10.0))
+    assert ap.speed_rate_mps2 == pytest.approx(0.0, abs=1e-9)
+
+
+def test_tangential_command_moves_the_speed_reference(ap):
+    """Accelerating (decelerating) along the velocity ramps the speed reference up (down),
+    in a climb too (the command is the kinematic acceleration, gravity excluded)."""
+    gamma = math.radians(20.0)
+    u = (0.0, math.cos(gamma), math.sin(gamma))
+    for sign in (1.0, -1.0):
+        ap.set_command(tuple(sign * 5.0 * c for c in u), tuple(250.0 * c for c in u))
+        assert ap.speed_rate_mps2 == pytest.approx(sign * 5.0)
+        assert ap.nz_target_g == pytest.approx(math.cos(gamma))  # no turn: straight line
+
+
+def test_idle_and_speed_brake_when_well_above_the_reference(ap):
+    """50 m/s faster than the speed reference: throttle idle and the speed brake out (and in
+    again once the speed is back near the reference)."""
+    ap.reset(300.0, 0.5)
+    ap.speed_ref_mps = 250.0
+    *_, thr, sb = ap.step(0.0, 1.0, 0.0, 300.0)
+    assert thr == 0.0 and sb == 1.0
+    *_, thr, sb = ap.step(0.0, 1.0, 0.0, 252.0)
+    assert sb == 0.0
+
+
+def test_full_throttle_just_below_the_speed_floor_whatever_the_pi(ap, profile):
+    """1 m/s below the speed floor (v_min + speed_ref_margin_mps), with an idle throttle
+    integrator, the speed PI alone would ask for a little throttle: the floor gives full
+    afterburner."""
+    floor = profile.v_min_mps + ap.gains.speed_ref_margin_mps
+    ap.reset(floor - 1.0, 0.0)
+    *_, thr, _ = ap.step(0.0, 1.0, 0.0, floor - 1.0)
+    assert thr == 1.0

@@ -340,3 +340,84 @@ def test_unflyable_setup_fails_at_construction(profile, change, kwargs, words):
         JsbsimDynamics(1, TAU_S, bad, geo, **kwargs)
     msg = str(err.value)
     assert "\n" not in msg and "'f16'" in msg and all(w in msg for w in words), msg
+
+
+# ------------------------------------------------------------------ g-limiter (mutation audit)
+# The nz target stops at n_f - nz_margin_g = 6.75 g, so ordinary saturated commands rarely
+# bring the measured nz near n_f, and a removed g-limiter went unnoticed. These scenarios do:
+# a descending turn at the command box's corner at ~60-70 kPa whose lift direction rolls
+# 5 deg per agent step (as guidance turning in a dive does), then a full deceleration
+# command (throttle idle, speed brake out). The speed brake's pitch-up, on a nz loop
+# whose proportional gain is small at this dynamic pressure, kicks nz upward; what holds
+# the limit then is the predictive g-limiter. Measured (seed-free, deterministic):
+# 7.92 g / 8.05 g with the limiter, 8.67 g / 8.72 g with its upper branch removed.
+
+
+@pytest.mark.parametrize("speed_mps, height_m, gamma_deg, lift_deg, pull_steps", [
+    (375.0, 3500.0, -40.0, 150.0, 4),
+    (360.0, 2500.0, -20.0, 120.0, 6),
+])
+def test_g_limiter_holds_brake_pitch_up_in_rolling_dive(profile, dyn, speed_mps, height_m,
+                                                         gamma_deg, lift_deg, pull_steps):
+    box = AccelerationCommand(profile.n_f, profile.n_g)
+    gamma = math.radians(gamma_deg)
+    dyn.reset(np.array([[0.0, 0.0, height_m]]),
+              np.array([[0.0, speed_mps * math.cos(gamma), speed_mps * math.sin(gamma)]]))
+    nz = []
+    for k in range(pull_steps + 4):
+        lift = math.radians(lift_deg - 5.0 * k)  # lift direction from "up", rolling left
+        tangential = 1.0 if k < pull_steps else -1.0
+        action = np.array([[math.sin(lift), tangential, math.cos(lift)]])
+        dyn.step(box.to_enu(action, dyn.vel_mps))
+        assert dyn.status[0] == Status.OK, (k, dyn.pos_m[0])
+        nz.append(abs(dyn.nz[0]))
+    assert max(nz) <= profile.n_f + NZ_TOL_G, np.round(nz, 2)
+    assert max(nz[:pull_steps]) > profile.n_f - 2.0  # it pulled at the ceiling ...
+    assert max(nz[pull_steps:]) > max(nz[:pull_steps])  # ... and the brake kicked nz up
+
+
+@pytest.mark.parametrize("gamma_deg", [-10.0, 10.0])
+def test_climb_and_dive_read_back_with_their_sign(dyn, gamma_deg):
+    """A reset in a 10 deg climb (dive) at 250 m/s reads back +43 m/s (-43 m/s) up, and a
+    zero command keeps the straight line: the height changes by about that rate."""
+    gamma = math.radians(gamma_deg)
+    vel = np.array([[0.0, 250.0 * math.cos(gamma), 250.0 * math.sin(gamma)]])
+    dyn.reset(POS_M, vel)
+    np.testing.assert_allclose(dyn.vel_mps[0], vel[0], atol=0.5)
+    h0 = dyn.pos_m[0, 2]
+    for _ in range(5):  # 2 s
+        dyn.step(np.zeros((1, 3)))
+        assert dyn.status[0] == Status.OK
+    assert dyn.pos_m[0, 2] - h0 == pytest.approx(2.0 * vel[0, 2], rel=0.15)
+    assert dyn.vel_mps[0, 2] == pytest.approx(vel[0, 2], abs=3.0)
+
+
+@pytest.mark.parametrize("speed_mps, height_m", [(300.0, 3000.0), (380.0, 2000.0)])
+def test_g_limiter_holds_an_nz_target_beyond_the_limit(profile, dyn, speed_mps, height_m):
+    """The g-limiter is the last line: with the autopilot's nz target forced to 11 g (past
+    the command clamp, which cannot ask for it), the achieved |Nz| stays within n_f + the
+    tolerance (without the limiter it reaches 10.7 g at 380 m/s)."""
+    dyn.reset(np.array([[0.0, 0.0, height_m]]), np.array([[speed_mps, 0.0, 0.0]]))
+    ap = dyn.autopilots[0]
+    peak = 0.0
+    for _ in range(8):
+        ap.nz_target_g, ap.bank_target_rad = 11.0, 0.0
+        dyn.step_hold_targets()
+        assert dyn.status[0] == Status.OK
+        peak = max(peak, abs(dyn.nz[0]))
+    assert profile.n_f - 0.5 < peak <= profile.n_f + NZ_TOL_G
+
+
+def test_reported_load_factor_is_the_largest_magnitude_with_its_sign(dyn):
+    """``nz`` is the extreme of the agent step, sign kept: pushing from level flight to
+    -1.5 g and pulling back, it is never smaller in magnitude than Nz at the end of the step
+    (a step from -1 g to -1.8 g reports -1.8 g, not the -1 g it started at), and negative
+    while the push lasts."""
+    dyn.reset(POS_M, VEL_MPS)
+    f_push = (-1.5 - 1.0) * 9.8  # kinematic normal acceleration of a -1.5 g push
+    for k, a_up in enumerate((f_push, f_push, f_push, f_push, 3.0 * 9.8, 3.0 * 9.8)):
+        dyn.step(np.array([[0.0, 0.0, a_up]]))
+        nz_end = dyn.property_value(0, "accelerations/Nz")
+        assert abs(dyn.nz[0]) >= abs(nz_end) - 1e-12, (k, dyn.nz[0], nz_end)
+        if 0 < k < 4:
+            assert dyn.nz[0] < -1.0, (k, dyn.nz[0])
