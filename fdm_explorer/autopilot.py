@@ -260,7 +260,8 @@ class Autopilot:
     ``nz + nz_limit_lead_s * d(nz)/dt`` and, when that passes ``+-(n_f - nz_limit_margin_g)``,
     adds nose-down (nose-up) elevator in proportion and freezes the nz integrator; the nz
     target itself stops at ``n_f - nz_margin_g``. Measured over randomized saturated
-    commands (``tests/test_jsbsim_backend.py``) this holds ``|Nz| <= n_f + 0.25 g``.
+    commands (``tests/test_jsbsim_backend.py``) this holds ``|Nz| <= n_f + 0.35 g`` (the
+    tests' tolerance; worst measured there n_f + 0.27 g).
 
     Speed protection (module docstring): the speed reference stays within
     ``[v_min + speed_ref_margin_mps, v_max - speed_ref_margin_mps]`` (full afterburner below
@@ -316,11 +317,11 @@ class Autopilot:
         """Scale the nz loop's gains with dynamic pressure ``qbar_pa`` [Pa] (once per agent step).
 
         Elevator effectiveness grows with dynamic pressure, so the gains are held at
-        ``nz_gain_ref_qbar_pa`` and scaled by ``qref / qbar`` (clamped); above qref the
-        proportional gain falls faster, as ``(qref / qbar) ** nz_gain_scale_power``
-        (clamped): with 1/q alone it sustained an elevator limit cycle through the
-        stabilator's rate limit at ~80 kPa (module docstring). ``qbar <= 0`` gives the
-        unscaled gains.
+        ``nz_gain_ref_qbar_pa`` and scaled by ``qref / qbar`` (clamped); above the knee
+        ``nz_kp_knee_qbar_pa`` the proportional gain falls faster, as
+        ``(qref / knee) (knee / qbar) ** nz_gain_scale_power`` (clamped): with 1/q alone it
+        sustained an elevator limit cycle through the stabilator's rate limit at ~80 kPa
+        (module docstring). ``qbar <= 0`` gives the unscaled gains.
         """
         g = self.gains
         scale = kp_scale = 1.0

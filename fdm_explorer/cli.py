@@ -397,7 +397,7 @@ def _scenario_options(p: argparse.ArgumentParser, ex: Scenario, *, episodes: int
 def build_parser() -> argparse.ArgumentParser:
     """The ``fdm-explorer`` argument parser."""
     from fdm_explorer.config import load_scenario
-    from fdm_explorer.policies import BASELINES
+    from fdm_explorer.policies import BASELINES, COMPARE_POLICIES
 
     ex = load_scenario("explorer")
     fmt = argparse.RawDescriptionHelpFormatter
@@ -443,10 +443,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("compare-dynamics", "the same policies and initial states through the kinematic "
                                 "model and JSBSim's F-16, side by side")
-    p.add_argument("--policies", nargs="+", choices=BASELINES, default=list(BASELINES),
+    p.add_argument("--policies", nargs="+", choices=BASELINES, default=list(COMPARE_POLICIES),
                    metavar="POLICY",
                    help=f"policies to fly, each once: {', '.join(BASELINES)} "
-                        "(default: all)")
+                        f"(default: {' '.join(COMPARE_POLICIES)})")
     _scenario_options(p, ex, episodes=200, dynamics=False, boundary_default="terminate",
                       aircraft_default="f16")
     p.add_argument("--figure", default="out/compare_dynamics.png", metavar="PATH",

@@ -46,6 +46,9 @@ from fdm_explorer.command import AccelerationCommand
 from fdm_explorer.config import G_MPS2, AircraftProfile, Scenario
 
 BASELINES = ("random", "uniform", "pursuit", "pn", "pursuit-speed")
+#: What ``compare-dynamics`` flies unless told otherwise: the paper's random reference and
+#: the guidance laws (``uniform`` adds little beside ``random``).
+COMPARE_POLICIES = ("random", "pursuit", "pn", "pursuit-speed")
 
 
 class Policy(Protocol):

@@ -73,6 +73,14 @@ def test_reward_outside_threshold(fx, fy, fh):
     assert r < 0
 
 
+def test_reward_at_exactly_the_threshold():
+    """At d = d_th the reward is 0 from either side (inside rule: 1 - 1; the outside rule
+    would give -|(3 km / 15 km, 0, 0)| = -0.2): the threshold itself counts as inside."""
+    _, _, dist, r = observe(CENTRE, EAST, [3000.0, 0.0, CENTRE[2]], EAST)
+    assert dist == 3000.0 and r == 0.0
+    assert observe(CENTRE, EAST, [3000.001, 0.0, CENTRE[2]], EAST)[3] < -0.19
+
+
 def test_reward_grows_as_ucav_closes():
     rs = [observe(CENTRE, EAST, [d, 0.0, CENTRE[2]], EAST)[3] for d in (5000, 3001, 2000, 10, 0)]
     assert rs == sorted(rs) and rs[-1] == 1.0
