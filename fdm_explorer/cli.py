@@ -79,6 +79,7 @@ ROWS = [  # (label, key, format)
     ("MAR (mean reward)", "mar", "{:.3f}"),
     ("BHA mean", "bha_mean", "{:.3f}"),
     ("max abs nz [g]", "nz_max_abs", "{:.2f}"),
+    ("steps on a map face", "face_share", "{:.1%}"),
 ]
 
 

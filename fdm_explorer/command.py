@@ -32,7 +32,11 @@ def validate_action(action: np.ndarray | list | tuple, n: int) -> np.ndarray:
     Raises ``ValueError`` for a wrong shape or a non-finite component, naming it.
     A ``(3,)`` action is accepted when ``n == 1``.
     """
-    a = np.asarray(action, dtype=np.float64)
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action = {action!r} is not an array of numbers (lateral, "
+                         "tangential, normal) in [-1, 1]") from None
     if a.shape == (n, 3) or (n == 1 and a.shape == (3,)):
         out = np.empty((n, 3))
         if _clip_rows(a.reshape(n, 3), out):

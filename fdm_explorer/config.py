@@ -218,14 +218,15 @@ def available_aircraft() -> list[str]:
 
 def load_aircraft(name_or_path: str | Path) -> AircraftProfile:
     """Load an aircraft profile by name (``paper-ucav``, ``f16``) or by path to a TOML file."""
+    if not isinstance(name_or_path, (str, Path)):
+        raise ValueError(f"aircraft must be a profile name or a TOML path, got {name_or_path!r}")
     path = Path(name_or_path)
     if path.suffix != ".toml":
-        found = [d / f"{name_or_path}.toml" for d in aircraft_dirs()]
-        found = [p for p in found if p.is_file()]
-        if not found:
-            raise ValueError(f"unknown aircraft profile {str(name_or_path)!r} "
-                             f"(available: {', '.join(available_aircraft())})")
-        path = found[0]
+        if str(name_or_path) not in available_aircraft():
+            raise ValueError(f"unknown aircraft profile {str(name_or_path)!r} (available: "
+                             f"{', '.join(available_aircraft())}, or the path of a .toml file)")
+        path = next(d / f"{name_or_path}.toml" for d in aircraft_dirs()
+                    if (d / f"{name_or_path}.toml").is_file())
     if not path.is_file():
         raise ValueError(f"aircraft profile file not found: {path}")
     table = _read_toml(path, "aircraft profile")
@@ -410,13 +411,16 @@ def to_table(obj: Any) -> dict[str, Any]:
 
 def load_scenario(name_or_path: str | Path = "explorer") -> Scenario:
     """Load a scenario by name (files in ``fdm_explorer/scenarios``) or by path."""
+    if not isinstance(name_or_path, (str, Path)):
+        raise ValueError(f"scenario must be a name or a TOML path, got {name_or_path!r}")
     path = Path(name_or_path)
     if path.suffix != ".toml":
-        path = Path(__file__).resolve().parent / "scenarios" / f"{name_or_path}.toml"
-        if not path.is_file():
-            avail = sorted(p.stem for p in path.parent.glob("*.toml"))
-            raise ValueError(f"unknown scenario {str(name_or_path)!r} "
-                             f"(available: {', '.join(avail)})")
+        folder = Path(__file__).resolve().parent / "scenarios"
+        avail = sorted(p.stem for p in folder.glob("*.toml"))
+        if str(name_or_path) not in avail:
+            raise ValueError(f"unknown scenario {str(name_or_path)!r} (available: "
+                             f"{', '.join(avail)}, or the path of a .toml file)")
+        path = folder / f"{name_or_path}.toml"
     if not path.is_file():
         raise ValueError(f"scenario file not found: {path}")
     table = _read_toml(path, "scenario")

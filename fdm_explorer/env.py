@@ -138,7 +138,7 @@ class ExplorerEnv(gym.Env):
     :mod:`fdm_explorer.metrics`: ``captured``, ``time_to_capture_s``, ``hold_ratio``,
     ``tracking_success``, ``mean_distance_m``, ``final_distance_m``, ``bha_mean`` (the
     behaviour angle between the command and the line of sight after the move),
-    ``termination`` and more).
+    ``face_share`` (share of the steps on a map face), ``termination`` and more).
 
     ## Arguments
 
@@ -161,11 +161,18 @@ class ExplorerEnv(gym.Env):
     Bad values raise a one-line ``ValueError`` naming them.
 
     ``reset(options={"ucav_state": (pos_m, vel_mps), "target_state": (pos_m, vel_mps)})``
-    places the aircraft instead of drawing them (arrays of shape (3,) or (1, 3)).
+    places the aircraft instead of drawing them (arrays of shape (3,) or (1, 3)). An
+    unknown key, a non-finite or mis-shaped state, a position outside the map (faces
+    inclusive) or, for ``jsbsim``, a start under ground, above the ceiling or outside the
+    speed envelope raises a one-line ``ValueError`` and changes nothing. ``step`` before
+    the first ``reset`` or after the episode has ended raises
+    :class:`~fdm_explorer.dynamics.base.ResetNeeded` (a ``gymnasium.error.ResetNeeded``
+    and a ``ValueError``).
 
     ## Version history
 
-    - v0: first release.
+    - v0: first release (the authors' map-face rule, boundary term over all faces, BHA
+      after the move, the constant-speed random target).
     """
 
     metadata = {"render_modes": []}

@@ -19,6 +19,7 @@ from fdm_explorer.command import AccelerationCommand, validate_action
 from fdm_explorer.config import AircraftProfile, MapConfig, Scenario, check_fits
 from fdm_explorer.dynamics import TERMINATION_WORDS, Dynamics, Status, make_dynamics
 from fdm_explorer.dynamics.base import ResetNeeded, check_mask
+from fdm_explorer.dynamics.kinematic import SPEED_RTOL
 from fdm_explorer.metrics import EpisodeStats
 from fdm_explorer.targets import Target
 from fdm_explorer.task import TrackingTask
@@ -172,13 +173,23 @@ class TrackingSim:
                                                          mask, m)
         t = None if target_state is None else check_state("target_state", target_state,
                                                            self.n, mask, m)
+        rows = np.arange(self.n) if mask is None else np.flatnonzero(mask)
         check_start = getattr(self.ucav, "check_start", None)
         if u is not None and check_start is not None:
-            rows = np.arange(self.n) if mask is None else np.flatnonzero(mask)
             try:
                 check_start(u[0], u[1], rows)
             except ValueError as exc:
                 raise ValueError(f"reset option 'ucav_state': {exc}") from None
+        if t is not None:  # a target holds its speed: another start speed would be replaced
+            speed = np.linalg.norm(t[1], axis=1)
+            bad = np.flatnonzero(np.abs(speed - self.target.speed_mps)
+                                 > SPEED_RTOL * self.target.speed_mps)
+            if bad.size:
+                j = int(bad[0])
+                raise ValueError(f"reset option 'target_state': vel_mps of episode "
+                                 f"{int(rows[j])} has speed {speed[j]:g} m/s, but the "
+                                 f"{self.target.model!r} target flies at "
+                                 f"{self.target.speed_mps:g} m/s (scenario target speed)")
         return mask, u, t
 
     def reset(self, rng: np.random.Generator | None = None, mask: np.ndarray | None = None,

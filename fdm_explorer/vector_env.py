@@ -66,6 +66,10 @@ from fdm_explorer.env import DEFAULT_AIRCRAFT, build_scenario
 from fdm_explorer.sim import STATE_OPTIONS, TrackingSim, check_option_keys
 from fdm_explorer.task import OBS_SIZE
 
+#: Most sub-environments per back end: ~1.3 kB each for the point mass (1.3 GB), one
+#: ~0.5 MB FGFDMExec each for JSBSim (5 GB, and ~600 agent steps/s shared among them).
+MAX_NUM_ENVS = {"kinematic": 1_000_000, "jsbsim": 10_000}
+
 #: ``reset(options=...)`` keys of the vector env.
 VECTOR_RESET_OPTIONS = ("reset_mask", *STATE_OPTIONS)
 
@@ -95,8 +99,12 @@ class ExplorerVectorEnv(VectorEnv):
                  autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP) -> None:
         if dynamics not in DYNAMICS:
             raise ValueError(f"unknown dynamics {dynamics!r} (available: {', '.join(DYNAMICS)})")
-        if num_envs < 1:
-            raise ValueError(f"num_envs = {num_envs}: need at least 1")
+        limit = MAX_NUM_ENVS[dynamics]
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
+                or not 1 <= num_envs <= limit:
+            raise ValueError(f"num_envs = {num_envs!r} must be an integer in [1, {limit:,}] "
+                             f"for dynamics {dynamics!r}")
+        num_envs = int(num_envs)
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r} is not supported")
         self.autoreset_mode = _autoreset_mode(autoreset_mode)

@@ -408,3 +408,18 @@ def test_env_docstring_quotes_the_shipped_scenario(scenario):
     ]
     missing = [q for q in quoted if q not in doc]
     assert not missing, missing
+
+
+@pytest.mark.parametrize("name", ["/etc/passwd", "../explorer", "explorer/"])
+def test_a_name_is_a_shipped_scenario_or_a_toml_path(name):
+    """A name without ``.toml`` must be a shipped scenario; the error lists them."""
+    with pytest.raises(ValueError) as exc:
+        load_scenario(name)
+    assert "available: explorer, or the path of a .toml file" in one_line(exc)
+
+
+@pytest.mark.parametrize("name", ["/tmp/f16", "../aircraft/f16", "canonical-ic"])
+def test_a_name_is_a_shipped_profile_or_a_toml_path(name):
+    with pytest.raises(ValueError) as exc:
+        load_aircraft(name)
+    assert "available: f16, paper-ucav, or the path of a .toml file" in one_line(exc)

@@ -338,7 +338,7 @@ def test_bad_constructor_arguments(kwargs, words):
 def test_ucav_on_target(dynamics, make_env):
     """UCAV and target at the same point: no NaN in obs, reward or metrics."""
     env = make_env(dynamics=dynamics, scenario=short_scenario(2.0), target="straight")
-    p, v = [0.0, 0.0, 3000.0], [250.0, 0.0, 0.0]
+    p, v = [0.0, 0.0, 3000.0], [300.0, 0.0, 0.0]
     obs, info = env.reset(seed=0, options={"ucav_state": (p, v), "target_state": (p, v)})
     assert info["distance_m"] < 0.5 and np.isfinite(obs).all()  # JSBSim: geodetic round trip
     np.testing.assert_allclose(obs[:3], 0.0, atol=1e-4)
@@ -401,3 +401,17 @@ def test_random_starts_inside_spawn_box(make_env):
         assert np.linalg.norm(s["ucav_vel_mps"]) == pytest.approx(env.profile.v_max_mps)
         assert np.linalg.norm(s["target_vel_mps"]) == pytest.approx(300.0)
         assert s["ucav_vel_mps"][2] == 0.0
+
+
+@pytest.mark.parametrize("kwargs", [{"aircraft": 5}, {"scenario": 42}])
+def test_wrongly_typed_names_one_line(kwargs):
+    with pytest.raises(ValueError) as exc:
+        gym.make(fdm_explorer.ENV_ID, **kwargs)
+    assert "\n" not in str(exc.value) and "TOML path" in str(exc.value)
+
+
+def test_non_numeric_action_names_the_action(make_env):
+    env = make_env()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action = .* is not an array of numbers"):
+        env.step(np.array(["a", "b", "c"]))

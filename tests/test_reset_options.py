@@ -17,7 +17,7 @@ from fdm_explorer.dynamics.base import ResetNeeded
 from fdm_explorer.env import ExplorerEnv
 from fdm_explorer.sim import TrackingSim
 
-P0, V0 = [0.0, 0.0, 3000.0], [250.0, 0.0, 0.0]  # a start every back end can fly
+P0, V0 = [0.0, 0.0, 3000.0], [300.0, 0.0, 0.0]  # every back end and the target fly it
 T0 = [0.0, 2000.0, 3000.0]
 
 
@@ -44,6 +44,11 @@ BAD_OPTIONS = [
     ({"target_state": (T0, np.zeros((2, 3)))}, ["'target_state'", "vel_mps", "shape (2, 3)"]),
     ({"ucav_state": P0}, ["'ucav_state'", "pair (pos_m, vel_mps)"]),
     ({"ucav_state": ("east", V0)}, ["'ucav_state'", "pos_m", "'east'", "array of numbers"]),
+    # the target holds its speed (300 m/s): another start speed would be replaced silently
+    ({"target_state": (T0, [250.0, 0.0, 0.0])}, ["'target_state'", "250 m/s",
+                                                  "'random' target flies at 300 m/s"]),
+    ({"target_state": (T0, [0.0, 0.0, 0.0])}, ["'target_state'", "speed 0 m/s"]),
+    ({"ucav_state": (P0, [500.0, 0.0, 0.0])}, ["'ucav_state'", "500 m/s", "v_max_mps"]),
 ]
 
 
@@ -57,6 +62,17 @@ def test_bad_reset_option_one_line_error(dynamics, options, words, make_env):
     assert "\n" not in msg and all(w in msg for w in words), msg
 
 
+def test_kinematic_ucav_start_speed_within_the_profile(make_env):
+    """The point mass may start anywhere in [v_min, v_max] (0 to 300 m/s for the paper's
+    UCAV: at rest too) but not faster, which the speed clamp would cut silently."""
+    env = make_env()
+    for speed in (0.0, 120.0, 300.0):
+        env.reset(seed=0, options={"ucav_state": (P0, [0.0, speed, 0.0])})
+        assert np.linalg.norm(env.state()["ucav_vel_mps"]) == pytest.approx(speed)
+    with pytest.raises(ValueError, match=r"301 m/s .* \[0, 300\] m/s"):
+        env.reset(seed=0, options={"ucav_state": (P0, [0.0, 301.0, 0.0])})
+
+
 def test_options_must_be_a_mapping(make_env):
     with pytest.raises(ValueError, match="reset options = .* must be a dict"):
         make_env().reset(options=[("ucav_state", (P0, V0))])
@@ -67,8 +83,8 @@ def test_map_faces_are_inclusive(dynamics, make_env):
     """A start on the map's corner faces is accepted (both back ends)."""
     env = make_env(dynamics=dynamics)
     hw = env.scenario.map.half_width_m
-    for pos, vel in (([hw, -hw, 500.0], [-200.0, 150.0, 0.0]),
-                     ([-hw, hw, 8000.0], [200.0, -150.0, 0.0])):
+    for pos, vel in (([hw, -hw, 500.0], [-240.0, 180.0, 0.0]),
+                     ([-hw, hw, 8000.0], [240.0, -180.0, 0.0])):
         env.reset(seed=0, options={"ucav_state": (pos, vel), "target_state": (pos, vel)})
         np.testing.assert_allclose(env.state()["ucav_pos_m"], pos, atol=0.5)
         np.testing.assert_array_equal(env.state()["target_pos_m"], pos)

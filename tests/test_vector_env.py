@@ -80,7 +80,7 @@ def _spread_starts():
     pos = np.array([[7400.0, 0.0, 3000.0], [7000.0, 1000.0, 4000.0],
                     [0.0, 0.0, 3000.0], [-2000.0, 2000.0, 5000.0]])
     vel = np.tile([250.0, 0.0, 0.0], (N_ENVS, 1))
-    return {"ucav_state": (pos, vel), "target_state": (pos * [0.5, 0.5, 1.0], vel)}
+    return {"ucav_state": (pos, vel), "target_state": (pos * [0.5, 0.5, 1.0], vel * 1.2)}
 
 
 def _make(dynamics: str, mode: AutoresetMode):
@@ -193,3 +193,15 @@ def test_next_step_partial_reset_cancels_pending_autoreset():
     envs.reset(options={"reset_mask": np.array([True, False, False, False])})
     envs.step(act)
     assert envs.unwrapped.sim.step_count[0] == 1
+
+
+@pytest.mark.parametrize("dynamics, num_envs", [("kinematic", 0), ("kinematic", "2"),
+                                                ("kinematic", 2.5), ("kinematic", True),
+                                                ("kinematic", 10**7), ("jsbsim", 10**5)])
+def test_bad_num_envs_one_line(dynamics, num_envs) -> None:
+    """A non-integer, non-positive or memory-exhausting num_envs is a one-line ValueError
+    before anything is allocated."""
+    with pytest.raises(ValueError) as exc:
+        gym.make_vec(fdm_explorer.ENV_ID, num_envs=num_envs, dynamics=dynamics)
+    msg = str(exc.value)
+    assert "\n" not in msg and "num_envs" in msg and dynamics in msg, msg

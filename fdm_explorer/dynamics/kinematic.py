@@ -42,6 +42,9 @@ from fdm_explorer.config import G_MPS2, MapConfig
 from fdm_explorer.dynamics.base import Status
 from fdm_explorer.geometry import frame_of, z_from_h
 
+#: Relative tolerance of the start-speed check (speeds built as v * unit vector).
+SPEED_RTOL = 1e-9
+
 
 def ca_transition(tau_s: float) -> np.ndarray:
     """The 9x9 matrix ``Phi_CA`` acting on ``[p, v, a]`` (reference for tests)."""
@@ -80,6 +83,21 @@ class KinematicDynamics:
         self.status = np.zeros(n, dtype=np.int8)
         lim = (map_cfg.half_width_m, map_cfg.h_min_m, map_cfg.h_max_m)
         self._clip_lim = np.tile(lim if self.clip else (np.nan,) * 3, (n, 1))
+
+    def check_start(self, pos_m: np.ndarray, vel_mps: np.ndarray,
+                    rows: np.ndarray | None = None) -> None:
+        """One-line ``ValueError`` unless the speed of every ``(k, 3)`` start velocity is in
+        ``[v_min, v_max]`` of its row (``rows``, default 0..k-1): a faster or slower start
+        would be clamped silently at the first step. Changes nothing."""
+        vel = np.asarray(vel_mps, dtype=np.float64).reshape(-1, 3)
+        r = np.arange(vel.shape[0]) if rows is None else np.asarray(rows)
+        speed = np.linalg.norm(vel, axis=1)
+        lo, hi = self.v_min[r], self.v_max[r]
+        bad = np.flatnonzero((speed < lo * (1.0 - SPEED_RTOL)) | (speed > hi * (1.0 + SPEED_RTOL)))
+        if bad.size:
+            j = int(bad[0])
+            raise ValueError(f"start speed {speed[j]:g} m/s of aircraft {int(r[j])} is outside "
+                             f"the profile's [v_min_mps, v_max_mps] = [{lo[j]:g}, {hi[j]:g}] m/s")
 
     def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray,
               mask: np.ndarray | None = None) -> None:
