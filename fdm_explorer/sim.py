@@ -220,6 +220,13 @@ class TrackingSim:
         obs, _, _, _ = self._observe()
         return obs.copy()
 
+    @property
+    def started(self) -> np.ndarray:
+        """(n,) bool: the episode has been reset at least once (a read-only view)."""
+        view = self._started.view()
+        view.flags.writeable = False
+        return view
+
     def _observe(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return self.task.observe(self.ucav.pos_m, self.ucav.vel_mps, self.target.pos_m,
                                  self.target.vel_mps)

@@ -122,7 +122,6 @@ class ExplorerVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.render_mode = None
         self._rng = np.random.default_rng()
-        self._never_reset = np.ones(num_envs, dtype=bool)
         self._ended = np.zeros(num_envs, dtype=bool)  # DISABLED: ended, not yet reset
         self._autoreset = np.zeros(num_envs, dtype=bool)  # NEXT_STEP: reset at next step
 
@@ -136,7 +135,6 @@ class ExplorerVectorEnv(VectorEnv):
             self._rng = np.random.default_rng(seed)
         obs = self.sim.reset(self._rng, mask, ucav_state=ucav, target_state=tgt)
         rows = slice(None) if mask is None else mask
-        self._never_reset[rows] = False
         self._ended[rows] = False
         self._autoreset[rows] = False
         return obs, {"distance_m": self._distance_m()}
@@ -197,8 +195,8 @@ class ExplorerVectorEnv(VectorEnv):
         return obs, reward, terminated, truncated, infos
 
     def _check_can_step(self) -> None:
-        if self._never_reset.any():
-            rows = np.flatnonzero(self._never_reset).tolist()
+        if not self.sim.started.all():
+            rows = np.flatnonzero(~self.sim.started).tolist()
             raise ResetNeeded(f"ExplorerVectorEnv.step: sub-environments {rows} were never "
                               "reset: call reset() first")
         if self._ended.any():
