@@ -1,4 +1,5 @@
-"""The ``fdm-explorer`` command line: ``demo``, ``evaluate``, ``baselines``, ``compare-dynamics``.
+"""The ``fdm-explorer`` command line: ``demo``, ``evaluate``, ``baselines``, ``compare-dynamics``,
+``train``.
 
 Every subcommand takes the scenario options (``--scenario``, ``--level``, ``--tau``,
 ``--target``, ``--boundary``, ``--aircraft``, ``--episodes``, ``--seed``); a value left out
@@ -340,6 +341,78 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``train`` options that map onto a training setting (flag dest -> TrainConfig name).
+TRAIN_FLAGS = {"dynamics": "dynamics", "level": "level", "target": "target",
+               "scenario": "scenario", "boundary": "boundary", "aircraft": "aircraft",
+               "tau": "cycle_s", "seed": "seed", "steps": "steps", "n_envs": "n_envs",
+               "eval_every": "eval_every", "eval_episodes": "eval_episodes",
+               "checkpoint_every": "checkpoint_every", "stop_tracking": "stop_tracking"}
+
+
+def _train_config(args: argparse.Namespace) -> Any:
+    """Defaults < ``--config`` < ``--hyperparams`` < the named flags given."""
+    from fdm_explorer.train import config_from, load_config, parse_override
+
+    cfg = load_config(args.config) if args.config else config_from()
+    if args.hyperparams:
+        changes: dict[str, Any] = {}
+        for text in args.hyperparams:
+            name, value = parse_override(text)
+            changes[name] = value
+        cfg = config_from(cfg, **changes)
+    flags = {TRAIN_FLAGS[k]: v for k, v in vars(args).items() if k in TRAIN_FLAGS
+             and v is not None}
+    return config_from(cfg, **flags) if flags else cfg
+
+
+def default_run_dir(cfg: Any, root: Path = Path("runs")) -> Path:
+    """``runs/sac-<dynamics>-level<L>-<target>-seed<S>``, with ``-2``, ``-3``... appended
+    when that run exists (as the RL Zoo numbers its log folders)."""
+    name = f"sac-{cfg.dynamics}-level{cfg.level}-{cfg.target or 'scenario'}-seed{cfg.seed}"
+    path, k = root / name, 1
+    while path.exists() and (not path.is_dir() or any(path.iterdir())):
+        k += 1
+        path = root / f"{name}-{k}"
+    return path
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from fdm_explorer import train as training
+
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    t0 = time.perf_counter()
+    if args.resume is not None:
+        given = [f"--{k.replace('_', '-')}" for k in TRAIN_FLAGS
+                 if k != "steps" and getattr(args, k) is not None]
+        if args.config or args.hyperparams or args.run_dir or given:
+            raise ValueError("--resume continues a run with its own configuration: only "
+                             "--steps (a new total) may be given with it, not "
+                             + " ".join(given + [f for f, v in (("--config", args.config),
+                                        ("--hyperparams", args.hyperparams),
+                                        ("--run-dir", args.run_dir)) if v]))
+        run_dir = Path(args.resume)
+        result = training.resume(run_dir, steps=args.steps, progress=progress)
+    else:
+        cfg = _train_config(args)
+        run_dir = Path(args.run_dir) if args.run_dir else default_run_dir(cfg)
+        command = ["fdm-explorer", *(sys.argv[1:] if args.argv is None else args.argv)]
+        result = training.train(cfg, run_dir, progress=progress, command=command)
+    result["wall_s"] = round(time.perf_counter() - t0, 1)
+    if args.json:
+        print(json.dumps(result, default=str))
+        return 0
+    best = result["best"] or {}
+    print(f"trained {result['timesteps']:,} steps ({result['episodes']} episodes, "
+          f"{result['gradient_steps']:,} gradient steps) in {result['wall_s']:.0f} s"
+          + (" (stopped at --stop-tracking)" if result["stopped_early"] else ""))
+    if best:
+        print(f"best held-out evaluation at {best['timesteps']:,} steps: tracking success "
+              f"{best['tracking_success_rate']:.1%}, capture {best['capture_rate']:.1%}")
+    print(f"run directory: {run_dir}  (models: best_model.zip, final_model.zip; "
+          f"tensorboard --logdir {run_dir / 'tb'})")
+    return 0
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -462,7 +535,65 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json-out", default=None, metavar="PATH",
                    help="also write the results to this JSON file (default: none)")
     p.set_defaults(func=_cmd_compare)
+
+    _train_parser(add("train", "train a Soft Actor-Critic agent (stable-baselines3): "
+                               "checkpoints, held-out evaluation, TensorBoard"), ex)
     return parser
+
+
+def _train_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
+    from fdm_explorer.train import TrainConfig
+
+    d = TrainConfig()
+    p.add_argument("--dynamics", choices=DYNAMICS, default=None,
+                   help=f"dynamics back end (default: {d.dynamics})")
+    p.add_argument("--level", type=int, choices=[int(k) for k in LEVELS], default=None,
+                   help=f"difficulty level (default: {d.level})")
+    p.add_argument("--target", choices=TARGET_MODELS, default=None,
+                   help=f"target motion (default: the scenario's, {ex.target.model})")
+    p.add_argument("--scenario", default=None, metavar="NAME_OR_TOML",
+                   help=f"scenario name or TOML path (default: {d.scenario})")
+    p.add_argument("--tau", type=_tau, default=None, metavar="SECONDS",
+                   help="operating cycle [s], overrides --level's (setting cycle_s)")
+    p.add_argument("--boundary", choices=BOUNDARY_RULES, default=None,
+                   help="map rule (default: the scenario's)")
+    p.add_argument("--aircraft", default=None, metavar="NAME_OR_TOML",
+                   help="aircraft profile (default: the back end's)")
+    p.add_argument("--seed", type=_int_in(0, MAX_SEED), default=None,
+                   help=f"seed of the networks, the warm-up and the training episodes "
+                        f"(default: {d.seed})")
+    p.add_argument("--steps", type=_int_in(1, 10**9), default=None,
+                   help=f"environment steps in total (default: {d.steps:,}); with --resume "
+                        "a new total")
+    p.add_argument("--n-envs", type=_int_in(1, 4096), default=None,
+                   help=f"episodes stepped together (default: {d.n_envs})")
+    p.add_argument("--eval-every", type=_int_in(0, 10**9), default=None, metavar="STEPS",
+                   help=f"held-out evaluation every STEPS steps, 0: none (default: "
+                        f"{d.eval_every:,})")
+    p.add_argument("--eval-episodes", type=_int_in(1, 100_000), default=None,
+                   help=f"episodes per evaluation (default: {d.eval_episodes})")
+    p.add_argument("--checkpoint-every", type=_int_in(0, 10**9), default=None,
+                   metavar="STEPS", help=f"checkpoint (model, replay buffer, RNG states) every "
+                                         f"STEPS steps (default: {d.checkpoint_every:,})")
+    p.add_argument("--stop-tracking", type=float, default=None, metavar="RATE",
+                   help="stop once a held-out evaluation reaches this tracking-success rate "
+                        "(default: train all --steps)")
+    p.add_argument("--config", default=None, metavar="TOML_OR_NAME",
+                   help="hyper-parameter file: flat TOML keys named as the settings (a run's "
+                        "config.toml, or a shipped set: sb3-defaults)")
+    p.add_argument("--hyperparams", nargs="+", default=None, metavar="NAME=VALUE",
+                   help="override settings, e.g. learning_rate=1e-3 net_arch=[64,64] "
+                        "(after --config, before the named flags)")
+    p.add_argument("--run-dir", default=None, metavar="DIR",
+                   help="run directory to create (default: runs/sac-<dynamics>-level<L>-"
+                        "<target>-seed<S>, numbered if taken)")
+    p.add_argument("--resume", default=None, metavar="RUN_DIR",
+                   help="continue this run from its last checkpoint to its total steps")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar on stderr (default: when stderr is a terminal)")
+    p.add_argument("--json", action="store_true",
+                   help="print the result as one JSON object (default: off)")
+    p.set_defaults(func=_cmd_train, argv=None)
 
 
 # --------------------------------------------------------------------------- main
@@ -484,6 +615,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     traceback = os.environ.get(TRACEBACK_ENV, "") not in ("", "0")
     try:
         args = build_parser().parse_args(argv)
+        if argv is not None and "argv" in vars(args):
+            args.argv = list(argv)
         return int(args.func(args))
     except KeyboardInterrupt:
         if traceback:

@@ -1,0 +1,800 @@
+"""Train a Soft Actor-Critic agent (stable-baselines3) on the tracking task (SPEC §8).
+
+:class:`TrainConfig` holds every setting of a run; its defaults are the project's, found
+by measurement on a 2-core CPU (``scripts/bench_train.py``): 32 episodes stepped as one
+batch by the native vector env (:class:`~fdm_explorer.sb3_vec.SB3VecEnv`), 2 gradient
+steps per batch step (an update-to-data ratio of 1/16), 2 x 128 ReLU networks, Adam 1e-3.
+SB3's own SAC defaults are :data:`SB3_DEFAULTS` (hyper-parameter file ``sb3-defaults``).
+Hyper-parameter names are SB3's (``tau`` is the soft-update rate; the operating cycle is
+``cycle_s``), so an RL-Zoo hyper-parameter set reads across.
+
+A run directory (:func:`train`) holds:
+
+- ``config.toml``: the resolved configuration (``--config`` reads it back: the run again);
+- ``run.json``: command line, package versions, start time;
+- ``episodes.jsonl``: one line per finished training episode (``episode``, ``timesteps``
+  and the metrics of :meth:`fdm_explorer.metrics.EpisodeStats.episode`);
+- ``evaluations.json``: the periodic held-out evaluations (``seed``, ``episodes``,
+  ``history``: ``timesteps``, ``wall_s``, ``train_wall_s`` and the evaluation summary);
+- ``best_model.zip`` / ``best_model.json``: the best evaluated policy (by tracking success,
+  then capture rate, then MAR); ``final_model.zip``: the policy at the end;
+- ``tb/SAC_1/``: TensorBoard events (SB3's ``train/*`` beside ``rollout/*``, ``paper/*``,
+  ``eval/*`` and ``time/*``);
+- ``checkpoints/step-<T>/``: model, replay buffer, RNG states and progress, written
+  atomically every ``checkpoint_every`` steps (``checkpoints/latest`` names the newest).
+
+Seeds: training episodes are drawn from ``TRAIN_SEED_OFFSET + seed`` (>= 2**32) and the
+periodic evaluation flies ``eval_seed`` (default ``EVAL_SEED_OFFSET + seed``), so neither
+is a seed of ``fdm-explorer evaluate`` (default 0, at most 2**32 - 1) below 2**31: a
+reported evaluation never flies a training or model-selection episode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import json
+import math
+import os
+import pickle
+import random
+import shutil
+import sys
+import time
+import tomllib
+from collections import deque
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fdm_explorer.config import BOUNDARY_RULES, DYNAMICS, LEVELS, TARGET_MODELS
+
+#: Training episodes are drawn from this + seed (never a seed ``evaluate`` accepts).
+TRAIN_SEED_OFFSET = 2**32
+#: The periodic (model-selection) evaluation flies this + seed unless ``eval_seed`` is set.
+EVAL_SEED_OFFSET = 2**31
+#: Hyper-parameter files shipped with the package (``--config NAME``).
+HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
+#: Checkpoints kept in ``checkpoints/`` (the newest ones).
+KEEP_CHECKPOINTS = 2
+#: Episodes in the rolling window of the progress bar and ``rollout/*`` logs (SB3's 100).
+ROLLING_EPISODES = 100
+#: Most environment steps one run may take.
+MAX_STEPS = 10**9
+ACTIVATIONS = ("relu", "tanh", "elu", "leaky_relu")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every setting of a training run (TOML keys of ``--config``, same names)."""
+
+    # task (None: the scenario's value)
+    dynamics: str = "kinematic"
+    level: int = 3
+    target: str | None = None
+    scenario: str = "explorer"
+    boundary: str | None = None
+    aircraft: str | None = None
+    cycle_s: float | None = None
+    seed: int = 0
+    steps: int = 300_000  # environment steps (rounded up to a multiple of n_envs)
+    # environments
+    n_envs: int = 32
+    # SAC (stable-baselines3 names)
+    learning_rate: float = 1e-3
+    buffer_size: int = 300_000
+    learning_starts: int = 5_000
+    batch_size: int = 256
+    tau: float = 0.005
+    gamma: float = 0.99
+    train_freq: int = 1  # batch steps (of n_envs environment steps) between updates
+    gradient_steps: int = 2
+    ent_coef: str | float = "auto"
+    target_entropy: str | float = "auto"
+    net_arch: tuple[int, ...] = (128, 128)
+    activation: str = "relu"
+    torch_threads: int = 0  # 0: torch's default (all cores)
+    # evaluation, checkpoints, logs
+    eval_every: int = 20_000  # environment steps; 0: no periodic evaluation
+    eval_episodes: int = 200
+    eval_seed: int | None = None  # None: EVAL_SEED_OFFSET + seed
+    checkpoint_every: int = 50_000  # environment steps; 0: only at the end
+    log_every: int = 5_000  # environment steps between TensorBoard points
+    stop_tracking: float | None = None  # stop once the evaluation reaches this success rate
+
+    def __post_init__(self) -> None:
+        check_config(self)
+
+    @property
+    def validation_seed(self) -> int:
+        return EVAL_SEED_OFFSET + self.seed if self.eval_seed is None else self.eval_seed
+
+    @property
+    def total_steps(self) -> int:
+        """``steps`` rounded up to whole batch steps."""
+        return -(-self.steps // self.n_envs) * self.n_envs
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["net_arch"] = list(self.net_arch)
+        return d
+
+
+#: stable-baselines3's SAC defaults, as a ``TrainConfig`` change (one env, UTD 1, 2 x 256,
+#: Adam 3e-4, 1e6 buffer, 100 warm-up steps): the reference of ``scripts/bench_train.py``.
+SB3_DEFAULTS: dict[str, Any] = {
+    "n_envs": 1, "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 100,
+    "batch_size": 256, "tau": 0.005, "gamma": 0.99, "train_freq": 1, "gradient_steps": 1,
+    "ent_coef": "auto", "target_entropy": "auto", "net_arch": (256, 256),
+    "activation": "relu",
+}
+
+_FIELDS = {f.name: f for f in fields(TrainConfig)}
+_INT_RANGES = {  # name: (low, high)
+    "level": (int(min(LEVELS)), int(max(LEVELS))), "seed": (0, 2**32 - 1), "steps": (1, MAX_STEPS),
+    "n_envs": (1, 4096), "buffer_size": (1, 10**8), "learning_starts": (0, MAX_STEPS),
+    "batch_size": (1, 65_536), "train_freq": (1, 10**6), "gradient_steps": (1, 10**4),
+    "torch_threads": (0, 1024), "eval_every": (0, MAX_STEPS), "eval_episodes": (1, 100_000),
+    "eval_seed": (0, 2**63 - 1), "checkpoint_every": (0, MAX_STEPS),
+    "log_every": (1, MAX_STEPS),
+}
+
+
+def _bad(name: str, value: Any, what: str) -> ValueError:
+    return ValueError(f"training setting {name} = {value!r} {what}")
+
+
+def check_config(cfg: TrainConfig) -> None:
+    """One-line ``ValueError`` for the first setting out of range."""
+    for name, (lo, hi) in _INT_RANGES.items():
+        v = getattr(cfg, name)
+        if v is None and name == "eval_seed":
+            continue
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise _bad(name, v, f"must be an integer in [{lo}, {hi:,}]")
+    choices = {"dynamics": DYNAMICS, "target": TARGET_MODELS, "boundary": BOUNDARY_RULES,
+               "activation": ACTIVATIONS}
+    for name, allowed in choices.items():
+        v = getattr(cfg, name)
+        if v is not None and v not in allowed:
+            raise _bad(name, v, f"is not one of {', '.join(allowed)}")
+    for name in ("scenario", "aircraft"):
+        v = getattr(cfg, name)
+        if v is not None and (not isinstance(v, str) or not v):
+            raise _bad(name, v, "must be a non-empty name or path")
+    for name, lo, hi, lo_open in (("learning_rate", 0.0, 1.0, True), ("tau", 0.0, 1.0, True),
+                                  ("gamma", 0.0, 1.0, False), ("cycle_s", 0.0, 60.0, True),
+                                  ("stop_tracking", 0.0, 1.0, False)):
+        v = getattr(cfg, name)
+        if v is None and name in ("cycle_s", "stop_tracking"):
+            continue
+        ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+              and (v > lo if lo_open else v >= lo) and v <= hi)
+        if not ok:
+            raise _bad(name, v, f"must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+    for name in ("ent_coef", "target_entropy"):
+        v = getattr(cfg, name)
+        if isinstance(v, str):
+            if v == "auto" or (name == "ent_coef" and v.startswith("auto_")
+                               and _is_positive(v[5:])):
+                continue
+            raise _bad(name, v, "must be a number, 'auto'" + (" or 'auto_<initial value>'"
+                                                              if name == "ent_coef" else ""))
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or (name == "ent_coef" and v < 0):
+            raise _bad(name, v, "must be a finite number or 'auto'")
+    arch = cfg.net_arch
+    if not (isinstance(arch, tuple) and 1 <= len(arch) <= 8
+            and all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= 4096
+                    for w in arch)):
+        raise _bad("net_arch", list(arch) if isinstance(arch, tuple) else arch,
+                   "must be a list of 1 to 8 layer widths in [1, 4096]")
+    if cfg.batch_size > cfg.buffer_size:
+        raise _bad("batch_size", cfg.batch_size, f"is larger than buffer_size "
+                   f"{cfg.buffer_size}")
+
+
+def _is_positive(text: str) -> bool:
+    try:
+        return float(text) > 0 and math.isfinite(float(text))
+    except ValueError:
+        return False
+
+
+def _coerce(name: str, value: Any) -> Any:
+    """A TOML / command-line value as the field's type (lists -> tuples)."""
+    if name == "net_arch" and isinstance(value, list):
+        return tuple(value)
+    if name in ("learning_rate", "tau", "gamma", "cycle_s", "stop_tracking") \
+            and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def config_from(base: TrainConfig | None = None, **changes: Any) -> TrainConfig:
+    """``base`` (default: the defaults) with ``changes``; unknown names are one-line errors."""
+    unknown = sorted(set(changes) - set(_FIELDS))
+    if unknown:
+        raise ValueError(f"unknown training setting(s) {', '.join(unknown)} (known: "
+                         f"{', '.join(_FIELDS)})")
+    values = base.to_dict() if base is not None else \
+        {f.name: f.default for f in fields(TrainConfig)}
+    values.update({k: _coerce(k, v) for k, v in changes.items()})
+    values["net_arch"] = _coerce("net_arch", values["net_arch"])
+    return TrainConfig(**values)
+
+
+def load_config(source: str | Path, base: TrainConfig | None = None) -> TrainConfig:
+    """A TOML hyper-parameter file (a path, or a name in :data:`HYPERPARAMS_DIR`) applied
+    over ``base``. One-line errors for a missing file, bad TOML and bad keys/values."""
+    path = Path(source)
+    if not path.suffix and not path.exists():
+        shipped = HYPERPARAMS_DIR / f"{source}.toml"
+        if shipped.exists():
+            path = shipped
+        else:
+            names = ", ".join(sorted(p.stem for p in HYPERPARAMS_DIR.glob("*.toml")))
+            raise ValueError(f"--config {source!r}: no such file or shipped hyper-parameter "
+                             f"set (shipped: {names})")
+    try:
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ValueError(f"--config {str(path)!r}: no such file") from None
+    except IsADirectoryError:
+        raise ValueError(f"--config {str(path)!r} is a directory") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"--config {str(path)!r} is not valid TOML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"--config {str(path)!r} cannot be read ({exc})") from None
+    data.pop("versions", None)
+    nested = [k for k, v in data.items() if isinstance(v, dict)]
+    if nested:
+        raise ValueError(f"--config {str(path)!r}: unexpected table(s) {', '.join(nested)} "
+                         "(settings are top-level keys)")
+    try:
+        return config_from(base, **data)
+    except ValueError as exc:
+        raise ValueError(f"--config {str(path)!r}: {exc}") from None
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``name=value`` (or RL-Zoo's ``name:value``), the value read as TOML (``1e-3``,
+    ``[64, 64]``, ``"auto"``; a bare word is a string)."""
+    sep = "=" if "=" in text else ":"
+    name, _, raw = text.partition(sep)
+    name = name.strip()
+    if not name or not _ or not raw.strip():
+        raise ValueError(f"--hyperparams {text!r}: write name=value, e.g. learning_rate=1e-3")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return name, value
+
+
+def write_config(cfg: TrainConfig, path: Path) -> None:
+    """``cfg`` as a flat TOML file; unset (None) settings are written as comments."""
+    import tomli_w
+
+    d = cfg.to_dict()
+    unset = [k for k, v in d.items() if v is None]
+    text = "# fdm-explorer training configuration, resolved (fdm-explorer train --config FILE)\n"
+    text += tomli_w.dumps({k: v for k, v in d.items() if v is not None})
+    if unset:
+        text += "# unset (the scenario's value / derived): " + ", ".join(unset) + "\n"
+    _atomic_write_text(path, text)
+
+
+# --------------------------------------------------------------------------- file helpers
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``path`` so that a crash leaves either the old or the new content."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    _atomic_write_bytes(path, text.encode())
+
+
+def _atomic_save_model(model: Any, path: Path) -> None:
+    tmp = path.with_name(f".{path.stem}.tmp.zip")
+    model.save(tmp)
+    with tmp.open("rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def _dumps(obj: Any) -> str:
+    return json.dumps(obj, default=_json_default)
+
+
+# --------------------------------------------------------------------------- checkpoints
+
+
+def _rng_states(model: Any, env: Any) -> dict[str, Any]:
+    import torch
+
+    return {"python": random.getstate(), "numpy": np.random.get_state(),  # noqa: NPY002 (SB3 seeds it)
+            "torch": torch.get_rng_state(),
+            "action_space": model.action_space.np_random.bit_generator.state,
+            "env": env.env._rng.bit_generator.state}
+
+
+def _restore_rng_states(states: dict[str, Any], model: Any, env: Any) -> None:
+    import torch
+
+    random.setstate(states["python"])
+    np.random.set_state(states["numpy"])  # noqa: NPY002
+    torch.set_rng_state(states["torch"])
+    model.action_space.np_random.bit_generator.state = states["action_space"]
+    env.env._rng.bit_generator.state = states["env"]
+
+
+def write_checkpoint(run_dir: Path, model: Any, env: Any, state: dict[str, Any]) -> Path:
+    """Save model, replay buffer, RNG states and ``state`` as ``checkpoints/step-<T>/``.
+
+    Files are written into a fresh folder, ``state.json`` last; ``checkpoints/latest`` is
+    then replaced atomically and older checkpoints beyond :data:`KEEP_CHECKPOINTS` go. A
+    crash at any moment leaves the previous complete checkpoint readable.
+    """
+    root = run_dir / "checkpoints"
+    root.mkdir(exist_ok=True)
+    step = int(model.num_timesteps)
+    final = root / f"step-{step:012d}"
+    work = root / f".step-{step:012d}.partial"
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir()
+    model.save(work / "model.zip")
+    model.save_replay_buffer(work / "replay_buffer.pkl")
+    with (work / "rng.pkl").open("wb") as fh:
+        pickle.dump(_rng_states(model, env), fh)
+    for name in ("model.zip", "replay_buffer.pkl", "rng.pkl"):
+        with (work / name).open("rb") as fh:
+            os.fsync(fh.fileno())
+    _atomic_write_text(work / "state.json", _dumps({**state, "timesteps": step}))
+    shutil.rmtree(final, ignore_errors=True)
+    os.replace(work, final)
+    _fsync_dir(root)
+    _atomic_write_text(root / "latest", final.name + "\n")
+    done = sorted(p for p in root.glob("step-*") if p.is_dir())
+    for old in done[:-KEEP_CHECKPOINTS]:
+        shutil.rmtree(old, ignore_errors=True)
+    for stale in root.glob(".step-*.partial"):
+        shutil.rmtree(stale, ignore_errors=True)
+    return final
+
+
+def _complete(ckpt: Path) -> dict[str, Any] | None:
+    """The state of a complete checkpoint folder, or None."""
+    try:
+        state = json.loads((ckpt / "state.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not all((ckpt / n).is_file() for n in ("model.zip", "replay_buffer.pkl", "rng.pkl")):
+        return None
+    return state if isinstance(state, dict) and "timesteps" in state else None
+
+
+def latest_checkpoint(run_dir: Path) -> tuple[Path, dict[str, Any]] | None:
+    """The newest complete checkpoint of ``run_dir`` and its state (None if there is none).
+
+    ``checkpoints/latest`` is tried first, then every ``step-*`` folder, newest first."""
+    root = run_dir / "checkpoints"
+    candidates: list[Path] = []
+    try:
+        candidates.append(root / (root / "latest").read_text().strip())
+    except OSError:
+        pass
+    candidates += sorted((p for p in root.glob("step-*") if p.is_dir()), reverse=True)
+    for ckpt in candidates:
+        state = _complete(ckpt)
+        if state is not None:
+            return ckpt, state
+    return None
+
+
+# --------------------------------------------------------------------------- training
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    from fdm_explorer import __version__
+
+    return {"fdm_explorer": __version__, "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__, "gymnasium": gymnasium.__version__,
+            "numpy": np.__version__, "python": sys.version.split()[0]}
+
+
+def make_env(cfg: TrainConfig, num_envs: int | None = None) -> Any:
+    """The training vector env of ``cfg`` as an SB3 ``VecEnv``."""
+    from fdm_explorer.sb3_vec import SB3VecEnv
+
+    return SB3VecEnv.make(num_envs or cfg.n_envs, dynamics=cfg.dynamics, level=cfg.level,
+                          target=cfg.target, tau=cfg.cycle_s, aircraft=cfg.aircraft,
+                          scenario=cfg.scenario, boundary=cfg.boundary)
+
+
+def _policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
+    import torch
+
+    act = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh, "elu": torch.nn.ELU,
+           "leaky_relu": torch.nn.LeakyReLU}[cfg.activation]
+    return {"net_arch": list(cfg.net_arch), "activation_fn": act}
+
+
+def make_model(cfg: TrainConfig, env: Any) -> Any:
+    """A fresh SB3 SAC of ``cfg`` on ``env`` (CPU)."""
+    from stable_baselines3 import SAC
+
+    model = SAC("MlpPolicy", env, learning_rate=cfg.learning_rate,
+                buffer_size=cfg.buffer_size, learning_starts=cfg.learning_starts,
+                batch_size=cfg.batch_size, tau=cfg.tau, gamma=cfg.gamma,
+                train_freq=cfg.train_freq, gradient_steps=cfg.gradient_steps,
+                ent_coef=cfg.ent_coef, target_entropy=cfg.target_entropy,
+                policy_kwargs=_policy_kwargs(cfg), seed=cfg.seed, device="cpu", verbose=0)
+    env.seed(TRAIN_SEED_OFFSET + cfg.seed)  # training episodes: never an evaluate seed
+    return model
+
+
+def _logger(run_dir: Path, purge_step: int | None = None) -> Any:
+    """SB3 logger writing TensorBoard events into ``tb/SAC_1``; ``purge_step`` (resume)
+    tells TensorBoard to drop the points at and after that step from the earlier files."""
+    from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat
+    from torch.utils.tensorboard import SummaryWriter
+
+    folder = run_dir / "tb" / "SAC_1"
+    folder.mkdir(parents=True, exist_ok=True)
+    out = TensorBoardOutputFormat.__new__(TensorBoardOutputFormat)
+    out.writer = SummaryWriter(log_dir=str(folder), purge_step=purge_step)
+    out._is_closed = False
+    return Logger(str(folder), [out])
+
+
+def _check_run_dir(run_dir: Path) -> None:
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ValueError(f"--run-dir {str(run_dir)!r} is a file, not a directory")
+    if run_dir.is_dir() and any(run_dir.iterdir()):
+        raise ValueError(f"--run-dir {str(run_dir)!r} already holds a run: continue it with "
+                         "--resume, or name another --run-dir")
+
+
+def train(cfg: TrainConfig, run_dir: str | Path, *, progress: bool = False,
+          command: list[str] | None = None) -> dict[str, Any]:
+    """Train a new agent into ``run_dir`` (which must not hold a run); returns the summary
+    of :func:`_run` (final timesteps, best evaluation, wall-clock)."""
+    run_dir = Path(run_dir)
+    _check_run_dir(run_dir)
+    cfg_env = make_env(cfg)  # checks the scenario options before anything is written
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_config(cfg, run_dir / "config.toml")
+    _atomic_write_text(run_dir / "run.json", json.dumps({
+        "command": command or [], "versions": _versions(),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}, indent=2))
+    _set_threads(cfg)
+    model = make_model(cfg, cfg_env)
+    model.set_logger(_logger(run_dir))
+    (run_dir / "episodes.jsonl").touch()
+    return _run(cfg, run_dir, model, cfg_env, state=None, progress=progress)
+
+
+def resume(run_dir: str | Path, *, steps: int | None = None,
+           progress: bool = False) -> dict[str, Any]:
+    """Continue the run in ``run_dir`` from its newest complete checkpoint to its total step
+    count (or ``steps``). Episodes in flight at the checkpoint start anew."""
+    from stable_baselines3 import SAC
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.toml").is_file():
+        raise ValueError(f"--resume {str(run_dir)!r}: not a training run directory (no "
+                         "config.toml)")
+    cfg = load_config(run_dir / "config.toml")
+    if steps is not None:
+        cfg = cfg.replace(steps=steps)
+    found = latest_checkpoint(run_dir)
+    if found is None:
+        raise ValueError(f"--resume {str(run_dir)!r}: no complete checkpoint to resume from "
+                         "(the run stopped before its first one): start it again")
+    ckpt, state = found
+    if state["timesteps"] >= cfg.total_steps:
+        raise ValueError(f"--resume {str(run_dir)!r}: the run is complete ({state['timesteps']:,}"
+                         f" of {cfg.total_steps:,} steps); pass a larger --steps to go on")
+    _set_threads(cfg)
+    env = make_env(cfg)
+    model = SAC.load(ckpt / "model.zip", env=env, device="cpu")
+    model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+    with (ckpt / "rng.pkl").open("rb") as fh:
+        _restore_rng_states(pickle.load(fh), model, env)
+    model._last_obs = None  # start fresh episodes in the new env
+    # the points after the checkpoint were logged by the lost steps: TensorBoard drops them
+    model.set_logger(_logger(run_dir, purge_step=int(state["timesteps"]) + 1))
+    _truncate_lines(run_dir / "episodes.jsonl", int(state["episodes"]))
+    return _run(cfg, run_dir, model, env, state=state, progress=progress)
+
+
+def _truncate_lines(path: Path, keep: int) -> None:
+    """Keep the first ``keep`` complete lines of ``path`` (those the checkpoint counted)."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        data = b""
+    lines = data.split(b"\n")
+    kept = b"".join(line + b"\n" for line in lines[:keep])
+    if kept != data:
+        _atomic_write_bytes(path, kept)
+
+
+def _set_threads(cfg: TrainConfig) -> None:
+    import torch
+
+    if cfg.torch_threads:
+        torch.set_num_threads(cfg.torch_threads)
+
+
+def _run(cfg: TrainConfig, run_dir: Path, model: Any, env: Any, state: dict[str, Any] | None,
+         progress: bool) -> dict[str, Any]:
+    cb = TrainingCallback(cfg, run_dir, state=state, progress=progress)
+    remaining = cfg.total_steps - int(model.num_timesteps)
+    try:
+        model.learn(total_timesteps=remaining, callback=cb, log_interval=None,
+                    reset_num_timesteps=state is None, progress_bar=False)
+        cb.finish(model, env)
+    finally:
+        cb.close()
+        model.logger.close()
+        env.close()
+    return cb.summary()
+
+
+def _callback_base() -> type:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    return BaseCallback
+
+
+class TrainingCallback(_callback_base()):  # type: ignore[misc]
+    """Episode log, rolling metrics, progress bar, TensorBoard points, periodic held-out
+    evaluation (best model), checkpoints and the early stop of :func:`train`.
+
+    Evaluations and checkpoints run at the start of a rollout, when the replay buffer, the
+    step counter and the gradient updates of the previous steps all agree."""
+
+    def __init__(self, cfg: TrainConfig, run_dir: Path, state: dict[str, Any] | None,
+                 progress: bool) -> None:
+        super().__init__(verbose=0)
+        self.cfg = cfg
+        self.run_dir = run_dir
+        state = state or {}
+        self.episodes = int(state.get("episodes", 0))
+        self.history: list[dict[str, Any]] = list(state.get("evaluations", []))
+        self.best: dict[str, Any] | None = _read_best(run_dir) or state.get("best")
+        self.train_wall_s = float(state.get("train_wall_s", 0.0))
+        self.eval_wall_s = float(state.get("eval_wall_s", 0.0))
+        self.window: deque[dict[str, Any]] = deque(state.get("window", []),
+                                                   maxlen=ROLLING_EPISODES)
+        self.progress = progress
+        self.bar: Any = None
+        self._stop = False
+        self._fh: Any = None
+        self._t_last = time.perf_counter()
+        self._last_log_step = 0
+        self._next_eval = self._next_ckpt = 0
+        self._log_t = time.perf_counter()
+        self._log_steps = 0
+        self._postfix_t = 0.0
+
+    # SB3 hooks ---------------------------------------------------------------------
+
+    def _on_training_start(self) -> None:
+        t = int(self.model.num_timesteps)
+        self._fh = (self.run_dir / "episodes.jsonl").open("a")
+        self._next_eval = _next_multiple(t, self.cfg.eval_every)
+        self._next_ckpt = _next_multiple(t, self.cfg.checkpoint_every)
+        self._last_log_step = t
+        self._log_steps = t
+        self._t_last = time.perf_counter()
+        if self.progress:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=self.cfg.total_steps, initial=t, unit="step",
+                            unit_scale=True, dynamic_ncols=True, smoothing=0.1,
+                            desc=f"SAC level {self.cfg.level}")
+
+    def _on_step(self) -> bool:
+        infos = self.locals["infos"]
+        t = int(self.model.num_timesteps)
+        for info in infos:
+            m = info.get("episode_metrics")
+            if m is None:
+                continue
+            self._fh.write(_dumps({"episode": self.episodes, "timesteps": t, **m}) + "\n")
+            self.episodes += 1
+            self.window.append({k: m[k] for k in ("captured", "tracking_success",
+                                                  "episode_return", "mean_reward", "steps",
+                                                  "bha_mean", "mean_distance_m",
+                                                  "hold_ratio")})
+        if self.bar is not None:
+            self.bar.update(self.training_env.num_envs)
+            now = time.perf_counter()
+            if now - self._postfix_t > 0.5 and self.window:
+                self._postfix_t = now
+                w = self.window
+                self.bar.set_postfix_str(
+                    f"capture {np.mean([e['captured'] for e in w]):.0%} "
+                    f"track {np.mean([e['tracking_success'] for e in w]):.0%} "
+                    f"reward {np.mean([e['mean_reward'] for e in w]):+.3f}"
+                    + (f" | eval track {self.history[-1]['tracking_success_rate']:.0%}"
+                       if self.history else ""), refresh=False)
+        return not self._stop
+
+    def _on_rollout_start(self) -> None:
+        t = int(self.model.num_timesteps)
+        now = time.perf_counter()
+        self.train_wall_s += now - self._t_last
+        self._t_last = now
+        if t - self._last_log_step >= self.cfg.log_every:
+            self._log(t)
+        if self.cfg.eval_every and t >= self._next_eval and t > 0:
+            self._next_eval = _next_multiple(t, self.cfg.eval_every)
+            self._evaluate(t)
+        if self.cfg.checkpoint_every and t >= self._next_ckpt and t > 0:
+            self._next_ckpt = _next_multiple(t, self.cfg.checkpoint_every)
+            self._checkpoint(t)
+        self._t_last = time.perf_counter()
+
+    # pieces ------------------------------------------------------------------------
+
+    def _log(self, t: int) -> None:
+        rec = self.logger.record
+        now = time.perf_counter()
+        if self.window:
+            w = self.window
+            rec("rollout/ep_rew_mean", float(np.mean([e["episode_return"] for e in w])))
+            rec("rollout/ep_len_mean", float(np.mean([e["steps"] for e in w])))
+            rec("paper/capture_rate", float(np.mean([e["captured"] for e in w])))
+            rec("paper/tracking_success_rate",
+                float(np.mean([e["tracking_success"] for e in w])))
+            rec("paper/mar", float(np.mean([e["mean_reward"] for e in w])))
+            rec("paper/bha", float(np.mean([e["bha_mean"] for e in w])))
+            rec("paper/mean_distance_m", float(np.mean([e["mean_distance_m"] for e in w])))
+            rec("paper/hold_ratio", float(np.mean([e["hold_ratio"] for e in w])))
+        rec("time/fps", (t - self._log_steps) / max(now - self._log_t, 1e-9))
+        rec("time/episodes", self.episodes)
+        rec("time/train_wall_s", self.train_wall_s)
+        self._log_t, self._log_steps = now, t
+        self.logger.dump(step=t)
+        self._last_log_step = t
+
+    def _evaluate(self, t: int) -> None:
+        from fdm_explorer.evaluate import evaluate
+
+        t0 = time.perf_counter()
+        summary = evaluate(f"sac@{t}", dynamics=self.cfg.dynamics, level=self.cfg.level,
+                           target=self.cfg.target, episodes=self.cfg.eval_episodes,
+                           seed=self.cfg.validation_seed, scenario=self.cfg.scenario,
+                           aircraft=self.cfg.aircraft, tau=self.cfg.cycle_s,
+                           boundary=self.cfg.boundary, policy=_ModelPolicy(self.model))
+        summary.pop("mar_blocks", None)
+        self.eval_wall_s += time.perf_counter() - t0
+        entry = {"timesteps": t, "wall_s": self.train_wall_s + self.eval_wall_s,
+                 "train_wall_s": self.train_wall_s, "gradient_steps": int(self.model._n_updates),
+                 **summary}
+        self.history.append(entry)
+        _atomic_write_text(self.run_dir / "evaluations.json", json.dumps(
+            {"seed": self.cfg.validation_seed, "episodes": self.cfg.eval_episodes,
+             "history": self.history}, indent=1, default=_json_default))
+        for key in ("capture_rate", "tracking_success_rate", "mar", "bha_mean",
+                    "mean_distance_m", "hold_ratio", "face_share"):
+            self.logger.record(f"eval/{key}", summary[key])
+        if self.best is None or _score(entry) > _score(self.best):
+            self.best = {k: entry[k] for k in ("timesteps", "tracking_success_rate",
+                                               "capture_rate", "mar")}
+            _atomic_save_model(self.model, self.run_dir / "best_model.zip")
+            _atomic_write_text(self.run_dir / "best_model.json", json.dumps(self.best))
+        self.logger.record("eval/best_tracking_success_rate", self.best["tracking_success_rate"])
+        self.logger.dump(step=t)
+        stop = self.cfg.stop_tracking
+        if stop is not None and summary["tracking_success_rate"] >= stop:
+            self._stop = True
+
+    def _state(self) -> dict[str, Any]:
+        return {"episodes": self.episodes, "evaluations": self.history, "best": self.best,
+                "train_wall_s": self.train_wall_s, "eval_wall_s": self.eval_wall_s,
+                "window": list(self.window), "gradient_steps": int(self.model._n_updates)}
+
+    def _checkpoint(self, t: int) -> None:
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        write_checkpoint(self.run_dir, self.model, self.training_env, self._state())
+
+    def finish(self, model: Any, env: Any) -> None:
+        """After ``learn``: the last log point, evaluation and checkpoint, the final model."""
+        t = int(model.num_timesteps)
+        self.train_wall_s += time.perf_counter() - self._t_last
+        if self._last_log_step < t:
+            self._log(t)
+        if self.cfg.eval_every and (not self.history or self.history[-1]["timesteps"] < t) \
+                and not self._stop:
+            self._evaluate(t)
+        if not self.history or self.best is None:
+            _atomic_save_model(model, self.run_dir / "best_model.zip")
+        _atomic_save_model(model, self.run_dir / "final_model.zip")
+        self._checkpoint(t)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def summary(self) -> dict[str, Any]:
+        return {"timesteps": int(self.model.num_timesteps), "episodes": self.episodes,
+                "gradient_steps": int(self.model._n_updates), "best": self.best,
+                "train_wall_s": self.train_wall_s, "eval_wall_s": self.eval_wall_s,
+                "evaluations": self.history, "run_dir": str(self.run_dir),
+                "stopped_early": self._stop}
+
+
+def _next_multiple(t: int, every: int) -> int:
+    return (t // every + 1) * every if every else 0
+
+
+def _score(entry: dict[str, Any]) -> tuple[float, float, float]:
+    return (entry["tracking_success_rate"], entry["capture_rate"], entry["mar"])
+
+
+def _read_best(run_dir: Path) -> dict[str, Any] | None:
+    try:
+        best = json.loads((run_dir / "best_model.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return best if isinstance(best, dict) and "tracking_success_rate" in best else None
+
+
+class _ModelPolicy:
+    """A training model as a project :class:`~fdm_explorer.policies.Policy` (deterministic)."""
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.model.predict(obs, deterministic=True)[0]

@@ -1,0 +1,394 @@
+"""``fdm-explorer train``: configuration, the run directory, checkpoints, resume after a kill.
+
+Every run here is tiny (level 1, 4 episodes at a time, 2 x 16 networks): seconds.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3 import SAC  # noqa: E402
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
+
+from fdm_explorer import train as training  # noqa: E402
+from fdm_explorer.cli import main  # noqa: E402
+from fdm_explorer.sb3_vec import SB3VecEnv  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: A tiny run: level 1 (400 steps per episode), 4 envs, 2 x 16 networks.
+TINY = {"level": 1, "n_envs": 4, "net_arch": (16, 16), "batch_size": 32,
+        "learning_starts": 200, "buffer_size": 20_000, "log_every": 200, "eval_every": 1000,
+        "eval_episodes": 8, "checkpoint_every": 1000}
+TINY_FLAGS = ["--level", "1", "--n-envs", "4", "--eval-every", "1000", "--eval-episodes", "8",
+              "--checkpoint-every", "1000", "--no-progress", "--hyperparams",
+              "net_arch=[16,16]", "batch_size=32", "learning_starts=200", "buffer_size=20000",
+              "log_every=200"]
+
+
+def tiny(**changes: object) -> training.TrainConfig:
+    return training.config_from(**{**TINY, **changes})
+
+
+def scalars(run_dir: Path, tag: str) -> list[tuple[int, float]]:
+    """TensorBoard's view of ``tag`` (purged points dropped, as the UI shows them)."""
+    ea = EventAccumulator(str(run_dir / "tb" / "SAC_1"), size_guidance={"scalars": 0})
+    ea.Reload()
+    return [(e.step, e.value) for e in ea.Scalars(tag)]
+
+
+def buffer_transitions(ckpt: Path, n_envs: int) -> int:
+    with (ckpt / "replay_buffer.pkl").open("rb") as fh:
+        buf = pickle.load(fh)
+    return (buf.buffer_size if buf.full else buf.pos) * n_envs
+
+
+# --------------------------------------------------------------------------- configuration
+
+
+def test_defaults_are_the_projects_and_valid():
+    cfg = training.TrainConfig()
+    assert cfg.n_envs > 1 and cfg.gradient_steps / cfg.n_envs < 1  # UTD < 1, batched env
+    assert cfg.validation_seed >= training.EVAL_SEED_OFFSET
+
+
+def test_sb3_defaults_file_matches_stable_baselines3():
+    """The shipped reference set is SB3's own SAC defaults (read from SAC's signature)."""
+    sig = inspect.signature(SAC.__init__).parameters
+    cfg = training.load_config("sb3-defaults")
+    for name in ("learning_rate", "buffer_size", "learning_starts", "batch_size", "tau",
+                 "gamma", "train_freq", "gradient_steps", "ent_coef", "target_entropy"):
+        assert getattr(cfg, name) == sig[name].default, name
+    assert cfg.net_arch == (256, 256) and cfg.n_envs == 1  # SB3's SAC MlpPolicy, one env
+    assert training.config_from(**training.SB3_DEFAULTS) == cfg
+
+
+@pytest.mark.parametrize(("changes", "needle"), [
+    ({"learning_rate": 0.0}, "learning_rate"),
+    ({"learning_rate": float("nan")}, "learning_rate"),
+    ({"gamma": 1.5}, "gamma"),
+    ({"n_envs": 0}, "n_envs"),
+    ({"steps": 2.5}, "steps"),
+    ({"batch_size": True}, "batch_size"),
+    ({"net_arch": (0, 16)}, "net_arch"),
+    ({"net_arch": ()}, "net_arch"),
+    ({"ent_coef": "often"}, "ent_coef"),
+    ({"ent_coef": "auto_x"}, "ent_coef"),
+    ({"dynamics": "xplane"}, "dynamics"),
+    ({"target": "ghost"}, "target"),
+    ({"level": 7}, "level"),
+    ({"batch_size": 512, "buffer_size": 100}, "batch_size"),
+    ({"stop_tracking": 2.0}, "stop_tracking"),
+    ({"colour": "red"}, "colour"),
+])
+def test_bad_settings_are_one_line_errors(changes, needle):
+    with pytest.raises(ValueError, match=needle) as info:
+        training.config_from(**changes)
+    assert "\n" not in str(info.value)
+
+
+def test_config_file_round_trip_and_overrides(tmp_path):
+    cfg = tiny(seed=7, target="weave", cycle_s=0.5, ent_coef="auto_0.5")
+    training.write_config(cfg, tmp_path / "c.toml")
+    assert training.load_config(tmp_path / "c.toml") == cfg
+    # a partial file applies over the defaults
+    (tmp_path / "p.toml").write_text("learning_rate = 3e-4\nnet_arch = [64, 64]\n")
+    got = training.load_config(tmp_path / "p.toml")
+    assert got.learning_rate == 3e-4 and got.net_arch == (64, 64)
+    assert got.n_envs == training.TrainConfig().n_envs
+    assert training.parse_override("net_arch=[8, 8]") == ("net_arch", [8, 8])
+    assert training.parse_override("learning_rate:1e-3") == ("learning_rate", 1e-3)
+    assert training.parse_override("ent_coef=auto") == ("ent_coef", "auto")
+
+
+@pytest.mark.parametrize(("text", "needle"), [
+    ("learning_rate = [", "not valid TOML"),
+    ("[sac]\nlearning_rate = 1e-3\n", "unexpected table"),
+    ("lr = 1e-3\n", "unknown training setting"),
+    ("gamma = -1\n", "gamma"),
+])
+def test_bad_config_files_name_the_file(tmp_path, text, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=needle) as info:
+        training.load_config(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_cli_precedence_flags_over_hyperparams_over_config(tmp_path):
+    from fdm_explorer.cli import _train_config, build_parser
+
+    (tmp_path / "c.toml").write_text("learning_rate = 2e-4\nn_envs = 8\nseed = 3\n")
+    args = build_parser().parse_args(["train", "--config", str(tmp_path / "c.toml"),
+                                      "--hyperparams", "n_envs=6", "seed=4", "--seed", "5"])
+    cfg = _train_config(args)
+    assert (cfg.learning_rate, cfg.n_envs, cfg.seed) == (2e-4, 6, 5)
+
+
+# --------------------------------------------------------------------------- SB3 adapter
+
+
+def test_sb3_vec_env_marks_time_limits_and_terminal_observations():
+    """A time limit is a truncation SB3 bootstraps (TimeLimit.truncated), with the last
+    observation of the episode; the returned observation is the next episode's first."""
+    env = SB3VecEnv.make(3, level=1)
+    env.seed(5)
+    obs = env.reset()
+    max_steps = env.env.scenario.episode.max_steps
+    for k in range(max_steps):
+        obs, reward, done, infos = env.step(np.zeros((3, 3), dtype=np.float32))
+        assert reward.dtype == np.float32 and obs.shape == (3, 12)
+        if k < max_steps - 1:
+            assert not done.any()
+    assert done.all()
+    for i, info in enumerate(infos):
+        assert info["TimeLimit.truncated"] is True
+        assert info["episode"]["l"] == max_steps
+        assert info["episode"]["r"] == pytest.approx(info["episode_metrics"]["episode_return"])
+        assert info["terminal_observation"].shape == (12,)
+        assert not np.allclose(info["terminal_observation"], obs[i])  # new episode began
+    env.close()
+
+
+def test_sb3_vec_env_terminal_is_not_truncated():
+    """An episode that ends by leaving the map (terminate rule) is terminal, not truncated."""
+    env = SB3VecEnv.make(2, level=1, boundary="terminate")
+    env.reset()
+    pos = np.array([[7000.0, 0.0, 4000.0], [0.0, 0.0, 4000.0]])  # env 0 next to the east face
+    vel = np.array([[300.0, 0.0, 0.0], [0.0, 300.0, 0.0]])
+    env.env.reset(options={"ucav_state": (pos, vel)})
+    for _ in range(3):
+        _, _, done, infos = env.step(np.zeros((2, 3), dtype=np.float32))
+        if done.any():
+            break
+    assert done.tolist() == [True, False]
+    assert infos[0]["episode_metrics"]["termination"] == "out_of_bounds"
+    assert infos[0]["TimeLimit.truncated"] is False
+    assert infos[1] == {}
+
+
+def test_sb3_vec_env_seed_repeats_episodes():
+    a, b = SB3VecEnv.make(2, level=1), SB3VecEnv.make(2, level=1)
+    a.seed(11)
+    b.seed(11)
+    np.testing.assert_array_equal(a.reset(), b.reset())
+    b.seed(12)
+    assert not np.array_equal(a.reset(), b.reset())
+
+
+# --------------------------------------------------------------------------- a tiny run
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("run") / "r"
+    cfg = tiny(steps=2400)
+    result = training.train(cfg, run_dir)
+    return run_dir, cfg, result
+
+
+def test_run_directory_holds_what_the_docs_say(tiny_run):
+    run_dir, cfg, result = tiny_run
+    for name in ("config.toml", "run.json", "episodes.jsonl", "evaluations.json",
+                 "best_model.zip", "best_model.json", "final_model.zip",
+                 "checkpoints/latest"):
+        assert (run_dir / name).is_file(), name
+    assert training.load_config(run_dir / "config.toml") == cfg
+    assert result["timesteps"] == 2400
+    run = json.loads((run_dir / "run.json").read_text())
+    assert "stable_baselines3" in run["versions"]
+    # each of the 4 envs ends its 400-step episode at 4 x 400 = 1600 steps (the next at 3200)
+    lines = [json.loads(x) for x in (run_dir / "episodes.jsonl").read_text().splitlines()]
+    assert len(lines) == result["episodes"] == 4
+    assert [e["episode"] for e in lines] == list(range(len(lines)))
+    assert all(e["steps"] == 400 and e["timesteps"] == 1600 for e in lines)
+    hist = json.loads((run_dir / "evaluations.json").read_text())
+    assert hist["seed"] == cfg.validation_seed and hist["episodes"] == 8
+    assert [e["timesteps"] for e in hist["history"]] == [1000, 2000, 2400]
+    assert all(e["episodes"] == 8 for e in hist["history"])
+    best = json.loads((run_dir / "best_model.json").read_text())
+    assert best["tracking_success_rate"] == max(
+        e["tracking_success_rate"] for e in hist["history"])
+    assert best["timesteps"] in [e["timesteps"] for e in hist["history"]]
+
+
+def test_saved_models_load_and_act(tiny_run):
+    run_dir, _, _ = tiny_run
+    for name in ("best_model.zip", "final_model.zip"):
+        model = SAC.load(run_dir / name, device="cpu")
+        assert model.observation_space.shape == (12,) and model.action_space.shape == (3,)
+        act, _ = model.predict(np.zeros((5, 12), dtype=np.float32), deterministic=True)
+        assert act.shape == (5, 3) and np.all(np.abs(act) <= 1)
+        assert model.replay_buffer.size() == 0  # the zip carries no replay buffer
+    final = SAC.load(run_dir / "final_model.zip", device="cpu")
+    assert final.num_timesteps == 2400
+
+
+def test_tensorboard_has_the_papers_quantities(tiny_run):
+    run_dir, _, _ = tiny_run
+    ea = EventAccumulator(str(run_dir / "tb" / "SAC_1"))
+    ea.Reload()
+    tags = set(ea.Tags()["scalars"])
+    for tag in ("rollout/ep_rew_mean", "paper/capture_rate", "paper/tracking_success_rate",
+                "paper/mar", "paper/bha", "paper/mean_distance_m", "train/actor_loss",
+                "train/critic_loss", "train/ent_coef", "time/fps", "eval/capture_rate",
+                "eval/tracking_success_rate", "eval/mar"):
+        assert tag in tags, tag
+    steps = [s for s, _ in scalars(run_dir, "time/fps")]
+    assert steps == list(range(200, 2401, 200))
+
+
+def test_held_out_evaluation_never_flies_training_episodes(tiny_run):
+    """Training starts come from TRAIN_SEED_OFFSET + seed: no evaluation seed (the CLI's
+    default 0, the run's seed, the validation seed) gives one of them."""
+    from fdm_explorer.evaluate import initial_states, resolve
+
+    _, cfg, _ = tiny_run
+    env = training.make_env(cfg)
+    env.seed(training.TRAIN_SEED_OFFSET + cfg.seed)
+    env.reset()
+    flown = env.env.sim.ucav.pos_m.copy()  # the first training starts
+    sc, prof = resolve("kinematic", cfg.level)
+    for seed in {0, cfg.seed, cfg.validation_seed}:
+        starts = initial_states(sc, prof, 64, seed)["ucav_pos"]
+        same = np.all(np.isclose(flown[:, None, :], starts[None, :, :]), axis=-1)
+        assert not same.any(), seed
+
+
+def test_a_run_directory_is_never_overwritten(tiny_run):
+    run_dir, cfg, _ = tiny_run
+    with pytest.raises(ValueError, match="already holds a run"):
+        training.train(cfg, run_dir)
+
+
+def test_stop_tracking_stops_at_the_first_evaluation(tmp_path):
+    r = training.train(tiny(steps=4000, stop_tracking=0.0), tmp_path / "r")
+    assert r["stopped_early"] and r["timesteps"] < 4000
+    assert [e["timesteps"] for e in r["evaluations"]] == [1000]
+
+
+# --------------------------------------------------------------------------- resume
+
+
+def test_resume_of_a_finished_run_extends_it(tmp_path, capsys):
+    run_dir = tmp_path / "r"
+    assert main(["train", "--steps", "1600", *TINY_FLAGS, "--run-dir", str(run_dir)]) == 0
+    assert main(["train", "--resume", str(run_dir)]) == 2
+    assert "run is complete" in capsys.readouterr().err
+    assert main(["train", "--resume", str(run_dir), "--steps", "2400"]) == 0
+    final = SAC.load(run_dir / "final_model.zip", device="cpu")
+    assert final.num_timesteps == 2400
+    ckpt, state = training.latest_checkpoint(run_dir)
+    assert state["timesteps"] == 2400 and buffer_transitions(ckpt, 4) == 2400
+    steps = [s for s, _ in scalars(run_dir, "time/fps")]
+    assert steps == list(range(200, 2401, 200))  # one curve: no gap, no restart
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["--level", "2"], "only --steps"),
+    (["--hyperparams", "gamma=0.9"], "only --steps"),
+])
+def test_resume_refuses_new_settings(tmp_path, capsys, argv, needle):
+    assert main(["train", "--resume", str(tmp_path), *argv]) == 2
+    assert needle in capsys.readouterr().err
+
+
+def test_resume_of_a_run_without_checkpoint_is_one_line(tmp_path, capsys):
+    assert main(["train", "--resume", str(tmp_path)]) == 2
+    assert "no config.toml" in capsys.readouterr().err
+    training.write_config(tiny(), tmp_path / "config.toml")
+    assert main(["train", "--resume", str(tmp_path)]) == 2
+    assert "no complete checkpoint" in capsys.readouterr().err
+
+
+KILL_IN_CHECKPOINT = """
+import os, signal, sys
+from fdm_explorer import train
+real = train._atomic_write_text
+def write(path, text):
+    # die while the second checkpoint is half written: model, buffer, RNGs on disk, no state
+    if path.name == "state.json" and path.parent.name.startswith(".step-000000002000"):
+        os.kill(os.getpid(), signal.SIGKILL)
+    real(path, text)
+train._atomic_write_text = write
+from fdm_explorer.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def _train_process(args: list[str], script: str | None = None) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    code = script or "import sys; from fdm_explorer.cli import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.Popen([sys.executable, "-c", code, "train", *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _check_resumed(run_dir: Path, total: int) -> None:
+    """The resumed run reached ``total`` with ``total`` transitions in its buffer, one
+    TensorBoard curve and a consistent episode log."""
+    ckpt, state = training.latest_checkpoint(run_dir)
+    assert state["timesteps"] == total
+    assert buffer_transitions(ckpt, 4) == total
+    assert SAC.load(run_dir / "final_model.zip", device="cpu").num_timesteps == total
+    steps = [s for s, _ in scalars(run_dir, "time/fps")]
+    assert steps == list(range(200, total + 1, 200))
+    ep_rew = [s for s, _ in scalars(run_dir, "paper/capture_rate")]
+    assert ep_rew == sorted(set(ep_rew))  # monotone, no duplicate points
+    lines = [json.loads(x) for x in (run_dir / "episodes.jsonl").read_text().splitlines()]
+    assert [e["episode"] for e in lines] == list(range(len(lines)))
+    assert [e["timesteps"] for e in lines] == sorted(e["timesteps"] for e in lines)
+    assert state["episodes"] == len(lines)
+    hist = json.loads((run_dir / "evaluations.json").read_text())["history"]
+    assert [e["timesteps"] for e in hist] == sorted({e["timesteps"] for e in hist})
+
+
+def test_sigkill_mid_run_then_resume(tmp_path):
+    run_dir = tmp_path / "r"
+    total = 6000
+    proc = _train_process(["--steps", str(total), *TINY_FLAGS, "--run-dir", str(run_dir)])
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        found = training.latest_checkpoint(run_dir) if run_dir.exists() else None
+        if found is not None and found[1]["timesteps"] >= 2000:
+            break
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed_at = training.latest_checkpoint(run_dir)[1]["timesteps"]
+    assert 2000 <= killed_at < total
+    assert not (run_dir / "final_model.zip").exists()
+    done = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "train", "--resume",
+                           str(run_dir), "--no-progress"], env={**os.environ,
+                           "PYTHONPATH": str(ROOT)}, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    _check_resumed(run_dir, total)
+
+
+def test_sigkill_mid_checkpoint_write_then_resume(tmp_path):
+    run_dir = tmp_path / "r"
+    total = 3200
+    proc = _train_process(["--steps", str(total), *TINY_FLAGS, "--run-dir", str(run_dir)],
+                          script=KILL_IN_CHECKPOINT)
+    proc.communicate(timeout=120)
+    assert proc.returncode == -signal.SIGKILL
+    partial = list((run_dir / "checkpoints").glob(".step-000000002000.partial"))
+    assert partial and (partial[0] / "model.zip").is_file()  # died mid-write
+    ckpt, state = training.latest_checkpoint(run_dir)
+    assert state["timesteps"] == 1000  # the last good checkpoint
+    assert main(["train", "--resume", str(run_dir), "--no-progress"]) == 0
+    _check_resumed(run_dir, total)
+    assert not list((run_dir / "checkpoints").glob(".step-*"))  # the half-written one went
