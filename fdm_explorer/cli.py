@@ -404,7 +404,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     best = result["best"] or {}
     print(f"trained {result['timesteps']:,} steps ({result['episodes']} episodes, "
           f"{result['gradient_steps']:,} gradient steps) in {result['wall_s']:.0f} s"
-          + (" (stopped at --stop-tracking)" if result["stopped_early"] else ""))
+          + (" (stopped: max_wall_s)" if result["out_of_time"] else " (stopped at "
+             "--stop-tracking)" if result["stopped_early"] else ""))
     if best:
         print(f"best held-out evaluation at {best['timesteps']:,} steps: tracking success "
               f"{best['tracking_success_rate']:.1%}, capture {best['capture_rate']:.1%}")

@@ -95,7 +95,7 @@ class TrainConfig:
     target_entropy: str | float = "auto"
     net_arch: tuple[int, ...] = (128, 128)
     activation: str = "relu"
-    torch_threads: int = 0  # 0: torch's default (all cores)
+XX
     # evaluation, checkpoints, logs
     eval_every: int = 20_000  # environment steps; 0: no periodic evaluation
     eval_episodes: int = 200
@@ -103,6 +103,7 @@ class TrainConfig:
     checkpoint_every: int = 50_000  # environment steps; 0: only at the end
     log_every: int = 5_000  # environment steps between TensorBoard points
     stop_tracking: float | None = None  # stop once the evaluation reaches this success rate
+    max_wall_s: float | None = None  # stop after this much training wall-clock [s]
 
     def __post_init__(self) -> None:
         check_config(self)
@@ -169,9 +170,10 @@ def check_config(cfg: TrainConfig) -> None:
             raise _bad(name, v, "must be a non-empty name or path")
     for name, lo, hi, lo_open in (("learning_rate", 0.0, 1.0, True), ("tau", 0.0, 1.0, True),
                                   ("gamma", 0.0, 1.0, False), ("cycle_s", 0.0, 60.0, True),
-                                  ("stop_tracking", 0.0, 1.0, False)):
+                                  ("stop_tracking", 0.0, 1.0, False),
+                                  ("max_wall_s", 0.0, 1e7, True)):
         v = getattr(cfg, name)
-        if v is None and name in ("cycle_s", "stop_tracking"):
+        if v is None and name in ("cycle_s", "stop_tracking", "max_wall_s"):
             continue
         ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
               and (v > lo if lo_open else v >= lo) and v <= hi)
@@ -210,7 +212,7 @@ def _coerce(name: str, value: Any) -> Any:
     """A TOML / command-line value as the field's type (lists -> tuples)."""
     if name == "net_arch" and isinstance(value, list):
         return tuple(value)
-    if name in ("learning_rate", "tau", "gamma", "cycle_s", "stop_tracking") \
+    if name in ("learning_rate", "tau", "gamma", "cycle_s", "stop_tracking", "max_wall_s") \
             and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     return value
@@ -611,7 +613,7 @@ class TrainingCallback(_callback_base()):  # type: ignore[misc]
                                                    maxlen=ROLLING_EPISODES)
         self.progress = progress
         self.bar: Any = None
-        self._stop = False
+        self._stop = self._out_of_time = False
         self._fh: Any = None
         self._t_last = time.perf_counter()
         self._last_log_step = 0
@@ -650,6 +652,9 @@ class TrainingCallback(_callback_base()):  # type: ignore[misc]
                                                   "episode_return", "mean_reward", "steps",
                                                   "bha_mean", "mean_distance_m",
                                                   "hold_ratio")})
+        if self.cfg.max_wall_s is not None and \
+                self.train_wall_s + time.perf_counter() - self._t_last > self.cfg.max_wall_s:
+            self._stop = self._out_of_time = True
         if self.bar is not None:
             self.bar.update(self.training_env.num_envs)
             now = time.perf_counter()
@@ -751,7 +756,7 @@ class TrainingCallback(_callback_base()):  # type: ignore[misc]
         if self._last_log_step < t:
             self._log(t)
         if self.cfg.eval_every and (not self.history or self.history[-1]["timesteps"] < t) \
-                and not self._stop:
+                and (not self._stop or self._out_of_time):
             self._evaluate(t)
         if not self.history or self.best is None:
             _atomic_save_model(model, self.run_dir / "best_model.zip")
@@ -771,7 +776,7 @@ class TrainingCallback(_callback_base()):  # type: ignore[misc]
                 "gradient_steps": int(self.model._n_updates), "best": self.best,
                 "train_wall_s": self.train_wall_s, "eval_wall_s": self.eval_wall_s,
                 "evaluations": self.history, "run_dir": str(self.run_dir),
-                "stopped_early": self._stop}
+                "stopped_early": self._stop, "out_of_time": self._out_of_time}
 
 
 def _next_multiple(t: int, every: int) -> int:

@@ -1,0 +1,130 @@
+"""Wall-clock to a trained agent: SB3's SAC defaults against the project's, in one run.
+
+Trains from scratch, on the same seeds and the same held-out validation episodes, with
+
+- ``sb3-defaults``: stable-baselines3's SAC defaults (one env, one gradient step per env
+  step, 2 x 256, Adam 3e-4, 1e6 buffer; ``fdm_explorer/hyperparams/sb3-defaults.toml``);
+- ``project``: ``fdm_explorer.train.TrainConfig()`` (32 envs batched by the native vector
+  env, 2 gradient steps per batch step, 2 x 128, Adam 1e-3),
+
+evaluating both every ``--eval-every`` env steps on ``--eval-episodes`` held-out episodes,
+and stops each run when the held-out tracking-success rate first reaches ``--bar`` (or at
+``--max-wall`` seconds of training). Prints for each: env-steps/s, gradient steps/s, the
+training wall-clock and the env steps until the bar was first reached, and the ratio of
+the two. Wall-clock counts training only (the evaluations are the measurement, not the
+method); it is resolved to one evaluation interval.
+
+Usage: ``python scripts/bench_train.py [--level 3] [--seeds 0] [--bar 0.95]
+[--max-wall 1800] [--arms sb3-defaults project] [--json-out PATH]``.
+Aim (issue 7): the project's settings reach 0.95 at level 3 in under 5 minutes on a 2-core
+machine, at least 2x sooner than SB3's defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from fdm_explorer import train as training
+
+ARMS = {"sb3-defaults": training.SB3_DEFAULTS, "project": {}}
+
+
+def run_arm(name: str, seed: int, args: argparse.Namespace, root: Path) -> dict[str, Any]:
+    cfg = training.config_from(**ARMS[name], level=args.level, seed=seed, steps=args.max_steps,
+                               eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                               eval_seed=training.EVAL_SEED_OFFSET + 7_000 + seed,
+                               checkpoint_every=0, stop_tracking=args.bar,
+                               max_wall_s=args.max_wall, log_every=args.eval_every)
+    t0 = time.perf_counter()
+    res = training.train(cfg, root / f"{name}-seed{seed}")
+    wall = time.perf_counter() - t0
+    hit = next((e for e in res["evaluations"] if e["tracking_success_rate"] >= args.bar), None)
+    best = max(res["evaluations"], key=lambda e: e["tracking_success_rate"])
+    return {
+        "arm": name, "seed": seed, "reached": hit is not None,
+        "wall_to_bar_s": hit["train_wall_s"] if hit else None,
+        "steps_to_bar": hit["timesteps"] if hit else None,
+        "env_steps_per_s": res["timesteps"] / res["train_wall_s"],
+        "grad_steps_per_s": res["gradient_steps"] / res["train_wall_s"],
+        "timesteps": res["timesteps"], "gradient_steps": res["gradient_steps"],
+        "train_wall_s": res["train_wall_s"], "process_wall_s": wall,
+        "best_tracking": best["tracking_success_rate"], "best_at_steps": best["timesteps"],
+        "config": cfg.to_dict(),
+    }
+
+
+def _fmt_s(v: float | None, bound: float | None = None) -> str:
+    if v is None:
+        return f"> {bound:.0f} s (not reached)" if bound is not None else "n/a"
+    return f"{v:.0f} s"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--level", type=int, default=3)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--bar", type=float, default=0.95, help="held-out tracking success")
+    ap.add_argument("--max-wall", type=float, default=1800.0,
+                    help="training seconds before a run gives up (default: %(default)s)")
+    ap.add_argument("--max-steps", type=int, default=3_000_000)
+    ap.add_argument("--eval-every", type=int, default=10_000)
+    ap.add_argument("--eval-episodes", type=int, default=200)
+    ap.add_argument("--arms", nargs="+", choices=list(ARMS), default=list(ARMS))
+    ap.add_argument("--json-out", default=None)
+    args = ap.parse_args()
+
+    print(f"# bench_train: level {args.level}, bar {args.bar:.2f} held-out tracking success "
+          f"({args.eval_episodes} episodes every {args.eval_every:,} steps), seeds "
+          f"{args.seeds}, give up after {args.max_wall:.0f} s")
+    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch "
+          f"{torch.__version__} ({torch.get_num_threads()} threads)", flush=True)
+    root = Path(tempfile.mkdtemp(prefix="bench_train-"))
+    rows: list[dict[str, Any]] = []
+    try:
+        for seed in args.seeds:
+            for arm in args.arms:
+                r = run_arm(arm, seed, args, root)
+                rows.append(r)
+                print(f"{arm:13s} seed {seed}: {r['env_steps_per_s']:8.0f} env-steps/s "
+                      f"{r['grad_steps_per_s']:6.0f} grad-steps/s | bar "
+                      f"{_fmt_s(r['wall_to_bar_s'], r['train_wall_s'])} at "
+                      f"{r['steps_to_bar'] or r['timesteps']:,} steps | best "
+                      f"{r['best_tracking']:.3f} at {r['best_at_steps']:,}", flush=True)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+    def arm_mean(arm: str, key: str) -> float | None:
+        vals = [r[key] for r in rows if r["arm"] == arm]
+        return None if any(v is None for v in vals) else statistics.fmean(vals)
+
+    if set(args.arms) == set(ARMS):
+        a = arm_mean("sb3-defaults", "wall_to_bar_s")
+        b = arm_mean("project", "wall_to_bar_s")
+        sa, sb = arm_mean("sb3-defaults", "steps_to_bar"), arm_mean("project", "steps_to_bar")
+        if b is None:
+            line = "project settings did not reach the bar"
+        elif a is None:
+            spent = statistics.fmean(r["train_wall_s"] for r in rows if r["arm"] == "sb3-defaults")
+            line = (f"ratio sb3-defaults / project wall-clock to bar: > {spent / b:.1f}x "
+                    f"(sb3-defaults not reached in {spent:.0f} s; project {b:.0f} s)")
+        else:
+            line = (f"ratio sb3-defaults / project: wall-clock to bar {a / b:.1f}x "
+                    f"({a:.0f} s / {b:.0f} s), env steps to bar {sa / sb:.2f}x")
+        print(line)
+    if args.json_out:
+        Path(args.json_out).write_text(json.dumps({"args": vars(args), "runs": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
