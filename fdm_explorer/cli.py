@@ -207,28 +207,49 @@ def _flown(s: dict[str, Any]) -> str:
             f"{s['boundary']}, seed {s['seed']}")
 
 
-def _evaluate_all(args: argparse.Namespace, policies: Sequence[str]) -> list[dict[str, Any]]:
+def _load_model(path_text: str) -> Any:
+    """The ``--model`` file as a policy named after the file (its stem), checked before
+    anything flies."""
+    try:
+        from fdm_explorer.agents import AgentPolicy, load_agent
+    except ModuleNotFoundError as exc:
+        raise ValueError(f"--model needs the 'rl' extra ({exc}): pip install "
+                         "'fdm-explorer[rl]'") from None
+    return AgentPolicy(load_agent(path_text), name=Path(path_text).stem)
+
+
+def _evaluate_all(args: argparse.Namespace, policies: Sequence[str],
+                  model: str | None = None) -> list[dict[str, Any]]:
+    """Evaluate the named baselines, then the ``model`` file's agent if given (its
+    summary adds ``model``, the path)."""
     from fdm_explorer.evaluate import evaluate
 
     sc, _ = _resolve(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
+    runs: list[tuple[str, Any]] = [(name, None) for name in policies]
+    if model is not None:
+        agent = _load_model(model)
+        runs.append((agent.name, agent))
     out = []
-    for name in policies:
+    for name, policy in runs:
         t0 = time.perf_counter()
         s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
                      episodes=args.episodes, seed=args.seed, scenario=args.scenario,
-                     aircraft=args.aircraft, tau=args.tau, boundary=args.boundary)
+                     aircraft=args.aircraft, tau=args.tau, boundary=args.boundary,
+                     policy=policy)
         s["wall_s"] = round(time.perf_counter() - t0, 3)
+        if policy is not None:
+            s["model"] = model
         out.append(s)
     return out
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    (s,) = _evaluate_all(args, [args.policy])
+    (s,) = _evaluate_all(args, [args.policy] if args.policy else [], args.model)
     if args.json:
         print(json.dumps(s))
         return 0
-    print(f"{args.policy}: {_flown(s)}; {s['episodes']} episodes in {s['wall_s']} s")
+    print(f"{s['policy']}: {_flown(s)}; {s['episodes']} episodes in {s['wall_s']} s")
     print(metrics_table([s]))
     print("terminations:", s["terminations"])
     return 0
@@ -237,11 +258,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _cmd_baselines(args: argparse.Namespace) -> int:
     from fdm_explorer.policies import BASELINES
 
-    out = _evaluate_all(args, BASELINES)
+    out = _evaluate_all(args, BASELINES, args.model)
     if args.json:
         print(json.dumps(out))
         return 0
-    print(f"baselines: {_flown(out[0])}; {args.episodes} episodes each")
+    agent = f" and {args.model}" if args.model else ""
+    print(f"baselines{agent}: {_flown(out[0])}; {args.episodes} episodes each")
     print(metrics_table(out, markdown=args.markdown))
     return 0
 
@@ -425,9 +447,13 @@ def build_parser() -> argparse.ArgumentParser:
                         + " (default: %(default)s)")
     p.set_defaults(func=_cmd_demo)
 
-    p = add("evaluate", "evaluate one guidance policy over many episodes")
-    p.add_argument("--policy", required=True, choices=BASELINES,
-                   help="the policy to fly (required)")
+    p = add("evaluate", "evaluate one guidance policy or a trained agent over many episodes")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--policy", choices=BASELINES,
+                     help="the guidance policy to fly (no default: give --policy or --model)")
+    who.add_argument("--model", metavar="PATH",
+                     help="a trained SAC agent to fly instead, a model .zip (SAC.save) such as "
+                          "RUN_DIR/best_model.zip (no default)")
     _scenario_options(p, ex, episodes=100)
     p.add_argument("--json", action="store_true",
                    help="print one JSON object instead of the table (default: off)")
@@ -435,6 +461,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("baselines", "evaluate every guidance policy, side by side")
     _scenario_options(p, ex, episodes=1000)
+    p.add_argument("--model", metavar="PATH", default=None,
+                   help="also fly this trained SAC agent (model .zip) on the same episodes, "
+                        "in the last column (default: none)")
     out = p.add_mutually_exclusive_group()
     out.add_argument("--markdown", action="store_true",
                      help="print the table as Markdown (default: off)")
@@ -462,6 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json-out", default=None, metavar="PATH",
                    help="also write the results to this JSON file (default: none)")
     p.set_defaults(func=_cmd_compare)
+
     return parser
 
 
