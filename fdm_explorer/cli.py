@@ -362,6 +362,17 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from fdm_explorer.figures import plot_run
+
+    t0 = time.perf_counter()
+    paths = plot_run(args.run_dir, args.out_dir, episodes=args.episodes, seed=args.seed)
+    print(f"figures of {args.run_dir} ({time.perf_counter() - t0:.1f} s):")
+    for path in paths:
+        print(f"  {path}")
+    return 0
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -492,6 +503,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the results to this JSON file (default: none)")
     p.set_defaults(func=_cmd_compare)
 
+    from fdm_explorer.figures import FIGURES, MAX_PLOT_EPISODES
+
+    p = add("plot", "draw the figures of a training run directory as PNG: "
+                    + ", ".join(FIGURES))
+    p.add_argument("run_dir", metavar="RUN_DIR", help="what fdm-explorer train wrote")
+    p.add_argument("--out-dir", default=None, metavar="DIR",
+                   help="folder of the figures (default: RUN_DIR/figures)")
+    p.add_argument("--episodes", type=_int_in(1, MAX_PLOT_EPISODES), default=3,
+                   help="evaluation episodes the run's model flies for the trajectory "
+                        f"figure, 1 to {MAX_PLOT_EPISODES} (default: %(default)s)")
+    p.add_argument("--seed", type=_int_in(0, MAX_SEED), default=0,
+                   help="seed of those (held-out) episodes (default: %(default)s)")
+    p.set_defaults(func=_cmd_plot)
     return parser
 
 
