@@ -95,7 +95,7 @@ class TrainConfig:
     target_entropy: str | float = "auto"
     net_arch: tuple[int, ...] = (128, 128)
     activation: str = "relu"
-XX
+    torch_threads: int = 1  # 0: torch's default (all cores); 1 is robust on a shared CPU
     # evaluation, checkpoints, logs
     eval_every: int = 20_000  # environment steps; 0: no periodic evaluation
     eval_episodes: int = 200
