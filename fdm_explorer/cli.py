@@ -609,7 +609,8 @@ def _train_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
     p.add_argument("--scenario", default=None, metavar="NAME_OR_TOML",
                    help=f"scenario name or TOML path (default: {d.scenario})")
     p.add_argument("--tau", type=_tau, default=None, metavar="SECONDS",
-                   help="operating cycle [s], overrides --level's (setting cycle_s)")
+                   help="operating cycle [s], overrides --level's (setting cycle_s; default: the "
+                        "level's)")
     p.add_argument("--boundary", choices=BOUNDARY_RULES, default=None,
                    help="map rule (default: the scenario's)")
     p.add_argument("--aircraft", default=None, metavar="NAME_OR_TOML",
@@ -635,15 +636,17 @@ def _train_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
                         "(default: train all --steps)")
     p.add_argument("--config", default=None, metavar="TOML_OR_NAME",
                    help="hyper-parameter file: flat TOML keys named as the settings (a run's "
-                        "config.toml, or a shipped set: sb3-defaults)")
+                        "config.toml, or a shipped set: sb3-defaults) (default: none, the "
+                        "project's settings)")
     p.add_argument("--hyperparams", nargs="+", default=None, metavar="NAME=VALUE",
                    help="override settings, e.g. learning_rate=1e-3 net_arch=[64,64] "
-                        "(after --config, before the named flags)")
+                        "(after --config, before the named flags) (default: none)")
     p.add_argument("--run-dir", default=None, metavar="DIR",
                    help="run directory to create (default: runs/sac-<dynamics>-level<L>-"
                         "<target>-seed<S>, numbered if taken)")
     p.add_argument("--resume", default=None, metavar="RUN_DIR",
-                   help="continue this run from its last checkpoint to its total steps")
+                   help="continue this run from its last checkpoint to its total steps "
+                        "(default: start a new run)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: when stderr is a terminal)")
     p.add_argument("--json", action="store_true",

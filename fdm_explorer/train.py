@@ -708,6 +708,7 @@ class TrainingCallback(_callback_base()):  # type: ignore[misc]
         self._last_log_step = t
 
     def _evaluate(self, t: int) -> None:
+        from fdm_explorer.agents import AgentPolicy
         from fdm_explorer.evaluate import evaluate
 
         t0 = time.perf_counter()
@@ -715,7 +716,7 @@ class TrainingCallback(_callback_base()):  # type: ignore[misc]
                            target=self.cfg.target, episodes=self.cfg.eval_episodes,
                            seed=self.cfg.validation_seed, scenario=self.cfg.scenario,
                            aircraft=self.cfg.aircraft, tau=self.cfg.cycle_s,
-                           boundary=self.cfg.boundary, policy=_ModelPolicy(self.model))
+                           boundary=self.cfg.boundary, policy=AgentPolicy(self.model))
         summary.pop("mar_blocks", None)
         self.eval_wall_s += time.perf_counter() - t0
         entry = {"timesteps": t, "wall_s": self.train_wall_s + self.eval_wall_s,
@@ -793,13 +794,3 @@ def _read_best(run_dir: Path) -> dict[str, Any] | None:
     except (OSError, ValueError):
         return None
     return best if isinstance(best, dict) and "tracking_success_rate" in best else None
-
-
-class _ModelPolicy:
-    """A training model as a project :class:`~fdm_explorer.policies.Policy` (deterministic)."""
-
-    def __init__(self, model: Any) -> None:
-        self.model = model
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        return self.model.predict(obs, deterministic=True)[0]
