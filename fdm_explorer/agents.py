@@ -40,7 +40,15 @@ ACTION_SIZE = 3
 #: Members every ``SAC.save`` zip holds: the class parameters (JSON) and the policy weights.
 MODEL_MEMBERS = ("data", "policy.pth")
 #: Where the shipped agents live (``sac-<dynamics>-level<L>.zip``).
-AGENTS_DIR = Path(fdm_explorer.__file__).resolve().parents[1] / "data" / "agents"
+def _agents_dir() -> Path:
+    """The checkout's ``data/agents/``, else the copy a non-editable install carries."""
+    here = Path(fdm_explorer.__file__).resolve().parent
+    dirs = [here.parent / "data" / "agents", here / "data" / "agents"]
+    return next((d for d in dirs if d.is_dir()), dirs[0])
+
+
+#: Where the shipped agents are.
+AGENTS_DIR = _agents_dir()
 #: Errors SB3's loader raises for a damaged file (torch's readers of a ``.pth`` member, the
 #: zip reader, missing keys of the saved data); anything else is a bug and surfaces.
 _LOAD_ERRORS = (RuntimeError, ValueError, KeyError, EOFError, struct.error,

@@ -38,7 +38,8 @@ from fdm_explorer.config import (
     Scenario,
 )
 
-#: The policy ``demo`` flies until a trained agent ships in ``data/``.
+#: The best guidance baseline: ``demo`` flies it beside the shipped agent (alone where no
+#: agent ships), ``compare-dynamics`` draws it.
 DEMO_POLICY = "pursuit-speed"
 #: Most episodes one command flies per policy and back end.
 MAX_EPISODES = 100_000
@@ -269,6 +270,19 @@ def _cmd_baselines(args: argparse.Namespace) -> int:
     return 0
 
 
+def _demo_agent(args: argparse.Namespace, level: int) -> Path | None:
+    """The agent ``demo`` flies: ``--model``, else the shipped one of this back end and
+    level (None when none ships)."""
+    from fdm_explorer.agents import shipped_agent_path
+
+    if args.model is not None:
+        return Path(args.model)
+    try:
+        return shipped_agent_path(args.dynamics, level)
+    except ValueError:
+        return None
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from fdm_explorer.evaluate import run_episodes
     from fdm_explorer.metrics import summarize
@@ -277,23 +291,40 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     sc, prof = _resolve(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
     figure = check_output(args.figure, "--figure", figure=True)
-    policy = make_baseline(DEMO_POLICY, sc, prof, seed=args.seed)
+    flown: list[tuple[str, Any]] = []
+    agent_path = _demo_agent(args, sc.episode.level)
+    if agent_path is not None:
+        from fdm_explorer.agents import AgentPolicy, load_agent
+
+        flown.append((agent_path.stem, AgentPolicy(load_agent(agent_path))))
+    flown.append((DEMO_POLICY, make_baseline(DEMO_POLICY, sc, prof, seed=args.seed)))
     t0 = time.perf_counter()
-    eps, trajs = run_episodes(policy, sc, prof, args.dynamics, args.episodes, args.seed,
-                              record=1)
-    s = summarize(eps)
-    s.update(policy=DEMO_POLICY, scenario=sc.name, dynamics=args.dynamics, aircraft=prof.name,
-             level=sc.episode.level, tau_s=sc.episode.cycle_s, target=sc.target.model,
-             boundary=sc.map.boundary, seed=args.seed)
-    print(f"fdm-explorer demo: policy {DEMO_POLICY} (no trained agent ships yet); "
-          f"{_flown(s)}; {args.episodes} episodes in {time.perf_counter() - t0:.1f} s")
-    print(metrics_table([s]))
-    print("terminations:", s["terminations"])
+    summaries, firsts = [], []
+    for name, policy in flown:  # the same episodes for each
+        eps, trajs = run_episodes(policy, sc, prof, args.dynamics, args.episodes, args.seed,
+                                  record=1)
+        s = summarize(eps)
+        s.update(policy=name, scenario=sc.name, dynamics=args.dynamics, aircraft=prof.name,
+                 level=sc.episode.level, tau_s=sc.episode.cycle_s, target=sc.target.model,
+                 boundary=sc.map.boundary, seed=args.seed)
+        summaries.append(s)
+        firsts.append((f"UCAV ({name})", trajs[0]))
+    what = (f"trained agent {agent_path} beside the best guidance baseline, {DEMO_POLICY}"
+            if agent_path is not None else
+            f"policy {DEMO_POLICY} (no trained agent ships for the {args.dynamics} back end "
+            f"at level {sc.episode.level})")
+    print(f"fdm-explorer demo: {what}; {_flown(summaries[0])}; {args.episodes} episodes "
+          f"each in {time.perf_counter() - t0:.1f} s")
+    print(metrics_table(summaries))
+    for s in summaries:
+        print(f"terminations ({s['policy']}):", s["terminations"])
     from fdm_explorer.plotting import plot_trajectories
 
-    path = plot_trajectories([(f"UCAV ({DEMO_POLICY})", trajs[0])], sc.map, figure,
+    caught = ", ".join(f"{name}: {tr.metrics['captured']}" for name, tr in
+                       zip((n for n, _ in flown), (t for _, t in firsts), strict=True))
+    path = plot_trajectories(firsts, sc.map, figure,
                              title=f"{sc.name}, level {sc.episode.level}, episode 0 "
-                                   f"(captured: {trajs[0].metrics['captured']})",
+                                   f"(captured - {caught})",
                              capture_distance_m=sc.episode.capture_distance_m)
     print(f"trajectory figure: {path}")
     return 0
@@ -524,9 +555,13 @@ def build_parser() -> argparse.ArgumentParser:
                               epilog=EPILOG,
                               formatter_class=fmt, allow_abbrev=False)
 
-    p = add("demo", f"fly the best available policy ({DEMO_POLICY}), print its metrics and "
-                    "draw episode 0")
+    p = add("demo", "fly the shipped SAC agent of the level beside the best guidance "
+                    f"baseline ({DEMO_POLICY}) on the same episodes, print their metrics "
+                    "and draw episode 0")
     _scenario_options(p, ex, episodes=20)
+    p.add_argument("--model", default=None, metavar="PATH",
+                   help="SB3 SAC zip to fly instead (default: data/agents/sac-<dynamics>-"
+                        "level<L>.zip; the baseline alone when none ships)")
     p.add_argument("--figure", default="out/demo_trajectory.png", metavar="PATH",
                    help="trajectory figure to write, " + "/".join(FIGURE_FORMATS)
                         + " (default: %(default)s)")

@@ -282,3 +282,41 @@ def test_shipped_agent_path(tmp_path, monkeypatch):
 def test_agents_dir_is_the_repositorys_data_agents():
     assert agents.AGENTS_DIR == Path(fdm_explorer.__file__).resolve().parents[1] / "data" / \
         "agents"
+
+
+# ------------------------------------------------------------------ demo
+
+
+def test_demo_flies_the_agent_beside_the_best_baseline(models, short, tmp_path, capsys):
+    fig = tmp_path / "demo.png"
+    assert main(["demo", "--model", str(models["good"]), "--scenario", short, "--episodes",
+                 "3", "--figure", str(fig)]) == 0
+    out = capsys.readouterr().out
+    header = out.splitlines()[1].split()
+    assert header == ["sac-tiny", "pursuit-speed"]
+    assert "trained agent" in out and fig.stat().st_size > 10_000
+
+
+def test_demo_flies_the_shipped_agent_of_the_level(monkeypatch, models, short, tmp_path,
+                                                   capsys):
+    from fdm_explorer import agents
+
+    shipped = tmp_path / "agents"
+    shipped.mkdir()
+    (shipped / "sac-kinematic-level2.zip").write_bytes(models["good"].read_bytes())
+    monkeypatch.setattr(agents, "AGENTS_DIR", shipped)
+    fig = tmp_path / "demo.png"
+    assert main(["demo", "--level", "2", "--scenario", short, "--episodes", "2",
+                 "--figure", str(fig)]) == 0
+    assert capsys.readouterr().out.splitlines()[1].split() == ["sac-kinematic-level2",
+                                                               "pursuit-speed"]
+    assert main(["demo", "--level", "1", "--scenario", short, "--episodes", "2",
+                 "--figure", str(fig)]) == 0
+    out = capsys.readouterr().out
+    assert "no trained agent ships" in out and out.splitlines()[1].split() == ["pursuit-speed"]
+
+
+def test_demo_with_a_broken_model_is_one_line(models, capsys):
+    assert main(["demo", "--model", str(models["truncated"])]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(models["truncated"]) in err

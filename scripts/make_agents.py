@@ -1,0 +1,121 @@
+"""Train the SAC agents shipped in ``data/agents/`` and write their evaluation reports.
+
+For each level: ``fdm-explorer train`` with the project's settings (``--steps`` per level
+below, seed 0, random target, kinematic back end) into ``runs/agents/level<L>``; the run's
+best model (chosen on its validation episodes) is copied to
+``data/agents/sac-kinematic-level<L>.zip`` (an SB3 zip without replay buffer), then flown
+on held-out TEST episodes (``--episodes`` from seed ``--seed``, never a training or
+validation episode) beside every guidance baseline on the same episodes, for the random,
+weave and evasive targets; ``data/agents/sac-kinematic-level<L>.json`` holds the training
+summary and those evaluations, and ``data/agents/REPORT.md`` the tables.
+
+Usage: ``python scripts/make_agents.py [--levels 1 2 3 4] [--episodes 1000]``
+(about 3 minutes of training per level on a quiet 2-core machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import shlex
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from fdm_explorer import train as training
+from fdm_explorer.agents import AgentPolicy, load_agent
+from fdm_explorer.cli import metrics_table
+from fdm_explorer.evaluate import evaluate
+from fdm_explorer.policies import BASELINES
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Environment steps per level: ~1.5x what the level needed to first reach 0.95 held-out
+#: tracking success in our runs (level 3: ~200 k), the best model kept.
+STEPS = {1: 200_000, 2: 250_000, 3: 400_000, 4: 600_000}
+TARGETS = ("random", "weave", "evasive")
+
+
+def evaluate_all(model_path: Path, level: int, episodes: int, seed: int,
+                 target: str) -> list[dict[str, Any]]:
+    """The agent and every baseline on the same held-out episodes."""
+    agent = AgentPolicy(load_agent(model_path))
+    out = [evaluate(name, level=level, target=target, episodes=episodes, seed=seed)
+           for name in BASELINES]
+    sac = evaluate(model_path.stem, level=level, target=target, episodes=episodes, seed=seed,
+                   policy=agent)
+    sac["model"] = str(model_path.relative_to(ROOT))
+    return [*out, sac]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3, 4])
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=0, help="first held-out test seed")
+    ap.add_argument("--runs", default=str(ROOT / "runs" / "agents"))
+    ap.add_argument("--out", default=str(ROOT / "data" / "agents"))
+    ap.add_argument("--skip-training", action="store_true",
+                    help="re-evaluate the runs already in --runs")
+    args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    command = shlex.join(["python", "scripts/make_agents.py", *sys.argv[1:]])
+    for level in args.levels:
+        run_dir = Path(args.runs) / f"level{level}"
+        cfg = training.config_from(level=level, steps=STEPS[level], seed=0)
+        t0 = time.perf_counter()
+        if not args.skip_training:
+            if run_dir.exists():
+                shutil.rmtree(run_dir)
+            result = training.train(cfg, run_dir, progress=sys.stderr.isatty(),
+                                    command=command.split())
+        else:
+            result = {"note": "re-evaluated"}
+        wall = time.perf_counter() - t0
+        agent = out / f"sac-kinematic-level{level}.zip"
+        shutil.copyfile(run_dir / "best_model.zip", agent)
+        best = json.loads((run_dir / "best_model.json").read_text())
+        evals = {t: evaluate_all(agent, level, args.episodes, args.seed, t) for t in TARGETS}
+        report = {
+            "agent": agent.name, "command": command,
+            "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+            "config": cfg.to_dict(), "best_model": best,
+            "training": {k: result.get(k) for k in ("timesteps", "episodes", "gradient_steps",
+                                                     "train_wall_s", "eval_wall_s")},
+            "training_process_wall_s": round(wall, 1),
+            "test_episodes": args.episodes, "test_seed": args.seed, "evaluations": evals,
+        }
+        (out / f"sac-kinematic-level{level}.json").write_text(json.dumps(report, indent=1)
+                                                               + "\n")
+        sac = evals["random"][-1]
+        print(f"level {level}: {agent.name} (best at {best['timesteps']:,} steps) on "
+              f"{args.episodes} test episodes: capture {sac['capture_rate']:.1%}, tracking "
+              f"success {sac['tracking_success_rate']:.1%}; training {wall:.0f} s",
+              flush=True)
+    _write_report(out, command)
+    return 0
+
+
+def _write_report(out: Path, command: str) -> None:
+    """``REPORT.md``: every shipped agent's tables, from the JSON files."""
+    parts = ["# Shipped agents: held-out evaluation", "",
+             f"Made by `{command}` (tables regenerated from `sac-kinematic-level*.json`).", ""]
+    for path in sorted(out.glob("sac-kinematic-level*.json")):
+        rep = json.loads(path.read_text())
+        tr = rep["training"]
+        parts += [f"## {rep['agent']}", "",
+                  f"Trained {tr.get('timesteps') or 0:,} env steps in "
+                  f"{rep['training_process_wall_s']:.0f} s (best model at "
+                  f"{rep['best_model']['timesteps']:,} steps, chosen on validation "
+                  f"episodes); {rep['test_episodes']} held-out test episodes from seed "
+                  f"{rep['test_seed']}, level {rep['config']['level']}.", ""]
+        for target, rows in rep["evaluations"].items():
+            parts += [f"Target `{target}`:", "", metrics_table(rows, markdown=True), ""]
+    (out / "REPORT.md").write_text("\n".join(parts))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
