@@ -444,12 +444,22 @@ def _cmd_train(args: argparse.Namespace) -> int:
                                         ("--hyperparams", args.hyperparams),
                                         ("--run-dir", args.run_dir)) if v]))
         run_dir = Path(args.resume)
-        result = training.resume(run_dir, steps=args.steps, progress=progress)
     else:
         cfg = _train_config(args)
         run_dir = Path(args.run_dir) if args.run_dir else default_run_dir(cfg)
-        command = ["fdm-explorer", *(sys.argv[1:] if args.argv is None else args.argv)]
-        result = training.train(cfg, run_dir, progress=progress, command=command)
+    try:
+        if args.resume is not None:
+            result = training.resume(run_dir, steps=args.steps, progress=progress)
+        else:
+            command = ["fdm-explorer", *(sys.argv[1:] if args.argv is None else args.argv)]
+            result = training.train(cfg, run_dir, progress=progress, command=command)
+    except KeyboardInterrupt:
+        found = training.latest_checkpoint(run_dir) if run_dir.is_dir() else None
+        if found is not None:
+            print(f"fdm-explorer: training interrupted; continue it from step "
+                  f"{found[1]['timesteps']:,} with: fdm-explorer train --resume {run_dir}",
+                  file=sys.stderr)
+        raise
     result["wall_s"] = round(time.perf_counter() - t0, 1)
     if args.json:
         print(json.dumps(result, default=str))

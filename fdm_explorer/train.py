@@ -196,6 +196,9 @@ def check_config(cfg: TrainConfig) -> None:
                     for w in arch)):
         raise _bad("net_arch", list(arch) if isinstance(arch, tuple) else arch,
                    "must be a list of 1 to 8 layer widths in [1, 4096]")
+    if cfg.buffer_size < cfg.n_envs:
+        raise _bad("buffer_size", cfg.buffer_size, f"is smaller than n_envs {cfg.n_envs} "
+                   "(SB3 keeps buffer_size / n_envs steps of each env)")
     if cfg.batch_size > cfg.buffer_size:
         raise _bad("batch_size", cfg.batch_size, f"is larger than buffer_size "
                    f"{cfg.buffer_size}")

@@ -1,0 +1,57 @@
+"""The agents in ``data/agents/``: loadable, at the issue's bar, and as their reports say."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from fdm_explorer.agents import AGENTS_DIR, AgentPolicy, load_agent  # noqa: E402
+from fdm_explorer.evaluate import evaluate  # noqa: E402
+
+LEVELS = (1, 2, 3, 4)
+
+
+def agent(level: int) -> Path:
+    return AGENTS_DIR / f"sac-kinematic-level{level}.zip"
+
+
+@pytest.mark.parametrize("level", LEVELS)
+def test_every_level_ships_a_small_agent_with_its_report(level):
+    path = agent(level)
+    assert path.is_file(), path
+    assert path.stat().st_size < 2_000_000  # no replay buffer inside
+    report = json.loads(path.with_suffix(".json").read_text())
+    assert report["agent"] == path.name and report["config"]["level"] == level
+    assert report["command"].startswith("python scripts/make_agents.py")
+    model = load_agent(path)
+    assert model.observation_space.shape == (12,)
+
+
+@pytest.fixture(scope="module")
+def level3():
+    """The level-3 agent on the 1000 held-out test episodes of its report."""
+    path = agent(3)
+    report = json.loads(path.with_suffix(".json").read_text())
+    got = evaluate(path.stem, level=3, target="random", episodes=report["test_episodes"],
+                   seed=report["test_seed"], policy=AgentPolicy(load_agent(path)))
+    return report, got
+
+
+def test_level3_agent_meets_the_bar(level3):
+    """Issue 7: capture >= 0.99 and tracking success >= 0.97 on 1000 held-out episodes."""
+    _, got = level3
+    assert got["episodes"] == 1000 and got["seed"] == 0
+    assert got["capture_rate"] >= 0.99
+    assert got["tracking_success_rate"] >= 0.97
+
+
+def test_level3_report_is_what_the_agent_flies(level3):
+    report, got = level3
+    (rec,) = [s for s in report["evaluations"]["random"] if s["policy"] == got["policy"]]
+    for key in ("capture_rate", "tracking_success_rate", "hold_ratio", "face_share"):
+        assert got[key] == pytest.approx(rec[key], abs=0.003), key
+    assert got["mar"] == pytest.approx(rec["mar"], abs=0.005)
