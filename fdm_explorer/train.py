@@ -127,12 +127,13 @@ class TrainConfig:
 
 
 #: stable-baselines3's SAC defaults, as a ``TrainConfig`` change (one env, UTD 1, 2 x 256,
-#: Adam 3e-4, 1e6 buffer, 100 warm-up steps): the reference of ``scripts/bench_train.py``.
+#: Adam 3e-4, 1e6 buffer, 100 warm-up steps, torch's threads): the reference of
+#: ``scripts/bench_train.py``.
 SB3_DEFAULTS: dict[str, Any] = {
     "n_envs": 1, "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 100,
     "batch_size": 256, "tau": 0.005, "gamma": 0.99, "train_freq": 1, "gradient_steps": 1,
     "ent_coef": "auto", "target_entropy": "auto", "net_arch": (256, 256),
-    "activation": "relu",
+    "activation": "relu", "torch_threads": 0,
 }
 
 _FIELDS = {f.name: f for f in fields(TrainConfig)}
@@ -566,11 +567,18 @@ def _truncate_lines(path: Path, keep: int) -> None:
         _atomic_write_bytes(path, kept)
 
 
+def _torch_default_threads() -> int:
+    """torch's own default: one thread per core this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def _set_threads(cfg: TrainConfig) -> None:
     import torch
 
-    if cfg.torch_threads:
-        torch.set_num_threads(cfg.torch_threads)
+    torch.set_num_threads(cfg.torch_threads or _torch_default_threads())
 
 
 def _run(cfg: TrainConfig, run_dir: Path, model: Any, env: Any, state: dict[str, Any] | None,

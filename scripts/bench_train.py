@@ -88,7 +88,7 @@ def main() -> None:
           f"({args.eval_episodes} episodes every {args.eval_every:,} steps), seeds "
           f"{args.seeds}, give up after {args.max_wall:.0f} s")
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch "
-          f"{torch.__version__} ({torch.get_num_threads()} threads)", flush=True)
+          f"{torch.__version__}", flush=True)
     root = Path(tempfile.mkdtemp(prefix="bench_train-"))
     rows: list[dict[str, Any]] = []
     try:
@@ -96,7 +96,8 @@ def main() -> None:
             for arm in args.arms:
                 r = run_arm(arm, seed, args, root)
                 rows.append(r)
-                print(f"{arm:13s} seed {seed}: {r['env_steps_per_s']:8.0f} env-steps/s "
+                print(f"{arm:13s} seed {seed} ({torch.get_num_threads()} torch threads): "
+                      f"{r['env_steps_per_s']:8.0f} env-steps/s "
                       f"{r['grad_steps_per_s']:6.0f} grad-steps/s | bar "
                       f"{_fmt_s(r['wall_to_bar_s'], r['train_wall_s'])} at "
                       f"{r['steps_to_bar'] or r['timesteps']:,} steps | best "

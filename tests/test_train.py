@@ -392,3 +392,20 @@ def test_sigkill_mid_checkpoint_write_then_resume(tmp_path):
     assert main(["train", "--resume", str(run_dir), "--no-progress"]) == 0
     _check_resumed(run_dir, total)
     assert not list((run_dir / "checkpoints").glob(".step-*"))  # the half-written one went
+
+
+def test_trains_on_the_jsbsim_back_end_too(tmp_path):
+    """A few steps of the F-16 (8 s episodes of level 3): the same run directory."""
+    short = tmp_path / "short.toml"
+    short.write_text('name = "short"\n[episode]\nduration_s = 8.0\n')
+    cfg = tiny(dynamics="jsbsim", level=3, scenario=str(short), n_envs=2, steps=120,
+               learning_starts=40, eval_every=80, eval_episodes=2, checkpoint_every=80,
+               log_every=40)
+    r = training.train(cfg, tmp_path / "r")
+    assert r["timesteps"] == 120
+    hist = json.loads((tmp_path / "r" / "evaluations.json").read_text())["history"]
+    assert [e["dynamics"] for e in hist] == ["jsbsim", "jsbsim"]
+    assert all(e["boundary"] == "terminate" for e in hist)
+    lines = (tmp_path / "r" / "episodes.jsonl").read_text().splitlines()
+    assert lines and all(json.loads(x)["steps"] <= 20 for x in lines)
+    assert SAC.load(tmp_path / "r" / "final_model.zip", device="cpu").num_timesteps == 120
