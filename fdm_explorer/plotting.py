@@ -198,3 +198,28 @@ def map_view_figure(traj: Trajectory, map_cfg: MapConfig, capture_distance_m: fl
     if title:
         ax.set_title(title, fontsize=10)
     return fig
+
+
+def plot_seed_bands(curves: Sequence[tuple[str, dict[str, Sequence[float]]]], path: str | Path,
+                    ylabel: str, title: str = "",
+                    reference: tuple[float, str] | None = None) -> Path:
+    """Learning curves over seeds, one colour per curve: the mean over seeds as a line and
+    the band between the seeds' min and max. Each curve is ``(label, {"episode": x,
+    "mean": ..., "min": ..., "max": ...})``, ``x`` the training episode each block ends on."""
+    fig, ax = plt.subplots(figsize=(8.0, 4.6))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for (label, c), color in zip(curves, colors * (1 + len(curves) // len(colors)),
+                                 strict=False):
+        x = np.asarray(c["episode"], dtype=float)
+        ax.fill_between(x, c["min"], c["max"], color=color, alpha=0.2, lw=0)
+        ax.plot(x, c["mean"], "o-", color=color, ms=3, lw=1.6, label=label)
+    if reference is not None:
+        ax.axhline(reference[0], color="gray", ls="--", lw=1, label=reference[1])
+    ax.set_xlabel("training episode")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)

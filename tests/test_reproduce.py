@@ -1,0 +1,322 @@
+"""``fdm-explorer reproduce``: the experiment, its report and results, figures, bad input.
+
+One tiny experiment (levels 1 and 3, two seeds, 400 env steps per run, 2 x 16 networks,
+20 s episodes, 8 test episodes) runs once for the module: ~15 s.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import re
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import matplotlib.pyplot as plt  # noqa: E402
+
+from fdm_explorer import reproduce as rep  # noqa: E402
+from fdm_explorer.cli import main  # noqa: E402
+from fdm_explorer.policies import BASELINES  # noqa: E402
+
+SHORT = 'name = "short"\n[episode]\nduration_s = 20.0\n'  # 20 steps at level 1, 50 at 3
+TINY = ["n_envs=4", "net_arch=[16,16]", "batch_size=32", "learning_starts=200",
+        "buffer_size=2000", "log_every=200", "eval_every=200", "eval_episodes=4",
+        "checkpoint_every=0"]
+LEVELS, SEEDS, EPISODES = (1, 3), 2, 8
+NUMBER = re.compile(r"[-+]?\d[\d,]*(?:\.\d+)?")
+
+
+def run_cli(args: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main(args)
+        except SystemExit as exc:  # argparse's own errors
+            rc = int(exc.code)
+    return rc, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    root = tmp_path_factory.mktemp("reproduce")
+    (root / "short.toml").write_text(SHORT)
+    out = root / "out"
+    args = ["reproduce", "--levels", *map(str, LEVELS), "--seeds", str(SEEDS), "--steps", "400",
+            "--episodes", str(EPISODES), "--out-dir", str(out), "--no-progress",
+            "--hyperparams", f"scenario={root / 'short.toml'}", *TINY]
+    rc, stdout, stderr = run_cli(args)
+    assert rc == 0, stderr
+    results = json.loads((out / "results.json").read_text())
+    return {"out": out, "stdout": stdout, "stderr": stderr, "results": results,
+            "report": (out / "report.md").read_text(), "scenario": root / "short.toml"}
+
+
+def section(report: str, heading: str) -> str:
+    """The text of ``## heading`` up to the next ``## `` heading."""
+    start = report.index(f"## {heading}")
+    end = report.find("\n## ", start + 3)
+    return report[start:] if end < 0 else report[start:end]
+
+
+def table_rows(text: str) -> dict[str, list[str]]:
+    """First column -> the other cells, for every table row of ``text``."""
+    rows = {}
+    for line in text.splitlines():
+        if line.startswith("| ") and not line.startswith("|---"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            rows[cells[0]] = cells[1:]
+    return rows
+
+
+def number(text: str) -> tuple[float, int]:
+    """A number as written (``1,234.5``) and its decimals."""
+    text = text.replace(",", "")
+    return float(text), len(text.split(".")[1]) if "." in text else 0
+
+
+def close(written: str, value: float, scale: float = 1.0) -> bool:
+    """``written`` is ``value * scale`` rounded to the digits it shows."""
+    x, d = number(written)
+    return abs(x - value * scale) <= 0.5 * 10.0**-d + 1e-9
+
+
+# --------------------------------------------------------------------------- the run
+
+
+def test_runs_report_and_progress(experiment):
+    out, res = experiment["out"], experiment["results"]
+    assert res["complete"] and [e["level"] for e in res["levels"]] == list(LEVELS)
+    for e in res["levels"]:
+        assert [r["seed"] for r in e["runs"]] == list(range(SEEDS))
+        assert set(e["baselines"]) == set(BASELINES)
+        for r in e["runs"]:
+            run = out / r["run_dir"]
+            assert (run / "best_model.zip").is_file() and (run / "config.toml").is_file()
+            cfg = (run / "config.toml").read_text()
+            assert f"level = {e['level']}\n" in cfg and f"seed = {r['seed']}\n" in cfg
+            assert r["timesteps"] == 400 and r["test"]["episodes"] == EPISODES
+    lines = experiment["stderr"].strip().splitlines()
+    runs = [ln for ln in lines if "best validation tracking success" in ln]
+    assert len(runs) == len(LEVELS) * SEEDS
+    assert runs[0].startswith(f"fdm-explorer: reproduce: [1/{len(runs)}] level 1 seed 0: 400 "
+                              "steps")
+    assert "estimated" in lines[0] and "2,200 env steps/s" in lines[0]
+    assert str(out / "report.md") in experiment["stdout"]
+
+
+def test_tables_show_mean_and_spread_for_every_level_and_baseline(experiment):
+    res, report = experiment["results"], experiment["report"]
+    spread = re.compile(r"^(\S+)(?: %)? ± (\S+) \[(\S+), (\S+)\]$")
+    for e in res["levels"]:
+        rows = table_rows(section(report, f"Level {e['level']} "))
+        sac = rows[f"SAC ({SEEDS} seeds)"]
+        for (key, _, kind), cell in zip(rep.TEST_METRICS, sac, strict=False):
+            s = e["sac"][key]
+            if s["n"] == 0:
+                assert cell == "n/a"
+                continue
+            m = spread.match(cell)
+            assert m, (key, cell)
+            scale = 100.0 if kind == "rate" else 1.0
+            for written, value in zip(m.groups(), (s["mean"], s["std"], s["min"], s["max"]),
+                                      strict=True):
+                assert close(written, value, scale), (e["level"], key, written, value)
+            assert s["values"] == [r["test"][key] for r in e["runs"]]
+            assert s["min"] == min(s["values"]) and s["max"] == max(s["values"])
+            assert s["std"] == pytest.approx(np.std(s["values"], ddof=1))  # sample std
+        for name in BASELINES:
+            cells = rows[name]
+            for (key, _, kind), cell in zip(rep.TEST_METRICS, cells, strict=False):
+                value = e["baselines"][name][key]
+                if value is None:
+                    assert cell == "n/a"
+                else:
+                    assert close(cell.rstrip(" %"), value, 100.0 if kind == "rate" else 1.0)
+        summary = table_rows(section(report, "Summary"))[str(e["level"])]
+        assert spread.match(summary[1]) and spread.match(summary[2])
+
+
+def test_every_number_of_the_report_is_in_results(experiment):
+    """The report is a function of results.json alone, and every number it writes after
+    the header (command, dates, versions) is a value of results.json as rounded there (or
+    in % / percentage points)."""
+    res, report = experiment["results"], experiment["report"]
+    assert rep.report_markdown(res) == report
+
+    values: list[float] = []
+
+    def walk(obj):
+        if isinstance(obj, dict):
+            for v in obj.values():
+                walk(v)
+        elif isinstance(obj, list):
+            for v in obj:
+                walk(v)
+        elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+            values.append(float(obj))
+
+    walk(res)
+    body = report[report.index("## Summary"):]
+    body = re.sub(r"\]\([^)]*\)", "]", body)  # link targets (file names)
+    missing = []
+    for token in NUMBER.findall(body):
+        if not any(close(token, abs(v) if token[0] not in "+-" else v, scale)
+                   for v in values for scale in (1.0, 100.0)):
+            missing.append(token)
+    assert not missing, missing
+
+
+def test_results_are_the_held_out_evaluations(experiment):
+    """Baselines and SAC flew the same held-out test episodes, SAC with the run's best model:
+    flying them again gives the numbers in results.json."""
+    from fdm_explorer.agents import AgentPolicy, load_agent
+    from fdm_explorer.evaluate import evaluate
+
+    out, res = experiment["out"], experiment["results"]
+    earlier = 0
+    for e in res["levels"]:
+        kw = {"level": e["level"], "episodes": EPISODES, "seed": 0,
+              "scenario": str(experiment["scenario"])}
+        for name in ("random", "pursuit-speed"):
+            again = evaluate(name, **kw)
+            assert again["mar"] == e["baselines"][name]["mar"]
+            assert again["capture_rate"] == e["baselines"][name]["capture_rate"]
+        for run in e["runs"]:
+            assert run["test"]["seed"] == 0
+            for model in ("best_model.zip", "final_model.zip"):
+                mar = evaluate("sac", **kw, policy=AgentPolicy(load_agent(
+                    out / run["run_dir"] / model)))["mar"]
+                if model == "best_model.zip":
+                    assert mar == run["test"]["mar"]
+                elif run["best"]["timesteps"] < run["timesteps"]:  # another model
+                    earlier += 1
+                    assert mar != run["test"]["mar"]
+    assert earlier  # (the tiny runs' validation keeps an earlier model in one seed at least)
+
+
+def test_curves_are_block_means_over_seeds(experiment):
+    out, res = experiment["out"], experiment["results"]
+    for e in res["levels"]:
+        c = e["curves"]
+        per_seed = []
+        for r in e["runs"]:
+            lines = (out / r["run_dir"] / "episodes.jsonl").read_text().splitlines()
+            per_seed.append([json.loads(ln)["mean_reward"] for ln in lines])
+        n = min(map(len, per_seed))
+        assert c["episodes_per_seed"] == n and c["episode"][-1] == n
+        first = [np.mean(s[:min(n, 40)]) for s in per_seed]
+        assert c["mar"]["mean"][0] == pytest.approx(np.mean(first))
+        assert c["mar"]["min"][0] == pytest.approx(min(first))
+        assert c["mar"]["max"][0] == pytest.approx(max(first))
+
+
+def test_figures_are_valid_images(experiment):
+    out, report = experiment["out"], experiment["report"]
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    linked = re.findall(r"\]\(([^)]+\.png)\)", report)
+    assert {"mar_curves.png", "bha_curves.png"} <= set(images)
+    for lv in LEVELS:
+        for name in ("mar", "bha", "trajectories", "map"):
+            assert f"level{lv}/seed0/figures/{name}.png" in linked
+    for path in set(linked):
+        data = (out / path).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n", path
+        img = plt.imread(out / path)
+        assert img.shape[0] > 100 and img.shape[1] > 100 and np.ptp(img[..., :3]) > 0.1, path
+
+
+def test_report_compares_with_the_paper_and_each_baseline(experiment):
+    res, report = experiment["results"], experiment["report"]
+    pc = res["paper_comparison"]
+    text = section(report, "Comparison")
+    assert "92.92 %" in text and pc["level"] == 3 and pc["reference"] == 0.9292
+    cap = pc["capture_rate"]
+    assert cap["difference"] == pytest.approx(cap["mean"] - 0.9292)
+    word = "above" if cap["difference"] > 0 else "below"
+    assert f"{abs(100 * cap['difference']):.1f} pp {word} 92.92 %" in text
+    for e in res["levels"]:
+        for c in e["comparisons"]:
+            if c["metric"] != "tracking_success_rate":
+                continue
+            shown = round(100 * c["difference"], 1)
+            rel = "above" if shown > 0 else "below" if shown < 0 else "equal to"
+            assert (f"{abs(shown):.1f} pp {rel} {c['baseline']} (" in text
+                    if rel != "equal to" else f"equal to {c['baseline']} (" in text)
+
+
+# --------------------------------------------------------------------------- the plan
+
+
+def test_budgets_and_estimate():
+    plan = rep.make_plan()
+    assert plan.levels == (1, 2, 3, 4) and plan.seeds == (0, 1, 2)
+    assert plan.steps == {1: 150_000, 2: 200_000, 3: 300_000, 4: 500_000}
+    assert plan.estimate_s() < 3600  # the default experiment: under an hour on 2 cores
+    assert "estimated" in rep.describe(plan)
+    paper = rep.make_plan(paper_scale=True, seeds=1)
+    # 10 000 episodes of 400, 500, 1000 and 2000 steps (SPEC's level table)
+    assert paper.steps == {1: 4_000_000, 2: 5_000_000, 3: 10_000_000, 4: 20_000_000}
+    assert rep.make_plan(steps=1000, levels=[2]).steps == {2: 1000}
+    assert paper.estimate_s() > 3600
+
+
+def test_partial_report_after_each_level(tmp_path, monkeypatch):
+    """An experiment stopped during level 3 keeps the finished level 1's report."""
+    import fdm_explorer.train as training
+
+    (tmp_path / "short.toml").write_text(SHORT)
+    cfg = training.config_from(scenario=str(tmp_path / "short.toml"), n_envs=4,
+                               net_arch=(16, 16), batch_size=32, learning_starts=200,
+                               buffer_size=2000, log_every=200, eval_every=0,
+                               checkpoint_every=0)
+    plan = rep.make_plan(cfg, levels=[1, 3], seeds=1, steps=400, episodes=4)
+    real = training.train
+
+    def train(cfg, run_dir, **kw):
+        if cfg.level == 3:
+            raise KeyboardInterrupt
+        return real(cfg, run_dir, **kw)
+
+    monkeypatch.setattr(training, "train", train)
+    with pytest.raises(KeyboardInterrupt):
+        rep.reproduce(plan, tmp_path / "out")
+    res = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert not res["complete"] and [e["level"] for e in res["levels"]] == [1]
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "Partial report: level 1 of 1, 3 done" in report
+    assert "was not run: no comparison" in report  # no level 3 yet
+    run = res["levels"][0]["runs"][0]
+    assert run["best"] is None and run["test"]["episodes"] == 4  # eval_every 0: final model
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--levels", "5"], "invalid choice: 5"),
+    (["--levels", "1", "1"], "each once"),
+    (["--seeds", "0"], "--seeds: 0 is out of range"),
+    (["--episodes", "0"], "--episodes: 0 is out of range"),
+    (["--steps", "10", "--paper-scale"], "not allowed with argument --steps"),
+    (["--hyperparams", "level=2"], "reproduce sets level, seed and steps"),
+    (["--hyperparams", "cycle_s=0.5"], "flies each level's cycle"),
+    (["--config", "CYCLE"], "each level's own operating cycle"),
+    (["--hyperparams", "n_envs=0"], "n_envs"),
+    (["--out-dir", "FILE/sub"], "cannot be written"),
+    (["--out-dir", "FULL"], "is not empty"),
+    (["--out-dir", "FILE"], "is a file"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, monkeypatch, args, needle):
+    monkeypatch.chdir(tmp_path)  # the default --out-dir would be ./runs/reproduce
+    (tmp_path / "FILE").write_text("x")
+    (tmp_path / "FULL").mkdir()
+    (tmp_path / "FULL" / "old.txt").write_text("x")
+    (tmp_path / "CYCLE").write_text("cycle_s = 0.5\n")
+    args = [str(tmp_path / a) if a in ("FILE/sub", "FULL", "FILE", "CYCLE") else a
+            for a in args]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    rc, out, err = run_cli(["reproduce", *args])
+    assert rc == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and needle in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
