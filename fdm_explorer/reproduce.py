@@ -348,7 +348,8 @@ def _level_entry(plan: Plan, level: int, out: Path, runs: list[dict[str, Any]],
              "steps": plan.config(level, 0).total_steps, "seeds": list(plan.seeds),
              "runs": runs, "sac": sac, "baselines": baselines,
              "comparisons": comparisons(sac, baselines, runs),
-             "curves": _curves(out, runs), "figures": _run_figures(plan, level, out, runs)}
+             "curves": seed_curves([out / r["run_dir"] for r in runs]),
+             "figures": _run_figures(plan, level, out, runs)}
     entry["best"] = best_per_metric(entry)
     return entry
 
@@ -416,13 +417,14 @@ def _read_training_episodes(run_dir: Path) -> list[dict[str, Any]]:
     return read_episodes(run_dir)
 
 
-def _curves(out: Path, runs: list[dict[str, Any]]) -> dict[str, Any] | None:
-    """MAR and BHA of the training episodes in blocks of :data:`MAR_BLOCK_EPISODES`, over
-    the first ``n`` episodes of every seed (``n`` the fewest any seed finished): at each
-    block's last episode the mean, min and max over seeds. None if a seed finished none."""
+def seed_curves(run_dirs: Sequence[Path]) -> dict[str, Any] | None:
+    """MAR and BHA of the training episodes of runs (seeds) in blocks of
+    :data:`MAR_BLOCK_EPISODES`, over the first ``n`` episodes of every run (``n`` the fewest
+    any run finished; the last block may be shorter): at each block's last episode
+    (``episode``, 1-based) the mean, min and max over runs. None if a run finished none."""
     from fdm_explorer.metrics import mar_blocks
 
-    eps = [_read_training_episodes(out / r["run_dir"]) for r in runs]
+    eps = [_read_training_episodes(Path(d)) for d in run_dirs]
     n = min(len(e) for e in eps)
     if n == 0:
         return None

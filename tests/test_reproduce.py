@@ -214,6 +214,25 @@ def test_curves_are_block_means_over_seeds(experiment):
         assert c["mar"]["max"][0] == pytest.approx(max(first))
 
 
+def test_curves_align_seeds_of_different_lengths(tmp_path):
+    """Seeds that finished 50 and 90 episodes: blocks of 40 over the first 50 of each."""
+    dirs = []
+    for seed, count in ((0, 50), (1, 90)):
+        d = tmp_path / f"seed{seed}"
+        d.mkdir()
+        with (d / "episodes.jsonl").open("w") as fh:
+            for k in range(count):  # reward: seed + 1 in the first 40 episodes, then -1
+                r = float(seed + 1) if k < 40 else -1.0
+                fh.write(json.dumps({"episode": k, "mean_reward": r, "bha_mean": 0.25}) + "\n")
+        dirs.append(d)
+    c = rep.seed_curves(dirs)
+    assert c["episode"] == [40, 50] and c["episodes_per_seed"] == 50
+    assert c["mar"] == {"mean": [1.5, -1.0], "min": [1.0, -1.0], "max": [2.0, -1.0]}
+    assert c["bha"]["mean"] == [0.25, 0.25]
+    (dirs[0] / "episodes.jsonl").write_text("")
+    assert rep.seed_curves(dirs) is None  # a seed without a finished episode: no curve
+
+
 def test_figures_are_valid_images(experiment):
     out, report = experiment["out"], experiment["report"]
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
