@@ -335,7 +335,10 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, monkeypatch, args, needle):
     args = [str(tmp_path / a) if a in ("FILE/sub", "FULL", "FILE", "CYCLE") else a
             for a in args]
     before = sorted(p.name for p in tmp_path.iterdir())
-    rc, out, err = run_cli(["reproduce", *args])
+    # a tiny experiment, should the check be missing (later flags replace these)
+    tiny = ["--levels", "1", "--seeds", "1", "--steps", "64", "--episodes", "2",
+            "--no-progress", "--hyperparams", "n_envs=2", "eval_episodes=2"]
+    rc, out, err = run_cli(["reproduce", *tiny, *args])
     assert rc == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and needle in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
