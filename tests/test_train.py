@@ -260,10 +260,10 @@ def test_held_out_evaluation_never_flies_training_episodes(tiny_run):
     env = training.make_env(cfg)
     env.seed(training.TRAIN_SEED_OFFSET + cfg.seed)
     env.reset()
-    flown = env.env.sim.ucav.pos_m.copy()  # the first training starts
+    flown = env.env.sim.ucav.pos_m[:, :2].copy()  # the first training starts (x, y)
     sc, prof = resolve("kinematic", cfg.level)
     for seed in {0, cfg.seed, cfg.validation_seed}:
-        starts = initial_states(sc, prof, 64, seed)["ucav_pos"]
+        starts = initial_states(sc, prof, 64, seed)["ucav_pos"][:, :2]
         same = np.all(np.isclose(flown[:, None, :], starts[None, :, :]), axis=-1)
         assert not same.any(), seed
 
