@@ -77,6 +77,21 @@ def plot_trajectories(trajs: Sequence[tuple[str, Trajectory]], map_cfg: MapConfi
     return _save(fig, path)
 
 
+def _finish_curve(fig: plt.Figure, ax: plt.Axes, ylabel: str,
+                  reference: tuple[float, str] | None, title: str, path: str | Path) -> Path:
+    """The common end of a learning-curve figure: reference line, labels, legend, file."""
+    if reference is not None:
+        ax.axhline(reference[0], color="gray", ls="--", lw=1, label=reference[1])
+    ax.set_xlabel("training episode")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def _save(fig: plt.Figure, path: str | Path, dpi: int = 110) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -125,16 +140,7 @@ def plot_block_curve(episode_end: Sequence[int], values: Sequence[float], path: 
         ax.plot(np.arange(1, len(per_episode) + 1), per_episode, color="tab:blue", lw=0.6,
                 alpha=0.25, label="episode")
     ax.plot(episode_end, values, "o-", color="tab:blue", ms=4, lw=1.6, label="block mean")
-    if reference is not None:
-        ax.axhline(reference[0], color="gray", ls="--", lw=1, label=reference[1])
-    ax.set_xlabel("training episode")
-    ax.set_ylabel(ylabel)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    if title:
-        ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    return _save(fig, path)
+    return _finish_curve(fig, ax, ylabel, reference, title, path)
 
 
 def capture_instant(traj: Trajectory, capture_distance_m: float) -> int:
@@ -213,13 +219,4 @@ def plot_seed_bands(curves: Sequence[tuple[str, dict[str, Sequence[float]]]], pa
         x = np.asarray(c["episode"], dtype=float)
         ax.fill_between(x, c["min"], c["max"], color=color, alpha=0.2, lw=0)
         ax.plot(x, c["mean"], "o-", color=color, ms=3, lw=1.6, label=label)
-    if reference is not None:
-        ax.axhline(reference[0], color="gray", ls="--", lw=1, label=reference[1])
-    ax.set_xlabel("training episode")
-    ax.set_ylabel(ylabel)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    if title:
-        ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    return _save(fig, path)
+    return _finish_curve(fig, ax, ylabel, reference, title, path)
