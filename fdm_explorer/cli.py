@@ -462,7 +462,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     cfg = config_from(cfg, **changes)
     plan = rep.make_plan(cfg, levels=args.levels, seeds=args.seeds, steps=args.steps,
                          paper_scale=args.paper_scale, episodes=args.episodes,
-                         test_seed=args.test_seed)
+                         test_seed=args.test_seed, jobs=args.jobs)
     for level in plan.levels:
         sc, _ = resolve(cfg.dynamics, level, cfg.target, None, cfg.aircraft, cfg.scenario,
                         cfg.boundary)
@@ -643,7 +643,7 @@ def _reproduce_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
     p.add_argument("--levels", nargs="+", type=int, choices=[int(k) for k in LEVELS],
                    default=[int(k) for k in LEVELS], metavar="LEVEL",
                    help=f"difficulty levels, each once (default: {' '.join(LEVELS)})")
-    p.add_argument("--seeds", type=_int_in(1, rep.MAX_SEEDS), default=3,
+    p.add_argument("--seeds", type=_int_in(1, rep.MAX_SEEDS), default=3, metavar="N",
                    help="training seeds per level: seeds 0 to N-1 (default: %(default)s)")
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--steps", type=_int_in(1, 10**9), default=None,
@@ -664,6 +664,9 @@ def _reproduce_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
     p.add_argument("--hyperparams", nargs="+", default=None, metavar="NAME=VALUE",
                    help="override settings of every run, as train's (after --config; "
                         "default: none)")
+    p.add_argument("--jobs", type=_int_in(1, os.cpu_count() or 1), default=1,
+                   help="runs trained side by side, one per CPU core at most, each with "
+                        "one torch thread; no progress bars (default: %(default)s)")
     p.add_argument("--out-dir", default=None, metavar="DIR",
                    help="new or empty folder of the runs and report.md (default: "
                         "runs/reproduce, numbered if taken)")

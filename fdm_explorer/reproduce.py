@@ -26,8 +26,10 @@ After each level the report and ``results.json`` are rewritten (marked partial u
 last level is done), so an interrupted experiment keeps what it finished.
 
 Budgets (environment steps per run): :data:`DEFAULT_STEPS` finishes four levels x three
-seeds in about half an hour on a 2-core CPU (:meth:`Plan.estimate_s`); ``paper_scale``
-trains :data:`PAPER_EPISODES` episodes' worth of steps per level, as the paper did.
+seeds in about half an hour on a 2-core CPU (:meth:`Plan.estimate_s`), one run after the
+other; ``jobs=2`` trains two runs side by side, one torch thread each, in about half that.
+``paper_scale`` trains :data:`PAPER_EPISODES` episodes' worth of steps per level, as the
+paper did.
 """
 
 from __future__ import annotations
@@ -66,12 +68,14 @@ MAX_EPISODES = 100_000
 MAX_TEST_SEED = 2**31 - 1
 #: Evaluation episodes flown for the per-run trajectory figures.
 PLOT_EPISODES = 3
-#: Throughputs of :meth:`Plan.estimate_s`, measured on the 2-core CPU of the project with
-#: the default settings: training incl. its periodic validation [env steps/s] (level 3,
-#: 300 k steps in ~130 s), a SAC policy flying test episodes and the baselines [agent
-#: steps/s], and the fixed cost of a run (model set-up, loading, figures) [s].
+#: Throughputs of :meth:`Plan.estimate_s`, measured on the project's 2-core CPU, quiet,
+#: with the default settings (rounded down): training incl. its periodic validation [env
+#: steps/s] (level 3: 300 k steps in ~130 s; 60 k steps in 22 s), a SAC policy flying test
+#: episodes (~1.5 M) and the baselines (~2.3 M) [agent steps/s], and the fixed cost of a
+#: run (model set-up, loading, figures) [s]. A busy machine is much slower: torch's
+#: threads then wait on each other (``--hyperparams torch_threads=1`` helps).
 TRAIN_STEPS_PER_S = 2_200.0
-SAC_EVAL_STEPS_PER_S = 500_000.0
+SAC_EVAL_STEPS_PER_S = 1_000_000.0
 BASELINE_STEPS_PER_S = 2_000_000.0
 RUN_OVERHEAD_S = 5.0
 
@@ -87,7 +91,7 @@ TEST_METRICS = (("capture_rate", "capture rate", "rate"),
 RUN_METRICS = (("timesteps", "env steps", "count"),
                ("episodes", "training episodes", "count"),
                ("train_s", "training wall [s]", "wall"),
-               ("test_s", "test wall [s]", "wall"),
+               ("test_s", "test wall [s]", "time"),
                ("best_validation_tracking", "best validation tracking success", "rate"))
 #: +1: higher is better, -1: lower is better (BHA: lower is more toward the target). Hold
 #: ratio and time to capture count only captured episodes (a policy that captures once,
@@ -114,10 +118,17 @@ class Plan:
     test_seed: int
     tau_s: dict[int, float]
     max_steps: dict[int, int]
+    jobs: int = 1
 
     def config(self, level: int, seed: int) -> TrainConfig:
-        """The training configuration of one run."""
-        return self.base.replace(level=level, seed=seed, steps=self.steps[level])
+        """The training configuration of one run; with ``jobs`` > 1 torch's default thread
+        count becomes 1 per run (``torch_threads = 1``, in the run's config.toml): runs
+        side by side on all cores with 1 thread each are each as fast as one run alone,
+        while several torch thread pools sharing the cores are many times slower."""
+        threads = 1 if self.jobs > 1 and self.base.torch_threads == 0 else \
+            self.base.torch_threads
+        return self.base.replace(level=level, seed=seed, steps=self.steps[level],
+                                 torch_threads=threads)
 
     @property
     def total_steps(self) -> int:
@@ -129,10 +140,9 @@ class Plan:
         CPU (:data:`TRAIN_STEPS_PER_S` and the evaluation rates); other settings (larger
         networks, more gradient steps, JSBSim) take longer."""
         test = sum(self.episodes * self.max_steps[lv] for lv in self.levels)
-        return (self.total_steps / TRAIN_STEPS_PER_S
-                + len(self.seeds) * test / SAC_EVAL_STEPS_PER_S
-                + _n_baselines() * test / BASELINE_STEPS_PER_S
-                + len(self.seeds) * len(self.levels) * RUN_OVERHEAD_S)
+        runs = (self.total_steps / TRAIN_STEPS_PER_S + len(self.seeds) * test
+                / SAC_EVAL_STEPS_PER_S + len(self.seeds) * len(self.levels) * RUN_OVERHEAD_S)
+        return runs / self.jobs + _n_baselines() * test / BASELINE_STEPS_PER_S
 
     def to_dict(self) -> dict[str, Any]:
         default = TrainConfig()
@@ -142,7 +152,8 @@ class Plan:
         return {"levels": list(self.levels), "seeds": list(self.seeds), "budget": self.budget,
                 "steps": {str(k): self.config(k, 0).total_steps for k in self.levels},
                 "total_steps": self.total_steps, "episodes": self.episodes,
-                "test_seed": self.test_seed, "estimate_s": self.estimate_s(),
+                "test_seed": self.test_seed, "jobs": self.jobs,
+                "estimate_s": self.estimate_s(),
                 "config": {k: v for k, v in base.items() if k not in PER_RUN_SETTINGS},
                 "changed": changed}
 
@@ -159,11 +170,12 @@ def _int_ok(value: Any, lo: int, hi: int) -> bool:
 
 def make_plan(base: TrainConfig | None = None, *, levels: Sequence[int] = (1, 2, 3, 4),
               seeds: int = 3, steps: int | None = None, paper_scale: bool = False,
-              episodes: int = 1000, test_seed: int = 0) -> Plan:
+              episodes: int = 1000, test_seed: int = 0, jobs: int = 1) -> Plan:
     """Check the experiment's settings (one-line ``ValueError`` for the first bad one) and
     fix the budget: ``steps`` for every level, else ``paper_scale`` (``PAPER_EPISODES`` x
     the level's steps per episode), else :data:`DEFAULT_STEPS`. ``base``'s level, seed
-    and steps are replaced per run; it may not set ``cycle_s`` (each level flies its own)."""
+    and steps are replaced per run; it may not set ``cycle_s`` (each level flies its own).
+    ``jobs`` runs train side by side (at most one per CPU core)."""
     from fdm_explorer.evaluate import resolve
 
     base = base or config_from()
@@ -184,6 +196,10 @@ def make_plan(base: TrainConfig | None = None, *, levels: Sequence[int] = (1, 2,
     if not _int_ok(test_seed, 0, MAX_TEST_SEED):
         raise ValueError(f"test seed {test_seed!r} must be an integer in [0, {MAX_TEST_SEED}] "
                          "(below the validation seeds 2**31 + seed)")
+    cores = os.cpu_count() or 1
+    if not _int_ok(jobs, 1, cores):
+        raise ValueError(f"jobs {jobs!r} must be an integer in [1, {cores}] (one run per CPU "
+                         "core at most)")
     if base.cycle_s is not None:
         raise ValueError(f"training setting cycle_s = {base.cycle_s!r}: reproduce flies each "
                          "level's own operating cycle; leave cycle_s unset")
@@ -207,7 +223,7 @@ def make_plan(base: TrainConfig | None = None, *, levels: Sequence[int] = (1, 2,
                          f"a run may take ({MAX_STEPS:,})")
     return Plan(base=base, levels=tuple(levels), seeds=tuple(range(seeds)), steps=per,
                 budget=budget, episodes=episodes, test_seed=test_seed, tau_s=tau,
-                max_steps=max_steps)
+                max_steps=max_steps, jobs=jobs)
 
 
 def default_out_dir(root: Path = Path("runs")) -> Path:
@@ -256,7 +272,11 @@ def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
               command: Sequence[str] | None = None,
               log: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run ``plan`` into ``out_dir`` (new or empty) and write its report; returns the
-    results (what ``results.json`` holds). ``log`` gets one line per finished run."""
+    results (what ``results.json`` holds). ``log`` gets one line per finished run.
+
+    With ``plan.jobs`` > 1 the runs train in that many worker processes (no progress
+    bars); the report is written as soon as all runs of the next level are done. A
+    failing run stops the experiment once the runs in progress have finished."""
     out = check_out_dir(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -271,22 +291,52 @@ def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
         "mar_block_episodes": MAR_BLOCK_EPISODES,
         "complete": False, "levels": [],
     }
-    n_runs, done = len(plan.levels) * len(plan.seeds), 0
-    for level in plan.levels:
-        runs = []
-        baselines = _baselines(plan, level)
-        for seed in plan.seeds:
-            runs.append(_run(plan, level, seed, out, progress, command))
-            done += 1
-            if log is not None:
-                log(_run_line(level, runs[-1], done, n_runs))
-        results["levels"].append(_level_entry(plan, level, out, runs, baselines))
-        results["complete"] = level == plan.levels[-1]
-        results["finished"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-        results["wall_s"] = time.perf_counter() - t0
-        results["paper_comparison"] = paper_comparison(results)
-        results["figures"] = _curve_figures(results, out)
-        write_outputs(results, out)
+    tasks = [(level, seed) for level in plan.levels for seed in plan.seeds]
+    runs: dict[tuple[int, int], dict[str, Any]] = {}
+
+    def finished(level: int, run: dict[str, Any]) -> None:
+        runs[(level, run["seed"])] = run
+        if log is not None:
+            log(_run_line(level, run, len(runs), len(tasks)))
+        while len(results["levels"]) < len(plan.levels):  # levels complete, in order
+            lv = plan.levels[len(results["levels"])]
+            if any((lv, sd) not in runs for sd in plan.seeds):
+                break
+            results["levels"].append(_level_entry(plan, lv, out, [runs[(lv, sd)] for sd
+                                                                   in plan.seeds],
+                                                   _baselines(plan, lv)))
+            results["complete"] = len(results["levels"]) == len(plan.levels)
+            results["finished"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+            results["wall_s"] = time.perf_counter() - t0
+            results["paper_comparison"] = paper_comparison(results)
+            results["figures"] = _curve_figures(results, out)
+            write_outputs(results, out)
+
+    if plan.jobs == 1:
+        for level, seed in tasks:
+            finished(level, _run(plan, level, seed, out, progress, command))
+        return results
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the figures flown here share the cores with the workers
+    # spawn: fresh workers (torch's and numba's threads do not survive a fork)
+    try:
+        with ProcessPoolExecutor(plan.jobs,
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {pool.submit(_run, plan, level, seed, out, False, command): level
+                       for level, seed in tasks}
+            try:
+                for future in as_completed(futures):
+                    finished(futures[future], future.result())
+            except BaseException:
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+    finally:
+        torch.set_num_threads(threads)
     return results
 
 
@@ -653,7 +703,10 @@ def report_markdown(results: dict[str, Any]) -> str:
               + ", ".join(f"{plan['steps'][str(lv)]:,} (level {lv})" for lv in plan["levels"])
               + f" env steps ({budget}), {plan['total_steps']:,} in all; the project's "
               "training settings" + (f" except {changed}" if changed else "")
-              + " (each run's config.toml has them all). Each run keeps its best model on "
+              + " (each run's config.toml has them all)"
+              + (f"; {plan['jobs']} runs at a time, one torch thread each" if plan["jobs"] > 1
+                 else "")
+              + ". Each run keeps its best model on "
               "the validation episodes, which then flies the held-out test episodes that "
               "every baseline flies too.", ""]
     lines += ["## Summary", "", "| level | tau [s] | SAC tracking success | SAC capture rate "
@@ -701,7 +754,9 @@ def describe(plan: Plan) -> str:
     per = ", ".join(f"level {lv} {plan.config(lv, 0).total_steps:,}" for lv in plan.levels)
     return (f"levels {' '.join(map(str, plan.levels))} x {len(plan.seeds)} seeds, "
             f"{plan.total_steps:,} env steps of training ({plan.budget} budget per run: {per}), "
-            f"{plan.episodes:,} test episodes per policy; estimated {_duration(est)} "
+            f"{plan.episodes:,} test episodes per policy"
+            + (f", {plan.jobs} runs at a time" if plan.jobs > 1 else "")
+            + f"; estimated {_duration(est)} "
             f"(training at ~{TRAIN_STEPS_PER_S:,.0f} env steps/s and evaluations as measured "
             "with the default settings on a 2-core CPU)")
 

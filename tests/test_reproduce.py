@@ -46,6 +46,7 @@ def experiment(tmp_path_factory):
     (root / "short.toml").write_text(SHORT)
     out = root / "out"
     args = ["reproduce", "--levels", *map(str, LEVELS), "--seeds", str(SEEDS), "--steps", "400",
+            "--jobs", "2",
             "--episodes", str(EPISODES), "--out-dir", str(out), "--no-progress",
             "--hyperparams", f"scenario={root / 'short.toml'}", *TINY]
     rc, stdout, stderr = run_cli(args)
@@ -98,12 +99,17 @@ def test_runs_report_and_progress(experiment):
             assert (run / "best_model.zip").is_file() and (run / "config.toml").is_file()
             cfg = (run / "config.toml").read_text()
             assert f"level = {e['level']}\n" in cfg and f"seed = {r['seed']}\n" in cfg
+            assert "torch_threads = 1\n" in cfg  # --jobs 2: one torch thread per run
             assert r["timesteps"] == 400 and r["test"]["episodes"] == EPISODES
     lines = experiment["stderr"].strip().splitlines()
     runs = [ln for ln in lines if "best validation tracking success" in ln]
-    assert len(runs) == len(LEVELS) * SEEDS
-    assert runs[0].startswith(f"fdm-explorer: reproduce: [1/{len(runs)}] level 1 seed 0: 400 "
-                              "steps")
+    n = len(LEVELS) * SEEDS
+    assert len(runs) == n  # one line per run, as they finish (two at a time here)
+    got = sorted(re.match(r"fdm-explorer: reproduce: \[(\d+)/(\d+)\] level (\d) seed (\d): 400 "
+                          "steps", ln).groups() for ln in runs)
+    assert [g[:2] for g in got] == [(str(k + 1), str(n)) for k in range(n)]
+    assert sorted(g[2:] for g in got) == [(str(lv), str(sd)) for lv in LEVELS
+                                          for sd in range(SEEDS)]
     assert "estimated" in lines[0] and "2,200 env steps/s" in lines[0]
     assert str(out / "report.md") in experiment["stdout"]
 
@@ -317,6 +323,7 @@ def test_partial_report_after_each_level(tmp_path, monkeypatch):
     (["--levels", "1", "1"], "each once"),
     (["--seeds", "0"], "--seeds: 0 is out of range"),
     (["--episodes", "0"], "--episodes: 0 is out of range"),
+    (["--jobs", "0"], "--jobs: 0 is out of range"),
     (["--steps", "10", "--paper-scale"], "not allowed with argument --steps"),
     (["--hyperparams", "level=2"], "reproduce sets level, seed and steps"),
     (["--hyperparams", "cycle_s=0.5"], "flies each level's cycle"),
