@@ -276,7 +276,8 @@ def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
 
     With ``plan.jobs`` > 1 the runs train in that many worker processes (no progress
     bars); the report is written as soon as all runs of the next level are done. A
-    failing run stops the experiment once the runs in progress have finished."""
+    failing run or Ctrl-C stops the runs in progress (their run directories keep their
+    last checkpoints)."""
     out = check_out_dir(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -317,27 +318,35 @@ def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
             finished(level, _run(plan, level, seed, out, progress, command))
         return results
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     import torch
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # the figures flown here share the cores with the workers
-    # spawn: fresh workers (torch's and numba's threads do not survive a fork)
+    # spawn: fresh workers (torch's and numba's threads do not survive a fork); they ignore
+    # Ctrl-C, which stops them here (terminate), as does a failing run
+    pool = multiprocessing.get_context("spawn").Pool(plan.jobs, initializer=_ignore_sigint)
     try:
-        with ProcessPoolExecutor(plan.jobs,
-                                 mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(_run, plan, level, seed, out, False, command): level
-                       for level, seed in tasks}
-            try:
-                for future in as_completed(futures):
-                    finished(futures[future], future.result())
-            except BaseException:
-                pool.shutdown(wait=True, cancel_futures=True)
-                raise
+        args = [(plan, level, seed, out, False, command) for level, seed in tasks]
+        for level, run in pool.imap_unordered(_run_task, args):
+            finished(level, run)
+        pool.close()
     finally:
+        pool.terminate()
+        pool.join()
         torch.set_num_threads(threads)
     return results
+
+
+def _ignore_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_task(args: tuple[Any, ...]) -> tuple[int, dict[str, Any]]:
+    """:func:`_run` in a worker process: ``(level, run)``."""
+    return args[1], _run(*args)
 
 
 def _baselines(plan: Plan, level: int) -> dict[str, dict[str, Any]]:
