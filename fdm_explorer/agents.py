@@ -33,7 +33,7 @@ from stable_baselines3.sac.policies import SACPolicy
 
 import fdm_explorer
 from fdm_explorer.config import DYNAMICS, LEVELS
-from fdm_explorer.task import OBS_SIZE
+from fdm_explorer.task import OBS_SIZES
 
 #: Size of the action (lateral, tangential, normal fractions).
 ACTION_SIZE = 3
@@ -147,13 +147,14 @@ def _check_spaces(name: str, obs_space: spaces.Space, act_space: spaces.Space) -
     """The model's spaces against the environment's contract. Only the observation's shape
     and dtype must match: its bounds depend on the target speed and the aircraft's v_max,
     and a model may fly another target model or aircraft than it was trained on."""
-    want_obs = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float32)
     want_act = spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32)
-    if not (isinstance(obs_space, spaces.Box) and obs_space.shape == want_obs.shape
-            and obs_space.dtype == want_obs.dtype):
+    shapes = {(size,) for size in OBS_SIZES.values()}
+    if not (isinstance(obs_space, spaces.Box) and obs_space.shape in shapes
+            and obs_space.dtype == np.float32):
+        want = " or ".join(f"Box(({size},), float32) ({layout!r})"
+                           for layout, size in OBS_SIZES.items())
         raise ValueError(f"model file {name!r} does not fit the environment: observation "
-                         f"space expected Box(({OBS_SIZE},), float32), got "
-                         f"{_space_text(obs_space)}")
+                         f"space expected {want}, got {_space_text(obs_space)}")
     if act_space != want_act:
         raise ValueError(f"model file {name!r} does not fit the environment: action space "
                          f"expected {_space_text(want_act)}, got {_space_text(act_space)}")
@@ -162,7 +163,8 @@ def _check_spaces(name: str, obs_space: spaces.Space, act_space: spaces.Space) -
 def load_agent(path: str | Path) -> SAC:
     """Load a SAC model file (``SAC.save`` zip) on the CPU, checked.
 
-    The model's observation space must be a float32 ``Box`` of shape (12,) (its bounds
+    The model's observation space must be a float32 ``Box`` of shape (12,) or (19,) (the
+    ``paper`` or ``aircraft`` observation of :mod:`fdm_explorer.task`; its bounds
     may differ from the env's, e.g. for another target speed or aircraft) and its action
     space exactly ``Box(-1, 1, (3,), float32)``: the same for every scenario and back end.
     Every problem with the file is a one-line ``ValueError`` naming it.
@@ -187,17 +189,19 @@ class AgentPolicy:
     def __init__(self, model: SAC, name: str = "sac") -> None:
         self.model = model
         self.name = name
+        #: observation size the model was trained on (12: ``paper``, 19: ``aircraft``)
+        self.obs_size = int(model.observation_space.shape[0])
         model.policy.set_training_mode(False)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """``(n, 12)`` observations -> ``(n, 3)`` float32 actions in [-1, 1] (a ``(12,)``
-        observation gives a ``(3,)`` action)."""
+        """``(n, obs_size)`` observations -> ``(n, 3)`` float32 actions in [-1, 1] (a
+        ``(obs_size,)`` observation gives a ``(3,)`` action)."""
         o = np.asarray(obs, dtype=np.float32)
         single = o.ndim == 1
         batch = o.reshape(1, -1) if single else o
-        if batch.ndim != 2 or batch.shape[1] != OBS_SIZE:
-            raise ValueError(f"observations must have shape (n, {OBS_SIZE}) or "
-                             f"({OBS_SIZE},), got {o.shape}")
+        if batch.ndim != 2 or batch.shape[1] != self.obs_size:
+            raise ValueError(f"observations must have shape (n, {self.obs_size}) or "
+                             f"({self.obs_size},), got {o.shape}")
         with torch.no_grad():
             a = self.model.policy.actor(torch.as_tensor(batch), deterministic=True)
         out = np.clip(a.numpy().astype(np.float32, copy=False), -1.0, 1.0)

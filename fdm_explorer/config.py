@@ -51,6 +51,12 @@ LEVELS = ("1", "2", "3", "4")
 #: Longest operating cycle [s].
 MAX_TAU_S = 60.0
 TARGET_MODELS = ("random", "straight", "weave", "evasive")
+#: Observation layouts (:mod:`fdm_explorer.task`): the paper's 12 values, or those plus the
+#: aircraft state a 6-DoF airframe needs.
+OBSERVATIONS = ("paper", "aircraft")
+#: Boundary shaping: the paper's ramp over one cycle of travel, or one scaled to the
+#: aircraft's turning ability (:mod:`fdm_explorer.task`).
+BOUNDARY_SHAPINGS = ("cycle", "turn")
 DYNAMICS = ("kinematic", "jsbsim")
 
 
@@ -177,6 +183,72 @@ class JsbsimSettings:
 
 
 @dataclass(frozen=True)
+class KinematicEnvelope:
+    """A point mass's real envelope (the ``[kinematic]`` table of a profile, e.g. the F-16's
+    kinematic twin ``f16-twin``), applied by the kinematic back end to every command.
+
+    The tangential specific force (thrust minus drag along the velocity) is limited to
+    ``[f_tan_min(v, n), f_tan_max(v, n)]`` [m/s^2], bilinear in the speed ``v`` and the
+    load factor ``n`` (clamped to the grids' ends), instead of the paper's ``+-n_g g``
+    box; the load factor to ``n_max(v)`` [g]; and the acceleration reached follows the
+    limited command through a first-order lag ``response_lag_s`` [s] (0: none).
+    """
+
+    response_lag_s: float
+    speed_mps: tuple[float, ...]
+    load_g: tuple[float, ...]
+    n_max_g: tuple[float, ...]                     # one per speed
+    f_tan_max_mps2: tuple[tuple[float, ...], ...]  # [speed][load]
+    f_tan_min_mps2: tuple[tuple[float, ...], ...]
+
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any], where: str) -> KinematicEnvelope:
+        """Validate a ``[kinematic]`` table; one-line ``ValueError`` naming the key."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(table) - set(names))
+        if unknown:
+            raise ValueError(f"{where} kinematic: unknown key {unknown[0]!r} (known: "
+                             f"{', '.join(names)})")
+        missing = [k for k in names if k not in table]
+        if missing:
+            raise ValueError(f"{where} kinematic: missing key {missing[0]!r}")
+
+        def numbers(key: str, value: Any, length: int | None = None) -> tuple[float, ...]:
+            ok = isinstance(value, list) and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                for x in value)
+            if not ok or not value or (length is not None and len(value) != length):
+                size = f"{length} " if length is not None else ""
+                raise ValueError(f"{where} kinematic.{key} must be a list of {size}finite "
+                                 f"numbers, got {value!r}")
+            return tuple(float(x) for x in value)
+
+        lag = table["response_lag_s"]
+        if isinstance(lag, bool) or not isinstance(lag, (int, float)) or not 0 <= lag <= 10:
+            raise ValueError(f"{where} kinematic.response_lag_s = {lag!r} must be a number "
+                             "in [0, 10] s")
+        speeds = numbers("speed_mps", table["speed_mps"])
+        loads = numbers("load_g", table["load_g"])
+        for key, grid in (("speed_mps", speeds), ("load_g", loads)):
+            if any(b <= a for a, b in zip(grid, grid[1:], strict=False)):
+                raise ValueError(f"{where} kinematic.{key} must increase strictly, got "
+                                 f"{list(grid)}")
+        n_max = numbers("n_max_g", table["n_max_g"], len(speeds))
+        tables = []
+        for key in ("f_tan_max_mps2", "f_tan_min_mps2"):
+            rows = table[key]
+            if not isinstance(rows, list) or len(rows) != len(speeds):
+                raise ValueError(f"{where} kinematic.{key} must have one row per speed "
+                                 f"({len(speeds)}), got {rows!r}")
+            tables.append(tuple(numbers(f"{key}[{i}]", r, len(loads))
+                                for i, r in enumerate(rows)))
+        if any(lo > hi for rlo, rhi in zip(tables[1], tables[0], strict=True)
+               for lo, hi in zip(rlo, rhi, strict=True)):
+            raise ValueError(f"{where} kinematic: f_tan_min_mps2 must be <= f_tan_max_mps2")
+        return cls(float(lag), speeds, loads, n_max, tables[0], tables[1])
+
+
+@dataclass(frozen=True)
 class AircraftProfile:
     """Limits of one aircraft (SPEC §3, §4). Loaded from ``aircraft/<name>.toml``."""
 
@@ -189,8 +261,11 @@ class AircraftProfile:
     description: str = _spec(default="")
     jsbsim: JsbsimSettings | None = None
     autopilot: dict[str, float] = field(default_factory=dict)
+    kinematic: dict[str, Any] = field(default_factory=dict)  # KinematicEnvelope, if any
 
     def _check(self, where: str) -> None:
+        if self.kinematic:
+            KinematicEnvelope.from_table(self.kinematic, where)
         if self.v_min_mps > self.v_max_mps:
             raise ValueError(f"{where} v_min_mps = {self.v_min_mps:g} must be <= "
                              f"v_max_mps = {self.v_max_mps:g}")
@@ -198,6 +273,13 @@ class AircraftProfile:
                 self.v_min_mps <= self.initial_speed_mps <= self.v_max_mps):
             raise ValueError(f"{where} initial_speed_mps = {self.initial_speed_mps:g} must be in "
                              f"[v_min_mps, v_max_mps] = [{self.v_min_mps:g}, {self.v_max_mps:g}]")
+
+    @property
+    def envelope(self) -> KinematicEnvelope | None:
+        """The ``[kinematic]`` envelope (None: the paper's box)."""
+        if not self.kinematic:
+            return None
+        return KinematicEnvelope.from_table(self.kinematic, f"aircraft '{self.name}':")
 
     @property
     def start_speed_mps(self) -> float:
@@ -351,6 +433,28 @@ class TargetConfig:
     evasive_gain: float = _spec(0.0, 100.0, default=3.0)
 
 
+@dataclass(frozen=True)
+class TaskConfig:
+    """Options of the learning task (:mod:`fdm_explorer.task`); the defaults are the paper's.
+
+    ``observation``: ``paper`` (12 values) or ``aircraft`` (those and 7 more: the specific
+    force achieved over the last cycle, the speed in the envelope, the last action).
+    ``terminal_penalty``: subtracted from the reward of the step that ends an episode
+    out of bounds, crashed or diverged (0: none, the paper). ``boundary_shaping``:
+    ``cycle`` (the paper's ramp over one cycle of travel) or ``turn`` (a ramp as long as
+    the aircraft's turn radius at v_max, starting earlier by the room it needs to turn
+    away from a face it is flying toward).
+    """
+
+    observation: str = _spec(choices=OBSERVATIONS, default="paper")
+    terminal_penalty: float = _spec(0.0, 1e6, default=0.0)
+    boundary_shaping: str = _spec(choices=BOUNDARY_SHAPINGS, default="cycle")
+
+    @property
+    def is_paper(self) -> bool:
+        """Every option at the paper's value."""
+        return self == TaskConfig()
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -362,6 +466,7 @@ class Scenario:
     origin: OriginConfig = field(default_factory=OriginConfig)
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     target: TargetConfig = field(default_factory=TargetConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
 
     def _check(self, where: str) -> None:
         m, ep, tg = self.map, self.episode, self.target

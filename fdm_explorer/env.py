@@ -19,7 +19,6 @@ from gymnasium import spaces
 from fdm_explorer.config import DYNAMICS, Scenario, load_aircraft, load_scenario
 from fdm_explorer.dynamics.base import ResetNeeded
 from fdm_explorer.sim import TrackingSim, check_option_keys
-from fdm_explorer.task import OBS_SIZE
 
 #: Aircraft profile each back end flies unless ``aircraft=`` says otherwise.
 DEFAULT_AIRCRAFT = {"kinematic": None, "jsbsim": "f16"}  # None: the scenario's profile
@@ -106,6 +105,14 @@ class ExplorerEnv(gym.Env):
     ``v_rel = 1 + target speed / v_max`` (2 for the paper's 300 m/s target and UCAV).
     Values are clipped to the box.
 
+    With the scenario's ``task.observation = "aircraft"`` the box has 19 values: these 12,
+    then the specific force achieved over the last cycle (lateral and upward normal /
+    ``g n_f``, tangential / ``g n_g``: load factor, bank and thrust minus drag), the
+    speed in the envelope (``2 (v - v_min) / (v_max - v_min) - 1``) and the last action,
+    all in [-1, 1] (:mod:`fdm_explorer.task`). A 6-DoF aircraft cannot change its
+    acceleration within a cycle as the point mass does (it rolls before it pulls); these
+    tell the policy where it is in that transition.
+
     ## Rewards
 
     With ``d`` the UCAV-target distance and ``d_th`` the scenario's
@@ -114,6 +121,18 @@ class ExplorerEnv(gym.Env):
     ramps from 0 to -1 over the last cycle of travel (``v_max * tau``) before it, summed
     over the faces (a corner costs each face it is near). The range is
     ``[fdm_explorer.task.REWARD_MIN, 1]``.
+
+    Task options (the scenario's ``[task]`` table, :class:`~fdm_explorer.config.TaskConfig`;
+    the defaults are the paper's, and the shipped ``explorer-f16`` scenario sets them for
+    the F-16):
+
+    - ``terminal_penalty`` (0): subtracted from the reward of the step that ends the
+      episode ``out_of_bounds``, ``crashed`` or ``diverged``;
+    - ``boundary_shaping`` (``"cycle"``): ``"turn"`` ramps each face's term over the turn
+      radius at v_max and full overload (2.2 km for the F-16) and starts it earlier by the
+      room a turn at the current speed needs to come parallel to a face the aircraft is
+      flying toward (:mod:`fdm_explorer.task`);
+    - ``observation`` (``"paper"``): ``"aircraft"`` adds 7 values (above).
 
     ## Starting state
 
@@ -195,7 +214,8 @@ class ExplorerEnv(gym.Env):
         self.max_steps = self.sim.max_steps
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = spaces.Box(self.sim.task.obs_low, self.sim.task.obs_high,
-                                            shape=(OBS_SIZE,), dtype=np.float32)
+                                            shape=(self.sim.task.obs_size,),
+                                                   dtype=np.float32)
         self.render_mode = None
         # why step() must raise ResetNeeded, or None
         self._needs_reset: str | None = "ExplorerEnv.step before reset(): call reset() first"

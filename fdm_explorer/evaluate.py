@@ -16,6 +16,7 @@ from fdm_explorer.config import AircraftProfile, Scenario, check_fits, load_airc
 from fdm_explorer.env import DEFAULT_AIRCRAFT, build_scenario
 from fdm_explorer.policies import Policy, make_baseline
 from fdm_explorer.sim import TrackingSim
+from fdm_explorer.task import OBS_SIZES
 
 #: Episodes stepped together per back end.
 CHUNK = {"kinematic": 1024, "jsbsim": 8}
@@ -62,11 +63,27 @@ def initial_states(scenario: Scenario, profile: AircraftProfile, episodes: int,
     return {"ucav_pos": u_pos, "ucav_vel": u_vel, "target_pos": t_pos, "target_vel": t_vel}
 
 
+def check_policy_fits(policy: Policy, scenario: Scenario) -> None:
+    """One-line ``ValueError`` when a trained agent's observation size is not the one the
+    scenario's ``task.observation`` gives (a baseline reads the first 12 values of any)."""
+    want = getattr(policy, "obs_size", None)
+    have = OBS_SIZES[scenario.task.observation]
+    if want is not None and want != have:
+        layout = next((k for k, v in OBS_SIZES.items() if v == want), "?")
+        raise ValueError(
+            f"agent {getattr(policy, 'name', 'sac')!r} takes {want} observations (task."
+            f"observation = {layout!r}) but scenario {scenario.name!r} gives {have} "
+            f"({scenario.task.observation!r}): fly it with a scenario whose [task] "
+            f"observation is {layout!r} (e.g. --scenario "
+            f"{'explorer-f16' if layout == 'aircraft' else 'explorer'})")
+
+
 def run_episodes(policy: Policy, scenario: Scenario, profile: AircraftProfile,
                  dynamics: str, episodes: int, seed: int, *, record: int = 0,
                  chunk: int | None = None) -> tuple[list[dict[str, Any]], list[Trajectory]]:
     """Fly ``episodes`` episodes; returns their metrics and the trajectories of the first
     ``record`` of them. ``chunk`` episodes are stepped together (default per back end)."""
+    check_policy_fits(policy, scenario)
     starts = initial_states(scenario, profile, episodes, seed)
     chunk = chunk or CHUNK.get(dynamics, 8)
     results: list[dict[str, Any]] = []

@@ -103,7 +103,7 @@ def check_state(name: str, state: Any, n: int, mask: np.ndarray | None,
 class StepResult:
     """What one batched step returns; arrays have a leading axis ``n``."""
 
-    obs: np.ndarray          # (n, 12) float32
+    obs: np.ndarray          # (n, obs_size) float32
     reward: np.ndarray       # (n,)
     terminated: np.ndarray   # (n,) bool
     truncated: np.ndarray    # (n,) bool
@@ -131,7 +131,11 @@ class TrackingSim:
         self.task = TrackingTask(scenario.map, v_max_mps=profile.v_max_mps,
                                  target_speed_mps=self.target.speed_mps,
                                  capture_distance_m=ep.capture_distance_m,
-                                 tau_s=self.tau_s, n=n)
+                                 tau_s=self.tau_s, n=n, options=scenario.task,
+                                 n_f=profile.n_f, n_g=profile.n_g,
+                                 v_min_mps=profile.v_min_mps)
+        self.terminal_penalty = scenario.task.terminal_penalty
+        self.last_action = np.zeros((n, 3))  # the action of the last step (0 after a reset)
         self.stats = EpisodeStats(n, ep.capture_distance_m, self.tau_s, ep.success_hold_ratio)
         self.check_map = not (scenario.map.boundary == "clip" and self.ucav.can_clip)
         self.step_count = np.zeros(n, dtype=np.int64)
@@ -214,6 +218,7 @@ class TrackingSim:
         self.target.reset(t_pos, t_vel, self.rng, mask)
         self.stats.reset(mask)
         idx = slice(None) if mask is None else mask
+        self.last_action[idx] = 0.0
         self.step_count[idx] = 0
         self._started[idx] = True
         self._all_started = bool(self._started.all())
@@ -229,7 +234,7 @@ class TrackingSim:
 
     def _observe(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return self.task.observe(self.ucav.pos_m, self.ucav.vel_mps, self.target.pos_m,
-                                 self.target.vel_mps)
+                                 self.target.vel_mps, self.ucav.acc_mps2, self.last_action)
 
     # ---------------------------------------------------------------- step
 
@@ -252,7 +257,10 @@ class TrackingSim:
         status = self.ucav.status
         if self.check_map:
             self._flag_out_of_map(status)
+        self.last_action[:] = act
         obs, rel, dist, reward = self._observe()
+        if self.terminal_penalty:  # an episode ended out of bounds, crashed or diverged
+            reward[status != Status.OK] -= self.terminal_penalty
         # BHA: the command against the line of sight after the move (authors' code)
         self.stats.update(reward, dist, a_cmd, rel, act, self.ucav.nz, self.ucav.ny,
                           self.task.on_face)

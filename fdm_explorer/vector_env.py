@@ -64,7 +64,6 @@ from fdm_explorer.config import DYNAMICS, Scenario, load_aircraft
 from fdm_explorer.dynamics.base import ResetNeeded
 from fdm_explorer.env import DEFAULT_AIRCRAFT, build_scenario
 from fdm_explorer.sim import STATE_OPTIONS, TrackingSim, check_option_keys
-from fdm_explorer.task import OBS_SIZE
 
 #: Most sub-environments per back end: ~1.3 kB each for the point mass (1.3 GB), one
 #: ~0.5 MB FGFDMExec each for JSBSim (5 GB, and ~600 agent steps/s shared among them).
@@ -117,7 +116,8 @@ class ExplorerVectorEnv(VectorEnv):
         self.sim = TrackingSim(self.scenario, self.profile, dynamics, num_envs)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.single_observation_space = spaces.Box(self.sim.task.obs_low, self.sim.task.obs_high,
-                                                   shape=(OBS_SIZE,), dtype=np.float32)
+                                                   shape=(self.sim.task.obs_size,),
+                                                   dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.render_mode = None

@@ -415,11 +415,11 @@ def test_a_name_is_a_shipped_scenario_or_a_toml_path(name):
     """A name without ``.toml`` must be a shipped scenario; the error lists them."""
     with pytest.raises(ValueError) as exc:
         load_scenario(name)
-    assert "available: explorer, or the path of a .toml file" in one_line(exc)
+    assert "available: explorer, explorer-f16, or the path of a .toml file" in one_line(exc)
 
 
 @pytest.mark.parametrize("name", ["/tmp/f16", "../aircraft/f16", "canonical-ic"])
 def test_a_name_is_a_shipped_profile_or_a_toml_path(name):
     with pytest.raises(ValueError) as exc:
         load_aircraft(name)
-    assert "available: f16, paper-ucav, or the path of a .toml file" in one_line(exc)
+    assert "available: f16, f16-twin, paper-ucav, or the path of a .toml file" in one_line(exc)

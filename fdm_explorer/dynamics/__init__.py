@@ -15,7 +15,8 @@ def make_dynamics(name: str, n: int, scenario: Scenario, profile: AircraftProfil
     if name == "kinematic":
         return KinematicDynamics(n, tau, v_max_mps=profile.v_max_mps,
                                  v_min_mps=profile.v_min_mps, map_cfg=scenario.map,
-                                 clip=scenario.map.boundary == "clip")
+                                 clip=scenario.map.boundary == "clip",
+                                 envelope=profile.envelope)
     if name == "jsbsim":
         from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
 

@@ -27,6 +27,13 @@ Position update: the paper's ``Phi_CA`` moves the position by ``v_k tau + a tau^
 ``|a| tau^2 / 2``, under 11.3 m at level 3 with the paper's 8 g box). The project keeps
 the paper's form.
 
+A profile with a ``[kinematic]`` envelope (:class:`~fdm_explorer.config.KinematicEnvelope`,
+e.g. ``f16-twin``, the F-16's kinematic twin) first limits each command to what that
+aircraft can do (:func:`envelope_rows`): its load factor to ``n_max(v)``, its tangential
+specific force to what thrust and drag allow at that speed and load factor, and the
+acceleration then follows the limited command through a first-order lag. The paper's
+profile has none: the command goes to ``Phi_CA`` as it is.
+
 One call advances ``n`` independent aircraft (arrays of shape (n, 3)); a single
 environment is the case n = 1 of the same code.
 """
@@ -38,7 +45,7 @@ import math
 import numpy as np
 
 from fdm_explorer._jit import kernel
-from fdm_explorer.config import G_MPS2, MapConfig
+from fdm_explorer.config import G_MPS2, KinematicEnvelope, MapConfig
 from fdm_explorer.dynamics.base import Status
 from fdm_explorer.geometry import frame_of, z_from_h
 
@@ -62,7 +69,7 @@ class KinematicDynamics:
 
     def __init__(self, n: int, tau_s: float, *, v_max_mps: float | np.ndarray,
                  v_min_mps: float | np.ndarray = 0.0, map_cfg: MapConfig,
-                 clip: bool | None = None) -> None:
+                 clip: bool | None = None, envelope: KinematicEnvelope | None = None) -> None:
         if n < 1:
             raise ValueError(f"n = {n} aircraft: need at least 1")
         if not tau_s > 0:
@@ -83,6 +90,17 @@ class KinematicDynamics:
         self.status = np.zeros(n, dtype=np.int8)
         lim = (map_cfg.half_width_m, map_cfg.h_min_m, map_cfg.h_max_m)
         self._clip_lim = np.tile(lim if self.clip else (np.nan,) * 3, (n, 1))
+        self.envelope = envelope
+        if envelope is not None:
+            self._env_speed = np.array(envelope.speed_mps)
+            self._env_load = np.array(envelope.load_g)
+            self._env_nmax = np.array(envelope.n_max_g)
+            self._env_fmax = np.array(envelope.f_tan_max_mps2)
+            self._env_fmin = np.array(envelope.f_tan_min_mps2)
+            lag = envelope.response_lag_s
+            self._env_alpha = 1.0 if lag <= 0.0 else 1.0 - math.exp(-self.tau_s / lag)
+            self._a_reached = np.zeros((n, 3))  # the lagged acceleration [m/s^2]
+            self._a_env = np.zeros((n, 3))
 
     def check_start(self, pos_m: np.ndarray, vel_mps: np.ndarray,
                     rows: np.ndarray | None = None) -> None:
@@ -112,14 +130,85 @@ class KinematicDynamics:
         self.p_ec[idx, 2] = z_from_h(pos[:, 0], pos[:, 1], pos[:, 2], self.radius_m)
         self.vel_mps[idx] = vel
         self.acc_mps2[idx] = 0.0
+        if self.envelope is not None:
+            self._a_reached[idx] = 0.0  # straight flight
         self.nz[idx] = 1.0
         self.ny[idx] = 0.0
         self.status[idx] = Status.OK
 
     def step(self, accel_cmd_enu: np.ndarray) -> None:
+        if self.envelope is not None:
+            envelope_rows(accel_cmd_enu, self.vel_mps, self._env_speed, self._env_load,
+                          self._env_nmax, self._env_fmax, self._env_fmin, self._env_alpha,
+                          self._a_reached)
+            accel_cmd_enu = self._a_reached
         ca_step_rows(self.p_ec, self.vel_mps, self.acc_mps2, accel_cmd_enu, self.v_min,
                      self.v_max, self.tau_s, self.radius_m, self._clip_lim, self.pos_m,
                      self.nz, self.ny)
+
+
+@kernel
+def _interp_index(grid: np.ndarray, x: float) -> tuple[int, float]:
+    """``(i, w)`` with ``x ~ grid[i] (1 - w) + grid[i + 1] w``, clamped to the grid's ends."""
+    m = grid.shape[0]
+    if m == 1 or x <= grid[0]:
+        return 0, 0.0
+    if x >= grid[m - 1]:
+        return m - 2, 1.0
+    i = 0
+    while grid[i + 1] < x:
+        i += 1
+    return i, (x - grid[i]) / (grid[i + 1] - grid[i])
+
+
+@kernel
+def _bilinear(table: np.ndarray, i: int, wi: float, j: int, wj: float) -> float:
+    if table.shape[0] == 1:
+        i, wi = 0, 0.0
+    if table.shape[1] == 1:
+        j, wj = 0, 0.0
+    a = table[i, j] * (1.0 - wj) + (table[i, j + 1] * wj if wj > 0.0 else 0.0)
+    if wi <= 0.0:
+        return a
+    b = table[i + 1, j] * (1.0 - wj) + (table[i + 1, j + 1] * wj if wj > 0.0 else 0.0)
+    return a * (1.0 - wi) + b * wi
+
+
+@kernel
+def envelope_rows(a_cmd: np.ndarray, vel: np.ndarray, speeds: np.ndarray, loads: np.ndarray,
+                  n_max: np.ndarray, f_max: np.ndarray, f_min: np.ndarray, alpha: float,
+                  a_reached: np.ndarray) -> None:
+    """Row kernel of the envelope (module docstring): the command ``a_cmd`` (ENU [m/s^2])
+    limited to the load factor ``n_max(v)`` and the tangential specific force
+    ``[f_min(v, n), f_max(v, n)]``, then ``a_reached += alpha (limited - a_reached)``."""
+    for i in range(a_cmd.shape[0]):
+        vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        ax, ay, az = a_cmd[i, 0], a_cmd[i, 1], a_cmd[i, 2]
+        if speed > 0.0:
+            ux, uy, uz = vx / speed, vy / speed, vz / speed
+            # specific force f = a - g_vec, g_vec = (0, 0, -g): across and along the velocity
+            fx, fy, fz = ax, ay, az + G_MPS2
+            f_tan = fx * ux + fy * uy + fz * uz
+            px, py, pz = fx - f_tan * ux, fy - f_tan * uy, fz - f_tan * uz
+            n = math.sqrt(px * px + py * py + pz * pz) / G_MPS2
+            si, sw = _interp_index(speeds, speed)
+            m = speeds.shape[0]
+            n_top = n_max[si] * (1.0 - sw) + (n_max[si + 1] * sw if m > 1 and sw > 0.0 else 0.0)
+            if n > n_top and n > 0.0:
+                k = n_top / n
+                px, py, pz = px * k, py * k, pz * k
+                n = n_top
+            li, lw = _interp_index(loads, n)
+            hi = _bilinear(f_max, si, sw, li, lw)
+            lo = _bilinear(f_min, si, sw, li, lw)
+            f_tan = min(max(f_tan, lo), hi)
+            ax = px + f_tan * ux
+            ay = py + f_tan * uy
+            az = pz + f_tan * uz - G_MPS2
+        a_reached[i, 0] += alpha * (ax - a_reached[i, 0])
+        a_reached[i, 1] += alpha * (ay - a_reached[i, 1])
+        a_reached[i, 2] += alpha * (az - a_reached[i, 2])
 
 
 @kernel
