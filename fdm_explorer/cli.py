@@ -228,19 +228,19 @@ def _evaluate_all(args: argparse.Namespace, policies: Sequence[str],
 
     sc, _ = _resolve(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
-    runs: list[tuple[str, Any]] = [(name, None) for name in policies]
+    runs: list[tuple[str, str | None]] = [(name, None) for name in policies]
     if model is not None:
-        agent = _load_model(model)
-        runs.append((agent.name, agent))
+        agent = _load_model(model)  # checked here, before any worker starts
+        runs.append((agent.name, model))
     out = []
-    for name, policy in runs:
+    for name, path in runs:
         t0 = time.perf_counter()
         s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
                      episodes=args.episodes, seed=args.seed, scenario=args.scenario,
                      aircraft=args.aircraft, tau=args.tau, boundary=args.boundary,
-                     policy=policy)
+                     model=path, workers=args.workers)
         s["wall_s"] = round(time.perf_counter() - t0, 3)
-        if policy is not None:
+        if path is not None:
             s["model"] = model
         out.append(s)
     return out
@@ -366,7 +366,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     res = compare_dynamics(args.policies, scenario=args.scenario, level=args.level,
                            target=args.target, tau=args.tau, episodes=args.episodes,
-                           seed=args.seed, aircraft=args.aircraft, boundary=args.boundary)
+                           seed=args.seed, aircraft=args.aircraft, boundary=args.boundary,
+                           workers=args.workers)
     wall = time.perf_counter() - t0
     from fdm_explorer.plotting import plot_trajectories
 
@@ -399,7 +400,8 @@ TRAIN_FLAGS = {"dynamics": "dynamics", "level": "level", "target": "target",
                "scenario": "scenario", "boundary": "boundary", "aircraft": "aircraft",
                "tau": "cycle_s", "seed": "seed", "steps": "steps", "n_envs": "n_envs",
                "eval_every": "eval_every", "eval_episodes": "eval_episodes",
-               "checkpoint_every": "checkpoint_every", "stop_tracking": "stop_tracking"}
+               "checkpoint_every": "checkpoint_every", "stop_tracking": "stop_tracking",
+               "workers": "workers"}
 
 
 def _train_config(args: argparse.Namespace) -> Any:
@@ -580,6 +582,17 @@ def _scenario_options(p: argparse.ArgumentParser, ex: Scenario, *, episodes: int
                         "(default: %(default)s)")
 
 
+def _workers_option(p: argparse.ArgumentParser, what: str | None = None) -> None:
+    """``--workers N``: processes flying the episodes (the result does not depend on N)."""
+    from fdm_explorer.evaluate import MAX_WORKERS
+
+    p.add_argument("--workers", type=_int_in(1, MAX_WORKERS), default=None, metavar="N",
+                   help=(what or "processes flying the episodes") + "; the same seed gives "
+                        "the same episodes for any N; 1 flies in this process (default: "
+                        "every core, at most one per chunk of 8 episodes, for jsbsim; 1 for "
+                        "kinematic, whose batched core is fast already)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``fdm-explorer`` argument parser."""
     from fdm_explorer.config import load_scenario
@@ -622,12 +635,14 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a trained SAC agent to fly instead, a model .zip (SAC.save) such as "
                           "RUN_DIR/best_model.zip (no default)")
     _scenario_options(p, ex, episodes=100)
+    _workers_option(p)
     p.add_argument("--json", action="store_true",
                    help="print one JSON object instead of the table (default: off)")
     p.set_defaults(func=_cmd_evaluate)
 
     p = add("baselines", "evaluate every guidance policy, side by side")
     _scenario_options(p, ex, episodes=1000)
+    _workers_option(p)
     p.add_argument("--model", metavar="PATH", default=None,
                    help="also fly this trained SAC agent (model .zip) on the same episodes, "
                         "in the last column (default: none)")
@@ -646,6 +661,8 @@ def build_parser() -> argparse.ArgumentParser:
                         f"(default: {' '.join(COMPARE_POLICIES)})")
     _scenario_options(p, ex, episodes=200, dynamics=False, boundary_default="terminate",
                       aircraft_default="f16")
+    _workers_option(p, what="processes flying the JSBSim episodes (the kinematic ones fly "
+                            "in this process)")
     p.add_argument("--figure", default="out/compare_dynamics.png", metavar="PATH",
                    help="figure of one episode through both back ends, "
                         + "/".join(FIGURE_FORMATS) + " (default: %(default)s)")
@@ -748,6 +765,10 @@ def _train_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
                         "a new total")
     p.add_argument("--n-envs", type=_int_in(1, 4096), default=None,
                    help=f"episodes stepped together (default: {d.n_envs})")
+    p.add_argument("--workers", type=_int_in(1, 4096), default=None, metavar="N",
+                   help="processes stepping the --n-envs episodes, at most n_envs; worth it "
+                        "for jsbsim; the episodes depend on (seed, N) (default: "
+                        f"{d.workers}, in this process)")
     p.add_argument("--eval-every", type=_int_in(0, 10**9), default=None, metavar="STEPS",
                    help=f"held-out evaluation every STEPS steps, 0: none (default: "
                         f"{d.eval_every:,})")
@@ -786,6 +807,11 @@ def _say(message: object, prefix: str = "error") -> None:
     """One line on stderr."""
     text = " ".join(str(message).split())
     print(f"fdm-explorer: {prefix}: {text}", file=sys.stderr)
+
+
+def _is_worker_error(exc: BaseException) -> bool:
+    parallel = sys.modules.get("fdm_explorer.parallel")
+    return parallel is not None and isinstance(exc, parallel.WorkerError)
 
 
 def _is_jsbsim_error(exc: BaseException) -> bool:
@@ -830,6 +856,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         if _is_jsbsim_error(exc):
             _say(f"JSBSim: {exc}")
+        elif _is_worker_error(exc):
+            _say(exc)
         else:
             _say(f"{type(exc).__name__}: {exc} (a bug: rerun with {TRACEBACK_ENV}=1 for the "
                  "traceback and please report it)", prefix="internal error")

@@ -20,10 +20,9 @@ import numpy as np
 
 from fdm_explorer.config import AircraftProfile, Scenario
 from fdm_explorer.dynamics import make_dynamics
-from fdm_explorer.evaluate import Trajectory, resolve, run_episodes
+from fdm_explorer.evaluate import PolicySource, Trajectory, default_workers, resolve, run_episodes
 from fdm_explorer.geometry import frame_angles, local_to_constraint
 from fdm_explorer.metrics import summarize
-from fdm_explorer.policies import make_baseline
 
 BACKENDS = ("kinematic", "jsbsim")
 #: Times [s] at which the trajectory divergence is reported.
@@ -80,8 +79,13 @@ def setups(*, scenario: str | Scenario = "explorer", level: int | None = None,
 def compare_dynamics(policies: list[str], *, scenario: str | Scenario = "explorer",
                      level: int | None = None, target: str | None = None,
                      tau: float | None = None, episodes: int = 200, seed: int = 0,
-                     aircraft: str = "f16", boundary: str = "terminate") -> dict[str, Any]:
+                     aircraft: str = "f16", boundary: str = "terminate",
+                     workers: int | None = None) -> dict[str, Any]:
     """Fly every policy through both back ends; returns a JSON-ready result.
+
+    ``workers``: processes flying the JSBSim episodes (None: every core, at most one per
+    chunk); the kinematic back end flies in this process. The result is the same for
+    any ``workers``.
 
     ``level``, ``target`` and ``tau`` of ``None`` keep the scenario's. The result records
     what was flown: ``scenario``, ``level``, ``tau_s``, ``target``, ``boundary`` and, per
@@ -104,9 +108,11 @@ def compare_dynamics(policies: list[str], *, scenario: str | Scenario = "explore
         trajs: dict[str, list[Trajectory]] = {}
         for dyn in BACKENDS:
             sc, prof = runs[dyn]
-            policy = make_baseline(name, sc, prof, seed=seed)
-            eps, trs = run_episodes(policy, sc, prof, dyn, episodes, seed, record=episodes,
-                                    chunk=COMPARE_CHUNK)
+            w = 1 if dyn != "jsbsim" else workers or default_workers(dyn, episodes,
+                                                                      COMPARE_CHUNK)
+            eps, trs = run_episodes(PolicySource(baseline=name, seed=seed), sc, prof, dyn,
+                                    episodes, seed, record=episodes, chunk=COMPARE_CHUNK,
+                                    workers=w)
             s = summarize(eps)
             rms = np.mean([accel_error_rms(t) for t in trs], axis=0)
             per[dyn] = {

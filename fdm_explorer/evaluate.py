@@ -3,22 +3,94 @@
 The kinematic back end steps all episodes of a chunk as one batch (the vectorised core);
 the JSBSim back end runs small chunks of FDMs. The same seed gives the same initial
 states, whichever back end flies them.
+
+Workers: ``run_episodes(..., workers=N)`` splits the chunks into ``N`` contiguous ranges
+flown in ``N`` spawned processes (JSBSim and torch do not survive ``fork``); the results
+come back in episode order. Each chunk is independent of the others (its own simulator,
+random generator ``default_rng([seed, lo])`` and, for a baseline, its own policy seeded
+by :func:`chunk_policy_seed`), so a seed gives exactly the same episodes whatever ``N``.
+The policy reaches the workers as a :class:`PolicySource` (a baseline by name, a trained
+agent by model path). :func:`default_workers`: every core for JSBSim (~0.7 ms per agent
+step and FDM), one for the kinematic back end, whose batched numba core flies a whole
+chunk of 1024 episodes per call already.
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
+import signal
 from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
 from typing import Any
 
 import numpy as np
 
 from fdm_explorer.config import AircraftProfile, Scenario, check_fits, load_aircraft
 from fdm_explorer.env import DEFAULT_AIRCRAFT, build_scenario
+from fdm_explorer.parallel import MP_CONTEXT, WorkerError
 from fdm_explorer.policies import Policy, make_baseline
 from fdm_explorer.sim import TrackingSim
 
 #: Episodes stepped together per back end.
 CHUNK = {"kinematic": 1024, "jsbsim": 8}
+#: Most worker processes one evaluation may start.
+MAX_WORKERS = 256
+
+
+@dataclass(frozen=True)
+class PolicySource:
+    """A policy a worker process can build: a baseline ``baseline`` (by name, seeded per
+    chunk from ``seed``) or a trained agent (``model``, the path of an SB3 SAC zip)."""
+
+    baseline: str | None = None
+    model: str | None = None
+    seed: int | None = None
+    name: str | None = None
+
+    def __post_init__(self) -> None:
+        if (self.baseline is None) == (self.model is None):
+            raise ValueError("PolicySource needs exactly one of baseline (a name) or model "
+                             "(a path)")
+
+    def check(self, scenario: Scenario, profile: AircraftProfile) -> Policy:
+        """Build it once here, before any worker starts (one-line ``ValueError`` for an
+        unknown name or a bad model file); returns the policy of the first chunk."""
+        return self.build(scenario, profile, 0)
+
+    def build(self, scenario: Scenario, profile: AircraftProfile, lo: int) -> Policy:
+        """The policy flying the chunk that starts at episode ``lo``."""
+        if self.baseline is not None:
+            return make_baseline(self.baseline, scenario, profile,
+                                 seed=chunk_policy_seed(self.seed, lo))
+        from fdm_explorer.agents import AgentPolicy, load_agent
+
+        return AgentPolicy(load_agent(str(self.model)), name=self.name or "sac")
+
+
+def chunk_policy_seed(seed: int | None, lo: int) -> Any:
+    """Seed of a baseline's own random generator in the chunk starting at episode ``lo``:
+    ``seed`` for the first chunk (as one policy flying one chunk always had), ``[seed,
+    lo]`` after it; None stays None (fresh entropy)."""
+    if seed is None or lo == 0:
+        return seed
+    return [seed, lo]
+
+
+def default_workers(dynamics: str, episodes: int, chunk: int | None = None) -> int:
+    """Every core for JSBSim (at most one per chunk), 1 for the kinematic back end."""
+    if dynamics != "jsbsim":
+        return 1
+    chunks = -(-episodes // (chunk or CHUNK.get(dynamics, 8)))
+    return max(1, min(os.cpu_count() or 1, chunks))
+
+
+def check_workers(workers: Any, flag: str = "workers") -> int:
+    """``workers`` as an int in [1, :data:`MAX_WORKERS`]; one-line ``ValueError`` else."""
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) \
+            or not 1 <= workers <= MAX_WORKERS:
+        raise ValueError(f"{flag} = {workers!r} must be an integer in [1, {MAX_WORKERS}]")
+    return int(workers)
 
 
 @dataclass
@@ -62,49 +134,168 @@ def initial_states(scenario: Scenario, profile: AircraftProfile, episodes: int,
     return {"ucav_pos": u_pos, "ucav_vel": u_vel, "target_pos": t_pos, "target_vel": t_vel}
 
 
-def run_episodes(policy: Policy, scenario: Scenario, profile: AircraftProfile,
-                 dynamics: str, episodes: int, seed: int, *, record: int = 0,
-                 chunk: int | None = None) -> tuple[list[dict[str, Any]], list[Trajectory]]:
-    """Fly ``episodes`` episodes; returns their metrics and the trajectories of the first
-    ``record`` of them. ``chunk`` episodes are stepped together (default per back end)."""
-    starts = initial_states(scenario, profile, episodes, seed)
-    chunk = chunk or CHUNK.get(dynamics, 8)
+def _fly_range(policy: Policy | PolicySource, scenario: Scenario, profile: AircraftProfile,
+               dynamics: str, starts: dict[str, np.ndarray], seed: int, lo_range: int,
+               hi_range: int, chunk: int, record: int
+               ) -> tuple[list[dict[str, Any]], list[Trajectory]]:
+    """Fly the chunks of episodes ``lo_range .. hi_range - 1`` (chunk-aligned); record the
+    first ``record`` episodes of the whole run that fall in the range."""
     results: list[dict[str, Any]] = []
     trajs: list[Trajectory] = []
-    for lo in range(0, episodes, chunk):
-        hi = min(lo + chunk, episodes)
+    agent: Policy | None = None
+    for lo in range(lo_range, hi_range, chunk):
+        hi = min(lo + chunk, hi_range)
         n = hi - lo
+        if not isinstance(policy, PolicySource):
+            pol = policy
+        elif policy.baseline is not None:
+            pol = policy.build(scenario, profile, lo)
+        else:  # a trained agent: loaded once per range
+            agent = agent or policy.build(scenario, profile, lo)
+            pol = agent
         sim = TrackingSim(scenario, profile, dynamics, n)
         obs = sim.reset(np.random.default_rng([seed, lo]),
                         ucav_state=(starts["ucav_pos"][lo:hi], starts["ucav_vel"][lo:hi]),
                         target_state=(starts["target_pos"][lo:hi], starts["target_vel"][lo:hi]))
         rec = [Trajectory() for _ in range(max(0, min(record - lo, n)))]
         done: dict[int, dict[str, Any]] = {}
-        while len(done) < n:
-            action = policy.act(obs)
-            vel_before = sim.ucav.vel_mps.copy() if rec else None
-            res = sim.step(action)
-            for j, tr in enumerate(rec):
-                if j in done:
-                    continue
-                tr.time_s.append(float(sim.step_count[j] * sim.tau_s))
-                tr.ucav_pos_m.append(sim.ucav.pos_m[j].copy())
-                tr.target_pos_m.append(sim.target.pos_m[j].copy())
-                tr.distance_m.append(float(res.distance_m[j]))
-                tr.accel_cmd_enu.append(res.accel_cmd_enu[j].copy())
-                tr.accel_enu.append(sim.ucav.acc_mps2[j].copy())
-                tr.vel_before_mps.append(vel_before[j])
-                tr.nz.append(float(sim.ucav.nz[j]))
-            for i, m in res.episode_metrics.items():
-                done.setdefault(i, m)
-            obs = res.obs
+        try:
+            while len(done) < n:
+                action = pol.act(obs)
+                vel_before = sim.ucav.vel_mps.copy() if rec else None
+                res = sim.step(action)
+                for j, tr in enumerate(rec):
+                    if j in done:
+                        continue
+                    tr.time_s.append(float(sim.step_count[j] * sim.tau_s))
+                    tr.ucav_pos_m.append(sim.ucav.pos_m[j].copy())
+                    tr.target_pos_m.append(sim.target.pos_m[j].copy())
+                    tr.distance_m.append(float(res.distance_m[j]))
+                    tr.accel_cmd_enu.append(res.accel_cmd_enu[j].copy())
+                    tr.accel_enu.append(sim.ucav.acc_mps2[j].copy())
+                    tr.vel_before_mps.append(vel_before[j])
+                    tr.nz.append(float(sim.ucav.nz[j]))
+                for i, m in res.episode_metrics.items():
+                    done.setdefault(i, m)
+                obs = res.obs
+        finally:
+            close = getattr(sim.ucav, "close", None)
+            if close is not None:
+                close()
         results.extend(done[i] for i in range(n))
         for j, tr in enumerate(rec):
             tr.metrics = done[j]
         trajs.extend(rec)
-        close = getattr(sim.ucav, "close", None)
-        if close is not None:
-            close()
+    return results, trajs
+
+
+def split_ranges(episodes: int, chunk: int, workers: int) -> list[tuple[int, int]]:
+    """``workers`` (at most one per chunk) contiguous, chunk-aligned episode ranges
+    ``(lo, hi)`` covering ``0 .. episodes - 1``, as even as whole chunks allow."""
+    chunks = -(-episodes // chunk)
+    k = max(1, min(workers, chunks))
+    bounds = [round(i * chunks / k) for i in range(k + 1)]
+    return [(bounds[i] * chunk, min(bounds[i + 1] * chunk, episodes)) for i in range(k)]
+
+
+def _worker_main(conn: Connection, args: tuple[Any, ...]) -> None:
+    """A worker process: fly its range, send ``("ok", results, trajs)`` or
+    ``("error", one line)``. Ctrl-C is the parent's to handle (it ends the workers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        policy = args[0]
+        if isinstance(policy, PolicySource) and policy.model is not None:
+            import torch
+
+            torch.set_num_threads(1)  # one process per core already
+        conn.send(("ok", *_fly_range(*args)))
+    except BaseException as exc:  # noqa: BLE001 (reported to the parent, one line)
+        text = " ".join(str(exc).split())
+        conn.send(("error", f"{type(exc).__name__}: {text}"))
+    finally:
+        conn.close()
+
+
+def _run_workers(tasks: list[tuple[Any, ...]], ranges: list[tuple[int, int]]
+                 ) -> list[tuple[list[dict[str, Any]], list[Trajectory]]]:
+    """Run one spawned process per task; their results in task order. The first failure
+    (or Ctrl-C in the parent) terminates the others and raises :class:`WorkerError`
+    (``KeyboardInterrupt``)."""
+    ctx = mp.get_context(MP_CONTEXT)
+    procs: list[Any] = []
+    conns: dict[Connection, int] = {}
+    out: dict[int, tuple[list[dict[str, Any]], list[Trajectory]]] = {}
+    try:
+        for k, task in enumerate(tasks):
+            parent, child = ctx.Pipe(duplex=False)
+            p = ctx.Process(target=_worker_main, args=(child, task), daemon=True,
+                            name=f"fdm-explorer-eval-{k}")
+            p.start()
+            child.close()
+            procs.append(p)
+            conns[parent] = k
+        while conns:
+            for c in wait(list(conns)):
+                k = conns.pop(c)  # type: ignore[call-overload]
+                lo, hi = ranges[k]
+                what = f"evaluation worker {k + 1} of {len(tasks)} (episodes {lo}-{hi - 1})"
+                try:
+                    msg = c.recv()
+                except EOFError:
+                    procs[k].join(5.0)
+                    raise WorkerError(f"{what} died (exit code {procs[k].exitcode})") from None
+                finally:
+                    c.close()
+                if msg[0] != "ok":
+                    raise WorkerError(f"{what} failed: {msg[1]}")
+                out[k] = (msg[1], msg[2])
+    finally:
+        for p in procs:
+            if p.is_alive() and len(out) < len(tasks):
+                p.terminate()
+        for p in procs:
+            p.join(10.0)
+            if p.is_alive():
+                p.kill()
+                p.join()
+        for c in conns:
+            c.close()
+    return [out[k] for k in range(len(tasks))]
+
+
+def run_episodes(policy: Policy | PolicySource, scenario: Scenario, profile: AircraftProfile,
+                 dynamics: str, episodes: int, seed: int, *, record: int = 0,
+                 chunk: int | None = None, workers: int = 1
+                 ) -> tuple[list[dict[str, Any]], list[Trajectory]]:
+    """Fly ``episodes`` episodes; returns their metrics and the trajectories of the first
+    ``record`` of them. ``chunk`` episodes are stepped together (default per back end).
+
+    ``workers`` > 1 flies contiguous chunk-aligned ranges in that many spawned processes
+    (at most one per chunk); ``policy`` must then be a :class:`PolicySource`. A
+    :class:`PolicySource` gives the same episodes whatever ``workers``; it is checked
+    here before any worker starts."""
+    workers = check_workers(workers)
+    starts = initial_states(scenario, profile, episodes, seed)
+    chunk = chunk or CHUNK.get(dynamics, 8)
+    ranges = split_ranges(episodes, chunk, workers)
+    if isinstance(policy, PolicySource):
+        built = policy.check(scenario, profile)
+        if len(ranges) == 1 and policy.model is not None:
+            policy = built  # in-process: the agent checked is the agent flown
+    elif len(ranges) > 1:
+        raise ValueError(f"workers = {workers} needs a PolicySource (a baseline name or a "
+                         f"model path) that each process can build, not a "
+                         f"{type(policy).__name__} object")
+    if len(ranges) == 1:
+        return _fly_range(policy, scenario, profile, dynamics, starts, seed, 0, episodes,
+                          chunk, record)
+    tasks = [(policy, scenario, profile, dynamics, starts, seed, lo, hi, chunk, record)
+             for lo, hi in ranges]
+    results: list[dict[str, Any]] = []
+    trajs: list[Trajectory] = []
+    for eps, trs in _run_workers(tasks, ranges):
+        results.extend(eps)
+        trajs.extend(trs)
     return results, trajs
 
 
@@ -112,22 +303,42 @@ def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None
              target: str | None = None, episodes: int = 100, seed: int = 0,
              scenario: str | Scenario = "explorer", aircraft: str | None = None,
              tau: float | None = None, boundary: str | None = None,
-             policy: Policy | None = None) -> dict[str, Any]:
-    """Evaluate a baseline (by name) or a given ``policy`` and return the summary dict.
+             policy: Policy | None = None, model: str | None = None,
+             workers: int | None = None) -> dict[str, Any]:
+    """Evaluate a baseline (by name), a trained agent (``model``, the path of its zip,
+    loaded in each worker) or a given ``policy`` object (flown in this process) and
+    return the summary dict.
 
     ``level``, ``target``, ``tau`` and ``boundary`` of ``None`` keep the scenario's (see
-    :func:`~fdm_explorer.env.build_scenario`). The summary records what was flown:
-    ``scenario``, ``dynamics``, ``aircraft``, ``level``, ``tau_s``, ``target``,
-    ``boundary`` (the map rule actually used) and ``seed``.
+    :func:`~fdm_explorer.env.build_scenario`). ``workers``: processes flying the episodes
+    (None: :func:`default_workers`; a ``policy`` object always flies in this process).
+    The summary records what was flown: ``scenario``, ``dynamics``, ``aircraft``,
+    ``level``, ``tau_s``, ``target``, ``boundary`` (the map rule actually used), ``seed``
+    and ``workers`` (the processes used).
     """
     from fdm_explorer.metrics import summarize
 
     sc, prof = resolve(dynamics, level, target, tau, aircraft, scenario, boundary)
-    pol = policy or make_baseline(policy_name, sc, prof, seed=seed)
-    eps, _ = run_episodes(pol, sc, prof, dynamics, episodes, seed)
+    source: Policy | PolicySource
+    if policy is not None:
+        source = policy
+        if workers not in (None, 1):
+            raise ValueError(f"workers = {workers!r}: a policy object flies in this process "
+                             "(give a baseline name or a model path for more workers)")
+        workers = 1
+    elif model is not None:
+        source = PolicySource(model=str(model), name=policy_name)
+    else:
+        source = PolicySource(baseline=policy_name, seed=seed)
+    chunk = CHUNK.get(dynamics, 8)
+    if workers is None:
+        workers = default_workers(dynamics, episodes, chunk)
+    workers = check_workers(workers)
+    used = len(split_ranges(episodes, chunk, workers))
+    eps, _ = run_episodes(source, sc, prof, dynamics, episodes, seed, workers=workers)
     summary = summarize(eps)
     summary.update({"policy": policy_name, "scenario": sc.name, "dynamics": dynamics,
                     "level": sc.episode.level, "tau_s": sc.episode.cycle_s,
                     "target": sc.target.model, "boundary": sc.map.boundary, "seed": seed,
-                    "aircraft": prof.name})
+                    "aircraft": prof.name, "workers": used})
     return summary

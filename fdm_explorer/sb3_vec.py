@@ -8,6 +8,9 @@ terminated | truncated`` and a list of per-env ``info`` dicts, and an ending epi
 info carries ``terminal_observation``, ``TimeLimit.truncated`` (so the time limit is
 bootstrapped, not treated as a terminal state) and Monitor's ``episode`` record
 (``r``, ``l``, ``t``) beside the project's ``episode_metrics``.
+
+``SB3VecEnv.make(n, workers=k)`` with ``k`` > 1 steps the n envs in ``k`` processes
+(:class:`~fdm_explorer.parallel.ParallelVectorEnv`, same interface): worth it for JSBSim.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
+from fdm_explorer.parallel import ParallelVectorEnv
 from fdm_explorer.vector_env import ExplorerVectorEnv
 
 
@@ -32,7 +36,7 @@ class SB3VecEnv(VecEnv):
     batch. ``get_attr``/``env_method`` reach the one underlying vector env.
     """
 
-    def __init__(self, env: ExplorerVectorEnv) -> None:
+    def __init__(self, env: ExplorerVectorEnv | ParallelVectorEnv) -> None:
         if env.autoreset_mode != AutoresetMode.SAME_STEP:
             raise ValueError(f"SB3VecEnv needs autoreset_mode SAME_STEP, got "
                              f"{env.autoreset_mode}")
@@ -42,9 +46,28 @@ class SB3VecEnv(VecEnv):
         super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
 
     @classmethod
-    def make(cls, num_envs: int, **env_kwargs: Any) -> SB3VecEnv:
-        """Build the vector env with ``ExplorerVectorEnv``'s keyword arguments."""
-        return cls(ExplorerVectorEnv(num_envs=num_envs, **env_kwargs))
+    def make(cls, num_envs: int, workers: int = 1, **env_kwargs: Any) -> SB3VecEnv:
+        """Build the vector env with ``ExplorerVectorEnv``'s keyword arguments, in this
+        process (``workers`` 1) or split over ``workers`` processes."""
+        if workers == 1:
+            return cls(ExplorerVectorEnv(num_envs=num_envs, **env_kwargs))
+        return cls(ParallelVectorEnv(num_envs, workers=workers, **env_kwargs))
+
+    def rng_state(self) -> Any:
+        """The episode random generator's state (a list, one per worker, when parallel)."""
+        if isinstance(self.env, ParallelVectorEnv):
+            return self.env.get_rng_states()
+        return self.env._rng.bit_generator.state
+
+    def set_rng_state(self, state: Any) -> None:
+        """Restore :meth:`rng_state`; one-line ``ValueError`` if it is of another layout."""
+        if isinstance(self.env, ParallelVectorEnv):
+            self.env.set_rng_states(state)
+        elif isinstance(state, dict):
+            self.env._rng.bit_generator.state = state
+        else:
+            raise ValueError("the checkpoint's env RNG states are of a parallel env: resume "
+                             "with its workers")
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0]

@@ -94,6 +94,7 @@ class TrainConfig:
     net_arch: tuple[int, ...] = (128, 128)
     activation: str = "relu"
     torch_threads: int = 1  # 0: torch's default (all cores); 1 is robust on a shared CPU
+    workers: int = 1  # processes stepping the n_envs envs (1: in-process; >1 for jsbsim)
     # evaluation, checkpoints, logs
     eval_every: int = 20_000  # environment steps; 0: no periodic evaluation
     eval_episodes: int = 200
@@ -139,7 +140,8 @@ _INT_RANGES = {  # name: (low, high)
     "level": (int(min(LEVELS)), int(max(LEVELS))), "seed": (0, 2**32 - 1), "steps": (1, MAX_STEPS),
     "n_envs": (1, 4096), "buffer_size": (1, 10**8), "learning_starts": (0, MAX_STEPS),
     "batch_size": (1, 65_536), "train_freq": (1, 10**6), "gradient_steps": (1, 10**4),
-    "torch_threads": (0, 1024), "eval_every": (0, MAX_STEPS), "eval_episodes": (1, 100_000),
+    "torch_threads": (0, 1024), "workers": (1, 4096), "eval_every": (0, MAX_STEPS),
+    "eval_episodes": (1, 100_000),
     "eval_seed": (0, 2**63 - 1), "checkpoint_every": (0, MAX_STEPS),
     "log_every": (1, MAX_STEPS),
 }
@@ -198,6 +200,9 @@ def check_config(cfg: TrainConfig) -> None:
     if cfg.buffer_size < cfg.n_envs:
         raise _bad("buffer_size", cfg.buffer_size, f"is smaller than n_envs {cfg.n_envs} "
                    "(SB3 keeps buffer_size / n_envs steps of each env)")
+    if cfg.workers > cfg.n_envs:
+        raise _bad("workers", cfg.workers, f"is more than n_envs {cfg.n_envs} (each worker "
+                   "process steps at least one env)")
     if cfg.batch_size > cfg.buffer_size:
         raise _bad("batch_size", cfg.batch_size, f"is larger than buffer_size "
                    f"{cfg.buffer_size}")
@@ -356,7 +361,7 @@ def _rng_states(model: Any, env: Any) -> dict[str, Any]:
     return {"python": random.getstate(), "numpy": np.random.get_state(),  # noqa: NPY002 (SB3 seeds it)
             "torch": torch.get_rng_state(),
             "action_space": model.action_space.np_random.bit_generator.state,
-            "env": env.env._rng.bit_generator.state}
+            "env": env.rng_state()}
 
 
 def _restore_rng_states(states: dict[str, Any], model: Any, env: Any) -> None:
@@ -366,7 +371,7 @@ def _restore_rng_states(states: dict[str, Any], model: Any, env: Any) -> None:
     np.random.set_state(states["numpy"])  # noqa: NPY002
     torch.set_rng_state(states["torch"])
     model.action_space.np_random.bit_generator.state = states["action_space"]
-    env.env._rng.bit_generator.state = states["env"]
+    env.set_rng_state(states["env"])
 
 
 def write_checkpoint(run_dir: Path, model: Any, env: Any, state: dict[str, Any]) -> Path:
@@ -448,12 +453,15 @@ def _versions() -> dict[str, str]:
 
 
 def make_env(cfg: TrainConfig, num_envs: int | None = None) -> Any:
-    """The training vector env of ``cfg`` as an SB3 ``VecEnv``."""
+    """The training vector env of ``cfg`` as an SB3 ``VecEnv``: ``cfg.workers`` processes
+    (1: this one) step its envs. Episodes are deterministic for a (seed, workers) pair and
+    differ between worker counts (see :mod:`fdm_explorer.parallel`)."""
     from fdm_explorer.sb3_vec import SB3VecEnv
 
-    return SB3VecEnv.make(num_envs or cfg.n_envs, dynamics=cfg.dynamics, level=cfg.level,
-                          target=cfg.target, tau=cfg.cycle_s, aircraft=cfg.aircraft,
-                          scenario=cfg.scenario, boundary=cfg.boundary)
+    n = num_envs or cfg.n_envs
+    return SB3VecEnv.make(n, workers=min(cfg.workers, n), dynamics=cfg.dynamics,
+                          level=cfg.level, target=cfg.target, tau=cfg.cycle_s,
+                          aircraft=cfg.aircraft, scenario=cfg.scenario, boundary=cfg.boundary)
 
 
 def _policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
