@@ -28,7 +28,7 @@ import numpy as np
 
 from fdm_explorer.config import AircraftProfile, Scenario, check_fits, load_aircraft
 from fdm_explorer.env import DEFAULT_AIRCRAFT, build_scenario
-from fdm_explorer.parallel import MP_CONTEXT, WorkerError
+from fdm_explorer.parallel import MP_CONTEXT, WorkerError, sigint_ignored
 from fdm_explorer.policies import Policy, make_baseline
 from fdm_explorer.sim import TrackingSim
 
@@ -230,7 +230,8 @@ def _run_workers(tasks: list[tuple[Any, ...]], ranges: list[tuple[int, int]]
             parent, child = ctx.Pipe(duplex=False)
             p = ctx.Process(target=_worker_main, args=(child, task), daemon=True,
                             name=f"fdm-explorer-eval-{k}")
-            p.start()
+            with sigint_ignored():
+                p.start()
             child.close()
             procs.append(p)
             conns[parent] = k

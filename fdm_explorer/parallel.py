@@ -21,6 +21,9 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -41,6 +44,21 @@ _MASKED = ("episode_metrics", "final_obs")
 
 class WorkerError(RuntimeError):
     """A worker process failed or died (one line, naming it)."""
+
+
+@contextmanager
+def sigint_ignored() -> Iterator[None]:
+    """Ignore Ctrl-C while worker processes start, so that they start ignoring it (an
+    ignored signal stays ignored across exec; Python then installs no handler): a Ctrl-C
+    is the parent's to handle, which ends the workers. Only in the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def worker_seed(seed: int | None, k: int) -> Any:
@@ -141,7 +159,8 @@ class ParallelVectorEnv:
                 parent, child = ctx.Pipe()
                 p = ctx.Process(target=_worker, args=(child, hi - lo, env_kwargs),
                                 daemon=True, name=f"fdm-explorer-env-{k}")
-                p.start()
+                with sigint_ignored():
+                    p.start()
                 child.close()
                 self._conns.append(parent)
                 self._procs.append(p)

@@ -2,11 +2,25 @@
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
+import time
+
 import numpy as np
 import pytest
 
 from fdm_explorer import evaluate as evaluate_module
-from fdm_explorer.evaluate import evaluate, initial_states, resolve, run_episodes
+from fdm_explorer.config import load_scenario
+from fdm_explorer.evaluate import (
+    PolicySource,
+    WorkerError,
+    default_workers,
+    evaluate,
+    initial_states,
+    resolve,
+    run_episodes,
+    split_ranges,
+)
 from fdm_explorer.policies import make_baseline
 
 SUMMARY_KEYS = ("capture_rate", "tracking_success_rate", "hold_ratio", "mean_distance_m", "mar",
@@ -114,3 +128,98 @@ def test_evaluate_summary():
     assert 0.0 <= s["capture_rate"] <= 1.0 and 0.0 <= s["bha_mean"] <= 1.0
     assert evaluate("pursuit", level=1, target="straight", episodes=8, seed=4) == s
     assert evaluate("pursuit", level=1, target="straight", episodes=8, seed=5) != s
+
+
+# ------------------------------------------------------------------ worker processes
+
+SHORT = load_scenario("explorer").replace(episode={"duration_s": 8.0})
+
+
+class FailingSource(PolicySource):
+    """A baseline that fails in the chunk starting at episode ``fail_at`` (in a worker)."""
+
+    fail_at: int = 4
+    how: str = "raise"
+
+    def build(self, scenario, profile, lo):
+        if lo == self.fail_at:
+            if self.how == "exit":
+                os._exit(3)
+            raise RuntimeError("FGFDMExec: boom at chunk")
+        return super().build(scenario, profile, lo)
+
+
+@pytest.mark.parametrize("dynamics", ["kinematic", "jsbsim"])
+def test_workers_fly_exactly_the_same_episodes(dynamics):
+    """workers=1 and workers=2 give identical per-episode metrics and trajectories (a
+    random policy: each chunk seeds its own) in episode order."""
+    sc, prof = resolve(dynamics, scenario=SHORT, level=3)
+    src = PolicySource(baseline="random", seed=11)
+    one, tr1 = run_episodes(src, sc, prof, dynamics, 10, 11, chunk=4, record=6, workers=1)
+    two, tr2 = run_episodes(src, sc, prof, dynamics, 10, 11, chunk=4, record=6, workers=2)
+    assert len(one) == 10 and one == two
+    assert len({m["episode_return"] for m in one}) > 1
+    assert len(tr1) == len(tr2) == 6
+    for a, b in zip(tr1, tr2, strict=True):
+        for key, value in a.arrays().items():
+            np.testing.assert_array_equal(value, b.arrays()[key])
+        assert a.metrics == b.metrics
+    # the episodes of a chunk are those of that chunk flown alone
+    sc4 = run_episodes(src, sc, prof, dynamics, 10, 11, chunk=4, workers=3)[0]
+    assert sc4 == one
+
+
+def test_split_ranges_are_chunk_aligned_and_cover_all():
+    assert split_ranges(64, 8, 2) == [(0, 32), (32, 64)]
+    assert split_ranges(10, 4, 2) == [(0, 8), (8, 10)]
+    assert split_ranges(10, 4, 8) == [(0, 4), (4, 8), (8, 10)]
+    assert split_ranges(3, 8, 4) == [(0, 3)]
+
+
+def test_default_workers():
+    cores = os.cpu_count() or 1
+    assert default_workers("kinematic", 10_000) == 1
+    assert default_workers("jsbsim", 100) == min(cores, 13)
+    assert default_workers("jsbsim", 8) == 1
+
+
+def test_evaluate_with_workers_keeps_its_summary():
+    base = {"dynamics": "jsbsim", "scenario": SHORT, "level": 3, "episodes": 12, "seed": 2}
+    one = evaluate("pn", **base, workers=1)
+    two = evaluate("pn", **base, workers=2)
+    assert one.pop("workers") == 1 and two.pop("workers") == 2
+    assert one == two and "nz_max_abs" in one and "terminations" in one
+
+
+def test_bad_workers_and_policy_objects_are_one_line():
+    sc, prof = resolve("kinematic", level=1)
+    for bad in (0, -1, 1.5, True, 10**6):
+        with pytest.raises(ValueError, match=r"workers = .* must be an integer in \[1, 256\]"):
+            run_episodes(PolicySource(baseline="pn"), sc, prof, "kinematic", 4, 0, workers=bad)
+    pol = make_baseline("pn", sc, prof)
+    with pytest.raises(ValueError, match="needs a PolicySource"):
+        run_episodes(pol, sc, prof, "kinematic", 4, 0, chunk=2, workers=2)
+    with pytest.raises(ValueError, match="policy object flies in this process"):
+        evaluate("pn", policy=pol, workers=2)
+    with pytest.raises(ValueError, match="greedy"):  # checked before any worker starts
+        run_episodes(PolicySource(baseline="greedy"), sc, prof, "kinematic", 4, 0, chunk=2,
+                     workers=2)
+    with pytest.raises(ValueError, match="exactly one of"):
+        PolicySource()
+
+
+@pytest.mark.parametrize("how, words", [("raise", ["failed", "RuntimeError",
+                                                   "FGFDMExec: boom at chunk"]),
+                                        ("exit", ["died", "exit code 3"])])
+def test_a_failing_worker_ends_the_run_in_one_line(how, words):
+    sc, prof = resolve("kinematic", level=1)
+    src = FailingSource(baseline="pn")
+    object.__setattr__(src, "how", how)
+    t0 = time.perf_counter()
+    with pytest.raises(WorkerError) as err:
+        run_episodes(src, sc, prof, "kinematic", 40, 0, chunk=4, workers=2)
+    text = str(err.value)
+    assert "evaluation worker 1 of 2 (episodes 0-19)" in text and "\n" not in text
+    assert all(w in text for w in words), text
+    assert time.perf_counter() - t0 < 30
+    assert not [p for p in mp.active_children() if p.name.startswith("fdm-explorer")]
