@@ -19,6 +19,7 @@ import pytest
 import fdm_explorer
 from fdm_explorer import cli
 from fdm_explorer.cli import main
+from fdm_explorer.parallel import WorkerError
 from fdm_explorer.policies import BASELINES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,6 +76,35 @@ def test_jsbsim_records_the_rule_it_flies(tmp_path, capsys):
                  "--scenario", short_scenario(tmp_path), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     assert (s["dynamics"], s["aircraft"], s["boundary"]) == ("jsbsim", "f16", "terminate")
+
+
+def test_evaluate_workers_keep_the_json(tmp_path, capsys):
+    """``--workers`` changes nothing but the ``workers`` key: the same figures, every key
+    (nz_max_abs, terminations...) kept."""
+    args = ["evaluate", "--dynamics", "jsbsim", "--episodes", "16", "--scenario",
+            short_scenario(tmp_path), "--json"]
+    got = {}
+    for w in ("1", "2"):
+        assert main([*args, "--policy", "random", "--workers", w]) == 0
+        got[w] = json.loads(capsys.readouterr().out)
+    assert (got["1"].pop("workers"), got["2"].pop("workers")) == (1, 2)
+    got["1"].pop("wall_s"), got["2"].pop("wall_s")
+    assert got["1"] == got["2"] and "nz_max_abs" in got["1"] and "terminations" in got["1"]
+
+
+@pytest.mark.slow
+def test_evaluate_workers_load_the_model_by_path(tmp_path, capsys):
+    """A trained agent reaches the workers by its path (each loads torch: seconds)."""
+    args = ["evaluate", "--dynamics", "jsbsim", "--episodes", "16", "--scenario",
+            short_scenario(tmp_path), "--json"]
+    model = ROOT / "data" / "agents" / "sac-kinematic-level3.zip"  # spaces fit both
+    runs = []
+    for w in ("1", "2"):
+        assert main([*args, "--model", str(model), "--workers", w]) == 0
+        runs.append(json.loads(capsys.readouterr().out))
+    assert [r["workers"] for r in runs] == [1, 2] and runs[0]["model"] == str(model)
+    for key in ("mar", "mean_distance_m", "terminations", "nz_max_abs"):
+        assert runs[0][key] == runs[1][key], key
 
 
 def test_evaluate_table(capsys):
@@ -229,11 +259,20 @@ BAD_INPUT = {
                            ["--json-out", "is a directory"]),
     "json-out not writable": (["compare-dynamics", "--json-out", "/sys/fdm/x.json"],
                               ["--json-out", "cannot be written"]),
+    "workers 0": (["evaluate", "--policy", "pn", "--dynamics", "jsbsim", "--workers", "0"],
+                  ["--workers", "0", "[1, 256]"]),
+    "workers word": (["baselines", "--workers", "all"], ["--workers", "'all'"]),
+    "workers compare": (["compare-dynamics", "--workers", "999"], ["--workers", "999"]),
+    "train workers > n_envs": (["train", "--dynamics", "jsbsim", "--n-envs", "4", "--workers",
+                                "5", "--run-dir", "{tmp}/run"],
+                               ["workers = 5", "n_envs 4"]),
+    "train workers 0": (["train", "--workers", "0", "--run-dir", "{tmp}/run"],
+                        ["--workers", "0"]),
 }
 #: One case of each kind, run through the console script in a subprocess.
 SUBPROCESS_CASES = ("unknown choice", "episodes 0", "jsbsim work", "seed negative", "tau tiny",
                     "jsbsim clip", "markdown and json", "figure directory",
-                    "figure not writable")
+                    "figure not writable", "workers 0", "train workers > n_envs")
 
 
 def fill(argv: list[str], tmp: Path) -> list[str]:
@@ -320,6 +359,46 @@ def test_console_script_interrupt(tmp_path):
     assert err.strip().splitlines() == ["fdm-explorer: interrupted"], err
 
 
+def _children(pid: int) -> list[int]:
+    """Process ids whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_console_script_interrupt_stops_the_workers(tmp_path):
+    """Ctrl-C during a JSBSim evaluation with 2 workers: one line, status 130, and the
+    worker processes are gone."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
+        "PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", "evaluate", "--policy",
+                             "pn", "--dynamics", "jsbsim", "--episodes", "400", "--workers",
+                             "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=tmp_path)
+    deadline = time.time() + 30
+    workers: list[int] = []
+    while time.time() < deadline and len(workers) < 2:
+        time.sleep(0.2)
+        workers = [c for c in _children(proc.pid)
+                   if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text(errors="replace")]
+    assert len(workers) >= 2, "the workers did not start"
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and out == ""
+    assert err.strip().splitlines() == ["fdm-explorer: interrupted"], err
+    time.sleep(0.2)
+    assert not [w for w in workers if Path(f"/proc/{w}").exists()
+                and "Z" not in Path(f"/proc/{w}/stat").read_text().split()[2]]
+
+
 ERROR = "fdm-explorer: error: "
 
 
@@ -329,6 +408,8 @@ ERROR = "fdm-explorer: error: "
     (OSError(28, "No space left on device"), 1, [ERROR, "No space left"]),
     (jsbsim.BaseError("FGTrim: model not loaded"), 1, [ERROR, "JSBSim", "model not loaded"]),
     (MemoryError(), 1, [ERROR, "out of memory", "--episodes"]),
+    (WorkerError("evaluation worker 2 of 2 (episodes 8-15) failed: RuntimeError: x"), 1,
+     [ERROR, "evaluation worker 2 of 2", "failed: RuntimeError: x"]),
     (KeyboardInterrupt(), 130, ["fdm-explorer: interrupted"]),
     (TypeError("unsupported operand"), 1, ["fdm-explorer: internal error: TypeError",
                                            "unsupported operand", cli.TRACEBACK_ENV + "=1"]),

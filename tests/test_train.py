@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -409,3 +410,45 @@ def test_trains_on_the_jsbsim_back_end_too(tmp_path):
     lines = (tmp_path / "r" / "episodes.jsonl").read_text().splitlines()
     assert lines and all(json.loads(x)["steps"] <= 20 for x in lines)
     assert SAC.load(tmp_path / "r" / "final_model.zip", device="cpu").num_timesteps == 120
+
+
+def test_jsbsim_envs_in_worker_processes_through_the_console_script(tmp_path):
+    """``train --workers 2``: the run directory as in-process, config.toml records the
+    workers, and the run resumes from its checkpoint with the workers' RNG states."""
+    short = tmp_path / "short.toml"
+    short.write_text('name = "short"\n[episode]\nduration_s = 8.0\n')
+    run_dir = tmp_path / "r"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    args = [sys.executable, "-m", "fdm_explorer.cli", "train"]
+    res = subprocess.run([*args, "--dynamics", "jsbsim", "--level", "3", "--scenario",
+                          str(short), "--n-envs", "4", "--workers", "2", "--steps", "80",
+                          "--eval-every", "80", "--eval-episodes", "2", "--checkpoint-every",
+                          "40", "--no-progress", "--json", "--run-dir", str(run_dir),
+                          "--hyperparams", "net_arch=[16,16]", "batch_size=16",
+                          "learning_starts=20", "log_every=40"],
+                         env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["timesteps"] == 80
+    cfg = tomllib.loads((run_dir / "config.toml").read_text())
+    assert cfg["workers"] == 2 and cfg["n_envs"] == 4 and cfg["dynamics"] == "jsbsim"
+    for name in ("run.json", "episodes.jsonl", "evaluations.json", "best_model.zip",
+                 "final_model.zip"):
+        assert (run_dir / name).is_file(), name
+    with (training.latest_checkpoint(run_dir)[0] / "rng.pkl").open("rb") as fh:
+        env_states = pickle.load(fh)["env"]
+    assert isinstance(env_states, list) and len(env_states) == 2  # one per worker
+    assert main(["train", "--resume", str(run_dir), "--steps", "120", "--no-progress"]) == 0
+    assert SAC.load(run_dir / "final_model.zip", device="cpu").num_timesteps == 120
+
+
+def test_workers_setting_is_checked():
+    assert training.TrainConfig().workers == 1
+    with pytest.raises(ValueError, match=r"workers = 5 is more than n_envs 4"):
+        tiny(workers=5)
+    with pytest.raises(ValueError, match=r"workers = 0 must be an integer"):
+        tiny(workers=0)
+    env = training.make_env(tiny(workers=2, n_envs=2))
+    try:
+        assert env.env.workers == 2 and env.num_envs == 2
+    finally:
+        env.close()
