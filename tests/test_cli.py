@@ -391,7 +391,9 @@ def test_console_script_interrupt_stops_the_workers(tmp_path):
     assert len(workers) >= 2, "the workers did not start"
     time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
+    t0 = time.time()
     out, err = proc.communicate(timeout=60)
+    assert time.time() - t0 < 8.0  # the workers are stopped, not waited for
     assert proc.returncode == 130 and out == ""
     assert err.strip().splitlines() == ["fdm-explorer: interrupted"], err
     time.sleep(0.2)

@@ -28,18 +28,18 @@ def references(n: int, workers: int, **kwargs) -> list[ExplorerVectorEnv]:
 @pytest.mark.parametrize("dynamics", ["kinematic", "jsbsim"])
 def test_equals_its_workers_in_process_envs(dynamics, envs):
     """Each worker flies what an in-process ExplorerVectorEnv of its share, seeded with
-    worker_seed(seed, k), flies: observations, rewards, ends, metrics, final observations."""
+    [seed, k], flies: observations, rewards, ends, metrics, final observations."""
     n, w = 5, 2
     kw = {"dynamics": dynamics, "scenario": SHORT, "level": 3}
     par = ParallelVectorEnv(n, workers=w, **kw)
     refs = references(n, w, **kw)
     envs += [par, *refs]
     obs, info = par.reset(seed=7)
-    ref = [r.reset(seed=worker_seed(7, k)) for k, r in enumerate(refs)]
+    ref = [r.reset(seed=[7, k]) for k, r in enumerate(refs)]  # worker_seed's definition
     np.testing.assert_array_equal(obs, np.concatenate([o for o, _ in ref]))
     np.testing.assert_array_equal(info["distance_m"],
                                   np.concatenate([i["distance_m"] for _, i in ref]))
-    assert not np.array_equal(obs[:3], obs[3:][:2].repeat(2, 0)[:3])  # workers differ
+    assert not np.array_equal(obs[0], obs[3])  # each worker draws its own stream
     rng = np.random.default_rng(0)
     ended = 0
     for _ in range(45):  # 3 s episodes at tau 0.1 s: every env ends once
