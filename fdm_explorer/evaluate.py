@@ -78,8 +78,9 @@ def chunk_policy_seed(seed: int | None, lo: int) -> Any:
 
 
 def default_workers(dynamics: str, episodes: int, chunk: int | None = None) -> int:
-    """Every core for JSBSim (at most one per chunk), 1 for the kinematic back end."""
-    if dynamics != "jsbsim":
+    """Every core for JSBSim (at most one per chunk), 1 for the kinematic back end and
+    inside a daemonic process (a ``multiprocessing.Pool`` worker may start no processes)."""
+    if dynamics != "jsbsim" or mp.current_process().daemon:
         return 1
     chunks = -(-episodes // (chunk or CHUNK.get(dynamics, 8)))
     return max(1, min(os.cpu_count() or 1, chunks))
@@ -287,6 +288,9 @@ def run_episodes(policy: Policy | PolicySource, scenario: Scenario, profile: Air
         raise ValueError(f"workers = {workers} needs a PolicySource (a baseline name or a "
                          f"model path) that each process can build, not a "
                          f"{type(policy).__name__} object")
+    if len(ranges) > 1 and mp.current_process().daemon:
+        raise ValueError(f"workers = {workers}: this is a daemonic worker process, which may "
+                         "start no processes: use workers = 1")
     if len(ranges) == 1:
         return _fly_range(policy, scenario, profile, dynamics, starts, seed, 0, episodes,
                           chunk, record)

@@ -132,6 +132,9 @@ class ParallelVectorEnv:
                 or not 1 <= workers <= num_envs:
             raise ValueError(f"workers = {workers!r} must be an integer in [1, {num_envs}] "
                              f"(num_envs {num_envs})")
+        if workers > 1 and mp.current_process().daemon:
+            raise ValueError(f"workers = {workers}: this is a daemonic worker process (e.g. "
+                             "of reproduce --jobs), which may start no processes: use 1")
         mode = env_kwargs.pop("autoreset_mode", AutoresetMode.SAME_STEP)
         if AutoresetMode(mode) != AutoresetMode.SAME_STEP:
             raise ValueError(f"ParallelVectorEnv supports autoreset_mode SAME_STEP only, got "

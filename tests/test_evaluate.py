@@ -223,3 +223,24 @@ def test_a_failing_worker_ends_the_run_in_one_line(how, words):
     assert all(w in text for w in words), text
     assert time.perf_counter() - t0 < 30
     assert not [p for p in mp.active_children() if p.name.startswith("fdm-explorer")]
+
+
+def _in_daemon(q):
+    sc, prof = resolve("jsbsim", scenario=SHORT, level=3)
+    q.put(default_workers("jsbsim", 100))
+    try:
+        run_episodes(PolicySource(baseline="pn"), sc, prof, "jsbsim", 16, 0, workers=2)
+    except ValueError as exc:
+        q.put(str(exc))
+
+
+def test_a_daemonic_process_flies_in_process():
+    """Inside a Pool-style daemonic process (reproduce --jobs) the default is 1 worker and
+    more are a one-line error, not multiprocessing's assertion."""
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    p = ctx.Process(target=_in_daemon, args=(q,), daemon=True)
+    p.start()
+    got = [q.get(timeout=60), q.get(timeout=60)]
+    p.join(10)
+    assert got[0] == 1 and "daemonic" in got[1]
