@@ -1,0 +1,311 @@
+"""The kinematic envelope (:class:`~fdm_explorer.config.KinematicEnvelope`, the F-16's twin
+``f16-twin``) and agents trained on the 19-value ``aircraft`` observation."""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+from fdm_explorer.config import G_MPS2, KinematicEnvelope, MapConfig, load_aircraft, load_scenario
+from fdm_explorer.dynamics.kinematic import KinematicDynamics, ca_step_rows
+
+ROOT = Path(__file__).resolve().parent.parent
+TWIN_TOML = ROOT / "aircraft" / "f16-twin.toml"
+TWIN = tomllib.loads(TWIN_TOML.read_text())
+TABLE = TWIN["kinematic"]
+TAU = 0.4
+#: a map large enough that nothing here reaches a face [m]
+BIG = MapConfig(half_width_m=1e6, h_min_m=0.0, h_max_m=1e5, boundary="terminate")
+
+
+def one_line(exc: pytest.ExceptionInfo) -> str:
+    text = str(exc.value)
+    assert "\n" not in text
+    return text
+
+
+def table(**change) -> dict:
+    t = copy.deepcopy(TABLE)
+    for k, v in change.items():
+        if v is None:
+            del t[k]
+        else:
+            t[k] = v
+    return t
+
+
+# ------------------------------------------------------------------ validation
+
+
+def test_twin_profile_loads_with_its_envelope():
+    p = load_aircraft("f16-twin")
+    env = p.envelope
+    assert isinstance(env, KinematicEnvelope)
+    assert len(env.n_max_g) == len(env.speed_mps) == len(env.f_tan_max_mps2)
+    assert all(len(r) == len(env.load_g) for r in env.f_tan_min_mps2)
+    assert load_aircraft("paper-ucav").envelope is None
+    assert load_scenario("explorer-f16").aircraft == "f16-twin"
+
+
+def _bad_rows(key: str, shorter: bool) -> list:
+    rows = copy.deepcopy(TABLE[key])
+    if shorter:
+        rows[3] = rows[3][:-1]
+    else:
+        rows = rows[:-1]
+    return rows
+
+
+BAD = {
+    "unknown key": (dict(drag=1.0), "unknown key 'drag'"),
+    "missing key": (dict(n_max_g=None), "missing key 'n_max_g'"),
+    "speed grid": (dict(speed_mps=[120.0, 140.0, 140.0] + TABLE["speed_mps"][3:]),
+                   "kinematic.speed_mps must increase strictly"),
+    "load grid": (dict(load_g=[1.0, 3.0, 2.0] + TABLE["load_g"][3:]),
+                  "kinematic.load_g must increase strictly"),
+    "n_max length": (dict(n_max_g=TABLE["n_max_g"][:-1]),
+                     f"kinematic.n_max_g must be a list of {len(TABLE['speed_mps'])} finite"),
+    "row count": (dict(f_tan_max_mps2=_bad_rows("f_tan_max_mps2", False)),
+                  "kinematic.f_tan_max_mps2 must have one row per speed"),
+    "row length": (dict(f_tan_min_mps2=_bad_rows("f_tan_min_mps2", True)),
+                   "kinematic.f_tan_min_mps2[3] must be a list of 8 finite numbers"),
+    "min > max": (dict(f_tan_min_mps2=[[x + 20.0 for x in r] for r in TABLE["f_tan_min_mps2"]]),
+                  "f_tan_min_mps2 must be <= f_tan_max_mps2"),
+    "nan": (dict(n_max_g=[math.nan] + TABLE["n_max_g"][1:]), "kinematic.n_max_g must be a list"),
+    "inf": (dict(speed_mps=TABLE["speed_mps"][:-1] + [math.inf]),
+            "kinematic.speed_mps must be a list"),
+    "bool in a list": (dict(load_g=[True] + TABLE["load_g"][1:]), "kinematic.load_g must be"),
+    "bool lag": (dict(response_lag_s=True), "response_lag_s = True must be a number in [0, 10]"),
+    "negative lag": (dict(response_lag_s=-0.1), "response_lag_s = -0.1 must be a number"),
+    "string list": (dict(speed_mps="fast"), "kinematic.speed_mps must be a list"),
+    "empty list": (dict(load_g=[]), "kinematic.load_g must be a list"),
+}
+
+
+@pytest.mark.parametrize("case", BAD)
+def test_envelope_validation_is_one_line(case):
+    change, words = BAD[case]
+    with pytest.raises(ValueError) as exc:
+        KinematicEnvelope.from_table(table(**change), "aircraft 'x':")
+    assert words in one_line(exc)
+    assert one_line(exc).startswith("aircraft 'x': kinematic")
+
+
+def _write_profile(tmp_path: Path, kin: dict, name: str = "twin-test") -> Path:
+    lines = [f"{k} = {v!r}" for k, v in TWIN.items() if k not in ("kinematic", "name")]
+    lines.append("[kinematic]")
+    for k, v in kin.items():
+        lines.append(f"{k} = {v!r}".replace("True", "true").replace("nan", "nan"))
+    lines = [ln.replace("'", '"') for ln in lines]
+    path = tmp_path / f"{name}.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_bad_envelope_in_a_profile_file_is_one_line(tmp_path):
+    """Loading a profile whose table is bad fails at load time, naming the file's profile."""
+    bad = _write_profile(tmp_path, table(speed_mps=list(reversed(TABLE["speed_mps"]))))
+    with pytest.raises(ValueError) as exc:
+        load_aircraft(bad)
+    assert "aircraft 'twin-test': kinematic.speed_mps must increase strictly" in one_line(exc)
+    good = load_aircraft(_write_profile(tmp_path, table(), name="twin-ok"))
+    assert good.envelope == load_aircraft("f16-twin").envelope
+
+
+# ------------------------------------------------------------------ the envelope in flight
+
+
+def twin_dynamics(n: int, lag: float | None = None) -> KinematicDynamics:
+    env = load_aircraft("f16-twin").envelope
+    if lag is not None:
+        env = KinematicEnvelope.from_table(table(response_lag_s=lag), "twin")
+    p = load_aircraft("f16-twin")
+    return KinematicDynamics(n, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps,
+                             map_cfg=BIG, clip=False, envelope=env)
+
+
+def _envelope_at(speed: np.ndarray, load: np.ndarray) -> tuple[np.ndarray, ...]:
+    """n_max(v) and [f_min, f_max](v, n) of the twin's table, interpolated row by row with
+    ``np.interp`` (clamped at the grids' ends)."""
+    sp, ld = np.array(TABLE["speed_mps"]), np.array(TABLE["load_g"])
+    n_max = np.interp(speed, sp, TABLE["n_max_g"])
+    out = []
+    for key in ("f_tan_min_mps2", "f_tan_max_mps2"):
+        t = np.array(TABLE[key])
+        out.append(np.array([np.interp(v, sp, [np.interp(n, ld, row) for row in t])
+                             for v, n in zip(speed, load, strict=True)]))
+    return n_max, out[0], out[1]
+
+
+def test_twin_stays_in_its_envelope_under_random_commands():
+    """Random ENU commands up to 12 g, no lag: the achieved load factor never exceeds
+    n_max(v) and the tangential specific force stays in [f_min, f_max] of the table (at
+    the start speed of each cycle); the limits are reached (the commands go past them)."""
+    n, steps = 256, 30
+    dyn = twin_dynamics(n, lag=0.0)
+    rng = np.random.default_rng(0)
+    speed0 = rng.uniform(125.0, 395.0, n)
+    direc = rng.normal(size=(n, 3))
+    direc[:, 2] *= 0.3
+    direc /= np.linalg.norm(direc, axis=1, keepdims=True)
+    dyn.reset(np.tile([0.0, 0.0, 5e4], (n, 1)), direc * speed0[:, None])
+    at_n_max = at_f_edge = 0
+    for _ in range(steps):
+        v0 = dyn.vel_mps.copy()
+        dyn.step(rng.normal(scale=12.0 * G_MPS2 / math.sqrt(3), size=(n, 3)))
+        speed = np.linalg.norm(v0, axis=1)
+        u = v0 / speed[:, None]
+        f = dyn.acc_mps2 + [0.0, 0.0, G_MPS2]
+        f_tan = (f * u).sum(axis=1)
+        load = np.linalg.norm(f - f_tan[:, None] * u, axis=1) / G_MPS2
+        n_max, lo, hi = _envelope_at(speed, load)
+        v1 = np.linalg.norm(dyn.vel_mps, axis=1)
+        ok = (v1 > 120.0 + 1e-6) & (v1 < 400.0 - 1e-6)  # the speed clamp did not act
+        assert ok.mean() > 0.95
+        assert (load[ok] <= n_max[ok] + 1e-6).all()
+        assert (f_tan[ok] >= lo[ok] - 1e-6).all() and (f_tan[ok] <= hi[ok] + 1e-6).all()
+        at_n_max += int(np.isclose(load, n_max, atol=1e-6).sum())
+        at_f_edge += int((np.isclose(f_tan, lo, atol=1e-6) | np.isclose(f_tan, hi, atol=1e-6))
+                         .sum())
+    assert at_n_max > 0.5 * n * steps
+    assert at_f_edge > 0.3 * n * steps
+
+
+def test_twin_command_inside_the_envelope_is_flown_as_it_is():
+    """A gentle level turn at 250 m/s (1.5 g, no tangential force) is inside the envelope:
+    with no lag the achieved acceleration is the command."""
+    dyn = twin_dynamics(1, lag=0.0)
+    dyn.reset(np.array([[0.0, 0.0, 5e4]]), np.array([[250.0, 0.0, 0.0]]))
+    cmd = np.array([[0.0, -G_MPS2 * math.sqrt(1.5**2 - 1.0), 0.0]])
+    dyn.step(cmd)
+    np.testing.assert_allclose(dyn.acc_mps2, cmd, atol=1e-9)
+
+
+@pytest.mark.parametrize("lag", [0.2, 0.8, 2.0])
+def test_twin_lag_is_first_order(lag):
+    """A step command (inside the envelope) is reached as 1 - exp(-k tau / T) after k
+    cycles; lag 0 reaches it at once."""
+    dyn = twin_dynamics(1, lag=lag)
+    dyn.reset(np.array([[0.0, 0.0, 5e4]]), np.array([[250.0, 0.0, 0.0]]))
+    cmd = np.array([[3.0, 0.0, 0.0]])  # along the velocity: f_tan = 3 m/s^2 < f_max
+    for k in range(1, 5):
+        dyn.step(cmd)
+        assert dyn.acc_mps2[0, 0] == pytest.approx(3.0 * (1.0 - math.exp(-k * TAU / lag)),
+                                                   rel=1e-9), k
+        assert np.abs(dyn.acc_mps2[0, 1:]).max() < 1e-9
+    dyn.reset(np.array([[0.0, 0.0, 5e4]]), np.array([[250.0, 0.0, 0.0]]))
+    dyn.step(np.zeros((1, 3)))
+    assert np.abs(dyn.acc_mps2).max() < 1e-12  # a reset forgets the lagged acceleration
+
+
+def test_shipped_twin_lags():
+    """The shipped profile's lag (0.8 s): a step's first cycle gets 1 - exp(-0.5)."""
+    dyn = twin_dynamics(1)
+    dyn.reset(np.array([[0.0, 0.0, 5e4]]), np.array([[250.0, 0.0, 0.0]]))
+    dyn.step(np.array([[3.0, 0.0, 0.0]]))
+    lag = TABLE["response_lag_s"]
+    assert dyn.acc_mps2[0, 0] == pytest.approx(3.0 * (1.0 - math.exp(-TAU / lag)), rel=1e-9)
+
+
+@pytest.mark.parametrize("clip", [True, False])
+def test_paper_profile_is_the_plain_ca_step(clip):
+    """Without an envelope a step is exactly ``ca_step_rows`` on the command."""
+    n = 64
+    m = MapConfig(boundary="clip" if clip else "terminate")
+    dyn = KinematicDynamics(n, TAU, v_max_mps=300.0, map_cfg=m, clip=clip)
+    assert dyn.envelope is None
+    rng = np.random.default_rng(2)
+    pos = np.column_stack([rng.uniform(-7000, 7000, (n, 2)), rng.uniform(1000, 7500, n)])
+    vel = rng.normal(size=(n, 3))
+    vel *= 300.0 / np.linalg.norm(vel, axis=1, keepdims=True)
+    dyn.reset(pos, vel)
+    p_ec, v, a = dyn.p_ec.copy(), dyn.vel_mps.copy(), dyn.acc_mps2.copy()
+    pos_m, nz, ny = dyn.pos_m.copy(), dyn.nz.copy(), dyn.ny.copy()
+    lim = np.tile((m.half_width_m, m.h_min_m, m.h_max_m) if clip else (np.nan,) * 3, (n, 1))
+    for _ in range(20):
+        cmd = rng.normal(scale=60.0, size=(n, 3))
+        dyn.step(cmd)
+        ca_step_rows(p_ec, v, a, cmd, np.zeros(n), np.full(n, 300.0), TAU, m.earth_radius_m,
+                     lim, pos_m, nz, ny)
+        for mine, ref in ((dyn.p_ec, p_ec), (dyn.vel_mps, v), (dyn.acc_mps2, a),
+                          (dyn.pos_m, pos_m), (dyn.nz, nz), (dyn.ny, ny)):
+            assert np.array_equal(mine, ref)
+
+
+def test_twin_flies_the_f16_scenario(make_env):
+    """``explorer-f16`` on the kinematic back end flies the twin: an over-the-envelope pull
+    at 150 m/s is held to n_max(150 m/s) once the lag has settled."""
+    env = make_env(scenario=load_scenario("explorer-f16").replace(target={"model": "straight"}))
+    assert env.profile.name == "f16-twin" and env.sim.ucav.envelope is not None
+    h = 4250.0
+    env.reset(seed=0, options={"ucav_state": ([0.0, 0.0, h], [150.0, 0.0, 0.0]),
+                               "target_state": ([3000.0, 0.0, h], [300.0, 0.0, 0.0])})
+    for _ in range(15):
+        env.step(np.array([1.0, 0.0, 0.0], dtype=np.float32))
+    speed = float(np.linalg.norm(env.state()["ucav_vel_mps"]))
+    n_max = float(np.interp(speed, TABLE["speed_mps"], TABLE["n_max_g"]))
+    nz, ny = env.sim.ucav.nz[0], env.sim.ucav.ny[0]
+    assert math.hypot(nz, ny) == pytest.approx(n_max, rel=0.1)
+    assert math.hypot(nz, ny) < 0.5 * math.sqrt(env.profile.n_f**2)  # far under 8 g
+
+
+# ------------------------------------------------------------------ agents
+
+
+class Box19(gym.Env):
+    """Spaces of the ``aircraft`` observation, nothing else."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (19,), np.float32)
+    action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(19, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(19, np.float32), 0.0, False, False, {}
+
+
+@pytest.fixture(scope="module")
+def model19(tmp_path_factory) -> Path:
+    from stable_baselines3 import SAC
+
+    path = tmp_path_factory.mktemp("agents") / "sac19.zip"
+    SAC("MlpPolicy", Box19(), policy_kwargs={"net_arch": [8, 8]}, buffer_size=100,
+        learning_starts=0, batch_size=8, device="cpu", seed=0).save(path)
+    return path
+
+
+def test_a_19_value_model_flies_the_aircraft_scenario(model19):
+    from fdm_explorer.agents import AgentPolicy, load_agent
+    from fdm_explorer.evaluate import run_episodes
+
+    policy = AgentPolicy(load_agent(model19))
+    assert policy.obs_size == 19
+    assert policy.act(np.zeros(19, np.float32)).shape == (3,)
+    sc = load_scenario("explorer-f16").replace(episode={"duration_s": 2.0})
+    results, _ = run_episodes(policy, sc, load_aircraft("f16-twin"), "kinematic", 4, seed=0)
+    assert len(results) == 4 and all(r["steps"] >= 1 for r in results)
+
+
+def test_a_19_value_model_on_the_paper_scenario_is_one_line(model19):
+    from fdm_explorer.agents import AgentPolicy, load_agent
+    from fdm_explorer.evaluate import check_policy_fits, run_episodes
+
+    policy = AgentPolicy(load_agent(model19))
+    sc = load_scenario("explorer")
+    with pytest.raises(ValueError) as exc:
+        run_episodes(policy, sc, load_aircraft("paper-ucav"), "kinematic", 2, seed=0)
+    text = one_line(exc)
+    assert "takes 19 observations" in text and "gives 12" in text
+    assert "explorer-f16" in text
+    check_policy_fits(policy, load_scenario("explorer-f16"))  # fits: no error
+    with pytest.raises(ValueError, match="observations must have shape"):
+        policy.act(np.zeros(12, np.float32))
