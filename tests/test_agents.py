@@ -163,7 +163,8 @@ BAD = {
     "crc": "fails its CRC check",
     "other zip": "not a stable-baselines3 model",
     "ppo": "not a SAC model",
-    "pendulum": "observation space expected Box((12,), float32) ('paper') or Box((19,), float32) ('aircraft'), got Box((3,), float32)",
+    "pendulum": "observation space expected Box((12,), float32) ('paper') or "
+                "Box((19,), float32) ('aircraft'), got Box((3,), float32)",
     "action bounds": "action space expected Box(-1, 1, (3,), float32), got Box(-2, 2, (3,)",
     "action size": "action space expected Box(-1, 1, (3,), float32), got Box(-1, 1, (2,)",
 }

@@ -300,17 +300,21 @@ def _speed_term(speed: float, profile) -> float:
     return 2.0 * (speed - profile.v_min_mps) / (profile.v_max_mps - profile.v_min_mps) - 1.0
 
 
-@pytest.mark.parametrize("dynamics", ["kinematic", "jsbsim"])
-def test_aircraft_observation_at_the_start(make_env, dynamics):
-    """Level straight flight at the start: no lateral or tangential force, the normal
-    force is 1 g, and no action yet."""
+@pytest.mark.parametrize("dynamics, climb_deg", [("kinematic", 0.0), ("jsbsim", 0.0),
+                                                 ("kinematic", 30.0), ("kinematic", -20.0)])
+def test_aircraft_observation_at_the_start(make_env, dynamics, climb_deg):
+    """Straight flight at the start (no acceleration yet): the specific force is 1 g up,
+    i.e. g cos(gamma) normal and g sin(gamma) tangential on a climb angle gamma (the
+    thrust minus drag that holds the speed), none lateral; and no action yet."""
     env = aircraft_env(make_env, dynamics=dynamics)
     assert env.observation_space.shape == (OBS_SIZE_AIRCRAFT,)
-    speed = 250.0
-    obs, _ = env.reset(seed=0, options={"ucav_state": ([0.0, 0.0, MID_H], [0.0, speed, 0.0]),
+    speed, gam = 250.0, math.radians(climb_deg)
+    vel = [0.0, speed * math.cos(gam), speed * math.sin(gam)]
+    obs, _ = env.reset(seed=0, options={"ucav_state": ([0.0, 0.0, MID_H], vel),
                                         "target_state": TARGET})
     p = env.profile
-    want = [0.0, 1.0 / p.n_f, 0.0, _speed_term(speed, p), 0.0, 0.0, 0.0]
+    want = [0.0, math.cos(gam) / p.n_f, math.sin(gam) / p.n_g, _speed_term(speed, p),
+            0.0, 0.0, 0.0]
     np.testing.assert_allclose(obs[12:], want, atol=1e-6)
 
 

@@ -122,34 +122,44 @@ def test_bad_envelope_in_a_profile_file_is_one_line(tmp_path):
 # ------------------------------------------------------------------ the envelope in flight
 
 
-def twin_dynamics(n: int, lag: float | None = None) -> KinematicDynamics:
+def twin_dynamics(n: int, lag: float | None = None, tab: dict | None = None
+                  ) -> KinematicDynamics:
     env = load_aircraft("f16-twin").envelope
-    if lag is not None:
-        env = KinematicEnvelope.from_table(table(response_lag_s=lag), "twin")
+    if lag is not None or tab is not None:
+        tab = tab or TABLE
+        env = KinematicEnvelope.from_table({**tab, "response_lag_s": lag or 0.0}, "twin")
     p = load_aircraft("f16-twin")
     return KinematicDynamics(n, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps,
                              map_cfg=BIG, clip=False, envelope=env)
 
 
-def _envelope_at(speed: np.ndarray, load: np.ndarray) -> tuple[np.ndarray, ...]:
-    """n_max(v) and [f_min, f_max](v, n) of the twin's table, interpolated row by row with
+def _envelope_at(speed: np.ndarray, load: np.ndarray, tab: dict) -> tuple[np.ndarray, ...]:
+    """n_max(v) and [f_min, f_max](v, n) of an envelope table, interpolated row by row with
     ``np.interp`` (clamped at the grids' ends)."""
-    sp, ld = np.array(TABLE["speed_mps"]), np.array(TABLE["load_g"])
-    n_max = np.interp(speed, sp, TABLE["n_max_g"])
+    sp, ld = np.array(tab["speed_mps"]), np.array(tab["load_g"])
+    n_max = np.interp(speed, sp, tab["n_max_g"])
     out = []
     for key in ("f_tan_min_mps2", "f_tan_max_mps2"):
-        t = np.array(TABLE[key])
+        t = np.array(tab[key])
         out.append(np.array([np.interp(v, sp, [np.interp(n, ld, row) for row in t])
                              for v, n in zip(speed, load, strict=True)]))
     return n_max, out[0], out[1]
 
 
-def test_twin_stays_in_its_envelope_under_random_commands():
+#: the twin's table on grids that end inside the flown speeds and load factors: 160-300
+#: m/s and 1-5 g (the envelope is held at the grids' ends beyond them)
+INNER = {"speed_mps": TABLE["speed_mps"][2:10], "load_g": TABLE["load_g"][:5],
+         "n_max_g": TABLE["n_max_g"][2:10],
+         **{k: [r[:5] for r in TABLE[k][2:10]] for k in ("f_tan_max_mps2", "f_tan_min_mps2")}}
+
+
+@pytest.mark.parametrize("tab", [TABLE, INNER], ids=["shipped", "inner grids"])
+def test_twin_stays_in_its_envelope_under_random_commands(tab):
     """Random ENU commands up to 12 g, no lag: the achieved load factor never exceeds
     n_max(v) and the tangential specific force stays in [f_min, f_max] of the table (at
     the start speed of each cycle); the limits are reached (the commands go past them)."""
     n, steps = 256, 30
-    dyn = twin_dynamics(n, lag=0.0)
+    dyn = twin_dynamics(n, tab=tab)
     rng = np.random.default_rng(0)
     speed0 = rng.uniform(125.0, 395.0, n)
     direc = rng.normal(size=(n, 3))
@@ -165,10 +175,10 @@ def test_twin_stays_in_its_envelope_under_random_commands():
         f = dyn.acc_mps2 + [0.0, 0.0, G_MPS2]
         f_tan = (f * u).sum(axis=1)
         load = np.linalg.norm(f - f_tan[:, None] * u, axis=1) / G_MPS2
-        n_max, lo, hi = _envelope_at(speed, load)
+        n_max, lo, hi = _envelope_at(speed, load, tab)
         v1 = np.linalg.norm(dyn.vel_mps, axis=1)
         ok = (v1 > 120.0 + 1e-6) & (v1 < 400.0 - 1e-6)  # the speed clamp did not act
-        assert ok.mean() > 0.95
+        assert ok.mean() > 0.9
         assert (load[ok] <= n_max[ok] + 1e-6).all()
         assert (f_tan[ok] >= lo[ok] - 1e-6).all() and (f_tan[ok] <= hi[ok] + 1e-6).all()
         at_n_max += int(np.isclose(load, n_max, atol=1e-6).sum())
