@@ -43,6 +43,23 @@ def test_default_task_is_the_papers():
     assert f16.terminal_penalty > 0
 
 
+BAD_TASK = [
+    ({"observation": "full"}, "task.observation = 'full' is not one of 'paper', 'aircraft'"),
+    ({"boundary_shaping": "radius"}, "task.boundary_shaping = 'radius' is not one of 'cycle'"),
+    ({"terminal_penalty": -1.0}, "task.terminal_penalty = -1.0 is out of range [0, 1e+06]"),
+    ({"terminal_penalty": True}, "task.terminal_penalty = True must be a number"),
+    ({"terminal_penalty": math.nan}, "task.terminal_penalty = nan must be finite"),
+    ({"penalty": 1.0}, "task: unknown key 'penalty'"),
+]
+
+
+@pytest.mark.parametrize("task, words", BAD_TASK)
+def test_bad_task_option_is_one_line(task, words):
+    with pytest.raises(ValueError) as exc:
+        scenario(**task)
+    assert "\n" not in str(exc.value) and words in str(exc.value)
+
+
 def _fly(env: ExplorerEnv, steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
@@ -291,6 +308,15 @@ def test_turn_shaping_through_the_env(make_env):
 # ------------------------------------------------------------------ aircraft observation
 
 
+@pytest.fixture(scope="module")
+def odd_ucav(tmp_path_factory) -> str:
+    """A point mass with other limits than the shipped profiles' 8 g (n_f 5, n_g 3)."""
+    path = tmp_path_factory.mktemp("aircraft") / "odd-ucav.toml"
+    path.write_text('name = "odd-ucav"\nn_f = 5.0\nn_g = 3.0\nv_max_mps = 300.0\n'
+                    'v_min_mps = 100.0\ninitial_speed_mps = 250.0\n')
+    return str(path)
+
+
 def aircraft_env(make_env, **kw):
     sc = scenario(observation="aircraft").replace(target={"model": "straight"})
     return make_env(scenario=sc, **kw)
@@ -300,13 +326,14 @@ def _speed_term(speed: float, profile) -> float:
     return 2.0 * (speed - profile.v_min_mps) / (profile.v_max_mps - profile.v_min_mps) - 1.0
 
 
-@pytest.mark.parametrize("dynamics, climb_deg", [("kinematic", 0.0), ("jsbsim", 0.0),
-                                                 ("kinematic", 30.0), ("kinematic", -20.0)])
-def test_aircraft_observation_at_the_start(make_env, dynamics, climb_deg):
+@pytest.mark.parametrize("dynamics, climb_deg, odd", [
+    ("kinematic", 0.0, False), ("jsbsim", 0.0, False), ("kinematic", 30.0, False),
+    ("kinematic", -20.0, False), ("kinematic", 30.0, True)])
+def test_aircraft_observation_at_the_start(make_env, dynamics, climb_deg, odd, odd_ucav):
     """Straight flight at the start (no acceleration yet): the specific force is 1 g up,
     i.e. g cos(gamma) normal and g sin(gamma) tangential on a climb angle gamma (the
     thrust minus drag that holds the speed), none lateral; and no action yet."""
-    env = aircraft_env(make_env, dynamics=dynamics)
+    env = aircraft_env(make_env, dynamics=dynamics, aircraft=odd_ucav if odd else None)
     assert env.observation_space.shape == (OBS_SIZE_AIRCRAFT,)
     speed, gam = 250.0, math.radians(climb_deg)
     vel = [0.0, speed * math.cos(gam), speed * math.sin(gam)]
@@ -320,11 +347,12 @@ def test_aircraft_observation_at_the_start(make_env, dynamics, climb_deg):
 
 @pytest.mark.parametrize("n", [2.0, 4.0])
 @pytest.mark.parametrize("right", [True, False])
-def test_aircraft_observation_level_turn(make_env, n, right):
+@pytest.mark.parametrize("odd", [False, True], ids=["paper-ucav", "odd-ucav"])
+def test_aircraft_observation_level_turn(make_env, n, right, odd, odd_ucav):
     """A kinematic steady level turn at load factor ``n``: the specific force is the
     centripetal g sqrt(n^2 - 1) toward the turn's centre (right positive) plus 1 g up,
     so (12, 13) = (+-sqrt(n^2 - 1), 1) / n_f; no tangential force."""
-    env = aircraft_env(make_env)
+    env = aircraft_env(make_env, aircraft=odd_ucav if odd else None)
     n_f = env.profile.n_f
     lat = math.sqrt(n**2 - 1.0) / math.sqrt(n_f**2 - 1.0)  # fraction of the lateral bound
     action = np.array([lat if right else -lat, 0.0, 0.0], dtype=np.float32)
@@ -340,7 +368,9 @@ def test_aircraft_observation_level_turn(make_env, n, right):
         sign = 1.0 if right else -1.0
         assert obs[12] == pytest.approx(sign * math.sqrt(n**2 - 1.0) / n_f, rel=0.02)
         assert obs[13] == pytest.approx(1.0 / n_f, rel=0.02)
-        assert abs(obs[14]) < 0.02  # (a cycle of constant ENU acceleration is a chord)
+        # tangential under 5 % of the load (a cycle of constant ENU acceleration flies a
+        # chord: the speed clamp takes back a little)
+        assert abs(obs[14]) * env.profile.n_g < 0.05 * n
         np.testing.assert_array_equal(obs[16:], action)
 
 
@@ -400,20 +430,24 @@ def test_aircraft_observation_vector_env_partial_reset():
 
 
 @pytest.mark.jsbsim
-def test_aircraft_observation_jsbsim_right_turn(make_env):
-    """The F-16 on JSBSim held in a right turn: positive lateral value (the point mass's
-    sign) and a normal value above 1 g once it has rolled and pulled."""
+@pytest.mark.parametrize("lateral", [0.4, -0.4])
+def test_aircraft_observation_jsbsim_level_turn(make_env, lateral):
+    """The F-16 on JSBSim held in a level turn (right for a positive lateral action): after
+    4 s its lateral value has the point mass's sign and, the autopilot having rolled and
+    pulled, about its size (lateral * sqrt(n_f^2 - 1) / n_f), with a normal value above
+    1 g's."""
     sc = load_scenario("explorer-f16").replace(episode={"duration_s": 8.0},
                                                target={"model": "straight"})
     env = make_env(scenario=sc, dynamics="jsbsim")
     env.reset(seed=0, options={"ucav_state": ([0.0, 0.0, MID_H], [250.0, 0.0, 0.0]),
                                "target_state": TARGET})
-    action = np.array([0.4, 0.0, 0.0], dtype=np.float32)
+    action = np.array([lateral, 0.0, 0.0], dtype=np.float32)
     v0 = env.state()["ucav_vel_mps"]
     for _ in range(10):
         obs, *_ = env.step(action)
     v1 = env.state()["ucav_vel_mps"]
-    assert np.cross(v0, v1)[2] < 0  # it turned right
-    assert obs[12] > 0.1, obs[12:]
-    assert obs[13] > 1.0 / env.profile.n_f
+    n_f = env.profile.n_f
+    assert (np.cross(v0, v1)[2] < 0) == (lateral > 0)  # clockwise from above: right
+    assert obs[12] == pytest.approx(lateral * math.sqrt(n_f**2 - 1.0) / n_f, abs=0.05)
+    assert obs[13] > 1.0 / n_f
     np.testing.assert_array_equal(obs[16:], action)
