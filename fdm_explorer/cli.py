@@ -399,7 +399,8 @@ TRAIN_FLAGS = {"dynamics": "dynamics", "level": "level", "target": "target",
                "scenario": "scenario", "boundary": "boundary", "aircraft": "aircraft",
                "tau": "cycle_s", "seed": "seed", "steps": "steps", "n_envs": "n_envs",
                "eval_every": "eval_every", "eval_episodes": "eval_episodes",
-               "checkpoint_every": "checkpoint_every", "stop_tracking": "stop_tracking"}
+               "checkpoint_every": "checkpoint_every", "stop_tracking": "stop_tracking",
+               "init_model": "init_model"}
 
 
 def _train_config(args: argparse.Namespace) -> Any:
@@ -759,6 +760,10 @@ def _train_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
     p.add_argument("--stop-tracking", type=float, default=None, metavar="RATE",
                    help="stop once a held-out evaluation reaches this tracking-success rate "
                         "(default: train all --steps)")
+    p.add_argument("--init-model", default=None, metavar="PATH",
+                   help="fine-tune: start from this trained SAC model .zip (networks, their "
+                        "optimiser states, entropy coefficient; its warm-up flies that "
+                        "policy; spaces and net_arch must match) (default: fresh networks)")
     p.add_argument("--config", default=None, metavar="TOML_OR_NAME",
                    help="hyper-parameter file: flat TOML keys named as the settings (a run's "
                         "config.toml, or a shipped set: sb3-defaults) (default: none, the "

@@ -11,7 +11,9 @@ Hyper-parameter names are SB3's (``tau`` is the soft-update rate; the operating 
 A run directory (:func:`train`) holds:
 
 - ``config.toml``: the resolved configuration (``--config`` reads it back: the run again);
-- ``run.json``: command line, package versions, start time;
+- ``run.json``: command line, package versions, start time; for a fine-tuning run
+  (``init_model``: the networks start from that trained model, see
+  :mod:`fdm_explorer.finetune`) the model's absolute path and sha256 (also in config.toml);
 - ``episodes.jsonl``: one line per finished training episode (``episode``, ``timesteps``
   and the metrics of :meth:`fdm_explorer.metrics.EpisodeStats.episode`);
 - ``evaluations.json``: the periodic held-out evaluations (``seed``, ``episodes``,
@@ -102,6 +104,8 @@ class TrainConfig:
     log_every: int = 5_000  # environment steps between TensorBoard points
     stop_tracking: float | None = None  # stop once the evaluation reaches this success rate
     max_wall_s: float | None = None  # stop after this much training wall-clock [s]
+    # fine-tuning: start from this trained SAC model zip (None: fresh networks)
+    init_model: str | None = None
 
     def __post_init__(self) -> None:
         check_config(self)
@@ -163,7 +167,7 @@ def check_config(cfg: TrainConfig) -> None:
         v = getattr(cfg, name)
         if v is not None and v not in allowed:
             raise _bad(name, v, f"is not one of {', '.join(allowed)}")
-    for name in ("scenario", "aircraft"):
+    for name in ("scenario", "aircraft", "init_model"):
         v = getattr(cfg, name)
         if v is not None and (not isinstance(v, str) or not v):
             raise _bad(name, v, "must be a non-empty name or path")
@@ -282,8 +286,9 @@ def parse_override(text: str) -> tuple[str, Any]:
     return name, value
 
 
-def write_config(cfg: TrainConfig, path: Path) -> None:
-    """``cfg`` as a flat TOML file; unset (None) settings are written as comments."""
+def write_config(cfg: TrainConfig, path: Path, note: str | None = None) -> None:
+    """``cfg`` as a flat TOML file; unset (None) settings are written as comments, and
+    ``note`` as a last comment line."""
     import tomli_w
 
     d = cfg.to_dict()
@@ -292,6 +297,8 @@ def write_config(cfg: TrainConfig, path: Path) -> None:
     text += tomli_w.dumps({k: v for k, v in d.items() if v is not None})
     if unset:
         text += "# unset (the scenario's value / derived): " + ", ".join(unset) + "\n"
+    if note:
+        text += f"# {note}\n"
     _atomic_write_text(path, text)
 
 
@@ -464,17 +471,33 @@ def _policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
     return {"net_arch": list(cfg.net_arch), "activation_fn": act}
 
 
-def make_model(cfg: TrainConfig, env: Any) -> Any:
-    """A fresh SB3 SAC of ``cfg`` on ``env`` (CPU)."""
+def _sac_class(cfg: TrainConfig) -> Any:
+    """SB3's SAC; for a fine-tuning run (``init_model``) the SAC whose warm-up flies the
+    loaded policy (:class:`fdm_explorer.finetune.PolicyWarmupSAC`)."""
+    if cfg.init_model is not None:
+        from fdm_explorer.finetune import PolicyWarmupSAC
+
+        return PolicyWarmupSAC
     from stable_baselines3 import SAC
 
-    model = SAC("MlpPolicy", env, learning_rate=cfg.learning_rate,
+    return SAC
+
+
+def make_model(cfg: TrainConfig, env: Any) -> Any:
+    """A fresh SB3 SAC of ``cfg`` on ``env`` (CPU); with ``init_model`` its networks,
+    optimiser states and entropy coefficient are the model file's
+    (:func:`fdm_explorer.finetune.init_from`)."""
+    model = _sac_class(cfg)("MlpPolicy", env, learning_rate=cfg.learning_rate,
                 buffer_size=cfg.buffer_size, learning_starts=cfg.learning_starts,
                 batch_size=cfg.batch_size, tau=cfg.tau, gamma=cfg.gamma,
                 train_freq=cfg.train_freq, gradient_steps=cfg.gradient_steps,
                 ent_coef=cfg.ent_coef, target_entropy=cfg.target_entropy,
                 policy_kwargs=_policy_kwargs(cfg), seed=cfg.seed, device="cpu", verbose=0)
     env.seed(TRAIN_SEED_OFFSET + cfg.seed)  # training episodes: never an evaluate seed
+    if cfg.init_model is not None:
+        from fdm_explorer.finetune import init_from
+
+        init_from(model, cfg.init_model)
     return model
 
 
@@ -507,11 +530,16 @@ def train(cfg: TrainConfig, run_dir: str | Path, *, progress: bool = False,
     run_dir = Path(run_dir)
     _check_run_dir(run_dir)
     cfg_env = make_env(cfg)  # checks the scenario options before anything is written
+    init = None
+    if cfg.init_model is not None:
+        cfg, init = _check_init_model(cfg, cfg_env)
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_config(cfg, run_dir / "config.toml")
+    write_config(cfg, run_dir / "config.toml",
+                 note=f"init_model sha256: {init['sha256']}" if init else None)
     _atomic_write_text(run_dir / "run.json", json.dumps({
         "command": command or [], "versions": _versions(),
-        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}, indent=2))
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        **({"init_model": init} if init else {})}, indent=2))
     _set_threads(cfg)
     model = make_model(cfg, cfg_env)
     model.set_logger(_logger(run_dir))
@@ -519,12 +547,24 @@ def train(cfg: TrainConfig, run_dir: str | Path, *, progress: bool = False,
     return _run(cfg, run_dir, model, cfg_env, state=None, progress=progress)
 
 
+def _check_init_model(cfg: TrainConfig, env: Any) -> tuple[TrainConfig, dict[str, str]]:
+    """``cfg`` with ``init_model`` as an absolute path, and its record for run.json (path,
+    sha256); one-line ``ValueError`` if the file is no SAC model fitting ``env``."""
+    from fdm_explorer.finetune import check_init_model, file_sha256
+
+    try:
+        check_init_model(cfg.init_model, env, cfg.net_arch, cfg.activation)
+    except ValueError:
+        env.close()
+        raise
+    path = str(Path(cfg.init_model).resolve())
+    return cfg.replace(init_model=path), {"path": path, "sha256": file_sha256(path)}
+
+
 def resume(run_dir: str | Path, *, steps: int | None = None,
            progress: bool = False) -> dict[str, Any]:
     """Continue the run in ``run_dir`` from its newest complete checkpoint to its total step
     count (or ``steps``). Episodes in flight at the checkpoint start anew."""
-    from stable_baselines3 import SAC
-
     run_dir = Path(run_dir)
     if not (run_dir / "config.toml").is_file():
         raise ValueError(f"--resume {str(run_dir)!r}: not a training run directory (no "
@@ -542,7 +582,7 @@ def resume(run_dir: str | Path, *, steps: int | None = None,
                          f" of {cfg.total_steps:,} steps); pass a larger --steps to go on")
     _set_threads(cfg)
     env = make_env(cfg)
-    model = SAC.load(ckpt / "model.zip", env=env, device="cpu")
+    model = _sac_class(cfg).load(ckpt / "model.zip", env=env, device="cpu")
     model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     with (ckpt / "rng.pkl").open("rb") as fh:
         _restore_rng_states(pickle.load(fh), model, env)

@@ -409,3 +409,178 @@ def test_trains_on_the_jsbsim_back_end_too(tmp_path):
     lines = (tmp_path / "r" / "episodes.jsonl").read_text().splitlines()
     assert lines and all(json.loads(x)["steps"] <= 20 for x in lines)
     assert SAC.load(tmp_path / "r" / "final_model.zip", device="cpu").num_timesteps == 120
+
+
+# --------------------------------------------------------------------------- fine-tuning
+
+#: The source policy's constant mean action (tanh of the mu bias) and its tiny spread.
+SOURCE_MEAN, SOURCE_LOG_STD, SOURCE_ENT_COEF = np.tanh(1.5), -4.0, 0.3
+
+
+@pytest.fixture(scope="module")
+def source_model(tmp_path_factory) -> Path:
+    """A SAC model of the tiny networks (seed 7, not the fine-tune's 0) whose actor asks
+    for ~0.905 on every axis with a spread of ~0.02, and an entropy coefficient of 0.3."""
+    import torch
+
+    cfg = tiny(seed=7)
+    env = training.make_env(cfg)
+    model = training.make_model(cfg, env)
+    for opt in (model.actor.optimizer, model.critic.optimizer, model.ent_coef_optimizer):
+        for group in opt.param_groups:  # one Adam step: optimiser states to carry over
+            for p in group["params"]:
+                p.grad = torch.ones_like(p)
+        opt.step()
+    with torch.no_grad():
+        model.actor.mu.weight.zero_()
+        model.actor.mu.bias.fill_(1.5)
+        model.actor.log_std.weight.zero_()
+        model.actor.log_std.bias.fill_(SOURCE_LOG_STD)
+        model.log_ent_coef.fill_(float(np.log(SOURCE_ENT_COEF)))
+    path = tmp_path_factory.mktemp("source") / "source.zip"
+    model.save(path)
+    env.close()
+    return path
+
+
+def _state(path: Path) -> dict[str, np.ndarray]:
+    """Networks, entropy coefficient and the optimisers' Adam moments of a model file."""
+    model = SAC.load(path, device="cpu")
+    state = {k: v.numpy().copy() for k, v in model.policy.state_dict().items()}
+    state["log_ent_coef"] = model.log_ent_coef.detach().numpy().copy()
+    for name in ("actor", "critic", "ent_coef"):
+        opt = model.ent_coef_optimizer if name == "ent_coef" else getattr(model, name).optimizer
+        for i, st in opt.state_dict()["state"].items():
+            for key in ("exp_avg", "exp_avg_sq", "step"):
+                state[f"{name}.optimizer.{i}.{key}"] = st[key].numpy().copy()
+    return state
+
+
+def _buffer_actions(ckpt: Path) -> np.ndarray:
+    with (ckpt / "replay_buffer.pkl").open("rb") as fh:
+        buf = pickle.load(fh)
+    n = buf.buffer_size if buf.full else buf.pos
+    return buf.actions[:n].reshape(-1, 3)
+
+
+def test_fine_tuning_starts_from_the_loaded_model(tmp_path, source_model):
+    """Before the first update (learning_starts > steps) the run's networks -- actor,
+    critics, target critics -- and entropy coefficient are the source model's; its warm-up
+    flew the source policy's stochastic actions (~0.905 +- 0.02), not uniform ones."""
+    cfg = tiny(steps=400, learning_starts=1000, eval_every=0, checkpoint_every=0,
+               init_model=str(source_model))
+    training.train(cfg, tmp_path / "r")
+    src, got = _state(source_model), _state(tmp_path / "r" / "final_model.zip")
+    assert set(src) == set(got) and any(k.startswith("critic_target") for k in got)
+    assert {"actor.optimizer.0.exp_avg", "critic.optimizer.0.exp_avg",
+            "ent_coef.optimizer.0.exp_avg"} <= set(got)
+    for key in src:
+        np.testing.assert_array_equal(got[key], src[key], err_msg=key)
+    fresh = _state_of_fresh(tiny())
+    assert not np.array_equal(fresh["actor.latent_pi.0.weight"], src["actor.latent_pi.0.weight"])
+    ckpt, _ = training.latest_checkpoint(tmp_path / "r")
+    actions = _buffer_actions(ckpt)
+    assert actions.shape == (400, 3)
+    assert np.all(np.abs(actions.mean(axis=0) - SOURCE_MEAN) < 0.02)
+    assert actions.std(axis=0).max() < 0.05 and actions.std(axis=0).min() > 0.0  # stochastic
+
+
+def _state_of_fresh(cfg: training.TrainConfig) -> dict[str, np.ndarray]:
+    env = training.make_env(cfg)
+    model = training.make_model(cfg, env)
+    env.close()
+    return {k: v.numpy().copy() for k, v in model.policy.state_dict().items()}
+
+
+def test_fine_tuning_updates_from_the_loaded_model(tmp_path, source_model):
+    """After learning_starts the gradient updates run (the networks move from the source's)
+    and the run records the source: run.json and config.toml (path, sha256)."""
+    from fdm_explorer.finetune import file_sha256
+
+    cfg = tiny(steps=400, learning_starts=200, eval_every=0, checkpoint_every=0,
+               init_model=str(source_model))
+    r = training.train(cfg, tmp_path / "r")
+    assert r["gradient_steps"] > 0
+    src, got = _state(source_model), _state(tmp_path / "r" / "final_model.zip")
+    assert not np.array_equal(got["actor.mu.bias"], src["actor.mu.bias"])
+    # 100 Adam updates of lr 1e-3 move a weight by 0.1 at most: it started at the source's
+    assert np.abs(got["actor.mu.bias"] - src["actor.mu.bias"]).max() < 0.11
+    run = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert run["init_model"] == {"path": str(source_model.resolve()),
+                                 "sha256": file_sha256(source_model)}
+    text = (tmp_path / "r" / "config.toml").read_text()
+    assert f"init_model sha256: {file_sha256(source_model)}" in text
+    assert training.load_config(tmp_path / "r" / "config.toml").init_model == \
+        str(source_model.resolve())
+
+
+def test_resume_of_a_fine_tuning_run_keeps_the_policy_warm_up(tmp_path, source_model):
+    """Killed (here: stopped) at 400 of its steps, resumed to 800, still before
+    learning_starts: every buffered action is the source policy's."""
+    run_dir = tmp_path / "r"
+    flags = ["--level", "1", "--n-envs", "4", "--eval-every", "0", "--checkpoint-every", "400",
+             "--no-progress", "--hyperparams", "net_arch=[16,16]", "batch_size=32",
+             "learning_starts=2000", "buffer_size=20000", "log_every=200"]
+    assert main(["train", "--steps", "400", *flags, "--run-dir", str(run_dir),
+                 "--init-model", str(source_model)]) == 0
+    assert main(["train", "--resume", str(run_dir), "--steps", "800"]) == 0
+    ckpt, state = training.latest_checkpoint(run_dir)
+    assert state["timesteps"] == 800
+    actions = _buffer_actions(ckpt)
+    assert actions.shape == (800, 3)
+    assert np.all(np.abs(actions - SOURCE_MEAN) < 0.15)  # uniform would fill [-1, 1]
+    np.testing.assert_array_equal(_state(run_dir / "final_model.zip")["actor.mu.bias"],
+                                  _state(source_model)["actor.mu.bias"])
+
+
+def _model_with_spaces(path: Path, obs: int, act: int) -> Path:
+    import gymnasium as gym
+
+    class Env(gym.Env):
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (obs,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (act,), np.float32)
+
+    SAC("MlpPolicy", Env(), policy_kwargs={"net_arch": [16, 16]}, device="cpu").save(path)
+    return path
+
+
+def _text_file(path: Path) -> Path:
+    path.write_text("not a model")
+    return path
+
+
+@pytest.mark.parametrize(("make", "words"), [
+    (lambda d: _model_with_spaces(d / "m.zip", 5, 3), ["does not fit", "(5,) / (3,)",
+                                                       "(12,) / (3,)"]),
+    (lambda d: _model_with_spaces(d / "m.zip", 12, 2), ["does not fit", "(12,) / (2,)",
+                                                        "(12,) / (3,)"]),
+    (lambda d: d / "none.zip", ["does not exist", "none.zip"]),
+    (lambda d: _text_file(d / "m.zip"), ["not a zip file"]),
+])
+def test_bad_init_model_is_one_line_and_writes_nothing(tmp_path, capsys, make, words):
+    path = make(tmp_path)
+    run_dir = tmp_path / "r"
+    assert main(["train", "--steps", "400", *TINY_FLAGS, "--run-dir", str(run_dir),
+                 "--init-model", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and all(w in err[0] for w in words), err
+    assert not run_dir.exists()
+
+
+def test_init_model_of_other_networks_is_one_line(tmp_path, capsys, source_model):
+    assert main(["train", "--steps", "400", *TINY_FLAGS, "net_arch=[32,32]", "--run-dir",
+                 str(tmp_path / "r"), "--init-model", str(source_model)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "net_arch [16, 16]" in err[0] and "[32, 32]" in err[0], err
+
+
+def test_init_model_through_the_console_script(tmp_path, source_model):
+    run_dir = tmp_path / "r"
+    proc = _train_process(["--steps", "200", *TINY_FLAGS, "learning_starts=1000",
+                           "--run-dir", str(run_dir), "--init-model", str(source_model)])
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err.decode()
+    assert json.loads((run_dir / "run.json").read_text())["init_model"]["path"] == \
+        str(source_model.resolve())
+    np.testing.assert_array_equal(_state(run_dir / "final_model.zip")["actor.mu.bias"],
+                                  _state(source_model)["actor.mu.bias"])
