@@ -1,5 +1,5 @@
 """The ``fdm-explorer`` command line: ``demo``, ``evaluate``, ``baselines``, ``compare-dynamics``,
-``train``, ``plot``, ``reproduce``.
+``train``, ``plot``, ``reproduce``, ``transfer``.
 
 Every subcommand takes the scenario options (``--scenario``, ``--level``, ``--tau``,
 ``--target``, ``--boundary``, ``--aircraft``, ``--episodes``, ``--seed``); a value left out
@@ -526,6 +526,49 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_transfer(args: argparse.Namespace) -> int:
+    from fdm_explorer import transfer as tr
+    from fdm_explorer.reproduce import check_out_dir, fmt
+    from fdm_explorer.train import config_from, load_config, parse_override
+
+    cfg = load_config(args.config) if args.config else config_from()
+    changes = dict(parse_override(text) for text in args.hyperparams or [])
+    fixed = [k for k in tr.PER_ARM_SETTINGS if k in changes]
+    if fixed:
+        raise ValueError(f"--hyperparams {' '.join(fixed)}: the study sets these per arm "
+                         "(--steps-<arm>, --model-<arm>, the scenario and aircraft options)")
+    cfg = config_from(cfg, **changes)
+    keys = ("a", "b", "c", "d")
+    steps = {k: getattr(args, f"steps_{k}") for k in keys if getattr(args, f"steps_{k}")}
+    models = {k: getattr(args, f"model_{k}") for k in keys if getattr(args, f"model_{k}")}
+    arms = tr.default_arms(steps, paper_scenario=args.paper_scenario,
+                           paper_aircraft=args.paper_aircraft, f16_scenario=args.f16_scenario,
+                           twin_aircraft=args.twin_aircraft,
+                           jsbsim_aircraft=args.jsbsim_aircraft)
+    backends = tr.default_backends(twin_aircraft=args.twin_aircraft,
+                                   jsbsim_aircraft=args.jsbsim_aircraft)
+    study = tr.make_study(cfg, arms=arms, backends=backends, models=models,
+                          episodes=args.episodes, test_seed=args.test_seed, workers=args.workers,
+                          baselines=args.baselines, baseline_scenario=args.f16_scenario)
+    out = check_out_dir(args.out_dir) if args.out_dir else tr.default_out_dir()
+    check_output(str(out / "report.md"), "--out-dir")
+    trained = [a for a in study.arms if a.key not in study.models]
+    _say(f"{len(trained)} arm(s) to train ({', '.join(f'{a.key} {a.steps:,}' for a in trained)}"
+         f" env steps), {len(study.arms)} agents x {len(study.backends)} back ends x "
+         f"{study.episodes:,} test episodes; writing {out}", prefix="transfer")
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    command = ["fdm-explorer", *(sys.argv[1:] if args.argv is None else args.argv)]
+    res = tr.transfer(study, out, progress=progress, command=command,
+                      log=lambda line: _say(line, prefix="transfer"))
+    for a in res["arms"]:
+        print(f"arm {a['key']} ({a['label']}): " + ", ".join(
+            f"{e['backend']} {fmt('rate', e['tracking_success_rate'])}"
+            for e in a["evaluations"]) + " tracking success")
+    print(f"report: {out / 'report.md'} (results.json, transfer.png beside it; "
+          f"{res['wall_s']:.0f} s)")
+    return 0
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -679,7 +722,67 @@ def build_parser() -> argparse.ArgumentParser:
     _reproduce_parser(add("reproduce", "the paper's experiment: SAC at each difficulty level "
                                        "over several seeds against the random policy and the "
                                        "guidance baselines; one Markdown report"), ex)
+    _transfer_parser(add("transfer", "the transfer study at level 3, random target: SAC "
+                                     "trained on the paper's kinematic model, on the F-16's "
+                                     "kinematic twin, on JSBSim, and the twin's agent "
+                                     "fine-tuned on JSBSim, each flown on the twin and on "
+                                     "JSBSim; one Markdown report"))
     return parser
+
+
+def _transfer_parser(p: argparse.ArgumentParser) -> None:
+    from fdm_explorer import reproduce as rep
+    from fdm_explorer import transfer as tr
+
+    arms = {a.key: a for a in tr.default_arms()}
+    for key, arm in arms.items():
+        p.add_argument(f"--steps-{key}", type=_int_in(1, 10**9), default=None, metavar="STEPS",
+                       help=f"environment steps of arm {key}, {arm.label} (default: "
+                            f"{arm.steps:,})")
+    for key in arms:
+        p.add_argument(f"--model-{key}", default=None, metavar="PATH",
+                       help=f"reuse this SAC model .zip as arm {key}'s agent instead of "
+                            "training it (its cost from the run.json beside it)"
+                            + (f"; arm {[a.key for a in arms.values() if a.init_from == key][0]}"
+                               " fine-tunes it" if any(a.init_from == key
+                                                       for a in arms.values()) else "")
+                            + " (default: train)")
+    p.add_argument("--episodes", type=_int_in(1, rep.MAX_EPISODES), default=tr.DEFAULT_EPISODES,
+                   help="held-out test episodes per agent and back end (default: "
+                        "%(default)s; JSBSim flies ~1,400 agent steps/s)")
+    p.add_argument("--test-seed", type=_int_in(0, rep.MAX_TEST_SEED), default=0,
+                   help="seed of the test episodes (default: %(default)s)")
+    p.add_argument("--workers", type=_int_in(1, 4096), default=None,
+                   help="parallel JSBSim workers for training and evaluation, where the "
+                        "installed version has them (default: none)")
+    p.add_argument("--baselines", action="store_true",
+                   help="also fly the guidance baselines on both back ends (default: off)")
+    p.add_argument("--paper-scenario", default="explorer", metavar="NAME_OR_TOML",
+                   help="scenario of arm a (default: %(default)s)")
+    p.add_argument("--paper-aircraft", default="paper-ucav", metavar="NAME_OR_TOML",
+                   help="aircraft of arm a (default: %(default)s)")
+    p.add_argument("--f16-scenario", default="explorer-f16", metavar="NAME_OR_TOML",
+                   help="scenario of arms b, c, d and the baselines (default: %(default)s)")
+    p.add_argument("--twin-aircraft", default="f16-twin", metavar="NAME_OR_TOML",
+                   help="the F-16's kinematic twin: arm b's aircraft and the kinematic back "
+                        "end's (default: %(default)s)")
+    p.add_argument("--jsbsim-aircraft", default="f16", metavar="NAME_OR_TOML",
+                   help="JSBSim aircraft of arms c, d and the JSBSim back end (default: "
+                        "%(default)s)")
+    p.add_argument("--config", default=None, metavar="TOML_OR_NAME",
+                   help="hyper-parameter file for every arm, as train's (default: the "
+                        "project's settings); dynamics, aircraft, scenario, level, target and "
+                        "steps are the arm's")
+    p.add_argument("--hyperparams", nargs="+", default=None, metavar="NAME=VALUE",
+                   help="override settings of every arm, as train's (after --config; "
+                        "default: none)")
+    p.add_argument("--out-dir", default=None, metavar="DIR",
+                   help="new or empty folder of the runs and report.md (default: "
+                        "runs/transfer, numbered if taken)")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="training progress bars on stderr (default: when stderr is a "
+                        "terminal)")
+    p.set_defaults(func=_cmd_transfer, argv=None)
 
 
 def _reproduce_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:

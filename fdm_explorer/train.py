@@ -11,7 +11,8 @@ Hyper-parameter names are SB3's (``tau`` is the soft-update rate; the operating 
 A run directory (:func:`train`) holds:
 
 - ``config.toml``: the resolved configuration (``--config`` reads it back: the run again);
-- ``run.json``: command line, package versions, start time; for a fine-tuning run
+- ``run.json``: command line, package versions, start time, and at the end ``result``
+  (env steps, episodes, gradient steps, training / validation wall-clock [s]); for a fine-tuning run
   (``init_model``: the networks start from that trained model, see
   :mod:`fdm_explorer.finetune`) the model's absolute path and sha256 (also in config.toml);
 - ``episodes.jsonl``: one line per finished training episode (``episode``, ``timesteps``
@@ -629,11 +630,25 @@ def _run(cfg: TrainConfig, run_dir: Path, model: Any, env: Any, state: dict[str,
         model.learn(total_timesteps=remaining, callback=cb, log_interval=None,
                     reset_num_timesteps=state is None, progress_bar=False)
         cb.finish(model, env)
+        _record_result(run_dir, cb.summary())
     finally:
         cb.close()
         model.logger.close()
         env.close()
     return cb.summary()
+
+
+def _record_result(run_dir: Path, summary: dict[str, Any]) -> None:
+    """Add the run's cost so far to run.json (``result``: env steps, episodes, gradient
+    steps, training and validation wall-clock [s]), e.g. for ``fdm-explorer transfer``."""
+    path = run_dir / "run.json"
+    try:
+        run = json.loads(path.read_text())
+    except (OSError, ValueError):
+        run = {}
+    run["result"] = {k: summary[k] for k in ("timesteps", "episodes", "gradient_steps",
+                                             "train_wall_s", "eval_wall_s")}
+    _atomic_write_text(path, json.dumps(run, indent=2))
 
 
 def _next_multiple(t: int, every: int) -> int:

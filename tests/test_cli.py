@@ -24,7 +24,8 @@ from fdm_explorer.policies import BASELINES
 ROOT = Path(__file__).resolve().parents[1]
 JSON_KEYS = ("capture_rate", "tracking_success_rate", "hold_ratio", "mean_distance_m", "mar",
              "bha_mean", "episodes")
-COMMANDS = ("demo", "evaluate", "baselines", "compare-dynamics", "plot", "train", "reproduce")
+COMMANDS = ("demo", "evaluate", "baselines", "compare-dynamics", "plot", "train", "reproduce",
+            "transfer")
 SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'  # 20 steps at level 3
 
 

@@ -1,0 +1,201 @@
+"""``fdm-explorer transfer``: the four arms, their evaluation on both back ends, the report.
+
+Stand-ins for the F-16 names (which other branches add): the twin is ``paper-ucav``, both
+scenarios an 8 s level-3 scenario (20 agent steps). One tiny study (arms of 40 to 80 env
+steps, 2 x 16 networks, 4 test episodes) runs once for the module: ~10 s.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import shlex
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import matplotlib.pyplot as plt  # noqa: E402
+
+from fdm_explorer import transfer as tr  # noqa: E402
+from fdm_explorer.agents import AgentPolicy, load_agent  # noqa: E402
+from fdm_explorer.cli import main  # noqa: E402
+from fdm_explorer.evaluate import evaluate  # noqa: E402
+from fdm_explorer.policies import BASELINES  # noqa: E402
+
+SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'
+TINY = ["n_envs=2", "net_arch=[16,16]", "batch_size=16", "learning_starts=20",
+        "buffer_size=2000", "log_every=20", "eval_every=0", "checkpoint_every=0"]
+STEPS = {"a": 80, "b": 80, "c": 40, "d": 40}
+EPISODES = 4
+
+
+def run_cli(args: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main(args)
+        except SystemExit as exc:  # argparse's own errors
+            rc = int(exc.code)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def names(scenario: Path) -> list[str]:
+    return ["--paper-scenario", str(scenario), "--f16-scenario", str(scenario),
+            "--twin-aircraft", "paper-ucav", "--episodes", str(EPISODES), "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("transfer")
+    (root / "short.toml").write_text(SHORT)
+    out = root / "out"
+    args = ["transfer", "--out-dir", str(out), *names(root / "short.toml"),
+            *[x for k, v in STEPS.items() for x in (f"--steps-{k}", str(v))],
+            "--hyperparams", *TINY]
+    rc, stdout, stderr = run_cli(args)
+    assert rc == 0, stderr
+    return {"root": root, "out": out, "args": args, "stdout": stdout,
+            "results": json.loads((out / "results.json").read_text()),
+            "report": (out / "report.md").read_text(), "scenario": root / "short.toml"}
+
+
+def test_writes_results_report_and_figure(study):
+    out, res, report = study["out"], study["results"], study["report"]
+    assert res["complete"] and [a["key"] for a in res["arms"]] == list("abcd")
+    assert shlex.split(res["command"])[1:] == study["args"]
+    assert "```\n" + res["command"] + "\n```" in report
+    image = plt.imread(out / "transfer.png")
+    assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 400
+    for a in res["arms"]:
+        assert a["trained"] and (out / a["run_dir"] / "run.json").is_file()
+        assert a["train_command"] in report
+        assert [e["backend"] for e in a["evaluations"]] == ["twin", "jsbsim"]
+        for e in a["evaluations"]:
+            assert e["episodes"] == EPISODES and e["scenario"] == "short"
+            cells = [tr.fmt(kind, e[key]) for key, _, kind in tr.METRICS]
+            assert f"| {a['key']}: {a['label']} | {e['backend']} | " + " | ".join(cells) \
+                in report
+    assert [a["dynamics"] for a in res["arms"]] == ["kinematic", "kinematic", "jsbsim", "jsbsim"]
+    assert {e["dynamics"] for a in res["arms"] for e in a["evaluations"]} == {"kinematic",
+                                                                              "jsbsim"}
+
+
+def test_each_arm_trains_its_budget_and_the_cost_is_its_runs(study):
+    out, arms = study["out"], {a["key"]: a for a in study["results"]["arms"]}
+    for key, arm in arms.items():
+        run = json.loads((out / arm["run_dir"] / "run.json").read_text())
+        assert arm["cost"]["timesteps"] == run["result"]["timesteps"] == STEPS[key]
+        assert arm["cost"]["gradient_steps"] == run["result"]["gradient_steps"] > 0
+        assert arm["cost"]["train_s"] == pytest.approx(run["result"]["train_wall_s"]
+                                                       + run["result"]["eval_wall_s"])
+        assert run["command"][:2] == ["fdm-explorer", "train"]
+        assert shlex.join(run["command"]) == arm["train_command"]
+    cfg = json.loads((out / "arm-c" / "run.json").read_text())
+    assert "init_model" not in cfg
+    assert arms["d"]["cumulative_cost"]["timesteps"] == STEPS["b"] + STEPS["d"]
+    assert arms["c"]["cumulative_cost"] == arms["c"]["cost"]
+
+
+def test_the_fine_tuned_arm_starts_from_the_twins_agent(study):
+    out, arms = study["out"], {a["key"]: a for a in study["results"]["arms"]}
+    run = json.loads((out / "arm-d" / "run.json").read_text())
+    assert run["init_model"] == {"path": str((out / "arm-b" / "best_model.zip").resolve()),
+                                 "sha256": arms["b"]["model_sha256"]}
+    assert arms["d"]["init_from"] == "b" and "--init-model" in arms["d"]["train_command"]
+
+
+def test_results_are_a_separate_evaluate_of_the_saved_models(study):
+    for arm in study["results"]["arms"]:
+        for e, (dynamics, aircraft) in zip(arm["evaluations"], (("kinematic", "paper-ucav"),
+                                                                 ("jsbsim", "f16")), strict=True):
+            s = evaluate("sac", dynamics=dynamics, aircraft=aircraft, level=3, target="random",
+                         episodes=EPISODES, seed=0, scenario=str(study["scenario"]),
+                         policy=AgentPolicy(load_agent(arm["model"])))
+            for key in ("capture_rate", "tracking_success_rate", "mean_distance_m",
+                        "nz_max_abs", "mar"):
+                assert e[key] == s[key], (arm["key"], e["backend"], key)
+            assert e["out_of_bounds"] == s["terminations"].get("out_of_bounds", 0) / EPISODES
+            assert e["crashed"] == s["terminations"].get("crashed", 0) / EPISODES
+
+
+def test_reused_models_and_baselines(study, tmp_path):
+    """--model-<arm> for every arm: nothing trains, the costs come from the runs' run.json,
+    the numbers are the first study's; --baselines adds every baseline on both back ends."""
+    first = {a["key"]: a for a in study["results"]["arms"]}
+    out = tmp_path / "out"
+    models = [x for k, a in first.items() for x in (f"--model-{k}", a["model"])]
+    rc, _, err = run_cli(["transfer", "--out-dir", str(out), *names(study["scenario"]),
+                          *models, "--baselines", "--hyperparams", *TINY])
+    assert rc == 0, err
+    res = json.loads((out / "results.json").read_text())
+    assert sorted(p.name for p in out.iterdir()) == ["report.md", "results.json",
+                                                     "transfer.png"]
+    for a in res["arms"]:
+        assert not a["trained"] and a["cost"] == first[a["key"]]["cost"]
+        for e, f in zip(a["evaluations"], first[a["key"]]["evaluations"], strict=True):
+            assert {k: v for k, v in e.items() if k != "wall_s"} == \
+                {k: v for k, v in f.items() if k != "wall_s"}
+    assert [b["policy"] for b in res["baselines"]] == list(BASELINES)
+    assert all([e["backend"] for e in b["evaluations"]] == ["twin", "jsbsim"]
+               for b in res["baselines"])
+    report = (out / "report.md").read_text()
+    for b in res["baselines"]:
+        for e in b["evaluations"]:
+            cells = [tr.fmt(kind, e[key]) for key, _, kind in tr.METRICS]
+            assert f"| {b['policy']} (baseline, short) | {e['backend']} | " \
+                + " | ".join(cells) in report
+
+
+def test_a_model_without_its_run_has_no_cost(study, tmp_path):
+    import shutil
+
+    lone = tmp_path / "lone.zip"
+    shutil.copy(study["results"]["arms"][0]["model"], lone)
+    assert tr.model_cost(lone) is None
+    assert tr.model_cost(Path(study["results"]["arms"][0]["model"]))["timesteps"] == STEPS["a"]
+
+
+BAD = {
+    "steps 0": (["--steps-a", "0"], ["--steps-a", "0"]),
+    "episodes 0": (["--episodes", "0"], ["--episodes", "0"]),
+    "test seed": (["--test-seed", "-1"], ["--test-seed", "-1"]),
+    "missing model": (["--model-b", "{tmp}/none.zip"], ["none.zip", "does not exist"]),
+    "not a model": (["--model-c", "{tmp}/file.txt"], ["file.txt", "not a zip"]),
+    "unknown aircraft": (["--twin-aircraft", "concorde"], ["concorde"]),
+    "unknown scenario": (["--f16-scenario", "moon"], ["moon"]),
+    "per-arm setting": (["--hyperparams", "dynamics=jsbsim"], ["dynamics", "per arm"]),
+    "workers 0": (["--workers", "0"], ["--workers", "0"]),
+    "other networks": (["--model-b", "{model}", "--hyperparams", "net_arch=[32,32]"],
+                       ["--model-b", "net_arch [16, 16]", "[32, 32]"]),
+    "out dir not empty": (["--out-dir", "{tmp}"], ["--out-dir", "not empty"]),
+}
+
+
+@pytest.mark.parametrize("case", BAD)
+def test_bad_input_is_one_line_and_writes_nothing(case, study, tmp_path):
+    argv, words = BAD[case]
+    (tmp_path / "file.txt").write_text("not a model")
+    argv = [a.replace("{tmp}", str(tmp_path)).replace("{model}",
+                                                      study["results"]["arms"][1]["model"])
+            for a in argv]
+    out = tmp_path / "out"
+    base = ["transfer", *names(study["scenario"])]
+    if "--out-dir" not in argv:
+        base += ["--out-dir", str(out)]
+    rc, stdout, stderr = run_cli([*base, *argv])
+    lines = stderr.strip().splitlines()
+    assert rc == 2 and stdout == "" and len(lines) == 1, stderr
+    assert "Traceback" not in stderr and all(w in lines[0] for w in words), lines[0]
+    assert not out.exists()
+
+
+def test_arm_table_is_checked():
+    arms = tr.default_arms()
+    bad = (*arms[:3], tr.Arm("d", "x", "jsbsim", "f16", "explorer", 10, init_from="e"))
+    with pytest.raises(ValueError, match="fine-tunes arm 'e'"):
+        tr.make_study(arms=bad, backends=tr.default_backends(twin_aircraft="paper-ucav"))
+    with pytest.raises(ValueError, match="each key once"):
+        tr.make_study(arms=(arms[0], arms[0]))
