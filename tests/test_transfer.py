@@ -1,6 +1,6 @@
 """``fdm-explorer transfer``: the four arms, their evaluation on both back ends, the report.
 
-Stand-ins for the F-16 names (which other branches add): the twin is ``paper-ucav``, both
+Stand-ins for the F-16 names (which other branches add): the twin is a tmp profile, both
 scenarios an 8 s level-3 scenario (20 agent steps). One tiny study (arms of 40 to 80 env
 steps, 2 x 16 networks, 4 test episodes) runs once for the module: ~10 s.
 """
@@ -26,6 +26,11 @@ from fdm_explorer.evaluate import evaluate  # noqa: E402
 from fdm_explorer.policies import BASELINES  # noqa: E402
 
 SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'
+#: The F-16 scenario's stand-in: the same map and episodes under another name.
+SHORT_F16 = SHORT.replace('"short"', '"short-f16"')
+#: The twin's stand-in: a point mass unlike paper-ucav (faster, 6 g).
+TWIN = ('name = "twin"\ndescription = "stand-in"\nn_f = 6.0\nn_g = 6.0\nv_max_mps = 340.0\n'
+        'v_min_mps = 100.0\ninitial_speed_mps = 250.0\n')
 TINY = ["n_envs=2", "net_arch=[16,16]", "batch_size=16", "learning_starts=20",
         "buffer_size=2000", "log_every=20", "eval_every=0", "checkpoint_every=0"]
 STEPS = {"a": 80, "b": 80, "c": 40, "d": 40}
@@ -43,14 +48,20 @@ def run_cli(args: list[str]) -> tuple[int, str, str]:
 
 
 def names(scenario: Path) -> list[str]:
-    return ["--paper-scenario", str(scenario), "--f16-scenario", str(scenario),
-            "--twin-aircraft", "paper-ucav", "--episodes", str(EPISODES), "--no-progress"]
+    """The stand-in names: ``scenario`` for arm a, ``short-f16.toml`` and ``twin.toml``
+    beside it."""
+    return ["--paper-scenario", str(scenario), "--f16-scenario",
+            str(scenario.with_name("short-f16.toml")),
+            "--twin-aircraft", str(scenario.with_name("twin.toml")), "--episodes",
+            str(EPISODES), "--no-progress"]
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     root = tmp_path_factory.mktemp("transfer")
     (root / "short.toml").write_text(SHORT)
+    (root / "twin.toml").write_text(TWIN)
+    (root / "short-f16.toml").write_text(SHORT_F16)
     out = root / "out"
     args = ["transfer", "--out-dir", str(out), *names(root / "short.toml"),
             *[x for k, v in STEPS.items() for x in (f"--steps-{k}", str(v))],
@@ -74,11 +85,16 @@ def test_writes_results_report_and_figure(study):
         assert a["train_command"] in report
         assert [e["backend"] for e in a["evaluations"]] == ["twin", "jsbsim"]
         for e in a["evaluations"]:
-            assert e["episodes"] == EPISODES and e["scenario"] == "short"
+            assert e["episodes"] == EPISODES
+            assert e["scenario"] == ("short" if a["key"] == "a" else "short-f16")
             cells = [tr.fmt(kind, e[key]) for key, _, kind in tr.METRICS]
             assert f"| {a['key']}: {a['label']} | {e['backend']} | " + " | ".join(cells) \
                 in report
     assert [a["dynamics"] for a in res["arms"]] == ["kinematic", "kinematic", "jsbsim", "jsbsim"]
+    assert [a["aircraft"] for a in res["arms"]] == ["paper-ucav", str(study["root"] / "twin.toml"),
+                                                    "f16", "f16"]
+    assert {(e["dynamics"], e["aircraft"]) for a in res["arms"] for e in a["evaluations"]} \
+        == {("kinematic", "twin"), ("jsbsim", "f16")}
     assert {e["dynamics"] for a in res["arms"] for e in a["evaluations"]} == {"kinematic",
                                                                               "jsbsim"}
 
@@ -109,10 +125,11 @@ def test_the_fine_tuned_arm_starts_from_the_twins_agent(study):
 
 def test_results_are_a_separate_evaluate_of_the_saved_models(study):
     for arm in study["results"]["arms"]:
-        for e, (dynamics, aircraft) in zip(arm["evaluations"], (("kinematic", "paper-ucav"),
+        twin = str(study["root"] / "twin.toml")
+        for e, (dynamics, aircraft) in zip(arm["evaluations"], (("kinematic", twin),
                                                                  ("jsbsim", "f16")), strict=True):
             s = evaluate("sac", dynamics=dynamics, aircraft=aircraft, level=3, target="random",
-                         episodes=EPISODES, seed=0, scenario=str(study["scenario"]),
+                         episodes=EPISODES, seed=0, scenario=arm["scenario"],
                          policy=AgentPolicy(load_agent(arm["model"])))
             for key in ("capture_rate", "tracking_success_rate", "mean_distance_m",
                         "nz_max_abs", "mar"):
@@ -145,7 +162,7 @@ def test_reused_models_and_baselines(study, tmp_path):
     for b in res["baselines"]:
         for e in b["evaluations"]:
             cells = [tr.fmt(kind, e[key]) for key, _, kind in tr.METRICS]
-            assert f"| {b['policy']} (baseline, short) | {e['backend']} | " \
+            assert f"| {b['policy']} (baseline, short-f16) | {e['backend']} | " \
                 + " | ".join(cells) in report
 
 
@@ -192,6 +209,16 @@ def test_bad_input_is_one_line_and_writes_nothing(case, study, tmp_path):
     assert not out.exists()
 
 
+def test_a_non_empty_out_dir_is_refused_by_the_library_too(study):
+    s = tr.make_study(tr.config_from(), arms=tr.default_arms(
+        paper_scenario=str(study["scenario"]), f16_scenario=str(study["scenario"]),
+        twin_aircraft="paper-ucav"), backends=tr.default_backends(twin_aircraft="paper-ucav"))
+    before = sorted(p.name for p in study["out"].iterdir())
+    with pytest.raises(ValueError, match="not empty"):
+        tr.transfer(s, study["out"])
+    assert sorted(p.name for p in study["out"].iterdir()) == before
+
+
 def test_arm_table_is_checked():
     arms = tr.default_arms()
     bad = (*arms[:3], tr.Arm("d", "x", "jsbsim", "f16", "explorer", 10, init_from="e"))
@@ -199,3 +226,32 @@ def test_arm_table_is_checked():
         tr.make_study(arms=bad, backends=tr.default_backends(twin_aircraft="paper-ucav"))
     with pytest.raises(ValueError, match="each key once"):
         tr.make_study(arms=(arms[0], arms[0]))
+    with pytest.raises(ValueError, match="dynamics: the study sets them per arm"):
+        tr.make_study(tr.config_from(dynamics="jsbsim"), arms=arms)
+
+
+def test_workers_reach_evaluate_where_it_takes_them(monkeypatch):
+    """``--workers`` is passed to ``evaluate`` when its signature has ``workers`` (the
+    parallel JSBSim evaluation), and left out when it does not."""
+    seen: list[dict] = []
+    summary = {"episodes": 2, "scenario": "s", "dynamics": "jsbsim", "aircraft": "f16",
+               "seed": 0, "capture_rate": 0.5, "tracking_success_rate": 0.5,
+               "mean_distance_m": 1.0, "nz_max_abs": 2.0, "mar": 0.1,
+               "terminations": {"out_of_bounds": 1, "time_limit": 1}}
+
+    def with_workers(name, *, workers=None, **kwargs):
+        seen.append({"workers": workers, **kwargs})
+        return summary
+
+    def without(name, **kwargs):
+        seen.append(kwargs)
+        return summary
+
+    study = tr.Study(base=tr.config_from(), arms=(), backends=(), workers=3)
+    backend = tr.Backend("jsbsim", "JSBSim", "jsbsim", "f16")
+    monkeypatch.setattr("fdm_explorer.evaluate.evaluate", with_workers)
+    e = tr._evaluate(study, "pn", "explorer", backend)
+    assert seen[-1]["workers"] == 3 and e["out_of_bounds"] == 0.5 and e["crashed"] == 0.0
+    monkeypatch.setattr("fdm_explorer.evaluate.evaluate", without)
+    tr._evaluate(study, "pn", "explorer", backend)
+    assert "workers" not in seen[-1]
