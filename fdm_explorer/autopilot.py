@@ -91,7 +91,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from fdm_explorer.config import G_MPS2  # the g of the shared command layer (SPEC section 3)
 
@@ -133,6 +133,10 @@ class AutopilotGains:
     bank_kp_per_rad: float = _gain("(0, inf)")
     #: |aileron cmd| limit at |nz| = n_f (1 at 1 g, linear between)
     aileron_max_at_nf: float = _gain("(0, 1]")
+    #: |aileron cmd| limit per g of headroom under the g-limit (roll surfaces' own lift) ...
+    aileron_per_g_headroom: float = _gain("(0, inf)")
+    #: ... while the headroom is below this [g] (the lift of fully deflected roll surfaces)
+    aileron_free_above_headroom_g: float = _gain("[0, inf)")
     #: elevator cmd (nose-up positive here) per g of nz error
     nz_kp_per_g: float = _gain("[0, inf)")
     #: elevator integrator gain per (g s)
@@ -183,6 +187,10 @@ class AutopilotGains:
     speed_ref_window_mps: float = _gain("(0, inf)")
     #: speed brake out when speed error < -this [m/s]
     speedbrake_below_error_mps: float = _gain("[0, inf)")
+    #: g-limiter adds this x |roll rate| to the load it watches [g/(rad/s)]
+    roll_rate_lift_g_per_rad_s: float = _gain("[0, inf)")
+    #: speed brake only while the nz reference is below this [g] (its lift kicks nz up)
+    speedbrake_max_nz_g: float = _gain("(0, inf)")
     #: speed reference kept in [v_min + m, v_max - m] [m/s]
     speed_ref_margin_mps: float = _gain("[0, inf)")
     #: nz ceiling ramps down over [v_min, v_min + band] [m/s]
@@ -479,141 +487,117 @@ class Autopilot:
         return math.atan2(f_side, f_up), min(f_perp_g, ceiling)
 
     def step(
-        self, bank_rad: float, nz_g: float, beta_rad: float, speed_mps: float
+        self, bank_rad: float, nz_g: float, beta_rad: float, speed_mps: float,
+        direct_lift_g: float = 0.0,
     ) -> tuple[float, float, float, float, float]:
         """One inner-loop update (every FDM step), for tests and diagnostics.
 
-        Args: Euler bank [rad], normal load factor [g], sideslip [rad], true airspeed [m/s].
+        Args: Euler bank [rad], normal load factor [g], sideslip [rad], true airspeed [m/s],
+        the part of nz the control surfaces give directly [g] (see :class:`AircraftIO`).
         Returns: (aileron, elevator, rudder, throttle, speedbrake) JSBSim normalised commands
         (elevator negative = nose up, JSBSim's sign). Same code as :meth:`fly` (one step of
         it with these measurements and no FDM).
         """
-        out: list[float] = [0.0] * 5
+        io = _HeldIO((bank_rad, 0.0, nz_g, 0.0, beta_rad, speed_mps, direct_lift_g, 1.0))
+        self.fly(1, io)
+        return io.out[0], io.out[1], io.out[2], io.out[3], io.out[4]
 
-        def put(k: int):
-            def setter(x: float) -> None:
-                out[k] = x
-            return setter
-
-        self.fly(
-            1, lambda: None,
-            lambda: bank_rad, lambda: nz_g, lambda: 0.0, lambda: beta_rad, lambda: speed_mps, 1.0,
-            lambda: 1.0, 0.0, put(0), put(1), put(2), put(3), put(4),
-        )
-        return out[0], out[1], out[2], out[3], out[4]
-
-    def fly(
-        self,
-        n_steps: int,
-        run: Callable[[], object],
-        get_bank: Callable[[], float],
-        get_nz: Callable[[], float],
-        get_ny: Callable[[], float],
-        get_beta: Callable[[], float],
-        get_speed: Callable[[], float],
-        speed_scale: float,
-        get_height: Callable[[], float],
-        min_height: float,
-        set_aileron: Callable[[float], object],
-        set_elevator: Callable[[float], object],
-        set_rudder: Callable[[float], object],
-        set_throttle: Callable[[float], object],
-        set_speedbrake: Callable[[float], object],
-    ) -> tuple[float, float, float, float, bool]:
+    def fly(self, n_steps: int, io: AircraftIO) -> tuple[float, float, float, float, bool]:
         """Close the inner loops for ``n_steps`` FDM steps (the 120 Hz hot path).
 
-        Each step reads bank [rad], nz [g], sideslip [rad] and speed (``get_speed() *
-        speed_scale`` [m/s]), writes the five commands (throttle and speed brake only when
-        they change), calls ``run()``, then reads nz, ny [g] and the height; it stops early
-        when ``not get_height() > min_height`` (ground contact or NaN).
+        Each step: read the measurements (``io.read()``), run the four loops below, write
+        the commands, advance the FDM (``io.run()``). It stops early when the height is not
+        above ``io.min_height_m`` (ground contact, or NaN).
 
         Returns ``(nz_max, nz_min, ny_max, ny_min, stopped)``: the extremes of nz and ny
         over the start and after every step, and whether the height check stopped it.
-        All state lives in locals during the loop (written back at the end).
+        (Hot path: per-agent-step constants are bound to locals, clips are inlined.)
         """
-        # (hot path: every attribute is bound to a local; clips are inlined)
-        cos, pi = math.cos, math.pi
-        two_pi = 2.0 * pi
         g = self.gains
-        bank_t = self.bank_target_rad
+        dt = self.dt_s
+        cos, pi = math.cos, math.pi
+        # roll: bank error -> aileron (a roll-rate demand)
         vertical = self.vertical_mode
-        # vertical mode: constant roll-rate demand that takes vertical_roll_fraction of the
+        bank_t = self.bank_target_rad
+        bank_kp = g.bank_kp_per_rad
+        # vertical mode: a constant roll-rate demand that takes vertical_roll_fraction of the
         # roll error in one agent step (F-16 FBW: aileron cmd 1 = pi rad/s)
         vert_err = self.vertical_roll_err_rad
-        vert_ail = g.vertical_roll_fraction * vert_err / (pi * max(n_steps, 1) * self.dt_s)
-        nz_target_g = self.nz_target_g
-        nz_base = nz_target_g if nz_target_g < 1.0 else 1.0
-        nz_excess = nz_target_g - nz_base
+        vert_ail = g.vertical_roll_fraction * vert_err / (pi * max(n_steps, 1) * dt)
+        ail_drop, inv_nf1 = self._aileron_drop, self._inv_nf_minus_1
+        ail_per_room, ail_free_room = g.aileron_per_g_headroom, g.aileron_free_above_headroom_g
+        roll_lift = g.roll_rate_lift_g_per_rad_s
+        # pitch: nz reference -> PI -> g-limiter -> elevator
+        nz_base = min(self.nz_target_g, 1.0)
+        nz_excess = self.nz_target_g - nz_base  # the part above 1 g, unloaded while rolling
         unload_p = g.roll_unload_power
-        inv_nf1 = self._inv_nf_minus_1
-        ail_drop = self._aileron_drop
-        bank_kp = g.bank_kp_per_rad
         nz_step = self._nz_step_g
-        nz_ref = self.nz_ref_g
-        kp, ki_dt, klim = self._nz_kp, self._nz_ki_dt, self._nz_klim
-        ff = g.nz_ff_per_g
+        nz_ref, integ = self.nz_ref_g, self.nz_integral
+        kp, ki_dt, klim, ff = self._nz_kp, self._nz_ki_dt, self._nz_klim, g.nz_ff_per_g
         int_lim = g.nz_integrator_limit
-        integ = self.nz_integral
         lim_hi = self._nz_limit_g
         lim_lo = -lim_hi
-        lead = g.nz_limit_lead_s
-        rate_a = self._nz_rate_alpha
-        inv_dt = 1.0 / self.dt_s
-        nz_prev = self.nz_prev_g
-        nz_rate = self.nz_rate_g_per_s
+        lead, rate_a, inv_dt = g.nz_limit_lead_s, self._nz_rate_alpha, 1.0 / dt
+        nz_prev, nz_rate = self.nz_prev_g, self.nz_rate_g_per_s
+        # yaw: sideslip -> rudder
         beta_kp = g.beta_kp_per_rad
-        speed_kp = g.speed_kp_per_mps
-        speed_ki_dt = g.speed_ki_per_mps_s * self.dt_s
-        t_int = self.throttle_integral
-        ref = self.speed_ref_mps
-        ref_step = self.speed_rate_mps2 * self.dt_s
+        # speed: reference -> throttle (PI) and speed brake
+        speed_kp, speed_ki_dt = g.speed_kp_per_mps, g.speed_ki_per_mps_s * dt
+        t_int, ref = self.throttle_integral, self.speed_ref_mps
+        ref_step = self.speed_rate_mps2 * dt
         ref_lo, ref_hi = self._ref_lo, self._ref_hi
-        sb_below = self._speedbrake_below
+        sb_below, sb_max_nz = self._speedbrake_below, g.speedbrake_max_nz_g
         thr_last = sb_last = -1.0
+        min_h = io.min_height_m
 
-        nz = get_nz()
+        bank, p, nz, ny, beta, v_now, direct, height = io.read()
         nz_hi = nz_lo = nz
-        ny_hi = ny_lo = get_ny()
+        ny_hi = ny_lo = ny
+        v_start = v_now
         stopped = False
-        v_start = get_speed() * speed_scale
         n_done = 0
         for _ in range(n_steps):
             n_done += 1
-            # bank -> aileron (roll-rate demand); bank error wrapped to (-pi, pi]
+            # the load the limits watch: nz, or nz without the surfaces' direct lift when
+            # that is negative (it comes back when they return: a right roll ending)
+            nz_lim = nz - direct if direct < 0.0 else nz
+            nz_rate += rate_a * ((nz_lim - nz_prev) * inv_dt - nz_rate)
+            nz_prev = nz_lim
+            # predicted load, for the g-limiter: lead, and the lift the FBW's braking of the
+            # roll rate will give (the roll surfaces deflect against it)
+            nz_pred = nz_lim + lead * nz_rate + roll_lift * (p if p > 0.0 else -p)
+
+            # ---- roll: bank error (wrapped to (-pi, pi]) -> aileron
             if vertical:
                 err = vert_err
+                ail = vert_ail
             else:
-                err = bank_t - get_bank()  # both in [-pi, pi]
-                if err > pi:
-                    err -= two_pi
-                elif err < -pi:
-                    err += two_pi
-            # roll authority shrinks with load factor (as in the F-16 FLCS)
+                err = bank_t - bank
+                err = err - 2.0 * pi if err > pi else err + 2.0 * pi if err < -pi else err
+                ail = bank_kp * err
+            # roll authority shrinks with load factor (as in the F-16 FLCS) and with the
+            # g headroom: the roll surfaces' own lift must fit under the g-limit
             load = ((nz if nz >= 0.0 else -nz) - 1.0) * inv_nf1
             ail_max = 1.0 - ail_drop * (0.0 if load < 0.0 else 1.0 if load > 1.0 else load)
-            ail = vert_ail if vertical else bank_kp * err
+            room = lim_hi - nz_pred
+            if room < ail_free_room:
+                room = 0.0 if room < 0.0 else ail_per_room * room
+                ail_max = room if room < ail_max else ail_max
             ail = -ail_max if ail < -ail_max else ail_max if ail > ail_max else ail
-            # roll, then pull: the nz target's part above 1 g x cos(bank error)**p (none of
-            # it beyond 90 deg); rolling at high g couples into nz spikes above n_f
-            if nz_excess > 0.0:
-                c = cos(err)
-                nzt = nz_base + nz_excess * c**unload_p if c > 0.0 else nz_base
-            else:
-                nzt = nz_base
-            # slew-limited nz reference (the F-16's nz is non-minimum-phase)
-            lo = nz_ref - nz_step
-            hi = nz_ref + nz_step
-            nz_ref = lo if nzt < lo else hi if nzt > hi else nzt
-            # filtered d(nz)/dt and the predicted nz the g-limiter watches
-            nz_rate += rate_a * ((nz - nz_prev) * inv_dt - nz_rate)
-            nz_prev = nz
-            nz_pred = nz + lead * nz_rate
-            # nz -> elevator (nose-up positive here): feed-forward + PI + g-limiter
+
+            # ---- pitch: nz reference -> PI + g-limiter -> elevator (nose-up positive here)
+            # roll, then pull: the target's part above 1 g x cos(bank error)**p while rolling
+            c = cos(err)
+            nzt = nz_base + nz_excess * c**unload_p if nz_excess > 0.0 and c > 0.0 else nz_base
+            nzt = lim_hi if nzt > lim_hi else nzt  # (a target set past the limit: the limit)
+            # slew-limited reference (the F-16's nz is non-minimum-phase)
+            nz_ref = (nz_ref - nz_step if nzt < nz_ref - nz_step
+                      else nz_ref + nz_step if nzt > nz_ref + nz_step else nzt)
             e = nz_ref - nz
             u = ff * (nz_ref - 1.0) + kp * e + integ
-            if nz_pred > lim_hi:
+            if nz_pred > lim_hi:  # g-limiter: nose down in proportion, integrator only unwinds
                 u -= klim * (nz_pred - lim_hi)
-                if e < 0.0:  # only unwind while limiting
+                if e < 0.0:
                     integ += ki_dt * e
             elif nz_pred < lim_lo:
                 u += klim * (lim_lo - nz_pred)
@@ -622,15 +606,15 @@ class Autopilot:
             elif (u < 1.0 or e < 0.0) and (u > -1.0 or e > 0.0):  # no wind-up when saturated
                 integ += ki_dt * e
             integ = -int_lim if integ < -int_lim else int_lim if integ > int_lim else integ
-            set_elevator(1.0 if u < -1.0 else -1.0 if u > 1.0 else -u)
-            set_aileron(ail)
-            # sideslip -> rudder
-            rud = beta_kp * get_beta()
-            set_rudder(-1.0 if rud < -1.0 else 1.0 if rud > 1.0 else rud)
-            # speed reference ramps with the commanded tangential acceleration
+            elev = 1.0 if u < -1.0 else -1.0 if u > 1.0 else -u
+
+            # ---- yaw: sideslip -> rudder
+            rud = beta_kp * beta
+            rud = -1.0 if rud < -1.0 else 1.0 if rud > 1.0 else rud
+
+            # ---- speed: the reference ramps with the commanded tangential acceleration
             ref += ref_step
             ref = ref_lo if ref < ref_lo else ref_hi if ref > ref_hi else ref
-            v_now = get_speed() * speed_scale
             v_err = ref - v_now
             thr = t_int + speed_kp * v_err
             if 0.0 < thr < 1.0 or (thr >= 1.0) != (v_err > 0.0):
@@ -640,16 +624,16 @@ class Autopilot:
             thr = 0.0 if thr < 0.0 else 1.0 if thr > 1.0 else thr
             if v_now < ref_lo:  # below the speed floor: full afterburner, whatever the PI says
                 thr = 1.0
-            if thr != thr_last:
-                set_throttle(thr)
-                thr_last = thr
-            sb = 1.0 if v_err < sb_below else 0.0
-            if sb != sb_last:
-                set_speedbrake(sb)
-                sb_last = sb
-            run()
-            nz = get_nz()
-            ny = get_ny()
+            # (the F-16's speed brake adds lift at low alpha, ~1.5 g at 60 kPa: not at high g)
+            sb = 1.0 if v_err < sb_below and nz_ref < sb_max_nz else 0.0
+
+            # ---- FDM I/O
+            io.write(ail, elev, rud)
+            if thr != thr_last or sb != sb_last:
+                io.write_engine(thr, sb)
+                thr_last, sb_last = thr, sb
+            io.run()
+            bank, p, nz, ny, beta, v_now, direct, height = io.read()
             if nz > nz_hi:
                 nz_hi = nz
             elif nz < nz_lo:
@@ -658,16 +642,57 @@ class Autopilot:
                 ny_hi = ny
             elif ny < ny_lo:
                 ny_lo = ny
-            if not get_height() > min_height:  # ground contact, or NaN
+            if not height > min_h:  # ground contact, or NaN
                 stopped = True
                 break
-        self.nz_ref_g = nz_ref
-        self.nz_integral = integ
-        self.nz_prev_g = nz_prev
-        self.nz_rate_g_per_s = nz_rate
-        self.throttle_integral = t_int
-        self.speed_ref_mps = ref
-        v_end = get_speed() * speed_scale
-        if n_done > 0 and v_end == v_end:  # (not NaN)
-            self.speed_trend_mps2 = (v_end - v_start) / (n_done * self.dt_s)
+        self.nz_ref_g, self.nz_integral = nz_ref, integ
+        self.nz_prev_g, self.nz_rate_g_per_s = nz_prev, nz_rate
+        self.throttle_integral, self.speed_ref_mps = t_int, ref
+        if n_done > 0 and v_now == v_now:  # (not NaN)
+            self.speed_trend_mps2 = (v_now - v_start) / (n_done * dt)
         return nz_hi, nz_lo, ny_hi, ny_lo, stopped
+
+
+class AircraftIO(Protocol):
+    """What :meth:`Autopilot.fly` needs of an FDM (the back end implements it).
+
+    ``read()`` returns ``(bank [rad], roll rate [rad/s], nz [g], ny [g], sideslip [rad], true
+    airspeed [m/s],
+    direct lift [g], height above ground [m])``; the direct lift is the part of nz that the
+    control surfaces give by themselves (e.g. the F-16's flaperons when rolling, its speed
+    brake), 0 if unknown. ``write(aileron, elevator, rudder)`` and ``write_engine(throttle,
+    speedbrake)`` take JSBSim normalised commands (elevator negative = nose up); ``run()``
+    advances one FDM step; ``min_height_m`` is the ground-contact height [m].
+    """
+
+    min_height_m: float
+
+    def read(self) -> tuple[float, float, float, float, float, float, float, float]: ...
+
+    def write(self, aileron: float, elevator: float, rudder: float) -> None: ...
+
+    def write_engine(self, throttle: float, speedbrake: float) -> None: ...
+
+    def run(self) -> object: ...
+
+
+class _HeldIO:
+    """An :class:`AircraftIO` without an FDM: fixed measurements, the commands kept."""
+
+    min_height_m = 0.0
+
+    def __init__(self, measurements: tuple[float, float, float, float, float, float, float, float]):
+        self.measurements = measurements
+        self.out = [0.0] * 5
+
+    def read(self) -> tuple[float, float, float, float, float, float, float, float]:
+        return self.measurements
+
+    def write(self, aileron: float, elevator: float, rudder: float) -> None:
+        self.out[0:3] = aileron, elevator, rudder
+
+    def write_engine(self, throttle: float, speedbrake: float) -> None:
+        self.out[3:5] = throttle, speedbrake
+
+    def run(self) -> None:
+        pass

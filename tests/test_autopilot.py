@@ -229,6 +229,8 @@ def test_not_vertical_below_threshold(ap):
 BAD_GAINS = {
     "bank_kp_per_rad": 0.0,
     "aileron_max_at_nf": 1.1,
+    "aileron_per_g_headroom": 0.0,
+    "aileron_free_above_headroom_g": -0.1,
     "nz_kp_per_g": -0.1,
     "nz_ki_per_g_s": -0.1,
     "nz_gain_ref_qbar_pa": 0.0,
@@ -254,6 +256,8 @@ BAD_GAINS = {
     "speed_ki_per_mps_s": -0.01,
     "speed_ref_window_mps": 0.0,
     "speedbrake_below_error_mps": -1.0,
+    "speedbrake_max_nz_g": 0.0,
+    "roll_rate_lift_g_per_rad_s": -0.1,
     "speed_ref_margin_mps": -1.0,
     "v_protect_band_mps": 0.0,     # divides above / band
     "nz_max_at_v_min_g": -1.0,
@@ -267,7 +271,8 @@ BAD_GAINS = {
 EDGE_GAINS = {"nz_rate_filter_s": 0.0, "nz_integrator_limit": 1.0, "nz_margin_g": 7.0,
               "aileron_max_at_nf": 1.0, "vertical_above_gamma_deg": 90.0,
               "gamma_max_at_v_min_deg": 90.0, "nz_min_g": 0.0, "beta_kp_per_rad": 0.0,
-              "nz_gain_scale_power": 1.0, "nz_kp_per_g": 0.0}
+              "nz_gain_scale_power": 1.0, "nz_kp_per_g": 0.0,
+              "aileron_free_above_headroom_g": 0.0}
 
 
 def test_every_gain_has_a_bad_value_case():

@@ -27,12 +27,13 @@ VEL_MPS = np.array([[250.0, 0.0, 0.0]])  # east
 LEVEL_DH_TOL_M = 15.0
 LEVEL_HEADING_TOL_DEG = 0.5
 LEVEL_SPEED_TOL_MPS = 1.0
-# Achieved |Nz| may pass n_f by this much under saturated commands: the nz target stops
-# at n_f - nz_margin_g and the autopilot's g-limiter acts above n_f - nz_limit_margin_g, but
-# the F-16's tail makes nz non-minimum-phase (a push from high g first spikes nz upwards)
-# and rolling at high g couples into pitch. Measured worst over 144 randomized 40 s
-# episodes of saturated commands (150-350 m/s, 1.5-7 km): 8.27 g, i.e. n_f + 0.27 g.
-NZ_TOL_G = 0.35
+# The autopilot's guarantee: achieved |Nz| <= n_f + NZ_TOL_G on every FDM step, whatever
+# the command (the nz target stops at n_f - nz_margin_g, the g-limiter acts above n_f -
+# nz_limit_margin_g, roll authority and speed brake yield to the g headroom; autopilot.py's
+# module docstring has the measured figures: worst 7.9-8.0 g).
+NZ_TOL_G = 0.1
+# A sustained full pull reaches at least n_f - this where the energy is there.
+NZ_AUTHORITY_G = 0.5
 # |Ny| under the same commands (sideslip -> rudder loop): measured worst 2.02 g.
 NY_MAX_G = 2.5
 
@@ -342,38 +343,85 @@ def test_unflyable_setup_fails_at_construction(profile, change, kwargs, words):
     assert "\n" not in msg and "'f16'" in msg and all(w in msg for w in words), msg
 
 
-# ------------------------------------------------------------------ g-limiter (mutation audit)
-# The nz target stops at n_f - nz_margin_g = 6.75 g, so ordinary saturated commands rarely
-# bring the measured nz near n_f, and a removed g-limiter went unnoticed. These scenarios do:
-# a descending turn at the command box's corner at ~60-70 kPa whose lift direction rolls
-# 5 deg per agent step (as guidance turning in a dive does), then a full deceleration
-# command (throttle idle, speed brake out). The speed brake's pitch-up, on a nz loop
-# whose proportional gain is small at this dynamic pressure, kicks nz upward; what holds
-# the limit then is the predictive g-limiter. Measured (seed-free, deterministic):
-# 7.92 g / 8.05 g with the limiter, 8.67 g / 8.72 g with its upper branch removed.
+# ------------------------------------------------------------------ g-limit (mutation audit)
+# Command patterns that broke the old limit (8.5-13 g), flown from fixed starts: fresh
+# bang-bang actions every agent step, bang-bang held for random spells, saturated pulls
+# while rolling (lateral +-1 alternating, normal +1) with the speed brake asked for, and a
+# braked rolling dive. What they exercise: rolling at high g (the F-16's flaperons add up to
+# ~2 g of lift when rolling left, take it when rolling right), the speed brake's lift at low
+# alpha, pushes and pulls at 30-70 kPa. Every FDM step is checked (``dyn.nz`` is the agent
+# step's largest |Nz|).
 
 
-@pytest.mark.parametrize("speed_mps, height_m, gamma_deg, lift_deg, pull_steps", [
-    (375.0, 3500.0, -40.0, 150.0, 4),
-    (360.0, 2500.0, -20.0, 120.0, 6),
+def _pattern_action(kind: str, k: int, rng: np.random.Generator, held: list) -> np.ndarray:
+    if kind == "bang":
+        return rng.choice([-1.0, 1.0], size=3)
+    if kind == "held":
+        if not held or held[1] <= 0:
+            held[:] = [rng.choice([-1.0, 1.0], size=3), int(rng.integers(1, 9))]
+        held[1] -= 1
+        return held[0]
+    if kind == "roll-pull":
+        return np.array([(-1.0) ** (k // 2), rng.choice([-1.0, 1.0]), 1.0])
+    # braked rolling dive: the lift direction rolls 5 deg per agent step, then full brake
+    lift = math.radians(150.0 - 5.0 * k)
+    return np.array([math.sin(lift), 1.0 if k < 5 else -1.0, math.cos(lift)])
+
+
+@pytest.mark.parametrize("kind, speed_mps, height_m, gamma_deg, seed", [
+    ("bang", 250.0, 3000.0, 0.0, 4), ("bang", 320.0, 1500.0, 0.0, 5),
+    ("held", 250.0, 3000.0, 0.0, 6), ("held", 300.0, 2000.0, 0.0, 7),
+    ("held", 350.0, 2500.0, -20.0, 8), ("roll-pull", 250.0, 3000.0, 0.0, 9),
+    ("roll-pull", 330.0, 2000.0, -10.0, 10), ("braked-roll", 360.0, 2500.0, -20.0, 0),
+    ("braked-roll", 375.0, 3500.0, -40.0, 0),
 ])
-def test_g_limiter_holds_brake_pitch_up_in_rolling_dive(profile, dyn, speed_mps, height_m,
-                                                         gamma_deg, lift_deg, pull_steps):
+def test_harsh_commands_hold_the_g_limit(profile, dyn, kind, speed_mps, height_m, gamma_deg,
+                                         seed):
     box = AccelerationCommand(profile.n_f, profile.n_g)
+    rng = np.random.default_rng(seed)
     gamma = math.radians(gamma_deg)
     dyn.reset(np.array([[0.0, 0.0, height_m]]),
               np.array([[0.0, speed_mps * math.cos(gamma), speed_mps * math.sin(gamma)]]))
-    nz = []
-    for k in range(pull_steps + 4):
-        lift = math.radians(lift_deg - 5.0 * k)  # lift direction from "up", rolling left
-        tangential = 1.0 if k < pull_steps else -1.0
-        action = np.array([[math.sin(lift), tangential, math.cos(lift)]])
-        dyn.step(box.to_enu(action, dyn.vel_mps))
-        assert dyn.status[0] == Status.OK, (k, dyn.pos_m[0])
+    nz, ny, held = [], [], []
+    for k in range(12 if kind == "braked-roll" else 40):
+        dyn.step(box.to_enu(_pattern_action(kind, k, rng, held)[None, :], dyn.vel_mps))
+        if dyn.status[0] == Status.CRASHED:
+            break
+        assert dyn.status[0] == Status.OK
         nz.append(abs(dyn.nz[0]))
-    assert max(nz) <= profile.n_f + NZ_TOL_G, np.round(nz, 2)
-    assert max(nz[:pull_steps]) > profile.n_f - 2.0  # it pulled at the ceiling ...
-    assert max(nz[pull_steps:]) > max(nz[:pull_steps])  # ... and the brake kicked nz up
+        ny.append(abs(dyn.ny[0]))
+    assert max(nz) <= profile.n_f + NZ_TOL_G, (int(np.argmax(nz)), np.round(nz, 2))
+    assert max(ny) <= NY_MAX_G
+    assert max(nz) > profile.n_f - 1.5  # it did pull near the limit
+
+
+@pytest.mark.parametrize("speed_mps, height_m", [(300.0, 3000.0), (350.0, 2000.0)])
+def test_sustained_full_pull_uses_the_authority(profile, dyn, speed_mps, height_m):
+    """Normal action +1 held for 3 s from level flight, where the F-16 has the energy:
+    |Nz| reaches n_f - NZ_AUTHORITY_G (the limit is a clamp, not a target far below it)."""
+    box = AccelerationCommand(profile.n_f, profile.n_g)
+    dyn.reset(np.array([[0.0, 0.0, height_m]]), np.array([[0.0, speed_mps, 0.0]]))
+    nz = []
+    for _ in range(8):
+        dyn.step(box.to_enu(np.array([[0.0, 0.0, 1.0]]), dyn.vel_mps))
+        assert dyn.status[0] == Status.OK
+        nz.append(dyn.property_value(0, "accelerations/Nz"))  # at the agent step's end
+    assert max(nz[-3:]) >= profile.n_f - NZ_AUTHORITY_G, np.round(nz, 2)
+    assert max(nz) <= profile.n_f + NZ_TOL_G
+
+
+def test_speed_brake_stays_in_at_high_g(profile, dyn):
+    """A full deceleration command during a hard pull at 360 m/s: the speed brake (whose
+    lift kicks nz up) stays in while the nz reference is above ``speedbrake_max_nz_g``."""
+    box = AccelerationCommand(profile.n_f, profile.n_g)
+    dyn.reset(np.array([[0.0, 0.0, 3000.0]]), np.array([[0.0, 360.0, 0.0]]))
+    for _ in range(6):
+        dyn.step(box.to_enu(np.array([[0.0, -1.0, 1.0]]), dyn.vel_mps))
+    assert dyn.autopilots[0].nz_ref_g > dyn.autopilots[0].gains.speedbrake_max_nz_g
+    assert dyn.property_value(0, "fcs/speedbrake-cmd-norm") == 0.0
+    for _ in range(4):  # level off: now it may brake
+        dyn.step(box.to_enu(np.array([[0.0, -1.0, 0.0]]), dyn.vel_mps))
+    assert dyn.property_value(0, "fcs/speedbrake-cmd-norm") == 1.0
 
 
 @pytest.mark.parametrize("gamma_deg", [-10.0, 10.0])

@@ -52,6 +52,7 @@ STEP_RATIO_RTOL = 1e-9
 # JSBSim properties read every FDM step
 _READ_PROPS = {
     "bank_rad": "attitude/phi-rad",
+    "p_rad_s": "velocities/p-rad_sec",
     "nz_g": "accelerations/Nz",
     "ny_g": "accelerations/Ny",
     "beta_rad": "aero/beta-rad",
@@ -66,6 +67,11 @@ _WRITE_PROPS = (
     "fcs/throttle-cmd-norm",
     "fcs/speedbrake-cmd-norm",
 )
+# lift force [lbf] of the roll surfaces, read every FDM step when the model has it: the F-16's
+# flaperons (trailing-edge flaps deflected differentially to roll) add net lift when rolling
+# left and take it away when rolling right, up to ~2 g at 30-40 kPa (Autopilot.fly)
+_DIRECT_LIFT_PROPS = ("aero/coefficient/CLDflaps",)
+_WEIGHT_PROP = "inertia/weight-lbs"
 # trim commands, zeroed before each trim
 _TRIM_PROPS = ("fcs/pitch-trim-cmd-norm", "fcs/roll-trim-cmd-norm", "fcs/yaw-trim-cmd-norm")
 # read once per agent step
@@ -134,6 +140,50 @@ def _stdout_fd_silenced() -> Iterator[None]:
         os.close(devnull)
 
 
+class _LoopIO:
+    """The few JSBSim properties :meth:`Autopilot.fly` reads and writes every FDM step
+    (an :class:`~fdm_explorer.autopilot.AircraftIO`; node methods bound once)."""
+
+    min_height_m = CRASH_HEIGHT_M
+
+    def __init__(self, fdm: Any, read_nodes: dict[str, Any], write_nodes: tuple[Any, ...],
+                 lift_nodes: list[Any]) -> None:
+        r = read_nodes
+        self.run = fdm.run
+        self._bank = r["bank_rad"].get_double_value
+        self._p = r["p_rad_s"].get_double_value
+        self._nz = r["nz_g"].get_double_value
+        self._ny = r["ny_g"].get_double_value
+        self._beta = r["beta_rad"].get_double_value
+        self._vt = r["vt_fps"].get_double_value
+        self._h = r["h_agl_ft"].get_double_value
+        self._lift = lift_nodes[0].get_double_value if lift_nodes else (lambda: 0.0)
+        self._weight = fdm.get_property_manager().get_node(_WEIGHT_PROP, False)
+        self.inv_weight = 0.0
+        self._ail, self._elev, self._rud, self._thr, self._sb = (
+            node.set_double_value for node in write_nodes)
+
+    def update_weight(self) -> None:
+        """Read the weight (once per agent step) that turns lift forces into g."""
+        w = self._weight.get_double_value() if self._weight else 0.0
+        self.inv_weight = 1.0 / w if w > 0.0 else 0.0
+
+    def read(self) -> tuple[float, float, float, float, float, float, float, float]:
+        """(bank [rad], roll rate [rad/s], nz [g], ny [g], beta [rad], speed [m/s], roll
+        surfaces' lift [g], height [m])."""
+        return (self._bank(), self._p(), self._nz(), self._ny(), self._beta(),
+                self._vt() * M_PER_FT, self._lift() * self.inv_weight, self._h() * M_PER_FT)
+
+    def write(self, aileron: float, elevator: float, rudder: float) -> None:
+        self._ail(aileron)
+        self._elev(elevator)
+        self._rud(rudder)
+
+    def write_engine(self, throttle: float, speedbrake: float) -> None:
+        self._thr(throttle)
+        self._sb(speedbrake)
+
+
 class _Aircraft:
     """One FGFDMExec with its cached property nodes and its autopilot."""
 
@@ -154,20 +204,9 @@ class _Aircraft:
         if missing:
             raise ValueError(f"JSBSim model {model!r} lacks properties {missing}")
         self.autopilot = autopilot
-        r = self.read_nodes
-        # bound node methods, in Autopilot.fly's argument order (looked up once, not per step)
-        self.loop_io = (
-            fdm.run,
-            r["bank_rad"].get_double_value,
-            r["nz_g"].get_double_value,
-            r["ny_g"].get_double_value,
-            r["beta_rad"].get_double_value,
-            r["vt_fps"].get_double_value,
-            M_PER_FT,
-            r["h_agl_ft"].get_double_value,
-            CRASH_HEIGHT_M * FT_PER_M,
-            *(node.set_double_value for node in self.write_nodes),
-        )
+        lift = [pm.get_node(p, False) for p in _DIRECT_LIFT_PROPS]
+        self.io = _LoopIO(fdm, self.read_nodes, self.write_nodes,
+                          [node for node in lift if node])
         self.get_qbar_psf = self.state_nodes["qbar_psf"].get_double_value
 
 
@@ -462,7 +501,8 @@ class JsbsimDynamics:
         v_start = self.vel_mps[i].copy()
         ap = craft.autopilot
         ap.schedule(craft.get_qbar_psf() * PA_PER_PSF)
-        nz_hi, nz_lo, ny_hi, ny_lo, crashed = ap.fly(self.steps_per_agent_step, *craft.loop_io)
+        craft.io.update_weight()
+        nz_hi, nz_lo, ny_hi, ny_lo, crashed = ap.fly(self.steps_per_agent_step, craft.io)
         nz_peak = nz_hi if nz_hi >= -nz_lo else nz_lo
         ny_peak = ny_hi if ny_hi >= -ny_lo else ny_lo
         self._finish_step(i, v_start, nz_peak, ny_peak, crashed)
