@@ -19,21 +19,42 @@ Two layers, in the spirit of PyFlyt's controllers:
 Protections (the acceleration command stays the input; the autopilot decides what of it
 it can honour, as a fly-by-wire control law does):
 
-* Load factor: the nz target stops at ``n_f - nz_margin_g`` and a predictive g-limiter
-  acts above ``n_f - nz_limit_margin_g``; achieved ``|Nz| <= n_f + 0.35 g`` (``NZ_TOL_G`` in
-  the tests; measured worst n_f + 0.27 g under saturated commands). Over the 200-episode
-  guidance evaluations below (seed 0): pursuit 7.68 g, pn 7.76 g; pursuit-speed
-  still 8.62 g in one episode (272 m/s, level, ~35 kPa, a 5.4 -> 8.6 -> 4.6 g swing in one
-  agent step: not the mechanism below, and not fixed here).
+* Load factor, clamped (not aimed at): ``|Nz| <= n_f + 0.1 g`` on every FDM step, whatever
+  the command sequence (``NZ_TOL_G`` in the tests). The nz target stops at ``n_f -
+  nz_margin_g`` (7.7 g) and the loop's reference at the g-limit ``n_f - nz_limit_margin_g``
+  (7.7 g); above that limit the g-limiter adds nose-down elevator in proportion and the nz
+  integrator only unwinds. What used to carry |Nz| to 8.5-13 g were not the elevator loop
+  but lift the elevator does not control, arriving faster than it can shed it (measured
+  per FDM step from JSBSim's own lift terms, ``aero/coefficient/CLD*``):
 
-  JSBSim's F-16 has no 9 g limiter of its own: ``fcs/elevator-cmd-norm`` goes almost
-  straight to the stabilator (plus a pitch-rate/g PID and an alpha term, 0.3 s full-travel
-  actuator), so whatever holds the limit is this law. Pursuit/PN baselines over 200
-  episodes (``compare-dynamics``) used to reach 12.8 g: near-vertical dives at 380 m/s,
-  then a saturated pull-out toward the map's floor at ~400-450 m. Per FDM step that was an
-  elevator limit cycle, not a pull beyond the ceiling (the nz target sat at 6.75 g): the
-  elevator command banged between -1 and +1, the rate-limited stabilator lagged half a
-  period and nz swung between -3 g and 12.8 g every 0.4 s. Two causes:
+  - the F-16 model's flaperons: rolling deflects them differentially, but its lift term
+    takes their sum, so a left roll adds and a right roll takes away up to ~2.7 g of lift
+    (about constant with speed: the FBW's Mach schedule of the roll surfaces). The roll
+    FBW deflects them up to 4x the aileron command at the onset, and brakes a roll with
+    them (a fast right roll ending at high g: +2 g in 0.2 s);
+  - the speed brake: at low alpha it adds ~1.5-2 g of lift at 60-70 kPa within 0.1 s.
+
+  So, per FDM step, the g-limiter watches ``nz - (roll surfaces' lift if negative) +
+  roll_rate_lift_g_per_rad_s |p|`` (the lift that comes back when a right roll ends, and
+  the lift the FBW's braking of the roll rate will add), the aileron command is limited to
+  ``aileron_per_g_headroom`` per g of headroom under the limit while that headroom is below
+  ``aileron_free_above_headroom_g`` (the roll waits for the unloading, see below), and the
+  speed brake stays in while the nz reference is above ``speedbrake_max_nz_g``. The back
+  end reads the roll surfaces' lift (``AircraftIO.read``); the predictive lead of the old
+  limiter (``nz_limit_lead_s``, now 0) made the elevator chatter through these paths.
+
+  Measured (``scripts/nz_envelope.py``, see its docstring; level 3, random target; the
+  figures and the command that produced each are in MEASURED_NZ below).
+
+  Earlier fixes, still in place. JSBSim's F-16 has no 9 g limiter of its own:
+  ``fcs/elevator-cmd-norm`` goes almost straight to the stabilator (plus a pitch-rate/g PID
+  and an alpha term, 0.3 s full-travel actuator), so whatever holds the limit is this law.
+  Pursuit/PN baselines over 200 episodes (``compare-dynamics``) used to reach 12.8 g:
+  near-vertical dives at 380 m/s, then a saturated pull-out toward the map's floor at
+  ~400-450 m. Per FDM step that was an elevator limit cycle, not a pull beyond the ceiling
+  (the nz target sat at 6.75 g): the elevator command banged between -1 and +1, the
+  rate-limited stabilator lagged half a period and nz swung between -3 g and 12.8 g every
+  0.4 s. Two causes:
 
   - trigger: near the vertical the Euler bank the bank loop follows is singular
     (``d(phi)/dt = p + tan(theta) (q sin(phi) + r cos(phi))``, tan(theta) ~ 10 at 84 deg),
@@ -264,12 +285,11 @@ class Autopilot:
         v_min_mps, v_max_mps: speed limits [m/s] the autopilot protects.
         dt_s: FDM step [s] (the inner loops' sample time).
 
-    Load-factor protection (every FDM step): a g-limiter predicts
-    ``nz + nz_limit_lead_s * d(nz)/dt`` and, when that passes ``+-(n_f - nz_limit_margin_g)``,
-    adds nose-down (nose-up) elevator in proportion and freezes the nz integrator; the nz
-    target itself stops at ``n_f - nz_margin_g``. Measured over randomized saturated
-    commands (``tests/test_jsbsim_backend.py``) this holds ``|Nz| <= n_f + 0.35 g`` (the
-    tests' tolerance; worst measured there n_f + 0.27 g).
+    Load-factor protection (every FDM step; module docstring): the nz reference stops at
+    the g-limit ``n_f - nz_limit_margin_g``; a g-limiter adds nose-down (nose-up) elevator
+    in proportion to the watched load's excess over ``+-`` that limit and freezes the nz
+    integrator; the roll authority shrinks with the g headroom and the speed brake stays
+    in at high g. Measured, this holds ``|Nz| <= n_f + 0.1 g`` (``NZ_TOL_G`` in the tests).
 
     Speed protection (module docstring): the speed reference stays within
     ``[v_min + speed_ref_margin_mps, v_max - speed_ref_margin_mps]`` (full afterburner below

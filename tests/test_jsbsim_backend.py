@@ -444,7 +444,7 @@ def test_climb_and_dive_read_back_with_their_sign(dyn, gamma_deg):
 def test_g_limiter_holds_an_nz_target_beyond_the_limit(profile, dyn, speed_mps, height_m):
     """The g-limiter is the last line: with the autopilot's nz target forced to 11 g (past
     the command clamp, which cannot ask for it), the achieved |Nz| stays within n_f + the
-    tolerance (without the limiter it reaches 10.7 g at 380 m/s)."""
+    tolerance (without the limiter's upper branch it reaches 8.4-8.9 g)."""
     dyn.reset(np.array([[0.0, 0.0, height_m]]), np.array([[speed_mps, 0.0, 0.0]]))
     ap = dyn.autopilots[0]
     peak = 0.0

@@ -19,10 +19,9 @@ import fdm_explorer  # noqa: E402, F401  (registers the env)
 from fdm_explorer.config import load_scenario  # noqa: E402
 from fdm_explorer.policies import make_baseline  # noqa: E402
 
-# Same bound as tests/test_jsbsim_backend.py: the nz target stops at n_f - nz_margin_g and
-# the g-limiter acts above n_f - nz_limit_margin_g, but nz is non-minimum-phase and rolling
-# at high g couples into pitch (worst measured over saturated commands: n_f + 0.27 g).
-NZ_TOL_G = 0.35
+# Same bound as tests/test_jsbsim_backend.py: the autopilot holds |Nz| <= n_f + 0.1 g on
+# every FDM step (autopilot.py's module docstring).
+NZ_TOL_G = 0.1
 # Speed floor: the protections (nz ceiling and climb limit ramping in above v_min, full
 # afterburner below v_min + speed_ref_margin_mps) act on the speed predicted 3 s ahead and
 # so keep it above v_min in these episodes (measured minimum ~250 m/s here, 140 m/s in
