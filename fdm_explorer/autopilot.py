@@ -34,13 +34,12 @@ it can honour, as a fly-by-wire control law does):
     them (a fast right roll ending at high g: +2 g in 0.2 s);
   - the speed brake: at low alpha it adds ~1.5-2 g of lift at 60-70 kPa within 0.1 s.
 
-  So, per FDM step, the g-limiter watches ``nz - (roll surfaces' lift if negative) +
-  roll_rate_lift_g_per_rad_s |p|`` (the lift that comes back when a right roll ends, and
-  the lift the FBW's braking of the roll rate will add), the aileron command is limited to
-  ``aileron_per_g_headroom`` per g of headroom under the limit while that headroom is below
-  ``aileron_free_above_headroom_g`` (the roll waits for the unloading, see below), and the
-  speed brake stays in while the nz reference is above ``speedbrake_max_nz_g``. The back
-  end reads the roll surfaces' lift (``AircraftIO.read``); the predictive lead of the old
+  So, per FDM step: the aileron command is limited to ``aileron_per_g_headroom`` per g of
+  headroom under the g-limit while that headroom is below ``aileron_free_above_headroom_g``
+  (the roll waits for the roll unloading below to make room); the g-limiter watches nz
+  less the roll surfaces' lift when that is negative (it comes back when a right roll
+  ends; the back end reads it, ``AircraftIO.read``); and the speed brake stays in while
+  the nz reference is above ``speedbrake_max_nz_g``. The predictive lead of the old
   limiter (``nz_limit_lead_s``, now 0) made the elevator chatter through these paths.
 
   Measured (``scripts/nz_envelope.py``, see its docstring; level 3, random target; the
@@ -208,8 +207,6 @@ class AutopilotGains:
     speed_ref_window_mps: float = _gain("(0, inf)")
     #: speed brake out when speed error < -this [m/s]
     speedbrake_below_error_mps: float = _gain("[0, inf)")
-    #: g-limiter adds this x |roll rate| to the load it watches [g/(rad/s)]
-    roll_rate_lift_g_per_rad_s: float = _gain("[0, inf)")
     #: speed brake only while the nz reference is below this [g] (its lift kicks nz up)
     speedbrake_max_nz_g: float = _gain("(0, inf)")
     #: speed reference kept in [v_min + m, v_max - m] [m/s]
@@ -518,7 +515,7 @@ class Autopilot:
         (elevator negative = nose up, JSBSim's sign). Same code as :meth:`fly` (one step of
         it with these measurements and no FDM).
         """
-        io = _HeldIO((bank_rad, 0.0, nz_g, 0.0, beta_rad, speed_mps, direct_lift_g, 1.0))
+        io = _HeldIO((bank_rad, nz_g, 0.0, beta_rad, speed_mps, direct_lift_g, 1.0))
         self.fly(1, io)
         return io.out[0], io.out[1], io.out[2], io.out[3], io.out[4]
 
@@ -546,7 +543,6 @@ class Autopilot:
         vert_ail = g.vertical_roll_fraction * vert_err / (pi * max(n_steps, 1) * dt)
         ail_drop, inv_nf1 = self._aileron_drop, self._inv_nf_minus_1
         ail_per_room, ail_free_room = g.aileron_per_g_headroom, g.aileron_free_above_headroom_g
-        roll_lift = g.roll_rate_lift_g_per_rad_s
         # pitch: nz reference -> PI -> g-limiter -> elevator
         nz_base = min(self.nz_target_g, 1.0)
         nz_excess = self.nz_target_g - nz_base  # the part above 1 g, unloaded while rolling
@@ -568,9 +564,11 @@ class Autopilot:
         ref_lo, ref_hi = self._ref_lo, self._ref_hi
         sb_below, sb_max_nz = self._speedbrake_below, g.speedbrake_max_nz_g
         thr_last = sb_last = -1.0
-        min_h = io.min_height_m
+        min_h, run = io.min_height_m, io.run
 
-        bank, p, nz, ny, beta, v_now, direct, height = io.read()
+        read = io.read
+        set_ail, set_elev, set_rud, set_thr, set_sb = io.setters
+        bank, nz, ny, beta, v_now, direct, height = read()
         nz_hi = nz_lo = nz
         ny_hi = ny_lo = ny
         v_start = v_now
@@ -583,9 +581,7 @@ class Autopilot:
             nz_lim = nz - direct if direct < 0.0 else nz
             nz_rate += rate_a * ((nz_lim - nz_prev) * inv_dt - nz_rate)
             nz_prev = nz_lim
-            # predicted load, for the g-limiter: lead, and the lift the FBW's braking of the
-            # roll rate will give (the roll surfaces deflect against it)
-            nz_pred = nz_lim + lead * nz_rate + roll_lift * (p if p > 0.0 else -p)
+            nz_pred = nz_lim + lead * nz_rate  # predicted load, for the g-limiter
 
             # ---- roll: bank error (wrapped to (-pi, pi]) -> aileron
             if vertical:
@@ -648,12 +644,17 @@ class Autopilot:
             sb = 1.0 if v_err < sb_below and nz_ref < sb_max_nz else 0.0
 
             # ---- FDM I/O
-            io.write(ail, elev, rud)
-            if thr != thr_last or sb != sb_last:
-                io.write_engine(thr, sb)
-                thr_last, sb_last = thr, sb
-            io.run()
-            bank, p, nz, ny, beta, v_now, direct, height = io.read()
+            set_ail(ail)
+            set_elev(elev)
+            set_rud(rud)
+            if thr != thr_last:
+                set_thr(thr)
+                thr_last = thr
+            if sb != sb_last:
+                set_sb(sb)
+                sb_last = sb
+            run()
+            bank, nz, ny, beta, v_now, direct, height = read()
             if nz > nz_hi:
                 nz_hi = nz
             elif nz < nz_lo:
@@ -676,22 +677,18 @@ class Autopilot:
 class AircraftIO(Protocol):
     """What :meth:`Autopilot.fly` needs of an FDM (the back end implements it).
 
-    ``read()`` returns ``(bank [rad], roll rate [rad/s], nz [g], ny [g], sideslip [rad], true
-    airspeed [m/s],
-    direct lift [g], height above ground [m])``; the direct lift is the part of nz that the
-    control surfaces give by themselves (e.g. the F-16's flaperons when rolling, its speed
-    brake), 0 if unknown. ``write(aileron, elevator, rudder)`` and ``write_engine(throttle,
-    speedbrake)`` take JSBSim normalised commands (elevator negative = nose up); ``run()``
-    advances one FDM step; ``min_height_m`` is the ground-contact height [m].
+    ``read()`` returns ``(bank [rad], nz [g], ny [g], sideslip [rad], true airspeed [m/s],
+    roll surfaces' lift [g], height above ground [m])``; the roll surfaces' lift is the part
+    of nz that the aileron surfaces give by themselves (the F-16's flaperons), 0 if unknown.
+    ``setters`` are the ``(aileron, elevator, rudder, throttle, speedbrake)`` command
+    setters, JSBSim normalised commands (elevator negative = nose up); ``run()`` advances
+    one FDM step; ``min_height_m`` is the ground-contact height [m].
     """
 
     min_height_m: float
+    setters: tuple[Callable[[float], object], ...]
 
-    def read(self) -> tuple[float, float, float, float, float, float, float, float]: ...
-
-    def write(self, aileron: float, elevator: float, rudder: float) -> None: ...
-
-    def write_engine(self, throttle: float, speedbrake: float) -> None: ...
+    def read(self) -> tuple[float, float, float, float, float, float, float]: ...
 
     def run(self) -> object: ...
 
@@ -701,18 +698,18 @@ class _HeldIO:
 
     min_height_m = 0.0
 
-    def __init__(self, measurements: tuple[float, float, float, float, float, float, float, float]):
+    def __init__(self, measurements: tuple[float, float, float, float, float, float, float]):
         self.measurements = measurements
         self.out = [0.0] * 5
+        self.setters = tuple(self._setter(k) for k in range(5))
 
-    def read(self) -> tuple[float, float, float, float, float, float, float, float]:
+    def _setter(self, k: int) -> Callable[[float], None]:
+        def put(x: float) -> None:
+            self.out[k] = x
+        return put
+
+    def read(self) -> tuple[float, float, float, float, float, float, float]:
         return self.measurements
-
-    def write(self, aileron: float, elevator: float, rudder: float) -> None:
-        self.out[0:3] = aileron, elevator, rudder
-
-    def write_engine(self, throttle: float, speedbrake: float) -> None:
-        self.out[3:5] = throttle, speedbrake
 
     def run(self) -> None:
         pass

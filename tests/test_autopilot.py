@@ -257,7 +257,6 @@ BAD_GAINS = {
     "speed_ref_window_mps": 0.0,
     "speedbrake_below_error_mps": -1.0,
     "speedbrake_max_nz_g": 0.0,
-    "roll_rate_lift_g_per_rad_s": -0.1,
     "speed_ref_margin_mps": -1.0,
     "v_protect_band_mps": 0.0,     # divides above / band
     "nz_max_at_v_min_g": -1.0,

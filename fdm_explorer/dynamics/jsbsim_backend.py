@@ -52,7 +52,6 @@ STEP_RATIO_RTOL = 1e-9
 # JSBSim properties read every FDM step
 _READ_PROPS = {
     "bank_rad": "attitude/phi-rad",
-    "p_rad_s": "velocities/p-rad_sec",
     "nz_g": "accelerations/Nz",
     "ny_g": "accelerations/Ny",
     "beta_rad": "aero/beta-rad",
@@ -151,7 +150,6 @@ class _LoopIO:
         r = read_nodes
         self.run = fdm.run
         self._bank = r["bank_rad"].get_double_value
-        self._p = r["p_rad_s"].get_double_value
         self._nz = r["nz_g"].get_double_value
         self._ny = r["ny_g"].get_double_value
         self._beta = r["beta_rad"].get_double_value
@@ -160,28 +158,18 @@ class _LoopIO:
         self._lift = lift_nodes[0].get_double_value if lift_nodes else (lambda: 0.0)
         self._weight = fdm.get_property_manager().get_node(_WEIGHT_PROP, False)
         self.inv_weight = 0.0
-        self._ail, self._elev, self._rud, self._thr, self._sb = (
-            node.set_double_value for node in write_nodes)
+        self.setters = tuple(node.set_double_value for node in write_nodes)
 
     def update_weight(self) -> None:
         """Read the weight (once per agent step) that turns lift forces into g."""
         w = self._weight.get_double_value() if self._weight else 0.0
         self.inv_weight = 1.0 / w if w > 0.0 else 0.0
 
-    def read(self) -> tuple[float, float, float, float, float, float, float, float]:
-        """(bank [rad], roll rate [rad/s], nz [g], ny [g], beta [rad], speed [m/s], roll
+    def read(self) -> tuple[float, float, float, float, float, float, float]:
+        """(bank [rad], nz [g], ny [g], beta [rad], speed [m/s], roll
         surfaces' lift [g], height [m])."""
-        return (self._bank(), self._p(), self._nz(), self._ny(), self._beta(),
+        return (self._bank(), self._nz(), self._ny(), self._beta(),
                 self._vt() * M_PER_FT, self._lift() * self.inv_weight, self._h() * M_PER_FT)
-
-    def write(self, aileron: float, elevator: float, rudder: float) -> None:
-        self._ail(aileron)
-        self._elev(elevator)
-        self._rud(rudder)
-
-    def write_engine(self, throttle: float, speedbrake: float) -> None:
-        self._thr(throttle)
-        self._sb(speedbrake)
 
 
 class _Aircraft:
