@@ -42,8 +42,17 @@ it can honour, as a fly-by-wire control law does):
   the nz reference is above ``speedbrake_max_nz_g``. The predictive lead of the old
   limiter (``nz_limit_lead_s``, now 0) made the elevator chatter through these paths.
 
-  Measured (``scripts/nz_envelope.py``, see its docstring; level 3, random target; the
-  figures and the command that produced each are in MEASURED_NZ below).
+  Measured with ``nice -n 10 python scripts/nz_envelope.py --model
+  data/agents/sac-kinematic-level3.zip`` (JSBSim, level 3, random target, seed 0, 125
+  episodes per policy, 1125 in all; worst |Nz| over every FDM step, no episode over
+  n_f + 0.1 g): fresh bang-bang 7.81 g, held bang-bang 7.82 g, roll-pull 7.70 g, random
+  7.68 g, uniform 7.24 g, pursuit 7.86 g, pn 7.84 g, pursuit-speed 7.92 g (was 8.5-8.8 g),
+  the shipped kinematic SAC agent 7.83 g (was 8.29 g); worst |Ny| 2.04 g (random). Its
+  hand-made starts (380 m/s pull-outs from 30-70 deg dives at 1.5-3.5 km, rolling or not;
+  braked rolling dives): at most 7.84 g. Sustained full pull (normal = +1 held 3 s from
+  level, same script): 7.63 g at 300 m/s / 3 km, 7.62 g at 350 m/s / 2 km; where the
+  energy is short it is less (7.17 g at 250 m/s / 3 km, 6.39-6.67 g at 5 km, 4.96 g at
+  200 m/s).
 
   Earlier fixes, still in place. JSBSim's F-16 has no 9 g limiter of its own:
   ``fcs/elevator-cmd-norm`` goes almost straight to the stabilator (plus a pitch-rate/g PID

@@ -166,8 +166,8 @@ class _LoopIO:
         self.inv_weight = 1.0 / w if w > 0.0 else 0.0
 
     def read(self) -> tuple[float, float, float, float, float, float, float]:
-        """(bank [rad], nz [g], ny [g], beta [rad], speed [m/s], roll
-        surfaces' lift [g], height [m])."""
+        """(bank [rad], nz [g], ny [g], beta [rad], speed [m/s], roll surfaces' lift [g],
+        height [m])."""
         return (self._bank(), self._nz(), self._ny(), self._beta(),
                 self._vt() * M_PER_FT, self._lift() * self.inv_weight, self._h() * M_PER_FT)
 
