@@ -19,21 +19,50 @@ Two layers, in the spirit of PyFlyt's controllers:
 Protections (the acceleration command stays the input; the autopilot decides what of it
 it can honour, as a fly-by-wire control law does):
 
-* Load factor: the nz target stops at ``n_f - nz_margin_g`` and a predictive g-limiter
-  acts above ``n_f - nz_limit_margin_g``; achieved ``|Nz| <= n_f + 0.35 g`` (``NZ_TOL_G`` in
-  the tests; measured worst n_f + 0.27 g under saturated commands). Over the 200-episode
-  guidance evaluations below (seed 0): pursuit 7.68 g, pn 7.76 g; pursuit-speed
-  still 8.62 g in one episode (272 m/s, level, ~35 kPa, a 5.4 -> 8.6 -> 4.6 g swing in one
-  agent step: not the mechanism below, and not fixed here).
+* Load factor, clamped (not aimed at): ``|Nz| <= n_f + 0.1 g`` on every FDM step, whatever
+  the command sequence (``NZ_TOL_G`` in the tests). The nz target stops at ``n_f -
+  nz_margin_g`` (7.7 g) and the loop's reference at the g-limit ``n_f - nz_limit_margin_g``
+  (7.7 g); above that limit the g-limiter adds nose-down elevator in proportion and the nz
+  integrator only unwinds. What used to carry |Nz| to 8.5-13 g were not the elevator loop
+  but lift the elevator does not control, arriving faster than it can shed it (measured
+  per FDM step from JSBSim's own lift terms, ``aero/coefficient/CLD*``):
 
-  JSBSim's F-16 has no 9 g limiter of its own: ``fcs/elevator-cmd-norm`` goes almost
-  straight to the stabilator (plus a pitch-rate/g PID and an alpha term, 0.3 s full-travel
-  actuator), so whatever holds the limit is this law. Pursuit/PN baselines over 200
-  episodes (``compare-dynamics``) used to reach 12.8 g: near-vertical dives at 380 m/s,
-  then a saturated pull-out toward the map's floor at ~400-450 m. Per FDM step that was an
-  elevator limit cycle, not a pull beyond the ceiling (the nz target sat at 6.75 g): the
-  elevator command banged between -1 and +1, the rate-limited stabilator lagged half a
-  period and nz swung between -3 g and 12.8 g every 0.4 s. Two causes:
+  - the F-16 model's flaperons: rolling deflects them differentially, but its lift term
+    takes their sum, so a left roll adds and a right roll takes away up to ~2.7 g of lift
+    (about constant with speed: the FBW's Mach schedule of the roll surfaces). The roll
+    FBW deflects them up to 4x the aileron command at the onset, and brakes a roll with
+    them (a fast right roll ending at high g: +2 g in 0.2 s);
+  - the speed brake: at low alpha it adds ~1.5-2 g of lift at 60-70 kPa within 0.1 s.
+
+  So, per FDM step: the aileron command is limited to ``aileron_per_g_headroom`` per g of
+  headroom under the g-limit while that headroom is below ``aileron_free_above_headroom_g``
+  (the roll waits for the roll unloading below to make room); the g-limiter watches nz
+  less the roll surfaces' lift when that is negative (it comes back when a right roll
+  ends; the back end reads it, ``AircraftIO.read``); and the speed brake stays in while
+  the nz reference is above ``speedbrake_max_nz_g``. The predictive lead of the old
+  limiter (``nz_limit_lead_s``, now 0) made the elevator chatter through these paths.
+
+  Measured with ``nice -n 10 python scripts/nz_envelope.py --model
+  data/agents/sac-kinematic-level3.zip`` (JSBSim, level 3, random target, seed 0, 125
+  episodes per policy, 1125 in all; worst |Nz| over every FDM step, no episode over
+  n_f + 0.1 g): fresh bang-bang 7.81 g, held bang-bang 7.82 g, roll-pull 7.70 g, random
+  7.68 g, uniform 7.24 g, pursuit 7.86 g, pn 7.84 g, pursuit-speed 7.92 g (was 8.5-8.8 g),
+  the shipped kinematic SAC agent 7.83 g (was 8.29 g); worst |Ny| 2.04 g (random). Its
+  hand-made starts (380 m/s pull-outs from 30-70 deg dives at 1.5-3.5 km, rolling or not;
+  braked rolling dives): at most 7.84 g. Sustained full pull (normal = +1 held 3 s from
+  level, same script): 7.63 g at 300 m/s / 3 km, 7.62 g at 350 m/s / 2 km; where the
+  energy is short it is less (7.17 g at 250 m/s / 3 km, 6.39-6.67 g at 5 km, 4.96 g at
+  200 m/s).
+
+  Earlier fixes, still in place. JSBSim's F-16 has no 9 g limiter of its own:
+  ``fcs/elevator-cmd-norm`` goes almost straight to the stabilator (plus a pitch-rate/g PID
+  and an alpha term, 0.3 s full-travel actuator), so whatever holds the limit is this law.
+  Pursuit/PN baselines over 200 episodes (``compare-dynamics``) used to reach 12.8 g:
+  near-vertical dives at 380 m/s, then a saturated pull-out toward the map's floor at
+  ~400-450 m. Per FDM step that was an elevator limit cycle, not a pull beyond the ceiling
+  (the nz target sat at 6.75 g): the elevator command banged between -1 and +1, the
+  rate-limited stabilator lagged half a period and nz swung between -3 g and 12.8 g every
+  0.4 s. Two causes:
 
   - trigger: near the vertical the Euler bank the bank loop follows is singular
     (``d(phi)/dt = p + tan(theta) (q sin(phi) + r cos(phi))``, tan(theta) ~ 10 at 84 deg),
@@ -91,7 +120,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from fdm_explorer.config import G_MPS2  # the g of the shared command layer (SPEC section 3)
 
@@ -133,6 +162,10 @@ class AutopilotGains:
     bank_kp_per_rad: float = _gain("(0, inf)")
     #: |aileron cmd| limit at |nz| = n_f (1 at 1 g, linear between)
     aileron_max_at_nf: float = _gain("(0, 1]")
+    #: |aileron cmd| limit per g of headroom under the g-limit (roll surfaces' own lift) ...
+    aileron_per_g_headroom: float = _gain("(0, inf)")
+    #: ... while the headroom is below this [g] (the lift of fully deflected roll surfaces)
+    aileron_free_above_headroom_g: float = _gain("[0, inf)")
     #: elevator cmd (nose-up positive here) per g of nz error
     nz_kp_per_g: float = _gain("[0, inf)")
     #: elevator integrator gain per (g s)
@@ -183,6 +216,8 @@ class AutopilotGains:
     speed_ref_window_mps: float = _gain("(0, inf)")
     #: speed brake out when speed error < -this [m/s]
     speedbrake_below_error_mps: float = _gain("[0, inf)")
+    #: speed brake only while the nz reference is below this [g] (its lift kicks nz up)
+    speedbrake_max_nz_g: float = _gain("(0, inf)")
     #: speed reference kept in [v_min + m, v_max - m] [m/s]
     speed_ref_margin_mps: float = _gain("[0, inf)")
     #: nz ceiling ramps down over [v_min, v_min + band] [m/s]
@@ -256,12 +291,11 @@ class Autopilot:
         v_min_mps, v_max_mps: speed limits [m/s] the autopilot protects.
         dt_s: FDM step [s] (the inner loops' sample time).
 
-    Load-factor protection (every FDM step): a g-limiter predicts
-    ``nz + nz_limit_lead_s * d(nz)/dt`` and, when that passes ``+-(n_f - nz_limit_margin_g)``,
-    adds nose-down (nose-up) elevator in proportion and freezes the nz integrator; the nz
-    target itself stops at ``n_f - nz_margin_g``. Measured over randomized saturated
-    commands (``tests/test_jsbsim_backend.py``) this holds ``|Nz| <= n_f + 0.35 g`` (the
-    tests' tolerance; worst measured there n_f + 0.27 g).
+    Load-factor protection (every FDM step; module docstring): the nz reference stops at
+    the g-limit ``n_f - nz_limit_margin_g``; a g-limiter adds nose-down (nose-up) elevator
+    in proportion to the watched load's excess over ``+-`` that limit and freezes the nz
+    integrator; the roll authority shrinks with the g headroom and the speed brake stays
+    in at high g. Measured, this holds ``|Nz| <= n_f + 0.1 g`` (``NZ_TOL_G`` in the tests).
 
     Speed protection (module docstring): the speed reference stays within
     ``[v_min + speed_ref_margin_mps, v_max - speed_ref_margin_mps]`` (full afterburner below
@@ -479,141 +513,116 @@ class Autopilot:
         return math.atan2(f_side, f_up), min(f_perp_g, ceiling)
 
     def step(
-        self, bank_rad: float, nz_g: float, beta_rad: float, speed_mps: float
+        self, bank_rad: float, nz_g: float, beta_rad: float, speed_mps: float,
+        direct_lift_g: float = 0.0,
     ) -> tuple[float, float, float, float, float]:
         """One inner-loop update (every FDM step), for tests and diagnostics.
 
-        Args: Euler bank [rad], normal load factor [g], sideslip [rad], true airspeed [m/s].
+        Args: Euler bank [rad], normal load factor [g], sideslip [rad], true airspeed [m/s],
+        the part of nz the control surfaces give directly [g] (see :class:`AircraftIO`).
         Returns: (aileron, elevator, rudder, throttle, speedbrake) JSBSim normalised commands
         (elevator negative = nose up, JSBSim's sign). Same code as :meth:`fly` (one step of
         it with these measurements and no FDM).
         """
-        out: list[float] = [0.0] * 5
+        io = _HeldIO((bank_rad, nz_g, 0.0, beta_rad, speed_mps, direct_lift_g, 1.0))
+        self.fly(1, io)
+        return io.out[0], io.out[1], io.out[2], io.out[3], io.out[4]
 
-        def put(k: int):
-            def setter(x: float) -> None:
-                out[k] = x
-            return setter
-
-        self.fly(
-            1, lambda: None,
-            lambda: bank_rad, lambda: nz_g, lambda: 0.0, lambda: beta_rad, lambda: speed_mps, 1.0,
-            lambda: 1.0, 0.0, put(0), put(1), put(2), put(3), put(4),
-        )
-        return out[0], out[1], out[2], out[3], out[4]
-
-    def fly(
-        self,
-        n_steps: int,
-        run: Callable[[], object],
-        get_bank: Callable[[], float],
-        get_nz: Callable[[], float],
-        get_ny: Callable[[], float],
-        get_beta: Callable[[], float],
-        get_speed: Callable[[], float],
-        speed_scale: float,
-        get_height: Callable[[], float],
-        min_height: float,
-        set_aileron: Callable[[float], object],
-        set_elevator: Callable[[float], object],
-        set_rudder: Callable[[float], object],
-        set_throttle: Callable[[float], object],
-        set_speedbrake: Callable[[float], object],
-    ) -> tuple[float, float, float, float, bool]:
+    def fly(self, n_steps: int, io: AircraftIO) -> tuple[float, float, float, float, bool]:
         """Close the inner loops for ``n_steps`` FDM steps (the 120 Hz hot path).
 
-        Each step reads bank [rad], nz [g], sideslip [rad] and speed (``get_speed() *
-        speed_scale`` [m/s]), writes the five commands (throttle and speed brake only when
-        they change), calls ``run()``, then reads nz, ny [g] and the height; it stops early
-        when ``not get_height() > min_height`` (ground contact or NaN).
+        Each step: read the measurements (``io.read()``), run the four loops below, write
+        the commands, advance the FDM (``io.run()``). It stops early when the height is not
+        above ``io.min_height_m`` (ground contact, or NaN).
 
         Returns ``(nz_max, nz_min, ny_max, ny_min, stopped)``: the extremes of nz and ny
         over the start and after every step, and whether the height check stopped it.
-        All state lives in locals during the loop (written back at the end).
+        (Hot path: per-agent-step constants are bound to locals, clips are inlined.)
         """
-        # (hot path: every attribute is bound to a local; clips are inlined)
-        cos, pi = math.cos, math.pi
-        two_pi = 2.0 * pi
         g = self.gains
-        bank_t = self.bank_target_rad
+        dt = self.dt_s
+        cos, pi = math.cos, math.pi
+        # roll: bank error -> aileron (a roll-rate demand)
         vertical = self.vertical_mode
-        # vertical mode: constant roll-rate demand that takes vertical_roll_fraction of the
+        bank_t = self.bank_target_rad
+        bank_kp = g.bank_kp_per_rad
+        # vertical mode: a constant roll-rate demand that takes vertical_roll_fraction of the
         # roll error in one agent step (F-16 FBW: aileron cmd 1 = pi rad/s)
         vert_err = self.vertical_roll_err_rad
-        vert_ail = g.vertical_roll_fraction * vert_err / (pi * max(n_steps, 1) * self.dt_s)
-        nz_target_g = self.nz_target_g
-        nz_base = nz_target_g if nz_target_g < 1.0 else 1.0
-        nz_excess = nz_target_g - nz_base
+        vert_ail = g.vertical_roll_fraction * vert_err / (pi * max(n_steps, 1) * dt)
+        ail_drop, inv_nf1 = self._aileron_drop, self._inv_nf_minus_1
+        ail_per_room, ail_free_room = g.aileron_per_g_headroom, g.aileron_free_above_headroom_g
+        # pitch: nz reference -> PI -> g-limiter -> elevator
+        nz_base = min(self.nz_target_g, 1.0)
+        nz_excess = self.nz_target_g - nz_base  # the part above 1 g, unloaded while rolling
         unload_p = g.roll_unload_power
-        inv_nf1 = self._inv_nf_minus_1
-        ail_drop = self._aileron_drop
-        bank_kp = g.bank_kp_per_rad
         nz_step = self._nz_step_g
-        nz_ref = self.nz_ref_g
-        kp, ki_dt, klim = self._nz_kp, self._nz_ki_dt, self._nz_klim
-        ff = g.nz_ff_per_g
+        nz_ref, integ = self.nz_ref_g, self.nz_integral
+        kp, ki_dt, klim, ff = self._nz_kp, self._nz_ki_dt, self._nz_klim, g.nz_ff_per_g
         int_lim = g.nz_integrator_limit
-        integ = self.nz_integral
         lim_hi = self._nz_limit_g
         lim_lo = -lim_hi
-        lead = g.nz_limit_lead_s
-        rate_a = self._nz_rate_alpha
-        inv_dt = 1.0 / self.dt_s
-        nz_prev = self.nz_prev_g
-        nz_rate = self.nz_rate_g_per_s
+        lead, rate_a, inv_dt = g.nz_limit_lead_s, self._nz_rate_alpha, 1.0 / dt
+        nz_prev, nz_rate = self.nz_prev_g, self.nz_rate_g_per_s
+        # yaw: sideslip -> rudder
         beta_kp = g.beta_kp_per_rad
-        speed_kp = g.speed_kp_per_mps
-        speed_ki_dt = g.speed_ki_per_mps_s * self.dt_s
-        t_int = self.throttle_integral
-        ref = self.speed_ref_mps
-        ref_step = self.speed_rate_mps2 * self.dt_s
+        # speed: reference -> throttle (PI) and speed brake
+        speed_kp, speed_ki_dt = g.speed_kp_per_mps, g.speed_ki_per_mps_s * dt
+        t_int, ref = self.throttle_integral, self.speed_ref_mps
+        ref_step = self.speed_rate_mps2 * dt
         ref_lo, ref_hi = self._ref_lo, self._ref_hi
-        sb_below = self._speedbrake_below
+        sb_below, sb_max_nz = self._speedbrake_below, g.speedbrake_max_nz_g
         thr_last = sb_last = -1.0
+        min_h, run = io.min_height_m, io.run
 
-        nz = get_nz()
+        read = io.read
+        set_ail, set_elev, set_rud, set_thr, set_sb = io.setters
+        bank, nz, ny, beta, v_now, direct, height = read()
         nz_hi = nz_lo = nz
-        ny_hi = ny_lo = get_ny()
+        ny_hi = ny_lo = ny
+        v_start = v_now
         stopped = False
-        v_start = get_speed() * speed_scale
         n_done = 0
         for _ in range(n_steps):
             n_done += 1
-            # bank -> aileron (roll-rate demand); bank error wrapped to (-pi, pi]
+            # the load the limits watch: nz, or nz without the surfaces' direct lift when
+            # that is negative (it comes back when they return: a right roll ending)
+            nz_lim = nz - direct if direct < 0.0 else nz
+            nz_rate += rate_a * ((nz_lim - nz_prev) * inv_dt - nz_rate)
+            nz_prev = nz_lim
+            nz_pred = nz_lim + lead * nz_rate  # predicted load, for the g-limiter
+
+            # ---- roll: bank error (wrapped to (-pi, pi]) -> aileron
             if vertical:
                 err = vert_err
+                ail = vert_ail
             else:
-                err = bank_t - get_bank()  # both in [-pi, pi]
-                if err > pi:
-                    err -= two_pi
-                elif err < -pi:
-                    err += two_pi
-            # roll authority shrinks with load factor (as in the F-16 FLCS)
+                err = bank_t - bank
+                err = err - 2.0 * pi if err > pi else err + 2.0 * pi if err < -pi else err
+                ail = bank_kp * err
+            # roll authority shrinks with load factor (as in the F-16 FLCS) and with the
+            # g headroom: the roll surfaces' own lift must fit under the g-limit
             load = ((nz if nz >= 0.0 else -nz) - 1.0) * inv_nf1
             ail_max = 1.0 - ail_drop * (0.0 if load < 0.0 else 1.0 if load > 1.0 else load)
-            ail = vert_ail if vertical else bank_kp * err
+            room = lim_hi - nz_pred
+            if room < ail_free_room:
+                room = 0.0 if room < 0.0 else ail_per_room * room
+                ail_max = room if room < ail_max else ail_max
             ail = -ail_max if ail < -ail_max else ail_max if ail > ail_max else ail
-            # roll, then pull: the nz target's part above 1 g x cos(bank error)**p (none of
-            # it beyond 90 deg); rolling at high g couples into nz spikes above n_f
-            if nz_excess > 0.0:
-                c = cos(err)
-                nzt = nz_base + nz_excess * c**unload_p if c > 0.0 else nz_base
-            else:
-                nzt = nz_base
-            # slew-limited nz reference (the F-16's nz is non-minimum-phase)
-            lo = nz_ref - nz_step
-            hi = nz_ref + nz_step
-            nz_ref = lo if nzt < lo else hi if nzt > hi else nzt
-            # filtered d(nz)/dt and the predicted nz the g-limiter watches
-            nz_rate += rate_a * ((nz - nz_prev) * inv_dt - nz_rate)
-            nz_prev = nz
-            nz_pred = nz + lead * nz_rate
-            # nz -> elevator (nose-up positive here): feed-forward + PI + g-limiter
+
+            # ---- pitch: nz reference -> PI + g-limiter -> elevator (nose-up positive here)
+            # roll, then pull: the target's part above 1 g x cos(bank error)**p while rolling
+            c = cos(err)
+            nzt = nz_base + nz_excess * c**unload_p if nz_excess > 0.0 and c > 0.0 else nz_base
+            nzt = lim_hi if nzt > lim_hi else nzt  # (a target set past the limit: the limit)
+            # slew-limited reference (the F-16's nz is non-minimum-phase)
+            nz_ref = (nz_ref - nz_step if nzt < nz_ref - nz_step
+                      else nz_ref + nz_step if nzt > nz_ref + nz_step else nzt)
             e = nz_ref - nz
             u = ff * (nz_ref - 1.0) + kp * e + integ
-            if nz_pred > lim_hi:
+            if nz_pred > lim_hi:  # g-limiter: nose down in proportion, integrator only unwinds
                 u -= klim * (nz_pred - lim_hi)
-                if e < 0.0:  # only unwind while limiting
+                if e < 0.0:
                     integ += ki_dt * e
             elif nz_pred < lim_lo:
                 u += klim * (lim_lo - nz_pred)
@@ -622,15 +631,15 @@ class Autopilot:
             elif (u < 1.0 or e < 0.0) and (u > -1.0 or e > 0.0):  # no wind-up when saturated
                 integ += ki_dt * e
             integ = -int_lim if integ < -int_lim else int_lim if integ > int_lim else integ
-            set_elevator(1.0 if u < -1.0 else -1.0 if u > 1.0 else -u)
-            set_aileron(ail)
-            # sideslip -> rudder
-            rud = beta_kp * get_beta()
-            set_rudder(-1.0 if rud < -1.0 else 1.0 if rud > 1.0 else rud)
-            # speed reference ramps with the commanded tangential acceleration
+            elev = 1.0 if u < -1.0 else -1.0 if u > 1.0 else -u
+
+            # ---- yaw: sideslip -> rudder
+            rud = beta_kp * beta
+            rud = -1.0 if rud < -1.0 else 1.0 if rud > 1.0 else rud
+
+            # ---- speed: the reference ramps with the commanded tangential acceleration
             ref += ref_step
             ref = ref_lo if ref < ref_lo else ref_hi if ref > ref_hi else ref
-            v_now = get_speed() * speed_scale
             v_err = ref - v_now
             thr = t_int + speed_kp * v_err
             if 0.0 < thr < 1.0 or (thr >= 1.0) != (v_err > 0.0):
@@ -640,16 +649,21 @@ class Autopilot:
             thr = 0.0 if thr < 0.0 else 1.0 if thr > 1.0 else thr
             if v_now < ref_lo:  # below the speed floor: full afterburner, whatever the PI says
                 thr = 1.0
+            # (the F-16's speed brake adds lift at low alpha, ~1.5 g at 60 kPa: not at high g)
+            sb = 1.0 if v_err < sb_below and nz_ref < sb_max_nz else 0.0
+
+            # ---- FDM I/O
+            set_ail(ail)
+            set_elev(elev)
+            set_rud(rud)
             if thr != thr_last:
-                set_throttle(thr)
+                set_thr(thr)
                 thr_last = thr
-            sb = 1.0 if v_err < sb_below else 0.0
             if sb != sb_last:
-                set_speedbrake(sb)
+                set_sb(sb)
                 sb_last = sb
             run()
-            nz = get_nz()
-            ny = get_ny()
+            bank, nz, ny, beta, v_now, direct, height = read()
             if nz > nz_hi:
                 nz_hi = nz
             elif nz < nz_lo:
@@ -658,16 +672,53 @@ class Autopilot:
                 ny_hi = ny
             elif ny < ny_lo:
                 ny_lo = ny
-            if not get_height() > min_height:  # ground contact, or NaN
+            if not height > min_h:  # ground contact, or NaN
                 stopped = True
                 break
-        self.nz_ref_g = nz_ref
-        self.nz_integral = integ
-        self.nz_prev_g = nz_prev
-        self.nz_rate_g_per_s = nz_rate
-        self.throttle_integral = t_int
-        self.speed_ref_mps = ref
-        v_end = get_speed() * speed_scale
-        if n_done > 0 and v_end == v_end:  # (not NaN)
-            self.speed_trend_mps2 = (v_end - v_start) / (n_done * self.dt_s)
+        self.nz_ref_g, self.nz_integral = nz_ref, integ
+        self.nz_prev_g, self.nz_rate_g_per_s = nz_prev, nz_rate
+        self.throttle_integral, self.speed_ref_mps = t_int, ref
+        if n_done > 0 and v_now == v_now:  # (not NaN)
+            self.speed_trend_mps2 = (v_now - v_start) / (n_done * dt)
         return nz_hi, nz_lo, ny_hi, ny_lo, stopped
+
+
+class AircraftIO(Protocol):
+    """What :meth:`Autopilot.fly` needs of an FDM (the back end implements it).
+
+    ``read()`` returns ``(bank [rad], nz [g], ny [g], sideslip [rad], true airspeed [m/s],
+    roll surfaces' lift [g], height above ground [m])``; the roll surfaces' lift is the part
+    of nz that the aileron surfaces give by themselves (the F-16's flaperons), 0 if unknown.
+    ``setters`` are the ``(aileron, elevator, rudder, throttle, speedbrake)`` command
+    setters, JSBSim normalised commands (elevator negative = nose up); ``run()`` advances
+    one FDM step; ``min_height_m`` is the ground-contact height [m].
+    """
+
+    min_height_m: float
+    setters: tuple[Callable[[float], object], ...]
+
+    def read(self) -> tuple[float, float, float, float, float, float, float]: ...
+
+    def run(self) -> object: ...
+
+
+class _HeldIO:
+    """An :class:`AircraftIO` without an FDM: fixed measurements, the commands kept."""
+
+    min_height_m = 0.0
+
+    def __init__(self, measurements: tuple[float, float, float, float, float, float, float]):
+        self.measurements = measurements
+        self.out = [0.0] * 5
+        self.setters = tuple(self._setter(k) for k in range(5))
+
+    def _setter(self, k: int) -> Callable[[float], None]:
+        def put(x: float) -> None:
+            self.out[k] = x
+        return put
+
+    def read(self) -> tuple[float, float, float, float, float, float, float]:
+        return self.measurements
+
+    def run(self) -> None:
+        pass
