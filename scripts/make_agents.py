@@ -95,17 +95,17 @@ def main() -> int:
               f"{args.episodes} test episodes: capture {sac['capture_rate']:.1%}, tracking "
               f"success {sac['tracking_success_rate']:.1%}; training {wall:.0f} s",
               flush=True)
-    _write_report(out)
+    write_report(out)
     return 0
 
 
-def _write_report(out: Path) -> None:
+def write_report(out: Path) -> None:
     """``REPORT.md``: every shipped agent's tables, from the JSON files."""
     parts = ["# Shipped agents: held-out evaluation", "",
-             "Written by `scripts/make_agents.py` from the `sac-kinematic-level*.json` files "
-             "beside it; each section names the command that trained and evaluated its "
-             "agent.", ""]
-    for path in sorted(out.glob("sac-kinematic-level*.json")):
+             "Written by `scripts/make_agents.py` (and `scripts/make_jsbsim_agent.py`) from "
+             "the `sac-*-level*.json` files beside it; each section names the command that "
+             "trained and evaluated its agent.", ""]
+    for path in sorted(out.glob("sac-*-level*.json")):
         rep = json.loads(path.read_text())
         tr = rep["training"]
         parts += [f"## {rep['agent']}", "", f"Command: `{rep['command']}`.", "",

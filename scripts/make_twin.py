@@ -139,8 +139,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "aircraft" / "f16-twin.toml")
     ap.add_argument("--altitude", type=float, default=4250.0,
                     help="altitude of the envelope measurements [m] (default: the map's middle)")
-    ap.add_argument("--lags", type=float, nargs="+", default=[0.0, 0.2, 0.3, 0.4, 0.5, 0.6,
-                                                              0.8, 1.0])
+    ap.add_argument("--lags", type=float, nargs="+", default=[0.0, 0.2, 0.4, 0.6,
+                                                              0.8, 1.0, 1.2, 1.5])
     ap.add_argument("--sequences", type=int, default=64)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
