@@ -270,6 +270,11 @@ def _cmd_baselines(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The scenario ``demo`` flies on each back end unless ``--scenario`` says otherwise: the
+#: task its shipped agent was trained on (the F-16's: explorer-f16's observation and map).
+DEMO_SCENARIO = {"kinematic": "explorer", "jsbsim": "explorer-f16"}
+
+
 def _demo_agent(args: argparse.Namespace, level: int) -> Path | None:
     """The agent ``demo`` flies: ``--model``, else the shipped one of this back end and
     level (None when none ships)."""
@@ -287,6 +292,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from fdm_explorer.evaluate import run_episodes
     from fdm_explorer.metrics import summarize
     from fdm_explorer.policies import make_baseline
+
+    if args.scenario is None:
+        args.scenario = DEMO_SCENARIO[args.dynamics]
 
     sc, prof = _resolve(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
@@ -662,6 +670,13 @@ def build_parser() -> argparse.ArgumentParser:
                     f"baseline ({DEMO_POLICY}) on the same episodes, print their metrics "
                     "and draw episode 0")
     _scenario_options(p, ex, episodes=20)
+    for action in p._actions:  # demo: each back end's own task by default
+        if action.dest == "scenario":
+            action.default = None
+            action.help = ("scenario name (in fdm_explorer/scenarios) or path to a scenario "
+                           "TOML file (default: " + ", ".join(
+                               f"{v} for {k}" for k, v in DEMO_SCENARIO.items())
+                           + ": the task each back end's shipped agent learned)")
     p.add_argument("--model", default=None, metavar="PATH",
                    help="SB3 SAC zip to fly instead (default: data/agents/sac-<dynamics>-"
                         "level<L>.zip; the baseline alone when none ships)")

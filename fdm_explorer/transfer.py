@@ -245,7 +245,8 @@ def _agent_path(run_dir: Path) -> Path:
 
 def model_cost(path: Path) -> dict[str, Any] | None:
     """The training cost of a model from the run directory it lies in: run.json's
-    ``result``, else the newest checkpoint's state; None if neither is there."""
+    ``result``, else the newest checkpoint's state, else the ``training`` record of the
+    report beside a shipped agent (``data/agents/<name>.json``); None if none is there."""
     from fdm_explorer.train import latest_checkpoint
 
     run_dir = path.resolve().parent
@@ -256,6 +257,11 @@ def model_cost(path: Path) -> dict[str, Any] | None:
     if result is None:
         found = latest_checkpoint(run_dir)
         result = found[1] if found is not None else None
+    if result is None:
+        try:
+            result = json.loads(path.with_suffix(".json").read_text()).get("training")
+        except (OSError, ValueError, AttributeError):
+            result = None
     if not isinstance(result, dict) or "timesteps" not in result:
         return None
     return {"timesteps": result["timesteps"], "gradient_steps": result.get("gradient_steps"),

@@ -176,6 +176,15 @@ def test_a_model_without_its_run_has_no_cost(study, tmp_path):
     assert tr.model_cost(Path(study["results"]["arms"][0]["model"]))["timesteps"] == STEPS["a"]
 
 
+def test_a_shipped_agent_has_the_cost_of_its_report(tmp_path):
+    """A shipped agent (no run directory) takes its cost from the report beside it."""
+    (tmp_path / "agent.zip").write_bytes(b"")
+    (tmp_path / "agent.json").write_text(json.dumps({"training": {
+        "timesteps": 400, "gradient_steps": 24, "train_wall_s": 1.5, "eval_wall_s": 0.5}}))
+    assert tr.model_cost(tmp_path / "agent.zip") == {"timesteps": 400, "gradient_steps": 24,
+                                                     "train_s": 2.0}
+
+
 BAD = {
     "steps 0": (["--steps-a", "0"], ["--steps-a", "0"]),
     "episodes 0": (["--episodes", "0"], ["--episodes", "0"]),
