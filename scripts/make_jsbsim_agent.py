@@ -1,11 +1,12 @@
 """Ship the JSBSim agent ``data/agents/sac-jsbsim-level3.zip`` from a transfer study and
 write its held-out evaluation beside every guidance baseline.
 
-The transfer study (``fdm-explorer transfer --out-dir DIR ...``) trains the two arms that
-learn on JSBSim: ``c`` (from scratch) and ``d`` (the F-16 twin's agent fine-tuned on
-JSBSim). This script picks, of those, the one with the higher tracking success on its own
-*validation* episodes (``arm-<k>/best_model.json``, written by training; never the test
-episodes), copies its ``best_model.zip`` to ``data/agents/sac-jsbsim-level3.zip`` and
+The transfer study (``fdm-explorer transfer --out-dir DIR ...``) has two arms that learn
+on JSBSim: ``c`` (from scratch) and ``d`` (the F-16 twin's agent fine-tuned on JSBSim).
+This script picks, of those, the one with the higher tracking success (then capture,
+then MAR) on its own *validation* episodes (written by training: ``best_model.json`` for
+a run's best model, the last periodic evaluation for its final model; never the test
+episodes), copies that agent to ``data/agents/sac-jsbsim-level3.zip`` and
 flies it and every baseline on ``--episodes`` held-out test episodes (seed ``--seed``) of
 the ``explorer-f16`` scenario on JSBSim, all on the same initial states.
 ``data/agents/sac-jsbsim-level3.json`` holds the training summary and those evaluations
@@ -13,7 +14,9 @@ the ``explorer-f16`` scenario on JSBSim, all on the same initial states.
 every shipped agent's tables.
 
 Usage: ``python scripts/make_jsbsim_agent.py --from runs/transfer [--episodes 1000]
-[--workers 2]``
+[--workers 2]``. The baselines' evaluations are kept in ``--cache`` (a JSON file, reused
+when its episodes, seed and scenario match): ``--baselines-only`` fills it first, e.g.
+while the study is still training.
 """
 
 from __future__ import annotations
@@ -40,6 +43,33 @@ SCENARIO = "explorer-f16"
 JSBSIM_ARMS = ("c", "d")
 
 
+def _validation(model: Path) -> dict:
+    """The validation record of a run's model: ``best_model.json`` for its best model,
+    the last periodic evaluation (``evaluations.json``) for its final one; {} if none."""
+    try:
+        if model.name == "best_model.zip":
+            return json.loads(model.with_name("best_model.json").read_text())
+        history = json.loads(model.with_name("evaluations.json").read_text())["history"]
+    except (OSError, ValueError, KeyError):
+        return {}
+    last = history[-1] if history else {}
+    return {k: last[k] for k in ("timesteps", "tracking_success_rate", "capture_rate", "mar",
+                                 "hold_ratio", "terminations") if k in last}
+
+
+def _evaluate(name: str, agent: Path | None, args: argparse.Namespace) -> dict:
+    """One policy on the held-out JSBSim episodes, printed as it ends."""
+    t0 = time.perf_counter()
+    s = evaluate(name, dynamics="jsbsim", level=3, target="random", episodes=args.episodes,
+                 seed=args.seed, scenario=SCENARIO,
+                 model=None if agent is None else str(agent), workers=args.workers)
+    s["wall_s"] = round(time.perf_counter() - t0, 1)
+    print(f"{name}: tracking success {s['tracking_success_rate']:.1%}, capture "
+          f"{s['capture_rate']:.1%}, terminations {s['terminations']}, worst |nz| "
+          f"{s['nz_max_abs']:.2f} g ({s['wall_s']:.0f} s)", flush=True)
+    return s
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--from", dest="study", required=True,
@@ -49,16 +79,29 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=None,
                     help="evaluation processes (default: all cores)")
     ap.add_argument("--out", default=str(ROOT / "data" / "agents"))
+    ap.add_argument("--cache", default=str(ROOT / "runs" / "jsbsim-baselines.json"),
+                    help="the baselines' evaluations, reused when they match")
+    ap.add_argument("--baselines-only", action="store_true",
+                    help="evaluate the baselines into --cache and stop")
     args = ap.parse_args()
+    key = {"episodes": args.episodes, "seed": args.seed, "scenario": SCENARIO}
+    cache = Path(args.cache)
+    cached = json.loads(cache.read_text()) if cache.is_file() else {}
+    if cached.get("key") != key:
+        cached = {"key": key, "rows": {}}
+    for name in BASELINES:
+        if name not in cached["rows"]:
+            cached["rows"][name] = _evaluate(name, None, args)
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            cache.write_text(json.dumps(cached, indent=1) + "\n")
+    if args.baselines_only:
+        return 0
     study = Path(args.study)
     results = json.loads((study / "results.json").read_text())
     arms = {a["key"]: a for a in results["arms"] if a["key"] in JSBSIM_ARMS}
     if not arms:
         raise SystemExit(f"{study}/results.json has no JSBSim arm ({', '.join(JSBSIM_ARMS)})")
-    validation = {}
-    for key, arm in arms.items():
-        best = Path(arm["model"]).with_name("best_model.json")
-        validation[key] = json.loads(best.read_text()) if best.is_file() else {}
+    validation = {key: _validation(Path(arm["model"])) for key, arm in arms.items()}
     pick = max(arms, key=lambda k: (validation[k].get("tracking_success_rate", -1.0),
                                     validation[k].get("capture_rate", -1.0),
                                     validation[k].get("mar", -1e9)))
@@ -68,18 +111,9 @@ def main() -> int:
     shutil.copyfile(arm["model"], agent)
     command = shlex.join(["python", "scripts/make_jsbsim_agent.py", *sys.argv[1:]])
     t0 = time.perf_counter()
-    rows = []
-    for name in (*BASELINES, agent.stem):
-        model = str(agent) if name == agent.stem else None
-        s = evaluate(name, dynamics="jsbsim", level=3, target="random",
-                     episodes=args.episodes, seed=args.seed, scenario=SCENARIO, model=model,
-                     workers=args.workers)
-        if model is not None:
-            s["model"] = str(agent.relative_to(ROOT))
-        rows.append(s)
-        print(f"{name}: tracking success {s['tracking_success_rate']:.1%}, capture "
-              f"{s['capture_rate']:.1%}, terminations {s['terminations']}, worst |nz| "
-              f"{s['nz_max_abs']:.2f} g ({s['wall_s']:.0f} s)", flush=True)
+    sac = _evaluate(agent.stem, agent, args)
+    sac["model"] = str(agent.relative_to(ROOT))
+    rows = [cached["rows"][name] for name in BASELINES] + [sac]
     report = {
         "agent": agent.name, "command": command,
         "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),

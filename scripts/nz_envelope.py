@@ -45,6 +45,7 @@ from fdm_explorer.dynamics.jsbsim_backend import PA_PER_PSF, JsbsimDynamics  # n
 from fdm_explorer.evaluate import initial_states, resolve  # noqa: E402
 from fdm_explorer.policies import make_baseline  # noqa: E402
 from fdm_explorer.sim import TrackingSim  # noqa: E402
+from fdm_explorer.task import OBS_SIZES  # noqa: E402
 
 LEVEL = 3
 OVER_G = 0.1  # an episode is "over" when |Nz| > n_f + this [g]
@@ -83,9 +84,11 @@ class BangBang:
         return self.action.copy()
 
 
-def fly_policy(policy_factory: Callable[[int], object], episodes: int, seed: int) -> dict:
-    """Fly ``episodes`` level-3 JSBSim episodes; the load-factor extremes and where."""
-    sc, prof = resolve("jsbsim", level=LEVEL, target="random")
+def fly_policy(policy_factory: Callable[[int], object], episodes: int, seed: int,
+               scenario: str = "explorer") -> dict:
+    """Fly ``episodes`` level-3 JSBSim episodes of ``scenario``; the load-factor extremes
+    and where."""
+    sc, prof = resolve("jsbsim", level=LEVEL, target="random", scenario=scenario)
     starts = initial_states(sc, prof, episodes, seed)
     worst = {"nz": 0.0, "ny": 0.0, "over": 0, "episodes": 0, "steps": 0, "at": None}
     for lo in range(0, episodes, CHUNK):
@@ -193,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-harsh", action="store_true", help="skip the hand-made starts")
     args = ap.parse_args(argv)
     sc, prof = resolve("jsbsim", level=LEVEL, target="random")
+    scenarios: dict[str, str] = {}
     factories: dict[str, Callable[[int], object]] = {
         "bang": lambda s: BangBang(s, 1),
         "bang-held": lambda s: BangBang(s, 12),
@@ -205,6 +209,9 @@ def main(argv: list[str] | None = None) -> int:
         for path in args.model:
             agent = AgentPolicy(load_agent(path), name=Path(path).stem)
             factories[f"model:{Path(path).name}"] = lambda s, a=agent: a
+            # an agent flies the task it learned: the F-16 scenario for the 19 values
+            scenarios[f"model:{Path(path).name}"] = (
+                "explorer-f16" if agent.obs_size == OBS_SIZES["aircraft"] else "explorer")
     if args.policies:
         keep = args.policies.split(",")
         factories = {k: f for k, f in factories.items() if k in keep or k.startswith("model:")}
@@ -216,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     total = 0
     t0 = time.perf_counter()
     for name, factory in factories.items():
-        w = fly_policy(factory, args.episodes, args.seed)
+        w = fly_policy(factory, args.episodes, args.seed, scenarios.get(name, "explorer"))
         total += w["episodes"]
         at = w["at"]
         where = ("-" if at is None else
