@@ -41,6 +41,14 @@ it can honour, as a fly-by-wire control law does):
   ends; the back end reads it, ``AircraftIO.read``); and the speed brake stays in while
   the nz reference is above ``speedbrake_max_nz_g``. The predictive lead of the old
   limiter (``nz_limit_lead_s``, now 0) made the elevator chatter through these paths.
+  The limiter also leads on the pitch rate: it watches ``nz + nz_limit_q_lead_s x (V q /
+  g - nz)`` while that excess is positive, the load a pitch rate larger than the steady
+  pull's is still building as alpha rises (0 or less in any steady pull or turn: ``V q /
+  g = nz - cos(gamma)`` wings level, ``nz - 1 / nz`` in a level turn). Without it one of
+  1000 random-baseline episodes of ``explorer-f16`` (seed 0, episode 829: 269 m/s, 944 m,
+  40 kPa, a full right roll with a pull after a left one) reached 8.46 g: a full nose-up
+  elevator held for 0.1 s built a 35 deg/s pitch rate that the stabilator, reversed at
+  once, could not stop before alpha overshot.
 
   Measured with ``nice -n 10 python scripts/nz_envelope.py --model
   data/agents/sac-kinematic-level3.zip`` (JSBSim, level 3, random target, seed 0, 125
@@ -194,6 +202,8 @@ class AutopilotGains:
     nz_limit_margin_g: float = _gain("[0, n_f - 1]")
     #: predicted nz = nz + lead * d(nz)/dt [s]
     nz_limit_lead_s: float = _gain("[0, inf)")
+    #: ... + this x (V q / g - nz) when positive: the load the pitch rate still builds [-]
+    nz_limit_q_lead_s: float = _gain("[0, inf)")
     #: nose-down elevator per g of predicted excess (scheduled)
     nz_limit_gain_per_g: float = _gain("[0, inf)")
     #: time constant of the first-order filter on d(nz)/dt [s] (0: unfiltered)
@@ -276,6 +286,9 @@ class AutopilotGains:
                              f"{gains.nz_gain_scale_min:g} must be <= nz_gain_scale_max = "
                              f"{gains.nz_gain_scale_max:g}")
         return gains
+
+
+INV_G = 1.0 / G_MPS2
 
 
 def _clip(x: float, lo: float, hi: float) -> float:
@@ -563,6 +576,10 @@ class Autopilot:
         lim_hi = self._nz_limit_g
         lim_lo = -lim_hi
         lead, rate_a, inv_dt = g.nz_limit_lead_s, self._nz_rate_alpha, 1.0 / dt
+        # pitch-rate lead of the g-limiter: V q / g - nz is the load the pitch rate is still
+        # building (alpha rising); 0 or less in a steady pull or turn
+        q_lead = g.nz_limit_q_lead_s
+        pitch_rate = getattr(io, "pitch_rate", None) if q_lead > 0.0 else None
         nz_prev, nz_rate = self.nz_prev_g, self.nz_rate_g_per_s
         # yaw: sideslip -> rudder
         beta_kp = g.beta_kp_per_rad
@@ -591,6 +608,10 @@ class Autopilot:
             nz_rate += rate_a * ((nz_lim - nz_prev) * inv_dt - nz_rate)
             nz_prev = nz_lim
             nz_pred = nz_lim + lead * nz_rate  # predicted load, for the g-limiter
+            if pitch_rate is not None:
+                building = v_now * pitch_rate() * INV_G - nz_lim
+                if building > 0.0:
+                    nz_pred += q_lead * building
 
             # ---- roll: bank error (wrapped to (-pi, pi]) -> aileron
             if vertical:

@@ -36,11 +36,16 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 from make_agents import write_report  # noqa: E402
 
-from fdm_explorer.evaluate import evaluate  # noqa: E402
+from fdm_explorer.agents import AgentPolicy, load_agent  # noqa: E402
+from fdm_explorer.evaluate import evaluate, resolve, run_episodes  # noqa: E402
 from fdm_explorer.policies import BASELINES  # noqa: E402
 
 SCENARIO = "explorer-f16"
 JSBSIM_ARMS = ("c", "d")
+#: Test episodes whose metrics the report keeps one by one (the tests fly them again).
+FIRST_EPISODES = 8
+FIRST_KEYS = ("captured", "termination", "steps", "hold_ratio", "mean_distance_m",
+              "final_distance_m", "nz_max_abs")
 
 
 def _validation(model: Path) -> dict:
@@ -113,6 +118,11 @@ def main() -> int:
     t0 = time.perf_counter()
     sac = _evaluate(agent.stem, agent, args)
     sac["model"] = str(agent.relative_to(ROOT))
+    # the first test episodes one by one, for tests/test_shipped_agents.py to fly again
+    sc, prof = resolve("jsbsim", level=3, target="random", scenario=SCENARIO)
+    eps, _ = run_episodes(AgentPolicy(load_agent(agent)), sc, prof, "jsbsim", FIRST_EPISODES,
+                          args.seed)
+    first = [{k: e[k] for k in FIRST_KEYS} for e in eps]
     rows = [cached["rows"][name] for name in BASELINES] + [sac]
     report = {
         "agent": agent.name, "command": command,
@@ -127,7 +137,7 @@ def main() -> int:
                                     ).get("train_s"),
         "test_episodes": args.episodes, "test_seed": args.seed,
         "evaluation_wall_s": round(time.perf_counter() - t0, 1),
-        "evaluations": {"random": rows},
+        "evaluations": {"random": rows}, "first_episodes": first,
     }
     (out / "sac-jsbsim-level3.json").write_text(json.dumps(report, indent=1) + "\n")
     write_report(out)

@@ -193,6 +193,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="also fly this SAC agent (repeatable)")
     ap.add_argument("--policies", default=None,
                     help="comma-separated subset (default: all, plus --model agents)")
+    ap.add_argument("--scenario", default="explorer",
+                    help="scenario of the baselines and bang-bang patterns (an agent flies "
+                         "the task it learned)")
     ap.add_argument("--no-harsh", action="store_true", help="skip the hand-made starts")
     args = ap.parse_args(argv)
     sc, prof = resolve("jsbsim", level=LEVEL, target="random")
@@ -223,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     total = 0
     t0 = time.perf_counter()
     for name, factory in factories.items():
-        w = fly_policy(factory, args.episodes, args.seed, scenarios.get(name, "explorer"))
+        w = fly_policy(factory, args.episodes, args.seed, scenarios.get(name, args.scenario))
         total += w["episodes"]
         at = w["at"]
         where = ("-" if at is None else

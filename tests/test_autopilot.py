@@ -245,6 +245,7 @@ BAD_GAINS = {
     "nz_target_rate_g_per_s": 0.0,
     "nz_limit_margin_g": 7.5,
     "nz_limit_lead_s": -0.05,
+    "nz_limit_q_lead_s": -0.1,
     "nz_limit_gain_per_g": -1.0,
     "nz_rate_filter_s": -0.02,    # dt / (T + dt) divides by zero at T = -dt
     "roll_unload_power": -1.0,

@@ -10,7 +10,9 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from fdm_explorer.agents import AGENTS_DIR, AgentPolicy, load_agent  # noqa: E402
-from fdm_explorer.evaluate import evaluate  # noqa: E402
+from fdm_explorer.evaluate import evaluate, resolve, run_episodes  # noqa: E402
+from fdm_explorer.policies import BASELINES  # noqa: E402
+from fdm_explorer.task import OBS_SIZES  # noqa: E402
 
 LEVELS = (1, 2, 3, 4)
 
@@ -55,3 +57,37 @@ def test_level3_report_is_what_the_agent_flies(level3):
     for key in ("capture_rate", "tracking_success_rate", "hold_ratio", "face_share"):
         assert got[key] == pytest.approx(rec[key], abs=0.003), key
     assert got["mar"] == pytest.approx(rec["mar"], abs=0.005)
+
+
+# --------------------------------------------------------------------------- JSBSim agent
+
+JSBSIM_AGENT = AGENTS_DIR / "sac-jsbsim-level3.zip"
+
+
+def test_the_jsbsim_agent_ships_with_its_report():
+    """A small zip that takes the F-16 task's 19 observations, and a report with every
+    baseline beside it on the same held-out JSBSim episodes."""
+    assert JSBSIM_AGENT.is_file() and JSBSIM_AGENT.stat().st_size < 2_000_000
+    assert AgentPolicy(load_agent(JSBSIM_AGENT)).obs_size == OBS_SIZES["aircraft"]
+    rep = json.loads(JSBSIM_AGENT.with_suffix(".json").read_text())
+    rows = rep["evaluations"]["random"]
+    assert [r["policy"] for r in rows] == [*BASELINES, JSBSIM_AGENT.stem]
+    for r in rows:
+        assert (r["dynamics"], r["scenario"], r["level"], r["episodes"], r["seed"]) == \
+            ("jsbsim", "explorer-f16", 3, rep["test_episodes"], rep["test_seed"])
+    assert rep["test_episodes"] >= 1000
+    assert all(r["nz_max_abs"] <= 8.0 + 0.1 for r in rows)  # the clamp, every policy
+
+
+def test_the_jsbsim_report_is_what_the_agent_flies():
+    """The report's first test episodes, flown again: the same outcome, episode by episode."""
+    rep = json.loads(JSBSIM_AGENT.with_suffix(".json").read_text())
+    first = rep["first_episodes"]
+    sc, prof = resolve("jsbsim", level=3, target="random", scenario="explorer-f16")
+    eps, _ = run_episodes(AgentPolicy(load_agent(JSBSIM_AGENT)), sc, prof, "jsbsim",
+                          len(first), rep["test_seed"])
+    for want, got in zip(first, eps, strict=True):
+        assert (got["captured"], got["termination"], got["steps"]) == \
+            (want["captured"], want["termination"], want["steps"])
+        for key in ("hold_ratio", "mean_distance_m", "final_distance_m", "nz_max_abs"):
+            assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-9), key

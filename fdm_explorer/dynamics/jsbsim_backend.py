@@ -57,6 +57,7 @@ _READ_PROPS = {
     "beta_rad": "aero/beta-rad",
     "vt_fps": "velocities/vt-fps",
     "h_agl_ft": "position/h-agl-ft",
+    "q_rad_s": "velocities/q-rad_sec",
 }
 # JSBSim properties written every FDM step (the autopilot's outputs, in this order)
 _WRITE_PROPS = (
@@ -155,6 +156,7 @@ class _LoopIO:
         self._beta = r["beta_rad"].get_double_value
         self._vt = r["vt_fps"].get_double_value
         self._h = r["h_agl_ft"].get_double_value
+        self.pitch_rate = r["q_rad_s"].get_double_value  # body pitch rate [rad/s]
         self._lift = lift_nodes[0].get_double_value if lift_nodes else (lambda: 0.0)
         self._weight = fdm.get_property_manager().get_node(_WEIGHT_PROP, False)
         self.inv_weight = 0.0
