@@ -469,3 +469,33 @@ def test_reported_load_factor_is_the_largest_magnitude_with_its_sign(dyn):
         assert abs(dyn.nz[0]) >= abs(nz_end) - 1e-12, (k, dyn.nz[0], nz_end)
         if 0 < k < 4:
             assert dyn.nz[0] < -1.0, (k, dyn.nz[0])
+
+
+def test_a_pitch_rate_overshoot_found_in_1000_random_episodes_holds_the_limit():
+    """The worst episode of the random baseline over 1000 ``explorer-f16`` episodes (seed 0,
+    episode 829, in the chunk of episodes 824-831): a full right roll with a pull after a
+    left one at 269 m/s, 944 m, 40 kPa reached 8.46 g before the g-limiter led on the
+    pitch rate (``nz_limit_q_lead_s``). Flown again here, every step within the limit."""
+    from fdm_explorer.evaluate import PolicySource, initial_states, resolve
+    from fdm_explorer.sim import TrackingSim
+
+    sc, prof = resolve("jsbsim", level=3, target="random", scenario="explorer-f16")
+    starts = initial_states(sc, prof, 1000, 0)
+    lo, hi = 824, 832
+    policy = PolicySource(baseline="random", seed=0).build(sc, prof, lo)
+    sim = TrackingSim(sc, prof, "jsbsim", hi - lo)
+    obs = sim.reset(np.random.default_rng([0, lo]),
+                    ucav_state=(starts["ucav_pos"][lo:hi], starts["ucav_vel"][lo:hi]),
+                    target_state=(starts["target_pos"][lo:hi], starts["target_vel"][lo:hi]))
+    live = np.ones(hi - lo, dtype=bool)
+    peak = np.zeros(hi - lo)
+    for _ in range(400):
+        res = sim.step(policy.act(obs))
+        flying = live & (sim.ucav.status != Status.CRASHED)
+        peak[flying] = np.maximum(peak[flying], np.abs(sim.ucav.nz[flying]))
+        live &= ~(res.terminated | res.truncated)
+        if not live.any():
+            break
+        obs = res.obs
+    assert not live.any()  # (every one left the map, as in the 1000-episode run)
+    assert peak.max() <= prof.n_f + NZ_TOL_G, peak

@@ -91,3 +91,15 @@ def test_the_jsbsim_report_is_what_the_agent_flies():
             (want["captured"], want["termination"], want["steps"])
         for key in ("hold_ratio", "mean_distance_m", "final_distance_m", "nz_max_abs"):
             assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-9), key
+
+
+def test_demo_on_jsbsim_flies_the_shipped_jsbsim_agent(tmp_path, capsys):
+    """``demo --dynamics jsbsim`` flies the JSBSim agent in its task (explorer-f16)."""
+    from fdm_explorer.cli import main
+
+    figure = tmp_path / "demo.png"
+    assert main(["demo", "--dynamics", "jsbsim", "--episodes", "1", "--figure",
+                 str(figure)]) == 0
+    out = capsys.readouterr().out
+    assert "trained agent" in out and "sac-jsbsim-level3" in out and "explorer-f16" in out
+    assert figure.is_file()
