@@ -62,6 +62,12 @@ def _validation(model: Path) -> dict:
                                  "hold_ratio", "terminations") if k in last}
 
 
+def _sha256(path: Path) -> str:
+    from fdm_explorer.finetune import file_sha256
+
+    return file_sha256(path)
+
+
 def _evaluate(name: str, agent: Path | None, args: argparse.Namespace) -> dict:
     """One policy on the held-out JSBSim episodes, printed as it ends."""
     t0 = time.perf_counter()
@@ -88,18 +94,30 @@ def main() -> int:
                     help="the baselines' evaluations, reused when they match")
     ap.add_argument("--baselines-only", action="store_true",
                     help="evaluate the baselines into --cache and stop")
+    ap.add_argument("--agent-only", metavar="MODEL", default=None,
+                    help="evaluate this model (before it is picked and copied) into --cache "
+                         "and stop")
     args = ap.parse_args()
     key = {"episodes": args.episodes, "seed": args.seed, "scenario": SCENARIO}
     cache = Path(args.cache)
     cached = json.loads(cache.read_text()) if cache.is_file() else {}
     if cached.get("key") != key:
         cached = {"key": key, "rows": {}}
-    for name in BASELINES:
+    for name in BASELINES if not args.agent_only else ():
         if name not in cached["rows"]:
             cached["rows"][name] = _evaluate(name, None, args)
             cache.parent.mkdir(parents=True, exist_ok=True)
             cache.write_text(json.dumps(cached, indent=1) + "\n")
     if args.baselines_only:
+        return 0
+    agent_cache = cache.with_suffix(".agent.json")  # (its own file: may run beside the above)
+    agents = json.loads(agent_cache.read_text()) if agent_cache.is_file() else {}
+    if agents.get("key") != key:
+        agents = {"key": key, "rows": {}}
+    if args.agent_only:  # the given agent's evaluation, keyed by its sha256
+        agent = Path(args.agent_only)
+        agents["rows"][_sha256(agent)] = _evaluate("sac-jsbsim-level3", agent, args)
+        agent_cache.write_text(json.dumps(agents, indent=1) + "\n")
         return 0
     study = Path(args.study)
     results = json.loads((study / "results.json").read_text())
@@ -116,7 +134,9 @@ def main() -> int:
     shutil.copyfile(arm["model"], agent)
     command = shlex.join(["python", "scripts/make_jsbsim_agent.py", *sys.argv[1:]])
     t0 = time.perf_counter()
-    sac = _evaluate(agent.stem, agent, args)
+    sac = agents["rows"].get(_sha256(agent))
+    if sac is None:
+        sac = _evaluate(agent.stem, agent, args)
     sac["model"] = str(agent.relative_to(ROOT))
     # the first test episodes one by one, for tests/test_shipped_agents.py to fly again
     sc, prof = resolve("jsbsim", level=3, target="random", scenario=SCENARIO)
