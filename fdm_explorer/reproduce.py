@@ -235,6 +235,15 @@ def default_out_dir(root: Path = Path("runs")) -> Path:
     return path
 
 
+def run_header(command: Sequence[str] | None) -> dict[str, Any]:
+    """The first keys of a study's ``results.json``: the command line, when, the package
+    versions and the machine."""
+    return {"command": shlex.join(command) if command else None,
+            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "versions": _versions(),
+            "machine": {"cpus": os.cpu_count(), "platform": platform.platform()}}
+
+
 def check_out_dir(out_dir: str | Path) -> Path:
     """The output folder must not exist yet or be empty (one-line ``ValueError``)."""
     out = Path(out_dir)
@@ -282,10 +291,7 @@ def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results: dict[str, Any] = {
-        "command": shlex.join(command) if command else None,
-        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "versions": _versions(),
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+        **run_header(command),
         "plan": plan.to_dict(),
         "paper": {"level": PAPER_LEVEL, "success_rate": PAPER_SUCCESS_RATE,
                   "episodes": PAPER_EPISODES},

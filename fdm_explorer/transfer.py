@@ -32,7 +32,6 @@ import datetime as _dt
 import inspect
 import json
 import os
-import platform
 import shlex
 import time
 from collections.abc import Callable, Sequence
@@ -40,7 +39,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.reproduce import MAX_EPISODES, MAX_TEST_SEED, _int_ok, check_out_dir, fmt
+from fdm_explorer.reproduce import (
+    MAX_EPISODES,
+    MAX_TEST_SEED,
+    _int_ok,
+    check_out_dir,
+    fmt,
+    run_header,
+)
 from fdm_explorer.train import MAX_STEPS, TrainConfig, config_from
 
 #: Level and target motion of the study.
@@ -321,13 +327,8 @@ def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
     out = check_out_dir(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    from fdm_explorer.train import _versions
-
     results: dict[str, Any] = {
-        "command": shlex.join(command) if command else None,
-        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "versions": _versions(),
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+        **run_header(command),
         "study": study.to_dict(), "complete": False, "arms": [], "baselines": []}
     paths: dict[str, Path] = {}
 
