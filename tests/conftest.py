@@ -59,3 +59,18 @@ def make_env():
     for env in envs:
         env.close()
 
+
+
+@pytest.fixture(autouse=True)
+def _sigint_handler_is_restored():
+    """Each test leaves Ctrl-C as it found it: a SIGINT left ignored in this process would
+    be inherited by every console script a later test starts (an ignored signal stays
+    ignored across exec), which then could not be interrupted."""
+    import signal
+
+    before = signal.getsignal(signal.SIGINT)
+    yield
+    after = signal.getsignal(signal.SIGINT)
+    if after is not before:
+        signal.signal(signal.SIGINT, before)
+        pytest.fail(f"the test left the SIGINT handler changed ({after!r}, was {before!r})")

@@ -352,11 +352,19 @@ def test_console_script_interrupt(tmp_path):
         "PYTHONPATH", "")])}
     proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", "baselines",
                              "--episodes", "100000", "--level", "4"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
+                            preexec_fn=_default_sigint)
     time.sleep(1.5)
     out, err = _interrupt(proc)
     assert proc.returncode == 130 and out == ""
     assert err.strip().splitlines() == ["fdm-explorer: interrupted"], err
+
+
+def _default_sigint() -> None:
+    """In the child: Ctrl-C as a terminal gives it. A process started with SIGINT ignored
+    (e.g. a background job of a non-interactive shell running the suite) passes that on,
+    and Python then installs no KeyboardInterrupt handler."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _interrupt(proc: subprocess.Popen, every_s: float = 2.0,
@@ -397,7 +405,8 @@ def test_console_script_interrupt_stops_the_workers(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", "evaluate", "--policy",
                              "pn", "--dynamics", "jsbsim", "--episodes", "400", "--workers",
                              "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env, cwd=tmp_path)
+                            env=env, cwd=tmp_path,
+                            preexec_fn=_default_sigint)
     deadline = time.time() + 30
     workers: list[int] = []
     while time.time() < deadline and len(workers) < 2:
