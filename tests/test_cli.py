@@ -369,9 +369,8 @@ def _default_sigint() -> None:
 
 def _interrupt(proc: subprocess.Popen, every_s: float = 2.0,
                timeout_s: float = 60.0) -> tuple[str, str]:
-    """Ctrl-C ``proc``, again every ``every_s`` while it runs, as a user would (a first one
-    can land in a library's bare ``except:`` while a cold, busy machine still imports);
-    its (stdout, stderr)."""
+    """Ctrl-C ``proc``, again every ``every_s`` while it runs, as a user would (one that
+    lands while evaluation workers start is ignored there); its (stdout, stderr)."""
     deadline = time.time() + timeout_s
     while True:
         proc.send_signal(signal.SIGINT)
