@@ -754,13 +754,19 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-def write_outputs(results: dict[str, Any], out: Path) -> None:
-    """``results.json`` and ``report.md`` into ``out`` (each replaced atomically)."""
+def write_results(results: dict[str, Any], report: str, out: Path) -> None:
+    """``results.json`` (``results``) and ``report.md`` (``report``) into ``out``, each
+    replaced atomically."""
     for name, text in (("results.json", json.dumps(results, indent=1, default=_json_default)),
-                       ("report.md", report_markdown(results))):
+                       ("report.md", report)):
         tmp = out / f".{name}.tmp"
         tmp.write_text(text + ("\n" if not text.endswith("\n") else ""))
         os.replace(tmp, out / name)
+
+
+def write_outputs(results: dict[str, Any], out: Path) -> None:
+    """``results.json`` and ``report.md`` into ``out`` (each replaced atomically)."""
+    write_results(results, report_markdown(results), out)
 
 
 def describe(plan: Plan) -> str:

@@ -31,7 +31,6 @@ from __future__ import annotations
 import datetime as _dt
 import inspect
 import json
-import os
 import shlex
 import time
 from collections.abc import Callable, Sequence
@@ -542,10 +541,6 @@ def _tracking(arm: dict[str, Any], backend: str | None) -> float | None:
 
 def write_outputs(results: dict[str, Any], out: Path) -> None:
     """``results.json`` and ``report.md`` into ``out`` (each replaced atomically)."""
-    from fdm_explorer.reproduce import _json_default
+    from fdm_explorer.reproduce import write_results
 
-    for name, text in (("results.json", json.dumps(results, indent=1, default=_json_default)),
-                       ("report.md", report_markdown(results))):
-        tmp = out / f".{name}.tmp"
-        tmp.write_text(text + ("\n" if not text.endswith("\n") else ""))
-        os.replace(tmp, out / name)
+    write_results(results, report_markdown(results), out)
