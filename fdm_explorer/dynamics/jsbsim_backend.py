@@ -34,6 +34,7 @@ if TYPE_CHECKING:  # the profile types live in fdm_explorer.config
 
 FT_PER_M = 1.0 / 0.3048
 M_PER_FT = 0.3048
+M_PER_NMI = 1852.0
 PA_PER_PSF = 47.880258889
 # Beyond these the state is physically absurd for an F-16 (Mach ~2 top speed, ~15 km
 # ceiling): JSBSim has blown up even if the numbers are still finite.
@@ -532,3 +533,14 @@ class JsbsimDynamics:
     def _fdm(self, i: int) -> Any:
         """The FGFDMExec of aircraft ``i`` (tests and diagnostics only)."""
         return self._aircraft[i].fdm
+
+    def flight_state(self, i: int) -> dict[str, float]:
+        """What a ground station shows of aircraft ``i`` (telemetry, ``fdm_explorer.telemetry``):
+        ``roll_rad``, ``pitch_rad``, ``yaw_rad`` (Euler angles of the body, NED, yaw from
+        true north), ``airspeed_mps`` (true airspeed) and ``throttle`` (0..1)."""
+        fdm = self._aircraft[i].fdm
+        return {"roll_rad": float(fdm["attitude/phi-rad"]),
+                "pitch_rad": float(fdm["attitude/theta-rad"]),
+                "yaw_rad": float(fdm["attitude/psi-rad"]),
+                "airspeed_mps": float(fdm["velocities/vtrue-kts"]) * M_PER_NMI / 3600.0,
+                "throttle": float(fdm["fcs/throttle-pos-norm"])}
