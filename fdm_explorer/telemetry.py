@@ -66,6 +66,7 @@ class Sample:
     target_alt_m: float
     target_vel_ned_mps: tuple[float, float, float]
     distance_m: float
+    boot_s: float = 0.0            # simulated time since the stream started (all episodes)
 
     @property
     def groundspeed_mps(self) -> float:
@@ -172,6 +173,8 @@ class EpisodeSampler:
         self.episode = 0
         self.prev: _Ends | None = None
         self.cur: _Ends | None = None
+        #: Added to an episode's time to give :attr:`Sample.boot_s`.
+        self.boot_offset_s = 0.0
 
     def _ends(self, sim: Any, time_s: float) -> _Ends:
         i = self.row
@@ -243,4 +246,5 @@ class EpisodeSampler:
             target_lat_deg=float(lat[1]), target_lon_deg=float(lon[1]),
             target_alt_m=float(alt[1]),
             target_vel_ned_mps=(float(tvel[1]), float(tvel[0]), float(-tvel[2])),
-            distance_m=float(np.linalg.norm(tpos - pos)))
+            distance_m=float(np.linalg.norm(tpos - pos)),
+            boot_s=self.boot_offset_s + float(time_s))
