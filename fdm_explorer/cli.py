@@ -247,7 +247,12 @@ def _evaluate_all(args: argparse.Namespace, policies: Sequence[str],
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    (s,) = _evaluate_all(args, [args.policy] if args.policy else [], args.model)
+    if args.mavlink is None and args.acmi is None and not args.offboard:
+        if (args.tlog, args.signing_key, args.speed, args.offboard_timeout) != (None,) * 4:
+            _ground_tools(args, *_resolve(args, args.dynamics), args.dynamics)  # says why
+        (s,) = _evaluate_all(args, [args.policy] if args.policy else [], args.model)
+    else:
+        s = _evaluate_live(args)
     if args.json:
         print(json.dumps(s))
         return 0
@@ -255,6 +260,38 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     print(metrics_table([s]))
     print("terminations:", s["terminations"])
     return 0
+
+
+def _evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
+    """``evaluate`` with ground tools: the episodes flown one at a time in this process,
+    streamed."""
+    from fdm_explorer.evaluate import evaluate
+
+    sc, prof = _resolve(args, args.dynamics)
+    check_work(args.episodes, sc, args.dynamics)
+    if args.workers not in (None, 1):
+        raise ValueError(f"--workers {args.workers}: a live run (--mavlink, --acmi) flies in "
+                         "this process: leave --workers out")
+    with _ground_tools(args, sc, prof, args.dynamics) as ground:
+        if args.offboard:
+            name, policy, model = "offboard", ground.policy(), None
+        elif args.model is not None:
+            agent = _load_model(args.model)
+            name, policy, model = agent.name, agent, args.model
+        else:
+            name, policy, model = args.policy, None, None
+        ground.set_what(f"{name} on {args.dynamics}")
+        t0 = time.perf_counter()
+        s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
+                     episodes=args.episodes, seed=args.seed, scenario=args.scenario,
+                     aircraft=args.aircraft, tau=args.tau, boundary=args.boundary,
+                     policy=policy, stream=ground.stream)
+        s["wall_s"] = round(time.perf_counter() - t0, 3)
+        if model is not None:
+            s["model"] = model
+        for line in ground.summary():
+            _say(line, prefix="ground")
+    return s
 
 
 def _cmd_baselines(args: argparse.Namespace) -> int:
@@ -289,28 +326,41 @@ def _demo_agent(args: argparse.Namespace, level: int) -> Path | None:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from fdm_explorer.evaluate import run_episodes
-    from fdm_explorer.metrics import summarize
-    from fdm_explorer.policies import make_baseline
-
     if args.scenario is None:
         args.scenario = DEMO_SCENARIO[args.dynamics]
 
     sc, prof = _resolve(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
     figure = check_output(args.figure, "--figure", figure=True)
+    with _ground_tools(args, sc, prof, args.dynamics) as ground:
+        return _demo(args, sc, prof, figure, ground)
+
+
+def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure: Path,
+          ground: Any) -> int:
+    from fdm_explorer.evaluate import run_episodes
+    from fdm_explorer.metrics import summarize
+    from fdm_explorer.policies import make_baseline
+
     flown: list[tuple[str, Any]] = []
-    agent_path = _demo_agent(args, sc.episode.level)
-    if agent_path is not None:
+    agent_path = None if args.offboard else _demo_agent(args, sc.episode.level)
+    if args.offboard:
+        flown.append(("offboard", ground.policy()))
+    elif agent_path is not None:
         from fdm_explorer.agents import AgentPolicy, load_agent
 
         flown.append((agent_path.stem, AgentPolicy(load_agent(agent_path))))
-    flown.append((DEMO_POLICY, make_baseline(DEMO_POLICY, sc, prof, seed=args.seed)))
+    if not args.offboard:
+        flown.append((DEMO_POLICY, make_baseline(DEMO_POLICY, sc, prof, seed=args.seed)))
+    live = ground.stream is not None
+    ground.set_what(f"{flown[0][0]} on {args.dynamics}")
     t0 = time.perf_counter()
     summaries, firsts = [], []
-    for name, policy in flown:  # the same episodes for each
+    for k, (name, policy) in enumerate(flown):  # the same episodes for each
+        # live: the first policy streamed; all flown one episode at a time (same draws)
         eps, trajs = run_episodes(policy, sc, prof, args.dynamics, args.episodes, args.seed,
-                                  record=1)
+                                  record=1, chunk=1 if live else None,
+                                  stream=ground.stream if k == 0 else None)
         s = summarize(eps)
         s.update(policy=name, scenario=sc.name, dynamics=args.dynamics, aircraft=prof.name,
                  level=sc.episode.level, tau_s=sc.episode.cycle_s, target=sc.target.model,
@@ -319,8 +369,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         firsts.append((f"UCAV ({name})", trajs[0]))
     what = (f"trained agent {agent_path} beside the best guidance baseline, {DEMO_POLICY}"
             if agent_path is not None else
+            "the acceleration setpoints of a MAVLink peer (offboard)" if args.offboard else
             f"policy {DEMO_POLICY} (no trained agent ships for the {args.dynamics} back end "
             f"at level {sc.episode.level})")
+    if live:
+        what += f"; {flown[0][0]} streamed"
     print(f"fdm-explorer demo: {what}; {_flown(summaries[0])}; {args.episodes} episodes "
           f"each in {time.perf_counter() - t0:.1f} s")
     print(metrics_table(summaries))
@@ -335,6 +388,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
                                    f"(captured - {caught})",
                              capture_distance_m=sc.episode.capture_distance_m)
     print(f"trajectory figure: {path}")
+    for line in ground.summary():
+        print(line)
     return 0
 
 
@@ -644,6 +699,49 @@ def _workers_option(p: argparse.ArgumentParser, what: str | None = None) -> None
                         "kinematic, whose batched core is fast already)")
 
 
+def _ground_options(p: argparse.ArgumentParser, *, replay: bool = False) -> None:
+    """The ground-tool options (MAVLink, tlog, signing, offboard, Tacview, pacing)."""
+    from fdm_explorer.mavlink.vehicle import DEFAULT_URL
+
+    g = p.add_argument_group("ground tools (MAVLink, Tacview)")
+    g.add_argument("--mavlink", default=None, metavar="URL",
+                   help="stream the episodes as MAVLink 2 vehicle 1:1 on this pymavlink "
+                        f"connection string, e.g. {DEFAULT_URL} (QGroundControl's port) "
+                        "(default: off)")
+    g.add_argument("--speed", default=None, metavar="X",
+                   help="pace: X times real time, or 'max' for as fast as it goes (default: 1 "
+                        "with --mavlink, max for --acmi alone)")
+    g.add_argument("--tlog", default=None, metavar="PATH",
+                   help="record every MAVLink message sent and received in this .tlog "
+                        "(needs --mavlink; default: none)")
+    g.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing with the 32-byte key in FILE (64 hex digits): "
+                        "telemetry signed, unsigned or badly signed input dropped (default: "
+                        "off)")
+    if not replay:
+        g.add_argument("--offboard-timeout", type=float, default=None, metavar="SECONDS",
+                       help="with --offboard: zero acceleration command after this long "
+                            "(simulated time) without a setpoint (default: 1)")
+    g.add_argument("--acmi", default=None, metavar="PATH",
+                   help="write the episodes as a Tacview ACMI 2.2 text recording "
+                        "(default: none)")
+
+
+def _ground_tools(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile,
+                  dynamics: str) -> Any:
+    """The :class:`~fdm_explorer.ground.GroundTools` of the options (paths checked first)."""
+    from fdm_explorer.ground import GroundTools
+
+    for flag, key in (("--tlog", "tlog"), ("--acmi", "acmi")):
+        if getattr(args, key, None) is not None:
+            check_output(getattr(args, key), flag)
+    return GroundTools(sc, prof, dynamics, mavlink=args.mavlink, tlog=args.tlog,
+                       signing_key=args.signing_key, offboard=getattr(args, "offboard", False),
+                       offboard_timeout_s=getattr(args, "offboard_timeout", None),
+                       acmi=args.acmi, speed=args.speed,
+                       on_log=lambda text: _say(text, prefix="mavlink"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``fdm-explorer`` argument parser."""
     from fdm_explorer.config import load_scenario
@@ -683,19 +781,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--figure", default="out/demo_trajectory.png", metavar="PATH",
                    help="trajectory figure to write, " + "/".join(FIGURE_FORMATS)
                         + " (default: %(default)s)")
+    p.add_argument("--offboard", action="store_true",
+                   help="fly the acceleration setpoints of a MAVLink peer "
+                        "(SET_POSITION_TARGET_LOCAL_NED) instead of a policy (needs --mavlink; "
+                        "default: off)")
+    _ground_options(p)
     p.set_defaults(func=_cmd_demo)
 
     p = add("evaluate", "evaluate one guidance policy or a trained agent over many episodes")
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--policy", choices=BASELINES,
-                     help="the guidance policy to fly (no default: give --policy or --model)")
+                     help="the guidance policy to fly (no default: give --policy, --model or "
+                          "--offboard)")
     who.add_argument("--model", metavar="PATH",
                      help="a trained SAC agent to fly instead, a model .zip (SAC.save) such as "
                           "RUN_DIR/best_model.zip (no default)")
+    who.add_argument("--offboard", action="store_true",
+                     help="fly the acceleration setpoints of a MAVLink peer instead (needs "
+                          "--mavlink; no default: give --policy, --model or --offboard)")
     _scenario_options(p, ex, episodes=100)
     _workers_option(p)
     p.add_argument("--json", action="store_true",
                    help="print one JSON object instead of the table (default: off)")
+    _ground_options(p)
     p.set_defaults(func=_cmd_evaluate)
 
     p = add("baselines", "evaluate every guidance policy, side by side")

@@ -153,10 +153,11 @@ def check_policy_fits(policy: Policy, scenario: Scenario) -> None:
 
 def _fly_range(policy: Policy | PolicySource, scenario: Scenario, profile: AircraftProfile,
                dynamics: str, starts: dict[str, np.ndarray], seed: int, lo_range: int,
-               hi_range: int, chunk: int, record: int
+               hi_range: int, chunk: int, record: int, stream: Any = None
                ) -> tuple[list[dict[str, Any]], list[Trajectory]]:
     """Fly the chunks of episodes ``lo_range .. hi_range - 1`` (chunk-aligned); record the
-    first ``record`` episodes of the whole run that fall in the range."""
+    first ``record`` episodes of the whole run that fall in the range. ``stream`` (a
+    :class:`~fdm_explorer.live.LiveStream`, chunks of one episode) is shown each step."""
     results: list[dict[str, Any]] = []
     trajs: list[Trajectory] = []
     agent: Policy | None = None
@@ -177,10 +178,14 @@ def _fly_range(policy: Policy | PolicySource, scenario: Scenario, profile: Aircr
         rec = [Trajectory() for _ in range(max(0, min(record - lo, n)))]
         done: dict[int, dict[str, Any]] = {}
         try:
+            if stream is not None:
+                stream.begin_episode(sim, lo)
             while len(done) < n:
                 action = pol.act(obs)
                 vel_before = sim.ucav.vel_mps.copy() if rec else None
                 res = sim.step(action)
+                if stream is not None:
+                    stream.after_step(sim)
                 for j, tr in enumerate(rec):
                     if j in done:
                         continue
@@ -195,6 +200,8 @@ def _fly_range(policy: Policy | PolicySource, scenario: Scenario, profile: Aircr
                 for i, m in res.episode_metrics.items():
                     done.setdefault(i, m)
                 obs = res.obs
+            if stream is not None:
+                stream.end_episode(done[0])
         finally:
             close = getattr(sim.ucav, "close", None)
             if close is not None:
@@ -283,7 +290,7 @@ def _run_workers(tasks: list[tuple[Any, ...]], ranges: list[tuple[int, int]]
 
 def run_episodes(policy: Policy | PolicySource, scenario: Scenario, profile: AircraftProfile,
                  dynamics: str, episodes: int, seed: int, *, record: int = 0,
-                 chunk: int | None = None, workers: int = 1
+                 chunk: int | None = None, workers: int = 1, stream: Any = None
                  ) -> tuple[list[dict[str, Any]], list[Trajectory]]:
     """Fly ``episodes`` episodes; returns their metrics and the trajectories of the first
     ``record`` of them. ``chunk`` episodes are stepped together (default per back end).
@@ -291,8 +298,15 @@ def run_episodes(policy: Policy | PolicySource, scenario: Scenario, profile: Air
     ``workers`` > 1 flies contiguous chunk-aligned ranges in that many spawned processes
     (at most one per chunk); ``policy`` must then be a :class:`PolicySource`. A
     :class:`PolicySource` gives the same episodes whatever ``workers``; it is checked
-    here before any worker starts."""
+    here before any worker starts.
+
+    ``stream`` (a :class:`~fdm_explorer.live.LiveStream`): the episodes are flown live,
+    one at a time in this process (``chunk`` 1, one worker), and shown to the stream's
+    ground tools. The initial states are those of any other run of ``seed``; a random
+    target's manoeuvres are drawn per chunk, so they differ from a batched run's."""
     workers = check_workers(workers)
+    if stream is not None:
+        chunk, workers = 1, 1
     starts = initial_states(scenario, profile, episodes, seed)
     chunk = chunk or CHUNK.get(dynamics, 8)
     ranges = split_ranges(episodes, chunk, workers)
@@ -312,7 +326,7 @@ def run_episodes(policy: Policy | PolicySource, scenario: Scenario, profile: Air
                          "start no processes: use workers = 1")
     if len(ranges) == 1:
         return _fly_range(policy, scenario, profile, dynamics, starts, seed, 0, episodes,
-                          chunk, record)
+                          chunk, record, stream)
     tasks = [(policy, scenario, profile, dynamics, starts, seed, lo, hi, chunk, record)
              for lo, hi in ranges]
     results: list[dict[str, Any]] = []
@@ -328,7 +342,7 @@ def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None
              scenario: str | Scenario = "explorer", aircraft: str | None = None,
              tau: float | None = None, boundary: str | None = None,
              policy: Policy | None = None, model: str | None = None,
-             workers: int | None = None) -> dict[str, Any]:
+             workers: int | None = None, stream: Any = None) -> dict[str, Any]:
     """Evaluate a baseline (by name), a trained agent (``model``, the path of its zip,
     loaded in each worker) or a given ``policy`` object (flown in this process) and
     return the summary dict.
@@ -338,7 +352,8 @@ def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None
     (None: :func:`default_workers`; a ``policy`` object always flies in this process).
     The summary records what was flown: ``scenario``, ``dynamics``, ``aircraft``,
     ``level``, ``tau_s``, ``target``, ``boundary`` (the map rule actually used), ``seed``
-    and ``workers`` (the processes used).
+    and ``workers`` (the processes used). ``stream``: flown live (see
+    :func:`run_episodes`), in this process.
     """
     from fdm_explorer.metrics import summarize
 
@@ -354,12 +369,15 @@ def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None
         source = PolicySource(model=str(model), name=policy_name)
     else:
         source = PolicySource(baseline=policy_name, seed=seed)
-    chunk = CHUNK.get(dynamics, 8)
+    chunk = 1 if stream is not None else CHUNK.get(dynamics, 8)
+    if stream is not None:
+        workers = 1
     if workers is None:
         workers = default_workers(dynamics, episodes, chunk)
     workers = check_workers(workers)
     used = len(split_ranges(episodes, chunk, workers))
-    eps, _ = run_episodes(source, sc, prof, dynamics, episodes, seed, workers=workers)
+    eps, _ = run_episodes(source, sc, prof, dynamics, episodes, seed, workers=workers,
+                          stream=stream)
     summary = summarize(eps)
     summary.update({"policy": policy_name, "scenario": sc.name, "dynamics": dynamics,
                     "level": sc.episode.level, "tau_s": sc.episode.cycle_s,

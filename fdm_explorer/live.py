@@ -42,6 +42,8 @@ def check_speed(text: str | float) -> float:
     one-line ``ValueError`` otherwise."""
     if isinstance(text, str) and text.strip().lower() == "max":
         return math.inf
+    if isinstance(text, float) and math.isinf(text) and text > 0:
+        return math.inf
     try:
         value = float(text)
     except (TypeError, ValueError):

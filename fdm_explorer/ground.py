@@ -1,0 +1,140 @@
+"""The ground tools of one command: MAVLink vehicle, Tacview recording, pacing, offboard.
+
+:class:`GroundTools` is what ``--mavlink``, ``--tlog``, ``--signing-key``,
+``--offboard``, ``--acmi`` and ``--speed`` build for ``demo`` and ``evaluate``: a
+:class:`~fdm_explorer.live.LiveStream` whose sinks are the MAVLink
+:class:`~fdm_explorer.mavlink.vehicle.Vehicle` and the Tacview
+:class:`~fdm_explorer.acmi.AcmiRecorder`, paced at ``speed`` (default real time with
+``--mavlink``, as fast as it goes for a Tacview recording alone).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fdm_explorer.config import AircraftProfile, Scenario
+from fdm_explorer.live import LiveStream, check_speed
+
+
+class OffboardPolicy:
+    """The policy of an offboard run: the MAVLink peer's latest acceleration setpoint
+    (:meth:`~fdm_explorer.mavlink.vehicle.Vehicle.offboard_action`)."""
+
+    name = "offboard"
+    obs_size = None  # reads no observation
+
+    def __init__(self, vehicle: Any, stream: LiveStream) -> None:
+        self.vehicle = vehicle
+        self.stream = stream
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.vehicle.offboard_action(self.stream.sim)
+
+
+class GroundTools:
+    """Build the ground tools asked for; :attr:`stream` is None when none is.
+
+    Args:
+        mavlink: connection string of the vehicle (None: no MAVLink).
+        tlog: ``.tlog`` path (needs ``mavlink``).
+        signing_key: path of the key file, 64 hex digits (needs ``mavlink``).
+        offboard: fly the peer's setpoints (needs ``mavlink``).
+        acmi: Tacview recording path.
+        speed: times real time, ``math.inf`` for as fast as it goes; None: 1 with
+            ``mavlink``, else ``inf``.
+        what: what flies, in words (episode messages).
+    """
+
+    def __init__(self, scenario: Scenario, profile: AircraftProfile, dynamics: str, *,
+                 mavlink: str | None = None, tlog: str | Path | None = None,
+                 signing_key: str | Path | None = None, offboard: bool = False,
+                 offboard_timeout_s: float | None = None, acmi: str | Path | None = None,
+                 speed: float | str | None = None, what: str = "",
+                 on_log: Callable[[str], None] | None = None) -> None:
+        for flag, value in (("--tlog", tlog), ("--signing-key", signing_key),
+                            ("--offboard", offboard or None)):
+            if value is not None and mavlink is None:
+                raise ValueError(f"{flag} needs --mavlink URL (the link it belongs to)")
+        if offboard_timeout_s is not None and not offboard:
+            raise ValueError("--offboard-timeout needs --offboard")
+        pace = (1.0 if mavlink is not None else math.inf) if speed is None \
+            else check_speed(speed)
+        self.vehicle: Any = None
+        self.acmi: Any = None
+        self.stream: LiveStream | None = None
+        self.offboard = offboard
+        if mavlink is None and acmi is None:
+            if speed is not None:
+                raise ValueError("--speed paces a live run: give --mavlink URL or --acmi PATH")
+            return
+        key = None
+        if signing_key is not None:
+            from fdm_explorer.mavlink.signing import load_signing_key
+
+            key = load_signing_key(signing_key)
+        if acmi is not None:
+            from fdm_explorer.acmi import AcmiRecorder
+
+            self.acmi = AcmiRecorder(acmi, title=f"fdm-explorer {scenario.name}")
+        if mavlink is not None:
+            from fdm_explorer.mavlink.vehicle import OFFBOARD_TIMEOUT_S, Vehicle
+
+            timeout = OFFBOARD_TIMEOUT_S if offboard_timeout_s is None else offboard_timeout_s
+            if not (math.isfinite(timeout) and 0.05 <= timeout <= 3600.0):
+                raise ValueError(f"--offboard-timeout {timeout!r} must be a number of "
+                                 "seconds in [0.05, 3600]")
+            try:
+                self.vehicle = Vehicle(mavlink, scenario, profile, dynamics, tlog=tlog,
+                                       signing_key=key, offboard=offboard, speed=pace,
+                                       offboard_timeout_s=timeout, on_log=on_log)
+            except BaseException:
+                self.close()
+                raise
+        sinks = [s for s in (self.vehicle, self.acmi) if s is not None]
+        self.stream = LiveStream(scenario, sinks, speed=pace, what=what,
+                                 poller=self.vehicle.poll if self.vehicle else None)
+        if self.vehicle is not None:
+            self.vehicle.on_speed = self._set_speed
+
+    def _set_speed(self, value: float) -> None:
+        assert self.stream is not None
+        self.stream.pacer.speed = value
+
+    def policy(self) -> OffboardPolicy:
+        """The offboard policy (``offboard`` runs)."""
+        assert self.vehicle is not None and self.stream is not None
+        return OffboardPolicy(self.vehicle, self.stream)
+
+    def set_what(self, what: str) -> None:
+        if self.stream is not None:
+            self.stream.what = what
+
+    def summary(self) -> list[str]:
+        out = []
+        if self.vehicle is not None:
+            out.append(f"mavlink: {self.vehicle.summary()}")
+            if self.vehicle.tlog is not None:
+                out.append(f"tlog: {self.vehicle.tlog.path} ({self.vehicle.tlog.frames} "
+                           "frames)")
+        if self.acmi is not None:
+            out.append(f"tacview recording: {self.acmi.path}")
+        return out
+
+    def close(self) -> None:
+        try:
+            if self.vehicle is not None:
+                self.vehicle.close()
+        finally:
+            if self.acmi is not None:
+                self.acmi.close()
+
+    def __enter__(self) -> GroundTools:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
