@@ -272,11 +272,11 @@ def _evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
     if args.workers not in (None, 1):
         raise ValueError(f"--workers {args.workers}: a live run (--mavlink, --acmi) flies in "
                          "this process: leave --workers out")
+    agent = _load_model(args.model) if args.model is not None else None
     with _ground_tools(args, sc, prof, args.dynamics) as ground:
         if args.offboard:
             name, policy, model = "offboard", ground.policy(), None
-        elif args.model is not None:
-            agent = _load_model(args.model)
+        elif agent is not None:
             name, policy, model = agent.name, agent, args.model
         else:
             name, policy, model = args.policy, None, None
@@ -332,24 +332,27 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     sc, prof = _resolve(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
     figure = check_output(args.figure, "--figure", figure=True)
+    agent_path = None if args.offboard else _demo_agent(args, sc.episode.level)
+    agent = None
+    if agent_path is not None:  # loaded (and checked) before any link opens
+        from fdm_explorer.agents import AgentPolicy, load_agent
+
+        agent = AgentPolicy(load_agent(agent_path))
     with _ground_tools(args, sc, prof, args.dynamics) as ground:
-        return _demo(args, sc, prof, figure, ground)
+        return _demo(args, sc, prof, figure, ground, agent_path, agent)
 
 
 def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure: Path,
-          ground: Any) -> int:
+          ground: Any, agent_path: Path | None, agent: Any) -> int:
     from fdm_explorer.evaluate import run_episodes
     from fdm_explorer.metrics import summarize
     from fdm_explorer.policies import make_baseline
 
     flown: list[tuple[str, Any]] = []
-    agent_path = None if args.offboard else _demo_agent(args, sc.episode.level)
     if args.offboard:
         flown.append(("offboard", ground.policy()))
     elif agent_path is not None:
-        from fdm_explorer.agents import AgentPolicy, load_agent
-
-        flown.append((agent_path.stem, AgentPolicy(load_agent(agent_path))))
+        flown.append((agent_path.stem, agent))
     if not args.offboard:
         flown.append((DEMO_POLICY, make_baseline(DEMO_POLICY, sc, prof, seed=args.seed)))
     live = ground.stream is not None

@@ -72,29 +72,31 @@ class GroundTools:
             if speed is not None:
                 raise ValueError("--speed paces a live run: give --mavlink URL or --acmi PATH")
             return
+        from fdm_explorer.mavlink.vehicle import OFFBOARD_TIMEOUT_S, Vehicle, check_url
+
+        timeout = OFFBOARD_TIMEOUT_S if offboard_timeout_s is None else offboard_timeout_s
+        if not (math.isfinite(timeout) and 0.05 <= timeout <= 3600.0):
+            raise ValueError(f"--offboard-timeout {timeout!r} must be a number of seconds "
+                             "in [0.05, 3600]")
         key = None
-        if signing_key is not None:
-            from fdm_explorer.mavlink.signing import load_signing_key
-
-            key = load_signing_key(signing_key)
-        if acmi is not None:
-            from fdm_explorer.acmi import AcmiRecorder
-
-            self.acmi = AcmiRecorder(acmi, title=f"fdm-explorer {scenario.name}")
         if mavlink is not None:
-            from fdm_explorer.mavlink.vehicle import OFFBOARD_TIMEOUT_S, Vehicle
+            check_url(mavlink)
+            if signing_key is not None:
+                from fdm_explorer.mavlink.signing import load_signing_key
 
-            timeout = OFFBOARD_TIMEOUT_S if offboard_timeout_s is None else offboard_timeout_s
-            if not (math.isfinite(timeout) and 0.05 <= timeout <= 3600.0):
-                raise ValueError(f"--offboard-timeout {timeout!r} must be a number of "
-                                 "seconds in [0.05, 3600]")
-            try:
+                key = load_signing_key(signing_key)
+        try:  # everything is checked: open them
+            if mavlink is not None:
                 self.vehicle = Vehicle(mavlink, scenario, profile, dynamics, tlog=tlog,
                                        signing_key=key, offboard=offboard, speed=pace,
                                        offboard_timeout_s=timeout, on_log=on_log)
-            except BaseException:
-                self.close()
-                raise
+            if acmi is not None:
+                from fdm_explorer.acmi import AcmiRecorder
+
+                self.acmi = AcmiRecorder(acmi, title=f"fdm-explorer {scenario.name}")
+        except BaseException:
+            self.close()
+            raise
         sinks = [s for s in (self.vehicle, self.acmi) if s is not None]
         self.stream = LiveStream(scenario, sinks, speed=pace, what=what,
                                  poller=self.vehicle.poll if self.vehicle else None)

@@ -37,7 +37,7 @@ EPISODE_GAP_S = 1.0
 POLL_EVERY_S = 0.02
 
 
-def check_speed(text: str | float) -> float:
+def check_speed(text: str | float, flag: str = "--speed") -> float:
     """``--speed``: a positive finite number (times real time) or ``max`` (``math.inf``);
     one-line ``ValueError`` otherwise."""
     if isinstance(text, str) and text.strip().lower() == "max":
@@ -49,7 +49,7 @@ def check_speed(text: str | float) -> float:
     except (TypeError, ValueError):
         value = math.nan
     if not (math.isfinite(value) and 1e-3 <= value <= 1e6):
-        raise ValueError(f"speed {text!r} must be a number of times real time in "
+        raise ValueError(f"{flag} {text!r} must be a number of times real time in "
                          "[0.001, 1e6] or 'max' (as fast as it goes)")
     return value
 

@@ -251,7 +251,7 @@ class Vehicle:
 
     @property
     def time_boot_ms(self) -> int:
-        return int(self.boot_s * 1000.0) & 0xFFFFFFFF
+        return int(round(self.boot_s * 1000.0)) & 0xFFFFFFFF
 
     def send(self, msg: Any) -> None:
         """Send one message (signed when signing is on) and log it."""
@@ -361,7 +361,7 @@ class Vehicle:
                                                s.climb_mps)
         if name == "GPS_RAW_INT":
             return mav.MAVLink_gps_raw_int_message(
-                int(s.boot_s * 1e6), mav.GPS_FIX_TYPE_3D_FIX, lat, lon, alt_mm, 100, 100,
+                int(round(s.boot_s * 1e6)), mav.GPS_FIX_TYPE_3D_FIX, lat, lon, alt_mm, 100, 100,
                 min(UINT16_MAX - 1, int(round(s.groundspeed_mps * 100.0))),
                 _cdeg(s.course_rad), 12, alt_mm, 500, 500, 10, 100)
         if name == "SYS_STATUS":
