@@ -219,9 +219,8 @@ def test_forged_future_timestamp_locks_no_one_out(mavlink):
     for verify_first in (False, True):
         if verify_first:
             vehicle, stats = _vehicle(mavlink)
-        else:
-            vehicle = _gcs(mavlink, system=1)  # pymavlink's stock check, nothing installed
-            vehicle.signing.allow_unsigned_callback = None
+        else:  # pymavlink's own signing state and check, as mavutil's setup_signing leaves it
+            vehicle = _gcs(mavlink, system=1)
         gcs = _gcs(mavlink)
         attacker = _gcs(mavlink, key=OTHER_KEY, timestamp=future)
         assert _accepted(vehicle, _command(mavlink, gcs))
@@ -232,6 +231,16 @@ def test_forged_future_timestamp_locks_no_one_out(mavlink):
         assert _accepted(vehicle, _command(mavlink, newcomer))
     assert (stats.accepted, stats.dropped_bad_signature, stats.dropped) == (3, 1, 1)
     assert vehicle.signing.timestamp < future
+
+
+def test_a_mavutil_connection_is_signed_through_its_mav(mavlink):
+    class Connection:  # what mavutil.mavlink_connection returns, as far as signing goes
+        mav = mavlink.MAVLink(_Wire(), srcSystem=1, srcComponent=1)
+
+    stats = enable_signing(Connection(), KEY, initial_timestamp=T0, clock=None)
+    assert Connection.mav.signing.secret_key == KEY and Connection.mav.signing.sign_outgoing
+    Connection.mav.robust_parsing = True
+    assert _accepted(Connection.mav, _command(mavlink, _gcs(mavlink))) and stats.accepted == 1
 
 
 def test_telemetry_is_signed_on_link_zero(mavlink):
@@ -274,3 +283,12 @@ def test_bad_arguments_are_one_line_errors(mavlink, kwargs, problem):
         enable_signing(mav, kwargs.pop("key"), **kwargs)
     with pytest.raises(ValueError, match="pymavlink MAVLink object"):
         enable_signing(object(), KEY)
+
+
+def test_without_robust_parsing_a_drop_raises(mavlink):
+    vehicle, stats = _vehicle(mavlink)
+    vehicle.robust_parsing = False
+    plain = mavlink.MAVLink(_Wire(), srcSystem=GCS_SYSTEM, srcComponent=GCS_COMPONENT)
+    with pytest.raises(mavlink.MAVError, match=DROPPED_REASON):
+        vehicle.parse_buffer(_command(mavlink, plain))
+    assert stats.dropped_unsigned == 1
