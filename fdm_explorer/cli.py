@@ -1,5 +1,5 @@
 """The ``fdm-explorer`` command line: ``demo``, ``evaluate``, ``baselines``, ``compare-dynamics``,
-``train``, ``plot``, ``reproduce``, ``transfer``.
+``replay``, ``train``, ``plot``, ``reproduce``, ``transfer``.
 
 Every subcommand takes the scenario options (``--scenario``, ``--level``, ``--tau``,
 ``--target``, ``--boundary``, ``--aircraft``, ``--episodes``, ``--seed``); a value left out
@@ -292,6 +292,61 @@ def _evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
         for line in ground.summary():
             _say(line, prefix="ground")
     return s
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    import math
+
+    from fdm_explorer.live import check_speed
+    from fdm_explorer.mavlink.replay import load_recording, replay, replay_params
+
+    if args.mavlink is None and args.acmi is None:
+        raise ValueError("replay needs --mavlink URL (stream it) or --acmi PATH (write it "
+                         "for Tacview), or both")
+    for flag, value in (("--tlog", args.tlog), ("--signing-key", args.signing_key)):
+        if value is not None and args.mavlink is None:
+            raise ValueError(f"{flag} needs --mavlink URL (the link it belongs to)")
+    speed = (1.0 if args.mavlink is not None else math.inf) if args.speed is None \
+        else check_speed(args.speed)
+    for flag, key in (("--tlog", "tlog"), ("--acmi", "acmi")):
+        if getattr(args, key) is not None:
+            out = check_output(getattr(args, key), flag)
+            if out.resolve() == Path(args.tlog_in).resolve():
+                raise ValueError(f"{flag} {getattr(args, key)!r} is the log being replayed")
+    rec = load_recording(args.tlog_in)
+    vehicle = acmi = None
+    try:
+        if args.mavlink is not None:
+            from fdm_explorer.mavlink.vehicle import Vehicle, check_url
+
+            check_url(args.mavlink)
+            key = None
+            if args.signing_key is not None:
+                from fdm_explorer.mavlink.signing import load_signing_key
+
+                key = load_signing_key(args.signing_key)
+            vehicle = Vehicle(args.mavlink, None, None, "replay", tlog=args.tlog,
+                              signing_key=key, params=replay_params(rec, speed),
+                              origin=rec.origin, speed=speed,
+                              on_log=lambda text: _say(text, prefix="mavlink"))
+        if args.acmi is not None:
+            from fdm_explorer.acmi import AcmiRecorder
+
+            acmi = AcmiRecorder(args.acmi, title=f"fdm-explorer replay of "
+                                                 f"{Path(args.tlog_in).name}")
+        done = replay(rec, vehicle=vehicle, acmi=acmi, speed=speed)
+    finally:
+        if vehicle is not None:
+            vehicle.close()
+        if acmi is not None:
+            acmi.close()
+    print(f"replayed {args.tlog_in}: {done['episodes']} episodes, {done['sim_s']:.1f} s "
+          f"recorded in {done['wall_s']:.1f} s")
+    if vehicle is not None:
+        print(f"mavlink: {vehicle.summary()}")
+    if acmi is not None:
+        print(f"tacview recording: {args.acmi}")
+    return 0
 
 
 def _cmd_baselines(args: argparse.Namespace) -> int:
@@ -858,6 +913,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_int_in(0, MAX_SEED), default=0,
                    help="seed of those (held-out) episodes (default: %(default)s)")
     p.set_defaults(func=_cmd_plot)
+
+    p = add("replay", "stream a recorded .tlog again as a MAVLink vehicle (QGroundControl, "
+                      "MAVProxy), and/or turn it into a Tacview recording")
+    p.add_argument("tlog_in", metavar="PATH.tlog",
+                   help="the log to replay (what --tlog wrote, or a ground station's)")
+    _ground_options(p, replay=True)
+    p.set_defaults(func=_cmd_replay)
 
     _train_parser(add("train", "train a Soft Actor-Critic agent (stable-baselines3): "
                                "checkpoints, held-out evaluation, TensorBoard"), ex)

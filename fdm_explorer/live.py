@@ -77,6 +77,11 @@ class Pacer:
         self._anchor_wall = self.clock()
         self._anchor_sim = self.now_s
 
+    def restart(self, sim_s: float) -> None:
+        """Simulated time ``sim_s`` is now (the run starts: set-up time is not made up)."""
+        self._anchor_wall = self.clock()
+        self._anchor_sim = self.now_s = sim_s
+
     def wall_at(self, sim_s: float) -> float:
         return self._anchor_wall + (sim_s - self._anchor_sim) / self._speed
 
@@ -88,7 +93,8 @@ class Pacer:
             return
         while True:
             left = self.wall_at(sim_s) - self.clock()
-            if left <= 0.0:
+            if left <= 0.0:  # on time or late: the input is read all the same
+                self.poll()
                 break
             if self.poller is not None:
                 self.poller(min(left, POLL_EVERY_S))
@@ -131,6 +137,8 @@ class LiveStream:
         if self.episode >= 0:  # the gap after the last episode
             self.boot_s += EPISODE_GAP_S
             self.pacer.wait_until(self.boot_s)
+        else:  # the first: the clock starts now, whatever the set-up took
+            self.pacer.restart(self.boot_s)
         self.sim = sim
         self.episode = episode
         self._episode_boot_s = self.boot_s

@@ -25,8 +25,8 @@ from fdm_explorer.policies import BASELINES
 ROOT = Path(__file__).resolve().parents[1]
 JSON_KEYS = ("capture_rate", "tracking_success_rate", "hold_ratio", "mean_distance_m", "mar",
              "bha_mean", "episodes")
-COMMANDS = ("demo", "evaluate", "baselines", "compare-dynamics", "plot", "train", "reproduce",
-            "transfer")
+COMMANDS = ("demo", "evaluate", "baselines", "compare-dynamics", "replay", "plot", "train",
+            "reproduce", "transfer")
 SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'  # 20 steps at level 3
 
 
@@ -288,6 +288,13 @@ BAD_INPUT = {
                               "--offboard-timeout", "nan"], ["--offboard-timeout", "nan"]),
     "live workers": (["evaluate", "--policy", "pn", "--mavlink", "udpout:127.0.0.1:9",
                       "--workers", "2"], ["--workers 2", "live"]),
+    "replay nothing": (["replay", "{tmp}/file.txt"], ["replay needs", "--mavlink", "--acmi"]),
+    "replay missing": (["replay", "{tmp}/none.tlog", "--acmi", "{tmp}/a.acmi"],
+                       ["none.tlog", "not found"]),
+    "replay not tlog": (["replay", "{tmp}/file.txt", "--acmi", "{tmp}/a.acmi"],
+                        ["file.txt", ".tlog"]),
+    "replay tlog alone": (["replay", "{tmp}/file.txt", "--acmi", "{tmp}/a.acmi", "--tlog",
+                           "{tmp}/b.tlog"], ["--tlog", "--mavlink"]),
     "live model missing": (["evaluate", "--model", "{tmp}/none.zip", "--mavlink",
                             "udpout:127.0.0.1:9"], ["none.zip"]),
 }

@@ -26,8 +26,9 @@ ADSB_VEHICLE          2 Hz    the target (callsign TARGET, simulated, geometric
 Time fields (``time_boot_ms``, ``time_usec``) are the simulated time since the run
 started. A ground station is answered as ArduPilot or PX4 SITL would: the parameter
 protocol over :func:`vehicle_params` (the scenario's settings, read-only; ``SIM_SPEED``
-and ``OFFB_TIMEOUT`` writable), ``AUTOPILOT_VERSION`` and ``PROTOCOL_VERSION`` through
-``MAV_CMD_REQUEST_MESSAGE`` (and the older request commands), ``HOME_POSITION``, message
+and ``OFFB_TIMEOUT`` writable), ``AUTOPILOT_VERSION`` through ``MAV_CMD_REQUEST_MESSAGE`` (and
+``MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES``; ``PROTOCOL_VERSION`` is not in the common
+dialect of pymavlink, so its request is unsupported, as on ArduPilot), ``HOME_POSITION``, message
 intervals, ``TIMESYNC``, an empty mission list (uploads refused), and ``COMMAND_ACK``
 ``MAV_RESULT_UNSUPPORTED`` for any other command. A ground station's heartbeat is noticed
 and logged; no listener at all is normal.
@@ -65,8 +66,9 @@ from typing import Any
 import numpy as np
 
 from fdm_explorer import __version__
-from fdm_explorer.config import AircraftProfile, Scenario
+from fdm_explorer.config import AircraftProfile, OriginConfig, Scenario
 from fdm_explorer.mavlink import dialect, mavutil
+from fdm_explorer.mavlink.signing import DROPPED_REASON as SIGNATURE_DROPPED
 from fdm_explorer.mavlink.tlog import TlogWriter
 from fdm_explorer.telemetry import Sample
 
@@ -173,7 +175,9 @@ class Vehicle:
 
     Args:
         url: pymavlink connection string (:func:`check_url`).
-        scenario, profile, dynamics: what flies (parameters, home, messages).
+        scenario, profile, dynamics: what flies (parameters, home, messages); a replay
+            gives ``scenario = profile = None`` and the ``params`` and ``origin`` (home) of
+            its log instead.
         tlog: path of a ``.tlog`` recording every frame sent and received, stamped with
             the vehicle's clock (the wall time of the start plus the simulated time).
         signing_key: 32-byte MAVLink 2 secret key (signing on, link id 0).
@@ -183,8 +187,9 @@ class Vehicle:
         on_log: where the vehicle's log lines go (default: the module logger).
     """
 
-    def __init__(self, url: str, scenario: Scenario, profile: AircraftProfile,
+    def __init__(self, url: str, scenario: Scenario | None, profile: AircraftProfile | None,
                  dynamics: str, *, tlog: str | Path | None = None,
+                 params: list[Param] | None = None, origin: OriginConfig | None = None,
                  signing_key: bytes | None = None, offboard: bool = False,
                  speed: float = 1.0, offboard_timeout_s: float = OFFBOARD_TIMEOUT_S,
                  on_speed: Callable[[float], None] | None = None,
@@ -197,8 +202,15 @@ class Vehicle:
         self.offboard = offboard
         self.on_speed = on_speed
         self._log = on_log or log.info
-        self.params = vehicle_params(scenario, profile, dynamics, speed=speed,
-                                     offboard_timeout_s=offboard_timeout_s)
+        if scenario is None or profile is None:  # a replay: what the log holds
+            if params is None or origin is None:
+                raise ValueError("Vehicle needs a scenario and profile, or params and origin")
+            self.params = params
+            self.origin = origin
+        else:
+            self.params = vehicle_params(scenario, profile, dynamics, speed=speed,
+                                         offboard_timeout_s=offboard_timeout_s)
+            self.origin = scenario.origin
         self._param_index = {p.name: k for k, p in enumerate(self.params)}
         mu = mavutil()
         try:
@@ -284,7 +296,7 @@ class Vehicle:
 
     # ------------------------------------------------------------------ the sink
 
-    def begin_episode(self, episode: int, scenario: Scenario, what: str) -> None:
+    def begin_episode(self, episode: int, scenario: Scenario | None, what: str) -> None:
         self.in_episode = True
         self.setpoint_ned = None
         self._setpoint_boot_s = -math.inf
@@ -411,7 +423,7 @@ class Vehicle:
                                               drop, min(UINT16_MAX, self.bad_frames), 0, 0, 0, 0)
 
     def _home(self) -> Any:
-        o = self.scenario.origin
+        o = self.origin
         return self.mav_mod.MAVLink_home_position_message(
             int(round(o.lat_deg * 1e7)), int(round(o.lon_deg * 1e7)),
             int(round(o.ground_alt_m * 1000.0)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
@@ -480,8 +492,11 @@ class Vehicle:
     def _handle(self, msg: Any) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
+            reason = str(getattr(msg, "reason", "bad data"))
+            if self.signing is not None and reason == SIGNATURE_DROPPED:
+                return  # unsigned, badly signed or replayed: counted by self.signing
             self.bad_frames += 1
-            self.bad_reasons[str(getattr(msg, "reason", "bad data"))] += 1
+            self.bad_reasons[reason] += 1
             return
         if msg.get_srcSystem() == SYSTEM_ID and msg.get_srcComponent() == COMPONENT_ID:
             return  # our own frames (a looped-back link)
@@ -494,7 +509,13 @@ class Vehicle:
             return  # for another vehicle or component
         handler = getattr(self, f"_on_{kind.lower()}", None)
         if handler is not None:
-            handler(msg)
+            try:
+                handler(msg)
+            except Exception as exc:  # noqa: BLE001 (a peer's message never stops the run)
+                self.bad_frames += 1
+                self.bad_reasons[f"unhandled {kind}"] += 1
+                self.statustext(f"{kind} not handled: {type(exc).__name__}: {exc}",
+                                self.mav_mod.MAV_SEVERITY_ERROR, key=f"err-{kind}")
 
     # ------------------------------------------------------------------ ground station
 
@@ -605,8 +626,6 @@ class Vehicle:
             result = mav.MAV_RESULT_ACCEPTED if reply is not None else mav.MAV_RESULT_DENIED
         elif cmd == mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             reply, result = self.autopilot_version(), mav.MAV_RESULT_ACCEPTED
-        elif cmd == mav.MAV_CMD_REQUEST_PROTOCOL_VERSION:
-            reply, result = self._protocol_version(), mav.MAV_RESULT_ACCEPTED
         elif cmd == mav.MAV_CMD_GET_HOME_POSITION:
             reply, result = self._home(), mav.MAV_RESULT_ACCEPTED
         elif cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -629,8 +648,6 @@ class Vehicle:
         mav = self.mav_mod
         if msg_id == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return self.autopilot_version()
-        if msg_id == mav.MAVLINK_MSG_ID_PROTOCOL_VERSION:
-            return self._protocol_version()
         if msg_id == mav.MAVLINK_MSG_ID_HOME_POSITION:
             return self._home()
         if msg_id == mav.MAVLINK_MSG_ID_SYS_STATUS:
@@ -639,9 +656,6 @@ class Vehicle:
         if name is not None and self.sample_now is not None:
             return self._telemetry(name, self.sample_now)
         return None
-
-    def _protocol_version(self) -> Any:
-        return self.mav_mod.MAVLink_protocol_version_message(200, 200, 200, [0] * 8, [0] * 8)
 
     def _set_interval(self, msg_id: int, interval_us: float) -> int:
         mav = self.mav_mod
@@ -724,8 +738,11 @@ class Vehicle:
                  f"received {sum(self.received.values())}"]
         if self.bad_frames:
             parts.append(f"dropped {self.bad_frames} bad frames")
-        if self.signing is not None and getattr(self.signing, "dropped", 0):
-            parts.append(f"dropped {self.signing.dropped} unsigned or badly signed")
+        if self.signing is not None and self.signing.dropped:
+            g = self.signing
+            parts.append(f"dropped {g.dropped} unsigned or badly signed ({g.dropped_unsigned} "
+                         f"unsigned, {g.dropped_bad_signature} bad signature, "
+                         f"{g.dropped_replay} replayed)")
         if self.rejected_setpoints:
             parts.append(f"rejected {self.rejected_setpoints} setpoints")
         gcs = ", ".join(f"{s}:{c}" for s, c in self._gcs) or "none"

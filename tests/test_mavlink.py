@@ -1,0 +1,408 @@
+"""The simulation as a MAVLink vehicle: the script contract, the ground-station protocol,
+the telemetry's content, the tlog round trip and signing on a live link."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pymavlink")
+
+from gcs import Gcs  # noqa: E402
+
+from fdm_explorer.config import load_scenario  # noqa: E402
+from fdm_explorer.evaluate import resolve, run_episodes  # noqa: E402
+from fdm_explorer.geometry import geodetic_to_map, map_to_geodetic  # noqa: E402
+from fdm_explorer.live import LiveStream  # noqa: E402
+from fdm_explorer.mavlink import mavutil  # noqa: E402
+from fdm_explorer.mavlink.vehicle import STREAM_PERIODS_S, Vehicle  # noqa: E402
+from fdm_explorer.policies import make_baseline  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+CONSOLE = Path(sys.executable).parent / "fdm-explorer"
+
+
+@pytest.fixture
+def gcs():
+    g = Gcs()
+    yield g
+    g.close()
+
+
+def short(duration_s: float = 8.0, **kw):
+    sc = load_scenario("explorer").replace(episode={"duration_s": duration_s, **kw})
+    return resolve("kinematic", scenario=sc)
+
+
+def fly(sc, prof, vehicle, *, speed=math.inf, episodes=1, policy="pursuit"):
+    stream = LiveStream(sc, [vehicle], speed=speed, poller=vehicle.poll, what="test")
+    return run_episodes(make_baseline(policy, sc, prof, seed=0), sc, prof, "kinematic",
+                        episodes, 0, record=episodes, stream=stream)
+
+
+def read_tlog(path: Path) -> list:
+    log = mavutil().mavlink_connection(str(path))
+    out = []
+    while (m := log.recv_msg()) is not None:
+        out.append(m)
+    return out
+
+
+# ------------------------------------------------------------------ the script contract
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def test_demo_streams_answers_params_within_2_s_and_exits_0(gcs, tmp_path):
+    """``fdm-explorer demo --episodes 1 --speed 20 --mavlink udpout:127.0.0.1:PORT``:
+    MAVLink 2 frames from 1:1, a PARAM_REQUEST_LIST answered within 2 s, exit 0 at the end
+    of the episode (400 s simulated at 20x: ~20 s)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([str(CONSOLE), "demo", "--episodes", "1", "--speed", "20",
+                             "--mavlink", gcs.url, "--figure", str(tmp_path / "d.png")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=tmp_path, preexec_fn=_default_sigint)
+    try:
+        first = gcs.wait_for("HEARTBEAT", timeout_s=60.0)
+        assert first is not None, "no HEARTBEAT within 60 s"
+        assert gcs.frames[0][0] == 0xFD  # MAVLink 2 magic
+        assert (first.get_srcSystem(), first.get_srcComponent()) == (1, 1)
+        assert first.type == gcs.mod.MAV_TYPE_FIXED_WING
+        gcs.heartbeat()
+        asked = time.monotonic()
+        gcs.send(gcs.mod.MAVLink_param_request_list_message(1, 1))
+        pv = gcs.wait_for("PARAM_VALUE", timeout_s=2.0)
+        took = time.monotonic() - asked
+        assert pv is not None, "no PARAM_VALUE within 2 s of PARAM_REQUEST_LIST"
+        assert took < 2.0
+        deadline = time.monotonic() + 5.0
+        while len({m.param_id for m in gcs.of("PARAM_VALUE")}) < pv.param_count \
+                and time.monotonic() < deadline:
+            gcs.pump(0.1)
+        assert len({m.param_id for m in gcs.of("PARAM_VALUE")}) == pv.param_count
+        while proc.poll() is None and time.monotonic() - asked < 90.0:
+            gcs.pump(0.2)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert all(f[0] == 0xFD for f in gcs.frames)
+    kinds = {m.get_type() for m in gcs.msgs}
+    assert {"HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD",
+            "GPS_RAW_INT", "HOME_POSITION", "LOCAL_POSITION_NED", "ADSB_VEHICLE"} <= kinds
+    assert "ground station heartbeat from system 255 component 190" in err
+    assert "streamed" in out and "mavlink: sent" in out
+    # the whole 400 s episode, stamped in simulated time
+    last = max(m.time_boot_ms for m in gcs.of("GLOBAL_POSITION_INT"))
+    assert last == 400_000
+
+
+# ------------------------------------------------------------------ the protocol
+
+
+@pytest.fixture
+def vehicle(gcs):
+    sc, prof = short()
+    v = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lambda text: None)
+    v.poll()  # the first heartbeat: the GCS learns the vehicle's address
+    assert gcs.wait_for("HEARTBEAT", 2.0) is not None
+    yield v
+    v.close()
+
+
+def ask(gcs, vehicle, *msgs, wait_s: float = 0.3) -> list:
+    for m in msgs:
+        gcs.send(m)
+    time.sleep(0.02)
+    vehicle.poll(0.05)
+    return gcs.pump(wait_s)
+
+
+def test_param_protocol(gcs, vehicle):
+    mod = gcs.mod
+    got = ask(gcs, vehicle, mod.MAVLink_param_request_list_message(1, 1))
+    pvs = [m for m in got if m.get_type() == "PARAM_VALUE"]
+    names = [m.param_id for m in pvs]
+    assert len(pvs) == pvs[0].param_count == len(vehicle.params)
+    assert [m.param_index for m in pvs] == list(range(len(pvs)))
+    assert {"SCN_TAU_S", "SCN_LEVEL", "AC_NF", "SIM_SPEED", "OFFB_TIMEOUT"} <= set(names)
+    tau = next(m for m in pvs if m.param_id == "SCN_TAU_S")
+    assert tau.param_value == pytest.approx(0.4, rel=1e-6)
+    # read by name and by index
+    got = ask(gcs, vehicle, mod.MAVLink_param_request_read_message(1, 1, b"AC_NF", -1),
+              mod.MAVLink_param_request_read_message(1, 1, b"", 0))
+    reads = [m for m in got if m.get_type() == "PARAM_VALUE"]
+    assert [m.param_id for m in reads] == ["AC_NF", names[0]]
+    assert reads[0].param_value == pytest.approx(vehicle.profile.n_f)
+    # a writable one is set and echoed; a read-only one keeps its value, with a STATUSTEXT
+    got = ask(gcs, vehicle, mod.MAVLink_param_set_message(1, 1, b"OFFB_TIMEOUT", 2.5,
+                                                          mod.MAV_PARAM_TYPE_REAL32),
+              mod.MAVLink_param_set_message(1, 1, b"SCN_TAU_S", 1.0, mod.MAV_PARAM_TYPE_REAL32))
+    echo = {m.param_id: m.param_value for m in got if m.get_type() == "PARAM_VALUE"}
+    assert echo == {"OFFB_TIMEOUT": 2.5, "SCN_TAU_S": pytest.approx(0.4, rel=1e-6)}
+    assert vehicle.param("OFFB_TIMEOUT") == 2.5 and vehicle.param("SCN_TAU_S") == 0.4
+    texts = [m.text for m in got if m.get_type() == "STATUSTEXT"]
+    assert any("SCN_TAU_S is read-only" in t for t in texts)
+    # out of range: refused, the value in force echoed
+    got = ask(gcs, vehicle, mod.MAVLink_param_set_message(1, 1, b"OFFB_TIMEOUT", -1.0,
+                                                          mod.MAV_PARAM_TYPE_REAL32))
+    assert [m.param_value for m in got if m.get_type() == "PARAM_VALUE"] == [2.5]
+
+
+def test_sim_speed_param_changes_the_pace(gcs, vehicle):
+    seen = []
+    vehicle.on_speed = seen.append
+    ask(gcs, vehicle, gcs.mod.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 0.0,
+                                                        gcs.mod.MAV_PARAM_TYPE_REAL32),
+        gcs.mod.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 4.0, gcs.mod.MAV_PARAM_TYPE_REAL32))
+    assert seen == [math.inf, 4.0]
+
+
+def test_connect_commands_mission_and_unsupported(gcs, vehicle):
+    mod = gcs.mod
+
+    def cmd(command, *p):
+        p = list(p) + [0.0] * (7 - len(p))
+        return mod.MAVLink_command_long_message(1, 1, command, 0, *p)
+
+    got = ask(gcs, vehicle, cmd(mod.MAV_CMD_REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
+              cmd(mod.MAV_CMD_REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_HOME_POSITION),
+              cmd(mod.MAV_CMD_REQUEST_PROTOCOL_VERSION, 1),
+              cmd(mod.MAV_CMD_COMPONENT_ARM_DISARM, 0),
+              cmd(mod.MAV_CMD_REQUEST_MESSAGE, 9999),
+              mod.MAVLink_mission_request_list_message(1, 1, mod.MAV_MISSION_TYPE_MISSION),
+              mod.MAVLink_mission_request_list_message(1, 1, mod.MAV_MISSION_TYPE_FENCE),
+              mod.MAVLink_mission_count_message(1, 1, 3, mod.MAV_MISSION_TYPE_MISSION))
+    acks = [(m.command, m.result) for m in got if m.get_type() == "COMMAND_ACK"]
+    assert acks == [(mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_ACCEPTED),
+                    (mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_ACCEPTED),
+                    (mod.MAV_CMD_REQUEST_PROTOCOL_VERSION, mod.MAV_RESULT_UNSUPPORTED),
+                    (mod.MAV_CMD_COMPONENT_ARM_DISARM, mod.MAV_RESULT_UNSUPPORTED),
+                    (mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_DENIED)]
+    assert all((m.target_system, m.target_component) == (255, 190) for m in got
+               if m.get_type() == "COMMAND_ACK")
+    av = next(m for m in got if m.get_type() == "AUTOPILOT_VERSION")
+    assert av.capabilities & mod.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert av.capabilities & mod.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    home = next(m for m in got if m.get_type() == "HOME_POSITION")
+    o = vehicle.scenario.origin
+    assert (home.latitude, home.longitude) == (round(o.lat_deg * 1e7), round(o.lon_deg * 1e7))
+    counts = [(m.count, m.mission_type) for m in got if m.get_type() == "MISSION_COUNT"]
+    assert counts == [(0, mod.MAV_MISSION_TYPE_MISSION), (0, mod.MAV_MISSION_TYPE_FENCE)]
+    assert [m.type for m in got if m.get_type() == "MISSION_ACK"] == [
+        mod.MAV_MISSION_UNSUPPORTED]
+
+
+def test_commands_for_another_system_are_left_alone(gcs, vehicle):
+    mod = gcs.mod
+    got = ask(gcs, vehicle, mod.MAVLink_command_long_message(
+        2, 1, mod.MAV_CMD_REQUEST_MESSAGE, 0, mod.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0,
+        0, 0), mod.MAVLink_param_request_list_message(7, 1))
+    assert not [m for m in got if m.get_type() in ("COMMAND_ACK", "PARAM_VALUE")]
+
+
+def test_message_interval(gcs, vehicle):
+    mod = gcs.mod
+    got = ask(gcs, vehicle, mod.MAVLink_command_long_message(
+        1, 1, mod.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mod.MAVLINK_MSG_ID_ATTITUDE, 200_000, 0, 0,
+        0, 0, 0), mod.MAVLink_command_long_message(
+        1, 1, mod.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mod.MAVLINK_MSG_ID_ADSB_VEHICLE, -1, 0, 0,
+        0, 0, 0))
+    assert [m.result for m in got if m.get_type() == "COMMAND_ACK"] == [
+        mod.MAV_RESULT_ACCEPTED] * 2
+    assert vehicle.periods["ATTITUDE"] == pytest.approx(0.2)
+    assert vehicle.periods["ADSB_VEHICLE"] == 0.0
+
+
+def test_gcs_heartbeat_is_noticed_and_logged(gcs):
+    sc, prof = short()
+    lines: list[str] = []
+    v = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lines.append)
+    try:
+        v.poll()
+        gcs.wait_for("HEARTBEAT", 2.0)
+        assert v.ground_stations == []
+        gcs.heartbeat()
+        time.sleep(0.02)
+        v.poll(0.05)
+        assert v.ground_stations == [(255, 190)]
+        assert "ground station heartbeat from system 255 component 190" in lines
+    finally:
+        v.close()
+
+
+def test_no_listener_is_normal(tmp_path):
+    """Streaming to a port nobody listens on: the episode flies, nothing is raised."""
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()  # closed: the kernel answers "port unreachable"
+    sc, prof = short(4.0)
+    v = Vehicle(f"udpout:127.0.0.1:{port}", sc, prof, "kinematic", on_log=lambda t: None,
+                tlog=tmp_path / "x.tlog")
+    try:
+        eps, _ = fly(sc, prof, v)
+    finally:
+        v.close()
+    assert eps[0]["termination"] == "time_limit"
+    assert v.sent["GLOBAL_POSITION_INT"] == 41
+
+
+# ------------------------------------------------------------------ telemetry and tlog
+
+
+def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path):
+    """An episode streamed and logged; the tlog read back with pymavlink: every message
+    type at its rate in simulated time, positions equal to the episode's own trajectory
+    (GLOBAL_POSITION_INT within its 1e-7 deg / 1 mm quantisation: 2 cm, 1 mm; the
+    target's ADSB_VEHICLE likewise), velocities and the target's flags."""
+    sc, prof = short(8.0)
+    tlog = tmp_path / "run.tlog"
+    v = Vehicle(gcs.url, sc, prof, "kinematic", tlog=tlog, on_log=lambda t: None)
+    try:
+        gcs.pump()
+        eps, trajs = fly(sc, prof, v)
+    finally:
+        v.close()
+    msgs = read_tlog(tlog)
+    assert len(msgs) == v.tlog.frames
+    mine = [m for m in msgs if (m.get_srcSystem(), m.get_srcComponent()) == (1, 1)]
+    assert len(mine) == len(msgs)
+    by = {}
+    for m in mine:
+        by.setdefault(m.get_type(), []).append(m)
+    for name, period in STREAM_PERIODS_S.items():  # 8 s, both ends included
+        assert len(by[name]) == round(8.0 / period) + 1, name
+    gpi = {m.time_boot_ms: m for m in by["GLOBAL_POSITION_INT"]}
+    tr = trajs[0]
+    o = sc.origin
+    for t, pos in zip(tr.time_s, tr.ucav_pos_m, strict=True):
+        m = gpi[round(t * 1000)]
+        x, y, h = geodetic_to_map(m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0, o)
+        assert np.hypot(x - pos[0], y - pos[1]) < 0.02, t
+        assert abs(h - pos[2]) <= 0.001 and abs(m.relative_alt / 1000 - pos[2]) <= 0.001
+    # the same positions converted forward, and the target in ADS-B at 2 Hz
+    stamps = np.array([m._timestamp for m in mine])
+    t0 = stamps[0]
+    adsb = [(round(m._timestamp - t0, 3), m) for m in by["ADSB_VEHICLE"]]
+    assert [t for t, _ in adsb] == pytest.approx(np.arange(0, 8.01, 0.5), abs=1e-6)
+    step_of = {round(t, 3): k for k, t in enumerate(tr.time_s)}
+    checked = 0
+    for t, m in adsb:
+        k = step_of.get(t)
+        if k is None:
+            continue
+        lat, lon, alt = map_to_geodetic(*tr.target_pos_m[k], o)
+        assert abs(m.lat - lat * 1e7) <= 0.5 and abs(m.lon - lon * 1e7) <= 0.5
+        assert abs(m.altitude - alt * 1000) <= 0.5
+        mod = gcs.mod
+        want = (mod.ADSB_FLAGS_VALID_COORDS | mod.ADSB_FLAGS_VALID_ALTITUDE
+                | mod.ADSB_FLAGS_VALID_HEADING | mod.ADSB_FLAGS_VALID_VELOCITY
+                | mod.ADSB_FLAGS_VALID_CALLSIGN | mod.ADSB_FLAGS_SIMULATED
+                | mod.ADSB_FLAGS_VERTICAL_VELOCITY_VALID)
+        assert m.flags == want and m.callsign == "TARGET"
+        assert m.altitude_type == mod.ADSB_ALTITUDE_TYPE_GEOMETRIC
+        checked += 1
+    assert checked == 4  # 2, 4, 6 and 8 s: where the 0.4 s steps meet the 2 Hz reports
+    # velocity NED in cm/s, heading, the local frame
+    last = by["LOCAL_POSITION_NED"][-1]
+    x, y, h = tr.ucav_pos_m[-1]
+    assert (last.x, last.y, last.z) == pytest.approx((y, x, -h), abs=0.01)
+    g = by["GLOBAL_POSITION_INT"][-1]
+    vel = tr.vel_before_mps[-1] + tr.accel_enu[-1] * sc.episode.cycle_s  # ENU after
+    assert (g.vx, g.vy, g.vz) == pytest.approx((vel[1] * 100, vel[0] * 100, -vel[2] * 100),
+                                               abs=1.0)
+    assert by["HEARTBEAT"][0].type == gcs.mod.MAV_TYPE_FIXED_WING
+    assert by["HEARTBEAT"][0].base_mode & gcs.mod.MAV_MODE_FLAG_SAFETY_ARMED
+    active = [m.system_status for m in by["HEARTBEAT"]]
+    assert gcs.mod.MAV_STATE_ACTIVE in active and active[-1] == gcs.mod.MAV_STATE_STANDBY
+    texts = [m.text for m in by["STATUSTEXT"]]
+    assert texts[0].startswith("episode 0 start")
+    # the tlog's clock is simulated time: 8 s between the first and the last sample
+    assert stamps[-1] - t0 == pytest.approx(8.0, abs=1e-3)
+
+
+def test_tlog_records_what_was_received_too(gcs, tmp_path):
+    sc, prof = short()
+    tlog = tmp_path / "in.tlog"
+    v = Vehicle(gcs.url, sc, prof, "kinematic", tlog=tlog, on_log=lambda t: None)
+    try:
+        v.poll()
+        gcs.wait_for("HEARTBEAT", 2.0)
+        ask(gcs, v, gcs.mod.MAVLink_param_request_read_message(1, 1, b"AC_NF", -1))
+    finally:
+        v.close()
+    msgs = read_tlog(tlog)
+    src = [(m.get_type(), m.get_srcSystem()) for m in msgs]
+    assert ("PARAM_REQUEST_READ", 255) in src and ("PARAM_VALUE", 1) in src
+    assert src.index(("PARAM_REQUEST_READ", 255)) < src.index(("PARAM_VALUE", 1))
+
+
+def test_attitude_of_the_kinematic_model_banks_into_the_turn(gcs):
+    """Pursuit turns toward the target: the derived roll has the sign of the turn (yaw
+    rate), and yaw follows the velocity's track."""
+    sc, prof = short(12.0)
+    v = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lambda t: None)
+    try:
+        fly(sc, prof, v)
+        msgs = gcs.pump(0.5)
+    finally:
+        v.close()
+    att = [m for m in msgs if m.get_type() == "ATTITUDE"]
+    turning = [m for m in att if abs(m.yawspeed) > 0.02]
+    assert len(turning) > 20
+    assert all(np.sign(m.roll) == np.sign(m.yawspeed) for m in turning)
+    vfr = {round(m.heading) for m in msgs if m.get_type() == "VFR_HUD"}
+    assert len(vfr) > 3
+
+
+# ------------------------------------------------------------------ signing on the link
+
+
+def test_signed_link(gcs, tmp_path):
+    """With a key: telemetry is signed; the GCS's signed request is answered, an unsigned
+    one dropped and counted; one forged frame with a future timestamp locks no one out."""
+    from fdm_explorer.mavlink.signing import enable_signing
+
+    key = bytes(range(32))
+    sc, prof = short()
+    v = Vehicle(gcs.url, sc, prof, "kinematic", signing_key=key, on_log=lambda t: None)
+    try:
+        v.poll()
+        gcs.pump(0.3)
+        assert gcs.frames and all(f[2] & 0x01 for f in gcs.frames)  # incompat flag: signed
+        unsigned = gcs.mod.MAVLink_param_request_read_message(1, 1, b"AC_NF", -1)
+        got = ask(gcs, v, unsigned)
+        assert not [m for m in got if m.get_type() == "PARAM_VALUE"]
+        assert v.signing.dropped_unsigned == 1
+        enable_signing(gcs.mav, key, link_id=0)
+        got = ask(gcs, v, gcs.mod.MAVLink_param_request_read_message(1, 1, b"AC_NF", -1))
+        assert [m.param_id for m in got if m.get_type() == "PARAM_VALUE"] == ["AC_NF"]
+        # a forged frame: the GCS's ids, a timestamp a day ahead, a wrong hash
+        forged = bytearray(gcs.mod.MAVLink_param_request_read_message(
+            1, 1, b"SCN_LEVEL", -1).pack(gcs.mav))
+        ts = gcs.mav.signing.timestamp + 100_000 * 86_400
+        forged[-12:-6] = ts.to_bytes(6, "little")
+        forged[-6:] = bytes(6)
+        gcs.send_raw(bytes(forged))
+        got = ask(gcs, v, gcs.mod.MAVLink_param_request_read_message(1, 1, b"AC_NG", -1))
+        assert [m.param_id for m in got if m.get_type() == "PARAM_VALUE"] == ["AC_NG"]
+        assert v.signing.dropped_bad_signature == 1
+        assert v.bad_frames == 0
+    finally:
+        v.close()
