@@ -74,6 +74,12 @@ def _num(value: float, decimals: int) -> str:
     return "0" if text in ("-0", "") else text
 
 
+def _heading(angle_rad: float) -> str:
+    """A heading in degrees ``[0, 360)`` as written (359.999 is written 0, not 360)."""
+    text = _num(math.degrees(wrap_2pi(angle_rad)), ANGLE_DECIMALS)
+    return "0" if text == "360" else text
+
+
 def escape_text(text: str) -> str:
     """A text property value as ACMI writes it: commas escaped (``\\,``), line breaks made
     spaces, and a trailing backslash (which would continue the line) followed by a space."""
@@ -136,7 +142,8 @@ class _Episode:
     target_name: str
     written: int = 0               # samples written
     last_time_s: float = -math.inf  # the last sample received (episode time)
-    next_due_s: float = 0.0        # the next decimation time (episode time)
+    next_due_s: float = -math.inf  # the next decimation time (episode time; the first
+                                   # sample is always due)
     pending: Sample | None = None  # the last sample received, if not written
     end_s: float = 0.0             # its last frame on the timeline
 
@@ -233,8 +240,8 @@ class AcmiRecorder:
         first = ep.written == 0
         lon, lat = self._lonlat(s.lon_deg, s.lat_deg)
         roll = math.degrees(math.remainder(s.roll_rad, 2.0 * math.pi))
-        att = "|".join(_num(a, ANGLE_DECIMALS) for a in
-                       (roll, math.degrees(s.pitch_rad), math.degrees(wrap_2pi(s.yaw_rad))))
+        att = (f"{_num(roll, ANGLE_DECIMALS)}|{_num(math.degrees(s.pitch_rad), ANGLE_DECIMALS)}"
+               f"|{_heading(s.yaw_rad)}")
         u = (f"{ep.ucav_id:x},T={lon}|{lat}|{_num(s.alt_m, ALT_DECIMALS)}|{att}"
              f",TAS={_num(s.airspeed_mps, ALT_DECIMALS)},Throttle={_num(s.throttle, 3)}")
         if first:
@@ -248,8 +255,7 @@ class AcmiRecorder:
         horiz = math.hypot(vn, ve)
         if math.hypot(horiz, vd) > MIN_SPEED_FOR_DIRECTION_MPS:
             pitch = math.degrees(math.atan2(-vd, horiz))
-            tg += (f"|0|{_num(pitch, ANGLE_DECIMALS)}|"
-                   f"{_num(math.degrees(s.target_course_rad), ANGLE_DECIMALS)}"
+            tg += (f"|0|{_num(pitch, ANGLE_DECIMALS)}|{_heading(s.target_course_rad)}"
                    if horiz > MIN_SPEED_FOR_DIRECTION_MPS
                    else f"|0|{_num(pitch, ANGLE_DECIMALS)}|")
         if first:
@@ -291,7 +297,7 @@ class AcmiRecorder:
                              f"after one at {ep.last_time_s:g} s (samples must be in time "
                              "order)")
         ep.last_time_s = s.time_s
-        if ep.written and s.time_s < ep.next_due_s - _TIME_TOL_S:
+        if s.time_s < ep.next_due_s - _TIME_TOL_S:
             ep.pending = s
             return
         self._write(ep, s)

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import zipfile
 from datetime import UTC, datetime
@@ -24,15 +25,15 @@ LONLAT_TOL_DEG = 6e-8
 ALT_TOL_M = 0.006
 
 
-def short(duration_s: float = 8.0):
-    return load_scenario("explorer").replace(episode={"duration_s": duration_s})
+def short(duration_s: float = 8.0, **changes):
+    return load_scenario("explorer").replace(episode={"duration_s": duration_s}, **changes)
 
 
 def fly(rec, scenario, *, dynamics="kinematic", profile="paper-ucav", episodes=1,
         action=None, ucav_state=None, what="pursuit on kinematic"):
     """Fly ``episodes`` episodes of one aircraft into ``rec`` (samples at SAMPLE_HZ);
     returns per episode ``(metrics, ends)``, ``ends`` the step-end states
-    ``(time_s, ucav_pos, target_pos, flight_state or None)``."""
+    ``(time_s, ucav_pos, target_pos, target_vel, flight_state or None)``."""
     prof = load_aircraft(profile)
     sim = TrackingSim(scenario, prof, dynamics, 1)
     policy = make_baseline("pursuit", scenario, prof, seed=0)
@@ -51,7 +52,7 @@ def fly(rec, scenario, *, dynamics="kinematic", profile="paper-ucav", episodes=1
                 sampler.advance(sim)
                 state = getattr(sim.ucav, "flight_state", None)
                 ends.append((sampler.time_s, sim.ucav.pos_m[0].copy(),
-                             sim.target.pos_m[0].copy(),
+                             sim.target.pos_m[0].copy(), sim.target.vel_mps[0].copy(),
                              None if state is None else state(0)))
                 while n / SAMPLE_HZ <= sampler.time_s + 1e-9:
                     rec.sample(sampler.at(n / SAMPLE_HZ))
@@ -76,9 +77,10 @@ def ucav_and_target(data):
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    """One 8 s pursuit episode (kinematic) at 10 Hz: (path, parsed, scenario, flown)."""
+    """One 8 s pursuit episode (kinematic) at 10 Hz: (path, parsed, scenario, flown); the
+    map's ground 900 m above sea level, west of Greenwich."""
     path = tmp_path_factory.mktemp("acmi") / "pursuit.acmi"
-    sc = short()
+    sc = short(origin={"lat_deg": 36.6, "lon_deg": -115.7, "ground_alt_m": 900.0})
     with AcmiRecorder(path, title="Pursuit, level 3", reference_time=REF_TIME) as rec:
         flown = fly(rec, sc)
     return path, read_acmi(path), sc, flown
@@ -99,8 +101,7 @@ def test_header_and_global_properties(recorded):
     assert g["Title"] == "Pursuit, level 3"
     assert "Title=Pursuit\\, level 3" in text
     # whole degrees near the data (the map origin)
-    assert int(g["ReferenceLongitude"]) == round(sc.origin.lon_deg)
-    assert int(g["ReferenceLatitude"]) == round(sc.origin.lat_deg)
+    assert (g["ReferenceLongitude"], g["ReferenceLatitude"]) == ("-116", "37")
     # the header (global lines) comes before the first time frame
     first_frame = next(i for i, line in enumerate(lines) if line.startswith("#"))
     assert any(line.startswith("0,ReferenceLongitude=") for line in lines[:first_frame])
@@ -127,7 +128,7 @@ def test_positions_match_the_simulation_at_step_ends(recorded):
     t_by_time = {round(s[0], 3): s for s in target.states}
     _, ends = flown[0]
     assert len(ends) == 20  # 8 s at tau = 0.4 s
-    for t, pos, tpos, _ in ends:
+    for t, pos, tpos, _, _ in ends:
         for states, p in ((by_time, pos), (t_by_time, tpos)):
             lat, lon, alt = map_to_geodetic(np.array([p[0]]), np.array([p[1]]),
                                             np.array([p[2]]), sc.origin)
@@ -135,6 +136,24 @@ def test_positions_match_the_simulation_at_step_ends(recorded):
             assert s[1] == pytest.approx(float(lon[0]), abs=LONLAT_TOL_DEG)
             assert s[2] == pytest.approx(float(lat[0]), abs=LONLAT_TOL_DEG)
             assert s[3] == pytest.approx(float(alt[0]), abs=ALT_TOL_M)
+        assert by_time[round(t, 3)][3] == pytest.approx(900.0 + pos[2], abs=ALT_TOL_M)
+
+
+def test_the_target_points_along_its_velocity(recorded):
+    """A point mass has no attitude: wings level, nose along the velocity (course from
+    north clockwise, flight-path angle)."""
+    _, data, _, flown = recorded
+    (_, target), = ucav_and_target(data)
+    by_time = {round(s[0], 3): s for s in target.states}
+    for t, _, _, vel_enu, _ in flown[0][1]:
+        ve, vn, vu = vel_enu
+        s = by_time[round(t, 3)]
+        assert s[4] == 0.0
+        assert s[5] == pytest.approx(math.degrees(math.atan2(vu, math.hypot(ve, vn))),
+                                     abs=0.006)
+        assert 0.0 <= s[6] < 360.0
+        yaw_error = math.remainder(s[6] - math.degrees(math.atan2(ve, vn)), 360.0)
+        assert yaw_error == pytest.approx(0.0, abs=0.006)
 
 
 def test_objects_are_named_coloured_and_removed_at_the_end(recorded):
@@ -176,6 +195,26 @@ def test_a_right_turn_rolls_right_and_turns_the_heading_clockwise(tmp_path):
     assert min(rolls) > 5.0
     assert np.mean(rolls) == pytest.approx(bank, abs=0.5)
     assert max(abs(s[5]) for s in st) < 0.5            # level
+
+
+def test_angles_are_written_in_their_ranges(tmp_path):
+    """Roll in (-180, 180], yaw in [0, 360) whatever turn count the sample carries."""
+    sc = short(0.8)
+    sim = TrackingSim(sc, load_aircraft("paper-ucav"), "kinematic", 1)
+    sim.reset(np.random.default_rng(0))
+    sampler = EpisodeSampler(sc.origin)
+    sampler.start(sim, 0)
+    s = sampler.at(0.0)
+    path = tmp_path / "angles.acmi"
+    with AcmiRecorder(path, reference_time=REF_TIME) as rec:
+        rec.begin_episode(0, sc, "p")
+        for k, (roll, yaw) in enumerate(((1.5 * math.pi, -0.5 * math.pi),
+                                          (-3.0, 2.5 * math.pi), (0.25, -4.0 * math.pi))):
+            rec.sample(dataclasses.replace(s, time_s=float(k), roll_rad=roll, yaw_rad=yaw))
+        rec.end_episode(0, {})
+    (ucav, _), = ucav_and_target(read_acmi(path))
+    assert [a for st in ucav.states for a in (st[4], st[6])] == pytest.approx(
+        [-90.0, 270.0, math.degrees(-3.0), 90.0, math.degrees(0.25), 0.0], abs=0.006)
 
 
 def test_episodes_follow_each_other_with_new_objects(tmp_path):
@@ -245,10 +284,14 @@ def test_end_message_uses_only_the_metrics_present(tmp_path):
         rec.begin_episode(1, sc, "y")
         rec.end_episode(1, {"termination": "crashed", "captured": True, "hold_ratio": 0.5,
                             "time_to_capture_s": 2.0})
+        rec.begin_episode(2, sc, "z")
+        rec.end_episode(2, {"termination": "time_limit", "captured": False,
+                            "hold_ratio": 0.0, "final_distance_m": 4321.4})
     events = read_acmi(path)["events"]
     assert [e["text"] for e in events if e["type"] == "Message"] == [
         "Episode 0 ended",
-        "Episode 1 ended (crashed): captured at 2.0 s, hold ratio 0.500"]
+        "Episode 1 ended (crashed): captured at 2.0 s, hold ratio 0.500",
+        "Episode 2 ended (time_limit): not captured, final distance 4321 m"]
 
 
 def test_crash_and_leaving_the_map_are_events(tmp_path):
@@ -310,6 +353,10 @@ def test_misuse_is_a_one_line_error(tmp_path):
         sim.step(np.zeros(3))
         sampler.advance(sim)
         rec.sample(sampler.at(0.2))
+        sampler.episode = 1
+        with pytest.raises(ValueError, match="sample of episode 1 while episode 0"):
+            rec.sample(sampler.at(0.3))
+        sampler.episode = 0
         with pytest.raises(ValueError, match="time order"):
             rec.sample(sampler.at(0.1))
         with pytest.raises(ValueError, match="end of episode 3 while episode 0"):
@@ -406,12 +453,15 @@ def test_jsbsim_attitude_is_the_fdm_s(tmp_path):
         (_, ends), = fly(rec, sc, dynamics="jsbsim", profile="f16", what="pursuit on jsbsim")
     (ucav, _), = ucav_and_target(read_acmi(path))
     by_time = {round(s[0], 3): s for s in ucav.states}
-    for t, pos, _, fs in ends:
+    for t, pos, _, _, fs in ends:
         s = by_time[round(t, 3)]
         lat, lon, alt = map_to_geodetic(np.array([pos[0]]), np.array([pos[1]]),
                                         np.array([pos[2]]), sc.origin)
         assert s[1:3] == pytest.approx((float(lon[0]), float(lat[0])), abs=LONLAT_TOL_DEG)
         assert s[3] == pytest.approx(float(alt[0]), abs=ALT_TOL_M)
         want = (math.degrees(math.remainder(fs["roll_rad"], 2 * math.pi)),
-                math.degrees(fs["pitch_rad"]), math.degrees(fs["yaw_rad"]) % 360.0)
-        assert s[4:] == pytest.approx(want, abs=0.006)
+                math.degrees(fs["pitch_rad"]))
+        assert s[4:6] == pytest.approx(want, abs=0.006)
+        assert 0.0 <= s[6] < 360.0
+        yaw_error = math.remainder(s[6] - math.degrees(fs["yaw_rad"]), 360.0)
+        assert yaw_error == pytest.approx(0.0, abs=0.006)
