@@ -159,6 +159,8 @@ class AcmiRecorder:
     The file is created (or truncated) on construction: an unwritable ``path`` raises a
     one-line ``ValueError`` naming it. Call :meth:`close` (or use ``with``); an episode
     still open then is ended (its objects removed) with an "interrupted" message.
+    Misuse (a sample outside an episode, out of time order) is a one-line ``ValueError``.
+    A non-finite value of a sample is written as an empty field (Tacview: unchanged).
     """
 
     def __init__(self, path: str | Path, *, title: str = "fdm-explorer tracking episodes",
