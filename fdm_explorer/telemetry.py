@@ -6,8 +6,9 @@ states at both ends of the last cycle and gives :class:`Sample` objects at any t
 between:
 
 - **positions and velocities**: the cubic Hermite curve through both ends' positions and
-  velocities, exact for the kinematic back end's constant acceleration over a cycle
-  (SPEC §4) and at the cycle ends for either back end;
+  velocities: exact at the cycle ends for either back end, and within centimetres of
+  the kinematic back end's constant-acceleration path in between (SPEC §4; it moves over
+  the sphere, whose height bends a straight line by about ``x^2 / 2R``);
 - **attitude**: JSBSim's own Euler angles where it flies (interpolated over the cycle,
   angles unwrapped); for the point-mass model derived from the motion, as a coordinated
   aircraft would fly it: yaw is the track angle, pitch the flight-path angle (no angle of
@@ -16,7 +17,8 @@ between:
   normal ``Z_c`` towards the right ``X_c`` (SPEC §2). Rolled past 90 deg is a pull
   through negative g.
 - **geodetic**: WGS-84 through the scenario's origin with
-  :func:`~fdm_explorer.geometry.map_to_geodetic`, the conversion of the JSBSim back end;
+  :func:`~fdm_explorer.geometry.map_to_geodetic`, the conversion of the JSBSim back end
+  (exact at the cycle ends, linearised about the nearer end in between: ~1 mm);
   ``alt_m`` is that height (the geoid is not modelled: it is given as the altitude above
   mean sea level) and ``height_m`` the height above the map's ground (the origin's
   altitude), the ground station's "relative altitude" above home.
@@ -141,6 +143,30 @@ class _Ends:
     attitude: tuple[float, float, float] | None   # JSBSim's (roll, pitch, yaw)
     airspeed_mps: float | None
     throttle: float
+    geo: np.ndarray | None = None  # (2, 2, 3): UCAV/target x lat/lon x (at, d/dx, d/dy)
+
+
+#: Step [m] of the finite differences of the local geodetic linearisation.
+GEO_STEP_M = 1.0
+
+
+def _geo_linearisation(ucav_pos: np.ndarray, target_pos: np.ndarray,
+                       origin: OriginConfig) -> np.ndarray:
+    """Latitude and longitude [deg] of both bodies and their derivatives along map x and
+    y [deg/m], from one :func:`map_to_geodetic` call. Within a cycle (at most a few
+    hundred metres from an end) the linearised position is off by about
+    ``d^2 / (2 R)``: ~1 mm at 120 m, a tenth of MAVLink's 1e-7 deg resolution."""
+    pts = np.array([ucav_pos, target_pos])
+    xs = np.concatenate([pts[:, 0], pts[:, 0] + GEO_STEP_M, pts[:, 0]])
+    ys = np.concatenate([pts[:, 1], pts[:, 1], pts[:, 1] + GEO_STEP_M])
+    lat, lon, _ = map_to_geodetic(xs, ys, np.zeros(6), origin)
+    lat, lon = np.asarray(lat).reshape(3, 2), np.asarray(lon).reshape(3, 2)
+    out = np.empty((2, 2, 3))
+    for b in range(2):
+        for k, v in enumerate((lat, lon)):
+            out[b, k] = (v[0, b], (v[1, b] - v[0, b]) / GEO_STEP_M,
+                         (v[2, b] - v[0, b]) / GEO_STEP_M)
+    return out
 
 
 def _hermite(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, dt: float,
@@ -186,9 +212,10 @@ class EpisodeSampler:
         else:
             att, airspeed = None, None
             throttle = 0.5 * (float(sim.last_action[i, 1]) + 1.0)
-        return _Ends(time_s, sim.ucav.pos_m[i].copy(), sim.ucav.vel_mps[i].copy(),
-                     sim.target.pos_m[i].copy(), sim.target.vel_mps[i].copy(),
-                     sim.ucav.acc_mps2[i].copy(), att, airspeed, throttle)
+        pos, tpos = sim.ucav.pos_m[i].copy(), sim.target.pos_m[i].copy()
+        return _Ends(time_s, pos, sim.ucav.vel_mps[i].copy(), tpos,
+                     sim.target.vel_mps[i].copy(), sim.ucav.acc_mps2[i].copy(), att, airspeed,
+                     throttle, _geo_linearisation(pos, tpos, self.origin))
 
     def start(self, sim: Any, episode: int) -> None:
         """The episode has just been reset."""
@@ -231,9 +258,14 @@ class EpisodeSampler:
         else:
             roll, pitch, yaw = derived_attitude(vel, c.acc if dt > 0.0 else p.acc)
             airspeed = float(np.linalg.norm(vel))
-        lat, lon, alt = map_to_geodetic(np.array([pos[0], tpos[0]]),
-                                        np.array([pos[1], tpos[1]]),
-                                        np.array([pos[2], tpos[2]]), self.origin)
+        near = p if s < 0.5 else c  # linearised about the nearer end of the cycle
+        lat, lon = np.empty(2), np.empty(2)
+        for b, (q, q_end) in enumerate(((pos, near.pos), (tpos, near.target_pos))):
+            g = near.geo[b]  # type: ignore[index]
+            dx, dy = q[0] - q_end[0], q[1] - q_end[1]
+            lat[b] = g[0, 0] + g[0, 1] * dx + g[0, 2] * dy
+            lon[b] = g[1, 0] + g[1, 1] * dx + g[1, 2] * dy
+        alt = self.origin.ground_alt_m + np.array([pos[2], tpos[2]])
         return Sample(
             episode=self.episode, time_s=float(time_s),
             pos_m=(float(pos[0]), float(pos[1]), float(pos[2])),

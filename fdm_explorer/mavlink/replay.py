@@ -158,6 +158,17 @@ class SampleBuilder:
             distance_m=math.dist((x, y, h), (tx, ty, th)), boot_s=time_s)
 
 
+class _RecordedScenario:
+    """What a sink's ``begin_episode`` reads of a scenario, as far as a log tells it."""
+
+    class target:  # noqa: N801 (the attribute of a Scenario)
+        model = "ADS-B"
+
+    def __init__(self, origin: OriginConfig) -> None:
+        self.origin = origin
+        self.name = "replay"
+
+
 def replay(rec: Recording, *, vehicle: Any = None, acmi: Any = None,
            speed: float = 1.0) -> dict[str, Any]:
     """Stream ``rec`` through ``vehicle`` and/or into ``acmi`` at ``speed``; returns what
@@ -183,7 +194,7 @@ def replay(rec: Recording, *, vehicle: Any = None, acmi: Any = None,
                 open_episode = n
                 if builder is not None:
                     builder.episode, builder.episode_start_s = n, t
-                    acmi.begin_episode(n, None, str(msg.text))
+                    acmi.begin_episode(n, _RecordedScenario(rec.origin), str(msg.text))
             elif open_episode == n:
                 open_episode = None
                 if acmi is not None:
@@ -199,7 +210,7 @@ def replay(rec: Recording, *, vehicle: Any = None, acmi: Any = None,
             if open_episode is None and not episodes:  # a log without episode texts
                 episodes.add(0)
                 open_episode = 0
-                acmi.begin_episode(0, None, "replay")
+                acmi.begin_episode(0, _RecordedScenario(rec.origin), "replay")
             acmi.sample(s)
     if acmi is not None and open_episode is not None:
         acmi.end_episode(open_episode, {})
