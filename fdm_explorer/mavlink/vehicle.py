@@ -432,6 +432,7 @@ class Vehicle:
     def autopilot_version(self) -> Any:
         mav = self.mav_mod
         caps = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST  # ints sent as float(value)
                 | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
         nums = [int(x) for x in re.findall(r"\d+", __version__)[:3]] + [0, 0, 0]
