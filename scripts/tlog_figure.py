@@ -53,10 +53,11 @@ def nice_step_s(duration_s: float, count: int = AUTO_ARROWS) -> float:
 
 
 def every_s(time_s: np.ndarray, step_s: float) -> np.ndarray:
-    """Indices of the first sample at or after each multiple of ``step_s`` (and the first)."""
+    """Indices of the first sample at or after each multiple of ``step_s`` (and the first):
+    the same instants for every track."""
     if time_s.size == 0:
         return np.zeros(0, dtype=int)
-    bins = np.floor((time_s - time_s[0]) / step_s)
+    bins = np.floor(time_s / step_s)
     return np.flatnonzero(np.r_[True, bins[1:] != bins[:-1]])
 
 

@@ -69,19 +69,19 @@ def write_log(path: Path, clock_rate: float = 1.0) -> Counter:
         link.seq = (link.seq + 1) % 256
         written[msg.get_type()] += 1
 
-    def adsb(t: float) -> None:
+    def adsb(t: float, heading_cdeg: int = 0) -> None:
         e, n, h = target(t)
         lat, lon, alt = geodetic(e, n, h)
         put(t, m.MAVLink_adsb_vehicle_message(
             0xABCDE, round(lat * 1e7), round(lon * 1e7), m.ADSB_ALTITUDE_TYPE_GEOMETRIC,
-            round(alt * 1e3), 0, round(math.hypot(*TARGET_VEL_MPS[:2]) * 100),
+            round(alt * 1e3), heading_cdeg, round(math.hypot(*TARGET_VEL_MPS[:2]) * 100),
             round(TARGET_VEL_MPS[2] * 100), b"TARGET", m.ADSB_EMITTER_TYPE_HIGHLY_MANUV, 1,
             0x1FF, 0))
 
     def text(t: float, body: str, ident: int = 0, seq: int = 0) -> None:
         put(t, m.MAVLink_statustext_message(m.MAV_SEVERITY_INFO, body.encode(), ident, seq))
 
-    adsb(-0.2)  # before any message with a time: anchored to the first one
+    adsb(-0.2, heading_cdeg=65535)  # before any time (anchored to the first), heading unknown
     put(0.0, m.MAVLink_home_position_message(
         round(HOME.lat_deg * 1e7), round(HOME.lon_deg * 1e7), round(HOME.ground_alt_m * 1e3),
         0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0))
@@ -241,7 +241,7 @@ def test_target_track_and_its_anchored_time(tracks):
     np.testing.assert_allclose(h, expected[:, 2], atol=0.0005)
     np.testing.assert_allclose(tgt["hor_speed_mps"], 100.0)
     np.testing.assert_allclose(tgt["climb_mps"], 2.0)
-    assert np.isnan(tgt["heading_deg"]).sum() == 0 and np.all(tgt["heading_deg"] == 0.0)
+    assert np.isnan(tgt["heading_deg"][0]) and np.all(tgt["heading_deg"][1:] == 0.0)
     assert set(tgt["callsign"]) == {"TARGET"} and set(tgt["icao_address"]) == {0xABCDE}
 
 
@@ -288,7 +288,12 @@ def test_statustext_and_episodes(tracks):
     np.testing.assert_allclose(ep["end_s"], [10.0, 20.0], atol=1e-9)
     v = tracks["vehicle"]
     np.testing.assert_array_equal(v["episode"], np.where(v["time_s"] < EPISODE_S, 0, 1))
-    assert tracks["target"]["episode"][0] == -1  # before the first start
+    tgt = tracks["target"]
+    # -1 before the first start and after the last end (the ADS-B report 50 ms after it)
+    np.testing.assert_array_equal(
+        tgt["episode"], np.select([tgt["time_s"] < 0.0, tgt["time_s"] < EPISODE_S,
+                                   tgt["time_s"] < DURATION_S], [-1, 0, 1], -1))
+    assert tgt["episode"][-1] == -1
     assert tracks["home"] == pytest.approx({"lat_deg": 47.0, "lon_deg": 8.5, "alt_m": 500.0})
 
 
@@ -352,6 +357,7 @@ def test_figure_map_is_metres_at_equal_aspect_with_tangent_arrows(figure_script,
                                    atol=1e-3 * RADIUS_M * np.hypot(ucav_q.U, ucav_q.V).max())
         assert np.all(pos[:, 0] * ucav_q.V - pos[:, 1] * ucav_q.U > 0)
         target_q = quivers[1]
+        assert len(target_q.U) == 5  # 0.05, 5.05, ..., 20.05 s (t = -0.2 s: heading unknown)
         np.testing.assert_allclose(target_q.U, 0.0, atol=1e-9)  # due north
         assert np.all(target_q.V > 0)
         assert "title" in fig._suptitle.get_text()
