@@ -306,6 +306,18 @@ def test_an_unfinished_episode_has_no_end(log, tmp_path):
     assert np.isnan(ep["end_s"][0])
 
 
+def test_a_log_ending_inside_a_chunked_text_keeps_the_chunks(tmp_path):
+    m = dialect()
+    link = m.MAVLink(None, srcSystem=1, srcComponent=1)
+    path = tmp_path / "chunk.tlog"
+    with TlogWriter(path) as log:
+        log.write(START_US, m.MAVLink_statustext_message(
+            m.MAV_SEVERITY_WARNING, LONG_TEXT[:50].encode(), 3, 0).pack(link))
+    s = tlog_tracks(path)["statustext"]
+    assert list(s["text"]) == [LONG_TEXT[:50]] and list(s["severity"]) == [4]
+    assert s["time_s"][0] == 0.0  # no message with a time: the tlog time since the first
+
+
 @pytest.mark.parametrize("bad", [-1, 256, 1.0, True, "1"])
 def test_tracks_bad_ids_one_line_error(log, bad):
     with pytest.raises(ValueError, match=r"system must be an int in \[0, 255\]"):
@@ -363,6 +375,14 @@ def test_figure_map_is_metres_at_equal_aspect_with_tangent_arrows(figure_script,
         assert "title" in fig._suptitle.get_text()
     finally:
         plt.close(fig)
+
+
+def test_figure_home_without_home_position(figure_script, tracks):
+    no_home = {**tracks, "home": None}
+    origin = figure_script.origin_of(no_home)
+    first = geodetic(*ucav(0.0)[:2], HEIGHT_M)
+    assert (origin.lat_deg, origin.lon_deg) == pytest.approx(first[:2], abs=1e-7)
+    assert origin.ground_alt_m == pytest.approx(HOME.ground_alt_m, abs=0.002)
 
 
 def test_figure_title_counts(figure_script, tracks):
