@@ -179,6 +179,22 @@ def test_read_tlog_a_foreign_message_alone_is_no_tlog(tmp_path):
         (START_US, "UNKNOWN_50000"), (START_US + 1, "HEARTBEAT")]
 
 
+def test_read_tlog_reads_signed_frames(tmp_path):
+    """MAVLink 2 signed frames (13 bytes longer) are read without the key."""
+    m = dialect()
+    link = m.MAVLink(None, srcSystem=1, srcComponent=1)
+    link.signing.secret_key, link.signing.link_id = bytes(range(32)), 1
+    link.signing.sign_outgoing, link.signing.timestamp = True, 1
+    path = tmp_path / "signed.tlog"
+    with TlogWriter(path) as log:
+        for i in range(3):
+            frame = m.MAVLink_heartbeat_message(m.MAV_TYPE_FIXED_WING, 0, 0, 0, 0, 3).pack(link)
+            assert frame[2] & m.MAVLINK_IFLAG_SIGNED
+            log.write(START_US + i, frame)
+    assert [(us, msg.get_type()) for us, msg in read_tlog(path)] == [
+        (START_US + i, "HEARTBEAT") for i in range(3)]
+
+
 @pytest.mark.parametrize(("content", "match"), [
     (None, "no such file"),
     (b"", "no MAVLink message in its 0 bytes"),
