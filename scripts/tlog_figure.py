@@ -127,6 +127,10 @@ def make_figure(tracks: dict[str, Any], title: str, arrow_s: float | None = None
             label = name if k == 0 else None
             ax_map.plot(e[run], n[run], color=color, lw=1.2, label=label)
             ax_map.plot(e[run[0]], n[run[0]], "o", color=color, ms=7, mfc="white")
+            if track["episode"][run[0]] >= 0:
+                ax_map.annotate(f"ep {track['episode'][run[0]]}", (e[run[0]], n[run[0]]),
+                                xytext=(5, 5), textcoords="offset points", fontsize=7,
+                                color=color)
             ax_map.plot(e[run[-1]], n[run[-1]], "s", color=color, ms=7)
             ax_alt.plot(track["time_s"][run], track["alt_m"][run], color=color, label=label)
         at = every_s(track["time_s"], arrow_s)

@@ -331,6 +331,11 @@ def test_a_log_ending_inside_a_chunked_text_keeps_the_chunks(tmp_path):
             m.MAV_SEVERITY_WARNING, LONG_TEXT[:50].encode(), 3, 0).pack(link))
     s = tlog_tracks(path)["statustext"]
     assert list(s["text"]) == [LONG_TEXT[:50]] and list(s["severity"]) == [4]
+    with TlogWriter(path) as log:  # a 50-character text, then another under the same id
+        for i, body in enumerate((LONG_TEXT[:50], "next")):
+            log.write(START_US + i, m.MAVLink_statustext_message(
+                m.MAV_SEVERITY_INFO, body.encode(), 3, 0).pack(link))
+    assert list(tlog_tracks(path)["statustext"]["text"]) == [LONG_TEXT[:50], "next"]
     assert s["time_s"][0] == 0.0  # no message with a time: the tlog time since the first
 
 

@@ -208,6 +208,8 @@ def tlog_tracks(path: str | Path, system: int = 1, component: int = 1) -> dict[s
         elif kind == "STATUSTEXT":
             text = _text(msg.text)
             if msg.chunk_seq == 0:
+                if msg.id in chunks:  # a new text under a pending one's id: that one ended
+                    rows["statustext"].append(tuple(chunks.pop(msg.id)))
                 match = _EPISODE_TEXT.match(text)
                 if match and match.group(2) == "start":
                     episode = int(match.group(1))
