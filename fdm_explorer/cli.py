@@ -281,6 +281,7 @@ def _evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
         else:
             name, policy, model = args.policy, None, None
         ground.set_what(f"{name} on {args.dynamics}")
+        _say_live(args.episodes, sc, ground)
         t0 = time.perf_counter()
         s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
                      episodes=args.episodes, seed=args.seed, scenario=args.scenario,
@@ -413,9 +414,14 @@ def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure:
     live = ground.stream is not None
     ground.set_what(f"{flown[0][0]} on {args.dynamics}")
     t0 = time.perf_counter()
-    summaries, firsts = [], []
-    for k, (name, policy) in enumerate(flown):  # the same episodes for each
-        # live: the first policy streamed; all flown one episode at a time (same draws)
+    results: dict[int, tuple[dict[str, Any], Any]] = {}
+    # live: the first policy is streamed, the others fly before it (the link then ends
+    # with the streamed episodes); all fly one episode at a time, so with the same draws
+    order = list(range(1, len(flown))) + [0] if live else list(range(len(flown)))
+    if live:
+        _say_live(args.episodes, sc, ground)
+    for k in order:  # the same episodes for each
+        name, policy = flown[k]
         eps, trajs = run_episodes(policy, sc, prof, args.dynamics, args.episodes, args.seed,
                                   record=1, chunk=1 if live else None,
                                   stream=ground.stream if k == 0 else None)
@@ -423,8 +429,9 @@ def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure:
         s.update(policy=name, scenario=sc.name, dynamics=args.dynamics, aircraft=prof.name,
                  level=sc.episode.level, tau_s=sc.episode.cycle_s, target=sc.target.model,
                  boundary=sc.map.boundary, seed=args.seed)
-        summaries.append(s)
-        firsts.append((f"UCAV ({name})", trajs[0]))
+        results[k] = (s, (f"UCAV ({name})", trajs[0]))
+    summaries = [results[k][0] for k in range(len(flown))]
+    firsts = [results[k][1] for k in range(len(flown))]
     what = (f"trained agent {agent_path} beside the best guidance baseline, {DEMO_POLICY}"
             if agent_path is not None else
             "the acceleration setpoints of a MAVLink peer (offboard)" if args.offboard else
@@ -783,6 +790,21 @@ def _ground_options(p: argparse.ArgumentParser, *, replay: bool = False) -> None
     g.add_argument("--acmi", default=None, metavar="PATH",
                    help="write the episodes as a Tacview ACMI 2.2 text recording "
                         "(default: none)")
+
+
+def _say_live(episodes: int, sc: Scenario, ground: Any) -> None:
+    """One line on stderr: how long the streamed episodes take at the pace asked for."""
+    import math
+
+    if ground.stream is None:
+        return
+    speed = ground.stream.pacer.speed
+    sim_s = episodes * sc.episode.duration_s
+    pace = "as fast as it goes" if math.isinf(speed) else (
+        f"at {speed:g}x real time: about {sim_s / speed / 60:.1f} min of wall clock "
+        "(--speed X to change it)")
+    _say(f"{episodes} episodes of {sc.episode.duration_s:g} s simulated, {pace}",
+         prefix="live")
 
 
 def _ground_tools(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile,
