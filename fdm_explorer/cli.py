@@ -224,26 +224,30 @@ def _evaluate_all(args: argparse.Namespace, policies: Sequence[str],
                   model: str | None = None) -> list[dict[str, Any]]:
     """Evaluate the named baselines, then the ``model`` file's agent if given (its
     summary adds ``model``, the path)."""
-    from fdm_explorer.evaluate import evaluate
-
     sc, _ = _resolve(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
     runs: list[tuple[str, str | None]] = [(name, None) for name in policies]
     if model is not None:
         agent = _load_model(model)  # checked here, before any worker starts
         runs.append((agent.name, model))
-    out = []
-    for name, path in runs:
-        t0 = time.perf_counter()
-        s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
-                     episodes=args.episodes, seed=args.seed, scenario=args.scenario,
-                     aircraft=args.aircraft, tau=args.tau, boundary=args.boundary,
-                     model=path, workers=args.workers)
-        s["wall_s"] = round(time.perf_counter() - t0, 3)
-        if path is not None:
-            s["model"] = model
-        out.append(s)
-    return out
+    return [_evaluate_one(args, name, path, model=path, workers=args.workers)
+            for name, path in runs]
+
+
+def _evaluate_one(args: argparse.Namespace, name: str, model_path: str | None,
+                  **how: Any) -> dict[str, Any]:
+    """:func:`~fdm_explorer.evaluate.evaluate` of ``name`` on the options' scenario, with
+    ``wall_s`` and ``model`` (the agent's path, if one) added; ``how``: how it flies."""
+    from fdm_explorer.evaluate import evaluate
+
+    t0 = time.perf_counter()
+    s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
+                 episodes=args.episodes, seed=args.seed, scenario=args.scenario,
+                 aircraft=args.aircraft, tau=args.tau, boundary=args.boundary, **how)
+    s["wall_s"] = round(time.perf_counter() - t0, 3)
+    if model_path is not None:
+        s["model"] = model_path
+    return s
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -265,8 +269,6 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
     """``evaluate`` with ground tools: the episodes flown one at a time in this process,
     streamed."""
-    from fdm_explorer.evaluate import evaluate
-
     sc, prof = _resolve(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
     if args.workers not in (None, 1):
@@ -282,14 +284,7 @@ def _evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
             name, policy, model = args.policy, None, None
         ground.set_what(f"{name} on {args.dynamics}")
         _say_live(args.episodes, sc, ground)
-        t0 = time.perf_counter()
-        s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
-                     episodes=args.episodes, seed=args.seed, scenario=args.scenario,
-                     aircraft=args.aircraft, tau=args.tau, boundary=args.boundary,
-                     policy=policy, stream=ground.stream)
-        s["wall_s"] = round(time.perf_counter() - t0, 3)
-        if model is not None:
-            s["model"] = model
+        s = _evaluate_one(args, name, model, policy=policy, stream=ground.stream)
         for line in ground.summary():
             _say(line, prefix="ground")
     return s
