@@ -406,3 +406,23 @@ def test_signed_link(gcs, tmp_path):
         assert v.bad_frames == 0
     finally:
         v.close()
+
+
+def test_mavlink2_even_after_pymavlink_was_imported_for_mavlink1(gcs):
+    """The pitfall of SPEC §9: pymavlink imported first (MAVLink 1, its default dialect);
+    the vehicle still speaks MAVLink 2 of the common dialect."""
+    code = (
+        "import os; os.environ.pop('MAVLINK20', None)\n"
+        "from pymavlink import mavutil\n"
+        "assert mavutil.mavlink.WIRE_PROTOCOL_VERSION == '1.0'\n"
+        "from fdm_explorer.config import load_scenario\n"
+        "from fdm_explorer.evaluate import resolve\n"
+        "from fdm_explorer.mavlink.vehicle import Vehicle\n"
+        "sc, prof = resolve('kinematic')\n"
+        f"v = Vehicle({gcs.url!r}, sc, prof, 'kinematic', on_log=lambda t: None)\n"
+        "v.poll(); v.close()\n")
+    env = {k: v for k, v in os.environ.items() if k != "MAVLINK20"}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=60)
+    hb = gcs.wait_for("HEARTBEAT", 5.0)
+    assert hb is not None and gcs.frames[0][0] == 0xFD

@@ -341,7 +341,9 @@ class Vehicle:
         if not force and now < self._next_heartbeat:
             return
         self._next_heartbeat = now + HEARTBEAT_PERIOD_S
-        base = (mav.MAV_MODE_FLAG_SAFETY_ARMED | mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        # no custom mode: a generic ground station names the mode from these flags
+        # (QGroundControl: "Auto" for a policy, "Guided" for offboard setpoints)
+        base = (mav.MAV_MODE_FLAG_SAFETY_ARMED
                 | (mav.MAV_MODE_FLAG_GUIDED_ENABLED if self.offboard
                    else mav.MAV_MODE_FLAG_AUTO_ENABLED))
         state = mav.MAV_STATE_ACTIVE if self.in_episode else mav.MAV_STATE_STANDBY
