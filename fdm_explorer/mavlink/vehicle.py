@@ -234,6 +234,7 @@ class Vehicle:
         self.sent: Counter[str] = Counter()
         self.received: Counter[str] = Counter()
         self.bad_frames = 0
+        self.send_errors = 0
         self.bad_reasons: Counter[str] = Counter()
         self.rejected_setpoints = 0
         self.periods = dict(STREAM_PERIODS_S)
@@ -266,8 +267,14 @@ class Vehicle:
         return int(round(self.boot_s * 1000.0)) & 0xFFFFFFFF
 
     def send(self, msg: Any) -> None:
-        """Send one message (signed when signing is on) and log it."""
-        self.mav.send(msg)
+        """Send one message (signed when signing is on) and log it. A link that refuses
+        (a peer gone) loses the message, counted in :attr:`send_errors`, and the run goes
+        on."""
+        try:
+            self.mav.send(msg)
+        except OSError:
+            self.send_errors += 1
+            return
         self.sent[msg.get_type()] += 1
         if self.tlog is not None:
             self.tlog.write(self.now_us(), msg.get_msgbuf())
