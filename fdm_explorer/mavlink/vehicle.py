@@ -707,7 +707,8 @@ class Vehicle:
                 what = ("no setpoint yet" if self.setpoint_ned is None
                         else f"no setpoint for {timeout:g} s")
                 self.statustext(f"offboard: {what}: zero acceleration command",
-                                self.mav_mod.MAV_SEVERITY_WARNING, key="sp-timeout")
+                                self.mav_mod.MAV_SEVERITY_WARNING,
+                                key="sp-none" if self.setpoint_ned is None else "sp-timeout")
             self._timed_out = True
             accel_ned = np.zeros(3)
         else:
