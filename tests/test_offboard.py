@@ -1,0 +1,386 @@
+"""Offboard input: SET_POSITION_TARGET_LOCAL_NED acceleration setpoints flown through the
+shared command layer (limits, rejections, timeout), and ``scripts/offboard_pursuit.py``
+flying a live ``fdm-explorer demo --offboard`` from outside.
+
+The in-process tests run the vehicle at ``--speed max``: the input is then polled once
+at the episode start and once after every agent step, and a datagram sent on the loopback
+is in the vehicle's socket when ``sendto`` returns, so a setpoint sent while the policy
+of step k acts is flown from step k + 1 on, deterministically."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from fdm_explorer.command import AccelerationCommand
+from fdm_explorer.config import load_scenario
+from fdm_explorer.evaluate import initial_states, resolve, run_episodes
+from fdm_explorer.geometry import map_to_geodetic
+from fdm_explorer.ground import GroundTools
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from gcs import Gcs  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "offboard_pursuit.py"
+SEED = 3
+TAU_S = 0.4  # level 3
+#: type_mask ignoring position, velocity, yaw and yaw rate: acceleration used.
+ACCEL_ONLY = 0b110000111111
+
+
+def _script() -> Any:
+    spec = importlib.util.spec_from_file_location("offboard_pursuit", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # (its dataclasses look their module up)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def short(duration_s: float = 8.0) -> Any:
+    sc = load_scenario("explorer").replace(episode={"duration_s": duration_s})
+    return resolve(scenario=sc)
+
+
+#: What the ground station sends while step k is chosen: ``plan(k, gcs)`` (k = -1: before
+#: the episode starts).
+Plan = Callable[[int, Gcs], list[Any]]
+
+
+class Scripted:
+    """The offboard policy, with the ground station sending ``plan(k)``'s messages while
+    step k is chosen (read by the vehicle after step k, flown from step k + 1)."""
+
+    name = "offboard"
+    obs_size = None
+
+    def __init__(self, inner: Any, gcs: Gcs, plan: Plan) -> None:
+        self.inner, self.gcs, self.plan, self.k = inner, gcs, plan, 0
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        for msg in self.plan(self.k, self.gcs):
+            self.gcs.send(msg)
+        self.k += 1
+        return self.inner.act(obs)
+
+
+def setpoint(gcs: Gcs, accel_ned: tuple[float, float, float], mask: int = ACCEL_ONLY,
+             frame: int | None = None) -> Any:
+    m = gcs.mod
+    return m.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, m.MAV_FRAME_LOCAL_NED if frame is None else frame, mask,
+        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, *accel_ned, 0.0, 0.0)
+
+
+def fly(plan: Plan, *, duration_s: float = 8.0,
+        timeout_s: float | None = None) -> tuple[Any, Gcs]:
+    """One offboard episode at speed max, the ground station sending ``plan``. The
+    recorded trajectory and the ground station (every message it received)."""
+    sc, prof = short(duration_s)
+    gcs = Gcs()
+    try:
+        with GroundTools(sc, prof, "kinematic", mavlink=gcs.url, offboard=True, speed="max",
+                         offboard_timeout_s=timeout_s, on_log=lambda text: None) as ground:
+            ground.vehicle.poll()  # its heartbeat: the ground station learns its address
+            assert gcs.wait_for("HEARTBEAT", 2.0) is not None
+            for msg in plan(-1, gcs):
+                gcs.send(msg)
+            policy = Scripted(ground.policy(), gcs, plan)
+            _, trajs = run_episodes(policy, sc, prof, "kinematic", 1, SEED, record=1,
+                                    stream=ground.stream)
+        gcs.pump(0.2)
+    except BaseException:
+        gcs.close()
+        raise
+    gcs.close()
+    return trajs[0], gcs
+
+
+def texts(gcs: Gcs) -> list[str]:
+    """The STATUSTEXTs received, MAVLink 2 chunks (same id) joined."""
+    out: list[str] = []
+    last_id = 0
+    for m in gcs.of("STATUSTEXT"):
+        if m.id != 0 and m.id == last_id:
+            out[-1] += m.text
+        else:
+            out.append(m.text)
+        last_id = m.id
+    return out
+
+
+def enu(ned: np.ndarray) -> np.ndarray:
+    """NED -> ENU, written out: east, north, up."""
+    return np.array([ned[1], ned[0], -ned[2]])
+
+
+def constraint_parts(a_enu: np.ndarray, vel_enu: np.ndarray) -> np.ndarray:
+    """(lateral, tangential, normal) components of ``a_enu`` in the constraint frame of
+    ``vel_enu``: along the velocity, horizontal to its right, and up normal to both."""
+    t = vel_enu / np.linalg.norm(vel_enu)
+    lat = np.array([t[1], -t[0], 0.0]) / math.hypot(t[0], t[1])
+    nor = np.cross(lat, t)
+    return np.array([a_enu @ lat, a_enu @ t, a_enu @ nor])
+
+
+# ------------------------------------------------------------------ flown setpoints
+
+
+def test_setpoint_within_limits_is_flown_as_sent():
+    """A constant NED setpoint (sent from step 1 on) inside the overload box is the
+    UCAV's achieved acceleration (ENU) on every step after it arrived, and nothing
+    before."""
+    sc, prof = short()
+    v0 = initial_states(sc, prof, 1, SEED)["ucav_vel"][0]
+    # slowing (the UCAV starts at v_max, where a speed-up is rescaled away), turning left
+    # and climbing: three distinct components
+    v_hat = v0 / np.linalg.norm(v0)
+    want_enu = -2.0 * v_hat + 1.5 * np.array([-v_hat[1], v_hat[0], 0.0]) + [0.0, 0.0, 0.7]
+    want_ned = (want_enu[1], want_enu[0], -want_enu[2])
+    tr, gcs = fly(lambda k, g: [setpoint(g, want_ned)] if k >= 1 else [])
+    acc = np.asarray(tr.accel_enu)
+    np.testing.assert_allclose(acc[:2], 0.0, atol=1e-9)  # before it came: zero
+    np.testing.assert_allclose(acc[2:], np.tile(want_enu, (len(acc) - 2, 1)), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(tr.accel_cmd_enu)[2:], acc[2:], atol=1e-6)
+    assert len(acc) == 20
+    assert any("following acceleration setpoints" in t for t in texts(gcs))
+
+
+def test_setpoint_beyond_limits_is_clipped_by_the_command_layer():
+    """A setpoint far outside the overload box is flown saturated: lateral and normal
+    scaled down together to the box (the turn direction kept), the tangential part clipped
+    to its bound, every component within AccelerationCommand's bounds."""
+    sc, prof = short()
+    want_ned = np.array([150.0, -200.0, -120.0])  # ~28 g
+    tr, _ = fly(lambda k, g: [setpoint(g, tuple(want_ned))])
+    want = enu(want_ned)
+    cmd = AccelerationCommand(prof.n_f, prof.n_g)
+    vel = np.asarray(tr.vel_before_mps)
+    bounds = cmd.bounds(vel)
+    saturated = 0
+    for a, v, b in zip(np.asarray(tr.accel_cmd_enu), vel, bounds, strict=True):
+        got, asked = constraint_parts(a, v), constraint_parts(want, v)
+        assert np.all(np.abs(got) <= b * (1 + 1e-9))
+        turn, turn_asked = got[[0, 2]], asked[[0, 2]]
+        over = np.abs(turn_asked / b[[0, 2]]).max()
+        if over > 1.0:  # saturated, in the direction asked for
+            saturated += 1
+            assert np.abs(turn / b[[0, 2]]).max() == pytest.approx(1.0, abs=1e-9)
+            cos = turn @ turn_asked / (np.linalg.norm(turn) * np.linalg.norm(turn_asked))
+            assert cos == pytest.approx(1.0, abs=1e-9)
+        else:  # the velocity has turned onto the setpoint: its turn part fits
+            np.testing.assert_allclose(turn, turn_asked, atol=1e-6)
+        assert got[1] == pytest.approx(np.clip(asked[1], -b[1], b[1]), abs=1e-6)
+    assert saturated >= 3
+    assert np.linalg.norm(np.asarray(tr.accel_cmd_enu), axis=1).max() < 0.5 * np.linalg.norm(
+        want_ned)
+
+
+@pytest.mark.parametrize("case", ["ignores acceleration", "ignores az", "force",
+                                  "body frame"])
+def test_setpoint_not_an_acceleration_is_rejected(case):
+    """A setpoint that does not set all three accelerations in MAV_FRAME_LOCAL_NED is
+    rejected: a STATUSTEXT says why, and the UCAV flies a zero command."""
+    def plan(k: int, g: Gcs) -> list[Any]:
+        if k not in (-1, 4):
+            return []
+        m = g.mod
+        if case == "ignores acceleration":  # a velocity setpoint
+            return [setpoint(g, (5.0, 5.0, 5.0), 0b110111000111)]
+        if case == "ignores az":
+            return [setpoint(g, (5.0, 5.0, 5.0),
+                             ACCEL_ONLY | m.POSITION_TARGET_TYPEMASK_AZ_IGNORE)]
+        if case == "force":
+            return [setpoint(g, (5.0, 5.0, 5.0),
+                             ACCEL_ONLY | m.POSITION_TARGET_TYPEMASK_FORCE_SET)]
+        return [setpoint(g, (5.0, 5.0, 5.0), frame=m.MAV_FRAME_BODY_NED)]
+
+    tr, gcs = fly(plan)
+    np.testing.assert_allclose(np.asarray(tr.accel_cmd_enu), 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(tr.accel_enu), 0.0, atol=1e-12)
+    said = [t for t in texts(gcs) if t.startswith("setpoint rejected")]
+    assert said, texts(gcs)
+    word = {"ignores acceleration": "ignores acceleration", "ignores az":
+            "ignores acceleration", "force": "force", "body frame": "frame"}[case]
+    assert word in said[0]
+    assert any("no setpoint yet: zero acceleration command" in t for t in texts(gcs))
+
+
+def test_setpoints_stopping_time_out_to_zero_command():
+    """Setpoints sent while steps 2-5 are chosen (the first read after step 2), then
+    none: the command is the setpoint up to OFFB_TIMEOUT seconds of simulated time after
+    the last one arrived and zero after, said in a STATUSTEXT (also after an earlier
+    "no setpoint yet")."""
+    timeout = 1.0
+    want_ned = (-1.0, 1.5, -0.5)
+    tr, gcs = fly(lambda k, g: [setpoint(g, want_ned)] if 2 <= k <= 5 else [],
+                  timeout_s=timeout)
+    cmd = np.asarray(tr.accel_cmd_enu)
+    last_arrival_s = 6 * TAU_S  # read after step 5, at its end
+    for k, a in enumerate(cmd):
+        start_s = k * TAU_S
+        if k < 3 or start_s - last_arrival_s > timeout + 1e-9:
+            np.testing.assert_allclose(a, 0.0, atol=1e-12, err_msg=f"step {k}")
+        else:
+            np.testing.assert_allclose(a, enu(np.array(want_ned)), atol=1e-6,
+                                       err_msg=f"step {k}")
+    assert np.count_nonzero(np.abs(cmd).sum(axis=1)) == 6  # steps 3-8
+    said = texts(gcs)
+    assert any(f"no setpoint for {timeout:g} s: zero acceleration command" in t
+               for t in said), said
+
+
+def test_no_offboard_means_setpoints_are_ignored():
+    """Without ``--offboard`` a setpoint changes nothing and is answered with a
+    STATUSTEXT (the policy flies)."""
+    sc, prof = short(2.0)
+    gcs = Gcs()
+    try:
+        with GroundTools(sc, prof, "kinematic", mavlink=gcs.url, speed="max",
+                         on_log=lambda text: None) as ground:
+            ground.vehicle.poll()
+            assert gcs.wait_for("HEARTBEAT", 2.0) is not None
+            gcs.send(setpoint(gcs, (1.0, 2.0, 3.0)))
+            ground.vehicle.poll()
+            assert ground.vehicle.setpoint_ned is None
+        assert gcs.wait_for("STATUSTEXT", 1.0, lambda m: "not in offboard mode" in m.text)
+    finally:
+        gcs.close()
+
+
+# ------------------------------------------------------------------ the script's pieces
+
+
+def test_adsb_to_ned_inverts_the_vehicles_map_frame():
+    """The script's geodetic -> local NED is the inverse of the vehicle's map frame
+    (x east = NED y, y north = NED x, h up = -NED z), far from the origin too."""
+    mod = _script()
+    origin = load_scenario("explorer").origin
+    home = (origin.lat_deg, origin.lon_deg, origin.ground_alt_m)
+    for x, y, h in [(0.0, 0.0, 500.0), (7500.0, -7500.0, 8000.0), (-3000.0, 6000.0, 2500.0)]:
+        lat, lon, alt = map_to_geodetic(np.array(x), np.array(y), np.array(h), origin)
+        ned = mod.adsb_to_ned(float(lat), float(lon), float(alt), home)
+        np.testing.assert_allclose(ned, [y, x, -h], atol=0.01)
+
+
+def test_guidance_laws_turn_toward_the_target():
+    """Pure pursuit is perpendicular to the velocity and toward the line of sight; PN on
+    a collision course asks for nothing, and for a turn toward a target drifting aside."""
+    mod = _script()
+    vel = np.array([300.0, 0.0, 0.0])
+    a = mod.pursuit_accel(np.array([1000.0, 1000.0, -200.0]), vel, 2.0)
+    assert abs(a @ vel) < 1e-6 and a[1] > 0 and a[2] < 0
+    assert np.linalg.norm(a) == pytest.approx(300.0 * 2.0 * math.acos(1000 / math.sqrt(2.04e6)))
+    # target ahead-right flying so that the bearing stays fixed: no PN command
+    rel = np.array([4000.0, 3000.0, 0.0])
+    tvel = vel - 0.05 * rel  # closing along the line of sight
+    np.testing.assert_allclose(mod.pn_accel(rel, vel, tvel, 4.0), 0.0, atol=1e-9)
+    drift = mod.pn_accel(rel, vel, tvel + [0.0, 50.0, 0.0], 4.0)
+    assert drift[1] > 0  # the line of sight turns right: so does the UCAV
+    behind = mod.pn_accel(np.array([-1000.0, 10.0, 0.0]), vel, np.zeros(3), 4.0)
+    assert behind[1] > 0 and abs(behind @ vel) < 1e-6  # outside the cone: pursuit
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--mavlink", "udpin:127.0.0.1"], ["--mavlink", "SCHEME:HOST:PORT"]),
+    (["--mavlink", "udpin:127.0.0.1:14551", "--gain", "-1"], ["--gain", "> 0"]),
+    (["--mavlink", "udpin:127.0.0.1:14551", "--gain", "nan"], ["--gain", "> 0"]),
+    (["--mavlink", "udpin:127.0.0.1:14551", "--thrust", "inf"], ["--thrust", ">= 0"]),
+    (["--mavlink", "udpin:127.0.0.1:14551", "--episodes", "1.5"], ["--episodes"]),
+    (["--mavlink", "udpin:127.0.0.1:14551", "--system", "0"], ["--system", "1-255"]),
+    (["--mavlink", "udpin:127.0.0.1:14551", "--law", "lead"], ["--law", "pursuit"]),
+    ([], ["--mavlink"]),
+    (["--mavlink", "udpin:127.0.0.1:PORT", "--wait", "0.3"], ["no vehicle", "0.3 s"]),
+])
+def test_script_bad_input_is_one_line(args, words, capsys):
+    mod = _script()
+    args = [a.replace("PORT", str(_free_port())) for a in args]
+    try:
+        code = mod.main(args)
+    except SystemExit as exc:  # argparse's usage errors
+        code = exc.code
+    assert code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("offboard_pursuit: "), lines
+    assert all(w in lines[0] for w in words), lines[0]
+
+
+def test_script_bad_input_through_the_interpreter():
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--mavlink", "udpin:nowhere:1"],
+                          capture_output=True, text=True, timeout=30, cwd=ROOT)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.startswith("offboard_pursuit: --mavlink 'udpin:nowhere:1': cannot "
+                                  "open it"), proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------ the script, live
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _default_sigint() -> None:
+    """In the child: Ctrl-C at its default (see tests/test_cli.py)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+LIVE = ('name = "offboard-live"\n[episode]\nduration_s = 30.0\n'
+        '[target]\nmodel = "straight"\nspeed_mps = 150.0\n')
+
+
+def test_script_flies_a_live_demo_closer_than_doing_nothing(tmp_path):
+    """``offboard_pursuit.py`` against ``fdm-explorer demo --offboard`` (paced, live):
+    its setpoints are flown, the episode ends closer to the target than a zero command
+    ends it, and the final distance it reports agrees with the demo's."""
+    scen = tmp_path / "live.toml"
+    scen.write_text(LIVE)
+    port = _free_port()
+    exe = Path(sys.executable).with_name("fdm-explorer")
+    peer = subprocess.Popen([sys.executable, str(SCRIPT), "--mavlink",
+                             f"udpin:127.0.0.1:{port}", "--law", "pursuit", "--episodes", "1",
+                             "--wait", "30"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=ROOT, preexec_fn=_default_sigint)
+    try:
+        time.sleep(0.5)
+        demo = subprocess.run([str(exe), "demo", "--offboard", "--mavlink",
+                               f"udpout:127.0.0.1:{port}", "--speed", "10", "--episodes", "1",
+                               "--offboard-timeout", "5", "--scenario", str(scen),
+                               "--figure", str(tmp_path / "demo.png"), "--seed", str(SEED)],
+                              capture_output=True, text=True, timeout=60, cwd=ROOT,
+                              preexec_fn=_default_sigint)
+        out, err = peer.communicate(timeout=20)
+    finally:
+        if peer.poll() is None:
+            peer.kill()
+            peer.communicate()
+    assert demo.returncode == 0, demo.stderr
+    assert peer.returncode == 0, err
+    final_demo = float(next(line.split()[-1] for line in demo.stdout.splitlines()
+                            if line.startswith("final distance [m]")))
+    last = out.strip().splitlines()[-1]
+    assert "1 episodes ended" in last, out
+    sent = int(last.split("offboard_pursuit: ")[1].split()[0])
+    assert sent >= 250, out  # ~ every LOCAL_POSITION_NED of 30 s at 10 Hz
+    final_peer = float(last.split("final distance ")[1].split()[0])
+    assert final_peer == pytest.approx(final_demo, abs=200.0)  # ADS-B extrapolated 0.1 s
+    assert "vehicle: episode 0 end" in out
+    # the same episode with a zero command (the straight target flies the same path)
+    sc, prof = resolve(scenario=str(scen))
+    zero = type("Zero", (), {"name": "zero", "act": lambda self, obs: np.zeros((1, 3))})()
+    eps, _ = run_episodes(zero, sc, prof, "kinematic", 1, SEED)
+    assert final_demo < eps[0]["final_distance_m"] - 2000.0, (demo.stdout, demo.stderr, out)
