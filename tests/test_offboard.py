@@ -292,6 +292,50 @@ def test_guidance_laws_turn_toward_the_target():
     assert behind[1] > 0 and abs(behind @ vel) < 1e-6  # outside the cone: pursuit
 
 
+def test_script_tracks_the_simulated_target_in_process():
+    """The script's peer, fed the vehicle's telemetry (both in this process, drained
+    while each step is chosen): its target estimate (ADS-B in local NED, extrapolated
+    between the 2 Hz reports) is where the simulated target is, its clock is the
+    stream's, and the vehicle flies its setpoints (one per LOCAL_POSITION_NED)."""
+    mod = _script()
+    sc = load_scenario("explorer").replace(  # climbing or diving: vertical speed too
+        episode={"duration_s": 8.0, "initial_flight_path_max_deg": 20.0},
+        target={"model": "straight"})
+    sc, prof = resolve(scenario=sc)
+    port = _free_port()
+    peer = mod.OffboardPeer(f"udpin:127.0.0.1:{port}", "pursuit", 2.5, 80.0, 255, 190)
+    errors, clock_errors = [], []
+    try:
+        with GroundTools(sc, prof, "kinematic", mavlink=f"udpout:127.0.0.1:{port}",
+                         offboard=True, speed="max", on_log=lambda text: None) as ground:
+            stream = ground.stream
+            offboard = ground.policy()
+
+            class Peer:
+                name, obs_size = "offboard", None
+
+                def act(self, obs: np.ndarray) -> np.ndarray:
+                    while (msg := peer.conn.recv_match(blocking=False)) is not None:
+                        peer._handle(msg)
+                    if peer.target is not None:
+                        x, y, h = stream.sim.target.pos_m[0]
+                        est = peer.target.at(peer.time_s)
+                        errors.append(np.linalg.norm(est - [y, x, -h]))
+                        clock_errors.append(abs(peer.time_s - stream.boot_s))
+                    return offboard.act(obs)
+
+            _, trajs = run_episodes(Peer(), sc, prof, "kinematic", 1, SEED, record=1,
+                                    stream=stream)
+            received = ground.vehicle.received["SET_POSITION_TARGET_LOCAL_NED"]
+    finally:
+        peer.close()
+    assert len(errors) >= 15
+    assert max(errors) < 1.0, errors  # m (positions in cm, velocities in cm/s)
+    assert max(clock_errors) < 2e-3  # its clock is the stream's [s]
+    assert peer.seen.setpoints >= 70 and received == peer.seen.setpoints
+    assert np.abs(np.asarray(trajs[0].accel_cmd_enu)[3:]).sum(axis=1).min() > 1.0
+
+
 @pytest.mark.parametrize("args, words", [
     (["--mavlink", "udpin:127.0.0.1"], ["--mavlink", "SCHEME:HOST:PORT"]),
     (["--mavlink", "udpin:127.0.0.1:14551", "--gain", "-1"], ["--gain", "> 0"]),
