@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import os
+import re
 import signal
 import socket
 import subprocess
@@ -394,19 +396,21 @@ def test_script_flies_a_live_demo_closer_than_doing_nothing(tmp_path):
     scen = tmp_path / "live.toml"
     scen.write_text(LIVE)
     port = _free_port()
-    exe = Path(sys.executable).with_name("fdm-explorer")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
+        "PYTHONPATH", "")])}
     peer = subprocess.Popen([sys.executable, str(SCRIPT), "--mavlink",
                              f"udpin:127.0.0.1:{port}", "--law", "pursuit", "--episodes", "1",
                              "--wait", "30"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, cwd=ROOT, preexec_fn=_default_sigint)
     try:
         time.sleep(0.5)
-        demo = subprocess.run([str(exe), "demo", "--offboard", "--mavlink",
+        demo = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "demo", "--offboard",
+                               "--mavlink",
                                f"udpout:127.0.0.1:{port}", "--speed", "10", "--episodes", "1",
                                "--offboard-timeout", "5", "--scenario", str(scen),
                                "--figure", str(tmp_path / "demo.png"), "--seed", str(SEED)],
-                              capture_output=True, text=True, timeout=60, cwd=ROOT,
-                              preexec_fn=_default_sigint)
+                              capture_output=True, text=True, timeout=60, cwd=tmp_path,
+                              env=env, preexec_fn=_default_sigint)
         out, err = peer.communicate(timeout=20)
     finally:
         if peer.poll() is None:
@@ -414,6 +418,9 @@ def test_script_flies_a_live_demo_closer_than_doing_nothing(tmp_path):
             peer.communicate()
     assert demo.returncode == 0, demo.stderr
     assert peer.returncode == 0, err
+    # the vehicle read the peer (a run that falls behind its --speed stops polling)
+    got = re.search(r"mavlink: sent \d+ messages; received (\d+)", demo.stdout)
+    assert got is not None and int(got.group(1)) >= 250, demo.stdout
     final_demo = float(next(line.split()[-1] for line in demo.stdout.splitlines()
                             if line.startswith("final distance [m]")))
     last = out.strip().splitlines()[-1]
