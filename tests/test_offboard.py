@@ -159,12 +159,14 @@ def test_setpoint_within_limits_is_flown_as_sent():
     assert any("following acceleration setpoints" in t for t in texts(gcs))
 
 
-def test_setpoint_beyond_limits_is_clipped_by_the_command_layer():
+@pytest.mark.parametrize("want_ned", [(150.0, -200.0, -120.0), (3.4e38, -3.4e38, 3.4e38)],
+                         ids=["28 g", "float32 max"])
+def test_setpoint_beyond_limits_is_clipped_by_the_command_layer(want_ned):
     """A setpoint far outside the overload box is flown saturated: lateral and normal
     scaled down together to the box (the turn direction kept), the tangential part clipped
     to its bound, every component within AccelerationCommand's bounds."""
     sc, prof = short()
-    want_ned = np.array([150.0, -200.0, -120.0])  # ~28 g
+    want_ned = np.array(want_ned)
     tr, _ = fly(lambda k, g: [setpoint(g, tuple(want_ned))])
     want = enu(want_ned)
     cmd = AccelerationCommand(prof.n_f, prof.n_g)
