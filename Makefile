@@ -14,6 +14,10 @@ $(STAMP): pyproject.toml constraints.txt
 		-c constraints.txt torch==2.13.0
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check \
 		-c constraints.txt -e ".[test,rl,mavlink]"
+# MAVProxy (the ground station of the peer test) without its requirements: those pull
+# VTK, OpenCV and pynmeagps; headless it needs only pymavlink, pyserial and numpy.
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check \
+		--no-deps -c constraints.txt mavproxy==1.8.75
 	touch $(STAMP)
 
 demo: $(STAMP)
