@@ -7,6 +7,11 @@ telemetry log are the evidence. The tests skip only where MAVProxy is not instal
 
 from __future__ import annotations
 
+import math
+import os
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -15,6 +20,14 @@ from mavproxy_peer import MODULE_FAILED, FakeVehicle, GroundStation, free_udp_po
 #: How long MAVProxy may take to start (imports, modules) and to fetch parameters [s].
 START_TIMEOUT_S = 30.0
 FETCH_TIMEOUT_S = 15.0
+#: Longest the demo (one 400 s episode at 20 times real time, then the baseline) may run [s].
+DEMO_TIMEOUT_S = 90.0
+#: MAV_TYPE_FIXED_WING (HEARTBEAT.type).
+FIXED_WING = 1
+#: Positions must lie within the map, widened by this factor: WGS-84 against the map's
+#: spherical Earth, and the target, which may leave the map.
+MAP_MARGIN = 1.1
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture
@@ -24,6 +37,17 @@ def mavproxy() -> Path:
     if script is None:
         pytest.skip(why)
     return script
+
+
+def _worktree_env() -> dict[str, str]:
+    """The environment of a console script that must run this checkout's code."""
+    path = os.environ.get("PYTHONPATH")
+    return dict(os.environ, PYTHONPATH=str(ROOT) + (os.pathsep + path if path else ""))
+
+
+def _default_sigint() -> None:
+    """In the child: Ctrl-C at its default (see tests/test_cli.py)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _by_type(messages: list, kind: str, sysid: int = 1, compid: int = 1) -> list:
@@ -52,7 +76,64 @@ def test_mavproxy_against_a_fake_vehicle(mavproxy: Path, tmp_path: Path) -> None
     assert "PARAM_REQUEST_LIST" in fake.received
     assert _saved_params(gcs) == fake.PARAMS
     messages = gcs.tlog_messages()
-    assert {m.type for m in _by_type(messages, "HEARTBEAT")} == {1}  # MAV_TYPE_FIXED_WING
+    assert {m.type for m in _by_type(messages, "HEARTBEAT")} == {FIXED_WING}
     pos = _by_type(messages, "GLOBAL_POSITION_INT")
     assert pos and all((m.lat, m.lon) == (470_000_000, 85_000_000) for m in pos)
     assert _by_type(messages, "PARAM_VALUE")
+
+
+def test_mavproxy_against_the_demo(mavproxy: Path, tmp_path: Path) -> None:
+    """``fdm-explorer demo --mavlink`` with MAVProxy as its ground station: MAVProxy detects
+    vehicle 1:1, fetches every parameter, and its own tlog holds the vehicle's telemetry
+    at the scenario's place on Earth."""
+    from fdm_explorer.config import load_aircraft, load_scenario
+    from fdm_explorer.mavlink.vehicle import OFFBOARD_TIMEOUT_S, vehicle_params
+
+    sc = load_scenario("explorer")  # the demo's task on the kinematic back end
+    speed = 20.0
+    params = vehicle_params(sc, load_aircraft(sc.aircraft), "kinematic", speed=speed,
+                            offboard_timeout_s=OFFBOARD_TIMEOUT_S)
+    port = free_udp_port()
+    with GroundStation(mavproxy, port, tmp_path / "gcs") as gcs:
+        assert gcs.wait_for("Waiting for heartbeat", START_TIMEOUT_S), gcs.output
+        demo = subprocess.Popen(
+            [str(Path(sys.executable).parent / "fdm-explorer"), "demo", "--episodes", "1",
+             "--speed", str(speed), "--mavlink", f"udpout:127.0.0.1:{port}",
+             "--figure", str(tmp_path / "demo.png")],
+            cwd=tmp_path, env=_worktree_env(), stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            preexec_fn=_default_sigint)
+        try:
+            out, err = demo.communicate(timeout=DEMO_TIMEOUT_S)
+        finally:
+            if demo.poll() is None:
+                demo.kill()
+                demo.communicate()
+        gcs.stop()
+    log = gcs.output
+    assert demo.returncode == 0, (out, err)
+    assert "Detected vehicle 1:1" in log, log
+    assert MODULE_FAILED not in log and "Traceback" not in log, log
+    assert f"Received {len(params)} parameters" in log, log
+    saved = _saved_params(gcs)
+    assert sorted(saved) == sorted(p.name for p in params)
+    for p in params:  # values travel as float32
+        assert saved[p.name] == pytest.approx(p.value, rel=1e-6, abs=1e-6), p.name
+
+    messages = gcs.tlog_messages()
+    kinds = {m.get_type() for m in messages}
+    assert "PARAM_REQUEST_LIST" in kinds and "FILE_TRANSFER_PROTOCOL" not in kinds  # no ftp
+    heartbeats = _by_type(messages, "HEARTBEAT")
+    assert heartbeats and {m.type for m in heartbeats} == {FIXED_WING}
+    o, half_m = sc.origin, sc.map.half_width_m * MAP_MARGIN
+    dlat = math.degrees(half_m / sc.map.earth_radius_m)
+    dlon = dlat / math.cos(math.radians(o.lat_deg))
+    for kind in ("GLOBAL_POSITION_INT", "ADSB_VEHICLE"):  # the UCAV, the target
+        fixes = _by_type(messages, kind)
+        assert fixes, kind
+        off = [(m.lat, m.lon) for m in fixes if abs(m.lat * 1e-7 - o.lat_deg) > dlat
+               or abs(m.lon * 1e-7 - o.lon_deg) > dlon]
+        assert not off, (kind, len(off), off[:3])
+        assert len({(m.lat, m.lon) for m in fixes}) > 1, kind  # it flies
+    for kind in ("ATTITUDE", "VFR_HUD"):
+        assert _by_type(messages, kind), kind
