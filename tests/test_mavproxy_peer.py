@@ -123,8 +123,8 @@ def test_mavproxy_against_the_demo(mavproxy: Path, tmp_path: Path) -> None:
     messages = gcs.tlog_messages()
     kinds = {m.get_type() for m in messages}
     assert "PARAM_REQUEST_LIST" in kinds and "FILE_TRANSFER_PROTOCOL" not in kinds  # no ftp
-    heartbeats = _by_type(messages, "HEARTBEAT")
-    assert heartbeats and {m.type for m in heartbeats} == {FIXED_WING}
+    types = {m.type for m in _by_type(messages, "HEARTBEAT")}
+    assert types == {FIXED_WING}, types  # MAV_TYPE of every heartbeat from 1:1
     o, half_m = sc.origin, sc.map.half_width_m * MAP_MARGIN
     dlat = math.degrees(half_m / sc.map.earth_radius_m)
     dlon = dlat / math.cos(math.radians(o.lat_deg))
