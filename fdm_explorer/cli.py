@@ -1,5 +1,5 @@
 """The ``fdm-explorer`` command line: ``demo``, ``evaluate``, ``baselines``, ``compare-dynamics``,
-``train``, ``plot``, ``reproduce``, ``transfer``.
+``replay``, ``train``, ``plot``, ``reproduce``, ``transfer``.
 
 Every subcommand takes the scenario options (``--scenario``, ``--level``, ``--tau``,
 ``--target``, ``--boundary``, ``--aircraft``, ``--episodes``, ``--seed``); a value left out
@@ -224,36 +224,124 @@ def _evaluate_all(args: argparse.Namespace, policies: Sequence[str],
                   model: str | None = None) -> list[dict[str, Any]]:
     """Evaluate the named baselines, then the ``model`` file's agent if given (its
     summary adds ``model``, the path)."""
-    from fdm_explorer.evaluate import evaluate
-
     sc, _ = _resolve(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
     runs: list[tuple[str, str | None]] = [(name, None) for name in policies]
     if model is not None:
         agent = _load_model(model)  # checked here, before any worker starts
         runs.append((agent.name, model))
-    out = []
-    for name, path in runs:
-        t0 = time.perf_counter()
-        s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
-                     episodes=args.episodes, seed=args.seed, scenario=args.scenario,
-                     aircraft=args.aircraft, tau=args.tau, boundary=args.boundary,
-                     model=path, workers=args.workers)
-        s["wall_s"] = round(time.perf_counter() - t0, 3)
-        if path is not None:
-            s["model"] = model
-        out.append(s)
-    return out
+    return [_evaluate_one(args, name, path, model=path, workers=args.workers)
+            for name, path in runs]
+
+
+def _evaluate_one(args: argparse.Namespace, name: str, model_path: str | None,
+                  **how: Any) -> dict[str, Any]:
+    """:func:`~fdm_explorer.evaluate.evaluate` of ``name`` on the options' scenario, with
+    ``wall_s`` and ``model`` (the agent's path, if one) added; ``how``: how it flies."""
+    from fdm_explorer.evaluate import evaluate
+
+    t0 = time.perf_counter()
+    s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
+                 episodes=args.episodes, seed=args.seed, scenario=args.scenario,
+                 aircraft=args.aircraft, tau=args.tau, boundary=args.boundary, **how)
+    s["wall_s"] = round(time.perf_counter() - t0, 3)
+    if model_path is not None:
+        s["model"] = model_path
+    return s
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    (s,) = _evaluate_all(args, [args.policy] if args.policy else [], args.model)
+    if args.mavlink is None and args.acmi is None and not args.offboard:
+        if (args.tlog, args.signing_key, args.speed, args.offboard_timeout) != (None,) * 4:
+            _ground_tools(args, *_resolve(args, args.dynamics), args.dynamics)  # says why
+        (s,) = _evaluate_all(args, [args.policy] if args.policy else [], args.model)
+    else:
+        s = _evaluate_live(args)
     if args.json:
         print(json.dumps(s))
         return 0
     print(f"{s['policy']}: {_flown(s)}; {s['episodes']} episodes in {s['wall_s']} s")
     print(metrics_table([s]))
     print("terminations:", s["terminations"])
+    return 0
+
+
+def _evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
+    """``evaluate`` with ground tools: the episodes flown one at a time in this process,
+    streamed."""
+    sc, prof = _resolve(args, args.dynamics)
+    check_work(args.episodes, sc, args.dynamics)
+    if args.workers not in (None, 1):
+        raise ValueError(f"--workers {args.workers}: a live run (--mavlink, --acmi) flies in "
+                         "this process: leave --workers out")
+    agent = _load_model(args.model) if args.model is not None else None
+    with _ground_tools(args, sc, prof, args.dynamics) as ground:
+        if args.offboard:
+            name, policy, model = "offboard", ground.policy(), None
+        elif agent is not None:
+            name, policy, model = agent.name, agent, args.model
+        else:
+            name, policy, model = args.policy, None, None
+        ground.set_what(f"{name} on {args.dynamics}")
+        _say_live(args.episodes, sc, ground)
+        s = _evaluate_one(args, name, model, policy=policy, stream=ground.stream)
+        for line in ground.summary():
+            _say(line, prefix="ground")
+    return s
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    import math
+
+    from fdm_explorer.live import check_speed
+    from fdm_explorer.mavlink.replay import load_recording, replay, replay_params
+
+    if args.mavlink is None and args.acmi is None:
+        raise ValueError("replay needs --mavlink URL (stream it) or --acmi PATH (write it "
+                         "for Tacview), or both")
+    for flag, value in (("--tlog", args.tlog), ("--signing-key", args.signing_key)):
+        if value is not None and args.mavlink is None:
+            raise ValueError(f"{flag} needs --mavlink URL (the link it belongs to)")
+    speed = (1.0 if args.mavlink is not None else math.inf) if args.speed is None \
+        else check_speed(args.speed)
+    for flag, key in (("--tlog", "tlog"), ("--acmi", "acmi")):
+        if getattr(args, key) is not None:
+            out = check_output(getattr(args, key), flag)
+            if out.resolve() == Path(args.tlog_in).resolve():
+                raise ValueError(f"{flag} {getattr(args, key)!r} is the log being replayed")
+    rec = load_recording(args.tlog_in)
+    vehicle = acmi = None
+    try:
+        if args.mavlink is not None:
+            from fdm_explorer.mavlink.vehicle import Vehicle, check_url
+
+            check_url(args.mavlink)
+            key = None
+            if args.signing_key is not None:
+                from fdm_explorer.mavlink.signing import load_signing_key
+
+                key = load_signing_key(args.signing_key)
+            vehicle = Vehicle(args.mavlink, None, None, "replay", tlog=args.tlog,
+                              signing_key=key, params=replay_params(rec, speed),
+                              origin=rec.origin, speed=speed,
+                              on_log=lambda text: _say(text, prefix="mavlink"))
+        if args.acmi is not None:
+            from fdm_explorer.acmi import AcmiRecorder
+
+            acmi = AcmiRecorder(args.acmi, title=f"fdm-explorer replay of "
+                                                 f"{Path(args.tlog_in).name}")
+        done = replay(rec, vehicle=vehicle, acmi=acmi, speed=speed)
+    finally:
+        if vehicle is not None:
+            vehicle.close()
+        if acmi is not None:
+            acmi.close()
+    print(f"replayed {args.tlog_in}: {done['episodes']} episodes, {done['sim_s']:.1f} s "
+          f"recorded in {done['wall_s']:.1f} s")
+    if vehicle is not None:
+        print(f"mavlink: {vehicle.summary()}")
+    if acmi is not None:
+        print(f"tacview recording: {args.acmi}")
     return 0
 
 
@@ -289,38 +377,63 @@ def _demo_agent(args: argparse.Namespace, level: int) -> Path | None:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from fdm_explorer.evaluate import run_episodes
-    from fdm_explorer.metrics import summarize
-    from fdm_explorer.policies import make_baseline
-
     if args.scenario is None:
         args.scenario = DEMO_SCENARIO[args.dynamics]
 
     sc, prof = _resolve(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
     figure = check_output(args.figure, "--figure", figure=True)
-    flown: list[tuple[str, Any]] = []
-    agent_path = _demo_agent(args, sc.episode.level)
-    if agent_path is not None:
+    agent_path = None if args.offboard else _demo_agent(args, sc.episode.level)
+    agent = None
+    if agent_path is not None:  # loaded (and checked) before any link opens
         from fdm_explorer.agents import AgentPolicy, load_agent
 
-        flown.append((agent_path.stem, AgentPolicy(load_agent(agent_path))))
-    flown.append((DEMO_POLICY, make_baseline(DEMO_POLICY, sc, prof, seed=args.seed)))
+        agent = AgentPolicy(load_agent(agent_path))
+    with _ground_tools(args, sc, prof, args.dynamics) as ground:
+        return _demo(args, sc, prof, figure, ground, agent_path, agent)
+
+
+def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure: Path,
+          ground: Any, agent_path: Path | None, agent: Any) -> int:
+    from fdm_explorer.evaluate import run_episodes
+    from fdm_explorer.metrics import summarize
+    from fdm_explorer.policies import make_baseline
+
+    flown: list[tuple[str, Any]] = []
+    if args.offboard:
+        flown.append(("offboard", ground.policy()))
+    elif agent_path is not None:
+        flown.append((agent_path.stem, agent))
+    if not args.offboard:
+        flown.append((DEMO_POLICY, make_baseline(DEMO_POLICY, sc, prof, seed=args.seed)))
+    live = ground.stream is not None
+    ground.set_what(f"{flown[0][0]} on {args.dynamics}")
     t0 = time.perf_counter()
-    summaries, firsts = [], []
-    for name, policy in flown:  # the same episodes for each
+    results: dict[int, tuple[dict[str, Any], Any]] = {}
+    # live: the first policy is streamed, the others fly before it (the link then ends
+    # with the streamed episodes); all fly one episode at a time, so with the same draws
+    order = list(range(1, len(flown))) + [0] if live else list(range(len(flown)))
+    if live:
+        _say_live(args.episodes, sc, ground)
+    for k in order:  # the same episodes for each
+        name, policy = flown[k]
         eps, trajs = run_episodes(policy, sc, prof, args.dynamics, args.episodes, args.seed,
-                                  record=1)
+                                  record=1, chunk=1 if live else None,
+                                  stream=ground.stream if k == 0 else None)
         s = summarize(eps)
         s.update(policy=name, scenario=sc.name, dynamics=args.dynamics, aircraft=prof.name,
                  level=sc.episode.level, tau_s=sc.episode.cycle_s, target=sc.target.model,
                  boundary=sc.map.boundary, seed=args.seed)
-        summaries.append(s)
-        firsts.append((f"UCAV ({name})", trajs[0]))
+        results[k] = (s, (f"UCAV ({name})", trajs[0]))
+    summaries = [results[k][0] for k in range(len(flown))]
+    firsts = [results[k][1] for k in range(len(flown))]
     what = (f"trained agent {agent_path} beside the best guidance baseline, {DEMO_POLICY}"
             if agent_path is not None else
+            "the acceleration setpoints of a MAVLink peer (offboard)" if args.offboard else
             f"policy {DEMO_POLICY} (no trained agent ships for the {args.dynamics} back end "
             f"at level {sc.episode.level})")
+    if live:
+        what += f"; {flown[0][0]} streamed"
     print(f"fdm-explorer demo: {what}; {_flown(summaries[0])}; {args.episodes} episodes "
           f"each in {time.perf_counter() - t0:.1f} s")
     print(metrics_table(summaries))
@@ -335,6 +448,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
                                    f"(captured - {caught})",
                              capture_distance_m=sc.episode.capture_distance_m)
     print(f"trajectory figure: {path}")
+    for line in ground.summary():
+        print(line)
     return 0
 
 
@@ -644,6 +759,64 @@ def _workers_option(p: argparse.ArgumentParser, what: str | None = None) -> None
                         "kinematic, whose batched core is fast already)")
 
 
+def _ground_options(p: argparse.ArgumentParser, *, replay: bool = False) -> None:
+    """The ground-tool options (MAVLink, tlog, signing, offboard, Tacview, pacing)."""
+    from fdm_explorer.mavlink.vehicle import DEFAULT_URL
+
+    g = p.add_argument_group("ground tools (MAVLink, Tacview)")
+    g.add_argument("--mavlink", default=None, metavar="URL",
+                   help="stream the episodes as MAVLink 2 vehicle 1:1 on this pymavlink "
+                        f"connection string, e.g. {DEFAULT_URL} (QGroundControl's port) "
+                        "(default: off)")
+    g.add_argument("--speed", default=None, metavar="X",
+                   help="pace: X times real time, or 'max' for as fast as it goes (default: 1 "
+                        "with --mavlink, max for --acmi alone)")
+    g.add_argument("--tlog", default=None, metavar="PATH",
+                   help="record every MAVLink message sent and received in this .tlog "
+                        "(needs --mavlink; default: none)")
+    g.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing with the 32-byte key in FILE (64 hex digits): "
+                        "telemetry signed, unsigned or badly signed input dropped (default: "
+                        "off)")
+    if not replay:
+        g.add_argument("--offboard-timeout", type=float, default=None, metavar="SECONDS",
+                       help="with --offboard: zero acceleration command after this long "
+                            "(simulated time) without a setpoint (default: 1)")
+    g.add_argument("--acmi", default=None, metavar="PATH",
+                   help="write the episodes as a Tacview ACMI 2.2 text recording "
+                        "(default: none)")
+
+
+def _say_live(episodes: int, sc: Scenario, ground: Any) -> None:
+    """One line on stderr: how long the streamed episodes take at the pace asked for."""
+    import math
+
+    if ground.stream is None:
+        return
+    speed = ground.stream.pacer.speed
+    sim_s = episodes * sc.episode.duration_s
+    pace = "as fast as it goes" if math.isinf(speed) else (
+        f"at {speed:g}x real time: about {sim_s / speed / 60:.1f} min of wall clock "
+        "(--speed X to change it)")
+    _say(f"{episodes} episodes of {sc.episode.duration_s:g} s simulated, {pace}",
+         prefix="live")
+
+
+def _ground_tools(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile,
+                  dynamics: str) -> Any:
+    """The :class:`~fdm_explorer.ground.GroundTools` of the options (paths checked first)."""
+    from fdm_explorer.ground import GroundTools
+
+    for flag, key in (("--tlog", "tlog"), ("--acmi", "acmi")):
+        if getattr(args, key, None) is not None:
+            check_output(getattr(args, key), flag)
+    return GroundTools(sc, prof, dynamics, mavlink=args.mavlink, tlog=args.tlog,
+                       signing_key=args.signing_key, offboard=getattr(args, "offboard", False),
+                       offboard_timeout_s=getattr(args, "offboard_timeout", None),
+                       acmi=args.acmi, speed=args.speed,
+                       on_log=lambda text: _say(text, prefix="mavlink"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``fdm-explorer`` argument parser."""
     from fdm_explorer.config import load_scenario
@@ -683,19 +856,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--figure", default="out/demo_trajectory.png", metavar="PATH",
                    help="trajectory figure to write, " + "/".join(FIGURE_FORMATS)
                         + " (default: %(default)s)")
+    p.add_argument("--offboard", action="store_true",
+                   help="fly the acceleration setpoints of a MAVLink peer "
+                        "(SET_POSITION_TARGET_LOCAL_NED) instead of a policy (needs --mavlink; "
+                        "default: off)")
+    _ground_options(p)
     p.set_defaults(func=_cmd_demo)
 
     p = add("evaluate", "evaluate one guidance policy or a trained agent over many episodes")
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--policy", choices=BASELINES,
-                     help="the guidance policy to fly (no default: give --policy or --model)")
+                     help="the guidance policy to fly (no default: give --policy, --model or "
+                          "--offboard)")
     who.add_argument("--model", metavar="PATH",
                      help="a trained SAC agent to fly instead, a model .zip (SAC.save) such as "
                           "RUN_DIR/best_model.zip (no default)")
+    who.add_argument("--offboard", action="store_true",
+                     help="fly the acceleration setpoints of a MAVLink peer instead (needs "
+                          "--mavlink; no default: give --policy, --model or --offboard)")
     _scenario_options(p, ex, episodes=100)
     _workers_option(p)
     p.add_argument("--json", action="store_true",
                    help="print one JSON object instead of the table (default: off)")
+    _ground_options(p)
     p.set_defaults(func=_cmd_evaluate)
 
     p = add("baselines", "evaluate every guidance policy, side by side")
@@ -747,6 +930,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_int_in(0, MAX_SEED), default=0,
                    help="seed of those (held-out) episodes (default: %(default)s)")
     p.set_defaults(func=_cmd_plot)
+
+    p = add("replay", "stream a recorded .tlog again as a MAVLink vehicle (QGroundControl, "
+                      "MAVProxy), and/or turn it into a Tacview recording")
+    p.add_argument("tlog_in", metavar="PATH.tlog",
+                   help="the log to replay (what --tlog wrote, or a ground station's)")
+    _ground_options(p, replay=True)
+    p.set_defaults(func=_cmd_replay)
 
     _train_parser(add("train", "train a Soft Actor-Critic agent (stable-baselines3): "
                                "checkpoints, held-out evaluation, TensorBoard"), ex)

@@ -25,8 +25,8 @@ from fdm_explorer.policies import BASELINES
 ROOT = Path(__file__).resolve().parents[1]
 JSON_KEYS = ("capture_rate", "tracking_success_rate", "hold_ratio", "mean_distance_m", "mar",
              "bha_mean", "episodes")
-COMMANDS = ("demo", "evaluate", "baselines", "compare-dynamics", "plot", "train", "reproduce",
-            "transfer")
+COMMANDS = ("demo", "evaluate", "baselines", "compare-dynamics", "replay", "plot", "train",
+            "reproduce", "transfer")
 SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'  # 20 steps at level 3
 
 
@@ -269,6 +269,34 @@ BAD_INPUT = {
                                ["workers = 5", "n_envs 4"]),
     "train workers 0": (["train", "--workers", "0", "--run-dir", "{tmp}/run"],
                         ["--workers", "0"]),
+    "mavlink url": (["demo", "--mavlink", "udp:nohost"], ["--mavlink", "SCHEME:HOST:PORT"]),
+    "mavlink scheme": (["evaluate", "--policy", "pn", "--mavlink", "http:x:80"],
+                       ["--mavlink", "udpout"]),
+    "speed zero": (["demo", "--mavlink", "udpout:127.0.0.1:9", "--speed", "0"],
+                   ["--speed", "'0'", "'max'"]),
+    "speed word": (["evaluate", "--policy", "pn", "--acmi", "{tmp}/a.acmi", "--speed", "fast"],
+                   ["--speed", "'fast'"]),
+    "speed alone": (["evaluate", "--policy", "pn", "--speed", "2"], ["--speed", "--mavlink"]),
+    "tlog alone": (["demo", "--tlog", "{tmp}/a.tlog"], ["--tlog", "--mavlink"]),
+    "tlog directory": (["demo", "--mavlink", "udpout:127.0.0.1:9", "--tlog", "{tmp}"],
+                       ["--tlog", "is a directory"]),
+    "acmi not writable": (["demo", "--acmi", "/sys/fdm/x.acmi"], ["--acmi", "cannot be written"]),
+    "offboard alone": (["evaluate", "--offboard"], ["--offboard", "--mavlink"]),
+    "offboard timeout alone": (["demo", "--offboard-timeout", "2"],
+                               ["--offboard-timeout", "--offboard"]),
+    "offboard timeout nan": (["demo", "--mavlink", "udpout:127.0.0.1:9", "--offboard",
+                              "--offboard-timeout", "nan"], ["--offboard-timeout", "nan"]),
+    "live workers": (["evaluate", "--policy", "pn", "--mavlink", "udpout:127.0.0.1:9",
+                      "--workers", "2"], ["--workers 2", "live"]),
+    "replay nothing": (["replay", "{tmp}/file.txt"], ["replay needs", "--mavlink", "--acmi"]),
+    "replay missing": (["replay", "{tmp}/none.tlog", "--acmi", "{tmp}/a.acmi"],
+                       ["none.tlog", "not found"]),
+    "replay not tlog": (["replay", "{tmp}/file.txt", "--acmi", "{tmp}/a.acmi"],
+                        ["file.txt", ".tlog"]),
+    "replay tlog alone": (["replay", "{tmp}/file.txt", "--acmi", "{tmp}/a.acmi", "--tlog",
+                           "{tmp}/b.tlog"], ["--tlog", "--mavlink"]),
+    "live model missing": (["evaluate", "--model", "{tmp}/none.zip", "--mavlink",
+                            "udpout:127.0.0.1:9"], ["none.zip"]),
 }
 #: One case of each kind, run through the console script in a subprocess.
 SUBPROCESS_CASES = ("unknown choice", "episodes 0", "jsbsim work", "seed negative", "tau tiny",
