@@ -17,10 +17,15 @@ from pathlib import Path
 import pytest
 from mavproxy_peer import MODULE_FAILED, FakeVehicle, GroundStation, free_udp_port, mavproxy_script
 
+from fdm_explorer.cli import DEMO_SCENARIO
+from fdm_explorer.config import load_aircraft, load_scenario
+from fdm_explorer.mavlink.vehicle import OFFBOARD_TIMEOUT_S, vehicle_params
+
 #: How long MAVProxy may take to start (imports, modules) and to fetch parameters [s].
 START_TIMEOUT_S = 30.0
 FETCH_TIMEOUT_S = 15.0
-#: Longest the demo (one 400 s episode at 20 times real time, then the baseline) may run [s].
+#: Longest the demo may run [s]: the baseline's episode, then the agent's streamed one
+#: (400 s of simulated time at 20 times real time: 20 s), each after its start-up.
 DEMO_TIMEOUT_S = 90.0
 #: MAV_TYPE_FIXED_WING (HEARTBEAT.type).
 FIXED_WING = 1
@@ -86,10 +91,7 @@ def test_mavproxy_against_the_demo(mavproxy: Path, tmp_path: Path) -> None:
     """``fdm-explorer demo --mavlink`` with MAVProxy as its ground station: MAVProxy detects
     vehicle 1:1, fetches every parameter, and its own tlog holds the vehicle's telemetry
     at the scenario's place on Earth."""
-    from fdm_explorer.config import load_aircraft, load_scenario
-    from fdm_explorer.mavlink.vehicle import OFFBOARD_TIMEOUT_S, vehicle_params
-
-    sc = load_scenario("explorer")  # the demo's task on the kinematic back end
+    sc = load_scenario(DEMO_SCENARIO["kinematic"])  # what demo flies by default
     speed = 20.0
     params = vehicle_params(sc, load_aircraft(sc.aircraft), "kinematic", speed=speed,
                             offboard_timeout_s=OFFBOARD_TIMEOUT_S)
