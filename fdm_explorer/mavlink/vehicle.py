@@ -56,6 +56,7 @@ import logging
 import math
 import re
 import select
+import socket
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -213,6 +214,12 @@ class Vehicle:
             self.origin = scenario.origin
         self._param_index = {p.name: k for k, p in enumerate(self.params)}
         mu = mavutil()
+        host = self.url.split(":")[1]
+        try:  # pymavlink would drop every frame to a host it cannot resolve, silently
+            socket.getaddrinfo(host, None)
+        except OSError as exc:
+            raise ValueError(f"--mavlink {self.url!r}: host {host!r} cannot be resolved "
+                             f"({exc.strerror or exc})") from None
         try:
             self.conn = mu.mavlink_connection(self.url, source_system=SYSTEM_ID,
                                               source_component=COMPONENT_ID,
