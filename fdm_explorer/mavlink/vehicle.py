@@ -89,6 +89,9 @@ GCS_TIMEOUT_S = 5.0
 #: Most work [s] and bytes one poll spends on input (the flood bound).
 INPUT_BUDGET_S = 0.002
 INPUT_BUDGET_BYTES = 65_536
+#: A sender's PARAM_REQUEST_LIST is answered at most once per this many seconds [wall
+#: clock]: each answer is one PARAM_VALUE per parameter, so a flood would amplify.
+PARAM_LIST_EVERY_S = 1.0
 #: The same STATUSTEXT (by reason) at most once per this many seconds [wall clock].
 STATUSTEXT_EVERY_S = 1.0
 #: Default offboard setpoint timeout [s, simulated].
@@ -448,9 +451,46 @@ class Vehicle:
                     self._read()
 
     def _read(self) -> None:
+        """Handle input for at most :data:`INPUT_BUDGET_S` (checked after each message,
+        so one always is) and :data:`INPUT_BUDGET_BYTES` (checked before each read: one
+        datagram more at most). What a datagram holds beyond the time budget stays in the
+        parser for the next poll; a frame cut short ends with its datagram. Unknown
+        message ids and repeated parameter-list requests are counted and dropped."""
         start = time.perf_counter()
         got = 0
-        while got < INPUT_BUDGET_BYTES and time.perf_counter() - start < INPUT_BUDGET_S:
+        lists = self.__dict__.setdefault("_list_answered", {})  # sender -> wall time [s]
+        while True:
+            while True:  # the messages in the parser (what the last read or poll left)
+                try:
+                    msg = self.mav.parse_char(b"")
+                except Exception:  # noqa: BLE001 (whatever pymavlink raises on garbage)
+                    self.bad_frames += 1
+                    self.bad_reasons["unparsable"] += 1
+                    self._reset_parser()
+                    msg = None
+                if msg is None:
+                    break
+                kind, now = msg.get_type(), time.monotonic()
+                sender = (msg.get_srcSystem(), msg.get_srcComponent())
+                if isinstance(msg, self.mav_mod.MAVLink_unknown):
+                    self.bad_frames += 1
+                    self.bad_reasons["unknown message id"] += 1
+                elif kind == "PARAM_REQUEST_LIST" \
+                        and now - lists.get(sender, -math.inf) < PARAM_LIST_EVERY_S:
+                    self.bad_reasons["PARAM_REQUEST_LIST repeated"] += 1  # no amplification
+                else:
+                    if kind == "PARAM_REQUEST_LIST":
+                        lists[sender] = now
+                    self._handle(msg)
+                if time.perf_counter() - start >= INPUT_BUDGET_S:
+                    return
+            if self._datagrams:  # one datagram is whole frames: a truncated one ends here
+                if self.mav.buf_len() > 0:
+                    self.bad_frames += 1
+                    self.bad_reasons["truncated frame"] += 1
+                self._reset_parser()
+            if got >= INPUT_BUDGET_BYTES:
+                return
             try:
                 data = self.conn.recv(INPUT_BUDGET_BYTES)
             except (OSError, ValueError):  # a peer gone (tcp): nothing to read
@@ -458,17 +498,8 @@ class Vehicle:
             if not data:
                 return
             got += len(data)
-            try:
-                msgs = self.mav.parse_buffer(bytearray(data)) or []
-            except Exception:  # noqa: BLE001 (whatever pymavlink raises on garbage)
-                msgs = []
-                self.bad_frames += 1
-                self.bad_reasons["unparsable"] += 1
-                self._reset_parser()
-            for msg in msgs:
-                self._handle(msg)
-            if self._datagrams:  # one datagram is whole frames: a truncated one ends here
-                self._reset_parser()
+            self.max_poll_bytes = max(getattr(self, "max_poll_bytes", 0), got)
+            self.mav.buf.extend(data)
 
     def _reset_parser(self) -> None:
         mav = self.mav
