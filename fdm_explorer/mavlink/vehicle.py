@@ -481,7 +481,13 @@ class Vehicle:
                 else:
                     if kind == "PARAM_REQUEST_LIST":
                         lists[sender] = now
-                    self._handle(msg)
+                    try:
+                        self._handle(msg)
+                    except Exception as exc:  # noqa: BLE001 (odd values: one line, no stop)
+                        self.bad_frames += 1
+                        self.bad_reasons[f"unhandled {kind}"] += 1
+                        self.statustext(f"{kind} not handled: {type(exc).__name__}: {exc}",
+                                        self.mav_mod.MAV_SEVERITY_ERROR, key=f"err-{kind}")
                 if time.perf_counter() - start >= INPUT_BUDGET_S:
                     return
             if self._datagrams:  # one datagram is whole frames: a truncated one ends here
