@@ -452,10 +452,11 @@ class Vehicle:
 
     def _read(self) -> None:
         """Handle input for at most :data:`INPUT_BUDGET_S` (checked after each message,
-        so one always is) and :data:`INPUT_BUDGET_BYTES` (checked before each read: one
-        datagram more at most). What a datagram holds beyond the time budget stays in the
-        parser for the next poll; a frame cut short ends with its datagram. Unknown
-        message ids and repeated parameter-list requests are counted and dropped."""
+        so one always is, and before each read but the first) and
+        :data:`INPUT_BUDGET_BYTES` (checked before each read: one datagram more at most).
+        What a datagram holds beyond the time budget stays in the parser for the next
+        poll; a frame cut short ends with its datagram. Unknown message ids and repeated
+        parameter-list requests are counted and dropped."""
         start = time.perf_counter()
         got = 0
         lists = self.__dict__.setdefault("_list_answered", {})  # sender -> wall time [s]
@@ -495,8 +496,9 @@ class Vehicle:
                     self.bad_frames += 1
                     self.bad_reasons["truncated frame"] += 1
                 self._reset_parser()
-            if got >= INPUT_BUDGET_BYTES:
-                return
+            if got >= INPUT_BUDGET_BYTES or (
+                    got and time.perf_counter() - start >= INPUT_BUDGET_S):
+                return  # (datagrams of no whole frame: time checked per datagram too)
             try:
                 data = self.conn.recv(INPUT_BUDGET_BYTES)
             except (OSError, ValueError):  # a peer gone (tcp): nothing to read
