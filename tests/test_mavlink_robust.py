@@ -138,11 +138,13 @@ def assert_same_episode(clean, metrics, traj) -> None:
 
 
 def assert_kept_streaming(gcs: Gcs, mark: int, setup) -> None:
-    """Telemetry arrived after the abuse started, up to the episode's last second."""
+    """Telemetry arrived after the abuse started, up to the episode's last second; no
+    handler raised."""
     sc, _ = setup
     after = [m for m in gcs.msgs[mark:] if m.get_type() == "GLOBAL_POSITION_INT"]
     assert after, "no telemetry after the abuse started"
     assert max(m.time_boot_ms for m in after) >= 1000 * (sc.episode.duration_s - 1.0)
+    assert not any("not handled" in m.text for m in gcs.of("STATUSTEXT"))  # no handler raised
 
 
 # ------------------------------------------------------------------ each abuse in an episode
@@ -401,8 +403,9 @@ def test_bytes_per_poll_bounded(link, monkeypatch):
 
 
 def test_time_budget_is_checked_per_message(link, monkeypatch):
-    """With no time budget, one poll handles one message: a datagram packed with frames
-    is worked off over several polls, in order, none lost; its cut tail is dropped."""
+    """With no time budget, one poll handles one message (or reads one datagram): a
+    datagram packed with frames is worked off over several polls, in order, none lost;
+    its cut tail is dropped."""
     gcs, v = link
     monkeypatch.setattr(vehicle_mod, "INPUT_BUDGET_S", 0.0)
     reqs = [read_req(k) for k in range(10)]
@@ -416,6 +419,12 @@ def test_time_budget_is_checked_per_message(link, monkeypatch):
     assert v.received["PARAM_REQUEST_READ"] == 11
     gcs.pump(0.5)
     assert [m.param_index for m in gcs.of("PARAM_VALUE")] == list(range(10)) + [11]
+    # datagrams holding no whole frame (no message to check the time after): one a poll
+    for k in range(5):
+        gcs.send_raw(read_req(k)[:-3])
+    for k in range(5):
+        v.poll()
+        assert v.bad_reasons["truncated frame"] == 2 + k
 
 
 def test_a_datagram_packed_with_list_requests_answers_one_list(link):
