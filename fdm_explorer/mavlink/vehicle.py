@@ -519,8 +519,9 @@ class Vehicle:
     def _handle(self, msg: Any) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
-            self.bad_frames += 1
-            self.bad_reasons[str(getattr(msg, "reason", "bad data"))] += 1
+            reason = str(getattr(msg, "reason", "bad data"))
+            self.bad_frames += 1  # keyed by the reason without its numbers: a few keys
+            self.bad_reasons[re.split(r"[\d:=.('\"]", reason, maxsplit=1)[0].strip()] += 1
             return
         if msg.get_srcSystem() == SYSTEM_ID and msg.get_srcComponent() == COMPONENT_ID:
             return  # our own frames (a looped-back link)
