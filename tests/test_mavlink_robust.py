@@ -166,6 +166,7 @@ def test_random_bytes(setup, link, clean):
     assert v.bad_frames >= sent[0] > 100  # every datagram counted (some hold several)
     assert v.bad_frames == sum(n for k, n in v.bad_reasons.items()
                                if k != "PARAM_REQUEST_LIST repeated")
+    assert len(v.bad_reasons) <= 10, list(v.bad_reasons)  # by kind, not one key a frame
 
 
 def test_truncated_frames_do_not_eat_the_next_datagram(setup, link, clean):
@@ -204,7 +205,7 @@ def test_wrong_crc(setup, link, clean):
     assert_same_episode(clean, metrics, traj)
     assert_kept_streaming(gcs, mark, setup)
     assert v.bad_frames == sent[0] and sum(v.received.values()) == 0
-    assert all("CRC" in k for k in v.bad_reasons)
+    assert list(v.bad_reasons) == ["invalid MAVLink CRC in msgID"]  # not one key a CRC
     assert not gcs.of("PARAM_VALUE") and not gcs.of("COMMAND_ACK")
 
 
