@@ -10,11 +10,16 @@ at full rate, to the vehicle's input port one of:
 - ``unknown-id``: valid MAVLink 2 frames of a message id not in the common dialect;
 - ``heartbeat``, ``param-list``, ``command``: valid HEARTBEAT, PARAM_REQUEST_LIST,
   COMMAND_LONG (an unsupported command), one per datagram;
-- ``packed-heartbeat``, ``packed-param-list``: 60 kB datagrams packed with those frames.
+- ``packed-heartbeat``, ``packed-param-list``: 60 kB datagrams packed with those frames;
+- ``elsewhere`` (the control): the ``heartbeat`` sender aimed at another socket nobody
+  reads, so the vehicle gets nothing: what the sender's CPU and the kernel's cost the
+  episode on this machine, not the vehicle's work.
 
 Prints per case the wall time of the episode and its ratio to the clean one (measured in
 the same run, before and after the others; their mean is the reference), the polls, the
-messages handled, the time spent in polls, the median and longest poll, the most bytes
+messages handled, the time spent in polls (wall clock, and the CPU time of the polls:
+the vehicle's own work, without the waits of a busy machine), the median and longest
+poll (wall clock; the budget is wall clock too), the most bytes
 read in one poll, whether the episode's metrics equal the clean one's, and the stated
 bound: at ``--speed max`` the input is polled once per agent step, each poll working at
 most ``INPUT_BUDGET_S`` plus one message (the budget is checked after each message) and
@@ -50,8 +55,8 @@ from fdm_explorer.mavlink import vehicle as vehicle_mod  # noqa: E402
 from fdm_explorer.mavlink.vehicle import Vehicle  # noqa: E402
 from fdm_explorer.policies import make_baseline  # noqa: E402
 
-CASES = ("random", "truncated", "bad-crc", "unknown-id", "heartbeat", "param-list",
-         "command", "packed-heartbeat", "packed-param-list")
+CASES = ("elsewhere", "random", "truncated", "bad-crc", "unknown-id", "heartbeat",
+         "param-list", "command", "packed-heartbeat", "packed-param-list")
 UNKNOWN_ID = 0xABCDE
 PACKED_BYTES = 60_000
 
@@ -70,7 +75,7 @@ def _datagrams(case: str, rng: random.Random) -> list[bytes]:
         if case == "random":
             out.append(rng.randbytes(rng.randint(1, 1400)))
             continue
-        msg = {"heartbeat": hb, "packed-heartbeat": hb, "param-list": plist,
+        msg = {"heartbeat": hb, "elsewhere": hb, "packed-heartbeat": hb, "param-list": plist,
                "packed-param-list": plist, "command": cmd}.get(case, read if k % 2 else cmd)
         buf = bytearray(msg.pack(mav))
         if case == "truncated":
@@ -111,16 +116,21 @@ def _episode(case: str | None, sc, prof) -> dict:
     v.poll()  # its first heartbeat: where its input port is
     _, addr = sink.recvfrom(65536)
     polls: list[float] = []
+    cpu = [0.0]
 
     def poller(timeout_s: float) -> None:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         v.poll(timeout_s)
         polls.append(time.perf_counter() - t)
+        cpu[0] += time.thread_time() - c
 
     proc, sent = None, mp.Value("q", 0)
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # the control's target
+    other.bind(("127.0.0.1", 0))
     if case is not None:
         ready = mp.Event()
-        proc = mp.Process(target=_send, args=(case, addr[1], sent, ready), daemon=True)
+        port = other.getsockname()[1] if case == "elsewhere" else addr[1]
+        proc = mp.Process(target=_send, args=(case, port, sent, ready), daemon=True)
         proc.start()
         ready.wait(30.0)
         time.sleep(0.2)  # the input socket full before the episode starts
@@ -136,10 +146,12 @@ def _episode(case: str | None, sc, prof) -> dict:
             proc.join()
         v.close()
         sink.close()
+        other.close()
+    handled = (sum(v.received.values()) + v.bad_frames
+               + v.bad_reasons["PARAM_REQUEST_LIST repeated"])
     return {"wall": wall, "polls": len(polls), "max_poll": max(polls),
-            "median_poll": sorted(polls)[len(polls) // 2],
-            "poll_s": sum(polls), "handled": sum(v.received.values()) + v.bad_frames
-            + v.bad_reasons["PARAM_REQUEST_LIST repeated"], "bad": v.bad_frames,
+            "median_poll": sorted(polls)[len(polls) // 2], "poll_s": sum(polls),
+            "poll_cpu_s": cpu[0], "handled": handled, "bad": v.bad_frames,
             "max_bytes": getattr(v, "max_poll_bytes", 0), "sent": sent.value,
             "metrics": metrics[0]}
 
@@ -170,12 +182,12 @@ def main() -> None:
           f"{first['polls']} polls; stated bound on the extra: polls x INPUT_BUDGET_S = "
           f"{bound:.2f} s (ratio <= {(ref + bound) / ref:.2f}x, plus one message a poll)")
     print(f"{'case':<18} {'wall s':>7} {'ratio':>6} {'extra s':>8} {'in polls s':>10} "
-          f"{'median ms':>9} {'max poll ms':>11} {'max poll B':>10} {'handled':>8} "
+          f"{'cpu s':>6} {'median ms':>9} {'max poll ms':>11} {'max poll B':>10} {'handled':>8} "
           f"{'bad':>7} {'sent':>9} {'same':>5}")
     for case, r in [("clean", first)] + rows:
         same = repr(r["metrics"]) == repr(first["metrics"])  # (NaN-safe)
         print(f"{case:<18} {r['wall']:7.2f} {r['wall'] / ref:6.2f} {r['wall'] - ref:8.2f} "
-              f"{r['poll_s']:10.2f} {r['median_poll'] * 1e3:9.2f} "
+              f"{r['poll_s']:10.2f} {r['poll_cpu_s']:6.2f} {r['median_poll'] * 1e3:9.2f} "
               f"{r['max_poll'] * 1e3:11.1f} {r['max_bytes']:10d} {r['handled']:8d} "
               f"{r['bad']:7d} {r['sent']:9d} {str(same):>5}")
 
