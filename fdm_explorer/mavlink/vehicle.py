@@ -92,8 +92,13 @@ GCS_TIMEOUT_S = 5.0
 #: Most work [s] and bytes one poll spends on input (the flood bound).
 INPUT_BUDGET_S = 0.002
 INPUT_BUDGET_BYTES = 65_536
+#: A sender's PARAM_REQUEST_LIST is answered at most once per this many seconds [wall
+#: clock]: each answer is one PARAM_VALUE per parameter, so a flood would amplify.
+PARAM_LIST_EVERY_S = 1.0
 #: The same STATUSTEXT (by reason) at most once per this many seconds [wall clock].
 STATUSTEXT_EVERY_S = 1.0
+#: Slowest pace ``SIM_SPEED`` may set (times real time; 0 is as fast as it goes).
+MIN_SPEED = 1e-3
 #: Default offboard setpoint timeout [s, simulated].
 OFFBOARD_TIMEOUT_S = 1.0
 #: The target's 24-bit ICAO address (a self-assigned, non-allocated one) and callsign.
@@ -242,6 +247,8 @@ class Vehicle:
         self.received: Counter[str] = Counter()
         self.bad_frames = 0
         self.send_errors = 0
+        self.max_poll_bytes = 0  # the most input bytes one poll read (the flood bound)
+        self._list_answered: dict[tuple[int, int], float] = {}  # sender -> wall time [s]
         self.bad_reasons: Counter[str] = Counter()
         self.rejected_setpoints = 0
         self.periods = dict(STREAM_PERIODS_S)
@@ -477,9 +484,54 @@ class Vehicle:
                     self._read()
 
     def _read(self) -> None:
+        """Handle input for at most :data:`INPUT_BUDGET_S` (checked after each message,
+        so one always is, and before each read but the first) and
+        :data:`INPUT_BUDGET_BYTES` (checked before each read: one datagram more at most).
+        What a datagram holds beyond the time budget stays in the parser for the next
+        poll; a frame cut short ends with its datagram. Unknown message ids and repeated
+        parameter-list requests are counted and dropped."""
         start = time.perf_counter()
         got = 0
-        while got < INPUT_BUDGET_BYTES and time.perf_counter() - start < INPUT_BUDGET_S:
+        lists = self._list_answered
+        while True:
+            while True:  # the messages in the parser (what the last read or poll left)
+                try:
+                    msg = self.mav.parse_char(b"")
+                except Exception:  # noqa: BLE001 (whatever pymavlink raises on garbage)
+                    self.bad_frames += 1
+                    self.bad_reasons["unparsable"] += 1
+                    self._reset_parser()
+                    msg = None
+                if msg is None:
+                    break
+                kind, now = msg.get_type(), time.monotonic()
+                sender = (msg.get_srcSystem(), msg.get_srcComponent())
+                if isinstance(msg, self.mav_mod.MAVLink_unknown):
+                    self.bad_frames += 1
+                    self.bad_reasons["unknown message id"] += 1
+                elif kind == "PARAM_REQUEST_LIST" \
+                        and now - lists.get(sender, -math.inf) < PARAM_LIST_EVERY_S:
+                    self.bad_reasons["PARAM_REQUEST_LIST repeated"] += 1  # no amplification
+                else:
+                    if kind == "PARAM_REQUEST_LIST":
+                        lists[sender] = now
+                    try:
+                        self._handle(msg)
+                    except Exception as exc:  # noqa: BLE001 (odd values: one line, no stop)
+                        self.bad_frames += 1
+                        self.bad_reasons[f"unhandled {kind}"] += 1
+                        self.statustext(f"{kind} not handled: {type(exc).__name__}: {exc}",
+                                        self.mav_mod.MAV_SEVERITY_ERROR, key=f"err-{kind}")
+                if time.perf_counter() - start >= INPUT_BUDGET_S:
+                    return
+            if self._datagrams:  # one datagram is whole frames: a truncated one ends here
+                if self.mav.buf_len() > 0:
+                    self.bad_frames += 1
+                    self.bad_reasons["truncated frame"] += 1
+                self._reset_parser()
+            if got >= INPUT_BUDGET_BYTES or (
+                    got and time.perf_counter() - start >= INPUT_BUDGET_S):
+                return  # (datagrams of no whole frame: time checked per datagram too)
             try:
                 data = self.conn.recv(INPUT_BUDGET_BYTES)
             except (OSError, ValueError):  # a peer gone (tcp): nothing to read
@@ -487,17 +539,8 @@ class Vehicle:
             if not data:
                 return
             got += len(data)
-            try:
-                msgs = self.mav.parse_buffer(bytearray(data)) or []
-            except Exception:  # noqa: BLE001 (whatever pymavlink raises on garbage)
-                msgs = []
-                self.bad_frames += 1
-                self.bad_reasons["unparsable"] += 1
-                self._reset_parser()
-            for msg in msgs:
-                self._handle(msg)
-            if self._datagrams:  # one datagram is whole frames: a truncated one ends here
-                self._reset_parser()
+            self.max_poll_bytes = max(self.max_poll_bytes, got)
+            self.mav.buf.extend(data)
 
     def _reset_parser(self) -> None:
         mav = self.mav
@@ -512,8 +555,8 @@ class Vehicle:
             reason = str(getattr(msg, "reason", "bad data"))
             if self.signing is not None and reason == SIGNATURE_DROPPED:
                 return  # unsigned, badly signed or replayed: counted by self.signing
-            self.bad_frames += 1
-            self.bad_reasons[reason] += 1
+            self.bad_frames += 1  # keyed by the reason without its numbers: a few keys
+            self.bad_reasons[re.split(r"[\d:=.('\"]", reason, maxsplit=1)[0].strip()] += 1
             return
         if msg.get_srcSystem() == SYSTEM_ID and msg.get_srcComponent() == COMPONENT_ID:
             return  # our own frames (a looped-back link)
@@ -585,8 +628,11 @@ class Vehicle:
         if p.read_only:
             self.statustext(f"{p.name} is read-only during a run",
                             self.mav_mod.MAV_SEVERITY_WARNING, key=f"param-ro-{p.name}")
-        elif not (math.isfinite(value) and p.lo <= value <= p.hi):
-            self.statustext(f"{p.name} = {value:g} refused: allowed {p.lo:g} to {p.hi:g}",
+        elif not (math.isfinite(value) and p.lo <= value <= p.hi) or (
+                p.name == "SIM_SPEED" and 0.0 < value < MIN_SPEED):
+            allowed = (f"0 or {MIN_SPEED:g} to {p.hi:g}" if p.name == "SIM_SPEED"
+                       else f"{p.lo:g} to {p.hi:g}")
+            self.statustext(f"{p.name} = {value:g} refused: allowed {allowed}",
                             self.mav_mod.MAV_SEVERITY_WARNING, key=f"param-range-{p.name}")
         else:
             p.value = value
