@@ -33,10 +33,12 @@ intervals, ``TIMESYNC``, an empty mission list (uploads refused), and ``COMMAND_
 ``MAV_RESULT_UNSUPPORTED`` for any other command. A ground station's heartbeat is noticed
 and logged; no listener at all is normal.
 
-Input is read when the run polls (:meth:`Vehicle.poll`): at most
-:data:`INPUT_BUDGET_S` of work and :data:`INPUT_BUDGET_BYTES` per poll, so garbage,
-floods, truncated frames, bad CRCs or unknown message ids cost a bounded time and are
-counted (``SYS_STATUS.errors_comm``), never raised.
+Input is read when the run polls (:meth:`Vehicle.poll`): per poll at most
+:data:`INPUT_BUDGET_S` of work plus the message in hand, and :data:`INPUT_BUDGET_BYTES`
+plus one datagram; what is left waits for the next poll. Garbage, floods, truncated
+frames, bad CRCs, unknown message ids and values no handler expects cost that bounded
+time and are counted (``SYS_STATUS.errors_comm``), never raised; a parameter list is
+answered at most once per :data:`PARAM_LIST_EVERY_S` per sender (no amplification).
 
 Offboard (``offboard=True``): ``SET_POSITION_TARGET_LOCAL_NED`` in ``MAV_FRAME_LOCAL_NED``
 whose ``type_mask`` uses all three acceleration fields (and not as a force) sets the
