@@ -426,3 +426,30 @@ def test_mavlink2_even_after_pymavlink_was_imported_for_mavlink1(gcs):
     subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=60)
     hb = gcs.wait_for("HEARTBEAT", 5.0)
     assert hb is not None and gcs.frames[0][0] == 0xFD
+
+
+def test_ctrl_c_during_a_live_run_keeps_the_tlog(gcs, tmp_path):
+    """Ctrl-C while streaming at real time: exit status 130 with one line, and the tlog
+    holds what was sent, the standby heartbeat of the close last."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    tlog = tmp_path / "cut.tlog"
+    proc = subprocess.Popen([str(CONSOLE), "evaluate", "--policy", "pursuit", "--episodes",
+                             "1", "--mavlink", gcs.url, "--tlog", str(tlog)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=tmp_path, preexec_fn=_default_sigint)
+    try:
+        assert gcs.wait_for("GLOBAL_POSITION_INT", timeout_s=60.0) is not None
+        gcs.pump(1.0)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "fdm-explorer: interrupted"
+    msgs = read_tlog(tlog)
+    assert len([m for m in msgs if m.get_type() == "GLOBAL_POSITION_INT"]) >= 5
+    last = msgs[-1]
+    assert last.get_type() == "HEARTBEAT" and last.system_status == gcs.mod.MAV_STATE_STANDBY
