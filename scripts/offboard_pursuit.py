@@ -81,13 +81,15 @@ def adsb_to_ned(lat_deg: float, lon_deg: float, alt_m: float, home: tuple[float,
                 ) -> np.ndarray:
     """A WGS-84 position -> the vehicle's local NED [m] about ``home`` ``(lat_deg, lon_deg,
     alt_m)``: north/east of the ground point (pymap3d, at the home's ellipsoid height)
-    and down = home altitude - altitude, the inverse of the vehicle's map frame
-    (``fdm_explorer.geometry.map_to_geodetic`` with x east, y north, h up)."""
-    import pymap3d
+    and down = home altitude - altitude: the vehicle's own map frame
+    (:func:`fdm_explorer.geometry.geodetic_to_map`, x east, y north, h up) as NED."""
+    from fdm_explorer.config import OriginConfig
+    from fdm_explorer.geometry import geodetic_to_map
 
     lat0, lon0, alt0 = home
-    n, e, _ = pymap3d.geodetic2ned(lat_deg, lon_deg, alt0, lat0, lon0, alt0)
-    return np.array([float(n), float(e), alt0 - alt_m])
+    x, y, h = geodetic_to_map(lat_deg, lon_deg, alt_m,
+                              OriginConfig(lat_deg=lat0, lon_deg=lon0, ground_alt_m=alt0))
+    return np.array([float(y), float(x), -float(h)])
 
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:

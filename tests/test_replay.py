@@ -103,5 +103,5 @@ def test_a_log_without_the_vehicle_is_refused(tmp_path):
         load_recording(path)
     empty = tmp_path / "empty.tlog"
     empty.write_bytes(b"")
-    with pytest.raises(ValueError, match="nothing to replay"):
+    with pytest.raises(ValueError, match="no MAVLink message"):
         load_recording(empty)

@@ -25,7 +25,7 @@ from typing import Any
 from fdm_explorer.config import OriginConfig
 from fdm_explorer.geometry import geodetic_to_map
 from fdm_explorer.live import Pacer
-from fdm_explorer.mavlink import mavutil
+from fdm_explorer.mavlink.tlog import read_tlog
 from fdm_explorer.mavlink.vehicle import COMPONENT_ID, STREAM_PERIODS_S, SYSTEM_ID, Param
 from fdm_explorer.telemetry import Sample
 
@@ -61,16 +61,10 @@ def load_recording(path: str | Path) -> Recording:
         raise ValueError(f"tlog {str(path)!r}: name a .tlog file (MAVLink frames, each after "
                          "an 8-byte timestamp)")
     rec = Recording(p)
-    try:
-        log = mavutil().mavlink_connection(str(p), robust_parsing=True)
-    except Exception as exc:  # noqa: BLE001 (whatever pymavlink raises: one line)
-        raise ValueError(f"tlog {str(path)!r} cannot be read ({exc})") from None
     t0: float | None = None
     try:
-        while (msg := log.recv_msg()) is not None:
+        for ts_us, msg in read_tlog(p):
             kind = msg.get_type()
-            if kind == "BAD_DATA":
-                continue
             if (msg.get_srcSystem(), msg.get_srcComponent()) != (SYSTEM_ID, COMPONENT_ID):
                 rec.others += 1
                 continue
@@ -84,11 +78,10 @@ def load_recording(path: str | Path) -> Recording:
             if kind not in REPLAYED:
                 rec.others += 1
                 continue
-            ts = float(getattr(msg, "_timestamp", 0.0))
-            t0 = ts if t0 is None else t0
-            rec.items.append((max(0.0, ts - t0), msg))
-    finally:
-        log.close()
+            t0 = ts_us if t0 is None else t0
+            rec.items.append((max(0.0, (ts_us - t0) * 1e-6), msg))
+    except OSError as exc:  # (not a tlog at all: read_tlog's one-line ValueError)
+        raise ValueError(f"tlog {str(path)!r} cannot be read ({exc})") from None
     if not any(m.get_type() == "GLOBAL_POSITION_INT" for _, m in rec.items):
         raise ValueError(f"tlog {str(path)!r} holds no GLOBAL_POSITION_INT from system "
                          f"{SYSTEM_ID} component {COMPONENT_ID}: nothing to replay")
