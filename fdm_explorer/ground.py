@@ -67,7 +67,6 @@ class GroundTools:
         self.vehicle: Any = None
         self.acmi: Any = None
         self.stream: LiveStream | None = None
-        self.offboard = offboard
         if mavlink is None and acmi is None:
             if speed is not None:
                 raise ValueError("--speed paces a live run: give --mavlink URL or --acmi PATH")

@@ -437,3 +437,14 @@ def test_script_flies_a_live_demo_closer_than_doing_nothing(tmp_path):
     zero = type("Zero", (), {"name": "zero", "act": lambda self, obs: np.zeros((1, 3))})()
     eps, _ = run_episodes(zero, sc, prof, "kinematic", 1, SEED)
     assert final_demo < eps[0]["final_distance_m"] - 2000.0, (demo.stdout, demo.stderr, out)
+
+
+def test_a_setpoint_asking_for_position_too_flies_only_its_acceleration():
+    """A type_mask that uses position and velocity as well: accepted, only the
+    acceleration flown, and the vehicle says once that the other fields are not flown."""
+    want_ned = (0.0, 0.0, -3.0)  # climb
+    tr, gcs = fly(lambda k, g: [setpoint(g, want_ned, mask=0)] if k >= 1 else [])
+    acc = np.asarray(tr.accel_enu)
+    np.testing.assert_allclose(acc[2:, 2], 3.0, atol=0.05)  # (v_max trims a speed-up)
+    said = [t for t in texts(gcs) if "position, velocity and yaw fields are not flown" in t]
+    assert len(said) == 1

@@ -766,8 +766,12 @@ class Vehicle:
             self.rejected_setpoints += 1
             self.statustext(f"setpoint rejected: {why}", warn, key=f"sp-{why[:12]}")
             return
-        other = 0b110000111111 & ~acc_bits & ~mav.POSITION_TARGET_TYPEMASK_FORCE_SET
-        if (~mask & other) and not self._warned_fields:
+        other = (mav.POSITION_TARGET_TYPEMASK_X_IGNORE | mav.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                 | mav.POSITION_TARGET_TYPEMASK_Z_IGNORE | mav.POSITION_TARGET_TYPEMASK_VX_IGNORE
+                 | mav.POSITION_TARGET_TYPEMASK_VY_IGNORE | mav.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+                 | mav.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+                 | mav.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+        if (~mask & other) and not self._warned_fields:  # fields it asks for, not flown
             self._warned_fields = True
             self.statustext("setpoint: position, velocity and yaw fields are not flown, "
                             "only the acceleration", warn)
