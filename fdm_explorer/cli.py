@@ -291,57 +291,25 @@ def _evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    import math
-
-    from fdm_explorer.live import check_speed
-    from fdm_explorer.mavlink.replay import load_recording, replay, replay_params
+    from fdm_explorer.ground import GroundTools
+    from fdm_explorer.mavlink.replay import load_recording, replay
 
     if args.mavlink is None and args.acmi is None:
         raise ValueError("replay needs --mavlink URL (stream it) or --acmi PATH (write it "
                          "for Tacview), or both")
-    for flag, value in (("--tlog", args.tlog), ("--signing-key", args.signing_key)):
-        if value is not None and args.mavlink is None:
-            raise ValueError(f"{flag} needs --mavlink URL (the link it belongs to)")
-    speed = (1.0 if args.mavlink is not None else math.inf) if args.speed is None \
-        else check_speed(args.speed)
+    GroundTools.check_flags(args.mavlink, args.tlog, args.signing_key)  # before the log
     for flag, key in (("--tlog", "tlog"), ("--acmi", "acmi")):
-        if getattr(args, key) is not None:
-            out = check_output(getattr(args, key), flag)
-            if out.resolve() == Path(args.tlog_in).resolve():
-                raise ValueError(f"{flag} {getattr(args, key)!r} is the log being replayed")
+        out = getattr(args, key)
+        if out is not None and Path(out).resolve() == Path(args.tlog_in).resolve():
+            raise ValueError(f"{flag} {out!r} is the log being replayed")
     rec = load_recording(args.tlog_in)
-    vehicle = acmi = None
-    try:
-        if args.mavlink is not None:
-            from fdm_explorer.mavlink.vehicle import Vehicle, check_url
-
-            check_url(args.mavlink)
-            key = None
-            if args.signing_key is not None:
-                from fdm_explorer.mavlink.signing import load_signing_key
-
-                key = load_signing_key(args.signing_key)
-            vehicle = Vehicle(args.mavlink, None, None, "replay", tlog=args.tlog,
-                              signing_key=key, params=replay_params(rec, speed),
-                              origin=rec.origin, speed=speed,
-                              on_log=lambda text: _say(text, prefix="mavlink"))
-        if args.acmi is not None:
-            from fdm_explorer.acmi import AcmiRecorder
-
-            acmi = AcmiRecorder(args.acmi, title=f"fdm-explorer replay of "
-                                                 f"{Path(args.tlog_in).name}")
-        done = replay(rec, vehicle=vehicle, acmi=acmi, speed=speed)
-    finally:
-        if vehicle is not None:
-            vehicle.close()
-        if acmi is not None:
-            acmi.close()
+    with _ground_tools(args, None, None, "replay", replay_of=rec,
+                       title=f"fdm-explorer replay of {Path(args.tlog_in).name}") as ground:
+        done = replay(rec, vehicle=ground.vehicle, acmi=ground.acmi, speed=ground.pace)
     print(f"replayed {args.tlog_in}: {done['episodes']} episodes, {done['sim_s']:.1f} s "
           f"recorded in {done['wall_s']:.1f} s")
-    if vehicle is not None:
-        print(f"mavlink: {vehicle.summary()}")
-    if acmi is not None:
-        print(f"tacview recording: {args.acmi}")
+    for line in ground.summary():
+        print(line)
     return 0
 
 
@@ -802,9 +770,10 @@ def _say_live(episodes: int, sc: Scenario, ground: Any) -> None:
          prefix="live")
 
 
-def _ground_tools(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile,
-                  dynamics: str) -> Any:
-    """The :class:`~fdm_explorer.ground.GroundTools` of the options (paths checked first)."""
+def _ground_tools(args: argparse.Namespace, sc: Scenario | None,
+                  prof: AircraftProfile | None, dynamics: str, **more: Any) -> Any:
+    """The :class:`~fdm_explorer.ground.GroundTools` of the options (paths checked first;
+    ``more``: the replay's)."""
     from fdm_explorer.ground import GroundTools
 
     for flag, key in (("--tlog", "tlog"), ("--acmi", "acmi")):
@@ -814,7 +783,7 @@ def _ground_tools(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile,
                        signing_key=args.signing_key, offboard=getattr(args, "offboard", False),
                        offboard_timeout_s=getattr(args, "offboard_timeout", None),
                        acmi=args.acmi, speed=args.speed,
-                       on_log=lambda text: _say(text, prefix="mavlink"))
+                       on_log=lambda text: _say(text, prefix="mavlink"), **more)
 
 
 def build_parser() -> argparse.ArgumentParser:

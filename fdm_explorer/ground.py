@@ -48,22 +48,23 @@ class GroundTools:
         speed: times real time, ``math.inf`` for as fast as it goes; None: 1 with
             ``mavlink``, else ``inf``.
         what: what flies, in words (episode messages).
+        replay_of: a :class:`~fdm_explorer.mavlink.replay.Recording` (``fdm-explorer
+            replay``; scenario and profile None): the vehicle takes the log's parameters
+            and home, and no stream is built (the replay paces itself at :attr:`pace`).
+        title: the Tacview recording's title.
     """
 
-    def __init__(self, scenario: Scenario, profile: AircraftProfile, dynamics: str, *,
-                 mavlink: str | None = None, tlog: str | Path | None = None,
+    def __init__(self, scenario: Scenario | None, profile: AircraftProfile | None,
+                 dynamics: str, *, mavlink: str | None = None, tlog: str | Path | None = None,
                  signing_key: str | Path | None = None, offboard: bool = False,
                  offboard_timeout_s: float | None = None, acmi: str | Path | None = None,
                  speed: float | str | None = None, what: str = "",
-                 on_log: Callable[[str], None] | None = None) -> None:
-        for flag, value in (("--tlog", tlog), ("--signing-key", signing_key),
-                            ("--offboard", offboard or None)):
-            if value is not None and mavlink is None:
-                raise ValueError(f"{flag} needs --mavlink URL (the link it belongs to)")
-        if offboard_timeout_s is not None and not offboard:
-            raise ValueError("--offboard-timeout needs --offboard")
+                 on_log: Callable[[str], None] | None = None,
+                 replay_of: Any = None, title: str | None = None) -> None:
+        self.check_flags(mavlink, tlog, signing_key, offboard, offboard_timeout_s)
         pace = (1.0 if mavlink is not None else math.inf) if speed is None \
             else check_speed(speed)
+        self.pace = pace
         self.vehicle: Any = None
         self.acmi: Any = None
         self.stream: LiveStream | None = None
@@ -84,23 +85,42 @@ class GroundTools:
                 from fdm_explorer.mavlink.signing import load_signing_key
 
                 key = load_signing_key(signing_key)
+        recorded: dict[str, Any] = {}
+        if replay_of is not None:  # a log's parameters and home stand for the scenario's
+            from fdm_explorer.mavlink.replay import replay_params
+
+            recorded = {"params": replay_params(replay_of, pace), "origin": replay_of.origin}
         try:  # everything is checked: open them
             if mavlink is not None:
                 self.vehicle = Vehicle(mavlink, scenario, profile, dynamics, tlog=tlog,
                                        signing_key=key, offboard=offboard, speed=pace,
-                                       offboard_timeout_s=timeout, on_log=on_log)
+                                       offboard_timeout_s=timeout, on_log=on_log, **recorded)
             if acmi is not None:
                 from fdm_explorer.acmi import AcmiRecorder
 
-                self.acmi = AcmiRecorder(acmi, title=f"fdm-explorer {scenario.name}")
+                name = scenario.name if scenario is not None else "replay"
+                self.acmi = AcmiRecorder(acmi, title=title or f"fdm-explorer {name}")
         except BaseException:
             self.close()
             raise
+        if scenario is None:  # a replay paces itself (fdm_explorer.mavlink.replay)
+            return
         sinks = [s for s in (self.vehicle, self.acmi) if s is not None]
         self.stream = LiveStream(scenario, sinks, speed=pace, what=what,
                                  poller=self.vehicle.poll if self.vehicle else None)
         if self.vehicle is not None:
             self.vehicle.on_speed = self._set_speed
+
+    @staticmethod
+    def check_flags(mavlink: str | None, tlog: Any = None, signing_key: Any = None,
+                    offboard: bool = False, offboard_timeout_s: float | None = None) -> None:
+        """One-line ``ValueError`` for an option without the one it needs."""
+        for flag, value in (("--tlog", tlog), ("--signing-key", signing_key),
+                            ("--offboard", offboard or None)):
+            if value is not None and mavlink is None:
+                raise ValueError(f"{flag} needs --mavlink URL (the link it belongs to)")
+        if offboard_timeout_s is not None and not offboard:
+            raise ValueError("--offboard-timeout needs --offboard")
 
     def _set_speed(self, value: float) -> None:
         assert self.stream is not None

@@ -148,7 +148,7 @@ class LiveStream:
             sink.begin_episode(episode, self.scenario, self.what)
         self._next_tick_s = 0.0
         self._emit_until(0.0)
-        self.pacer.poll()  # what a peer sent before the start counts for the first step
+        self.pacer.poll()  # input read now (after the sinks' start) counts for the first step
 
     def after_step(self, sim: Any) -> None:
         """``sim`` has stepped once: show the cycle just flown."""
