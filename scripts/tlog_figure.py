@@ -31,6 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from fdm_explorer.cli import _int_in  # noqa: E402
 from fdm_explorer.config import OriginConfig  # noqa: E402
 from fdm_explorer.geometry import geodetic_to_map  # noqa: E402
 from fdm_explorer.mavlink.tlog import tlog_tracks  # noqa: E402
@@ -184,16 +185,6 @@ def _positive_s(text: str) -> float:
     return value
 
 
-def _byte(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 0 <= value <= 255:
-        raise argparse.ArgumentTypeError(f"{value} is out of range [0, 255]")
-    return value
-
-
 def check_out(out: Path) -> None:
     """One-line ``ValueError`` unless matplotlib can write a figure to ``out``."""
     from matplotlib.figure import Figure
@@ -232,8 +223,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--arrow-s", type=_positive_s, default=None, metavar="S",
                         help="seconds between heading arrows (default: about "
                              f"{AUTO_ARROWS} per track, a round number)")
-    parser.add_argument("--system", type=_byte, default=1, help="the vehicle's system id")
-    parser.add_argument("--component", type=_byte, default=1,
+    parser.add_argument("--system", type=_int_in(0, 255), default=1, help="the vehicle's system id")
+    parser.add_argument("--component", type=_int_in(0, 255), default=1,
                         help="the vehicle's component id")
     parser.add_argument("--dpi", type=_positive_s, default=120.0, help="figure resolution")
     args = parser.parse_args(argv)
