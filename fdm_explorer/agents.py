@@ -213,6 +213,36 @@ class AgentPolicy:
         return self.act(obs), None
 
 
+#: The task settings of a training run that say where its agent flies (``TrainConfig``
+#: names; ``cycle_s`` is the CLI's ``--tau``).
+TASK_KEYS = ("dynamics", "scenario", "level", "target", "boundary", "aircraft", "cycle_s")
+
+
+def trained_task(path: str | Path) -> tuple[dict[str, Any], Path] | None:
+    """The task the model file ``path`` was trained on and the file that says so, or None.
+
+    Read from beside the model, without loading it: a shipped agent's report
+    ``<stem>.json`` (its ``config``), else the run directory's ``config.toml`` (the
+    model's folder, or the run of a ``checkpoints/step-<T>/model.zip``). Only the
+    :data:`TASK_KEYS` that are set are returned (a ``None`` target is the scenario's).
+    """
+    import tomllib
+
+    model = Path(path)
+    report = model.with_suffix(".json")
+    candidates: list[tuple[Path, Any]] = [(report, lambda t: json.loads(t).get("config"))]
+    for run in (model.parent, model.parent.parent.parent):
+        candidates.append((run / "config.toml", tomllib.loads))
+    for where, parse in candidates:
+        try:
+            table = parse(where.read_text())
+        except (OSError, ValueError, AttributeError):
+            continue
+        if isinstance(table, dict) and table.get("scenario"):
+            return {k: table[k] for k in TASK_KEYS if table.get(k) is not None}, where
+    return None
+
+
 def shipped_agent_path(dynamics: str = "kinematic", level: int = 3) -> Path:
     """Path of the shipped agent ``data/agents/sac-<dynamics>-level<level>.zip``; a
     one-line ``ValueError`` listing the shipped agents if it is not there."""

@@ -41,6 +41,9 @@ from fdm_explorer.config import (
 #: The best guidance baseline: ``demo`` flies it beside the shipped agent (alone where no
 #: agent ships), ``compare-dynamics`` draws it.
 DEMO_POLICY = "pursuit-speed"
+#: The guidance baseline ``demo`` flies beside the agent, per back end: the strongest fair
+#: one of each back end's task (under clip ``pursuit-bound`` is ``pursuit-speed``).
+DEMO_BASELINE = {"kinematic": DEMO_POLICY, "jsbsim": "pursuit-bound"}
 #: Most episodes one command flies per policy and back end.
 MAX_EPISODES = 100_000
 #: Most agent steps (episodes x steps per episode) one policy may take on each back end:
@@ -251,6 +254,7 @@ def _evaluate_one(args: argparse.Namespace, name: str, model_path: str | None,
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    _apply_model_task(args)
     if args.mavlink is None and args.acmi is None and not args.offboard:
         if (args.tlog, args.signing_key, args.speed, args.offboard_timeout) != (None,) * 4:
             _ground_tools(args, *_resolve(args, args.dynamics), args.dynamics)  # says why
@@ -316,6 +320,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _cmd_baselines(args: argparse.Namespace) -> int:
     from fdm_explorer.policies import BASELINES
 
+    _apply_model_task(args)
     out = _evaluate_all(args, BASELINES, args.model)
     if args.json:
         print(json.dumps(out))
@@ -372,8 +377,9 @@ def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure:
         flown.append(("offboard", ground.policy()))
     elif agent_path is not None:
         flown.append((agent_path.stem, agent))
+    baseline = DEMO_BASELINE[args.dynamics]
     if not args.offboard:
-        flown.append((DEMO_POLICY, make_baseline(DEMO_POLICY, sc, prof, seed=args.seed)))
+        flown.append((baseline, make_baseline(baseline, sc, prof, seed=args.seed)))
     live = ground.stream is not None
     ground.set_what(f"{flown[0][0]} on {args.dynamics}")
     t0 = time.perf_counter()
@@ -395,10 +401,10 @@ def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure:
         results[k] = (s, (f"UCAV ({name})", trajs[0]))
     summaries = [results[k][0] for k in range(len(flown))]
     firsts = [results[k][1] for k in range(len(flown))]
-    what = (f"trained agent {agent_path} beside the best guidance baseline, {DEMO_POLICY}"
+    what = (f"trained agent {agent_path} beside the best guidance baseline, {baseline}"
             if agent_path is not None else
             "the acceleration setpoints of a MAVLink peer (offboard)" if args.offboard else
-            f"policy {DEMO_POLICY} (no trained agent ships for the {args.dynamics} back end "
+            f"policy {baseline} (no trained agent ships for the {args.dynamics} back end "
             f"at level {sc.episode.level})")
     if live:
         what += f"; {flown[0][0]} streamed"
@@ -492,7 +498,7 @@ TRAIN_FLAGS = {"dynamics": "dynamics", "level": "level", "target": "target",
                "tau": "cycle_s", "seed": "seed", "steps": "steps", "n_envs": "n_envs",
                "eval_every": "eval_every", "eval_episodes": "eval_episodes",
                "checkpoint_every": "checkpoint_every", "stop_tracking": "stop_tracking",
-               "workers": "workers", "init_model": "init_model"}
+               "workers": "workers", "init_model": "init_model", "select_on": "select_on"}
 
 
 def _train_config(args: argparse.Namespace) -> Any:
@@ -671,6 +677,47 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _model_task_default(p: argparse.ArgumentParser) -> None:
+    """``--scenario`` of a command with ``--model``: the task the model was trained on."""
+    for action in p._actions:
+        if action.dest == "scenario":
+            action.default = None
+            action.help = ("scenario name (in fdm_explorer/scenarios) or path to a scenario "
+                           "TOML file (default: with --model, the task the agent was trained "
+                           "on, read from its report or run directory; else explorer)")
+
+
+def _apply_model_task(args: argparse.Namespace) -> None:
+    """Fill the scenario options left out from the task ``--model`` was trained on
+    (:func:`~fdm_explorer.agents.trained_task`; a note on stderr says so), else the
+    shipped scenario. Named options always win; the aircraft is the model's only on the
+    back end it was trained on."""
+    model = getattr(args, "model", None)
+    if args.scenario is not None or model is None:
+        args.scenario = args.scenario or "explorer"
+        return
+    from fdm_explorer.agents import trained_task
+
+    found = trained_task(model)
+    if found is None:
+        args.scenario = "explorer"
+        return
+    task, where = found
+    used = []
+    for key, dest in (("scenario", "scenario"), ("level", "level"), ("target", "target"),
+                      ("boundary", "boundary"), ("cycle_s", "tau"), ("aircraft", "aircraft")):
+        if key not in task or getattr(args, dest, None) is not None:
+            continue
+        if key in ("aircraft", "boundary") and task.get("dynamics") != args.dynamics:
+            continue
+        setattr(args, dest, task[key])
+        used.append(f"{'--tau' if dest == 'tau' else '--' + dest} {task[key]}")
+    if used:
+        print(f"fdm-explorer: {model} flies the task it was trained on ({where}): "
+              f"{' '.join(used)} (name any of them to fly another)", file=sys.stderr)
+    args.scenario = args.scenario or "explorer"
+
+
 def _scenario_options(p: argparse.ArgumentParser, ex: Scenario, *, episodes: int,
                       dynamics: bool = True, boundary_default: str | None = None,
                       aircraft_default: str | None = None) -> None:
@@ -809,8 +856,8 @@ def build_parser() -> argparse.ArgumentParser:
                               formatter_class=fmt, allow_abbrev=False)
 
     p = add("demo", "fly the shipped SAC agent of the level beside the best guidance "
-                    f"baseline ({DEMO_POLICY}) on the same episodes, print their metrics "
-                    "and draw episode 0")
+                    "baseline (" + ", ".join(f"{v} on {k}" for k, v in DEMO_BASELINE.items())
+                    + ") on the same episodes, print their metrics and draw episode 0")
     _scenario_options(p, ex, episodes=20)
     for action in p._actions:  # demo: each back end's own task by default
         if action.dest == "scenario":
@@ -844,6 +891,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fly the acceleration setpoints of a MAVLink peer instead (needs "
                           "--mavlink; no default: give --policy, --model or --offboard)")
     _scenario_options(p, ex, episodes=100)
+    _model_task_default(p)
     _workers_option(p)
     p.add_argument("--json", action="store_true",
                    help="print one JSON object instead of the table (default: off)")
@@ -852,6 +900,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("baselines", "evaluate every guidance policy, side by side")
     _scenario_options(p, ex, episodes=1000)
+    _model_task_default(p)
     _workers_option(p)
     p.add_argument("--model", metavar="PATH", default=None,
                    help="also fly this trained SAC agent (model .zip) on the same episodes, "
@@ -1016,7 +1065,7 @@ def _reproduce_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
 
 
 def _train_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
-    from fdm_explorer.train import TrainConfig
+    from fdm_explorer.train import SELECT_ON, TrainConfig
 
     d = TrainConfig()
     p.add_argument("--dynamics", choices=DYNAMICS, default=None,
@@ -1057,6 +1106,11 @@ def _train_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
     p.add_argument("--stop-tracking", type=float, default=None, metavar="RATE",
                    help="stop once a held-out evaluation reaches this tracking-success rate "
                         "(default: train all --steps)")
+    p.add_argument("--select-on", default=None, choices=tuple(SELECT_ON),
+                   help="what picks best_model.zip among the held-out evaluations, compared "
+                        "first (then tracking success, MAR): "
+                        + ", ".join(f"{k} ({v[0]})" for k, v in SELECT_ON.items())
+                        + f" (default: {d.select_on})")
     p.add_argument("--init-model", default=None, metavar="PATH",
                    help="fine-tune: start from this trained SAC model .zip (networks, their "
                         "optimiser states, entropy coefficient; its warm-up flies that "

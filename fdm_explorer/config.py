@@ -50,7 +50,7 @@ MAX_EPISODE_STEPS = 1_000_000
 LEVELS = ("1", "2", "3", "4")
 #: Longest operating cycle [s].
 MAX_TAU_S = 60.0
-TARGET_MODELS = ("random", "straight", "weave", "evasive")
+TARGET_MODELS = ("random", "straight", "weave", "evasive", "random-aircraft")
 #: Observation layouts (:mod:`fdm_explorer.task`): the paper's 12 values, or those plus the
 #: aircraft state a 6-DoF airframe needs.
 OBSERVATIONS = ("paper", "aircraft")
@@ -431,6 +431,9 @@ class TargetConfig:
     weave_period_s: float = _spec(0.0, 1e4, lo_open=True, default=40.0)
     weave_amplitude: float = _spec(0.0, 1.0, default=0.5)
     evasive_gain: float = _spec(0.0, 100.0, default=3.0)
+    # random-aircraft: the room it keeps from the map's faces (fdm_explorer/targets.py)
+    face_margin_m: float = _spec(0.0, 1e5, default=800.0)
+    face_hysteresis_m: float = _spec(0.0, 1e5, default=300.0)
 
 
 @dataclass(frozen=True)
@@ -474,6 +477,22 @@ class Scenario:
             raise ValueError(f"{where} episode.capture_distance_m = {ep.capture_distance_m:g} "
                              f"must be < the map's diagonal {m.diagonal_m:.0f} m (map.half_width_m"
                              ", h_min_m, h_max_m): every start would be a capture")
+        if tg.model == "random-aircraft":
+            lat = G_MPS2 * math.sqrt(tg.n_f**2 - 1.0)
+            radius = tg.speed_mps**2 / lat
+            room = 2.0 * radius + tg.face_margin_m + 2.0 * tg.speed_mps * ep.cycle_s \
+                + tg.face_hysteresis_m
+            if room >= m.half_width_m:
+                raise ValueError(
+                    f"{where} the random-aircraft target needs map.half_width_m > {room:.0f} m "
+                    f"(two turn radii {radius:.0f} m at target.speed_mps = {tg.speed_mps:g} "
+                    f"and n_f = {tg.n_f:g}, plus face_margin_m, 2 cycles of travel and "
+                    f"face_hysteresis_m), got {m.half_width_m:g} m")
+            if 2.0 * tg.face_margin_m >= m.h_max_m - m.h_min_m:
+                raise ValueError(
+                    f"{where} target.face_margin_m = {tg.face_margin_m:g} must be under half "
+                    f"the altitude band ({0.5 * (m.h_max_m - m.h_min_m):g} m): the "
+                    "random-aircraft target keeps that far from the floor and the ceiling")
         if tg.model == "weave" and tg.weave_period_s < 2.0 * ep.cycle_s:
             raise ValueError(f"{where} target.weave_period_s = {tg.weave_period_s:g} must be >= "
                              f"2 cycles (2 tau = {2.0 * ep.cycle_s:g} s) or the weave is "

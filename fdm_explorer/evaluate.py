@@ -132,7 +132,7 @@ def initial_states(scenario: Scenario, profile: AircraftProfile, episodes: int,
     sim = TrackingSim(scenario, profile, "kinematic", 1)
     rng = np.random.default_rng(seed)
     u_pos, u_vel = sim.initial_states(rng, episodes, profile.start_speed_mps)
-    t_pos, t_vel = sim.initial_states(rng, episodes, sim.target.speed_mps)
+    t_pos, t_vel = sim.target_initial_states(rng, episodes)
     return {"ucav_pos": u_pos, "ucav_vel": u_vel, "target_pos": t_pos, "target_vel": t_vel}
 
 

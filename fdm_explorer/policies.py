@@ -34,6 +34,22 @@ baselines are references, not a solution of the bounded task.
   time to go, at most 10 s ahead) that also regulates speed: it flies at the target's
   speed plus a term proportional to the distance beyond 30 % of the capture distance,
   so it settles on the target instead of overshooting it.
+- ``pursuit-bound``: ``pursuit-speed`` that knows the map (the strongest fair baseline of
+  the bounded F-16 task). Each cycle it predicts its two level escape turns at the
+  load factor it can sustain (``n_f - sustain_margin_g``: radius ``v^2 / (g sqrt(n^2 -
+  1))``, levelling off first, each flown until it heads at the map's centre; the target
+  model's own prediction, :func:`~fdm_explorer.targets.escape_clearances`) and their
+  least clearance ``C`` from the side faces, after flying straight on for the airframe's
+  response lag (the twin's fitted lag, else ``response_lag_s``). Below ``blend_start_m`` (plus two cycles of
+  travel) it blends its pursuit command toward the better turn, all the way at
+  ``blend_full_m``; the turn's side follows the pursuit's own turn when both clear
+  alike. It levels off (then climbs or descends away) when a pull-out at that load
+  factor would end within ``vertical_margin_m`` of the floor or the ceiling, and it
+  holds its speed to at most ``cruise_speed_mps`` (blending down to the target's speed
+  near a face), because the radius of its turns grows with the square of its speed.
+  Under ``clip`` (a face costs nothing) it flies ``pursuit-speed``'s law. Its
+  gains were tuned on selection seeds (``scripts/tune_pursuit_bound.py``), never on the
+  test episodes.
 """
 
 from __future__ import annotations
@@ -44,11 +60,13 @@ import numpy as np
 
 from fdm_explorer.command import AccelerationCommand
 from fdm_explorer.config import G_MPS2, AircraftProfile, Scenario
+from fdm_explorer.geometry import frame_angles
+from fdm_explorer.targets import escape_clearances
 
-BASELINES = ("random", "uniform", "pursuit", "pn", "pursuit-speed")
+BASELINES = ("random", "uniform", "pursuit", "pn", "pursuit-speed", "pursuit-bound")
 #: What ``compare-dynamics`` flies unless told otherwise: the paper's random reference and
 #: the guidance laws (``uniform`` adds little beside ``random``).
-COMPARE_POLICIES = ("random", "pursuit", "pn", "pursuit-speed")
+COMPARE_POLICIES = ("random", "pursuit", "pn", "pursuit-speed", "pursuit-bound")
 
 
 class Policy(Protocol):
@@ -273,8 +291,98 @@ class PursuitSpeedPolicy(_Base):
         return a
 
 
+class PursuitBoundPolicy(PursuitSpeedPolicy):
+    """Lead pursuit with speed control that keeps inside the map (module docstring)."""
+
+    name = "pursuit-bound"
+    sustain_margin_g = 0.5     # the load factor it plans its turns at: n_f - this
+    blend_start_m = 1800.0     # begin blending toward the escape turn at this clearance...
+    blend_full_m = 900.0       # ...and fly it fully at this one (both + 2 cycles of travel)
+    side_tie_m = 300.0         # turns clearing within this of each other: the pursuit's side
+    vertical_margin_m = 700.0  # level off when a pull-out would end this close to h limits
+    climb_away_deg = 5.0       # then climb (descend) away at this flight path
+    cruise_speed_mps = 330.0   # speed held at most (the target's speed near a face)
+    response_lag_s = 1.0       # straight flight before a turn bites (a profile's own lag first)
+
+    def __init__(self, scenario: Scenario, profile: AircraftProfile,
+                 seed: int | None = None) -> None:
+        super().__init__(scenario, profile, seed)
+        self.n_plan = max(1.05, profile.n_f - self.sustain_margin_g)
+        self.half_width = scenario.map.half_width_m
+        self.h_lo, self.h_hi = scenario.map.h_min_m, scenario.map.h_max_m
+        self.plan_lat = G_MPS2 * np.sqrt(self.n_plan**2 - 1.0)
+        # the airframe's response: the twin's fitted lag; a 6-DoF jet's roll-in (~1 s)
+        envelope = profile.envelope
+        self.lag_s = envelope.response_lag_s if envelope is not None else self.response_lag_s
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        rel, own, vel, tvel = self.decode(obs)
+        n = obs.shape[0]
+        d = np.linalg.norm(rel, axis=1, keepdims=True)
+        speed = np.linalg.norm(vel, axis=1, keepdims=True)
+        t_go = np.minimum(d / np.maximum(speed, 1.0), self.max_lead_s)
+        accel = self.turn_toward(self.inside(own, rel + tvel * t_go, vel), vel)
+        st, ct, sp, cp = frame_angles(vel)
+        right = np.stack([sp, -cp, np.zeros(n)], axis=1)  # horizontal right of the heading
+        # the escape turn: its clearance and side (+1 right); ties go the pursuit's way
+        clear = np.empty((n, 2))
+        escape_clearances(own, vel, self.n_plan, self.half_width, self.lag_s, clear)
+        best = clear.max(axis=1)
+        side = np.where(clear[:, 0] >= clear[:, 1], 1.0, -1.0)
+        pursuit_side = np.where(np.sum(accel * right, axis=1) >= 0.0, 1.0, -1.0)
+        side = np.where(np.abs(clear[:, 0] - clear[:, 1]) < self.side_tie_m, pursuit_side, side)
+        travel = 2.0 * speed[:, 0] * self.tau_s
+        w = np.clip((self.blend_start_m + travel - best)
+                    / (self.blend_start_m - self.blend_full_m), 0.0, 1.0)
+        if not self.keep_inside:  # under clip a face costs nothing: pursuit-speed's law
+            w[:] = 0.0
+        # heading at the map's centre already: the escape is to fly on straight
+        to_c = -own[:, :2]
+        dist_c = np.linalg.norm(to_c, axis=1)
+        head = np.stack([cp, sp], axis=1)
+        at_centre = np.sum(head * to_c, axis=1) >= np.cos(np.radians(10.0)) * dist_c
+        gamma = np.arctan2(st, ct)
+        up = np.stack([-st * cp, -st * sp, ct], axis=1)  # the constraint frame's normal
+        a_esc = (side * np.where(at_centre, 0.0, self.plan_lat))[:, None] * right \
+            + (np.clip(-gamma * speed[:, 0] / self.tau_s, -self.turn_accel,
+                       self.turn_accel))[:, None] * up
+        accel = (1.0 - w)[:, None] * accel + w[:, None] * a_esc
+        a = self.command.to_action(accel, vel, keep_turn_direction=self.keep_inside)
+        # floor and ceiling: level off, then climb or descend away
+        climb = self._vertical(own[:, 2], speed[:, 0], st, ct)
+        if climb.any() and self.keep_inside:
+            k = climb != 0
+            want = climb[k] * np.radians(self.climb_away_deg)
+            a_nor = np.clip((want - gamma[k]) * speed[k, 0] / self.tau_s, -1e9, 1e9)
+            a[k, 2] = np.clip(a_nor / self.command.bounds(vel[k])[:, 2], -1.0, 1.0)
+        # speed: pursuit-speed's, at most the cruise speed, the target's near a face
+        t_speed = np.linalg.norm(tvel, axis=1)
+        cruise = self.cruise_speed_mps if self.keep_inside else self.v_max
+        cap = (1.0 - w) * cruise + w * np.minimum(t_speed, cruise)
+        want = t_speed + self.speed_gain_per_s * (d[:, 0] - self.hold_fraction * self.d_th)
+        want = np.clip(np.minimum(want, cap), self.v_min, self.v_max)
+        bound_tan = self.command.bounds(vel)[:, 1]
+        a[:, 1] = np.clip((want - speed[:, 0]) / (bound_tan * self.tau_s), -1.0, 1.0)
+        return a
+
+    def _vertical(self, h: np.ndarray, speed: np.ndarray, st: np.ndarray,
+                  ct: np.ndarray) -> np.ndarray:
+        """+1 where a pull-out at the planning load factor (after one cycle) would end
+        within ``vertical_margin_m`` of the floor, -1 of the ceiling, else 0."""
+        gamma = np.arctan2(st, ct)
+        r_v = speed**2 / (G_MPS2 * (self.n_plan - 1.0))
+        h_next = h + speed * self.tau_s * st
+        low = h_next - np.where(gamma < 0, r_v * (1.0 - np.cos(gamma)), 0.0)
+        high = h_next + np.where(gamma > 0, r_v * (1.0 - np.cos(gamma)), 0.0)
+        out = np.zeros(h.shape[0])
+        out[high > self.h_hi - self.vertical_margin_m] = -1.0
+        out[low < self.h_lo + self.vertical_margin_m] = 1.0
+        return out
+
+
 _POLICIES = {cls.name: cls for cls in (RandomPolicy, UniformPolicy, PursuitPolicy,
-                                      ProportionalNavigation, PursuitSpeedPolicy)}
+                                      ProportionalNavigation, PursuitSpeedPolicy,
+                                      PursuitBoundPolicy)}
 
 
 def make_baseline(name: str, scenario: Scenario, profile: AircraftProfile,

@@ -161,6 +161,12 @@ class TrackingSim:
                                     np.cos(gamma) * np.sin(heading), np.sin(gamma)], axis=1)
         return pos, vel
 
+    def target_initial_states(self, rng: np.random.Generator,
+                              k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``k`` target starts: :meth:`initial_states` at the target's speed, then the
+        target model's own start rule (``random-aircraft``: room to turn)."""
+        return self.target.start_states(*self.initial_states(rng, k, self.target.speed_mps))
+
     def check_reset(self, mask: np.ndarray | None = None, *, ucav_state: Any = None,
                     target_state: Any = None) -> tuple[np.ndarray | None, State | None,
                                                        State | None]:
@@ -214,7 +220,7 @@ class TrackingSim:
         u_pos, u_vel = ucav_state or self.initial_states(self.rng, k,
                                                          self.profile.start_speed_mps)
         self.ucav.reset(u_pos, u_vel, mask)  # (draws nothing: the target's draw follows)
-        t_pos, t_vel = target_state or self.initial_states(self.rng, k, self.target.speed_mps)
+        t_pos, t_vel = target_state or self.target_initial_states(self.rng, k)
         self.target.reset(t_pos, t_vel, self.rng, mask)
         self.stats.reset(mask)
         idx = slice(None) if mask is None else mask

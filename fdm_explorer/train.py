@@ -65,6 +65,17 @@ ROLLING_EPISODES = 100
 #: Most environment steps one run may take.
 MAX_STEPS = 10**9
 ACTIVATIONS = ("relu", "tanh", "elu", "leaky_relu")
+#: What picks the best model among the periodic held-out evaluations (``select_on``): each
+#: a key order of the evaluation summary, the first compared first (``mean_distance_m``
+#: counts as better when smaller). ``tracking`` is the project's default.
+SELECT_ON = {
+    "tracking": ("tracking_success_rate", "capture_rate", "mar"),
+    "capture": ("capture_rate", "tracking_success_rate", "mar"),
+    "mar": ("mar", "tracking_success_rate", "capture_rate"),
+    "hold": ("hold_ratio", "tracking_success_rate", "mar"),
+    "in_bounds_tracking": ("in_bounds_rate", "tracking_success_rate", "mar"),
+    "distance": ("mean_distance_m", "tracking_success_rate", "mar"),
+}
 
 
 @dataclass(frozen=True)
@@ -105,6 +116,7 @@ class TrainConfig:
     checkpoint_every: int = 50_000  # environment steps; 0: only at the end
     log_every: int = 5_000  # environment steps between TensorBoard points
     stop_tracking: float | None = None  # stop once the evaluation reaches this success rate
+    select_on: str = "tracking"  # what picks best_model.zip (SELECT_ON)
     max_wall_s: float | None = None  # stop after this much training wall-clock [s]
     # fine-tuning: start from this trained SAC model zip (None: fresh networks)
     init_model: str | None = None
@@ -165,7 +177,7 @@ def check_config(cfg: TrainConfig) -> None:
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
             raise _bad(name, v, f"must be an integer in [{lo}, {hi:,}]")
     choices = {"dynamics": DYNAMICS, "target": TARGET_MODELS, "boundary": BOUNDARY_RULES,
-               "activation": ACTIVATIONS}
+               "activation": ACTIVATIONS, "select_on": tuple(SELECT_ON)}
     for name, allowed in choices.items():
         v = getattr(cfg, name)
         if v is not None and v not in allowed:
@@ -663,8 +675,18 @@ def _next_multiple(t: int, every: int) -> int:
     return (t // every + 1) * every if every else 0
 
 
-def _score(entry: dict[str, Any]) -> tuple[float, float, float]:
-    return (entry["tracking_success_rate"], entry["capture_rate"], entry["mar"])
+def _score(entry: dict[str, Any], select_on: str = "tracking") -> tuple[float, ...]:
+    """The ``select_on`` order of an evaluation ``entry`` (larger is better)."""
+    out = []
+    for key in SELECT_ON[select_on]:
+        if key == "in_bounds_rate":
+            n = max(1, sum(entry.get("terminations", {}).values()))
+            out.append(1.0 - entry.get("terminations", {}).get("out_of_bounds", 0) / n)
+        elif key == "mean_distance_m":
+            out.append(-entry.get(key, math.inf))
+        else:  # (a best model of an older run may lack a key: it then loses)
+            out.append(entry.get(key, -math.inf))
+    return tuple(out)
 
 
 def _read_best(run_dir: Path) -> dict[str, Any] | None:

@@ -168,9 +168,12 @@ class TrainingCallback(BaseCallback):
         for key in ("capture_rate", "tracking_success_rate", "mar", "bha_mean",
                     "mean_distance_m", "hold_ratio", "face_share"):
             self.logger.record(f"eval/{key}", summary[key])
-        if self.best is None or _score(entry) > _score(self.best):
+        sel = self.cfg.select_on
+        if self.best is None or _score(entry, sel) > _score(self.best, sel):
             self.best = {k: entry[k] for k in ("timesteps", "tracking_success_rate",
-                                               "capture_rate", "mar")}
+                                               "capture_rate", "mar", "hold_ratio",
+                                               "mean_distance_m", "terminations")}
+            self.best["select_on"] = sel
             _atomic_save_model(self.model, self.run_dir / "best_model.zip")
             _atomic_write_text(self.run_dir / "best_model.json", json.dumps(self.best))
         self.logger.record("eval/best_tracking_success_rate", self.best["tracking_success_rate"])

@@ -1,50 +1,111 @@
-"""How much of its time the random target spends near the map's faces.
+"""How the targets fly in the map: time near the faces, face contacts, specific force.
 
-The paper's target is clipped to the map (it slides along a face it meets), so a UCAV
-that holds it within the capture distance must often fly near a face too: cheap for a
-point mass that can stop and turn at once, hard for a jet with a 1-2 km turn radius
-under the ``terminate`` rule. Prints the share of target steps within each distance of
-the nearest face over ``--episodes`` episodes of ``--scenario`` (level 3, 1000 steps).
+The paper's ``random`` target is clipped to the map (it slides along a face it meets):
+a UCAV that holds it within the capture distance must often fly near a face too, cheap
+for a point mass, hard for a jet with a 1-2 km turn radius under the ``terminate`` rule.
+The F-16 task's ``random-aircraft`` target turns away from the faces within its own
+limits instead (``fdm_explorer/targets.py``). For each target this prints, over
+``--episodes`` episodes of ``--scenario`` at level 3, flown as the evaluation flies them
+(the same starts as ``fdm-explorer evaluate --seed``):
 
-Usage: ``python scripts/target_faces.py [--scenario explorer-f16] [--episodes 200]``
+- the share of target steps within 1, 500, 1000, 2000 and 3000 m of the nearest face;
+- face contacts: steps on a face (within 1 mm: clipped there) and episodes with one;
+- the perpendicular specific force (lateral and normal, gravity included) each cycle
+  achieved [g]: its 50th, 99th, 99.9th percentile and maximum, near a face (within
+  500 m) and elsewhere;
+- the speed's range [m/s].
+
+Usage: ``python scripts/target_faces.py [--scenario explorer-f16] [--episodes 1000]
+[--targets random,random-aircraft] [--json PATH]``
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
+import json
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from fdm_explorer.config import G_MPS2, TARGET_MODELS
+from fdm_explorer.evaluate import initial_states, resolve
+from fdm_explorer.sim import TrackingSim
 
-from fdm_explorer.evaluate import resolve  # noqa: E402
-from fdm_explorer.sim import TrackingSim  # noqa: E402
+NEAR_M = (1.0, 500.0, 1000.0, 2000.0, 3000.0)
+#: A step ends "on a face" within this distance of it [m].
+CONTACT_M = 1e-3
+
+
+def fly_target(scenario: str, target: str, episodes: int, seed: int) -> dict[str, np.ndarray]:
+    """The target alone, over the evaluation's starts of ``seed``: per step (steps, n)
+    distance to the nearest face [m], perpendicular specific force [g] and speed [m/s]."""
+    sc, prof = resolve("kinematic", level=3, target=target, scenario=scenario)
+    starts = initial_states(sc, prof, episodes, seed)
+    sim = TrackingSim(sc, prof, "kinematic", episodes)
+    sim.reset(np.random.default_rng(seed), ucav_state=(starts["ucav_pos"], starts["ucav_vel"]),
+              target_state=(starts["target_pos"], starts["target_vel"]))
+    m = sc.map
+    tg = sim.target
+    near, force, speed = [], [], []
+    for step in range(sc.episode.max_steps):
+        v0 = tg.vel_mps.copy()
+        tg.step(np.full(episodes, step * sim.tau_s), sim.ucav.pos_m, sim.rng)
+        p = tg.pos_m
+        near.append(np.column_stack([m.half_width_m - np.abs(p[:, 0]),
+                                     m.half_width_m - np.abs(p[:, 1]), p[:, 2] - m.h_min_m,
+                                     m.h_max_m - p[:, 2]]).min(axis=1))
+        f = tg.dyn.acc_mps2 + [0.0, 0.0, G_MPS2]  # specific force of the cycle flown
+        s0 = np.linalg.norm(v0, axis=1, keepdims=True)
+        u = np.divide(v0, s0, out=np.zeros_like(v0), where=s0 > 1.0)  # stopped: all of f
+        perp = f - np.sum(f * u, axis=1, keepdims=True) * u
+        force.append(np.linalg.norm(perp, axis=1) / G_MPS2)
+        speed.append(np.linalg.norm(tg.vel_mps, axis=1))
+    return {"near_m": np.array(near), "force_g": np.array(force), "speed_mps": np.array(speed),
+            "n_f": np.float64(sc.target.n_f)}
+
+
+def summary(run: dict[str, np.ndarray]) -> dict[str, float]:
+    near, force = run["near_m"], run["force_g"]
+    out: dict[str, float] = {f"within_{d:g}_m": float(np.mean(near <= d)) for d in NEAR_M}
+    on = near <= CONTACT_M
+    out["contact_steps"] = int(on.sum())
+    out["contact_episodes"] = int(on.any(axis=0).sum())
+    for where, sel in (("near", near <= 500.0), ("elsewhere", near > 500.0)):
+        vals = force[sel]
+        for q in (50, 99, 99.9):
+            out[f"force_p{q:g}_{where}_g"] = float(np.percentile(vals, q)) if vals.size else 0.0
+        out[f"force_max_{where}_g"] = float(vals.max()) if vals.size else 0.0
+    out["n_f"] = float(run["n_f"])
+    out["speed_min_mps"] = float(run["speed_mps"].min())
+    out["speed_max_mps"] = float(run["speed_mps"].max())
+    return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="explorer-f16")
-    ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--targets", default="random,random-aircraft",
+                    help=f"comma-separated target models ({', '.join(TARGET_MODELS)})")
+    ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
-    sc, prof = resolve("kinematic", level=3, target="random", scenario=args.scenario)
-    sim = TrackingSim(sc, prof, "kinematic", args.episodes)
-    sim.reset(np.random.default_rng(args.seed))
-    m = sc.map
-    near = []
-    for step in range(sc.episode.max_steps):
-        sim.target.step(step * sim.tau_s, sim.ucav.pos_m, sim.rng)
-        p = sim.target.pos_m
-        near.append(np.column_stack([m.half_width_m - np.abs(p[:, 0]),
-                                     m.half_width_m - np.abs(p[:, 1]), p[:, 2] - m.h_min_m,
-                                     m.h_max_m - p[:, 2]]).min(axis=1))
-    near = np.array(near)
-    print(f"# {args.scenario}: random target at {sim.target.speed_mps:g} m/s, "
-          f"{args.episodes} episodes x {sc.episode.max_steps} steps, seed {args.seed}")
-    for d in (1.0, 500.0, 1000.0, 2000.0, 3000.0):
-        print(f"target within {d:>6.0f} m of a map face: {np.mean(near <= d):6.1%} of steps")
+    rows = {}
+    for target in args.targets.split(","):
+        rows[target] = summary(fly_target(args.scenario, target, args.episodes, args.seed))
+    print(f"# {args.scenario}, level 3: {args.episodes} episodes x 1000 steps, starts of "
+          f"seed {args.seed} (python scripts/target_faces.py --scenario {args.scenario} "
+          f"--episodes {args.episodes} --seed {args.seed} --targets {args.targets})")
+    names = list(rows)
+    print(f"{'':<34}" + "".join(f"{n:>17}" for n in names))
+    for key in rows[names[0]]:
+        vals = [rows[n][key] for n in names]
+        fmt = (lambda v: f"{v:>16.1%} ") if key.startswith("within") else (
+            lambda v: f"{v:>16.3f} " if isinstance(v, float) else f"{v:>16d} ")
+        print(f"{key:<34}" + "".join(fmt(v) for v in vals))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"scenario": args.scenario, "episodes": args.episodes, "seed": args.seed,
+                       "targets": rows}, fh, indent=1)
 
 
 if __name__ == "__main__":

@@ -322,3 +322,59 @@ def test_pn_flies_straight_on_a_collision_course(scenario, profile):
     obs = observation(sc, profile, u_pos, u_vel, t_pos, t_vel)
     a = make_baseline("pn", sc, profile).act(obs)
     np.testing.assert_allclose(a[[0, 2]], 0.0, atol=1e-6)
+
+
+# ------------------------------------------------------------------ pursuit-bound
+
+
+@pytest.fixture(scope="module")
+def twin():
+    return resolve("kinematic", level=3, scenario="explorer-f16")
+
+
+def test_pursuit_bound_stays_in_the_map_on_the_twin(twin):
+    """On 500 held-out episodes of the F-16 task on its kinematic twin, ``pursuit-bound``
+    leaves the map in at most 2 % (``pursuit-speed``, blind to the map, in far more)."""
+    sc, prof = twin
+    oob = {}
+    for name in ("pursuit-bound", "pursuit-speed"):
+        eps, _ = run_episodes(make_baseline(name, sc, prof, seed=0), sc, prof, "kinematic",
+                              500, 0)
+        oob[name] = summarize(eps)["terminations"].get("out_of_bounds", 0) / 500
+    assert oob["pursuit-bound"] <= 0.02, oob
+    assert oob["pursuit-speed"] > 0.1, oob
+
+
+def test_pursuit_bound_turns_away_before_a_face_that_pursuit_speed_flies_into(twin):
+    """2.2 km from the east face, flying east at 330 m/s behind a target 1.5 km ahead
+    also flying east: ``pursuit-speed`` holds its heading; ``pursuit-bound`` turns at
+    (nearly) its full rate and slows to the target's speed."""
+    sc, prof = twin
+    u_pos, u_vel = [5300.0, 0.0, 4000.0], [330.0, 0.0, 0.0]
+    obs = observation(sc, prof, u_pos, u_vel, [6800.0, 0.0, 4000.0], [300.0, 0.0, 0.0])
+    speed = make_baseline("pursuit-speed", sc, prof).act(obs)
+    bound = make_baseline("pursuit-bound", sc, prof).act(obs)
+    assert abs(speed[0]) < 0.05, speed
+    assert abs(bound[0]) > 0.9, bound
+    assert bound[1] < 0.0  # slowing: a smaller turn radius
+
+
+def test_pursuit_bound_levels_off_above_the_floor(twin):
+    """Diving at 30 deg 1.5 km above the floor after a target below it, it pulls up
+    (nearly) at its full rate."""
+    sc, prof = twin
+    g = np.radians(30.0)
+    u_pos = [0.0, 0.0, sc.map.h_min_m + 1500.0]
+    u_vel = [300.0 * np.cos(g), 0.0, -300.0 * np.sin(g)]
+    obs = observation(sc, prof, u_pos, u_vel, [2000.0, 0.0, sc.map.h_min_m + 300.0],
+                      [300.0, 0.0, 0.0])
+    a = make_baseline("pursuit-bound", sc, prof).act(obs)
+    assert a[2] > 0.9, a
+
+
+def test_pursuit_bound_is_pursuit_speed_under_clip(setup):
+    """Under the paper's ``clip`` rule a face costs nothing: the two laws are one."""
+    sc, prof = setup
+    obs = random_obs(256, seed=3)
+    np.testing.assert_array_equal(make_baseline("pursuit-bound", sc, prof).act(obs),
+                                  make_baseline("pursuit-speed", sc, prof).act(obs))

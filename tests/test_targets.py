@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fdm_explorer.config import MapConfig, TargetConfig
+from fdm_explorer.config import G_MPS2, MapConfig, TargetConfig
 from fdm_explorer.geometry import z_from_h
 from fdm_explorer.targets import Target
 
@@ -162,3 +162,144 @@ def test_targets_stay_in_map(model):
                 ucav_pos=(0.0, 0.0, 4000.0))
     assert (np.abs(ps[:, :2]) <= MAP.half_width_m).all()
     assert ((ps[:, 2] >= MAP.h_min_m) & (ps[:, 2] <= MAP.h_max_m)).all()
+
+
+# ------------------------------------------------------------------ random-aircraft
+
+F16_MAP = MapConfig(spawn_margin_m=1500.0, boundary="terminate")
+
+
+def fly_many(model: str, episodes: int, seed: int, scenario: str = "explorer-f16"):
+    """The target alone over the evaluation's starts of ``seed`` for one level-3 episode
+    (1000 cycles): per cycle the distance to the nearest face [m], the perpendicular
+    specific force of the cycle flown [g] and the speed [m/s], each (1000, episodes)."""
+    from fdm_explorer.evaluate import initial_states, resolve
+    from fdm_explorer.sim import TrackingSim
+
+    sc, prof = resolve("kinematic", level=3, target=model, scenario=scenario)
+    starts = initial_states(sc, prof, episodes, seed)
+    sim = TrackingSim(sc, prof, "kinematic", episodes)
+    sim.reset(np.random.default_rng(seed), ucav_state=(starts["ucav_pos"], starts["ucav_vel"]),
+              target_state=(starts["target_pos"], starts["target_vel"]))
+    m, tg = sc.map, sim.target
+    near, force, speed = [], [], []
+    for step in range(sc.episode.max_steps):
+        v0 = tg.vel_mps.copy()
+        tg.step(np.full(episodes, step * sim.tau_s), sim.ucav.pos_m, sim.rng)
+        p = tg.pos_m
+        near.append(np.column_stack([m.half_width_m - np.abs(p[:, 0]),
+                                     m.half_width_m - np.abs(p[:, 1]), p[:, 2] - m.h_min_m,
+                                     m.h_max_m - p[:, 2]]).min(axis=1))
+        f = tg.dyn.acc_mps2 + [0.0, 0.0, G_MPS2]
+        s0 = np.linalg.norm(v0, axis=1, keepdims=True)
+        u = np.divide(v0, s0, out=np.zeros_like(v0), where=s0 > 1.0)
+        force.append(np.linalg.norm(f - np.sum(f * u, axis=1, keepdims=True) * u, axis=1)
+                     / G_MPS2)
+        speed.append(np.linalg.norm(tg.vel_mps, axis=1))
+    return np.array(near), np.array(force), np.array(speed), sc
+
+
+def test_random_aircraft_never_touches_a_face_in_1000_episodes():
+    """The F-16 task's target over 1000 level-3 episodes (the evaluation's starts of seed
+    0): never on a face (clipped there), its perpendicular specific force within its n_f,
+    its speed held exactly; while the paper's random target, on the same starts, slides
+    along the faces of every episode above n_f."""
+    near, force, speed, sc = fly_many("random-aircraft", 1000, 0)
+    assert near.min() > 100.0, near.min()  # never within 100 m of a face
+    assert np.mean(near <= 500.0) < 0.01
+    assert force.max() <= sc.target.n_f * (1.0 + 1e-9), force.max()
+    assert force.max() > sc.target.n_f - 0.1  # it does turn at its full rate
+    np.testing.assert_allclose(speed, sc.target.speed_mps, rtol=1e-9)
+    near_r, force_r, _, _ = fly_many("random", 200, 0)
+    assert (near_r <= 1e-3).any(axis=0).all()  # every random episode meets a face
+    assert np.percentile(force_r[near_r > 500.0], 99) > sc.target.n_f + 1.0
+
+
+def test_random_aircraft_turns_away_from_a_face_within_its_margin():
+    """Flown level at 300 m/s straight at the east face from 2.5 km, it turns away in time
+    at its full level rate and keeps its margin; then heads back into the map."""
+    cfg = TargetConfig(model="random-aircraft")
+    tgt = Target(cfg, 1, TAU, F16_MAP)
+    rng = np.random.default_rng(3)
+    tgt.reset(np.array([[5000.0, 0.0, 4000.0]]), np.array([[300.0, 0.0, 0.0]]), rng)
+    xs, vx, sides, turned = [], [], [], False
+    for k in range(150):
+        a = tgt.action(np.array([k * TAU]), np.zeros((1, 3)), rng).copy()
+        tgt.dyn.step(tgt.command.to_enu(a, tgt.dyn.vel_mps))
+        xs.append(tgt.pos_m[0, 0])
+        vx.append(tgt.vel_mps[0, 0])
+        sides.append(int(tgt.side[0]))
+        turned |= abs(a[0, 0]) == 1.0
+    assert turned
+    assert F16_MAP.half_width_m - max(xs) >= cfg.face_margin_m, max(xs)
+    first = sides.index(0, sides.index(1) if 1 in sides else sides.index(-1))
+    assert min(vx[:first]) < -200.0  # it headed back into the map (west) before release
+    assert 0 in sides[first:]  # released once clear
+
+
+def test_random_aircraft_levels_off_above_the_floor_and_below_the_ceiling():
+    """Diving at 40 deg toward the floor (climbing toward the ceiling) from 2.5 km off it,
+    it levels off and stays at least face_margin_m away."""
+    cfg = TargetConfig(model="random-aircraft")
+    g = np.radians(40.0)
+    for h0, sign in ((F16_MAP.h_min_m + 2500.0, -1.0), (F16_MAP.h_max_m - 2500.0, 1.0)):
+        ps, vs = fly("random-aircraft", [0.0, 0.0, h0],
+                     [300.0 * np.cos(g), 0.0, sign * 300.0 * np.sin(g)], 200, seed=4)
+        clear = np.minimum(ps[:, 2] - F16_MAP.h_min_m, F16_MAP.h_max_m - ps[:, 2])
+        assert clear.min() >= cfg.face_margin_m, (h0, clear.min())
+
+
+def test_random_aircraft_starts_with_room_to_turn():
+    """A drawn start 1.5 km from a face heading out of the map heads at the map's centre
+    instead; a start with room is returned exactly as drawn; the paper's target's starts
+    are never changed."""
+    tgt = Target(TargetConfig(model="random-aircraft"), 2, TAU, F16_MAP)
+    pos = np.array([[6000.0, 1000.0, 4000.0], [0.0, 0.0, 4000.0]])
+    vel = np.array([[300.0, 0.0, 0.0], [0.0, 300.0, 0.0]])
+    p2, v2 = tgt.start_states(pos, vel)
+    to_centre = -pos[0, :2] / np.linalg.norm(pos[0, :2])
+    np.testing.assert_allclose(v2[0, :2] / 300.0, to_centre, atol=1e-12)
+    np.testing.assert_array_equal(v2[1], vel[1])
+    np.testing.assert_array_equal(p2, pos)
+    paper = Target(TargetConfig(model="random"), 2, TAU, F16_MAP)
+    np.testing.assert_array_equal(paper.start_states(pos, vel)[1], vel)
+
+
+def test_random_aircraft_flies_the_random_draws_within_n_f():
+    """Far from every face it flies the paper's random draws: where their perpendicular
+    specific force is within n_f g exactly, scaled onto n_f g (same direction) where the
+    paper's box lets lateral and normal reach full at once."""
+    n = 2000
+    pos = np.tile([0.0, 0.0, 4250.0], (n, 1))
+    vel = np.tile([0.0, 300.0, 0.0], (n, 1))
+    out = {}
+    for model in ("random", "random-aircraft"):
+        tgt = Target(TargetConfig(model=model), n, TAU, F16_MAP)
+        tgt.reset(pos, vel, np.random.default_rng(0))
+        out[model] = tgt.action(np.zeros(n), np.zeros((n, 3)), np.random.default_rng(7)).copy()
+    cfg = TargetConfig()
+    lat = out["random"][:, 0] * G_MPS2 * np.sqrt(cfg.n_f**2 - 1.0)
+    f_nor = out["random"][:, 2] * G_MPS2 * (cfg.n_f - 1.0) + G_MPS2
+    inside = np.hypot(lat, f_nor) <= cfg.n_f * G_MPS2
+    assert 0.2 < inside.mean() < 0.95
+    np.testing.assert_allclose(out["random-aircraft"][inside], out["random"][inside],
+                               atol=1e-12)
+    lat2 = out["random-aircraft"][:, 0] * G_MPS2 * np.sqrt(cfg.n_f**2 - 1.0)
+    f_nor2 = out["random-aircraft"][:, 2] * G_MPS2 * (cfg.n_f - 1.0) + G_MPS2
+    np.testing.assert_allclose(np.hypot(lat2, f_nor2)[~inside], cfg.n_f * G_MPS2, rtol=1e-9)
+    np.testing.assert_allclose(np.arctan2(f_nor2, lat2)[~inside],
+                               np.arctan2(f_nor, lat)[~inside], atol=1e-9)
+
+
+def test_random_aircraft_needs_a_map_it_can_turn_in():
+    """A map too small for its turns (or a margin over half the altitude band) is a
+    one-line error naming the setting."""
+    from fdm_explorer.config import load_scenario
+
+    sc = load_scenario("explorer-f16")
+    with pytest.raises(ValueError, match="random-aircraft target needs map.half_width_m"):
+        sc.replace(map={"half_width_m": 3000.0, "spawn_margin_m": 500.0})
+    with pytest.raises(ValueError, match="face_margin_m = 4000 must be under half"):
+        sc.replace(target={"face_margin_m": 4000.0})
+    assert sc.target.model == "random-aircraft"
+    assert load_scenario("explorer").target.model == "random"

@@ -226,6 +226,37 @@ def test_run_directory_holds_what_the_docs_say(tiny_run):
     assert best["timesteps"] in [e["timesteps"] for e in hist["history"]]
 
 
+def test_select_on_orders_the_evaluations_as_named():
+    """Each ``select_on`` compares its own metric first (smaller is better only for the
+    mean distance), then tracking success and MAR; ``tracking`` is the default."""
+    a = {"tracking_success_rate": 0.9, "capture_rate": 0.95, "mar": 0.3, "hold_ratio": 0.8,
+         "mean_distance_m": 2000.0, "terminations": {"time_limit": 45, "out_of_bounds": 5}}
+    b = {"tracking_success_rate": 0.8, "capture_rate": 1.0, "mar": 0.4, "hold_ratio": 0.9,
+         "mean_distance_m": 1500.0, "terminations": {"time_limit": 50}}
+    better = {"tracking": a, "capture": b, "mar": b, "hold": b, "distance": b,
+              "in_bounds_tracking": b}
+    assert set(better) == set(training.SELECT_ON)
+    for sel, want in better.items():
+        other = b if want is a else a
+        assert training._score(want, sel) > training._score(other, sel), sel
+    assert training.TrainConfig().select_on == "tracking"
+    with pytest.raises(ValueError, match="select_on = 'best' is not one of tracking"):
+        tiny(select_on="best")
+
+
+def test_best_model_follows_select_on(tmp_path):
+    """A run with ``select_on = "mar"`` keeps the evaluation of highest MAR as its best
+    model, and says so in best_model.json."""
+    run_dir = tmp_path / "r"
+    training.train(tiny(steps=3000, select_on="mar"), run_dir)
+    hist = json.loads((run_dir / "evaluations.json").read_text())["history"]
+    best = json.loads((run_dir / "best_model.json").read_text())
+    assert best["select_on"] == "mar"
+    top = max(hist, key=lambda e: (e["mar"], e["tracking_success_rate"], e["capture_rate"]))
+    assert best["timesteps"] == top["timesteps"]
+    assert 'select_on = "mar"' in (run_dir / "config.toml").read_text()
+
+
 def test_saved_models_load_and_act(tiny_run):
     run_dir, _, _ = tiny_run
     for name in ("best_model.zip", "final_model.zip"):
