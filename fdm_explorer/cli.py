@@ -113,11 +113,23 @@ def metrics_table(summaries: Sequence[dict[str, Any]], markdown: bool = False) -
 # --------------------------------------------------------------------------- checks
 
 
+def int_text(text: str) -> int:
+    """An integer written plainly or, as step counts often are, in exponent form (``1e6``,
+    ``2.5e5``); ``ValueError`` for anything else (``1.5``, ``1e-3``, ``inf``)."""
+    try:
+        return int(text)
+    except ValueError:
+        value = float(text)  # (ValueError for words)
+        if not (math.isfinite(value) and value.is_integer()):
+            raise ValueError(f"{text!r} is not an integer") from None
+        return int(value)
+
+
 def _int_in(lo: int, hi: int) -> Any:
-    """An argparse type: an integer in ``[lo, hi]``."""
+    """An argparse type: an integer in ``[lo, hi]`` (exponent form allowed: ``1e6``)."""
     def parse(text: str) -> int:
         try:
-            value = int(text)
+            value = int_text(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
         if not lo <= value <= hi:
@@ -961,11 +973,11 @@ def build_parser() -> argparse.ArgumentParser:
     _reproduce_parser(add("reproduce", "the paper's experiment: SAC at each difficulty level "
                                        "over several seeds against the random policy and the "
                                        "guidance baselines; one Markdown report"), ex)
-    _transfer_parser(add("transfer", "the transfer study at level 3, random target: SAC "
-                                     "trained on the paper's kinematic model, on the F-16's "
-                                     "kinematic twin, on JSBSim, and the twin's agent "
-                                     "fine-tuned on JSBSim, each flown on the twin and on "
-                                     "JSBSim; one Markdown report"))
+    _transfer_parser(add("transfer", "the transfer study at level 3, each scenario's own "
+                                     "target: SAC trained on the paper's kinematic model, "
+                                     "on the F-16's kinematic twin, on JSBSim, and the "
+                                     "twin's agent fine-tuned on JSBSim, each flown on the "
+                                     "twin and on JSBSim; one Markdown report"))
     return parser
 
 

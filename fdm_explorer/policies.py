@@ -34,22 +34,22 @@ baselines are references, not a solution of the bounded task.
   time to go, at most 10 s ahead) that also regulates speed: it flies at the target's
   speed plus a term proportional to the distance beyond 30 % of the capture distance,
   so it settles on the target instead of overshooting it.
-- ``pursuit-bound``: ``pursuit-speed`` that knows the map (the strongest fair baseline of
-  the bounded F-16 task). Each cycle it predicts its two level escape turns at the
+- ``pursuit-bound``: ``pursuit-speed`` that knows the map (the strongest fair baseline
+  of the bounded F-16 task). Each cycle it predicts its two level escape turns at the
   load factor it can sustain (``n_f - sustain_margin_g``: radius ``v^2 / (g sqrt(n^2 -
   1))``, levelling off first, each flown until it heads at the map's centre; the target
   model's own prediction, :func:`~fdm_explorer.targets.escape_clearances`) and their
   least clearance ``C`` from the side faces, after flying straight on for the airframe's
-  response lag (the twin's fitted lag, else ``response_lag_s``). Below ``blend_start_m`` (plus two cycles of
-  travel) it blends its pursuit command toward the better turn, all the way at
-  ``blend_full_m``; the turn's side follows the pursuit's own turn when both clear
-  alike. It levels off (then climbs or descends away) when a pull-out at that load
+  response lag (the twin's fitted lag, else ``response_lag_s``). Below ``blend_start_m``
+  (plus two cycles of travel) it blends its pursuit command toward the better turn, all
+  the way at ``blend_full_m``; the turn's side follows the pursuit's own turn when both
+  clear alike. It levels off (then climbs or descends away) when a pull-out at that load
   factor would end within ``vertical_margin_m`` of the floor or the ceiling, and it
   holds its speed to at most ``cruise_speed_mps`` (blending down to the target's speed
   near a face), because the radius of its turns grows with the square of its speed.
-  Under ``clip`` (a face costs nothing) it flies ``pursuit-speed``'s law. Its
-  gains were tuned on selection seeds (``scripts/tune_pursuit_bound.py``), never on the
-  test episodes.
+  Under ``clip`` (a face costs nothing) it flies ``pursuit-speed``'s law. Its gains were
+  tuned on selection seeds (``scripts/tune_pursuit_bound.py``), never on the test
+  episodes.
 """
 
 from __future__ import annotations
@@ -296,12 +296,12 @@ class PursuitBoundPolicy(PursuitSpeedPolicy):
 
     name = "pursuit-bound"
     sustain_margin_g = 0.5     # the load factor it plans its turns at: n_f - this
-    blend_start_m = 1800.0     # begin blending toward the escape turn at this clearance...
+    blend_start_m = 1400.0     # begin blending toward the escape turn at this clearance...
     blend_full_m = 900.0       # ...and fly it fully at this one (both + 2 cycles of travel)
     side_tie_m = 300.0         # turns clearing within this of each other: the pursuit's side
     vertical_margin_m = 700.0  # level off when a pull-out would end this close to h limits
     climb_away_deg = 5.0       # then climb (descend) away at this flight path
-    cruise_speed_mps = 330.0   # speed held at most (the target's speed near a face)
+    cruise_speed_mps = 360.0   # speed held at most (the target's speed near a face)
     response_lag_s = 1.0       # straight flight before a turn bites (a profile's own lag first)
 
     def __init__(self, scenario: Scenario, profile: AircraftProfile,

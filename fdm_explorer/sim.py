@@ -24,6 +24,10 @@ from fdm_explorer.metrics import EpisodeStats
 from fdm_explorer.targets import Target
 from fdm_explorer.task import TrackingTask
 
+#: A target start speed within this relative error of the target's speed is accepted (a
+#: float32 vector of the right norm is within ~1e-7) and rescaled to it exactly.
+TARGET_SPEED_RTOL = 1e-6
+
 #: ``reset(options=...)`` keys of both environments (the vector env adds ``reset_mask``).
 STATE_OPTIONS = ("ucav_state", "target_state")
 
@@ -192,14 +196,21 @@ class TrackingSim:
                 raise ValueError(f"reset option 'ucav_state': {exc}") from None
         if t is not None:  # a target holds its speed: another start speed would be replaced
             speed = np.linalg.norm(t[1], axis=1)
-            bad = np.flatnonzero(np.abs(speed - self.target.speed_mps)
-                                 > SPEED_RTOL * self.target.speed_mps)
+            want = self.target.speed_mps
+            off = np.abs(speed - want)
+            bad = np.flatnonzero(off > TARGET_SPEED_RTOL * want)
             if bad.size:
                 j = int(bad[0])
                 raise ValueError(f"reset option 'target_state': vel_mps of episode "
-                                 f"{int(rows[j])} has speed {speed[j]:g} m/s, but the "
-                                 f"{self.target.model!r} target flies at "
-                                 f"{self.target.speed_mps:g} m/s (scenario target speed)")
+                                 f"{int(rows[j])} has speed {speed[j]:.9g} m/s, but the "
+                                 f"{self.target.model!r} target flies at {want:g} m/s "
+                                 f"(scenario target speed; accepted within a relative "
+                                 f"{TARGET_SPEED_RTOL:g}, then rescaled to it)")
+            near = off > SPEED_RTOL * want  # e.g. float32 arithmetic: onto the exact speed
+            if near.any():
+                vel = t[1].copy()
+                vel[near] *= (want / speed[near])[:, None]
+                t = (t[0], vel)
         return mask, u, t
 
     def reset(self, rng: np.random.Generator | None = None, mask: np.ndarray | None = None,

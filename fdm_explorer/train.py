@@ -205,15 +205,22 @@ def check_config(cfg: TrainConfig) -> None:
                 continue
             raise _bad(name, v, "must be a number, 'auto'" + (" or 'auto_<initial value>'"
                                                               if name == "ent_coef" else ""))
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or (name == "ent_coef" and v < 0):
-            raise _bad(name, v, "must be a finite number or 'auto'")
+        if name == "ent_coef" and not isinstance(v, bool) and isinstance(v, (int, float)) \
+                and math.isfinite(v) and v < 0:
+            raise _bad(name, v, "must be a number >= 0, 'auto' or 'auto_<initial value>' "
+                                "(e.g. auto_0.1)")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise _bad(name, v, "must be a finite number or 'auto'"
+                       + (" or 'auto_<initial value>'" if name == "ent_coef" else ""))
     arch = cfg.net_arch
     if not (isinstance(arch, tuple) and 1 <= len(arch) <= 8
             and all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= 4096
                     for w in arch)):
         raise _bad("net_arch", list(arch) if isinstance(arch, tuple) else arch,
                    "must be a list of 1 to 8 layer widths in [1, 4096]")
+    if cfg.stop_tracking is not None and cfg.eval_every == 0:
+        raise _bad("stop_tracking", cfg.stop_tracking, "can never trigger with eval_every = 0 "
+                   "(it stops at a periodic evaluation): set eval_every > 0 or leave it out")
     if cfg.buffer_size < cfg.n_envs:
         raise _bad("buffer_size", cfg.buffer_size, f"is smaller than n_envs {cfg.n_envs} "
                    "(SB3 keeps buffer_size / n_envs steps of each env)")
@@ -233,9 +240,13 @@ def _is_positive(text: str) -> bool:
 
 
 def _coerce(name: str, value: Any) -> Any:
-    """A TOML / command-line value as the field's type (lists -> tuples)."""
+    """A TOML / command-line value as the field's type (lists -> tuples; an integer setting
+    written in exponent form, ``1e6``, as the integer it is)."""
     if name == "net_arch" and isinstance(value, list):
         return tuple(value)
+    if name in _INT_RANGES and isinstance(value, float) and math.isfinite(value) \
+            and value.is_integer():
+        return int(value)
     if name in ("learning_rate", "tau", "gamma", "cycle_s", "stop_tracking", "max_wall_s") \
             and isinstance(value, int) and not isinstance(value, bool):
         return float(value)

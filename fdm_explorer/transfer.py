@@ -1,8 +1,10 @@
 """The transfer study (``fdm-explorer transfer``): does a policy trained on a kinematic
 model fly JSBSim's F-16, and does fine-tuning on JSBSim pay?
 
-Four SAC arms at level 3 against the random target (:func:`default_arms`, a table of
-:class:`Arm`, so every scenario and aircraft name is a parameter):
+Four SAC arms at level 3, each against its scenario's own target (``explorer``: the
+paper's ``random``; ``explorer-f16``: ``random-aircraft``, the fair target of the bounded
+F-16 task) (:func:`default_arms`, a table of :class:`Arm`, so every scenario and aircraft
+name is a parameter):
 
 - ``a``: trained on the paper's kinematic model (scenario ``explorer``, ``paper-ucav``);
 - ``b``: trained on the F-16's kinematic twin (kinematic, ``f16-twin``, ``explorer-f16``);
@@ -48,8 +50,8 @@ from fdm_explorer.reproduce import (
 )
 from fdm_explorer.train import MAX_STEPS, TrainConfig, config_from
 
-#: Level and target motion of the study.
-LEVEL, TARGET = 3, "random"
+#: Level and target motion of the study (None: each scenario's own target).
+LEVEL, TARGET = 3, None
 #: Held-out test episodes per agent and back end (JSBSim flies ~1,400 agent steps/s on one
 #: core: 200 episodes of 300 s at 0.4 s are ~45 s per agent).
 DEFAULT_EPISODES = 200
@@ -229,7 +231,8 @@ def train_command(cfg: TrainConfig, run_dir: Path) -> list[str]:
     values of ``--hyperparams`` as JSON, which TOML reads alike)."""
     default = TrainConfig().to_dict()
     argv = ["fdm-explorer", "train", "--dynamics", cfg.dynamics, "--aircraft", str(cfg.aircraft),
-            "--scenario", cfg.scenario, "--level", str(cfg.level), "--target", str(cfg.target),
+            "--scenario", cfg.scenario, "--level", str(cfg.level),
+            *(["--target", str(cfg.target)] if cfg.target is not None else []),
             "--seed", str(cfg.seed), "--steps", str(cfg.steps), "--run-dir", str(run_dir)]
     if cfg.init_model is not None:
         argv += ["--init-model", cfg.init_model]
@@ -429,11 +432,15 @@ def plot_transfer(results: dict[str, Any], path: Path) -> Path:
     ax.set_xticks(x, labels, fontsize=8)
     ax.set_ylabel("tracking success [%]")
     ax.set_ylim(0, 105)
-    ax.set_title(f"Transfer, level {LEVEL}, {TARGET} target: {results['study']['episodes']:,} "
+    ax.set_title(f"Transfer, level {LEVEL}, {_target_text()}: {results['study']['episodes']:,} "
                  f"held-out episodes (seed {results['study']['test_seed']}) per bar", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _target_text() -> str:
+    return "each scenario's own target" if TARGET is None else f"{TARGET} target"
 
 
 def _row(name: str, e: dict[str, Any], cost: str = "") -> str:
@@ -446,7 +453,7 @@ def report_markdown(results: dict[str, Any]) -> str:
     """The report of ``results`` (what :func:`transfer` returns / ``results.json``)."""
     st = results["study"]
     lines = [f"# Transfer study: kinematic models and JSBSim's F-16 (level {LEVEL}, "
-             f"{TARGET} target)", ""]
+             f"{_target_text()})", ""]
     if results["command"]:
         lines += ["```", results["command"], "```", ""]
     lines += [f"Started {results['created']}, finished {results.get('finished', '-')}; wall "

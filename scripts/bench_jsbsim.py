@@ -9,11 +9,16 @@ Prints, in one run:
 4. jsbgym's cost per FDM step, when a separate venv at ``/tmp/jsbgym-venv`` has it
    (run there as a subprocess; jsbgym is never a dependency of this project);
 5. the full gym env (``Explorer-v0``, jsbsim, level 3) under a constant action:
-   agent-steps/s and its ratio to the bare loop.
+   agent-steps/s and its ratio to the bare loop;
+6. with ``--train-steps N`` (0: skipped): SAC training on JSBSim (``explorer-f16``, the
+   project's settings, 32 envs, updates from step 1,000, no validation or checkpoints)
+   for N env steps with ``--train-workers`` env processes: env-steps/s and its ratio to
+   the bare loop's agent-step rate of one core measured in this run.
 
 Usage::
 
     python scripts/bench_jsbsim.py [--agent-steps N] [--jsbgym-python PATH]
+                                   [--train-steps N] [--train-workers W]
 """
 
 from __future__ import annotations
@@ -157,10 +162,28 @@ def bench_env(agent_steps: int) -> float | None:
     return total / agent_steps
 
 
+def bench_training(steps: int, workers: int) -> float:
+    """Env-steps/s of a SAC training run of ``steps`` env steps on JSBSim (``explorer-f16``,
+    level 3, the project's settings) with ``workers`` env processes: training wall-clock
+    only (no validation, no checkpoint but the last)."""
+    from fdm_explorer.train import config_from, train
+
+    cfg = config_from(dynamics="jsbsim", aircraft="f16", scenario="explorer-f16", level=3,
+                      steps=steps, learning_starts=1000, eval_every=0, checkpoint_every=0,
+                      log_every=steps, workers=workers)
+    with tempfile.TemporaryDirectory() as tmp:
+        result = train(cfg, Path(tmp) / "run")
+    return result["timesteps"] / result["train_wall_s"]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--agent-steps", type=int, default=500)
     parser.add_argument("--jsbgym-python", default=JSBGYM_PYTHON)
+    parser.add_argument("--train-steps", type=int, default=0,
+                        help="also time SAC training on JSBSim for this many env steps")
+    parser.add_argument("--train-workers", type=int, default=1,
+                        help="env processes of that training (default: 1, in-process)")
     parser.add_argument("--install-jsbgym", action="store_true",
                         help="pip install jsbgym into the --jsbgym-python venv if missing")
     args = parser.parse_args(argv)
@@ -191,6 +214,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gym env step (jsbsim, level 3): {1.0 / t_env:8.1f} agent-steps/s "
               f"({t_env * 1e3:.3f} ms/agent-step; {t_env / t_bare:.2f}x the bare loop, "
               f"{t_env / t_dyn:.2f}x the dynamics)")
+    if args.train_steps:
+        rate = bench_training(args.train_steps, args.train_workers)
+        print(f"SAC training on JSBSim ({args.train_steps} env steps, {args.train_workers} env "
+              f"worker(s)): {rate:8.1f} env-steps/s = {rate * t_bare:.2f}x the bare loop's "
+              f"{1.0 / t_bare:.1f} agent-steps/s of one core (aim >= 0.6x)")
     return 0
 
 

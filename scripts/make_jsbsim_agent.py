@@ -13,7 +13,9 @@ tests fly them again); ``data/agents/REPORT.md`` is rewritten with every shipped
 tables.
 
 Usage: ``python scripts/make_jsbsim_agent.py --run runs/f16-ft [--episodes 1000]
-[--workers 2]``. Each policy's evaluation is kept in ``--cache`` (a JSON file, reused when
+[--workers 2]``; ``--check`` flies the shipped agent again on all its report's test
+episodes and compares every figure (the tests fly the first few). Each policy's
+evaluation is kept in ``--cache`` (a JSON file, reused when
 its episodes, seed, scenario and target match, and for the agent its sha256):
 ``--only pursuit,pn`` fills it with some policies first (e.g. while the run still trains).
 """
@@ -59,9 +61,34 @@ def _evaluate(name: str, agent: Path | None, args: argparse.Namespace) -> dict:
     return s
 
 
+#: The figures of a report row that a re-flight must reproduce exactly.
+CHECK_KEYS = ("episodes", "capture_rate", "tracking_success_rate", "hold_ratio",
+              "mean_distance_m", "final_distance_m", "mar", "bha_mean", "nz_max_abs",
+              "terminations")
+
+
+def check(out: Path, workers: int | None) -> int:
+    """The shipped agent flown again on its report's test episodes: 0 when every figure of
+    :data:`CHECK_KEYS` is the report's, else 1 (the differences printed)."""
+    rep = json.loads((out / f"{AGENT}.json").read_text())
+    row = next(iter(rep["evaluations"].values()))[-1]
+    t0 = time.perf_counter()
+    s = evaluate(AGENT, dynamics="jsbsim", level=3, episodes=rep["test_episodes"],
+                 seed=rep["test_seed"], scenario=SCENARIO, model=str(out / f"{AGENT}.zip"),
+                 workers=workers)
+    bad = [f"{k}: report {row[k]!r}, flown {s[k]!r}" for k in CHECK_KEYS if s[k] != row[k]]
+    print(f"{AGENT} on {rep['test_episodes']} JSBSim test episodes of seed "
+          f"{rep['test_seed']} ({time.perf_counter() - t0:.0f} s): "
+          + ("every figure as reported" if not bad else "DIFFERS: " + "; ".join(bad)))
+    return 1 if bad else 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--run", required=True, help="the training run directory")
+    ap.add_argument("--run", default=None, help="the training run directory")
+    ap.add_argument("--check", action="store_true",
+                    help="fly the shipped agent again on its report's test episodes and "
+                         "compare every figure of its row (exit 1 on a difference)")
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0, help="held-out test seed")
     ap.add_argument("--workers", type=int, default=None,
@@ -73,6 +100,10 @@ def main() -> int:
                     help="evaluate these comma-separated policies (baselines, or 'agent' "
                          "for the run's best model) into --cache and stop")
     args = ap.parse_args()
+    if args.check:
+        return check(Path(args.out), args.workers)
+    if args.run is None:
+        raise SystemExit("--run RUN_DIR is needed (or --check)")
     run = Path(args.run)
     model = run / "best_model.zip"
     if not model.is_file():
@@ -123,8 +154,10 @@ def main() -> int:
         "best_model": best,
         "training": {"timesteps": result.get("timesteps"),
                      "gradient_steps": result.get("gradient_steps"),
-                     "train_s": result.get("train_wall_s")},
-        "training_process_wall_s": result.get("wall_s"),
+                     "train_s": result.get("train_wall_s"),
+                     "validation_s": result.get("eval_wall_s")},
+        "training_process_wall_s": (result.get("train_wall_s") or 0.0)
+        + (result.get("eval_wall_s") or 0.0),
         "test_episodes": args.episodes, "test_seed": args.seed,
         "evaluations": {sc.target.model: rows}, "first_episodes": first,
     }

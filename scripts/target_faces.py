@@ -70,10 +70,11 @@ def summary(run: dict[str, np.ndarray]) -> dict[str, float]:
     out["contact_steps"] = int(on.sum())
     out["contact_episodes"] = int(on.any(axis=0).sum())
     for where, sel in (("near", near <= 500.0), ("elsewhere", near > 500.0)):
-        vals = force[sel]
+        vals = force[sel]  # (no step near a face: NaN, printed "-")
         for q in (50, 99, 99.9):
-            out[f"force_p{q:g}_{where}_g"] = float(np.percentile(vals, q)) if vals.size else 0.0
-        out[f"force_max_{where}_g"] = float(vals.max()) if vals.size else 0.0
+            out[f"force_p{q:g}_{where}_g"] = float(np.percentile(vals, q)) if vals.size \
+                else float("nan")
+        out[f"force_max_{where}_g"] = float(vals.max()) if vals.size else float("nan")
     out["n_f"] = float(run["n_f"])
     out["speed_min_mps"] = float(run["speed_mps"].min())
     out["speed_max_mps"] = float(run["speed_mps"].max())
@@ -100,12 +101,14 @@ def main() -> None:
     for key in rows[names[0]]:
         vals = [rows[n][key] for n in names]
         fmt = (lambda v: f"{v:>16.1%} ") if key.startswith("within") else (
-            lambda v: f"{v:>16.3f} " if isinstance(v, float) else f"{v:>16d} ")
+            lambda v: f"{'-':>16} " if v != v else f"{v:>16.3f} " if isinstance(v, float)
+            else f"{v:>16d} ")
         print(f"{key:<34}" + "".join(fmt(v) for v in vals))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"scenario": args.scenario, "episodes": args.episodes, "seed": args.seed,
-                       "targets": rows}, fh, indent=1)
+                       "targets": {t: {k: (None if v != v else v) for k, v in r.items()}
+                                   for t, r in rows.items()}}, fh, indent=1)
 
 
 if __name__ == "__main__":

@@ -321,3 +321,42 @@ def test_demo_with_a_broken_model_is_one_line(models, capsys):
     assert main(["demo", "--model", str(models["truncated"])]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and str(models["truncated"]) in err
+
+
+# ------------------------------------------------------------------ a model's own task
+
+
+def test_trained_task_is_read_from_beside_the_model(tmp_path):
+    """A shipped agent's task comes from its report, a run's from its config.toml (also
+    for a checkpoint's model two folders down); a bare file has none."""
+    task, where = agents.trained_task(agents.AGENTS_DIR / "sac-kinematic-level2.zip")
+    assert where.name == "sac-kinematic-level2.json"
+    assert task["scenario"] == "explorer" and task["level"] == 2
+    assert "target" not in task  # None: the scenario's own
+    task, _ = agents.trained_task(agents.AGENTS_DIR / "sac-jsbsim-level3.zip")
+    assert (task["scenario"], task["dynamics"]) == ("explorer-f16", "jsbsim")
+    run = tmp_path / "run"
+    (run / "checkpoints" / "step-10").mkdir(parents=True)
+    (run / "config.toml").write_text('dynamics = "jsbsim"\nscenario = "explorer-f16"\n'
+                                     'level = 2\ntarget = "weave"\n')
+    for model in (run / "best_model.zip", run / "checkpoints" / "step-10" / "model.zip"):
+        task, where = agents.trained_task(model)
+        assert where == run / "config.toml"
+        assert task == {"dynamics": "jsbsim", "scenario": "explorer-f16", "level": 2,
+                        "target": "weave"}
+    assert agents.trained_task(tmp_path / "alone.zip") is None
+
+
+def test_evaluate_model_flies_its_own_task_unless_told(capsys):
+    """``evaluate --model`` of the level-2 agent flies level 2 (said on stderr); a named
+    ``--level`` wins; a baseline keeps the shipped scenario's level."""
+    model = str(agents.AGENTS_DIR / "sac-kinematic-level2.zip")
+    assert main(["evaluate", "--model", model, "--episodes", "2", "--json"]) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["level"] == 2
+    assert "flies the task it was trained on" in out.err and "--level 2" in out.err
+    assert main(["evaluate", "--model", model, "--episodes", "2", "--level", "3",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["level"] == 3
+    assert main(["evaluate", "--policy", "pursuit", "--episodes", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["level"] == 3

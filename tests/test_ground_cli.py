@@ -115,3 +115,18 @@ def test_jsbsim_and_a_trained_agent_stream_too(tmp_path, capsys):
     g = gpi[-1]
     gamma = np.arctan2(-g.vz, np.hypot(g.vx, g.vy))
     assert abs(att[-1].pitch - gamma) > 1e-3
+
+
+def test_a_refused_tcp_link_keeps_stdout_clean(capsys):
+    """``--mavlink tcp:`` to a closed port: exit 2 with one line on stderr; pymavlink's
+    retry lines go to stderr too, so ``--json`` output is never mixed with them."""
+    import socket
+
+    with socket.socket() as s:  # a port that was free a moment ago: nothing listens on it
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    assert main(["evaluate", "--policy", "pursuit", "--episodes", "1", "--json",
+                 "--mavlink", f"tcp:127.0.0.1:{port}"]) == 2
+    out = capsys.readouterr()
+    assert out.out == ""
+    assert "cannot open it" in out.err

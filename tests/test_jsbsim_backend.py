@@ -499,3 +499,25 @@ def test_a_pitch_rate_overshoot_found_in_1000_random_episodes_holds_the_limit():
         obs = res.obs
     assert not live.any()  # (every one left the map, as in the 1000-episode run)
     assert peak.max() <= prof.n_f + NZ_TOL_G, peak
+
+
+def test_a_jsbsim_env_refuses_copies_in_one_line():
+    """``copy.deepcopy`` and ``pickle`` of a JSBSim env name the problem and the way out
+    (Cython's own "no default __reduce__" says neither)."""
+    import copy
+    import pickle
+
+    import gymnasium as gym
+
+    import fdm_explorer  # noqa: F401  (registers the env)
+
+    env = gym.make("fdm_explorer/Explorer-v0", dynamics="jsbsim")
+    try:
+        env.reset(seed=0)
+        for fn in (copy.deepcopy, pickle.dumps):
+            with pytest.raises(TypeError, match="cannot be copied or pickled: each aircraft is "
+                                                "a live JSBSim FDM") as err:
+                fn(env)
+            assert "\n" not in str(err.value) and "gym.make" in str(err.value)
+    finally:
+        env.close()

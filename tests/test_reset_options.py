@@ -301,3 +301,16 @@ def test_tracking_sim_rejected_reset_keeps_its_generator(scenario, profile):
     with pytest.raises(ValueError, match="ucav_state"):
         sim.reset(np.random.default_rng(1), ucav_state=([0.0, 0.0, 0.0], V0))
     assert sim.rng is rng
+
+
+def test_a_float32_target_velocity_of_the_right_speed_is_accepted_and_rescaled(make_env):
+    """A target start velocity built in float32 (norm 300 m/s to ~1e-7) is accepted and
+    flown at the target's exact speed; 1e-5 off is still refused, naming the tolerance."""
+    env = make_env()
+    v32 = (np.array([0.6, 0.8, 0.0], dtype=np.float32) * np.float32(300.0)).astype(np.float32)
+    v32[0] = np.nextafter(v32[0], np.float32(1e9))  # a float32 rounding off 300
+    assert np.linalg.norm(v32.astype(float)) != 300.0
+    env.reset(seed=0, options={"target_state": (T0, v32)})
+    assert np.linalg.norm(env.state()["target_vel_mps"]) == pytest.approx(300.0, rel=1e-15)
+    with pytest.raises(ValueError, match=r"within a relative 1e-06"):
+        env.reset(seed=0, options={"target_state": (T0, [0.0, 300.0 * (1 + 1e-5), 0.0])})

@@ -70,11 +70,13 @@ def test_the_jsbsim_agent_ships_with_its_report():
     assert JSBSIM_AGENT.is_file() and JSBSIM_AGENT.stat().st_size < 2_000_000
     assert AgentPolicy(load_agent(JSBSIM_AGENT)).obs_size == OBS_SIZES["aircraft"]
     rep = json.loads(JSBSIM_AGENT.with_suffix(".json").read_text())
-    rows = rep["evaluations"]["random"]
+    assert rep["config"]["target"] == "random-aircraft"  # the F-16 task's own target
+    rows = rep["evaluations"]["random-aircraft"]
     assert [r["policy"] for r in rows] == [*BASELINES, JSBSIM_AGENT.stem]
     for r in rows:
-        assert (r["dynamics"], r["scenario"], r["level"], r["episodes"], r["seed"]) == \
-            ("jsbsim", "explorer-f16", 3, rep["test_episodes"], rep["test_seed"])
+        assert (r["dynamics"], r["scenario"], r["level"], r["episodes"], r["seed"],
+                r["target"]) == ("jsbsim", "explorer-f16", 3, rep["test_episodes"],
+                                 rep["test_seed"], "random-aircraft")
     assert rep["test_episodes"] >= 1000
     assert all(r["nz_max_abs"] <= 8.0 + 0.1 for r in rows)  # the clamp, every policy
 
@@ -83,7 +85,7 @@ def test_the_jsbsim_report_is_what_the_agent_flies():
     """The report's first test episodes, flown again: the same outcome, episode by episode."""
     rep = json.loads(JSBSIM_AGENT.with_suffix(".json").read_text())
     first = rep["first_episodes"]
-    sc, prof = resolve("jsbsim", level=3, target="random", scenario="explorer-f16")
+    sc, prof = resolve("jsbsim", level=3, scenario="explorer-f16")
     eps, _ = run_episodes(AgentPolicy(load_agent(JSBSIM_AGENT)), sc, prof, "jsbsim",
                           len(first), rep["test_seed"])
     for want, got in zip(first, eps, strict=True):
@@ -94,7 +96,8 @@ def test_the_jsbsim_report_is_what_the_agent_flies():
 
 
 def test_demo_on_jsbsim_flies_the_shipped_jsbsim_agent(tmp_path, capsys):
-    """``demo --dynamics jsbsim`` flies the JSBSim agent in its task (explorer-f16)."""
+    """``demo --dynamics jsbsim`` flies the JSBSim agent in its task (explorer-f16, its
+    target) beside ``pursuit-bound``."""
     from fdm_explorer.cli import main
 
     figure = tmp_path / "demo.png"
@@ -102,4 +105,6 @@ def test_demo_on_jsbsim_flies_the_shipped_jsbsim_agent(tmp_path, capsys):
                  str(figure)]) == 0
     out = capsys.readouterr().out
     assert "trained agent" in out and "sac-jsbsim-level3" in out and "explorer-f16" in out
+    assert "beside the best guidance baseline, pursuit-bound" in out  # the fair one
+    assert "target random-aircraft" in out
     assert figure.is_file()

@@ -87,6 +87,9 @@ def test_sb3_defaults_file_matches_stable_baselines3():
     ({"net_arch": (0, 16)}, "net_arch"),
     ({"net_arch": ()}, "net_arch"),
     ({"ent_coef": "often"}, "ent_coef"),
+    ({"ent_coef": -1.0}, "ent_coef = -1.0 must be a number >= 0, 'auto' or 'auto_<initial"),
+    ({"stop_tracking": 0.9, "eval_every": 0}, "stop_tracking = 0.9 can never trigger with "
+                                              "eval_every = 0"),
     ({"ent_coef": "auto_x"}, "ent_coef"),
     ({"dynamics": "xplane"}, "dynamics"),
     ({"target": "ghost"}, "target"),
@@ -99,6 +102,21 @@ def test_bad_settings_are_one_line_errors(changes, needle):
     with pytest.raises(ValueError, match=needle) as info:
         training.config_from(**changes)
     assert "\n" not in str(info.value)
+
+
+def test_integer_settings_in_exponent_form():
+    """``--steps 1e6`` and ``batch_size=2.56e2`` are the integers they write; ``1.5`` and
+    ``1e-3`` are not integers."""
+    from fdm_explorer.cli import int_text
+
+    assert training.config_from(steps=1e6, batch_size=2.56e2).steps == 1_000_000
+    assert training.config_from(batch_size=2.56e2).batch_size == 256
+    assert int_text("1e3") == 1000 and int_text("2.5e5") == 250_000 and int_text("7") == 7
+    for bad in ("1.5", "1e-3", "inf", "nan", "ten"):
+        with pytest.raises(ValueError):
+            int_text(bad)
+    with pytest.raises(ValueError, match="batch_size = 1.5 must be an integer"):
+        training.config_from(batch_size=1.5)
 
 
 def test_config_file_round_trip_and_overrides(tmp_path):

@@ -452,6 +452,17 @@ class JsbsimDynamics:
             if self.status[i] == Status.OK:
                 self._fly_one(i)
 
+    def __reduce__(self) -> Any:
+        """Copies and pickles are refused in one line: each aircraft is a live C++ JSBSim
+        FDM, which cannot be copied (``copy.deepcopy``, ``pickle``, a forked snapshot)."""
+        raise TypeError("a JSBSim env (its dynamics) cannot be copied or pickled: each "
+                        "aircraft is a live JSBSim FDM (C++). Make another env instead "
+                        "(gym.make(..., dynamics='jsbsim')) and reset it with the same seed "
+                        "and options to fly the same episode")
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Any:
+        return self.__reduce__()
+
     def _check_placed(self, what: str) -> None:
         if not self._placed.all():
             never = np.flatnonzero(~self._placed).tolist()

@@ -54,11 +54,13 @@ badly signed input is dropped and counted, telemetry is signed.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import re
 import select
 import socket
+import sys
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -227,10 +229,12 @@ class Vehicle:
         except OSError as exc:
             raise ValueError(f"--mavlink {self.url!r}: host {host!r} cannot be resolved "
                              f"({exc.strerror or exc})") from None
-        try:
-            self.conn = mu.mavlink_connection(self.url, source_system=SYSTEM_ID,
-                                              source_component=COMPONENT_ID,
-                                              robust_parsing=True)
+        try:  # pymavlink print()s its retries ("Connection refused sleeping"): to stderr,
+            # so that stdout (--json) holds only the command's own output
+            with contextlib.redirect_stdout(sys.stderr):
+                self.conn = mu.mavlink_connection(self.url, source_system=SYSTEM_ID,
+                                                  source_component=COMPONENT_ID,
+                                                  robust_parsing=True)
         except Exception as exc:  # noqa: BLE001 (socket, resolver, tcp refusal: one line)
             raise ValueError(f"--mavlink {self.url!r}: cannot open it "
                              f"({type(exc).__name__}: {exc})") from None
