@@ -175,6 +175,8 @@ def summarize(episodes: Iterable[dict[str, Any]]) -> dict[str, Any]:
         "mar_blocks": mar_blocks([e["mean_reward"] for e in eps]),
         "bha_mean": mean("bha_mean"),
         "nz_max_abs": float(max(e["nz_max_abs"] for e in eps)),
+        # the episode (its index in the run) of that worst |nz|, to fly it again
+        "nz_max_abs_episode": int(np.argmax([e["nz_max_abs"] for e in eps])),
         "control_effort": mean("control_effort"),
         "face_share": mean("face_share"),
         "terminations": terms,

@@ -166,6 +166,9 @@ def test_summarize():
     assert s["terminations"] == {"time_limit": 2, "crashed": 1}
     assert s["mar_blocks"] == pytest.approx([s["mar"]])
     assert summarize([run([5000])])["time_to_capture_s"] is None
+    worst = [dict(e, nz_max_abs=nz) for e, nz in zip(eps, (3.0, 8.5, 7.0), strict=True)]
+    assert summarize(worst)["nz_max_abs"] == 8.5
+    assert summarize(worst)["nz_max_abs_episode"] == 1  # which episode, to fly it again
     with pytest.raises(ValueError, match="no episodes"):
         summarize([])
 
