@@ -192,6 +192,19 @@ class KinematicEnvelope:
     load factor ``n`` (clamped to the grids' ends), instead of the paper's ``+-n_g g``
     box; the load factor to ``n_max(v)`` [g]; and the acceleration reached follows the
     limited command through a first-order lag ``response_lag_s`` [s] (0: none).
+
+    Roll before pull (optional, all of :data:`ROLL_PULL_KEYS` or none): the perpendicular
+    specific force is no longer lagged as a vector but flown as an aircraft flies it, a
+    load factor along a lift direction about the velocity. The lift direction rolls onto the
+    commanded one at ``roll_gain_per_s`` x the bank error, at most ``roll_rate_dps`` at 1 g
+    falling linearly to ``roll_rate_at_n_max_dps`` at ``n_max(v)`` (the F-16's roll authority
+    shrinks under load); while it rolls, the commanded load above 1 g is unloaded by
+    ``cos(bank error) ** roll_unload_power``; the load factor follows its target through a
+    first-order lag ``nz_lag_s`` [s] slew-limited to ``nz_rate_gps`` [g/s]; a small
+    downward force (at most ``push_max_g``) is pushed with negative load instead of rolled
+    inverted; the tangential specific force follows through ``tangential_lag_s`` [s].
+    ``response_lag_s`` then is only the equivalent whole-vector lag (what
+    ``pursuit-bound`` plans with).
     """
 
     response_lag_s: float
@@ -200,6 +213,20 @@ class KinematicEnvelope:
     n_max_g: tuple[float, ...]                     # one per speed
     f_tan_max_mps2: tuple[tuple[float, ...], ...]  # [speed][load]
     f_tan_min_mps2: tuple[tuple[float, ...], ...]
+    # roll before pull (None: the whole-vector lag)
+    roll_rate_dps: float | None = None
+    roll_rate_at_n_max_dps: float | None = None
+    roll_gain_per_s: float | None = None
+    roll_unload_power: float | None = None
+    nz_lag_s: float | None = None
+    nz_rate_gps: float | None = None
+    push_max_g: float | None = None
+    tangential_lag_s: float | None = None
+
+    @property
+    def roll_pull(self) -> bool:
+        """Whether the roll-before-pull response model is on (its keys are given)."""
+        return self.roll_rate_dps is not None
 
     @classmethod
     def from_table(cls, table: Mapping[str, Any], where: str) -> KinematicEnvelope:
@@ -209,7 +236,7 @@ class KinematicEnvelope:
         if unknown:
             raise ValueError(f"{where} kinematic: unknown key {unknown[0]!r} (known: "
                              f"{', '.join(names)})")
-        missing = [k for k in names if k not in table]
+        missing = [k for k in names if k not in table and k not in ROLL_PULL_KEYS]
         if missing:
             raise ValueError(f"{where} kinematic: missing key {missing[0]!r}")
 
@@ -245,7 +272,36 @@ class KinematicEnvelope:
         if any(lo > hi for rlo, rhi in zip(tables[1], tables[0], strict=True)
                for lo, hi in zip(rlo, rhi, strict=True)):
             raise ValueError(f"{where} kinematic: f_tan_min_mps2 must be <= f_tan_max_mps2")
-        return cls(float(lag), speeds, loads, n_max, tables[0], tables[1])
+        roll = {k: table[k] for k in ROLL_PULL_KEYS if k in table}
+        if roll and len(roll) < len(ROLL_PULL_KEYS):
+            absent = next(k for k in ROLL_PULL_KEYS if k not in table)
+            raise ValueError(f"{where} kinematic: missing key {absent!r} (roll before pull "
+                             f"needs all of {', '.join(ROLL_PULL_KEYS)})")
+        for key, value in roll.items():
+            lo, hi = ROLL_PULL_KEYS[key]
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not lo <= value <= hi):
+                raise ValueError(f"{where} kinematic.{key} = {value!r} must be a number in "
+                                 f"[{lo:g}, {hi:g}]")
+        if roll and roll["roll_rate_at_n_max_dps"] > roll["roll_rate_dps"]:
+            raise ValueError(f"{where} kinematic.roll_rate_at_n_max_dps must be <= "
+                             "roll_rate_dps")
+        return cls(float(lag), speeds, loads, n_max, tables[0], tables[1],
+                   **{k: float(v) for k, v in roll.items()})
+
+
+#: The roll-before-pull keys of a ``[kinematic]`` table (:class:`KinematicEnvelope`) and
+#: their allowed ranges (all given or none).
+ROLL_PULL_KEYS: dict[str, tuple[float, float]] = {
+    "roll_rate_dps": (1.0, 720.0),           # most roll rate at 1 g [deg/s]
+    "roll_rate_at_n_max_dps": (0.0, 720.0),  # ... at n_max(v) [deg/s]
+    "roll_gain_per_s": (0.1, 100.0),         # roll rate per rad of bank error [1/s]
+    "roll_unload_power": (0.0, 20.0),        # unload above 1 g x cos(bank error)**power
+    "nz_lag_s": (0.0, 10.0),                 # first-order lag of the load factor [s]
+    "nz_rate_gps": (0.1, 1000.0),            # slew-rate limit of the load factor [g/s]
+    "push_max_g": (0.0, 20.0),               # most negative load pushed, not rolled [g]
+    "tangential_lag_s": (0.0, 10.0),         # first-order lag of the tangential force [s]
+}
 
 
 @dataclass(frozen=True)

@@ -40,8 +40,9 @@ baselines are references, not a solution of the bounded task.
   1))``, levelling off first, each flown until it heads at the map's centre; the target
   model's own prediction, :func:`~fdm_explorer.targets.escape_clearances`) and their
   least clearance ``C`` from the side faces, after flying straight on for the airframe's
-  response lag (the twin's fitted lag, else ``response_lag_s``). Below ``blend_start_m`` (plus two cycles of
-  travel) it blends its pursuit command toward the better turn, all the way at
+  response lag (the twin's ``response_lag_s``, JSBSim's F-16's turn onset measured by
+  ``scripts/make_twin.py``, else the policy's ``response_lag_s``). Below ``blend_start_m``
+  (plus two cycles of travel) it blends its pursuit command toward the better turn, all the way at
   ``blend_full_m``; the turn's side follows the pursuit's own turn when both clear
   alike. It levels off (then climbs or descends away) when a pull-out at that load
   factor would end within ``vertical_margin_m`` of the floor or the ceiling, and it

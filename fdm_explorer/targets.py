@@ -27,9 +27,10 @@ cycle restores the speed along its track.
 
   * side faces: it predicts its two full-rate level turns (radius ``v^2 / (g sqrt(n_f^2 -
     1))``), each flown after levelling off (straight on meanwhile) until it heads at the
-    map's centre, and their least clearance from the side faces. When the better one would come within ``face_margin_m`` plus two
-    cycles of travel (``2 v tau``) of a face it flies that turn, levelling off as it
-    turns, and then straight at the centre; it holds that side until the better turn
+    map's centre, and their least clearance from the side faces. When the better one
+    would come within ``face_margin_m`` plus two cycles of travel (``2 v tau``) of a
+    face it flies that turn, levelling off as it turns, and then straight at the centre;
+    it holds that side until the better turn
     clears the faces by ``face_hysteresis_m`` more, then flies free again.
   * floor and ceiling: when a full pull-out after one more cycle of the worst random
     command (radius ``v^2 / (g (n_f - 1))``) would end within ``face_margin_m`` of the

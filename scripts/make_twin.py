@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from fdm_explorer.command import AccelerationCommand  # noqa: E402
-from fdm_explorer.config import G_MPS2, load_aircraft, load_scenario  # noqa: E402
+from fdm_explorer.config import G_MPS2, ROLL_PULL_KEYS, load_aircraft, load_scenario  # noqa: E402
 from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics  # noqa: E402
 from fdm_explorer.dynamics.kinematic import KinematicDynamics  # noqa: E402
 
@@ -85,49 +85,129 @@ def measure_envelope(profile, origin, altitude_m: float) -> dict[str, list]:
             "n_reached": n_reached}
 
 
-def fit_lag(profile, twin_table: dict, scenario, lags: list[float], sequences: int,
-            seed: int) -> tuple[float, dict[float, float]]:
-    """The lag whose twin best follows JSBSim under random held commands."""
-    from fdm_explorer.config import KinematicEnvelope
-
+def fly_reference(profile, scenario, sequences: int, seed: int,
+                  steps: int = 25) -> dict[str, np.ndarray]:
+    """JSBSim's F-16 under random command sequences (``steps`` agent steps each): half of
+    them actions held for 1-3 s (a policy's manoeuvres), half small corrections about a
+    held action (a random walk of 0.15 per step: tracking). Returns the starts, actions,
+    JSBSim's velocities per step and which sequences flew through."""
     rng = np.random.default_rng(seed)
-    steps = 25  # 10 s at tau = 0.4 s
     k = sequences
     pos = np.column_stack([rng.uniform(-3000, 3000, k), rng.uniform(-3000, 3000, k),
                            rng.uniform(2500, 6000, k)])
     heading = rng.uniform(-np.pi, np.pi, k)
     speed = rng.uniform(200.0, 330.0, k)
     vel = np.column_stack([speed * np.cos(heading), speed * np.sin(heading), np.zeros(k)])
-    # actions held for 1-3 s, as a policy's manoeuvres
     actions = np.zeros((steps, k, 3))
     for i in range(k):
         t = 0
-        while t < steps:
-            hold = int(rng.integers(3, 8))
-            actions[t:t + hold, i] = rng.uniform(-1.0, 1.0, 3)
-            t += hold
+        if i % 2 == 0:
+            while t < steps:
+                hold = int(rng.integers(3, 8))
+                actions[t:t + hold, i] = rng.uniform(-1.0, 1.0, 3)
+                t += hold
+        else:
+            a = rng.uniform(-1.0, 1.0, 3) * np.array([1.0, 1.0, 0.5])
+            for t in range(steps):
+                a = np.clip(a + rng.normal(0.0, 0.15, 3), -1.0, 1.0)
+                actions[t, i] = a
     cmd_layer = AccelerationCommand(profile.n_f, profile.n_g)
     jsb = JsbsimDynamics(k, TAU_S, profile, scenario.origin)
     jsb.reset(pos, vel)
-    ref = []
+    ref, nz = [], []
     for t in range(steps):
         jsb.step(cmd_layer.to_enu(actions[t], jsb.vel_mps))
         ref.append(jsb.vel_mps.copy())
-    ok = jsb.status == 0
-    errors: dict[float, float] = {}
-    for lag in lags:
-        env = KinematicEnvelope.from_table({**twin_table, "response_lag_s": lag}, "twin:")
-        kin = KinematicDynamics(k, TAU_S, v_max_mps=profile.v_max_mps,
-                                v_min_mps=profile.v_min_mps, map_cfg=scenario.map,
-                                clip=False, envelope=env)
-        kin.reset(pos, vel)
-        err = []
-        for t in range(steps):
-            kin.step(cmd_layer.to_enu(actions[t], kin.vel_mps))
-            err.append(np.linalg.norm(kin.vel_mps - ref[t], axis=1)[ok])
-        errors[lag] = float(np.mean(err))
+        nz.append(jsb.nz.copy())
+    return {"pos": pos, "vel": vel, "actions": actions, "ref": np.array(ref),
+            "nz": np.array(nz), "ok": jsb.status == 0}
+
+
+def twin_error(profile, scenario, table: dict, flown: dict) -> float:
+    """Mean velocity error [m/s] of the twin ``table`` against JSBSim's ``flown``."""
+    cmd_layer = AccelerationCommand(profile.n_f, profile.n_g)
+    kin = twin_dynamics(profile, scenario, table, flown["pos"].shape[0])
+    kin.reset(flown["pos"], flown["vel"])
+    ok = flown["ok"]
+    err = []
+    for t, action in enumerate(flown["actions"]):
+        kin.step(cmd_layer.to_enu(action, kin.vel_mps))
+        err.append(np.linalg.norm(kin.vel_mps - flown["ref"][t], axis=1)[ok])
+    return float(np.mean(err))
+
+
+def fit_lag(profile, twin_table: dict, scenario, lags: list[float],
+            flown: dict) -> tuple[float, dict[float, float]]:
+    """The whole-vector lag whose twin best follows JSBSim (no roll before pull)."""
+    plain = {k: v for k, v in twin_table.items() if k not in ROLL_PULL_KEYS}
+    errors = {lag: twin_error(profile, scenario, {**plain, "response_lag_s": lag}, flown)
+              for lag in lags}
     best = min(errors, key=errors.get)
     return best, errors
+
+
+#: Roll-before-pull parameters: the autopilot's values as the start of the fit (FBW roll
+#: command 1 = 180 deg/s, 0.3 of it at n_f, bank gain pi/s, unload power 3, nz slew
+#: 10 g/s, pushes to -2 g), and the values each coordinate of the fit tries.
+ROLL_START = {"roll_rate_dps": 180.0, "roll_rate_at_n_max_dps": 54.0, "roll_gain_per_s": 3.0,
+              "roll_unload_power": 3.0, "nz_lag_s": 0.3, "nz_rate_gps": 10.0,
+              "push_max_g": 2.0, "tangential_lag_s": 1.0}
+ROLL_GRID = {"roll_rate_dps": [60, 80, 100, 120, 150, 180, 240],
+             "roll_rate_at_n_max_dps": [0, 5, 10, 15, 20, 30, 45],
+             "roll_gain_per_s": [1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 6.0],
+             "roll_unload_power": [0.0, 1.0, 2.0, 3.0, 5.0],
+             "nz_lag_s": [0.05, 0.1, 0.15, 0.2, 0.3, 0.45, 0.6],
+             "nz_rate_gps": [3.0, 5.0, 7.5, 10.0, 15.0, 30.0],
+             "push_max_g": [0.0, 1.0, 2.0, 3.0],
+             "tangential_lag_s": [0.0, 0.1, 0.2, 0.4, 0.7, 1.0, 1.5]}
+
+
+def fit_roll_pull(profile, twin_table: dict, scenario, flown: dict,
+                  rounds: int = 2) -> tuple[dict[str, float], float]:
+    """Coordinate descent of the roll-before-pull parameters on the velocity error."""
+    best = dict(ROLL_START)
+    err = twin_error(profile, scenario, {**twin_table, **best}, flown)
+    for _ in range(rounds):
+        for key, values in ROLL_GRID.items():
+            for value in values:
+                trial = {**best, key: float(value)}
+                if trial["roll_rate_at_n_max_dps"] > trial["roll_rate_dps"]:
+                    continue
+                e = twin_error(profile, scenario, {**twin_table, **trial}, flown)
+                if e < err:
+                    best, err = trial, e
+    return best, err
+
+
+def turn_onset_lag(dyn, speed_mps: float = 300.0, n_g: float = 7.0) -> float:
+    """A turn's onset as a first-order lag [s], of the one-aircraft dynamics ``dyn`` (JSBSim
+    or the twin): from straight and level flight at ``speed_mps`` and 4250 m, a level
+    turn at ``n_g`` commanded (a 90 deg roll, then the pull); the time the lateral
+    acceleration takes to reach 1 - 1/e of the command's. What ``pursuit-bound`` plans
+    with (the twin's ``response_lag_s``)."""
+    dyn.reset(np.array([[0.0, 0.0, 4250.0]]), np.array([[0.0, speed_mps, 0.0]]))
+    want = G_MPS2 * math.sqrt(n_g * n_g - 1.0)
+    goal = (1.0 - math.exp(-1.0)) * want
+    lat_prev = 0.0
+    for step in range(1, 60):
+        v = dyn.vel_mps.copy()
+        side = _lateral(v)
+        dyn.step(side * want)
+        lat = float(np.dot(dyn.vel_mps[0] - v[0], side[0])) / TAU_S
+        if lat >= goal:  # interpolate inside the step (the acceleration is its mean)
+            frac = (goal - lat_prev) / (lat - lat_prev) if lat > lat_prev else 1.0
+            return (step - 1 + frac) * TAU_S
+        lat_prev = lat
+    return 60 * TAU_S
+
+
+def twin_dynamics(profile, scenario, table: dict, n: int = 1) -> KinematicDynamics:
+    """``n`` twins of the ``[kinematic]`` ``table``, no map rule."""
+    from fdm_explorer.config import KinematicEnvelope
+
+    return KinematicDynamics(n, TAU_S, v_max_mps=profile.v_max_mps,
+                             v_min_mps=profile.v_min_mps, map_cfg=scenario.map, clip=False,
+                             envelope=KinematicEnvelope.from_table(table, "twin:"))
 
 
 def _row(values) -> str:
@@ -141,7 +221,9 @@ def main() -> None:
                     help="altitude of the envelope measurements [m] (default: the map's middle)")
     ap.add_argument("--lags", type=float, nargs="+", default=[0.0, 0.2, 0.4, 0.6,
                                                               0.8, 1.0, 1.2, 1.5])
-    ap.add_argument("--sequences", type=int, default=64)
+    ap.add_argument("--sequences", type=int, default=128)
+    ap.add_argument("--seconds", type=float, default=20.0,
+                    help="length of each command sequence [s] (default 20)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     t0 = time.perf_counter()
@@ -155,7 +237,14 @@ def main() -> None:
     table["f_tan_min_mps2"] = [[min(lo, hi) for lo, hi in zip(rlo, rhi, strict=True)]
                                for rlo, rhi in zip(table["f_tan_min_mps2"],
                                                    table["f_tan_max_mps2"], strict=True)]
-    lag, errors = fit_lag(profile, table, scenario, args.lags, args.sequences, args.seed)
+    flown = fly_reference(profile, scenario, args.sequences, args.seed,
+                          steps=round(args.seconds / TAU_S))
+    lag, errors = fit_lag(profile, table, scenario, args.lags, flown)
+    roll, roll_err = fit_roll_pull(profile, table, scenario, flown)
+    onset_jsb = turn_onset_lag(JsbsimDynamics(1, TAU_S, profile, scenario.origin))
+    onset_twin = turn_onset_lag(twin_dynamics(profile, scenario, {
+        **table, **roll, "response_lag_s": lag}))
+    onset = round(onset_jsb, 1)
     wall = time.perf_counter() - t0
     fit = ", ".join(f"{k:g} s: {v:.1f}" for k, v in errors.items())
     lines = [
@@ -163,8 +252,14 @@ def main() -> None:
         f"# Made by `python scripts/make_twin.py` ({wall:.0f} s): JSBSim's F-16 flown by the",
         "# autopilot of aircraft/f16.toml, level turns at each speed and load factor at",
         f"# {args.altitude:g} m (the map's middle altitude). Rerun it when the autopilot changes.",
-        f"# response_lag_s: mean velocity error [m/s] against JSBSim over {args.sequences} random",
-        f"# 10 s command sequences, per lag: {fit}.",
+        "# Response: mean velocity error [m/s] against JSBSim over "
+        f"{args.sequences} random {args.seconds:g} s",
+        "# command sequences (half held 1-3 s, half small corrections), of a whole-vector lag",
+        f"# per lag: {fit}; of roll before pull (the keys after f_tan_min_mps2, fitted by",
+        f"# coordinate descent, flown instead of the lag): {roll_err:.1f}. response_lag_s is the",
+        "# F-16's turn onset as a first-order lag (turn_onset_lag: 300 m/s, a 7 g level turn",
+        f"# from wings level; JSBSim {onset_jsb:.2f} s, the twin {onset_twin:.2f} s): what",
+        "# pursuit-bound plans with.",
         'name = "f16-twin"',
         'description = "Kinematic twin of the JSBSim F-16: its load factor, thrust and drag '
         'envelope and response lag"',
@@ -175,7 +270,7 @@ def main() -> None:
         f"initial_speed_mps = {profile.initial_speed_mps:g}",
         "",
         "[kinematic]",
-        f"response_lag_s = {lag:g}   # first-order lag of the acceleration [s]",
+        f"response_lag_s = {onset:g}   # equivalent first-order lag of a turn's onset [s]",
         f"speed_mps = {_row(table['speed_mps'])}",
         f"load_g = {_row(table['load_g'])}",
         "# load factor a sustained full pull reaches, per speed [g]",
@@ -190,9 +285,13 @@ def main() -> None:
         *(f"  {_row(r)},  # {v:g} m/s" for v, r in zip(SPEEDS, table["f_tan_min_mps2"],
                                                       strict=True)),
         "]",
+        "# roll before pull: the lift direction rolls onto the command's, then the load builds",
+        *(f"{k} = {roll[k]:g}" for k in ROLL_PULL_KEYS),
     ]
     args.out.write_text("\n".join(lines) + "\n")
-    print(f"wrote {args.out} in {wall:.0f} s; response lag {lag:g} s ({fit})")
+    print(f"wrote {args.out} in {wall:.0f} s; whole-vector lag {lag:g} s ({fit}); roll before "
+          f"pull {roll_err:.1f} m/s: {roll}; turn onset JSBSim {onset_jsb:.2f} s, twin "
+          f"{onset_twin:.2f} s")
     print("n_max_g:", _row(table["n_max_g"]))
 
 

@@ -34,6 +34,23 @@ specific force to what thrust and drag allow at that speed and load factor, and 
 acceleration then follows the limited command through a first-order lag. The paper's
 profile has none: the command goes to ``Phi_CA`` as it is.
 
+With the envelope's roll-before-pull keys (``KinematicEnvelope.roll_pull``, the F-16's twin)
+the lag is replaced by :func:`roll_pull_rows`, the response of an aircraft that turns its
+lift: the perpendicular specific force is a load factor ``n`` along a lift direction
+``d`` across the velocity (``d`` carried from cycle to cycle, made perpendicular to each
+new velocity). Over ``ROLL_PULL_SUBSTEPS`` substeps of the cycle ``d`` rolls about the
+velocity toward the command's direction at ``roll_gain_per_s`` x the bank error, at most
+the roll rate (``roll_rate_dps`` at 1 g down to ``roll_rate_at_n_max_dps`` at
+``n_max(v)``), while the load target above 1 g is unloaded by ``cos(bank error) **
+roll_unload_power`` (roll, then pull); ``n`` follows it through ``nz_lag_s``, slewed at
+most ``nz_rate_gps``; a downward force of at most ``push_max_g`` is pushed (negative
+``n``) instead of rolled inverted. The tangential specific force, limited as above at the
+load reached, follows through ``tangential_lag_s`` in the velocity frame. The flown
+acceleration is the substeps' mean. A lag of the whole ENU vector (the plain model) keeps
+the old direction of a turning aircraft's centripetal force, which tilts forward: at 7 g
+and 300 m/s with a 1 s lag ~15 m/s^2 of spurious thrust, what made the first twin
+~50 m/s too fast after 10 s of manoeuvres (``scripts/make_twin.py``).
+
 One call advances ``n`` independent aircraft (arrays of shape (n, 3)); a single
 environment is the case n = 1 of the same code.
 """
@@ -101,6 +118,14 @@ class KinematicDynamics:
             self._env_alpha = 1.0 if lag <= 0.0 else 1.0 - math.exp(-self.tau_s / lag)
             self._a_reached = np.zeros((n, 3))  # the lagged acceleration [m/s^2]
             self._a_env = np.zeros((n, 3))
+            if envelope.roll_pull:
+                e = envelope
+                t_lag = e.tangential_lag_s
+                self._roll_par = np.array([
+                    math.radians(e.roll_rate_dps), math.radians(e.roll_rate_at_n_max_dps),
+                    e.roll_gain_per_s, e.roll_unload_power, e.nz_lag_s, e.nz_rate_gps,
+                    e.push_max_g, 1.0 if t_lag <= 0.0 else 1.0 - math.exp(-self.tau_s / t_lag)])
+                self._roll_state = np.zeros((n, 5))  # lift direction, load, f_tan
 
     def check_start(self, pos_m: np.ndarray, vel_mps: np.ndarray,
                     rows: np.ndarray | None = None) -> None:
@@ -132,12 +157,19 @@ class KinematicDynamics:
         self.acc_mps2[idx] = 0.0
         if self.envelope is not None:
             self._a_reached[idx] = 0.0  # straight flight
+            if self.envelope.roll_pull:
+                self._roll_state[idx] = _straight_roll_state(vel)
         self.nz[idx] = 1.0
         self.ny[idx] = 0.0
         self.status[idx] = Status.OK
 
     def step(self, accel_cmd_enu: np.ndarray) -> None:
-        if self.envelope is not None:
+        if self.envelope is not None and self.envelope.roll_pull:
+            roll_pull_rows(accel_cmd_enu, self.vel_mps, self._env_speed, self._env_load,
+                           self._env_nmax, self._env_fmax, self._env_fmin, self._roll_par,
+                           self.tau_s, self._roll_state, self._a_reached)
+            accel_cmd_enu = self._a_reached
+        elif self.envelope is not None:
             envelope_rows(accel_cmd_enu, self.vel_mps, self._env_speed, self._env_load,
                           self._env_nmax, self._env_fmax, self._env_fmin, self._env_alpha,
                           self._a_reached)
@@ -145,6 +177,19 @@ class KinematicDynamics:
         ca_step_rows(self.p_ec, self.vel_mps, self.acc_mps2, accel_cmd_enu, self.v_min,
                      self.v_max, self.tau_s, self.radius_m, self._clip_lim, self.pos_m,
                      self.nz, self.ny)
+
+
+def _straight_roll_state(vel: np.ndarray) -> np.ndarray:
+    """Roll-before-pull state of straight flight at ``vel`` (k, 3): the lift direction the
+    world up across the velocity, carrying ``g cos(gamma)``; the tangential force
+    ``g sin(gamma)`` (zero acceleration)."""
+    v = np.asarray(vel, dtype=float).reshape(-1, 3)
+    u = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+    up = np.array([0.0, 0.0, 1.0]) - u[:, 2:3] * u
+    norm = np.linalg.norm(up, axis=1)
+    d = np.where(norm[:, None] > 1e-9, up / np.maximum(norm, 1e-300)[:, None],
+                 np.array([1.0, 0.0, 0.0]))
+    return np.column_stack([d, norm, u[:, 2] * G_MPS2])
 
 
 @kernel
@@ -209,6 +254,110 @@ def envelope_rows(a_cmd: np.ndarray, vel: np.ndarray, speeds: np.ndarray, loads:
         a_reached[i, 0] += alpha * (ax - a_reached[i, 0])
         a_reached[i, 1] += alpha * (ay - a_reached[i, 1])
         a_reached[i, 2] += alpha * (az - a_reached[i, 2])
+
+
+#: Substeps of the roll-before-pull response per agent step (its roll and load dynamics).
+ROLL_PULL_SUBSTEPS = 8
+
+
+@kernel
+def roll_pull_rows(a_cmd: np.ndarray, vel: np.ndarray, speeds: np.ndarray, loads: np.ndarray,
+                   n_max: np.ndarray, f_max: np.ndarray, f_min: np.ndarray, par: np.ndarray,
+                   tau: float, state: np.ndarray, a_out: np.ndarray) -> None:
+    """Row kernel of the roll-before-pull response (module docstring, ``KinematicEnvelope``).
+
+    ``state[i] = (d_x, d_y, d_z, n, f_tan)``: the unit lift direction (across the velocity),
+    the load factor along it [g] and the tangential specific force [m/s^2] reached.
+    ``par = (roll_rate_1g, roll_rate_nmax [rad/s], roll_gain [1/s], unload_power,
+    nz_lag [s], nz_rate [g/s], push_max [g], tangential alpha per agent step)``.
+    ``a_out[i]``: the mean acceleration (ENU [m/s^2]) over the agent step."""
+    rate_1g, rate_top, gain, power = par[0], par[1], par[2], par[3]
+    nz_lag, nz_rate, push_max, alpha_t = par[4], par[5], par[6], par[7]
+    m_sub = ROLL_PULL_SUBSTEPS
+    dt = tau / m_sub
+    k_nz = 1.0 if nz_lag <= 0.0 else 1.0 - math.exp(-dt / nz_lag)
+    for i in range(a_cmd.shape[0]):
+        vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if speed <= 0.0:
+            a_out[i, 0], a_out[i, 1], a_out[i, 2] = a_cmd[i, 0], a_cmd[i, 1], a_cmd[i, 2]
+            continue
+        ux, uy, uz = vx / speed, vy / speed, vz / speed
+        fx, fy, fz = a_cmd[i, 0], a_cmd[i, 1], a_cmd[i, 2] + G_MPS2
+        f_tan = fx * ux + fy * uy + fz * uz
+        px, py, pz = fx - f_tan * ux, fy - f_tan * uy, fz - f_tan * uz
+        p_norm = math.sqrt(px * px + py * py + pz * pz)
+        n_cmd = p_norm / G_MPS2
+        si, sw = _interp_index(speeds, speed)
+        m = speeds.shape[0]
+        n_top = n_max[si] * (1.0 - sw) + (n_max[si + 1] * sw if m > 1 and sw > 0.0 else 0.0)
+        # the lift direction reached, made perpendicular to the new velocity
+        dx, dy, dz, n = state[i, 0], state[i, 1], state[i, 2], state[i, 3]
+        along = dx * ux + dy * uy + dz * uz
+        dx, dy, dz = dx - along * ux, dy - along * uy, dz - along * uz
+        dn = math.sqrt(dx * dx + dy * dy + dz * dz)
+        # world up across the velocity (the normal axis of the command frame)
+        wx, wy, wz = -uz * ux, -uz * uy, 1.0 - uz * uz
+        wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if dn < 0.5:  # lost (a velocity turned onto the old lift direction): wings level
+            if wn > 1e-9:
+                dx, dy, dz = wx / wn, wy / wn, wz / wn
+            else:
+                dx, dy, dz = 1.0, 0.0, 0.0
+                along = ux
+                dx, dy, dz = dx - along * ux, -along * uy, -along * uz
+                dn = math.sqrt(dx * dx + dy * dy + dz * dz)
+                dx, dy, dz = dx / dn, dy / dn, dz / dn
+        else:
+            dx, dy, dz = dx / dn, dy / dn, dz / dn
+        # the target: direction and signed load (a small downward force is pushed)
+        if n_cmd <= 1e-9:
+            tx, ty, tz, n_t = dx, dy, dz, 0.0
+        else:
+            tx, ty, tz = px / p_norm, py / p_norm, pz / p_norm
+            n_t = min(n_cmd, n_top)
+            ref = (px * wx + py * wy + pz * wz) if wn > 0.25 else (px * dx + py * dy + pz * dz)
+            if ref < 0.0 and n_cmd <= push_max:
+                tx, ty, tz, n_t = -tx, -ty, -tz, -n_cmd
+        # u x d: the direction the lift direction rolls toward (positive bank error)
+        cx, cy, cz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
+        err = math.atan2(tx * cx + ty * cy + tz * cz, tx * dx + ty * dy + tz * dz)
+        mx = my = mz = 0.0
+        for _ in range(m_sub):
+            load = (abs(n) - 1.0) / (n_top - 1.0) if n_top > 1.0 else 1.0
+            load = 0.0 if load < 0.0 else 1.0 if load > 1.0 else load
+            rmax = rate_1g + (rate_top - rate_1g) * load
+            droll = gain * err
+            droll = (-rmax if droll < -rmax else rmax if droll > rmax else droll) * dt
+            if abs(droll) > abs(err):
+                droll = err
+            err -= droll
+            c, s_ = math.cos(droll), math.sin(droll)
+            dx, dy, dz = dx * c + cx * s_, dy * c + cy * s_, dz * c + cz * s_
+            cx, cy, cz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
+            # roll, then pull: the load above 1 g unloaded while the bank error is large
+            ce = math.cos(err)
+            if n_t > 1.0:
+                n_aim = 1.0 + (n_t - 1.0) * (ce ** power if ce > 0.0 else 0.0)
+            else:
+                n_aim = n_t
+            dn_step = k_nz * (n_aim - n)
+            lim = nz_rate * dt
+            n += -lim if dn_step < -lim else lim if dn_step > lim else dn_step
+            mx += n * dx
+            my += n * dy
+            mz += n * dz
+        mx, my, mz = mx * G_MPS2 / m_sub, my * G_MPS2 / m_sub, mz * G_MPS2 / m_sub
+        # tangential: limited by thrust and drag at this speed and load, then lagged
+        li, lw = _interp_index(loads, abs(n))
+        hi = _bilinear(f_max, si, sw, li, lw)
+        lo = _bilinear(f_min, si, sw, li, lw)
+        f_t = state[i, 4]
+        f_t += alpha_t * (min(max(f_tan, lo), hi) - f_t)
+        state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4] = dx, dy, dz, n, f_t
+        a_out[i, 0] = mx + f_t * ux
+        a_out[i, 1] = my + f_t * uy
+        a_out[i, 2] = mz + f_t * uz - G_MPS2
 
 
 @kernel

@@ -1,0 +1,114 @@
+"""Does the F-16's kinematic twin predict JSBSim's tracking results? One table.
+
+For ``pursuit-speed``, ``pursuit-bound`` and a trained agent (``--model``), on the same
+episodes of the F-16 task (``--scenario``, default ``explorer-f16``: the twin is its
+kinematic default aircraft ``f16-twin``, JSBSim flies ``f16``), it prints tracking
+success, capture and out-of-bounds rates on the twin and on JSBSim and the twin's
+difference in percentage points (twin - JSBSim). JSBSim's numbers come from
+``--jsbsim-cache`` when given (the format of ``runs/jsbsim-evaluations.json``: ``rows`` ->
+policy name -> the summary of :func:`fdm_explorer.evaluate.evaluate`, the agent's key
+starting with ``agent:``), else they are flown here (~1 s of one core per 1000-step
+episode and policy).
+
+Usage::
+
+    python scripts/twin_vs_jsbsim.py --model runs/f16-ft/best_model.zip \\
+        [--episodes 1000] [--seed 0] [--jsbsim-cache runs/jsbsim-evaluations.json] \\
+        [--jsbsim-episodes N] [--workers 1] [--json out.json]
+
+``--jsbsim-episodes`` flies fewer JSBSim episodes than the twin's (the first N of the
+same seed) when no cache is given. A cached row must have been flown on the same seed
+(its ``seed``) and, unless it says otherwise, its own episode count is reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from fdm_explorer.evaluate import evaluate  # noqa: E402
+
+BASELINES = ("pursuit-speed", "pursuit-bound")
+
+
+def rates(summary: dict) -> dict[str, float]:
+    """Tracking success, capture and out-of-bounds rates of one evaluation summary."""
+    n = summary["episodes"]
+    oob = summary.get("terminations", {}).get("out_of_bounds", 0) / n
+    return {"tracking": summary["tracking_success_rate"], "capture": summary["capture_rate"],
+            "out_of_bounds": oob, "episodes": n}
+
+
+def cached_row(cache: dict, key: str, seed: int, where: str) -> dict:
+    """The cache's summary for ``key`` (a baseline, or ``agent:`` for the agent's row)."""
+    rows = cache.get("rows", {})
+    if key == "agent:":
+        agents = [k for k in rows if k.startswith("agent:")]
+        if len(agents) != 1:
+            raise SystemExit(f"{where}: need exactly one 'agent:' row, found {agents}")
+        key = agents[0]
+    if key not in rows:
+        raise SystemExit(f"{where}: no row {key!r} (rows: {', '.join(rows)})")
+    row = rows[key]
+    if "seed" in row and int(row["seed"]) != seed:
+        raise SystemExit(f"{where}: row {key!r} was flown on seed {row['seed']}, not {seed}")
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--model", type=Path, required=True, help="the agent's zip")
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scenario", default="explorer-f16")
+    ap.add_argument("--jsbsim-cache", type=Path, default=None)
+    ap.add_argument("--jsbsim-episodes", type=int, default=None,
+                    help="JSBSim episodes flown here (default --episodes)")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--json", type=Path, default=None, help="also write the table here")
+    args = ap.parse_args()
+    cache = json.loads(args.jsbsim_cache.read_text()) if args.jsbsim_cache else None
+    policies = [(name, name, None) for name in BASELINES]
+    policies.append((f"agent:{args.model}", "sac", str(args.model)))
+    out = []
+    t0 = time.perf_counter()
+    for label, policy, model in policies:
+        common = dict(scenario=args.scenario, seed=args.seed, model=model,
+                      workers=args.workers)
+        twin = rates(evaluate(policy, dynamics="kinematic", episodes=args.episodes, **common))
+        if cache is not None:
+            key = "agent:" if model is not None else label
+            jsb = rates(cached_row(cache, key, args.seed, str(args.jsbsim_cache)))
+        else:
+            jsb = rates(evaluate(policy, dynamics="jsbsim",
+                                 episodes=args.jsbsim_episodes or args.episodes, **common))
+        out.append({"policy": label, "twin": twin, "jsbsim": jsb})
+        print(f"  {label}: twin {twin['tracking']:.1%} ({time.perf_counter() - t0:.0f} s)",
+              file=sys.stderr, flush=True)
+    print(f"scenario {args.scenario}, seed {args.seed}; twin {args.episodes} episodes, JSBSim "
+          + ("from " + str(args.jsbsim_cache) if cache is not None else "flown here"))
+    head = (f"{'policy':<34} {'eps twin/jsb':>13} | {'tracking twin/jsb (diff)':>25} | "
+            f"{'capture twin/jsb (diff)':>24} | {'out of bounds twin/jsb':>22}")
+    print(head)
+    print("-" * len(head))
+    for r in out:
+        t, j = r["twin"], r["jsbsim"]
+
+        def cell(key: str, t=t, j=j) -> str:
+            return (f"{t[key]:6.1%} / {j[key]:6.1%} ({100 * (t[key] - j[key]):+5.1f})")
+
+        print(f"{r['policy']:<34} {t['episodes']:>6}/{j['episodes']:<6} | {cell('tracking'):>25} "
+              f"| {cell('capture'):>24} | {t['out_of_bounds']:9.1%} / {j['out_of_bounds']:6.1%}")
+    if args.json is not None:
+        args.json.write_text(json.dumps({"scenario": args.scenario, "seed": args.seed,
+                                         "rows": out}, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
