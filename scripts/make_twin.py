@@ -240,7 +240,7 @@ def main() -> None:
     flown = fly_reference(profile, scenario, args.sequences, args.seed,
                           steps=round(args.seconds / TAU_S))
     lag, errors = fit_lag(profile, table, scenario, args.lags, flown)
-    roll, roll_err = fit_roll_pull(profile, table, scenario, flown)
+    roll, roll_err = fit_roll_pull(profile, {**table, "response_lag_s": lag}, scenario, flown)
     onset_jsb = turn_onset_lag(JsbsimDynamics(1, TAU_S, profile, scenario.origin))
     onset_twin = turn_onset_lag(twin_dynamics(profile, scenario, {
         **table, **roll, "response_lag_s": lag}))

@@ -318,7 +318,7 @@ def roll_pull_rows(a_cmd: np.ndarray, vel: np.ndarray, speeds: np.ndarray, loads
             n_t = min(n_cmd, n_top)
             ref = (px * wx + py * wy + pz * wz) if wn > 0.25 else (px * dx + py * dy + pz * dz)
             if ref < 0.0 and n_cmd <= push_max:
-                tx, ty, tz, n_t = -tx, -ty, -tz, -n_cmd
+                tx, ty, tz, n_t = -tx, -ty, -tz, -n_t
         # u x d: the direction the lift direction rolls toward (positive bank error)
         cx, cy, cz = uy * dz - uz * dy, uz * dx - ux * dz, ux * dy - uy * dx
         err = math.atan2(tx * cx + ty * cy + tz * cz, tx * dx + ty * dy + tz * dz)
@@ -355,9 +355,22 @@ def roll_pull_rows(a_cmd: np.ndarray, vel: np.ndarray, speeds: np.ndarray, loads
         f_t = state[i, 4]
         f_t += alpha_t * (min(max(f_tan, lo), hi) - f_t)
         state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4] = dx, dy, dz, n, f_t
-        a_out[i, 0] = mx + f_t * ux
-        a_out[i, 1] = my + f_t * uy
-        a_out[i, 2] = mz + f_t * uz - G_MPS2
+        # kinematic acceleration: across (gravity's part included) and along the velocity
+        mz -= G_MPS2 - G_MPS2 * uz * uz
+        mx += G_MPS2 * uz * ux
+        my += G_MPS2 * uz * uy
+        a_t = f_t - G_MPS2 * uz
+        # the CA step moves the velocity along the chord, v + tau a: a turn's acceleration
+        # across it would add |a_p|^2 tau / (2 v) of speed (3 m/s^2 at 7 g and 300 m/s, more
+        # than the F-16's thrust leaves there); take it off along the velocity so that the
+        # speed changes by tau a_t as on the arc
+        a_p2 = mx * mx + my * my + mz * mz
+        s_t = speed + tau * a_t
+        if s_t > 0.0 and s_t * s_t > a_p2 * tau * tau:
+            a_t = (math.sqrt(s_t * s_t - a_p2 * tau * tau) - speed) / tau
+        a_out[i, 0] = mx + a_t * ux
+        a_out[i, 1] = my + a_t * uy
+        a_out[i, 2] = mz + a_t * uz
 
 
 @kernel
