@@ -13,13 +13,16 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from fdm_explorer.config import G_MPS2, KinematicEnvelope, MapConfig, load_aircraft, load_scenario
+from fdm_explorer.config import (ROLL_PULL_KEYS, G_MPS2, KinematicEnvelope, MapConfig,
+                                 load_aircraft, load_scenario)
 from fdm_explorer.dynamics.kinematic import KinematicDynamics, ca_step_rows
 
 ROOT = Path(__file__).resolve().parent.parent
 TWIN_TOML = ROOT / "aircraft" / "f16-twin.toml"
 TWIN = tomllib.loads(TWIN_TOML.read_text())
 TABLE = TWIN["kinematic"]
+#: the shipped table without its roll-before-pull keys: the whole-vector lag model
+PLAIN = {k: v for k, v in TABLE.items() if k not in ROLL_PULL_KEYS}
 TAU = 0.4
 #: a map large enough that nothing here reaches a face [m]
 BIG = MapConfig(half_width_m=1e6, h_min_m=0.0, h_max_m=1e5, boundary="terminate")
@@ -124,9 +127,11 @@ def test_bad_envelope_in_a_profile_file_is_one_line(tmp_path):
 
 def twin_dynamics(n: int, lag: float | None = None, tab: dict | None = None
                   ) -> KinematicDynamics:
+    """``n`` twins: the shipped one, or (``lag`` or ``tab`` given) the whole-vector lag
+    model of ``tab`` (default the shipped table without its roll-before-pull keys)."""
     env = load_aircraft("f16-twin").envelope
     if lag is not None or tab is not None:
-        tab = tab or TABLE
+        tab = {k: v for k, v in (tab or PLAIN).items() if k not in ROLL_PULL_KEYS}
         env = KinematicEnvelope.from_table({**tab, "response_lag_s": lag or 0.0}, "twin")
     p = load_aircraft("f16-twin")
     return KinematicDynamics(n, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps,
@@ -153,7 +158,7 @@ INNER = {"speed_mps": TABLE["speed_mps"][2:10], "load_g": TABLE["load_g"][:5],
          **{k: [r[:5] for r in TABLE[k][2:10]] for k in ("f_tan_max_mps2", "f_tan_min_mps2")}}
 
 
-@pytest.mark.parametrize("tab", [TABLE, INNER], ids=["shipped", "inner grids"])
+@pytest.mark.parametrize("tab", [PLAIN, INNER], ids=["shipped", "inner grids"])
 def test_twin_stays_in_its_envelope_under_random_commands(tab):
     """Random ENU commands up to 12 g, no lag: the achieved load factor never exceeds
     n_max(v) and the tangential specific force stays in [f_min, f_max] of the table (at
@@ -215,13 +220,138 @@ def test_twin_lag_is_first_order(lag):
     assert np.abs(dyn.acc_mps2).max() < 1e-12  # a reset forgets the lagged acceleration
 
 
-def test_shipped_twin_lags():
-    """The shipped profile's lag (0.8 s): a step's first cycle gets 1 - exp(-0.5)."""
-    dyn = twin_dynamics(1)
+def test_plain_twin_lags():
+    """The whole-vector lag model with the shipped response_lag_s: a step's first cycle
+    gets 1 - exp(-tau / lag)."""
+    lag = TABLE["response_lag_s"]
+    dyn = twin_dynamics(1, lag=lag)
     dyn.reset(np.array([[0.0, 0.0, 5e4]]), np.array([[250.0, 0.0, 0.0]]))
     dyn.step(np.array([[3.0, 0.0, 0.0]]))
-    lag = TABLE["response_lag_s"]
     assert dyn.acc_mps2[0, 0] == pytest.approx(3.0 * (1.0 - math.exp(-TAU / lag)), rel=1e-9)
+
+
+# ------------------------------------------------------------------ roll before pull
+
+ROLL_BAD = {
+    "some roll keys": (dict(nz_lag_s=None), "missing key 'nz_lag_s' (roll before pull needs"),
+    "out of range": (dict(roll_rate_dps=0.0), "kinematic.roll_rate_dps = 0.0 must be a number"),
+    "not a number": (dict(push_max_g="2"), "kinematic.push_max_g = '2' must be a number"),
+    "a bool": (dict(tangential_lag_s=True), "kinematic.tangential_lag_s = True must be"),
+    "rate at n_max": (dict(roll_rate_at_n_max_dps=TABLE["roll_rate_dps"] + 1.0),
+                      "roll_rate_at_n_max_dps must be <= roll_rate_dps"),
+}
+
+
+@pytest.mark.parametrize("case", ROLL_BAD)
+def test_roll_pull_validation_is_one_line(case):
+    change, words = ROLL_BAD[case]
+    with pytest.raises(ValueError) as exc:
+        KinematicEnvelope.from_table(table(**change), "aircraft 'x':")
+    assert words in one_line(exc)
+    assert one_line(exc).startswith("aircraft 'x': kinematic")
+
+
+def test_shipped_twin_rolls_before_it_pulls():
+    """The shipped twin flies roll before pull; without its keys the same table is the
+    whole-vector lag."""
+    assert load_aircraft("f16-twin").envelope.roll_pull
+    assert set(ROLL_PULL_KEYS) <= set(TABLE)
+    assert not KinematicEnvelope.from_table(PLAIN, "x").roll_pull
+
+
+def _perp_accel(dyn: KinematicDynamics, v0: np.ndarray) -> np.ndarray:
+    """The flown specific force across the start velocity ``v0`` (n, 3) [m/s^2]."""
+    u = v0 / np.linalg.norm(v0, axis=1, keepdims=True)
+    f = dyn.acc_mps2 + [0.0, 0.0, G_MPS2]
+    return f - (f * u).sum(axis=1, keepdims=True) * u
+
+
+def test_twin_pulls_along_its_lift_faster_than_it_rolls():
+    """From wings level at 300 m/s: 6 g asked as a pull in the vertical (along the lift)
+    builds faster than the same 6 g asked as a level turn, which needs a ~80 deg roll
+    first and unloads while rolling; then the turn comes. A whole-vector lag would build
+    both alike (tested on it too)."""
+    n = 6.0
+
+    def fly(dyn: KinematicDynamics, cycles: int) -> list[tuple[float, float, float]]:
+        dyn.reset(np.tile([0.0, 0.0, 5e4], (2, 1)), np.array([[300.0, 0.0, 0.0]] * 2))
+        out = []
+        for _ in range(cycles):
+            v0 = dyn.vel_mps.copy()
+            lat = np.array([v0[1, 1], -v0[1, 0], 0.0]) / np.linalg.norm(v0[1, :2])
+            want = lat * G_MPS2 * math.sqrt(n * n - 1.0)
+            dyn.step(np.stack([[0.0, 0.0, (n - 1.0) * G_MPS2], want]))
+            f = _perp_accel(dyn, v0)
+            pull = (np.linalg.norm(f[0]) / G_MPS2 - 1.0) / (n - 1.0)  # fraction of the pull
+            turn = float(f[1] @ want) / float(want @ want)           # ... of the turn
+            out.append((pull, turn, float(np.linalg.norm(f[1])) / G_MPS2))
+        return out
+
+    got = fly(twin_dynamics(2), 10)
+    for pull, turn, _ in got[:2]:
+        assert pull - turn > 0.15
+    assert got[0][2] < 2.0  # unloaded while rolling: under 2 g in the first cycle
+    assert got[-1][1] == pytest.approx(1.0, abs=0.05)  # and then the turn is flown
+    assert got[-1][2] == pytest.approx(n, rel=0.05)
+    for lag in (0.2, 1.0):
+        for pull, turn, _ in fly(twin_dynamics(2, lag=lag), 2):
+            assert abs(pull - turn) < 0.05
+
+
+def test_twin_turn_keeps_its_energy():
+    """A sustained 7 g level turn at 300 m/s with no thrust or drag (f_tan tables 0): the
+    specific energy ``v^2 / 2 + g h`` holds within the equivalent of 1 m/s over 20 s (the
+    roll-in climbs it a little: speed for height). Lagging the whole vector tilts the
+    centripetal force forward and the CA chord adds |a|^2 tau / (2 v): both would speed
+    it up (the whole-vector lag of 1 s: +100 m/s, to v_max)."""
+    tab = {**TABLE, "f_tan_max_mps2": [[0.0] * len(r) for r in TABLE["f_tan_max_mps2"]],
+           "f_tan_min_mps2": [[0.0] * len(r) for r in TABLE["f_tan_min_mps2"]],
+           "n_max_g": [8.0] * len(TABLE["n_max_g"])}
+    p = load_aircraft("f16-twin")
+    dyn = KinematicDynamics(1, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps, map_cfg=BIG,
+                            clip=False, envelope=KinematicEnvelope.from_table(tab, "twin"))
+    dyn.reset(np.array([[0.0, 0.0, 5e4]]), np.array([[0.0, 300.0, 0.0]]))
+    n = 7.0
+    e0 = 0.5 * 300.0**2 + G_MPS2 * 5e4
+    for _ in range(50):
+        v = dyn.vel_mps[0]
+        lat = np.array([v[1], -v[0], 0.0]) / math.hypot(v[0], v[1])
+        dyn.step((lat * G_MPS2 * math.sqrt(n * n - 1.0))[None])
+        energy = 0.5 * float(dyn.vel_mps[0] @ dyn.vel_mps[0]) + G_MPS2 * dyn.pos_m[0, 2]
+        assert abs(energy - e0) < 300.0  # 1 m/s at 300 m/s
+        assert abs(dyn.vel_mps[0, 2]) < 15.0  # about level
+    assert math.hypot(dyn.nz[0], dyn.ny[0]) == pytest.approx(n, rel=0.02)  # it does turn
+
+
+def test_roll_pull_twin_stays_in_its_envelope_under_random_commands():
+    """Random ENU commands up to 12 g: the flown load factor never exceeds n_max(v) (it is
+    the mean over the cycle of a load held to n_max), the speed stays in the profile's
+    band, and straight flight with no command stays straight after a reset."""
+    n, steps = 256, 40
+    dyn = twin_dynamics(n)
+    rng = np.random.default_rng(1)
+    speed0 = rng.uniform(125.0, 395.0, n)
+    direc = rng.normal(size=(n, 3))
+    direc[:, 2] *= 0.3
+    direc /= np.linalg.norm(direc, axis=1, keepdims=True)
+    dyn.reset(np.tile([0.0, 0.0, 5e4], (n, 1)), direc * speed0[:, None])
+    for _ in range(steps):
+        v0 = dyn.vel_mps.copy()
+        dyn.step(rng.normal(scale=12.0 * G_MPS2 / math.sqrt(3), size=(n, 3)))
+        load = np.linalg.norm(_perp_accel(dyn, v0), axis=1) / G_MPS2
+        n_max = np.interp(np.linalg.norm(v0, axis=1), TABLE["speed_mps"], TABLE["n_max_g"])
+        assert (load <= n_max + 1e-6).all()
+        speed = np.linalg.norm(dyn.vel_mps, axis=1)
+        assert (speed >= 120.0 - 1e-6).all() and (speed <= 400.0 + 1e-6).all()
+        assert np.isfinite(dyn.acc_mps2).all()
+    # an 11 and a 30 deg climb: within what thrust holds (g sin(gamma) < f_tan_max)
+    climb = np.array([[250.0, 0.0, 50.0], [0.0, 250.0 * math.cos(math.pi / 6), 125.0]])
+    dyn2 = twin_dynamics(2)
+    dyn2.reset(np.tile([0.0, 0.0, 5e4], (2, 1)), climb)
+    for _ in range(3):
+        a0 = dyn2.vel_mps.copy()
+        dyn2.step(np.zeros((2, 3)))
+        np.testing.assert_allclose(dyn2.vel_mps, a0, atol=1e-9)  # a reset is trimmed flight
 
 
 @pytest.mark.parametrize("clip", [True, False])

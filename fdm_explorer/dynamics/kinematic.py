@@ -344,6 +344,7 @@ def roll_pull_rows(a_cmd: np.ndarray, vel: np.ndarray, speeds: np.ndarray, loads
             dn_step = k_nz * (n_aim - n)
             lim = nz_rate * dt
             n += -lim if dn_step < -lim else lim if dn_step > lim else dn_step
+            n = -n_top if n < -n_top else n_top if n > n_top else n  # lift ends at n_max(v)
             mx += n * dx
             my += n * dy
             mz += n * dz
