@@ -203,16 +203,32 @@ class KinematicEnvelope:
     first-order lag ``nz_lag_s`` [s] slew-limited to ``nz_rate_gps`` [g/s]; a small
     downward force (at most ``push_max_g``) is pushed with negative load instead of rolled
     inverted; the tangential specific force follows through ``tangential_lag_s`` [s].
-    ``response_lag_s`` then is only the equivalent whole-vector lag (what
+    ``response_lag_s`` then is only the turn onset a planner assumes (what
     ``pursuit-bound`` plans with).
+
+    Altitudes (optional, roll before pull only): with ``altitude_m`` (a strictly increasing
+    grid [m]) ``n_max_g`` holds one row per altitude and each ``f_tan`` table one
+    [speed][load] table per altitude, interpolated linearly in the height (clamped to the
+    grid's ends): the F-16's sustained load factor at 280 m/s falls from ~7.5 g at 1.5 km
+    to ~5.6 g at 7 km.
+
+    Energy protection (optional, roll before pull only, all of :data:`PROTECTION_KEYS` or
+    none): the JSBSim autopilot's speed floor, on the speed predicted
+    ``v_protect_lead_s`` ahead (decelerating only, at the last cycle's rate). The load
+    ceiling ramps down to ``nz_max_at_v_min_g`` over the ``v_protect_band_mps`` above the
+    profile's v_min, and the flight-path angle is limited: the limit ramps from +90 deg at
+    ``v_min + gamma_protect_band_mps`` to ``gamma_max_at_v_min_deg`` at v_min, and above it
+    the command's upward force is cut so that the flight path turns down at
+    ``(gamma - limit) / gamma_recovery_time_s``, at most ``gamma_push_rate_max_deg_s``
+    (without it a slow agent's climb carries the twin through the ceiling).
     """
 
     response_lag_s: float
     speed_mps: tuple[float, ...]
     load_g: tuple[float, ...]
-    n_max_g: tuple[float, ...]                     # one per speed
-    f_tan_max_mps2: tuple[tuple[float, ...], ...]  # [speed][load]
-    f_tan_min_mps2: tuple[tuple[float, ...], ...]
+    n_max_g: tuple                # one per speed ([altitude][speed] with altitude_m)
+    f_tan_max_mps2: tuple         # [speed][load] ([altitude][speed][load] with altitude_m)
+    f_tan_min_mps2: tuple
     # roll before pull (None: the whole-vector lag)
     roll_rate_dps: float | None = None
     roll_rate_at_n_max_dps: float | None = None
@@ -222,6 +238,21 @@ class KinematicEnvelope:
     nz_rate_gps: float | None = None
     push_max_g: float | None = None
     tangential_lag_s: float | None = None
+    # altitudes of the tables (None: one set of tables for every altitude)
+    altitude_m: tuple[float, ...] | None = None
+    # energy protection of the autopilot (None: none)
+    v_protect_lead_s: float | None = None
+    v_protect_band_mps: float | None = None
+    nz_max_at_v_min_g: float | None = None
+    gamma_protect_band_mps: float | None = None
+    gamma_max_at_v_min_deg: float | None = None
+    gamma_recovery_time_s: float | None = None
+    gamma_push_rate_max_deg_s: float | None = None
+
+    @property
+    def protected(self) -> bool:
+        """Whether the energy protection is on (its keys are given)."""
+        return self.v_protect_lead_s is not None
 
     @property
     def roll_pull(self) -> bool:
@@ -236,7 +267,8 @@ class KinematicEnvelope:
         if unknown:
             raise ValueError(f"{where} kinematic: unknown key {unknown[0]!r} (known: "
                              f"{', '.join(names)})")
-        missing = [k for k in names if k not in table and k not in ROLL_PULL_KEYS]
+        missing = [k for k in names if k not in table and k not in ROLL_PULL_KEYS
+                   and k not in PROTECTION_KEYS and k != "altitude_m"]
         if missing:
             raise ValueError(f"{where} kinematic: missing key {missing[0]!r}")
 
@@ -260,23 +292,49 @@ class KinematicEnvelope:
             if any(b <= a for a, b in zip(grid, grid[1:], strict=False)):
                 raise ValueError(f"{where} kinematic.{key} must increase strictly, got "
                                  f"{list(grid)}")
-        n_max = numbers("n_max_g", table["n_max_g"], len(speeds))
-        tables = []
-        for key in ("f_tan_max_mps2", "f_tan_min_mps2"):
-            rows = table[key]
-            if not isinstance(rows, list) or len(rows) != len(speeds):
-                raise ValueError(f"{where} kinematic.{key} must have one row per speed "
-                                 f"({len(speeds)}), got {rows!r}")
-            tables.append(tuple(numbers(f"{key}[{i}]", r, len(loads))
-                                for i, r in enumerate(rows)))
-        if any(lo > hi for rlo, rhi in zip(tables[1], tables[0], strict=True)
-               for lo, hi in zip(rlo, rhi, strict=True)):
-            raise ValueError(f"{where} kinematic: f_tan_min_mps2 must be <= f_tan_max_mps2")
+        def one_altitude(at: str, n_max_row: Any, f_max: Any, f_min: Any) -> tuple:
+            """n_max(v) and the two [speed][load] tables at one altitude (``at``: the index
+            the keys are named with, "" without altitudes)."""
+            n_max = numbers(f"n_max_g{at}", n_max_row, len(speeds))
+            tables = []
+            for key, rows in (("f_tan_max_mps2", f_max), ("f_tan_min_mps2", f_min)):
+                if not isinstance(rows, list) or len(rows) != len(speeds):
+                    raise ValueError(f"{where} kinematic.{key}{at} must have one row per speed "
+                                     f"({len(speeds)}), got {rows!r}")
+                tables.append(tuple(numbers(f"{key}{at}[{i}]", r, len(loads))
+                                    for i, r in enumerate(rows)))
+            if any(lo > hi for rlo, rhi in zip(tables[1], tables[0], strict=True)
+                   for lo, hi in zip(rlo, rhi, strict=True)):
+                raise ValueError(f"{where} kinematic: f_tan_min_mps2{at} must be <= "
+                                 f"f_tan_max_mps2{at}")
+            return n_max, tables[0], tables[1]
+
         roll = {k: table[k] for k in ROLL_PULL_KEYS if k in table}
         if roll and len(roll) < len(ROLL_PULL_KEYS):
             absent = next(k for k in ROLL_PULL_KEYS if k not in table)
             raise ValueError(f"{where} kinematic: missing key {absent!r} (roll before pull "
                              f"needs all of {', '.join(ROLL_PULL_KEYS)})")
+        alts = None
+        if table.get("altitude_m") is not None:
+            alts = numbers("altitude_m", table["altitude_m"])
+            if any(b <= a for a, b in zip(alts, alts[1:], strict=False)):
+                raise ValueError(f"{where} kinematic.altitude_m must increase strictly, got "
+                                 f"{list(alts)}")
+            if not all(k in table for k in ROLL_PULL_KEYS):
+                raise ValueError(f"{where} kinematic.altitude_m needs the roll-before-pull "
+                                 f"keys ({', '.join(ROLL_PULL_KEYS)})")
+            for key in ("n_max_g", "f_tan_max_mps2", "f_tan_min_mps2"):
+                got = table[key]
+                if not isinstance(got, list) or len(got) != len(alts):
+                    size = f"{len(got)}" if isinstance(got, list) else repr(got)
+                    raise ValueError(f"{where} kinematic.{key} must have one table per "
+                                     f"altitude ({len(alts)}) with altitude_m, got {size}")
+            per = [one_altitude(f"[{a}]", table["n_max_g"][a], table["f_tan_max_mps2"][a],
+                                table["f_tan_min_mps2"][a]) for a in range(len(alts))]
+            n_max, f_max, f_min = (tuple(p[i] for p in per) for i in range(3))
+        else:
+            n_max, f_max, f_min = one_altitude("", table["n_max_g"], table["f_tan_max_mps2"],
+                                               table["f_tan_min_mps2"])
         for key, value in roll.items():
             lo, hi = ROLL_PULL_KEYS[key]
             if (isinstance(value, bool) or not isinstance(value, (int, float))
@@ -286,9 +344,36 @@ class KinematicEnvelope:
         if roll and roll["roll_rate_at_n_max_dps"] > roll["roll_rate_dps"]:
             raise ValueError(f"{where} kinematic.roll_rate_at_n_max_dps must be <= "
                              "roll_rate_dps")
-        return cls(float(lag), speeds, loads, n_max, tables[0], tables[1],
-                   **{k: float(v) for k, v in roll.items()})
+        prot = {k: table[k] for k in PROTECTION_KEYS if k in table}
+        if prot and len(prot) < len(PROTECTION_KEYS):
+            absent = next(k for k in PROTECTION_KEYS if k not in table)
+            raise ValueError(f"{where} kinematic: missing key {absent!r} (the energy "
+                             f"protection needs all of {', '.join(PROTECTION_KEYS)})")
+        if prot and not roll:
+            raise ValueError(f"{where} kinematic: the energy protection needs the "
+                             f"roll-before-pull keys ({', '.join(ROLL_PULL_KEYS)})")
+        for key, value in prot.items():
+            lo, hi = PROTECTION_KEYS[key]
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not lo <= value <= hi):
+                raise ValueError(f"{where} kinematic.{key} = {value!r} must be a number in "
+                                 f"[{lo:g}, {hi:g}]")
+        return cls(float(lag), speeds, loads, n_max, f_max, f_min,
+                   **{k: float(v) for k, v in roll.items()}, altitude_m=alts,
+                   **{k: float(v) for k, v in prot.items()})
 
+
+#: The energy-protection keys of a ``[kinematic]`` table (:class:`KinematicEnvelope`; the
+#: JSBSim autopilot's gains of the same names) and their allowed ranges (all or none).
+PROTECTION_KEYS: dict[str, tuple[float, float]] = {
+    "v_protect_lead_s": (0.0, 60.0),          # speed predicted this far ahead [s]
+    "v_protect_band_mps": (0.1, 1000.0),      # load ceiling ramps over this above v_min
+    "nz_max_at_v_min_g": (0.0, 20.0),         # ... down to this at v_min [g]
+    "gamma_protect_band_mps": (0.1, 1000.0),  # climb limit ramps over this above v_min
+    "gamma_max_at_v_min_deg": (-90.0, 90.0),  # ... down to this at v_min [deg]
+    "gamma_recovery_time_s": (0.01, 60.0),    # above it d(gamma)/dt = -(excess) / this
+    "gamma_push_rate_max_deg_s": (0.1, 360.0),  # fastest nose-down rate asked [deg/s]
+}
 
 #: The roll-before-pull keys of a ``[kinematic]`` table (:class:`KinematicEnvelope`) and
 #: their allowed ranges (all given or none).

@@ -8,18 +8,23 @@ actually does, measured here on JSBSim (``aircraft/f16.toml``):
    commanded at n_f; the mean of the measured peaks after the roll-in);
 2. ``f_tan_max_mps2`` / ``f_tan_min_mps2``: the tangential specific force (thrust minus
    drag, i.e. dv/dt in level flight) with the full forward / full backward tangential
-   command, at each speed and load factor, measured at the map's middle altitude;
-3. ``response_lag_s``: the first-order lag on the acceleration that best matches JSBSim's
-   velocity under random held commands (the mean velocity error over ``--sequences``
-   10 s sequences, for each lag in ``--lags``).
+   command, at each speed and load factor;
+   both at each of ``--altitudes`` (``altitude_m``: the twin interpolates in height; the
+   F-16 sustains ~7.5 g at 280 m/s at 1.5 km, ~5.6 g at 7 km, and at 1 km accelerates
+   ~20 % harder than at 4 km, at 7.5 km ~25 % less);
+3. the response: the roll-before-pull keys (``KinematicEnvelope``), fitted by coordinate
+   descent on the mean velocity error against JSBSim under ``--sequences`` random
+   ``--seconds`` command sequences (half held 1-3 s, half small corrections); the
+   whole-vector lag's errors for each of ``--lags`` are written beside them;
+4. ``response_lag_s``: JSBSim's turn onset as a first-order lag (what ``pursuit-bound``
+   plans with);
+5. the energy protection keys: the autopilot's gains of those names, copied.
 
 Usage::
 
-    python scripts/make_twin.py [--out aircraft/f16-twin.toml] [--altitude 4250]
+    python scripts/make_twin.py [--out aircraft/f16-twin.toml] [--altitudes 1000 ... 7500]
 
-The file it writes says the command and the figures it measured. Thrust and drag vary
-with altitude (at 1 km the F-16 accelerates ~20 % harder than at 4 km, at 7.5 km ~25 %
-less); the twin holds the middle altitude's values everywhere.
+The file it writes says the command and the figures it measured.
 """
 
 from __future__ import annotations
@@ -35,8 +40,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from fdm_explorer.autopilot import AutopilotGains  # noqa: E402
 from fdm_explorer.command import AccelerationCommand  # noqa: E402
-from fdm_explorer.config import G_MPS2, ROLL_PULL_KEYS, load_aircraft, load_scenario  # noqa: E402
+from fdm_explorer.config import (  # noqa: E402
+    G_MPS2,
+    PROTECTION_KEYS,
+    ROLL_PULL_KEYS,
+    load_aircraft,
+    load_scenario,
+)
 from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics  # noqa: E402
 from fdm_explorer.dynamics.kinematic import KinematicDynamics  # noqa: E402
 
@@ -78,8 +90,9 @@ def measure_envelope(profile, origin, altitude_m: float) -> dict[str, list]:
                     dv.append((np.linalg.norm(d.vel_mps, axis=1) - s0) / TAU_S)
                     nz.append(d.nz.copy())
             table[:, j] = np.mean(dv, axis=0)
-            n_reached[:, j] = np.mean(nz, axis=0)
-    # the load factor reached under the full pull, then f(v, n) only up to it
+            if sign > 0.0:  # (at idle and speed brake the speed, and so nz, falls away)
+                n_reached[:, j] = np.mean(nz, axis=0)
+    # the load factor reached under the full pull at full thrust, then f(v, n) only up to it
     n_max = np.minimum(n_reached[:, -1], profile.n_f)
     return {"n_max_g": n_max, "f_tan_max_mps2": f_max, "f_tan_min_mps2": f_min,
             "n_reached": n_reached}
@@ -214,11 +227,23 @@ def _row(values) -> str:
     return "[" + ", ".join(f"{float(x):.2f}" for x in values) + "]"
 
 
+def _tables(env: dict) -> dict[str, list]:
+    """Rounded tables of one altitude's measurement (f_min held at or below f_max)."""
+    f_max = [[round(float(x), 2) for x in r] for r in env["f_tan_max_mps2"]]
+    f_min = [[min(round(float(x), 2), hi) for x, hi in zip(r, rhi, strict=True)]
+             for r, rhi in zip(env["f_tan_min_mps2"], f_max, strict=True)]
+    return {"n_max_g": [round(float(x), 2) for x in env["n_max_g"]],
+            "f_tan_max_mps2": f_max, "f_tan_min_mps2": f_min}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "aircraft" / "f16-twin.toml")
-    ap.add_argument("--altitude", type=float, default=4250.0,
-                    help="altitude of the envelope measurements [m] (default: the map's middle)")
+    ap.add_argument("--altitudes", type=float, nargs="+",
+                    default=[1000.0, 2500.0, 4250.0, 6000.0, 7500.0],
+                    help="altitudes of the envelope measurements [m] (default: 1-7.5 km; "
+                         "the one nearest the map's middle, 4250 m, also gives the "
+                         "whole-vector lag's tables)")
     ap.add_argument("--lags", type=float, nargs="+", default=[0.0, 0.2, 0.4, 0.6,
                                                               0.8, 1.0, 1.2, 1.5])
     ap.add_argument("--sequences", type=int, default=128)
@@ -229,17 +254,19 @@ def main() -> None:
     t0 = time.perf_counter()
     profile = load_aircraft("f16")
     scenario = load_scenario("explorer").replace(map={"boundary": "terminate"})
-    env = measure_envelope(profile, scenario.origin, args.altitude)
-    table = {"speed_mps": list(SPEEDS), "load_g": list(LOADS),
-             "n_max_g": [round(float(x), 2) for x in env["n_max_g"]],
-             "f_tan_max_mps2": [[round(float(x), 2) for x in r] for r in env["f_tan_max_mps2"]],
-             "f_tan_min_mps2": [[round(float(x), 2) for x in r] for r in env["f_tan_min_mps2"]]}
-    table["f_tan_min_mps2"] = [[min(lo, hi) for lo, hi in zip(rlo, rhi, strict=True)]
-                               for rlo, rhi in zip(table["f_tan_min_mps2"],
-                                                   table["f_tan_max_mps2"], strict=True)]
+    alts = sorted(args.altitudes)
+    per = [_tables(measure_envelope(profile, scenario.origin, h)) for h in alts]
+    grids = {"speed_mps": list(SPEEDS), "load_g": list(LOADS)}
+    mid = min(range(len(alts)), key=lambda a: abs(alts[a] - 4250.0))
+    plain = {**grids, **per[mid]}
+    table = {**grids, **({"altitude_m": alts} if len(alts) > 1 else {}),
+             **{k: ([p[k] for p in per] if len(alts) > 1 else per[0][k]) for k in per[0]}}
+    # the autopilot's energy protection, as it is (the same law on the twin)
+    gains = AutopilotGains.from_mapping(profile.autopilot, profile.name, n_f=profile.n_f)
+    table.update({k: float(getattr(gains, k)) for k in PROTECTION_KEYS})
     flown = fly_reference(profile, scenario, args.sequences, args.seed,
                           steps=round(args.seconds / TAU_S))
-    lag, errors = fit_lag(profile, table, scenario, args.lags, flown)
+    lag, errors = fit_lag(profile, plain, scenario, args.lags, flown)
     roll, roll_err = fit_roll_pull(profile, {**table, "response_lag_s": lag}, scenario, flown)
     onset_jsb = turn_onset_lag(JsbsimDynamics(1, TAU_S, profile, scenario.origin))
     onset_twin = turn_onset_lag(twin_dynamics(profile, scenario, {
@@ -247,22 +274,38 @@ def main() -> None:
     onset = round(onset_jsb, 1)
     wall = time.perf_counter() - t0
     fit = ", ".join(f"{k:g} s: {v:.1f}" for k, v in errors.items())
+    heights = ", ".join(f"{h:g}" for h in alts)
+
+    def block(key: str, what: str) -> list[str]:
+        if len(alts) == 1:
+            return [f"{key} = [", *(f"  {_row(r)},  # {v:g} m/s" for v, r in
+                                    zip(SPEEDS, table[key], strict=True)), "]"]
+        out = [f"{key} = [  # {what}, per altitude"]
+        for h, t in zip(alts, table[key], strict=True):
+            out += [f"  [  # {h:g} m", *(f"    {_row(r)},  # {v:g} m/s" for v, r in
+                                          zip(SPEEDS, t, strict=True)), "  ],"]
+        return out + ["]"]
+
+    n_rows = ([f"n_max_g = {_row(table['n_max_g'])}"] if len(alts) == 1 else
+              ["n_max_g = [", *(f"  {_row(r)},  # {h:g} m" for h, r in
+                                zip(alts, table["n_max_g"], strict=True)), "]"])
     lines = [
         "# The JSBSim F-16's kinematic twin: a point mass with the F-16's measured envelope.",
         f"# Made by `python scripts/make_twin.py` ({wall:.0f} s): JSBSim's F-16 flown by the",
         "# autopilot of aircraft/f16.toml, level turns at each speed and load factor at",
-        f"# {args.altitude:g} m (the map's middle altitude). Rerun it when the autopilot changes.",
+        f"# {heights} m. Rerun it when the autopilot changes.",
         "# Response: mean velocity error [m/s] against JSBSim over "
         f"{args.sequences} random {args.seconds:g} s",
         "# command sequences (half held 1-3 s, half small corrections), of a whole-vector lag",
-        f"# per lag: {fit}; of roll before pull (the keys after f_tan_min_mps2, fitted by",
-        f"# coordinate descent, flown instead of the lag): {roll_err:.1f}. response_lag_s is the",
-        "# F-16's turn onset as a first-order lag (turn_onset_lag: 300 m/s, a 7 g level turn",
-        f"# from wings level; JSBSim {onset_jsb:.2f} s, the twin {onset_twin:.2f} s): what",
-        "# pursuit-bound plans with.",
+        f"# (the {alts[mid]:g} m tables) per lag: {fit}; of roll before pull (the keys after",
+        "# f_tan_min_mps2, fitted by coordinate descent, flown instead of the lag): "
+        f"{roll_err:.1f}.",
+        "# response_lag_s is the F-16's turn onset as a first-order lag (turn_onset_lag:",
+        f"# 300 m/s, a 7 g level turn from wings level; JSBSim {onset_jsb:.2f} s, the twin",
+        f"# {onset_twin:.2f} s): what pursuit-bound plans with.",
         'name = "f16-twin"',
         'description = "Kinematic twin of the JSBSim F-16: its load factor, thrust and drag '
-        'envelope and response lag"',
+        'envelope and response"',
         f"n_f = {profile.n_f:g}",
         f"n_g = {profile.n_g:g}",
         f"v_max_mps = {profile.v_max_mps:g}",
@@ -270,29 +313,25 @@ def main() -> None:
         f"initial_speed_mps = {profile.initial_speed_mps:g}",
         "",
         "[kinematic]",
-        f"response_lag_s = {onset:g}   # equivalent first-order lag of a turn's onset [s]",
+        f"response_lag_s = {onset:g}   # a turn's onset as a first-order lag [s]",
         f"speed_mps = {_row(table['speed_mps'])}",
         f"load_g = {_row(table['load_g'])}",
+        *([f"altitude_m = {_row(alts)}"] if len(alts) > 1 else []),
         "# load factor a sustained full pull reaches, per speed [g]",
-        f"n_max_g = {_row(table['n_max_g'])}",
+        *n_rows,
         "# tangential specific force (thrust - drag) [m/s^2], full forward command, [speed][load]",
-        "f_tan_max_mps2 = [",
-        *(f"  {_row(r)},  # {v:g} m/s" for v, r in zip(SPEEDS, table["f_tan_max_mps2"],
-                                                      strict=True)),
-        "]",
+        *block("f_tan_max_mps2", "full forward"),
         "# the same with the full backward command (idle, speed brake)",
-        "f_tan_min_mps2 = [",
-        *(f"  {_row(r)},  # {v:g} m/s" for v, r in zip(SPEEDS, table["f_tan_min_mps2"],
-                                                      strict=True)),
-        "]",
+        *block("f_tan_min_mps2", "full backward"),
         "# roll before pull: the lift direction rolls onto the command's, then the load builds",
         *(f"{k} = {roll[k]:g}" for k in ROLL_PULL_KEYS),
+        "# the autopilot's energy protection (aircraft/f16.toml [autopilot], as it is)",
+        *(f"{k} = {table[k]:g}" for k in PROTECTION_KEYS),
     ]
     args.out.write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out} in {wall:.0f} s; whole-vector lag {lag:g} s ({fit}); roll before "
           f"pull {roll_err:.1f} m/s: {roll}; turn onset JSBSim {onset_jsb:.2f} s, twin "
           f"{onset_twin:.2f} s")
-    print("n_max_g:", _row(table["n_max_g"]))
 
 
 if __name__ == "__main__":

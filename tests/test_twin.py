@@ -13,16 +13,29 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from fdm_explorer.config import (ROLL_PULL_KEYS, G_MPS2, KinematicEnvelope, MapConfig,
-                                 load_aircraft, load_scenario)
+from fdm_explorer.config import (
+    G_MPS2,
+    PROTECTION_KEYS,
+    ROLL_PULL_KEYS,
+    KinematicEnvelope,
+    MapConfig,
+    load_aircraft,
+    load_scenario,
+)
 from fdm_explorer.dynamics.kinematic import KinematicDynamics, ca_step_rows
 
 ROOT = Path(__file__).resolve().parent.parent
 TWIN_TOML = ROOT / "aircraft" / "f16-twin.toml"
 TWIN = tomllib.loads(TWIN_TOML.read_text())
 TABLE = TWIN["kinematic"]
-#: the shipped table without its roll-before-pull keys: the whole-vector lag model
-PLAIN = {k: v for k, v in TABLE.items() if k not in ROLL_PULL_KEYS}
+#: the shipped table's altitudes, and the one of the map's middle
+ALTS = TABLE["altitude_m"]
+MID = ALTS.index(4250.0)
+#: the shipped table reduced to the whole-vector lag model: its middle altitude's tables,
+#: no roll before pull, no protection
+PLAIN = {k: (v[MID] if k in ("n_max_g", "f_tan_max_mps2", "f_tan_min_mps2") else v)
+         for k, v in TABLE.items()
+         if k not in ROLL_PULL_KEYS and k not in PROTECTION_KEYS and k != "altitude_m"}
 TAU = 0.4
 #: a map large enough that nothing here reaches a face [m]
 BIG = MapConfig(half_width_m=1e6, h_min_m=0.0, h_max_m=1e5, boundary="terminate")
@@ -34,8 +47,9 @@ def one_line(exc: pytest.ExceptionInfo) -> str:
     return text
 
 
-def table(**change) -> dict:
-    t = copy.deepcopy(TABLE)
+def table(base: dict | None = None, **change) -> dict:
+    """A copy of ``base`` (default :data:`PLAIN`) with keys changed (None: removed)."""
+    t = copy.deepcopy(PLAIN if base is None else base)
     for k, v in change.items():
         if v is None:
             del t[k]
@@ -51,14 +65,18 @@ def test_twin_profile_loads_with_its_envelope():
     p = load_aircraft("f16-twin")
     env = p.envelope
     assert isinstance(env, KinematicEnvelope)
-    assert len(env.n_max_g) == len(env.speed_mps) == len(env.f_tan_max_mps2)
-    assert all(len(r) == len(env.load_g) for r in env.f_tan_min_mps2)
+    assert len(env.n_max_g) == len(env.altitude_m) == len(env.f_tan_max_mps2)
+    for n_max, f_max, f_min in zip(env.n_max_g, env.f_tan_max_mps2, env.f_tan_min_mps2,
+                                   strict=True):  # per altitude
+        assert len(n_max) == len(env.speed_mps) == len(f_max) == len(f_min)
+        assert all(len(r) == len(env.load_g) for r in f_min)
+    assert env.roll_pull and env.protected
     assert load_aircraft("paper-ucav").envelope is None
     assert load_scenario("explorer-f16").aircraft == "f16-twin"
 
 
 def _bad_rows(key: str, shorter: bool) -> list:
-    rows = copy.deepcopy(TABLE[key])
+    rows = copy.deepcopy(PLAIN[key])
     if shorter:
         rows[3] = rows[3][:-1]
     else:
@@ -73,15 +91,15 @@ BAD = {
                    "kinematic.speed_mps must increase strictly"),
     "load grid": (dict(load_g=[1.0, 3.0, 2.0] + TABLE["load_g"][3:]),
                   "kinematic.load_g must increase strictly"),
-    "n_max length": (dict(n_max_g=TABLE["n_max_g"][:-1]),
+    "n_max length": (dict(n_max_g=PLAIN["n_max_g"][:-1]),
                      f"kinematic.n_max_g must be a list of {len(TABLE['speed_mps'])} finite"),
     "row count": (dict(f_tan_max_mps2=_bad_rows("f_tan_max_mps2", False)),
                   "kinematic.f_tan_max_mps2 must have one row per speed"),
     "row length": (dict(f_tan_min_mps2=_bad_rows("f_tan_min_mps2", True)),
                    "kinematic.f_tan_min_mps2[3] must be a list of 8 finite numbers"),
-    "min > max": (dict(f_tan_min_mps2=[[x + 20.0 for x in r] for r in TABLE["f_tan_min_mps2"]]),
+    "min > max": (dict(f_tan_min_mps2=[[x + 20.0 for x in r] for r in PLAIN["f_tan_min_mps2"]]),
                   "f_tan_min_mps2 must be <= f_tan_max_mps2"),
-    "nan": (dict(n_max_g=[math.nan] + TABLE["n_max_g"][1:]), "kinematic.n_max_g must be a list"),
+    "nan": (dict(n_max_g=[math.nan] + PLAIN["n_max_g"][1:]), "kinematic.n_max_g must be a list"),
     "inf": (dict(speed_mps=TABLE["speed_mps"][:-1] + [math.inf]),
             "kinematic.speed_mps must be a list"),
     "bool in a list": (dict(load_g=[True] + TABLE["load_g"][1:]), "kinematic.load_g must be"),
@@ -118,7 +136,7 @@ def test_bad_envelope_in_a_profile_file_is_one_line(tmp_path):
     with pytest.raises(ValueError) as exc:
         load_aircraft(bad)
     assert "aircraft 'twin-test': kinematic.speed_mps must increase strictly" in one_line(exc)
-    good = load_aircraft(_write_profile(tmp_path, table(), name="twin-ok"))
+    good = load_aircraft(_write_profile(tmp_path, table(TABLE), name="twin-ok"))
     assert good.envelope == load_aircraft("f16-twin").envelope
 
 
@@ -153,9 +171,9 @@ def _envelope_at(speed: np.ndarray, load: np.ndarray, tab: dict) -> tuple[np.nda
 
 #: the twin's table on grids that end inside the flown speeds and load factors: 160-300
 #: m/s and 1-5 g (the envelope is held at the grids' ends beyond them)
-INNER = {"speed_mps": TABLE["speed_mps"][2:10], "load_g": TABLE["load_g"][:5],
-         "n_max_g": TABLE["n_max_g"][2:10],
-         **{k: [r[:5] for r in TABLE[k][2:10]] for k in ("f_tan_max_mps2", "f_tan_min_mps2")}}
+INNER = {"speed_mps": PLAIN["speed_mps"][2:10], "load_g": PLAIN["load_g"][:5],
+         "n_max_g": PLAIN["n_max_g"][2:10],
+         **{k: [r[:5] for r in PLAIN[k][2:10]] for k in ("f_tan_max_mps2", "f_tan_min_mps2")}}
 
 
 @pytest.mark.parametrize("tab", [PLAIN, INNER], ids=["shipped", "inner grids"])
@@ -239,14 +257,31 @@ ROLL_BAD = {
     "a bool": (dict(tangential_lag_s=True), "kinematic.tangential_lag_s = True must be"),
     "rate at n_max": (dict(roll_rate_at_n_max_dps=TABLE["roll_rate_dps"] + 1.0),
                       "roll_rate_at_n_max_dps must be <= roll_rate_dps"),
+    "altitude grid": (dict(altitude_m=list(reversed(ALTS))),
+                      "kinematic.altitude_m must increase strictly"),
+    "tables per altitude": (dict(n_max_g=TABLE["n_max_g"][:-1]),
+                            f"kinematic.n_max_g must have one table per altitude ({len(ALTS)})"),
+    "one altitude's row": (dict(f_tan_max_mps2=TABLE["f_tan_max_mps2"][:1]
+                                + [TABLE["f_tan_max_mps2"][1][:-1]] + TABLE["f_tan_max_mps2"][2:]),
+                           "kinematic.f_tan_max_mps2[1] must have one row per speed"),
+    "altitude min > max": (dict(f_tan_min_mps2=[[[x + 20.0 for x in r] for r in t]
+                                                for t in TABLE["f_tan_min_mps2"]]),
+                           "f_tan_min_mps2[0] must be <= f_tan_max_mps2[0]"),
+    "altitudes without roll": (dict(**{k: None for k in ROLL_PULL_KEYS}),
+                               "kinematic.altitude_m needs the roll-before-pull keys"),
+    "some protection keys": (dict(v_protect_lead_s=None),
+                             "missing key 'v_protect_lead_s' (the energy protection needs"),
+    "protection range": (dict(gamma_max_at_v_min_deg=-100.0),
+                         "kinematic.gamma_max_at_v_min_deg = -100.0 must be a number in"),
 }
 
 
 @pytest.mark.parametrize("case", ROLL_BAD)
 def test_roll_pull_validation_is_one_line(case):
+    """The shipped table with one roll-before-pull, altitude or protection key wrong."""
     change, words = ROLL_BAD[case]
     with pytest.raises(ValueError) as exc:
-        KinematicEnvelope.from_table(table(**change), "aircraft 'x':")
+        KinematicEnvelope.from_table(table(TABLE, **change), "aircraft 'x':")
     assert words in one_line(exc)
     assert one_line(exc).startswith("aircraft 'x': kinematic")
 
@@ -274,7 +309,7 @@ def test_twin_pulls_along_its_lift_faster_than_it_rolls():
     n = 6.0
 
     def fly(dyn: KinematicDynamics, cycles: int) -> list[tuple[float, float, float]]:
-        dyn.reset(np.tile([0.0, 0.0, 5e4], (2, 1)), np.array([[300.0, 0.0, 0.0]] * 2))
+        dyn.reset(np.tile([0.0, 0.0, 4250.0], (2, 1)), np.array([[300.0, 0.0, 0.0]] * 2))
         out = []
         for _ in range(cycles):
             v0 = dyn.vel_mps.copy()
@@ -304,9 +339,9 @@ def test_twin_turn_keeps_its_energy():
     roll-in climbs it a little: speed for height). Lagging the whole vector tilts the
     centripetal force forward and the CA chord adds |a|^2 tau / (2 v): both would speed
     it up (the whole-vector lag of 1 s: +100 m/s, to v_max)."""
-    tab = {**TABLE, "f_tan_max_mps2": [[0.0] * len(r) for r in TABLE["f_tan_max_mps2"]],
-           "f_tan_min_mps2": [[0.0] * len(r) for r in TABLE["f_tan_min_mps2"]],
-           "n_max_g": [8.0] * len(TABLE["n_max_g"])}
+    zero = [[[0.0] * len(r) for r in t] for t in TABLE["f_tan_max_mps2"]]
+    tab = {**TABLE, "f_tan_max_mps2": zero, "f_tan_min_mps2": zero,
+           "n_max_g": [[8.0] * len(r) for r in TABLE["n_max_g"]]}
     p = load_aircraft("f16-twin")
     dyn = KinematicDynamics(1, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps, map_cfg=BIG,
                             clip=False, envelope=KinematicEnvelope.from_table(tab, "twin"))
@@ -339,7 +374,7 @@ def test_roll_pull_twin_stays_in_its_envelope_under_random_commands():
         v0 = dyn.vel_mps.copy()
         dyn.step(rng.normal(scale=12.0 * G_MPS2 / math.sqrt(3), size=(n, 3)))
         load = np.linalg.norm(_perp_accel(dyn, v0), axis=1) / G_MPS2
-        n_max = np.interp(np.linalg.norm(v0, axis=1), TABLE["speed_mps"], TABLE["n_max_g"])
+        n_max = np.interp(np.linalg.norm(v0, axis=1), TABLE["speed_mps"], TABLE["n_max_g"][-1])
         assert (load <= n_max + 1e-6).all()
         speed = np.linalg.norm(dyn.vel_mps, axis=1)
         assert (speed >= 120.0 - 1e-6).all() and (speed <= 400.0 + 1e-6).all()
@@ -347,7 +382,7 @@ def test_roll_pull_twin_stays_in_its_envelope_under_random_commands():
     # an 11 and a 30 deg climb: within what thrust holds (g sin(gamma) < f_tan_max)
     climb = np.array([[250.0, 0.0, 50.0], [0.0, 250.0 * math.cos(math.pi / 6), 125.0]])
     dyn2 = twin_dynamics(2)
-    dyn2.reset(np.tile([0.0, 0.0, 5e4], (2, 1)), climb)
+    dyn2.reset(np.tile([0.0, 0.0, 4250.0], (2, 1)), climb)
     for _ in range(3):
         a0 = dyn2.vel_mps.copy()
         dyn2.step(np.zeros((2, 3)))
@@ -390,7 +425,7 @@ def test_twin_flies_the_f16_scenario(make_env):
     for _ in range(15):
         env.step(np.array([1.0, 0.0, 0.0], dtype=np.float32))
     speed = float(np.linalg.norm(env.state()["ucav_vel_mps"]))
-    n_max = float(np.interp(speed, TABLE["speed_mps"], TABLE["n_max_g"]))
+    n_max = float(np.interp(speed, TABLE["speed_mps"], TABLE["n_max_g"][MID]))
     nz, ny = env.sim.ucav.nz[0], env.sim.ucav.ny[0]
     assert math.hypot(nz, ny) == pytest.approx(n_max, rel=0.1)
     assert math.hypot(nz, ny) < 0.5 * math.sqrt(env.profile.n_f**2)  # far under 8 g
@@ -449,3 +484,56 @@ def test_a_19_value_model_on_the_paper_scenario_is_one_line(model19):
     check_policy_fits(policy, load_scenario("explorer-f16"))  # fits: no error
     with pytest.raises(ValueError, match="observations must have shape"):
         policy.act(np.zeros(12, np.float32))
+
+
+def _full_pull(dyn: KinematicDynamics, cycles: int) -> None:
+    """``cycles`` of a 9 g level-turn command, kept across each new velocity."""
+    for _ in range(cycles):
+        v = dyn.vel_mps
+        lat = np.column_stack([v[:, 1], -v[:, 0], np.zeros(len(v))])
+        lat /= np.linalg.norm(lat, axis=1, keepdims=True)
+        dyn.step(lat * G_MPS2 * math.sqrt(80.0))
+
+
+def test_twin_load_ceiling_follows_the_altitude():
+    """A full pull at 280 m/s reaches the n_max of its altitude's row (1 km, 7.5 km), and
+    halfway between two grid altitudes the mean of their rows (speed held by thrust off)."""
+    hs = [ALTS[0], ALTS[-1], 0.5 * (ALTS[1] + ALTS[2])]
+    n = len(hs)
+    zero = [[[0.0] * len(r) for r in t] for t in TABLE["f_tan_max_mps2"]]
+    tab = {**TABLE, "f_tan_max_mps2": zero, "f_tan_min_mps2": zero}
+    p = load_aircraft("f16-twin")
+    dyn = KinematicDynamics(n, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps, map_cfg=BIG,
+                            clip=False, envelope=KinematicEnvelope.from_table(tab, "twin"))
+    dyn.reset(np.column_stack([np.zeros(n), np.zeros(n), hs]), np.tile([0.0, 280.0, 0.0], (n, 1)))
+    _full_pull(dyn, 12)
+    row = [float(np.interp(280.0, TABLE["speed_mps"], r)) for r in TABLE["n_max_g"]]
+    want = [row[0], row[-1], 0.5 * (row[1] + row[2])]
+    got = np.hypot(dyn.nz, dyn.ny)
+    np.testing.assert_allclose(got, want, rtol=0.03)
+    assert got[0] - got[1] > 1.5  # the F-16 loses ~2 g of sustained pull from 1 to 7.5 km
+
+
+def test_twin_energy_protection_turns_a_slow_climb_down():
+    """At 150 m/s in a 30 deg climb, a full pull up: the protection (the autopilot's climb
+    limit near v_min, 20 deg at 150 m/s) pushes the flight path down toward it; without its
+    keys the twin pulls on up."""
+    v = 150.0 * np.array([[0.0, math.cos(math.pi / 6), 0.5]] * 2)
+    free = load_aircraft("f16-twin").envelope
+    plain = KinematicEnvelope.from_table(
+        {k: val for k, val in TABLE.items() if k not in PROTECTION_KEYS}, "twin")
+    assert free.protected and not plain.protected
+    gam = {}
+    for name, env in (("protected", free), ("free", plain)):
+        p = load_aircraft("f16-twin")
+        dyn = KinematicDynamics(2, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps,
+                                map_cfg=BIG, clip=False, envelope=env)
+        dyn.reset(np.tile([0.0, 0.0, 4250.0], (2, 1)), v)
+        for _ in range(8):
+            u = dyn.vel_mps / np.linalg.norm(dyn.vel_mps, axis=1, keepdims=True)
+            up = np.array([0.0, 0.0, 1.0]) - u[:, 2:3] * u
+            up /= np.linalg.norm(up, axis=1, keepdims=True)
+            dyn.step(up * 8.0 * G_MPS2)
+        gam[name] = math.degrees(math.asin(dyn.vel_mps[0, 2] / np.linalg.norm(dyn.vel_mps[0])))
+    assert gam["protected"] < 25.0
+    assert gam["free"] > 40.0

@@ -121,11 +121,23 @@ class KinematicDynamics:
             if envelope.roll_pull:
                 e = envelope
                 t_lag = e.tangential_lag_s
+                prot = (e.v_protect_lead_s, e.v_protect_band_mps, e.nz_max_at_v_min_g,
+                        e.gamma_protect_band_mps, math.radians(e.gamma_max_at_v_min_deg),
+                        e.gamma_recovery_time_s, math.radians(e.gamma_push_rate_max_deg_s)
+                        ) if e.protected else (-1.0, 1.0, 0.0, 1.0, 0.0, 1.0, 1.0)
                 self._roll_par = np.array([
                     math.radians(e.roll_rate_dps), math.radians(e.roll_rate_at_n_max_dps),
                     e.roll_gain_per_s, e.roll_unload_power, e.nz_lag_s, e.nz_rate_gps,
-                    e.push_max_g, 1.0 if t_lag <= 0.0 else 1.0 - math.exp(-self.tau_s / t_lag)])
+                    e.push_max_g, 1.0 if t_lag <= 0.0 else 1.0 - math.exp(-self.tau_s / t_lag),
+                    *prot])
                 self._roll_state = np.zeros((n, 5))  # lift direction, load, f_tan
+                tabs = (self._env_nmax, self._env_fmax, self._env_fmin)
+                if e.altitude_m is None:  # one set of tables: an altitude axis of one
+                    self._rp_alt = np.zeros(1)
+                    tabs = tuple(t[None] for t in tabs)
+                else:
+                    self._rp_alt = np.array(e.altitude_m)
+                self._rp_nmax, self._rp_fmax, self._rp_fmin = tabs
 
     def check_start(self, pos_m: np.ndarray, vel_mps: np.ndarray,
                     rows: np.ndarray | None = None) -> None:
@@ -165,9 +177,10 @@ class KinematicDynamics:
 
     def step(self, accel_cmd_enu: np.ndarray) -> None:
         if self.envelope is not None and self.envelope.roll_pull:
-            roll_pull_rows(accel_cmd_enu, self.vel_mps, self._env_speed, self._env_load,
-                           self._env_nmax, self._env_fmax, self._env_fmin, self._roll_par,
-                           self.tau_s, self._roll_state, self._a_reached)
+            roll_pull_rows(accel_cmd_enu, self.vel_mps, self.pos_m[:, 2], self._rp_alt,
+                           self._env_speed, self._env_load, self._rp_nmax, self._rp_fmax,
+                           self._rp_fmin, self._roll_par, self.tau_s, self.v_min,
+                           self._roll_state, self._a_reached)
             accel_cmd_enu = self._a_reached
         elif self.envelope is not None:
             envelope_rows(accel_cmd_enu, self.vel_mps, self._env_speed, self._env_load,
@@ -261,18 +274,28 @@ ROLL_PULL_SUBSTEPS = 8
 
 
 @kernel
-def roll_pull_rows(a_cmd: np.ndarray, vel: np.ndarray, speeds: np.ndarray, loads: np.ndarray,
-                   n_max: np.ndarray, f_max: np.ndarray, f_min: np.ndarray, par: np.ndarray,
-                   tau: float, state: np.ndarray, a_out: np.ndarray) -> None:
+def roll_pull_rows(a_cmd: np.ndarray, vel: np.ndarray, height: np.ndarray, alts: np.ndarray,
+                   speeds: np.ndarray, loads: np.ndarray, n_max: np.ndarray, f_max: np.ndarray,
+                   f_min: np.ndarray, par: np.ndarray, tau: float, v_min: np.ndarray,
+                   state: np.ndarray, a_out: np.ndarray) -> None:
     """Row kernel of the roll-before-pull response (module docstring, ``KinematicEnvelope``).
+
+    The tables have a leading altitude dimension (``n_max[altitude, speed]``,
+    ``f_max[altitude, speed, load]`` on the grid ``alts``; one altitude: the same tables at
+    every height), interpolated linearly in ``height`` [m].
 
     ``state[i] = (d_x, d_y, d_z, n, f_tan)``: the unit lift direction (across the velocity),
     the load factor along it [g] and the tangential specific force [m/s^2] reached.
     ``par = (roll_rate_1g, roll_rate_nmax [rad/s], roll_gain [1/s], unload_power,
-    nz_lag [s], nz_rate [g/s], push_max [g], tangential alpha per agent step)``.
+    nz_lag [s], nz_rate [g/s], push_max [g], tangential alpha per agent step, then the
+    energy protection: lead [s] (< 0: none), load band [m/s], load at v_min [g], climb
+    band [m/s], climb limit at v_min [rad], recovery time [s], push rate [rad/s])``;
+    ``v_min`` [m/s] per row.
     ``a_out[i]``: the mean acceleration (ENU [m/s^2]) over the agent step."""
     rate_1g, rate_top, gain, power = par[0], par[1], par[2], par[3]
     nz_lag, nz_rate, push_max, alpha_t = par[4], par[5], par[6], par[7]
+    lead, n_band, n_at_vmin, g_band = par[8], par[9], par[10], par[11]
+    gam_at_vmin, gam_time, push_rate = par[12], par[13], par[14]
     m_sub = ROLL_PULL_SUBSTEPS
     dt = tau / m_sub
     k_nz = 1.0 if nz_lag <= 0.0 else 1.0 - math.exp(-dt / nz_lag)
@@ -289,8 +312,14 @@ def roll_pull_rows(a_cmd: np.ndarray, vel: np.ndarray, speeds: np.ndarray, loads
         p_norm = math.sqrt(px * px + py * py + pz * pz)
         n_cmd = p_norm / G_MPS2
         si, sw = _interp_index(speeds, speed)
+        ai, aw = _interp_index(alts, height[i])
         m = speeds.shape[0]
-        n_top = n_max[si] * (1.0 - sw) + (n_max[si + 1] * sw if m > 1 and sw > 0.0 else 0.0)
+        row = n_max[ai]
+        n_top = row[si] * (1.0 - sw) + (row[si + 1] * sw if m > 1 and sw > 0.0 else 0.0)
+        if aw > 0.0:
+            row = n_max[ai + 1]
+            n_up = row[si] * (1.0 - sw) + (row[si + 1] * sw if m > 1 and sw > 0.0 else 0.0)
+            n_top = n_top * (1.0 - aw) + n_up * aw
         # the lift direction reached, made perpendicular to the new velocity
         dx, dy, dz, n = state[i, 0], state[i, 1], state[i, 2], state[i, 3]
         along = dx * ux + dy * uy + dz * uz
@@ -310,6 +339,25 @@ def roll_pull_rows(a_cmd: np.ndarray, vel: np.ndarray, speeds: np.ndarray, loads
                 dx, dy, dz = dx / dn, dy / dn, dz / dn
         else:
             dx, dy, dz = dx / dn, dy / dn, dz / dn
+        if lead >= 0.0 and wn > 1e-9:
+            # energy protection (the autopilot's): on the speed predicted ahead
+            trend = state[i, 4] - G_MPS2 * uz  # the last cycle's dv/dt
+            above = speed + lead * (trend if trend < 0.0 else 0.0) - v_min[i]
+            if above < n_band:
+                low = min(n_at_vmin, n_top)
+                n_top = low + (n_top - low) * (above / n_band if above > 0.0 else 0.0)
+            if above < g_band:
+                frac = above / g_band if above > 0.0 else 0.0
+                gam_lim = gam_at_vmin + (0.5 * math.pi - gam_at_vmin) * frac
+                gam = math.asin(uz if uz < 1.0 else 1.0)
+                rate = max((gam_lim - gam) / gam_time, -push_rate)
+                f_nor = (px * wx + py * wy + pz * wz) / wn
+                f_nor_max = speed * rate + G_MPS2 * wn  # wn = cos(gamma)
+                if f_nor > f_nor_max:
+                    cut = (f_nor - f_nor_max) / wn
+                    px, py, pz = px - cut * wx, py - cut * wy, pz - cut * wz
+                    p_norm = math.sqrt(px * px + py * py + pz * pz)
+                    n_cmd = p_norm / G_MPS2
         # the target: direction and signed load (a small downward force is pushed)
         if n_cmd <= 1e-9:
             tx, ty, tz, n_t = dx, dy, dz, 0.0
@@ -351,8 +399,11 @@ def roll_pull_rows(a_cmd: np.ndarray, vel: np.ndarray, speeds: np.ndarray, loads
         mx, my, mz = mx * G_MPS2 / m_sub, my * G_MPS2 / m_sub, mz * G_MPS2 / m_sub
         # tangential: limited by thrust and drag at this speed and load, then lagged
         li, lw = _interp_index(loads, abs(n))
-        hi = _bilinear(f_max, si, sw, li, lw)
-        lo = _bilinear(f_min, si, sw, li, lw)
+        hi = _bilinear(f_max[ai], si, sw, li, lw)
+        lo = _bilinear(f_min[ai], si, sw, li, lw)
+        if aw > 0.0:
+            hi = hi * (1.0 - aw) + _bilinear(f_max[ai + 1], si, sw, li, lw) * aw
+            lo = lo * (1.0 - aw) + _bilinear(f_min[ai + 1], si, sw, li, lw) * aw
         f_t = state[i, 4]
         f_t += alpha_t * (min(max(f_tan, lo), hi) - f_t)
         state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4] = dx, dy, dz, n, f_t
