@@ -46,7 +46,11 @@ roll_unload_power`` (roll, then pull); ``n`` follows it through ``nz_lag_s``, sl
 most ``nz_rate_gps``; a downward force of at most ``push_max_g`` is pushed (negative
 ``n``) instead of rolled inverted. The tangential specific force, limited as above at the
 load reached, follows through ``tangential_lag_s`` in the velocity frame. The flown
-acceleration is the substeps' mean. A lag of the whole ENU vector (the plain model) keeps
+acceleration is the substeps' mean. With ``altitude_m`` the tables are interpolated
+linearly in the height (the F-16's sustained pull falls by ~2 g from 1 to 7.5 km); with
+the protection keys the autopilot's speed floor acts on the command first (near v_min, on
+the speed predicted ahead, the load ceiling ramps down and a climb above the flight-path
+limit is pushed down). A lag of the whole ENU vector (the plain model) keeps
 the old direction of a turning aircraft's centripetal force, which tilts forward: at 7 g
 and 300 m/s with a 1 s lag ~15 m/s^2 of spurious thrust, what made the first twin
 ~50 m/s too fast after 10 s of manoeuvres (``scripts/make_twin.py``).
