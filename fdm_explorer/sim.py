@@ -277,7 +277,7 @@ class TrackingSim:
         self.last_action[:] = act
         obs, rel, dist, reward = self._observe()
         if self.terminal_penalty:  # an episode ended out of bounds, crashed or diverged
-            reward[status != Status.OK] -= self.terminal_penalty
+            reward[status != _OK] -= self.terminal_penalty
         # BHA: the command against the line of sight after the move (authors' code)
         self.stats.update(reward, dist, a_cmd, rel, act, self.ucav.nz, self.ucav.ny,
                           self.task.on_face)
@@ -293,10 +293,24 @@ class TrackingSim:
 
     def _flag_out_of_map(self, status: np.ndarray) -> None:
         m = self.scenario.map
-        p = self.ucav.pos_m
-        outside = ((np.abs(p[:, 0]) > m.half_width_m) | (np.abs(p[:, 1]) > m.half_width_m)
-                   | (p[:, 2] < m.h_min_m) | (p[:, 2] > m.h_max_m))
-        status[outside & (status == Status.OK)] = Status.OUT_OF_BOUNDS
+        flag_out_of_map(self.ucav.pos_m, m.half_width_m, m.h_min_m, m.h_max_m, status)
+
+
+#: The statuses as plain ints: an ``IntEnum`` member beside a numpy array costs ~40 us a
+#: use in numpy's protocol probes, per step of every env.
+_OK = int(Status.OK)
+_OUT_OF_BOUNDS = int(Status.OUT_OF_BOUNDS)
+
+
+@kernel
+def flag_out_of_map(pos: np.ndarray, half_width: float, h_min: float, h_max: float,
+                    status: np.ndarray) -> None:
+    """Status OK rows whose position ``(x, y, h)`` is outside the map become OUT_OF_BOUNDS
+    (the faces themselves are inside)."""
+    for i in range(pos.shape[0]):
+        if status[i] == _OK and (abs(pos[i, 0]) > half_width or abs(pos[i, 1]) > half_width
+                                 or pos[i, 2] < h_min or pos[i, 2] > h_max):
+            status[i] = _OUT_OF_BOUNDS
 
 
 @kernel

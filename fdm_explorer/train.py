@@ -547,10 +547,47 @@ def _logger(run_dir: Path, purge_step: int | None = None) -> Any:
     return Logger(str(folder), [out])
 
 
+#: The run directory's lock file: an OS lock (``flock``) held by the process training in it.
+LOCK_FILE = ".lock"
+
+
+def lock_run_dir(run_dir: Path, flag: str = "--run-dir") -> Any:
+    """Take the run directory's lock for this process (creating the directory); returns the
+    open lock file, to keep open for the life of the run (closing it releases the lock).
+
+    A directory another process trains in (``train`` or ``--resume``) is a one-line
+    ``ValueError`` naming that process; the lock goes with the process, however it ends.
+    """
+    import fcntl
+
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ValueError(f"{flag} {str(run_dir)!r} is a file, not a directory")
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        fh = open(run_dir / LOCK_FILE, "a+")  # noqa: SIM115 (held for the run's life)
+    except OSError as exc:
+        raise ValueError(f"{flag} {str(run_dir)!r}: cannot write there "
+                         f"({exc.strerror or exc})") from None
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.seek(0)
+        holder = " ".join(fh.read().split()) or "another process"
+        fh.close()
+        raise ValueError(f"{flag} {str(run_dir)!r} is in use by another training ({holder}): "
+                         "wait for it to end, or name another --run-dir") from None
+    fh.seek(0)
+    fh.truncate()
+    fh.write(f"pid {os.getpid()} since "
+             f"{_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}\n")
+    fh.flush()
+    return fh
+
+
 def _check_run_dir(run_dir: Path) -> None:
     if run_dir.exists() and not run_dir.is_dir():
         raise ValueError(f"--run-dir {str(run_dir)!r} is a file, not a directory")
-    if run_dir.is_dir() and any(run_dir.iterdir()):
+    if run_dir.is_dir() and any(p.name != LOCK_FILE for p in run_dir.iterdir()):
         raise ValueError(f"--run-dir {str(run_dir)!r} already holds a run: continue it with "
                          "--resume, or name another --run-dir")
 
@@ -561,6 +598,21 @@ def train(cfg: TrainConfig, run_dir: str | Path, *, progress: bool = False,
     of :func:`_run` (final timesteps, best evaluation, wall-clock)."""
     run_dir = Path(run_dir)
     _check_run_dir(run_dir)
+    created = not run_dir.exists()
+    lock = lock_run_dir(run_dir)
+    try:
+        _check_run_dir(run_dir)  # (again, holding the lock: one run per directory)
+        return _train_locked(cfg, run_dir, progress=progress, command=command)
+    except BaseException:
+        if created and not any(p.name != LOCK_FILE for p in run_dir.iterdir()):
+            shutil.rmtree(run_dir, ignore_errors=True)  # refused before anything was written
+        raise
+    finally:
+        lock.close()
+
+
+def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
+                  command: list[str] | None) -> dict[str, Any]:
     cfg_env = make_env(cfg)  # checks the scenario options before anything is written
     init = None
     if cfg.init_model is not None:
@@ -601,6 +653,14 @@ def resume(run_dir: str | Path, *, steps: int | None = None,
     if not (run_dir / "config.toml").is_file():
         raise ValueError(f"--resume {str(run_dir)!r}: not a training run directory (no "
                          "config.toml)")
+    lock = lock_run_dir(run_dir, "--resume")
+    try:
+        return _resume_locked(run_dir, steps=steps, progress=progress)
+    finally:
+        lock.close()
+
+
+def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool) -> dict[str, Any]:
     cfg = load_config(run_dir / "config.toml")
     if steps is not None:
         cfg = cfg.replace(steps=steps)

@@ -135,6 +135,12 @@ def main() -> int:
     cfg_text = (run / "config.toml").read_text()
     run_json = json.loads((run / "run.json").read_text())
     best = json.loads((run / "best_model.json").read_text())
+    history = json.loads((run / "evaluations.json").read_text())
+    validation = {"seed": history["seed"], "episodes": history["episodes"],
+                  "history": [{k: e[k] for k in ("timesteps", "tracking_success_rate",
+                                                 "capture_rate", "hold_ratio", "mar",
+                                                 "mean_distance_m", "terminations")}
+                              for e in history["history"]]}
     sac = dict(cached["rows"][agent_key], model=str(agent.relative_to(ROOT)))
     # the first test episodes one by one, for tests/test_shipped_agents.py to fly again
     sc, prof = resolve("jsbsim", level=3, scenario=SCENARIO)
@@ -151,7 +157,7 @@ def main() -> int:
         "init_model": run_json.get("init_model"), "train_config": cfg_text,
         "config": {"dynamics": "jsbsim", "level": 3, "scenario": SCENARIO,
                    "target": sc.target.model},
-        "best_model": best,
+        "best_model": best, "validation": validation,
         "training": {"timesteps": result.get("timesteps"),
                      "gradient_steps": result.get("gradient_steps"),
                      "train_s": result.get("train_wall_s"),

@@ -324,6 +324,28 @@ def test_a_run_directory_is_never_overwritten(tiny_run):
         training.train(cfg, run_dir)
 
 
+def test_a_run_directory_in_use_is_refused_naming_its_holder(tmp_path, tiny_run):
+    """A run directory is locked while a process trains in it: a second ``train`` into it,
+    or a ``--resume`` of it, is a one-line error naming the holder; nothing is written."""
+    run_dir = tmp_path / "busy"
+    lock = training.lock_run_dir(run_dir)  # as a training process holds it
+    try:
+        with pytest.raises(ValueError, match=r"is in use by another training \(pid "
+                                             rf"{os.getpid()} since "):
+            training.train(tiny(steps=400), run_dir)
+        assert [p.name for p in run_dir.iterdir()] == [training.LOCK_FILE]
+        done, _, _ = tiny_run
+        other = training.lock_run_dir(done)
+        try:
+            with pytest.raises(ValueError, match="--resume .* is in use by another training"):
+                training.resume(done, steps=4000)
+        finally:
+            other.close()
+    finally:
+        lock.close()
+    training.train(tiny(steps=400, eval_every=0), run_dir)  # free again: it trains
+
+
 def test_stop_tracking_stops_at_the_first_evaluation(tmp_path):
     r = training.train(tiny(steps=4000, stop_tracking=0.0), tmp_path / "r")
     assert r["stopped_early"] and r["timesteps"] < 4000
