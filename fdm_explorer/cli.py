@@ -41,7 +41,7 @@ from fdm_explorer.config import (
 #: The best guidance baseline: ``demo`` flies it beside the shipped agent (alone where no
 #: agent ships), ``compare-dynamics`` draws it.
 DEMO_POLICY = "pursuit-speed"
-#: The guidance baseline ``demo`` flies beside the agent, per back end: the strongest fair
+#: The guidance baseline ``demo`` flies beside the agent, per back end: the fair
 #: one of each back end's task (under clip ``pursuit-bound`` is ``pursuit-speed``).
 DEMO_BASELINE = {"kinematic": DEMO_POLICY, "jsbsim": "pursuit-bound"}
 #: Most episodes one command flies per policy and back end.

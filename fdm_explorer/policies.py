@@ -34,8 +34,8 @@ baselines are references, not a solution of the bounded task.
   time to go, at most 10 s ahead) that also regulates speed: it flies at the target's
   speed plus a term proportional to the distance beyond 30 % of the capture distance,
   so it settles on the target instead of overshooting it.
-- ``pursuit-bound``: ``pursuit-speed`` that knows the map (the strongest fair baseline
-  of the bounded F-16 task). Each cycle it predicts its two level escape turns at the
+- ``pursuit-bound``: ``pursuit-speed`` that knows the map (the fair baseline of the
+  bounded F-16 task). Each cycle it predicts its two level escape turns at the
   load factor it can sustain (``n_f - sustain_margin_g``: radius ``v^2 / (g sqrt(n^2 -
   1))``, levelling off first, each flown until it heads at the map's centre; the target
   model's own prediction, :func:`~fdm_explorer.targets.escape_clearances`) and their
