@@ -386,10 +386,28 @@ def test_console_script_interrupt(tmp_path):
                              "--episodes", "100000", "--level", "4"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
                             preexec_fn=_default_sigint)
-    time.sleep(1.5)
+    _wait_until_running(proc)
     out, err = _interrupt(proc)
     assert proc.returncode == 130 and out == ""
     assert err.strip().splitlines() == ["fdm-explorer: interrupted"], err
+
+
+def _wait_until_running(proc: subprocess.Popen, timeout_s: float = 120.0) -> None:
+    """Until the child runs its command, however loaded the machine: it has mapped
+    numba's LLVM, which only a command imports, after ``main()`` took over Ctrl-C (a
+    fixed sleep raced the interpreter's start-up on a busy CPU: a Ctrl-C during the
+    package's own import is Python's, not the CLI's)."""
+    maps = Path(f"/proc/{proc.pid}/maps")
+    deadline = time.time() + timeout_s
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            if "llvmlite" in maps.read_text():
+                return
+        except OSError:  # no /proc (not Linux): the old fixed wait
+            time.sleep(1.5)
+            return
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.communicate()
 
 
 def _default_sigint() -> None:
