@@ -384,3 +384,37 @@ def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None
                     "target": sc.target.model, "boundary": sc.map.boundary, "seed": seed,
                     "aircraft": prof.name, "workers": used})
     return summary
+
+
+def fly_target_alone(scenario: str | Scenario, target: str, episodes: int, seed: int,
+                     level: int = 3) -> dict[str, np.ndarray]:
+    """The target model ``target`` flown alone for one episode from each of the
+    evaluation's starts of ``seed`` (what ``evaluate --seed`` flies): per cycle (rows)
+    and episode (columns) the distance to the nearest map face [m], the perpendicular
+    specific force of the cycle flown [g] (lateral and normal, gravity included; all of
+    it where the target had stopped) and the speed [m/s]; ``n_f`` is the target's limit.
+    (``scripts/target_faces.py`` reports these; the tests hold the targets to them.)"""
+    from fdm_explorer.config import G_MPS2
+
+    sc, prof = resolve("kinematic", level=level, target=target, scenario=scenario)
+    starts = initial_states(sc, prof, episodes, seed)
+    sim = TrackingSim(sc, prof, "kinematic", episodes)
+    sim.reset(np.random.default_rng(seed), ucav_state=(starts["ucav_pos"], starts["ucav_vel"]),
+              target_state=(starts["target_pos"], starts["target_vel"]))
+    m, tg = sc.map, sim.target
+    near, force, speed = [], [], []
+    for step in range(sc.episode.max_steps):
+        v0 = tg.vel_mps.copy()
+        tg.step(np.full(episodes, step * sim.tau_s), sim.ucav.pos_m, sim.rng)
+        p = tg.pos_m
+        near.append(np.column_stack([m.half_width_m - np.abs(p[:, 0]),
+                                     m.half_width_m - np.abs(p[:, 1]), p[:, 2] - m.h_min_m,
+                                     m.h_max_m - p[:, 2]]).min(axis=1))
+        f = tg.dyn.acc_mps2 + [0.0, 0.0, G_MPS2]
+        s0 = np.linalg.norm(v0, axis=1, keepdims=True)
+        u = np.divide(v0, s0, out=np.zeros_like(v0), where=s0 > 1.0)
+        perp = f - np.sum(f * u, axis=1, keepdims=True) * u
+        force.append(np.linalg.norm(perp, axis=1) / G_MPS2)
+        speed.append(np.linalg.norm(tg.vel_mps, axis=1))
+    return {"near_m": np.array(near), "force_g": np.array(force),
+            "speed_mps": np.array(speed), "n_f": np.float64(sc.target.n_f)}

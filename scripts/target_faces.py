@@ -26,41 +26,12 @@ import json
 
 import numpy as np
 
-from fdm_explorer.config import G_MPS2, TARGET_MODELS
-from fdm_explorer.evaluate import initial_states, resolve
-from fdm_explorer.sim import TrackingSim
+from fdm_explorer.config import TARGET_MODELS
+from fdm_explorer.evaluate import fly_target_alone
 
 NEAR_M = (1.0, 500.0, 1000.0, 2000.0, 3000.0)
 #: A step ends "on a face" within this distance of it [m].
 CONTACT_M = 1e-3
-
-
-def fly_target(scenario: str, target: str, episodes: int, seed: int) -> dict[str, np.ndarray]:
-    """The target alone, over the evaluation's starts of ``seed``: per step (steps, n)
-    distance to the nearest face [m], perpendicular specific force [g] and speed [m/s]."""
-    sc, prof = resolve("kinematic", level=3, target=target, scenario=scenario)
-    starts = initial_states(sc, prof, episodes, seed)
-    sim = TrackingSim(sc, prof, "kinematic", episodes)
-    sim.reset(np.random.default_rng(seed), ucav_state=(starts["ucav_pos"], starts["ucav_vel"]),
-              target_state=(starts["target_pos"], starts["target_vel"]))
-    m = sc.map
-    tg = sim.target
-    near, force, speed = [], [], []
-    for step in range(sc.episode.max_steps):
-        v0 = tg.vel_mps.copy()
-        tg.step(np.full(episodes, step * sim.tau_s), sim.ucav.pos_m, sim.rng)
-        p = tg.pos_m
-        near.append(np.column_stack([m.half_width_m - np.abs(p[:, 0]),
-                                     m.half_width_m - np.abs(p[:, 1]), p[:, 2] - m.h_min_m,
-                                     m.h_max_m - p[:, 2]]).min(axis=1))
-        f = tg.dyn.acc_mps2 + [0.0, 0.0, G_MPS2]  # specific force of the cycle flown
-        s0 = np.linalg.norm(v0, axis=1, keepdims=True)
-        u = np.divide(v0, s0, out=np.zeros_like(v0), where=s0 > 1.0)  # stopped: all of f
-        perp = f - np.sum(f * u, axis=1, keepdims=True) * u
-        force.append(np.linalg.norm(perp, axis=1) / G_MPS2)
-        speed.append(np.linalg.norm(tg.vel_mps, axis=1))
-    return {"near_m": np.array(near), "force_g": np.array(force), "speed_mps": np.array(speed),
-            "n_f": np.float64(sc.target.n_f)}
 
 
 def summary(run: dict[str, np.ndarray]) -> dict[str, float]:
@@ -92,7 +63,8 @@ def main() -> None:
     args = ap.parse_args()
     rows = {}
     for target in args.targets.split(","):
-        rows[target] = summary(fly_target(args.scenario, target, args.episodes, args.seed))
+        rows[target] = summary(fly_target_alone(args.scenario, target, args.episodes,
+                                                 args.seed))
     print(f"# {args.scenario}, level 3: {args.episodes} episodes x 1000 steps, starts of "
           f"seed {args.seed} (python scripts/target_faces.py --scenario {args.scenario} "
           f"--episodes {args.episodes} --seed {args.seed} --targets {args.targets})")

@@ -170,33 +170,14 @@ F16_MAP = MapConfig(spawn_margin_m=1500.0, boundary="terminate")
 
 
 def fly_many(model: str, episodes: int, seed: int, scenario: str = "explorer-f16"):
-    """The target alone over the evaluation's starts of ``seed`` for one level-3 episode
-    (1000 cycles): per cycle the distance to the nearest face [m], the perpendicular
-    specific force of the cycle flown [g] and the speed [m/s], each (1000, episodes)."""
-    from fdm_explorer.evaluate import initial_states, resolve
-    from fdm_explorer.sim import TrackingSim
+    """The target alone over the evaluation's starts of ``seed`` for one level-3 episode:
+    per cycle the distance to the nearest face [m], the perpendicular specific force [g]
+    and the speed [m/s], each (1000, episodes); and the scenario."""
+    from fdm_explorer.evaluate import fly_target_alone, resolve
 
-    sc, prof = resolve("kinematic", level=3, target=model, scenario=scenario)
-    starts = initial_states(sc, prof, episodes, seed)
-    sim = TrackingSim(sc, prof, "kinematic", episodes)
-    sim.reset(np.random.default_rng(seed), ucav_state=(starts["ucav_pos"], starts["ucav_vel"]),
-              target_state=(starts["target_pos"], starts["target_vel"]))
-    m, tg = sc.map, sim.target
-    near, force, speed = [], [], []
-    for step in range(sc.episode.max_steps):
-        v0 = tg.vel_mps.copy()
-        tg.step(np.full(episodes, step * sim.tau_s), sim.ucav.pos_m, sim.rng)
-        p = tg.pos_m
-        near.append(np.column_stack([m.half_width_m - np.abs(p[:, 0]),
-                                     m.half_width_m - np.abs(p[:, 1]), p[:, 2] - m.h_min_m,
-                                     m.h_max_m - p[:, 2]]).min(axis=1))
-        f = tg.dyn.acc_mps2 + [0.0, 0.0, G_MPS2]
-        s0 = np.linalg.norm(v0, axis=1, keepdims=True)
-        u = np.divide(v0, s0, out=np.zeros_like(v0), where=s0 > 1.0)
-        force.append(np.linalg.norm(f - np.sum(f * u, axis=1, keepdims=True) * u, axis=1)
-                     / G_MPS2)
-        speed.append(np.linalg.norm(tg.vel_mps, axis=1))
-    return np.array(near), np.array(force), np.array(speed), sc
+    run = fly_target_alone(scenario, model, episodes, seed)
+    sc, _ = resolve("kinematic", level=3, target=model, scenario=scenario)
+    return run["near_m"], run["force_g"], run["speed_mps"], sc
 
 
 def test_random_aircraft_never_touches_a_face_in_1000_episodes():
