@@ -636,6 +636,19 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _labelled(items: list[str]) -> dict[str, str]:
+    """``LABEL=PATH`` or ``PATH`` (labelled by its file name) -> {label: path}."""
+    out: dict[str, str] = {}
+    for item in items:
+        label, sep, path = item.partition("=")
+        label, path = (label, path) if sep and not label.endswith((".zip", "/")) else (
+            Path(item).stem, item)
+        if label in out:
+            raise ValueError(f"--shipped {item!r}: the label {label!r} is given twice")
+        out[label] = path
+    return out
+
+
 def _cmd_transfer(args: argparse.Namespace) -> int:
     from fdm_explorer import transfer as tr
     from fdm_explorer.reproduce import check_out_dir, fmt
@@ -659,7 +672,9 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
                                    jsbsim_aircraft=args.jsbsim_aircraft)
     study = tr.make_study(cfg, arms=arms, backends=backends, models=models,
                           episodes=args.episodes, test_seed=args.test_seed, workers=args.workers,
-                          baselines=args.baselines, baseline_scenario=args.f16_scenario)
+                          baselines=args.baselines, baseline_scenario=args.f16_scenario,
+                          shipped=_labelled(args.shipped or []),
+                          shipped_episodes=args.shipped_episodes)
     out = check_out_dir(args.out_dir) if args.out_dir else tr.default_out_dir()
     check_output(str(out / "report.md"), "--out-dir")
     trained = [a for a in study.arms if a.key not in study.models]
@@ -674,6 +689,11 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
         print(f"arm {a['key']} ({a['label']}): " + ", ".join(
             f"{e['backend']} {fmt('rate', e['tracking_success_rate'])}"
             for e in a["evaluations"]) + " tracking success")
+    for a in res.get("shipped", []):
+        print(f"{a['label']}: " + ", ".join(
+            f"{e['backend']} {fmt('rate', e['tracking_success_rate'])}"
+            for e in a["evaluations"]) + f" tracking success ({study.shipped_episodes:,} "
+            "episodes)")
     print(f"report: {out / 'report.md'} (results.json, transfer.png beside it; "
           f"{res['wall_s']:.0f} s)")
     return 0
@@ -1008,6 +1028,13 @@ def _transfer_parser(p: argparse.ArgumentParser) -> None:
                         "installed version has them (default: none)")
     p.add_argument("--baselines", action="store_true",
                    help="also fly the guidance baselines on both back ends (default: off)")
+    p.add_argument("--shipped", action="append", default=None, metavar="[LABEL=]PATH",
+                   help="also fly this trained agent (e.g. data/agents/sac-jsbsim-level3.zip) "
+                        "on both back ends, on --shipped-episodes episodes; repeatable "
+                        "(default: none)")
+    p.add_argument("--shipped-episodes", type=_int_in(1, rep.MAX_EPISODES),
+                   default=tr.DEFAULT_SHIPPED_EPISODES, metavar="N",
+                   help="test episodes of each --shipped agent (default: %(default)s)")
     p.add_argument("--paper-scenario", default="explorer", metavar="NAME_OR_TOML",
                    help="scenario of arm a (default: %(default)s)")
     p.add_argument("--paper-aircraft", default="paper-ucav", metavar="NAME_OR_TOML",

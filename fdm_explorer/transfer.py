@@ -55,6 +55,8 @@ LEVEL, TARGET = 3, None
 #: Held-out test episodes per agent and back end (JSBSim flies ~1,400 agent steps/s on one
 #: core: 200 episodes of 300 s at 0.4 s are ~45 s per agent).
 DEFAULT_EPISODES = 200
+#: Test episodes of a shipped agent's row (``--shipped``): its report's size.
+DEFAULT_SHIPPED_EPISODES = 1000
 #: Environment steps per arm.
 DEFAULT_STEPS = {"a": 300_000, "b": 300_000, "c": 300_000, "d": 150_000}
 #: Training settings the study sets per arm: a base configuration may not fix them.
@@ -126,6 +128,11 @@ class Study:
     workers: int | None = None
     baselines: bool = False
     baseline_scenario: str = "explorer-f16"
+    #: Shipped (or any other given) agents flown beside the arms, label -> model path, on
+    #: ``shipped_episodes`` test episodes each (the same seed, so its first ``episodes``
+    #: are the arms' episodes).
+    shipped: dict[str, str] = field(default_factory=dict)
+    shipped_episodes: int = DEFAULT_SHIPPED_EPISODES
 
     def config(self, arm: Arm, init_model: str | None = None) -> TrainConfig:
         """The training configuration of ``arm`` (fine-tuning from ``init_model``)."""
@@ -144,6 +151,7 @@ class Study:
                 "baselines": self.baselines, "baseline_scenario": self.baseline_scenario,
                 "arms": [a.__dict__ for a in self.arms],
                 "backends": [b.__dict__ for b in self.backends], "models": self.models,
+                "shipped": self.shipped, "shipped_episodes": self.shipped_episodes,
                 "changed": {k: v for k, v in base.items() if k not in PER_ARM_SETTINGS
                             and v != default[k]}}
 
@@ -151,7 +159,9 @@ class Study:
 def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = None,
                backends: Sequence[Backend] | None = None, models: dict[str, str] | None = None,
                episodes: int = DEFAULT_EPISODES, test_seed: int = 0, workers: int | None = None,
-               baselines: bool = False, baseline_scenario: str | None = None) -> Study:
+               baselines: bool = False, baseline_scenario: str | None = None,
+               shipped: dict[str, str] | None = None,
+               shipped_episodes: int = DEFAULT_SHIPPED_EPISODES) -> Study:
     """Check the study's settings (one-line ``ValueError`` for the first bad one): budgets,
     episodes, seeds, the given model files, and that every arm's training and every
     evaluation (arm scenario x back end) resolves."""
@@ -178,6 +188,12 @@ def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = 
                          f"{', '.join(keys)})")
     if not _int_ok(episodes, 1, MAX_EPISODES):
         raise ValueError(f"--episodes {episodes!r} must be an integer in [1, {MAX_EPISODES:,}]")
+    shipped = {str(k): str(v) for k, v in (shipped or {}).items()}
+    if shipped and not _int_ok(shipped_episodes, 1, MAX_EPISODES):
+        raise ValueError(f"--shipped-episodes {shipped_episodes!r} must be an integer in "
+                         f"[1, {MAX_EPISODES:,}]")
+    for path in shipped.values():
+        _read_data(Path(path))  # the file checks of load_agent (one line each)
     if not _int_ok(test_seed, 0, MAX_TEST_SEED):
         raise ValueError(f"--test-seed {test_seed!r} must be an integer in [0, {MAX_TEST_SEED}] "
                          "(below the validation seeds 2**31 + seed)")
@@ -214,7 +230,8 @@ def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = 
             resolve(b.dynamics, LEVEL, TARGET, None, b.aircraft, bl_scenario, None)
     return Study(base=base, arms=arms, backends=backends, models=models, episodes=episodes,
                  test_seed=test_seed, workers=workers, baselines=baselines,
-                 baseline_scenario=bl_scenario)
+                 baseline_scenario=bl_scenario, shipped=shipped,
+                 shipped_episodes=shipped_episodes)
 
 
 def default_out_dir(root: Path = Path("runs")) -> Path:
@@ -278,7 +295,7 @@ def model_cost(path: Path) -> dict[str, Any] | None:
 
 
 def _evaluate(study: Study, name: str, scenario: str, backend: Backend,
-              path: Path | None = None) -> dict[str, Any]:
+              path: Path | None = None, episodes: int | None = None) -> dict[str, Any]:
     """One evaluation on ``backend`` in the study's test scenario (``baseline_scenario``:
     the same map, initial states and rules for every agent and baseline); a trained agent
     sees the observation layout it was trained with (its model's observation size)."""
@@ -299,7 +316,7 @@ def _evaluate(study: Study, name: str, scenario: str, backend: Backend,
         extra["model"] = str(path)
     t0 = time.perf_counter()
     s = evaluate(name, dynamics=backend.dynamics, level=LEVEL, target=TARGET,
-                 episodes=study.episodes, seed=study.test_seed, scenario=test,
+                 episodes=episodes or study.episodes, seed=study.test_seed, scenario=test,
                  aircraft=backend.aircraft, **extra)
     n = s["episodes"]
     return {"backend": backend.key, "scenario": s["scenario"], "dynamics": s["dynamics"],
@@ -380,6 +397,20 @@ def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
         for name in BASELINES:
             results["baselines"].append({"policy": name, "evaluations": [
                 _evaluate(study, name, study.baseline_scenario, b) for b in study.backends]})
+            save()
+    for label, model in study.shipped.items():
+        path = Path(model)
+        entry = {"label": label, "model": str(path), "model_sha256": _sha256(path),
+                 "cost": model_cost(path), "evaluations": []}
+        results.setdefault("shipped", []).append(entry)
+        for b in study.backends:
+            e = _evaluate(study, "sac", study.baseline_scenario, b, path,
+                          episodes=study.shipped_episodes)
+            entry["evaluations"].append(e)
+            if log is not None:
+                log(f"{label} on {b.key} ({e['episodes']:,} episodes): tracking success "
+                    f"{fmt('rate', e['tracking_success_rate'])}")
+            save()
     results["complete"] = True
     results["figure"] = plot_transfer(results, out / "transfer.png").name
     save()
@@ -491,6 +522,14 @@ def report_markdown(results: dict[str, Any]) -> str:
     for b in results.get("baselines", []):
         for e in b["evaluations"]:
             lines.append(_row(f"{b['policy']} (baseline, {e['scenario']})", e))
+    if results.get("shipped"):
+        lines += ["", f"### Shipped agents ({st['shipped_episodes']:,} episodes of seed "
+                  f"{st['test_seed']}: the first {st['episodes']:,} are the ones above)", "",
+                  "| agent | back end | " + " | ".join(label for _, label, _ in METRICS)
+                  + " |", "|---|---|" + "---:|" * len(METRICS)]
+        for a in results["shipped"]:
+            for e in a["evaluations"]:
+                lines.append(_row(f"{a['label']} ({_cost_text(a['cost'])})", e))
     lines += [""] + _findings(results)
     if results.get("figure"):
         lines += [f"![tracking success by arm and back end]({results['figure']})", ""]

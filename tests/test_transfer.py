@@ -167,6 +167,39 @@ def test_reused_models_and_baselines(study, tmp_path):
                 + " | ".join(cells) in report
 
 
+def test_a_shipped_agent_flies_its_own_episode_count(study, tmp_path):
+    """--shipped LABEL=PATH adds a row per back end on --shipped-episodes episodes of the
+    test seed: what evaluate gives that model on those episodes, its cost from its run."""
+    first = {a["key"]: a for a in study["results"]["arms"]}
+    out = tmp_path / "out"
+    models = [x for k, a in first.items() for x in (f"--model-{k}", a["model"])]
+    rc, stdout, err = run_cli(["transfer", "--out-dir", str(out), *names(study["scenario"]),
+                               *models, "--shipped", f"mine={first['b']['model']}",
+                               "--shipped-episodes", "6", "--hyperparams", *TINY])
+    assert rc == 0, err
+    res = json.loads((out / "results.json").read_text())
+    (row,) = res["shipped"]
+    assert row["label"] == "mine" and row["cost"] == first["b"]["cost"]
+    assert [e["backend"] for e in row["evaluations"]] == ["twin", "jsbsim"]
+    from fdm_explorer.config import load_scenario
+
+    scen = load_scenario(str(study["scenario"].with_name("short-f16.toml")))
+    for e in row["evaluations"]:
+        assert e["episodes"] == 6
+        dyn, ac = ("kinematic", str(study["root"] / "twin.toml")) if e["backend"] == "twin" \
+            else ("jsbsim", "f16")
+        ref = evaluate("sac", dynamics=dyn, level=3, episodes=6, seed=0, scenario=scen,
+                       aircraft=ac, model=first["b"]["model"])
+        assert e["tracking_success_rate"] == ref["tracking_success_rate"]
+        assert e["mean_distance_m"] == ref["mean_distance_m"]
+    assert "### Shipped agents (6 episodes of seed 0" in (out / "report.md").read_text()
+    assert "mine: twin" in stdout
+    rc, _, err = run_cli(["transfer", "--out-dir", str(tmp_path / "o2"),
+                          *names(study["scenario"]), *models, "--shipped",
+                          str(tmp_path / "none.zip"), "--hyperparams", *TINY])
+    assert rc == 2 and "none.zip" in err and len(err.strip().splitlines()) == 1
+
+
 def test_a_model_without_its_run_has_no_cost(study, tmp_path):
     import shutil
 
