@@ -17,7 +17,7 @@ __version__ = "0.1.0"
 ENV_ID = "fdm_explorer/Explorer-v0"
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="fdm_explorer.env:ExplorerEnv",
-             vector_entry_point="fdm_explorer.vector_env:ExplorerVectorEnv")
+    register(id=ENV_ID, entry_point="fdm_explorer.envs.explorer:ExplorerEnv",
+             vector_entry_point="fdm_explorer.envs.vector:ExplorerVectorEnv")
 
 __all__ = ["ENV_ID", "__version__"]

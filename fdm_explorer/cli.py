@@ -205,7 +205,7 @@ def _resolve(args: argparse.Namespace, dynamics: str) -> tuple[Scenario, Aircraf
     """Scenario and profile of the options; a JSBSim aircraft is built once to check the
     back end's own requirements (model, FDM rate vs tau) before anything flies."""
     from fdm_explorer.dynamics import make_dynamics
-    from fdm_explorer.evaluate import resolve
+    from fdm_explorer.evaluation.runner import resolve
 
     sc, prof = resolve(dynamics, args.level, args.target, args.tau, args.aircraft,
                        args.scenario, args.boundary)
@@ -228,7 +228,7 @@ def _load_model(path_text: str) -> Any:
     """The ``--model`` file as a policy named after the file (its stem), checked before
     anything flies."""
     try:
-        from fdm_explorer.agents import AgentPolicy, load_agent
+        from fdm_explorer.policies.agents import AgentPolicy, load_agent
     except ModuleNotFoundError as exc:
         raise ValueError(f"--model needs the 'rl' extra ({exc}): pip install "
                          "'fdm-explorer[rl]'") from None
@@ -251,9 +251,9 @@ def _evaluate_all(args: argparse.Namespace, policies: Sequence[str],
 
 def _evaluate_one(args: argparse.Namespace, name: str, model_path: str | None,
                   **how: Any) -> dict[str, Any]:
-    """:func:`~fdm_explorer.evaluate.evaluate` of ``name`` on the options' scenario, with
+    """:func:`~fdm_explorer.evaluation.runner.evaluate` of ``name`` on the options' scenario, with
     ``wall_s`` and ``model`` (the agent's path, if one) added; ``how``: how it flies."""
-    from fdm_explorer.evaluate import evaluate
+    from fdm_explorer.evaluation.runner import evaluate
 
     t0 = time.perf_counter()
     s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
@@ -307,8 +307,8 @@ def _evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from fdm_explorer.ground import GroundTools
-    from fdm_explorer.mavlink.replay import load_recording, replay
+    from fdm_explorer.ground.mavlink.replay import load_recording, replay
+    from fdm_explorer.ground.tools import GroundTools
 
     if args.mavlink is None and args.acmi is None:
         raise ValueError("replay needs --mavlink URL (stream it) or --acmi PATH (write it "
@@ -330,7 +330,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_baselines(args: argparse.Namespace) -> int:
-    from fdm_explorer.policies import BASELINES
+    from fdm_explorer.policies.baselines import BASELINES
 
     _apply_model_task(args)
     out = _evaluate_all(args, BASELINES, args.model)
@@ -351,7 +351,7 @@ DEMO_SCENARIO = {"kinematic": "explorer", "jsbsim": "explorer-f16"}
 def _demo_agent(args: argparse.Namespace, level: int) -> Path | None:
     """The agent ``demo`` flies: ``--model``, else the shipped one of this back end and
     level (None when none ships)."""
-    from fdm_explorer.agents import shipped_agent_path
+    from fdm_explorer.policies.agents import shipped_agent_path
 
     if args.model is not None:
         return Path(args.model)
@@ -371,7 +371,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     agent_path = None if args.offboard else _demo_agent(args, sc.episode.level)
     agent = None
     if agent_path is not None:  # loaded (and checked) before any link opens
-        from fdm_explorer.agents import AgentPolicy, load_agent
+        from fdm_explorer.policies.agents import AgentPolicy, load_agent
 
         agent = AgentPolicy(load_agent(agent_path))
     with _ground_tools(args, sc, prof, args.dynamics) as ground:
@@ -380,9 +380,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure: Path,
           ground: Any, agent_path: Path | None, agent: Any) -> int:
-    from fdm_explorer.evaluate import run_episodes
-    from fdm_explorer.metrics import summarize
-    from fdm_explorer.policies import make_baseline
+    from fdm_explorer.evaluation.runner import run_episodes
+    from fdm_explorer.policies.baselines import make_baseline
+    from fdm_explorer.sim.metrics import summarize
 
     flown: list[tuple[str, Any]] = []
     if args.offboard:
@@ -425,7 +425,7 @@ def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure:
     print(metrics_table(summaries))
     for s in summaries:
         print(f"terminations ({s['policy']}):", s["terminations"])
-    from fdm_explorer.plotting import plot_trajectories
+    from fdm_explorer.reports.plots import plot_trajectories
 
     caught = ", ".join(f"{name}: {tr.metrics['captured']}" for name, tr in
                        zip((n for n, _ in flown), (t for _, t in firsts), strict=True))
@@ -452,7 +452,7 @@ def _compare_command(args: argparse.Namespace, sc: Scenario) -> str:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from fdm_explorer.compare import BACKENDS, compare_dynamics, comparison_table, setups
+    from fdm_explorer.evaluation.compare import BACKENDS, compare_dynamics, comparison_table, setups
 
     if len(set(args.policies)) != len(args.policies):
         raise ValueError(f"--policies {' '.join(args.policies)}: each policy once")
@@ -478,7 +478,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                            seed=args.seed, aircraft=args.aircraft, boundary=args.boundary,
                            workers=args.workers)
     wall = time.perf_counter() - t0
-    from fdm_explorer.plotting import plot_trajectories
+    from fdm_explorer.reports.plots import plot_trajectories
 
     ex = res["policies"][figure_policy]["example"]
     fig = plot_trajectories([(f"{dyn} ({figure_policy})", ex[dyn]) for dyn in BACKENDS],
@@ -515,7 +515,7 @@ TRAIN_FLAGS = {"dynamics": "dynamics", "level": "level", "target": "target",
 
 def _train_config(args: argparse.Namespace) -> Any:
     """Defaults < ``--config`` < ``--hyperparams`` < the named flags given."""
-    from fdm_explorer.train import config_from, load_config, parse_override
+    from fdm_explorer.learning.train import config_from, load_config, parse_override
 
     cfg = load_config(args.config) if args.config else config_from()
     if args.hyperparams:
@@ -541,7 +541,7 @@ def default_run_dir(cfg: Any, root: Path = Path("runs")) -> Path:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from fdm_explorer import train as training
+    from fdm_explorer.learning import train as training
 
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     t0 = time.perf_counter()
@@ -589,7 +589,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from fdm_explorer.figures import plot_run
+    from fdm_explorer.reports.figures import plot_run
 
     t0 = time.perf_counter()
     paths = plot_run(args.run_dir, args.out_dir, episodes=args.episodes, seed=args.seed)
@@ -600,9 +600,9 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from fdm_explorer import reproduce as rep
-    from fdm_explorer.evaluate import resolve
-    from fdm_explorer.train import config_from, load_config, parse_override
+    from fdm_explorer.evaluation.runner import resolve
+    from fdm_explorer.experiments import reproduce as rep
+    from fdm_explorer.learning.train import config_from, load_config, parse_override
 
     cfg = load_config(args.config) if args.config else config_from()
     changes = dict(parse_override(text) for text in args.hyperparams or [])
@@ -650,9 +650,9 @@ def _labelled(items: list[str]) -> dict[str, str]:
 
 
 def _cmd_transfer(args: argparse.Namespace) -> int:
-    from fdm_explorer import transfer as tr
-    from fdm_explorer.reproduce import check_out_dir, fmt
-    from fdm_explorer.train import config_from, load_config, parse_override
+    from fdm_explorer.experiments import transfer as tr
+    from fdm_explorer.experiments.reproduce import check_out_dir, fmt
+    from fdm_explorer.learning.train import config_from, load_config, parse_override
 
     cfg = load_config(args.config) if args.config else config_from()
     changes = dict(parse_override(text) for text in args.hyperparams or [])
@@ -721,14 +721,14 @@ def _model_task_default(p: argparse.ArgumentParser) -> None:
 
 def _apply_model_task(args: argparse.Namespace) -> None:
     """Fill the scenario options left out from the task ``--model`` was trained on
-    (:func:`~fdm_explorer.agents.trained_task`; a note on stderr says so), else the
+    (:func:`~fdm_explorer.policies.agents.trained_task`; a note on stderr says so), else the
     shipped scenario. Named options always win; the aircraft is the model's only on the
     back end it was trained on."""
     model = getattr(args, "model", None)
     if args.scenario is not None or model is None:
         args.scenario = args.scenario or "explorer"
         return
-    from fdm_explorer.agents import trained_task
+    from fdm_explorer.policies.agents import trained_task
 
     found = trained_task(model)
     if found is None:
@@ -754,7 +754,7 @@ def _scenario_options(p: argparse.ArgumentParser, ex: Scenario, *, episodes: int
                       dynamics: bool = True, boundary_default: str | None = None,
                       aircraft_default: str | None = None) -> None:
     """The scenario options; ``ex`` (the shipped scenario) gives the defaults quoted."""
-    from fdm_explorer.env import DEFAULT_AIRCRAFT
+    from fdm_explorer.envs.explorer import DEFAULT_AIRCRAFT
 
     taus = ", ".join(f"{ex.episode.level_tau_s[k]:g}" for k in LEVELS)
     if dynamics:
@@ -797,7 +797,7 @@ def _scenario_options(p: argparse.ArgumentParser, ex: Scenario, *, episodes: int
 
 def _workers_option(p: argparse.ArgumentParser, what: str | None = None) -> None:
     """``--workers N``: processes flying the episodes (the result does not depend on N)."""
-    from fdm_explorer.evaluate import MAX_WORKERS
+    from fdm_explorer.evaluation.runner import MAX_WORKERS
 
     p.add_argument("--workers", type=_int_in(1, MAX_WORKERS), default=None, metavar="N",
                    help=(what or "processes flying the episodes") + "; the same seed gives "
@@ -808,7 +808,7 @@ def _workers_option(p: argparse.ArgumentParser, what: str | None = None) -> None
 
 def _ground_options(p: argparse.ArgumentParser, *, replay: bool = False) -> None:
     """The ground-tool options (MAVLink, tlog, signing, offboard, Tacview, pacing)."""
-    from fdm_explorer.mavlink.vehicle import DEFAULT_URL
+    from fdm_explorer.ground.mavlink.vehicle import DEFAULT_URL
 
     g = p.add_argument_group("ground tools (MAVLink, Tacview)")
     g.add_argument("--mavlink", default=None, metavar="URL",
@@ -851,9 +851,9 @@ def _say_live(episodes: int, sc: Scenario, ground: Any) -> None:
 
 def _ground_tools(args: argparse.Namespace, sc: Scenario | None,
                   prof: AircraftProfile | None, dynamics: str, **more: Any) -> Any:
-    """The :class:`~fdm_explorer.ground.GroundTools` of the options (paths checked first;
+    """The :class:`~fdm_explorer.ground.tools.GroundTools` of the options (paths checked first;
     ``more``: the replay's)."""
-    from fdm_explorer.ground import GroundTools
+    from fdm_explorer.ground.tools import GroundTools
 
     for flag, key in (("--tlog", "tlog"), ("--acmi", "acmi")):
         if getattr(args, key, None) is not None:
@@ -868,7 +868,7 @@ def _ground_tools(args: argparse.Namespace, sc: Scenario | None,
 def build_parser() -> argparse.ArgumentParser:
     """The ``fdm-explorer`` argument parser."""
     from fdm_explorer.config import load_scenario
-    from fdm_explorer.policies import BASELINES, COMPARE_POLICIES
+    from fdm_explorer.policies.baselines import BASELINES, COMPARE_POLICIES
 
     ex = load_scenario("explorer")
     fmt = argparse.RawDescriptionHelpFormatter
@@ -967,7 +967,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the results to this JSON file (default: none)")
     p.set_defaults(func=_cmd_compare)
 
-    from fdm_explorer.figures import FIGURES, MAX_PLOT_EPISODES
+    from fdm_explorer.reports.figures import FIGURES, MAX_PLOT_EPISODES
 
     p = add("plot", "draw the figures of a training run directory as PNG: "
                     + ", ".join(FIGURES))
@@ -1002,8 +1002,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _transfer_parser(p: argparse.ArgumentParser) -> None:
-    from fdm_explorer import reproduce as rep
-    from fdm_explorer import transfer as tr
+    from fdm_explorer.experiments import reproduce as rep
+    from fdm_explorer.experiments import transfer as tr
 
     arms = {a.key: a for a in tr.default_arms()}
     for key, arm in arms.items():
@@ -1064,7 +1064,7 @@ def _transfer_parser(p: argparse.ArgumentParser) -> None:
 
 
 def _reproduce_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
-    from fdm_explorer import reproduce as rep
+    from fdm_explorer.experiments import reproduce as rep
 
     default = ", ".join(f"{k}: {v:,}" for k, v in rep.DEFAULT_STEPS.items())
     p.add_argument("--levels", nargs="+", type=int, choices=[int(k) for k in LEVELS],
@@ -1104,7 +1104,7 @@ def _reproduce_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
 
 
 def _train_parser(p: argparse.ArgumentParser, ex: Scenario) -> None:
-    from fdm_explorer.train import SELECT_ON, TrainConfig
+    from fdm_explorer.learning.train import SELECT_ON, TrainConfig
 
     d = TrainConfig()
     p.add_argument("--dynamics", choices=DYNAMICS, default=None,
@@ -1184,7 +1184,7 @@ def _say(message: object, prefix: str = "error") -> None:
 
 
 def _is_worker_error(exc: BaseException) -> bool:
-    parallel = sys.modules.get("fdm_explorer.parallel")
+    parallel = sys.modules.get("fdm_explorer.envs.parallel")
     return parallel is not None and isinstance(exc, parallel.WorkerError)
 
 

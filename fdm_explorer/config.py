@@ -51,11 +51,11 @@ LEVELS = ("1", "2", "3", "4")
 #: Longest operating cycle [s].
 MAX_TAU_S = 60.0
 TARGET_MODELS = ("random", "straight", "weave", "evasive", "random-aircraft")
-#: Observation layouts (:mod:`fdm_explorer.task`): the paper's 12 values, or those plus the
+#: Observation layouts (:mod:`fdm_explorer.sim.task`): the paper's 12 values, or those plus the
 #: aircraft state a 6-DoF airframe needs.
 OBSERVATIONS = ("paper", "aircraft")
 #: Boundary shaping: the paper's ramp over one cycle of travel, or one scaled to the
-#: aircraft's turning ability (:mod:`fdm_explorer.task`).
+#: aircraft's turning ability (:mod:`fdm_explorer.sim.task`).
 BOUNDARY_SHAPINGS = ("cycle", "turn")
 DYNAMICS = ("kinematic", "jsbsim")
 
@@ -572,14 +572,14 @@ class TargetConfig:
     weave_period_s: float = _spec(0.0, 1e4, lo_open=True, default=40.0)
     weave_amplitude: float = _spec(0.0, 1.0, default=0.5)
     evasive_gain: float = _spec(0.0, 100.0, default=3.0)
-    # random-aircraft: the room it keeps from the map's faces (fdm_explorer/targets.py)
+    # random-aircraft: the room it keeps from the map's faces (fdm_explorer/sim/targets.py)
     face_margin_m: float = _spec(0.0, 1e5, default=800.0)
     face_hysteresis_m: float = _spec(0.0, 1e5, default=300.0)
 
 
 @dataclass(frozen=True)
 class TaskConfig:
-    """Options of the learning task (:mod:`fdm_explorer.task`); the defaults are the paper's.
+    """Options of the learning task (:mod:`fdm_explorer.sim.task`); the defaults are the paper's.
 
     ``observation``: ``paper`` (12 values) or ``aircraft`` (those and 7 more: the specific
     force achieved over the last cycle, the speed in the envelope, the last action).

@@ -24,7 +24,7 @@ import numpy as np
 
 import fdm_explorer  # noqa: F401  (registers the env)
 from fdm_explorer.config import load_aircraft, load_scenario
-from fdm_explorer.sim import TrackingSim
+from fdm_explorer.sim.engine import TrackingSim
 
 
 def _rate(fn, seconds: float, per_call: int) -> float:
@@ -95,7 +95,7 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="*", default=[1024], help="batch sizes N")
     args = ap.parse_args()
     print(f"python {platform.python_version()}, numpy {np.__version__}, "
-          f"jit {fdm_explorer._jit.JIT_ENABLED}, {platform.machine()}")
+          f"jit {fdm_explorer.core.jit.JIT_ENABLED}, {platform.machine()}")
     bare1 = bench_bare(1, args.seconds)
     single = bench_single(args.seconds, unwrapped=False)
     single_u = bench_single(args.seconds, unwrapped=True)

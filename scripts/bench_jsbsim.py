@@ -166,7 +166,7 @@ def bench_training(steps: int, workers: int) -> float:
     """Env-steps/s of a SAC training run of ``steps`` env steps on JSBSim (``explorer-f16``,
     level 3, the project's settings) with ``workers`` env processes: training wall-clock
     only (no validation, no checkpoint but the last)."""
-    from fdm_explorer.train import config_from, train
+    from fdm_explorer.learning.train import config_from, train
 
     cfg = config_from(dynamics="jsbsim", aircraft="f16", scenario="explorer-f16", level=3,
                       steps=steps, learning_starts=1000, eval_every=0, checkpoint_every=0,

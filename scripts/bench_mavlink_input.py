@@ -48,12 +48,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from fdm_explorer.config import load_scenario  # noqa: E402
-from fdm_explorer.evaluate import resolve, run_episodes  # noqa: E402
-from fdm_explorer.live import LiveStream  # noqa: E402
-from fdm_explorer.mavlink import dialect  # noqa: E402
-from fdm_explorer.mavlink import vehicle as vehicle_mod  # noqa: E402
-from fdm_explorer.mavlink.vehicle import Vehicle  # noqa: E402
-from fdm_explorer.policies import make_baseline  # noqa: E402
+from fdm_explorer.evaluation.runner import resolve, run_episodes  # noqa: E402
+from fdm_explorer.ground.live import LiveStream  # noqa: E402
+from fdm_explorer.ground.mavlink import dialect  # noqa: E402
+from fdm_explorer.ground.mavlink import vehicle as vehicle_mod  # noqa: E402
+from fdm_explorer.ground.mavlink.vehicle import Vehicle  # noqa: E402
+from fdm_explorer.policies.baselines import make_baseline  # noqa: E402
 
 CASES = ("elsewhere", "random", "truncated", "bad-crc", "unknown-id", "heartbeat",
          "param-list", "command", "packed-heartbeat", "packed-param-list")

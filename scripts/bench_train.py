@@ -3,8 +3,8 @@
 Trains from scratch, on the same seeds and the same held-out validation episodes, with
 
 - ``sb3-defaults``: stable-baselines3's SAC defaults (one env, one gradient step per env
-  step, 2 x 256, Adam 3e-4, 1e6 buffer; ``fdm_explorer/hyperparams/sb3-defaults.toml``);
-- ``project``: ``fdm_explorer.train.TrainConfig()`` (32 envs batched by the native vector
+  step, 2 x 256, Adam 3e-4, 1e6 buffer; ``fdm_explorer/learning/hyperparams/sb3-defaults.toml``);
+- ``project``: ``fdm_explorer.learning.train.TrainConfig()`` (32 envs batched by the native vector
   env, 2 gradient steps per batch step, 2 x 128, Adam 1e-3),
 
 evaluating both every ``--eval-every`` env steps on ``--eval-episodes`` held-out episodes,
@@ -35,7 +35,7 @@ from typing import Any
 
 import torch
 
-from fdm_explorer import train as training
+from fdm_explorer.learning import train as training
 
 ARMS = {"sb3-defaults": training.SB3_DEFAULTS, "project": {}}
 

@@ -29,8 +29,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from fdm_explorer.evaluate import PolicySource, resolve, run_episodes  # noqa: E402
-from fdm_explorer.sb3_vec import SB3VecEnv  # noqa: E402
+from fdm_explorer.evaluation.runner import PolicySource, resolve, run_episodes  # noqa: E402
+from fdm_explorer.learning.vec_env import SB3VecEnv  # noqa: E402
 
 
 def bench_evaluate(episodes: int, workers: int) -> tuple[float, list[dict]]:

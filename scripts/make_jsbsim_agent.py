@@ -33,10 +33,10 @@ from pathlib import Path
 
 from make_agents import write_report
 
-from fdm_explorer.agents import AgentPolicy, load_agent
-from fdm_explorer.evaluate import evaluate, resolve, run_episodes
-from fdm_explorer.finetune import file_sha256
-from fdm_explorer.policies import BASELINES
+from fdm_explorer.evaluation.runner import evaluate, resolve, run_episodes
+from fdm_explorer.learning.finetune import file_sha256
+from fdm_explorer.policies.agents import AgentPolicy, load_agent
+from fdm_explorer.policies.baselines import BASELINES
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = "explorer-f16"

@@ -40,8 +40,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from fdm_explorer.autopilot import AutopilotGains  # noqa: E402
-from fdm_explorer.command import AccelerationCommand  # noqa: E402
 from fdm_explorer.config import (  # noqa: E402
     G_MPS2,
     PROTECTION_KEYS,
@@ -49,6 +47,8 @@ from fdm_explorer.config import (  # noqa: E402
     load_aircraft,
     load_scenario,
 )
+from fdm_explorer.core.command import AccelerationCommand  # noqa: E402
+from fdm_explorer.dynamics.autopilot import AutopilotGains  # noqa: E402
 from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics  # noqa: E402
 from fdm_explorer.dynamics.kinematic import KinematicDynamics  # noqa: E402
 

@@ -38,14 +38,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from fdm_explorer.command import AccelerationCommand  # noqa: E402
 from fdm_explorer.config import OriginConfig  # noqa: E402
+from fdm_explorer.core.command import AccelerationCommand  # noqa: E402
 from fdm_explorer.dynamics.base import Status  # noqa: E402
 from fdm_explorer.dynamics.jsbsim_backend import PA_PER_PSF, JsbsimDynamics  # noqa: E402
-from fdm_explorer.evaluate import initial_states, resolve  # noqa: E402
-from fdm_explorer.policies import make_baseline  # noqa: E402
-from fdm_explorer.sim import TrackingSim  # noqa: E402
-from fdm_explorer.task import OBS_SIZES  # noqa: E402
+from fdm_explorer.evaluation.runner import initial_states, resolve  # noqa: E402
+from fdm_explorer.policies.baselines import make_baseline  # noqa: E402
+from fdm_explorer.sim.engine import TrackingSim  # noqa: E402
+from fdm_explorer.sim.task import OBS_SIZES  # noqa: E402
 
 LEVEL = 3
 OVER_G = 0.1  # an episode is "over" when |Nz| > n_f + this [g]
@@ -208,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in BASELINES:
         factories[name] = lambda s, name=name: make_baseline(name, sc, prof, seed=s)
     if args.model:
-        from fdm_explorer.agents import AgentPolicy, load_agent
+        from fdm_explorer.policies.agents import AgentPolicy, load_agent
         for path in args.model:
             agent = AgentPolicy(load_agent(path), name=Path(path).stem)
             factories[f"model:{Path(path).name}"] = lambda s, a=agent: a

@@ -82,9 +82,9 @@ def adsb_to_ned(lat_deg: float, lon_deg: float, alt_m: float, home: tuple[float,
     """A WGS-84 position -> the vehicle's local NED [m] about ``home`` ``(lat_deg, lon_deg,
     alt_m)``: north/east of the ground point (pymap3d, at the home's ellipsoid height)
     and down = home altitude - altitude: the vehicle's own map frame
-    (:func:`fdm_explorer.geometry.geodetic_to_map`, x east, y north, h up) as NED."""
+    (:func:`fdm_explorer.core.geometry.geodetic_to_map`, x east, y north, h up) as NED."""
     from fdm_explorer.config import OriginConfig
-    from fdm_explorer.geometry import geodetic_to_map
+    from fdm_explorer.core.geometry import geodetic_to_map
 
     lat0, lon0, alt0 = home
     x, y, h = geodetic_to_map(lat_deg, lon_deg, alt_m,
@@ -155,7 +155,7 @@ class OffboardPeer:
 
     def __init__(self, url: str, law: str, gain: float, thrust_mps2: float,
                  system: int, component: int) -> None:
-        from fdm_explorer.mavlink import mavutil
+        from fdm_explorer.ground.mavlink import mavutil
 
         mu = mavutil()
         self.mod = mu.mavlink
@@ -369,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     peer = None
     try:
-        from fdm_explorer.mavlink.vehicle import check_url
+        from fdm_explorer.ground.mavlink.vehicle import check_url
 
         url = check_url(args.mavlink)
         gain = (PN_GAIN if args.law == "pn" else PURSUIT_GAIN_PER_S) if args.gain is None \

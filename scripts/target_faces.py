@@ -4,7 +4,7 @@ The paper's ``random`` target is clipped to the map (it slides along a face it m
 a UCAV that holds it within the capture distance must often fly near a face too, cheap
 for a point mass, hard for a jet with a 1-2 km turn radius under the ``terminate`` rule.
 The F-16 task's ``random-aircraft`` target turns away from the faces within its own
-limits instead (``fdm_explorer/targets.py``). For each target this prints, over
+limits instead (``fdm_explorer/sim/targets.py``). For each target this prints, over
 ``--episodes`` episodes of ``--scenario`` at level 3, flown as the evaluation flies them
 (the same starts as ``fdm-explorer evaluate --seed``):
 
@@ -27,7 +27,7 @@ import json
 import numpy as np
 
 from fdm_explorer.config import TARGET_MODELS
-from fdm_explorer.evaluate import fly_target_alone
+from fdm_explorer.evaluation.runner import fly_target_alone
 
 NEAR_M = (1.0, 500.0, 1000.0, 2000.0, 3000.0)
 #: A step ends "on a face" within this distance of it [m].

@@ -1,6 +1,6 @@
 """A picture of what a ground station sees, made from a MAVLink ``.tlog`` only.
 
-Reads the log with :func:`fdm_explorer.mavlink.tlog.tlog_tracks` and draws three panels:
+Reads the log with :func:`fdm_explorer.ground.mavlink.tlog.tlog_tracks` and draws three panels:
 
 * **map**: the UCAV's GLOBAL_POSITION_INT track and the target's ADSB_VEHICLE track,
   east/north of home [m] (HOME_POSITION, else the first position less its relative
@@ -33,8 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from fdm_explorer.cli import _int_in  # noqa: E402
 from fdm_explorer.config import OriginConfig  # noqa: E402
-from fdm_explorer.geometry import geodetic_to_map  # noqa: E402
-from fdm_explorer.mavlink.tlog import tlog_tracks  # noqa: E402
+from fdm_explorer.core.geometry import geodetic_to_map  # noqa: E402
+from fdm_explorer.ground.mavlink.tlog import tlog_tracks  # noqa: E402
 
 #: Heading arrows per track when ``--arrow-s`` is not given (about).
 AUTO_ARROWS = 12

@@ -17,9 +17,9 @@ import argparse
 import itertools
 import time
 
-from fdm_explorer.evaluate import resolve, run_episodes
-from fdm_explorer.metrics import summarize
-from fdm_explorer.policies import PursuitBoundPolicy
+from fdm_explorer.evaluation.runner import resolve, run_episodes
+from fdm_explorer.policies.baselines import PursuitBoundPolicy
+from fdm_explorer.sim.metrics import summarize
 
 GRID = {"blend_start_m": (1400.0, 1800.0, 2400.0), "cruise_speed_mps": (310.0, 330.0, 360.0)}
 

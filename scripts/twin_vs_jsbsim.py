@@ -6,7 +6,7 @@ kinematic default aircraft ``f16-twin``, JSBSim flies ``f16``), it prints tracki
 success, capture and out-of-bounds rates on the twin and on JSBSim and the twin's
 difference in percentage points (twin - JSBSim). JSBSim's numbers come from
 ``--jsbsim-cache`` when given (the format of ``runs/jsbsim-evaluations.json``: ``rows`` ->
-policy name -> the summary of :func:`fdm_explorer.evaluate.evaluate`, the agent's key
+policy name -> the summary of :func:`fdm_explorer.evaluation.runner.evaluate`, the agent's key
 starting with ``agent:``), else they are flown here (~1 s of one core per 1000-step
 episode and policy).
 
@@ -32,7 +32,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from fdm_explorer.evaluate import evaluate  # noqa: E402
+from fdm_explorer.evaluation.runner import evaluate  # noqa: E402
 
 BASELINES = ("pursuit-speed", "pursuit-bound")
 

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 from fdm_explorer.config import load_aircraft, load_scenario
-from fdm_explorer.env import ExplorerEnv
+from fdm_explorer.envs.explorer import ExplorerEnv
 
 # numba compiles on first call (cached afterwards): no per-example deadline.
 settings.register_profile("fdm", deadline=None, max_examples=100,

@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from fdm_explorer.mavlink import dialect
+from fdm_explorer.ground.mavlink import dialect
 
 
 class _Out:

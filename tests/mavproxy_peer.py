@@ -116,7 +116,7 @@ class GroundStation:
     def tlog_messages(self) -> list:
         """Every message of MAVProxy's telemetry log (what it received from the vehicle and
         sent to it), in order."""
-        from fdm_explorer.mavlink import mavutil
+        from fdm_explorer.ground.mavlink import mavutil
 
         log = mavutil().mavlink_connection(str(self.tlog))
         messages = []
@@ -155,7 +155,7 @@ class FakeVehicle:
         self._thread.join(timeout=5.0)
 
     def _run(self) -> None:
-        from fdm_explorer.mavlink import mavutil
+        from fdm_explorer.ground.mavlink import mavutil
 
         mu = mavutil()
         link = mu.mavlink_connection(f"udpout:127.0.0.1:{self.port}", source_system=1,

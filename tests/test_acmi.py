@@ -11,12 +11,12 @@ from datetime import UTC, datetime
 import numpy as np
 import pytest
 
-from fdm_explorer.acmi import EPISODE_GAP_S, AcmiRecorder, read_acmi
 from fdm_explorer.config import G_MPS2, load_aircraft, load_scenario
-from fdm_explorer.geometry import map_to_geodetic
-from fdm_explorer.policies import make_baseline
-from fdm_explorer.sim import TrackingSim
-from fdm_explorer.telemetry import EpisodeSampler
+from fdm_explorer.core.geometry import map_to_geodetic
+from fdm_explorer.ground.acmi import EPISODE_GAP_S, AcmiRecorder, read_acmi
+from fdm_explorer.ground.telemetry import EpisodeSampler
+from fdm_explorer.policies.baselines import make_baseline
+from fdm_explorer.sim.engine import TrackingSim
 
 REF_TIME = datetime(2026, 1, 2, 3, 4, 5, tzinfo=UTC)
 SAMPLE_HZ = 20.0  # the sampler's rate (the MAVLink stream's)

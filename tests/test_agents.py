@@ -14,11 +14,11 @@ from gymnasium import spaces
 from stable_baselines3 import PPO, SAC
 
 import fdm_explorer  # noqa: F401  (registers the env)
-from fdm_explorer import agents
-from fdm_explorer.agents import AgentPolicy, load_agent, shipped_agent_path
 from fdm_explorer.cli import main
-from fdm_explorer.evaluate import evaluate
-from fdm_explorer.policies import BASELINES
+from fdm_explorer.evaluation.runner import evaluate
+from fdm_explorer.policies import agents
+from fdm_explorer.policies.agents import AgentPolicy, load_agent, shipped_agent_path
+from fdm_explorer.policies.baselines import BASELINES
 
 SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'  # 20 steps at level 3
 
@@ -190,7 +190,7 @@ def test_evaluate_bad_model_exits_2_with_one_line(models, kind, capsys):
 
 def test_baselines_bad_model_exits_2_before_flying(models, capsys, monkeypatch):
     flown = []
-    monkeypatch.setattr("fdm_explorer.evaluate.run_episodes",
+    monkeypatch.setattr("fdm_explorer.evaluation.runner.run_episodes",
                         lambda *a, **k: flown.append(1))
     assert main(["baselines", "--model", str(models["empty"]), "--episodes", "2"]) == 2
     assert "is empty" in capsys.readouterr().err and not flown
@@ -300,7 +300,7 @@ def test_demo_flies_the_agent_beside_the_best_baseline(models, short, tmp_path, 
 
 def test_demo_flies_the_shipped_agent_of_the_level(monkeypatch, models, short, tmp_path,
                                                    capsys):
-    from fdm_explorer import agents
+    from fdm_explorer.policies import agents
 
     shipped = tmp_path / "agents"
     shipped.mkdir()

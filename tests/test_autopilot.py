@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fdm_explorer.autopilot import Autopilot, AutopilotGains
 from fdm_explorer.config import G_MPS2, load_aircraft
+from fdm_explorer.dynamics.autopilot import Autopilot, AutopilotGains
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
 

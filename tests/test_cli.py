@@ -19,8 +19,8 @@ import pytest
 import fdm_explorer
 from fdm_explorer import cli
 from fdm_explorer.cli import main
-from fdm_explorer.parallel import WorkerError
-from fdm_explorer.policies import BASELINES
+from fdm_explorer.envs.parallel import WorkerError
+from fdm_explorer.policies.baselines import BASELINES
 
 ROOT = Path(__file__).resolve().parents[1]
 JSON_KEYS = ("capture_rate", "tracking_success_rate", "hold_ratio", "mean_distance_m", "mar",
@@ -335,7 +335,7 @@ def test_bad_input_is_one_line(case, tmp, capsys, monkeypatch):
     def fly(*args, **kwargs):
         raise AssertionError("bad input must fail before anything flies")
 
-    for module in ("fdm_explorer.evaluate", "fdm_explorer.compare"):
+    for module in ("fdm_explorer.evaluation.runner", "fdm_explorer.evaluation.compare"):
         monkeypatch.setattr(f"{module}.run_episodes", fly)
     if "/sys/" in " ".join(argv) and not Path("/sys").is_dir():
         pytest.skip("no /sys")
@@ -496,7 +496,7 @@ def test_failures_while_running_are_one_line(monkeypatch, capsys, exc, rc, words
         raise exc
 
     monkeypatch.delenv(cli.TRACEBACK_ENV, raising=False)
-    monkeypatch.setattr("fdm_explorer.evaluate.evaluate", boom)
+    monkeypatch.setattr("fdm_explorer.evaluation.runner.evaluate", boom)
     assert main(["evaluate", "--policy", "pn", "--episodes", "1"]) == rc
     cap = capsys.readouterr()
     lines = cap.err.strip().splitlines()
@@ -510,7 +510,7 @@ def test_traceback_on_request(monkeypatch):
         raise TypeError("bug")
 
     monkeypatch.setenv(cli.TRACEBACK_ENV, "1")
-    monkeypatch.setattr("fdm_explorer.evaluate.evaluate", boom)
+    monkeypatch.setattr("fdm_explorer.evaluation.runner.evaluate", boom)
     with pytest.raises(TypeError, match="bug"):
         main(["evaluate", "--policy", "pn", "--episodes", "1"])
     with pytest.raises(ValueError, match="concorde"):

@@ -10,15 +10,15 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from fdm_explorer.command import (
+from fdm_explorer.config import G_MPS2
+from fdm_explorer.core.command import (
     ACTION_NAMES,
     AccelerationCommand,
     accel_command_enu,
     accel_enu_rows,
     validate_action,
 )
-from fdm_explorer.config import G_MPS2
-from fdm_explorer.geometry import constraint_frame
+from fdm_explorer.core.geometry import constraint_frame
 
 comp = st.floats(-400.0, 400.0, allow_nan=False)
 velocity = st.tuples(comp, comp, comp).map(np.array)

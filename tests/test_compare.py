@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from fdm_explorer.cli import main
-from fdm_explorer.compare import BACKENDS, accel_error_rms, compare_dynamics, divergence
-from fdm_explorer.evaluate import Trajectory
+from fdm_explorer.evaluation.compare import BACKENDS, accel_error_rms, compare_dynamics, divergence
+from fdm_explorer.evaluation.runner import Trajectory
 
 
 @pytest.fixture(scope="module")

@@ -30,8 +30,8 @@ from fdm_explorer.config import (
     load_aircraft,
     load_scenario,
 )
-from fdm_explorer.env import ExplorerEnv, build_scenario
-from fdm_explorer.sim import TrackingSim
+from fdm_explorer.envs.explorer import ExplorerEnv, build_scenario
+from fdm_explorer.sim.engine import TrackingSim
 
 SHIPPED = Path(fdm_explorer.__file__).parent / "scenarios" / "explorer.toml"
 

@@ -14,9 +14,9 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import fdm_explorer
-from fdm_explorer.command import ACTION_NAMES
 from fdm_explorer.config import load_scenario
-from fdm_explorer.env import ExplorerEnv
+from fdm_explorer.core.command import ACTION_NAMES
+from fdm_explorer.envs.explorer import ExplorerEnv
 
 METRIC_KEYS = ("captured", "time_to_capture_s", "hold_ratio", "tracking_success",
                "mean_distance_m", "final_distance_m", "bha_mean", "termination")

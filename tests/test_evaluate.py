@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from fdm_explorer import evaluate as evaluate_module
 from fdm_explorer.config import load_scenario
-from fdm_explorer.evaluate import (
+from fdm_explorer.evaluation import runner as evaluate_module
+from fdm_explorer.evaluation.runner import (
     PolicySource,
     WorkerError,
     default_workers,
@@ -21,7 +21,7 @@ from fdm_explorer.evaluate import (
     run_episodes,
     split_ranges,
 )
-from fdm_explorer.policies import make_baseline
+from fdm_explorer.policies.baselines import make_baseline
 
 SUMMARY_KEYS = ("capture_rate", "tracking_success_rate", "hold_ratio", "mean_distance_m", "mar",
                 "bha_mean", "episodes")

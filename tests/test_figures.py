@@ -17,19 +17,19 @@ import tomli_w
 from stable_baselines3 import SAC
 
 import fdm_explorer  # noqa: F401  (registers the env)
-from fdm_explorer import figures
 from fdm_explorer.cli import main
 from fdm_explorer.config import load_scenario
-from fdm_explorer.evaluate import Trajectory, evaluate, resolve, run_episodes
-from fdm_explorer.figures import (
+from fdm_explorer.evaluation.runner import Trajectory, evaluate, resolve, run_episodes
+from fdm_explorer.policies.baselines import make_baseline
+from fdm_explorer.reports import figures
+from fdm_explorer.reports.figures import (
     FIGURES,
     plot_run,
     read_episodes,
     run_model_path,
     run_scenario,
 )
-from fdm_explorer.plotting import capture_instant, map_view_figure
-from fdm_explorer.policies import make_baseline
+from fdm_explorer.reports.plots import capture_instant, map_view_figure
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'  # 20 steps at level 3

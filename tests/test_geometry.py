@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fdm_explorer.config import OriginConfig
-from fdm_explorer.geometry import (
+from fdm_explorer.core.geometry import (
     MIN_SPEED_FOR_DIRECTION_MPS,
     constraint_frame,
     constraint_to_local,

@@ -11,8 +11,8 @@ import pytest
 
 pytest.importorskip("pymavlink")
 
-from fdm_explorer.acmi import read_acmi  # noqa: E402
 from fdm_explorer.cli import main  # noqa: E402
+from fdm_explorer.ground.acmi import read_acmi  # noqa: E402
 
 SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n[target]\nmodel = "straight"\n'
 
@@ -63,7 +63,7 @@ def test_demo_with_mavlink_and_acmi(short, tmp_path, capsys):
 
 def test_replay_to_acmi_follows_the_log(short, tmp_path, capsys):
     """A tlog replayed into Tacview: the UCAV's positions are the logged ones."""
-    from fdm_explorer.mavlink import mavutil
+    from fdm_explorer.ground.mavlink import mavutil
 
     tlog, acmi = tmp_path / "e.tlog", tmp_path / "e.acmi"
     assert main(["evaluate", "--policy", "pn", "--scenario", str(short), "--episodes", "1",
@@ -90,8 +90,8 @@ def test_jsbsim_and_a_trained_agent_stream_too(tmp_path, capsys):
     """The F-16 on JSBSim flown by the shipped agent, streamed: ATTITUDE is the FDM's
     (a body pitch other than the flight path) and the episode's metrics are printed."""
     pytest.importorskip("jsbsim")
-    from fdm_explorer.agents import shipped_agent_path
-    from fdm_explorer.mavlink import mavutil
+    from fdm_explorer.ground.mavlink import mavutil
+    from fdm_explorer.policies.agents import shipped_agent_path
 
     sc = tmp_path / "f16short.toml"
     f16 = Path(__file__).resolve().parents[1] / "fdm_explorer" / "scenarios" / "explorer-f16.toml"

@@ -10,8 +10,8 @@ import pytest
 
 pytest.importorskip("jsbsim")
 
-from fdm_explorer.command import AccelerationCommand  # noqa: E402
 from fdm_explorer.config import JsbsimSettings, OriginConfig, load_aircraft  # noqa: E402
+from fdm_explorer.core.command import AccelerationCommand  # noqa: E402
 from fdm_explorer.dynamics.base import ResetNeeded, Status  # noqa: E402
 from fdm_explorer.dynamics.jsbsim_backend import (  # noqa: E402
     CRASH_HEIGHT_M,
@@ -476,8 +476,8 @@ def test_a_pitch_rate_overshoot_found_in_1000_random_episodes_holds_the_limit():
     episode 829, in the chunk of episodes 824-831): a full right roll with a pull after a
     left one at 269 m/s, 944 m, 40 kPa reached 8.46 g before the g-limiter led on the
     pitch rate (``nz_limit_q_lead_s``). Flown again here, every step within the limit."""
-    from fdm_explorer.evaluate import PolicySource, initial_states, resolve
-    from fdm_explorer.sim import TrackingSim
+    from fdm_explorer.evaluation.runner import PolicySource, initial_states, resolve
+    from fdm_explorer.sim.engine import TrackingSim
 
     sc, prof = resolve("jsbsim", level=3, target="random", scenario="explorer-f16")
     starts = initial_states(sc, prof, 1000, 0)

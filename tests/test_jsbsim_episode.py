@@ -17,7 +17,7 @@ pytest.importorskip("jsbsim")
 
 import fdm_explorer  # noqa: E402, F401  (registers the env)
 from fdm_explorer.config import load_scenario  # noqa: E402
-from fdm_explorer.policies import make_baseline  # noqa: E402
+from fdm_explorer.policies.baselines import make_baseline  # noqa: E402
 
 # Same bound as tests/test_jsbsim_backend.py: the autopilot holds |Nz| <= n_f + 0.1 g on
 # every FDM step (autopilot.py's module docstring).
@@ -77,8 +77,8 @@ CHUNK_LO, CHUNK_N, CHUNK_STEPS, EVAL_EPISODES = 104, 8, 160, 200
 
 def test_guidance_dive_pull_out_chunk_within_load_limits():
     from fdm_explorer.dynamics.base import Status
-    from fdm_explorer.evaluate import initial_states, resolve
-    from fdm_explorer.sim import TrackingSim
+    from fdm_explorer.evaluation.runner import initial_states, resolve
+    from fdm_explorer.sim.engine import TrackingSim
 
     scenario, profile = resolve("jsbsim", 3, "random", None, "f16", "explorer", "terminate")
     starts = initial_states(scenario, profile, EVAL_EPISODES, SEED)

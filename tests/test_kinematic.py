@@ -8,8 +8,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from fdm_explorer.command import AccelerationCommand, validate_action
 from fdm_explorer.config import G_MPS2, MapConfig
+from fdm_explorer.core.command import AccelerationCommand, validate_action
 from fdm_explorer.dynamics import make_dynamics
 from fdm_explorer.dynamics.base import Status
 from fdm_explorer.dynamics.kinematic import KinematicDynamics, ca_transition

@@ -19,12 +19,12 @@ pytest.importorskip("pymavlink")
 from gcs import Gcs  # noqa: E402
 
 from fdm_explorer.config import load_scenario  # noqa: E402
-from fdm_explorer.evaluate import resolve, run_episodes  # noqa: E402
-from fdm_explorer.geometry import geodetic_to_map, map_to_geodetic  # noqa: E402
-from fdm_explorer.live import LiveStream  # noqa: E402
-from fdm_explorer.mavlink import mavutil  # noqa: E402
-from fdm_explorer.mavlink.vehicle import STREAM_PERIODS_S, Vehicle  # noqa: E402
-from fdm_explorer.policies import make_baseline  # noqa: E402
+from fdm_explorer.core.geometry import geodetic_to_map, map_to_geodetic  # noqa: E402
+from fdm_explorer.evaluation.runner import resolve, run_episodes  # noqa: E402
+from fdm_explorer.ground.live import LiveStream  # noqa: E402
+from fdm_explorer.ground.mavlink import mavutil  # noqa: E402
+from fdm_explorer.ground.mavlink.vehicle import STREAM_PERIODS_S, Vehicle  # noqa: E402
+from fdm_explorer.policies.baselines import make_baseline  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONSOLE = Path(sys.executable).parent / "fdm-explorer"
@@ -377,7 +377,7 @@ def test_attitude_of_the_kinematic_model_banks_into_the_turn(gcs):
 def test_signed_link(gcs, tmp_path):
     """With a key: telemetry is signed; the GCS's signed request is answered, an unsigned
     one dropped and counted; one forged frame with a future timestamp locks no one out."""
-    from fdm_explorer.mavlink.signing import enable_signing
+    from fdm_explorer.ground.mavlink.signing import enable_signing
 
     key = bytes(range(32))
     sc, prof = short()
@@ -416,8 +416,8 @@ def test_mavlink2_even_after_pymavlink_was_imported_for_mavlink1(gcs):
         "from pymavlink import mavutil\n"
         "assert mavutil.mavlink.WIRE_PROTOCOL_VERSION == '1.0'\n"
         "from fdm_explorer.config import load_scenario\n"
-        "from fdm_explorer.evaluate import resolve\n"
-        "from fdm_explorer.mavlink.vehicle import Vehicle\n"
+        "from fdm_explorer.evaluation.runner import resolve\n"
+        "from fdm_explorer.ground.mavlink.vehicle import Vehicle\n"
         "sc, prof = resolve('kinematic')\n"
         f"v = Vehicle({gcs.url!r}, sc, prof, 'kinematic', on_log=lambda t: None)\n"
         "v.poll(); v.close()\n")

@@ -20,12 +20,12 @@ pytest.importorskip("pymavlink")
 from gcs import Gcs  # noqa: E402
 
 from fdm_explorer.config import load_scenario  # noqa: E402
-from fdm_explorer.evaluate import resolve, run_episodes  # noqa: E402
-from fdm_explorer.live import LiveStream, Pacer  # noqa: E402
-from fdm_explorer.mavlink import dialect  # noqa: E402
-from fdm_explorer.mavlink import vehicle as vehicle_mod  # noqa: E402
-from fdm_explorer.mavlink.vehicle import PARAM_LIST_EVERY_S, Vehicle  # noqa: E402
-from fdm_explorer.policies import make_baseline  # noqa: E402
+from fdm_explorer.evaluation.runner import resolve, run_episodes  # noqa: E402
+from fdm_explorer.ground.live import LiveStream, Pacer  # noqa: E402
+from fdm_explorer.ground.mavlink import dialect  # noqa: E402
+from fdm_explorer.ground.mavlink import vehicle as vehicle_mod  # noqa: E402
+from fdm_explorer.ground.mavlink.vehicle import PARAM_LIST_EVERY_S, Vehicle  # noqa: E402
+from fdm_explorer.policies.baselines import make_baseline  # noqa: E402
 
 MOD = dialect()
 #: Frames are packed as the ground station 255:190 would (its own sequence numbers).

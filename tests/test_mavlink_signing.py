@@ -9,7 +9,7 @@ import stat
 
 import pytest
 
-from fdm_explorer.mavlink.signing import (
+from fdm_explorer.ground.mavlink.signing import (
     DROPPED_REASON,
     NEW_STREAM_WINDOW,
     SIGNING_EPOCH_UNIX_S,
@@ -82,7 +82,7 @@ def test_signing_timestamp_units():
 @pytest.fixture(scope="module")
 def mavlink():
     pytest.importorskip("pymavlink")
-    from fdm_explorer.mavlink import dialect
+    from fdm_explorer.ground.mavlink import dialect
     return dialect()
 
 

@@ -19,7 +19,7 @@ from mavproxy_peer import MODULE_FAILED, FakeVehicle, GroundStation, free_udp_po
 
 from fdm_explorer.cli import DEMO_SCENARIO
 from fdm_explorer.config import load_aircraft, load_scenario
-from fdm_explorer.mavlink.vehicle import OFFBOARD_TIMEOUT_S, vehicle_params
+from fdm_explorer.ground.mavlink.vehicle import OFFBOARD_TIMEOUT_S, vehicle_params
 
 #: How long MAVProxy may take to start (imports, modules) and to fetch parameters [s].
 START_TIMEOUT_S = 30.0

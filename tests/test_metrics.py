@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fdm_explorer.metrics import (
+from fdm_explorer.sim.metrics import (
     MAR_BLOCK_EPISODES,
     EpisodeStats,
     behaviour_angle,

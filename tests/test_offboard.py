@@ -25,11 +25,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from fdm_explorer.command import AccelerationCommand
 from fdm_explorer.config import load_scenario
-from fdm_explorer.evaluate import initial_states, resolve, run_episodes
-from fdm_explorer.geometry import map_to_geodetic
-from fdm_explorer.ground import GroundTools
+from fdm_explorer.core.command import AccelerationCommand
+from fdm_explorer.core.geometry import map_to_geodetic
+from fdm_explorer.evaluation.runner import initial_states, resolve, run_episodes
+from fdm_explorer.ground.tools import GroundTools
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from gcs import Gcs  # noqa: E402

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from fdm_explorer.config import load_scenario
-from fdm_explorer.parallel import ParallelVectorEnv, WorkerError, split_envs, worker_seed
-from fdm_explorer.vector_env import ExplorerVectorEnv
+from fdm_explorer.envs.parallel import ParallelVectorEnv, WorkerError, split_envs, worker_seed
+from fdm_explorer.envs.vector import ExplorerVectorEnv
 
 SHORT = load_scenario("explorer").replace(episode={"duration_s": 3.0})
 
@@ -132,7 +132,7 @@ def test_a_bad_action_is_the_envs_value_error(envs):
 
 def test_sb3_vec_env_steps_it_and_restores_its_rng_states(envs):
     pytest.importorskip("stable_baselines3")
-    from fdm_explorer.sb3_vec import SB3VecEnv
+    from fdm_explorer.learning.vec_env import SB3VecEnv
 
     env = SB3VecEnv.make(4, workers=2, scenario=SHORT)
     envs.append(env)

@@ -7,12 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fdm_explorer.command import AccelerationCommand
 from fdm_explorer.config import G_MPS2
-from fdm_explorer.evaluate import resolve, run_episodes
-from fdm_explorer.metrics import summarize
-from fdm_explorer.policies import BASELINES, make_baseline
-from fdm_explorer.task import OBS_SIZE, TrackingTask
+from fdm_explorer.core.command import AccelerationCommand
+from fdm_explorer.evaluation.runner import resolve, run_episodes
+from fdm_explorer.policies.baselines import BASELINES, make_baseline
+from fdm_explorer.sim.metrics import summarize
+from fdm_explorer.sim.task import OBS_SIZE, TrackingTask
 
 
 @pytest.fixture(scope="module")

@@ -13,13 +13,13 @@ from gcs import Gcs  # noqa: E402
 
 from fdm_explorer.cli import main  # noqa: E402
 from fdm_explorer.config import load_scenario  # noqa: E402
-from fdm_explorer.evaluate import resolve, run_episodes  # noqa: E402
-from fdm_explorer.live import LiveStream  # noqa: E402
-from fdm_explorer.mavlink import mavutil  # noqa: E402
-from fdm_explorer.mavlink.replay import load_recording  # noqa: E402
-from fdm_explorer.mavlink.tlog import TlogWriter  # noqa: E402
-from fdm_explorer.mavlink.vehicle import Vehicle  # noqa: E402
-from fdm_explorer.policies import make_baseline  # noqa: E402
+from fdm_explorer.evaluation.runner import resolve, run_episodes  # noqa: E402
+from fdm_explorer.ground.live import LiveStream  # noqa: E402
+from fdm_explorer.ground.mavlink import mavutil  # noqa: E402
+from fdm_explorer.ground.mavlink.replay import load_recording  # noqa: E402
+from fdm_explorer.ground.mavlink.tlog import TlogWriter  # noqa: E402
+from fdm_explorer.ground.mavlink.vehicle import Vehicle  # noqa: E402
+from fdm_explorer.policies.baselines import make_baseline  # noqa: E402
 
 
 def read(path: Path) -> list:

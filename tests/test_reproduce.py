@@ -18,9 +18,9 @@ pytest.importorskip("stable_baselines3")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
-from fdm_explorer import reproduce as rep  # noqa: E402
 from fdm_explorer.cli import main  # noqa: E402
-from fdm_explorer.policies import BASELINES  # noqa: E402
+from fdm_explorer.experiments import reproduce as rep  # noqa: E402
+from fdm_explorer.policies.baselines import BASELINES  # noqa: E402
 
 SHORT = 'name = "short"\n[episode]\nduration_s = 20.0\n'  # 20 steps at level 1, 50 at 3
 TINY = ["n_envs=4", "net_arch=[16,16]", "batch_size=32", "learning_starts=200",
@@ -179,8 +179,8 @@ def test_every_number_of_the_report_is_in_results(experiment):
 def test_results_are_the_held_out_evaluations(experiment):
     """Baselines and SAC flew the same held-out test episodes, SAC with the run's best model:
     flying them again gives the numbers in results.json."""
-    from fdm_explorer.agents import AgentPolicy, load_agent
-    from fdm_explorer.evaluate import evaluate
+    from fdm_explorer.evaluation.runner import evaluate
+    from fdm_explorer.policies.agents import AgentPolicy, load_agent
 
     out, res = experiment["out"], experiment["results"]
     earlier = 0
@@ -291,7 +291,7 @@ def test_budgets_and_estimate():
 
 def test_partial_report_after_each_level(tmp_path, monkeypatch):
     """An experiment stopped during level 3 keeps the finished level 1's report."""
-    import fdm_explorer.train as training
+    import fdm_explorer.learning.train as training
 
     (tmp_path / "short.toml").write_text(SHORT)
     cfg = training.config_from(scenario=str(tmp_path / "short.toml"), n_envs=4,

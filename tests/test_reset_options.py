@@ -14,8 +14,8 @@ from conftest import DYNAMICS
 import fdm_explorer
 from fdm_explorer.config import load_scenario
 from fdm_explorer.dynamics.base import ResetNeeded
-from fdm_explorer.env import ExplorerEnv
-from fdm_explorer.sim import TrackingSim
+from fdm_explorer.envs.explorer import ExplorerEnv
+from fdm_explorer.sim.engine import TrackingSim
 
 P0, V0 = [0.0, 0.0, 3000.0], [300.0, 0.0, 0.0]  # every back end and the target fly it
 T0 = [0.0, 2000.0, 3000.0]

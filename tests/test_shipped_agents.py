@@ -9,10 +9,10 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from fdm_explorer.agents import AGENTS_DIR, AgentPolicy, load_agent  # noqa: E402
-from fdm_explorer.evaluate import evaluate, resolve, run_episodes  # noqa: E402
-from fdm_explorer.policies import BASELINES  # noqa: E402
-from fdm_explorer.task import OBS_SIZES  # noqa: E402
+from fdm_explorer.evaluation.runner import evaluate, resolve, run_episodes  # noqa: E402
+from fdm_explorer.policies.agents import AGENTS_DIR, AgentPolicy, load_agent  # noqa: E402
+from fdm_explorer.policies.baselines import BASELINES  # noqa: E402
+from fdm_explorer.sim.task import OBS_SIZES  # noqa: E402
 
 LEVELS = (1, 2, 3, 4)
 

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fdm_explorer.command import AccelerationCommand
 from fdm_explorer.config import load_scenario
-from fdm_explorer.evaluate import evaluate
-from fdm_explorer.task import TrackingTask
+from fdm_explorer.core.command import AccelerationCommand
+from fdm_explorer.evaluation.runner import evaluate
+from fdm_explorer.sim.task import TrackingTask
 
 
 def one_step_episode(make_env, ucav, target, action):

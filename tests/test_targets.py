@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from fdm_explorer.config import G_MPS2, MapConfig, TargetConfig
-from fdm_explorer.geometry import z_from_h
-from fdm_explorer.targets import Target
+from fdm_explorer.core.geometry import z_from_h
+from fdm_explorer.sim.targets import Target
 
 MAP = MapConfig()
 TAU = 0.4
@@ -173,7 +173,7 @@ def fly_many(model: str, episodes: int, seed: int, scenario: str = "explorer-f16
     """The target alone over the evaluation's starts of ``seed`` for one level-3 episode:
     per cycle the distance to the nearest face [m], the perpendicular specific force [g]
     and the speed [m/s], each (1000, episodes); and the scenario."""
-    from fdm_explorer.evaluate import fly_target_alone, resolve
+    from fdm_explorer.evaluation.runner import fly_target_alone, resolve
 
     run = fly_target_alone(scenario, model, episodes, seed)
     sc, _ = resolve("kinematic", level=3, target=model, scenario=scenario)

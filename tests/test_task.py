@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fdm_explorer.config import MapConfig
-from fdm_explorer.task import OBS_SIZE, REWARD_MAX, REWARD_MIN, TrackingTask
+from fdm_explorer.sim.task import OBS_SIZE, REWARD_MAX, REWARD_MIN, TrackingTask
 
 MAP = MapConfig()
 W, H = MAP.width_m, MAP.height_m

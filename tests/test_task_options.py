@@ -12,9 +12,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fdm_explorer.config import G_MPS2, MapConfig, TaskConfig, load_scenario
-from fdm_explorer.env import ExplorerEnv
-from fdm_explorer.task import OBS_SIZE, OBS_SIZE_AIRCRAFT, TrackingTask
-from fdm_explorer.vector_env import ExplorerVectorEnv
+from fdm_explorer.envs.explorer import ExplorerEnv
+from fdm_explorer.envs.vector import ExplorerVectorEnv
+from fdm_explorer.sim.task import OBS_SIZE, OBS_SIZE_AIRCRAFT, TrackingTask
 
 MAP = MapConfig()
 HW = MAP.half_width_m

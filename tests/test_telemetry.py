@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from fdm_explorer.config import G_MPS2, load_scenario
-from fdm_explorer.evaluate import resolve
-from fdm_explorer.geometry import map_to_geodetic
-from fdm_explorer.policies import make_baseline
-from fdm_explorer.sim import TrackingSim
-from fdm_explorer.telemetry import EpisodeSampler, derived_attitude, wrap_2pi
+from fdm_explorer.core.geometry import map_to_geodetic
+from fdm_explorer.evaluation.runner import resolve
+from fdm_explorer.ground.telemetry import EpisodeSampler, derived_attitude, wrap_2pi
+from fdm_explorer.policies.baselines import make_baseline
+from fdm_explorer.sim.engine import TrackingSim
 
 
 @pytest.mark.parametrize("vel, acc, want", [

@@ -19,9 +19,9 @@ import pytest
 pytest.importorskip("pymavlink")
 
 from fdm_explorer.config import OriginConfig  # noqa: E402
-from fdm_explorer.geometry import geodetic_to_map, map_to_geodetic  # noqa: E402
-from fdm_explorer.mavlink import dialect  # noqa: E402
-from fdm_explorer.mavlink.tlog import TlogWriter, read_tlog, tlog_tracks  # noqa: E402
+from fdm_explorer.core.geometry import geodetic_to_map, map_to_geodetic  # noqa: E402
+from fdm_explorer.ground.mavlink import dialect  # noqa: E402
+from fdm_explorer.ground.mavlink.tlog import TlogWriter, read_tlog, tlog_tracks  # noqa: E402
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
 

@@ -24,9 +24,9 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3 import SAC  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
-from fdm_explorer import train as training  # noqa: E402
 from fdm_explorer.cli import main  # noqa: E402
-from fdm_explorer.sb3_vec import SB3VecEnv  # noqa: E402
+from fdm_explorer.learning import train as training  # noqa: E402
+from fdm_explorer.learning.vec_env import SB3VecEnv  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -304,7 +304,7 @@ def test_tensorboard_has_the_papers_quantities(tiny_run):
 def test_held_out_evaluation_never_flies_training_episodes(tiny_run):
     """Training starts come from TRAIN_SEED_OFFSET + seed: no evaluation seed (the CLI's
     default 0, the run's seed, the validation seed) gives one of them."""
-    from fdm_explorer.evaluate import initial_states, resolve
+    from fdm_explorer.evaluation.runner import initial_states, resolve
 
     _, cfg, _ = tiny_run
     env = training.make_env(cfg)
@@ -388,7 +388,7 @@ def test_resume_of_a_run_without_checkpoint_is_one_line(tmp_path, capsys):
 
 KILL_IN_CHECKPOINT = """
 import os, signal, sys
-from fdm_explorer import train
+from fdm_explorer.learning import train
 real = train._atomic_write_text
 def write(path, text):
     # die while the second checkpoint is half written: model, buffer, RNGs on disk, no state
@@ -609,7 +609,7 @@ def _state_of_fresh(cfg: training.TrainConfig) -> dict[str, np.ndarray]:
 def test_fine_tuning_updates_from_the_loaded_model(tmp_path, source_model):
     """After learning_starts the gradient updates run (the networks move from the source's)
     and the run records the source: run.json and config.toml (path, sha256)."""
-    from fdm_explorer.finetune import file_sha256
+    from fdm_explorer.learning.finetune import file_sha256
 
     cfg = tiny(steps=400, learning_starts=200, eval_every=0, checkpoint_every=0,
                init_model=str(source_model))

@@ -19,11 +19,11 @@ pytest.importorskip("stable_baselines3")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
-from fdm_explorer import transfer as tr  # noqa: E402
-from fdm_explorer.agents import AgentPolicy, load_agent  # noqa: E402
 from fdm_explorer.cli import main  # noqa: E402
-from fdm_explorer.evaluate import evaluate  # noqa: E402
-from fdm_explorer.policies import BASELINES  # noqa: E402
+from fdm_explorer.evaluation.runner import evaluate  # noqa: E402
+from fdm_explorer.experiments import transfer as tr  # noqa: E402
+from fdm_explorer.policies.agents import AgentPolicy, load_agent  # noqa: E402
+from fdm_explorer.policies.baselines import BASELINES  # noqa: E402
 
 SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'
 #: The F-16 scenario's stand-in: the same map and episodes under another name.
@@ -292,9 +292,9 @@ def test_workers_reach_evaluate_where_it_takes_them(monkeypatch):
 
     study = tr.Study(base=tr.config_from(), arms=(), backends=(), workers=3)
     backend = tr.Backend("jsbsim", "JSBSim", "jsbsim", "f16")
-    monkeypatch.setattr("fdm_explorer.evaluate.evaluate", with_workers)
+    monkeypatch.setattr("fdm_explorer.evaluation.runner.evaluate", with_workers)
     e = tr._evaluate(study, "pn", "explorer", backend)
     assert seen[-1]["workers"] == 3 and e["out_of_bounds"] == 0.5 and e["crashed"] == 0.0
-    monkeypatch.setattr("fdm_explorer.evaluate.evaluate", without)
+    monkeypatch.setattr("fdm_explorer.evaluation.runner.evaluate", without)
     tr._evaluate(study, "pn", "explorer", backend)
     assert "workers" not in seen[-1]

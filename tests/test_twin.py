@@ -459,8 +459,8 @@ def model19(tmp_path_factory) -> Path:
 
 
 def test_a_19_value_model_flies_the_aircraft_scenario(model19):
-    from fdm_explorer.agents import AgentPolicy, load_agent
-    from fdm_explorer.evaluate import run_episodes
+    from fdm_explorer.evaluation.runner import run_episodes
+    from fdm_explorer.policies.agents import AgentPolicy, load_agent
 
     policy = AgentPolicy(load_agent(model19))
     assert policy.obs_size == 19
@@ -471,8 +471,8 @@ def test_a_19_value_model_flies_the_aircraft_scenario(model19):
 
 
 def test_a_19_value_model_on_the_paper_scenario_is_one_line(model19):
-    from fdm_explorer.agents import AgentPolicy, load_agent
-    from fdm_explorer.evaluate import check_policy_fits, run_episodes
+    from fdm_explorer.evaluation.runner import check_policy_fits, run_episodes
+    from fdm_explorer.policies.agents import AgentPolicy, load_agent
 
     policy = AgentPolicy(load_agent(model19))
     sc = load_scenario("explorer")

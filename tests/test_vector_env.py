@@ -12,7 +12,7 @@ from gymnasium.wrappers.vector import NormalizeObservation, RecordEpisodeStatist
 
 import fdm_explorer
 from fdm_explorer.dynamics.base import ResetNeeded
-from fdm_explorer.vector_env import ExplorerVectorEnv
+from fdm_explorer.envs.vector import ExplorerVectorEnv
 
 
 def test_make_vec_uses_the_batched_core() -> None:

@@ -23,10 +23,10 @@ from typing import TYPE_CHECKING, Any
 import jsbsim
 import numpy as np
 
-from fdm_explorer.autopilot import Autopilot, AutopilotGains
 from fdm_explorer.config import aircraft_dirs
+from fdm_explorer.core.geometry import geodetic_to_map, map_to_geodetic
+from fdm_explorer.dynamics.autopilot import Autopilot, AutopilotGains
 from fdm_explorer.dynamics.base import ResetNeeded, Status, check_mask, mask_rows
-from fdm_explorer.geometry import geodetic_to_map, map_to_geodetic
 
 if TYPE_CHECKING:  # the profile types live in fdm_explorer.config
     from fdm_explorer.config import AircraftProfile
@@ -143,7 +143,7 @@ def _stdout_fd_silenced() -> Iterator[None]:
 
 class _LoopIO:
     """The few JSBSim properties :meth:`Autopilot.fly` reads and writes every FDM step
-    (an :class:`~fdm_explorer.autopilot.AircraftIO`; node methods bound once)."""
+    (an :class:`~fdm_explorer.dynamics.autopilot.AircraftIO`; node methods bound once)."""
 
     min_height_m = CRASH_HEIGHT_M
 
@@ -546,7 +546,8 @@ class JsbsimDynamics:
         return self._aircraft[i].fdm
 
     def flight_state(self, i: int) -> dict[str, float]:
-        """What a ground station shows of aircraft ``i`` (telemetry, ``fdm_explorer.telemetry``):
+        """What a ground station shows of aircraft ``i`` (telemetry,
+        ``fdm_explorer.ground.telemetry``):
         ``roll_rad``, ``pitch_rad``, ``yaw_rad`` (Euler angles of the body, NED, yaw from
         true north), ``airspeed_mps`` (true airspeed) and ``throttle`` (0..1)."""
         fdm = self._aircraft[i].fdm

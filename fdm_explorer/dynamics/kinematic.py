@@ -65,10 +65,10 @@ import math
 
 import numpy as np
 
-from fdm_explorer._jit import kernel
 from fdm_explorer.config import G_MPS2, KinematicEnvelope, MapConfig
+from fdm_explorer.core.geometry import frame_of, z_from_h
+from fdm_explorer.core.jit import kernel
 from fdm_explorer.dynamics.base import Status
-from fdm_explorer.geometry import frame_of, z_from_h
 
 #: Relative tolerance of the start-speed check (speeds built as v * unit vector).
 SPEED_RTOL = 1e-9

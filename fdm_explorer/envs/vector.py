@@ -1,0 +1,211 @@
+"""``gymnasium.make_vec("fdm_explorer/Explorer-v0", num_envs=N)``: N episodes as one batch.
+
+A native :class:`gymnasium.vector.VectorEnv` over the batched core (:class:`TrackingSim`),
+not N copies of the single env: one numba kernel call advances every episode (one
+FGFDMExec per sub-environment for ``dynamics="jsbsim"``). Same spaces, reward and keyword
+arguments as :class:`~fdm_explorer.envs.explorer.ExplorerEnv`, plus ``autoreset_mode``.
+
+## Autoreset modes
+
+``gymnasium.make_vec(ID, num_envs=N, autoreset_mode=AutoresetMode.NEXT_STEP)`` (the enum
+or its value, ``"NextStep"``). Gymnasium passes ``make_vec``'s keyword arguments to a
+``vector_entry_point``; its ``vector_kwargs=`` is refused for such envs (``gymnasium.error.
+Error``, Gymnasium PR #952). ``metadata["autoreset_mode"]`` is the mode in use.
+
+- ``SAME_STEP`` (default): a sub-environment whose episode ends is reset within the same
+  ``step``; the returned observation is the new episode's first one, the last observation
+  of the finished episode is in ``infos["final_obs"]``.
+- ``NEXT_STEP`` (what ``gymnasium.wrappers.vector.NormalizeObservation`` needs): the step
+  that ends an episode returns its last observation; the next ``step`` resets that
+  sub-environment (its action is ignored) and returns the new episode's first
+  observation with reward 0 and ``terminated = truncated = False``.
+- ``DISABLED``: ended sub-environments stay ended; ``step`` raises ``ResetNeeded`` until
+  they are reset with ``reset(options={"reset_mask": mask})``.
+
+In every mode the step that ends an episode carries its metrics (exactly once per
+episode): ``infos["episode_metrics"]``, an object array valid where
+``infos["_episode_metrics"]`` is True (see :mod:`fdm_explorer.sim.metrics`).
+
+## Info keys
+
+- ``step``: ``distance_m``, ``nz``, ``ny`` (n,) arrays [m, g] of this step (NEXT_STEP:
+  of the new episode's start for the sub-environments it resets); ``episode_metrics`` /
+  ``_episode_metrics`` when an episode ends; SAME_STEP adds ``final_obs`` / ``_final_obs``.
+- ``reset``: ``distance_m`` (n,) after the reset, every sub-environment.
+
+## Reset options
+
+``reset(seed=None, options=None)`` with ``options`` keys:
+
+- ``reset_mask``: (n,) bool numpy array with at least one True (Gymnasium's partial
+  reset): only those sub-environments start new episodes (the others keep flying);
+  without it, all do.
+- ``ucav_state`` / ``target_state``: ``(pos_m, vel_mps)`` that replace the random draw,
+  arrays of shape ``(n, 3)`` (rows outside ``reset_mask`` ignored) or ``(k, 3)`` for the
+  ``k`` reset sub-environments in order.
+
+Unknown keys and bad values raise a one-line ``ValueError`` before anything changes
+(:meth:`fdm_explorer.sim.engine.TrackingSim.check_reset`). ``step`` before ``reset()`` raises
+:class:`~fdm_explorer.dynamics.base.ResetNeeded` (a ``gymnasium.error.ResetNeeded`` and a
+``ValueError``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from fdm_explorer.config import DYNAMICS, Scenario, load_aircraft
+from fdm_explorer.dynamics.base import ResetNeeded
+from fdm_explorer.envs.explorer import DEFAULT_AIRCRAFT, build_scenario
+from fdm_explorer.sim.engine import STATE_OPTIONS, TrackingSim, check_option_keys
+
+#: Most sub-environments per back end: ~1.3 kB each for the point mass (1.3 GB), one
+#: ~0.5 MB FGFDMExec each for JSBSim (5 GB, and ~600 agent steps/s shared among them).
+MAX_NUM_ENVS = {"kinematic": 1_000_000, "jsbsim": 10_000}
+
+#: ``reset(options=...)`` keys of the vector env.
+VECTOR_RESET_OPTIONS = ("reset_mask", *STATE_OPTIONS)
+
+
+def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
+    """``mode`` as an :class:`AutoresetMode` (the enum or its value); one-line error else."""
+    if isinstance(mode, AutoresetMode):
+        return mode
+    try:
+        return AutoresetMode(mode)
+    except ValueError:
+        allowed = ", ".join(f"AutoresetMode.{m.name} ({m.value!r})" for m in AutoresetMode)
+        raise ValueError(f"autoreset_mode {mode!r} is not supported (allowed: {allowed})") \
+            from None
+
+
+class ExplorerVectorEnv(VectorEnv):
+    """``num_envs`` Explorer episodes stepped together (see :class:`ExplorerEnv` for the task
+    and the module docstring for autoreset modes, info keys and reset options)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, dynamics: str = "kinematic", level: int | None = None,
+                 target: str | None = None, tau: float | None = None,
+                 aircraft: str | None = None, scenario: str | Path | Scenario = "explorer",
+                 boundary: str | None = None, render_mode: str | None = None,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP) -> None:
+        if dynamics not in DYNAMICS:
+            raise ValueError(f"unknown dynamics {dynamics!r} (available: {', '.join(DYNAMICS)})")
+        limit = MAX_NUM_ENVS[dynamics]
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
+                or not 1 <= num_envs <= limit:
+            raise ValueError(f"num_envs = {num_envs!r} must be an integer in [1, {limit:,}] "
+                             f"for dynamics {dynamics!r}")
+        num_envs = int(num_envs)
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported")
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        self.scenario = build_scenario(scenario, level=level, tau=tau, target=target,
+                                       boundary=boundary, dynamics=dynamics)
+        self.profile = load_aircraft(aircraft or DEFAULT_AIRCRAFT[dynamics]
+                                     or self.scenario.aircraft)
+        self.num_envs = num_envs
+        self.sim = TrackingSim(self.scenario, self.profile, dynamics, num_envs)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(self.sim.task.obs_low, self.sim.task.obs_high,
+                                                   shape=(self.sim.task.obs_size,),
+                                                   dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.render_mode = None
+        self._rng = np.random.default_rng()
+        self._ended = np.zeros(num_envs, dtype=bool)  # DISABLED: ended, not yet reset
+        self._autoreset = np.zeros(num_envs, dtype=bool)  # NEXT_STEP: reset at next step
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start new episodes (all, or ``options["reset_mask"]``); see the module docstring."""
+        opts = check_option_keys(options, VECTOR_RESET_OPTIONS)
+        mask = self._check_reset_mask(opts.pop("reset_mask")) if "reset_mask" in opts else None
+        mask, ucav, tgt = self.sim.check_reset(mask, **opts)
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        obs = self.sim.reset(self._rng, mask, ucav_state=ucav, target_state=tgt)
+        rows = slice(None) if mask is None else mask
+        self._ended[rows] = False
+        self._autoreset[rows] = False
+        return obs, {"distance_m": self._distance_m()}
+
+    def _check_reset_mask(self, mask: Any) -> np.ndarray:
+        """Gymnasium's ``reset_mask`` rules, as one-line ``ValueError``s."""
+        n = self.num_envs
+        if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,)):
+            got = (f"dtype {mask.dtype} and shape {mask.shape}" if isinstance(mask, np.ndarray)
+                   else type(mask).__name__)
+            raise ValueError(f"reset option 'reset_mask' must be a numpy bool array of shape "
+                             f"({n},), got {got}")
+        if not mask.any():
+            raise ValueError(f"reset option 'reset_mask' = {mask} must have at least one True")
+        return mask
+
+    def _distance_m(self) -> np.ndarray:
+        """UCAV-target distance (n,) [m] of the current states, as a step reports it."""
+        s = self.sim
+        return s.task.observe(s.ucav.pos_m, s.ucav.vel_mps, s.target.pos_m,
+                              s.target.vel_mps)[2].copy()
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                 np.ndarray, dict[str, Any]]:
+        """Advance every sub-environment one cycle (``actions`` (n, 3)); autoreset as the
+        mode says. Raises ``ValueError`` for a bad action (nothing advances) and
+        ``ResetNeeded`` before ``reset()`` (DISABLED: while an ended one is not reset)."""
+        self._check_can_step()
+        res = self.sim.step(actions)
+        obs, reward, terminated, truncated = res.obs, res.reward, res.terminated, res.truncated
+        restart = self._autoreset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP \
+            else None
+        if restart is not None and restart.any():
+            # the episodes that ended at the last step start now (their step was discarded)
+            obs[restart] = self.sim.reset(mask=restart)[restart]
+            reward[restart] = 0.0
+            terminated[restart] = truncated[restart] = False
+            self._autoreset[restart] = False
+            res.distance_m[restart] = self._distance_m()[restart]
+        infos: dict[str, Any] = {"distance_m": res.distance_m, "nz": self.sim.ucav.nz.copy(),
+                                 "ny": self.sim.ucav.ny.copy()}
+        done = terminated | truncated
+        if done.any():
+            metrics = np.empty(self.num_envs, dtype=object)
+            for i in np.flatnonzero(done):
+                metrics[i] = res.episode_metrics[int(i)]
+            infos.update({"episode_metrics": metrics, "_episode_metrics": done.copy()})
+            if self.autoreset_mode == AutoresetMode.SAME_STEP:
+                final_obs = np.empty(self.num_envs, dtype=object)
+                for i in np.flatnonzero(done):
+                    final_obs[i] = obs[i].copy()
+                infos.update({"final_obs": final_obs, "_final_obs": done.copy()})
+                obs[done] = self.sim.reset(mask=done)[done]
+            elif self.autoreset_mode == AutoresetMode.NEXT_STEP:
+                self._autoreset |= done
+            else:
+                self._ended |= done
+        return obs, reward, terminated, truncated, infos
+
+    def _check_can_step(self) -> None:
+        if not self.sim.started.all():
+            rows = np.flatnonzero(~self.sim.started).tolist()
+            raise ResetNeeded(f"ExplorerVectorEnv.step: sub-environments {rows} were never "
+                              "reset: call reset() first")
+        if self._ended.any():
+            rows = np.flatnonzero(self._ended).tolist()
+            raise ResetNeeded(f"ExplorerVectorEnv.step: sub-environments {rows} have ended "
+                              "their episodes (autoreset_mode DISABLED): call "
+                              "reset(options={'reset_mask': mask}) for them first")
+
+    def close_extras(self, **kwargs: Any) -> None:
+        close = getattr(self.sim.ucav, "close", None)
+        if close is not None:
+            close()

@@ -1,0 +1,593 @@
+"""The transfer study (``fdm-explorer transfer``): does a policy trained on a kinematic
+model fly JSBSim's F-16, and does fine-tuning on JSBSim pay?
+
+Four SAC arms at level 3, each against its scenario's own target (``explorer``: the
+paper's ``random``; ``explorer-f16``: ``random-aircraft``, the fair target of the bounded
+F-16 task) (:func:`default_arms`, a table of :class:`Arm`, so every scenario and aircraft
+name is a parameter):
+
+- ``a``: trained on the paper's kinematic model (scenario ``explorer``, ``paper-ucav``);
+- ``b``: trained on the F-16's kinematic twin (kinematic, ``f16-twin``, ``explorer-f16``);
+- ``c``: trained on JSBSim from scratch (jsbsim, ``f16``, ``explorer-f16``);
+- ``d``: ``b``'s agent fine-tuned on JSBSim (``TrainConfig.init_model``).
+
+Each arm trains with :func:`fdm_explorer.learning.train.train` into ``OUT/arm-<key>/`` (its
+validation-selected ``best_model.zip`` is its agent; ``d`` starts from ``b``'s), or
+reuses a given model (``models``): its cost then comes from the ``run.json`` beside it
+(``result``, else the newest checkpoint's state), else it is unknown. Every agent then
+flies the same held-out episodes (``episodes`` of ``test_seed``) on each back end of
+:func:`default_backends` (the twin and JSBSim) in one test scenario,
+``baseline_scenario`` (``explorer-f16``: its map, spawn band and rules, so the same
+initial states for every agent), each agent with the observation layout it was trained
+with (the paper agent sees the paper's 12 values). ``baselines`` adds the guidance
+baselines on both back ends in the same scenario.
+
+``OUT`` holds ``results.json`` (every number), ``report.md`` (written from it, with the
+command line and each arm's training command) and ``transfer.png`` (tracking success of
+each arm on each back end; the training cost in the labels). Both JSON and report are
+rewritten after each arm and each evaluation (marked partial until the end).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import inspect
+import json
+import shlex
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fdm_explorer.experiments.reproduce import (
+    MAX_EPISODES,
+    MAX_TEST_SEED,
+    _int_ok,
+    check_out_dir,
+    fmt,
+    run_header,
+)
+from fdm_explorer.learning.train import MAX_STEPS, TrainConfig, config_from
+
+#: Level and target motion of the study (None: each scenario's own target).
+LEVEL, TARGET = 3, None
+#: Held-out test episodes per agent and back end (JSBSim flies ~1,400 agent steps/s on one
+#: core: 200 episodes of 300 s at 0.4 s are ~45 s per agent).
+DEFAULT_EPISODES = 200
+#: Test episodes of a shipped agent's row (``--shipped``): its report's size.
+DEFAULT_SHIPPED_EPISODES = 1000
+#: Environment steps per arm.
+DEFAULT_STEPS = {"a": 300_000, "b": 300_000, "c": 300_000, "d": 150_000}
+#: Training settings the study sets per arm: a base configuration may not fix them.
+PER_ARM_SETTINGS = ("dynamics", "aircraft", "scenario", "level", "target", "steps",
+                    "init_model", "cycle_s")
+#: Evaluation metrics of the report: key, label, kind
+#: (:func:`fdm_explorer.experiments.reproduce.fmt`).
+METRICS = (("tracking_success_rate", "tracking success", "rate"),
+           ("capture_rate", "capture rate", "rate"),
+           ("out_of_bounds", "out of bounds", "rate"),
+           ("crashed", "crashed", "rate"),
+           ("mean_distance_m", "mean distance [m]", "distance"),
+           ("nz_max_abs", "max abs nz [g]", "time"),
+           ("mar", "MAR", "ratio"))
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One way of training an agent: its back end, aircraft, scenario, budget [env
+    steps] and (fine-tuning) the arm whose agent it starts from."""
+
+    key: str
+    label: str
+    dynamics: str
+    aircraft: str
+    scenario: str
+    steps: int
+    init_from: str | None = None
+
+
+@dataclass(frozen=True)
+class Backend:
+    """A back end every agent is evaluated on."""
+
+    key: str
+    label: str
+    dynamics: str
+    aircraft: str
+
+
+def default_arms(steps: dict[str, int] | None = None, *, paper_scenario: str = "explorer",
+                 paper_aircraft: str = "paper-ucav", f16_scenario: str = "explorer-f16",
+                 twin_aircraft: str = "f16-twin", jsbsim_aircraft: str = "f16") -> tuple[Arm, ...]:
+    """The four arms (``steps`` by arm key, default :data:`DEFAULT_STEPS`)."""
+    s = {**DEFAULT_STEPS, **(steps or {})}
+    return (Arm("a", "paper kinematic", "kinematic", paper_aircraft, paper_scenario, s["a"]),
+            Arm("b", "F-16 twin", "kinematic", twin_aircraft, f16_scenario, s["b"]),
+            Arm("c", "JSBSim from scratch", "jsbsim", jsbsim_aircraft, f16_scenario, s["c"]),
+            Arm("d", "twin, fine-tuned on JSBSim", "jsbsim", jsbsim_aircraft, f16_scenario,
+                s["d"], init_from="b"))
+
+
+def default_backends(*, twin_aircraft: str = "f16-twin",
+                     jsbsim_aircraft: str = "f16") -> tuple[Backend, ...]:
+    """The twin (kinematic) and JSBSim back ends."""
+    return (Backend("twin", "F-16 twin (kinematic)", "kinematic", twin_aircraft),
+            Backend("jsbsim", "JSBSim F-16", "jsbsim", jsbsim_aircraft))
+
+
+@dataclass(frozen=True)
+class Study:
+    """What :func:`transfer` runs (built and checked by :func:`make_study`)."""
+
+    base: TrainConfig
+    arms: tuple[Arm, ...]
+    backends: tuple[Backend, ...]
+    models: dict[str, str] = field(default_factory=dict)
+    episodes: int = DEFAULT_EPISODES
+    test_seed: int = 0
+    workers: int | None = None
+    baselines: bool = False
+    baseline_scenario: str = "explorer-f16"
+    #: Shipped (or any other given) agents flown beside the arms, label -> model path, on
+    #: ``shipped_episodes`` test episodes each (the same seed, so its first ``episodes``
+    #: are the arms' episodes).
+    shipped: dict[str, str] = field(default_factory=dict)
+    shipped_episodes: int = DEFAULT_SHIPPED_EPISODES
+
+    def config(self, arm: Arm, init_model: str | None = None) -> TrainConfig:
+        """The training configuration of ``arm`` (fine-tuning from ``init_model``)."""
+        cfg = self.base.replace(dynamics=arm.dynamics, aircraft=arm.aircraft,
+                                scenario=arm.scenario, level=LEVEL, target=TARGET,
+                                steps=arm.steps, init_model=init_model)
+        if self.workers is not None and "workers" in TrainConfig.__dataclass_fields__:
+            cfg = cfg.replace(workers=self.workers)
+        return cfg
+
+    def to_dict(self) -> dict[str, Any]:
+        default = TrainConfig().to_dict()
+        base = self.base.to_dict()
+        return {"level": LEVEL, "target": TARGET, "episodes": self.episodes,
+                "test_seed": self.test_seed, "workers": self.workers,
+                "baselines": self.baselines, "baseline_scenario": self.baseline_scenario,
+                "arms": [a.__dict__ for a in self.arms],
+                "backends": [b.__dict__ for b in self.backends], "models": self.models,
+                "shipped": self.shipped, "shipped_episodes": self.shipped_episodes,
+                "changed": {k: v for k, v in base.items() if k not in PER_ARM_SETTINGS
+                            and v != default[k]}}
+
+
+def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = None,
+               backends: Sequence[Backend] | None = None, models: dict[str, str] | None = None,
+               episodes: int = DEFAULT_EPISODES, test_seed: int = 0, workers: int | None = None,
+               baselines: bool = False, baseline_scenario: str | None = None,
+               shipped: dict[str, str] | None = None,
+               shipped_episodes: int = DEFAULT_SHIPPED_EPISODES) -> Study:
+    """Check the study's settings (one-line ``ValueError`` for the first bad one): budgets,
+    episodes, seeds, the given model files, and that every arm's training and every
+    evaluation (arm scenario x back end) resolves."""
+    from fdm_explorer.evaluation.runner import resolve
+    from fdm_explorer.policies.agents import _read_data
+
+    base = base or config_from()
+    arms = tuple(arms if arms is not None else default_arms())
+    backends = tuple(backends if backends is not None else default_backends())
+    models = {k: str(v) for k, v in (models or {}).items()}
+    keys = [a.key for a in arms]
+    if not arms or len(set(keys)) != len(keys):
+        raise ValueError(f"arms {' '.join(keys) or '(none)'}: give one or more, each key once")
+    for arm in arms:
+        if not _int_ok(arm.steps, 1, MAX_STEPS):
+            raise ValueError(f"--steps-{arm.key} {arm.steps!r} must be an integer in "
+                             f"[1, {MAX_STEPS:,}]")
+        if arm.init_from is not None and arm.init_from not in keys[:keys.index(arm.key)]:
+            raise ValueError(f"arm {arm.key} fine-tunes arm {arm.init_from!r}, which is not an "
+                             f"arm before it ({', '.join(keys[:keys.index(arm.key)]) or 'none'})")
+    unknown = sorted(set(models) - set(keys))
+    if unknown:
+        raise ValueError(f"models for unknown arm(s) {', '.join(unknown)} (arms: "
+                         f"{', '.join(keys)})")
+    if not _int_ok(episodes, 1, MAX_EPISODES):
+        raise ValueError(f"--episodes {episodes!r} must be an integer in [1, {MAX_EPISODES:,}]")
+    shipped = {str(k): str(v) for k, v in (shipped or {}).items()}
+    if shipped and not _int_ok(shipped_episodes, 1, MAX_EPISODES):
+        raise ValueError(f"--shipped-episodes {shipped_episodes!r} must be an integer in "
+                         f"[1, {MAX_EPISODES:,}]")
+    for path in shipped.values():
+        _read_data(Path(path))  # the file checks of load_agent (one line each)
+    if not _int_ok(test_seed, 0, MAX_TEST_SEED):
+        raise ValueError(f"--test-seed {test_seed!r} must be an integer in [0, {MAX_TEST_SEED}] "
+                         "(below the validation seeds 2**31 + seed)")
+    if workers is not None and not _int_ok(workers, 1, 4096):
+        raise ValueError(f"--workers {workers!r} must be an integer in [1, 4096]")
+    fixed = [k for k in PER_ARM_SETTINGS if getattr(base, k) != getattr(TrainConfig(), k)]
+    if fixed:
+        raise ValueError(f"training setting(s) {', '.join(fixed)}: the study sets them per arm "
+                         "(--steps-<arm>, the arm table, --model-<arm>); leave them unset")
+    if base.eval_seed is not None and base.eval_seed == test_seed:
+        raise ValueError(f"training setting eval_seed = {base.eval_seed} is the test seed: "
+                         "model selection and the reported test would fly the same episodes")
+    for key, path in models.items():
+        data = _read_data(Path(path))  # the file checks of load_agent (one line each)
+        needed_by = [a.key for a in arms if a.init_from == key and a.key not in models]
+        if needed_by:
+            from fdm_explorer.learning.finetune import _arch
+
+            arch, act = _arch(data.get("policy_kwargs") or {})
+            if arch != list(base.net_arch) or act != base.activation:
+                raise ValueError(f"--model-{key} {path!r} has networks net_arch {arch}, "
+                                 f"activation {act}; arm {needed_by[0]} fine-tunes it with "
+                                 f"net_arch {list(base.net_arch)}, activation {base.activation}:"
+                                 " set net_arch / activation to the model's")
+    for arm in arms:
+        if arm.key not in models:
+            resolve(arm.dynamics, LEVEL, TARGET, None, arm.aircraft, arm.scenario, base.boundary)
+        for b in backends:
+            resolve(b.dynamics, LEVEL, TARGET, None, b.aircraft, arm.scenario, None)
+    bl_scenario = baseline_scenario or next((a.scenario for a in arms if a.dynamics == "jsbsim"),
+                                            arms[0].scenario)
+    if baselines:
+        for b in backends:
+            resolve(b.dynamics, LEVEL, TARGET, None, b.aircraft, bl_scenario, None)
+    return Study(base=base, arms=arms, backends=backends, models=models, episodes=episodes,
+                 test_seed=test_seed, workers=workers, baselines=baselines,
+                 baseline_scenario=bl_scenario, shipped=shipped,
+                 shipped_episodes=shipped_episodes)
+
+
+def default_out_dir(root: Path = Path("runs")) -> Path:
+    """``runs/transfer``, or ``runs/transfer-2``, ``-3``... when that one holds files."""
+    path, k = root / "transfer", 1
+    while path.exists() and (not path.is_dir() or any(path.iterdir())):
+        k += 1
+        path = root / f"transfer-{k}"
+    return path
+
+
+def train_command(cfg: TrainConfig, run_dir: Path) -> list[str]:
+    """The ``fdm-explorer train`` command line that trains ``cfg`` into ``run_dir`` (the
+    values of ``--hyperparams`` as JSON, which TOML reads alike)."""
+    default = TrainConfig().to_dict()
+    argv = ["fdm-explorer", "train", "--dynamics", cfg.dynamics, "--aircraft", str(cfg.aircraft),
+            "--scenario", cfg.scenario, "--level", str(cfg.level),
+            *(["--target", str(cfg.target)] if cfg.target is not None else []),
+            "--seed", str(cfg.seed), "--steps", str(cfg.steps), "--run-dir", str(run_dir)]
+    if cfg.init_model is not None:
+        argv += ["--init-model", cfg.init_model]
+    flagged = {"dynamics", "aircraft", "scenario", "level", "target", "seed", "steps",
+               "init_model"}
+    extra = [f"{k}={json.dumps(v, separators=(',', ':'))}" for k, v in cfg.to_dict().items()
+             if k not in flagged and v is not None and v != default[k]]
+    return argv + (["--hyperparams", *extra] if extra else [])
+
+
+# --------------------------------------------------------------------------- running
+
+
+def _agent_path(run_dir: Path) -> Path:
+    best = run_dir / "best_model.zip"
+    return best if best.is_file() else run_dir / "final_model.zip"
+
+
+def model_cost(path: Path) -> dict[str, Any] | None:
+    """The training cost of a model from the run directory it lies in: run.json's
+    ``result``, else the newest checkpoint's state, else the ``training`` record of the
+    report beside a shipped agent (``data/agents/<name>.json``); None if none is there."""
+    from fdm_explorer.learning.train import latest_checkpoint
+
+    run_dir = path.resolve().parent
+    try:
+        result = json.loads((run_dir / "run.json").read_text()).get("result")
+    except (OSError, ValueError, AttributeError):
+        result = None
+    if result is None:
+        found = latest_checkpoint(run_dir)
+        result = found[1] if found is not None else None
+    if result is None:
+        try:
+            result = json.loads(path.with_suffix(".json").read_text()).get("training")
+        except (OSError, ValueError, AttributeError):
+            result = None
+    if not isinstance(result, dict) or "timesteps" not in result:
+        return None
+    return {"timesteps": result["timesteps"], "gradient_steps": result.get("gradient_steps"),
+            "train_s": float(result.get("train_wall_s", 0.0)) + float(result.get("eval_wall_s",
+                                                                                0.0))}
+
+
+def _evaluate(study: Study, name: str, scenario: str, backend: Backend,
+              path: Path | None = None, episodes: int | None = None) -> dict[str, Any]:
+    """One evaluation on ``backend`` in the study's test scenario (``baseline_scenario``:
+    the same map, initial states and rules for every agent and baseline); a trained agent
+    sees the observation layout it was trained with (its model's observation size)."""
+    from fdm_explorer.config import load_scenario
+    from fdm_explorer.evaluation.runner import evaluate
+    from fdm_explorer.sim.task import OBS_SIZES
+
+    extra: dict[str, Any] = {}
+    if study.workers is not None and "workers" in inspect.signature(evaluate).parameters:
+        extra["workers"] = study.workers
+    test = load_scenario(scenario)
+    if path is not None:
+        from fdm_explorer.policies.agents import load_agent
+
+        size = int(load_agent(path).observation_space.shape[0])
+        layout = next(k for k, v in OBS_SIZES.items() if v == size)
+        test = test.replace(task={"observation": layout})
+        extra["model"] = str(path)
+    t0 = time.perf_counter()
+    s = evaluate(name, dynamics=backend.dynamics, level=LEVEL, target=TARGET,
+                 episodes=episodes or study.episodes, seed=study.test_seed, scenario=test,
+                 aircraft=backend.aircraft, **extra)
+    n = s["episodes"]
+    return {"backend": backend.key, "scenario": s["scenario"], "dynamics": s["dynamics"],
+            "aircraft": s["aircraft"], "episodes": n, "seed": s["seed"],
+            "capture_rate": s["capture_rate"],
+            "tracking_success_rate": s["tracking_success_rate"],
+            "out_of_bounds": s["terminations"].get("out_of_bounds", 0) / n,
+            "crashed": s["terminations"].get("crashed", 0) / n,
+            "mean_distance_m": s["mean_distance_m"], "nz_max_abs": s["nz_max_abs"],
+            "mar": s["mar"], "terminations": s["terminations"],
+            "wall_s": time.perf_counter() - t0}
+
+
+def _sha256(path: Path) -> str:
+    from fdm_explorer.learning.finetune import file_sha256
+
+    return file_sha256(path)
+
+
+def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
+             command: Sequence[str] | None = None,
+             log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run ``study`` into ``out_dir`` (new or empty); returns what ``results.json`` holds.
+    ``log`` gets one line per trained arm and per evaluation."""
+    from fdm_explorer.learning.train import train
+
+    out = check_out_dir(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    results: dict[str, Any] = {
+        **run_header(command),
+        "study": study.to_dict(), "complete": False, "arms": [], "baselines": []}
+    paths: dict[str, Path] = {}
+
+    def save() -> None:
+        results["wall_s"] = time.perf_counter() - t0
+        results["finished"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+        write_outputs(results, out)
+
+    for arm in study.arms:
+        entry: dict[str, Any] = {**arm.__dict__, "evaluations": []}
+        if arm.key in study.models:
+            path = Path(study.models[arm.key])
+            entry.update({"trained": False, "run_dir": None, "train_command": None,
+                          "cost": model_cost(path)})
+        else:
+            init = str(paths[arm.init_from].resolve()) if arm.init_from else None
+            cfg = study.config(arm, init)
+            run_dir = out / f"arm-{arm.key}"
+            argv = train_command(cfg, run_dir)
+            summary = train(cfg, run_dir, progress=progress, command=argv)
+            path = _agent_path(run_dir)
+            entry.update({"trained": True, "run_dir": run_dir.relative_to(out).as_posix(),
+                          "train_command": shlex.join(argv),
+                          "cost": {"timesteps": summary["timesteps"],
+                                   "gradient_steps": summary["gradient_steps"],
+                                   "train_s": summary["train_wall_s"] + summary["eval_wall_s"]}})
+        paths[arm.key] = path
+        entry["model"] = str(path)
+        entry["model_sha256"] = _sha256(path)
+        entry["cumulative_cost"] = _cumulative(results["arms"], entry)
+        results["arms"].append(entry)
+        if log is not None:
+            log(f"arm {arm.key} ({arm.label}): " + _cost_text(entry["cost"]) + f"; {path}")
+        save()
+    for entry in results["arms"]:
+        for b in study.backends:
+            e = _evaluate(study, "sac", study.baseline_scenario, b, Path(entry["model"]))
+            entry["evaluations"].append(e)
+            if log is not None:
+                log(f"arm {entry['key']} on {b.key}: tracking success "
+                    f"{fmt('rate', e['tracking_success_rate'])}, capture "
+                    f"{fmt('rate', e['capture_rate'])}")
+            save()
+    if study.baselines:
+        from fdm_explorer.policies.baselines import BASELINES
+
+        for name in BASELINES:
+            results["baselines"].append({"policy": name, "evaluations": [
+                _evaluate(study, name, study.baseline_scenario, b) for b in study.backends]})
+            save()
+    for label, model in study.shipped.items():
+        path = Path(model)
+        entry = {"label": label, "model": str(path), "model_sha256": _sha256(path),
+                 "cost": model_cost(path), "evaluations": []}
+        results.setdefault("shipped", []).append(entry)
+        for b in study.backends:
+            e = _evaluate(study, "sac", study.baseline_scenario, b, path,
+                          episodes=study.shipped_episodes)
+            entry["evaluations"].append(e)
+            if log is not None:
+                log(f"{label} on {b.key} ({e['episodes']:,} episodes): tracking success "
+                    f"{fmt('rate', e['tracking_success_rate'])}")
+            save()
+    results["complete"] = True
+    results["figure"] = plot_transfer(results, out / "transfer.png").name
+    save()
+    return results
+
+
+def _cumulative(done: list[dict[str, Any]], entry: dict[str, Any]) -> dict[str, Any] | None:
+    """The arm's cost plus that of the arms it fine-tunes (None if any is unknown)."""
+    cost, src = entry["cost"], entry["init_from"]
+    if src is None or cost is None:
+        return cost
+    prev = next(e for e in done if e["key"] == src)["cumulative_cost"]
+    if prev is None:
+        return None
+    return {"timesteps": cost["timesteps"] + prev["timesteps"],
+            "gradient_steps": (None if None in (cost["gradient_steps"], prev["gradient_steps"])
+                               else cost["gradient_steps"] + prev["gradient_steps"]),
+            "train_s": cost["train_s"] + prev["train_s"]}
+
+
+def _cost_text(cost: dict[str, Any] | None) -> str:
+    if cost is None:
+        return "training cost n/a"
+    return f"{fmt('count', cost['timesteps'])} env steps, {fmt('wall', cost['train_s'])} s"
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def plot_transfer(results: dict[str, Any], path: Path) -> Path:
+    """Grouped bars: each arm's tracking success on each back end; the arm labels carry
+    the training cost (env steps, wall-clock)."""
+    import numpy as np
+
+    from fdm_explorer.reports.plots import _save, plt
+
+    arms = results["arms"]
+    backends = results["study"]["backends"]
+    fig, ax = plt.subplots(figsize=(2.2 + 1.9 * len(arms), 4.2))
+    width = 0.8 / len(backends)
+    x = np.arange(len(arms))
+    for j, b in enumerate(backends):
+        vals = [100.0 * next(e["tracking_success_rate"] for e in a["evaluations"]
+                             if e["backend"] == b["key"]) for a in arms]
+        bars = ax.bar(x + (j - (len(backends) - 1) / 2) * width, vals, width, label=b["label"])
+        ax.bar_label(bars, fmt="%.1f", fontsize=8)
+    labels = [f"{a['key']}: {a['label']}\n" + _cost_text(a["cost"]).replace(", ", "\n")
+              + (f"\n(with {a['init_from']}: " + _cost_text(a["cumulative_cost"]) + ")"
+                 if a["init_from"] else "") for a in arms]
+    ax.set_xticks(x, labels, fontsize=8)
+    ax.set_ylabel("tracking success [%]")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"Transfer, level {LEVEL}, {_target_text()}: {results['study']['episodes']:,} "
+                 f"held-out episodes (seed {results['study']['test_seed']}) per bar", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _target_text() -> str:
+    return "each scenario's own target" if TARGET is None else f"{TARGET} target"
+
+
+def _row(name: str, e: dict[str, Any], cost: str = "") -> str:
+    return (f"| {name} | {e['backend']} | " + " | ".join(fmt(kind, e[key])
+                                                         for key, _, kind in METRICS)
+            + (f" | {cost} |" if cost else " |"))
+
+
+def report_markdown(results: dict[str, Any]) -> str:
+    """The report of ``results`` (what :func:`transfer` returns / ``results.json``)."""
+    st = results["study"]
+    lines = [f"# Transfer study: kinematic models and JSBSim's F-16 (level {LEVEL}, "
+             f"{_target_text()})", ""]
+    if results["command"]:
+        lines += ["```", results["command"], "```", ""]
+    lines += [f"Started {results['created']}, finished {results.get('finished', '-')}; wall "
+              f"time {results.get('wall_s', 0.0):,.0f} s on {results['machine']['cpus']} CPUs "
+              f"({results['machine']['platform']}).", "",
+              "Versions: " + ", ".join(f"{k} {v}" for k, v in results["versions"].items())
+              + ".", ""]
+    if not results["complete"]:
+        lines += ["**Partial report: the study has not finished.**", ""]
+    changed = ", ".join(f"{k} {json.dumps(v)}" for k, v in st["changed"].items())
+    lines += ["## Arms", "", "Training settings: the project's" + (f" except {changed}" if
+              changed else "") + "; each arm's agent is its validation-selected best model. "
+              "Cost: the arm's own training run (wall-clock: training and its validation); "
+              "cumulative: with the run it was fine-tuned from.", "",
+              "| arm | trained on | dynamics | aircraft | scenario | from | env steps | "
+              "gradient steps | wall [s] | cumulative env steps | cumulative wall [s] |",
+              "|---|---|---|---|---|---|---:|---:|---:|---:|---:|"]
+    for a in results["arms"]:
+        c, cc = a["cost"] or {}, a["cumulative_cost"] or {}
+        lines.append(f"| {a['key']} | {a['label']} | {a['dynamics']} | {a['aircraft']} | "
+                     f"{a['scenario']} | {a['init_from'] or '-'} | "
+                     f"{fmt('count', c.get('timesteps'))} | "
+                     f"{fmt('count', c.get('gradient_steps'))} | {fmt('wall', c.get('train_s'))}"
+                     f" | {fmt('count', cc.get('timesteps'))} | {fmt('wall', cc.get('train_s'))} |")
+    lines += ["", f"## Held-out test ({st['episodes']:,} episodes of seed {st['test_seed']}, "
+              "the same initial states for every agent and back end)", "",
+              f"Every agent flies the test scenario {st['baseline_scenario']!r} with the "
+              "observation layout it was trained with; out of bounds and crashed are shares "
+              "of the episodes.", "",
+              "| agent | back end | " + " | ".join(label for _, label, _ in METRICS) + " |",
+              "|---|---|" + "---:|" * len(METRICS)]
+    for a in results["arms"]:
+        for e in a["evaluations"]:
+            lines.append(_row(f"{a['key']}: {a['label']}", e))
+    for b in results.get("baselines", []):
+        for e in b["evaluations"]:
+            lines.append(_row(f"{b['policy']} (baseline, {e['scenario']})", e))
+    if results.get("shipped"):
+        lines += ["", f"### Shipped agents ({st['shipped_episodes']:,} episodes of seed "
+                  f"{st['test_seed']}: the first {st['episodes']:,} are the ones above)", "",
+                  "| agent | back end | " + " | ".join(label for _, label, _ in METRICS)
+                  + " |", "|---|---|" + "---:|" * len(METRICS)]
+        for a in results["shipped"]:
+            for e in a["evaluations"]:
+                lines.append(_row(f"{a['label']} ({_cost_text(a['cost'])})", e))
+    lines += [""] + _findings(results)
+    if results.get("figure"):
+        lines += [f"![tracking success by arm and back end]({results['figure']})", ""]
+    lines += ["## Training commands", ""]
+    for a in results["arms"]:
+        if a["train_command"]:
+            lines += [f"Arm {a['key']} ({a['label']}), run directory "
+                      f"[{a['run_dir']}]({a['run_dir']}/):", "", "```", a["train_command"],
+                      "```", ""]
+        else:
+            lines += [f"Arm {a['key']} ({a['label']}): not trained here, the given model "
+                      f"`{a['model']}` (sha256 {a['model_sha256'][:16]}...).", ""]
+    lines += ["All numbers above are in [results.json](results.json).", ""]
+    return "\n".join(lines)
+
+
+def _findings(results: dict[str, Any]) -> list[str]:
+    """Sentences written from the numbers: the best arm per back end, and fine-tuning
+    against JSBSim from scratch."""
+    arms = {a["key"]: a for a in results["arms"]}
+    lines = []
+    for b in results["study"]["backends"]:
+        scored = [(v, k) for k, a in arms.items()
+                  if (v := _tracking(a, b["key"])) is not None]
+        if scored:
+            top = max(v for v, _ in scored)
+            best = [k for v, k in scored if v == top]
+            lines.append(f"- On {b['label']}, the highest tracking success is arm"
+                         f"{'s' if len(best) > 1 else ''} {', '.join(best)}'s "
+                         f"({fmt('rate', top)}).")
+    d = next((a for a in arms.values() if a["init_from"]), None)
+    c = next((a for a in arms.values() if a["dynamics"] == d["dynamics"] and not a["init_from"]),
+             None) if d else None
+    bk = next((b["key"] for b in results["study"]["backends"]
+               if d and b["dynamics"] == d["dynamics"]), None)
+    dv, cv = (_tracking(a, bk) if a else None for a in (d, c))
+    if d and c and dv is not None and cv is not None:
+        diff = round(100.0 * (dv - cv), 1)
+        rel = "above" if diff > 0 else "below" if diff < 0 else "equal to"
+        cost = ""
+        if d["cost"] and c["cost"]:
+            cost = (f", with {fmt('count', d['cost']['timesteps'])} env steps on {bk} against "
+                    f"{fmt('count', c['cost']['timesteps'])}")
+        lines.append(f"- Fine-tuned arm {d['key']} on {bk}: {fmt('rate', dv)}, "
+                     f"{abs(diff):.1f} pp {rel} arm {c['key']} trained there from scratch "
+                     f"({fmt('rate', cv)}){cost}.")
+    return lines + ([""] if lines else [])
+
+
+def _tracking(arm: dict[str, Any], backend: str | None) -> float | None:
+    """The arm's tracking success on ``backend`` (None if not evaluated there yet)."""
+    return next((e["tracking_success_rate"] for e in arm["evaluations"]
+                 if e["backend"] == backend), None)
+
+
+def write_outputs(results: dict[str, Any], out: Path) -> None:
+    """``results.json`` and ``report.md`` into ``out`` (each replaced atomically)."""
+    from fdm_explorer.experiments.reproduce import write_results
+
+    write_results(results, report_markdown(results), out)

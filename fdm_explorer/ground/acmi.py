@@ -1,0 +1,535 @@
+"""Tacview flight recordings: episodes written as ACMI 2.2 text (``.acmi``).
+
+:class:`AcmiRecorder` is a :class:`~fdm_explorer.ground.telemetry.SampleSink`: it takes the
+samples of :class:`~fdm_explorer.ground.telemetry.EpisodeSampler` and writes a file that Tacview
+(and other ACMI readers) replays:
+
+- **header**: ``FileType=text/acmi/tacview``, ``FileVersion=2.2`` and the recording's
+  global properties (object ``0``): ``ReferenceTime`` (UTC), ``RecordingTime``, ``Title``,
+  ``DataSource``, ``DataRecorder``, ``Author`` (if given) and ``ReferenceLongitude`` /
+  ``ReferenceLatitude``: the first episode's map origin in whole degrees. Positions are
+  written relative to them, as Tacview recommends (shorter lines, full precision);
+- **time frames** ``#<seconds>`` since ``ReferenceTime``, increasing. Episodes follow one
+  another on this timeline, :data:`EPISODE_GAP_S` apart; an episode's samples are
+  decimated to ``rate_hz`` of simulated time (its first and last sample always kept);
+- **objects**, new ids for each episode: the UCAV ``T=lon|lat|alt|roll|pitch|yaw``
+  (degrees, metres; yaw is the true heading) with ``TAS`` [m/s] and ``Throttle`` (0..1),
+  blue; the target ``T=lon|lat|alt|roll|pitch|yaw`` with wings level, pitch the
+  flight-path angle and yaw its course (a point mass has no attitude of its own), red.
+  Both are removed (``-<id>``) at the episode's last sample;
+- **events**: a ``Bookmark`` at each episode's start naming the episode and ``what``
+  flew it, a ``Message`` at its end with its outcome (from the metrics present), and
+  ``LeftArea`` / ``Destroyed`` for an episode that ended out of bounds / crashed.
+
+The file is UTF-8 without byte-order mark, with ``\\n`` line ends. In text properties a
+comma is escaped as ``\\,`` and a line break becomes a space (one line per statement). A
+path ending in ``.zip.acmi`` is written as Tacview's compressed form: a zip archive holding
+the text as one ``.txt.acmi`` member.
+
+:func:`read_acmi` parses such files back (used by the tests, handy for scripts).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import zipfile
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import IO, Any
+
+from fdm_explorer import __version__
+from fdm_explorer.config import Scenario
+from fdm_explorer.core.geometry import MIN_SPEED_FOR_DIRECTION_MPS
+from fdm_explorer.ground.telemetry import Sample, wrap_2pi
+
+#: The first header line of every text ACMI file.
+FILE_TYPE = "text/acmi/tacview"
+#: The format version written.
+FILE_VERSION = "2.2"
+#: Simulated time between one episode's last frame and the next one's first [s].
+EPISODE_GAP_S = 1.0
+#: Decimals written: degrees of longitude/latitude (1e-7 deg ~ 1 cm), metres, degrees.
+LONLAT_DECIMALS, ALT_DECIMALS, ANGLE_DECIMALS = 7, 2, 2
+#: Decimals of the time frames (1 ms).
+TIME_DECIMALS = 3
+#: A sample this close before the next decimation time is on time [s] (float noise).
+_TIME_TOL_S = 1e-6
+#: Fields of ``T=`` by their count (Tacview's four forms).
+_T_FIELDS = {3: ("lon", "lat", "alt"),
+             5: ("lon", "lat", "alt", "u", "v"),
+             6: ("lon", "lat", "alt", "roll", "pitch", "yaw"),
+             9: ("lon", "lat", "alt", "roll", "pitch", "yaw", "u", "v", "heading")}
+
+
+def _num(value: float, decimals: int) -> str:
+    """``value`` with at most ``decimals`` decimals, trailing zeros dropped; empty (Tacview:
+    unchanged) for a non-finite value."""
+    if not math.isfinite(value):
+        return ""
+    text = f"{value:.{decimals}f}"
+    if "." in text:
+        text = text.rstrip("0").rstrip(".")
+    return "0" if text in ("-0", "") else text
+
+
+def _heading(angle_rad: float) -> str:
+    """A heading in degrees ``[0, 360)`` as written (359.999 is written 0, not 360)."""
+    text = _num(math.degrees(wrap_2pi(angle_rad)), ANGLE_DECIMALS)
+    return "0" if text == "360" else text
+
+
+def escape_text(text: str) -> str:
+    """A text property value as ACMI writes it: commas escaped (``\\,``), line breaks made
+    spaces, and a trailing backslash (which would continue the line) followed by a space."""
+    out = " ".join(str(text).splitlines()).replace(",", "\\,")
+    return out + " " if out.endswith("\\") else out
+
+
+def _event_text(text: str) -> str:
+    """An event's text (its last ``|`` field): pipes would split it, they become ``/``."""
+    return escape_text(text.replace("|", "/"))
+
+
+def _iso_utc(when: datetime) -> str:
+    """``when`` as ISO-8601 UTC (``2026-01-02T03:04:05Z``, milliseconds if any)."""
+    t = when.astimezone(UTC)
+    text = t.strftime("%Y-%m-%dT%H:%M:%S")
+    if t.microsecond:
+        text += f".{t.microsecond // 1000:03d}"
+    return text + "Z"
+
+
+def outcome_text(episode: int, metrics: dict[str, Any]) -> str:
+    """The end-of-episode message from the metrics present (any may be missing)."""
+    parts = []
+    if "captured" in metrics:
+        if metrics["captured"]:
+            t = metrics.get("time_to_capture_s")
+            parts.append("captured" + (f" at {t:.1f} s" if isinstance(t, (int, float))
+                                       else ""))
+        else:
+            parts.append("not captured")
+    if "hold_ratio" in metrics and metrics.get("captured", True):
+        parts.append(f"hold ratio {float(metrics['hold_ratio']):.3f}")
+    if "tracking_success" in metrics:
+        parts.append("tracking success" if metrics["tracking_success"]
+                     else "no tracking success")
+    if "final_distance_m" in metrics:
+        parts.append(f"final distance {float(metrics['final_distance_m']):.0f} m")
+    if "mean_reward" in metrics:
+        parts.append(f"mean reward {float(metrics['mean_reward']):.3f}")
+    head = f"Episode {episode} ended"
+    if "termination" in metrics:
+        head += f" ({metrics['termination']})"
+    return head + (": " + ", ".join(parts) if parts else "")
+
+
+#: Events marking how an episode ended, by its ``termination`` word.
+_END_EVENTS = {"out_of_bounds": "LeftArea", "crashed": "Destroyed"}
+
+
+@dataclass
+class _Episode:
+    """The episode being recorded."""
+
+    episode: int
+    ucav_id: int
+    target_id: int
+    offset_s: float                # its start on the file's timeline
+    what: str
+    target_name: str
+    written: int = 0               # samples written
+    last_time_s: float = -math.inf  # the last sample received (episode time)
+    next_due_s: float = -math.inf  # the next decimation time (episode time; the first
+                                   # sample is always due)
+    pending: Sample | None = None  # the last sample received, if not written
+    end_s: float = 0.0             # its last frame on the timeline
+
+
+class AcmiRecorder:
+    """Write episodes as a Tacview ACMI 2.2 text recording at ``path``.
+
+    ``title``: the recording's title; ``aircraft``: the UCAV's name, which Tacview uses to
+    pick its 3-D model; ``rate_hz``: the frames per second of simulated time kept;
+    ``reference_time``: the timeline's zero (a timezone-aware datetime, default: now).
+    ``author``: written as the ``Author`` property if given.
+
+    The file is created (or truncated) on construction: an unwritable ``path`` raises a
+    one-line ``ValueError`` naming it. Call :meth:`close` (or use ``with``); an episode
+    still open then is ended (its objects removed) with an "interrupted" message.
+    Misuse (a sample outside an episode, out of time order) is a one-line ``ValueError``.
+    A non-finite value of a sample is written as an empty field (Tacview: unchanged).
+    """
+
+    def __init__(self, path: str | Path, *, title: str = "fdm-explorer tracking episodes",
+                 aircraft: str = "F-16C", rate_hz: float = 10.0,
+                 reference_time: datetime | None = None, author: str | None = None) -> None:
+        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"ACMI rate_hz = {rate_hz!r}: must be a finite number > 0 "
+                             "(frames per second of simulated time)")
+        if reference_time is None:
+            reference_time = datetime.now(UTC).replace(microsecond=0)
+        elif not isinstance(reference_time, datetime) or reference_time.utcoffset() is None:
+            raise ValueError(f"ACMI reference_time = {reference_time!r}: must be a "
+                             "timezone-aware datetime (e.g. tzinfo=datetime.UTC)")
+        self.path = Path(path)
+        self.aircraft = str(aircraft)
+        self.rate_hz = float(rate_hz)
+        self.reference_time = reference_time
+        self._zip: zipfile.ZipFile | None = None
+        self._file = self._open(self.path)
+        self._closed = False
+        self._reference: tuple[int, int] | None = None  # (lon, lat) [deg]
+        self._frame: str | None = None                   # the last time frame written
+        self._frame_s = -math.inf
+        self._next_id = 1
+        self._end_s: float | None = None                 # the last episode's end
+        self._ep: _Episode | None = None
+        self.episodes = 0
+        self._line(f"FileType={FILE_TYPE}")
+        self._line(f"FileVersion={FILE_VERSION}")
+        self._global("ReferenceTime", _iso_utc(reference_time))
+        self._global("RecordingTime", _iso_utc(datetime.now(UTC).replace(microsecond=0)))
+        self._global("Title", escape_text(title))
+        self._global("DataSource", "fdm-explorer")
+        self._global("DataRecorder", f"fdm-explorer {__version__}")
+        if author is not None:
+            self._global("Author", escape_text(author))
+
+    def _open(self, path: Path) -> IO[str]:
+        try:
+            if path.name.lower().endswith(".zip.acmi"):
+                self._zip = zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED)
+                member = path.name[: -len(".zip.acmi")] + ".txt.acmi"
+                return io.TextIOWrapper(self._zip.open(member, "w"), encoding="utf-8",
+                                        newline="\n")
+            return open(path, "w", encoding="utf-8", newline="\n")  # noqa: SIM115 (close())
+        except OSError as exc:
+            if self._zip is not None:
+                self._zip.close()
+            reason = exc.strerror or type(exc).__name__
+            raise ValueError(f"cannot write the ACMI recording {str(path)!r}: {reason}") from None
+
+    # ------------------------------------------------------------ writing
+
+    def _line(self, text: str) -> None:
+        if self._closed:
+            raise ValueError(f"ACMI recording {str(self.path)!r} is closed")
+        self._file.write(text + "\n")
+
+    def _global(self, name: str, value: str) -> None:
+        self._line(f"0,{name}={value}")
+
+    def _time(self, t_s: float) -> None:
+        """Start the time frame of ``t_s`` [s] on the timeline (none if it is the last)."""
+        text = _num(t_s, TIME_DECIMALS)
+        if text != self._frame and t_s > self._frame_s:
+            self._line(f"#{text}")
+            self._frame, self._frame_s = text, t_s
+
+    def _lonlat(self, lon_deg: float, lat_deg: float) -> tuple[str, str]:
+        ref_lon, ref_lat = self._reference or (0, 0)
+        return (_num(lon_deg - ref_lon, LONLAT_DECIMALS), _num(lat_deg - ref_lat,
+                                                               LONLAT_DECIMALS))
+
+    def _write(self, ep: _Episode, s: Sample) -> None:
+        """One sample as a frame of both objects."""
+        t = ep.offset_s + s.time_s
+        self._time(t)
+        ep.end_s = self._frame_s
+        first = ep.written == 0
+        lon, lat = self._lonlat(s.lon_deg, s.lat_deg)
+        roll = math.degrees(math.remainder(s.roll_rad, 2.0 * math.pi))
+        att = (f"{_num(roll, ANGLE_DECIMALS)}|{_num(math.degrees(s.pitch_rad), ANGLE_DECIMALS)}"
+               f"|{_heading(s.yaw_rad)}")
+        u = (f"{ep.ucav_id:x},T={lon}|{lat}|{_num(s.alt_m, ALT_DECIMALS)}|{att}"
+             f",TAS={_num(s.airspeed_mps, ALT_DECIMALS)},Throttle={_num(s.throttle, 3)}")
+        if first:
+            u += (f",Name={escape_text(self.aircraft)},Type=Air+FixedWing"
+                  f",CallSign=UCAV {ep.episode},Pilot={escape_text(ep.what)}"
+                  f",Group=Episode {ep.episode},Color=Blue,Coalition=Allies")
+        self._line(u)
+        lon, lat = self._lonlat(s.target_lon_deg, s.target_lat_deg)
+        tg = f"{ep.target_id:x},T={lon}|{lat}|{_num(s.target_alt_m, ALT_DECIMALS)}"
+        vn, ve, vd = s.target_vel_ned_mps
+        horiz = math.hypot(vn, ve)
+        if math.hypot(horiz, vd) > MIN_SPEED_FOR_DIRECTION_MPS:
+            pitch = math.degrees(math.atan2(-vd, horiz))
+            tg += (f"|0|{_num(pitch, ANGLE_DECIMALS)}|{_heading(s.target_course_rad)}"
+                   if horiz > MIN_SPEED_FOR_DIRECTION_MPS
+                   else f"|0|{_num(pitch, ANGLE_DECIMALS)}|")
+        if first:
+            tg += (f",Name={escape_text(ep.target_name)},Type=Air+FixedWing"
+                   f",CallSign=Target {ep.episode},Group=Episode {ep.episode}"
+                   f",Color=Red,Coalition=Enemies")
+        self._line(tg)
+        ep.written += 1
+
+    # ------------------------------------------------------------ the sink
+
+    def begin_episode(self, episode: int, scenario: Scenario, what: str) -> None:
+        """Episode ``episode`` of ``scenario`` starts, flown by ``what`` (policy, back end)."""
+        if self._ep is not None:
+            raise ValueError(f"ACMI: episode {episode} begins while episode "
+                             f"{self._ep.episode} has not ended (call end_episode first)")
+        if self._reference is None:
+            origin = scenario.origin
+            self._reference = (round(origin.lon_deg), round(origin.lat_deg))
+            self._line(f"0,ReferenceLongitude={self._reference[0]}"
+                       f",ReferenceLatitude={self._reference[1]}")
+        offset = 0.0 if self._end_s is None else self._end_s + EPISODE_GAP_S
+        ucav_id, target_id = self._next_id, self._next_id + 1
+        self._next_id += 2
+        self._ep = _Episode(int(episode), ucav_id, target_id, offset, str(what),
+                            f"Target ({scenario.target.model})", end_s=offset)
+        self._time(offset)
+        self._global("Event", "Bookmark|" + _event_text(f"Episode {episode}: {what}"))
+
+    def sample(self, s: Sample) -> None:
+        """The state at ``s.time_s``: written when due at ``rate_hz`` (or the first)."""
+        ep = self._ep
+        if ep is None or s.episode != ep.episode:
+            now = "no episode" if ep is None else f"episode {ep.episode}"
+            raise ValueError(f"ACMI: a sample of episode {s.episode} while {now} is "
+                             "being recorded (begin_episode first)")
+        if not s.time_s >= ep.last_time_s:
+            raise ValueError(f"ACMI: sample at {s.time_s!r} s of episode {ep.episode} comes "
+                             f"after one at {ep.last_time_s:g} s (samples must be in time "
+                             "order)")
+        ep.last_time_s = s.time_s
+        if s.time_s < ep.next_due_s - _TIME_TOL_S:
+            ep.pending = s
+            return
+        self._write(ep, s)
+        ep.pending = None
+        period = 1.0 / self.rate_hz
+        ep.next_due_s = (math.floor(s.time_s / period + _TIME_TOL_S) + 1) * period
+
+    def end_episode(self, episode: int, metrics: dict[str, Any]) -> None:
+        """Episode ``episode`` ended with ``metrics``: its last sample, the outcome message,
+        the objects removed."""
+        ep = self._ep
+        if ep is None or episode != ep.episode:
+            now = "no episode" if ep is None else f"episode {ep.episode}"
+            raise ValueError(f"ACMI: end of episode {episode} while {now} is being recorded")
+        self._finish(ep, outcome_text(episode, metrics), metrics.get("termination"))
+
+    def _finish(self, ep: _Episode, message: str, termination: Any) -> None:
+        if ep.pending is not None:
+            self._write(ep, ep.pending)
+        self._time(ep.end_s)
+        event = _END_EVENTS.get(termination) if isinstance(termination, str) else None
+        if event is not None and ep.written:
+            self._global("Event", f"{event}|{ep.ucav_id:x}|")
+        self._global("Event", f"Message|{ep.ucav_id:x}|{_event_text(message)}")
+        if ep.written:
+            self._line(f"-{ep.ucav_id:x}")
+            self._line(f"-{ep.target_id:x}")
+        self._end_s = ep.end_s
+        self._ep = None
+        self.episodes += 1
+        self._file.flush()
+
+    def close(self) -> None:
+        """End an episode still open ("interrupted") and close the file."""
+        if self._closed:
+            return
+        try:
+            if self._ep is not None:
+                self._finish(self._ep, f"Episode {self._ep.episode} interrupted", None)
+        finally:
+            self._closed = True
+            self._file.close()
+            if self._zip is not None:
+                self._zip.close()
+
+    def __enter__(self) -> AcmiRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# ---------------------------------------------------------------- reading
+
+
+@dataclass
+class AcmiObject:
+    """One object of a recording: its properties (last values, unescaped text) and states.
+
+    ``states``: ``(time_s, lon_deg, lat_deg, alt_m, roll_deg, pitch_deg, yaw_deg)`` per
+    ``T=`` line, reference offsets added back; an empty field keeps the previous value (as
+    in Tacview), a field never given is None.
+    """
+
+    props: dict[str, str] = field(default_factory=dict)
+    states: list[tuple[float, float | None, float | None, float | None, float | None,
+                       float | None, float | None]] = field(default_factory=list)
+    first_s: float | None = None
+    removed_s: float | None = None
+
+
+def _split_props(text: str) -> list[str]:
+    """Split at unescaped commas; ``\\,`` becomes a comma."""
+    out, cur, i = [], [], 0
+    while i < len(text):
+        c = text[i]
+        if c == "\\" and i + 1 < len(text) and text[i + 1] == ",":
+            cur.append(",")
+            i += 2
+            continue
+        if c == ",":
+            out.append("".join(cur))
+            cur = []
+        else:
+            cur.append(c)
+        i += 1
+    out.append("".join(cur))
+    return out
+
+
+def _read_text(path: Path) -> str:
+    raw = path.read_bytes()
+    if raw[:2] == b"PK":  # Tacview's .zip.acmi
+        try:
+            with zipfile.ZipFile(io.BytesIO(raw)) as zf:
+                names = [n for n in zf.namelist() if not n.endswith("/")]
+                if not names:
+                    raise ValueError(f"ACMI {str(path)!r}: the zip archive is empty")
+                raw = zf.read(names[0])
+        except zipfile.BadZipFile as exc:
+            raise ValueError(f"ACMI {str(path)!r}: not a readable zip archive ({exc})") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"ACMI {str(path)!r} is not UTF-8 text ({exc.reason} at byte "
+                         f"{exc.start})") from None
+
+
+def _lines(text: str) -> list[tuple[int, str]]:
+    """Statements with their first line number: line ends normalised, a line ending in a
+    backslash continued on the next (multi-line text)."""
+    out: list[tuple[int, str]] = []
+    buf: list[str] = []
+    start = 0
+    for n, line in enumerate(text.replace("\r\n", "\n").replace("\r", "\n").split("\n"), 1):
+        if not buf:
+            start = n
+        if line.endswith("\\") and not line.endswith("\\\\"):
+            buf.append(line[:-1])
+            continue
+        buf.append(line)
+        out.append((start, "\n".join(buf)))
+        buf = []
+    if buf:
+        out.append((start, "\n".join(buf)))
+    return out
+
+
+def read_acmi(path: str | Path) -> dict[str, Any]:
+    """Parse an ACMI 2.x text recording (or its ``.zip.acmi`` form).
+
+    Returns ``{"header": {"FileType", "FileVersion"}, "global": {name: text},
+    "frames": [time_s, ...], "events": [{"time_s", "type", "ids", "text"}],
+    "objects": {id: AcmiObject}}``: ids as integers, times in seconds since
+    ``ReferenceTime``, global properties and object texts unescaped. One-line
+    ``ValueError`` for a file that is not ACMI text (``OSError`` if it cannot be read).
+    """
+    p = Path(path)
+    text = _read_text(p)
+    header: dict[str, str] = {}
+    glob: dict[str, str] = {}
+    frames: list[float] = []
+    events: list[dict[str, Any]] = []
+    objects: dict[int, AcmiObject] = {}
+    raw_t: dict[int, list[float | None]] = {}
+    now = 0.0
+    for n, line in _lines(text):
+        where = f"ACMI {str(p)!r} line {n}"
+        if not line.strip() or line.startswith("//"):
+            continue
+        if len(header) < 2:
+            key, eq, value = line.partition("=")
+            want = "FileType" if not header else "FileVersion"
+            if key.strip() != want or not eq:
+                raise ValueError(f"{where}: expected the header line '{want}=...' of a text "
+                                 f"ACMI file, found {line[:60]!r}")
+            header[want] = value.strip()
+            if want == "FileType" and header[want] != FILE_TYPE:
+                raise ValueError(f"{where}: FileType={header[want]!r}, expected {FILE_TYPE!r}")
+            if want == "FileVersion" and not header[want].startswith("2."):
+                raise ValueError(f"{where}: FileVersion={header[want]!r}, only 2.x is read")
+            continue
+        if line.startswith("#"):
+            try:
+                now = float(line[1:])
+            except ValueError:
+                raise ValueError(f"{where}: bad time frame {line!r}") from None
+            frames.append(now)
+            continue
+        if line.startswith("-"):
+            oid = _object_id(line[1:], where)
+            objects.setdefault(oid, AcmiObject(first_s=now)).removed_s = now
+            continue
+        head, *props = _split_props(line)
+        oid = _object_id(head, where)
+        if oid == 0:
+            for prop in props:
+                key, _, value = prop.partition("=")
+                if key == "Event":
+                    kind, *rest = value.split("|")
+                    events.append({"time_s": now, "type": kind,
+                                   "ids": [_object_id(x, where) for x in rest[:-1] if x],
+                                   "text": rest[-1] if rest else ""})
+                else:
+                    glob[key] = value
+            continue
+        obj = objects.setdefault(oid, AcmiObject(first_s=now))
+        for prop in props:
+            key, eq, value = prop.partition("=")
+            if not eq:
+                raise ValueError(f"{where}: property {prop!r} has no '='")
+            if key == "T":
+                obj.states.append((now, *_transform(value, raw_t.setdefault(
+                    oid, [None] * 6), where)))
+            else:
+                obj.props[key] = value
+    if len(header) < 2:
+        raise ValueError(f"ACMI {str(p)!r}: no 'FileType=' / 'FileVersion=' header "
+                         "(not a text ACMI file)")
+    ref_lon = float(glob.get("ReferenceLongitude", 0.0))
+    ref_lat = float(glob.get("ReferenceLatitude", 0.0))
+    for obj in objects.values():
+        obj.states = [(t, None if lon is None else lon + ref_lon,
+                       None if lat is None else lat + ref_lat, *rest)
+                      for t, lon, lat, *rest in obj.states]  # type: ignore[misc]
+    return {"header": header, "global": glob, "frames": frames, "events": events,
+            "objects": objects}
+
+
+def _object_id(text: str, where: str) -> int:
+    try:
+        return int(text.strip(), 16)
+    except ValueError:
+        raise ValueError(f"{where}: bad object id {text!r} (hexadecimal expected)") from None
+
+
+def _transform(value: str, last: list[float | None], where: str) -> tuple[float | None, ...]:
+    """``(lon, lat, alt, roll, pitch, yaw)`` of a ``T=`` value; ``last`` holds the previous
+    values (updated), which empty fields keep."""
+    fields = value.split("|")
+    names = _T_FIELDS.get(len(fields))
+    if names is None:
+        raise ValueError(f"{where}: T={value!r} has {len(fields)} fields (3, 5, 6 or 9 "
+                         "expected)")
+    slots = ("lon", "lat", "alt", "roll", "pitch", "yaw")
+    for name, text in zip(names, fields, strict=True):
+        if name in slots and text.strip():
+            try:
+                last[slots.index(name)] = float(text)
+            except ValueError:
+                raise ValueError(f"{where}: T field {name} = {text!r} is not a number") \
+                    from None
+    return tuple(last)

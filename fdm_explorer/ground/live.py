@@ -1,0 +1,182 @@
+"""Episodes flown live for ground tools: sampling, pacing and the input poll.
+
+:class:`LiveStream` plugs into :func:`fdm_explorer.evaluation.runner.run_episodes` (``stream=``):
+the episodes are then flown one at a time and, after every agent step, the stream hands
+its sinks (the MAVLink vehicle, a Tacview recorder) a :class:`~fdm_explorer.ground.telemetry.
+Sample` every :data:`TICK_S` of simulated time of the cycle just flown, each at its
+wall-clock time:
+
+- ``speed`` = 1 (the default of the command line): real time; ``speed`` = X: X times
+  real time; ``speed`` = ``math.inf`` (``--speed max``): as fast as it goes.
+- The simulated clock of the stream (``boot_s``) runs on across episodes, with
+  :data:`EPISODE_GAP_S` between them, so a ground station never sees time go backwards.
+- While it waits for the wall clock the stream polls its ``poller`` (the MAVLink
+  vehicle's input); at ``--speed max`` it polls once per agent step without waiting.
+
+The cycle is computed first and then shown: the action of a step is chosen at the
+wall-clock time of the step's start, from what the policy (or an offboard peer) knew
+then, and the samples of the cycle follow at their times.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from fdm_explorer.config import Scenario
+from fdm_explorer.ground.telemetry import EpisodeSampler, SampleSink
+
+#: Simulated time between two samples handed to the sinks [s] (20 Hz, the fastest
+#: telemetry rate; every sink decimates to its own rates).
+TICK_S = 0.05
+#: Simulated time between the end of an episode and the start of the next [s].
+EPISODE_GAP_S = 1.0
+#: Longest single wait [s] between two polls of the input while pacing.
+POLL_EVERY_S = 0.02
+
+
+def check_speed(text: str | float, flag: str = "--speed") -> float:
+    """``--speed``: a positive finite number (times real time) or ``max`` (``math.inf``);
+    one-line ``ValueError`` otherwise."""
+    if isinstance(text, str) and text.strip().lower() == "max":
+        return math.inf
+    if isinstance(text, float) and math.isinf(text) and text > 0:
+        return math.inf
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and 1e-3 <= value <= 1e6):
+        raise ValueError(f"{flag} {text!r} must be a number of times real time in "
+                         "[0.001, 1e6] or 'max' (as fast as it goes)")
+    return value
+
+
+class Pacer:
+    """Maps the simulated clock onto the wall clock at ``speed`` times real time."""
+
+    def __init__(self, speed: float, poller: Callable[[float], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.clock = clock
+        self.poller = poller
+        self._speed = check_speed(speed)
+        self._anchor_wall = clock()
+        self._anchor_sim = 0.0
+        self.now_s = 0.0  # the simulated time shown last
+
+    @property
+    def speed(self) -> float:
+        return self._speed
+
+    @speed.setter
+    def speed(self, value: float) -> None:
+        """Change the pace from the current simulated time on (no jump)."""
+        self._speed = check_speed(value)
+        self._anchor_wall = self.clock()
+        self._anchor_sim = self.now_s
+
+    def restart(self, sim_s: float) -> None:
+        """Simulated time ``sim_s`` is now (the run starts: set-up time is not made up)."""
+        self._anchor_wall = self.clock()
+        self._anchor_sim = self.now_s = sim_s
+
+    def wall_at(self, sim_s: float) -> float:
+        return self._anchor_wall + (sim_s - self._anchor_sim) / self._speed
+
+    def wait_until(self, sim_s: float) -> None:
+        """Return at the wall-clock time of simulated time ``sim_s``, polling meanwhile
+        (at once at ``speed = inf``, after one poll)."""
+        if math.isinf(self._speed):
+            self.now_s = max(self.now_s, sim_s)
+            return
+        while True:
+            left = self.wall_at(sim_s) - self.clock()
+            if left <= 0.0:  # on time or late: the input is read all the same
+                self.poll()
+                break
+            if self.poller is not None:
+                self.poller(min(left, POLL_EVERY_S))
+            else:
+                time.sleep(min(left, POLL_EVERY_S))
+            if math.isinf(self._speed):  # changed while waiting
+                break
+        self.now_s = max(self.now_s, sim_s)
+
+    def poll(self) -> None:
+        if self.poller is not None:
+            self.poller(0.0)
+
+
+class LiveStream:
+    """The hooks :func:`~fdm_explorer.evaluation.runner.run_episodes` calls for a live run.
+
+    ``sinks`` receive the samples; ``poller(timeout_s)`` is called while waiting (the
+    vehicle's input); ``what`` names what flies, for the sinks' episode messages.
+    """
+
+    def __init__(self, scenario: Scenario, sinks: Sequence[SampleSink], *,
+                 speed: float = 1.0, poller: Callable[[float], None] | None = None,
+                 what: str = "") -> None:
+        self.scenario = scenario
+        self.sinks = list(sinks)
+        self.pacer = Pacer(speed, poller)
+        self.sampler = EpisodeSampler(scenario.origin)
+        self.what = what
+        self.sim: Any = None
+        self.episode = -1
+        self.boot_s = 0.0         # simulated time of the stream's clock (all episodes)
+        self._episode_boot_s = 0.0
+        self._next_tick_s = 0.0   # episode time of the next sample
+
+    # the hooks of run_episodes -------------------------------------------------------
+
+    def begin_episode(self, sim: Any, episode: int) -> None:
+        """Episode ``episode`` was just reset in ``sim`` (one aircraft)."""
+        if self.episode >= 0:  # the gap after the last episode
+            self.boot_s += EPISODE_GAP_S
+            self.pacer.wait_until(self.boot_s)
+        else:  # the first: the clock starts now, whatever the set-up took
+            self.pacer.restart(self.boot_s)
+        self.sim = sim
+        self.episode = episode
+        self._episode_boot_s = self.boot_s
+        self.sampler.boot_offset_s = self.boot_s
+        self.sampler.start(sim, episode)
+        for sink in self.sinks:
+            sink.begin_episode(episode, self.scenario, self.what)
+        self._next_tick_s = 0.0
+        self._emit_until(0.0)
+        self.pacer.poll()  # input read now (after the sinks' start) counts for the first step
+
+    def after_step(self, sim: Any) -> None:
+        """``sim`` has stepped once: show the cycle just flown."""
+        self.sampler.advance(sim)
+        self._emit_until(self.sampler.time_s)
+        if math.isinf(self.pacer.speed):
+            self.pacer.poll()
+
+    def end_episode(self, metrics: dict[str, Any]) -> None:
+        for sink in self.sinks:
+            sink.end_episode(self.episode, metrics)
+
+    # -------------------------------------------------------------------------------
+
+    def _emit_until(self, end_s: float) -> None:
+        """Samples at every tick up to episode time ``end_s`` (and at ``end_s`` itself
+        when it falls between ticks: the last state of an episode is always shown)."""
+        times = []
+        while self._next_tick_s <= end_s + 1e-9:
+            times.append(self._next_tick_s)
+            k = round(self._next_tick_s / TICK_S) + 1
+            self._next_tick_s = k * TICK_S
+        if not times or times[-1] < end_s - 1e-9:
+            times.append(end_s)
+        for t in times:
+            boot = self._episode_boot_s + t
+            self.pacer.wait_until(boot)
+            self.boot_s = boot
+            s = self.sampler.at(t)
+            for sink in self.sinks:
+                sink.sample(s)

@@ -1,0 +1,259 @@
+"""Trained agents: load a stable-baselines3 SAC model file, checked, and fly it as a policy.
+
+:func:`load_agent` reads a ``SAC.save`` zip (what ``fdm-explorer train`` writes:
+``best_model.zip``, ``final_model.zip``, ``checkpoints/step-<T>/model.zip``) on the CPU
+and refuses, with one line naming the file and the problem, anything that is not one: a
+missing path, a directory, an empty, truncated or damaged zip, a zip that is not an SB3
+model, an SB3 model of another algorithm, and a SAC model whose spaces do not fit the
+environment (observation ``Box`` of shape (12,), action ``Box(-1, 1, (3,))``).
+
+:class:`AgentPolicy` flies the loaded model with the action contract of the baselines
+(:class:`fdm_explorer.policies.baselines.Policy`): a batch of observations ``(n, 12)`` in one
+forward pass of the actor, deterministic (the mean action squashed into [-1, 1]).
+
+:func:`shipped_agent_path` finds the agents shipped in ``data/agents/``.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import struct
+import warnings
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3 import SAC
+from stable_baselines3.common.save_util import json_to_data
+from stable_baselines3.sac.policies import SACPolicy
+
+import fdm_explorer
+from fdm_explorer.config import DYNAMICS, LEVELS
+from fdm_explorer.sim.task import OBS_SIZES
+
+#: Size of the action (lateral, tangential, normal fractions).
+ACTION_SIZE = 3
+#: Members every ``SAC.save`` zip holds: the class parameters (JSON) and the policy weights.
+MODEL_MEMBERS = ("data", "policy.pth")
+#: Where the shipped agents live (``sac-<dynamics>-level<L>.zip``).
+def _agents_dir() -> Path:
+    """The checkout's ``data/agents/``, else the copy a non-editable install carries."""
+    here = Path(fdm_explorer.__file__).resolve().parent
+    dirs = [here.parent / "data" / "agents", here / "data" / "agents"]
+    return next((d for d in dirs if d.is_dir()), dirs[0])
+
+
+#: Where the shipped agents are.
+AGENTS_DIR = _agents_dir()
+#: Errors SB3's loader raises for a damaged file (torch's readers of a ``.pth`` member, the
+#: zip reader, missing keys of the saved data); anything else is a bug and surfaces.
+_LOAD_ERRORS = (RuntimeError, ValueError, KeyError, EOFError, struct.error,
+                pickle.UnpicklingError, zipfile.BadZipFile)
+
+
+def _first_member(path: Path) -> str | None:
+    """Name of the zip's first local file header (at offset 0), or None."""
+    with path.open("rb") as f:
+        head = f.read(30)
+        if len(head) < 30 or head[:4] != b"PK\x03\x04":
+            return None
+        (name_len,) = struct.unpack("<H", head[26:28])
+        return f.read(name_len).decode("utf-8", "replace")
+
+
+def _error_text(exc: BaseException, limit: int = 100) -> str:
+    """``Type: message`` of an exception, on one line, at most ``limit`` characters of it."""
+    kind = type(exc)
+    label = kind.__name__ if kind.__module__ == "builtins" else f"{kind.__module__}.{kind.__name__}"
+    text = " ".join(str(exc).split())
+    return f"{label}: {text[:limit]}{'...' if len(text) > limit else ''}"
+
+
+def _space_text(space: Any) -> str:
+    if isinstance(space, spaces.Box):
+        lo, hi = np.unique(space.low), np.unique(space.high)
+        bounds = (f"{lo[0]:g}, {hi[0]:g}, " if len(lo) == 1 and len(hi) == 1 else "")
+        return f"Box({bounds}{space.shape}, {space.dtype})"
+    return repr(space)
+
+
+def _read_data(path: Path) -> dict[str, Any]:
+    """The checked ``data`` member of a model zip (SB3's class parameters)."""
+    name = str(path)
+    if not path.exists():
+        raise ValueError(f"model file {name!r} does not exist")
+    if path.is_dir():
+        raise ValueError(f"model file {name!r} is a directory: give the .zip file "
+                         "(e.g. RUN_DIR/best_model.zip)")
+    try:
+        size = path.stat().st_size
+        is_zip = zipfile.is_zipfile(path)
+        first = _first_member(path)
+    except OSError as exc:
+        raise ValueError(f"model file {name!r} cannot be read ({exc.strerror or exc})") from None
+    if size == 0:
+        raise ValueError(f"model file {name!r} is empty (0 bytes)")
+    if not is_zip:
+        what = ("a truncated or damaged zip (no central directory)" if first is not None
+                else "not a zip file")
+        raise ValueError(f"model file {name!r} is {what}: a model is the .zip written by "
+                         "stable-baselines3's SAC.save")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = archive.namelist()
+            bad = archive.testzip()
+            raw = archive.read("data") if "data" in names and bad is None else None
+    except (zipfile.BadZipFile, EOFError, OSError, NotImplementedError) as exc:
+        raise ValueError(f"model file {name!r} is a damaged zip ({exc})") from None
+    if bad is not None:
+        raise ValueError(f"model file {name!r} is a damaged zip (member {bad!r} fails its "
+                         "CRC check)")
+    missing = [m for m in MODEL_MEMBERS if m not in names]
+    if missing:
+        if first is not None and first not in names:
+            raise ValueError(f"model file {name!r} is a truncated or damaged zip (its first "
+                             f"member {first!r} is not in its directory)")
+        raise ValueError(f"model file {name!r} is not a stable-baselines3 model (no "
+                         f"{' or '.join(repr(m) for m in missing)} member; it holds "
+                         f"{', '.join(names[:5]) or 'nothing'}{', ...' if len(names) > 5 else ''})")
+    assert raw is not None
+    with warnings.catch_warnings():  # SB3 warns of objects it cannot unpickle: checked below
+        warnings.simplefilter("ignore")
+        try:
+            text = raw.decode("utf-8")
+            if not isinstance(json.loads(text), dict):
+                raise ValueError("not a JSON object")
+            data = json_to_data(text)
+        except (ValueError, pickle.UnpicklingError, EOFError, ImportError) as exc:
+            raise ValueError(f"model file {name!r} is damaged: its 'data' member is not "
+                             f"stable-baselines3's JSON ({_error_text(exc)})") from None
+    policy_class = data.get("policy_class")
+    if not (isinstance(policy_class, type) and issubclass(policy_class, SACPolicy)):
+        what = (f"{policy_class.__module__}.{policy_class.__name__}"
+                if isinstance(policy_class, type) else "none that can be read")
+        raise ValueError(f"model file {name!r} is not a SAC model (its policy class is {what}; "
+                         "expected a stable_baselines3 SACPolicy)")
+    for key in ("observation_space", "action_space"):
+        if not isinstance(data.get(key), spaces.Space):
+            raise ValueError(f"model file {name!r} is damaged: its {key} cannot be read")
+    return data
+
+
+def _check_spaces(name: str, obs_space: spaces.Space, act_space: spaces.Space) -> None:
+    """The model's spaces against the environment's contract. Only the observation's shape
+    and dtype must match: its bounds depend on the target speed and the aircraft's v_max,
+    and a model may fly another target model or aircraft than it was trained on."""
+    want_act = spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32)
+    shapes = {(size,) for size in OBS_SIZES.values()}
+    if not (isinstance(obs_space, spaces.Box) and obs_space.shape in shapes
+            and obs_space.dtype == np.float32):
+        want = " or ".join(f"Box(({size},), float32) ({layout!r})"
+                           for layout, size in OBS_SIZES.items())
+        raise ValueError(f"model file {name!r} does not fit the environment: observation "
+                         f"space expected {want}, got {_space_text(obs_space)}")
+    if act_space != want_act:
+        raise ValueError(f"model file {name!r} does not fit the environment: action space "
+                         f"expected {_space_text(want_act)}, got {_space_text(act_space)}")
+
+
+def load_agent(path: str | Path) -> SAC:
+    """Load a SAC model file (``SAC.save`` zip) on the CPU, checked.
+
+    The model's observation space must be a float32 ``Box`` of shape (12,) or (19,) (the
+    ``paper`` or ``aircraft`` observation of :mod:`fdm_explorer.sim.task`; its bounds
+    may differ from the env's, e.g. for another target speed or aircraft) and its action
+    space exactly ``Box(-1, 1, (3,), float32)``: the same for every scenario and back end.
+    Every problem with the file is a one-line ``ValueError`` naming it.
+    """
+    p = Path(path)
+    data = _read_data(p)
+    _check_spaces(str(p), data["observation_space"], data["action_space"])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # SB3's notes on unpicklable schedules
+            model = SAC.load(p, device="cpu")
+    except _LOAD_ERRORS as exc:
+        raise ValueError(f"model file {str(p)!r} is damaged: stable-baselines3 cannot load "
+                         f"it ({_error_text(exc)})") from None
+    return model
+
+
+class AgentPolicy:
+    """A loaded SAC model as a :class:`~fdm_explorer.policies.baselines.Policy`: deterministic
+    actions for a batch of observations in one forward pass."""
+
+    def __init__(self, model: SAC, name: str = "sac") -> None:
+        self.model = model
+        self.name = name
+        #: observation size the model was trained on (12: ``paper``, 19: ``aircraft``)
+        self.obs_size = int(model.observation_space.shape[0])
+        model.policy.set_training_mode(False)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """``(n, obs_size)`` observations -> ``(n, 3)`` float32 actions in [-1, 1] (a
+        ``(obs_size,)`` observation gives a ``(3,)`` action)."""
+        o = np.asarray(obs, dtype=np.float32)
+        single = o.ndim == 1
+        batch = o.reshape(1, -1) if single else o
+        if batch.ndim != 2 or batch.shape[1] != self.obs_size:
+            raise ValueError(f"observations must have shape (n, {self.obs_size}) or "
+                             f"({self.obs_size},), got {o.shape}")
+        with torch.no_grad():
+            a = self.model.policy.actor(torch.as_tensor(batch), deterministic=True)
+        out = np.clip(a.numpy().astype(np.float32, copy=False), -1.0, 1.0)
+        return out[0] if single else out
+
+    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """stable-baselines3 signature (always deterministic)."""
+        return self.act(obs), None
+
+
+#: The task settings of a training run that say where its agent flies (``TrainConfig``
+#: names; ``cycle_s`` is the CLI's ``--tau``).
+TASK_KEYS = ("dynamics", "scenario", "level", "target", "boundary", "aircraft", "cycle_s")
+
+
+def trained_task(path: str | Path) -> tuple[dict[str, Any], Path] | None:
+    """The task the model file ``path`` was trained on and the file that says so, or None.
+
+    Read from beside the model, without loading it: a shipped agent's report
+    ``<stem>.json`` (its ``config``), else the run directory's ``config.toml`` (the
+    model's folder, or the run of a ``checkpoints/step-<T>/model.zip``). Only the
+    :data:`TASK_KEYS` that are set are returned (a ``None`` target is the scenario's).
+    """
+    import tomllib
+
+    model = Path(path)
+    report = model.with_suffix(".json")
+    candidates: list[tuple[Path, Any]] = [(report, lambda t: json.loads(t).get("config"))]
+    for run in (model.parent, model.parent.parent.parent):
+        candidates.append((run / "config.toml", tomllib.loads))
+    for where, parse in candidates:
+        try:
+            table = parse(where.read_text())
+        except (OSError, ValueError, AttributeError):
+            continue
+        if isinstance(table, dict) and table.get("scenario"):
+            return {k: table[k] for k in TASK_KEYS if table.get(k) is not None}, where
+    return None
+
+
+def shipped_agent_path(dynamics: str = "kinematic", level: int = 3) -> Path:
+    """Path of the shipped agent ``data/agents/sac-<dynamics>-level<level>.zip``; a
+    one-line ``ValueError`` listing the shipped agents if it is not there."""
+    if dynamics not in DYNAMICS:
+        raise ValueError(f"unknown dynamics {dynamics!r} (available: {', '.join(DYNAMICS)})")
+    if str(level) not in LEVELS:
+        raise ValueError(f"level {level!r} is not one of {', '.join(LEVELS)}")
+    path = AGENTS_DIR / f"sac-{dynamics}-level{level}.zip"
+    if not path.is_file():
+        have = sorted(p.name for p in AGENTS_DIR.glob("*.zip")) if AGENTS_DIR.is_dir() else []
+        raise ValueError(f"no shipped agent {path.name} in {AGENTS_DIR} (shipped: "
+                         f"{', '.join(have) or 'none'})")
+    return path
+

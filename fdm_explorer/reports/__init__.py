@@ -1,0 +1,2 @@
+"""Tables, figures and plots drawn from evaluation results (``plots``, ``figures``).
+"""
