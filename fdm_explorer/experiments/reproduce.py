@@ -748,20 +748,13 @@ def report_markdown(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
-
-
 def write_results(results: dict[str, Any], report: str, out: Path) -> None:
     """``results.json`` (``results``) and ``report.md`` (``report``) into ``out``, each
     replaced atomically."""
-    for name, text in (("results.json", json.dumps(results, indent=1, default=_json_default)),
-                       ("report.md", report)):
-        tmp = out / f".{name}.tmp"
-        tmp.write_text(text + ("\n" if not text.endswith("\n") else ""))
-        os.replace(tmp, out / name)
+    from fdm_explorer.files import atomic_write_text, dumps
+
+    for name, text in (("results.json", dumps(results, indent=1)), ("report.md", report)):
+        atomic_write_text(out / name, text + ("\n" if not text.endswith("\n") else ""))
 
 
 def write_outputs(results: dict[str, Any], out: Path) -> None:

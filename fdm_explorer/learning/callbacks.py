@@ -16,13 +16,10 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from fdm_explorer.files import atomic_save_model, atomic_write_text, dumps, json_default
 from fdm_explorer.learning.train import (
     ROLLING_EPISODES,
     TrainConfig,
-    _atomic_save_model,
-    _atomic_write_text,
-    _dumps,
-    _json_default,
     _next_multiple,
     _read_best,
     _score,
@@ -85,7 +82,7 @@ class TrainingCallback(BaseCallback):
             m = info.get("episode_metrics")
             if m is None:
                 continue
-            self._fh.write(_dumps({"episode": self.episodes, "timesteps": t, **m}) + "\n")
+            self._fh.write(dumps({"episode": self.episodes, "timesteps": t, **m}) + "\n")
             self.episodes += 1
             self.window.append({k: m[k] for k in ("captured", "tracking_success",
                                                   "episode_return", "mean_reward", "steps",
@@ -162,9 +159,9 @@ class TrainingCallback(BaseCallback):
                  "train_wall_s": self.train_wall_s, "gradient_steps": int(self.model._n_updates),
                  **summary}
         self.history.append(entry)
-        _atomic_write_text(self.run_dir / "evaluations.json", json.dumps(
+        atomic_write_text(self.run_dir / "evaluations.json", json.dumps(
             {"seed": self.cfg.validation_seed, "episodes": self.cfg.eval_episodes,
-             "history": self.history}, indent=1, default=_json_default))
+             "history": self.history}, indent=1, default=json_default))
         for key in ("capture_rate", "tracking_success_rate", "mar", "bha_mean",
                     "mean_distance_m", "hold_ratio", "face_share"):
             self.logger.record(f"eval/{key}", summary[key])
@@ -174,8 +171,8 @@ class TrainingCallback(BaseCallback):
                                                "capture_rate", "mar", "hold_ratio",
                                                "mean_distance_m", "terminations")}
             self.best["select_on"] = sel
-            _atomic_save_model(self.model, self.run_dir / "best_model.zip")
-            _atomic_write_text(self.run_dir / "best_model.json", json.dumps(self.best))
+            atomic_save_model(self.model, self.run_dir / "best_model.zip")
+            atomic_write_text(self.run_dir / "best_model.json", json.dumps(self.best))
         self.logger.record("eval/best_tracking_success_rate", self.best["tracking_success_rate"])
         self.logger.dump(step=t)
         stop = self.cfg.stop_tracking
@@ -202,8 +199,8 @@ class TrainingCallback(BaseCallback):
                 and (not self._stop or self._out_of_time):
             self._evaluate(t)
         if not self.history or self.best is None:
-            _atomic_save_model(model, self.run_dir / "best_model.zip")
-        _atomic_save_model(model, self.run_dir / "final_model.zip")
+            atomic_save_model(model, self.run_dir / "best_model.zip")
+        atomic_save_model(model, self.run_dir / "final_model.zip")
         self._checkpoint(t)
 
     def close(self) -> None:

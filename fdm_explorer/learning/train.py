@@ -51,6 +51,12 @@ from typing import Any
 import numpy as np
 
 from fdm_explorer.config import BOUNDARY_RULES, DYNAMICS, LEVELS, TARGET_MODELS
+from fdm_explorer.files import (
+    atomic_write_bytes,
+    atomic_write_text,
+    dumps,
+    fsync_dir,
+)
 
 #: Training episodes are drawn from this + seed (never a seed ``evaluate`` accepts).
 TRAIN_SEED_OFFSET = 2**32
@@ -328,59 +334,7 @@ def write_config(cfg: TrainConfig, path: Path, note: str | None = None) -> None:
         text += "# unset (the scenario's value / derived): " + ", ".join(unset) + "\n"
     if note:
         text += f"# {note}\n"
-    _atomic_write_text(path, text)
-
-
-# --------------------------------------------------------------------------- file helpers
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``path`` so that a crash leaves either the old or the new content."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    _atomic_write_bytes(path, text.encode())
-
-
-def _atomic_save_model(model: Any, path: Path) -> None:
-    tmp = path.with_name(f".{path.stem}.tmp.zip")
-    model.save(tmp)
-    with tmp.open("rb") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
-
-
-def _dumps(obj: Any) -> str:
-    return json.dumps(obj, default=_json_default)
+    atomic_write_text(path, text)
 
 
 # --------------------------------------------------------------------------- checkpoints
@@ -426,11 +380,11 @@ def write_checkpoint(run_dir: Path, model: Any, env: Any, state: dict[str, Any])
     for name in ("model.zip", "replay_buffer.pkl", "rng.pkl"):
         with (work / name).open("rb") as fh:
             os.fsync(fh.fileno())
-    _atomic_write_text(work / "state.json", _dumps({**state, "timesteps": step}))
+    atomic_write_text(work / "state.json", dumps({**state, "timesteps": step}))
     shutil.rmtree(final, ignore_errors=True)
     os.replace(work, final)
-    _fsync_dir(root)
-    _atomic_write_text(root / "latest", final.name + "\n")
+    fsync_dir(root)
+    atomic_write_text(root / "latest", final.name + "\n")
     done = sorted(p for p in root.glob("step-*") if p.is_dir())
     for old in done[:-KEEP_CHECKPOINTS]:
         shutil.rmtree(old, ignore_errors=True)
@@ -620,7 +574,7 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
     run_dir.mkdir(parents=True, exist_ok=True)
     write_config(cfg, run_dir / "config.toml",
                  note=f"init_model sha256: {init['sha256']}" if init else None)
-    _atomic_write_text(run_dir / "run.json", json.dumps({
+    atomic_write_text(run_dir / "run.json", json.dumps({
         "command": command or [], "versions": _versions(),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         **({"init_model": init} if init else {})}, indent=2))
@@ -694,7 +648,7 @@ def _truncate_lines(path: Path, keep: int) -> None:
     lines = data.split(b"\n")
     kept = b"".join(line + b"\n" for line in lines[:keep])
     if kept != data:
-        _atomic_write_bytes(path, kept)
+        atomic_write_bytes(path, kept)
 
 
 def _torch_default_threads() -> int:
@@ -739,7 +693,7 @@ def _record_result(run_dir: Path, summary: dict[str, Any]) -> None:
         run = {}
     run["result"] = {k: summary[k] for k in ("timesteps", "episodes", "gradient_steps",
                                              "train_wall_s", "eval_wall_s")}
-    _atomic_write_text(path, json.dumps(run, indent=2))
+    atomic_write_text(path, json.dumps(run, indent=2))
 
 
 def _next_multiple(t: int, every: int) -> int:
