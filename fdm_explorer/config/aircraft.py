@@ -114,96 +114,25 @@ class KinematicEnvelope:
                    and k not in PROTECTION_KEYS and k != "altitude_m"]
         if missing:
             raise ValueError(f"{where} kinematic: missing key {missing[0]!r}")
-
-        def numbers(key: str, value: Any, length: int | None = None) -> tuple[float, ...]:
-            ok = isinstance(value, list) and all(
-                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-                for x in value)
-            if not ok or not value or (length is not None and len(value) != length):
-                size = f"{length} " if length is not None else ""
-                raise ValueError(f"{where} kinematic.{key} must be a list of {size}finite "
-                                 f"numbers, got {value!r}")
-            return tuple(float(x) for x in value)
-
         lag = table["response_lag_s"]
         if isinstance(lag, bool) or not isinstance(lag, (int, float)) or not 0 <= lag <= 10:
             raise ValueError(f"{where} kinematic.response_lag_s = {lag!r} must be a number "
                              "in [0, 10] s")
-        speeds = numbers("speed_mps", table["speed_mps"])
-        loads = numbers("load_g", table["load_g"])
+        speeds = _numbers(where, "speed_mps", table["speed_mps"])
+        loads = _numbers(where, "load_g", table["load_g"])
         for key, grid in (("speed_mps", speeds), ("load_g", loads)):
-            if any(b <= a for a, b in zip(grid, grid[1:], strict=False)):
-                raise ValueError(f"{where} kinematic.{key} must increase strictly, got "
-                                 f"{list(grid)}")
-        def one_altitude(at: str, n_max_row: Any, f_max: Any, f_min: Any) -> tuple:
-            """n_max(v) and the two [speed][load] tables at one altitude (``at``: the index
-            the keys are named with, "" without altitudes)."""
-            n_max = numbers(f"n_max_g{at}", n_max_row, len(speeds))
-            tables = []
-            for key, rows in (("f_tan_max_mps2", f_max), ("f_tan_min_mps2", f_min)):
-                if not isinstance(rows, list) or len(rows) != len(speeds):
-                    raise ValueError(f"{where} kinematic.{key}{at} must have one row per speed "
-                                     f"({len(speeds)}), got {rows!r}")
-                tables.append(tuple(numbers(f"{key}{at}[{i}]", r, len(loads))
-                                    for i, r in enumerate(rows)))
-            if any(lo > hi for rlo, rhi in zip(tables[1], tables[0], strict=True)
-                   for lo, hi in zip(rlo, rhi, strict=True)):
-                raise ValueError(f"{where} kinematic: f_tan_min_mps2{at} must be <= "
-                                 f"f_tan_max_mps2{at}")
-            return n_max, tables[0], tables[1]
-
-        roll = {k: table[k] for k in ROLL_PULL_KEYS if k in table}
-        if roll and len(roll) < len(ROLL_PULL_KEYS):
-            absent = next(k for k in ROLL_PULL_KEYS if k not in table)
-            raise ValueError(f"{where} kinematic: missing key {absent!r} (roll before pull "
-                             f"needs all of {', '.join(ROLL_PULL_KEYS)})")
-        alts = None
-        if table.get("altitude_m") is not None:
-            alts = numbers("altitude_m", table["altitude_m"])
-            if any(b <= a for a, b in zip(alts, alts[1:], strict=False)):
-                raise ValueError(f"{where} kinematic.altitude_m must increase strictly, got "
-                                 f"{list(alts)}")
-            if not all(k in table for k in ROLL_PULL_KEYS):
-                raise ValueError(f"{where} kinematic.altitude_m needs the roll-before-pull "
-                                 f"keys ({', '.join(ROLL_PULL_KEYS)})")
-            for key in ("n_max_g", "f_tan_max_mps2", "f_tan_min_mps2"):
-                got = table[key]
-                if not isinstance(got, list) or len(got) != len(alts):
-                    size = f"{len(got)}" if isinstance(got, list) else repr(got)
-                    raise ValueError(f"{where} kinematic.{key} must have one table per "
-                                     f"altitude ({len(alts)}) with altitude_m, got {size}")
-            per = [one_altitude(f"[{a}]", table["n_max_g"][a], table["f_tan_max_mps2"][a],
-                                table["f_tan_min_mps2"][a]) for a in range(len(alts))]
-            n_max, f_max, f_min = (tuple(p[i] for p in per) for i in range(3))
-        else:
-            n_max, f_max, f_min = one_altitude("", table["n_max_g"], table["f_tan_max_mps2"],
-                                               table["f_tan_min_mps2"])
-        for key, value in roll.items():
-            lo, hi = ROLL_PULL_KEYS[key]
-            if (isinstance(value, bool) or not isinstance(value, (int, float))
-                    or not lo <= value <= hi):
-                raise ValueError(f"{where} kinematic.{key} = {value!r} must be a number in "
-                                 f"[{lo:g}, {hi:g}]")
+            _increasing(where, key, grid)
+        roll = _group(where, table, ROLL_PULL_KEYS, "roll before pull")
+        alts, (n_max, f_max, f_min) = _envelope_tables(where, table, speeds, loads)
         if roll and roll["roll_rate_at_n_max_dps"] > roll["roll_rate_dps"]:
             raise ValueError(f"{where} kinematic.roll_rate_at_n_max_dps must be <= "
                              "roll_rate_dps")
-        prot = {k: table[k] for k in PROTECTION_KEYS if k in table}
-        if prot and len(prot) < len(PROTECTION_KEYS):
-            absent = next(k for k in PROTECTION_KEYS if k not in table)
-            raise ValueError(f"{where} kinematic: missing key {absent!r} (the energy "
-                             f"protection needs all of {', '.join(PROTECTION_KEYS)})")
+        prot = _group(where, table, PROTECTION_KEYS, "the energy protection")
         if prot and not roll:
             raise ValueError(f"{where} kinematic: the energy protection needs the "
                              f"roll-before-pull keys ({', '.join(ROLL_PULL_KEYS)})")
-        for key, value in prot.items():
-            lo, hi = PROTECTION_KEYS[key]
-            if (isinstance(value, bool) or not isinstance(value, (int, float))
-                    or not lo <= value <= hi):
-                raise ValueError(f"{where} kinematic.{key} = {value!r} must be a number in "
-                                 f"[{lo:g}, {hi:g}]")
-        return cls(float(lag), speeds, loads, n_max, f_max, f_min,
-                   **{k: float(v) for k, v in roll.items()}, altitude_m=alts,
-                   **{k: float(v) for k, v in prot.items()})
+        return cls(float(lag), speeds, loads, n_max, f_max, f_min, **roll, altitude_m=alts,
+                   **prot)
 
 
 #: The energy-protection keys of a ``[kinematic]`` table (:class:`KinematicEnvelope`; the
@@ -298,3 +227,83 @@ def load_aircraft(name_or_path: str | Path) -> AircraftProfile:
     table = read_toml(path, "aircraft profile")
     table.setdefault("name", path.stem)
     return build(AircraftProfile, table, f"aircraft '{path.stem}':")
+
+
+# ----------------------------------------------------------- the [kinematic] table's parts
+
+
+def _numbers(where: str, key: str, value: Any, length: int | None = None) -> tuple[float, ...]:
+    """``value`` as a non-empty list of finite numbers (of ``length`` when given)."""
+    ok = isinstance(value, list) and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+        for x in value)
+    if not ok or not value or (length is not None and len(value) != length):
+        size = f"{length} " if length is not None else ""
+        raise ValueError(f"{where} kinematic.{key} must be a list of {size}finite "
+                         f"numbers, got {value!r}")
+    return tuple(float(x) for x in value)
+
+
+def _increasing(where: str, key: str, grid: tuple[float, ...]) -> None:
+    if any(b <= a for a, b in zip(grid, grid[1:], strict=False)):
+        raise ValueError(f"{where} kinematic.{key} must increase strictly, got {list(grid)}")
+
+
+def _one_altitude(where: str, at: str, speeds: tuple[float, ...], loads: tuple[float, ...],
+                  n_max_row: Any, f_max: Any, f_min: Any) -> tuple:
+    """n_max(v) and the two [speed][load] tables at one altitude (``at``: the index the
+    keys are named with, "" without altitudes)."""
+    n_max = _numbers(where, f"n_max_g{at}", n_max_row, len(speeds))
+    tables = []
+    for key, rows in (("f_tan_max_mps2", f_max), ("f_tan_min_mps2", f_min)):
+        if not isinstance(rows, list) or len(rows) != len(speeds):
+            raise ValueError(f"{where} kinematic.{key}{at} must have one row per speed "
+                             f"({len(speeds)}), got {rows!r}")
+        tables.append(tuple(_numbers(where, f"{key}{at}[{i}]", r, len(loads))
+                            for i, r in enumerate(rows)))
+    if any(lo > hi for rlo, rhi in zip(tables[1], tables[0], strict=True)
+           for lo, hi in zip(rlo, rhi, strict=True)):
+        raise ValueError(f"{where} kinematic: f_tan_min_mps2{at} must be <= "
+                         f"f_tan_max_mps2{at}")
+    return n_max, tables[0], tables[1]
+
+
+def _envelope_tables(where: str, table: Mapping[str, Any], speeds: tuple[float, ...],
+                     loads: tuple[float, ...]) -> tuple[tuple[float, ...] | None, tuple]:
+    """``(altitudes or None, (n_max, f_tan_max, f_tan_min))``: one set of tables, or one
+    per altitude of ``altitude_m`` (which needs the roll-before-pull keys)."""
+    if table.get("altitude_m") is None:
+        return None, _one_altitude(where, "", speeds, loads, table["n_max_g"],
+                                   table["f_tan_max_mps2"], table["f_tan_min_mps2"])
+    alts = _numbers(where, "altitude_m", table["altitude_m"])
+    _increasing(where, "altitude_m", alts)
+    if not all(k in table for k in ROLL_PULL_KEYS):
+        raise ValueError(f"{where} kinematic.altitude_m needs the roll-before-pull "
+                         f"keys ({', '.join(ROLL_PULL_KEYS)})")
+    for key in ("n_max_g", "f_tan_max_mps2", "f_tan_min_mps2"):
+        got = table[key]
+        if not isinstance(got, list) or len(got) != len(alts):
+            size = f"{len(got)}" if isinstance(got, list) else repr(got)
+            raise ValueError(f"{where} kinematic.{key} must have one table per "
+                             f"altitude ({len(alts)}) with altitude_m, got {size}")
+    per = [_one_altitude(where, f"[{a}]", speeds, loads, table["n_max_g"][a],
+                         table["f_tan_max_mps2"][a], table["f_tan_min_mps2"][a])
+           for a in range(len(alts))]
+    return alts, tuple(tuple(p[i] for p in per) for i in range(3))
+
+
+def _group(where: str, table: Mapping[str, Any], keys: Mapping[str, tuple[float, float]],
+           what: str) -> dict[str, float]:
+    """The optional keys of one feature (``keys``: name -> allowed [lo, hi]): all of them
+    (as floats) or none."""
+    got = {k: table[k] for k in keys if k in table}
+    if got and len(got) < len(keys):
+        absent = next(k for k in keys if k not in table)
+        raise ValueError(f"{where} kinematic: missing key {absent!r} ({what} needs all of "
+                         f"{', '.join(keys)})")
+    for key, value in got.items():
+        lo, hi = keys[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
+            raise ValueError(f"{where} kinematic.{key} = {value!r} must be a number in "
+                             f"[{lo:g}, {hi:g}]")
+    return {k: float(v) for k, v in got.items()}
