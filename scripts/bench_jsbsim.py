@@ -33,10 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from fdm_explorer.config import OriginConfig, load_aircraft  # noqa: E402
-from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics  # noqa: E402
+from fdm_explorer.config import OriginConfig, load_aircraft
+from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
 
 TAU_S = 0.4
 START_HEIGHT_M = 3000.0

@@ -21,16 +21,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from fdm_explorer.evaluation.runner import PolicySource, resolve, run_episodes  # noqa: E402
-from fdm_explorer.learning.vec_env import SB3VecEnv  # noqa: E402
+from fdm_explorer.evaluation.runner import PolicySource, resolve, run_episodes
+from fdm_explorer.learning.vec_env import SB3VecEnv
 
 
 def bench_evaluate(episodes: int, workers: int) -> tuple[float, list[dict]]:

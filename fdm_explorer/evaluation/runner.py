@@ -229,9 +229,9 @@ def _worker_main(conn: Connection, args: tuple[Any, ...]) -> None:
     try:
         policy = args[0]
         if isinstance(policy, PolicySource) and policy.model is not None:
-            import torch
+            from fdm_explorer.policies.agents import set_torch_threads
 
-            torch.set_num_threads(1)  # one process per core already
+            set_torch_threads(1)  # one process per core already
         conn.send(("ok", *_fly_range(*args)))
     except BaseException as exc:  # noqa: BLE001 (reported to the parent, one line)
         text = " ".join(str(exc).split())

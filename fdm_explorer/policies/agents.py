@@ -257,3 +257,11 @@ def shipped_agent_path(dynamics: str = "kinematic", level: int = 3) -> Path:
                          f"{', '.join(have) or 'none'})")
     return path
 
+
+
+def set_torch_threads(n: int) -> int:
+    """Let torch use ``n`` threads for a trained agent's forward passes (e.g. 1 in a worker
+    process, one per core already); returns the number it used before."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    return before

@@ -1,0 +1,158 @@
+"""The package's layout rules, checked on its source (no import of the package needed):
+no import cycle between modules, no private name crossing a module boundary, modules and
+functions of a readable size (the documented hot loops excepted), stable-baselines3 and
+torch only where learning lives, scripts importing the installed package."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PKG = ROOT / "fdm_explorer"
+MAX_MODULE_LINES = 500
+MAX_FUNCTION_LINES = 80
+#: Hot loops that stay one function, each with a comment in its docstring saying why.
+HOT_LOOPS = {"fdm_explorer.dynamics.autopilot.loop:FastLoop.fly": "stays one function",
+             "fdm_explorer.dynamics.envelope:roll_pull_rows": "One function on purpose"}
+#: Where stable-baselines3 and torch may be imported: learning, and loading a trained agent.
+SB3_PLACES = ("fdm_explorer.learning", "fdm_explorer.policies.agents")
+
+
+def module_name(path: Path) -> str:
+    parts = ("fdm_explorer", *path.relative_to(PKG).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {module_name(p): p for p in sorted(PKG.rglob("*.py"))}
+TREES = {name: ast.parse(p.read_text(), str(p)) for name, p in MODULES.items()}
+
+
+def imports(name: str) -> list[tuple[str, list[str], int]]:
+    """``(module, names, line)`` of every import of a package module in ``name`` (function
+    bodies included: a lazy import is still a dependency)."""
+    out = []
+    package = name if MODULES[name].name == "__init__.py" else name.rpartition(".")[0]
+    for node in ast.walk(TREES[name]):
+        if isinstance(node, ast.ImportFrom):
+            mod = node.module or ""
+            if node.level:
+                base = package.split(".")
+                mod = ".".join(base[:len(base) - node.level + 1] + ([mod] if mod else []))
+            if mod.startswith("fdm_explorer"):
+                names = [a.name for a in node.names]
+                # "from fdm_explorer.x import y" where y is a module: a dependency on x.y
+                subs = [f"{mod}.{n}" for n in names if f"{mod}.{n}" in MODULES]
+                out += [(s, [], node.lineno) for s in subs]
+                rest = [n for n in names if f"{mod}.{n}" not in MODULES]
+                if rest or not subs:
+                    out.append((mod, rest, node.lineno))
+        elif isinstance(node, ast.Import):
+            out += [(a.name, [], node.lineno) for a in node.names
+                    if a.name.startswith("fdm_explorer")]
+    return out
+
+
+def test_no_import_cycle():
+    graph = {name: {m for m, _, _ in imports(name) if m in MODULES and m != name
+                    and m != "fdm_explorer"} for name in MODULES}
+    # a package's __init__ importing its own submodules is how it exports them, not a cycle
+    for name in graph:
+        graph[name] = {m for m in graph[name] if not (MODULES[name].name == "__init__.py"
+                                                       and m.startswith(name + "."))}
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node: str) -> None:
+        state[node] = 1
+        stack.append(node)
+        for dep in sorted(graph[node]):
+            if state.get(dep) == 1:
+                cycle = stack[stack.index(dep):] + [dep]
+                pytest.fail("import cycle: " + " -> ".join(cycle))
+            if dep not in state:
+                visit(dep)
+        stack.pop()
+        state[node] = 2
+
+    for name in sorted(graph):
+        if name not in state:
+            visit(name)
+
+
+def test_no_private_name_crosses_a_module():
+    bad = []
+    for name, tree in TREES.items():
+        aliases = {}
+        for mod, names, line in imports(name):
+            bad += [f"{name}:{line} imports {mod}.{n}" for n in names
+                    if n.startswith("_") and not n.startswith("__")]
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("fdm_explorer"):
+                for a in node.names:
+                    if f"{node.module}.{a.name}" in MODULES:
+                        aliases[a.asname or a.name] = f"{node.module}.{a.name}"
+            elif isinstance(node, ast.Import):
+                for a in node.names:
+                    if a.name.startswith("fdm_explorer") and a.asname:
+                        aliases[a.asname] = a.name
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                    and node.value.id in aliases and node.attr.startswith("_")
+                    and not node.attr.startswith("__")):
+                bad.append(f"{name}:{node.lineno} uses {aliases[node.value.id]}.{node.attr}")
+    assert not bad, "private names across modules:\n" + "\n".join(bad)
+
+
+def test_modules_and_functions_stay_readable():
+    long_modules = [f"{name}: {p.read_text().count(chr(10))} lines" for name, p in MODULES.items()
+                    if p.read_text().count("\n") > MAX_MODULE_LINES]
+    long_functions = []
+    for name, tree in TREES.items():
+        def walk(node: ast.AST, prefix: str, name: str = name) -> None:
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, ast.ClassDef):
+                    walk(child, f"{prefix}{child.name}.")
+                elif isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    key = f"{name}:{prefix}{child.name}"
+                    size = child.end_lineno - child.lineno + 1
+                    if key in HOT_LOOPS:
+                        assert HOT_LOOPS[key] in (ast.get_docstring(child) or ""), \
+                            f"{key}: a hot loop says in its docstring why it stays whole"
+                    elif size > MAX_FUNCTION_LINES:
+                        long_functions.append(f"{key}: {size} lines")
+                    walk(child, f"{prefix}{child.name}.")
+        walk(tree, "")
+    assert not long_modules, f"modules over {MAX_MODULE_LINES} lines: {long_modules}"
+    assert not long_functions, f"functions over {MAX_FUNCTION_LINES} lines: {long_functions}"
+
+
+def test_hot_loops_exist():
+    """The exceptions name real functions (a rename must update them)."""
+    for key in HOT_LOOPS:
+        mod, _, qual = key.partition(":")
+        node = TREES[mod]
+        for part in qual.split("."):
+            node = next(n for n in ast.iter_child_nodes(node)
+                        if isinstance(n, (ast.ClassDef, ast.FunctionDef)) and n.name == part)
+
+
+def test_sb3_and_torch_only_where_learning_lives():
+    bad = []
+    for name, tree in TREES.items():
+        if name.startswith(SB3_PLACES):
+            continue
+        for node in ast.walk(tree):
+            mods = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                    [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            bad += [f"{name}:{node.lineno} imports {m}" for m in mods
+                    if m.split(".")[0] in ("stable_baselines3", "torch")]
+    assert not bad, "\n".join(bad)
+
+
+def test_scripts_import_the_installed_package():
+    bad = [p.name for p in sorted((ROOT / "scripts").glob("*.py"))
+           if "sys.path.insert" in p.read_text()]
+    assert not bad, f"scripts that edit sys.path: {bad}"
