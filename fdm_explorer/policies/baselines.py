@@ -16,7 +16,7 @@ followed from inside instead of through it; the aim's elevation is also limited 
 too close to a face to turn away later turns away at full rate (:meth:`_Base.escape`);
 and saturated turns keep their direction (lateral and normal scaled
 together). Under ``clip`` they aim at the target itself. These keep-inside rules are
-simple and leave many episodes ``out_of_bounds`` (see the README's comparison): the
+simple and leave many episodes ``out_of_bounds`` (docs/results.md, the comparison): the
 baselines are references, not a solution of the bounded task.
 
 - ``random``: the paper's reference, the authors' benchmark agent: each cycle a random

@@ -1,6 +1,6 @@
 """The figures of a training run directory (``fdm-explorer plot RUN_DIR``), as PNG.
 
-From what ``fdm-explorer train`` writes (see the README's run directory):
+From what ``fdm-explorer train`` writes (docs/training.md, the run directory):
 
 - ``mar.png``: the mean accumulated reward against training episodes, each point the mean
   of a block of :data:`~fdm_explorer.sim.metrics.MAR_BLOCK_EPISODES` (40) episodes' mean
