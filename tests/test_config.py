@@ -26,11 +26,12 @@ from fdm_explorer.config import (
     Scenario,
     TargetConfig,
     available_aircraft,
+    build_scenario,
     check_fits,
     load_aircraft,
     load_scenario,
 )
-from fdm_explorer.envs.explorer import ExplorerEnv, build_scenario
+from fdm_explorer.envs.explorer import ExplorerEnv
 from fdm_explorer.sim.engine import TrackingSim
 
 SHIPPED = Path(fdm_explorer.__file__).parent / "scenarios" / "explorer.toml"

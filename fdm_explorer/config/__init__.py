@@ -47,6 +47,7 @@ from fdm_explorer.config.constants import (
     OBSERVATIONS,
     TARGET_MODELS,
 )
+from fdm_explorer.config.resolve import DEFAULT_AIRCRAFT, build_scenario, resolve
 from fdm_explorer.config.scenario import (
     EpisodeConfig,
     MapConfig,
@@ -66,6 +67,9 @@ from fdm_explorer.config.schema import (
 )
 
 __all__ = [
+    "DEFAULT_AIRCRAFT",
+    "build_scenario",
+    "resolve",
     "AircraftProfile",
     "BOUNDARY_RULES",
     "BOUNDARY_SHAPINGS",

@@ -1,9 +1,10 @@
 """The Gymnasium environment ``fdm_explorer/Explorer-v0`` (one episode at a time).
 
 :class:`ExplorerEnv` translates between Gymnasium and the batched engine
-(:class:`~fdm_explorer.sim.engine.TrackingSim` with ``n = 1``); :func:`build_scenario` applies the
-keyword overrides (level, tau, target, boundary) that the env, the vector env and the
-command line share. Numbers quoted in the docstrings are the shipped scenario's
+(:class:`~fdm_explorer.sim.engine.TrackingSim` with ``n = 1``);
+:func:`fdm_explorer.config.build_scenario` applies the keyword overrides (level, tau,
+target, boundary) that the env, the vector env and the command line share. Numbers quoted
+in the docstrings are the shipped scenario's
 (``fdm_explorer/scenarios/explorer.toml``); another scenario brings its own.
 """
 
@@ -16,54 +17,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from fdm_explorer.config import DYNAMICS, Scenario, load_aircraft, load_scenario
+from fdm_explorer.config import DEFAULT_AIRCRAFT, DYNAMICS, Scenario, build_scenario, load_aircraft
 from fdm_explorer.dynamics.base import ResetNeeded
 from fdm_explorer.sim.engine import TrackingSim, check_option_keys
 
+
 #: Aircraft profile each back end flies unless ``aircraft=`` says otherwise.
-DEFAULT_AIRCRAFT = {"kinematic": None, "jsbsim": "f16"}  # None: the scenario's profile
-
-
-def build_scenario(scenario: str | Path | Scenario = "explorer", *, level: int | None = None,
-                   tau: float | None = None, target: str | None = None,
-                   boundary: str | None = None, dynamics: str = "kinematic") -> Scenario:
-    """Load a scenario and apply the keyword overrides shared by the env and the CLI.
-
-    ``None`` keeps the scenario's value. ``tau`` [s] overrides the level's cycle. The
-    map rule: ``boundary=None`` keeps the scenario's, except that for ``dynamics="jsbsim"``
-    a scenario saying ``clip`` flies ``terminate`` (a real aircraft cannot be clipped to
-    the map; the returned scenario says ``terminate``); an explicit ``boundary="clip"``
-    with ``"jsbsim"`` is a ``ValueError``. Every value is validated (one-line errors).
-    """
-    if dynamics not in DYNAMICS:
-        raise ValueError(f"unknown dynamics {dynamics!r} (available: {', '.join(DYNAMICS)})")
-    if boundary == "clip" and dynamics == "jsbsim":
-        raise ValueError("boundary 'clip' is not available with dynamics 'jsbsim' (a real "
-                         "aircraft cannot be clipped to the map): use 'terminate' or leave "
-                         "boundary unset")
-    if isinstance(scenario, Scenario):
-        sc = scenario
-    elif isinstance(scenario, (str, Path)):
-        sc = load_scenario(scenario)
-    else:
-        raise ValueError(f"scenario must be a name, a TOML path or a Scenario, got {scenario!r}")
-    episode: dict[str, Any] = {}
-    if level is not None:
-        episode["level"] = level
-    if tau is not None:
-        episode["tau_s"] = tau
-    changes: dict[str, Any] = {}
-    if episode:
-        changes["episode"] = episode
-    if target is not None:
-        changes["target"] = {"model": target}
-    if boundary is not None:
-        changes["map"] = {"boundary": boundary}
-    elif dynamics == "jsbsim" and sc.map.boundary == "clip":
-        changes["map"] = {"boundary": "terminate"}  # a real aircraft cannot be clipped
-    return sc.replace(**changes) if changes else sc
-
-
 class ExplorerEnv(gym.Env):
     """A UCAV tracks a moving target in the "Explorer" map.
 

@@ -60,9 +60,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from fdm_explorer.config import DYNAMICS, Scenario, load_aircraft
+from fdm_explorer.config import DEFAULT_AIRCRAFT, DYNAMICS, Scenario, build_scenario, load_aircraft
 from fdm_explorer.dynamics.base import ResetNeeded
-from fdm_explorer.envs.explorer import DEFAULT_AIRCRAFT, build_scenario
 from fdm_explorer.sim.engine import STATE_OPTIONS, TrackingSim, check_option_keys
 
 #: Most sub-environments per back end: ~1.3 kB each for the point mass (1.3 GB), one

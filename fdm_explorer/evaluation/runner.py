@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from fdm_explorer.config import AircraftProfile, Scenario, check_fits, load_aircraft
-from fdm_explorer.envs.explorer import DEFAULT_AIRCRAFT, build_scenario
+from fdm_explorer.config import AircraftProfile, Scenario
+from fdm_explorer.config.resolve import resolve
 from fdm_explorer.envs.parallel import MP_CONTEXT, WorkerError, sigint_ignored
 from fdm_explorer.policies.baselines import Policy, make_baseline
 from fdm_explorer.sim.engine import TrackingSim
@@ -111,19 +111,6 @@ class Trajectory:
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v) for k, v in self.__dict__.items() if isinstance(v, list)}
-
-
-def resolve(dynamics: str = "kinematic", level: int | None = None, target: str | None = None,
-            tau: float | None = None, aircraft: str | None = None,
-            scenario: str | Scenario = "explorer",
-            boundary: str | None = None) -> tuple[Scenario, AircraftProfile]:
-    """Scenario and aircraft profile exactly as the env would build them, checked to fit
-    together (:func:`~fdm_explorer.config.check_fits`); ``None`` keeps the scenario's."""
-    sc = build_scenario(scenario, level=level, tau=tau, target=target, boundary=boundary,
-                        dynamics=dynamics)
-    prof = load_aircraft(aircraft or DEFAULT_AIRCRAFT[dynamics] or sc.aircraft)
-    check_fits(sc, prof)
-    return sc, prof
 
 
 def initial_states(scenario: Scenario, profile: AircraftProfile, episodes: int,
@@ -348,7 +335,7 @@ def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None
     return the summary dict.
 
     ``level``, ``target``, ``tau`` and ``boundary`` of ``None`` keep the scenario's (see
-    :func:`~fdm_explorer.envs.explorer.build_scenario`). ``workers``: processes flying the episodes
+    :func:`~fdm_explorer.config.build_scenario`). ``workers``: processes flying the episodes
     (None: :func:`default_workers`; a ``policy`` object always flies in this process).
     The summary records what was flown: ``scenario``, ``dynamics``, ``aircraft``,
     ``level``, ``tau_s``, ``target``, ``boundary`` (the map rule actually used), ``seed``
