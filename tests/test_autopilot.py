@@ -398,3 +398,19 @@ def test_full_throttle_just_below_the_speed_floor_whatever_the_pi(ap, profile):
     ap.reset(floor - 1.0, 0.0)
     *_, thr, _ = ap.step(0.0, 1.0, 0.0, floor - 1.0)
     assert thr == 1.0
+
+
+def test_gain_ranges_come_from_the_one_schema(profile):
+    """A gain outside its interval is one line naming it, the interval and, for a bound in
+    n_f, the bound it resolves to; without n_f that bound is not checked."""
+    table = {**profile.autopilot, "nz_margin_g": 7.5}
+    with pytest.raises(ValueError, match=r"aircraft profile 'f16': autopilot gain "
+                       r"'nz_margin_g' = 7\.5 is out of range \[0, n_f - 1\] = \[0, 7\] for "
+                       r"n_f = 8") as err:
+        AutopilotGains.from_mapping(table, n_f=8.0)
+    assert "\n" not in str(err.value)
+    assert AutopilotGains.from_mapping(table).nz_margin_g == 7.5
+    with pytest.raises(ValueError, match=r"'aileron_max_at_nf' = 0 is out of range \(0, 1\]"):
+        AutopilotGains.from_mapping({**profile.autopilot, "aileron_max_at_nf": 0.0})
+    with pytest.raises(ValueError, match=r"'nz_kp_per_g' = '1\.0' must be a number"):
+        AutopilotGains.from_mapping({**profile.autopilot, "nz_kp_per_g": "1.0"})

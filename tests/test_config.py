@@ -424,3 +424,33 @@ def test_a_name_is_a_shipped_profile_or_a_toml_path(name):
     with pytest.raises(ValueError) as exc:
         load_aircraft(name)
     assert "available: f16, f16-twin, paper-ucav, or the path of a .toml file" in one_line(exc)
+
+
+def test_interval_fields_of_the_schema():
+    """schema.interval: open and closed ends, unbounded ends, symbolic bounds resolved from
+    the symbols given to check_value (unbounded without them)."""
+    import dataclasses
+
+    from fdm_explorer.config.schema import check_value, interval
+
+    @dataclasses.dataclass
+    class Gains:
+        a: float = interval("(0, 1]")
+        b: float = interval("[-1, n_f - 1)")
+        c: float = interval("(-inf, 0]")
+
+    meta = {f.name: f.metadata for f in dataclasses.fields(Gains)}
+    assert check_value(1, float, meta["a"], "a") == 1.0
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match=r"a = .* is out of range \(0, 1\]"):
+            check_value(bad, float, meta["a"], "a")
+    assert check_value(100.0, float, meta["b"], "b") == 100.0  # no n_f: the bound is open
+    with pytest.raises(ValueError, match=r"is out of range \[-1, n_f - 1\) = \[-1, 5\] for "
+                       r"n_f = 6"):
+        check_value(5.0, float, meta["b"], "b", {"n_f": 6.0})
+    assert check_value(4.9, float, meta["b"], "b", {"n_f": 6.0}) == 4.9
+    assert check_value(-1e300, float, meta["c"], "c") == -1e300
+    with pytest.raises(ValueError, match="must be finite"):
+        check_value(math.nan, float, meta["c"], "c")
+    with pytest.raises(ValueError, match="must start with"):
+        interval("0, 1")

@@ -31,8 +31,48 @@ def spec(lo: float | None = None, hi: float | None = None, *, lo_open: bool = Fa
     return field(default=default, metadata=meta)
 
 
+def interval(text: str, *, help: str | None = None, unit: str | None = None) -> Any:  # noqa: A002
+    """A float field whose allowed range is written as an interval, e.g. ``"(0, inf)"``,
+    ``"[0, n_f - 1]"`` (``(``/``)`` open, ``[``/``]`` closed; ``inf``/``-inf`` unbounded; a
+    bound may be a symbol ``name`` or ``name - c``/``name + c``, resolved from the
+    ``symbols`` that :func:`check_value` is given, unbounded without them). Required (no
+    default), as the autopilot's gains are."""
+    lo_s, hi_s = (t.strip() for t in text[1:-1].split(","))
+    if text[0] not in "([" or text[-1] not in ")]":
+        raise ValueError(f"interval {text!r} must start with ( or [ and end with ) or ]")
+
+    def bound(tok: str) -> float | str | None:
+        if tok in ("inf", "-inf"):
+            return None
+        try:
+            return float(tok)
+        except ValueError:
+            return tok  # a symbol, resolved at check time
+
+    meta = {"lo": bound(lo_s), "hi": bound(hi_s), "lo_open": text[0] == "(",
+            "hi_open": text[-1] == ")", "choices": None, "help": help, "unit": unit,
+            "interval": text}
+    return field(metadata=meta)
+
+
+def _resolve(bound: float | str | None, symbols: Mapping[str, float] | None) -> float | None:
+    """A bound of :func:`interval`: a number, None (unbounded) or a symbol expression."""
+    if not isinstance(bound, str):
+        return bound
+    name, _, rest = bound.partition(" ")
+    if symbols is None or name not in symbols:
+        return None
+    offset = 0.0
+    if rest:
+        op, _, num = rest.partition(" ")
+        offset = float(num) if op == "+" else -float(num)
+    return float(symbols[name]) + offset
+
+
 def range_text(meta: Mapping[str, Any]) -> str:
     """The allowed values of a field: ``one of 'a', 'b'`` or an interval ``[lo, hi)``."""
+    if meta.get("interval"):
+        return meta["interval"]
     if meta.get("choices"):
         return "one of " + ", ".join(repr(c) for c in meta["choices"])
     lo, hi = meta.get("lo"), meta.get("hi")
@@ -49,10 +89,12 @@ def allowed(meta: Mapping[str, Any]) -> str:
     return f" (allowed: {range_text(meta)})" if has else ""
 
 
-def check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> Any:
+def check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str,
+                symbols: Mapping[str, float] | None = None) -> Any:
     """``value`` of a field of type ``typ`` (float, int, str or bool) checked against its
-    metadata (:func:`spec`); a bad one raises a one-line ``ValueError`` that starts with
-    ``where`` (the setting's name). An int is accepted for a float (and returned as float)."""
+    metadata (:func:`spec`, :func:`interval`; ``symbols`` resolve an interval's symbolic
+    bounds); a bad one raises a one-line ``ValueError`` that starts with ``where`` (the
+    setting's name). An int is accepted for a float (and returned as float)."""
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"{where} = {value!r} must be a number{allowed(meta)}")
@@ -71,12 +113,18 @@ def check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> An
     choices = meta.get("choices")
     if choices and value not in choices:
         raise ValueError(f"{where} = {value!r} is not {range_text(meta)}")
-    lo, hi = meta.get("lo"), meta.get("hi")
+    lo, hi = _resolve(meta.get("lo"), symbols), _resolve(meta.get("hi"), symbols)
     if typ in (int, float):
         bad_lo = lo is not None and (value <= lo if meta.get("lo_open") else value < lo)
         bad_hi = hi is not None and (value >= hi if meta.get("hi_open") else value > hi)
         if bad_lo or bad_hi:
-            raise ValueError(f"{where} = {value!r} is out of range {range_text(meta)}")
+            symbolic = any(isinstance(meta.get(k), str) for k in ("lo", "hi"))
+            resolved = (f" = [{-math.inf if lo is None else lo:g}, "
+                        f"{math.inf if hi is None else hi:g}] for "
+                        + ", ".join(f"{k} = {v:g}" for k, v in (symbols or {}).items())
+                        if symbolic and symbols else "")
+            shown = f"{value:g}" if meta.get("interval") else repr(value)  # gains read as %g
+            raise ValueError(f"{where} = {shown} is out of range {range_text(meta)}{resolved}")
     return value
 
 
