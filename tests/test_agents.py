@@ -129,6 +129,24 @@ def test_policy_acts_as_sb3_predicts(models):
     assert state is None and pol.name == "tiny"
 
 
+def test_fast_loaded_policy_acts_exactly_as_the_full_model(models):
+    """load_policy builds only the policy network: the same actions, bit for bit, as the
+    policy of the full model (and torch's thread count is left as it was)."""
+    import torch
+
+    from fdm_explorer.policies.agents import load_policy
+
+    full = AgentPolicy(load_agent(models["good"]))
+    fast = load_policy(models["good"])
+    assert not isinstance(fast.model, SAC) and fast.name == Path(models["good"]).stem
+    assert fast.obs_size == 12
+    obs = np.random.default_rng(2).uniform(-1, 1, (513, 12)).astype(np.float32)
+    threads = torch.get_num_threads()
+    np.testing.assert_array_equal(fast.act(obs), full.act(obs))
+    np.testing.assert_array_equal(fast.act(obs[3]), full.act(obs[3]))
+    assert torch.get_num_threads() == threads
+
+
 @pytest.mark.parametrize("shape", [(5, 11), (13,), (2, 3, 12)])
 def test_policy_rejects_wrong_observation_shapes(models, shape):
     pol = AgentPolicy(load_agent(models["good"]))
@@ -172,12 +190,15 @@ BAD = {
 
 @pytest.mark.parametrize("kind", BAD)
 def test_bad_model_file_is_one_line_naming_it(models, kind):
+    from fdm_explorer.policies.agents import load_policy
+
     path = models[kind]
-    with pytest.raises(ValueError) as err:
-        load_agent(path)
-    text = str(err.value)
-    assert "\n" not in text and len(text) < 300, text
-    assert repr(str(path)) in text and BAD[kind] in text, text
+    for load in (load_agent, load_policy):
+        with pytest.raises(ValueError) as err:
+            load(path)
+        text = str(err.value)
+        assert "\n" not in text and len(text) < 300, text
+        assert repr(str(path)) in text and BAD[kind] in text, text
 
 
 @pytest.mark.parametrize("kind", ["truncated", "ppo", "pendulum"])

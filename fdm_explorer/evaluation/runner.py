@@ -64,9 +64,9 @@ class PolicySource:
         if self.baseline is not None:
             return make_baseline(self.baseline, scenario, profile,
                                  seed=chunk_policy_seed(self.seed, lo))
-        from fdm_explorer.policies.agents import AgentPolicy, load_agent
+        from fdm_explorer.policies.agents import load_policy
 
-        return AgentPolicy(load_agent(str(self.model)), name=self.name or "sac")
+        return load_policy(str(self.model), name=self.name or "sac")
 
 
 def chunk_policy_seed(seed: int | None, lo: int) -> Any:

@@ -182,16 +182,59 @@ def load_agent(path: str | Path) -> SAC:
     return model
 
 
-class AgentPolicy:
-    """A loaded SAC model as a :class:`~fdm_explorer.policies.baselines.Policy`: deterministic
-    actions for a batch of observations in one forward pass."""
+class NoOptimizer:
+    """What a policy that only acts needs of an optimiser: nothing. Given to SB3's policy
+    as its ``optimizer_class``: torch's Adam costs seconds to build the first time in a
+    process (it imports torch's compiler stack), an evaluation never steps it."""
 
-    def __init__(self, model: SAC, name: str = "sac") -> None:
+    def __init__(self, params: Any, **kwargs: Any) -> None:
+        self.param_groups: list[dict[str, Any]] = []
+
+
+def load_policy(path: str | Path, name: str | None = None) -> AgentPolicy:
+    """A SAC model file as a policy, fast: only its policy network is built from the zip
+    (no replay buffer, critic optimiser or SAC set-up, ~0.06 s against ~3.6 s for
+    :func:`load_agent`), with the same checks and one-line errors as :func:`load_agent`.
+    Its actions are bit-identical to those of the full model. ``name``: the policy's name
+    (default: the file's stem)."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    p = Path(path)
+    data = _read_data(p)
+    _check_spaces(str(p), data["observation_space"], data["action_space"])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            _, params, _ = load_from_zip_file(p, device="cpu")
+            kwargs = {**(data.get("policy_kwargs") or {}), "optimizer_class": NoOptimizer}
+            policy = data["policy_class"](data["observation_space"], data["action_space"],
+                                          lambda _: 0.0, **kwargs)
+            policy.load_state_dict(params["policy"])
+    except (*_LOAD_ERRORS, TypeError) as exc:
+        raise ValueError(f"model file {str(p)!r} is damaged: stable-baselines3 cannot load "
+                         f"it ({_error_text(exc)})") from None
+    return AgentPolicy(policy, name=name or p.stem)
+
+
+#: Torch threads of a forward pass: one. A 1000-row pass of the 2 x 128 actor takes ~2 ms
+#: on one thread and ~30 ms on two once the other core is busy (the threads wait on each
+#: other); the actions are the same.
+INFERENCE_THREADS = 1
+
+
+class AgentPolicy:
+    """A trained SAC agent as a :class:`~fdm_explorer.policies.baselines.Policy`:
+    deterministic actions for a batch of observations in one forward pass. ``model`` is the
+    SAC model (:func:`load_agent`, a training run's) or only its policy network
+    (:func:`load_policy`)."""
+
+    def __init__(self, model: Any, name: str = "sac") -> None:
         self.model = model
         self.name = name
+        self.policy = model.policy if isinstance(model, SAC) else model
         #: observation size the model was trained on (12: ``paper``, 19: ``aircraft``)
-        self.obs_size = int(model.observation_space.shape[0])
-        model.policy.set_training_mode(False)
+        self.obs_size = int(self.policy.observation_space.shape[0])
+        self.policy.set_training_mode(False)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """``(n, obs_size)`` observations -> ``(n, 3)`` float32 actions in [-1, 1] (a
@@ -202,8 +245,13 @@ class AgentPolicy:
         if batch.ndim != 2 or batch.shape[1] != self.obs_size:
             raise ValueError(f"observations must have shape (n, {self.obs_size}) or "
                              f"({self.obs_size},), got {o.shape}")
-        with torch.no_grad():
-            a = self.model.policy.actor(torch.as_tensor(batch), deterministic=True)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(INFERENCE_THREADS)
+        try:
+            with torch.no_grad():
+                a = self.policy.actor(torch.as_tensor(batch), deterministic=True)
+        finally:
+            torch.set_num_threads(threads)
         out = np.clip(a.numpy().astype(np.float32, copy=False), -1.0, 1.0)
         return out[0] if single else out
 
