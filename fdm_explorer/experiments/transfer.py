@@ -167,7 +167,7 @@ def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = 
     episodes, seeds, the given model files, and that every arm's training and every
     evaluation (arm scenario x back end) resolves."""
     from fdm_explorer.evaluation.runner import resolve
-    from fdm_explorer.policies.agents import _read_data
+    from fdm_explorer.policies.agents import read_model_data
 
     base = base or config_from()
     arms = tuple(arms if arms is not None else default_arms())
@@ -194,7 +194,7 @@ def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = 
         raise ValueError(f"--shipped-episodes {shipped_episodes!r} must be an integer in "
                          f"[1, {MAX_EPISODES:,}]")
     for path in shipped.values():
-        _read_data(Path(path))  # the file checks of load_agent (one line each)
+        read_model_data(Path(path))  # the file checks of load_agent (one line each)
     if not _int_ok(test_seed, 0, MAX_TEST_SEED):
         raise ValueError(f"--test-seed {test_seed!r} must be an integer in [0, {MAX_TEST_SEED}] "
                          "(below the validation seeds 2**31 + seed)")
@@ -208,7 +208,7 @@ def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = 
         raise ValueError(f"training setting eval_seed = {base.eval_seed} is the test seed: "
                          "model selection and the reported test would fly the same episodes")
     for key, path in models.items():
-        data = _read_data(Path(path))  # the file checks of load_agent (one line each)
+        data = read_model_data(Path(path))  # the file checks of load_agent (one line each)
         needed_by = [a.key for a in arms if a.init_from == key and a.key not in models]
         if needed_by:
             from fdm_explorer.learning.finetune import _arch
@@ -446,7 +446,7 @@ def plot_transfer(results: dict[str, Any], path: Path) -> Path:
     the training cost (env steps, wall-clock)."""
     import numpy as np
 
-    from fdm_explorer.reports.plots import _save, plt
+    from fdm_explorer.reports.plots import plt, save_figure
 
     arms = results["arms"]
     backends = results["study"]["backends"]
@@ -468,7 +468,7 @@ def plot_transfer(results: dict[str, Any], path: Path) -> Path:
                  f"held-out episodes (seed {results['study']['test_seed']}) per bar", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _target_text() -> str:

@@ -28,7 +28,7 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.save_util import load_from_zip_file
 
-from fdm_explorer.policies.agents import _LOAD_ERRORS, _error_text, _read_data
+from fdm_explorer.policies.agents import _LOAD_ERRORS, _error_text, read_model_data
 
 #: Activation names of :data:`fdm_explorer.learning.train.ACTIVATIONS` by torch class name.
 _ACTIVATION_NAMES = {"ReLU": "relu", "Tanh": "tanh", "ELU": "elu", "LeakyReLU": "leaky_relu"}
@@ -68,7 +68,7 @@ def check_init_model(path: str | Path, env: Any, net_arch: tuple[int, ...],
     """The checked class parameters of the model file ``path`` for fine-tuning on ``env``
     with networks ``net_arch`` / ``activation``; one-line ``ValueError`` otherwise."""
     name = str(path)
-    data = _read_data(Path(path))
+    data = read_model_data(Path(path))
     obs, act = data["observation_space"], data["action_space"]
     if obs.shape != env.observation_space.shape or act.shape != env.action_space.shape:
         raise ValueError(f"init model {name!r} does not fit the environment: its observation "

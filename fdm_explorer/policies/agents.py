@@ -81,8 +81,10 @@ def _space_text(space: Any) -> str:
     return repr(space)
 
 
-def _read_data(path: Path) -> dict[str, Any]:
-    """The checked ``data`` member of a model zip (SB3's class parameters)."""
+def read_model_data(path: Path) -> dict[str, Any]:
+    """The checked ``data`` member of a model zip (SB3's class parameters, e.g.
+    ``policy_kwargs``) without building the model: the file checks of :func:`load_agent`,
+    each failure a one-line ``ValueError``."""
     name = str(path)
     if not path.exists():
         raise ValueError(f"model file {name!r} does not exist")
@@ -170,7 +172,7 @@ def load_agent(path: str | Path) -> SAC:
     Every problem with the file is a one-line ``ValueError`` naming it.
     """
     p = Path(path)
-    data = _read_data(p)
+    data = read_model_data(p)
     _check_spaces(str(p), data["observation_space"], data["action_space"])
     try:
         with warnings.catch_warnings():

@@ -74,7 +74,7 @@ def plot_trajectories(trajs: Sequence[tuple[str, Trajectory]], map_cfg: MapConfi
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _finish_curve(fig: plt.Figure, ax: plt.Axes, ylabel: str,
@@ -89,10 +89,12 @@ def _finish_curve(fig: plt.Figure, ax: plt.Axes, ylabel: str,
     if title:
         ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig: plt.Figure, path: str | Path, dpi: int = 110) -> Path:
+def save_figure(fig: plt.Figure, path: str | Path, dpi: int = 110) -> Path:
+    """Write ``fig`` to ``path`` (PNG at ``dpi`` dots per inch; parent folders made) and
+    close it; returns ``path``. Every figure of the package is saved through this."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
@@ -125,7 +127,7 @@ def plot_episodes(trajs: Sequence[Trajectory], map_cfg: MapConfig, path: str | P
         _distance_panel(ax_d, pair, capture_distance_m)
     fig.suptitle(title or "tracks (o start, s end; numbers: altitude km)")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_block_curve(episode_end: Sequence[int], values: Sequence[float], path: str | Path,
@@ -154,7 +156,7 @@ def plot_map_view(traj: Trajectory, map_cfg: MapConfig, path: str | Path,
                   capture_distance_m: float, instant: int | None = None,
                   title: str = "") -> Path:
     """Write :func:`map_view_figure` to ``path``."""
-    return _save(map_view_figure(traj, map_cfg, capture_distance_m, instant, title), path)
+    return save_figure(map_view_figure(traj, map_cfg, capture_distance_m, instant, title), path)
 
 
 def map_view_figure(traj: Trajectory, map_cfg: MapConfig, capture_distance_m: float,
