@@ -22,6 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from fdm_explorer.cli import main  # noqa: E402
 from fdm_explorer.evaluation.runner import evaluate  # noqa: E402
 from fdm_explorer.experiments import transfer as tr  # noqa: E402
+from fdm_explorer.experiments import transfer_report as trr  # noqa: E402
 from fdm_explorer.policies.agents import AgentPolicy, load_agent  # noqa: E402
 from fdm_explorer.policies.baselines import BASELINES  # noqa: E402
 
@@ -87,7 +88,7 @@ def test_writes_results_report_and_figure(study):
         for e in a["evaluations"]:
             assert e["episodes"] == EPISODES
             assert e["scenario"] == "short-f16"  # one test scenario for every agent
-            cells = [tr.fmt(kind, e[key]) for key, _, kind in tr.METRICS]
+            cells = [tr.fmt(kind, e[key]) for key, _, kind in trr.METRICS]
             assert f"| {a['key']}: {a['label']} | {e['backend']} | " + " | ".join(cells) \
                 in report
     assert [a["dynamics"] for a in res["arms"]] == ["kinematic", "kinematic", "jsbsim", "jsbsim"]
@@ -162,7 +163,7 @@ def test_reused_models_and_baselines(study, tmp_path):
     report = (out / "report.md").read_text()
     for b in res["baselines"]:
         for e in b["evaluations"]:
-            cells = [tr.fmt(kind, e[key]) for key, _, kind in tr.METRICS]
+            cells = [tr.fmt(kind, e[key]) for key, _, kind in trr.METRICS]
             assert f"| {b['policy']} (baseline, short-f16) | {e['backend']} | " \
                 + " | ".join(cells) in report
 

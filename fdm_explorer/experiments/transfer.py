@@ -30,8 +30,6 @@ rewritten after each arm and each evaluation (marked partial until the end).
 
 from __future__ import annotations
 
-import datetime as _dt
-import inspect
 import json
 import shlex
 import time
@@ -40,14 +38,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.experiments.reproduce import (
-    MAX_EPISODES,
-    MAX_TEST_SEED,
-    _int_ok,
+from fdm_explorer.experiments.common import (
+    EvalSpec,
+    check_episodes,
+    check_eval_seed,
+    check_int,
     check_out_dir,
+    check_test_seed,
+    evaluate_spec,
     fmt,
+    now_iso,
+    numbered_out_dir,
     run_header,
+    termination_share,
+    write_results,
 )
+from fdm_explorer.experiments.transfer_report import cost_text, plot_transfer, report_markdown
 from fdm_explorer.learning.train import MAX_STEPS, TrainConfig, config_from
 
 #: Level and target motion of the study (None: each scenario's own target).
@@ -62,15 +68,7 @@ DEFAULT_STEPS = {"a": 300_000, "b": 300_000, "c": 300_000, "d": 150_000}
 #: Training settings the study sets per arm: a base configuration may not fix them.
 PER_ARM_SETTINGS = ("dynamics", "aircraft", "scenario", "level", "target", "steps",
                     "init_model", "cycle_s")
-#: Evaluation metrics of the report: key, label, kind
-#: (:func:`fdm_explorer.experiments.reproduce.fmt`).
-METRICS = (("tracking_success_rate", "tracking success", "rate"),
-           ("capture_rate", "capture rate", "rate"),
-           ("out_of_bounds", "out of bounds", "rate"),
-           ("crashed", "crashed", "rate"),
-           ("mean_distance_m", "mean distance [m]", "distance"),
-           ("nz_max_abs", "max abs nz [g]", "time"),
-           ("mar", "MAR", "ratio"))
+
 
 
 @dataclass(frozen=True)
@@ -177,9 +175,7 @@ def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = 
     if not arms or len(set(keys)) != len(keys):
         raise ValueError(f"arms {' '.join(keys) or '(none)'}: give one or more, each key once")
     for arm in arms:
-        if not _int_ok(arm.steps, 1, MAX_STEPS):
-            raise ValueError(f"--steps-{arm.key} {arm.steps!r} must be an integer in "
-                             f"[1, {MAX_STEPS:,}]")
+        check_int(f"--steps-{arm.key}", arm.steps, 1, MAX_STEPS)
         if arm.init_from is not None and arm.init_from not in keys[:keys.index(arm.key)]:
             raise ValueError(f"arm {arm.key} fine-tunes arm {arm.init_from!r}, which is not an "
                              f"arm before it ({', '.join(keys[:keys.index(arm.key)]) or 'none'})")
@@ -187,26 +183,20 @@ def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = 
     if unknown:
         raise ValueError(f"models for unknown arm(s) {', '.join(unknown)} (arms: "
                          f"{', '.join(keys)})")
-    if not _int_ok(episodes, 1, MAX_EPISODES):
-        raise ValueError(f"--episodes {episodes!r} must be an integer in [1, {MAX_EPISODES:,}]")
+    check_episodes("--episodes", episodes)
     shipped = {str(k): str(v) for k, v in (shipped or {}).items()}
-    if shipped and not _int_ok(shipped_episodes, 1, MAX_EPISODES):
-        raise ValueError(f"--shipped-episodes {shipped_episodes!r} must be an integer in "
-                         f"[1, {MAX_EPISODES:,}]")
+    if shipped:
+        check_episodes("--shipped-episodes", shipped_episodes)
     for path in shipped.values():
         read_model_data(Path(path))  # the file checks of load_agent (one line each)
-    if not _int_ok(test_seed, 0, MAX_TEST_SEED):
-        raise ValueError(f"--test-seed {test_seed!r} must be an integer in [0, {MAX_TEST_SEED}] "
-                         "(below the validation seeds 2**31 + seed)")
-    if workers is not None and not _int_ok(workers, 1, 4096):
-        raise ValueError(f"--workers {workers!r} must be an integer in [1, 4096]")
+    check_test_seed("--test-seed", test_seed)
+    if workers is not None:
+        check_int("--workers", workers, 1, 4096, thousands=False)
     fixed = [k for k in PER_ARM_SETTINGS if getattr(base, k) != getattr(TrainConfig(), k)]
     if fixed:
         raise ValueError(f"training setting(s) {', '.join(fixed)}: the study sets them per arm "
                          "(--steps-<arm>, the arm table, --model-<arm>); leave them unset")
-    if base.eval_seed is not None and base.eval_seed == test_seed:
-        raise ValueError(f"training setting eval_seed = {base.eval_seed} is the test seed: "
-                         "model selection and the reported test would fly the same episodes")
+    check_eval_seed(base.eval_seed, test_seed)
     for key, path in models.items():
         data = read_model_data(Path(path))  # the file checks of load_agent (one line each)
         needed_by = [a.key for a in arms if a.init_from == key and a.key not in models]
@@ -237,11 +227,7 @@ def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = 
 
 def default_out_dir(root: Path = Path("runs")) -> Path:
     """``runs/transfer``, or ``runs/transfer-2``, ``-3``... when that one holds files."""
-    path, k = root / "transfer", 1
-    while path.exists() and (not path.is_dir() or any(path.iterdir())):
-        k += 1
-        path = root / f"transfer-{k}"
-    return path
+    return numbered_out_dir(root, "transfer")
 
 
 def train_command(cfg: TrainConfig, run_dir: Path) -> list[str]:
@@ -301,12 +287,8 @@ def _evaluate(study: Study, name: str, scenario: str, backend: Backend,
     the same map, initial states and rules for every agent and baseline); a trained agent
     sees the observation layout it was trained with (its model's observation size)."""
     from fdm_explorer.config import load_scenario
-    from fdm_explorer.evaluation.runner import evaluate
     from fdm_explorer.sim.task import OBS_SIZES
 
-    extra: dict[str, Any] = {}
-    if study.workers is not None and "workers" in inspect.signature(evaluate).parameters:
-        extra["workers"] = study.workers
     test = load_scenario(scenario)
     if path is not None:
         from fdm_explorer.policies.agents import load_agent
@@ -314,21 +296,18 @@ def _evaluate(study: Study, name: str, scenario: str, backend: Backend,
         size = int(load_agent(path).observation_space.shape[0])
         layout = next(k for k, v in OBS_SIZES.items() if v == size)
         test = test.replace(task={"observation": layout})
-        extra["model"] = str(path)
-    t0 = time.perf_counter()
-    s = evaluate(name, dynamics=backend.dynamics, level=LEVEL, target=TARGET,
-                 episodes=episodes or study.episodes, seed=study.test_seed, scenario=test,
-                 aircraft=backend.aircraft, **extra)
-    n = s["episodes"]
-    return {"backend": backend.key, "scenario": s["scenario"], "dynamics": s["dynamics"],
-            "aircraft": s["aircraft"], "episodes": n, "seed": s["seed"],
-            "capture_rate": s["capture_rate"],
-            "tracking_success_rate": s["tracking_success_rate"],
-            "out_of_bounds": s["terminations"].get("out_of_bounds", 0) / n,
-            "crashed": s["terminations"].get("crashed", 0) / n,
+    s = evaluate_spec(EvalSpec(name, dynamics=backend.dynamics, level=LEVEL, target=TARGET,
+                               episodes=episodes or study.episodes, seed=study.test_seed,
+                               scenario=test, aircraft=backend.aircraft,
+                               model=None if path is None else str(path),
+                               workers=study.workers))
+    keys = ("scenario", "dynamics", "aircraft", "episodes", "seed", "capture_rate",
+            "tracking_success_rate")
+    return {"backend": backend.key, **{k: s[k] for k in keys},
+            "out_of_bounds": termination_share(s, "out_of_bounds"),
+            "crashed": termination_share(s, "crashed"),
             "mean_distance_m": s["mean_distance_m"], "nz_max_abs": s["nz_max_abs"],
-            "mar": s["mar"], "terminations": s["terminations"],
-            "wall_s": time.perf_counter() - t0}
+            "mar": s["mar"], "terminations": s["terminations"], "wall_s": s["wall_s"]}
 
 
 def _sha256(path: Path) -> str:
@@ -337,13 +316,36 @@ def _sha256(path: Path) -> str:
     return file_sha256(path)
 
 
+def _arm_agent(study: Study, arm: Arm, out: Path, paths: dict[str, Path],
+               progress: bool) -> tuple[Path, dict[str, Any]]:
+    """The agent of ``arm`` (its given model, else trained into ``OUT/arm-<key>/``, from
+    the agent of the arm it fine-tunes, in ``paths``) and its results entry so far."""
+    from fdm_explorer.learning.train import train
+
+    entry: dict[str, Any] = {**arm.__dict__, "evaluations": []}
+    if arm.key in study.models:
+        path = Path(study.models[arm.key])
+        entry.update({"trained": False, "run_dir": None, "train_command": None,
+                      "cost": model_cost(path)})
+        return path, entry
+    init = str(paths[arm.init_from].resolve()) if arm.init_from else None
+    cfg = study.config(arm, init)
+    run_dir = out / f"arm-{arm.key}"
+    argv = train_command(cfg, run_dir)
+    summary = train(cfg, run_dir, progress=progress, command=argv)
+    entry.update({"trained": True, "run_dir": run_dir.relative_to(out).as_posix(),
+                  "train_command": shlex.join(argv),
+                  "cost": {"timesteps": summary["timesteps"],
+                           "gradient_steps": summary["gradient_steps"],
+                           "train_s": summary["train_wall_s"] + summary["eval_wall_s"]}})
+    return _agent_path(run_dir), entry
+
+
 def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
              command: Sequence[str] | None = None,
              log: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run ``study`` into ``out_dir`` (new or empty); returns what ``results.json`` holds.
     ``log`` gets one line per trained arm and per evaluation."""
-    from fdm_explorer.learning.train import train
-
     out = check_out_dir(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -354,34 +356,18 @@ def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
 
     def save() -> None:
         results["wall_s"] = time.perf_counter() - t0
-        results["finished"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+        results["finished"] = now_iso()
         write_outputs(results, out)
 
     for arm in study.arms:
-        entry: dict[str, Any] = {**arm.__dict__, "evaluations": []}
-        if arm.key in study.models:
-            path = Path(study.models[arm.key])
-            entry.update({"trained": False, "run_dir": None, "train_command": None,
-                          "cost": model_cost(path)})
-        else:
-            init = str(paths[arm.init_from].resolve()) if arm.init_from else None
-            cfg = study.config(arm, init)
-            run_dir = out / f"arm-{arm.key}"
-            argv = train_command(cfg, run_dir)
-            summary = train(cfg, run_dir, progress=progress, command=argv)
-            path = _agent_path(run_dir)
-            entry.update({"trained": True, "run_dir": run_dir.relative_to(out).as_posix(),
-                          "train_command": shlex.join(argv),
-                          "cost": {"timesteps": summary["timesteps"],
-                                   "gradient_steps": summary["gradient_steps"],
-                                   "train_s": summary["train_wall_s"] + summary["eval_wall_s"]}})
+        path, entry = _arm_agent(study, arm, out, paths, progress)
         paths[arm.key] = path
         entry["model"] = str(path)
         entry["model_sha256"] = _sha256(path)
         entry["cumulative_cost"] = _cumulative(results["arms"], entry)
         results["arms"].append(entry)
         if log is not None:
-            log(f"arm {arm.key} ({arm.label}): " + _cost_text(entry["cost"]) + f"; {path}")
+            log(f"arm {arm.key} ({arm.label}): " + cost_text(entry["cost"]) + f"; {path}")
         save()
     for entry in results["arms"]:
         for b in study.backends:
@@ -432,162 +418,6 @@ def _cumulative(done: list[dict[str, Any]], entry: dict[str, Any]) -> dict[str, 
             "train_s": cost["train_s"] + prev["train_s"]}
 
 
-def _cost_text(cost: dict[str, Any] | None) -> str:
-    if cost is None:
-        return "training cost n/a"
-    return f"{fmt('count', cost['timesteps'])} env steps, {fmt('wall', cost['train_s'])} s"
-
-
-# --------------------------------------------------------------------------- outputs
-
-
-def plot_transfer(results: dict[str, Any], path: Path) -> Path:
-    """Grouped bars: each arm's tracking success on each back end; the arm labels carry
-    the training cost (env steps, wall-clock)."""
-    import numpy as np
-
-    from fdm_explorer.reports.plots import plt, save_figure
-
-    arms = results["arms"]
-    backends = results["study"]["backends"]
-    fig, ax = plt.subplots(figsize=(2.2 + 1.9 * len(arms), 4.2))
-    width = 0.8 / len(backends)
-    x = np.arange(len(arms))
-    for j, b in enumerate(backends):
-        vals = [100.0 * next(e["tracking_success_rate"] for e in a["evaluations"]
-                             if e["backend"] == b["key"]) for a in arms]
-        bars = ax.bar(x + (j - (len(backends) - 1) / 2) * width, vals, width, label=b["label"])
-        ax.bar_label(bars, fmt="%.1f", fontsize=8)
-    labels = [f"{a['key']}: {a['label']}\n" + _cost_text(a["cost"]).replace(", ", "\n")
-              + (f"\n(with {a['init_from']}: " + _cost_text(a["cumulative_cost"]) + ")"
-                 if a["init_from"] else "") for a in arms]
-    ax.set_xticks(x, labels, fontsize=8)
-    ax.set_ylabel("tracking success [%]")
-    ax.set_ylim(0, 105)
-    ax.set_title(f"Transfer, level {LEVEL}, {_target_text()}: {results['study']['episodes']:,} "
-                 f"held-out episodes (seed {results['study']['test_seed']}) per bar", fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return save_figure(fig, path)
-
-
-def _target_text() -> str:
-    return "each scenario's own target" if TARGET is None else f"{TARGET} target"
-
-
-def _row(name: str, e: dict[str, Any], cost: str = "") -> str:
-    return (f"| {name} | {e['backend']} | " + " | ".join(fmt(kind, e[key])
-                                                         for key, _, kind in METRICS)
-            + (f" | {cost} |" if cost else " |"))
-
-
-def report_markdown(results: dict[str, Any]) -> str:
-    """The report of ``results`` (what :func:`transfer` returns / ``results.json``)."""
-    st = results["study"]
-    lines = [f"# Transfer study: kinematic models and JSBSim's F-16 (level {LEVEL}, "
-             f"{_target_text()})", ""]
-    if results["command"]:
-        lines += ["```", results["command"], "```", ""]
-    lines += [f"Started {results['created']}, finished {results.get('finished', '-')}; wall "
-              f"time {results.get('wall_s', 0.0):,.0f} s on {results['machine']['cpus']} CPUs "
-              f"({results['machine']['platform']}).", "",
-              "Versions: " + ", ".join(f"{k} {v}" for k, v in results["versions"].items())
-              + ".", ""]
-    if not results["complete"]:
-        lines += ["**Partial report: the study has not finished.**", ""]
-    changed = ", ".join(f"{k} {json.dumps(v)}" for k, v in st["changed"].items())
-    lines += ["## Arms", "", "Training settings: the project's" + (f" except {changed}" if
-              changed else "") + "; each arm's agent is its validation-selected best model. "
-              "Cost: the arm's own training run (wall-clock: training and its validation); "
-              "cumulative: with the run it was fine-tuned from.", "",
-              "| arm | trained on | dynamics | aircraft | scenario | from | env steps | "
-              "gradient steps | wall [s] | cumulative env steps | cumulative wall [s] |",
-              "|---|---|---|---|---|---|---:|---:|---:|---:|---:|"]
-    for a in results["arms"]:
-        c, cc = a["cost"] or {}, a["cumulative_cost"] or {}
-        lines.append(f"| {a['key']} | {a['label']} | {a['dynamics']} | {a['aircraft']} | "
-                     f"{a['scenario']} | {a['init_from'] or '-'} | "
-                     f"{fmt('count', c.get('timesteps'))} | "
-                     f"{fmt('count', c.get('gradient_steps'))} | {fmt('wall', c.get('train_s'))}"
-                     f" | {fmt('count', cc.get('timesteps'))} | {fmt('wall', cc.get('train_s'))} |")
-    lines += ["", f"## Held-out test ({st['episodes']:,} episodes of seed {st['test_seed']}, "
-              "the same initial states for every agent and back end)", "",
-              f"Every agent flies the test scenario {st['baseline_scenario']!r} with the "
-              "observation layout it was trained with; out of bounds and crashed are shares "
-              "of the episodes.", "",
-              "| agent | back end | " + " | ".join(label for _, label, _ in METRICS) + " |",
-              "|---|---|" + "---:|" * len(METRICS)]
-    for a in results["arms"]:
-        for e in a["evaluations"]:
-            lines.append(_row(f"{a['key']}: {a['label']}", e))
-    for b in results.get("baselines", []):
-        for e in b["evaluations"]:
-            lines.append(_row(f"{b['policy']} (baseline, {e['scenario']})", e))
-    if results.get("shipped"):
-        lines += ["", f"### Shipped agents ({st['shipped_episodes']:,} episodes of seed "
-                  f"{st['test_seed']}: the first {st['episodes']:,} are the ones above)", "",
-                  "| agent | back end | " + " | ".join(label for _, label, _ in METRICS)
-                  + " |", "|---|---|" + "---:|" * len(METRICS)]
-        for a in results["shipped"]:
-            for e in a["evaluations"]:
-                lines.append(_row(f"{a['label']} ({_cost_text(a['cost'])})", e))
-    lines += [""] + _findings(results)
-    if results.get("figure"):
-        lines += [f"![tracking success by arm and back end]({results['figure']})", ""]
-    lines += ["## Training commands", ""]
-    for a in results["arms"]:
-        if a["train_command"]:
-            lines += [f"Arm {a['key']} ({a['label']}), run directory "
-                      f"[{a['run_dir']}]({a['run_dir']}/):", "", "```", a["train_command"],
-                      "```", ""]
-        else:
-            lines += [f"Arm {a['key']} ({a['label']}): not trained here, the given model "
-                      f"`{a['model']}` (sha256 {a['model_sha256'][:16]}...).", ""]
-    lines += ["All numbers above are in [results.json](results.json).", ""]
-    return "\n".join(lines)
-
-
-def _findings(results: dict[str, Any]) -> list[str]:
-    """Sentences written from the numbers: the best arm per back end, and fine-tuning
-    against JSBSim from scratch."""
-    arms = {a["key"]: a for a in results["arms"]}
-    lines = []
-    for b in results["study"]["backends"]:
-        scored = [(v, k) for k, a in arms.items()
-                  if (v := _tracking(a, b["key"])) is not None]
-        if scored:
-            top = max(v for v, _ in scored)
-            best = [k for v, k in scored if v == top]
-            lines.append(f"- On {b['label']}, the highest tracking success is arm"
-                         f"{'s' if len(best) > 1 else ''} {', '.join(best)}'s "
-                         f"({fmt('rate', top)}).")
-    d = next((a for a in arms.values() if a["init_from"]), None)
-    c = next((a for a in arms.values() if a["dynamics"] == d["dynamics"] and not a["init_from"]),
-             None) if d else None
-    bk = next((b["key"] for b in results["study"]["backends"]
-               if d and b["dynamics"] == d["dynamics"]), None)
-    dv, cv = (_tracking(a, bk) if a else None for a in (d, c))
-    if d and c and dv is not None and cv is not None:
-        diff = round(100.0 * (dv - cv), 1)
-        rel = "above" if diff > 0 else "below" if diff < 0 else "equal to"
-        cost = ""
-        if d["cost"] and c["cost"]:
-            cost = (f", with {fmt('count', d['cost']['timesteps'])} env steps on {bk} against "
-                    f"{fmt('count', c['cost']['timesteps'])}")
-        lines.append(f"- Fine-tuned arm {d['key']} on {bk}: {fmt('rate', dv)}, "
-                     f"{abs(diff):.1f} pp {rel} arm {c['key']} trained there from scratch "
-                     f"({fmt('rate', cv)}){cost}.")
-    return lines + ([""] if lines else [])
-
-
-def _tracking(arm: dict[str, Any], backend: str | None) -> float | None:
-    """The arm's tracking success on ``backend`` (None if not evaluated there yet)."""
-    return next((e["tracking_success_rate"] for e in arm["evaluations"]
-                 if e["backend"] == backend), None)
-
-
 def write_outputs(results: dict[str, Any], out: Path) -> None:
     """``results.json`` and ``report.md`` into ``out`` (each replaced atomically)."""
-    from fdm_explorer.experiments.reproduce import write_results
-
     write_results(results, report_markdown(results), out)
