@@ -201,6 +201,8 @@ def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = 
         data = read_model_data(Path(path))  # the file checks of load_agent (one line each)
         needed_by = [a.key for a in arms if a.init_from == key and a.key not in models]
         if needed_by:
+            # learning/ (another owner) has no public name for a model's networks yet:
+            # this import line becomes its public name once it has one
             from fdm_explorer.learning.finetune import _arch
 
             arch, act = _arch(data.get("policy_kwargs") or {})
