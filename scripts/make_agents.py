@@ -16,7 +16,6 @@ Usage: ``python scripts/make_agents.py [--levels 1 2 3 4] [--episodes 1000]``
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import shlex
 import shutil
@@ -26,7 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from fdm_explorer.cli import metrics_table
-from fdm_explorer.evaluation.runner import evaluate
+from fdm_explorer.experiments.common import EvalSpec, evaluate_spec, now_iso
+from fdm_explorer.files import atomic_write_text, write_json
 from fdm_explorer.learning import train as training
 from fdm_explorer.policies.agents import AgentPolicy, load_agent
 from fdm_explorer.policies.baselines import BASELINES
@@ -40,13 +40,14 @@ TARGETS = ("random", "weave", "evasive")
 
 def evaluate_all(model_path: Path, level: int, episodes: int, seed: int,
                  target: str) -> list[dict[str, Any]]:
-    """The agent and every baseline on the same held-out episodes."""
+    """The agent and every baseline on the same held-out episodes (the report keeps no
+    wall time)."""
     agent = AgentPolicy(load_agent(model_path))
-    out = [evaluate(name, level=level, target=target, episodes=episodes, seed=seed)
-           for name in BASELINES]
-    sac = evaluate(model_path.stem, level=level, target=target, episodes=episodes, seed=seed,
-                   policy=agent)
-    sac["model"] = str(model_path.relative_to(ROOT))
+    out = [evaluate_spec(EvalSpec(name, level=level, target=target, episodes=episodes,
+                                  seed=seed), drop=("wall_s",)) for name in BASELINES]
+    sac = evaluate_spec(EvalSpec(model_path.stem, level=level, target=target, episodes=episodes,
+                                 seed=seed, policy=agent), drop=("wall_s",),
+                        model=str(model_path.relative_to(ROOT)))
     return [*out, sac]
 
 
@@ -81,15 +82,14 @@ def main() -> int:
         evals = {t: evaluate_all(agent, level, args.episodes, args.seed, t) for t in TARGETS}
         report = {
             "agent": agent.name, "command": command,
-            "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+            "created": now_iso(),
             "config": cfg.to_dict(), "best_model": best,
             "training": {k: result.get(k) for k in ("timesteps", "episodes", "gradient_steps",
                                                      "train_wall_s", "eval_wall_s")},
             "training_process_wall_s": round(wall, 1),
             "test_episodes": args.episodes, "test_seed": args.seed, "evaluations": evals,
         }
-        (out / f"sac-kinematic-level{level}.json").write_text(json.dumps(report, indent=1)
-                                                               + "\n")
+        write_json(out / f"sac-kinematic-level{level}.json", report)
         sac = evals["random"][-1]
         print(f"level {level}: {agent.name} (best at {best['timesteps']:,} steps) on "
               f"{args.episodes} test episodes: capture {sac['capture_rate']:.1%}, tracking "
@@ -116,7 +116,7 @@ def write_report(out: Path) -> None:
                   f"{rep['test_seed']}, level {rep['config']['level']}.", ""]
         for target, rows in rep["evaluations"].items():
             parts += [f"Target `{target}`:", "", metrics_table(rows, markdown=True), ""]
-    (out / "REPORT.md").write_text("\n".join(parts))
+    atomic_write_text(out / "REPORT.md", "\n".join(parts))
 
 
 if __name__ == "__main__":

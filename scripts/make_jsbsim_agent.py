@@ -23,17 +23,19 @@ its episodes, seed, scenario and target match, and for the agent its sha256):
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import shlex
 import shutil
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
-from make_agents import write_report
+from make_agents import write_report  # the sibling script (scripts/ is sys.path[0])
 
-from fdm_explorer.evaluation.runner import evaluate, resolve, run_episodes
+from fdm_explorer.evaluation.runner import resolve, run_episodes
+from fdm_explorer.experiments.common import EvalSpec, evaluate_spec, now_iso, termination_share
+from fdm_explorer.files import write_json
 from fdm_explorer.learning.finetune import file_sha256
 from fdm_explorer.policies.agents import AgentPolicy, load_agent
 from fdm_explorer.policies.baselines import BASELINES
@@ -47,14 +49,19 @@ FIRST_KEYS = ("captured", "termination", "steps", "hold_ratio", "mean_distance_m
               "final_distance_m", "nz_max_abs")
 
 
+def _spec(name: str, agent: Path | None, episodes: int, seed: int,
+          workers: int | None) -> EvalSpec:
+    """One policy (a baseline, or the agent's zip) on held-out JSBSim episodes of the task."""
+    return EvalSpec(name, dynamics="jsbsim", level=3, episodes=episodes, seed=seed,
+                    scenario=SCENARIO, model=None if agent is None else str(agent),
+                    workers=workers)
+
+
 def _evaluate(name: str, agent: Path | None, args: argparse.Namespace) -> dict:
     """One policy on the held-out JSBSim episodes, printed as it ends."""
-    t0 = time.perf_counter()
-    s = evaluate(name, dynamics="jsbsim", level=3, episodes=args.episodes, seed=args.seed,
-                 scenario=SCENARIO, model=None if agent is None else str(agent),
-                 workers=args.workers)
-    s["wall_s"] = round(time.perf_counter() - t0, 1)
-    oob = s["terminations"].get("out_of_bounds", 0) / args.episodes
+    s = evaluate_spec(_spec(name, agent, args.episodes, args.seed, args.workers))
+    s["wall_s"] = round(s["wall_s"], 1)
+    oob = termination_share(s, "out_of_bounds")
     print(f"{name}: tracking success {s['tracking_success_rate']:.1%}, capture "
           f"{s['capture_rate']:.1%}, out of bounds {oob:.1%}, worst |nz| "
           f"{s['nz_max_abs']:.2f} g ({s['wall_s']:.0f} s)", flush=True)
@@ -73,9 +80,8 @@ def check(out: Path, workers: int | None) -> int:
     rep = json.loads((out / f"{AGENT}.json").read_text())
     row = next(iter(rep["evaluations"].values()))[-1]
     t0 = time.perf_counter()
-    s = evaluate(AGENT, dynamics="jsbsim", level=3, episodes=rep["test_episodes"],
-                 seed=rep["test_seed"], scenario=SCENARIO, model=str(out / f"{AGENT}.zip"),
-                 workers=workers)
+    s = evaluate_spec(_spec(AGENT, out / f"{AGENT}.zip", rep["test_episodes"], rep["test_seed"],
+                            workers))
     bad = [f"{k}: report {row[k]!r}, flown {s[k]!r}" for k in CHECK_KEYS if s[k] != row[k]]
     print(f"{AGENT} on {rep['test_episodes']} JSBSim test episodes of seed "
           f"{rep['test_seed']} ({time.perf_counter() - t0:.0f} s): "
@@ -83,7 +89,7 @@ def check(out: Path, workers: int | None) -> int:
     return 1 if bad else 0
 
 
-def main() -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--run", default=None, help="the training run directory")
     ap.add_argument("--check", action="store_true",
@@ -99,15 +105,12 @@ def main() -> int:
     ap.add_argument("--only", default=None,
                     help="evaluate these comma-separated policies (baselines, or 'agent' "
                          "for the run's best model) into --cache and stop")
-    args = ap.parse_args()
-    if args.check:
-        return check(Path(args.out), args.workers)
-    if args.run is None:
-        raise SystemExit("--run RUN_DIR is needed (or --check)")
-    run = Path(args.run)
-    model = run / "best_model.zip"
-    if not model.is_file():
-        raise SystemExit(f"{model}: no such file (is {run} a training run directory?)")
+    return ap
+
+
+def fill_cache(args: argparse.Namespace, model: Path) -> tuple[dict[str, Any], str]:
+    """Every wanted policy's evaluation in ``--cache`` (flown unless a matching row is
+    there; the cache rewritten after each): the cache and the agent's row key."""
     sc, _ = resolve("jsbsim", level=3, scenario=SCENARIO)
     key = {"episodes": args.episodes, "seed": args.seed, "scenario": SCENARIO,
            "target": sc.target.model}
@@ -126,38 +129,38 @@ def main() -> int:
             cached["rows"][row_key] = _evaluate(AGENT if name == "agent" else name,
                                                 model if name == "agent" else None, args)
             cache.parent.mkdir(parents=True, exist_ok=True)
-            cache.write_text(json.dumps(cached, indent=1) + "\n")
-    if args.only:
-        return 0
-    out = Path(args.out)
-    agent = out / f"{AGENT}.zip"
-    shutil.copyfile(model, agent)
-    cfg_text = (run / "config.toml").read_text()
+            write_json(cache, cached)
+    return cached, agent_key
+
+
+def agent_report(args: argparse.Namespace, run: Path, agent: Path,
+                 rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The shipped agent's report (``sac-jsbsim-level3.json``): the run's training summary
+    and validation history, every policy's test row (``rows``, the agent's last) and the
+    first test episodes one by one."""
     run_json = json.loads((run / "run.json").read_text())
-    best = json.loads((run / "best_model.json").read_text())
     history = json.loads((run / "evaluations.json").read_text())
     validation = {"seed": history["seed"], "episodes": history["episodes"],
                   "history": [{k: e[k] for k in ("timesteps", "tracking_success_rate",
                                                  "capture_rate", "hold_ratio", "mar",
                                                  "mean_distance_m", "terminations")}
                               for e in history["history"]]}
-    sac = dict(cached["rows"][agent_key], model=str(agent.relative_to(ROOT)))
     # the first test episodes one by one, for tests/test_shipped_agents.py to fly again
     sc, prof = resolve("jsbsim", level=3, scenario=SCENARIO)
     eps, _ = run_episodes(AgentPolicy(load_agent(agent)), sc, prof, "jsbsim", FIRST_EPISODES,
                           args.seed)
-    first = [{k: e[k] for k in FIRST_KEYS} for e in eps]
-    rows = [cached["rows"][name] for name in BASELINES] + [sac]
     result = run_json.get("result", {})
-    report = {
+    return {
         "agent": agent.name,
         "command": shlex.join(["python", "scripts/make_jsbsim_agent.py", *sys.argv[1:]]),
-        "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        "created": now_iso(),
         "run": str(run), "train_command": run_json.get("command"),
-        "init_model": run_json.get("init_model"), "train_config": cfg_text,
+        "init_model": run_json.get("init_model"),
+        "train_config": (run / "config.toml").read_text(),
         "config": {"dynamics": "jsbsim", "level": 3, "scenario": SCENARIO,
                    "target": sc.target.model},
-        "best_model": best, "validation": validation,
+        "best_model": json.loads((run / "best_model.json").read_text()),
+        "validation": validation,
         "training": {"timesteps": result.get("timesteps"),
                      "gradient_steps": result.get("gradient_steps"),
                      "train_s": result.get("train_wall_s"),
@@ -165,14 +168,34 @@ def main() -> int:
         "training_process_wall_s": (result.get("train_wall_s") or 0.0)
         + (result.get("eval_wall_s") or 0.0),
         "test_episodes": args.episodes, "test_seed": args.seed,
-        "evaluations": {sc.target.model: rows}, "first_episodes": first,
+        "evaluations": {sc.target.model: rows},
+        "first_episodes": [{k: e[k] for k in FIRST_KEYS} for e in eps],
     }
-    (out / f"{AGENT}.json").write_text(json.dumps(report, indent=1) + "\n")
+
+
+def main() -> int:
+    args = _parser().parse_args()
+    if args.check:
+        return check(Path(args.out), args.workers)
+    if args.run is None:
+        raise SystemExit("--run RUN_DIR is needed (or --check)")
+    run = Path(args.run)
+    model = run / "best_model.zip"
+    if not model.is_file():
+        raise SystemExit(f"{model}: no such file (is {run} a training run directory?)")
+    cached, agent_key = fill_cache(args, model)
+    if args.only:
+        return 0
+    out = Path(args.out)
+    agent = out / f"{AGENT}.zip"
+    shutil.copyfile(model, agent)
+    sac = dict(cached["rows"][agent_key], model=str(agent.relative_to(ROOT)))
+    rows = [cached["rows"][name] for name in BASELINES] + [sac]
+    write_json(out / f"{AGENT}.json", agent_report(args, run, agent, rows))
     write_report(out)
-    oob = sac["terminations"].get("out_of_bounds", 0) / args.episodes
     print(f"shipped {agent}: on {args.episodes} JSBSim test episodes tracking success "
           f"{sac['tracking_success_rate']:.1%}, capture {sac['capture_rate']:.1%}, out of "
-          f"bounds {oob:.1%}")
+          f"bounds {termination_share(sac, 'out_of_bounds'):.1%}")
     return 0
 
 

@@ -156,9 +156,10 @@ class EvalSpec:
 def evaluate_spec(spec: EvalSpec, *, drop: Sequence[str] = (),
                   **added: Any) -> dict[str, Any]:
     """Fly ``spec`` with :func:`fdm_explorer.evaluation.runner.evaluate` and return its
-    summary without the keys ``drop``, with the fields ``added`` and ``wall_s`` (the wall
-    time of the evaluation [s]). ``workers`` is passed only when set and where the
-    installed ``evaluate`` takes it."""
+    summary with the fields ``added`` and ``wall_s`` (the wall time of the evaluation [s]),
+    then without the keys ``drop`` (e.g. ``mar_blocks``, or ``wall_s`` for a report that
+    does not record it). ``workers`` is passed only when set and where the installed
+    ``evaluate`` takes it."""
     from fdm_explorer.evaluation import runner
 
     kwargs = {f.name: getattr(spec, f.name) for f in fields(spec) if f.name != "name"}
@@ -166,10 +167,10 @@ def evaluate_spec(spec: EvalSpec, *, drop: Sequence[str] = (),
         kwargs.pop("workers")
     t0 = time.perf_counter()
     s = runner.evaluate(spec.name, **kwargs)
-    for key in drop:
-        s.pop(key, None)
     s.update(added)
     s["wall_s"] = time.perf_counter() - t0
+    for key in drop:
+        s.pop(key, None)
     return s
 
 
