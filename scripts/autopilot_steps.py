@@ -29,16 +29,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from fdm_explorer.config import OriginConfig, load_aircraft  # noqa: E402
-from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics  # noqa: E402
+from fdm_explorer.config import OriginConfig, load_aircraft
+from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
 
 START_HEIGHT_M = 3000.0
 START_SPEED_MPS = 250.0

@@ -13,18 +13,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
+from fdm_explorer.experiments.common import termination_share, wilson_interval
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def wilson(p: float, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a rate ``p`` over ``n`` episodes."""
-    den = 1.0 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return mid - half, mid + half
 
 
 def table(report: dict) -> str:
@@ -33,8 +26,8 @@ def table(report: dict) -> str:
            "mean distance [m] | worst abs nz [g] |", "|---|---|---:|---:|---:|---:|---:|"]
     for r in rows:
         n = r["episodes"]
-        lo, hi = wilson(r["tracking_success_rate"], n)
-        oob = r["terminations"].get("out_of_bounds", 0) / n
+        lo, hi = wilson_interval(r["tracking_success_rate"], n)
+        oob = termination_share(r, "out_of_bounds")
         out.append(f"| {r['policy']} | {r['tracking_success_rate']:.1%} [{lo:.1%}, {hi:.1%}] | "
                    f"{r['capture_rate']:.1%} | {oob:.1%} | {r['hold_ratio']:.3f} | "
                    f"{r['mean_distance_m']:.0f} | {r['nz_max_abs']:.2f} |")

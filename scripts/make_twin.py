@@ -31,27 +31,25 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from fdm_explorer.config import (  # noqa: E402
+from fdm_explorer.config import (
     G_MPS2,
     PROTECTION_KEYS,
     ROLL_PULL_KEYS,
     load_aircraft,
     load_scenario,
 )
-from fdm_explorer.core.command import AccelerationCommand  # noqa: E402
-from fdm_explorer.dynamics.autopilot import AutopilotGains  # noqa: E402
-from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics  # noqa: E402
-from fdm_explorer.dynamics.kinematic import KinematicDynamics  # noqa: E402
+from fdm_explorer.core.command import AccelerationCommand
+from fdm_explorer.dynamics.autopilot import AutopilotGains
+from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
+from fdm_explorer.dynamics.kinematic import KinematicDynamics
+from fdm_explorer.files import atomic_write_text
 
+ROOT = Path(__file__).resolve().parent.parent
 TAU_S = 0.4
 SPEEDS = tuple(float(v) for v in range(120, 401, 20))
 LOADS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
@@ -236,7 +234,7 @@ def _tables(env: dict) -> dict[str, list]:
             "f_tan_max_mps2": f_max, "f_tan_min_mps2": f_min}
 
 
-def main() -> None:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "aircraft" / "f16-twin.toml")
     ap.add_argument("--altitudes", type=float, nargs="+",
@@ -250,7 +248,12 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=20.0,
                     help="length of each command sequence [s] (default 20)")
     ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args()
+    return ap
+
+
+def measure_twin(args: argparse.Namespace) -> dict:
+    """Everything the twin's file says, measured on JSBSim (see the module's steps 1-5):
+    the tables, the fitted response keys and their errors, the turn onsets, the wall time."""
     t0 = time.perf_counter()
     profile = load_aircraft("f16")
     scenario = load_scenario("explorer").replace(map={"boundary": "terminate"})
@@ -275,6 +278,17 @@ def main() -> None:
     wall = time.perf_counter() - t0
     fit = ", ".join(f"{k:g} s: {v:.1f}" for k, v in errors.items())
     heights = ", ".join(f"{h:g}" for h in alts)
+    return {"profile": profile, "alts": alts, "mid": mid, "table": table, "lag": lag,
+            "roll": roll, "roll_err": roll_err, "onset_jsb": onset_jsb,
+            "onset_twin": onset_twin, "onset": onset, "wall": wall, "fit": fit,
+            "heights": heights}
+
+
+def twin_toml(args: argparse.Namespace, m: dict) -> str:
+    """The text of ``aircraft/f16-twin.toml`` from :func:`measure_twin`'s ``m``."""
+    profile, alts, mid, table, roll = m["profile"], m["alts"], m["mid"], m["table"], m["roll"]
+    wall, fit, heights, roll_err = m["wall"], m["fit"], m["heights"], m["roll_err"]
+    onset_jsb, onset_twin, onset = m["onset_jsb"], m["onset_twin"], m["onset"]
 
     def block(key: str, what: str) -> list[str]:
         if len(alts) == 1:
@@ -328,10 +342,16 @@ def main() -> None:
         "# the autopilot's energy protection (aircraft/f16.toml [autopilot], as it is)",
         *(f"{k} = {table[k]:g}" for k in PROTECTION_KEYS),
     ]
-    args.out.write_text("\n".join(lines) + "\n")
-    print(f"wrote {args.out} in {wall:.0f} s; whole-vector lag {lag:g} s ({fit}); roll before "
-          f"pull {roll_err:.1f} m/s: {roll}; turn onset JSBSim {onset_jsb:.2f} s, twin "
-          f"{onset_twin:.2f} s")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    args = _parser().parse_args()
+    m = measure_twin(args)
+    atomic_write_text(args.out, twin_toml(args, m))
+    print(f"wrote {args.out} in {m['wall']:.0f} s; whole-vector lag {m['lag']:g} s "
+          f"({m['fit']}); roll before pull {m['roll_err']:.1f} m/s: {m['roll']}; turn onset "
+          f"JSBSim {m['onset_jsb']:.2f} s, twin {m['onset_twin']:.2f} s")
 
 
 if __name__ == "__main__":

@@ -36,16 +36,14 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from fdm_explorer.config import OriginConfig  # noqa: E402
-from fdm_explorer.core.command import AccelerationCommand  # noqa: E402
-from fdm_explorer.dynamics.base import Status  # noqa: E402
-from fdm_explorer.dynamics.jsbsim_backend import PA_PER_PSF, JsbsimDynamics  # noqa: E402
-from fdm_explorer.evaluation.runner import initial_states, resolve  # noqa: E402
-from fdm_explorer.policies.baselines import make_baseline  # noqa: E402
-from fdm_explorer.sim.engine import TrackingSim  # noqa: E402
-from fdm_explorer.sim.task import OBS_SIZES  # noqa: E402
+from fdm_explorer.config import OriginConfig
+from fdm_explorer.core.command import AccelerationCommand
+from fdm_explorer.dynamics.base import Status
+from fdm_explorer.dynamics.jsbsim_backend import PA_PER_PSF, JsbsimDynamics
+from fdm_explorer.evaluation.runner import initial_states, resolve
+from fdm_explorer.policies.baselines import make_baseline
+from fdm_explorer.sim.engine import TrackingSim
+from fdm_explorer.sim.task import OBS_SIZES
 
 LEVEL = 3
 OVER_G = 0.1  # an episode is "over" when |Nz| > n_f + this [g]

@@ -22,12 +22,12 @@ Usage: ``python scripts/target_faces.py [--scenario explorer-f16] [--episodes 10
 from __future__ import annotations
 
 import argparse
-import json
 
 import numpy as np
 
 from fdm_explorer.config import TARGET_MODELS
 from fdm_explorer.evaluation.runner import fly_target_alone
+from fdm_explorer.files import atomic_write_text, dumps
 
 NEAR_M = (1.0, 500.0, 1000.0, 2000.0, 3000.0)
 #: A step ends "on a face" within this distance of it [m].
@@ -77,10 +77,11 @@ def main() -> None:
             else f"{v:>16d} ")
         print(f"{key:<34}" + "".join(fmt(v) for v in vals))
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"scenario": args.scenario, "episodes": args.episodes, "seed": args.seed,
-                       "targets": {t: {k: (None if v != v else v) for k, v in r.items()}
-                                   for t, r in rows.items()}}, fh, indent=1)
+        # as json.dump wrote it (no trailing newline), atomically
+        atomic_write_text(args.json, dumps({
+            "scenario": args.scenario, "episodes": args.episodes, "seed": args.seed,
+            "targets": {t: {k: (None if v != v else v) for k, v in r.items()}
+                        for t, r in rows.items()}}, indent=1))
 
 
 if __name__ == "__main__":

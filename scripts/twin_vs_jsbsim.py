@@ -29,20 +29,18 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from fdm_explorer.evaluation.runner import evaluate  # noqa: E402
+from fdm_explorer.evaluation.runner import evaluate
+from fdm_explorer.experiments.common import termination_share
+from fdm_explorer.files import write_json
 
 BASELINES = ("pursuit-speed", "pursuit-bound")
 
 
 def rates(summary: dict) -> dict[str, float]:
     """Tracking success, capture and out-of-bounds rates of one evaluation summary."""
-    n = summary["episodes"]
-    oob = summary.get("terminations", {}).get("out_of_bounds", 0) / n
     return {"tracking": summary["tracking_success_rate"], "capture": summary["capture_rate"],
-            "out_of_bounds": oob, "episodes": n}
+            "out_of_bounds": termination_share(summary, "out_of_bounds"),
+            "episodes": summary["episodes"]}
 
 
 def cached_row(cache: dict, key: str, seed: int, where: str) -> dict:
@@ -106,8 +104,7 @@ def main() -> None:
         print(f"{r['policy']:<34} {t['episodes']:>6}/{j['episodes']:<6} | {cell('tracking'):>25} "
               f"| {cell('capture'):>24} | {t['out_of_bounds']:9.1%} / {j['out_of_bounds']:6.1%}")
     if args.json is not None:
-        args.json.write_text(json.dumps({"scenario": args.scenario, "seed": args.seed,
-                                         "rows": out}, indent=1) + "\n")
+        write_json(args.json, {"scenario": args.scenario, "seed": args.seed, "rows": out})
 
 
 if __name__ == "__main__":
