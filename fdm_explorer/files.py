@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import os
+import sys
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -72,3 +74,24 @@ def dumps(obj: Any, **kwargs: Any) -> str:
 def write_json(path: Path, obj: Any, *, indent: int | None = 1) -> None:
     """``obj`` as JSON (one trailing newline) into ``path``, atomically."""
     atomic_write_text(path, dumps(obj, indent=indent) + "\n")
+
+
+#: Distributions whose versions every result file records (name in the record: distribution).
+VERSIONED = {"stable_baselines3": "stable-baselines3", "torch": "torch",
+             "gymnasium": "gymnasium", "numpy": "numpy"}
+
+
+def versions() -> dict[str, str]:
+    """The versions of the package and of what its results depend on (stable-baselines3,
+    torch, gymnasium, numpy, Python), as run headers and training runs record them; read
+    from the installed distributions' metadata (nothing is imported)."""
+    from fdm_explorer import __version__
+
+    out = {"fdm_explorer": __version__}
+    for key, dist in VERSIONED.items():
+        try:
+            out[key] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[key] = "not installed"
+    out["python"] = sys.version.split()[0]
+    return out

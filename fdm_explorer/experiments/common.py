@@ -19,7 +19,6 @@ import math
 import os
 import platform
 import shlex
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -27,6 +26,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from fdm_explorer.files import versions
 
 #: Most held-out test episodes per policy (and level or back end).
 MAX_EPISODES = 100_000
@@ -102,20 +103,6 @@ def check_out_dir(out_dir: str | Path) -> Path:
 def now_iso() -> str:
     """The current UTC time, ISO 8601 to the second (``2026-01-31T12:00:00+00:00``)."""
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-
-
-def versions() -> dict[str, str]:
-    """The versions of the package and of what its results depend on (stable-baselines3,
-    torch, gymnasium, numpy, Python), as run headers and training runs record them."""
-    import gymnasium
-    import stable_baselines3
-    import torch
-
-    from fdm_explorer import __version__
-
-    return {"fdm_explorer": __version__, "stable_baselines3": stable_baselines3.__version__,
-            "torch": torch.__version__, "gymnasium": gymnasium.__version__,
-            "numpy": np.__version__, "python": sys.version.split()[0]}
 
 
 def run_header(command: Sequence[str] | None) -> dict[str, Any]:

@@ -275,10 +275,9 @@ def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
         return results
     import multiprocessing
 
-    import torch
+    from fdm_explorer.policies.agents import set_torch_threads
 
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # the figures flown here share the cores with the workers
+    threads = set_torch_threads(1)  # the figures flown here share the cores with the workers
     # spawn: fresh workers (torch's and numba's threads do not survive a fork); they ignore
     # Ctrl-C, which stops them here (terminate), as does a failing run
     pool = multiprocessing.get_context("spawn").Pool(plan.jobs, initializer=_ignore_sigint)
@@ -290,7 +289,7 @@ def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
     finally:
         pool.terminate()
         pool.join()
-        torch.set_num_threads(threads)
+        set_torch_threads(threads)
     return results
 
 

@@ -202,7 +202,7 @@ def load_policy(path: str | Path, name: str | None = None) -> AgentPolicy:
     from stable_baselines3.common.save_util import load_from_zip_file
 
     p = Path(path)
-    data = _read_data(p)
+    data = read_model_data(p)
     _check_spaces(str(p), data["observation_space"], data["action_space"])
     try:
         with warnings.catch_warnings():
