@@ -1237,6 +1237,3 @@ def main(argv: Sequence[str] | None = None) -> int:
                  "traceback and please report it)", prefix="internal error")
         return EXIT_FAILURE
 
-
-if __name__ == "__main__":
-    sys.exit(main())

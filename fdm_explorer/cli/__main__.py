@@ -1,0 +1,7 @@
+"""``python -m fdm_explorer.cli ...``: the ``fdm-explorer`` console script."""
+
+import sys
+
+from fdm_explorer.cli import main
+
+sys.exit(main())
