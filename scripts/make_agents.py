@@ -25,11 +25,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.cli import metrics_table
 from fdm_explorer.evaluation.runner import evaluate
 from fdm_explorer.learning import train as training
 from fdm_explorer.policies.agents import AgentPolicy, load_agent
 from fdm_explorer.policies.baselines import BASELINES
+from fdm_explorer.reports.tables import metrics_table
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Environment steps per level: ~1.5x what the level needed to first reach 0.95 held-out

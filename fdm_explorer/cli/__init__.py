@@ -37,6 +37,7 @@ from fdm_explorer.config import (
     AircraftProfile,
     Scenario,
 )
+from fdm_explorer.reports.tables import flown_in_words, metrics_table
 
 #: The best guidance baseline: ``demo`` flies it beside the shipped agent (alone where no
 #: agent ships), ``compare-dynamics`` draws it.
@@ -73,42 +74,6 @@ Options left out take the scenario's values (the shipped scenario 'explorer': le
 EPILOG = f"""\
 exit status: 0 done, 2 bad input (one line on stderr), 1 a failure while running,
 130 interrupted. Set {TRACEBACK_ENV}=1 to see the Python traceback of an error."""
-
-ROWS = [  # (label, key, format)
-    ("capture rate", "capture_rate", "{:.1%}"),
-    ("tracking success rate", "tracking_success_rate", "{:.1%}"),
-    ("hold ratio (captured)", "hold_ratio", "{:.3f}"),
-    ("time to capture [s]", "time_to_capture_s", "{:.1f}"),
-    ("mean distance [m]", "mean_distance_m", "{:.0f}"),
-    ("final distance [m]", "final_distance_m", "{:.0f}"),
-    ("MAR (mean reward)", "mar", "{:.3f}"),
-    ("BHA mean", "bha_mean", "{:.3f}"),
-    ("max abs nz [g]", "nz_max_abs", "{:.2f}"),
-    ("steps on a map face", "face_share", "{:.1%}"),
-]
-
-
-def _fmt(fmt: str, value: Any) -> str:
-    return "n/a" if value is None else fmt.format(value)
-
-
-def metrics_table(summaries: Sequence[dict[str, Any]], markdown: bool = False) -> str:
-    """Summaries side by side, one column each (policy names as headers)."""
-    heads = [f"{s['policy']}" for s in summaries]
-    rows = [[label] + [_fmt(fmt, s.get(key)) for s in summaries] for label, key, fmt in ROWS]
-    rows.append(["episodes"] + [str(s["episodes"]) for s in summaries])
-    if markdown:
-        out = ["| metric | " + " | ".join(heads) + " |",
-               "|---|" + "---:|" * len(heads)]
-        out += ["| " + " | ".join(r) + " |" for r in rows]
-        return "\n".join(out)
-    width = max(len(r[0]) for r in rows)
-    cols = [max(len(h), *(len(r[i + 1]) for r in rows)) for i, h in enumerate(heads)]
-    out = [" " * width + "  " + "  ".join(h.rjust(c) for h, c in zip(heads, cols, strict=True))]
-    out += [r[0].ljust(width) + "  " + "  ".join(v.rjust(c) for v, c in
-                                                 zip(r[1:], cols, strict=True)) for r in rows]
-    return "\n".join(out)
-
 
 # --------------------------------------------------------------------------- checks
 
@@ -217,13 +182,6 @@ def _resolve(args: argparse.Namespace, dynamics: str) -> tuple[Scenario, Aircraf
 # --------------------------------------------------------------------------- commands
 
 
-def _flown(s: dict[str, Any]) -> str:
-    """What an evaluation flew, in words."""
-    return (f"scenario {s['scenario']}, {s['dynamics']} back end ({s['aircraft']}), level "
-            f"{s['level']} (tau {s['tau_s']:g} s), target {s['target']}, map rule "
-            f"{s['boundary']}, seed {s['seed']}")
-
-
 def _load_model(path_text: str) -> Any:
     """The ``--model`` file as a policy named after the file (its stem), checked before
     anything flies."""
@@ -276,7 +234,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(s))
         return 0
-    print(f"{s['policy']}: {_flown(s)}; {s['episodes']} episodes in {s['wall_s']} s")
+    print(f"{s['policy']}: {flown_in_words(s)}; {s['episodes']} episodes in {s['wall_s']} s")
     print(metrics_table([s]))
     print("terminations:", s["terminations"])
     return 0
@@ -338,7 +296,7 @@ def _cmd_baselines(args: argparse.Namespace) -> int:
         print(json.dumps(out))
         return 0
     agent = f" and {args.model}" if args.model else ""
-    print(f"baselines{agent}: {_flown(out[0])}; {args.episodes} episodes each")
+    print(f"baselines{agent}: {flown_in_words(out[0])}; {args.episodes} episodes each")
     print(metrics_table(out, markdown=args.markdown))
     return 0
 
@@ -380,9 +338,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure: Path,
           ground: Any, agent_path: Path | None, agent: Any) -> int:
-    from fdm_explorer.evaluation.runner import run_episodes
+    from fdm_explorer.evaluation.side_by_side import fly_side_by_side
     from fdm_explorer.policies.baselines import make_baseline
-    from fdm_explorer.sim.metrics import summarize
 
     flown: list[tuple[str, Any]] = []
     if args.offboard:
@@ -395,24 +352,13 @@ def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure:
     live = ground.stream is not None
     ground.set_what(f"{flown[0][0]} on {args.dynamics}")
     t0 = time.perf_counter()
-    results: dict[int, tuple[dict[str, Any], Any]] = {}
-    # live: the first policy is streamed, the others fly before it (the link then ends
-    # with the streamed episodes); all fly one episode at a time, so with the same draws
-    order = list(range(1, len(flown))) + [0] if live else list(range(len(flown)))
     if live:
         _say_live(args.episodes, sc, ground)
-    for k in order:  # the same episodes for each
-        name, policy = flown[k]
-        eps, trajs = run_episodes(policy, sc, prof, args.dynamics, args.episodes, args.seed,
-                                  record=1, chunk=1 if live else None,
-                                  stream=ground.stream if k == 0 else None)
-        s = summarize(eps)
-        s.update(policy=name, scenario=sc.name, dynamics=args.dynamics, aircraft=prof.name,
-                 level=sc.episode.level, tau_s=sc.episode.cycle_s, target=sc.target.model,
-                 boundary=sc.map.boundary, seed=args.seed)
-        results[k] = (s, (f"UCAV ({name})", trajs[0]))
-    summaries = [results[k][0] for k in range(len(flown))]
-    firsts = [results[k][1] for k in range(len(flown))]
+    results = fly_side_by_side(flown, sc, prof, args.dynamics, args.episodes, args.seed,
+                               stream=ground.stream)
+    summaries = [s for s, _ in results]
+    firsts = [(f"UCAV ({name})", traj) for (name, _), (_, traj) in
+              zip(flown, results, strict=True)]
     what = (f"trained agent {agent_path} beside the best guidance baseline, {baseline}"
             if agent_path is not None else
             "the acceleration setpoints of a MAVLink peer (offboard)" if args.offboard else
@@ -420,7 +366,7 @@ def _demo(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure:
             f"at level {sc.episode.level})")
     if live:
         what += f"; {flown[0][0]} streamed"
-    print(f"fdm-explorer demo: {what}; {_flown(summaries[0])}; {args.episodes} episodes "
+    print(f"fdm-explorer demo: {what}; {flown_in_words(summaries[0])}; {args.episodes} episodes "
           f"each in {time.perf_counter() - t0:.1f} s")
     print(metrics_table(summaries))
     for s in summaries:
