@@ -31,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from fdm_explorer.cli import _int_in  # noqa: E402
+from fdm_explorer.cli.options import int_in  # noqa: E402
 from fdm_explorer.config import OriginConfig  # noqa: E402
 from fdm_explorer.core.geometry import geodetic_to_map  # noqa: E402
 from fdm_explorer.ground.mavlink.tlog import tlog_tracks  # noqa: E402
@@ -223,8 +223,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--arrow-s", type=_positive_s, default=None, metavar="S",
                         help="seconds between heading arrows (default: about "
                              f"{AUTO_ARROWS} per track, a round number)")
-    parser.add_argument("--system", type=_int_in(0, 255), default=1, help="the vehicle's system id")
-    parser.add_argument("--component", type=_int_in(0, 255), default=1,
+    parser.add_argument("--system", type=int_in(0, 255), default=1, help="the vehicle's system id")
+    parser.add_argument("--component", type=int_in(0, 255), default=1,
                         help="the vehicle's component id")
     parser.add_argument("--dpi", type=_positive_s, default=120.0, help="figure resolution")
     args = parser.parse_args(argv)

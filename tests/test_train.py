@@ -148,12 +148,13 @@ def test_bad_config_files_name_the_file(tmp_path, text, needle):
 
 
 def test_cli_precedence_flags_over_hyperparams_over_config(tmp_path):
-    from fdm_explorer.cli import _train_config, build_parser
+    from fdm_explorer.cli import build_parser
+    from fdm_explorer.cli.train import train_config
 
     (tmp_path / "c.toml").write_text("learning_rate = 2e-4\nn_envs = 8\nseed = 3\n")
     args = build_parser().parse_args(["train", "--config", str(tmp_path / "c.toml"),
                                       "--hyperparams", "n_envs=6", "seed=4", "--seed", "5"])
-    cfg = _train_config(args)
+    cfg = train_config(args)
     assert (cfg.learning_rate, cfg.n_envs, cfg.seed) == (2e-4, 6, 5)
 
 

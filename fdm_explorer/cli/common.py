@@ -1,0 +1,165 @@
+"""What the ``fdm-explorer`` commands share besides their options: the checks made before
+anything flies (the work asked for, output paths, the scenario and a ``--model`` file),
+evaluations of the options' scenario and the ground tools of a command.
+
+Every check raises a one-line ``ValueError`` (exit status 2, see :mod:`fdm_explorer.cli`).
+The heavy modules (numba-compiled cores, torch, JSBSim, pymavlink) are imported inside the
+functions, so that ``--help`` and refusals of bad input stay fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from fdm_explorer.cli.options import say
+from fdm_explorer.config import AircraftProfile, Scenario
+
+#: Most agent steps (episodes x steps per episode) one policy may take on each back end:
+#: ~10 min per policy for the batched kinematic model (~1.5 M agent steps/s with a
+#: guidance baseline), ~1 h for JSBSim (~600 agent steps/s).
+MAX_POLICY_STEPS = {"kinematic": 1_000_000_000, "jsbsim": 2_000_000}
+#: compare-dynamics keeps the trajectory of every episode of a policy in memory, ~0.85 kB
+#: per agent step and back end: at most this many agent steps per back end (~1.7 GB).
+MAX_COMPARE_STEPS = 1_000_000
+#: Figure formats ``--figure`` may name (by the file's suffix).
+FIGURE_FORMATS = ("png", "pdf", "svg", "eps", "jpg", "jpeg")
+
+
+def check_work(episodes: int, scenario: Scenario, dynamics: str, *,
+               limit: int | None = None, what: str | None = None) -> None:
+    """Reject a run of more than ``limit`` agent steps per policy (default: the back end's
+    :data:`MAX_POLICY_STEPS`); one line naming ``--episodes``, the episode length and the
+    limit."""
+    limit = MAX_POLICY_STEPS[dynamics] if limit is None else limit
+    ep = scenario.episode
+    steps = episodes * ep.max_steps
+    if steps > limit:
+        raise ValueError(
+            f"--episodes {episodes} x {ep.max_steps} steps per episode (duration_s "
+            f"{ep.duration_s:g} / tau {ep.cycle_s:g} s) = {steps:,} agent steps per policy, more "
+            f"than the {what or dynamics + ' back end'} allows ({limit:,}): use fewer episodes, "
+            "a larger --tau or a shorter episode")
+
+
+def check_output(path_text: str, flag: str, *, figure: bool = False) -> Path:
+    """Check, before the run, that ``path_text`` can be written (its folder created if need
+    be); a figure must end in one of :data:`FIGURE_FORMATS`. One-line ``ValueError`` if not.
+    Leaves the file system as it was: the command writes the file (and folders) at the end."""
+    path = Path(path_text)
+    if path.is_dir():
+        raise ValueError(f"{flag} {path_text!r} is a directory: give a file name")
+    if figure and path.suffix[1:].lower() not in FIGURE_FORMATS:
+        raise ValueError(f"{flag} {path_text!r}: name a file ending in "
+                         + ", ".join("." + f for f in FIGURE_FORMATS))
+    parents = path.absolute().parents
+    folder = next((p for p in parents if p.exists()), None)
+    if folder is not None and not folder.is_dir():
+        raise ValueError(f"{flag} {path_text!r} cannot be written ({folder} is not a directory)")
+    made = [p for p in parents if not p.exists()]  # deepest first
+    try:
+        for p in reversed(made):
+            p.mkdir()
+        existed = path.exists()
+        with path.open("ab"):
+            pass
+        if not existed:
+            path.unlink()
+    except OSError as exc:
+        raise ValueError(f"{flag} {path_text!r} cannot be written ({exc.strerror or exc})"
+                         ) from None
+    finally:  # leave no trace: the command makes its folders when it writes
+        for p in made:
+            try:
+                p.rmdir()
+            except OSError:
+                pass
+    return path
+
+
+def resolve_options(args: argparse.Namespace, dynamics: str
+                    ) -> tuple[Scenario, AircraftProfile]:
+    """Scenario and profile of the options; a JSBSim aircraft is built once to check the
+    back end's own requirements (model, FDM rate vs tau) before anything flies."""
+    from fdm_explorer.dynamics import make_dynamics
+    from fdm_explorer.evaluation.runner import resolve
+
+    sc, prof = resolve(dynamics, args.level, args.target, args.tau, args.aircraft,
+                       args.scenario, args.boundary)
+    if dynamics == "jsbsim":
+        make_dynamics(dynamics, 1, sc, prof)
+    return sc, prof
+
+
+def load_model(path_text: str) -> Any:
+    """The ``--model`` file as a policy named after the file (its stem), checked before
+    anything flies."""
+    try:
+        from fdm_explorer.policies.agents import AgentPolicy, load_agent
+    except ModuleNotFoundError as exc:
+        raise ValueError(f"--model needs the 'rl' extra ({exc}): pip install "
+                         "'fdm-explorer[rl]'") from None
+    return AgentPolicy(load_agent(path_text), name=Path(path_text).stem)
+
+
+def evaluate_all(args: argparse.Namespace, policies: Sequence[str],
+                 model: str | None = None) -> list[dict[str, Any]]:
+    """Evaluate the named baselines, then the ``model`` file's agent if given (its
+    summary adds ``model``, the path)."""
+    sc, _ = resolve_options(args, args.dynamics)
+    check_work(args.episodes, sc, args.dynamics)
+    runs: list[tuple[str, str | None]] = [(name, None) for name in policies]
+    if model is not None:
+        agent = load_model(model)  # checked here, before any worker starts
+        runs.append((agent.name, model))
+    return [evaluate_one(args, name, path, model=path, workers=args.workers)
+            for name, path in runs]
+
+
+def evaluate_one(args: argparse.Namespace, name: str, model_path: str | None,
+                 **how: Any) -> dict[str, Any]:
+    """:func:`~fdm_explorer.evaluation.runner.evaluate` of ``name`` on the options' scenario,
+    with ``wall_s`` and ``model`` (the agent's path, if one) added; ``how``: how it flies."""
+    from fdm_explorer.evaluation.runner import evaluate
+
+    t0 = time.perf_counter()
+    s = evaluate(name, dynamics=args.dynamics, level=args.level, target=args.target,
+                 episodes=args.episodes, seed=args.seed, scenario=args.scenario,
+                 aircraft=args.aircraft, tau=args.tau, boundary=args.boundary, **how)
+    s["wall_s"] = round(time.perf_counter() - t0, 3)
+    if model_path is not None:
+        s["model"] = model_path
+    return s
+
+
+def say_live(episodes: int, sc: Scenario, ground: Any) -> None:
+    """One line on stderr: how long the streamed episodes take at the pace asked for."""
+    if ground.stream is None:
+        return
+    speed = ground.stream.pacer.speed
+    sim_s = episodes * sc.episode.duration_s
+    pace = "as fast as it goes" if math.isinf(speed) else (
+        f"at {speed:g}x real time: about {sim_s / speed / 60:.1f} min of wall clock "
+        "(--speed X to change it)")
+    say(f"{episodes} episodes of {sc.episode.duration_s:g} s simulated, {pace}",
+        prefix="live")
+
+
+def ground_tools(args: argparse.Namespace, sc: Scenario | None,
+                 prof: AircraftProfile | None, dynamics: str, **more: Any) -> Any:
+    """The :class:`~fdm_explorer.ground.tools.GroundTools` of the options (paths checked
+    first; ``more``: the replay's)."""
+    from fdm_explorer.ground.tools import GroundTools
+
+    for flag, key in (("--tlog", "tlog"), ("--acmi", "acmi")):
+        if getattr(args, key, None) is not None:
+            check_output(getattr(args, key), flag)
+    return GroundTools(sc, prof, dynamics, mavlink=args.mavlink, tlog=args.tlog,
+                       signing_key=args.signing_key, offboard=getattr(args, "offboard", False),
+                       offboard_timeout_s=getattr(args, "offboard_timeout", None),
+                       acmi=args.acmi, speed=args.speed,
+                       on_log=lambda text: say(text, prefix="mavlink"), **more)
