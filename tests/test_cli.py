@@ -515,3 +515,49 @@ def test_traceback_on_request(monkeypatch):
         main(["evaluate", "--policy", "pn", "--episodes", "1"])
     with pytest.raises(ValueError, match="concorde"):
         main(["evaluate", "--policy", "pn", "--aircraft", "concorde"])
+
+
+# ------------------------------------------------------------------ layout
+
+
+def test_every_command_is_a_module_with_add_parser_and_run():
+    """The command table: one module per subcommand, whose parser runs its ``run``."""
+    _, subs = subparsers()
+    runs = {sp.get_default("func") for sp in subs.values()}
+    assert runs == {command.run for command in cli.COMMANDS}
+    assert len(cli.COMMANDS) == len(COMMANDS) and all(
+        callable(command.add_parser) for command in cli.COMMANDS)
+
+
+def test_metrics_table_lays_out_one_column_per_summary():
+    """``reports.tables.metrics_table``: a row per metric and the episodes, a column per
+    summary (plain and Markdown), ``n/a`` where a figure is missing."""
+    from fdm_explorer.reports.tables import ROWS, metrics_table
+
+    a = {"policy": "a", "episodes": 3, "capture_rate": 0.5, "time_to_capture_s": None}
+    b = {"policy": "bb", "episodes": 4, "capture_rate": 1.0}
+    plain = metrics_table([a, b]).splitlines()
+    assert len(plain) == len(ROWS) + 2 and plain[0].split() == ["a", "bb"]
+    assert plain[1].split()[-2:] == ["50.0%", "100.0%"] and "n/a" in plain[4]
+    md = metrics_table([a, b], markdown=True).splitlines()
+    assert md[0] == "| metric | a | bb |" and md[1] == "|---|---:|---:|"
+    assert md[-1] == "| episodes | 3 | 4 |" and len(md) == len(ROWS) + 3
+
+
+def test_side_by_side_flies_what_evaluate_flies():
+    """``evaluation.side_by_side`` (what demo flies): every policy on the same episodes,
+    each summary what ``evaluate`` reports for a deterministic baseline on that seed."""
+    from fdm_explorer.evaluation.runner import evaluate, resolve
+    from fdm_explorer.evaluation.side_by_side import fly_side_by_side
+    from fdm_explorer.policies.baselines import make_baseline
+
+    sc, prof = resolve("kinematic", level=3)
+    flown = [(name, make_baseline(name, sc, prof, seed=4)) for name in ("pursuit", "pn")]
+    out = fly_side_by_side(flown, sc, prof, "kinematic", 12, 4)
+    assert [s["policy"] for s, _ in out] == ["pursuit", "pn"]
+    for (s, traj), (name, _) in zip(out, flown, strict=True):
+        ref = evaluate(name, episodes=12, seed=4)
+        assert {k: s[k] for k in JSON_KEYS} == {k: ref[k] for k in JSON_KEYS}
+        assert (s["scenario"], s["level"], s["seed"], s["aircraft"]) == (
+            ref["scenario"], ref["level"], 4, ref["aircraft"])
+        assert traj.metrics["captured"] in (True, False)
