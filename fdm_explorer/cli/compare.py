@@ -114,8 +114,10 @@ def run(args: argparse.Namespace) -> int:
     res["command"] = command
     res["wall_s"] = round(wall, 1)
     if json_out is not None:
+        from fdm_explorer.files import write_json
+
         json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(res, indent=1) + "\n")
+        write_json(json_out, res)  # atomically, as every result file
     if args.json:
         print(json.dumps(res))
         return 0

@@ -1,3 +1,4 @@
 """Flying policies on held-out episodes: the runner (``runner.evaluate``, summaries,
-initial states) and the same policies through both back ends (``compare``).
+initial states), the same policies through both back ends (``compare``) and several
+policies on the same episodes, each summarised (``side_by_side``, what ``demo`` flies).
 """

@@ -1,2 +1,2 @@
-"""Tables, figures and plots drawn from evaluation results (``plots``, ``figures``).
+"""Tables, figures and plots drawn from evaluation results (``tables``, ``plots``, ``figures``).
 """
