@@ -24,12 +24,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.cli import metrics_table
 from fdm_explorer.experiments.common import EvalSpec, evaluate_spec, now_iso
 from fdm_explorer.files import atomic_write_text, write_json
 from fdm_explorer.learning import train as training
 from fdm_explorer.policies.agents import AgentPolicy, load_agent
 from fdm_explorer.policies.baselines import BASELINES
+from fdm_explorer.reports.tables import metrics_table
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Environment steps per level: ~1.5x what the level needed to first reach 0.95 held-out
