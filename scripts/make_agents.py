@@ -27,7 +27,7 @@ from typing import Any
 from fdm_explorer.experiments.common import EvalSpec, evaluate_spec, now_iso
 from fdm_explorer.files import atomic_write_text, write_json
 from fdm_explorer.learning import train as training
-from fdm_explorer.policies.agents import AgentPolicy, load_agent
+from fdm_explorer.policies.agents import load_policy
 from fdm_explorer.policies.baselines import BASELINES
 from fdm_explorer.reports.tables import metrics_table
 
@@ -42,7 +42,7 @@ def evaluate_all(model_path: Path, level: int, episodes: int, seed: int,
                  target: str) -> list[dict[str, Any]]:
     """The agent and every baseline on the same held-out episodes (the report keeps no
     wall time)."""
-    agent = AgentPolicy(load_agent(model_path))
+    agent = load_policy(model_path, name="sac")
     out = [evaluate_spec(EvalSpec(name, level=level, target=target, episodes=episodes,
                                   seed=seed), drop=("wall_s",)) for name in BASELINES]
     sac = evaluate_spec(EvalSpec(model_path.stem, level=level, target=target, episodes=episodes,

@@ -37,7 +37,7 @@ from fdm_explorer.evaluation.runner import resolve, run_episodes
 from fdm_explorer.experiments.common import EvalSpec, evaluate_spec, now_iso, termination_share
 from fdm_explorer.files import write_json
 from fdm_explorer.learning.finetune import file_sha256
-from fdm_explorer.policies.agents import AgentPolicy, load_agent
+from fdm_explorer.policies.agents import load_policy
 from fdm_explorer.policies.baselines import BASELINES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -147,7 +147,7 @@ def agent_report(args: argparse.Namespace, run: Path, agent: Path,
                               for e in history["history"]]}
     # the first test episodes one by one, for tests/test_shipped_agents.py to fly again
     sc, prof = resolve("jsbsim", level=3, scenario=SCENARIO)
-    eps, _ = run_episodes(AgentPolicy(load_agent(agent)), sc, prof, "jsbsim", FIRST_EPISODES,
+    eps, _ = run_episodes(load_policy(agent, name="sac"), sc, prof, "jsbsim", FIRST_EPISODES,
                           args.seed)
     result = run_json.get("result", {})
     return {

@@ -206,9 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     for name in BASELINES:
         factories[name] = lambda s, name=name: make_baseline(name, sc, prof, seed=s)
     if args.model:
-        from fdm_explorer.policies.agents import AgentPolicy, load_agent
+        from fdm_explorer.policies.agents import load_policy
         for path in args.model:
-            agent = AgentPolicy(load_agent(path), name=Path(path).stem)
+            agent = load_policy(path, name=Path(path).stem)
             factories[f"model:{Path(path).name}"] = lambda s, a=agent: a
             # an agent flies the task it learned: the F-16 scenario for the 19 values
             scenarios[f"model:{Path(path).name}"] = (

@@ -99,11 +99,11 @@ def load_model(path_text: str) -> Any:
     """The ``--model`` file as a policy named after the file (its stem), checked before
     anything flies."""
     try:
-        from fdm_explorer.policies.agents import AgentPolicy, load_agent
+        from fdm_explorer.policies.agents import load_policy
     except ModuleNotFoundError as exc:
         raise ValueError(f"--model needs the 'rl' extra ({exc}): pip install "
                          "'fdm-explorer[rl]'") from None
-    return AgentPolicy(load_agent(path_text), name=Path(path_text).stem)
+    return load_policy(path_text, name=Path(path_text).stem)
 
 
 def evaluate_all(args: argparse.Namespace, policies: Sequence[str],

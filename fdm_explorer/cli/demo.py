@@ -85,9 +85,9 @@ def run(args: argparse.Namespace) -> int:
     agent_path = None if args.offboard else demo_agent(args, sc.episode.level)
     agent = None
     if agent_path is not None:  # loaded (and checked) before any link opens
-        from fdm_explorer.policies.agents import AgentPolicy, load_agent
+        from fdm_explorer.policies.agents import load_policy
 
-        agent = AgentPolicy(load_agent(agent_path))
+        agent = load_policy(agent_path, name="sac")
     with ground_tools(args, sc, prof, args.dynamics) as ground:
         return fly(args, sc, prof, figure, ground, agent_path, agent)
 

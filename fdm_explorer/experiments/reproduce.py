@@ -313,7 +313,7 @@ def _baselines(plan: Plan, level: int) -> dict[str, dict[str, Any]]:
 def _run(plan: Plan, level: int, seed: int, out: Path, progress: bool,
          command: Sequence[str] | None) -> dict[str, Any]:
     from fdm_explorer.learning.train import train
-    from fdm_explorer.policies.agents import AgentPolicy, load_agent
+    from fdm_explorer.policies.agents import load_policy
 
     run_dir = out / f"level{level}" / f"seed{seed}"
     t0 = time.perf_counter()
@@ -321,7 +321,7 @@ def _run(plan: Plan, level: int, seed: int, out: Path, progress: bool,
                     command=list(command) if command else None)
     train_s = time.perf_counter() - t0
     test = _evaluate(plan, level, "sac",
-                     policy=AgentPolicy(load_agent(run_dir / "best_model.zip")))
+                     policy=load_policy(run_dir / "best_model.zip", name="sac"))
     best = summary["best"]
     return {"seed": seed, "run_dir": run_dir.relative_to(out).as_posix(),
             "timesteps": summary["timesteps"], "episodes": summary["episodes"],

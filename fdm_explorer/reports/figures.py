@@ -163,7 +163,7 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, episodes: i
     trajectory figures. Everything is checked (one-line ``ValueError``) before anything
     flies or is written."""
     from fdm_explorer.evaluation.runner import run_episodes
-    from fdm_explorer.policies.agents import AgentPolicy, load_agent
+    from fdm_explorer.policies.agents import load_policy
     from fdm_explorer.reports.plots import (
         capture_instant,
         plot_block_curve,
@@ -179,7 +179,7 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, episodes: i
     eps = read_episodes(run)
     dynamics, sc, prof = run_scenario(run)
     model_path = run_model_path(run)
-    policy = AgentPolicy(load_agent(model_path), name=model_path.stem)
+    policy = load_policy(model_path, name=model_path.stem)
     out = Path(out_dir) if out_dir is not None else run / "figures"
     if out.exists() and not out.is_dir():
         raise ValueError(f"output directory {str(out)!r} is a file")
