@@ -51,7 +51,7 @@ from fdm_explorer.config import load_scenario  # noqa: E402
 from fdm_explorer.evaluation.runner import resolve, run_episodes  # noqa: E402
 from fdm_explorer.ground.live import LiveStream  # noqa: E402
 from fdm_explorer.ground.mavlink import dialect  # noqa: E402
-from fdm_explorer.ground.mavlink import vehicle as vehicle_mod  # noqa: E402
+from fdm_explorer.ground.mavlink import link as link_mod  # noqa: E402
 from fdm_explorer.ground.mavlink.vehicle import Vehicle  # noqa: E402
 from fdm_explorer.policies.baselines import make_baseline  # noqa: E402
 
@@ -170,14 +170,14 @@ def main() -> None:
         episode={"duration_s": a.duration}))
     print(f"cores: {os.cpu_count()}; episode: level 3 kinematic pursuit, "
           f"{a.duration:g} s simulated, --speed max; INPUT_BUDGET_S = "
-          f"{vehicle_mod.INPUT_BUDGET_S * 1e3:g} ms, INPUT_BUDGET_BYTES = "
-          f"{vehicle_mod.INPUT_BUDGET_BYTES}")
+          f"{link_mod.INPUT_BUDGET_S * 1e3:g} ms, INPUT_BUDGET_BYTES = "
+          f"{link_mod.INPUT_BUDGET_BYTES}")
     _episode(None, sc, prof)  # warm-up (numba, imports)
     first = _episode(None, sc, prof)
     rows = [(c, _episode(c, sc, prof)) for c in cases]
     last = _episode(None, sc, prof)
     ref = (first["wall"] + last["wall"]) / 2
-    bound = first["polls"] * vehicle_mod.INPUT_BUDGET_S
+    bound = first["polls"] * link_mod.INPUT_BUDGET_S
     print(f"clean: {first['wall']:.2f} s and {last['wall']:.2f} s (reference {ref:.2f} s), "
           f"{first['polls']} polls; stated bound on the extra: polls x INPUT_BUDGET_S = "
           f"{bound:.2f} s (ratio <= {(ref + bound) / ref:.2f}x, plus one message a poll)")

@@ -453,3 +453,12 @@ def test_ctrl_c_during_a_live_run_keeps_the_tlog(gcs, tmp_path):
     assert len([m for m in msgs if m.get_type() == "GLOBAL_POSITION_INT"]) >= 5
     last = msgs[-1]
     assert last.get_type() == "HEARTBEAT" and last.system_status == gcs.mod.MAV_STATE_STANDBY
+
+
+def test_each_protocol_module_registers_its_messages(vehicle):
+    """The link hands each message type to one protocol's handler: these and no more."""
+    assert vehicle.handled_messages == {
+        "HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET",
+        "MISSION_REQUEST_LIST", "MISSION_COUNT", "MISSION_CLEAR_ALL", "MISSION_REQUEST_INT",
+        "MISSION_REQUEST", "TIMESYNC", "COMMAND_LONG", "COMMAND_INT",
+        "SET_POSITION_TARGET_LOCAL_NED"}

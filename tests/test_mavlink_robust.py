@@ -23,7 +23,7 @@ from fdm_explorer.config import load_scenario  # noqa: E402
 from fdm_explorer.evaluation.runner import resolve, run_episodes  # noqa: E402
 from fdm_explorer.ground.live import LiveStream, Pacer  # noqa: E402
 from fdm_explorer.ground.mavlink import dialect  # noqa: E402
-from fdm_explorer.ground.mavlink import vehicle as vehicle_mod  # noqa: E402
+from fdm_explorer.ground.mavlink import link as link_mod  # noqa: E402
 from fdm_explorer.ground.mavlink.vehicle import PARAM_LIST_EVERY_S, Vehicle  # noqa: E402
 from fdm_explorer.policies.baselines import make_baseline  # noqa: E402
 
@@ -361,7 +361,7 @@ def test_fuzzed_values_never_raise(link):
     gcs, v = link
     rng = random.Random(4)
     handled = [MOD.mavlink_map[i] for i in MOD.mavlink_map
-               if hasattr(v, f"_on_{MOD.mavlink_map[i].msgname.lower()}")]
+               if MOD.mavlink_map[i].msgname in v.handled_messages]
     assert len(handled) >= 8
     for k in range(600):
         gcs.send_raw(fuzzed(rng, handled[k % len(handled)]))
@@ -396,8 +396,8 @@ def test_sim_speed_out_of_the_pacers_range_is_refused(link):
 def test_bytes_per_poll_bounded(link, monkeypatch):
     """One poll reads at most INPUT_BUDGET_BYTES and one datagram more; the rest waits."""
     gcs, v = link
-    monkeypatch.setattr(vehicle_mod, "INPUT_BUDGET_S", 60.0)  # only the bytes bound counts
-    monkeypatch.setattr(vehicle_mod, "INPUT_BUDGET_BYTES", 1000)
+    monkeypatch.setattr(link_mod, "INPUT_BUDGET_S", 60.0)  # only the bytes bound counts
+    monkeypatch.setattr(link_mod, "INPUT_BUDGET_BYTES", 1000)
     for k in range(20):
         req = read_req(k % len(v.params))
         gcs.send_raw(req + b"\x00" * (300 - len(req)))  # 300 bytes each
@@ -414,7 +414,7 @@ def test_time_budget_is_checked_per_message(link, monkeypatch):
     datagram packed with frames is worked off over several polls, in order, none lost;
     its cut tail is dropped."""
     gcs, v = link
-    monkeypatch.setattr(vehicle_mod, "INPUT_BUDGET_S", 0.0)
+    monkeypatch.setattr(link_mod, "INPUT_BUDGET_S", 0.0)
     reqs = [read_req(k) for k in range(10)]
     gcs.send_raw(b"".join(reqs) + reqs[0][:9])
     gcs.send_raw(read_req(11))

@@ -1,0 +1,179 @@
+"""The vehicle's message encoders, schedule and protocol checks, without a socket: a
+sample in, pymavlink messages out, packed and decoded as a ground station would."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+pytest.importorskip("pymavlink")
+
+from fdm_explorer.config import OriginConfig  # noqa: E402
+from fdm_explorer.ground.mavlink import dialect, messages  # noqa: E402
+from fdm_explorer.ground.mavlink.offboard import asks_for_more, setpoint_rejection  # noqa: E402
+from fdm_explorer.ground.mavlink.params import Param, param_value, refusal  # noqa: E402
+from fdm_explorer.ground.telemetry import Sample  # noqa: E402
+
+MOD = dialect()
+PACKER = MOD.MAVLink(None, srcSystem=1, srcComponent=1)
+PARSER = MOD.MAVLink(None)
+
+
+def wire(msg):
+    """``msg`` packed (MAVLink 2) and decoded again."""
+    out = PARSER.parse_buffer(bytearray(msg.pack(PACKER)))
+    assert out is not None and len(out) == 1 and out[0].get_type() == msg.get_type()
+    return out[0]
+
+
+def sample(**kw) -> Sample:
+    base = dict(episode=0, time_s=2.0, pos_m=(1200.0, -3400.0, 5000.0), lat_deg=47.1234567,
+                lon_deg=8.7654321, alt_m=5400.25, height_m=5000.0,
+                vel_ned_mps=(100.0, 200.0, -10.0), roll_rad=0.3, pitch_rad=0.1,
+                yaw_rad=1.5 * math.pi, airspeed_mps=230.0, throttle=0.75,
+                target_pos_m=(0.0, 0.0, 4000.0), target_lat_deg=47.0, target_lon_deg=8.5,
+                target_alt_m=4400.0, target_vel_ned_mps=(0.0, 150.0, 5.0), distance_m=3700.0,
+                boot_s=12.345)
+    base.update(kw)
+    return Sample(**base)
+
+
+def test_global_position_int_units_and_clamps():
+    s = sample()
+    m = wire(messages.global_position_int(s))
+    assert m.time_boot_ms == 12_345
+    assert (m.lat, m.lon) == (471_234_567, 87_654_321)
+    assert (m.alt, m.relative_alt) == (5_400_250, 5_000_000)
+    assert (m.vx, m.vy, m.vz) == (10_000, 20_000, -1_000)
+    assert m.hdg == round(math.degrees(math.atan2(200.0, 100.0)) * 100)
+    fast = wire(messages.global_position_int(sample(vel_ned_mps=(400.0, -400.0, 0.0))))
+    assert (fast.vx, fast.vy) == (messages.INT16_MAX, -messages.INT16_MAX)  # 327.67 m/s
+
+
+def test_local_position_ned_is_the_map_frame_in_ned():
+    s = sample()
+    m = wire(messages.local_position_ned(s))
+    assert (m.x, m.y, m.z) == pytest.approx((-3400.0, 1200.0, -5000.0))
+    assert (m.vx, m.vy, m.vz) == pytest.approx((100.0, 200.0, -10.0))
+
+
+def test_attitude_wraps_yaw_and_derives_body_rates():
+    s = sample()
+    m = wire(messages.attitude(s))
+    assert m.yaw == pytest.approx(-0.5 * math.pi)  # [-pi, pi] on the wire
+    assert (m.rollspeed, m.pitchspeed, m.yawspeed) == (0.0, 0.0, 0.0)  # no previous sample
+    prev = sample(time_s=1.9, roll_rad=0.2, pitch_rad=0.1, yaw_rad=1.5 * math.pi)
+    p, q, r = messages.body_rates(s, prev)
+    assert p == pytest.approx(1.0)  # a pure roll rate of 0.1 rad in 0.1 s
+    assert (q, r) == pytest.approx((0.0, 0.0), abs=1e-12)
+    other = sample(episode=1, time_s=1.9)
+    assert messages.body_rates(s, other) == (0.0, 0.0, 0.0)  # another episode's sample
+    # a yaw rate across north: the short way round
+    a, b = sample(yaw_rad=0.05, roll_rad=0.0, pitch_rad=0.0), sample(
+        time_s=1.9, yaw_rad=2 * math.pi - 0.05, roll_rad=0.0, pitch_rad=0.0)
+    assert messages.body_rates(a, b)[2] == pytest.approx(1.0)
+
+
+def test_vfr_hud_and_gps_raw_int():
+    s = sample()
+    hud = wire(messages.vfr_hud(s))
+    assert hud.airspeed == pytest.approx(230.0) and hud.heading == 270
+    assert hud.throttle == 75 and hud.climb == pytest.approx(10.0)
+    assert hud.groundspeed == pytest.approx(math.hypot(100.0, 200.0), rel=1e-6)
+    assert hud.alt == pytest.approx(5400.25)
+    gps = wire(messages.gps_raw_int(s))
+    assert gps.time_usec == 12_345_000 and gps.fix_type == MOD.GPS_FIX_TYPE_3D_FIX
+    assert (gps.lat, gps.lon, gps.alt) == (471_234_567, 87_654_321, 5_400_250)
+    assert gps.vel == round(math.hypot(100.0, 200.0) * 100) and gps.satellites_visible == 12
+
+
+def test_adsb_vehicle_of_the_target():
+    m = wire(messages.adsb_vehicle(sample()))
+    assert m.ICAO_address == messages.TARGET_ICAO and m.callsign == "TARGET"
+    assert (m.lat, m.lon, m.altitude) == (470_000_000, 85_000_000, 4_400_000)
+    assert m.heading == 9000 and m.hor_velocity == 15_000
+    assert m.ver_velocity == -500  # 5 m/s down: -5 m/s climb
+    assert m.altitude_type == MOD.ADSB_ALTITUDE_TYPE_GEOMETRIC
+    assert m.flags & MOD.ADSB_FLAGS_SIMULATED and m.flags & MOD.ADSB_FLAGS_VALID_CALLSIGN
+
+
+def test_vehicle_messages():
+    hb = wire(messages.heartbeat(in_episode=True, offboard=False))
+    assert hb.type == MOD.MAV_TYPE_FIXED_WING and hb.system_status == MOD.MAV_STATE_ACTIVE
+    assert hb.base_mode & MOD.MAV_MODE_FLAG_AUTO_ENABLED
+    hb = wire(messages.heartbeat(in_episode=False, offboard=True))
+    assert hb.system_status == MOD.MAV_STATE_STANDBY
+    assert hb.base_mode & MOD.MAV_MODE_FLAG_GUIDED_ENABLED
+    st = wire(messages.sys_status(received=75, bad_frames=25))
+    assert st.drop_rate_comm == 2500 and st.errors_comm == 25
+    assert wire(messages.sys_status(0, 0)).drop_rate_comm == 0
+    home = wire(messages.home_position(OriginConfig(lat_deg=47.5, lon_deg=8.25,
+                                                    ground_alt_m=400.0), 3.0))
+    assert (home.latitude, home.longitude, home.altitude) == (475_000_000, 82_500_000,
+                                                              400_000)
+    assert home.time_usec == 3_000_000
+    av = wire(messages.autopilot_version())
+    assert av.capabilities & MOD.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+
+
+def test_statustext_chunks():
+    one = messages.statustext("short", MOD.MAV_SEVERITY_INFO, 7)
+    assert len(one) == 1 and one[0].id == 0 and wire(one[0]).text == "short"
+    text = "x" * 120
+    chunks = [wire(m) for m in messages.statustext(text, MOD.MAV_SEVERITY_WARNING, 7)]
+    assert [(m.id, m.chunk_seq) for m in chunks] == [(7, 0), (7, 1), (7, 2)]
+    assert "".join(m.text for m in chunks) == text
+    empty = messages.statustext("", MOD.MAV_SEVERITY_INFO, 1)
+    assert len(empty) == 1 and wire(empty[0]).text == ""  # one message, no text
+
+
+def test_every_streamed_message_has_an_encoder():
+    s = sample()
+    for name in messages.STREAM_PERIODS_S:
+        if name in ("SYS_STATUS", "HOME_POSITION"):  # the vehicle's own, not the sample's
+            continue
+        assert wire(messages.SAMPLE_ENCODERS[name](s, None)).get_type() == name
+
+
+def test_stream_schedule():
+    sch = messages.StreamSchedule()
+    assert set(sch.due(0.0)) == set(messages.STREAM_PERIODS_S)  # all due at the start
+    assert list(sch.due(0.05)) == ["ATTITUDE"]
+    assert sch.streamed(MOD.MAVLINK_MSG_ID_ATTITUDE) == "ATTITUDE"
+    assert sch.streamed(MOD.MAVLINK_MSG_ID_HEARTBEAT) is None and sch.streamed(99999) is None
+    sch.set_interval("ADSB_VEHICLE", -1, 0.05)
+    sch.set_interval("VFR_HUD", 10, 0.05)  # faster than the tick: the tick
+    assert sch.periods["ADSB_VEHICLE"] == 0.0 and sch.periods["VFR_HUD"] == 0.05
+    assert "VFR_HUD" in set(sch.due(0.05))  # due at once
+    sch.set_interval("VFR_HUD", 0, 0.1)
+    assert sch.periods["VFR_HUD"] == messages.STREAM_PERIODS_S["VFR_HUD"]
+    assert "ADSB_VEHICLE" not in set(sch.due(10.0))
+
+
+def test_param_checks():
+    ro = Param("SCN_LEVEL", 2.0, True, integer=True)
+    speed = Param("SIM_SPEED", 1.0, False, 0.0, 1e6)
+    assert refusal(ro, 3.0) == "SCN_LEVEL is read-only during a run"
+    assert refusal(speed, 4.0) is None and refusal(speed, 0.0) is None
+    assert "refused: allowed 0 or 0.001 to 1e+06" in refusal(speed, 1e-4)
+    assert "refused" in refusal(speed, math.nan)
+    pv = wire(param_value([ro, speed], 1))
+    assert (pv.param_id, pv.param_value, pv.param_count, pv.param_index) == (
+        "SIM_SPEED", 1.0, 2, 1)
+    assert wire(param_value([ro, speed], 0)).param_type == MOD.MAV_PARAM_TYPE_INT32
+
+
+def test_setpoint_checks():
+    def sp(mask, frame=MOD.MAV_FRAME_LOCAL_NED, acc=(1.0, 2.0, 3.0)):
+        return MOD.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, frame, mask, 0, 0, 0, 0, 0, 0, *acc, 0, 0)
+
+    accel_only = 0x0C3F  # positions, velocities, yaw and yaw rate ignored
+    assert setpoint_rejection(sp(accel_only)) is None and not asks_for_more(sp(accel_only))
+    assert asks_for_more(sp(accel_only & ~0x0007))  # position fields asked for
+    assert "frame 8" in setpoint_rejection(sp(accel_only, frame=MOD.MAV_FRAME_BODY_NED))
+    assert "ignores acceleration" in setpoint_rejection(sp(accel_only | 0x0040))
+    assert "asks for a force" in setpoint_rejection(sp(accel_only | 0x0200))
+    assert setpoint_rejection(sp(accel_only, acc=(math.inf, 0, 0))) == (
+        "acceleration is not finite")
