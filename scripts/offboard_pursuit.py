@@ -84,12 +84,12 @@ def adsb_to_ned(lat_deg: float, lon_deg: float, alt_m: float, home: tuple[float,
     and down = home altitude - altitude: the vehicle's own map frame
     (:func:`fdm_explorer.core.geometry.geodetic_to_map`, x east, y north, h up) as NED."""
     from fdm_explorer.config import OriginConfig
-    from fdm_explorer.core.geometry import geodetic_to_map
+    from fdm_explorer.core.geometry import enu_to_ned, geodetic_to_map
 
     lat0, lon0, alt0 = home
     x, y, h = geodetic_to_map(lat_deg, lon_deg, alt_m,
                               OriginConfig(lat_deg=lat0, lon_deg=lon0, ground_alt_m=alt0))
-    return np.array([float(y), float(x), -float(h)])
+    return enu_to_ned(np.array([float(x), float(y), float(h)]))
 
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:

@@ -37,7 +37,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from fdm_explorer.config import G_MPS2, OriginConfig, Scenario
-from fdm_explorer.core.geometry import MIN_SPEED_FOR_DIRECTION_MPS, map_to_geodetic
+from fdm_explorer.core.geometry import MIN_SPEED_FOR_DIRECTION_MPS, enu_to_ned, map_to_geodetic
 
 
 @dataclass(frozen=True)
@@ -266,17 +266,19 @@ class EpisodeSampler:
             lat[b] = g[0, 0] + g[0, 1] * dx + g[0, 2] * dy
             lon[b] = g[1, 0] + g[1, 1] * dx + g[1, 2] * dy
         alt = self.origin.ground_alt_m + np.array([pos[2], tpos[2]])
+        vn, ve, vd = (float(c) for c in enu_to_ned(vel))
+        tn, te, td = (float(c) for c in enu_to_ned(tvel))
         return Sample(
             episode=self.episode, time_s=float(time_s),
             pos_m=(float(pos[0]), float(pos[1]), float(pos[2])),
             lat_deg=float(lat[0]), lon_deg=float(lon[0]), alt_m=float(alt[0]),
             height_m=float(pos[2]),
-            vel_ned_mps=(float(vel[1]), float(vel[0]), float(-vel[2])),
+            vel_ned_mps=(vn, ve, vd),
             roll_rad=float(roll), pitch_rad=float(pitch), yaw_rad=float(yaw),
             airspeed_mps=airspeed, throttle=float(min(1.0, max(0.0, c.throttle))),
             target_pos_m=(float(tpos[0]), float(tpos[1]), float(tpos[2])),
             target_lat_deg=float(lat[1]), target_lon_deg=float(lon[1]),
             target_alt_m=float(alt[1]),
-            target_vel_ned_mps=(float(tvel[1]), float(tvel[0]), float(-tvel[2])),
+            target_vel_ned_mps=(tn, te, td),
             distance_m=float(np.linalg.norm(tpos - pos)),
             boot_s=self.boot_offset_s + float(time_s))

@@ -1,7 +1,15 @@
 """MAVLink ground tools: the simulation as a MAVLink vehicle (SPEC §9).
 
-:mod:`fdm_explorer.ground.mavlink.vehicle` streams telemetry and answers ground stations;
+:mod:`fdm_explorer.ground.mavlink.vehicle` streams telemetry and answers ground stations,
+composing one module per concern as MAVProxy does:
+:mod:`~fdm_explorer.ground.mavlink.link` (socket, bounded parser, dispatch, send),
+:mod:`~fdm_explorer.ground.mavlink.messages` (encoders of a telemetry sample, the stream
+schedule), :mod:`~fdm_explorer.ground.mavlink.params` (parameter protocol),
+:mod:`~fdm_explorer.ground.mavlink.commands` (commands, mission, time sync),
+:mod:`~fdm_explorer.ground.mavlink.offboard` (setpoint checks) and
+:mod:`~fdm_explorer.ground.mavlink.stations` (ground stations heard);
 :mod:`~fdm_explorer.ground.mavlink.tlog` writes and reads ``.tlog`` files;
+:mod:`~fdm_explorer.ground.mavlink.replay` streams one again;
 :mod:`~fdm_explorer.ground.mavlink.signing` is MAVLink 2 signing with a verify-first check.
 
 pymavlink speaks MAVLink 1 unless ``MAVLINK20`` is set before its dialect is chosen:

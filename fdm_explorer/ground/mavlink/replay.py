@@ -1,7 +1,7 @@
 """``fdm-explorer replay``: a recorded ``.tlog`` streamed again, or turned into Tacview.
 
 The vehicle's telemetry in the log (system 1 component 1: the messages of
-:data:`~fdm_explorer.ground.mavlink.vehicle.STREAM_PERIODS_S` and STATUSTEXT) is sent again,
+:data:`~fdm_explorer.ground.mavlink.messages.STREAM_PERIODS_S` and STATUSTEXT) is sent again,
 paced by the log's own timestamps (for a log of ``--tlog``: simulated time, so
 ``--speed X`` is X times the recorded episode's real time whatever pace it was recorded
 at). The replaying vehicle sends its own heartbeat (active during an episode, as told by
@@ -25,8 +25,10 @@ from typing import Any
 from fdm_explorer.config import OriginConfig
 from fdm_explorer.core.geometry import geodetic_to_map
 from fdm_explorer.ground.live import Pacer
+from fdm_explorer.ground.mavlink.link import COMPONENT_ID, SYSTEM_ID
+from fdm_explorer.ground.mavlink.messages import STREAM_PERIODS_S
+from fdm_explorer.ground.mavlink.params import Param
 from fdm_explorer.ground.mavlink.tlog import read_tlog
-from fdm_explorer.ground.mavlink.vehicle import COMPONENT_ID, STREAM_PERIODS_S, SYSTEM_ID, Param
 from fdm_explorer.ground.telemetry import Sample
 
 #: Message types a replay sends again (the vehicle makes its own heartbeat).
