@@ -198,11 +198,38 @@ def enable_signing(mav: Any, key: bytes, *, link_id: int = 0,
     signing.sign_outgoing = True
     signing.stream_timestamps = {}
     stats = SigningStats(link_id=link_id)
-    mavlink = dialect()
-    failed_check = False  # a failed check_signature is followed by the unsigned callback
+    check = VerifyFirst(signing, stats, mav.decode)
+    # pymavlink has no hook for these: its MAVLink object calls self.check_signature,
+    # self.decode and self.signing.allow_unsigned_callback, so they are replaced on this
+    # instance (the one place the package changes pymavlink's behaviour)
+    mav.check_signature = check.check_signature
+    signing.allow_unsigned_callback = check.reject_unsigned
+    mav.decode = check.decode
+    if clock is not None:
+        mav.send = _clocked_send(mav.send, signing, clock)
+    return stats
 
-    def verify(msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+
+class VerifyFirst:
+    """The verify-first check of one link's incoming frames (see :func:`enable_signing`).
+
+    ``signing`` is pymavlink's ``MAVLinkSigning`` of the link (key, timestamps),
+    ``stats`` the counters it updates, ``stock_decode`` pymavlink's own ``decode`` of the
+    link, wrapped by :meth:`decode`.
+    """
+
+    def __init__(self, signing: Any, stats: SigningStats,
+                 stock_decode: Callable[[bytearray], Any]) -> None:
+        self.signing = signing
+        self.stats = stats
+        self._stock_decode = stock_decode
+        self._mavlink = dialect()
+        # a failed check_signature is followed by the unsigned callback: counted once
+        self._failed_check = False
+
+    def verify(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
         """The verify-first check of one signed frame; counts its verdict."""
+        signing, stats = self.signing, self.stats
         signature = bytes(msgbuf[-_SIGNATURE_BLOCK_BYTES:])
         link, timestamp = signature[0], int.from_bytes(signature[1:7], "little")
         expected = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-_HASH_BYTES])).digest()
@@ -229,48 +256,48 @@ def enable_signing(mav: Any, key: bytes, *, link_id: int = 0,
         stats.accepted += 1
         return True
 
-    def check_signature(msgbuf: bytearray, src_system: int, src_component: int) -> bool:
-        nonlocal failed_check
-        ok = verify(msgbuf, src_system, src_component)
-        failed_check = not ok
+    def check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        """pymavlink's ``MAVLink.check_signature``, verifying first."""
+        ok = self.verify(msgbuf, src_system, src_component)
+        self._failed_check = not ok
         return ok
 
-    def reject_unsigned(_mav: Any, msg_id: int) -> bool:
-        nonlocal failed_check
-        if failed_check:  # a signed frame that check_signature has counted already
-            failed_check = False
+    def reject_unsigned(self, _mav: Any, msg_id: int) -> bool:
+        """pymavlink's ``allow_unsigned_callback``: no unsigned frame is accepted."""
+        if self._failed_check:  # a signed frame that check_signature has counted already
+            self._failed_check = False
         else:
-            stats.dropped_unsigned += 1
-            stats.last_drop = f"unsigned message id {msg_id}"
+            self.stats.dropped_unsigned += 1
+            self.stats.last_drop = f"unsigned message id {msg_id}"
         return False
 
-    stock_decode = mav.decode
-
-    def decode(msgbuf: bytearray) -> Any:
-        msg = stock_decode(msgbuf)
+    def decode(self, msgbuf: bytearray) -> Any:
+        """pymavlink's ``MAVLink.decode``, with the signing rules applied to frames of
+        message ids outside the dialect too (``MAVError`` for a dropped one)."""
+        mavlink = self._mavlink
+        msg = self._stock_decode(msgbuf)
         if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_UNKNOWN:
             signed = msgbuf[0] == _MAGIC_V2 and msgbuf[2] & _IFLAG_SIGNED \
                 and len(msgbuf) > _SIGNATURE_BLOCK_BYTES
             if not signed:
-                stats.dropped_unsigned += 1
-                stats.last_drop = "unsigned message of an unknown id"
+                self.stats.dropped_unsigned += 1
+                self.stats.last_drop = "unsigned message of an unknown id"
                 raise mavlink.MAVError(DROPPED_REASON)
-            if not verify(msgbuf, msgbuf[5], msgbuf[6]):
+            if not self.verify(msgbuf, msgbuf[5], msgbuf[6]):
                 raise mavlink.MAVError(DROPPED_REASON)
         return msg
 
-    mav.check_signature = check_signature
-    signing.allow_unsigned_callback = reject_unsigned
-    mav.decode = decode
-    if clock is not None:
-        stock_send = mav.send
 
-        def send(mavmsg: Any, force_mavlink1: bool = False) -> None:
-            signing.timestamp = max(signing.timestamp, signing_timestamp(clock()))
-            stock_send(mavmsg, force_mavlink1=force_mavlink1)
+def _clocked_send(stock_send: Callable[..., None], signing: Any,
+                  clock: Callable[[], float]) -> Callable[..., None]:
+    """``stock_send`` (pymavlink's ``MAVLink.send``) moving the signing timestamp up to
+    ``clock()`` [Unix s] first."""
 
-        mav.send = send
-    return stats
+    def send(mavmsg: Any, force_mavlink1: bool = False) -> None:
+        signing.timestamp = max(signing.timestamp, signing_timestamp(clock()))
+        stock_send(mavmsg, force_mavlink1=force_mavlink1)
+
+    return send
 
 
 def _checked_key(key: bytes) -> bytes:
