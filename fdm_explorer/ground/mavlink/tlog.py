@@ -161,108 +161,142 @@ def tlog_tracks(path: str | Path, system: int = 1, component: int = 1) -> dict[s
     for name, value in (("system", system), ("component", component)):
         if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 255:
             raise ValueError(f"tlog_tracks: {name} must be an int in [0, 255], got {value!r}")
-    me = (system, component)
-    counts: dict[str, int] = {}
-    sources: dict[tuple[int, int], dict[str, int]] = {}
-    rows: dict[str, list[tuple]] = {"vehicle": [], "attitude": [], "target": [],
-                                    "statustext": []}
-    anchors: list[tuple[int, float]] = []  # (tlog us, vehicle time s) of time_boot_ms
-    episodes: dict[int, list[float]] = {}
-    episode = -1
-    home = None
-    chunks: dict[int, list] = {}  # STATUSTEXT id -> [stamp, anchor, episode, severity, text]
-    n = 0
-    first_us = 0
+    tracks = TrackBuilder(system, component)
     for stamp, msg in read_tlog(path):
-        if n == 0:
-            first_us = stamp
-        n += 1
+        tracks.feed(stamp, msg)
+    return tracks.result()
+
+
+class TrackBuilder:
+    """The tracks of :func:`tlog_tracks` of the vehicle ``(system, component)``, built
+    one message at a time (:meth:`feed` in file order, then :meth:`result`).
+
+    Rows hold, in place of the time of a message without ``time_boot_ms``, the index of
+    the latest anchor (a ``(tlog us, vehicle s)`` pair of a message with one) before it;
+    :meth:`result` turns it into the vehicle's time.
+    """
+
+    def __init__(self, system: int = 1, component: int = 1) -> None:
+        self.me = (system, component)
+        self.counts: dict[str, int] = {}
+        self.sources: dict[tuple[int, int], dict[str, int]] = {}
+        self.rows: dict[str, list[tuple]] = {"vehicle": [], "attitude": [], "target": [],
+                                             "statustext": []}
+        self.anchors: list[tuple[int, float]] = []  # (tlog us, vehicle time s)
+        self.episodes: dict[int, list] = {}  # episode -> [start (stamp, anchor), end]
+        self.episode = -1
+        self.home: dict[str, float] | None = None
+        # STATUSTEXT id -> [stamp, anchor, episode, severity, text] of a chunked text
+        self.chunks: dict[int, list] = {}
+        self.messages = 0
+        self.first_us = 0
+
+    def feed(self, stamp: int, msg: Any) -> None:
+        """One message of the log, stamped ``stamp`` [tlog us]."""
+        if self.messages == 0:
+            self.first_us = stamp
+        self.messages += 1
         kind = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
-        counts[kind] = counts.get(kind, 0) + 1
-        per = sources.setdefault(src, {})
+        self.counts[kind] = self.counts.get(kind, 0) + 1
+        per = self.sources.setdefault(src, {})
         per[kind] = per.get(kind, 0) + 1
-        if src != me:
-            continue
+        if src != self.me:
+            return
         boot_ms = getattr(msg, "time_boot_ms", None)
         if boot_ms is not None:
-            anchors.append((stamp, boot_ms * S_PER_MS))
-        anchor = len(anchors) - 1  # index of the latest anchor (-1: none yet)
+            self.anchors.append((stamp, boot_ms * S_PER_MS))
+        anchor = len(self.anchors) - 1  # index of the latest anchor (-1: none yet)
+        episode = self.episode
         if kind == "GLOBAL_POSITION_INT":
-            rows["vehicle"].append((
+            self.rows["vehicle"].append((
                 stamp, boot_ms * S_PER_MS, episode, msg.lat * DEG_PER_DEGE7,
                 msg.lon * DEG_PER_DEGE7, msg.alt * M_PER_MM, msg.relative_alt * M_PER_MM,
                 (msg.vx * MPS_PER_CMPS, msg.vy * MPS_PER_CMPS, msg.vz * MPS_PER_CMPS),
                 _cdeg(msg.hdg)))
         elif kind == "ATTITUDE":
-            rows["attitude"].append((stamp, boot_ms * S_PER_MS, episode, msg.roll, msg.pitch,
-                                     msg.yaw))
+            self.rows["attitude"].append((stamp, boot_ms * S_PER_MS, episode, msg.roll,
+                                          msg.pitch, msg.yaw))
         elif kind == "ADSB_VEHICLE":
-            rows["target"].append((
+            self.rows["target"].append((
                 stamp, anchor, episode, msg.lat * DEG_PER_DEGE7, msg.lon * DEG_PER_DEGE7,
                 msg.altitude * M_PER_MM, _cdeg(msg.heading), msg.hor_velocity * MPS_PER_CMPS,
                 msg.ver_velocity * MPS_PER_CMPS, msg.ICAO_address, _text(msg.callsign)))
         elif kind == "HOME_POSITION":
-            home = {"lat_deg": msg.latitude * DEG_PER_DEGE7,
-                    "lon_deg": msg.longitude * DEG_PER_DEGE7, "alt_m": msg.altitude * M_PER_MM}
+            self.home = {"lat_deg": msg.latitude * DEG_PER_DEGE7,
+                         "lon_deg": msg.longitude * DEG_PER_DEGE7,
+                         "alt_m": msg.altitude * M_PER_MM}
         elif kind == "STATUSTEXT":
-            text = _text(msg.text)
-            if msg.chunk_seq == 0:
-                if msg.id in chunks:  # a new text under a pending one's id: that one ended
-                    rows["statustext"].append(tuple(chunks.pop(msg.id)))
-                match = _EPISODE_TEXT.match(text)
-                if match and match.group(2) == "start":
-                    episode = int(match.group(1))
-                    episodes[episode] = [(stamp, anchor), None]
-                elif match and int(match.group(1)) in episodes:
-                    episodes[int(match.group(1))][1] = (stamp, anchor)
-                entry = [stamp, anchor, episode, msg.severity, text]
-                if match and match.group(2) == "end":
-                    episode = -1
-            else:
-                entry = chunks.get(msg.id)
-                if entry is None:  # its first chunk is lost: start from this one
-                    entry = [stamp, anchor, episode, msg.severity, ""]
-                entry[4] += text
-            if msg.id != 0 and len(text) == STATUSTEXT_CHUNK_CHARS:
-                chunks[msg.id] = entry  # more to come
-            else:
-                chunks.pop(msg.id, None)
-                rows["statustext"].append(tuple(entry))
-    for entry in chunks.values():  # the log ended inside a chunked text
-        rows["statustext"].append(tuple(entry))
+            self._statustext(stamp, anchor, msg)
 
-    if not anchors:  # no time_boot_ms at all: the tlog time since the log's first message
-        anchors.append((first_us, 0.0))
+    def _statustext(self, stamp: int, anchor: int, msg: Any) -> None:
+        """A STATUSTEXT chunk: chunks joined, episodes opened and closed."""
+        text = _text(msg.text)
+        chunks = self.chunks
+        if msg.chunk_seq == 0:
+            if msg.id in chunks:  # a new text under a pending one's id: that one ended
+                self.rows["statustext"].append(tuple(chunks.pop(msg.id)))
+            match = _EPISODE_TEXT.match(text)
+            if match and match.group(2) == "start":
+                self.episode = int(match.group(1))
+                self.episodes[self.episode] = [(stamp, anchor), None]
+            elif match and int(match.group(1)) in self.episodes:
+                self.episodes[int(match.group(1))][1] = (stamp, anchor)
+            entry = [stamp, anchor, self.episode, msg.severity, text]
+            if match and match.group(2) == "end":
+                self.episode = -1
+        else:
+            entry = chunks.get(msg.id)
+            if entry is None:  # its first chunk is lost: start from this one
+                entry = [stamp, anchor, self.episode, msg.severity, ""]
+            entry[4] += text
+        if msg.id != 0 and len(text) == STATUSTEXT_CHUNK_CHARS:
+            chunks[msg.id] = entry  # more to come
+        else:
+            chunks.pop(msg.id, None)
+            self.rows["statustext"].append(tuple(entry))
 
-    def anchored(stamp: int, anchor: int) -> float:
-        a_us, a_s = anchors[max(anchor, 0)]
+    def _anchored(self, stamp: int, anchor: int) -> float:
+        """The vehicle's time [s] of a message stamped ``stamp`` after anchor ``anchor``."""
+        a_us, a_s = self.anchors[max(anchor, 0)]
         return a_s + (stamp - a_us) / US_PER_S
 
-    tracks: dict[str, Any] = {
-        "vehicle": _columns(rows["vehicle"], ("time_us", "time_s", "episode", "lat_deg",
-                                              "lon_deg", "alt_m", "relative_alt_m",
-                                              "vel_ned_mps", "heading_deg")),
-        "attitude": _columns(rows["attitude"], ("time_us", "time_s", "episode", "roll_rad",
-                                                "pitch_rad", "yaw_rad")),
-    }
-    target = [(s, anchored(s, a), *rest) for s, a, *rest in rows["target"]]
-    tracks["target"] = _columns(target, ("time_us", "time_s", "episode", "lat_deg", "lon_deg",
-                                         "alt_m", "heading_deg", "hor_speed_mps", "climb_mps",
-                                         "icao_address", "callsign"))
-    texts = sorted(rows["statustext"], key=lambda r: r[0])
-    texts = [(s, anchored(s, a), *rest) for s, a, *rest in texts]
-    tracks["statustext"] = _columns(texts, ("time_us", "time_s", "episode", "severity",
-                                            "text"))
-    order = sorted(episodes)
-    tracks["episodes"] = {
-        "episode": np.array(order, dtype=int),
-        "start_s": np.array([anchored(*episodes[k][0]) for k in order], dtype=float),
-        "end_s": np.array([math.nan if episodes[k][1] is None else anchored(*episodes[k][1])
-                           for k in order], dtype=float),
-    }
-    tracks.update(home=home, counts=counts, sources=sources, messages=n)
-    return tracks
+    def result(self) -> dict[str, Any]:
+        """The tracks of the messages fed (see :func:`tlog_tracks`)."""
+        rows = self.rows
+        for entry in self.chunks.values():  # the log ended inside a chunked text
+            rows["statustext"].append(tuple(entry))
+        self.chunks = {}
+        if not self.anchors:  # no time_boot_ms at all: the tlog time since the first message
+            self.anchors.append((self.first_us, 0.0))
+        anchored = self._anchored
+        tracks: dict[str, Any] = {
+            "vehicle": _columns(rows["vehicle"], ("time_us", "time_s", "episode", "lat_deg",
+                                                  "lon_deg", "alt_m", "relative_alt_m",
+                                                  "vel_ned_mps", "heading_deg")),
+            "attitude": _columns(rows["attitude"], ("time_us", "time_s", "episode",
+                                                    "roll_rad", "pitch_rad", "yaw_rad")),
+        }
+        target = [(s, anchored(s, a), *rest) for s, a, *rest in rows["target"]]
+        tracks["target"] = _columns(target, ("time_us", "time_s", "episode", "lat_deg",
+                                             "lon_deg", "alt_m", "heading_deg",
+                                             "hor_speed_mps", "climb_mps", "icao_address",
+                                             "callsign"))
+        texts = sorted(rows["statustext"], key=lambda r: r[0])
+        texts = [(s, anchored(s, a), *rest) for s, a, *rest in texts]
+        tracks["statustext"] = _columns(texts, ("time_us", "time_s", "episode", "severity",
+                                                "text"))
+        eps = self.episodes
+        order = sorted(eps)
+        tracks["episodes"] = {
+            "episode": np.array(order, dtype=int),
+            "start_s": np.array([anchored(*eps[k][0]) for k in order], dtype=float),
+            "end_s": np.array([math.nan if eps[k][1] is None else anchored(*eps[k][1])
+                               for k in order], dtype=float),
+        }
+        tracks.update(home=self.home, counts=self.counts, sources=self.sources,
+                      messages=self.messages)
+        return tracks
 
 
 def _cdeg(value: int) -> float:
