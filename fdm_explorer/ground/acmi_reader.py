@@ -122,16 +122,7 @@ def read_acmi(path: str | Path) -> dict[str, Any]:
         if not line.strip() or line.startswith("//"):
             continue
         if len(header) < 2:
-            key, eq, value = line.partition("=")
-            want = "FileType" if not header else "FileVersion"
-            if key.strip() != want or not eq:
-                raise ValueError(f"{where}: expected the header line '{want}=...' of a text "
-                                 f"ACMI file, found {line[:60]!r}")
-            header[want] = value.strip()
-            if want == "FileType" and header[want] != FILE_TYPE:
-                raise ValueError(f"{where}: FileType={header[want]!r}, expected {FILE_TYPE!r}")
-            if want == "FileVersion" and not header[want].startswith("2."):
-                raise ValueError(f"{where}: FileVersion={header[want]!r}, only 2.x is read")
+            _header_line(line, header, where)
             continue
         if line.startswith("#"):
             try:
@@ -178,6 +169,21 @@ def read_acmi(path: str | Path) -> dict[str, Any]:
                       for t, lon, lat, *rest in obj.states]  # type: ignore[misc]
     return {"header": header, "global": glob, "frames": frames, "events": events,
             "objects": objects}
+
+
+def _header_line(line: str, header: dict[str, str], where: str) -> None:
+    """The next header line (``FileType``, then ``FileVersion``) into ``header``; one-line
+    ``ValueError`` for anything else or a type or version not read."""
+    key, eq, value = line.partition("=")
+    want = "FileType" if not header else "FileVersion"
+    if key.strip() != want or not eq:
+        raise ValueError(f"{where}: expected the header line '{want}=...' of a text "
+                         f"ACMI file, found {line[:60]!r}")
+    header[want] = value.strip()
+    if want == "FileType" and header[want] != FILE_TYPE:
+        raise ValueError(f"{where}: FileType={header[want]!r}, expected {FILE_TYPE!r}")
+    if want == "FileVersion" and not header[want].startswith("2."):
+        raise ValueError(f"{where}: FileVersion={header[want]!r}, only 2.x is read")
 
 
 def _object_id(text: str, where: str) -> int:
