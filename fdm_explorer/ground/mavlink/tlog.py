@@ -110,11 +110,20 @@ def _next_message(conn: Any) -> Any | None:
             return msg
 
 
+def _stamp_us(msg: Any) -> int:
+    """The tlog stamp [us since epoch] of a message read by ``mavutil.mavlogfile``.
+
+    pymavlink's log reader keeps it in the message's ``_timestamp`` [s] (what its own
+    ``mavlogdump.py`` prints; there is no getter): the one place the package reads it.
+    """
+    return round(msg._timestamp * US_PER_S)
+
+
 def _messages(conn: Any, head: list[Any]) -> Iterator[tuple[int, Any]]:
     try:
-        yield from ((round(msg._timestamp * US_PER_S), msg) for msg in head)
+        yield from ((_stamp_us(msg), msg) for msg in head)
         while (msg := _next_message(conn)) is not None:
-            yield round(msg._timestamp * US_PER_S), msg
+            yield _stamp_us(msg), msg
     finally:
         conn.close()
 
