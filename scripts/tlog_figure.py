@@ -92,6 +92,19 @@ def title_of(name: str, tracks: dict[str, Any], vehicle: tuple[int, int]) -> str
     return "\n".join(lines)
 
 
+def finish_map(ax_map: Any, origin: OriginConfig) -> None:
+    """The map panel's legend entries (start, end, home), axes and title."""
+    ax_map.plot([], [], "o", color="0.3", mfc="white", label="start")
+    ax_map.plot([], [], "s", color="0.3", label="end")
+    ax_map.plot(0.0, 0.0, "k+", ms=10, label="home")
+    ax_map.set_aspect("equal", adjustable="datalim")
+    ax_map.set_xlabel("east of home [m]")
+    ax_map.set_ylabel("north of home [m]")
+    ax_map.set_title(f"map (home {origin.lat_deg:.5f}, {origin.lon_deg:.5f} deg)")
+    ax_map.grid(True, alpha=0.3)
+    ax_map.legend(loc="best", fontsize=8)
+
+
 def make_figure(tracks: dict[str, Any], title: str, arrow_s: float | None = None) -> Any:
     """The three-panel figure of ``tracks`` (from :func:`tlog_tracks`); ``arrow_s`` [s]
     between heading arrows (None: about :data:`AUTO_ARROWS` per track)."""
@@ -141,15 +154,7 @@ def make_figure(tracks: dict[str, Any], title: str, arrow_s: float | None = None
             ax_map.quiver(e[at], n[at], arrow_m * np.sin(rad), arrow_m * np.cos(rad),
                           color=color, angles="xy", scale_units="xy", scale=1.0,
                           width=0.004, label=f"{name} heading every {arrow_s:g} s")
-    ax_map.plot([], [], "o", color="0.3", mfc="white", label="start")
-    ax_map.plot([], [], "s", color="0.3", label="end")
-    ax_map.plot(0.0, 0.0, "k+", ms=10, label="home")
-    ax_map.set_aspect("equal", adjustable="datalim")
-    ax_map.set_xlabel("east of home [m]")
-    ax_map.set_ylabel("north of home [m]")
-    ax_map.set_title(f"map (home {origin.lat_deg:.5f}, {origin.lon_deg:.5f} deg)")
-    ax_map.grid(True, alpha=0.3)
-    ax_map.legend(loc="best", fontsize=8)
+    finish_map(ax_map, origin)
 
     ax_alt.axhline(origin.ground_alt_m, color="k", ls="--", lw=0.8, label="home")
     ax_alt.set_ylabel("altitude MSL [m]")
