@@ -120,6 +120,7 @@ class Link:
         self.url = check_url(url)
         self.conn = open_connection(self.url)
         self.mav = self.conn.mav
+        self._unknown = dialect().MAVLink_unknown  # (looked up once: the input loop's)
         self._datagrams = isinstance(self.conn, mavutil().mavudp)
         self.signing: Any = None
         if signing_key is not None:
@@ -225,7 +226,7 @@ class Link:
         """One parsed message: dropped (unknown id, a limited type repeated) or handled."""
         kind, now = msg.get_type(), time.monotonic()
         key = (kind, msg.get_srcSystem(), msg.get_srcComponent())
-        if isinstance(msg, dialect().MAVLink_unknown):
+        if isinstance(msg, self._unknown):
             self.bad_frames += 1
             self.bad_reasons["unknown message id"] += 1
         elif kind in self._limits \
