@@ -41,19 +41,15 @@ import multiprocessing as mp
 import os
 import random
 import socket
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from fdm_explorer.config import load_scenario  # noqa: E402
-from fdm_explorer.evaluation.runner import resolve, run_episodes  # noqa: E402
-from fdm_explorer.ground.live import LiveStream  # noqa: E402
-from fdm_explorer.ground.mavlink import dialect  # noqa: E402
-from fdm_explorer.ground.mavlink import link as link_mod  # noqa: E402
-from fdm_explorer.ground.mavlink.vehicle import Vehicle  # noqa: E402
-from fdm_explorer.policies.baselines import make_baseline  # noqa: E402
+from fdm_explorer.config import load_scenario
+from fdm_explorer.evaluation.runner import resolve, run_episodes
+from fdm_explorer.ground.live import LiveStream
+from fdm_explorer.ground.mavlink import dialect
+from fdm_explorer.ground.mavlink import link as link_mod
+from fdm_explorer.ground.mavlink.vehicle import Vehicle
+from fdm_explorer.policies.baselines import make_baseline
 
 CASES = ("elsewhere", "random", "truncated", "bad-crc", "unknown-id", "heartbeat",
          "param-list", "command", "packed-heartbeat", "packed-param-list")

@@ -48,12 +48,9 @@ import re
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 #: The vehicle this peer flies (the simulation's system and component).
 VEHICLE_SYSTEM, VEHICLE_COMPONENT = 1, 1

@@ -29,12 +29,10 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from fdm_explorer.cli.options import int_in  # noqa: E402
-from fdm_explorer.config import OriginConfig  # noqa: E402
-from fdm_explorer.core.geometry import geodetic_to_map  # noqa: E402
-from fdm_explorer.ground.mavlink.tlog import tlog_tracks  # noqa: E402
+from fdm_explorer.cli.options import int_in
+from fdm_explorer.config import OriginConfig
+from fdm_explorer.core.geometry import geodetic_to_map
+from fdm_explorer.ground.mavlink.tlog import tlog_tracks
 
 #: Heading arrows per track when ``--arrow-s`` is not given (about).
 AUTO_ARROWS = 12
