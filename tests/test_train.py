@@ -388,14 +388,14 @@ def test_resume_of_a_run_without_checkpoint_is_one_line(tmp_path, capsys):
 
 KILL_IN_CHECKPOINT = """
 import os, signal, sys
-from fdm_explorer.learning import train
-real = train.atomic_write_text
+from fdm_explorer.learning import checkpoint
+real = checkpoint.atomic_write_text
 def write(path, text):
     # die while the second checkpoint is half written: model, buffer, RNGs on disk, no state
     if path.name == "state.json" and path.parent.name.startswith(".step-000000002000"):
         os.kill(os.getpid(), signal.SIGKILL)
     real(path, text)
-train.atomic_write_text = write
+checkpoint.atomic_write_text = write
 from fdm_explorer.cli import main
 sys.exit(main(sys.argv[1:]))
 """
