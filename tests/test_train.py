@@ -5,6 +5,7 @@ Every run here is tiny (level 1, 4 episodes at a time, 2 x 16 networks): seconds
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import json
 import os
@@ -155,6 +156,87 @@ def test_cli_precedence_flags_over_hyperparams_over_config(tmp_path):
                                       "--hyperparams", "n_envs=6", "seed=4", "--seed", "5"])
     cfg = _train_config(args)
     assert (cfg.learning_rate, cfg.n_envs, cfg.seed) == (2e-4, 6, 5)
+
+
+# --------------------------------------------------------------------------- command-line options
+
+#: Values tried on every training option: each is accepted or refused alike.
+OPTION_SAMPLES = ("0", "1", "3", "-1", "7", "1e3", "2.5e5", "2.5", "0.5", "1e-3", "4096", "4097",
+                  "4294967295", "4294967296", "1000000000", "1000000001", "nan", "inf", "-0.1",
+                  "", "ten", "kinematic", "jsbsim", "weave", "terminate", "tracking", "mar",
+                  "explorer", "f16", "model.zip")
+
+
+def _takes(action, text: str) -> tuple[str, str]:
+    """What an argparse option makes of ``text``: its value, or the error."""
+    import argparse
+
+    try:
+        value = action.type(text) if action.type else text
+    except (argparse.ArgumentTypeError, ValueError, TypeError) as exc:
+        return "refused", str(exc)
+    if action.choices is not None and value not in action.choices:
+        return "not a choice", repr(value)
+    return "taken", repr(value)
+
+
+def test_setting_options_are_the_command_lines():
+    """``settings.add_arguments`` makes the ``fdm-explorer train`` options of the settings as
+    the command line has them: names, dests, defaults, choices, metavars and help, accepting
+    and refusing the same values; ``changes_from_args`` reads what ``TRAIN_FLAGS`` read."""
+    import argparse
+
+    from fdm_explorer import cli
+    from fdm_explorer.learning import settings
+
+    assert settings.FLAGS == cli.TRAIN_FLAGS
+    parser = argparse.ArgumentParser()
+    settings.add_arguments(parser)
+    made = {a.dest: a for a in parser._actions if a.dest in settings.FLAGS}
+    sub = next(a for a in cli.build_parser()._actions if a.choices and "train" in a.choices)
+    train_p = sub.choices["train"]
+    today = {a.dest: a for a in train_p._actions if a.dest in settings.FLAGS}
+    assert set(made) == set(today) == set(settings.FLAGS)
+    others = {a.dest for a in train_p._actions} - set(today)
+    assert others == {"help", "config", "hyperparams", "run_dir", "resume", "progress", "json"}
+    for dest, ours in made.items():
+        theirs = today[dest]
+        for attr in ("option_strings", "default", "metavar", "nargs", "help", "required"):
+            assert getattr(ours, attr) == getattr(theirs, attr), (dest, attr)
+        assert (None if ours.choices is None else list(ours.choices)) == \
+            (None if theirs.choices is None else list(theirs.choices)), dest
+        for text in OPTION_SAMPLES:
+            assert _takes(ours, text) == _takes(theirs, text), (dest, text)
+    argv = ["--tau", "0.5", "--n-envs", "8", "--select-on", "mar", "--seed", "1e3",
+            "--stop-tracking", "0.9", "--init-model", "m.zip", "--level", "2"]
+    args = train_p.parse_args(argv)
+    want = {cli.TRAIN_FLAGS[k]: v for k, v in vars(args).items()
+            if k in cli.TRAIN_FLAGS and v is not None}
+    assert settings.changes_from_args(args) == want == settings.changes_from_args(
+        parser.parse_args(argv))
+    assert want == {"cycle_s": 0.5, "n_envs": 8, "select_on": "mar", "seed": 1000,
+                    "stop_tracking": 0.9, "init_model": "m.zip", "level": 2}
+    assert settings.changes_from_args(parser.parse_args([])) == {}
+
+
+def test_every_setting_declares_its_range_help_and_unit():
+    """One schema: each field's metadata has its help, and a range or choices where it is a
+    number or a name among choices; the checks follow it."""
+    from fdm_explorer.learning import settings
+
+    for f in dataclasses.fields(training.TrainConfig):
+        meta = f.metadata
+        assert meta["help"] and {"lo", "hi", "choices", "unit", "flag"} <= set(meta), f.name
+        if f.type in ("int", "int | None", "float", "float | None"):
+            assert meta["lo"] is not None and meta["hi"] is not None, f.name
+            value = meta["hi"] * 2 + 1
+            with pytest.raises(ValueError, match=f"training setting {f.name} = "):
+                training.config_from(**{f.name: int(value) if "int" in f.type else value})
+        if meta["choices"] and "str" in f.type:
+            with pytest.raises(ValueError, match=f"{f.name} = 'nonesuch' is not one of "):
+                training.config_from(**{f.name: "nonesuch"})
+    assert training.TrainConfig.__dataclass_fields__["cycle_s"].metadata["unit"] == "s"
+    assert settings.TrainConfig is training.TrainConfig
 
 
 # --------------------------------------------------------------------------- SB3 adapter

@@ -14,20 +14,21 @@ periodic evaluation flies ``eval_seed`` (default ``EVAL_SEED_OFFSET + seed``), s
 is a seed of ``fdm-explorer evaluate`` (default 0, at most 2**32 - 1) below 2**31: a
 reported evaluation never flies a training or model-selection episode.
 
-Imports neither stable-baselines3 nor torch: reading or checking a configuration (the
-command line's ``--help``, ``reproduce``'s plan) stays fast.
+Imports neither stable-baselines3 nor torch: ``--help`` and ``reproduce``'s plan stay fast.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args, get_type_hints
 
 from fdm_explorer.config import BOUNDARY_RULES, DYNAMICS, LEVELS, TARGET_MODELS
+from fdm_explorer.config.schema import check_value, spec
 from fdm_explorer.files import atomic_write_text
 
 #: Training episodes are drawn from this + seed (never a seed ``evaluate`` accepts).
@@ -38,6 +39,7 @@ EVAL_SEED_OFFSET = 2**31
 HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")  # fdm_explorer/learning/hyperparams
 #: Most environment steps one run may take.
 MAX_STEPS = 10**9
+#: The hidden layers' activations ``activation`` may name (torch.nn's ReLU, Tanh, ELU...).
 ACTIVATIONS = ("relu", "tanh", "elu", "leaky_relu")
 #: What picks the best model among the periodic held-out evaluations (``select_on``): each
 #: a key order of the evaluation summary, the first compared first (``mean_distance_m``
@@ -52,54 +54,139 @@ SELECT_ON = {
 }
 
 
+def setting(lo: float | None = None, hi: float | None = None, *, flag: str | None = None,
+            metavar: str | None = None, flag_type: Any = None, **spec_args: Any) -> Any:
+    """A field of :class:`TrainConfig`: its :func:`~fdm_explorer.config.schema.spec` (range
+    or choices, default, help, unit) and how ``fdm-explorer train`` exposes it as an option:
+    ``flag``, the option's dest (``"n_envs"`` for ``--n-envs``; None: a ``--hyperparams`` /
+    TOML setting only), its ``metavar`` and ``flag_type`` (the argparse type, where it is not
+    the one :func:`add_arguments` derives from the range).
+
+    ``help`` is the option's help: ``{default}`` and ``{scenario}`` (the shipped scenario)
+    are filled in, and `` (default: <value>)`` is appended unless it says its default."""
+    f = spec(lo, hi, **spec_args)
+    meta = {**f.metadata, "flag": flag, "metavar": metavar, "flag_type": flag_type}
+    return dataclasses.field(default=f.default, metadata=meta)
+
+
+def positive_seconds(text: str) -> float:
+    """The argparse type of ``--tau``: an operating cycle > 0 [s] (the scenario checks the
+    upper limit)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text} s must be a finite number > 0 (leave "
+                                         "--tau out to fly the level's cycle)")
+    return value
+
+
+_SELECT_HELP = ("what picks best_model.zip among the held-out evaluations, compared first "
+                "(then tracking success, MAR): "
+                + ", ".join(f"{k} ({v[0]})" for k, v in SELECT_ON.items()))
+
+
 @dataclass(frozen=True)
 class TrainConfig:
-    """Every setting of a training run (TOML keys of ``--config``, same names)."""
+    """Every setting of a training run (TOML keys of ``--config``, same names); each field's
+    metadata (:func:`setting`) holds its range or choices, unit, help and option."""
 
     # task (None: the scenario's value)
-    dynamics: str = "kinematic"
-    level: int = 3
-    target: str | None = None
-    scenario: str = "explorer"
-    boundary: str | None = None
-    aircraft: str | None = None
-    cycle_s: float | None = None
-    seed: int = 0
-    steps: int = 300_000  # environment steps (rounded up to a multiple of n_envs)
+    dynamics: str = setting(choices=DYNAMICS, default="kinematic", flag="dynamics",
+                            help="dynamics back end")
+    level: int = setting(int(min(LEVELS)), int(max(LEVELS)), choices=tuple(map(int, LEVELS)),
+                         default=3, flag="level", help="difficulty level")
+    target: str | None = setting(choices=TARGET_MODELS, default=None, flag="target",
+                                 help="target motion (default: the scenario's, "
+                                      "{scenario.target.model})")
+    scenario: str = setting(default="explorer", flag="scenario", metavar="NAME_OR_TOML",
+                            help="scenario name or TOML path")
+    boundary: str | None = setting(choices=BOUNDARY_RULES, default=None, flag="boundary",
+                                   help="map rule (default: the scenario's)")
+    aircraft: str | None = setting(default=None, flag="aircraft", metavar="NAME_OR_TOML",
+                                   help="aircraft profile (default: the back end's)")
+    cycle_s: float | None = setting(0.0, 60.0, lo_open=True, default=None, unit="s",
+                                    flag="tau", metavar="SECONDS", flag_type=positive_seconds,
+                                    help="operating cycle [s], overrides --level's (setting "
+                                         "cycle_s; default: the level's)")
+    seed: int = setting(0, 2**32 - 1, default=0, flag="seed",
+                        help="seed of the networks, the warm-up and the training episodes")
+    steps: int = setting(1, MAX_STEPS, default=300_000, unit="steps", flag="steps",
+                         help="environment steps in total (default: {default:,}); with "
+                              "--resume a new total")  # rounded up to a multiple of n_envs
     # environments
-    n_envs: int = 32
+    n_envs: int = setting(1, 4096, default=32, flag="n_envs", help="episodes stepped together")
     # SAC (stable-baselines3 names)
-    learning_rate: float = 1e-3
-    buffer_size: int = 300_000
-    learning_starts: int = 5_000
-    batch_size: int = 256
-    tau: float = 0.005
-    gamma: float = 0.99
-    train_freq: int = 1  # batch steps (of n_envs environment steps) between updates
-    gradient_steps: int = 2
-    ent_coef: str | float = "auto"
-    target_entropy: str | float = "auto"
-    net_arch: tuple[int, ...] = (128, 128)
-    activation: str = "relu"
-    torch_threads: int = 1  # 0: torch's default (all cores); 1 is robust on a shared CPU
-    workers: int = 1  # processes stepping the n_envs envs (1: in-process; >1 for jsbsim)
+    learning_rate: float = setting(0.0, 1.0, lo_open=True, default=1e-3,
+                                   help="Adam's learning rate (actor, critics, ent_coef)")
+    buffer_size: int = setting(1, 10**8, default=300_000, unit="transitions",
+                               help="replay buffer capacity")
+    learning_starts: int = setting(0, MAX_STEPS, default=5_000, unit="steps",
+                                   help="warm-up steps (random actions) before any update")
+    batch_size: int = setting(1, 65_536, default=256, unit="transitions",
+                              help="minibatch of one gradient step")
+    tau: float = setting(0.0, 1.0, lo_open=True, default=0.005,
+                         help="soft-update rate of the target critics (not the cycle)")
+    gamma: float = setting(0.0, 1.0, default=0.99, help="discount factor per cycle")
+    train_freq: int = setting(1, 10**6, default=1, unit="batch steps",
+                              help="batch steps (of n_envs environment steps) between updates")
+    gradient_steps: int = setting(1, 10**4, default=2, help="gradient steps per update")
+    ent_coef: str | float = setting(default="auto",
+                                    help="entropy coefficient: >= 0, 'auto' (learned) or "
+                                         "'auto_<initial value>'")
+    target_entropy: str | float = setting(default="auto",
+                                          help="entropy target of a learned ent_coef: a "
+                                               "number or 'auto' (-(action dimensions))")
+    net_arch: tuple[int, ...] = setting(default=(128, 128),
+                                        help="hidden layer widths of the actor and critics")
+    activation: str = setting(choices=ACTIVATIONS, default="relu",
+                              help="activation of the hidden layers")
+    torch_threads: int = setting(0, 1024, default=1,
+                                 help="torch threads, 0: torch's default (all cores); 1 is "
+                                      "robust on a shared CPU")
+    workers: int = setting(1, 4096, default=1, flag="workers", metavar="N",
+                           help="processes stepping the --n-envs episodes, at most n_envs; "
+                                "worth it for jsbsim; the episodes depend on (seed, N) "
+                                "(default: {default}, in this process)")
     # evaluation, checkpoints, logs
-    eval_every: int = 20_000  # environment steps; 0: no periodic evaluation
-    eval_episodes: int = 200
-    eval_seed: int | None = None  # None: EVAL_SEED_OFFSET + seed
-    checkpoint_every: int = 50_000  # environment steps; 0: only at the end
-    log_every: int = 5_000  # environment steps between TensorBoard points
-    stop_tracking: float | None = None  # stop once the evaluation reaches this success rate
-    select_on: str = "tracking"  # what picks best_model.zip (SELECT_ON)
-    max_wall_s: float | None = None  # stop after this much training wall-clock [s]
+    eval_every: int = setting(0, MAX_STEPS, default=20_000, unit="steps", flag="eval_every",
+                              metavar="STEPS",
+                              help="held-out evaluation every STEPS steps, 0: none")
+    eval_episodes: int = setting(1, 100_000, default=200, flag="eval_episodes",
+                                 help="episodes per evaluation")
+    eval_seed: int | None = setting(0, 2**63 - 1, default=None,
+                                    help="seed of the held-out evaluation (default: "
+                                         "EVAL_SEED_OFFSET + seed)")
+    checkpoint_every: int = setting(0, MAX_STEPS, default=50_000, unit="steps",
+                                    flag="checkpoint_every", metavar="STEPS",
+                                    help="checkpoint (model, replay buffer, RNG states) every "
+                                         "STEPS steps")  # 0: only at the end
+    log_every: int = setting(1, MAX_STEPS, default=5_000, unit="steps",
+                             help="steps between TensorBoard points")
+    stop_tracking: float | None = setting(0.0, 1.0, default=None, flag="stop_tracking",
+                                          metavar="RATE", flag_type=float,
+                                          help="stop once a held-out evaluation reaches this "
+                                               "tracking-success rate (default: train all "
+                                               "--steps)")
+    select_on: str = setting(choices=tuple(SELECT_ON), default="tracking", flag="select_on",
+                             help=_SELECT_HELP)
+    max_wall_s: float | None = setting(0.0, 1e7, lo_open=True, default=None, unit="s",
+                                       help="stop after this training wall-clock (default: "
+                                            "no limit)")
     # fine-tuning: start from this trained SAC model zip (None: fresh networks)
-    init_model: str | None = None
+    init_model: str | None = setting(default=None, flag="init_model", metavar="PATH",
+                                     help="fine-tune: start from this trained SAC model .zip "
+                                          "(networks, their optimiser states, entropy "
+                                          "coefficient; its warm-up flies that policy; spaces "
+                                          "and net_arch must match) (default: fresh networks)")
 
     def __post_init__(self) -> None:
         check_config(self)
 
     @property
     def validation_seed(self) -> int:
+        """The seed of the periodic held-out evaluation."""
         return EVAL_SEED_OFFSET + self.seed if self.eval_seed is None else self.eval_seed
 
     @property
@@ -108,9 +195,11 @@ class TrainConfig:
         return -(-self.steps // self.n_envs) * self.n_envs
 
     def replace(self, **changes: Any) -> TrainConfig:
+        """This configuration with ``changes`` (checked)."""
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
+        """The settings by name (``net_arch`` as a list, as TOML writes it)."""
         d = dataclasses.asdict(self)
         d["net_arch"] = list(self.net_arch)
         return d
@@ -127,50 +216,78 @@ SB3_DEFAULTS: dict[str, Any] = {
 }
 
 _FIELDS = {f.name: f for f in fields(TrainConfig)}
-_INT_RANGES = {  # name: (low, high)
-    "level": (int(min(LEVELS)), int(max(LEVELS))), "seed": (0, 2**32 - 1), "steps": (1, MAX_STEPS),
-    "n_envs": (1, 4096), "buffer_size": (1, 10**8), "learning_starts": (0, MAX_STEPS),
-    "batch_size": (1, 65_536), "train_freq": (1, 10**6), "gradient_steps": (1, 10**4),
-    "torch_threads": (0, 1024), "workers": (1, 4096), "eval_every": (0, MAX_STEPS),
-    "eval_episodes": (1, 100_000),
-    "eval_seed": (0, 2**63 - 1), "checkpoint_every": (0, MAX_STEPS),
-    "log_every": (1, MAX_STEPS),
-}
+
+
+def _scalar_type(name: str) -> tuple[type | None, bool]:
+    """The type of a setting, int, float or str (None for those checked explicitly:
+    ``ent_coef``, ``target_entropy``, ``net_arch``), and whether it may be None."""
+    hint = get_type_hints(TrainConfig)[name]
+    args = get_args(hint)
+    optional = type(None) in args
+    if optional:
+        hint = next(a for a in args if a is not type(None))
+    return (hint if hint in (int, float, str) else None), optional
+
+
+#: Each setting's (type, may be None) of :func:`_scalar_type`.
+_TYPES = {name: _scalar_type(name) for name in _FIELDS}
+
+
+def _check_rank(f: dataclasses.Field) -> int:
+    """Integers are checked first, then choices, names, numbers (as they always were)."""
+    typ = _TYPES[f.name][0]
+    return 0 if typ is int else 3 if typ is float else 1 if f.metadata["choices"] else 2
+
+
+#: The range-checked settings as (field, type, may be None), in the order of the checks
+#: (the first bad one is reported).
+_CHECKED = [(f, *_TYPES[f.name]) for f in sorted(
+    (f for f in _FIELDS.values() if _TYPES[f.name][0] is not None), key=_check_rank)]
 
 
 def _bad(name: str, value: Any, what: str) -> ValueError:
     return ValueError(f"training setting {name} = {value!r} {what}")
 
 
+def _expected(meta: Any, typ: type) -> str:
+    """What a range-checked setting must be, as its error message says it."""
+    lo, hi = meta["lo"], meta["hi"]
+    if typ is int:
+        return f"must be an integer in [{lo}, {hi:,}]"
+    if typ is float:
+        return f"must be a number in {'(' if meta['lo_open'] else '['}{lo:g}, {hi:g}]"
+    if meta["choices"]:
+        return f"is not one of {', '.join(meta['choices'])}"
+    return "must be a non-empty name or path"
+
+
 def check_config(cfg: TrainConfig) -> None:
-    """One-line ``ValueError`` for the first setting out of range."""
-    for name, (lo, hi) in _INT_RANGES.items():
-        v = getattr(cfg, name)
-        if v is None and name == "eval_seed":
+    """One-line ``ValueError`` for the first setting out of its range or choices (the
+    fields' metadata), then the checks of the entropy settings, ``net_arch`` and the
+    settings that bound each other."""
+    for f, typ, optional in _CHECKED:
+        v = getattr(cfg, f.name)
+        if v is None and optional:
             continue
-        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            raise _bad(name, v, f"must be an integer in [{lo}, {hi:,}]")
-    choices = {"dynamics": DYNAMICS, "target": TARGET_MODELS, "boundary": BOUNDARY_RULES,
-               "activation": ACTIVATIONS, "select_on": tuple(SELECT_ON)}
-    for name, allowed in choices.items():
-        v = getattr(cfg, name)
-        if v is not None and v not in allowed:
-            raise _bad(name, v, f"is not one of {', '.join(allowed)}")
-    for name in ("scenario", "aircraft", "init_model"):
-        v = getattr(cfg, name)
-        if v is not None and (not isinstance(v, str) or not v):
-            raise _bad(name, v, "must be a non-empty name or path")
-    for name, lo, hi, lo_open in (("learning_rate", 0.0, 1.0, True), ("tau", 0.0, 1.0, True),
-                                  ("gamma", 0.0, 1.0, False), ("cycle_s", 0.0, 60.0, True),
-                                  ("stop_tracking", 0.0, 1.0, False),
-                                  ("max_wall_s", 0.0, 1e7, True)):
-        v = getattr(cfg, name)
-        if v is None and name in ("cycle_s", "stop_tracking", "max_wall_s"):
-            continue
-        ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-              and (v > lo if lo_open else v >= lo) and v <= hi)
-        if not ok:
-            raise _bad(name, v, f"must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+        try:
+            check_value(v, typ, f.metadata, f.name)
+        except ValueError:
+            raise _bad(f.name, v, _expected(f.metadata, typ)) from None
+        if typ is str and not v:
+            raise _bad(f.name, v, _expected(f.metadata, typ))
+    _check_entropy(cfg)
+    arch = cfg.net_arch
+    if not (isinstance(arch, tuple) and 1 <= len(arch) <= 8
+            and all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= 4096
+                    for w in arch)):
+        raise _bad("net_arch", list(arch) if isinstance(arch, tuple) else arch,
+                   "must be a list of 1 to 8 layer widths in [1, 4096]")
+    _check_bounds(cfg)
+
+
+def _check_entropy(cfg: TrainConfig) -> None:
+    """``ent_coef``: a number >= 0, 'auto' or 'auto_<initial value>'; ``target_entropy``: a
+    number or 'auto'."""
     for name in ("ent_coef", "target_entropy"):
         v = getattr(cfg, name)
         if isinstance(v, str):
@@ -186,12 +303,10 @@ def check_config(cfg: TrainConfig) -> None:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise _bad(name, v, "must be a finite number or 'auto'"
                        + (" or 'auto_<initial value>'" if name == "ent_coef" else ""))
-    arch = cfg.net_arch
-    if not (isinstance(arch, tuple) and 1 <= len(arch) <= 8
-            and all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= 4096
-                    for w in arch)):
-        raise _bad("net_arch", list(arch) if isinstance(arch, tuple) else arch,
-                   "must be a list of 1 to 8 layer widths in [1, 4096]")
+
+
+def _check_bounds(cfg: TrainConfig) -> None:
+    """The settings that bound each other."""
     if cfg.stop_tracking is not None and cfg.eval_every == 0:
         raise _bad("stop_tracking", cfg.stop_tracking, "can never trigger with eval_every = 0 "
                    "(it stops at a periodic evaluation): set eval_every > 0 or leave it out")
@@ -215,14 +330,14 @@ def _is_positive(text: str) -> bool:
 
 def _coerce(name: str, value: Any) -> Any:
     """A TOML / command-line value as the field's type (lists -> tuples; an integer setting
-    written in exponent form, ``1e6``, as the integer it is)."""
+    written in exponent form, ``1e6``, as the integer it is; an integer for a number)."""
     if name == "net_arch" and isinstance(value, list):
         return tuple(value)
-    if name in _INT_RANGES and isinstance(value, float) and math.isfinite(value) \
+    typ = _TYPES[name][0] if name in _TYPES else None
+    if typ is int and isinstance(value, float) and math.isfinite(value) \
             and value.is_integer():
         return int(value)
-    if name in ("learning_rate", "tau", "gamma", "cycle_s", "stop_tracking", "max_wall_s") \
-            and isinstance(value, int) and not isinstance(value, bool):
+    if typ is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     return value
 
@@ -303,3 +418,80 @@ def write_config(cfg: TrainConfig, path: Path, note: str | None = None) -> None:
     if note:
         text += f"# {note}\n"
     atomic_write_text(path, text)
+
+
+# --------------------------------------------------------------------------- command line
+
+#: The settings ``fdm-explorer train`` takes as options: option dest -> setting name (in
+#: the order of the fields), from the fields' ``flag`` metadata.
+FLAGS: dict[str, str] = {f.metadata["flag"]: f.name for f in _FIELDS.values()
+                         if f.metadata.get("flag")}
+
+
+def int_text(text: str) -> int:
+    """An integer written plainly or, as step counts often are, in exponent form (``1e6``,
+    ``2.5e5``); ``ValueError`` for anything else (``1.5``, ``1e-3``, ``inf``)."""
+    try:
+        return int(text)
+    except ValueError:
+        value = float(text)  # (ValueError for words)
+        if not (math.isfinite(value) and value.is_integer()):
+            raise ValueError(f"{text!r} is not an integer") from None
+        return int(value)
+
+
+def int_in(lo: int, hi: int) -> Any:
+    """An argparse type: an integer in ``[lo, hi]`` (exponent form allowed: ``1e6``)."""
+    def parse(text: str) -> int:
+        try:
+            value = int_text(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{value} is out of range [{lo}, {hi:,}]")
+        return value
+    return parse
+
+
+def _option(f: dataclasses.Field, scenario: Any) -> dict[str, Any]:
+    """The ``add_argument`` keywords of the option of setting ``f``: default None (not
+    given: the configuration's value), type and choices from its range, help from its
+    metadata."""
+    meta, typ = f.metadata, _TYPES[f.name][0]
+    kw: dict[str, Any] = {"default": None}
+    if meta["flag_type"] is not None:
+        kw["type"] = meta["flag_type"]
+    elif typ is int and meta["choices"]:
+        kw.update(type=int, choices=list(meta["choices"]))
+    elif typ is int:
+        kw["type"] = int_in(meta["lo"], meta["hi"])
+    elif meta["choices"]:
+        kw["choices"] = meta["choices"]
+    if meta["metavar"]:
+        kw["metavar"] = meta["metavar"]
+    text = meta["help"].format(default=f.default, scenario=scenario)
+    if "default:" not in text:
+        text += f" (default: {f.default:,})" if typ is int else f" (default: {f.default})"
+    kw["help"] = text
+    return kw
+
+
+def add_arguments(parser: argparse.ArgumentParser, scenario: Any = None) -> None:
+    """Add to ``parser`` the option of each setting of :data:`FLAGS` (``--n-envs`` for
+    ``n_envs``, ``--tau`` for ``cycle_s``), each defaulting to None; read them back with
+    :func:`changes_from_args`. ``scenario`` (default: the shipped 'explorer') names the
+    defaults the scenario decides in the help."""
+    if scenario is None:
+        from fdm_explorer.config import load_scenario
+
+        scenario = load_scenario("explorer")
+    for dest, name in FLAGS.items():
+        parser.add_argument(f"--{dest.replace('_', '-')}", dest=dest,
+                            **_option(_FIELDS[name], scenario))
+
+
+def changes_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The settings given as options in ``args`` (those of :func:`add_arguments` not None),
+    by setting name: ``config_from(cfg, **changes_from_args(args))``."""
+    return {name: getattr(args, dest) for dest, name in FLAGS.items()
+            if getattr(args, dest, None) is not None}
