@@ -329,6 +329,8 @@ def test_run_directory_holds_what_the_docs_say(tiny_run):
 def test_select_on_orders_the_evaluations_as_named():
     """Each ``select_on`` compares its own metric first (smaller is better only for the
     mean distance), then tracking success and MAR; ``tracking`` is the default."""
+    from fdm_explorer.learning.callbacks import score
+
     a = {"tracking_success_rate": 0.9, "capture_rate": 0.95, "mar": 0.3, "hold_ratio": 0.8,
          "mean_distance_m": 2000.0, "terminations": {"time_limit": 45, "out_of_bounds": 5}}
     b = {"tracking_success_rate": 0.8, "capture_rate": 1.0, "mar": 0.4, "hold_ratio": 0.9,
@@ -338,7 +340,7 @@ def test_select_on_orders_the_evaluations_as_named():
     assert set(better) == set(training.SELECT_ON)
     for sel, want in better.items():
         other = b if want is a else a
-        assert training._score(want, sel) > training._score(other, sel), sel
+        assert score(want, sel) > score(other, sel), sel
     assert training.TrainConfig().select_on == "tracking"
     with pytest.raises(ValueError, match="select_on = 'best' is not one of tracking"):
         tiny(select_on="best")

@@ -272,7 +272,7 @@ def _evaluate(plan: Plan, level: int, name: str, policy: Any = None) -> dict[str
 
 
 def _versions() -> dict[str, str]:
-    from fdm_explorer.learning.train import _versions as versions
+    from fdm_explorer.learning.train import versions
 
     return versions()
 

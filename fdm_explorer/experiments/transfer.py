@@ -211,9 +211,9 @@ def make_study(base: TrainConfig | None = None, *, arms: Sequence[Arm] | None = 
         data = _read_data(Path(path))  # the file checks of load_agent (one line each)
         needed_by = [a.key for a in arms if a.init_from == key and a.key not in models]
         if needed_by:
-            from fdm_explorer.learning.finetune import _arch
+            from fdm_explorer.learning.finetune import networks
 
-            arch, act = _arch(data.get("policy_kwargs") or {})
+            arch, act = networks(data.get("policy_kwargs") or {})
             if arch != list(base.net_arch) or act != base.activation:
                 raise ValueError(f"--model-{key} {path!r} has networks net_arch {arch}, "
                                  f"activation {act}; arm {needed_by[0]} fine-tunes it with "

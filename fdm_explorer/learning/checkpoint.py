@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from fdm_explorer.files import atomic_write_text, dumps, fsync_dir
+from fdm_explorer.files import atomic_write_bytes, atomic_write_text, dumps, fsync_dir
 
 #: Checkpoints kept in ``checkpoints/`` (the newest ones).
 KEEP_CHECKPOINTS = 2
@@ -109,3 +109,27 @@ def latest_checkpoint(run_dir: Path) -> tuple[Path, dict[str, Any]] | None:
         if state is not None:
             return ckpt, state
     return None
+
+
+def restore(ckpt: Path, sac_class: Any, env: Any) -> Any:
+    """The model of checkpoint ``ckpt`` (an SB3 ``sac_class``) on ``env``, with its replay
+    buffer and every RNG state of :func:`rng_states`; its first rollout resets ``env``
+    (``force_reset``: episodes in flight at the checkpoint start anew)."""
+    model = sac_class.load(ckpt / "model.zip", env=env, device="cpu", force_reset=True)
+    model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+    with (ckpt / "rng.pkl").open("rb") as fh:
+        restore_rng_states(pickle.load(fh), model, env)
+    return model
+
+
+def truncate_lines(path: Path, keep: int) -> None:
+    """Keep the first ``keep`` complete lines of ``path`` (a log of which a checkpoint
+    counted ``keep`` lines: those written after it belong to the lost steps)."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        data = b""
+    lines = data.split(b"\n")
+    kept = b"".join(line + b"\n" for line in lines[:keep])
+    if kept != data:
+        atomic_write_bytes(path, kept)

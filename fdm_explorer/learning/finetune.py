@@ -10,10 +10,10 @@ both use ``ent_coef = "auto"``; a fixed ``ent_coef`` of the configuration is kep
 learning rate is the configuration's (SB3 sets it on every update) and the replay buffer
 starts empty.
 
-:class:`PolicyWarmupSAC` is SAC whose warm-up (the first ``learning_starts`` steps,
-before any gradient update) collects with the policy's own stochastic actions instead of
-SB3's uniform random actions, which would fill the buffer with transitions a pretrained
-policy never takes.
+:class:`~fdm_explorer.learning.sb3_internals.PolicyWarmupSAC` is SAC whose warm-up (the
+first ``learning_starts`` steps, before any gradient update) collects with the policy's own
+stochastic actions instead of SB3's uniform random actions, which would fill the buffer with
+transitions a pretrained policy never takes.
 """
 
 from __future__ import annotations
@@ -23,24 +23,14 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from fdm_explorer.policies.agents import _LOAD_ERRORS, _error_text, _read_data
 
-#: Activation names of :data:`fdm_explorer.learning.train.ACTIVATIONS` by torch class name.
+#: Activation names of :data:`fdm_explorer.learning.settings.ACTIVATIONS` by torch class name.
 _ACTIVATION_NAMES = {"ReLU": "relu", "Tanh": "tanh", "ELU": "elu", "LeakyReLU": "leaky_relu"}
-
-
-class PolicyWarmupSAC(SAC):
-    """SAC whose warm-up steps take the policy's stochastic actions (not uniform ones);
-    gradient updates still wait for ``learning_starts`` steps."""
-
-    def _sample_action(self, learning_starts: int, action_noise: Any = None,
-                       n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
-        return super()._sample_action(0, action_noise, n_envs)
 
 
 def file_sha256(path: str | Path) -> str:
@@ -56,7 +46,10 @@ def _shape(space: Any) -> str:
     return str(tuple(getattr(space, "shape", None) or ()))
 
 
-def _arch(policy_kwargs: dict[str, Any]) -> tuple[list[int] | Any, str | None]:
+def networks(policy_kwargs: dict[str, Any]) -> tuple[list[int] | Any, str | None]:
+    """The ``net_arch`` (a list) and the activation name (:data:`ACTIVATIONS
+    <fdm_explorer.learning.settings.ACTIVATIONS>`) of a saved SAC model's ``policy_kwargs``
+    (SB3's defaults where it names none)."""
     arch = policy_kwargs.get("net_arch", [256, 256])  # SB3's SAC MlpPolicy default
     act = policy_kwargs.get("activation_fn", torch.nn.ReLU)
     name = _ACTIVATION_NAMES.get(getattr(act, "__name__", ""), getattr(act, "__name__", None))
@@ -75,7 +68,7 @@ def check_init_model(path: str | Path, env: Any, net_arch: tuple[int, ...],
                          f"/ action shapes are {_shape(obs)} / {_shape(act)}, the "
                          f"environment's {_shape(env.observation_space)} / "
                          f"{_shape(env.action_space)}")
-    arch, act_name = _arch(data.get("policy_kwargs") or {})
+    arch, act_name = networks(data.get("policy_kwargs") or {})
     if arch != list(net_arch) or act_name != activation:
         raise ValueError(f"init model {name!r} has networks net_arch {arch}, activation "
                          f"{act_name}, the configuration net_arch {list(net_arch)}, activation "

@@ -30,9 +30,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import math
 import os
-import pickle
 import shutil
 import sys
 from pathlib import Path
@@ -40,11 +38,12 @@ from typing import Any
 
 import numpy as np
 
-from fdm_explorer.files import atomic_write_bytes, atomic_write_text
+from fdm_explorer.files import atomic_write_text
 from fdm_explorer.learning.checkpoint import (
     KEEP_CHECKPOINTS,
     latest_checkpoint,
-    restore_rng_states,
+    restore,
+    truncate_lines,
     write_checkpoint,
 )
 from fdm_explorer.learning.settings import (
@@ -66,19 +65,21 @@ from fdm_explorer.learning.settings import (
 #: The names of the settings and checkpoint modules that callers read from here too.
 __all__ = [
     "ACTIVATIONS", "EVAL_SEED_OFFSET", "HYPERPARAMS_DIR", "KEEP_CHECKPOINTS", "LOCK_FILE",
-    "MAX_STEPS", "ROLLING_EPISODES", "SB3_DEFAULTS", "SELECT_ON", "TRAIN_SEED_OFFSET",
-    "TrainConfig", "check_config", "config_from", "latest_checkpoint", "load_config",
-    "lock_run_dir", "make_env", "make_model", "parse_override", "resume", "train",
+    "MAX_STEPS", "SB3_DEFAULTS", "SELECT_ON", "TRAIN_SEED_OFFSET",
+    "TB_FOLDER", "TrainConfig", "check_config", "config_from", "latest_checkpoint", "load_config",
+    "lock_run_dir", "make_env", "make_model", "parse_override", "resume", "train", "versions",
     "write_checkpoint", "write_config",
 ]
 
-#: Episodes in the rolling window of the progress bar and ``rollout/*`` logs (SB3's 100).
-ROLLING_EPISODES = 100
+#: The TensorBoard events' folder in a run directory (SB3's name for a first SAC run).
+TB_FOLDER = Path("tb") / "SAC_1"
 
 # --------------------------------------------------------------------------- training
 
 
-def _versions() -> dict[str, str]:
+def versions() -> dict[str, str]:
+    """The versions of the package, stable-baselines3, torch, gymnasium, NumPy and Python
+    (run.json's ``versions``)."""
     import gymnasium
     import stable_baselines3
     import torch
@@ -112,9 +113,9 @@ def _policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
 
 def _sac_class(cfg: TrainConfig) -> Any:
     """SB3's SAC; for a fine-tuning run (``init_model``) the SAC whose warm-up flies the
-    loaded policy (:class:`fdm_explorer.learning.finetune.PolicyWarmupSAC`)."""
+    loaded policy (:class:`fdm_explorer.learning.sb3_internals.PolicyWarmupSAC`)."""
     if cfg.init_model is not None:
-        from fdm_explorer.learning.finetune import PolicyWarmupSAC
+        from fdm_explorer.learning.sb3_internals import PolicyWarmupSAC
 
         return PolicyWarmupSAC
     from stable_baselines3 import SAC
@@ -138,20 +139,6 @@ def make_model(cfg: TrainConfig, env: Any) -> Any:
 
         init_from(model, cfg.init_model)
     return model
-
-
-def _logger(run_dir: Path, purge_step: int | None = None) -> Any:
-    """SB3 logger writing TensorBoard events into ``tb/SAC_1``; ``purge_step`` (resume)
-    tells TensorBoard to drop the points at and after that step from the earlier files."""
-    from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat
-    from torch.utils.tensorboard import SummaryWriter
-
-    folder = run_dir / "tb" / "SAC_1"
-    folder.mkdir(parents=True, exist_ok=True)
-    out = TensorBoardOutputFormat.__new__(TensorBoardOutputFormat)
-    out.writer = SummaryWriter(log_dir=str(folder), purge_step=purge_step)
-    out._is_closed = False
-    return Logger(str(folder), [out])
 
 
 #: The run directory's lock file: an OS lock (``flock``) held by the process training in it.
@@ -220,6 +207,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, *, progress: bool = False,
 
 def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
                   command: list[str] | None) -> dict[str, Any]:
+    from fdm_explorer.learning.sb3_internals import tensorboard_logger
+
     cfg_env = make_env(cfg)  # checks the scenario options before anything is written
     init = None
     if cfg.init_model is not None:
@@ -228,12 +217,12 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
     write_config(cfg, run_dir / "config.toml",
                  note=f"init_model sha256: {init['sha256']}" if init else None)
     atomic_write_text(run_dir / "run.json", json.dumps({
-        "command": command or [], "versions": _versions(),
+        "command": command or [], "versions": versions(),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         **({"init_model": init} if init else {})}, indent=2))
     _set_threads(cfg)
     model = make_model(cfg, cfg_env)
-    model.set_logger(_logger(run_dir))
+    model.set_logger(tensorboard_logger(run_dir / TB_FOLDER))
     (run_dir / "episodes.jsonl").touch()
     return _run(cfg, run_dir, model, cfg_env, state=None, progress=progress)
 
@@ -268,6 +257,8 @@ def resume(run_dir: str | Path, *, steps: int | None = None,
 
 
 def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool) -> dict[str, Any]:
+    from fdm_explorer.learning.sb3_internals import tensorboard_logger
+
     cfg = load_config(run_dir / "config.toml")
     if steps is not None:
         cfg = cfg.replace(steps=steps)
@@ -281,27 +272,12 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool) -> dict[
                          f" of {cfg.total_steps:,} steps); pass a larger --steps to go on")
     _set_threads(cfg)
     env = make_env(cfg)
-    model = _sac_class(cfg).load(ckpt / "model.zip", env=env, device="cpu")
-    model.load_replay_buffer(ckpt / "replay_buffer.pkl")
-    with (ckpt / "rng.pkl").open("rb") as fh:
-        restore_rng_states(pickle.load(fh), model, env)
-    model._last_obs = None  # start fresh episodes in the new env
+    model = restore(ckpt, _sac_class(cfg), env)
     # the points after the checkpoint were logged by the lost steps: TensorBoard drops them
-    model.set_logger(_logger(run_dir, purge_step=int(state["timesteps"]) + 1))
-    _truncate_lines(run_dir / "episodes.jsonl", int(state["episodes"]))
+    model.set_logger(tensorboard_logger(run_dir / TB_FOLDER,
+                                        purge_step=int(state["timesteps"]) + 1))
+    truncate_lines(run_dir / "episodes.jsonl", int(state["episodes"]))
     return _run(cfg, run_dir, model, env, state=state, progress=progress)
-
-
-def _truncate_lines(path: Path, keep: int) -> None:
-    """Keep the first ``keep`` complete lines of ``path`` (those the checkpoint counted)."""
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        data = b""
-    lines = data.split(b"\n")
-    kept = b"".join(line + b"\n" for line in lines[:keep])
-    if kept != data:
-        atomic_write_bytes(path, kept)
 
 
 def _torch_default_threads() -> int:
@@ -320,20 +296,21 @@ def _set_threads(cfg: TrainConfig) -> None:
 
 def _run(cfg: TrainConfig, run_dir: Path, model: Any, env: Any, state: dict[str, Any] | None,
          progress: bool) -> dict[str, Any]:
-    from fdm_explorer.learning.callbacks import TrainingCallback
+    """``model.learn`` to ``cfg.total_steps`` with the run's callbacks (the last evaluation,
+    final model and checkpoint at its end), then the result into run.json."""
+    from fdm_explorer.learning.callbacks import RunCallbacks
 
-    cb = TrainingCallback(cfg, run_dir, state=state, progress=progress)
+    callbacks = RunCallbacks(cfg, run_dir, state=state, progress=progress)
     remaining = cfg.total_steps - int(model.num_timesteps)
     try:
-        model.learn(total_timesteps=remaining, callback=cb, log_interval=None,
+        model.learn(total_timesteps=remaining, callback=callbacks, log_interval=None,
                     reset_num_timesteps=state is None, progress_bar=False)
-        cb.finish(model, env)
-        _record_result(run_dir, cb.summary())
+        _record_result(run_dir, callbacks.summary())
     finally:
-        cb.close()
+        callbacks.close()
         model.logger.close()
         env.close()
-    return cb.summary()
+    return callbacks.summary()
 
 
 def _record_result(run_dir: Path, summary: dict[str, Any]) -> None:
@@ -347,29 +324,3 @@ def _record_result(run_dir: Path, summary: dict[str, Any]) -> None:
     run["result"] = {k: summary[k] for k in ("timesteps", "episodes", "gradient_steps",
                                              "train_wall_s", "eval_wall_s")}
     atomic_write_text(path, json.dumps(run, indent=2))
-
-
-def _next_multiple(t: int, every: int) -> int:
-    return (t // every + 1) * every if every else 0
-
-
-def _score(entry: dict[str, Any], select_on: str = "tracking") -> tuple[float, ...]:
-    """The ``select_on`` order of an evaluation ``entry`` (larger is better)."""
-    out = []
-    for key in SELECT_ON[select_on]:
-        if key == "in_bounds_rate":
-            n = max(1, sum(entry.get("terminations", {}).values()))
-            out.append(1.0 - entry.get("terminations", {}).get("out_of_bounds", 0) / n)
-        elif key == "mean_distance_m":
-            out.append(-entry.get(key, math.inf))
-        else:  # (a best model of an older run may lack a key: it then loses)
-            out.append(entry.get(key, -math.inf))
-    return tuple(out)
-
-
-def _read_best(run_dir: Path) -> dict[str, Any] | None:
-    try:
-        best = json.loads((run_dir / "best_model.json").read_text())
-    except (OSError, ValueError):
-        return None
-    return best if isinstance(best, dict) and "tracking_success_rate" in best else None
