@@ -402,6 +402,34 @@ def test_held_out_evaluation_never_flies_training_episodes(tiny_run):
         assert not same.any(), seed
 
 
+def test_training_is_bit_identical_for_a_seed(tiny_run, tmp_path):
+    """The same configuration and seed train the same networks on the same episodes: the
+    models, the replay buffer, the episode log, the evaluations and the TensorBoard points
+    (less the wall-clock ones) are equal bit for bit."""
+    import torch
+
+    run_dir, cfg, result = tiny_run
+    again = tmp_path / "again"
+    other = training.train(cfg, again)
+    for name in ("final_model.zip", "best_model.zip"):
+        a = SAC.load(run_dir / name, device="cpu").policy.state_dict()
+        b = SAC.load(again / name, device="cpu").policy.state_dict()
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), name
+    assert (run_dir / "episodes.jsonl").read_bytes() == (again / "episodes.jsonl").read_bytes()
+    walls = ("wall_s", "train_wall_s")
+    assert [{k: v for k, v in e.items() if k not in walls} for e in result["evaluations"]] == \
+        [{k: v for k, v in e.items() if k not in walls} for e in other["evaluations"]]
+    assert result["gradient_steps"] == other["gradient_steps"] > 0
+    bufs = []
+    for d in (run_dir, again):
+        with (training.latest_checkpoint(d)[0] / "replay_buffer.pkl").open("rb") as fh:
+            bufs.append(pickle.load(fh))
+    for key in ("observations", "actions", "rewards", "next_observations", "dones"):
+        np.testing.assert_array_equal(getattr(bufs[0], key), getattr(bufs[1], key), key)
+    for tag in ("paper/mar", "rollout/ep_rew_mean", "train/actor_loss", "eval/mar"):
+        assert scalars(run_dir, tag) == scalars(again, tag), tag
+
+
 def test_a_run_directory_is_never_overwritten(tiny_run):
     run_dir, cfg, _ = tiny_run
     with pytest.raises(ValueError, match="already holds a run"):
