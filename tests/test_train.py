@@ -5,6 +5,7 @@ Every run here is tiny (level 1, 4 episodes at a time, 2 x 16 networks): seconds
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import json
 import os
@@ -158,6 +159,88 @@ def test_cli_precedence_flags_over_hyperparams_over_config(tmp_path):
     assert (cfg.learning_rate, cfg.n_envs, cfg.seed) == (2e-4, 6, 5)
 
 
+# --------------------------------------------------------------------------- command-line options
+
+#: Values tried on every training option: each is accepted or refused alike.
+OPTION_SAMPLES = ("0", "1", "3", "-1", "7", "1e3", "2.5e5", "2.5", "0.5", "1e-3", "4096", "4097",
+                  "4294967295", "4294967296", "1000000000", "1000000001", "nan", "inf", "-0.1",
+                  "", "ten", "kinematic", "jsbsim", "weave", "terminate", "tracking", "mar",
+                  "explorer", "f16", "model.zip")
+
+
+def _takes(action, text: str) -> tuple[str, str]:
+    """What an argparse option makes of ``text``: its value, or the error."""
+    import argparse
+
+    try:
+        value = action.type(text) if action.type else text
+    except (argparse.ArgumentTypeError, ValueError, TypeError) as exc:
+        return "refused", str(exc)
+    if action.choices is not None and value not in action.choices:
+        return "not a choice", repr(value)
+    return "taken", repr(value)
+
+
+def test_setting_options_are_the_command_lines():
+    """``settings.add_arguments`` makes the ``fdm-explorer train`` options of the settings as
+    the command line has them: names, dests, defaults, choices, metavars and help, accepting
+    and refusing the same values; ``changes_from_args`` reads what ``TRAIN_FLAGS`` read."""
+    import argparse
+
+    from fdm_explorer import cli
+    from fdm_explorer.cli import train as cli_train
+    from fdm_explorer.learning import settings
+
+    assert settings.FLAGS == cli_train.TRAIN_FLAGS
+    parser = argparse.ArgumentParser()
+    settings.add_arguments(parser)
+    made = {a.dest: a for a in parser._actions if a.dest in settings.FLAGS}
+    sub = next(a for a in cli.build_parser()._actions if a.choices and "train" in a.choices)
+    train_p = sub.choices["train"]
+    today = {a.dest: a for a in train_p._actions if a.dest in settings.FLAGS}
+    assert set(made) == set(today) == set(settings.FLAGS)
+    others = {a.dest for a in train_p._actions} - set(today)
+    assert others == {"help", "config", "hyperparams", "run_dir", "resume", "progress", "json"}
+    for dest, ours in made.items():
+        theirs = today[dest]
+        for attr in ("option_strings", "default", "metavar", "nargs", "help", "required"):
+            assert getattr(ours, attr) == getattr(theirs, attr), (dest, attr)
+        assert (None if ours.choices is None else list(ours.choices)) == \
+            (None if theirs.choices is None else list(theirs.choices)), dest
+        for text in OPTION_SAMPLES:
+            assert _takes(ours, text) == _takes(theirs, text), (dest, text)
+    argv = ["--tau", "0.5", "--n-envs", "8", "--select-on", "mar", "--seed", "1e3",
+            "--stop-tracking", "0.9", "--init-model", "m.zip", "--level", "2"]
+    args = train_p.parse_args(argv)
+    want = {cli_train.TRAIN_FLAGS[k]: v for k, v in vars(args).items()
+            if k in cli_train.TRAIN_FLAGS and v is not None}
+    assert settings.changes_from_args(args) == want == settings.changes_from_args(
+        parser.parse_args(argv))
+    assert want == {"cycle_s": 0.5, "n_envs": 8, "select_on": "mar", "seed": 1000,
+                    "stop_tracking": 0.9, "init_model": "m.zip", "level": 2}
+    assert settings.changes_from_args(parser.parse_args([])) == {}
+
+
+def test_every_setting_declares_its_range_help_and_unit():
+    """One schema: each field's metadata has its help, and a range or choices where it is a
+    number or a name among choices; the checks follow it."""
+    from fdm_explorer.learning import settings
+
+    for f in dataclasses.fields(training.TrainConfig):
+        meta = f.metadata
+        assert meta["help"] and {"lo", "hi", "choices", "unit", "flag"} <= set(meta), f.name
+        if f.type in ("int", "int | None", "float", "float | None"):
+            assert meta["lo"] is not None and meta["hi"] is not None, f.name
+            value = meta["hi"] * 2 + 1
+            with pytest.raises(ValueError, match=f"training setting {f.name} = "):
+                training.config_from(**{f.name: int(value) if "int" in f.type else value})
+        if meta["choices"] and "str" in f.type:
+            with pytest.raises(ValueError, match=f"{f.name} = 'nonesuch' is not one of "):
+                training.config_from(**{f.name: "nonesuch"})
+    assert training.TrainConfig.__dataclass_fields__["cycle_s"].metadata["unit"] == "s"
+    assert settings.TrainConfig is training.TrainConfig
+
+
 # --------------------------------------------------------------------------- SB3 adapter
 
 
@@ -248,6 +331,8 @@ def test_run_directory_holds_what_the_docs_say(tiny_run):
 def test_select_on_orders_the_evaluations_as_named():
     """Each ``select_on`` compares its own metric first (smaller is better only for the
     mean distance), then tracking success and MAR; ``tracking`` is the default."""
+    from fdm_explorer.learning.callbacks import score
+
     a = {"tracking_success_rate": 0.9, "capture_rate": 0.95, "mar": 0.3, "hold_ratio": 0.8,
          "mean_distance_m": 2000.0, "terminations": {"time_limit": 45, "out_of_bounds": 5}}
     b = {"tracking_success_rate": 0.8, "capture_rate": 1.0, "mar": 0.4, "hold_ratio": 0.9,
@@ -257,7 +342,7 @@ def test_select_on_orders_the_evaluations_as_named():
     assert set(better) == set(training.SELECT_ON)
     for sel, want in better.items():
         other = b if want is a else a
-        assert training._score(want, sel) > training._score(other, sel), sel
+        assert score(want, sel) > score(other, sel), sel
     assert training.TrainConfig().select_on == "tracking"
     with pytest.raises(ValueError, match="select_on = 'best' is not one of tracking"):
         tiny(select_on="best")
@@ -317,6 +402,34 @@ def test_held_out_evaluation_never_flies_training_episodes(tiny_run):
         starts = initial_states(sc, prof, 64, seed)["ucav_pos"][:, :2]
         same = np.all(np.isclose(flown[:, None, :], starts[None, :, :]), axis=-1)
         assert not same.any(), seed
+
+
+def test_training_is_bit_identical_for_a_seed(tiny_run, tmp_path):
+    """The same configuration and seed train the same networks on the same episodes: the
+    models, the replay buffer, the episode log, the evaluations and the TensorBoard points
+    (less the wall-clock ones) are equal bit for bit."""
+    import torch
+
+    run_dir, cfg, result = tiny_run
+    again = tmp_path / "again"
+    other = training.train(cfg, again)
+    for name in ("final_model.zip", "best_model.zip"):
+        a = SAC.load(run_dir / name, device="cpu").policy.state_dict()
+        b = SAC.load(again / name, device="cpu").policy.state_dict()
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), name
+    assert (run_dir / "episodes.jsonl").read_bytes() == (again / "episodes.jsonl").read_bytes()
+    walls = ("wall_s", "train_wall_s")
+    assert [{k: v for k, v in e.items() if k not in walls} for e in result["evaluations"]] == \
+        [{k: v for k, v in e.items() if k not in walls} for e in other["evaluations"]]
+    assert result["gradient_steps"] == other["gradient_steps"] > 0
+    bufs = []
+    for d in (run_dir, again):
+        with (training.latest_checkpoint(d)[0] / "replay_buffer.pkl").open("rb") as fh:
+            bufs.append(pickle.load(fh))
+    for key in ("observations", "actions", "rewards", "next_observations", "dones"):
+        np.testing.assert_array_equal(getattr(bufs[0], key), getattr(bufs[1], key), key)
+    for tag in ("paper/mar", "rollout/ep_rew_mean", "train/actor_loss", "eval/mar"):
+        assert scalars(run_dir, tag) == scalars(again, tag), tag
 
 
 def test_a_run_directory_is_never_overwritten(tiny_run):
@@ -389,14 +502,14 @@ def test_resume_of_a_run_without_checkpoint_is_one_line(tmp_path, capsys):
 
 KILL_IN_CHECKPOINT = """
 import os, signal, sys
-from fdm_explorer.learning import train
-real = train.atomic_write_text
+from fdm_explorer.learning import checkpoint
+real = checkpoint.atomic_write_text
 def write(path, text):
     # die while the second checkpoint is half written: model, buffer, RNGs on disk, no state
     if path.name == "state.json" and path.parent.name.startswith(".step-000000002000"):
         os.kill(os.getpid(), signal.SIGKILL)
     real(path, text)
-train.atomic_write_text = write
+checkpoint.atomic_write_text = write
 from fdm_explorer.cli import main
 sys.exit(main(sys.argv[1:]))
 """

@@ -1,8 +1,10 @@
 """``fdm-explorer train``: a Soft Actor-Critic agent (stable-baselines3) trained with
 checkpoints, held-out evaluations and TensorBoard logs, or a run resumed (``--resume``).
 
-The flags are declared in one place, :func:`train_flags`; :data:`TRAIN_FLAGS` maps those
-that name a training setting onto :class:`~fdm_explorer.learning.train.TrainConfig`.
+Each training setting's option is made from :class:`~fdm_explorer.learning.settings.TrainConfig`'s
+field metadata (:func:`fdm_explorer.learning.settings.add_arguments`: the setting declared
+once); :data:`TRAIN_FLAGS` maps those options onto the settings. The run's own options
+(``--config``, ``--resume``...) are declared in :func:`train_flags`.
 """
 
 from __future__ import annotations
@@ -15,15 +17,13 @@ from pathlib import Path
 from typing import Any
 
 from fdm_explorer.cli.options import (
-    MAX_SEED,
     add_command,
     command_line,
-    int_in,
     progress_bars,
     shipped_scenario,
-    tau_seconds,
 )
-from fdm_explorer.config import BOUNDARY_RULES, DYNAMICS, LEVELS, TARGET_MODELS, Scenario
+from fdm_explorer.config import Scenario
+from fdm_explorer.learning.settings import FLAGS as TRAIN_FLAGS  # flag dest -> setting
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -36,58 +36,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def train_flags(p: argparse.ArgumentParser, ex: Scenario) -> None:
-    """The flags of ``train``, all declared here (``ex``: the shipped scenario, whose
-    target the help quotes; the other defaults quoted are :class:`TrainConfig`'s)."""
-    from fdm_explorer.learning.train import SELECT_ON, TrainConfig
+    """The flags of ``train``: the settings' options from their metadata, then the run's
+    (``ex``: the shipped scenario, whose target the help quotes)."""
+    from fdm_explorer.learning.settings import add_arguments
 
-    d = TrainConfig()
-    p.add_argument("--dynamics", choices=DYNAMICS, default=None,
-                   help=f"dynamics back end (default: {d.dynamics})")
-    p.add_argument("--level", type=int, choices=[int(k) for k in LEVELS], default=None,
-                   help=f"difficulty level (default: {d.level})")
-    p.add_argument("--target", choices=TARGET_MODELS, default=None,
-                   help=f"target motion (default: the scenario's, {ex.target.model})")
-    p.add_argument("--scenario", default=None, metavar="NAME_OR_TOML",
-                   help=f"scenario name or TOML path (default: {d.scenario})")
-    p.add_argument("--tau", type=tau_seconds, default=None, metavar="SECONDS",
-                   help="operating cycle [s], overrides --level's (setting cycle_s; default: the "
-                        "level's)")
-    p.add_argument("--boundary", choices=BOUNDARY_RULES, default=None,
-                   help="map rule (default: the scenario's)")
-    p.add_argument("--aircraft", default=None, metavar="NAME_OR_TOML",
-                   help="aircraft profile (default: the back end's)")
-    p.add_argument("--seed", type=int_in(0, MAX_SEED), default=None,
-                   help=f"seed of the networks, the warm-up and the training episodes "
-                        f"(default: {d.seed})")
-    p.add_argument("--steps", type=int_in(1, 10**9), default=None,
-                   help=f"environment steps in total (default: {d.steps:,}); with --resume "
-                        "a new total")
-    p.add_argument("--n-envs", type=int_in(1, 4096), default=None,
-                   help=f"episodes stepped together (default: {d.n_envs})")
-    p.add_argument("--workers", type=int_in(1, 4096), default=None, metavar="N",
-                   help="processes stepping the --n-envs episodes, at most n_envs; worth it "
-                        "for jsbsim; the episodes depend on (seed, N) (default: "
-                        f"{d.workers}, in this process)")
-    p.add_argument("--eval-every", type=int_in(0, 10**9), default=None, metavar="STEPS",
-                   help=f"held-out evaluation every STEPS steps, 0: none (default: "
-                        f"{d.eval_every:,})")
-    p.add_argument("--eval-episodes", type=int_in(1, 100_000), default=None,
-                   help=f"episodes per evaluation (default: {d.eval_episodes})")
-    p.add_argument("--checkpoint-every", type=int_in(0, 10**9), default=None,
-                   metavar="STEPS", help=f"checkpoint (model, replay buffer, RNG states) every "
-                                         f"STEPS steps (default: {d.checkpoint_every:,})")
-    p.add_argument("--stop-tracking", type=float, default=None, metavar="RATE",
-                   help="stop once a held-out evaluation reaches this tracking-success rate "
-                        "(default: train all --steps)")
-    p.add_argument("--select-on", default=None, choices=tuple(SELECT_ON),
-                   help="what picks best_model.zip among the held-out evaluations, compared "
-                        "first (then tracking success, MAR): "
-                        + ", ".join(f"{k} ({v[0]})" for k, v in SELECT_ON.items())
-                        + f" (default: {d.select_on})")
-    p.add_argument("--init-model", default=None, metavar="PATH",
-                   help="fine-tune: start from this trained SAC model .zip (networks, their "
-                        "optimiser states, entropy coefficient; its warm-up flies that "
-                        "policy; spaces and net_arch must match) (default: fresh networks)")
+    add_arguments(p, ex)  # one option per setting, from TrainConfig's field metadata
     p.add_argument("--config", default=None, metavar="TOML_OR_NAME",
                    help="hyper-parameter file: flat TOML keys named as the settings (a run's "
                         "config.toml, or a shipped set: sb3-defaults) (default: none, the "
@@ -107,15 +60,6 @@ def train_flags(p: argparse.ArgumentParser, ex: Scenario) -> None:
                    help="print the result as one JSON object (default: off)")
 
 
-#: ``train`` options that map onto a training setting (flag dest -> TrainConfig name).
-TRAIN_FLAGS = {"dynamics": "dynamics", "level": "level", "target": "target",
-               "scenario": "scenario", "boundary": "boundary", "aircraft": "aircraft",
-               "tau": "cycle_s", "seed": "seed", "steps": "steps", "n_envs": "n_envs",
-               "eval_every": "eval_every", "eval_episodes": "eval_episodes",
-               "checkpoint_every": "checkpoint_every", "stop_tracking": "stop_tracking",
-               "workers": "workers", "init_model": "init_model", "select_on": "select_on"}
-
-
 def train_config(args: argparse.Namespace) -> Any:
     """Defaults < ``--config`` < ``--hyperparams`` < the named flags given."""
     from fdm_explorer.learning.train import config_from, load_config, parse_override
@@ -127,8 +71,9 @@ def train_config(args: argparse.Namespace) -> Any:
             name, value = parse_override(text)
             changes[name] = value
         cfg = config_from(cfg, **changes)
-    flags = {TRAIN_FLAGS[k]: v for k, v in vars(args).items() if k in TRAIN_FLAGS
-             and v is not None}
+    from fdm_explorer.learning.settings import changes_from_args
+
+    flags = changes_from_args(args)
     return config_from(cfg, **flags) if flags else cfg
 
 

@@ -51,7 +51,7 @@ def _agents_dir() -> Path:
 AGENTS_DIR = _agents_dir()
 #: Errors SB3's loader raises for a damaged file (torch's readers of a ``.pth`` member, the
 #: zip reader, missing keys of the saved data); anything else is a bug and surfaces.
-_LOAD_ERRORS = (RuntimeError, ValueError, KeyError, EOFError, struct.error,
+LOAD_ERRORS = (RuntimeError, ValueError, KeyError, EOFError, struct.error,
                 pickle.UnpicklingError, zipfile.BadZipFile)
 
 
@@ -65,7 +65,7 @@ def _first_member(path: Path) -> str | None:
         return f.read(name_len).decode("utf-8", "replace")
 
 
-def _error_text(exc: BaseException, limit: int = 100) -> str:
+def error_text(exc: BaseException, limit: int = 100) -> str:
     """``Type: message`` of an exception, on one line, at most ``limit`` characters of it."""
     kind = type(exc)
     label = kind.__name__ if kind.__module__ == "builtins" else f"{kind.__module__}.{kind.__name__}"
@@ -132,7 +132,7 @@ def read_model_data(path: Path) -> dict[str, Any]:
             data = json_to_data(text)
         except (ValueError, pickle.UnpicklingError, EOFError, ImportError) as exc:
             raise ValueError(f"model file {name!r} is damaged: its 'data' member is not "
-                             f"stable-baselines3's JSON ({_error_text(exc)})") from None
+                             f"stable-baselines3's JSON ({error_text(exc)})") from None
     policy_class = data.get("policy_class")
     if not (isinstance(policy_class, type) and issubclass(policy_class, SACPolicy)):
         what = (f"{policy_class.__module__}.{policy_class.__name__}"
@@ -178,9 +178,9 @@ def load_agent(path: str | Path) -> SAC:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # SB3's notes on unpicklable schedules
             model = SAC.load(p, device="cpu")
-    except _LOAD_ERRORS as exc:
+    except LOAD_ERRORS as exc:
         raise ValueError(f"model file {str(p)!r} is damaged: stable-baselines3 cannot load "
-                         f"it ({_error_text(exc)})") from None
+                         f"it ({error_text(exc)})") from None
     return model
 
 
@@ -212,9 +212,9 @@ def load_policy(path: str | Path, name: str | None = None) -> AgentPolicy:
             policy = data["policy_class"](data["observation_space"], data["action_space"],
                                           lambda _: 0.0, **kwargs)
             policy.load_state_dict(params["policy"])
-    except (*_LOAD_ERRORS, TypeError) as exc:
+    except (*LOAD_ERRORS, TypeError) as exc:
         raise ValueError(f"model file {str(p)!r} is damaged: stable-baselines3 cannot load "
-                         f"it ({_error_text(exc)})") from None
+                         f"it ({error_text(exc)})") from None
     return AgentPolicy(policy, name=name or p.stem)
 
 
