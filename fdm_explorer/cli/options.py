@@ -9,13 +9,13 @@ format) and declares its own options beside its ``run``.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import textwrap
 from functools import lru_cache
 from typing import Any
 
 from fdm_explorer.config import BOUNDARY_RULES, DYNAMICS, LEVELS, TARGET_MODELS, Scenario
+from fdm_explorer.config.schema import int_in, int_text, tau_seconds  # noqa: F401 (the CLI's types)
 
 #: Most episodes one command flies per policy and back end.
 MAX_EPISODES = 100_000
@@ -57,41 +57,6 @@ def say(message: object, prefix: str = "error") -> None:
 # --------------------------------------------------------------------------- types
 
 
-def int_text(text: str) -> int:
-    """An integer written plainly or, as step counts often are, in exponent form (``1e6``,
-    ``2.5e5``); ``ValueError`` for anything else (``1.5``, ``1e-3``, ``inf``)."""
-    try:
-        return int(text)
-    except ValueError:
-        value = float(text)  # (ValueError for words)
-        if not (math.isfinite(value) and value.is_integer()):
-            raise ValueError(f"{text!r} is not an integer") from None
-        return int(value)
-
-
-def int_in(lo: int, hi: int) -> Any:
-    """An argparse type: an integer in ``[lo, hi]`` (exponent form allowed: ``1e6``)."""
-    def parse(text: str) -> int:
-        try:
-            value = int_text(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"{value} is out of range [{lo}, {hi:,}]")
-        return value
-    return parse
-
-
-def tau_seconds(text: str) -> float:
-    """An argparse type: an operating cycle > 0 [s] (the scenario checks the upper limit)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text} s must be a finite number > 0 (leave "
-                                         "--tau out to fly the level's cycle)")
-    return value
 
 
 # --------------------------------------------------------------------------- options

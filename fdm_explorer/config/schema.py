@@ -6,6 +6,7 @@ line naming the setting and what is allowed, e.g.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 import tomllib
@@ -180,3 +181,43 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
         raise ValueError(f"{what} file {path} cannot be read ({exc.strerror or exc})") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{what} file {path}: not valid TOML ({exc})") from None
+
+
+# ----------------------------------------------------------- command-line text -> values
+
+
+def int_text(text: str) -> int:
+    """An integer written plainly or, as step counts often are, in exponent form (``1e6``,
+    ``2.5e5``); ``ValueError`` for anything else (``1.5``, ``1e-3``, ``inf``)."""
+    try:
+        return int(text)
+    except ValueError:
+        value = float(text)  # (ValueError for words)
+        if not (math.isfinite(value) and value.is_integer()):
+            raise ValueError(f"{text!r} is not an integer") from None
+        return int(value)
+
+
+def int_in(lo: int, hi: int) -> Any:
+    """An argparse type: an integer in ``[lo, hi]`` (exponent form allowed: ``1e6``)."""
+    def parse(text: str) -> int:
+        try:
+            value = int_text(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{value} is out of range [{lo}, {hi:,}]")
+        return value
+    return parse
+
+
+def tau_seconds(text: str) -> float:
+    """An argparse type: an operating cycle > 0 [s] (the scenario checks the upper limit)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text} s must be a finite number > 0 (leave "
+                                         "--tau out to fly the level's cycle)")
+    return value

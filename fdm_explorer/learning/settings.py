@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, get_args, get_type_hints
 
 from fdm_explorer.config import BOUNDARY_RULES, DYNAMICS, LEVELS, TARGET_MODELS
-from fdm_explorer.config.schema import check_value, spec
+from fdm_explorer.config.schema import check_value, int_in, int_text, spec, tau_seconds  # noqa: F401
 from fdm_explorer.files import atomic_write_text
 
 #: Training episodes are drawn from this + seed (never a seed ``evaluate`` accepts).
@@ -69,19 +69,6 @@ def setting(lo: float | None = None, hi: float | None = None, *, flag: str | Non
     return dataclasses.field(default=f.default, metadata=meta)
 
 
-def positive_seconds(text: str) -> float:
-    """The argparse type of ``--tau``: an operating cycle > 0 [s] (the scenario checks the
-    upper limit)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text} s must be a finite number > 0 (leave "
-                                         "--tau out to fly the level's cycle)")
-    return value
-
-
 _SELECT_HELP = ("what picks best_model.zip among the held-out evaluations, compared first "
                 "(then tracking success, MAR): "
                 + ", ".join(f"{k} ({v[0]})" for k, v in SELECT_ON.items()))
@@ -107,7 +94,7 @@ class TrainConfig:
     aircraft: str | None = setting(default=None, flag="aircraft", metavar="NAME_OR_TOML",
                                    help="aircraft profile (default: the back end's)")
     cycle_s: float | None = setting(0.0, 60.0, lo_open=True, default=None, unit="s",
-                                    flag="tau", metavar="SECONDS", flag_type=positive_seconds,
+                                    flag="tau", metavar="SECONDS", flag_type=tau_seconds,
                                     help="operating cycle [s], overrides --level's (setting "
                                          "cycle_s; default: the level's)")
     seed: int = setting(0, 2**32 - 1, default=0, flag="seed",
@@ -426,31 +413,6 @@ def write_config(cfg: TrainConfig, path: Path, note: str | None = None) -> None:
 #: the order of the fields), from the fields' ``flag`` metadata.
 FLAGS: dict[str, str] = {f.metadata["flag"]: f.name for f in _FIELDS.values()
                          if f.metadata.get("flag")}
-
-
-def int_text(text: str) -> int:
-    """An integer written plainly or, as step counts often are, in exponent form (``1e6``,
-    ``2.5e5``); ``ValueError`` for anything else (``1.5``, ``1e-3``, ``inf``)."""
-    try:
-        return int(text)
-    except ValueError:
-        value = float(text)  # (ValueError for words)
-        if not (math.isfinite(value) and value.is_integer()):
-            raise ValueError(f"{text!r} is not an integer") from None
-        return int(value)
-
-
-def int_in(lo: int, hi: int) -> Any:
-    """An argparse type: an integer in ``[lo, hi]`` (exponent form allowed: ``1e6``)."""
-    def parse(text: str) -> int:
-        try:
-            value = int_text(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"{value} is out of range [{lo}, {hi:,}]")
-        return value
-    return parse
 
 
 def _option(f: dataclasses.Field, scenario: Any) -> dict[str, Any]:
