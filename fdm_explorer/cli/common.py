@@ -163,3 +163,18 @@ def ground_tools(args: argparse.Namespace, sc: Scenario | None,
                        offboard_timeout_s=getattr(args, "offboard_timeout", None),
                        acmi=args.acmi, speed=args.speed,
                        on_log=lambda text: say(text, prefix="mavlink"), **more)
+
+
+def experiment_config(args: Any, per_run: tuple[str, ...], why: str, **changes: Any) -> Any:
+    """The base training configuration of an experiment (``reproduce``, ``transfer``):
+    defaults < ``--config`` < ``--hyperparams`` < ``changes``; a ``--hyperparams`` key the
+    experiment sets per run (``per_run``) is refused in one line ending in ``why``."""
+    from fdm_explorer.learning.train import config_from, load_config, parse_override
+
+    cfg = load_config(args.config) if args.config else config_from()
+    given = dict(parse_override(text) for text in args.hyperparams or [])
+    fixed = [k for k in per_run if k in given]
+    if fixed:
+        raise ValueError(f"--hyperparams {' '.join(fixed)}: {why}")
+    given.update({k: v for k, v in changes.items() if v is not None})  # the flags win
+    return config_from(cfg, **given)

@@ -8,7 +8,7 @@ import argparse
 import os
 from typing import Any
 
-from fdm_explorer.cli.common import check_output, check_work
+from fdm_explorer.cli.common import check_output, check_work, experiment_config
 from fdm_explorer.cli.options import (
     add_command,
     command_line,
@@ -75,17 +75,9 @@ def run(args: argparse.Namespace) -> int:
     """Check the plan and the folder, train and evaluate every run, print the means."""
     from fdm_explorer.evaluation.runner import resolve
     from fdm_explorer.experiments import reproduce as rep
-    from fdm_explorer.learning.train import config_from, load_config, parse_override
-
-    cfg = load_config(args.config) if args.config else config_from()
-    changes = dict(parse_override(text) for text in args.hyperparams or [])
-    fixed = [k for k in rep.PER_RUN_SETTINGS if k in changes]
-    if fixed:
-        raise ValueError(f"--hyperparams {' '.join(fixed)}: reproduce sets level, seed and steps "
-                         "per run (--levels, --seeds, --steps) and flies each level's cycle")
-    if args.target is not None:
-        changes["target"] = args.target
-    cfg = config_from(cfg, **changes)
+    cfg = experiment_config(args, rep.PER_RUN_SETTINGS, "reproduce sets level, seed and steps "
+                            "per run (--levels, --seeds, --steps) and flies each level's cycle",
+                            target=args.target)
     plan = rep.make_plan(cfg, levels=args.levels, seeds=args.seeds, steps=args.steps,
                          paper_scale=args.paper_scale, episodes=args.episodes,
                          test_seed=args.test_seed, jobs=args.jobs)

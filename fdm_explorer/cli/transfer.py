@@ -9,7 +9,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.cli.common import check_output
+from fdm_explorer.cli.common import check_output, experiment_config
 from fdm_explorer.cli.options import add_command, command_line, int_in, progress_bars, say
 
 
@@ -104,15 +104,8 @@ def run(args: argparse.Namespace) -> int:
     """Check the study and the folder, train and fly every arm, print the rates."""
     from fdm_explorer.experiments import transfer as tr
     from fdm_explorer.experiments.reproduce import check_out_dir, fmt
-    from fdm_explorer.learning.train import config_from, load_config, parse_override
-
-    cfg = load_config(args.config) if args.config else config_from()
-    changes = dict(parse_override(text) for text in args.hyperparams or [])
-    fixed = [k for k in tr.PER_ARM_SETTINGS if k in changes]
-    if fixed:
-        raise ValueError(f"--hyperparams {' '.join(fixed)}: the study sets these per arm "
-                         "(--steps-<arm>, --model-<arm>, the scenario and aircraft options)")
-    cfg = config_from(cfg, **changes)
+    cfg = experiment_config(args, tr.PER_ARM_SETTINGS, "the study sets these per arm "
+                            "(--steps-<arm>, --model-<arm>, the scenario and aircraft options)")
     keys = ("a", "b", "c", "d")
     steps = {k: getattr(args, f"steps_{k}") for k in keys if getattr(args, f"steps_{k}")}
     models = {k: getattr(args, f"model_{k}") for k in keys if getattr(args, f"model_{k}")}
