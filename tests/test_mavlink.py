@@ -206,6 +206,22 @@ def test_connect_commands_mission_and_unsupported(gcs, vehicle):
         mod.MAV_MISSION_UNSUPPORTED]
 
 
+def test_timesync_request_is_answered(gcs, vehicle):
+    """A TIMESYNC request (tc1 = 0) gets one TIMESYNC with tc1 the vehicle's clock [ns,
+    nonzero] and ts1 echoed; a reply (tc1 != 0) is not answered; nothing is an error."""
+    mod = gcs.mod
+    vehicle.boot_s = 12.5
+    got = ask(gcs, vehicle, mod.MAVLink_timesync_message(0, 123_456_789),
+              mod.MAVLink_timesync_message(5, 42))
+    syncs = [(m.tc1, m.ts1) for m in got if m.get_type() == "TIMESYNC"]
+    assert syncs == [(12_500_000_000, 123_456_789)]
+    assert vehicle.bad_frames == 0 and not vehicle.bad_reasons
+    assert not [m for m in got if m.get_type() == "STATUSTEXT"]
+    vehicle.boot_s = 0.0  # before the first sample: tc1 still set
+    got = ask(gcs, vehicle, mod.MAVLink_timesync_message(0, 7))
+    assert [(m.tc1, m.ts1) for m in got if m.get_type() == "TIMESYNC"] == [(1, 7)]
+
+
 def test_commands_for_another_system_are_left_alone(gcs, vehicle):
     mod = gcs.mod
     got = ask(gcs, vehicle, mod.MAVLink_command_long_message(

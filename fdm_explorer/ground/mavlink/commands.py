@@ -9,7 +9,8 @@
   its request is unsupported, as on ArduPilot). The reply follows its ACK.
 - **mission**: an empty list of every mission type; uploads refused
   (``MAV_MISSION_UNSUPPORTED``), a clear accepted, item requests an invalid sequence.
-- **time sync**: a TIMESYNC request (``tc1 == 0``) answered with the vehicle's clock [ns].
+- **time sync**: a TIMESYNC request (``tc1 == 0``) answered with ``tc1`` the vehicle's
+  clock [ns, simulated time since the start; at least 1] and ``ts1`` the request's.
 """
 
 from __future__ import annotations
@@ -145,6 +146,8 @@ class TimeSync:
         return {"TIMESYNC": self.on_timesync}
 
     def on_timesync(self, msg: Any) -> None:
-        if msg.tc1 == 0:  # a request: answer with our clock [ns]
+        if msg.tc1 == 0:  # a request: answer with our clock [ns], its ts1 echoed
+            # (never 0 in tc1, which would read as a request again; pymavlink 2.4's
+            # TIMESYNC has no target fields: the reply goes to every peer, as PX4's)
             self._send(dialect().MAVLink_timesync_message(
-                int(self._clock() * 1e9), msg.ts1, msg.get_srcSystem(), msg.get_srcComponent()))
+                max(1, int(round(self._clock() * 1e9))), msg.ts1))
