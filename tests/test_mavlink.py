@@ -160,6 +160,21 @@ def test_param_protocol(gcs, vehicle):
     got = ask(gcs, vehicle, mod.MAVLink_param_set_message(1, 1, b"OFFB_TIMEOUT", -1.0,
                                                           mod.MAV_PARAM_TYPE_REAL32))
     assert [m.param_value for m in got if m.get_type() == "PARAM_VALUE"] == [2.5]
+    # every parameter REAL32, the integer ones holding their value (issue 19)
+    assert {m.param_type for m in pvs} == {mod.MAV_PARAM_TYPE_REAL32}
+    level = next(m for m in pvs if m.param_id == "SCN_LEVEL")
+    assert level.param_value == float(vehicle.scenario.episode.level)
+    # a set of another type, or of an unknown name: a refusal, not a time-out
+    got = ask(gcs, vehicle, mod.MAVLink_param_set_message(1, 1, b"OFFB_TIMEOUT", 3.0,
+                                                          mod.MAV_PARAM_TYPE_INT32),
+              mod.MAVLink_param_set_message(1, 1, b"NO_SUCH", 1.0, mod.MAV_PARAM_TYPE_REAL32))
+    assert [m.param_value for m in got if m.get_type() == "PARAM_VALUE"] == [2.5]
+    texts = [m.text for m in got if m.get_type() == "STATUSTEXT"]
+    assert any("OFFB_TIMEOUT is REAL32" in t for t in texts), texts
+    assert any("no parameter NO_SUCH" in t for t in texts), texts
+    errs = [(m.param_id, m.error, m.target_system) for m in got
+            if m.get_type() == "PARAM_ERROR"]
+    assert errs == [("NO_SUCH", mod.MAV_PARAM_ERROR_DOES_NOT_EXIST, 255)]
 
 
 def test_sim_speed_param_changes_the_pace(gcs, vehicle):

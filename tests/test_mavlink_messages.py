@@ -4,6 +4,7 @@ sample in, pymavlink messages out, packed and decoded as a ground station would.
 from __future__ import annotations
 
 import math
+import struct
 
 import pytest
 
@@ -161,7 +162,24 @@ def test_param_checks():
     pv = wire(param_value([ro, speed], 1))
     assert (pv.param_id, pv.param_value, pv.param_count, pv.param_index) == (
         "SIM_SPEED", 1.0, 2, 1)
-    assert wire(param_value([ro, speed], 0)).param_type == MOD.MAV_PARAM_TYPE_INT32
+    # The contract changed with issue 19 (this line pinned INT32 before): every
+    # parameter is REAL32, an integer one the float32 holding it exactly, so that a
+    # bytewise decoder (MAVSDK) and a C-cast one (MAVProxy) read the same 2.
+    level = wire(param_value([ro, speed], 0))
+    assert level.param_type == MOD.MAV_PARAM_TYPE_REAL32 and level.param_value == 2.0
+    raw = level.get_msgbuf()[10:14]  # MAVLink 2 header (10 bytes), then param_value
+    assert struct.unpack("<f", raw)[0] == 2.0  # the bytes hold 2.0f, not the bits of 2
+    assert "PARAM_SET of type 6 refused" in refusal(speed, 4.0, MOD.MAV_PARAM_TYPE_INT32)
+    assert refusal(speed, 4.0, MOD.MAV_PARAM_TYPE_REAL32) is None
+    count = Param("N", 2.0, False, 0.0, 10.0, integer=True)
+    assert refusal(count, 2.5) == "N = 2.5 refused: an integer is needed"
+    assert refusal(count, 3.0) is None
+    with pytest.raises(ValueError, match="parameter N = 2.5 must be an integer"):
+        Param("N", 2.5, integer=True)
+    av = wire(messages.autopilot_version()).capabilities
+    assert av & MOD.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    assert not av & (MOD.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+                     | MOD.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
 
 
 def test_setpoint_checks():

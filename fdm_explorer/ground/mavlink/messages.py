@@ -203,11 +203,11 @@ def home_position(origin: OriginConfig, boot_s: float) -> Any:
 
 
 def autopilot_version() -> Any:
-    """AUTOPILOT_VERSION: the protocol capabilities answered and the package's version as
-    a development build."""
+    """AUTOPILOT_VERSION: the protocol capabilities answered (parameters: REAL32 only, no
+    encoding bit, since every parameter is a float32 whose bytes and C cast agree) and the
+    package's version as a development build."""
     mav = dialect()
     caps = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-            | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST  # ints sent as float(value)
             | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
             | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
     nums = [int(x) for x in re.findall(r"\d+", __version__)[:3]] + [0, 0, 0]

@@ -1,10 +1,17 @@
 """The MAVLink parameter protocol of the vehicle: PARAM_REQUEST_LIST, _READ and PARAM_SET.
 
 The parameters (:func:`vehicle_params`) are the scenario's main settings, read-only, and
-the two a ground station may set, ``SIM_SPEED`` and ``OFFB_TIMEOUT``. Values travel as
-float32 (``MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT``; integers as ``float(value)``). A set
-is answered with the PARAM_VALUE in force (refused sets too, with a STATUSTEXT); a read
-of an unknown parameter is logged and left unanswered.
+the two a ground station may set, ``SIM_SPEED`` and ``OFFB_TIMEOUT``. Every parameter
+travels as ``MAV_PARAM_TYPE_REAL32`` holding its value (``MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT``
+only): an integer-valued one (``SCN_LEVEL``) is the float32 that holds that integer
+exactly (3 is 3.0), so a bytewise decoder (MAVSDK, QGroundControl on PX4) and a C-cast
+one (MAVProxy) read the same number, as on vehicles that keep every parameter a float.
+
+A set is answered with the PARAM_VALUE in force and, when refused, a STATUSTEXT naming
+the problem (read-only, out of range, not an integer, a type other than REAL32): a
+client can tell a refusal from a time-out. A set of an unknown parameter has no value
+to echo: a STATUSTEXT and a PARAM_ERROR (``MAV_PARAM_ERROR_DOES_NOT_EXIST``) answer it.
+A read of an unknown parameter is logged and left unanswered (as PX4 and ArduPilot do).
 """
 
 from __future__ import annotations
@@ -23,11 +30,15 @@ from fdm_explorer.ground.mavlink.messages import ascii_bytes
 PARAM_LIST_EVERY_S = 1.0
 #: Slowest pace ``SIM_SPEED`` may set (times real time; 0 is as fast as it goes).
 MIN_SPEED = 1e-3
+#: Largest integer a float32 holds exactly (and all below it): an integer-valued
+#: parameter's bound.
+FLOAT32_EXACT_INT = 2 ** 24
 
 
 @dataclass
 class Param:
-    """One vehicle parameter (MAVLink param protocol; values travel as float32)."""
+    """One vehicle parameter (MAVLink param protocol; every value travels as REAL32,
+    ``integer`` ones as the float32 holding the integer exactly)."""
 
     name: str
     value: float
@@ -37,10 +48,16 @@ class Param:
     integer: bool = False
     doc: str = ""
 
+    def __post_init__(self) -> None:
+        if self.integer and not (float(self.value).is_integer()
+                                 and abs(self.value) <= FLOAT32_EXACT_INT):
+            raise ValueError(f"parameter {self.name} = {self.value!r} must be an integer "
+                             f"of at most {FLOAT32_EXACT_INT} in magnitude (float32-exact)")
+
     @property
     def param_type(self) -> int:
-        mav = dialect()
-        return mav.MAV_PARAM_TYPE_INT32 if self.integer else mav.MAV_PARAM_TYPE_REAL32
+        """``MAV_PARAM_TYPE_REAL32``, integer-valued parameters included."""
+        return dialect().MAV_PARAM_TYPE_REAL32
 
 
 def vehicle_params(scenario: Scenario, profile: AircraftProfile, dynamics: str, *,
@@ -83,15 +100,22 @@ def param_value(params: list[Param], k: int) -> Any:
                                                  p.param_type, len(params), k)
 
 
-def refusal(p: Param, value: float) -> str | None:
-    """Why ``p`` may not be set to ``value`` (one line), None if it may."""
+def refusal(p: Param, value: float, param_type: int | None = None) -> str | None:
+    """Why ``p`` may not be set to ``value`` sent as type ``param_type`` (a
+    ``MAV_PARAM_TYPE``; None: not checked) (one line), None if it may."""
+    mav = dialect()
     if p.read_only:
         return f"{p.name} is read-only during a run"
+    if param_type is not None and param_type != mav.MAV_PARAM_TYPE_REAL32:
+        return (f"{p.name} is REAL32 (type {mav.MAV_PARAM_TYPE_REAL32}): PARAM_SET of type "
+                f"{param_type} refused")
     if not (math.isfinite(value) and p.lo <= value <= p.hi) or (
             p.name == "SIM_SPEED" and 0.0 < value < MIN_SPEED):
         allowed = (f"0 or {MIN_SPEED:g} to {p.hi:g}" if p.name == "SIM_SPEED"
                    else f"{p.lo:g} to {p.hi:g}")
         return f"{p.name} = {value:g} refused: allowed {allowed}"
+    if p.integer and not float(value).is_integer():
+        return f"{p.name} = {value:g} refused: an integer is needed"
     return None
 
 
@@ -142,16 +166,21 @@ class ParamProtocol:
 
     def on_set(self, msg: Any) -> None:
         """Set a writable parameter within its range; echo the value in force."""
-        warn = dialect().MAV_SEVERITY_WARNING
+        mav = dialect()
+        warn = mav.MAV_SEVERITY_WARNING
         k = self._index.get(msg.param_id)
         if k is None:
             self._statustext(f"PARAM_SET: no parameter {msg.param_id}", warn, "param-unknown")
+            self._send(mav.MAVLink_param_error_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), ascii_bytes(msg.param_id), -1,
+                mav.MAV_PARAM_ERROR_DOES_NOT_EXIST))
             return
         p = self.params[k]
         value = float(msg.param_value)
-        why = refusal(p, value)
+        why = refusal(p, value, msg.param_type)
         if why is not None:
-            kind = "ro" if p.read_only else "range"
+            kind = ("ro" if p.read_only else "type" if "PARAM_SET of type" in why
+                    else "value")  # (one STATUSTEXT key per kind of refusal)
             self._statustext(why, warn, f"param-{kind}-{p.name}")
         else:
             p.value = value
