@@ -237,6 +237,40 @@ def test_timesync_request_is_answered(gcs, vehicle):
     assert [(m.tc1, m.ts1) for m in got if m.get_type() == "TIMESYNC"] == [(1, 7)]
 
 
+def test_vehicle_state_ftp_and_greeting(gcs, vehicle):
+    """A ground station's first heartbeat gets home and GPS_GLOBAL_ORIGIN at once; an FTP
+    request a NAK; EXTENDED_SYS_STATE and SYSTEM_TIME by request (no sample yet) and by
+    interval."""
+    mod = gcs.mod
+    gcs.heartbeat()
+    payload = [5, 0, 0, 4] + [0] * 247  # seq 5, session 0, OpenFileRO
+    got = ask(gcs, vehicle, mod.MAVLink_file_transfer_protocol_message(0, 1, 1, payload),
+              mod.MAVLink_command_long_message(1, 1, mod.MAV_CMD_REQUEST_MESSAGE, 0,
+                                               mod.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                                               0, 0, 0, 0, 0, 0),
+              mod.MAVLink_command_long_message(1, 1, mod.MAV_CMD_REQUEST_MESSAGE, 0,
+                                               mod.MAVLINK_MSG_ID_SYSTEM_TIME, 0, 0, 0, 0, 0,
+                                               0),
+              mod.MAVLink_command_long_message(1, 1, mod.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                               mod.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                                               500_000, 0, 0, 0, 0, 0))
+    kinds = [m.get_type() for m in got]
+    assert {"HOME_POSITION", "GPS_GLOBAL_ORIGIN"} <= set(kinds)
+    o = vehicle.scenario.origin
+    gorigin = next(m for m in got if m.get_type() == "GPS_GLOBAL_ORIGIN")
+    assert (gorigin.latitude, gorigin.longitude) == (round(o.lat_deg * 1e7),
+                                                     round(o.lon_deg * 1e7))
+    nak = next(m for m in got if m.get_type() == "FILE_TRANSFER_PROTOCOL")
+    assert (nak.payload[0], nak.payload[3], nak.payload[5]) == (6, 129, 4)
+    assert [m.result for m in got if m.get_type() == "COMMAND_ACK"] == [
+        mod.MAV_RESULT_ACCEPTED] * 3
+    assert next(m for m in got if m.get_type() == "EXTENDED_SYS_STATE").landed_state == (
+        mod.MAV_LANDED_STATE_IN_AIR)
+    assert "SYSTEM_TIME" in kinds
+    assert vehicle.periods["EXTENDED_SYS_STATE"] == pytest.approx(0.5)
+    assert vehicle.bad_frames == 0
+
+
 def test_commands_for_another_system_are_left_alone(gcs, vehicle):
     mod = gcs.mod
     got = ask(gcs, vehicle, mod.MAVLink_command_long_message(
@@ -492,4 +526,4 @@ def test_each_protocol_module_registers_its_messages(vehicle):
         "HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET",
         "MISSION_REQUEST_LIST", "MISSION_COUNT", "MISSION_CLEAR_ALL", "MISSION_REQUEST_INT",
         "MISSION_REQUEST", "TIMESYNC", "COMMAND_LONG", "COMMAND_INT",
-        "SET_POSITION_TARGET_LOCAL_NED"}
+        "SET_POSITION_TARGET_LOCAL_NED", "FILE_TRANSFER_PROTOCOL"}

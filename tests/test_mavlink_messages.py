@@ -116,6 +116,36 @@ def test_vehicle_messages():
     assert home.time_usec == 3_000_000
     av = wire(messages.autopilot_version())
     assert av.capabilities & MOD.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    for field in ("present", "enabled", "health"):  # the map is the fence: no breach
+        assert getattr(st, f"onboard_control_sensors_{field}") & MOD.MAV_SYS_STATUS_GEOFENCE
+    assert (st.voltage_battery, st.current_battery, st.battery_remaining) == (
+        65535, -1, -1)  # not sent, as MAVLink marks it
+    ess = wire(messages.extended_sys_state())
+    assert (ess.vtol_state, ess.landed_state) == (MOD.MAV_VTOL_STATE_FW,
+                                                  MOD.MAV_LANDED_STATE_IN_AIR)
+    origin = wire(messages.gps_global_origin(OriginConfig(lat_deg=47.5, lon_deg=8.25,
+                                                          ground_alt_m=400.0), 3.0))
+    assert (origin.latitude, origin.longitude, origin.altitude, origin.time_usec) == (
+        475_000_000, 82_500_000, 400_000, 3_000_000)
+    st = wire(messages.system_time(1_700_000_000_123_456, 12.345))
+    assert (st.time_unix_usec, st.time_boot_ms) == (1_700_000_000_123_456, 12_345)
+
+
+def test_ftp_request_is_nacked():
+    """Any FTP request: a NAK (unknown command) with seq + 1, the session and the request's
+    opcode, to the sender; a reply (ACK/NAK) is not answered."""
+    def ftp(seq, session, opcode):
+        payload = [seq & 0xFF, seq >> 8, session, opcode] + [0] * 247
+        msg = MOD.MAVLink_file_transfer_protocol_message(0, 1, 1, payload)
+        packer = MOD.MAVLink(None, srcSystem=255, srcComponent=190)
+        return PARSER.parse_buffer(bytearray(msg.pack(packer)))[0]
+
+    nak = wire(messages.ftp_nak(ftp(0x1FF, 3, 4)))  # OpenFileRO, seq 511
+    p = bytes(nak.payload)
+    assert (nak.target_system, nak.target_component, nak.target_network) == (255, 190, 0)
+    assert struct.unpack("<H", p[:2])[0] == 0x200
+    assert (p[2], p[3], p[4], p[5], p[12]) == (3, 129, 1, 4, messages.FTP_ERR_UNKNOWN_COMMAND)
+    assert messages.ftp_nak(ftp(7, 3, 128)) is None and messages.ftp_nak(ftp(7, 3, 129)) is None
 
 
 def test_statustext_chunks():
@@ -132,7 +162,7 @@ def test_statustext_chunks():
 def test_every_streamed_message_has_an_encoder():
     s = sample()
     for name in messages.STREAM_PERIODS_S:
-        if name in ("SYS_STATUS", "HOME_POSITION"):  # the vehicle's own, not the sample's
+        if name in messages.VEHICLE_STREAMS:  # the vehicle's own, not the sample's
             continue
         assert wire(messages.SAMPLE_ENCODERS[name](s, None)).get_type() == name
 

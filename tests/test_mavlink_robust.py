@@ -344,12 +344,17 @@ def fuzzed(rng: random.Random, msgtype) -> bytes:
         size = struct.calcsize(fmt[ftype])
         return struct.unpack(fmt[ftype], rng.randbytes(size))[0]
 
-    args = []  # (no array fields in the handled messages but the char ones)
+    args = []
+    lengths = dict(zip(msgtype.ordered_fieldnames, msgtype.array_lengths, strict=True))
     for name, ftype in zip(msgtype.fieldnames, msgtype.fieldtypes, strict=True):
         if name in ("target_system", "target_component"):
             args.append(1)
+        elif name == "target_network":  # (FTP: this network, so that it is answered)
+            args.append(0)
         elif ftype == "char":
             args.append(bytes(rng.randrange(32, 127) for _ in range(rng.randint(0, 16))))
+        elif lengths[name]:  # an array field (FILE_TRANSFER_PROTOCOL's payload)
+            args.append([value(ftype) for _ in range(lengths[name])])
         else:
             args.append(value(ftype))
     return frame(msgtype(*args))

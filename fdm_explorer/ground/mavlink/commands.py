@@ -9,6 +9,9 @@
   its request is unsupported, as on ArduPilot). The reply follows its ACK.
 - **mission**: an empty list of every mission type; uploads refused
   (``MAV_MISSION_UNSUPPORTED``), a clear accepted, item requests an invalid sequence.
+- **file transfer**: every FILE_TRANSFER_PROTOCOL request answered with a NAK
+  (unknown command): no FTP server, so a client (MAVProxy's ftp module, QGroundControl)
+  falls back to the parameter protocol at once instead of timing out.
 - **time sync**: a TIMESYNC request (``tc1 == 0``) answered with ``tc1`` the vehicle's
   clock [ns, simulated time since the start; at least 1] and ``ts1`` the request's.
 """
@@ -20,7 +23,7 @@ from collections.abc import Callable
 from typing import Any
 
 from fdm_explorer.ground.mavlink import dialect
-from fdm_explorer.ground.mavlink.messages import StreamSchedule
+from fdm_explorer.ground.mavlink.messages import StreamSchedule, ftp_nak
 
 
 class CommandProtocol:
@@ -151,3 +154,22 @@ class TimeSync:
             # TIMESYNC has no target fields: the reply goes to every peer, as PX4's)
             self._send(dialect().MAVLink_timesync_message(
                 max(1, int(round(self._clock() * 1e9))), msg.ts1))
+
+
+class FileTransfer:
+    """FILE_TRANSFER_PROTOCOL: every request NAKed (:func:`~fdm_explorer.ground.mavlink.
+    messages.ftp_nak`), replies left alone; ``send`` sends one message."""
+
+    def __init__(self, send: Callable[[Any], None]) -> None:
+        self._send = send
+
+    def handlers(self) -> dict[str, Callable[[Any], None]]:
+        """The message types handled, by name, and their handlers."""
+        return {"FILE_TRANSFER_PROTOCOL": self.on_ftp}
+
+    def on_ftp(self, msg: Any) -> None:
+        if msg.target_network != 0:
+            return  # for another network
+        nak = ftp_nak(msg)
+        if nak is not None:
+            self._send(nak)

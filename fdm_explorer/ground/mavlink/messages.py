@@ -29,8 +29,12 @@ from fdm_explorer.ground.telemetry import Sample
 STREAM_PERIODS_S = {
     "SYS_STATUS": 1.0, "GPS_RAW_INT": 0.2, "GLOBAL_POSITION_INT": 0.1,
     "LOCAL_POSITION_NED": 0.1, "ATTITUDE": 0.05, "VFR_HUD": 0.25, "HOME_POSITION": 2.0,
-    "ADSB_VEHICLE": 0.5,
+    "ADSB_VEHICLE": 0.5, "EXTENDED_SYS_STATE": 1.0, "GPS_GLOBAL_ORIGIN": 4.0,
+    "SYSTEM_TIME": 1.0,
 }
+#: The streamed messages that are the vehicle's own (no sample needed).
+VEHICLE_STREAMS = frozenset({"SYS_STATUS", "HOME_POSITION", "EXTENDED_SYS_STATE",
+                             "GPS_GLOBAL_ORIGIN", "SYSTEM_TIME"})
 #: Fastest period a ground station may ask for [s]: the stream's tick (ATTITUDE's 20 Hz).
 MIN_STREAM_PERIOD_S = 0.05
 #: The target's 24-bit ICAO address (a self-assigned, non-allocated one) and callsign.
@@ -179,7 +183,9 @@ def heartbeat(*, in_episode: bool, offboard: bool) -> Any:
 
 
 def sys_status(received: int, bad_frames: int) -> Any:
-    """SYS_STATUS: the sensors present, enabled and healthy; ``drop_rate_comm`` [c%] and
+    """SYS_STATUS: the sensors present, enabled and healthy (the geofence too: the map
+    is the fence, so a ground station reports no breach); battery fields marked not sent
+    (voltage ``UINT16_MAX``, current and remaining -1); ``drop_rate_comm`` [c%] and
     ``errors_comm`` from the frames received and dropped."""
     mav = dialect()
     sensors = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -188,7 +194,9 @@ def sys_status(received: int, bad_frames: int) -> Any:
                | mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
                | mav.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
                | mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-               | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mav.MAV_SYS_STATUS_AHRS)
+               | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mav.MAV_SYS_STATUS_AHRS
+               | mav.MAV_SYS_STATUS_GEOFENCE)  # the map is the fence, never breached
+    # battery not sent (MAVLink's markers): voltage UINT16_MAX, current -1, remaining -1
     got = received + bad_frames
     drop = 0 if got == 0 else min(10_000, int(10_000 * bad_frames / got))
     return mav.MAVLink_sys_status_message(sensors, sensors, sensors, 0, UINT16_MAX, -1, -1,
@@ -200,6 +208,49 @@ def home_position(origin: OriginConfig, boot_s: float) -> Any:
     return dialect().MAVLink_home_position_message(
         degE7(origin.lat_deg), degE7(origin.lon_deg), mm(origin.ground_alt_m), 0.0, 0.0, 0.0,
         [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(boot_s * 1e6))
+
+
+def extended_sys_state() -> Any:
+    """EXTENDED_SYS_STATE: a fixed wing (``MAV_VTOL_STATE_FW``) in the air (every
+    episode starts and ends airborne)."""
+    mav = dialect()
+    return mav.MAVLink_extended_sys_state_message(mav.MAV_VTOL_STATE_FW,
+                                                  mav.MAV_LANDED_STATE_IN_AIR)
+
+
+def gps_global_origin(origin: OriginConfig, boot_s: float) -> Any:
+    """GPS_GLOBAL_ORIGIN: the map's origin on the ground (the local frame's origin),
+    stamped ``boot_s`` [s]."""
+    return dialect().MAVLink_gps_global_origin_message(
+        degE7(origin.lat_deg), degE7(origin.lon_deg), mm(origin.ground_alt_m),
+        int(boot_s * 1e6))
+
+
+def system_time(unix_us: int, boot_s: float) -> Any:
+    """SYSTEM_TIME: the vehicle's clock ``unix_us`` [us since the epoch: the wall time of
+    the start plus the simulated time, the tlog's stamps] and ``time_boot_ms``."""
+    return dialect().MAVLink_system_time_message(int(unix_us), time_boot_ms(boot_s))
+
+
+#: MAVLink FTP: the NAK opcode and the error "unknown command" (no FTP server here).
+FTP_NAK, FTP_ERR_UNKNOWN_COMMAND = 129, 7
+
+
+def ftp_nak(request: Any) -> Any | None:
+    """The FILE_TRANSFER_PROTOCOL answer to ``request``: a NAK with
+    ``FTP_ERR_UNKNOWN_COMMAND`` (``seq`` + 1, same session, ``req_opcode`` the request's),
+    so a client falls back to the parameter protocol at once; None for a reply (an
+    opcode of 128 or more: ACK or NAK), which is not answered."""
+    head = bytes(request.payload[:12]).ljust(12, b"\0")
+    seq, session, opcode = head[0] | (head[1] << 8), head[2], head[3]
+    if opcode >= 128:
+        return None
+    payload = [0] * 251
+    payload[0:2] = [(seq + 1) & 0xFF, ((seq + 1) >> 8) & 0xFF]
+    payload[2:6] = [session, FTP_NAK, 1, opcode]  # session, opcode, size, req_opcode
+    payload[12] = FTP_ERR_UNKNOWN_COMMAND
+    return dialect().MAVLink_file_transfer_protocol_message(
+        0, request.get_srcSystem(), request.get_srcComponent(), payload)
 
 
 def autopilot_version() -> Any:
@@ -265,3 +316,4 @@ class StreamSchedule:
             period = max(interval_us * 1e-6, MIN_STREAM_PERIOD_S)
         self.periods[name] = period
         self.next_due[name] = boot_s
+

@@ -17,10 +17,14 @@ GCS_TIMEOUT_S = 5.0
 
 
 class GroundStations:
-    """``(system, component)`` of the ground stations heard; ``on_log`` takes the lines."""
+    """``(system, component)`` of the ground stations heard; ``on_log`` takes the lines,
+    ``on_new(system, component)`` is called at a station's first heartbeat (or its first
+    after it was lost)."""
 
-    def __init__(self, on_log: Callable[[str], None]) -> None:
+    def __init__(self, on_log: Callable[[str], None],
+                 on_new: Callable[[int, int], None] | None = None) -> None:
         self._log = on_log
+        self._on_new = on_new
         self.seen: dict[tuple[int, int], float] = {}  # (sys, comp) -> last heartbeat [s]
         self._lost: set[tuple[int, int]] = set()
 
@@ -34,7 +38,10 @@ class GroundStations:
             return
         if key not in self.seen or key in self._lost:
             self._log(f"ground station heartbeat from system {key[0]} component {key[1]}")
-        self._lost.discard(key)
+            self._lost.discard(key)
+            self.seen[key] = time.monotonic()  # (present before it is greeted)
+            if self._on_new is not None:
+                self._on_new(*key)
         self.seen[key] = time.monotonic()
 
     def check_lost(self, now: float) -> None:

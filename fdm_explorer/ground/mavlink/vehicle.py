@@ -11,7 +11,12 @@ message               rate    content
 HEARTBEAT             1 Hz    fixed wing, armed, active during an episode (standby
                               between episodes); wall clock, so a ground station at
                               any ``--speed`` keeps the link
-SYS_STATUS            1 Hz    sensors present and healthy; input frames dropped
+SYS_STATUS            1 Hz    sensors present and healthy (geofence included);
+                              battery not sent; input frames dropped
+EXTENDED_SYS_STATE    1 Hz    fixed wing, in the air
+SYSTEM_TIME           1 Hz    the vehicle's clock (start wall time + simulated time)
+GPS_GLOBAL_ORIGIN     0.25 Hz the map's origin on the ground (also on request and at
+                              a ground station's first heartbeat, with home)
 GPS_RAW_INT           5 Hz    3-D fix, position, ground speed, course
 GLOBAL_POSITION_INT   10 Hz   position, altitude, height above home, velocity NED
 LOCAL_POSITION_NED    10 Hz   map frame as NED about the origin (x north = map y)
@@ -29,7 +34,9 @@ protocol over :func:`vehicle_params` (the scenario's settings, read-only; ``SIM_
 and ``OFFB_TIMEOUT`` writable), ``AUTOPILOT_VERSION`` through ``MAV_CMD_REQUEST_MESSAGE`` (and
 ``MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES``; ``PROTOCOL_VERSION`` is not in the common
 dialect of pymavlink, so its request is unsupported, as on ArduPilot), ``HOME_POSITION``, message
-intervals, ``TIMESYNC``, an empty mission list (uploads refused), and ``COMMAND_ACK``
+intervals, ``TIMESYNC``, an empty mission list (uploads refused), a NAK to every
+FILE_TRANSFER_PROTOCOL request (no FTP: clients fall back to the parameter protocol at
+once), and ``COMMAND_ACK``
 ``MAV_RESULT_UNSUPPORTED`` for any other command. A ground station's heartbeat is noticed
 and logged; no listener at all is normal.
 
@@ -74,7 +81,12 @@ import numpy as np
 
 from fdm_explorer.config import AircraftProfile, OriginConfig, Scenario
 from fdm_explorer.ground.mavlink import dialect, messages
-from fdm_explorer.ground.mavlink.commands import CommandProtocol, MissionProtocol, TimeSync
+from fdm_explorer.ground.mavlink.commands import (
+    CommandProtocol,
+    FileTransfer,
+    MissionProtocol,
+    TimeSync,
+)
 from fdm_explorer.ground.mavlink.link import (
     COMPONENT_ID,
     DEFAULT_URL,
@@ -166,8 +178,9 @@ class Vehicle:
         self.offboard_control = Offboard(offboard, lambda: self.boot_s,
                                          lambda: self.in_episode,
                                          lambda: self.param("OFFB_TIMEOUT"), self.statustext)
-        self.stations = GroundStations(self._log)
+        self.stations = GroundStations(self._log, on_new=self._greet)
         for protocol in (self.stations, self.param_protocol, MissionProtocol(self.send),
+                         FileTransfer(self.send),
                          TimeSync(self.send, lambda: self.boot_s),
                          CommandProtocol(self.send, self.schedule, self.requested,
                                          lambda: self.boot_s), self.offboard_control):
@@ -344,13 +357,26 @@ class Vehicle:
         self.send(messages.heartbeat(in_episode=self.in_episode, offboard=self.offboard))
         self.stations.check_lost(now)
 
-    def telemetry(self, name: str, s: Sample) -> Any:
-        """The streamed message ``name`` of sample ``s`` (``KeyError`` for another name)."""
+    def telemetry(self, name: str, s: Sample | None) -> Any:
+        """The streamed message ``name`` of sample ``s`` (None will do for the vehicle's
+        own, :data:`~fdm_explorer.ground.mavlink.messages.VEHICLE_STREAMS`; ``KeyError``
+        for another name)."""
         if name == "SYS_STATUS":
             return messages.sys_status(sum(self.received.values()), self.bad_frames)
         if name == "HOME_POSITION":
             return messages.home_position(self.origin, self.boot_s)
+        if name == "GPS_GLOBAL_ORIGIN":
+            return messages.gps_global_origin(self.origin, self.boot_s)
+        if name == "EXTENDED_SYS_STATE":
+            return messages.extended_sys_state()
+        if name == "SYSTEM_TIME":
+            return messages.system_time(self.now_us(), self.boot_s)
         return messages.SAMPLE_ENCODERS[name](s, self._prev_sample)
+
+    def _greet(self, system: int, component: int) -> None:
+        """A ground station heard for the first time: home and the map's origin now."""
+        self.send(messages.home_position(self.origin, self.boot_s))
+        self.send(messages.gps_global_origin(self.origin, self.boot_s))
 
     def requested(self, msg_id: int) -> Any:
         """The message of id ``msg_id`` a ``MAV_CMD_REQUEST_MESSAGE`` gets now, None if
@@ -358,12 +384,9 @@ class Vehicle:
         mav = self.mav_mod
         if msg_id == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return self.autopilot_version()
-        if msg_id == mav.MAVLINK_MSG_ID_HOME_POSITION:
-            return messages.home_position(self.origin, self.boot_s)
-        if msg_id == mav.MAVLINK_MSG_ID_SYS_STATUS:
-            return messages.sys_status(sum(self.received.values()), self.bad_frames)
         name = self.schedule.streamed(msg_id)
-        if name is not None and self.sample_now is not None:
+        if name in messages.VEHICLE_STREAMS or (name is not None
+                                                 and self.sample_now is not None):
             return self.telemetry(name, self.sample_now)
         return None
 
