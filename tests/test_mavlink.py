@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -325,7 +326,10 @@ def test_no_listener_is_normal(tmp_path):
     finally:
         v.close()
     assert eps[0]["termination"] == "time_limit"
-    assert v.sent["GLOBAL_POSITION_INT"] == 41
+    # 41 made (4 s at 10 Hz, both ends): at --speed max most kept off the wire by its
+    # 50 Hz wall-clock ceiling (issue 19), every one in the tlog
+    assert v.sent["GLOBAL_POSITION_INT"] + v.link.decimated["GLOBAL_POSITION_INT"] == 41
+    assert v.sent["GLOBAL_POSITION_INT"] >= 1
 
 
 # ------------------------------------------------------------------ telemetry and tlog
@@ -402,6 +406,74 @@ def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path):
     assert stamps[-1] - t0 == pytest.approx(8.0, abs=1e-3)
 
 
+def pump_while(gcs, busy: threading.Event) -> threading.Thread:
+    """The ground station reading in a thread until ``busy`` is cleared (its stamps:
+    the wall clock of arrival)."""
+    def run():
+        while busy.is_set():
+            gcs.pump(0.05)
+        gcs.pump(0.2)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    return t
+
+
+@pytest.mark.parametrize("speed", [20.0, math.inf])
+def test_streams_held_to_their_wall_clock_ceiling(gcs, tmp_path, speed):
+    """At --speed 20 and max: no stream exceeds its wall-clock ceiling in any second of
+    arrival (ATTITUDE, GLOBAL_POSITION_INT 50 Hz; the rest their rate, at most 10 Hz),
+    while the tlog keeps every message at its simulated-time rate."""
+    sc, prof = short(60.0)
+    tlog = tmp_path / "fast.tlog"
+    v = Vehicle(gcs.url, sc, prof, "kinematic", tlog=tlog, speed=speed,
+                on_log=lambda t: None)
+    busy = threading.Event()
+    busy.set()
+    reader = pump_while(gcs, busy)
+    try:
+        fly(sc, prof, v, speed=speed)
+    finally:
+        v.close()
+        busy.clear()
+        reader.join(5.0)
+    assert gcs.stamps, "nothing arrived"
+    t0 = gcs.stamps[0]
+    per_second: dict[tuple[str, int], int] = {}
+    for m, t in zip(gcs.msgs, gcs.stamps, strict=True):
+        key = (m.get_type(), int(t - t0))
+        per_second[key] = per_second.get(key, 0) + 1
+    wall_s = gcs.stamps[-1] - t0
+    for (name, sec), n in per_second.items():
+        if name in STREAM_PERIODS_S:
+            assert n <= max(1.0, v.wall_limit.ceiling_hz(name)), (name, sec, n, speed)
+    for name in STREAM_PERIODS_S:  # the slow ones over the whole run
+        n = sum(1 for m in gcs.msgs if m.get_type() == name)
+        assert n <= v.wall_limit.ceiling_hz(name) * wall_s + 1, (name, n, wall_s, speed)
+    if speed == 20.0:  # 60 s at 20x: ~3 s of wall clock, ATTITUDE at its ceiling
+        assert max(n for (name, _), n in per_second.items() if name == "ATTITUDE") >= 30
+        rate = sum(1 for m in gcs.msgs if m.get_type() in STREAM_PERIODS_S) / wall_s
+        assert rate < 200, rate  # (it was about 1,050 messages/s before issue 19)
+    by = {}
+    for m in read_tlog(tlog):
+        by[m.get_type()] = by.get(m.get_type(), 0) + 1
+    for name, period in STREAM_PERIODS_S.items():  # the tlog: simulated-time rates
+        assert by[name] == round(60.0 / period) + 1, name
+
+
+def test_heartbeat_at_1_hz_wall_clock_without_polls(gcs):
+    """Between episodes and until exit nothing polls: the heartbeat's thread keeps 1 Hz."""
+    sc, prof = short()
+    v = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lambda t: None)
+    try:
+        v.poll()  # the first heartbeat: the GCS learns the address; then no poll
+        got = gcs.pump(2.6)
+    finally:
+        v.close()
+    beats = [m for m in got if m.get_type() == "HEARTBEAT"]
+    assert 2 <= len(beats) <= 4, len(beats)
+
+
 def test_tlog_records_what_was_received_too(gcs, tmp_path):
     sc, prof = short()
     tlog = tmp_path / "in.tlog"
@@ -418,16 +490,17 @@ def test_tlog_records_what_was_received_too(gcs, tmp_path):
     assert src.index(("PARAM_REQUEST_READ", 255)) < src.index(("PARAM_VALUE", 1))
 
 
-def test_attitude_of_the_kinematic_model_banks_into_the_turn(gcs):
+def test_attitude_of_the_kinematic_model_banks_into_the_turn(gcs, tmp_path):
     """Pursuit turns toward the target: the derived roll has the sign of the turn (yaw
     rate), and yaw follows the velocity's track."""
     sc, prof = short(12.0)
-    v = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lambda t: None)
+    v = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lambda t: None,
+                tlog=tmp_path / "att.tlog")
     try:
         fly(sc, prof, v)
-        msgs = gcs.pump(0.5)
     finally:
         v.close()
+    msgs = read_tlog(tmp_path / "att.tlog")  # every sample (the wire: 50 Hz wall clock)
     att = [m for m in msgs if m.get_type() == "ATTITUDE"]
     turning = [m for m in att if abs(m.yawspeed) > 0.02]
     assert len(turning) > 20

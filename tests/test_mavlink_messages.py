@@ -225,3 +225,20 @@ def test_setpoint_checks():
     assert "asks for a force" in setpoint_rejection(sp(accel_only | 0x0200))
     assert setpoint_rejection(sp(accel_only, acc=(math.inf, 0, 0))) == (
         "acceleration is not finite")
+
+
+def test_wall_clock_limit():
+    """Each stream's wall-clock ceiling: ATTITUDE and GLOBAL_POSITION_INT 50 Hz, the rest
+    their own rate, at most 10 Hz; a message within one wall period of the last is held."""
+    sch = messages.StreamSchedule()
+    lim = messages.WallClockLimit(sch)
+    assert lim.ceiling_hz("ATTITUDE") == lim.ceiling_hz("GLOBAL_POSITION_INT") == 50.0
+    assert lim.ceiling_hz("SYS_STATUS") == 1.0 and lim.ceiling_hz("VFR_HUD") == 4.0
+    assert lim.ceiling_hz("LOCAL_POSITION_NED") == 10.0
+    sch.set_interval("VFR_HUD", 50_000, 0.0)  # 20 Hz asked: 10 Hz on the wire at most
+    assert lim.ceiling_hz("VFR_HUD") == messages.WALL_MAX_HZ == 10.0
+    times = [k * 0.001 for k in range(3000)]  # due every ms of wall clock for 3 s
+    sent = [t for t in times if lim.admit("ATTITUDE", t)]
+    assert 145 <= len(sent) <= 150  # 50 Hz for 3 s (one ms of jitter per send at most)
+    assert min(b - a for a, b in zip(sent, sent[1:], strict=False)) >= 0.02 - 1e-9
+    assert [t for t in times if lim.admit("SYS_STATUS", t)] == [0.0, 1.0, 2.0]

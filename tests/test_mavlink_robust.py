@@ -65,7 +65,8 @@ def setup():
 def link(setup):
     sc, prof = setup
     gcs = Gcs()
-    v = Vehicle(gcs.url, sc, prof, "kinematic", speed=math.inf, on_log=lambda _: None)
+    v = Vehicle(gcs.url, sc, prof, "kinematic", speed=math.inf, on_log=lambda _: None,
+                wall_clock_limit=False)  # every sample on the wire: the stream checked
     v.poll()  # the first heartbeat: the ground station learns the vehicle's address
     assert gcs.wait_for("HEARTBEAT", 2.0) is not None and gcs.peer is not None
     yield gcs, v
@@ -115,7 +116,8 @@ def fly(setup, link, abuse=None, *, then_drain: bool = True):
 def clean(setup):
     gcs = Gcs()
     sc, prof = setup
-    v = Vehicle(gcs.url, sc, prof, "kinematic", speed=math.inf, on_log=lambda _: None)
+    v = Vehicle(gcs.url, sc, prof, "kinematic", speed=math.inf, on_log=lambda _: None,
+                wall_clock_limit=False)  # every sample on the wire: the stream checked
     try:
         v.poll()
         gcs.wait_for("HEARTBEAT", 2.0)

@@ -26,6 +26,7 @@ import re
 import select
 import socket
 import sys
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -135,6 +136,10 @@ class Link:
         self.bad_reasons: Counter[str] = Counter()
         self.send_errors = 0
         self.max_poll_bytes = 0  # the most input bytes one poll read (the flood bound)
+        self.decimated: Counter[str] = Counter()  # logged, kept off the wire (by type)
+        #: held while sending and while handling input: the heartbeat's thread and the
+        #: run's share the connection and the tlog
+        self.lock = threading.RLock()
         self._limits: dict[str, float] = {}  # message type -> period [s, wall clock]
         self._answered: dict[tuple[str, int, int], float] = {}  # (type, sender) -> wall s
 
@@ -150,18 +155,28 @@ class Link:
         per sender; the others are counted as ``"<kind> repeated"`` and dropped."""
         self._limits[kind] = period_s
 
-    def send(self, msg: Any) -> None:
+    def send(self, msg: Any, wire: bool = True, log: bool = True) -> None:
         """Send one message (signed when signing is on) and log it. A link that refuses
         (a peer gone) loses the message, counted in :attr:`send_errors`, and the run goes
-        on."""
-        try:
-            self.mav.send(msg)
-        except OSError:
-            self.send_errors += 1
-            return
-        self.sent[msg.get_type()] += 1
-        if self.tlog is not None:
-            self.tlog.write(self._clock_us(), msg.get_msgbuf())
+        on. ``wire=False``: to the tlog only (a stream decimated for the wall clock; its
+        sequence number not spent, so a ground station counts no loss), counted in
+        :attr:`decimated`. ``log=False``: to the wire only (a held message sent late,
+        logged when it was made)."""
+        with self.lock:
+            if not wire:
+                self.decimated[msg.get_type()] += 1
+                if self.tlog is not None:
+                    msg.pack(self.mav)  # (the frame as it would go, seq not advanced)
+                    self.tlog.write(self._clock_us(), msg.get_msgbuf())
+                return
+            try:
+                self.mav.send(msg)
+            except OSError:
+                self.send_errors += 1
+                return
+            self.sent[msg.get_type()] += 1
+            if log and self.tlog is not None:
+                self.tlog.write(self._clock_us(), msg.get_msgbuf())
 
     def poll(self, timeout_s: float = 0.0) -> None:
         """Handle the input waiting now, then wait up to ``timeout_s`` for more (handling
@@ -236,7 +251,8 @@ class Link:
             if kind in self._limits:
                 self._answered[key] = now
             try:
-                self.dispatch(msg)
+                with self.lock:
+                    self.dispatch(msg)
             except Exception as exc:  # noqa: BLE001 (odd values: one line, no stop)
                 self._failed(kind, exc)
 

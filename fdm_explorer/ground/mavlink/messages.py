@@ -317,3 +317,58 @@ class StreamSchedule:
         self.periods[name] = period
         self.next_due[name] = boot_s
 
+
+#: Wall-clock ceilings [Hz] of the streams a ground station draws fastest (the map and
+#: the HUD); every other stream is held to its own rate [Hz of simulated time] and at
+#: most :data:`WALL_MAX_HZ`.
+WALL_CEILING_HZ = {"ATTITUDE": 50.0, "GLOBAL_POSITION_INT": 50.0}
+WALL_MAX_HZ = 10.0
+#: With offboard control on, the streams a peer closes its loop on keep their rates in
+#: simulated time on the wire (as a lockstep SITL gives them): its position, the target.
+OFFBOARD_STREAMS = frozenset({"LOCAL_POSITION_NED", "ADSB_VEHICLE"})
+
+
+class WallClockLimit:
+    """Which due streamed messages go on the wire at ``--speed X``: each stream at most
+    its wall-clock ceiling (:meth:`ceiling_hz`), so that a ground station is never fed
+    more than it would get from an autopilot in real time; the rest is decimated off the
+    wire (the tlog keeps it: its rates stay those of simulated time). The streams in
+    ``exempt`` are not limited (:data:`OFFBOARD_STREAMS` with offboard control on).
+
+    The latest message held back of each stream is :attr:`pending`: sent
+    (:meth:`due_pending`) once its ceiling allows, so that the last state of an episode
+    reaches the ground station too."""
+
+    def __init__(self, schedule: StreamSchedule, exempt: frozenset[str] = frozenset()
+                 ) -> None:
+        self.schedule = schedule
+        self.exempt = exempt
+        self.pending: dict[str, Any] = {}  # name -> the latest message held back
+        self._next: dict[str, float] = {}  # name -> earliest next send [s, monotonic]
+
+    def ceiling_hz(self, name: str) -> float:
+        """The most messages ``name`` per second of wall clock."""
+        if name in self.exempt:
+            return math.inf
+        if name in WALL_CEILING_HZ:
+            return WALL_CEILING_HZ[name]
+        period = self.schedule.periods.get(name, 0.0)
+        return WALL_MAX_HZ if period <= 0.0 else min(1.0 / period, WALL_MAX_HZ)
+
+    def admit(self, name: str, now: float) -> bool:
+        """Whether ``name``, due at ``now`` [s, monotonic], goes on the wire (then the
+        next one waits at least one wall-clock period)."""
+        if now < self._next.get(name, -math.inf):
+            return False
+        self._next[name] = now + 1.0 / self.ceiling_hz(name)
+        self.pending.pop(name, None)  # (superseded)
+        return True
+
+    def hold(self, name: str, msg: Any) -> None:
+        """``msg`` of stream ``name`` was held back: the one to send when allowed."""
+        self.pending[name] = msg
+
+    def due_pending(self, now: float) -> list[Any]:
+        """The held messages whose ceiling allows them at ``now`` (taken from
+        :attr:`pending`)."""
+        return [msg for name, msg in list(self.pending.items()) if self.admit(name, now)]

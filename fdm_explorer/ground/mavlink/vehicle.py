@@ -3,7 +3,13 @@
 A :class:`Vehicle` is a :class:`~fdm_explorer.ground.telemetry.SampleSink`: fed the samples of
 a live run (:class:`~fdm_explorer.ground.live.LiveStream`), it streams, as system 1 component 1
 in MAVLink 2 (common dialect), at rates like an autopilot's (:data:`STREAM_PERIODS_S`,
-simulated time; changed by ``MAV_CMD_SET_MESSAGE_INTERVAL``):
+simulated time; changed by ``MAV_CMD_SET_MESSAGE_INTERVAL``). The tlog keeps those rates;
+on the wire each stream is held to a wall-clock ceiling
+(:class:`~fdm_explorer.ground.mavlink.messages.WallClockLimit`: ATTITUDE and
+GLOBAL_POSITION_INT at most :data:`WALL_CEILING_HZ` 50 Hz, the others their rate and at
+most :data:`WALL_MAX_HZ` 10 Hz), so ``--speed X`` never drowns a ground station; the
+heartbeat has its own thread (1 Hz of wall clock, between episodes and until
+:meth:`Vehicle.close` too):
 
 ====================  ======  ====================================================
 message               rate    content
@@ -71,6 +77,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -97,7 +104,14 @@ from fdm_explorer.ground.mavlink.link import (
     Link,
     check_url,
 )
-from fdm_explorer.ground.mavlink.messages import STREAM_PERIODS_S, StreamSchedule
+from fdm_explorer.ground.mavlink.messages import (
+    OFFBOARD_STREAMS,
+    STREAM_PERIODS_S,
+    WALL_CEILING_HZ,
+    WALL_MAX_HZ,
+    StreamSchedule,
+    WallClockLimit,
+)
 from fdm_explorer.ground.mavlink.offboard import OFFBOARD_TIMEOUT_S, Offboard
 from fdm_explorer.ground.mavlink.params import (
     MIN_SPEED,
@@ -112,7 +126,8 @@ from fdm_explorer.ground.telemetry import Sample
 __all__ = ["COMPONENT_ID", "DEFAULT_URL", "GCS_TIMEOUT_S", "HEARTBEAT_PERIOD_S",
            "INPUT_BUDGET_BYTES", "INPUT_BUDGET_S", "MIN_SPEED", "OFFBOARD_TIMEOUT_S",
            "PARAM_LIST_EVERY_S", "STATUSTEXT_EVERY_S", "STREAM_PERIODS_S", "SYSTEM_ID",
-           "URL_SCHEMES", "Param", "Vehicle", "check_url", "vehicle_params"]
+           "URL_SCHEMES", "WALL_CEILING_HZ", "WALL_MAX_HZ", "Param", "Vehicle", "check_url",
+           "vehicle_params"]
 
 log = logging.getLogger("fdm_explorer.ground.mavlink")
 
@@ -136,6 +151,9 @@ class Vehicle:
         speed: the run's pace (``SIM_SPEED``); ``on_speed`` is called when a ground
             station sets it.
         on_log: where the vehicle's log lines go (default: the module logger).
+        wall_clock_limit: hold each stream to its wall-clock ceiling on the wire
+            (:class:`~fdm_explorer.ground.mavlink.messages.WallClockLimit`); False sends
+            every due message, at any ``--speed`` (a peer that takes any rate: a test's).
     """
 
     def __init__(self, url: str, scenario: Scenario | None, profile: AircraftProfile | None,
@@ -144,7 +162,8 @@ class Vehicle:
                  signing_key: bytes | None = None, offboard: bool = False,
                  speed: float = 1.0, offboard_timeout_s: float = OFFBOARD_TIMEOUT_S,
                  on_speed: Callable[[float], None] | None = None,
-                 on_log: Callable[[str], None] | None = None) -> None:
+                 on_log: Callable[[str], None] | None = None,
+                 wall_clock_limit: bool = True) -> None:
         self.url = check_url(url)
         self.mav_mod = dialect()
         self.scenario = scenario
@@ -173,6 +192,8 @@ class Vehicle:
         self._said: dict[str, float] = {}
         self._statustext_id = 0
         self.schedule = StreamSchedule()
+        self.wall_limit = (WallClockLimit(self.schedule, OFFBOARD_STREAMS if offboard
+                                          else frozenset()) if wall_clock_limit else None)
         self.param_protocol = ParamProtocol(self.params, self.send, self.statustext, self._log,
                                             self._param_set)
         self.offboard_control = Offboard(offboard, lambda: self.boot_s,
@@ -186,6 +207,10 @@ class Vehicle:
                                          lambda: self.boot_s), self.offboard_control):
             self.link.handle(protocol.handlers())
         self.link.limit("PARAM_REQUEST_LIST", PARAM_LIST_EVERY_S)
+        self._stop_beat = threading.Event()  # the heartbeat's own thread: 1 Hz wall clock
+        self._beat = threading.Thread(target=self._beat_loop, name="mavlink-heartbeat",
+                                      daemon=True)  # between episodes and until exit too
+        self._beat.start()
         self._log(f"vehicle {SYSTEM_ID}:{COMPONENT_ID} streaming MAVLink 2 to {self.url}"
                   + (" (signed, link id 0)" if self.signing is not None else "")
                   + (f", log {tlog}" if tlog is not None else ""))
@@ -328,8 +353,24 @@ class Vehicle:
         self.boot_s = s.boot_s
         self._prev_sample, self.sample_now = self.sample_now, s
         self._heartbeat_if_due()
-        for name in self.schedule.due(s.boot_s):
-            self.send(self.telemetry(name, s))
+        now, limit = time.monotonic(), self.wall_limit
+        with self.link.lock:
+            for name in self.schedule.due(s.boot_s):  # the tlog: every one; the wire: a
+                msg = self.telemetry(name, s)  # ceiling per stream, wall clock
+                wire = limit is None or limit.admit(name, now)
+                self.link.send(msg, wire=wire)
+                if not wire:
+                    limit.hold(name, msg)
+            self._send_pending(now)
+
+    def _send_pending(self, now: float) -> None:
+        """The held-back messages whose wall-clock ceiling allows them now (wire only:
+        the tlog has them)."""
+        if self.wall_limit is not None:
+            with self.link.lock:
+                for msg in self.wall_limit.due_pending(now):
+                    self.link.decimated[msg.get_type()] -= 1  # (logged and now sent)
+                    self.link.send(msg, log=False)
 
     def end_episode(self, episode: int, metrics: dict[str, Any]) -> None:
         self.in_episode = False
@@ -350,12 +391,23 @@ class Vehicle:
             self._heartbeat()
 
     def _heartbeat(self, force: bool = False) -> None:
-        now = time.monotonic()
-        if not force and now < self._next_heartbeat:
-            return
-        self._next_heartbeat = now + HEARTBEAT_PERIOD_S
-        self.send(messages.heartbeat(in_episode=self.in_episode, offboard=self.offboard))
-        self.stations.check_lost(now)
+        with self.link.lock:  # (the run's thread and the heartbeat's)
+            now = time.monotonic()
+            if not force and now < self._next_heartbeat:
+                return
+            self._next_heartbeat = now + HEARTBEAT_PERIOD_S
+            self.send(messages.heartbeat(in_episode=self.in_episode, offboard=self.offboard))
+            self.stations.check_lost(now)
+
+    def _beat_loop(self) -> None:
+        """The heartbeat thread: due heartbeats while the run computes, waits between
+        episodes or renders its figures (no poll then), until :meth:`close`."""
+        while not self._stop_beat.wait(0.1):
+            try:
+                self._heartbeat_if_due()
+                self._send_pending(time.monotonic())
+            except Exception:  # noqa: BLE001 (a closed link at exit: nothing to beat)
+                return
 
     def telemetry(self, name: str, s: Sample | None) -> Any:
         """The streamed message ``name`` of sample ``s`` (None will do for the vehicle's
@@ -413,6 +465,9 @@ class Vehicle:
         """One line: what was sent, received and dropped."""
         parts = [f"sent {sum(self.sent.values())} messages",
                  f"received {sum(self.received.values())}"]
+        if self.link.decimated:
+            parts.append(f"{sum(self.link.decimated.values())} more logged only "
+                         "(wall-clock ceilings)")
         if self.bad_frames:
             parts.append(f"dropped {self.bad_frames} bad frames")
         if self.signing is not None and self.signing.dropped:
@@ -428,6 +483,8 @@ class Vehicle:
 
     def close(self) -> None:
         """Send the last heartbeat (standby), close the tlog and the link."""
+        self._stop_beat.set()
+        self._beat.join(timeout=1.0)
         try:
             self.in_episode = False
             self._heartbeat(force=True)
