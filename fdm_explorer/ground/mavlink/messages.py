@@ -335,9 +335,9 @@ class WallClockLimit:
     wire (the tlog keeps it: its rates stay those of simulated time). The streams in
     ``exempt`` are not limited (:data:`OFFBOARD_STREAMS` with offboard control on).
 
-    The latest message held back of each stream is :attr:`pending`: sent
-    (:meth:`due_pending`) once its ceiling allows, so that the last state of an episode
-    reaches the ground station too."""
+    The latest message held back of each stream is :attr:`pending`: the vehicle sends
+    it (:meth:`due_pending`) after the episode, once its ceiling allows, so that the
+    last state of an episode reaches the ground station too."""
 
     def __init__(self, schedule: StreamSchedule, exempt: frozenset[str] = frozenset()
                  ) -> None:

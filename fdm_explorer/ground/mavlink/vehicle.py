@@ -345,6 +345,8 @@ class Vehicle:
         self.in_episode = True
         self.offboard_control.begin_episode()
         self._prev_sample = None
+        if self.wall_limit is not None:
+            self.wall_limit.pending.clear()  # (the last episode's)
         self.statustext(f"episode {episode} start: {what}" if what else
                         f"episode {episode} start")
 
@@ -361,12 +363,12 @@ class Vehicle:
                 self.link.send(msg, wire=wire)
                 if not wire:
                     limit.hold(name, msg)
-            self._send_pending(now)
 
     def _send_pending(self, now: float) -> None:
-        """The held-back messages whose wall-clock ceiling allows them now (wire only:
-        the tlog has them)."""
-        if self.wall_limit is not None:
+        """After an episode: its last messages held back, as their wall-clock ceilings
+        allow them now (wire only: the tlog has them). Within an episode a newer one
+        supersedes them (never sent: a ground station's clock never goes back)."""
+        if self.wall_limit is not None and not self.in_episode:
             with self.link.lock:
                 for msg in self.wall_limit.due_pending(now):
                     self.link.decimated[msg.get_type()] -= 1  # (logged and now sent)
@@ -374,6 +376,7 @@ class Vehicle:
 
     def end_episode(self, episode: int, metrics: dict[str, Any]) -> None:
         self.in_episode = False
+        self._send_pending(time.monotonic())  # (the rest from the heartbeat's thread)
         words = [f"episode {episode} end: {metrics.get('termination', 'done')}"]
         if "captured" in metrics:
             words.append(f"captured {bool(metrics['captured'])}")
