@@ -56,7 +56,9 @@ class GroundStation:
     ``stop_timeout_s``) on exit. :attr:`output` is what it printed so far.
     """
 
-    def __init__(self, script: Path, port: int, folder: Path, stop_timeout_s: float = 10.0):
+    def __init__(self, script: Path, port: int, folder: Path, stop_timeout_s: float = 10.0,
+                 modules: str = MODULES, commands: str = STARTUP_COMMANDS):
+        self.modules, self.commands = modules, commands
         self.script = script
         self.port = port
         self.folder = Path(folder)
@@ -74,8 +76,8 @@ class GroundStation:
             self.proc = subprocess.Popen(
                 [sys.executable, str(self.script), "--master", f"udpin:127.0.0.1:{self.port}",
                  "--non-interactive", "--state-basedir", str(self.folder),
-                 "--logfile", self.tlog.name, "--default-modules", MODULES,
-                 "--cmd", STARTUP_COMMANDS],
+                 "--logfile", self.tlog.name, "--default-modules", self.modules,
+                 "--cmd", self.commands],
                 cwd=self.folder, env=env, stdin=subprocess.DEVNULL, stdout=out,
                 stderr=subprocess.STDOUT)
         return self

@@ -1,6 +1,7 @@
 """A real ground station against the simulation: MAVProxy from PyPI (SPEC §9).
 
-MAVProxy runs headless (no ftp module, so parameters come by PARAM_REQUEST_LIST) and
+MAVProxy runs headless (without its ftp module, so parameters come by PARAM_REQUEST_LIST;
+one test loads it: FTP is NAKed, the parameters come at once) and
 listens on a free UDP port; the vehicle sends to it. What MAVProxy printed and its own
 telemetry log are the evidence. The tests skip only where MAVProxy is not installed.
 """
@@ -12,10 +13,18 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
-from mavproxy_peer import MODULE_FAILED, FakeVehicle, GroundStation, free_udp_port, mavproxy_script
+from mavproxy_peer import (
+    MODULE_FAILED,
+    MODULES,
+    FakeVehicle,
+    GroundStation,
+    free_udp_port,
+    mavproxy_script,
+)
 
 from fdm_explorer.cli import DEMO_SCENARIO
 from fdm_explorer.config import load_aircraft, load_scenario
@@ -139,3 +148,45 @@ def test_mavproxy_against_the_demo(mavproxy: Path, tmp_path: Path) -> None:
         assert len({(m.lat, m.lon) for m in fixes}) > 1, kind  # it flies
     for kind in ("ATTITUDE", "VFR_HUD"):
         assert _by_type(messages, kind), kind
+
+
+def test_mavproxy_with_ftp_has_the_parameters_at_once(mavproxy: Path, tmp_path: Path) -> None:
+    """MAVProxy with its ftp module loaded (parameters by FTP first) against ``demo
+    --speed 20``: every FTP request is NAKed, so the full parameter list is there within
+    3 s of detecting the vehicle; no "fence breach" (the geofence is present and healthy);
+    under 1 % of the vehicle's frames lost (sequence gaps in MAVProxy's own tlog)."""
+    sc = load_scenario(DEMO_SCENARIO["kinematic"])
+    n_params = len(vehicle_params(sc, load_aircraft(sc.aircraft), "kinematic", speed=20.0,
+                                  offboard_timeout_s=OFFBOARD_TIMEOUT_S))
+    port = free_udp_port()
+    with GroundStation(mavproxy, port, tmp_path / "gcs", modules=MODULES + ",ftp",
+                       commands="set flushlogs 1") as gcs:
+        assert gcs.wait_for("Waiting for heartbeat", START_TIMEOUT_S), gcs.output
+        demo = subprocess.Popen(
+            [str(Path(sys.executable).parent / "fdm-explorer"), "demo", "--episodes", "1",
+             "--speed", "20", "--mavlink", f"udpout:127.0.0.1:{port}",
+             "--figure", str(tmp_path / "demo.png")],
+            cwd=tmp_path, env=_worktree_env(), stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            preexec_fn=_default_sigint)
+        try:
+            assert gcs.wait_for("Detected vehicle 1:1", START_TIMEOUT_S), gcs.output
+            detected = time.monotonic()
+            assert gcs.wait_for(f"Received {n_params} parameters", FETCH_TIMEOUT_S), gcs.output
+            fetch_s = time.monotonic() - detected
+            out, err = demo.communicate(timeout=DEMO_TIMEOUT_S)
+        finally:
+            if demo.poll() is None:
+                demo.kill()
+                demo.communicate()
+        gcs.stop()
+    log = gcs.output
+    assert demo.returncode == 0, (out, err)
+    assert fetch_s < 3.0, (fetch_s, log)
+    assert "fence breach" not in log and "FTP: request timed out" not in log, log
+    messages = gcs.tlog_messages()
+    assert _by_type(messages, "FILE_TRANSFER_PROTOCOL"), "no FTP answer"  # the NAKs
+    seqs = [m.get_seq() for m in messages
+            if (m.get_srcSystem(), m.get_srcComponent()) == (1, 1)]
+    lost = sum((b - a - 1) % 256 for a, b in zip(seqs, seqs[1:], strict=False))
+    assert lost < 0.01 * (lost + len(seqs)), (lost, len(seqs))
