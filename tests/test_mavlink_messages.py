@@ -4,6 +4,7 @@ sample in, pymavlink messages out, packed and decoded as a ground station would.
 from __future__ import annotations
 
 import math
+import struct
 
 import pytest
 
@@ -115,6 +116,36 @@ def test_vehicle_messages():
     assert home.time_usec == 3_000_000
     av = wire(messages.autopilot_version())
     assert av.capabilities & MOD.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    for field in ("present", "enabled", "health"):  # the map is the fence: no breach
+        assert getattr(st, f"onboard_control_sensors_{field}") & MOD.MAV_SYS_STATUS_GEOFENCE
+    assert (st.voltage_battery, st.current_battery, st.battery_remaining) == (
+        65535, -1, -1)  # not sent, as MAVLink marks it
+    ess = wire(messages.extended_sys_state())
+    assert (ess.vtol_state, ess.landed_state) == (MOD.MAV_VTOL_STATE_FW,
+                                                  MOD.MAV_LANDED_STATE_IN_AIR)
+    origin = wire(messages.gps_global_origin(OriginConfig(lat_deg=47.5, lon_deg=8.25,
+                                                          ground_alt_m=400.0), 3.0))
+    assert (origin.latitude, origin.longitude, origin.altitude, origin.time_usec) == (
+        475_000_000, 82_500_000, 400_000, 3_000_000)
+    st = wire(messages.system_time(1_700_000_000_123_456, 12.345))
+    assert (st.time_unix_usec, st.time_boot_ms) == (1_700_000_000_123_456, 12_345)
+
+
+def test_ftp_request_is_nacked():
+    """Any FTP request: a NAK (unknown command) with seq + 1, the session and the request's
+    opcode, to the sender; a reply (ACK/NAK) is not answered."""
+    def ftp(seq, session, opcode):
+        payload = [seq & 0xFF, seq >> 8, session, opcode] + [0] * 247
+        msg = MOD.MAVLink_file_transfer_protocol_message(0, 1, 1, payload)
+        packer = MOD.MAVLink(None, srcSystem=255, srcComponent=190)
+        return PARSER.parse_buffer(bytearray(msg.pack(packer)))[0]
+
+    nak = wire(messages.ftp_nak(ftp(0x1FF, 3, 4)))  # OpenFileRO, seq 511
+    p = bytes(nak.payload)
+    assert (nak.target_system, nak.target_component, nak.target_network) == (255, 190, 0)
+    assert struct.unpack("<H", p[:2])[0] == 0x200
+    assert (p[2], p[3], p[4], p[5], p[12]) == (3, 129, 1, 4, messages.FTP_ERR_UNKNOWN_COMMAND)
+    assert messages.ftp_nak(ftp(7, 3, 128)) is None and messages.ftp_nak(ftp(7, 3, 129)) is None
 
 
 def test_statustext_chunks():
@@ -131,7 +162,7 @@ def test_statustext_chunks():
 def test_every_streamed_message_has_an_encoder():
     s = sample()
     for name in messages.STREAM_PERIODS_S:
-        if name in ("SYS_STATUS", "HOME_POSITION"):  # the vehicle's own, not the sample's
+        if name in messages.VEHICLE_STREAMS:  # the vehicle's own, not the sample's
             continue
         assert wire(messages.SAMPLE_ENCODERS[name](s, None)).get_type() == name
 
@@ -161,7 +192,24 @@ def test_param_checks():
     pv = wire(param_value([ro, speed], 1))
     assert (pv.param_id, pv.param_value, pv.param_count, pv.param_index) == (
         "SIM_SPEED", 1.0, 2, 1)
-    assert wire(param_value([ro, speed], 0)).param_type == MOD.MAV_PARAM_TYPE_INT32
+    # The contract changed with issue 19 (this line pinned INT32 before): every
+    # parameter is REAL32, an integer one the float32 holding it exactly, so that a
+    # bytewise decoder (MAVSDK) and a C-cast one (MAVProxy) read the same 2.
+    level = wire(param_value([ro, speed], 0))
+    assert level.param_type == MOD.MAV_PARAM_TYPE_REAL32 and level.param_value == 2.0
+    raw = level.get_msgbuf()[10:14]  # MAVLink 2 header (10 bytes), then param_value
+    assert struct.unpack("<f", raw)[0] == 2.0  # the bytes hold 2.0f, not the bits of 2
+    assert "PARAM_SET of type 6 refused" in refusal(speed, 4.0, MOD.MAV_PARAM_TYPE_INT32)
+    assert refusal(speed, 4.0, MOD.MAV_PARAM_TYPE_REAL32) is None
+    count = Param("N", 2.0, False, 0.0, 10.0, integer=True)
+    assert refusal(count, 2.5) == "N = 2.5 refused: an integer is needed"
+    assert refusal(count, 3.0) is None
+    with pytest.raises(ValueError, match="parameter N = 2.5 must be an integer"):
+        Param("N", 2.5, integer=True)
+    av = wire(messages.autopilot_version()).capabilities
+    assert av & MOD.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    assert not av & (MOD.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+                     | MOD.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
 
 
 def test_setpoint_checks():
@@ -177,3 +225,20 @@ def test_setpoint_checks():
     assert "asks for a force" in setpoint_rejection(sp(accel_only | 0x0200))
     assert setpoint_rejection(sp(accel_only, acc=(math.inf, 0, 0))) == (
         "acceleration is not finite")
+
+
+def test_wall_clock_limit():
+    """Each stream's wall-clock ceiling: ATTITUDE and GLOBAL_POSITION_INT 50 Hz, the rest
+    their own rate, at most 10 Hz; a message within one wall period of the last is held."""
+    sch = messages.StreamSchedule()
+    lim = messages.WallClockLimit(sch)
+    assert lim.ceiling_hz("ATTITUDE") == lim.ceiling_hz("GLOBAL_POSITION_INT") == 50.0
+    assert lim.ceiling_hz("SYS_STATUS") == 1.0 and lim.ceiling_hz("VFR_HUD") == 4.0
+    assert lim.ceiling_hz("LOCAL_POSITION_NED") == 10.0
+    sch.set_interval("VFR_HUD", 50_000, 0.0)  # 20 Hz asked: 10 Hz on the wire at most
+    assert lim.ceiling_hz("VFR_HUD") == messages.WALL_MAX_HZ == 10.0
+    times = [k * 0.001 for k in range(3000)]  # due every ms of wall clock for 3 s
+    sent = [t for t in times if lim.admit("ATTITUDE", t)]
+    assert 145 <= len(sent) <= 150  # 50 Hz for 3 s (one ms of jitter per send at most)
+    assert min(b - a for a, b in zip(sent, sent[1:], strict=False)) >= 0.02 - 1e-9
+    assert [t for t in times if lim.admit("SYS_STATUS", t)] == [0.0, 1.0, 2.0]

@@ -3,7 +3,13 @@
 A :class:`Vehicle` is a :class:`~fdm_explorer.ground.telemetry.SampleSink`: fed the samples of
 a live run (:class:`~fdm_explorer.ground.live.LiveStream`), it streams, as system 1 component 1
 in MAVLink 2 (common dialect), at rates like an autopilot's (:data:`STREAM_PERIODS_S`,
-simulated time; changed by ``MAV_CMD_SET_MESSAGE_INTERVAL``):
+simulated time; changed by ``MAV_CMD_SET_MESSAGE_INTERVAL``). The tlog keeps those rates;
+on the wire each stream is held to a wall-clock ceiling
+(:class:`~fdm_explorer.ground.mavlink.messages.WallClockLimit`: ATTITUDE and
+GLOBAL_POSITION_INT at most :data:`WALL_CEILING_HZ` 50 Hz, the others their rate and at
+most :data:`WALL_MAX_HZ` 10 Hz), so ``--speed X`` never drowns a ground station; the
+heartbeat has its own thread (1 Hz of wall clock, between episodes and until
+:meth:`Vehicle.close` too):
 
 ====================  ======  ====================================================
 message               rate    content
@@ -11,7 +17,12 @@ message               rate    content
 HEARTBEAT             1 Hz    fixed wing, armed, active during an episode (standby
                               between episodes); wall clock, so a ground station at
                               any ``--speed`` keeps the link
-SYS_STATUS            1 Hz    sensors present and healthy; input frames dropped
+SYS_STATUS            1 Hz    sensors present and healthy (geofence included);
+                              battery not sent; input frames dropped
+EXTENDED_SYS_STATE    1 Hz    fixed wing, in the air
+SYSTEM_TIME           1 Hz    the vehicle's clock (start wall time + simulated time)
+GPS_GLOBAL_ORIGIN     0.25 Hz the map's origin on the ground (also on request and at
+                              a ground station's first heartbeat, with home)
 GPS_RAW_INT           5 Hz    3-D fix, position, ground speed, course
 GLOBAL_POSITION_INT   10 Hz   position, altitude, height above home, velocity NED
 LOCAL_POSITION_NED    10 Hz   map frame as NED about the origin (x north = map y)
@@ -29,7 +40,9 @@ protocol over :func:`vehicle_params` (the scenario's settings, read-only; ``SIM_
 and ``OFFB_TIMEOUT`` writable), ``AUTOPILOT_VERSION`` through ``MAV_CMD_REQUEST_MESSAGE`` (and
 ``MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES``; ``PROTOCOL_VERSION`` is not in the common
 dialect of pymavlink, so its request is unsupported, as on ArduPilot), ``HOME_POSITION``, message
-intervals, ``TIMESYNC``, an empty mission list (uploads refused), and ``COMMAND_ACK``
+intervals, ``TIMESYNC``, an empty mission list (uploads refused), a NAK to every
+FILE_TRANSFER_PROTOCOL request (no FTP: clients fall back to the parameter protocol at
+once), and ``COMMAND_ACK``
 ``MAV_RESULT_UNSUPPORTED`` for any other command. A ground station's heartbeat is noticed
 and logged; no listener at all is normal.
 
@@ -64,6 +77,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -74,7 +88,12 @@ import numpy as np
 
 from fdm_explorer.config import AircraftProfile, OriginConfig, Scenario
 from fdm_explorer.ground.mavlink import dialect, messages
-from fdm_explorer.ground.mavlink.commands import CommandProtocol, MissionProtocol, TimeSync
+from fdm_explorer.ground.mavlink.commands import (
+    CommandProtocol,
+    FileTransfer,
+    MissionProtocol,
+    TimeSync,
+)
 from fdm_explorer.ground.mavlink.link import (
     COMPONENT_ID,
     DEFAULT_URL,
@@ -85,7 +104,14 @@ from fdm_explorer.ground.mavlink.link import (
     Link,
     check_url,
 )
-from fdm_explorer.ground.mavlink.messages import STREAM_PERIODS_S, StreamSchedule
+from fdm_explorer.ground.mavlink.messages import (
+    OFFBOARD_STREAMS,
+    STREAM_PERIODS_S,
+    WALL_CEILING_HZ,
+    WALL_MAX_HZ,
+    StreamSchedule,
+    WallClockLimit,
+)
 from fdm_explorer.ground.mavlink.offboard import OFFBOARD_TIMEOUT_S, Offboard
 from fdm_explorer.ground.mavlink.params import (
     MIN_SPEED,
@@ -100,7 +126,8 @@ from fdm_explorer.ground.telemetry import Sample
 __all__ = ["COMPONENT_ID", "DEFAULT_URL", "GCS_TIMEOUT_S", "HEARTBEAT_PERIOD_S",
            "INPUT_BUDGET_BYTES", "INPUT_BUDGET_S", "MIN_SPEED", "OFFBOARD_TIMEOUT_S",
            "PARAM_LIST_EVERY_S", "STATUSTEXT_EVERY_S", "STREAM_PERIODS_S", "SYSTEM_ID",
-           "URL_SCHEMES", "Param", "Vehicle", "check_url", "vehicle_params"]
+           "URL_SCHEMES", "WALL_CEILING_HZ", "WALL_MAX_HZ", "Param", "Vehicle", "check_url",
+           "vehicle_params"]
 
 log = logging.getLogger("fdm_explorer.ground.mavlink")
 
@@ -124,6 +151,9 @@ class Vehicle:
         speed: the run's pace (``SIM_SPEED``); ``on_speed`` is called when a ground
             station sets it.
         on_log: where the vehicle's log lines go (default: the module logger).
+        wall_clock_limit: hold each stream to its wall-clock ceiling on the wire
+            (:class:`~fdm_explorer.ground.mavlink.messages.WallClockLimit`); False sends
+            every due message, at any ``--speed`` (a peer that takes any rate: a test's).
     """
 
     def __init__(self, url: str, scenario: Scenario | None, profile: AircraftProfile | None,
@@ -132,7 +162,8 @@ class Vehicle:
                  signing_key: bytes | None = None, offboard: bool = False,
                  speed: float = 1.0, offboard_timeout_s: float = OFFBOARD_TIMEOUT_S,
                  on_speed: Callable[[float], None] | None = None,
-                 on_log: Callable[[str], None] | None = None) -> None:
+                 on_log: Callable[[str], None] | None = None,
+                 wall_clock_limit: bool = True) -> None:
         self.url = check_url(url)
         self.mav_mod = dialect()
         self.scenario = scenario
@@ -161,18 +192,25 @@ class Vehicle:
         self._said: dict[str, float] = {}
         self._statustext_id = 0
         self.schedule = StreamSchedule()
+        self.wall_limit = (WallClockLimit(self.schedule, OFFBOARD_STREAMS if offboard
+                                          else frozenset()) if wall_clock_limit else None)
         self.param_protocol = ParamProtocol(self.params, self.send, self.statustext, self._log,
                                             self._param_set)
         self.offboard_control = Offboard(offboard, lambda: self.boot_s,
                                          lambda: self.in_episode,
                                          lambda: self.param("OFFB_TIMEOUT"), self.statustext)
-        self.stations = GroundStations(self._log)
+        self.stations = GroundStations(self._log, on_new=self._greet)
         for protocol in (self.stations, self.param_protocol, MissionProtocol(self.send),
+                         FileTransfer(self.send),
                          TimeSync(self.send, lambda: self.boot_s),
                          CommandProtocol(self.send, self.schedule, self.requested,
                                          lambda: self.boot_s), self.offboard_control):
             self.link.handle(protocol.handlers())
         self.link.limit("PARAM_REQUEST_LIST", PARAM_LIST_EVERY_S)
+        self._stop_beat = threading.Event()  # the heartbeat's own thread: 1 Hz wall clock
+        self._beat = threading.Thread(target=self._beat_loop, name="mavlink-heartbeat",
+                                      daemon=True)  # between episodes and until exit too
+        self._beat.start()
         self._log(f"vehicle {SYSTEM_ID}:{COMPONENT_ID} streaming MAVLink 2 to {self.url}"
                   + (" (signed, link id 0)" if self.signing is not None else "")
                   + (f", log {tlog}" if tlog is not None else ""))
@@ -307,6 +345,8 @@ class Vehicle:
         self.in_episode = True
         self.offboard_control.begin_episode()
         self._prev_sample = None
+        if self.wall_limit is not None:
+            self.wall_limit.pending.clear()  # (the last episode's)
         self.statustext(f"episode {episode} start: {what}" if what else
                         f"episode {episode} start")
 
@@ -315,11 +355,28 @@ class Vehicle:
         self.boot_s = s.boot_s
         self._prev_sample, self.sample_now = self.sample_now, s
         self._heartbeat_if_due()
-        for name in self.schedule.due(s.boot_s):
-            self.send(self.telemetry(name, s))
+        now, limit = time.monotonic(), self.wall_limit
+        with self.link.lock:
+            for name in self.schedule.due(s.boot_s):  # the tlog: every one; the wire: a
+                msg = self.telemetry(name, s)  # ceiling per stream, wall clock
+                wire = limit is None or limit.admit(name, now)
+                self.link.send(msg, wire=wire)
+                if not wire:
+                    limit.hold(name, msg)
+
+    def _send_pending(self, now: float) -> None:
+        """After an episode: its last messages held back, as their wall-clock ceilings
+        allow them now (wire only: the tlog has them). Within an episode a newer one
+        supersedes them (never sent: a ground station's clock never goes back)."""
+        if self.wall_limit is not None and not self.in_episode:
+            with self.link.lock:
+                for msg in self.wall_limit.due_pending(now):
+                    self.link.decimated[msg.get_type()] -= 1  # (logged and now sent)
+                    self.link.send(msg, log=False)
 
     def end_episode(self, episode: int, metrics: dict[str, Any]) -> None:
         self.in_episode = False
+        self._send_pending(time.monotonic())  # (the rest from the heartbeat's thread)
         words = [f"episode {episode} end: {metrics.get('termination', 'done')}"]
         if "captured" in metrics:
             words.append(f"captured {bool(metrics['captured'])}")
@@ -337,20 +394,44 @@ class Vehicle:
             self._heartbeat()
 
     def _heartbeat(self, force: bool = False) -> None:
-        now = time.monotonic()
-        if not force and now < self._next_heartbeat:
-            return
-        self._next_heartbeat = now + HEARTBEAT_PERIOD_S
-        self.send(messages.heartbeat(in_episode=self.in_episode, offboard=self.offboard))
-        self.stations.check_lost(now)
+        with self.link.lock:  # (the run's thread and the heartbeat's)
+            now = time.monotonic()
+            if not force and now < self._next_heartbeat:
+                return
+            self._next_heartbeat = now + HEARTBEAT_PERIOD_S
+            self.send(messages.heartbeat(in_episode=self.in_episode, offboard=self.offboard))
+            self.stations.check_lost(now)
 
-    def telemetry(self, name: str, s: Sample) -> Any:
-        """The streamed message ``name`` of sample ``s`` (``KeyError`` for another name)."""
+    def _beat_loop(self) -> None:
+        """The heartbeat thread: due heartbeats while the run computes, waits between
+        episodes or renders its figures (no poll then), until :meth:`close`."""
+        while not self._stop_beat.wait(0.1):
+            try:
+                self._heartbeat_if_due()
+                self._send_pending(time.monotonic())
+            except Exception:  # noqa: BLE001 (a closed link at exit: nothing to beat)
+                return
+
+    def telemetry(self, name: str, s: Sample | None) -> Any:
+        """The streamed message ``name`` of sample ``s`` (None will do for the vehicle's
+        own, :data:`~fdm_explorer.ground.mavlink.messages.VEHICLE_STREAMS`; ``KeyError``
+        for another name)."""
         if name == "SYS_STATUS":
             return messages.sys_status(sum(self.received.values()), self.bad_frames)
         if name == "HOME_POSITION":
             return messages.home_position(self.origin, self.boot_s)
+        if name == "GPS_GLOBAL_ORIGIN":
+            return messages.gps_global_origin(self.origin, self.boot_s)
+        if name == "EXTENDED_SYS_STATE":
+            return messages.extended_sys_state()
+        if name == "SYSTEM_TIME":
+            return messages.system_time(self.now_us(), self.boot_s)
         return messages.SAMPLE_ENCODERS[name](s, self._prev_sample)
+
+    def _greet(self, system: int, component: int) -> None:
+        """A ground station heard for the first time: home and the map's origin now."""
+        self.send(messages.home_position(self.origin, self.boot_s))
+        self.send(messages.gps_global_origin(self.origin, self.boot_s))
 
     def requested(self, msg_id: int) -> Any:
         """The message of id ``msg_id`` a ``MAV_CMD_REQUEST_MESSAGE`` gets now, None if
@@ -358,12 +439,9 @@ class Vehicle:
         mav = self.mav_mod
         if msg_id == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return self.autopilot_version()
-        if msg_id == mav.MAVLINK_MSG_ID_HOME_POSITION:
-            return messages.home_position(self.origin, self.boot_s)
-        if msg_id == mav.MAVLINK_MSG_ID_SYS_STATUS:
-            return messages.sys_status(sum(self.received.values()), self.bad_frames)
         name = self.schedule.streamed(msg_id)
-        if name is not None and self.sample_now is not None:
+        if name in messages.VEHICLE_STREAMS or (name is not None
+                                                 and self.sample_now is not None):
             return self.telemetry(name, self.sample_now)
         return None
 
@@ -390,6 +468,9 @@ class Vehicle:
         """One line: what was sent, received and dropped."""
         parts = [f"sent {sum(self.sent.values())} messages",
                  f"received {sum(self.received.values())}"]
+        if self.link.decimated:
+            parts.append(f"{sum(self.link.decimated.values())} more logged only "
+                         "(wall-clock ceilings)")
         if self.bad_frames:
             parts.append(f"dropped {self.bad_frames} bad frames")
         if self.signing is not None and self.signing.dropped:
@@ -405,6 +486,8 @@ class Vehicle:
 
     def close(self) -> None:
         """Send the last heartbeat (standby), close the tlog and the link."""
+        self._stop_beat.set()
+        self._beat.join(timeout=1.0)
         try:
             self.in_episode = False
             self._heartbeat(force=True)
