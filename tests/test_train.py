@@ -10,6 +10,7 @@ import inspect
 import json
 import os
 import pickle
+import shutil
 import signal
 import subprocess
 import sys
@@ -498,6 +499,122 @@ def test_resume_of_a_run_without_checkpoint_is_one_line(tmp_path, capsys):
     training.write_config(tiny(), tmp_path / "config.toml")
     assert main(["train", "--resume", str(tmp_path)]) == 2
     assert "no complete checkpoint" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def two_checkpoints(tmp_path_factory) -> Path:
+    """A finished run of 2000 steps (no evaluations): checkpoints at 1000 and 2000."""
+    run_dir = tmp_path_factory.mktemp("ckpts") / "r"
+    training.train(tiny(steps=2000, eval_every=0), run_dir)
+    names = sorted(p.name for p in (run_dir / "checkpoints").glob("step-*"))
+    assert names == ["step-000000001000", "step-000000002000"]
+    return run_dir
+
+
+def _damage(path: Path, how: str) -> None:
+    if how == "truncated":
+        path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    elif how == "missing":
+        path.unlink()
+    else:  # one byte changed (the file's length kept)
+        data = bytearray(path.read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        path.write_bytes(bytes(data))
+
+
+def test_checkpoints_record_their_files_checksums_and_configuration(two_checkpoints):
+    from fdm_explorer.learning.checkpoint import FILES, file_sha256
+
+    ckpt, state = training.latest_checkpoint(two_checkpoints)
+    assert sorted(state["files"]) == sorted(FILES)
+    assert all(state["files"][n] == file_sha256(ckpt / n) for n in FILES)
+    assert training.config_from(**state["config"]) == tiny(steps=2000, eval_every=0)
+
+
+@pytest.mark.parametrize(("name", "how"), [
+    ("model.zip", "truncated"), ("replay_buffer.pkl", "truncated"), ("rng.pkl", "truncated"),
+    ("state.json", "truncated"), ("model.zip", "missing"), ("replay_buffer.pkl", "flipped"),
+])
+def test_a_damaged_newest_checkpoint_falls_back_with_one_line(two_checkpoints, tmp_path,
+                                                              capsys, name, how):
+    """Each file of the newest checkpoint damaged in turn: the resume goes on from the
+    previous one and says so in one stderr line naming the file and the steps lost."""
+    run_dir = tmp_path / "r"
+    shutil.copytree(two_checkpoints, run_dir)
+    _damage(run_dir / "checkpoints" / "step-000000002000" / name, how)
+    assert training.latest_checkpoint(run_dir)[1]["timesteps"] == 1000
+    assert main(["train", "--resume", str(run_dir), "--steps", "1004", "--no-progress"]) == 0
+    err = [x for x in capsys.readouterr().err.splitlines() if x.strip()]
+    assert len(err) == 1, err
+    assert err[0].startswith("fdm-explorer: warning: ")
+    assert f"step-000000002000: {name} " in err[0]
+    assert "resuming from step 1,000 (1,000 steps lost)" in err[0]
+    ckpt, state = training.latest_checkpoint(run_dir)
+    assert ckpt.name == "step-000000001004" and state["timesteps"] == 1004
+    assert (run_dir / "checkpoints" / "damaged-step-000000002000").is_dir()  # kept aside
+
+
+def _as_before_checksums(run_dir: Path) -> None:
+    """The checkpoints of ``run_dir`` as an older version wrote them (no checksums, no
+    configuration in state.json)."""
+    for path in (run_dir / "checkpoints").glob("step-*/state.json"):
+        state = json.loads(path.read_text())
+        del state["files"], state["config"]
+        path.write_text(json.dumps(state))
+
+
+def test_checkpoints_without_checksums_still_load(two_checkpoints, tmp_path, capsys):
+    run_dir = tmp_path / "r"
+    shutil.copytree(two_checkpoints, run_dir)
+    _as_before_checksums(run_dir)
+    assert main(["train", "--resume", str(run_dir), "--steps", "2004", "--no-progress"]) == 0
+    assert "warning" not in capsys.readouterr().err
+    assert training.latest_checkpoint(run_dir)[1]["timesteps"] == 2004
+    # damaged, such an old checkpoint is found out on reading: the same fallback
+    old = tmp_path / "old"
+    shutil.copytree(two_checkpoints, old)
+    _as_before_checksums(old)
+    _damage(old / "checkpoints" / "step-000000002000" / "replay_buffer.pkl", "truncated")
+    assert main(["train", "--resume", str(old), "--steps", "2004", "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "step-000000002000: replay_buffer.pkl unreadable" in err
+    assert "1,000 steps lost" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(("edit", "names"), [
+    ({"n_envs": 8}, ["n_envs (4 -> 8)"]),
+    ({"net_arch": (32, 32), "gamma": 0.9}, ["net_arch ([16, 16] -> [32, 32])",
+                                            "gamma (0.99 -> 0.9)"]),
+])
+def test_resume_refuses_a_changed_config_before_building_anything(
+        two_checkpoints, tmp_path, capsys, monkeypatch, edit, names):
+    """config.toml edited after the run: the resume is refused (exit 2, one line naming
+    each changed setting) before an env or a model is built."""
+    run_dir = tmp_path / "r"
+    shutil.copytree(two_checkpoints, run_dir)
+    cfg = training.load_config(run_dir / "config.toml")
+    training.write_config(cfg.replace(**edit), run_dir / "config.toml")
+
+    def no_env(*args, **kwargs):
+        raise AssertionError("an env was built")
+
+    monkeypatch.setattr(training, "make_env", no_env)
+    assert main(["train", "--resume", str(run_dir), "--steps", "3000", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "config.toml differs from the configuration" in err[0], err
+    assert all(n in err[0] for n in names), err[0]
+    assert "steps (" not in err[0]  # --steps may change
+
+
+def test_resume_accepts_a_changed_schedule(two_checkpoints):
+    """Evaluations, checkpoints, logs and stops may be rescheduled for the rest of a run."""
+    ckpt, state = training.latest_checkpoint(two_checkpoints)
+    cfg = training.config_from(**state["config"])
+    training.check_resume_config(cfg.replace(eval_every=5000, eval_episodes=2, steps=9000,
+                                             checkpoint_every=3000, torch_threads=2),
+                                 state, ckpt, two_checkpoints)
+    with pytest.raises(ValueError, match=r"in seed \(0 -> 1\):"):
+        training.check_resume_config(cfg.replace(seed=1), state, ckpt, two_checkpoints)
 
 
 KILL_IN_CHECKPOINT = """

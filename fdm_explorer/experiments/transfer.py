@@ -311,7 +311,7 @@ def _evaluate(study: Study, name: str, scenario: str, backend: Backend,
 
 
 def _sha256(path: Path) -> str:
-    from fdm_explorer.learning.finetune import file_sha256
+    from fdm_explorer.learning.checkpoint import file_sha256
 
     return file_sha256(path)
 

@@ -409,7 +409,7 @@ class RunCallbacks(CallbackList):
     def __init__(self, cfg: TrainConfig, run_dir: Path, state: dict[str, Any] | None = None,
                  progress: bool = False) -> None:
         state = state or {}
-        self.run_dir = run_dir
+        self.run_dir, self.config = run_dir, cfg.to_dict()
         self.clock = TrainingClock(float(state.get("train_wall_s", 0.0)), cfg.max_wall_s)
         self.episodes = EpisodeLog(run_dir / "episodes.jsonl", int(state.get("episodes", 0)),
                                    state.get("window", []))
@@ -442,7 +442,7 @@ class RunCallbacks(CallbackList):
                 "best": self.evaluation.best, "train_wall_s": self.clock.train_wall_s,
                 "eval_wall_s": self.evaluation.eval_wall_s,
                 "window": list(self.episodes.window),
-                "gradient_steps": gradient_steps(self.model)}
+                "gradient_steps": gradient_steps(self.model), "config": self.config}
 
     def summary(self) -> dict[str, Any]:
         """The run's result: steps, episodes, gradient steps, best evaluation, wall-clock

@@ -18,7 +18,6 @@ transitions a pretrained policy never takes.
 
 from __future__ import annotations
 
-import hashlib
 import warnings
 from pathlib import Path
 from typing import Any
@@ -27,19 +26,11 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.save_util import load_from_zip_file
 
+from fdm_explorer.learning.checkpoint import file_sha256  # noqa: F401 (its home before)
 from fdm_explorer.policies.agents import LOAD_ERRORS, error_text, read_model_data
 
 #: Activation names of :data:`fdm_explorer.learning.settings.ACTIVATIONS` by torch class name.
 _ACTIVATION_NAMES = {"ReLU": "relu", "Tanh": "tanh", "ELU": "elu", "LeakyReLU": "leaky_relu"}
-
-
-def file_sha256(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with Path(path).open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _shape(space: Any) -> str:

@@ -32,14 +32,20 @@ import datetime as _dt
 import json
 import os
 import shutil
+import sys
 from pathlib import Path
 from typing import Any
 
 from fdm_explorer.files import atomic_write_text, versions
 from fdm_explorer.learning.checkpoint import (
     KEEP_CHECKPOINTS,
+    DamagedCheckpoint,
+    Skipped,
+    file_sha256,
     latest_checkpoint,
     restore,
+    skipped_note,
+    step_of,
     truncate_lines,
     write_checkpoint,
 )
@@ -213,7 +219,7 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
 def _check_init_model(cfg: TrainConfig, env: Any) -> tuple[TrainConfig, dict[str, str]]:
     """``cfg`` with ``init_model`` as an absolute path, and its record for run.json (path,
     sha256); one-line ``ValueError`` if the file is no SAC model fitting ``env``."""
-    from fdm_explorer.learning.finetune import check_init_model, file_sha256
+    from fdm_explorer.learning.finetune import check_init_model
 
     try:
         check_init_model(cfg.init_model, env, cfg.net_arch, cfg.activation)
@@ -245,22 +251,83 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool) -> dict[
     cfg = load_config(run_dir / "config.toml")
     if steps is not None:
         cfg = cfg.replace(steps=steps)
-    found = latest_checkpoint(run_dir)
-    if found is None:
-        raise ValueError(f"--resume {str(run_dir)!r}: no complete checkpoint to resume from "
-                         "(the run stopped before its first one): start it again")
-    ckpt, state = found
-    if state["timesteps"] >= cfg.total_steps:
-        raise ValueError(f"--resume {str(run_dir)!r}: the run is complete ({state['timesteps']:,}"
-                         f" of {cfg.total_steps:,} steps); pass a larger --steps to go on")
-    _set_threads(cfg)
-    env = make_env(cfg)
-    model = restore(ckpt, _sac_class(cfg), env)
+    skipped: list[Skipped] = []
+    env = model = None
+    while model is None:
+        found = latest_checkpoint(run_dir, skipped)
+        if found is None:
+            if env is not None:
+                env.close()
+            why = ("every checkpoint is damaged: " + "; ".join(
+                f"{s.path.name}: {s.reason}" for s in skipped)) if skipped else \
+                "the run stopped before its first one"
+            raise ValueError(f"--resume {str(run_dir)!r}: no complete checkpoint to resume "
+                             f"from ({why}): start it again")
+        ckpt, state = found
+        if state["timesteps"] >= cfg.total_steps:
+            raise ValueError(f"--resume {str(run_dir)!r}: the run is complete "
+                             f"({state['timesteps']:,} of {cfg.total_steps:,} steps); pass a "
+                             "larger --steps to go on")
+        check_resume_config(cfg, state, ckpt, run_dir)  # before anything is built
+        if env is None:
+            _set_threads(cfg)
+            env = make_env(cfg)
+        try:
+            model = restore(ckpt, _sac_class(cfg), env)
+        except DamagedCheckpoint as exc:
+            if "files" in state:  # its files were verified: not damage, a real failure
+                env.close()
+                raise exc.__cause__ from None
+            skipped.append(Skipped(ckpt, step_of(ckpt), f"{exc.path.name} {exc.reason}"))
+    if skipped:
+        _set_aside(skipped, int(state["timesteps"]))
+        print(f"fdm-explorer: warning: {skipped_note(skipped, int(state['timesteps']))}",
+              file=sys.stderr)
     # the points after the checkpoint were logged by the lost steps: TensorBoard drops them
     model.set_logger(tensorboard_logger(run_dir / TB_FOLDER,
                                         purge_step=int(state["timesteps"]) + 1))
     truncate_lines(run_dir / "episodes.jsonl", int(state["episodes"]))
     return _run(cfg, run_dir, model, env, state=state, progress=progress)
+
+
+def _set_aside(skipped: list[Skipped], resumed_at: int) -> None:
+    """Rename the damaged checkpoints of steps after ``resumed_at`` (steps the resumed run
+    flies again) to ``damaged-step-<T>``: kept for inspection, never resumed from, never
+    counted among the checkpoints kept."""
+    for s in skipped:
+        if (s.timesteps or 0) > resumed_at and s.path.is_dir():
+            aside = s.path.with_name(f"damaged-{s.path.name}")
+            shutil.rmtree(aside, ignore_errors=True)
+            os.replace(s.path, aside)
+
+
+#: Settings a resume may find changed in ``config.toml``: the total (``--steps``) and the
+#: schedule of evaluations, checkpoints, logs and stops, and the torch threads; none of them
+#: changes the networks, the envs or what SAC learns from. Any other change is refused.
+RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "checkpoint_every", "log_every",
+                     "stop_tracking", "max_wall_s", "torch_threads")
+
+
+def check_resume_config(cfg: TrainConfig, state: dict[str, Any], ckpt: Path,
+                        run_dir: Path) -> None:
+    """A one-line ``ValueError`` naming the settings in which the run's ``config.toml``
+    differs from the configuration its checkpoint was trained with (``state['config']``;
+    a checkpoint of an older version, without it, is not checked)."""
+    stored = state.get("config")
+    if not isinstance(stored, dict):
+        return
+    try:
+        then = config_from(**stored).to_dict()
+    except ValueError:
+        return
+    now = cfg.to_dict()
+    diff = [f"{k} ({then[k]!r} -> {now[k]!r})".replace("'", "") for k in now
+            if k not in RESUMABLE_CHANGES and now[k] != then.get(k)]
+    if diff:
+        raise ValueError(f"--resume {str(run_dir)!r}: config.toml differs from the "
+                         f"configuration checkpoint {ckpt.name} was trained with, in "
+                         f"{', '.join(diff)}: put those settings back to resume, or start "
+                         f"a new run (--config {run_dir / 'config.toml'})")
 
 
 def _torch_default_threads() -> int:
