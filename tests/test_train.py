@@ -697,6 +697,47 @@ def test_sigkill_mid_checkpoint_write_then_resume(tmp_path):
     assert not list((run_dir / "checkpoints").glob(".step-*"))  # the half-written one went
 
 
+def _default_sigint() -> None:
+    """In the child: Ctrl-C as a terminal gives it (a suite run as a background job starts
+    its children with SIGINT ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize(("sig", "status", "how"), [
+    (signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted"),
+])
+def test_sigterm_and_ctrl_c_keep_the_checkpoint_and_say_how_to_resume(tmp_path, sig,
+                                                                     status, how):
+    """SIGTERM (a scheduler's, ``docker stop``'s) ends a training as Ctrl-C does: the last
+    checkpoint kept, ONE stderr line with the resume command; exit 143 (130 for Ctrl-C).
+    The signal is sent once the run has written its first checkpoint (watched, no sleep)."""
+    run_dir = tmp_path / "r"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", "train", "--steps",
+                             "400000", *TINY_FLAGS, "--run-dir", str(run_dir)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
+    try:
+        deadline = time.time() + 120
+        while not (run_dir / "checkpoints" / "latest").exists():
+            assert proc.poll() is None, proc.communicate()
+            assert time.time() < deadline, "no checkpoint within 120 s"
+            time.sleep(0.02)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    at = training.latest_checkpoint(run_dir)[1]["timesteps"]
+    assert proc.returncode == status, err
+    assert out == ""
+    assert err.strip().splitlines() == [
+        f"fdm-explorer: {how}: continue the training from step {at:,} with: fdm-explorer "
+        f"train --resume {run_dir}"], err
+    assert 1000 <= at < 400000 and not (run_dir / "final_model.zip").exists()
+
+
 def test_trains_on_the_jsbsim_back_end_too(tmp_path):
     """A few steps of the F-16 (8 s episodes of level 3): the same run directory."""
     short = tmp_path / "short.toml"

@@ -25,10 +25,13 @@ MAX_SEED = 2**32 - 1
 TRACEBACK_ENV = "FDM_EXPLORER_TRACEBACK"
 #: Exit statuses.
 EXIT_USAGE, EXIT_FAILURE, EXIT_INTERRUPTED = 2, 1, 130
+#: The exit status of a ``train`` ended by SIGTERM (128 + 15, as the signal's own).
+EXIT_TERMINATED = 143
 
 EPILOG = f"""\
 exit status: 0 done, 2 bad input (one line on stderr), 1 a failure while running,
-130 interrupted. Set {TRACEBACK_ENV}=1 to see the Python traceback of an error."""
+130 interrupted (143: train given SIGTERM). Set {TRACEBACK_ENV}=1 to see the Python
+traceback of an error."""
 
 #: The help of every subcommand is laid out as written.
 FORMATTER = argparse.RawDescriptionHelpFormatter

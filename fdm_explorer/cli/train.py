@@ -11,12 +11,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import sys
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from fdm_explorer.cli.options import (
+    EXIT_INTERRUPTED,
+    EXIT_TERMINATED,
+    TRACEBACK_ENV,
     add_command,
     command_line,
     progress_bars,
@@ -88,6 +96,44 @@ def default_run_dir(cfg: Any, root: Path = Path("runs")) -> Path:
     return path
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a scheduler's or ``docker stop``'s) during a training: ended as Ctrl-C is."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated
+
+
+@contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` (a ``KeyboardInterrupt``) in this process while
+    the block runs: the run stops as at Ctrl-C (the last checkpoint kept). Only in the main
+    thread."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _stopped(run_dir: Path, exc: KeyboardInterrupt) -> int:
+    """The one stderr line of a training stopped by Ctrl-C or SIGTERM (how to go on from
+    its last checkpoint, if it has one); the exit status, 130 or 143."""
+    from fdm_explorer.learning import train as training
+
+    terminated = isinstance(exc, Terminated)
+    found = training.latest_checkpoint(run_dir) if run_dir.is_dir() else None
+    how = "terminated (SIGTERM)" if terminated else "interrupted"
+    print(f"fdm-explorer: {how}" + (
+        f": continue the training from step {found[1]['timesteps']:,} with: fdm-explorer "
+        f"train --resume {run_dir}" if found is not None else
+        " before the first checkpoint"), file=sys.stderr)
+    return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+
+
 def run(args: argparse.Namespace) -> int:
     """Train (or resume) and print where the run went."""
     from fdm_explorer.learning import train as training
@@ -108,18 +154,16 @@ def run(args: argparse.Namespace) -> int:
         cfg = train_config(args)
         run_dir = Path(args.run_dir) if args.run_dir else default_run_dir(cfg)
     try:
-        if args.resume is not None:
-            result = training.resume(run_dir, steps=args.steps, progress=progress)
-        else:
-            command = command_line(args)
-            result = training.train(cfg, run_dir, progress=progress, command=command)
-    except KeyboardInterrupt:
-        found = training.latest_checkpoint(run_dir) if run_dir.is_dir() else None
-        if found is not None:
-            print(f"fdm-explorer: training interrupted; continue it from step "
-                  f"{found[1]['timesteps']:,} with: fdm-explorer train --resume {run_dir}",
-                  file=sys.stderr)
-        raise
+        with sigterm_as_interrupt():
+            if args.resume is not None:
+                result = training.resume(run_dir, steps=args.steps, progress=progress)
+            else:
+                command = command_line(args)
+                result = training.train(cfg, run_dir, progress=progress, command=command)
+    except KeyboardInterrupt as exc:
+        if os.environ.get(TRACEBACK_ENV, "") not in ("", "0"):
+            raise
+        return _stopped(run_dir, exc)
     result["wall_s"] = round(time.perf_counter() - t0, 1)
     if args.json:
         print(json.dumps(result, default=str))
