@@ -301,6 +301,10 @@ BAD_INPUT = {
                            "{tmp}/b.tlog"], ["--tlog", "--mavlink"]),
     "live model missing": (["evaluate", "--model", "{tmp}/none.zip", "--mavlink",
                             "udpout:127.0.0.1:9"], ["none.zip"]),
+    "baselines model twice": (["baselines", "--model", "{tmp}/a.zip", "--model", "{tmp}/b.zip"],
+                              ["--model", "given twice", "a.zip", "b.zip"]),
+    "evaluate model twice": (["evaluate", "--model", "{tmp}/a.zip", "--model", "{tmp}/b.zip"],
+                             ["--model", "given twice"]),
 }
 #: One case of each kind, run through the console script in a subprocess.
 SUBPROCESS_CASES = ("unknown choice", "episodes 0", "jsbsim work", "seed negative", "tau tiny",

@@ -478,6 +478,10 @@ def test_resume_of_a_finished_run_extends_it(tmp_path, capsys):
     assert main(["train", "--resume", str(run_dir), "--steps", "2400"]) == 0
     final = SAC.load(run_dir / "final_model.zip", device="cpu")
     assert final.num_timesteps == 2400
+    resumes = json.loads((run_dir / "run.json").read_text())["resumes"]  # the refused one: no
+    assert [(r["from_step"], r["to_step"], r["command"]) for r in resumes] == [
+        (1600, 2400, ["fdm-explorer", "train", "--resume", str(run_dir), "--steps", "2400"])]
+    assert resumes[0]["at"].startswith(time.strftime("%Y-", time.gmtime()))
     ckpt, state = training.latest_checkpoint(run_dir)
     assert state["timesteps"] == 2400 and buffer_transitions(ckpt, 4) == 2400
     steps = [s for s, _ in scalars(run_dir, "time/fps")]
@@ -552,6 +556,9 @@ def test_a_damaged_newest_checkpoint_falls_back_with_one_line(two_checkpoints, t
     ckpt, state = training.latest_checkpoint(run_dir)
     assert ckpt.name == "step-000000001004" and state["timesteps"] == 1004
     assert (run_dir / "checkpoints" / "damaged-step-000000002000").is_dir()  # kept aside
+    resumes = json.loads((run_dir / "run.json").read_text())["resumes"]
+    assert [(r["from_step"], r["passed_over"][0]["checkpoint"]) for r in resumes] == [
+        (1000, "step-000000002000")]
 
 
 def _as_before_checksums(run_dir: Path) -> None:

@@ -10,6 +10,7 @@ from typing import Any
 from fdm_explorer.cli.common import evaluate_all
 from fdm_explorer.cli.options import (
     MODEL_TASK_HELP,
+    Once,
     add_command,
     apply_model_task,
     scenario_options,
@@ -23,7 +24,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = add_command(subparsers, "baselines", "evaluate every guidance policy, side by side")
     scenario_options(p, shipped_scenario(), episodes=1000, scenario_help=MODEL_TASK_HELP)
     workers_option(p)
-    p.add_argument("--model", metavar="PATH", default=None,
+    p.add_argument("--model", action=Once, metavar="PATH", default=None,
                    help="also fly this trained SAC agent (model .zip) on the same episodes, "
                         "in the last column (default: none)")
     out = p.add_mutually_exclusive_group()

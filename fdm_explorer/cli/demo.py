@@ -18,6 +18,7 @@ from fdm_explorer.cli.common import (
     say_live,
 )
 from fdm_explorer.cli.options import (
+    Once,
     add_command,
     ground_options,
     scenario_options,
@@ -46,7 +47,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "scenario name (in fdm_explorer/scenarios) or path to a scenario TOML file (default: "
         + ", ".join(f"{v} for {k}" for k, v in DEMO_SCENARIO.items())
         + ": the task each back end's shipped agent learned)"))
-    p.add_argument("--model", default=None, metavar="PATH",
+    p.add_argument("--model", action=Once, default=None, metavar="PATH",
                    help="SB3 SAC zip to fly instead (default: data/agents/sac-<dynamics>-"
                         "level<L>.zip; the baseline alone when none ships)")
     p.add_argument("--figure", default="out/demo_trajectory.png", metavar="PATH",

@@ -19,6 +19,7 @@ from fdm_explorer.cli.common import (
 )
 from fdm_explorer.cli.options import (
     MODEL_TASK_HELP,
+    Once,
     add_command,
     apply_model_task,
     ground_options,
@@ -39,7 +40,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     who.add_argument("--policy", choices=BASELINES,
                      help="the guidance policy to fly (no default: give --policy, --model or "
                           "--offboard)")
-    who.add_argument("--model", metavar="PATH",
+    who.add_argument("--model", action=Once, metavar="PATH",
                      help="a trained SAC agent to fly instead, a model .zip (SAC.save) such as "
                           "RUN_DIR/best_model.zip (no default)")
     who.add_argument("--offboard", action="store_true",

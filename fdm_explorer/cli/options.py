@@ -45,6 +45,19 @@ def shipped_scenario() -> Scenario:
     return load_scenario("explorer")
 
 
+class Once(argparse.Action):
+    """An option that may be given once: a second value is refused (one line, exit 2)
+    rather than silently replacing the first, e.g. ``--model A --model B``."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        before = getattr(namespace, self.dest, None)
+        if before is not None and before != self.default:
+            raise argparse.ArgumentError(self, f"given twice ({before} and {values}): the "
+                                               "command takes one; give it once")
+        setattr(namespace, self.dest, values)
+
+
 def add_command(subparsers: Any, name: str, summary: str) -> argparse.ArgumentParser:
     """The parser of subcommand ``name`` (``summary``: its one-line help and description)."""
     return subparsers.add_parser(name, help=summary, description=textwrap.fill(summary, 80),

@@ -156,7 +156,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         with sigterm_as_interrupt():
             if args.resume is not None:
-                result = training.resume(run_dir, steps=args.steps, progress=progress)
+                result = training.resume(run_dir, steps=args.steps, progress=progress,
+                                         command=command_line(args))
             else:
                 command = command_line(args)
                 result = training.train(cfg, run_dir, progress=progress, command=command)

@@ -7,7 +7,9 @@ continues one from its newest checkpoint (:mod:`fdm_explorer.learning.checkpoint
 A run directory (:func:`train`) holds:
 
 - ``config.toml``: the resolved configuration (``--config`` reads it back: the run again);
-- ``run.json``: command line, package versions, start time, and at the end ``result``
+- ``run.json``: command line, package versions, start time, each resume (``resumes``:
+  ``at``, ``from_step``, ``to_step``, ``command``, checkpoints ``passed_over``), and at
+  the end ``result``
   (env steps, episodes, gradient steps, training / validation wall-clock [s]); for a fine-tuning run
   (``init_model``: the networks start from that trained model, see
   :mod:`fdm_explorer.learning.finetune`) the model's absolute path and sha256 (also in config.toml);
@@ -230,22 +232,24 @@ def _check_init_model(cfg: TrainConfig, env: Any) -> tuple[TrainConfig, dict[str
     return cfg.replace(init_model=path), {"path": path, "sha256": file_sha256(path)}
 
 
-def resume(run_dir: str | Path, *, steps: int | None = None,
-           progress: bool = False) -> dict[str, Any]:
+def resume(run_dir: str | Path, *, steps: int | None = None, progress: bool = False,
+           command: list[str] | None = None) -> dict[str, Any]:
     """Continue the run in ``run_dir`` from its newest complete checkpoint to its total step
-    count (or ``steps``). Episodes in flight at the checkpoint start anew."""
+    count (or ``steps``). Episodes in flight at the checkpoint start anew. run.json's
+    ``resumes`` records each (when, from which step, ``command``, checkpoints passed over)."""
     run_dir = Path(run_dir)
     if not (run_dir / "config.toml").is_file():
         raise ValueError(f"--resume {str(run_dir)!r}: not a training run directory (no "
                          "config.toml)")
     lock = lock_run_dir(run_dir, "--resume")
     try:
-        return _resume_locked(run_dir, steps=steps, progress=progress)
+        return _resume_locked(run_dir, steps=steps, progress=progress, command=command)
     finally:
         lock.close()
 
 
-def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool) -> dict[str, Any]:
+def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
+                   command: list[str] | None) -> dict[str, Any]:
     from fdm_explorer.learning.sb3_internals import tensorboard_logger
 
     cfg = load_config(run_dir / "config.toml")
@@ -287,7 +291,26 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool) -> dict[
     model.set_logger(tensorboard_logger(run_dir / TB_FOLDER,
                                         purge_step=int(state["timesteps"]) + 1))
     truncate_lines(run_dir / "episodes.jsonl", int(state["episodes"]))
+    _record_resume(run_dir, {
+        "at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "from_step": int(state["timesteps"]), "to_step": cfg.total_steps,
+        "command": command or [], **({"passed_over": [
+            {"checkpoint": s.path.name, "reason": s.reason} for s in skipped]}
+            if skipped else {})})
     return _run(cfg, run_dir, model, env, state=state, progress=progress)
+
+
+def _record_resume(run_dir: Path, record: dict[str, Any]) -> None:
+    """Append ``record`` to run.json's ``resumes``."""
+    path = run_dir / "run.json"
+    try:
+        run = json.loads(path.read_text())
+    except (OSError, ValueError):
+        run = {}
+    if not isinstance(run, dict):
+        run = {}
+    run.setdefault("resumes", []).append(record)
+    atomic_write_text(path, json.dumps(run, indent=2))
 
 
 def _set_aside(skipped: list[Skipped], resumed_at: int) -> None:
