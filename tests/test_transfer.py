@@ -299,3 +299,34 @@ def test_workers_reach_evaluate_where_it_takes_them(monkeypatch):
     monkeypatch.setattr("fdm_explorer.evaluation.runner.evaluate", without)
     tr._evaluate(study, "pn", "explorer", backend)
     assert "workers" not in seen[-1]
+
+
+def test_a_reused_model_reports_its_own_runs_provenance(study, tmp_path):
+    """Arm c (JSBSim from scratch) given arm b's kinematic-twin model reports what that
+    model was trained on, from its own run (config.toml, run.json), not the arm's
+    specification; a fine-tuned model names the model it started from; a model without
+    its run is "unknown"."""
+    import copy
+    import shutil
+
+    arms = {a.key: a for a in tr.default_arms()}
+    first = {a["key"]: a for a in study["results"]["arms"]}
+    entry = tr.reused_entry(arms["c"], Path(first["b"]["model"]))
+    assert (entry["dynamics"], entry["aircraft"], entry["scenario"]) == (
+        "kinematic", first["b"]["aircraft"], first["b"]["scenario"])
+    assert entry["specified"]["dynamics"] == "jsbsim" and entry["cost"] == first["b"]["cost"]
+    d = tr.reused_entry(arms["d"], Path(first["d"]["model"]))
+    assert d["dynamics"] == "jsbsim"
+    assert d["provenance"]["init_model"] == str(Path(first["b"]["model"]).resolve())
+    lone = tmp_path / "lone.zip"
+    shutil.copy(first["a"]["model"], lone)
+    assert tr.reused_entry(arms["a"], lone)["dynamics"] == "unknown"
+    res = copy.deepcopy(study["results"])
+    old = res["arms"][2]
+    entry.update(model=first["b"]["model"], model_sha256=old["model_sha256"],
+                 cumulative_cost=entry["cost"], evaluations=old["evaluations"])
+    res["arms"][2] = entry
+    report = trr.report_markdown(res)
+    row = next(x for x in report.splitlines() if x.startswith("| c | "))
+    assert "| kinematic |" in row and "| jsbsim |" not in row, row
+    assert "its run trained it on kinematic" in report

@@ -14,7 +14,10 @@ name is a parameter):
 Each arm trains with :func:`fdm_explorer.learning.train.train` into ``OUT/arm-<key>/`` (its
 validation-selected ``best_model.zip`` is its agent; ``d`` starts from ``b``'s), or
 reuses a given model (``models``): its cost then comes from the ``run.json`` beside it
-(``result``, else the newest checkpoint's state), else it is unknown. Every agent then
+(``result``, else the newest checkpoint's state), else it is unknown, and what it reports
+the arm was trained on (dynamics, aircraft, scenario, the model it started from) is what
+that run's ``config.toml`` and ``run.json`` say (:func:`reused_entry`), not the arm's.
+Every agent then
 flies the same held-out episodes (``episodes`` of ``test_seed``) on each back end of
 :func:`default_backends` (the twin and JSBSim) in one test scenario,
 ``baseline_scenario`` (``explorer-f16``: its map, spawn band and rules, so the same
@@ -281,6 +284,42 @@ def model_cost(path: Path) -> dict[str, Any] | None:
                                                                                 0.0))}
 
 
+def model_provenance(path: Path) -> dict[str, Any] | None:
+    """How a model was trained, from the run directory it lies in (its ``config.toml`` and
+    ``run.json``): ``dynamics``, ``aircraft``, ``scenario`` and ``init_model`` (the model
+    it was fine-tuned from, or None); None without a readable ``config.toml``."""
+    from fdm_explorer.learning.train import load_config
+
+    run_dir = path.resolve().parent
+    try:
+        cfg = load_config(run_dir / "config.toml")
+    except ValueError:
+        return None
+    try:
+        init = json.loads((run_dir / "run.json").read_text()).get("init_model")
+    except (OSError, ValueError, AttributeError):
+        init = None
+    init_path = init.get("path") if isinstance(init, dict) else cfg.init_model
+    return {"dynamics": cfg.dynamics, "aircraft": cfg.aircraft or f"{cfg.dynamics} default",
+            "scenario": cfg.scenario, "init_model": init_path,
+            "source": str(run_dir / "config.toml")}
+
+
+def reused_entry(arm: Arm, path: Path) -> dict[str, Any]:
+    """The results entry of ``arm`` flying a given model: what the model's own run was
+    trained on (:func:`model_provenance`; "unknown" without its run), not the arm's
+    specification (kept as ``specified``), and the cost of that run."""
+    prov = model_provenance(path)
+    entry: dict[str, Any] = {**arm.__dict__, "evaluations": [], "trained": False,
+                             "run_dir": None, "train_command": None, "cost": model_cost(path),
+                             "specified": {k: getattr(arm, k) for k in
+                                           ("dynamics", "aircraft", "scenario", "init_from")},
+                             "provenance": prov}
+    for key in ("dynamics", "aircraft", "scenario"):
+        entry[key] = prov[key] if prov else "unknown"
+    return entry
+
+
 def _evaluate(study: Study, name: str, scenario: str, backend: Backend,
               path: Path | None = None, episodes: int | None = None) -> dict[str, Any]:
     """One evaluation on ``backend`` in the study's test scenario (``baseline_scenario``:
@@ -322,12 +361,10 @@ def _arm_agent(study: Study, arm: Arm, out: Path, paths: dict[str, Path],
     the agent of the arm it fine-tunes, in ``paths``) and its results entry so far."""
     from fdm_explorer.learning.train import train
 
-    entry: dict[str, Any] = {**arm.__dict__, "evaluations": []}
     if arm.key in study.models:
         path = Path(study.models[arm.key])
-        entry.update({"trained": False, "run_dir": None, "train_command": None,
-                      "cost": model_cost(path)})
-        return path, entry
+        return path, reused_entry(arm, path)
+    entry: dict[str, Any] = {**arm.__dict__, "evaluations": []}
     init = str(paths[arm.init_from].resolve()) if arm.init_from else None
     cfg = study.config(arm, init)
     run_dir = out / f"arm-{arm.key}"

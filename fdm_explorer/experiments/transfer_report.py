@@ -101,7 +101,7 @@ def report_markdown(results: dict[str, Any]) -> str:
     for a in results["arms"]:
         c, cc = a["cost"] or {}, a["cumulative_cost"] or {}
         lines.append(f"| {a['key']} | {a['label']} | {a['dynamics']} | {a['aircraft']} | "
-                     f"{a['scenario']} | {a['init_from'] or '-'} | "
+                     f"{a['scenario']} | {_source(a)} | "
                      f"{fmt('count', c.get('timesteps'))} | "
                      f"{fmt('count', c.get('gradient_steps'))} | {fmt('wall', c.get('train_s'))}"
                      f" | {fmt('count', cc.get('timesteps'))} | {fmt('wall', cc.get('train_s'))} |")
@@ -136,10 +136,25 @@ def report_markdown(results: dict[str, Any]) -> str:
                       f"[{a['run_dir']}]({a['run_dir']}/):", "", "```", a["train_command"],
                       "```", ""]
         else:
+            prov = a.get("provenance")
+            made = (f"; its run trained it on {prov['dynamics']}, {prov['aircraft']}, "
+                    f"{prov['scenario']} ({prov['source']})") if prov else \
+                "; its run is unknown (no config.toml beside it)"
             lines += [f"Arm {a['key']} ({a['label']}): not trained here, the given model "
-                      f"`{a['model']}` (sha256 {a['model_sha256'][:16]}...).", ""]
+                      f"`{a['model']}` (sha256 {a['model_sha256'][:16]}...){made}.", ""]
     lines += ["All numbers above are in [results.json](results.json).", ""]
     return "\n".join(lines)
+
+
+def _source(arm: dict[str, Any]) -> str:
+    """The "from" cell: the arm fine-tuned from, or for a given model the model its run
+    started from (by its run's records)."""
+    if arm.get("trained", True):
+        return arm["init_from"] or "-"
+    prov = arm.get("provenance")
+    if prov is None:
+        return "unknown"
+    return Path(prov["init_model"]).name if prov["init_model"] else "-"
 
 
 def _findings(results: dict[str, Any]) -> list[str]:
