@@ -46,13 +46,19 @@ def check_work(episodes: int, scenario: Scenario, dynamics: str, *,
             "a larger --tau or a shorter episode")
 
 
-def check_output(path_text: str, flag: str, *, figure: bool = False) -> Path:
+def check_output(path_text: str, flag: str, *, figure: bool = False,
+                 new_folders: bool = True) -> Path:
     """Check, before the run, that ``path_text`` can be written (its folder created if need
-    be); a figure must end in one of :data:`FIGURE_FORMATS`. One-line ``ValueError`` if not.
-    Leaves the file system as it was: the command writes the file (and folders) at the end."""
+    be; with ``new_folders`` False, a file streamed while the run flies, its folder must
+    exist); a figure must end in one of :data:`FIGURE_FORMATS`. One-line ``ValueError`` if
+    not. Leaves the file system as it was: the command writes the file (and folders) at the
+    end."""
     path = Path(path_text)
     if path.is_dir():
         raise ValueError(f"{flag} {path_text!r} is a directory: give a file name")
+    if not new_folders and not path.absolute().parent.exists():
+        raise ValueError(f"{flag} {path_text!r} cannot be written (no folder "
+                         f"{str(path.absolute().parent)!r}: create it first)")
     if figure and path.suffix[1:].lower() not in FIGURE_FORMATS:
         raise ValueError(f"{flag} {path_text!r}: name a file ending in "
                          + ", ".join("." + f for f in FIGURE_FORMATS))
@@ -79,6 +85,20 @@ def check_output(path_text: str, flag: str, *, figure: bool = False) -> Path:
             except OSError:
                 pass
     return path
+
+
+def check_distinct(outputs: Sequence[tuple[str, str | None]]) -> None:
+    """A one-line ``ValueError`` if two of a command's outputs (flag, path or None) name
+    the same file (each would overwrite the other)."""
+    seen: dict[Path, str] = {}
+    for flag, text in outputs:
+        if text is None:
+            continue
+        path = Path(text).resolve()
+        if path in seen:
+            raise ValueError(f"{seen[path]} and {flag} name the same file {text!r}: give "
+                             "each its own")
+        seen[path] = flag
 
 
 def resolve_options(args: argparse.Namespace, dynamics: str
@@ -155,9 +175,12 @@ def ground_tools(args: argparse.Namespace, sc: Scenario | None,
     first; ``more``: the replay's)."""
     from fdm_explorer.ground.tools import GroundTools
 
+    check_distinct([(flag, getattr(args, key, None)) for flag, key in (
+        ("--tlog", "tlog"), ("--acmi", "acmi"), ("--figure", "figure"),
+        ("--json-out", "json_out"))])
     for flag, key in (("--tlog", "tlog"), ("--acmi", "acmi")):
         if getattr(args, key, None) is not None:
-            check_output(getattr(args, key), flag)
+            check_output(getattr(args, key), flag, new_folders=False)  # written as it flies
     return GroundTools(sc, prof, dynamics, mavlink=args.mavlink, tlog=args.tlog,
                        signing_key=args.signing_key, offboard=getattr(args, "offboard", False),
                        offboard_timeout_s=getattr(args, "offboard_timeout", None),
