@@ -624,6 +624,29 @@ def test_resume_accepts_a_changed_schedule(two_checkpoints):
         training.check_resume_config(cfg.replace(seed=1), state, ckpt, two_checkpoints)
 
 
+def test_a_full_disk_names_the_file_and_keeps_the_last_checkpoint(tmp_path, capsys,
+                                                                   monkeypatch):
+    """The disk fills up while the second checkpoint's replay buffer is written: exit 1,
+    one line naming the file, no partial folder left, the first checkpoint intact."""
+    import errno
+
+    real = SAC.save_replay_buffer
+
+    def full(self, path):
+        if self.num_timesteps >= 2000:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(self, path)
+
+    monkeypatch.setattr(SAC, "save_replay_buffer", full)
+    run_dir = tmp_path / "r"
+    assert main(["train", "--steps", "2400", *TINY_FLAGS, "--run-dir", str(run_dir)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "No space left on device" in err[0], err
+    assert "step-000000002000/replay_buffer.pkl" in err[0], err
+    assert not list((run_dir / "checkpoints").glob(".step-*"))
+    assert training.latest_checkpoint(run_dir)[1]["timesteps"] == 1000
+
+
 KILL_IN_CHECKPOINT = """
 import os, signal, sys
 from fdm_explorer.learning import checkpoint

@@ -88,7 +88,8 @@ def write_checkpoint(run_dir: Path, model: Any, env: Any, state: dict[str, Any])
 
     Files are written into a fresh folder, ``state.json`` last; ``checkpoints/latest`` is
     then replaced atomically and older checkpoints beyond :data:`KEEP_CHECKPOINTS` go. A
-    crash at any moment leaves the previous complete checkpoint readable.
+    crash at any moment leaves the previous complete checkpoint readable; a write that
+    fails (a full disk) is an ``OSError`` naming the file, the partial folder removed.
     """
     root = run_dir / "checkpoints"
     root.mkdir(exist_ok=True)
@@ -96,16 +97,25 @@ def write_checkpoint(run_dir: Path, model: Any, env: Any, state: dict[str, Any])
     final = root / f"step-{step:012d}"
     work = root / f".step-{step:012d}.partial"
     shutil.rmtree(work, ignore_errors=True)
-    work.mkdir()
-    model.save(work / "model.zip")
-    model.save_replay_buffer(work / "replay_buffer.pkl")
-    with (work / "rng.pkl").open("wb") as fh:
-        pickle.dump(rng_states(model, env), fh)
-    for name in FILES:
-        with (work / name).open("rb") as fh:
-            os.fsync(fh.fileno())
-    files = {name: file_sha256(work / name) for name in FILES}
-    atomic_write_text(work / "state.json", dumps({**state, "timesteps": step, "files": files}))
+    name = "model.zip"
+    try:
+        work.mkdir()
+        model.save(work / name)
+        name = "replay_buffer.pkl"
+        model.save_replay_buffer(work / name)
+        name = "rng.pkl"
+        with (work / name).open("wb") as fh:
+            pickle.dump(rng_states(model, env), fh)
+        for name in FILES:
+            with (work / name).open("rb") as fh:
+                os.fsync(fh.fileno())
+        files = {name: file_sha256(work / name) for name in FILES}
+        name = "state.json"
+        atomic_write_text(work / name, dumps({**state, "timesteps": step, "files": files}))
+    except OSError as exc:  # e.g. the disk full: name the file, leave no partial folder
+        shutil.rmtree(work, ignore_errors=True)
+        raise OSError(exc.errno, f"cannot write checkpoint {final.name} ({exc.strerror or exc}"
+                      "; the previous checkpoint is kept)", str(final / name)) from exc
     shutil.rmtree(final, ignore_errors=True)
     os.replace(work, final)
     fsync_dir(root)

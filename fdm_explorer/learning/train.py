@@ -256,33 +256,7 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
     if steps is not None:
         cfg = cfg.replace(steps=steps)
     skipped: list[Skipped] = []
-    env = model = None
-    while model is None:
-        found = latest_checkpoint(run_dir, skipped)
-        if found is None:
-            if env is not None:
-                env.close()
-            why = ("every checkpoint is damaged: " + "; ".join(
-                f"{s.path.name}: {s.reason}" for s in skipped)) if skipped else \
-                "the run stopped before its first one"
-            raise ValueError(f"--resume {str(run_dir)!r}: no complete checkpoint to resume "
-                             f"from ({why}): start it again")
-        ckpt, state = found
-        if state["timesteps"] >= cfg.total_steps:
-            raise ValueError(f"--resume {str(run_dir)!r}: the run is complete "
-                             f"({state['timesteps']:,} of {cfg.total_steps:,} steps); pass a "
-                             "larger --steps to go on")
-        check_resume_config(cfg, state, ckpt, run_dir)  # before anything is built
-        if env is None:
-            _set_threads(cfg)
-            env = make_env(cfg)
-        try:
-            model = restore(ckpt, _sac_class(cfg), env)
-        except DamagedCheckpoint as exc:
-            if "files" in state:  # its files were verified: not damage, a real failure
-                env.close()
-                raise exc.__cause__ from None
-            skipped.append(Skipped(ckpt, step_of(ckpt), f"{exc.path.name} {exc.reason}"))
+    ckpt, state, model, env = _restore_newest(run_dir, cfg, skipped)
     if skipped:
         _set_aside(skipped, int(state["timesteps"]))
         print(f"fdm-explorer: warning: {skipped_note(skipped, int(state['timesteps']))}",
@@ -298,6 +272,42 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
             {"checkpoint": s.path.name, "reason": s.reason} for s in skipped]}
             if skipped else {})})
     return _run(cfg, run_dir, model, env, state=state, progress=progress)
+
+
+def _restore_newest(run_dir: Path, cfg: TrainConfig, skipped: list[Skipped],
+                    ) -> tuple[Path, dict[str, Any], Any, Any]:
+    """The newest checkpoint of ``run_dir`` that verifies and loads (those passed over are
+    appended to ``skipped``), its state, its model and the env it runs on (built once the
+    checkpoint's configuration matched ``cfg``: :func:`check_resume_config`)."""
+    env = None
+    try:
+        while True:
+            found = latest_checkpoint(run_dir, skipped)
+            if found is None:
+                why = ("every checkpoint is damaged: " + "; ".join(
+                    f"{s.path.name}: {s.reason}" for s in skipped)) if skipped else \
+                    "the run stopped before its first one"
+                raise ValueError(f"--resume {str(run_dir)!r}: no complete checkpoint to "
+                                 f"resume from ({why}): start it again")
+            ckpt, state = found
+            if state["timesteps"] >= cfg.total_steps:
+                raise ValueError(f"--resume {str(run_dir)!r}: the run is complete "
+                                 f"({state['timesteps']:,} of {cfg.total_steps:,} steps); "
+                                 "pass a larger --steps to go on")
+            check_resume_config(cfg, state, ckpt, run_dir)  # before anything is built
+            if env is None:
+                _set_threads(cfg)
+                env = make_env(cfg)
+            try:
+                return ckpt, state, restore(ckpt, _sac_class(cfg), env), env
+            except DamagedCheckpoint as exc:
+                if "files" in state:  # its files verified: no damage but a real failure
+                    raise exc.__cause__ from None
+                skipped.append(Skipped(ckpt, step_of(ckpt), f"{exc.path.name} {exc.reason}"))
+    except BaseException:
+        if env is not None:
+            env.close()
+        raise
 
 
 def _record_resume(run_dir: Path, record: dict[str, Any]) -> None:
