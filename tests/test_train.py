@@ -475,7 +475,12 @@ def test_resume_of_a_finished_run_extends_it(tmp_path, capsys):
     assert main(["train", "--steps", "1600", *TINY_FLAGS, "--run-dir", str(run_dir)]) == 0
     assert main(["train", "--resume", str(run_dir)]) == 2
     assert "run is complete" in capsys.readouterr().err
+    capsys.readouterr()
     assert main(["train", "--resume", str(run_dir), "--steps", "2400"]) == 0
+    # the wall clock printed is run.json's (the run's in all), beside this command's own
+    result = json.loads((run_dir / "run.json").read_text())["result"]
+    assert (f"the run's training {result['train_wall_s']:.1f} s + validation "
+            f"{result['eval_wall_s']:.1f} s since it began") in capsys.readouterr().out
     final = SAC.load(run_dir / "final_model.zip", device="cpu")
     assert final.num_timesteps == 2400
     resumes = json.loads((run_dir / "run.json").read_text())["resumes"]  # the refused one: no

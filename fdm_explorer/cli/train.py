@@ -171,9 +171,13 @@ def run(args: argparse.Namespace) -> int:
         return 0
     best = result["best"] or {}
     print(f"trained {result['timesteps']:,} steps ({result['episodes']} episodes, "
-          f"{result['gradient_steps']:,} gradient steps) in {result['wall_s']:.0f} s"
+          f"{result['gradient_steps']:,} gradient steps)"
           + (" (stopped: max_wall_s)" if result["out_of_time"] else " (stopped at "
              "--stop-tracking)" if result["stopped_early"] else ""))
+    print(f"wall clock: {result['wall_s']:.1f} s this command; the run's training "
+          f"{result['train_wall_s']:.1f} s + validation {result['eval_wall_s']:.1f} s "
+          + ("since it began " if args.resume is not None else "")
+          + "(run.json's result: train_wall_s, eval_wall_s)")
     if best:
         print(f"best held-out evaluation at {best['timesteps']:,} steps: tracking success "
               f"{best['tracking_success_rate']:.1%}, capture {best['capture_rate']:.1%}")
