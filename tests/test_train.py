@@ -618,6 +618,24 @@ def test_resume_refuses_a_changed_config_before_building_anything(
     assert "steps (" not in err[0]  # --steps may change
 
 
+def test_resume_of_an_older_checkpoint_checks_what_its_model_records(
+        two_checkpoints, tmp_path, capsys, monkeypatch):
+    """A checkpoint without a stored configuration (an older version's): n_envs, net_arch
+    and the SAC numbers its model.zip records are compared with config.toml."""
+    run_dir = tmp_path / "r"
+    shutil.copytree(two_checkpoints, run_dir)
+    _as_before_checksums(run_dir)
+    cfg = training.load_config(run_dir / "config.toml")
+    training.write_config(cfg.replace(n_envs=8, net_arch=(32, 32), gamma=0.9),
+                          run_dir / "config.toml")
+    monkeypatch.setattr(training, "make_env", None)  # (never reached)
+    assert main(["train", "--resume", str(run_dir), "--steps", "3000", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "config.toml differs from the configuration" in err[0], err
+    assert all(n in err[0] for n in ("n_envs (4 -> 8)", "net_arch ([16, 16] -> [32, 32])",
+                                     "gamma (0.99 -> 0.9)")), err[0]
+
+
 def test_resume_accepts_a_changed_schedule(two_checkpoints):
     """Evaluations, checkpoints, logs and stops may be rescheduled for the rest of a run."""
     ckpt, state = training.latest_checkpoint(two_checkpoints)

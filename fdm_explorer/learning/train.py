@@ -345,22 +345,43 @@ def check_resume_config(cfg: TrainConfig, state: dict[str, Any], ckpt: Path,
                         run_dir: Path) -> None:
     """A one-line ``ValueError`` naming the settings in which the run's ``config.toml``
     differs from the configuration its checkpoint was trained with (``state['config']``;
-    a checkpoint of an older version, without it, is not checked)."""
+    for a checkpoint of an older version, without it, those its ``model.zip`` records:
+    ``n_envs``, ``net_arch``, ``activation`` and the SAC numbers it holds)."""
     stored = state.get("config")
-    if not isinstance(stored, dict):
-        return
-    try:
-        then = config_from(**stored).to_dict()
-    except ValueError:
-        return
     now = cfg.to_dict()
+    if isinstance(stored, dict):
+        try:
+            then = config_from(**stored).to_dict()
+        except ValueError:
+            return
+    else:
+        then = _model_settings(ckpt / "model.zip")
     diff = [f"{k} ({then[k]!r} -> {now[k]!r})".replace("'", "") for k in now
-            if k not in RESUMABLE_CHANGES and now[k] != then.get(k)]
+            if k in then and k not in RESUMABLE_CHANGES and now[k] != then[k]]
     if diff:
         raise ValueError(f"--resume {str(run_dir)!r}: config.toml differs from the "
                          f"configuration checkpoint {ckpt.name} was trained with, in "
                          f"{', '.join(diff)}: put those settings back to resume, or start "
                          f"a new run (--config {run_dir / 'config.toml'})")
+
+
+def _model_settings(path: Path) -> dict[str, Any]:
+    """The settings a model zip records (SB3's class parameters), by setting name; {} if
+    it cannot be read (:func:`restore` then reports it)."""
+    from fdm_explorer.learning.finetune import networks
+    from fdm_explorer.policies.agents import read_model_data
+
+    try:
+        data = read_model_data(path)
+    except ValueError:
+        return {}
+    arch, act = networks(data.get("policy_kwargs") or {})
+    out: dict[str, Any] = {"net_arch": list(arch), "activation": act}
+    for k in ("n_envs", "gamma", "tau", "batch_size", "buffer_size", "learning_starts",
+              "gradient_steps"):
+        if isinstance(data.get(k), (int, float)):
+            out[k] = data[k]
+    return out
 
 
 def _torch_default_threads() -> int:
