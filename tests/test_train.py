@@ -10,6 +10,7 @@ import inspect
 import json
 import os
 import pickle
+import shutil
 import signal
 import subprocess
 import sys
@@ -474,9 +475,18 @@ def test_resume_of_a_finished_run_extends_it(tmp_path, capsys):
     assert main(["train", "--steps", "1600", *TINY_FLAGS, "--run-dir", str(run_dir)]) == 0
     assert main(["train", "--resume", str(run_dir)]) == 2
     assert "run is complete" in capsys.readouterr().err
+    capsys.readouterr()
     assert main(["train", "--resume", str(run_dir), "--steps", "2400"]) == 0
+    # the wall clock printed is run.json's (the run's in all), beside this command's own
+    result = json.loads((run_dir / "run.json").read_text())["result"]
+    assert (f"the run's training {result['train_wall_s']:.1f} s + validation "
+            f"{result['eval_wall_s']:.1f} s since it began") in capsys.readouterr().out
     final = SAC.load(run_dir / "final_model.zip", device="cpu")
     assert final.num_timesteps == 2400
+    resumes = json.loads((run_dir / "run.json").read_text())["resumes"]  # the refused one: no
+    assert [(r["from_step"], r["to_step"], r["command"]) for r in resumes] == [
+        (1600, 2400, ["fdm-explorer", "train", "--resume", str(run_dir), "--steps", "2400"])]
+    assert resumes[0]["at"].startswith(time.strftime("%Y-", time.gmtime()))
     ckpt, state = training.latest_checkpoint(run_dir)
     assert state["timesteps"] == 2400 and buffer_transitions(ckpt, 4) == 2400
     steps = [s for s, _ in scalars(run_dir, "time/fps")]
@@ -498,6 +508,166 @@ def test_resume_of_a_run_without_checkpoint_is_one_line(tmp_path, capsys):
     training.write_config(tiny(), tmp_path / "config.toml")
     assert main(["train", "--resume", str(tmp_path)]) == 2
     assert "no complete checkpoint" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def two_checkpoints(tmp_path_factory) -> Path:
+    """A finished run of 2000 steps (no evaluations): checkpoints at 1000 and 2000."""
+    run_dir = tmp_path_factory.mktemp("ckpts") / "r"
+    training.train(tiny(steps=2000, eval_every=0), run_dir)
+    names = sorted(p.name for p in (run_dir / "checkpoints").glob("step-*"))
+    assert names == ["step-000000001000", "step-000000002000"]
+    return run_dir
+
+
+def _damage(path: Path, how: str) -> None:
+    if how == "truncated":
+        path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    elif how == "missing":
+        path.unlink()
+    else:  # one byte changed (the file's length kept)
+        data = bytearray(path.read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        path.write_bytes(bytes(data))
+
+
+def test_checkpoints_record_their_files_checksums_and_configuration(two_checkpoints):
+    from fdm_explorer.learning.checkpoint import FILES, file_sha256
+
+    ckpt, state = training.latest_checkpoint(two_checkpoints)
+    assert sorted(state["files"]) == sorted(FILES)
+    assert all(state["files"][n] == file_sha256(ckpt / n) for n in FILES)
+    assert training.config_from(**state["config"]) == tiny(steps=2000, eval_every=0)
+
+
+@pytest.mark.parametrize(("name", "how"), [
+    ("model.zip", "truncated"), ("replay_buffer.pkl", "truncated"), ("rng.pkl", "truncated"),
+    ("state.json", "truncated"), ("model.zip", "missing"), ("replay_buffer.pkl", "flipped"),
+])
+def test_a_damaged_newest_checkpoint_falls_back_with_one_line(two_checkpoints, tmp_path,
+                                                              capsys, name, how):
+    """Each file of the newest checkpoint damaged in turn: the resume goes on from the
+    previous one and says so in one stderr line naming the file and the steps lost."""
+    run_dir = tmp_path / "r"
+    shutil.copytree(two_checkpoints, run_dir)
+    _damage(run_dir / "checkpoints" / "step-000000002000" / name, how)
+    assert training.latest_checkpoint(run_dir)[1]["timesteps"] == 1000
+    assert main(["train", "--resume", str(run_dir), "--steps", "1004", "--no-progress"]) == 0
+    err = [x for x in capsys.readouterr().err.splitlines() if x.strip()]
+    assert len(err) == 1, err
+    assert err[0].startswith("fdm-explorer: warning: ")
+    assert f"step-000000002000: {name} " in err[0]
+    assert "resuming from step 1,000 (1,000 steps lost)" in err[0]
+    ckpt, state = training.latest_checkpoint(run_dir)
+    assert ckpt.name == "step-000000001004" and state["timesteps"] == 1004
+    assert (run_dir / "checkpoints" / "damaged-step-000000002000").is_dir()  # kept aside
+    resumes = json.loads((run_dir / "run.json").read_text())["resumes"]
+    assert [(r["from_step"], r["passed_over"][0]["checkpoint"]) for r in resumes] == [
+        (1000, "step-000000002000")]
+
+
+def _as_before_checksums(run_dir: Path) -> None:
+    """The checkpoints of ``run_dir`` as an older version wrote them (no checksums, no
+    configuration in state.json)."""
+    for path in (run_dir / "checkpoints").glob("step-*/state.json"):
+        state = json.loads(path.read_text())
+        del state["files"], state["config"]
+        path.write_text(json.dumps(state))
+
+
+def test_checkpoints_without_checksums_still_load(two_checkpoints, tmp_path, capsys):
+    run_dir = tmp_path / "r"
+    shutil.copytree(two_checkpoints, run_dir)
+    _as_before_checksums(run_dir)
+    assert main(["train", "--resume", str(run_dir), "--steps", "2004", "--no-progress"]) == 0
+    assert "warning" not in capsys.readouterr().err
+    assert training.latest_checkpoint(run_dir)[1]["timesteps"] == 2004
+    # damaged, such an old checkpoint is found out on reading: the same fallback
+    old = tmp_path / "old"
+    shutil.copytree(two_checkpoints, old)
+    _as_before_checksums(old)
+    _damage(old / "checkpoints" / "step-000000002000" / "replay_buffer.pkl", "truncated")
+    assert main(["train", "--resume", str(old), "--steps", "2004", "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "step-000000002000: replay_buffer.pkl unreadable" in err
+    assert "1,000 steps lost" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(("edit", "names"), [
+    ({"n_envs": 8}, ["n_envs (4 -> 8)"]),
+    ({"net_arch": (32, 32), "gamma": 0.9}, ["net_arch ([16, 16] -> [32, 32])",
+                                            "gamma (0.99 -> 0.9)"]),
+])
+def test_resume_refuses_a_changed_config_before_building_anything(
+        two_checkpoints, tmp_path, capsys, monkeypatch, edit, names):
+    """config.toml edited after the run: the resume is refused (exit 2, one line naming
+    each changed setting) before an env or a model is built."""
+    run_dir = tmp_path / "r"
+    shutil.copytree(two_checkpoints, run_dir)
+    cfg = training.load_config(run_dir / "config.toml")
+    training.write_config(cfg.replace(**edit), run_dir / "config.toml")
+
+    def no_env(*args, **kwargs):
+        raise AssertionError("an env was built")
+
+    monkeypatch.setattr(training, "make_env", no_env)
+    assert main(["train", "--resume", str(run_dir), "--steps", "3000", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "config.toml differs from the configuration" in err[0], err
+    assert all(n in err[0] for n in names), err[0]
+    assert "steps (" not in err[0]  # --steps may change
+
+
+def test_resume_of_an_older_checkpoint_checks_what_its_model_records(
+        two_checkpoints, tmp_path, capsys, monkeypatch):
+    """A checkpoint without a stored configuration (an older version's): n_envs, net_arch
+    and the SAC numbers its model.zip records are compared with config.toml."""
+    run_dir = tmp_path / "r"
+    shutil.copytree(two_checkpoints, run_dir)
+    _as_before_checksums(run_dir)
+    cfg = training.load_config(run_dir / "config.toml")
+    training.write_config(cfg.replace(n_envs=8, net_arch=(32, 32), gamma=0.9),
+                          run_dir / "config.toml")
+    monkeypatch.setattr(training, "make_env", None)  # (never reached)
+    assert main(["train", "--resume", str(run_dir), "--steps", "3000", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "config.toml differs from the configuration" in err[0], err
+    assert all(n in err[0] for n in ("n_envs (4 -> 8)", "net_arch ([16, 16] -> [32, 32])",
+                                     "gamma (0.99 -> 0.9)")), err[0]
+
+
+def test_resume_accepts_a_changed_schedule(two_checkpoints):
+    """Evaluations, checkpoints, logs and stops may be rescheduled for the rest of a run."""
+    ckpt, state = training.latest_checkpoint(two_checkpoints)
+    cfg = training.config_from(**state["config"])
+    training.check_resume_config(cfg.replace(eval_every=5000, eval_episodes=2, steps=9000,
+                                             checkpoint_every=3000, torch_threads=2),
+                                 state, ckpt, two_checkpoints)
+    with pytest.raises(ValueError, match=r"in seed \(0 -> 1\):"):
+        training.check_resume_config(cfg.replace(seed=1), state, ckpt, two_checkpoints)
+
+
+def test_a_full_disk_names_the_file_and_keeps_the_last_checkpoint(tmp_path, capsys,
+                                                                   monkeypatch):
+    """The disk fills up while the second checkpoint's replay buffer is written: exit 1,
+    one line naming the file, no partial folder left, the first checkpoint intact."""
+    import errno
+
+    real = SAC.save_replay_buffer
+
+    def full(self, path):
+        if self.num_timesteps >= 2000:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(self, path)
+
+    monkeypatch.setattr(SAC, "save_replay_buffer", full)
+    run_dir = tmp_path / "r"
+    assert main(["train", "--steps", "2400", *TINY_FLAGS, "--run-dir", str(run_dir)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "No space left on device" in err[0], err
+    assert "step-000000002000/replay_buffer.pkl" in err[0], err
+    assert not list((run_dir / "checkpoints").glob(".step-*"))
+    assert training.latest_checkpoint(run_dir)[1]["timesteps"] == 1000
 
 
 KILL_IN_CHECKPOINT = """
@@ -578,6 +748,47 @@ def test_sigkill_mid_checkpoint_write_then_resume(tmp_path):
     assert main(["train", "--resume", str(run_dir), "--no-progress"]) == 0
     _check_resumed(run_dir, total)
     assert not list((run_dir / "checkpoints").glob(".step-*"))  # the half-written one went
+
+
+def _default_sigint() -> None:
+    """In the child: Ctrl-C as a terminal gives it (a suite run as a background job starts
+    its children with SIGINT ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize(("sig", "status", "how"), [
+    (signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted"),
+])
+def test_sigterm_and_ctrl_c_keep_the_checkpoint_and_say_how_to_resume(tmp_path, sig,
+                                                                     status, how):
+    """SIGTERM (a scheduler's, ``docker stop``'s) ends a training as Ctrl-C does: the last
+    checkpoint kept, ONE stderr line with the resume command; exit 143 (130 for Ctrl-C).
+    The signal is sent once the run has written its first checkpoint (watched, no sleep)."""
+    run_dir = tmp_path / "r"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", "train", "--steps",
+                             "400000", *TINY_FLAGS, "--run-dir", str(run_dir)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
+    try:
+        deadline = time.time() + 120
+        while not (run_dir / "checkpoints" / "latest").exists():
+            assert proc.poll() is None, proc.communicate()
+            assert time.time() < deadline, "no checkpoint within 120 s"
+            time.sleep(0.02)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    at = training.latest_checkpoint(run_dir)[1]["timesteps"]
+    assert proc.returncode == status, err
+    assert out == ""
+    assert err.strip().splitlines() == [
+        f"fdm-explorer: {how}: continue the training from step {at:,} with: fdm-explorer "
+        f"train --resume {run_dir}"], err
+    assert 1000 <= at < 400000 and not (run_dir / "final_model.zip").exists()
 
 
 def test_trains_on_the_jsbsim_back_end_too(tmp_path):

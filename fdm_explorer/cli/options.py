@@ -25,10 +25,13 @@ MAX_SEED = 2**32 - 1
 TRACEBACK_ENV = "FDM_EXPLORER_TRACEBACK"
 #: Exit statuses.
 EXIT_USAGE, EXIT_FAILURE, EXIT_INTERRUPTED = 2, 1, 130
+#: The exit status of a ``train`` ended by SIGTERM (128 + 15, as the signal's own).
+EXIT_TERMINATED = 143
 
 EPILOG = f"""\
 exit status: 0 done, 2 bad input (one line on stderr), 1 a failure while running,
-130 interrupted. Set {TRACEBACK_ENV}=1 to see the Python traceback of an error."""
+130 interrupted (143: train given SIGTERM). Set {TRACEBACK_ENV}=1 to see the Python
+traceback of an error."""
 
 #: The help of every subcommand is laid out as written.
 FORMATTER = argparse.RawDescriptionHelpFormatter
@@ -40,6 +43,19 @@ def shipped_scenario() -> Scenario:
     from fdm_explorer.config import load_scenario
 
     return load_scenario("explorer")
+
+
+class Once(argparse.Action):
+    """An option that may be given once: a second value is refused (one line, exit 2)
+    rather than silently replacing the first, e.g. ``--model A --model B``."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        before = getattr(namespace, self.dest, None)
+        if before is not None and before != self.default:
+            raise argparse.ArgumentError(self, f"given twice ({before} and {values}): the "
+                                               "command takes one; give it once")
+        setattr(namespace, self.dest, values)
 
 
 def add_command(subparsers: Any, name: str, summary: str) -> argparse.ArgumentParser:

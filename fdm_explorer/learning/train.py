@@ -7,7 +7,9 @@ continues one from its newest checkpoint (:mod:`fdm_explorer.learning.checkpoint
 A run directory (:func:`train`) holds:
 
 - ``config.toml``: the resolved configuration (``--config`` reads it back: the run again);
-- ``run.json``: command line, package versions, start time, and at the end ``result``
+- ``run.json``: command line, package versions, start time, each resume (``resumes``:
+  ``at``, ``from_step``, ``to_step``, ``command``, checkpoints ``passed_over``), and at
+  the end ``result``
   (env steps, episodes, gradient steps, training / validation wall-clock [s]); for a fine-tuning run
   (``init_model``: the networks start from that trained model, see
   :mod:`fdm_explorer.learning.finetune`) the model's absolute path and sha256 (also in config.toml);
@@ -32,14 +34,20 @@ import datetime as _dt
 import json
 import os
 import shutil
+import sys
 from pathlib import Path
 from typing import Any
 
 from fdm_explorer.files import atomic_write_text, versions
 from fdm_explorer.learning.checkpoint import (
     KEEP_CHECKPOINTS,
+    DamagedCheckpoint,
+    Skipped,
+    file_sha256,
     latest_checkpoint,
     restore,
+    skipped_note,
+    step_of,
     truncate_lines,
     write_checkpoint,
 )
@@ -213,7 +221,7 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
 def _check_init_model(cfg: TrainConfig, env: Any) -> tuple[TrainConfig, dict[str, str]]:
     """``cfg`` with ``init_model`` as an absolute path, and its record for run.json (path,
     sha256); one-line ``ValueError`` if the file is no SAC model fitting ``env``."""
-    from fdm_explorer.learning.finetune import check_init_model, file_sha256
+    from fdm_explorer.learning.finetune import check_init_model
 
     try:
         check_init_model(cfg.init_model, env, cfg.net_arch, cfg.activation)
@@ -224,43 +232,156 @@ def _check_init_model(cfg: TrainConfig, env: Any) -> tuple[TrainConfig, dict[str
     return cfg.replace(init_model=path), {"path": path, "sha256": file_sha256(path)}
 
 
-def resume(run_dir: str | Path, *, steps: int | None = None,
-           progress: bool = False) -> dict[str, Any]:
+def resume(run_dir: str | Path, *, steps: int | None = None, progress: bool = False,
+           command: list[str] | None = None) -> dict[str, Any]:
     """Continue the run in ``run_dir`` from its newest complete checkpoint to its total step
-    count (or ``steps``). Episodes in flight at the checkpoint start anew."""
+    count (or ``steps``). Episodes in flight at the checkpoint start anew. run.json's
+    ``resumes`` records each (when, from which step, ``command``, checkpoints passed over)."""
     run_dir = Path(run_dir)
     if not (run_dir / "config.toml").is_file():
         raise ValueError(f"--resume {str(run_dir)!r}: not a training run directory (no "
                          "config.toml)")
     lock = lock_run_dir(run_dir, "--resume")
     try:
-        return _resume_locked(run_dir, steps=steps, progress=progress)
+        return _resume_locked(run_dir, steps=steps, progress=progress, command=command)
     finally:
         lock.close()
 
 
-def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool) -> dict[str, Any]:
+def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
+                   command: list[str] | None) -> dict[str, Any]:
     from fdm_explorer.learning.sb3_internals import tensorboard_logger
 
     cfg = load_config(run_dir / "config.toml")
     if steps is not None:
         cfg = cfg.replace(steps=steps)
-    found = latest_checkpoint(run_dir)
-    if found is None:
-        raise ValueError(f"--resume {str(run_dir)!r}: no complete checkpoint to resume from "
-                         "(the run stopped before its first one): start it again")
-    ckpt, state = found
-    if state["timesteps"] >= cfg.total_steps:
-        raise ValueError(f"--resume {str(run_dir)!r}: the run is complete ({state['timesteps']:,}"
-                         f" of {cfg.total_steps:,} steps); pass a larger --steps to go on")
-    _set_threads(cfg)
-    env = make_env(cfg)
-    model = restore(ckpt, _sac_class(cfg), env)
+    skipped: list[Skipped] = []
+    ckpt, state, model, env = _restore_newest(run_dir, cfg, skipped)
+    if skipped:
+        _set_aside(skipped, int(state["timesteps"]))
+        print(f"fdm-explorer: warning: {skipped_note(skipped, int(state['timesteps']))}",
+              file=sys.stderr)
     # the points after the checkpoint were logged by the lost steps: TensorBoard drops them
     model.set_logger(tensorboard_logger(run_dir / TB_FOLDER,
                                         purge_step=int(state["timesteps"]) + 1))
     truncate_lines(run_dir / "episodes.jsonl", int(state["episodes"]))
+    _record_resume(run_dir, {
+        "at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "from_step": int(state["timesteps"]), "to_step": cfg.total_steps,
+        "command": command or [], **({"passed_over": [
+            {"checkpoint": s.path.name, "reason": s.reason} for s in skipped]}
+            if skipped else {})})
     return _run(cfg, run_dir, model, env, state=state, progress=progress)
+
+
+def _restore_newest(run_dir: Path, cfg: TrainConfig, skipped: list[Skipped],
+                    ) -> tuple[Path, dict[str, Any], Any, Any]:
+    """The newest checkpoint of ``run_dir`` that verifies and loads (those passed over are
+    appended to ``skipped``), its state, its model and the env it runs on (built once the
+    checkpoint's configuration matched ``cfg``: :func:`check_resume_config`)."""
+    env = None
+    try:
+        while True:
+            found = latest_checkpoint(run_dir, skipped)
+            if found is None:
+                why = ("every checkpoint is damaged: " + "; ".join(
+                    f"{s.path.name}: {s.reason}" for s in skipped)) if skipped else \
+                    "the run stopped before its first one"
+                raise ValueError(f"--resume {str(run_dir)!r}: no complete checkpoint to "
+                                 f"resume from ({why}): start it again")
+            ckpt, state = found
+            if state["timesteps"] >= cfg.total_steps:
+                raise ValueError(f"--resume {str(run_dir)!r}: the run is complete "
+                                 f"({state['timesteps']:,} of {cfg.total_steps:,} steps); "
+                                 "pass a larger --steps to go on")
+            check_resume_config(cfg, state, ckpt, run_dir)  # before anything is built
+            if env is None:
+                _set_threads(cfg)
+                env = make_env(cfg)
+            try:
+                return ckpt, state, restore(ckpt, _sac_class(cfg), env), env
+            except DamagedCheckpoint as exc:
+                if "files" in state:  # its files verified: no damage but a real failure
+                    raise exc.__cause__ from None
+                skipped.append(Skipped(ckpt, step_of(ckpt), f"{exc.path.name} {exc.reason}"))
+    except BaseException:
+        if env is not None:
+            env.close()
+        raise
+
+
+def _record_resume(run_dir: Path, record: dict[str, Any]) -> None:
+    """Append ``record`` to run.json's ``resumes``."""
+    path = run_dir / "run.json"
+    try:
+        run = json.loads(path.read_text())
+    except (OSError, ValueError):
+        run = {}
+    if not isinstance(run, dict):
+        run = {}
+    run.setdefault("resumes", []).append(record)
+    atomic_write_text(path, json.dumps(run, indent=2))
+
+
+def _set_aside(skipped: list[Skipped], resumed_at: int) -> None:
+    """Rename the damaged checkpoints of steps after ``resumed_at`` (steps the resumed run
+    flies again) to ``damaged-step-<T>``: kept for inspection, never resumed from, never
+    counted among the checkpoints kept."""
+    for s in skipped:
+        if (s.timesteps or 0) > resumed_at and s.path.is_dir():
+            aside = s.path.with_name(f"damaged-{s.path.name}")
+            shutil.rmtree(aside, ignore_errors=True)
+            os.replace(s.path, aside)
+
+
+#: Settings a resume may find changed in ``config.toml``: the total (``--steps``) and the
+#: schedule of evaluations, checkpoints, logs and stops, and the torch threads; none of them
+#: changes the networks, the envs or what SAC learns from. Any other change is refused.
+RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "checkpoint_every", "log_every",
+                     "stop_tracking", "max_wall_s", "torch_threads")
+
+
+def check_resume_config(cfg: TrainConfig, state: dict[str, Any], ckpt: Path,
+                        run_dir: Path) -> None:
+    """A one-line ``ValueError`` naming the settings in which the run's ``config.toml``
+    differs from the configuration its checkpoint was trained with (``state['config']``;
+    for a checkpoint of an older version, without it, those its ``model.zip`` records:
+    ``n_envs``, ``net_arch``, ``activation`` and the SAC numbers it holds)."""
+    stored = state.get("config")
+    now = cfg.to_dict()
+    if isinstance(stored, dict):
+        try:
+            then = config_from(**stored).to_dict()
+        except ValueError:
+            return
+    else:
+        then = _model_settings(ckpt / "model.zip")
+    diff = [f"{k} ({then[k]!r} -> {now[k]!r})".replace("'", "") for k in now
+            if k in then and k not in RESUMABLE_CHANGES and now[k] != then[k]]
+    if diff:
+        raise ValueError(f"--resume {str(run_dir)!r}: config.toml differs from the "
+                         f"configuration checkpoint {ckpt.name} was trained with, in "
+                         f"{', '.join(diff)}: put those settings back to resume, or start "
+                         f"a new run (--config {run_dir / 'config.toml'})")
+
+
+def _model_settings(path: Path) -> dict[str, Any]:
+    """The settings a model zip records (SB3's class parameters), by setting name; {} if
+    it cannot be read (:func:`restore` then reports it)."""
+    from fdm_explorer.learning.finetune import networks
+    from fdm_explorer.policies.agents import read_model_data
+
+    try:
+        data = read_model_data(path)
+    except ValueError:
+        return {}
+    arch, act = networks(data.get("policy_kwargs") or {})
+    out: dict[str, Any] = {"net_arch": list(arch), "activation": act}
+    for k in ("n_envs", "gamma", "tau", "batch_size", "buffer_size", "learning_starts",
+              "gradient_steps"):
+        if isinstance(data.get(k), (int, float)):
+            out[k] = data[k]
+    return out
 
 
 def _torch_default_threads() -> int:
