@@ -577,3 +577,29 @@ def test_side_by_side_flies_what_evaluate_flies():
         assert (s["scenario"], s["level"], s["seed"], s["aircraft"]) == (
             ref["scenario"], ref["level"], 4, ref["aircraft"])
         assert traj.metrics["captured"] in (True, False)
+
+
+SLOW_REFUSALS = {
+    "plot a missing run": ["plot", "{tmp}/nothere"],
+    "evaluate a missing model": ["evaluate", "--model", "{tmp}/missing.zip"],
+    "evaluate a folder as model": ["evaluate", "--model", "{tmp}"],
+    "baselines a missing model": ["baselines", "--model", "{tmp}/missing.zip"],
+    "demo a missing model": ["demo", "--model", "{tmp}/missing.zip"],
+    "demo a missing signing key": ["demo", "--mavlink", "udpout:127.0.0.1:9", "--signing-key",
+                                   "{tmp}/no.key"],
+}
+
+
+@pytest.mark.parametrize("case", SLOW_REFUSALS)
+def test_bad_input_that_needs_no_model_is_refused_before_torch(case, tmp_path):
+    """A wrong path is refused (exit 2, one line) before torch or matplotlib is imported:
+    at once, not after seconds of imports (issue 17, item 11)."""
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in SLOW_REFUSALS[case]]
+    code = ("import sys, json; from fdm_explorer.cli import main; rc = main(sys.argv[1:]); "
+            "print(json.dumps([rc, 'torch' in sys.modules, 'matplotlib.pyplot' in "
+            "sys.modules]))")
+    done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True,
+                          timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    rc, torch_loaded, mpl_loaded = json.loads(done.stdout.strip().splitlines()[-1])
+    assert rc == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert not torch_loaded and not mpl_loaded, case

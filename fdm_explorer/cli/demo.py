@@ -62,6 +62,19 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
+def check_light_inputs(args: argparse.Namespace) -> None:
+    """The inputs that need neither torch nor JSBSim to check, checked first so that a bad
+    one is refused at once: the model file's path and the signing key file."""
+    if args.model is not None:
+        from fdm_explorer.policies.model_files import check_model_path
+
+        check_model_path(args.model)
+    if getattr(args, "signing_key", None) is not None:
+        from fdm_explorer.ground.mavlink.signing import load_signing_key
+
+        load_signing_key(args.signing_key)
+
+
 def demo_agent(args: argparse.Namespace, level: int) -> Path | None:
     """The agent ``demo`` flies: ``--model``, else the shipped one of this back end and
     level (None when none ships)."""
@@ -83,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
     sc, prof = resolve_options(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
     figure = check_output(args.figure, "--figure", figure=True)
+    check_light_inputs(args)
     agent_path = None if args.offboard else demo_agent(args, sc.episode.level)
     agent = None
     if agent_path is not None:  # loaded (and checked) before any link opens

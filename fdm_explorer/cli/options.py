@@ -135,15 +135,16 @@ def scenario_options(p: argparse.ArgumentParser, ex: Scenario, *, episodes: int,
 
 def apply_model_task(args: argparse.Namespace) -> None:
     """Fill the scenario options left out from the task ``--model`` was trained on
-    (:func:`~fdm_explorer.policies.agents.trained_task`; a note on stderr says so), else the
+    (:func:`~fdm_explorer.policies.model_files.trained_task`; a note on stderr says so), else the
     shipped scenario. Named options always win; the aircraft is the model's only on the
     back end it was trained on."""
     model = getattr(args, "model", None)
     if args.scenario is not None or model is None:
         args.scenario = args.scenario or "explorer"
         return
-    from fdm_explorer.policies.agents import trained_task
+    from fdm_explorer.policies.model_files import check_model_path, trained_task
 
+    check_model_path(model)  # a wrong path is refused before torch is imported
     found = trained_task(model)
     if found is None:
         args.scenario = "explorer"

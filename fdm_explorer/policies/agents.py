@@ -33,6 +33,11 @@ from stable_baselines3.sac.policies import SACPolicy
 
 import fdm_explorer
 from fdm_explorer.config import DYNAMICS, LEVELS
+from fdm_explorer.policies.model_files import (  # noqa: F401 (trained_task, TASK_KEYS: here too)
+    TASK_KEYS,
+    check_model_path,
+    trained_task,
+)
 from fdm_explorer.sim.task import OBS_SIZES
 
 #: Size of the action (lateral, tangential, normal fractions).
@@ -86,11 +91,7 @@ def read_model_data(path: Path) -> dict[str, Any]:
     ``policy_kwargs``) without building the model: the file checks of :func:`load_agent`,
     each failure a one-line ``ValueError``."""
     name = str(path)
-    if not path.exists():
-        raise ValueError(f"model file {name!r} does not exist")
-    if path.is_dir():
-        raise ValueError(f"model file {name!r} is a directory: give the .zip file "
-                         "(e.g. RUN_DIR/best_model.zip)")
+    check_model_path(path)
     try:
         size = path.stat().st_size
         is_zip = zipfile.is_zipfile(path)
@@ -261,36 +262,6 @@ class AgentPolicy:
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
         """stable-baselines3 signature (always deterministic)."""
         return self.act(obs), None
-
-
-#: The task settings of a training run that say where its agent flies (``TrainConfig``
-#: names; ``cycle_s`` is the CLI's ``--tau``).
-TASK_KEYS = ("dynamics", "scenario", "level", "target", "boundary", "aircraft", "cycle_s")
-
-
-def trained_task(path: str | Path) -> tuple[dict[str, Any], Path] | None:
-    """The task the model file ``path`` was trained on and the file that says so, or None.
-
-    Read from beside the model, without loading it: a shipped agent's report
-    ``<stem>.json`` (its ``config``), else the run directory's ``config.toml`` (the
-    model's folder, or the run of a ``checkpoints/step-<T>/model.zip``). Only the
-    :data:`TASK_KEYS` that are set are returned (a ``None`` target is the scenario's).
-    """
-    import tomllib
-
-    model = Path(path)
-    report = model.with_suffix(".json")
-    candidates: list[tuple[Path, Any]] = [(report, lambda t: json.loads(t).get("config"))]
-    for run in (model.parent, model.parent.parent.parent):
-        candidates.append((run / "config.toml", tomllib.loads))
-    for where, parse in candidates:
-        try:
-            table = parse(where.read_text())
-        except (OSError, ValueError, AttributeError):
-            continue
-        if isinstance(table, dict) and table.get("scenario"):
-            return {k: table[k] for k in TASK_KEYS if table.get(k) is not None}, where
-    return None
 
 
 def shipped_agent_path(dynamics: str = "kinematic", level: int = 3) -> Path:

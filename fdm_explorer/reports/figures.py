@@ -161,7 +161,16 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, episodes: i
     """Write the :data:`FIGURES` of a run into ``out_dir`` (default ``RUN_DIR/figures``)
     and return their paths. ``episodes`` evaluation episodes of ``seed`` are flown for the
     trajectory figures. Everything is checked (one-line ``ValueError``) before anything
-    flies or is written."""
+    flies or is written; the heavy modules (torch, matplotlib) are imported after the
+    run directory's files are checked, so a wrong path is refused at once."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or not (
+            1 <= episodes <= MAX_PLOT_EPISODES):
+        raise ValueError(f"episodes must be an integer in [1, {MAX_PLOT_EPISODES}], got "
+                         f"{episodes!r}")
+    run = _run_dir(run_dir)
+    eps = read_episodes(run)
+    dynamics, sc, prof = run_scenario(run)
+    model_path = run_model_path(run)
     from fdm_explorer.evaluation.runner import run_episodes
     from fdm_explorer.policies.agents import load_policy
     from fdm_explorer.reports.plots import (
@@ -171,14 +180,6 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, episodes: i
         plot_map_view,
     )
 
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or not (
-            1 <= episodes <= MAX_PLOT_EPISODES):
-        raise ValueError(f"episodes must be an integer in [1, {MAX_PLOT_EPISODES}], got "
-                         f"{episodes!r}")
-    run = _run_dir(run_dir)
-    eps = read_episodes(run)
-    dynamics, sc, prof = run_scenario(run)
-    model_path = run_model_path(run)
     policy = load_policy(model_path, name=model_path.stem)
     out = Path(out_dir) if out_dir is not None else run / "figures"
     if out.exists() and not out.is_dir():
