@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from fdm_explorer.cli.options import int_in
+from fdm_explorer.cli.options import int_in, positive_number
 from fdm_explorer.config import OriginConfig
 from fdm_explorer.core.geometry import geodetic_to_map
 from fdm_explorer.ground.mavlink.tlog import tlog_tracks
@@ -178,16 +178,6 @@ def make_figure(tracks: dict[str, Any], title: str, arrow_s: float | None = None
     return fig
 
 
-def _positive_s(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text} s must be a finite number > 0")
-    return value
-
-
 def check_out(out: Path) -> None:
     """One-line ``ValueError`` unless matplotlib can write a figure to ``out``."""
     from matplotlib.figure import Figure
@@ -223,13 +213,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("tlog", type=Path, help="the .tlog file")
     parser.add_argument("--out", type=Path, required=True, help="the figure (.png, .pdf, ...)")
-    parser.add_argument("--arrow-s", type=_positive_s, default=None, metavar="S",
+    parser.add_argument("--arrow-s", type=positive_number("s"), default=None, metavar="S",
                         help="seconds between heading arrows (default: about "
                              f"{AUTO_ARROWS} per track, a round number)")
     parser.add_argument("--system", type=int_in(0, 255), default=1, help="the vehicle's system id")
     parser.add_argument("--component", type=int_in(0, 255), default=1,
                         help="the vehicle's component id")
-    parser.add_argument("--dpi", type=_positive_s, default=120.0, help="figure resolution")
+    parser.add_argument("--dpi", type=positive_number(), default=120.0, help="figure resolution")
     args = parser.parse_args(argv)
     try:
         run(args)

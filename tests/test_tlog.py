@@ -443,3 +443,13 @@ def test_figure_script_bad_option_values(figure_script, log, capsys):
             figure_script.main([str(log[0]), "--out", "x.png", *bad])
         assert exit_.value.code == 2
     assert "must be a finite number > 0" in capsys.readouterr().err
+
+
+def test_figure_script_names_the_unit_of_each_bad_value(figure_script, log, capsys):
+    """The arrow spacing is in seconds, the resolution is not."""
+    for bad, expected in ((["--arrow-s", "nan"], "nan s must be"),
+                          (["--dpi", "-1"], "argument --dpi: -1 must be")):
+        with pytest.raises(SystemExit) as exit_:
+            figure_script.main([str(log[0]), "--out", "x.png", *bad])
+        assert exit_.value.code == 2
+        assert expected in capsys.readouterr().err

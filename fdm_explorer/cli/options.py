@@ -15,7 +15,12 @@ from functools import lru_cache
 from typing import Any
 
 from fdm_explorer.config import BOUNDARY_RULES, DYNAMICS, LEVELS, TARGET_MODELS, Scenario
-from fdm_explorer.config.schema import int_in, int_text, tau_seconds  # noqa: F401 (the CLI's types)
+from fdm_explorer.config.schema import (  # noqa: F401 (the CLI's types)
+    int_in,
+    int_text,
+    positive_number,
+    tau_seconds,
+)
 
 #: Most episodes one command flies per policy and back end.
 MAX_EPISODES = 100_000

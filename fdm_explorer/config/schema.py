@@ -211,13 +211,22 @@ def int_in(lo: int, hi: int) -> Any:
     return parse
 
 
-def tau_seconds(text: str) -> float:
-    """An argparse type: an operating cycle > 0 [s] (the scenario checks the upper limit)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text} s must be a finite number > 0 (leave "
-                                         "--tau out to fly the level's cycle)")
-    return value
+def positive_number(unit: str = "", hint: str = "") -> Any:
+    """An argparse type: a finite number > 0, ``unit`` written after it in the error and
+    ``hint`` (e.g. what leaving the option out does) in brackets."""
+    suffix = f" {unit}" if unit else ""
+    tail = f" ({hint})" if hint else ""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{text}{suffix} must be a finite number > 0{tail}")
+        return value
+    return parse
+
+
+#: An argparse type: an operating cycle > 0 [s] (the scenario checks the upper limit).
+tau_seconds = positive_number("s", "leave --tau out to fly the level's cycle")
