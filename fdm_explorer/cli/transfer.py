@@ -123,8 +123,10 @@ def run(args: argparse.Namespace) -> int:
     out = check_out_dir(args.out_dir) if args.out_dir else tr.default_out_dir()
     check_output(str(out / "report.md"), "--out-dir")
     trained = [a for a in study.arms if a.key not in study.models]
-    say(f"{len(trained)} arm(s) to train ({', '.join(f'{a.key} {a.steps:,}' for a in trained)}"
-         f" env steps), {len(study.arms)} agents x {len(study.backends)} back ends x "
+    to_train = (f"{len(trained)} arm(s) to train ("
+                + ", ".join(f"{a.key} {a.steps:,}" for a in trained) + " env steps)"
+                if trained else "every arm's model given, none to train")
+    say(f"{to_train}, {len(study.arms)} agents x {len(study.backends)} back ends x "
          f"{study.episodes:,} test episodes; writing {out}", prefix="transfer")
     progress = progress_bars(args)
     command = command_line(args)
