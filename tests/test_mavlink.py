@@ -206,7 +206,7 @@ def test_connect_commands_mission_and_unsupported(gcs, vehicle):
     assert acks == [(mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_ACCEPTED),
                     (mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_ACCEPTED),
                     (mod.MAV_CMD_REQUEST_PROTOCOL_VERSION, mod.MAV_RESULT_UNSUPPORTED),
-                    (mod.MAV_CMD_COMPONENT_ARM_DISARM, mod.MAV_RESULT_UNSUPPORTED),
+                    (mod.MAV_CMD_COMPONENT_ARM_DISARM, mod.MAV_RESULT_DENIED),  # in flight
                     (mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_DENIED)]
     assert all((m.target_system, m.target_component) == (255, 190) for m in got
                if m.get_type() == "COMMAND_ACK")
@@ -220,6 +220,55 @@ def test_connect_commands_mission_and_unsupported(gcs, vehicle):
     assert counts == [(0, mod.MAV_MISSION_TYPE_MISSION), (0, mod.MAV_MISSION_TYPE_FENCE)]
     assert [m.type for m in got if m.get_type() == "MISSION_ACK"] == [
         mod.MAV_MISSION_UNSUPPORTED]
+
+
+@pytest.mark.parametrize("offboard", [False, True])
+def test_flight_modes_and_arming(gcs, offboard):
+    """The heartbeat names the mode as PX4 does (MISSION: the policy flies; OFFBOARD with
+    --offboard); DO_SET_MODE to it is accepted, to the other or an unknown mode denied
+    with a STATUSTEXT saying why; arm accepted (armed already), disarm denied."""
+    mod = gcs.mod
+    sc, prof = short()
+    v = Vehicle(gcs.url, sc, prof, "kinematic", offboard=offboard, on_log=lambda text: None)
+    try:
+        v.poll()
+        hb = gcs.wait_for("HEARTBEAT", 2.0)
+        assert hb is not None and hb.autopilot == mod.MAV_AUTOPILOT_PX4
+        assert mavutil().mode_string_v10(hb) == ("OFFBOARD" if offboard else "MISSION")
+        custom = mod.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mod.MAV_MODE_FLAG_SAFETY_ARMED
+
+        def cmd(command, *p):
+            p = list(p) + [0.0] * (7 - len(p))
+            return mod.MAVLink_command_long_message(1, 1, command, 0, *p)
+
+        def answer(*p):  # (MAVSDK's offboard.start(): main mode 6; MISSION: 4 / 4)
+            got = ask(gcs, v, cmd(mod.MAV_CMD_DO_SET_MODE, *p))
+            acks = [m.result for m in got if m.get_type() == "COMMAND_ACK"
+                    and m.command == mod.MAV_CMD_DO_SET_MODE]
+            assert len(acks) == 1, got
+            return acks[0], "".join(m.text for m in got if m.get_type() == "STATUSTEXT")
+
+        own, other = ((custom, 6, 0), (custom, 4, 4)) if offboard else ((custom, 4, 4),
+                                                                        (custom, 6, 0))
+        assert answer(*own) == (mod.MAV_RESULT_ACCEPTED, "")
+        result, text = answer(*other)
+        assert result == mod.MAV_RESULT_DENIED
+        assert ("MISSION refused: an external peer flies" if offboard
+                else "OFFBOARD refused: offboard control is off (run with --offboard)") in text
+        time.sleep(1.05)  # (one STATUSTEXT per reason per second)
+        result, text = answer(custom, 2, 0)
+        assert result == mod.MAV_RESULT_DENIED and "mode ALTCTL refused" in text
+        time.sleep(1.05)
+        result, text = answer(0, 6, 0)
+        assert result == mod.MAV_RESULT_DENIED and "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED" in text
+        got = ask(gcs, v, cmd(mod.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+                  cmd(mod.MAV_CMD_COMPONENT_ARM_DISARM, 0))
+        acks = [m.result for m in got if m.get_type() == "COMMAND_ACK"]
+        assert acks == [mod.MAV_RESULT_ACCEPTED, mod.MAV_RESULT_DENIED]
+        assert "disarm refused: the aircraft is in flight" in "".join(
+            m.text for m in got if m.get_type() == "STATUSTEXT")
+    finally:
+        v.close()
 
 
 def test_timesync_request_is_answered(gcs, vehicle):
@@ -599,4 +648,4 @@ def test_each_protocol_module_registers_its_messages(vehicle):
         "HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET",
         "MISSION_REQUEST_LIST", "MISSION_COUNT", "MISSION_CLEAR_ALL", "MISSION_REQUEST_INT",
         "MISSION_REQUEST", "TIMESYNC", "COMMAND_LONG", "COMMAND_INT",
-        "SET_POSITION_TARGET_LOCAL_NED", "FILE_TRANSFER_PROTOCOL"}
+        "SET_POSITION_TARGET_LOCAL_NED", "FILE_TRANSFER_PROTOCOL", "SET_MODE"}

@@ -6,13 +6,22 @@ from __future__ import annotations
 import math
 import struct
 
+import numpy as np
 import pytest
 
 pytest.importorskip("pymavlink")
 
 from fdm_explorer.config import OriginConfig  # noqa: E402
-from fdm_explorer.ground.mavlink import dialect, messages  # noqa: E402
-from fdm_explorer.ground.mavlink.offboard import asks_for_more, setpoint_rejection  # noqa: E402
+from fdm_explorer.ground.mavlink import dialect, mavutil, messages  # noqa: E402
+from fdm_explorer.ground.mavlink.offboard import (  # noqa: E402
+    POSITION_GAIN_PER_S,
+    VELOCITY_GAIN_PER_S,
+    Setpoint,
+    asks_for_yaw,
+    outer_loop,
+    setpoint_of,
+    setpoint_rejection,
+)
 from fdm_explorer.ground.mavlink.params import Param, param_value, refusal  # noqa: E402
 from fdm_explorer.ground.telemetry import Sample  # noqa: E402
 
@@ -102,10 +111,14 @@ def test_adsb_vehicle_of_the_target():
 def test_vehicle_messages():
     hb = wire(messages.heartbeat(in_episode=True, offboard=False))
     assert hb.type == MOD.MAV_TYPE_FIXED_WING and hb.system_status == MOD.MAV_STATE_ACTIVE
-    assert hb.base_mode & MOD.MAV_MODE_FLAG_AUTO_ENABLED
+    assert hb.autopilot == MOD.MAV_AUTOPILOT_PX4  # custom modes named as PX4's
+    assert hb.base_mode & MOD.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert hb.base_mode & MOD.MAV_MODE_FLAG_SAFETY_ARMED
+    assert mavutil().mode_string_v10(hb) == "MISSION"  # MAVProxy's name: the policy flies
     hb = wire(messages.heartbeat(in_episode=False, offboard=True))
     assert hb.system_status == MOD.MAV_STATE_STANDBY
-    assert hb.base_mode & MOD.MAV_MODE_FLAG_GUIDED_ENABLED
+    assert mavutil().mode_string_v10(hb) == "OFFBOARD"  # a peer flies
+    assert (hb.custom_mode >> 16) & 0xFF == 6  # PX4's main mode OFFBOARD (MAVSDK's)
     st = wire(messages.sys_status(received=75, bad_frames=25))
     assert st.drop_rate_comm == 2500 and st.errors_comm == 25
     assert wire(messages.sys_status(0, 0)).drop_rate_comm == 0
@@ -118,6 +131,7 @@ def test_vehicle_messages():
     assert av.capabilities & MOD.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     for field in ("present", "enabled", "health"):  # the map is the fence: no breach
         assert getattr(st, f"onboard_control_sensors_{field}") & MOD.MAV_SYS_STATUS_GEOFENCE
+    assert st.onboard_control_sensors_health & MOD.MAV_SYS_STATUS_PREARM_CHECK  # is_armable
     assert (st.voltage_battery, st.current_battery, st.battery_remaining) == (
         65535, -1, -1)  # not sent, as MAVLink marks it
     ess = wire(messages.extended_sys_state())
@@ -213,18 +227,55 @@ def test_param_checks():
 
 
 def test_setpoint_checks():
-    def sp(mask, frame=MOD.MAV_FRAME_LOCAL_NED, acc=(1.0, 2.0, 3.0)):
+    """Position, velocity and acceleration groups, each all three fields or none, in
+    MAV_FRAME_LOCAL_NED: accepted; anything else rejected naming the field or frame."""
+    def sp(mask, frame=MOD.MAV_FRAME_LOCAL_NED, acc=(1.0, 2.0, 3.0), vel=(0.0, 0.0, 0.0)):
         return MOD.MAVLink_set_position_target_local_ned_message(
-            0, 1, 1, frame, mask, 0, 0, 0, 0, 0, 0, *acc, 0, 0)
+            0, 1, 1, frame, mask, 0, 0, 0, *vel, *acc, 0, 0)
 
     accel_only = 0x0C3F  # positions, velocities, yaw and yaw rate ignored
-    assert setpoint_rejection(sp(accel_only)) is None and not asks_for_more(sp(accel_only))
-    assert asks_for_more(sp(accel_only & ~0x0007))  # position fields asked for
-    assert "frame 8" in setpoint_rejection(sp(accel_only, frame=MOD.MAV_FRAME_BODY_NED))
-    assert "ignores acceleration" in setpoint_rejection(sp(accel_only | 0x0040))
+    velocity = 0x09C7  # MAVSDK's set_velocity_ned: yaw used
+    position = 0x09F8  # MAVSDK's set_position_ned
+    for mask in (accel_only, velocity, position, 0x0000, 0x0C00):
+        assert setpoint_rejection(sp(mask)) is None, hex(mask)
+    assert not asks_for_yaw(sp(accel_only)) and asks_for_yaw(sp(velocity))
+    got = setpoint_of(sp(velocity, vel=(4.0, 5.0, 6.0)))
+    assert got.pos is None and got.acc is None and list(got.vel) == [4.0, 5.0, 6.0]
+    assert list(setpoint_of(sp(accel_only)).acc) == [1.0, 2.0, 3.0]
+    assert "frame 8 (MAV_FRAME_BODY_NED)" in setpoint_rejection(
+        sp(accel_only, frame=MOD.MAV_FRAME_BODY_NED))
+    why = setpoint_rejection(sp(accel_only | 0x0040))  # afx ignored, afy and afz used
+    assert "uses afy, afz but ignores afx" in why and "acceleration" in why
+    assert "uses vx but ignores vy, vz" in setpoint_rejection(sp(0x0C37 | 0x01C0))
     assert "asks for a force" in setpoint_rejection(sp(accel_only | 0x0200))
-    assert setpoint_rejection(sp(accel_only, acc=(math.inf, 0, 0))) == (
-        "acceleration is not finite")
+    assert "ignores every position" in setpoint_rejection(sp(0x0FFF & ~0x0200))
+    assert setpoint_rejection(sp(accel_only, acc=(math.inf, 0, 0))) == "afx = inf is not finite"
+    assert setpoint_rejection(sp(velocity, vel=(0, math.nan, 0))) == "vy = nan is not finite"
+    assert setpoint_rejection(sp(velocity, acc=(math.nan, 0, 0))) is None  # (ignored field)
+
+
+def test_outer_loop():
+    """Acceleration alone as sent; velocity: K_v times the error plus the feed-forward;
+    position: a velocity toward the point at K_p times the distance, its speed within
+    [v_min, v_max]."""
+    vel = np.array([200.0, 0.0, 0.0])
+    pos = np.array([100.0, 50.0, -3000.0])
+    a = np.array([1.0, -2.0, 0.5])
+    np.testing.assert_array_equal(outer_loop(Setpoint(acc=a), pos, vel, 100.0, 300.0), a)
+    v_sp = np.array([0.0, 200.0, 0.0])
+    np.testing.assert_allclose(outer_loop(Setpoint(vel=v_sp, acc=a), pos, vel, 100.0, 300.0),
+                               a + VELOCITY_GAIN_PER_S * (v_sp - vel))
+    far = pos + [0.0, 1e5, 0.0]  # full speed toward it
+    np.testing.assert_allclose(outer_loop(Setpoint(pos=far), pos, vel, 100.0, 300.0),
+                               VELOCITY_GAIN_PER_S * (np.array([0.0, 300.0, 0.0]) - vel))
+    mid = pos + [0.0, 0.0, -1000.0]  # K_p * 1000 m = 200 m/s up, inside the envelope
+    np.testing.assert_allclose(
+        outer_loop(Setpoint(pos=mid), pos, vel, 100.0, 300.0),
+        VELOCITY_GAIN_PER_S * (np.array([0.0, 0.0, -POSITION_GAIN_PER_S * 1000.0]) - vel))
+    near = pos + [10.0, 0.0, 0.0]  # below v_min: v_min toward it
+    np.testing.assert_allclose(outer_loop(Setpoint(pos=near), pos, vel, 100.0, 300.0),
+                               VELOCITY_GAIN_PER_S * (np.array([100.0, 0.0, 0.0]) - vel))
+    np.testing.assert_allclose(outer_loop(Setpoint(pos=pos), pos, vel, 100.0, 300.0), 0.0)
 
 
 def test_wall_clock_limit():

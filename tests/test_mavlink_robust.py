@@ -364,21 +364,26 @@ def fuzzed(rng: random.Random, msgtype) -> bytes:
 
 def test_fuzzed_values_never_raise(link):
     """Valid frames of every message the vehicle handles, with random values (and the
-    known troublemakers: NaN and inf as a message id)."""
+    known troublemakers: NaN and inf as a message id), handed to the vehicle's link as
+    datagrams read (:meth:`~fdm_explorer.ground.mavlink.link.Link.feed`): every one is
+    handled, whatever a loopback socket's buffer would have dropped."""
     gcs, v = link
     rng = random.Random(4)
     handled = [MOD.mavlink_map[i] for i in MOD.mavlink_map
                if MOD.mavlink_map[i].msgname in v.handled_messages]
     assert len(handled) >= 8
+    got = sum(v.received.values())
     for k in range(600):
-        gcs.send_raw(fuzzed(rng, handled[k % len(handled)]))
+        v.link.feed(fuzzed(rng, handled[k % len(handled)]))
         if k % 20 == 0:
-            v.poll()
+            gcs.pump(0.0)  # (its answers: the ground station's buffer drained)
     for p1 in (math.nan, math.inf, -math.inf, 1e30):
-        gcs.send_raw(frame(MOD.MAVLink_command_long_message(
+        v.link.feed(frame(MOD.MAVLink_command_long_message(
             1, 1, MOD.MAV_CMD_REQUEST_MESSAGE, 0, p1, 0, 0, 0, 0, 0, 0)))
-    drain(gcs, v)
+    repeated = v.bad_reasons["PARAM_REQUEST_LIST repeated"]  # (no amplification)
+    assert sum(v.received.values()) - got + repeated == 604  # each one read
     assert v.bad_reasons["unhandled COMMAND_LONG"] >= 2  # NaN and inf: counted, not raised
+    drain(gcs, v)
     gcs.send_raw(read_req(3))
     drain(gcs, v)
     assert gcs.of("PARAM_VALUE")[-1].param_index == 3

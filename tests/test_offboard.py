@@ -29,6 +29,7 @@ from fdm_explorer.config import load_scenario
 from fdm_explorer.core.command import AccelerationCommand
 from fdm_explorer.core.geometry import map_to_geodetic
 from fdm_explorer.evaluation.runner import initial_states, resolve, run_episodes
+from fdm_explorer.ground.mavlink.offboard import Setpoint, outer_loop
 from fdm_explorer.ground.tools import GroundTools
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -40,6 +41,11 @@ SEED = 3
 TAU_S = 0.4  # level 3
 #: type_mask ignoring position, velocity, yaw and yaw rate: acceleration used.
 ACCEL_ONLY = 0b110000111111
+#: The acceleration fields' ignore bits; MAVSDK's set_velocity_ned and set_position_ned
+#: masks (yaw used, yaw rate ignored).
+ACCEL_BITS = 0b000111000000
+VELOCITY_ONLY = 0b100111000111
+POSITION_ONLY = 0b100111111000
 
 
 def _script() -> Any:
@@ -88,13 +94,19 @@ def setpoint(gcs: Gcs, accel_ned: tuple[float, float, float], mask: int = ACCEL_
 def fly(plan: Plan, *, duration_s: float = 8.0,
         timeout_s: float | None = None) -> tuple[Any, Gcs]:
     """One offboard episode at speed max, the ground station sending ``plan``. The
-    recorded trajectory and the ground station (every message it received)."""
+    recorded trajectory and the ground station (every message it received).
+
+    OFFB_TIMEOUT is wall-clock time; at speed max an episode lasts milliseconds, so the
+    timeout's clock is set to the simulated time here (steps, not scheduling, decide;
+    :func:`test_offboard_timeout_is_wall_clock_time` tests the wall clock)."""
     sc, prof = short(duration_s)
     gcs = Gcs()
     try:
         with GroundTools(sc, prof, "kinematic", mavlink=gcs.url, offboard=True, speed="max",
                          offboard_timeout_s=timeout_s, on_log=lambda text: None) as ground:
-            ground.vehicle.poll()  # its heartbeat: the ground station learns its address
+            vehicle = ground.vehicle
+            vehicle.offboard_control.clock = lambda: vehicle.boot_s  # (see above)
+            vehicle.poll()  # its heartbeat: the ground station learns its address
             assert gcs.wait_for("HEARTBEAT", 2.0) is not None
             for msg in plan(-1, gcs):
                 gcs.send(msg)
@@ -156,7 +168,7 @@ def test_setpoint_within_limits_is_flown_as_sent():
     np.testing.assert_allclose(acc[2:], np.tile(want_enu, (len(acc) - 2, 1)), atol=1e-6)
     np.testing.assert_allclose(np.asarray(tr.accel_cmd_enu)[2:], acc[2:], atol=1e-6)
     assert len(acc) == 20
-    assert any("following acceleration setpoints" in t for t in texts(gcs))
+    assert any("offboard: following setpoints" in t for t in texts(gcs))
 
 
 @pytest.mark.parametrize("want_ned", [(150.0, -200.0, -120.0), (3.4e38, -3.4e38, 3.4e38)],
@@ -191,23 +203,26 @@ def test_setpoint_beyond_limits_is_clipped_by_the_command_layer(want_ned):
         want_ned)
 
 
-@pytest.mark.parametrize("case", ["ignores acceleration", "ignores az", "force",
-                                  "body frame"])
-def test_setpoint_not_an_acceleration_is_rejected(case):
-    """A setpoint that does not set all three accelerations in MAV_FRAME_LOCAL_NED is
-    rejected: a STATUSTEXT says why, and the UCAV flies a zero command."""
+@pytest.mark.parametrize("case", ["ignores afx", "ignores vz", "force", "body frame",
+                                  "not finite"])
+def test_setpoint_that_cannot_be_flown_is_rejected(case):
+    """A setpoint using a group in part, asking for a force, in another frame or not
+    finite is rejected: a STATUSTEXT names the field, and the UCAV flies a zero command."""
     def plan(k: int, g: Gcs) -> list[Any]:
         if k not in (-1, 4):
             return []
         m = g.mod
-        if case == "ignores acceleration":  # a velocity setpoint
-            return [setpoint(g, (5.0, 5.0, 5.0), 0b110111000111)]
-        if case == "ignores az":
+        if case == "ignores afx":
             return [setpoint(g, (5.0, 5.0, 5.0),
-                             ACCEL_ONLY | m.POSITION_TARGET_TYPEMASK_AZ_IGNORE)]
+                             ACCEL_ONLY | m.POSITION_TARGET_TYPEMASK_AX_IGNORE)]
+        if case == "ignores vz":  # a velocity setpoint without its vz
+            return [setpoint(g, (5.0, 5.0, 5.0), VELOCITY_ONLY | ACCEL_BITS
+                             | m.POSITION_TARGET_TYPEMASK_VZ_IGNORE)]
         if case == "force":
             return [setpoint(g, (5.0, 5.0, 5.0),
                              ACCEL_ONLY | m.POSITION_TARGET_TYPEMASK_FORCE_SET)]
+        if case == "not finite":
+            return [setpoint(g, (5.0, math.nan, 5.0))]
         return [setpoint(g, (5.0, 5.0, 5.0), frame=m.MAV_FRAME_BODY_NED)]
 
     tr, gcs = fly(plan)
@@ -215,18 +230,20 @@ def test_setpoint_not_an_acceleration_is_rejected(case):
     np.testing.assert_allclose(np.asarray(tr.accel_enu), 0.0, atol=1e-12)
     said = [t for t in texts(gcs) if t.startswith("setpoint rejected")]
     assert said, texts(gcs)
-    word = {"ignores acceleration": "ignores acceleration", "ignores az":
-            "ignores acceleration", "force": "force", "body frame": "frame"}[case]
+    word = {"ignores afx": "uses afy, afz but ignores afx", "ignores vz":
+            "uses vx, vy but ignores vz", "force": "force", "body frame":
+            "frame 8 (MAV_FRAME_BODY_NED)", "not finite": "afy = nan is not finite"}[case]
     assert word in said[0]
     assert any("no setpoint yet: zero acceleration command" in t for t in texts(gcs))
 
 
-def test_setpoints_stopping_time_out_to_zero_command():
+@pytest.mark.parametrize("timeout", [0.6, 1.7])
+def test_setpoints_stopping_time_out_to_zero_command(timeout):
     """Setpoints sent while steps 2-5 are chosen (the first read after step 2), then
-    none: the command is the setpoint up to OFFB_TIMEOUT seconds of simulated time after
-    the last one arrived and zero after, said in a STATUSTEXT (also after an earlier
-    "no setpoint yet")."""
-    timeout = 1.0
+    none: the command is the setpoint up to OFFB_TIMEOUT seconds after the last one
+    arrived and zero after (the value in force, not the default 1 s), said in a
+    STATUSTEXT (also after an earlier "no setpoint yet"); simulated time as the timeout's
+    clock (see :func:`fly`)."""
     want_ned = (-1.0, 1.5, -0.5)
     tr, gcs = fly(lambda k, g: [setpoint(g, want_ned)] if 2 <= k <= 5 else [],
                   timeout_s=timeout)
@@ -239,10 +256,41 @@ def test_setpoints_stopping_time_out_to_zero_command():
         else:
             np.testing.assert_allclose(a, enu(np.array(want_ned)), atol=1e-6,
                                        err_msg=f"step {k}")
-    assert np.count_nonzero(np.abs(cmd).sum(axis=1)) == 6  # steps 3-8
+    # steps 3 to 5 + 1 + floor(timeout / tau): 0.6 s -> 3-7, 1.7 s -> 3-10
+    assert np.count_nonzero(np.abs(cmd).sum(axis=1)) == 4 + int(timeout / TAU_S)
     said = texts(gcs)
     assert any(f"no setpoint for {timeout:g} s: zero acceleration command" in t
                for t in said), said
+
+
+def test_offboard_timeout_is_wall_clock_time():
+    """OFFB_TIMEOUT counts wall-clock seconds: a vehicle whose simulated time runs far
+    ahead (--speed max) keeps a setpoint a peer sent within the timeout of wall clock,
+    and drops it to zero once that much wall clock passed without one."""
+    sc, prof = short()
+    gcs = Gcs()
+    try:
+        with GroundTools(sc, prof, "kinematic", mavlink=gcs.url, offboard=True, speed="max",
+                         offboard_timeout_s=0.5, on_log=lambda text: None) as ground:
+            v = ground.vehicle
+            assert v.param("OFFB_TIMEOUT") == 0.5
+            v.poll()
+            assert gcs.wait_for("HEARTBEAT", 2.0) is not None
+            v.in_episode = True
+            gcs.send(setpoint(gcs, (0.0, 0.0, -2.0)))
+            deadline = time.monotonic() + 10.0
+            while v.setpoint_ned is None and time.monotonic() < deadline:
+                v.poll(0.05)
+            sent_at = time.monotonic()
+            v.boot_s += 1000.0  # simulated time far beyond the timeout: still in force
+            got = v.offboard_control.current()
+            if time.monotonic() - sent_at < 0.5:  # (a loaded machine may take longer)
+                assert got is not None and list(got.acc) == [0.0, 0.0, -2.0]
+            while time.monotonic() - sent_at <= 0.5:
+                time.sleep(0.05)
+            assert v.offboard_control.current() is None  # 0.5 s of wall clock: zero
+    finally:
+        gcs.close()
 
 
 def test_no_offboard_means_setpoints_are_ignored():
@@ -330,7 +378,12 @@ def test_script_tracks_the_simulated_target_in_process():
 
             _, trajs = run_episodes(Peer(), sc, prof, "kinematic", 1, SEED, record=1,
                                     stream=stream)
-            received = ground.vehicle.received["SET_POSITION_TARGET_LOCAL_NED"]
+            vehicle = ground.vehicle  # a setpoint sent while the last step was chosen is
+            deadline = time.monotonic() + 10.0  # read by no poll of the episode: read on
+            while (vehicle.received["SET_POSITION_TARGET_LOCAL_NED"] < peer.seen.setpoints
+                   and time.monotonic() < deadline):  # (a loaded machine's loopback may
+                vehicle.poll(0.05)  # deliver it after the step's poll too)
+            received = vehicle.received["SET_POSITION_TARGET_LOCAL_NED"]
     finally:
         peer.close()
     assert len(errors) >= 15
@@ -439,12 +492,59 @@ def test_script_flies_a_live_demo_closer_than_doing_nothing(tmp_path):
     assert final_demo < eps[0]["final_distance_m"] - 2000.0, (demo.stdout, demo.stderr, out)
 
 
-def test_a_setpoint_asking_for_position_too_flies_only_its_acceleration():
-    """A type_mask that uses position and velocity as well: accepted, only the
-    acceleration flown, and the vehicle says once that the other fields are not flown."""
-    want_ned = (0.0, 0.0, -3.0)  # climb
-    tr, gcs = fly(lambda k, g: [setpoint(g, want_ned, mask=0)] if k >= 1 else [])
-    acc = np.asarray(tr.accel_enu)
-    np.testing.assert_allclose(acc[2:, 2], 3.0, atol=0.05)  # (v_max trims a speed-up)
-    said = [t for t in texts(gcs) if "position, velocity and yaw fields are not flown" in t]
+def _flown(tr: Any, k: int, sp_ned: dict[str, np.ndarray], prof: Any) -> np.ndarray:
+    """The acceleration command [ENU] the outer loop gives step ``k`` of ``tr`` for the
+    setpoint groups ``sp_ned``, through the shared command layer (k >= 1: the state
+    before the step is the one after step k - 1)."""
+    pos = np.asarray(tr.ucav_pos_m)[k - 1]
+    vel = np.asarray(tr.vel_before_mps)[k]
+    a = outer_loop(Setpoint(**sp_ned), enu(pos), enu(vel), prof.v_min_mps, prof.v_max_mps)
+    cmd = AccelerationCommand(prof.n_f, prof.n_g)
+    return cmd.to_enu(cmd.to_action(enu(a)[None, :], vel[None, :], keep_turn_direction=True),
+                      vel[None, :])[0]
+
+
+@pytest.mark.parametrize("kind", ["velocity", "position", "all"])
+def test_velocity_and_position_setpoints_fly_through_the_outer_loop(kind):
+    """MAVSDK's set_velocity_ned and set_position_ned masks (and every field at once):
+    from the step after the setpoint arrived, the command is the outer loop's acceleration
+    of the UCAV's state, clipped by the shared command layer (saturated where the loop
+    asks for more), and the flight goes where it was asked (the heading turns onto the
+    velocity; the distance to the point falls); the yaw field is said not to be flown."""
+    sc, prof = short()
+    v0 = initial_states(sc, prof, 1, SEED)["ucav_vel"][0]
+    p0 = initial_states(sc, prof, 1, SEED)["ucav_pos"][0]
+    side = np.array([-v0[1], v0[0], 0.0]) / np.linalg.norm(v0[:2])  # left of the start
+    v_sp = enu(250.0 * side)  # NED: a 90-degree turn left, level
+    p_sp = enu(p0 + 6000.0 * side + [0.0, 0.0, 300.0])
+    masks = {"velocity": VELOCITY_ONLY, "position": POSITION_ONLY, "all": 0}
+    groups = {"velocity": {"vel": v_sp}, "position": {"pos": p_sp},
+              "all": {"pos": p_sp, "vel": v_sp, "acc": np.array([0.0, 0.0, -1.0])}}[kind]
+    groups = {g: v.astype(np.float32).astype(float) for g, v in groups.items()}  # (wire)
+
+    def plan(k: int, g: Gcs) -> list[Any]:  # from step 1 on, as MAVSDK repeats it
+        if k < 1:
+            return []
+        m = g.mod
+        x, y, z = groups.get("pos", np.zeros(3))
+        vx, vy, vz = groups.get("vel", np.zeros(3))
+        ax, ay, az = groups.get("acc", np.zeros(3))
+        return [m.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, m.MAV_FRAME_LOCAL_NED, masks[kind], x, y, z, vx, vy, vz, ax, ay, az,
+            0.0, 0.0)]
+
+    tr, gcs = fly(plan, duration_s=16.0)
+    cmd = np.asarray(tr.accel_cmd_enu)
+    np.testing.assert_allclose(cmd[:2], 0.0, atol=1e-12)  # before it came: zero
+    for k in range(2, len(cmd)):
+        np.testing.assert_allclose(cmd[k], _flown(tr, k, groups, prof), atol=1e-6,
+                                   err_msg=f"step {k}")
+    vel = np.asarray(tr.vel_before_mps)
+    if kind == "velocity":  # heading onto the demanded velocity
+        cos = vel @ side / np.linalg.norm(vel, axis=1)
+        assert cos[2] < 0.2 and cos[-1] > 0.99
+    else:
+        dist = np.linalg.norm(np.asarray(tr.ucav_pos_m) - enu(p_sp), axis=1)
+        assert dist[-1] < 0.5 * dist[2]
+    said = [t for t in texts(gcs) if "yaw and yaw rate are not flown" in t]
     assert len(said) == 1

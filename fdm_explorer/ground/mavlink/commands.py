@@ -4,7 +4,8 @@
   ``MAV_CMD_REQUEST_MESSAGE`` (AUTOPILOT_VERSION, HOME_POSITION, SYS_STATUS and the
   streamed messages; denied for others), ``MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES``,
   ``MAV_CMD_GET_HOME_POSITION``, ``MAV_CMD_SET_MESSAGE_INTERVAL`` and
-  ``MAV_CMD_GET_MESSAGE_INTERVAL`` of a streamed message; ``MAV_RESULT_UNSUPPORTED`` for
+  ``MAV_CMD_GET_MESSAGE_INTERVAL`` of a streamed message, the mode and arming commands
+  (:mod:`~fdm_explorer.ground.mavlink.modes`); ``MAV_RESULT_UNSUPPORTED`` for
   any other command (``PROTOCOL_VERSION`` is not in the common dialect of pymavlink, so
   its request is unsupported, as on ArduPilot). The reply follows its ACK.
 - **mission**: an empty list of every mission type; uploads refused
@@ -35,11 +36,15 @@ class CommandProtocol:
         requested: the message of a ``MAV_CMD_REQUEST_MESSAGE`` by id, None if there is
             none to give.
         clock: the vehicle's simulated time [s] (a new interval is due from it).
+        more: other commands answered, by ``MAV_CMD``: ``handler(params) -> MAV_RESULT``
+            (:class:`~fdm_explorer.ground.mavlink.modes.Modes`: mode and arming).
     """
 
     def __init__(self, send: Callable[[Any], None], schedule: StreamSchedule,
-                 requested: Callable[[int], Any], clock: Callable[[], float]) -> None:
+                 requested: Callable[[int], Any], clock: Callable[[], float],
+                 more: dict[int, Callable[[list[float]], int]] | None = None) -> None:
         self._send = send
+        self.more = dict(more or {})
         self.schedule = schedule
         self._requested = requested
         self._clock = clock
@@ -77,6 +82,8 @@ class CommandProtocol:
         elif cmd == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
             reply = self.interval(int(p[0]))
             result = mav.MAV_RESULT_ACCEPTED if reply is not None else mav.MAV_RESULT_DENIED
+        elif cmd in self.more:
+            result = self.more[cmd](p)
         self._send(mav.MAVLink_command_ack_message(cmd, result, 0, 0, msg.get_srcSystem(),
                                                    msg.get_srcComponent()))
         if reply is not None:

@@ -237,6 +237,29 @@ class Link:
             got += len(data)
             self.max_poll_bytes = max(self.max_poll_bytes, got)
 
+    def feed(self, data: bytes) -> None:
+        """Handle ``data`` as one datagram read from the connection, all of it, with no
+        budget (a test's input that must not depend on a socket's delivery; a replay's):
+        garbage, a truncated tail and handlers that raise are counted as :meth:`read`
+        counts them."""
+        with self.lock:
+            while True:
+                try:
+                    msg = self.mav.parse_char(data)
+                except Exception:  # noqa: BLE001 (whatever pymavlink raises on garbage)
+                    self.bad_frames += 1
+                    self.bad_reasons["unparsable"] += 1
+                    reset_parser(self.mav)
+                    msg = None
+                data = b""
+                if msg is None:
+                    break
+                self._admit(msg)
+            if self.mav.buf_len() > 0:
+                self.bad_frames += 1
+                self.bad_reasons["truncated frame"] += 1
+            reset_parser(self.mav)
+
     def _admit(self, msg: Any) -> None:
         """One parsed message: dropped (unknown id, a limited type repeated) or handled."""
         kind, now = msg.get_type(), time.monotonic()
@@ -299,3 +322,65 @@ class Link:
                 self.conn.close()
             except OSError:
                 pass
+
+
+class LinkState:
+    """The counters and objects of a :class:`Link` as attributes of the object that holds
+    it as ``self.link`` (the vehicle's read-only view of its link)."""
+
+    link: Link
+
+    @property
+    def conn(self) -> Any:
+        """pymavlink's connection."""
+        return self.link.conn
+
+    @property
+    def mav(self) -> Any:
+        """pymavlink's ``MAVLink`` object of the connection."""
+        return self.link.mav
+
+    @property
+    def signing(self) -> Any:
+        """The signing counters (:class:`~fdm_explorer.ground.mavlink.signing.SigningStats`),
+        None without signing."""
+        return self.link.signing
+
+    @property
+    def tlog(self) -> Any:
+        """The :class:`~fdm_explorer.ground.mavlink.tlog.TlogWriter`, None without one."""
+        return self.link.tlog
+
+    @property
+    def sent(self) -> Counter[str]:
+        """Messages sent, by type."""
+        return self.link.sent
+
+    @property
+    def received(self) -> Counter[str]:
+        """Messages received from others, by type."""
+        return self.link.received
+
+    @property
+    def bad_reasons(self) -> Counter[str]:
+        """Input dropped, by reason."""
+        return self.link.bad_reasons
+
+    @property
+    def bad_frames(self) -> int:
+        """Input frames dropped (garbage, bad CRCs, unknown ids, handlers that raised)."""
+        return self.link.bad_frames
+
+    @property
+    def send_errors(self) -> int:
+        """Messages the link refused to send."""
+        return self.link.send_errors
+
+    @property
+    def max_poll_bytes(self) -> int:
+        """The most input bytes one poll read (the flood bound); settable (0 to restart)."""
+        return self.link.max_poll_bytes
+
+    @max_poll_bytes.setter
+    def max_poll_bytes(self, value: int) -> None:
+        self.link.max_poll_bytes = value

@@ -22,7 +22,7 @@ from typing import Any
 from fdm_explorer import __version__
 from fdm_explorer.config import OriginConfig
 from fdm_explorer.core.geometry import enu_to_ned
-from fdm_explorer.ground.mavlink import dialect
+from fdm_explorer.ground.mavlink import dialect, modes
 from fdm_explorer.ground.telemetry import Sample
 
 #: Default period [s, simulated] of each streamed message (HEARTBEAT: wall clock).
@@ -171,20 +171,21 @@ SAMPLE_ENCODERS: dict[str, Callable[[Sample, Sample | None], Any]] = {
 
 
 def heartbeat(*, in_episode: bool, offboard: bool) -> Any:
-    """HEARTBEAT of a fixed wing, armed, active during an episode (standby between).
-    No custom mode: a generic ground station names the mode from the flags
-    (QGroundControl: "Auto" for a policy, "Guided" for offboard setpoints)."""
+    """HEARTBEAT of a fixed wing declared as PX4 (:mod:`~fdm_explorer.ground.mavlink.modes`):
+    armed, in PX4's custom mode AUTO/MISSION while the policy flies or OFFBOARD with
+    ``offboard`` (a peer flies), active during an episode (standby between)."""
     mav = dialect()
-    base = (mav.MAV_MODE_FLAG_SAFETY_ARMED
-            | (mav.MAV_MODE_FLAG_GUIDED_ENABLED if offboard else mav.MAV_MODE_FLAG_AUTO_ENABLED))
     state = mav.MAV_STATE_ACTIVE if in_episode else mav.MAV_STATE_STANDBY
-    return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_FIXED_WING, mav.MAV_AUTOPILOT_GENERIC,
-                                         base, 0, state, 3)
+    return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_FIXED_WING, mav.MAV_AUTOPILOT_PX4,
+                                         modes.base_mode(),
+                                         modes.OFFBOARD if offboard else modes.MISSION,
+                                         state, 3)
 
 
 def sys_status(received: int, bad_frames: int) -> Any:
     """SYS_STATUS: the sensors present, enabled and healthy (the geofence too: the map
-    is the fence, so a ground station reports no breach); battery fields marked not sent
+    is the fence, so a ground station reports no breach; the pre-arm check passed, so
+    MAVSDK's ``health.is_armable`` holds); battery fields marked not sent
     (voltage ``UINT16_MAX``, current and remaining -1); ``drop_rate_comm`` [c%] and
     ``errors_comm`` from the frames received and dropped."""
     mav = dialect()
@@ -195,7 +196,8 @@ def sys_status(received: int, bad_frames: int) -> Any:
                | mav.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
                | mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
                | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mav.MAV_SYS_STATUS_AHRS
-               | mav.MAV_SYS_STATUS_GEOFENCE)  # the map is the fence, never breached
+               | mav.MAV_SYS_STATUS_GEOFENCE  # the map is the fence, never breached
+               | mav.MAV_SYS_STATUS_PREARM_CHECK)  # armable (MAVSDK's health.is_armable)
     # battery not sent (MAVLink's markers): voltage UINT16_MAX, current -1, remaining -1
     got = received + bad_frames
     drop = 0 if got == 0 else min(10_000, int(10_000 * bad_frames / got))

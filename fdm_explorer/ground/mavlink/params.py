@@ -89,7 +89,7 @@ def vehicle_params(scenario: Scenario, profile: AircraftProfile, dynamics: str, 
     params.append(Param("SIM_SPEED", 0.0 if math.isinf(speed) else float(speed), False,
                         0.0, 1e6, doc="times real time, 0 = as fast as it goes"))
     params.append(Param("OFFB_TIMEOUT", float(offboard_timeout_s), False, 0.05, 3600.0,
-                        doc="offboard setpoint timeout [s of simulated time]"))
+                        doc="offboard setpoint timeout [s of wall clock]"))
     return params
 
 

@@ -53,13 +53,12 @@ frames, bad CRCs, unknown message ids and values no handler expects cost that bo
 time and are counted (``SYS_STATUS.errors_comm``), never raised; a parameter list is
 answered at most once per :data:`PARAM_LIST_EVERY_S` per sender (no amplification).
 
-Offboard (``offboard=True``): ``SET_POSITION_TARGET_LOCAL_NED`` in ``MAV_FRAME_LOCAL_NED``
-whose ``type_mask`` uses all three acceleration fields (and not as a force) sets the
-acceleration command [m/s^2, NED]; :meth:`Vehicle.offboard_action` turns it into the
-shared action (:meth:`~fdm_explorer.core.command.AccelerationCommand.to_action`, turn
-direction kept), so the overload limits apply. Other setpoints are rejected with a
-STATUSTEXT; with no accepted setpoint for ``OFFB_TIMEOUT`` seconds of simulated time
-(:data:`OFFBOARD_TIMEOUT_S`) the command is zero acceleration, said in a STATUSTEXT.
+Modes (:mod:`~fdm_explorer.ground.mavlink.modes`): declared as PX4, AUTO/MISSION while
+the policy flies, OFFBOARD with ``offboard=True``; arming accepted, other modes refused.
+Offboard (:mod:`~fdm_explorer.ground.mavlink.offboard`): ``SET_POSITION_TARGET_LOCAL_NED``
+position, velocity and acceleration setpoints in ``MAV_FRAME_LOCAL_NED`` flown through
+the shared action (an outer loop; the overload limits apply), rejections said in a
+STATUSTEXT; with no setpoint for ``OFFB_TIMEOUT`` s of wall clock, zero acceleration.
 
 Signing (``signing_key``): :mod:`fdm_explorer.ground.mavlink.signing`, link id 0; unsigned or
 badly signed input is dropped and counted, telemetry is signed.
@@ -79,7 +78,6 @@ import logging
 import math
 import threading
 import time
-from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -102,6 +100,7 @@ from fdm_explorer.ground.mavlink.link import (
     SYSTEM_ID,
     URL_SCHEMES,
     Link,
+    LinkState,
     check_url,
 )
 from fdm_explorer.ground.mavlink.messages import (
@@ -112,6 +111,7 @@ from fdm_explorer.ground.mavlink.messages import (
     StreamSchedule,
     WallClockLimit,
 )
+from fdm_explorer.ground.mavlink.modes import Modes
 from fdm_explorer.ground.mavlink.offboard import OFFBOARD_TIMEOUT_S, Offboard
 from fdm_explorer.ground.mavlink.params import (
     MIN_SPEED,
@@ -136,7 +136,7 @@ HEARTBEAT_PERIOD_S = 1.0
 STATUSTEXT_EVERY_S = 1.0
 
 
-class Vehicle:
+class Vehicle(LinkState):
     """System 1 component 1 on ``url`` (see the module docstring).
 
     Args:
@@ -147,7 +147,7 @@ class Vehicle:
         tlog: path of a ``.tlog`` recording every frame sent and received, stamped with
             the vehicle's clock (the wall time of the start plus the simulated time).
         signing_key: 32-byte MAVLink 2 secret key (signing on, link id 0).
-        offboard: fly ``SET_POSITION_TARGET_LOCAL_NED`` acceleration setpoints.
+        offboard: fly ``SET_POSITION_TARGET_LOCAL_NED`` setpoints (mode OFFBOARD).
         speed: the run's pace (``SIM_SPEED``); ``on_speed`` is called when a ground
             station sets it.
         on_log: where the vehicle's log lines go (default: the module logger).
@@ -196,15 +196,16 @@ class Vehicle:
                                           else frozenset()) if wall_clock_limit else None)
         self.param_protocol = ParamProtocol(self.params, self.send, self.statustext, self._log,
                                             self._param_set)
-        self.offboard_control = Offboard(offboard, lambda: self.boot_s,
-                                         lambda: self.in_episode,
+        self.offboard_control = Offboard(offboard, lambda: self.in_episode,
                                          lambda: self.param("OFFB_TIMEOUT"), self.statustext)
+        self.modes = Modes(offboard, self.statustext)
         self.stations = GroundStations(self._log, on_new=self._greet)
         for protocol in (self.stations, self.param_protocol, MissionProtocol(self.send),
                          FileTransfer(self.send),
                          TimeSync(self.send, lambda: self.boot_s),
                          CommandProtocol(self.send, self.schedule, self.requested,
-                                         lambda: self.boot_s), self.offboard_control):
+                                         lambda: self.boot_s, self.modes.commands()),
+                         self.modes, self.offboard_control):
             self.link.handle(protocol.handlers())
         self.link.limit("PARAM_REQUEST_LIST", PARAM_LIST_EVERY_S)
         self._stop_beat = threading.Event()  # the heartbeat's own thread: 1 Hz wall clock
@@ -214,63 +215,6 @@ class Vehicle:
         self._log(f"vehicle {SYSTEM_ID}:{COMPONENT_ID} streaming MAVLink 2 to {self.url}"
                   + (" (signed, link id 0)" if self.signing is not None else "")
                   + (f", log {tlog}" if tlog is not None else ""))
-
-    # ------------------------------------------------------------------ the link's state
-
-    @property
-    def conn(self) -> Any:
-        """pymavlink's connection."""
-        return self.link.conn
-
-    @property
-    def mav(self) -> Any:
-        """pymavlink's ``MAVLink`` object of the connection."""
-        return self.link.mav
-
-    @property
-    def signing(self) -> Any:
-        """The signing counters (:class:`~fdm_explorer.ground.mavlink.signing.SigningStats`),
-        None without signing."""
-        return self.link.signing
-
-    @property
-    def tlog(self) -> Any:
-        """The :class:`~fdm_explorer.ground.mavlink.tlog.TlogWriter`, None without one."""
-        return self.link.tlog
-
-    @property
-    def sent(self) -> Counter[str]:
-        """Messages sent, by type."""
-        return self.link.sent
-
-    @property
-    def received(self) -> Counter[str]:
-        """Messages received from others, by type."""
-        return self.link.received
-
-    @property
-    def bad_reasons(self) -> Counter[str]:
-        """Input dropped, by reason."""
-        return self.link.bad_reasons
-
-    @property
-    def bad_frames(self) -> int:
-        """Input frames dropped (garbage, bad CRCs, unknown ids, handlers that raised)."""
-        return self.link.bad_frames
-
-    @property
-    def send_errors(self) -> int:
-        """Messages the link refused to send."""
-        return self.link.send_errors
-
-    @property
-    def max_poll_bytes(self) -> int:
-        """The most input bytes one poll read (the flood bound); settable (0 to restart)."""
-        return self.link.max_poll_bytes
-
-    @max_poll_bytes.setter
-    def max_poll_bytes(self, value: int) -> None:
-        self.link.max_poll_bytes = value
 
     @property
     def periods(self) -> dict[str, float]:
@@ -459,7 +403,7 @@ class Vehicle:
 
     def offboard_action(self, sim: Any) -> np.ndarray:
         """The action ``(1, 3)`` of the latest setpoint for aircraft 0 of ``sim``; zero
-        acceleration once no setpoint came for ``OFFB_TIMEOUT`` s of simulated time."""
+        acceleration once no setpoint came for ``OFFB_TIMEOUT`` s of wall clock."""
         return self.offboard_control.action(sim)
 
     # ------------------------------------------------------------------ end
