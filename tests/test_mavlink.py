@@ -271,6 +271,43 @@ def test_flight_modes_and_arming(gcs, offboard):
         v.close()
 
 
+def test_a_pace_below_the_requested_one_is_reported(gcs):
+    """A run that cannot keep --speed 20 (every sample costs 5 ms: at most 10x): a
+    STATUSTEXT says so, the read-only SIM_PACE holds the measure (PARAM_REQUEST_READ),
+    SIM_SPEED still the request, and the run's summary names the pace flown."""
+    from fdm_explorer.ground.tools import GroundTools
+
+    class Slow:  # a sink that costs wall clock (and reads the ground station's input)
+        def begin_episode(self, *a: object) -> None: ...
+        def end_episode(self, *a: object) -> None: ...
+        def sample(self, s: object) -> None:
+            gcs.pump(0.0)
+            time.sleep(0.005)
+
+    sc, prof = short(40.0)
+    with GroundTools(sc, prof, "kinematic", mavlink=gcs.url, speed=20.0,
+                     on_log=lambda text: None) as ground:
+        v = ground.vehicle
+        v.poll()
+        assert gcs.wait_for("HEARTBEAT", 2.0) is not None
+        gcs.heartbeat()
+        ground.stream.sinks.append(Slow())
+        run_episodes(make_baseline("pursuit", sc, prof, seed=0), sc, prof, "kinematic", 1,
+                     0, stream=ground.stream)
+        pace = v.param("SIM_PACE")
+        assert 0.0 < pace < 18.0 and v.param("SIM_SPEED") == 20.0
+        got = ask(gcs, v, gcs.mod.MAVLink_param_request_read_message(1, 1, b"SIM_PACE", -1),
+                  gcs.mod.MAVLink_param_set_message(1, 1, b"SIM_PACE", 20.0,
+                                                    gcs.mod.MAV_PARAM_TYPE_REAL32))
+        values = [m.param_value for m in got if m.get_type() == "PARAM_VALUE"]
+        assert values == [pytest.approx(pace, rel=1e-6)] * 2  # read; the set refused
+        summary = ground.summary()
+    said = "".join(m.text for m in gcs.of("STATUSTEXT"))
+    assert "below the 20x requested (SIM_SPEED): the machine cannot keep up" in said, said
+    assert "SIM_PACE is read-only" in said
+    assert summary[0].startswith("pace: ") and "below the 20x requested" in summary[0], summary
+
+
 def test_timesync_request_is_answered(gcs, vehicle):
     """A TIMESYNC request (tc1 = 0) gets one TIMESYNC with tc1 the vehicle's clock [ns,
     nonzero] and ts1 echoed; a reply (tc1 != 0) is not answered; nothing is an error."""

@@ -100,3 +100,62 @@ def test_jsbsim_samples_use_the_aircraft_attitude():
     # the body's pitch is not the flight path: JSBSim flies with an angle of attack
     gamma = math.asin(-s.vel_ned_mps[2] / math.hypot(*s.vel_ned_mps))
     assert abs(s.pitch_rad - gamma) > 1e-3
+
+
+# ------------------------------------------------------------------ the pace flown
+
+
+def test_pace_meter_measures_simulated_over_wall_clock_time():
+    """10 s simulated per wall second, then 5: each measure spans PACE_WINDOW_S of wall
+    clock; the slowest window and the whole run's pace are kept, and the summary calls a
+    pace below the requested one by its name."""
+    from fdm_explorer.ground.live import PACE_WINDOW_S, PaceMeter
+
+    now = [100.0]
+    meter = PaceMeter(lambda: now[0])
+    meter.restart(0.0)
+    sim, measures = 0.0, []
+    for rate in [10.0] * 60 + [5.0] * 60:  # 0.05 s of wall clock each
+        now[0] += 0.05
+        sim += rate * 0.05
+        if (m := meter.mark(sim)) is not None:
+            measures.append(m)
+    assert measures[0] == pytest.approx(10.0)  # the first once a window has passed
+    assert len(measures) == pytest.approx(6.0 / 0.5 - PACE_WINDOW_S / 0.5, abs=1.5)
+    assert measures[-1] == pytest.approx(5.0) and meter.slowest == pytest.approx(5.0)
+    assert meter.overall() == pytest.approx(7.5)
+    line = meter.summary(20.0)
+    assert line.startswith("pace: 7.5x real time, below the 20x requested") and "5.0x" in line
+    assert PaceMeter(lambda: now[0]).summary(20.0) is None
+    meter.restart(sim)  # a new pace requested: measured afresh
+    assert meter.pace is None and meter.overall() is None
+
+
+def test_pacer_reports_a_pace_it_cannot_keep():
+    """A run whose every 0.05 s of simulated time costs 5 ms of work cannot fly at 20x:
+    the pacer hands each measure (about 10x) and the requested 20 to ``on_pace``; at 5x it
+    keeps the pace, and the measure says so."""
+    for speed, want in ((20.0, 10.0), (5.0, 5.0)):
+        seen = _paced(speed)
+        assert seen and all(asked == speed for _, asked in seen)
+        assert [p for p, _ in seen] == pytest.approx([want] * len(seen), rel=0.02)
+
+
+def _paced(speed: float) -> list[tuple[float, float]]:
+    """What ``on_pace`` got from a pacer at ``speed`` on a fake wall clock, each 0.05 s
+    of simulated time costing 5 ms of work."""
+    from fdm_explorer.ground.live import Pacer
+
+    now = [0.0]
+
+    def wait(timeout_s: float) -> None:
+        now[0] += timeout_s  # the poller's wait passes the fake wall clock
+
+    pacer = Pacer(speed, wait, clock=lambda: now[0])
+    seen: list[tuple[float, float]] = []
+    pacer.on_pace = lambda pace, asked: seen.append((pace, asked))
+    pacer.restart(0.0)
+    for k in range(1, 2000):
+        now[0] += 0.005  # the work of one sample
+        pacer.wait_until(k * 0.05)
+    return seen

@@ -12,6 +12,11 @@ wall-clock time:
   :data:`EPISODE_GAP_S` between them, so a ground station never sees time go backwards.
 - While it waits for the wall clock the stream polls its ``poller`` (the MAVLink
   vehicle's input); at ``--speed max`` it polls once per agent step without waiting.
+- The pace flown is measured (:class:`PaceMeter`: simulated over wall-clock time, over
+  the last :data:`PACE_WINDOW_S` of wall clock); each new measure goes to ``on_pace``
+  (the vehicle's read-only ``SIM_PACE`` and, when below the requested pace by more than
+  :data:`PACE_TOLERANCE`, its STATUSTEXT), and the run's summary says it
+  (:meth:`PaceMeter.summary`).
 
 The cycle is computed first and then shown: the action of a step is chosen at the
 wall-clock time of the step's start, from what the policy (or an offboard peer) knew
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -35,6 +41,12 @@ TICK_S = 0.05
 EPISODE_GAP_S = 1.0
 #: Longest single wait [s] between two polls of the input while pacing.
 POLL_EVERY_S = 0.02
+#: The pace is measured over this much wall clock [s], a new measure at most every
+#: :data:`PACE_EVERY_S`; a measure below ``PACE_TOLERANCE`` times the requested pace is
+#: "below the requested one" (a machine too slow or too loaded for it).
+PACE_WINDOW_S = 2.0
+PACE_EVERY_S = 0.5
+PACE_TOLERANCE = 0.9
 
 
 def check_speed(text: str | float, flag: str = "--speed") -> float:
@@ -54,8 +66,76 @@ def check_speed(text: str | float, flag: str = "--speed") -> float:
     return value
 
 
+class PaceMeter:
+    """The pace flown [times real time]: simulated time over wall-clock time, over the
+    last :data:`PACE_WINDOW_S` (:attr:`pace`, None before a window has passed), the
+    slowest such window (:attr:`slowest`) and the whole run (:meth:`overall`)."""
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self.clock = clock
+        self._marks: deque[tuple[float, float]] = deque()  # (wall, simulated) [s]
+        self._start: tuple[float, float] | None = None
+        self._last: tuple[float, float] | None = None
+        self.pace: float | None = None
+        self.slowest: float | None = None
+        self._next_s = -math.inf
+
+    def restart(self, sim_s: float) -> None:
+        """Measure afresh from simulated time ``sim_s`` now (a new pace requested)."""
+        now = self.clock()
+        self._marks.clear()
+        self._marks.append((now, sim_s))
+        self._start = self._last = (now, sim_s)
+        self.pace = None
+        self._next_s = now + PACE_EVERY_S
+
+    def mark(self, sim_s: float) -> float | None:
+        """Simulated time ``sim_s`` was shown now: the new measure when one is due
+        (None otherwise)."""
+        now = self.clock()
+        if self._start is None:
+            self.restart(sim_s)
+            return None
+        self._last = (now, sim_s)
+        if now < self._next_s:
+            return None
+        self._next_s = now + PACE_EVERY_S
+        self._marks.append((now, sim_s))
+        while len(self._marks) > 1 and now - self._marks[1][0] >= PACE_WINDOW_S:
+            self._marks.popleft()
+        wall0, sim0 = self._marks[0]
+        if now - wall0 < PACE_WINDOW_S:
+            return None
+        self.pace = (sim_s - sim0) / (now - wall0)
+        self.slowest = self.pace if self.slowest is None else min(self.slowest, self.pace)
+        return self.pace
+
+    def overall(self) -> float | None:
+        """Simulated over wall-clock time since the last :meth:`restart` (None before
+        any wall clock passed)."""
+        if self._start is None or self._last is None or self._last[0] <= self._start[0]:
+            return None
+        return (self._last[1] - self._start[1]) / (self._last[0] - self._start[0])
+
+    def summary(self, speed: float) -> str | None:
+        """One line: the pace flown against ``speed`` requested (None before a measure)."""
+        overall = self.overall()
+        if overall is None:
+            return None
+        if math.isinf(speed):
+            return f"pace: {overall:.1f}x real time (as fast as it goes)"
+        slow = "" if self.slowest is None else (
+            f"; slowest {PACE_WINDOW_S:g} s: {self.slowest:.1f}x")
+        if overall < PACE_TOLERANCE * speed or (
+                self.slowest is not None and self.slowest < PACE_TOLERANCE * speed):
+            return (f"pace: {overall:.1f}x real time, below the {speed:g}x requested (the "
+                    f"machine could not keep up{slow})")
+        return f"pace: {overall:.1f}x real time ({speed:g}x requested{slow})"
+
+
 class Pacer:
-    """Maps the simulated clock onto the wall clock at ``speed`` times real time."""
+    """Maps the simulated clock onto the wall clock at ``speed`` times real time;
+    :attr:`meter` measures the pace flown."""
 
     def __init__(self, speed: float, poller: Callable[[float], None] | None = None,
                  clock: Callable[[], float] = time.monotonic) -> None:
@@ -65,6 +145,9 @@ class Pacer:
         self._anchor_wall = clock()
         self._anchor_sim = 0.0
         self.now_s = 0.0  # the simulated time shown last
+        self.meter = PaceMeter(clock)
+        #: called with each new measure [times real time] and the requested pace
+        self.on_pace: Callable[[float, float], None] | None = None
 
     @property
     def speed(self) -> float:
@@ -76,11 +159,18 @@ class Pacer:
         self._speed = check_speed(value)
         self._anchor_wall = self.clock()
         self._anchor_sim = self.now_s
+        self.meter.restart(self.now_s)
 
     def restart(self, sim_s: float) -> None:
         """Simulated time ``sim_s`` is now (the run starts: set-up time is not made up)."""
         self._anchor_wall = self.clock()
         self._anchor_sim = self.now_s = sim_s
+        self.meter.restart(sim_s)
+
+    def _measure(self) -> None:
+        pace = self.meter.mark(self.now_s)
+        if pace is not None and self.on_pace is not None:
+            self.on_pace(pace, self._speed)
 
     def wall_at(self, sim_s: float) -> float:
         return self._anchor_wall + (sim_s - self._anchor_sim) / self._speed
@@ -90,6 +180,7 @@ class Pacer:
         (at once at ``speed = inf``, after one poll)."""
         if math.isinf(self._speed):
             self.now_s = max(self.now_s, sim_s)
+            self._measure()
             return
         while True:
             left = self.wall_at(sim_s) - self.clock()
@@ -103,6 +194,7 @@ class Pacer:
             if math.isinf(self._speed):  # changed while waiting
                 break
         self.now_s = max(self.now_s, sim_s)
+        self._measure()
 
     def poll(self) -> None:
         if self.poller is not None:

@@ -110,6 +110,7 @@ class GroundTools:
                                  poller=self.vehicle.poll if self.vehicle else None)
         if self.vehicle is not None:
             self.vehicle.on_speed = self._set_speed
+            self.stream.pacer.on_pace = self.vehicle.report_pace
 
     @staticmethod
     def check_flags(mavlink: str | None, tlog: Any = None, signing_key: Any = None,
@@ -137,6 +138,9 @@ class GroundTools:
 
     def summary(self) -> list[str]:
         out = []
+        if self.stream is not None and (pace := self.stream.pacer.meter.summary(
+                self.stream.pacer.speed)) is not None:
+            out.append(pace)  # (the pace flown, against the one requested)
         if self.vehicle is not None:
             out.append(f"mavlink: {self.vehicle.summary()}")
             if self.vehicle.tlog is not None:

@@ -1,7 +1,8 @@
 """The MAVLink parameter protocol of the vehicle: PARAM_REQUEST_LIST, _READ and PARAM_SET.
 
-The parameters (:func:`vehicle_params`) are the scenario's main settings, read-only, and
-the two a ground station may set, ``SIM_SPEED`` and ``OFFB_TIMEOUT``. Every parameter
+The parameters (:func:`vehicle_params`) are the scenario's main settings, read-only, the
+pace measured (``SIM_PACE``, read-only), and the two a ground station may set,
+``SIM_SPEED`` and ``OFFB_TIMEOUT``. Every parameter
 travels as ``MAV_PARAM_TYPE_REAL32`` holding its value (``MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT``
 only): an integer-valued one (``SCN_LEVEL``) is the float32 that holds that integer
 exactly (3 is 3.0), so a bytewise decoder (MAVSDK, QGroundControl on PX4) and a C-cast
@@ -90,7 +91,16 @@ def vehicle_params(scenario: Scenario, profile: AircraftProfile, dynamics: str, 
                         0.0, 1e6, doc="times real time, 0 = as fast as it goes"))
     params.append(Param("OFFB_TIMEOUT", float(offboard_timeout_s), False, 0.05, 3600.0,
                         doc="offboard setpoint timeout [s of wall clock]"))
+    params.append(pace_param())
     return params
+
+
+def pace_param() -> Param:
+    """``SIM_PACE``: the pace flown [times real time], measured over the last seconds of
+    wall clock (:class:`~fdm_explorer.ground.live.PaceMeter`), read-only; 0 until
+    measured."""
+    return Param("SIM_PACE", 0.0, True, doc="pace flown, times real time (measured; 0: not "
+                 "yet)")
 
 
 def param_value(params: list[Param], k: int) -> Any:
@@ -145,6 +155,10 @@ class ParamProtocol:
         """The message types answered, by name, and their handlers."""
         return {"PARAM_REQUEST_LIST": self.on_request_list,
                 "PARAM_REQUEST_READ": self.on_request_read, "PARAM_SET": self.on_set}
+
+    def index(self, name: str) -> int:
+        """The index of parameter ``name`` (``KeyError`` if there is none)."""
+        return self._index[name]
 
     def value(self, name: str) -> float:
         """The value in force of parameter ``name`` (``KeyError`` if there is none)."""

@@ -27,7 +27,7 @@ from fdm_explorer.core.geometry import geodetic_to_map
 from fdm_explorer.ground.live import Pacer
 from fdm_explorer.ground.mavlink.link import COMPONENT_ID, SYSTEM_ID
 from fdm_explorer.ground.mavlink.messages import STREAM_PERIODS_S
-from fdm_explorer.ground.mavlink.params import Param
+from fdm_explorer.ground.mavlink.params import Param, pace_param
 from fdm_explorer.ground.mavlink.tlog import read_tlog
 from fdm_explorer.ground.telemetry import Sample
 
@@ -97,9 +97,10 @@ def load_recording(path: str | Path) -> Recording:
 def replay_params(rec: Recording, speed: float) -> list[Param]:
     """The replaying vehicle's parameters: the log's, read-only, and ``SIM_SPEED``."""
     params = [Param(name, value, True) for name, value in sorted(rec.params.items())
-              if name != "SIM_SPEED"]
+              if name not in ("SIM_SPEED", "SIM_PACE")]
     params.append(Param("SIM_SPEED", 0.0 if math.isinf(speed) else float(speed), False, 0.0,
                         1e6, doc="times real time, 0 = as fast as it goes"))
+    params.append(pace_param())  # (this replay's pace, not the logged run's)
     return params
 
 
@@ -171,6 +172,7 @@ def replay(rec: Recording, *, vehicle: Any = None, acmi: Any = None,
     pacer = Pacer(speed, vehicle.poll if vehicle is not None else None)
     if vehicle is not None:
         vehicle.on_speed = lambda v: setattr(pacer, "speed", v)
+        pacer.on_pace = vehicle.report_pace
     builder = SampleBuilder(rec.origin) if acmi is not None else None
     episodes: set[int] = set()
     open_episode: int | None = None

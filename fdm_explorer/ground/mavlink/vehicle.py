@@ -85,6 +85,7 @@ from typing import Any
 import numpy as np
 
 from fdm_explorer.config import AircraftProfile, OriginConfig, Scenario
+from fdm_explorer.ground.live import PACE_TOLERANCE
 from fdm_explorer.ground.mavlink import dialect, messages
 from fdm_explorer.ground.mavlink.commands import (
     CommandProtocol,
@@ -134,6 +135,8 @@ log = logging.getLogger("fdm_explorer.ground.mavlink")
 HEARTBEAT_PERIOD_S = 1.0
 #: The same STATUSTEXT (by reason) at most once per this many seconds [wall clock].
 STATUSTEXT_EVERY_S = 1.0
+#: A pace below the requested one is said at most once per this many seconds.
+PACE_SAID_EVERY_S = 10.0
 
 
 class Vehicle(LinkState):
@@ -260,13 +263,13 @@ class Vehicle(LinkState):
         """The value in force of parameter ``name``."""
         return self.param_protocol.value(name)
 
-    def statustext(self, text: str, severity: int | None = None, key: str | None = None
-                   ) -> None:
+    def statustext(self, text: str, severity: int | None = None, key: str | None = None,
+                   every_s: float = STATUSTEXT_EVERY_S) -> None:
         """Send ``text`` as STATUSTEXT (chunked beyond 50 characters) and log it; with
-        ``key``, at most once per :data:`STATUSTEXT_EVERY_S` per key."""
+        ``key``, at most once per ``every_s`` [s, wall clock] per key."""
         if key is not None:
             now = time.monotonic()
-            if now - self._said.get(key, -math.inf) < STATUSTEXT_EVERY_S:
+            if now - self._said.get(key, -math.inf) < every_s:
                 return
             self._said[key] = now
         sev = self.mav_mod.MAV_SEVERITY_INFO if severity is None else severity
@@ -274,6 +277,18 @@ class Vehicle(LinkState):
         self._statustext_id = (self._statustext_id % messages.UINT16_MAX) + 1
         for msg in messages.statustext(text, sev, self._statustext_id):
             self.send(msg)
+
+    def report_pace(self, pace: float, speed: float) -> None:
+        """A new measure of the pace flown [times real time] at ``speed`` requested:
+        ``SIM_PACE`` (read-only) holds it; below :data:`~fdm_explorer.ground.live.
+        PACE_TOLERANCE` times ``speed``, a STATUSTEXT says so (once per
+        :data:`PACE_SAID_EVERY_S`)."""
+        self.param_protocol.params[self.param_protocol.index("SIM_PACE")].value = float(
+            np.float32(pace))
+        if math.isfinite(speed) and pace < PACE_TOLERANCE * speed:
+            self.statustext(f"pace {pace:.1f}x real time, below the {speed:g}x requested "
+                            "(SIM_SPEED): the machine cannot keep up",
+                            self.mav_mod.MAV_SEVERITY_WARNING, "pace-slow", PACE_SAID_EVERY_S)
 
     def _unhandled(self, kind: str, exc: Exception) -> None:
         self.statustext(f"{kind} not handled: {type(exc).__name__}: {exc}",
