@@ -421,12 +421,16 @@ def test_no_listener_is_normal(tmp_path):
 # ------------------------------------------------------------------ telemetry and tlog
 
 
-def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path):
+@pytest.mark.parametrize("ground_alt_m", [0.0, 1250.0])
+def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path, ground_alt_m):
     """An episode streamed and logged; the tlog read back with pymavlink: every message
     type at its rate in simulated time, positions equal to the episode's own trajectory
     (GLOBAL_POSITION_INT within its 1e-7 deg / 1 mm quantisation: 2 cm, 1 mm; the
-    target's ADSB_VEHICLE likewise), velocities and the target's flags."""
+    target's ADSB_VEHICLE likewise), velocities and the target's flags; with the ground
+    (home) at 1250 m too: altitudes above sea level (GLOBAL_POSITION_INT.alt, ADS-B),
+    heights above home (relative_alt), home at the ground."""
     sc, prof = short(8.0)
+    sc = sc.replace(origin={"ground_alt_m": ground_alt_m})
     tlog = tmp_path / "run.tlog"
     v = Vehicle(gcs.url, sc, prof, "kinematic", tlog=tlog, on_log=lambda t: None)
     try:
@@ -451,6 +455,9 @@ def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path):
         x, y, h = geodetic_to_map(m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0, o)
         assert np.hypot(x - pos[0], y - pos[1]) < 0.02, t
         assert abs(h - pos[2]) <= 0.001 and abs(m.relative_alt / 1000 - pos[2]) <= 0.001
+        assert abs(m.alt - (pos[2] + ground_alt_m) * 1000) <= 0.5  # above sea level
+    homes = by["HOME_POSITION"]
+    assert homes and all(m.altitude == round(ground_alt_m * 1000) for m in homes)
     # the same positions converted forward, and the target in ADS-B at 2 Hz
     stamps = np.array([m._timestamp for m in mine])
     t0 = stamps[0]
@@ -465,6 +472,7 @@ def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path):
         lat, lon, alt = map_to_geodetic(*tr.target_pos_m[k], o)
         assert abs(m.lat - lat * 1e7) <= 0.5 and abs(m.lon - lon * 1e7) <= 0.5
         assert abs(m.altitude - alt * 1000) <= 0.5
+        assert abs(m.altitude - (tr.target_pos_m[k][2] + ground_alt_m) * 1000) <= 0.5  # AMSL
         mod = gcs.mod
         want = (mod.ADSB_FLAGS_VALID_COORDS | mod.ADSB_FLAGS_VALID_ALTITUDE
                 | mod.ADSB_FLAGS_VALID_HEADING | mod.ADSB_FLAGS_VALID_VELOCITY
@@ -558,6 +566,27 @@ def test_heartbeat_at_1_hz_wall_clock_without_polls(gcs):
         v.close()
     beats = [m for m in got if m.get_type() == "HEARTBEAT"]
     assert 2 <= len(beats) <= 4, len(beats)
+
+
+def test_an_idle_run_answers_its_ground_station(gcs):
+    """Outside an episode, a run that does not poll (loading its model, rendering
+    figures) still answers: the heartbeat's thread reads the input once the run has not
+    polled for IDLE_POLL_AFTER_S, so a parameter list comes within about a second."""
+    from fdm_explorer.ground.mavlink.vehicle import IDLE_POLL_AFTER_S
+
+    sc, prof = short()
+    v = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lambda t: None)
+    try:
+        v.poll()  # the first heartbeat: the GCS learns the address; then no poll
+        assert gcs.wait_for("HEARTBEAT", 2.0) is not None
+        asked = time.monotonic()
+        gcs.send(gcs.mod.MAVLink_param_request_list_message(1, 1))
+        pv = gcs.wait_for("PARAM_VALUE", 10.0)
+        took = time.monotonic() - asked
+    finally:
+        v.close()
+    assert pv is not None and took < IDLE_POLL_AFTER_S + 5.0  # (a loaded machine's slack)
+    assert v.received["PARAM_REQUEST_LIST"] == 1
 
 
 def test_tlog_records_what_was_received_too(gcs, tmp_path):

@@ -202,6 +202,11 @@ def test_param_checks():
     assert refusal(ro, 3.0) == "SCN_LEVEL is read-only during a run"
     assert refusal(speed, 4.0) is None and refusal(speed, 0.0) is None
     assert "refused: allowed 0 or 0.001 to 1e+06" in refusal(speed, 1e-4)
+    assert refusal(speed, 1e6) is None  # the bounds themselves are allowed
+    assert refusal(speed, 1.5e6) == "SIM_SPEED = 1.5e+06 refused: allowed 0 or 0.001 to 1e+06"
+    timeout = Param("OFFB_TIMEOUT", 1.0, False, 0.05, 3600.0)
+    assert refusal(timeout, 3600.5) == "OFFB_TIMEOUT = 3600.5 refused: allowed 0.05 to 3600"
+    assert refusal(timeout, 0.04) == "OFFB_TIMEOUT = 0.04 refused: allowed 0.05 to 3600"
     assert "refused" in refusal(speed, math.nan)
     pv = wire(param_value([ro, speed], 1))
     assert (pv.param_id, pv.param_value, pv.param_count, pv.param_index) == (

@@ -405,6 +405,22 @@ def test_sim_speed_out_of_the_pacers_range_is_refused(link):
     assert any("SIM_SPEED = 0.0001 refused" in m.text for m in gcs.of("STATUSTEXT"))
 
 
+@pytest.mark.parametrize("name, value", [("SIM_SPEED", 2e6), ("OFFB_TIMEOUT", 3601.0),
+                                         ("OFFB_TIMEOUT", 0.01)])
+def test_param_set_outside_its_range_is_refused(link, name, value):
+    """A PARAM_SET beyond a writable parameter's upper or lower bound: refused with a
+    STATUSTEXT naming the range, the value in force echoed and kept."""
+    gcs, v = link
+    before = v.param(name)
+    v.link.feed(frame(MOD.MAVLink_param_set_message(1, 1, name.encode(), value,
+                                                    MOD.MAV_PARAM_TYPE_REAL32)))
+    drain(gcs, v)
+    assert v.param(name) == before
+    echoed = [m for m in gcs.of("PARAM_VALUE") if m.param_id == name]
+    assert echoed and echoed[-1].param_value == pytest.approx(before)
+    assert any(f"{name} = {value:g} refused: allowed" in m.text for m in gcs.of("STATUSTEXT"))
+
+
 def test_bytes_per_poll_bounded(link, monkeypatch):
     """One poll reads at most INPUT_BUDGET_BYTES and one datagram more; the rest waits."""
     gcs, v = link

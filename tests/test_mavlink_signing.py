@@ -200,6 +200,25 @@ def test_replayed_signed_frame_is_dropped(mavlink):
     assert "replayed" in stats.last_drop
 
 
+def test_each_link_id_of_a_system_is_its_own_stream(mavlink):
+    """One ground station on two links (link ids 0 and 1, same system and component),
+    link 1's clock behind link 0's: each link's frames are checked against its own
+    stream's newest timestamp (MAVLink's stream is link id, system, component), so both
+    are accepted in any interleaving, and a replay is caught per link."""
+    vehicle, stats = _vehicle(mavlink)
+    ahead = _gcs(mavlink, timestamp=T0 + 50_000, link_id=0)
+    behind = _gcs(mavlink, timestamp=T0 + 100, link_id=1)
+    a1, b1 = _command(mavlink, ahead), _command(mavlink, behind)
+    assert _accepted(vehicle, a1)
+    assert _accepted(vehicle, b1)  # older than link 0's newest: another stream
+    a2, b2 = _command(mavlink, ahead), _command(mavlink, behind)
+    assert _accepted(vehicle, b2) and _accepted(vehicle, a2)
+    assert not _accepted(vehicle, b1)  # link 1's own replay
+    assert (stats.accepted, stats.dropped_replay) == (4, 1)
+    assert set(vehicle.signing.stream_timestamps) == {(0, GCS_SYSTEM, GCS_COMPONENT),
+                                                      (1, GCS_SYSTEM, GCS_COMPONENT)}
+
+
 def test_new_stream_at_most_a_minute_behind(mavlink):
     vehicle, stats = _vehicle(mavlink)
     stale = _gcs(mavlink, timestamp=T0 - 2 * NEW_STREAM_WINDOW)

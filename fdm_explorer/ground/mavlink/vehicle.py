@@ -135,6 +135,9 @@ log = logging.getLogger("fdm_explorer.ground.mavlink")
 HEARTBEAT_PERIOD_S = 1.0
 #: The same STATUSTEXT (by reason) at most once per this many seconds [wall clock].
 STATUSTEXT_EVERY_S = 1.0
+#: Outside an episode, a run that has not polled its input for this long [s, wall clock]
+#: has it read by the heartbeat's thread.
+IDLE_POLL_AFTER_S = 1.0
 #: A pace below the requested one is said at most once per this many seconds.
 PACE_SAID_EVERY_S = 10.0
 
@@ -211,6 +214,7 @@ class Vehicle(LinkState):
                          self.modes, self.offboard_control):
             self.link.handle(protocol.handlers())
         self.link.limit("PARAM_REQUEST_LIST", PARAM_LIST_EVERY_S)
+        self._last_poll = time.monotonic()
         self._stop_beat = threading.Event()  # the heartbeat's own thread: 1 Hz wall clock
         self._beat = threading.Thread(target=self._beat_loop, name="mavlink-heartbeat",
                                       daemon=True)  # between episodes and until exit too
@@ -308,6 +312,7 @@ class Vehicle(LinkState):
             self.wall_limit.pending.clear()  # (the last episode's)
         self.statustext(f"episode {episode} start: {what}" if what else
                         f"episode {episode} start")
+        self._heartbeat(force=True)  # (the new state at once, as at the episode's end)
 
     def sample(self, s: Sample) -> None:
         """The state at ``s.boot_s``: send what is due."""
@@ -363,11 +368,17 @@ class Vehicle(LinkState):
 
     def _beat_loop(self) -> None:
         """The heartbeat thread: due heartbeats while the run computes, waits between
-        episodes or renders its figures (no poll then), until :meth:`close`."""
+        episodes or renders its figures, until :meth:`close`; outside an episode, the
+        input too once the run has not polled for :data:`IDLE_POLL_AFTER_S` (a ground
+        station's parameter list answered while the run loads its model)."""
         while not self._stop_beat.wait(0.1):
             try:
                 self._heartbeat_if_due()
                 self._send_pending(time.monotonic())
+                if not self.in_episode and (
+                        time.monotonic() - self._last_poll >= IDLE_POLL_AFTER_S):
+                    with self.link.lock:
+                        self.link.read()
             except Exception:  # noqa: BLE001 (a closed link at exit: nothing to beat)
                 return
 
@@ -414,7 +425,10 @@ class Vehicle(LinkState):
         """The heartbeat when due, then the input
         (:meth:`~fdm_explorer.ground.mavlink.link.Link.poll`)."""
         self._heartbeat_if_due()
-        self.link.poll(timeout_s)
+        self._last_poll = time.monotonic()
+        with self.link.lock:  # (the heartbeat's thread reads the input of an idle run)
+            self.link.poll(timeout_s)
+        self._last_poll = time.monotonic()
 
     def offboard_action(self, sim: Any) -> np.ndarray:
         """The action ``(1, 3)`` of the latest setpoint for aircraft 0 of ``sim``; zero
