@@ -14,11 +14,12 @@ heartbeat has its own thread (1 Hz of wall clock, between episodes and until
 ====================  ======  ====================================================
 message               rate    content
 ====================  ======  ====================================================
-HEARTBEAT             1 Hz    fixed wing, armed, active during an episode (standby
-                              between episodes); wall clock, so a ground station at
-                              any ``--speed`` keeps the link
-SYS_STATUS            1 Hz    sensors present and healthy (geofence included);
-                              battery not sent; input frames dropped
+HEARTBEAT             1 Hz    fixed wing, PX4, armed, mode MISSION or OFFBOARD,
+                              active during an episode (standby between episodes);
+                              wall clock, so a ground station at any ``--speed``
+                              keeps the link
+SYS_STATUS            1 Hz    sensors present and healthy (geofence, pre-arm check
+                              included); battery not sent; input frames dropped
 EXTENDED_SYS_STATE    1 Hz    fixed wing, in the air
 SYSTEM_TIME           1 Hz    the vehicle's clock (start wall time + simulated time)
 GPS_GLOBAL_ORIGIN     0.25 Hz the map's origin on the ground (also on request and at
