@@ -27,9 +27,9 @@ guided, stabilized). The mode is fixed for the run by ``--offboard``:
 What declaring PX4 makes clients do was checked against what the vehicle has: MAVSDK asks
 for the PX4 modes above only through ``MAV_CMD_DO_SET_MODE``, sets integer parameters as
 ``INT32`` (every parameter here is read-only or REAL32: refused with a STATUSTEXT, never a
-time-out), switches to HOLD before arming only in MISSION (refused, said; the arm itself
-is accepted); MAVProxy names the modes from PX4's table; both fetch parameters by the
-parameter protocol once FTP is NAKed.
+time-out), asks for HOLD before arming in MISSION (refused, said: its ``action.arm()``
+then reports the denial; in OFFBOARD it arms at once); MAVProxy names the modes from
+PX4's table; both fetch parameters by the parameter protocol once FTP is NAKed.
 """
 
 from __future__ import annotations
