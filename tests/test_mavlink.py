@@ -324,6 +324,17 @@ def test_timesync_request_is_answered(gcs, vehicle):
     assert [(m.tc1, m.ts1) for m in got if m.get_type() == "TIMESYNC"] == [(1, 7)]
 
 
+def test_ping_request_is_answered(gcs, vehicle):
+    """A PING request (targets 0, as MAVSDK sends it) is answered to its sender with its
+    seq and time; a PING reply is not answered."""
+    mod = gcs.mod
+    got = ask(gcs, vehicle, mod.MAVLink_ping_message(123_456, 7, 0, 0),
+              mod.MAVLink_ping_message(999, 8, 1, 1))
+    pings = [m for m in got if m.get_type() == "PING"]
+    assert [(m.time_usec, m.seq, m.target_system, m.target_component) for m in pings] == [
+        (123_456, 7, 255, 190)]
+
+
 def test_vehicle_state_ftp_and_greeting(gcs, vehicle):
     """A ground station's first heartbeat gets home and GPS_GLOBAL_ORIGIN at once; an FTP
     request a NAK; EXTENDED_SYS_STATE and SYSTEM_TIME by request (no sample yet) and by
@@ -714,4 +725,4 @@ def test_each_protocol_module_registers_its_messages(vehicle):
         "HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET",
         "MISSION_REQUEST_LIST", "MISSION_COUNT", "MISSION_CLEAR_ALL", "MISSION_REQUEST_INT",
         "MISSION_REQUEST", "TIMESYNC", "COMMAND_LONG", "COMMAND_INT",
-        "SET_POSITION_TARGET_LOCAL_NED", "FILE_TRANSFER_PROTOCOL", "SET_MODE"}
+        "SET_POSITION_TARGET_LOCAL_NED", "FILE_TRANSFER_PROTOCOL", "SET_MODE", "PING"}

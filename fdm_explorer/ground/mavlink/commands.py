@@ -14,7 +14,8 @@
   (unknown command): no FTP server, so a client (MAVProxy's ftp module, QGroundControl)
   falls back to the parameter protocol at once instead of timing out.
 - **time sync**: a TIMESYNC request (``tc1 == 0``) answered with ``tc1`` the vehicle's
-  clock [ns, simulated time since the start; at least 1] and ``ts1`` the request's.
+  clock [ns, simulated time since the start; at least 1] and ``ts1`` the request's; a
+  PING request answered to its sender.
 """
 
 from __future__ import annotations
@@ -153,7 +154,15 @@ class TimeSync:
 
     def handlers(self) -> dict[str, Callable[[Any], None]]:
         """The message types handled, by name, and their handlers."""
-        return {"TIMESYNC": self.on_timesync}
+        return {"TIMESYNC": self.on_timesync, "PING": self.on_ping}
+
+    def on_ping(self, msg: Any) -> None:
+        """A PING request (target 0/0, MAVSDK's link check): answered to its sender with
+        its ``seq`` and ``time_usec``, as PX4 does; a reply is not answered."""
+        if msg.target_system == 0 and msg.target_component == 0:
+            self._send(dialect().MAVLink_ping_message(msg.time_usec, msg.seq,
+                                                      msg.get_srcSystem(),
+                                                      msg.get_srcComponent()))
 
     def on_timesync(self, msg: Any) -> None:
         if msg.tc1 == 0:  # a request: answer with our clock [ns], its ts1 echoed
