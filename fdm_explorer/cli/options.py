@@ -198,7 +198,7 @@ def ground_options(p: argparse.ArgumentParser, *, replay: bool = False) -> None:
     if not replay:
         g.add_argument("--offboard-timeout", type=float, default=None, metavar="SECONDS",
                        help="with --offboard: zero acceleration command after this long "
-                            "(simulated time) without a setpoint (default: 1)")
+                            "(wall clock) without a setpoint (default: 1)")
     g.add_argument("--acmi", default=None, metavar="PATH",
                    help="write the episodes as a Tacview ACMI 2.2 text recording "
                         "(default: none)")
