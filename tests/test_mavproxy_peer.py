@@ -184,6 +184,7 @@ def test_mavproxy_with_ftp_has_the_parameters_at_once(mavproxy: Path, tmp_path: 
     assert demo.returncode == 0, (out, err)
     assert fetch_s < 3.0, (fetch_s, log)
     assert "fence breach" not in log and "FTP: request timed out" not in log, log
+    assert "Mode MISSION" in log, log  # PX4's custom mode, named (not ArduPlane's table)
     messages = gcs.tlog_messages()
     assert _by_type(messages, "FILE_TRANSFER_PROTOCOL"), "no FTP answer"  # the NAKs
     seqs = [m.get_seq() for m in messages

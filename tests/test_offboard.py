@@ -548,3 +548,24 @@ def test_velocity_and_position_setpoints_fly_through_the_outer_loop(kind):
         assert dist[-1] < 0.5 * dist[2]
     said = [t for t in texts(gcs) if "yaw and yaw rate are not flown" in t]
     assert len(said) == 1
+
+
+def test_mavsdk_script_bad_input_is_one_line(capsys):
+    """scripts/offboard_pursuit_mavsdk.py: a bad count or wait, or no vehicle within
+    --wait, is one line on stderr (exit 2 or 1), no traceback."""
+    pytest.importorskip("mavsdk", reason="MAVSDK cannot be imported here")
+    spec = importlib.util.spec_from_file_location("offboard_pursuit_mavsdk",
+                                                  ROOT / "scripts" / "offboard_pursuit_mavsdk.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    assert mod.main(["--episodes", "0"]) == 2
+    assert mod.main(["--wait", "nan"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["offboard_pursuit_mavsdk: --episodes must be >= 1 and --wait > 0"] * 2
+    port = _free_port()
+    assert mod.main(["--mavlink", f"udpin://127.0.0.1:{port}", "--wait", "0.5"]) == 1
+    err = [line for line in capsys.readouterr().err.splitlines()
+           if line.startswith("offboard_pursuit_mavsdk")]
+    assert err == [f"offboard_pursuit_mavsdk: ValueError: no vehicle on "
+                   f"udpin://127.0.0.1:{port} within 0.5 s"], err
