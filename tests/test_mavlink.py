@@ -598,6 +598,17 @@ def test_an_idle_run_answers_its_ground_station(gcs):
         v.close()
     assert pv is not None and took < IDLE_POLL_AFTER_S + 5.0  # (a loaded machine's slack)
     assert v.received["PARAM_REQUEST_LIST"] == 1
+    quiet = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lambda t: None, idle_input=False)
+    try:  # only its polls read the input: nothing read in 2.5 s without one
+        quiet.poll()
+        gcs.pump(0.5)  # (its frames: the ground station answers to its address now)
+        gcs.send(gcs.mod.MAVLink_param_request_list_message(1, 1))
+        time.sleep(IDLE_POLL_AFTER_S + 1.5)
+        assert quiet.received["PARAM_REQUEST_LIST"] == 0
+        quiet.poll(0.2)
+        assert quiet.received["PARAM_REQUEST_LIST"] == 1
+    finally:
+        quiet.close()
 
 
 def test_tlog_records_what_was_received_too(gcs, tmp_path):

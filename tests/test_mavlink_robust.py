@@ -66,7 +66,8 @@ def link(setup):
     sc, prof = setup
     gcs = Gcs()
     v = Vehicle(gcs.url, sc, prof, "kinematic", speed=math.inf, on_log=lambda _: None,
-                wall_clock_limit=False)  # every sample on the wire: the stream checked
+                wall_clock_limit=False,  # every sample on the wire: the stream checked
+                idle_input=False)  # only the test's polls read: what each one reads counts
     v.poll()  # the first heartbeat: the ground station learns the vehicle's address
     assert gcs.wait_for("HEARTBEAT", 2.0) is not None and gcs.peer is not None
     yield gcs, v

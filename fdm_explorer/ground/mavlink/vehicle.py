@@ -161,6 +161,9 @@ class Vehicle(LinkState):
         wall_clock_limit: hold each stream to its wall-clock ceiling on the wire
             (:class:`~fdm_explorer.ground.mavlink.messages.WallClockLimit`); False sends
             every due message, at any ``--speed`` (a peer that takes any rate: a test's).
+        idle_input: outside an episode, read the input from the heartbeat's thread once
+            the run has not polled for :data:`IDLE_POLL_AFTER_S`; False: only
+            :meth:`poll` reads it (a test that counts what each poll reads).
     """
 
     def __init__(self, url: str, scenario: Scenario | None, profile: AircraftProfile | None,
@@ -170,7 +173,7 @@ class Vehicle(LinkState):
                  speed: float = 1.0, offboard_timeout_s: float = OFFBOARD_TIMEOUT_S,
                  on_speed: Callable[[float], None] | None = None,
                  on_log: Callable[[str], None] | None = None,
-                 wall_clock_limit: bool = True) -> None:
+                 wall_clock_limit: bool = True, idle_input: bool = True) -> None:
         self.url = check_url(url)
         self.mav_mod = dialect()
         self.scenario = scenario
@@ -216,6 +219,7 @@ class Vehicle(LinkState):
             self.link.handle(protocol.handlers())
         self.link.limit("PARAM_REQUEST_LIST", PARAM_LIST_EVERY_S)
         self._last_poll = time.monotonic()
+        self.idle_input = idle_input
         self._stop_beat = threading.Event()  # the heartbeat's own thread: 1 Hz wall clock
         self._beat = threading.Thread(target=self._beat_loop, name="mavlink-heartbeat",
                                       daemon=True)  # between episodes and until exit too
@@ -376,7 +380,7 @@ class Vehicle(LinkState):
             try:
                 self._heartbeat_if_due()
                 self._send_pending(time.monotonic())
-                if not self.in_episode and (
+                if self.idle_input and not self.in_episode and (
                         time.monotonic() - self._last_poll >= IDLE_POLL_AFTER_S):
                     with self.link.lock:
                         self.link.read()
