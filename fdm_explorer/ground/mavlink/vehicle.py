@@ -47,7 +47,8 @@ once), and ``COMMAND_ACK``
 ``MAV_RESULT_UNSUPPORTED`` for any other command. A ground station's heartbeat is noticed
 and logged; no listener at all is normal.
 
-Input is read when the run polls (:meth:`Vehicle.poll`): per poll at most
+Input is read when the run polls (:meth:`Vehicle.poll`; outside an episode also by the
+heartbeat's thread once the run has not polled for :data:`IDLE_POLL_AFTER_S`): per read at most
 :data:`INPUT_BUDGET_S` of work plus the message in hand, and :data:`INPUT_BUDGET_BYTES`
 plus one datagram; what is left waits for the next poll. Garbage, floods, truncated
 frames, bad CRCs, unknown message ids and values no handler expects cost that bounded
