@@ -206,7 +206,7 @@ def test_connect_commands_mission_and_unsupported(gcs, vehicle):
     assert acks == [(mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_ACCEPTED),
                     (mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_ACCEPTED),
                     (mod.MAV_CMD_REQUEST_PROTOCOL_VERSION, mod.MAV_RESULT_UNSUPPORTED),
-                    (mod.MAV_CMD_COMPONENT_ARM_DISARM, mod.MAV_RESULT_UNSUPPORTED),
+                    (mod.MAV_CMD_COMPONENT_ARM_DISARM, mod.MAV_RESULT_DENIED),  # in flight
                     (mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_DENIED)]
     assert all((m.target_system, m.target_component) == (255, 190) for m in got
                if m.get_type() == "COMMAND_ACK")
@@ -220,6 +220,92 @@ def test_connect_commands_mission_and_unsupported(gcs, vehicle):
     assert counts == [(0, mod.MAV_MISSION_TYPE_MISSION), (0, mod.MAV_MISSION_TYPE_FENCE)]
     assert [m.type for m in got if m.get_type() == "MISSION_ACK"] == [
         mod.MAV_MISSION_UNSUPPORTED]
+
+
+@pytest.mark.parametrize("offboard", [False, True])
+def test_flight_modes_and_arming(gcs, offboard):
+    """The heartbeat names the mode as PX4 does (MISSION: the policy flies; OFFBOARD with
+    --offboard); DO_SET_MODE to it is accepted, to the other or an unknown mode denied
+    with a STATUSTEXT saying why; arm accepted (armed already), disarm denied."""
+    mod = gcs.mod
+    sc, prof = short()
+    v = Vehicle(gcs.url, sc, prof, "kinematic", offboard=offboard, on_log=lambda text: None)
+    try:
+        v.poll()
+        hb = gcs.wait_for("HEARTBEAT", 2.0)
+        assert hb is not None and hb.autopilot == mod.MAV_AUTOPILOT_PX4
+        assert mavutil().mode_string_v10(hb) == ("OFFBOARD" if offboard else "MISSION")
+        custom = mod.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mod.MAV_MODE_FLAG_SAFETY_ARMED
+
+        def cmd(command, *p):
+            p = list(p) + [0.0] * (7 - len(p))
+            return mod.MAVLink_command_long_message(1, 1, command, 0, *p)
+
+        def answer(*p):  # (MAVSDK's offboard.start(): main mode 6; MISSION: 4 / 4)
+            got = ask(gcs, v, cmd(mod.MAV_CMD_DO_SET_MODE, *p))
+            acks = [m.result for m in got if m.get_type() == "COMMAND_ACK"
+                    and m.command == mod.MAV_CMD_DO_SET_MODE]
+            assert len(acks) == 1, got
+            return acks[0], "".join(m.text for m in got if m.get_type() == "STATUSTEXT")
+
+        own, other = ((custom, 6, 0), (custom, 4, 4)) if offboard else ((custom, 4, 4),
+                                                                        (custom, 6, 0))
+        assert answer(*own) == (mod.MAV_RESULT_ACCEPTED, "")
+        result, text = answer(*other)
+        assert result == mod.MAV_RESULT_DENIED
+        assert ("MISSION refused: an external peer flies" if offboard
+                else "OFFBOARD refused: offboard control is off (run with --offboard)") in text
+        time.sleep(1.05)  # (one STATUSTEXT per reason per second)
+        result, text = answer(custom, 2, 0)
+        assert result == mod.MAV_RESULT_DENIED and "mode ALTCTL refused" in text
+        time.sleep(1.05)
+        result, text = answer(0, 6, 0)
+        assert result == mod.MAV_RESULT_DENIED and "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED" in text
+        got = ask(gcs, v, cmd(mod.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+                  cmd(mod.MAV_CMD_COMPONENT_ARM_DISARM, 0))
+        acks = [m.result for m in got if m.get_type() == "COMMAND_ACK"]
+        assert acks == [mod.MAV_RESULT_ACCEPTED, mod.MAV_RESULT_DENIED]
+        assert "disarm refused: the aircraft is in flight" in "".join(
+            m.text for m in got if m.get_type() == "STATUSTEXT")
+    finally:
+        v.close()
+
+
+def test_a_pace_below_the_requested_one_is_reported(gcs):
+    """A run that cannot keep --speed 20 (every sample costs 5 ms: at most 10x): a
+    STATUSTEXT says so, the read-only SIM_PACE holds the measure (PARAM_REQUEST_READ),
+    SIM_SPEED still the request, and the run's summary names the pace flown."""
+    from fdm_explorer.ground.tools import GroundTools
+
+    class Slow:  # a sink that costs wall clock (and reads the ground station's input)
+        def begin_episode(self, *a: object) -> None: ...
+        def end_episode(self, *a: object) -> None: ...
+        def sample(self, s: object) -> None:
+            gcs.pump(0.0)
+            time.sleep(0.005)
+
+    sc, prof = short(40.0)
+    with GroundTools(sc, prof, "kinematic", mavlink=gcs.url, speed=20.0,
+                     on_log=lambda text: None) as ground:
+        v = ground.vehicle
+        v.poll()
+        assert gcs.wait_for("HEARTBEAT", 2.0) is not None
+        gcs.heartbeat()
+        ground.stream.sinks.append(Slow())
+        run_episodes(make_baseline("pursuit", sc, prof, seed=0), sc, prof, "kinematic", 1,
+                     0, stream=ground.stream)
+        pace = v.param("SIM_PACE")
+        assert 0.0 < pace < 18.0 and v.param("SIM_SPEED") == 20.0
+        got = ask(gcs, v, gcs.mod.MAVLink_param_request_read_message(1, 1, b"SIM_PACE", -1),
+                  gcs.mod.MAVLink_param_set_message(1, 1, b"SIM_PACE", 20.0,
+                                                    gcs.mod.MAV_PARAM_TYPE_REAL32))
+        values = [m.param_value for m in got if m.get_type() == "PARAM_VALUE"]
+        assert values == [pytest.approx(pace, rel=1e-6)] * 2  # read; the set refused
+        summary = ground.summary()
+    said = "".join(m.text for m in gcs.of("STATUSTEXT"))
+    assert "below the 20x requested (SIM_SPEED): the machine cannot keep up" in said, said
+    assert "SIM_PACE is read-only" in said
+    assert summary[0].startswith("pace: ") and "below the 20x requested" in summary[0], summary
 
 
 def test_timesync_request_is_answered(gcs, vehicle):
@@ -236,6 +322,17 @@ def test_timesync_request_is_answered(gcs, vehicle):
     vehicle.boot_s = 0.0  # before the first sample: tc1 still set
     got = ask(gcs, vehicle, mod.MAVLink_timesync_message(0, 7))
     assert [(m.tc1, m.ts1) for m in got if m.get_type() == "TIMESYNC"] == [(1, 7)]
+
+
+def test_ping_request_is_answered(gcs, vehicle):
+    """A PING request (targets 0, as MAVSDK sends it) is answered to its sender with its
+    seq and time; a PING reply is not answered."""
+    mod = gcs.mod
+    got = ask(gcs, vehicle, mod.MAVLink_ping_message(123_456, 7, 0, 0),
+              mod.MAVLink_ping_message(999, 8, 1, 1))
+    pings = [m for m in got if m.get_type() == "PING"]
+    assert [(m.time_usec, m.seq, m.target_system, m.target_component) for m in pings] == [
+        (123_456, 7, 255, 190)]
 
 
 def test_vehicle_state_ftp_and_greeting(gcs, vehicle):
@@ -335,12 +432,16 @@ def test_no_listener_is_normal(tmp_path):
 # ------------------------------------------------------------------ telemetry and tlog
 
 
-def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path):
+@pytest.mark.parametrize("ground_alt_m", [0.0, 1250.0])
+def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path, ground_alt_m):
     """An episode streamed and logged; the tlog read back with pymavlink: every message
     type at its rate in simulated time, positions equal to the episode's own trajectory
     (GLOBAL_POSITION_INT within its 1e-7 deg / 1 mm quantisation: 2 cm, 1 mm; the
-    target's ADSB_VEHICLE likewise), velocities and the target's flags."""
+    target's ADSB_VEHICLE likewise), velocities and the target's flags; with the ground
+    (home) at 1250 m too: altitudes above sea level (GLOBAL_POSITION_INT.alt, ADS-B),
+    heights above home (relative_alt), home at the ground."""
     sc, prof = short(8.0)
+    sc = sc.replace(origin={"ground_alt_m": ground_alt_m})
     tlog = tmp_path / "run.tlog"
     v = Vehicle(gcs.url, sc, prof, "kinematic", tlog=tlog, on_log=lambda t: None)
     try:
@@ -365,6 +466,9 @@ def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path):
         x, y, h = geodetic_to_map(m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0, o)
         assert np.hypot(x - pos[0], y - pos[1]) < 0.02, t
         assert abs(h - pos[2]) <= 0.001 and abs(m.relative_alt / 1000 - pos[2]) <= 0.001
+        assert abs(m.alt - (pos[2] + ground_alt_m) * 1000) <= 0.5  # above sea level
+    homes = by["HOME_POSITION"]
+    assert homes and all(m.altitude == round(ground_alt_m * 1000) for m in homes)
     # the same positions converted forward, and the target in ADS-B at 2 Hz
     stamps = np.array([m._timestamp for m in mine])
     t0 = stamps[0]
@@ -379,6 +483,7 @@ def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path):
         lat, lon, alt = map_to_geodetic(*tr.target_pos_m[k], o)
         assert abs(m.lat - lat * 1e7) <= 0.5 and abs(m.lon - lon * 1e7) <= 0.5
         assert abs(m.altitude - alt * 1000) <= 0.5
+        assert abs(m.altitude - (tr.target_pos_m[k][2] + ground_alt_m) * 1000) <= 0.5  # AMSL
         mod = gcs.mod
         want = (mod.ADSB_FLAGS_VALID_COORDS | mod.ADSB_FLAGS_VALID_ALTITUDE
                 | mod.ADSB_FLAGS_VALID_HEADING | mod.ADSB_FLAGS_VALID_VELOCITY
@@ -472,6 +577,38 @@ def test_heartbeat_at_1_hz_wall_clock_without_polls(gcs):
         v.close()
     beats = [m for m in got if m.get_type() == "HEARTBEAT"]
     assert 2 <= len(beats) <= 4, len(beats)
+
+
+def test_an_idle_run_answers_its_ground_station(gcs):
+    """Outside an episode, a run that does not poll (loading its model, rendering
+    figures) still answers: the heartbeat's thread reads the input once the run has not
+    polled for IDLE_POLL_AFTER_S, so a parameter list comes within about a second."""
+    from fdm_explorer.ground.mavlink.vehicle import IDLE_POLL_AFTER_S
+
+    sc, prof = short()
+    v = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lambda t: None)
+    try:
+        v.poll()  # the first heartbeat: the GCS learns the address; then no poll
+        assert gcs.wait_for("HEARTBEAT", 2.0) is not None
+        asked = time.monotonic()
+        gcs.send(gcs.mod.MAVLink_param_request_list_message(1, 1))
+        pv = gcs.wait_for("PARAM_VALUE", 10.0)
+        took = time.monotonic() - asked
+    finally:
+        v.close()
+    assert pv is not None and took < IDLE_POLL_AFTER_S + 5.0  # (a loaded machine's slack)
+    assert v.received["PARAM_REQUEST_LIST"] == 1
+    quiet = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lambda t: None, idle_input=False)
+    try:  # only its polls read the input: nothing read in 2.5 s without one
+        quiet.poll()
+        gcs.pump(0.5)  # (its frames: the ground station answers to its address now)
+        gcs.send(gcs.mod.MAVLink_param_request_list_message(1, 1))
+        time.sleep(IDLE_POLL_AFTER_S + 1.5)
+        assert quiet.received["PARAM_REQUEST_LIST"] == 0
+        quiet.poll(0.2)
+        assert quiet.received["PARAM_REQUEST_LIST"] == 1
+    finally:
+        quiet.close()
 
 
 def test_tlog_records_what_was_received_too(gcs, tmp_path):
@@ -599,4 +736,4 @@ def test_each_protocol_module_registers_its_messages(vehicle):
         "HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET",
         "MISSION_REQUEST_LIST", "MISSION_COUNT", "MISSION_CLEAR_ALL", "MISSION_REQUEST_INT",
         "MISSION_REQUEST", "TIMESYNC", "COMMAND_LONG", "COMMAND_INT",
-        "SET_POSITION_TARGET_LOCAL_NED", "FILE_TRANSFER_PROTOCOL"}
+        "SET_POSITION_TARGET_LOCAL_NED", "FILE_TRANSFER_PROTOCOL", "SET_MODE", "PING"}

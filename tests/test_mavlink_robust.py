@@ -66,7 +66,8 @@ def link(setup):
     sc, prof = setup
     gcs = Gcs()
     v = Vehicle(gcs.url, sc, prof, "kinematic", speed=math.inf, on_log=lambda _: None,
-                wall_clock_limit=False)  # every sample on the wire: the stream checked
+                wall_clock_limit=False,  # every sample on the wire: the stream checked
+                idle_input=False)  # only the test's polls read: what each one reads counts
     v.poll()  # the first heartbeat: the ground station learns the vehicle's address
     assert gcs.wait_for("HEARTBEAT", 2.0) is not None and gcs.peer is not None
     yield gcs, v
@@ -364,21 +365,26 @@ def fuzzed(rng: random.Random, msgtype) -> bytes:
 
 def test_fuzzed_values_never_raise(link):
     """Valid frames of every message the vehicle handles, with random values (and the
-    known troublemakers: NaN and inf as a message id)."""
+    known troublemakers: NaN and inf as a message id), handed to the vehicle's link as
+    datagrams read (:meth:`~fdm_explorer.ground.mavlink.link.Link.feed`): every one is
+    handled, whatever a loopback socket's buffer would have dropped."""
     gcs, v = link
     rng = random.Random(4)
     handled = [MOD.mavlink_map[i] for i in MOD.mavlink_map
                if MOD.mavlink_map[i].msgname in v.handled_messages]
     assert len(handled) >= 8
+    got = sum(v.received.values())
     for k in range(600):
-        gcs.send_raw(fuzzed(rng, handled[k % len(handled)]))
+        v.link.feed(fuzzed(rng, handled[k % len(handled)]))
         if k % 20 == 0:
-            v.poll()
+            gcs.pump(0.0)  # (its answers: the ground station's buffer drained)
     for p1 in (math.nan, math.inf, -math.inf, 1e30):
-        gcs.send_raw(frame(MOD.MAVLink_command_long_message(
+        v.link.feed(frame(MOD.MAVLink_command_long_message(
             1, 1, MOD.MAV_CMD_REQUEST_MESSAGE, 0, p1, 0, 0, 0, 0, 0, 0)))
-    drain(gcs, v)
+    repeated = v.bad_reasons["PARAM_REQUEST_LIST repeated"]  # (no amplification)
+    assert sum(v.received.values()) - got + repeated == 604  # each one read
     assert v.bad_reasons["unhandled COMMAND_LONG"] >= 2  # NaN and inf: counted, not raised
+    drain(gcs, v)
     gcs.send_raw(read_req(3))
     drain(gcs, v)
     assert gcs.of("PARAM_VALUE")[-1].param_index == 3
@@ -398,6 +404,22 @@ def test_sim_speed_out_of_the_pacers_range_is_refused(link):
     assert v.param("SIM_SPEED") == before
     assert gcs.of("PARAM_VALUE")[-1].param_value == pytest.approx(before)
     assert any("SIM_SPEED = 0.0001 refused" in m.text for m in gcs.of("STATUSTEXT"))
+
+
+@pytest.mark.parametrize("name, value", [("SIM_SPEED", 2e6), ("OFFB_TIMEOUT", 3601.0),
+                                         ("OFFB_TIMEOUT", 0.01)])
+def test_param_set_outside_its_range_is_refused(link, name, value):
+    """A PARAM_SET beyond a writable parameter's upper or lower bound: refused with a
+    STATUSTEXT naming the range, the value in force echoed and kept."""
+    gcs, v = link
+    before = v.param(name)
+    v.link.feed(frame(MOD.MAVLink_param_set_message(1, 1, name.encode(), value,
+                                                    MOD.MAV_PARAM_TYPE_REAL32)))
+    drain(gcs, v)
+    assert v.param(name) == before
+    echoed = [m for m in gcs.of("PARAM_VALUE") if m.param_id == name]
+    assert echoed and echoed[-1].param_value == pytest.approx(before)
+    assert any(f"{name} = {value:g} refused: allowed" in m.text for m in gcs.of("STATUSTEXT"))
 
 
 def test_bytes_per_poll_bounded(link, monkeypatch):

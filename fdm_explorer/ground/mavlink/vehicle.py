@@ -14,11 +14,12 @@ heartbeat has its own thread (1 Hz of wall clock, between episodes and until
 ====================  ======  ====================================================
 message               rate    content
 ====================  ======  ====================================================
-HEARTBEAT             1 Hz    fixed wing, armed, active during an episode (standby
-                              between episodes); wall clock, so a ground station at
-                              any ``--speed`` keeps the link
-SYS_STATUS            1 Hz    sensors present and healthy (geofence included);
-                              battery not sent; input frames dropped
+HEARTBEAT             1 Hz    fixed wing, PX4, armed, mode MISSION or OFFBOARD,
+                              active during an episode (standby between episodes);
+                              wall clock, so a ground station at any ``--speed``
+                              keeps the link
+SYS_STATUS            1 Hz    sensors present and healthy (geofence, pre-arm check
+                              included); battery not sent; input frames dropped
 EXTENDED_SYS_STATE    1 Hz    fixed wing, in the air
 SYSTEM_TIME           1 Hz    the vehicle's clock (start wall time + simulated time)
 GPS_GLOBAL_ORIGIN     0.25 Hz the map's origin on the ground (also on request and at
@@ -46,20 +47,20 @@ once), and ``COMMAND_ACK``
 ``MAV_RESULT_UNSUPPORTED`` for any other command. A ground station's heartbeat is noticed
 and logged; no listener at all is normal.
 
-Input is read when the run polls (:meth:`Vehicle.poll`): per poll at most
+Input is read when the run polls (:meth:`Vehicle.poll`; outside an episode also by the
+heartbeat's thread once the run has not polled for :data:`IDLE_POLL_AFTER_S`): per read at most
 :data:`INPUT_BUDGET_S` of work plus the message in hand, and :data:`INPUT_BUDGET_BYTES`
 plus one datagram; what is left waits for the next poll. Garbage, floods, truncated
 frames, bad CRCs, unknown message ids and values no handler expects cost that bounded
 time and are counted (``SYS_STATUS.errors_comm``), never raised; a parameter list is
 answered at most once per :data:`PARAM_LIST_EVERY_S` per sender (no amplification).
 
-Offboard (``offboard=True``): ``SET_POSITION_TARGET_LOCAL_NED`` in ``MAV_FRAME_LOCAL_NED``
-whose ``type_mask`` uses all three acceleration fields (and not as a force) sets the
-acceleration command [m/s^2, NED]; :meth:`Vehicle.offboard_action` turns it into the
-shared action (:meth:`~fdm_explorer.core.command.AccelerationCommand.to_action`, turn
-direction kept), so the overload limits apply. Other setpoints are rejected with a
-STATUSTEXT; with no accepted setpoint for ``OFFB_TIMEOUT`` seconds of simulated time
-(:data:`OFFBOARD_TIMEOUT_S`) the command is zero acceleration, said in a STATUSTEXT.
+Modes (:mod:`~fdm_explorer.ground.mavlink.modes`): declared as PX4, AUTO/MISSION while
+the policy flies, OFFBOARD with ``offboard=True``; arming accepted, other modes refused.
+Offboard (:mod:`~fdm_explorer.ground.mavlink.offboard`): ``SET_POSITION_TARGET_LOCAL_NED``
+position, velocity and acceleration setpoints in ``MAV_FRAME_LOCAL_NED`` flown through
+the shared action (an outer loop; the overload limits apply), rejections said in a
+STATUSTEXT; with no setpoint for ``OFFB_TIMEOUT`` s of wall clock, zero acceleration.
 
 Signing (``signing_key``): :mod:`fdm_explorer.ground.mavlink.signing`, link id 0; unsigned or
 badly signed input is dropped and counted, telemetry is signed.
@@ -79,7 +80,6 @@ import logging
 import math
 import threading
 import time
-from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -87,6 +87,7 @@ from typing import Any
 import numpy as np
 
 from fdm_explorer.config import AircraftProfile, OriginConfig, Scenario
+from fdm_explorer.ground.live import PACE_TOLERANCE
 from fdm_explorer.ground.mavlink import dialect, messages
 from fdm_explorer.ground.mavlink.commands import (
     CommandProtocol,
@@ -102,6 +103,7 @@ from fdm_explorer.ground.mavlink.link import (
     SYSTEM_ID,
     URL_SCHEMES,
     Link,
+    LinkState,
     check_url,
 )
 from fdm_explorer.ground.mavlink.messages import (
@@ -112,6 +114,7 @@ from fdm_explorer.ground.mavlink.messages import (
     StreamSchedule,
     WallClockLimit,
 )
+from fdm_explorer.ground.mavlink.modes import Modes
 from fdm_explorer.ground.mavlink.offboard import OFFBOARD_TIMEOUT_S, Offboard
 from fdm_explorer.ground.mavlink.params import (
     MIN_SPEED,
@@ -134,9 +137,14 @@ log = logging.getLogger("fdm_explorer.ground.mavlink")
 HEARTBEAT_PERIOD_S = 1.0
 #: The same STATUSTEXT (by reason) at most once per this many seconds [wall clock].
 STATUSTEXT_EVERY_S = 1.0
+#: Outside an episode, a run that has not polled its input for this long [s, wall clock]
+#: has it read by the heartbeat's thread.
+IDLE_POLL_AFTER_S = 1.0
+#: A pace below the requested one is said at most once per this many seconds.
+PACE_SAID_EVERY_S = 10.0
 
 
-class Vehicle:
+class Vehicle(LinkState):
     """System 1 component 1 on ``url`` (see the module docstring).
 
     Args:
@@ -147,13 +155,16 @@ class Vehicle:
         tlog: path of a ``.tlog`` recording every frame sent and received, stamped with
             the vehicle's clock (the wall time of the start plus the simulated time).
         signing_key: 32-byte MAVLink 2 secret key (signing on, link id 0).
-        offboard: fly ``SET_POSITION_TARGET_LOCAL_NED`` acceleration setpoints.
+        offboard: fly ``SET_POSITION_TARGET_LOCAL_NED`` setpoints (mode OFFBOARD).
         speed: the run's pace (``SIM_SPEED``); ``on_speed`` is called when a ground
             station sets it.
         on_log: where the vehicle's log lines go (default: the module logger).
         wall_clock_limit: hold each stream to its wall-clock ceiling on the wire
             (:class:`~fdm_explorer.ground.mavlink.messages.WallClockLimit`); False sends
             every due message, at any ``--speed`` (a peer that takes any rate: a test's).
+        idle_input: outside an episode, read the input from the heartbeat's thread once
+            the run has not polled for :data:`IDLE_POLL_AFTER_S`; False: only
+            :meth:`poll` reads it (a test that counts what each poll reads).
     """
 
     def __init__(self, url: str, scenario: Scenario | None, profile: AircraftProfile | None,
@@ -163,7 +174,7 @@ class Vehicle:
                  speed: float = 1.0, offboard_timeout_s: float = OFFBOARD_TIMEOUT_S,
                  on_speed: Callable[[float], None] | None = None,
                  on_log: Callable[[str], None] | None = None,
-                 wall_clock_limit: bool = True) -> None:
+                 wall_clock_limit: bool = True, idle_input: bool = True) -> None:
         self.url = check_url(url)
         self.mav_mod = dialect()
         self.scenario = scenario
@@ -196,17 +207,20 @@ class Vehicle:
                                           else frozenset()) if wall_clock_limit else None)
         self.param_protocol = ParamProtocol(self.params, self.send, self.statustext, self._log,
                                             self._param_set)
-        self.offboard_control = Offboard(offboard, lambda: self.boot_s,
-                                         lambda: self.in_episode,
+        self.offboard_control = Offboard(offboard, lambda: self.in_episode,
                                          lambda: self.param("OFFB_TIMEOUT"), self.statustext)
+        self.modes = Modes(offboard, self.statustext)
         self.stations = GroundStations(self._log, on_new=self._greet)
         for protocol in (self.stations, self.param_protocol, MissionProtocol(self.send),
                          FileTransfer(self.send),
                          TimeSync(self.send, lambda: self.boot_s),
                          CommandProtocol(self.send, self.schedule, self.requested,
-                                         lambda: self.boot_s), self.offboard_control):
+                                         lambda: self.boot_s, self.modes.commands()),
+                         self.modes, self.offboard_control):
             self.link.handle(protocol.handlers())
         self.link.limit("PARAM_REQUEST_LIST", PARAM_LIST_EVERY_S)
+        self._last_poll = time.monotonic()
+        self.idle_input = idle_input
         self._stop_beat = threading.Event()  # the heartbeat's own thread: 1 Hz wall clock
         self._beat = threading.Thread(target=self._beat_loop, name="mavlink-heartbeat",
                                       daemon=True)  # between episodes and until exit too
@@ -214,63 +228,6 @@ class Vehicle:
         self._log(f"vehicle {SYSTEM_ID}:{COMPONENT_ID} streaming MAVLink 2 to {self.url}"
                   + (" (signed, link id 0)" if self.signing is not None else "")
                   + (f", log {tlog}" if tlog is not None else ""))
-
-    # ------------------------------------------------------------------ the link's state
-
-    @property
-    def conn(self) -> Any:
-        """pymavlink's connection."""
-        return self.link.conn
-
-    @property
-    def mav(self) -> Any:
-        """pymavlink's ``MAVLink`` object of the connection."""
-        return self.link.mav
-
-    @property
-    def signing(self) -> Any:
-        """The signing counters (:class:`~fdm_explorer.ground.mavlink.signing.SigningStats`),
-        None without signing."""
-        return self.link.signing
-
-    @property
-    def tlog(self) -> Any:
-        """The :class:`~fdm_explorer.ground.mavlink.tlog.TlogWriter`, None without one."""
-        return self.link.tlog
-
-    @property
-    def sent(self) -> Counter[str]:
-        """Messages sent, by type."""
-        return self.link.sent
-
-    @property
-    def received(self) -> Counter[str]:
-        """Messages received from others, by type."""
-        return self.link.received
-
-    @property
-    def bad_reasons(self) -> Counter[str]:
-        """Input dropped, by reason."""
-        return self.link.bad_reasons
-
-    @property
-    def bad_frames(self) -> int:
-        """Input frames dropped (garbage, bad CRCs, unknown ids, handlers that raised)."""
-        return self.link.bad_frames
-
-    @property
-    def send_errors(self) -> int:
-        """Messages the link refused to send."""
-        return self.link.send_errors
-
-    @property
-    def max_poll_bytes(self) -> int:
-        """The most input bytes one poll read (the flood bound); settable (0 to restart)."""
-        return self.link.max_poll_bytes
-
-    @max_poll_bytes.setter
-    def max_poll_bytes(self, value: int) -> None:
-        self.link.max_poll_bytes = value
 
     @property
     def periods(self) -> dict[str, float]:
@@ -316,13 +273,13 @@ class Vehicle:
         """The value in force of parameter ``name``."""
         return self.param_protocol.value(name)
 
-    def statustext(self, text: str, severity: int | None = None, key: str | None = None
-                   ) -> None:
+    def statustext(self, text: str, severity: int | None = None, key: str | None = None,
+                   every_s: float = STATUSTEXT_EVERY_S) -> None:
         """Send ``text`` as STATUSTEXT (chunked beyond 50 characters) and log it; with
-        ``key``, at most once per :data:`STATUSTEXT_EVERY_S` per key."""
+        ``key``, at most once per ``every_s`` [s, wall clock] per key."""
         if key is not None:
             now = time.monotonic()
-            if now - self._said.get(key, -math.inf) < STATUSTEXT_EVERY_S:
+            if now - self._said.get(key, -math.inf) < every_s:
                 return
             self._said[key] = now
         sev = self.mav_mod.MAV_SEVERITY_INFO if severity is None else severity
@@ -330,6 +287,18 @@ class Vehicle:
         self._statustext_id = (self._statustext_id % messages.UINT16_MAX) + 1
         for msg in messages.statustext(text, sev, self._statustext_id):
             self.send(msg)
+
+    def report_pace(self, pace: float, speed: float) -> None:
+        """A new measure of the pace flown [times real time] at ``speed`` requested:
+        ``SIM_PACE`` (read-only) holds it; below :data:`~fdm_explorer.ground.live.
+        PACE_TOLERANCE` times ``speed``, a STATUSTEXT says so (once per
+        :data:`PACE_SAID_EVERY_S`)."""
+        self.param_protocol.params[self.param_protocol.index("SIM_PACE")].value = float(
+            np.float32(pace))
+        if math.isfinite(speed) and pace < PACE_TOLERANCE * speed:
+            self.statustext(f"pace {pace:.1f}x real time, below the {speed:g}x requested "
+                            "(SIM_SPEED): the machine cannot keep up",
+                            self.mav_mod.MAV_SEVERITY_WARNING, "pace-slow", PACE_SAID_EVERY_S)
 
     def _unhandled(self, kind: str, exc: Exception) -> None:
         self.statustext(f"{kind} not handled: {type(exc).__name__}: {exc}",
@@ -349,6 +318,7 @@ class Vehicle:
             self.wall_limit.pending.clear()  # (the last episode's)
         self.statustext(f"episode {episode} start: {what}" if what else
                         f"episode {episode} start")
+        self._heartbeat(force=True)  # (the new state at once, as at the episode's end)
 
     def sample(self, s: Sample) -> None:
         """The state at ``s.boot_s``: send what is due."""
@@ -404,11 +374,17 @@ class Vehicle:
 
     def _beat_loop(self) -> None:
         """The heartbeat thread: due heartbeats while the run computes, waits between
-        episodes or renders its figures (no poll then), until :meth:`close`."""
+        episodes or renders its figures, until :meth:`close`; outside an episode, the
+        input too once the run has not polled for :data:`IDLE_POLL_AFTER_S` (a ground
+        station's parameter list answered while the run loads its model)."""
         while not self._stop_beat.wait(0.1):
             try:
                 self._heartbeat_if_due()
                 self._send_pending(time.monotonic())
+                if self.idle_input and not self.in_episode and (
+                        time.monotonic() - self._last_poll >= IDLE_POLL_AFTER_S):
+                    with self.link.lock:
+                        self.link.read()
             except Exception:  # noqa: BLE001 (a closed link at exit: nothing to beat)
                 return
 
@@ -455,11 +431,14 @@ class Vehicle:
         """The heartbeat when due, then the input
         (:meth:`~fdm_explorer.ground.mavlink.link.Link.poll`)."""
         self._heartbeat_if_due()
-        self.link.poll(timeout_s)
+        self._last_poll = time.monotonic()
+        with self.link.lock:  # (the heartbeat's thread reads the input of an idle run)
+            self.link.poll(timeout_s)
+        self._last_poll = time.monotonic()
 
     def offboard_action(self, sim: Any) -> np.ndarray:
         """The action ``(1, 3)`` of the latest setpoint for aircraft 0 of ``sim``; zero
-        acceleration once no setpoint came for ``OFFB_TIMEOUT`` s of simulated time."""
+        acceleration once no setpoint came for ``OFFB_TIMEOUT`` s of wall clock."""
         return self.offboard_control.action(sim)
 
     # ------------------------------------------------------------------ end
