@@ -345,8 +345,7 @@ class JsbsimDynamics:
         v_start = self.vel_mps[i].copy()
         ap = craft.autopilot
         ap.schedule(craft.get_qbar_psf() * PA_PER_PSF)
-        craft.io.update_weight()
-        nz_hi, nz_lo, ny_hi, ny_lo, crashed = ap.fly(self.steps_per_agent_step, craft.io)
+        nz_hi, nz_lo, ny_hi, ny_lo, crashed = craft.fly(self.steps_per_agent_step)
         nz_peak = nz_hi if nz_hi >= -nz_lo else nz_lo
         ny_peak = ny_hi if ny_hi >= -ny_lo else ny_lo
         self._finish_step(i, v_start, nz_peak, ny_peak, crashed)

@@ -15,6 +15,7 @@ import jsbsim
 
 from fdm_explorer.config import aircraft_dirs
 from fdm_explorer.dynamics.autopilot import Autopilot
+from fdm_explorer.dynamics.jsbsim_native import NativeLoop
 
 FT_PER_M = 1.0 / 0.3048
 M_PER_FT = 0.3048
@@ -183,3 +184,17 @@ class JsbsimAircraft:
         self.io = LoopIO(fdm, self.read_nodes, self.write_nodes,
                           [node for node in lift if node])
         self.get_qbar_psf = self.state_nodes["qbar_psf"].get_double_value
+        # the compiled fast loop on this FDM's C++ objects, or None: the Python loop
+        order = ("bank_rad", "nz_g", "ny_g", "beta_rad", "vt_fps", "h_agl_ft", "q_rad_s")
+        self.native = NativeLoop.build(fdm, [*(self.read_nodes[k] for k in order),
+                                             lift[0] if lift and lift[0] else None],
+                                       list(self.write_nodes))
+
+    def fly(self, n_steps: int) -> tuple[float, float, float, float, bool]:
+        """``n_steps`` FDM steps with the autopilot's loops closed (:meth:`Autopilot.fly`,
+        compiled when :attr:`native` is set): ``(nz_max, nz_min, ny_max, ny_min, stopped)``."""
+        self.io.update_weight()
+        if self.native is None:
+            return self.autopilot.fly(n_steps, self.io)
+        return self.native.fly(self.autopilot, n_steps, self.io.inv_weight,
+                               self.io.min_height_m)

@@ -6,6 +6,7 @@ the speed brake; plus the dynamic-pressure gain schedule, once per agent step.""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from fdm_explorer.config import G_MPS2
 from fdm_explorer.dynamics.autopilot.guidance import clip
@@ -62,6 +63,42 @@ class FastLoop:
         io = HeldIO((bank_rad, nz_g, 0.0, beta_rad, speed_mps, direct_lift_g, 1.0))
         self.fly(1, io)
         return io.out[0], io.out[1], io.out[2], io.out[3], io.out[4]
+
+    def native_constants(self, n_steps: int, inv_weight: float,
+                         min_height_m: float) -> list[float]:
+        """The constants :meth:`fly` binds before its loop, as a list in the order of the
+        compiled loop (:mod:`fdm_explorer.dynamics.jsbsim_native`): the same expressions,
+        so that loop computes what :meth:`fly` does, bit for bit."""
+        g = self.gains
+        dt = self.dt_s
+        nz_base = min(self.nz_target_g, 1.0)
+        return [
+            1.0 if self.vertical_mode else 0.0, self.bank_target_rad, g.bank_kp_per_rad,
+            self.vertical_roll_err_rad,
+            g.vertical_roll_fraction * self.vertical_roll_err_rad
+            / (math.pi * max(n_steps, 1) * dt),
+            self._aileron_drop, self._inv_nf_minus_1, g.aileron_per_g_headroom,
+            g.aileron_free_above_headroom_g,
+            nz_base, self.nz_target_g - nz_base, g.roll_unload_power, self._nz_step_g,
+            self._nz_kp, self._nz_ki_dt, self._nz_klim, g.nz_ff_per_g, g.nz_integrator_limit,
+            self._nz_limit_g, g.nz_limit_lead_s, self._nz_rate_alpha, 1.0 / dt,
+            g.nz_limit_q_lead_s, g.beta_kp_per_rad,
+            g.speed_kp_per_mps, g.speed_ki_per_mps_s * dt, self.speed_rate_mps2 * dt,
+            self._ref_lo, self._ref_hi, self._speedbrake_below, g.speedbrake_max_nz_g,
+            min_height_m, inv_weight, dt,
+        ]
+
+    def native_state(self) -> list[float]:
+        """The state :meth:`fly` carries from call to call, in the compiled loop's order."""
+        return [self.nz_ref_g, self.nz_integral, self.nz_prev_g, self.nz_rate_g_per_s,
+                self.throttle_integral, self.speed_ref_mps]
+
+    def native_finish(self, state: Any, n_done: int, v_now: float, v_start: float) -> None:
+        """Take back :meth:`native_state` after the compiled loop, as :meth:`fly` ends."""
+        (self.nz_ref_g, self.nz_integral, self.nz_prev_g, self.nz_rate_g_per_s,
+         self.throttle_integral, self.speed_ref_mps) = (float(x) for x in state)
+        if n_done > 0 and v_now == v_now:  # (not NaN)
+            self.speed_trend_mps2 = (v_now - v_start) / (n_done * self.dt_s)
 
     def fly(self, n_steps: int, io: AircraftIO) -> tuple[float, float, float, float, bool]:
         """Close the inner loops for ``n_steps`` FDM steps (the 120 Hz hot path).
