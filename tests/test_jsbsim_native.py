@@ -76,3 +76,20 @@ def test_pointers_that_fail_their_checks_are_refused(monkeypatch, attr):
     dyn = make()
     assert all(craft.native is None for craft in dyn._aircraft)
     fly(dyn, 3, 0)
+
+
+@pytest.mark.parametrize("origin", [OriginConfig(), OriginConfig(-33.9, 151.2, 600.0),
+                                    OriginConfig(0.0, 0.0, 0.0)])
+def test_the_map_frame_is_geodetic_to_map_bit_for_bit(origin):
+    """The back end's cached geodetic -> map conversion gives geodetic_to_map's numbers."""
+    from fdm_explorer.core.geometry import geodetic_to_map
+    from fdm_explorer.dynamics.jsbsim_fdm import MapFrame
+
+    frame = MapFrame(origin)
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        lat = origin.lat_deg + rng.uniform(-0.2, 0.2)
+        lon = origin.lon_deg + rng.uniform(-0.2, 0.2)
+        alt = origin.ground_alt_m + rng.uniform(0.0, 12_000.0)
+        want = tuple(float(v) for v in geodetic_to_map(lat, lon, alt, origin))
+        assert frame.to_map(lat, lon, alt) == want

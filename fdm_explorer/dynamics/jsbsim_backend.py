@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import jsbsim
 import numpy as np
 
-from fdm_explorer.core.geometry import geodetic_to_map, map_to_geodetic
+from fdm_explorer.core.geometry import map_to_geodetic
 from fdm_explorer.dynamics.autopilot import Autopilot, AutopilotGains
 from fdm_explorer.dynamics.base import ResetNeeded, Status, check_mask, mask_rows
 from fdm_explorer.dynamics.jsbsim_fdm import (
@@ -35,6 +35,7 @@ from fdm_explorer.dynamics.jsbsim_fdm import (
     STEP_RATIO_RTOL,
     TRIM_PROPS,
     JsbsimAircraft,
+    MapFrame,
     canonical_ic_path,
     stdout_fd_silenced,
 )
@@ -129,6 +130,7 @@ class JsbsimDynamics:
         self.status = np.zeros(n, dtype=np.int8)
         self.trimmed = np.zeros(n, dtype=bool)  # did JSBSim's trim succeed at the last reset
         self._placed = np.zeros(n, dtype=bool)  # reset at least once (else: at Earth's centre)
+        self._frame = MapFrame(geo)  # geodetic -> map, the origin's constants kept
 
     def _check_envelope(self, start_heights_m: tuple[float, float] | None) -> None:
         """Fail at construction when no start, or not every start the caller plans, can fly."""
@@ -258,21 +260,20 @@ class JsbsimDynamics:
         self.nz[i] = nz
         self.ny[i] = craft.read_nodes["ny_g"].get_double_value()
 
-    def _read_state(self, i: int) -> None:
+    def _state(self, i: int) -> tuple[float, float, float, float, float, float]:
+        """Aircraft ``i``'s map position [m] and ENU velocity [m/s] as read from JSBSim."""
         s = self._aircraft[i].state_nodes
-        geo = self.geo
-        x, y, h = geodetic_to_map(
-            s["lat_deg"].get_double_value(),
-            s["lon_deg"].get_double_value(),
-            s["alt_ft"].get_double_value() * M_PER_FT,
-            geo,
-        )
+        x, y, h = self._frame.to_map(s["lat_deg"].get_double_value(),
+                                     s["lon_deg"].get_double_value(),
+                                     s["alt_ft"].get_double_value() * M_PER_FT)
+        return (x, y, h, s["v_east_fps"].get_double_value() * M_PER_FT,
+                s["v_north_fps"].get_double_value() * M_PER_FT,
+                -s["v_down_fps"].get_double_value() * M_PER_FT)
+
+    def _read_state(self, i: int) -> None:
+        x, y, h, ve, vn, vu = self._state(i)
         self.pos_m[i] = (x, y, h)
-        self.vel_mps[i] = (
-            s["v_east_fps"].get_double_value() * M_PER_FT,
-            s["v_north_fps"].get_double_value() * M_PER_FT,
-            -s["v_down_fps"].get_double_value() * M_PER_FT,
-        )
+        self.vel_mps[i] = (ve, vn, vu)
 
     # ------------------------------------------------------------------ step
     def step(self, accel_cmd_enu: np.ndarray) -> None:
@@ -342,7 +343,7 @@ class JsbsimDynamics:
     def _fly_one(self, i: int) -> None:
         """tau/dt FDM steps with the inner loops closed; then update the state arrays."""
         craft = self._aircraft[i]
-        v_start = self.vel_mps[i].copy()
+        v_start = tuple(self.vel_mps[i].tolist())
         ap = craft.autopilot
         ap.schedule(craft.get_qbar_psf() * PA_PER_PSF)
         nz_hi, nz_lo, ny_hi, ny_lo, crashed = craft.fly(self.steps_per_agent_step)
@@ -351,30 +352,30 @@ class JsbsimDynamics:
         self._finish_step(i, v_start, nz_peak, ny_peak, crashed)
 
     def _finish_step(
-        self, i: int, v_start: np.ndarray, nz_peak: float, ny_peak: float, crashed: bool
+        self, i: int, v_start: tuple[float, ...], nz_peak: float, ny_peak: float, crashed: bool
     ) -> None:
-        pos_prev = self.pos_m[i].copy()
-        self._read_state(i)
-        finite = (
-            np.all(np.isfinite(self.pos_m[i]))
-            and np.all(np.isfinite(self.vel_mps[i]))
-            and math.isfinite(nz_peak)
-            and math.isfinite(ny_peak)
-        )
-        absurd = finite and (
-            float(np.linalg.norm(self.vel_mps[i])) > MAX_PLAUSIBLE_SPEED_MPS
-            or self.pos_m[i, 2] > MAX_PLAUSIBLE_HEIGHT_M
-        )
+        # (scalar arithmetic: numpy's per-call cost on 3-vectors was a measured share of
+        # the agent step; the values are the same IEEE operations)
+        x, y, h, ve, vn, vu = self._state(i)
+        isfinite = math.isfinite
+        finite = (isfinite(x) and isfinite(y) and isfinite(h) and isfinite(ve)
+                  and isfinite(vn) and isfinite(vu) and isfinite(nz_peak)
+                  and isfinite(ny_peak))
+        absurd = finite and (math.sqrt(ve * ve + vn * vn + vu * vu) > MAX_PLAUSIBLE_SPEED_MPS
+                             or h > MAX_PLAUSIBLE_HEIGHT_M)
         if not finite or absurd:
-            self.status[i] = Status.DIVERGED
-            self.pos_m[i] = pos_prev  # keep the last finite values
+            self.status[i] = Status.DIVERGED  # the last finite values are kept
             self.vel_mps[i] = v_start
             self.acc_mps2[i] = 0.0
             return
-        self.acc_mps2[i] = (self.vel_mps[i] - v_start) / self.tau_s
+        self.pos_m[i] = (x, y, h)
+        self.vel_mps[i] = (ve, vn, vu)
+        tau = self.tau_s
+        self.acc_mps2[i] = ((ve - v_start[0]) / tau, (vn - v_start[1]) / tau,
+                            (vu - v_start[2]) / tau)
         self.nz[i] = nz_peak
         self.ny[i] = ny_peak
-        if crashed or self.pos_m[i, 2] <= CRASH_HEIGHT_M:
+        if crashed or h <= CRASH_HEIGHT_M:
             self.status[i] = Status.CRASHED
 
     # ------------------------------------------------------------------ introspection

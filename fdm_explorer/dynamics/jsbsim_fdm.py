@@ -12,6 +12,8 @@ from contextlib import contextmanager
 from typing import Any
 
 import jsbsim
+import numpy as np
+import pymap3d
 
 from fdm_explorer.config import aircraft_dirs
 from fdm_explorer.dynamics.autopilot import Autopilot
@@ -124,6 +126,40 @@ def stdout_fd_silenced() -> Iterator[None]:
         os.dup2(saved, 1)
         os.close(saved)
         os.close(devnull)
+
+
+class MapFrame:
+    """:func:`fdm_explorer.core.geometry.geodetic_to_map` of one origin, its constants kept:
+    the same pymap3d arithmetic (its numpy ``radians``, ``cos``, ``sin``, ``hypot``, the
+    same expressions in the same order), bit for bit, without recomputing the origin's
+    ECEF position and trigonometry at every call (~35 us a call there, ~10 here; once per
+    agent step per aircraft)."""
+
+    def __init__(self, origin: Any) -> None:
+        ell = pymap3d.Ellipsoid.from_name("wgs84")
+        self.a, self.b = ell.semimajor_axis, ell.semiminor_axis
+        self.a2 = ell.semimajor_axis**2
+        self.ba2 = (ell.semiminor_axis / ell.semimajor_axis) ** 2
+        self.ground_alt_m = origin.ground_alt_m
+        self.ox, self.oy, self.oz = pymap3d.geodetic2ecef(
+            origin.lat_deg, origin.lon_deg, origin.ground_alt_m)
+        lat0, lon0 = np.radians(origin.lat_deg), np.radians(origin.lon_deg)
+        self.c_lat0, self.s_lat0 = np.cos(lat0), np.sin(lat0)
+        self.c_lon0, self.s_lon0 = np.cos(lon0), np.sin(lon0)
+
+    def to_map(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
+        """WGS-84 ``(lat, lon, alt)`` -> map ``(x, y, h)`` [m], as geodetic_to_map."""
+        lat, lon = np.radians(lat_deg), np.radians(lon_deg)
+        alt = self.ground_alt_m
+        c_lat, s_lat = np.cos(lat), np.sin(lat)
+        big_n = self.a2 / np.hypot(self.a * c_lat, self.b * s_lat)
+        u = (big_n + alt) * c_lat * np.cos(lon) - self.ox
+        v = (big_n + alt) * c_lat * np.sin(lon) - self.oy
+        w = (big_n * self.ba2 + alt) * s_lat - self.oz
+        t = self.c_lon0 * u + self.s_lon0 * v
+        east = -self.s_lon0 * u + self.c_lon0 * v
+        north = -self.s_lat0 * t + self.c_lat0 * w
+        return float(east), float(north), alt_m - self.ground_alt_m
 
 
 class LoopIO:
