@@ -1,24 +1,34 @@
 """Benchmark the JSBSim back end against a bare ``fdm.run()`` loop (and jsbgym, if present).
 
-Prints, in one run:
+Prints, in one run (each in-process figure the median of ``--rounds`` rounds that
+alternate bare loop, dynamics and gym env, so a drift of the machine's speed hits all
+alike; per-step times are CPU time of this process, ``time.process_time``, so waiting for
+a shared core does not count; every ratio is the median of the rounds' ratios):
 
-1. ``JsbsimDynamics.step`` agent-steps/s at tau = 0.4 s (48 FDM steps at 120 Hz), the
-   autopilot's inner loops closed, no gym env;
-2. the cost of the same number of bare ``fdm.run()`` calls on a trimmed F-16;
-3. their ratio (aim: <= 1.3x);
+1. the bare FDM: ``fdm.run()`` x 48 (tau = 0.4 s at 120 Hz) on a trimmed F-16, agent-steps/s
+   of one core;
+2. ``JsbsimDynamics.step`` (the autopilot's inner loops closed, no gym env) and its ratio
+   to the bare loop; with ``--python-loop`` also the same with the autopilot's Python
+   loop instead of the compiled one (the "before" of the compiled loop, same run);
+3. the full gym env (``Explorer-v0``, jsbsim, level 3) under a constant action:
+   agent-steps/s and its ratio to the bare loop (aim: within 1.15x);
 4. jsbgym's cost per FDM step, when a separate venv at ``/tmp/jsbgym-venv`` has it
    (run there as a subprocess; jsbgym is never a dependency of this project);
-5. the full gym env (``Explorer-v0``, jsbsim, level 3) under a constant action:
-   agent-steps/s and its ratio to the bare loop;
-6. with ``--train-steps N`` (0: skipped): SAC training on JSBSim (``explorer-f16``, the
+5. with ``--train-steps N`` (0: skipped): SAC training on JSBSim (``explorer-f16``, the
    project's settings, 32 envs, updates from step 1,000, no validation or checkpoints)
-   for N env steps with ``--train-workers`` env processes: env-steps/s and its ratio to
-   the bare loop's agent-step rate of one core measured in this run.
+   for N env steps with each of ``--train-workers`` (e.g. ``1,2``) env process counts:
+   env-steps/s of training wall-clock and its ratio to the bare loop's wall-clock
+   agent-step rate measured in this run, per core (rate / bare) and for the cores used
+   (rate / (workers x bare)); aim >= 0.6x.
+
+The load average is printed beside the figures. ``FDM_EXPLORER_PYTHON_LOOP=1`` makes the
+whole run (training workers included) fly the Python loop.
 
 Usage::
 
-    python scripts/bench_jsbsim.py [--agent-steps N] [--jsbgym-python PATH]
-                                   [--train-steps N] [--train-workers W]
+    python scripts/bench_jsbsim.py [--agent-steps N] [--rounds R] [--python-loop]
+                                   [--train-steps N] [--train-workers 1,2]
+                                   [--jsbgym-python PATH]
 """
 
 from __future__ import annotations
@@ -30,6 +40,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -73,34 +84,100 @@ print((time.perf_counter() - t0) / (steps * env.sim_steps_per_agent_step))
 """
 
 
-def bench_dynamics(agent_steps: int) -> tuple[float, float, int]:
-    """Returns (seconds per agent step through JsbsimDynamics.step, seconds per bare
-    fdm.run() x 48, FDM steps per agent step)."""
-    profile = load_aircraft("f16")
-    dyn = JsbsimDynamics(1, TAU_S, profile, OriginConfig())
-    pos = np.array([[0.0, 0.0, START_HEIGHT_M]])
-    vel = np.array([[START_SPEED_MPS, 0.0, 0.0]])
-    rng = np.random.default_rng(0)
-    # a gently varying command, as a learner would give (level turns both ways)
-    cmds = np.zeros((agent_steps, 1, 3))
-    cmds[:, 0, :2] = rng.uniform(-5.0, 5.0, size=(agent_steps, 2))
-    dyn.reset(pos, vel)
-    dyn.step(np.zeros((1, 3)))  # warm up
-    t0 = time.perf_counter()
-    for k in range(agent_steps):
-        dyn.step(cmds[k])
-    t_dyn = (time.perf_counter() - t0) / agent_steps
+class Rounds:
+    """The in-process benchmarks, one round at a time: the bare loop, the dynamics (the
+    compiled loop and, if asked, the Python loop) and the gym env, each over
+    ``agent_steps`` agent steps; seconds per agent step (CPU and wall) per round."""
 
-    steps = dyn.steps_per_agent_step
-    dyn.reset(pos, vel)
-    fdm = dyn._fdm(0)
-    run = fdm.run
-    t0 = time.perf_counter()
-    for _ in range(agent_steps):
-        for _ in range(steps):
-            run()
-    t_bare = (time.perf_counter() - t0) / agent_steps
-    return t_dyn, t_bare, steps
+    def __init__(self, agent_steps: int, python_loop: bool) -> None:
+        import gymnasium as gym
+
+        import fdm_explorer  # noqa: F401  (registers the env)
+
+        self.n = agent_steps
+        profile = load_aircraft("f16")
+        self.dyn = JsbsimDynamics(1, TAU_S, profile, OriginConfig())
+        self.craft = self.dyn._aircraft[0]
+        self.native = self.craft.native
+        self.steps = self.dyn.steps_per_agent_step
+        self.pos = np.array([[0.0, 0.0, START_HEIGHT_M]])
+        self.vel = np.array([[START_SPEED_MPS, 0.0, 0.0]])
+        rng = np.random.default_rng(0)
+        # a gently varying command, as a learner would give (level turns both ways)
+        self.cmds = np.zeros((agent_steps, 1, 3))
+        self.cmds[:, 0, :2] = rng.uniform(-5.0, 5.0, size=(agent_steps, 2))
+        self.kinds = ["bare", "dynamics"] + (["dynamics-python"] if python_loop else []) + ["env"]
+        self.env = gym.make("fdm_explorer/Explorer-v0", dynamics="jsbsim", level=3)
+        self.action = np.array([0.2, 0.0, 0.3], dtype=np.float32)  # a gentle climbing turn
+        self.seed = 0
+        self.times: dict[str, list[tuple[float, float]]] = {k: [] for k in self.kinds}
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """One of each (numba's kernels load or compile on their first call; an episode's
+        end builds its metrics the first time)."""
+        self.dyn.reset(self.pos, self.vel)
+        self.dyn.step(np.zeros((1, 3)))
+        self.env.reset(seed=0)
+        for _ in range(2000):
+            _, _, terminated, truncated, _ = self.env.step(self.action)
+            if terminated or truncated:
+                break
+
+    def round(self) -> None:
+        for kind in self.kinds:
+            self.times[kind].append(getattr(self, "_" + kind.replace("-", "_"))())
+
+    def _bare(self) -> tuple[float, float]:
+        self.dyn.reset(self.pos, self.vel)
+        run = self.craft.fdm.run
+        c0, w0 = time.process_time(), time.perf_counter()
+        for _ in range(self.n):
+            for _ in range(self.steps):
+                run()
+        return (time.process_time() - c0) / self.n, (time.perf_counter() - w0) / self.n
+
+    def _fly(self, native: bool) -> tuple[float, float]:
+        self.craft.native = self.native if native else None
+        try:
+            self.dyn.reset(self.pos, self.vel)
+            step = self.dyn.step
+            c0, w0 = time.process_time(), time.perf_counter()
+            for k in range(self.n):
+                step(self.cmds[k])
+            return (time.process_time() - c0) / self.n, (time.perf_counter() - w0) / self.n
+        finally:
+            self.craft.native = self.native
+
+    def _dynamics(self) -> tuple[float, float]:
+        return self._fly(True)
+
+    def _dynamics_python(self) -> tuple[float, float]:
+        return self._fly(False)
+
+    def _env(self) -> tuple[float, float]:
+        """``env.step()`` under a constant action, resetting when an episode ends (reset
+        time excluded)."""
+        cpu = wall = 0.0
+        done = True
+        for _ in range(self.n):
+            if done:
+                self.seed += 1
+                self.env.reset(seed=self.seed)
+            c0, w0 = time.process_time(), time.perf_counter()
+            _, _, terminated, truncated, _ = self.env.step(self.action)
+            cpu += time.process_time() - c0
+            wall += time.perf_counter() - w0
+            done = terminated or truncated
+        return cpu / self.n, wall / self.n
+
+    def median(self, kind: str, wall: bool = False) -> float:
+        return float(np.median([t[1 if wall else 0] for t in self.times[kind]]))
+
+    def ratio(self, kind: str) -> float:
+        """Median over the rounds of (this kind's CPU time / the bare loop's)."""
+        return float(np.median([a[0] / b[0] for a, b in
+                                zip(self.times[kind], self.times["bare"], strict=True)]))
 
 
 def install_jsbgym(python: str) -> None:
@@ -136,64 +213,94 @@ def bench_jsbgym(python: str, fdm_steps: int) -> tuple[float, float | None] | No
     return values[0], (values[1] if len(values) > 1 and proc.returncode == 0 else None)
 
 
-def bench_env(agent_steps: int) -> float | None:
-    """Seconds per ``env.step()`` of ``fdm_explorer/Explorer-v0`` (jsbsim, level 3) under a
-    constant action, resetting when an episode ends (reset time excluded)."""
-    import gymnasium as gym
+def bench_training(steps: int, workers: int) -> tuple[float, float, float, int]:
+    """A SAC training run of ``steps`` env steps on JSBSim (``explorer-f16``, level 3, the
+    project's settings) with ``workers`` env processes: ``(env-steps/s of training
+    wall-clock, main-process CPU seconds in the vector env's steps, in SAC's updates,
+    env steps taken)``. Wall-clock: training only (no validation, no checkpoint but the
+    last). CPU: of this process (with one worker it steps the envs itself)."""
+    from stable_baselines3 import SAC
 
-    import fdm_explorer  # noqa: F401  (registers the env)
-
-    env = gym.make("fdm_explorer/Explorer-v0", dynamics="jsbsim", level=3)
-    try:
-        action = np.array([0.2, 0.0, 0.3], dtype=np.float32)  # a gentle climbing right turn
-        env.reset(seed=0)
-        env.step(action)  # warm up
-        total = 0.0
-        for _ in range(agent_steps):
-            t0 = time.perf_counter()
-            _, _, terminated, truncated, _ = env.step(action)
-            total += time.perf_counter() - t0
-            if terminated or truncated:
-                env.reset()
-    finally:
-        env.close()
-    return total / agent_steps
-
-
-def bench_training(steps: int, workers: int) -> float:
-    """Env-steps/s of a SAC training run of ``steps`` env steps on JSBSim (``explorer-f16``,
-    level 3, the project's settings) with ``workers`` env processes: training wall-clock
-    only (no validation, no checkpoint but the last)."""
     from fdm_explorer.learning.train import config_from, train
+    from fdm_explorer.learning.vec_env import SB3VecEnv
+
+    cpu = {"env": 0.0, "update": 0.0}
+    calls = [0]
+
+    def timed(fn: Any, key: str) -> Any:
+        def run(*args: Any, **kwargs: Any) -> Any:
+            c0 = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                cpu[key] += time.process_time() - c0
+                calls[0] += key == "env"
+        return run
 
     cfg = config_from(dynamics="jsbsim", aircraft="f16", scenario="explorer-f16", level=3,
                       steps=steps, learning_starts=1000, eval_every=0, checkpoint_every=0,
                       log_every=steps, workers=workers)
-    with tempfile.TemporaryDirectory() as tmp:
-        result = train(cfg, Path(tmp) / "run")
-    return result["timesteps"] / result["train_wall_s"]
+    step_wait, update = SB3VecEnv.step_wait, SAC.train
+    SB3VecEnv.step_wait = timed(step_wait, "env")  # type: ignore[method-assign]
+    SAC.train = timed(update, "update")  # type: ignore[method-assign]
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            result = train(cfg, Path(tmp) / "run")
+    finally:
+        SB3VecEnv.step_wait, SAC.train = step_wait, update  # type: ignore[method-assign]
+    return (result["timesteps"] / result["train_wall_s"], cpu["env"], cpu["update"],
+            calls[0] * cfg.n_envs)
+
+
+def load() -> str:
+    return "load {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--agent-steps", type=int, default=500)
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="alternating rounds of the in-process benchmarks (median)")
+    parser.add_argument("--python-loop", action="store_true",
+                        help="also time the dynamics with the autopilot's Python loop")
     parser.add_argument("--jsbgym-python", default=JSBGYM_PYTHON)
     parser.add_argument("--train-steps", type=int, default=0,
                         help="also time SAC training on JSBSim for this many env steps")
-    parser.add_argument("--train-workers", type=int, default=1,
-                        help="env processes of that training (default: 1, in-process)")
+    parser.add_argument("--train-workers", default="1",
+                        help="env process counts of that training, comma-separated "
+                             "(default: 1, in-process)")
     parser.add_argument("--install-jsbgym", action="store_true",
                         help="pip install jsbgym into the --jsbgym-python venv if missing")
     args = parser.parse_args(argv)
+    try:
+        workers = [int(w) for w in args.train_workers.split(",")]
+    except ValueError:
+        parser.error(f"--train-workers {args.train_workers!r}: expected counts like 1,2")
+    if args.agent_steps < 1 or args.rounds < 1 or min(workers) < 1:
+        parser.error("--agent-steps, --rounds and --train-workers must be >= 1")
     if args.install_jsbgym and not os.path.exists(args.jsbgym_python):
         install_jsbgym(args.jsbgym_python)
-    t_dyn, t_bare, steps = bench_dynamics(args.agent_steps)
-    print(f"JsbsimDynamics.step  tau={TAU_S} s ({steps} FDM steps): "
-          f"{1.0 / t_dyn:8.1f} agent-steps/s"
-          f"  ({t_dyn * 1e3:.3f} ms/agent-step, {t_dyn / steps * 1e6:.1f} us/FDM step)")
+    from fdm_explorer.dynamics.jsbsim_native import native_available
+
+    ok, why = native_available()
+    print(f"autopilot loop: {'compiled' if ok else 'Python (' + why + ')'}; {load()}")
+    bench = Rounds(args.agent_steps, args.python_loop)
+    for _ in range(args.rounds):
+        bench.round()
+    steps = bench.steps
+    t_bare = bench.median("bare")
+    print(f"{args.rounds} rounds of {args.agent_steps} agent steps, CPU time, medians; {load()}")
     print(f"bare fdm.run() x {steps}:{'':17s}{1.0 / t_bare:8.1f} agent-steps/s"
           f"  ({t_bare * 1e3:.3f} ms/agent-step, {t_bare / steps * 1e6:.1f} us/FDM step)")
-    print(f"ratio dynamics / bare loop: {t_dyn / t_bare:.2f}x (aim <= 1.3x)")
+    names = {"dynamics": f"JsbsimDynamics.step tau={TAU_S} s:",
+             "dynamics-python": "... with the Python loop:",
+             "env": "gym env step (jsbsim, level 3):"}
+    for kind in bench.kinds[1:]:
+        t = bench.median(kind)
+        aim = " (aim <= 1.15x)" if kind == "env" else ""
+        print(f"{names[kind]:37s}{1.0 / t:8.1f} agent-steps/s  ({t * 1e3:.3f} ms/agent-step; "
+              f"{bench.ratio(kind):.2f}x the bare loop{aim})")
+    bench.env.close()
     jsbgym = bench_jsbgym(args.jsbgym_python, args.agent_steps * steps)
     if jsbgym is None:
         print(f"jsbgym: not available (no {args.jsbgym_python}; --install-jsbgym makes it)")
@@ -203,20 +310,23 @@ def main(argv: list[str] | None = None) -> int:
               f"({t_sim / (t_bare / steps):.2f}x our bare loop)")
         if t_genv is not None:
             print(f"jsbgym env step (F-16 heading task): {t_genv * 1e6:.1f} us/FDM step "
-                  f"({t_genv / (t_bare / steps):.2f}x our bare loop; ours: "
-                  f"{t_dyn / steps * 1e6:.1f} us/FDM step through JsbsimDynamics)")
-    t_env = bench_env(args.agent_steps)
-    if t_env is None:
-        print("gym env: not benchmarked yet (bench_env hook)")
-    else:
-        print(f"gym env step (jsbsim, level 3): {1.0 / t_env:8.1f} agent-steps/s "
-              f"({t_env * 1e3:.3f} ms/agent-step; {t_env / t_bare:.2f}x the bare loop, "
-              f"{t_env / t_dyn:.2f}x the dynamics)")
+                  f"({t_genv / (t_bare / steps):.2f}x our bare loop)")
     if args.train_steps:
-        rate = bench_training(args.train_steps, args.train_workers)
-        print(f"SAC training on JSBSim ({args.train_steps} env steps, {args.train_workers} env "
-              f"worker(s)): {rate:8.1f} env-steps/s = {rate * t_bare:.2f}x the bare loop's "
-              f"{1.0 / t_bare:.1f} agent-steps/s of one core (aim >= 0.6x)")
+        bare_wall = bench.median("bare", wall=True)
+        for w in workers:
+            rate, cpu_env, cpu_update, n = bench_training(args.train_steps, w)
+            per_core = rate * bare_wall
+            print(f"SAC training on JSBSim ({args.train_steps} env steps, {w} env worker(s)): "
+                  f"{rate:8.1f} env-steps/s wall clock = {per_core:.2f}x the bare loop's "
+                  f"{1.0 / bare_wall:.1f} agent-steps/s of one core (wall clock), "
+                  f"{per_core / w:.2f}x that of {w} core(s) (aim >= 0.6x); {load()}")
+            line = (f"{'':4s}main process CPU per env step: {cpu_env / n * 1e3:.3f} ms in the "
+                    f"vector env's steps, {cpu_update / n * 1e3:.3f} ms in SAC's updates")
+            if w == 1:
+                core = n / (cpu_env + cpu_update)
+                line += (f": {core:.1f} env-steps per CPU-second = {core * t_bare:.2f}x the "
+                         f"bare loop's {1.0 / t_bare:.1f} agent-steps per CPU-second")
+            print(line)
     return 0
 
 
