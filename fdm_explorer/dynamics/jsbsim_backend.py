@@ -131,6 +131,7 @@ class JsbsimDynamics:
         self.trimmed = np.zeros(n, dtype=bool)  # did JSBSim's trim succeed at the last reset
         self._placed = np.zeros(n, dtype=bool)  # reset at least once (else: at Earth's centre)
         self._frame = MapFrame(geo)  # geodetic -> map, the origin's constants kept
+        self._all_placed = False  # (_placed.all(), once it is True)
 
     def _check_envelope(self, start_heights_m: tuple[float, float] | None) -> None:
         """Fail at construction when no start, or not every start the caller plans, can fly."""
@@ -307,7 +308,10 @@ class JsbsimDynamics:
         return self.__reduce__()
 
     def _check_placed(self, what: str) -> None:
-        if not self._placed.all():
+        if self._all_placed:
+            return
+        self._all_placed = bool(self._placed.all())
+        if not self._all_placed:
             never = np.flatnonzero(~self._placed).tolist()
             raise ResetNeeded(f"JsbsimDynamics.{what}: aircraft {never} were never reset "
                               "(no initial state): call reset(pos_m, vel_mps) first")

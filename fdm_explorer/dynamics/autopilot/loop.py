@@ -94,9 +94,10 @@ class FastLoop:
                 self.throttle_integral, self.speed_ref_mps]
 
     def native_finish(self, state: Any, n_done: int, v_now: float, v_start: float) -> None:
-        """Take back :meth:`native_state` after the compiled loop, as :meth:`fly` ends."""
+        """Take back :meth:`native_state` (``state``: a float64 array) after the compiled
+        loop, as :meth:`fly` ends."""
         (self.nz_ref_g, self.nz_integral, self.nz_prev_g, self.nz_rate_g_per_s,
-         self.throttle_integral, self.speed_ref_mps) = (float(x) for x in state)
+         self.throttle_integral, self.speed_ref_mps) = state.tolist()
         if n_done > 0 and v_now == v_now:  # (not NaN)
             self.speed_trend_mps2 = (v_now - v_start) / (n_done * self.dt_s)
 
