@@ -44,6 +44,13 @@ if TYPE_CHECKING:  # the profile types live in fdm_explorer.config
     from fdm_explorer.config import AircraftProfile
     from fdm_explorer.config import OriginConfig as GeodeticOrigin
 
+#: The statuses as plain ints: comparing a numpy int8 with an ``IntEnum`` member costs
+#: ~15 us in numpy's protocol probes (measured), once per aircraft and agent step.
+_OK = int(Status.OK)
+_DIVERGED = int(Status.DIVERGED)
+_CRASHED = int(Status.CRASHED)
+
+
 class JsbsimDynamics:
     """N independent JSBSim aircraft behind the acceleration-command interface.
 
@@ -254,7 +261,7 @@ class JsbsimDynamics:
             self.trimmed[i] = False  # fly on untrimmed: the autopilot settles it
         nz = craft.read_nodes["nz_g"].get_double_value()
         craft.autopilot.reset(speed, float(fdm["fcs/throttle-cmd-norm"]), nz)
-        self.status[i] = Status.OK
+        self.status[i] = _OK
         self._placed[i] = True
         self._read_state(i)
         self.acc_mps2[i] = 0.0
@@ -282,7 +289,7 @@ class JsbsimDynamics:
         self._check_placed("step")
         cmd = np.asarray(accel_cmd_enu, dtype=np.float64).reshape(self.n, 3)
         for i in range(self.n):
-            if self.status[i] != Status.OK:
+            if self.status[i] != _OK:
                 continue  # frozen until reset
             self._step_one(i, cmd[i])
 
@@ -293,7 +300,7 @@ class JsbsimDynamics:
         """
         self._check_placed("step_hold_targets")
         for i in range(self.n):
-            if self.status[i] == Status.OK:
+            if self.status[i] == _OK:
                 self._fly_one(i)
 
     def __reduce__(self) -> Any:
@@ -368,7 +375,7 @@ class JsbsimDynamics:
         absurd = finite and (math.sqrt(ve * ve + vn * vn + vu * vu) > MAX_PLAUSIBLE_SPEED_MPS
                              or h > MAX_PLAUSIBLE_HEIGHT_M)
         if not finite or absurd:
-            self.status[i] = Status.DIVERGED  # the last finite values are kept
+            self.status[i] = _DIVERGED  # the last finite values are kept
             self.vel_mps[i] = v_start
             self.acc_mps2[i] = 0.0
             return
@@ -380,7 +387,7 @@ class JsbsimDynamics:
         self.nz[i] = nz_peak
         self.ny[i] = ny_peak
         if crashed or h <= CRASH_HEIGHT_M:
-            self.status[i] = Status.CRASHED
+            self.status[i] = _CRASHED
 
     # ------------------------------------------------------------------ introspection
     def property_value(self, i: int, prop: str) -> float:
