@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from fdm_explorer.config import OriginConfig, load_aircraft
+from fdm_explorer.core.jit import JIT_ENABLED
 from fdm_explorer.dynamics import jsbsim_native
 from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
 
@@ -40,12 +41,17 @@ def fly(dyn: JsbsimDynamics, steps: int, seed: int) -> list[np.ndarray]:
     return out
 
 
+needs_jit = pytest.mark.skipif(not JIT_ENABLED, reason="numba off: the Python loop is flown")
+
+
+@needs_jit
 def test_the_compiled_loop_is_in_use():
     ok, why = jsbsim_native.native_available()
     assert ok, why
     assert all(craft.native is not None for craft in make(2)._aircraft)
 
 
+@needs_jit
 def test_the_compiled_loop_flies_the_python_loop_bit_for_bit():
     native, python = make(), make()
     for craft in python._aircraft:
