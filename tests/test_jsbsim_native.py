@@ -99,3 +99,22 @@ def test_the_map_frame_is_geodetic_to_map_bit_for_bit(origin):
         alt = origin.ground_alt_m + rng.uniform(0.0, 12_000.0)
         want = tuple(float(v) for v in geodetic_to_map(lat, lon, alt, origin))
         assert frame.to_map(lat, lon, alt) == want
+
+
+@needs_jit
+def test_the_per_step_constants_are_those_of_the_python_loop():
+    """The compiled loop refreshes only the constants that change between agent steps
+    (Autopilot.native_fill); after it, all are what native_constants (the Python loop's
+    expressions) gives."""
+    dyn = make()
+    craft = dyn._aircraft[2]
+    fly(dyn, 0, 0)
+    rng = np.random.default_rng(5)
+    for k in range(40):
+        dyn.step(rng.uniform(-90.0, 90.0, size=(3, 3)) if k % 9 else np.full((3, 3), 90.0))
+        ap = craft.autopilot
+        ap.schedule(float(rng.uniform(5e3, 9e4)))
+        p = craft.native._p.copy()
+        ap.native_fill(p, 48, 1.25e-4)
+        want = np.array(ap.native_constants(48, 1.25e-4, craft.io.min_height_m))
+        assert np.array_equal(p, want), np.flatnonzero(p != want)

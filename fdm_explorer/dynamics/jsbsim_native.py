@@ -319,6 +319,9 @@ class NativeLoop:
         self.ptrs = ptrs
         self.fns = fns
         self._keep = keep  # the Python objects that own the C++ ones the pointers reach
+        self._p = np.zeros(0)  # the constants, the fixed ones written for _for
+        self._for: tuple[Any, Any, float] | None = None  # (autopilot, its gains, min height)
+        self._s = np.zeros(6)
 
     @classmethod
     def build(cls, fdm: Any, read_nodes: list[Any], write_nodes: list[Any]) -> NativeLoop | None:
@@ -335,8 +338,15 @@ class NativeLoop:
     def fly(self, autopilot: Any, n_steps: int, inv_weight: float,
             min_height_m: float) -> tuple[float, float, float, float, bool]:
         """What ``autopilot.fly(n_steps, io)`` returns, and the same autopilot state after."""
-        p = np.array(autopilot.native_constants(n_steps, inv_weight, min_height_m))
-        s = np.array(autopilot.native_state())
+        key = (autopilot, autopilot.gains, min_height_m)
+        if self._for is None or any(a is not b for a, b in zip(key[:2], self._for[:2],
+                                                               strict=True)) \
+                or key[2] != self._for[2]:
+            self._p = np.array(autopilot.native_constants(n_steps, inv_weight, min_height_m))
+            self._for = key
+        p, s = self._p, self._s
+        autopilot.native_fill(p, n_steps, inv_weight)
+        s[0], s[1], s[2], s[3], s[4], s[5] = autopilot.native_state()
         nz_hi, nz_lo, ny_hi, ny_lo, stopped, n_done, v_now, v_start = fly_kernel(
             self.ptrs, self.fns, p, s, n_steps)
         autopilot.native_finish(s, n_done, v_now, v_start)

@@ -88,6 +88,26 @@ class FastLoop:
             min_height_m, inv_weight, dt,
         ]
 
+    def native_fill(self, p: Any, n_steps: int, inv_weight: float) -> None:
+        """Write into ``p`` (a float64 array laid out by :meth:`native_constants`) the
+        entries that change between agent steps, by the same expressions: the rest depend
+        on the gains and limits only, fixed at construction."""
+        dt = self.dt_s
+        nz_t = self.nz_target_g
+        nz_base = min(nz_t, 1.0)
+        vert_err = self.vertical_roll_err_rad
+        p[0] = 1.0 if self.vertical_mode else 0.0
+        p[1] = self.bank_target_rad
+        p[3] = vert_err
+        p[4] = self.gains.vertical_roll_fraction * vert_err / (math.pi * max(n_steps, 1) * dt)
+        p[9] = nz_base
+        p[10] = nz_t - nz_base
+        p[13] = self._nz_kp
+        p[14] = self._nz_ki_dt
+        p[15] = self._nz_klim
+        p[26] = self.speed_rate_mps2 * dt
+        p[32] = inv_weight
+
     def native_state(self) -> list[float]:
         """The state :meth:`fly` carries from call to call, in the compiled loop's order."""
         return [self.nz_ref_g, self.nz_integral, self.nz_prev_g, self.nz_rate_g_per_s,
