@@ -4,7 +4,9 @@ One ``FGFDMExec`` per aircraft, created once and reused across resets. Each agen
 hands the shared ENU acceleration command (SPEC section 3) to :class:`Autopilot`, which
 sets its targets once and then runs its inner loops every FDM step; ``tau / dt`` FDM
 steps make one agent step. JSBSim property names live in this module only; the hot ones
-are cached as property nodes, so the 120 Hz loop does no string look-ups.
+are cached as property nodes, so the 120 Hz loop does no string look-ups, and that loop
+runs compiled on the FDM's C++ objects where it can
+(:mod:`fdm_explorer.dynamics.jsbsim_native`; bit for bit the Python loop's flight).
 
 Frames: the map frame is ENU about the geodetic origin ``(lat0, lon0, ground_alt_m)``
 (pymap3d); JSBSim's terrain is set to ``ground_alt_m`` so its height above ground is the

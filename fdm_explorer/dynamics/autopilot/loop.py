@@ -135,7 +135,10 @@ class FastLoop:
         It stays one function on purpose: it runs 120 times per simulated second per
         aircraft in pure Python, and splitting its four loops into calls costs a measured
         share of the JSBSim env's step (scripts/bench_jsbsim.py); each loop is one
-        commented block instead.
+        commented block instead. On JSBSim the back end flies its compiled twin
+        (:mod:`fdm_explorer.dynamics.jsbsim_native`, block for block the same arithmetic,
+        fed by :meth:`native_constants`); a change here must be made there too
+        (``tests/test_jsbsim_native.py`` compares the two bit for bit).
         """
         g = self.gains
         dt = self.dt_s
