@@ -12,9 +12,12 @@ from contextlib import contextmanager
 from typing import Any
 
 import jsbsim
+import numpy as np
+import pymap3d
 
 from fdm_explorer.config import aircraft_dirs
 from fdm_explorer.dynamics.autopilot import Autopilot
+from fdm_explorer.dynamics.jsbsim_native import NativeLoop
 
 FT_PER_M = 1.0 / 0.3048
 M_PER_FT = 0.3048
@@ -125,6 +128,40 @@ def stdout_fd_silenced() -> Iterator[None]:
         os.close(devnull)
 
 
+class MapFrame:
+    """:func:`fdm_explorer.core.geometry.geodetic_to_map` of one origin, its constants kept:
+    the same pymap3d arithmetic (its numpy ``radians``, ``cos``, ``sin``, ``hypot``, the
+    same expressions in the same order), bit for bit, without recomputing the origin's
+    ECEF position and trigonometry at every call (~35 us a call there, ~10 here; once per
+    agent step per aircraft)."""
+
+    def __init__(self, origin: Any) -> None:
+        ell = pymap3d.Ellipsoid.from_name("wgs84")
+        self.a, self.b = ell.semimajor_axis, ell.semiminor_axis
+        self.a2 = ell.semimajor_axis**2
+        self.ba2 = (ell.semiminor_axis / ell.semimajor_axis) ** 2
+        self.ground_alt_m = origin.ground_alt_m
+        self.ox, self.oy, self.oz = pymap3d.geodetic2ecef(
+            origin.lat_deg, origin.lon_deg, origin.ground_alt_m)
+        lat0, lon0 = np.radians(origin.lat_deg), np.radians(origin.lon_deg)
+        self.c_lat0, self.s_lat0 = np.cos(lat0), np.sin(lat0)
+        self.c_lon0, self.s_lon0 = np.cos(lon0), np.sin(lon0)
+
+    def to_map(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
+        """WGS-84 ``(lat, lon, alt)`` -> map ``(x, y, h)`` [m], as geodetic_to_map."""
+        lat, lon = np.radians(lat_deg), np.radians(lon_deg)
+        alt = self.ground_alt_m
+        c_lat, s_lat = np.cos(lat), np.sin(lat)
+        big_n = self.a2 / np.hypot(self.a * c_lat, self.b * s_lat)
+        u = (big_n + alt) * c_lat * np.cos(lon) - self.ox
+        v = (big_n + alt) * c_lat * np.sin(lon) - self.oy
+        w = (big_n * self.ba2 + alt) * s_lat - self.oz
+        t = self.c_lon0 * u + self.s_lon0 * v
+        east = -self.s_lon0 * u + self.c_lon0 * v
+        north = -self.s_lat0 * t + self.c_lat0 * w
+        return float(east), float(north), alt_m - self.ground_alt_m
+
+
 class LoopIO:
     """The few JSBSim properties :meth:`Autopilot.fly` reads and writes every FDM step
     (an :class:`~fdm_explorer.dynamics.autopilot.AircraftIO`; node methods bound once)."""
@@ -183,3 +220,17 @@ class JsbsimAircraft:
         self.io = LoopIO(fdm, self.read_nodes, self.write_nodes,
                           [node for node in lift if node])
         self.get_qbar_psf = self.state_nodes["qbar_psf"].get_double_value
+        # the compiled fast loop on this FDM's C++ objects, or None: the Python loop
+        order = ("bank_rad", "nz_g", "ny_g", "beta_rad", "vt_fps", "h_agl_ft", "q_rad_s")
+        self.native = NativeLoop.build(fdm, [*(self.read_nodes[k] for k in order),
+                                             lift[0] if lift and lift[0] else None],
+                                       list(self.write_nodes))
+
+    def fly(self, n_steps: int) -> tuple[float, float, float, float, bool]:
+        """``n_steps`` FDM steps with the autopilot's loops closed (:meth:`Autopilot.fly`,
+        compiled when :attr:`native` is set): ``(nz_max, nz_min, ny_max, ny_min, stopped)``."""
+        self.io.update_weight()
+        if self.native is None:
+            return self.autopilot.fly(n_steps, self.io)
+        return self.native.fly(self.autopilot, n_steps, self.io.inv_weight,
+                               self.io.min_height_m)
