@@ -1,5 +1,5 @@
 """The ``fdm-explorer`` command line: ``demo``, ``evaluate``, ``baselines``, ``compare-dynamics``,
-``replay``, ``train``, ``plot``, ``reproduce``, ``transfer``.
+``replay``, ``train``, ``plot``, ``reproduce``, ``transfer``, ``sweep``, ``report``.
 
 Every subcommand takes the scenario options (``--scenario``, ``--level``, ``--tau``,
 ``--target``, ``--boundary``, ``--aircraft``, ``--episodes``, ``--seed``); a value left out
@@ -37,7 +37,9 @@ from fdm_explorer.cli import (
     evaluate,
     plot,
     replay,
+    report,
     reproduce,
+    sweep,
     train,
     transfer,
 )
@@ -59,7 +61,8 @@ __all__ = ["COMMANDS", "DEMO_BASELINE", "DEMO_POLICY", "DEMO_SCENARIO", "TRACEBA
 
 #: The subcommands, in the order ``--help`` lists them: each module's ``add_parser`` adds
 #: its parser (whose ``func`` default is the module's ``run``).
-COMMANDS = (demo, evaluate, baselines, compare, plot, replay, train, reproduce, transfer)
+COMMANDS = (demo, evaluate, baselines, compare, plot, replay, train, reproduce, transfer,
+            sweep, report)
 
 DESCRIPTION = """\
 UCAV moving-target tracking (Chen et al., ICIG 2019, the "Explorer" map) on the paper's

@@ -1,0 +1,97 @@
+"""``fdm-explorer sweep SWEEP.toml --out DIR``: a grid of trainings and the baselines on
+Ray, resumable, with retries, then its report (:mod:`fdm_explorer.sweeps`)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+from fdm_explorer.cli.options import EXIT_FAILURE, EXIT_INTERRUPTED, add_command, int_in, say
+
+#: Most retries of one trial.
+MAX_RETRIES = 100
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """The ``sweep`` subcommand and its options."""
+    p = add_command(subparsers, "sweep", "run a sweep file's grid of trainings (each "
+                    "evaluated on held-out seeds) and its baselines on Ray, locally or on a "
+                    "cluster; rerun to continue it; then its report (needs "
+                    "pip install fdm-explorer[sweep])")
+    p.add_argument("sweep", metavar="SWEEP.toml",
+                   help="the sweep file (scripts/sweeps/*.toml; format: docs/sweeps.md)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="the sweep's folder: new, empty, or this sweep's (continued); on a "
+                        "cluster a path every node reaches")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="join a running Ray cluster: auto, HOST:PORT or ray://HOST:PORT "
+                        "(default: start a local Ray on --cpus and stop it at the end)")
+    p.add_argument("--cpus", type=int_in(1, 4096), default=None, metavar="N",
+                   help="CPUs of the local Ray (default: this machine's, "
+                        f"{os.cpu_count()})")
+    p.add_argument("--retries", type=int_in(0, MAX_RETRIES), default=2, metavar="K",
+                   help="attempts after a trial's first failure, each resuming from its "
+                        "last checkpoint (default: %(default)s)")
+    p.add_argument("--steps", type=int_in(1, 10**9), default=None, metavar="N",
+                   help="override the file's budget: N env steps per trial (kept in "
+                        "DIR/sweep.json; default: the file's [budget])")
+    p.add_argument("--dashboard", action=argparse.BooleanOptionalAction, default=None,
+                   help="the local Ray's dashboard (default: Ray's: on where installed)")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="a live status line on stderr (default: when stderr is a terminal; "
+                        "else one plain line per finished task)")
+    p.set_defaults(func=run, argv=None)
+    return p
+
+
+def continue_command(args: argparse.Namespace) -> str:
+    """The command that continues this sweep (what Ctrl-C prints)."""
+    cmd = ["fdm-explorer", "sweep", args.sweep, "--out", args.out]
+    for flag, value in (("--address", args.address), ("--cpus", args.cpus),
+                        ("--retries", args.retries), ("--steps", args.steps)):
+        if value is not None:
+            cmd += [flag, str(value)]
+    return shlex.join(cmd)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check the file and the folder, run what is left, write the table and the report."""
+    from fdm_explorer.sweeps.execute import require, run_sweep
+    from fdm_explorer.sweeps.grid import load_sweep
+    from fdm_explorer.sweeps.table import prepare_out
+
+    require("ray")
+    require("rliable")
+    if args.address is not None and args.cpus is not None:
+        raise ValueError("--cpus sizes a local Ray: a cluster (--address) has its own CPUs")
+    sweep = load_sweep(args.sweep, steps=args.steps)
+    out = Path(args.out)
+    prepare_out(out, sweep, {"steps": args.steps} if args.steps is not None else {})
+    from fdm_explorer.sweeps.progress import View
+
+    view = View(live=args.progress)
+    say(f"{sweep.name}: {len(sweep.trials)} trials, "
+        f"{len(sweep.trials) and len(sweep.tasks()) * len(sweep.baselines)} baseline "
+        f"evaluations; {sweep.cpus} CPU(s) per trial; writing {out}", prefix="sweep")
+    try:
+        tally = run_sweep(sweep, out, address=args.address, cpus=args.cpus,
+                          retries=args.retries, dashboard=args.dashboard, view=view)
+    except KeyboardInterrupt:
+        view.close()
+        print("fdm-explorer: interrupted: finished trials are kept, unfinished ones resume "
+              f"from their checkpoints; continue with: {continue_command(args)}",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        view.close()
+    from fdm_explorer.sweeps.report import write_report
+
+    report = write_report(out)
+    print(f"{tally.done} trained or evaluated now, {tally.skipped} finished before, "
+          f"{tally.failed} failed, {tally.retried} retried; results: {out / 'results.csv'}; "
+          f"report: {report}")
+    return EXIT_FAILURE if tally.failed else 0

@@ -1,0 +1,198 @@
+"""Running a sweep on Ray: every trial and every baseline evaluation a Ray task with the
+CPUs the sweep file asks for, the finished ones skipped, a failed one retried.
+
+The driver (this process) submits every unfinished task at once and lets Ray schedule
+them on the cluster's free CPUs; it waits on them with ``ray.wait`` and writes each
+result row as it arrives. Retries are the driver's, not Ray's (tasks have
+``max_retries=0``): a failed attempt (an exception in the trial, or its worker process
+killed: ``WorkerCrashedError``) is recorded with its error in the trial's attempts record
+and submitted again, up to ``retries`` more times; the new attempt resumes the training
+from its last checkpoint. A trial out of attempts is recorded ``failed`` and the others
+go on. ``results.csv`` is rewritten from the records after every result.
+
+With no ``address`` a local Ray starts on ``cpus`` CPUs (default: this machine's) and is
+shut down at the end; ``address`` (``auto``, ``HOST:PORT``, ``ray://HOST:PORT``) joins a
+running cluster and leaves it running. The sweep folder must then be on a file system
+that every node reaches under the same path (see docs/sweeps.md).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fdm_explorer.sweeps import trial as tr
+from fdm_explorer.sweeps.grid import Sweep, specs
+from fdm_explorer.sweeps.table import write_table
+
+INSTALL = "the sweep needs Ray and rliable: pip install fdm-explorer[sweep]"
+
+
+def require(module: str) -> Any:
+    """Import ``ray`` or ``rliable``; a one-line ``ValueError`` (exit 2) saying how to
+    install it when it is missing."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise ValueError(f"{module} is not installed: {INSTALL}") from None
+
+
+def _run_spec(spec: dict[str, Any], out: str) -> dict[str, Any]:
+    """The body of every Ray task."""
+    if spec["kind"] == "sac":
+        return tr.run_trial(spec, out)
+    return tr.run_baseline(spec, out)
+
+
+def error_line(exc: BaseException) -> str:
+    """One line of a failed task's error: the trial's own exception where Ray wrapped one
+    (``RayTaskError``), else Ray's (a crashed worker)."""
+    cause = getattr(exc, "cause", None)
+    err = cause if isinstance(cause, BaseException) else exc
+    text = str(err).strip().splitlines()
+    first = next((ln for ln in text if ln.strip() and not ln.startswith("ray::")), "")
+    return f"{type(err).__name__}: {' '.join(first.split())[:300]}"
+
+
+@dataclass
+class Tally:
+    """The sweep's counts, for the progress view."""
+
+    total: int
+    skipped: int = 0
+    done: int = 0
+    failed: int = 0
+    retried: int = 0
+    running: int = 0
+    started: float = field(default_factory=time.perf_counter)
+    walls: list[float] = field(default_factory=list)
+    best: tuple[float, str] | None = None
+    slots: int = 1
+
+    def eta_s(self) -> float | None:
+        """Remaining work at the mean wall time of the tasks finished here, ``slots``
+        (the cluster's CPUs) at a time."""
+        left = self.total - self.skipped - self.done - self.failed
+        if not self.walls or left <= 0:
+            return None if left > 0 else 0.0
+        return sum(self.walls) / len(self.walls) * left / max(1, self.slots)
+
+
+def init_ray(ray: Any, address: str | None, cpus: int | None, dashboard: bool | None,
+             ) -> tuple[bool, int]:
+    """Start a local Ray (``cpus``) or join ``address``; ``(started here, cluster CPUs)``.
+    A local Ray's workers inherit this process's environment (``PYTHONPATH`` included); a
+    cluster's nodes need the package installed."""
+    kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
+    if address:
+        if cpus is not None:
+            raise ValueError("--cpus sizes a local Ray: a cluster (--address) has its own")
+        ray.init(address=address, **kwargs)
+        started = False
+    else:
+        ray.init(num_cpus=cpus or os.cpu_count() or 1, include_dashboard=dashboard,
+                 **kwargs)
+        started = True
+    return started, int(ray.cluster_resources().get("CPU", 1))
+
+
+def run_sweep(sweep: Sweep, out: Path, *, address: str | None = None, cpus: int | None = None,
+              retries: int = 0, dashboard: bool | None = False,
+              view: Callable[[Tally, str | None], None] | None = None) -> Tally:
+    """Run every unfinished task of ``sweep`` into ``out`` (see the module's doc); returns
+    the counts. ``view`` is told of every change (with one line for a finished, failed
+    or retried task). Ctrl-C (``KeyboardInterrupt``) cancels the tasks in flight (their
+    last checkpoints kept) and is raised on."""
+    todo = [s for s in specs(sweep) if tr.finished(out, s["id"]) is None]
+    tally = Tally(total=len(specs(sweep)), skipped=len(specs(sweep)) - len(todo))
+    _note_best(tally, out, sweep)
+    write_table(out, sweep)
+    if not todo:
+        return tally
+    ray = require("ray")
+    started, tally.slots = init_ray(ray, address, cpus, dashboard)
+    try:
+        _drive(ray, todo, out, sweep, retries, tally, view)
+    finally:
+        if started:
+            ray.shutdown()
+    return tally
+
+
+def _drive(ray: Any, todo: list[dict[str, Any]], out: Path, sweep: Sweep, retries: int,
+           tally: Tally, view: Callable[[Tally, str | None], None] | None) -> None:
+    task = ray.remote(max_retries=0, retry_exceptions=False)(_run_spec)
+    tries: dict[str, int] = {}
+    inflight: dict[Any, dict[str, Any]] = {}
+
+    def submit(spec: dict[str, Any]) -> None:
+        tries[spec["id"]] = tries.get(spec["id"], 0) + 1
+        ref = task.options(num_cpus=spec["cpus"], name=spec["id"]).remote(spec, str(out))
+        inflight[ref] = spec
+
+    for spec in todo:
+        submit(spec)
+    tally.running = len(inflight)
+    say = view or (lambda t, line: None)
+    say(tally, None)
+    try:
+        while inflight:
+            ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
+            for ref in ready:
+                spec = inflight.pop(ref)
+                line = _collect(ray, ref, spec, out, retries, tries, tally, submit)
+                write_table(out, sweep)
+                _note_best(tally, out, sweep)
+                tally.running = len(inflight)
+                say(tally, line)
+            if not ready:
+                say(tally, None)
+    except KeyboardInterrupt:
+        for ref in inflight:
+            ray.cancel(ref, force=True)
+        raise
+
+
+def _collect(ray: Any, ref: Any, spec: dict[str, Any], out: Path, retries: int,
+             tries: dict[str, int], tally: Tally, submit: Callable[[dict[str, Any]], None],
+             ) -> str:
+    """One finished Ray task: its row, or its failure recorded (and retried); the line
+    the view prints."""
+    tid = spec["id"]
+    try:
+        row = ray.get(ref)
+    except Exception as exc:  # the trial's exception or Ray's (worker crashed)
+        err = error_line(exc)
+        final = tries[tid] > retries
+        attempt = max(tries[tid], sum(1 for a in tr.attempts(out, tid) if "pid" in a))
+        tr.record_failure(out, spec, err, attempt, final)
+        if final:
+            tally.failed += 1
+            return f"{tid}: failed after {tries[tid]} attempt(s): {err}"
+        tally.retried += 1
+        submit(spec)
+        return f"{tid}: attempt {tries[tid] - 1} failed ({err}); retrying"
+    tally.done += 1
+    tally.walls.append(float(row.get("wall_s") or 0.0))
+    metric = row.get("tracking_success_rate")
+    resumed = row.get("resumed_from_step")
+    return (f"{tid}: done in {row.get('wall_s', 0):.0f} s on {row.get('host')}"
+            + (f", resumed from step {resumed:,}" if resumed else "")
+            + (f"; tracking success {metric:.1%}" if isinstance(metric, float) else ""))
+
+
+def _note_best(tally: Tally, out: Path, sweep: Sweep) -> None:
+    """The best SAC trial so far by held-out tracking success."""
+    best = None
+    for t in sweep.trials:
+        row = tr.finished(out, t.id)
+        if row is not None and isinstance(row.get("tracking_success_rate"), (int, float)):
+            cand = (float(row["tracking_success_rate"]), t.id)
+            best = cand if best is None or cand[0] > best[0] else best
+    tally.best = best

@@ -1,0 +1,206 @@
+"""One trial of a sweep, as a Ray worker runs it (no Ray here: plain functions of the
+sweep's folder, which every node must reach).
+
+``DIR/trials/<id>/`` is the trial's run directory (``fdm-explorer train``'s, resumable
+with ``train --resume``); ``DIR/records/`` holds the sweep's own records of it:
+
+- ``<id>.attempts.jsonl``: one line per attempt as it starts (``attempt``, ``pid`` and
+  ``host`` of the worker process, ``at``, what it found: ``new``, ``resume`` from step,
+  ``trained``), and one per failure the driver saw (``error``);
+- ``<id>.json``: the trial's result row once it finished (status ``ok``) or ran out of
+  attempts (``failed``, its last error): :func:`finished` reads it.
+
+A trial found with a checkpoint resumes from it (a worker killed mid-trial costs at most
+the steps since its last checkpoint); a run directory without any checkpoint starts
+again; a completed training is only evaluated. The selected model (``best_model.zip``,
+else ``final_model.zip``) then flies the sweep's held-out test episodes.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import shutil
+import socket
+import time
+from pathlib import Path
+from typing import Any
+
+from fdm_explorer.files import atomic_write_text, dumps, write_json
+
+#: Summary keys of an evaluation that are no metric (they say what was flown).
+NOT_METRICS = ("policy", "scenario", "dynamics", "aircraft", "target", "boundary", "seed",
+               "workers", "level", "tau_s", "wall_s")
+
+
+def now_iso() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def run_dir(out: Path, tid: str) -> Path:
+    return out / "trials" / tid
+
+
+def record_path(out: Path, tid: str, suffix: str = ".json") -> Path:
+    return out / "records" / f"{tid}{suffix}"
+
+
+def finished(out: Path, tid: str) -> dict[str, Any] | None:
+    """The result row of a finished trial (status ``ok``), else None."""
+    try:
+        row = json.loads(record_path(out, tid).read_text())
+    except (OSError, ValueError):
+        return None
+    return row if isinstance(row, dict) and row.get("status") == "ok" else None
+
+
+def attempts(out: Path, tid: str) -> list[dict[str, Any]]:
+    """The lines of the trial's attempts record (starts and failures)."""
+    path = record_path(out, tid, ".attempts.jsonl")
+    if not path.is_file():
+        return []
+    lines = []
+    for ln in path.read_text().splitlines():
+        try:
+            lines.append(json.loads(ln))
+        except ValueError:
+            continue  # a line torn by a killed worker
+    return lines
+
+
+def append_record(out: Path, tid: str, entry: dict[str, Any]) -> None:
+    """One line onto the trial's attempts record (flushed to disk)."""
+    path = record_path(out, tid, ".attempts.jsonl")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a") as fh:
+        fh.write(dumps(entry) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def training_state(rd: Path, total: int) -> tuple[str, int]:
+    """What a run directory holds: ``("new", 0)`` (nothing to resume: start afresh),
+    ``("resume", step)`` or ``("trained", step)``."""
+    from fdm_explorer.learning.train import latest_checkpoint
+
+    if not (rd / "config.toml").is_file():
+        return "new", 0
+    found = latest_checkpoint(rd)
+    if found is None:
+        return "new", 0
+    step = int(found[1]["timesteps"])
+    return ("trained" if step >= total else "resume"), step
+
+
+def _train(cfg: Any, rd: Path, state: str) -> dict[str, Any] | None:
+    from fdm_explorer.learning.train import resume, train
+
+    if state == "resume":
+        return resume(rd, command=["fdm-explorer", "train", "--resume", str(rd)])
+    if state == "new":
+        if rd.exists():
+            shutil.rmtree(rd)  # started before but no checkpoint: nothing to keep
+        return train(cfg, rd, command=["fdm-explorer", "sweep"])
+    return None
+
+
+def run_trial(spec: dict[str, Any], out: str) -> dict[str, Any]:
+    """Train (or resume) one trial and fly its selected model on the held-out episodes;
+    writes and returns its result row. ``spec``: :func:`trial_spec`."""
+    from fdm_explorer.learning.settings import config_from
+
+    out_p = Path(out)
+    tid = spec["id"]
+    cfg = config_from(**spec["config"])
+    rd = run_dir(out_p, tid)
+    state, step = training_state(rd, cfg.total_steps)
+    n = sum(1 for a in attempts(out_p, tid) if "pid" in a) + 1
+    append_record(out_p, tid, {"attempt": n, "pid": os.getpid(), "host": socket.gethostname(),
+                               "at": now_iso(), "found": state, "from_step": step})
+    t0 = time.perf_counter()
+    _train(cfg, rd, state)
+    train_s = time.perf_counter() - t0
+    model = rd / "best_model.zip"
+    if not model.is_file():
+        model = rd / "final_model.zip"
+    test = evaluate_task(spec["config"], "sac", spec["test"], model=str(model),
+                         workers=spec["cpus"])
+    run = json.loads((rd / "run.json").read_text())
+    result = run.get("result", {})
+    best = _best(rd)
+    row = {**base_row(spec, "sac"), "status": "ok", "attempts": n,
+           "resumed_from_step": step if state == "resume" else None,
+           "host": socket.gethostname(), "train_s": round(train_s, 3),
+           "eval_s": round(test.pop("wall_s"), 3),
+           "run_train_wall_s": result.get("train_wall_s"),
+           "timesteps": result.get("timesteps"), "episodes_trained": result.get("episodes"),
+           "best_validation_step": best.get("timesteps"),
+           "best_validation_tracking": best.get("tracking_success_rate"),
+           "model": model.name, **metrics_of(test)}
+    row["wall_s"] = round(time.perf_counter() - t0, 3)
+    write_json(record_path(out_p, tid), row)
+    return row
+
+
+def _best(rd: Path) -> dict[str, Any]:
+    try:
+        best = json.loads((rd / "best_model.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return best if isinstance(best, dict) else {}
+
+
+def evaluate_task(config: dict[str, Any], name: str, test: dict[str, int], *,
+                  model: str | None = None, workers: int = 1) -> dict[str, Any]:
+    """``name`` (a baseline, or ``model``'s agent) on the held-out test episodes of the task
+    of ``config`` (a TrainConfig's dict), timed (``wall_s``)."""
+    from fdm_explorer.evaluation.runner import evaluate
+
+    t0 = time.perf_counter()
+    s = evaluate(name, dynamics=config["dynamics"], level=config["level"],
+                 target=config["target"], episodes=test["episodes"], seed=test["seed"],
+                 scenario=config["scenario"], aircraft=config["aircraft"],
+                 tau=config["cycle_s"], boundary=config["boundary"], model=model,
+                 workers=workers)
+    s["wall_s"] = time.perf_counter() - t0
+    return s
+
+
+def metrics_of(summary: dict[str, Any]) -> dict[str, Any]:
+    """The scalar metrics of an evaluation summary (the results table's metric columns)."""
+    return {k: v for k, v in sorted(summary.items()) if k not in NOT_METRICS
+            and (v is None or isinstance(v, (int, float))) and not isinstance(v, bool)}
+
+
+def base_row(spec: dict[str, Any], policy: str) -> dict[str, Any]:
+    """The settings part of a result row: id, kind, policy, method, task and axis values."""
+    return {"trial": spec["id"], "kind": spec["kind"], "policy": policy,
+            "method": spec["method"], "task": spec["task"], **spec["values"]}
+
+
+def run_baseline(spec: dict[str, Any], out: str) -> dict[str, Any]:
+    """One baseline on one task's held-out episodes; writes and returns its result row."""
+    out_p = Path(out)
+    n = sum(1 for a in attempts(out_p, spec["id"]) if "pid" in a) + 1
+    append_record(out_p, spec["id"], {"attempt": n, "pid": os.getpid(),
+                                      "host": socket.gethostname(), "at": now_iso()})
+    t0 = time.perf_counter()
+    test = evaluate_task(spec["config"], spec["policy"], spec["test"], workers=spec["cpus"])
+    row = {**base_row(spec, spec["policy"]), "status": "ok", "attempts": n,
+           "host": socket.gethostname(), "eval_s": round(test.pop("wall_s"), 3),
+           **metrics_of(test)}
+    row["wall_s"] = round(time.perf_counter() - t0, 3)
+    write_json(record_path(out_p, spec["id"]), row)
+    return row
+
+
+def record_failure(out: Path, spec: dict[str, Any], error: str, attempt: int,
+                   final: bool) -> None:
+    """The driver's record of a failed attempt; ``final``: no attempt is left, the trial's
+    result row says ``failed`` with this error."""
+    append_record(out, spec["id"], {"attempt": attempt, "at": now_iso(), "error": error})
+    if final:
+        row = {**base_row(spec, spec.get("policy", "sac")), "status": "failed",
+               "attempts": attempt, "error": error}
+        atomic_write_text(record_path(out, spec["id"]), dumps(row, indent=1) + "\n")
