@@ -6,7 +6,9 @@ profiles) and the probability of improvement between two methods.
 
 Every input is a results-table row (:func:`fdm_explorer.sweeps.table.read_table`). The
 bootstrap's random state is fixed (:data:`BOOTSTRAP_SEED`, :data:`REPS` replications):
-the same table gives the same report, to the last digit.
+the same table gives the same report, to the last digit. (rliable 1.2's
+``StratifiedBootstrap`` ignores its ``random_state`` and draws from numpy's global
+generator: each bootstrap here seeds that one and puts its state back afterwards.)
 """
 
 from __future__ import annotations
@@ -38,11 +40,16 @@ def _state() -> np.random.RandomState:
 def _intervals(scores: dict[str, Any], func: Callable[..., np.ndarray],
                ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     library = _rly()
-    with warnings.catch_warnings():  # arch: "random_state is deprecated" (rliable passes it)
-        warnings.simplefilter("ignore", FutureWarning)
-        return library.get_interval_estimates(scores, func, reps=REPS,
-                                              confidence_interval_size=CONFIDENCE,
-                                              random_state=_state())
+    saved = np.random.get_state()  # noqa: NPY002 (rliable uses the legacy global RNG)
+    np.random.seed(BOOTSTRAP_SEED)  # noqa: NPY002 (rliable 1.2 resamples from it)
+    try:
+        with warnings.catch_warnings():  # arch: "random_state is deprecated" (rliable's)
+            warnings.simplefilter("ignore", FutureWarning)
+            return library.get_interval_estimates(scores, func, reps=REPS,
+                                                  confidence_interval_size=CONFIDENCE,
+                                                  random_state=_state())
+    finally:
+        np.random.set_state(saved)  # noqa: NPY002
 
 
 def matrix(rows: Sequence[dict[str, Any]], method: str, tasks: Sequence[str],

@@ -1,0 +1,207 @@
+"""``fdm-explorer sweep`` / ``report`` without running Ray: the sweep file's checks (one
+line naming the bad key), the grid and its ids, the statistics against rliable's own,
+the table, the optional extra (no Ray: one line, exit 2; the rest of the package never
+imports Ray or rliable)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from fdm_explorer.cli import main
+from fdm_explorer.sweeps import grid
+
+GOOD = """\
+name = "t"
+baselines = ["pursuit-speed"]
+[axes]
+seed = [0, 1]
+level = [1, 2]
+[train]
+n_envs = 4
+[budget]
+steps = 400
+[test]
+seed = 3
+episodes = 8
+[[compare]]
+x = "sac"
+y = "pursuit-speed"
+"""
+
+
+def run_cli(args: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main(args)
+        except SystemExit as exc:
+            rc = int(exc.code)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def parse(text: str, **kw):
+    import tomllib
+
+    return grid.parse_sweep(tomllib.loads(text), where="sweep file t.toml", text=text, **kw)
+
+
+def test_grid_is_the_product_seed_last_with_stable_ids():
+    s = parse(GOOD)
+    assert [t.id for t in s.trials] == ["level1-seed0", "level1-seed1", "level2-seed0",
+                                        "level2-seed1"]
+    assert [t.config.level for t in s.trials] == [1, 1, 2, 2]
+    assert all(t.config.steps == 400 and t.config.n_envs == 4 for t in s.trials)
+    assert {t.task for t in s.trials} == {"level 1", "level 2"}
+    specs = grid.specs(s)
+    assert [x["id"] for x in specs if x["kind"] == "baseline"] == [
+        "baseline-pursuit-speed-level1", "baseline-pursuit-speed-level2"]
+    assert s.compare == ({"x": "sac", "y": "pursuit-speed",
+                          "metric": "tracking_success_rate"},)
+
+
+def test_budget_per_level_and_override():
+    s = parse(GOOD.replace("steps = 400", "steps = {1 = 100, 2 = 200}"))
+    assert [t.config.steps for t in s.trials] == [100, 100, 200, 200]
+    assert [t.config.steps for t in parse(GOOD, steps=64).trials] == [64] * 4
+
+
+def test_method_axes_and_comparison_by_axis_values():
+    text = GOOD.replace("level = [1, 2]", "level = [1]\nlearning_rate = [1e-3, 3e-4]")
+    text = text.replace('x = "sac"', "x = {learning_rate = 1e-3}")
+    s = parse(text)
+    assert s.method_axes == ["learning_rate"]
+    assert s.compare[0]["x"] == "sac (learning_rate=0.001)"
+    with pytest.raises(ValueError, match="'sac' is ambiguous"):
+        parse(GOOD.replace("level = [1, 2]", "learning_rate = [1e-3, 3e-4]"))
+
+
+@pytest.mark.parametrize("change, message", [
+    (("level = [1, 2]", "level = [1, 7]"), r"\[axes\] level = 7: .*level"),
+    (("level = [1, 2]", "level = 2"), r"\[axes\] level = 2 must be a non-empty list"),
+    (("level = [1, 2]", "level = [1, 1]"), "repeats a value"),
+    (("level = [1, 2]", "lernrate = [1]"), r"unknown training setting\(s\) lernrate"),
+    (("seed = [0, 1]\n", ""), r"\[axes\] seed is missing"),
+    (("n_envs = 4", "n_envs = 0"), r"\[train\] .*n_envs"),
+    (("n_envs = 4", "steps = 5"), r"\[train\] steps: the sweep sets it"),
+    (("steps = 400", "steps = 0"), r"\[budget\] steps 0 must be an integer"),
+    (("steps = 400", "steps = {1 = 100}"), "no budget for level 2"),
+    (("episodes = 8", "episodes = 0"), r"\[test\] episodes 0"),
+    (("seed = 3\n", "seed = -1\n"), r"\[test\] seed -1"),
+    (('"pursuit-speed"]', '"pursuit-sped"]'), "unknown policy 'pursuit-sped'"),
+    (('y = "pursuit-speed"', 'y = "pn"'), r"y = 'pn' is not 'sac' nor a baseline"),
+    (('y = "pursuit-speed"', 'y = "random"\nmetric = "bha"'), "metric 'bha' is not one of"),
+    (("name = \"t\"", "name = \"a b\""), "name = 'a b' must be"),
+    (("[test]", "[tset]"), "unknown key 'tset'"),
+])
+def test_bad_values_are_one_line_naming_the_key(change, message):
+    with pytest.raises(ValueError, match=message) as exc:
+        parse(GOOD.replace(*change))
+    assert "\n" not in str(exc.value) and str(exc.value).startswith("sweep file t.toml")
+
+
+def test_eval_seed_may_not_be_the_test_seed():
+    with pytest.raises(ValueError, match="eval_seed = 3 is the test seed"):
+        parse(GOOD.replace("n_envs = 4", "n_envs = 4\neval_seed = 3"))
+
+
+def test_stats_match_rliable_and_are_reproducible():
+    pytest.importorskip("rliable")
+    from rliable import metrics
+
+    from fdm_explorer.sweeps import stats as st
+
+    rng = np.random.default_rng(1)
+    for shape in ((5, 1), (7, 3), (4, 2), (1, 2)):
+        x, y = rng.random(shape), rng.random((3, shape[1]))
+        x[0, 0] = y[0, 0]  # a tie
+        assert st.iqm(x) == pytest.approx(metrics.aggregate_iqm(x), abs=1e-12)
+        assert st.improvement(x, y) == pytest.approx(
+            metrics.probability_of_improvement(x, y), abs=1e-12)
+    scores = {"a": rng.random((5, 2)), "b": np.array([[0.5, 0.7]])}
+    np.random.seed(5)  # noqa: NPY002 (rliable resamples from numpy's global generator)
+    first = st.iqm_mean(scores)
+    np.random.seed(6)  # noqa: NPY002 (another state of it: the same intervals)
+    assert st.iqm_mean(scores) == first
+    x, y = rng.random((5, 2)), rng.random((3, 2))
+    p = st.probability_of_improvement(x, y)
+    np.random.seed(7)  # noqa: NPY002
+    assert st.probability_of_improvement(x, y) == p and p["lo"] <= p["p"] <= p["hi"]
+    a = first["a"]
+    assert a["iqm_lo"] <= a["iqm"] <= a["iqm_hi"] and a["mean_lo"] <= a["mean"] <= a["mean_hi"]
+    assert a["iqm_lo"] < a["iqm_hi"] and a["n"] == 10
+    assert first["b"]["iqm_lo"] == first["b"]["iqm"] == first["b"]["iqm_hi"] == 0.6
+
+
+def test_without_ray_sweep_says_how_to_install(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    (tmp_path / "s.toml").write_text(GOOD)
+    rc, out, err = run_cli(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o")])
+    assert rc == 2 and out == ""
+    assert err.count("\n") == 1 and "pip install fdm-explorer[sweep]" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_sweep_cli_bad_input_is_exit_2(tmp_path):
+    pytest.importorskip("ray")
+    (tmp_path / "s.toml").write_text(GOOD.replace("level = [1, 2]", "level = [1, 9]"))
+    rc, _, err = run_cli(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o")])
+    assert rc == 2 and err.count("\n") == 1 and "[axes] level = 9" in err
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "x").write_text("")
+    (tmp_path / "s.toml").write_text(GOOD)
+    rc, _, err = run_cli(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o")])
+    assert rc == 2 and "is not empty and holds no sweep" in err
+    rc, _, err = run_cli(["report", str(tmp_path / "o")])
+    assert rc == 2 and "holds no sweep" in err
+
+
+def test_a_folder_of_another_sweep_is_refused(tmp_path):
+    from fdm_explorer.sweeps.table import prepare_out
+
+    out = tmp_path / "o"
+    prepare_out(out, parse(GOOD), {})
+    prepare_out(out, parse(GOOD), {})  # the same sweep: continued
+    with pytest.raises(ValueError, match="holds another sweep"):
+        prepare_out(out, parse(GOOD.replace("episodes = 8", "episodes = 9")), {})
+    with pytest.raises(ValueError, match="holds another sweep"):
+        prepare_out(out, parse(GOOD), {"steps": 10})
+
+
+def test_table_has_a_row_per_task_pending_until_recorded(tmp_path):
+    from fdm_explorer.sweeps import trial as tr
+    from fdm_explorer.sweeps.table import read_table, write_table
+
+    s = parse(GOOD)
+    spec = grid.specs(s)[0]
+    tr.record_failure(tmp_path, spec, "RuntimeError: boom", 3, final=True)
+    write_table(tmp_path, s)
+    rows = read_table(tmp_path)
+    assert [r["trial"] for r in rows] == [x["id"] for x in grid.specs(s)]
+    assert rows[0]["status"] == "failed" and rows[0]["error"] == "RuntimeError: boom"
+    assert rows[0]["attempts"] == 3 and rows[0]["retries"] == 2
+    assert {r["status"] for r in rows[1:]} == {"pending"}
+    assert rows[1]["level"] == 1 and rows[1]["seed"] == 1
+
+
+@pytest.mark.parametrize("code", [
+    "import fdm_explorer",
+    "import gymnasium as gym, fdm_explorer; gym.make('fdm_explorer/Explorer-v0')",
+    "from fdm_explorer.cli import build_parser; build_parser()",
+    "from fdm_explorer.learning import train",
+    "from fdm_explorer.evaluation import runner",
+])
+def test_the_package_does_not_import_ray_or_rliable(code):
+    check = textwrap.dedent(f"""
+        import sys
+        {code}
+        bad = [m for m in ("ray", "rliable", "arch", "pandas") if m in sys.modules]
+        assert not bad, bad
+    """)
+    subprocess.run([sys.executable, "-c", check], check=True)
