@@ -99,6 +99,8 @@ def test_method_axes_and_comparison_by_axis_values():
     (('y = "pursuit-speed"', 'y = "random"\nmetric = "bha"'), "metric 'bha' is not one of"),
     (("name = \"t\"", "name = \"a b\""), "name = 'a b' must be"),
     (("[test]", "[tset]"), "unknown key 'tset'"),
+    (("level = [1, 2]", 'scenario = ["explorer", "/no/such.toml"]'),
+     r"task scenario=/no/such.toml: .*/no/such.toml"),
 ])
 def test_bad_values_are_one_line_naming_the_key(change, message):
     with pytest.raises(ValueError, match=message) as exc:

@@ -168,8 +168,22 @@ def parse_sweep(raw: Mapping[str, Any], *, where: str = "sweep", name: str = "sw
     for t in trials:
         check_eval_seed(t.config.eval_seed, test_seed)
     sweep = Sweep(**{**sweep.__dict__, "trials": tuple(trials)})
+    _check_tasks(sweep, where)
     compare = _compare(raw.get("compare", []), sweep, where)
     return Sweep(**{**sweep.__dict__, "compare": compare})
+
+
+def _check_tasks(sweep: Sweep, where: str) -> None:
+    """Each task's scenario and aircraft resolve (a missing file or a bad value is found
+    here, before anything flies)."""
+    from fdm_explorer.evaluation.runner import resolve
+
+    for task, c in sweep.tasks().items():
+        try:
+            resolve(c.dynamics, c.level, c.target, c.cycle_s, c.aircraft, c.scenario,
+                    c.boundary)
+        except ValueError as exc:
+            raise ValueError(f"{where}: task {task}: {exc}") from None
 
 
 def _base(train: dict[str, Any], where: str) -> TrainConfig:
