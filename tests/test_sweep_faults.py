@@ -1,0 +1,147 @@
+"""A sweep survives its failures (local Ray of 2 CPUs, no dashboard): a trial's worker
+process killed (SIGKILL) mid-training is retried and resumes from its last checkpoint; a
+trial that raises is recorded with its error, retried up to ``--retries`` and marked
+failed while the others finish; Ctrl-C stops the sweep with the command that continues
+it, and that command finishes it."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("ray")
+pytest.importorskip("rliable")
+pytest.importorskip("stable_baselines3")
+
+from fdm_explorer.cli import main  # noqa: E402
+
+SWEEP = """\
+name = "faults"
+[axes]
+seed = [0, 1]
+init_model = ["", "{bad}"]
+[train]
+level = 1
+n_envs = 4
+net_arch = [16, 16]
+batch_size = 32
+learning_starts = 200
+buffer_size = 4000
+log_every = 200
+eval_every = 1000
+eval_episodes = 2
+checkpoint_every = 200
+[budget]
+steps = {steps}
+[test]
+episodes = 4
+"""
+
+
+def run_cli(args: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main(args)
+        except SystemExit as exc:
+            rc = int(exc.code)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def lines(path: Path) -> list[dict]:
+    return [json.loads(ln) for ln in path.read_text().splitlines()] if path.is_file() else []
+
+
+def kill_after_checkpoint(out: Path, tid: str, killed: dict, timeout: float = 240.0) -> None:
+    """SIGKILL the worker process of trial ``tid`` (the pid its attempt recorded) once the
+    trial has a checkpoint and is still training."""
+    rd, rec = out / "trials" / tid, out / "records" / f"{tid}.attempts.jsonl"
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        starts = [a for a in lines(rec) if "pid" in a]
+        if starts and (rd / "checkpoints" / "latest").exists() \
+                and not (out / "records" / f"{tid}.json").exists():
+            os.kill(starts[-1]["pid"], signal.SIGKILL)
+            killed["pid"] = starts[-1]["pid"]
+            return
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_a_killed_worker_is_retried_and_resumes_and_a_failing_trial_is_recorded(tmp_path):
+    (tmp_path / "bad.zip").write_text("not a model")
+    sweep = tmp_path / "faults.toml"
+    sweep.write_text(SWEEP.format(bad=tmp_path / "bad.zip", steps=2400))
+    out = tmp_path / "out"
+    killed: dict = {}
+    victim = "init_model=none-seed0"
+    watcher = threading.Thread(target=kill_after_checkpoint, args=(out, victim, killed))
+    watcher.start()
+    rc, stdout, stderr = run_cli(["sweep", str(sweep), "--out", str(out), "--cpus", "2",
+                                  "--no-dashboard", "--no-progress", "--retries", "1"])
+    watcher.join()
+    assert "pid" in killed, "the trial finished before it could be killed"
+    assert rc == 1, stderr  # two trials failed
+    with (out / "results.csv").open(newline="") as fh:
+        rows = {r["trial"]: r for r in csv.DictReader(fh)}
+    good = rows[victim]
+    assert good["status"] == "ok" and good["attempts"] == "2" and good["retries"] == "1"
+    assert int(good["resumed_from_step"]) >= 200 and good["timesteps"] == "2400"
+    starts = [a for a in lines(out / "records" / f"{victim}.attempts.jsonl")]
+    assert [a.get("found") for a in starts if "pid" in a] == ["new", "resume"]
+    assert starts[0]["pid"] == killed["pid"] != starts[-1]["pid"]
+    assert any("error" in a and "Worker" in a["error"] for a in starts), starts
+    run = json.loads((out / "trials" / victim / "run.json").read_text())
+    assert run["resumes"][0]["from_step"] == int(good["resumed_from_step"])
+    other = rows["init_model=none-seed1"]
+    assert other["status"] == "ok" and other["attempts"] == "1"
+    bads = [r for r in rows.values() if r["init_model"]]
+    assert len(bads) == 2
+    for bad in bads:
+        assert bad["status"] == "failed" and bad["attempts"] == "2" and bad["retries"] == "1"
+        assert "bad.zip" in bad["error"] and "\n" not in bad["error"]
+    assert "2 failed" in stdout and (out / "report.md").is_file()
+    assert "failed:" in (out / "report.md").read_text()
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_cleanly_and_prints_the_command_that_continues(tmp_path):
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=1200))
+    out = tmp_path / "out"
+    args = ["sweep", str(sweep), "--out", str(out), "--cpus", "2", "--no-dashboard",
+            "--no-progress"]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        end = time.monotonic() + 240
+        while time.monotonic() < end and not (out / "trials" / "seed0" / "checkpoints"
+                                               / "latest").exists():
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("fdm-explorer: interrupted:") and "continue with: " in last
+    command = last.split("continue with: ", 1)[1]
+    assert command.startswith("fdm-explorer sweep ") and f"--out {out}" in command
+    rc, stdout, stderr = run_cli(command.split()[1:] + ["--no-dashboard", "--no-progress"])
+    assert rc == 0, stderr
+    with (out / "results.csv").open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    assert any(r["resumed_from_step"] for r in rows)  # continued from a checkpoint
