@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 JSON_KEYS = ("capture_rate", "tracking_success_rate", "hold_ratio", "mean_distance_m", "mar",
              "bha_mean", "episodes")
 COMMANDS = ("demo", "evaluate", "baselines", "compare-dynamics", "replay", "plot", "train",
-            "reproduce", "transfer")
+            "reproduce", "transfer", "sweep", "report")
 SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'  # 20 steps at level 3
 
 

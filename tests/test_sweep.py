@@ -144,7 +144,7 @@ def test_stats_match_rliable_and_are_reproducible():
 def test_without_ray_sweep_says_how_to_install(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     (tmp_path / "s.toml").write_text(GOOD)
-    rc, out, err = run_cli(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o")])
+    rc, out, err = run_cli(["sweep", str(tmp_path / "s.toml"), "--out-dir", str(tmp_path / "o")])
     assert rc == 2 and out == ""
     assert err.count("\n") == 1 and "pip install fdm-explorer[sweep]" in err
     assert not (tmp_path / "o").exists()
@@ -153,12 +153,12 @@ def test_without_ray_sweep_says_how_to_install(monkeypatch, tmp_path):
 def test_sweep_cli_bad_input_is_exit_2(tmp_path):
     pytest.importorskip("ray")
     (tmp_path / "s.toml").write_text(GOOD.replace("level = [1, 2]", "level = [1, 9]"))
-    rc, _, err = run_cli(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o")])
+    rc, _, err = run_cli(["sweep", str(tmp_path / "s.toml"), "--out-dir", str(tmp_path / "o")])
     assert rc == 2 and err.count("\n") == 1 and "[axes] level = 9" in err
     (tmp_path / "o").mkdir()
     (tmp_path / "o" / "x").write_text("")
     (tmp_path / "s.toml").write_text(GOOD)
-    rc, _, err = run_cli(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o")])
+    rc, _, err = run_cli(["sweep", str(tmp_path / "s.toml"), "--out-dir", str(tmp_path / "o")])
     assert rc == 2 and "is not empty and holds no sweep" in err
     rc, _, err = run_cli(["report", str(tmp_path / "o")])
     assert rc == 2 and "holds no sweep" in err
@@ -207,3 +207,57 @@ def test_the_package_does_not_import_ray_or_rliable(code):
         assert not bad, bad
     """)
     subprocess.run([sys.executable, "-c", check], check=True)
+
+
+LINKED = GOOD.replace("level = [1, 2]", """\
+backend = [{name = "twin", dynamics = "kinematic", aircraft = "f16-twin"},
+           {name = "paper", dynamics = "kinematic", aircraft = "paper-ucav"}]""").replace(
+    "[train]", '[train]\nscenario = "explorer-f16"\nlevel = 3')
+
+
+def test_a_linked_axis_sets_its_settings_together():
+    s = parse(LINKED)
+    assert [t.id for t in s.trials] == ["backend=twin-seed0", "backend=twin-seed1",
+                                        "backend=paper-seed0", "backend=paper-seed1"]
+    assert [t.config.aircraft for t in s.trials] == ["f16-twin"] * 2 + ["paper-ucav"] * 2
+    assert s.task_axes == ["backend"] and s.trials[0].task == "backend=twin"
+    with pytest.raises(ValueError, match="task backend=paper: unknown aircraft profile"):
+        parse(LINKED.replace('"paper-ucav"', '"no-such-aircraft"'))
+    with pytest.raises(ValueError, match="every value a table"):
+        parse(LINKED.replace('{name = "paper", dynamics = "kinematic", aircraft = '
+                             '"paper-ucav"}', '"paper"'))
+
+
+def test_test_on_flies_every_policy_on_each_test_task():
+    text = GOOD.replace("level = [1, 2]", 'target = ["random", "weave"]').replace(
+        "episodes = 8", 'episodes = 8\non = [{name = "weave", target = "weave"}, '
+                        '{name = "evasive", target = "evasive"}]').replace(
+        'x = "sac"', 'x = {target = "random"}')
+    s = parse(text)
+    assert s.compare[0]["x"] == "sac (target=random)"
+    assert s.task_axes == [] and s.method_axes == ["target"]
+    t = s.trials[0]
+    assert t.method == "sac (target=random)"
+    assert [(n, c["target"], k) for n, c, k in t.tests] == [
+        ("weave", "weave", "on weave"), ("evasive", "evasive", "on evasive")]
+    base = [x for x in grid.specs(s) if x["kind"] == "baseline"]
+    assert [(x["id"], x["tests"][0]["config"]["target"]) for x in base] == [
+        ("baseline-pursuit-speed-on-weave", "weave"),
+        ("baseline-pursuit-speed-on-evasive", "evasive")]
+    with pytest.raises(ValueError, match=r"\[test\] on 'x': give task settings only"):
+        parse(text.replace('{name = "weave", target = "weave"}',
+                           '{name = "x", learning_rate = 0.1}'))
+    with pytest.raises(ValueError, match=r"\[test\] on 'x': .*target"):
+        parse(text.replace('{name = "weave", target = "weave"}',
+                           '{name = "x", target = "wobble"}'))
+
+
+@pytest.mark.parametrize("name, trials, tasks", [("smoke", 4, 8), ("paper", 20, 44),
+                                                 ("fidelity", 6, 10), ("targets", 18, 30)])
+def test_the_shipped_sweeps_parse(name, trials, tasks):
+    from pathlib import Path
+
+    s = grid.load_sweep(Path(__file__).resolve().parents[1] / "scripts" / "sweeps"
+                        / f"{name}.toml")
+    assert len(s.trials) == trials and len(grid.specs(s)) == tasks
+    assert s.compare

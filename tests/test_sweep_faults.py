@@ -88,7 +88,7 @@ def test_a_killed_worker_is_retried_and_resumes_and_a_failing_trial_is_recorded(
     victim = "init_model=none-seed0"
     watcher = threading.Thread(target=kill_after_checkpoint, args=(out, victim, killed))
     watcher.start()
-    rc, stdout, stderr = run_cli(["sweep", str(sweep), "--out", str(out), "--cpus", "2",
+    rc, stdout, stderr = run_cli(["sweep", str(sweep), "--out-dir", str(out), "--cpus", "2",
                                   "--no-dashboard", "--no-progress", "--retries", "1"])
     watcher.join()
     assert "pid" in killed, "the trial finished before it could be killed"
@@ -118,9 +118,11 @@ def test_a_killed_worker_is_retried_and_resumes_and_a_failing_trial_is_recorded(
 @pytest.mark.slow
 def test_ctrl_c_stops_cleanly_and_prints_the_command_that_continues(tmp_path):
     sweep = tmp_path / "s.toml"
-    sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=1200))
+    sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=1200)
+                     + 'on = [{name = "own", target = "random"}, {name = "weave", '
+                       'target = "weave"}]\n')
     out = tmp_path / "out"
-    args = ["sweep", str(sweep), "--out", str(out), "--cpus", "2", "--no-dashboard",
+    args = ["sweep", str(sweep), "--out-dir", str(out), "--cpus", "2", "--no-dashboard",
             "--no-progress"]
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", *args], env=env,
@@ -138,10 +140,16 @@ def test_ctrl_c_stops_cleanly_and_prints_the_command_that_continues(tmp_path):
     last = err.strip().splitlines()[-1]
     assert last.startswith("fdm-explorer: interrupted:") and "continue with: " in last
     command = last.split("continue with: ", 1)[1]
-    assert command.startswith("fdm-explorer sweep ") and f"--out {out}" in command
+    assert command.startswith("fdm-explorer sweep ") and f"--out-dir {out}" in command
     rc, stdout, stderr = run_cli(command.split()[1:] + ["--no-dashboard", "--no-progress"])
     assert rc == 0, stderr
     with (out / "results.csv").open(newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert [r["status"] for r in rows] == ["ok", "ok"]
+    # each trial flew both test tasks ([test] on), one row each
+    assert [(r["trial"], r["test"], r["status"]) for r in rows] == [
+        ("seed0", "own", "ok"), ("seed0", "weave", "ok"), ("seed1", "own", "ok"),
+        ("seed1", "weave", "ok")]
+    assert [r["task"] for r in rows] == ["on own", "on weave"] * 2
     assert any(r["resumed_from_step"] for r in rows)  # continued from a checkpoint
+    report = (out / "report.md").read_text()
+    assert "| sac | on weave | 2 |" in report and "| sac | all | 4 |" in report

@@ -38,7 +38,7 @@ def run_cli(args: list[str]) -> tuple[int, str, str]:
 
 
 def sweep_args(out: Path) -> list[str]:
-    return ["sweep", str(SMOKE), "--out", str(out), "--cpus", "2", "--no-dashboard",
+    return ["sweep", str(SMOKE), "--out-dir", str(out), "--cpus", "2", "--no-dashboard",
             "--no-progress"]
 
 

@@ -16,7 +16,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                     "mean with stratified-bootstrap intervals, performance profiles, "
                     "learning curves, probability of improvement) from its results.csv "
                     "(needs pip install fdm-explorer[sweep])")
-    p.add_argument("dir", metavar="DIR", help="the --out folder of fdm-explorer sweep")
+    p.add_argument("dir", metavar="DIR", help="the --out-dir folder of fdm-explorer sweep")
     p.set_defaults(func=run, argv=None)
     return p
 
@@ -29,6 +29,6 @@ def run(args: argparse.Namespace) -> int:
     require("rliable")
     out = Path(args.dir)
     if not out.is_dir():
-        raise ValueError(f"report: {str(out)!r} is not a folder (give a sweep's --out)")
+        raise ValueError(f"report: {str(out)!r} is not a folder (give a sweep's --out-dir)")
     print(f"report: {write_report(out)}")
     return 0

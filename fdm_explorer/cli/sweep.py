@@ -1,4 +1,4 @@
-"""``fdm-explorer sweep SWEEP.toml --out DIR``: a grid of trainings and the baselines on
+"""``fdm-explorer sweep SWEEP.toml --out-dir DIR``: a grid of trainings and the baselines on
 Ray, resumable, with retries, then its report (:mod:`fdm_explorer.sweeps`)."""
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                     "pip install fdm-explorer[sweep])")
     p.add_argument("sweep", metavar="SWEEP.toml",
                    help="the sweep file (scripts/sweeps/*.toml; format: docs/sweeps.md)")
-    p.add_argument("--out", required=True, metavar="DIR",
+    p.add_argument("--out-dir", required=True, metavar="DIR", dest="out",
                    help="the sweep's folder: new, empty, or this sweep's (continued); on a "
                         "cluster a path every node reaches")
     p.add_argument("--address", default=None, metavar="ADDR",
@@ -50,7 +50,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def continue_command(args: argparse.Namespace) -> str:
     """The command that continues this sweep (what Ctrl-C prints)."""
-    cmd = ["fdm-explorer", "sweep", args.sweep, "--out", args.out]
+    cmd = ["fdm-explorer", "sweep", args.sweep, "--out-dir", args.out]
     for flag, value in (("--address", args.address), ("--cpus", args.cpus),
                         ("--retries", args.retries), ("--steps", args.steps)):
         if value is not None:

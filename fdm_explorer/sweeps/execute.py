@@ -180,8 +180,8 @@ def _collect(ray: Any, ref: Any, spec: dict[str, Any], out: Path, retries: int,
         return f"{tid}: attempt {tries[tid] - 1} failed ({err}); retrying"
     tally.done += 1
     tally.walls.append(float(row.get("wall_s") or 0.0))
-    metric = row.get("tracking_success_rate")
-    resumed = row.get("resumed_from_step")
+    metric = row["rows"][0].get("tracking_success_rate")
+    resumed = row["rows"][0].get("resumed_from_step")
     return (f"{tid}: done in {row.get('wall_s', 0):.0f} s on {row.get('host')}"
             + (f", resumed from step {resumed:,}" if resumed else "")
             + (f"; tracking success {metric:.1%}" if isinstance(metric, float) else ""))
@@ -191,8 +191,9 @@ def _note_best(tally: Tally, out: Path, sweep: Sweep) -> None:
     """The best SAC trial so far by held-out tracking success."""
     best = None
     for t in sweep.trials:
-        row = tr.finished(out, t.id)
-        if row is not None and isinstance(row.get("tracking_success_rate"), (int, float)):
+        rec = tr.finished(out, t.id)
+        row = rec["rows"][0] if rec is not None and rec.get("rows") else {}
+        if isinstance(row.get("tracking_success_rate"), (int, float)):
             cand = (float(row["tracking_success_rate"]), t.id)
             best = cand if best is None or cand[0] > best[0] else best
     tally.best = best

@@ -19,6 +19,7 @@ A sweep file is TOML::
     [test]                               # the held-out test episodes of every policy
     seed = 0
     episodes = 8
+    # on = [{name = "weave", target = "weave"}, {name = "evasive", target = "evasive"}]
 
     [resources]
     cpus = 1                             # CPUs a trial asks Ray for (its env workers)
@@ -33,6 +34,17 @@ scenario...) or *method* axes (the other training settings: what is learned with
 ``seed`` is neither. A condition of the report is a method on a task; its seeds are the
 runs that the statistics are taken over. An optional setting (default None, e.g.
 ``init_model``, ``target``) is written ``""`` on an axis for None.
+
+An axis whose values are tables is a *linked* axis: each table sets several settings
+together (``backend = [{name = "twin", dynamics = "kinematic", aircraft = "f16-twin"},
+{name = "jsbsim", dynamics = "jsbsim", aircraft = "f16"}]``; ``name`` labels it). It is
+a task axis if it sets task settings only.
+
+``[test] on`` (a list of tables, each a ``name`` and task settings) flies every trained
+model and every baseline on each of those test tasks instead of its own: e.g. agents
+trained on one target, tested on each. The task of a condition is then the test task,
+and the swept task axes that a test task sets become part of the method (what it was
+trained on).
 
 Every bad value is a one-line ``ValueError`` naming the file, the table and the key.
 """
@@ -79,8 +91,13 @@ class Trial:
     id: str
     values: dict[str, Any]
     config: TrainConfig
-    task: str
     method: str
+    #: ``(name, evaluation configuration, task label)`` of each test task ("" for its own)
+    tests: tuple[tuple[str, dict[str, Any], str], ...] = ()
+
+    @property
+    def task(self) -> str:
+        return self.tests[0][2]
 
     @property
     def seed(self) -> int:
@@ -102,20 +119,34 @@ class Sweep:
     compare: tuple[dict[str, Any], ...]
     text: str = ""
     trials: tuple[Trial, ...] = field(default=())
+    #: ``[test] on``: (name, task settings) of each test task; () flies each its own
+    tests: tuple[tuple[str, dict[str, Any]], ...] = ()
+
+    def _sets(self, axis: str) -> set[str]:
+        """The settings an axis sets (a linked axis: its tables' keys)."""
+        vals = self.axes[axis]
+        if isinstance(vals[0], Mapping):
+            return {k for v in vals for k in v if k != "name"}
+        return {axis}
 
     @property
     def task_axes(self) -> list[str]:
-        return [a for a in self.axes if a in TASK_AXES]
+        """Task axes not set by a ``[test] on`` task (those are what a method trained on)."""
+        tested = {k for _, over in self.tests for k in over}
+        return [a for a in self.axes if a != "seed" and self._sets(a) <= set(TASK_AXES)
+                and not self._sets(a) & tested]
 
     @property
     def method_axes(self) -> list[str]:
-        return [a for a in self.axes if a not in TASK_AXES and a != "seed"]
+        return [a for a in self.axes if a != "seed" and a not in self.task_axes]
 
-    def tasks(self) -> dict[str, TrainConfig]:
-        """Each task (id -> the configuration of its first trial): what the baselines fly."""
-        out: dict[str, TrainConfig] = {}
+    def tasks(self) -> dict[str, dict[str, Any]]:
+        """Each test task (label -> the evaluation configuration of its first trial, a
+        TrainConfig's dict): what the baselines fly."""
+        out: dict[str, dict[str, Any]] = {}
         for t in self.trials:
-            out.setdefault(t.task, t.config)
+            for _, cfg, task in t.tests:
+                out.setdefault(task, cfg)
         return out
 
 
@@ -148,9 +179,11 @@ def parse_sweep(raw: Mapping[str, Any], *, where: str = "sweep", name: str = "sw
     axes = _axes(_table(raw, "axes", where), base, where)
     budget = _budget(_table(raw, "budget", where), axes, base, where, steps)
     test = _table(raw, "test", where)
-    extra = sorted(set(test) - {"seed", "episodes"})
+    extra = sorted(set(test) - {"seed", "episodes", "on"})
     if extra:
-        raise ValueError(f"{where}: [test] unknown key {extra[0]!r} (known: seed, episodes)")
+        raise ValueError(f"{where}: [test] unknown key {extra[0]!r} (known: seed, episodes, "
+                         "on)")
+    tests = _tests(test.get("on", []), base, where)
     test_seed, episodes = test.get("seed", 0), test.get("episodes", 100)
     check_test_seed(f"{where}: [test] seed", test_seed)
     check_int(f"{where}: [test] episodes", episodes, 1, MAX_EPISODES)
@@ -163,7 +196,7 @@ def parse_sweep(raw: Mapping[str, Any], *, where: str = "sweep", name: str = "sw
     baselines = _baselines(raw.get("baselines", []), where)
     sweep = Sweep(name=name, axes=axes, base=base, steps=budget, test_seed=test_seed,
                   test_episodes=episodes, cpus=cpus, baselines=baselines, compare=(),
-                  text=text)
+                  text=text, tests=tests)
     trials = _trials(sweep, where)
     for t in trials:
         check_eval_seed(t.config.eval_seed, test_seed)
@@ -180,8 +213,8 @@ def _check_tasks(sweep: Sweep, where: str) -> None:
 
     for task, c in sweep.tasks().items():
         try:
-            resolve(c.dynamics, c.level, c.target, c.cycle_s, c.aircraft, c.scenario,
-                    c.boundary)
+            resolve(c["dynamics"], c["level"], c["target"], c["cycle_s"], c["aircraft"],
+                    c["scenario"], c["boundary"])
         except ValueError as exc:
             raise ValueError(f"{where}: task {task}: {exc}") from None
 
@@ -194,6 +227,35 @@ def _base(train: dict[str, Any], where: str) -> TrainConfig:
         return config_from(**{k: _none(v) for k, v in train.items()})
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{where}: [train] {_clean(exc)}") from None
+
+
+def changes_of(axis: str, value: Any) -> dict[str, Any]:
+    """The settings one axis value sets (a linked axis' table without its ``name``)."""
+    if isinstance(value, Mapping):
+        return {k: _none(v) for k, v in value.items() if k != "name"}
+    return {axis: _none(value)}
+
+
+def _tests(on: Any, base: TrainConfig, where: str) -> tuple[tuple[str, dict[str, Any]], ...]:
+    if not isinstance(on, list):
+        raise ValueError(f"{where}: [test] on must be a list of tables")
+    out = []
+    for t in on:
+        if not isinstance(t, Mapping) or not isinstance(t.get("name"), str) or not t["name"]:
+            raise ValueError(f"{where}: [test] on: {t!r} needs a name")
+        over = {k: _none(v) for k, v in t.items() if k != "name"}
+        bad = [k for k in over if k not in TASK_AXES]
+        if bad or not over:
+            raise ValueError(f"{where}: [test] on {t['name']!r}: give task settings only "
+                             f"({', '.join(TASK_AXES)})" + (f", not {bad[0]!r}" if bad else ""))
+        try:
+            config_from(base, **over)
+        except ValueError as exc:
+            raise ValueError(f"{where}: [test] on {t['name']!r}: {exc}") from None
+        out.append((t["name"], over))
+    if len({n for n, _ in out}) != len(out):
+        raise ValueError(f"{where}: [test] on repeats a name")
+    return tuple(out)
 
 
 def _none(value: Any) -> Any:
@@ -221,12 +283,16 @@ def _axes(axes: dict[str, Any], base: TrainConfig, where: str) -> dict[str, list
             raise ValueError(f"{where}: [axes] {key} = {values!r} must be a non-empty list")
         if len({repr(v) for v in values}) != len(values):
             raise ValueError(f"{where}: [axes] {key} = {values!r} repeats a value")
+        linked = isinstance(values[0], Mapping)
         for v in values:
+            if linked != isinstance(v, Mapping):
+                raise ValueError(f"{where}: [axes] {key}: every value a table (a linked "
+                                 "axis) or none")
             try:
-                config_from(base, **{key: _none(v)})
+                config_from(base, **changes_of(key, v))
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"{where}: [axes] {key} = {v!r}: {_clean(exc)}") from None
-        out[key] = values
+        out[key] = [dict(v) for v in values] if linked else values
     return {k: out[k] for k in [*[a for a in out if a != "seed"], "seed"]}  # seed last
 
 
@@ -276,6 +342,9 @@ def value_text(value: Any) -> str:
     """An axis value as trial ids and labels write it (None: ``none``)."""
     if value is None or value == "":
         return "none"
+    if isinstance(value, Mapping):
+        return str(value.get("name") or "+".join(f"{k}={value_text(v)}"
+                                                 for k, v in value.items()))
     if isinstance(value, list):
         return "x".join(map(str, value))
     if isinstance(value, float):
@@ -307,7 +376,7 @@ def _trials(sweep: Sweep, where: str) -> list[Trial]:
     trials, seen = [], set()
     for combo in combos:
         values = dict(zip(keys, combo, strict=True))
-        changes = {k: _none(v) for k, v in values.items()}
+        changes = {k2: v2 for k, v in values.items() for k2, v2 in changes_of(k, v).items()}
         level = changes.get("level", sweep.base.level)
         steps = sweep.steps if isinstance(sweep.steps, int) else sweep.steps[level]
         try:
@@ -319,11 +388,26 @@ def _trials(sweep: Sweep, where: str) -> list[Trial]:
         if tid in seen:
             raise ValueError(f"{where}: two trials would share the id {tid!r}")
         seen.add(tid)
-        task = label(values, sweep.task_axes)
         method = "sac" + (f" ({label(values, sweep.method_axes)})" if sweep.method_axes
                           else "")
-        trials.append(Trial(id=tid, values=values, config=cfg, task=task, method=method))
+        trials.append(Trial(id=tid, values=values, config=cfg, method=method,
+                            tests=_test_tasks(sweep, values, cfg, where)))
     return trials
+
+
+def _test_tasks(sweep: Sweep, values: dict[str, Any], cfg: TrainConfig, where: str,
+                ) -> tuple[tuple[str, dict[str, Any], str], ...]:
+    own = label(values, sweep.task_axes)
+    if not sweep.tests:
+        return (("", cfg.to_dict(), own),)
+    out = []
+    for name, over in sweep.tests:
+        try:
+            ev = cfg.replace(**over).to_dict()
+        except ValueError as exc:
+            raise ValueError(f"{where}: [test] on {name!r} for trial {values}: {exc}") from None
+        out.append((name, ev, f"{own}, on {name}" if sweep.task_axes else f"on {name}"))
+    return tuple(out)
 
 
 def _compare(value: Any, sweep: Sweep, where: str) -> tuple[dict[str, Any], ...]:
@@ -376,15 +460,20 @@ def specs(sweep: Sweep) -> list[dict[str, Any]]:
     task (plain dicts: they travel to the workers)."""
     test = {"seed": sweep.test_seed, "episodes": sweep.test_episodes}
     out = [{"id": t.id, "kind": "sac", "values": t.values, "config": t.config.to_dict(),
-            "task": t.task, "method": t.method, "test": test, "cpus": sweep.cpus}
+            "method": t.method, "test": test, "cpus": sweep.cpus,
+            "tests": [{"name": n, "config": c, "task": k} for n, c, k in t.tests]}
            for t in sweep.trials]
-    for task, cfg in sweep.tasks().items():
-        values = next(t.values for t in sweep.trials if t.task == task)
-        task_values = {k: values[k] for k in sweep.task_axes}
+    firsts: dict[str, Trial] = {}
+    for t in sweep.trials:
+        for _, _, task in t.tests:
+            firsts.setdefault(task, t)
+    for task, t in firsts.items():
+        name_, cfg, _ = next(x for x in t.tests if x[2] == task)
+        task_values = {k: t.values[k] for k in sweep.task_axes}
+        parts = [f"{k}{value_text(v)}" for k, v in task_values.items()]
         for name in sweep.baselines:
-            tid = slug(["baseline", name, *[f"{k}{value_text(v)}" for k, v in
-                                                   task_values.items()]])
+            tid = slug(["baseline", name, *parts, *([f"on-{name_}"] if name_ else [])])
             out.append({"id": tid, "kind": "baseline", "policy": name, "values": task_values,
-                        "config": cfg.to_dict(), "task": task, "method": name, "test": test,
-                        "cpus": 1})
+                        "config": cfg, "method": name, "test": test, "cpus": 1,
+                        "tests": [{"name": name_, "config": cfg, "task": task}]})
     return out

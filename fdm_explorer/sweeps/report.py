@@ -156,8 +156,10 @@ def _curves(out: Path, sweep: Sweep, rows: Sequence[dict[str, Any]], task: str,
     curves = []
     for method in order([r for r in rows if r["kind"] == "sac"], "method"):
         hists = []
+        first = rows[0].get("test")  # validation is on the training task: draw it once
         for r in sorted([r for r in rows if r["method"] == method and r["task"] == task
-                         and r["status"] == "ok"], key=lambda r: r.get("seed") or 0.0):
+                         and r["status"] == "ok" and r.get("test") == first],
+                        key=lambda r: r.get("seed") or 0.0):
             path = out / "trials" / r["trial"] / "evaluations.json"
             try:
                 hist = json.loads(path.read_text())["history"]

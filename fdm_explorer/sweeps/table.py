@@ -4,10 +4,11 @@ per trial and per baseline evaluation, rewritten from the records (``records/``)
 every result (atomically: a reader never sees half a table).
 
 Columns, in this order: ``trial``, ``kind`` (``sac`` or ``baseline``), ``policy``,
-``method``, ``task``, the sweep's axes, ``status`` (``ok``, ``failed`` or ``pending``),
-``attempts``, ``retries`` (attempts - 1), ``error`` (a failed trial's last), the costs
-(``wall_s``, ``train_s``, ``eval_s``, ``host``, ``resumed_from_step``...), then every metric
-of the held-out evaluation (``capture_rate``, ``tracking_success_rate``, ``mar``...),
+``method``, ``task``, ``test`` (the name of the ``[test] on`` task, empty for the trial's
+own), the sweep's axes, ``status`` (``ok``, ``failed`` or ``pending``), ``attempts``,
+``retries`` (attempts - 1), ``error`` (a failed trial's last), the costs (``wall_s``,
+``train_s``, ``eval_s``, ``host``, ``resumed_from_step``...), then every metric of the
+held-out evaluation (``capture_rate``, ``tracking_success_rate``, ``mar``...),
 sorted by name. An empty cell is a value that does not apply (None).
 """
 
@@ -26,7 +27,7 @@ from fdm_explorer.sweeps.grid import Sweep, load_sweep, specs, value_text
 RESULTS = "results.csv"
 GRID, GRID_JSON = "sweep.toml", "sweep.json"
 #: The columns before the axes, and those after them before the metrics.
-HEAD = ("trial", "kind", "policy", "method", "task")
+HEAD = ("trial", "kind", "policy", "method", "task", "test")
 COSTS = ("status", "attempts", "retries", "error", "wall_s", "train_s", "eval_s", "host",
          "resumed_from_step", "timesteps", "episodes_trained", "run_train_wall_s",
          "best_validation_step", "best_validation_tracking", "model")
@@ -36,23 +37,23 @@ def prepare_out(out: Path, sweep: Sweep, overrides: dict[str, Any]) -> None:
     """Make the sweep folder ``out`` or check that it holds this very sweep (the same
     ``sweep.toml`` and overrides: a rerun continues it); one-line ``ValueError`` else."""
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {str(out)!r} is a file, not a directory")
+        raise ValueError(f"--out-dir {str(out)!r} is a file, not a directory")
     grid, meta = out / GRID, out / GRID_JSON
     if grid.is_file():
         before = json.loads(meta.read_text()) if meta.is_file() else {}
         if grid.read_text() != sweep.text or before.get("overrides") != overrides:
-            raise ValueError(f"--out {str(out)!r} holds another sweep (its sweep.toml or "
+            raise ValueError(f"--out-dir {str(out)!r} holds another sweep (its sweep.toml or "
                              f"overrides {before.get('overrides')} differ): continue it with "
-                             f"fdm-explorer sweep {grid} --out {out}, or name a new --out")
+                             f"fdm-explorer sweep {grid} --out-dir {out}, or name a new --out-dir")
         return
     if out.is_dir() and any(out.iterdir()):
-        raise ValueError(f"--out {str(out)!r} is not empty and holds no sweep: name a new or "
+        raise ValueError(f"--out-dir {str(out)!r} is not empty and holds no sweep: name a new or "
                          "empty folder")
     try:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(grid, sweep.text)
     except OSError as exc:
-        raise ValueError(f"--out {str(out)!r}: cannot write there ({exc.strerror or exc})"
+        raise ValueError(f"--out-dir {str(out)!r}: cannot write there ({exc.strerror or exc})"
                          ) from None
     write_json(meta, {"name": sweep.name, "overrides": overrides,
                       "trials": [t.id for t in sweep.trials]})
@@ -62,7 +63,7 @@ def open_sweep(out: Path) -> Sweep:
     """The sweep a folder holds (its ``sweep.toml`` with the overrides it was run with)."""
     grid = out / GRID
     if not grid.is_file():
-        raise ValueError(f"{str(out)!r} holds no sweep (no {GRID}): give the --out folder "
+        raise ValueError(f"{str(out)!r} holds no sweep (no {GRID}): give the --out-dir folder "
                          "of fdm-explorer sweep")
     meta = json.loads((out / GRID_JSON).read_text()) if (out / GRID_JSON).is_file() else {}
     sweep = load_sweep(grid, steps=(meta.get("overrides") or {}).get("steps"))
@@ -76,13 +77,19 @@ def rows(out: Path, sweep: Sweep) -> list[dict[str, Any]]:
     out_rows = []
     for spec in specs(sweep):
         try:
-            row = json.loads(tr.record_path(out, spec["id"]).read_text())
+            rec = json.loads(tr.record_path(out, spec["id"]).read_text())
         except (OSError, ValueError):
-            row = {**tr.base_row(spec, spec.get("policy", "sac")), "status": "pending",
+            rec = {"status": "pending",
                    "attempts": sum(1 for a in tr.attempts(out, spec["id"]) if "pid" in a)}
-        if isinstance(row.get("attempts"), int):
-            row["retries"] = max(0, row["attempts"] - 1)
-        out_rows.append(row)
+        rows = rec.get("rows") if rec.get("status") == "ok" else None
+        if not rows:
+            rows = [{**tr.base_row(spec, spec.get("policy", "sac"), test),
+                     "status": rec.get("status"), "attempts": rec.get("attempts"),
+                     "error": rec.get("error")} for test in spec["tests"]]
+        for row in rows:
+            if isinstance(row.get("attempts"), int):
+                row["retries"] = max(0, row["attempts"] - 1)
+            out_rows.append(row)
     return out_rows
 
 

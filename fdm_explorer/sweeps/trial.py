@@ -7,8 +7,9 @@ with ``train --resume``); ``DIR/records/`` holds the sweep's own records of it:
 - ``<id>.attempts.jsonl``: one line per attempt as it starts (``attempt``, ``pid`` and
   ``host`` of the worker process, ``at``, what it found: ``new``, ``resume`` from step,
   ``trained``), and one per failure the driver saw (``error``);
-- ``<id>.json``: the trial's result row once it finished (status ``ok``) or ran out of
-  attempts (``failed``, its last error): :func:`finished` reads it.
+- ``<id>.json``: the trial's record once it finished (status ``ok``, ``rows``: its
+  result row per test task) or ran out of attempts (``failed``, its last error):
+  :func:`finished` reads it.
 
 A trial found with a checkpoint resumes from it (a worker killed mid-trial costs at most
 the steps since its last checkpoint); a run directory without any checkpoint starts
@@ -47,7 +48,7 @@ def record_path(out: Path, tid: str, suffix: str = ".json") -> Path:
 
 
 def finished(out: Path, tid: str) -> dict[str, Any] | None:
-    """The result row of a finished trial (status ``ok``), else None."""
+    """The record of a finished trial (status ``ok``), else None."""
     try:
         row = json.loads(record_path(out, tid).read_text())
     except (OSError, ValueError):
@@ -124,23 +125,35 @@ def run_trial(spec: dict[str, Any], out: str) -> dict[str, Any]:
     model = rd / "best_model.zip"
     if not model.is_file():
         model = rd / "final_model.zip"
-    test = evaluate_task(spec["config"], "sac", spec["test"], model=str(model),
-                         workers=spec["cpus"])
     run = json.loads((rd / "run.json").read_text())
     result = run.get("result", {})
     best = _best(rd)
-    row = {**base_row(spec, "sac"), "status": "ok", "attempts": n,
-           "resumed_from_step": step if state == "resume" else None,
-           "host": socket.gethostname(), "train_s": round(train_s, 3),
-           "eval_s": round(test.pop("wall_s"), 3),
-           "run_train_wall_s": result.get("train_wall_s"),
-           "timesteps": result.get("timesteps"), "episodes_trained": result.get("episodes"),
-           "best_validation_step": best.get("timesteps"),
-           "best_validation_tracking": best.get("tracking_success_rate"),
-           "model": model.name, **metrics_of(test)}
-    row["wall_s"] = round(time.perf_counter() - t0, 3)
-    write_json(record_path(out_p, tid), row)
-    return row
+    common = {"status": "ok", "attempts": n,
+              "resumed_from_step": step if state == "resume" else None,
+              "host": socket.gethostname(), "train_s": round(train_s, 3),
+              "run_train_wall_s": result.get("train_wall_s"),
+              "timesteps": result.get("timesteps"),
+              "episodes_trained": result.get("episodes"),
+              "best_validation_step": best.get("timesteps"),
+              "best_validation_tracking": best.get("tracking_success_rate"),
+              "model": model.name}
+    rows = []
+    for test in spec["tests"]:
+        got = evaluate_task(test["config"], "sac", spec["test"], model=str(model),
+                            workers=spec["cpus"])
+        rows.append({**base_row(spec, "sac", test), **common,
+                     "eval_s": round(got.pop("wall_s"), 3), **metrics_of(got)})
+    return _record(out_p, tid, rows, time.perf_counter() - t0)
+
+
+def _record(out: Path, tid: str, rows: list[dict[str, Any]], wall_s: float) -> dict[str, Any]:
+    """Write the finished trial's record (its rows, each with the trial's wall time)."""
+    for r in rows:
+        r["wall_s"] = round(wall_s, 3)
+    rec = {"status": "ok", "trial": tid, "attempts": rows[0]["attempts"],
+           "host": rows[0]["host"], "wall_s": round(wall_s, 3), "rows": rows}
+    write_json(record_path(out, tid), rec)
+    return rec
 
 
 def _best(rd: Path) -> dict[str, Any]:
@@ -173,10 +186,12 @@ def metrics_of(summary: dict[str, Any]) -> dict[str, Any]:
             and (v is None or isinstance(v, (int, float))) and not isinstance(v, bool)}
 
 
-def base_row(spec: dict[str, Any], policy: str) -> dict[str, Any]:
-    """The settings part of a result row: id, kind, policy, method, task and axis values."""
+def base_row(spec: dict[str, Any], policy: str, test: dict[str, Any]) -> dict[str, Any]:
+    """The settings part of a result row: id, kind, policy, method, (test) task, the test
+    task's name and the axis values."""
     return {"trial": spec["id"], "kind": spec["kind"], "policy": policy,
-            "method": spec["method"], "task": spec["task"], **spec["values"]}
+            "method": spec["method"], "task": test["task"], "test": test["name"],
+            **spec["values"]}
 
 
 def run_baseline(spec: dict[str, Any], out: str) -> dict[str, Any]:
@@ -186,21 +201,21 @@ def run_baseline(spec: dict[str, Any], out: str) -> dict[str, Any]:
     append_record(out_p, spec["id"], {"attempt": n, "pid": os.getpid(),
                                       "host": socket.gethostname(), "at": now_iso()})
     t0 = time.perf_counter()
-    test = evaluate_task(spec["config"], spec["policy"], spec["test"], workers=spec["cpus"])
-    row = {**base_row(spec, spec["policy"]), "status": "ok", "attempts": n,
-           "host": socket.gethostname(), "eval_s": round(test.pop("wall_s"), 3),
-           **metrics_of(test)}
-    row["wall_s"] = round(time.perf_counter() - t0, 3)
-    write_json(record_path(out_p, spec["id"]), row)
-    return row
+    rows = []
+    for test in spec["tests"]:
+        got = evaluate_task(test["config"], spec["policy"], spec["test"],
+                            workers=spec["cpus"])
+        rows.append({**base_row(spec, spec["policy"], test), "status": "ok", "attempts": n,
+                     "host": socket.gethostname(), "eval_s": round(got.pop("wall_s"), 3),
+                     **metrics_of(got)})
+    return _record(out_p, spec["id"], rows, time.perf_counter() - t0)
 
 
 def record_failure(out: Path, spec: dict[str, Any], error: str, attempt: int,
                    final: bool) -> None:
     """The driver's record of a failed attempt; ``final``: no attempt is left, the trial's
-    result row says ``failed`` with this error."""
+    record says ``failed`` with this error."""
     append_record(out, spec["id"], {"attempt": attempt, "at": now_iso(), "error": error})
     if final:
-        row = {**base_row(spec, spec.get("policy", "sac")), "status": "failed",
-               "attempts": attempt, "error": error}
-        atomic_write_text(record_path(out, spec["id"]), dumps(row, indent=1) + "\n")
+        rec = {"status": "failed", "trial": spec["id"], "attempts": attempt, "error": error}
+        atomic_write_text(record_path(out, spec["id"]), dumps(rec, indent=1) + "\n")
