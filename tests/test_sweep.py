@@ -261,3 +261,32 @@ def test_the_shipped_sweeps_parse(name, trials, tasks):
                         / f"{name}.toml")
     assert len(s.trials) == trials and len(grid.specs(s)) == tasks
     assert s.compare
+
+
+def test_progress_live_on_a_terminal_plain_lines_elsewhere():
+    from fdm_explorer.sweeps.execute import Tally
+    from fdm_explorer.sweeps.progress import View, status_line
+
+    t = Tally(total=8, skipped=2, done=3, failed=1, retried=2, running=2,
+              walls=[10.0, 20.0, 30.0], best=(0.75, "level3-seed1"), slots=2)
+    line = status_line(t)
+    assert line.startswith("done 5/8 (2 before), running 2, failed 1, retried 2; best "
+                           "level3-seed1 (75.0% tracking);")
+    assert line.endswith("ETA 20 s")  # 2 left x 20 s mean / 2 CPUs
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    plain = io.StringIO()
+    view = View(stream=plain)
+    view(t, None)
+    view(t, "level1-seed0: done in 3 s")
+    view.close()
+    assert plain.getvalue() == f"fdm-explorer: sweep: level1-seed0: done in 3 s [{line}]\n"
+    tty = Tty()
+    view = View(stream=tty)
+    assert view.live is not None
+    view(t, "level1-seed0: done in 3 s")
+    view.close()
+    assert "sweep: level1-seed0: done in 3 s" in tty.getvalue()
