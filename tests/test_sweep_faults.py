@@ -153,3 +153,43 @@ def test_ctrl_c_stops_cleanly_and_prints_the_command_that_continues(tmp_path):
     assert any(r["resumed_from_step"] for r in rows)  # continued from a checkpoint
     report = (out / "report.md").read_text()
     assert "| sac | on weave | 2 |" in report and "| sac | all | 4 |" in report
+
+
+HEAD = """\
+import sys, ray
+ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+print(ray.get_runtime_context().gcs_address, flush=True)
+sys.stdin.read()  # until the test closes it
+ray.shutdown()
+"""
+
+
+@pytest.mark.slow
+def test_address_joins_a_running_cluster_and_leaves_it_running(tmp_path):
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=200))
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    head = subprocess.Popen([sys.executable, "-c", HEAD], env=env, stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        address = head.stdout.readline().strip()
+        assert address, "the cluster did not start"
+        out = tmp_path / "out"
+        args = ["sweep", str(sweep), "--out-dir", str(out), "--no-progress"]
+        rc, _, err = run_cli([*args, "--address", address, "--cpus", "2"])
+        assert rc == 2 and "--cpus sizes a local Ray" in err
+        rc, stdout, err = run_cli([*args, "--address", address])
+        assert rc == 0, err
+        assert "2 trained or evaluated now" in stdout
+        assert head.poll() is None  # the cluster is still up: the sweep only joined it
+        import ray
+
+        ray.init(address=address, log_to_driver=False)  # and still answers
+        assert ray.cluster_resources().get("CPU") == 2
+        ray.shutdown()
+    finally:
+        head.stdin.close()
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            head.kill()

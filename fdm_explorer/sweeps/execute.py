@@ -93,7 +93,8 @@ def init_ray(ray: Any, address: str | None, cpus: int | None, dashboard: bool | 
     if address:
         if cpus is not None:
             raise ValueError("--cpus sizes a local Ray: a cluster (--address) has its own")
-        ray.init(address=address, **kwargs)
+        # Ray Client (ray://) hands every keyword on to the server's ray.init: give none
+        ray.init(address=address, **({} if address.startswith("ray://") else kwargs))
         started = False
     else:
         ray.init(num_cpus=cpus or os.cpu_count() or 1, include_dashboard=dashboard,
@@ -116,12 +117,11 @@ def run_sweep(sweep: Sweep, out: Path, *, address: str | None = None, cpus: int 
     if not todo:
         return tally
     ray = require("ray")
-    started, tally.slots = init_ray(ray, address, cpus, dashboard)
+    _, tally.slots = init_ray(ray, address, cpus, dashboard)
     try:
         _drive(ray, todo, out, sweep, retries, tally, view)
     finally:
-        if started:
-            ray.shutdown()
+        ray.shutdown()  # a local Ray stops; from a cluster this driver only disconnects
     return tally
 
 
