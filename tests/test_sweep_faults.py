@@ -193,3 +193,54 @@ def test_address_joins_a_running_cluster_and_leaves_it_running(tmp_path):
             head.wait(timeout=60)
         except subprocess.TimeoutExpired:
             head.kill()
+
+
+@pytest.mark.slow
+def test_reproduce_on_a_cluster_survives_a_killed_worker(tmp_path):
+    """``reproduce --address``: the runs are Ray tasks; the worker of one is SIGKILLed
+    after its first checkpoint, the run is retried, resumes, and the report is complete."""
+    (tmp_path / "short.toml").write_text('name = "short"\n[episode]\nduration_s = 20.0\n')
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    head = subprocess.Popen([sys.executable, "-c", HEAD], env=env, stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    out = tmp_path / "rep"
+    run_dir = out / "level1" / "seed0"
+    killed: dict = {}
+
+    def kill() -> None:
+        end = time.monotonic() + 240
+        while time.monotonic() < end and "pid" not in killed:
+            lock = run_dir / ".lock"
+            if (run_dir / "checkpoints" / "latest").exists() and lock.is_file():
+                words = lock.read_text().split()  # "pid N since ...": the training process
+                if len(words) > 1 and not (run_dir / "final_model.zip").exists():
+                    os.kill(int(words[1]), signal.SIGKILL)
+                    killed["pid"] = int(words[1])
+            time.sleep(0.05)
+
+    try:
+        address = head.stdout.readline().strip()
+        watcher = threading.Thread(target=kill)
+        watcher.start()
+        rc, stdout, err = run_cli([
+            "reproduce", "--levels", "1", "--seeds", "2", "--steps", "2400", "--episodes",
+            "4", "--out-dir", str(out), "--address", address, "--no-progress",
+            "--hyperparams", f"scenario={tmp_path / 'short.toml'}", "n_envs=4",
+            "net_arch=[16,16]", "batch_size=32", "learning_starts=200", "buffer_size=4000",
+            "log_every=200", "eval_every=1200", "eval_episodes=2", "checkpoint_every=200"])
+        watcher.join()
+    finally:
+        head.stdin.close()
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            head.kill()
+    assert "pid" in killed, "the run finished before it could be killed"
+    assert rc == 0, err
+    assert "attempt 1 failed" in err and "retrying" in err
+    results = json.loads((out / "results.json").read_text())
+    assert results["complete"] and [r["timesteps"] for r in results["levels"][0]["runs"]] \
+        == [2400, 2400]
+    run = json.loads((run_dir / "run.json").read_text())
+    assert run["resumes"][0]["from_step"] >= 200
+    assert "level 1" in (out / "report.md").read_text()

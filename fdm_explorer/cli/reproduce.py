@@ -63,6 +63,15 @@ def reproduce_flags(p: argparse.ArgumentParser, ex: Scenario) -> None:
     p.add_argument("--jobs", type=int_in(1, os.cpu_count() or 1), default=1,
                    help="runs trained side by side, one per CPU core at most, each with "
                         "one torch thread; no progress bars (default: %(default)s)")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="run the trainings as Ray tasks on this running cluster (auto, "
+                        "HOST:PORT, ray://HOST:PORT; --out-dir on a file system every node "
+                        "reaches; needs pip install fdm-explorer[sweep]) (default: this "
+                        "machine, --jobs at a time)")
+    p.add_argument("--retries", type=int_in(0, 100), default=2, metavar="K",
+                   help="with --address: attempts after a run's first failure (its worker "
+                        "killed, a node lost), each resuming from its last checkpoint "
+                        "(default: %(default)s)")
     p.add_argument("--out-dir", default=None, metavar="DIR",
                    help="new or empty folder of the runs and report.md (default: "
                         "runs/reproduce, numbered if taken)")
@@ -88,10 +97,18 @@ def run(args: argparse.Namespace) -> int:
     out = rep.check_out_dir(args.out_dir) if args.out_dir else rep.default_out_dir()
     check_output(str(out / "report.md"), "--out-dir")
     say(f"{rep.describe(plan)}; writing {out}", prefix="reproduce")
-    progress = progress_bars(args)
+    if args.address is not None:
+        from fdm_explorer.sweeps.execute import require
+
+        require("ray")
+        if args.jobs != 1:
+            raise ValueError("--jobs sizes this machine's pool: a cluster (--address) runs "
+                             "as many runs at a time as it has CPUs")
+    progress = progress_bars(args) and args.address is None
     command = command_line(args)
     res = rep.reproduce(plan, out, progress=progress, command=command,
-                        log=lambda line: say(line, prefix="reproduce"))
+                        log=lambda line: say(line, prefix="reproduce"),
+                        address=args.address, retries=args.retries)
     for e in res["levels"]:
         track, cap = (rep.fmt("rate", e["sac"][k]["mean"]) for k in ("tracking_success_rate",
                                                                      "capture_rate"))

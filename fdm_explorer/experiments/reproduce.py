@@ -229,14 +229,17 @@ def _evaluate(plan: Plan, level: int, name: str, policy: Any = None) -> dict[str
 
 def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
               command: Sequence[str] | None = None,
-              log: Callable[[str], None] | None = None) -> dict[str, Any]:
+              log: Callable[[str], None] | None = None, address: str | None = None,
+              retries: int = 2) -> dict[str, Any]:
     """Run ``plan`` into ``out_dir`` (new or empty) and write its report; returns the
     results (what ``results.json`` holds). ``log`` gets one line per finished run.
 
     With ``plan.jobs`` > 1 the runs train in that many worker processes (no progress
     bars); the report is written as soon as all runs of the next level are done. A
     failing run or Ctrl-C stops the runs in progress (their run directories keep their
-    last checkpoints)."""
+    last checkpoints). With ``address`` the runs are Ray tasks on that cluster
+    (:func:`fdm_explorer.sweeps.pool.ray_map`): a failed or killed run is retried up to
+    ``retries`` times, resuming from its last checkpoint."""
     out = check_out_dir(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -269,6 +272,13 @@ def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
             results["figures"] = _curve_figures(results, out)
             write_outputs(results, out)
 
+    if address is not None:
+        from fdm_explorer.sweeps.pool import ray_map
+
+        args = [(plan, level, seed, out, False, command) for level, seed in tasks]
+        ray_map(_run_task_resumable, args, address=address, cpus=None, retries=retries,
+                done=lambda i, r: finished(*r), log=log)
+        return results
     if plan.jobs == 1:
         for level, seed in tasks:
             finished(level, _run(plan, level, seed, out, progress, command))
@@ -304,6 +314,14 @@ def _run_task(args: tuple[Any, ...]) -> tuple[int, dict[str, Any]]:
     return args[1], _run(*args)
 
 
+def _run_task_resumable(*args: Any) -> tuple[int, dict[str, Any]]:
+    """:func:`_run` as a Ray task, its training resumed from a checkpoint a killed attempt
+    left (:func:`fdm_explorer.sweeps.pool.train_or_resume`): ``(level, run)``."""
+    from fdm_explorer.sweeps.pool import train_or_resume
+
+    return args[1], _run(*args, trainer=train_or_resume)
+
+
 def _baselines(plan: Plan, level: int) -> dict[str, dict[str, Any]]:
     from fdm_explorer.policies.baselines import BASELINES
 
@@ -311,10 +329,12 @@ def _baselines(plan: Plan, level: int) -> dict[str, dict[str, Any]]:
 
 
 def _run(plan: Plan, level: int, seed: int, out: Path, progress: bool,
-         command: Sequence[str] | None) -> dict[str, Any]:
+         command: Sequence[str] | None, trainer: Callable[..., Any] | None = None,
+         ) -> dict[str, Any]:
     from fdm_explorer.learning.train import train
     from fdm_explorer.policies.agents import load_policy
 
+    train = trainer or train
     run_dir = out / f"level{level}" / f"seed{seed}"
     t0 = time.perf_counter()
     summary = train(plan.config(level, seed), run_dir, progress=progress,
