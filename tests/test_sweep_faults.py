@@ -237,7 +237,7 @@ def test_reproduce_on_a_cluster_survives_a_killed_worker(tmp_path):
             head.kill()
     assert "pid" in killed, "the run finished before it could be killed"
     assert rc == 0, err
-    assert "attempt 1 failed" in err and "retrying" in err
+    assert "level 1 seed 0: attempt 1 failed (WorkerCrashedError" in err and "retrying" in err
     results = json.loads((out / "results.json").read_text())
     assert results["complete"] and [r["timesteps"] for r in results["levels"][0]["runs"]] \
         == [2400, 2400]

@@ -277,7 +277,8 @@ def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
 
         args = [(plan, level, seed, out, False, command) for level, seed in tasks]
         ray_map(_run_task_resumable, args, address=address, cpus=None, retries=retries,
-                done=lambda i, r: finished(*r), log=log)
+                done=lambda i, r: finished(*r), log=log,
+                labels=[f"level {lv} seed {sd}" for lv, sd in tasks])
         return results
     if plan.jobs == 1:
         for level, seed in tasks:

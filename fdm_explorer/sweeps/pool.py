@@ -39,17 +39,19 @@ def train_or_resume(cfg: Any, run_dir: Path, *, progress: bool = False,
 
 def ray_map(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], *,
             address: str | None, cpus: int | None, retries: int,
-            done: Callable[[int, Any], None],
-            log: Callable[[str], None] | None = None) -> None:
+            done: Callable[[int, Any], None], log: Callable[[str], None] | None = None,
+            labels: Sequence[str] | None = None) -> None:
     """``fn(*tasks[i])`` for every ``i`` as Ray tasks on a local Ray of ``cpus`` CPUs or
     the cluster at ``address``; ``done(i, result)`` in the order they finish. A task out
-    of attempts raises ``RuntimeError`` naming its error once the others finished."""
+    of attempts raises ``RuntimeError`` naming its error once the others finished;
+    ``labels`` name the tasks in those lines (default: ``task <i + 1>``)."""
     ray = require("ray")
     init_ray(ray, address, cpus, False)
     remote = ray.remote(max_retries=0, retry_exceptions=False)(fn)
     tries = [0] * len(tasks)
     inflight: dict[Any, int] = {}
     failed: list[str] = []
+    names = list(labels) if labels is not None else [f"task {i + 1}" for i in range(len(tasks))]
 
     def submit(i: int) -> None:
         tries[i] += 1
@@ -67,10 +69,10 @@ def ray_map(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], *,
                 except Exception as exc:  # the task's exception, or its worker died
                     err = error_line(exc)
                     if tries[i] > retries:
-                        failed.append(f"task {i + 1}: {err}")
+                        failed.append(f"{names[i]}: {err}")
                         continue
                     if log is not None:
-                        log(f"task {i + 1} attempt {tries[i]} failed ({err}); retrying")
+                        log(f"{names[i]}: attempt {tries[i]} failed ({err}); retrying")
                     submit(i)
                     continue
                 done(i, result)
