@@ -290,3 +290,38 @@ def test_progress_live_on_a_terminal_plain_lines_elsewhere():
     view(t, "level1-seed0: done in 3 s")
     view.close()
     assert "sweep: level1-seed0: done in 3 s" in tty.getvalue()
+
+
+def test_report_of_a_partial_sweep_reads_every_number_from_the_table(tmp_path, monkeypatch):
+    """Two of four trials and one baseline finished (records written by hand): the report
+    says which are missing, its SAC row is those two seeds' numbers, and it is the same
+    when written again; without rliable, report says how to install it."""
+    pytest.importorskip("rliable")
+    from fdm_explorer.files import write_json
+    from fdm_explorer.sweeps import trial as tr
+    from fdm_explorer.sweeps.report import write_report
+    from fdm_explorer.sweeps.table import prepare_out, write_table
+
+    s = parse(GOOD)
+    prepare_out(tmp_path, s, {})
+    specs = {x["id"]: x for x in grid.specs(s)}
+    (tmp_path / "records").mkdir()
+    for tid, track in (("level1-seed0", 0.25), ("level1-seed1", 0.75),
+                       ("baseline-pursuit-speed-level1", 1.0)):
+        spec = specs[tid]
+        row = {**tr.base_row(spec, spec.get("policy", "sac"), spec["tests"][0]),
+               "status": "ok", "attempts": 1, "host": "h", "wall_s": 1.0,
+               "tracking_success_rate": track, "capture_rate": track / 2, "mar": -track}
+        write_json(tr.record_path(tmp_path, tid), {"status": "ok", "rows": [row]})
+    write_table(tmp_path, s)
+    report = write_report(tmp_path).read_text()
+    assert "Finished: 3 of 6; not run yet: level2-seed0, level2-seed1" in report
+    assert "| sac | level 1 | 2 | 50.0 % [25.0 %, 75.0 %] | 50.0 % [25.0 %, 75.0 %] |" in report
+    assert "| pursuit-speed | level 1 | 1 | 100.0 % [100.0 %, 100.0 %] |" in report
+    assert "| sac | pursuit-speed | tracking_success_rate | 1 | 0.000 [0.000, 0.000] |" \
+        in report
+    assert write_report(tmp_path).read_text() == report
+    monkeypatch.setitem(sys.modules, "rliable", None)
+    monkeypatch.setitem(sys.modules, "rliable.library", None)
+    rc, _, err = run_cli(["report", str(tmp_path)])
+    assert rc == 2 and err.count("\n") == 1 and "pip install fdm-explorer[sweep]" in err
