@@ -221,6 +221,12 @@ def test_a_linked_axis_sets_its_settings_together():
                                         "backend=paper-seed0", "backend=paper-seed1"]
     assert [t.config.aircraft for t in s.trials] == ["f16-twin"] * 2 + ["paper-ucav"] * 2
     assert s.task_axes == ["backend"] and s.trials[0].task == "backend=twin"
+    assert [x["cpus"] for x in grid.specs(s)][:4] == [1, 1, 1, 1]
+    s4 = parse(LINKED.replace('aircraft = "f16-twin"}', 'aircraft = "f16-twin", cpus = 4}'))
+    assert [x["cpus"] for x in grid.specs(s4)][:4] == [4, 4, 1, 1]
+    assert s4.trials[0].config.aircraft == "f16-twin" and s4.trials[0].id == s.trials[0].id
+    with pytest.raises(ValueError, match=r"\[axes\] backend twin: cpus 0 must be"):
+        parse(LINKED.replace('aircraft = "f16-twin"}', 'aircraft = "f16-twin", cpus = 0}'))
     with pytest.raises(ValueError, match="task backend=paper: unknown aircraft profile"):
         parse(LINKED.replace('"paper-ucav"', '"no-such-aircraft"'))
     with pytest.raises(ValueError, match="every value a table"):

@@ -37,8 +37,9 @@ runs that the statistics are taken over. An optional setting (default None, e.g.
 
 An axis whose values are tables is a *linked* axis: each table sets several settings
 together (``backend = [{name = "twin", dynamics = "kinematic", aircraft = "f16-twin"},
-{name = "jsbsim", dynamics = "jsbsim", aircraft = "f16"}]``; ``name`` labels it). It is
-a task axis if it sets task settings only.
+{name = "jsbsim", dynamics = "jsbsim", aircraft = "f16", cpus = 4}]``; ``name`` labels
+it, ``cpus`` overrides ``[resources] cpus`` for its trials). It is a task axis if it sets
+task settings only.
 
 ``[test] on`` (a list of tables, each a ``name`` and task settings) flies every trained
 model and every baseline on each of those test tasks instead of its own: e.g. agents
@@ -77,6 +78,8 @@ REPORTED = {"tracking_success_rate": "tracking success", "capture_rate": "captur
 SET_BY_SWEEP = ("steps",)
 #: Top-level keys and tables of a sweep file.
 KEYS = ("name", "baselines", "axes", "train", "budget", "test", "resources", "compare")
+#: Keys of a linked axis' table that are no setting: its label and its trials' Ray CPUs.
+LABELS = ("name", "cpus")
 #: Most trials one sweep may hold.
 MAX_TRIALS = 10_000
 #: Most CPUs one trial may ask for.
@@ -126,7 +129,7 @@ class Sweep:
         """The settings an axis sets (a linked axis: its tables' keys)."""
         vals = self.axes[axis]
         if isinstance(vals[0], Mapping):
-            return {k for v in vals for k in v if k != "name"}
+            return {k for v in vals for k in v if k not in LABELS}
         return {axis}
 
     @property
@@ -232,7 +235,7 @@ def _base(train: dict[str, Any], where: str) -> TrainConfig:
 def changes_of(axis: str, value: Any) -> dict[str, Any]:
     """The settings one axis value sets (a linked axis' table without its ``name``)."""
     if isinstance(value, Mapping):
-        return {k: _none(v) for k, v in value.items() if k != "name"}
+        return {k: _none(v) for k, v in value.items() if k not in LABELS}
     return {axis: _none(value)}
 
 
@@ -288,6 +291,9 @@ def _axes(axes: dict[str, Any], base: TrainConfig, where: str) -> dict[str, list
             if linked != isinstance(v, Mapping):
                 raise ValueError(f"{where}: [axes] {key}: every value a table (a linked "
                                  "axis) or none")
+            if linked and "cpus" in v:
+                check_int(f"{where}: [axes] {key} {value_text(v)}: cpus", v["cpus"], 1,
+                          MAX_TRIAL_CPUS, thousands=False)
             try:
                 config_from(base, **changes_of(key, v))
             except (TypeError, ValueError) as exc:
@@ -455,12 +461,20 @@ def method_of(side: Any, sweep: Sweep, where: str) -> str:
     raise ValueError(f"{where} = {side!r} must be 'sac', a baseline or a table of axis values")
 
 
+def trial_cpus(sweep: Sweep, t: Trial) -> int:
+    """The CPUs a trial asks Ray for: a linked axis value's ``cpus``, else [resources]'."""
+    for v in t.values.values():
+        if isinstance(v, Mapping) and "cpus" in v:
+            return int(v["cpus"])
+    return sweep.cpus
+
+
 def specs(sweep: Sweep) -> list[dict[str, Any]]:
     """What each Ray task gets: the trials, then one baseline evaluation per baseline and
     task (plain dicts: they travel to the workers)."""
     test = {"seed": sweep.test_seed, "episodes": sweep.test_episodes}
     out = [{"id": t.id, "kind": "sac", "values": t.values, "config": t.config.to_dict(),
-            "method": t.method, "test": test, "cpus": sweep.cpus,
+            "method": t.method, "test": test, "cpus": trial_cpus(sweep, t),
             "tests": [{"name": n, "config": c, "task": k} for n, c, k in t.tests]}
            for t in sweep.trials]
     firsts: dict[str, Trial] = {}
