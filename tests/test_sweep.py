@@ -259,7 +259,7 @@ def test_test_on_flies_every_policy_on_each_test_task():
 
 
 @pytest.mark.parametrize("name, trials, tasks", [("smoke", 4, 8), ("paper", 20, 44),
-                                                 ("fidelity", 6, 10), ("targets", 18, 30)])
+                                                 ("fidelity", 6, 10), ("targets", 12, 24)])
 def test_the_shipped_sweeps_parse(name, trials, tasks):
     from pathlib import Path
 

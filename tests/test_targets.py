@@ -284,3 +284,100 @@ def test_random_aircraft_needs_a_map_it_can_turn_in():
         sc.replace(target={"face_margin_m": 4000.0})
     assert sc.target.model == "random-aircraft"
     assert load_scenario("explorer").target.model == "random"
+
+
+# ------------------------------------------------------------------ mixture
+
+def mixture_kinds(seed: int, episodes: int, resets: int = 1, n: int | None = None,
+                  **weights: float) -> np.ndarray:
+    """The models drawn (``Target.kind``) for ``resets`` masked resets of the first row of
+    a mixture target of ``n`` rows (``episodes`` rows reset at once when n is None)."""
+    cfg = TargetConfig(model="mixture", mixture=weights or {"random": 1.0, "weave": 1.0,
+                                                            "evasive": 1.0})
+    rows = episodes if n is None else n
+    tgt = Target(cfg, rows, TAU, MAP)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(resets):
+        pos = np.tile([0.0, 0.0, 4000.0], (rows, 1))
+        vel = np.tile([300.0, 0.0, 0.0], (rows, 1))
+        tgt.reset(pos, vel, rng)
+        out.append(tgt.kind.copy())
+        tgt.step(np.zeros(rows), np.zeros((rows, 3)), rng)
+    return np.concatenate(out)
+
+
+def test_mixture_draw_is_seeded():
+    """The same seed draws the same sequence of models, another seed another."""
+    a = mixture_kinds(3, 50, resets=4)
+    np.testing.assert_array_equal(a, mixture_kinds(3, 50, resets=4))
+    assert not np.array_equal(a, mixture_kinds(4, 50, resets=4))
+    assert set(np.unique(a)) == {0, 1, 2}
+
+
+def test_mixture_shares_match_the_weights():
+    """Over 6000 episodes each model's share is within 4.5 binomial sigmas of its weight's."""
+    weights = {"random": 1.0, "weave": 3.0, "evasive": 2.0, "straight": 0.0}
+    kinds = mixture_kinds(0, 6000, **weights)
+    comps = TargetConfig(model="mixture", mixture=weights).components
+    assert comps == ("random", "weave", "evasive")  # a zero weight is never drawn
+    total = sum(weights.values())
+    for j, model in enumerate(comps):
+        p = weights[model] / total
+        count = int(np.count_nonzero(kinds == j))
+        sigma = np.sqrt(kinds.size * p * (1 - p))
+        assert abs(count - kinds.size * p) < 4.5 * sigma, (model, count)
+
+
+def test_mixture_rows_fly_their_model():
+    """A drawn ``straight`` row keeps its velocity at ``speed_mps``, an ``evasive`` row
+    runs from the UCAV at ``evasive_speed_mps``; the observation scale is the faster's."""
+    cfg = TargetConfig(model="mixture", mixture={"straight": 1.0, "evasive": 1.0})
+    n = 40
+    tgt = Target(cfg, n, TAU, MAP)
+    assert tgt.speed_mps == 300.0
+    rng = np.random.default_rng(1)
+    pos = np.tile([0.0, 0.0, 4000.0], (n, 1))
+    tgt.reset(pos, np.tile([0.0, 300.0, 0.0], (n, 1)), rng)
+    straight, evasive = tgt.kind == 0, tgt.kind == 1
+    assert straight.any() and evasive.any()
+    ucav = np.tile([0.0, -3000.0, 4000.0], (n, 1))  # behind: away is straight on
+    for k in range(20):
+        tgt.step(np.full(n, k * TAU), ucav, rng)
+    np.testing.assert_allclose(tgt.vel_mps[straight], [[0.0, 300.0, 0.0]] * straight.sum(),
+                               atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(tgt.vel_mps[evasive], axis=1), 200.0, rtol=1e-9)
+    assert (tgt.pos_m[evasive, 1] > 1000.0).all()
+
+
+@pytest.mark.parametrize("mixture, message", [
+    ({"random": -1.0}, r"target\.mixture\.random = -1\.0 must be a finite weight >= 0"),
+    ({"random": "x"}, r"target\.mixture\.random = 'x' must be a finite weight"),
+    ({"wobble": 1.0}, r"target\.mixture: unknown model 'wobble' \(allowed: random, "),
+    ({"random-aircraft": 1.0}, r"unknown model 'random-aircraft'"),
+    ({"random": 0.0, "weave": 0}, r"target\.mixture: every weight is 0"),
+    ({}, r"target\.mixture is empty"),
+])
+def test_mixture_bad_weights_refused_in_one_line(mixture, message):
+    from fdm_explorer.config import Scenario
+
+    with pytest.raises(ValueError, match=message) as exc:
+        Scenario().replace(target={"model": "mixture", "mixture": mixture})
+    assert "\n" not in str(exc.value) and str(exc.value).startswith("scenario 'explorer':")
+    Scenario().replace(target={"mixture": mixture} if mixture != {"random": "x"} else {})
+
+
+def test_mixture_target_trains_and_evaluates(tmp_path):
+    """``train --target mixture`` and ``evaluate --target mixture`` run (a tiny budget)."""
+    from fdm_explorer.cli import main
+
+    out = tmp_path / "run"
+    assert main(["train", "--target", "mixture", "--steps", "400", "--level", "1",
+                 "--n-envs", "4", "--eval-every", "400", "--eval-episodes", "4",
+                 "--checkpoint-every", "400", "--no-progress", "--hyperparams",
+                 "net_arch=[16,16]", "batch_size=32", "learning_starts=200",
+                 "buffer_size=20000", "--run-dir", str(out)]) == 0
+    assert 'target = "mixture"' in (out / "config.toml").read_text()
+    model = out / "best_model.zip"
+    assert main(["evaluate", "--model", str(model), "--target", "mixture", "--episodes", "4",
+                 "--seed", "0"]) == 0

@@ -44,6 +44,7 @@ from fdm_explorer.config.constants import (
     MAX_CORNER_FRACTION_OF_R,
     MAX_EPISODE_STEPS,
     MAX_TAU_S,
+    MIXTURE_COMPONENTS,
     OBSERVATIONS,
     TARGET_MODELS,
 )
@@ -82,6 +83,7 @@ __all__ = [
     "MAX_CORNER_FRACTION_OF_R",
     "MAX_EPISODE_STEPS",
     "MAX_TAU_S",
+    "MIXTURE_COMPONENTS",
     "MapConfig",
     "OBSERVATIONS",
     "OriginConfig",

@@ -23,7 +23,9 @@ MAX_EPISODE_STEPS = 1_000_000
 LEVELS = ("1", "2", "3", "4")
 #: Longest operating cycle [s].
 MAX_TAU_S = 60.0
-TARGET_MODELS = ("random", "straight", "weave", "evasive", "random-aircraft")
+TARGET_MODELS = ("random", "straight", "weave", "evasive", "random-aircraft", "mixture")
+#: The models a ``mixture`` target may draw from (``target.mixture``: model -> weight).
+MIXTURE_COMPONENTS = ("random", "straight", "weave", "evasive")
 #: Observation layouts (:mod:`fdm_explorer.sim.task`): the paper's 12 values, or those plus the
 #: aircraft state a 6-DoF airframe needs.
 OBSERVATIONS = ("paper", "aircraft")

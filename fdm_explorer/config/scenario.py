@@ -19,6 +19,7 @@ from fdm_explorer.config.constants import (
     MAX_CORNER_FRACTION_OF_R,
     MAX_EPISODE_STEPS,
     MAX_TAU_S,
+    MIXTURE_COMPONENTS,
     OBSERVATIONS,
     TARGET_MODELS,
 )
@@ -142,6 +143,34 @@ class TargetConfig:
     # random-aircraft: the room it keeps from the map's faces (fdm_explorer/sim/targets.py)
     face_margin_m: float = spec(0.0, 1e5, default=800.0)
     face_hysteresis_m: float = spec(0.0, 1e5, default=300.0)
+    # mixture: each episode flies one of these models, drawn with these (relative) weights
+    mixture: dict[str, float] = field(
+        default_factory=lambda: {"random": 1.0, "weave": 1.0, "evasive": 1.0})
+
+    def _check(self, where: str) -> None:
+        if self.model != "mixture":
+            return
+        if not self.mixture:
+            raise ValueError(f"{where}.mixture is empty (give each model's weight, e.g. "
+                             "{ random = 1.0, weave = 1.0, evasive = 1.0 })")
+        for key, weight in self.mixture.items():
+            if key not in MIXTURE_COMPONENTS:
+                raise ValueError(f"{where}.mixture: unknown model {key!r} (allowed: "
+                                 f"{', '.join(MIXTURE_COMPONENTS)})")
+            if (isinstance(weight, bool) or not isinstance(weight, (int, float))
+                    or not math.isfinite(weight) or weight < 0):
+                raise ValueError(f"{where}.mixture.{key} = {weight!r} must be a finite "
+                                 "weight >= 0")
+        if not sum(self.mixture.values()) > 0:
+            raise ValueError(f"{where}.mixture: every weight is 0 (at least one must be > 0)")
+
+    @property
+    def components(self) -> tuple[str, ...]:
+        """The models this target flies: those of ``mixture`` with a weight > 0 for a
+        mixture, else the model itself."""
+        if self.model != "mixture":
+            return (self.model,)
+        return tuple(k for k, w in self.mixture.items() if w > 0)
 
 
 @dataclass(frozen=True)
@@ -201,7 +230,7 @@ class Scenario:
                     f"{where} target.face_margin_m = {tg.face_margin_m:g} must be under half "
                     f"the altitude band ({0.5 * (m.h_max_m - m.h_min_m):g} m): the "
                     "random-aircraft target keeps that far from the floor and the ceiling")
-        if tg.model == "weave" and tg.weave_period_s < 2.0 * ep.cycle_s:
+        if "weave" in tg.components and tg.weave_period_s < 2.0 * ep.cycle_s:
             raise ValueError(f"{where} target.weave_period_s = {tg.weave_period_s:g} must be >= "
                              f"2 cycles (2 tau = {2.0 * ep.cycle_s:g} s) or the weave is "
                              "sampled below its Nyquist rate")

@@ -18,6 +18,13 @@ cycle restores the speed along its track.
   with a random phase; constant speed.
 - ``evasive``: turns away from the UCAV at full speed ``evasive_speed_mps`` (slower
   than the UCAV, or it could never be caught).
+- ``mixture``: each episode flies one of the models of ``target.mixture`` (model ->
+  weight; ``random``, ``straight``, ``weave``, ``evasive``), drawn at its reset from the
+  episode's random generator with probability weight / sum of weights, so a seed fixes
+  the sequence of models. A row flies its model's speed (the evader's own); the target's
+  ``speed_mps`` (the observation's scale, the start draw) is the fastest component's, a
+  start then scaled to the drawn model's speed. ``kind`` holds each row's model (an index
+  into ``components``).
 - ``random-aircraft``: the paper's random manoeuvres flown as an aircraft would fly them
   in a bounded map (the default of the ``explorer-f16`` task, SPEC §6). Each cycle the
   lateral and normal fractions are drawn as ``random``'s, then held to a perpendicular
@@ -72,7 +79,15 @@ class Target:
         self.model = cfg.model
         self.n = n
         self.tau_s = tau_s
-        self.speed_mps = cfg.evasive_speed_mps if cfg.model == "evasive" else cfg.speed_mps
+        self.components = cfg.components
+        speeds = [cfg.evasive_speed_mps if m == "evasive" else cfg.speed_mps
+                  for m in self.components]
+        self._speeds = np.array(speeds)
+        weights = np.array([cfg.mixture[m] for m in self.components]) \
+            if cfg.model == "mixture" else np.ones(1)
+        self._cum = np.cumsum(weights) / weights.sum()
+        self.kind = np.zeros(n, dtype=np.int8)  # mixture: each row's model (components index)
+        self.speed_mps = float(max(speeds))
         self.dyn = KinematicDynamics(n, tau_s, v_max_mps=self.speed_mps,
                                      v_min_mps=self.speed_mps,
                                      map_cfg=map_cfg, clip=True)
@@ -92,6 +107,8 @@ class Target:
 
     def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray, rng: np.random.Generator,
               mask: np.ndarray | None = None) -> None:
+        if self.model == "mixture":
+            pos_m, vel_mps = self._draw_components(pos_m, vel_mps, rng, mask)
         self.dyn.reset(pos_m, vel_mps, mask)
         self.side[slice(None) if mask is None else mask] = 0
         self.climb[slice(None) if mask is None else mask] = 0
@@ -101,6 +118,28 @@ class Target:
             self.phase[:] = phase
         else:
             self.phase[mask] = phase
+
+    def _draw_components(self, pos_m: np.ndarray, vel_mps: np.ndarray,
+                         rng: np.random.Generator, mask: np.ndarray | None
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """``mixture``: draw the model of each reset row (one uniform draw per row, in row
+        order), set its speed and scale the start velocities to it; returns the starts of
+        the reset rows."""
+        pos = np.asarray(pos_m, dtype=float)
+        vel = np.array(vel_mps, dtype=float)
+        if mask is not None and vel.shape[0] == self.n:
+            pos, vel = pos[mask], vel[mask]
+        k = vel.shape[0]
+        kind = np.minimum(np.searchsorted(self._cum, rng.random(k), side="right"),
+                          len(self.components) - 1)
+        idx = slice(None) if mask is None else mask
+        self.kind[idx] = kind
+        speed = self._speeds[kind]
+        self.dyn.v_max[idx] = speed
+        self.dyn.v_min[idx] = speed
+        norm = np.linalg.norm(vel, axis=1)
+        vel *= np.divide(speed, norm, out=np.ones_like(norm), where=norm > 0)[:, None]
+        return pos, vel
 
     def start_states(self, pos_m: np.ndarray, vel_mps: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray]:
@@ -120,6 +159,8 @@ class Target:
                rng: np.random.Generator) -> np.ndarray:
         """The target's action ``(n, 3)`` at times ``t_s`` (n,) given the UCAV positions."""
         a = self._action
+        if self.model == "mixture":
+            return self._mixture_action(t_s, ucav_pos_m, rng)
         if self.model == "random":  # random turns; the speed is held by the CA speed limits
             rng.random(out=a)
             _to_signed(a)
@@ -137,14 +178,40 @@ class Target:
             a[:, 0] = self.cfg.weave_amplitude * np.sin(
                 2.0 * np.pi * t_s / self.cfg.weave_period_s + self.phase)
         else:  # evasive: accelerate along the away-from-UCAV direction
-            away = self.pos_m - ucav_pos_m
-            dist = np.linalg.norm(away, axis=1, keepdims=True)
-            away = np.divide(away, dist, out=np.zeros_like(away), where=dist > 0)
-            a[:] = self.command.to_action(self.cfg.evasive_gain * G_MPS2 * away, self.vel_mps)
-            # flying straight at the UCAV, "away" lies behind and has no turning part: break right
-            head_on = (np.abs(a[:, 0]) + np.abs(a[:, 2]) < 1e-6) & (a[:, 1] < 0)
-            a[head_on, 0] = 1.0
-            a[:, 1] = 1.0
+            a[:] = self._evasive(slice(None), ucav_pos_m)
+        return a
+
+    def _evasive(self, rows: slice | np.ndarray, ucav_pos_m: np.ndarray) -> np.ndarray:
+        """``evasive``'s action of ``rows``: full speed along the away-from-UCAV direction."""
+        away = self.pos_m[rows] - ucav_pos_m[rows]
+        dist = np.linalg.norm(away, axis=1, keepdims=True)
+        away = np.divide(away, dist, out=np.zeros_like(away), where=dist > 0)
+        a = self.command.to_action(self.cfg.evasive_gain * G_MPS2 * away, self.vel_mps[rows])
+        # flying straight at the UCAV, "away" lies behind and has no turning part: break right
+        head_on = (np.abs(a[:, 0]) + np.abs(a[:, 2]) < 1e-6) & (a[:, 1] < 0)
+        a[head_on, 0] = 1.0
+        a[:, 1] = 1.0
+        return a
+
+    def _mixture_action(self, t_s: np.ndarray, ucav_pos_m: np.ndarray,
+                        rng: np.random.Generator) -> np.ndarray:
+        """``mixture``: each row flies its drawn model (``kind``); the random draws are made
+        for the ``random`` rows only, in row order."""
+        a = self._action
+        a[:] = 0.0
+        for j, model in enumerate(self.components):
+            rows = np.flatnonzero(self.kind == j)
+            if rows.size == 0 or model == "straight":
+                continue
+            if model == "random":
+                draw = rng.random((rows.size, 3))
+                _to_signed(draw)
+                a[rows] = draw
+            elif model == "weave":
+                a[rows, 0] = self.cfg.weave_amplitude * np.sin(
+                    2.0 * np.pi * t_s[rows] / self.cfg.weave_period_s + self.phase[rows])
+            else:
+                a[rows] = self._evasive(rows, ucav_pos_m)
         return a
 
     def step(self, t_s: np.ndarray, ucav_pos_m: np.ndarray, rng: np.random.Generator) -> None:
