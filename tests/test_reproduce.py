@@ -53,7 +53,8 @@ def experiment(tmp_path_factory):
     assert rc == 0, stderr
     results = json.loads((out / "results.json").read_text())
     return {"out": out, "stdout": stdout, "stderr": stderr, "results": results,
-            "report": (out / "report.md").read_text(), "scenario": root / "short.toml"}
+            "report": (out / "report.md").read_text(), "scenario": root / "short.toml",
+            "args": args}
 
 
 def section(report: str, heading: str) -> str:
@@ -349,3 +350,88 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, monkeypatch, args, needle):
     assert rc == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and needle in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
+
+
+# ------------------------------------------------ --jobs N: a local Ray, continuable
+
+
+def rerun_into(experiment, out) -> tuple[int, str, str]:
+    """The fixture's command again, into ``out``."""
+    args = list(experiment["args"])
+    args[args.index("--out-dir") + 1] = str(out)
+    return run_cli(args)
+
+
+def without(d: dict, keys: tuple[str, ...]) -> dict:
+    return {k: v for k, v in d.items() if k not in keys}
+
+
+def test_jobs_runs_on_a_local_ray_and_the_same_command_continues(experiment, tmp_path):
+    """``--jobs 2``'s runs are Ray tasks (plan.json and each run's record written); the
+    same command into that folder trains nothing again: a run whose record is missing is
+    evaluated again from its finished training, the others read back, the same numbers."""
+    import shutil
+
+    out = tmp_path / "again"
+    shutil.copytree(experiment["out"], out)
+    assert json.loads((out / "plan.json").read_text())["episodes"] == EPISODES
+    runs = sorted(out.glob("level*/seed*"))
+    assert len(runs) == len(LEVELS) * SEEDS
+    assert all((r / "experiment_run.json").is_file() for r in runs)
+    (runs[0] / "experiment_run.json").unlink()  # its task lost after training, say
+    stamps = {r: (r / "final_model.zip").stat().st_mtime_ns for r in runs}
+    for kept in (3, 4):
+        rc, _, err = rerun_into(experiment, out)
+        assert rc == 0, err
+        assert f"{kept} of 4 runs finished before: kept" in err
+        assert {r: (r / "final_model.zip").stat().st_mtime_ns for r in runs} == stamps
+        res = json.loads((out / "results.json").read_text())
+        assert res["complete"]
+        clock = ("train_s", "test_s", "wall_s")  # how long it took this time
+        for old, new in zip(experiment["results"]["levels"], res["levels"], strict=True):
+            assert without(new["sac"], clock) == without(old["sac"], clock)
+            assert [without(r["test"], clock) for r in new["runs"]] == \
+                [without(r["test"], clock) for r in old["runs"]]
+    assert (runs[0] / "experiment_run.json").is_file()
+
+
+def test_a_folder_of_another_plan_is_refused(experiment, tmp_path):
+    import shutil
+
+    out = tmp_path / "other"
+    shutil.copytree(experiment["out"], out)
+    args = list(experiment["args"])
+    args[args.index("--out-dir") + 1] = str(out)
+    args[args.index("--episodes") + 1] = "4"
+    rc, _, err = run_cli(args)
+    assert rc == 2
+    assert err.count("\n") == 1 and "holds an experiment of another plan (episodes: 8 " \
+        "there, 4 now): rerun its own command to continue it" in err
+
+
+def test_jobs_without_ray_says_how_to_install(tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray: ImportError
+    rc, _, err = run_cli(["reproduce", "--jobs", "2", "--out-dir", str(tmp_path / "o")])
+    assert rc == 2 and err.count("\n") == 1
+    assert "--jobs 2 runs the trainings as Ray tasks, and Ray is not installed: pip install " \
+        "fdm-explorer[sweep]" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_ctrl_c_on_ray_prints_the_command_that_continues(tmp_path, monkeypatch):
+    import fdm_explorer.sweeps.pool as pool
+    from fdm_explorer.experiments import on_ray
+
+    def interrupted(*a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pool, "ray_map", interrupted)
+    lines: list[str] = []
+    with pytest.raises(KeyboardInterrupt):
+        on_ray.run_tasks(print, [(1,)], ["t"], out=tmp_path / "o b", address=None, cpus=1,
+                         retries=0, done=print, command=["fdm-explorer", "reproduce",
+                                                         "--jobs", "2"], log=lines.append)
+    assert lines == [f"interrupted; the finished runs are kept, continue with: fdm-explorer "
+                     f"reproduce --jobs 2 --out-dir '{tmp_path / 'o b'}'"]

@@ -61,13 +61,16 @@ def reproduce_flags(p: argparse.ArgumentParser, ex: Scenario) -> None:
                    help="override settings of every run, as train's (after --config; "
                         "default: none)")
     p.add_argument("--jobs", type=int_in(1, os.cpu_count() or 1), default=1,
-                   help="runs trained side by side, one per CPU core at most, each with "
-                        "one torch thread; no progress bars (default: %(default)s)")
+                   help="runs trained side by side: N > 1 runs them as Ray tasks on a local "
+                        "Ray of N CPUs (one per CPU core at most, each with one torch "
+                        "thread; no progress bars; continuable: rerun the command with the "
+                        "same --out-dir; needs pip install fdm-explorer[sweep]) "
+                        "(default: %(default)s, one after the other here)")
     p.add_argument("--address", default=None, metavar="ADDR",
                    help="run the trainings as Ray tasks on this running cluster (auto, "
                         "HOST:PORT, ray://HOST:PORT; --out-dir on a file system every node "
                         "reaches; needs pip install fdm-explorer[sweep]) (default: this "
-                        "machine, --jobs at a time)")
+                        "machine, --jobs at a time); continuable as --jobs N")
     p.add_argument("--retries", type=int_in(0, 100), default=2, metavar="K",
                    help="with --address: attempts after a run's first failure (its worker "
                         "killed, a node lost), each resuming from its last checkpoint "
@@ -84,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     """Check the plan and the folder, train and evaluate every run, print the means."""
     from fdm_explorer.evaluation.runner import resolve
     from fdm_explorer.experiments import reproduce as rep
+    from fdm_explorer.experiments.on_ray import check_continue_dir
     cfg = experiment_config(args, rep.PER_RUN_SETTINGS, "reproduce sets level, seed and steps "
                             "per run (--levels, --seeds, --steps) and flies each level's cycle",
                             target=args.target)
@@ -94,16 +98,20 @@ def run(args: argparse.Namespace) -> int:
         sc, _ = resolve(cfg.dynamics, level, cfg.target, None, cfg.aircraft, cfg.scenario,
                         cfg.boundary)
         check_work(plan.episodes, sc, cfg.dynamics)
-    out = rep.check_out_dir(args.out_dir) if args.out_dir else rep.default_out_dir()
+    on_ray = args.address is not None or args.jobs > 1
+    if args.address is not None and args.jobs != 1:
+        raise ValueError("--jobs sizes the local Ray: a cluster (--address) runs as many "
+                         "runs at a time as it has CPUs; leave --jobs out")
+    if on_ray:
+        require_ray(args)
+    if args.out_dir is None:
+        out = rep.default_out_dir()
+    elif on_ray:
+        out = check_continue_dir(args.out_dir, plan.to_dict())
+    else:
+        out = rep.check_out_dir(args.out_dir)
     check_output(str(out / "report.md"), "--out-dir")
     say(f"{rep.describe(plan)}; writing {out}", prefix="reproduce")
-    if args.address is not None:
-        from fdm_explorer.sweeps.execute import require
-
-        require("ray")
-        if args.jobs != 1:
-            raise ValueError("--jobs sizes this machine's pool: a cluster (--address) runs "
-                             "as many runs at a time as it has CPUs")
     progress = progress_bars(args) and args.address is None
     command = command_line(args)
     res = rep.reproduce(plan, out, progress=progress, command=command,
@@ -116,3 +124,14 @@ def run(args: argparse.Namespace) -> int:
               f"{len(e['runs'])} seeds)")
     print(f"report: {out / 'report.md'} (results.json beside it; {res['wall_s']:.0f} s)")
     return 0
+
+
+def require_ray(args: argparse.Namespace) -> None:
+    """Ray is installed, or a one-line ``ValueError`` naming the flag that asked for it."""
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        flag = "--address" if args.address is not None else f"--jobs {args.jobs}"
+        raise ValueError(f"{flag} runs the trainings as Ray tasks, and Ray is not installed: "
+                         "pip install fdm-explorer[sweep] (or leave --jobs and --address out "
+                         "to train one run after the other here)") from None

@@ -27,7 +27,8 @@ last level is done), so an interrupted experiment keeps what it finished.
 
 Budgets (environment steps per run): :data:`DEFAULT_STEPS` finishes four levels x three
 seeds in about half an hour on a 2-core CPU (:meth:`Plan.estimate_s`), one run after the
-other; ``jobs=2`` trains two runs side by side, one torch thread each, in about half that.
+other; ``jobs=2`` trains two runs side by side as Ray tasks on a local Ray of 2 CPUs, one
+torch thread each, in about half that (and continuably: :func:`reproduce`).
 ``paper_scale`` trains :data:`PAPER_EPISODES` episodes' worth of steps per level, as the
 paper did.
 """
@@ -42,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from fdm_explorer.config import LEVELS
+from fdm_explorer.experiments import on_ray
 from fdm_explorer.experiments.common import (
     MAX_EPISODES,
     EvalSpec,
@@ -231,16 +233,20 @@ def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
               command: Sequence[str] | None = None,
               log: Callable[[str], None] | None = None, address: str | None = None,
               retries: int = 2) -> dict[str, Any]:
-    """Run ``plan`` into ``out_dir`` (new or empty) and write its report; returns the
-    results (what ``results.json`` holds). ``log`` gets one line per finished run.
+    """Run ``plan`` into ``out_dir`` and write its report; returns the results (what
+    ``results.json`` holds). ``log`` gets one line per finished run.
 
-    With ``plan.jobs`` > 1 the runs train in that many worker processes (no progress
-    bars); the report is written as soon as all runs of the next level are done. A
-    failing run or Ctrl-C stops the runs in progress (their run directories keep their
-    last checkpoints). With ``address`` the runs are Ray tasks on that cluster
+    With ``plan.jobs`` = 1 and no ``address`` the runs train here one after the other,
+    into a new or empty ``out_dir``. With ``plan.jobs`` > 1 they are Ray tasks on a local
+    Ray of that many CPUs (no progress bars), with ``address`` Ray tasks on that cluster
     (:func:`fdm_explorer.sweeps.pool.ray_map`): a failed or killed run is retried up to
-    ``retries`` times, resuming from its last checkpoint."""
-    out = check_out_dir(out_dir)
+    ``retries`` times, resuming from its last checkpoint, and ``out_dir`` may be the folder
+    of an earlier run of the same plan, whose finished runs are kept
+    (:mod:`fdm_explorer.experiments.on_ray`). The report is written as soon as all runs of
+    the next level are done; a failing run or Ctrl-C stops the runs in progress (their run
+    directories keep their last checkpoints)."""
+    ray = address is not None or plan.jobs > 1
+    out = on_ray.check_continue_dir(out_dir, plan.to_dict()) if ray else check_out_dir(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results: dict[str, Any] = {
@@ -272,47 +278,44 @@ def reproduce(plan: Plan, out_dir: str | Path, *, progress: bool = False,
             results["figures"] = _curve_figures(results, out)
             write_outputs(results, out)
 
-    if address is not None:
-        from fdm_explorer.sweeps.pool import ray_map
-
-        args = [(plan, level, seed, out, False, command) for level, seed in tasks]
-        ray_map(_run_task_resumable, args, address=address, cpus=None, retries=retries,
-                done=lambda i, r: finished(*r), log=log,
-                labels=[f"level {lv} seed {sd}" for lv, sd in tasks])
-        return results
-    if plan.jobs == 1:
+    if not ray:
         for level, seed in tasks:
             finished(level, _run(plan, level, seed, out, progress, command))
         return results
-    import multiprocessing
-
-    from fdm_explorer.policies.agents import set_torch_threads
-
-    threads = set_torch_threads(1)  # the figures flown here share the cores with the workers
-    # spawn: fresh workers (torch's and numba's threads do not survive a fork); they ignore
-    # Ctrl-C, which stops them here (terminate), as does a failing run
-    pool = multiprocessing.get_context("spawn").Pool(plan.jobs, initializer=_ignore_sigint)
-    try:
-        args = [(plan, level, seed, out, False, command) for level, seed in tasks]
-        for level, run in pool.imap_unordered(_run_task, args):
-            finished(level, run)
-        pool.close()
-    finally:
-        pool.terminate()
-        pool.join()
-        set_torch_threads(threads)
+    _on_ray(plan, out, tasks, finished, address=address, retries=retries, command=command,
+            log=log)
     return results
 
 
-def _ignore_sigint() -> None:
-    import signal
+def _on_ray(plan: Plan, out: Path, tasks: list[tuple[int, int]],
+            finished: Callable[[int, dict[str, Any]], None], *, address: str | None,
+            retries: int, command: Sequence[str] | None,
+            log: Callable[[str], None] | None) -> None:
+    """The runs of ``tasks`` as Ray tasks, those an earlier command finished read back."""
+    from fdm_explorer.policies.agents import set_torch_threads
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _run_task(args: tuple[Any, ...]) -> tuple[int, dict[str, Any]]:
-    """:func:`_run` in a worker process: ``(level, run)``."""
-    return args[1], _run(*args)
+    on_ray.start(out, plan.to_dict())
+    todo = []
+    for level, seed in tasks:
+        run = on_ray.finished_run(out, f"level{level}/seed{seed}")
+        if run is None:
+            todo.append((level, seed))
+        else:
+            finished(level, run)
+    if log is not None and len(todo) < len(tasks):
+        log(f"{len(tasks) - len(todo)} of {len(tasks)} runs finished before: kept")
+    if not todo:
+        return
+    threads = set_torch_threads(1)  # the figures flown here share the cores with the runs
+    try:
+        on_ray.run_tasks(_run_task_resumable,
+                         [(plan, level, seed, out, False, command) for level, seed in todo],
+                         [f"level {lv} seed {sd}" for lv, sd in todo], out=out,
+                         address=address, cpus=None if address else plan.jobs,
+                         retries=retries, done=lambda r: finished(*r), command=command,
+                         log=log)
+    finally:
+        set_torch_threads(threads)
 
 
 def _run_task_resumable(*args: Any) -> tuple[int, dict[str, Any]]:
