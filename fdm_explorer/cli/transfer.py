@@ -79,6 +79,14 @@ def transfer_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hyperparams", nargs="+", default=None, metavar="NAME=VALUE",
                    help="override settings of every arm, as train's (after --config; "
                         "default: none)")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="train the arms as Ray tasks on this running cluster (auto, "
+                        "HOST:PORT, ray://HOST:PORT): a, b, c at once, d once b is done; "
+                        "--out-dir on a file system every node reaches; needs pip install "
+                        "fdm-explorer[sweep] (default: this machine, one arm after the other)")
+    p.add_argument("--retries", type=int_in(0, 100), default=2, metavar="K",
+                   help="with --address: attempts after an arm's first failure, each "
+                        "resuming from its last checkpoint (default: %(default)s)")
     p.add_argument("--out-dir", default=None, metavar="DIR",
                    help="new or empty folder of the runs and report.md (default: "
                         "runs/transfer, numbered if taken)")
@@ -120,6 +128,10 @@ def run(args: argparse.Namespace) -> int:
                           baselines=args.baselines, baseline_scenario=args.f16_scenario,
                           shipped=labelled(args.shipped or []),
                           shipped_episodes=args.shipped_episodes)
+    if args.address is not None:
+        from fdm_explorer.sweeps.execute import require
+
+        require("ray")
     out = check_out_dir(args.out_dir) if args.out_dir else tr.default_out_dir()
     check_output(str(out / "report.md"), "--out-dir")
     trained = [a for a in study.arms if a.key not in study.models]
@@ -130,8 +142,16 @@ def run(args: argparse.Namespace) -> int:
          f"{study.episodes:,} test episodes; writing {out}", prefix="transfer")
     progress = progress_bars(args)
     command = command_line(args)
-    res = tr.transfer(study, out, progress=progress, command=command,
-                      log=lambda line: say(line, prefix="transfer"))
+    log = lambda line: say(line, prefix="transfer")  # noqa: E731
+    agents = None
+    if args.address is not None:  # the arms as Ray tasks on the cluster
+        from functools import partial
+
+        from fdm_explorer.experiments.transfer_ray import arm_agents
+
+        agents = partial(arm_agents, address=args.address, retries=args.retries, log=log)
+    res = tr.transfer(study, out, progress=progress and args.address is None,
+                      command=command, log=log, agents=agents)
     for a in res["arms"]:
         print(f"arm {a['key']} ({a['label']}): " + ", ".join(
             f"{e['backend']} {fmt('rate', e['tracking_success_rate'])}"

@@ -253,7 +253,7 @@ def train_command(cfg: TrainConfig, run_dir: Path) -> list[str]:
 # --------------------------------------------------------------------------- running
 
 
-def _agent_path(run_dir: Path) -> Path:
+def agent_path(run_dir: Path) -> Path:
     best = run_dir / "best_model.zip"
     return best if best.is_file() else run_dir / "final_model.zip"
 
@@ -355,12 +355,15 @@ def _sha256(path: Path) -> str:
     return file_sha256(path)
 
 
-def _arm_agent(study: Study, arm: Arm, out: Path, paths: dict[str, Path],
-               progress: bool) -> tuple[Path, dict[str, Any]]:
-    """The agent of ``arm`` (its given model, else trained into ``OUT/arm-<key>/``, from
-    the agent of the arm it fine-tunes, in ``paths``) and its results entry so far."""
+def arm_agent(study: Study, arm: Arm, out: Path, paths: dict[str, Path],
+              progress: bool, trainer: Callable[..., Any] | None = None,
+              ) -> tuple[Path, dict[str, Any]]:
+    """The agent of ``arm`` (its given model, else trained into ``OUT/arm-<key>/`` by
+    ``trainer``, default :func:`~fdm_explorer.learning.train.train`, from the agent of the
+    arm it fine-tunes, in ``paths``) and its results entry so far."""
     from fdm_explorer.learning.train import train
 
+    train = trainer or train
     if arm.key in study.models:
         path = Path(study.models[arm.key])
         return path, reused_entry(arm, path)
@@ -375,14 +378,20 @@ def _arm_agent(study: Study, arm: Arm, out: Path, paths: dict[str, Path],
                   "cost": {"timesteps": summary["timesteps"],
                            "gradient_steps": summary["gradient_steps"],
                            "train_s": summary["train_wall_s"] + summary["eval_wall_s"]}})
-    return _agent_path(run_dir), entry
+    return agent_path(run_dir), entry
 
 
 def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
              command: Sequence[str] | None = None,
-             log: Callable[[str], None] | None = None) -> dict[str, Any]:
+             log: Callable[[str], None] | None = None,
+             agents: Callable[[Study, Path], dict[str, tuple[Path, dict[str, Any]]]]
+             | None = None) -> dict[str, Any]:
     """Run ``study`` into ``out_dir`` (new or empty); returns what ``results.json`` holds.
-    ``log`` gets one line per trained arm and per evaluation."""
+    ``log`` gets one line per trained arm and per evaluation. ``agents(study, out)``, when
+    given, provides every arm's agent and results entry by arm key instead of training
+    them here one after the other (e.g. as Ray tasks on a cluster:
+    :func:`fdm_explorer.experiments.transfer_ray.arm_agents`); the evaluations follow
+    here."""
     out = check_out_dir(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -396,8 +405,9 @@ def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
         results["finished"] = now_iso()
         write_outputs(results, out)
 
+    given = agents(study, out) if agents is not None else None
     for arm in study.arms:
-        path, entry = _arm_agent(study, arm, out, paths, progress)
+        path, entry = given[arm.key] if given else arm_agent(study, arm, out, paths, progress)
         paths[arm.key] = path
         entry["model"] = str(path)
         entry["model_sha256"] = _sha256(path)

@@ -40,10 +40,13 @@ def train_or_resume(cfg: Any, run_dir: Path, *, progress: bool = False,
 def ray_map(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], *,
             address: str | None, cpus: int | None, retries: int,
             done: Callable[[int, Any], None], log: Callable[[str], None] | None = None,
-            labels: Sequence[str] | None = None) -> None:
+            labels: Sequence[str] | None = None,
+            after: Sequence[int | None] | None = None) -> None:
     """``fn(*tasks[i])`` for every ``i`` as Ray tasks on a local Ray of ``cpus`` CPUs or
-    the cluster at ``address``; ``done(i, result)`` in the order they finish. A task out
-    of attempts raises ``RuntimeError`` naming its error once the others finished;
+    the cluster at ``address``; ``done(i, result)`` in the order they finish. ``after[i]
+    = j``: task ``i`` is submitted once task ``j`` (an earlier one) is done (a dependent
+    task, e.g. a fine-tuning of ``j``'s model); if ``j`` fails, ``i`` is not run. A task
+    out of attempts raises ``RuntimeError`` naming its error once the others finished;
     ``labels`` name the tasks in those lines (default: ``task <i + 1>``)."""
     ray = require("ray")
     init_ray(ray, address, cpus, False)
@@ -52,14 +55,24 @@ def ray_map(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], *,
     inflight: dict[Any, int] = {}
     failed: list[str] = []
     names = list(labels) if labels is not None else [f"task {i + 1}" for i in range(len(tasks))]
+    after = list(after) if after is not None else [None] * len(tasks)
 
     def submit(i: int) -> None:
         tries[i] += 1
         inflight[remote.options(num_cpus=1).remote(*tasks[i])] = i
 
+    def dependents(j: int) -> list[int]:
+        return [i for i, a in enumerate(after) if a == j]
+
+    def drop(j: int) -> None:  # j failed: what waits on it is not run
+        for i in dependents(j):
+            failed.append(f"{names[i]}: not run ({names[j]} failed)")
+            drop(i)
+
     try:
         for i in range(len(tasks)):
-            submit(i)
+            if after[i] is None:
+                submit(i)
         while inflight:
             ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
             for ref in ready:
@@ -70,12 +83,15 @@ def ray_map(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], *,
                     err = error_line(exc)
                     if tries[i] > retries:
                         failed.append(f"{names[i]}: {err}")
+                        drop(i)
                         continue
                     if log is not None:
                         log(f"{names[i]}: attempt {tries[i]} failed ({err}); retrying")
                     submit(i)
                     continue
                 done(i, result)
+                for k in dependents(i):
+                    submit(k)
     except KeyboardInterrupt:
         for ref in inflight:
             ray.cancel(ref, force=True)
