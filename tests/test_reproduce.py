@@ -332,6 +332,8 @@ def test_partial_report_after_each_level(tmp_path, monkeypatch):
     (["--hyperparams", "n_envs=0"], "n_envs"),
     (["--out-dir", "FILE/sub"], "cannot be written"),
     (["--out-dir", "FULL"], "is not empty"),
+    (["--jobs", "2", "--out-dir", "FULL"], "is not empty"),  # no plan.json: not a Ray run's
+    (["--jobs", "2", "--address", "auto"], "--jobs sizes the local Ray"),
     (["--out-dir", "FILE"], "is a file"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, monkeypatch, args, needle):
