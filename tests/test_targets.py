@@ -381,3 +381,23 @@ def test_mixture_target_trains_and_evaluates(tmp_path):
     model = out / "best_model.zip"
     assert main(["evaluate", "--model", str(model), "--target", "mixture", "--episodes", "4",
                  "--seed", "0"]) == 0
+
+
+def test_mixture_in_the_environment_is_fixed_by_the_reset_seed():
+    """``gym.make(..., target="mixture")``: ``reset(seed=s)`` draws the same model each time
+    (the episode's own generator); 60 seeds draw each of the three."""
+    import gymnasium as gym
+
+    import fdm_explorer  # noqa: F401 (registers the environment)
+
+    env = gym.make("fdm_explorer/Explorer-v0", target="mixture")
+    sim = env.unwrapped.sim
+
+    def kind(seed: int) -> int:
+        env.reset(seed=seed)
+        return int(sim.target.kind[0])
+
+    kinds = [kind(s) for s in range(60)]
+    assert [kind(s) for s in range(60)] == kinds
+    assert set(kinds) == {0, 1, 2}
+    env.close()
