@@ -72,12 +72,14 @@ def reproduce_flags(p: argparse.ArgumentParser, ex: Scenario) -> None:
                         "reaches; needs pip install fdm-explorer[sweep]) (default: this "
                         "machine, --jobs at a time); continuable as --jobs N")
     p.add_argument("--retries", type=int_in(0, 100), default=2, metavar="K",
-                   help="with --address: attempts after a run's first failure (its worker "
+                   help="with --address or --jobs N: attempts after a run's first failure "
+                        "(its worker "
                         "killed, a node lost), each resuming from its last checkpoint "
                         "(default: %(default)s)")
     p.add_argument("--out-dir", default=None, metavar="DIR",
-                   help="new or empty folder of the runs and report.md (default: "
-                        "runs/reproduce, numbered if taken)")
+                   help="new or empty folder of the runs and report.md; with --jobs N or "
+                        "--address also the folder of the same command, continued "
+                        "(default: runs/reproduce, numbered if taken)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="training progress bars on stderr (default: when stderr is a "
                         "terminal)")
