@@ -126,6 +126,35 @@ def test_terminal_penalty_on_the_step_that_leaves_the_map(make_env):
     assert m1["mean_reward"] == pytest.approx(m0["mean_reward"] - PENALTY / len(r1), abs=1e-9)
 
 
+def test_terminal_penalty_on_a_crash_and_a_divergence():
+    """The penalty is for every ending the back end reports, not only leaving the map: a
+    row that crashes and one that diverges (as JSBSim reports them) lose exactly P on
+    that step; a row still flying loses nothing, and the episodes end with those words."""
+    from fdm_explorer.config import load_aircraft
+    from fdm_explorer.dynamics import Status
+    from fdm_explorer.sim.engine import TrackingSim
+
+    ends = {0: Status.CRASHED, 1: Status.DIVERGED}  # row 2 flies on
+    rewards, words = [], []
+    for penalty in (0.0, PENALTY):
+        sc = scenario(terminal_penalty=penalty).replace(target={"model": "straight"})
+        sim = TrackingSim(sc, load_aircraft("paper-ucav"), "kinematic", 3)
+        fly = sim.ucav.step
+
+        def step_then_end(a_cmd, fly=fly, sim=sim):
+            fly(a_cmd)
+            for row, status in ends.items():
+                sim.ucav.status[row] = status
+
+        sim.ucav.step = step_then_end
+        sim.reset(np.random.default_rng(3))
+        res = sim.step(np.zeros((3, 3)))
+        rewards.append(res.reward)
+        words.append({i: m["termination"] for i, m in res.episode_metrics.items()})
+    assert words[1] == words[0] == {0: "crashed", 1: "diverged"}
+    np.testing.assert_allclose(rewards[1], rewards[0] - [PENALTY, PENALTY, 0.0], atol=1e-12)
+
+
 def test_no_terminal_penalty_on_time_limit_or_clip(make_env):
     """Truncation by the time limit, and an episode held on a face by the ``clip`` rule,
     are not penalised: every reward is the same as without the penalty."""

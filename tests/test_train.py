@@ -293,6 +293,19 @@ def test_sb3_vec_env_seed_repeats_episodes():
     assert not np.array_equal(a.reset(), b.reset())
 
 
+def test_sb3_vec_env_seed_applies_to_one_reset_only():
+    """``seed(s)`` seeds the next reset only (as SB3's own vec envs do): the reset after it
+    draws new episodes, not the seeded ones again."""
+    env = SB3VecEnv.make(2, level=1)
+    env.seed(11)
+    first = env.reset()
+    second = env.reset()
+    assert not np.array_equal(first, second)
+    env.seed(11)
+    np.testing.assert_array_equal(env.reset(), first)
+    env.close()
+
+
 # --------------------------------------------------------------------------- a tiny run
 
 
