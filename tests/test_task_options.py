@@ -290,6 +290,27 @@ def test_turn_shaping_slower_needs_less_room():
     assert cost("x+", s, "along")[0] < mid < cost("x+", s, "toward")[0]
 
 
+def test_turn_shaping_ramp_is_the_level_turn_radius_at_a_small_load_factor():
+    """At n_f = 2 the ramp is the radius of a level turn at full overload, v^2 / (g
+    tan(phi)) with the bank angle phi = acos(1 / n_f) (2.4 km at 200 m/s, under the 3.75
+    km to the floor and the ceiling), not v^2 / (g n_f) (2.0 km): at n_f = 8 the two differ
+    by 0.8 %, here by 15 %. Flying along the
+    face the cost is ``1 - s / R``; flying straight at it, with R to turn away first,
+    ``1 - (s - R) / R``."""
+    n_f, v = 2.0, 200.0
+    radius = v**2 / (G_MPS2 * math.tan(math.acos(1.0 / n_f)))
+    t = TrackingTask(MAP, v_max_mps=v, target_speed_mps=v, capture_distance_m=3000.0,
+                     tau_s=0.4, n=1, options=TaskConfig(boundary_shaping="turn"), n_f=n_f,
+                     n_g=8.0)
+    along, toward = np.array([[0.0, v, 0.0]]), np.array([[v, 0.0, 0.0]])
+    for frac in (0.2, 0.5, 0.9):
+        pos = at_face("x+", frac * radius)[None, :]
+        assert -t.boundary_term(pos, along)[0] == pytest.approx(1.0 - frac, abs=1e-9)
+        pos = at_face("x+", (1.0 + frac) * radius)[None, :]
+        assert -t.boundary_term(pos, toward)[0] == pytest.approx(1.0 - frac, abs=1e-9)
+    assert -t.boundary_term(at_face("x+", 1.001 * radius)[None, :], along)[0] == 0.0
+
+
 def test_turn_shaping_far_from_every_face_is_zero():
     """The map's centre is over 2 L from every face: no cost in any direction."""
     rng = np.random.default_rng(1)
