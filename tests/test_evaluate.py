@@ -77,6 +77,32 @@ def test_chunks_do_not_change_results(monkeypatch):
                 assert b[key] == value, key
 
 
+class _Straight:
+    """Deterministic and batch-free: every UCAV holds its course (zero command)."""
+
+    def act(self, obs):
+        return np.zeros((obs.shape[0], 3), dtype=np.float32)
+
+
+def test_batched_equals_single_episodes_under_terminate():
+    """Under ``terminate`` a finished row is re-reported every later step of its batch
+    (the batch runs on until its last episode ends): the first report is the episode's.
+    8 episodes flown straight out of the map as one batch give the metrics of each flown
+    alone (chunks of 1), though they end at different steps."""
+    sc, prof = resolve("kinematic", level=1, target="straight", boundary="terminate")
+    batched, _ = run_episodes(_Straight(), sc, prof, "kinematic", 8, 4, chunk=8, workers=1)
+    alone, _ = run_episodes(_Straight(), sc, prof, "kinematic", 8, 4, chunk=1, workers=1)
+    assert {m["termination"] for m in alone} == {"out_of_bounds"}
+    assert len({m["steps"] for m in alone}) >= 4  # the batch outlives most of its episodes
+    for a, b in zip(alone, batched, strict=True):
+        assert a.keys() == b.keys()
+        for key, value in a.items():
+            if isinstance(value, float):
+                assert b[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+            else:
+                assert b[key] == value, key
+
+
 def test_initial_states_seeded_and_back_end_free():
     """Initial states depend on the seed only (same for every back end's scenario)."""
     sc, prof = resolve("kinematic", level=3, target="random")
