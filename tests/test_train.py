@@ -27,6 +27,7 @@ from stable_baselines3 import SAC  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
 from fdm_explorer.cli import main  # noqa: E402
+from fdm_explorer.learning import checkpoint  # noqa: E402
 from fdm_explorer.learning import train as training  # noqa: E402
 from fdm_explorer.learning.vec_env import SB3VecEnv  # noqa: E402
 
@@ -685,14 +686,28 @@ def test_a_full_disk_names_the_file_and_keeps_the_last_checkpoint(tmp_path, caps
 
 KILL_IN_CHECKPOINT = """
 import os, signal, sys
-from fdm_explorer.learning import checkpoint
-real = checkpoint.atomic_write_text
-def write(path, text):
-    # die while the second checkpoint is half written: model, buffer, RNGs on disk, no state
-    if path.name == "state.json" and path.parent.name.startswith(".step-000000002000"):
-        os.kill(os.getpid(), signal.SIGKILL)
-    real(path, text)
-checkpoint.atomic_write_text = write
+from fdm_explorer import files
+from fdm_explorer.learning import callbacks, checkpoint
+WRITER = {checkpoint.__file__, files.__file__}
+real, lines = callbacks.write_checkpoint, []
+def write(*args):
+    # the 1st checkpoint: count the lines its write executes; the 2nd: SIGKILL halfway
+    at = lines[0] // 2 if lines else None
+    count = [0]
+    def line(frame, event, arg):
+        if event == "line":
+            count[0] += 1
+            if count[0] == at:
+                print(f"killed at line {at} of {lines[0]}", file=sys.stderr, flush=True)
+                os.kill(os.getpid(), signal.SIGKILL)
+        return line
+    sys.settrace(lambda frame, event, arg: line if frame.f_code.co_filename in WRITER else None)
+    try:
+        return real(*args)
+    finally:
+        sys.settrace(None)
+        lines.append(count[0])
+callbacks.write_checkpoint = write
 from fdm_explorer.cli import main
 sys.exit(main(sys.argv[1:]))
 """
@@ -748,19 +763,24 @@ def test_sigkill_mid_run_then_resume(tmp_path):
 
 
 def test_sigkill_mid_checkpoint_write_then_resume(tmp_path):
+    """A real SIGKILL halfway through the lines the second checkpoint's write executes
+    (counted on the first: no file name or order assumed): a complete checkpoint is left,
+    the resume finishes the run, and no half-written entry stays in ``checkpoints/``.
+    Every other moment of the write: tests/test_checkpoint_crash.py."""
     run_dir = tmp_path / "r"
     total = 3200
     proc = _train_process(["--steps", str(total), *TINY_FLAGS, "--run-dir", str(run_dir)],
                           script=KILL_IN_CHECKPOINT)
-    proc.communicate(timeout=120)
-    assert proc.returncode == -signal.SIGKILL
-    partial = list((run_dir / "checkpoints").glob(".step-000000002000.partial"))
-    assert partial and (partial[0] / "model.zip").is_file()  # died mid-write
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == -signal.SIGKILL, err
+    assert b"killed at line" in err  # in the middle of the second checkpoint's write
     ckpt, state = training.latest_checkpoint(run_dir)
-    assert state["timesteps"] == 1000  # the last good checkpoint
+    assert state["timesteps"] in (1000, 2000)  # a complete checkpoint, whichever it is
     assert main(["train", "--resume", str(run_dir), "--no-progress"]) == 0
     _check_resumed(run_dir, total)
-    assert not list((run_dir / "checkpoints").glob(".step-*"))  # the half-written one went
+    for entry in (run_dir / "checkpoints").iterdir():  # nothing half-written left behind
+        if entry.name != "latest":
+            checkpoint.verify(entry)
 
 
 def _default_sigint() -> None:
