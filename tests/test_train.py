@@ -402,21 +402,38 @@ def test_tensorboard_has_the_papers_quantities(tiny_run):
     assert steps == list(range(200, 2401, 200))
 
 
-def test_held_out_evaluation_never_flies_training_episodes(tiny_run):
-    """Training starts come from TRAIN_SEED_OFFSET + seed: no evaluation seed (the CLI's
-    default 0, the run's seed, the validation seed) gives one of them."""
+def test_training_and_validation_never_fly_an_evaluate_seed(tmp_path, monkeypatch):
+    """Every episode start a run flies, watched as it is flown (each reset of a
+    simulation records its UCAV starts): those of the training episodes, of a resume's
+    first episodes and of the periodic validation are none of the first 64 starts that
+    ``evaluate --seed S`` flies, for S = 0 (the CLI's default) and 1 (the run's seed)."""
     from fdm_explorer.evaluation.runner import initial_states, resolve
+    from fdm_explorer.sim.engine import TrackingSim
 
-    _, cfg, _ = tiny_run
-    env = training.make_env(cfg)
-    env.seed(training.TRAIN_SEED_OFFSET + cfg.seed)
-    env.reset()
-    flown = env.env.sim.ucav.pos_m[:, :2].copy()  # the first training starts (x, y)
-    sc, prof = resolve("kinematic", cfg.level)
-    for seed in {0, cfg.seed, cfg.validation_seed}:
-        starts = initial_states(sc, prof, 64, seed)["ucav_pos"][:, :2]
-        same = np.all(np.isclose(flown[:, None, :], starts[None, :, :]), axis=-1)
-        assert not same.any(), seed
+    flown: list[np.ndarray] = []
+    real = TrackingSim.reset
+
+    def watched(self, rng=None, mask=None, **kwargs):
+        obs = real(self, rng, mask, **kwargs)
+        rows = slice(None) if mask is None else np.flatnonzero(mask)
+        flown.append(self.ucav.pos_m[rows].copy())
+        return obs
+
+    monkeypatch.setattr(TrackingSim, "reset", watched)
+    run_dir = tmp_path / "r"
+    assert main(["train", "--steps", "1000", *TINY_FLAGS, "--seed", "1", "--run-dir",
+                 str(run_dir)]) == 0
+    before_resume = len(flown)
+    assert main(["train", "--resume", str(run_dir), "--steps", "1200", "--no-progress"]) == 0
+    assert len(flown) > before_resume  # the resume's episodes and its validation
+    starts = np.concatenate(flown)
+    assert len(starts) >= 4 + 2 * 8 + 4  # 4 training starts, 8 validation ones twice, ...
+    sc, prof = resolve("kinematic", 1)
+    for seed in (0, 1):
+        # (x, y): the first draws of a seed, whatever the number of starts drawn at once
+        evaluated = initial_states(sc, prof, 64, seed)["ucav_pos"][:, :2]
+        same = np.all(np.isclose(starts[:, None, :2], evaluated[None, :, :]), axis=-1)
+        assert not same.any(), f"a run flew episode {np.argwhere(same)[0, 1]} of seed {seed}"
 
 
 def test_training_is_bit_identical_for_a_seed(tiny_run, tmp_path):
@@ -766,7 +783,7 @@ def test_sigkill_mid_checkpoint_write_then_resume(tmp_path):
     """A real SIGKILL halfway through the lines the second checkpoint's write executes
     (counted on the first: no file name or order assumed): a complete checkpoint is left,
     the resume finishes the run, and no half-written entry stays in ``checkpoints/``.
-    Every other moment of the write: tests/test_checkpoint_crash.py."""
+    Every other moment of the write: tests/test_checkpoint.py."""
     run_dir = tmp_path / "r"
     total = 3200
     proc = _train_process(["--steps", str(total), *TINY_FLAGS, "--run-dir", str(run_dir)],

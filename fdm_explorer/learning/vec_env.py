@@ -60,7 +60,9 @@ class SB3VecEnv(VecEnv):
         return self.env._rng.bit_generator.state
 
     def set_rng_state(self, state: Any) -> None:
-        """Restore :meth:`rng_state`; one-line ``ValueError`` if it is of another layout."""
+        """Restore :meth:`rng_state`; one-line ``ValueError`` if it is of another layout.
+        The next ``reset()`` draws from it: a seed still pending (what SB3's ``load`` sets,
+        the run's seed) is dropped, or a resumed run would fly that seed's episodes."""
         if isinstance(self.env, ParallelVectorEnv):
             self.env.set_rng_states(state)
         elif isinstance(state, dict):
@@ -68,6 +70,7 @@ class SB3VecEnv(VecEnv):
         else:
             raise ValueError("the checkpoint's env RNG states are of a parallel env: resume "
                              "with its workers")
+        self._reset_seeds()  # the restored state, not a pending seed, draws next
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0]

@@ -12,6 +12,7 @@ import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
@@ -117,3 +118,38 @@ def test_a_checkpoint_write_killed_at_any_line_leaves_a_complete_checkpoint(mode
                 checkpoint.verify(entry)
         shutil.rmtree(run_dir)
     assert seen_new
+
+
+def draws(model: SAC) -> list:
+    """One draw of each generator a run uses: Python's, NumPy's, torch's, the action
+    space's, and the env's (the starts of the episodes its next reset draws)."""
+    import random
+
+    import torch
+
+    return [random.random(), np.random.random(), torch.rand(3).tolist(),  # noqa: NPY002
+            model.action_space.sample().tolist(), model.env.reset().tolist()]
+
+
+def test_a_resume_draws_what_the_uninterrupted_run_draws_next(model, tmp_path):
+    """Restored from a checkpoint in a process whose generators are elsewhere (and after
+    SB3's load has seeded them all with the run's seed), every generator, the env's
+    included, gives the draws the run would have made had it gone on: the resumed run
+    neither repeats its seed's first episodes nor starts a stream of its own."""
+    import random
+
+    import torch
+
+    model.learn(40)  # the generators move on from their seeded states
+    assert write(tmp_path, model, 1000)
+    ckpt = checkpoint.latest_checkpoint(tmp_path)[0]
+    went_on = draws(model)
+    random.seed(7)
+    np.random.seed(7)  # noqa: NPY002
+    torch.manual_seed(7)
+    env = SB3VecEnv.make(2, level=1)
+    try:
+        resumed = checkpoint.restore(ckpt, SAC, env)
+        assert draws(resumed) == went_on
+    finally:
+        env.close()
