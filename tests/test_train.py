@@ -376,6 +376,30 @@ def test_best_model_follows_select_on(tmp_path):
     assert 'select_on = "mar"' in (run_dir / "config.toml").read_text()
 
 
+def test_best_model_is_tracking_first_by_default(tmp_path, monkeypatch):
+    """Two evaluations whose orders disagree: the first captures every target but tracks
+    fewer (capture 1.0, tracking 0.8), the second tracks more (0.5, 0.9). The default
+    (``tracking``) keeps the second as the best model."""
+    from fdm_explorer.evaluation import runner
+
+    real = runner.evaluate
+    made = iter([{"capture_rate": 1.0, "tracking_success_rate": 0.8, "mar": 0.5},
+                 {"capture_rate": 0.5, "tracking_success_rate": 0.9, "mar": 0.1}])
+
+    def rigged(*args, **kwargs):
+        return {**real(*args, **kwargs), **next(made, {"capture_rate": 0.0,
+                                                        "tracking_success_rate": 0.0})}
+
+    monkeypatch.setattr(runner, "evaluate", rigged)
+    run_dir = tmp_path / "r"
+    training.train(tiny(steps=2000, eval_every=1000, checkpoint_every=0), run_dir)
+    hist = json.loads((run_dir / "evaluations.json").read_text())["history"]
+    assert [(e["timesteps"], e["tracking_success_rate"]) for e in hist[:2]] == [
+        (1000, 0.8), (2000, 0.9)]
+    best = json.loads((run_dir / "best_model.json").read_text())
+    assert (best["select_on"], best["timesteps"], best["capture_rate"]) == ("tracking", 2000, 0.5)
+
+
 def test_saved_models_load_and_act(tiny_run):
     run_dir, _, _ = tiny_run
     for name in ("best_model.zip", "final_model.zip"):
