@@ -472,22 +472,39 @@ def test_console_script_interrupt_stops_the_workers(tmp_path):
                              "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env, cwd=tmp_path,
                             preexec_fn=_default_sigint)
-    deadline = time.time() + 30
+    deadline = time.time() + 120  # (however loaded the machine: no fixed wait)
     workers: list[int] = []
     while time.time() < deadline and len(workers) < 2:
-        time.sleep(0.2)
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
         workers = [c for c in _children(proc.pid)
-                   if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text(errors="replace")]
+                   if "spawn_main" in _read(Path(f"/proc/{c}/cmdline"))]
     assert len(workers) >= 2, "the workers did not start"
-    time.sleep(1.0)
     t0 = time.time()
     out, err = _interrupt(proc)  # (a Ctrl-C while the workers still start is ignored)
     assert time.time() - t0 < 8.0  # the workers are stopped, not waited for
     assert proc.returncode == 130 and out == ""
     assert err.strip().splitlines() == ["fdm-explorer: interrupted"], err
-    time.sleep(0.2)
-    assert not [w for w in workers if Path(f"/proc/{w}").exists()
-                and "Z" not in Path(f"/proc/{w}/stat").read_text().split()[2]]
+    assert _gone(workers), "a worker outlived the interrupted command"
+
+
+def _read(path: Path) -> str:
+    """A /proc file's text ("" once the process is gone)."""
+    try:
+        return path.read_text(errors="replace")
+    except OSError:
+        return ""
+
+
+def _gone(pids: list[int], timeout_s: float = 10.0) -> bool:
+    """Whether every process of ``pids`` has ended (or is a zombie) within ``timeout_s``."""
+    deadline = time.time() + timeout_s
+    while True:
+        alive = [p for p in pids if _read(Path(f"/proc/{p}/stat")).rsplit(")", 1)[-1]
+                 .split()[:1] not in ([], ["Z"])]
+        if not alive or time.time() > deadline:
+            return not alive
+        time.sleep(0.05)
 
 
 ERROR = "fdm-explorer: error: "
