@@ -488,6 +488,50 @@ def test_console_script_interrupt_stops_the_workers(tmp_path):
     assert _gone(workers), "a worker outlived the interrupted command"
 
 
+CTRL_C_IN_SPAWN = """
+import os, signal, sys
+from multiprocessing import process
+real = process.BaseProcess.start
+def start(self):
+    # a terminal's Ctrl-C (the whole process group) while the second env worker starts
+    if self.name == "fdm-explorer-env-1":
+        os.killpg(0, signal.SIGINT)
+    real(self)
+    with open(os.environ["PIDS"], "a") as fh:
+        fh.write(f"{self.pid}\\n")
+process.BaseProcess.start = start
+from fdm_explorer.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_ctrl_c_while_the_env_workers_start(tmp_path):
+    """``train --dynamics jsbsim --workers 2``: a Ctrl-C to the process group, as a
+    terminal sends it, while the second worker process starts (the first one still
+    starting up) is not lost: one line, exit 130, no traceback, and both workers gone."""
+    pids = tmp_path / "pids"
+    env = {**os.environ, "PIDS": str(pids), "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, "-c", CTRL_C_IN_SPAWN, "train", "--dynamics",
+                             "jsbsim", "--workers", "2", "--n-envs", "2", "--steps", "100000",
+                             "--no-progress", "--run-dir", str(tmp_path / "r")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            cwd=tmp_path, preexec_fn=_default_sigint, process_group=0)
+    try:
+        out, err = proc.communicate(timeout=180)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        raise AssertionError("the Ctrl-C was lost: the training went on") from None
+    assert proc.returncode == 130 and out == "", err
+    assert err.strip().splitlines() == ["fdm-explorer: interrupted before the first "
+                                        "checkpoint"], err
+    workers = [int(x) for x in pids.read_text().split()]
+    assert len(workers) == 2
+    assert _gone(workers), "a worker outlived the interrupted command"
+
+
 def _read(path: Path) -> str:
     """A /proc file's text ("" once the process is gone)."""
     try:

@@ -150,3 +150,38 @@ def test_sb3_vec_env_steps_it_and_restores_its_rng_states(envs):
     assert env.rng_state() == state
     with pytest.raises(ValueError, match="4 env workers"):
         env.env.set_rng_states(state + state)
+
+
+@pytest.mark.parametrize("thread", [False, True])
+def test_a_ctrl_c_while_workers_start_is_held_not_lost(thread):
+    """A SIGINT that lands while workers start (``sigint_held``) is neither lost nor
+    raised inside the block (where it would leave a started worker unrecorded): it is
+    raised once the block is done, also when another thread of the process takes the
+    signal. A process started meanwhile starts with SIGINT blocked or ignored."""
+    import os
+    import signal
+    import subprocess
+    import threading
+
+    from fdm_explorer.envs.parallel import sigint_held
+
+    stop = threading.Event()
+    if thread:  # a thread with SIGINT unblocked: the kernel may hand the signal to it
+        threading.Thread(target=stop.wait, daemon=True).start()
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)  # (a suite run in the
+    reached = False                                                  # background ignores it)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with sigint_held():
+                child = subprocess.run(["grep", "-E", "^Sig(Blk|Ign)", "/proc/self/status"],
+                                       capture_output=True, text=True).stdout
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(100):  # bytecodes enough for a handler to run
+                    pass
+                reached = True
+    finally:
+        signal.signal(signal.SIGINT, old)
+        stop.set()
+    assert reached
+    masks = dict(line.split(":") for line in child.split("\n") if line)
+    assert any(int(masks[k], 16) & (1 << (signal.SIGINT - 1)) for k in ("SigBlk", "SigIgn"))

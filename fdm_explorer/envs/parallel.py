@@ -47,18 +47,39 @@ class WorkerError(RuntimeError):
 
 
 @contextmanager
-def sigint_ignored() -> Iterator[None]:
-    """Ignore Ctrl-C while worker processes start, so that they start ignoring it (an
-    ignored signal stays ignored across exec; Python then installs no handler): a Ctrl-C
-    is the parent's to handle, which ends the workers. Only in the main thread."""
+def sigint_held() -> Iterator[None]:
+    """Hold Ctrl-C while worker processes start: a SIGINT that lands meanwhile is raised as
+    ``KeyboardInterrupt`` once the block is done (not lost, and not inside ``start()``,
+    which would leave a started process unrecorded). SIGINT is also blocked in this
+    thread, so the workers start with it blocked (a mask survives fork and exec) until
+    :func:`ignore_sigint`: a Ctrl-C is the parent's to handle, which ends the workers.
+    Only in the main thread; a SIGINT already ignored stays ignored."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    held: list[int] = []
+    old = signal.getsignal(signal.SIGINT)
+    if old is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+    blocks = hasattr(signal, "pthread_sigmask")
+    if blocks:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        if blocks:  # a SIGINT pending here reaches the holding handler now
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        signal.signal(signal.SIGINT, old if old is not None else signal.SIG_DFL)
+    if held:
+        raise KeyboardInterrupt
+
+
+def ignore_sigint() -> None:
+    """In a worker: ignore Ctrl-C from now on (the parent handles it) and unblock it
+    (:func:`sigint_held` started the worker with it blocked)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def worker_seed(seed: int | None, k: int) -> Any:
@@ -74,7 +95,7 @@ def split_envs(num_envs: int, workers: int) -> list[tuple[int, int]]:
 
 def _worker(conn: Connection, num_envs: int, env_kwargs: dict[str, Any]) -> None:
     """A worker process: build its ExplorerVectorEnv, then answer commands until close."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    ignore_sigint()  # Ctrl-C is the parent's to handle
     env = None
     try:
         from fdm_explorer.envs.vector import ExplorerVectorEnv
@@ -162,11 +183,11 @@ class ParallelVectorEnv:
                 parent, child = ctx.Pipe()
                 p = ctx.Process(target=_worker, args=(child, hi - lo, env_kwargs),
                                 daemon=True, name=f"fdm-explorer-env-{k}")
-                with sigint_ignored():
+                with sigint_held():
                     p.start()
+                    self._conns.append(parent)
+                    self._procs.append(p)
                 child.close()
-                self._conns.append(parent)
-                self._procs.append(p)
             self._gather(range(self.workers))
         except BaseException:
             self.close()

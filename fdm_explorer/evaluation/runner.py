@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import signal
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from typing import Any
@@ -28,7 +27,7 @@ import numpy as np
 
 from fdm_explorer.config import AircraftProfile, Scenario
 from fdm_explorer.config.resolve import resolve
-from fdm_explorer.envs.parallel import MP_CONTEXT, WorkerError, sigint_ignored
+from fdm_explorer.envs.parallel import MP_CONTEXT, WorkerError, ignore_sigint, sigint_held
 from fdm_explorer.policies.baselines import Policy, make_baseline
 from fdm_explorer.sim.engine import TrackingSim
 from fdm_explorer.sim.task import OBS_SIZES
@@ -212,7 +211,7 @@ def split_ranges(episodes: int, chunk: int, workers: int) -> list[tuple[int, int
 def _worker_main(conn: Connection, args: tuple[Any, ...]) -> None:
     """A worker process: fly its range, send ``("ok", results, trajs)`` or
     ``("error", one line)``. Ctrl-C is the parent's to handle (it ends the workers)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    ignore_sigint()
     try:
         policy = args[0]
         if isinstance(policy, PolicySource) and policy.model is not None:
@@ -241,11 +240,11 @@ def _run_workers(tasks: list[tuple[Any, ...]], ranges: list[tuple[int, int]]
             parent, child = ctx.Pipe(duplex=False)
             p = ctx.Process(target=_worker_main, args=(child, task), daemon=True,
                             name=f"fdm-explorer-eval-{k}")
-            with sigint_ignored():
+            with sigint_held():
                 p.start()
+                procs.append(p)
+                conns[parent] = k
             child.close()
-            procs.append(p)
-            conns[parent] = k
         while conns:
             for c in wait(list(conns)):
                 k = conns.pop(c)  # type: ignore[call-overload]
