@@ -1,12 +1,14 @@
-# Two entry points; each creates and fills .venv on first use (pinned by constraints.txt).
-#   make demo   - the main job: fly the best available policy, print metrics, draw a track
-#   make test   - lint (ruff) and the test suite
+# Entry points; each creates and fills .venv on first use (pinned by constraints.txt).
+#   make demo      - the main job: fly the best available policy, print metrics, draw a track
+#   make test      - lint (ruff) and the test suite less its slow tests (minutes)
+#   make test-slow - the slow tests only (SIGKILL runs, full re-flies, real ground peers)
+#   make test-all  - both (what CI runs: .ci/run)
 PYTHON ?= python3
 VENV ?= .venv
 BIN = $(VENV)/bin
 STAMP = $(VENV)/.installed
 
-.PHONY: demo test lint bench baselines clean
+.PHONY: demo test test-slow test-all lint bench baselines clean
 
 $(STAMP): pyproject.toml setup.py constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,7 +29,12 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 test: lint
-	$(BIN)/pytest
+	$(BIN)/pytest -m "not slow"
+
+test-slow: $(STAMP)
+	$(BIN)/pytest -m slow
+
+test-all: test test-slow
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_env.py

@@ -15,6 +15,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_a_wheel_carries_every_package_and_data_file(tmp_path):
     pytest.importorskip("setuptools")
     src = tmp_path / "src"  # a copy: the build writes build/ and *.egg-info beside setup.py

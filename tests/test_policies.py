@@ -332,6 +332,7 @@ def twin():
     return resolve("kinematic", level=3, scenario="explorer-f16")
 
 
+@pytest.mark.slow
 def test_pursuit_bound_stays_in_the_map_on_the_twin(twin):
     """On 500 held-out episodes of the F-16 task on its kinematic twin, ``pursuit-bound``
     leaves the map in at most 2 % (``pursuit-speed``, blind to the map, in far more: ~9 % on

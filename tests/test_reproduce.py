@@ -88,6 +88,7 @@ def close(written: str, value: float, scale: float = 1.0) -> bool:
 # --------------------------------------------------------------------------- the run
 
 
+@pytest.mark.slow
 def test_runs_report_and_progress(experiment):
     out, res = experiment["out"], experiment["results"]
     assert res["complete"] and [e["level"] for e in res["levels"]] == list(LEVELS)
@@ -114,6 +115,7 @@ def test_runs_report_and_progress(experiment):
     assert str(out / "report.md") in experiment["stdout"]
 
 
+@pytest.mark.slow
 def test_tables_show_mean_and_spread_for_every_level_and_baseline(experiment):
     res, report = experiment["results"], experiment["report"]
     spread = re.compile(r"^(\S+)(?: %)? ± (\S+) \[(\S+), (\S+)\]$")
@@ -146,6 +148,7 @@ def test_tables_show_mean_and_spread_for_every_level_and_baseline(experiment):
         assert spread.match(summary[1]) and spread.match(summary[2])
 
 
+@pytest.mark.slow
 def test_every_number_of_the_report_is_in_results(experiment):
     """The report is a function of results.json alone, and every number it writes after
     the header (command, dates, versions) is a value of results.json as rounded there (or
@@ -176,6 +179,7 @@ def test_every_number_of_the_report_is_in_results(experiment):
     assert not missing, missing
 
 
+@pytest.mark.slow
 def test_results_are_the_held_out_evaluations(experiment):
     """Baselines and SAC flew the same held-out test episodes, SAC with the run's best model:
     flying them again gives the numbers in results.json."""
@@ -204,6 +208,7 @@ def test_results_are_the_held_out_evaluations(experiment):
     assert earlier  # (the tiny runs' validation keeps an earlier model in one seed at least)
 
 
+@pytest.mark.slow
 def test_curves_are_block_means_over_seeds(experiment):
     out, res = experiment["out"], experiment["results"]
     for e in res["levels"]:

@@ -85,6 +85,7 @@ def test_the_jsbsim_agent_ships_with_its_report():
     assert all(r["nz_max_abs"] <= 8.0 + 1.0 for r in rows)
 
 
+@pytest.mark.slow
 def test_the_jsbsim_report_is_what_the_agent_flies():
     """The report's first test episodes, flown again: the same outcome, episode by episode."""
     rep = json.loads(JSBSIM_AGENT.with_suffix(".json").read_text())

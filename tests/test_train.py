@@ -363,6 +363,7 @@ def test_select_on_orders_the_evaluations_as_named():
         tiny(select_on="best")
 
 
+@pytest.mark.slow
 def test_best_model_follows_select_on(tmp_path):
     """A run with ``select_on = "mar"`` keeps the evaluation of highest MAR as its best
     model, and says so in best_model.json."""
@@ -460,6 +461,7 @@ def test_training_and_validation_never_fly_an_evaluate_seed(tmp_path, monkeypatc
         assert not same.any(), f"a run flew episode {np.argwhere(same)[0, 1]} of seed {seed}"
 
 
+@pytest.mark.slow
 def test_training_is_bit_identical_for_a_seed(tiny_run, tmp_path):
     """The same configuration and seed train the same networks on the same episodes: the
     models, the replay buffer, the episode log, the evaluations and the TensorBoard points
@@ -525,6 +527,7 @@ def test_stop_tracking_stops_at_the_first_evaluation(tmp_path):
 # --------------------------------------------------------------------------- resume
 
 
+@pytest.mark.slow
 def test_resume_of_a_finished_run_extends_it(tmp_path, capsys):
     run_dir = tmp_path / "r"
     assert main(["train", "--steps", "1600", *TINY_FLAGS, "--run-dir", str(run_dir)]) == 0
@@ -630,6 +633,7 @@ def _as_before_checksums(run_dir: Path) -> None:
         path.write_text(json.dumps(state))
 
 
+@pytest.mark.slow
 def test_checkpoints_without_checksums_still_load(two_checkpoints, tmp_path, capsys):
     run_dir = tmp_path / "r"
     shutil.copytree(two_checkpoints, run_dir)
@@ -702,6 +706,7 @@ def test_resume_accepts_a_changed_schedule(two_checkpoints):
         training.check_resume_config(cfg.replace(seed=1), state, ckpt, two_checkpoints)
 
 
+@pytest.mark.slow
 def test_a_full_disk_names_the_file_and_keeps_the_last_checkpoint(tmp_path, capsys,
                                                                    monkeypatch):
     """The disk fills up while the second checkpoint's replay buffer is written: exit 1,
@@ -780,6 +785,7 @@ def _check_resumed(run_dir: Path, total: int) -> None:
     assert [e["timesteps"] for e in hist] == sorted({e["timesteps"] for e in hist})
 
 
+@pytest.mark.slow
 def test_sigkill_mid_run_then_resume(tmp_path):
     run_dir = tmp_path / "r"
     total = 6000
@@ -803,6 +809,7 @@ def test_sigkill_mid_run_then_resume(tmp_path):
     _check_resumed(run_dir, total)
 
 
+@pytest.mark.slow
 def test_sigkill_mid_checkpoint_write_then_resume(tmp_path):
     """A real SIGKILL halfway through the lines the second checkpoint's write executes
     (counted on the first: no file name or order assumed): a complete checkpoint is left,
@@ -830,6 +837,7 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("sig", "status", "how"), [
     (signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted"),
 ])
@@ -882,6 +890,7 @@ def test_trains_on_the_jsbsim_back_end_too(tmp_path):
     assert SAC.load(tmp_path / "r" / "final_model.zip", device="cpu").num_timesteps == 120
 
 
+@pytest.mark.slow
 def test_jsbsim_envs_in_worker_processes_through_the_console_script(tmp_path):
     """``train --workers 2``: the run directory as in-process, config.toml records the
     workers, and the run resumes from its checkpoint with the workers' RNG states."""
@@ -1087,6 +1096,7 @@ def test_init_model_of_other_networks_is_one_line(tmp_path, capsys, source_model
     assert len(err) == 1 and "net_arch [16, 16]" in err[0] and "[32, 32]" in err[0], err
 
 
+@pytest.mark.slow
 def test_init_model_through_the_console_script(tmp_path, source_model):
     run_dir = tmp_path / "r"
     proc = _train_process(["--steps", "200", *TINY_FLAGS, "learning_starts=1000",
