@@ -20,6 +20,14 @@ never sticks to it. The stored acceleration becomes ``(v_{k+1} - v_k) / tau`` (t
 included); the load factors ``nz``/``ny`` are those of the flown command, before the face.
 Without clipping the caller checks the map (rule ``terminate``).
 
+The rebuilt velocity is not rescaled onto v_max: with the paper's position update (below)
+the clipped displacement over tau can exceed the new velocity's component, so a UCAV on a
+face can leave the cycle faster than v_max (up to 6.1 % over, in 391 k of the 11.6 M
+clipped steps of the shipped kinematic agents' 72 report evaluations, guidance laws
+included; the authors' ``p += v_{k+1} tau`` cannot). Rescaling it changes every one of
+those evaluations (capture rate by up to 0.009, tracking success 0.006, MAR 0.006; the SAC
+agents' tracking success by up to 0.002), so the shipped results keep today's rule.
+
 Position update: the paper's ``Phi_CA`` moves the position by ``v_k tau + a tau^2 / 2``
 (the mean of the old and new velocity times tau); the authors' code moves it by
 ``v_{k+1} tau``. The two differ by ``|v_{k+1} - v_k| tau / 2 <= v_max tau`` per cycle
