@@ -433,10 +433,12 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def _interrupt(proc: subprocess.Popen, every_s: float = 2.0,
+def _interrupt(proc: subprocess.Popen, every_s: float = 10.0,
                timeout_s: float = 60.0) -> tuple[str, str]:
-    """Ctrl-C ``proc``, again every ``every_s`` while it runs, as a user would (one that
-    lands while evaluation workers start is ignored there); its (stdout, stderr)."""
+    """Ctrl-C ``proc``, again every ``every_s`` while it runs, as a user would; its
+    (stdout, stderr). (A Ctrl-C while workers start is held, not lost, since issue 17: the
+    first one should do. Sent every 2 s, a second one landed in the exit of a process slow
+    to end on a loaded machine, past the CLI's handler: killed by SIGINT, status -2.)"""
     deadline = time.time() + timeout_s
     while True:
         proc.send_signal(signal.SIGINT)
@@ -481,7 +483,7 @@ def test_console_script_interrupt_stops_the_workers(tmp_path):
                    if "spawn_main" in _read(Path(f"/proc/{c}/cmdline"))]
     assert len(workers) >= 2, "the workers did not start"
     t0 = time.time()
-    out, err = _interrupt(proc)  # (a Ctrl-C while the workers still start is ignored)
+    out, err = _interrupt(proc)  # (a Ctrl-C while the workers still start is held)
     assert time.time() - t0 < 8.0  # the workers are stopped, not waited for
     assert proc.returncode == 130 and out == ""
     assert err.strip().splitlines() == ["fdm-explorer: interrupted"], err
