@@ -383,6 +383,7 @@ def console_runs(tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
         return dict(zip(SUBPROCESS_CASES, pool.map(run, SUBPROCESS_CASES), strict=True))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", SUBPROCESS_CASES)
 def test_console_script_bad_input(case, console_runs):
     """The same through the real console script: non-zero exit, no traceback, exactly one
@@ -507,6 +508,7 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 def test_ctrl_c_while_the_env_workers_start(tmp_path):
     """``train --dynamics jsbsim --workers 2``: a Ctrl-C to the process group, as a

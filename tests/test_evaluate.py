@@ -175,6 +175,7 @@ class FailingSource(PolicySource):
         return super().build(scenario, profile, lo)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dynamics", ["kinematic", "jsbsim"])
 def test_workers_fly_exactly_the_same_episodes(dynamics):
     """workers=1 and workers=2 give identical per-episode metrics and trajectories (a
@@ -209,6 +210,7 @@ def test_default_workers():
     assert default_workers("jsbsim", 8) == 1
 
 
+@pytest.mark.slow
 def test_evaluate_with_workers_keeps_its_summary():
     base = {"dynamics": "jsbsim", "scenario": SHORT, "level": 3, "episodes": 12, "seed": 2}
     one = evaluate("pn", **base, workers=1)

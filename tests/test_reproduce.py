@@ -244,6 +244,7 @@ def test_curves_align_seeds_of_different_lengths(tmp_path):
     assert rep.seed_curves(dirs) is None  # a seed without a finished episode: no curve
 
 
+@pytest.mark.slow
 def test_figures_are_valid_images(experiment):
     out, report = experiment["out"], experiment["report"]
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
@@ -259,6 +260,7 @@ def test_figures_are_valid_images(experiment):
         assert img.shape[0] > 100 and img.shape[1] > 100 and np.ptp(img[..., :3]) > 0.1, path
 
 
+@pytest.mark.slow
 def test_report_compares_with_the_paper_and_each_baseline(experiment):
     res, report = experiment["results"], experiment["report"]
     pc = res["paper_comparison"]
