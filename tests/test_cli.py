@@ -383,6 +383,7 @@ def console_runs(tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
         return dict(zip(SUBPROCESS_CASES, pool.map(run, SUBPROCESS_CASES), strict=True))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", SUBPROCESS_CASES)
 def test_console_script_bad_input(case, console_runs):
     """The same through the real console script: non-zero exit, no traceback, exactly one
@@ -433,10 +434,12 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def _interrupt(proc: subprocess.Popen, every_s: float = 2.0,
+def _interrupt(proc: subprocess.Popen, every_s: float = 10.0,
                timeout_s: float = 60.0) -> tuple[str, str]:
-    """Ctrl-C ``proc``, again every ``every_s`` while it runs, as a user would (one that
-    lands while evaluation workers start is ignored there); its (stdout, stderr)."""
+    """Ctrl-C ``proc``, again every ``every_s`` while it runs, as a user would; its
+    (stdout, stderr). (A Ctrl-C while workers start is held, not lost, since issue 17: the
+    first one should do. Sent every 2 s, a second one landed in the exit of a process slow
+    to end on a loaded machine, past the CLI's handler: killed by SIGINT, status -2.)"""
     deadline = time.time() + timeout_s
     while True:
         proc.send_signal(signal.SIGINT)
@@ -472,22 +475,84 @@ def test_console_script_interrupt_stops_the_workers(tmp_path):
                              "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env, cwd=tmp_path,
                             preexec_fn=_default_sigint)
-    deadline = time.time() + 30
+    deadline = time.time() + 120  # (however loaded the machine: no fixed wait)
     workers: list[int] = []
     while time.time() < deadline and len(workers) < 2:
-        time.sleep(0.2)
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
         workers = [c for c in _children(proc.pid)
-                   if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text(errors="replace")]
+                   if "spawn_main" in _read(Path(f"/proc/{c}/cmdline"))]
     assert len(workers) >= 2, "the workers did not start"
-    time.sleep(1.0)
     t0 = time.time()
-    out, err = _interrupt(proc)  # (a Ctrl-C while the workers still start is ignored)
+    out, err = _interrupt(proc)  # (a Ctrl-C while the workers still start is held)
     assert time.time() - t0 < 8.0  # the workers are stopped, not waited for
     assert proc.returncode == 130 and out == ""
     assert err.strip().splitlines() == ["fdm-explorer: interrupted"], err
-    time.sleep(0.2)
-    assert not [w for w in workers if Path(f"/proc/{w}").exists()
-                and "Z" not in Path(f"/proc/{w}/stat").read_text().split()[2]]
+    assert _gone(workers), "a worker outlived the interrupted command"
+
+
+CTRL_C_IN_SPAWN = """
+import os, signal, sys
+from multiprocessing import process
+real = process.BaseProcess.start
+def start(self):
+    # a terminal's Ctrl-C (the whole process group) while the second env worker starts
+    if self.name == "fdm-explorer-env-1":
+        os.killpg(0, signal.SIGINT)
+    real(self)
+    with open(os.environ["PIDS"], "a") as fh:
+        fh.write(f"{self.pid}\\n")
+process.BaseProcess.start = start
+from fdm_explorer.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_ctrl_c_while_the_env_workers_start(tmp_path):
+    """``train --dynamics jsbsim --workers 2``: a Ctrl-C to the process group, as a
+    terminal sends it, while the second worker process starts (the first one still
+    starting up) is not lost: one line, exit 130, no traceback, and both workers gone."""
+    pids = tmp_path / "pids"
+    env = {**os.environ, "PIDS": str(pids), "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, "-c", CTRL_C_IN_SPAWN, "train", "--dynamics",
+                             "jsbsim", "--workers", "2", "--n-envs", "2", "--steps", "100000",
+                             "--no-progress", "--run-dir", str(tmp_path / "r")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            cwd=tmp_path, preexec_fn=_default_sigint, process_group=0)
+    try:
+        out, err = proc.communicate(timeout=180)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        raise AssertionError("the Ctrl-C was lost: the training went on") from None
+    assert proc.returncode == 130 and out == "", err
+    assert err.strip().splitlines() == ["fdm-explorer: interrupted before the first "
+                                        "checkpoint"], err
+    workers = [int(x) for x in pids.read_text().split()]
+    assert len(workers) == 2
+    assert _gone(workers), "a worker outlived the interrupted command"
+
+
+def _read(path: Path) -> str:
+    """A /proc file's text ("" once the process is gone)."""
+    try:
+        return path.read_text(errors="replace")
+    except OSError:
+        return ""
+
+
+def _gone(pids: list[int], timeout_s: float = 10.0) -> bool:
+    """Whether every process of ``pids`` has ended (or is a zombie) within ``timeout_s``."""
+    deadline = time.time() + timeout_s
+    while True:
+        alive = [p for p in pids if _read(Path(f"/proc/{p}/stat")).rsplit(")", 1)[-1]
+                 .split()[:1] not in ([], ["Z"])]
+        if not alive or time.time() > deadline:
+            return not alive
+        time.sleep(0.05)
 
 
 ERROR = "fdm-explorer: error: "

@@ -89,6 +89,7 @@ def close(written: str, value: float, scale: float = 1.0) -> bool:
 # --------------------------------------------------------------------------- the run
 
 
+@pytest.mark.slow
 def test_runs_report_and_progress(experiment):
     out, res = experiment["out"], experiment["results"]
     assert res["complete"] and [e["level"] for e in res["levels"]] == list(LEVELS)
@@ -115,6 +116,7 @@ def test_runs_report_and_progress(experiment):
     assert str(out / "report.md") in experiment["stdout"]
 
 
+@pytest.mark.slow
 def test_tables_show_mean_and_spread_for_every_level_and_baseline(experiment):
     res, report = experiment["results"], experiment["report"]
     spread = re.compile(r"^(\S+)(?: %)? ± (\S+) \[(\S+), (\S+)\]$")
@@ -147,6 +149,7 @@ def test_tables_show_mean_and_spread_for_every_level_and_baseline(experiment):
         assert spread.match(summary[1]) and spread.match(summary[2])
 
 
+@pytest.mark.slow
 def test_every_number_of_the_report_is_in_results(experiment):
     """The report is a function of results.json alone, and every number it writes after
     the header (command, dates, versions) is a value of results.json as rounded there (or
@@ -177,6 +180,7 @@ def test_every_number_of_the_report_is_in_results(experiment):
     assert not missing, missing
 
 
+@pytest.mark.slow
 def test_results_are_the_held_out_evaluations(experiment):
     """Baselines and SAC flew the same held-out test episodes, SAC with the run's best model:
     flying them again gives the numbers in results.json."""
@@ -205,6 +209,7 @@ def test_results_are_the_held_out_evaluations(experiment):
     assert earlier  # (the tiny runs' validation keeps an earlier model in one seed at least)
 
 
+@pytest.mark.slow
 def test_curves_are_block_means_over_seeds(experiment):
     out, res = experiment["out"], experiment["results"]
     for e in res["levels"]:
@@ -240,6 +245,7 @@ def test_curves_align_seeds_of_different_lengths(tmp_path):
     assert rep.seed_curves(dirs) is None  # a seed without a finished episode: no curve
 
 
+@pytest.mark.slow
 def test_figures_are_valid_images(experiment):
     out, report = experiment["out"], experiment["report"]
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
@@ -255,6 +261,7 @@ def test_figures_are_valid_images(experiment):
         assert img.shape[0] > 100 and img.shape[1] > 100 and np.ptp(img[..., :3]) > 0.1, path
 
 
+@pytest.mark.slow
 def test_report_compares_with_the_paper_and_each_baseline(experiment):
     res, report = experiment["results"], experiment["report"]
     pc = res["paper_comparison"]

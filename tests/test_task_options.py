@@ -126,6 +126,35 @@ def test_terminal_penalty_on_the_step_that_leaves_the_map(make_env):
     assert m1["mean_reward"] == pytest.approx(m0["mean_reward"] - PENALTY / len(r1), abs=1e-9)
 
 
+def test_terminal_penalty_on_a_crash_and_a_divergence():
+    """The penalty is for every ending the back end reports, not only leaving the map: a
+    row that crashes and one that diverges (as JSBSim reports them) lose exactly P on
+    that step; a row still flying loses nothing, and the episodes end with those words."""
+    from fdm_explorer.config import load_aircraft
+    from fdm_explorer.dynamics import Status
+    from fdm_explorer.sim.engine import TrackingSim
+
+    ends = {0: Status.CRASHED, 1: Status.DIVERGED}  # row 2 flies on
+    rewards, words = [], []
+    for penalty in (0.0, PENALTY):
+        sc = scenario(terminal_penalty=penalty).replace(target={"model": "straight"})
+        sim = TrackingSim(sc, load_aircraft("paper-ucav"), "kinematic", 3)
+        fly = sim.ucav.step
+
+        def step_then_end(a_cmd, fly=fly, sim=sim):
+            fly(a_cmd)
+            for row, status in ends.items():
+                sim.ucav.status[row] = status
+
+        sim.ucav.step = step_then_end
+        sim.reset(np.random.default_rng(3))
+        res = sim.step(np.zeros((3, 3)))
+        rewards.append(res.reward)
+        words.append({i: m["termination"] for i, m in res.episode_metrics.items()})
+    assert words[1] == words[0] == {0: "crashed", 1: "diverged"}
+    np.testing.assert_allclose(rewards[1], rewards[0] - [PENALTY, PENALTY, 0.0], atol=1e-12)
+
+
 def test_no_terminal_penalty_on_time_limit_or_clip(make_env):
     """Truncation by the time limit, and an episode held on a face by the ``clip`` rule,
     are not penalised: every reward is the same as without the penalty."""
@@ -259,6 +288,27 @@ def test_turn_shaping_slower_needs_less_room():
     diag = np.array([[V_MAX / math.sqrt(2), V_MAX / math.sqrt(2), 0.0]])
     mid = -t.boundary_term(pos, diag)[0]
     assert cost("x+", s, "along")[0] < mid < cost("x+", s, "toward")[0]
+
+
+def test_turn_shaping_ramp_is_the_level_turn_radius_at_a_small_load_factor():
+    """At n_f = 2 the ramp is the radius of a level turn at full overload, v^2 / (g
+    tan(phi)) with the bank angle phi = acos(1 / n_f) (2.4 km at 200 m/s, under the 3.75
+    km to the floor and the ceiling), not v^2 / (g n_f) (2.0 km): at n_f = 8 the two differ
+    by 0.8 %, here by 15 %. Flying along the
+    face the cost is ``1 - s / R``; flying straight at it, with R to turn away first,
+    ``1 - (s - R) / R``."""
+    n_f, v = 2.0, 200.0
+    radius = v**2 / (G_MPS2 * math.tan(math.acos(1.0 / n_f)))
+    t = TrackingTask(MAP, v_max_mps=v, target_speed_mps=v, capture_distance_m=3000.0,
+                     tau_s=0.4, n=1, options=TaskConfig(boundary_shaping="turn"), n_f=n_f,
+                     n_g=8.0)
+    along, toward = np.array([[0.0, v, 0.0]]), np.array([[v, 0.0, 0.0]])
+    for frac in (0.2, 0.5, 0.9):
+        pos = at_face("x+", frac * radius)[None, :]
+        assert -t.boundary_term(pos, along)[0] == pytest.approx(1.0 - frac, abs=1e-9)
+        pos = at_face("x+", (1.0 + frac) * radius)[None, :]
+        assert -t.boundary_term(pos, toward)[0] == pytest.approx(1.0 - frac, abs=1e-9)
+    assert -t.boundary_term(at_face("x+", 1.001 * radius)[None, :], along)[0] == 0.0
 
 
 def test_turn_shaping_far_from_every_face_is_zero():

@@ -27,6 +27,7 @@ from stable_baselines3 import SAC  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
 from fdm_explorer.cli import main  # noqa: E402
+from fdm_explorer.learning import checkpoint  # noqa: E402
 from fdm_explorer.learning import train as training  # noqa: E402
 from fdm_explorer.learning.vec_env import SB3VecEnv  # noqa: E402
 
@@ -293,6 +294,19 @@ def test_sb3_vec_env_seed_repeats_episodes():
     assert not np.array_equal(a.reset(), b.reset())
 
 
+def test_sb3_vec_env_seed_applies_to_one_reset_only():
+    """``seed(s)`` seeds the next reset only (as SB3's own vec envs do): the reset after it
+    draws new episodes, not the seeded ones again."""
+    env = SB3VecEnv.make(2, level=1)
+    env.seed(11)
+    first = env.reset()
+    second = env.reset()
+    assert not np.array_equal(first, second)
+    env.seed(11)
+    np.testing.assert_array_equal(env.reset(), first)
+    env.close()
+
+
 # --------------------------------------------------------------------------- a tiny run
 
 
@@ -349,6 +363,7 @@ def test_select_on_orders_the_evaluations_as_named():
         tiny(select_on="best")
 
 
+@pytest.mark.slow
 def test_best_model_follows_select_on(tmp_path):
     """A run with ``select_on = "mar"`` keeps the evaluation of highest MAR as its best
     model, and says so in best_model.json."""
@@ -360,6 +375,30 @@ def test_best_model_follows_select_on(tmp_path):
     top = max(hist, key=lambda e: (e["mar"], e["tracking_success_rate"], e["capture_rate"]))
     assert best["timesteps"] == top["timesteps"]
     assert 'select_on = "mar"' in (run_dir / "config.toml").read_text()
+
+
+def test_best_model_is_tracking_first_by_default(tmp_path, monkeypatch):
+    """Two evaluations whose orders disagree: the first captures every target but tracks
+    fewer (capture 1.0, tracking 0.8), the second tracks more (0.5, 0.9). The default
+    (``tracking``) keeps the second as the best model."""
+    from fdm_explorer.evaluation import runner
+
+    real = runner.evaluate
+    made = iter([{"capture_rate": 1.0, "tracking_success_rate": 0.8, "mar": 0.5},
+                 {"capture_rate": 0.5, "tracking_success_rate": 0.9, "mar": 0.1}])
+
+    def rigged(*args, **kwargs):
+        return {**real(*args, **kwargs), **next(made, {"capture_rate": 0.0,
+                                                        "tracking_success_rate": 0.0})}
+
+    monkeypatch.setattr(runner, "evaluate", rigged)
+    run_dir = tmp_path / "r"
+    training.train(tiny(steps=2000, eval_every=1000, checkpoint_every=0), run_dir)
+    hist = json.loads((run_dir / "evaluations.json").read_text())["history"]
+    assert [(e["timesteps"], e["tracking_success_rate"]) for e in hist[:2]] == [
+        (1000, 0.8), (2000, 0.9)]
+    best = json.loads((run_dir / "best_model.json").read_text())
+    assert (best["select_on"], best["timesteps"], best["capture_rate"]) == ("tracking", 2000, 0.5)
 
 
 def test_saved_models_load_and_act(tiny_run):
@@ -388,23 +427,41 @@ def test_tensorboard_has_the_papers_quantities(tiny_run):
     assert steps == list(range(200, 2401, 200))
 
 
-def test_held_out_evaluation_never_flies_training_episodes(tiny_run):
-    """Training starts come from TRAIN_SEED_OFFSET + seed: no evaluation seed (the CLI's
-    default 0, the run's seed, the validation seed) gives one of them."""
+def test_training_and_validation_never_fly_an_evaluate_seed(tmp_path, monkeypatch):
+    """Every episode start a run flies, watched as it is flown (each reset of a
+    simulation records its UCAV starts): those of the training episodes, of a resume's
+    first episodes and of the periodic validation are none of the first 64 starts that
+    ``evaluate --seed S`` flies, for S = 0 (the CLI's default) and 1 (the run's seed)."""
     from fdm_explorer.evaluation.runner import initial_states, resolve
+    from fdm_explorer.sim.engine import TrackingSim
 
-    _, cfg, _ = tiny_run
-    env = training.make_env(cfg)
-    env.seed(training.TRAIN_SEED_OFFSET + cfg.seed)
-    env.reset()
-    flown = env.env.sim.ucav.pos_m[:, :2].copy()  # the first training starts (x, y)
-    sc, prof = resolve("kinematic", cfg.level)
-    for seed in {0, cfg.seed, cfg.validation_seed}:
-        starts = initial_states(sc, prof, 64, seed)["ucav_pos"][:, :2]
-        same = np.all(np.isclose(flown[:, None, :], starts[None, :, :]), axis=-1)
-        assert not same.any(), seed
+    flown: list[np.ndarray] = []
+    real = TrackingSim.reset
+
+    def watched(self, rng=None, mask=None, **kwargs):
+        obs = real(self, rng, mask, **kwargs)
+        rows = slice(None) if mask is None else np.flatnonzero(mask)
+        flown.append(self.ucav.pos_m[rows].copy())
+        return obs
+
+    monkeypatch.setattr(TrackingSim, "reset", watched)
+    run_dir = tmp_path / "r"
+    assert main(["train", "--steps", "1000", *TINY_FLAGS, "--seed", "1", "--run-dir",
+                 str(run_dir)]) == 0
+    before_resume = len(flown)
+    assert main(["train", "--resume", str(run_dir), "--steps", "1200", "--no-progress"]) == 0
+    assert len(flown) > before_resume  # the resume's episodes and its validation
+    starts = np.concatenate(flown)
+    assert len(starts) >= 4 + 2 * 8 + 4  # 4 training starts, 8 validation ones twice, ...
+    sc, prof = resolve("kinematic", 1)
+    for seed in (0, 1):
+        # (x, y): the first draws of a seed, whatever the number of starts drawn at once
+        evaluated = initial_states(sc, prof, 64, seed)["ucav_pos"][:, :2]
+        same = np.all(np.isclose(starts[:, None, :2], evaluated[None, :, :]), axis=-1)
+        assert not same.any(), f"a run flew episode {np.argwhere(same)[0, 1]} of seed {seed}"
 
 
+@pytest.mark.slow
 def test_training_is_bit_identical_for_a_seed(tiny_run, tmp_path):
     """The same configuration and seed train the same networks on the same episodes: the
     models, the replay buffer, the episode log, the evaluations and the TensorBoard points
@@ -470,6 +527,7 @@ def test_stop_tracking_stops_at_the_first_evaluation(tmp_path):
 # --------------------------------------------------------------------------- resume
 
 
+@pytest.mark.slow
 def test_resume_of_a_finished_run_extends_it(tmp_path, capsys):
     run_dir = tmp_path / "r"
     assert main(["train", "--steps", "1600", *TINY_FLAGS, "--run-dir", str(run_dir)]) == 0
@@ -575,6 +633,7 @@ def _as_before_checksums(run_dir: Path) -> None:
         path.write_text(json.dumps(state))
 
 
+@pytest.mark.slow
 def test_checkpoints_without_checksums_still_load(two_checkpoints, tmp_path, capsys):
     run_dir = tmp_path / "r"
     shutil.copytree(two_checkpoints, run_dir)
@@ -647,6 +706,7 @@ def test_resume_accepts_a_changed_schedule(two_checkpoints):
         training.check_resume_config(cfg.replace(seed=1), state, ckpt, two_checkpoints)
 
 
+@pytest.mark.slow
 def test_a_full_disk_names_the_file_and_keeps_the_last_checkpoint(tmp_path, capsys,
                                                                    monkeypatch):
     """The disk fills up while the second checkpoint's replay buffer is written: exit 1,
@@ -672,14 +732,28 @@ def test_a_full_disk_names_the_file_and_keeps_the_last_checkpoint(tmp_path, caps
 
 KILL_IN_CHECKPOINT = """
 import os, signal, sys
-from fdm_explorer.learning import checkpoint
-real = checkpoint.atomic_write_text
-def write(path, text):
-    # die while the second checkpoint is half written: model, buffer, RNGs on disk, no state
-    if path.name == "state.json" and path.parent.name.startswith(".step-000000002000"):
-        os.kill(os.getpid(), signal.SIGKILL)
-    real(path, text)
-checkpoint.atomic_write_text = write
+from fdm_explorer import files
+from fdm_explorer.learning import callbacks, checkpoint
+WRITER = {checkpoint.__file__, files.__file__}
+real, lines = callbacks.write_checkpoint, []
+def write(*args):
+    # the 1st checkpoint: count the lines its write executes; the 2nd: SIGKILL halfway
+    at = lines[0] // 2 if lines else None
+    count = [0]
+    def line(frame, event, arg):
+        if event == "line":
+            count[0] += 1
+            if count[0] == at:
+                print(f"killed at line {at} of {lines[0]}", file=sys.stderr, flush=True)
+                os.kill(os.getpid(), signal.SIGKILL)
+        return line
+    sys.settrace(lambda frame, event, arg: line if frame.f_code.co_filename in WRITER else None)
+    try:
+        return real(*args)
+    finally:
+        sys.settrace(None)
+        lines.append(count[0])
+callbacks.write_checkpoint = write
 from fdm_explorer.cli import main
 sys.exit(main(sys.argv[1:]))
 """
@@ -711,6 +785,7 @@ def _check_resumed(run_dir: Path, total: int) -> None:
     assert [e["timesteps"] for e in hist] == sorted({e["timesteps"] for e in hist})
 
 
+@pytest.mark.slow
 def test_sigkill_mid_run_then_resume(tmp_path):
     run_dir = tmp_path / "r"
     total = 6000
@@ -734,20 +809,26 @@ def test_sigkill_mid_run_then_resume(tmp_path):
     _check_resumed(run_dir, total)
 
 
+@pytest.mark.slow
 def test_sigkill_mid_checkpoint_write_then_resume(tmp_path):
+    """A real SIGKILL halfway through the lines the second checkpoint's write executes
+    (counted on the first: no file name or order assumed): a complete checkpoint is left,
+    the resume finishes the run, and no half-written entry stays in ``checkpoints/``.
+    Every other moment of the write: tests/test_checkpoint.py."""
     run_dir = tmp_path / "r"
     total = 3200
     proc = _train_process(["--steps", str(total), *TINY_FLAGS, "--run-dir", str(run_dir)],
                           script=KILL_IN_CHECKPOINT)
-    proc.communicate(timeout=120)
-    assert proc.returncode == -signal.SIGKILL
-    partial = list((run_dir / "checkpoints").glob(".step-000000002000.partial"))
-    assert partial and (partial[0] / "model.zip").is_file()  # died mid-write
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == -signal.SIGKILL, err
+    assert b"killed at line" in err  # in the middle of the second checkpoint's write
     ckpt, state = training.latest_checkpoint(run_dir)
-    assert state["timesteps"] == 1000  # the last good checkpoint
+    assert state["timesteps"] in (1000, 2000)  # a complete checkpoint, whichever it is
     assert main(["train", "--resume", str(run_dir), "--no-progress"]) == 0
     _check_resumed(run_dir, total)
-    assert not list((run_dir / "checkpoints").glob(".step-*"))  # the half-written one went
+    for entry in (run_dir / "checkpoints").iterdir():  # nothing half-written left behind
+        if entry.name != "latest":
+            checkpoint.verify(entry)
 
 
 def _default_sigint() -> None:
@@ -756,6 +837,7 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("sig", "status", "how"), [
     (signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted"),
 ])
@@ -808,6 +890,7 @@ def test_trains_on_the_jsbsim_back_end_too(tmp_path):
     assert SAC.load(tmp_path / "r" / "final_model.zip", device="cpu").num_timesteps == 120
 
 
+@pytest.mark.slow
 def test_jsbsim_envs_in_worker_processes_through_the_console_script(tmp_path):
     """``train --workers 2``: the run directory as in-process, config.toml records the
     workers, and the run resumes from its checkpoint with the workers' RNG states."""
@@ -1013,6 +1096,7 @@ def test_init_model_of_other_networks_is_one_line(tmp_path, capsys, source_model
     assert len(err) == 1 and "net_arch [16, 16]" in err[0] and "[32, 32]" in err[0], err
 
 
+@pytest.mark.slow
 def test_init_model_through_the_console_script(tmp_path, source_model):
     run_dir = tmp_path / "r"
     proc = _train_process(["--steps", "200", *TINY_FLAGS, "learning_starts=1000",
