@@ -668,3 +668,17 @@ def test_bad_input_that_needs_no_model_is_refused_before_torch(case, tmp_path):
     rc, torch_loaded, mpl_loaded = json.loads(done.stdout.strip().splitlines()[-1])
     assert rc == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert not torch_loaded and not mpl_loaded, case
+
+
+def test_console_script_ignores_a_second_ctrl_c_once_interrupted(monkeypatch):
+    """After an interrupted run (status 130) the console script ignores further Ctrl-Cs
+    while the interpreter shuts down; any other status leaves Ctrl-C as it was."""
+    previous = signal.getsignal(signal.SIGINT)
+    try:
+        for status, ignored in ((cli.EXIT_INTERRUPTED, True), (0, False), (2, False)):
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            monkeypatch.setattr(cli, "main", lambda status=status: status)
+            assert cli.console_main() == status
+            assert (signal.getsignal(signal.SIGINT) is signal.SIG_IGN) is ignored, status
+    finally:
+        signal.signal(signal.SIGINT, previous)

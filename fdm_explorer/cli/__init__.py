@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import textwrap
 from collections.abc import Sequence
@@ -150,3 +151,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             say(f"{type(exc).__name__}: {exc} (a bug: rerun with {TRACEBACK_ENV}=1 for the "
                 "traceback and please report it)", prefix="internal error")
         return EXIT_FAILURE
+
+
+def console_main() -> int:
+    """The ``fdm-explorer`` console script (and ``python -m fdm_explorer.cli``): :func:`main`,
+    then, after a Ctrl-C, further ones ignored while the interpreter shuts down (joining
+    workers, flushing logs) so that a second Ctrl-C cannot turn the one line and status 130
+    into a traceback or a death by SIGINT."""
+    status = main()
+    if status == EXIT_INTERRUPTED:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return status

@@ -2,6 +2,6 @@
 
 import sys
 
-from fdm_explorer.cli import main
+from fdm_explorer.cli import console_main
 
-sys.exit(main())
+sys.exit(console_main())
