@@ -125,8 +125,12 @@ def test_ctrl_c_stops_cleanly_and_prints_the_command_that_continues(tmp_path):
     args = ["sweep", str(sweep), "--out-dir", str(out), "--cpus", "2", "--no-dashboard",
             "--no-progress"]
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    # (preexec: Ctrl-C as a terminal gives it; a suite run as a background job of a
+    # non-interactive shell starts its children with SIGINT ignored, and the sweep then
+    # never sees the Ctrl-C and finishes: seen in a fresh-clone CI run)
     proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", *args], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         end = time.monotonic() + 240
         while time.monotonic() < end and not (out / "trials" / "seed0" / "checkpoints"
