@@ -330,3 +330,20 @@ def test_a_reused_model_reports_its_own_runs_provenance(study, tmp_path):
     row = next(x for x in report.splitlines() if x.startswith("| c | "))
     assert "| kinematic |" in row and "| jsbsim |" not in row, row
     assert "its run trained it on kinematic" in report
+
+
+def test_a_shipped_agent_given_as_an_arm_has_its_reports_provenance_and_cost():
+    """A shipped agent has no run directory beside it: what it was trained on and what its
+    training cost come from its JSON report (the report once said "unknown" for arm a and
+    "0 s" for the shipped F-16 agent)."""
+    agents = Path(__file__).resolve().parents[1] / "data" / "agents"
+    kin = tr.model_provenance(agents / "sac-kinematic-level3.zip")
+    assert kin is not None and (kin["dynamics"], kin["scenario"]) == ("kinematic", "explorer")
+    assert kin["source"].endswith("sac-kinematic-level3.json")
+    f16 = tr.model_provenance(agents / "sac-jsbsim-level3.zip")
+    assert f16 is not None and (f16["dynamics"], f16["scenario"]) == ("jsbsim", "explorer-f16")
+    training = json.loads((agents / "sac-jsbsim-level3.json").read_text())["training"]
+    cost = tr.model_cost(agents / "sac-jsbsim-level3.zip")
+    assert cost is not None and cost["timesteps"] == training["timesteps"]
+    assert cost["train_s"] > training["train_s"] > 0  # training and its validation
+    assert tr.model_provenance(Path("/nonexistent/model.zip")) is None

@@ -279,9 +279,12 @@ def model_cost(path: Path) -> dict[str, Any] | None:
             result = None
     if not isinstance(result, dict) or "timesteps" not in result:
         return None
+    # (run.json and checkpoints say train_wall_s / eval_wall_s, a shipped agent's report
+    # train_s / validation_s)
+    train_s = result.get("train_wall_s", result.get("train_s", 0.0))
+    eval_s = result.get("eval_wall_s", result.get("validation_s", 0.0))
     return {"timesteps": result["timesteps"], "gradient_steps": result.get("gradient_steps"),
-            "train_s": float(result.get("train_wall_s", 0.0)) + float(result.get("eval_wall_s",
-                                                                                0.0))}
+            "train_s": float(train_s) + float(eval_s)}
 
 
 def model_provenance(path: Path) -> dict[str, Any] | None:
@@ -294,7 +297,7 @@ def model_provenance(path: Path) -> dict[str, Any] | None:
     try:
         cfg = load_config(run_dir / "config.toml")
     except ValueError:
-        return None
+        return _report_provenance(path)
     try:
         init = json.loads((run_dir / "run.json").read_text()).get("init_model")
     except (OSError, ValueError, AttributeError):
@@ -303,6 +306,27 @@ def model_provenance(path: Path) -> dict[str, Any] | None:
     return {"dynamics": cfg.dynamics, "aircraft": cfg.aircraft or f"{cfg.dynamics} default",
             "scenario": cfg.scenario, "init_model": init_path,
             "source": str(run_dir / "config.toml")}
+
+
+def _report_provenance(path: Path) -> dict[str, Any] | None:
+    """:func:`model_provenance` of a shipped agent, from its JSON report beside it
+    (``data/agents/<stem>.json``: the ``config`` it was trained with); None without one."""
+    from fdm_explorer.policies.model_files import trained_task
+
+    found = trained_task(path)
+    if found is None or found[1].suffix != ".json":
+        return None
+    task, where = found
+    try:
+        report = json.loads(where.read_text())
+        init = report.get("init_model") or (report.get("config") or {}).get("init_model")
+    except (OSError, ValueError, AttributeError):
+        init = None
+    dynamics = task.get("dynamics", "kinematic")
+    return {"dynamics": dynamics, "aircraft": task.get("aircraft") or f"{dynamics} default",
+            "scenario": task["scenario"],
+            "init_model": init.get("path") if isinstance(init, dict) else init,
+            "source": str(where)}
 
 
 def reused_entry(arm: Arm, path: Path) -> dict[str, Any]:

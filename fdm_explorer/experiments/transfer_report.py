@@ -139,7 +139,7 @@ def report_markdown(results: dict[str, Any]) -> str:
             prov = a.get("provenance")
             made = (f"; its run trained it on {prov['dynamics']}, {prov['aircraft']}, "
                     f"{prov['scenario']} ({prov['source']})") if prov else \
-                "; its run is unknown (no config.toml beside it)"
+                "; its run is unknown (no config.toml or JSON report beside it)"
             lines += [f"Arm {a['key']} ({a['label']}): not trained here, the given model "
                       f"`{a['model']}` (sha256 {a['model_sha256'][:16]}...){made}.", ""]
     lines += ["All numbers above are in [results.json](results.json).", ""]
