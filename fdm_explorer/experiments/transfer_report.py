@@ -120,7 +120,9 @@ def report_markdown(results: dict[str, Any]) -> str:
             lines.append(_row(f"{b['policy']} (baseline, {e['scenario']})", e))
     if results.get("shipped"):
         lines += ["", f"### Shipped agents ({st['shipped_episodes']:,} episodes of seed "
-                  f"{st['test_seed']}: the first {st['episodes']:,} are the ones above)", "",
+                  f"{st['test_seed']}, those of `evaluate --episodes "
+                  f"{st['shipped_episodes']} --seed {st['test_seed']}`: not a superset of the "
+                  f"{st['episodes']:,} above, a run's starts depend on its episode count)", "",
                   "| agent | back end | " + " | ".join(label for _, label, _ in METRICS)
                   + " |", "|---|---|" + "---:|" * len(METRICS)]
         for a in results["shipped"]:
