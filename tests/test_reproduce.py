@@ -6,8 +6,6 @@ One tiny experiment (levels 1 and 3, two seeds, 400 env steps per run, 2 x 16 ne
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import re
 
@@ -17,8 +15,8 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import matplotlib.pyplot as plt  # noqa: E402
+from cli_runner import run_cli  # noqa: E402
 
-from fdm_explorer.cli import main  # noqa: E402
 from fdm_explorer.experiments import reproduce as rep  # noqa: E402
 from fdm_explorer.policies.baselines import BASELINES  # noqa: E402
 
@@ -30,14 +28,6 @@ LEVELS, SEEDS, EPISODES = (1, 3), 2, 8
 NUMBER = re.compile(r"[-+]?\d[\d,]*(?:\.\d+)?")
 
 
-def run_cli(args: list[str]) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = main(args)
-        except SystemExit as exc:  # argparse's own errors
-            rc = int(exc.code)
-    return rc, out.getvalue(), err.getvalue()
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,6 @@ imports Ray or rliable)."""
 
 from __future__ import annotations
 
-import contextlib
 import io
 import subprocess
 import sys
@@ -13,8 +12,8 @@ import textwrap
 
 import numpy as np
 import pytest
+from cli_runner import run_cli  # noqa: E402
 
-from fdm_explorer.cli import main
 from fdm_explorer.sweeps import grid
 
 GOOD = """\
@@ -36,14 +35,6 @@ y = "pursuit-speed"
 """
 
 
-def run_cli(args: list[str]) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = main(args)
-        except SystemExit as exc:
-            rc = int(exc.code)
-    return rc, out.getvalue(), err.getvalue()
 
 
 def parse(text: str, **kw):

@@ -6,9 +6,7 @@ it, and that command finishes it."""
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import io
 import json
 import os
 import signal
@@ -24,7 +22,7 @@ pytest.importorskip("ray")
 pytest.importorskip("rliable")
 pytest.importorskip("stable_baselines3")
 
-from fdm_explorer.cli import main  # noqa: E402
+from cli_runner import run_cli  # noqa: E402
 
 SWEEP = """\
 name = "faults"
@@ -49,14 +47,6 @@ episodes = 4
 """
 
 
-def run_cli(args: list[str]) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = main(args)
-        except SystemExit as exc:
-            rc = int(exc.code)
-    return rc, out.getvalue(), err.getvalue()
 
 
 def lines(path: Path) -> list[dict]:

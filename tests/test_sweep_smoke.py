@@ -5,9 +5,7 @@ each worker's first import and JIT, the report's bootstraps)."""
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import io
 import re
 from pathlib import Path
 
@@ -17,7 +15,7 @@ pytest.importorskip("ray")
 pytest.importorskip("rliable")
 pytest.importorskip("stable_baselines3")
 
-from fdm_explorer.cli import main  # noqa: E402
+from cli_runner import run_cli  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "scripts" / "sweeps" / "smoke.toml"
@@ -27,14 +25,6 @@ BASELINES = ["baseline-pursuit-speed-level1", "baseline-random-level1",
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-def run_cli(args: list[str]) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = main(args)
-        except SystemExit as exc:
-            rc = int(exc.code)
-    return rc, out.getvalue(), err.getvalue()
 
 
 def sweep_args(out: Path) -> list[str]:

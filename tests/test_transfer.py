@@ -7,8 +7,6 @@ steps, 2 x 16 networks, 4 test episodes) runs once for the module: ~10 s.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import shlex
 from pathlib import Path
@@ -18,8 +16,8 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import matplotlib.pyplot as plt  # noqa: E402
+from cli_runner import run_cli  # noqa: E402
 
-from fdm_explorer.cli import main  # noqa: E402
 from fdm_explorer.evaluation.runner import evaluate  # noqa: E402
 from fdm_explorer.experiments import transfer as tr  # noqa: E402
 from fdm_explorer.experiments import transfer_report as trr  # noqa: E402
@@ -38,14 +36,6 @@ STEPS = {"a": 80, "b": 80, "c": 40, "d": 40}
 EPISODES = 4
 
 
-def run_cli(args: list[str]) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = main(args)
-        except SystemExit as exc:  # argparse's own errors
-            rc = int(exc.code)
-    return rc, out.getvalue(), err.getvalue()
 
 
 def names(scenario: Path) -> list[str]:
