@@ -11,6 +11,10 @@ summary and those evaluations, and ``data/agents/REPORT.md`` the tables.
 
 Usage: ``python scripts/make_agents.py [--levels 1 2 3 4] [--episodes 1000]``
 (about 3 minutes of training per level on a quiet 2-core machine).
+``--refly`` trains nothing: it flies the shipped ``data/agents/sac-kinematic-level<L>.zip``
+again beside the baselines (after a change to the model they fly) and keeps its report's
+training record (command, configuration, cost), adding a ``reflown`` entry with the
+command and date.
 """
 
 from __future__ import annotations
@@ -38,6 +42,14 @@ STEPS = {1: 200_000, 2: 250_000, 3: 400_000, 4: 600_000}
 TARGETS = ("random", "weave", "evasive")
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the checkout where it is inside it (the shipped reports')."""
+    try:
+        return str(path.resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def evaluate_all(model_path: Path, level: int, episodes: int, seed: int,
                  target: str) -> list[dict[str, Any]]:
     """The agent and every baseline on the same held-out episodes (the report keeps no
@@ -47,7 +59,7 @@ def evaluate_all(model_path: Path, level: int, episodes: int, seed: int,
                                   seed=seed), drop=("wall_s",)) for name in BASELINES]
     sac = evaluate_spec(EvalSpec(model_path.stem, level=level, target=target, episodes=episodes,
                                  seed=seed, policy=agent), drop=("wall_s",),
-                        model=str(model_path.relative_to(ROOT)))
+                        model=_shown(model_path))
     return [*out, sac]
 
 
@@ -60,10 +72,18 @@ def main() -> int:
     ap.add_argument("--out", default=str(ROOT / "data" / "agents"))
     ap.add_argument("--skip-training", action="store_true",
                     help="re-evaluate the runs already in --runs")
+    ap.add_argument("--refly", action="store_true",
+                    help="fly the shipped agents in --out again, keeping their training "
+                         "record (nothing is trained; --runs is not read)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     command = shlex.join(["python", "scripts/make_agents.py", *sys.argv[1:]])
+    if args.refly:
+        for level in args.levels:
+            refly(out, level, args.episodes, args.seed, command)
+        write_report(out)
+        return 0
     for level in args.levels:
         run_dir = Path(args.runs) / f"level{level}"
         cfg = training.config_from(level=level, steps=STEPS[level], seed=0)
@@ -99,6 +119,24 @@ def main() -> int:
     return 0
 
 
+def refly(out: Path, level: int, episodes: int, seed: int, command: str) -> None:
+    """The shipped agent of ``level`` flown again; its report's training record kept."""
+    agent = out / f"sac-kinematic-level{level}.zip"
+    path = agent.with_suffix(".json")
+    if not agent.is_file() or not path.is_file():
+        raise SystemExit(f"make_agents.py: --refly: {agent} or its report is missing")
+    report = json.loads(path.read_text())
+    report["evaluations"] = {t: evaluate_all(agent, level, episodes, seed, t)
+                             for t in TARGETS}
+    report["test_episodes"], report["test_seed"] = episodes, seed
+    report.setdefault("reflown", []).append({"command": command, "date": now_iso()})
+    write_json(path, report)
+    sac = report["evaluations"]["random"][-1]
+    print(f"level {level}: {agent.name} flown again on {episodes} test episodes: capture "
+          f"{sac['capture_rate']:.1%}, tracking success {sac['tracking_success_rate']:.1%}",
+          flush=True)
+
+
 def write_report(out: Path) -> None:
     """``REPORT.md``: every shipped agent's tables, from the JSON files."""
     parts = ["# Shipped agents: held-out evaluation", "",
@@ -108,7 +146,9 @@ def write_report(out: Path) -> None:
     for path in sorted(out.glob("sac-*-level*.json")):
         rep = json.loads(path.read_text())
         tr = rep["training"]
-        parts += [f"## {rep['agent']}", "", f"Command: `{rep['command']}`.", "",
+        flown = "".join(f" Flown again by `{r['command']}` ({r['date'][:10]})."
+                        for r in rep.get("reflown", []))
+        parts += [f"## {rep['agent']}", "", f"Command: `{rep['command']}`.{flown}", "",
                   f"Trained {tr.get('timesteps') or 0:,} env steps in "
                   f"{rep['training_process_wall_s']:.0f} s (best model at "
                   f"{rep['best_model']['timesteps']:,} steps, chosen on validation "

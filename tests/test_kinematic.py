@@ -46,6 +46,57 @@ def test_speed_stays_in_band(tau, v0, actions):
         assert 100.0 * (1 - 1e-12) <= s <= 300.0 * (1 + 1e-12)
 
 
+@st.composite
+def near_a_face(draw) -> np.ndarray:
+    """A start within 400 m of one of the map's six faces (or two of them, at an edge)."""
+    hw = MAP.half_width_m
+    p = np.array([draw(st.floats(-hw, hw)), draw(st.floats(-hw, hw)),
+                  draw(st.floats(MAP.h_min_m, MAP.h_max_m))])
+    axis = draw(st.integers(0, 2))
+    lo, hi = (-hw, hw) if axis < 2 else (MAP.h_min_m, MAP.h_max_m)
+    inset = draw(st.floats(0.0, 400.0))
+    p[axis] = hi - inset if draw(st.booleans()) else lo + inset
+    return p
+
+
+@given(TAU, near_a_face(), start_velocity(100.0, 300.0),
+       st.lists(action, min_size=1, max_size=30))
+def test_speed_stays_in_band_on_the_map_faces(tau, p0, v0, actions):
+    """Under ``clip`` too, the velocity rebuilt from the clipped displacement keeps
+    v_min <= |v| <= v_max: the bare rebuild (the mean of the old and new velocity moved
+    the aircraft onto the face) left a face up to 6 % faster than v_max."""
+    d = dyn(tau, v_min=100.0)
+    d.reset(p0[None, :], v0[None, :])
+    cmd = AccelerationCommand(8.0, 8.0)
+    for a in actions:
+        d.step(cmd.to_enu(validate_action(a, 1), d.vel_mps))
+        s = np.linalg.norm(d.vel_mps[0])
+        assert s <= 300.0 * (1 + 1e-12), s
+        assert s == 0.0 or s >= 100.0 * (1 - 1e-12), s
+
+
+def test_face_rebuild_rescaled_onto_v_max():
+    """The case the bare rebuild got wrong, by hand: flying north at v_max, 293 m inside the
+    north face, turning east at full load over tau = 1 s. The new velocity is about
+    (76, 290) m/s; the mean of the old and new one carries the aircraft 295 m north, so it
+    is clipped to the face, and its north part rebuilt as 293 m / 1 s: with the east part,
+    303 m/s. Kept at v_max, along the same direction."""
+    d = dyn(1.0)
+    d.reset(np.array([[0.0, MAP.half_width_m - 293.0, 3000.0]]), np.array([[0.0, 300.0, 0.0]]))
+    cmd = AccelerationCommand(8.0, 8.0)
+    east = cmd.to_action(np.array([[1e3, 0.0, 0.0]]), d.vel_mps, keep_turn_direction=True)
+    d.step(cmd.to_enu(east, d.vel_mps))
+    assert d.pos_m[0, 1] == pytest.approx(MAP.half_width_m)
+    v = d.vel_mps[0]
+    assert np.linalg.norm(v) == pytest.approx(300.0, rel=1e-12)
+    free = dyn(1.0, clip=False)  # the same step away from the map: the east part flown
+    free.reset(np.array([[0.0, MAP.half_width_m - 293.0, 3000.0]]), np.array([[0.0, 300.0, 0.0]]))
+    free.step(cmd.to_enu(east, free.vel_mps))
+    east_part = free.vel_mps[0, 0]
+    assert 60.0 < east_part < 90.0 and np.hypot(east_part, 293.0) > 300.0
+    assert v[1] / v[0] == pytest.approx(293.0 / east_part, rel=1e-9)
+
+
 @given(TAU, start_velocity(120.0, 400.0), st.lists(action, min_size=1, max_size=20))
 def test_speed_floor_never_inflates_the_load_factor(tau, v0, actions):
     """With a speed floor the achieved load factors stay inside the overload bounds:

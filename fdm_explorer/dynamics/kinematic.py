@@ -20,13 +20,16 @@ never sticks to it. The stored acceleration becomes ``(v_{k+1} - v_k) / tau`` (t
 included); the load factors ``nz``/``ny`` are those of the flown command, before the face.
 Without clipping the caller checks the map (rule ``terminate``).
 
-The rebuilt velocity is not rescaled onto v_max: with the paper's position update (below)
-the clipped displacement over tau can exceed the new velocity's component, so a UCAV on a
-face can leave the cycle faster than v_max (up to 6.1 % over, in 391 k of the 11.6 M
-clipped steps of the shipped kinematic agents' 72 report evaluations, guidance laws
-included; the authors' ``p += v_{k+1} tau`` cannot). Rescaling it changes every one of
-those evaluations (capture rate by up to 0.009, tracking success 0.006, MAR 0.006; the SAC
-agents' tracking success by up to 0.002), so the shipped results keep today's rule.
+The rebuilt speed is then kept in ``[v_min, v_max]`` (rescaled, its direction kept, so
+the outward part stays zero): with the paper's position update (below) the clipped
+displacement over tau can exceed the new velocity's component, so the bare rebuild can
+leave a face faster than v_max (up to 6.1 % over, in 391 k of the 11.6 M clipped steps of
+the shipped kinematic agents' 72 report evaluations; the authors' ``p += v_{k+1} tau``
+cannot). Until 18 Dec 2026 the project kept the bare rebuild; the shipped agents' reports
+were then flown again (``python scripts/make_agents.py --refly``): of their 84 evaluations
+(4 levels x 3 targets x SAC and 6 baselines) every one changed, the SAC agents' tracking
+success by at most 0.006, the baselines' by up to 0.075 (``pn``, which flies along the
+faces), capture rates by up to 0.018 (the random policy).
 
 Position update: the paper's ``Phi_CA`` moves the position by ``v_k tau + a tau^2 / 2``
 (the mean of the old and new velocity times tau); the authors' code moves it by
@@ -251,6 +254,21 @@ def ca_step_rows(p_ec: np.ndarray, vel: np.ndarray, acc: np.ndarray, a_cmd: np.n
                     v1y = (cy - p_ec[i, 1]) / tau
                 if ch != h:
                     v1z = (cz - p_ec[i, 2]) / tau
+                # the clipped displacement over tau can be longer than the new velocity's
+                # component (the mean of the old and new velocity moved it): keep the
+                # rebuilt speed within [v_min, v_max], its direction (and so the face's
+                # zero outward part) unchanged
+                s1 = math.sqrt(v1x * v1x + v1y * v1y + v1z * v1z)
+                if s1 > v_max[i]:
+                    k = v_max[i] / s1
+                    v1x *= k
+                    v1y *= k
+                    v1z *= k
+                elif s1 < v_min[i] and s1 > 0.0:
+                    k = v_min[i] / s1
+                    v1x *= k
+                    v1y *= k
+                    v1z *= k
                 ax = (v1x - v0x) / tau
                 ay = (v1y - v0y) / tau
                 az = (v1z - v0z) / tau
