@@ -158,6 +158,68 @@ ray.shutdown()
 """
 
 
+#: A 2-CPU head with a Ray Client server in front of it (what ``ray start --head`` runs on
+#: port 10001), started without ``ray start`` so that ``ray stop`` is never needed (it
+#: would stop every Ray on the machine): prints the ``ray://`` address.
+CLIENT_HEAD = """\
+import socket, subprocess, sys, time, ray
+ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+gcs = ray.get_runtime_context().gcs_address
+with socket.socket() as s:
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+server = subprocess.Popen([sys.executable, "-m", "ray.util.client.server", "--address", gcs,
+                           "--host", "127.0.0.1", "--port", str(port), "--mode", "proxy"],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+end = time.monotonic() + 120
+while time.monotonic() < end:
+    try:
+        socket.create_connection(("127.0.0.1", port), timeout=1).close()
+        break
+    except OSError:
+        time.sleep(0.2)
+print(f"ray://127.0.0.1:{port}", flush=True)
+sys.stdin.read()  # until the test closes it
+server.terminate()
+server.wait(30)
+ray.shutdown()
+"""
+
+
+@pytest.mark.slow
+def test_a_ray_client_address_runs_the_sweep_through_the_client_server(tmp_path):
+    """``--address ray://HOST:PORT`` (Ray Client, e.g. from outside a cluster): the trials
+    run on the cluster behind the client server, the results and report come back here."""
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=200))
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    head = subprocess.Popen([sys.executable, "-c", CLIENT_HEAD], env=env,
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    try:
+        address = head.stdout.readline().strip()
+        assert address.startswith("ray://"), "the client server did not start"
+        out = tmp_path / "out"
+        proc = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "sweep", str(sweep),
+                               "--out-dir", str(out), "--no-progress", "--address", address],
+                              env=env, capture_output=True, text=True, timeout=400)
+        rc, stdout, err = proc.returncode, proc.stdout, proc.stderr
+        assert rc == 0, err
+        assert "2 trained or evaluated now" in stdout
+        rows = list(csv.DictReader((out / "results.csv").open()))
+        assert sorted(r["seed"] for r in rows) == ["0", "1"]
+        assert all(r["status"] == "ok" and r["host"] for r in rows), rows
+        assert "INFO" not in err, err  # no Ray Client chatter on the command's stderr
+        assert (out / "report.md").is_file()
+        assert head.poll() is None  # the cluster is still up
+    finally:
+        head.stdin.close()
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            head.kill()
+
+
 @pytest.mark.slow
 def test_address_joins_a_running_cluster_and_leaves_it_running(tmp_path):
     sweep = tmp_path / "s.toml"

@@ -140,8 +140,9 @@ def test_reused_models_and_baselines(study, tmp_path):
                           *models, "--baselines", "--hyperparams", *TINY])
     assert rc == 0, err
     res = json.loads((out / "results.json").read_text())
-    assert sorted(p.name for p in out.iterdir()) == ["report.md", "results.json",
-                                                     "transfer.png"]
+    assert sorted(p.name for p in out.iterdir()) == [tr.EVALUATIONS_FILE, "plan.json",
+                                                     "report.md", "results.json",
+                                                     "transfer.png"]  # no arm trained
     for a in res["arms"]:
         assert not a["trained"] and a["cost"] == first[a["key"]]["cost"]
         for e, f in zip(a["evaluations"], first[a["key"]]["evaluations"], strict=True):
@@ -248,9 +249,90 @@ def test_a_non_empty_out_dir_is_refused_by_the_library_too(study):
         paper_scenario=str(study["scenario"]), f16_scenario=str(study["scenario"]),
         twin_aircraft="paper-ucav"), backends=tr.default_backends(twin_aircraft="paper-ucav"))
     before = sorted(p.name for p in study["out"].iterdir())
-    with pytest.raises(ValueError, match="not empty"):
+    with pytest.raises(ValueError, match="holds an experiment of another plan"):
         tr.transfer(s, study["out"])
     assert sorted(p.name for p in study["out"].iterdir()) == before
+    other = study["root"] / "other"
+    other.mkdir(exist_ok=True)
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not empty"):
+        tr.transfer(s, other)
+    assert [p.name for p in other.iterdir()] == ["notes.txt"]
+
+
+def _snapshot(out: Path) -> dict[str, int]:
+    """Modification times of every training and model file under ``out``."""
+    return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in out.glob("arm-*/**/*")
+            if p.is_file()}
+
+
+def test_the_same_command_on_a_finished_folder_trains_and_flies_nothing(study, tmp_path):
+    """Rerunning the study's command on its folder continues it: every arm's training is
+    read back and every evaluation read from ``evaluations.jsonl``, so the same results."""
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(study["out"], out)
+    before = _snapshot(out)
+    lines = (out / tr.EVALUATIONS_FILE).read_text().splitlines()
+    assert len(lines) == 2 * 4  # 4 arms x 2 back ends
+    args = [out if a == str(study["out"]) else a for a in study["args"]]
+    rc, _, stderr = run_cli([str(a) for a in args])
+    assert rc == 0, stderr
+    assert _snapshot(out) == before  # nothing trained again
+    assert (out / tr.EVALUATIONS_FILE).read_text().splitlines() == lines  # nothing flown
+    res = json.loads((out / "results.json").read_text())
+    for a, b in zip(res["arms"], study["results"]["arms"], strict=True):
+        assert a["evaluations"] == b["evaluations"] and a["cost"] == b["cost"]
+        assert a["train_command"] == b["train_command"].replace(str(study["out"]), str(out))
+        assert a["model_sha256"] == b["model_sha256"]
+
+
+def test_an_interrupted_study_continues_where_it_stopped(study, tmp_path):
+    """Arm d lost (as a kill before its first checkpoint leaves it) and the last
+    evaluation's line torn: the rerun trains arm d alone and flies again only the
+    evaluations of arm d's new model, keeping the others."""
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(study["out"], out)
+    shutil.rmtree(out / "arm-d")
+    (out / "arm-d").mkdir()
+    (out / "arm-d" / "config.toml").write_text("# a training that never got going\n")
+    path = out / tr.EVALUATIONS_FILE
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(lines[:-1]) + "\n" + lines[-1][:40])  # torn mid-line
+    kept = {k: v for k, v in _snapshot(out).items() if not k.startswith("arm-d")}
+    args = [out if a == str(study["out"]) else a for a in study["args"]]
+    rc, _, stderr = run_cli([str(a) for a in args])
+    assert rc == 0, stderr
+    assert {k: v for k, v in _snapshot(out).items() if not k.startswith("arm-d")} == kept
+    res = json.loads((out / "results.json").read_text())
+    arms = {a["key"]: a for a in res["arms"]}
+    assert res["complete"] and arms["d"]["cost"]["timesteps"] == STEPS["d"]
+    run = json.loads((out / "arm-d" / "run.json").read_text())
+    assert run["init_model"]["sha256"] == arms["b"]["model_sha256"]
+    for key in "abc":  # kept: the same evaluations
+        old = next(a for a in study["results"]["arms"] if a["key"] == key)
+        assert arms[key]["evaluations"] == old["evaluations"]
+    now = path.read_text().splitlines()
+    assert now[:len(lines)] == [*lines[:-1], lines[-1][:40]]  # kept as it was
+    got = [json.loads(x) for x in now[len(lines):]]
+    assert len(got) == 2 and all(arms["d"]["model_sha256"] in g["key"] for g in got)
+
+
+def test_a_folder_of_another_study_is_refused_in_one_line(study, tmp_path):
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(study["out"], out)
+    before = _snapshot(out)
+    args = [str(out) if a == str(study["out"]) else a for a in study["args"]]
+    args[args.index("--episodes") + 1] = str(EPISODES + 1)
+    rc, stdout, stderr = run_cli(args)
+    assert rc == 2 and stdout == "" and len(stderr.strip().splitlines()) == 1, stderr
+    assert "another plan (episodes: 4 there, 5 now)" in stderr
+    assert _snapshot(out) == before
 
 
 def test_arm_table_is_checked():

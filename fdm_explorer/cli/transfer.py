@@ -88,8 +88,9 @@ def transfer_flags(p: argparse.ArgumentParser) -> None:
                    help="with --address: attempts after an arm's first failure, each "
                         "resuming from its last checkpoint (default: %(default)s)")
     p.add_argument("--out-dir", default=None, metavar="DIR",
-                   help="new or empty folder of the runs and report.md (default: "
-                        "runs/transfer, numbered if taken)")
+                   help="folder of the runs and report.md: new, empty, or this study's "
+                        "(continued: finished arms and evaluations kept, an interrupted "
+                        "training resumed) (default: runs/transfer, numbered if taken)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="training progress bars on stderr (default: when stderr is a "
                         "terminal)")
@@ -111,7 +112,8 @@ def labelled(items: list[str]) -> dict[str, str]:
 def run(args: argparse.Namespace) -> int:
     """Check the study and the folder, train and fly every arm, print the rates."""
     from fdm_explorer.experiments import transfer as tr
-    from fdm_explorer.experiments.reproduce import check_out_dir, fmt
+    from fdm_explorer.experiments.on_ray import check_continue_dir
+    from fdm_explorer.experiments.reproduce import fmt
     cfg = experiment_config(args, tr.PER_ARM_SETTINGS, "the study sets these per arm "
                             "(--steps-<arm>, --model-<arm>, the scenario and aircraft options)")
     keys = ("a", "b", "c", "d")
@@ -132,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
         from fdm_explorer.sweeps.execute import require
 
         require("ray")
-    out = check_out_dir(args.out_dir) if args.out_dir else tr.default_out_dir()
+    out = (check_continue_dir(args.out_dir, study.to_dict()) if args.out_dir
+           else tr.default_out_dir())
     check_output(str(out / "report.md"), "--out-dir")
     trained = [a for a in study.arms if a.key not in study.models]
     to_train = (f"{len(trained)} arm(s) to train ("

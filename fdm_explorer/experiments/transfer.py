@@ -29,6 +29,14 @@ baselines on both back ends in the same scenario.
 command line and each arm's training command) and ``transfer.png`` (tracking success of
 each arm on each back end; the training cost in the labels). Both JSON and report are
 rewritten after each arm and each evaluation (marked partial until the end).
+
+``OUT`` is continuable (as ``reproduce``'s on Ray, :mod:`fdm_explorer.experiments.on_ray`):
+``plan.json`` holds the study before anything trains, ``evaluations.jsonl`` one line per
+finished evaluation. The same command with the same ``--out-dir`` keeps the finished arms
+(a completed training is read back, not trained again), resumes an interrupted one from
+its newest checkpoint (:func:`fdm_explorer.sweeps.pool.train_or_resume`), keeps every
+evaluation on record whose model is the same file (sha256) and flies only the others; a
+folder of another study is refused in one line naming the first difference.
 """
 
 from __future__ import annotations
@@ -41,12 +49,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from fdm_explorer.experiments import on_ray
 from fdm_explorer.experiments.common import (
     EvalSpec,
     check_episodes,
     check_eval_seed,
     check_int,
-    check_out_dir,
     check_test_seed,
     evaluate_spec,
     fmt,
@@ -68,6 +76,8 @@ DEFAULT_EPISODES = 200
 DEFAULT_SHIPPED_EPISODES = 1000
 #: Environment steps per arm.
 DEFAULT_STEPS = {"a": 300_000, "b": 300_000, "c": 300_000, "d": 150_000}
+#: The finished evaluations of a study's folder, one JSON line each (what continues it).
+EVALUATIONS_FILE = "evaluations.jsonl"
 #: Training settings the study sets per arm: a base configuration may not fix them.
 PER_ARM_SETTINGS = ("dynamics", "aircraft", "scenario", "level", "target", "steps",
                     "init_model", "cycle_s")
@@ -383,11 +393,12 @@ def arm_agent(study: Study, arm: Arm, out: Path, paths: dict[str, Path],
               progress: bool, trainer: Callable[..., Any] | None = None,
               ) -> tuple[Path, dict[str, Any]]:
     """The agent of ``arm`` (its given model, else trained into ``OUT/arm-<key>/`` by
-    ``trainer``, default :func:`~fdm_explorer.learning.train.train`, from the agent of the
-    arm it fine-tunes, in ``paths``) and its results entry so far."""
-    from fdm_explorer.learning.train import train
+    ``trainer``, default :func:`~fdm_explorer.sweeps.pool.train_or_resume`: a completed
+    training read back, an interrupted one resumed; from the agent of the arm it
+    fine-tunes, in ``paths``) and its results entry so far."""
+    from fdm_explorer.sweeps.pool import train_or_resume
 
-    train = trainer or train
+    train = trainer or train_or_resume
     if arm.key in study.models:
         path = Path(study.models[arm.key])
         return path, reused_entry(arm, path)
@@ -410,15 +421,30 @@ def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
              log: Callable[[str], None] | None = None,
              agents: Callable[[Study, Path], dict[str, tuple[Path, dict[str, Any]]]]
              | None = None) -> dict[str, Any]:
-    """Run ``study`` into ``out_dir`` (new or empty); returns what ``results.json`` holds.
-    ``log`` gets one line per trained arm and per evaluation. ``agents(study, out)``, when
-    given, provides every arm's agent and results entry by arm key instead of training
-    them here one after the other (e.g. as Ray tasks on a cluster:
-    :func:`fdm_explorer.experiments.transfer_ray.arm_agents`); the evaluations follow
-    here."""
-    out = check_out_dir(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    """Run ``study`` into ``out_dir`` (new, empty, or this study's folder: continued);
+    returns what ``results.json`` holds. ``log`` gets one line per trained arm and per
+    evaluation. ``agents(study, out)``, when given, provides every arm's agent and results
+    entry by arm key instead of training them here one after the other (e.g. as Ray tasks
+    on a cluster: :func:`fdm_explorer.experiments.transfer_ray.arm_agents`); the
+    evaluations follow here. On Ctrl-C ``log`` gets the command that continues."""
+    out = on_ray.check_continue_dir(out_dir, study.to_dict())
+    on_ray.start(out, study.to_dict())
+    try:
+        return _transfer(study, out, progress=progress, command=command, log=log,
+                         agents=agents)
+    except KeyboardInterrupt:
+        if log is not None:
+            log("interrupted; the finished arms and evaluations are kept, continue with: "
+                f"{on_ray.continue_command(command or ['fdm-explorer', 'transfer'], out)}")
+        raise
+
+
+def _transfer(study: Study, out: Path, *, progress: bool, command: Sequence[str] | None,
+              log: Callable[[str], None] | None,
+              agents: Callable[[Study, Path], dict[str, tuple[Path, dict[str, Any]]]]
+              | None) -> dict[str, Any]:
     t0 = time.perf_counter()
+    flown = Evaluations(out / EVALUATIONS_FILE)
     results: dict[str, Any] = {
         **run_header(command),
         "study": study.to_dict(), "complete": False, "arms": [], "baselines": []}
@@ -442,7 +468,7 @@ def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
         save()
     for entry in results["arms"]:
         for b in study.backends:
-            e = _evaluate(study, "sac", study.baseline_scenario, b, Path(entry["model"]))
+            e = flown.get(study, "sac", b, Path(entry["model"]))
             entry["evaluations"].append(e)
             if log is not None:
                 log(f"arm {entry['key']} on {b.key}: tracking success "
@@ -454,7 +480,7 @@ def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
 
         for name in BASELINES:
             results["baselines"].append({"policy": name, "evaluations": [
-                _evaluate(study, name, study.baseline_scenario, b) for b in study.backends]})
+                flown.get(study, name, b) for b in study.backends]})
             save()
     for label, model in study.shipped.items():
         path = Path(model)
@@ -462,8 +488,7 @@ def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
                  "cost": model_cost(path), "evaluations": []}
         results.setdefault("shipped", []).append(entry)
         for b in study.backends:
-            e = _evaluate(study, "sac", study.baseline_scenario, b, path,
-                          episodes=study.shipped_episodes)
+            e = flown.get(study, "sac", b, path, episodes=study.shipped_episodes)
             entry["evaluations"].append(e)
             if log is not None:
                 log(f"{label} on {b.key} ({e['episodes']:,} episodes): tracking success "
@@ -473,6 +498,47 @@ def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,
     results["figure"] = plot_transfer(results, out / "transfer.png").name
     save()
     return results
+
+
+class Evaluations:
+    """The study's evaluations, each flown once: those in ``path`` (``evaluations.jsonl``,
+    written by an earlier command on this folder) read back, the others flown
+    (:func:`_evaluate`) and appended. An evaluation is known by what it flies: the policy,
+    the back end, the test scenario, episodes and seed, and the model file's sha256."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.done: dict[str, dict[str, Any]] = {}
+        try:
+            text = path.read_text()
+        except OSError:
+            text = ""
+        if text and not text.endswith("\n"):  # torn by a kill: the next line starts anew
+            with path.open("a") as f:
+                f.write("\n")
+        lines = text.splitlines()
+        for line in lines:
+            try:
+                item = json.loads(line)
+                self.done[item["key"]] = item["result"]
+            except (ValueError, KeyError, TypeError):
+                continue  # a line torn by a kill: fly that one again
+
+    def get(self, study: Study, name: str, backend: Backend, path: Path | None = None,
+            episodes: int | None = None) -> dict[str, Any]:
+        key = json.dumps({"policy": name, "backend": backend.__dict__,
+                          "scenario": study.baseline_scenario,
+                          "episodes": episodes or study.episodes, "seed": study.test_seed,
+                          "model_sha256": None if path is None else _sha256(path)},
+                         sort_keys=True)
+        if key in self.done:
+            return self.done[key]
+        result = _evaluate(study, name, study.baseline_scenario, backend, path, episodes)
+        self.done[key] = result
+        with self.path.open("a") as f:
+            f.write(json.dumps({"key": key, "result": result}) + "\n")
+            f.flush()
+        return result
 
 
 def _cumulative(done: list[dict[str, Any]], entry: dict[str, Any]) -> dict[str, Any] | None:

@@ -93,8 +93,15 @@ def init_ray(ray: Any, address: str | None, cpus: int | None, dashboard: bool | 
     if address:
         if cpus is not None:
             raise ValueError("--cpus sizes a local Ray: a cluster (--address) has its own")
-        # Ray Client (ray://) hands every keyword on to the server's ray.init: give none
-        ray.init(address=address, **({} if address.startswith("ray://") else kwargs))
+        if address.startswith("ray://"):
+            # Ray Client hands every keyword on to the server's ray.init: give none, and
+            # keep its INFO lines ("Passing the following kwargs ...") off stderr
+            import logging
+
+            logging.getLogger("ray.client_builder").setLevel(logging.WARNING)
+            ray.init(address=address)
+        else:
+            ray.init(address=address, **kwargs)
         started = False
     else:
         ray.init(num_cpus=cpus or os.cpu_count() or 1, include_dashboard=dashboard,
