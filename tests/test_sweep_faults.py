@@ -23,6 +23,7 @@ pytest.importorskip("rliable")
 pytest.importorskip("stable_baselines3")
 
 from cli_runner import run_cli  # noqa: E402
+from ray_head import ENV, ray_head  # noqa: E402
 
 SWEEP = """\
 name = "faults"
@@ -149,106 +150,46 @@ def test_ctrl_c_stops_cleanly_and_prints_the_command_that_continues(tmp_path):
     assert "| sac | on weave | 2 |" in report and "| sac | all | 4 |" in report
 
 
-HEAD = """\
-import sys, ray
-ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-print(ray.get_runtime_context().gcs_address, flush=True)
-sys.stdin.read()  # until the test closes it
-ray.shutdown()
-"""
-
-
-#: A 2-CPU head with a Ray Client server in front of it (what ``ray start --head`` runs on
-#: port 10001), started without ``ray start`` so that ``ray stop`` is never needed (it
-#: would stop every Ray on the machine): prints the ``ray://`` address.
-CLIENT_HEAD = """\
-import socket, subprocess, sys, time, ray
-ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-gcs = ray.get_runtime_context().gcs_address
-with socket.socket() as s:
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-server = subprocess.Popen([sys.executable, "-m", "ray.util.client.server", "--address", gcs,
-                           "--host", "127.0.0.1", "--port", str(port), "--mode", "proxy"],
-                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-end = time.monotonic() + 120
-while time.monotonic() < end:
-    try:
-        socket.create_connection(("127.0.0.1", port), timeout=1).close()
-        break
-    except OSError:
-        time.sleep(0.2)
-print(f"ray://127.0.0.1:{port}", flush=True)
-sys.stdin.read()  # until the test closes it
-server.terminate()
-server.wait(30)
-ray.shutdown()
-"""
-
-
 @pytest.mark.slow
 def test_a_ray_client_address_runs_the_sweep_through_the_client_server(tmp_path):
     """``--address ray://HOST:PORT`` (Ray Client, e.g. from outside a cluster): the trials
     run on the cluster behind the client server, the results and report come back here."""
     sweep = tmp_path / "s.toml"
     sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=200))
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    head = subprocess.Popen([sys.executable, "-c", CLIENT_HEAD], env=env,
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True)
-    try:
-        address = head.stdout.readline().strip()
-        assert address.startswith("ray://"), "the client server did not start"
-        out = tmp_path / "out"
+    out = tmp_path / "out"
+    with ray_head(client=True) as head:
         proc = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "sweep", str(sweep),
-                               "--out-dir", str(out), "--no-progress", "--address", address],
-                              env=env, capture_output=True, text=True, timeout=400)
-        rc, stdout, err = proc.returncode, proc.stdout, proc.stderr
-        assert rc == 0, err
-        assert "2 trained or evaluated now" in stdout
+                               "--out-dir", str(out), "--no-progress", "--address",
+                               head.address], env=ENV, capture_output=True, text=True,
+                              timeout=400)
+        assert proc.returncode == 0, proc.stderr
+        assert "2 trained or evaluated now" in proc.stdout
         rows = list(csv.DictReader((out / "results.csv").open()))
         assert sorted(r["seed"] for r in rows) == ["0", "1"]
         assert all(r["status"] == "ok" and r["host"] for r in rows), rows
-        assert "INFO" not in err, err  # no Ray Client chatter on the command's stderr
+        assert "INFO" not in proc.stderr, proc.stderr  # no Ray Client chatter on stderr
         assert (out / "report.md").is_file()
-        assert head.poll() is None  # the cluster is still up
-    finally:
-        head.stdin.close()
-        try:
-            head.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            head.kill()
+        assert head.process.poll() is None  # the cluster is still up
 
 
 @pytest.mark.slow
 def test_address_joins_a_running_cluster_and_leaves_it_running(tmp_path):
     sweep = tmp_path / "s.toml"
     sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=200))
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    head = subprocess.Popen([sys.executable, "-c", HEAD], env=env, stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    try:
-        address = head.stdout.readline().strip()
-        assert address, "the cluster did not start"
+    with ray_head() as head:
         out = tmp_path / "out"
         args = ["sweep", str(sweep), "--out-dir", str(out), "--no-progress"]
-        rc, _, err = run_cli([*args, "--address", address, "--cpus", "2"])
+        rc, _, err = run_cli([*args, "--address", head.address, "--cpus", "2"])
         assert rc == 2 and "--cpus sizes a local Ray" in err
-        rc, stdout, err = run_cli([*args, "--address", address])
+        rc, stdout, err = run_cli([*args, "--address", head.address])
         assert rc == 0, err
         assert "2 trained or evaluated now" in stdout
-        assert head.poll() is None  # the cluster is still up: the sweep only joined it
+        assert head.process.poll() is None  # the cluster is still up: the sweep only joined it
         import ray
 
-        ray.init(address=address, log_to_driver=False)  # and still answers
+        ray.init(address=head.address, log_to_driver=False)  # and still answers
         assert ray.cluster_resources().get("CPU") == 2
         ray.shutdown()
-    finally:
-        head.stdin.close()
-        try:
-            head.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            head.kill()
 
 
 @pytest.mark.slow
@@ -256,9 +197,6 @@ def test_reproduce_on_a_cluster_survives_a_killed_worker(tmp_path):
     """``reproduce --address``: the runs are Ray tasks; the worker of one is SIGKILLed
     after its first checkpoint, the run is retried, resumes, and the report is complete."""
     (tmp_path / "short.toml").write_text('name = "short"\n[episode]\nduration_s = 20.0\n')
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    head = subprocess.Popen([sys.executable, "-c", HEAD], env=env, stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     out = tmp_path / "rep"
     run_dir = out / "level1" / "seed0"
     killed: dict = {}
@@ -274,23 +212,16 @@ def test_reproduce_on_a_cluster_survives_a_killed_worker(tmp_path):
                     killed["pid"] = int(words[1])
             time.sleep(0.05)
 
-    try:
-        address = head.stdout.readline().strip()
+    with ray_head() as head:
         watcher = threading.Thread(target=kill)
         watcher.start()
         rc, stdout, err = run_cli([
             "reproduce", "--levels", "1", "--seeds", "2", "--steps", "2400", "--episodes",
-            "4", "--out-dir", str(out), "--address", address, "--no-progress",
+            "4", "--out-dir", str(out), "--address", head.address, "--no-progress",
             "--hyperparams", f"scenario={tmp_path / 'short.toml'}", "n_envs=4",
             "net_arch=[16,16]", "batch_size=32", "learning_starts=200", "buffer_size=4000",
             "log_every=200", "eval_every=1200", "eval_episodes=2", "checkpoint_every=200"])
         watcher.join()
-    finally:
-        head.stdin.close()
-        try:
-            head.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            head.kill()
     assert "pid" in killed, "the run finished before it could be killed"
     assert rc == 0, err
     assert "level 1 seed 0: attempt 1 failed (WorkerCrashedError" in err and "retrying" in err

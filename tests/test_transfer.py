@@ -321,6 +321,25 @@ def test_an_interrupted_study_continues_where_it_stopped(study, tmp_path):
     assert len(got) == 2 and all(arms["d"]["model_sha256"] in g["key"] for g in got)
 
 
+def test_a_fine_tuning_arm_whose_start_was_trained_again_is_refused(study, tmp_path):
+    """Arm b trained again (its folder removed) while arm d, fine-tuned from the old b, is
+    complete: continuing would report a d that did not start from this b. Refused in one
+    line naming arm d's folder; arm d is left as it was."""
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(study["out"], out)
+    shutil.rmtree(out / "arm-b")
+    d_before = {k: v for k, v in _snapshot(out).items() if k.startswith("arm-d")}
+    args = [str(out) if a == str(study["out"]) else a for a in study["args"]]
+    args[args.index("--steps-b") + 1] = str(STEPS["b"])  # the same study
+    rc, _, stderr = run_cli(args)
+    lines = stderr.strip().splitlines()
+    assert rc == 2 and "arm d was fine-tuned from another model of arm b" in lines[-1], stderr
+    assert str(out / "arm-d") in lines[-1]
+    assert {k: v for k, v in _snapshot(out).items() if k.startswith("arm-d")} == d_before
+
+
 def test_a_folder_of_another_study_is_refused_in_one_line(study, tmp_path):
     import shutil
 

@@ -8,8 +8,6 @@ started for the test: ~40 s.
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -19,15 +17,8 @@ import pytest
 pytest.importorskip("ray")
 pytest.importorskip("stable_baselines3")
 
+from ray_head import ray_head  # noqa: E402
 from test_transfer import EPISODES, SHORT, SHORT_F16, STEPS, TINY, TWIN, names, run_cli  # noqa: E402
-
-HEAD = """\
-import sys, ray
-ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-print(ray.get_runtime_context().gcs_address, flush=True)
-sys.stdin.read()  # until the test closes it
-ray.shutdown()
-"""
 
 
 def test_after_runs_a_task_once_its_dependency_is_done_and_drops_it_on_failure(tmp_path):
@@ -63,23 +54,13 @@ def test_transfer_on_a_cluster_trains_the_arms_as_ray_tasks(tmp_path):
     (root / "short.toml").write_text(SHORT)
     (root / "twin.toml").write_text(TWIN)
     (root / "short-f16.toml").write_text(SHORT_F16)
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    head = subprocess.Popen([sys.executable, "-c", HEAD], env=env, stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     out = root / "out"
-    try:
-        address = head.stdout.readline().strip()
+    with ray_head() as head:
         rc, stdout, err = run_cli([
-            "transfer", "--out-dir", str(out), "--address", address,
+            "transfer", "--out-dir", str(out), "--address", head.address,
             *names(root / "short.toml"),
             *[x for k, v in STEPS.items() for x in (f"--steps-{k}", str(v))],
             "--hyperparams", *TINY])
-    finally:
-        head.stdin.close()
-        try:
-            head.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            head.kill()
     assert rc == 0, err
     for key in "abcd":
         assert f"arm {key} trained (Ray task)" in err

@@ -406,6 +406,8 @@ def arm_agent(study: Study, arm: Arm, out: Path, paths: dict[str, Path],
     init = str(paths[arm.init_from].resolve()) if arm.init_from else None
     cfg = study.config(arm, init)
     run_dir = out / f"arm-{arm.key}"
+    if init is not None:
+        _check_same_start(run_dir, arm, Path(init))
     argv = train_command(cfg, run_dir)
     summary = train(cfg, run_dir, progress=progress, command=argv)
     entry.update({"trained": True, "run_dir": run_dir.relative_to(out).as_posix(),
@@ -414,6 +416,20 @@ def arm_agent(study: Study, arm: Arm, out: Path, paths: dict[str, Path],
                            "gradient_steps": summary["gradient_steps"],
                            "train_s": summary["train_wall_s"] + summary["eval_wall_s"]}})
     return agent_path(run_dir), entry
+
+
+def _check_same_start(run_dir: Path, arm: Arm, init: Path) -> None:
+    """A fine-tuning arm continued in its folder must start from the model it started
+    from: one whose arm was trained again since is refused in one line."""
+    try:
+        started = json.loads((run_dir / "run.json").read_text()).get("init_model") or {}
+    except (OSError, ValueError, AttributeError):
+        return  # nothing trained yet (or no record): it starts from ``init`` now
+    if isinstance(started, dict) and started.get("sha256") not in (None, _sha256(init)):
+        raise ValueError(f"{run_dir}: arm {arm.key} was fine-tuned from another model of arm "
+                         f"{arm.init_from} (sha256 {started['sha256'][:12]}..., now "
+                         f"{_sha256(init)[:12]}...): remove {run_dir} to train it again "
+                         "from the new one")
 
 
 def transfer(study: Study, out_dir: str | Path, *, progress: bool = False,

@@ -1,0 +1,36 @@
+"""``docs/results.md``'s tables are the shipped agents' reports, as
+``scripts/results_tables.py`` writes them: a report flown again (``make_agents.py``) with
+the page left behind fails here."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("results_tables",
+                                              ROOT / "scripts" / "results_tables.py")
+rt = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(rt)
+
+
+def test_the_results_page_holds_the_reports_tables():
+    text = rt.PAGE.read_text()
+    found = rt.tables()
+    assert set(found) == {"baselines-level3", "agents-level3", "tracking"}
+    assert rt.rewrite(text, found) == text, "run python scripts/results_tables.py"
+
+
+def test_a_changed_report_changes_the_page():
+    text = rt.PAGE.read_text()
+    found = rt.tables()
+    changed = {**found, "tracking": found["tracking"].replace("**99.5%**", "**12.3%**", 1)}
+    assert changed["tracking"] != found["tracking"]  # level 3's SAC cell is there to change
+    assert rt.rewrite(text, changed) != text
+
+
+def test_a_missing_marker_is_named():
+    with pytest.raises(ValueError, match="no <!-- table:tracking -->"):
+        rt.rewrite("no tables here", {"tracking": "| x |"})
