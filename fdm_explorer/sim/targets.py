@@ -7,9 +7,10 @@ the UCAV whose leaving the map may end an episode): at a face its outward veloci
 removed, so it slides along the face or turns off it.
 
 Every model holds its speed (``speed_mps``; ``evasive_speed_mps`` for the evader): the
-CA model's speed clamp and floor both sit at that speed. Only on the cycle it meets a map
-face can a target fly slower (the outward part of its velocity is removed there); the next
-cycle restores the speed along its track.
+CA model's speed clamp and floor both sit at that speed, and so does the velocity rebuilt
+at a map face (its outward part removed, the rest rescaled to that speed along the face).
+Only a target flown square into a face (nothing left along it) or into a corner stops
+there for a cycle; the next cycle's speed floor restores its speed along its track.
 
 - ``random``: the paper's target: a random turn each cycle, lateral and normal command
   fractions drawn uniformly from ``[-1, 1)``, at constant speed.
