@@ -24,6 +24,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from fdm_explorer.reports.tables import metrics_table
+
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "results.md"
 AGENTS = ROOT / "data" / "agents"
@@ -37,9 +39,6 @@ def _report(level: int) -> dict[str, Any]:
 
 def tables() -> dict[str, str]:
     """Every table by name, in markdown."""
-    sys.path.insert(0, str(ROOT))
-    from fdm_explorer.reports.tables import metrics_table
-
     rows3 = _report(3)["evaluations"]["random"]
     out = {"baselines-level3": metrics_table([r for r in rows3 if "model" not in r],
                                              markdown=True),

@@ -19,6 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from cli_runner import run_cli  # noqa: E402
 
 from fdm_explorer.evaluation.runner import evaluate  # noqa: E402
+from fdm_explorer.experiments import provenance  # noqa: E402
 from fdm_explorer.experiments import transfer as tr  # noqa: E402
 from fdm_explorer.experiments import transfer_report as trr  # noqa: E402
 from fdm_explorer.policies.agents import AgentPolicy, load_agent  # noqa: E402
@@ -197,8 +198,9 @@ def test_a_model_without_its_run_has_no_cost(study, tmp_path):
 
     lone = tmp_path / "lone.zip"
     shutil.copy(study["results"]["arms"][0]["model"], lone)
-    assert tr.model_cost(lone) is None
-    assert tr.model_cost(Path(study["results"]["arms"][0]["model"]))["timesteps"] == STEPS["a"]
+    assert provenance.model_cost(lone) is None
+    model = Path(study["results"]["arms"][0]["model"])
+    assert provenance.model_cost(model)["timesteps"] == STEPS["a"]
 
 
 def test_a_shipped_agent_has_the_cost_of_its_report(tmp_path):
@@ -206,7 +208,7 @@ def test_a_shipped_agent_has_the_cost_of_its_report(tmp_path):
     (tmp_path / "agent.zip").write_bytes(b"")
     (tmp_path / "agent.json").write_text(json.dumps({"training": {
         "timesteps": 400, "gradient_steps": 24, "train_wall_s": 1.5, "eval_wall_s": 0.5}}))
-    assert tr.model_cost(tmp_path / "agent.zip") == {"timesteps": 400, "gradient_steps": 24,
+    assert provenance.model_cost(tmp_path / "agent.zip") == {"timesteps": 400, "gradient_steps": 24,
                                                      "train_s": 2.0}
 
 
@@ -428,13 +430,13 @@ def test_a_shipped_agent_given_as_an_arm_has_its_reports_provenance_and_cost():
     training cost come from its JSON report (the report once said "unknown" for arm a and
     "0 s" for the shipped F-16 agent)."""
     agents = Path(__file__).resolve().parents[1] / "data" / "agents"
-    kin = tr.model_provenance(agents / "sac-kinematic-level3.zip")
+    kin = provenance.model_provenance(agents / "sac-kinematic-level3.zip")
     assert kin is not None and (kin["dynamics"], kin["scenario"]) == ("kinematic", "explorer")
     assert kin["source"].endswith("sac-kinematic-level3.json")
-    f16 = tr.model_provenance(agents / "sac-jsbsim-level3.zip")
+    f16 = provenance.model_provenance(agents / "sac-jsbsim-level3.zip")
     assert f16 is not None and (f16["dynamics"], f16["scenario"]) == ("jsbsim", "explorer-f16")
     training = json.loads((agents / "sac-jsbsim-level3.json").read_text())["training"]
-    cost = tr.model_cost(agents / "sac-jsbsim-level3.zip")
+    cost = provenance.model_cost(agents / "sac-jsbsim-level3.zip")
     assert cost is not None and cost["timesteps"] == training["timesteps"]
     assert cost["train_s"] > training["train_s"] > 0  # training and its validation
-    assert tr.model_provenance(Path("/nonexistent/model.zip")) is None
+    assert provenance.model_provenance(Path("/nonexistent/model.zip")) is None

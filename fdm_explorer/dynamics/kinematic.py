@@ -187,6 +187,21 @@ class KinematicDynamics:
 
 
 @kernel
+def speed_in_band(vx: float, vy: float, vz: float, lo: float,
+                  hi: float) -> tuple[float, float, float]:
+    """``(vx, vy, vz)`` rescaled along its direction into speeds ``[lo, hi]`` (a zero
+    vector stays zero): a zero component, such as the outward part at a face, stays zero."""
+    s = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if s > hi:
+        k = hi / s
+    elif lo > s > 0.0:
+        k = lo / s
+    else:
+        return vx, vy, vz
+    return vx * k, vy * k, vz * k
+
+
+@kernel
 def ca_step_rows(p_ec: np.ndarray, vel: np.ndarray, acc: np.ndarray, a_cmd: np.ndarray,
                  v_min: np.ndarray, v_max: np.ndarray, tau: float, radius: float,
                  clip_lim: np.ndarray, pos_m: np.ndarray, nz: np.ndarray,
@@ -255,20 +270,8 @@ def ca_step_rows(p_ec: np.ndarray, vel: np.ndarray, acc: np.ndarray, a_cmd: np.n
                 if ch != h:
                     v1z = (cz - p_ec[i, 2]) / tau
                 # the clipped displacement over tau can be longer than the new velocity's
-                # component (the mean of the old and new velocity moved it): keep the
-                # rebuilt speed within [v_min, v_max], its direction (and so the face's
-                # zero outward part) unchanged
-                s1 = math.sqrt(v1x * v1x + v1y * v1y + v1z * v1z)
-                if s1 > v_max[i]:
-                    k = v_max[i] / s1
-                    v1x *= k
-                    v1y *= k
-                    v1z *= k
-                elif s1 < v_min[i] and s1 > 0.0:
-                    k = v_min[i] / s1
-                    v1x *= k
-                    v1y *= k
-                    v1z *= k
+                # component (the mean of the old and new velocity moved it)
+                v1x, v1y, v1z = speed_in_band(v1x, v1y, v1z, v_min[i], v_max[i])
                 ax = (v1x - v0x) / tau
                 ay = (v1y - v0y) / tau
                 az = (v1z - v0z) / tau

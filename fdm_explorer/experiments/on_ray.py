@@ -113,3 +113,35 @@ def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]],
             log(f"interrupted; the finished runs are kept, continue with: "
                 f"{continue_command(command, out)}")
         raise
+
+
+class Memo:
+    """Results kept on disk, one JSON line each (``path``): :meth:`get` returns the result
+    recorded under ``key``, else computes it, appends it and returns it; so a command run
+    again on its folder computes only what an earlier one did not finish. A line torn by a
+    kill is skipped (computed again)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.done: dict[str, Any] = {}
+        try:
+            text = path.read_text()
+        except OSError:
+            text = ""
+        if text and not text.endswith("\n"):  # torn by a kill: the next line starts anew
+            with path.open("a") as f:
+                f.write("\n")
+        for line in text.splitlines():
+            try:
+                item = json.loads(line)
+                self.done[item["key"]] = item["result"]
+            except (ValueError, KeyError, TypeError):
+                continue
+
+    def get(self, key: dict[str, Any], compute: Callable[[], Any]) -> Any:
+        k = json.dumps(key, sort_keys=True)
+        if k not in self.done:
+            self.done[k] = compute()
+            with self.path.open("a") as f:
+                f.write(json.dumps({"key": k, "result": self.done[k]}) + "\n")
+        return self.done[k]

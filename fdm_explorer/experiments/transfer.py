@@ -64,6 +64,7 @@ from fdm_explorer.experiments.common import (
     termination_share,
     write_results,
 )
+from fdm_explorer.experiments.provenance import model_cost, model_provenance
 from fdm_explorer.experiments.transfer_report import cost_text, plot_transfer, report_markdown
 from fdm_explorer.learning.train import MAX_STEPS, TrainConfig, config_from
 
@@ -268,77 +269,6 @@ def agent_path(run_dir: Path) -> Path:
     return best if best.is_file() else run_dir / "final_model.zip"
 
 
-def model_cost(path: Path) -> dict[str, Any] | None:
-    """The training cost of a model from the run directory it lies in: run.json's
-    ``result``, else the newest checkpoint's state, else the ``training`` record of the
-    report beside a shipped agent (``data/agents/<name>.json``); None if none is there."""
-    from fdm_explorer.learning.train import latest_checkpoint
-
-    run_dir = path.resolve().parent
-    try:
-        result = json.loads((run_dir / "run.json").read_text()).get("result")
-    except (OSError, ValueError, AttributeError):
-        result = None
-    if result is None:
-        found = latest_checkpoint(run_dir)
-        result = found[1] if found is not None else None
-    if result is None:
-        try:
-            result = json.loads(path.with_suffix(".json").read_text()).get("training")
-        except (OSError, ValueError, AttributeError):
-            result = None
-    if not isinstance(result, dict) or "timesteps" not in result:
-        return None
-    # (run.json and checkpoints say train_wall_s / eval_wall_s, a shipped agent's report
-    # train_s / validation_s)
-    train_s = result.get("train_wall_s", result.get("train_s", 0.0))
-    eval_s = result.get("eval_wall_s", result.get("validation_s", 0.0))
-    return {"timesteps": result["timesteps"], "gradient_steps": result.get("gradient_steps"),
-            "train_s": float(train_s) + float(eval_s)}
-
-
-def model_provenance(path: Path) -> dict[str, Any] | None:
-    """How a model was trained, from the run directory it lies in (its ``config.toml`` and
-    ``run.json``): ``dynamics``, ``aircraft``, ``scenario`` and ``init_model`` (the model
-    it was fine-tuned from, or None); None without a readable ``config.toml``."""
-    from fdm_explorer.learning.train import load_config
-
-    run_dir = path.resolve().parent
-    try:
-        cfg = load_config(run_dir / "config.toml")
-    except ValueError:
-        return _report_provenance(path)
-    try:
-        init = json.loads((run_dir / "run.json").read_text()).get("init_model")
-    except (OSError, ValueError, AttributeError):
-        init = None
-    init_path = init.get("path") if isinstance(init, dict) else cfg.init_model
-    return {"dynamics": cfg.dynamics, "aircraft": cfg.aircraft or f"{cfg.dynamics} default",
-            "scenario": cfg.scenario, "init_model": init_path,
-            "source": str(run_dir / "config.toml")}
-
-
-def _report_provenance(path: Path) -> dict[str, Any] | None:
-    """:func:`model_provenance` of a shipped agent, from its JSON report beside it
-    (``data/agents/<stem>.json``: the ``config`` it was trained with); None without one."""
-    from fdm_explorer.policies.model_files import trained_task
-
-    found = trained_task(path)
-    if found is None or found[1].suffix != ".json":
-        return None
-    task, where = found
-    try:
-        report = json.loads(where.read_text())
-        init = report.get("init_model") or (report.get("config") or {}).get("init_model")
-    except (OSError, ValueError, AttributeError):
-        init = None
-    dynamics = task.get("dynamics", "kinematic")
-    return {"dynamics": dynamics, "aircraft": task.get("aircraft") or f"{dynamics} default",
-            "scenario": task["scenario"],
-            "init_model": init.get("path") if isinstance(init, dict) else init,
-            "source": str(where)}
-
-
 def reused_entry(arm: Arm, path: Path) -> dict[str, Any]:
     """The results entry of ``arm`` flying a given model: what the model's own run was
     trained on (:func:`model_provenance`; "unknown" without its run), not the arm's
@@ -460,7 +390,17 @@ def _transfer(study: Study, out: Path, *, progress: bool, command: Sequence[str]
               agents: Callable[[Study, Path], dict[str, tuple[Path, dict[str, Any]]]]
               | None) -> dict[str, Any]:
     t0 = time.perf_counter()
-    flown = Evaluations(out / EVALUATIONS_FILE)
+    memo = on_ray.Memo(out / EVALUATIONS_FILE)
+
+    def flown(name: str, b: Backend, path: Path | None = None,
+              episodes: int | None = None) -> dict[str, Any]:
+        """One evaluation, read back from ``evaluations.jsonl`` if an earlier command on
+        this folder flew it (the same policy, back end, test episodes and model file)."""
+        key = {"policy": name, "backend": b.__dict__, "scenario": study.baseline_scenario,
+               "episodes": episodes or study.episodes, "seed": study.test_seed,
+               "model_sha256": None if path is None else _sha256(path)}
+        return memo.get(key, lambda: _evaluate(study, name, study.baseline_scenario, b,
+                                               path, episodes))
     results: dict[str, Any] = {
         **run_header(command),
         "study": study.to_dict(), "complete": False, "arms": [], "baselines": []}
@@ -484,7 +424,7 @@ def _transfer(study: Study, out: Path, *, progress: bool, command: Sequence[str]
         save()
     for entry in results["arms"]:
         for b in study.backends:
-            e = flown.get(study, "sac", b, Path(entry["model"]))
+            e = flown("sac", b, Path(entry["model"]))
             entry["evaluations"].append(e)
             if log is not None:
                 log(f"arm {entry['key']} on {b.key}: tracking success "
@@ -496,7 +436,7 @@ def _transfer(study: Study, out: Path, *, progress: bool, command: Sequence[str]
 
         for name in BASELINES:
             results["baselines"].append({"policy": name, "evaluations": [
-                flown.get(study, name, b) for b in study.backends]})
+                flown(name, b) for b in study.backends]})
             save()
     for label, model in study.shipped.items():
         path = Path(model)
@@ -504,7 +444,7 @@ def _transfer(study: Study, out: Path, *, progress: bool, command: Sequence[str]
                  "cost": model_cost(path), "evaluations": []}
         results.setdefault("shipped", []).append(entry)
         for b in study.backends:
-            e = flown.get(study, "sac", b, path, episodes=study.shipped_episodes)
+            e = flown("sac", b, path, episodes=study.shipped_episodes)
             entry["evaluations"].append(e)
             if log is not None:
                 log(f"{label} on {b.key} ({e['episodes']:,} episodes): tracking success "
@@ -514,47 +454,6 @@ def _transfer(study: Study, out: Path, *, progress: bool, command: Sequence[str]
     results["figure"] = plot_transfer(results, out / "transfer.png").name
     save()
     return results
-
-
-class Evaluations:
-    """The study's evaluations, each flown once: those in ``path`` (``evaluations.jsonl``,
-    written by an earlier command on this folder) read back, the others flown
-    (:func:`_evaluate`) and appended. An evaluation is known by what it flies: the policy,
-    the back end, the test scenario, episodes and seed, and the model file's sha256."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.done: dict[str, dict[str, Any]] = {}
-        try:
-            text = path.read_text()
-        except OSError:
-            text = ""
-        if text and not text.endswith("\n"):  # torn by a kill: the next line starts anew
-            with path.open("a") as f:
-                f.write("\n")
-        lines = text.splitlines()
-        for line in lines:
-            try:
-                item = json.loads(line)
-                self.done[item["key"]] = item["result"]
-            except (ValueError, KeyError, TypeError):
-                continue  # a line torn by a kill: fly that one again
-
-    def get(self, study: Study, name: str, backend: Backend, path: Path | None = None,
-            episodes: int | None = None) -> dict[str, Any]:
-        key = json.dumps({"policy": name, "backend": backend.__dict__,
-                          "scenario": study.baseline_scenario,
-                          "episodes": episodes or study.episodes, "seed": study.test_seed,
-                          "model_sha256": None if path is None else _sha256(path)},
-                         sort_keys=True)
-        if key in self.done:
-            return self.done[key]
-        result = _evaluate(study, name, study.baseline_scenario, backend, path, episodes)
-        self.done[key] = result
-        with self.path.open("a") as f:
-            f.write(json.dumps({"key": key, "result": result}) + "\n")
-            f.flush()
-        return result
 
 
 def _cumulative(done: list[dict[str, Any]], entry: dict[str, Any]) -> dict[str, Any] | None:
