@@ -9,7 +9,10 @@ rewritten here from ``data/agents/sac-kinematic-level<L>.json`` (made by
   baseline rows: the same 1000 held-out episodes as ``fdm-explorer baselines --level 3
   --target random --episodes 1000 --seed 0``);
 - ``agents-level3``: the same with the level-3 agent beside them;
-- ``tracking``: tracking success at every level and target, every policy.
+- ``tracking``: tracking success at every level and target, every policy;
+- ``paper-sweep``: the paper's experiment as a sweep (``data/sweep-paper/results.csv``,
+  made by ``fdm-explorer sweep scripts/sweeps/paper.toml``): SAC's tracking success and
+  capture rate per level over its seeds, beside the best baseline on the same episodes.
 
 Usage: ``python scripts/results_tables.py`` (rewrites the page; ``--check`` only says
 whether it is current, exit 1 if not).
@@ -18,6 +21,7 @@ whether it is current, exit 1 if not).
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import re
 import sys
@@ -29,6 +33,7 @@ from fdm_explorer.reports.tables import metrics_table
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "results.md"
 AGENTS = ROOT / "data" / "agents"
+SWEEP = ROOT / "data" / "sweep-paper" / "results.csv"
 LEVELS = (1, 2, 3, 4)
 TAU = {1: "1 s", 2: "0.8 s", 3: "0.4 s", 4: "0.2 s"}
 
@@ -55,17 +60,44 @@ def tables() -> dict[str, str]:
             lines.append(f"| {lv} ({TAU[lv]}) | {target} | " + " | ".join(cells)
                          + f" | **{sac['tracking_success_rate']:.1%}** |")
     out["tracking"] = "\n".join(lines)
+    out["paper-sweep"] = paper_sweep_table(list(csv.DictReader(SWEEP.open())))
     return out
+
+
+def _spread(values: list[float]) -> str:
+    mean = sum(values) / len(values)
+    return f"{mean:.1%} [{min(values):.1%}, {max(values):.1%}]"
+
+
+def paper_sweep_table(rows: list[dict[str, str]]) -> str:
+    """Per level: SAC over its seeds (mean [min, max]) and the best baseline."""
+    ok = [r for r in rows if r["status"] == "ok"]
+    lines = ["| level (tau) | SAC runs | SAC tracking success, mean [min, max] | SAC capture "
+             "rate, mean [min, max] | best baseline (tracking success) |",
+             "|---|---:|---|---|---|"]
+    for lv in LEVELS:
+        sac = [r for r in ok if r["kind"] == "sac" and int(r["level"]) == lv]
+        base = [r for r in ok if r["kind"] != "sac" and int(r["level"]) == lv]
+        if not sac:
+            continue
+        top = max(float(r["tracking_success_rate"]) for r in base)
+        best = ", ".join(r["policy"] for r in base if float(r["tracking_success_rate"]) == top)
+        lines.append(
+            f"| {lv} ({TAU[lv]}) | {len(sac)} | "
+            + _spread([float(r["tracking_success_rate"]) for r in sac]) + " | "
+            + _spread([float(r["capture_rate"]) for r in sac]) + " | "
+            + f"{best} ({top:.1%}) |")
+    return "\n".join(lines)
 
 
 def rewrite(text: str, found: dict[str, str]) -> str:
     """``text`` with every marked table replaced (a missing marker: ``ValueError``)."""
     for name, table in found.items():
-        pattern = re.compile(rf"(<!-- table:{re.escape(name)} -->\n).*?(\n<!-- end:"
+        pattern = re.compile(rf"(<!-- table:{re.escape(name)} -->\n)(?:.*?\n)?(<!-- end:"
                              rf"{re.escape(name)} -->)", re.S)
         if not pattern.search(text):
             raise ValueError(f"{PAGE.name}: no <!-- table:{name} --> ... <!-- end:{name} -->")
-        text = pattern.sub(lambda m, t=table: m.group(1) + t + m.group(2), text)
+        text = pattern.sub(lambda m, t=table: m.group(1) + t + "\n" + m.group(2), text)
     return text
 
 
