@@ -61,6 +61,17 @@ def test_batched_equals_single_env(policy, target, level, make_env):
                 assert batched[i][key] == value, key
 
 
+def assert_same_metrics(want: list[dict], got: list[dict]) -> None:
+    """Episode by episode the same metrics (floats to 1e-9 relative, the rest equal)."""
+    for a, b in zip(want, got, strict=True):
+        assert a.keys() == b.keys()
+        for key, value in a.items():
+            if isinstance(value, float):
+                assert b[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+            else:
+                assert b[key] == value, key
+
+
 def test_chunks_do_not_change_results(monkeypatch):
     """Splitting the episodes into several batches changes nothing."""
     sc, prof = resolve("kinematic", level=1, target="straight")
@@ -68,13 +79,7 @@ def test_chunks_do_not_change_results(monkeypatch):
     whole, _ = run_episodes(pol, sc, prof, "kinematic", 5, 3)
     monkeypatch.setitem(evaluate_module.CHUNK, "kinematic", 2)
     parts, _ = run_episodes(pol, sc, prof, "kinematic", 5, 3)
-    for a, b in zip(whole, parts, strict=True):
-        assert a.keys() == b.keys()
-        for key, value in a.items():
-            if isinstance(value, float):
-                assert b[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
-            else:
-                assert b[key] == value, key
+    assert_same_metrics(whole, parts)
 
 
 class _Straight:
@@ -94,13 +99,7 @@ def test_batched_equals_single_episodes_under_terminate():
     alone, _ = run_episodes(_Straight(), sc, prof, "kinematic", 8, 4, chunk=1, workers=1)
     assert {m["termination"] for m in alone} == {"out_of_bounds"}
     assert len({m["steps"] for m in alone}) >= 4  # the batch outlives most of its episodes
-    for a, b in zip(alone, batched, strict=True):
-        assert a.keys() == b.keys()
-        for key, value in a.items():
-            if isinstance(value, float):
-                assert b[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
-            else:
-                assert b[key] == value, key
+    assert_same_metrics(alone, batched)
 
 
 def test_initial_states_seeded_and_back_end_free():
