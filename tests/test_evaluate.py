@@ -166,12 +166,12 @@ class FailingSource(PolicySource):
     fail_at: int = 4
     how: str = "raise"
 
-    def build(self, scenario, profile, lo):
+    def build(self, scenario, profile, lo, hi):
         if lo == self.fail_at:
             if self.how == "exit":
                 os._exit(3)
             raise RuntimeError("FGFDMExec: boom at chunk")
-        return super().build(scenario, profile, lo)
+        return super().build(scenario, profile, lo, hi)
 
 
 @pytest.mark.slow

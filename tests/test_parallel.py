@@ -28,14 +28,15 @@ def references(n: int, workers: int, **kwargs) -> list[ExplorerVectorEnv]:
 @pytest.mark.parametrize("dynamics", ["kinematic", "jsbsim"])
 def test_equals_its_workers_in_process_envs(dynamics, envs):
     """Each worker flies what an in-process ExplorerVectorEnv of its share, seeded with
-    [seed, k], flies: observations, rewards, ends, metrics, final observations."""
+    seed + its first sub-environment, flies: observations, rewards, ends, metrics, final
+    observations (Gymnasium's rule: sub-environment j is seeded seed + j)."""
     n, w = 5, 2
     kw = {"dynamics": dynamics, "scenario": SHORT, "level": 3}
     par = ParallelVectorEnv(n, workers=w, **kw)
     refs = references(n, w, **kw)
     envs += [par, *refs]
     obs, info = par.reset(seed=7)
-    ref = [r.reset(seed=[7, k]) for k, r in enumerate(refs)]  # worker_seed's definition
+    ref = [r.reset(seed=7 + lo) for r, (lo, _) in zip(refs, split_envs(n, w), strict=True)]
     np.testing.assert_array_equal(obs, np.concatenate([o for o, _ in ref]))
     np.testing.assert_array_equal(info["distance_m"],
                                   np.concatenate([i["distance_m"] for _, i in ref]))
@@ -81,7 +82,7 @@ def test_reset_mask_and_states_reach_the_right_workers(envs):
     envs += refs
     want = []
     for k, r in enumerate(refs):
-        r.reset(seed=worker_seed(1, k))
+        r.reset(seed=worker_seed(1, 2 * k, 2 * k + 2))
         o, _ = r.reset(options={"reset_mask": mask[2 * k:2 * k + 2],
                                 "ucav_state": (pos[k:k + 1], vel[k:k + 1])})
         want.append(o)
@@ -140,7 +141,7 @@ def test_sb3_vec_env_steps_it_and_restores_its_rng_states(envs):
     env.seed(3)
     env.reset()
     state = env.rng_state()
-    assert isinstance(state, list) and len(state) == 2
+    assert isinstance(state, list) and len(state) == 4  # one per sub-environment
     a = np.zeros((4, 3), np.float32)
     for _ in range(35):  # through the autoresets at 3 s: they draw
         obs, _, done, infos = env.step(a)
@@ -148,8 +149,8 @@ def test_sb3_vec_env_steps_it_and_restores_its_rng_states(envs):
     assert env.rng_state() != state
     env.set_rng_state(state)
     assert env.rng_state() == state
-    with pytest.raises(ValueError, match="4 env workers"):
-        env.env.set_rng_states(state + state)
+    with pytest.raises(ValueError, match="4 sub-environments"):
+        env.env.set_rng_state(state + state)
 
 
 @pytest.mark.parametrize("thread", [False, True])

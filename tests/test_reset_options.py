@@ -296,11 +296,12 @@ def test_vector_rejected_reset_keeps_the_random_stream(dynamics):
 
 def test_tracking_sim_rejected_reset_keeps_its_generator(scenario, profile):
     sim = TrackingSim(scenario, profile, "kinematic", 1)
-    rng = np.random.default_rng(0)
-    sim.reset(rng)
+    sim.reset(np.random.default_rng(0))
+    mine = sim.rngs[0]
+    state = mine.bit_generator.state
     with pytest.raises(ValueError, match="ucav_state"):
         sim.reset(np.random.default_rng(1), ucav_state=([0.0, 0.0, 0.0], V0))
-    assert sim.rng is rng
+    assert sim.rngs[0] is mine and mine.bit_generator.state == state
 
 
 def test_a_float32_target_velocity_of_the_right_speed_is_accepted_and_rescaled(make_env):

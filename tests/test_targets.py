@@ -21,7 +21,7 @@ def fly(model: str, pos, vel, steps: int, ucav_pos=(0.0, 0.0, 4000.0), seed: int
     u = np.array([ucav_pos], dtype=float)
     ps, vs = [tgt.pos_m[0].copy()], [tgt.vel_mps[0].copy()]
     for k in range(steps):
-        tgt.step(np.array([k * TAU]), u, rng)
+        tgt.step(np.array([k * TAU]), u)
         ps.append(tgt.pos_m[0].copy())
         vs.append(tgt.vel_mps[0].copy())
     return np.array(ps), np.array(vs)
@@ -121,7 +121,7 @@ def test_random_speed_over_long_flights_with_faces():
     tgt.reset(pos, vel, rng)
     speeds, faces = [], []
     for k in range(1000):
-        tgt.step(np.full(64, k * TAU), np.zeros((64, 3)), rng)
+        tgt.step(np.full(64, k * TAU), np.zeros((64, 3)))
         speeds.append(np.linalg.norm(tgt.vel_mps, axis=1))
         faces.append(on_a_face(tgt.pos_m))
     speeds, faces = np.array(speeds), np.array(faces)
@@ -134,8 +134,9 @@ def test_random_actions_are_random_turns():
     """The random model draws lateral and normal fractions uniformly from [-1, 1); no
     tangential command (its speed is held)."""
     tgt = Target(TargetConfig(model="random"), 500, TAU, MAP)
-    rng = np.random.default_rng(0)
-    a = tgt.action(np.zeros(500), np.zeros((500, 3)), rng).copy()
+    tgt.reset(np.zeros((500, 3)) + [0.0, 0.0, 4000.0], np.tile([300.0, 0.0, 0.0], (500, 1)),
+              np.random.default_rng(0))
+    a = tgt.action(np.zeros(500), np.zeros((500, 3))).copy()
     turn = a[:, [0, 2]]
     assert turn.min() >= -1.0 and turn.max() < 1.0
     assert turn.min() < -0.95 and turn.max() > 0.95
@@ -205,7 +206,7 @@ def test_random_aircraft_turns_away_from_a_face_within_its_margin():
     tgt.reset(np.array([[5000.0, 0.0, 4000.0]]), np.array([[300.0, 0.0, 0.0]]), rng)
     xs, vx, sides, turned = [], [], [], False
     for k in range(150):
-        a = tgt.action(np.array([k * TAU]), np.zeros((1, 3)), rng).copy()
+        a = tgt.action(np.array([k * TAU]), np.zeros((1, 3))).copy()
         tgt.dyn.step(tgt.command.to_enu(a, tgt.dyn.vel_mps))
         xs.append(tgt.pos_m[0, 0])
         vx.append(tgt.vel_mps[0, 0])
@@ -257,7 +258,7 @@ def test_random_aircraft_flies_the_random_draws_within_n_f():
     for model in ("random", "random-aircraft"):
         tgt = Target(TargetConfig(model=model), n, TAU, F16_MAP)
         tgt.reset(pos, vel, np.random.default_rng(0))
-        out[model] = tgt.action(np.zeros(n), np.zeros((n, 3)), np.random.default_rng(7)).copy()
+        out[model] = tgt.action(np.zeros(n), np.zeros((n, 3))).copy()
     cfg = TargetConfig()
     lat = out["random"][:, 0] * G_MPS2 * np.sqrt(cfg.n_f**2 - 1.0)
     f_nor = out["random"][:, 2] * G_MPS2 * (cfg.n_f - 1.0) + G_MPS2
@@ -303,7 +304,7 @@ def mixture_kinds(seed: int, episodes: int, resets: int = 1, n: int | None = Non
         vel = np.tile([300.0, 0.0, 0.0], (rows, 1))
         tgt.reset(pos, vel, rng)
         out.append(tgt.kind.copy())
-        tgt.step(np.zeros(rows), np.zeros((rows, 3)), rng)
+        tgt.step(np.zeros(rows), np.zeros((rows, 3)))
     return np.concatenate(out)
 
 
@@ -343,7 +344,7 @@ def test_mixture_rows_fly_their_model():
     assert straight.any() and evasive.any()
     ucav = np.tile([0.0, -3000.0, 4000.0], (n, 1))  # behind: away is straight on
     for k in range(20):
-        tgt.step(np.full(n, k * TAU), ucav, rng)
+        tgt.step(np.full(n, k * TAU), ucav)
     np.testing.assert_allclose(tgt.vel_mps[straight], [[0.0, 300.0, 0.0]] * straight.sum(),
                                atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(tgt.vel_mps[evasive], axis=1), 200.0, rtol=1e-9)

@@ -191,7 +191,7 @@ class ExplorerEnv(gym.Env):
         """
         states = self.sim.check_reset(**check_option_keys(options))[1:]
         super().reset(seed=seed)
-        obs = self.sim.reset(self.np_random, ucav_state=states[0], target_state=states[1])
+        obs = self.sim.reset([self.np_random], ucav_state=states[0], target_state=states[1])
         self._needs_reset = None
         rel = self.sim.target.pos_m[0] - self.sim.ucav.pos_m[0]
         return obs[0], {"distance_m": float(np.sqrt(rel @ rel)), "time_s": 0.0}

@@ -8,9 +8,9 @@ per process. It has ExplorerVectorEnv's SAME_STEP interface (``reset(seed=, opti
 order and their object arrays (``episode_metrics``, ``final_obs`` and their ``_`` masks)
 merged, so :class:`~fdm_explorer.learning.vec_env.SB3VecEnv` steps it unchanged.
 
-Seeding: ``reset(seed=s)`` seeds worker ``k`` with ``[s, k]`` (:func:`worker_seed`), so a
-run is deterministic for a given ``(seed, workers)`` pair; its episodes differ from an
-in-process ExplorerVectorEnv seeded with ``s`` and from other worker counts (each worker
+Seeding: ``reset(seed=s)`` seeds sub-environment ``j`` with ``s + j`` whatever the
+workers (:func:`worker_seed`, Gymnasium's rule), so a run flies the episodes of an
+in-process ExplorerVectorEnv seeded with ``s`` (each sub-environment
 draws its own stream). Worker ``k`` holds sub-environments ``split_envs(n, w)[k]``.
 
 Worth it for JSBSim (~0.7 ms per agent step and FDM); the kinematic back end steps 32
@@ -82,9 +82,15 @@ def ignore_sigint() -> None:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
-def worker_seed(seed: int | None, k: int) -> Any:
-    """The seed of worker ``k`` for ``reset(seed=seed)``: ``[seed, k]`` (None: None)."""
-    return None if seed is None else [seed, k]
+def worker_seed(seed: int | list[int] | None, lo: int, hi: int) -> Any:
+    """The seed of the worker holding sub-environments ``lo .. hi - 1`` for
+    ``reset(seed=seed)``: ``seed + lo`` (its sub-environment ``j`` gets ``seed + lo + j``,
+    Gymnasium's rule over the whole batch), the slice of a list of seeds, None for None."""
+    if seed is None:
+        return None
+    if isinstance(seed, (list, tuple)):
+        return list(seed[lo:hi])
+    return seed + lo
 
 
 def split_envs(num_envs: int, workers: int) -> list[tuple[int, int]]:
@@ -115,9 +121,9 @@ def _worker(conn: Connection, num_envs: int, env_kwargs: dict[str, Any]) -> None
                                             env.sim.target.pos_m, env.sim.target.vel_mps)[0]
                        .copy(), {"distance_m": env._distance_m()})
             elif cmd == "get_rng_state":
-                out = env._rng.bit_generator.state
+                out = env.get_rng_state()
             elif cmd == "set_rng_state":
-                env._rng.bit_generator.state = arg
+                env.set_rng_state(arg)
                 out = None
             elif cmd == "close":
                 break
@@ -241,8 +247,8 @@ class ParallelVectorEnv:
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start new episodes (all, or ``options["reset_mask"]``); worker ``k`` is seeded
-        with :func:`worker_seed` ``(seed, k)``. ``ucav_state`` / ``target_state`` rows are
+        """Start new episodes (all, or ``options["reset_mask"]``); sub-environment ``j`` is
+        seeded ``seed + j`` whatever the workers (:func:`worker_seed`). ``ucav_state`` / ``target_state`` rows are
         ``(n, 3)`` (split by sub-environment) or ``(k, 3)`` for the reset ones in order.
         A worker none of whose sub-environments resets keeps flying (and its seed)."""
         from fdm_explorer.envs.vector import VECTOR_RESET_OPTIONS
@@ -279,7 +285,7 @@ class ParallelVectorEnv:
                     raise ValueError(f"reset option {key!r} arrays must have {self.num_envs} "
                                      f"or {k_reset} rows, got shape {pos.shape}")
             row += n_k
-            self._send(k, "reset", (worker_seed(seed, k), sub or None))
+            self._send(k, "reset", (worker_seed(seed, lo, hi), sub or None))
             sent.append(k)
         replies = self._gather(sent)
         obs = np.concatenate([r[0] for r in replies])
@@ -313,19 +319,22 @@ class ParallelVectorEnv:
                 infos[key], infos["_" + key] = values, have
         return obs, reward, terminated, truncated, infos
 
-    def get_rng_states(self) -> list[Any]:
-        """Each worker's random-generator state (for checkpoints)."""
+    def get_rng_state(self) -> list[Any]:
+        """Each sub-environment's random-generator state, in order (for checkpoints; the
+        same layout as :meth:`ExplorerVectorEnv.get_rng_state`, whatever the workers)."""
         for k in range(self.workers):
             self._send(k, "get_rng_state")
-        return self._gather(range(self.workers))
+        return [st for part in self._gather(range(self.workers)) for st in part]
 
-    def set_rng_states(self, states: list[Any]) -> None:
-        """Restore :meth:`get_rng_states`; one-line ``ValueError`` for a wrong count."""
-        if not isinstance(states, list) or len(states) != self.workers:
-            raise ValueError(f"RNG states of {len(states) if isinstance(states, list) else '?'}"
-                             f" env workers cannot restore {self.workers} workers")
-        for k, st in enumerate(states):
-            self._send(k, "set_rng_state", st)
+    def set_rng_state(self, states: list[Any]) -> None:
+        """Restore :meth:`get_rng_state`; one-line ``ValueError`` for another layout."""
+        if not isinstance(states, list) or len(states) != self.num_envs:
+            got = f"{len(states)} states" if isinstance(states, list) else type(states).__name__
+            raise ValueError(f"RNG states of another layout ({got}) cannot restore "
+                             f"{self.num_envs} sub-environments: one state per sub-environment"
+                             " expected")
+        for k, (lo, hi) in enumerate(self.ranges):
+            self._send(k, "set_rng_state", states[lo:hi])
         self._gather(range(self.workers))
 
     def close(self, **kwargs: Any) -> None:

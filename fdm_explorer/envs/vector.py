@@ -35,7 +35,10 @@ episode): ``infos["episode_metrics"]``, an object array valid where
 
 ## Reset options
 
-``reset(seed=None, options=None)`` with ``options`` keys:
+``reset(seed=None, options=None)``: ``seed`` as Gymnasium's vector envs take it, an int
+``s`` (sub-environment ``j`` is seeded ``s + j``, so it flies what ``ExplorerEnv.reset(seed=s
++ j)`` flies) or a list of one seed per sub-environment; each sub-environment's later
+episodes come from its own generator (:mod:`fdm_explorer.sim.streams`). ``options`` keys:
 
 - ``reset_mask``: (n,) bool numpy array with at least one True (Gymnasium's partial
   reset): only those sub-environments start new episodes (the others keep flying);
@@ -63,6 +66,7 @@ from gymnasium.vector.utils import batch_space
 from fdm_explorer.config import DEFAULT_AIRCRAFT, DYNAMICS, Scenario, build_scenario, load_aircraft
 from fdm_explorer.dynamics.base import ResetNeeded
 from fdm_explorer.sim.engine import STATE_OPTIONS, TrackingSim, check_option_keys
+from fdm_explorer.sim.streams import check_seed, gym_generators
 
 #: Most sub-environments per back end: ~1.3 kB each for the point mass (1.3 GB), one
 #: ~0.5 MB FGFDMExec each for JSBSim (5 GB, and ~600 agent steps/s shared among them).
@@ -82,6 +86,17 @@ def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
         allowed = ", ".join(f"AutoresetMode.{m.name} ({m.value!r})" for m in AutoresetMode)
         raise ValueError(f"autoreset_mode {mode!r} is not supported (allowed: {allowed})") \
             from None
+
+
+def check_env_seed(seed: Any, n: int) -> int | list[int]:
+    """A vector env's ``reset(seed=...)``: a non-negative int (sub-environment ``j`` gets
+    ``seed + j``, as Gymnasium's vector envs do) or a list of ``n`` of them."""
+    if isinstance(seed, (list, tuple)):
+        if len(seed) != n:
+            raise ValueError(f"reset seed: a list of {len(seed)} seeds for {n} "
+                             "sub-environments")
+        return [check_seed(s, "reset seed") for s in seed]  # type: ignore[misc]
+    return check_seed(seed, "reset seed")  # type: ignore[return-value]
 
 
 class ExplorerVectorEnv(VectorEnv):
@@ -120,7 +135,6 @@ class ExplorerVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.render_mode = None
-        self._rng = np.random.default_rng()
         self._ended = np.zeros(num_envs, dtype=bool)  # DISABLED: ended, not yet reset
         self._autoreset = np.zeros(num_envs, dtype=bool)  # NEXT_STEP: reset at next step
 
@@ -130,13 +144,37 @@ class ExplorerVectorEnv(VectorEnv):
         opts = check_option_keys(options, VECTOR_RESET_OPTIONS)
         mask = self._check_reset_mask(opts.pop("reset_mask")) if "reset_mask" in opts else None
         mask, ucav, tgt = self.sim.check_reset(mask, **opts)
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        obs = self.sim.reset(self._rng, mask, ucav_state=ucav, target_state=tgt)
+        rows = range(self.num_envs) if mask is None else np.flatnonzero(mask).tolist()
+        gens = None if seed is None else gym_generators(check_env_seed(seed, self.num_envs),
+                                                        rows)
+        obs = self.sim.reset(gens, mask, ucav_state=ucav, target_state=tgt)
         rows = slice(None) if mask is None else mask
         self._ended[rows] = False
         self._autoreset[rows] = False
         return obs, {"distance_m": self._distance_m()}
+
+    def get_rng_state(self) -> list[Any]:
+        """Each sub-environment's random-generator state (None before its first reset), for
+        checkpoints: the next episodes of a restored env are the ones this env would fly."""
+        return [None if g is None else g.bit_generator.state for g in self.sim.rngs]
+
+    def set_rng_state(self, states: list[Any]) -> None:
+        """Restore :meth:`get_rng_state`; one-line ``ValueError`` for another layout."""
+        if not isinstance(states, list) or len(states) != self.num_envs:
+            got = f"{len(states)} states" if isinstance(states, list) else type(states).__name__
+            raise ValueError(f"RNG states of another layout ({got}) cannot restore "
+                             f"{self.num_envs} sub-environments: one state per sub-environment"
+                             " expected")
+        gens: list[np.random.Generator | None] = []
+        for st in states:
+            if st is None:
+                gens.append(None)
+                continue
+            g = np.random.default_rng()
+            g.bit_generator.state = st
+            gens.append(g)
+        self.sim.rngs[:] = gens
+        self.sim.target.rngs[:] = gens
 
     def _check_reset_mask(self, mask: Any) -> np.ndarray:
         """Gymnasium's ``reset_mask`` rules, as one-line ``ValueError``s."""

@@ -4,11 +4,14 @@ The kinematic back end steps all episodes of a chunk as one batch (the vectorise
 the JSBSim back end runs small chunks of FDMs. The same seed gives the same initial
 states, whichever back end flies them.
 
+Episodes nest (SPEC §7): episode ``i`` of ``seed`` draws everything random (its starts,
+its target's manoeuvres, a random baseline's actions) from generators of ``(seed, i)``
+alone (:mod:`fdm_explorer.sim.streams`), so it is the same episode whatever the episode
+count, the chunk and the workers: the first ``k`` episodes of any run are the run of ``k``.
+
 Workers: ``run_episodes(..., workers=N)`` splits the chunks into ``N`` contiguous ranges
 flown in ``N`` spawned processes (JSBSim and torch do not survive ``fork``); the results
-come back in episode order. Each chunk is independent of the others (its own simulator,
-random generator ``default_rng([seed, lo])`` and, for a baseline, its own policy seeded
-by :func:`chunk_policy_seed`), so a seed gives exactly the same episodes whatever ``N``.
+come back in episode order.
 The policy reaches the workers as a :class:`PolicySource` (a baseline by name, a trained
 agent by model path). :func:`default_workers`: every core for JSBSim (~0.7 ms per agent
 step and FDM), one for the kinematic back end, whose batched numba core flies a whole
@@ -30,6 +33,7 @@ from fdm_explorer.config.resolve import resolve
 from fdm_explorer.envs.parallel import MP_CONTEXT, WorkerError, ignore_sigint, sigint_held
 from fdm_explorer.policies.baselines import Policy, make_baseline
 from fdm_explorer.sim.engine import TrackingSim
+from fdm_explorer.sim.streams import POLICY_STREAM, episode_generators
 from fdm_explorer.sim.task import OBS_SIZES
 
 #: Episodes stepped together per back end.
@@ -40,8 +44,9 @@ MAX_WORKERS = 256
 
 @dataclass(frozen=True)
 class PolicySource:
-    """A policy a worker process can build: a baseline ``baseline`` (by name, seeded per
-    chunk from ``seed``) or a trained agent (``model``, the path of an SB3 SAC zip)."""
+    """A policy a worker process can build: a baseline ``baseline`` (by name; its own
+    draws per episode from ``seed``'s policy streams) or a trained agent (``model``, the
+    path of an SB3 SAC zip)."""
 
     baseline: str | None = None
     model: str | None = None
@@ -55,26 +60,19 @@ class PolicySource:
 
     def check(self, scenario: Scenario, profile: AircraftProfile) -> Policy:
         """Build it once here, before any worker starts (one-line ``ValueError`` for an
-        unknown name or a bad model file); returns the policy of the first chunk."""
-        return self.build(scenario, profile, 0)
+        unknown name or a bad model file); returns the policy of the first episode."""
+        return self.build(scenario, profile, 0, 1)
 
-    def build(self, scenario: Scenario, profile: AircraftProfile, lo: int) -> Policy:
-        """The policy flying the chunk that starts at episode ``lo``."""
+    def build(self, scenario: Scenario, profile: AircraftProfile, lo: int,
+              hi: int) -> Policy:
+        """The policy flying episodes ``lo .. hi - 1`` (a chunk, one row each)."""
         if self.baseline is not None:
-            return make_baseline(self.baseline, scenario, profile,
-                                 seed=chunk_policy_seed(self.seed, lo))
+            policy = make_baseline(self.baseline, scenario, profile, seed=self.seed)
+            policy.seed_rows(episode_generators(self.seed, lo, hi, POLICY_STREAM))
+            return policy
         from fdm_explorer.policies.agents import load_policy
 
         return load_policy(str(self.model), name=self.name or "sac")
-
-
-def chunk_policy_seed(seed: int | None, lo: int) -> Any:
-    """Seed of a baseline's own random generator in the chunk starting at episode ``lo``:
-    ``seed`` for the first chunk (as one policy flying one chunk always had), ``[seed,
-    lo]`` after it; None stays None (fresh entropy)."""
-    if seed is None or lo == 0:
-        return seed
-    return [seed, lo]
 
 
 def default_workers(dynamics: str, episodes: int, chunk: int | None = None) -> int:
@@ -114,11 +112,10 @@ class Trajectory:
 
 def initial_states(scenario: Scenario, profile: AircraftProfile, episodes: int,
                    seed: int) -> dict[str, np.ndarray]:
-    """The initial UCAV/target states of ``episodes`` episodes for ``seed`` (back-end free)."""
+    """The initial UCAV/target states of episodes ``0 .. episodes - 1`` of ``seed``
+    (back-end free): what the evaluation flies, each episode from its own generator."""
     sim = TrackingSim(scenario, profile, "kinematic", 1)
-    rng = np.random.default_rng(seed)
-    u_pos, u_vel = sim.initial_states(rng, episodes, profile.start_speed_mps)
-    t_pos, t_vel = sim.target_initial_states(rng, episodes)
+    (u_pos, u_vel), (t_pos, t_vel) = sim.draw_starts(episode_generators(seed, 0, episodes))
     return {"ucav_pos": u_pos, "ucav_vel": u_vel, "target_pos": t_pos, "target_vel": t_vel}
 
 
@@ -138,7 +135,7 @@ def check_policy_fits(policy: Policy, scenario: Scenario) -> None:
 
 
 def _fly_range(policy: Policy | PolicySource, scenario: Scenario, profile: AircraftProfile,
-               dynamics: str, starts: dict[str, np.ndarray], seed: int, lo_range: int,
+               dynamics: str, seed: int, lo_range: int,
                hi_range: int, chunk: int, record: int, stream: Any = None
                ) -> tuple[list[dict[str, Any]], list[Trajectory]]:
     """Fly the chunks of episodes ``lo_range .. hi_range - 1`` (chunk-aligned); record the
@@ -153,14 +150,12 @@ def _fly_range(policy: Policy | PolicySource, scenario: Scenario, profile: Aircr
         if not isinstance(policy, PolicySource):
             pol = policy
         elif policy.baseline is not None:
-            pol = policy.build(scenario, profile, lo)
+            pol = policy.build(scenario, profile, lo, hi)
         else:  # a trained agent: loaded once per range
-            agent = agent or policy.build(scenario, profile, lo)
+            agent = agent or policy.build(scenario, profile, lo, hi)
             pol = agent
         sim = TrackingSim(scenario, profile, dynamics, n)
-        obs = sim.reset(np.random.default_rng([seed, lo]),
-                        ucav_state=(starts["ucav_pos"][lo:hi], starts["ucav_vel"][lo:hi]),
-                        target_state=(starts["target_pos"][lo:hi], starts["target_vel"][lo:hi]))
+        obs = sim.reset(episode_generators(seed, lo, hi))
         rec = [Trajectory() for _ in range(max(0, min(record - lo, n)))]
         done: dict[int, dict[str, Any]] = {}
         try:
@@ -288,12 +283,10 @@ def run_episodes(policy: Policy | PolicySource, scenario: Scenario, profile: Air
 
     ``stream`` (a :class:`~fdm_explorer.ground.live.LiveStream`): the episodes are flown live,
     one at a time in this process (``chunk`` 1, one worker), and shown to the stream's
-    ground tools. The initial states are those of any other run of ``seed``; a random
-    target's manoeuvres are drawn per chunk, so they differ from a batched run's."""
+    ground tools. Episode ``i`` is the same in every run of ``seed`` (module docstring)."""
     workers = check_workers(workers)
     if stream is not None:
         chunk, workers = 1, 1
-    starts = initial_states(scenario, profile, episodes, seed)
     chunk = chunk or CHUNK.get(dynamics, 8)
     ranges = split_ranges(episodes, chunk, workers)
     if isinstance(policy, PolicySource):
@@ -311,9 +304,9 @@ def run_episodes(policy: Policy | PolicySource, scenario: Scenario, profile: Air
         raise ValueError(f"workers = {workers}: this is a daemonic worker process, which may "
                          "start no processes: use workers = 1")
     if len(ranges) == 1:
-        return _fly_range(policy, scenario, profile, dynamics, starts, seed, 0, episodes,
+        return _fly_range(policy, scenario, profile, dynamics, seed, 0, episodes,
                           chunk, record, stream)
-    tasks = [(policy, scenario, profile, dynamics, starts, seed, lo, hi, chunk, record)
+    tasks = [(policy, scenario, profile, dynamics, seed, lo, hi, chunk, record)
              for lo, hi in ranges]
     results: list[dict[str, Any]] = []
     trajs: list[Trajectory] = []
@@ -383,15 +376,13 @@ def fly_target_alone(scenario: str | Scenario, target: str, episodes: int, seed:
     from fdm_explorer.config import G_MPS2
 
     sc, prof = resolve("kinematic", level=level, target=target, scenario=scenario)
-    starts = initial_states(sc, prof, episodes, seed)
     sim = TrackingSim(sc, prof, "kinematic", episodes)
-    sim.reset(np.random.default_rng(seed), ucav_state=(starts["ucav_pos"], starts["ucav_vel"]),
-              target_state=(starts["target_pos"], starts["target_vel"]))
+    sim.reset(episode_generators(seed, 0, episodes))
     m, tg = sc.map, sim.target
     near, force, speed = [], [], []
     for step in range(sc.episode.max_steps):
         v0 = tg.vel_mps.copy()
-        tg.step(np.full(episodes, step * sim.tau_s), sim.ucav.pos_m, sim.rng)
+        tg.step(np.full(episodes, step * sim.tau_s), sim.ucav.pos_m)
         p = tg.pos_m
         near.append(np.column_stack([m.half_width_m - np.abs(p[:, 0]),
                                      m.half_width_m - np.abs(p[:, 1]), p[:, 2] - m.h_min_m,

@@ -54,22 +54,15 @@ class SB3VecEnv(VecEnv):
         return cls(ParallelVectorEnv(num_envs, workers=workers, **env_kwargs))
 
     def rng_state(self) -> Any:
-        """The episode random generator's state (a list, one per worker, when parallel)."""
-        if isinstance(self.env, ParallelVectorEnv):
-            return self.env.get_rng_states()
-        return self.env._rng.bit_generator.state
+        """The sub-environments' random-generator states, one each, in order (the same
+        layout in this process and over workers)."""
+        return self.env.get_rng_state()
 
     def set_rng_state(self, state: Any) -> None:
         """Restore :meth:`rng_state`; one-line ``ValueError`` if it is of another layout.
         The next ``reset()`` draws from it: a seed still pending (what SB3's ``load`` sets,
         the run's seed) is dropped, or a resumed run would fly that seed's episodes."""
-        if isinstance(self.env, ParallelVectorEnv):
-            self.env.set_rng_states(state)
-        elif isinstance(state, dict):
-            self.env._rng.bit_generator.state = state
-        else:
-            raise ValueError("the checkpoint's env RNG states are of a parallel env: resume "
-                             "with its workers")
+        self.env.set_rng_state(state)
         self._reset_seeds()  # the restored state, not a pending seed, draws next
 
     def reset(self) -> np.ndarray:

@@ -91,12 +91,32 @@ class _Base:
         self.d_th = scenario.episode.capture_distance_m
         self.command = AccelerationCommand(profile.n_f, profile.n_g)
         self.rng = np.random.default_rng(seed)
+        self.row_rngs: list[np.random.Generator] | None = None  # seed_rows
         self.h_min = m.h_min_m
         self.keep_inside = m.boundary == "terminate"
         self.box_lo = np.array([-m.half_width_m, -m.half_width_m, m.h_min_m])
         self.box_hi = np.array([m.half_width_m, m.half_width_m, m.h_max_m])
         self.max_margin = 0.4 * (self.box_hi - self.box_lo)
         self.turn_accel = G_MPS2 * (profile.n_f - 1.0)
+
+    def seed_rows(self, gens: list[np.random.Generator]) -> None:
+        """Give each row of the batch its own generator (an evaluation's episode streams,
+        :mod:`fdm_explorer.sim.streams`): a random policy's draws for row ``j`` then come
+        from ``gens[j]`` alone, so an episode's actions do not depend on the rows beside it.
+        """
+        self.row_rngs = list(gens)
+
+    def draw(self, method: str, n: int) -> np.ndarray:
+        """``n`` rows of 3 draws of the generator method ``method`` (``"standard_normal"``,
+        ``"random"``): one per row from its own generator after :meth:`seed_rows`, else
+        from the policy's one generator."""
+        rows = self.row_rngs
+        if rows is None:
+            return getattr(self.rng, method)((n, 3))
+        if len(rows) != n:
+            raise ValueError(f"policy {self.name!r}: a batch of {n} observations, but "
+                             f"seed_rows gave {len(rows)} generators")
+        return np.array([getattr(g, method)(3) for g in rows])
 
     def decode(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(rel_m, own_pos_m, ucav_vel_mps, target_vel_mps)`` from observations ``(n, 12)``."""
@@ -222,7 +242,7 @@ class RandomPolicy(_Base):
         # isotropic direction u of the physical acceleration (constraint frame); the ray
         # t u leaves the box |a_j| <= b_j at t = min_j b_j / |u_j|, i.e. at the action
         # (u_j / b_j) / max_k |u_k / b_k|
-        u = self.rng.standard_normal((obs.shape[0], 3))
+        u = self.draw("standard_normal", obs.shape[0])
         frac = u / self.command.bounds(vel)
         big = np.max(np.abs(frac), axis=1, keepdims=True)
         return frac / np.maximum(big, 1e-300)
@@ -234,7 +254,7 @@ class UniformPolicy(_Base):
     name = "uniform"
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
-        return self.rng.uniform(-1.0, 1.0, size=(obs.shape[0], 3))
+        return -1.0 + 2.0 * self.draw("random", obs.shape[0])  # uniform in [-1, 1)
 
 
 class PursuitPolicy(_Base):

@@ -21,6 +21,7 @@ from fdm_explorer.dynamics import TERMINATION_WORDS, Dynamics, Status, make_dyna
 from fdm_explorer.dynamics.base import ResetNeeded, check_mask
 from fdm_explorer.dynamics.kinematic import SPEED_RTOL
 from fdm_explorer.sim.metrics import EpisodeStats
+from fdm_explorer.sim.streams import row_generators
 from fdm_explorer.sim.targets import Target
 from fdm_explorer.sim.task import TrackingTask
 
@@ -145,31 +146,42 @@ class TrackingSim:
         self.step_count = np.zeros(n, dtype=np.int64)
         self._started = np.zeros(n, dtype=bool)  # reset at least once (step guard)
         self._all_started = False
-        self.rng = np.random.default_rng()
+        #: each row's random generator (sim.streams): None until its first reset
+        self.rngs: list[np.random.Generator | None] = [None] * n
 
     # ---------------------------------------------------------------- reset
 
-    def initial_states(self, rng: np.random.Generator, k: int,
-                       speed_mps: float) -> tuple[np.ndarray, np.ndarray]:
-        """``k`` random positions in the map (off the faces by the spawn margin) and
-        velocities of ``speed_mps`` with random heading and flight path within the limit."""
+    def draw_starts(self, gens: list[np.random.Generator]) -> tuple[State, State]:
+        """The starts of ``len(gens)`` episodes, each from its own generator, in a fixed
+        order: the UCAV's five uniform draws (x, y, h, heading, flight path), then the
+        target's five; the target's at its speed, then its model's own start rule
+        (``random-aircraft``: room to turn). Returns ``((pos, vel), (pos, vel))``."""
+        k = len(gens)
+        u = np.empty((k, 5))
+        t = np.empty((k, 5))
+        for j, g in enumerate(gens):
+            u[j] = g.random(5)
+            t[j] = g.random(5)
+        ucav = self._start_from(u, self.profile.start_speed_mps)
+        return ucav, self.target.start_states(*self._start_from(t, self.target.speed_mps))
+
+    def _start_from(self, u: np.ndarray, speed_mps: float) -> State:
+        """Positions in the map (off the faces by the spawn margin) and velocities of
+        ``speed_mps`` with a heading and a flight path within the limit, from uniform
+        draws ``u`` (k, 5) in [0, 1) (each ``lo + (hi - lo) u``, numpy's ``uniform``)."""
         m = self.scenario.map
         mg = m.spawn_margin_m
+        k = u.shape[0]
         pos = np.empty((k, 3))
-        pos[:, :2] = rng.uniform(-m.half_width_m + mg, m.half_width_m - mg, size=(k, 2))
-        pos[:, 2] = rng.uniform(m.h_min_m + mg, m.h_max_m - mg, size=k)
-        heading = rng.uniform(-np.pi, np.pi, size=k)
+        lo, hi = -m.half_width_m + mg, m.half_width_m - mg
+        pos[:, :2] = lo + (hi - lo) * u[:, :2]
+        pos[:, 2] = (m.h_min_m + mg) + ((m.h_max_m - mg) - (m.h_min_m + mg)) * u[:, 2]
+        heading = -np.pi + (2.0 * np.pi) * u[:, 3]
         gmax = np.radians(self.scenario.episode.initial_flight_path_max_deg)
-        gamma = rng.uniform(-gmax, gmax, size=k)
+        gamma = -gmax + (2.0 * gmax) * u[:, 4]
         vel = speed_mps * np.stack([np.cos(gamma) * np.cos(heading),
                                     np.cos(gamma) * np.sin(heading), np.sin(gamma)], axis=1)
         return pos, vel
-
-    def target_initial_states(self, rng: np.random.Generator,
-                              k: int) -> tuple[np.ndarray, np.ndarray]:
-        """``k`` target starts: :meth:`initial_states` at the target's speed, then the
-        target model's own start rule (``random-aircraft``: room to turn)."""
-        return self.target.start_states(*self.initial_states(rng, k, self.target.speed_mps))
 
     def check_reset(self, mask: np.ndarray | None = None, *, ucav_state: Any = None,
                     target_state: Any = None) -> tuple[np.ndarray | None, State | None,
@@ -213,26 +225,35 @@ class TrackingSim:
                 t = (t[0], vel)
         return mask, u, t
 
-    def reset(self, rng: np.random.Generator | None = None, mask: np.ndarray | None = None,
+    def reset(self, rng: Any = None, mask: np.ndarray | None = None,
               *, ucav_state: State | None = None,
               target_state: State | None = None) -> np.ndarray:
         """Start new episodes for ``mask`` (all when None); returns the ``(n, 12)`` observation.
 
-        ``ucav_state`` / ``target_state`` = ``(pos_m, vel_mps)`` for the reset episodes
-        replace the random draw (used to fly the same initial states through both back ends).
+        ``rng``: the reset rows' random generators (:mod:`fdm_explorer.sim.streams`): a
+        sequence of one per reset row, or one generator whose spawned children they get;
+        None keeps each row's own (a fresh one on its first reset). Every draw of an
+        episode comes from its row's generator, so an episode does not depend on the
+        rows beside it. ``ucav_state`` / ``target_state`` = ``(pos_m, vel_mps)`` for the
+        reset episodes replace the random start (used to fly given initial states); the
+        start is drawn all the same, so the episode's later draws are unchanged.
         Every argument is checked first (:meth:`check_reset`): a rejected reset changes
-        nothing, the random generator included.
+        nothing, the random generators included.
         """
         mask, ucav_state, target_state = self.check_reset(mask, ucav_state=ucav_state,
                                                           target_state=target_state)
+        rows = range(self.n) if mask is None else np.flatnonzero(mask).tolist()
         if rng is not None:
-            self.rng = rng
-        k = self.n if mask is None else int(np.count_nonzero(mask))
-        u_pos, u_vel = ucav_state or self.initial_states(self.rng, k,
-                                                         self.profile.start_speed_mps)
-        self.ucav.reset(u_pos, u_vel, mask)  # (draws nothing: the target's draw follows)
-        t_pos, t_vel = target_state or self.target_initial_states(self.rng, k)
-        self.target.reset(t_pos, t_vel, self.rng, mask)
+            for r, g in zip(rows, row_generators(rng, len(rows)), strict=True):
+                self.rngs[r] = g
+        gens = [self._row_rng(r) for r in rows]
+        (u_pos, u_vel), (t_pos, t_vel) = self.draw_starts(gens)
+        if ucav_state is not None:
+            u_pos, u_vel = ucav_state
+        if target_state is not None:
+            t_pos, t_vel = target_state
+        self.ucav.reset(u_pos, u_vel, mask)  # (draws nothing: the target's draws follow)
+        self.target.reset(t_pos, t_vel, gens, mask)
         self.stats.reset(mask)
         idx = slice(None) if mask is None else mask
         self.last_action[idx] = 0.0
@@ -241,6 +262,12 @@ class TrackingSim:
         self._all_started = bool(self._started.all())
         obs, _, _, _ = self._observe()
         return obs.copy()
+
+    def _row_rng(self, r: int) -> np.random.Generator:
+        g = self.rngs[r]
+        if g is None:
+            g = self.rngs[r] = np.random.default_rng()
+        return g
 
     @property
     def started(self) -> np.ndarray:
@@ -269,7 +296,7 @@ class TrackingSim:
                               "reset() first")
         act = validate_action(action, self.n)
         a_cmd = self.command.to_enu(act, self.ucav.vel_mps)
-        self.target.step(self.step_count * self.tau_s, self.ucav.pos_m, self.rng)
+        self.target.step(self.step_count * self.tau_s, self.ucav.pos_m)
         self.ucav.step(a_cmd)
         status = self.ucav.status
         if self.check_map:

@@ -56,6 +56,7 @@ there for a cycle; the next cycle's speed floor restores its speed along its tra
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -64,12 +65,15 @@ from fdm_explorer.core.command import AccelerationCommand
 from fdm_explorer.core.geometry import frame_of
 from fdm_explorer.core.jit import kernel
 from fdm_explorer.dynamics.kinematic import KinematicDynamics
+from fdm_explorer.sim.streams import row_generators
 
 #: Turn-angle step of the escape-turn prediction [rad]: 5 deg puts the sampled arc within
 #: ~1 m of the true one at the F-16 task's 1.2 km radius.
 ARC_STEP_RAD = math.radians(5.0)
 #: Flight path [deg] of ``random-aircraft`` leaving the floor or ceiling once levelled off.
 RETURN_FLIGHT_PATH_DEG = 5.0
+#: Cycles of random turns a row draws at once from its generator (one call per block).
+TURN_BLOCK = 64
 
 
 class Target:
@@ -97,6 +101,12 @@ class Target:
         self._action = np.zeros((n, 3))
         self.side = np.zeros(n, dtype=np.int8)  # random-aircraft: escape turn held (+1 right)
         self.climb = np.zeros(n, dtype=np.int8)  # and the vertical guard (+1 off the floor)
+        # random turns: each row's block of TURN_BLOCK cycles, drawn from its generator
+        self.rngs: list[np.random.Generator | None] = [None] * n
+        draws_turns = self.model in ("random", "random-aircraft") or "random" in self.components
+        self.turns = np.zeros((n if draws_turns else 0, TURN_BLOCK, 3))
+        self.turn_at = np.full(n, TURN_BLOCK, dtype=np.int64)
+        self._all = np.arange(n)
 
     @property
     def pos_m(self) -> np.ndarray:
@@ -106,32 +116,49 @@ class Target:
     def vel_mps(self) -> np.ndarray:
         return self.dyn.vel_mps
 
-    def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray, rng: np.random.Generator,
+    def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray, rng: Any,
               mask: np.ndarray | None = None) -> None:
+        """Start the targets of ``mask`` (all when None) at ``(pos_m, vel_mps)`` of the reset
+        rows; ``rng``: those rows' generators, or one whose spawned children they get
+        (:func:`~fdm_explorer.sim.streams.row_generators`). Each
+        row draws, in order: a uniform for a mixture's model, one for the weave phase
+        (both drawn whatever the model), then, as it flies, its turns in blocks of
+        :data:`TURN_BLOCK` cycles (random models only)."""
+        rows = np.arange(self.n) if mask is None else np.flatnonzero(mask)
+        gens = row_generators(rng, rows.size)
+        draws = np.array([g.random(2) for g in gens]).reshape(len(gens), 2)
+        for r, g in zip(rows.tolist(), gens, strict=True):
+            self.rngs[r] = g
         if self.model == "mixture":
-            pos_m, vel_mps = self._draw_components(pos_m, vel_mps, rng, mask)
+            pos_m, vel_mps = self._draw_components(pos_m, vel_mps, draws[:, 0], mask)
         self.dyn.reset(pos_m, vel_mps, mask)
-        self.side[slice(None) if mask is None else mask] = 0
-        self.climb[slice(None) if mask is None else mask] = 0
-        k = self.n if mask is None else int(np.count_nonzero(mask))
-        phase = rng.uniform(0.0, 2.0 * np.pi, size=k)
-        if mask is None:
-            self.phase[:] = phase
-        else:
-            self.phase[mask] = phase
+        self.side[rows] = 0
+        self.climb[rows] = 0
+        self.phase[rows] = (2.0 * np.pi) * draws[:, 1]
+        self.turn_at[rows] = TURN_BLOCK  # the first cycle draws a new block
 
-    def _draw_components(self, pos_m: np.ndarray, vel_mps: np.ndarray,
-                         rng: np.random.Generator, mask: np.ndarray | None
-                         ) -> tuple[np.ndarray, np.ndarray]:
-        """``mixture``: draw the model of each reset row (one uniform draw per row, in row
-        order), set its speed and scale the start velocities to it; returns the starts of
-        the reset rows."""
+    def _turns(self, rows: np.ndarray) -> np.ndarray:
+        """The random turns (k, 3) of ``rows`` this cycle, from each row's own blocks."""
+        at = self.turn_at
+        for r in rows[at[rows] >= TURN_BLOCK].tolist():
+            block = self.rngs[r].random((TURN_BLOCK, 3))
+            _to_signed(block)
+            self.turns[r] = block
+            at[r] = 0
+        out = self.turns[rows, at[rows]]
+        at[rows] += 1
+        return out
+
+    def _draw_components(self, pos_m: np.ndarray, vel_mps: np.ndarray, u: np.ndarray,
+                         mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """``mixture``: the model of each reset row from its uniform draw ``u`` (k,), its
+        speed set and the start velocities scaled to it; returns the starts of the reset
+        rows."""
         pos = np.asarray(pos_m, dtype=float)
         vel = np.array(vel_mps, dtype=float)
         if mask is not None and vel.shape[0] == self.n:
             pos, vel = pos[mask], vel[mask]
-        k = vel.shape[0]
-        kind = np.minimum(np.searchsorted(self._cum, rng.random(k), side="right"),
+        kind = np.minimum(np.searchsorted(self._cum, u, side="right"),
                           len(self.components) - 1)
         idx = slice(None) if mask is None else mask
         self.kind[idx] = kind
@@ -156,18 +183,15 @@ class Target:
                          self.cfg.face_hysteresis_m, self.tau_s)
         return pos_m, vel
 
-    def action(self, t_s: np.ndarray, ucav_pos_m: np.ndarray,
-               rng: np.random.Generator) -> np.ndarray:
+    def action(self, t_s: np.ndarray, ucav_pos_m: np.ndarray) -> np.ndarray:
         """The target's action ``(n, 3)`` at times ``t_s`` (n,) given the UCAV positions."""
         a = self._action
         if self.model == "mixture":
-            return self._mixture_action(t_s, ucav_pos_m, rng)
+            return self._mixture_action(t_s, ucav_pos_m)
         if self.model == "random":  # random turns; the speed is held by the CA speed limits
-            rng.random(out=a)
-            _to_signed(a)
+            a[:] = self._turns(self._all)
         elif self.model == "random-aircraft":  # the same draws, flown within n_f, off the faces
-            rng.random(out=a)
-            _to_signed(a)
+            a[:] = self._turns(self._all)
             m = self.dyn.map
             _aircraft_rows(self.pos_m, self.vel_mps, a, self.cfg.n_f, m.half_width_m,
                            m.h_min_m, m.h_max_m, self.cfg.face_margin_m,
@@ -194,10 +218,9 @@ class Target:
         a[:, 1] = 1.0
         return a
 
-    def _mixture_action(self, t_s: np.ndarray, ucav_pos_m: np.ndarray,
-                        rng: np.random.Generator) -> np.ndarray:
-        """``mixture``: each row flies its drawn model (``kind``); the random draws are made
-        for the ``random`` rows only, in row order."""
+    def _mixture_action(self, t_s: np.ndarray, ucav_pos_m: np.ndarray) -> np.ndarray:
+        """``mixture``: each row flies its drawn model (``kind``); the ``random`` rows draw
+        their turns (each from its own generator)."""
         a = self._action
         a[:] = 0.0
         for j, model in enumerate(self.components):
@@ -205,9 +228,7 @@ class Target:
             if rows.size == 0 or model == "straight":
                 continue
             if model == "random":
-                draw = rng.random((rows.size, 3))
-                _to_signed(draw)
-                a[rows] = draw
+                a[rows] = self._turns(rows)
             elif model == "weave":
                 a[rows, 0] = self.cfg.weave_amplitude * np.sin(
                     2.0 * np.pi * t_s[rows] / self.cfg.weave_period_s + self.phase[rows])
@@ -215,8 +236,8 @@ class Target:
                 a[rows] = self._evasive(rows, ucav_pos_m)
         return a
 
-    def step(self, t_s: np.ndarray, ucav_pos_m: np.ndarray, rng: np.random.Generator) -> None:
-        act = self.action(t_s, ucav_pos_m, rng)
+    def step(self, t_s: np.ndarray, ucav_pos_m: np.ndarray) -> None:
+        act = self.action(t_s, ucav_pos_m)
         self.dyn.step(self.command.to_enu(act, self.dyn.vel_mps))
 
 

@@ -1,0 +1,79 @@
+"""Random streams: one generator per episode slot, so an episode's draws are its own.
+
+SPEC §7: episode ``i`` of seed ``s`` is fixed by ``(s, i)`` alone. Every random draw of an
+episode (the UCAV's and the target's start, a mixture's model, a weave's phase, a random
+target's turns) comes from the generator of its row of the batch, never from one shared
+by the batch; so the same episode comes out whatever else is flown beside it (episode
+count, chunk, worker processes).
+
+Two ways to give the rows their generators:
+
+* an evaluation: episode ``i`` of seed ``s`` draws from :func:`episode_generator` ``(s,
+  i)``, numpy's ``SeedSequence(s, spawn_key=(i, stream))`` (the ``i``-th independent
+  child stream of ``s``, as ``SeedSequence(s).spawn`` gives it); a baseline policy's own
+  draws (``random``, ``uniform``) use ``stream`` :data:`POLICY_STREAM` of the same
+  episode, so they nest too;
+* a vector env: Gymnasium's rule, ``reset(seed=s)`` seeds sub-environment ``j`` with
+  ``s + j`` (``gymnasium.utils.seeding.np_random``), so sub-environment ``j`` of a vector
+  env flies what ``ExplorerEnv.reset(seed=s + j)`` flies, and each sub-environment's
+  later episodes come from its own generator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+
+#: ``stream`` of :func:`episode_generator`: the episode's own draws (starts, target).
+ENV_STREAM = 0
+#: ``stream`` of :func:`episode_generator`: a baseline policy's draws in that episode.
+POLICY_STREAM = 1
+
+
+def check_seed(seed: Any, what: str = "seed") -> int | None:
+    """``seed`` as a non-negative int (or None); one-line ``ValueError`` else."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"{what} = {seed!r} must be a non-negative integer")
+    return int(seed)
+
+
+def episode_generator(seed: int | None, episode: int,
+                      stream: int = ENV_STREAM) -> np.random.Generator:
+    """The generator of episode ``episode`` of ``seed`` (fresh entropy when ``seed`` is
+    None): ``SeedSequence(seed, spawn_key=(episode, stream))``."""
+    if seed is None:
+        return np.random.default_rng()
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(episode, stream)))
+
+
+def episode_generators(seed: int | None, lo: int, hi: int,
+                       stream: int = ENV_STREAM) -> list[np.random.Generator]:
+    """:func:`episode_generator` of episodes ``lo .. hi - 1``."""
+    return [episode_generator(seed, i, stream) for i in range(lo, hi)]
+
+
+def gym_generators(seed: int | Sequence[int], rows: Sequence[int]) -> list[np.random.Generator]:
+    """Gymnasium's vector-env seeding: the generators of sub-environments ``rows`` for
+    ``reset(seed=seed)``: ``np_random(seed + j)`` for an int, ``np_random(seed[j])`` for a
+    list of one seed per sub-environment."""
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [seeding.np_random(int(seed) + int(j))[0] for j in rows]
+    return [seeding.np_random(int(seed[j]))[0] for j in rows]
+
+
+def row_generators(rng: Any, k: int, what: str = "rng") -> list[np.random.Generator]:
+    """The ``k`` row generators a reset is given as ``rng``: a sequence of ``k``
+    generators (used as they are), or one generator whose ``k`` spawned children the rows
+    get (``Generator.spawn``, deterministic given its state)."""
+    if isinstance(rng, np.random.Generator):
+        return rng.spawn(k)
+    gens = list(rng)
+    if len(gens) != k or not all(isinstance(g, np.random.Generator) for g in gens):
+        raise ValueError(f"{what} must be a numpy Generator or a sequence of {k} of them "
+                         f"(one per reset episode), got {len(gens)} items")
+    return gens
