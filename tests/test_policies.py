@@ -380,3 +380,77 @@ def test_pursuit_bound_is_pursuit_speed_under_clip(setup):
     obs = random_obs(256, seed=3)
     np.testing.assert_array_equal(make_baseline("pursuit-bound", sc, prof).act(obs),
                                   make_baseline("pursuit-speed", sc, prof).act(obs))
+
+
+def test_pursuit_bound_holds_at_most_cruise_speed_and_the_targets_near_a_face(twin):
+    """Chasing a target 6 km ahead, ``pursuit-speed`` speeds up; ``pursuit-bound`` holds
+    its cruise speed in the middle of the map (no more), and slows to the target's speed
+    flying at a face (its turns' radius grows with the square of its speed)."""
+    sc, prof = twin
+    bound = make_baseline("pursuit-bound", sc, prof)
+    cruise = bound.cruise_speed_mps
+    mid = observation(sc, prof, [-3000.0, 0.0, 4000.0], [cruise, 0.0, 0.0],
+                      [3000.0, 0.0, 4000.0], [300.0, 0.0, 0.0])
+    assert make_baseline("pursuit-speed", sc, prof).act(mid)[1] > 0.5
+    assert abs(bound.act(mid)[1]) < 1e-6  # cruise speed held, not exceeded
+    face = observation(sc, prof, [5300.0, 0.0, 4000.0], [330.0, 0.0, 0.0],
+                       [11_000.0, 0.0, 4000.0], [250.0, 0.0, 0.0])
+    assert make_baseline("pursuit-speed", sc, prof).act(face)[1] > 0.5
+    assert bound.act(face)[1] < -0.5  # slowing toward the target's 250 m/s
+
+
+def test_pursuit_bound_blends_in_its_escape_turn_two_cycles_of_travel_early(twin):
+    """Flying east at a face behind a target straight ahead (pursuit asks for no turn),
+    the escape turn starts to blend in where the better turn's clearance falls below
+    ``blend_start_m`` plus two cycles of travel, not at ``blend_start_m`` alone."""
+    from fdm_explorer.sim.targets import escape_clearances
+
+    sc, prof = twin
+    pol = make_baseline("pursuit-bound", sc, prof)
+    v = 330.0
+    xs = np.arange(2000.0, 6500.0, 5.0)
+    pos = np.stack([xs, np.zeros_like(xs), np.full_like(xs, 4000.0)], axis=1)
+    vel = np.tile([v, 0.0, 0.0], (len(xs), 1))
+    clear = np.empty((len(xs), 2))
+    escape_clearances(pos, vel, pol.n_plan, sc.map.half_width_m, pol.lag_s, clear)
+    best = clear.max(axis=1)
+    lateral = np.array([pol.act(observation(sc, prof, p, [v, 0.0, 0.0],
+                                            p + [1000.0, 0.0, 0.0], [v, 0.0, 0.0]))[0]
+                        for p in pos])
+    assert abs(lateral[0]) < 1e-9 and abs(lateral[-1]) > 0.9  # free far off; turning near
+    onset = best[np.argmax(np.abs(lateral) > 1e-6)]  # the clearance where it starts turning
+    travel = 2.0 * v * sc.episode.cycle_s
+    assert abs(onset - (pol.blend_start_m + travel)) < 20.0, (onset, travel)
+
+
+def test_pursuit_bound_pulls_out_of_a_dive_it_could_not_end_above_the_floor(twin):
+    """Diving (climbing) at 30 deg, 900 m above the floor (below the ceiling), with the
+    target behind at its altitude (pursuit turns flat): the pull-out at its planning load
+    factor would end within ``vertical_margin_m``, so it pulls up (pushes over) at full
+    rate; 1.5 km off, where the pull-out ends clear, it holds its flight path."""
+    sc, prof = twin
+    pol = make_baseline("pursuit-bound", sc, prof)
+    g = np.radians(30.0)
+    for h, sign in ((sc.map.h_min_m, -1.0), (sc.map.h_max_m, 1.0)):
+        normal = {}
+        for off in (900.0, 1500.0):
+            alt = h - sign * off
+            vel = [300.0 * np.cos(g), 0.0, sign * 300.0 * np.sin(g)]
+            obs = observation(sc, prof, [0.0, 0.0, alt], vel, [-2000.0, 300.0, alt],
+                              [300.0, 0.0, 0.0])
+            normal[off] = pol.act(obs)[2]
+        assert -sign * normal[900.0] > 0.9, (h, normal)
+        assert abs(normal[1500.0]) < 0.5, (h, normal)
+
+
+def test_pursuit_bound_plans_its_escape_turn_at_the_sustained_load_factor(twin):
+    """Fully into its escape turn (level, 1.5 km from the east face flying at it), it turns
+    at ``n_f - sustain_margin_g`` (what the airframe sustains), not at its peak ``n_f``."""
+    sc, prof = twin
+    pol = make_baseline("pursuit-bound", sc, prof)
+    vel = np.array([[330.0, 0.0, 0.0]])
+    a = pol.act(observation(sc, prof, [6000.0, 0.0, 4000.0], vel[0], [7000.0, 0.0, 4000.0],
+                            [300.0, 0.0, 0.0]))
+    accel = AccelerationCommand(prof.n_f, prof.n_g).to_enu(a[None, :], vel)[0]
+    n_turn = float(np.hypot(accel[1], accel[2] + G_MPS2) / G_MPS2)  # level: the load factor
+    np.testing.assert_allclose(n_turn, prof.n_f - pol.sustain_margin_g, atol=0.02)
