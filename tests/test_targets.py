@@ -246,6 +246,120 @@ def test_random_aircraft_starts_with_room_to_turn():
     np.testing.assert_array_equal(paper.start_states(pos, vel)[1], vel)
 
 
+def _level_east(xs: np.ndarray, speed: float = 300.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Level starts at ``xs`` on the x axis flying east at ``speed``, and the better level
+    escape turn's least clearance from the side faces [m] of each."""
+    from fdm_explorer.sim.targets import escape_clearances
+
+    pos = np.stack([xs, np.zeros_like(xs), np.full_like(xs, 4000.0)], axis=1)
+    vel = np.tile([speed, 0.0, 0.0], (len(xs), 1))
+    clear = np.empty((len(xs), 2))
+    escape_clearances(pos, vel, TargetConfig().n_f, F16_MAP.half_width_m, 0.0, clear)
+    return pos, vel, clear.max(axis=1)
+
+
+def test_random_aircraft_start_rule_releases_with_hysteresis():
+    """A start is turned at the centre where its better turn clears the faces by less than
+    the release clearance (face_margin_m, two cycles of travel and face_hysteresis_m), so
+    that it never starts inside the band where a flown turn would not yet be let go."""
+    cfg = TargetConfig(model="random-aircraft")
+    xs = np.arange(3000.0, 7000.0, 2.0)
+    pos, vel, best = _level_east(xs)
+    _, v2 = Target(cfg, len(xs), TAU, F16_MAP).start_states(pos, vel)
+    turned = v2[:, 0] < 0.0  # heading west, at the centre
+    assert turned.any() and not turned.all()
+    release = cfg.face_margin_m + 2.0 * 300.0 * TAU + cfg.face_hysteresis_m
+    assert release - 10.0 < best[turned].max() < release <= best[~turned].min()
+    np.testing.assert_array_equal(v2[~turned], vel[~turned])
+
+
+def test_random_aircraft_start_near_the_floor_or_ceiling_starts_level():
+    """Starts diving at the floor or climbing at the ceiling, 1 km off, start level (same
+    speed and heading); the same dive high up is returned as drawn."""
+    g = np.radians(30.0)
+    lo, hi = F16_MAP.h_min_m, F16_MAP.h_max_m
+    pos = np.array([[0.0, 0.0, lo + 1000.0], [0.0, 0.0, hi - 1000.0], [0.0, 0.0, 4000.0]])
+    vel = np.array([[0.0, 300.0 * np.cos(g), -300.0 * np.sin(g)],
+                    [300.0 * np.cos(g), 0.0, 300.0 * np.sin(g)],
+                    [0.0, 300.0 * np.cos(g), -300.0 * np.sin(g)]])
+    _, v2 = Target(TargetConfig(model="random-aircraft"), 3, TAU, F16_MAP).start_states(pos, vel)
+    np.testing.assert_allclose(v2[:2, 2], 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(v2, axis=1), 300.0, rtol=1e-12)
+    np.testing.assert_allclose(v2[0, :2] / 300.0, [0.0, 1.0], atol=1e-12)  # heading kept
+    np.testing.assert_allclose(v2[1, :2] / 300.0, [1.0, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(v2[2], vel[2])
+
+
+def test_random_aircraft_takes_its_escape_turn_two_cycles_of_travel_early():
+    """In flight, the held escape turn switches on where the better turn's clearance falls
+    below face_margin_m plus two cycles of travel (it may fly one more cycle before the
+    turn bites), not one."""
+    cfg = TargetConfig(model="random-aircraft")
+    xs = np.arange(4000.0, 7000.0, 2.0)
+    pos, vel, best = _level_east(xs)
+    tgt = Target(cfg, len(xs), TAU, F16_MAP)
+    tgt.reset(pos, vel, np.random.default_rng(0))
+    tgt.action(np.zeros(len(xs)), np.zeros((len(xs), 3)), np.random.default_rng(1))
+    on = tgt.side != 0
+    assert on.any() and not on.all()
+    switch = cfg.face_margin_m + 2.0 * 300.0 * TAU
+    assert switch - 10.0 < best[on].max() < switch <= best[~on].min()
+
+
+def test_random_aircraft_lets_its_escape_turn_go_only_hysteresis_clear():
+    """Its held escape turn done (heading west at the map's centre from near the east
+    face), it is let go only where the better turn clears the faces by face_hysteresis_m
+    more than where the turn switches on."""
+    cfg = TargetConfig(model="random-aircraft")
+    xs = np.arange(5500.0, 7000.0, 2.0)
+    pos, vel, _ = _level_east(xs)
+    vel = -vel  # at the centre
+    best = F16_MAP.half_width_m - xs  # (heading at the centre: the turn is done)
+    tgt = Target(cfg, len(xs), TAU, F16_MAP)
+    tgt.reset(pos, vel, np.random.default_rng(0))
+    tgt.side[:] = 1
+    tgt.action(np.zeros(len(xs)), np.zeros((len(xs), 3)), np.random.default_rng(1))
+    held = tgt.side != 0
+    release = cfg.face_margin_m + 2.0 * 300.0 * TAU + cfg.face_hysteresis_m
+    assert release - 10.0 < best[held].max() < release <= best[~held].min()
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_random_aircraft_leaves_the_floor_and_ceiling_guard_only_hysteresis_clear(sign):
+    """Levelled off and climbing (descending) away from the floor (ceiling), it keeps
+    climbing away until face_margin_m + face_hysteresis_m off it, then flies free."""
+    cfg = TargetConfig(model="random-aircraft")
+    off = cfg.face_margin_m + cfg.face_hysteresis_m + np.array([-15.0, 15.0])
+    face = F16_MAP.h_min_m if sign > 0 else F16_MAP.h_max_m
+    pos = np.stack([np.zeros(2), np.zeros(2), face + sign * off], axis=1)
+    vel = np.tile([0.0, 300.0, 0.0], (2, 1))
+    tgt = Target(cfg, 2, TAU, F16_MAP)
+    tgt.reset(pos, vel, np.random.default_rng(0))
+    tgt.climb[:] = int(sign)  # (as left by a levelling-off)
+    a = tgt.action(np.zeros(2), np.zeros((2, 3)), np.random.default_rng(1)).copy()
+    assert list(tgt.climb) == [int(sign), 0]
+    assert sign * a[0, 2] > 0.0  # still climbing (descending) away
+
+
+@pytest.mark.parametrize("side", [1, -1])
+def test_random_aircraft_turns_back_after_overshooting_the_centre(side):
+    """Holding its escape turn near the east face, a heading up to two cycles of full-rate
+    turn past the centre's bearing is turned back onto it, not round a whole circle."""
+    cfg = TargetConfig(model="random-aircraft")
+    step = G_MPS2 * np.sqrt(cfg.n_f**2 - 1.0) * TAU / 300.0  # one cycle of full-rate turn
+    past = np.array([0.3, 1.2, 1.8]) * step
+    n = len(past)
+    pos = np.tile([6500.0, 0.0, 4000.0], (n, 1))
+    # the centre is due west; turning right (left) it passes west toward the north (south)
+    vel = 300.0 * np.stack([-np.cos(past), side * np.sin(past), np.zeros(n)], axis=1)
+    tgt = Target(cfg, n, TAU, F16_MAP)
+    tgt.reset(pos, vel, np.random.default_rng(0))
+    tgt.side[:] = side
+    a = tgt.action(np.zeros(n), np.zeros((n, 3)), np.random.default_rng(1))
+    assert list(tgt.side) == [side] * n  # (still held)
+    assert (side * a[:, 0] < 0.0).all(), a  # turning back the other way
+
+
 def test_random_aircraft_flies_the_random_draws_within_n_f():
     """Far from every face it flies the paper's random draws: where their perpendicular
     specific force is within n_f g exactly, scaled onto n_f g (same direction) where the
