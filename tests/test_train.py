@@ -401,6 +401,93 @@ def test_best_model_is_tracking_first_by_default(tmp_path, monkeypatch):
     assert (best["select_on"], best["timesteps"], best["capture_rate"]) == ("tracking", 2000, 0.5)
 
 
+#: The documented orders of select_on (docs/f16-task.md, "Model selection"), their keys
+#: compared one after the other.
+SELECT_ORDERS = {"tracking": ("tracking", "capture", "mar"),
+                 "capture": ("capture", "tracking", "mar"), "mar": ("mar", "tracking"),
+                 "hold": ("hold", "tracking", "mar"),
+                 "in_bounds_tracking": ("in_bounds", "tracking", "mar"),
+                 "distance": ("distance", "tracking", "mar")}
+
+
+def _evaluation(better: tuple[str, ...] = (), worse: tuple[str, ...] = ()) -> dict:
+    """An evaluation entry, better or worse than the middle one in the named measures."""
+    e = {"tracking_success_rate": 0.5, "capture_rate": 0.5, "mar": 0.5, "hold_ratio": 0.5,
+         "mean_distance_m": 2000.0, "terminations": {"time_limit": 48, "out_of_bounds": 2}}
+    for names, d in ((better, 1), (worse, -1)):
+        for name in names:
+            if name == "distance":
+                e["mean_distance_m"] -= 100.0 * d
+            elif name == "in_bounds":
+                e["terminations"] = {"time_limit": 48 + d, "out_of_bounds": 2 - d}
+            else:
+                key = {"tracking": "tracking_success_rate", "capture": "capture_rate",
+                       "hold": "hold_ratio"}.get(name, name)
+                e[key] += 0.1 * d
+    return e
+
+
+@pytest.mark.parametrize("sel", sorted(SELECT_ORDERS))
+def test_select_on_breaks_ties_in_its_documented_order(sel):
+    """Two evaluations equal in the first measures of a ``select_on``: the next one
+    decides, whatever the one after it says."""
+    from fdm_explorer.learning.callbacks import score
+
+    order = SELECT_ORDERS[sel]
+    assert set(SELECT_ORDERS) == set(training.SELECT_ON)
+    for i in range(1, len(order)):
+        rest = order[i + 1:]
+        a = _evaluation(better=(order[i],), worse=rest)
+        b = _evaluation(better=rest, worse=(order[i],))
+        assert score(a, sel) > score(b, sel), (sel, order[i])
+
+
+def test_a_later_equal_evaluation_keeps_the_earlier_best_model(tmp_path, monkeypatch):
+    """Evaluations at 1000 and 2000 steps that score the same, then a better one at 3000:
+    the best model is the one of 1000 steps until 3000 (an equal one never replaces it)."""
+    from types import SimpleNamespace
+
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
+
+    from fdm_explorer.learning import callbacks
+
+    made = {1000: 0.5, 2000: 0.5, 3000: 0.6}
+    monkeypatch.setattr(callbacks.HeldOutEvaluation, "_run", lambda self, t: {
+        "timesteps": t, "tracking_success_rate": made[t], "capture_rate": 0.5, "mar": 0.1,
+        "bha_mean": 0.0, "mean_distance_m": 100.0, "hold_ratio": 0.1, "face_share": 0.0,
+        "terminations": {"time_limit": 8}})
+    chosen = []
+
+    class Record(BaseCallback):
+        def _on_step(self) -> bool:
+            chosen.append(self.parent.best["timesteps"])
+            return True
+
+    ev = callbacks.HeldOutEvaluation(tiny(), tmp_path, callbacks.TrainingClock(),
+                                     callback_on_new_best=Record())
+    ev.init_callback(SimpleNamespace(logger=Logger(None, []), num_timesteps=0))
+    for t in made:
+        ev.evaluate(t)
+    assert chosen == [1000, 3000]
+    assert ev.best["timesteps"] == 3000
+
+
+@pytest.mark.parametrize("change", [{"steps": 9000}, {"eval_every": 5000}, {"eval_episodes": 2},
+                                    {"checkpoint_every": 3000}, {"log_every": 400},
+                                    {"stop_tracking": 0.8}, {"max_wall_s": 60.0},
+                                    {"torch_threads": 2}])
+def test_resume_accepts_each_documented_schedule_change(change, tmp_path):
+    """Each setting docs/training.md lists as changeable on resume is accepted alone;
+    a setting that changes what is learnt (the seed) is refused."""
+    cfg = tiny()
+    state = {"config": cfg.to_dict()}
+    ckpt = tmp_path / "checkpoints" / "step-1000"
+    training.check_resume_config(cfg.replace(**change), state, ckpt, tmp_path)
+    with pytest.raises(ValueError, match=r"in seed \(0 -> 1\)"):
+        training.check_resume_config(cfg.replace(seed=1, **change), state, ckpt, tmp_path)
+
+
 def test_saved_models_load_and_act(tiny_run):
     run_dir, _, _ = tiny_run
     for name in ("best_model.zip", "final_model.zip"):
