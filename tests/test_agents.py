@@ -368,6 +368,32 @@ def test_trained_task_is_read_from_beside_the_model(tmp_path):
     assert agents.trained_task(tmp_path / "alone.zip") is None
 
 
+@pytest.mark.parametrize("dynamics", ["kinematic", "jsbsim"])
+def test_a_models_map_rule_and_aircraft_are_taken_only_on_its_own_back_end(
+        dynamics, tmp_path, capsys):
+    """A model trained on the kinematic back end under ``clip`` with the paper's UCAV: flown
+    there, it takes its level, map rule and aircraft; flown on JSBSim, only its level (the
+    rule and the airframe are the back end's own there)."""
+    import argparse
+
+    from fdm_explorer.cli.options import apply_model_task
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.toml").write_text('dynamics = "kinematic"\nscenario = "explorer"\n'
+                                     'level = 2\nboundary = "clip"\naircraft = "paper-ucav"\n')
+    (run / "best_model.zip").write_bytes(b"")
+    args = argparse.Namespace(model=str(run / "best_model.zip"), dynamics=dynamics,
+                              scenario=None, level=None, target=None, boundary=None, tau=None,
+                              aircraft=None)
+    apply_model_task(args)
+    own = dynamics == "kinematic"
+    assert (args.scenario, args.level) == ("explorer", 2)
+    assert args.boundary == ("clip" if own else None)
+    assert args.aircraft == ("paper-ucav" if own else None)
+    assert ("--boundary clip" in capsys.readouterr().err) == own
+
+
 def test_evaluate_model_flies_its_own_task_unless_told(capsys):
     """``evaluate --model`` of the level-2 agent flies level 2 (said on stderr); a named
     ``--level`` wins; a baseline keeps the shipped scenario's level."""

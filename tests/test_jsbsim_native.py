@@ -118,3 +118,19 @@ def test_the_per_step_constants_are_those_of_the_python_loop():
         ap.native_fill(p, 48, 1.25e-4)
         want = np.array(ap.native_constants(48, 1.25e-4, craft.io.min_height_m))
         assert np.array_equal(p, want), np.flatnonzero(p != want)
+
+
+@needs_jit
+def test_one_pointer_read_for_two_properties_is_refused(monkeypatch):
+    """A layout whose word holds what every node shares (here: every node read as the
+    aileron command's pointer) is refused, even though that pointer is a real node, the
+    twin check agrees and the two properties' values happen to be equal."""
+    craft = make(1)._aircraft[0]
+    a, b = craft.write_nodes[0], craft.write_nodes[2]  # aileron and rudder commands
+    assert a.get_double_value() == b.get_double_value()
+    assert jsbsim_native.native_pointers(craft.fdm, [a, b]) is not None  # as laid out
+    real, node_type = jsbsim_native._word, type(a)
+    shared = real(a, jsbsim_native.NODE_WORD)
+    monkeypatch.setattr(jsbsim_native, "_word", lambda obj, k: shared
+                        if isinstance(obj, node_type) else real(obj, k))
+    assert jsbsim_native.native_pointers(craft.fdm, [a, b]) is None

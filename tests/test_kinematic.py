@@ -295,6 +295,28 @@ def test_batch_rows_independent_and_mask_reset():
     np.testing.assert_array_equal(batch.pos_m[[0, 2]], moved[[0, 2]])
 
 
+def test_speed_in_band_brings_a_vector_to_the_nearer_end_along_its_direction():
+    """Too slow: up to ``lo``; too fast: down to ``hi``; in the band, or zero: unchanged;
+    the direction (and a zero component) kept."""
+    from fdm_explorer.dynamics.kinematic import speed_in_band
+
+    np.testing.assert_allclose(speed_in_band(30.0, 0.0, 40.0, 100.0, 300.0), (60.0, 0.0, 80.0))
+    np.testing.assert_allclose(speed_in_band(0.0, 300.0, 400.0, 100.0, 300.0),
+                               (0.0, 180.0, 240.0))
+    assert speed_in_band(120.0, -90.0, 0.0, 100.0, 300.0) == (120.0, -90.0, 0.0)
+    assert speed_in_band(0.0, 0.0, 0.0, 100.0, 300.0) == (0.0, 0.0, 0.0)
+
+
+def test_a_slide_along_a_face_slower_than_v_min_is_brought_up_to_v_min():
+    """On the north face flying into it at 45 deg at v_max, the along-face part left
+    (212 m/s) is under v_min = 250 m/s: it slides east at v_min, not at v_max."""
+    d = dyn(0.4, v_min=250.0)
+    d.reset(np.array([[0.0, MAP.half_width_m, 3000.0]]), np.array([[212.0, 212.0, 0.0]]))
+    d.step(np.zeros((1, 3)))
+    assert d.pos_m[0, 1] == pytest.approx(MAP.half_width_m)
+    np.testing.assert_allclose(d.vel_mps[0], [250.0, 0.0, 0.0], atol=1e-9)
+
+
 def test_make_dynamics(scenario, profile):
     d = make_dynamics("kinematic", 2, scenario, profile)
     assert isinstance(d, KinematicDynamics) and d.n == 2 and d.tau_s == 0.4 and d.clip

@@ -231,6 +231,30 @@ def test_param_checks():
                      | MOD.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
 
 
+def test_param_set_of_any_type_but_real32_is_refused_and_changes_nothing():
+    """Every parameter travels as REAL32: a PARAM_SET of each other MAV_PARAM_TYPE (the
+    integers of every size and sign, REAL64) is refused naming its type, the value kept and
+    echoed; the same set as REAL32 is taken."""
+    from fdm_explorer.ground.mavlink.params import ParamProtocol
+
+    types = [t for t in MOD.enums["MAV_PARAM_TYPE"] if t != MOD.MAV_PARAM_TYPE_REAL32
+             and not MOD.enums["MAV_PARAM_TYPE"][t].name.endswith("_ENUM_END")]
+    assert len(types) >= 9  # UINT8 .. INT64, REAL64
+    speed = Param("SIM_SPEED", 1.0, False, 0.0, 1e6)
+    sent, said = [], []
+    proto = ParamProtocol([speed], sent.append, lambda *a: said.append(a[0]),
+                          lambda line: None, lambda p: None)
+    for t in types:
+        assert f"PARAM_SET of type {t} refused" in refusal(speed, 4.0, t), t
+        proto.on_set(MOD.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 4.0, t))
+        assert speed.value == 1.0 and sent[-1].param_value == 1.0, t
+    assert len(said) == len(types)
+    proto.on_set(MOD.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 4.0,
+                                               MOD.MAV_PARAM_TYPE_REAL32))
+    assert speed.value == 4.0 and sent[-1].param_value == 4.0
+
+
+
 def test_setpoint_checks():
     """Position, velocity and acceleration groups, each all three fields or none, in
     MAV_FRAME_LOCAL_NED: accepted; anything else rejected naming the field or frame."""

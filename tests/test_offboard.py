@@ -569,3 +569,29 @@ def test_mavsdk_script_bad_input_is_one_line(capsys):
            if line.startswith("offboard_pursuit_mavsdk")]
     assert err == [f"offboard_pursuit_mavsdk: ValueError: no vehicle on "
                    f"udpin://127.0.0.1:{port} within 0.5 s"], err
+
+
+def test_outer_loop_gains_are_the_documented_ones():
+    """docs/ground-tools.md: a velocity error of 10 m/s asks 10 m/s^2 along it (K_v = 1 1/s);
+    a point 1 km ahead asks 200 m/s toward it (K_p = 0.2 1/s); an acceleration alone is
+    flown as sent, and added to the loop's as feed-forward."""
+    pos, vel = np.array([0.0, 0.0, -4000.0]), np.array([250.0, 0.0, 0.0])
+    a = outer_loop(Setpoint(vel=np.array([250.0, 10.0, 0.0])), pos, vel, 100.0, 400.0)
+    np.testing.assert_allclose(a, [0.0, 10.0, 0.0], atol=1e-12)
+    a = outer_loop(Setpoint(pos=pos + [0.0, 1000.0, 0.0]), pos, vel, 100.0, 400.0)
+    np.testing.assert_allclose(a, [-250.0, 200.0, 0.0], atol=1e-9)
+    ff = np.array([1.0, -2.0, 3.0])
+    np.testing.assert_array_equal(outer_loop(Setpoint(acc=ff), pos, vel, 100.0, 400.0), ff)
+    a = outer_loop(Setpoint(vel=np.array([250.0, 10.0, 0.0]), acc=ff), pos, vel, 100.0, 400.0)
+    np.testing.assert_allclose(a, ff + [0.0, 10.0, 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("dist_m, speed_mps", [(10.0, 100.0), (100_000.0, 400.0)])
+def test_position_setpoint_speed_is_held_in_the_envelope(dist_m, speed_mps):
+    """A point 10 m off is flown at v_min (a fixed wing cannot stop on it), one 100 km off
+    at v_max: each as a velocity setpoint of that speed toward it."""
+    pos, vel = np.array([100.0, -50.0, -4000.0]), np.array([0.0, 250.0, 0.0])
+    north = np.array([1.0, 0.0, 0.0])
+    a = outer_loop(Setpoint(pos=pos + dist_m * north), pos, vel, 100.0, 400.0)
+    want = outer_loop(Setpoint(vel=speed_mps * north), pos, vel, 100.0, 400.0)
+    np.testing.assert_allclose(a, want, atol=1e-9)

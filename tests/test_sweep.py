@@ -132,6 +132,37 @@ def test_stats_match_rliable_and_are_reproducible():
     assert first["b"]["iqm_lo"] == first["b"]["iqm"] == first["b"]["iqm_hi"] == 0.6
 
 
+def test_iqm_trims_a_quarter_rounded_down_as_rliable_at_every_size():
+    """The trimmed count is a quarter of the scores rounded down (scipy's ``trim_mean``, which
+    rliable's IQM is), also where a quarter is half-way or more between two counts."""
+    pytest.importorskip("rliable")
+    from rliable import metrics
+
+    from fdm_explorer.sweeps import stats as st
+
+    rng = np.random.default_rng(2)
+    for n in range(1, 17):
+        x = rng.random((n, 1))
+        assert st.iqm(x) == pytest.approx(metrics.aggregate_iqm(x), abs=1e-12), n
+    assert st.iqm(np.array([[0.0], [1.0], [2.0], [3.0], [10.0], [100.0]])) == 4.0  # one cut
+
+
+def test_condition_stats_have_an_all_row_only_over_several_tasks():
+    """Per method: one entry per task, and ``all`` (over the tasks) only where there is
+    more than one task: a one-task table has no ``all`` row repeating its task's."""
+    pytest.importorskip("rliable")
+    from fdm_explorer.sweeps.stats import condition_stats
+
+    rows = [{"method": m, "task": t, "seed": s, "status": "ok", "x": 0.1 * s + 0.05 * len(t)}
+            for m in ("sac", "pursuit") for t in ("level1", "level22") for s in range(3)]
+    one = condition_stats([r for r in rows if r["task"] == "level1"], ["sac", "pursuit"],
+                          ["level1"], "x")
+    assert [(e["method"], e["task"]) for e in one] == [("sac", "level1"), ("pursuit", "level1")]
+    two = condition_stats(rows, ["sac"], ["level1", "level22"], "x")
+    assert [e["task"] for e in two] == ["level1", "level22", "all"]
+    assert two[-1]["n"] == 6
+
+
 def test_without_ray_sweep_says_how_to_install(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     (tmp_path / "s.toml").write_text(GOOD)
