@@ -300,7 +300,7 @@ def test_random_aircraft_takes_its_escape_turn_two_cycles_of_travel_early():
     pos, vel, best = _level_east(xs)
     tgt = Target(cfg, len(xs), TAU, F16_MAP)
     tgt.reset(pos, vel, np.random.default_rng(0))
-    tgt.action(np.zeros(len(xs)), np.zeros((len(xs), 3)), np.random.default_rng(1))
+    tgt.action(np.zeros(len(xs)), np.zeros((len(xs), 3)))
     on = tgt.side != 0
     assert on.any() and not on.all()
     switch = cfg.face_margin_m + 2.0 * 300.0 * TAU
@@ -319,7 +319,7 @@ def test_random_aircraft_lets_its_escape_turn_go_only_hysteresis_clear():
     tgt = Target(cfg, len(xs), TAU, F16_MAP)
     tgt.reset(pos, vel, np.random.default_rng(0))
     tgt.side[:] = 1
-    tgt.action(np.zeros(len(xs)), np.zeros((len(xs), 3)), np.random.default_rng(1))
+    tgt.action(np.zeros(len(xs)), np.zeros((len(xs), 3)))
     held = tgt.side != 0
     release = cfg.face_margin_m + 2.0 * 300.0 * TAU + cfg.face_hysteresis_m
     assert release - 10.0 < best[held].max() < release <= best[~held].min()
@@ -337,7 +337,7 @@ def test_random_aircraft_leaves_the_floor_and_ceiling_guard_only_hysteresis_clea
     tgt = Target(cfg, 2, TAU, F16_MAP)
     tgt.reset(pos, vel, np.random.default_rng(0))
     tgt.climb[:] = int(sign)  # (as left by a levelling-off)
-    a = tgt.action(np.zeros(2), np.zeros((2, 3)), np.random.default_rng(1)).copy()
+    a = tgt.action(np.zeros(2), np.zeros((2, 3))).copy()
     assert list(tgt.climb) == [int(sign), 0]
     assert sign * a[0, 2] > 0.0  # still climbing (descending) away
 
@@ -356,7 +356,7 @@ def test_random_aircraft_turns_back_after_overshooting_the_centre(side):
     tgt = Target(cfg, n, TAU, F16_MAP)
     tgt.reset(pos, vel, np.random.default_rng(0))
     tgt.side[:] = side
-    a = tgt.action(np.zeros(n), np.zeros((n, 3)), np.random.default_rng(1))
+    a = tgt.action(np.zeros(n), np.zeros((n, 3)))
     assert list(tgt.side) == [side] * n  # (still held)
     assert (side * a[:, 0] < 0.0).all(), a  # turning back the other way
 
