@@ -13,6 +13,7 @@ from fdm_explorer.cli.options import (
     Once,
     add_command,
     apply_model_task,
+    per_episode_option,
     scenario_options,
     shipped_scenario,
     workers_option,
@@ -24,6 +25,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = add_command(subparsers, "baselines", "evaluate every guidance policy, side by side")
     scenario_options(p, shipped_scenario(), episodes=1000, scenario_help=MODEL_TASK_HELP)
     workers_option(p)
+    per_episode_option(p)
     p.add_argument("--model", action=Once, metavar="PATH", default=None,
                    help="also fly this trained SAC agent (model .zip) on the same episodes, "
                         "in the last column (default: none)")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -132,12 +133,50 @@ def evaluate_all(args: argparse.Namespace, policies: Sequence[str],
     summary adds ``model``, the path)."""
     sc, _ = resolve_options(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
+    per_episode = getattr(args, "per_episode", None)
+    if per_episode is not None:
+        check_per_episode(args)
     runs: list[tuple[str, str | None]] = [(name, None) for name in policies]
     if model is not None:
         agent = load_model(model)  # checked here, before any worker starts
         runs.append((agent.name, model))
-    return [evaluate_one(args, name, path, model=path, workers=args.workers)
-            for name, path in runs]
+    out = [evaluate_one(args, name, path, model=path, workers=args.workers,
+                        keep_episodes=per_episode is not None) for name, path in runs]
+    if per_episode is not None:
+        write_per_episode(per_episode, out)
+    return out
+
+
+def check_per_episode(args: argparse.Namespace) -> None:
+    """``--per-episode PATH.csv``: a ``.csv`` name in a folder that exists, no other output
+    of the command nor one of its input files; one-line ``ValueError`` else (before
+    anything flies)."""
+    text = args.per_episode
+    check_output(text, "--per-episode", new_folders=False)
+    if Path(text).suffix.lower() != ".csv":
+        raise ValueError(f"--per-episode {text!r}: name a .csv file")
+    check_distinct([(flag, getattr(args, key, None)) for flag, key in (
+        ("--per-episode", "per_episode"), ("--tlog", "tlog"), ("--acmi", "acmi"),
+        ("--figure", "figure"), ("--json-out", "json_out"))])
+    out = Path(text)
+    for flag, key in (("--model", "model"), ("--scenario", "scenario"),
+                      ("--aircraft", "aircraft"), ("--signing-key", "signing_key")):
+        value = getattr(args, key, None)
+        if isinstance(value, str) and out.exists() and Path(value).exists() \
+                and os.path.samefile(out, value):  # (links resolved: the same inode)
+            raise ValueError(f"--per-episode {text!r} is the {flag} input: give the "
+                             "per-episode CSV its own file")
+
+
+def write_per_episode(path: str, summaries: list[dict[str, Any]]) -> None:
+    """Write the ``per_episode`` rows of ``summaries`` (popped from each) to ``path``."""
+    from fdm_explorer.evaluation import per_episode
+
+    runs = [per_episode.rows(s.pop("per_episode"), seed=s["seed"], policy=s["policy"])
+            for s in summaries]
+    per_episode.write(path, runs)
+    say(f"per-episode results of {len(summaries)} "
+        f"polic{'y' if len(summaries) == 1 else 'ies'} written to {path}", prefix="output")
 
 
 def evaluate_one(args: argparse.Namespace, name: str, model_path: str | None,

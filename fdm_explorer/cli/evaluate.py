@@ -9,6 +9,7 @@ import json
 from typing import Any
 
 from fdm_explorer.cli.common import (
+    check_per_episode,
     check_work,
     evaluate_all,
     evaluate_one,
@@ -16,6 +17,7 @@ from fdm_explorer.cli.common import (
     load_model,
     resolve_options,
     say_live,
+    write_per_episode,
 )
 from fdm_explorer.cli.options import (
     MODEL_TASK_HELP,
@@ -24,6 +26,7 @@ from fdm_explorer.cli.options import (
     apply_model_task,
     ground_options,
     say,
+    per_episode_option,
     scenario_options,
     shipped_scenario,
     workers_option,
@@ -48,6 +51,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                           "--mavlink; no default: give --policy, --model or --offboard)")
     scenario_options(p, shipped_scenario(), episodes=100, scenario_help=MODEL_TASK_HELP)
     workers_option(p)
+    per_episode_option(p)
     p.add_argument("--json", action="store_true",
                    help="print one JSON object instead of the table (default: off)")
     ground_options(p)
@@ -83,6 +87,8 @@ def evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
     if args.workers not in (None, 1):
         raise ValueError(f"--workers {args.workers}: a live run (--mavlink, --acmi) flies in "
                          "this process: leave --workers out")
+    if args.per_episode is not None:
+        check_per_episode(args)
     agent = load_model(args.model) if args.model is not None else None
     with ground_tools(args, sc, prof, args.dynamics) as ground:
         if args.offboard:
@@ -93,7 +99,10 @@ def evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
             name, policy, model = args.policy, None, None
         ground.set_what(f"{name} on {args.dynamics}")
         say_live(args.episodes, sc, ground)
-        s = evaluate_one(args, name, model, policy=policy, stream=ground.stream)
+        s = evaluate_one(args, name, model, policy=policy, stream=ground.stream,
+                         keep_episodes=args.per_episode is not None)
         for line in ground.summary():
             say(line, prefix="ground")
+    if args.per_episode is not None:
+        write_per_episode(args.per_episode, [s])
     return s

@@ -181,6 +181,15 @@ def workers_option(p: argparse.ArgumentParser, what: str | None = None) -> None:
                         "kinematic, whose batched core is fast already)")
 
 
+def per_episode_option(p: argparse.ArgumentParser) -> None:
+    """``--per-episode PATH.csv``: one row per episode flown (every policy of the run)."""
+    p.add_argument("--per-episode", action=Once, metavar="PATH.csv", default=None,
+                   help="also write one CSV row per episode: episode index, seed, policy, "
+                        "termination and every metric of the summary (the folder must "
+                        "exist; episode i of a seed is the same episode in every run, so "
+                        "two policies' rows pair up; default: none)")
+
+
 def ground_options(p: argparse.ArgumentParser, *, replay: bool = False) -> None:
     """The ground-tool options (MAVLink, tlog, signing, offboard, Tacview, pacing)."""
     from fdm_explorer.ground.mavlink.vehicle import DEFAULT_URL

@@ -321,7 +321,8 @@ def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None
              scenario: str | Scenario = "explorer", aircraft: str | None = None,
              tau: float | None = None, boundary: str | None = None,
              policy: Policy | None = None, model: str | None = None,
-             workers: int | None = None, stream: Any = None) -> dict[str, Any]:
+             workers: int | None = None, stream: Any = None,
+             keep_episodes: bool = False) -> dict[str, Any]:
     """Evaluate a baseline (by name), a trained agent (``model``, the path of its zip,
     loaded in each worker) or a given ``policy`` object (flown in this process) and
     return the summary dict.
@@ -332,7 +333,9 @@ def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None
     The summary records what was flown: ``scenario``, ``dynamics``, ``aircraft``,
     ``level``, ``tau_s``, ``target``, ``boundary`` (the map rule actually used), ``seed``
     and ``workers`` (the processes used). ``stream``: flown live (see
-    :func:`run_episodes`), in this process.
+    :func:`run_episodes`), in this process. ``keep_episodes``: the summary also holds
+    ``per_episode``, every episode's metrics in episode order
+    (:mod:`fdm_explorer.evaluation.per_episode` writes them as CSV).
     """
     from fdm_explorer.sim.metrics import summarize
 
@@ -362,6 +365,8 @@ def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None
                     "level": sc.episode.level, "tau_s": sc.episode.cycle_s,
                     "target": sc.target.model, "boundary": sc.map.boundary, "seed": seed,
                     "aircraft": prof.name, "workers": used})
+    if keep_episodes:
+        summary["per_episode"] = eps
     return summary
 
 
