@@ -3,12 +3,14 @@
 #   make test      - lint (ruff) and the test suite less its slow tests (minutes)
 #   make test-slow - the slow tests only (SIGKILL runs, full re-flies, real ground peers)
 #   make test-all  - both (what CI runs: .ci/run)
+#   make check-data - fly a fast subset of every shipped number again and compare (CI too)
+#   make data      - regenerate the shipped numbers that are not current (minutes to hours)
 PYTHON ?= python3
 VENV ?= .venv
 BIN = $(VENV)/bin
 STAMP = $(VENV)/.installed
 
-.PHONY: demo test test-slow test-all lint bench baselines clean
+.PHONY: demo test test-slow test-all lint bench baselines clean check-data data
 
 $(STAMP): pyproject.toml setup.py constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -35,6 +37,12 @@ test-slow: $(STAMP)
 	$(BIN)/pytest -m slow
 
 test-all: test test-slow
+
+check-data: $(STAMP)
+	$(BIN)/python -m fdm_explorer.reports.regenerate --check
+
+data: $(STAMP)
+	$(BIN)/python -m fdm_explorer.reports.regenerate
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_env.py

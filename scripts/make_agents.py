@@ -14,7 +14,9 @@ Usage: ``python scripts/make_agents.py [--levels 1 2 3 4] [--episodes 1000]``
 ``--refly`` trains nothing: it flies the shipped ``data/agents/sac-kinematic-level<L>.zip``
 again beside the baselines (after a change to the model they fly) and keeps its report's
 training record (command, configuration, cost), adding a ``reflown`` entry with the
-command and date.
+command and date. Each report's ``paired`` holds, per target, the agent against the best
+guidance law on the same episodes (McNemar, paired bootstrap:
+:mod:`fdm_explorer.reports.paired`). ``--report-only`` rewrites ``REPORT.md`` alone.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from fdm_explorer.files import atomic_write_text, write_json
 from fdm_explorer.learning import train as training
 from fdm_explorer.policies.agents import load_policy
 from fdm_explorer.policies.baselines import BASELINES
+from fdm_explorer.reports.paired import compare, in_words
 from fdm_explorer.reports.tables import metrics_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,16 +54,28 @@ def _shown(path: Path) -> str:
 
 
 def evaluate_all(model_path: Path, level: int, episodes: int, seed: int,
-                 target: str) -> list[dict[str, Any]]:
+                 target: str) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """The agent and every baseline on the same held-out episodes (the report keeps no
-    wall time)."""
+    wall time), and the agent against the best guidance law episode by episode
+    (:func:`fdm_explorer.reports.paired.compare`)."""
     agent = load_policy(model_path, name="sac")
     out = [evaluate_spec(EvalSpec(name, level=level, target=target, episodes=episodes,
-                                  seed=seed), drop=("wall_s",)) for name in BASELINES]
+                                  seed=seed, keep_episodes=True), drop=("wall_s",))
+           for name in BASELINES]
     sac = evaluate_spec(EvalSpec(model_path.stem, level=level, target=target, episodes=episodes,
-                                 seed=seed, policy=agent), drop=("wall_s",),
-                        model=_shown(model_path))
-    return [*out, sac]
+                                 seed=seed, policy=agent, keep_episodes=True),
+                        drop=("wall_s",), model=_shown(model_path))
+    rows = [*out, sac]
+    return rows, paired_against_best(rows)
+
+
+def paired_against_best(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The last row (the agent) against the guidance law (not ``random``/``uniform``) of
+    the highest tracking success, on the same episodes; pops every ``per_episode``."""
+    eps = [r.pop("per_episode") for r in rows]
+    laws = [i for i, r in enumerate(rows[:-1]) if r["policy"] not in ("random", "uniform")]
+    best = max(laws, key=lambda i: (rows[i]["tracking_success_rate"], rows[i]["mar"]))
+    return compare(eps[-1], eps[best], rows[-1]["policy"], rows[best]["policy"])
 
 
 def main() -> int:
@@ -72,6 +87,8 @@ def main() -> int:
     ap.add_argument("--out", default=str(ROOT / "data" / "agents"))
     ap.add_argument("--skip-training", action="store_true",
                     help="re-evaluate the runs already in --runs")
+    ap.add_argument("--report-only", action="store_true",
+                    help="only write REPORT.md from the JSON reports in --out")
     ap.add_argument("--refly", action="store_true",
                     help="fly the shipped agents in --out again, keeping their training "
                          "record (nothing is trained; --runs is not read)")
@@ -79,6 +96,9 @@ def main() -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     command = shlex.join(["python", "scripts/make_agents.py", *sys.argv[1:]])
+    if args.report_only:
+        write_report(out)
+        return 0
     if args.refly:
         for level in args.levels:
             refly(out, level, args.episodes, args.seed, command)
@@ -99,7 +119,8 @@ def main() -> int:
         agent = out / f"sac-kinematic-level{level}.zip"
         shutil.copyfile(run_dir / "best_model.zip", agent)
         best = json.loads((run_dir / "best_model.json").read_text())
-        evals = {t: evaluate_all(agent, level, args.episodes, args.seed, t) for t in TARGETS}
+        flown = {t: evaluate_all(agent, level, args.episodes, args.seed, t) for t in TARGETS}
+        evals = {t: rows for t, (rows, _) in flown.items()}
         report = {
             "agent": agent.name, "command": command,
             "created": now_iso(),
@@ -108,6 +129,7 @@ def main() -> int:
                                                      "train_wall_s", "eval_wall_s")},
             "training_process_wall_s": round(wall, 1),
             "test_episodes": args.episodes, "test_seed": args.seed, "evaluations": evals,
+            "paired": {t: pair for t, (_, pair) in flown.items()},
         }
         write_json(out / f"sac-kinematic-level{level}.json", report)
         sac = evals["random"][-1]
@@ -126,8 +148,9 @@ def refly(out: Path, level: int, episodes: int, seed: int, command: str) -> None
     if not agent.is_file() or not path.is_file():
         raise SystemExit(f"make_agents.py: --refly: {agent} or its report is missing")
     report = json.loads(path.read_text())
-    report["evaluations"] = {t: evaluate_all(agent, level, episodes, seed, t)
-                             for t in TARGETS}
+    flown = {t: evaluate_all(agent, level, episodes, seed, t) for t in TARGETS}
+    report["evaluations"] = {t: rows for t, (rows, _) in flown.items()}
+    report["paired"] = {t: pair for t, (_, pair) in flown.items()}
     report["test_episodes"], report["test_seed"] = episodes, seed
     report.setdefault("reflown", []).append({"command": command, "date": now_iso()})
     write_json(path, report)
@@ -156,6 +179,8 @@ def write_report(out: Path) -> None:
                   f"{rep['test_seed']}, level {rep['config']['level']}.", ""]
         for target, rows in rep["evaluations"].items():
             parts += [f"Target `{target}`:", "", metrics_table(rows, markdown=True), ""]
+            if target in rep.get("paired", {}):
+                parts += [f"Paired: {in_words(rep['paired'][target])}.", ""]
     atomic_write_text(out / "REPORT.md", "\n".join(parts))
 
 

@@ -28,10 +28,14 @@ import shlex
 import shutil
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from make_agents import write_report  # the sibling script (scripts/ is sys.path[0])
+from make_agents import (  # the sibling script (scripts/ is sys.path[0])
+    paired_against_best,
+    write_report,
+)
 
 from fdm_explorer.evaluation.runner import resolve, run_episodes
 from fdm_explorer.experiments.common import EvalSpec, evaluate_spec, now_iso, termination_share
@@ -95,6 +99,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--check", action="store_true",
                     help="fly the shipped agent again on its report's test episodes and "
                          "compare every figure of its row (exit 1 on a difference)")
+    ap.add_argument("--refly", action="store_true",
+                    help="fly the shipped agent and every baseline again (nothing trained; "
+                         "the report's training record kept, a 'reflown' entry added)")
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0, help="held-out test seed")
     ap.add_argument("--workers", type=int, default=None,
@@ -177,6 +184,8 @@ def main() -> int:
     args = _parser().parse_args()
     if args.check:
         return check(Path(args.out), args.workers)
+    if args.refly:
+        return refly(args)
     if args.run is None:
         raise SystemExit("--run RUN_DIR is needed (or --check)")
     run = Path(args.run)
@@ -196,6 +205,37 @@ def main() -> int:
     print(f"shipped {agent}: on {args.episodes} JSBSim test episodes tracking success "
           f"{sac['tracking_success_rate']:.1%}, capture {sac['capture_rate']:.1%}, out of "
           f"bounds {termination_share(sac, 'out_of_bounds'):.1%}")
+    return 0
+
+
+def refly(args: argparse.Namespace) -> int:
+    """The shipped agent and every baseline flown again on the test episodes; the report's
+    training record kept; ``paired``: the agent against the best law, episode by episode."""
+    out = Path(args.out)
+    agent = out / f"{AGENT}.zip"
+    path = agent.with_suffix(".json")
+    report = json.loads(path.read_text())
+    names = [*BASELINES, AGENT]
+    rows = []
+    for name in names:
+        spec = _spec(name, agent if name == AGENT else None, args.episodes, args.seed,
+                     args.workers)
+        rows.append(evaluate_spec(replace(spec, keep_episodes=True), drop=("wall_s",)))
+    rows[-1]["model"] = str(agent.relative_to(ROOT))
+    sc, prof = resolve("jsbsim", level=3, scenario=SCENARIO)
+    report["paired"] = {sc.target.model: paired_against_best(rows)}
+    report["evaluations"] = {sc.target.model: rows}
+    eps, _ = run_episodes(load_policy(agent, name="sac"), sc, prof, "jsbsim", FIRST_EPISODES,
+                          args.seed)
+    report["first_episodes"] = [{k: e[k] for k in FIRST_KEYS} for e in eps]
+    report["test_episodes"], report["test_seed"] = args.episodes, args.seed
+    report.setdefault("reflown", []).append({"command": shlex.join(
+        ["python", "scripts/make_jsbsim_agent.py", *sys.argv[1:]]), "date": now_iso()})
+    write_json(path, report)
+    write_report(out)
+    sac = rows[-1]
+    print(f"{agent.name} flown again on {args.episodes} JSBSim test episodes: tracking "
+          f"success {sac['tracking_success_rate']:.1%}, capture {sac['capture_rate']:.1%}")
     return 0
 
 

@@ -184,3 +184,26 @@ def test_a_bad_per_episode_path_is_refused_before_anything_flies(tmp_path, extra
     lines = err.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], err
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_the_native_vector_env_flies_what_gymnasiums_sync_vector_env_flies():
+    """gym.make_vec's native batch and Gymnasium's own SyncVectorEnv of single envs, seeded
+    alike, give the same observations and rewards (Gymnasium's seeding rule, exactly)."""
+    import gymnasium as gym
+
+    import fdm_explorer  # noqa: F401 (registers the id)
+
+    kw = {"level": 1, "target": "random"}
+    native = gym.make_vec("fdm_explorer/Explorer-v0", num_envs=3, **kw)
+    sync = gym.make_vec("fdm_explorer/Explorer-v0", num_envs=3, vectorization_mode="sync",
+                        **kw)
+    try:
+        np.testing.assert_array_equal(native.reset(seed=123)[0], sync.reset(seed=123)[0])
+        a = np.tile(np.array([0.3, 1.0, -0.2], dtype=np.float32), (3, 1))
+        for _ in range(20):
+            got, want = native.step(a), sync.step(a)
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+    finally:
+        native.close()
+        sync.close()

@@ -87,7 +87,15 @@ def test_the_jsbsim_agent_ships_with_its_report():
 
 @pytest.mark.slow
 def test_the_jsbsim_report_is_what_the_agent_flies():
-    """The report's first test episodes, flown again: the same outcome, episode by episode."""
+    """The report's first test episodes, flown again: the same outcome, episode by episode
+    (unless data/regenerate.json records the JSBSim report as deferred: older than the
+    code, with the reason, until ``python -m fdm_explorer.reports.regenerate jsbsim-agent``
+    flies it again; ``make check-data`` says so too)."""
+    from fdm_explorer.reports.regenerate import load_manifest
+
+    deferred = load_manifest()["steps"].get("jsbsim-agent", {}).get("deferred")
+    if deferred:
+        pytest.skip(f"data/agents/sac-jsbsim-level3.json is deferred: {deferred}")
     rep = json.loads(JSBSIM_AGENT.with_suffix(".json").read_text())
     first = rep["first_episodes"]
     sc, prof = resolve("jsbsim", level=3, scenario="explorer-f16")

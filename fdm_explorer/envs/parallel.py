@@ -248,8 +248,9 @@ class ParallelVectorEnv:
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Start new episodes (all, or ``options["reset_mask"]``); sub-environment ``j`` is
-        seeded ``seed + j`` whatever the workers (:func:`worker_seed`). ``ucav_state`` / ``target_state`` rows are
-        ``(n, 3)`` (split by sub-environment) or ``(k, 3)`` for the reset ones in order.
+        seeded ``seed + j`` whatever the workers (:func:`worker_seed`). ``ucav_state`` /
+        ``target_state`` rows are ``(n, 3)`` (split by sub-environment) or ``(k, 3)`` for
+        the reset ones in order.
         A worker none of whose sub-environments resets keeps flying (and its seed)."""
         from fdm_explorer.envs.vector import VECTOR_RESET_OPTIONS
         from fdm_explorer.sim.engine import check_option_keys

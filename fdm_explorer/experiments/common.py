@@ -124,7 +124,8 @@ class EvalSpec:
     (``dynamics``, ``aircraft``), task (``scenario``: a name, TOML path or
     :class:`~fdm_explorer.config.Scenario`; ``level``, ``target`` and ``boundary`` of None
     keep the scenario's) and episodes (``episodes`` of ``seed``), with ``workers``
-    processes (None: :func:`~fdm_explorer.evaluation.runner.evaluate`'s default)."""
+    processes (None: :func:`~fdm_explorer.evaluation.runner.evaluate`'s default);
+    ``keep_episodes``: the summary keeps ``per_episode`` (for paired comparisons)."""
 
     name: str
     dynamics: str = "kinematic"
@@ -138,6 +139,7 @@ class EvalSpec:
     policy: Any = None
     model: str | None = None
     workers: int | None = None
+    keep_episodes: bool = False
 
 
 def evaluate_spec(spec: EvalSpec, *, drop: Sequence[str] = (),

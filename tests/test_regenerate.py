@@ -1,0 +1,96 @@
+"""The one regenerate command (issue 25 item 4): a step is skipped while its inputs and
+outputs hash as recorded, re-run when either changes, and --check finds a shipped number
+that is not what the code flies."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+from fdm_explorer.reports import regenerate as rg
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def tree(tmp_path, monkeypatch):
+    """A checkout of one step: ``scripts/make.py`` writes ``data/out.txt`` from
+    ``data/in.txt`` and counts its runs in ``runs.txt``."""
+    (tmp_path / "scripts").mkdir()
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "in.txt").write_text("1\n")
+    (tmp_path / "scripts" / "make.py").write_text(
+        "from pathlib import Path\n"
+        "Path('data/out.txt').write_text(str(2 * int(Path('data/in.txt').read_text())))\n"
+        "r = Path('runs.txt'); r.write_text(str(int(r.read_text()) + 1 if r.exists() else 1))\n")
+    step = rg.Step("double", ("{python}", "scripts/make.py"), ("scripts/make.py", "data/in.txt"),
+                   ("data/out.txt",))
+    monkeypatch.setattr(rg, "ROOT", tmp_path)
+    monkeypatch.setattr(rg, "MANIFEST", tmp_path / "data" / "regenerate.json")
+    monkeypatch.setattr(rg, "STEPS", (step,))
+    monkeypatch.setattr(rg, "BY_NAME", {"double": step})
+    return tmp_path
+
+
+def runs(tree: Path) -> int:
+    return int((tree / "runs.txt").read_text()) if (tree / "runs.txt").exists() else 0
+
+
+def test_a_step_runs_once_then_is_skipped_until_an_input_or_output_changes(tree, capsys):
+    assert rg.main([]) == 0 and runs(tree) == 1
+    assert (tree / "data" / "out.txt").read_text() == "2"
+    rec = json.loads((tree / "data" / "regenerate.json").read_text())["steps"]["double"]
+    assert rec["command"] == "python scripts/make.py" and rec["wall_s"] >= 0
+    assert rg.main([]) == 0 and runs(tree) == 1  # current: skipped
+    assert "everything is current" in capsys.readouterr().out
+    (tree / "data" / "in.txt").write_text("5\n")  # an input changed
+    assert rg.main([]) == 0 and runs(tree) == 2
+    assert (tree / "data" / "out.txt").read_text() == "10"
+    (tree / "data" / "out.txt").write_text("hand-edited")  # an output changed
+    rg.main(["--list"])
+    assert "stale" in capsys.readouterr().out
+    assert rg.main([]) == 0 and runs(tree) == 3
+    assert rg.main(["double"]) == 0 and runs(tree) == 4  # named: run even if current
+
+
+def test_a_failing_step_stops_in_one_line_and_records_nothing(tree):
+    (tree / "scripts" / "make.py").write_text("raise SystemExit(3)\n")
+    with pytest.raises(SystemExit, match="double failed \\(exit 3\\)"):
+        rg.main([])
+    assert not (tree / "data" / "regenerate.json").exists()
+
+
+def test_deferred_steps_are_reported_not_checked(tree, capsys, monkeypatch):
+    monkeypatch.setattr(rg, "STEPS", (rg.Step("double", ("x",), (), (), check="c"),))
+    flown = []
+    monkeypatch.setattr(rg, "CHECKS", {"c": lambda: flown.append(1) or ["off by one"]})
+    assert rg.main(["--check"]) == 1 and flown == [1]
+    assert "off by one" in capsys.readouterr().out
+    assert rg.main(["--defer", "double", "--reason", "needs an hour of JSBSim"]) == 0
+    assert rg.main(["--check"]) == 0 and flown == [1]
+    assert "DEFERRED, not checked: needs an hour of JSBSim" in capsys.readouterr().out
+
+
+def test_check_finds_a_shipped_number_that_is_not_flown(tmp_path, monkeypatch):
+    """The level-3 report with one figure changed by a hair: --check names it."""
+    agents = tmp_path / "data" / "agents"
+    agents.mkdir(parents=True)
+    for name in ("sac-kinematic-level3.zip", "sac-kinematic-level3.json"):
+        shutil.copy(REPO / "data" / "agents" / name, agents / name)
+    rep = json.loads((agents / "sac-kinematic-level3.json").read_text())
+    rep["evaluations"]["random"][-1]["mar"] += 1e-9
+    (agents / "sac-kinematic-level3.json").write_text(json.dumps(rep))
+    monkeypatch.setattr(rg, "ROOT", tmp_path)
+    problems = rg.check_kinematic_agents()
+    assert len(problems) == 1 and ": mar shipped" in problems[0], problems
+
+
+def test_every_step_names_inputs_that_exist_and_the_checkout_has_them():
+    for step in rg.STEPS:
+        assert rg.files_of(step.inputs), step.name
+        assert step.command[0] == "{python}"
+    assert sys.executable
