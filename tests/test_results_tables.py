@@ -26,8 +26,11 @@ def test_the_results_page_holds_the_reports_tables():
 def test_a_changed_report_changes_the_page():
     text = rt.PAGE.read_text()
     found = rt.tables()
-    changed = {**found, "tracking": found["tracking"].replace("**99.5%**", "**12.3%**", 1)}
-    assert changed["tracking"] != found["tracking"]  # level 3's SAC cell is there to change
+    import re
+
+    changed = {**found, "tracking": re.sub(r"\*\*[0-9.]+%\*\*", "**12.3%**",
+                                           found["tracking"], count=1)}
+    assert changed["tracking"] != found["tracking"]  # a SAC cell is there to change
     assert rt.rewrite(text, changed) != text
 
 
