@@ -476,13 +476,16 @@ def test_a_pitch_rate_overshoot_found_in_1000_random_episodes_holds_the_limit():
     episode 829, in the chunk of episodes 824-831): a full right roll with a pull after a
     left one at 269 m/s, 944 m, 40 kPa reached 8.46 g before the g-limiter led on the
     pitch rate (``nz_limit_q_lead_s``). Flown again here, every step within the limit."""
-    from fdm_explorer.evaluation.runner import PolicySource, initial_states, resolve
+    from legacy_starts import legacy_initial_states
+
+    from fdm_explorer.evaluation.runner import resolve
+    from fdm_explorer.policies.baselines import make_baseline
     from fdm_explorer.sim.engine import TrackingSim
 
     sc, prof = resolve("jsbsim", level=3, target="random", scenario="explorer-f16")
-    starts = initial_states(sc, prof, 1000, 0)
+    starts = legacy_initial_states(sc, prof, 1000, 0)  # (the starts of that run)
     lo, hi = 824, 832
-    policy = PolicySource(baseline="random", seed=0).build(sc, prof, lo)
+    policy = make_baseline("random", sc, prof, seed=[0, lo])  # (its chunk's one generator)
     sim = TrackingSim(sc, prof, "jsbsim", hi - lo)
     obs = sim.reset(np.random.default_rng([0, lo]),
                     ucav_state=(starts["ucav_pos"][lo:hi], starts["ucav_vel"][lo:hi]),

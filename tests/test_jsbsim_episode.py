@@ -77,11 +77,13 @@ CHUNK_LO, CHUNK_N, CHUNK_STEPS, EVAL_EPISODES = 104, 8, 160, 200
 
 def test_guidance_dive_pull_out_chunk_within_load_limits():
     from fdm_explorer.dynamics.base import Status
-    from fdm_explorer.evaluation.runner import initial_states, resolve
+    from legacy_starts import legacy_initial_states
+
+    from fdm_explorer.evaluation.runner import resolve
     from fdm_explorer.sim.engine import TrackingSim
 
     scenario, profile = resolve("jsbsim", 3, "random", None, "f16", "explorer", "terminate")
-    starts = initial_states(scenario, profile, EVAL_EPISODES, SEED)
+    starts = legacy_initial_states(scenario, profile, EVAL_EPISODES, SEED)  # (that run's)
     rows = slice(CHUNK_LO, CHUNK_LO + CHUNK_N)
     sim = TrackingSim(scenario, profile, "jsbsim", CHUNK_N)
     obs = sim.reset(np.random.default_rng([SEED, CHUNK_LO]),
