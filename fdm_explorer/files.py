@@ -5,9 +5,15 @@ from; training, experiments and scripts all call these."""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import shutil
+import stat
 import sys
+import tempfile
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -29,16 +35,82 @@ def fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``path`` so that a crash leaves either the old or the new content."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
+#: What :func:`output_kind` calls a path that exists and is not a regular file.
+KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISBLK, "a block device"),
+         (stat.S_ISSOCK, "a socket"))
+
+
+def output_kind(path: str | Path) -> str:
+    """What writing ``path`` (symlinks followed) does: ``"new"`` (nothing there),
+    ``"file"`` (a regular file, replaced atomically) or ``"stream"`` (a FIFO or character
+    device such as ``/dev/null`` or ``/dev/stdout``: written through, never renamed over).
+    A directory, block device or socket raises a one-line ``OSError`` naming the path."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return "new"
+    if stat.S_ISREG(mode):
+        return "file"
+    if stat.S_ISFIFO(mode) or stat.S_ISCHR(mode):
+        return "stream"
+    kind = next((name for test, name in KINDS if test(mode)), "not a regular file")
+    raise OSError(errno.EINVAL, f"is {kind}, not a file: give a file name", str(path))
+
+
+@contextmanager
+def _naming(path: Path) -> Iterator[None]:
+    """An ``OSError`` raised in the block names ``path`` (e.g. a full disk's ``[Errno 28]``)."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is not None:
+            raise
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+
+
+def _install(tmp: Path, path: Path, kind: str) -> None:
+    """Put the finished temporary file ``tmp`` in place of ``path``: renamed over a file,
+    copied into a stream (then removed)."""
+    if kind == "stream":
+        with tmp.open("rb") as src, open(path, "wb") as dst:  # noqa: PTH123 (a device)
+            shutil.copyfileobj(src, dst)
+        shutil.rmtree(tmp.parent)
+        return
     os.replace(tmp, path)
     fsync_dir(path.parent)
+
+
+@contextmanager
+def atomic_target(path: str | Path, tmp_name: str) -> Iterator[Path]:
+    """The temporary file (``tmp_name`` beside ``path``'s real file, symlinks followed) the
+    block writes; on success it takes ``path``'s place (:func:`output_kind`: a file is
+    replaced atomically, a FIFO or device written through), on failure it is removed. Any
+    ``OSError`` names ``path``. The one way the package writes a result file."""
+    path = Path(path)
+    with _naming(path):
+        kind = output_kind(path)
+        real = Path(os.path.realpath(path))
+        tmp = real.with_name(tmp_name.format(name=real.name, stem=real.stem))
+        if kind == "stream":  # never a file beside a device: in the temporary folder
+            tmp = Path(tempfile.mkdtemp(prefix="fdm-explorer-")) / tmp.name
+        try:
+            yield tmp
+            _install(tmp, real if kind != "stream" else path, kind)
+        except BaseException:
+            if kind == "stream":
+                shutil.rmtree(tmp.parent, ignore_errors=True)
+            tmp.unlink(missing_ok=True)
+            raise
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``path`` so that a crash leaves either the old or the new content (a FIFO or a
+    device is written through: :func:`atomic_target`)."""
+    with atomic_target(path, ".{name}.tmp") as tmp:
+        with tmp.open("wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -48,13 +120,38 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 def atomic_save_model(model: Any, path: Path) -> None:
     """``model.save`` (an SB3 algorithm) to ``path`` atomically, as :func:`atomic_write_bytes`."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp.zip")
-    model.save(tmp)
-    with tmp.open("rb") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
+    with atomic_target(path, ".{stem}.tmp.zip") as tmp:
+        model.save(tmp)
+        with tmp.open("rb") as fh:
+            os.fsync(fh.fileno())
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether paths ``a`` and ``b`` name one file: the same path once symlinks are
+    followed, or the same inode (a hard link)."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet)
+        return False
+
+
+def check_inputs_kept(outputs: Iterable[tuple[str, str | Path | None]],
+                      inputs: Iterable[tuple[str, str | Path | None]]) -> None:
+    """A one-line ``ValueError`` if an output (flag, path; None: not given) would write one
+    of the inputs (flag, path) a command reads (:func:`same_file`): checked before anything
+    is opened for writing, so that no input is ever overwritten."""
+    given = [(flag, path) for flag, path in inputs if path is not None]
+    for out_flag, out in outputs:
+        if out is None:
+            continue
+        for in_flag, path in given:
+            if same_file(out, path):
+                same = "" if str(out) == str(path) else f" ({str(path)!r})"
+                raise ValueError(f"{out_flag} {str(out)!r} is the file of {in_flag}{same}, "
+                                 "which this command reads: writing it would destroy it; "
+                                 "give another path")
 
 
 def json_default(value: Any) -> Any:

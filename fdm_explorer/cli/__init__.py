@@ -44,6 +44,7 @@ from fdm_explorer.cli import (
     train,
     transfer,
 )
+from fdm_explorer.cli.common import protect_inputs
 from fdm_explorer.cli.demo import DEMO_BASELINE, DEMO_POLICY, DEMO_SCENARIO
 from fdm_explorer.cli.options import (
     EPILOG,
@@ -113,6 +114,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     traceback = os.environ.get(TRACEBACK_ENV, "") not in ("", "0")
     try:
         args = build_parser().parse_args(argv)
+        protect_inputs(args)  # no output may name an input (before anything is written)
         if argv is not None and "argv" in vars(args):
             args.argv = list(argv)
         return int(args.func(args))

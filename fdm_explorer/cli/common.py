@@ -101,6 +101,65 @@ def check_distinct(outputs: Sequence[tuple[str, str | None]]) -> None:
         seen[path] = flag
 
 
+#: The file outputs a command may name (attribute of the parsed options, flag).
+OUTPUT_OPTIONS = (("acmi", "--acmi"), ("tlog", "--tlog"), ("json_out", "--json-out"),
+                  ("figure", "--figure"))
+#: The files a command may read (attribute, flag); a name without a suffix is looked up
+#: where the command would find it (shipped scenarios, profiles, hyper-parameter sets).
+INPUT_OPTIONS = (("model", "--model"), ("init_model", "--init-model"),
+                 *((f"model_{k}", f"--model-{k}") for k in "abcd"), ("shipped", "--shipped"),
+                 ("signing_key", "--signing-key"), ("config", "--config"),
+                 ("scenario", "--scenario"), ("paper_scenario", "--paper-scenario"),
+                 ("aircraft", "--aircraft"), ("paper_aircraft", "--paper-aircraft"),
+                 ("twin_aircraft", "--twin-aircraft"), ("jsbsim_aircraft", "--jsbsim-aircraft"),
+                 ("tlog_in", "PATH.tlog (the log replayed)"), ("sweep", "SWEEP.toml"))
+MODEL_FLAGS = ("--model", "--init-model", "--shipped", *(f"--model-{k}" for k in "abcd"))
+
+
+def _shipped_files(flag: str, name: str) -> list[Path]:
+    """The package files a name without a suffix stands for under ``flag``."""
+    from fdm_explorer.config.aircraft import aircraft_dirs
+    from fdm_explorer.learning.settings import HYPERPARAMS_DIR
+
+    folders = (aircraft_dirs() if "aircraft" in flag else
+               [Path(__file__).resolve().parents[1] / "scenarios"] if "scenario" in flag else
+               [HYPERPARAMS_DIR] if flag == "--config" else [])
+    return [d / f"{name}.toml" for d in folders]
+
+
+def input_files(args: argparse.Namespace) -> list[tuple[str, Path]]:
+    """Every file the options say the command reads (flag, path): the :data:`INPUT_OPTIONS`,
+    a model's report beside it (``<stem>.json``) and its run's ``config.toml``."""
+    found: list[tuple[str, Path]] = []
+    for key, flag in INPUT_OPTIONS:
+        values = getattr(args, key, None)
+        for value in values if isinstance(values, list) else [values]:
+            if not isinstance(value, str):
+                continue
+            path = Path(value.split("=", 1)[-1] if flag == "--shipped" else value)
+            found.append((flag, path))
+            if not path.suffix:
+                found += [(flag, p) for p in _shipped_files(flag, value)]
+            if flag in MODEL_FLAGS:
+                found += [(what, p) for what, p in (
+                    (f"{flag}'s report", path.with_suffix(".json")),
+                    (f"{flag}'s run configuration", path.parent / "config.toml"))
+                    if p.is_file()]
+    return found
+
+
+def protect_inputs(args: argparse.Namespace) -> None:
+    """Refuse (one-line ``ValueError``, exit 2) a command whose output (``--acmi``,
+    ``--tlog``, ``--json-out``, ``--figure``) names one of its inputs, symlinks and hard
+    links included (:func:`fdm_explorer.files.check_inputs_kept`); every command runs it
+    before anything is opened for writing."""
+    from fdm_explorer.files import check_inputs_kept
+
+    outputs = [(flag, getattr(args, key, None)) for key, flag in OUTPUT_OPTIONS]
+    if any(path is not None for _, path in outputs):
+        check_inputs_kept(outputs, input_files(args))
+
+
 def resolve_options(args: argparse.Namespace, dynamics: str
                     ) -> tuple[Scenario, AircraftProfile]:
     """Scenario and profile of the options; a JSBSim aircraft is built once to check the

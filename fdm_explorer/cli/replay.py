@@ -31,10 +31,6 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("replay needs --mavlink URL (stream it) or --acmi PATH (write it "
                          "for Tacview), or both")
     GroundTools.check_flags(args.mavlink, args.tlog, args.signing_key)  # before the log
-    for flag, key in (("--tlog", "tlog"), ("--acmi", "acmi")):
-        out = getattr(args, key)
-        if out is not None and Path(out).resolve() == Path(args.tlog_in).resolve():
-            raise ValueError(f"{flag} {out!r} is the log being replayed")
     rec = load_recording(args.tlog_in)
     with ground_tools(args, None, None, "replay", replay_of=rec,
                       title=f"fdm-explorer replay of {Path(args.tlog_in).name}") as ground:
