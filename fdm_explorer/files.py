@@ -58,7 +58,7 @@ def output_kind(path: str | Path) -> str:
 
 
 @contextmanager
-def _naming(path: Path) -> Iterator[None]:
+def naming_errors(path: Path) -> Iterator[None]:
     """An ``OSError`` raised in the block names ``path`` (e.g. a full disk's ``[Errno 28]``)."""
     try:
         yield
@@ -87,7 +87,7 @@ def atomic_target(path: str | Path, tmp_name: str) -> Iterator[Path]:
     replaced atomically, a FIFO or device written through), on failure it is removed. Any
     ``OSError`` names ``path``. The one way the package writes a result file."""
     path = Path(path)
-    with _naming(path):
+    with naming_errors(path):
         kind = output_kind(path)
         real = Path(os.path.realpath(path))
         tmp = real.with_name(tmp_name.format(name=real.name, stem=real.stem))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -53,9 +54,17 @@ def check_output(path_text: str, flag: str, *, figure: bool = False,
     exist); a figure must end in one of :data:`FIGURE_FORMATS`. One-line ``ValueError`` if
     not. Leaves the file system as it was: the command writes the file (and folders) at the
     end."""
+    from fdm_explorer.files import output_kind
+
     path = Path(path_text)
-    if path.is_dir():
-        raise ValueError(f"{flag} {path_text!r} is a directory: give a file name")
+    try:
+        kind = output_kind(path)  # a directory, socket, block device: refused
+    except OSError as exc:
+        raise ValueError(f"{flag} {path_text!r} {exc.strerror}") from None
+    if kind == "stream":  # a FIFO or a device is written through, never opened to check
+        if not os.access(path, os.W_OK):
+            raise ValueError(f"{flag} {path_text!r} cannot be written (permission denied)")
+        return path
     if not new_folders and not path.absolute().parent.exists():
         raise ValueError(f"{flag} {path_text!r} cannot be written (no folder "
                          f"{str(path.absolute().parent)!r}: create it first)")
