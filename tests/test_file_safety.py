@@ -145,24 +145,27 @@ def inputs(tmp_path) -> dict[str, Path]:
 
 
 LINK = ["--mavlink", "udpout:127.0.0.1:9", "--speed", "max"]
-CASES = {  # the destroyed input, the command (FILE: a path in the fixture's folder)
-    "model as acmi": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1", "--acmi", "{m.zip}"]),
+CASES = {  # the destroyed input, the command ({NAME}: that file of the fixture)
+    "model as acmi": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1",
+                                "--acmi", "{m.zip}"]),
     "model as tlog": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1", *LINK,
-                            "--tlog", "{m.zip}"]),
-    "demo model": ("m.zip", ["demo", "--model", "{m.zip}", "--episodes", "1", "--acmi", "{m.zip}"]),
+                                "--tlog", "{m.zip}"]),
+    "demo model": ("m.zip", ["demo", "--model", "{m.zip}", "--episodes", "1",
+                             "--acmi", "{m.zip}"]),
     "model report": ("m.json", ["evaluate", "--model", "{m.zip}", "--episodes", "1",
                                 "--acmi", "{m.json}"]),
     "signing key": ("key.hex", ["evaluate", "--policy", "pursuit", "--episodes", "1", *LINK,
-                            "--signing-key", "{key.hex}", "--tlog", "{key.hex}"]),
+                                "--signing-key", "{key.hex}", "--tlog", "{key.hex}"]),
     "scenario": ("s.toml", ["evaluate", "--policy", "pursuit", "--episodes", "1",
-                       "--scenario", "{s.toml}", "--acmi", "{s.toml}"]),
-    "scenario json-out": ("s.toml", ["compare-dynamics", "--episodes", "1", "--scenario", "{s.toml}",
-                                "--json-out", "{s.toml}"]),
+                            "--scenario", "{s.toml}", "--acmi", "{s.toml}"]),
+    "scenario json-out": ("s.toml", ["compare-dynamics", "--episodes", "1",
+                                     "--scenario", "{s.toml}", "--json-out", "{s.toml}"]),
     "aircraft": ("a.toml", ["evaluate", "--policy", "pursuit", "--episodes", "1",
-                       "--aircraft", "{a.toml}", "--acmi", "{a.toml}"]),
-    "hard link": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1", "--acmi",
-                        "{hard.zip}"]),
-    "symlink": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1", "--acmi", "{soft.zip}"]),
+                            "--aircraft", "{a.toml}", "--acmi", "{a.toml}"]),
+    "hard link": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1",
+                            "--acmi", "{hard.zip}"]),
+    "symlink": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1",
+                          "--acmi", "{soft.zip}"]),
 }
 
 

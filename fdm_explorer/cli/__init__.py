@@ -123,7 +123,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print("fdm-explorer: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except BrokenPipeError:  # stdout closed early (``| head``): stop quietly
+    except BrokenPipeError as exc:  # stdout closed early (``| head``): stop quietly
+        if exc.filename is not None:  # a named output's reader went away: say so
+            say(exc)
+            return EXIT_FAILURE
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return EXIT_FAILURE

@@ -43,6 +43,7 @@ from typing import IO, Any
 from fdm_explorer import __version__
 from fdm_explorer.config import Scenario
 from fdm_explorer.core.geometry import MIN_SPEED_FOR_DIRECTION_MPS
+from fdm_explorer.files import naming_errors
 from fdm_explorer.ground.acmi_reader import FILE_TYPE, AcmiObject, read_acmi
 from fdm_explorer.ground.telemetry import Sample, wrap_2pi
 
@@ -216,7 +217,8 @@ class AcmiRecorder:
     def _line(self, text: str) -> None:
         if self._closed:
             raise ValueError(f"ACMI recording {str(self.path)!r} is closed")
-        self._file.write(text + "\n")
+        with naming_errors(self.path):  # a full disk names the recording
+            self._file.write(text + "\n")
 
     def _global(self, name: str, value: str) -> None:
         self._line(f"0,{name}={value}")
@@ -340,9 +342,12 @@ class AcmiRecorder:
                 self._finish(self._ep, f"Episode {self._ep.episode} interrupted", None)
         finally:
             self._closed = True
-            self._file.close()
-            if self._zip is not None:
-                self._zip.close()
+            with naming_errors(self.path):
+                try:
+                    self._file.close()
+                finally:
+                    if self._zip is not None:
+                        self._zip.close()
 
     def __enter__(self) -> AcmiRecorder:
         return self

@@ -161,5 +161,18 @@ class GroundTools:
     def __enter__(self) -> GroundTools:
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
         self.close()
+        if kind is not None and issubclass(kind, Exception):  # a failure, not Ctrl-C
+            self.remove_partial()
+
+    def remove_partial(self) -> None:
+        """Remove the recordings (``--acmi``, ``--tlog``) of a run that failed: a partial
+        file is not left to pass for a whole one (a FIFO or a device is left alone)."""
+        from fdm_explorer.files import output_kind
+
+        tlog = getattr(self.vehicle, "tlog", None) if self.vehicle is not None else None
+        for out in (tlog, self.acmi):
+            path = getattr(out, "path", None)
+            if path is not None and output_kind(path) == "file":
+                Path(path).unlink(missing_ok=True)

@@ -21,11 +21,11 @@ its period per sender (no amplification).
 from __future__ import annotations
 
 import contextlib
+import io
 import math
 import re
 import select
 import socket
-import sys
 import threading
 import time
 from collections import Counter
@@ -69,9 +69,9 @@ def open_connection(url: str) -> Any:
     except OSError as exc:
         raise ValueError(f"--mavlink {url!r}: host {host!r} cannot be resolved "
                          f"({exc.strerror or exc})") from None
-    try:  # pymavlink print()s its retries ("Connection refused sleeping"): to stderr,
-        # so that stdout (--json) holds only the command's own output
-        with contextlib.redirect_stdout(sys.stderr):
+    try:  # pymavlink print()s its retries ("Connection refused sleeping"): kept out of
+        # stdout (--json) and stderr, whose one line says why the link did not open
+        with contextlib.redirect_stdout(io.StringIO()):
             conn = mavutil().mavlink_connection(url, source_system=SYSTEM_ID,
                                                 source_component=COMPONENT_ID,
                                                 robust_parsing=True)

@@ -52,6 +52,44 @@ class Recording:
         return self.items[-1][0] if self.items else 0.0
 
 
+class Damage:
+    """The damage of a tlog seen while it is read: byte runs failing their CRC (skipped
+    by pymavlink as ``BAD_DATA``) and stamps going back in time. A cut last frame (a run
+    killed mid-write) is none: only a bad run followed by a sound message counts."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.pending: list[int] = []   # offsets of bad runs not yet followed by a message
+        self.bad_at: list[int] = []    # offsets of bad runs inside the log
+        self.back_at: list[int] = []   # message numbers whose stamp is before the last one
+        self.last_us: int | None = None
+        self.messages = 0
+
+    def bad(self, offset: int) -> None:
+        self.pending.append(offset)
+
+    def stamp(self, ts_us: int) -> None:
+        self.bad_at += self.pending
+        self.pending.clear()
+        if self.last_us is not None and ts_us < self.last_us:
+            self.back_at.append(self.messages)
+        self.last_us = ts_us if self.last_us is None else max(self.last_us, ts_us)
+        self.messages += 1
+
+    def check(self) -> None:
+        """A one-line ``ValueError`` naming the damaged span, if any."""
+        parts = []
+        if self.bad_at:
+            parts.append(f"{len(self.bad_at)} byte runs failing their CRC between bytes "
+                         f"{self.bad_at[0]:,} and {self.bad_at[-1]:,}")
+        if self.back_at:
+            parts.append(f"time going back at {len(self.back_at)} messages, between message "
+                         f"{self.back_at[0]:,} and {self.back_at[-1]:,} of {self.messages:,}")
+        if parts:
+            raise ValueError(f"tlog {str(self.path)!r} is damaged: {' and '.join(parts)}; "
+                             "nothing replayed (replay a sound copy, or cut the span out)")
+
+
 def load_recording(path: str | Path) -> Recording:
     """Read a ``.tlog``; one-line ``ValueError`` for a missing file or one without the
     vehicle's telemetry."""
@@ -64,8 +102,10 @@ def load_recording(path: str | Path) -> Recording:
                          "an 8-byte timestamp)")
     rec = Recording(p)
     t0: float | None = None
+    damage = Damage(p)
     try:
-        for ts_us, msg in read_tlog(p):
+        for ts_us, msg in read_tlog(p, on_bad=damage.bad):
+            damage.stamp(ts_us)
             kind = msg.get_type()
             if (msg.get_srcSystem(), msg.get_srcComponent()) != (SYSTEM_ID, COMPONENT_ID):
                 rec.others += 1
@@ -84,6 +124,7 @@ def load_recording(path: str | Path) -> Recording:
             rec.items.append((max(0.0, (ts_us - t0) * 1e-6), msg))
     except OSError as exc:  # (not a tlog at all: read_tlog's one-line ValueError)
         raise ValueError(f"tlog {str(path)!r} cannot be read ({exc})") from None
+    damage.check()  # before anything streams or is written
     if not any(m.get_type() == "GLOBAL_POSITION_INT" for _, m in rec.items):
         raise ValueError(f"tlog {str(path)!r} holds no GLOBAL_POSITION_INT from system "
                          f"{SYSTEM_ID} component {COMPONENT_ID}: nothing to replay")

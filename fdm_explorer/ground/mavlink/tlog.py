@@ -10,12 +10,13 @@ from __future__ import annotations
 import math
 import re
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from fdm_explorer.files import naming_errors
 from fdm_explorer.ground.mavlink import mavutil
 
 _STAMP = struct.Struct(">Q")
@@ -31,15 +32,18 @@ class TlogWriter:
 
     def write(self, time_us: int, frame: bytes) -> None:
         """One MAVLink frame ``frame`` (as on the wire) stamped ``time_us`` [us since epoch]."""
-        self._file.write(_STAMP.pack(int(time_us)) + bytes(frame))
+        with naming_errors(self.path):  # a full disk names the log
+            self._file.write(_STAMP.pack(int(time_us)) + bytes(frame))
         self.frames += 1
 
     def flush(self) -> None:
-        self._file.flush()
+        with naming_errors(self.path):
+            self._file.flush()
 
     def close(self) -> None:
         if not self._file.closed:
-            self._file.close()
+            with naming_errors(self.path):
+                self._file.close()
 
     def __enter__(self) -> TlogWriter:
         return self
@@ -65,7 +69,8 @@ US_PER_S = 1_000_000
 _EPISODE_TEXT = re.compile(r"episode (\d+) (start|end)\b")
 
 
-def read_tlog(path: str | Path) -> Iterator[tuple[int, Any]]:
+def read_tlog(path: str | Path, on_bad: Callable[[int], None] | None = None
+              ) -> Iterator[tuple[int, Any]]:
     """Every MAVLink message of the ``.tlog`` at ``path`` with its tlog time [us since epoch].
 
     Frames pymavlink cannot decode (``BAD_DATA``: a broken or foreign byte run) are
@@ -73,7 +78,8 @@ def read_tlog(path: str | Path) -> Iterator[tuple[int, Any]]:
     outside the common dialect come as pymavlink's ``UNKNOWN_<id>`` (their checksum cannot
     be checked). The file is checked on the call, before the first message is yielded:
     a missing file, a directory, or a file with no message of the dialect at all (empty,
-    text, another format) is a one-line ``ValueError``.
+    text, another format) is a one-line ``ValueError``. ``on_bad`` is called with the byte
+    offset reached at each skipped ``BAD_DATA`` (a frame failing its CRC, a foreign run).
 
     The file is read with pymavlink's log reader ``mavutil.mavlogfile``, which
     ``mavutil.mavlink_connection(path)`` opens for a tlog, but directly: the latter picks
@@ -90,7 +96,7 @@ def read_tlog(path: str | Path) -> Iterator[tuple[int, Any]]:
     head: list[Any] = []  # up to the first message of the dialect (whose CRC was checked)
     try:
         while not head or isinstance(head[-1], mu.mavlink.MAVLink_unknown):
-            msg = _next_message(conn)
+            msg = _next_message(conn, on_bad)
             if msg is None:
                 raise ValueError(f"tlog {str(path)!r}: no MAVLink message in its "
                                  f"{path.stat().st_size} bytes (not a .tlog: 8-byte big-endian "
@@ -99,15 +105,17 @@ def read_tlog(path: str | Path) -> Iterator[tuple[int, Any]]:
     except BaseException:
         conn.close()
         raise
-    return _messages(conn, head)
+    return _messages(conn, head, on_bad)
 
 
-def _next_message(conn: Any) -> Any | None:
+def _next_message(conn: Any, on_bad: Callable[[int], None] | None = None) -> Any | None:
     """The next decoded message of ``conn``, or None at the end of the file."""
     while True:
         msg = conn.recv_msg()
         if msg is None or msg.get_type() != "BAD_DATA":
             return msg
+        if on_bad is not None:
+            on_bad(conn.f.tell())
 
 
 def _stamp_us(msg: Any) -> int:
@@ -119,10 +127,11 @@ def _stamp_us(msg: Any) -> int:
     return round(msg._timestamp * US_PER_S)
 
 
-def _messages(conn: Any, head: list[Any]) -> Iterator[tuple[int, Any]]:
+def _messages(conn: Any, head: list[Any], on_bad: Callable[[int], None] | None
+              ) -> Iterator[tuple[int, Any]]:
     try:
         yield from ((_stamp_us(msg), msg) for msg in head)
-        while (msg := _next_message(conn)) is not None:
+        while (msg := _next_message(conn, on_bad)) is not None:
             yield _stamp_us(msg), msg
     finally:
         conn.close()
