@@ -331,7 +331,8 @@ class AcmiRecorder:
         self._end_s = ep.end_s
         self._ep = None
         self.episodes += 1
-        self._file.flush()
+        with naming_errors(self.path):
+            self._file.flush()
 
     def close(self) -> None:
         """End an episode still open ("interrupted") and close the file."""
