@@ -563,9 +563,10 @@ def test_resume_refuses_new_settings(tmp_path, capsys, argv, needle):
 def test_resume_of_a_run_without_checkpoint_is_one_line(tmp_path, capsys):
     assert main(["train", "--resume", str(tmp_path)]) == 2
     assert "no config.toml" in capsys.readouterr().err
-    training.write_config(tiny(), tmp_path / "config.toml")
-    assert main(["train", "--resume", str(tmp_path)]) == 2
-    assert "no complete checkpoint" in capsys.readouterr().err
+    training.write_config(tiny(steps=400, eval_every=0, checkpoint_every=400),
+                          tmp_path / "config.toml")  # stopped before its first checkpoint:
+    assert main(["train", "--resume", str(tmp_path)]) == 0  # trained again from step 0
+    assert "training it again from step 0" in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import signal
 import sys
 import threading
@@ -127,10 +128,13 @@ def _stopped(run_dir: Path, exc: KeyboardInterrupt) -> int:
     terminated = isinstance(exc, Terminated)
     found = training.latest_checkpoint(run_dir) if run_dir.is_dir() else None
     how = "terminated (SIGTERM)" if terminated else "interrupted"
+    resume = f"fdm-explorer train --resume {shlex.quote(str(run_dir))}"
     print(f"fdm-explorer: {how}" + (
-        f": continue the training from step {found[1]['timesteps']:,} with: fdm-explorer "
-        f"train --resume {run_dir}" if found is not None else
-        " before the first checkpoint"), file=sys.stderr)
+        f": continue the training from step {found[1]['timesteps']:,} with: {resume}"
+        if found is not None else
+        f" before the first checkpoint: train it again from step 0 with: {resume}"
+        if (run_dir / "config.toml").is_file() else
+        " before anything was written: run the same command again"), file=sys.stderr)
     return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
 
 

@@ -220,6 +220,31 @@ def restore(ckpt: Path, sac_class: Any, env: Any) -> Any:
     return model
 
 
+def check_lines(path: Path, keep: int) -> None:
+    """A one-line ``ValueError`` if ``path`` (a log of which a checkpoint counted ``keep``
+    lines) holds fewer complete JSON lines than that: a truncated or damaged log is not
+    resumed silently (nor left for ``plot`` to refuse later)."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        data = b""
+    lines = data.split(b"\n")
+    bad = next((i for i, line in enumerate(lines[:keep]) if not _json_line(line)), None)
+    if len(lines) - 1 < keep or bad is not None:
+        at = bad if bad is not None else len(lines) - 1
+        raise ValueError(f"{str(path)!r} is damaged: line {at + 1} of the {keep:,} the "
+                         "checkpoint counted is missing or not JSON (a truncated log): put "
+                         "the file back to resume")
+
+
+def _json_line(line: bytes) -> bool:
+    try:
+        json.loads(line)
+    except ValueError:
+        return False
+    return True
+
+
 def truncate_lines(path: Path, keep: int) -> None:
     """Keep the first ``keep`` complete lines of ``path`` (a log of which a checkpoint
     counted ``keep`` lines: those written after it belong to the lost steps)."""

@@ -43,6 +43,7 @@ from fdm_explorer.learning.checkpoint import (
     KEEP_CHECKPOINTS,
     DamagedCheckpoint,
     Skipped,
+    check_lines,
     file_sha256,
     latest_checkpoint,
     restore,
@@ -252,11 +253,25 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
                    command: list[str] | None) -> dict[str, Any]:
     from fdm_explorer.learning.sb3_internals import tensorboard_logger
 
-    cfg = load_config(run_dir / "config.toml")
+    cfg = load_run_config(run_dir)
+    read_run_record(run_dir)  # a damaged run.json is refused, never replaced
+    recorded_steps = cfg.steps
     if steps is not None:
         cfg = cfg.replace(steps=steps)
     skipped: list[Skipped] = []
-    ckpt, state, model, env = _restore_newest(run_dir, cfg, skipped)
+    found = _restore_newest(run_dir, cfg, skipped)
+    if found is None:  # stopped before its first checkpoint: it starts again from step 0
+        if cfg.steps != recorded_steps:
+            _record_steps(run_dir, cfg)
+        return _restart(run_dir, cfg, progress=progress, command=command)
+    ckpt, state, model, env = found
+    try:
+        check_lines(run_dir / "episodes.jsonl", int(state["episodes"]))
+    except ValueError:
+        env.close()
+        raise
+    if cfg.steps != recorded_steps:  # the new total is the run's: a later --resume goes on
+        _record_steps(run_dir, cfg)
     if skipped:
         _set_aside(skipped, int(state["timesteps"]))
         print(f"fdm-explorer: warning: {skipped_note(skipped, int(state['timesteps']))}",
@@ -275,18 +290,20 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
 
 
 def _restore_newest(run_dir: Path, cfg: TrainConfig, skipped: list[Skipped],
-                    ) -> tuple[Path, dict[str, Any], Any, Any]:
+                    ) -> tuple[Path, dict[str, Any], Any, Any] | None:
     """The newest checkpoint of ``run_dir`` that verifies and loads (those passed over are
     appended to ``skipped``), its state, its model and the env it runs on (built once the
-    checkpoint's configuration matched ``cfg``: :func:`check_resume_config`)."""
+    checkpoint's configuration matched ``cfg``: :func:`check_resume_config`); None for a
+    run without any checkpoint."""
     env = None
     try:
         while True:
             found = latest_checkpoint(run_dir, skipped)
+            if found is None and not skipped:
+                return None  # the run stopped before its first checkpoint
             if found is None:
-                why = ("every checkpoint is damaged: " + "; ".join(
-                    f"{s.path.name}: {s.reason}" for s in skipped)) if skipped else \
-                    "the run stopped before its first one"
+                why = "every checkpoint is damaged: " + "; ".join(
+                    f"{s.path.name}: {s.reason}" for s in skipped)
                 raise ValueError(f"--resume {str(run_dir)!r}: no complete checkpoint to "
                                  f"resume from ({why}): start it again")
             ckpt, state = found
@@ -310,17 +327,70 @@ def _restore_newest(run_dir: Path, cfg: TrainConfig, skipped: list[Skipped],
         raise
 
 
-def _record_resume(run_dir: Path, record: dict[str, Any]) -> None:
-    """Append ``record`` to run.json's ``resumes``."""
+def load_run_config(run_dir: Path) -> TrainConfig:
+    """The configuration of the run in ``run_dir`` (its ``config.toml``); a one-line
+    ``ValueError`` naming that file, not ``--config`` (which a resume does not take)."""
+    path = run_dir / "config.toml"
+    try:
+        return load_config(path)
+    except ValueError as exc:
+        why = str(exc).replace(f"--config {str(path)!r}", "").strip(" :")
+        raise ValueError(f"--resume {str(run_dir)!r}: the run's configuration {str(path)!r} "
+                         f"{why}: put it back (or start a new run)") from None
+
+
+def _record_steps(run_dir: Path, cfg: TrainConfig) -> None:
+    """Write the new total of ``cfg`` into the run's ``config.toml`` (its last note kept)."""
+    path = run_dir / "config.toml"
+    lines = path.read_text().splitlines()
+    note = lines[-1][2:] if len(lines) > 1 and lines[-1].startswith("# ") and not \
+        lines[-1].startswith("# unset") else None
+    write_config(cfg, path, note=note)
+
+
+def _restart(run_dir: Path, cfg: TrainConfig, *, progress: bool,
+             command: list[str] | None) -> dict[str, Any]:
+    """A run stopped before its first checkpoint, trained again from step 0 in its own
+    folder with its own configuration (run.json's history kept, the resume recorded)."""
+    from fdm_explorer.learning.sb3_internals import tensorboard_logger
+
+    print(f"fdm-explorer: {run_dir} stopped before its first checkpoint: training it again "
+          "from step 0", file=sys.stderr)
+    env = make_env(cfg)
+    if cfg.init_model is not None:
+        cfg, _ = _check_init_model(cfg, env)
+    _set_threads(cfg)
+    model = make_model(cfg, env)
+    model.set_logger(tensorboard_logger(run_dir / TB_FOLDER, purge_step=1))
+    truncate_lines(run_dir / "episodes.jsonl", 0)
+    _record_resume(run_dir, {"at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+                             "from_step": 0, "to_step": cfg.total_steps,
+                             "command": command or []})
+    return _run(cfg, run_dir, model, env, state=None, progress=progress)
+
+
+def read_run_record(run_dir: Path) -> dict[str, Any]:
+    """The run's ``run.json`` ({} if there is none); one that is not a JSON object is a
+    one-line ``ValueError`` naming it: the run's history is never silently replaced."""
     path = run_dir / "run.json"
     try:
         run = json.loads(path.read_text())
-    except (OSError, ValueError):
-        run = {}
+    except FileNotFoundError:
+        return {}
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"the run's record {str(path)!r} cannot be read ({exc}): put it "
+                         "back, or move it aside to go on without the run's history") from None
     if not isinstance(run, dict):
-        run = {}
+        raise ValueError(f"the run's record {str(path)!r} is not a JSON object: put it back, "
+                         "or move it aside to go on without the run's history")
+    return run
+
+
+def _record_resume(run_dir: Path, record: dict[str, Any]) -> None:
+    """Append ``record`` to run.json's ``resumes``."""
+    run = read_run_record(run_dir)
     run.setdefault("resumes", []).append(record)
-    atomic_write_text(path, json.dumps(run, indent=2))
+    atomic_write_text(run_dir / "run.json", json.dumps(run, indent=2))
 
 
 def _set_aside(skipped: list[Skipped], resumed_at: int) -> None:
@@ -420,11 +490,7 @@ def _run(cfg: TrainConfig, run_dir: Path, model: Any, env: Any, state: dict[str,
 def _record_result(run_dir: Path, summary: dict[str, Any]) -> None:
     """Add the run's cost so far to run.json (``result``: env steps, episodes, gradient
     steps, training and validation wall-clock [s]), e.g. for ``fdm-explorer transfer``."""
-    path = run_dir / "run.json"
-    try:
-        run = json.loads(path.read_text())
-    except (OSError, ValueError):
-        run = {}
+    run = read_run_record(run_dir)
     run["result"] = {k: summary[k] for k in ("timesteps", "episodes", "gradient_steps",
                                              "train_wall_s", "eval_wall_s")}
-    atomic_write_text(path, json.dumps(run, indent=2))
+    atomic_write_text(run_dir / "run.json", json.dumps(run, indent=2))
