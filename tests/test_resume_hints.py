@@ -117,3 +117,13 @@ def test_a_damaged_run_file_is_refused_and_kept(finished, tmp_path, name, damage
     after = {p: p.read_bytes() for p in run_dir.rglob("*")
              if p.is_file() and p.name != ".lock"}
     assert after == before  # nothing replaced, nothing written
+
+
+def test_plot_into_a_folder_that_cannot_be_made_is_bad_input(finished, tmp_path):
+    """``plot --out-dir`` that cannot be written: exit 2 (as ``train`` and ``sweep``),
+    before anything flies."""
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    rc, out, err = run_cli(["plot", str(finished), "--out-dir", str(blocker / "figs")])
+    assert rc == 2 and out == "" and "--out-dir" in err, err
+    assert len(err.strip().splitlines()) == 1

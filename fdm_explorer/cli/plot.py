@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 from typing import Any
 
 from fdm_explorer.cli.options import MAX_SEED, add_command, int_in
@@ -29,8 +30,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Draw the run's figures and list them."""
-    from fdm_explorer.reports.figures import plot_run
+    from fdm_explorer.cli.common import check_output
+    from fdm_explorer.reports.figures import FIGURES, plot_run
 
+    if args.out_dir is not None:  # a folder that cannot be made: exit 2, before flying
+        try:
+            check_output(str(Path(args.out_dir) / FIGURES[0]), "--out-dir")
+        except ValueError as exc:
+            why = str(exc).split(" cannot be written ", 1)[-1]
+            raise ValueError(f"--out-dir {args.out_dir!r} cannot be written {why}") from None
     t0 = time.perf_counter()
     paths = plot_run(args.run_dir, args.out_dir, episodes=args.episodes, seed=args.seed)
     print(f"figures of {args.run_dir} ({time.perf_counter() - t0:.1f} s):")
