@@ -148,11 +148,7 @@ class TargetConfig:
         default_factory=lambda: {"random": 1.0, "weave": 1.0, "evasive": 1.0})
 
     def _check(self, where: str) -> None:
-        if self.model != "mixture":
-            return
-        if not self.mixture:
-            raise ValueError(f"{where}.mixture is empty (give each model's weight, e.g. "
-                             "{ random = 1.0, weave = 1.0, evasive = 1.0 })")
+        # every weight is checked, whatever the model: a bad value is never kept unseen
         for key, weight in self.mixture.items():
             if key not in MIXTURE_COMPONENTS:
                 raise ValueError(f"{where}.mixture: unknown model {key!r} (allowed: "
@@ -161,6 +157,11 @@ class TargetConfig:
                     or not math.isfinite(weight) or weight < 0):
                 raise ValueError(f"{where}.mixture.{key} = {weight!r} must be a finite "
                                  "weight >= 0")
+        if self.model != "mixture":
+            return
+        if not self.mixture:
+            raise ValueError(f"{where}.mixture is empty (give each model's weight, e.g. "
+                             "{ random = 1.0, weave = 1.0, evasive = 1.0 })")
         if not sum(self.mixture.values()) > 0:
             raise ValueError(f"{where}.mixture: every weight is 0 (at least one must be > 0)")
 

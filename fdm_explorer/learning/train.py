@@ -205,6 +205,13 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
     init = None
     if cfg.init_model is not None:
         cfg, init = _check_init_model(cfg, cfg_env)
+    _set_threads(cfg)
+    model = make_model(cfg, cfg_env)
+    try:
+        check_work(cfg, model, run_dir)
+    except ValueError:
+        cfg_env.close()
+        raise
     run_dir.mkdir(parents=True, exist_ok=True)
     write_config(cfg, run_dir / "config.toml",
                  note=f"init_model sha256: {init['sha256']}" if init else None)
@@ -212,11 +219,28 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
         "command": command or [], "versions": versions(),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         **({"init_model": init} if init else {})}, indent=2))
-    _set_threads(cfg)
-    model = make_model(cfg, cfg_env)
     model.set_logger(tensorboard_logger(run_dir / TB_FOLDER))
     (run_dir / "episodes.jsonl").touch()
     return _run(cfg, run_dir, model, cfg_env, state=None, progress=progress)
+
+
+def check_work(cfg: TrainConfig, model: Any, run_dir: Path) -> None:
+    """Before a new run writes anything: a warning line when ``steps`` is less than one step
+    of every env (``n_envs`` steps are trained), and a one-line ``ValueError`` when the
+    replay buffer each checkpoint writes (its arrays' size; one at the end at least) exceeds the free space of the
+    file system ``run_dir`` goes on."""
+    if cfg.steps < cfg.n_envs:
+        print(f"fdm-explorer: warning: steps {cfg.steps:,} is less than n_envs "
+              f"{cfg.n_envs:,}: one step of every env trains {cfg.total_steps:,} steps",
+              file=sys.stderr)
+    buffer = model.replay_buffer
+    size = sum(v.nbytes for v in vars(buffer).values() if hasattr(v, "nbytes"))
+    where = next(p for p in (run_dir, *run_dir.absolute().parents) if p.exists())
+    free = shutil.disk_usage(where).free
+    if size > free:
+        raise ValueError(f"buffer_size {cfg.buffer_size:,}: the replay buffer each checkpoint "
+                         f"writes takes {size / 1e9:.2f} GB, more than the {free / 1e9:.2f} GB "
+                         f"free on {where}: lower buffer_size or free some space")
 
 
 def _check_init_model(cfg: TrainConfig, env: Any) -> tuple[TrainConfig, dict[str, str]]:
