@@ -141,7 +141,7 @@ def inputs(tmp_path) -> dict[str, Path]:
     (tmp_path / "key.hex").write_text("ab" * 32 + "\n")
     os.link(model, tmp_path / "hard.zip")
     (tmp_path / "soft.zip").symlink_to(model)
-    return {p.name: p for p in tmp_path.iterdir()}
+    return {**{p.name: p for p in tmp_path.iterdir()}, "shipped": MODEL.with_suffix(".json")}
 
 
 LINK = ["--mavlink", "udpout:127.0.0.1:9", "--speed", "max"]
@@ -166,6 +166,7 @@ CASES = {  # the destroyed input, the command ({NAME}: that file of the fixture)
                             "--acmi", "{hard.zip}"]),
     "symlink": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1",
                           "--acmi", "{soft.zip}"]),
+    "shipped agent": ("shipped", ["demo", "--episodes", "1", "--acmi", "{shipped}"]),
 }
 
 

@@ -154,6 +154,11 @@ def input_files(args: argparse.Namespace) -> list[tuple[str, Path]]:
                     (f"{flag}'s report", path.with_suffix(".json")),
                     (f"{flag}'s run configuration", path.parent / "config.toml"))
                     if p.is_file()]
+    from fdm_explorer.policies.model_files import agents_dir
+
+    shipped = agents_dir()  # what demo flies without --model, what --shipped names
+    found += [("the shipped agents", p) for p in sorted(shipped.glob("*"))
+              if p.suffix in (".zip", ".json")]
     return found
 
 

@@ -227,8 +227,8 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
 def check_work(cfg: TrainConfig, model: Any, run_dir: Path) -> None:
     """Before a new run writes anything: a warning line when ``steps`` is less than one step
     of every env (``n_envs`` steps are trained), and a one-line ``ValueError`` when the
-    replay buffer each checkpoint writes (its arrays' size; one at the end at least) exceeds the free space of the
-    file system ``run_dir`` goes on."""
+    replay buffer each checkpoint writes (its arrays' size; there is one at the end at
+    least) exceeds the free space of the file system ``run_dir`` goes on."""
     if cfg.steps < cfg.n_envs:
         print(f"fdm-explorer: warning: steps {cfg.steps:,} is less than n_envs "
               f"{cfg.n_envs:,}: one step of every env trains {cfg.total_steps:,} steps",

@@ -31,10 +31,10 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.save_util import json_to_data
 from stable_baselines3.sac.policies import SACPolicy
 
-import fdm_explorer
 from fdm_explorer.config import DYNAMICS, LEVELS
 from fdm_explorer.policies.model_files import (  # noqa: F401 (trained_task, TASK_KEYS: here too)
     TASK_KEYS,
+    agents_dir,
     check_model_path,
     trained_task,
 )
@@ -45,15 +45,8 @@ ACTION_SIZE = 3
 #: Members every ``SAC.save`` zip holds: the class parameters (JSON) and the policy weights.
 MODEL_MEMBERS = ("data", "policy.pth")
 #: Where the shipped agents live (``sac-<dynamics>-level<L>.zip``).
-def _agents_dir() -> Path:
-    """The checkout's ``data/agents/``, else the copy a non-editable install carries."""
-    here = Path(fdm_explorer.__file__).resolve().parent
-    dirs = [here.parent / "data" / "agents", here / "data" / "agents"]
-    return next((d for d in dirs if d.is_dir()), dirs[0])
-
-
 #: Where the shipped agents are.
-AGENTS_DIR = _agents_dir()
+AGENTS_DIR = agents_dir()
 #: Errors SB3's loader raises for a damaged file (torch's readers of a ``.pth`` member, the
 #: zip reader, missing keys of the saved data); anything else is a bug and surfaces.
 LOAD_ERRORS = (RuntimeError, ValueError, KeyError, EOFError, struct.error,

@@ -11,6 +11,14 @@ from pathlib import Path
 from typing import Any
 
 
+def agents_dir() -> Path:
+    """The checkout's ``data/agents/`` (the shipped agents), else the copy a non-editable
+    install carries."""
+    here = Path(__file__).resolve().parents[1]  # fdm_explorer/
+    dirs = [here.parent / "data" / "agents", here / "data" / "agents"]
+    return next((d for d in dirs if d.is_dir()), dirs[0])
+
+
 def check_model_path(path: str | Path) -> Path:
     """``path`` as a Path if it can be a model file (it exists and is not a folder); a
     one-line ``ValueError`` naming it otherwise."""
