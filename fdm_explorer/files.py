@@ -47,7 +47,7 @@ def output_kind(path: str | Path) -> str:
     A directory, block device or socket raises a one-line ``OSError`` naming the path."""
     try:
         mode = os.stat(path).st_mode
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):  # (the folder's fault: said where made)
         return "new"
     if stat.S_ISREG(mode):
         return "file"
