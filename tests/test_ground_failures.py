@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import stat
 from pathlib import Path
 
@@ -92,6 +93,25 @@ def test_time_going_back_is_refused(recorded, tmp_path):
             w.write(us, frame)
     rc, _, err = run_cli(["replay", str(swapped), "--acmi", str(tmp_path / "o.acmi")])
     assert rc == 2 and "time going back" in err and not (tmp_path / "o.acmi").exists(), err
+
+
+def test_one_frame_failing_its_crc_is_refused_naming_where(recorded, tmp_path):
+    """Stamps in order, one frame's payload byte flipped: its CRC fails, the log is refused
+    naming the byte offset."""
+    from fdm_explorer.ground.mavlink.tlog import read_tlog
+
+    frames = [msg.get_msgbuf() for _, msg in read_tlog(recorded)]
+    at = sum(8 + len(f) for f in frames[:100]) + 8 + 12  # inside frame 100's payload
+    data = bytearray(recorded.read_bytes())
+    data[at] ^= 0x01
+    bad = tmp_path / "bad.tlog"
+    bad.write_bytes(bytes(data))
+    rc, _, err = run_cli(["replay", str(bad), "--acmi", str(tmp_path / "o.acmi")])
+    assert rc == 2 and "failing their CRC" in err and "time going back" not in err, err
+    span = re.search(r"between bytes ([\d,]+) and ([\d,]+)", err)
+    offsets = [int(g.replace(",", "")) for g in span.groups()]
+    assert all(at - 300 < o < at + 300 for o in offsets), (at, err)
+    assert not (tmp_path / "o.acmi").exists()
 
 
 # ------------------------------------------------------------- 11. a full disk
