@@ -188,3 +188,12 @@ def test_replay_refuses_its_log_as_an_output(tmp_path):
     os.link(log, tmp_path / "same.acmi")
     rc, _, err = run_cli(["replay", str(log), "--acmi", str(tmp_path / "same.acmi")])
     assert rc == 2 and "PATH.tlog" in err and log.read_bytes() == b"not a log yet"
+
+
+def test_two_outputs_that_are_one_file_by_a_hard_link(tmp_path):
+    a = tmp_path / "a.png"
+    a.write_bytes(b"kept")
+    os.link(a, tmp_path / "b.png")
+    rc, _, err = run_cli(["compare-dynamics", "--episodes", "1", "--figure", str(a),
+                          "--json-out", str(tmp_path / "b.png")])
+    assert rc == 2 and "name the same file" in err and a.read_bytes() == b"kept", err

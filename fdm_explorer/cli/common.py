@@ -98,16 +98,18 @@ def check_output(path_text: str, flag: str, *, figure: bool = False,
 
 def check_distinct(outputs: Sequence[tuple[str, str | None]]) -> None:
     """A one-line ``ValueError`` if two of a command's outputs (flag, path or None) name
-    the same file (each would overwrite the other)."""
-    seen: dict[Path, str] = {}
+    the same file (each would overwrite the other; symlinks and hard links included)."""
+    from fdm_explorer.files import same_file
+
+    seen: list[tuple[str, str]] = []
     for flag, text in outputs:
         if text is None:
             continue
-        path = Path(text).resolve()
-        if path in seen:
-            raise ValueError(f"{seen[path]} and {flag} name the same file {text!r}: give "
+        first = next((f for f, t in seen if same_file(t, text)), None)
+        if first is not None:
+            raise ValueError(f"{first} and {flag} name the same file {text!r}: give "
                              "each its own")
-        seen[path] = flag
+        seen.append((flag, text))
 
 
 #: The file outputs a command may name (attribute of the parsed options, flag).

@@ -14,6 +14,7 @@ from fdm_explorer.cli.common import (
     FIGURE_FORMATS,
     MAX_COMPARE_STEPS,
     MAX_POLICY_STEPS,
+    check_distinct,
     check_output,
     check_work,
 )
@@ -92,8 +93,7 @@ def run(args: argparse.Namespace) -> int:
                limit=min(MAX_COMPARE_STEPS, MAX_POLICY_STEPS["jsbsim"]))
     figure = check_output(args.figure, "--figure", figure=True)
     json_out = None if args.json_out is None else check_output(args.json_out, "--json-out")
-    if json_out is not None and json_out.resolve() == figure.resolve():
-        raise ValueError(f"--figure and --json-out name the same file {args.figure!r}")
+    check_distinct([("--figure", args.figure), ("--json-out", args.json_out)])
     command = compare_command(args, sc)
     t0 = time.perf_counter()
     res = compare_dynamics(args.policies, scenario=args.scenario, level=args.level,
