@@ -32,12 +32,13 @@ def test_fewer_steps_than_envs_is_said(tmp_path, capsys):
     import numpy as np
 
     from fdm_explorer.learning import train as training
+    from fdm_explorer.learning.run_files import check_work
 
     model = SimpleNamespace(replay_buffer=SimpleNamespace(observations=np.zeros(10)))
-    training.check_work(training.config_from(steps=1600, n_envs=4096), model, tmp_path)
+    check_work(training.config_from(steps=1600, n_envs=4096), model, tmp_path)
     err = capsys.readouterr().err
     assert "warning: steps 1,600 is less than n_envs 4,096" in err and "4,096 steps" in err
-    training.check_work(training.config_from(steps=4096, n_envs=4096), model, tmp_path)
+    check_work(training.config_from(steps=4096, n_envs=4096), model, tmp_path)
     assert capsys.readouterr().err == ""
 
 

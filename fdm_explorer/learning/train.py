@@ -52,6 +52,14 @@ from fdm_explorer.learning.checkpoint import (
     truncate_lines,
     write_checkpoint,
 )
+from fdm_explorer.learning.run_files import (
+    check_work,
+    load_run_config,
+    read_run_record,
+    record_result,
+    record_resume,
+    record_steps,
+)
 from fdm_explorer.learning.settings import (
     ACTIVATIONS,
     EVAL_SEED_OFFSET,
@@ -224,25 +232,6 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
     return _run(cfg, run_dir, model, cfg_env, state=None, progress=progress)
 
 
-def check_work(cfg: TrainConfig, model: Any, run_dir: Path) -> None:
-    """Before a new run writes anything: a warning line when ``steps`` is less than one step
-    of every env (``n_envs`` steps are trained), and a one-line ``ValueError`` when the
-    replay buffer each checkpoint writes (its arrays' size; there is one at the end at
-    least) exceeds the free space of the file system ``run_dir`` goes on."""
-    if cfg.steps < cfg.n_envs:
-        print(f"fdm-explorer: warning: steps {cfg.steps:,} is less than n_envs "
-              f"{cfg.n_envs:,}: one step of every env trains {cfg.total_steps:,} steps",
-              file=sys.stderr)
-    buffer = model.replay_buffer
-    size = sum(v.nbytes for v in vars(buffer).values() if hasattr(v, "nbytes"))
-    where = next(p for p in (run_dir, *run_dir.absolute().parents) if p.exists())
-    free = shutil.disk_usage(where).free
-    if size > free:
-        raise ValueError(f"buffer_size {cfg.buffer_size:,}: the replay buffer each checkpoint "
-                         f"writes takes {size / 1e9:.2f} GB, more than the {free / 1e9:.2f} GB "
-                         f"free on {where}: lower buffer_size or free some space")
-
-
 def _check_init_model(cfg: TrainConfig, env: Any) -> tuple[TrainConfig, dict[str, str]]:
     """``cfg`` with ``init_model`` as an absolute path, and its record for run.json (path,
     sha256); one-line ``ValueError`` if the file is no SAC model fitting ``env``."""
@@ -286,7 +275,7 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
     found = _restore_newest(run_dir, cfg, skipped)
     if found is None:  # stopped before its first checkpoint: it starts again from step 0
         if cfg.steps != recorded_steps:
-            _record_steps(run_dir, cfg)
+            record_steps(run_dir, cfg)
         return _restart(run_dir, cfg, progress=progress, command=command)
     ckpt, state, model, env = found
     try:
@@ -295,7 +284,7 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
         env.close()
         raise
     if cfg.steps != recorded_steps:  # the new total is the run's: a later --resume goes on
-        _record_steps(run_dir, cfg)
+        record_steps(run_dir, cfg)
     if skipped:
         _set_aside(skipped, int(state["timesteps"]))
         print(f"fdm-explorer: warning: {skipped_note(skipped, int(state['timesteps']))}",
@@ -304,7 +293,7 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
     model.set_logger(tensorboard_logger(run_dir / TB_FOLDER,
                                         purge_step=int(state["timesteps"]) + 1))
     truncate_lines(run_dir / "episodes.jsonl", int(state["episodes"]))
-    _record_resume(run_dir, {
+    record_resume(run_dir, {
         "at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "from_step": int(state["timesteps"]), "to_step": cfg.total_steps,
         "command": command or [], **({"passed_over": [
@@ -351,27 +340,6 @@ def _restore_newest(run_dir: Path, cfg: TrainConfig, skipped: list[Skipped],
         raise
 
 
-def load_run_config(run_dir: Path) -> TrainConfig:
-    """The configuration of the run in ``run_dir`` (its ``config.toml``); a one-line
-    ``ValueError`` naming that file, not ``--config`` (which a resume does not take)."""
-    path = run_dir / "config.toml"
-    try:
-        return load_config(path)
-    except ValueError as exc:
-        why = str(exc).replace(f"--config {str(path)!r}", "").strip(" :")
-        raise ValueError(f"--resume {str(run_dir)!r}: the run's configuration {str(path)!r} "
-                         f"{why}: put it back (or start a new run)") from None
-
-
-def _record_steps(run_dir: Path, cfg: TrainConfig) -> None:
-    """Write the new total of ``cfg`` into the run's ``config.toml`` (its last note kept)."""
-    path = run_dir / "config.toml"
-    lines = path.read_text().splitlines()
-    note = lines[-1][2:] if len(lines) > 1 and lines[-1].startswith("# ") and not \
-        lines[-1].startswith("# unset") else None
-    write_config(cfg, path, note=note)
-
-
 def _restart(run_dir: Path, cfg: TrainConfig, *, progress: bool,
              command: list[str] | None) -> dict[str, Any]:
     """A run stopped before its first checkpoint, trained again from step 0 in its own
@@ -387,34 +355,10 @@ def _restart(run_dir: Path, cfg: TrainConfig, *, progress: bool,
     model = make_model(cfg, env)
     model.set_logger(tensorboard_logger(run_dir / TB_FOLDER, purge_step=1))
     truncate_lines(run_dir / "episodes.jsonl", 0)
-    _record_resume(run_dir, {"at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    record_resume(run_dir, {"at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
                              "from_step": 0, "to_step": cfg.total_steps,
                              "command": command or []})
     return _run(cfg, run_dir, model, env, state=None, progress=progress)
-
-
-def read_run_record(run_dir: Path) -> dict[str, Any]:
-    """The run's ``run.json`` ({} if there is none); one that is not a JSON object is a
-    one-line ``ValueError`` naming it: the run's history is never silently replaced."""
-    path = run_dir / "run.json"
-    try:
-        run = json.loads(path.read_text())
-    except FileNotFoundError:
-        return {}
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"the run's record {str(path)!r} cannot be read ({exc}): put it "
-                         "back, or move it aside to go on without the run's history") from None
-    if not isinstance(run, dict):
-        raise ValueError(f"the run's record {str(path)!r} is not a JSON object: put it back, "
-                         "or move it aside to go on without the run's history")
-    return run
-
-
-def _record_resume(run_dir: Path, record: dict[str, Any]) -> None:
-    """Append ``record`` to run.json's ``resumes``."""
-    run = read_run_record(run_dir)
-    run.setdefault("resumes", []).append(record)
-    atomic_write_text(run_dir / "run.json", json.dumps(run, indent=2))
 
 
 def _set_aside(skipped: list[Skipped], resumed_at: int) -> None:
@@ -503,18 +447,9 @@ def _run(cfg: TrainConfig, run_dir: Path, model: Any, env: Any, state: dict[str,
     try:
         model.learn(total_timesteps=remaining, callback=callbacks, log_interval=None,
                     reset_num_timesteps=state is None, progress_bar=False)
-        _record_result(run_dir, callbacks.summary())
+        record_result(run_dir, callbacks.summary())
     finally:
         callbacks.close()
         model.logger.close()
         env.close()
     return callbacks.summary()
-
-
-def _record_result(run_dir: Path, summary: dict[str, Any]) -> None:
-    """Add the run's cost so far to run.json (``result``: env steps, episodes, gradient
-    steps, training and validation wall-clock [s]), e.g. for ``fdm-explorer transfer``."""
-    run = read_run_record(run_dir)
-    run["result"] = {k: summary[k] for k in ("timesteps", "episodes", "gradient_steps",
-                                             "train_wall_s", "eval_wall_s")}
-    atomic_write_text(run_dir / "run.json", json.dumps(run, indent=2))
