@@ -34,6 +34,8 @@ def run(args: argparse.Namespace) -> int:
     from fdm_explorer.reports.figures import FIGURES, plot_run
 
     if args.out_dir is not None:  # a folder that cannot be made: exit 2, before flying
+        if Path(args.out_dir).exists() and not Path(args.out_dir).is_dir():
+            raise ValueError(f"--out-dir {args.out_dir!r} is a file, not a folder")
         try:
             check_output(str(Path(args.out_dir) / FIGURES[0]), "--out-dir")
         except ValueError as exc:
