@@ -43,6 +43,7 @@ from fdm_explorer.learning.checkpoint import (
     KEEP_CHECKPOINTS,
     DamagedCheckpoint,
     Skipped,
+    check_lines,
     file_sha256,
     latest_checkpoint,
     restore,
@@ -50,6 +51,14 @@ from fdm_explorer.learning.checkpoint import (
     step_of,
     truncate_lines,
     write_checkpoint,
+)
+from fdm_explorer.learning.run_files import (
+    check_work,
+    load_run_config,
+    read_run_record,
+    record_result,
+    record_resume,
+    record_steps,
 )
 from fdm_explorer.learning.settings import (
     ACTIVATIONS,
@@ -204,6 +213,13 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
     init = None
     if cfg.init_model is not None:
         cfg, init = _check_init_model(cfg, cfg_env)
+    _set_threads(cfg)
+    model = make_model(cfg, cfg_env)
+    try:
+        check_work(cfg, model, run_dir)
+    except ValueError:
+        cfg_env.close()
+        raise
     run_dir.mkdir(parents=True, exist_ok=True)
     write_config(cfg, run_dir / "config.toml",
                  note=f"init_model sha256: {init['sha256']}" if init else None)
@@ -211,8 +227,6 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
         "command": command or [], "versions": versions(),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         **({"init_model": init} if init else {})}, indent=2))
-    _set_threads(cfg)
-    model = make_model(cfg, cfg_env)
     model.set_logger(tensorboard_logger(run_dir / TB_FOLDER))
     (run_dir / "episodes.jsonl").touch()
     return _run(cfg, run_dir, model, cfg_env, state=None, progress=progress)
@@ -252,11 +266,25 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
                    command: list[str] | None) -> dict[str, Any]:
     from fdm_explorer.learning.sb3_internals import tensorboard_logger
 
-    cfg = load_config(run_dir / "config.toml")
+    cfg = load_run_config(run_dir)
+    read_run_record(run_dir)  # a damaged run.json is refused, never replaced
+    recorded_steps = cfg.steps
     if steps is not None:
         cfg = cfg.replace(steps=steps)
     skipped: list[Skipped] = []
-    ckpt, state, model, env = _restore_newest(run_dir, cfg, skipped)
+    found = _restore_newest(run_dir, cfg, skipped)
+    if found is None:  # stopped before its first checkpoint: it starts again from step 0
+        if cfg.steps != recorded_steps:
+            record_steps(run_dir, cfg)
+        return _restart(run_dir, cfg, progress=progress, command=command)
+    ckpt, state, model, env = found
+    try:
+        check_lines(run_dir / "episodes.jsonl", int(state["episodes"]))
+    except ValueError:
+        env.close()
+        raise
+    if cfg.steps != recorded_steps:  # the new total is the run's: a later --resume goes on
+        record_steps(run_dir, cfg)
     if skipped:
         _set_aside(skipped, int(state["timesteps"]))
         print(f"fdm-explorer: warning: {skipped_note(skipped, int(state['timesteps']))}",
@@ -265,7 +293,7 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
     model.set_logger(tensorboard_logger(run_dir / TB_FOLDER,
                                         purge_step=int(state["timesteps"]) + 1))
     truncate_lines(run_dir / "episodes.jsonl", int(state["episodes"]))
-    _record_resume(run_dir, {
+    record_resume(run_dir, {
         "at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "from_step": int(state["timesteps"]), "to_step": cfg.total_steps,
         "command": command or [], **({"passed_over": [
@@ -275,18 +303,20 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
 
 
 def _restore_newest(run_dir: Path, cfg: TrainConfig, skipped: list[Skipped],
-                    ) -> tuple[Path, dict[str, Any], Any, Any]:
+                    ) -> tuple[Path, dict[str, Any], Any, Any] | None:
     """The newest checkpoint of ``run_dir`` that verifies and loads (those passed over are
     appended to ``skipped``), its state, its model and the env it runs on (built once the
-    checkpoint's configuration matched ``cfg``: :func:`check_resume_config`)."""
+    checkpoint's configuration matched ``cfg``: :func:`check_resume_config`); None for a
+    run without any checkpoint."""
     env = None
     try:
         while True:
             found = latest_checkpoint(run_dir, skipped)
+            if found is None and not skipped:
+                return None  # the run stopped before its first checkpoint
             if found is None:
-                why = ("every checkpoint is damaged: " + "; ".join(
-                    f"{s.path.name}: {s.reason}" for s in skipped)) if skipped else \
-                    "the run stopped before its first one"
+                why = "every checkpoint is damaged: " + "; ".join(
+                    f"{s.path.name}: {s.reason}" for s in skipped)
                 raise ValueError(f"--resume {str(run_dir)!r}: no complete checkpoint to "
                                  f"resume from ({why}): start it again")
             ckpt, state = found
@@ -310,17 +340,25 @@ def _restore_newest(run_dir: Path, cfg: TrainConfig, skipped: list[Skipped],
         raise
 
 
-def _record_resume(run_dir: Path, record: dict[str, Any]) -> None:
-    """Append ``record`` to run.json's ``resumes``."""
-    path = run_dir / "run.json"
-    try:
-        run = json.loads(path.read_text())
-    except (OSError, ValueError):
-        run = {}
-    if not isinstance(run, dict):
-        run = {}
-    run.setdefault("resumes", []).append(record)
-    atomic_write_text(path, json.dumps(run, indent=2))
+def _restart(run_dir: Path, cfg: TrainConfig, *, progress: bool,
+             command: list[str] | None) -> dict[str, Any]:
+    """A run stopped before its first checkpoint, trained again from step 0 in its own
+    folder with its own configuration (run.json's history kept, the resume recorded)."""
+    from fdm_explorer.learning.sb3_internals import tensorboard_logger
+
+    print(f"fdm-explorer: {run_dir} stopped before its first checkpoint: training it again "
+          "from step 0", file=sys.stderr)
+    env = make_env(cfg)
+    if cfg.init_model is not None:
+        cfg, _ = _check_init_model(cfg, env)
+    _set_threads(cfg)
+    model = make_model(cfg, env)
+    model.set_logger(tensorboard_logger(run_dir / TB_FOLDER, purge_step=1))
+    truncate_lines(run_dir / "episodes.jsonl", 0)
+    record_resume(run_dir, {"at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+                             "from_step": 0, "to_step": cfg.total_steps,
+                             "command": command or []})
+    return _run(cfg, run_dir, model, env, state=None, progress=progress)
 
 
 def _set_aside(skipped: list[Skipped], resumed_at: int) -> None:
@@ -409,22 +447,9 @@ def _run(cfg: TrainConfig, run_dir: Path, model: Any, env: Any, state: dict[str,
     try:
         model.learn(total_timesteps=remaining, callback=callbacks, log_interval=None,
                     reset_num_timesteps=state is None, progress_bar=False)
-        _record_result(run_dir, callbacks.summary())
+        record_result(run_dir, callbacks.summary())
     finally:
         callbacks.close()
         model.logger.close()
         env.close()
     return callbacks.summary()
-
-
-def _record_result(run_dir: Path, summary: dict[str, Any]) -> None:
-    """Add the run's cost so far to run.json (``result``: env steps, episodes, gradient
-    steps, training and validation wall-clock [s]), e.g. for ``fdm-explorer transfer``."""
-    path = run_dir / "run.json"
-    try:
-        run = json.loads(path.read_text())
-    except (OSError, ValueError):
-        run = {}
-    run["result"] = {k: summary[k] for k in ("timesteps", "episodes", "gradient_steps",
-                                             "train_wall_s", "eval_wall_s")}
-    atomic_write_text(path, json.dumps(run, indent=2))
