@@ -114,7 +114,7 @@ def check_distinct(outputs: Sequence[tuple[str, str | None]]) -> None:
 
 #: The file outputs a command may name (attribute of the parsed options, flag).
 OUTPUT_OPTIONS = (("acmi", "--acmi"), ("tlog", "--tlog"), ("json_out", "--json-out"),
-                  ("figure", "--figure"))
+                  ("figure", "--figure"), ("per_episode", "--per-episode"))
 #: The files a command may read (attribute, flag); a name without a suffix is looked up
 #: where the command would find it (shipped scenarios, profiles, hyper-parameter sets).
 INPUT_OPTIONS = (("model", "--model"), ("init_model", "--init-model"),
@@ -222,24 +222,14 @@ def evaluate_all(args: argparse.Namespace, policies: Sequence[str],
 
 
 def check_per_episode(args: argparse.Namespace) -> None:
-    """``--per-episode PATH.csv``: a ``.csv`` name in a folder that exists, no other output
-    of the command nor one of its input files; one-line ``ValueError`` else (before
-    anything flies)."""
+    """``--per-episode PATH.csv``: a ``.csv`` name in a folder that exists and no other
+    output of the command (none of its inputs either: :func:`protect_inputs`, which every
+    command runs first); one-line ``ValueError`` else (before anything flies)."""
     text = args.per_episode
     check_output(text, "--per-episode", new_folders=False)
     if Path(text).suffix.lower() != ".csv":
         raise ValueError(f"--per-episode {text!r}: name a .csv file")
-    check_distinct([(flag, getattr(args, key, None)) for flag, key in (
-        ("--per-episode", "per_episode"), ("--tlog", "tlog"), ("--acmi", "acmi"),
-        ("--figure", "figure"), ("--json-out", "json_out"))])
-    out = Path(text)
-    for flag, key in (("--model", "model"), ("--scenario", "scenario"),
-                      ("--aircraft", "aircraft"), ("--signing-key", "signing_key")):
-        value = getattr(args, key, None)
-        if isinstance(value, str) and out.exists() and Path(value).exists() \
-                and os.path.samefile(out, value):  # (links resolved: the same inode)
-            raise ValueError(f"--per-episode {text!r} is the {flag} input: give the "
-                             "per-episode CSV its own file")
+    check_distinct([(flag, getattr(args, key, None)) for key, flag in OUTPUT_OPTIONS])
 
 
 def write_per_episode(path: str, summaries: list[dict[str, Any]]) -> None:
