@@ -76,9 +76,9 @@ CHUNK_LO, CHUNK_N, CHUNK_STEPS, EVAL_EPISODES = 104, 8, 160, 200
 
 
 def test_guidance_dive_pull_out_chunk_within_load_limits():
-    from fdm_explorer.dynamics.base import Status
     from legacy_starts import legacy_initial_states
 
+    from fdm_explorer.dynamics.base import Status
     from fdm_explorer.evaluation.runner import resolve
     from fdm_explorer.sim.engine import TrackingSim
 

@@ -165,8 +165,10 @@ def test_baselines_write_every_policy_on_the_same_episodes(tmp_path):
     (["--per-episode", "{tmp}/p.txt"], "name a .csv file"),
     (["--per-episode", "{tmp}"], "is a directory"),
     (["--per-episode", "{tmp}/x.csv", "--acmi", "{tmp}/x.csv"], "name the same file"),
-    (["--per-episode", "{tmp}/link.csv", "--scenario", "{tmp}/s.toml"], "is the file of --scenario"),
-    (["--per-episode", "{tmp}/hard.csv", "--scenario", "{tmp}/s.toml"], "is the file of --scenario"),
+    (["--per-episode", "{tmp}/link.csv", "--scenario", "{tmp}/s.toml"],
+     "is the file of --scenario"),
+    (["--per-episode", "{tmp}/hard.csv", "--scenario", "{tmp}/s.toml"],
+     "is the file of --scenario"),
 ])
 def test_a_bad_per_episode_path_is_refused_before_anything_flies(tmp_path, extra, words):
     """Refused in one line (exit 2), nothing written, nothing flown; an output that is a
