@@ -479,7 +479,9 @@ def test_mixture_bad_weights_refused_in_one_line(mixture, message):
     with pytest.raises(ValueError, match=message) as exc:
         Scenario().replace(target={"model": "mixture", "mixture": mixture})
     assert "\n" not in str(exc.value) and str(exc.value).startswith("scenario 'explorer':")
-    Scenario().replace(target={"mixture": mixture} if mixture != {"random": "x"} else {})
+    if mixture and "every weight" not in message:  # each weight checked whatever the model
+        with pytest.raises(ValueError, match=message):
+            Scenario().replace(target={"mixture": mixture})
 
 
 def test_mixture_target_trains_and_evaluates(tmp_path):

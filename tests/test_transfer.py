@@ -158,6 +158,15 @@ def test_reused_models_and_baselines(study, tmp_path):
             cells = [tr.fmt(kind, e[key]) for key, _, kind in trr.METRICS]
             assert f"| {b['policy']} (baseline, short-f16) | {e['backend']} | " \
                 + " | ".join(cells) in report
+    # each evaluation keeps its episodes' outcomes; the report pairs every arm with the
+    # best guidance law of its back end on them
+    for e in [e for a in res["arms"] for e in a["evaluations"]]:
+        assert len(e["outcomes"]["tracking_success"]) == EPISODES
+        assert sum(e["outcomes"]["tracking_success"]) / EPISODES == e["tracking_success_rate"]
+    assert "### Paired against the best guidance law" in report
+    for a in res["arms"]:
+        for backend in ("twin", "jsbsim"):
+            assert f"- on {backend}: `arm {a['key']}` - `" in report
 
 
 def test_a_shipped_agent_flies_its_own_episode_count(study, tmp_path):

@@ -303,10 +303,14 @@ def _evaluate(study: Study, name: str, scenario: str, backend: Backend,
                                episodes=episodes or study.episodes, seed=study.test_seed,
                                scenario=test, aircraft=backend.aircraft,
                                model=None if path is None else str(path),
-                               workers=study.workers))
+                               workers=study.workers, keep_episodes=True))
     keys = ("scenario", "dynamics", "aircraft", "episodes", "seed", "capture_rate",
             "tracking_success_rate")
+    eps = s.pop("per_episode")
     return {"backend": backend.key, **{k: s[k] for k in keys},
+            # each episode's outcome, for the paired comparisons of the report
+            "outcomes": {"tracking_success": [int(e["tracking_success"]) for e in eps],
+                         "mean_reward": [e["mean_reward"] for e in eps]},
             "out_of_bounds": termination_share(s, "out_of_bounds"),
             "crashed": termination_share(s, "crashed"),
             "mean_distance_m": s["mean_distance_m"], "nz_max_abs": s["nz_max_abs"],

@@ -121,14 +121,14 @@ def report_markdown(results: dict[str, Any]) -> str:
     if results.get("shipped"):
         lines += ["", f"### Shipped agents ({st['shipped_episodes']:,} episodes of seed "
                   f"{st['test_seed']}, those of `evaluate --episodes "
-                  f"{st['shipped_episodes']} --seed {st['test_seed']}`: not a superset of the "
-                  f"{st['episodes']:,} above, a run's starts depend on its episode count)", "",
+                  f"{st['shipped_episodes']} --seed {st['test_seed']}`: episodes nest, so "
+                  f"their first {st['episodes']:,} are the episodes above)", "",
                   "| agent | back end | " + " | ".join(label for _, label, _ in METRICS)
                   + " |", "|---|---|" + "---:|" * len(METRICS)]
         for a in results["shipped"]:
             for e in a["evaluations"]:
                 lines.append(_row(f"{a['label']} ({cost_text(a['cost'])})", e))
-    lines += [""] + _findings(results)
+    lines += [""] + paired_lines(results) + _findings(results)
     if results.get("figure"):
         lines += [f"![tracking success by arm and back end]({results['figure']})", ""]
     lines += ["## Training commands", ""]
@@ -146,6 +146,45 @@ def report_markdown(results: dict[str, Any]) -> str:
                       f"`{a['model']}` (sha256 {a['model_sha256'][:16]}...){made}.", ""]
     lines += ["All numbers above are in [results.json](results.json).", ""]
     return "\n".join(lines)
+
+
+def paired_lines(results: dict[str, Any]) -> list[str]:
+    """Each arm against the best guidance law on the same back end and episodes, pair by
+    pair (McNemar on tracking success, paired bootstrap intervals:
+    :mod:`fdm_explorer.reports.paired`); nothing where the evaluations kept no per-episode
+    outcomes (a study flown before they were kept)."""
+    from fdm_explorer.reports.paired import compare, in_words
+
+    def rows(e: dict[str, Any]) -> list[dict[str, Any]] | None:
+        out = e.get("outcomes")
+        if not out:
+            return None
+        return [{"tracking_success": t, "mean_reward": r} for t, r in
+                zip(out["tracking_success"], out["mean_reward"], strict=True)]
+
+    best: dict[str, tuple[str, list[dict[str, Any]]]] = {}
+    for b in results.get("baselines", []):
+        if b["policy"] in ("random", "uniform"):
+            continue
+        for e in b["evaluations"]:
+            have = best.get(e["backend"])
+            r = rows(e)
+            if r is not None and (have is None or e["tracking_success_rate"] >
+                                  sum(x["tracking_success"] for x in have[1]) / len(have[1])):
+                best[e["backend"]] = (b["policy"], r)
+    lines = []
+    for a in results["arms"]:
+        for e in a["evaluations"]:
+            r, law = rows(e), best.get(e["backend"])
+            if r is None or law is None or len(r) != len(law[1]):
+                continue
+            c = compare(r, law[1], f"arm {a['key']}", law[0])
+            lines.append(f"- on {e['backend']}: {in_words(c)}")
+    if not lines:
+        return []
+    return ["### Paired against the best guidance law", "",
+            "Each arm and the guidance law of the highest tracking success on the same back "
+            "end, episode by episode:", "", *lines, ""]
 
 
 def _source(arm: dict[str, Any]) -> str:
