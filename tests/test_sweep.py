@@ -155,16 +155,36 @@ def test_sweep_cli_bad_input_is_exit_2(tmp_path):
     assert rc == 2 and "holds no sweep" in err
 
 
-def test_a_folder_of_another_sweep_is_refused(tmp_path):
+def test_a_folder_of_another_sweep_is_refused_naming_what_differs(tmp_path):
+    """The plan is compared, not the file's bytes: a comment or a reordered table
+    continues the sweep; a changed value or --steps is refused, naming the setting."""
     from fdm_explorer.sweeps.table import prepare_out
 
     out = tmp_path / "o"
+    (tmp_path / "t.toml").write_text(GOOD)
     prepare_out(out, parse(GOOD), {})
     prepare_out(out, parse(GOOD), {})  # the same sweep: continued
-    with pytest.raises(ValueError, match="holds another sweep"):
+    commented = "# the same grid, commented\n" + GOOD.replace("[test]", "[test]  # held out")
+    prepare_out(out, parse(commented), {})
+    reordered = GOOD.replace("[train]\nn_envs = 4\n", "") + "[train]\nn_envs = 4\n"
+    prepare_out(out, parse(reordered), {})
+    with pytest.raises(ValueError, match=r"holds another sweep \(\[test\] episodes: 8 before, "
+                                         r"9 now\)") as exc:
         prepare_out(out, parse(GOOD.replace("episodes = 8", "episodes = 9")), {})
-    with pytest.raises(ValueError, match="holds another sweep"):
-        prepare_out(out, parse(GOOD), {"steps": 10})
+    assert "\n" not in str(exc.value)
+    with pytest.raises(ValueError, match=r"\[budget\] steps: 400 before, 10 now"):
+        prepare_out(out, parse(GOOD, steps=10), {"steps": 10})
+    with pytest.raises(ValueError, match=r"\[train\] learning_rate: 0.001 before, 0.0003 now"):
+        prepare_out(out, parse(GOOD.replace("n_envs = 4", "n_envs = 4\nlearning_rate = 3e-4")),
+                    {})
+    assert (out / "sweep.toml").read_text() == GOOD  # the file as first given, kept
+
+
+def test_a_train_seed_beside_the_seed_axis_is_refused():
+    with pytest.raises(ValueError, match=r"\[train\] seed: the training seeds are \[axes\] "
+                                         "seed") as exc:
+        parse(GOOD.replace("n_envs = 4", "n_envs = 4\nseed = 7"))
+    assert str(exc.value).startswith("sweep file t.toml") and "\n" not in str(exc.value)
 
 
 def test_table_has_a_row_per_task_pending_until_recorded(tmp_path):

@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.cli.options import add_command
+from fdm_explorer.cli.options import add_command, say
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -30,5 +30,5 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.dir)
     if not out.is_dir():
         raise ValueError(f"report: {str(out)!r} is not a folder (give a sweep's --out-dir)")
-    print(f"report: {write_report(out)}")
+    print(f"report: {write_report(out, warn=lambda text: say(text, prefix='warning'))}")
     return 0

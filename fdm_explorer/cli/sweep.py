@@ -10,7 +10,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.cli.options import EXIT_FAILURE, EXIT_INTERRUPTED, add_command, int_in, say
+from fdm_explorer.cli.options import (
+    EXIT_FAILURE,
+    EXIT_INTERRUPTED,
+    EXIT_TERMINATED,
+    TRACEBACK_ENV,
+    add_command,
+    int_in,
+    say,
+)
+from fdm_explorer.sweeps.cluster import CONNECT_TIMEOUT_S, address_text
 
 #: Most retries of one trial.
 MAX_RETRIES = 100
@@ -27,9 +36,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--out-dir", required=True, metavar="DIR", dest="out",
                    help="the sweep's folder: new, empty, or this sweep's (continued); on a "
                         "cluster a path every node reaches")
-    p.add_argument("--address", default=None, metavar="ADDR",
-                   help="join a running Ray cluster: auto, HOST:PORT or ray://HOST:PORT "
-                        "(default: start a local Ray on --cpus and stop it at the end)")
+    p.add_argument("--address", default=None, metavar="ADDR", type=address_text,
+                   help="join a running Ray cluster: auto, HOST:PORT or ray://HOST:PORT, "
+                        f"which must answer within {CONNECT_TIMEOUT_S:g} s (default: start "
+                        "a local Ray on --cpus and stop it at the end)")
     p.add_argument("--cpus", type=int_in(1, 4096), default=None, metavar="N",
                    help="CPUs of the local Ray (default: this machine's, "
                         f"{os.cpu_count()})")
@@ -59,38 +69,68 @@ def continue_command(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Check the file and the folder, run what is left, write the table and the report."""
-    from fdm_explorer.sweeps.execute import require, run_sweep
+    """Check the file, every trial's configuration and the folder; lock the folder, reach
+    Ray; then run what is left, write the table and the report. Nothing is written before
+    every check passed; SIGTERM ends it as Ctrl-C does (status 143)."""
+    from fdm_explorer.cli.train import sigterm_as_interrupt
+    from fdm_explorer.sweeps.checks import check_trials
+    from fdm_explorer.sweeps.execute import require
     from fdm_explorer.sweeps.grid import load_sweep
-    from fdm_explorer.sweeps.table import prepare_out
 
     require("ray")
     require("rliable")
     if args.address is not None and args.cpus is not None:
         raise ValueError("--cpus sizes a local Ray: a cluster (--address) has its own CPUs")
     sweep = load_sweep(args.sweep, steps=args.steps)
-    out = Path(args.out)
-    prepare_out(out, sweep, {"steps": args.steps} if args.steps is not None else {})
+    check_trials(sweep, f"sweep file {args.sweep}")
+    try:
+        with sigterm_as_interrupt():
+            return _locked(args, sweep, Path(args.out))
+    except KeyboardInterrupt as exc:
+        if os.environ.get(TRACEBACK_ENV, "") not in ("", "0"):
+            raise
+        from fdm_explorer.cli.train import Terminated
+
+        how = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        print(f"fdm-explorer: {how}: finished trials are kept, unfinished ones resume from "
+              f"their checkpoints; continue with: {continue_command(args)}", file=sys.stderr)
+        return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+
+
+def _locked(args: argparse.Namespace, sweep: Any, out: Path) -> int:
+    """The sweep, holding its folder's lock (removed with what it made when the sweep is
+    refused before writing)."""
+    from fdm_explorer.sweeps.execute import run_sweep
+    from fdm_explorer.sweeps.folder import SweepLock, check_out, write_out
     from fdm_explorer.sweeps.progress import View
 
-    view = View(live=args.progress)
-    say(f"{sweep.name}: {len(sweep.trials)} trials, "
-        f"{len(sweep.trials) and len(sweep.tasks()) * len(sweep.baselines)} baseline "
-        f"evaluations; {sweep.cpus} CPU(s) per trial; writing {out}", prefix="sweep")
-    try:
-        tally = run_sweep(sweep, out, address=args.address, cpus=args.cpus,
-                          retries=args.retries, dashboard=args.dashboard, view=view)
-    except KeyboardInterrupt:
-        view.close()
-        print("fdm-explorer: interrupted: finished trials are kept, unfinished ones resume "
-              f"from their checkpoints; continue with: {continue_command(args)}",
-              file=sys.stderr)
-        return EXIT_INTERRUPTED
-    finally:
-        view.close()
-    from fdm_explorer.sweeps.report import write_report
+    overrides = {"steps": args.steps} if args.steps is not None else {}
+    lock = SweepLock(out)
+    wrote = False
 
-    report = write_report(out)
+    def start() -> None:
+        nonlocal wrote
+        wrote = True
+        write_out(out, sweep, overrides)
+
+    view = None
+    try:
+        check_out(out, sweep, overrides)
+        say(f"{sweep.name}: {len(sweep.trials)} trials, "
+            f"{len(sweep.trials) and len(sweep.tasks()) * len(sweep.baselines)} baseline "
+            f"evaluations; {sweep.cpus} CPU(s) per trial; writing {out}", prefix="sweep")
+        view = View(live=args.progress)
+        tally = run_sweep(sweep, out, address=args.address, cpus=args.cpus,
+                          retries=args.retries, dashboard=args.dashboard, view=view,
+                          start=start, note=lambda text: say(text, prefix="sweep"))
+        view.close()
+        from fdm_explorer.sweeps.report import write_report
+
+        report = write_report(out, warn=lambda text: say(text, prefix="warning"))
+    finally:
+        if view is not None:
+            view.close()
+        lock.release(undo=not wrote)
     print(f"{tally.done} trained or evaluated now, {tally.skipped} finished before, "
           f"{tally.failed} failed, {tally.retried} retried; results: {out / 'results.csv'}; "
           f"report: {report}")

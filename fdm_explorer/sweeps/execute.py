@@ -7,8 +7,10 @@ result row as it arrives. Retries are the driver's, not Ray's (tasks have
 ``max_retries=0``): a failed attempt (an exception in the trial, or its worker process
 killed: ``WorkerCrashedError``) is recorded with its error in the trial's attempts record
 and submitted again, up to ``retries`` more times; the new attempt resumes the training
-from its last checkpoint. A trial out of attempts is recorded ``failed`` and the others
-go on. ``results.csv`` is rewritten from the records after every result.
+from its last checkpoint. A trial whose own error is a ``ValueError`` (bad input, which
+no retry changes; the sweep command checks every trial's configuration before Ray
+starts, so this is rare) is not retried. A trial out of attempts is recorded ``failed``
+and the others go on. ``results.csv`` is rewritten from the records after every result.
 
 With no ``address`` a local Ray starts on ``cpus`` CPUs (default: this machine's) and is
 shut down at the end; ``address`` (``auto``, ``HOST:PORT``, ``ray://HOST:PORT``) joins a
@@ -18,7 +20,6 @@ that every node reaches under the same path (see docs/sweeps.md).
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from fdm_explorer.sweeps import trial as tr
+from fdm_explorer.sweeps.cluster import check_cpus, local_cpus, may_grow, reach
 from fdm_explorer.sweeps.grid import Sweep, specs
 from fdm_explorer.sweeps.table import write_table
 
@@ -88,7 +90,13 @@ def init_ray(ray: Any, address: str | None, cpus: int | None, dashboard: bool | 
              ) -> tuple[bool, int]:
     """Start a local Ray (``cpus``) or join ``address``; ``(started here, cluster CPUs)``.
     A local Ray's workers inherit this process's environment (``PYTHONPATH`` included); a
-    cluster's nodes need the package installed."""
+    cluster's nodes need the package installed. A SIGTERM handler of this process (the
+    sweep's: SIGTERM ends it as Ctrl-C does) is kept: ``ray.init`` replaces it with its own."""
+    import signal
+    import threading
+
+    main = threading.current_thread() is threading.main_thread()
+    before = signal.getsignal(signal.SIGTERM) if main else None
     kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
     if address:
         if cpus is not None:
@@ -104,32 +112,84 @@ def init_ray(ray: Any, address: str | None, cpus: int | None, dashboard: bool | 
             ray.init(address=address, **kwargs)
         started = False
     else:
-        ray.init(num_cpus=cpus or os.cpu_count() or 1, include_dashboard=dashboard,
-                 **kwargs)
+        ray.init(num_cpus=local_cpus(cpus), include_dashboard=dashboard, **kwargs)
         started = True
+    if callable(before):
+        signal.signal(signal.SIGTERM, before)
     return started, int(ray.cluster_resources().get("CPU", 1))
 
 
 def run_sweep(sweep: Sweep, out: Path, *, address: str | None = None, cpus: int | None = None,
               retries: int = 0, dashboard: bool | None = False,
-              view: Callable[[Tally, str | None], None] | None = None) -> Tally:
+              view: Callable[[Tally, str | None], None] | None = None,
+              start: Callable[[], None] | None = None,
+              note: Callable[[str], None] | None = None) -> Tally:
     """Run every unfinished task of ``sweep`` into ``out`` (see the module's doc); returns
-    the counts. ``view`` is told of every change (with one line for a finished, failed
-    or retried task). Ctrl-C (``KeyboardInterrupt``) cancels the tasks in flight (their
-    last checkpoints kept) and is raised on."""
-    todo = [s for s in specs(sweep) if tr.finished(out, s["id"]) is None]
-    tally = Tally(total=len(specs(sweep)), skipped=len(specs(sweep)) - len(todo))
-    _note_best(tally, out, sweep)
-    write_table(out, sweep)
-    if not todo:
-        return tally
-    ray = require("ray")
-    _, tally.slots = init_ray(ray, address, cpus, dashboard)
+    the counts. A finished trial whose files are missing or damaged (:func:`trial.damaged
+    <fdm_explorer.sweeps.trial.damaged>`) is run again, its folder set aside, and ``note``
+    says so in one line. Before anything is written: the CPUs the tasks ask for are
+    checked, ``address`` reached (:mod:`fdm_explorer.sweeps.cluster`; a refusal is a
+    ``ValueError``), then ``start`` is called (it writes the folder's own files). ``view``
+    is told of every change (with one line for a finished, failed or retried task).
+    Ctrl-C (``KeyboardInterrupt``) cancels the tasks in flight (their last checkpoints
+    kept) and is raised on."""
+    every = specs(sweep)
+    redo = {}
+    for s in every:
+        rec = tr.finished(out, s["id"])
+        why = tr.damaged(out, rec) if rec is not None and s["kind"] == "sac" else None
+        if why is not None:
+            redo[s["id"]] = why
+    todo = [s for s in every if s["id"] in redo or tr.finished(out, s["id"]) is None]
+    tally = Tally(total=len(every), skipped=len(every) - len(todo))
+    ray = _connect(todo, address, cpus, dashboard, tally, note) if todo else None
     try:
-        _drive(ray, todo, out, sweep, retries, tally, view)
+        if start is not None:
+            start()
+        for tid, why in redo.items():
+            _redo(out, tid, why)
+        if redo and note is not None:
+            note(f"{len(redo)} finished trial(s) run again, their files missing or damaged: "
+                 + "; ".join(f"{tid} ({why})" for tid, why in redo.items())
+                 + f" (what was left of them is in {out / 'set-aside'})")
+        _note_best(tally, out, sweep)
+        write_table(out, sweep)
+        if todo:
+            _drive(ray, todo, out, sweep, retries, tally, view)
     finally:
-        ray.shutdown()  # a local Ray stops; from a cluster this driver only disconnects
+        if ray is not None:
+            ray.shutdown()  # a local Ray stops; from a cluster this driver only disconnects
     return tally
+
+
+def _connect(todo: list[dict[str, Any]], address: str | None, cpus: int | None,
+             dashboard: bool | None, tally: Tally, note: Callable[[str], None] | None) -> Any:
+    """Ray, started or joined for ``todo`` once its CPUs are checked (see run_sweep)."""
+    ray = require("ray")
+    if address is None:
+        check_cpus(todo, local_cpus(cpus), "the local Ray (--cpus)")
+    else:
+        address = reach(address)
+    _, tally.slots = init_ray(ray, address, cpus, dashboard)
+    if address is not None:
+        try:
+            check_cpus(todo, tally.slots, f"the cluster at {address}", note, may_grow())
+        except ValueError:
+            ray.shutdown()
+            raise
+    return ray
+
+
+def _redo(out: Path, tid: str, why: str) -> None:
+    """A finished trial with damaged files: its folder set aside, its record gone, so
+    that it runs again (its attempts record says why)."""
+    from fdm_explorer.sweeps.folder import set_aside
+
+    rd = tr.run_dir(out, tid)
+    aside = set_aside(out, tid, rd) if rd.exists() else None
+    tr.append_record(out, tid, {"at": tr.now_iso(), "run_again": why,
+                                "set_aside": str(aside) if aside else None})
+    tr.record_path(out, tid).unlink(missing_ok=True)
 
 
 def _drive(ray: Any, todo: list[dict[str, Any]], out: Path, sweep: Sweep, retries: int,
@@ -176,12 +236,14 @@ def _collect(ray: Any, ref: Any, spec: dict[str, Any], out: Path, retries: int,
         row = ray.get(ref)
     except Exception as exc:  # the trial's exception or Ray's (worker crashed)
         err = error_line(exc)
-        final = tries[tid] > retries
+        invalid = isinstance(getattr(exc, "cause", None), ValueError)  # bad input: stays bad
+        final = invalid or tries[tid] > retries
         attempt = max(tries[tid], sum(1 for a in tr.attempts(out, tid) if "pid" in a))
         tr.record_failure(out, spec, err, attempt, final)
         if final:
             tally.failed += 1
-            return f"{tid}: failed after {tries[tid]} attempt(s): {err}"
+            return (f"{tid}: failed after {tries[tid]} attempt(s): {err}"
+                    + (" (a validation error: not retried)" if invalid else ""))
         tally.retried += 1
         submit(spec)
         return f"{tid}: attempt {tries[tid] - 1} failed ({err}); retrying"

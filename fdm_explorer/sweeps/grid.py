@@ -226,6 +226,9 @@ def _base(train: dict[str, Any], where: str) -> TrainConfig:
     for key in train:
         if key in SET_BY_SWEEP:
             raise ValueError(f"{where}: [train] {key}: the sweep sets it ([budget] steps)")
+    if "seed" in train:  # [axes] seed is required and would silently win
+        raise ValueError(f"{where}: [train] seed: the training seeds are [axes] seed: "
+                         "give them there only")
     try:
         return config_from(**{k: _none(v) for k, v in train.items()})
     except (TypeError, ValueError) as exc:

@@ -26,10 +26,9 @@ def train_or_resume(cfg: Any, run_dir: Path, *, progress: bool = False,
     if state == "resume":
         return resume(run_dir, progress=progress, command=command)
     if state == "new":
-        import shutil
+        from fdm_explorer.sweeps.trial import clear_run_dir
 
-        if run_dir.exists():
-            shutil.rmtree(run_dir)  # an attempt that left no checkpoint: nothing to keep
+        clear_run_dir(run_dir)  # an attempt that left no checkpoint: nothing to keep
         return train(cfg, run_dir, progress=progress, command=command)
     run = json.loads((run_dir / "run.json").read_text())
     best_path = run_dir / "best_model.json"

@@ -18,7 +18,7 @@ gives the same report every time. The report holds:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +27,7 @@ import numpy as np
 from fdm_explorer.files import atomic_write_text
 from fdm_explorer.sweeps import stats as st
 from fdm_explorer.sweeps.grid import REPORTED, Sweep, slug
-from fdm_explorer.sweeps.table import open_sweep, read_table
+from fdm_explorer.sweeps.table import open_sweep
 
 REPORT = "report.md"
 #: Metrics that are rates (written in %; performance profiles are drawn of these).
@@ -45,16 +45,29 @@ def order(rows: Sequence[dict[str, Any]], key: str) -> list[str]:
     return list(dict.fromkeys(r[key] for r in rows))
 
 
-def write_report(out: Path) -> Path:
-    """``report.md`` and the PNGs into the sweep folder ``out`` (see the module's doc)."""
+def write_report(out: Path, warn: Callable[[str], None] | None = None) -> Path:
+    """``report.md`` and the PNGs into the sweep folder ``out`` (see the module's doc).
+    ``results.csv`` is checked against the sweep's plan first
+    (:func:`~fdm_explorer.sweeps.checks.read_results`: a one-line ``ValueError``, the old
+    report untouched); a finished trial whose learning curve cannot be drawn (its
+    ``evaluations.json`` missing or damaged) is named in the report and told to ``warn``."""
+    from fdm_explorer.sweeps.checks import read_results
+
     sweep = open_sweep(out)
-    rows = read_table(out)
+    rows = read_results(out, sweep)
     methods, tasks = order(rows, "method"), order(rows, "task")
     lines = _head(sweep, rows)
     for metric, name in REPORTED.items():
         lines += _metric_section(rows, methods, tasks, metric, name)
     lines += _comparisons(sweep, rows, tasks)
-    lines += _figures(out, sweep, rows, methods, tasks)
+    left_out: list[str] = []
+    lines += _figures(out, sweep, rows, methods, tasks, left_out)
+    if left_out:
+        lines[-1:-1] = [f"- learning curves leave out {len(left_out)} finished trial(s): "
+                        + "; ".join(left_out)]
+        if warn is not None:
+            warn(f"report: learning curves leave out {len(left_out)} finished trial(s): "
+                 + "; ".join(left_out))
     lines += _trials(rows)
     path = out / REPORT
     atomic_write_text(path, "\n".join(lines).rstrip("\n") + "\n")
@@ -123,7 +136,7 @@ def _comparisons(sweep: Sweep, rows: Sequence[dict[str, Any]], tasks: list[str])
 
 
 def _figures(out: Path, sweep: Sweep, rows: Sequence[dict[str, Any]], methods: list[str],
-             tasks: list[str]) -> list[str]:
+             tasks: list[str], left_out: list[str]) -> list[str]:
     from fdm_explorer.sweeps.figures import plot_curves, plot_profiles
 
     lines = ["## Figures", ""]
@@ -136,7 +149,7 @@ def _figures(out: Path, sweep: Sweep, rows: Sequence[dict[str, Any]], methods: l
             lines.append(f"- performance profile of {REPORTED[metric]} (share of runs "
                          f"scoring above each value, all tasks): [{path.name}]({path.name})")
     for task in tasks:
-        curves = _curves(out, sweep, rows, task)
+        curves = _curves(out, sweep, rows, task, left_out)
         if curves:
             path = plot_curves(curves, out / f"curves_{slug([task])}.png",
                                f"validation tracking success, {task}: mean over seeds, "
@@ -148,11 +161,11 @@ def _figures(out: Path, sweep: Sweep, rows: Sequence[dict[str, Any]], methods: l
 
 
 def _curves(out: Path, sweep: Sweep, rows: Sequence[dict[str, Any]], task: str,
-            ) -> list[tuple[str, dict[str, list[float]]]]:
+            left_out: list[str]) -> list[tuple[str, dict[str, list[float]]]]:
     """Per SAC method on ``task``: validation tracking success over the steps every seed
-    reached (mean, min, max over seeds)."""
-    import json
-
+    reached (mean, min, max over seeds); a trial whose history cannot be read is appended
+    to ``left_out`` (with why)."""
+    evaluates = {t.id: t.config.eval_every > 0 for t in sweep.trials}
     curves = []
     for method in order([r for r in rows if r["kind"] == "sac"], "method"):
         hists = []
@@ -160,13 +173,12 @@ def _curves(out: Path, sweep: Sweep, rows: Sequence[dict[str, Any]], task: str,
         for r in sorted([r for r in rows if r["method"] == method and r["task"] == task
                          and r["status"] == "ok" and r.get("test") == first],
                         key=lambda r: r.get("seed") or 0.0):
-            path = out / "trials" / r["trial"] / "evaluations.json"
-            try:
-                hist = json.loads(path.read_text())["history"]
-            except (OSError, ValueError, KeyError):
+            hist, why = _history(out, r["trial"])
+            if why is not None:
+                if evaluates.get(r["trial"], True):
+                    left_out.append(f"{r['trial']} ({why})")
                 continue
-            hists.append({int(h["timesteps"]): float(h["tracking_success_rate"])
-                          for h in hist})
+            hists.append(hist)
         steps = sorted(set.intersection(*(set(h) for h in hists))) if hists else []
         if not steps:
             continue
@@ -175,6 +187,27 @@ def _curves(out: Path, sweep: Sweep, rows: Sequence[dict[str, Any]], task: str,
                        {"steps": steps, "mean": v.mean(axis=0).tolist(),
                         "min": v.min(axis=0).tolist(), "max": v.max(axis=0).tolist()}))
     return curves
+
+
+def _history(out: Path, tid: str) -> tuple[dict[int, float], str | None]:
+    """A trial's validation tracking success by step (its ``evaluations.json``, checked
+    against the sha256 in its record where it has one), or why it cannot be read."""
+    import json
+
+    from fdm_explorer.learning.checkpoint import file_sha256
+    from fdm_explorer.sweeps import trial as tr
+
+    path = tr.run_dir(out, tid) / "evaluations.json"
+    if not path.is_file():
+        return {}, f"{path} is missing"
+    digest = ((tr.finished(out, tid) or {}).get("files") or {}).get(path.name)
+    if digest is not None and file_sha256(path) != digest:
+        return {}, f"{path} is damaged (its sha256 is not the one recorded)"
+    try:
+        return {int(h["timesteps"]): float(h["tracking_success_rate"])
+                for h in json.loads(path.read_text())["history"]}, None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        return {}, f"{path} cannot be read ({type(exc).__name__})"
 
 
 def _trials(rows: Sequence[dict[str, Any]]) -> list[str]:

@@ -8,8 +8,9 @@ Columns, in this order: ``trial``, ``kind`` (``sac`` or ``baseline``), ``policy`
 own), the sweep's axes, ``status`` (``ok``, ``failed`` or ``pending``), ``attempts``,
 ``retries`` (attempts - 1), ``error`` (a failed trial's last), the costs (``wall_s``,
 ``train_s``, ``eval_s``, ``host``, ``resumed_from_step``...), then every metric of the
-held-out evaluation (``capture_rate``, ``tracking_success_rate``, ``mar``...),
-sorted by name. An empty cell is a value that does not apply (None).
+held-out evaluation (``capture_rate``, ``tracking_success_rate``, ``mar``... : the
+reported ones always, even before any trial finished), sorted by name. An empty cell is
+a value that does not apply or is missing (None).
 """
 
 from __future__ import annotations
@@ -20,12 +21,12 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.files import atomic_write_text, write_json
+from fdm_explorer.files import atomic_write_text
 from fdm_explorer.sweeps import trial as tr
-from fdm_explorer.sweeps.grid import Sweep, load_sweep, specs, value_text
+from fdm_explorer.sweeps.folder import GRID, GRID_JSON, check_out, write_out
+from fdm_explorer.sweeps.grid import REPORTED, Sweep, load_sweep, specs, value_text
 
 RESULTS = "results.csv"
-GRID, GRID_JSON = "sweep.toml", "sweep.json"
 #: The columns before the axes, and those after them before the metrics.
 HEAD = ("trial", "kind", "policy", "method", "task", "test")
 COSTS = ("status", "attempts", "retries", "error", "wall_s", "train_s", "eval_s", "host",
@@ -34,29 +35,11 @@ COSTS = ("status", "attempts", "retries", "error", "wall_s", "train_s", "eval_s"
 
 
 def prepare_out(out: Path, sweep: Sweep, overrides: dict[str, Any]) -> None:
-    """Make the sweep folder ``out`` or check that it holds this very sweep (the same
-    ``sweep.toml`` and overrides: a rerun continues it); one-line ``ValueError`` else."""
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out-dir {str(out)!r} is a file, not a directory")
-    grid, meta = out / GRID, out / GRID_JSON
-    if grid.is_file():
-        before = json.loads(meta.read_text()) if meta.is_file() else {}
-        if grid.read_text() != sweep.text or before.get("overrides") != overrides:
-            raise ValueError(f"--out-dir {str(out)!r} holds another sweep (its sweep.toml or "
-                             f"overrides {before.get('overrides')} differ): continue it with "
-                             f"fdm-explorer sweep {grid} --out-dir {out}, or name a new --out-dir")
-        return
-    if out.is_dir() and any(out.iterdir()):
-        raise ValueError(f"--out-dir {str(out)!r} is not empty and holds no sweep: name a new or "
-                         "empty folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(grid, sweep.text)
-    except OSError as exc:
-        raise ValueError(f"--out-dir {str(out)!r}: cannot write there ({exc.strerror or exc})"
-                         ) from None
-    write_json(meta, {"name": sweep.name, "overrides": overrides,
-                      "trials": [t.id for t in sweep.trials]})
+    """Make the sweep folder ``out`` or check that it holds this very sweep (the same plan:
+    a rerun continues it); one-line ``ValueError`` else (:mod:`fdm_explorer.sweeps.folder`,
+    whose lock the sweep command holds around it)."""
+    check_out(out, sweep, overrides)
+    write_out(out, sweep, overrides)
 
 
 def open_sweep(out: Path) -> Sweep:
@@ -107,7 +90,7 @@ def write_table(out: Path, sweep: Sweep) -> Path:
     """``results.csv`` from the records (see the module's doc)."""
     table = rows(out, sweep)
     fixed = [*HEAD, *sweep.axes, *COSTS]
-    metrics = sorted({k for r in table for k in r} - set(fixed))
+    metrics = sorted(({k for r in table for k in r} | set(REPORTED)) - set(fixed))
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(fixed + metrics)

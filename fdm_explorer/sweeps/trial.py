@@ -8,12 +8,15 @@ with ``train --resume``); ``DIR/records/`` holds the sweep's own records of it:
   ``host`` of the worker process, ``at``, what it found: ``new``, ``resume`` from step,
   ``trained``), and one per failure the driver saw (``error``);
 - ``<id>.json``: the trial's record once it finished (status ``ok``, ``rows``: its
-  result row per test task) or ran out of attempts (``failed``, its last error):
-  :func:`finished` reads it.
+  result row per test task, ``files``: the sha256 of each file of its run directory's
+  top level: models, config.toml, run.json, evaluations.json...) or ran out of attempts
+  (``failed``, its last error): :func:`finished` reads it, :func:`damaged` checks the
+  files against it.
 
 A trial found with a checkpoint resumes from it (a worker killed mid-trial costs at most
 the steps since its last checkpoint); a run directory without any checkpoint starts
-again; a completed training is only evaluated. The selected model (``best_model.zip``,
+again (its folder emptied holding its lock: never while another process trains in it);
+a completed training is only evaluated. The selected model (``best_model.zip``,
 else ``final_model.zip``) then flies the sweep's held-out test episodes.
 """
 
@@ -94,15 +97,64 @@ def training_state(rd: Path, total: int) -> tuple[str, int]:
     return ("trained" if step >= total else "resume"), step
 
 
+def clear_run_dir(rd: Path) -> None:
+    """Empty a run directory that holds no checkpoint (an attempt that left none: nothing
+    to keep) for a new training, holding its lock: a directory another process trains in
+    is a one-line ``ValueError`` and is left as it is."""
+    from fdm_explorer.learning.train import LOCK_FILE, lock_run_dir
+
+    if not rd.is_dir():
+        return
+    lock = lock_run_dir(rd, "trial folder")
+    try:
+        for p in rd.iterdir():
+            if p.name == LOCK_FILE:
+                continue
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+    finally:
+        lock.close()
+
+
 def _train(cfg: Any, rd: Path, state: str) -> dict[str, Any] | None:
     from fdm_explorer.learning.train import resume, train
 
     if state == "resume":
         return resume(rd, command=["fdm-explorer", "train", "--resume", str(rd)])
     if state == "new":
-        if rd.exists():
-            shutil.rmtree(rd)  # started before but no checkpoint: nothing to keep
+        clear_run_dir(rd)
         return train(cfg, rd, command=["fdm-explorer", "sweep"])
+    return None
+
+
+def file_hashes(rd: Path) -> dict[str, str]:
+    """The sha256 of each file at the top level of the run directory ``rd`` (its lock
+    aside; ``checkpoints/`` and ``tb/`` are not the result)."""
+    from fdm_explorer.learning.checkpoint import file_sha256
+    from fdm_explorer.learning.train import LOCK_FILE
+
+    return {p.name: file_sha256(p) for p in sorted(rd.iterdir())
+            if p.is_file() and p.name != LOCK_FILE}
+
+
+def damaged(out: Path, rec: dict[str, Any]) -> str | None:
+    """What is missing or damaged of a finished trial's files (checked against the sha256
+    of its record; a record without them: its model file), or None."""
+    rd = run_dir(out, rec.get("trial", ""))
+    files = rec.get("files")
+    if not isinstance(files, dict):
+        model = (rec.get("rows") or [{}])[0].get("model")
+        files = {model: None} if isinstance(model, str) else {}
+    from fdm_explorer.learning.checkpoint import file_sha256
+
+    for name, digest in files.items():
+        path = rd / name
+        if not path.is_file():
+            return f"{path} is missing"
+        if digest is not None and file_sha256(path) != digest:
+            return f"{path} is damaged (its sha256 is not the one recorded)"
     return None
 
 
@@ -143,15 +195,18 @@ def run_trial(spec: dict[str, Any], out: str) -> dict[str, Any]:
                             workers=spec["cpus"])
         rows.append({**base_row(spec, "sac", test), **common,
                      "eval_s": round(got.pop("wall_s"), 3), **metrics_of(got)})
-    return _record(out_p, tid, rows, time.perf_counter() - t0)
+    return _record(out_p, tid, rows, time.perf_counter() - t0, rd)
 
 
-def _record(out: Path, tid: str, rows: list[dict[str, Any]], wall_s: float) -> dict[str, Any]:
-    """Write the finished trial's record (its rows, each with the trial's wall time)."""
+def _record(out: Path, tid: str, rows: list[dict[str, Any]], wall_s: float,
+            rd: Path | None = None) -> dict[str, Any]:
+    """Write the finished trial's record (its rows, each with the trial's wall time, and
+    the sha256 of its run directory ``rd``'s files)."""
     for r in rows:
         r["wall_s"] = round(wall_s, 3)
     rec = {"status": "ok", "trial": tid, "attempts": rows[0]["attempts"],
-           "host": rows[0]["host"], "wall_s": round(wall_s, 3), "rows": rows}
+           "host": rows[0]["host"], "wall_s": round(wall_s, 3), "rows": rows,
+           **({"files": file_hashes(rd)} if rd is not None else {})}
     write_json(record_path(out, tid), rec)
     return rec
 
