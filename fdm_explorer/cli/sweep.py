@@ -108,17 +108,17 @@ def _locked(args: argparse.Namespace, sweep: Any, out: Path) -> int:
     lock = SweepLock(out)
     wrote = False
 
-    def start() -> None:
+    def start() -> None:  # every check passed, Ray reached
         nonlocal wrote
         wrote = True
         write_out(out, sweep, overrides)
+        say(f"{sweep.name}: {len(sweep.trials)} trials, "
+            f"{len(sweep.trials) and len(sweep.tasks()) * len(sweep.baselines)} baseline "
+            f"evaluations; {sweep.cpus} CPU(s) per trial; writing {out}", prefix="sweep")
 
     view = None
     try:
         check_out(out, sweep, overrides)
-        say(f"{sweep.name}: {len(sweep.trials)} trials, "
-            f"{len(sweep.trials) and len(sweep.tasks()) * len(sweep.baselines)} baseline "
-            f"evaluations; {sweep.cpus} CPU(s) per trial; writing {out}", prefix="sweep")
         view = View(live=args.progress)
         tally = run_sweep(sweep, out, address=args.address, cpus=args.cpus,
                           retries=args.retries, dashboard=args.dashboard, view=view,
