@@ -65,7 +65,7 @@ def read_results(out: Path, sweep: Sweep) -> list[dict[str, Any]]:
     whose settings are the plan's, a known status, and every number (every metric) finite
     or empty (missing). Else a one-line ``ValueError`` naming the file, the row and the
     column (and how to write the table again from the trials' records)."""
-    from fdm_explorer.sweeps.table import COSTS, HEAD, RESULTS, _value
+    from fdm_explorer.sweeps.table import COSTS, HEAD, RESULTS, value_of
 
     path = out / RESULTS
     if not path.is_file():
@@ -107,7 +107,7 @@ def read_results(out: Path, sweep: Sweep) -> list[dict[str, Any]]:
                              f"{fix}")
         seen[key] = n
         _check_row(row, plan[key], header, [*HEAD, *sweep.axes], fixed, where, fix)
-        out_rows.append({k: _value(v) for k, v in row.items()})
+        out_rows.append({k: value_of(v) for k, v in row.items()})
     for (tid, test), _ in plan.items():
         if (tid, test) not in seen:
             raise ValueError(f"{path} has no row for trial {tid!r}"

@@ -107,10 +107,10 @@ def read_table(out: Path) -> list[dict[str, Any]]:
     if not path.is_file():
         raise ValueError(f"{str(out)!r} has no {RESULTS}: run its sweep first")
     with path.open(newline="") as fh:
-        return [{k: _value(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+        return [{k: value_of(v) for k, v in r.items()} for r in csv.DictReader(fh)]
 
 
-def _value(text: str) -> Any:
+def value_of(text: str) -> Any:
     if text == "":
         return None
     try:
