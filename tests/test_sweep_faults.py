@@ -1,8 +1,10 @@
 """A sweep survives its failures (local Ray of 2 CPUs, no dashboard): a trial's worker
 process killed (SIGKILL) mid-training is retried and resumes from its last checkpoint; a
-trial that raises is recorded with its error, retried up to ``--retries`` and marked
-failed while the others finish; Ctrl-C stops the sweep with the command that continues
-it, and that command finishes it."""
+trial that raises bad input is recorded with its error and marked failed, not retried,
+while the others finish; Ctrl-C and SIGTERM stop the sweep with the command that
+continues it, and that command finishes it; a second sweep on a folder in use is refused
+naming the first; a trial asking for more CPUs than a cluster has is refused before any
+runs."""
 
 from __future__ import annotations
 
@@ -70,7 +72,12 @@ def kill_after_checkpoint(out: Path, tid: str, killed: dict, timeout: float = 24
 
 
 @pytest.mark.slow
-def test_a_killed_worker_is_retried_and_resumes_and_a_failing_trial_is_recorded(tmp_path):
+def test_a_killed_worker_is_retried_and_resumes_and_a_failing_trial_is_recorded(tmp_path,
+                                                                               monkeypatch):
+    """A bad init_model is refused before Ray starts (test_sweep_guard.py); here the
+    driver's checks are skipped, so that it fails at run time: a ValueError, recorded and
+    not retried (no retry changes bad input), while the killed worker is retried."""
+    monkeypatch.setattr("fdm_explorer.sweeps.checks.check_config", lambda cfg: None)
     (tmp_path / "bad.zip").write_text("not a model")
     sweep = tmp_path / "faults.toml"
     sweep.write_text(SWEEP.format(bad=tmp_path / "bad.zip", steps=2400))
@@ -100,8 +107,9 @@ def test_a_killed_worker_is_retried_and_resumes_and_a_failing_trial_is_recorded(
     bads = [r for r in rows.values() if r["init_model"]]
     assert len(bads) == 2
     for bad in bads:
-        assert bad["status"] == "failed" and bad["attempts"] == "2" and bad["retries"] == "1"
+        assert bad["status"] == "failed" and bad["attempts"] == "1" and bad["retries"] == "0"
         assert "bad.zip" in bad["error"] and "\n" not in bad["error"]
+    assert stderr.count("(a validation error: not retried)") == 2, stderr
     assert "2 failed" in stdout and (out / "report.md").is_file()
     assert "failed:" in (out / "report.md").read_text()
 
@@ -231,3 +239,54 @@ def test_reproduce_on_a_cluster_survives_a_killed_worker(tmp_path):
     run = json.loads((run_dir / "run.json").read_text())
     assert run["resumes"][0]["from_step"] >= 200
     assert "level 1" in (out / "report.md").read_text()
+
+
+@pytest.mark.slow
+def test_sigterm_stops_like_ctrl_c_and_a_second_sweep_is_refused_meanwhile(tmp_path):
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=1200))
+    out = tmp_path / "out"
+    args = ["sweep", str(sweep), "--out-dir", str(out), "--cpus", "2", "--no-dashboard",
+            "--no-progress"]
+    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", *args], env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        end = time.monotonic() + 240
+        while time.monotonic() < end and not (out / "trials" / "seed0" / "checkpoints"
+                                               / "latest").exists():
+            time.sleep(0.05)
+        rc, _, err = run_cli(args)  # the same sweep again while the first runs
+        assert rc == 2 and err.count("\n") == 1, err
+        assert f"is in use by another sweep (fdm-explorer sweep, pid {proc.pid} on " in err
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("fdm-explorer: terminated (SIGTERM):") and "continue with: " in last
+    assert "Traceback" not in err, err
+    command = last.split("continue with: ", 1)[1]
+    rc, stdout, stderr = run_cli(command.split()[1:] + ["--no-dashboard", "--no-progress"])
+    assert rc == 0, stderr
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert [(r["trial"], r["status"]) for r in rows] == [("seed0", "ok"), ("seed1", "ok")]
+    assert any(r["resumed_from_step"] for r in rows)
+
+
+@pytest.mark.slow
+def test_a_trial_asking_more_cpus_than_the_cluster_is_refused_before_any_runs(tmp_path):
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=200)
+                     + "[resources]\ncpus = 3\n")
+    out = tmp_path / "out"
+    with ray_head() as head:
+        t0 = time.monotonic()
+        rc, _, err = run_cli(["sweep", str(sweep), "--out-dir", str(out), "--no-progress",
+                              "--address", head.address])
+        waited = time.monotonic() - t0
+        assert head.process.poll() is None
+    assert rc == 2 and err.count("\n") == 1, err
+    assert f"ask for 3 CPUs each ([resources] cpus, or a linked axis value's cpus), more " \
+           f"than the cluster at {head.address}'s 2" in err
+    assert not out.exists(), waited

@@ -35,8 +35,8 @@ EXIT_TERMINATED = 143
 
 EPILOG = f"""\
 exit status: 0 done, 2 bad input (one line on stderr), 1 a failure while running,
-130 interrupted (143: train given SIGTERM). Set {TRACEBACK_ENV}=1 to see the Python
-traceback of an error."""
+130 interrupted (143: train or sweep given SIGTERM). Set {TRACEBACK_ENV}=1 to see the
+Python traceback of an error."""
 
 #: The help of every subcommand is laid out as written.
 FORMATTER = argparse.RawDescriptionHelpFormatter

@@ -6,7 +6,10 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
+import signal
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -83,18 +86,37 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--cpus sizes a local Ray: a cluster (--address) has its own CPUs")
     sweep = load_sweep(args.sweep, steps=args.steps)
     check_trials(sweep, f"sweep file {args.sweep}")
+    terms: list[int] = []
     try:
-        with sigterm_as_interrupt():
+        with sigterm_as_interrupt(), _noting_sigterm(terms):
             return _locked(args, sweep, Path(args.out))
-    except KeyboardInterrupt as exc:
+    except KeyboardInterrupt:
         if os.environ.get(TRACEBACK_ENV, "") not in ("", "0"):
             raise
-        from fdm_explorer.cli.train import Terminated
-
-        how = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        how = "terminated (SIGTERM)" if terms else "interrupted"
         print(f"fdm-explorer: {how}: finished trials are kept, unfinished ones resume from "
               f"their checkpoints; continue with: {continue_command(args)}", file=sys.stderr)
-        return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+        return EXIT_TERMINATED if terms else EXIT_INTERRUPTED
+
+
+@contextmanager
+def _noting_sigterm(terms: list[int]) -> Iterator[None]:
+    """SIGTERM's handler (``sigterm_as_interrupt``'s) also notes it in ``terms``: Ray's
+    ``wait`` turns any ``KeyboardInterrupt`` raised inside it into a plain one."""
+    handler = signal.getsignal(signal.SIGTERM)
+    if not callable(handler):  # (not the main thread: no handler was set)
+        yield
+        return
+
+    def noted(signum: int, frame: Any) -> None:
+        terms.append(signum)
+        handler(signum, frame)
+
+    signal.signal(signal.SIGTERM, noted)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, handler)
 
 
 def _locked(args: argparse.Namespace, sweep: Any, out: Path) -> int:
