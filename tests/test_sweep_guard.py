@@ -394,3 +394,28 @@ def test_a_validation_error_is_not_retried(tmp_path, cause, retried):
         assert line.endswith("failed after 1 attempt(s): ValueError: bad input (a validation "
                              "error: not retried)")
         assert tr.attempts(tmp_path, spec["id"])[-1]["error"] == "ValueError: bad input"
+
+
+def test_a_slow_join_is_said_once_it_takes_longer_than_the_stated_timeout(tmp_path,
+                                                                         monkeypatch):
+    """An address that answers TCP but is no Ray GCS keeps ``ray.init`` waiting (over
+    100 s seen with Ray 2.61): past the stated timeout one line says so."""
+    import time
+
+    from fdm_explorer.sweeps import cluster
+
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 0.05)
+    monkeypatch.setattr(execute, "reach", lambda address: address)
+    monkeypatch.setattr(execute, "init_ray", lambda *a: time.sleep(0.5) or (False, 2))
+    monkeypatch.setattr(execute, "require", lambda module: None)
+    said: list[str] = []
+    specs = grid.specs(parse(GOOD))
+    execute._connect(specs, "127.0.0.1:6379", None, False, execute.Tally(total=6), said.append)
+    assert said == ["still joining the Ray cluster at 127.0.0.1:6379 after 0.05 s (it "
+                    "answered, but is it a Ray cluster's GCS port? Ray itself waits minutes; "
+                    "Ctrl-C stops it)"]
+    said.clear()
+    monkeypatch.setattr(execute, "init_ray", lambda *a: (False, 2))
+    execute._connect(specs, "127.0.0.1:6379", None, False, execute.Tally(total=6), said.append)
+    time.sleep(0.2)
+    assert said == []  # joined in time: nothing said

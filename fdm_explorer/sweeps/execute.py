@@ -20,12 +20,14 @@ that every node reaches under the same path (see docs/sweeps.md).
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from fdm_explorer.sweeps import cluster
 from fdm_explorer.sweeps import trial as tr
 from fdm_explorer.sweeps.cluster import check_cpus, local_cpus, may_grow, reach
 from fdm_explorer.sweeps.grid import Sweep, specs
@@ -170,7 +172,19 @@ def _connect(todo: list[dict[str, Any]], address: str | None, cpus: int | None,
         check_cpus(todo, local_cpus(cpus), "the local Ray (--cpus)")
     else:
         address = reach(address)
-    _, tally.slots = init_ray(ray, address, cpus, dashboard)
+    slow = None
+    if address is not None and note is not None:  # an open port that is no Ray GCS: say so
+        slow = threading.Timer(cluster.CONNECT_TIMEOUT_S, note, [
+            f"still joining the Ray cluster at {address} after {cluster.CONNECT_TIMEOUT_S:g} s "
+            "(it answered, but is it a Ray cluster's GCS port? Ray itself waits minutes; "
+            "Ctrl-C stops it)"])
+        slow.daemon = True
+        slow.start()
+    try:
+        _, tally.slots = init_ray(ray, address, cpus, dashboard)
+    finally:
+        if slow is not None:
+            slow.cancel()
     if address is not None:
         try:
             check_cpus(todo, tally.slots, f"the cluster at {address}", note, may_grow())
