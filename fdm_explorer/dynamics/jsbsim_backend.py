@@ -41,6 +41,7 @@ from fdm_explorer.dynamics.jsbsim_fdm import (
     canonical_ic_path,
     stdout_fd_silenced,
 )
+from fdm_explorer.dynamics.jsbsim_trim import TrimCache, trimmed_controls
 
 if TYPE_CHECKING:  # the profile types live in fdm_explorer.config
     from fdm_explorer.config import AircraftProfile
@@ -51,6 +52,8 @@ if TYPE_CHECKING:  # the profile types live in fdm_explorer.config
 _OK = int(Status.OK)
 _DIVERGED = int(Status.DIVERGED)
 _CRASHED = int(Status.CRASHED)
+#: ``FGFDMExec::ResetToInitialConditions`` mode flag: reset without running the IC.
+DONT_EXECUTE_RUN_IC = 2
 
 
 class JsbsimDynamics:
@@ -67,6 +70,7 @@ class JsbsimDynamics:
         start_heights_m: ``(lowest, highest)`` height [m] the caller will start aircraft at
             (e.g. the scenario's spawn band); checked against the start envelope here, so
             that a band the aircraft can never be flown in fails at construction.
+        fast_reset: reset by the fast path (:attr:`fast_reset`) instead of the full trim.
 
     Arrays (float64, updated in place): ``pos_m`` (n, 3) map ENU [m] (h above the map's
     ground), ``vel_mps`` (n, 3) ENU [m/s], ``acc_mps2`` (n, 3) mean ENU acceleration over
@@ -92,6 +96,7 @@ class JsbsimDynamics:
         *,
         root_dir: str | None = None,
         start_heights_m: tuple[float, float] | None = None,
+        fast_reset: bool = False,
     ) -> None:
         settings = profile.jsbsim
         if settings is None:
@@ -141,6 +146,11 @@ class JsbsimDynamics:
         self._placed = np.zeros(n, dtype=bool)  # reset at least once (else: at Earth's centre)
         self._frame = MapFrame(geo)  # geodetic -> map, the origin's constants kept
         self._all_placed = False  # (_placed.all(), once it is True)
+        #: Reset by the fast path (cached trims and Newton steps) instead of JSBSim's full
+        #: trim: the same episodes within the tolerance of docs/jsbsim.md, ~10x cheaper.
+        self.fast_reset = bool(fast_reset)
+        self._ic_path = canonical_ic_path()  # (found once: a search of the profile dirs)
+        self._trim_cache = TrimCache()  # shared by the aircraft (one model, one rate)
 
     def _check_envelope(self, start_heights_m: tuple[float, float] | None) -> None:
         """Fail at construction when no start, or not every start the caller plans, can fly."""
@@ -176,8 +186,10 @@ class JsbsimDynamics:
         mask (the :class:`~fdm_explorer.dynamics.base.Dynamics` contract).
 
         Heading, flight-path angle and speed come from ``vel_mps``; the aircraft is trimmed
-        (JSBSim full trim, wings level) with the engine running and the gear up. Every row
-        is checked first (:meth:`check_start`): a rejected reset changes no aircraft.
+        (JSBSim full trim, wings level; with :attr:`fast_reset` by Newton steps from its
+        cell's cached trim, :mod:`fdm_explorer.dynamics.jsbsim_trim`, the full trim where
+        that fails) with the engine running and the gear up. Every row is checked first
+        (:meth:`check_start`): a rejected reset changes no aircraft.
         """
         mask = check_mask(mask, self.n)
         pos = mask_rows(pos_m, self.n, mask, "reset pos_m")
@@ -219,14 +231,32 @@ class JsbsimDynamics:
     def _reset_one(self, i: int, pos: np.ndarray, vel: np.ndarray) -> None:
         speed = float(np.linalg.norm(vel))
         craft = self._aircraft[i]
+        gamma_deg = math.degrees(math.asin(max(-1.0, min(1.0, vel[2] / speed))))
+        if not (self.fast_reset and self._fast_trim(i, pos, vel, speed, gamma_deg)):
+            self._set_start(craft, pos, vel, speed, gamma_deg)
+            self.trimmed[i] = self._full_trim(craft.fdm)
+        fdm = craft.fdm
+        nz = craft.read_nodes["nz_g"].get_double_value()
+        craft.autopilot.reset(speed, float(fdm["fcs/throttle-cmd-norm"]), nz)
+        self.status[i] = _OK
+        self._placed[i] = True
+        self._read_state(i)
+        self.acc_mps2[i] = 0.0
+        self.nz[i] = nz
+        self.ny[i] = craft.read_nodes["ny_g"].get_double_value()
+
+    def _set_start(self, craft: JsbsimAircraft, pos: np.ndarray, vel: np.ndarray,
+                   speed: float, gamma_deg: float, run_ic: bool = True) -> None:
+        """Put the FDM at the start ``(pos, vel)``, engine running, gear up, every control
+        and trim command at zero: what the trim (full or fast) starts from. ``run_ic``
+        False: JSBSim's reset does not evaluate the model (the fast path evaluates it)."""
         geo = self.geo
         lat, lon, alt = map_to_geodetic(pos[0], pos[1], pos[2], geo)
         heading_deg = math.degrees(math.atan2(vel[0], vel[1])) % 360.0
-        gamma_deg = math.degrees(math.asin(max(-1.0, min(1.0, vel[2] / speed))))
         fdm = craft.fdm
         # Start from one canonical IC state (see _CANONICAL_IC_XML), then set ours: the same
         # (pos, vel) then gives bit-identical trajectories whatever was flown before.
-        fdm.get_ic().load(canonical_ic_path(), False)
+        fdm.get_ic().load(self._ic_path, False)
         for prop, value in (
             ("ic/lat-geod-deg", float(lat)),
             ("ic/long-gc-deg", float(lon)),
@@ -242,7 +272,7 @@ class JsbsimDynamics:
             ("ic/r-rad_sec", 0.0),
         ):
             fdm[prop] = value
-        fdm.reset_to_initial_conditions(0)
+        fdm.reset_to_initial_conditions(0 if run_ic else DONT_EXECUTE_RUN_IC)
         fdm["simulation/frame"] = 0  # the frame counter is not reset by JSBSim
         fdm["propulsion/set-running"] = -1
         # Fuel frozen at the model's initial load (3000 lb): at full afterburner it lasts
@@ -255,20 +285,46 @@ class JsbsimDynamics:
             node.set_double_value(0.0)
         for prop in TRIM_PROPS:  # the trim starts from zero trims, not the last episode's
             fdm[prop] = 0.0
+
+    @staticmethod
+    def _full_trim(fdm: Any) -> bool:
+        """JSBSim's full trim (steady flight at the IC's gamma, wings level); False when it
+        fails (the aircraft flies on untrimmed: the autopilot settles it)."""
         try:
             with stdout_fd_silenced():
-                fdm.do_trim(1)  # full trim: steady flight at this gamma, wings level
-            self.trimmed[i] = True
+                fdm.do_trim(1)
+            return True
         except jsbsim.TrimFailureError:
-            self.trimmed[i] = False  # fly on untrimmed: the autopilot settles it
-        nz = craft.read_nodes["nz_g"].get_double_value()
-        craft.autopilot.reset(speed, float(fdm["fcs/throttle-cmd-norm"]), nz)
-        self.status[i] = _OK
-        self._placed[i] = True
-        self._read_state(i)
-        self.acc_mps2[i] = 0.0
-        self.nz[i] = nz
-        self.ny[i] = craft.read_nodes["ny_g"].get_double_value()
+            return False
+
+    def _fast_trim(self, i: int, pos: np.ndarray, vel: np.ndarray, speed: float,
+                   gamma_deg: float) -> bool:
+        """The fast reset (:mod:`fdm_explorer.dynamics.jsbsim_trim`): the start as drawn,
+        trimmed by Newton steps from its cell's cached trim; False (nothing to rely on in
+        the FDM) when the cell has no trim or the steps do not converge."""
+        craft = self._aircraft[i]
+        cache = self._trim_cache
+        key = cache.key(speed, float(pos[2]), gamma_deg)
+
+        def node_trim() -> np.ndarray | None:
+            v_n, h_n, g_n = cache.node(key)
+            g = math.radians(g_n)
+            if not (self.profile.v_min_mps <= v_n <= self.profile.v_max_mps
+                    and CRASH_HEIGHT_M < h_n <= self.start_h_max_m):
+                return None
+            n_vel = np.array([0.0, v_n * math.cos(g), v_n * math.sin(g)])
+            self._set_start(craft, np.array([0.0, 0.0, h_n]), n_vel, v_n, g_n)
+            return trimmed_controls(craft.fdm) if self._full_trim(craft.fdm) else None
+
+        cell = cache.cell(key, node_trim, craft.trim_evaluator)
+        if cell is not None:
+            self._set_start(craft, pos, vel, speed, gamma_deg, run_ic=False)
+            if cache.solve(cell[0], cell[1], craft.trim_evaluator):
+                cache.fast += 1
+                self.trimmed[i] = True
+                return True
+        cache.full += 1
+        return False
 
     def _state(self, i: int) -> tuple[float, float, float, float, float, float]:
         """Aircraft ``i``'s map position [m] and ENU velocity [m/s] as read from JSBSim."""

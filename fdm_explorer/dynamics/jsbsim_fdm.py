@@ -18,6 +18,7 @@ import pymap3d
 from fdm_explorer.config import aircraft_dirs
 from fdm_explorer.dynamics.autopilot import Autopilot
 from fdm_explorer.dynamics.jsbsim_native import NativeLoop
+from fdm_explorer.dynamics.jsbsim_trim import TrimEvaluator
 
 FT_PER_M = 1.0 / 0.3048
 M_PER_FT = 0.3048
@@ -220,6 +221,7 @@ class JsbsimAircraft:
         self.io = LoopIO(fdm, self.read_nodes, self.write_nodes,
                           [node for node in lift if node])
         self.get_qbar_psf = self.state_nodes["qbar_psf"].get_double_value
+        self.trim_evaluator = TrimEvaluator(fdm)  # the fast reset's residuals
         # the compiled fast loop on this FDM's C++ objects, or None: the Python loop
         order = ("bank_rad", "nz_g", "ny_g", "beta_rad", "vt_fps", "h_agl_ft", "q_rad_s")
         self.native = NativeLoop.build(fdm, [*(self.read_nodes[k] for k in order),

@@ -14,7 +14,9 @@ in-process ExplorerVectorEnv seeded with ``s`` and from other worker counts (eac
 draws its own stream). Worker ``k`` holds sub-environments ``split_envs(n, w)[k]``.
 
 Worth it for JSBSim (~0.7 ms per agent step and FDM); the kinematic back end steps 32
-envs in microseconds, far less than a pipe round trip.
+envs in microseconds, far less than a pipe round trip. :meth:`ParallelVectorEnv.step_send`
+and :meth:`~ParallelVectorEnv.step_recv` split a step, so that this process can work
+(SAC's updates, ``collection = "overlapped"``) while the workers fly it.
 """
 
 from __future__ import annotations
@@ -153,9 +155,10 @@ class ParallelVectorEnv:
                 or not 1 <= workers <= num_envs:
             raise ValueError(f"workers = {workers!r} must be an integer in [1, {num_envs}] "
                              f"(num_envs {num_envs})")
-        if workers > 1 and mp.current_process().daemon:
+        if mp.current_process().daemon:
             raise ValueError(f"workers = {workers}: this is a daemonic worker process (e.g. "
-                             "of reproduce --jobs), which may start no processes: use 1")
+                             "of reproduce --jobs), which may start no processes: use 1 "
+                             "(and collection serial: the envs in this process)")
         mode = env_kwargs.pop("autoreset_mode", AutoresetMode.SAME_STEP)
         if AutoresetMode(mode) != AutoresetMode.SAME_STEP:
             raise ValueError(f"ParallelVectorEnv supports autoreset_mode SAME_STEP only, got "
@@ -175,6 +178,7 @@ class ParallelVectorEnv:
                                                            self.num_envs)
         self.scenario, self.profile = probe.scenario, probe.profile
         self.closed = False
+        self._in_flight = False  # step_send done, step_recv not yet
         ctx = mp.get_context(MP_CONTEXT)
         self._conns: list[Connection] = []
         self._procs: list[Any] = []
@@ -289,11 +293,27 @@ class ParallelVectorEnv:
                                                  np.ndarray, dict[str, Any]]:
         """Advance every sub-environment one cycle (``actions`` (n, 3)), SAME_STEP
         autoreset; the workers' results concatenated (see the module docstring)."""
+        self.step_send(actions)
+        return self.step_recv()
+
+    def step_send(self, actions: np.ndarray) -> None:
+        """Hand the workers their actions and return at once: they step while this
+        process works (:meth:`step_recv` collects the results)."""
         a = np.asarray(actions)
         if a.shape[:1] != (self.num_envs,):
             raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {a.shape}")
+        if self._in_flight:
+            raise RuntimeError("ParallelVectorEnv.step_send: a step is already in flight")
         for k, (lo, hi) in enumerate(self.ranges):
             self._send(k, "step", a[lo:hi])
+        self._in_flight = True
+
+    def step_recv(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                 dict[str, Any]]:
+        """The results of the step :meth:`step_send` started (waiting for them)."""
+        if not self._in_flight:
+            raise RuntimeError("ParallelVectorEnv.step_recv called without step_send")
+        self._in_flight = False
         replies = self._gather(range(self.workers))
         obs, reward, terminated, truncated = (np.concatenate([r[i] for r in replies])
                                               for i in range(4))
@@ -335,6 +355,8 @@ class ParallelVectorEnv:
         self.closed = True
         for conn in self._conns:
             try:
+                if self._in_flight and conn.poll(JOIN_TIMEOUT_S):
+                    conn.recv()  # a step's reply nobody will read: out of the pipe
                 conn.send(("close", None))
             except (BrokenPipeError, OSError):
                 pass

@@ -3,7 +3,9 @@
 A native :class:`gymnasium.vector.VectorEnv` over the batched core (:class:`TrackingSim`),
 not N copies of the single env: one numba kernel call advances every episode (one
 FGFDMExec per sub-environment for ``dynamics="jsbsim"``). Same spaces, reward and keyword
-arguments as :class:`~fdm_explorer.envs.explorer.ExplorerEnv`, plus ``autoreset_mode``.
+arguments as :class:`~fdm_explorer.envs.explorer.ExplorerEnv`, plus ``autoreset_mode`` and
+``fast_reset`` (JSBSim: resets trimmed from cached trims,
+:mod:`fdm_explorer.dynamics.jsbsim_trim`; default False, JSBSim's full trim).
 
 ## Autoreset modes
 
@@ -94,7 +96,8 @@ class ExplorerVectorEnv(VectorEnv):
                  target: str | None = None, tau: float | None = None,
                  aircraft: str | None = None, scenario: str | Path | Scenario = "explorer",
                  boundary: str | None = None, render_mode: str | None = None,
-                 autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP) -> None:
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP,
+                 fast_reset: bool = False) -> None:
         if dynamics not in DYNAMICS:
             raise ValueError(f"unknown dynamics {dynamics!r} (available: {', '.join(DYNAMICS)})")
         limit = MAX_NUM_ENVS[dynamics]
@@ -113,6 +116,11 @@ class ExplorerVectorEnv(VectorEnv):
                                      or self.scenario.aircraft)
         self.num_envs = num_envs
         self.sim = TrackingSim(self.scenario, self.profile, dynamics, num_envs)
+        if fast_reset and hasattr(self.sim.ucav, "fast_reset"):
+            # JSBSim: resets trimmed from cached cell trims (dynamics/jsbsim_trim.py), the
+            # full trim's episodes within docs/jsbsim.md's tolerance; the point mass has
+            # no trim, and nothing to change
+            self.sim.ucav.fast_reset = True
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.single_observation_space = spaces.Box(self.sim.task.obs_low, self.sim.task.obs_high,
                                                    shape=(self.sim.task.obs_size,),

@@ -11,6 +11,10 @@ where SB3 has no public API for what the run needs. Everything else uses SB3's p
 - :class:`PolicyWarmupSAC`: SAC's warm-up (uniform random actions for the first
   ``learning_starts`` steps) has no switch; its one hook is the protected
   ``_sample_action``.
+- :func:`overlapped`: SB3's ``learn`` runs ``collect_rollouts`` then ``train``, one after
+  the other, with no hook between a step's ``step_async`` and its ``step_wait``; the
+  overlapped SAC defers ``train`` (SB3 calls it by keyword) to the next env step, where
+  the env's ``between_steps`` runs it (:class:`fdm_explorer.learning.vec_env.SB3VecEnv`).
 """
 
 from __future__ import annotations
@@ -53,3 +57,41 @@ class PolicyWarmupSAC(SAC):
         # SB3 samples the action space while num_timesteps < learning_starts: 0 makes
         # every step, warm-up included, sample the policy.
         return super()._sample_action(0, action_noise, n_envs)
+
+
+class OverlappedUpdates:
+    """Mixin for an SB3 SAC: the gradient steps that ``learn`` asks for after a batch step
+    run during the next batch step, while the env worker processes fly it (the env's
+    ``between_steps`` is :meth:`run_pending`). That step's actions were sampled before
+    (``collect_rollouts`` samples, then steps): the actors fly the policy one update
+    older, as in Ape-X-style learners; each transition is stored once its step is back,
+    so what is stored is what the workers flew. The last batch's updates run when
+    ``learn`` returns; a run stopped and resumed from a checkpoint skips the one update
+    that was pending then (2 gradient steps of ~10^4 in a run, at the defaults)."""
+
+    _pending: tuple[int, int] | None = None
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        self._pending = (gradient_steps, batch_size)
+
+    def run_pending(self) -> None:
+        """The deferred gradient steps, if any (then the policy back in acting mode)."""
+        if self._pending is None:
+            return
+        gradient_steps, batch_size = self._pending
+        self._pending = None
+        super().train(gradient_steps, batch_size)  # type: ignore[misc]
+        self.policy.set_training_mode(False)  # type: ignore[attr-defined]
+
+    def learn(self, *args: Any, **kwargs: Any) -> Any:
+        out = super().learn(*args, **kwargs)  # type: ignore[misc]
+        self.run_pending()
+        return out
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_pending"]  # type: ignore[misc]
+
+
+def overlapped(sac_class: type) -> type:
+    """``sac_class`` (SAC or a subclass) with :class:`OverlappedUpdates`."""
+    return type(f"Overlapped{sac_class.__name__}", (OverlappedUpdates, sac_class), {})

@@ -41,6 +41,11 @@ HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")  # fdm_explorer/learni
 MAX_STEPS = 10**9
 #: The hidden layers' activations ``activation`` may name (torch.nn's ReLU, Tanh, ELU...).
 ACTIVATIONS = ("relu", "tanh", "elu", "leaky_relu")
+#: How the training collects its transitions (``collection``): ``serial`` (step, then
+#: update) or ``overlapped`` (the workers step while SAC updates).
+COLLECTION = ("serial", "overlapped")
+#: The JSBSim resets of training episodes (``reset_trim``).
+RESET_TRIMS = ("fast", "full")
 #: What picks the best model among the periodic held-out evaluations (``select_on``): each
 #: a key order of the evaluation summary, the first compared first (``mean_distance_m``
 #: counts as better when smaller). ``tracking`` is the project's default.
@@ -136,6 +141,16 @@ class TrainConfig:
                            help="processes stepping the --n-envs episodes, at most n_envs; "
                                 "worth it for jsbsim; the episodes depend on (seed, N) "
                                 "(default: {default}, in this process)")
+    collection: str = setting(choices=COLLECTION, default="serial", flag="collection",
+                              help="serial: the env steps, then SAC's updates; overlapped: "
+                                   "env worker processes (--workers of them, 1 included) "
+                                   "fly the next batch while SAC updates, on actions of "
+                                   "the policy before those updates")
+    reset_trim: str = setting(choices=RESET_TRIMS, default="fast",
+                              help="JSBSim resets of the training episodes: fast (trimmed "
+                                   "by Newton steps from cached cell trims, the full trim's "
+                                   "episodes within docs/jsbsim.md's tolerance) or full "
+                                   "(JSBSim's full trim each reset, as evaluate flies)")
     # evaluation, checkpoints, logs
     eval_every: int = setting(0, MAX_STEPS, default=20_000, unit="steps", flag="eval_every",
                               metavar="STEPS",

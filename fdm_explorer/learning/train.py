@@ -7,8 +7,10 @@ continues one from its newest checkpoint (:mod:`fdm_explorer.learning.checkpoint
 A run directory (:func:`train`) holds:
 
 - ``config.toml``: the resolved configuration (``--config`` reads it back: the run again);
-- ``run.json``: command line, package versions, start time, each resume (``resumes``:
-  ``at``, ``from_step``, ``to_step``, ``command``, checkpoints ``passed_over``), and at
+- ``run.json``: command line, package versions, start time, how it collects (``collection``,
+  ``workers``, ``reset_trim``; config.toml holds them for a resume), each resume
+  (``resumes``: ``at``, ``from_step``, ``to_step``, ``collection``, ``command``,
+  checkpoints ``passed_over``), and at
   the end ``result``
   (env steps, episodes, gradient steps, training / validation wall-clock [s]); for a fine-tuning run
   (``init_model``: the networks start from that trained model, see
@@ -89,9 +91,11 @@ def make_env(cfg: TrainConfig, num_envs: int | None = None) -> Any:
     from fdm_explorer.learning.vec_env import SB3VecEnv
 
     n = num_envs or cfg.n_envs
-    return SB3VecEnv.make(n, workers=min(cfg.workers, n), dynamics=cfg.dynamics,
+    return SB3VecEnv.make(n, workers=min(cfg.workers, n),
+                          processes=cfg.collection == "overlapped", dynamics=cfg.dynamics,
                           level=cfg.level, target=cfg.target, tau=cfg.cycle_s,
-                          aircraft=cfg.aircraft, scenario=cfg.scenario, boundary=cfg.boundary)
+                          aircraft=cfg.aircraft, scenario=cfg.scenario, boundary=cfg.boundary,
+                          fast_reset=cfg.reset_trim == "fast")
 
 
 def _policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
@@ -104,14 +108,20 @@ def _policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
 
 def _sac_class(cfg: TrainConfig) -> Any:
     """SB3's SAC; for a fine-tuning run (``init_model``) the SAC whose warm-up flies the
-    loaded policy (:class:`fdm_explorer.learning.sb3_internals.PolicyWarmupSAC`)."""
-    if cfg.init_model is not None:
-        from fdm_explorer.learning.sb3_internals import PolicyWarmupSAC
-
-        return PolicyWarmupSAC
+    loaded policy (:class:`fdm_explorer.learning.sb3_internals.PolicyWarmupSAC`); with
+    ``collection = "overlapped"`` either with its updates run while the env workers step
+    (:class:`~fdm_explorer.learning.sb3_internals.OverlappedUpdates`)."""
     from stable_baselines3 import SAC
 
-    return SAC
+    from fdm_explorer.learning.sb3_internals import PolicyWarmupSAC, overlapped
+
+    sac = PolicyWarmupSAC if cfg.init_model is not None else SAC
+    return _OVERLAPPED.setdefault(sac, overlapped(sac)) if cfg.collection == "overlapped" \
+        else sac
+
+
+#: The overlapped SAC classes made so far (one per base class: SB3 loads by class).
+_OVERLAPPED: dict[type, type] = {}
 
 
 def make_model(cfg: TrainConfig, env: Any) -> Any:
@@ -210,6 +220,7 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
     atomic_write_text(run_dir / "run.json", json.dumps({
         "command": command or [], "versions": versions(),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "collection": cfg.collection, "workers": cfg.workers, "reset_trim": cfg.reset_trim,
         **({"init_model": init} if init else {})}, indent=2))
     _set_threads(cfg)
     model = make_model(cfg, cfg_env)
@@ -268,7 +279,7 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
     _record_resume(run_dir, {
         "at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "from_step": int(state["timesteps"]), "to_step": cfg.total_steps,
-        "command": command or [], **({"passed_over": [
+        "collection": cfg.collection, "command": command or [], **({"passed_over": [
             {"checkpoint": s.path.name, "reason": s.reason} for s in skipped]}
             if skipped else {})})
     return _run(cfg, run_dir, model, env, state=state, progress=progress)
@@ -406,6 +417,8 @@ def _run(cfg: TrainConfig, run_dir: Path, model: Any, env: Any, state: dict[str,
 
     callbacks = RunCallbacks(cfg, run_dir, state=state, progress=progress)
     remaining = cfg.total_steps - int(model.num_timesteps)
+    if cfg.collection == "overlapped":  # the deferred updates run while the workers step
+        env.between_steps = model.run_pending
     try:
         model.learn(total_timesteps=remaining, callback=callbacks, log_interval=None,
                     reset_num_timesteps=state is None, progress_bar=False)

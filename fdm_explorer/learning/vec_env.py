@@ -42,14 +42,21 @@ class SB3VecEnv(VecEnv):
                              f"{env.autoreset_mode}")
         self.env = env
         self._actions: np.ndarray | None = None
+        #: Called by :meth:`step` between handing the actions to the worker processes and
+        #: waiting for their results (overlapped collection: SAC's pending updates); None:
+        #: nothing. Only a :class:`ParallelVectorEnv` steps meanwhile.
+        self.between_steps: Any = None
         self._t0 = time.time()
         super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
 
     @classmethod
-    def make(cls, num_envs: int, workers: int = 1, **env_kwargs: Any) -> SB3VecEnv:
+    def make(cls, num_envs: int, workers: int = 1, processes: bool = False,
+             **env_kwargs: Any) -> SB3VecEnv:
         """Build the vector env with ``ExplorerVectorEnv``'s keyword arguments, in this
-        process (``workers`` 1) or split over ``workers`` processes."""
-        if workers == 1:
+        process (``workers`` 1, ``processes`` False) or split over ``workers`` processes
+        (``processes``: one worker process even for ``workers`` 1, so that this process
+        can work while it steps, :attr:`between_steps`)."""
+        if workers == 1 and not processes:
             return cls(ExplorerVectorEnv(num_envs=num_envs, **env_kwargs))
         return cls(ParallelVectorEnv(num_envs, workers=workers, **env_kwargs))
 
@@ -80,13 +87,26 @@ class SB3VecEnv(VecEnv):
         self.reset_infos = [{"distance_m": float(d)} for d in info["distance_m"]]
         return obs
 
+    def step(self, actions: np.ndarray) -> VecEnvStepReturn:
+        """SB3's step (``step_async``, ``step_wait``) with :attr:`between_steps` run while
+        the workers fly the actions."""
+        self.step_async(actions)
+        if self.between_steps is not None:
+            self.between_steps()
+        return self.step_wait()
+
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
+        if isinstance(self.env, ParallelVectorEnv):
+            self.env.step_send(self._actions)  # the workers start flying now
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("SB3VecEnv.step_wait called without step_async")
-        obs, reward, terminated, truncated, infos = self.env.step(self._actions)
+        if isinstance(self.env, ParallelVectorEnv):
+            obs, reward, terminated, truncated, infos = self.env.step_recv()
+        else:
+            obs, reward, terminated, truncated, infos = self.env.step(self._actions)
         self._actions = None
         done = terminated | truncated
         out: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
