@@ -60,7 +60,7 @@ def test_stored_transitions_are_the_ones_the_workers_flew(tmp_path, workers):
         np.testing.assert_array_equal(buf.observations[t], obs, err_msg=f"obs {t}")
         parts = [e.step(buf.actions[t, lo:hi]) for lo, hi, e in envs]
         obs = np.concatenate([p[0] for p in parts])
-        reward = np.concatenate([p[1] for p in parts])
+        reward = np.concatenate([p[1] for p in parts]).astype(np.float32)  # as SB3VecEnv
         done = np.concatenate([p[2] | p[3] for p in parts])
         nxt = obs.copy()
         for (lo, _, _), p in zip(envs, parts, strict=True):
