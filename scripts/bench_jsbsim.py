@@ -1,25 +1,29 @@
 """Benchmark the JSBSim back end against a bare ``fdm.run()`` loop (and jsbgym, if present).
 
 Prints, in one run (each in-process figure the median of ``--rounds`` rounds that
-alternate bare loop, dynamics and gym env, so a drift of the machine's speed hits all
-alike; per-step times are CPU time of this process, ``time.process_time``, so waiting for
-a shared core does not count; every ratio is the median of the rounds' ratios):
+alternate bare loop, dynamics, gym env and resets, so a drift of the machine's speed hits
+all alike; per-step times are CPU time of this process, ``time.process_time``, so waiting
+for a shared core does not count; every ratio is the median of the rounds' ratios):
 
 1. the bare FDM: ``fdm.run()`` x 48 (tau = 0.4 s at 120 Hz) on a trimmed F-16, agent-steps/s
    of one core;
 2. ``JsbsimDynamics.step`` (the autopilot's inner loops closed, no gym env) and its ratio
    to the bare loop; with ``--python-loop`` also the same with the autopilot's Python
    loop instead of the compiled one (the "before" of the compiled loop, same run);
-3. the full gym env (``Explorer-v0``, jsbsim, level 3) under a constant action:
-   agent-steps/s and its ratio to the bare loop (aim: within 1.15x);
-4. jsbgym's cost per FDM step, when a separate venv at ``/tmp/jsbgym-venv`` has it
+3. the full gym env (``Explorer-v0``, jsbsim, level 3) under a gentle constant action and
+   under uniform random actions: agent-steps/s and ratios to the bare loop (aim: 1.10x);
+4. a reset of one aircraft at random starts of the F-16 task's band (250 m/s, random
+   heading and height): JSBSim's full trim against the fast path (cached cell trims and
+   Newton steps, :mod:`fdm_explorer.dynamics.jsbsim_trim`; its cells filled in the
+   warm-up), ms each and their ratio (aim: <= 2 ms);
+5. jsbgym's cost per FDM step, when a separate venv at ``/tmp/jsbgym-venv`` has it
    (run there as a subprocess; jsbgym is never a dependency of this project);
-5. with ``--train-steps N`` (0: skipped): SAC training on JSBSim (``explorer-f16``, the
+6. with ``--train-steps N`` (0: skipped): SAC training on JSBSim (``explorer-f16``, the
    project's settings, 32 envs, updates from step 1,000, no validation or checkpoints)
-   for N env steps with each of ``--train-workers`` (e.g. ``1,2``) env process counts:
-   env-steps/s of training wall-clock and its ratio to the bare loop's wall-clock
-   agent-step rate measured in this run, per core (rate / bare) and for the cores used
-   (rate / (workers x bare)); aim >= 0.6x.
+   for N env steps with each of ``--train-workers`` (e.g. ``1,2``) env process counts,
+   ``collection`` serial and overlapped: env-steps/s of training wall-clock, its ratio to
+   the bare loop's single-core wall-clock agent-step rate measured in this run (aim >=
+   0.9x overlapped) and overlapped / serial.
 
 The load average is printed beside the figures. ``FDM_EXPLORER_PYTHON_LOOP=1`` makes the
 whole run (training workers included) fly the Python loop.
@@ -34,6 +38,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
@@ -44,11 +49,13 @@ from typing import Any
 
 import numpy as np
 
-from fdm_explorer.config import OriginConfig, load_aircraft
+from fdm_explorer.config import OriginConfig, build_scenario, load_aircraft
 from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
 
 TAU_S = 0.4
 START_HEIGHT_M = 3000.0
+#: Resets per round (at starts drawn as explorer-f16 draws them: its spawn box, 250 m/s).
+RESETS = 20
 START_SPEED_MPS = 250.0
 JSBGYM_PYTHON = "/tmp/jsbgym-venv/bin/python"
 # Run inside the jsbgym venv: per-FDM-step cost of its Simulation.run() on its F-16.
@@ -106,10 +113,22 @@ class Rounds:
         # a gently varying command, as a learner would give (level turns both ways)
         self.cmds = np.zeros((agent_steps, 1, 3))
         self.cmds[:, 0, :2] = rng.uniform(-5.0, 5.0, size=(agent_steps, 2))
-        self.kinds = ["bare", "dynamics"] + (["dynamics-python"] if python_loop else []) + ["env"]
+        self.kinds = ["bare", "dynamics"] + (["dynamics-python"] if python_loop else []) + \
+            ["env", "env-random", "reset-full", "reset-fast"]
         self.env = gym.make("fdm_explorer/Explorer-v0", dynamics="jsbsim", level=3)
         self.action = np.array([0.2, 0.0, 0.3], dtype=np.float32)  # a gentle climbing turn
+        self.random_actions = rng.uniform(-1.0, 1.0, size=(agent_steps, 3)).astype(np.float32)
         self.seed = 0
+        # resets: the F-16 task's starts (its spawn band, 250 m/s, any heading)
+        self.fast = JsbsimDynamics(1, TAU_S, profile, OriginConfig(), fast_reset=True)
+        m = build_scenario("explorer-f16", level=3, dynamics="jsbsim").map
+        xy = m.half_width_m - m.spawn_margin_m
+        heading = rng.uniform(-np.pi, np.pi, size=RESETS)
+        self.starts = [(np.array([[x, y, h]]), START_SPEED_MPS * np.array(
+            [[math.sin(a), math.cos(a), 0.0]])) for x, y, h, a in zip(
+            rng.uniform(-xy, xy, RESETS), rng.uniform(-xy, xy, RESETS),
+            rng.uniform(m.h_min_m + m.spawn_margin_m, m.h_max_m - m.spawn_margin_m, RESETS),
+            heading, strict=True)]
         self.times: dict[str, list[tuple[float, float]]] = {k: [] for k in self.kinds}
         self._warm_up()
 
@@ -123,6 +142,11 @@ class Rounds:
             _, _, terminated, truncated, _ = self.env.step(self.action)
             if terminated or truncated:
                 break
+        c0 = time.process_time()
+        for pos, vel in self.starts:  # fills the fast path's cells
+            self.fast.reset(pos, vel)
+        self.fill_s = time.process_time() - c0
+        self.cells = len(self.fast._trim_cache.cells)
 
     def round(self) -> None:
         for kind in self.kinds:
@@ -155,21 +179,39 @@ class Rounds:
     def _dynamics_python(self) -> tuple[float, float]:
         return self._fly(False)
 
-    def _env(self) -> tuple[float, float]:
-        """``env.step()`` under a constant action, resetting when an episode ends (reset
-        time excluded)."""
+    def _env(self, random: bool = False) -> tuple[float, float]:
+        """``env.step()`` under a constant action (or ``random`` ones), resetting when an
+        episode ends (reset time excluded)."""
         cpu = wall = 0.0
         done = True
-        for _ in range(self.n):
+        for k in range(self.n):
             if done:
                 self.seed += 1
                 self.env.reset(seed=self.seed)
+            action = self.random_actions[k] if random else self.action
             c0, w0 = time.process_time(), time.perf_counter()
-            _, _, terminated, truncated, _ = self.env.step(self.action)
+            _, _, terminated, truncated, _ = self.env.step(action)
             cpu += time.process_time() - c0
             wall += time.perf_counter() - w0
             done = terminated or truncated
         return cpu / self.n, wall / self.n
+
+    def _env_random(self) -> tuple[float, float]:
+        return self._env(random=True)
+
+    def _resets(self, dyn: JsbsimDynamics) -> tuple[float, float]:
+        """Seconds per reset (CPU, wall) over the starts."""
+        c0, w0 = time.process_time(), time.perf_counter()
+        for pos, vel in self.starts:
+            dyn.reset(pos, vel)
+        return ((time.process_time() - c0) / len(self.starts),
+                (time.perf_counter() - w0) / len(self.starts))
+
+    def _reset_full(self) -> tuple[float, float]:
+        return self._resets(self.dyn)
+
+    def _reset_fast(self) -> tuple[float, float]:
+        return self._resets(self.fast)
 
     def median(self, kind: str, wall: bool = False) -> float:
         return float(np.median([t[1 if wall else 0] for t in self.times[kind]]))
@@ -213,12 +255,14 @@ def bench_jsbgym(python: str, fdm_steps: int) -> tuple[float, float | None] | No
     return values[0], (values[1] if len(values) > 1 and proc.returncode == 0 else None)
 
 
-def bench_training(steps: int, workers: int) -> tuple[float, float, float, int]:
+def bench_training(steps: int, workers: int,
+                   collection: str = "serial") -> tuple[float, float, float, int]:
     """A SAC training run of ``steps`` env steps on JSBSim (``explorer-f16``, level 3, the
-    project's settings) with ``workers`` env processes: ``(env-steps/s of training
-    wall-clock, main-process CPU seconds in the vector env's steps, in SAC's updates,
-    env steps taken)``. Wall-clock: training only (no validation, no checkpoint but the
-    last). CPU: of this process (with one worker it steps the envs itself)."""
+    project's settings) with ``workers`` env processes and ``collection``: ``(env-steps/s
+    of training wall-clock, main-process CPU seconds in the vector env's steps (waiting
+    for the workers included), in SAC's updates, env steps taken)``. Wall-clock: training
+    only (no validation, no checkpoint but the last). CPU: of this process (serial with
+    one worker: it steps the envs itself)."""
     from stable_baselines3 import SAC
 
     from fdm_explorer.learning.train import config_from, train
@@ -239,10 +283,10 @@ def bench_training(steps: int, workers: int) -> tuple[float, float, float, int]:
 
     cfg = config_from(dynamics="jsbsim", aircraft="f16", scenario="explorer-f16", level=3,
                       steps=steps, learning_starts=1000, eval_every=0, checkpoint_every=0,
-                      log_every=steps, workers=workers)
+                      log_every=steps, workers=workers, collection=collection)
     step_wait, update = SB3VecEnv.step_wait, SAC.train
     SB3VecEnv.step_wait = timed(step_wait, "env")  # type: ignore[method-assign]
-    SAC.train = timed(update, "update")  # type: ignore[method-assign]
+    SAC.train = timed(update, "update")  # type: ignore[method-assign] (overlapped: its super)
     try:
         with tempfile.TemporaryDirectory() as tmp:
             result = train(cfg, Path(tmp) / "run")
@@ -250,6 +294,30 @@ def bench_training(steps: int, workers: int) -> tuple[float, float, float, int]:
         SB3VecEnv.step_wait, SAC.train = step_wait, update  # type: ignore[method-assign]
     return (result["timesteps"] / result["train_wall_s"], cpu["env"], cpu["update"],
             calls[0] * cfg.n_envs)
+
+
+def print_training(steps: int, workers: list[int], bare_wall: float, t_bare: float) -> None:
+    """The training figures of :func:`bench_training`, serial then overlapped for each
+    worker count, with their ratios to the bare loop (wall-clock, one core)."""
+    for w in workers:
+        rates = {}
+        for collection in ("serial", "overlapped"):
+            rate, cpu_env, cpu_update, n = bench_training(steps, w, collection)
+            rates[collection] = rate
+            aim = " (aim >= 0.9x)" if collection == "overlapped" else ""
+            print(f"SAC training on JSBSim, {w} env worker(s), {collection:10s} "
+                  f"({steps} env steps): {rate:7.1f} env-steps/s wall clock = "
+                  f"{rate * bare_wall:.2f}x the bare loop's {1.0 / bare_wall:.1f} "
+                  f"agent-steps/s of one core{aim}; {load()}")
+            line = (f"{'':4s}main process CPU per env step: {cpu_env / n * 1e3:.3f} ms in the "
+                    f"vector env's steps, {cpu_update / n * 1e3:.3f} ms in SAC's updates")
+            if w == 1 and collection == "serial":
+                core = n / (cpu_env + cpu_update)
+                line += (f": {core:.1f} env-steps per CPU-second = {core * t_bare:.2f}x the "
+                         f"bare loop's {1.0 / t_bare:.1f} agent-steps per CPU-second")
+            print(line)
+        print(f"{'':4s}overlapped / serial, {w} worker(s): "
+              f"{rates['overlapped'] / rates['serial']:.2f}x")
 
 
 def load() -> str:
@@ -294,12 +362,24 @@ def main(argv: list[str] | None = None) -> int:
           f"  ({t_bare * 1e3:.3f} ms/agent-step, {t_bare / steps * 1e6:.1f} us/FDM step)")
     names = {"dynamics": f"JsbsimDynamics.step tau={TAU_S} s:",
              "dynamics-python": "... with the Python loop:",
-             "env": "gym env step (jsbsim, level 3):"}
+             "env": "gym env step, gentle action:",
+             "env-random": "gym env step, random actions:"}
     for kind in bench.kinds[1:]:
+        if kind.startswith("reset"):
+            continue
         t = bench.median(kind)
-        aim = " (aim <= 1.15x)" if kind == "env" else ""
+        aim = " (aim <= 1.10x)" if kind.startswith("env") else ""
         print(f"{names[kind]:37s}{1.0 / t:8.1f} agent-steps/s  ({t * 1e3:.3f} ms/agent-step; "
               f"{bench.ratio(kind):.2f}x the bare loop{aim})")
+    t_full, t_fast = bench.median("reset-full"), bench.median("reset-fast")
+    ratio = float(np.median([a[0] / b[0] for a, b in zip(
+        bench.times["reset-fast"], bench.times["reset-full"], strict=True)]))
+    cache = bench.fast._trim_cache
+    print(f"reset, JSBSim's full trim:{'':11s}{t_full * 1e3:8.3f} ms  "
+          f"({t_full / t_bare:.1f} bare agent steps)")
+    print(f"reset, fast path:{'':20s}{t_fast * 1e3:8.3f} ms  ({t_fast / t_bare:.1f} bare agent "
+          f"steps; {ratio:.3f}x the full trim, aim <= 2 ms; {cache.fast} fast, {cache.full} "
+          f"full; its {bench.cells} cells filled in {bench.fill_s:.2f} s of warm-up)")
     bench.env.close()
     jsbgym = bench_jsbgym(args.jsbgym_python, args.agent_steps * steps)
     if jsbgym is None:
@@ -312,21 +392,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"jsbgym env step (F-16 heading task): {t_genv * 1e6:.1f} us/FDM step "
                   f"({t_genv / (t_bare / steps):.2f}x our bare loop)")
     if args.train_steps:
-        bare_wall = bench.median("bare", wall=True)
-        for w in workers:
-            rate, cpu_env, cpu_update, n = bench_training(args.train_steps, w)
-            per_core = rate * bare_wall
-            print(f"SAC training on JSBSim ({args.train_steps} env steps, {w} env worker(s)): "
-                  f"{rate:8.1f} env-steps/s wall clock = {per_core:.2f}x the bare loop's "
-                  f"{1.0 / bare_wall:.1f} agent-steps/s of one core (wall clock), "
-                  f"{per_core / w:.2f}x that of {w} core(s) (aim >= 0.6x); {load()}")
-            line = (f"{'':4s}main process CPU per env step: {cpu_env / n * 1e3:.3f} ms in the "
-                    f"vector env's steps, {cpu_update / n * 1e3:.3f} ms in SAC's updates")
-            if w == 1:
-                core = n / (cpu_env + cpu_update)
-                line += (f": {core:.1f} env-steps per CPU-second = {core * t_bare:.2f}x the "
-                         f"bare loop's {1.0 / t_bare:.1f} agent-steps per CPU-second")
-            print(line)
+        print_training(args.train_steps, workers, bench.median("bare", wall=True), t_bare)
     return 0
 
 

@@ -64,9 +64,10 @@ ACTIVE = (0, 1, 2, 4, 5, 6)
 #: Chord-Newton steps before the fast path gives up (the full trim runs instead).
 MAX_ITERATIONS = 6
 #: Model evaluations per residual: the F-16's FCS feeds back the last evaluation's load
-#: factor, so it takes a few to settle (FGTrimAxis::Run repeats until the state stops
-#: changing; 3 settle it below the tolerances, measured).
-SETTLE_RUNS = 3
+#: factor, so one evaluation has not settled it (FGTrimAxis::Run repeats until the state
+#: stops changing); with 2 the steps converge in 3 residuals and the trajectories match
+#: those of 3 to ~1e-5 m (measured), at two thirds of the cost.
+SETTLE_RUNS = 2
 #: Finite-difference steps of the Jacobian, per control (rad, throttle and FCS units).
 FD_STEPS = np.array([1e-4, 1e-3, 1e-3, 1e-5, 1e-4, 1e-4, 1e-4])
 #: Cell sizes of the cache: speed [m/s], height [m], flight-path angle [deg].
