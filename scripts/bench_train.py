@@ -15,7 +15,9 @@ the two. Wall-clock counts training only (the evaluations are the measurement, n
 method); it is resolved to one evaluation interval.
 
 Usage: ``python scripts/bench_train.py [--level 3] [--seeds 0] [--bar 0.95]
-[--max-wall 1800] [--arms sb3-defaults project] [--json-out PATH]``.
+[--max-wall 1800] [--arms sb3-defaults project project-overlapped] [--json-out PATH]``.
+``project-overlapped`` is ``project`` with ``collection = "overlapped"`` (issue 29: the same
+env steps to the bar within the seeds' spread?).
 Aim (issue 7): the project's settings reach 0.95 at level 3 in under 5 minutes on a 2-core
 machine, at least 2x sooner than SB3's defaults.
 """
@@ -37,7 +39,10 @@ import torch
 
 from fdm_explorer.learning import train as training
 
-ARMS = {"sb3-defaults": training.SB3_DEFAULTS, "project": {}}
+ARMS = {"sb3-defaults": training.SB3_DEFAULTS, "project": {},
+        "project-overlapped": {"collection": "overlapped"}}
+#: The arms run when --arms is not given (project-overlapped: issue 29's comparison).
+DEFAULT_ARMS = ["sb3-defaults", "project"]
 
 
 def run_arm(name: str, seed: int, args: argparse.Namespace, root: Path) -> dict[str, Any]:
@@ -80,7 +85,7 @@ def main() -> None:
     ap.add_argument("--max-steps", type=int, default=3_000_000)
     ap.add_argument("--eval-every", type=int, default=10_000)
     ap.add_argument("--eval-episodes", type=int, default=200)
-    ap.add_argument("--arms", nargs="+", choices=list(ARMS), default=list(ARMS))
+    ap.add_argument("--arms", nargs="+", choices=list(ARMS), default=DEFAULT_ARMS)
     ap.add_argument("--json-out", default=None)
     args = ap.parse_args()
 
@@ -96,7 +101,7 @@ def main() -> None:
             for arm in args.arms:
                 r = run_arm(arm, seed, args, root)
                 rows.append(r)
-                print(f"{arm:13s} seed {seed} ({torch.get_num_threads()} torch threads): "
+                print(f"{arm:18s} seed {seed} ({torch.get_num_threads()} torch threads): "
                       f"{r['env_steps_per_s']:8.0f} env-steps/s "
                       f"{r['grad_steps_per_s']:6.0f} grad-steps/s | bar "
                       f"{_fmt_s(r['wall_to_bar_s'], r['train_wall_s'])} at "
@@ -109,7 +114,7 @@ def main() -> None:
         vals = [r[key] for r in rows if r["arm"] == arm]
         return None if any(v is None for v in vals) else statistics.fmean(vals)
 
-    if set(args.arms) == set(ARMS):
+    if {"sb3-defaults", "project"} <= set(args.arms):
         a = arm_mean("sb3-defaults", "wall_to_bar_s")
         b = arm_mean("project", "wall_to_bar_s")
         sa, sb = arm_mean("sb3-defaults", "steps_to_bar"), arm_mean("project", "steps_to_bar")
@@ -123,6 +128,16 @@ def main() -> None:
             line = (f"ratio sb3-defaults / project: wall-clock to bar {a / b:.1f}x "
                     f"({a:.0f} s / {b:.0f} s), env steps to bar {sa / sb:.2f}x")
         print(line)
+    if {"project", "project-overlapped"} <= set(args.arms):
+        for key, what in (("steps_to_bar", "env steps"), ("wall_to_bar_s", "wall-clock")):
+            o, p = arm_mean("project-overlapped", key), arm_mean("project", key)
+            if o is None or p is None:
+                print(f"project-overlapped / project {what} to bar: not both reached")
+            else:
+                spread = [r[key] for r in rows if r["arm"] == "project"]
+                print(f"project-overlapped / project {what} to bar: {o / p:.2f}x (means "
+                      f"{o:,.0f} / {p:,.0f}; project's seeds {min(spread):,.0f}-"
+                      f"{max(spread):,.0f})")
     if args.json_out:
         Path(args.json_out).write_text(json.dumps({"args": vars(args), "runs": rows}, indent=1))
 
