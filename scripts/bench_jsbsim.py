@@ -23,7 +23,10 @@ for a shared core does not count; every ratio is the median of the rounds' ratio
    for N env steps with each of ``--train-workers`` (e.g. ``1,2``) env process counts,
    ``collection`` serial and overlapped: env-steps/s of training wall-clock, its ratio to
    the bare loop's single-core wall-clock agent-step rate measured in this run (aim >=
-   0.9x overlapped) and overlapped / serial.
+   0.9x overlapped) and overlapped / serial; beside it the same on free cores, from CPU
+   times (the critical path: serial, env steps then updates; overlapped, the longer of
+   the main process's updates and the busiest worker's env steps), against the bare
+   loop's CPU rate: on a shared machine the wall clock measures the load as much.
 
 The load average is printed beside the figures. ``FDM_EXPLORER_PYTHON_LOOP=1`` makes the
 whole run (training workers included) fly the Python loop.
@@ -256,15 +259,17 @@ def bench_jsbgym(python: str, fdm_steps: int) -> tuple[float, float | None] | No
 
 
 def bench_training(steps: int, workers: int,
-                   collection: str = "serial") -> tuple[float, float, float, int]:
+                   collection: str = "serial") -> tuple[float, float, float, int, float]:
     """A SAC training run of ``steps`` env steps on JSBSim (``explorer-f16``, level 3, the
     project's settings) with ``workers`` env processes and ``collection``: ``(env-steps/s
     of training wall-clock, main-process CPU seconds in the vector env's steps (waiting
     for the workers included), in SAC's updates, env steps taken)``. Wall-clock: training
     only (no validation, no checkpoint but the last). CPU: of this process (serial with
-    one worker: it steps the envs itself)."""
+    one worker: it steps the envs itself); and, last, the busiest worker process's CPU
+    seconds in its env steps (0 when the envs are in this process)."""
     from stable_baselines3 import SAC
 
+    from fdm_explorer.envs.parallel import ParallelVectorEnv
     from fdm_explorer.learning.train import config_from, train
     from fdm_explorer.learning.vec_env import SB3VecEnv
 
@@ -284,6 +289,15 @@ def bench_training(steps: int, workers: int,
     cfg = config_from(dynamics="jsbsim", aircraft="f16", scenario="explorer-f16", level=3,
                       steps=steps, learning_starts=1000, eval_every=0, checkpoint_every=0,
                       log_every=steps, workers=workers, collection=collection)
+    worker_cpu = [0.0]
+    close = ParallelVectorEnv.close
+
+    def close_counted(self: Any, **kwargs: Any) -> None:
+        if not self.closed:
+            worker_cpu[0] = max(self.step_cpu_s())
+        close(self, **kwargs)
+
+    ParallelVectorEnv.close = close_counted  # type: ignore[method-assign]
     step_wait, update = SB3VecEnv.step_wait, SAC.train
     SB3VecEnv.step_wait = timed(step_wait, "env")  # type: ignore[method-assign]
     SAC.train = timed(update, "update")  # type: ignore[method-assign] (overlapped: its super)
@@ -292,18 +306,25 @@ def bench_training(steps: int, workers: int,
             result = train(cfg, Path(tmp) / "run")
     finally:
         SB3VecEnv.step_wait, SAC.train = step_wait, update  # type: ignore[method-assign]
+        ParallelVectorEnv.close = close  # type: ignore[method-assign]
     return (result["timesteps"] / result["train_wall_s"], cpu["env"], cpu["update"],
-            calls[0] * cfg.n_envs)
+            calls[0] * cfg.n_envs, worker_cpu[0])
 
 
 def print_training(steps: int, workers: list[int], bare_wall: float, t_bare: float) -> None:
     """The training figures of :func:`bench_training`, serial then overlapped for each
     worker count, with their ratios to the bare loop (wall-clock, one core)."""
     for w in workers:
-        rates = {}
+        rates, free = {}, {}
         for collection in ("serial", "overlapped"):
-            rate, cpu_env, cpu_update, n = bench_training(steps, w, collection)
+            rate, cpu_env, cpu_update, n, cpu_worker = bench_training(steps, w, collection)
             rates[collection] = rate
+            # on free cores, the critical path: serial, the main process's env steps (in it
+            # or waiting for the busiest worker) then its updates; overlapped, the longer
+            # of the two (from CPU times: what the load average hides in the wall clock)
+            main = cpu_env + cpu_update
+            path = main + cpu_worker if collection == "serial" else max(main, cpu_worker)
+            free[collection] = n / path
             aim = " (aim >= 0.9x)" if collection == "overlapped" else ""
             print(f"SAC training on JSBSim, {w} env worker(s), {collection:10s} "
                   f"({steps} env steps): {rate:7.1f} env-steps/s wall clock = "
@@ -311,13 +332,15 @@ def print_training(steps: int, workers: list[int], bare_wall: float, t_bare: flo
                   f"agent-steps/s of one core{aim}; {load()}")
             line = (f"{'':4s}main process CPU per env step: {cpu_env / n * 1e3:.3f} ms in the "
                     f"vector env's steps, {cpu_update / n * 1e3:.3f} ms in SAC's updates")
-            if w == 1 and collection == "serial":
-                core = n / (cpu_env + cpu_update)
-                line += (f": {core:.1f} env-steps per CPU-second = {core * t_bare:.2f}x the "
-                         f"bare loop's {1.0 / t_bare:.1f} agent-steps per CPU-second")
+            if cpu_worker:
+                line += f"; busiest worker {cpu_worker / n * 1e3:.3f} ms in its env steps"
             print(line)
-        print(f"{'':4s}overlapped / serial, {w} worker(s): "
-              f"{rates['overlapped'] / rates['serial']:.2f}x")
+            print(f"{'':4s}on free cores (CPU critical path): {free[collection]:7.1f} "
+                  f"env-steps/s = {free[collection] * t_bare:.2f}x the bare loop's "
+                  f"{1.0 / t_bare:.1f} agent-steps per CPU-second")
+        print(f"{'':4s}overlapped / serial, {w} worker(s): wall clock "
+              f"{rates['overlapped'] / rates['serial']:.2f}x, on free cores "
+              f"{free['overlapped'] / free['serial']:.2f}x")
 
 
 def load() -> str:

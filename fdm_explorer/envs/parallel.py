@@ -24,6 +24,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import signal
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from multiprocessing.connection import Connection
@@ -105,10 +106,15 @@ def _worker(conn: Connection, num_envs: int, env_kwargs: dict[str, Any]) -> None
         env = ExplorerVectorEnv(num_envs=num_envs, autoreset_mode=AutoresetMode.SAME_STEP,
                                 **env_kwargs)
         conn.send(("ok", None))
+        step_cpu_s = 0.0  # CPU time in env.step (benchmarks: "step_cpu")
         while True:
             cmd, arg = conn.recv()
             if cmd == "step":
+                c0 = time.process_time()
                 out: Any = env.step(arg)
+                step_cpu_s += time.process_time() - c0
+            elif cmd == "step_cpu":
+                out = step_cpu_s
             elif cmd == "reset":
                 seed, options = arg
                 out = env.reset(seed=seed, options=options)
@@ -332,6 +338,12 @@ class ParallelVectorEnv:
                         have[lo:hi] = r[4]["_" + key]
                 infos[key], infos["_" + key] = values, have
         return obs, reward, terminated, truncated, infos
+
+    def step_cpu_s(self) -> list[float]:
+        """Each worker's CPU seconds in its env steps so far (benchmarks)."""
+        for k in range(self.workers):
+            self._send(k, "step_cpu")
+        return self._gather(range(self.workers))
 
     def get_rng_states(self) -> list[Any]:
         """Each worker's random-generator state (for checkpoints)."""
