@@ -95,9 +95,12 @@ def test_fast_reset_does_not_depend_on_what_was_flown_or_cached_before(profile):
     vel = np.array([[200.0, 150.0, 0.0]])
     fresh = JsbsimDynamics(1, TAU_S, profile, OriginConfig(), fast_reset=True)
     used = JsbsimDynamics(1, TAU_S, profile, OriginConfig(), fast_reset=True)
-    used.reset(np.array([[0.0, 0.0, 2600.0]]), np.array([[0.0, 300.0, 0.0]]))  # another cell
-    for _ in range(20):
-        used.step(np.array([[20.0, -10.0, 5.0]]))
+    # another cell, then another start of the same cell (filling it) flown for a while
+    for p, v in ((np.array([[0.0, 0.0, 2600.0]]), np.array([[0.0, 300.0, 0.0]])),
+                 (np.array([[-5000.0, 800.0, 4310.0]]), np.array([[-150.0, -200.0, 0.0]]))):
+        used.reset(p, v)
+        for _ in range(20):
+            used.step(np.array([[20.0, -10.0, 5.0]]))
     used.reset(pos, vel)
     fresh.reset(pos, vel)
     for _ in range(10):
