@@ -23,10 +23,11 @@ for a shared core does not count; every ratio is the median of the rounds' ratio
    for N env steps with each of ``--train-workers`` (e.g. ``1,2``) env process counts,
    ``collection`` serial and overlapped: env-steps/s of training wall-clock, its ratio to
    the bare loop's single-core wall-clock agent-step rate measured in this run (aim >=
-   0.9x overlapped) and overlapped / serial; beside it the same on free cores, from CPU
-   times (the critical path: serial, env steps then updates; overlapped, the longer of
-   the main process's updates and the busiest worker's env steps), against the bare
-   loop's CPU rate: on a shared machine the wall clock measures the load as much.
+   0.9x overlapped) and overlapped / serial; beside it the same on this machine's cores
+   were they free, from CPU times (the critical path: serial, env steps then updates;
+   overlapped, the longer of the main process's updates and the busiest worker's env
+   steps; and at most all the processes' CPU over the cores), against the bare loop's
+   CPU rate: on a shared machine the wall clock measures the load as much.
 
 The load average is printed beside the figures. ``FDM_EXPLORER_PYTHON_LOOP=1`` makes the
 whole run (training workers included) fly the Python loop.
@@ -57,6 +58,8 @@ from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
 
 TAU_S = 0.4
 START_HEIGHT_M = 3000.0
+#: The cores this process may use (the "free cores" estimate of the training figures).
+CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 #: Resets per round (at starts drawn as explorer-f16 draws them: its spawn box, 250 m/s).
 RESETS = 20
 START_SPEED_MPS = 250.0
@@ -259,14 +262,15 @@ def bench_jsbgym(python: str, fdm_steps: int) -> tuple[float, float | None] | No
 
 
 def bench_training(steps: int, workers: int,
-                   collection: str = "serial") -> tuple[float, float, float, int, float]:
+                   collection: str = "serial",
+                   ) -> tuple[float, float, float, int, float, float]:
     """A SAC training run of ``steps`` env steps on JSBSim (``explorer-f16``, level 3, the
     project's settings) with ``workers`` env processes and ``collection``: ``(env-steps/s
     of training wall-clock, main-process CPU seconds in the vector env's steps (waiting
     for the workers included), in SAC's updates, env steps taken)``. Wall-clock: training
     only (no validation, no checkpoint but the last). CPU: of this process (serial with
-    one worker: it steps the envs itself); and, last, the busiest worker process's CPU
-    seconds in its env steps (0 when the envs are in this process)."""
+    one worker: it steps the envs itself); and, last, the busiest worker process's and all
+    workers' CPU seconds in their env steps (0 when the envs are in this process)."""
     from stable_baselines3 import SAC
 
     from fdm_explorer.envs.parallel import ParallelVectorEnv
@@ -289,12 +293,13 @@ def bench_training(steps: int, workers: int,
     cfg = config_from(dynamics="jsbsim", aircraft="f16", scenario="explorer-f16", level=3,
                       steps=steps, learning_starts=1000, eval_every=0, checkpoint_every=0,
                       log_every=steps, workers=workers, collection=collection)
-    worker_cpu = [0.0]
+    worker_cpu = [0.0, 0.0]  # the busiest worker's, all workers'
     close = ParallelVectorEnv.close
 
     def close_counted(self: Any, **kwargs: Any) -> None:
         if not self.closed:
-            worker_cpu[0] = max(self.step_cpu_s())
+            per_worker = self.step_cpu_s()
+            worker_cpu[:] = [max(per_worker), sum(per_worker)]
         close(self, **kwargs)
 
     ParallelVectorEnv.close = close_counted  # type: ignore[method-assign]
@@ -308,7 +313,7 @@ def bench_training(steps: int, workers: int,
         SB3VecEnv.step_wait, SAC.train = step_wait, update  # type: ignore[method-assign]
         ParallelVectorEnv.close = close  # type: ignore[method-assign]
     return (result["timesteps"] / result["train_wall_s"], cpu["env"], cpu["update"],
-            calls[0] * cfg.n_envs, worker_cpu[0])
+            calls[0] * cfg.n_envs, *worker_cpu)
 
 
 def print_training(steps: int, workers: list[int], bare_wall: float, t_bare: float) -> None:
@@ -317,14 +322,16 @@ def print_training(steps: int, workers: list[int], bare_wall: float, t_bare: flo
     for w in workers:
         rates, free = {}, {}
         for collection in ("serial", "overlapped"):
-            rate, cpu_env, cpu_update, n, cpu_worker = bench_training(steps, w, collection)
+            rate, cpu_env, cpu_update, n, cpu_worker, cpu_workers = bench_training(
+                steps, w, collection)
             rates[collection] = rate
-            # on free cores, the critical path: serial, the main process's env steps (in it
-            # or waiting for the busiest worker) then its updates; overlapped, the longer
-            # of the two (from CPU times: what the load average hides in the wall clock)
+            # on this machine's cores, free, from CPU times (what the load average hides in
+            # the wall clock): the critical path (serial: the main process's env steps, in
+            # it or by the busiest worker, then its updates; overlapped: the longer of the
+            # two), and no faster than all processes' CPU spread over the cores
             main = cpu_env + cpu_update
             path = main + cpu_worker if collection == "serial" else max(main, cpu_worker)
-            free[collection] = n / path
+            free[collection] = n / max(path, (main + cpu_workers) / CORES)
             aim = " (aim >= 0.9x)" if collection == "overlapped" else ""
             print(f"SAC training on JSBSim, {w} env worker(s), {collection:10s} "
                   f"({steps} env steps): {rate:7.1f} env-steps/s wall clock = "
@@ -335,11 +342,11 @@ def print_training(steps: int, workers: list[int], bare_wall: float, t_bare: flo
             if cpu_worker:
                 line += f"; busiest worker {cpu_worker / n * 1e3:.3f} ms in its env steps"
             print(line)
-            print(f"{'':4s}on free cores (CPU critical path): {free[collection]:7.1f} "
+            print(f"{'':4s}on {CORES} free cores (from CPU times): {free[collection]:7.1f} "
                   f"env-steps/s = {free[collection] * t_bare:.2f}x the bare loop's "
                   f"{1.0 / t_bare:.1f} agent-steps per CPU-second")
         print(f"{'':4s}overlapped / serial, {w} worker(s): wall clock "
-              f"{rates['overlapped'] / rates['serial']:.2f}x, on free cores "
+              f"{rates['overlapped'] / rates['serial']:.2f}x, on {CORES} free cores "
               f"{free['overlapped'] / free['serial']:.2f}x")
 
 
