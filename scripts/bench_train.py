@@ -45,14 +45,15 @@ ARMS = {"sb3-defaults": training.SB3_DEFAULTS, "project": {},
 DEFAULT_ARMS = ["sb3-defaults", "project"]
 
 
-def run_arm(name: str, seed: int, args: argparse.Namespace, root: Path) -> dict[str, Any]:
+def run_arm(name: str, seed: int, args: argparse.Namespace, root: Path,
+            run: int = 0) -> dict[str, Any]:
     cfg = training.config_from(**ARMS[name], level=args.level, seed=seed, steps=args.max_steps,
                                eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                                eval_seed=training.EVAL_SEED_OFFSET + 7_000 + seed,
                                checkpoint_every=0, stop_tracking=args.bar,
                                max_wall_s=args.max_wall, log_every=args.eval_every)
     t0 = time.perf_counter()
-    res = training.train(cfg, root / f"{name}-seed{seed}")
+    res = training.train(cfg, root / f"{name}-seed{seed}-{run}")  # (an arm may come twice)
     wall = time.perf_counter() - t0
     hit = next((e for e in res["evaluations"] if e["tracking_success_rate"] >= args.bar), None)
     best = max(res["evaluations"], key=lambda e: e["tracking_success_rate"])
@@ -99,7 +100,7 @@ def main() -> None:
     try:
         for seed in args.seeds:
             for arm in args.arms:
-                r = run_arm(arm, seed, args, root)
+                r = run_arm(arm, seed, args, root, len(rows))
                 rows.append(r)
                 print(f"{arm:18s} seed {seed} ({torch.get_num_threads()} torch threads): "
                       f"{r['env_steps_per_s']:8.0f} env-steps/s "

@@ -370,7 +370,7 @@ class ParallelVectorEnv:
                 if self._in_flight and conn.poll(JOIN_TIMEOUT_S):
                     conn.recv()  # a step's reply nobody will read: out of the pipe
                 conn.send(("close", None))
-            except (BrokenPipeError, OSError):
+            except (BrokenPipeError, EOFError, OSError):  # a worker gone: nothing to drain
                 pass
         for p in self._procs:
             p.join(JOIN_TIMEOUT_S)
