@@ -1,17 +1,18 @@
 """The fast reset of a JSBSim aircraft: the trim solved by Newton steps from a cached one.
 
 JSBSim's full trim (``do_trim(1)``) starts every control at the middle of its range and
-finds the seven trim controls one axis at a time, ~250 model evaluations (~12-14 ms of
-CPU for the F-16). A reset does not need that search: the trim of a start differs little
-from the trim of a nearby start. So a :class:`TrimCache` keeps, per cell of (speed,
-height, flight-path angle), the full trim's solution at the cell's node (flown north at
-the map origin) and the Jacobian of the trim residuals there (finite differences, once).
+finds the seven trim controls one axis at a time, hundreds of model evaluations (11-14 ms
+of CPU for the F-16, ``scripts/bench_jsbsim.py``). A reset does not need that search: the
+trim of a start differs little from the trim of a nearby start. So a :class:`TrimCache`
+keeps, per cell of (speed, height, flight-path angle), the full trim's solution at the
+cell's node (flown north at the map origin) and the Jacobian of the trim residuals there
+(finite differences, once).
 A reset at any start in the cell then:
 
 1. sets the exact start (position, speed, heading, flight path: nothing snapped to the
-   node) and the node's trim controls;
-2. takes chord-Newton steps ``x -= J^-1 r(x)`` on the seven controls until every residual
-   is within a tenth of JSBSim's own trim tolerance (:data:`TOLERANCE`), each residual an
+   node) and the node's trim controls, beta at 0 (:data:`ACTIVE`);
+2. takes chord-Newton steps ``x -= J^-1 r(x)`` on the six other controls until their
+   residuals are within a tenth of JSBSim's own trim tolerance (:data:`TOLERANCE`), each an
    evaluation of the model with integration suspended and trim status on, as JSBSim's
    trim evaluates it (its turbine then gives the steady thrust of the throttle);
 3. gives up after :data:`MAX_ITERATIONS` steps (the caller then runs the full trim).
@@ -53,7 +54,8 @@ RESIDUALS = ("accelerations/wdot-ft_sec2", "accelerations/udot-ft_sec2",
              "accelerations/rdot-rad_sec2")
 #: JSBSim's trim tolerances of those residuals (FGTrimAxis: 1e-3 for the translational
 #: accelerations [ft/s^2] and the heading axis [rad], 1e-4 for the rotational ones
-#: [rad/s^2]), over 10: the fast path stops tighter than the full trim would.
+#: [rad/s^2]), over 10 (the heading axis's as JSBSim has it): the fast path stops tighter
+#: than the full trim would.
 TOLERANCE = np.array([1e-4, 1e-4, 1e-5, 1e-3, 1e-4, 1e-5, 1e-5])
 #: The controls the Newton steps move, with the residuals they null: all but beta. JSBSim's
 #: trim leaves beta where it starts it (0) when the heading axis is within its tolerance
