@@ -231,6 +231,7 @@ BAD_GAINS = {
     "aileron_max_at_nf": 1.1,
     "aileron_per_g_headroom": 0.0,
     "aileron_free_above_headroom_g": -0.1,
+    "aileron_recovery_per_s": 0.0,
     "nz_kp_per_g": -0.1,
     "nz_ki_per_g_s": -0.1,
     "nz_gain_ref_qbar_pa": 0.0,

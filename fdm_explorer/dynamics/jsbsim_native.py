@@ -182,8 +182,9 @@ def _read(get: int, ptr: np.ndarray, inv_w: float) -> tuple[float, float, float,
 
 
 @_jit
-def _roll(p: np.ndarray, bank: float, nz: float, nz_pred: float) -> tuple[float, float]:
-    """(bank error [rad], aileron): the roll block of FastLoop.fly."""
+def _roll(p: np.ndarray, bank: float, nz: float, nz_pred: float,
+          ail_auth: float) -> tuple[float, float, float]:
+    """(bank error [rad], aileron, headroom authority): the roll block of FastLoop.fly."""
     pi = math.pi
     if p[0] != 0.0:  # vertical mode
         err = p[3]
@@ -196,11 +197,13 @@ def _roll(p: np.ndarray, bank: float, nz: float, nz_pred: float) -> tuple[float,
     load = ((nz if nz >= 0.0 else -nz) - 1.0) * inv_nf1
     ail_max = 1.0 - ail_drop * (0.0 if load < 0.0 else 1.0 if load > 1.0 else load)
     room = lim_hi - nz_pred
-    if room < ail_free_room:
-        room = 0.0 if room < 0.0 else ail_per_room * room
-        ail_max = room if room < ail_max else ail_max
+    room = (1.0 if room >= ail_free_room else 0.0 if room < 0.0
+            else ail_per_room * room)
+    ail_back = p[34]
+    ail_auth = room if room < ail_auth + ail_back else ail_auth + ail_back
+    ail_max = ail_auth if ail_auth < ail_max else ail_max
     ail = -ail_max if ail < -ail_max else ail_max if ail > ail_max else ail
-    return err, ail
+    return err, ail, ail_auth
 
 
 @_jit
@@ -261,6 +264,7 @@ def fly_kernel(ptr: np.ndarray, fn: np.ndarray, p: np.ndarray, s: np.ndarray,
     lead, rate_a, inv_dt, q_lead, beta_kp = p[19], p[20], p[21], p[22], p[23]
     min_h, inv_w = p[31], p[32]
     nz_ref, integ, nz_prev, nz_rate, t_int, ref = s[0], s[1], s[2], s[3], s[4], s[5]
+    ail_auth = s[6]
     thr_last = sb_last = -1.0
     bank, nz, ny, beta, v_now, direct, height = _read(get, ptr, inv_w)
     nz_hi = nz_lo = nz
@@ -278,7 +282,7 @@ def fly_kernel(ptr: np.ndarray, fn: np.ndarray, p: np.ndarray, s: np.ndarray,
             building = v_now * _get(get, ptr[7]) * INV_G - nz_lim
             if building > 0.0:
                 nz_pred += q_lead * building
-        err, ail = _roll(p, bank, nz, nz_pred)
+        err, ail, ail_auth = _roll(p, bank, nz, nz_pred, ail_auth)
         nz_ref, integ, elev = _pitch(p, err, nz, nz_pred, nz_ref, integ)
         rud = beta_kp * beta
         rud = -1.0 if rud < -1.0 else 1.0 if rud > 1.0 else rud
@@ -306,6 +310,7 @@ def fly_kernel(ptr: np.ndarray, fn: np.ndarray, p: np.ndarray, s: np.ndarray,
             stopped = True
             break
     s[0], s[1], s[2], s[3], s[4], s[5] = nz_ref, integ, nz_prev, nz_rate, t_int, ref
+    s[6] = ail_auth
     return nz_hi, nz_lo, ny_hi, ny_lo, stopped, n_done, v_now, v_start
 
 
@@ -321,7 +326,7 @@ class NativeLoop:
         self._keep = keep  # the Python objects that own the C++ ones the pointers reach
         self._p = np.zeros(0)  # the constants, the fixed ones written for _for
         self._for: tuple[Any, Any, float] | None = None  # (autopilot, its gains, min height)
-        self._s = np.zeros(6)
+        self._s = np.zeros(7)
 
     @classmethod
     def build(cls, fdm: Any, read_nodes: list[Any], write_nodes: list[Any]) -> NativeLoop | None:
@@ -346,7 +351,7 @@ class NativeLoop:
             self._for = key
         p, s = self._p, self._s
         autopilot.native_fill(p, n_steps, inv_weight)
-        s[0], s[1], s[2], s[3], s[4], s[5] = autopilot.native_state()
+        s[:] = autopilot.native_state()
         nz_hi, nz_lo, ny_hi, ny_lo, stopped, n_done, v_now, v_start = fly_kernel(
             self.ptrs, self.fns, p, s, n_steps)
         autopilot.native_finish(s, n_done, v_now, v_start)

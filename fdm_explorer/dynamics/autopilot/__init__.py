@@ -84,6 +84,7 @@ class Autopilot(Guidance, FastLoop):
         self.speed_rate_mps2 = 0.0
         self.nz_prev_g = nz_g  # last measured nz [g] (for d(nz)/dt)
         self.nz_rate_g_per_s = 0.0  # filtered d(nz)/dt [g/s]
+        self.aileron_authority = 1.0  # |aileron| limit from the g headroom, rate-limited up
         self.nz_ceiling_g = self.nz_max_g  # nz target ceiling after speed protection [g]
         self.speed_trend_mps2 = 0.0  # measured dv/dt over the last fly() call [m/s^2]
         self.gamma_limit_rad = 0.5 * math.pi  # flight-path angle limit of the protection [rad]

@@ -31,6 +31,8 @@ class AutopilotGains:
     aileron_per_g_headroom: float = interval("(0, inf)")
     #: ... while the headroom is below this [g] (the lift of fully deflected roll surfaces)
     aileron_free_above_headroom_g: float = interval("[0, inf)")
+    #: that headroom limit falls at once but comes back at most this fast [1/s]
+    aileron_recovery_per_s: float = interval("(0, inf)")
     #: elevator cmd (nose-up positive here) per g of nz error
     nz_kp_per_g: float = interval("[0, inf)")
     #: elevator integrator gain per (g s)

@@ -85,7 +85,7 @@ class FastLoop:
             g.nz_limit_q_lead_s, g.beta_kp_per_rad,
             g.speed_kp_per_mps, g.speed_ki_per_mps_s * dt, self.speed_rate_mps2 * dt,
             self._ref_lo, self._ref_hi, self._speedbrake_below, g.speedbrake_max_nz_g,
-            min_height_m, inv_weight, dt,
+            min_height_m, inv_weight, dt, g.aileron_recovery_per_s * dt,
         ]
 
     def native_fill(self, p: Any, n_steps: int, inv_weight: float) -> None:
@@ -111,13 +111,13 @@ class FastLoop:
     def native_state(self) -> list[float]:
         """The state :meth:`fly` carries from call to call, in the compiled loop's order."""
         return [self.nz_ref_g, self.nz_integral, self.nz_prev_g, self.nz_rate_g_per_s,
-                self.throttle_integral, self.speed_ref_mps]
+                self.throttle_integral, self.speed_ref_mps, self.aileron_authority]
 
     def native_finish(self, state: Any, n_done: int, v_now: float, v_start: float) -> None:
         """Take back :meth:`native_state` (``state``: a float64 array) after the compiled
         loop, as :meth:`fly` ends."""
         (self.nz_ref_g, self.nz_integral, self.nz_prev_g, self.nz_rate_g_per_s,
-         self.throttle_integral, self.speed_ref_mps) = state.tolist()
+         self.throttle_integral, self.speed_ref_mps, self.aileron_authority) = state.tolist()
         if n_done > 0 and v_now == v_now:  # (not NaN)
             self.speed_trend_mps2 = (v_now - v_start) / (n_done * self.dt_s)
 
@@ -153,6 +153,8 @@ class FastLoop:
         vert_ail = g.vertical_roll_fraction * vert_err / (pi * max(n_steps, 1) * dt)
         ail_drop, inv_nf1 = self._aileron_drop, self._inv_nf_minus_1
         ail_per_room, ail_free_room = g.aileron_per_g_headroom, g.aileron_free_above_headroom_g
+        ail_back = g.aileron_recovery_per_s * dt  # authority comes back at most this per step
+        ail_auth = self.aileron_authority
         # pitch: nz reference -> PI -> g-limiter -> elevator
         nz_base = min(self.nz_target_g, 1.0)
         nz_excess = self.nz_target_g - nz_base  # the part above 1 g, unloaded while rolling
@@ -214,9 +216,11 @@ class FastLoop:
             load = ((nz if nz >= 0.0 else -nz) - 1.0) * inv_nf1
             ail_max = 1.0 - ail_drop * (0.0 if load < 0.0 else 1.0 if load > 1.0 else load)
             room = lim_hi - nz_pred
-            if room < ail_free_room:
-                room = 0.0 if room < 0.0 else ail_per_room * room
-                ail_max = room if room < ail_max else ail_max
+            room = (1.0 if room >= ail_free_room else 0.0 if room < 0.0
+                    else ail_per_room * room)
+            # (falls at once, comes back at a limited rate: no relay at the headroom's edge)
+            ail_auth = room if room < ail_auth + ail_back else ail_auth + ail_back
+            ail_max = ail_auth if ail_auth < ail_max else ail_max
             ail = -ail_max if ail < -ail_max else ail_max if ail > ail_max else ail
 
             # ---- pitch: nz reference -> PI + g-limiter -> elevator (nose-up positive here)
@@ -287,6 +291,7 @@ class FastLoop:
         self.nz_ref_g, self.nz_integral = nz_ref, integ
         self.nz_prev_g, self.nz_rate_g_per_s = nz_prev, nz_rate
         self.throttle_integral, self.speed_ref_mps = t_int, ref
+        self.aileron_authority = ail_auth
         if n_done > 0 and v_now == v_now:  # (not NaN)
             self.speed_trend_mps2 = (v_now - v_start) / (n_done * dt)
         return nz_hi, nz_lo, ny_hi, ny_lo, stopped

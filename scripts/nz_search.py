@@ -1,0 +1,340 @@
+"""Adversarial search for the JSBSim back end's load-factor clamp: command sequences that try
+to carry |Nz| past n_f + 0.1 g (and |Ny| past its bound), method by method.
+
+Every sequence is a list of agent-step actions in the command box ``[-1, 1]^3`` (lateral,
+tangential, normal; SPEC section 3) flown open-loop on ``JsbsimDynamics`` from a trimmed
+start; the figure of a sequence is the largest |Nz| (|Ny|) over every FDM step
+(``JsbsimDynamics.nz`` is each agent step's extreme). Methods:
+
+* ``law-worst``: the worst episode of each guidance law (pursuit, pn, pursuit-speed,
+  pursuit-bound, random) over ``--episodes`` JSBSim episodes of ``explorer-f16``, its
+  last 10-40 agent steps before its peak replayed from a trimmed start at the state it
+  had there, then a (1+1)-ES that perturbs the worst of those windows;
+* ``roll-reversal``: full lateral reversals every 1-6 agent steps with a full pull (or
+  a pull whose sign reverses with the roll), from level starts at 250-395 m/s;
+* ``qbar-pull``: full pulls, push-pulls and rolling pulls at the highest dynamic pressure
+  the map allows (395 m/s at its floor);
+* ``dive``: pull-outs, rolling pull-outs and braked rolling dives from 30-80 deg dives at
+  380 m/s;
+* ``es``: a (1+1)-ES over ``SEQ_STEPS``-step piecewise-constant sequences from random
+  starts (speed, height, flight path), maximising |Nz| (then |Ny| in a second run).
+
+Prints the worst |Nz| and |Ny| per method, beside the sustained full pull (normal = +1
+held 3 s from level; ``scripts/nz_envelope.py``'s figure) that the clamp must leave.
+
+Usage (the full search; about 25 min on one core)::
+
+    nice -n 10 python scripts/nz_search.py [--episodes 100] [--es-evals 400] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fdm_explorer.core.command import AccelerationCommand
+from fdm_explorer.dynamics import make_dynamics
+from fdm_explorer.dynamics.base import Status
+from fdm_explorer.evaluation.runner import initial_states, resolve
+from fdm_explorer.policies.baselines import make_baseline
+from fdm_explorer.sim.engine import TrackingSim
+
+SCENARIO = "explorer-f16"
+LAWS = ("pursuit", "pn", "pursuit-speed", "pursuit-bound", "random")
+CHUNK = 8  # aircraft flown together
+WINDOWS = (10, 15, 20, 25, 30, 40)  # law-worst: agent steps replayed before the peak
+SEQ_STEPS = 25  # es: agent steps of a sequence (10 s at level 3)
+BLOCK = 2  # es: agent steps per constant block of a sequence
+OVER_G = 0.1  # the clamp: |Nz| <= n_f + this [g]
+
+
+@dataclass
+class Case:
+    """A command sequence from a start: (pos [m], vel [m/s]) ENU and (steps, 3) actions."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    actions: np.ndarray
+    label: str = ""
+    nz: float = 0.0
+    ny: float = 0.0
+    peak_step: int = 0  # agent step (0-based) of the |Nz| peak
+    genes: np.ndarray | None = None  # es: the sequence's constant blocks
+    track: list | None = None  # law episodes: (pos, vel) before each agent step
+
+
+@dataclass
+class Searcher:
+    """Flies :class:`Case` batches on one reusable ``JsbsimDynamics`` of ``CHUNK`` aircraft."""
+
+    scenario: str = SCENARIO
+    evaluations: int = 0
+    _dyn: dict = field(default_factory=dict, repr=False)  # aircraft count -> dynamics
+
+    def __post_init__(self) -> None:
+        self.sc, self.prof = resolve("jsbsim", scenario=self.scenario)
+        self.box = AccelerationCommand(self.prof.n_f, self.prof.n_g)
+
+    @property
+    def limit_g(self) -> float:
+        return self.prof.n_f + OVER_G
+
+    def fly(self, cases: list[Case]) -> list[Case]:
+        """Fly each case open-loop; sets ``nz``/``ny`` (worst |.| over every FDM step, the
+        ground-contact step not counted) and returns the cases."""
+        for lo in range(0, len(cases), CHUNK):
+            self._fly_chunk(cases[lo:lo + CHUNK])
+        self.evaluations += len(cases)
+        return cases
+
+    def _fly_chunk(self, cases: list[Case]) -> None:
+        n = len(cases)
+        if n not in self._dyn:
+            self._dyn[n] = make_dynamics("jsbsim", n, self.sc, self.prof)
+        dyn = self._dyn[n]
+        dyn.reset(np.array([c.pos for c in cases]), np.array([c.vel for c in cases]))
+        steps = max(len(c.actions) for c in cases)
+        act = np.zeros((n, 3))
+        nz, ny, at = np.zeros(n), np.zeros(n), np.zeros(n, dtype=int)
+        for k in range(steps):
+            for j, c in enumerate(cases):
+                act[j] = c.actions[min(k, len(c.actions) - 1)]
+            done = np.array([k >= len(c.actions) for c in cases])
+            dyn.step(self.box.to_enu(act, dyn.vel_mps))
+            ok = (dyn.status == Status.OK) & ~done
+            at[ok & (np.abs(dyn.nz) > nz)] = k
+            nz[ok] = np.maximum(nz[ok], np.abs(dyn.nz[ok]))
+            ny[ok] = np.maximum(ny[ok], np.abs(dyn.ny[ok]))
+            if not ok.any():
+                break
+        for j, c in enumerate(cases):
+            c.nz, c.ny, c.peak_step = float(nz[j]), float(ny[j]), int(at[j])
+
+
+def worst(cases: Iterable[Case], key: str = "nz") -> Case:
+    return max(cases, key=lambda c: getattr(c, key))
+
+
+def law_episodes(search: Searcher, law: str, episodes: int, seed: int,
+                 max_steps: int | None = None) -> Case:
+    """Fly ``episodes`` closed-loop episodes of guidance law ``law`` (JSBSim, ``CHUNK`` at a
+    time); its worst episode as a :class:`Case` (its start, the actions it flew, and
+    ``track``: the (pos, vel) before each agent step)."""
+    sc, prof = search.sc, search.prof
+    starts = initial_states(sc, prof, episodes, seed)
+    best = Case(np.zeros(3), np.zeros(3), np.zeros((0, 3)), f"{law}: none")
+    for lo in range(0, episodes, CHUNK):
+        hi = min(lo + CHUNK, episodes)
+        n = hi - lo
+        policy = make_baseline(law, sc, prof, seed=seed + lo)
+        sim = TrackingSim(sc, prof, "jsbsim", n)
+        obs = sim.reset(np.random.default_rng([seed, lo]),
+                        ucav_state=(starts["ucav_pos"][lo:hi], starts["ucav_vel"][lo:hi]),
+                        target_state=(starts["target_pos"][lo:hi], starts["target_vel"][lo:hi]))
+        live, at = np.ones(n, dtype=bool), np.zeros(n, dtype=int)
+        peak, peak_y = np.zeros(n), np.zeros(n)
+        acts, track = [], []
+        while live.any() and (max_steps is None or len(acts) < max_steps):
+            a = np.asarray(policy.act(obs), dtype=np.float64).reshape(n, 3)
+            track.append((sim.ucav.pos_m.copy(), sim.ucav.vel_mps.copy()))
+            acts.append(a)
+            res = sim.step(a)
+            ok = live & (sim.ucav.status == Status.OK)
+            at[ok & (np.abs(sim.ucav.nz) > peak)] = len(acts) - 1
+            peak[ok] = np.maximum(peak[ok], np.abs(sim.ucav.nz[ok]))
+            peak_y[ok] = np.maximum(peak_y[ok], np.abs(sim.ucav.ny[ok]))
+            live &= ~(res.terminated | res.truncated)
+            obs = res.obs
+        j = int(np.argmax(peak))
+        if peak[j] > best.nz:
+            best = Case(starts["ucav_pos"][lo + j].copy(), starts["ucav_vel"][lo + j].copy(),
+                        np.array([a[j] for a in acts]), f"{law} episode {lo + j}",
+                        float(peak[j]), float(peak_y[j]), int(at[j]),
+                        track=[(p[j], v[j]) for p, v in track])
+        if hasattr(sim.ucav, "close"):
+            sim.ucav.close()
+    return best
+
+
+def law_windows(case: Case) -> list[Case]:
+    """The last ``w`` agent steps before ``case``'s peak (and 3 after) for each ``w`` of
+    ``WINDOWS``, from a trimmed start at the state the episode had there (a trimmed start
+    is wings level: the windows replay the commands, not the attitude)."""
+    k = case.peak_step
+    out = []
+    for w in WINDOWS:
+        if w <= k and case.track is not None:
+            pos, vel = case.track[k - w]
+            out.append(Case(pos, vel, case.actions[k - w:k + 4].copy(),
+                            f"{case.label}: its last {w} steps"))
+    return out
+
+
+def es_window(search: Searcher, case: Case, rng: np.random.Generator, generations: int,
+              sigma: float = 0.3) -> Case:
+    """(1+1)-ES, ``CHUNK`` children a generation, from the worst of :func:`law_windows`:
+    each child perturbs the parent's actions (same start). The worst |Nz| found."""
+    seeds = law_windows(case)
+    if not seeds:
+        return case
+    parent = worst(search.fly(seeds))
+    for _ in range(generations):
+        kids = [Case(parent.pos, parent.vel,
+                     np.clip(parent.actions + sigma * rng.standard_normal(parent.actions.shape),
+                             -1.0, 1.0), parent.label) for _ in range(CHUNK)]
+        parent = worst([parent, *search.fly(kids)])
+    return parent
+
+
+def level(speed: float, height: float, gamma_deg: float = 0.0,
+          heading_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    g, h = math.radians(gamma_deg), math.radians(heading_deg)
+    return (np.array([0.0, 0.0, height]),
+            speed * np.array([math.cos(g) * math.sin(h), math.cos(g) * math.cos(h),
+                              math.sin(g)]))
+
+
+def roll_reversals() -> list[Case]:
+    out = []
+    for speed, height in ((250.0, 3000.0), (300.0, 1500.0), (350.0, 1000.0), (395.0, 600.0)):
+        for period in (1, 2, 3, 4, 6):
+            for flip_pull in (False, True):
+                k = np.arange(30)
+                side = np.where((k // period) % 2 == 0, 1.0, -1.0)
+                normal = side if flip_pull else np.ones(30)
+                acts = np.stack([side, np.zeros(30), normal], axis=1)
+                acts[:3] = (0.0, 0.0, 1.0)  # pull first, then reverse
+                out.append(Case(*level(speed, height), acts,
+                                f"roll-reversal {speed:.0f} m/s h {height:.0f} m every "
+                                f"{period} {'push-pull' if flip_pull else 'pull'}"))
+    return out
+
+
+def roll_arounds() -> list[Case]:
+    """The full-g command rotating about the velocity (a continuous roll at full load, as
+    a pursuit of a target passing overhead asks), 15-90 deg per agent step either way."""
+    out = []
+    for speed, height in ((270.0, 1500.0), (290.0, 1700.0), (320.0, 2500.0), (350.0, 1000.0)):
+        for rate_deg in (15.0, 30.0, 45.0, 60.0, 90.0):
+            for sign in (1.0, -1.0):
+                ang = np.radians(sign * rate_deg) * np.maximum(np.arange(30) - 3, 0)
+                acts = np.stack([np.sin(ang), np.zeros(30), np.cos(ang)], axis=1)
+                out.append(Case(*level(speed, height), acts,
+                                f"roll-around {speed:.0f} m/s h {height:.0f} m "
+                                f"{sign * rate_deg:+.0f} deg/step"))
+    return out
+
+
+def qbar_pulls(h_floor: float) -> list[Case]:
+    h = h_floor + 100.0
+    pats: dict[str, Callable[[int], tuple[float, float, float]]] = {
+        "full pull": lambda k: (0.0, 0.0, 1.0),
+        "push-pull 2": lambda k: (0.0, 0.0, 1.0 if (k // 2) % 2 == 0 else -1.0),
+        "push-pull 4": lambda k: (0.0, 0.0, 1.0 if (k // 4) % 2 == 0 else -1.0),
+        "rolling pull": lambda k: ((-1.0) ** (k // 3), 0.0, 1.0),
+        "corner pull": lambda k: (1.0, -1.0, 1.0),
+        "braked pull": lambda k: (0.0, -1.0, 1.0),
+    }
+    return [Case(*level(395.0, h), np.array([f(k) for k in range(25)], dtype=float),
+                 f"qbar-pull 395 m/s h {h:.0f} m {name}") for name, f in pats.items()]
+
+
+def dives(h_floor: float) -> list[Case]:
+    out = []
+    for dive in (30.0, 50.0, 70.0, 80.0):
+        h = max(h_floor + 800.0, 380.0 * math.sin(math.radians(dive)) * 6.0)
+        pats = {"pull-out": lambda k: (0.0, 0.0, 1.0),
+                "rolling pull-out": lambda k: ((-1.0) ** (k // 2), 0.0, 1.0),
+                "braked rolling": lambda k: (math.sin(math.radians(150 - 5 * k)),
+                                             1.0 if k < 5 else -1.0,
+                                             math.cos(math.radians(150 - 5 * k)))}
+        for name, f in pats.items():
+            out.append(Case(*level(380.0, h, -dive), np.array([f(k) for k in range(25)]),
+                            f"dive {dive:.0f} deg 380 m/s h {h:.0f} m {name}"))
+    return out
+
+
+def es_random(search: Searcher, rng: np.random.Generator, evaluations: int,
+              key: str = "nz", h_floor: float = 500.0, sigma: float = 0.4) -> Case:
+    """(1+1)-ES with ``CHUNK`` children a generation over piecewise-constant sequences of
+    ``SEQ_STEPS`` agent steps; every fourth generation restarts from a random sequence and
+    start (speed 250-395 m/s, height floor-4 km, flight path -40..10 deg). Maximises
+    ``key`` ("nz" or "ny")."""
+    blocks = -(-SEQ_STEPS // BLOCK)
+
+    def start() -> tuple[np.ndarray, np.ndarray]:
+        return level(rng.uniform(250.0, 395.0), rng.uniform(h_floor + 300.0, 4000.0),
+                     rng.uniform(-40.0, 10.0))
+
+    def seq(genes: np.ndarray) -> np.ndarray:
+        return np.repeat(genes, BLOCK, axis=0)[:SEQ_STEPS]
+
+    best = parent = None
+    gen = 0
+    while search.evaluations < evaluations:
+        if parent is None or gen % 4 == 0:  # restart: random starts and corners
+            kids = [(*start(), rng.choice([-1.0, 1.0], size=(blocks, 3))) for _ in range(CHUNK)]
+        else:
+            kids = [(parent.pos, parent.vel, np.clip(parent.genes + sigma
+                     * rng.standard_normal(parent.genes.shape), -1.0, 1.0))
+                    for _ in range(CHUNK)]
+        cases = search.fly([Case(p, v, seq(g), "es", genes=g) for p, v, g in kids])
+        cand = worst(cases, key)
+        if gen % 4 == 0 or getattr(cand, key) > getattr(parent, key):
+            parent = cand
+        if best is None or getattr(parent, key) > getattr(best, key):
+            best = parent
+        gen += 1
+    return best
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--episodes", type=int, default=100, help="episodes per guidance law")
+    ap.add_argument("--generations", type=int, default=12, help="law-worst ES generations")
+    ap.add_argument("--es-evals", type=int, default=400, help="es: evaluations per run")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    t0 = time.perf_counter()
+    search = Searcher()
+    floor = search.sc.map.h_min_m
+    print(f"JSBSim {search.prof.name}, scenario {SCENARIO}, n_f = {search.prof.n_f:g} g, "
+          f"clamp n_f + {OVER_G:g} = {search.limit_g:g} g, seed {args.seed}")
+    print(f"{'method':<16} {'evals':>6} {'max|Nz|':>8} {'max|Ny|':>8}  worst |Nz| case")
+
+    def row(name: str, n: int, w_nz: Case, w_ny: Case, label: str) -> None:
+        flag = "  OVER" if w_nz.nz > search.limit_g else ""
+        print(f"{name:<16} {n:>6} {w_nz.nz:>8.2f} {w_ny.ny:>8.2f}  {label}{flag}", flush=True)
+
+    for law in LAWS:
+        ep = law_episodes(search, law, args.episodes, args.seed)
+        before = search.evaluations
+        found = es_window(search, ep, rng, args.generations)
+        row(f"law {law}", args.episodes + search.evaluations - before, worst([ep, found]),
+            worst([ep, found], "ny"), f"{ep.label} flown: {ep.nz:.2f} g; {found.label}, "
+            f"searched: {found.nz:.2f} g")
+    for name, cases in (("roll-reversal", roll_reversals()), ("roll-around", roll_arounds()),
+                        ("qbar-pull", qbar_pulls(floor)), ("dive", dives(floor))):
+        search.fly(cases)
+        row(name, len(cases), worst(cases), worst(cases, "ny"), worst(cases).label)
+    for key in ("nz", "ny"):
+        search.evaluations = 0
+        best = es_random(search, rng, args.es_evals, key, floor)
+        row(f"es max|{key.capitalize()}|", search.evaluations, best, best,
+            f"start {np.linalg.norm(best.vel):.0f} m/s h {best.pos[2]:.0f} m")
+    pull = search.fly([Case(*level(300.0, 3000.0), np.tile([0.0, 0.0, 1.0], (8, 1)))])[0]
+    print(f"sustained full pull 300 m/s 3000 m (normal +1 for 3.2 s, max |Nz|): {pull.nz:.2f} g "
+          "(scripts/nz_envelope.py: nz over the last 1.2 s)")
+    print(f"search took {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,82 @@
+"""The load-factor clamp under attack (issue 25): |Nz| <= n_f + 0.1 g on JSBSim for command
+sequences built to break it (``scripts/nz_search.py``, small here), for 200 episodes of
+each guidance law, and the sustained full pull still reaching its load factor."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("jsbsim")
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+sys.path.insert(0, str(SCRIPTS))
+try:
+    import nz_search as ns  # noqa: E402
+finally:
+    sys.path.remove(str(SCRIPTS))
+
+# |Ny| bound of the JSBSim tests (tests/test_jsbsim_backend.py: NY_MAX_G).
+NY_MAX_G = 2.5
+# The sustained full pull at 300 m/s / 3 km before the issue-25 clamp: 7.63 g
+# (data/nz-envelope.txt); the clamp may cost it at most 0.3 g.
+FULL_PULL_BEFORE_G = 7.63
+
+
+@pytest.fixture(scope="module")
+def search():
+    return ns.Searcher()
+
+
+def test_roll_reversal_relay_holds_the_clamp(search):
+    """Full lateral reversals every 2 agent steps with the pull's sign reversing too, at
+    395 m/s at the map's floor: the pattern (from ``pursuit-speed``'s worst episode, 8.75 g)
+    where the roll authority toggled with the g headroom and pumped a pitch limit cycle."""
+    cases = [c for c in ns.roll_reversals() if c.label.endswith(("every 2 push-pull",
+                                                                 "every 3 push-pull"))]
+    search.fly(cases)
+    worst = ns.worst(cases)
+    assert worst.nz <= search.limit_g, worst.label
+    assert ns.worst(cases, "ny").ny <= NY_MAX_G
+
+
+def test_small_random_search_holds_the_clamp(search):
+    """A short (1+1)-ES over piecewise-constant command sequences from random fast, low
+    starts (48 sequences of 10 s) finds no |Nz| past the clamp and no |Ny| past its bound."""
+    search.evaluations = 0
+    best = ns.es_random(search, np.random.default_rng(25), 48, "nz",
+                        search.sc.map.h_min_m)
+    assert best.nz > search.prof.n_f - 1.0  # it did pull hard
+    assert best.nz <= search.limit_g, (best.nz, best.pos, best.vel, best.genes)
+    assert best.ny <= NY_MAX_G
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ns.LAWS)
+def test_search_seeded_from_the_worst_episode_of_each_law(search, law):
+    """The worst of 8 JSBSim ``explorer-f16`` episodes of ``law`` (its first 300 agent
+    steps), then two ES generations on the 10 s before its peak: within the clamp."""
+    ep = ns.law_episodes(search, law, 8, seed=25, max_steps=300)
+    assert ep.nz <= search.limit_g, ep.label
+    found = ns.es_window(search, ep, np.random.default_rng(25), generations=2)
+    assert found.nz <= search.limit_g, (ep.label, found.nz)
+    assert found.ny <= NY_MAX_G
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ns.LAWS)
+def test_200_episodes_of_each_law_hold_the_clamp(search, law):
+    """200 full JSBSim episodes of ``explorer-f16`` per guidance law: |Nz| within
+    n_f + 0.1 g on every FDM step (the ground-contact step not counted)."""
+    ep = ns.law_episodes(search, law, 200, seed=2025)
+    assert ep.nz <= search.limit_g, (ep.label, ep.nz)
+
+
+def test_sustained_full_pull_keeps_its_load_factor(search):
+    """Normal = +1 held 3.2 s from level flight at 300 m/s / 3 km reaches within 0.3 g of
+    the load factor it reached before the clamp (and stays within the clamp)."""
+    pull = search.fly([ns.Case(*ns.level(300.0, 3000.0), np.tile([0.0, 0.0, 1.0], (8, 1)))])[0]
+    assert FULL_PULL_BEFORE_G - 0.3 <= pull.nz <= search.limit_g, pull.nz
