@@ -10,6 +10,8 @@ start; the figure of a sequence is the largest |Nz| (|Ny|) over every FDM step
   pursuit-bound, random) over ``--episodes`` JSBSim episodes of ``explorer-f16``, its
   last 10-40 agent steps before its peak replayed from a trimmed start at the state it
   had there, then a (1+1)-ES that perturbs the worst of those windows;
+* ``known-break``: the same ES from the sequences that broke the clamp before this fix
+  (``KNOWN_BREAKS``);
 * ``roll-reversal``: full lateral reversals every 1-6 agent steps with a full pull (or
   a pull whose sign reverses with the roll), from level starts at 250-395 m/s;
 * ``qbar-pull``: full pulls, push-pulls and rolling pulls at the highest dynamic pressure
@@ -52,6 +54,22 @@ WINDOWS = (10, 15, 20, 25, 30, 40)  # law-worst: agent steps replayed before the
 SEQ_STEPS = 25  # es: agent steps of a sequence (10 s at level 3)
 BLOCK = 2  # es: agent steps per constant block of a sequence
 OVER_G = 0.1  # the clamp: |Nz| <= n_f + this [g]
+
+
+#: Command sequences that broke the clamp before issue 25's fix: (label, start pos [m], start
+#: vel [m/s], actions). ``pursuit-speed``'s worst episode of the shipped report (seed 0,
+#: episode 532 of 1000, 8.75 g), its last 20 agent steps before the peak and 4 after, flown
+#: from a trimmed start at its state there (rounded to 0.01): 8.25 g.
+KNOWN_BREAKS = (
+    ("pursuit-speed seed 0 episode 532 of 1000, its last 20 steps",
+     (5951.7, -3076.9, 1714.3), (-173.48, 205.46, 1.78),
+     ((-1.0, 0.29, -0.31), (-1.0, 0.26, -0.31), (-0.93, 0.23, -0.29), (0.21, 0.2, -0.04),
+      (0.84, 0.14, 0.34), (0.83, -0.02, 0.91), (0.86, -0.2, 1.0), (0.7, -0.3, 1.0),
+      (1.0, -0.21, 0.63), (1.0, -0.08, -0.11), (1.0, 0.06, -0.98), (0.75, 0.14, -1.0),
+      (0.29, 0.24, -1.0), (0.13, 0.24, -1.0), (-0.25, 0.17, -0.45), (0.0, 0.07, 0.42),
+      (0.17, -0.06, 1.0), (0.04, -0.19, 1.0), (0.07, -0.27, 1.0), (0.21, -0.24, 1.0),
+      (0.6, -0.16, 1.0), (1.0, -0.02, 0.48), (1.0, 0.0, 0.34), (1.0, 0.07, 0.18))),
+)
 
 
 @dataclass
@@ -162,6 +180,24 @@ def law_episodes(search: Searcher, law: str, episodes: int, seed: int,
     return best
 
 
+def known_breaks() -> list[Case]:
+    return [Case(np.array(pos), np.array(vel), np.array(acts), label)
+            for label, pos, vel, acts in KNOWN_BREAKS]
+
+
+def es_from(search: Searcher, seeds: list[Case], rng: np.random.Generator, generations: int,
+            sigma: float = 0.3) -> Case:
+    """(1+1)-ES, ``CHUNK`` children a generation, from the worst of ``seeds``: each child
+    perturbs the parent's actions (same start). The worst |Nz| found."""
+    parent = worst(search.fly(seeds))
+    for _ in range(generations):
+        kids = [Case(parent.pos, parent.vel,
+                     np.clip(parent.actions + sigma * rng.standard_normal(parent.actions.shape),
+                             -1.0, 1.0), parent.label) for _ in range(CHUNK)]
+        parent = worst([parent, *search.fly(kids)])
+    return parent
+
+
 def law_windows(case: Case) -> list[Case]:
     """The last ``w`` agent steps before ``case``'s peak (and 3 after) for each ``w`` of
     ``WINDOWS``, from a trimmed start at the state the episode had there (a trimmed start
@@ -176,20 +212,11 @@ def law_windows(case: Case) -> list[Case]:
     return out
 
 
-def es_window(search: Searcher, case: Case, rng: np.random.Generator, generations: int,
-              sigma: float = 0.3) -> Case:
-    """(1+1)-ES, ``CHUNK`` children a generation, from the worst of :func:`law_windows`:
-    each child perturbs the parent's actions (same start). The worst |Nz| found."""
+def es_window(search: Searcher, case: Case, rng: np.random.Generator,
+              generations: int) -> Case:
+    """:func:`es_from` the windows of a law's worst episode (:func:`law_windows`)."""
     seeds = law_windows(case)
-    if not seeds:
-        return case
-    parent = worst(search.fly(seeds))
-    for _ in range(generations):
-        kids = [Case(parent.pos, parent.vel,
-                     np.clip(parent.actions + sigma * rng.standard_normal(parent.actions.shape),
-                             -1.0, 1.0), parent.label) for _ in range(CHUNK)]
-        parent = worst([parent, *search.fly(kids)])
-    return parent
+    return es_from(search, seeds, rng, generations) if seeds else case
 
 
 def level(speed: float, height: float, gamma_deg: float = 0.0,
@@ -217,17 +244,19 @@ def roll_reversals() -> list[Case]:
 
 
 def roll_arounds() -> list[Case]:
-    """The full-g command rotating about the velocity (a continuous roll at full load, as
-    a pursuit of a target passing overhead asks), 15-90 deg per agent step either way."""
+    """A command rotating about the velocity (a continuous roll under load, as a pursuit of
+    a target passing overhead asks), 15-90 deg per agent step either way, at full and part
+    magnitude (part: nz near the roll authority's headroom edge)."""
     out = []
     for speed, height in ((270.0, 1500.0), (290.0, 1700.0), (320.0, 2500.0), (350.0, 1000.0)):
-        for rate_deg in (15.0, 30.0, 45.0, 60.0, 90.0):
-            for sign in (1.0, -1.0):
-                ang = np.radians(sign * rate_deg) * np.maximum(np.arange(30) - 3, 0)
-                acts = np.stack([np.sin(ang), np.zeros(30), np.cos(ang)], axis=1)
-                out.append(Case(*level(speed, height), acts,
-                                f"roll-around {speed:.0f} m/s h {height:.0f} m "
-                                f"{sign * rate_deg:+.0f} deg/step"))
+        for rate_deg in (15.0, 30.0, 45.0, 90.0):
+            for size in (1.0, 0.7, 0.5):
+                for sign in (1.0, -1.0):
+                    ang = np.radians(sign * rate_deg) * np.maximum(np.arange(30) - 3, 0)
+                    acts = size * np.stack([np.sin(ang), np.zeros(30), np.cos(ang)], axis=1)
+                    out.append(Case(*level(speed, height), acts,
+                                    f"roll-around {speed:.0f} m/s h {height:.0f} m "
+                                    f"{sign * rate_deg:+.0f} deg/step x {size:g}"))
     return out
 
 
@@ -264,7 +293,8 @@ def es_random(search: Searcher, rng: np.random.Generator, evaluations: int,
               key: str = "nz", h_floor: float = 500.0, sigma: float = 0.4) -> Case:
     """(1+1)-ES with ``CHUNK`` children a generation over piecewise-constant sequences of
     ``SEQ_STEPS`` agent steps; every fourth generation restarts from a random sequence and
-    start (speed 250-395 m/s, height floor-4 km, flight path -40..10 deg). Maximises
+    start (speed 250-395 m/s, height floor-4 km, flight path -40..10 deg; half of them
+    corners of the box, half inside it). Maximises
     ``key`` ("nz" or "ny")."""
     blocks = -(-SEQ_STEPS // BLOCK)
 
@@ -279,7 +309,8 @@ def es_random(search: Searcher, rng: np.random.Generator, evaluations: int,
     gen = 0
     while search.evaluations < evaluations:
         if parent is None or gen % 4 == 0:  # restart: random starts and corners
-            kids = [(*start(), rng.choice([-1.0, 1.0], size=(blocks, 3))) for _ in range(CHUNK)]
+            kids = [(*start(), rng.choice([-1.0, 1.0], size=(blocks, 3)) if j % 2 else
+                     rng.uniform(-1.0, 1.0, size=(blocks, 3))) for j in range(CHUNK)]
         else:
             kids = [(parent.pos, parent.vel, np.clip(parent.genes + sigma
                      * rng.standard_normal(parent.genes.shape), -1.0, 1.0))
@@ -320,6 +351,10 @@ def main(argv: list[str] | None = None) -> int:
         row(f"law {law}", args.episodes + search.evaluations - before, worst([ep, found]),
             worst([ep, found], "ny"), f"{ep.label} flown: {ep.nz:.2f} g; {found.label}, "
             f"searched: {found.nz:.2f} g")
+    before = search.evaluations
+    found = es_from(search, known_breaks(), rng, args.generations)
+    row("known-break", search.evaluations - before, found, found,
+        f"{found.label} (8.25 g before the fix), searched: {found.nz:.2f} g")
     for name, cases in (("roll-reversal", roll_reversals()), ("roll-around", roll_arounds()),
                         ("qbar-pull", qbar_pulls(floor)), ("dive", dives(floor))):
         search.fly(cases)

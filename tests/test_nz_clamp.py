@@ -31,16 +31,16 @@ def search():
     return ns.Searcher()
 
 
-def test_roll_reversal_relay_holds_the_clamp(search):
-    """Full lateral reversals every 2 agent steps with the pull's sign reversing too, at
-    395 m/s at the map's floor: the pattern (from ``pursuit-speed``'s worst episode, 8.75 g)
-    where the roll authority toggled with the g headroom and pumped a pitch limit cycle."""
-    cases = [c for c in ns.roll_reversals() if c.label.endswith(("every 2 push-pull",
-                                                                 "every 3 push-pull"))]
-    search.fly(cases)
-    worst = ns.worst(cases)
-    assert worst.nz <= search.limit_g, worst.label
-    assert ns.worst(cases, "ny").ny <= NY_MAX_G
+def test_the_sequence_that_broke_the_clamp_holds_it_now(search):
+    """``pursuit-speed``'s worst episode of the shipped report (8.75 g), its last 20 agent
+    steps from a trimmed start (``KNOWN_BREAKS``: 8.25 g before the fix, when the roll
+    authority toggled with the g headroom and pumped a pitch limit cycle), and three ES
+    generations around it: within the clamp."""
+    known = search.fly(ns.known_breaks())
+    assert all(c.nz <= search.limit_g for c in known), [(c.label, c.nz) for c in known]
+    found = ns.es_from(search, ns.known_breaks(), np.random.default_rng(25), generations=3)
+    assert found.nz <= search.limit_g, found.nz
+    assert found.ny <= NY_MAX_G
 
 
 def test_small_random_search_holds_the_clamp(search):
