@@ -415,3 +415,17 @@ def test_gain_ranges_come_from_the_one_schema(profile):
         AutopilotGains.from_mapping({**profile.autopilot, "aileron_max_at_nf": 0.0})
     with pytest.raises(ValueError, match=r"'nz_kp_per_g' = '1\.0' must be a number"):
         AutopilotGains.from_mapping({**profile.autopilot, "nz_kp_per_g": "1.0"})
+
+
+def test_roll_authority_comes_back_at_its_rate_after_the_g_limit(ap):
+    """At the g-limit the headroom leaves the aileron no authority; when nz falls away it
+    comes back at ``aileron_recovery_per_s``, not at once (issue 25: a limit that followed
+    nz step by step was a relay that pumped a pitch limit cycle), and falls at once."""
+    ap.reset(250.0, 0.5, 1.0)
+    ap.bank_target_rad = 1.0  # a large bank error: the aileron sits on its limit
+    rate = ap.gains.aileron_recovery_per_s
+    assert ap.step(0.0, ap.n_f - ap.gains.nz_limit_margin_g, 0.0, 250.0)[0] == 0.0
+    ail = [ap.step(0.0, 1.0, 0.0, 250.0)[0] for _ in range(round(0.5 / ap.dt_s))]
+    assert ail[0] == pytest.approx(rate * ap.dt_s)
+    assert ail[-1] == pytest.approx(0.5 * rate, rel=0.05)
+    assert ap.step(0.0, ap.n_f - ap.gains.nz_limit_margin_g, 0.0, 250.0)[0] == 0.0
