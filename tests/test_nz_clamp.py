@@ -15,15 +15,16 @@ pytest.importorskip("jsbsim")
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 sys.path.insert(0, str(SCRIPTS))
 try:
+    import nz_envelope  # noqa: E402, F401 (imported here, where scripts/ is on the path)
     import nz_search as ns  # noqa: E402
 finally:
     sys.path.remove(str(SCRIPTS))
 
 # |Ny| bound of the JSBSim tests (tests/test_jsbsim_backend.py: NY_MAX_G).
 NY_MAX_G = 2.5
-# The sustained full pull at 300 m/s / 3 km before the issue-25 clamp: 7.63 g
-# (data/nz-envelope.txt); the clamp may cost it at most 0.3 g.
-FULL_PULL_BEFORE_G = 7.63
+# The sustained full pull before the issue-25 clamp (data/nz-envelope.txt at commit
+# 88f9f0b), (speed [m/s], height [m]) -> g; the clamp may cost it at most 0.3 g.
+FULL_PULL_BEFORE_G = {(300.0, 3000.0): 7.63, (350.0, 2000.0): 7.62}
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +77,9 @@ def test_200_episodes_of_each_law_hold_the_clamp(search, law):
 
 
 def test_sustained_full_pull_keeps_its_load_factor(search):
-    """Normal = +1 held 3.2 s from level flight at 300 m/s / 3 km reaches within 0.3 g of
-    the load factor it reached before the clamp (and stays within the clamp)."""
-    pull = search.fly([ns.Case(*ns.level(300.0, 3000.0), np.tile([0.0, 0.0, 1.0], (8, 1)))])[0]
-    assert FULL_PULL_BEFORE_G - 0.3 <= pull.nz <= search.limit_g, pull.nz
+    """Normal = +1 held 3 s from level flight (``scripts/nz_envelope.py``'s figure, nz over
+    the last 1.2 s) reaches within 0.3 g of what it reached before the issue-25 clamp
+    (data/nz-envelope.txt), and stays within the clamp."""
+    got = {(v, h): nz for v, h, nz in nz_envelope.sustained_pull(search.prof)}
+    for point, before in FULL_PULL_BEFORE_G.items():
+        assert before - 0.3 <= got[point] <= search.limit_g, (point, got[point])
