@@ -39,8 +39,9 @@ class Autopilot(Guidance, FastLoop):
     Load-factor protection (every FDM step; docs/autopilot.md): the nz reference stops at
     the g-limit ``n_f - nz_limit_margin_g``; a g-limiter adds nose-down (nose-up) elevator
     in proportion to the watched load's excess over ``+-`` that limit and freezes the nz
-    integrator; the roll authority shrinks with the g headroom and the speed brake stays
-    in at high g. Measured, this holds ``|Nz| <= n_f + 0.1 g`` (``NZ_TOL_G`` in the tests).
+    integrator; the roll authority shrinks with the g headroom (at once; it comes back at
+    ``aileron_recovery_per_s``) and the speed brake stays in at high g. Measured, this
+    holds ``|Nz| <= n_f + 0.1 g`` (``NZ_TOL_G`` in the tests).
 
     Speed protection (docs/autopilot.md): the speed reference stays within
     ``[v_min + speed_ref_margin_mps, v_max - speed_ref_margin_mps]`` (full afterburner below
