@@ -392,7 +392,10 @@ def test_harsh_commands_hold_the_g_limit(profile, dyn, kind, speed_mps, height_m
         ny.append(abs(dyn.ny[0]))
     assert max(nz) <= profile.n_f + NZ_TOL_G, (int(np.argmax(nz)), np.round(nz, 2))
     assert max(ny) <= NY_MAX_G
-    assert max(nz) > profile.n_f - 1.5  # it did pull near the limit
+    # it did pull near the limit (fresh bang-bang, a new corner every 0.4 s, less: since
+    # issue 25 the roll authority comes back gradually after a pull, so each roll, and the
+    # pull after it, waits longer; 6.0 g at 250 m/s / 3 km, seed 4)
+    assert max(nz) > profile.n_f - (2.5 if kind == "bang" else 1.5)
 
 
 @pytest.mark.parametrize("speed_mps, height_m", [(300.0, 3000.0), (350.0, 2000.0)])
