@@ -24,7 +24,8 @@ start; the figure of a sequence is the largest |Nz| (|Ny|) over every FDM step
 Prints the worst |Nz| and |Ny| per method, beside the sustained full pull (normal = +1
 held 3 s from level; ``scripts/nz_envelope.py``'s figure) that the clamp must leave.
 
-Usage (the full search; about 25 min on one core)::
+Usage (``--episodes 16 --generations 12 --es-evals 400``: 693 s on 2 shared cores,
+``data/nz-search.txt``; the law episodes are most of it)::
 
     nice -n 10 python scripts/nz_search.py [--episodes 100] [--es-evals 400] [--seed 0]
 """
