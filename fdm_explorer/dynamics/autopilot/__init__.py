@@ -39,8 +39,9 @@ class Autopilot(Guidance, FastLoop):
     Load-factor protection (every FDM step; docs/autopilot.md): the nz reference stops at
     the g-limit ``n_f - nz_limit_margin_g``; a g-limiter adds nose-down (nose-up) elevator
     in proportion to the watched load's excess over ``+-`` that limit and freezes the nz
-    integrator; the roll authority shrinks with the g headroom and the speed brake stays
-    in at high g. Measured, this holds ``|Nz| <= n_f + 0.1 g`` (``NZ_TOL_G`` in the tests).
+    integrator; the roll authority shrinks with the g headroom (at once; it comes back at
+    ``aileron_recovery_per_s``) and the speed brake stays in at high g. Measured, this
+    holds ``|Nz| <= n_f + 0.1 g`` (``NZ_TOL_G`` in the tests).
 
     Speed protection (docs/autopilot.md): the speed reference stays within
     ``[v_min + speed_ref_margin_mps, v_max - speed_ref_margin_mps]`` (full afterburner below
@@ -84,6 +85,7 @@ class Autopilot(Guidance, FastLoop):
         self.speed_rate_mps2 = 0.0
         self.nz_prev_g = nz_g  # last measured nz [g] (for d(nz)/dt)
         self.nz_rate_g_per_s = 0.0  # filtered d(nz)/dt [g/s]
+        self.aileron_authority = 1.0  # |aileron| limit from the g headroom, rate-limited up
         self.nz_ceiling_g = self.nz_max_g  # nz target ceiling after speed protection [g]
         self.speed_trend_mps2 = 0.0  # measured dv/dt over the last fly() call [m/s^2]
         self.gamma_limit_rad = 0.5 * math.pi  # flight-path angle limit of the protection [rad]

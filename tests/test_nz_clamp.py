@@ -1,0 +1,85 @@
+"""The load-factor clamp under attack (issue 25): |Nz| <= n_f + 0.1 g on JSBSim for command
+sequences built to break it (``scripts/nz_search.py``, small here), for 200 episodes of
+each guidance law, and the sustained full pull still reaching its load factor."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("jsbsim")
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+sys.path.insert(0, str(SCRIPTS))
+try:
+    import nz_envelope  # noqa: E402, F401 (imported here, where scripts/ is on the path)
+    import nz_search as ns  # noqa: E402
+finally:
+    sys.path.remove(str(SCRIPTS))
+
+# |Ny| bound of the JSBSim tests (tests/test_jsbsim_backend.py: NY_MAX_G).
+NY_MAX_G = 2.5
+# The sustained full pull before the issue-25 clamp (data/nz-envelope.txt at commit
+# 88f9f0b), (speed [m/s], height [m]) -> g; the clamp may cost it at most 0.3 g.
+FULL_PULL_BEFORE_G = {(300.0, 3000.0): 7.63, (350.0, 2000.0): 7.62}
+
+
+@pytest.fixture(scope="module")
+def search():
+    return ns.Searcher()
+
+
+def test_the_sequence_that_broke_the_clamp_holds_it_now(search):
+    """``pursuit-speed``'s worst episode of the shipped report (8.75 g), its last 20 agent
+    steps from a trimmed start (``KNOWN_BREAKS``: 8.25 g before the fix, when the roll
+    authority toggled with the g headroom and pumped a pitch limit cycle), and three ES
+    generations around it: within the clamp."""
+    known = search.fly(ns.known_breaks())
+    assert all(c.nz <= search.limit_g for c in known), [(c.label, c.nz) for c in known]
+    found = ns.es_from(search, ns.known_breaks(), np.random.default_rng(25), generations=3)
+    assert found.nz <= search.limit_g, found.nz
+    assert found.ny <= NY_MAX_G
+
+
+def test_small_random_search_holds_the_clamp(search):
+    """A short (1+1)-ES over piecewise-constant command sequences from random fast, low
+    starts (48 sequences of 10 s) finds no |Nz| past the clamp and no |Ny| past its bound."""
+    search.evaluations = 0
+    best = ns.es_random(search, np.random.default_rng(25), 48, "nz",
+                        search.sc.map.h_min_m)
+    assert best.nz > search.prof.n_f - 1.0  # it did pull hard
+    assert best.nz <= search.limit_g, (best.nz, best.pos, best.vel, best.genes)
+    assert best.ny <= NY_MAX_G
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ns.LAWS)
+def test_search_seeded_from_the_worst_episode_of_each_law(search, law):
+    """The worst of 8 JSBSim ``explorer-f16`` episodes of ``law`` (its first 300 agent
+    steps), then two ES generations on the 10 s before its peak: within the clamp."""
+    ep = ns.law_episodes(search, law, 8, seed=25, max_steps=300)
+    assert ep.nz <= search.limit_g, ep.label
+    found = ns.es_window(search, ep, np.random.default_rng(25), generations=2)
+    assert found.nz <= search.limit_g, (ep.label, found.nz)
+    assert found.ny <= NY_MAX_G
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ns.LAWS)
+def test_200_episodes_of_each_law_hold_the_clamp(search, law):
+    """200 full JSBSim episodes of ``explorer-f16`` per guidance law: |Nz| within
+    n_f + 0.1 g on every FDM step (the ground-contact step not counted)."""
+    ep = ns.law_episodes(search, law, 200, seed=2025)
+    assert ep.nz <= search.limit_g, (ep.label, ep.nz)
+
+
+def test_sustained_full_pull_keeps_its_load_factor(search):
+    """Normal = +1 held 3 s from level flight (``scripts/nz_envelope.py``'s figure, nz over
+    the last 1.2 s) reaches within 0.3 g of what it reached before the issue-25 clamp
+    (data/nz-envelope.txt), and stays within the clamp."""
+    got = {(v, h): nz for v, h, nz in nz_envelope.sustained_pull(search.prof)}
+    for point, before in FULL_PULL_BEFORE_G.items():
+        assert before - 0.3 <= got[point] <= search.limit_g, (point, got[point])
