@@ -40,9 +40,10 @@ from fdm_explorer.config import OriginConfig
 from fdm_explorer.core.command import AccelerationCommand
 from fdm_explorer.dynamics.base import Status
 from fdm_explorer.dynamics.jsbsim_backend import PA_PER_PSF, JsbsimDynamics
-from fdm_explorer.evaluation.runner import initial_states, resolve
+from fdm_explorer.evaluation.runner import resolve
 from fdm_explorer.policies.baselines import make_baseline
 from fdm_explorer.sim.engine import TrackingSim
+from fdm_explorer.sim.streams import episode_generators
 from fdm_explorer.sim.task import OBS_SIZES
 
 LEVEL = 3
@@ -87,16 +88,13 @@ def fly_policy(policy_factory: Callable[[int], object], episodes: int, seed: int
     """Fly ``episodes`` level-3 JSBSim episodes of ``scenario``; the load-factor extremes
     and where."""
     sc, prof = resolve("jsbsim", level=LEVEL, target="random", scenario=scenario)
-    starts = initial_states(sc, prof, episodes, seed)
     worst = {"nz": 0.0, "ny": 0.0, "over": 0, "episodes": 0, "steps": 0, "at": None}
     for lo in range(0, episodes, CHUNK):
         hi = min(lo + CHUNK, episodes)
         n = hi - lo
         policy = policy_factory(seed + lo)
         sim = TrackingSim(sc, prof, "jsbsim", n)
-        obs = sim.reset(np.random.default_rng([seed, lo]),
-                        ucav_state=(starts["ucav_pos"][lo:hi], starts["ucav_vel"][lo:hi]),
-                        target_state=(starts["target_pos"][lo:hi], starts["target_vel"][lo:hi]))
+        obs = sim.reset(episode_generators(seed, lo, hi))  # the evaluation's episodes
         dyn = sim.ucav
         live = np.ones(n, dtype=bool)
         ep_peak = np.zeros(n)

@@ -44,9 +44,9 @@ import numpy as np
 from fdm_explorer.core.command import AccelerationCommand
 from fdm_explorer.dynamics import make_dynamics
 from fdm_explorer.dynamics.base import Status
-from fdm_explorer.evaluation.runner import initial_states, resolve
-from fdm_explorer.policies.baselines import make_baseline
+from fdm_explorer.evaluation.runner import PolicySource, resolve
 from fdm_explorer.sim.engine import TrackingSim
+from fdm_explorer.sim.streams import episode_generators
 
 SCENARIO = "explorer-f16"
 LAWS = ("pursuit", "pn", "pursuit-speed", "pursuit-bound", "random")
@@ -146,16 +146,13 @@ def law_episodes(search: Searcher, law: str, episodes: int, seed: int,
     time); its worst episode as a :class:`Case` (its start, the actions it flew, and
     ``track``: the (pos, vel) before each agent step)."""
     sc, prof = search.sc, search.prof
-    starts = initial_states(sc, prof, episodes, seed)
     best = Case(np.zeros(3), np.zeros(3), np.zeros((0, 3)), f"{law}: none")
     for lo in range(0, episodes, CHUNK):
         hi = min(lo + CHUNK, episodes)
         n = hi - lo
-        policy = make_baseline(law, sc, prof, seed=seed + lo)
+        policy = PolicySource(baseline=law, seed=seed).build(sc, prof, lo, hi)
         sim = TrackingSim(sc, prof, "jsbsim", n)
-        obs = sim.reset(np.random.default_rng([seed, lo]),
-                        ucav_state=(starts["ucav_pos"][lo:hi], starts["ucav_vel"][lo:hi]),
-                        target_state=(starts["target_pos"][lo:hi], starts["target_vel"][lo:hi]))
+        obs = sim.reset(episode_generators(seed, lo, hi))  # the evaluation's episodes
         live, at = np.ones(n, dtype=bool), np.zeros(n, dtype=int)
         peak, peak_y = np.zeros(n), np.zeros(n)
         acts, track = [], []
@@ -172,7 +169,7 @@ def law_episodes(search: Searcher, law: str, episodes: int, seed: int,
             obs = res.obs
         j = int(np.argmax(peak))
         if peak[j] > best.nz:
-            best = Case(starts["ucav_pos"][lo + j].copy(), starts["ucav_vel"][lo + j].copy(),
+            best = Case(track[0][0][j].copy(), track[0][1][j].copy(),
                         np.array([a[j] for a in acts]), f"{law} episode {lo + j}",
                         float(peak[j]), float(peak_y[j]), int(at[j]),
                         track=[(p[j], v[j]) for p, v in track])
