@@ -529,8 +529,11 @@ def test_ctrl_c_while_the_env_workers_start(tmp_path):
         proc.communicate()
         raise AssertionError("the Ctrl-C was lost: the training went on") from None
     assert proc.returncode == 130 and out == "", err
-    assert err.strip().splitlines() == ["fdm-explorer: interrupted before the first "
-                                        "checkpoint"], err
+    (line,) = err.strip().splitlines()
+    assert line in ("fdm-explorer: interrupted before anything was written: run the same "
+                    "command again", "fdm-explorer: interrupted before the first checkpoint: "
+                    f"train it again from step 0 with: fdm-explorer train --resume "
+                    f"{tmp_path / 'r'}"), err
     workers = [int(x) for x in pids.read_text().split()]
     assert len(workers) == 2
     assert _gone(workers), "a worker outlived the interrupted command"

@@ -1003,7 +1003,7 @@ def test_jsbsim_envs_in_worker_processes_through_the_console_script(tmp_path):
         assert (run_dir / name).is_file(), name
     with (training.latest_checkpoint(run_dir)[0] / "rng.pkl").open("rb") as fh:
         env_states = pickle.load(fh)["env"]
-    assert isinstance(env_states, list) and len(env_states) == 2  # one per worker
+    assert isinstance(env_states, list) and len(env_states) == 4  # one per sub-environment
     assert main(["train", "--resume", str(run_dir), "--steps", "120", "--no-progress"]) == 0
     assert SAC.load(run_dir / "final_model.zip", device="cpu").num_timesteps == 120
 

@@ -54,8 +54,8 @@ def test_stored_transitions_are_the_ones_the_workers_flew(tmp_path, workers):
     seed = training.TRAIN_SEED_OFFSET + cfg.seed
     envs = [(lo, hi, ExplorerVectorEnv(num_envs=hi - lo, level=cfg.level))
             for lo, hi in split_envs(cfg.n_envs, workers)]
-    obs = np.concatenate([e.reset(seed=worker_seed(seed, k))[0]
-                          for k, (_, _, e) in enumerate(envs)])
+    obs = np.concatenate([e.reset(seed=worker_seed(seed, lo, hi))[0]
+                          for lo, hi, e in envs])
     for t in range(n):
         np.testing.assert_array_equal(buf.observations[t], obs, err_msg=f"obs {t}")
         parts = [e.step(buf.actions[t, lo:hi]) for lo, hi, e in envs]
