@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml setup.py constraints.txt
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check \
 		-c constraints.txt torch==2.13.0
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check \
-		-c constraints.txt -e ".[test,rl,mavlink,sweep]"
+		-c constraints.txt -e ".[test,rl,mavlink,sweep,video]"
 # MAVProxy (the ground station of the peer test) without its requirements: those pull
 # VTK, OpenCV and pynmeagps; headless it needs only pymavlink, pyserial and numpy.
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check \

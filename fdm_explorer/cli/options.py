@@ -14,6 +14,7 @@ import textwrap
 from functools import lru_cache
 from typing import Any
 
+from fdm_explorer import ENV_IDS
 from fdm_explorer.config import BOUNDARY_RULES, DYNAMICS, LEVELS, TARGET_MODELS, Scenario
 from fdm_explorer.config.schema import (  # noqa: F401 (the CLI's types)
     int_in,
@@ -100,11 +101,14 @@ def scenario_options(p: argparse.ArgumentParser, ex: Scenario, *, episodes: int,
 
     taus = ", ".join(f"{ex.episode.level_tau_s[k]:g}" for k in LEVELS)
     if dynamics:
-        p.add_argument("--dynamics", choices=DYNAMICS, default="kinematic",
+        p.add_argument("--dynamics", choices=DYNAMICS, default="kinematic", action=Given,
                        help="dynamics back end: the paper's point mass or JSBSim's F-16 "
-                            "(default: %(default)s)")
+                            "(default: %(default)s; the --env id's)")
+        p.add_argument("--env", choices=ENV_IDS, default=None, metavar="ID",
+                       help="the registered task id to fly, which sets --dynamics and "
+                            "--scenario: " + ", ".join(ENV_IDS) + " (default: none)")
     p.add_argument("--scenario", default=None if scenario_help else "explorer",
-                   metavar="NAME_OR_TOML",
+                   metavar="NAME_OR_TOML", action=Given,
                    help=scenario_help or "scenario name (in fdm_explorer/scenarios) or path "
                                          "to a scenario TOML file (default: %(default)s)")
     p.add_argument("--level", type=int, choices=[int(k) for k in LEVELS], default=None,
@@ -138,11 +142,43 @@ def scenario_options(p: argparse.ArgumentParser, ex: Scenario, *, episodes: int,
                         "(default: %(default)s)")
 
 
+class Given(argparse.Action):
+    """A plain option that also records that it was given (``<dest>_given``)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        setattr(namespace, self.dest, values)
+        setattr(namespace, f"{self.dest}_given", True)
+
+
+def apply_env_id(args: argparse.Namespace) -> None:
+    """``--env ID``: the id's back end and scenario, unless named; a ``--dynamics`` or a
+    ``--scenario`` that contradicts a fixed id is refused in one line (exit 2) naming the
+    id that fits (:func:`fdm_explorer.envs.ids.check_task`)."""
+    env_id = getattr(args, "env", None)
+    if env_id is None:
+        return
+    from fdm_explorer.config import load_scenario
+    from fdm_explorer.envs.ids import TASK_DEFAULTS, check_task
+
+    dynamics, scenario = TASK_DEFAULTS[env_id]
+    if not getattr(args, "dynamics_given", False):
+        args.dynamics = dynamics
+    if not getattr(args, "scenario_given", False):
+        args.scenario = scenario
+    observation = load_scenario(args.scenario).task.observation
+    try:
+        check_task(env_id, args.dynamics, observation)
+    except ValueError as exc:
+        raise ValueError(f"--env {exc}") from None
+
+
 def apply_model_task(args: argparse.Namespace) -> None:
     """Fill the scenario options left out from the task ``--model`` was trained on
     (:func:`~fdm_explorer.policies.model_files.trained_task`; a note on stderr says so), else the
     shipped scenario. Named options always win; the aircraft is the model's only on the
     back end it was trained on."""
+    apply_env_id(args)
     model = getattr(args, "model", None)
     if args.scenario is not None or model is None:
         args.scenario = args.scenario or "explorer"

@@ -19,6 +19,13 @@ from gymnasium import spaces
 
 from fdm_explorer.config import DEFAULT_AIRCRAFT, DYNAMICS, Scenario, build_scenario, load_aircraft
 from fdm_explorer.dynamics.base import ResetNeeded
+from fdm_explorer.envs.render import (
+    RENDER_FPS,
+    RENDER_MODES,
+    EpisodeView,
+    HumanWindow,
+    check_render_mode,
+)
 from fdm_explorer.sim.engine import TrackingSim, check_option_keys
 
 
@@ -153,7 +160,7 @@ class ExplorerEnv(gym.Env):
       after the move, the constant-speed random target).
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": RENDER_FPS}
 
     def __init__(self, dynamics: str = "kinematic", level: int | None = None,
                  target: str | None = None, tau: float | None = None,
@@ -161,9 +168,7 @@ class ExplorerEnv(gym.Env):
                  boundary: str | None = None, render_mode: str | None = None) -> None:
         if dynamics not in DYNAMICS:
             raise ValueError(f"unknown dynamics {dynamics!r} (available: {', '.join(DYNAMICS)})")
-        if render_mode is not None:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; use "
-                             "fdm_explorer.reports.plots for trajectory figures")
+        self.render_mode = check_render_mode(render_mode)
         self.scenario = build_scenario(scenario, level=level, tau=tau, target=target,
                                        boundary=boundary, dynamics=dynamics)
         name = aircraft or DEFAULT_AIRCRAFT[dynamics] or self.scenario.aircraft
@@ -175,7 +180,8 @@ class ExplorerEnv(gym.Env):
         self.observation_space = spaces.Box(self.sim.task.obs_low, self.sim.task.obs_high,
                                             shape=(self.sim.task.obs_size,),
                                                    dtype=np.float32)
-        self.render_mode = None
+        self._view: EpisodeView | None = None  # the episode as drawn (a render mode only)
+        self._window: HumanWindow | None = None
         # why step() must raise ResetNeeded, or None
         self._needs_reset: str | None = "ExplorerEnv.step before reset(): call reset() first"
 
@@ -194,7 +200,10 @@ class ExplorerEnv(gym.Env):
         obs = self.sim.reset(self.np_random, ucav_state=states[0], target_state=states[1])
         self._needs_reset = None
         rel = self.sim.target.pos_m[0] - self.sim.ucav.pos_m[0]
-        return obs[0], {"distance_m": float(np.sqrt(rel @ rel)), "time_s": 0.0}
+        distance = float(np.sqrt(rel @ rel))
+        if self.render_mode is not None:
+            self._start_view(distance)
+        return obs[0], {"distance_m": distance, "time_s": 0.0}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One operating cycle. Raises ``ValueError`` for a NaN/inf or mis-shaped action
@@ -216,8 +225,43 @@ class ExplorerEnv(gym.Env):
             info["episode_metrics"] = res.episode_metrics[0]
             self._needs_reset = ("ExplorerEnv.step: the episode has ended: call reset() "
                                  "before stepping again")
+        if self._view is not None:
+            end = res.episode_metrics[0].get("termination", "") if res.episode_metrics else ""
+            self._view.add(self.state(), d, float(res.reward[0]), info["time_s"],
+                           info["in_track"], str(end))
+            if self._window is not None:
+                self._window.show(self._view.frame())
         return (res.obs[0], float(res.reward[0]), bool(res.terminated[0]),
                 bool(res.truncated[0]), info)
+
+    def _start_view(self, distance_m: float) -> None:
+        if self._view is None:
+            spec_id = self.spec.id if self.spec is not None else "ExplorerEnv"
+            title = f"{spec_id.split('/')[-1]} {self.sim.dynamics_name}"
+            ep = self.scenario.episode
+            self._view = EpisodeView(self.scenario.map, ep.capture_distance_m,
+                                     self.max_steps, title)
+            if self.render_mode == "human":
+                self._window = HumanWindow(spec_id)
+        self._view.start(self.state(), distance_m)
+        if self._window is not None:
+            self._window.show(self._view.frame())
+
+    def render(self) -> np.ndarray | None:
+        """``render_mode="rgb_array"``: the current frame, an ``(H, W, 3)`` uint8 array (the
+        map from above with both aircraft and their trails, the altitude bar, the distance
+        and the episode's metrics: :mod:`fdm_explorer.envs.render`). ``"human"``: the
+        window is drawn at every reset and step already; returns None. Without a render
+        mode, or before the first reset, returns None."""
+        if self.render_mode is None:
+            gym.logger.warn("ExplorerEnv.render() without a render_mode: make the env with "
+                            "render_mode='rgb_array' or 'human'")
+            return None
+        if self._view is None:
+            return None
+        if self.render_mode == "rgb_array":
+            return self._view.frame()
+        return None
 
     def state(self) -> dict[str, np.ndarray]:
         """Current UCAV and target states (map frame positions, ENU velocities), copies."""
@@ -227,6 +271,8 @@ class ExplorerEnv(gym.Env):
                 "target_vel_mps": self.sim.target.vel_mps[0].copy()}
 
     def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
         close = getattr(self.sim.ucav, "close", None)
         if close is not None:
             close()

@@ -122,9 +122,11 @@ def initial_states(scenario: Scenario, profile: AircraftProfile, episodes: int,
     return {"ucav_pos": u_pos, "ucav_vel": u_vel, "target_pos": t_pos, "target_vel": t_vel}
 
 
-def check_policy_fits(policy: Policy, scenario: Scenario) -> None:
+def check_policy_fits(policy: Policy, scenario: Scenario, dynamics: str = "kinematic") -> None:
     """One-line ``ValueError`` when a trained agent's observation size is not the one the
     scenario's ``task.observation`` gives (a baseline reads the first 12 values of any)."""
+    from fdm_explorer.envs.ids import env_id_for
+
     want = getattr(policy, "obs_size", None)
     have = OBS_SIZES[scenario.task.observation]
     if want is not None and want != have:
@@ -132,7 +134,8 @@ def check_policy_fits(policy: Policy, scenario: Scenario) -> None:
         raise ValueError(
             f"agent {getattr(policy, 'name', 'sac')!r} takes {want} observations (task."
             f"observation = {layout!r}) but scenario {scenario.name!r} gives {have} "
-            f"({scenario.task.observation!r}): fly it with a scenario whose [task] "
+            f"({scenario.task.observation!r}): fly it on {env_id_for(dynamics, layout)} "
+            f"(--env; in Python, gym.make of that id) or a scenario whose [task] "
             f"observation is {layout!r} (e.g. --scenario "
             f"{'explorer-f16' if layout == 'aircraft' else 'explorer'})")
 
@@ -298,11 +301,11 @@ def run_episodes(policy: Policy | PolicySource, scenario: Scenario, profile: Air
     ranges = split_ranges(episodes, chunk, workers)
     if isinstance(policy, PolicySource):
         built = policy.check(scenario, profile)
-        check_policy_fits(built, scenario)
+        check_policy_fits(built, scenario, dynamics)
         if len(ranges) == 1 and policy.model is not None:
             policy = built  # in-process: the agent checked is the agent flown
     else:
-        check_policy_fits(policy, scenario)
+        check_policy_fits(policy, scenario, dynamics)
     if not isinstance(policy, PolicySource) and len(ranges) > 1:
         raise ValueError(f"workers = {workers} needs a PolicySource (a baseline name or a "
                          f"model path) that each process can build, not a "

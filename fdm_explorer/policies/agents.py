@@ -11,7 +11,11 @@ environment (observation ``Box`` of shape (12,), action ``Box(-1, 1, (3,))``).
 (:class:`fdm_explorer.policies.baselines.Policy`): a batch of observations ``(n, 12)`` in one
 forward pass of the actor, deterministic (the mean action squashed into [-1, 1]).
 
-:func:`shipped_agent_path` finds the agents shipped in ``data/agents/``.
+:func:`shipped_agent_path` finds the agents shipped in ``data/agents/``; :func:`agent_env_id`
+names the registered id a model file flies on (its report's ``env_id``, else the one of its
+observation layout), and :func:`check_env_fits` refuses, in one line naming that id, an
+environment of another observation layout (``load_agent(path, env=...)`` and
+``load_policy(path, env=...)`` do it when given the env or its id).
 """
 
 from __future__ import annotations
@@ -163,18 +167,68 @@ def _check_spaces(name: str, obs_space: spaces.Space, act_space: spaces.Space) -
                          f"expected {_space_text(want_act)}, got {_space_text(act_space)}")
 
 
-def load_agent(path: str | Path) -> SAC:
+def agent_env_id(path: str | Path, obs_size: int | None = None) -> str:
+    """The registered id the model file ``path`` flies on: the ``env_id`` its report
+    (``<stem>.json`` beside it) names, else that of its observation layout on the back end
+    it was trained on (:func:`~fdm_explorer.policies.model_files.trained_task`).
+    ``obs_size``: the model's observation size, when known (else read from the file)."""
+    from fdm_explorer.envs.ids import env_id_for
+
+    report = Path(path).with_suffix(".json")
+    try:
+        named = json.loads(report.read_text()).get("env_id")
+    except (OSError, ValueError, AttributeError):
+        named = None
+    if isinstance(named, str) and named:
+        return named
+    if obs_size is None:
+        obs_size = int(read_model_data(Path(path))["observation_space"].shape[0])
+    layout = next((k for k, v in OBS_SIZES.items() if v == obs_size), "paper")
+    found = trained_task(path)
+    return env_id_for((found[0] if found else {}).get("dynamics", "jsbsim"), layout)
+
+
+def check_env_fits(name: str, obs_size: int, env_id: str, env: Any) -> None:
+    """One-line ``ValueError`` when ``env`` (a Gymnasium env, or a registered id) gives
+    another observation size than ``obs_size``, naming ``env_id``, the id to make."""
+    if isinstance(env, str):
+        from fdm_explorer.config import load_scenario
+        from fdm_explorer.envs.ids import TASK_DEFAULTS
+
+        if env not in TASK_DEFAULTS:
+            raise ValueError(f"env {env!r} is not one of the registered ids "
+                             f"({', '.join(TASK_DEFAULTS)})")
+        have: int | None = OBS_SIZES[load_scenario(TASK_DEFAULTS[env][1]).task.observation]
+        what = env
+    else:
+        space = env.observation_space
+        spec = getattr(env, "spec", None)
+        what = spec.id if spec is not None else type(env).__name__
+        have = space.shape[-1] if isinstance(space, spaces.Box) and space.shape else None
+    if have != obs_size:
+        layout = next((k for k, v in OBS_SIZES.items() if v == obs_size), "?")
+        raise ValueError(f"model file {name!r} takes {obs_size} observations ({layout!r}) but "
+                         f"{what} gives {have}: make its env with "
+                         f"gymnasium.make({env_id!r})")
+
+
+def load_agent(path: str | Path, env: Any = None) -> SAC:
     """Load a SAC model file (``SAC.save`` zip) on the CPU, checked.
 
     The model's observation space must be a float32 ``Box`` of shape (12,) or (19,) (the
     ``paper`` or ``aircraft`` observation of :mod:`fdm_explorer.sim.task`; its bounds
     may differ from the env's, e.g. for another target speed or aircraft) and its action
     space exactly ``Box(-1, 1, (3,), float32)``: the same for every scenario and back end.
-    Every problem with the file is a one-line ``ValueError`` naming it.
+    Every problem with the file is a one-line ``ValueError`` naming it. ``env`` (an env or
+    a registered id): also refuse it, naming the id to make, if its observation does not
+    fit the model's (:func:`check_env_fits`).
     """
     p = Path(path)
     data = read_model_data(p)
     _check_spaces(str(p), data["observation_space"], data["action_space"])
+    if env is not None:
+        size = int(data["observation_space"].shape[0])
+        check_env_fits(str(p), size, agent_env_id(p, size), env)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # SB3's notes on unpicklable schedules
@@ -194,17 +248,21 @@ class NoOptimizer:
         self.param_groups: list[dict[str, Any]] = []
 
 
-def load_policy(path: str | Path, name: str | None = None) -> AgentPolicy:
+def load_policy(path: str | Path, name: str | None = None, env: Any = None) -> AgentPolicy:
     """A SAC model file as a policy, fast: only its policy network is built from the zip
     (no replay buffer, critic optimiser or SAC set-up, ~0.06 s against ~3.6 s for
     :func:`load_agent`), with the same checks and one-line errors as :func:`load_agent`.
     Its actions are bit-identical to those of the full model. ``name``: the policy's name
-    (default: the file's stem)."""
+    (default: the file's stem); ``env``: as for :func:`load_agent`."""
     from stable_baselines3.common.save_util import load_from_zip_file
 
     p = Path(path)
     data = read_model_data(p)
     _check_spaces(str(p), data["observation_space"], data["action_space"])
+    size = int(data["observation_space"].shape[0])
+    env_id = agent_env_id(p, size)
+    if env is not None:
+        check_env_fits(str(p), size, env_id, env)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -216,7 +274,7 @@ def load_policy(path: str | Path, name: str | None = None) -> AgentPolicy:
     except (*LOAD_ERRORS, TypeError) as exc:
         raise ValueError(f"model file {str(p)!r} is damaged: stable-baselines3 cannot load "
                          f"it ({error_text(exc)})") from None
-    return AgentPolicy(policy, name=name or p.stem)
+    return AgentPolicy(policy, name=name or p.stem, env_id=env_id)
 
 
 #: Torch threads of a forward pass: one. A 1000-row pass of the 2 x 128 actor takes ~2 ms
@@ -231,12 +289,17 @@ class AgentPolicy:
     SAC model (:func:`load_agent`, a training run's) or only its policy network
     (:func:`load_policy`)."""
 
-    def __init__(self, model: Any, name: str = "sac") -> None:
+    def __init__(self, model: Any, name: str = "sac", env_id: str | None = None) -> None:
+        from fdm_explorer.envs.ids import env_id_for
+
         self.model = model
         self.name = name
         self.policy = model.policy if isinstance(model, SAC) else model
         #: observation size the model was trained on (12: ``paper``, 19: ``aircraft``)
         self.obs_size = int(self.policy.observation_space.shape[0])
+        layout = next((k for k, v in OBS_SIZES.items() if v == self.obs_size), "paper")
+        #: the registered id whose observation the model takes
+        self.env_id = env_id or env_id_for("jsbsim", layout)
         self.policy.set_training_mode(False)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -247,7 +310,8 @@ class AgentPolicy:
         batch = o.reshape(1, -1) if single else o
         if batch.ndim != 2 or batch.shape[1] != self.obs_size:
             raise ValueError(f"observations must have shape (n, {self.obs_size}) or "
-                             f"({self.obs_size},), got {o.shape}")
+                             f"({self.obs_size},), got {o.shape}: agent {self.name!r} flies "
+                             f"on gymnasium.make({self.env_id!r})")
         threads = torch.get_num_threads()
         torch.set_num_threads(INFERENCE_THREADS)
         try:
