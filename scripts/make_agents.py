@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from fdm_explorer import ENV_ID
 from fdm_explorer.experiments.common import EvalSpec, evaluate_spec, now_iso
 from fdm_explorer.files import atomic_write_text, write_json
 from fdm_explorer.learning import train as training
@@ -101,7 +102,7 @@ def main() -> int:
         best = json.loads((run_dir / "best_model.json").read_text())
         evals = {t: evaluate_all(agent, level, args.episodes, args.seed, t) for t in TARGETS}
         report = {
-            "agent": agent.name, "command": command,
+            "agent": agent.name, "env_id": ENV_ID, "command": command,
             "created": now_iso(),
             "config": cfg.to_dict(), "best_model": best,
             "training": {k: result.get(k) for k in ("timesteps", "episodes", "gradient_steps",

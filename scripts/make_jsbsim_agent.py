@@ -33,12 +33,14 @@ from typing import Any
 
 from make_agents import write_report  # the sibling script (scripts/ is sys.path[0])
 
+from fdm_explorer import F16_ID
 from fdm_explorer.evaluation.runner import resolve, run_episodes
 from fdm_explorer.experiments.common import EvalSpec, evaluate_spec, now_iso, termination_share
 from fdm_explorer.files import write_json
 from fdm_explorer.learning.finetune import file_sha256
 from fdm_explorer.policies.agents import load_policy
 from fdm_explorer.policies.baselines import BASELINES
+from fdm_explorer.portable import relative_paths
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = "explorer-f16"
@@ -150,8 +152,8 @@ def agent_report(args: argparse.Namespace, run: Path, agent: Path,
     eps, _ = run_episodes(load_policy(agent, name="sac"), sc, prof, "jsbsim", FIRST_EPISODES,
                           args.seed)
     result = run_json.get("result", {})
-    return {
-        "agent": agent.name,
+    return relative_paths({  # the checkout's paths relative to it: no machine's folders
+        "agent": agent.name, "env_id": F16_ID,
         "command": shlex.join(["python", "scripts/make_jsbsim_agent.py", *sys.argv[1:]]),
         "created": now_iso(),
         "run": str(run), "train_command": run_json.get("command"),
@@ -170,7 +172,7 @@ def agent_report(args: argparse.Namespace, run: Path, agent: Path,
         "test_episodes": args.episodes, "test_seed": args.seed,
         "evaluations": {sc.target.model: rows},
         "first_episodes": [{k: e[k] for k in FIRST_KEYS} for e in eps],
-    }
+    }, ROOT)
 
 
 def main() -> int:

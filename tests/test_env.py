@@ -321,7 +321,7 @@ def test_out_of_range_action_is_clipped(make_env):
     ({"aircraft": "concorde"}, ["concorde", "paper-ucav", "f16"]),
     ({"scenario": "moon"}, ["moon", "explorer"]),
     ({"boundary": "wrap"}, ["boundary", "'clip'", "'terminate'"]),
-    ({"render_mode": "human"}, ["render_mode"]),
+    ({"render_mode": "rgb"}, ["render_mode", "'rgb_array'", "'human'"]),
 ])
 def test_bad_constructor_arguments(kwargs, words):
     """Bad keywords raise one-line ValueErrors naming the field and what is allowed."""

@@ -471,5 +471,11 @@ def _cumulative(done: list[dict[str, Any]], entry: dict[str, Any]) -> dict[str, 
 
 
 def write_outputs(results: dict[str, Any], out: Path) -> None:
-    """``results.json`` and ``report.md`` into ``out`` (each replaced atomically)."""
-    write_results(results, report_markdown(results), out)
+    """``results.json`` and ``report.md`` into ``out`` (each replaced atomically), the
+    paths under the working directory written relative to it
+    (:func:`~fdm_explorer.portable.relative_paths`: shipped results name no machine's
+    folders)."""
+    from fdm_explorer.portable import relative_paths
+
+    portable = relative_paths(results)
+    write_results(portable, report_markdown(portable), out)
