@@ -165,6 +165,9 @@ def test_summarize():
     assert s["mean_distance_m"] == pytest.approx((1000 + 5000 + 1300) / 3)
     assert s["terminations"] == {"time_limit": 2, "crashed": 1}
     assert s["mar_blocks"] == pytest.approx([s["mar"]])
+    # the episode return is the mean of the episodes' summed rewards, not MAR
+    assert s["episode_return"] == pytest.approx(np.mean([e["episode_return"] for e in eps]))
+    assert s["episode_return"] != pytest.approx(s["mar"])
     assert summarize([run([5000])])["time_to_capture_s"] is None
     worst = [dict(e, nz_max_abs=nz) for e, nz in zip(eps, (3.0, 8.5, 7.0), strict=True)]
     assert summarize(worst)["nz_max_abs"] == 8.5

@@ -172,6 +172,9 @@ def summarize(episodes: Iterable[dict[str, Any]]) -> dict[str, Any]:
         "mean_distance_m": mean("mean_distance_m"),
         "final_distance_m": mean("final_distance_m"),
         "mar": mean("mean_reward"),
+        # the mean of the episodes' summed rewards: what SB3's evaluate_policy and the RL
+        # Zoo report (MAR x steps for episodes that run to the time limit)
+        "episode_return": mean("episode_return"),
         "mar_blocks": mar_blocks([e["mean_reward"] for e in eps]),
         "bha_mean": mean("bha_mean"),
         "nz_max_abs": float(max(e["nz_max_abs"] for e in eps)),
