@@ -12,7 +12,7 @@ import pytest
 
 import fdm_explorer
 from fdm_explorer.config import load_scenario
-from fdm_explorer.envs.render import HEIGHT, WIDTH, UCAV_COLOUR, TARGET_COLOUR
+from fdm_explorer.envs.render import HEIGHT, TARGET_COLOUR, UCAV_COLOUR, WIDTH
 
 
 def short(seconds: float = 8.0):

@@ -74,24 +74,34 @@ def test_zoo_trains_enjoys_with_rendering_and_records_a_video(tmp_path):
 
 
 @pytest.mark.slow
-def test_plain_sb3_evaluate_policy_matches_fdm_explorer_evaluate():
-    """SAC.load + evaluate_policy on gym.make(its id) gives the return that
-    ``fdm-explorer evaluate --model`` reports, within the spread of the episodes."""
+@pytest.mark.parametrize("stem", ["sac-kinematic-level1", "sac-kinematic-level2",
+                                  "sac-kinematic-level3", "sac-kinematic-level4",
+                                  "sac-jsbsim-level3"])
+def test_plain_sb3_evaluate_policy_matches_fdm_explorer_evaluate(stem):
+    """SAC.load + evaluate_policy on gym.make(the id its report names) gives the episode
+    return that ``fdm-explorer evaluate --model --env`` reports, within the spread (three
+    standard errors of the difference of two means over other episodes)."""
     from stable_baselines3 import SAC
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
 
-    path = AGENTS_DIR / "sac-kinematic-level3.zip"
-    env_id = json.loads(path.with_suffix(".json").read_text())["env_id"]
-    env = Monitor(gym.make(env_id))
-    env.reset(seed=0)
+    path = AGENTS_DIR / f"{stem}.zip"
+    report = json.loads(path.with_suffix(".json").read_text())
+    env_id, level = report["env_id"], report["config"]["level"]
+    n_sb3, n_ours = (8, 16) if "jsbsim" in stem else (10, 40)
+    env = Monitor(gym.make(env_id, level=level))
+    env.reset(seed=123)
     model = SAC.load(path, device="cpu")
-    returns, _ = evaluate_policy(model, env, n_eval_episodes=10, deterministic=True,
+    returns, _ = evaluate_policy(model, env, n_eval_episodes=n_sb3, deterministic=True,
                                  return_episode_rewards=True)
+    env.close()
     out = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "evaluate", "--model",
-                          str(path), "--episodes", "40", "--json"], capture_output=True,
-                         text=True, timeout=600, env={**os.environ, "PYTHONPATH": str(ROOT)})
+                          str(path), "--env", env_id, "--level", str(level), "--episodes",
+                          str(n_ours), "--json"], capture_output=True, text=True,
+                         timeout=900, env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert out.returncode == 0, out.stderr
-    ours = json.loads(out.stdout)["episode_return"]
-    spread = np.std(returns, ddof=1) * 3 / np.sqrt(len(returns)) + 1e-9
-    assert abs(np.mean(returns) - ours) <= max(spread, 0.05 * abs(ours)), (returns, ours)
+    s = json.loads(out.stdout)
+    assert s["dynamics"] == ("jsbsim" if "jsbsim" in stem else "kinematic")
+    ours = s["episode_return"]
+    se = np.std(returns, ddof=1) * np.sqrt(1 / n_sb3 + 1 / n_ours)
+    assert abs(np.mean(returns) - ours) <= 3 * se + 1e-6, (returns, ours)
