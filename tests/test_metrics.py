@@ -165,9 +165,13 @@ def test_summarize():
     assert s["mean_distance_m"] == pytest.approx((1000 + 5000 + 1300) / 3)
     assert s["terminations"] == {"time_limit": 2, "crashed": 1}
     assert s["mar_blocks"] == pytest.approx([s["mar"]])
-    # the episode return is the mean of the episodes' summed rewards, not MAR
-    assert s["episode_return"] == pytest.approx(np.mean([e["episode_return"] for e in eps]))
-    assert s["episode_return"] != pytest.approx(s["mar"])
+    # the episode return: the mean of the episodes' summed rewards (SB3's, the Zoo's), not
+    # MAR; episodes of 4 and 2 steps of reward 0.5, and one of 2 of -1
+    rew = [run([1000] * 4, [0.5] * 4), run([1000] * 2, [0.5] * 2), run([5000] * 2, [-1.0] * 2)]
+    r = summarize(rew)
+    assert r["episode_return"] == pytest.approx((2.0 + 1.0 - 2.0) / 3)
+    assert r["mar"] == pytest.approx((0.5 + 0.5 - 1.0) / 3)
+    assert summarize(rew[:1])["episode_return"] == pytest.approx(2.0)
     assert summarize([run([5000])])["time_to_capture_s"] is None
     worst = [dict(e, nz_max_abs=nz) for e, nz in zip(eps, (3.0, 8.5, 7.0), strict=True)]
     assert summarize(worst)["nz_max_abs"] == 8.5
