@@ -20,6 +20,7 @@ from fdm_explorer.cli.common import (
 from fdm_explorer.cli.options import (
     Once,
     add_command,
+    apply_env_id,
     ground_options,
     scenario_options,
     shipped_scenario,
@@ -77,19 +78,23 @@ def check_light_inputs(args: argparse.Namespace) -> None:
 
 def demo_agent(args: argparse.Namespace, level: int) -> Path | None:
     """The agent ``demo`` flies: ``--model``, else the shipped one of this back end and
-    level (None when none ships)."""
+    level (``--env`` an F-16 id: the F-16 agent, which the twin flies too; None when none
+    ships)."""
+    from fdm_explorer.envs.ids import FIXED_IDS
     from fdm_explorer.policies.agents import shipped_agent_path
 
     if args.model is not None:
         return Path(args.model)
+    dynamics = "jsbsim" if getattr(args, "env", None) in FIXED_IDS else args.dynamics
     try:
-        return shipped_agent_path(args.dynamics, level)
+        return shipped_agent_path(dynamics, level)
     except ValueError:
         return None
 
 
 def run(args: argparse.Namespace) -> int:
     """Check everything (options, figure path, the agent), then fly with the ground tools."""
+    apply_env_id(args)
     if args.scenario is None:
         args.scenario = DEMO_SCENARIO[args.dynamics]
 
