@@ -251,7 +251,7 @@ class HeldOutEvaluation(EventCallback):
         atomic_write_text(self.run_dir / "evaluations.json", json.dumps(
             {"seed": self.cfg.validation_seed, "episodes": self.cfg.eval_episodes,
              "history": self.history}, indent=1, default=json_default))
-        for key in ("capture_rate", "tracking_success_rate", "mar", "bha_mean",
+        for key in ("capture_rate", "tracking_success_rate", "mar", "episode_return", "bha_mean",
                     "mean_distance_m", "hold_ratio", "face_share"):
             self.logger.record(f"eval/{key}", entry[key])
         sel = self.cfg.select_on
