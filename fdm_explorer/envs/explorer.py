@@ -142,6 +142,13 @@ class ExplorerEnv(gym.Env):
     - ``boundary``: ``clip`` or ``terminate`` (default ``map.boundary``, ``clip``;
       ``jsbsim`` turns a scenario's ``clip`` into ``terminate`` and rejects an explicit
       ``clip``).
+    - ``render_mode``: ``None`` (default: nothing recorded, no cost), ``"rgb_array"``
+      (:meth:`render` returns an ``(480, 720, 3)`` uint8 frame) or ``"human"`` (a live
+      matplotlib window; headless, one line says none is shown): :mod:`fdm_explorer.envs.render`.
+
+    The F-16 task has its own ids, ``fdm_explorer/ExplorerF16-v0`` (JSBSim) and
+    ``fdm_explorer/ExplorerF16Twin-v0`` (the twin), which fix ``dynamics`` and the
+    19-value observation (:mod:`fdm_explorer.envs.ids`).
 
     Bad values raise a one-line ``ValueError`` naming them.
 

@@ -127,22 +127,27 @@ class EpisodeView:
             d.line((g, MAP_Y0, g, y1), fill=GRID)
             g = MAP_Y0 + k * MAP_PX / 6
             d.line((MAP_X0, g, x1, g), fill=GRID)
-        d.rectangle((MAP_X0, MAP_Y0, x1, y1), outline=INK, width=2)
-        d.rectangle((ALT_X0, MAP_Y0, ALT_X0 + ALT_W, y1), outline=INK, width=1)
         if self.target:
             tx, ty = self._px(*self.target[-1][:2])
             r = self.capture_m * MAP_PX / (2.0 * self.map.half_width_m)
             d.ellipse((tx - r, ty - r, tx + r, ty + r), outline=(240, 170, 170), width=1)
+            (ux, uy) = self._px(*self.ucav[-1][:2])
+            d.line((ux, uy, tx, ty), fill=(150, 150, 150), width=1)
         for track, colour in ((self.target, TARGET_COLOUR), (self.ucav, UCAV_COLOUR)):
             if len(track) > 1:
                 d.line([self._px(p[0], p[1]) for p in track], fill=colour, width=2)
         if self.target:
             self._aircraft(self.target[-1], self.target_vel, TARGET_COLOUR)
             self._aircraft(self.ucav[-1], self.ucav_vel, UCAV_COLOUR)
-            (ux, uy), (tx, ty) = self._px(*self.ucav[-1][:2]), self._px(*self.target[-1][:2])
-            d.line((ux, uy, tx, ty), fill=(150, 150, 150), width=1)
-            for pos, colour in ((self.target[-1], TARGET_COLOUR), (self.ucav[-1], UCAV_COLOUR)):
-                h = self._alt_py(min(max(pos[2], self.map.h_min_m), self.map.h_max_m))
+        # the map panel clips what it holds (the capture circle reaches past the faces)
+        for box in ((0, 0, WIDTH, MAP_Y0 - 1), (0, y1 + 1, WIDTH, HEIGHT),
+                    (0, 0, MAP_X0 - 1, HEIGHT), (x1 + 1, 0, WIDTH, HEIGHT)):
+            d.rectangle(box, fill=BACKGROUND)
+        d.rectangle((MAP_X0, MAP_Y0, x1, y1), outline=INK, width=2)
+        d.rectangle((ALT_X0, MAP_Y0, ALT_X0 + ALT_W, y1), outline=INK, width=1)
+        for track, colour in ((self.target, TARGET_COLOUR), (self.ucav, UCAV_COLOUR)):
+            if track:
+                h = self._alt_py(min(max(track[-1][2], self.map.h_min_m), self.map.h_max_m))
                 d.rectangle((ALT_X0 + 2, h - 2, ALT_X0 + ALT_W - 2, h + 2), fill=colour)
         d.text((MAP_X0, y1 + 4), self.scale, fill=INK, font=self.small)
         d.text((ALT_X0, y1 + 4), "altitude", fill=INK, font=self.small)
