@@ -29,11 +29,12 @@ def test_a_wheel_carries_every_package_and_data_file(tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
     want = {f"fdm_explorer/{p.relative_to(ROOT / 'fdm_explorer').as_posix()}"
             for p in (ROOT / "fdm_explorer").rglob("*")
-            if p.suffix in (".py", ".toml") and "__pycache__" not in p.parts}
+            if p.suffix in (".py", ".toml", ".yml") and "__pycache__" not in p.parts}
     want |= {f"fdm_explorer/aircraft/{p.name}" for p in (ROOT / "aircraft").iterdir()
              if p.suffix in (".toml", ".xml")}
     want |= {f"fdm_explorer/data/agents/{p.name}" for p in (ROOT / "data" / "agents").iterdir()
              if p.suffix in (".zip", ".json", ".md")}
     assert "fdm_explorer/scenarios/explorer-f16.toml" in want
+    assert "fdm_explorer/learning/hyperparams/zoo-sac.yml" in want  # the RL Zoo's
     assert not want - names, sorted(want - names)[:10]
     assert not [n for n in names if "__pycache__" in n]
