@@ -310,8 +310,7 @@ def _evaluate(study: Study, name: str, scenario: str, backend: Backend,
             "out_of_bounds": termination_share(s, "out_of_bounds"),
             "crashed": termination_share(s, "crashed"),
             "mean_distance_m": s["mean_distance_m"], "nz_max_abs": s["nz_max_abs"],
-            "mar": s["mar"], "episode_return": s["episode_return"],
-            "terminations": s["terminations"], "wall_s": s["wall_s"]}
+            "mar": s["mar"], "terminations": s["terminations"], "wall_s": s["wall_s"]}
 
 
 def _sha256(path: Path) -> str:
