@@ -135,6 +135,7 @@ def test_per_episode_csv_columns_average_to_the_summary(tmp_path):
     assert s["capture_rate"] == pytest.approx(mean("captured"), abs=1e-12)
     assert s["tracking_success_rate"] == pytest.approx(mean("tracking_success"), abs=1e-12)
     assert s["mar"] == pytest.approx(mean("mean_reward"), rel=1e-12)
+    assert s["episode_return"] == pytest.approx(mean("episode_return"), rel=1e-12)
     assert s["mean_distance_m"] == pytest.approx(mean("mean_distance_m"), rel=1e-12)
     assert s["hold_ratio"] == pytest.approx(mean("hold_ratio", lambda r: r["captured"]))
     assert s["time_to_capture_s"] == pytest.approx(

@@ -70,10 +70,13 @@ def test_search_seeded_from_the_worst_episode_of_each_law(search, law):
 @pytest.mark.slow
 @pytest.mark.parametrize("law", ns.LAWS)
 def test_200_episodes_of_each_law_hold_the_clamp(search, law):
-    """200 full JSBSim episodes of ``explorer-f16`` per guidance law: |Nz| within
-    n_f + 0.1 g on every FDM step (the ground-contact step not counted)."""
-    ep = ns.law_episodes(search, law, 200, seed=2025)
-    assert ep.nz <= search.limit_g, (ep.label, ep.nz)
+    """200 full JSBSim episodes of ``explorer-f16`` per guidance law, flown as ``evaluate``
+    flies them (2 worker processes): |Nz| within n_f + 0.1 g on every FDM step."""
+    from fdm_explorer.evaluation.runner import evaluate
+
+    s = evaluate(law, dynamics="jsbsim", scenario="explorer-f16", episodes=200, seed=2025,
+                 workers=2)
+    assert s["nz_max_abs"] <= search.limit_g, (law, s["nz_max_abs"], s["nz_max_abs_episode"])
 
 
 def test_sustained_full_pull_keeps_its_load_factor(search):
