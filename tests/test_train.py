@@ -456,6 +456,7 @@ def test_a_later_equal_evaluation_keeps_the_earlier_best_model(tmp_path, monkeyp
     monkeypatch.setattr(callbacks.HeldOutEvaluation, "_run", lambda self, t: {
         "timesteps": t, "tracking_success_rate": made[t], "capture_rate": 0.5, "mar": 0.1,
         "bha_mean": 0.0, "mean_distance_m": 100.0, "hold_ratio": 0.1, "face_share": 0.0,
+        "episode_return": 0.0,
         "terminations": {"time_limit": 8}})
     chosen = []
 

@@ -306,7 +306,7 @@ def _evaluate(study: Study, name: str, scenario: str, backend: Backend,
                                workers=study.workers, keep_episodes=True))
     keys = ("scenario", "dynamics", "aircraft", "episodes", "seed", "capture_rate",
             "tracking_success_rate")
-    eps = s.pop("per_episode")
+    eps = s.pop("per_episode", None) or []  # (an evaluate that keeps none: no outcomes)
     return {"backend": backend.key, **{k: s[k] for k in keys},
             # each episode's outcome, for the paired comparisons of the report
             "outcomes": {"tracking_success": [int(e["tracking_success"]) for e in eps],

@@ -186,7 +186,8 @@ def _equal(name: str, shipped: dict[str, Any], got: dict[str, Any],
 
 
 SUMMARY_KEYS = ("episodes", "capture_rate", "tracking_success_rate", "hold_ratio",
-                "time_to_capture_s", "mar", "episode_return", "mean_distance_m", "final_distance_m", "bha_mean",
+                "time_to_capture_s", "mar", "episode_return", "mean_distance_m",
+                "final_distance_m", "bha_mean",
                 "nz_max_abs", "face_share", "terminations")
 
 
