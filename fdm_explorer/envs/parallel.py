@@ -361,11 +361,9 @@ class ParallelVectorEnv:
 
     def set_rng_state(self, states: list[Any]) -> None:
         """Restore :meth:`get_rng_state`; one-line ``ValueError`` for another layout."""
-        if not isinstance(states, list) or len(states) != self.num_envs:
-            got = f"{len(states)} states" if isinstance(states, list) else type(states).__name__
-            raise ValueError(f"RNG states of another layout ({got}) cannot restore "
-                             f"{self.num_envs} sub-environments: one state per sub-environment"
-                             " expected")
+        from fdm_explorer.sim.streams import check_row_states
+
+        check_row_states(states, self.num_envs)
         for k, (lo, hi) in enumerate(self.ranges):
             self._send(k, "set_rng_state", states[lo:hi])
         self._gather(range(self.workers))

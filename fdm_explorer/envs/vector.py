@@ -68,7 +68,7 @@ from gymnasium.vector.utils import batch_space
 from fdm_explorer.config import DEFAULT_AIRCRAFT, DYNAMICS, Scenario, build_scenario, load_aircraft
 from fdm_explorer.dynamics.base import ResetNeeded
 from fdm_explorer.sim.engine import STATE_OPTIONS, TrackingSim, check_option_keys
-from fdm_explorer.sim.streams import check_seed, gym_generators
+from fdm_explorer.sim.streams import check_row_states, check_seed, gym_generators
 
 #: Most sub-environments per back end: ~1.3 kB each for the point mass (1.3 GB), one
 #: ~0.5 MB FGFDMExec each for JSBSim (5 GB, and ~600 agent steps/s shared among them).
@@ -168,11 +168,7 @@ class ExplorerVectorEnv(VectorEnv):
 
     def set_rng_state(self, states: list[Any]) -> None:
         """Restore :meth:`get_rng_state`; one-line ``ValueError`` for another layout."""
-        if not isinstance(states, list) or len(states) != self.num_envs:
-            got = f"{len(states)} states" if isinstance(states, list) else type(states).__name__
-            raise ValueError(f"RNG states of another layout ({got}) cannot restore "
-                             f"{self.num_envs} sub-environments: one state per sub-environment"
-                             " expected")
+        check_row_states(states, self.num_envs)
         gens: list[np.random.Generator | None] = []
         for st in states:
             if st is None:

@@ -66,6 +66,15 @@ def gym_generators(seed: int | Sequence[int], rows: Sequence[int]) -> list[np.ra
     return [seeding.np_random(int(seed[j]))[0] for j in rows]
 
 
+def check_row_states(states: Any, n: int) -> None:
+    """One-line ``ValueError`` unless ``states`` is a list of ``n`` generator states (a
+    vector env's checkpoint: one per sub-environment)."""
+    if not isinstance(states, list) or len(states) != n:
+        got = f"{len(states)} states" if isinstance(states, list) else type(states).__name__
+        raise ValueError(f"RNG states of another layout ({got}) cannot restore {n} "
+                         "sub-environments: one state per sub-environment expected")
+
+
 def row_generators(rng: Any, k: int, what: str = "rng") -> list[np.random.Generator]:
     """The ``k`` row generators a reset is given as ``rng``: a sequence of ``k``
     generators (used as they are), or one generator whose ``k`` spawned children the rows
