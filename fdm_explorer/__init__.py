@@ -25,12 +25,15 @@ F16_TWIN_ID = "fdm_explorer/ExplorerF16Twin-v0"
 ENV_IDS = (ENV_ID, F16_ID, F16_TWIN_ID)
 
 _ENTRY_POINTS = {
-    ENV_ID: ("fdm_explorer.envs.explorer:ExplorerEnv",
-             "fdm_explorer.envs.vector:ExplorerVectorEnv"),
-    F16_ID: ("fdm_explorer.envs.ids:ExplorerF16Env",
-             "fdm_explorer.envs.ids:ExplorerF16VectorEnv"),
-    F16_TWIN_ID: ("fdm_explorer.envs.ids:ExplorerF16TwinEnv",
-                  "fdm_explorer.envs.ids:ExplorerF16TwinVectorEnv"),
+    ENV_ID: (
+        "fdm_explorer.envs.explorer:ExplorerEnv",
+        "fdm_explorer.envs.vector:ExplorerVectorEnv",
+    ),
+    F16_ID: ("fdm_explorer.envs.ids:ExplorerF16Env", "fdm_explorer.envs.ids:ExplorerF16VectorEnv"),
+    F16_TWIN_ID: (
+        "fdm_explorer.envs.ids:ExplorerF16TwinEnv",
+        "fdm_explorer.envs.ids:ExplorerF16TwinVectorEnv",
+    ),
 }
 for _id, (_entry, _vector_entry) in _ENTRY_POINTS.items():
     if _id not in registry:

@@ -36,8 +36,11 @@ def fsync_dir(path: Path) -> None:
 
 
 #: What :func:`output_kind` calls a path that exists and is not a regular file.
-KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISBLK, "a block device"),
-         (stat.S_ISSOCK, "a socket"))
+KINDS = (
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
 
 
 def output_kind(path: str | Path) -> str:
@@ -137,8 +140,10 @@ def same_file(a: str | Path, b: str | Path) -> bool:
         return False
 
 
-def check_inputs_kept(outputs: Iterable[tuple[str, str | Path | None]],
-                      inputs: Iterable[tuple[str, str | Path | None]]) -> None:
+def check_inputs_kept(
+    outputs: Iterable[tuple[str, str | Path | None]],
+    inputs: Iterable[tuple[str, str | Path | None]],
+) -> None:
     """A one-line ``ValueError`` if an output (flag, path; None: not given) would write one
     of the inputs (flag, path) a command reads (:func:`same_file`): checked before anything
     is opened for writing, so that no input is ever overwritten."""
@@ -149,9 +154,11 @@ def check_inputs_kept(outputs: Iterable[tuple[str, str | Path | None]],
         for in_flag, path in given:
             if same_file(out, path):
                 same = "" if str(out) == str(path) else f" ({str(path)!r})"
-                raise ValueError(f"{out_flag} {str(out)!r} is the file of {in_flag}{same}, "
-                                 "which this command reads: writing it would destroy it; "
-                                 "give another path")
+                raise ValueError(
+                    f"{out_flag} {str(out)!r} is the file of {in_flag}{same}, "
+                    "which this command reads: writing it would destroy it; "
+                    "give another path"
+                )
 
 
 def json_default(value: Any) -> Any:
@@ -174,8 +181,12 @@ def write_json(path: Path, obj: Any, *, indent: int | None = 1) -> None:
 
 
 #: Distributions whose versions every result file records (name in the record: distribution).
-VERSIONED = {"stable_baselines3": "stable-baselines3", "torch": "torch",
-             "gymnasium": "gymnasium", "numpy": "numpy"}
+VERSIONED = {
+    "stable_baselines3": "stable-baselines3",
+    "torch": "torch",
+    "gymnasium": "gymnasium",
+    "numpy": "numpy",
+}
 
 
 def versions() -> dict[str, str]:

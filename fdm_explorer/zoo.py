@@ -23,14 +23,19 @@ SCRIPTS = ("train", "enjoy", "record_video", "record_training")
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     if not args or args[0] not in SCRIPTS:
-        print(f"usage: python -m fdm_explorer.zoo {{{','.join(SCRIPTS)}}} ARGS (the RL Zoo's "
-              "script of that name, with the fdm_explorer ids registered)", file=sys.stderr)
+        print(
+            f"usage: python -m fdm_explorer.zoo {{{','.join(SCRIPTS)}}} ARGS (the RL Zoo's "
+            "script of that name, with the fdm_explorer ids registered)",
+            file=sys.stderr,
+        )
         return 2
     try:
         import rl_zoo3  # noqa: F401
     except ImportError as exc:
-        print(f"fdm_explorer.zoo: the RL Zoo is not installed ({exc}): pip install rl-zoo3",
-              file=sys.stderr)
+        print(
+            f"fdm_explorer.zoo: the RL Zoo is not installed ({exc}): pip install rl-zoo3",
+            file=sys.stderr,
+        )
         return 2
     sys.argv = [f"rl_zoo3.{args[0]}", *args[1:]]
     runpy.run_module(f"rl_zoo3.{args[0]}", run_name="__main__", alter_sys=True)

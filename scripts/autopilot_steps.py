@@ -129,8 +129,13 @@ def fly(dyn: JsbsimDynamics, kind: str) -> tuple[np.ndarray, np.ndarray, float, 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--plot", metavar="FILE", help="save the three responses to FILE")
-    parser.add_argument("--gain", action="append", default=[], metavar="KEY=VALUE",
-                        help="override an autopilot gain of the f16 profile")
+    parser.add_argument(
+        "--gain",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override an autopilot gain of the f16 profile",
+    )
     args = parser.parse_args(argv)
     overrides = {k: float(v) for k, v in (g.split("=", 1) for g in args.gain)}
     dyn = make_dynamics(overrides)
@@ -140,13 +145,18 @@ def main(argv: list[str] | None = None) -> int:
         t, y, y0, y1 = fly(dyn, kind)
         m = step_metrics(t, y, y0, y1)
         results[kind] = (t, y, y0, y1)
-        ok = (m.rise_s <= target.rise_max_s and m.overshoot_pct <= target.overshoot_max_pct
-              and m.settling_s <= target.settling_max_s)
+        ok = (
+            m.rise_s <= target.rise_max_s
+            and m.overshoot_pct <= target.overshoot_max_pct
+            and m.settling_s <= target.settling_max_s
+        )
         all_ok &= ok
-        print(f"{target.name:16s} rise {m.rise_s:5.2f} s (<= {target.rise_max_s:.1f})  "
-              f"overshoot {m.overshoot_pct:5.1f} % (<= {target.overshoot_max_pct:.0f})  "
-              f"settling {m.settling_s:5.2f} s (<= {target.settling_max_s:.1f})  "
-              f"{'PASS' if ok else 'FAIL'}")
+        print(
+            f"{target.name:16s} rise {m.rise_s:5.2f} s (<= {target.rise_max_s:.1f})  "
+            f"overshoot {m.overshoot_pct:5.1f} % (<= {target.overshoot_max_pct:.0f})  "
+            f"settling {m.settling_s:5.2f} s (<= {target.settling_max_s:.1f})  "
+            f"{'PASS' if ok else 'FAIL'}"
+        )
     if args.plot:
         import matplotlib
 
@@ -154,8 +164,11 @@ def main(argv: list[str] | None = None) -> int:
         import matplotlib.pyplot as plt
 
         fig, axes = plt.subplots(3, 1, figsize=(7, 8))
-        units = {"bank": ("bank [deg]", math.degrees(1.0)), "nz": ("nz [g]", 1.0),
-                 "speed": ("speed [m/s]", 1.0)}
+        units = {
+            "bank": ("bank [deg]", math.degrees(1.0)),
+            "nz": ("nz [g]", 1.0),
+            "speed": ("speed [m/s]", 1.0),
+        }
         for ax, (kind, (t, y, _, y1)) in zip(axes, results.items(), strict=True):
             label, scale = units[kind]
             ax.plot(t, y * scale, label="achieved")

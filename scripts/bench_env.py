@@ -94,25 +94,35 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=3.0, help="timing window per figure")
     ap.add_argument("--sizes", type=int, nargs="*", default=[1024], help="batch sizes N")
     args = ap.parse_args()
-    print(f"python {platform.python_version()}, numpy {np.__version__}, "
-          f"jit {fdm_explorer.core.jit.JIT_ENABLED}, {platform.machine()}")
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, "
+        f"jit {fdm_explorer.core.jit.JIT_ENABLED}, {platform.machine()}"
+    )
     bare1 = bench_bare(1, args.seconds)
     single = bench_single(args.seconds, unwrapped=False)
     single_u = bench_single(args.seconds, unwrapped=True)
     print(f"bare numpy CA loop, N=1:            {bare1:12,.0f} steps/s")
-    print(f"single env (gym.make):              {single:12,.0f} steps/s  "
-          f"ratio to bare {single / bare1:.3f}  (aim >= 20,000)")
-    print(f"single env (unwrapped):             {single_u:12,.0f} steps/s  "
-          f"ratio to bare {single_u / bare1:.3f}")
+    print(
+        f"single env (gym.make):              {single:12,.0f} steps/s  "
+        f"ratio to bare {single / bare1:.3f}  (aim >= 20,000)"
+    )
+    print(
+        f"single env (unwrapped):             {single_u:12,.0f} steps/s  "
+        f"ratio to bare {single_u / bare1:.3f}"
+    )
     for n in args.sizes:
         bare = bench_bare(n, args.seconds)
         batched = bench_batched(n, args.seconds)
         print(f"bare numpy CA loop, N={n:<5d}        {bare:12,.0f} env-steps/s")
         vector = bench_vector(n, args.seconds)
-        print(f"batched env core, N={n:<5d}          {batched:12,.0f} env-steps/s  "
-              f"ratio to bare {batched / bare:.3f}  (aim >= 2,000,000 at N=1024)")
-        print(f"gym.make_vec vector env, N={n:<5d}   {vector:12,.0f} env-steps/s  "
-              f"ratio to bare {vector / bare:.3f}")
+        print(
+            f"batched env core, N={n:<5d}          {batched:12,.0f} env-steps/s  "
+            f"ratio to bare {batched / bare:.3f}  (aim >= 2,000,000 at N=1024)"
+        )
+        print(
+            f"gym.make_vec vector env, N={n:<5d}   {vector:12,.0f} env-steps/s  "
+            f"ratio to bare {vector / bare:.3f}"
+        )
 
 
 if __name__ == "__main__":

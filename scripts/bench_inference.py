@@ -32,8 +32,12 @@ def spin() -> None:
 
 def run(args: list[str]) -> float:
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "evaluate", *args],
-                   check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+    subprocess.run(
+        [sys.executable, "-m", "fdm_explorer.cli", "evaluate", *args],
+        check=True,
+        stdout=subprocess.DEVNULL,
+        cwd=ROOT,
+    )
     return time.perf_counter() - t0
 
 
@@ -43,12 +47,12 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--load", type=int, default=2, help="busy processes of the loaded runs")
     a = ap.parse_args()
-    common = ["--level", "3", "--target", "random", "--episodes", str(a.episodes),
-              "--seed", "0"]
-    arms = {"model": ["--model", str(MODEL), *common], "pursuit": ["--policy", "pursuit",
-                                                                   *common]}
-    print(f"# bench_inference: evaluate, {a.episodes} episodes, level 3, random target, "
-          f"{a.rounds} rounds alternately; {multiprocessing.cpu_count()} cores")
+    common = ["--level", "3", "--target", "random", "--episodes", str(a.episodes), "--seed", "0"]
+    arms = {"model": ["--model", str(MODEL), *common], "pursuit": ["--policy", "pursuit", *common]}
+    print(
+        f"# bench_inference: evaluate, {a.episodes} episodes, level 3, random target, "
+        f"{a.rounds} rounds alternately; {multiprocessing.cpu_count()} cores"
+    )
     ratios = {}
     for cond, load in (("quiet", 0), (f"loaded ({a.load} busy processes)", a.load)):
         procs = [multiprocessing.Process(target=spin, daemon=True) for _ in range(load)]
@@ -59,15 +63,20 @@ def main() -> None:
             for r in range(a.rounds):
                 for k, args in arms.items():
                     times[k].append(run(args))
-                print(f"{cond:34s} round {r}: model {times['model'][-1]:6.2f} s, "
-                      f"pursuit {times['pursuit'][-1]:6.2f} s", flush=True)
+                print(
+                    f"{cond:34s} round {r}: model {times['model'][-1]:6.2f} s, "
+                    f"pursuit {times['pursuit'][-1]:6.2f} s",
+                    flush=True,
+                )
         finally:
             for p in procs:
                 p.terminate()
         med = {k: statistics.median(v) for k, v in times.items()}
         ratios[cond] = med["model"] / med["pursuit"]
-        print(f"{cond:34s} median: model {med['model']:.2f} s, pursuit {med['pursuit']:.2f} s,"
-              f" ratio {ratios[cond]:.2f}x (aim <= 2x)")
+        print(
+            f"{cond:34s} median: model {med['model']:.2f} s, pursuit {med['pursuit']:.2f} s,"
+            f" ratio {ratios[cond]:.2f}x (aim <= 2x)"
+        )
 
 
 if __name__ == "__main__":

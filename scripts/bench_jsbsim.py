@@ -119,8 +119,11 @@ class Rounds:
         # a gently varying command, as a learner would give (level turns both ways)
         self.cmds = np.zeros((agent_steps, 1, 3))
         self.cmds[:, 0, :2] = rng.uniform(-5.0, 5.0, size=(agent_steps, 2))
-        self.kinds = ["bare", "dynamics"] + (["dynamics-python"] if python_loop else []) + \
-            ["env", "env-random", "reset-full", "reset-fast"]
+        self.kinds = (
+            ["bare", "dynamics"]
+            + (["dynamics-python"] if python_loop else [])
+            + ["env", "env-random", "reset-full", "reset-fast"]
+        )
         self.env = gym.make("fdm_explorer/Explorer-v0", dynamics="jsbsim", level=3)
         self.action = np.array([0.2, 0.0, 0.3], dtype=np.float32)  # a gentle climbing turn
         self.random_actions = rng.uniform(-1.0, 1.0, size=(agent_steps, 3)).astype(np.float32)
@@ -130,11 +133,16 @@ class Rounds:
         m = build_scenario("explorer-f16", level=3, dynamics="jsbsim").map
         xy = m.half_width_m - m.spawn_margin_m
         heading = rng.uniform(-np.pi, np.pi, size=RESETS)
-        self.starts = [(np.array([[x, y, h]]), START_SPEED_MPS * np.array(
-            [[math.sin(a), math.cos(a), 0.0]])) for x, y, h, a in zip(
-            rng.uniform(-xy, xy, RESETS), rng.uniform(-xy, xy, RESETS),
-            rng.uniform(m.h_min_m + m.spawn_margin_m, m.h_max_m - m.spawn_margin_m, RESETS),
-            heading, strict=True)]
+        self.starts = [
+            (np.array([[x, y, h]]), START_SPEED_MPS * np.array([[math.sin(a), math.cos(a), 0.0]]))
+            for x, y, h, a in zip(
+                rng.uniform(-xy, xy, RESETS),
+                rng.uniform(-xy, xy, RESETS),
+                rng.uniform(m.h_min_m + m.spawn_margin_m, m.h_max_m - m.spawn_margin_m, RESETS),
+                heading,
+                strict=True,
+            )
+        ]
         self.times: dict[str, list[tuple[float, float]]] = {k: [] for k in self.kinds}
         self._warm_up()
 
@@ -210,8 +218,10 @@ class Rounds:
         c0, w0 = time.process_time(), time.perf_counter()
         for pos, vel in self.starts:
             dyn.reset(pos, vel)
-        return ((time.process_time() - c0) / len(self.starts),
-                (time.perf_counter() - w0) / len(self.starts))
+        return (
+            (time.process_time() - c0) / len(self.starts),
+            (time.perf_counter() - w0) / len(self.starts),
+        )
 
     def _reset_full(self) -> tuple[float, float]:
         return self._resets(self.dyn)
@@ -224,8 +234,11 @@ class Rounds:
 
     def ratio(self, kind: str) -> float:
         """Median over the rounds of (this kind's CPU time / the bare loop's)."""
-        return float(np.median([a[0] / b[0] for a, b in
-                                zip(self.times[kind], self.times["bare"], strict=True)]))
+        return float(
+            np.median(
+                [a[0] / b[0] for a, b in zip(self.times[kind], self.times["bare"], strict=True)]
+            )
+        )
 
 
 def install_jsbgym(python: str) -> None:
@@ -244,7 +257,10 @@ def bench_jsbgym(python: str, fdm_steps: int) -> tuple[float, float | None] | No
     with tempfile.TemporaryDirectory() as tmp:  # jsbgym may write files: keep them out
         proc = subprocess.run(
             [python, "-c", JSBGYM_SNIPPET, str(fdm_steps)],
-            capture_output=True, text=True, cwd=tmp, timeout=300,
+            capture_output=True,
+            text=True,
+            cwd=tmp,
+            timeout=300,
         )
     lines = [ln for ln in proc.stdout.strip().splitlines() if ln.strip()]
     values = []
@@ -261,9 +277,11 @@ def bench_jsbgym(python: str, fdm_steps: int) -> tuple[float, float | None] | No
     return values[0], (values[1] if len(values) > 1 and proc.returncode == 0 else None)
 
 
-def bench_training(steps: int, workers: int,
-                   collection: str = "serial",
-                   ) -> tuple[float, float, float, int, float, float]:
+def bench_training(
+    steps: int,
+    workers: int,
+    collection: str = "serial",
+) -> tuple[float, float, float, int, float, float]:
     """A SAC training run of ``steps`` env steps on JSBSim (``explorer-f16``, level 3, the
     project's settings) with ``workers`` env processes and ``collection``: ``(env-steps/s
     of training wall-clock, main-process CPU seconds in the vector env's steps (waiting
@@ -288,11 +306,22 @@ def bench_training(steps: int, workers: int,
             finally:
                 cpu[key] += time.process_time() - c0
                 calls[0] += key == "env"
+
         return run
 
-    cfg = config_from(dynamics="jsbsim", aircraft="f16", scenario="explorer-f16", level=3,
-                      steps=steps, learning_starts=1000, eval_every=0, checkpoint_every=0,
-                      log_every=steps, workers=workers, collection=collection)
+    cfg = config_from(
+        dynamics="jsbsim",
+        aircraft="f16",
+        scenario="explorer-f16",
+        level=3,
+        steps=steps,
+        learning_starts=1000,
+        eval_every=0,
+        checkpoint_every=0,
+        log_every=steps,
+        workers=workers,
+        collection=collection,
+    )
     worker_cpu = [0.0, 0.0]  # the busiest worker's, all workers'
     close = ParallelVectorEnv.close
 
@@ -312,8 +341,13 @@ def bench_training(steps: int, workers: int,
     finally:
         SB3VecEnv.step_wait, SAC.train = step_wait, update  # type: ignore[method-assign]
         ParallelVectorEnv.close = close  # type: ignore[method-assign]
-    return (result["timesteps"] / result["train_wall_s"], cpu["env"], cpu["update"],
-            calls[0] * cfg.n_envs, *worker_cpu)
+    return (
+        result["timesteps"] / result["train_wall_s"],
+        cpu["env"],
+        cpu["update"],
+        calls[0] * cfg.n_envs,
+        *worker_cpu,
+    )
 
 
 def print_training(steps: int, workers: list[int], bare_wall: float, t_bare: float) -> None:
@@ -323,7 +357,8 @@ def print_training(steps: int, workers: list[int], bare_wall: float, t_bare: flo
         rates, free = {}, {}
         for collection in ("serial", "overlapped"):
             rate, cpu_env, cpu_update, n, cpu_worker, cpu_workers = bench_training(
-                steps, w, collection)
+                steps, w, collection
+            )
             rates[collection] = rate
             # on this machine's cores, free, from CPU times (what the load average hides in
             # the wall clock): the critical path (serial: the main process's env steps, in
@@ -333,21 +368,29 @@ def print_training(steps: int, workers: list[int], bare_wall: float, t_bare: flo
             path = main + cpu_worker if collection == "serial" else max(main, cpu_worker)
             free[collection] = n / max(path, (main + cpu_workers) / CORES)
             aim = " (aim >= 0.9x)" if collection == "overlapped" else ""
-            print(f"SAC training on JSBSim, {w} env worker(s), {collection:10s} "
-                  f"({steps} env steps): {rate:7.1f} env-steps/s wall clock = "
-                  f"{rate * bare_wall:.2f}x the bare loop's {1.0 / bare_wall:.1f} "
-                  f"agent-steps/s of one core{aim}; {load()}")
-            line = (f"{'':4s}main process CPU per env step: {cpu_env / n * 1e3:.3f} ms in the "
-                    f"vector env's steps, {cpu_update / n * 1e3:.3f} ms in SAC's updates")
+            print(
+                f"SAC training on JSBSim, {w} env worker(s), {collection:10s} "
+                f"({steps} env steps): {rate:7.1f} env-steps/s wall clock = "
+                f"{rate * bare_wall:.2f}x the bare loop's {1.0 / bare_wall:.1f} "
+                f"agent-steps/s of one core{aim}; {load()}"
+            )
+            line = (
+                f"{'':4s}main process CPU per env step: {cpu_env / n * 1e3:.3f} ms in the "
+                f"vector env's steps, {cpu_update / n * 1e3:.3f} ms in SAC's updates"
+            )
             if cpu_worker:
                 line += f"; busiest worker {cpu_worker / n * 1e3:.3f} ms in its env steps"
             print(line)
-            print(f"{'':4s}on {CORES} free cores (from CPU times): {free[collection]:7.1f} "
-                  f"env-steps/s = {free[collection] * t_bare:.2f}x the bare loop's "
-                  f"{1.0 / t_bare:.1f} agent-steps per CPU-second")
-        print(f"{'':4s}overlapped / serial, {w} worker(s): wall clock "
-              f"{rates['overlapped'] / rates['serial']:.2f}x, on {CORES} free cores "
-              f"{free['overlapped'] / free['serial']:.2f}x")
+            print(
+                f"{'':4s}on {CORES} free cores (from CPU times): {free[collection]:7.1f} "
+                f"env-steps/s = {free[collection] * t_bare:.2f}x the bare loop's "
+                f"{1.0 / t_bare:.1f} agent-steps per CPU-second"
+            )
+        print(
+            f"{'':4s}overlapped / serial, {w} worker(s): wall clock "
+            f"{rates['overlapped'] / rates['serial']:.2f}x, on {CORES} free cores "
+            f"{free['overlapped'] / free['serial']:.2f}x"
+        )
 
 
 def load() -> str:
@@ -357,18 +400,34 @@ def load() -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--agent-steps", type=int, default=500)
-    parser.add_argument("--rounds", type=int, default=3,
-                        help="alternating rounds of the in-process benchmarks (median)")
-    parser.add_argument("--python-loop", action="store_true",
-                        help="also time the dynamics with the autopilot's Python loop")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=3,
+        help="alternating rounds of the in-process benchmarks (median)",
+    )
+    parser.add_argument(
+        "--python-loop",
+        action="store_true",
+        help="also time the dynamics with the autopilot's Python loop",
+    )
     parser.add_argument("--jsbgym-python", default=JSBGYM_PYTHON)
-    parser.add_argument("--train-steps", type=int, default=0,
-                        help="also time SAC training on JSBSim for this many env steps")
-    parser.add_argument("--train-workers", default="1",
-                        help="env process counts of that training, comma-separated "
-                             "(default: 1, in-process)")
-    parser.add_argument("--install-jsbgym", action="store_true",
-                        help="pip install jsbgym into the --jsbgym-python venv if missing")
+    parser.add_argument(
+        "--train-steps",
+        type=int,
+        default=0,
+        help="also time SAC training on JSBSim for this many env steps",
+    )
+    parser.add_argument(
+        "--train-workers",
+        default="1",
+        help="env process counts of that training, comma-separated (default: 1, in-process)",
+    )
+    parser.add_argument(
+        "--install-jsbgym",
+        action="store_true",
+        help="pip install jsbgym into the --jsbgym-python venv if missing",
+    )
     args = parser.parse_args(argv)
     try:
         workers = [int(w) for w in args.train_workers.split(",")]
@@ -388,39 +447,59 @@ def main(argv: list[str] | None = None) -> int:
     steps = bench.steps
     t_bare = bench.median("bare")
     print(f"{args.rounds} rounds of {args.agent_steps} agent steps, CPU time, medians; {load()}")
-    print(f"bare fdm.run() x {steps}:{'':17s}{1.0 / t_bare:8.1f} agent-steps/s"
-          f"  ({t_bare * 1e3:.3f} ms/agent-step, {t_bare / steps * 1e6:.1f} us/FDM step)")
-    names = {"dynamics": f"JsbsimDynamics.step tau={TAU_S} s:",
-             "dynamics-python": "... with the Python loop:",
-             "env": "gym env step, gentle action:",
-             "env-random": "gym env step, random actions:"}
+    print(
+        f"bare fdm.run() x {steps}:{'':17s}{1.0 / t_bare:8.1f} agent-steps/s"
+        f"  ({t_bare * 1e3:.3f} ms/agent-step, {t_bare / steps * 1e6:.1f} us/FDM step)"
+    )
+    names = {
+        "dynamics": f"JsbsimDynamics.step tau={TAU_S} s:",
+        "dynamics-python": "... with the Python loop:",
+        "env": "gym env step, gentle action:",
+        "env-random": "gym env step, random actions:",
+    }
     for kind in bench.kinds[1:]:
         if kind.startswith("reset"):
             continue
         t = bench.median(kind)
         aim = " (aim <= 1.10x)" if kind.startswith("env") else ""
-        print(f"{names[kind]:37s}{1.0 / t:8.1f} agent-steps/s  ({t * 1e3:.3f} ms/agent-step; "
-              f"{bench.ratio(kind):.2f}x the bare loop{aim})")
+        print(
+            f"{names[kind]:37s}{1.0 / t:8.1f} agent-steps/s  ({t * 1e3:.3f} ms/agent-step; "
+            f"{bench.ratio(kind):.2f}x the bare loop{aim})"
+        )
     t_full, t_fast = bench.median("reset-full"), bench.median("reset-fast")
-    ratio = float(np.median([a[0] / b[0] for a, b in zip(
-        bench.times["reset-fast"], bench.times["reset-full"], strict=True)]))
+    ratio = float(
+        np.median(
+            [
+                a[0] / b[0]
+                for a, b in zip(bench.times["reset-fast"], bench.times["reset-full"], strict=True)
+            ]
+        )
+    )
     cache = bench.fast._trim_cache
-    print(f"reset, JSBSim's full trim:{'':11s}{t_full * 1e3:8.3f} ms  "
-          f"({t_full / t_bare:.1f} bare agent steps)")
-    print(f"reset, fast path:{'':20s}{t_fast * 1e3:8.3f} ms  ({t_fast / t_bare:.1f} bare agent "
-          f"steps; {ratio:.3f}x the full trim, aim <= 2 ms; {cache.fast} fast, {cache.full} "
-          f"full; its {bench.cells} cells filled in {bench.fill_s:.2f} s of warm-up)")
+    print(
+        f"reset, JSBSim's full trim:{'':11s}{t_full * 1e3:8.3f} ms  "
+        f"({t_full / t_bare:.1f} bare agent steps)"
+    )
+    print(
+        f"reset, fast path:{'':20s}{t_fast * 1e3:8.3f} ms  ({t_fast / t_bare:.1f} bare agent "
+        f"steps; {ratio:.3f}x the full trim, aim <= 2 ms; {cache.fast} fast, {cache.full} "
+        f"full; its {bench.cells} cells filled in {bench.fill_s:.2f} s of warm-up)"
+    )
     bench.env.close()
     jsbgym = bench_jsbgym(args.jsbgym_python, args.agent_steps * steps)
     if jsbgym is None:
         print(f"jsbgym: not available (no {args.jsbgym_python}; --install-jsbgym makes it)")
     else:
         t_sim, t_genv = jsbgym
-        print(f"jsbgym Simulation.run(): {t_sim * 1e6:.1f} us/FDM step "
-              f"({t_sim / (t_bare / steps):.2f}x our bare loop)")
+        print(
+            f"jsbgym Simulation.run(): {t_sim * 1e6:.1f} us/FDM step "
+            f"({t_sim / (t_bare / steps):.2f}x our bare loop)"
+        )
         if t_genv is not None:
-            print(f"jsbgym env step (F-16 heading task): {t_genv * 1e6:.1f} us/FDM step "
-                  f"({t_genv / (t_bare / steps):.2f}x our bare loop)")
+            print(
+                f"jsbgym env step (F-16 heading task): {t_genv * 1e6:.1f} us/FDM step "
+                f"({t_genv / (t_bare / steps):.2f}x our bare loop)"
+            )
     if args.train_steps:
         print_training(args.train_steps, workers, bench.median("bare", wall=True), t_bare)
     return 0

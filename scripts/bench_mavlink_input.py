@@ -51,8 +51,18 @@ from fdm_explorer.ground.mavlink import link as link_mod
 from fdm_explorer.ground.mavlink.vehicle import Vehicle
 from fdm_explorer.policies.baselines import make_baseline
 
-CASES = ("elsewhere", "random", "truncated", "bad-crc", "unknown-id", "heartbeat",
-         "param-list", "command", "packed-heartbeat", "packed-param-list")
+CASES = (
+    "elsewhere",
+    "random",
+    "truncated",
+    "bad-crc",
+    "unknown-id",
+    "heartbeat",
+    "param-list",
+    "command",
+    "packed-heartbeat",
+    "packed-param-list",
+)
 UNKNOWN_ID = 0xABCDE
 PACKED_BYTES = 60_000
 
@@ -61,8 +71,9 @@ def _datagrams(case: str, rng: random.Random) -> list[bytes]:
     """A pool of datagrams of ``case`` (sent round and round)."""
     mod = dialect()
     mav = mod.MAVLink(None, srcSystem=255, srcComponent=190)
-    hb = mod.MAVLink_heartbeat_message(mod.MAV_TYPE_GCS, mod.MAV_AUTOPILOT_INVALID, 0, 0,
-                                       mod.MAV_STATE_ACTIVE, 3)
+    hb = mod.MAVLink_heartbeat_message(
+        mod.MAV_TYPE_GCS, mod.MAV_AUTOPILOT_INVALID, 0, 0, mod.MAV_STATE_ACTIVE, 3
+    )
     plist = mod.MAVLink_param_request_list_message(1, 1)
     cmd = mod.MAVLink_command_long_message(1, 1, 31_999, 0, 0, 0, 0, 0, 0, 0, 0)
     read = mod.MAVLink_param_request_read_message(1, 1, b"", 0)
@@ -71,11 +82,17 @@ def _datagrams(case: str, rng: random.Random) -> list[bytes]:
         if case == "random":
             out.append(rng.randbytes(rng.randint(1, 1400)))
             continue
-        msg = {"heartbeat": hb, "elsewhere": hb, "packed-heartbeat": hb, "param-list": plist,
-               "packed-param-list": plist, "command": cmd}.get(case, read if k % 2 else cmd)
+        msg = {
+            "heartbeat": hb,
+            "elsewhere": hb,
+            "packed-heartbeat": hb,
+            "param-list": plist,
+            "packed-param-list": plist,
+            "command": cmd,
+        }.get(case, read if k % 2 else cmd)
         buf = bytearray(msg.pack(mav))
         if case == "truncated":
-            buf = buf[:rng.randint(1, len(buf) - 1)]
+            buf = buf[: rng.randint(1, len(buf) - 1)]
         elif case == "bad-crc":
             buf[-1] ^= 0x5A
         elif case == "unknown-id":
@@ -107,8 +124,14 @@ def _episode(case: str | None, sc, prof) -> dict:
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # telemetry goes here, unread
     sink.bind(("127.0.0.1", 0))
     sink.settimeout(5.0)
-    v = Vehicle(f"udpout:127.0.0.1:{sink.getsockname()[1]}", sc, prof, "kinematic",
-                speed=math.inf, on_log=lambda _: None)
+    v = Vehicle(
+        f"udpout:127.0.0.1:{sink.getsockname()[1]}",
+        sc,
+        prof,
+        "kinematic",
+        speed=math.inf,
+        on_log=lambda _: None,
+    )
     v.poll()  # its first heartbeat: where its input port is
     _, addr = sink.recvfrom(65536)
     polls: list[float] = []
@@ -133,8 +156,9 @@ def _episode(case: str | None, sc, prof) -> dict:
     try:
         stream = LiveStream(sc, [v], speed=math.inf, poller=poller)
         t0 = time.perf_counter()
-        metrics, _ = run_episodes(make_baseline("pursuit", sc, prof, seed=0), sc, prof,
-                                  "kinematic", 1, 0, stream=stream)
+        metrics, _ = run_episodes(
+            make_baseline("pursuit", sc, prof, seed=0), sc, prof, "kinematic", 1, 0, stream=stream
+        )
         wall = time.perf_counter() - t0
     finally:
         if proc is not None:
@@ -143,49 +167,68 @@ def _episode(case: str | None, sc, prof) -> dict:
         v.close()
         sink.close()
         other.close()
-    handled = (sum(v.received.values()) + v.bad_frames
-               + v.bad_reasons["PARAM_REQUEST_LIST repeated"])
-    return {"wall": wall, "polls": len(polls), "max_poll": max(polls),
-            "median_poll": sorted(polls)[len(polls) // 2], "poll_s": sum(polls),
-            "poll_cpu_s": cpu[0], "handled": handled, "bad": v.bad_frames,
-            "max_bytes": getattr(v, "max_poll_bytes", 0), "sent": sent.value,
-            "metrics": metrics[0]}
+    handled = sum(v.received.values()) + v.bad_frames + v.bad_reasons["PARAM_REQUEST_LIST repeated"]
+    return {
+        "wall": wall,
+        "polls": len(polls),
+        "max_poll": max(polls),
+        "median_poll": sorted(polls)[len(polls) // 2],
+        "poll_s": sum(polls),
+        "poll_cpu_s": cpu[0],
+        "handled": handled,
+        "bad": v.bad_frames,
+        "max_bytes": getattr(v, "max_poll_bytes", 0),
+        "sent": sent.value,
+        "metrics": metrics[0],
+    }
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--duration", type=float, default=400.0, help="episode length [s]")
-    p.add_argument("--cases", default=",".join(CASES),
-                   help=f"comma-separated, of {', '.join(CASES)}")
+    p.add_argument(
+        "--cases", default=",".join(CASES), help=f"comma-separated, of {', '.join(CASES)}"
+    )
     a = p.parse_args()
     cases = [c.strip() for c in a.cases.split(",") if c.strip()]
     bad = [c for c in cases if c not in CASES]
     if bad:
         p.error(f"--cases {','.join(bad)}: not one of {', '.join(CASES)}")
-    sc, prof = resolve("kinematic", level=3, scenario=load_scenario("explorer").replace(
-        episode={"duration_s": a.duration}))
-    print(f"cores: {os.cpu_count()}; episode: level 3 kinematic pursuit, "
-          f"{a.duration:g} s simulated, --speed max; INPUT_BUDGET_S = "
-          f"{link_mod.INPUT_BUDGET_S * 1e3:g} ms, INPUT_BUDGET_BYTES = "
-          f"{link_mod.INPUT_BUDGET_BYTES}")
+    sc, prof = resolve(
+        "kinematic",
+        level=3,
+        scenario=load_scenario("explorer").replace(episode={"duration_s": a.duration}),
+    )
+    print(
+        f"cores: {os.cpu_count()}; episode: level 3 kinematic pursuit, "
+        f"{a.duration:g} s simulated, --speed max; INPUT_BUDGET_S = "
+        f"{link_mod.INPUT_BUDGET_S * 1e3:g} ms, INPUT_BUDGET_BYTES = "
+        f"{link_mod.INPUT_BUDGET_BYTES}"
+    )
     _episode(None, sc, prof)  # warm-up (numba, imports)
     first = _episode(None, sc, prof)
     rows = [(c, _episode(c, sc, prof)) for c in cases]
     last = _episode(None, sc, prof)
     ref = (first["wall"] + last["wall"]) / 2
     bound = first["polls"] * link_mod.INPUT_BUDGET_S
-    print(f"clean: {first['wall']:.2f} s and {last['wall']:.2f} s (reference {ref:.2f} s), "
-          f"{first['polls']} polls; stated bound on the extra: polls x INPUT_BUDGET_S = "
-          f"{bound:.2f} s (ratio <= {(ref + bound) / ref:.2f}x, plus one message a poll)")
-    print(f"{'case':<18} {'wall s':>7} {'ratio':>6} {'extra s':>8} {'in polls s':>10} "
-          f"{'cpu s':>6} {'median ms':>9} {'max poll ms':>11} {'max poll B':>10} {'handled':>8} "
-          f"{'bad':>7} {'sent':>9} {'same':>5}")
+    print(
+        f"clean: {first['wall']:.2f} s and {last['wall']:.2f} s (reference {ref:.2f} s), "
+        f"{first['polls']} polls; stated bound on the extra: polls x INPUT_BUDGET_S = "
+        f"{bound:.2f} s (ratio <= {(ref + bound) / ref:.2f}x, plus one message a poll)"
+    )
+    print(
+        f"{'case':<18} {'wall s':>7} {'ratio':>6} {'extra s':>8} {'in polls s':>10} "
+        f"{'cpu s':>6} {'median ms':>9} {'max poll ms':>11} {'max poll B':>10} {'handled':>8} "
+        f"{'bad':>7} {'sent':>9} {'same':>5}"
+    )
     for case, r in [("clean", first)] + rows:
         same = repr(r["metrics"]) == repr(first["metrics"])  # (NaN-safe)
-        print(f"{case:<18} {r['wall']:7.2f} {r['wall'] / ref:6.2f} {r['wall'] - ref:8.2f} "
-              f"{r['poll_s']:10.2f} {r['poll_cpu_s']:6.2f} {r['median_poll'] * 1e3:9.2f} "
-              f"{r['max_poll'] * 1e3:11.1f} {r['max_bytes']:10d} {r['handled']:8d} "
-              f"{r['bad']:7d} {r['sent']:9d} {str(same):>5}")
+        print(
+            f"{case:<18} {r['wall']:7.2f} {r['wall'] / ref:6.2f} {r['wall'] - ref:8.2f} "
+            f"{r['poll_s']:10.2f} {r['poll_cpu_s']:6.2f} {r['median_poll'] * 1e3:9.2f} "
+            f"{r['max_poll'] * 1e3:11.1f} {r['max_bytes']:10d} {r['handled']:8d} "
+            f"{r['bad']:7d} {r['sent']:9d} {str(same):>5}"
+        )
 
 
 if __name__ == "__main__":

@@ -29,8 +29,7 @@ import fdm_explorer
 AIM_MS = 30.0
 
 
-def fly(env_id: str, steps: int, render_mode: str | None,
-        draw: bool) -> tuple[float, list, list]:
+def fly(env_id: str, steps: int, render_mode: str | None, draw: bool) -> tuple[float, list, list]:
     """Steps/s of ``steps`` random-action steps (resets included) and the frame times [s],
     wall-clock and CPU."""
     env = gym.make(env_id, render_mode=render_mode)
@@ -56,14 +55,19 @@ def fly(env_id: str, steps: int, render_mode: str | None,
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=600)
-    p.add_argument("--ids", choices=("fast", "all"), default="fast",
-                   help="fast: the kinematic ids; all: ExplorerF16-v0 (JSBSim) too")
+    p.add_argument(
+        "--ids",
+        choices=("fast", "all"),
+        default="fast",
+        help="fast: the kinematic ids; all: ExplorerF16-v0 (JSBSim) too",
+    )
     args = p.parse_args()
     ids = [fdm_explorer.ENV_ID, fdm_explorer.F16_TWIN_ID]
     if args.ids == "all":
         ids.append(fdm_explorer.F16_ID)
-    print(f"{platform.python_implementation()} {platform.python_version()}, "
-          f"{args.steps} steps each")
+    print(
+        f"{platform.python_implementation()} {platform.python_version()}, {args.steps} steps each"
+    )
     for env_id in ids:
         fly(env_id, 50, "rgb_array", True)  # warm-up (JIT, fonts)
         off, _, _ = fly(env_id, args.steps, None, False)
@@ -71,12 +75,14 @@ def main() -> int:
         drawn, frames, cpu = fly(env_id, args.steps, "rgb_array", True)
         ms = 1000.0 * statistics.median(frames)
         cpu_ms = 1000.0 * statistics.median(cpu)
-        print(f"{env_id}: {off:,.0f} steps/s without a render mode, {on:,.0f} with "
-              f"rgb_array and no frame (x{off / on:.2f} the time), {drawn:,.0f} drawing "
-              f"every step; one frame {ms:.1f} ms median wall-clock ("
-              f"{1000.0 * max(frames):.1f} ms max), {cpu_ms:.1f} ms median CPU (aim <= "
-              f"{AIM_MS:g} ms: {'met' if ms <= AIM_MS else 'NOT met'} wall-clock, "
-              f"{'met' if cpu_ms <= AIM_MS else 'NOT met'} CPU)")
+        print(
+            f"{env_id}: {off:,.0f} steps/s without a render mode, {on:,.0f} with "
+            f"rgb_array and no frame (x{off / on:.2f} the time), {drawn:,.0f} drawing "
+            f"every step; one frame {ms:.1f} ms median wall-clock ("
+            f"{1000.0 * max(frames):.1f} ms max), {cpu_ms:.1f} ms median CPU (aim <= "
+            f"{AIM_MS:g} ms: {'met' if ms <= AIM_MS else 'NOT met'} wall-clock, "
+            f"{'met' if cpu_ms <= AIM_MS else 'NOT met'} CPU)"
+        )
     return 0
 
 

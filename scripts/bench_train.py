@@ -39,33 +39,50 @@ import torch
 
 from fdm_explorer.learning import train as training
 
-ARMS = {"sb3-defaults": training.SB3_DEFAULTS, "project": {},
-        "project-overlapped": {"collection": "overlapped"}}
+ARMS = {
+    "sb3-defaults": training.SB3_DEFAULTS,
+    "project": {},
+    "project-overlapped": {"collection": "overlapped"},
+}
 #: The arms run when --arms is not given (project-overlapped: issue 29's comparison).
 DEFAULT_ARMS = ["sb3-defaults", "project"]
 
 
-def run_arm(name: str, seed: int, args: argparse.Namespace, root: Path,
-            run: int = 0) -> dict[str, Any]:
-    cfg = training.config_from(**ARMS[name], level=args.level, seed=seed, steps=args.max_steps,
-                               eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                               eval_seed=training.EVAL_SEED_OFFSET + 7_000 + seed,
-                               checkpoint_every=0, stop_tracking=args.bar,
-                               max_wall_s=args.max_wall, log_every=args.eval_every)
+def run_arm(
+    name: str, seed: int, args: argparse.Namespace, root: Path, run: int = 0
+) -> dict[str, Any]:
+    cfg = training.config_from(
+        **ARMS[name],
+        level=args.level,
+        seed=seed,
+        steps=args.max_steps,
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        eval_seed=training.EVAL_SEED_OFFSET + 7_000 + seed,
+        checkpoint_every=0,
+        stop_tracking=args.bar,
+        max_wall_s=args.max_wall,
+        log_every=args.eval_every,
+    )
     t0 = time.perf_counter()
     res = training.train(cfg, root / f"{name}-seed{seed}-{run}")  # (an arm may come twice)
     wall = time.perf_counter() - t0
     hit = next((e for e in res["evaluations"] if e["tracking_success_rate"] >= args.bar), None)
     best = max(res["evaluations"], key=lambda e: e["tracking_success_rate"])
     return {
-        "arm": name, "seed": seed, "reached": hit is not None,
+        "arm": name,
+        "seed": seed,
+        "reached": hit is not None,
         "wall_to_bar_s": hit["train_wall_s"] if hit else None,
         "steps_to_bar": hit["timesteps"] if hit else None,
         "env_steps_per_s": res["timesteps"] / res["train_wall_s"],
         "grad_steps_per_s": res["gradient_steps"] / res["train_wall_s"],
-        "timesteps": res["timesteps"], "gradient_steps": res["gradient_steps"],
-        "train_wall_s": res["train_wall_s"], "process_wall_s": wall,
-        "best_tracking": best["tracking_success_rate"], "best_at_steps": best["timesteps"],
+        "timesteps": res["timesteps"],
+        "gradient_steps": res["gradient_steps"],
+        "train_wall_s": res["train_wall_s"],
+        "process_wall_s": wall,
+        "best_tracking": best["tracking_success_rate"],
+        "best_at_steps": best["timesteps"],
         "config": cfg.to_dict(),
     }
 
@@ -81,8 +98,12 @@ def main() -> None:
     ap.add_argument("--level", type=int, default=3)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--bar", type=float, default=0.95, help="held-out tracking success")
-    ap.add_argument("--max-wall", type=float, default=1800.0,
-                    help="training seconds before a run gives up (default: %(default)s)")
+    ap.add_argument(
+        "--max-wall",
+        type=float,
+        default=1800.0,
+        help="training seconds before a run gives up (default: %(default)s)",
+    )
     ap.add_argument("--max-steps", type=int, default=3_000_000)
     ap.add_argument("--eval-every", type=int, default=10_000)
     ap.add_argument("--eval-episodes", type=int, default=200)
@@ -90,11 +111,16 @@ def main() -> None:
     ap.add_argument("--json-out", default=None)
     args = ap.parse_args()
 
-    print(f"# bench_train: level {args.level}, bar {args.bar:.2f} held-out tracking success "
-          f"({args.eval_episodes} episodes every {args.eval_every:,} steps), seeds "
-          f"{args.seeds}, give up after {args.max_wall:.0f} s")
-    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch "
-          f"{torch.__version__}", flush=True)
+    print(
+        f"# bench_train: level {args.level}, bar {args.bar:.2f} held-out tracking success "
+        f"({args.eval_episodes} episodes every {args.eval_every:,} steps), seeds "
+        f"{args.seeds}, give up after {args.max_wall:.0f} s"
+    )
+    print(
+        f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch "
+        f"{torch.__version__}",
+        flush=True,
+    )
     root = Path(tempfile.mkdtemp(prefix="bench_train-"))
     rows: list[dict[str, Any]] = []
     try:
@@ -102,12 +128,15 @@ def main() -> None:
             for arm in args.arms:
                 r = run_arm(arm, seed, args, root, len(rows))
                 rows.append(r)
-                print(f"{arm:18s} seed {seed} ({torch.get_num_threads()} torch threads): "
-                      f"{r['env_steps_per_s']:8.0f} env-steps/s "
-                      f"{r['grad_steps_per_s']:6.0f} grad-steps/s | bar "
-                      f"{_fmt_s(r['wall_to_bar_s'], r['train_wall_s'])} at "
-                      f"{r['steps_to_bar'] or r['timesteps']:,} steps | best "
-                      f"{r['best_tracking']:.3f} at {r['best_at_steps']:,}", flush=True)
+                print(
+                    f"{arm:18s} seed {seed} ({torch.get_num_threads()} torch threads): "
+                    f"{r['env_steps_per_s']:8.0f} env-steps/s "
+                    f"{r['grad_steps_per_s']:6.0f} grad-steps/s | bar "
+                    f"{_fmt_s(r['wall_to_bar_s'], r['train_wall_s'])} at "
+                    f"{r['steps_to_bar'] or r['timesteps']:,} steps | best "
+                    f"{r['best_tracking']:.3f} at {r['best_at_steps']:,}",
+                    flush=True,
+                )
     finally:
         shutil.rmtree(root, ignore_errors=True)
 
@@ -123,11 +152,15 @@ def main() -> None:
             line = "project settings did not reach the bar"
         elif a is None:
             spent = statistics.fmean(r["train_wall_s"] for r in rows if r["arm"] == "sb3-defaults")
-            line = (f"ratio sb3-defaults / project wall-clock to bar: > {spent / b:.1f}x "
-                    f"(sb3-defaults not reached in {spent:.0f} s; project {b:.0f} s)")
+            line = (
+                f"ratio sb3-defaults / project wall-clock to bar: > {spent / b:.1f}x "
+                f"(sb3-defaults not reached in {spent:.0f} s; project {b:.0f} s)"
+            )
         else:
-            line = (f"ratio sb3-defaults / project: wall-clock to bar {a / b:.1f}x "
-                    f"({a:.0f} s / {b:.0f} s), env steps to bar {sa / sb:.2f}x")
+            line = (
+                f"ratio sb3-defaults / project: wall-clock to bar {a / b:.1f}x "
+                f"({a:.0f} s / {b:.0f} s), env steps to bar {sa / sb:.2f}x"
+            )
         print(line)
     if {"project", "project-overlapped"} <= set(args.arms):
         for key, what in (("steps_to_bar", "env steps"), ("wall_to_bar_s", "wall-clock")):
@@ -136,9 +169,11 @@ def main() -> None:
                 print(f"project-overlapped / project {what} to bar: not both reached")
             else:
                 spread = [r[key] for r in rows if r["arm"] == "project"]
-                print(f"project-overlapped / project {what} to bar: {o / p:.2f}x (means "
-                      f"{o:,.0f} / {p:,.0f}; project's seeds {min(spread):,.0f}-"
-                      f"{max(spread):,.0f})")
+                print(
+                    f"project-overlapped / project {what} to bar: {o / p:.2f}x (means "
+                    f"{o:,.0f} / {p:,.0f}; project's seeds {min(spread):,.0f}-"
+                    f"{max(spread):,.0f})"
+                )
     if args.json_out:
         Path(args.json_out).write_text(json.dumps({"args": vars(args), "runs": rows}, indent=1))
 

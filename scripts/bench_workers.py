@@ -32,8 +32,9 @@ from fdm_explorer.learning.vec_env import SB3VecEnv
 def bench_evaluate(episodes: int, workers: int) -> tuple[float, list[dict]]:
     sc, prof = resolve("jsbsim", level=3)
     t0 = time.perf_counter()
-    eps, _ = run_episodes(PolicySource(baseline="pn", seed=0), sc, prof, "jsbsim", episodes, 0,
-                          workers=workers)
+    eps, _ = run_episodes(
+        PolicySource(baseline="pn", seed=0), sc, prof, "jsbsim", episodes, 0, workers=workers
+    )
     return time.perf_counter() - t0, eps
 
 
@@ -66,17 +67,23 @@ def main() -> None:
         wall, eps = bench_evaluate(a.episodes, w)
         steps = sum(e["steps"] for e in eps)
         walls[w], results[w] = wall, eps
-        print(f"evaluate {a.episodes} JSBSim level-3 episodes (pn), workers={w}: {wall:.1f} s, "
-              f"{a.episodes / wall:.2f} episodes/s, {steps / wall:,.0f} agent steps/s")
+        print(
+            f"evaluate {a.episodes} JSBSim level-3 episodes (pn), workers={w}: {wall:.1f} s, "
+            f"{a.episodes / wall:.2f} episodes/s, {steps / wall:,.0f} agent steps/s"
+        )
     same = results[1] == results[n]
-    print(f"evaluate speed-up workers={n} vs 1: {walls[1] / walls[n]:.2f}x (metrics "
-          f"identical: {same})")
+    print(
+        f"evaluate speed-up workers={n} vs 1: {walls[1] / walls[n]:.2f}x (metrics "
+        f"identical: {same})"
+    )
     rates = {}
     for w in (1, n):
         wall = bench_vec_env(a.n_envs, w, a.steps)
         rates[w] = a.steps / wall
-        print(f"SB3VecEnv {a.n_envs} JSBSim envs, workers={w}: {rates[w]:.1f} batch steps/s, "
-              f"{rates[w] * a.n_envs:,.0f} env steps/s")
+        print(
+            f"SB3VecEnv {a.n_envs} JSBSim envs, workers={w}: {rates[w]:.1f} batch steps/s, "
+            f"{rates[w] * a.n_envs:,.0f} env steps/s"
+        )
     print(f"SB3VecEnv speed-up workers={n} vs 1: {rates[n] / rates[1]:.2f}x")
 
 

@@ -30,22 +30,41 @@ ENV_ID = "fdm_explorer/Explorer-v0"
 
 
 def timed(argv: list[str], cwd: Path) -> float:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
-                                                                    os.environ.get("PYTHONPATH")]))}
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])),
+    }
     t0 = time.perf_counter()
     out = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if out.returncode != 0:
-        raise SystemExit(f"{' '.join(argv[:4])} ... failed ({out.returncode}): "
-                         f"{out.stderr.strip().splitlines()[-1:]}")
+        raise SystemExit(
+            f"{' '.join(argv[:4])} ... failed ({out.returncode}): "
+            f"{out.stderr.strip().splitlines()[-1:]}"
+        )
     return wall
 
 
 def evaluate(model: Path, episodes: int, cwd: Path) -> dict:
-    out = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "evaluate", "--model",
-                          str(model), "--episodes", str(episodes), "--seed", "1", "--json"],
-                         cwd=cwd, capture_output=True, text=True,
-                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fdm_explorer.cli",
+            "evaluate",
+            "--model",
+            str(model),
+            "--episodes",
+            str(episodes),
+            "--seed",
+            "1",
+            "--json",
+        ],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     if out.returncode != 0:
         raise SystemExit(f"evaluate {model} failed: {out.stderr.strip()}")
     return json.loads(out.stdout)
@@ -59,24 +78,71 @@ def main() -> int:
     args = p.parse_args()
     work = Path(args.keep or tempfile.mkdtemp(prefix="bench-zoo-"))
     work.mkdir(parents=True, exist_ok=True)
-    ours = timed([sys.executable, "-m", "fdm_explorer.cli", "train", "--level", "3",
-                  "--steps", str(args.steps), "--seed", "0", "--eval-every", "0",
-                  "--checkpoint-every", "0", "--run-dir", "ours", "--no-progress"], work)
-    zoo = timed([sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", ENV_ID,
-                 "--gym-packages", "fdm_explorer", "--conf-file", str(CONF),
-                 "--num-threads", "1", "-n", str(args.steps), "--seed", "0",
-                 "--eval-freq", "-1", "-f", "zoo"], work)
+    ours = timed(
+        [
+            sys.executable,
+            "-m",
+            "fdm_explorer.cli",
+            "train",
+            "--level",
+            "3",
+            "--steps",
+            str(args.steps),
+            "--seed",
+            "0",
+            "--eval-every",
+            "0",
+            "--checkpoint-every",
+            "0",
+            "--run-dir",
+            "ours",
+            "--no-progress",
+        ],
+        work,
+    )
+    zoo = timed(
+        [
+            sys.executable,
+            "-m",
+            "rl_zoo3.train",
+            "--algo",
+            "sac",
+            "--env",
+            ENV_ID,
+            "--gym-packages",
+            "fdm_explorer",
+            "--conf-file",
+            str(CONF),
+            "--num-threads",
+            "1",
+            "-n",
+            str(args.steps),
+            "--seed",
+            "0",
+            "--eval-freq",
+            "-1",
+            "-f",
+            "zoo",
+        ],
+        work,
+    )
     zoo_model = next((work / "zoo" / "sac").rglob("*Explorer-v0.zip"))
-    rows = [("fdm-explorer train", ours, work / "ours" / "final_model.zip"),
-            ("rl_zoo3.train", zoo, zoo_model)]
-    print(f"{args.steps:,} env steps each (level 3, seed 0, 1 torch thread), then "
-          f"{args.episodes} held-out episodes (seed 1)")
+    rows = [
+        ("fdm-explorer train", ours, work / "ours" / "final_model.zip"),
+        ("rl_zoo3.train", zoo, zoo_model),
+    ]
+    print(
+        f"{args.steps:,} env steps each (level 3, seed 0, 1 torch thread), then "
+        f"{args.episodes} held-out episodes (seed 1)"
+    )
     for name, wall, model in rows:
         s = evaluate(model, args.episodes, work)
-        print(f"{name}: {wall:.1f} s ({args.steps / wall:,.0f} env-steps/s, start-up "
-              f"included); tracking success {s['tracking_success_rate']:.1%}, capture "
-              f"{s['capture_rate']:.1%}, MAR {s['mar']:.3f}, episode return "
-              f"{s['episode_return']:.1f}")
+        print(
+            f"{name}: {wall:.1f} s ({args.steps / wall:,.0f} env-steps/s, start-up "
+            f"included); tracking success {s['tracking_success_rate']:.1%}, capture "
+            f"{s['capture_rate']:.1%}, MAR {s['mar']:.3f}, episode return "
+            f"{s['episode_return']:.1f}"
+        )
     print(f"rl_zoo3.train / fdm-explorer train wall-clock: x{zoo / ours:.2f}")
     if args.keep is None:
         shutil.rmtree(work, ignore_errors=True)

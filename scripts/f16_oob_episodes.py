@@ -27,8 +27,14 @@ from fdm_explorer.evaluation.runner import PolicySource, run_episodes
 def margins(pos: np.ndarray, half_width: float, floor: float, ceiling: float) -> dict[str, float]:
     """The distance [m] of ``pos`` (map frame, z the height) inside each face (< 0: beyond)."""
     x, y, z = pos
-    return {"east": half_width - x, "west": half_width + x, "north": half_width - y,
-            "south": half_width + y, "floor": z - floor, "ceiling": ceiling - z}
+    return {
+        "east": half_width - x,
+        "west": half_width + x,
+        "north": half_width - y,
+        "south": half_width + y,
+        "floor": z - floor,
+        "ceiling": ceiling - z,
+    }
 
 
 def main() -> None:
@@ -39,9 +45,16 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     scenario, profile = resolve(scenario="explorer-f16", dynamics="jsbsim")
-    rows, trajs = run_episodes(PolicySource(model=args.model), scenario, profile, "jsbsim",
-                               args.episodes, args.seed, record=args.episodes,
-                               workers=args.workers)
+    rows, trajs = run_episodes(
+        PolicySource(model=args.model),
+        scenario,
+        profile,
+        "jsbsim",
+        args.episodes,
+        args.seed,
+        record=args.episodes,
+        workers=args.workers,
+    )
     m = scenario.map
     faces: Counter[str] = Counter()
     print("episode  end_s  face     target_to_face_m  distance_m  ucav_speed_mps  ucav_height_m")
@@ -56,11 +69,15 @@ def main() -> None:
         t_to_face = margins(t, *bounds)[face]
         speed = float(np.linalg.norm(a["vel_before_mps"][-1]))
         faces[face] += 1
-        print(f"{i:7d}  {a['time_s'][-1]:5.1f}  {face:7s}  {t_to_face:16.0f}  "
-              f"{a['distance_m'][-1]:10.0f}  {speed:14.1f}  {u[2]:13.0f}")
+        print(
+            f"{i:7d}  {a['time_s'][-1]:5.1f}  {face:7s}  {t_to_face:16.0f}  "
+            f"{a['distance_m'][-1]:10.0f}  {speed:14.1f}  {u[2]:13.0f}"
+        )
     n = sum(faces.values())
-    print(f"{n} of {len(rows)} episodes out of bounds: "
-          + ", ".join(f"{k} {v}" for k, v in faces.most_common()))
+    print(
+        f"{n} of {len(rows)} episodes out of bounds: "
+        + ", ".join(f"{k} {v}" for k, v in faces.most_common())
+    )
 
 
 if __name__ == "__main__":

@@ -22,15 +22,20 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def table(report: dict) -> str:
     rows = next(iter(report["evaluations"].values()))
-    out = ["| policy | tracking success [95 % CI] | capture | out of bounds | hold ratio | "
-           "mean distance [m] | worst abs nz [g] |", "|---|---|---:|---:|---:|---:|---:|"]
+    out = [
+        "| policy | tracking success [95 % CI] | capture | out of bounds | hold ratio | "
+        "mean distance [m] | worst abs nz [g] |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
         n = r["episodes"]
         lo, hi = wilson_interval(r["tracking_success_rate"], n)
         oob = termination_share(r, "out_of_bounds")
-        out.append(f"| {r['policy']} | {r['tracking_success_rate']:.1%} [{lo:.1%}, {hi:.1%}] | "
-                   f"{r['capture_rate']:.1%} | {oob:.1%} | {r['hold_ratio']:.3f} | "
-                   f"{r['mean_distance_m']:.0f} | {r['nz_max_abs']:.2f} |")
+        out.append(
+            f"| {r['policy']} | {r['tracking_success_rate']:.1%} [{lo:.1%}, {hi:.1%}] | "
+            f"{r['capture_rate']:.1%} | {oob:.1%} | {r['hold_ratio']:.3f} | "
+            f"{r['mean_distance_m']:.0f} | {r['nz_max_abs']:.2f} |"
+        )
     return "\n".join(out)
 
 
@@ -39,9 +44,11 @@ def main() -> None:
     ap.add_argument("--report", default=str(ROOT / "data" / "agents" / "sac-jsbsim-level3.json"))
     args = ap.parse_args()
     rep = json.loads(Path(args.report).read_text())
-    print(f"{rep['test_episodes']} held-out JSBSim episodes of {rep['config']['scenario']} "
-          f"(level {rep['config']['level']}, target {rep['config']['target']}, seed "
-          f"{rep['test_seed']}), every policy on the same episodes:\n")
+    print(
+        f"{rep['test_episodes']} held-out JSBSim episodes of {rep['config']['scenario']} "
+        f"(level {rep['config']['level']}, target {rep['config']['target']}, seed "
+        f"{rep['test_seed']}), every policy on the same episodes:\n"
+    )
     print(table(rep))
 
 

@@ -34,8 +34,7 @@ def starts(n: int, steps: int, seed: int):
         g = rng.choice([0.0, rng.uniform(-0.2, 0.2)])
         v = rng.choice([250.0, rng.uniform(150, 380)])
         pos = np.array([[rng.uniform(-8000, 8000), rng.uniform(-8000, 8000), h]])
-        vel = v * np.array([[math.cos(g) * math.cos(hd), math.cos(g) * math.sin(hd),
-                             math.sin(g)]])
+        vel = v * np.array([[math.cos(g) * math.cos(hd), math.cos(g) * math.sin(hd), math.sin(g)]])
         cmds = rng.uniform(-30, 30, size=(steps, 1, 3)) * rng.choice([0.1, 1.0])
         yield pos, vel, cmds
 
@@ -59,8 +58,13 @@ def main(argv: list[str] | None = None) -> int:
         for k in range(args.steps):
             full.step(cmds[k])
             fast.step(cmds[k])
-            gaps.append((np.abs(full.pos_m - fast.pos_m).max(),
-                         np.abs(full.vel_mps - fast.vel_mps).max(), abs(full.nz[0] - fast.nz[0])))
+            gaps.append(
+                (
+                    np.abs(full.pos_m - fast.pos_m).max(),
+                    np.abs(full.vel_mps - fast.vel_mps).max(),
+                    abs(full.nz[0] - fast.nz[0]),
+                )
+            )
             if full.status[0] or fast.status[0]:
                 break
         g = np.array(gaps)
@@ -68,12 +72,16 @@ def main(argv: list[str] | None = None) -> int:
         worst = np.maximum(worst, [early, all_])
         speed = float(np.linalg.norm(vel))
         gamma = math.degrees(math.asin(vel[0, 2] / speed))
-        print(f"v {speed:5.1f} m/s gamma {gamma:+5.1f} deg h {pos[0, 2]:6.0f} m ({path}): "
-              f"10 s {early[0]:.4f} m {early[1]:.5f} m/s {early[2]:.5f} g; {len(g)} steps "
-              f"{all_[0]:.4f} m {all_[1]:.5f} m/s {all_[2]:.5f} g")
-    print(f"worst over {args.starts} starts: 10 s {worst[0, 0]:.4f} m {worst[0, 1]:.5f} m/s "
-          f"{worst[0, 2]:.5f} g; {args.steps} steps {worst[1, 0]:.4f} m {worst[1, 1]:.5f} m/s "
-          f"{worst[1, 2]:.5f} g")
+        print(
+            f"v {speed:5.1f} m/s gamma {gamma:+5.1f} deg h {pos[0, 2]:6.0f} m ({path}): "
+            f"10 s {early[0]:.4f} m {early[1]:.5f} m/s {early[2]:.5f} g; {len(g)} steps "
+            f"{all_[0]:.4f} m {all_[1]:.5f} m/s {all_[2]:.5f} g"
+        )
+    print(
+        f"worst over {args.starts} starts: 10 s {worst[0, 0]:.4f} m {worst[0, 1]:.5f} m/s "
+        f"{worst[0, 2]:.5f} g; {args.steps} steps {worst[1, 0]:.4f} m {worst[1, 1]:.5f} m/s "
+        f"{worst[1, 2]:.5f} g"
+    )
     return 0
 
 

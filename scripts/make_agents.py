@@ -54,18 +54,35 @@ def _shown(path: Path) -> str:
         return str(path)
 
 
-def evaluate_all(model_path: Path, level: int, episodes: int, seed: int,
-                 target: str) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+def evaluate_all(
+    model_path: Path, level: int, episodes: int, seed: int, target: str
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """The agent and every baseline on the same held-out episodes (the report keeps no
     wall time), and the agent against the best guidance law episode by episode
     (:func:`fdm_explorer.reports.paired.compare`)."""
     agent = load_policy(model_path, name="sac")
-    out = [evaluate_spec(EvalSpec(name, level=level, target=target, episodes=episodes,
-                                  seed=seed, keep_episodes=True), drop=("wall_s",))
-           for name in BASELINES]
-    sac = evaluate_spec(EvalSpec(model_path.stem, level=level, target=target, episodes=episodes,
-                                 seed=seed, policy=agent, keep_episodes=True),
-                        drop=("wall_s",), model=_shown(model_path))
+    out = [
+        evaluate_spec(
+            EvalSpec(
+                name, level=level, target=target, episodes=episodes, seed=seed, keep_episodes=True
+            ),
+            drop=("wall_s",),
+        )
+        for name in BASELINES
+    ]
+    sac = evaluate_spec(
+        EvalSpec(
+            model_path.stem,
+            level=level,
+            target=target,
+            episodes=episodes,
+            seed=seed,
+            policy=agent,
+            keep_episodes=True,
+        ),
+        drop=("wall_s",),
+        model=_shown(model_path),
+    )
     rows = [*out, sac]
     return rows, paired_against_best(rows)
 
@@ -86,13 +103,20 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0, help="first held-out test seed")
     ap.add_argument("--runs", default=str(ROOT / "runs" / "agents"))
     ap.add_argument("--out", default=str(ROOT / "data" / "agents"))
-    ap.add_argument("--skip-training", action="store_true",
-                    help="re-evaluate the runs already in --runs")
-    ap.add_argument("--report-only", action="store_true",
-                    help="only write REPORT.md from the JSON reports in --out")
-    ap.add_argument("--refly", action="store_true",
-                    help="fly the shipped agents in --out again, keeping their training "
-                         "record (nothing is trained; --runs is not read)")
+    ap.add_argument(
+        "--skip-training", action="store_true", help="re-evaluate the runs already in --runs"
+    )
+    ap.add_argument(
+        "--report-only",
+        action="store_true",
+        help="only write REPORT.md from the JSON reports in --out",
+    )
+    ap.add_argument(
+        "--refly",
+        action="store_true",
+        help="fly the shipped agents in --out again, keeping their training "
+        "record (nothing is trained; --runs is not read)",
+    )
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -112,8 +136,9 @@ def main() -> int:
         if not args.skip_training:
             if run_dir.exists():
                 shutil.rmtree(run_dir)
-            result = training.train(cfg, run_dir, progress=sys.stderr.isatty(),
-                                    command=command.split())
+            result = training.train(
+                cfg, run_dir, progress=sys.stderr.isatty(), command=command.split()
+            )
         else:
             result = {"note": "re-evaluated"}
         wall = time.perf_counter() - t0
@@ -123,21 +148,30 @@ def main() -> int:
         flown = {t: evaluate_all(agent, level, args.episodes, args.seed, t) for t in TARGETS}
         evals = {t: rows for t, (rows, _) in flown.items()}
         report = {
-            "agent": agent.name, "env_id": ENV_ID, "command": command,
+            "agent": agent.name,
+            "env_id": ENV_ID,
+            "command": command,
             "created": now_iso(),
-            "config": cfg.to_dict(), "best_model": best,
-            "training": {k: result.get(k) for k in ("timesteps", "episodes", "gradient_steps",
-                                                     "train_wall_s", "eval_wall_s")},
+            "config": cfg.to_dict(),
+            "best_model": best,
+            "training": {
+                k: result.get(k)
+                for k in ("timesteps", "episodes", "gradient_steps", "train_wall_s", "eval_wall_s")
+            },
             "training_process_wall_s": round(wall, 1),
-            "test_episodes": args.episodes, "test_seed": args.seed, "evaluations": evals,
+            "test_episodes": args.episodes,
+            "test_seed": args.seed,
+            "evaluations": evals,
             "paired": {t: pair for t, (_, pair) in flown.items()},
         }
         write_json(out / f"sac-kinematic-level{level}.json", report)
         sac = evals["random"][-1]
-        print(f"level {level}: {agent.name} (best at {best['timesteps']:,} steps) on "
-              f"{args.episodes} test episodes: capture {sac['capture_rate']:.1%}, tracking "
-              f"success {sac['tracking_success_rate']:.1%}; training {wall:.0f} s",
-              flush=True)
+        print(
+            f"level {level}: {agent.name} (best at {best['timesteps']:,} steps) on "
+            f"{args.episodes} test episodes: capture {sac['capture_rate']:.1%}, tracking "
+            f"success {sac['tracking_success_rate']:.1%}; training {wall:.0f} s",
+            flush=True,
+        )
     write_report(out)
     return 0
 
@@ -156,28 +190,41 @@ def refly(out: Path, level: int, episodes: int, seed: int, command: str) -> None
     report.setdefault("reflown", []).append({"command": command, "date": now_iso()})
     write_json(path, report)
     sac = report["evaluations"]["random"][-1]
-    print(f"level {level}: {agent.name} flown again on {episodes} test episodes: capture "
-          f"{sac['capture_rate']:.1%}, tracking success {sac['tracking_success_rate']:.1%}",
-          flush=True)
+    print(
+        f"level {level}: {agent.name} flown again on {episodes} test episodes: capture "
+        f"{sac['capture_rate']:.1%}, tracking success {sac['tracking_success_rate']:.1%}",
+        flush=True,
+    )
 
 
 def write_report(out: Path) -> None:
     """``REPORT.md``: every shipped agent's tables, from the JSON files."""
-    parts = ["# Shipped agents: held-out evaluation", "",
-             "Written by `scripts/make_agents.py` (and `scripts/make_jsbsim_agent.py`) from "
-             "the `sac-*-level*.json` files beside it; each section names the command that "
-             "trained and evaluated its agent.", ""]
+    parts = [
+        "# Shipped agents: held-out evaluation",
+        "",
+        "Written by `scripts/make_agents.py` (and `scripts/make_jsbsim_agent.py`) from "
+        "the `sac-*-level*.json` files beside it; each section names the command that "
+        "trained and evaluated its agent.",
+        "",
+    ]
     for path in sorted(out.glob("sac-*-level*.json")):
         rep = json.loads(path.read_text())
         tr = rep["training"]
-        flown = "".join(f" Flown again by `{r['command']}` ({r['date'][:10]})."
-                        for r in rep.get("reflown", []))
-        parts += [f"## {rep['agent']}", "", f"Command: `{rep['command']}`.{flown}", "",
-                  f"Trained {tr.get('timesteps') or 0:,} env steps in "
-                  f"{rep['training_process_wall_s']:.0f} s (best model at "
-                  f"{rep['best_model']['timesteps']:,} steps, chosen on validation "
-                  f"episodes); {rep['test_episodes']} held-out test episodes from seed "
-                  f"{rep['test_seed']}, level {rep['config']['level']}.", ""]
+        flown = "".join(
+            f" Flown again by `{r['command']}` ({r['date'][:10]})." for r in rep.get("reflown", [])
+        )
+        parts += [
+            f"## {rep['agent']}",
+            "",
+            f"Command: `{rep['command']}`.{flown}",
+            "",
+            f"Trained {tr.get('timesteps') or 0:,} env steps in "
+            f"{rep['training_process_wall_s']:.0f} s (best model at "
+            f"{rep['best_model']['timesteps']:,} steps, chosen on validation "
+            f"episodes); {rep['test_episodes']} held-out test episodes from seed "
+            f"{rep['test_seed']}, level {rep['config']['level']}.",
+            "",
+        ]
         for target, rows in rep["evaluations"].items():
             parts += [f"Target `{target}`:", "", metrics_table(rows, markdown=True), ""]
             if target in rep.get("paired", {}):

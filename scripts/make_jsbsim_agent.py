@@ -51,16 +51,29 @@ SCENARIO = "explorer-f16"
 AGENT = "sac-jsbsim-level3"
 #: Test episodes whose metrics the report keeps one by one (the tests fly them again).
 FIRST_EPISODES = 8
-FIRST_KEYS = ("captured", "termination", "steps", "hold_ratio", "mean_distance_m",
-              "final_distance_m", "nz_max_abs")
+FIRST_KEYS = (
+    "captured",
+    "termination",
+    "steps",
+    "hold_ratio",
+    "mean_distance_m",
+    "final_distance_m",
+    "nz_max_abs",
+)
 
 
-def _spec(name: str, agent: Path | None, episodes: int, seed: int,
-          workers: int | None) -> EvalSpec:
+def _spec(name: str, agent: Path | None, episodes: int, seed: int, workers: int | None) -> EvalSpec:
     """One policy (a baseline, or the agent's zip) on held-out JSBSim episodes of the task."""
-    return EvalSpec(name, dynamics="jsbsim", level=3, episodes=episodes, seed=seed,
-                    scenario=SCENARIO, model=None if agent is None else str(agent),
-                    workers=workers)
+    return EvalSpec(
+        name,
+        dynamics="jsbsim",
+        level=3,
+        episodes=episodes,
+        seed=seed,
+        scenario=SCENARIO,
+        model=None if agent is None else str(agent),
+        workers=workers,
+    )
 
 
 def _evaluate(name: str, agent: Path | None, args: argparse.Namespace) -> dict:
@@ -68,16 +81,28 @@ def _evaluate(name: str, agent: Path | None, args: argparse.Namespace) -> dict:
     s = evaluate_spec(_spec(name, agent, args.episodes, args.seed, args.workers))
     s["wall_s"] = round(s["wall_s"], 1)
     oob = termination_share(s, "out_of_bounds")
-    print(f"{name}: tracking success {s['tracking_success_rate']:.1%}, capture "
-          f"{s['capture_rate']:.1%}, out of bounds {oob:.1%}, worst |nz| "
-          f"{s['nz_max_abs']:.2f} g ({s['wall_s']:.0f} s)", flush=True)
+    print(
+        f"{name}: tracking success {s['tracking_success_rate']:.1%}, capture "
+        f"{s['capture_rate']:.1%}, out of bounds {oob:.1%}, worst |nz| "
+        f"{s['nz_max_abs']:.2f} g ({s['wall_s']:.0f} s)",
+        flush=True,
+    )
     return s
 
 
 #: The figures of a report row that a re-flight must reproduce exactly.
-CHECK_KEYS = ("episodes", "capture_rate", "tracking_success_rate", "hold_ratio",
-              "mean_distance_m", "final_distance_m", "mar", "bha_mean", "nz_max_abs",
-              "terminations")
+CHECK_KEYS = (
+    "episodes",
+    "capture_rate",
+    "tracking_success_rate",
+    "hold_ratio",
+    "mean_distance_m",
+    "final_distance_m",
+    "mar",
+    "bha_mean",
+    "nz_max_abs",
+    "terminations",
+)
 
 
 def check(out: Path, workers: int | None) -> int:
@@ -86,34 +111,50 @@ def check(out: Path, workers: int | None) -> int:
     rep = json.loads((out / f"{AGENT}.json").read_text())
     row = next(iter(rep["evaluations"].values()))[-1]
     t0 = time.perf_counter()
-    s = evaluate_spec(_spec(AGENT, out / f"{AGENT}.zip", rep["test_episodes"], rep["test_seed"],
-                            workers))
+    s = evaluate_spec(
+        _spec(AGENT, out / f"{AGENT}.zip", rep["test_episodes"], rep["test_seed"], workers)
+    )
     bad = [f"{k}: report {row[k]!r}, flown {s[k]!r}" for k in CHECK_KEYS if s[k] != row[k]]
-    print(f"{AGENT} on {rep['test_episodes']} JSBSim test episodes of seed "
-          f"{rep['test_seed']} ({time.perf_counter() - t0:.0f} s): "
-          + ("every figure as reported" if not bad else "DIFFERS: " + "; ".join(bad)))
+    print(
+        f"{AGENT} on {rep['test_episodes']} JSBSim test episodes of seed "
+        f"{rep['test_seed']} ({time.perf_counter() - t0:.0f} s): "
+        + ("every figure as reported" if not bad else "DIFFERS: " + "; ".join(bad))
+    )
     return 1 if bad else 0
 
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--run", default=None, help="the training run directory")
-    ap.add_argument("--check", action="store_true",
-                    help="fly the shipped agent again on its report's test episodes and "
-                         "compare every figure of its row (exit 1 on a difference)")
-    ap.add_argument("--refly", action="store_true",
-                    help="fly the shipped agent and every baseline again (nothing trained; "
-                         "the report's training record kept, a 'reflown' entry added)")
+    ap.add_argument(
+        "--check",
+        action="store_true",
+        help="fly the shipped agent again on its report's test episodes and "
+        "compare every figure of its row (exit 1 on a difference)",
+    )
+    ap.add_argument(
+        "--refly",
+        action="store_true",
+        help="fly the shipped agent and every baseline again (nothing trained; "
+        "the report's training record kept, a 'reflown' entry added)",
+    )
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0, help="held-out test seed")
-    ap.add_argument("--workers", type=int, default=None,
-                    help="evaluation processes (default: all cores)")
+    ap.add_argument(
+        "--workers", type=int, default=None, help="evaluation processes (default: all cores)"
+    )
     ap.add_argument("--out", default=str(ROOT / "data" / "agents"))
-    ap.add_argument("--cache", default=str(ROOT / "runs" / "jsbsim-evaluations.json"),
-                    help="the policies' evaluations, reused when they match")
-    ap.add_argument("--only", default=None,
-                    help="evaluate these comma-separated policies (baselines, or 'agent' "
-                         "for the run's best model) into --cache and stop")
+    ap.add_argument(
+        "--cache",
+        default=str(ROOT / "runs" / "jsbsim-evaluations.json"),
+        help="the policies' evaluations, reused when they match",
+    )
+    ap.add_argument(
+        "--only",
+        default=None,
+        help="evaluate these comma-separated policies (baselines, or 'agent' "
+        "for the run's best model) into --cache and stop",
+    )
     return ap
 
 
@@ -121,8 +162,12 @@ def fill_cache(args: argparse.Namespace, model: Path) -> tuple[dict[str, Any], s
     """Every wanted policy's evaluation in ``--cache`` (flown unless a matching row is
     there; the cache rewritten after each): the cache and the agent's row key."""
     sc, _ = resolve("jsbsim", level=3, scenario=SCENARIO)
-    key = {"episodes": args.episodes, "seed": args.seed, "scenario": SCENARIO,
-           "target": sc.target.model}
+    key = {
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "scenario": SCENARIO,
+        "target": sc.target.model,
+    }
     cache = Path(args.cache)
     cached = json.loads(cache.read_text()) if cache.is_file() else {}
     if cached.get("key") != key:
@@ -131,55 +176,85 @@ def fill_cache(args: argparse.Namespace, model: Path) -> tuple[dict[str, Any], s
     wanted = args.only.split(",") if args.only else [*BASELINES, "agent"]
     for name in wanted:
         if name != "agent" and name not in BASELINES:
-            raise SystemExit(f"--only: unknown policy {name!r} (baselines: "
-                             f"{', '.join(BASELINES)}, or agent)")
+            raise SystemExit(
+                f"--only: unknown policy {name!r} (baselines: {', '.join(BASELINES)}, or agent)"
+            )
         row_key = agent_key if name == "agent" else name
         if row_key not in cached["rows"]:
-            cached["rows"][row_key] = _evaluate(AGENT if name == "agent" else name,
-                                                model if name == "agent" else None, args)
+            cached["rows"][row_key] = _evaluate(
+                AGENT if name == "agent" else name, model if name == "agent" else None, args
+            )
             cache.parent.mkdir(parents=True, exist_ok=True)
             write_json(cache, cached)
     return cached, agent_key
 
 
-def agent_report(args: argparse.Namespace, run: Path, agent: Path,
-                 rows: list[dict[str, Any]]) -> dict[str, Any]:
+def agent_report(
+    args: argparse.Namespace, run: Path, agent: Path, rows: list[dict[str, Any]]
+) -> dict[str, Any]:
     """The shipped agent's report (``sac-jsbsim-level3.json``): the run's training summary
     and validation history, every policy's test row (``rows``, the agent's last) and the
     first test episodes one by one."""
     run_json = json.loads((run / "run.json").read_text())
     history = json.loads((run / "evaluations.json").read_text())
-    validation = {"seed": history["seed"], "episodes": history["episodes"],
-                  "history": [{k: e[k] for k in ("timesteps", "tracking_success_rate",
-                                                 "capture_rate", "hold_ratio", "mar",
-                                                 "mean_distance_m", "terminations")}
-                              for e in history["history"]]}
+    validation = {
+        "seed": history["seed"],
+        "episodes": history["episodes"],
+        "history": [
+            {
+                k: e[k]
+                for k in (
+                    "timesteps",
+                    "tracking_success_rate",
+                    "capture_rate",
+                    "hold_ratio",
+                    "mar",
+                    "mean_distance_m",
+                    "terminations",
+                )
+            }
+            for e in history["history"]
+        ],
+    }
     # the first test episodes one by one, for tests/test_shipped_agents.py to fly again
     sc, prof = resolve("jsbsim", level=3, scenario=SCENARIO)
-    eps, _ = run_episodes(load_policy(agent, name="sac"), sc, prof, "jsbsim", FIRST_EPISODES,
-                          args.seed)
+    eps, _ = run_episodes(
+        load_policy(agent, name="sac"), sc, prof, "jsbsim", FIRST_EPISODES, args.seed
+    )
     result = run_json.get("result", {})
-    return relative_paths({  # the checkout's paths relative to it: no machine's folders
-        "agent": agent.name, "env_id": F16_ID,
-        "command": shlex.join(["python", "scripts/make_jsbsim_agent.py", *sys.argv[1:]]),
-        "created": now_iso(),
-        "run": str(run), "train_command": run_json.get("command"),
-        "init_model": run_json.get("init_model"),
-        "train_config": (run / "config.toml").read_text(),
-        "config": {"dynamics": "jsbsim", "level": 3, "scenario": SCENARIO,
-                   "target": sc.target.model},
-        "best_model": json.loads((run / "best_model.json").read_text()),
-        "validation": validation,
-        "training": {"timesteps": result.get("timesteps"),
-                     "gradient_steps": result.get("gradient_steps"),
-                     "train_s": result.get("train_wall_s"),
-                     "validation_s": result.get("eval_wall_s")},
-        "training_process_wall_s": (result.get("train_wall_s") or 0.0)
-        + (result.get("eval_wall_s") or 0.0),
-        "test_episodes": args.episodes, "test_seed": args.seed,
-        "evaluations": {sc.target.model: rows},
-        "first_episodes": [{k: e[k] for k in FIRST_KEYS} for e in eps],
-    }, ROOT)
+    return relative_paths(
+        {  # the checkout's paths relative to it: no machine's folders
+            "agent": agent.name,
+            "env_id": F16_ID,
+            "command": shlex.join(["python", "scripts/make_jsbsim_agent.py", *sys.argv[1:]]),
+            "created": now_iso(),
+            "run": str(run),
+            "train_command": run_json.get("command"),
+            "init_model": run_json.get("init_model"),
+            "train_config": (run / "config.toml").read_text(),
+            "config": {
+                "dynamics": "jsbsim",
+                "level": 3,
+                "scenario": SCENARIO,
+                "target": sc.target.model,
+            },
+            "best_model": json.loads((run / "best_model.json").read_text()),
+            "validation": validation,
+            "training": {
+                "timesteps": result.get("timesteps"),
+                "gradient_steps": result.get("gradient_steps"),
+                "train_s": result.get("train_wall_s"),
+                "validation_s": result.get("eval_wall_s"),
+            },
+            "training_process_wall_s": (result.get("train_wall_s") or 0.0)
+            + (result.get("eval_wall_s") or 0.0),
+            "test_episodes": args.episodes,
+            "test_seed": args.seed,
+            "evaluations": {sc.target.model: rows},
+            "first_episodes": [{k: e[k] for k in FIRST_KEYS} for e in eps],
+        },
+        ROOT,
+    )
 
 
 def main() -> int:
@@ -204,9 +279,11 @@ def main() -> int:
     rows = [cached["rows"][name] for name in BASELINES] + [sac]
     write_json(out / f"{AGENT}.json", agent_report(args, run, agent, rows))
     write_report(out)
-    print(f"shipped {agent}: on {args.episodes} JSBSim test episodes tracking success "
-          f"{sac['tracking_success_rate']:.1%}, capture {sac['capture_rate']:.1%}, out of "
-          f"bounds {termination_share(sac, 'out_of_bounds'):.1%}")
+    print(
+        f"shipped {agent}: on {args.episodes} JSBSim test episodes tracking success "
+        f"{sac['tracking_success_rate']:.1%}, capture {sac['capture_rate']:.1%}, out of "
+        f"bounds {termination_share(sac, 'out_of_bounds'):.1%}"
+    )
     return 0
 
 
@@ -220,24 +297,30 @@ def refly(args: argparse.Namespace) -> int:
     names = [*BASELINES, AGENT]
     rows = []
     for name in names:
-        spec = _spec(name, agent if name == AGENT else None, args.episodes, args.seed,
-                     args.workers)
+        spec = _spec(name, agent if name == AGENT else None, args.episodes, args.seed, args.workers)
         rows.append(evaluate_spec(replace(spec, keep_episodes=True), drop=("wall_s",)))
     rows[-1]["model"] = str(agent.relative_to(ROOT))
     sc, prof = resolve("jsbsim", level=3, scenario=SCENARIO)
     report["paired"] = {sc.target.model: paired_against_best(rows)}
     report["evaluations"] = {sc.target.model: rows}
-    eps, _ = run_episodes(load_policy(agent, name="sac"), sc, prof, "jsbsim", FIRST_EPISODES,
-                          args.seed)
+    eps, _ = run_episodes(
+        load_policy(agent, name="sac"), sc, prof, "jsbsim", FIRST_EPISODES, args.seed
+    )
     report["first_episodes"] = [{k: e[k] for k in FIRST_KEYS} for e in eps]
     report["test_episodes"], report["test_seed"] = args.episodes, args.seed
-    report.setdefault("reflown", []).append({"command": shlex.join(
-        ["python", "scripts/make_jsbsim_agent.py", *sys.argv[1:]]), "date": now_iso()})
+    report.setdefault("reflown", []).append(
+        {
+            "command": shlex.join(["python", "scripts/make_jsbsim_agent.py", *sys.argv[1:]]),
+            "date": now_iso(),
+        }
+    )
     write_json(path, report)
     write_report(out)
     sac = rows[-1]
-    print(f"{agent.name} flown again on {args.episodes} JSBSim test episodes: tracking "
-          f"success {sac['tracking_success_rate']:.1%}, capture {sac['capture_rate']:.1%}")
+    print(
+        f"{agent.name} flown again on {args.episodes} JSBSim test episodes: tracking "
+        f"success {sac['tracking_success_rate']:.1%}, capture {sac['capture_rate']:.1%}"
+    )
     return 0
 
 

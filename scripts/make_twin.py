@@ -53,7 +53,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TAU_S = 0.4
 SPEEDS = tuple(float(v) for v in range(120, 401, 20))
 LOADS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
-SETTLE_STEPS = 4   # agent steps before measuring (roll-in, throttle and nz build-up)
+SETTLE_STEPS = 4  # agent steps before measuring (roll-in, throttle and nz build-up)
 MEASURE_STEPS = 6  # agent steps averaged
 
 
@@ -81,8 +81,9 @@ def measure_envelope(profile, origin, altitude_m: float) -> dict[str, list]:
                 v0 = d.vel_mps.copy()
                 s0 = np.linalg.norm(v0, axis=1)
                 u = v0 / s0[:, None]
-                cmd = (_lateral(v0) * G_MPS2 * math.sqrt(n * n - 1.0)
-                       + u * sign * profile.n_g * G_MPS2)
+                cmd = (
+                    _lateral(v0) * G_MPS2 * math.sqrt(n * n - 1.0) + u * sign * profile.n_g * G_MPS2
+                )
                 d.step(cmd)
                 if step >= SETTLE_STEPS:
                     dv.append((np.linalg.norm(d.vel_mps, axis=1) - s0) / TAU_S)
@@ -92,20 +93,26 @@ def measure_envelope(profile, origin, altitude_m: float) -> dict[str, list]:
                 n_reached[:, j] = np.mean(nz, axis=0)
     # the load factor reached under the full pull at full thrust, then f(v, n) only up to it
     n_max = np.minimum(n_reached[:, -1], profile.n_f)
-    return {"n_max_g": n_max, "f_tan_max_mps2": f_max, "f_tan_min_mps2": f_min,
-            "n_reached": n_reached}
+    return {
+        "n_max_g": n_max,
+        "f_tan_max_mps2": f_max,
+        "f_tan_min_mps2": f_min,
+        "n_reached": n_reached,
+    }
 
 
-def fly_reference(profile, scenario, sequences: int, seed: int,
-                  steps: int = 25) -> dict[str, np.ndarray]:
+def fly_reference(
+    profile, scenario, sequences: int, seed: int, steps: int = 25
+) -> dict[str, np.ndarray]:
     """JSBSim's F-16 under random command sequences (``steps`` agent steps each): half of
     them actions held for 1-3 s (a policy's manoeuvres), half small corrections about a
     held action (a random walk of 0.15 per step: tracking). Returns the starts, actions,
     JSBSim's velocities per step and which sequences flew through."""
     rng = np.random.default_rng(seed)
     k = sequences
-    pos = np.column_stack([rng.uniform(-3000, 3000, k), rng.uniform(-3000, 3000, k),
-                           rng.uniform(2500, 6000, k)])
+    pos = np.column_stack(
+        [rng.uniform(-3000, 3000, k), rng.uniform(-3000, 3000, k), rng.uniform(2500, 6000, k)]
+    )
     heading = rng.uniform(-np.pi, np.pi, k)
     speed = rng.uniform(200.0, 330.0, k)
     vel = np.column_stack([speed * np.cos(heading), speed * np.sin(heading), np.zeros(k)])
@@ -115,7 +122,7 @@ def fly_reference(profile, scenario, sequences: int, seed: int,
         if i % 2 == 0:
             while t < steps:
                 hold = int(rng.integers(3, 8))
-                actions[t:t + hold, i] = rng.uniform(-1.0, 1.0, 3)
+                actions[t : t + hold, i] = rng.uniform(-1.0, 1.0, 3)
                 t += hold
         else:
             a = rng.uniform(-1.0, 1.0, 3) * np.array([1.0, 1.0, 0.5])
@@ -130,8 +137,14 @@ def fly_reference(profile, scenario, sequences: int, seed: int,
         jsb.step(cmd_layer.to_enu(actions[t], jsb.vel_mps))
         ref.append(jsb.vel_mps.copy())
         nz.append(jsb.nz.copy())
-    return {"pos": pos, "vel": vel, "actions": actions, "ref": np.array(ref),
-            "nz": np.array(nz), "ok": jsb.status == 0}
+    return {
+        "pos": pos,
+        "vel": vel,
+        "actions": actions,
+        "ref": np.array(ref),
+        "nz": np.array(nz),
+        "ok": jsb.status == 0,
+    }
 
 
 def twin_error(profile, scenario, table: dict, flown: dict) -> float:
@@ -147,12 +160,14 @@ def twin_error(profile, scenario, table: dict, flown: dict) -> float:
     return float(np.mean(err))
 
 
-def fit_lag(profile, twin_table: dict, scenario, lags: list[float],
-            flown: dict) -> tuple[float, dict[float, float]]:
+def fit_lag(
+    profile, twin_table: dict, scenario, lags: list[float], flown: dict
+) -> tuple[float, dict[float, float]]:
     """The whole-vector lag whose twin best follows JSBSim (no roll before pull)."""
     plain = {k: v for k, v in twin_table.items() if k not in ROLL_PULL_KEYS}
-    errors = {lag: twin_error(profile, scenario, {**plain, "response_lag_s": lag}, flown)
-              for lag in lags}
+    errors = {
+        lag: twin_error(profile, scenario, {**plain, "response_lag_s": lag}, flown) for lag in lags
+    }
     best = min(errors, key=errors.get)
     return best, errors
 
@@ -160,21 +175,31 @@ def fit_lag(profile, twin_table: dict, scenario, lags: list[float],
 #: Roll-before-pull parameters: the autopilot's values as the start of the fit (FBW roll
 #: command 1 = 180 deg/s, 0.3 of it at n_f, bank gain pi/s, unload power 3, nz slew
 #: 10 g/s, pushes to -2 g), and the values each coordinate of the fit tries.
-ROLL_START = {"roll_rate_dps": 180.0, "roll_rate_at_n_max_dps": 54.0, "roll_gain_per_s": 3.0,
-              "roll_unload_power": 3.0, "nz_lag_s": 0.3, "nz_rate_gps": 10.0,
-              "push_max_g": 2.0, "tangential_lag_s": 1.0}
-ROLL_GRID = {"roll_rate_dps": [60, 80, 100, 120, 150, 180, 240],
-             "roll_rate_at_n_max_dps": [0, 5, 10, 15, 20, 30, 45],
-             "roll_gain_per_s": [1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 6.0],
-             "roll_unload_power": [0.0, 1.0, 2.0, 3.0, 5.0],
-             "nz_lag_s": [0.05, 0.1, 0.15, 0.2, 0.3, 0.45, 0.6],
-             "nz_rate_gps": [3.0, 5.0, 7.5, 10.0, 15.0, 30.0],
-             "push_max_g": [0.0, 1.0, 2.0, 3.0],
-             "tangential_lag_s": [0.0, 0.1, 0.2, 0.4, 0.7, 1.0, 1.5]}
+ROLL_START = {
+    "roll_rate_dps": 180.0,
+    "roll_rate_at_n_max_dps": 54.0,
+    "roll_gain_per_s": 3.0,
+    "roll_unload_power": 3.0,
+    "nz_lag_s": 0.3,
+    "nz_rate_gps": 10.0,
+    "push_max_g": 2.0,
+    "tangential_lag_s": 1.0,
+}
+ROLL_GRID = {
+    "roll_rate_dps": [60, 80, 100, 120, 150, 180, 240],
+    "roll_rate_at_n_max_dps": [0, 5, 10, 15, 20, 30, 45],
+    "roll_gain_per_s": [1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 6.0],
+    "roll_unload_power": [0.0, 1.0, 2.0, 3.0, 5.0],
+    "nz_lag_s": [0.05, 0.1, 0.15, 0.2, 0.3, 0.45, 0.6],
+    "nz_rate_gps": [3.0, 5.0, 7.5, 10.0, 15.0, 30.0],
+    "push_max_g": [0.0, 1.0, 2.0, 3.0],
+    "tangential_lag_s": [0.0, 0.1, 0.2, 0.4, 0.7, 1.0, 1.5],
+}
 
 
-def fit_roll_pull(profile, twin_table: dict, scenario, flown: dict,
-                  rounds: int = 2) -> tuple[dict[str, float], float]:
+def fit_roll_pull(
+    profile, twin_table: dict, scenario, flown: dict, rounds: int = 2
+) -> tuple[dict[str, float], float]:
     """Coordinate descent of the roll-before-pull parameters on the velocity error."""
     best = dict(ROLL_START)
     err = twin_error(profile, scenario, {**twin_table, **best}, flown)
@@ -216,9 +241,15 @@ def twin_dynamics(profile, scenario, table: dict, n: int = 1) -> KinematicDynami
     """``n`` twins of the ``[kinematic]`` ``table``, no map rule."""
     from fdm_explorer.config import KinematicEnvelope
 
-    return KinematicDynamics(n, TAU_S, v_max_mps=profile.v_max_mps,
-                             v_min_mps=profile.v_min_mps, map_cfg=scenario.map, clip=False,
-                             envelope=KinematicEnvelope.from_table(table, "twin:"))
+    return KinematicDynamics(
+        n,
+        TAU_S,
+        v_max_mps=profile.v_max_mps,
+        v_min_mps=profile.v_min_mps,
+        map_cfg=scenario.map,
+        clip=False,
+        envelope=KinematicEnvelope.from_table(table, "twin:"),
+    )
 
 
 def _row(values) -> str:
@@ -228,25 +259,39 @@ def _row(values) -> str:
 def _tables(env: dict) -> dict[str, list]:
     """Rounded tables of one altitude's measurement (f_min held at or below f_max)."""
     f_max = [[round(float(x), 2) for x in r] for r in env["f_tan_max_mps2"]]
-    f_min = [[min(round(float(x), 2), hi) for x, hi in zip(r, rhi, strict=True)]
-             for r, rhi in zip(env["f_tan_min_mps2"], f_max, strict=True)]
-    return {"n_max_g": [round(float(x), 2) for x in env["n_max_g"]],
-            "f_tan_max_mps2": f_max, "f_tan_min_mps2": f_min}
+    f_min = [
+        [min(round(float(x), 2), hi) for x, hi in zip(r, rhi, strict=True)]
+        for r, rhi in zip(env["f_tan_min_mps2"], f_max, strict=True)
+    ]
+    return {
+        "n_max_g": [round(float(x), 2) for x in env["n_max_g"]],
+        "f_tan_max_mps2": f_max,
+        "f_tan_min_mps2": f_min,
+    }
 
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "aircraft" / "f16-twin.toml")
-    ap.add_argument("--altitudes", type=float, nargs="+",
-                    default=[1000.0, 2500.0, 4250.0, 6000.0, 7500.0],
-                    help="altitudes of the envelope measurements [m] (default: 1-7.5 km; "
-                         "the one nearest the map's middle, 4250 m, also gives the "
-                         "whole-vector lag's tables)")
-    ap.add_argument("--lags", type=float, nargs="+", default=[0.0, 0.2, 0.4, 0.6,
-                                                              0.8, 1.0, 1.2, 1.5])
+    ap.add_argument(
+        "--altitudes",
+        type=float,
+        nargs="+",
+        default=[1000.0, 2500.0, 4250.0, 6000.0, 7500.0],
+        help="altitudes of the envelope measurements [m] (default: 1-7.5 km; "
+        "the one nearest the map's middle, 4250 m, also gives the "
+        "whole-vector lag's tables)",
+    )
+    ap.add_argument(
+        "--lags", type=float, nargs="+", default=[0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.5]
+    )
     ap.add_argument("--sequences", type=int, default=128)
-    ap.add_argument("--seconds", type=float, default=20.0,
-                    help="length of each command sequence [s] (default 20)")
+    ap.add_argument(
+        "--seconds",
+        type=float,
+        default=20.0,
+        help="length of each command sequence [s] (default 20)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     return ap
 
@@ -262,26 +307,42 @@ def measure_twin(args: argparse.Namespace) -> dict:
     grids = {"speed_mps": list(SPEEDS), "load_g": list(LOADS)}
     mid = min(range(len(alts)), key=lambda a: abs(alts[a] - 4250.0))
     plain = {**grids, **per[mid]}
-    table = {**grids, **({"altitude_m": alts} if len(alts) > 1 else {}),
-             **{k: ([p[k] for p in per] if len(alts) > 1 else per[0][k]) for k in per[0]}}
+    table = {
+        **grids,
+        **({"altitude_m": alts} if len(alts) > 1 else {}),
+        **{k: ([p[k] for p in per] if len(alts) > 1 else per[0][k]) for k in per[0]},
+    }
     # the autopilot's energy protection, as it is (the same law on the twin)
     gains = AutopilotGains.from_mapping(profile.autopilot, profile.name, n_f=profile.n_f)
     table.update({k: float(getattr(gains, k)) for k in PROTECTION_KEYS})
-    flown = fly_reference(profile, scenario, args.sequences, args.seed,
-                          steps=round(args.seconds / TAU_S))
+    flown = fly_reference(
+        profile, scenario, args.sequences, args.seed, steps=round(args.seconds / TAU_S)
+    )
     lag, errors = fit_lag(profile, plain, scenario, args.lags, flown)
     roll, roll_err = fit_roll_pull(profile, {**table, "response_lag_s": lag}, scenario, flown)
     onset_jsb = turn_onset_lag(JsbsimDynamics(1, TAU_S, profile, scenario.origin))
-    onset_twin = turn_onset_lag(twin_dynamics(profile, scenario, {
-        **table, **roll, "response_lag_s": lag}))
+    onset_twin = turn_onset_lag(
+        twin_dynamics(profile, scenario, {**table, **roll, "response_lag_s": lag})
+    )
     onset = round(onset_jsb, 1)
     wall = time.perf_counter() - t0
     fit = ", ".join(f"{k:g} s: {v:.1f}" for k, v in errors.items())
     heights = ", ".join(f"{h:g}" for h in alts)
-    return {"profile": profile, "alts": alts, "mid": mid, "table": table, "lag": lag,
-            "roll": roll, "roll_err": roll_err, "onset_jsb": onset_jsb,
-            "onset_twin": onset_twin, "onset": onset, "wall": wall, "fit": fit,
-            "heights": heights}
+    return {
+        "profile": profile,
+        "alts": alts,
+        "mid": mid,
+        "table": table,
+        "lag": lag,
+        "roll": roll,
+        "roll_err": roll_err,
+        "onset_jsb": onset_jsb,
+        "onset_twin": onset_twin,
+        "onset": onset,
+        "wall": wall,
+        "fit": fit,
+        "heights": heights,
+    }
 
 
 def twin_toml(args: argparse.Namespace, m: dict) -> str:
@@ -292,17 +353,29 @@ def twin_toml(args: argparse.Namespace, m: dict) -> str:
 
     def block(key: str, what: str) -> list[str]:
         if len(alts) == 1:
-            return [f"{key} = [", *(f"  {_row(r)},  # {v:g} m/s" for v, r in
-                                    zip(SPEEDS, table[key], strict=True)), "]"]
+            return [
+                f"{key} = [",
+                *(f"  {_row(r)},  # {v:g} m/s" for v, r in zip(SPEEDS, table[key], strict=True)),
+                "]",
+            ]
         out = [f"{key} = [  # {what}, per altitude"]
         for h, t in zip(alts, table[key], strict=True):
-            out += [f"  [  # {h:g} m", *(f"    {_row(r)},  # {v:g} m/s" for v, r in
-                                          zip(SPEEDS, t, strict=True)), "  ],"]
+            out += [
+                f"  [  # {h:g} m",
+                *(f"    {_row(r)},  # {v:g} m/s" for v, r in zip(SPEEDS, t, strict=True)),
+                "  ],",
+            ]
         return out + ["]"]
 
-    n_rows = ([f"n_max_g = {_row(table['n_max_g'])}"] if len(alts) == 1 else
-              ["n_max_g = [", *(f"  {_row(r)},  # {h:g} m" for h, r in
-                                zip(alts, table["n_max_g"], strict=True)), "]"])
+    n_rows = (
+        [f"n_max_g = {_row(table['n_max_g'])}"]
+        if len(alts) == 1
+        else [
+            "n_max_g = [",
+            *(f"  {_row(r)},  # {h:g} m" for h, r in zip(alts, table["n_max_g"], strict=True)),
+            "]",
+        ]
+    )
     lines = [
         "# The JSBSim F-16's kinematic twin: a point mass with the F-16's measured envelope.",
         f"# Made by `python scripts/make_twin.py` ({wall:.0f} s): JSBSim's F-16 flown by the",
@@ -349,9 +422,11 @@ def main() -> None:
     args = _parser().parse_args()
     m = measure_twin(args)
     atomic_write_text(args.out, twin_toml(args, m))
-    print(f"wrote {args.out} in {m['wall']:.0f} s; whole-vector lag {m['lag']:g} s "
-          f"({m['fit']}); roll before pull {m['roll_err']:.1f} m/s: {m['roll']}; turn onset "
-          f"JSBSim {m['onset_jsb']:.2f} s, twin {m['onset_twin']:.2f} s")
+    print(
+        f"wrote {args.out} in {m['wall']:.0f} s; whole-vector lag {m['lag']:g} s "
+        f"({m['fit']}); roll before pull {m['roll_err']:.1f} m/s: {m['roll']}; turn onset "
+        f"JSBSim {m['onset_jsb']:.2f} s, twin {m['onset_twin']:.2f} s"
+    )
 
 
 if __name__ == "__main__":

@@ -50,8 +50,14 @@ LEVEL = 3
 OVER_G = 0.1  # an episode is "over" when |Nz| > n_f + this [g]
 BASELINES = ("random", "uniform", "pursuit", "pn", "pursuit-speed")
 CHUNK = 8  # episodes stepped together
-PULL_POINTS = ((250.0, 3000.0), (300.0, 3000.0), (250.0, 5000.0), (300.0, 5000.0),
-               (200.0, 3000.0), (350.0, 2000.0))  # (speed [m/s], height [m])
+PULL_POINTS = (
+    (250.0, 3000.0),
+    (300.0, 3000.0),
+    (250.0, 5000.0),
+    (300.0, 5000.0),
+    (200.0, 3000.0),
+    (350.0, 2000.0),
+)  # (speed [m/s], height [m])
 PULL_S = 3.0  # sustained pull: hold normal = +1 this long [s]
 
 
@@ -83,8 +89,9 @@ class BangBang:
         return self.action.copy()
 
 
-def fly_policy(policy_factory: Callable[[int], object], episodes: int, seed: int,
-               scenario: str = "explorer") -> dict:
+def fly_policy(
+    policy_factory: Callable[[int], object], episodes: int, seed: int, scenario: str = "explorer"
+) -> dict:
     """Fly ``episodes`` level-3 JSBSim episodes of ``scenario``; the load-factor extremes
     and where."""
     sc, prof = resolve("jsbsim", level=LEVEL, target="random", scenario=scenario)
@@ -113,10 +120,14 @@ def fly_policy(policy_factory: Callable[[int], object], episodes: int, seed: int
                 if nz > worst["nz"]:
                     v = float(np.linalg.norm(dyn.vel_mps[j]))
                     worst["nz"] = nz
-                    worst["at"] = (v, float(dyn.pos_m[j, 2]),
-                                   dyn.property_value(j, "aero/qbar-psf") * PA_PER_PSF / 1e3,
-                                   math.degrees(dyn.property_value(j, "attitude/phi-rad")),
-                                   step, lo + j)
+                    worst["at"] = (
+                        v,
+                        float(dyn.pos_m[j, 2]),
+                        dyn.property_value(j, "aero/qbar-psf") * PA_PER_PSF / 1e3,
+                        math.degrees(dyn.property_value(j, "attitude/phi-rad")),
+                        step,
+                        lo + j,
+                    )
                 if res.terminated[j] or res.truncated[j]:
                     live[j] = False
             obs = res.obs
@@ -127,11 +138,20 @@ def fly_policy(policy_factory: Callable[[int], object], episodes: int, seed: int
     return worst
 
 
-def _dive(dyn: JsbsimDynamics, box: AccelerationCommand, speed: float, height: float,
-          dive_deg: float, steps: int, action_at: Callable[[int], np.ndarray]) -> tuple:
+def _dive(
+    dyn: JsbsimDynamics,
+    box: AccelerationCommand,
+    speed: float,
+    height: float,
+    dive_deg: float,
+    steps: int,
+    action_at: Callable[[int], np.ndarray],
+) -> tuple:
     gamma = math.radians(-dive_deg)
-    dyn.reset(np.array([[0.0, 0.0, height]]),
-              np.array([[0.0, speed * math.cos(gamma), speed * math.sin(gamma)]]))
+    dyn.reset(
+        np.array([[0.0, 0.0, height]]),
+        np.array([[0.0, speed * math.cos(gamma), speed * math.sin(gamma)]]),
+    )
     peak = peak_y = 0.0
     for k in range(steps):
         dyn.step(box.to_enu(action_at(k)[None, :], dyn.vel_mps))
@@ -150,19 +170,22 @@ def harsh_starts(prof) -> list[tuple[str, float, float]]:
         for height in (1500.0, 2500.0, 3500.0):
             nz, ny = _dive(dyn, box, 380.0, height, dive, 25, lambda k: np.array([0.0, 0, 1]))
             out.append((f"pull-out 380 m/s {dive:.0f} deg down h {height:.0f} m", nz, ny))
-            nz, ny = _dive(dyn, box, 380.0, height, dive, 25,
-                           lambda k: np.array([(-1.0) ** (k // 2), 0, 1]))
+            nz, ny = _dive(
+                dyn, box, 380.0, height, dive, 25, lambda k: np.array([(-1.0) ** (k // 2), 0, 1])
+            )
             out.append((f"rolling pull-out 380 m/s {dive:.0f} deg h {height:.0f} m", nz, ny))
 
     def braked(k: int, lift0: float = 150.0) -> np.ndarray:
         lift = math.radians(lift0 - 5.0 * k)
         return np.array([math.sin(lift), 1.0 if k < 5 else -1.0, math.cos(lift)])
 
-    for speed, height, dive in ((375.0, 3500.0, 40.0), (360.0, 2500.0, 20.0),
-                                (380.0, 2000.0, 50.0)):
+    for speed, height, dive in (
+        (375.0, 3500.0, 40.0),
+        (360.0, 2500.0, 20.0),
+        (380.0, 2000.0, 50.0),
+    ):
         nz, ny = _dive(dyn, box, speed, height, dive, 12, braked)
-        out.append((f"rolling braked dive {speed:.0f} m/s {dive:.0f} deg h {height:.0f} m",
-                    nz, ny))
+        out.append((f"rolling braked dive {speed:.0f} m/s {dive:.0f} deg h {height:.0f} m", nz, ny))
     return out
 
 
@@ -185,13 +208,24 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", type=int, default=125, help="episodes per policy")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--model", action="append", default=[], metavar="PATH",
-                    help="also fly this SAC agent (repeatable)")
-    ap.add_argument("--policies", default=None,
-                    help="comma-separated subset (default: all, plus --model agents)")
-    ap.add_argument("--scenario", default="explorer",
-                    help="scenario of the baselines and bang-bang patterns (an agent flies "
-                         "the task it learned)")
+    ap.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        metavar="PATH",
+        help="also fly this SAC agent (repeatable)",
+    )
+    ap.add_argument(
+        "--policies",
+        default=None,
+        help="comma-separated subset (default: all, plus --model agents)",
+    )
+    ap.add_argument(
+        "--scenario",
+        default="explorer",
+        help="scenario of the baselines and bang-bang patterns (an agent flies "
+        "the task it learned)",
+    )
     ap.add_argument("--no-harsh", action="store_true", help="skip the hand-made starts")
     args = ap.parse_args(argv)
     sc, prof = resolve("jsbsim", level=LEVEL, target="random")
@@ -205,38 +239,52 @@ def main(argv: list[str] | None = None) -> int:
         factories[name] = lambda s, name=name: make_baseline(name, sc, prof, seed=s)
     if args.model:
         from fdm_explorer.policies.agents import load_policy
+
         for path in args.model:
             agent = load_policy(path, name=Path(path).stem)
             factories[f"model:{Path(path).name}"] = lambda s, a=agent: a
             # an agent flies the task it learned: the F-16 scenario for the 19 values
             scenarios[f"model:{Path(path).name}"] = (
-                "explorer-f16" if agent.obs_size == OBS_SIZES["aircraft"] else "explorer")
+                "explorer-f16" if agent.obs_size == OBS_SIZES["aircraft"] else "explorer"
+            )
     if args.policies:
         keep = args.policies.split(",")
         factories = {k: f for k, f in factories.items() if k in keep or k.startswith("model:")}
     limit = prof.n_f + OVER_G
-    print(f"JSBSim {prof.name}, level {LEVEL}, random target, n_f = {prof.n_f:g} g, "
-          f"limit n_f + {OVER_G:g} = {limit:g} g, seed {args.seed}")
-    print(f"{'policy':<28} {'eps':>4} {'steps':>6} {'max|Nz|':>8} {'max|Ny|':>8} "
-          f"{'over':>5}  worst at (speed m/s, h m, qbar kPa, bank deg, step, episode)")
+    print(
+        f"JSBSim {prof.name}, level {LEVEL}, random target, n_f = {prof.n_f:g} g, "
+        f"limit n_f + {OVER_G:g} = {limit:g} g, seed {args.seed}"
+    )
+    print(
+        f"{'policy':<28} {'eps':>4} {'steps':>6} {'max|Nz|':>8} {'max|Ny|':>8} "
+        f"{'over':>5}  worst at (speed m/s, h m, qbar kPa, bank deg, step, episode)"
+    )
     total = 0
     t0 = time.perf_counter()
     for name, factory in factories.items():
         w = fly_policy(factory, args.episodes, args.seed, scenarios.get(name, args.scenario))
         total += w["episodes"]
         at = w["at"]
-        where = ("-" if at is None else
-                 f"{at[0]:.0f}, {at[1]:.0f}, {at[2]:.1f}, {at[3]:+.0f}, {at[4]}, {at[5]}")
-        print(f"{name:<28} {w['episodes']:>4} {w['steps']:>6} {w['nz']:>8.2f} {w['ny']:>8.2f} "
-              f"{w['over'] / max(w['episodes'], 1):>5.1%}  {where}", flush=True)
+        where = (
+            "-"
+            if at is None
+            else f"{at[0]:.0f}, {at[1]:.0f}, {at[2]:.1f}, {at[3]:+.0f}, {at[4]}, {at[5]}"
+        )
+        print(
+            f"{name:<28} {w['episodes']:>4} {w['steps']:>6} {w['nz']:>8.2f} {w['ny']:>8.2f} "
+            f"{w['over'] / max(w['episodes'], 1):>5.1%}  {where}",
+            flush=True,
+        )
     print(f"{total} episodes in {time.perf_counter() - t0:.0f} s")
     if not args.no_harsh:
         print("hand-made starts (worst |Nz|, |Ny| [g]):")
         for case, nz, ny in harsh_starts(prof):
             flag = "  OVER" if nz > limit else ""
             print(f"  {case:<52} {nz:6.2f} {ny:6.2f}{flag}")
-    print(f"sustained pull (normal = +1 held {PULL_S:g} s from level; nz over the last 1.2 s; "
-          f"aim >= n_f - 0.5 = {prof.n_f - 0.5:g} g):")
+    print(
+        f"sustained pull (normal = +1 held {PULL_S:g} s from level; nz over the last 1.2 s; "
+        f"aim >= n_f - 0.5 = {prof.n_f - 0.5:g} g):"
+    )
     for speed, height, nz in sustained_pull(prof):
         print(f"  {speed:5.0f} m/s {height:6.0f} m: {nz:5.2f} g")
     return 0

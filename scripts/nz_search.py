@@ -62,14 +62,37 @@ OVER_G = 0.1  # the clamp: |Nz| <= n_f + this [g]
 #: episode 532 of 1000, 8.75 g), its last 20 agent steps before the peak and 4 after, flown
 #: from a trimmed start at its state there (rounded to 0.01): 8.25 g.
 KNOWN_BREAKS = (
-    ("pursuit-speed seed 0 episode 532 of 1000, its last 20 steps",
-     (5951.7, -3076.9, 1714.3), (-173.48, 205.46, 1.78),
-     ((-1.0, 0.29, -0.31), (-1.0, 0.26, -0.31), (-0.93, 0.23, -0.29), (0.21, 0.2, -0.04),
-      (0.84, 0.14, 0.34), (0.83, -0.02, 0.91), (0.86, -0.2, 1.0), (0.7, -0.3, 1.0),
-      (1.0, -0.21, 0.63), (1.0, -0.08, -0.11), (1.0, 0.06, -0.98), (0.75, 0.14, -1.0),
-      (0.29, 0.24, -1.0), (0.13, 0.24, -1.0), (-0.25, 0.17, -0.45), (0.0, 0.07, 0.42),
-      (0.17, -0.06, 1.0), (0.04, -0.19, 1.0), (0.07, -0.27, 1.0), (0.21, -0.24, 1.0),
-      (0.6, -0.16, 1.0), (1.0, -0.02, 0.48), (1.0, 0.0, 0.34), (1.0, 0.07, 0.18))),
+    (
+        "pursuit-speed seed 0 episode 532 of 1000, its last 20 steps",
+        (5951.7, -3076.9, 1714.3),
+        (-173.48, 205.46, 1.78),
+        (
+            (-1.0, 0.29, -0.31),
+            (-1.0, 0.26, -0.31),
+            (-0.93, 0.23, -0.29),
+            (0.21, 0.2, -0.04),
+            (0.84, 0.14, 0.34),
+            (0.83, -0.02, 0.91),
+            (0.86, -0.2, 1.0),
+            (0.7, -0.3, 1.0),
+            (1.0, -0.21, 0.63),
+            (1.0, -0.08, -0.11),
+            (1.0, 0.06, -0.98),
+            (0.75, 0.14, -1.0),
+            (0.29, 0.24, -1.0),
+            (0.13, 0.24, -1.0),
+            (-0.25, 0.17, -0.45),
+            (0.0, 0.07, 0.42),
+            (0.17, -0.06, 1.0),
+            (0.04, -0.19, 1.0),
+            (0.07, -0.27, 1.0),
+            (0.21, -0.24, 1.0),
+            (0.6, -0.16, 1.0),
+            (1.0, -0.02, 0.48),
+            (1.0, 0.0, 0.34),
+            (1.0, 0.07, 0.18),
+        ),
+    ),
 )
 
 
@@ -108,7 +131,7 @@ class Searcher:
         """Fly each case open-loop; sets ``nz``/``ny`` (worst |.| over every FDM step, the
         ground-contact step not counted) and returns the cases."""
         for lo in range(0, len(cases), CHUNK):
-            self._fly_chunk(cases[lo:lo + CHUNK])
+            self._fly_chunk(cases[lo : lo + CHUNK])
         self.evaluations += len(cases)
         return cases
 
@@ -140,8 +163,9 @@ def worst(cases: Iterable[Case], key: str = "nz") -> Case:
     return max(cases, key=lambda c: getattr(c, key))
 
 
-def law_episodes(search: Searcher, law: str, episodes: int, seed: int,
-                 max_steps: int | None = None) -> Case:
+def law_episodes(
+    search: Searcher, law: str, episodes: int, seed: int, max_steps: int | None = None
+) -> Case:
     """Fly ``episodes`` closed-loop episodes of guidance law ``law`` (JSBSim, ``CHUNK`` at a
     time); its worst episode as a :class:`Case` (its start, the actions it flew, and
     ``track``: the (pos, vel) before each agent step)."""
@@ -169,29 +193,50 @@ def law_episodes(search: Searcher, law: str, episodes: int, seed: int,
             obs = res.obs
         j = int(np.argmax(peak))
         if peak[j] > best.nz:
-            best = Case(track[0][0][j].copy(), track[0][1][j].copy(),
-                        np.array([a[j] for a in acts]), f"{law} episode {lo + j}",
-                        float(peak[j]), float(peak_y[j]), int(at[j]),
-                        track=[(p[j], v[j]) for p, v in track])
+            best = Case(
+                track[0][0][j].copy(),
+                track[0][1][j].copy(),
+                np.array([a[j] for a in acts]),
+                f"{law} episode {lo + j}",
+                float(peak[j]),
+                float(peak_y[j]),
+                int(at[j]),
+                track=[(p[j], v[j]) for p, v in track],
+            )
         if hasattr(sim.ucav, "close"):
             sim.ucav.close()
     return best
 
 
 def known_breaks() -> list[Case]:
-    return [Case(np.array(pos), np.array(vel), np.array(acts), label)
-            for label, pos, vel, acts in KNOWN_BREAKS]
+    return [
+        Case(np.array(pos), np.array(vel), np.array(acts), label)
+        for label, pos, vel, acts in KNOWN_BREAKS
+    ]
 
 
-def es_from(search: Searcher, seeds: list[Case], rng: np.random.Generator, generations: int,
-            sigma: float = 0.3) -> Case:
+def es_from(
+    search: Searcher,
+    seeds: list[Case],
+    rng: np.random.Generator,
+    generations: int,
+    sigma: float = 0.3,
+) -> Case:
     """(1+1)-ES, ``CHUNK`` children a generation, from the worst of ``seeds``: each child
     perturbs the parent's actions (same start). The worst |Nz| found."""
     parent = worst(search.fly(seeds))
     for _ in range(generations):
-        kids = [Case(parent.pos, parent.vel,
-                     np.clip(parent.actions + sigma * rng.standard_normal(parent.actions.shape),
-                             -1.0, 1.0), parent.label) for _ in range(CHUNK)]
+        kids = [
+            Case(
+                parent.pos,
+                parent.vel,
+                np.clip(
+                    parent.actions + sigma * rng.standard_normal(parent.actions.shape), -1.0, 1.0
+                ),
+                parent.label,
+            )
+            for _ in range(CHUNK)
+        ]
         parent = worst([parent, *search.fly(kids)])
     return parent
 
@@ -205,24 +250,31 @@ def law_windows(case: Case) -> list[Case]:
     for w in WINDOWS:
         if w <= k and case.track is not None:
             pos, vel = case.track[k - w]
-            out.append(Case(pos, vel, case.actions[k - w:k + 4].copy(),
-                            f"{case.label}: its last {w} steps"))
+            out.append(
+                Case(
+                    pos,
+                    vel,
+                    case.actions[k - w : k + 4].copy(),
+                    f"{case.label}: its last {w} steps",
+                )
+            )
     return out
 
 
-def es_window(search: Searcher, case: Case, rng: np.random.Generator,
-              generations: int) -> Case:
+def es_window(search: Searcher, case: Case, rng: np.random.Generator, generations: int) -> Case:
     """:func:`es_from` the windows of a law's worst episode (:func:`law_windows`)."""
     seeds = law_windows(case)
     return es_from(search, seeds, rng, generations) if seeds else case
 
 
-def level(speed: float, height: float, gamma_deg: float = 0.0,
-          heading_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def level(
+    speed: float, height: float, gamma_deg: float = 0.0, heading_deg: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     g, h = math.radians(gamma_deg), math.radians(heading_deg)
-    return (np.array([0.0, 0.0, height]),
-            speed * np.array([math.cos(g) * math.sin(h), math.cos(g) * math.cos(h),
-                              math.sin(g)]))
+    return (
+        np.array([0.0, 0.0, height]),
+        speed * np.array([math.cos(g) * math.sin(h), math.cos(g) * math.cos(h), math.sin(g)]),
+    )
 
 
 def roll_reversals() -> list[Case]:
@@ -235,9 +287,14 @@ def roll_reversals() -> list[Case]:
                 normal = side if flip_pull else np.ones(30)
                 acts = np.stack([side, np.zeros(30), normal], axis=1)
                 acts[:3] = (0.0, 0.0, 1.0)  # pull first, then reverse
-                out.append(Case(*level(speed, height), acts,
-                                f"roll-reversal {speed:.0f} m/s h {height:.0f} m every "
-                                f"{period} {'push-pull' if flip_pull else 'pull'}"))
+                out.append(
+                    Case(
+                        *level(speed, height),
+                        acts,
+                        f"roll-reversal {speed:.0f} m/s h {height:.0f} m every "
+                        f"{period} {'push-pull' if flip_pull else 'pull'}",
+                    )
+                )
     return out
 
 
@@ -252,9 +309,14 @@ def roll_arounds() -> list[Case]:
                 for sign in (1.0, -1.0):
                     ang = np.radians(sign * rate_deg) * np.maximum(np.arange(30) - 3, 0)
                     acts = size * np.stack([np.sin(ang), np.zeros(30), np.cos(ang)], axis=1)
-                    out.append(Case(*level(speed, height), acts,
-                                    f"roll-around {speed:.0f} m/s h {height:.0f} m "
-                                    f"{sign * rate_deg:+.0f} deg/step x {size:g}"))
+                    out.append(
+                        Case(
+                            *level(speed, height),
+                            acts,
+                            f"roll-around {speed:.0f} m/s h {height:.0f} m "
+                            f"{sign * rate_deg:+.0f} deg/step x {size:g}",
+                        )
+                    )
     return out
 
 
@@ -268,27 +330,48 @@ def qbar_pulls(h_floor: float) -> list[Case]:
         "corner pull": lambda k: (1.0, -1.0, 1.0),
         "braked pull": lambda k: (0.0, -1.0, 1.0),
     }
-    return [Case(*level(395.0, h), np.array([f(k) for k in range(25)], dtype=float),
-                 f"qbar-pull 395 m/s h {h:.0f} m {name}") for name, f in pats.items()]
+    return [
+        Case(
+            *level(395.0, h),
+            np.array([f(k) for k in range(25)], dtype=float),
+            f"qbar-pull 395 m/s h {h:.0f} m {name}",
+        )
+        for name, f in pats.items()
+    ]
 
 
 def dives(h_floor: float) -> list[Case]:
     out = []
     for dive in (30.0, 50.0, 70.0, 80.0):
         h = max(h_floor + 800.0, 380.0 * math.sin(math.radians(dive)) * 6.0)
-        pats = {"pull-out": lambda k: (0.0, 0.0, 1.0),
-                "rolling pull-out": lambda k: ((-1.0) ** (k // 2), 0.0, 1.0),
-                "braked rolling": lambda k: (math.sin(math.radians(150 - 5 * k)),
-                                             1.0 if k < 5 else -1.0,
-                                             math.cos(math.radians(150 - 5 * k)))}
+        pats = {
+            "pull-out": lambda k: (0.0, 0.0, 1.0),
+            "rolling pull-out": lambda k: ((-1.0) ** (k // 2), 0.0, 1.0),
+            "braked rolling": lambda k: (
+                math.sin(math.radians(150 - 5 * k)),
+                1.0 if k < 5 else -1.0,
+                math.cos(math.radians(150 - 5 * k)),
+            ),
+        }
         for name, f in pats.items():
-            out.append(Case(*level(380.0, h, -dive), np.array([f(k) for k in range(25)]),
-                            f"dive {dive:.0f} deg 380 m/s h {h:.0f} m {name}"))
+            out.append(
+                Case(
+                    *level(380.0, h, -dive),
+                    np.array([f(k) for k in range(25)]),
+                    f"dive {dive:.0f} deg 380 m/s h {h:.0f} m {name}",
+                )
+            )
     return out
 
 
-def es_random(search: Searcher, rng: np.random.Generator, evaluations: int,
-              key: str = "nz", h_floor: float = 500.0, sigma: float = 0.4) -> Case:
+def es_random(
+    search: Searcher,
+    rng: np.random.Generator,
+    evaluations: int,
+    key: str = "nz",
+    h_floor: float = 500.0,
+    sigma: float = 0.4,
+) -> Case:
     """(1+1)-ES with ``CHUNK`` children a generation over piecewise-constant sequences of
     ``SEQ_STEPS`` agent steps; every fourth generation restarts from a random sequence and
     start (speed 250-395 m/s, height floor-4 km, flight path -40..10 deg; half of them
@@ -297,8 +380,11 @@ def es_random(search: Searcher, rng: np.random.Generator, evaluations: int,
     blocks = -(-SEQ_STEPS // BLOCK)
 
     def start() -> tuple[np.ndarray, np.ndarray]:
-        return level(rng.uniform(250.0, 395.0), rng.uniform(h_floor + 300.0, 4000.0),
-                     rng.uniform(-40.0, 10.0))
+        return level(
+            rng.uniform(250.0, 395.0),
+            rng.uniform(h_floor + 300.0, 4000.0),
+            rng.uniform(-40.0, 10.0),
+        )
 
     def seq(genes: np.ndarray) -> np.ndarray:
         return np.repeat(genes, BLOCK, axis=0)[:SEQ_STEPS]
@@ -307,12 +393,26 @@ def es_random(search: Searcher, rng: np.random.Generator, evaluations: int,
     gen = 0
     while search.evaluations < evaluations:
         if parent is None or gen % 4 == 0:  # restart: random starts and corners
-            kids = [(*start(), rng.choice([-1.0, 1.0], size=(blocks, 3)) if j % 2 else
-                     rng.uniform(-1.0, 1.0, size=(blocks, 3))) for j in range(CHUNK)]
+            kids = [
+                (
+                    *start(),
+                    rng.choice([-1.0, 1.0], size=(blocks, 3))
+                    if j % 2
+                    else rng.uniform(-1.0, 1.0, size=(blocks, 3)),
+                )
+                for j in range(CHUNK)
+            ]
         else:
-            kids = [(parent.pos, parent.vel, np.clip(parent.genes + sigma
-                     * rng.standard_normal(parent.genes.shape), -1.0, 1.0))
-                    for _ in range(CHUNK)]
+            kids = [
+                (
+                    parent.pos,
+                    parent.vel,
+                    np.clip(
+                        parent.genes + sigma * rng.standard_normal(parent.genes.shape), -1.0, 1.0
+                    ),
+                )
+                for _ in range(CHUNK)
+            ]
         cases = search.fly([Case(p, v, seq(g), "es", genes=g) for p, v, g in kids])
         cand = worst(cases, key)
         if gen % 4 == 0 or getattr(cand, key) > getattr(parent, key):
@@ -334,8 +434,10 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     search = Searcher()
     floor = search.sc.map.h_min_m
-    print(f"JSBSim {search.prof.name}, scenario {SCENARIO}, n_f = {search.prof.n_f:g} g, "
-          f"clamp n_f + {OVER_G:g} = {search.limit_g:g} g, seed {args.seed}")
+    print(
+        f"JSBSim {search.prof.name}, scenario {SCENARIO}, n_f = {search.prof.n_f:g} g, "
+        f"clamp n_f + {OVER_G:g} = {search.limit_g:g} g, seed {args.seed}"
+    )
     print(f"{'method':<16} {'evals':>6} {'max|Nz|':>8} {'max|Ny|':>8}  worst |Nz| case")
 
     def row(name: str, n: int, w_nz: Case, w_ny: Case, label: str) -> None:
@@ -346,25 +448,45 @@ def main(argv: list[str] | None = None) -> int:
         ep = law_episodes(search, law, args.episodes, args.seed)
         before = search.evaluations
         found = es_window(search, ep, rng, args.generations)
-        row(f"law {law}", args.episodes + search.evaluations - before, worst([ep, found]),
-            worst([ep, found], "ny"), f"{ep.label} flown: {ep.nz:.2f} g; {found.label}, "
-            f"searched: {found.nz:.2f} g")
+        row(
+            f"law {law}",
+            args.episodes + search.evaluations - before,
+            worst([ep, found]),
+            worst([ep, found], "ny"),
+            f"{ep.label} flown: {ep.nz:.2f} g; {found.label}, searched: {found.nz:.2f} g",
+        )
     before = search.evaluations
     found = es_from(search, known_breaks(), rng, args.generations)
-    row("known-break", search.evaluations - before, found, found,
-        f"{found.label} (8.25 g before the fix), searched: {found.nz:.2f} g")
-    for name, cases in (("roll-reversal", roll_reversals()), ("roll-around", roll_arounds()),
-                        ("qbar-pull", qbar_pulls(floor)), ("dive", dives(floor))):
+    row(
+        "known-break",
+        search.evaluations - before,
+        found,
+        found,
+        f"{found.label} (8.25 g before the fix), searched: {found.nz:.2f} g",
+    )
+    for name, cases in (
+        ("roll-reversal", roll_reversals()),
+        ("roll-around", roll_arounds()),
+        ("qbar-pull", qbar_pulls(floor)),
+        ("dive", dives(floor)),
+    ):
         search.fly(cases)
         row(name, len(cases), worst(cases), worst(cases, "ny"), worst(cases).label)
     for key in ("nz", "ny"):
         search.evaluations = 0
         best = es_random(search, rng, args.es_evals, key, floor)
-        row(f"es max|{key.capitalize()}|", search.evaluations, best, best,
-            f"start {np.linalg.norm(best.vel):.0f} m/s h {best.pos[2]:.0f} m")
+        row(
+            f"es max|{key.capitalize()}|",
+            search.evaluations,
+            best,
+            best,
+            f"start {np.linalg.norm(best.vel):.0f} m/s h {best.pos[2]:.0f} m",
+        )
     pull = search.fly([Case(*level(300.0, 3000.0), np.tile([0.0, 0.0, 1.0], (8, 1)))])[0]
-    print(f"sustained full pull 300 m/s 3000 m (normal +1 for 3.2 s, max |Nz|): {pull.nz:.2f} g "
-          "(scripts/nz_envelope.py: nz over the last 1.2 s)")
+    print(
+        f"sustained full pull 300 m/s 3000 m (normal +1 for 3.2 s, max |Nz|): {pull.nz:.2f} g "
+        "(scripts/nz_envelope.py: nz over the last 1.2 s)"
+    )
     print(f"search took {time.perf_counter() - t0:.0f} s")
     return 0
 

@@ -74,8 +74,10 @@ EPISODE_END = re.compile(r"episode (\d+) end\b")
 
 # ---------------------------------------------------------------------- geometry, laws
 
-def adsb_to_ned(lat_deg: float, lon_deg: float, alt_m: float, home: tuple[float, float, float]
-                ) -> np.ndarray:
+
+def adsb_to_ned(
+    lat_deg: float, lon_deg: float, alt_m: float, home: tuple[float, float, float]
+) -> np.ndarray:
     """A WGS-84 position -> the vehicle's local NED [m] about ``home`` ``(lat_deg, lon_deg,
     alt_m)``: north/east of the ground point (pymap3d, at the home's ellipsoid height)
     and down = home altitude - altitude: the vehicle's own map frame
@@ -84,8 +86,9 @@ def adsb_to_ned(lat_deg: float, lon_deg: float, alt_m: float, home: tuple[float,
     from fdm_explorer.core.geometry import enu_to_ned, geodetic_to_map
 
     lat0, lon0, alt0 = home
-    x, y, h = geodetic_to_map(lat_deg, lon_deg, alt_m,
-                              OriginConfig(lat_deg=lat0, lon_deg=lon0, ground_alt_m=alt0))
+    x, y, h = geodetic_to_map(
+        lat_deg, lon_deg, alt_m, OriginConfig(lat_deg=lat0, lon_deg=lon0, ground_alt_m=alt0)
+    )
     return enu_to_ned(np.array([float(x), float(y), float(h)]))
 
 
@@ -107,8 +110,13 @@ def pursuit_accel(rel_m: np.ndarray, vel_mps: np.ndarray, gain_per_s: float) -> 
     return perp_hat * (speed * gain_per_s * math.acos(cos))
 
 
-def pn_accel(rel_m: np.ndarray, vel_mps: np.ndarray, target_vel_mps: np.ndarray,
-             gain: float, pursuit_gain_per_s: float = PURSUIT_GAIN_PER_S) -> np.ndarray:
+def pn_accel(
+    rel_m: np.ndarray,
+    vel_mps: np.ndarray,
+    target_vel_mps: np.ndarray,
+    gain: float,
+    pursuit_gain_per_s: float = PURSUIT_GAIN_PER_S,
+) -> np.ndarray:
     """Proportional navigation ``N V_c (omega x los^)`` [m/s^2] inside the cone ahead,
     pure pursuit outside it (any frame)."""
     los, r = _unit(rel_m)
@@ -122,6 +130,7 @@ def pn_accel(rel_m: np.ndarray, vel_mps: np.ndarray, target_vel_mps: np.ndarray,
 
 
 # ---------------------------------------------------------------------- the peer
+
 
 @dataclass
 class TargetReport:
@@ -150,18 +159,19 @@ class Seen:
 class OffboardPeer:
     """The MAVLink peer: reads the telemetry, sends a setpoint per UCAV position."""
 
-    def __init__(self, url: str, law: str, gain: float, thrust_mps2: float,
-                 system: int, component: int) -> None:
+    def __init__(
+        self, url: str, law: str, gain: float, thrust_mps2: float, system: int, component: int
+    ) -> None:
         from fdm_explorer.ground.mavlink import mavutil
 
         mu = mavutil()
         self.mod = mu.mavlink
         try:
-            self.conn = mu.mavlink_connection(url, source_system=system,
-                                              source_component=component)
+            self.conn = mu.mavlink_connection(url, source_system=system, source_component=component)
         except Exception as exc:  # noqa: BLE001 (socket, resolver: one line)
-            raise ValueError(f"--mavlink {url!r}: cannot open it "
-                             f"({type(exc).__name__}: {exc})") from None
+            raise ValueError(
+                f"--mavlink {url!r}: cannot open it ({type(exc).__name__}: {exc})"
+            ) from None
         self.url = url
         self.law = law
         self.gain = gain
@@ -169,21 +179,24 @@ class OffboardPeer:
         self.home: tuple[float, float, float] | None = None
         self.target: TargetReport | None = None
         self.icao: int | None = None
-        self.time_s = 0.0          # simulated time of the latest timestamped message
+        self.time_s = 0.0  # simulated time of the latest timestamped message
         self.seen = Seen()
         self._chunks: dict[int, list[str]] = {}
         m = self.mod
-        self.type_mask = (m.POSITION_TARGET_TYPEMASK_X_IGNORE
-                          | m.POSITION_TARGET_TYPEMASK_Y_IGNORE
-                          | m.POSITION_TARGET_TYPEMASK_Z_IGNORE
-                          | m.POSITION_TARGET_TYPEMASK_VX_IGNORE
-                          | m.POSITION_TARGET_TYPEMASK_VY_IGNORE
-                          | m.POSITION_TARGET_TYPEMASK_VZ_IGNORE
-                          | m.POSITION_TARGET_TYPEMASK_YAW_IGNORE
-                          | m.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+        self.type_mask = (
+            m.POSITION_TARGET_TYPEMASK_X_IGNORE
+            | m.POSITION_TARGET_TYPEMASK_Y_IGNORE
+            | m.POSITION_TARGET_TYPEMASK_Z_IGNORE
+            | m.POSITION_TARGET_TYPEMASK_VX_IGNORE
+            | m.POSITION_TARGET_TYPEMASK_VY_IGNORE
+            | m.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+            | m.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+            | m.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+        )
 
-    def accel_ned(self, rel_m: np.ndarray, vel_mps: np.ndarray,
-                  target_vel_mps: np.ndarray) -> np.ndarray:
+    def accel_ned(
+        self, rel_m: np.ndarray, vel_mps: np.ndarray, target_vel_mps: np.ndarray
+    ) -> np.ndarray:
         """The law's acceleration [m/s^2, NED] plus the thrust along the velocity."""
         if self.law == "pn":
             a = pn_accel(rel_m, vel_mps, target_vel_mps, self.gain)
@@ -203,16 +216,25 @@ class OffboardPeer:
             now = time.monotonic()
             if heard_at is not None and now >= next_heartbeat:
                 next_heartbeat = now + HEARTBEAT_PERIOD_S
-                self.conn.mav.heartbeat_send(self.mod.MAV_TYPE_GCS,
-                                             self.mod.MAV_AUTOPILOT_INVALID, 0, 0,
-                                             self.mod.MAV_STATE_ACTIVE)
-            if msg is None or msg.get_type() == "BAD_DATA" \
-                    or msg.get_srcSystem() != VEHICLE_SYSTEM \
-                    or msg.get_srcComponent() != VEHICLE_COMPONENT:
+                self.conn.mav.heartbeat_send(
+                    self.mod.MAV_TYPE_GCS,
+                    self.mod.MAV_AUTOPILOT_INVALID,
+                    0,
+                    0,
+                    self.mod.MAV_STATE_ACTIVE,
+                )
+            if (
+                msg is None
+                or msg.get_type() == "BAD_DATA"
+                or msg.get_srcSystem() != VEHICLE_SYSTEM
+                or msg.get_srcComponent() != VEHICLE_COMPONENT
+            ):
                 if heard_at is None and now - start > wait_s:
-                    raise ValueError(f"no vehicle {VEHICLE_SYSTEM}:{VEHICLE_COMPONENT} heard "
-                                     f"on {self.url} in {wait_s:g} s (is the simulation "
-                                     "streaming there with --mavlink udpout:HOST:PORT?)")
+                    raise ValueError(
+                        f"no vehicle {VEHICLE_SYSTEM}:{VEHICLE_COMPONENT} heard "
+                        f"on {self.url} in {wait_s:g} s (is the simulation "
+                        "streaming there with --mavlink udpout:HOST:PORT?)"
+                    )
                 if heard_at is not None and now - heard_at > silence_s:
                     print(f"offboard_pursuit: vehicle silent for {silence_s:g} s")
                     break
@@ -229,10 +251,19 @@ class OffboardPeer:
         return self.seen
 
     def _request_home(self) -> None:
-        self.conn.mav.command_long_send(VEHICLE_SYSTEM, VEHICLE_COMPONENT,
-                                        self.mod.MAV_CMD_REQUEST_MESSAGE, 0,
-                                        self.mod.MAVLINK_MSG_ID_HOME_POSITION,
-                                        0, 0, 0, 0, 0, 0)
+        self.conn.mav.command_long_send(
+            VEHICLE_SYSTEM,
+            VEHICLE_COMPONENT,
+            self.mod.MAV_CMD_REQUEST_MESSAGE,
+            0,
+            self.mod.MAVLINK_MSG_ID_HOME_POSITION,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
 
     def _handle(self, msg: Any) -> bool:
         """Handle one message of the vehicle; True when it ended an episode."""
@@ -273,9 +304,23 @@ class OffboardPeer:
         self.seen.min_distance_m = min(self.seen.min_distance_m, d)
         a = self.accel_ned(rel, vel, self.target.vel_ned_mps)
         self.conn.mav.set_position_target_local_ned_send(
-            msg.time_boot_ms, VEHICLE_SYSTEM, VEHICLE_COMPONENT, self.mod.MAV_FRAME_LOCAL_NED,
-            self.type_mask, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(a[0]), float(a[1]),
-            float(a[2]), 0.0, 0.0)
+            msg.time_boot_ms,
+            VEHICLE_SYSTEM,
+            VEHICLE_COMPONENT,
+            self.mod.MAV_FRAME_LOCAL_NED,
+            self.type_mask,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            float(a[0]),
+            float(a[1]),
+            float(a[2]),
+            0.0,
+            0.0,
+        )
         self.seen.setpoints += 1
 
     def _statustext(self, msg: Any) -> bool:
@@ -312,6 +357,7 @@ class OffboardPeer:
 
 # ---------------------------------------------------------------------- command line
 
+
 def _positive(text: str, flag: str, zero_ok: bool = False) -> float:
     try:
         value = float(text)
@@ -338,39 +384,70 @@ class _Parser(argparse.ArgumentParser):
 
 def main(argv: list[str] | None = None) -> int:
     p = _Parser(
-        prog="offboard_pursuit.py", description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
-    p.add_argument("--mavlink", required=True, metavar="URL",
-                   help="pymavlink connection string where the vehicle streams, e.g. "
-                        "udpin:127.0.0.1:14551 for a simulation run with --mavlink "
-                        "udpout:127.0.0.1:14551")
-    p.add_argument("--law", choices=("pursuit", "pn"), default="pursuit",
-                   help="guidance law (default: %(default)s)")
-    p.add_argument("--gain", default=None, metavar="N",
-                   help=f"pursuit turn-rate gain [1/s] (default {PURSUIT_GAIN_PER_S:g}) or PN "
-                        f"navigation constant (default {PN_GAIN:g})")
-    p.add_argument("--thrust", default=str(THRUST_MPS2), metavar="MPS2",
-                   help="acceleration along the velocity [m/s^2], clipped by the vehicle "
-                        "(default: %(default)s, full thrust)")
-    p.add_argument("--episodes", default="0", metavar="N",
-                   help="exit after the vehicle ended this many episodes (default 0: when "
-                        "it goes silent)")
-    p.add_argument("--silence", default="3", metavar="SECONDS",
-                   help="exit when the vehicle is silent this long [s] (default: %(default)s)")
-    p.add_argument("--wait", default="60", metavar="SECONDS",
-                   help="give up when no vehicle is heard within this long [s] "
-                        "(default: %(default)s)")
+        prog="offboard_pursuit.py",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        allow_abbrev=False,
+    )
+    p.add_argument(
+        "--mavlink",
+        required=True,
+        metavar="URL",
+        help="pymavlink connection string where the vehicle streams, e.g. "
+        "udpin:127.0.0.1:14551 for a simulation run with --mavlink "
+        "udpout:127.0.0.1:14551",
+    )
+    p.add_argument(
+        "--law",
+        choices=("pursuit", "pn"),
+        default="pursuit",
+        help="guidance law (default: %(default)s)",
+    )
+    p.add_argument(
+        "--gain",
+        default=None,
+        metavar="N",
+        help=f"pursuit turn-rate gain [1/s] (default {PURSUIT_GAIN_PER_S:g}) or PN "
+        f"navigation constant (default {PN_GAIN:g})",
+    )
+    p.add_argument(
+        "--thrust",
+        default=str(THRUST_MPS2),
+        metavar="MPS2",
+        help="acceleration along the velocity [m/s^2], clipped by the vehicle "
+        "(default: %(default)s, full thrust)",
+    )
+    p.add_argument(
+        "--episodes",
+        default="0",
+        metavar="N",
+        help="exit after the vehicle ended this many episodes (default 0: when it goes silent)",
+    )
+    p.add_argument(
+        "--silence",
+        default="3",
+        metavar="SECONDS",
+        help="exit when the vehicle is silent this long [s] (default: %(default)s)",
+    )
+    p.add_argument(
+        "--wait",
+        default="60",
+        metavar="SECONDS",
+        help="give up when no vehicle is heard within this long [s] (default: %(default)s)",
+    )
     p.add_argument("--system", default="255", help="own system id (default: %(default)s)")
-    p.add_argument("--component", default="190",
-                   help="own component id (default: %(default)s)")
+    p.add_argument("--component", default="190", help="own component id (default: %(default)s)")
     args = p.parse_args(argv)
     peer = None
     try:
         from fdm_explorer.ground.mavlink.vehicle import check_url
 
         url = check_url(args.mavlink)
-        gain = (PN_GAIN if args.law == "pn" else PURSUIT_GAIN_PER_S) if args.gain is None \
+        gain = (
+            (PN_GAIN if args.law == "pn" else PURSUIT_GAIN_PER_S)
+            if args.gain is None
             else _positive(args.gain, "--gain")
+        )
         thrust = _positive(args.thrust, "--thrust", zero_ok=True)
         if not re.fullmatch(r"\d{1,6}", args.episodes.strip()):
             raise ValueError(f"--episodes {args.episodes!r} must be a whole number >= 0")
@@ -380,8 +457,10 @@ def main(argv: list[str] | None = None) -> int:
         system = _id(args.system, "--system", 1)
         component = _id(args.component, "--component", 0)
         peer = OffboardPeer(url, args.law, gain, thrust, system, component)
-        print(f"offboard_pursuit: {args.law} (gain {gain:g}) as {system}:{component} on {url}",
-              flush=True)
+        print(
+            f"offboard_pursuit: {args.law} (gain {gain:g}) as {system}:{component} on {url}",
+            flush=True,
+        )
         seen = peer.run(episodes, silence, wait)
     except ValueError as exc:
         print(f"offboard_pursuit: {exc}", file=sys.stderr)
@@ -392,9 +471,12 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if peer is not None:
             peer.close()
-    print(f"offboard_pursuit: {seen.setpoints} setpoints sent, {seen.episodes_ended} "
-          f"episodes ended; final distance {seen.final_distance_m:.0f} m (closest "
-          f"{seen.min_distance_m:.0f} m)", flush=True)
+    print(
+        f"offboard_pursuit: {seen.setpoints} setpoints sent, {seen.episodes_ended} "
+        f"episodes ended; final distance {seen.final_distance_m:.0f} m (closest "
+        f"{seen.min_distance_m:.0f} m)",
+        flush=True,
+    )
     return 0
 
 

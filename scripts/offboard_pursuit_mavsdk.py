@@ -47,16 +47,18 @@ LEAD_MAX_S = 8.0
 EPISODE_END = re.compile(r"episode (\d+) end\b")
 
 
-def adsb_to_ned(lat_deg: float, lon_deg: float, alt_m: float,
-                home: tuple[float, float, float]) -> np.ndarray:
+def adsb_to_ned(
+    lat_deg: float, lon_deg: float, alt_m: float, home: tuple[float, float, float]
+) -> np.ndarray:
     """A WGS-84 position -> the vehicle's local NED [m] about ``home`` ``(lat_deg,
     lon_deg, alt_m)`` (the vehicle's own map frame as NED)."""
     from fdm_explorer.config import OriginConfig
     from fdm_explorer.core.geometry import enu_to_ned, geodetic_to_map
 
     lat0, lon0, alt0 = home
-    x, y, h = geodetic_to_map(lat_deg, lon_deg, alt_m,
-                              OriginConfig(lat_deg=lat0, lon_deg=lon0, ground_alt_m=alt0))
+    x, y, h = geodetic_to_map(
+        lat_deg, lon_deg, alt_m, OriginConfig(lat_deg=lat0, lon_deg=lon0, ground_alt_m=alt0)
+    )
     return enu_to_ned(np.array([float(x), float(y), float(h)]))
 
 
@@ -67,8 +69,9 @@ def target_vel_ned(adsb: Any) -> np.ndarray:
     return np.array([v * math.cos(hdg), v * math.sin(hdg), -adsb.vertical_velocity_m_s])
 
 
-def pursuit_velocity(rel_m: np.ndarray, vel_mps: np.ndarray, target_vel_mps: np.ndarray,
-                     speed_mps: float) -> np.ndarray:
+def pursuit_velocity(
+    rel_m: np.ndarray, vel_mps: np.ndarray, target_vel_mps: np.ndarray, speed_mps: float
+) -> np.ndarray:
     """Lead pursuit [m/s, NED]: ``speed_mps`` toward where the target will be after the
     distance over the closing speed (at most :data:`LEAD_MAX_S`)."""
     dist = float(np.linalg.norm(rel_m))
@@ -121,16 +124,19 @@ async def fly(url: str, episodes: int, wait_s: float) -> Seen:
         if system is None:
             raise ValueError(f"no vehicle on {url} within {wait_s:g} s")
         tel, offboard = TelemetryAsync(system), OffboardAsync(system)
-        tasks = [asyncio.create_task(_texts(tel, seen, done, episodes)),
-                 asyncio.create_task(_target(TransponderAsync(system), box))]
+        tasks = [
+            asyncio.create_task(_texts(tel, seen, done, episodes)),
+            asyncio.create_task(_target(TransponderAsync(system), box)),
+        ]
         try:
             speed = await ParamAsync(system).get_param_float("AC_VMAX_MPS")
             home = await _home(tel, wait_s)
             await ActionAsync(system).arm()
             pv = await tel.position_velocity_ned()
             v = pv.velocity
-            await offboard.set_velocity_ned(VelocityNedYaw(v.north_m_s, v.east_m_s,
-                                                           v.down_m_s, 0.0))
+            await offboard.set_velocity_ned(
+                VelocityNedYaw(v.north_m_s, v.east_m_s, v.down_m_s, 0.0)
+            )
             await offboard.start()
             seen.offboard_started = True
             while not done.is_set() and await system.is_connected():
@@ -140,10 +146,13 @@ async def fly(url: str, episodes: int, wait_s: float) -> Seen:
                 adsb = box["adsb"]
                 pv = await tel.position_velocity_ned()
                 pos = np.array([pv.position.north_m, pv.position.east_m, pv.position.down_m])
-                vel = np.array([pv.velocity.north_m_s, pv.velocity.east_m_s,
-                                pv.velocity.down_m_s])
-                rel = adsb_to_ned(adsb.latitude_deg, adsb.longitude_deg,
-                                  adsb.absolute_altitude_m, home) - pos
+                vel = np.array([pv.velocity.north_m_s, pv.velocity.east_m_s, pv.velocity.down_m_s])
+                rel = (
+                    adsb_to_ned(
+                        adsb.latitude_deg, adsb.longitude_deg, adsb.absolute_altitude_m, home
+                    )
+                    - pos
+                )
                 seen.closest_m = min(seen.closest_m, float(np.linalg.norm(rel)))
                 n, e, d = pursuit_velocity(rel, vel, target_vel_ned(adsb), speed)
                 await offboard.set_velocity_ned(VelocityNedYaw(n, e, d, 0.0))
@@ -167,22 +176,33 @@ async def _home(tel: Any, wait_s: float) -> tuple[float, float, float]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--mavlink", default="udpin://127.0.0.1:14551", metavar="URL",
-                   help="MAVSDK connection URL (default: %(default)s)")
-    p.add_argument("--episodes", type=int, default=1,
-                   help="exit after this many episodes ended (default: %(default)s)")
-    p.add_argument("--wait", type=float, default=60.0, metavar="SECONDS",
-                   help="longest wait for the vehicle (default: %(default)s)")
+    p.add_argument(
+        "--mavlink",
+        default="udpin://127.0.0.1:14551",
+        metavar="URL",
+        help="MAVSDK connection URL (default: %(default)s)",
+    )
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=1,
+        help="exit after this many episodes ended (default: %(default)s)",
+    )
+    p.add_argument(
+        "--wait",
+        type=float,
+        default=60.0,
+        metavar="SECONDS",
+        help="longest wait for the vehicle (default: %(default)s)",
+    )
     args = p.parse_args(argv)
     if args.episodes < 1 or not (math.isfinite(args.wait) and args.wait > 0):
-        print("offboard_pursuit_mavsdk: --episodes must be >= 1 and --wait > 0",
-              file=sys.stderr)
+        print("offboard_pursuit_mavsdk: --episodes must be >= 1 and --wait > 0", file=sys.stderr)
         return 2
     try:
         import mavsdk  # noqa: F401
     except ImportError as exc:
-        print(f"offboard_pursuit_mavsdk: needs MAVSDK ({exc}): pip install mavsdk",
-              file=sys.stderr)
+        print(f"offboard_pursuit_mavsdk: needs MAVSDK ({exc}): pip install mavsdk", file=sys.stderr)
         return 2
     try:
         seen = asyncio.run(fly(args.mavlink, args.episodes, args.wait))

@@ -45,20 +45,26 @@ def _report(level: int) -> dict[str, Any]:
 def tables() -> dict[str, str]:
     """Every table by name, in markdown."""
     rows3 = _report(3)["evaluations"]["random"]
-    out = {"baselines-level3": metrics_table([r for r in rows3 if "model" not in r],
-                                             markdown=True),
-           "agents-level3": metrics_table(rows3, markdown=True)}
+    out = {
+        "baselines-level3": metrics_table([r for r in rows3 if "model" not in r], markdown=True),
+        "agents-level3": metrics_table(rows3, markdown=True),
+    }
     reports = {lv: _report(lv) for lv in LEVELS}
     policies = [r["policy"] for r in reports[3]["evaluations"]["random"] if "model" not in r]
-    lines = ["| level (tau) | target | " + " | ".join(policies) + " | SAC |",
-             "|---|---|" + "---:|" * (len(policies) + 1)]
+    lines = [
+        "| level (tau) | target | " + " | ".join(policies) + " | SAC |",
+        "|---|---|" + "---:|" * (len(policies) + 1),
+    ]
     for lv in LEVELS:
         for target, rows in reports[lv]["evaluations"].items():
             by = {r["policy"]: r for r in rows if "model" not in r}
             sac = next(r for r in rows if "model" in r)
             cells = [f"{by[p]['tracking_success_rate']:.1%}" for p in policies]
-            lines.append(f"| {lv} ({TAU[lv]}) | {target} | " + " | ".join(cells)
-                         + f" | **{sac['tracking_success_rate']:.1%}** |")
+            lines.append(
+                f"| {lv} ({TAU[lv]}) | {target} | "
+                + " | ".join(cells)
+                + f" | **{sac['tracking_success_rate']:.1%}** |"
+            )
     out["tracking"] = "\n".join(lines)
     out["paper-sweep"] = paper_sweep_table(list(csv.DictReader(SWEEP.open())))
     return out
@@ -72,9 +78,11 @@ def _spread(values: list[float]) -> str:
 def paper_sweep_table(rows: list[dict[str, str]]) -> str:
     """Per level: SAC over its seeds (mean [min, max]) and the best baseline."""
     ok = [r for r in rows if r["status"] == "ok"]
-    lines = ["| level (tau) | SAC runs | SAC tracking success, mean [min, max] | SAC capture "
-             "rate, mean [min, max] | best baseline (tracking success) |",
-             "|---|---:|---|---|---|"]
+    lines = [
+        "| level (tau) | SAC runs | SAC tracking success, mean [min, max] | SAC capture "
+        "rate, mean [min, max] | best baseline (tracking success) |",
+        "|---|---:|---|---|---|",
+    ]
     for lv in LEVELS:
         sac = [r for r in ok if r["kind"] == "sac" and int(r["level"]) == lv]
         base = [r for r in ok if r["kind"] != "sac" and int(r["level"]) == lv]
@@ -84,17 +92,23 @@ def paper_sweep_table(rows: list[dict[str, str]]) -> str:
         best = ", ".join(r["policy"] for r in base if float(r["tracking_success_rate"]) == top)
         lines.append(
             f"| {lv} ({TAU[lv]}) | {len(sac)} | "
-            + _spread([float(r["tracking_success_rate"]) for r in sac]) + " | "
-            + _spread([float(r["capture_rate"]) for r in sac]) + " | "
-            + f"{best} ({top:.1%}) |")
+            + _spread([float(r["tracking_success_rate"]) for r in sac])
+            + " | "
+            + _spread([float(r["capture_rate"]) for r in sac])
+            + " | "
+            + f"{best} ({top:.1%}) |"
+        )
     return "\n".join(lines)
 
 
 def rewrite(text: str, found: dict[str, str]) -> str:
     """``text`` with every marked table replaced (a missing marker: ``ValueError``)."""
     for name, table in found.items():
-        pattern = re.compile(rf"(<!-- table:{re.escape(name)} -->\n)(?:.*?\n)?(<!-- end:"
-                             rf"{re.escape(name)} -->)", re.S)
+        pattern = re.compile(
+            rf"(<!-- table:{re.escape(name)} -->\n)(?:.*?\n)?(<!-- end:"
+            rf"{re.escape(name)} -->)",
+            re.S,
+        )
         if not pattern.search(text):
             raise ValueError(f"{PAGE.name}: no <!-- table:{name} --> ... <!-- end:{name} -->")
         text = pattern.sub(lambda m, t=table: m.group(1) + t + "\n" + m.group(2), text)
@@ -103,8 +117,9 @@ def rewrite(text: str, found: dict[str, str]) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--check", action="store_true",
-                    help="only say whether the page is current (exit 1 if not)")
+    ap.add_argument(
+        "--check", action="store_true", help="only say whether the page is current (exit 1 if not)"
+    )
     args = ap.parse_args()
     text = PAGE.read_text()
     new = rewrite(text, tables())

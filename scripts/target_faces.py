@@ -43,8 +43,9 @@ def summary(run: dict[str, np.ndarray]) -> dict[str, float]:
     for where, sel in (("near", near <= 500.0), ("elsewhere", near > 500.0)):
         vals = force[sel]  # (no step near a face: NaN, printed "-")
         for q in (50, 99, 99.9):
-            out[f"force_p{q:g}_{where}_g"] = float(np.percentile(vals, q)) if vals.size \
-                else float("nan")
+            out[f"force_p{q:g}_{where}_g"] = (
+                float(np.percentile(vals, q)) if vals.size else float("nan")
+            )
         out[f"force_max_{where}_g"] = float(vals.max()) if vals.size else float("nan")
     out["n_f"] = float(run["n_f"])
     out["speed_min_mps"] = float(run["speed_mps"].min())
@@ -57,31 +58,56 @@ def main() -> None:
     ap.add_argument("--scenario", default="explorer-f16")
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--targets", default="random,random-aircraft",
-                    help=f"comma-separated target models ({', '.join(TARGET_MODELS)})")
+    ap.add_argument(
+        "--targets",
+        default="random,random-aircraft",
+        help=f"comma-separated target models ({', '.join(TARGET_MODELS)})",
+    )
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
     rows = {}
     for target in args.targets.split(","):
-        rows[target] = summary(fly_target_alone(args.scenario, target, args.episodes,
-                                                 args.seed))
-    print(f"# {args.scenario}, level 3: {args.episodes} episodes x 1000 steps, starts of "
-          f"seed {args.seed} (python scripts/target_faces.py --scenario {args.scenario} "
-          f"--episodes {args.episodes} --seed {args.seed} --targets {args.targets})")
+        rows[target] = summary(fly_target_alone(args.scenario, target, args.episodes, args.seed))
+    print(
+        f"# {args.scenario}, level 3: {args.episodes} episodes x 1000 steps, starts of "
+        f"seed {args.seed} (python scripts/target_faces.py --scenario {args.scenario} "
+        f"--episodes {args.episodes} --seed {args.seed} --targets {args.targets})"
+    )
     names = list(rows)
     print(f"{'':<34}" + "".join(f"{n:>17}" for n in names))
     for key in rows[names[0]]:
         vals = [rows[n][key] for n in names]
-        fmt = (lambda v: f"{v:>16.1%} ") if key.startswith("within") else (
-            lambda v: f"{'-':>16} " if v != v else f"{v:>16.3f} " if isinstance(v, float)
-            else f"{v:>16d} ")
+        fmt = (
+            (lambda v: f"{v:>16.1%} ")
+            if key.startswith("within")
+            else (
+                lambda v: (
+                    f"{'-':>16} "
+                    if v != v
+                    else f"{v:>16.3f} "
+                    if isinstance(v, float)
+                    else f"{v:>16d} "
+                )
+            )
+        )
         print(f"{key:<34}" + "".join(fmt(v) for v in vals))
     if args.json:
         # as json.dump wrote it (no trailing newline), atomically
-        atomic_write_text(args.json, dumps({
-            "scenario": args.scenario, "episodes": args.episodes, "seed": args.seed,
-            "targets": {t: {k: (None if v != v else v) for k, v in r.items()}
-                        for t, r in rows.items()}}, indent=1))
+        atomic_write_text(
+            args.json,
+            dumps(
+                {
+                    "scenario": args.scenario,
+                    "episodes": args.episodes,
+                    "seed": args.seed,
+                    "targets": {
+                        t: {k: (None if v != v else v) for k, v in r.items()}
+                        for t, r in rows.items()
+                    },
+                },
+                indent=1,
+            ),
+        )
 
 
 if __name__ == "__main__":

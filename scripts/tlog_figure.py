@@ -74,19 +74,27 @@ def origin_of(tracks: dict[str, Any]) -> OriginConfig:
     if home is not None:
         return OriginConfig(home["lat_deg"], home["lon_deg"], home["alt_m"])
     v = tracks["vehicle"]
-    return OriginConfig(float(v["lat_deg"][0]), float(v["lon_deg"][0]),
-                        float(v["alt_m"][0] - v["relative_alt_m"][0]))
+    return OriginConfig(
+        float(v["lat_deg"][0]),
+        float(v["lon_deg"][0]),
+        float(v["alt_m"][0] - v["relative_alt_m"][0]),
+    )
 
 
 def title_of(name: str, tracks: dict[str, Any], vehicle: tuple[int, int]) -> str:
     counts = sorted(tracks["counts"].items(), key=lambda kv: (-kv[1], kv[0]))
     sources = sorted(tracks["sources"].items())
-    lines = [f"{name}: {tracks['messages']} messages, "
-             f"{len(tracks['episodes']['episode'])} episodes"]
+    lines = [
+        f"{name}: {tracks['messages']} messages, {len(tracks['episodes']['episode'])} episodes"
+    ]
     lines += textwrap.wrap(", ".join(f"{k} {n}" for k, n in counts), TITLE_WIDTH_CHARS)
-    lines.append("sources: " + ", ".join(
-        f"{s}/{c}{' (vehicle)' if (s, c) == vehicle else ''} {sum(per.values())}"
-        for (s, c), per in sources))
+    lines.append(
+        "sources: "
+        + ", ".join(
+            f"{s}/{c}{' (vehicle)' if (s, c) == vehicle else ''} {sum(per.values())}"
+            for (s, c), per in sources
+        )
+    )
     return "\n".join(lines)
 
 
@@ -116,9 +124,11 @@ def make_figure(tracks: dict[str, Any], title: str, arrow_s: float | None = None
     v_e, v_n, _ = geodetic_to_map(v["lat_deg"], v["lon_deg"], v["alt_m"], origin)
     t_e, t_n, _ = geodetic_to_map(tgt["lat_deg"], tgt["lon_deg"], tgt["alt_m"], origin)
     # headings: the UCAV's own where known, else its course over the ground
-    v_hdg = np.where(np.isnan(v["heading_deg"]),
-                     np.degrees(np.arctan2(v["vel_ned_mps"][:, 1], v["vel_ned_mps"][:, 0])),
-                     v["heading_deg"])
+    v_hdg = np.where(
+        np.isnan(v["heading_deg"]),
+        np.degrees(np.arctan2(v["vel_ned_mps"][:, 1], v["vel_ned_mps"][:, 0])),
+        v["heading_deg"],
+    )
     if arrow_s is None:
         times = np.r_[v["time_s"], tgt["time_s"]]
         arrow_s = nice_step_s(float(np.ptp(times)))
@@ -132,48 +142,79 @@ def make_figure(tracks: dict[str, Any], title: str, arrow_s: float | None = None
     ax_alt = fig.add_subplot(grid[0, 1])
     ax_att = fig.add_subplot(grid[1, 1], sharex=ax_alt)
 
-    for name, color, e, n, hdg, track in (("UCAV", UCAV_COLOR, v_e, v_n, v_hdg, v),
-                                          ("target (ADS-B)", TARGET_COLOR, t_e, t_n,
-                                           tgt["heading_deg"], tgt)):
+    for name, color, e, n, hdg, track in (
+        ("UCAV", UCAV_COLOR, v_e, v_n, v_hdg, v),
+        ("target (ADS-B)", TARGET_COLOR, t_e, t_n, tgt["heading_deg"], tgt),
+    ):
         for k, run in enumerate(segments(track["episode"])):
             label = name if k == 0 else None
             ax_map.plot(e[run], n[run], color=color, lw=1.2, label=label)
             ax_map.plot(e[run[0]], n[run[0]], "o", color=color, ms=7, mfc="white")
             if track["episode"][run[0]] >= 0:
-                ax_map.annotate(f"ep {track['episode'][run[0]]}", (e[run[0]], n[run[0]]),
-                                xytext=(5, 5), textcoords="offset points", fontsize=7,
-                                color=color)
+                ax_map.annotate(
+                    f"ep {track['episode'][run[0]]}",
+                    (e[run[0]], n[run[0]]),
+                    xytext=(5, 5),
+                    textcoords="offset points",
+                    fontsize=7,
+                    color=color,
+                )
             ax_map.plot(e[run[-1]], n[run[-1]], "s", color=color, ms=7)
             ax_alt.plot(track["time_s"][run], track["alt_m"][run], color=color, label=label)
         at = every_s(track["time_s"], arrow_s)
         at = at[np.isfinite(hdg[at])]
         if at.size:
             rad = np.radians(hdg[at])
-            ax_map.quiver(e[at], n[at], arrow_m * np.sin(rad), arrow_m * np.cos(rad),
-                          color=color, angles="xy", scale_units="xy", scale=1.0,
-                          width=0.004, label=f"{name} heading every {arrow_s:g} s")
+            ax_map.quiver(
+                e[at],
+                n[at],
+                arrow_m * np.sin(rad),
+                arrow_m * np.cos(rad),
+                color=color,
+                angles="xy",
+                scale_units="xy",
+                scale=1.0,
+                width=0.004,
+                label=f"{name} heading every {arrow_s:g} s",
+            )
     finish_map(ax_map, origin)
 
     ax_alt.axhline(origin.ground_alt_m, color="k", ls="--", lw=0.8, label="home")
     ax_alt.set_ylabel("altitude MSL [m]")
     ax_alt.legend(loc="best", fontsize=8)
     for k, run in enumerate(segments(att["episode"])):
-        ax_att.plot(att["time_s"][run], np.degrees(att["roll_rad"][run]), color="tab:purple",
-                    label="roll" if k == 0 else None)
-        ax_att.plot(att["time_s"][run], np.degrees(att["pitch_rad"][run]), color="tab:green",
-                    label="pitch" if k == 0 else None)
+        ax_att.plot(
+            att["time_s"][run],
+            np.degrees(att["roll_rad"][run]),
+            color="tab:purple",
+            label="roll" if k == 0 else None,
+        )
+        ax_att.plot(
+            att["time_s"][run],
+            np.degrees(att["pitch_rad"][run]),
+            color="tab:green",
+            label="pitch" if k == 0 else None,
+        )
     ax_att.set_ylabel("attitude [deg]")
     ax_att.set_xlabel("vehicle time [s] (time_boot_ms)")
     if att["time_s"].size:
         ax_att.legend(loc="best", fontsize=8)
     for ax in (ax_alt, ax_att):
         ax.grid(True, alpha=0.3)
-        for episode, start_s in zip(tracks["episodes"]["episode"],
-                                    tracks["episodes"]["start_s"], strict=True):
+        for episode, start_s in zip(
+            tracks["episodes"]["episode"], tracks["episodes"]["start_s"], strict=True
+        ):
             ax.axvline(start_s, color="0.5", ls=":", lw=0.8)
             if ax is ax_alt:
-                ax.annotate(f"ep {episode}", (start_s, 1.0), xycoords=("data", "axes fraction"),
-                            fontsize=7, va="top", ha="left", color="0.4")
+                ax.annotate(
+                    f"ep {episode}",
+                    (start_s, 1.0),
+                    xycoords=("data", "axes fraction"),
+                    fontsize=7,
+                    va="top",
+                    ha="left",
+                    color="0.4",
+                )
     fig.suptitle(title, fontsize=9)
     return fig
 
@@ -185,8 +226,10 @@ def check_out(out: Path) -> None:
     kinds = Figure().canvas.get_supported_filetypes()
     kind = out.suffix.lower().lstrip(".")
     if kind not in kinds:
-        raise ValueError(f"--out {str(out)!r}: unknown figure type {out.suffix or '(none)'!r} "
-                         f"(allowed: {', '.join(sorted(kinds))})")
+        raise ValueError(
+            f"--out {str(out)!r}: unknown figure type {out.suffix or '(none)'!r} "
+            f"(allowed: {', '.join(sorted(kinds))})"
+        )
     if not out.parent.is_dir():
         raise ValueError(f"--out {str(out)!r}: no directory {str(out.parent)!r}")
 
@@ -196,9 +239,11 @@ def run(args: argparse.Namespace) -> None:
     tracks = tlog_tracks(args.tlog, args.system, args.component)
     if tracks["vehicle"]["time_s"].size == 0:
         seen = ", ".join(f"{s}/{c}" for s, c in sorted(tracks["sources"])) or "none"
-        raise ValueError(f"tlog {str(args.tlog)!r}: no GLOBAL_POSITION_INT from system "
-                         f"{args.system} component {args.component} (sources: {seen}; "
-                         "--system/--component choose the vehicle)")
+        raise ValueError(
+            f"tlog {str(args.tlog)!r}: no GLOBAL_POSITION_INT from system "
+            f"{args.system} component {args.component} (sources: {seen}; "
+            "--system/--component choose the vehicle)"
+        )
     title = title_of(Path(args.tlog).name, tracks, (args.system, args.component))
     fig = make_figure(tracks, title, args.arrow_s)
     try:
@@ -213,12 +258,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("tlog", type=Path, help="the .tlog file")
     parser.add_argument("--out", type=Path, required=True, help="the figure (.png, .pdf, ...)")
-    parser.add_argument("--arrow-s", type=positive_number("s"), default=None, metavar="S",
-                        help="seconds between heading arrows (default: about "
-                             f"{AUTO_ARROWS} per track, a round number)")
+    parser.add_argument(
+        "--arrow-s",
+        type=positive_number("s"),
+        default=None,
+        metavar="S",
+        help="seconds between heading arrows (default: about "
+        f"{AUTO_ARROWS} per track, a round number)",
+    )
     parser.add_argument("--system", type=int_in(0, 255), default=1, help="the vehicle's system id")
-    parser.add_argument("--component", type=int_in(0, 255), default=1,
-                        help="the vehicle's component id")
+    parser.add_argument(
+        "--component", type=int_in(0, 255), default=1, help="the vehicle's component id"
+    )
     parser.add_argument("--dpi", type=positive_number(), default=120.0, help="figure resolution")
     args = parser.parse_args(argv)
     try:

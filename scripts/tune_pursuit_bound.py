@@ -34,9 +34,12 @@ def main() -> None:
         raise SystemExit("--seed 0 is the reports' test seed: tune on another")
     sc, prof = resolve(args.dynamics, level=3, scenario="explorer-f16")
     rows = []
-    print(f"# pursuit-bound on {args.episodes} {args.dynamics} episodes of explorer-f16, seed "
-          f"{args.seed} (python scripts/tune_pursuit_bound.py --dynamics {args.dynamics} "
-          f"--episodes {args.episodes} --seed {args.seed})", flush=True)
+    print(
+        f"# pursuit-bound on {args.episodes} {args.dynamics} episodes of explorer-f16, seed "
+        f"{args.seed} (python scripts/tune_pursuit_bound.py --dynamics {args.dynamics} "
+        f"--episodes {args.episodes} --seed {args.seed})",
+        flush=True,
+    )
     for values in itertools.product(*GRID.values()):
         gains = dict(zip(GRID, values, strict=True))
         policy = PursuitBoundPolicy(sc, prof, seed=args.seed)
@@ -47,10 +50,12 @@ def main() -> None:
         s = summarize(eps)
         oob = s["terminations"].get("out_of_bounds", 0) / args.episodes
         rows.append((s["tracking_success_rate"], 1.0 - oob, s["hold_ratio"], gains))
-        print(f"{gains}: tracking {s['tracking_success_rate']:.3f} capture "
-              f"{s['capture_rate']:.3f} out of bounds {oob:.3f} hold {s['hold_ratio']:.3f} "
-              f"mean distance {s['mean_distance_m']:.0f} m ({time.perf_counter() - t0:.0f} s)",
-              flush=True)
+        print(
+            f"{gains}: tracking {s['tracking_success_rate']:.3f} capture "
+            f"{s['capture_rate']:.3f} out of bounds {oob:.3f} hold {s['hold_ratio']:.3f} "
+            f"mean distance {s['mean_distance_m']:.0f} m ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
     print("# best first:")
     for track, inb, hold, gains in sorted(rows, key=lambda r: r[:3], reverse=True):
         print(f"{gains}: tracking {track:.3f} in bounds {inb:.3f} hold {hold:.3f}")

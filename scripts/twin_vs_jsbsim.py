@@ -38,9 +38,12 @@ BASELINES = ("pursuit-speed", "pursuit-bound")
 
 def rates(summary: dict) -> dict[str, float]:
     """Tracking success, capture and out-of-bounds rates of one evaluation summary."""
-    return {"tracking": summary["tracking_success_rate"], "capture": summary["capture_rate"],
-            "out_of_bounds": termination_share(summary, "out_of_bounds"),
-            "episodes": summary["episodes"]}
+    return {
+        "tracking": summary["tracking_success_rate"],
+        "capture": summary["capture_rate"],
+        "out_of_bounds": termination_share(summary, "out_of_bounds"),
+        "episodes": summary["episodes"],
+    }
 
 
 def cached_row(cache: dict, key: str, seed: int, where: str) -> dict:
@@ -66,8 +69,12 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scenario", default="explorer-f16")
     ap.add_argument("--jsbsim-cache", type=Path, default=None)
-    ap.add_argument("--jsbsim-episodes", type=int, default=None,
-                    help="JSBSim episodes flown here (default --episodes)")
+    ap.add_argument(
+        "--jsbsim-episodes",
+        type=int,
+        default=None,
+        help="JSBSim episodes flown here (default --episodes)",
+    )
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--json", type=Path, default=None, help="also write the table here")
     args = ap.parse_args()
@@ -77,32 +84,46 @@ def main() -> None:
     out = []
     t0 = time.perf_counter()
     for label, policy, model in policies:
-        common = dict(scenario=args.scenario, seed=args.seed, model=model,
-                      workers=args.workers)
+        common = dict(scenario=args.scenario, seed=args.seed, model=model, workers=args.workers)
         twin = rates(evaluate(policy, dynamics="kinematic", episodes=args.episodes, **common))
         if cache is not None:
             key = "agent:" if model is not None else label
             jsb = rates(cached_row(cache, key, args.seed, str(args.jsbsim_cache)))
         else:
-            jsb = rates(evaluate(policy, dynamics="jsbsim",
-                                 episodes=args.jsbsim_episodes or args.episodes, **common))
+            jsb = rates(
+                evaluate(
+                    policy,
+                    dynamics="jsbsim",
+                    episodes=args.jsbsim_episodes or args.episodes,
+                    **common,
+                )
+            )
         out.append({"policy": label, "twin": twin, "jsbsim": jsb})
-        print(f"  {label}: twin {twin['tracking']:.1%} ({time.perf_counter() - t0:.0f} s)",
-              file=sys.stderr, flush=True)
-    print(f"scenario {args.scenario}, seed {args.seed}; twin {args.episodes} episodes, JSBSim "
-          + ("from " + str(args.jsbsim_cache) if cache is not None else "flown here"))
-    head = (f"{'policy':<34} {'eps twin/jsb':>13} | {'tracking twin/jsb (diff)':>25} | "
-            f"{'capture twin/jsb (diff)':>24} | {'out of bounds twin/jsb':>22}")
+        print(
+            f"  {label}: twin {twin['tracking']:.1%} ({time.perf_counter() - t0:.0f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+    print(
+        f"scenario {args.scenario}, seed {args.seed}; twin {args.episodes} episodes, JSBSim "
+        + ("from " + str(args.jsbsim_cache) if cache is not None else "flown here")
+    )
+    head = (
+        f"{'policy':<34} {'eps twin/jsb':>13} | {'tracking twin/jsb (diff)':>25} | "
+        f"{'capture twin/jsb (diff)':>24} | {'out of bounds twin/jsb':>22}"
+    )
     print(head)
     print("-" * len(head))
     for r in out:
         t, j = r["twin"], r["jsbsim"]
 
         def cell(key: str, t=t, j=j) -> str:
-            return (f"{t[key]:6.1%} / {j[key]:6.1%} ({100 * (t[key] - j[key]):+5.1f})")
+            return f"{t[key]:6.1%} / {j[key]:6.1%} ({100 * (t[key] - j[key]):+5.1f})"
 
-        print(f"{r['policy']:<34} {t['episodes']:>6}/{j['episodes']:<6} | {cell('tracking'):>25} "
-              f"| {cell('capture'):>24} | {t['out_of_bounds']:9.1%} / {j['out_of_bounds']:6.1%}")
+        print(
+            f"{r['policy']:<34} {t['episodes']:>6}/{j['episodes']:<6} | {cell('tracking'):>25} "
+            f"| {cell('capture'):>24} | {t['out_of_bounds']:9.1%} / {j['out_of_bounds']:6.1%}"
+        )
     if args.json is not None:
         write_json(args.json, {"scenario": args.scenario, "seed": args.seed, "rows": out})
 

@@ -11,8 +11,9 @@ from fdm_explorer.config import load_aircraft, load_scenario
 from fdm_explorer.envs.explorer import ExplorerEnv
 
 # numba compiles on first call (cached afterwards): no per-example deadline.
-settings.register_profile("fdm", deadline=None, max_examples=100,
-                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile(
+    "fdm", deadline=None, max_examples=100, suppress_health_check=[HealthCheck.too_slow]
+)
 settings.register_profile("thorough", parent=settings.get_profile("fdm"), max_examples=3000)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fdm"))
 
@@ -21,9 +22,12 @@ DYNAMICS = ("kinematic", "jsbsim")
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    config.addinivalue_line("markers", "slow: a test that runs long (many or long episodes, "
-                            "SIGKILL runs, full re-flies, real ground-station peers): "
-                            "make test leaves it out, make test-slow runs it")
+    config.addinivalue_line(
+        "markers",
+        "slow: a test that runs long (many or long episodes, "
+        "SIGKILL runs, full re-flies, real ground-station peers): "
+        "make test leaves it out, make test-slow runs it",
+    )
     config.addinivalue_line("markers", "jsbsim: a test that flies the JSBSim back end")
 
 
@@ -78,7 +82,6 @@ def make_env():
     yield _make
     for env in envs:
         env.close()
-
 
 
 @pytest.fixture(autouse=True)

@@ -37,9 +37,9 @@ class Gcs:
         self.mav = self.mod.MAVLink(_Out(self), srcSystem=system, srcComponent=component)
         self.mav.robust_parsing = True
         self.peer: tuple[str, int] | None = None
-        self.frames: list[bytes] = []   # every datagram received
-        self.msgs: list[Any] = []       # every message parsed, in order
-        self.stamps: list[float] = []   # time.monotonic() of each message
+        self.frames: list[bytes] = []  # every datagram received
+        self.msgs: list[Any] = []  # every message parsed, in order
+        self.stamps: list[float] = []  # time.monotonic() of each message
 
     def send_raw(self, data: bytes, to: tuple[str, int] | None = None) -> None:
         dest = to or self.peer
@@ -51,8 +51,11 @@ class Gcs:
 
     def heartbeat(self) -> None:
         m = self.mod
-        self.send(m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0,
-                                              m.MAV_STATE_ACTIVE, 3))
+        self.send(
+            m.MAVLink_heartbeat_message(
+                m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE, 3
+            )
+        )
 
     def pump(self, timeout_s: float = 0.0) -> list[Any]:
         """Read what arrives within ``timeout_s`` (at least what is waiting now)."""
@@ -79,8 +82,9 @@ class Gcs:
                     self.stamps.append(time.monotonic())
         return out
 
-    def wait_for(self, kind: str, timeout_s: float = 5.0,
-                 pred: Callable[[Any], bool] | None = None) -> Any:
+    def wait_for(
+        self, kind: str, timeout_s: float = 5.0, pred: Callable[[Any], bool] | None = None
+    ) -> Any:
         """The first new message of type ``kind`` (matching ``pred``) within ``timeout_s``;
         None if none came."""
         end = time.monotonic() + timeout_s

@@ -19,8 +19,9 @@ def _draw(sim: TrackingSim, rng: np.random.Generator, k: int, speed_mps: float):
     heading = rng.uniform(-np.pi, np.pi, size=k)
     gmax = np.radians(sim.scenario.episode.initial_flight_path_max_deg)
     gamma = rng.uniform(-gmax, gmax, size=k)
-    vel = speed_mps * np.stack([np.cos(gamma) * np.cos(heading),
-                                np.cos(gamma) * np.sin(heading), np.sin(gamma)], axis=1)
+    vel = speed_mps * np.stack(
+        [np.cos(gamma) * np.cos(heading), np.cos(gamma) * np.sin(heading), np.sin(gamma)], axis=1
+    )
     return pos, vel
 
 

@@ -20,8 +20,10 @@ from pathlib import Path
 #: MAVProxy's default modules less ``ftp``: parameters then come by the classic
 #: PARAM_REQUEST_LIST / PARAM_VALUE protocol. None of these needs a GUI; ``adsb`` needs
 #: Pillow (a matplotlib requirement, so installed here).
-MODULES = ("log,signing,wp,rally,fence,param,relay,tuneopt,arm,mode,calibration,rc,auxopt,"
-           "misc,cmdlong,battery,terrain,output,adsb,layout")
+MODULES = (
+    "log,signing,wp,rally,fence,param,relay,tuneopt,arm,mode,calibration,rc,auxopt,"
+    "misc,cmdlong,battery,terrain,output,adsb,layout"
+)
 
 #: Commands MAVProxy runs once its modules are loaded: no parameter download by MAVLink FTP
 #: (its module is not loaded), and every logged packet flushed to the tlog at once.
@@ -35,8 +37,10 @@ def mavproxy_script() -> tuple[Path | None, str]:
     """``(path of mavproxy.py, "")`` beside the running interpreter, else ``(None, why)``."""
     script = Path(sys.executable).parent / "mavproxy.py"
     if importlib.util.find_spec("MAVProxy") is None:
-        return None, (f"MAVProxy is not installed in {sys.prefix} (make test installs it: "
-                      "pip install --no-deps -c constraints.txt mavproxy)")
+        return None, (
+            f"MAVProxy is not installed in {sys.prefix} (make test installs it: "
+            "pip install --no-deps -c constraints.txt mavproxy)"
+        )
     if not script.is_file():
         return None, f"MAVProxy is importable but {script} is missing"
     return script, ""
@@ -56,8 +60,15 @@ class GroundStation:
     ``stop_timeout_s``) on exit. :attr:`output` is what it printed so far.
     """
 
-    def __init__(self, script: Path, port: int, folder: Path, stop_timeout_s: float = 10.0,
-                 modules: str = MODULES, commands: str = STARTUP_COMMANDS):
+    def __init__(
+        self,
+        script: Path,
+        port: int,
+        folder: Path,
+        stop_timeout_s: float = 10.0,
+        modules: str = MODULES,
+        commands: str = STARTUP_COMMANDS,
+    ):
         self.modules, self.commands = modules, commands
         self.script = script
         self.port = port
@@ -74,12 +85,27 @@ class GroundStation:
         env = dict(os.environ, HOME=str(self.folder), PYTHONUNBUFFERED="1")
         with open(self._log, "wb") as out:
             self.proc = subprocess.Popen(
-                [sys.executable, str(self.script), "--master", f"udpin:127.0.0.1:{self.port}",
-                 "--non-interactive", "--state-basedir", str(self.folder),
-                 "--logfile", self.tlog.name, "--default-modules", self.modules,
-                 "--cmd", self.commands],
-                cwd=self.folder, env=env, stdin=subprocess.DEVNULL, stdout=out,
-                stderr=subprocess.STDOUT)
+                [
+                    sys.executable,
+                    str(self.script),
+                    "--master",
+                    f"udpin:127.0.0.1:{self.port}",
+                    "--non-interactive",
+                    "--state-basedir",
+                    str(self.folder),
+                    "--logfile",
+                    self.tlog.name,
+                    "--default-modules",
+                    self.modules,
+                    "--cmd",
+                    self.commands,
+                ],
+                cwd=self.folder,
+                env=env,
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+            )
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -160,8 +186,9 @@ class FakeVehicle:
         from fdm_explorer.ground.mavlink import mavutil
 
         mu = mavutil()
-        link = mu.mavlink_connection(f"udpout:127.0.0.1:{self.port}", source_system=1,
-                                     source_component=1)
+        link = mu.mavlink_connection(
+            f"udpout:127.0.0.1:{self.port}", source_system=1, source_component=1
+        )
         ml = mu.mavlink
         t0 = time.monotonic()
         next_s = t0
@@ -170,18 +197,28 @@ class FakeVehicle:
                 now = time.monotonic()
                 if now >= next_s:
                     next_s = now + self.period_s
-                    link.mav.heartbeat_send(ml.MAV_TYPE_FIXED_WING, ml.MAV_AUTOPILOT_GENERIC,
-                                            0, 0, ml.MAV_STATE_ACTIVE)
+                    link.mav.heartbeat_send(
+                        ml.MAV_TYPE_FIXED_WING, ml.MAV_AUTOPILOT_GENERIC, 0, 0, ml.MAV_STATE_ACTIVE
+                    )
                     link.mav.global_position_int_send(
-                        int((now - t0) * 1e3), round(self.lat_deg * 1e7),
-                        round(self.lon_deg * 1e7), 1_000_000, 1_000_000, 0, 0, 0, 9000)
+                        int((now - t0) * 1e3),
+                        round(self.lat_deg * 1e7),
+                        round(self.lon_deg * 1e7),
+                        1_000_000,
+                        1_000_000,
+                        0,
+                        0,
+                        0,
+                        9000,
+                    )
                 m = link.recv_match(blocking=True, timeout=0.02)
                 if m is None or m.get_type() == "BAD_DATA":
                     continue
                 self.received.append(m.get_type())
                 if m.get_type() == "PARAM_REQUEST_LIST":
                     for i, (name, value) in enumerate(self.PARAMS.items()):
-                        link.mav.param_value_send(name.encode(), value,
-                                                  ml.MAV_PARAM_TYPE_REAL32, len(self.PARAMS), i)
+                        link.mav.param_value_send(
+                            name.encode(), value, ml.MAV_PARAM_TYPE_REAL32, len(self.PARAMS), i
+                        )
         finally:
             link.close()

@@ -56,9 +56,14 @@ class Head:
 def ray_head(*, client: bool = False) -> Iterator[Head]:
     """A 2-CPU Ray head for the block; ``client``: joined through a Ray Client server
     (``address`` is then ``ray://127.0.0.1:PORT``), else by its GCS address."""
-    proc = subprocess.Popen([sys.executable, "-c", HEAD, "client" if client else "gcs"],
-                            env=ENV, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", HEAD, "client" if client else "gcs"],
+        env=ENV,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     try:
         address = proc.stdout.readline().strip()
         assert address, "the Ray head did not start"

@@ -43,8 +43,9 @@ class OtherSpaces(gym.Env):
         return np.zeros(12, dtype=np.float32), 0.0, False, True, {}
 
 
-def _rewrite(src: Path, dst: Path, replace: dict[str, bytes],
-             compression: int = zipfile.ZIP_DEFLATED) -> Path:
+def _rewrite(
+    src: Path, dst: Path, replace: dict[str, bytes], compression: int = zipfile.ZIP_DEFLATED
+) -> Path:
     """Copy the model zip ``src`` to ``dst`` with some members' bytes replaced."""
     with zipfile.ZipFile(src) as a, zipfile.ZipFile(dst, "w", compression) as b:
         for name in a.namelist():
@@ -62,10 +63,19 @@ def models(tmp_path_factory) -> dict[str, Path]:
     good = d / "sac-tiny.zip"
     sac.save(good)
     raw = good.read_bytes()
-    out = {"good": good, "missing": d / "nowhere" / "model.zip", "directory": d / "folder.zip",
-           "empty": d / "empty.zip", "text": d / "notes.zip", "truncated": d / "half.zip",
-           "other zip": d / "photos.zip", "ppo": d / "ppo.zip", "pendulum": d / "pend.zip",
-           "action bounds": d / "wide.zip", "action size": d / "two.zip"}
+    out = {
+        "good": good,
+        "missing": d / "nowhere" / "model.zip",
+        "directory": d / "folder.zip",
+        "empty": d / "empty.zip",
+        "text": d / "notes.zip",
+        "truncated": d / "half.zip",
+        "other zip": d / "photos.zip",
+        "ppo": d / "ppo.zip",
+        "pendulum": d / "pend.zip",
+        "action bounds": d / "wide.zip",
+        "action size": d / "two.zip",
+    }
     out["directory"].mkdir()
     out["empty"].write_bytes(b"")
     out["text"].write_text("not a model\n")
@@ -85,9 +95,11 @@ def models(tmp_path_factory) -> dict[str, Path]:
     PPO("MlpPolicy", env, n_steps=16, batch_size=16, **tiny()).save(out["ppo"])
     SAC("MlpPolicy", "Pendulum-v1", **tiny()).save(out["pendulum"])
     SAC("MlpPolicy", OtherSpaces(spaces.Box(-2.0, 2.0, (3,), np.float32)), **tiny()).save(
-        out["action bounds"])
+        out["action bounds"]
+    )
     SAC("MlpPolicy", OtherSpaces(spaces.Box(-1.0, 1.0, (2,), np.float32)), **tiny()).save(
-        out["action size"])
+        out["action size"]
+    )
     env.close()
     return out
 
@@ -182,7 +194,7 @@ BAD = {
     "other zip": "not a stable-baselines3 model",
     "ppo": "not a SAC model",
     "pendulum": "observation space expected Box((12,), float32) ('paper') or "
-                "Box((19,), float32) ('aircraft'), got Box((3,), float32)",
+    "Box((19,), float32) ('aircraft'), got Box((3,), float32)",
     "action bounds": "action space expected Box(-1, 1, (3,), float32), got Box(-2, 2, (3,)",
     "action size": "action space expected Box(-1, 1, (3,), float32), got Box(-1, 1, (2,)",
 }
@@ -211,8 +223,9 @@ def test_evaluate_bad_model_exits_2_with_one_line(models, kind, capsys):
 
 def test_baselines_bad_model_exits_2_before_flying(models, capsys, monkeypatch):
     flown = []
-    monkeypatch.setattr("fdm_explorer.evaluation.runner.run_episodes",
-                        lambda *a, **k: flown.append(1))
+    monkeypatch.setattr(
+        "fdm_explorer.evaluation.runner.run_episodes", lambda *a, **k: flown.append(1)
+    )
     assert main(["baselines", "--model", str(models["empty"]), "--episodes", "2"]) == 2
     assert "is empty" in capsys.readouterr().err and not flown
 
@@ -235,16 +248,21 @@ def test_evaluate_model_json_has_the_baselines_keys(models, short, capsys):
 
 
 def test_evaluate_model_table(models, short, capsys):
-    assert main(["evaluate", "--model", str(models["good"]), "--episodes", "3",
-                 "--scenario", short]) == 0
+    assert (
+        main(["evaluate", "--model", str(models["good"]), "--episodes", "3", "--scenario", short])
+        == 0
+    )
     out = capsys.readouterr().out
     assert out.startswith("sac-tiny: scenario short") and "capture rate" in out
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["evaluate"], ["--policy", "--model", "required"]),
-    (["evaluate", "--policy", "pn", "--model", "x.zip"], ["not allowed"]),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["evaluate"], ["--policy", "--model", "required"]),
+        (["evaluate", "--policy", "pn", "--model", "x.zip"], ["not allowed"]),
+    ],
+)
 def test_evaluate_needs_one_of_policy_or_model(argv, words, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)
@@ -288,8 +306,11 @@ def test_model_named_like_a_baseline_leaves_the_baseline_alone(models, short, tm
 
 def test_shipped_agent_path(tmp_path, monkeypatch):
     monkeypatch.setattr(agents, "AGENTS_DIR", tmp_path)
-    with pytest.raises(ValueError, match=r"no shipped agent sac-kinematic-level3\.zip .* "
-                                         r"\(shipped: none\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"no shipped agent sac-kinematic-level3\.zip .* "
+        r"\(shipped: none\)",
+    ):
         shipped_agent_path()
     (tmp_path / "sac-jsbsim-level2.zip").write_bytes(b"PK")
     assert shipped_agent_path("jsbsim", 2) == tmp_path / "sac-jsbsim-level2.zip"
@@ -302,8 +323,7 @@ def test_shipped_agent_path(tmp_path, monkeypatch):
 
 
 def test_agents_dir_is_the_repositorys_data_agents():
-    assert agents.AGENTS_DIR == Path(fdm_explorer.__file__).resolve().parents[1] / "data" / \
-        "agents"
+    assert agents.AGENTS_DIR == Path(fdm_explorer.__file__).resolve().parents[1] / "data" / "agents"
 
 
 # ------------------------------------------------------------------ demo
@@ -311,16 +331,29 @@ def test_agents_dir_is_the_repositorys_data_agents():
 
 def test_demo_flies_the_agent_beside_the_best_baseline(models, short, tmp_path, capsys):
     fig = tmp_path / "demo.png"
-    assert main(["demo", "--model", str(models["good"]), "--scenario", short, "--episodes",
-                 "3", "--figure", str(fig)]) == 0
+    assert (
+        main(
+            [
+                "demo",
+                "--model",
+                str(models["good"]),
+                "--scenario",
+                short,
+                "--episodes",
+                "3",
+                "--figure",
+                str(fig),
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     header = out.splitlines()[1].split()
     assert header == ["sac-tiny", "pursuit-speed"]
     assert "trained agent" in out and fig.stat().st_size > 10_000
 
 
-def test_demo_flies_the_shipped_agent_of_the_level(monkeypatch, models, short, tmp_path,
-                                                   capsys):
+def test_demo_flies_the_shipped_agent_of_the_level(monkeypatch, models, short, tmp_path, capsys):
     from fdm_explorer.policies import agents
 
     shipped = tmp_path / "agents"
@@ -328,12 +361,18 @@ def test_demo_flies_the_shipped_agent_of_the_level(monkeypatch, models, short, t
     (shipped / "sac-kinematic-level2.zip").write_bytes(models["good"].read_bytes())
     monkeypatch.setattr(agents, "AGENTS_DIR", shipped)
     fig = tmp_path / "demo.png"
-    assert main(["demo", "--level", "2", "--scenario", short, "--episodes", "2",
-                 "--figure", str(fig)]) == 0
-    assert capsys.readouterr().out.splitlines()[1].split() == ["sac-kinematic-level2",
-                                                               "pursuit-speed"]
-    assert main(["demo", "--level", "1", "--scenario", short, "--episodes", "2",
-                 "--figure", str(fig)]) == 0
+    assert (
+        main(["demo", "--level", "2", "--scenario", short, "--episodes", "2", "--figure", str(fig)])
+        == 0
+    )
+    assert capsys.readouterr().out.splitlines()[1].split() == [
+        "sac-kinematic-level2",
+        "pursuit-speed",
+    ]
+    assert (
+        main(["demo", "--level", "1", "--scenario", short, "--episodes", "2", "--figure", str(fig)])
+        == 0
+    )
     out = capsys.readouterr().out
     assert "no trained agent ships" in out and out.splitlines()[1].split() == ["pursuit-speed"]
 
@@ -358,19 +397,25 @@ def test_trained_task_is_read_from_beside_the_model(tmp_path):
     assert (task["scenario"], task["dynamics"]) == ("explorer-f16", "jsbsim")
     run = tmp_path / "run"
     (run / "checkpoints" / "step-10").mkdir(parents=True)
-    (run / "config.toml").write_text('dynamics = "jsbsim"\nscenario = "explorer-f16"\n'
-                                     'level = 2\ntarget = "weave"\n')
+    (run / "config.toml").write_text(
+        'dynamics = "jsbsim"\nscenario = "explorer-f16"\nlevel = 2\ntarget = "weave"\n'
+    )
     for model in (run / "best_model.zip", run / "checkpoints" / "step-10" / "model.zip"):
         task, where = agents.trained_task(model)
         assert where == run / "config.toml"
-        assert task == {"dynamics": "jsbsim", "scenario": "explorer-f16", "level": 2,
-                        "target": "weave"}
+        assert task == {
+            "dynamics": "jsbsim",
+            "scenario": "explorer-f16",
+            "level": 2,
+            "target": "weave",
+        }
     assert agents.trained_task(tmp_path / "alone.zip") is None
 
 
 @pytest.mark.parametrize("dynamics", ["kinematic", "jsbsim"])
 def test_a_models_map_rule_and_aircraft_are_taken_only_on_its_own_back_end(
-        dynamics, tmp_path, capsys):
+    dynamics, tmp_path, capsys
+):
     """A model trained on the kinematic back end under ``clip`` with the paper's UCAV: flown
     there, it takes its level, map rule and aircraft; flown on JSBSim, only its level (the
     rule and the airframe are the back end's own there)."""
@@ -380,12 +425,21 @@ def test_a_models_map_rule_and_aircraft_are_taken_only_on_its_own_back_end(
 
     run = tmp_path / "run"
     run.mkdir()
-    (run / "config.toml").write_text('dynamics = "kinematic"\nscenario = "explorer"\n'
-                                     'level = 2\nboundary = "clip"\naircraft = "paper-ucav"\n')
+    (run / "config.toml").write_text(
+        'dynamics = "kinematic"\nscenario = "explorer"\n'
+        'level = 2\nboundary = "clip"\naircraft = "paper-ucav"\n'
+    )
     (run / "best_model.zip").write_bytes(b"")
-    args = argparse.Namespace(model=str(run / "best_model.zip"), dynamics=dynamics,
-                              scenario=None, level=None, target=None, boundary=None, tau=None,
-                              aircraft=None)
+    args = argparse.Namespace(
+        model=str(run / "best_model.zip"),
+        dynamics=dynamics,
+        scenario=None,
+        level=None,
+        target=None,
+        boundary=None,
+        tau=None,
+        aircraft=None,
+    )
     apply_model_task(args)
     own = dynamics == "kinematic"
     assert (args.scenario, args.level) == ("explorer", 2)
@@ -402,8 +456,7 @@ def test_evaluate_model_flies_its_own_task_unless_told(capsys):
     out = capsys.readouterr()
     assert json.loads(out.out)["level"] == 2
     assert "flies the task it was trained on" in out.err and "--level 2" in out.err
-    assert main(["evaluate", "--model", model, "--episodes", "2", "--level", "3",
-                 "--json"]) == 0
+    assert main(["evaluate", "--model", model, "--episodes", "2", "--level", "3", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["level"] == 3
     assert main(["evaluate", "--policy", "pursuit", "--episodes", "2", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["level"] == 3

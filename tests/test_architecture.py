@@ -15,8 +15,10 @@ PKG = ROOT / "fdm_explorer"
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 80
 #: Hot loops that stay one function, each with a comment in its docstring saying why.
-HOT_LOOPS = {"fdm_explorer.dynamics.autopilot.loop:FastLoop.fly": "stays one function",
-             "fdm_explorer.dynamics.envelope:roll_pull_rows": "One function on purpose"}
+HOT_LOOPS = {
+    "fdm_explorer.dynamics.autopilot.loop:FastLoop.fly": "stays one function",
+    "fdm_explorer.dynamics.envelope:roll_pull_rows": "One function on purpose",
+}
 #: Where stable-baselines3 and torch may be imported: learning, and loading a trained agent.
 SB3_PLACES = ("fdm_explorer.learning", "fdm_explorer.policies.agents")
 
@@ -40,7 +42,7 @@ def imports(name: str) -> list[tuple[str, list[str], int]]:
             mod = node.module or ""
             if node.level:
                 base = package.split(".")
-                mod = ".".join(base[:len(base) - node.level + 1] + ([mod] if mod else []))
+                mod = ".".join(base[: len(base) - node.level + 1] + ([mod] if mod else []))
             if mod.startswith("fdm_explorer"):
                 names = [a.name for a in node.names]
                 # "from fdm_explorer.x import y" where y is a module: a dependency on x.y
@@ -50,18 +52,24 @@ def imports(name: str) -> list[tuple[str, list[str], int]]:
                 if rest or not subs:
                     out.append((mod, rest, node.lineno))
         elif isinstance(node, ast.Import):
-            out += [(a.name, [], node.lineno) for a in node.names
-                    if a.name.startswith("fdm_explorer")]
+            out += [
+                (a.name, [], node.lineno) for a in node.names if a.name.startswith("fdm_explorer")
+            ]
     return out
 
 
 def test_no_import_cycle():
-    graph = {name: {m for m, _, _ in imports(name) if m in MODULES and m != name
-                    and m != "fdm_explorer"} for name in MODULES}
+    graph = {
+        name: {m for m, _, _ in imports(name) if m in MODULES and m != name and m != "fdm_explorer"}
+        for name in MODULES
+    }
     # a package's __init__ importing its own submodules is how it exports them, not a cycle
     for name in graph:
-        graph[name] = {m for m in graph[name] if not (MODULES[name].name == "__init__.py"
-                                                       and m.startswith(name + "."))}
+        graph[name] = {
+            m
+            for m in graph[name]
+            if not (MODULES[name].name == "__init__.py" and m.startswith(name + "."))
+        }
     state: dict[str, int] = {}
     stack: list[str] = []
 
@@ -70,7 +78,7 @@ def test_no_import_cycle():
         stack.append(node)
         for dep in sorted(graph[node]):
             if state.get(dep) == 1:
-                cycle = stack[stack.index(dep):] + [dep]
+                cycle = stack[stack.index(dep) :] + [dep]
                 pytest.fail("import cycle: " + " -> ".join(cycle))
             if dep not in state:
                 visit(dep)
@@ -87,8 +95,11 @@ def test_no_private_name_crosses_a_module():
     for name, tree in TREES.items():
         aliases = {}
         for mod, names, line in imports(name):
-            bad += [f"{name}:{line} imports {mod}.{n}" for n in names
-                    if n.startswith("_") and not n.startswith("__")]
+            bad += [
+                f"{name}:{line} imports {mod}.{n}"
+                for n in names
+                if n.startswith("_") and not n.startswith("__")
+            ]
         for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("fdm_explorer"):
                 for a in node.names:
@@ -99,18 +110,26 @@ def test_no_private_name_crosses_a_module():
                     if a.name.startswith("fdm_explorer") and a.asname:
                         aliases[a.asname] = a.name
         for node in ast.walk(tree):
-            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
-                    and node.value.id in aliases and node.attr.startswith("_")
-                    and not node.attr.startswith("__")):
+            if (
+                isinstance(node, ast.Attribute)
+                and isinstance(node.value, ast.Name)
+                and node.value.id in aliases
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+            ):
                 bad.append(f"{name}:{node.lineno} uses {aliases[node.value.id]}.{node.attr}")
     assert not bad, "private names across modules:\n" + "\n".join(bad)
 
 
 def test_modules_and_functions_stay_readable():
-    long_modules = [f"{name}: {p.read_text().count(chr(10))} lines" for name, p in MODULES.items()
-                    if p.read_text().count("\n") > MAX_MODULE_LINES]
+    long_modules = [
+        f"{name}: {p.read_text().count(chr(10))} lines"
+        for name, p in MODULES.items()
+        if p.read_text().count("\n") > MAX_MODULE_LINES
+    ]
     long_functions = []
     for name, tree in TREES.items():
+
         def walk(node: ast.AST, prefix: str, name: str = name) -> None:
             for child in ast.iter_child_nodes(node):
                 if isinstance(child, ast.ClassDef):
@@ -119,11 +138,13 @@ def test_modules_and_functions_stay_readable():
                     key = f"{name}:{prefix}{child.name}"
                     size = child.end_lineno - child.lineno + 1
                     if key in HOT_LOOPS:
-                        assert HOT_LOOPS[key] in (ast.get_docstring(child) or ""), \
+                        assert HOT_LOOPS[key] in (ast.get_docstring(child) or ""), (
                             f"{key}: a hot loop says in its docstring why it stays whole"
+                        )
                     elif size > MAX_FUNCTION_LINES:
                         long_functions.append(f"{key}: {size} lines")
                     walk(child, f"{prefix}{child.name}.")
+
         walk(tree, "")
     assert not long_modules, f"modules over {MAX_MODULE_LINES} lines: {long_modules}"
     assert not long_functions, f"functions over {MAX_FUNCTION_LINES} lines: {long_functions}"
@@ -135,8 +156,11 @@ def test_hot_loops_exist():
         mod, _, qual = key.partition(":")
         node = TREES[mod]
         for part in qual.split("."):
-            node = next(n for n in ast.iter_child_nodes(node)
-                        if isinstance(n, (ast.ClassDef, ast.FunctionDef)) and n.name == part)
+            node = next(
+                n
+                for n in ast.iter_child_nodes(node)
+                if isinstance(n, (ast.ClassDef, ast.FunctionDef)) and n.name == part
+            )
 
 
 def test_sb3_and_torch_only_where_learning_lives():
@@ -145,14 +169,25 @@ def test_sb3_and_torch_only_where_learning_lives():
         if name.startswith(SB3_PLACES):
             continue
         for node in ast.walk(tree):
-            mods = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-                    [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
-            bad += [f"{name}:{node.lineno} imports {m}" for m in mods
-                    if m.split(".")[0] in ("stable_baselines3", "torch")]
+            mods = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
+            bad += [
+                f"{name}:{node.lineno} imports {m}"
+                for m in mods
+                if m.split(".")[0] in ("stable_baselines3", "torch")
+            ]
     assert not bad, "\n".join(bad)
 
 
 def test_scripts_import_the_installed_package():
-    bad = [p.name for p in sorted((ROOT / "scripts").glob("*.py"))
-           if "sys.path.insert" in p.read_text()]
+    bad = [
+        p.name
+        for p in sorted((ROOT / "scripts").glob("*.py"))
+        if "sys.path.insert" in p.read_text()
+    ]
     assert not bad, f"scripts that edit sys.path: {bad}"

@@ -33,8 +33,11 @@ def test_profile_gains_validate(profile):
 
 
 def test_unknown_gain_one_line_error(profile):
-    with pytest.raises(ValueError, match=r"aircraft profile 'f16': unknown autopilot gain 'xyz'"
-                       r" \(known: .*bank_kp_per_rad") as err:
+    with pytest.raises(
+        ValueError,
+        match=r"aircraft profile 'f16': unknown autopilot gain 'xyz'"
+        r" \(known: .*bank_kp_per_rad",
+    ) as err:
         AutopilotGains.from_mapping({**profile.autopilot, "xyz": 1.0})
     assert "\n" not in str(err.value)
 
@@ -241,14 +244,14 @@ BAD_GAINS = {
     "nz_gain_scale_max": 0.0,
     "nz_ff_per_g": -0.1,
     "nz_integrator_limit": 1.5,
-    "nz_margin_g": 7.5,           # n_f - margin < 1 g: cannot hold level flight
+    "nz_margin_g": 7.5,  # n_f - margin < 1 g: cannot hold level flight
     "nz_min_g": 0.5,
     "nz_target_rate_g_per_s": 0.0,
     "nz_limit_margin_g": 7.5,
     "nz_limit_lead_s": -0.05,
     "nz_limit_q_lead_s": -0.1,
     "nz_limit_gain_per_g": -1.0,
-    "nz_rate_filter_s": -0.02,    # dt / (T + dt) divides by zero at T = -dt
+    "nz_rate_filter_s": -0.02,  # dt / (T + dt) divides by zero at T = -dt
     "roll_unload_power": -1.0,
     "bank_hold_below_g": -0.1,
     "vertical_above_gamma_deg": 0.0,
@@ -260,7 +263,7 @@ BAD_GAINS = {
     "speedbrake_below_error_mps": -1.0,
     "speedbrake_max_nz_g": 0.0,
     "speed_ref_margin_mps": -1.0,
-    "v_protect_band_mps": 0.0,     # divides above / band
+    "v_protect_band_mps": 0.0,  # divides above / band
     "nz_max_at_v_min_g": -1.0,
     "v_protect_lead_s": -1.0,
     "gamma_protect_band_mps": 0.0,  # divides above / band
@@ -269,11 +272,19 @@ BAD_GAINS = {
     "gamma_push_rate_max_deg_s": 0.0,
 }
 # Values on a closed bound of the range: accepted.
-EDGE_GAINS = {"nz_rate_filter_s": 0.0, "nz_integrator_limit": 1.0, "nz_margin_g": 7.0,
-              "aileron_max_at_nf": 1.0, "vertical_above_gamma_deg": 90.0,
-              "gamma_max_at_v_min_deg": 90.0, "nz_min_g": 0.0, "beta_kp_per_rad": 0.0,
-              "nz_gain_scale_power": 1.0, "nz_kp_per_g": 0.0,
-              "aileron_free_above_headroom_g": 0.0}
+EDGE_GAINS = {
+    "nz_rate_filter_s": 0.0,
+    "nz_integrator_limit": 1.0,
+    "nz_margin_g": 7.0,
+    "aileron_max_at_nf": 1.0,
+    "vertical_above_gamma_deg": 90.0,
+    "gamma_max_at_v_min_deg": 90.0,
+    "nz_min_g": 0.0,
+    "beta_kp_per_rad": 0.0,
+    "nz_gain_scale_power": 1.0,
+    "nz_kp_per_g": 0.0,
+    "aileron_free_above_headroom_g": 0.0,
+}
 
 
 def test_every_gain_has_a_bad_value_case():
@@ -338,8 +349,13 @@ def test_gain_schedule_properties(ap):
 
     def gains(q: float) -> np.ndarray:
         ap.schedule(q)
-        return np.array([ap._nz_kp / g.nz_kp_per_g, ap._nz_ki_dt / (g.nz_ki_per_g_s * ap.dt_s),
-                         ap._nz_klim / g.nz_limit_gain_per_g])  # scale of each gain
+        return np.array(
+            [
+                ap._nz_kp / g.nz_kp_per_g,
+                ap._nz_ki_dt / (g.nz_ki_per_g_s * ap.dt_s),
+                ap._nz_klim / g.nz_limit_gain_per_g,
+            ]
+        )  # scale of each gain
 
     np.testing.assert_allclose(gains(qref), 1.0)
     for q in (0.8 * qref, 1.5 * qref, 2.5 * qref, 3.5 * qref):  # inside the clamps
@@ -405,9 +421,12 @@ def test_gain_ranges_come_from_the_one_schema(profile):
     """A gain outside its interval is one line naming it, the interval and, for a bound in
     n_f, the bound it resolves to; without n_f that bound is not checked."""
     table = {**profile.autopilot, "nz_margin_g": 7.5}
-    with pytest.raises(ValueError, match=r"aircraft profile 'f16': autopilot gain "
-                       r"'nz_margin_g' = 7\.5 is out of range \[0, n_f - 1\] = \[0, 7\] for "
-                       r"n_f = 8") as err:
+    with pytest.raises(
+        ValueError,
+        match=r"aircraft profile 'f16': autopilot gain "
+        r"'nz_margin_g' = 7\.5 is out of range \[0, n_f - 1\] = \[0, 7\] for "
+        r"n_f = 8",
+    ) as err:
         AutopilotGains.from_mapping(table, n_f=8.0)
     assert "\n" not in str(err.value)
     assert AutopilotGains.from_mapping(table).nz_margin_g == 7.5

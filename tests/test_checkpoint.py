@@ -66,8 +66,15 @@ def write(run_dir: Path, model: SAC, steps: int, killer: Killer | None = None) -
 @pytest.fixture(scope="module")
 def model():
     env = SB3VecEnv.make(2, level=1)
-    m = SAC("MlpPolicy", env, buffer_size=64, learning_starts=0, seed=0, device="cpu",
-            policy_kwargs={"net_arch": [8, 8]})
+    m = SAC(
+        "MlpPolicy",
+        env,
+        buffer_size=64,
+        learning_starts=0,
+        seed=0,
+        device="cpu",
+        policy_kwargs={"net_arch": [8, 8]},
+    )
     yield m
     env.close()
 
@@ -83,8 +90,9 @@ def check_readable(run_dir: Path) -> int:
         try:
             checkpoint.verify(named)
         except checkpoint.DamagedCheckpoint as exc:
-            raise AssertionError(f"checkpoints/latest names an incomplete checkpoint: "
-                                 f"{exc}") from None
+            raise AssertionError(
+                f"checkpoints/latest names an incomplete checkpoint: {exc}"
+            ) from None
     return found[1]["timesteps"]
 
 
@@ -127,8 +135,13 @@ def draws(model: SAC) -> list:
 
     import torch
 
-    return [random.random(), np.random.random(), torch.rand(3).tolist(),  # noqa: NPY002
-            model.action_space.sample().tolist(), model.env.reset().tolist()]
+    return [
+        random.random(),
+        np.random.random(),  # noqa: NPY002
+        torch.rand(3).tolist(),
+        model.action_space.sample().tolist(),
+        model.env.reset().tolist(),
+    ]
 
 
 def test_a_resume_draws_what_the_uninterrupted_run_draws_next(model, tmp_path):

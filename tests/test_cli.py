@@ -23,10 +23,28 @@ from fdm_explorer.envs.parallel import WorkerError
 from fdm_explorer.policies.baselines import BASELINES
 
 ROOT = Path(__file__).resolve().parents[1]
-JSON_KEYS = ("capture_rate", "tracking_success_rate", "hold_ratio", "mean_distance_m", "mar",
-             "bha_mean", "episodes")
-COMMANDS = ("demo", "evaluate", "baselines", "compare-dynamics", "replay", "plot", "train",
-            "reproduce", "transfer", "sweep", "report")
+JSON_KEYS = (
+    "capture_rate",
+    "tracking_success_rate",
+    "hold_ratio",
+    "mean_distance_m",
+    "mar",
+    "bha_mean",
+    "episodes",
+)
+COMMANDS = (
+    "demo",
+    "evaluate",
+    "baselines",
+    "compare-dynamics",
+    "replay",
+    "plot",
+    "train",
+    "reproduce",
+    "transfer",
+    "sweep",
+    "report",
+)
 SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'  # 20 steps at level 3
 
 
@@ -53,28 +71,75 @@ def test_evaluate_json(capsys):
 
 
 def test_evaluate_json_follows_arguments(capsys):
-    assert main(["evaluate", "--policy", "random", "--episodes", "3", "--level", "1",
-                 "--target", "weave", "--seed", "9", "--boundary", "terminate", "--json"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "random",
+                "--episodes",
+                "3",
+                "--level",
+                "1",
+                "--target",
+                "weave",
+                "--seed",
+                "9",
+                "--boundary",
+                "terminate",
+                "--json",
+            ]
+        )
+        == 0
+    )
     s = json.loads(capsys.readouterr().out)
     assert (s["episodes"], s["level"], s["tau_s"], s["target"], s["seed"], s["boundary"]) == (
-        3, 1, 1.0, "weave", 9, "terminate")
+        3,
+        1,
+        1.0,
+        "weave",
+        9,
+        "terminate",
+    )
 
 
 def test_options_left_out_are_the_scenarios(tmp_path, capsys):
     """--level, --target and --boundary left out take the scenario file's values."""
-    path = short_scenario(tmp_path, SHORT + 'level = 2\n[target]\nmodel = "straight"\n'
-                                            '[map]\nboundary = "terminate"\n')
-    assert main(["evaluate", "--policy", "pn", "--episodes", "2", "--scenario", path,
-                 "--json"]) == 0
+    path = short_scenario(
+        tmp_path, SHORT + 'level = 2\n[target]\nmodel = "straight"\n[map]\nboundary = "terminate"\n'
+    )
+    assert (
+        main(["evaluate", "--policy", "pn", "--episodes", "2", "--scenario", path, "--json"]) == 0
+    )
     s = json.loads(capsys.readouterr().out)
     assert (s["scenario"], s["level"], s["tau_s"], s["target"], s["boundary"]) == (
-        "short", 2, 0.8, "straight", "terminate")
+        "short",
+        2,
+        0.8,
+        "straight",
+        "terminate",
+    )
 
 
 def test_jsbsim_records_the_rule_it_flies(tmp_path, capsys):
     """JSBSim flies 'terminate' when the scenario says 'clip', and the summary says so."""
-    assert main(["evaluate", "--policy", "pursuit", "--dynamics", "jsbsim", "--episodes", "1",
-                 "--scenario", short_scenario(tmp_path), "--json"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "pursuit",
+                "--dynamics",
+                "jsbsim",
+                "--episodes",
+                "1",
+                "--scenario",
+                short_scenario(tmp_path),
+                "--json",
+            ]
+        )
+        == 0
+    )
     s = json.loads(capsys.readouterr().out)
     assert (s["dynamics"], s["aircraft"], s["boundary"]) == ("jsbsim", "f16", "terminate")
 
@@ -82,8 +147,16 @@ def test_jsbsim_records_the_rule_it_flies(tmp_path, capsys):
 def test_evaluate_workers_keep_the_json(tmp_path, capsys):
     """``--workers`` changes nothing but the ``workers`` key: the same figures, every key
     (nz_max_abs, terminations...) kept."""
-    args = ["evaluate", "--dynamics", "jsbsim", "--episodes", "16", "--scenario",
-            short_scenario(tmp_path), "--json"]
+    args = [
+        "evaluate",
+        "--dynamics",
+        "jsbsim",
+        "--episodes",
+        "16",
+        "--scenario",
+        short_scenario(tmp_path),
+        "--json",
+    ]
     got = {}
     for w in ("1", "2"):
         assert main([*args, "--policy", "random", "--workers", w]) == 0
@@ -96,8 +169,16 @@ def test_evaluate_workers_keep_the_json(tmp_path, capsys):
 @pytest.mark.slow
 def test_evaluate_workers_load_the_model_by_path(tmp_path, capsys):
     """A trained agent reaches the workers by its path (each loads torch: seconds)."""
-    args = ["evaluate", "--dynamics", "jsbsim", "--episodes", "16", "--scenario",
-            short_scenario(tmp_path), "--json"]
+    args = [
+        "evaluate",
+        "--dynamics",
+        "jsbsim",
+        "--episodes",
+        "16",
+        "--scenario",
+        short_scenario(tmp_path),
+        "--json",
+    ]
     model = ROOT / "data" / "agents" / "sac-kinematic-level3.zip"  # spaces fit both
     runs = []
     for w in ("1", "2"):
@@ -120,8 +201,11 @@ def test_demo_writes_figure(tmp_path, capsys):
     path = tmp_path / "figs" / "demo.png"
     assert main(["demo", "--episodes", "2", "--level", "1", "--figure", str(path)]) == 0
     out = capsys.readouterr().out
-    printed = [line.split(":", 1)[1].strip() for line in out.splitlines()
-               if line.startswith("trajectory figure:")]
+    printed = [
+        line.split(":", 1)[1].strip()
+        for line in out.splitlines()
+        if line.startswith("trajectory figure:")
+    ]
     assert printed == [str(path)]
     assert path.is_file() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "capture rate" in out
@@ -139,15 +223,33 @@ def test_compare_honours_scenario_and_records_rules(tmp_path, capsys):
     JSON it prints and writes, the scenario and the map rule of each back end."""
     out = tmp_path / "res" / "cmp.json"
     fig = tmp_path / "cmp.png"
-    assert main(["compare-dynamics", "--policies", "pursuit", "--episodes", "1", "--scenario",
-                 short_scenario(tmp_path), "--json-out", str(out), "--figure", str(fig),
-                 "--json"]) == 0
+    assert (
+        main(
+            [
+                "compare-dynamics",
+                "--policies",
+                "pursuit",
+                "--episodes",
+                "1",
+                "--scenario",
+                short_scenario(tmp_path),
+                "--json-out",
+                str(out),
+                "--figure",
+                str(fig),
+                "--json",
+            ]
+        )
+        == 0
+    )
     printed = json.loads(capsys.readouterr().out)
     written = json.loads(out.read_text())
     assert printed == written
     assert written["scenario"] == "short" and written["boundary"] == "terminate"
     assert {d: b["boundary"] for d, b in written["backends"].items()} == {
-        "kinematic": "terminate", "jsbsim": "terminate"}
+        "kinematic": "terminate",
+        "jsbsim": "terminate",
+    }
     for dyn in ("kinematic", "jsbsim"):
         assert written["policies"]["pursuit"][dyn]["mean_length_s"] <= 8.0
     assert "--scenario" in written["command"] and fig.stat().st_size > 10_000
@@ -182,7 +284,9 @@ def test_help_is_for_humans(capsys):
         for action in p._actions:
             if action.option_strings and action.dest not in ("help", "version"):
                 assert action.help and ("default" in action.help or action.required), (
-                    p.prog, action.option_strings)
+                    p.prog,
+                    action.option_strings,
+                )
 
 
 def test_one_meaning_per_flag():
@@ -200,8 +304,16 @@ def test_one_meaning_per_flag():
     assert "--out" not in kinds
     for name in ("demo", "evaluate", "baselines", "compare-dynamics"):
         opts = {o for a in subs[name]._actions for o in a.option_strings}
-        assert {"--scenario", "--level", "--tau", "--target", "--boundary", "--aircraft",
-                "--episodes", "--seed"} <= opts, name
+        assert {
+            "--scenario",
+            "--level",
+            "--tau",
+            "--target",
+            "--boundary",
+            "--aircraft",
+            "--episodes",
+            "--seed",
+        } <= opts, name
 
 
 # ------------------------------------------------------------------ bad input
@@ -213,115 +325,226 @@ BAD_INPUT = {
     "unknown command": (["fly"], ["fly"]),
     "unknown option": (["demo", "--out", "x.png"], ["unrecognized", "--out"]),
     "level choice": (["evaluate", "--policy", "pursuit", "--level", "9"], ["--level", "9"]),
-    "not an integer": (["evaluate", "--policy", "pn", "--episodes", "many"],
-                       ["--episodes", "many"]),
-    "episodes 0": (["evaluate", "--policy", "pursuit", "--episodes", "0"],
-                   ["--episodes", "[1, 100,000]"]),
+    "not an integer": (
+        ["evaluate", "--policy", "pn", "--episodes", "many"],
+        ["--episodes", "many"],
+    ),
+    "episodes 0": (
+        ["evaluate", "--policy", "pursuit", "--episodes", "0"],
+        ["--episodes", "[1, 100,000]"],
+    ),
     "episodes negative": (["baselines", "--episodes", "-5"], ["--episodes", "-5"]),
     "episodes huge": (["demo", "--episodes", "100000000"], ["--episodes", "[1, 100,000]"]),
-    "jsbsim work": (["evaluate", "--policy", "pn", "--dynamics", "jsbsim", "--episodes",
-                     "5000"], ["--episodes 5000", "5,000,000 agent steps", "2,000,000"]),
-    "compare work": (["compare-dynamics", "--episodes", "2000"],
-                     ["--episodes 2000", "compare-dynamics", "1,000,000"]),
+    "jsbsim work": (
+        ["evaluate", "--policy", "pn", "--dynamics", "jsbsim", "--episodes", "5000"],
+        ["--episodes 5000", "5,000,000 agent steps", "2,000,000"],
+    ),
+    "compare work": (
+        ["compare-dynamics", "--episodes", "2000"],
+        ["--episodes 2000", "compare-dynamics", "1,000,000"],
+    ),
     "seed negative": (["evaluate", "--policy", "pn", "--seed", "-1"], ["--seed", "-1"]),
     "seed huge": (["evaluate", "--policy", "pn", "--seed", str(2**40)], ["--seed"]),
     "tau zero": (["evaluate", "--policy", "pn", "--tau", "0"], ["--tau", "> 0"]),
     "tau nan": (["demo", "--tau", "nan"], ["--tau", "nan"]),
-    "tau tiny": (["evaluate", "--policy", "pn", "--tau", "1e-7"],
-                 ["duration_s", "tau_s = 1e-07", "1,000,000"]),
+    "tau tiny": (
+        ["evaluate", "--policy", "pn", "--tau", "1e-7"],
+        ["duration_s", "tau_s = 1e-07", "1,000,000"],
+    ),
     "tau large": (["evaluate", "--policy", "pn", "--tau", "61"], ["tau_s", "[0, 60]"]),
     "tau vs map": (["evaluate", "--policy", "pn", "--tau", "30"], ["v_max_mps", "tau = 30"]),
-    "unknown aircraft": (["evaluate", "--policy", "pn", "--aircraft", "concorde"],
-                         ["concorde", "paper-ucav"]),
-    "unknown scenario": (["evaluate", "--policy", "pn", "--scenario", "moon"],
-                         ["moon", "explorer"]),
+    "unknown aircraft": (
+        ["evaluate", "--policy", "pn", "--aircraft", "concorde"],
+        ["concorde", "paper-ucav"],
+    ),
+    "unknown scenario": (
+        ["evaluate", "--policy", "pn", "--scenario", "moon"],
+        ["moon", "explorer"],
+    ),
     "scenario file": (["demo", "--scenario", "{tmp}/none.toml"], ["not found", "none.toml"]),
-    "jsbsim clip": (["evaluate", "--policy", "pn", "--dynamics", "jsbsim", "--boundary",
-                     "clip"], ["boundary 'clip'", "jsbsim"]),
+    "jsbsim clip": (
+        ["evaluate", "--policy", "pn", "--dynamics", "jsbsim", "--boundary", "clip"],
+        ["boundary 'clip'", "jsbsim"],
+    ),
     "compare clip": (["compare-dynamics", "--boundary", "clip"], ["boundary 'clip'", "jsbsim"]),
-    "no jsbsim part": (["compare-dynamics", "--aircraft", "paper-ucav"],
-                       ["paper-ucav", "[jsbsim]"]),
+    "no jsbsim part": (
+        ["compare-dynamics", "--aircraft", "paper-ucav"],
+        ["paper-ucav", "[jsbsim]"],
+    ),
     "fdm rate": (["demo", "--dynamics", "jsbsim", "--tau", "0.33"], ["FDM rate", "0.33"]),
     "markdown and json": (["baselines", "--markdown", "--json"], ["--json", "--markdown"]),
-    "figure policy": (["compare-dynamics", "--policies", "pn", "--figure-policy", "random"],
-                      ["--figure-policy random", "--policies"]),
+    "figure policy": (
+        ["compare-dynamics", "--policies", "pn", "--figure-policy", "random"],
+        ["--figure-policy random", "--policies"],
+    ),
     "policies twice": (["compare-dynamics", "--policies", "pn", "pn"], ["--policies", "once"]),
-    "figure is json": (["compare-dynamics", "--figure", "{tmp}/a.png", "--json-out",
-                        "{tmp}/a.png"], ["--figure", "--json-out", "same file"]),
+    "figure is json": (
+        ["compare-dynamics", "--figure", "{tmp}/a.png", "--json-out", "{tmp}/a.png"],
+        ["--figure", "--json-out", "same file"],
+    ),
     "figure directory": (["demo", "--figure", "{tmp}"], ["--figure", "is a directory"]),
     "figure format": (["demo", "--figure", "{tmp}/track.xyz"], ["--figure", ".png"]),
-    "figure under a file": (["demo", "--figure", "{tmp}/file.txt/track.png"],
-                            ["--figure", "file.txt is not a directory"]),
-    "figure not writable": (["demo", "--figure", "/sys/fdm-explorer-test.png"],
-                            ["--figure", "cannot be written"]),
-    "second output bad": (["compare-dynamics", "--figure", "{tmp}/new/fig.png", "--json-out",
-                           "/sys/fdm/x.json"], ["--json-out", "cannot be written"]),
-    "json-out directory": (["compare-dynamics", "--json-out", "{tmp}"],
-                           ["--json-out", "is a directory"]),
-    "json-out not writable": (["compare-dynamics", "--json-out", "/sys/fdm/x.json"],
-                              ["--json-out", "cannot be written"]),
-    "workers 0": (["evaluate", "--policy", "pn", "--dynamics", "jsbsim", "--workers", "0"],
-                  ["--workers", "0", "[1, 256]"]),
+    "figure under a file": (
+        ["demo", "--figure", "{tmp}/file.txt/track.png"],
+        ["--figure", "file.txt is not a directory"],
+    ),
+    "figure not writable": (
+        ["demo", "--figure", "/sys/fdm-explorer-test.png"],
+        ["--figure", "cannot be written"],
+    ),
+    "second output bad": (
+        ["compare-dynamics", "--figure", "{tmp}/new/fig.png", "--json-out", "/sys/fdm/x.json"],
+        ["--json-out", "cannot be written"],
+    ),
+    "json-out directory": (
+        ["compare-dynamics", "--json-out", "{tmp}"],
+        ["--json-out", "is a directory"],
+    ),
+    "json-out not writable": (
+        ["compare-dynamics", "--json-out", "/sys/fdm/x.json"],
+        ["--json-out", "cannot be written"],
+    ),
+    "workers 0": (
+        ["evaluate", "--policy", "pn", "--dynamics", "jsbsim", "--workers", "0"],
+        ["--workers", "0", "[1, 256]"],
+    ),
     "workers word": (["baselines", "--workers", "all"], ["--workers", "'all'"]),
     "workers compare": (["compare-dynamics", "--workers", "999"], ["--workers", "999"]),
-    "train workers > n_envs": (["train", "--dynamics", "jsbsim", "--n-envs", "4", "--workers",
-                                "5", "--run-dir", "{tmp}/run"],
-                               ["workers = 5", "n_envs 4"]),
-    "train workers 0": (["train", "--workers", "0", "--run-dir", "{tmp}/run"],
-                        ["--workers", "0"]),
+    "train workers > n_envs": (
+        [
+            "train",
+            "--dynamics",
+            "jsbsim",
+            "--n-envs",
+            "4",
+            "--workers",
+            "5",
+            "--run-dir",
+            "{tmp}/run",
+        ],
+        ["workers = 5", "n_envs 4"],
+    ),
+    "train workers 0": (["train", "--workers", "0", "--run-dir", "{tmp}/run"], ["--workers", "0"]),
     "mavlink url": (["demo", "--mavlink", "udp:nohost"], ["--mavlink", "SCHEME:HOST:PORT"]),
-    "mavlink scheme": (["evaluate", "--policy", "pn", "--mavlink", "http:x:80"],
-                       ["--mavlink", "udpout"]),
-    "mavlink host": (["demo", "--mavlink", "udpout:no-such-host.invalid:14550"],
-                     ["--mavlink", "no-such-host.invalid", "cannot be resolved"]),
-    "mavlink bind": (["demo", "--mavlink", "udpin:192.0.2.1:14550"],
-                     ["--mavlink", "cannot open it"]),
-    "speed zero": (["demo", "--mavlink", "udpout:127.0.0.1:9", "--speed", "0"],
-                   ["--speed", "'0'", "'max'"]),
-    "speed word": (["evaluate", "--policy", "pn", "--acmi", "{tmp}/a.acmi", "--speed", "fast"],
-                   ["--speed", "'fast'"]),
+    "mavlink scheme": (
+        ["evaluate", "--policy", "pn", "--mavlink", "http:x:80"],
+        ["--mavlink", "udpout"],
+    ),
+    "mavlink host": (
+        ["demo", "--mavlink", "udpout:no-such-host.invalid:14550"],
+        ["--mavlink", "no-such-host.invalid", "cannot be resolved"],
+    ),
+    "mavlink bind": (
+        ["demo", "--mavlink", "udpin:192.0.2.1:14550"],
+        ["--mavlink", "cannot open it"],
+    ),
+    "speed zero": (
+        ["demo", "--mavlink", "udpout:127.0.0.1:9", "--speed", "0"],
+        ["--speed", "'0'", "'max'"],
+    ),
+    "speed word": (
+        ["evaluate", "--policy", "pn", "--acmi", "{tmp}/a.acmi", "--speed", "fast"],
+        ["--speed", "'fast'"],
+    ),
     "speed alone": (["evaluate", "--policy", "pn", "--speed", "2"], ["--speed", "--mavlink"]),
     "tlog alone": (["demo", "--tlog", "{tmp}/a.tlog"], ["--tlog", "--mavlink"]),
-    "tlog directory": (["demo", "--mavlink", "udpout:127.0.0.1:9", "--tlog", "{tmp}"],
-                       ["--tlog", "is a directory"]),
+    "tlog directory": (
+        ["demo", "--mavlink", "udpout:127.0.0.1:9", "--tlog", "{tmp}"],
+        ["--tlog", "is a directory"],
+    ),
     "acmi not writable": (["demo", "--acmi", "/sys/fdm/x.acmi"], ["--acmi", "cannot be written"]),
     "offboard alone": (["evaluate", "--offboard"], ["--offboard", "--mavlink"]),
-    "offboard timeout alone": (["demo", "--offboard-timeout", "2"],
-                               ["--offboard-timeout", "--offboard"]),
-    "offboard timeout nan": (["demo", "--mavlink", "udpout:127.0.0.1:9", "--offboard",
-                              "--offboard-timeout", "nan"], ["--offboard-timeout", "nan"]),
-    "live workers": (["evaluate", "--policy", "pn", "--mavlink", "udpout:127.0.0.1:9",
-                      "--workers", "2"], ["--workers 2", "live"]),
+    "offboard timeout alone": (
+        ["demo", "--offboard-timeout", "2"],
+        ["--offboard-timeout", "--offboard"],
+    ),
+    "offboard timeout nan": (
+        ["demo", "--mavlink", "udpout:127.0.0.1:9", "--offboard", "--offboard-timeout", "nan"],
+        ["--offboard-timeout", "nan"],
+    ),
+    "live workers": (
+        ["evaluate", "--policy", "pn", "--mavlink", "udpout:127.0.0.1:9", "--workers", "2"],
+        ["--workers 2", "live"],
+    ),
     "replay nothing": (["replay", "{tmp}/file.txt"], ["replay needs", "--mavlink", "--acmi"]),
-    "replay missing": (["replay", "{tmp}/none.tlog", "--acmi", "{tmp}/a.acmi"],
-                       ["none.tlog", "not found"]),
-    "replay not tlog": (["replay", "{tmp}/file.txt", "--acmi", "{tmp}/a.acmi"],
-                        ["file.txt", ".tlog"]),
-    "replay tlog alone": (["replay", "{tmp}/file.txt", "--acmi", "{tmp}/a.acmi", "--tlog",
-                           "{tmp}/b.tlog"], ["--tlog", "--mavlink"]),
-    "live model missing": (["evaluate", "--model", "{tmp}/none.zip", "--mavlink",
-                            "udpout:127.0.0.1:9"], ["none.zip"]),
-    "tlog missing folder": (["evaluate", "--policy", "pn", "--mavlink", "udpout:127.0.0.1:9",
-                             "--tlog", "{tmp}/no/a.tlog"], ["--tlog", "no folder", "/no'"]),
+    "replay missing": (
+        ["replay", "{tmp}/none.tlog", "--acmi", "{tmp}/a.acmi"],
+        ["none.tlog", "not found"],
+    ),
+    "replay not tlog": (
+        ["replay", "{tmp}/file.txt", "--acmi", "{tmp}/a.acmi"],
+        ["file.txt", ".tlog"],
+    ),
+    "replay tlog alone": (
+        ["replay", "{tmp}/file.txt", "--acmi", "{tmp}/a.acmi", "--tlog", "{tmp}/b.tlog"],
+        ["--tlog", "--mavlink"],
+    ),
+    "live model missing": (
+        ["evaluate", "--model", "{tmp}/none.zip", "--mavlink", "udpout:127.0.0.1:9"],
+        ["none.zip"],
+    ),
+    "tlog missing folder": (
+        [
+            "evaluate",
+            "--policy",
+            "pn",
+            "--mavlink",
+            "udpout:127.0.0.1:9",
+            "--tlog",
+            "{tmp}/no/a.tlog",
+        ],
+        ["--tlog", "no folder", "/no'"],
+    ),
     "acmi missing folder": (["demo", "--acmi", "{tmp}/no/a.acmi"], ["--acmi", "no folder"]),
-    "tlog is acmi": (["evaluate", "--policy", "pn", "--mavlink", "udpout:127.0.0.1:9",
-                      "--tlog", "{tmp}/x", "--acmi", "{tmp}/x"],
-                     ["--tlog and --acmi", "same file"]),
-    "acmi is figure": (["demo", "--figure", "{tmp}/f.png", "--acmi", "{tmp}/f.png"],
-                       ["--acmi and --figure", "same file"]),
-    "train run-dir not writable": (["train", "--run-dir", "/sys/fdm-explorer-test/run"],
-                                   ["--run-dir", "cannot write there"]),
-    "train run-dir under a file": (["train", "--run-dir", "{tmp}/file.txt/run"],
-                                   ["--run-dir", "cannot write there"]),
-    "baselines model twice": (["baselines", "--model", "{tmp}/a.zip", "--model", "{tmp}/b.zip"],
-                              ["--model", "given twice", "a.zip", "b.zip"]),
-    "evaluate model twice": (["evaluate", "--model", "{tmp}/a.zip", "--model", "{tmp}/b.zip"],
-                             ["--model", "given twice"]),
+    "tlog is acmi": (
+        [
+            "evaluate",
+            "--policy",
+            "pn",
+            "--mavlink",
+            "udpout:127.0.0.1:9",
+            "--tlog",
+            "{tmp}/x",
+            "--acmi",
+            "{tmp}/x",
+        ],
+        ["--tlog and --acmi", "same file"],
+    ),
+    "acmi is figure": (
+        ["demo", "--figure", "{tmp}/f.png", "--acmi", "{tmp}/f.png"],
+        ["--acmi and --figure", "same file"],
+    ),
+    "train run-dir not writable": (
+        ["train", "--run-dir", "/sys/fdm-explorer-test/run"],
+        ["--run-dir", "cannot write there"],
+    ),
+    "train run-dir under a file": (
+        ["train", "--run-dir", "{tmp}/file.txt/run"],
+        ["--run-dir", "cannot write there"],
+    ),
+    "baselines model twice": (
+        ["baselines", "--model", "{tmp}/a.zip", "--model", "{tmp}/b.zip"],
+        ["--model", "given twice", "a.zip", "b.zip"],
+    ),
+    "evaluate model twice": (
+        ["evaluate", "--model", "{tmp}/a.zip", "--model", "{tmp}/b.zip"],
+        ["--model", "given twice"],
+    ),
 }
 #: One case of each kind, run through the console script in a subprocess.
-SUBPROCESS_CASES = ("unknown choice", "episodes 0", "jsbsim work", "seed negative", "tau tiny",
-                    "jsbsim clip", "markdown and json", "figure directory",
-                    "figure not writable", "workers 0", "train workers > n_envs")
+SUBPROCESS_CASES = (
+    "unknown choice",
+    "episodes 0",
+    "jsbsim work",
+    "seed negative",
+    "tau tiny",
+    "jsbsim clip",
+    "markdown and json",
+    "figure directory",
+    "figure not writable",
+    "workers 0",
+    "train workers > n_envs",
+)
 
 
 def fill(argv: list[str], tmp: Path) -> list[str]:
@@ -370,14 +593,21 @@ def console_runs(tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
     """The subprocess cases, run concurrently through ``python -m fdm_explorer.cli``."""
     tmp = tmp_path_factory.mktemp("console")
     (tmp / "file.txt").write_text("not a folder")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
-        "PYTHONPATH", "")])}
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
     env.pop(cli.TRACEBACK_ENV, None)
 
     def run(case: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "fdm_explorer.cli",
-                               *fill(BAD_INPUT[case][0], tmp)], capture_output=True, text=True,
-                              env=env, cwd=tmp, timeout=120)
+        return subprocess.run(
+            [sys.executable, "-m", "fdm_explorer.cli", *fill(BAD_INPUT[case][0], tmp)],
+            capture_output=True,
+            text=True,
+            env=env,
+            cwd=tmp,
+            timeout=120,
+        )
 
     with ThreadPoolExecutor(max_workers=4) as pool:
         return dict(zip(SUBPROCESS_CASES, pool.map(run, SUBPROCESS_CASES), strict=True))
@@ -397,12 +627,28 @@ def test_console_script_bad_input(case, console_runs):
 
 def test_console_script_interrupt(tmp_path):
     """Ctrl-C (SIGINT) during a run: one line on stderr, exit status 130."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
-        "PYTHONPATH", "")])}
-    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", "baselines",
-                             "--episodes", "100000", "--level", "4"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
-                            preexec_fn=_default_sigint)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "fdm_explorer.cli",
+            "baselines",
+            "--episodes",
+            "100000",
+            "--level",
+            "4",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        preexec_fn=_default_sigint,
+    )
     _wait_until_running(proc)
     out, err = _interrupt(proc)
     assert proc.returncode == 130 and out == ""
@@ -434,8 +680,9 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def _interrupt(proc: subprocess.Popen, every_s: float = 10.0,
-               timeout_s: float = 60.0) -> tuple[str, str]:
+def _interrupt(
+    proc: subprocess.Popen, every_s: float = 10.0, timeout_s: float = 60.0
+) -> tuple[str, str]:
     """Ctrl-C ``proc``, again every ``every_s`` while it runs, as a user would; its
     (stdout, stderr). (A Ctrl-C while workers start is held, not lost, since issue 17: the
     first one should do. Sent every 2 s, a second one landed in the exit of a process slow
@@ -468,20 +715,40 @@ def _children(pid: int) -> list[int]:
 def test_console_script_interrupt_stops_the_workers(tmp_path):
     """Ctrl-C during a JSBSim evaluation with 2 workers: one line, status 130, and the
     worker processes are gone."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
-        "PYTHONPATH", "")])}
-    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", "evaluate", "--policy",
-                             "pn", "--dynamics", "jsbsim", "--episodes", "400", "--workers",
-                             "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env, cwd=tmp_path,
-                            preexec_fn=_default_sigint)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "fdm_explorer.cli",
+            "evaluate",
+            "--policy",
+            "pn",
+            "--dynamics",
+            "jsbsim",
+            "--episodes",
+            "400",
+            "--workers",
+            "2",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        preexec_fn=_default_sigint,
+    )
     deadline = time.time() + 120  # (however loaded the machine: no fixed wait)
     workers: list[int] = []
     while time.time() < deadline and len(workers) < 2:
         assert proc.poll() is None, proc.communicate()
         time.sleep(0.05)
-        workers = [c for c in _children(proc.pid)
-                   if "spawn_main" in _read(Path(f"/proc/{c}/cmdline"))]
+        workers = [
+            c for c in _children(proc.pid) if "spawn_main" in _read(Path(f"/proc/{c}/cmdline"))
+        ]
     assert len(workers) >= 2, "the workers did not start"
     t0 = time.time()
     out, err = _interrupt(proc)  # (a Ctrl-C while the workers still start is held)
@@ -515,13 +782,37 @@ def test_ctrl_c_while_the_env_workers_start(tmp_path):
     terminal sends it, while the second worker process starts (the first one still
     starting up) is not lost: one line, exit 130, no traceback, and both workers gone."""
     pids = tmp_path / "pids"
-    env = {**os.environ, "PIDS": str(pids), "PYTHONPATH": os.pathsep.join(
-        [str(ROOT), os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.Popen([sys.executable, "-c", CTRL_C_IN_SPAWN, "train", "--dynamics",
-                             "jsbsim", "--workers", "2", "--n-envs", "2", "--steps", "100000",
-                             "--no-progress", "--run-dir", str(tmp_path / "r")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                            cwd=tmp_path, preexec_fn=_default_sigint, process_group=0)
+    env = {
+        **os.environ,
+        "PIDS": str(pids),
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            CTRL_C_IN_SPAWN,
+            "train",
+            "--dynamics",
+            "jsbsim",
+            "--workers",
+            "2",
+            "--n-envs",
+            "2",
+            "--steps",
+            "100000",
+            "--no-progress",
+            "--run-dir",
+            str(tmp_path / "r"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        preexec_fn=_default_sigint,
+        process_group=0,
+    )
     try:
         out, err = proc.communicate(timeout=180)
     except subprocess.TimeoutExpired:
@@ -530,10 +821,12 @@ def test_ctrl_c_while_the_env_workers_start(tmp_path):
         raise AssertionError("the Ctrl-C was lost: the training went on") from None
     assert proc.returncode == 130 and out == "", err
     (line,) = err.strip().splitlines()
-    assert line in ("fdm-explorer: interrupted before anything was written: run the same "
-                    "command again", "fdm-explorer: interrupted before the first checkpoint: "
-                    f"train it again from step 0 with: fdm-explorer train --resume "
-                    f"{tmp_path / 'r'}"), err
+    assert line in (
+        "fdm-explorer: interrupted before anything was written: run the same command again",
+        "fdm-explorer: interrupted before the first checkpoint: "
+        f"train it again from step 0 with: fdm-explorer train --resume "
+        f"{tmp_path / 'r'}",
+    ), err
     workers = [int(x) for x in pids.read_text().split()]
     assert len(workers) == 2
     assert _gone(workers), "a worker outlived the interrupted command"
@@ -551,8 +844,11 @@ def _gone(pids: list[int], timeout_s: float = 10.0) -> bool:
     """Whether every process of ``pids`` has ended (or is a zombie) within ``timeout_s``."""
     deadline = time.time() + timeout_s
     while True:
-        alive = [p for p in pids if _read(Path(f"/proc/{p}/stat")).rsplit(")", 1)[-1]
-                 .split()[:1] not in ([], ["Z"])]
+        alive = [
+            p
+            for p in pids
+            if _read(Path(f"/proc/{p}/stat")).rsplit(")", 1)[-1].split()[:1] not in ([], ["Z"])
+        ]
         if not alive or time.time() > deadline:
             return not alive
         time.sleep(0.05)
@@ -561,21 +857,38 @@ def _gone(pids: list[int], timeout_s: float = 10.0) -> bool:
 ERROR = "fdm-explorer: error: "
 
 
-@pytest.mark.parametrize("exc, rc, words", [
-    (PermissionError(13, "Permission denied", "out/x.png"), 1,
-     [ERROR, "Permission denied", "x.png"]),
-    (OSError(28, "No space left on device"), 1, [ERROR, "No space left"]),
-    (jsbsim.BaseError("FGTrim: model not loaded"), 1, [ERROR, "JSBSim", "model not loaded"]),
-    (MemoryError(), 1, [ERROR, "out of memory", "--episodes"]),
-    (WorkerError("evaluation worker 2 of 2 (episodes 8-15) failed: RuntimeError: x"), 1,
-     [ERROR, "evaluation worker 2 of 2", "failed: RuntimeError: x"]),
-    (KeyboardInterrupt(), 130, ["fdm-explorer: interrupted"]),
-    (TypeError("unsupported operand"), 1, ["fdm-explorer: internal error: TypeError",
-                                           "unsupported operand", cli.TRACEBACK_ENV + "=1"]),
-])
+@pytest.mark.parametrize(
+    "exc, rc, words",
+    [
+        (
+            PermissionError(13, "Permission denied", "out/x.png"),
+            1,
+            [ERROR, "Permission denied", "x.png"],
+        ),
+        (OSError(28, "No space left on device"), 1, [ERROR, "No space left"]),
+        (jsbsim.BaseError("FGTrim: model not loaded"), 1, [ERROR, "JSBSim", "model not loaded"]),
+        (MemoryError(), 1, [ERROR, "out of memory", "--episodes"]),
+        (
+            WorkerError("evaluation worker 2 of 2 (episodes 8-15) failed: RuntimeError: x"),
+            1,
+            [ERROR, "evaluation worker 2 of 2", "failed: RuntimeError: x"],
+        ),
+        (KeyboardInterrupt(), 130, ["fdm-explorer: interrupted"]),
+        (
+            TypeError("unsupported operand"),
+            1,
+            [
+                "fdm-explorer: internal error: TypeError",
+                "unsupported operand",
+                cli.TRACEBACK_ENV + "=1",
+            ],
+        ),
+    ],
+)
 def test_failures_while_running_are_one_line(monkeypatch, capsys, exc, rc, words):
     """Errors raised while running (file system, JSBSim, memory, Ctrl-C, a bug) end in one
     line and a non-zero status, no traceback."""
+
     def boom(*args, **kwargs):
         raise exc
 
@@ -590,6 +903,7 @@ def test_failures_while_running_are_one_line(monkeypatch, capsys, exc, rc, words
 
 def test_traceback_on_request(monkeypatch):
     """With FDM_EXPLORER_TRACEBACK=1 the exception propagates (full traceback)."""
+
     def boom(*args, **kwargs):
         raise TypeError("bug")
 
@@ -610,7 +924,8 @@ def test_every_command_is_a_module_with_add_parser_and_run():
     runs = {sp.get_default("func") for sp in subs.values()}
     assert runs == {command.run for command in cli.COMMANDS}
     assert len(cli.COMMANDS) == len(COMMANDS) and all(
-        callable(command.add_parser) for command in cli.COMMANDS)
+        callable(command.add_parser) for command in cli.COMMANDS
+    )
 
 
 def test_metrics_table_lays_out_one_column_per_summary():
@@ -643,7 +958,11 @@ def test_side_by_side_flies_what_evaluate_flies():
         ref = evaluate(name, episodes=12, seed=4)
         assert {k: s[k] for k in JSON_KEYS} == {k: ref[k] for k in JSON_KEYS}
         assert (s["scenario"], s["level"], s["seed"], s["aircraft"]) == (
-            ref["scenario"], ref["level"], 4, ref["aircraft"])
+            ref["scenario"],
+            ref["level"],
+            4,
+            ref["aircraft"],
+        )
         assert traj.metrics["captured"] in (True, False)
 
 
@@ -653,8 +972,13 @@ SLOW_REFUSALS = {
     "evaluate a folder as model": ["evaluate", "--model", "{tmp}"],
     "baselines a missing model": ["baselines", "--model", "{tmp}/missing.zip"],
     "demo a missing model": ["demo", "--model", "{tmp}/missing.zip"],
-    "demo a missing signing key": ["demo", "--mavlink", "udpout:127.0.0.1:9", "--signing-key",
-                                   "{tmp}/no.key"],
+    "demo a missing signing key": [
+        "demo",
+        "--mavlink",
+        "udpout:127.0.0.1:9",
+        "--signing-key",
+        "{tmp}/no.key",
+    ],
 }
 
 
@@ -663,11 +987,18 @@ def test_bad_input_that_needs_no_model_is_refused_before_torch(case, tmp_path):
     """A wrong path is refused (exit 2, one line) before torch or matplotlib is imported:
     at once, not after seconds of imports (issue 17, item 11)."""
     argv = [a.replace("{tmp}", str(tmp_path)) for a in SLOW_REFUSALS[case]]
-    code = ("import sys, json; from fdm_explorer.cli import main; rc = main(sys.argv[1:]); "
-            "print(json.dumps([rc, 'torch' in sys.modules, 'matplotlib.pyplot' in "
-            "sys.modules]))")
-    done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True,
-                          timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    code = (
+        "import sys, json; from fdm_explorer.cli import main; rc = main(sys.argv[1:]); "
+        "print(json.dumps([rc, 'torch' in sys.modules, 'matplotlib.pyplot' in "
+        "sys.modules]))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     rc, torch_loaded, mpl_loaded = json.loads(done.stdout.strip().splitlines()[-1])
     assert rc == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert not torch_loaded and not mpl_loaded, case

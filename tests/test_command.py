@@ -37,8 +37,13 @@ def test_constraint_components_within_bounds(a, v, n_f, n_g):
     a_e = accel_command_enu(a, v, n_f, n_g)[0]
     a_c = constraint_frame(v)[0].T @ a_e
     th = theta_of(v)
-    bound = np.array([G_MPS2 * math.sqrt(n_f**2 - 1), G_MPS2 * (n_g - math.sin(th)),
-                      G_MPS2 * (n_f - math.cos(th))])
+    bound = np.array(
+        [
+            G_MPS2 * math.sqrt(n_f**2 - 1),
+            G_MPS2 * (n_g - math.sin(th)),
+            G_MPS2 * (n_f - math.cos(th)),
+        ]
+    )
     assert np.all(np.abs(a_c) <= bound * (1 + 1e-9) + 1e-9)
     # and it is exactly the clipped fraction of those bounds
     np.testing.assert_allclose(a_c, np.clip(a, -1, 1) * bound, atol=1e-8)
@@ -60,12 +65,13 @@ def test_to_action_inverts_to_enu(v, a, n_f, n_g):
     """``to_action`` recovers an in-range action from its acceleration."""
     cmd = AccelerationCommand(n_f, n_g)
     a = np.clip(a, -1, 1)[None, :]
-    np.testing.assert_allclose(cmd.to_action(cmd.to_enu(a, v[None, :]), v[None, :]), a,
-                               atol=1e-9)
+    np.testing.assert_allclose(cmd.to_action(cmd.to_enu(a, v[None, :]), v[None, :]), a, atol=1e-9)
 
 
-@given(velocity.filter(lambda v: np.linalg.norm(v) > 1.0),
-       arrays(np.float64, 3, elements=st.floats(-500.0, 500.0, allow_nan=False)))
+@given(
+    velocity.filter(lambda v: np.linalg.norm(v) > 1.0),
+    arrays(np.float64, 3, elements=st.floats(-500.0, 500.0, allow_nan=False)),
+)
 def test_to_action_keep_turn_direction(v, accel):
     """``keep_turn_direction`` scales (lateral, normal) together: in range, same direction."""
     cmd = AccelerationCommand(8.0, 8.0)
@@ -131,8 +137,10 @@ def test_non_finite_batched_names_row():
         validate_action(a, 4)
 
 
-@pytest.mark.parametrize("shape, n", [((2,), 1), ((4,), 1), ((1, 2), 1), ((2, 3), 1),
-                                      ((3,), 2), ((3, 3), 2), ((2, 3, 1), 2)])
+@pytest.mark.parametrize(
+    "shape, n",
+    [((2,), 1), ((4,), 1), ((1, 2), 1), ((2, 3), 1), ((3,), 2), ((3, 3), 2), ((2, 3, 1), 2)],
+)
 def test_wrong_shape_names_shape(shape, n):
     """A mis-shaped action raises ValueError naming its shape and the one expected."""
     with pytest.raises(ValueError) as exc:
@@ -182,8 +190,7 @@ def test_axes_directions_in_a_climb():
     +lateral east (the right), +tangential along the climb."""
     g = math.radians(30.0)
     v = np.array([[0.0, 300.0 * math.cos(g), 300.0 * math.sin(g)]])
-    expected = ([1.0, 0.0, 0.0], [0.0, math.cos(g), math.sin(g)],
-                [0.0, -math.sin(g), math.cos(g)])
+    expected = ([1.0, 0.0, 0.0], [0.0, math.cos(g), math.sin(g)], [0.0, -math.sin(g), math.cos(g)])
     for i, direction in enumerate(expected):
         a = np.zeros((1, 3))
         a[0, i] = 1.0

@@ -50,8 +50,10 @@ def test_divergence_reads_the_separation_at_each_time() -> None:
     (the step at that time, not the one before or after), None once the shorter ended."""
     t = [0.4 * (k + 1) for k in range(5)]
     a = Trajectory(time_s=t, ucav_pos_m=[np.array([100.0 * k, 0.0, 1000.0]) for k in range(5)])
-    b = Trajectory(time_s=t[:4], ucav_pos_m=[np.array([100.0 * k + 3.0 * k, 4.0 * k, 1000.0])
-                                            for k in range(4)])
+    b = Trajectory(
+        time_s=t[:4],
+        ucav_pos_m=[np.array([100.0 * k + 3.0 * k, 4.0 * k, 1000.0]) for k in range(4)],
+    )
     d = divergence(a, b, (0.4, 0.8, 1.6, 2.0))
     assert d[:3] == pytest.approx([0.0, 5.0, 15.0]) and d[3] is None
     assert divergence(b, a, (1.2,)) == pytest.approx([10.0])
@@ -59,8 +61,13 @@ def test_divergence_reads_the_separation_at_each_time() -> None:
 
 def test_accel_error_of_a_perfect_follower_is_zero() -> None:
     cmd = [np.array([1.0, 2.0, 3.0])] * 3
-    tr = Trajectory(time_s=[0.4, 0.8, 1.2], ucav_pos_m=[np.zeros(3)] * 3, accel_cmd_enu=cmd,
-                    accel_enu=cmd, vel_before_mps=[np.array([300.0, 0.0, 0.0])] * 3)
+    tr = Trajectory(
+        time_s=[0.4, 0.8, 1.2],
+        ucav_pos_m=[np.zeros(3)] * 3,
+        accel_cmd_enu=cmd,
+        accel_enu=cmd,
+        vel_before_mps=[np.array([300.0, 0.0, 0.0])] * 3,
+    )
     np.testing.assert_allclose(accel_error_rms(tr), 0.0, atol=1e-12)
 
 
@@ -71,8 +78,13 @@ def test_accel_error_is_split_on_the_constraint_axes() -> None:
     north = np.array([0.0, 250.0, 0.0])
     cmd = np.array([0.0, 5.0, 9.0])
     errs = [np.array([2.0, -3.0, 4.0]), np.array([-2.0, -3.0, -4.0])]
-    tr = Trajectory(time_s=[0.4, 0.8], ucav_pos_m=[np.zeros(3)] * 2, accel_cmd_enu=[cmd] * 2,
-                    accel_enu=[cmd + e for e in errs], vel_before_mps=[north] * 2)
+    tr = Trajectory(
+        time_s=[0.4, 0.8],
+        ucav_pos_m=[np.zeros(3)] * 2,
+        accel_cmd_enu=[cmd] * 2,
+        accel_enu=[cmd + e for e in errs],
+        vel_before_mps=[north] * 2,
+    )
     np.testing.assert_allclose(accel_error_rms(tr), [2.0, 3.0, 4.0], atol=1e-12)
     # the frame is the velocity's: flying east, an east error is along the track
     tr.vel_before_mps = [np.array([250.0, 0.0, 0.0])] * 2
@@ -82,8 +94,19 @@ def test_accel_error_is_split_on_the_constraint_axes() -> None:
 def test_cli_writes_results_and_figure(tmp_path, capsys) -> None:
     out = tmp_path / "cmp.json"
     fig = tmp_path / "cmp.png"
-    rc = main(["compare-dynamics", "--policies", "random", "--episodes", "1", "--json-out",
-               str(out), "--figure", str(fig)])
+    rc = main(
+        [
+            "compare-dynamics",
+            "--policies",
+            "random",
+            "--episodes",
+            "1",
+            "--json-out",
+            str(out),
+            "--figure",
+            str(fig),
+        ]
+    )
     assert rc == 0
     data = json.loads(out.read_text())
     assert data["command"].startswith("fdm-explorer compare-dynamics")

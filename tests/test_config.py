@@ -86,18 +86,25 @@ def test_profile_from_path(tmp_path):
     assert prof.start_speed_mps == 300.0
 
 
-@pytest.mark.parametrize("section, values, field, allowed", [
-    ("episode", {"tau_s": -0.4}, "episode.tau_s", "[0, 60]"),
-    ("episode", {"level": 7}, "episode.level", "[1, 4]"),
-    ("episode", {"level": 0}, "episode.level", "[1, 4]"),
-    ("episode", {"capture_distance_m": 0.0}, "episode.capture_distance_m", "(0, "),
-    ("target", {"model": "zigzag"}, "target.model",
-     "one of " + ", ".join(repr(m) for m in TARGET_MODELS)),
-    ("target", {"n_f": 0.5}, "target.n_f", "(1, 20]"),
-    ("map", {"boundary": "bounce"}, "map.boundary", "'clip', 'terminate'"),
-    ("map", {"h_max_m": 400.0}, "map.h_max_m", "must be > h_min_m = 500"),
-    ("map", {"h_max_m": 500.0}, "map.h_max_m", "must be > h_min_m = 500"),
-])
+@pytest.mark.parametrize(
+    "section, values, field, allowed",
+    [
+        ("episode", {"tau_s": -0.4}, "episode.tau_s", "[0, 60]"),
+        ("episode", {"level": 7}, "episode.level", "[1, 4]"),
+        ("episode", {"level": 0}, "episode.level", "[1, 4]"),
+        ("episode", {"capture_distance_m": 0.0}, "episode.capture_distance_m", "(0, "),
+        (
+            "target",
+            {"model": "zigzag"},
+            "target.model",
+            "one of " + ", ".join(repr(m) for m in TARGET_MODELS),
+        ),
+        ("target", {"n_f": 0.5}, "target.n_f", "(1, 20]"),
+        ("map", {"boundary": "bounce"}, "map.boundary", "'clip', 'terminate'"),
+        ("map", {"h_max_m": 400.0}, "map.h_max_m", "must be > h_min_m = 500"),
+        ("map", {"h_max_m": 500.0}, "map.h_max_m", "must be > h_min_m = 500"),
+    ],
+)
 def test_scenario_value_errors(scenario, section, values, field, allowed):
     """Out-of-range and unknown values name the field and what is allowed."""
     with pytest.raises(ValueError) as exc:
@@ -106,14 +113,17 @@ def test_scenario_value_errors(scenario, section, values, field, allowed):
     assert field in msg and allowed in msg
 
 
-@pytest.mark.parametrize("text, field, allowed", [
-    (PAPER_UCAV.replace("n_f = 8.0", "n_f = 0.5"), "n_f", "(1, 20]"),
-    (PAPER_UCAV.replace("n_f = 8.0", "n_f = 1.0"), "n_f", "(1, 20]"),
-    (PAPER_UCAV.replace("n_f = 8.0\n", ""), "n_f", "(1, 20]"),
-    (PAPER_UCAV.replace("v_max_mps = 300.0", "v_max_mps = -1.0"), "v_max_mps", "(0, 2000]"),
-    (PAPER_UCAV + "v_min_mps = 400.0\n", "v_min_mps", "<= v_max_mps"),
-    (PAPER_UCAV.replace("n_g = 8.0", 'n_g = "8"'), "n_g", "(1, 20]"),
-])
+@pytest.mark.parametrize(
+    "text, field, allowed",
+    [
+        (PAPER_UCAV.replace("n_f = 8.0", "n_f = 0.5"), "n_f", "(1, 20]"),
+        (PAPER_UCAV.replace("n_f = 8.0", "n_f = 1.0"), "n_f", "(1, 20]"),
+        (PAPER_UCAV.replace("n_f = 8.0\n", ""), "n_f", "(1, 20]"),
+        (PAPER_UCAV.replace("v_max_mps = 300.0", "v_max_mps = -1.0"), "v_max_mps", "(0, 2000]"),
+        (PAPER_UCAV + "v_min_mps = 400.0\n", "v_min_mps", "<= v_max_mps"),
+        (PAPER_UCAV.replace("n_g = 8.0", 'n_g = "8"'), "n_g", "(1, 20]"),
+    ],
+)
 def test_profile_value_errors(tmp_path, text, field, allowed):
     """Bad, missing or mistyped profile values name the field and its allowed range."""
     with pytest.raises(ValueError) as exc:
@@ -136,13 +146,15 @@ def test_defaults_are_the_shipped_scenario():
             sub = {"map": MapConfig, "episode": EpisodeConfig, "target": TargetConfig}.get(f.name)
             if cls is Scenario and f.name in tab and isinstance(tab[f.name], dict) and sub:
                 keys(sub, tab[f.name], f.name)
+
     keys(Scenario, table, "scenario")
 
 
 def test_missing_scenario_keys_take_the_defaults(tmp_path):
     """A scenario file may leave keys and sections out; they take the shipped values."""
-    sc = load_scenario(write(tmp_path, "[episode]\nlevel = 2\n[target]\nspeed_mps = 100.0\n",
-                             "part.toml"))
+    sc = load_scenario(
+        write(tmp_path, "[episode]\nlevel = 2\n[target]\nspeed_mps = 100.0\n", "part.toml")
+    )
     ref = load_scenario("explorer")
     assert (sc.episode.level, sc.target.speed_mps, sc.name) == (2, 100.0, "part")
     assert sc.map == ref.map and sc.origin == ref.origin
@@ -159,11 +171,14 @@ def test_missing_profile_key(tmp_path):
         load_aircraft(write(tmp_path, PAPER_UCAV + "[jsbsim]\nfdm_rate_hz = 60.0\n", "j.toml"))
 
 
-@pytest.mark.parametrize("text, key, section", [
-    ("[episode]\nlevels = 2\n", "levels", "episode"),
-    ("[map]\nwidth_m = 1.0\n", "width_m", "map"),
-    ("colour = 'red'\n", "colour", "scenario"),
-])
+@pytest.mark.parametrize(
+    "text, key, section",
+    [
+        ("[episode]\nlevels = 2\n", "levels", "episode"),
+        ("[map]\nwidth_m = 1.0\n", "width_m", "map"),
+        ("colour = 'red'\n", "colour", "scenario"),
+    ],
+)
 def test_unknown_scenario_key(tmp_path, text, key, section):
     """An unknown key is named, with the keys that are allowed there."""
     with pytest.raises(ValueError) as exc:
@@ -216,39 +231,70 @@ def corner_limit_half_width(radius_m: float) -> float:
     return MAX_CORNER_FRACTION_OF_R * radius_m / math.sqrt(2.0)
 
 
-@pytest.mark.parametrize("changes, words", [
-    # a map wider than the Earth model: z = sqrt((R + h)^2 - x^2 - y^2) is NaN at the corner
-    ({"map": {"half_width_m": 1e6, "earth_radius_m": 1e5}},
-     ["map.half_width_m", "earth_radius_m", "0.05 R"]),
-    ({"map": {"half_width_m": corner_limit_half_width(6_371_000.0) + 1.0}},
-     ["map.half_width_m = 225", "half_width_m <= 225"]),
-    # hundreds of millions of steps per episode
-    ({"episode": {"tau_s": 1e-6}}, ["episode.duration_s = 400", "tau_s = 1e-06", "4e+08",
-                                    "1,000,000"]),
-    ({"episode": {"duration_s": 1e5, "tau_s": 0.09}}, ["duration_s = 100000", "tau_s = 0.09",
-                                                       "1.11e+06"]),
-    ({"episode": {"duration_s": 0.3}}, ["duration_s = 0.3", "shorter than one cycle",
-                                        "level 3: tau = 0.4"]),
-    ({"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": 0.4}}},
-     ["level_tau_s", "missing level '4'"]),
-    ({"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": 0.4, "4": 0.2, "5": 0.1}}},
-     ["level_tau_s", "unknown level '5'"]),
-    ({"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": True, "4": 0.2}}},
-     ["level_tau_s.3 = True", "(0, 60]"]),
-    ({"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": "0.4", "4": 0.2}}},
-     ["level_tau_s.3 = '0.4'", "(0, 60]"]),
-    ({"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": 0.0, "4": 0.2}}},
-     ["level_tau_s.3 = 0.0", "(0, 60]"]),
-    ({"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": math.nan, "4": 0.2}}},
-     ["level_tau_s.3 = nan"]),
-    ({"map": {"spawn_margin_m": 3750.0}}, ["map.spawn_margin_m = 3750", "no room", "7500"]),
-    ({"map": {"spawn_margin_m": 20.0, "h_min_m": 500.0, "h_max_m": 540.0}},
-     ["map.spawn_margin_m = 20", "no room", "altitude band 40"]),
-    ({"episode": {"capture_distance_m": 30_000.0}},
-     ["episode.capture_distance_m = 30000", "diagonal 22500"]),
-    ({"target": {"model": "weave", "weave_period_s": 0.5}},
-     ["target.weave_period_s = 0.5", "2 tau = 0.8"]),
-])
+@pytest.mark.parametrize(
+    "changes, words",
+    [
+        # a map wider than the Earth model: z = sqrt((R + h)^2 - x^2 - y^2) is NaN at the corner
+        (
+            {"map": {"half_width_m": 1e6, "earth_radius_m": 1e5}},
+            ["map.half_width_m", "earth_radius_m", "0.05 R"],
+        ),
+        (
+            {"map": {"half_width_m": corner_limit_half_width(6_371_000.0) + 1.0}},
+            ["map.half_width_m = 225", "half_width_m <= 225"],
+        ),
+        # hundreds of millions of steps per episode
+        (
+            {"episode": {"tau_s": 1e-6}},
+            ["episode.duration_s = 400", "tau_s = 1e-06", "4e+08", "1,000,000"],
+        ),
+        (
+            {"episode": {"duration_s": 1e5, "tau_s": 0.09}},
+            ["duration_s = 100000", "tau_s = 0.09", "1.11e+06"],
+        ),
+        (
+            {"episode": {"duration_s": 0.3}},
+            ["duration_s = 0.3", "shorter than one cycle", "level 3: tau = 0.4"],
+        ),
+        (
+            {"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": 0.4}}},
+            ["level_tau_s", "missing level '4'"],
+        ),
+        (
+            {"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": 0.4, "4": 0.2, "5": 0.1}}},
+            ["level_tau_s", "unknown level '5'"],
+        ),
+        (
+            {"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": True, "4": 0.2}}},
+            ["level_tau_s.3 = True", "(0, 60]"],
+        ),
+        (
+            {"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": "0.4", "4": 0.2}}},
+            ["level_tau_s.3 = '0.4'", "(0, 60]"],
+        ),
+        (
+            {"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": 0.0, "4": 0.2}}},
+            ["level_tau_s.3 = 0.0", "(0, 60]"],
+        ),
+        (
+            {"episode": {"level_tau_s": {"1": 1.0, "2": 0.8, "3": math.nan, "4": 0.2}}},
+            ["level_tau_s.3 = nan"],
+        ),
+        ({"map": {"spawn_margin_m": 3750.0}}, ["map.spawn_margin_m = 3750", "no room", "7500"]),
+        (
+            {"map": {"spawn_margin_m": 20.0, "h_min_m": 500.0, "h_max_m": 540.0}},
+            ["map.spawn_margin_m = 20", "no room", "altitude band 40"],
+        ),
+        (
+            {"episode": {"capture_distance_m": 30_000.0}},
+            ["episode.capture_distance_m = 30000", "diagonal 22500"],
+        ),
+        (
+            {"target": {"model": "weave", "weave_period_s": 0.5}},
+            ["target.weave_period_s = 0.5", "2 tau = 0.8"],
+        ),
+    ],
+)
 def test_values_that_do_not_fit_together(scenario, changes, words):
     """Values each in range but absurd or NaN-producing together fail with one line that
     names the fields."""
@@ -258,15 +304,18 @@ def test_values_that_do_not_fit_together(scenario, changes, words):
     assert all(w in msg for w in words), msg
 
 
-@pytest.mark.parametrize("changes", [
-    {"map": {"half_width_m": corner_limit_half_width(6_371_000.0) - 1.0}},
-    {"map": {"half_width_m": 150_000.0}},  # the long JSBSim episode's map
-    {"episode": {"duration_s": MAX_EPISODE_STEPS * 0.1, "tau_s": 0.1}},
-    {"episode": {"duration_s": 0.4}},
-    {"episode": {"capture_distance_m": 22_000.0}},
-    {"target": {"model": "weave", "weave_period_s": 0.8}},
-    {"target": {"model": "random", "weave_period_s": 0.1}},  # only a weave uses the period
-])
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"map": {"half_width_m": corner_limit_half_width(6_371_000.0) - 1.0}},
+        {"map": {"half_width_m": 150_000.0}},  # the long JSBSim episode's map
+        {"episode": {"duration_s": MAX_EPISODE_STEPS * 0.1, "tau_s": 0.1}},
+        {"episode": {"duration_s": 0.4}},
+        {"episode": {"capture_distance_m": 22_000.0}},
+        {"target": {"model": "weave", "weave_period_s": 0.8}},
+        {"target": {"model": "random", "weave_period_s": 0.1}},  # only a weave uses the period
+    ],
+)
 def test_values_at_the_limits_load(scenario, changes):
     """Just inside each limit is accepted (the checks are not stricter than documented)."""
     scenario.replace(**changes)
@@ -314,19 +363,32 @@ def scenario_tables(draw: st.DrawFn) -> dict:
     h_min = draw(st.floats(0.0, 9e4, **finite))
     h_max = min(h_min + draw(st.floats(0.0, 2e4, **finite)), 1e5)
     margin = min(draw(frac) * 0.5 * min(2.0 * hw, max(h_max - h_min, 0.0)), 1e5)
-    tau = draw(st.sampled_from([0.0, 0.2, 0.4, 1.0]) | st.floats(1e-4, 60.0, **finite)
-               | st.floats(-7.0, 1.7, **finite).map(lambda e: 10.0**e))
+    tau = draw(
+        st.sampled_from([0.0, 0.2, 0.4, 1.0])
+        | st.floats(1e-4, 60.0, **finite)
+        | st.floats(-7.0, 1.7, **finite).map(lambda e: 10.0**e)
+    )
     cycle = tau or 0.4
     duration = min(max(cycle * 10.0 ** draw(st.floats(-0.5, 9.0, **finite)), 1e-3), 1e5)
     diag = math.sqrt(8.0 * hw**2 + max(h_max - h_min, 0.0) ** 2)
     return {
-        "map": {"half_width_m": hw, "h_min_m": h_min, "h_max_m": h_max, "earth_radius_m": radius,
-                "spawn_margin_m": margin, "boundary": draw(st.sampled_from(["clip",
-                                                                           "terminate"]))},
-        "episode": {"duration_s": duration, "tau_s": tau,
-                    "capture_distance_m": min(max(draw(frac) * diag, 1.0), 1e6)},
-        "target": {"model": draw(st.sampled_from(TARGET_MODELS)),
-                   "weave_period_s": min(max(draw(frac) * 4.0 * cycle, 1e-3), 1e4)},
+        "map": {
+            "half_width_m": hw,
+            "h_min_m": h_min,
+            "h_max_m": h_max,
+            "earth_radius_m": radius,
+            "spawn_margin_m": margin,
+            "boundary": draw(st.sampled_from(["clip", "terminate"])),
+        },
+        "episode": {
+            "duration_s": duration,
+            "tau_s": tau,
+            "capture_distance_m": min(max(draw(frac) * diag, 1.0), 1e6),
+        },
+        "target": {
+            "model": draw(st.sampled_from(TARGET_MODELS)),
+            "weave_period_s": min(max(draw(frac) * 4.0 * cycle, 1e-3), 1e4),
+        },
     }
 
 
@@ -369,10 +431,13 @@ def test_jsbsim_rejects_an_explicit_clip():
     assert build_scenario(boundary="clip").map.boundary == "clip"
 
 
-@pytest.mark.parametrize("kwargs, words", [
-    ({"dynamics": "xplane"}, ["dynamics 'xplane'", "kinematic, jsbsim"]),
-    ({"scenario": 5}, ["scenario must be", "5"]),
-])
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"dynamics": "xplane"}, ["dynamics 'xplane'", "kinematic, jsbsim"]),
+        ({"scenario": 5}, ["scenario must be", "5"]),
+    ],
+)
 def test_build_scenario_bad_arguments(kwargs, words):
     with pytest.raises(ValueError) as exc:
         build_scenario(**kwargs)
@@ -445,8 +510,11 @@ def test_interval_fields_of_the_schema():
         with pytest.raises(ValueError, match=r"a = .* is out of range \(0, 1\]"):
             check_value(bad, float, meta["a"], "a")
     assert check_value(100.0, float, meta["b"], "b") == 100.0  # no n_f: the bound is open
-    with pytest.raises(ValueError, match=r"is out of range \[-1, n_f - 1\) = \[-1, 5\] for "
-                       r"n_f = 6"):
+    with pytest.raises(
+        ValueError,
+        match=r"is out of range \[-1, n_f - 1\) = \[-1, 5\] for "
+        r"n_f = 6",
+    ):
         check_value(5.0, float, meta["b"], "b", {"n_f": 6.0})
     assert check_value(4.9, float, meta["b"], "b", {"n_f": 6.0}) == 4.9
     assert check_value(-1e300, float, meta["c"], "c") == -1e300

@@ -25,8 +25,9 @@ def pct(x: float) -> str:
 
 
 def f16_table() -> str:
-    spec = importlib.util.spec_from_file_location("f16_results", ROOT / "scripts" /
-                                                  "f16_results.py")
+    spec = importlib.util.spec_from_file_location(
+        "f16_results", ROOT / "scripts" / "f16_results.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod.table(json.loads((DATA / "agents" / "sac-jsbsim-level3.json").read_text()))
@@ -39,23 +40,38 @@ def test_the_f16_results_table_is_the_shipped_reports(doc):
 
 
 def test_readme_kinematic_results_line_is_the_shipped_agents():
-    rows = {r["policy"]: r for r in json.loads(
-        (DATA / "agents" / "sac-kinematic-level3.json").read_text())["evaluations"]["random"]}
+    rows = {
+        r["policy"]: r
+        for r in json.loads((DATA / "agents" / "sac-kinematic-level3.json").read_text())[
+            "evaluations"
+        ]["random"]
+    }
     sac = rows["sac-kinematic-level3"]["tracking_success_rate"]
     readme = text("README.md")
-    want = (f"the shipped SAC agent tracks in {pct(sac)} of the episodes, the best guidance "
-            f"law (`pursuit-speed`) in {pct(rows['pursuit-speed']['tracking_success_rate'])}"
-            f", the paper's random reference in {pct(rows['random']['tracking_success_rate'])}")
+    want = (
+        f"the shipped SAC agent tracks in {pct(sac)} of the episodes, the best guidance "
+        f"law (`pursuit-speed`) in {pct(rows['pursuit-speed']['tracking_success_rate'])}"
+        f", the paper's random reference in {pct(rows['random']['tracking_success_rate'])}"
+    )
     assert want in readme
 
 
 def test_jsbsim_doc_baseline_figures_are_the_shipped_reports():
-    rows = {r["policy"]: r for r in next(iter(json.loads(
-        (DATA / "agents" / "sac-jsbsim-level3.json").read_text())["evaluations"].values()))}
+    rows = {
+        r["policy"]: r
+        for r in next(
+            iter(
+                json.loads((DATA / "agents" / "sac-jsbsim-level3.json").read_text())[
+                    "evaluations"
+                ].values()
+            )
+        )
+    }
     doc = text("docs/jsbsim.md")
     sp, pb = rows["pursuit-speed"], rows["pursuit-bound"]
-    assert (f"({pct(pb['tracking_success_rate'])} against "
-            f"{pct(sp['tracking_success_rate'])}") in doc
+    assert (
+        f"({pct(pb['tracking_success_rate'])} against {pct(sp['tracking_success_rate'])}"
+    ) in doc
     oob = [r["terminations"].get("out_of_bounds", 0) / r["episodes"] for r in (pb, sp)]
     assert f"({pct(oob[0])} against {pct(oob[1])})" in doc
 
@@ -68,8 +84,12 @@ def test_twin_figures_are_twin_vs_jsbsim_json():
 
 
 def test_limits_sustained_pull_figures_are_nz_envelope_txt():
-    pulls = {(int(v), int(h)): float(g) for v, h, g in re.findall(
-        r"(\d+) m/s\s+(\d+) m:\s+([\d.]+) g", (DATA / "nz-envelope.txt").read_text())}
+    pulls = {
+        (int(v), int(h)): float(g)
+        for v, h, g in re.findall(
+            r"(\d+) m/s\s+(\d+) m:\s+([\d.]+) g", (DATA / "nz-envelope.txt").read_text()
+        )
+    }
     doc = text("docs/limits.md")
     assert f"{pulls[(300, 3000)]:.2f} g at 300 m/s / 3 km" in doc
     assert f"{pulls[(250, 3000)]:.2f} g at 250 m/s / 3 km" in doc
@@ -91,8 +111,15 @@ def test_relative_paths_strips_the_root_inside_strings(tmp_path):
     from fdm_explorer.portable import relative_paths
 
     root = tmp_path.resolve()
-    obj = {"model": f"{root}/runs/a/best_model.zip", "cmd": f"train --init-model {root}/x.zip",
-           "n": 3, "list": [str(root), "/elsewhere/y.zip"]}
-    assert relative_paths(obj, root) == {"model": "runs/a/best_model.zip",
-                                         "cmd": "train --init-model x.zip", "n": 3,
-                                         "list": [".", "/elsewhere/y.zip"]}
+    obj = {
+        "model": f"{root}/runs/a/best_model.zip",
+        "cmd": f"train --init-model {root}/x.zip",
+        "n": 3,
+        "list": [str(root), "/elsewhere/y.zip"],
+    }
+    assert relative_paths(obj, root) == {
+        "model": "runs/a/best_model.zip",
+        "cmd": "train --init-model x.zip",
+        "n": 3,
+        "list": [".", "/elsewhere/y.zip"],
+    }

@@ -18,8 +18,16 @@ from fdm_explorer.config import load_scenario
 from fdm_explorer.core.command import ACTION_NAMES
 from fdm_explorer.envs.explorer import ExplorerEnv
 
-METRIC_KEYS = ("captured", "time_to_capture_s", "hold_ratio", "tracking_success",
-               "mean_distance_m", "final_distance_m", "bha_mean", "termination")
+METRIC_KEYS = (
+    "captured",
+    "time_to_capture_s",
+    "hold_ratio",
+    "tracking_success",
+    "mean_distance_m",
+    "final_distance_m",
+    "bha_mean",
+    "termination",
+)
 STEP_INFO_KEYS = ("distance_m", "nz", "ny", "time_s", "in_track")
 JSBSIM_STEPS = 30  # JSBSim flies ~600 agent steps/s: keep its episodes short
 
@@ -31,8 +39,10 @@ def short_scenario(duration_s: float):
 
 def centre_start(speed: float = 250.0):
     """A UCAV in the middle of the map flying east and a target 2 km north of it."""
-    return {"ucav_state": ([0.0, 0.0, 3000.0], [speed, 0.0, 0.0]),
-            "target_state": ([0.0, 2000.0, 3000.0], [300.0, 0.0, 0.0])}
+    return {
+        "ucav_state": ([0.0, 0.0, 3000.0], [speed, 0.0, 0.0]),
+        "target_state": ([0.0, 2000.0, 3000.0], [300.0, 0.0, 0.0]),
+    }
 
 
 # ------------------------------------------------------------------ registration, API
@@ -85,7 +95,8 @@ def test_steps_in_spaces_with_info(dynamics, make_env):
         assert all(math.isfinite(info[key]) for key in ("distance_m", "nz", "ny"))
         s = env.state()
         assert info["distance_m"] == pytest.approx(
-            np.linalg.norm(s["target_pos_m"] - s["ucav_pos_m"]))
+            np.linalg.norm(s["target_pos_m"] - s["ucav_pos_m"])
+        )
         assert info["time_s"] == pytest.approx((k + 1) * env.tau_s)
         assert info["in_track"] == (info["distance_m"] <= 3000.0)
         if term or trunc:
@@ -192,8 +203,9 @@ FACES = [
 FACE_IDS = [f[0] for f in FACES]
 
 
-@pytest.mark.parametrize("dynamics, boundary", [("kinematic", "terminate"),
-                                               ("jsbsim", "terminate"), ("jsbsim", None)])
+@pytest.mark.parametrize(
+    "dynamics, boundary", [("kinematic", "terminate"), ("jsbsim", "terminate"), ("jsbsim", None)]
+)
 @pytest.mark.parametrize("face, pos, vel", FACES, ids=FACE_IDS)
 def test_flying_out_of_each_face_terminates(dynamics, boundary, face, pos, vel, make_env):
     """Under ``terminate`` (and always for JSBSim, whose aircraft cannot be clipped: the
@@ -202,13 +214,18 @@ def test_flying_out_of_each_face_terminates(dynamics, boundary, face, pos, vel, 
     before)."""
     env = make_env(dynamics=dynamics, boundary=boundary, target="straight")
     m = env.scenario.map
-    env.reset(seed=0, options={"ucav_state": (pos, vel),
-                               "target_state": ([0.0, 0.0, 4000.0], [300.0, 0.0, 0.0])})
+    env.reset(
+        seed=0,
+        options={"ucav_state": (pos, vel), "target_state": ([0.0, 0.0, 4000.0], [300.0, 0.0, 0.0])},
+    )
     for k in range(4):
         _, _, term, trunc, info = env.step(np.zeros(3))
         p = env.state()["ucav_pos_m"]
-        outside = (abs(p[0]) > m.half_width_m or abs(p[1]) > m.half_width_m
-                   or not m.h_min_m <= p[2] <= m.h_max_m)
+        outside = (
+            abs(p[0]) > m.half_width_m
+            or abs(p[1]) > m.half_width_m
+            or not m.h_min_m <= p[2] <= m.h_max_m
+        )
         assert term == outside and not trunc, (face, k, p)
         if term:
             break
@@ -222,8 +239,13 @@ def test_flying_along_each_face_inside_does_not_terminate(dynamics, face, pos, v
     """30 m inside a face, flying parallel to it, is inside the map: no termination."""
     env = make_env(dynamics=dynamics, boundary="terminate", target="straight")
     along = [0.0, 250.0, 0.0] if face in ("+x", "-x") else [250.0, 0.0, 0.0]
-    env.reset(seed=0, options={"ucav_state": (pos, along),
-                               "target_state": ([0.0, 0.0, 4000.0], [300.0, 0.0, 0.0])})
+    env.reset(
+        seed=0,
+        options={
+            "ucav_state": (pos, along),
+            "target_state": ([0.0, 0.0, 4000.0], [300.0, 0.0, 0.0]),
+        },
+    )
     for _ in range(5):
         _, _, term, trunc, _ = env.step(np.zeros(3))
         assert not (term or trunc), (face, env.state()["ucav_pos_m"])
@@ -234,8 +256,13 @@ def test_formation_at_exactly_the_capture_distance_is_in_track(make_env):
     exactly d_th apart: in track at every step (reward 1 - d / d_th = 0, the threshold is
     inside), captured at the first step, hold ratio 1."""
     env = make_env(target="straight", scenario=short_scenario(4.0))
-    env.reset(seed=0, options={"ucav_state": ([0.0, -1500.0, 4000.0], [300.0, 0.0, 0.0]),
-                               "target_state": ([0.0, 1500.0, 4000.0], [300.0, 0.0, 0.0])})
+    env.reset(
+        seed=0,
+        options={
+            "ucav_state": ([0.0, -1500.0, 4000.0], [300.0, 0.0, 0.0]),
+            "target_state": ([0.0, 1500.0, 4000.0], [300.0, 0.0, 0.0]),
+        },
+    )
     done = False
     while not done:
         _, reward, term, trunc, info = env.step(np.zeros(3))
@@ -256,8 +283,13 @@ def test_clip_pins_both_to_same_wall(make_env):
     stays finite and the boundary term is -1 there."""
     env = make_env(target="straight")
     hw = env.scenario.map.half_width_m
-    env.reset(seed=0, options={"ucav_state": ([hw - 100.0, 0.0, 3000.0], [300.0, 0.0, 0.0]),
-                               "target_state": ([hw - 50.0, 0.0, 3000.0], [300.0, 0.0, 0.0])})
+    env.reset(
+        seed=0,
+        options={
+            "ucav_state": ([hw - 100.0, 0.0, 3000.0], [300.0, 0.0, 0.0]),
+            "target_state": ([hw - 50.0, 0.0, 3000.0], [300.0, 0.0, 0.0]),
+        },
+    )
     for _ in range(5):
         obs, reward, term, trunc, info = env.step(np.array([0.0, 1.0, 0.0]))
         assert not (term or trunc) and np.isfinite(obs).all() and np.isfinite(reward)
@@ -313,16 +345,19 @@ def test_out_of_range_action_is_clipped(make_env):
     np.testing.assert_array_equal(oa, ob)
 
 
-@pytest.mark.parametrize("kwargs, words", [
-    ({"dynamics": "xplane"}, ["dynamics", "kinematic", "jsbsim"]),
-    ({"level": 7}, ["level", "[1, 4]"]),
-    ({"tau": -0.1}, ["tau_s", "[0, 60]"]),
-    ({"target": "zigzag"}, ["model", "'straight'", "'evasive'"]),
-    ({"aircraft": "concorde"}, ["concorde", "paper-ucav", "f16"]),
-    ({"scenario": "moon"}, ["moon", "explorer"]),
-    ({"boundary": "wrap"}, ["boundary", "'clip'", "'terminate'"]),
-    ({"render_mode": "rgb"}, ["render_mode", "'rgb_array'", "'human'"]),
-])
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"dynamics": "xplane"}, ["dynamics", "kinematic", "jsbsim"]),
+        ({"level": 7}, ["level", "[1, 4]"]),
+        ({"tau": -0.1}, ["tau_s", "[0, 60]"]),
+        ({"target": "zigzag"}, ["model", "'straight'", "'evasive'"]),
+        ({"aircraft": "concorde"}, ["concorde", "paper-ucav", "f16"]),
+        ({"scenario": "moon"}, ["moon", "explorer"]),
+        ({"boundary": "wrap"}, ["boundary", "'clip'", "'terminate'"]),
+        ({"render_mode": "rgb"}, ["render_mode", "'rgb_array'", "'human'"]),
+    ],
+)
 def test_bad_constructor_arguments(kwargs, words):
     """Bad keywords raise one-line ValueErrors naming the field and what is allowed."""
     with pytest.raises(ValueError) as exc:
@@ -365,8 +400,13 @@ def test_ucav_on_target_exact_zero_distance(make_env):
 def test_zero_velocity_ucav(make_env):
     """Kinematic: a UCAV at rest gets finite commands, states and observations."""
     env = make_env(target="straight")
-    env.reset(seed=0, options={"ucav_state": ([0.0, 0.0, 3000.0], [0.0, 0.0, 0.0]),
-                               "target_state": ([1000.0, 0.0, 3000.0], [300.0, 0.0, 0.0])})
+    env.reset(
+        seed=0,
+        options={
+            "ucav_state": ([0.0, 0.0, 3000.0], [0.0, 0.0, 0.0]),
+            "target_state": ([1000.0, 0.0, 3000.0], [300.0, 0.0, 0.0]),
+        },
+    )
     for a in ([0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [-1.0, 0.5, -1.0]):
         obs, reward, _, _, info = env.step(np.array(a))
         assert np.isfinite(obs).all() and math.isfinite(reward)

@@ -16,8 +16,11 @@ from fdm_explorer.config import load_scenario
 from fdm_explorer.policies.agents import AGENTS_DIR, agent_env_id, load_policy
 
 #: id -> (back end, observation size) it gives
-EXPECTED = {fdm_explorer.ENV_ID: ("kinematic", 12), fdm_explorer.F16_ID: ("jsbsim", 19),
-            fdm_explorer.F16_TWIN_ID: ("kinematic", 19)}
+EXPECTED = {
+    fdm_explorer.ENV_ID: ("kinematic", 12),
+    fdm_explorer.F16_ID: ("jsbsim", 19),
+    fdm_explorer.F16_TWIN_ID: ("kinematic", 19),
+}
 
 
 def short(name: str, seconds: float = 4.0):
@@ -48,16 +51,31 @@ def test_check_env_passes_on_every_id(env_id, render_mode):
         env.close()
 
 
-@pytest.mark.parametrize("env_id, kwargs, words", [
-    (fdm_explorer.F16_ID, {"dynamics": "kinematic"},
-     ["ExplorerF16-v0", "dynamics='kinematic'", "use fdm_explorer/ExplorerF16Twin-v0"]),
-    (fdm_explorer.F16_TWIN_ID, {"dynamics": "jsbsim"},
-     ["ExplorerF16Twin-v0", "dynamics='jsbsim'", "use fdm_explorer/ExplorerF16-v0"]),
-    (fdm_explorer.F16_TWIN_ID, {"scenario": "explorer"},
-     ["ExplorerF16Twin-v0", "'paper'", "use fdm_explorer/Explorer-v0"]),
-    (fdm_explorer.F16_ID, {"scenario": "explorer"},
-     ["ExplorerF16-v0", "'paper'", "use fdm_explorer/Explorer-v0"]),
-])
+@pytest.mark.parametrize(
+    "env_id, kwargs, words",
+    [
+        (
+            fdm_explorer.F16_ID,
+            {"dynamics": "kinematic"},
+            ["ExplorerF16-v0", "dynamics='kinematic'", "use fdm_explorer/ExplorerF16Twin-v0"],
+        ),
+        (
+            fdm_explorer.F16_TWIN_ID,
+            {"dynamics": "jsbsim"},
+            ["ExplorerF16Twin-v0", "dynamics='jsbsim'", "use fdm_explorer/ExplorerF16-v0"],
+        ),
+        (
+            fdm_explorer.F16_TWIN_ID,
+            {"scenario": "explorer"},
+            ["ExplorerF16Twin-v0", "'paper'", "use fdm_explorer/Explorer-v0"],
+        ),
+        (
+            fdm_explorer.F16_ID,
+            {"scenario": "explorer"},
+            ["ExplorerF16-v0", "'paper'", "use fdm_explorer/Explorer-v0"],
+        ),
+    ],
+)
 def test_kwargs_that_contradict_an_id_are_refused_in_one_line(env_id, kwargs, words):
     with pytest.raises(ValueError) as exc:
         gym.make(env_id, **kwargs)
@@ -71,9 +89,14 @@ def test_fixed_ids_take_the_other_arguments():
     assert env.unwrapped.scenario.target.model == "straight"
 
 
-@pytest.mark.parametrize("stem, env_id", [
-    ("sac-kinematic-level1", fdm_explorer.ENV_ID), ("sac-kinematic-level3", fdm_explorer.ENV_ID),
-    ("sac-jsbsim-level3", fdm_explorer.F16_ID)])
+@pytest.mark.parametrize(
+    "stem, env_id",
+    [
+        ("sac-kinematic-level1", fdm_explorer.ENV_ID),
+        ("sac-kinematic-level3", fdm_explorer.ENV_ID),
+        ("sac-jsbsim-level3", fdm_explorer.F16_ID),
+    ],
+)
 def test_each_shipped_agent_names_its_id_and_fits_it(stem, env_id):
     report = json.loads((AGENTS_DIR / f"{stem}.json").read_text())
     assert report["env_id"] == env_id
@@ -98,24 +121,59 @@ def test_an_agent_on_the_wrong_layout_is_refused_naming_its_id():
     policy = load_policy(path)
     with pytest.raises(ValueError, match="ExplorerF16-v0"):
         policy.act(np.zeros(12, np.float32))
-    with pytest.raises(ValueError, match="make its env with gymnasium.make\\('fdm_explorer/"
-                                         "Explorer-v0'\\)"):
+    with pytest.raises(
+        ValueError, match="make its env with gymnasium.make\\('fdm_explorer/Explorer-v0'\\)"
+    ):
         load_policy(AGENTS_DIR / "sac-kinematic-level3.zip", env=fdm_explorer.F16_TWIN_ID)
 
 
 def test_cli_env_flag_and_its_refusals(capsys):
     from fdm_explorer.cli import main
 
-    rc = main(["evaluate", "--model", str(AGENTS_DIR / "sac-jsbsim-level3.zip"),
-               "--episodes", "1", "--env", fdm_explorer.F16_TWIN_ID, "--json"])
+    rc = main(
+        [
+            "evaluate",
+            "--model",
+            str(AGENTS_DIR / "sac-jsbsim-level3.zip"),
+            "--episodes",
+            "1",
+            "--env",
+            fdm_explorer.F16_TWIN_ID,
+            "--json",
+        ]
+    )
     assert rc == 0
     s = json.loads(capsys.readouterr().out)
     assert (s["dynamics"], s["scenario"]) == ("kinematic", "explorer-f16")
-    assert main(["evaluate", "--policy", "pursuit", "--env", fdm_explorer.F16_ID,
-                 "--dynamics", "kinematic"]) == 2
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "pursuit",
+                "--env",
+                fdm_explorer.F16_ID,
+                "--dynamics",
+                "kinematic",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "use fdm_explorer/ExplorerF16Twin-v0" in err
-    assert main(["evaluate", "--model", str(AGENTS_DIR / "sac-jsbsim-level3.zip"),
-                 "--env", fdm_explorer.ENV_ID, "--episodes", "1"]) == 2
+    assert (
+        main(
+            [
+                "evaluate",
+                "--model",
+                str(AGENTS_DIR / "sac-jsbsim-level3.zip"),
+                "--env",
+                fdm_explorer.ENV_ID,
+                "--episodes",
+                "1",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "fdm_explorer/ExplorerF16Twin-v0" in err

@@ -23,15 +23,26 @@ from fdm_explorer.evaluation.runner import (
 )
 from fdm_explorer.policies.baselines import make_baseline
 
-SUMMARY_KEYS = ("capture_rate", "tracking_success_rate", "hold_ratio", "mean_distance_m", "mar",
-                "bha_mean", "episodes")
+SUMMARY_KEYS = (
+    "capture_rate",
+    "tracking_success_rate",
+    "hold_ratio",
+    "mean_distance_m",
+    "mar",
+    "bha_mean",
+    "episodes",
+)
 
 
 def single_env_metrics(env, policy, starts, i):
     """Fly episode ``i`` of ``starts`` through the Gymnasium env; its final metrics."""
-    obs, _ = env.reset(seed=0, options={
-        "ucav_state": (starts["ucav_pos"][i], starts["ucav_vel"][i]),
-        "target_state": (starts["target_pos"][i], starts["target_vel"][i])})
+    obs, _ = env.reset(
+        seed=0,
+        options={
+            "ucav_state": (starts["ucav_pos"][i], starts["ucav_vel"][i]),
+            "target_state": (starts["target_pos"][i], starts["target_vel"][i]),
+        },
+    )
     while True:
         obs, _, term, trunc, info = env.step(policy.act(obs))
         if term or trunc:
@@ -39,8 +50,9 @@ def single_env_metrics(env, policy, starts, i):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("policy, target, level", [("pursuit", "straight", 2),
-                                                  ("pn", "evasive", 1)])
+@pytest.mark.parametrize(
+    "policy, target, level", [("pursuit", "straight", 2), ("pn", "evasive", 1)]
+)
 def test_batched_equals_single_env(policy, target, level, make_env):
     """N episodes stepped as one batch give the per-episode metrics of the single env
     flown from the same initial states (deterministic policy, non-random target)."""
@@ -118,8 +130,9 @@ def test_initial_states_seeded_and_back_end_free():
     for key in ("ucav_pos", "target_pos"):  # inside the map, off the faces by the margin
         p = a[key]
         assert (np.abs(p[:, :2]) <= m.half_width_m - m.spawn_margin_m).all()
-        assert ((p[:, 2] >= m.h_min_m + m.spawn_margin_m)
-                & (p[:, 2] <= m.h_max_m - m.spawn_margin_m)).all()
+        assert (
+            (p[:, 2] >= m.h_min_m + m.spawn_margin_m) & (p[:, 2] <= m.h_max_m - m.spawn_margin_m)
+        ).all()
     # the JSBSim back end's scenario (terminate rule) and aircraft (F-16, another start
     # speed) get the same positions and directions for the same seed
     sc_j, prof_j = resolve("jsbsim", level=3, target="random")
@@ -127,14 +140,16 @@ def test_initial_states_seeded_and_back_end_free():
     j = initial_states(sc_j, prof_j, 10, 1)
     for key in ("ucav_pos", "target_pos", "target_vel"):
         np.testing.assert_array_equal(j[key], a[key])
-    np.testing.assert_allclose(j["ucav_vel"] / prof_j.start_speed_mps,
-                               a["ucav_vel"] / prof.start_speed_mps, atol=1e-12)
+    np.testing.assert_allclose(
+        j["ucav_vel"] / prof_j.start_speed_mps, a["ucav_vel"] / prof.start_speed_mps, atol=1e-12
+    )
 
 
 def test_recorded_trajectory_matches_metrics():
     sc, prof = resolve("kinematic", level=1, target="straight")
-    eps, trajs = run_episodes(make_baseline("pursuit", sc, prof), sc, prof, "kinematic", 3, 0,
-                              record=2)
+    eps, trajs = run_episodes(
+        make_baseline("pursuit", sc, prof), sc, prof, "kinematic", 3, 0, record=2
+    )
     assert len(trajs) == 2
     for tr, m in zip(trajs, eps, strict=False):
         arr = tr.arrays()
@@ -229,15 +244,20 @@ def test_bad_workers_and_policy_objects_are_one_line():
     with pytest.raises(ValueError, match="policy object flies in this process"):
         evaluate("pn", policy=pol, workers=2)
     with pytest.raises(ValueError, match="greedy"):  # checked before any worker starts
-        run_episodes(PolicySource(baseline="greedy"), sc, prof, "kinematic", 4, 0, chunk=2,
-                     workers=2)
+        run_episodes(
+            PolicySource(baseline="greedy"), sc, prof, "kinematic", 4, 0, chunk=2, workers=2
+        )
     with pytest.raises(ValueError, match="exactly one of"):
         PolicySource()
 
 
-@pytest.mark.parametrize("how, words", [("raise", ["failed", "RuntimeError",
-                                                   "FGFDMExec: boom at chunk"]),
-                                        ("exit", ["died", "exit code 3"])])
+@pytest.mark.parametrize(
+    "how, words",
+    [
+        ("raise", ["failed", "RuntimeError", "FGFDMExec: boom at chunk"]),
+        ("exit", ["died", "exit code 3"]),
+    ],
+)
 def test_a_failing_worker_ends_the_run_in_one_line(how, words):
     sc, prof = resolve("kinematic", level=1)
     src = FailingSource(baseline="pn")

@@ -44,33 +44,65 @@ def make_run(root: Path, n_episodes: int, *, best: bool = True) -> Path:
     run.mkdir(parents=True)
     scenario = root / "short.toml"
     scenario.write_text(SHORT)
-    cfg = {"dynamics": "kinematic", "level": 3, "scenario": str(scenario), "seed": 0,
-           "steps": 1800, "n_envs": 4, "learning_rate": 1e-3, "buffer_size": 1000,
-           "learning_starts": 0, "batch_size": 16, "tau": 0.005, "gamma": 0.99,
-           "train_freq": 1, "gradient_steps": 2, "ent_coef": "auto", "net_arch": [8, 8],
-           "activation": "relu", "eval_every": 900, "eval_episodes": 4}
+    cfg = {
+        "dynamics": "kinematic",
+        "level": 3,
+        "scenario": str(scenario),
+        "seed": 0,
+        "steps": 1800,
+        "n_envs": 4,
+        "learning_rate": 1e-3,
+        "buffer_size": 1000,
+        "learning_starts": 0,
+        "batch_size": 16,
+        "tau": 0.005,
+        "gamma": 0.99,
+        "train_freq": 1,
+        "gradient_steps": 2,
+        "ent_coef": "auto",
+        "net_arch": [8, 8],
+        "activation": "relu",
+        "eval_every": 900,
+        "eval_episodes": 4,
+    }
     (run / "config.toml").write_text(
-        "# fdm-explorer training configuration, resolved\n" + tomli_w.dumps(cfg)
-        + "# unset (the scenario's value / derived): target, boundary, aircraft, cycle_s\n")
-    (run / "run.json").write_text(json.dumps({"command": ["fdm-explorer", "train"],
-                                              "versions": {}, "created": "2025-01-01"}))
+        "# fdm-explorer training configuration, resolved\n"
+        + tomli_w.dumps(cfg)
+        + "# unset (the scenario's value / derived): target, boundary, aircraft, cycle_s\n"
+    )
+    (run / "run.json").write_text(
+        json.dumps({"command": ["fdm-explorer", "train"], "versions": {}, "created": "2025-01-01"})
+    )
     sc, prof = resolve(scenario=str(scenario))
-    eps, _ = run_episodes(make_baseline("random", sc, prof, seed=1), sc, prof, "kinematic",
-                          n_episodes, TRAIN_SEED)
+    eps, _ = run_episodes(
+        make_baseline("random", sc, prof, seed=1), sc, prof, "kinematic", n_episodes, TRAIN_SEED
+    )
     with (run / "episodes.jsonl").open("w") as f:
         for k, m in enumerate(eps):
             f.write(json.dumps({"episode": k, "timesteps": 20 * (k + 1), **m}) + "\n")
     env = gym.make("fdm_explorer/Explorer-v0", scenario=str(scenario))
     model = SAC("MlpPolicy", env, policy_kwargs={"net_arch": [8, 8]}, device="cpu", seed=0)
-    summary = evaluate("sac@900", episodes=4, seed=2**31, scenario=str(scenario),
-                       policy=make_baseline("pursuit", sc, prof))
-    (run / "evaluations.json").write_text(json.dumps(
-        {"seed": 2**31, "episodes": 4, "history": [{"timesteps": 900, "wall_s": 1.0,
-                                                     **summary}]}))
+    summary = evaluate(
+        "sac@900",
+        episodes=4,
+        seed=2**31,
+        scenario=str(scenario),
+        policy=make_baseline("pursuit", sc, prof),
+    )
+    (run / "evaluations.json").write_text(
+        json.dumps(
+            {
+                "seed": 2**31,
+                "episodes": 4,
+                "history": [{"timesteps": 900, "wall_s": 1.0, **summary}],
+            }
+        )
+    )
     if best:
         model.save(run / "best_model.zip")
-        (run / "best_model.json").write_text(json.dumps({"timesteps": 900,
-                                                         "tracking_success_rate": 0.0}))
+        (run / "best_model.json").write_text(
+            json.dumps({"timesteps": 900, "tracking_success_rate": 0.0})
+        )
         model.save(run / "final_model.zip")
     ckpt = run / "checkpoints" / "step-000000001800"
     ckpt.mkdir(parents=True)
@@ -151,26 +183,39 @@ def test_model_is_best_then_final_then_latest_checkpoint(tmp_path):
 def test_run_scenario_reads_the_cycle_not_sacs_tau(drawn, tmp_path):
     """The fake run's config has SAC's ``tau = 0.005``: the cycle stays the level's."""
     dynamics, sc, prof = run_scenario(drawn[0])
-    assert (dynamics, sc.name, sc.episode.level, sc.episode.cycle_s) == ("kinematic", "short",
-                                                                        3, 0.4)
+    assert (dynamics, sc.name, sc.episode.level, sc.episode.cycle_s) == (
+        "kinematic",
+        "short",
+        3,
+        0.4,
+    )
     assert (sc.target.model, sc.map.boundary, prof.name) == ("random", "clip", "paper-ucav")
     run = tmp_path / "run"
     run.mkdir()
-    (run / "config.toml").write_text('level = 1\ntarget = "weave"\ncycle_s = 0.5\n'
-                                     'boundary = "terminate"\nsomething_else = 3\n')
+    (run / "config.toml").write_text(
+        'level = 1\ntarget = "weave"\ncycle_s = 0.5\nboundary = "terminate"\nsomething_else = 3\n'
+    )
     _, sc, _ = run_scenario(run)
-    assert (sc.name, sc.episode.level, sc.episode.cycle_s, sc.target.model,
-            sc.map.boundary) == ("explorer", 1, 0.5, "weave", "terminate")
+    assert (sc.name, sc.episode.level, sc.episode.cycle_s, sc.target.model, sc.map.boundary) == (
+        "explorer",
+        1,
+        0.5,
+        "weave",
+        "terminate",
+    )
     (run / "config.toml").write_text("")  # every key left out: the defaults
     dynamics, sc, _ = run_scenario(run)
     assert (dynamics, sc.name, sc.episode.level) == ("kinematic", "explorer", 3)
 
 
-@pytest.mark.parametrize("text, words", [
-    ("level = 9\n", ["config.toml", "level", "9"]),
-    ('dynamics = "x-plane"\n', ["config.toml", "x-plane"]),
-    ("level = [\n", ["config.toml", "cannot be read"]),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("level = 9\n", ["config.toml", "level", "9"]),
+        ('dynamics = "x-plane"\n', ["config.toml", "x-plane"]),
+        ("level = [\n", ["config.toml", "cannot be read"]),
+    ],
+)
 def test_bad_config_is_one_line_naming_it(tmp_path, text, words):
     (tmp_path / "config.toml").write_text(text)
     with pytest.raises(ValueError) as err:
@@ -179,8 +224,10 @@ def test_bad_config_is_one_line_naming_it(tmp_path, text, words):
 
 
 def line(k: int, **extra) -> str:
-    return json.dumps({"episode": k, "timesteps": k, "mean_reward": -0.5, "bha_mean": 0.4,
-                       **extra}) + "\n"
+    return (
+        json.dumps({"episode": k, "timesteps": k, "mean_reward": -0.5, "bha_mean": 0.4, **extra})
+        + "\n"
+    )
 
 
 def test_episodes_being_written_leave_the_partial_last_line_out(tmp_path):
@@ -188,13 +235,16 @@ def test_episodes_being_written_leave_the_partial_last_line_out(tmp_path):
     assert [e["episode"] for e in read_episodes(tmp_path)] == [0, 1]
 
 
-@pytest.mark.parametrize("text, words", [
-    ("", ["no training episodes yet"]),
-    (line(0) + "{oops\n" + line(2), ["line 2", "not JSON"]),
-    (line(0) + json.dumps({"episode": 1}) + "\n", ["line 2", "mean_reward, bha_mean"]),
-    (line(0, bha_mean=float("nan")), ["line 1", "bha_mean"]),
-    ("[1, 2]\n", ["line 1", "mean_reward"]),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("", ["no training episodes yet"]),
+        (line(0) + "{oops\n" + line(2), ["line 2", "not JSON"]),
+        (line(0) + json.dumps({"episode": 1}) + "\n", ["line 2", "mean_reward, bha_mean"]),
+        (line(0, bha_mean=float("nan")), ["line 1", "bha_mean"]),
+        ("[1, 2]\n", ["line 1", "mean_reward"]),
+    ],
+)
 def test_bad_episodes_are_one_line_naming_the_line(tmp_path, text, words):
     (tmp_path / "episodes.jsonl").write_text(text)
     with pytest.raises(ValueError) as err:
@@ -206,8 +256,9 @@ def test_bad_episodes_are_one_line_naming_the_line(tmp_path, text, words):
 # ------------------------------------------------------------------ command line errors
 
 
-def _broken_copy(src: Path, dst: Path, *, drop: tuple[str, ...] = (),
-                 damage: str | None = None) -> Path:
+def _broken_copy(
+    src: Path, dst: Path, *, drop: tuple[str, ...] = (), damage: str | None = None
+) -> Path:
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("figures"))
     for name in drop:
         target = dst / name
@@ -217,23 +268,26 @@ def _broken_copy(src: Path, dst: Path, *, drop: tuple[str, ...] = (),
     return dst
 
 
-@pytest.mark.parametrize("case, words", [
-    ("missing run", ["run directory", "does not exist"]),
-    ("no episodes", ["episodes.jsonl", "does not exist"]),
-    ("no config", ["config.toml", "not a training run directory"]),
-    ("no model", ["no model in run directory"]),
-    ("damaged best model", ["best_model.zip", "truncated"]),
-])
+@pytest.mark.parametrize(
+    "case, words",
+    [
+        ("missing run", ["run directory", "does not exist"]),
+        ("no episodes", ["episodes.jsonl", "does not exist"]),
+        ("no config", ["config.toml", "not a training run directory"]),
+        ("no model", ["no model in run directory"]),
+        ("damaged best model", ["best_model.zip", "truncated"]),
+    ],
+)
 def test_plot_errors_are_one_line_and_draw_nothing(drawn, tmp_path, case, words, capsys):
     src = drawn[0]
     run = {
         "missing run": lambda: tmp_path / "nowhere",
         "no episodes": lambda: _broken_copy(src, tmp_path / "r", drop=("episodes.jsonl",)),
         "no config": lambda: _broken_copy(src, tmp_path / "r", drop=("config.toml",)),
-        "no model": lambda: _broken_copy(src, tmp_path / "r", drop=(
-            "best_model.zip", "final_model.zip", "checkpoints")),
-        "damaged best model": lambda: _broken_copy(src, tmp_path / "r",
-                                                   damage="best_model.zip"),
+        "no model": lambda: _broken_copy(
+            src, tmp_path / "r", drop=("best_model.zip", "final_model.zip", "checkpoints")
+        ),
+        "damaged best model": lambda: _broken_copy(src, tmp_path / "r", damage="best_model.zip"),
     }[case]()
     assert main(["plot", str(run)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -284,17 +338,23 @@ def test_map_view_draws_the_capture_sphere_around_the_target(monkeypatch):
 
     surfaces = []
     draw = Axes3D.plot_surface
-    monkeypatch.setattr(Axes3D, "plot_surface", lambda self, x, y, z, **kw: (
-        surfaces.append((x, y, z)), draw(self, x, y, z, **kw))[1])
+    monkeypatch.setattr(
+        Axes3D,
+        "plot_surface",
+        lambda self, x, y, z, **kw: (surfaces.append((x, y, z)), draw(self, x, y, z, **kw))[1],
+    )
     tr = synthetic([9e3, 6e3, 2.5e3, 1e3])
     sc = load_scenario("explorer")
     for instant, k in ((None, 2), (3, 3)):
         surfaces.clear()
         fig = map_view_figure(tr, sc.map, 3000.0, instant=instant)
         plt.close(fig)
-        (x, y, z), = surfaces
-        r = np.sqrt((x - tr.target_pos_m[k][0] / 1e3) ** 2 + (y - tr.target_pos_m[k][1] / 1e3)
-                    ** 2 + (z - tr.target_pos_m[k][2] / 1e3) ** 2)
+        ((x, y, z),) = surfaces
+        r = np.sqrt(
+            (x - tr.target_pos_m[k][0] / 1e3) ** 2
+            + (y - tr.target_pos_m[k][1] / 1e3) ** 2
+            + (z - tr.target_pos_m[k][2] / 1e3) ** 2
+        )
         np.testing.assert_allclose(r, 3.0)
     with pytest.raises(ValueError, match="instant 4 is outside the episode's 4 steps"):
         map_view_figure(tr, sc.map, 3000.0, instant=4)

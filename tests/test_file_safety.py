@@ -84,8 +84,7 @@ def test_a_directory_is_refused_in_one_line_naming_it(tmp_path):
         files.write_json(folder, {"a": 1})
     assert str(folder) in str(exc.value) and "is a directory" in str(exc.value)
     assert "\n" not in str(exc.value)
-    assert (folder / "kept").read_text() == "x" and sorted(os.listdir(tmp_path)) == [
-        "results.json"]
+    assert (folder / "kept").read_text() == "x" and sorted(os.listdir(tmp_path)) == ["results.json"]
 
 
 def test_a_symlink_keeps_pointing_at_the_file_written(tmp_path):
@@ -118,9 +117,23 @@ def test_compare_dynamics_json_out_onto_a_fifo(tmp_path, no_rename_over):
     t, got = fifo_reader(fifo)
     sc = tmp_path / "short.toml"
     sc.write_text(SHORT)
-    rc, _, err = run_cli(["compare-dynamics", "--policies", "pursuit", "--episodes", "1",
-                          "--scenario", str(sc), "--workers", "1", "--json-out", str(fifo),
-                          "--figure", str(tmp_path / "f.png")])
+    rc, _, err = run_cli(
+        [
+            "compare-dynamics",
+            "--policies",
+            "pursuit",
+            "--episodes",
+            "1",
+            "--scenario",
+            str(sc),
+            "--workers",
+            "1",
+            "--json-out",
+            str(fifo),
+            "--figure",
+            str(tmp_path / "f.png"),
+        ]
+    )
     t.join(10)
     assert rc == 0, err
     assert stat.S_ISFIFO(os.stat(fifo).st_mode) and b'"policies"' in got[0]
@@ -146,26 +159,74 @@ def inputs(tmp_path) -> dict[str, Path]:
 
 LINK = ["--mavlink", "udpout:127.0.0.1:9", "--speed", "max"]
 CASES = {  # the destroyed input, the command ({NAME}: that file of the fixture)
-    "model as acmi": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1",
-                                "--acmi", "{m.zip}"]),
-    "model as tlog": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1", *LINK,
-                                "--tlog", "{m.zip}"]),
-    "demo model": ("m.zip", ["demo", "--model", "{m.zip}", "--episodes", "1",
-                             "--acmi", "{m.zip}"]),
-    "model report": ("m.json", ["evaluate", "--model", "{m.zip}", "--episodes", "1",
-                                "--acmi", "{m.json}"]),
-    "signing key": ("key.hex", ["evaluate", "--policy", "pursuit", "--episodes", "1", *LINK,
-                                "--signing-key", "{key.hex}", "--tlog", "{key.hex}"]),
-    "scenario": ("s.toml", ["evaluate", "--policy", "pursuit", "--episodes", "1",
-                            "--scenario", "{s.toml}", "--acmi", "{s.toml}"]),
-    "scenario json-out": ("s.toml", ["compare-dynamics", "--episodes", "1",
-                                     "--scenario", "{s.toml}", "--json-out", "{s.toml}"]),
-    "aircraft": ("a.toml", ["evaluate", "--policy", "pursuit", "--episodes", "1",
-                            "--aircraft", "{a.toml}", "--acmi", "{a.toml}"]),
-    "hard link": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1",
-                            "--acmi", "{hard.zip}"]),
-    "symlink": ("m.zip", ["evaluate", "--model", "{m.zip}", "--episodes", "1",
-                          "--acmi", "{soft.zip}"]),
+    "model as acmi": (
+        "m.zip",
+        ["evaluate", "--model", "{m.zip}", "--episodes", "1", "--acmi", "{m.zip}"],
+    ),
+    "model as tlog": (
+        "m.zip",
+        ["evaluate", "--model", "{m.zip}", "--episodes", "1", *LINK, "--tlog", "{m.zip}"],
+    ),
+    "demo model": ("m.zip", ["demo", "--model", "{m.zip}", "--episodes", "1", "--acmi", "{m.zip}"]),
+    "model report": (
+        "m.json",
+        ["evaluate", "--model", "{m.zip}", "--episodes", "1", "--acmi", "{m.json}"],
+    ),
+    "signing key": (
+        "key.hex",
+        [
+            "evaluate",
+            "--policy",
+            "pursuit",
+            "--episodes",
+            "1",
+            *LINK,
+            "--signing-key",
+            "{key.hex}",
+            "--tlog",
+            "{key.hex}",
+        ],
+    ),
+    "scenario": (
+        "s.toml",
+        [
+            "evaluate",
+            "--policy",
+            "pursuit",
+            "--episodes",
+            "1",
+            "--scenario",
+            "{s.toml}",
+            "--acmi",
+            "{s.toml}",
+        ],
+    ),
+    "scenario json-out": (
+        "s.toml",
+        ["compare-dynamics", "--episodes", "1", "--scenario", "{s.toml}", "--json-out", "{s.toml}"],
+    ),
+    "aircraft": (
+        "a.toml",
+        [
+            "evaluate",
+            "--policy",
+            "pursuit",
+            "--episodes",
+            "1",
+            "--aircraft",
+            "{a.toml}",
+            "--acmi",
+            "{a.toml}",
+        ],
+    ),
+    "hard link": (
+        "m.zip",
+        ["evaluate", "--model", "{m.zip}", "--episodes", "1", "--acmi", "{hard.zip}"],
+    ),
+    "symlink": (
+        "m.zip",
+        ["evaluate", "--model", "{m.zip}", "--episodes", "1", "--acmi", "{soft.zip}"],
+    ),
     "shipped agent": ("shipped", ["demo", "--episodes", "1", "--acmi", "{shipped}"]),
 }
 
@@ -194,6 +255,15 @@ def test_two_outputs_that_are_one_file_by_a_hard_link(tmp_path):
     a = tmp_path / "a.png"
     a.write_bytes(b"kept")
     os.link(a, tmp_path / "b.png")
-    rc, _, err = run_cli(["compare-dynamics", "--episodes", "1", "--figure", str(a),
-                          "--json-out", str(tmp_path / "b.png")])
+    rc, _, err = run_cli(
+        [
+            "compare-dynamics",
+            "--episodes",
+            "1",
+            "--figure",
+            str(a),
+            "--json-out",
+            str(tmp_path / "b.png"),
+        ]
+    )
     assert rc == 2 and "name the same file" in err and a.read_bytes() == b"kept", err

@@ -70,8 +70,9 @@ def test_constraint_frame_axes(v):
 
 def test_frame_of_known_headings():
     """East: theta = phi = 0; north: phi = 90 deg (X_c points east, the aircraft's right)."""
-    np.testing.assert_allclose(constraint_frame(np.array([100.0, 0, 0]))[0],
-                               [[0, 1, 0], [-1, 0, 0], [0, 0, 1]], atol=1e-15)
+    np.testing.assert_allclose(
+        constraint_frame(np.array([100.0, 0, 0]))[0], [[0, 1, 0], [-1, 0, 0], [0, 0, 1]], atol=1e-15
+    )
     c_north = constraint_frame(np.array([0, 100.0, 0]))[0]
     np.testing.assert_allclose(c_north[:, 0], [1, 0, 0], atol=1e-15)
     c_climb = constraint_frame(np.array([100.0, 0, 100.0]))[0]
@@ -92,8 +93,9 @@ def test_zero_and_vertical_velocity_frames_are_defined():
         assert np.isfinite(c).all()
         np.testing.assert_allclose(c.T @ c, np.eye(3), atol=1e-12)
         np.testing.assert_allclose(np.cross(c[:, 0], c[:, 1]), c[:, 2], atol=1e-12)
-    np.testing.assert_array_equal(constraint_frame(np.zeros(3))[0],
-                                  [[0, 1, 0], [-1, 0, 0], [0, 0, 1]])
+    np.testing.assert_array_equal(
+        constraint_frame(np.zeros(3))[0], [[0, 1, 0], [-1, 0, 0], [0, 0, 1]]
+    )
 
 
 @given(velocity, st.tuples(speed, speed, speed).map(np.array))
@@ -128,8 +130,7 @@ def test_curvature_drop_at_map_corner():
     assert drop == pytest.approx((2 * hw**2) / (2 * R_M), rel=1e-3)
 
 
-@given(xy, xy, height, st.floats(-60.0, 60.0), st.floats(-179.0, 179.0),
-       st.floats(-100.0, 3000.0))
+@given(xy, xy, height, st.floats(-60.0, 60.0), st.floats(-179.0, 179.0), st.floats(-100.0, 3000.0))
 def test_geodetic_round_trip(x, y, h, lat0, lon0, alt0):
     """map -> WGS-84 -> map returns the point within 1 cm, altitude within 1e-6 m."""
     origin = OriginConfig(lat_deg=lat0, lon_deg=lon0, ground_alt_m=alt0)
@@ -143,8 +144,9 @@ def test_geodetic_round_trip(x, y, h, lat0, lon0, alt0):
 def test_geodetic_axes():
     """Map x is east (longitude grows), y is north (latitude grows), origin maps to origin."""
     o = OriginConfig()
-    lat, lon, alt = map_to_geodetic(np.array([0.0, 1000.0, 0.0]), np.array([0.0, 0.0, 1000.0]),
-                                    np.array([0.0, 0.0, 0.0]), o)
+    lat, lon, alt = map_to_geodetic(
+        np.array([0.0, 1000.0, 0.0]), np.array([0.0, 0.0, 1000.0]), np.array([0.0, 0.0, 0.0]), o
+    )
     assert lat[0] == pytest.approx(o.lat_deg) and lon[0] == pytest.approx(o.lon_deg)
     assert lon[1] > o.lon_deg and lat[1] == pytest.approx(o.lat_deg, abs=1e-6)
     assert lat[2] > o.lat_deg and lon[2] == pytest.approx(o.lon_deg, abs=1e-9)
@@ -181,8 +183,7 @@ def test_geodetic_scale(lat0):
     n_rad = a / math.sqrt(1.0 - e2 * s * s)
     m_rad = a * (1.0 - e2) / (1.0 - e2 * s * s) ** 1.5
     o = OriginConfig(lat_deg=lat0, lon_deg=10.0, ground_alt_m=0.0)
-    lat, lon, _ = map_to_geodetic(np.array([1000.0, 0.0]), np.array([0.0, 1000.0]),
-                                  np.zeros(2), o)
+    lat, lon, _ = map_to_geodetic(np.array([1000.0, 0.0]), np.array([0.0, 1000.0]), np.zeros(2), o)
     east_m = math.radians(lon[0] - 10.0) * n_rad * math.cos(math.radians(lat0))
     north_m = math.radians(lat[1] - lat0) * m_rad
     assert east_m == pytest.approx(1000.0, abs=2e-3)

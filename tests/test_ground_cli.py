@@ -33,14 +33,23 @@ def test_a_live_run_flies_the_batched_run_s_episodes(short, tmp_path, capsys):
     """With a deterministic target, ``evaluate --acmi`` (episodes one at a time, paced at
     max) gives the metrics of the batched evaluation, and the recording holds every
     episode."""
-    base = ["evaluate", "--policy", "pursuit", "--scenario", str(short), "--episodes", "3",
-            "--json"]
+    base = [
+        "evaluate",
+        "--policy",
+        "pursuit",
+        "--scenario",
+        str(short),
+        "--episodes",
+        "3",
+        "--json",
+    ]
     batched = _json(base, capsys)
     acmi = tmp_path / "run.acmi"
     live = _json(base + ["--acmi", str(acmi)], capsys)
     drop = {"wall_s", "workers"}
-    assert {k: v for k, v in live.items() if k not in drop} == \
-        {k: v for k, v in batched.items() if k not in drop}
+    assert {k: v for k, v in live.items() if k not in drop} == {
+        k: v for k, v in batched.items() if k not in drop
+    }
     rec = read_acmi(acmi)
     assert len(rec["objects"]) == 6  # a UCAV and a target per episode
     ucavs = [o for o in rec["objects"].values() if o.props.get("Color") == "Blue"]
@@ -51,9 +60,25 @@ def test_a_live_run_flies_the_batched_run_s_episodes(short, tmp_path, capsys):
 
 def test_demo_with_mavlink_and_acmi(short, tmp_path, capsys):
     tlog, acmi = tmp_path / "d.tlog", tmp_path / "d.acmi"
-    rc = main(["demo", "--scenario", str(short), "--episodes", "1", "--speed", "max",
-               "--mavlink", "udpout:127.0.0.1:9", "--tlog", str(tlog), "--acmi", str(acmi),
-               "--figure", str(tmp_path / "d.png")])
+    rc = main(
+        [
+            "demo",
+            "--scenario",
+            str(short),
+            "--episodes",
+            "1",
+            "--speed",
+            "max",
+            "--mavlink",
+            "udpout:127.0.0.1:9",
+            "--tlog",
+            str(tlog),
+            "--acmi",
+            str(acmi),
+            "--figure",
+            str(tmp_path / "d.png"),
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0
     assert f"tlog: {tlog}" in out and f"tacview recording: {acmi}" in out
@@ -66,9 +91,26 @@ def test_replay_to_acmi_follows_the_log(short, tmp_path, capsys):
     from fdm_explorer.ground.mavlink import mavutil
 
     tlog, acmi = tmp_path / "e.tlog", tmp_path / "e.acmi"
-    assert main(["evaluate", "--policy", "pn", "--scenario", str(short), "--episodes", "1",
-                 "--mavlink", "udpout:127.0.0.1:9", "--speed", "max", "--tlog",
-                 str(tlog)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "pn",
+                "--scenario",
+                str(short),
+                "--episodes",
+                "1",
+                "--mavlink",
+                "udpout:127.0.0.1:9",
+                "--speed",
+                "max",
+                "--tlog",
+                str(tlog),
+            ]
+        )
+        == 0
+    )
     assert main(["replay", str(tlog), "--acmi", str(acmi)]) == 0
     capsys.readouterr()
     log = mavutil().mavlink_connection(str(tlog))
@@ -98,9 +140,26 @@ def test_jsbsim_and_a_trained_agent_stream_too(tmp_path, capsys):
     assert "[episode]" not in f16.read_text()
     sc.write_text(f16.read_text() + "\n[episode]\nduration_s = 4.0\n")
     tlog = tmp_path / "j.tlog"
-    rc = main(["evaluate", "--model", str(shipped_agent_path("jsbsim", 3)), "--dynamics",
-               "jsbsim", "--scenario", str(sc), "--episodes", "1", "--mavlink",
-               "udpout:127.0.0.1:9", "--speed", "max", "--tlog", str(tlog), "--json"])
+    rc = main(
+        [
+            "evaluate",
+            "--model",
+            str(shipped_agent_path("jsbsim", 3)),
+            "--dynamics",
+            "jsbsim",
+            "--scenario",
+            str(sc),
+            "--episodes",
+            "1",
+            "--mavlink",
+            "udpout:127.0.0.1:9",
+            "--speed",
+            "max",
+            "--tlog",
+            str(tlog),
+            "--json",
+        ]
+    )
     assert rc == 0
     s = json.loads(capsys.readouterr().out)
     assert s["dynamics"] == "jsbsim" and s["episodes"] == 1
@@ -125,8 +184,21 @@ def test_a_refused_tcp_link_keeps_stdout_clean(capsys):
     with socket.socket() as s:  # a port that was free a moment ago: nothing listens on it
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    assert main(["evaluate", "--policy", "pursuit", "--episodes", "1", "--json",
-                 "--mavlink", f"tcp:127.0.0.1:{port}"]) == 2
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "pursuit",
+                "--episodes",
+                "1",
+                "--json",
+                "--mavlink",
+                f"tcp:127.0.0.1:{port}",
+            ]
+        )
+        == 2
+    )
     out = capsys.readouterr()
     assert out.out == ""
     assert "cannot open it" in out.err

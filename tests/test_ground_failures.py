@@ -35,8 +35,15 @@ def recorded(tmp_path_factory) -> Path:
     sc, prof = resolve("kinematic", scenario=sc)
     v = Vehicle("udpout:127.0.0.1:9", sc, prof, "kinematic", tlog=path, on_log=lambda t: None)
     try:
-        run_episodes(make_baseline("pursuit", sc, prof, seed=0), sc, prof, "kinematic", 2, 0,
-                     stream=LiveStream(sc, [v], speed=math.inf, poller=v.poll))
+        run_episodes(
+            make_baseline("pursuit", sc, prof, seed=0),
+            sc,
+            prof,
+            "kinematic",
+            2,
+            0,
+            stream=LiveStream(sc, [v], speed=math.inf, poller=v.poll),
+        )
     finally:
         v.close()
     return path
@@ -65,8 +72,13 @@ def test_a_damaged_tlog_is_refused_before_anything_streams(recorded, tmp_path, o
     damaged = tmp_path / "damaged.tlog"
     damaged.write_bytes(bytes(data))
     out = tmp_path / "out.acmi"
-    argv = ["replay", str(damaged), "--speed", "max",
-            *[str(out) if a == "{out}" else a for a in outputs]]
+    argv = [
+        "replay",
+        str(damaged),
+        "--speed",
+        "max",
+        *[str(out) if a == "{out}" else a for a in outputs],
+    ]
     rc, stdout, err = run_cli(argv)
     assert rc == 2, err
     assert len(err.strip().splitlines()) == 1 and "is damaged" in err and "between" in err
@@ -131,8 +143,22 @@ def test_evaluate_recordings_on_a_full_disk_name_the_file(flag, tmp_path):
     sc = tmp_path / "short.toml"
     sc.write_text(SHORT)
     link = ["--mavlink", "udpout:127.0.0.1:9"] if flag == "--tlog" else []
-    rc, _, err = run_cli(["evaluate", "--policy", "pursuit", "--episodes", "1", "--scenario",
-                          str(sc), "--speed", "max", *link, flag, str(full)])
+    rc, _, err = run_cli(
+        [
+            "evaluate",
+            "--policy",
+            "pursuit",
+            "--episodes",
+            "1",
+            "--scenario",
+            str(sc),
+            "--speed",
+            "max",
+            *link,
+            flag,
+            str(full),
+        ]
+    )
     assert rc == 1 and str(full) in err and "No space left" in err, err
     assert stat.S_ISCHR(os.stat(full).st_mode)
 
@@ -142,9 +168,23 @@ def test_json_out_on_a_full_device_is_written_through_and_named(tmp_path):
     full = full_device(tmp_path)
     sc = tmp_path / "short.toml"
     sc.write_text(SHORT)
-    rc, _, err = run_cli(["compare-dynamics", "--policies", "pursuit", "--episodes", "1",
-                          "--scenario", str(sc), "--workers", "1", "--json-out", str(full),
-                          "--figure", str(tmp_path / "f.png")])
+    rc, _, err = run_cli(
+        [
+            "compare-dynamics",
+            "--policies",
+            "pursuit",
+            "--episodes",
+            "1",
+            "--scenario",
+            str(sc),
+            "--workers",
+            "1",
+            "--json-out",
+            str(full),
+            "--figure",
+            str(tmp_path / "f.png"),
+        ]
+    )
     assert rc == 1 and str(full) in err and "No space left" in err, err
     assert stat.S_ISCHR(os.stat(full).st_mode)
 
@@ -159,8 +199,19 @@ def test_a_partial_acmi_is_removed_when_the_run_fails(tmp_path, monkeypatch):
     monkeypatch.setattr(live.LiveStream, "end_episode", fail)
     sc = tmp_path / "short.toml"
     sc.write_text(SHORT)
-    rc, _, err = run_cli(["evaluate", "--policy", "pursuit", "--episodes", "1", "--scenario",
-                          str(sc), "--acmi", str(out)])
+    rc, _, err = run_cli(
+        [
+            "evaluate",
+            "--policy",
+            "pursuit",
+            "--episodes",
+            "1",
+            "--scenario",
+            str(sc),
+            "--acmi",
+            str(out),
+        ]
+    )
     assert rc == 1 and not out.exists(), err
 
 
@@ -173,7 +224,16 @@ def test_a_refused_tcp_link_is_one_line(tmp_path):
     with socket.socket() as s:  # a port nobody listens on: bound, never listening
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-        rc, out, err = run_cli(["evaluate", "--policy", "pursuit", "--episodes", "1",
-                                "--mavlink", f"tcp:127.0.0.1:{port}"])
+        rc, out, err = run_cli(
+            [
+                "evaluate",
+                "--policy",
+                "pursuit",
+                "--episodes",
+                "1",
+                "--mavlink",
+                f"tcp:127.0.0.1:{port}",
+            ]
+        )
     assert rc == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and "Connection refused" in err, err

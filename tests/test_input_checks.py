@@ -10,17 +10,30 @@ from collections import namedtuple
 import pytest
 from cli_runner import run_cli
 
-FLAGS = ["--level", "1", "--n-envs", "4", "--eval-every", "0", "--eval-episodes", "1",
-         "--no-progress",
-         "--hyperparams", "net_arch=[16,16]", "batch_size=32", "learning_starts=200",
-         "buffer_size=20000"]
+FLAGS = [
+    "--level",
+    "1",
+    "--n-envs",
+    "4",
+    "--eval-every",
+    "0",
+    "--eval-episodes",
+    "1",
+    "--no-progress",
+    "--hyperparams",
+    "net_arch=[16,16]",
+    "batch_size=32",
+    "learning_starts=200",
+    "buffer_size=20000",
+]
 
 
 def test_a_negative_mixture_weight_is_refused_for_any_target(tmp_path):
     sc = tmp_path / "s.toml"
     sc.write_text('name = "s"\n[target]\nmodel = "random"\nmixture = { random = -1.0 }\n')
-    rc, out, err = run_cli(["evaluate", "--policy", "pursuit", "--episodes", "1",
-                            "--scenario", str(sc)])
+    rc, out, err = run_cli(
+        ["evaluate", "--policy", "pursuit", "--episodes", "1", "--scenario", str(sc)]
+    )
     assert rc == 2 and "mixture.random" in err and ">= 0" in err, err
 
 
@@ -42,8 +55,7 @@ def test_fewer_steps_than_envs_is_said(tmp_path, capsys):
     assert capsys.readouterr().err == ""
 
 
-def test_a_buffer_larger_than_the_free_disk_is_refused_before_writing(tmp_path,
-                                                                      monkeypatch):
+def test_a_buffer_larger_than_the_free_disk_is_refused_before_writing(tmp_path, monkeypatch):
     pytest.importorskip("stable_baselines3")
     usage = namedtuple("usage", "total used free")
     monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**9, 10**9 - 10**6, 10**6))

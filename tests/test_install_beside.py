@@ -13,28 +13,52 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 #: What pip prints when it cannot reach an index (then the check cannot be made here).
-OFFLINE = ("NewConnectionError", "Max retries exceeded", "Temporary failure in name "
-           "resolution", "Network is unreachable", "Could not fetch URL",
-           "No matching distribution found for rl-zoo3", "connection broken")
+OFFLINE = (
+    "NewConnectionError",
+    "Max retries exceeded",
+    "Temporary failure in name resolution",
+    "Network is unreachable",
+    "Could not fetch URL",
+    "No matching distribution found for rl-zoo3",
+    "connection broken",
+)
 
 
 def resolve(*requirements: str) -> subprocess.CompletedProcess:
-    out = subprocess.run([sys.executable, "-m", "pip", "install", "--dry-run",
-                          "--ignore-installed", "--disable-pip-version-check",
-                          "-c", str(ROOT / "constraints.txt"), *requirements],
-                         capture_output=True, text=True, timeout=900, cwd=ROOT)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--dry-run",
+            "--ignore-installed",
+            "--disable-pip-version-check",
+            "-c",
+            str(ROOT / "constraints.txt"),
+            *requirements,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=ROOT,
+    )
     if out.returncode != 0 and any(s in out.stdout + out.stderr for s in OFFLINE):
-        pytest.skip("pip cannot reach the package index here: "
-                    + next(s for s in OFFLINE if s in out.stdout + out.stderr))
+        pytest.skip(
+            "pip cannot reach the package index here: "
+            + next(s for s in OFFLINE if s in out.stdout + out.stderr)
+        )
     return out
 
 
 def test_constraints_pin_only_what_can_change_a_number():
     """No pin of a package the project neither imports nor runs (python-dateutil 4, which
     blocked the Zoo's pytablewriter, was one)."""
-    pins = [ln.split("==")[0].lower().replace("_", "-") for ln in
-            (ROOT / "constraints.txt").read_text().splitlines()
-            if ln.strip() and not ln.startswith("#")]
+    pins = [
+        ln.split("==")[0].lower().replace("_", "-")
+        for ln in (ROOT / "constraints.txt").read_text().splitlines()
+        if ln.strip() and not ln.startswith("#")
+    ]
     assert "torch" in pins and "numpy" in pins and "stable-baselines3" in pins
     assert "python-dateutil" not in pins and "pillow" not in pins
     assert len(pins) == len(set(pins))

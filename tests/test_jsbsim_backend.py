@@ -132,12 +132,17 @@ def test_unknown_model(profile):
 
 def test_two_aircraft_and_mask(profile):
     d = JsbsimDynamics(2, TAU_S, profile, OriginConfig())
-    d.reset(np.array([[0.0, 0.0, 3000.0], [1000.0, 0.0, 4000.0]]),
-            np.array([[250.0, 0.0, 0.0], [0.0, 250.0, 0.0]]))
+    d.reset(
+        np.array([[0.0, 0.0, 3000.0], [1000.0, 0.0, 4000.0]]),
+        np.array([[250.0, 0.0, 0.0], [0.0, 250.0, 0.0]]),
+    )
     d.step(np.zeros((2, 3)))
     other = d.pos_m[1].copy()
-    d.reset(np.array([[0.0, 0.0, 2000.0], [0.0, 0.0, 0.0]]), np.zeros((2, 3)) + 200.0,
-            mask=np.array([True, False]))
+    d.reset(
+        np.array([[0.0, 0.0, 2000.0], [0.0, 0.0, 0.0]]),
+        np.zeros((2, 3)) + 200.0,
+        mask=np.array([True, False]),
+    )
     np.testing.assert_allclose(d.pos_m[0, 2], 2000.0, atol=0.5)
     np.testing.assert_array_equal(d.pos_m[1], other)
 
@@ -147,8 +152,11 @@ def _fly(d: JsbsimDynamics, cmds: np.ndarray) -> np.ndarray:
     out = []
     for c in cmds:
         d.step(c[None])
-        out.append(np.concatenate([d.pos_m[0], d.vel_mps[0], d.acc_mps2[0],
-                                   [d.nz[0], d.ny[0], d.status[0]]]))
+        out.append(
+            np.concatenate(
+                [d.pos_m[0], d.vel_mps[0], d.acc_mps2[0], [d.nz[0], d.ny[0], d.status[0]]]
+            )
+        )
     return np.array(out)
 
 
@@ -187,10 +195,17 @@ def test_gym_env_checker_passes():
         env.close()
 
 
-@pytest.mark.parametrize("speed_mps, height_m, seed, hold", [
-    (250.0, 6000.0, 1, 3), (350.0, 6000.0, 2, 3), (250.0, 1500.0, 2, 1),
-    (150.0, 4000.0, 1003, 3), (250.0, 4000.0, 1001, 3), (250.0, 1500.0, 2002, 3),
-])
+@pytest.mark.parametrize(
+    "speed_mps, height_m, seed, hold",
+    [
+        (250.0, 6000.0, 1, 3),
+        (350.0, 6000.0, 2, 3),
+        (250.0, 1500.0, 2, 1),
+        (150.0, 4000.0, 1003, 3),
+        (250.0, 4000.0, 1001, 3),
+        (250.0, 1500.0, 2002, 3),
+    ],
+)
 def test_saturated_commands_respect_load_limits(profile, dyn, speed_mps, height_m, seed, hold):
     """Random corners (70 %) or interior points of the command box, held ``hold`` agent
     steps each, for 30 s (a subset of the kind of episodes NZ_TOL_G was measured on)."""
@@ -200,8 +215,11 @@ def test_saturated_commands_respect_load_limits(profile, dyn, speed_mps, height_
     peak = peak_y = 0.0
     for k in range(round(30.0 / TAU_S)):
         if k % hold == 0:
-            action = (rng.choice([-1.0, 1.0], size=(1, 3)) if rng.random() < 0.7
-                      else rng.uniform(-1.0, 1.0, size=(1, 3)))
+            action = (
+                rng.choice([-1.0, 1.0], size=(1, 3))
+                if rng.random() < 0.7
+                else rng.uniform(-1.0, 1.0, size=(1, 3))
+            )
         dyn.step(box.to_enu(action, dyn.vel_mps))
         if dyn.status[0] == Status.CRASHED:
             break  # random commands may fly into the ground (the contact step is not counted)
@@ -213,11 +231,18 @@ def test_saturated_commands_respect_load_limits(profile, dyn, speed_mps, height_
     assert peak > 0.6 * profile.n_f  # it did pull hard (less at 150 m/s: alpha limit)
 
 
-@pytest.mark.parametrize("dive_deg, height_m, rotate_rad", [
-    (45.0, 1500.0, 0.0), (60.0, 2000.0, 0.0), (60.0, 3000.0, 0.2), (84.0, 3500.0, 0.2),
-])
-def test_steep_fast_dive_pull_out_respects_load_limits(profile, dyn, dive_deg, height_m,
-                                                       rotate_rad):
+@pytest.mark.parametrize(
+    "dive_deg, height_m, rotate_rad",
+    [
+        (45.0, 1500.0, 0.0),
+        (60.0, 2000.0, 0.0),
+        (60.0, 3000.0, 0.2),
+        (84.0, 3500.0, 0.2),
+    ],
+)
+def test_steep_fast_dive_pull_out_respects_load_limits(
+    profile, dyn, dive_deg, height_m, rotate_rad
+):
     """Saturated upward command from a steep dive at 380 m/s and low altitude (dynamic
     pressure up to ~85 kPa, three times the nz gains' reference): the case of guidance
     pulling out toward the map's floor. The lift direction may first rotate (``rotate_rad``
@@ -228,13 +253,18 @@ def test_steep_fast_dive_pull_out_respects_load_limits(profile, dyn, dive_deg, h
     swinging between -3 g and 12.8 g every 0.4 s) once a large transient had excited it."""
     box = AccelerationCommand(profile.n_f, profile.n_g)
     gamma = math.radians(-dive_deg)
-    dyn.reset(np.array([[0.0, 0.0, height_m]]),
-              np.array([[0.0, 380.0 * math.cos(gamma), 380.0 * math.sin(gamma)]]))
+    dyn.reset(
+        np.array([[0.0, 0.0, height_m]]),
+        np.array([[0.0, 380.0 * math.cos(gamma), 380.0 * math.sin(gamma)]]),
+    )
     peak = peak_y = 0.0
     for k in range(30):
         ang = rotate_rad * min(k, 10)
-        action = (np.array([[math.sin(ang), 0.0, math.cos(ang)]]) if k < 10
-                  else np.array([[0.0, 0.0, 1.0]]))
+        action = (
+            np.array([[math.sin(ang), 0.0, math.cos(ang)]])
+            if k < 10
+            else np.array([[0.0, 0.0, 1.0]])
+        )
         dyn.step(box.to_enu(action, dyn.vel_mps))
         assert dyn.status[0] == Status.OK, (k, dyn.pos_m[0])
         peak = max(peak, abs(dyn.nz[0]))
@@ -253,15 +283,21 @@ def test_masked_reset_takes_rows_of_the_mask(profile):
     (what TrackingSim's partial reset passes; it used to fail with a reshape error), and
     (n, 3) arrays have their other rows ignored."""
     d = JsbsimDynamics(3, TAU_S, profile, OriginConfig())
-    d.reset(np.array([[0.0, 0.0, 3000.0], [1000.0, 0.0, 4000.0], [0.0, 1000.0, 5000.0]]),
-            np.array([[250.0, 0.0, 0.0], [0.0, 250.0, 0.0], [-250.0, 0.0, 0.0]]))
+    d.reset(
+        np.array([[0.0, 0.0, 3000.0], [1000.0, 0.0, 4000.0], [0.0, 1000.0, 5000.0]]),
+        np.array([[250.0, 0.0, 0.0], [0.0, 250.0, 0.0], [-250.0, 0.0, 0.0]]),
+    )
     d.step(np.zeros((3, 3)))
     middle = d.pos_m[1].copy()
     mask = np.array([True, False, True])
-    d.reset(np.array([[10.0, 20.0, 2000.0], [30.0, 40.0, 6000.0]]),
-            np.array([[0.0, 200.0, 0.0], [200.0, 0.0, 0.0]]), mask)
-    np.testing.assert_allclose(d.pos_m[[0, 2]], [[10.0, 20.0, 2000.0], [30.0, 40.0, 6000.0]],
-                               atol=0.5)
+    d.reset(
+        np.array([[10.0, 20.0, 2000.0], [30.0, 40.0, 6000.0]]),
+        np.array([[0.0, 200.0, 0.0], [200.0, 0.0, 0.0]]),
+        mask,
+    )
+    np.testing.assert_allclose(
+        d.pos_m[[0, 2]], [[10.0, 20.0, 2000.0], [30.0, 40.0, 6000.0]], atol=0.5
+    )
     np.testing.assert_allclose(d.vel_mps[0], [0.0, 200.0, 0.0], atol=0.5)
     np.testing.assert_array_equal(d.pos_m[1], middle)
     with pytest.raises(ValueError, match=r"shape \(1, 3\), expected \(3, 3\) or \(2, 3\)"):
@@ -285,15 +321,18 @@ def test_step_before_reset_raises(profile):
     assert (d.status == Status.OK).all()
 
 
-@pytest.mark.parametrize("pos, vel, words", [
-    ([0.0, 0.0, -100.0], [250.0, 0.0, 0.0], ["h = -100 m", "ground contact", "(6, 15240]"]),
-    ([0.0, 0.0, CRASH_HEIGHT_M], [250.0, 0.0, 0.0], ["h = 6 m", "ground contact"]),
-    ([0.0, 0.0, 15300.0], [250.0, 0.0, 0.0], ["h = 15300 m", "above the ceiling", "15240"]),
-    ([0.0, 0.0, 3000.0], [100.0, 0.0, 0.0], ["speed 100 m/s", "[120, 400]"]),
-    ([0.0, 0.0, 3000.0], [0.0, 0.0, 450.0], ["speed 450 m/s", "[120, 400]"]),
-    ([0.0, 0.0, 3000.0], [0.0, 0.0, 0.0], ["zero velocity"]),
-    ([0.0, math.nan, 3000.0], [250.0, 0.0, 0.0], ["non-finite"]),
-])
+@pytest.mark.parametrize(
+    "pos, vel, words",
+    [
+        ([0.0, 0.0, -100.0], [250.0, 0.0, 0.0], ["h = -100 m", "ground contact", "(6, 15240]"]),
+        ([0.0, 0.0, CRASH_HEIGHT_M], [250.0, 0.0, 0.0], ["h = 6 m", "ground contact"]),
+        ([0.0, 0.0, 15300.0], [250.0, 0.0, 0.0], ["h = 15300 m", "above the ceiling", "15240"]),
+        ([0.0, 0.0, 3000.0], [100.0, 0.0, 0.0], ["speed 100 m/s", "[120, 400]"]),
+        ([0.0, 0.0, 3000.0], [0.0, 0.0, 450.0], ["speed 450 m/s", "[120, 400]"]),
+        ([0.0, 0.0, 3000.0], [0.0, 0.0, 0.0], ["zero velocity"]),
+        ([0.0, math.nan, 3000.0], [250.0, 0.0, 0.0], ["non-finite"]),
+    ],
+)
 def test_start_outside_envelope_rejected(profile, pos, vel, words):
     """Underground, above the profile's ceiling, outside [v_min, v_max]: one line, and no
     aircraft changed (the good row 0 of the same reset is not applied either)."""
@@ -321,17 +360,27 @@ def test_ceiling_is_above_sea_level(profile):
         d.check_start(np.array([[0.0, 0.0, 11000.0]]), np.array([[250.0, 0.0, 0.0]]))
     no_ceiling = dataclasses.replace(profile, jsbsim=JsbsimSettings(model="f16"))
     assert JsbsimDynamics(1, TAU_S, no_ceiling, OriginConfig()).start_h_max_m == (
-        MAX_PLAUSIBLE_HEIGHT_M)
+        MAX_PLAUSIBLE_HEIGHT_M
+    )
 
 
-@pytest.mark.parametrize("change, kwargs, words", [
-    ({}, {"start_heights_m": (1000.0, 16000.0)}, ["start heights [1000, 16000] m",
-                                                  "(6, 15240]"]),
-    ({}, {"start_heights_m": (0.0, 7500.0)}, ["start heights [0, 7500] m"]),
-    ({"initial_speed_mps": 100.0}, {}, ["start speed 100 m/s", "[120, 400]"]),
-    ({"jsbsim": JsbsimSettings(model="f16", ceiling_m=3000.0)}, {"geo": 4000.0},
-     ["ceiling_m = 3000 m", "no start height"]),
-])
+@pytest.mark.parametrize(
+    "change, kwargs, words",
+    [
+        (
+            {},
+            {"start_heights_m": (1000.0, 16000.0)},
+            ["start heights [1000, 16000] m", "(6, 15240]"],
+        ),
+        ({}, {"start_heights_m": (0.0, 7500.0)}, ["start heights [0, 7500] m"]),
+        ({"initial_speed_mps": 100.0}, {}, ["start speed 100 m/s", "[120, 400]"]),
+        (
+            {"jsbsim": JsbsimSettings(model="f16", ceiling_m=3000.0)},
+            {"geo": 4000.0},
+            ["ceiling_m = 3000 m", "no start height"],
+        ),
+    ],
+)
 def test_unflyable_setup_fails_at_construction(profile, change, kwargs, words):
     """A spawn band or start speed the aircraft can never start at fails when the back end
     is built, not at some random reset."""
@@ -368,20 +417,28 @@ def _pattern_action(kind: str, k: int, rng: np.random.Generator, held: list) -> 
     return np.array([math.sin(lift), 1.0 if k < 5 else -1.0, math.cos(lift)])
 
 
-@pytest.mark.parametrize("kind, speed_mps, height_m, gamma_deg, seed", [
-    ("bang", 250.0, 3000.0, 0.0, 4), ("bang", 320.0, 1500.0, 0.0, 5),
-    ("held", 250.0, 3000.0, 0.0, 6), ("held", 300.0, 2000.0, 0.0, 7),
-    ("held", 350.0, 2500.0, -20.0, 8), ("roll-pull", 250.0, 3000.0, 0.0, 9),
-    ("roll-pull", 330.0, 2000.0, -10.0, 10), ("braked-roll", 360.0, 2500.0, -20.0, 0),
-    ("braked-roll", 375.0, 3500.0, -40.0, 0),
-])
-def test_harsh_commands_hold_the_g_limit(profile, dyn, kind, speed_mps, height_m, gamma_deg,
-                                         seed):
+@pytest.mark.parametrize(
+    "kind, speed_mps, height_m, gamma_deg, seed",
+    [
+        ("bang", 250.0, 3000.0, 0.0, 4),
+        ("bang", 320.0, 1500.0, 0.0, 5),
+        ("held", 250.0, 3000.0, 0.0, 6),
+        ("held", 300.0, 2000.0, 0.0, 7),
+        ("held", 350.0, 2500.0, -20.0, 8),
+        ("roll-pull", 250.0, 3000.0, 0.0, 9),
+        ("roll-pull", 330.0, 2000.0, -10.0, 10),
+        ("braked-roll", 360.0, 2500.0, -20.0, 0),
+        ("braked-roll", 375.0, 3500.0, -40.0, 0),
+    ],
+)
+def test_harsh_commands_hold_the_g_limit(profile, dyn, kind, speed_mps, height_m, gamma_deg, seed):
     box = AccelerationCommand(profile.n_f, profile.n_g)
     rng = np.random.default_rng(seed)
     gamma = math.radians(gamma_deg)
-    dyn.reset(np.array([[0.0, 0.0, height_m]]),
-              np.array([[0.0, speed_mps * math.cos(gamma), speed_mps * math.sin(gamma)]]))
+    dyn.reset(
+        np.array([[0.0, 0.0, height_m]]),
+        np.array([[0.0, speed_mps * math.cos(gamma), speed_mps * math.sin(gamma)]]),
+    )
     nz, ny, held = [], [], []
     for k in range(12 if kind == "braked-roll" else 40):
         dyn.step(box.to_enu(_pattern_action(kind, k, rng, held)[None, :], dyn.vel_mps))
@@ -490,9 +547,11 @@ def test_a_pitch_rate_overshoot_found_in_1000_random_episodes_holds_the_limit():
     lo, hi = 824, 832
     policy = make_baseline("random", sc, prof, seed=[0, lo])  # (its chunk's one generator)
     sim = TrackingSim(sc, prof, "jsbsim", hi - lo)
-    obs = sim.reset(np.random.default_rng([0, lo]),
-                    ucav_state=(starts["ucav_pos"][lo:hi], starts["ucav_vel"][lo:hi]),
-                    target_state=(starts["target_pos"][lo:hi], starts["target_vel"][lo:hi]))
+    obs = sim.reset(
+        np.random.default_rng([0, lo]),
+        ucav_state=(starts["ucav_pos"][lo:hi], starts["ucav_vel"][lo:hi]),
+        target_state=(starts["target_pos"][lo:hi], starts["target_vel"][lo:hi]),
+    )
     live = np.ones(hi - lo, dtype=bool)
     peak = np.zeros(hi - lo)
     for _ in range(400):
@@ -521,8 +580,9 @@ def test_a_jsbsim_env_refuses_copies_in_one_line():
     try:
         env.reset(seed=0)
         for fn in (copy.deepcopy, pickle.dumps):
-            with pytest.raises(TypeError, match="cannot be copied or pickled: each aircraft is "
-                                                "a live JSBSim FDM") as err:
+            with pytest.raises(
+                TypeError, match="cannot be copied or pickled: each aircraft is a live JSBSim FDM"
+            ) as err:
                 fn(env)
             assert "\n" not in str(err.value) and "gym.make" in str(err.value)
     finally:

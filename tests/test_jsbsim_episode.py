@@ -35,9 +35,7 @@ EPISODE_STEPS = 1000  # 400 s at tau = 0.4 s
 
 
 def test_pursuit_episode_runs_to_time_limit_within_limits():
-    scenario = load_scenario().replace(
-        map={"half_width_m": 150000.0}, target={"model": "straight"}
-    )
+    scenario = load_scenario().replace(map={"half_width_m": 150000.0}, target={"model": "straight"})
     env = gym.make("fdm_explorer/Explorer-v0", dynamics="jsbsim", level=3, scenario=scenario)
     try:
         sim = env.unwrapped.sim
@@ -86,9 +84,11 @@ def test_guidance_dive_pull_out_chunk_within_load_limits():
     starts = legacy_initial_states(scenario, profile, EVAL_EPISODES, SEED)  # (that run's)
     rows = slice(CHUNK_LO, CHUNK_LO + CHUNK_N)
     sim = TrackingSim(scenario, profile, "jsbsim", CHUNK_N)
-    obs = sim.reset(np.random.default_rng([SEED, CHUNK_LO]),
-                    ucav_state=(starts["ucav_pos"][rows], starts["ucav_vel"][rows]),
-                    target_state=(starts["target_pos"][rows], starts["target_vel"][rows]))
+    obs = sim.reset(
+        np.random.default_rng([SEED, CHUNK_LO]),
+        ucav_state=(starts["ucav_pos"][rows], starts["ucav_vel"][rows]),
+        target_state=(starts["target_pos"][rows], starts["target_vel"][rows]),
+    )
     policy = make_baseline("pursuit", scenario, profile, SEED)
     peak = np.zeros(CHUNK_N)
     crashed = np.zeros(CHUNK_N, dtype=bool)

@@ -30,9 +30,14 @@ POS_TOL_M = 0.5
 VEL_TOL_MPS = 0.05
 NZ_TOL_G = 0.02
 #: JSBSim's trim tolerances (FGTrimAxis): translational [ft/s^2], rotational [rad/s^2].
-ACCELERATIONS = {"accelerations/udot-ft_sec2": 1e-3, "accelerations/vdot-ft_sec2": 1e-3,
-                 "accelerations/wdot-ft_sec2": 1e-3, "accelerations/pdot-rad_sec2": 1e-4,
-                 "accelerations/qdot-rad_sec2": 1e-4, "accelerations/rdot-rad_sec2": 1e-4}
+ACCELERATIONS = {
+    "accelerations/udot-ft_sec2": 1e-3,
+    "accelerations/vdot-ft_sec2": 1e-3,
+    "accelerations/wdot-ft_sec2": 1e-3,
+    "accelerations/pdot-rad_sec2": 1e-4,
+    "accelerations/qdot-rad_sec2": 1e-4,
+    "accelerations/rdot-rad_sec2": 1e-4,
+}
 
 
 @pytest.fixture(scope="module")
@@ -42,8 +47,10 @@ def profile():
 
 @pytest.fixture(scope="module")
 def pair(profile):
-    return (JsbsimDynamics(1, TAU_S, profile, OriginConfig()),
-            JsbsimDynamics(1, TAU_S, profile, OriginConfig(), fast_reset=True))
+    return (
+        JsbsimDynamics(1, TAU_S, profile, OriginConfig()),
+        JsbsimDynamics(1, TAU_S, profile, OriginConfig(), fast_reset=True),
+    )
 
 
 def starts(n: int, seed: int = 5):
@@ -56,8 +63,7 @@ def starts(n: int, seed: int = 5):
         g = rng.choice([0.0, rng.uniform(-0.2, 0.2)])
         v = rng.choice([250.0, rng.uniform(150, 380)])
         pos = np.array([[rng.uniform(-8000, 8000), rng.uniform(-8000, 8000), h]])
-        vel = v * np.array([[math.cos(g) * math.cos(hd), math.cos(g) * math.sin(hd),
-                             math.sin(g)]])
+        vel = v * np.array([[math.cos(g) * math.cos(hd), math.cos(g) * math.sin(hd), math.sin(g)]])
         cmds = rng.uniform(-30, 30, size=(STEPS, 1, 3)) * rng.choice([0.1, 1.0])
         yield pos, vel, cmds
 
@@ -96,8 +102,10 @@ def test_fast_reset_does_not_depend_on_what_was_flown_or_cached_before(profile):
     fresh = JsbsimDynamics(1, TAU_S, profile, OriginConfig(), fast_reset=True)
     used = JsbsimDynamics(1, TAU_S, profile, OriginConfig(), fast_reset=True)
     # another cell, then another start of the same cell (filling it) flown for a while
-    for p, v in ((np.array([[0.0, 0.0, 2600.0]]), np.array([[0.0, 300.0, 0.0]])),
-                 (np.array([[-5000.0, 800.0, 4310.0]]), np.array([[-150.0, -200.0, 0.0]]))):
+    for p, v in (
+        (np.array([[0.0, 0.0, 2600.0]]), np.array([[0.0, 300.0, 0.0]])),
+        (np.array([[-5000.0, 800.0, 4310.0]]), np.array([[-150.0, -200.0, 0.0]])),
+    ):
         used.reset(p, v)
         for _ in range(20):
             used.step(np.array([[20.0, -10.0, 5.0]]))
@@ -128,8 +136,10 @@ def test_start_without_a_cell_trim_takes_the_full_trim(profile):
 def test_vector_env_fast_reset_same_episodes():
     from fdm_explorer.envs.vector import ExplorerVectorEnv
 
-    envs = [ExplorerVectorEnv(num_envs=2, dynamics="jsbsim", scenario="explorer-f16",
-                              fast_reset=fast) for fast in (False, True)]
+    envs = [
+        ExplorerVectorEnv(num_envs=2, dynamics="jsbsim", scenario="explorer-f16", fast_reset=fast)
+        for fast in (False, True)
+    ]
     assert not envs[0].sim.ucav.fast_reset and envs[1].sim.ucav.fast_reset
     obs = [env.reset(seed=3)[0] for env in envs]
     np.testing.assert_allclose(obs[1], obs[0], rtol=0, atol=1e-4)

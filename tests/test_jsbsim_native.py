@@ -13,9 +13,21 @@ from fdm_explorer.dynamics import jsbsim_native
 from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
 
 #: The autopilot's state that carries from one agent step to the next.
-AP_STATE = ("nz_ref_g", "nz_integral", "nz_prev_g", "nz_rate_g_per_s", "throttle_integral",
-            "speed_ref_mps", "speed_trend_mps2", "nz_target_g", "bank_target_rad",
-            "vertical_mode", "vertical_roll_err_rad", "nz_ceiling_g", "gamma_limit_rad")
+AP_STATE = (
+    "nz_ref_g",
+    "nz_integral",
+    "nz_prev_g",
+    "nz_rate_g_per_s",
+    "throttle_integral",
+    "speed_ref_mps",
+    "speed_trend_mps2",
+    "nz_target_g",
+    "bank_target_rad",
+    "vertical_mode",
+    "vertical_roll_err_rad",
+    "nz_ceiling_g",
+    "gamma_limit_rad",
+)
 
 
 def make(n: int = 3) -> JsbsimDynamics:
@@ -26,8 +38,10 @@ def fly(dyn: JsbsimDynamics, steps: int, seed: int) -> list[np.ndarray]:
     """Fly hard random commands (rolls, pulls, pushes, dives into the ground, climbs to
     the vertical) from three starts; every state array and autopilot state, each step."""
     rng = np.random.default_rng(seed)
-    dyn.reset(np.array([[0.0, 0.0, 3000.0], [1000.0, 0.0, 700.0], [0.0, -500.0, 8000.0]]),
-              np.array([[250.0, 0.0, 0.0], [0.0, 200.0, -20.0], [90.0, 90.0, 30.0]]))
+    dyn.reset(
+        np.array([[0.0, 0.0, 3000.0], [1000.0, 0.0, 700.0], [0.0, -500.0, 8000.0]]),
+        np.array([[250.0, 0.0, 0.0], [0.0, 200.0, -20.0], [90.0, 90.0, 30.0]]),
+    )
     out = []
     for k in range(steps):
         cmd = rng.uniform(-90.0, 90.0, size=(dyn.n, 3))
@@ -36,8 +50,19 @@ def fly(dyn: JsbsimDynamics, steps: int, seed: int) -> list[np.ndarray]:
         cmd[1] = (0.0, 0.0, -60.0)  # aircraft 1 dives into the ground
         dyn.step(cmd)
         aps = [[float(getattr(ap, key)) for key in AP_STATE] for ap in dyn.autopilots]
-        out.append(np.concatenate([dyn.pos_m.ravel(), dyn.vel_mps.ravel(), dyn.acc_mps2.ravel(),
-                                   dyn.nz, dyn.ny, dyn.status, np.ravel(aps)]))
+        out.append(
+            np.concatenate(
+                [
+                    dyn.pos_m.ravel(),
+                    dyn.vel_mps.ravel(),
+                    dyn.acc_mps2.ravel(),
+                    dyn.nz,
+                    dyn.ny,
+                    dyn.status,
+                    np.ravel(aps),
+                ]
+            )
+        )
     return out
 
 
@@ -84,8 +109,9 @@ def test_pointers_that_fail_their_checks_are_refused(monkeypatch, attr):
     fly(dyn, 3, 0)
 
 
-@pytest.mark.parametrize("origin", [OriginConfig(), OriginConfig(-33.9, 151.2, 600.0),
-                                    OriginConfig(0.0, 0.0, 0.0)])
+@pytest.mark.parametrize(
+    "origin", [OriginConfig(), OriginConfig(-33.9, 151.2, 600.0), OriginConfig(0.0, 0.0, 0.0)]
+)
 def test_the_map_frame_is_geodetic_to_map_bit_for_bit(origin):
     """The back end's cached geodetic -> map conversion gives geodetic_to_map's numbers."""
     from fdm_explorer.core.geometry import geodetic_to_map
@@ -131,6 +157,9 @@ def test_one_pointer_read_for_two_properties_is_refused(monkeypatch):
     assert jsbsim_native.native_pointers(craft.fdm, [a, b]) is not None  # as laid out
     real, node_type = jsbsim_native._word, type(a)
     shared = real(a, jsbsim_native.NODE_WORD)
-    monkeypatch.setattr(jsbsim_native, "_word", lambda obj, k: shared
-                        if isinstance(obj, node_type) else real(obj, k))
+    monkeypatch.setattr(
+        jsbsim_native,
+        "_word",
+        lambda obj, k: shared if isinstance(obj, node_type) else real(obj, k),
+    )
     assert jsbsim_native.native_pointers(craft.fdm, [a, b]) is None

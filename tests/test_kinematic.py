@@ -20,8 +20,9 @@ action = arrays(np.float64, 3, elements=st.floats(-1.0, 1.0, allow_nan=False))
 unit = st.floats(-1.0, 1.0, allow_nan=False)
 
 
-def dyn(tau: float = 0.4, *, v_max: float = 300.0, v_min: float = 0.0, clip: bool = True,
-        n: int = 1) -> KinematicDynamics:
+def dyn(
+    tau: float = 0.4, *, v_max: float = 300.0, v_min: float = 0.0, clip: bool = True, n: int = 1
+) -> KinematicDynamics:
     return KinematicDynamics(n, tau, v_max_mps=v_max, v_min_mps=v_min, map_cfg=MAP, clip=clip)
 
 
@@ -50,8 +51,13 @@ def test_speed_stays_in_band(tau, v0, actions):
 def near_a_face(draw) -> np.ndarray:
     """A start within 400 m of one of the map's six faces (or two of them, at an edge)."""
     hw = MAP.half_width_m
-    p = np.array([draw(st.floats(-hw, hw)), draw(st.floats(-hw, hw)),
-                  draw(st.floats(MAP.h_min_m, MAP.h_max_m))])
+    p = np.array(
+        [
+            draw(st.floats(-hw, hw)),
+            draw(st.floats(-hw, hw)),
+            draw(st.floats(MAP.h_min_m, MAP.h_max_m)),
+        ]
+    )
     axis = draw(st.integers(0, 2))
     lo, hi = (-hw, hw) if axis < 2 else (MAP.h_min_m, MAP.h_max_m)
     inset = draw(st.floats(0.0, 400.0))
@@ -59,8 +65,7 @@ def near_a_face(draw) -> np.ndarray:
     return p
 
 
-@given(TAU, near_a_face(), start_velocity(100.0, 300.0),
-       st.lists(action, min_size=1, max_size=30))
+@given(TAU, near_a_face(), start_velocity(100.0, 300.0), st.lists(action, min_size=1, max_size=30))
 def test_speed_stays_in_band_on_the_map_faces(tau, p0, v0, actions):
     """Under ``clip`` too, the velocity rebuilt from the clipped displacement keeps
     v_min <= |v| <= v_max: the bare rebuild (the mean of the old and new velocity moved
@@ -125,8 +130,15 @@ def test_speed_clamp_rescales_and_keeps_phi_ca(v0, a_cmd):
         np.testing.assert_allclose(v1, v_free * 300.0 / np.linalg.norm(v_free), atol=1e-9)
 
 
-@given(TAU, st.floats(-5000.0, 5000.0), st.floats(-5000.0, 5000.0), st.floats(1000.0, 7000.0),
-       start_velocity(0.0, 250.0), action, st.booleans())
+@given(
+    TAU,
+    st.floats(-5000.0, 5000.0),
+    st.floats(-5000.0, 5000.0),
+    st.floats(1000.0, 7000.0),
+    start_velocity(0.0, 250.0),
+    action,
+    st.booleans(),
+)
 def test_phi_ca_exact_for_constant_acceleration(tau, x, y, h, v0, a, clip):
     """Without the speed clamp, [p_ec, v, a] after a step is Phi_CA(tau) @ [p_ec, v, a_cmd]."""
     d = dyn(tau, v_max=1e4, clip=clip)  # v_max far away: the clamp never binds
@@ -139,8 +151,7 @@ def test_phi_ca_exact_for_constant_acceleration(tau, x, y, h, v0, a, clip):
     np.testing.assert_allclose(d.vel_mps[0], x1[3:6], rtol=0, atol=1e-9)
     np.testing.assert_allclose(d.acc_mps2[0], x1[6:], rtol=0, atol=1e-9)
     # and the map-frame height is that of the Earth-centred point
-    assert d.pos_m[0, 2] == pytest.approx(np.linalg.norm(d.p_ec[0]) - MAP.earth_radius_m,
-                                          abs=1e-6)
+    assert d.pos_m[0, 2] == pytest.approx(np.linalg.norm(d.p_ec[0]) - MAP.earth_radius_m, abs=1e-6)
 
 
 def test_ca_transition_structure():
@@ -284,8 +295,8 @@ def test_batch_rows_independent_and_mask_reset():
     batch.step(acc)
     for i in range(3):
         one = dyn(0.4)
-        one.reset(pos[i:i + 1], vel[i:i + 1])
-        one.step(acc[i:i + 1])
+        one.reset(pos[i : i + 1], vel[i : i + 1])
+        one.step(acc[i : i + 1])
         np.testing.assert_array_equal(batch.pos_m[i], one.pos_m[0])
         np.testing.assert_array_equal(batch.vel_mps[i], one.vel_mps[0])
     moved = batch.pos_m.copy()
@@ -301,8 +312,7 @@ def test_speed_in_band_brings_a_vector_to_the_nearer_end_along_its_direction():
     from fdm_explorer.dynamics.kinematic import speed_in_band
 
     np.testing.assert_allclose(speed_in_band(30.0, 0.0, 40.0, 100.0, 300.0), (60.0, 0.0, 80.0))
-    np.testing.assert_allclose(speed_in_band(0.0, 300.0, 400.0, 100.0, 300.0),
-                               (0.0, 180.0, 240.0))
+    np.testing.assert_allclose(speed_in_band(0.0, 300.0, 400.0, 100.0, 300.0), (0.0, 180.0, 240.0))
     assert speed_in_band(120.0, -90.0, 0.0, 100.0, 300.0) == (120.0, -90.0, 0.0)
     assert speed_in_band(0.0, 0.0, 0.0, 100.0, 300.0) == (0.0, 0.0, 0.0)
 
@@ -324,8 +334,9 @@ def test_make_dynamics(scenario, profile):
         make_dynamics("x", 1, scenario, profile)
 
 
-@pytest.mark.parametrize("kwargs, match", [({"n": 0}, "at least 1"), ({"tau_s": 0.0}, "> 0"),
-                                           ({"tau_s": -1.0}, "> 0")])
+@pytest.mark.parametrize(
+    "kwargs, match", [({"n": 0}, "at least 1"), ({"tau_s": 0.0}, "> 0"), ({"tau_s": -1.0}, "> 0")]
+)
 def test_bad_arguments(kwargs, match):
     args = {"n": 1, "tau_s": 0.4} | kwargs
     with pytest.raises(ValueError, match=match):

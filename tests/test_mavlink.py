@@ -45,8 +45,16 @@ def short(duration_s: float = 8.0, **kw):
 
 def fly(sc, prof, vehicle, *, speed=math.inf, episodes=1, policy="pursuit"):
     stream = LiveStream(sc, [vehicle], speed=speed, poller=vehicle.poll, what="test")
-    return run_episodes(make_baseline(policy, sc, prof, seed=0), sc, prof, "kinematic",
-                        episodes, 0, record=episodes, stream=stream)
+    return run_episodes(
+        make_baseline(policy, sc, prof, seed=0),
+        sc,
+        prof,
+        "kinematic",
+        episodes,
+        0,
+        record=episodes,
+        stream=stream,
+    )
 
 
 def read_tlog(path: Path) -> list:
@@ -68,12 +76,30 @@ def test_demo_streams_answers_params_within_2_s_and_exits_0(gcs, tmp_path):
     """``fdm-explorer demo --episodes 1 --speed 20 --mavlink udpout:127.0.0.1:PORT``:
     MAVLink 2 frames from 1:1, a PARAM_REQUEST_LIST answered within 2 s, exit 0 at the end
     of the episode (400 s simulated at 20x: ~20 s)."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT),
-                                                        os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.Popen([str(CONSOLE), "demo", "--episodes", "1", "--speed", "20",
-                             "--mavlink", gcs.url, "--figure", str(tmp_path / "d.png")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env, cwd=tmp_path, preexec_fn=_default_sigint)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
+    proc = subprocess.Popen(
+        [
+            str(CONSOLE),
+            "demo",
+            "--episodes",
+            "1",
+            "--speed",
+            "20",
+            "--mavlink",
+            gcs.url,
+            "--figure",
+            str(tmp_path / "d.png"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        preexec_fn=_default_sigint,
+    )
     try:
         first = gcs.wait_for("HEARTBEAT", timeout_s=60.0)
         assert first is not None, "no HEARTBEAT within 60 s"
@@ -88,8 +114,10 @@ def test_demo_streams_answers_params_within_2_s_and_exits_0(gcs, tmp_path):
         assert pv is not None, "no PARAM_VALUE within 2 s of PARAM_REQUEST_LIST"
         assert took < 2.0
         deadline = time.monotonic() + 5.0
-        while len({m.param_id for m in gcs.of("PARAM_VALUE")}) < pv.param_count \
-                and time.monotonic() < deadline:
+        while (
+            len({m.param_id for m in gcs.of("PARAM_VALUE")}) < pv.param_count
+            and time.monotonic() < deadline
+        ):
             gcs.pump(0.1)
         assert len({m.param_id for m in gcs.of("PARAM_VALUE")}) == pv.param_count
         while proc.poll() is None and time.monotonic() - asked < 90.0:
@@ -102,8 +130,17 @@ def test_demo_streams_answers_params_within_2_s_and_exits_0(gcs, tmp_path):
     assert proc.returncode == 0, err
     assert all(f[0] == 0xFD for f in gcs.frames)
     kinds = {m.get_type() for m in gcs.msgs}
-    assert {"HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD",
-            "GPS_RAW_INT", "HOME_POSITION", "LOCAL_POSITION_NED", "ADSB_VEHICLE"} <= kinds
+    assert {
+        "HEARTBEAT",
+        "SYS_STATUS",
+        "GLOBAL_POSITION_INT",
+        "ATTITUDE",
+        "VFR_HUD",
+        "GPS_RAW_INT",
+        "HOME_POSITION",
+        "LOCAL_POSITION_NED",
+        "ADSB_VEHICLE",
+    } <= kinds
     assert "ground station heartbeat from system 255 component 190" in err
     assert "streamed" in out and "mavlink: sent" in out
     # the whole 400 s episode, stamped in simulated time
@@ -143,47 +180,62 @@ def test_param_protocol(gcs, vehicle):
     tau = next(m for m in pvs if m.param_id == "SCN_TAU_S")
     assert tau.param_value == pytest.approx(0.4, rel=1e-6)
     # read by name and by index
-    got = ask(gcs, vehicle, mod.MAVLink_param_request_read_message(1, 1, b"AC_NF", -1),
-              mod.MAVLink_param_request_read_message(1, 1, b"", 0))
+    got = ask(
+        gcs,
+        vehicle,
+        mod.MAVLink_param_request_read_message(1, 1, b"AC_NF", -1),
+        mod.MAVLink_param_request_read_message(1, 1, b"", 0),
+    )
     reads = [m for m in got if m.get_type() == "PARAM_VALUE"]
     assert [m.param_id for m in reads] == ["AC_NF", names[0]]
     assert reads[0].param_value == pytest.approx(vehicle.profile.n_f)
     # a writable one is set and echoed; a read-only one keeps its value, with a STATUSTEXT
-    got = ask(gcs, vehicle, mod.MAVLink_param_set_message(1, 1, b"OFFB_TIMEOUT", 2.5,
-                                                          mod.MAV_PARAM_TYPE_REAL32),
-              mod.MAVLink_param_set_message(1, 1, b"SCN_TAU_S", 1.0, mod.MAV_PARAM_TYPE_REAL32))
+    got = ask(
+        gcs,
+        vehicle,
+        mod.MAVLink_param_set_message(1, 1, b"OFFB_TIMEOUT", 2.5, mod.MAV_PARAM_TYPE_REAL32),
+        mod.MAVLink_param_set_message(1, 1, b"SCN_TAU_S", 1.0, mod.MAV_PARAM_TYPE_REAL32),
+    )
     echo = {m.param_id: m.param_value for m in got if m.get_type() == "PARAM_VALUE"}
     assert echo == {"OFFB_TIMEOUT": 2.5, "SCN_TAU_S": pytest.approx(0.4, rel=1e-6)}
     assert vehicle.param("OFFB_TIMEOUT") == 2.5 and vehicle.param("SCN_TAU_S") == 0.4
     texts = [m.text for m in got if m.get_type() == "STATUSTEXT"]
     assert any("SCN_TAU_S is read-only" in t for t in texts)
     # out of range: refused, the value in force echoed
-    got = ask(gcs, vehicle, mod.MAVLink_param_set_message(1, 1, b"OFFB_TIMEOUT", -1.0,
-                                                          mod.MAV_PARAM_TYPE_REAL32))
+    got = ask(
+        gcs,
+        vehicle,
+        mod.MAVLink_param_set_message(1, 1, b"OFFB_TIMEOUT", -1.0, mod.MAV_PARAM_TYPE_REAL32),
+    )
     assert [m.param_value for m in got if m.get_type() == "PARAM_VALUE"] == [2.5]
     # every parameter REAL32, the integer ones holding their value (issue 19)
     assert {m.param_type for m in pvs} == {mod.MAV_PARAM_TYPE_REAL32}
     level = next(m for m in pvs if m.param_id == "SCN_LEVEL")
     assert level.param_value == float(vehicle.scenario.episode.level)
     # a set of another type, or of an unknown name: a refusal, not a time-out
-    got = ask(gcs, vehicle, mod.MAVLink_param_set_message(1, 1, b"OFFB_TIMEOUT", 3.0,
-                                                          mod.MAV_PARAM_TYPE_INT32),
-              mod.MAVLink_param_set_message(1, 1, b"NO_SUCH", 1.0, mod.MAV_PARAM_TYPE_REAL32))
+    got = ask(
+        gcs,
+        vehicle,
+        mod.MAVLink_param_set_message(1, 1, b"OFFB_TIMEOUT", 3.0, mod.MAV_PARAM_TYPE_INT32),
+        mod.MAVLink_param_set_message(1, 1, b"NO_SUCH", 1.0, mod.MAV_PARAM_TYPE_REAL32),
+    )
     assert [m.param_value for m in got if m.get_type() == "PARAM_VALUE"] == [2.5]
     texts = [m.text for m in got if m.get_type() == "STATUSTEXT"]
     assert any("OFFB_TIMEOUT is REAL32" in t for t in texts), texts
     assert any("no parameter NO_SUCH" in t for t in texts), texts
-    errs = [(m.param_id, m.error, m.target_system) for m in got
-            if m.get_type() == "PARAM_ERROR"]
+    errs = [(m.param_id, m.error, m.target_system) for m in got if m.get_type() == "PARAM_ERROR"]
     assert errs == [("NO_SUCH", mod.MAV_PARAM_ERROR_DOES_NOT_EXIST, 255)]
 
 
 def test_sim_speed_param_changes_the_pace(gcs, vehicle):
     seen = []
     vehicle.on_speed = seen.append
-    ask(gcs, vehicle, gcs.mod.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 0.0,
-                                                        gcs.mod.MAV_PARAM_TYPE_REAL32),
-        gcs.mod.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 4.0, gcs.mod.MAV_PARAM_TYPE_REAL32))
+    ask(
+        gcs,
+        vehicle,
+        gcs.mod.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 0.0, gcs.mod.MAV_PARAM_TYPE_REAL32),
+        gcs.mod.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 4.0, gcs.mod.MAV_PARAM_TYPE_REAL32),
+    )
     assert seen == [math.inf, 4.0]
 
 
@@ -194,22 +246,31 @@ def test_connect_commands_mission_and_unsupported(gcs, vehicle):
         p = list(p) + [0.0] * (7 - len(p))
         return mod.MAVLink_command_long_message(1, 1, command, 0, *p)
 
-    got = ask(gcs, vehicle, cmd(mod.MAV_CMD_REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
-              cmd(mod.MAV_CMD_REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_HOME_POSITION),
-              cmd(mod.MAV_CMD_REQUEST_PROTOCOL_VERSION, 1),
-              cmd(mod.MAV_CMD_COMPONENT_ARM_DISARM, 0),
-              cmd(mod.MAV_CMD_REQUEST_MESSAGE, 9999),
-              mod.MAVLink_mission_request_list_message(1, 1, mod.MAV_MISSION_TYPE_MISSION),
-              mod.MAVLink_mission_request_list_message(1, 1, mod.MAV_MISSION_TYPE_FENCE),
-              mod.MAVLink_mission_count_message(1, 1, 3, mod.MAV_MISSION_TYPE_MISSION))
+    got = ask(
+        gcs,
+        vehicle,
+        cmd(mod.MAV_CMD_REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
+        cmd(mod.MAV_CMD_REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_HOME_POSITION),
+        cmd(mod.MAV_CMD_REQUEST_PROTOCOL_VERSION, 1),
+        cmd(mod.MAV_CMD_COMPONENT_ARM_DISARM, 0),
+        cmd(mod.MAV_CMD_REQUEST_MESSAGE, 9999),
+        mod.MAVLink_mission_request_list_message(1, 1, mod.MAV_MISSION_TYPE_MISSION),
+        mod.MAVLink_mission_request_list_message(1, 1, mod.MAV_MISSION_TYPE_FENCE),
+        mod.MAVLink_mission_count_message(1, 1, 3, mod.MAV_MISSION_TYPE_MISSION),
+    )
     acks = [(m.command, m.result) for m in got if m.get_type() == "COMMAND_ACK"]
-    assert acks == [(mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_ACCEPTED),
-                    (mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_ACCEPTED),
-                    (mod.MAV_CMD_REQUEST_PROTOCOL_VERSION, mod.MAV_RESULT_UNSUPPORTED),
-                    (mod.MAV_CMD_COMPONENT_ARM_DISARM, mod.MAV_RESULT_DENIED),  # in flight
-                    (mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_DENIED)]
-    assert all((m.target_system, m.target_component) == (255, 190) for m in got
-               if m.get_type() == "COMMAND_ACK")
+    assert acks == [
+        (mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_ACCEPTED),
+        (mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_ACCEPTED),
+        (mod.MAV_CMD_REQUEST_PROTOCOL_VERSION, mod.MAV_RESULT_UNSUPPORTED),
+        (mod.MAV_CMD_COMPONENT_ARM_DISARM, mod.MAV_RESULT_DENIED),  # in flight
+        (mod.MAV_CMD_REQUEST_MESSAGE, mod.MAV_RESULT_DENIED),
+    ]
+    assert all(
+        (m.target_system, m.target_component) == (255, 190)
+        for m in got
+        if m.get_type() == "COMMAND_ACK"
+    )
     av = next(m for m in got if m.get_type() == "AUTOPILOT_VERSION")
     assert av.capabilities & mod.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert av.capabilities & mod.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
@@ -218,8 +279,7 @@ def test_connect_commands_mission_and_unsupported(gcs, vehicle):
     assert (home.latitude, home.longitude) == (round(o.lat_deg * 1e7), round(o.lon_deg * 1e7))
     counts = [(m.count, m.mission_type) for m in got if m.get_type() == "MISSION_COUNT"]
     assert counts == [(0, mod.MAV_MISSION_TYPE_MISSION), (0, mod.MAV_MISSION_TYPE_FENCE)]
-    assert [m.type for m in got if m.get_type() == "MISSION_ACK"] == [
-        mod.MAV_MISSION_UNSUPPORTED]
+    assert [m.type for m in got if m.get_type() == "MISSION_ACK"] == [mod.MAV_MISSION_UNSUPPORTED]
 
 
 @pytest.mark.parametrize("offboard", [False, True])
@@ -243,30 +303,42 @@ def test_flight_modes_and_arming(gcs, offboard):
 
         def answer(*p):  # (MAVSDK's offboard.start(): main mode 6; MISSION: 4 / 4)
             got = ask(gcs, v, cmd(mod.MAV_CMD_DO_SET_MODE, *p))
-            acks = [m.result for m in got if m.get_type() == "COMMAND_ACK"
-                    and m.command == mod.MAV_CMD_DO_SET_MODE]
+            acks = [
+                m.result
+                for m in got
+                if m.get_type() == "COMMAND_ACK" and m.command == mod.MAV_CMD_DO_SET_MODE
+            ]
             assert len(acks) == 1, got
             return acks[0], "".join(m.text for m in got if m.get_type() == "STATUSTEXT")
 
-        own, other = ((custom, 6, 0), (custom, 4, 4)) if offboard else ((custom, 4, 4),
-                                                                        (custom, 6, 0))
+        own, other = (
+            ((custom, 6, 0), (custom, 4, 4)) if offboard else ((custom, 4, 4), (custom, 6, 0))
+        )
         assert answer(*own) == (mod.MAV_RESULT_ACCEPTED, "")
         result, text = answer(*other)
         assert result == mod.MAV_RESULT_DENIED
-        assert ("MISSION refused: an external peer flies" if offboard
-                else "OFFBOARD refused: offboard control is off (run with --offboard)") in text
+        assert (
+            "MISSION refused: an external peer flies"
+            if offboard
+            else "OFFBOARD refused: offboard control is off (run with --offboard)"
+        ) in text
         time.sleep(1.05)  # (one STATUSTEXT per reason per second)
         result, text = answer(custom, 2, 0)
         assert result == mod.MAV_RESULT_DENIED and "mode ALTCTL refused" in text
         time.sleep(1.05)
         result, text = answer(0, 6, 0)
         assert result == mod.MAV_RESULT_DENIED and "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED" in text
-        got = ask(gcs, v, cmd(mod.MAV_CMD_COMPONENT_ARM_DISARM, 1),
-                  cmd(mod.MAV_CMD_COMPONENT_ARM_DISARM, 0))
+        got = ask(
+            gcs,
+            v,
+            cmd(mod.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+            cmd(mod.MAV_CMD_COMPONENT_ARM_DISARM, 0),
+        )
         acks = [m.result for m in got if m.get_type() == "COMMAND_ACK"]
         assert acks == [mod.MAV_RESULT_ACCEPTED, mod.MAV_RESULT_DENIED]
         assert "disarm refused: the aircraft is in flight" in "".join(
-            m.text for m in got if m.get_type() == "STATUSTEXT")
+            m.text for m in got if m.get_type() == "STATUSTEXT"
+        )
     finally:
         v.close()
 
@@ -285,20 +357,33 @@ def test_a_pace_below_the_requested_one_is_reported(gcs):
             time.sleep(0.005)
 
     sc, prof = short(40.0)
-    with GroundTools(sc, prof, "kinematic", mavlink=gcs.url, speed=20.0,
-                     on_log=lambda text: None) as ground:
+    with GroundTools(
+        sc, prof, "kinematic", mavlink=gcs.url, speed=20.0, on_log=lambda text: None
+    ) as ground:
         v = ground.vehicle
         v.poll()
         assert gcs.wait_for("HEARTBEAT", 2.0) is not None
         gcs.heartbeat()
         ground.stream.sinks.append(Slow())
-        run_episodes(make_baseline("pursuit", sc, prof, seed=0), sc, prof, "kinematic", 1,
-                     0, stream=ground.stream)
+        run_episodes(
+            make_baseline("pursuit", sc, prof, seed=0),
+            sc,
+            prof,
+            "kinematic",
+            1,
+            0,
+            stream=ground.stream,
+        )
         pace = v.param("SIM_PACE")
         assert 0.0 < pace < 18.0 and v.param("SIM_SPEED") == 20.0
-        got = ask(gcs, v, gcs.mod.MAVLink_param_request_read_message(1, 1, b"SIM_PACE", -1),
-                  gcs.mod.MAVLink_param_set_message(1, 1, b"SIM_PACE", 20.0,
-                                                    gcs.mod.MAV_PARAM_TYPE_REAL32))
+        got = ask(
+            gcs,
+            v,
+            gcs.mod.MAVLink_param_request_read_message(1, 1, b"SIM_PACE", -1),
+            gcs.mod.MAVLink_param_set_message(
+                1, 1, b"SIM_PACE", 20.0, gcs.mod.MAV_PARAM_TYPE_REAL32
+            ),
+        )
         values = [m.param_value for m in got if m.get_type() == "PARAM_VALUE"]
         assert values == [pytest.approx(pace, rel=1e-6)] * 2  # read; the set refused
         summary = ground.summary()
@@ -313,8 +398,12 @@ def test_timesync_request_is_answered(gcs, vehicle):
     nonzero] and ts1 echoed; a reply (tc1 != 0) is not answered; nothing is an error."""
     mod = gcs.mod
     vehicle.boot_s = 12.5
-    got = ask(gcs, vehicle, mod.MAVLink_timesync_message(0, 123_456_789),
-              mod.MAVLink_timesync_message(5, 42))
+    got = ask(
+        gcs,
+        vehicle,
+        mod.MAVLink_timesync_message(0, 123_456_789),
+        mod.MAVLink_timesync_message(5, 42),
+    )
     syncs = [(m.tc1, m.ts1) for m in got if m.get_type() == "TIMESYNC"]
     assert syncs == [(12_500_000_000, 123_456_789)]
     assert vehicle.bad_frames == 0 and not vehicle.bad_reasons
@@ -328,11 +417,16 @@ def test_ping_request_is_answered(gcs, vehicle):
     """A PING request (targets 0, as MAVSDK sends it) is answered to its sender with its
     seq and time; a PING reply is not answered."""
     mod = gcs.mod
-    got = ask(gcs, vehicle, mod.MAVLink_ping_message(123_456, 7, 0, 0),
-              mod.MAVLink_ping_message(999, 8, 1, 1))
+    got = ask(
+        gcs,
+        vehicle,
+        mod.MAVLink_ping_message(123_456, 7, 0, 0),
+        mod.MAVLink_ping_message(999, 8, 1, 1),
+    )
     pings = [m for m in got if m.get_type() == "PING"]
     assert [(m.time_usec, m.seq, m.target_system, m.target_component) for m in pings] == [
-        (123_456, 7, 255, 190)]
+        (123_456, 7, 255, 190)
+    ]
 
 
 def test_vehicle_state_ftp_and_greeting(gcs, vehicle):
@@ -342,28 +436,51 @@ def test_vehicle_state_ftp_and_greeting(gcs, vehicle):
     mod = gcs.mod
     gcs.heartbeat()
     payload = [5, 0, 0, 4] + [0] * 247  # seq 5, session 0, OpenFileRO
-    got = ask(gcs, vehicle, mod.MAVLink_file_transfer_protocol_message(0, 1, 1, payload),
-              mod.MAVLink_command_long_message(1, 1, mod.MAV_CMD_REQUEST_MESSAGE, 0,
-                                               mod.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
-                                               0, 0, 0, 0, 0, 0),
-              mod.MAVLink_command_long_message(1, 1, mod.MAV_CMD_REQUEST_MESSAGE, 0,
-                                               mod.MAVLINK_MSG_ID_SYSTEM_TIME, 0, 0, 0, 0, 0,
-                                               0),
-              mod.MAVLink_command_long_message(1, 1, mod.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                               mod.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
-                                               500_000, 0, 0, 0, 0, 0))
+    got = ask(
+        gcs,
+        vehicle,
+        mod.MAVLink_file_transfer_protocol_message(0, 1, 1, payload),
+        mod.MAVLink_command_long_message(
+            1,
+            1,
+            mod.MAV_CMD_REQUEST_MESSAGE,
+            0,
+            mod.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        ),
+        mod.MAVLink_command_long_message(
+            1, 1, mod.MAV_CMD_REQUEST_MESSAGE, 0, mod.MAVLINK_MSG_ID_SYSTEM_TIME, 0, 0, 0, 0, 0, 0
+        ),
+        mod.MAVLink_command_long_message(
+            1,
+            1,
+            mod.MAV_CMD_SET_MESSAGE_INTERVAL,
+            0,
+            mod.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+            500_000,
+            0,
+            0,
+            0,
+            0,
+            0,
+        ),
+    )
     kinds = [m.get_type() for m in got]
     assert {"HOME_POSITION", "GPS_GLOBAL_ORIGIN"} <= set(kinds)
     o = vehicle.scenario.origin
     gorigin = next(m for m in got if m.get_type() == "GPS_GLOBAL_ORIGIN")
-    assert (gorigin.latitude, gorigin.longitude) == (round(o.lat_deg * 1e7),
-                                                     round(o.lon_deg * 1e7))
+    assert (gorigin.latitude, gorigin.longitude) == (round(o.lat_deg * 1e7), round(o.lon_deg * 1e7))
     nak = next(m for m in got if m.get_type() == "FILE_TRANSFER_PROTOCOL")
     assert (nak.payload[0], nak.payload[3], nak.payload[5]) == (6, 129, 4)
-    assert [m.result for m in got if m.get_type() == "COMMAND_ACK"] == [
-        mod.MAV_RESULT_ACCEPTED] * 3
+    assert [m.result for m in got if m.get_type() == "COMMAND_ACK"] == [mod.MAV_RESULT_ACCEPTED] * 3
     assert next(m for m in got if m.get_type() == "EXTENDED_SYS_STATE").landed_state == (
-        mod.MAV_LANDED_STATE_IN_AIR)
+        mod.MAV_LANDED_STATE_IN_AIR
+    )
     assert "SYSTEM_TIME" in kinds
     assert vehicle.periods["EXTENDED_SYS_STATE"] == pytest.approx(0.5)
     assert vehicle.bad_frames == 0
@@ -371,21 +488,60 @@ def test_vehicle_state_ftp_and_greeting(gcs, vehicle):
 
 def test_commands_for_another_system_are_left_alone(gcs, vehicle):
     mod = gcs.mod
-    got = ask(gcs, vehicle, mod.MAVLink_command_long_message(
-        2, 1, mod.MAV_CMD_REQUEST_MESSAGE, 0, mod.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0,
-        0, 0), mod.MAVLink_param_request_list_message(7, 1))
+    got = ask(
+        gcs,
+        vehicle,
+        mod.MAVLink_command_long_message(
+            2,
+            1,
+            mod.MAV_CMD_REQUEST_MESSAGE,
+            0,
+            mod.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        ),
+        mod.MAVLink_param_request_list_message(7, 1),
+    )
     assert not [m for m in got if m.get_type() in ("COMMAND_ACK", "PARAM_VALUE")]
 
 
 def test_message_interval(gcs, vehicle):
     mod = gcs.mod
-    got = ask(gcs, vehicle, mod.MAVLink_command_long_message(
-        1, 1, mod.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mod.MAVLINK_MSG_ID_ATTITUDE, 200_000, 0, 0,
-        0, 0, 0), mod.MAVLink_command_long_message(
-        1, 1, mod.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mod.MAVLINK_MSG_ID_ADSB_VEHICLE, -1, 0, 0,
-        0, 0, 0))
-    assert [m.result for m in got if m.get_type() == "COMMAND_ACK"] == [
-        mod.MAV_RESULT_ACCEPTED] * 2
+    got = ask(
+        gcs,
+        vehicle,
+        mod.MAVLink_command_long_message(
+            1,
+            1,
+            mod.MAV_CMD_SET_MESSAGE_INTERVAL,
+            0,
+            mod.MAVLINK_MSG_ID_ATTITUDE,
+            200_000,
+            0,
+            0,
+            0,
+            0,
+            0,
+        ),
+        mod.MAVLink_command_long_message(
+            1,
+            1,
+            mod.MAV_CMD_SET_MESSAGE_INTERVAL,
+            0,
+            mod.MAVLINK_MSG_ID_ADSB_VEHICLE,
+            -1,
+            0,
+            0,
+            0,
+            0,
+            0,
+        ),
+    )
+    assert [m.result for m in got if m.get_type() == "COMMAND_ACK"] == [mod.MAV_RESULT_ACCEPTED] * 2
     assert vehicle.periods["ATTITUDE"] == pytest.approx(0.2)
     assert vehicle.periods["ADSB_VEHICLE"] == 0.0
 
@@ -416,8 +572,14 @@ def test_no_listener_is_normal(tmp_path):
     port = s.getsockname()[1]
     s.close()  # closed: the kernel answers "port unreachable"
     sc, prof = short(4.0)
-    v = Vehicle(f"udpout:127.0.0.1:{port}", sc, prof, "kinematic", on_log=lambda t: None,
-                tlog=tmp_path / "x.tlog")
+    v = Vehicle(
+        f"udpout:127.0.0.1:{port}",
+        sc,
+        prof,
+        "kinematic",
+        on_log=lambda t: None,
+        tlog=tmp_path / "x.tlog",
+    )
     try:
         eps, _ = fly(sc, prof, v)
     finally:
@@ -485,10 +647,15 @@ def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path, ground_alt_m
         assert abs(m.altitude - alt * 1000) <= 0.5
         assert abs(m.altitude - (tr.target_pos_m[k][2] + ground_alt_m) * 1000) <= 0.5  # AMSL
         mod = gcs.mod
-        want = (mod.ADSB_FLAGS_VALID_COORDS | mod.ADSB_FLAGS_VALID_ALTITUDE
-                | mod.ADSB_FLAGS_VALID_HEADING | mod.ADSB_FLAGS_VALID_VELOCITY
-                | mod.ADSB_FLAGS_VALID_CALLSIGN | mod.ADSB_FLAGS_SIMULATED
-                | mod.ADSB_FLAGS_VERTICAL_VELOCITY_VALID)
+        want = (
+            mod.ADSB_FLAGS_VALID_COORDS
+            | mod.ADSB_FLAGS_VALID_ALTITUDE
+            | mod.ADSB_FLAGS_VALID_HEADING
+            | mod.ADSB_FLAGS_VALID_VELOCITY
+            | mod.ADSB_FLAGS_VALID_CALLSIGN
+            | mod.ADSB_FLAGS_SIMULATED
+            | mod.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
+        )
         assert m.flags == want and m.callsign == "TARGET"
         assert m.altitude_type == mod.ADSB_ALTITUDE_TYPE_GEOMETRIC
         checked += 1
@@ -499,8 +666,7 @@ def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path, ground_alt_m
     assert (last.x, last.y, last.z) == pytest.approx((y, x, -h), abs=0.01)
     g = by["GLOBAL_POSITION_INT"][-1]
     vel = tr.vel_before_mps[-1] + tr.accel_enu[-1] * sc.episode.cycle_s  # ENU after
-    assert (g.vx, g.vy, g.vz) == pytest.approx((vel[1] * 100, vel[0] * 100, -vel[2] * 100),
-                                               abs=1.0)
+    assert (g.vx, g.vy, g.vz) == pytest.approx((vel[1] * 100, vel[0] * 100, -vel[2] * 100), abs=1.0)
     assert by["HEARTBEAT"][0].type == gcs.mod.MAV_TYPE_FIXED_WING
     assert by["HEARTBEAT"][0].base_mode & gcs.mod.MAV_MODE_FLAG_SAFETY_ARMED
     active = [m.system_status for m in by["HEARTBEAT"]]
@@ -514,6 +680,7 @@ def test_telemetry_rates_content_and_tlog_round_trip(gcs, tmp_path, ground_alt_m
 def pump_while(gcs, busy: threading.Event) -> threading.Thread:
     """The ground station reading in a thread until ``busy`` is cleared (its stamps:
     the wall clock of arrival)."""
+
     def run():
         while busy.is_set():
             gcs.pump(0.05)
@@ -531,8 +698,7 @@ def test_streams_held_to_their_wall_clock_ceiling(gcs, tmp_path, speed):
     while the tlog keeps every message at its simulated-time rate."""
     sc, prof = short(60.0)
     tlog = tmp_path / "fast.tlog"
-    v = Vehicle(gcs.url, sc, prof, "kinematic", tlog=tlog, speed=speed,
-                on_log=lambda t: None)
+    v = Vehicle(gcs.url, sc, prof, "kinematic", tlog=tlog, speed=speed, on_log=lambda t: None)
     busy = threading.Event()
     busy.set()
     reader = pump_while(gcs, busy)
@@ -631,8 +797,7 @@ def test_attitude_of_the_kinematic_model_banks_into_the_turn(gcs, tmp_path):
     """Pursuit turns toward the target: the derived roll has the sign of the turn (yaw
     rate), and yaw follows the velocity's track."""
     sc, prof = short(12.0)
-    v = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lambda t: None,
-                tlog=tmp_path / "att.tlog")
+    v = Vehicle(gcs.url, sc, prof, "kinematic", on_log=lambda t: None, tlog=tmp_path / "att.tlog")
     try:
         fly(sc, prof, v)
     finally:
@@ -669,8 +834,9 @@ def test_signed_link(gcs, tmp_path):
         got = ask(gcs, v, gcs.mod.MAVLink_param_request_read_message(1, 1, b"AC_NF", -1))
         assert [m.param_id for m in got if m.get_type() == "PARAM_VALUE"] == ["AC_NF"]
         # a forged frame: the GCS's ids, a timestamp a day ahead, a wrong hash
-        forged = bytearray(gcs.mod.MAVLink_param_request_read_message(
-            1, 1, b"SCN_LEVEL", -1).pack(gcs.mav))
+        forged = bytearray(
+            gcs.mod.MAVLink_param_request_read_message(1, 1, b"SCN_LEVEL", -1).pack(gcs.mav)
+        )
         ts = gcs.mav.signing.timestamp + 100_000 * 86_400
         forged[-12:-6] = ts.to_bytes(6, "little")
         forged[-6:] = bytes(6)
@@ -695,7 +861,8 @@ def test_mavlink2_even_after_pymavlink_was_imported_for_mavlink1(gcs):
         "from fdm_explorer.ground.mavlink.vehicle import Vehicle\n"
         "sc, prof = resolve('kinematic')\n"
         f"v = Vehicle({gcs.url!r}, sc, prof, 'kinematic', on_log=lambda t: None)\n"
-        "v.poll(); v.close()\n")
+        "v.poll(); v.close()\n"
+    )
     env = {k: v for k, v in os.environ.items() if k != "MAVLINK20"}
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
     subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=60)
@@ -706,13 +873,31 @@ def test_mavlink2_even_after_pymavlink_was_imported_for_mavlink1(gcs):
 def test_ctrl_c_during_a_live_run_keeps_the_tlog(gcs, tmp_path):
     """Ctrl-C while streaming at real time: exit status 130 with one line, and the tlog
     holds what was sent, the standby heartbeat of the close last."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT),
-                                                        os.environ.get("PYTHONPATH", "")])}
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
     tlog = tmp_path / "cut.tlog"
-    proc = subprocess.Popen([str(CONSOLE), "evaluate", "--policy", "pursuit", "--episodes",
-                             "1", "--mavlink", gcs.url, "--tlog", str(tlog)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env, cwd=tmp_path, preexec_fn=_default_sigint)
+    proc = subprocess.Popen(
+        [
+            str(CONSOLE),
+            "evaluate",
+            "--policy",
+            "pursuit",
+            "--episodes",
+            "1",
+            "--mavlink",
+            gcs.url,
+            "--tlog",
+            str(tlog),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        preexec_fn=_default_sigint,
+    )
     try:
         assert gcs.wait_for("GLOBAL_POSITION_INT", timeout_s=60.0) is not None
         gcs.pump(1.0)
@@ -733,7 +918,20 @@ def test_ctrl_c_during_a_live_run_keeps_the_tlog(gcs, tmp_path):
 def test_each_protocol_module_registers_its_messages(vehicle):
     """The link hands each message type to one protocol's handler: these and no more."""
     assert vehicle.handled_messages == {
-        "HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET",
-        "MISSION_REQUEST_LIST", "MISSION_COUNT", "MISSION_CLEAR_ALL", "MISSION_REQUEST_INT",
-        "MISSION_REQUEST", "TIMESYNC", "COMMAND_LONG", "COMMAND_INT",
-        "SET_POSITION_TARGET_LOCAL_NED", "FILE_TRANSFER_PROTOCOL", "SET_MODE", "PING"}
+        "HEARTBEAT",
+        "PARAM_REQUEST_LIST",
+        "PARAM_REQUEST_READ",
+        "PARAM_SET",
+        "MISSION_REQUEST_LIST",
+        "MISSION_COUNT",
+        "MISSION_CLEAR_ALL",
+        "MISSION_REQUEST_INT",
+        "MISSION_REQUEST",
+        "TIMESYNC",
+        "COMMAND_LONG",
+        "COMMAND_INT",
+        "SET_POSITION_TARGET_LOCAL_NED",
+        "FILE_TRANSFER_PROTOCOL",
+        "SET_MODE",
+        "PING",
+    }

@@ -38,13 +38,28 @@ def wire(msg):
 
 
 def sample(**kw) -> Sample:
-    base = dict(episode=0, time_s=2.0, pos_m=(1200.0, -3400.0, 5000.0), lat_deg=47.1234567,
-                lon_deg=8.7654321, alt_m=5400.25, height_m=5000.0,
-                vel_ned_mps=(100.0, 200.0, -10.0), roll_rad=0.3, pitch_rad=0.1,
-                yaw_rad=1.5 * math.pi, airspeed_mps=230.0, throttle=0.75,
-                target_pos_m=(0.0, 0.0, 4000.0), target_lat_deg=47.0, target_lon_deg=8.5,
-                target_alt_m=4400.0, target_vel_ned_mps=(0.0, 150.0, 5.0), distance_m=3700.0,
-                boot_s=12.345)
+    base = dict(
+        episode=0,
+        time_s=2.0,
+        pos_m=(1200.0, -3400.0, 5000.0),
+        lat_deg=47.1234567,
+        lon_deg=8.7654321,
+        alt_m=5400.25,
+        height_m=5000.0,
+        vel_ned_mps=(100.0, 200.0, -10.0),
+        roll_rad=0.3,
+        pitch_rad=0.1,
+        yaw_rad=1.5 * math.pi,
+        airspeed_mps=230.0,
+        throttle=0.75,
+        target_pos_m=(0.0, 0.0, 4000.0),
+        target_lat_deg=47.0,
+        target_lon_deg=8.5,
+        target_alt_m=4400.0,
+        target_vel_ned_mps=(0.0, 150.0, 5.0),
+        distance_m=3700.0,
+        boot_s=12.345,
+    )
     base.update(kw)
     return Sample(**base)
 
@@ -80,8 +95,10 @@ def test_attitude_wraps_yaw_and_derives_body_rates():
     other = sample(episode=1, time_s=1.9)
     assert messages.body_rates(s, other) == (0.0, 0.0, 0.0)  # another episode's sample
     # a yaw rate across north: the short way round
-    a, b = sample(yaw_rad=0.05, roll_rad=0.0, pitch_rad=0.0), sample(
-        time_s=1.9, yaw_rad=2 * math.pi - 0.05, roll_rad=0.0, pitch_rad=0.0)
+    a, b = (
+        sample(yaw_rad=0.05, roll_rad=0.0, pitch_rad=0.0),
+        sample(time_s=1.9, yaw_rad=2 * math.pi - 0.05, roll_rad=0.0, pitch_rad=0.0),
+    )
     assert messages.body_rates(a, b)[2] == pytest.approx(1.0)
 
 
@@ -122,10 +139,10 @@ def test_vehicle_messages():
     st = wire(messages.sys_status(received=75, bad_frames=25))
     assert st.drop_rate_comm == 2500 and st.errors_comm == 25
     assert wire(messages.sys_status(0, 0)).drop_rate_comm == 0
-    home = wire(messages.home_position(OriginConfig(lat_deg=47.5, lon_deg=8.25,
-                                                    ground_alt_m=400.0), 3.0))
-    assert (home.latitude, home.longitude, home.altitude) == (475_000_000, 82_500_000,
-                                                              400_000)
+    home = wire(
+        messages.home_position(OriginConfig(lat_deg=47.5, lon_deg=8.25, ground_alt_m=400.0), 3.0)
+    )
+    assert (home.latitude, home.longitude, home.altitude) == (475_000_000, 82_500_000, 400_000)
     assert home.time_usec == 3_000_000
     av = wire(messages.autopilot_version())
     assert av.capabilities & MOD.MAV_PROTOCOL_CAPABILITY_MAVLINK2
@@ -133,14 +150,26 @@ def test_vehicle_messages():
         assert getattr(st, f"onboard_control_sensors_{field}") & MOD.MAV_SYS_STATUS_GEOFENCE
     assert st.onboard_control_sensors_health & MOD.MAV_SYS_STATUS_PREARM_CHECK  # is_armable
     assert (st.voltage_battery, st.current_battery, st.battery_remaining) == (
-        65535, -1, -1)  # not sent, as MAVLink marks it
+        65535,
+        -1,
+        -1,
+    )  # not sent, as MAVLink marks it
     ess = wire(messages.extended_sys_state())
-    assert (ess.vtol_state, ess.landed_state) == (MOD.MAV_VTOL_STATE_FW,
-                                                  MOD.MAV_LANDED_STATE_IN_AIR)
-    origin = wire(messages.gps_global_origin(OriginConfig(lat_deg=47.5, lon_deg=8.25,
-                                                          ground_alt_m=400.0), 3.0))
+    assert (ess.vtol_state, ess.landed_state) == (
+        MOD.MAV_VTOL_STATE_FW,
+        MOD.MAV_LANDED_STATE_IN_AIR,
+    )
+    origin = wire(
+        messages.gps_global_origin(
+            OriginConfig(lat_deg=47.5, lon_deg=8.25, ground_alt_m=400.0), 3.0
+        )
+    )
     assert (origin.latitude, origin.longitude, origin.altitude, origin.time_usec) == (
-        475_000_000, 82_500_000, 400_000, 3_000_000)
+        475_000_000,
+        82_500_000,
+        400_000,
+        3_000_000,
+    )
     st = wire(messages.system_time(1_700_000_000_123_456, 12.345))
     assert (st.time_unix_usec, st.time_boot_ms) == (1_700_000_000_123_456, 12_345)
 
@@ -148,6 +177,7 @@ def test_vehicle_messages():
 def test_ftp_request_is_nacked():
     """Any FTP request: a NAK (unknown command) with seq + 1, the session and the request's
     opcode, to the sender; a reply (ACK/NAK) is not answered."""
+
     def ftp(seq, session, opcode):
         payload = [seq & 0xFF, seq >> 8, session, opcode] + [0] * 247
         msg = MOD.MAVLink_file_transfer_protocol_message(0, 1, 1, payload)
@@ -209,8 +239,7 @@ def test_param_checks():
     assert refusal(timeout, 0.04) == "OFFB_TIMEOUT = 0.04 refused: allowed 0.05 to 3600"
     assert "refused" in refusal(speed, math.nan)
     pv = wire(param_value([ro, speed], 1))
-    assert (pv.param_id, pv.param_value, pv.param_count, pv.param_index) == (
-        "SIM_SPEED", 1.0, 2, 1)
+    assert (pv.param_id, pv.param_value, pv.param_count, pv.param_index) == ("SIM_SPEED", 1.0, 2, 1)
     # The contract changed with issue 19 (this line pinned INT32 before): every
     # parameter is REAL32, an integer one the float32 holding it exactly, so that a
     # bytewise decoder (MAVSDK) and a C-cast one (MAVProxy) read the same 2.
@@ -227,8 +256,10 @@ def test_param_checks():
         Param("N", 2.5, integer=True)
     av = wire(messages.autopilot_version()).capabilities
     assert av & MOD.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-    assert not av & (MOD.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-                     | MOD.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
+    assert not av & (
+        MOD.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+        | MOD.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    )
 
 
 def test_param_set_of_any_type_but_real32_is_refused_and_changes_nothing():
@@ -237,30 +268,35 @@ def test_param_set_of_any_type_but_real32_is_refused_and_changes_nothing():
     echoed; the same set as REAL32 is taken."""
     from fdm_explorer.ground.mavlink.params import ParamProtocol
 
-    types = [t for t in MOD.enums["MAV_PARAM_TYPE"] if t != MOD.MAV_PARAM_TYPE_REAL32
-             and not MOD.enums["MAV_PARAM_TYPE"][t].name.endswith("_ENUM_END")]
+    types = [
+        t
+        for t in MOD.enums["MAV_PARAM_TYPE"]
+        if t != MOD.MAV_PARAM_TYPE_REAL32
+        and not MOD.enums["MAV_PARAM_TYPE"][t].name.endswith("_ENUM_END")
+    ]
     assert len(types) >= 9  # UINT8 .. INT64, REAL64
     speed = Param("SIM_SPEED", 1.0, False, 0.0, 1e6)
     sent, said = [], []
-    proto = ParamProtocol([speed], sent.append, lambda *a: said.append(a[0]),
-                          lambda line: None, lambda p: None)
+    proto = ParamProtocol(
+        [speed], sent.append, lambda *a: said.append(a[0]), lambda line: None, lambda p: None
+    )
     for t in types:
         assert f"PARAM_SET of type {t} refused" in refusal(speed, 4.0, t), t
         proto.on_set(MOD.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 4.0, t))
         assert speed.value == 1.0 and sent[-1].param_value == 1.0, t
     assert len(said) == len(types)
-    proto.on_set(MOD.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 4.0,
-                                               MOD.MAV_PARAM_TYPE_REAL32))
+    proto.on_set(MOD.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 4.0, MOD.MAV_PARAM_TYPE_REAL32))
     assert speed.value == 4.0 and sent[-1].param_value == 4.0
-
 
 
 def test_setpoint_checks():
     """Position, velocity and acceleration groups, each all three fields or none, in
     MAV_FRAME_LOCAL_NED: accepted; anything else rejected naming the field or frame."""
+
     def sp(mask, frame=MOD.MAV_FRAME_LOCAL_NED, acc=(1.0, 2.0, 3.0), vel=(0.0, 0.0, 0.0)):
         return MOD.MAVLink_set_position_target_local_ned_message(
-            0, 1, 1, frame, mask, 0, 0, 0, *vel, *acc, 0, 0)
+            0, 1, 1, frame, mask, 0, 0, 0, *vel, *acc, 0, 0
+        )
 
     accel_only = 0x0C3F  # positions, velocities, yaw and yaw rate ignored
     velocity = 0x09C7  # MAVSDK's set_velocity_ned: yaw used
@@ -272,7 +308,8 @@ def test_setpoint_checks():
     assert got.pos is None and got.acc is None and list(got.vel) == [4.0, 5.0, 6.0]
     assert list(setpoint_of(sp(accel_only)).acc) == [1.0, 2.0, 3.0]
     assert "frame 8 (MAV_FRAME_BODY_NED)" in setpoint_rejection(
-        sp(accel_only, frame=MOD.MAV_FRAME_BODY_NED))
+        sp(accel_only, frame=MOD.MAV_FRAME_BODY_NED)
+    )
     why = setpoint_rejection(sp(accel_only | 0x0040))  # afx ignored, afy and afz used
     assert "uses afy, afz but ignores afx" in why and "acceleration" in why
     assert "uses vx but ignores vy, vz" in setpoint_rejection(sp(0x0C37 | 0x01C0))
@@ -292,18 +329,25 @@ def test_outer_loop():
     a = np.array([1.0, -2.0, 0.5])
     np.testing.assert_array_equal(outer_loop(Setpoint(acc=a), pos, vel, 100.0, 300.0), a)
     v_sp = np.array([0.0, 200.0, 0.0])
-    np.testing.assert_allclose(outer_loop(Setpoint(vel=v_sp, acc=a), pos, vel, 100.0, 300.0),
-                               a + VELOCITY_GAIN_PER_S * (v_sp - vel))
+    np.testing.assert_allclose(
+        outer_loop(Setpoint(vel=v_sp, acc=a), pos, vel, 100.0, 300.0),
+        a + VELOCITY_GAIN_PER_S * (v_sp - vel),
+    )
     far = pos + [0.0, 1e5, 0.0]  # full speed toward it
-    np.testing.assert_allclose(outer_loop(Setpoint(pos=far), pos, vel, 100.0, 300.0),
-                               VELOCITY_GAIN_PER_S * (np.array([0.0, 300.0, 0.0]) - vel))
+    np.testing.assert_allclose(
+        outer_loop(Setpoint(pos=far), pos, vel, 100.0, 300.0),
+        VELOCITY_GAIN_PER_S * (np.array([0.0, 300.0, 0.0]) - vel),
+    )
     mid = pos + [0.0, 0.0, -1000.0]  # K_p * 1000 m = 200 m/s up, inside the envelope
     np.testing.assert_allclose(
         outer_loop(Setpoint(pos=mid), pos, vel, 100.0, 300.0),
-        VELOCITY_GAIN_PER_S * (np.array([0.0, 0.0, -POSITION_GAIN_PER_S * 1000.0]) - vel))
+        VELOCITY_GAIN_PER_S * (np.array([0.0, 0.0, -POSITION_GAIN_PER_S * 1000.0]) - vel),
+    )
     near = pos + [10.0, 0.0, 0.0]  # below v_min: v_min toward it
-    np.testing.assert_allclose(outer_loop(Setpoint(pos=near), pos, vel, 100.0, 300.0),
-                               VELOCITY_GAIN_PER_S * (np.array([100.0, 0.0, 0.0]) - vel))
+    np.testing.assert_allclose(
+        outer_loop(Setpoint(pos=near), pos, vel, 100.0, 300.0),
+        VELOCITY_GAIN_PER_S * (np.array([100.0, 0.0, 0.0]) - vel),
+    )
     np.testing.assert_allclose(outer_loop(Setpoint(pos=pos), pos, vel, 100.0, 300.0), 0.0)
 
 

@@ -65,9 +65,16 @@ def setup():
 def link(setup):
     sc, prof = setup
     gcs = Gcs()
-    v = Vehicle(gcs.url, sc, prof, "kinematic", speed=math.inf, on_log=lambda _: None,
-                wall_clock_limit=False,  # every sample on the wire: the stream checked
-                idle_input=False)  # only the test's polls read: what each one reads counts
+    v = Vehicle(
+        gcs.url,
+        sc,
+        prof,
+        "kinematic",
+        speed=math.inf,
+        on_log=lambda _: None,
+        wall_clock_limit=False,  # every sample on the wire: the stream checked
+        idle_input=False,
+    )  # only the test's polls read: what each one reads counts
     v.poll()  # the first heartbeat: the ground station learns the vehicle's address
     assert gcs.wait_for("HEARTBEAT", 2.0) is not None and gcs.peer is not None
     yield gcs, v
@@ -82,8 +89,11 @@ def drain(gcs: Gcs, v: Vehicle) -> None:
         before = sum(v.received.values()) + v.bad_frames + sum(v.bad_reasons.values())
         v.poll(0.002)
         gcs.pump(0.0)
-        quiet = quiet + 1 if before == sum(v.received.values()) + v.bad_frames + sum(
-            v.bad_reasons.values()) else 0
+        quiet = (
+            quiet + 1
+            if before == sum(v.received.values()) + v.bad_frames + sum(v.bad_reasons.values())
+            else 0
+        )
 
 
 def fly(setup, link, abuse=None, *, then_drain: bool = True):
@@ -106,8 +116,16 @@ def fly(setup, link, abuse=None, *, then_drain: bool = True):
         gcs.pump(0.0)
 
     stream = LiveStream(sc, [v], speed=math.inf, poller=poller)
-    metrics, trajs = run_episodes(make_baseline("pursuit", sc, prof, seed=0), sc, prof,
-                                  "kinematic", 1, 0, record=1, stream=stream)
+    metrics, trajs = run_episodes(
+        make_baseline("pursuit", sc, prof, seed=0),
+        sc,
+        prof,
+        "kinematic",
+        1,
+        0,
+        record=1,
+        stream=stream,
+    )
     if then_drain:
         drain(gcs, v)
     return metrics, trajs[0], state["mark"] or 0
@@ -117,8 +135,15 @@ def fly(setup, link, abuse=None, *, then_drain: bool = True):
 def clean(setup):
     gcs = Gcs()
     sc, prof = setup
-    v = Vehicle(gcs.url, sc, prof, "kinematic", speed=math.inf, on_log=lambda _: None,
-                wall_clock_limit=False)  # every sample on the wire: the stream checked
+    v = Vehicle(
+        gcs.url,
+        sc,
+        prof,
+        "kinematic",
+        speed=math.inf,
+        on_log=lambda _: None,
+        wall_clock_limit=False,
+    )  # every sample on the wire: the stream checked
     try:
         v.poll()
         gcs.wait_for("HEARTBEAT", 2.0)
@@ -167,8 +192,9 @@ def test_random_bytes(setup, link, clean):
     assert_same_episode(clean, metrics, traj)
     assert_kept_streaming(gcs, mark, setup)
     assert v.bad_frames >= sent[0] > 100  # every datagram counted (some hold several)
-    assert v.bad_frames == sum(n for k, n in v.bad_reasons.items()
-                               if k != "PARAM_REQUEST_LIST repeated")
+    assert v.bad_frames == sum(
+        n for k, n in v.bad_reasons.items() if k != "PARAM_REQUEST_LIST repeated"
+    )
     assert len(v.bad_reasons) <= 10, list(v.bad_reasons)  # by kind, not one key a frame
 
 
@@ -180,9 +206,9 @@ def test_truncated_frames_do_not_eat_the_next_datagram(setup, link, clean):
 
     def abuse(g, step):
         cut = read_req((step + 5) % n)
-        g.send_raw(cut[:rng.randint(1, len(cut) - 1)])  # a valid frame cut short
+        g.send_raw(cut[: rng.randint(1, len(cut) - 1)])  # a valid frame cut short
         asked.append(step % n)
-        g.send_raw(read_req(step % n))                  # then a whole one
+        g.send_raw(read_req(step % n))  # then a whole one
 
     metrics, traj, mark = fly(setup, link, abuse)
     assert_same_episode(clean, metrics, traj)
@@ -199,9 +225,25 @@ def test_wrong_crc(setup, link, clean):
     def abuse(g, step):
         for k in range(3):
             g.send_raw(wrong_crc(read_req(k)))
-            g.send_raw(wrong_crc(frame(MOD.MAVLink_command_long_message(
-                1, 1, MOD.MAV_CMD_REQUEST_MESSAGE, 0, MOD.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                0, 0, 0, 0, 0, 0))))
+            g.send_raw(
+                wrong_crc(
+                    frame(
+                        MOD.MAVLink_command_long_message(
+                            1,
+                            1,
+                            MOD.MAV_CMD_REQUEST_MESSAGE,
+                            0,
+                            MOD.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                            0,
+                            0,
+                            0,
+                            0,
+                            0,
+                            0,
+                        )
+                    )
+                )
+            )
             sent[0] += 2
 
     metrics, traj, mark = fly(setup, link, abuse)
@@ -217,8 +259,10 @@ def test_unknown_message_ids(setup, link, clean):
     sent = [0]
 
     def abuse(g, step):
-        g.send_raw(unknown_id(read_req(0)) + unknown_id(frame(
-            MOD.MAVLink_heartbeat_message(MOD.MAV_TYPE_GCS, 8, 0, 0, 4, 3))))
+        g.send_raw(
+            unknown_id(read_req(0))
+            + unknown_id(frame(MOD.MAVLink_heartbeat_message(MOD.MAV_TYPE_GCS, 8, 0, 0, 4, 3)))
+        )
         sent[0] += 2
 
     metrics, traj, mark = fly(setup, link, abuse)
@@ -240,8 +284,7 @@ def test_garbage_among_valid_traffic_valid_requests_answered(setup, link, clean)
         g.send_raw(junk)
         # a valid frame after garbage in one datagram (garbage without a start byte: one
         # that starts a frame may swallow what follows, MAVLink has no resync within it)
-        g.send_raw(junk.replace(b"\xfd", b"\x00").replace(b"\xfe", b"\x00")
-                   + read_req((k + 1) % n))
+        g.send_raw(junk.replace(b"\xfd", b"\x00").replace(b"\xfe", b"\x00") + read_req((k + 1) % n))
         asked.append((k + 1) % n)
         g.send_raw(wrong_crc(read_req(k)))
         g.send_raw(read_req(k)[:7])
@@ -258,10 +301,13 @@ def test_garbage_among_valid_traffic_valid_requests_answered(setup, link, clean)
     assert v.bad_reasons["unknown message id"] >= len(asked) // 2  # (and some in the junk)
 
 
-FLOOD = {"HEARTBEAT": MOD.MAVLink_heartbeat_message(MOD.MAV_TYPE_GCS, 8, 0, 0, 4, 3),
-         "PARAM_REQUEST_LIST": MOD.MAVLink_param_request_list_message(1, 1),
-         "COMMAND_LONG": MOD.MAVLink_command_long_message(  # an unsupported command
-             1, 1, 31_999, 0, 0, 0, 0, 0, 0, 0, 0)}
+FLOOD = {
+    "HEARTBEAT": MOD.MAVLink_heartbeat_message(MOD.MAV_TYPE_GCS, 8, 0, 0, 4, 3),
+    "PARAM_REQUEST_LIST": MOD.MAVLink_param_request_list_message(1, 1),
+    "COMMAND_LONG": MOD.MAVLink_command_long_message(  # an unsupported command
+        1, 1, 31_999, 0, 0, 0, 0, 0, 0, 0, 0
+    ),
+}
 
 
 @pytest.mark.parametrize("kind", sorted(FLOOD))
@@ -316,8 +362,11 @@ def test_flood_from_another_process(setup, link, clean):
     must not)."""
     gcs, v = link
     frames = [frame(m).hex() for m in FLOOD.values()]
-    proc = subprocess.Popen([sys.executable, "-c", FLOODER, str(gcs.peer[1]), *frames],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", FLOODER, str(gcs.peer[1]), *frames],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert proc.stdout.readline().strip() == "go"
         time.sleep(0.2)  # the socket's buffer full before the episode starts
@@ -339,9 +388,18 @@ def test_flood_from_another_process(setup, link, clean):
 def fuzzed(rng: random.Random, msgtype) -> bytes:
     """A valid frame of ``msgtype`` for vehicle 1:1 with random field values (floats from
     random bit patterns: NaN, inf, huge and tiny ones)."""
-    fmt = {"float": "<f", "double": "<d", "int8_t": "<b", "uint8_t": "<B", "int16_t": "<h",
-           "uint16_t": "<H", "int32_t": "<i", "uint32_t": "<I", "int64_t": "<q",
-           "uint64_t": "<Q"}
+    fmt = {
+        "float": "<f",
+        "double": "<d",
+        "int8_t": "<b",
+        "uint8_t": "<B",
+        "int16_t": "<h",
+        "uint16_t": "<H",
+        "int32_t": "<i",
+        "uint32_t": "<I",
+        "int64_t": "<q",
+        "uint64_t": "<Q",
+    }
 
     def value(ftype):
         size = struct.calcsize(fmt[ftype])
@@ -370,8 +428,11 @@ def test_fuzzed_values_never_raise(link):
     handled, whatever a loopback socket's buffer would have dropped."""
     gcs, v = link
     rng = random.Random(4)
-    handled = [MOD.mavlink_map[i] for i in MOD.mavlink_map
-               if MOD.mavlink_map[i].msgname in v.handled_messages]
+    handled = [
+        MOD.mavlink_map[i]
+        for i in MOD.mavlink_map
+        if MOD.mavlink_map[i].msgname in v.handled_messages
+    ]
     assert len(handled) >= 8
     got = sum(v.received.values())
     for k in range(600):
@@ -379,8 +440,13 @@ def test_fuzzed_values_never_raise(link):
         if k % 20 == 0:
             gcs.pump(0.0)  # (its answers: the ground station's buffer drained)
     for p1 in (math.nan, math.inf, -math.inf, 1e30):
-        v.link.feed(frame(MOD.MAVLink_command_long_message(
-            1, 1, MOD.MAV_CMD_REQUEST_MESSAGE, 0, p1, 0, 0, 0, 0, 0, 0)))
+        v.link.feed(
+            frame(
+                MOD.MAVLink_command_long_message(
+                    1, 1, MOD.MAV_CMD_REQUEST_MESSAGE, 0, p1, 0, 0, 0, 0, 0, 0
+                )
+            )
+        )
     repeated = v.bad_reasons["PARAM_REQUEST_LIST repeated"]  # (no amplification)
     assert sum(v.received.values()) - got + repeated == 604  # each one read
     assert v.bad_reasons["unhandled COMMAND_LONG"] >= 2  # NaN and inf: counted, not raised
@@ -397,8 +463,9 @@ def test_sim_speed_out_of_the_pacers_range_is_refused(link):
     pacer = Pacer(math.inf)
     v.on_speed = lambda s: setattr(pacer, "speed", s)
     before = v.param("SIM_SPEED")
-    gcs.send_raw(frame(MOD.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 1e-4,
-                                                     MOD.MAV_PARAM_TYPE_REAL32)))
+    gcs.send_raw(
+        frame(MOD.MAVLink_param_set_message(1, 1, b"SIM_SPEED", 1e-4, MOD.MAV_PARAM_TYPE_REAL32))
+    )
     drain(gcs, v)
     assert v.bad_reasons["unhandled PARAM_SET"] == 0 and math.isinf(pacer.speed)
     assert v.param("SIM_SPEED") == before
@@ -406,15 +473,17 @@ def test_sim_speed_out_of_the_pacers_range_is_refused(link):
     assert any("SIM_SPEED = 0.0001 refused" in m.text for m in gcs.of("STATUSTEXT"))
 
 
-@pytest.mark.parametrize("name, value", [("SIM_SPEED", 2e6), ("OFFB_TIMEOUT", 3601.0),
-                                         ("OFFB_TIMEOUT", 0.01)])
+@pytest.mark.parametrize(
+    "name, value", [("SIM_SPEED", 2e6), ("OFFB_TIMEOUT", 3601.0), ("OFFB_TIMEOUT", 0.01)]
+)
 def test_param_set_outside_its_range_is_refused(link, name, value):
     """A PARAM_SET beyond a writable parameter's upper or lower bound: refused with a
     STATUSTEXT naming the range, the value in force echoed and kept."""
     gcs, v = link
     before = v.param(name)
-    v.link.feed(frame(MOD.MAVLink_param_set_message(1, 1, name.encode(), value,
-                                                    MOD.MAV_PARAM_TYPE_REAL32)))
+    v.link.feed(
+        frame(MOD.MAVLink_param_set_message(1, 1, name.encode(), value, MOD.MAV_PARAM_TYPE_REAL32))
+    )
     drain(gcs, v)
     assert v.param(name) == before
     echoed = [m for m in gcs.of("PARAM_VALUE") if m.param_id == name]

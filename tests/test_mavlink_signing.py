@@ -28,6 +28,7 @@ GCS_SYSTEM, GCS_COMPONENT = 255, 190
 
 # --- key files -------------------------------------------------------------------------
 
+
 def test_key_file_round_trip_is_owner_only(tmp_path):
     path = tmp_path / "key"
     key = write_signing_key(path)
@@ -45,16 +46,19 @@ def test_key_file_allows_surrounding_whitespace_and_upper_case(tmp_path):
     assert load_signing_key(path) == KEY
 
 
-@pytest.mark.parametrize("content, problem", [
-    ("", "is empty"),
-    ("  \n", "is empty"),
-    ("ab" * 31, "holds 62 hex digits"),
-    ("ab" * 33, "holds 66 hex digits"),
-    ("correct horse battery staple", "not a hex digit"),
-    ("0x" + "ab" * 31, "'x', not a hex digit"),
-    ("ab" * 16 + " " + "ab" * 16, "' ', not a hex digit"),
-    ("é" * 64, "non-ASCII"),
-])
+@pytest.mark.parametrize(
+    "content, problem",
+    [
+        ("", "is empty"),
+        ("  \n", "is empty"),
+        ("ab" * 31, "holds 62 hex digits"),
+        ("ab" * 33, "holds 66 hex digits"),
+        ("correct horse battery staple", "not a hex digit"),
+        ("0x" + "ab" * 31, "'x', not a hex digit"),
+        ("ab" * 16 + " " + "ab" * 16, "' ', not a hex digit"),
+        ("é" * 64, "non-ASCII"),
+    ],
+)
 def test_bad_key_file_is_a_one_line_error(tmp_path, content, problem):
     path = tmp_path / "key"
     path.write_text(content, encoding="utf-8")
@@ -79,10 +83,12 @@ def test_signing_timestamp_units():
 
 # --- pymavlink ends of the link ----------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def mavlink():
     pytest.importorskip("pymavlink")
     from fdm_explorer.ground.mavlink import dialect
+
     return dialect()
 
 
@@ -117,8 +123,9 @@ def _vehicle(mavlink, **kwargs):
 
 def _command(mavlink, mav) -> bytes:
     """One COMMAND_LONG frame (arm) as ``mav`` sends it."""
-    msg = mav.command_long_encode(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
-                                  1, 0, 0, 0, 0, 0, 0)
+    msg = mav.command_long_encode(
+        1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0
+    )
     return msg.pack(mav)
 
 
@@ -145,8 +152,23 @@ def test_signed_commands_are_accepted(mavlink):
         assert msg.get_type() == "COMMAND_LONG" and msg._signed
         assert msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM
     setpoint = gcs.set_position_target_global_int_encode(
-        0, 1, 1, mavlink.MAV_FRAME_GLOBAL_INT, 0, 473_000_000, 85_000_000, 500.0,
-        0, 0, 0, 0, 0, 0, 0, 0).pack(gcs)
+        0,
+        1,
+        1,
+        mavlink.MAV_FRAME_GLOBAL_INT,
+        0,
+        473_000_000,
+        85_000_000,
+        500.0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+    ).pack(gcs)
     assert _received(vehicle, setpoint).get_type() == "SET_POSITION_TARGET_GLOBAL_INT"
     assert (stats.accepted, stats.dropped) == (4, 0)
 
@@ -156,8 +178,9 @@ def test_unsigned_frames_are_dropped_and_counted(mavlink):
     plain = mavlink.MAVLink(_Wire(), srcSystem=GCS_SYSTEM, srcComponent=GCS_COMPONENT)
     msg = _received(vehicle, _command(mavlink, plain))
     assert msg.get_type() == "BAD_DATA" and msg.reason == DROPPED_REASON and is_dropped(msg)
-    mavlink1 = plain.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0) \
-        .pack(plain, force_mavlink1=True)
+    mavlink1 = plain.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(
+        plain, force_mavlink1=True
+    )
     assert not _accepted(vehicle, mavlink1)
     # an unknown message id: pymavlink would hand it over before any signature check
     unknown = bytes([0xFD, 1, 0, 0, 0, GCS_SYSTEM, GCS_COMPONENT, 0x60, 0xEA, 0, 7, 0, 0])
@@ -194,7 +217,7 @@ def test_replayed_signed_frame_is_dropped(mavlink):
     gcs = _gcs(mavlink)
     first, second = _command(mavlink, gcs), _command(mavlink, gcs)
     assert _accepted(vehicle, first) and _accepted(vehicle, second)
-    assert not _accepted(vehicle, first)   # older than the stream's newest
+    assert not _accepted(vehicle, first)  # older than the stream's newest
     assert not _accepted(vehicle, second)  # the same timestamp again
     assert (stats.accepted, stats.dropped_replay, stats.dropped) == (2, 2, 2)
     assert "replayed" in stats.last_drop
@@ -215,8 +238,10 @@ def test_each_link_id_of_a_system_is_its_own_stream(mavlink):
     assert _accepted(vehicle, b2) and _accepted(vehicle, a2)
     assert not _accepted(vehicle, b1)  # link 1's own replay
     assert (stats.accepted, stats.dropped_replay) == (4, 1)
-    assert set(vehicle.signing.stream_timestamps) == {(0, GCS_SYSTEM, GCS_COMPONENT),
-                                                      (1, GCS_SYSTEM, GCS_COMPONENT)}
+    assert set(vehicle.signing.stream_timestamps) == {
+        (0, GCS_SYSTEM, GCS_COMPONENT),
+        (1, GCS_SYSTEM, GCS_COMPONENT),
+    }
 
 
 def test_new_stream_at_most_a_minute_behind(mavlink):
@@ -264,8 +289,9 @@ def test_a_mavutil_connection_is_signed_through_its_mav(mavlink):
 
 def test_telemetry_is_signed_on_link_zero(mavlink):
     vehicle, _ = _vehicle(mavlink)
-    vehicle.heartbeat_send(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0,
-                           mavlink.MAV_STATE_ACTIVE)
+    vehicle.heartbeat_send(
+        mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, mavlink.MAV_STATE_ACTIVE
+    )
     gcs = _gcs(mavlink, timestamp=T0)
     msg = _received(gcs, vehicle.file.frames[-1])
     assert msg.get_type() == "HEARTBEAT" and msg._signed and msg._link_id == 0
@@ -288,13 +314,16 @@ def test_outgoing_timestamp_follows_the_clock(mavlink):
     assert _received(gcs, vehicle.file.frames[-1]).get_type() == "HEARTBEAT"
 
 
-@pytest.mark.parametrize("kwargs, problem", [
-    ({"key": b"short"}, "32 bytes, got 5 bytes"),
-    ({"key": KEY.hex()}, "32 bytes, got str"),
-    ({"link_id": 256}, "link id"),
-    ({"initial_timestamp": -1}, "initial_timestamp"),
-    ({"initial_timestamp": 2**48}, "initial_timestamp"),
-])
+@pytest.mark.parametrize(
+    "kwargs, problem",
+    [
+        ({"key": b"short"}, "32 bytes, got 5 bytes"),
+        ({"key": KEY.hex()}, "32 bytes, got str"),
+        ({"link_id": 256}, "link id"),
+        ({"initial_timestamp": -1}, "initial_timestamp"),
+        ({"initial_timestamp": 2**48}, "initial_timestamp"),
+    ],
+)
 def test_bad_arguments_are_one_line_errors(mavlink, kwargs, problem):
     mav = mavlink.MAVLink(_Wire(), srcSystem=1, srcComponent=1)
     kwargs = {"key": KEY, **kwargs}

@@ -65,8 +65,11 @@ def _default_sigint() -> None:
 
 
 def _by_type(messages: list, kind: str, sysid: int = 1, compid: int = 1) -> list:
-    return [m for m in messages if m.get_type() == kind
-            and m.get_srcSystem() == sysid and m.get_srcComponent() == compid]
+    return [
+        m
+        for m in messages
+        if m.get_type() == kind and m.get_srcSystem() == sysid and m.get_srcComponent() == compid
+    ]
 
 
 def _saved_params(gcs: GroundStation) -> dict[str, float]:
@@ -102,18 +105,37 @@ def test_mavproxy_against_the_demo(mavproxy: Path, tmp_path: Path) -> None:
     at the scenario's place on Earth."""
     sc = load_scenario(DEMO_SCENARIO["kinematic"])  # what demo flies by default
     speed = 20.0
-    params = vehicle_params(sc, load_aircraft(sc.aircraft), "kinematic", speed=speed,
-                            offboard_timeout_s=OFFBOARD_TIMEOUT_S)
+    params = vehicle_params(
+        sc,
+        load_aircraft(sc.aircraft),
+        "kinematic",
+        speed=speed,
+        offboard_timeout_s=OFFBOARD_TIMEOUT_S,
+    )
     port = free_udp_port()
     with GroundStation(mavproxy, port, tmp_path / "gcs") as gcs:
         assert gcs.wait_for("Waiting for heartbeat", START_TIMEOUT_S), gcs.output
         demo = subprocess.Popen(
-            [str(Path(sys.executable).parent / "fdm-explorer"), "demo", "--episodes", "1",
-             "--speed", str(speed), "--mavlink", f"udpout:127.0.0.1:{port}",
-             "--figure", str(tmp_path / "demo.png")],
-            cwd=tmp_path, env=_worktree_env(), stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            preexec_fn=_default_sigint)
+            [
+                str(Path(sys.executable).parent / "fdm-explorer"),
+                "demo",
+                "--episodes",
+                "1",
+                "--speed",
+                str(speed),
+                "--mavlink",
+                f"udpout:127.0.0.1:{port}",
+                "--figure",
+                str(tmp_path / "demo.png"),
+            ],
+            cwd=tmp_path,
+            env=_worktree_env(),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            preexec_fn=_default_sigint,
+        )
         try:
             out, err = demo.communicate(timeout=DEMO_TIMEOUT_S)
         finally:
@@ -142,8 +164,11 @@ def test_mavproxy_against_the_demo(mavproxy: Path, tmp_path: Path) -> None:
     for kind in ("GLOBAL_POSITION_INT", "ADSB_VEHICLE"):  # the UCAV, the target
         fixes = _by_type(messages, kind)
         assert fixes, kind
-        off = [(m.lat, m.lon) for m in fixes if abs(m.lat * 1e-7 - o.lat_deg) > dlat
-               or abs(m.lon * 1e-7 - o.lon_deg) > dlon]
+        off = [
+            (m.lat, m.lon)
+            for m in fixes
+            if abs(m.lat * 1e-7 - o.lat_deg) > dlat or abs(m.lon * 1e-7 - o.lon_deg) > dlon
+        ]
         assert not off, (kind, len(off), off[:3])
         assert len({(m.lat, m.lon) for m in fixes}) > 1, kind  # it flies
     for kind in ("ATTITUDE", "VFR_HUD"):
@@ -156,19 +181,41 @@ def test_mavproxy_with_ftp_has_the_parameters_at_once(mavproxy: Path, tmp_path: 
     3 s of detecting the vehicle; no "fence breach" (the geofence is present and healthy);
     under 1 % of the vehicle's frames lost (sequence gaps in MAVProxy's own tlog)."""
     sc = load_scenario(DEMO_SCENARIO["kinematic"])
-    n_params = len(vehicle_params(sc, load_aircraft(sc.aircraft), "kinematic", speed=20.0,
-                                  offboard_timeout_s=OFFBOARD_TIMEOUT_S))
+    n_params = len(
+        vehicle_params(
+            sc,
+            load_aircraft(sc.aircraft),
+            "kinematic",
+            speed=20.0,
+            offboard_timeout_s=OFFBOARD_TIMEOUT_S,
+        )
+    )
     port = free_udp_port()
-    with GroundStation(mavproxy, port, tmp_path / "gcs", modules=MODULES + ",ftp",
-                       commands="set flushlogs 1") as gcs:
+    with GroundStation(
+        mavproxy, port, tmp_path / "gcs", modules=MODULES + ",ftp", commands="set flushlogs 1"
+    ) as gcs:
         assert gcs.wait_for("Waiting for heartbeat", START_TIMEOUT_S), gcs.output
         demo = subprocess.Popen(
-            [str(Path(sys.executable).parent / "fdm-explorer"), "demo", "--episodes", "1",
-             "--speed", "20", "--mavlink", f"udpout:127.0.0.1:{port}",
-             "--figure", str(tmp_path / "demo.png")],
-            cwd=tmp_path, env=_worktree_env(), stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            preexec_fn=_default_sigint)
+            [
+                str(Path(sys.executable).parent / "fdm-explorer"),
+                "demo",
+                "--episodes",
+                "1",
+                "--speed",
+                "20",
+                "--mavlink",
+                f"udpout:127.0.0.1:{port}",
+                "--figure",
+                str(tmp_path / "demo.png"),
+            ],
+            cwd=tmp_path,
+            env=_worktree_env(),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            preexec_fn=_default_sigint,
+        )
         try:
             assert gcs.wait_for("Detected vehicle 1:1", START_TIMEOUT_S), gcs.output
             detected = time.monotonic()
@@ -187,7 +234,6 @@ def test_mavproxy_with_ftp_has_the_parameters_at_once(mavproxy: Path, tmp_path: 
     assert "Mode MISSION" in log, log  # PX4's custom mode, named (not ArduPlane's table)
     messages = gcs.tlog_messages()
     assert _by_type(messages, "FILE_TRANSFER_PROTOCOL"), "no FTP answer"  # the NAKs
-    seqs = [m.get_seq() for m in messages
-            if (m.get_srcSystem(), m.get_srcComponent()) == (1, 1)]
+    seqs = [m.get_seq() for m in messages if (m.get_srcSystem(), m.get_srcComponent()) == (1, 1)]
     lost = sum((b - a - 1) % 256 for a, b in zip(seqs, seqs[1:], strict=False))
     assert lost < 0.01 * (lost + len(seqs)), (lost, len(seqs))

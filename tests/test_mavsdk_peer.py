@@ -32,12 +32,15 @@ import pytest
 
 try:
     import mavsdk  # noqa: F401
+
     MAVSDK_MISSING = None
 except ImportError as exc:  # (no wheel for this platform, or not installed)
     MAVSDK_MISSING = f"MAVSDK cannot be imported here ({exc}): pip install mavsdk"
 
-pytestmark = [pytest.mark.slow,
-              pytest.mark.skipif(MAVSDK_MISSING is not None, reason=str(MAVSDK_MISSING))]
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(MAVSDK_MISSING is not None, reason=str(MAVSDK_MISSING)),
+]
 
 from fdm_explorer.cli import DEMO_SCENARIO  # noqa: E402
 from fdm_explorer.config import load_aircraft, load_scenario  # noqa: E402
@@ -65,10 +68,16 @@ def _start(args: list[str], cwd: Path) -> subprocess.Popen:
     """``fdm-explorer ARGS`` running this checkout's code, Ctrl-C at its default."""
     path = os.environ.get("PYTHONPATH")
     env = dict(os.environ, PYTHONPATH=str(ROOT) + (os.pathsep + path if path else ""))
-    return subprocess.Popen([str(CONSOLE), *args], cwd=cwd, env=env, text=True,
-                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    return subprocess.Popen(
+        [str(CONSOLE), *args],
+        cwd=cwd,
+        env=env,
+        text=True,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
 
 
 def _finish(proc: subprocess.Popen) -> tuple[str, str]:
@@ -116,6 +125,7 @@ async def _read_demo(url: str) -> dict[str, Any]:
         async def texts() -> None:
             async for st in tel.subscribe_status_text():
                 got["texts"].append(st.text)
+
         task = asyncio.create_task(texts())
         got["autopilot"] = await system.autopilot_type()
         got["position"] = await _until(tel.position, lambda p: math.isfinite(p.latitude_deg))
@@ -136,8 +146,11 @@ async def _read_demo(url: str) -> dict[str, Any]:
             got["offboard_start"] = "accepted"
         except OffboardError as exc:
             got["offboard_start"] = exc.result.name
-        await _until(lambda: asyncio.sleep(0, got["texts"]),
-                     lambda t: any("OFFBOARD refused" in x for x in t), 5.0)
+        await _until(
+            lambda: asyncio.sleep(0, got["texts"]),
+            lambda t: any("OFFBOARD refused" in x for x in t),
+            5.0,
+        )
         task.cancel()
     return got
 
@@ -148,13 +161,31 @@ def test_mavsdk_reads_the_demo(tmp_path: Path) -> None:
     bits of 3.0f); the mode is named (MISSION), in air, armable; offboard.start() without
     --offboard is denied and a STATUSTEXT says why."""
     sc = load_scenario(DEMO_SCENARIO["kinematic"])
-    params = vehicle_params(sc, load_aircraft(sc.aircraft), "kinematic", speed=20.0,
-                            offboard_timeout_s=OFFBOARD_TIMEOUT_S)
+    params = vehicle_params(
+        sc,
+        load_aircraft(sc.aircraft),
+        "kinematic",
+        speed=20.0,
+        offboard_timeout_s=OFFBOARD_TIMEOUT_S,
+    )
     port = _free_port()
     tlog = tmp_path / "demo.tlog"
-    demo = _start(["demo", "--episodes", "1", "--speed", "20", "--mavlink",
-                   f"udpout:127.0.0.1:{port}", "--tlog", str(tlog),
-                   "--figure", str(tmp_path / "demo.png")], tmp_path)
+    demo = _start(
+        [
+            "demo",
+            "--episodes",
+            "1",
+            "--speed",
+            "20",
+            "--mavlink",
+            f"udpout:127.0.0.1:{port}",
+            "--tlog",
+            str(tlog),
+            "--figure",
+            str(tmp_path / "demo.png"),
+        ],
+        tmp_path,
+    )
     try:
         got = asyncio.run(_read_demo(f"udpin://127.0.0.1:{port}"))
     finally:
@@ -163,6 +194,7 @@ def test_mavsdk_reads_the_demo(tmp_path: Path) -> None:
 
     from mavsdk.asyncio import Autopilot
     from mavsdk.asyncio.plugins.telemetry import FlightMode
+
     assert got["autopilot"] == Autopilot.PX4
     assert got["flight_mode"] == FlightMode.MISSION  # the policy flies
     assert got["in_air"] and got["armed"]
@@ -187,22 +219,32 @@ def test_mavsdk_reads_the_demo(tmp_path: Path) -> None:
     assert read["SCN_LEVEL"] == float(sc.episode.level)
 
     assert got["offboard_start"] == "COMMAND_DENIED", got["offboard_start"]
-    assert any("mode OFFBOARD refused: offboard control is off" in t
-               for t in got["texts"]), got["texts"]
+    assert any("mode OFFBOARD refused: offboard control is off" in t for t in got["texts"]), got[
+        "texts"
+    ]
 
     msgs = _tlog(tlog)  # what the vehicle sent: MAVSDK read one of them, exactly
     pos, att, vel = got["position"], got["attitude"], got["velocity"]
-    gpi = [m for m in msgs if m.get_type() == "GLOBAL_POSITION_INT"
-           and m.get_srcSystem() == 1]
-    assert any(m.lat == round(pos.latitude_deg * 1e7) and m.lon == round(
-        pos.longitude_deg * 1e7) and m.alt == round(pos.absolute_altitude_m * 1e3)
-        and m.relative_alt == round(pos.relative_altitude_m * 1e3) for m in gpi)
-    assert any((m.vx, m.vy, m.vz) == (round(vel.north_m_s * 100), round(vel.east_m_s * 100),
-                                      round(vel.down_m_s * 100)) for m in gpi)
+    gpi = [m for m in msgs if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 1]
+    assert any(
+        m.lat == round(pos.latitude_deg * 1e7)
+        and m.lon == round(pos.longitude_deg * 1e7)
+        and m.alt == round(pos.absolute_altitude_m * 1e3)
+        and m.relative_alt == round(pos.relative_altitude_m * 1e3)
+        for m in gpi
+    )
+    assert any(
+        (m.vx, m.vy, m.vz)
+        == (round(vel.north_m_s * 100), round(vel.east_m_s * 100), round(vel.down_m_s * 100))
+        for m in gpi
+    )
     atts = [m for m in msgs if m.get_type() == "ATTITUDE" and m.get_srcSystem() == 1]
-    assert any(abs(math.degrees(m.roll) - att.roll_deg) < 1e-3
-               and abs(math.degrees(m.pitch) - att.pitch_deg) < 1e-3
-               and abs(math.degrees(m.yaw) - att.yaw_deg) < 1e-3 for m in atts)
+    assert any(
+        abs(math.degrees(m.roll) - att.roll_deg) < 1e-3
+        and abs(math.degrees(m.pitch) - att.pitch_deg) < 1e-3
+        and abs(math.degrees(m.yaw) - att.yaw_deg) < 1e-3
+        for m in atts
+    )
 
 
 def _script() -> Any:
@@ -221,9 +263,24 @@ def test_mavsdk_flies_evaluate_offboard_to_a_capture(tmp_path: Path) -> None:
     mod = _script()
     port = _free_port()
     tlog = tmp_path / "offboard.tlog"
-    run = _start(["evaluate", "--offboard", "--episodes", "1", "--speed", "20", "--seed", "3",
-                  "--mavlink", f"udpout:127.0.0.1:{port}", "--tlog", str(tlog), "--json"],
-                 tmp_path)
+    run = _start(
+        [
+            "evaluate",
+            "--offboard",
+            "--episodes",
+            "1",
+            "--speed",
+            "20",
+            "--seed",
+            "3",
+            "--mavlink",
+            f"udpout:127.0.0.1:{port}",
+            "--tlog",
+            str(tlog),
+            "--json",
+        ],
+        tmp_path,
+    )
     try:
         seen = asyncio.run(mod.fly(f"udpin://127.0.0.1:{port}", 1, CONNECT_TIMEOUT_S))
     finally:

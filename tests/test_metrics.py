@@ -22,16 +22,30 @@ D_TH = 3000.0
 TAU = 0.4
 
 
-def run(distances, rewards=None, accel=(1.0, 0.0, 0.0), los=(1.0, 0.0, 0.0),
-        termination="time_limit", hold=0.9, faces=None):
+def run(
+    distances,
+    rewards=None,
+    accel=(1.0, 0.0, 0.0),
+    los=(1.0, 0.0, 0.0),
+    termination="time_limit",
+    hold=0.9,
+    faces=None,
+):
     """Feed one episode's distance sequence through :class:`EpisodeStats`."""
     stats = EpisodeStats(1, D_TH, TAU, hold)
     rewards = rewards if rewards is not None else [0.0] * len(distances)
     faces = faces if faces is not None else [False] * len(distances)
     for d, r, f in zip(distances, rewards, faces, strict=True):
-        stats.update(np.array([r]), np.array([float(d)]), np.array([accel], dtype=float),
-                     np.array([los], dtype=float), np.array([[0.5, 0.5, 0.0]]),
-                     np.array([2.0]), np.array([-3.0]), np.array([f]))
+        stats.update(
+            np.array([r]),
+            np.array([float(d)]),
+            np.array([accel], dtype=float),
+            np.array([los], dtype=float),
+            np.array([[0.5, 0.5, 0.0]]),
+            np.array([2.0]),
+            np.array([-3.0]),
+            np.array([f]),
+        )
     return stats.episode(0, termination)
 
 
@@ -45,8 +59,9 @@ def test_capture_hold_and_time():
     assert m["tracking_success"] is False  # hold 0.8 < 0.9
     assert m["steps"] == 7
     assert m["final_distance_m"] == 3000.0
-    assert m["mean_distance_m"] == pytest.approx(np.mean([5000, 4000, 2000, 2500, 4000, 1000,
-                                                          3000]))
+    assert m["mean_distance_m"] == pytest.approx(
+        np.mean([5000, 4000, 2000, 2500, 4000, 1000, 3000])
+    )
 
 
 def test_tracking_success_needs_hold_and_end_in_track():
@@ -82,18 +97,22 @@ def test_sums_and_extremes():
 def test_face_share_counts_steps_on_a_face():
     m = run([4000, 2000, 2000, 1000], faces=[False, True, True, False])
     assert m["face_share"] == pytest.approx(0.5)
-    assert summarize([m, run([1000, 1000], faces=[True, True])])["face_share"] == \
-        pytest.approx(0.75)
+    assert summarize([m, run([1000, 1000], faces=[True, True])])["face_share"] == pytest.approx(
+        0.75
+    )
 
 
-@pytest.mark.parametrize("accel, los, expected", [
-    ((1, 0, 0), (5, 0, 0), 0.0),     # straight at the target
-    ((-1, 0, 0), (5, 0, 0), 1.0),    # straight away
-    ((0, 1, 0), (5, 0, 0), 0.5),     # across
-    ((1, 1, 0), (5, 0, 0), 0.25),
-    ((0, 0, 0), (5, 0, 0), 0.5),     # no command: undefined -> 0.5
-    ((1, 0, 0), (0, 0, 0), 0.5),     # on the target: undefined -> 0.5
-])
+@pytest.mark.parametrize(
+    "accel, los, expected",
+    [
+        ((1, 0, 0), (5, 0, 0), 0.0),  # straight at the target
+        ((-1, 0, 0), (5, 0, 0), 1.0),  # straight away
+        ((0, 1, 0), (5, 0, 0), 0.5),  # across
+        ((1, 1, 0), (5, 0, 0), 0.25),
+        ((0, 0, 0), (5, 0, 0), 0.5),  # no command: undefined -> 0.5
+        ((1, 0, 0), (0, 0, 0), 0.5),  # on the target: undefined -> 0.5
+    ],
+)
 def test_bha_values(accel, los, expected):
     assert bha_of(*map(float, accel), *map(float, los)) == pytest.approx(expected)
     got = behaviour_angle(np.array([accel], float), np.array([los], float))[0]
@@ -126,11 +145,27 @@ def test_batched_rows_and_masked_reset():
     """Rows accumulate independently; a masked reset clears only its rows."""
     s = EpisodeStats(2, D_TH, TAU, 0.9)
     z = np.zeros((2, 3))
-    s.update(np.array([1.0, -1.0]), np.array([1000.0, 9000.0]), z, z, z, np.ones(2),
-             np.zeros(2), np.array([True, True]))
+    s.update(
+        np.array([1.0, -1.0]),
+        np.array([1000.0, 9000.0]),
+        z,
+        z,
+        z,
+        np.ones(2),
+        np.zeros(2),
+        np.array([True, True]),
+    )
     s.reset(np.array([True, False]))
-    s.update(np.array([0.5, -1.0]), np.array([8000.0, 1000.0]), z, z, z, np.ones(2),
-             np.zeros(2), np.array([False, False]))
+    s.update(
+        np.array([0.5, -1.0]),
+        np.array([8000.0, 1000.0]),
+        z,
+        z,
+        z,
+        np.ones(2),
+        np.zeros(2),
+        np.array([False, False]),
+    )
     a, b = s.episode(0, "time_limit"), s.episode(1, "time_limit")
     assert a["steps"] == 1 and not a["captured"] and a["mean_reward"] == 0.5
     assert b["steps"] == 2 and b["captured"] and b["time_to_capture_s"] == pytest.approx(2 * TAU)
@@ -152,9 +187,22 @@ def test_summarize():
     """The summary has the reported keys and aggregates them as documented."""
     eps = [run([1000] * 10), run([5000] * 10), run([4000] + [1000] * 9, termination="crashed")]
     s = summarize(eps)
-    for key in ("episodes", "capture_rate", "tracking_success_rate", "hold_ratio",
-                "time_to_capture_s", "mean_distance_m", "final_distance_m", "mar", "mar_blocks",
-                "bha_mean", "nz_max_abs", "control_effort", "face_share", "terminations"):
+    for key in (
+        "episodes",
+        "capture_rate",
+        "tracking_success_rate",
+        "hold_ratio",
+        "time_to_capture_s",
+        "mean_distance_m",
+        "final_distance_m",
+        "mar",
+        "mar_blocks",
+        "bha_mean",
+        "nz_max_abs",
+        "control_effort",
+        "face_share",
+        "terminations",
+    ):
         assert key in s
     assert s["episodes"] == 3
     assert s["capture_rate"] == pytest.approx(2 / 3)
@@ -182,8 +230,12 @@ def test_summarize():
 
 def test_an_episode_cut_short_is_no_tracking_success():
     """Captured and in track to the end, but ended by leaving the map: not a success."""
-    for word, success in (("time_limit", True), ("out_of_bounds", False), ("crashed", False),
-                          ("diverged", False)):
+    for word, success in (
+        ("time_limit", True),
+        ("out_of_bounds", False),
+        ("crashed", False),
+        ("diverged", False),
+    ):
         m = run([1000] * 10, termination=word)
         assert m["captured"] and m["in_track_at_end"]
         assert m["tracking_success"] is success

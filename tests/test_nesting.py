@@ -52,8 +52,16 @@ def test_the_first_episodes_of_a_longer_run_are_the_shorter_run_kinematic(tmp_pa
 @pytest.mark.slow
 def test_the_first_episodes_of_a_longer_run_are_the_shorter_run_jsbsim(tmp_path):
     """The same on JSBSim, where 25 episodes are 4 chunks flown by 2 worker processes."""
-    common = ["--policy", "random", "--dynamics", "jsbsim", "--scenario", short_f16(tmp_path),
-              "--seed", "5"]
+    common = [
+        "--policy",
+        "random",
+        "--dynamics",
+        "jsbsim",
+        "--scenario",
+        short_f16(tmp_path),
+        "--seed",
+        "5",
+    ]
     short = per_episode_rows(tmp_path, "a", [*common, "--episodes", "10", "--workers", "1"])
     long = per_episode_rows(tmp_path, "b", [*common, "--episodes", "25", "--workers", "2"])
     assert short == long[:11]
@@ -69,8 +77,7 @@ def test_an_episode_does_not_depend_on_its_chunk():
     few, _ = run_episodes(src, sc, prof, "kinematic", 7, 4)
     assert big == small
     assert few == big[:7]
-    other, _ = run_episodes(PolicySource(baseline="uniform", seed=5), sc, prof, "kinematic",
-                            7, 5)
+    other, _ = run_episodes(PolicySource(baseline="uniform", seed=5), sc, prof, "kinematic", 7, 5)
     assert other != few  # another seed, other episodes
 
 
@@ -118,8 +125,22 @@ def test_per_episode_csv_columns_average_to_the_summary(tmp_path):
     """The CSV's columns are the summary's figures: means (captured rows for the hold ratio
     and the time to capture), the largest |nz|, and the worst episode's index."""
     out = tmp_path / "p.csv"
-    rc, text, err = run_cli(["evaluate", "--policy", "pursuit", "--level", "2", "--episodes",
-                             "60", "--seed", "3", "--per-episode", str(out), "--json"])
+    rc, text, err = run_cli(
+        [
+            "evaluate",
+            "--policy",
+            "pursuit",
+            "--level",
+            "2",
+            "--episodes",
+            "60",
+            "--seed",
+            "3",
+            "--per-episode",
+            str(out),
+            "--json",
+        ]
+    )
     assert rc == 0, err
     import json
 
@@ -139,7 +160,8 @@ def test_per_episode_csv_columns_average_to_the_summary(tmp_path):
     assert s["mean_distance_m"] == pytest.approx(mean("mean_distance_m"), rel=1e-12)
     assert s["hold_ratio"] == pytest.approx(mean("hold_ratio", lambda r: r["captured"]))
     assert s["time_to_capture_s"] == pytest.approx(
-        mean("time_to_capture_s", lambda r: r["captured"]))
+        mean("time_to_capture_s", lambda r: r["captured"])
+    )
     assert s["nz_max_abs"] == max(r["nz_max_abs"] for r in rows)
     worst = max(rows, key=lambda r: r["nz_max_abs"])
     assert s["nz_max_abs_episode"] == worst["episode"]
@@ -151,8 +173,20 @@ def test_per_episode_csv_columns_average_to_the_summary(tmp_path):
 
 def test_baselines_write_every_policy_on_the_same_episodes(tmp_path):
     out = tmp_path / "b.csv"
-    rc, _, err = run_cli(["baselines", "--level", "1", "--episodes", "5", "--seed", "2",
-                          "--per-episode", str(out), "--json"])
+    rc, _, err = run_cli(
+        [
+            "baselines",
+            "--level",
+            "1",
+            "--episodes",
+            "5",
+            "--seed",
+            "2",
+            "--per-episode",
+            str(out),
+            "--json",
+        ]
+    )
     assert rc == 0, err
     rows = per_episode.read(out)
     from fdm_explorer.policies.baselines import BASELINES
@@ -161,16 +195,23 @@ def test_baselines_write_every_policy_on_the_same_episodes(tmp_path):
     assert [r["episode"] for r in rows] == list(range(5)) * len(BASELINES)
 
 
-@pytest.mark.parametrize("extra, words", [
-    (["--per-episode", "{tmp}/no/such/folder/p.csv"], "create it first"),
-    (["--per-episode", "{tmp}/p.txt"], "name a .csv file"),
-    (["--per-episode", "{tmp}"], "is a directory"),
-    (["--per-episode", "{tmp}/x.csv", "--acmi", "{tmp}/x.csv"], "name the same file"),
-    (["--per-episode", "{tmp}/link.csv", "--scenario", "{tmp}/s.toml"],
-     "is the file of --scenario"),
-    (["--per-episode", "{tmp}/hard.csv", "--scenario", "{tmp}/s.toml"],
-     "is the file of --scenario"),
-])
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--per-episode", "{tmp}/no/such/folder/p.csv"], "create it first"),
+        (["--per-episode", "{tmp}/p.txt"], "name a .csv file"),
+        (["--per-episode", "{tmp}"], "is a directory"),
+        (["--per-episode", "{tmp}/x.csv", "--acmi", "{tmp}/x.csv"], "name the same file"),
+        (
+            ["--per-episode", "{tmp}/link.csv", "--scenario", "{tmp}/s.toml"],
+            "is the file of --scenario",
+        ),
+        (
+            ["--per-episode", "{tmp}/hard.csv", "--scenario", "{tmp}/s.toml"],
+            "is the file of --scenario",
+        ),
+    ],
+)
 def test_a_bad_per_episode_path_is_refused_before_anything_flies(tmp_path, extra, words):
     """Refused in one line (exit 2), nothing written, nothing flown; an output that is a
     symbolic or hard link to an input is that input."""
@@ -198,8 +239,7 @@ def test_the_native_vector_env_flies_what_gymnasiums_sync_vector_env_flies():
 
     kw = {"level": 1, "target": "random"}
     native = gym.make_vec("fdm_explorer/Explorer-v0", num_envs=3, **kw)
-    sync = gym.make_vec("fdm_explorer/Explorer-v0", num_envs=3, vectorization_mode="sync",
-                        **kw)
+    sync = gym.make_vec("fdm_explorer/Explorer-v0", num_envs=3, vectorization_mode="sync", **kw)
     try:
         np.testing.assert_array_equal(native.reset(seed=123)[0], sync.reset(seed=123)[0])
         a = np.tile(np.array([0.3, 1.0, -0.2], dtype=np.float32), (3, 1))

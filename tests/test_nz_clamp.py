@@ -48,8 +48,7 @@ def test_small_random_search_holds_the_clamp(search):
     """A short (1+1)-ES over piecewise-constant command sequences from random fast, low
     starts (48 sequences of 10 s) finds no |Nz| past the clamp and no |Ny| past its bound."""
     search.evaluations = 0
-    best = ns.es_random(search, np.random.default_rng(25), 48, "nz",
-                        search.sc.map.h_min_m)
+    best = ns.es_random(search, np.random.default_rng(25), 48, "nz", search.sc.map.h_min_m)
     assert best.nz > search.prof.n_f - 1.0  # it did pull hard
     assert best.nz <= search.limit_g, (best.nz, best.pos, best.vel, best.genes)
     assert best.ny <= NY_MAX_G
@@ -74,8 +73,9 @@ def test_200_episodes_of_each_law_hold_the_clamp(search, law):
     flies them (2 worker processes): |Nz| within n_f + 0.1 g on every FDM step."""
     from fdm_explorer.evaluation.runner import evaluate
 
-    s = evaluate(law, dynamics="jsbsim", scenario="explorer-f16", episodes=200, seed=2025,
-                 workers=2)
+    s = evaluate(
+        law, dynamics="jsbsim", scenario="explorer-f16", episodes=200, seed=2025, workers=2
+    )
     assert s["nz_max_abs"] <= search.limit_g, (law, s["nz_max_abs"], s["nz_max_abs_episode"])
 
 

@@ -83,16 +83,32 @@ class Scripted:
         return self.inner.act(obs)
 
 
-def setpoint(gcs: Gcs, accel_ned: tuple[float, float, float], mask: int = ACCEL_ONLY,
-             frame: int | None = None) -> Any:
+def setpoint(
+    gcs: Gcs,
+    accel_ned: tuple[float, float, float],
+    mask: int = ACCEL_ONLY,
+    frame: int | None = None,
+) -> Any:
     m = gcs.mod
     return m.MAVLink_set_position_target_local_ned_message(
-        0, 1, 1, m.MAV_FRAME_LOCAL_NED if frame is None else frame, mask,
-        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, *accel_ned, 0.0, 0.0)
+        0,
+        1,
+        1,
+        m.MAV_FRAME_LOCAL_NED if frame is None else frame,
+        mask,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        *accel_ned,
+        0.0,
+        0.0,
+    )
 
 
-def fly(plan: Plan, *, duration_s: float = 8.0,
-        timeout_s: float | None = None) -> tuple[Any, Gcs]:
+def fly(plan: Plan, *, duration_s: float = 8.0, timeout_s: float | None = None) -> tuple[Any, Gcs]:
     """One offboard episode at speed max, the ground station sending ``plan``. The
     recorded trajectory and the ground station (every message it received).
 
@@ -102,8 +118,16 @@ def fly(plan: Plan, *, duration_s: float = 8.0,
     sc, prof = short(duration_s)
     gcs = Gcs()
     try:
-        with GroundTools(sc, prof, "kinematic", mavlink=gcs.url, offboard=True, speed="max",
-                         offboard_timeout_s=timeout_s, on_log=lambda text: None) as ground:
+        with GroundTools(
+            sc,
+            prof,
+            "kinematic",
+            mavlink=gcs.url,
+            offboard=True,
+            speed="max",
+            offboard_timeout_s=timeout_s,
+            on_log=lambda text: None,
+        ) as ground:
             vehicle = ground.vehicle
             vehicle.offboard_control.clock = lambda: vehicle.boot_s  # (see above)
             vehicle.poll()  # its heartbeat: the ground station learns its address
@@ -111,8 +135,9 @@ def fly(plan: Plan, *, duration_s: float = 8.0,
             for msg in plan(-1, gcs):
                 gcs.send(msg)
             policy = Scripted(ground.policy(), gcs, plan)
-            _, trajs = run_episodes(policy, sc, prof, "kinematic", 1, SEED, record=1,
-                                    stream=ground.stream)
+            _, trajs = run_episodes(
+                policy, sc, prof, "kinematic", 1, SEED, record=1, stream=ground.stream
+            )
         gcs.pump(0.2)
     except BaseException:
         gcs.close()
@@ -171,8 +196,9 @@ def test_setpoint_within_limits_is_flown_as_sent():
     assert any("offboard: following setpoints" in t for t in texts(gcs))
 
 
-@pytest.mark.parametrize("want_ned", [(150.0, -200.0, -120.0), (3.4e38, -3.4e38, 3.4e38)],
-                         ids=["28 g", "float32 max"])
+@pytest.mark.parametrize(
+    "want_ned", [(150.0, -200.0, -120.0), (3.4e38, -3.4e38, 3.4e38)], ids=["28 g", "float32 max"]
+)
 def test_setpoint_beyond_limits_is_clipped_by_the_command_layer(want_ned):
     """A setpoint far outside the overload box is flown saturated: lateral and normal
     scaled down together to the box (the turn direction kept), the tangential part clipped
@@ -200,27 +226,31 @@ def test_setpoint_beyond_limits_is_clipped_by_the_command_layer(want_ned):
         assert got[1] == pytest.approx(np.clip(asked[1], -b[1], b[1]), abs=1e-6)
     assert saturated >= 3
     assert np.linalg.norm(np.asarray(tr.accel_cmd_enu), axis=1).max() < 0.5 * np.linalg.norm(
-        want_ned)
+        want_ned
+    )
 
 
-@pytest.mark.parametrize("case", ["ignores afx", "ignores vz", "force", "body frame",
-                                  "not finite"])
+@pytest.mark.parametrize("case", ["ignores afx", "ignores vz", "force", "body frame", "not finite"])
 def test_setpoint_that_cannot_be_flown_is_rejected(case):
     """A setpoint using a group in part, asking for a force, in another frame or not
     finite is rejected: a STATUSTEXT names the field, and the UCAV flies a zero command."""
+
     def plan(k: int, g: Gcs) -> list[Any]:
         if k not in (-1, 4):
             return []
         m = g.mod
         if case == "ignores afx":
-            return [setpoint(g, (5.0, 5.0, 5.0),
-                             ACCEL_ONLY | m.POSITION_TARGET_TYPEMASK_AX_IGNORE)]
+            return [setpoint(g, (5.0, 5.0, 5.0), ACCEL_ONLY | m.POSITION_TARGET_TYPEMASK_AX_IGNORE)]
         if case == "ignores vz":  # a velocity setpoint without its vz
-            return [setpoint(g, (5.0, 5.0, 5.0), VELOCITY_ONLY | ACCEL_BITS
-                             | m.POSITION_TARGET_TYPEMASK_VZ_IGNORE)]
+            return [
+                setpoint(
+                    g,
+                    (5.0, 5.0, 5.0),
+                    VELOCITY_ONLY | ACCEL_BITS | m.POSITION_TARGET_TYPEMASK_VZ_IGNORE,
+                )
+            ]
         if case == "force":
-            return [setpoint(g, (5.0, 5.0, 5.0),
-                             ACCEL_ONLY | m.POSITION_TARGET_TYPEMASK_FORCE_SET)]
+            return [setpoint(g, (5.0, 5.0, 5.0), ACCEL_ONLY | m.POSITION_TARGET_TYPEMASK_FORCE_SET)]
         if case == "not finite":
             return [setpoint(g, (5.0, math.nan, 5.0))]
         return [setpoint(g, (5.0, 5.0, 5.0), frame=m.MAV_FRAME_BODY_NED)]
@@ -230,9 +260,13 @@ def test_setpoint_that_cannot_be_flown_is_rejected(case):
     np.testing.assert_allclose(np.asarray(tr.accel_enu), 0.0, atol=1e-12)
     said = [t for t in texts(gcs) if t.startswith("setpoint rejected")]
     assert said, texts(gcs)
-    word = {"ignores afx": "uses afy, afz but ignores afx", "ignores vz":
-            "uses vx, vy but ignores vz", "force": "force", "body frame":
-            "frame 8 (MAV_FRAME_BODY_NED)", "not finite": "afy = nan is not finite"}[case]
+    word = {
+        "ignores afx": "uses afy, afz but ignores afx",
+        "ignores vz": "uses vx, vy but ignores vz",
+        "force": "force",
+        "body frame": "frame 8 (MAV_FRAME_BODY_NED)",
+        "not finite": "afy = nan is not finite",
+    }[case]
     assert word in said[0]
     assert any("no setpoint yet: zero acceleration command" in t for t in texts(gcs))
 
@@ -245,8 +279,7 @@ def test_setpoints_stopping_time_out_to_zero_command(timeout):
     STATUSTEXT (also after an earlier "no setpoint yet"); simulated time as the timeout's
     clock (see :func:`fly`)."""
     want_ned = (-1.0, 1.5, -0.5)
-    tr, gcs = fly(lambda k, g: [setpoint(g, want_ned)] if 2 <= k <= 5 else [],
-                  timeout_s=timeout)
+    tr, gcs = fly(lambda k, g: [setpoint(g, want_ned)] if 2 <= k <= 5 else [], timeout_s=timeout)
     cmd = np.asarray(tr.accel_cmd_enu)
     last_arrival_s = 6 * TAU_S  # read after step 5, at its end
     for k, a in enumerate(cmd):
@@ -254,13 +287,11 @@ def test_setpoints_stopping_time_out_to_zero_command(timeout):
         if k < 3 or start_s - last_arrival_s > timeout + 1e-9:
             np.testing.assert_allclose(a, 0.0, atol=1e-12, err_msg=f"step {k}")
         else:
-            np.testing.assert_allclose(a, enu(np.array(want_ned)), atol=1e-6,
-                                       err_msg=f"step {k}")
+            np.testing.assert_allclose(a, enu(np.array(want_ned)), atol=1e-6, err_msg=f"step {k}")
     # steps 3 to 5 + 1 + floor(timeout / tau): 0.6 s -> 3-7, 1.7 s -> 3-10
     assert np.count_nonzero(np.abs(cmd).sum(axis=1)) == 4 + int(timeout / TAU_S)
     said = texts(gcs)
-    assert any(f"no setpoint for {timeout:g} s: zero acceleration command" in t
-               for t in said), said
+    assert any(f"no setpoint for {timeout:g} s: zero acceleration command" in t for t in said), said
 
 
 def test_offboard_timeout_is_wall_clock_time():
@@ -270,8 +301,16 @@ def test_offboard_timeout_is_wall_clock_time():
     sc, prof = short()
     gcs = Gcs()
     try:
-        with GroundTools(sc, prof, "kinematic", mavlink=gcs.url, offboard=True, speed="max",
-                         offboard_timeout_s=0.5, on_log=lambda text: None) as ground:
+        with GroundTools(
+            sc,
+            prof,
+            "kinematic",
+            mavlink=gcs.url,
+            offboard=True,
+            speed="max",
+            offboard_timeout_s=0.5,
+            on_log=lambda text: None,
+        ) as ground:
             v = ground.vehicle
             assert v.param("OFFB_TIMEOUT") == 0.5
             v.poll()
@@ -299,8 +338,9 @@ def test_no_offboard_means_setpoints_are_ignored():
     sc, prof = short(2.0)
     gcs = Gcs()
     try:
-        with GroundTools(sc, prof, "kinematic", mavlink=gcs.url, speed="max",
-                         on_log=lambda text: None) as ground:
+        with GroundTools(
+            sc, prof, "kinematic", mavlink=gcs.url, speed="max", on_log=lambda text: None
+        ) as ground:
             ground.vehicle.poll()
             assert gcs.wait_for("HEARTBEAT", 2.0) is not None
             gcs.send(setpoint(gcs, (1.0, 2.0, 3.0)))
@@ -352,14 +392,22 @@ def test_script_tracks_the_simulated_target_in_process():
     mod = _script()
     sc = load_scenario("explorer").replace(  # climbing or diving: vertical speed too
         episode={"duration_s": 8.0, "initial_flight_path_max_deg": 20.0},
-        target={"model": "straight"})
+        target={"model": "straight"},
+    )
     sc, prof = resolve(scenario=sc)
     port = _free_port()
     peer = mod.OffboardPeer(f"udpin:127.0.0.1:{port}", "pursuit", 2.5, 80.0, 255, 190)
     errors, clock_errors = [], []
     try:
-        with GroundTools(sc, prof, "kinematic", mavlink=f"udpout:127.0.0.1:{port}",
-                         offboard=True, speed="max", on_log=lambda text: None) as ground:
+        with GroundTools(
+            sc,
+            prof,
+            "kinematic",
+            mavlink=f"udpout:127.0.0.1:{port}",
+            offboard=True,
+            speed="max",
+            on_log=lambda text: None,
+        ) as ground:
             stream = ground.stream
             offboard = ground.policy()
 
@@ -376,12 +424,13 @@ def test_script_tracks_the_simulated_target_in_process():
                         clock_errors.append(abs(peer.time_s - stream.boot_s))
                     return offboard.act(obs)
 
-            _, trajs = run_episodes(Peer(), sc, prof, "kinematic", 1, SEED, record=1,
-                                    stream=stream)
+            _, trajs = run_episodes(Peer(), sc, prof, "kinematic", 1, SEED, record=1, stream=stream)
             vehicle = ground.vehicle  # a setpoint sent while the last step was chosen is
             deadline = time.monotonic() + 10.0  # read by no poll of the episode: read on
-            while (vehicle.received["SET_POSITION_TARGET_LOCAL_NED"] < peer.seen.setpoints
-                   and time.monotonic() < deadline):  # (a loaded machine's loopback may
+            while (
+                vehicle.received["SET_POSITION_TARGET_LOCAL_NED"] < peer.seen.setpoints
+                and time.monotonic() < deadline
+            ):  # (a loaded machine's loopback may
                 vehicle.poll(0.05)  # deliver it after the step's poll too)
             received = vehicle.received["SET_POSITION_TARGET_LOCAL_NED"]
     finally:
@@ -393,17 +442,20 @@ def test_script_tracks_the_simulated_target_in_process():
     assert np.abs(np.asarray(trajs[0].accel_cmd_enu)[3:]).sum(axis=1).min() > 1.0
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--mavlink", "udpin:127.0.0.1"], ["--mavlink", "SCHEME:HOST:PORT"]),
-    (["--mavlink", "udpin:127.0.0.1:14551", "--gain", "-1"], ["--gain", "> 0"]),
-    (["--mavlink", "udpin:127.0.0.1:14551", "--gain", "nan"], ["--gain", "> 0"]),
-    (["--mavlink", "udpin:127.0.0.1:14551", "--thrust", "inf"], ["--thrust", ">= 0"]),
-    (["--mavlink", "udpin:127.0.0.1:14551", "--episodes", "1.5"], ["--episodes"]),
-    (["--mavlink", "udpin:127.0.0.1:14551", "--system", "0"], ["--system", "1-255"]),
-    (["--mavlink", "udpin:127.0.0.1:14551", "--law", "lead"], ["--law", "pursuit"]),
-    ([], ["--mavlink"]),
-    (["--mavlink", "udpin:127.0.0.1:PORT", "--wait", "0.3"], ["no vehicle", "0.3 s"]),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--mavlink", "udpin:127.0.0.1"], ["--mavlink", "SCHEME:HOST:PORT"]),
+        (["--mavlink", "udpin:127.0.0.1:14551", "--gain", "-1"], ["--gain", "> 0"]),
+        (["--mavlink", "udpin:127.0.0.1:14551", "--gain", "nan"], ["--gain", "> 0"]),
+        (["--mavlink", "udpin:127.0.0.1:14551", "--thrust", "inf"], ["--thrust", ">= 0"]),
+        (["--mavlink", "udpin:127.0.0.1:14551", "--episodes", "1.5"], ["--episodes"]),
+        (["--mavlink", "udpin:127.0.0.1:14551", "--system", "0"], ["--system", "1-255"]),
+        (["--mavlink", "udpin:127.0.0.1:14551", "--law", "lead"], ["--law", "pursuit"]),
+        ([], ["--mavlink"]),
+        (["--mavlink", "udpin:127.0.0.1:PORT", "--wait", "0.3"], ["no vehicle", "0.3 s"]),
+    ],
+)
 def test_script_bad_input_is_one_line(args, words, capsys):
     mod = _script()
     args = [a.replace("PORT", str(_free_port())) for a in args]
@@ -418,11 +470,17 @@ def test_script_bad_input_is_one_line(args, words, capsys):
 
 
 def test_script_bad_input_through_the_interpreter():
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--mavlink", "udpin:nowhere:1"],
-                          capture_output=True, text=True, timeout=30, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--mavlink", "udpin:nowhere:1"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        cwd=ROOT,
+    )
     assert proc.returncode == 2 and proc.stdout == ""
-    assert proc.stderr.startswith("offboard_pursuit: --mavlink 'udpin:nowhere:1': cannot "
-                                  "open it"), proc.stderr
+    assert proc.stderr.startswith(
+        "offboard_pursuit: --mavlink 'udpin:nowhere:1': cannot open it"
+    ), proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
@@ -440,8 +498,10 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-LIVE = ('name = "offboard-live"\n[episode]\nduration_s = 30.0\n'
-        '[target]\nmodel = "straight"\nspeed_mps = 150.0\n')
+LIVE = (
+    'name = "offboard-live"\n[episode]\nduration_s = 30.0\n'
+    '[target]\nmodel = "straight"\nspeed_mps = 150.0\n'
+)
 
 
 def test_script_flies_a_live_demo_closer_than_doing_nothing(tmp_path):
@@ -451,21 +511,60 @@ def test_script_flies_a_live_demo_closer_than_doing_nothing(tmp_path):
     scen = tmp_path / "live.toml"
     scen.write_text(LIVE)
     port = _free_port()
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
-        "PYTHONPATH", "")])}
-    peer = subprocess.Popen([sys.executable, str(SCRIPT), "--mavlink",
-                             f"udpin:127.0.0.1:{port}", "--law", "pursuit", "--episodes", "1",
-                             "--wait", "30"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=ROOT, preexec_fn=_default_sigint)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
+    peer = subprocess.Popen(
+        [
+            sys.executable,
+            str(SCRIPT),
+            "--mavlink",
+            f"udpin:127.0.0.1:{port}",
+            "--law",
+            "pursuit",
+            "--episodes",
+            "1",
+            "--wait",
+            "30",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        preexec_fn=_default_sigint,
+    )
     try:
         time.sleep(0.5)
-        demo = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "demo", "--offboard",
-                               "--mavlink",
-                               f"udpout:127.0.0.1:{port}", "--speed", "10", "--episodes", "1",
-                               "--offboard-timeout", "5", "--scenario", str(scen),
-                               "--figure", str(tmp_path / "demo.png"), "--seed", str(SEED)],
-                              capture_output=True, text=True, timeout=60, cwd=tmp_path,
-                              env=env, preexec_fn=_default_sigint)
+        demo = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "fdm_explorer.cli",
+                "demo",
+                "--offboard",
+                "--mavlink",
+                f"udpout:127.0.0.1:{port}",
+                "--speed",
+                "10",
+                "--episodes",
+                "1",
+                "--offboard-timeout",
+                "5",
+                "--scenario",
+                str(scen),
+                "--figure",
+                str(tmp_path / "demo.png"),
+                "--seed",
+                str(SEED),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            cwd=tmp_path,
+            env=env,
+            preexec_fn=_default_sigint,
+        )
         out, err = peer.communicate(timeout=20)
     finally:
         if peer.poll() is None:
@@ -476,8 +575,13 @@ def test_script_flies_a_live_demo_closer_than_doing_nothing(tmp_path):
     # the vehicle read the peer (a run that falls behind its --speed stops polling)
     got = re.search(r"mavlink: sent \d+ messages; received (\d+)", demo.stdout)
     assert got is not None and int(got.group(1)) >= 250, demo.stdout
-    final_demo = float(next(line.split()[-1] for line in demo.stdout.splitlines()
-                            if line.startswith("final distance [m]")))
+    final_demo = float(
+        next(
+            line.split()[-1]
+            for line in demo.stdout.splitlines()
+            if line.startswith("final distance [m]")
+        )
+    )
     last = out.strip().splitlines()[-1]
     assert "1 episodes ended" in last, out
     sent = int(last.split("offboard_pursuit: ")[1].split()[0])
@@ -501,8 +605,9 @@ def _flown(tr: Any, k: int, sp_ned: dict[str, np.ndarray], prof: Any) -> np.ndar
     vel = np.asarray(tr.vel_before_mps)[k]
     a = outer_loop(Setpoint(**sp_ned), enu(pos), enu(vel), prof.v_min_mps, prof.v_max_mps)
     cmd = AccelerationCommand(prof.n_f, prof.n_g)
-    return cmd.to_enu(cmd.to_action(enu(a)[None, :], vel[None, :], keep_turn_direction=True),
-                      vel[None, :])[0]
+    return cmd.to_enu(
+        cmd.to_action(enu(a)[None, :], vel[None, :], keep_turn_direction=True), vel[None, :]
+    )[0]
 
 
 @pytest.mark.parametrize("kind", ["velocity", "position", "all"])
@@ -519,8 +624,11 @@ def test_velocity_and_position_setpoints_fly_through_the_outer_loop(kind):
     v_sp = enu(250.0 * side)  # NED: a 90-degree turn left, level
     p_sp = enu(p0 + 6000.0 * side + [0.0, 0.0, 300.0])
     masks = {"velocity": VELOCITY_ONLY, "position": POSITION_ONLY, "all": 0}
-    groups = {"velocity": {"vel": v_sp}, "position": {"pos": p_sp},
-              "all": {"pos": p_sp, "vel": v_sp, "acc": np.array([0.0, 0.0, -1.0])}}[kind]
+    groups = {
+        "velocity": {"vel": v_sp},
+        "position": {"pos": p_sp},
+        "all": {"pos": p_sp, "vel": v_sp, "acc": np.array([0.0, 0.0, -1.0])},
+    }[kind]
     groups = {g: v.astype(np.float32).astype(float) for g, v in groups.items()}  # (wire)
 
     def plan(k: int, g: Gcs) -> list[Any]:  # from step 1 on, as MAVSDK repeats it
@@ -530,16 +638,34 @@ def test_velocity_and_position_setpoints_fly_through_the_outer_loop(kind):
         x, y, z = groups.get("pos", np.zeros(3))
         vx, vy, vz = groups.get("vel", np.zeros(3))
         ax, ay, az = groups.get("acc", np.zeros(3))
-        return [m.MAVLink_set_position_target_local_ned_message(
-            0, 1, 1, m.MAV_FRAME_LOCAL_NED, masks[kind], x, y, z, vx, vy, vz, ax, ay, az,
-            0.0, 0.0)]
+        return [
+            m.MAVLink_set_position_target_local_ned_message(
+                0,
+                1,
+                1,
+                m.MAV_FRAME_LOCAL_NED,
+                masks[kind],
+                x,
+                y,
+                z,
+                vx,
+                vy,
+                vz,
+                ax,
+                ay,
+                az,
+                0.0,
+                0.0,
+            )
+        ]
 
     tr, gcs = fly(plan, duration_s=16.0)
     cmd = np.asarray(tr.accel_cmd_enu)
     np.testing.assert_allclose(cmd[:2], 0.0, atol=1e-12)  # before it came: zero
     for k in range(2, len(cmd)):
-        np.testing.assert_allclose(cmd[k], _flown(tr, k, groups, prof), atol=1e-6,
-                                   err_msg=f"step {k}")
+        np.testing.assert_allclose(
+            cmd[k], _flown(tr, k, groups, prof), atol=1e-6, err_msg=f"step {k}"
+        )
     vel = np.asarray(tr.vel_before_mps)
     if kind == "velocity":  # heading onto the demanded velocity
         cos = vel @ side / np.linalg.norm(vel, axis=1)
@@ -555,8 +681,9 @@ def test_mavsdk_script_bad_input_is_one_line(capsys):
     """scripts/offboard_pursuit_mavsdk.py: a bad count or wait, or no vehicle within
     --wait, is one line on stderr (exit 2 or 1), no traceback."""
     pytest.importorskip("mavsdk", reason="MAVSDK cannot be imported here")
-    spec = importlib.util.spec_from_file_location("offboard_pursuit_mavsdk",
-                                                  ROOT / "scripts" / "offboard_pursuit_mavsdk.py")
+    spec = importlib.util.spec_from_file_location(
+        "offboard_pursuit_mavsdk", ROOT / "scripts" / "offboard_pursuit_mavsdk.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod
     spec.loader.exec_module(mod)
@@ -566,10 +693,14 @@ def test_mavsdk_script_bad_input_is_one_line(capsys):
     assert err == ["offboard_pursuit_mavsdk: --episodes must be >= 1 and --wait > 0"] * 2
     port = _free_port()
     assert mod.main(["--mavlink", f"udpin://127.0.0.1:{port}", "--wait", "0.5"]) == 1
-    err = [line for line in capsys.readouterr().err.splitlines()
-           if line.startswith("offboard_pursuit_mavsdk")]
-    assert err == [f"offboard_pursuit_mavsdk: ValueError: no vehicle on "
-                   f"udpin://127.0.0.1:{port} within 0.5 s"], err
+    err = [
+        line
+        for line in capsys.readouterr().err.splitlines()
+        if line.startswith("offboard_pursuit_mavsdk")
+    ]
+    assert err == [
+        f"offboard_pursuit_mavsdk: ValueError: no vehicle on udpin://127.0.0.1:{port} within 0.5 s"
+    ], err
 
 
 def test_outer_loop_gains_are_the_documented_ones():

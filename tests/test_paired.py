@@ -44,8 +44,10 @@ def test_paired_bootstrap_interval_holds_the_difference_and_shrinks_with_n():
 
 
 def test_compare_refuses_runs_of_other_episodes():
-    rows = [{"seed": 0, "episode": i, "tracking_success": i % 2 == 0, "mean_reward": 0.1 * i}
-            for i in range(6)]
+    rows = [
+        {"seed": 0, "episode": i, "tracking_success": i % 2 == 0, "mean_reward": 0.1 * i}
+        for i in range(6)
+    ]
     other = [dict(r, episode=r["episode"] + 1) for r in rows]
     with pytest.raises(ValueError, match="is not"):
         compare(rows, other, "sac", "pn")

@@ -38,8 +38,9 @@ def test_equals_its_workers_in_process_envs(dynamics, envs):
     obs, info = par.reset(seed=7)
     ref = [r.reset(seed=7 + lo) for r, (lo, _) in zip(refs, split_envs(n, w), strict=True)]
     np.testing.assert_array_equal(obs, np.concatenate([o for o, _ in ref]))
-    np.testing.assert_array_equal(info["distance_m"],
-                                  np.concatenate([i["distance_m"] for _, i in ref]))
+    np.testing.assert_array_equal(
+        info["distance_m"], np.concatenate([i["distance_m"] for _, i in ref])
+    )
     assert not np.array_equal(obs[0], obs[3])  # each worker draws its own stream
     rng = np.random.default_rng(0)
     ended = 0
@@ -55,9 +56,13 @@ def test_equals_its_workers_in_process_envs(dynamics, envs):
             done = pt | ptr
             np.testing.assert_array_equal(pi["_episode_metrics"], done)
             np.testing.assert_array_equal(pi["_final_obs"], done)
-            merged = [m for (lo, hi), o in zip(split_envs(n, w), outs, strict=True)
-                      for m in (o[4]["episode_metrics"] if "episode_metrics" in o[4]
-                                else [None] * (hi - lo))]
+            merged = [
+                m
+                for (lo, hi), o in zip(split_envs(n, w), outs, strict=True)
+                for m in (
+                    o[4]["episode_metrics"] if "episode_metrics" in o[4] else [None] * (hi - lo)
+                )
+            ]
             assert list(pi["episode_metrics"]) == merged
             for i in np.flatnonzero(done):
                 assert pi["final_obs"][i].shape == (12,)
@@ -83,16 +88,21 @@ def test_reset_mask_and_states_reach_the_right_workers(envs):
     want = []
     for k, r in enumerate(refs):
         r.reset(seed=worker_seed(1, 2 * k, 2 * k + 2))
-        o, _ = r.reset(options={"reset_mask": mask[2 * k:2 * k + 2],
-                                "ucav_state": (pos[k:k + 1], vel[k:k + 1])})
+        o, _ = r.reset(
+            options={
+                "reset_mask": mask[2 * k : 2 * k + 2],
+                "ucav_state": (pos[k : k + 1], vel[k : k + 1]),
+            }
+        )
         want.append(o)
     np.testing.assert_array_equal(obs, np.concatenate(want))
     obs2, _ = par.reset(options={"reset_mask": np.array([True, False, False, False])})
     np.testing.assert_array_equal(obs2[1:], obs[1:])  # worker 2 kept flying
 
 
-@pytest.mark.parametrize("workers, needle", [(0, "[1, 3]"), (4, "[1, 3]"), (1.5, "1.5"),
-                                             (True, "True")])
+@pytest.mark.parametrize(
+    "workers, needle", [(0, "[1, 3]"), (4, "[1, 3]"), (1.5, "1.5"), (True, "True")]
+)
 def test_bad_workers_are_one_line(workers, needle):
     with pytest.raises(ValueError, match="workers") as err:
         ParallelVectorEnv(3, workers=workers)
@@ -170,12 +180,15 @@ def test_a_ctrl_c_while_workers_start_is_held_not_lost(thread):
     if thread:  # a thread with SIGINT unblocked: the kernel may hand the signal to it
         threading.Thread(target=stop.wait, daemon=True).start()
     old = signal.signal(signal.SIGINT, signal.default_int_handler)  # (a suite run in the
-    reached = False                                                  # background ignores it)
+    reached = False  # background ignores it)
     try:
         with pytest.raises(KeyboardInterrupt):
             with sigint_held():
-                child = subprocess.run(["grep", "-E", "^Sig(Blk|Ign)", "/proc/self/status"],
-                                       capture_output=True, text=True).stdout
+                child = subprocess.run(
+                    ["grep", "-E", "^Sig(Blk|Ign)", "/proc/self/status"],
+                    capture_output=True,
+                    text=True,
+                ).stdout
                 os.kill(os.getpid(), signal.SIGINT)
                 for _ in range(100):  # bytecodes enough for a handler to run
                     pass

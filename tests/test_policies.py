@@ -101,8 +101,8 @@ def test_pursuit_turns_toward_target(setup):
     pol = make_baseline("pursuit", sc, prof)
     obs = np.zeros(OBS_SIZE, dtype=np.float32)
     obs[6:9] = 0.5  # map centre
-    obs[9] = 1.0    # east at v_max
-    obs[1] = 0.2    # target 3 km north
+    obs[9] = 1.0  # east at v_max
+    obs[1] = 0.2  # target 3 km north
     left = pol.act(obs)
     obs[1] = -0.2
     right = pol.act(obs)
@@ -123,8 +123,9 @@ def test_pursuit_captures_straight_target(setup):
     sc, prof = setup
     rates = {}
     for name in ("pursuit", "random"):
-        eps, _ = run_episodes(make_baseline(name, sc, prof, seed=1), sc, prof, "kinematic",
-                              50, seed=11)
+        eps, _ = run_episodes(
+            make_baseline(name, sc, prof, seed=1), sc, prof, "kinematic", 50, seed=11
+        )
         rates[name] = summarize(eps)
     assert rates["pursuit"]["capture_rate"] > 0.5
     assert rates["pursuit"]["capture_rate"] > rates["random"]["capture_rate"]
@@ -138,28 +139,45 @@ def test_pursuit_captures_straight_target(setup):
 
 def observation(sc, profile, u_pos, u_vel, t_pos, t_vel) -> np.ndarray:
     """The (12,) observation the task builds from these states."""
-    task = TrackingTask(sc.map, v_max_mps=profile.v_max_mps, target_speed_mps=sc.target.speed_mps,
-                        capture_distance_m=sc.episode.capture_distance_m,
-                        tau_s=sc.episode.cycle_s, n=1)
-    return task.observe(*(np.array([x], dtype=float) for x in (u_pos, u_vel, t_pos, t_vel))
-                        )[0][0].copy()
+    task = TrackingTask(
+        sc.map,
+        v_max_mps=profile.v_max_mps,
+        target_speed_mps=sc.target.speed_mps,
+        capture_distance_m=sc.episode.capture_distance_m,
+        tau_s=sc.episode.cycle_s,
+        n=1,
+    )
+    return task.observe(*(np.array([x], dtype=float) for x in (u_pos, u_vel, t_pos, t_vel)))[0][
+        0
+    ].copy()
 
 
 coord = st.floats(-0.98, 0.98)
 
 
-@given(h_min=st.floats(0.0, 4000.0), band=st.floats(2000.0, 9000.0),
-       half_width=st.floats(2000.0, 12000.0),
-       own=st.tuples(coord, coord, st.floats(0.01, 0.99)),
-       tgt=st.tuples(coord, coord, st.floats(0.01, 0.99)),
-       u_vel=st.tuples(coord, coord, coord), t_vel=st.tuples(coord, coord, coord))
+@given(
+    h_min=st.floats(0.0, 4000.0),
+    band=st.floats(2000.0, 9000.0),
+    half_width=st.floats(2000.0, 12000.0),
+    own=st.tuples(coord, coord, st.floats(0.01, 0.99)),
+    tgt=st.tuples(coord, coord, st.floats(0.01, 0.99)),
+    u_vel=st.tuples(coord, coord, coord),
+    t_vel=st.tuples(coord, coord, coord),
+)
 @settings(max_examples=60)
-def test_decode_returns_the_true_state(scenario, profile, h_min, band, half_width, own, tgt,
-                                       u_vel, t_vel):
+def test_decode_returns_the_true_state(
+    scenario, profile, h_min, band, half_width, own, tgt, u_vel, t_vel
+):
     """An observation built by the task from known states decodes, for any map (h_min
     included), to the UCAV's position, the relative position and both velocities."""
-    sc = scenario.replace(map={"h_min_m": h_min, "h_max_m": h_min + band,
-                               "half_width_m": half_width, "boundary": "terminate"})
+    sc = scenario.replace(
+        map={
+            "h_min_m": h_min,
+            "h_max_m": h_min + band,
+            "half_width_m": half_width,
+            "boundary": "terminate",
+        }
+    )
     m = sc.map
 
     def place(f):  # fractions of the map -> map-frame point
@@ -168,9 +186,14 @@ def test_decode_returns_the_true_state(scenario, profile, h_min, band, half_widt
     u_pos, t_pos = np.array([place(own)]), np.array([place(tgt)])
     u_v = np.array([u_vel]) * 0.57 * profile.v_max_mps  # |v| < v_max, inside the obs box
     t_v = np.array([t_vel]) * 0.57 * sc.target.speed_mps
-    task = TrackingTask(m, v_max_mps=profile.v_max_mps, target_speed_mps=sc.target.speed_mps,
-                        capture_distance_m=sc.episode.capture_distance_m,
-                        tau_s=sc.episode.cycle_s, n=1)
+    task = TrackingTask(
+        m,
+        v_max_mps=profile.v_max_mps,
+        target_speed_mps=sc.target.speed_mps,
+        capture_distance_m=sc.episode.capture_distance_m,
+        tau_s=sc.episode.cycle_s,
+        n=1,
+    )
     obs = task.observe(u_pos, u_v, t_pos, t_v)[0].copy()
     for name in BASELINES:
         rel, pos, vel, tvel = make_baseline(name, sc, profile).decode(obs)
@@ -188,20 +211,22 @@ def test_keep_inside_aims_below_the_ceiling(scenario, profile, name, h_min):
     above it (2 km ahead, 50 m under the ceiling), the guided baselines aim at the target
     held a turn margin inside the map, i.e. below the UCAV: they turn down, whatever the
     band's floor (the own height decoded from the observation must be the true one)."""
-    sc = scenario.replace(map={"h_min_m": h_min, "boundary": "terminate"},
-                          target={"model": "straight"})
+    sc = scenario.replace(
+        map={"h_min_m": h_min, "boundary": "terminate"}, target={"model": "straight"}
+    )
     m = sc.map
     u_pos, u_vel = [0.0, 0.0, m.h_max_m - 400.0], [300.0, 0.0, 0.0]
-    obs = observation(sc, profile, u_pos, u_vel, [2000.0, 0.0, m.h_max_m - 50.0],
-                      [150.0, 0.0, 0.0])
+    obs = observation(sc, profile, u_pos, u_vel, [2000.0, 0.0, m.h_max_m - 50.0], [150.0, 0.0, 0.0])
     pol = make_baseline(name, sc, profile)
-    accel = AccelerationCommand(profile.n_f, profile.n_g).to_enu(pol.act(obs)[None],
-                                                                  np.array([u_vel]))
+    accel = AccelerationCommand(profile.n_f, profile.n_g).to_enu(
+        pol.act(obs)[None], np.array([u_vel])
+    )
     assert accel[0, 2] < -G_MPS2, accel  # more than 1 g of downward acceleration
     # under clip the target itself is the aim: up
     clip = scenario.replace(map={"h_min_m": h_min}, target={"model": "straight"})
     accel = AccelerationCommand(profile.n_f, profile.n_g).to_enu(
-        make_baseline(name, clip, profile).act(obs)[None], np.array([u_vel]))
+        make_baseline(name, clip, profile).act(obs)[None], np.array([u_vel])
+    )
     assert accel[0, 2] > 0.0, accel
 
 
@@ -213,8 +238,14 @@ def test_escape_turns_away_at_full_rate(scenario, profile, name):
     sc = scenario.replace(map={"boundary": "terminate"}, target={"model": "straight"})
     g = np.radians(0.5)
     u_vel = [300.0 * np.cos(g), 0.0, 300.0 * np.sin(g)]
-    obs = observation(sc, profile, [-7000.0, 0.0, sc.map.h_max_m - 400.0], u_vel,
-                      [7000.0, 0.0, sc.map.h_max_m - 400.0], [300.0, 0.0, 0.0])
+    obs = observation(
+        sc,
+        profile,
+        [-7000.0, 0.0, sc.map.h_max_m - 400.0],
+        u_vel,
+        [7000.0, 0.0, sc.map.h_max_m - 400.0],
+        [300.0, 0.0, 0.0],
+    )
     a = make_baseline(name, sc, profile).act(obs)
     assert a[2] == pytest.approx(-1.0) and abs(a[0]) < 1e-9, a
 
@@ -222,20 +253,30 @@ def test_escape_turns_away_at_full_rate(scenario, profile, name):
 # ------------------------------------------------------------------ behaviour of the laws
 
 
-@pytest.mark.parametrize("u_speed, t_speed, gap_m, sign", [
-    (300.0, 150.0, 1000.0, -1),   # faster than a slower target close ahead: slow down
-    (300.0, 150.0, 900.0, -1),    # at the hold distance, still too fast
-    (100.0, 200.0, 1000.0, 1),    # slower than the target: speed up
-    (200.0, 150.0, 10000.0, 1),   # far behind a slower target: speed up to close in
-])
+@pytest.mark.parametrize(
+    "u_speed, t_speed, gap_m, sign",
+    [
+        (300.0, 150.0, 1000.0, -1),  # faster than a slower target close ahead: slow down
+        (300.0, 150.0, 900.0, -1),  # at the hold distance, still too fast
+        (100.0, 200.0, 1000.0, 1),  # slower than the target: speed up
+        (200.0, 150.0, 10000.0, 1),  # far behind a slower target: speed up to close in
+    ],
+)
 def test_pursuit_speed_regulates_speed(scenario, profile, u_speed, t_speed, gap_m, sign):
     """Behind a target flying the same way, pursuit-speed decelerates when it is faster than
     it should be and accelerates when slower (tangential action sign), whatever the map rule."""
     for boundary in ("clip", "terminate"):
-        sc = scenario.replace(map={"boundary": boundary},
-                              target={"model": "straight", "speed_mps": t_speed})
-        obs = observation(sc, profile, [-5000.0, 0.0, 4000.0], [u_speed, 0.0, 0.0],
-                          [-5000.0 + gap_m, 0.0, 4000.0], [t_speed, 0.0, 0.0])
+        sc = scenario.replace(
+            map={"boundary": boundary}, target={"model": "straight", "speed_mps": t_speed}
+        )
+        obs = observation(
+            sc,
+            profile,
+            [-5000.0, 0.0, 4000.0],
+            [u_speed, 0.0, 0.0],
+            [-5000.0 + gap_m, 0.0, 4000.0],
+            [t_speed, 0.0, 0.0],
+        )
         a = make_baseline("pursuit-speed", sc, profile).act(obs)
         assert np.sign(a[1]) == sign, (boundary, a)
         assert abs(a[0]) < 1e-6 and abs(a[2]) < 1e-6  # straight ahead: no turn
@@ -245,13 +286,18 @@ def test_pursuit_speed_settles_behind_a_slower_target(scenario, profile, make_en
     """Closed loop (kinematic): starting 2 km behind a straight 200 m/s target at 300 m/s,
     pursuit-speed slows to the target's speed and closes in on it without flying past it
     (the target stays clear of the map's faces for the 50 s)."""
-    sc = scenario.replace(target={"model": "straight", "speed_mps": 200.0},
-                          episode={"duration_s": 50.0})
+    sc = scenario.replace(
+        target={"model": "straight", "speed_mps": 200.0}, episode={"duration_s": 50.0}
+    )
     env = make_env(scenario=sc)
     pol = make_baseline("pursuit-speed", env.scenario, env.profile)
-    obs, info = env.reset(seed=0, options={
-        "ucav_state": ([-7000.0, 0.0, 4000.0], [300.0, 0.0, 0.0]),
-        "target_state": ([-5000.0, 0.0, 4000.0], [200.0, 0.0, 0.0])})
+    obs, info = env.reset(
+        seed=0,
+        options={
+            "ucav_state": ([-7000.0, 0.0, 4000.0], [300.0, 0.0, 0.0]),
+            "target_state": ([-5000.0, 0.0, 4000.0], [200.0, 0.0, 0.0]),
+        },
+    )
     ahead = []
     done = False
     while not done:
@@ -275,13 +321,11 @@ def test_pursuit_turn_is_dead_beat(scenario, profile):
         b = np.radians(bearing_deg)
         los = 20000.0 * np.array([np.cos(b), np.sin(b), 0.0])  # far: the LOS barely moves
         u_pos = np.array([-7000.0, 0.0, 4000.0])
-        obs = observation(sc, profile, u_pos, [300.0, 0.0, 0.0], u_pos + los * 0.5,
-                          [0.0, 0.0, 0.0])
+        obs = observation(sc, profile, u_pos, [300.0, 0.0, 0.0], u_pos + los * 0.5, [0.0, 0.0, 0.0])
         a = make_baseline("pursuit", sc, profile).act(obs)
         dyn = KinematicDynamics(1, sc.episode.cycle_s, v_max_mps=300.0, map_cfg=sc.map)
         dyn.reset(u_pos[None], np.array([[300.0, 0.0, 0.0]]))
-        dyn.step(AccelerationCommand(profile.n_f, profile.n_g).to_enu(a[None],
-                                                                       dyn.vel_mps))
+        dyn.step(AccelerationCommand(profile.n_f, profile.n_g).to_enu(a[None], dyn.vel_mps))
         heading = np.degrees(np.arctan2(dyn.vel_mps[0, 1], dyn.vel_mps[0, 0]))
         assert heading == pytest.approx(bearing_deg, abs=0.5), a
 
@@ -293,8 +337,14 @@ def test_guidance_turns_toward_a_crossing_target(scenario, profile, name, side):
     leads it (both to the side the line of sight rotates to)."""
     sc = scenario.replace(target={"model": "straight"})
     # UCAV flies east; target 5 km ahead, on the centre line, moving north (side 1) or south
-    obs = observation(sc, profile, [-3000.0, 0.0, 4000.0], [300.0, 0.0, 0.0],
-                      [2000.0, 100.0 * side, 4000.0], [0.0, 250.0 * side, 0.0])
+    obs = observation(
+        sc,
+        profile,
+        [-3000.0, 0.0, 4000.0],
+        [300.0, 0.0, 0.0],
+        [2000.0, 100.0 * side, 4000.0],
+        [0.0, 250.0 * side, 0.0],
+    )
     a = make_baseline(name, sc, profile).act(obs)
     # east flight: +lateral is to the right (south); turning north is lateral < 0
     assert np.sign(a[0]) == -side, a
@@ -304,8 +354,14 @@ def test_pursuit_speed_leads_a_crossing_target(scenario, profile):
     """A target 5 km ahead, 300 m to the right, crossing to the left at 250 m/s: pure
     pursuit turns right (where it is), lead pursuit left (where it will be)."""
     sc = scenario.replace(target={"model": "straight"})
-    obs = observation(sc, profile, [-3000.0, 0.0, 4000.0], [300.0, 0.0, 0.0],
-                      [2000.0, -300.0, 4000.0], [0.0, 250.0, 0.0])
+    obs = observation(
+        sc,
+        profile,
+        [-3000.0, 0.0, 4000.0],
+        [300.0, 0.0, 0.0],
+        [2000.0, -300.0, 4000.0],
+        [0.0, 250.0, 0.0],
+    )
     assert make_baseline("pursuit", sc, profile).act(obs)[0] > 0.0  # right (south)
     assert make_baseline("pursuit-speed", sc, profile).act(obs)[0] < 0.0  # left (north)
 
@@ -340,8 +396,7 @@ def test_pursuit_bound_stays_in_the_map_on_the_twin(twin):
     sc, prof = twin
     oob = {}
     for name in ("pursuit-bound", "pursuit-speed"):
-        eps, _ = run_episodes(make_baseline(name, sc, prof, seed=0), sc, prof, "kinematic",
-                              500, 0)
+        eps, _ = run_episodes(make_baseline(name, sc, prof, seed=0), sc, prof, "kinematic", 500, 0)
         oob[name] = summarize(eps)["terminations"].get("out_of_bounds", 0) / 500
     assert oob["pursuit-bound"] <= 0.02, oob
     assert oob["pursuit-speed"] > 0.05, oob
@@ -368,8 +423,9 @@ def test_pursuit_bound_levels_off_above_the_floor(twin):
     g = np.radians(30.0)
     u_pos = [0.0, 0.0, sc.map.h_min_m + 1500.0]
     u_vel = [300.0 * np.cos(g), 0.0, -300.0 * np.sin(g)]
-    obs = observation(sc, prof, u_pos, u_vel, [2000.0, 0.0, sc.map.h_min_m + 300.0],
-                      [300.0, 0.0, 0.0])
+    obs = observation(
+        sc, prof, u_pos, u_vel, [2000.0, 0.0, sc.map.h_min_m + 300.0], [300.0, 0.0, 0.0]
+    )
     a = make_baseline("pursuit-bound", sc, prof).act(obs)
     assert a[2] > 0.9, a
 
@@ -378,8 +434,10 @@ def test_pursuit_bound_is_pursuit_speed_under_clip(setup):
     """Under the paper's ``clip`` rule a face costs nothing: the two laws are one."""
     sc, prof = setup
     obs = random_obs(256, seed=3)
-    np.testing.assert_array_equal(make_baseline("pursuit-bound", sc, prof).act(obs),
-                                  make_baseline("pursuit-speed", sc, prof).act(obs))
+    np.testing.assert_array_equal(
+        make_baseline("pursuit-bound", sc, prof).act(obs),
+        make_baseline("pursuit-speed", sc, prof).act(obs),
+    )
 
 
 def test_pursuit_bound_holds_at_most_cruise_speed_and_the_targets_near_a_face(twin):
@@ -389,12 +447,24 @@ def test_pursuit_bound_holds_at_most_cruise_speed_and_the_targets_near_a_face(tw
     sc, prof = twin
     bound = make_baseline("pursuit-bound", sc, prof)
     cruise = bound.cruise_speed_mps
-    mid = observation(sc, prof, [-3000.0, 0.0, 4000.0], [cruise, 0.0, 0.0],
-                      [3000.0, 0.0, 4000.0], [300.0, 0.0, 0.0])
+    mid = observation(
+        sc,
+        prof,
+        [-3000.0, 0.0, 4000.0],
+        [cruise, 0.0, 0.0],
+        [3000.0, 0.0, 4000.0],
+        [300.0, 0.0, 0.0],
+    )
     assert make_baseline("pursuit-speed", sc, prof).act(mid)[1] > 0.5
     assert abs(bound.act(mid)[1]) < 1e-6  # cruise speed held, not exceeded
-    face = observation(sc, prof, [5300.0, 0.0, 4000.0], [330.0, 0.0, 0.0],
-                       [11_000.0, 0.0, 4000.0], [250.0, 0.0, 0.0])
+    face = observation(
+        sc,
+        prof,
+        [5300.0, 0.0, 4000.0],
+        [330.0, 0.0, 0.0],
+        [11_000.0, 0.0, 4000.0],
+        [250.0, 0.0, 0.0],
+    )
     assert make_baseline("pursuit-speed", sc, prof).act(face)[1] > 0.5
     assert bound.act(face)[1] < -0.5  # slowing toward the target's 250 m/s
 
@@ -414,9 +484,14 @@ def test_pursuit_bound_blends_in_its_escape_turn_two_cycles_of_travel_early(twin
     clear = np.empty((len(xs), 2))
     escape_clearances(pos, vel, pol.n_plan, sc.map.half_width_m, pol.lag_s, clear)
     best = clear.max(axis=1)
-    lateral = np.array([pol.act(observation(sc, prof, p, [v, 0.0, 0.0],
-                                            p + [1000.0, 0.0, 0.0], [v, 0.0, 0.0]))[0]
-                        for p in pos])
+    lateral = np.array(
+        [
+            pol.act(observation(sc, prof, p, [v, 0.0, 0.0], p + [1000.0, 0.0, 0.0], [v, 0.0, 0.0]))[
+                0
+            ]
+            for p in pos
+        ]
+    )
     assert abs(lateral[0]) < 1e-9 and abs(lateral[-1]) > 0.9  # free far off; turning near
     onset = best[np.argmax(np.abs(lateral) > 1e-6)]  # the clearance where it starts turning
     travel = 2.0 * v * sc.episode.cycle_s
@@ -436,8 +511,9 @@ def test_pursuit_bound_pulls_out_of_a_dive_it_could_not_end_above_the_floor(twin
         for off in (900.0, 1500.0):
             alt = h - sign * off
             vel = [300.0 * np.cos(g), 0.0, sign * 300.0 * np.sin(g)]
-            obs = observation(sc, prof, [0.0, 0.0, alt], vel, [-2000.0, 300.0, alt],
-                              [300.0, 0.0, 0.0])
+            obs = observation(
+                sc, prof, [0.0, 0.0, alt], vel, [-2000.0, 300.0, alt], [300.0, 0.0, 0.0]
+            )
             normal[off] = pol.act(obs)[2]
         assert -sign * normal[900.0] > 0.9, (h, normal)
         assert abs(normal[1500.0]) < 0.5, (h, normal)
@@ -449,8 +525,11 @@ def test_pursuit_bound_plans_its_escape_turn_at_the_sustained_load_factor(twin):
     sc, prof = twin
     pol = make_baseline("pursuit-bound", sc, prof)
     vel = np.array([[330.0, 0.0, 0.0]])
-    a = pol.act(observation(sc, prof, [6000.0, 0.0, 4000.0], vel[0], [7000.0, 0.0, 4000.0],
-                            [300.0, 0.0, 0.0]))
+    a = pol.act(
+        observation(
+            sc, prof, [6000.0, 0.0, 4000.0], vel[0], [7000.0, 0.0, 4000.0], [300.0, 0.0, 0.0]
+        )
+    )
     accel = AccelerationCommand(prof.n_f, prof.n_g).to_enu(a[None, :], vel)[0]
     n_turn = float(np.hypot(accel[1], accel[2] + G_MPS2) / G_MPS2)  # level: the load factor
     np.testing.assert_allclose(n_turn, prof.n_f - pol.sustain_margin_g, atol=0.02)

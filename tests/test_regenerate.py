@@ -26,9 +26,14 @@ def tree(tmp_path, monkeypatch):
     (tmp_path / "scripts" / "make.py").write_text(
         "from pathlib import Path\n"
         "Path('data/out.txt').write_text(str(2 * int(Path('data/in.txt').read_text())))\n"
-        "r = Path('runs.txt'); r.write_text(str(int(r.read_text()) + 1 if r.exists() else 1))\n")
-    step = rg.Step("double", ("{python}", "scripts/make.py"), ("scripts/make.py", "data/in.txt"),
-                   ("data/out.txt",))
+        "r = Path('runs.txt'); r.write_text(str(int(r.read_text()) + 1 if r.exists() else 1))\n"
+    )
+    step = rg.Step(
+        "double",
+        ("{python}", "scripts/make.py"),
+        ("scripts/make.py", "data/in.txt"),
+        ("data/out.txt",),
+    )
     monkeypatch.setattr(rg, "ROOT", tmp_path)
     monkeypatch.setattr(rg, "MANIFEST", tmp_path / "data" / "regenerate.json")
     monkeypatch.setattr(rg, "STEPS", (step,))

@@ -67,18 +67,25 @@ def test_rendering_is_off_without_a_render_mode():
 def test_human_mode_headless_is_one_line_and_runs():
     """Headless (matplotlib's Agg back end) render_mode="human" flies on and says once, in
     one line, that no window is shown."""
-    code = ("import gymnasium as gym, fdm_explorer\n"
-            "from fdm_explorer.config import load_scenario\n"
-            "sc = load_scenario('explorer').replace(episode={'duration_s': 4.0})\n"
-            "env = gym.make('fdm_explorer/Explorer-v0', scenario=sc, render_mode='human')\n"
-            "env.reset(seed=0)\n"
-            "done = False\n"
-            "while not done:\n"
-            "    done = any(env.step(env.action_space.sample())[2:4])\n"
-            "assert env.render() is None\n"
-            "print('flew')\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120, env={**__import__("os").environ, "MPLBACKEND": "Agg"})
+    code = (
+        "import gymnasium as gym, fdm_explorer\n"
+        "from fdm_explorer.config import load_scenario\n"
+        "sc = load_scenario('explorer').replace(episode={'duration_s': 4.0})\n"
+        "env = gym.make('fdm_explorer/Explorer-v0', scenario=sc, render_mode='human')\n"
+        "env.reset(seed=0)\n"
+        "done = False\n"
+        "while not done:\n"
+        "    done = any(env.step(env.action_space.sample())[2:4])\n"
+        "assert env.render() is None\n"
+        "print('flew')\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**__import__("os").environ, "MPLBACKEND": "Agg"},
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "flew"
     lines = [ln for ln in out.stderr.splitlines() if "render_mode='human'" in ln]
@@ -90,9 +97,11 @@ def test_record_video_writes_a_playable_mp4(tmp_path):
     import imageio_ffmpeg
     from gymnasium.wrappers import RecordVideo
 
-    env = RecordVideo(gym.make(fdm_explorer.ENV_ID, scenario=short(4.0),
-                               render_mode="rgb_array"), str(tmp_path / "videos"),
-                      disable_logger=True)
+    env = RecordVideo(
+        gym.make(fdm_explorer.ENV_ID, scenario=short(4.0), render_mode="rgb_array"),
+        str(tmp_path / "videos"),
+        disable_logger=True,
+    )
     env.reset(seed=0)
     done = False
     steps = 0

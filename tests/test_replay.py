@@ -38,8 +38,15 @@ def recorded(tmp_path_factory) -> Path:
     sc, prof = resolve("kinematic", scenario=sc)
     v = Vehicle("udpout:127.0.0.1:9", sc, prof, "kinematic", tlog=path, on_log=lambda t: None)
     try:
-        run_episodes(make_baseline("pursuit", sc, prof, seed=0), sc, prof, "kinematic", 2, 0,
-                     stream=LiveStream(sc, [v], speed=math.inf, poller=v.poll))
+        run_episodes(
+            make_baseline("pursuit", sc, prof, seed=0),
+            sc,
+            prof,
+            "kinematic",
+            2,
+            0,
+            stream=LiveStream(sc, [v], speed=math.inf, poller=v.poll),
+        )
     finally:
         v.close()
     return path
@@ -55,16 +62,23 @@ def test_replay_streams_the_recording_again(recorded, tmp_path, capsys):
     out = tmp_path / "again.tlog"
     gcs = Gcs()
     try:
-        rc = main(["replay", str(recorded), "--mavlink", gcs.url, "--speed", "max", "--tlog",
-                   str(out)])
+        rc = main(
+            ["replay", str(recorded), "--mavlink", gcs.url, "--speed", "max", "--tlog", str(out)]
+        )
         gcs.pump(0.2)
     finally:
         gcs.close()
     assert rc == 0
     text = capsys.readouterr().out
     assert "2 episodes" in text and "13.0 s recorded" in text  # 2 x 6 s + the 1 s gap
-    kinds = {"GLOBAL_POSITION_INT", "ADSB_VEHICLE", "ATTITUDE", "LOCAL_POSITION_NED",
-             "VFR_HUD", "STATUSTEXT"}
+    kinds = {
+        "GLOBAL_POSITION_INT",
+        "ADSB_VEHICLE",
+        "ATTITUDE",
+        "LOCAL_POSITION_NED",
+        "VFR_HUD",
+        "STATUSTEXT",
+    }
     a = [m for m in read(recorded) if m.get_type() in kinds]
     b = [m for m in read(out) if m.get_type() in kinds]
     assert [fields(m) for m in b] == [fields(m) for m in a]

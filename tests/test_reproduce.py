@@ -21,13 +21,19 @@ from fdm_explorer.experiments import reproduce as rep  # noqa: E402
 from fdm_explorer.policies.baselines import BASELINES  # noqa: E402
 
 SHORT = 'name = "short"\n[episode]\nduration_s = 20.0\n'  # 20 steps at level 1, 50 at 3
-TINY = ["n_envs=4", "net_arch=[16,16]", "batch_size=32", "learning_starts=200",
-        "buffer_size=2000", "log_every=200", "eval_every=200", "eval_episodes=4",
-        "checkpoint_every=0"]
+TINY = [
+    "n_envs=4",
+    "net_arch=[16,16]",
+    "batch_size=32",
+    "learning_starts=200",
+    "buffer_size=2000",
+    "log_every=200",
+    "eval_every=200",
+    "eval_episodes=4",
+    "checkpoint_every=0",
+]
 LEVELS, SEEDS, EPISODES = (1, 3), 2, 8
 NUMBER = re.compile(r"[-+]?\d[\d,]*(?:\.\d+)?")
-
-
 
 
 @pytest.fixture(scope="module")
@@ -35,16 +41,37 @@ def experiment(tmp_path_factory):
     root = tmp_path_factory.mktemp("reproduce")
     (root / "short.toml").write_text(SHORT)
     out = root / "out"
-    args = ["reproduce", "--levels", *map(str, LEVELS), "--seeds", str(SEEDS), "--steps", "400",
-            "--jobs", "2",
-            "--episodes", str(EPISODES), "--out-dir", str(out), "--no-progress",
-            "--hyperparams", f"scenario={root / 'short.toml'}", *TINY]
+    args = [
+        "reproduce",
+        "--levels",
+        *map(str, LEVELS),
+        "--seeds",
+        str(SEEDS),
+        "--steps",
+        "400",
+        "--jobs",
+        "2",
+        "--episodes",
+        str(EPISODES),
+        "--out-dir",
+        str(out),
+        "--no-progress",
+        "--hyperparams",
+        f"scenario={root / 'short.toml'}",
+        *TINY,
+    ]
     rc, stdout, stderr = run_cli(args)
     assert rc == 0, stderr
     results = json.loads((out / "results.json").read_text())
-    return {"out": out, "stdout": stdout, "stderr": stderr, "results": results,
-            "report": (out / "report.md").read_text(), "scenario": root / "short.toml",
-            "args": args}
+    return {
+        "out": out,
+        "stdout": stdout,
+        "stderr": stderr,
+        "results": results,
+        "report": (out / "report.md").read_text(),
+        "scenario": root / "short.toml",
+        "args": args,
+    }
 
 
 def section(report: str, heading: str) -> str:
@@ -97,11 +124,18 @@ def test_runs_report_and_progress(experiment):
     runs = [ln for ln in lines if "best validation tracking success" in ln]
     n = len(LEVELS) * SEEDS
     assert len(runs) == n  # one line per run, as they finish (two at a time here)
-    got = sorted(re.match(r"fdm-explorer: reproduce: \[(\d+)/(\d+)\] level (\d) seed (\d): 400 "
-                          "steps", ln).groups() for ln in runs)
+    got = sorted(
+        re.match(
+            r"fdm-explorer: reproduce: \[(\d+)/(\d+)\] level (\d) seed (\d): 400 "
+            "steps",
+            ln,
+        ).groups()
+        for ln in runs
+    )
     assert [g[:2] for g in got] == [(str(k + 1), str(n)) for k in range(n)]
-    assert sorted(g[2:] for g in got) == [(str(lv), str(sd)) for lv in LEVELS
-                                          for sd in range(SEEDS)]
+    assert sorted(g[2:] for g in got) == [
+        (str(lv), str(sd)) for lv in LEVELS for sd in range(SEEDS)
+    ]
     assert "estimated" in lines[0] and "2,200 env steps/s" in lines[0]
     assert str(out / "report.md") in experiment["stdout"]
 
@@ -121,8 +155,9 @@ def test_tables_show_mean_and_spread_for_every_level_and_baseline(experiment):
             m = spread.match(cell)
             assert m, (key, cell)
             scale = 100.0 if kind == "rate" else 1.0
-            for written, value in zip(m.groups(), (s["mean"], s["std"], s["min"], s["max"]),
-                                      strict=True):
+            for written, value in zip(
+                m.groups(), (s["mean"], s["std"], s["min"], s["max"]), strict=True
+            ):
                 assert close(written, value, scale), (e["level"], key, written, value)
             assert s["values"] == [r["test"][key] for r in e["runs"]]
             assert s["min"] == min(s["values"]) and s["max"] == max(s["values"])
@@ -160,12 +195,15 @@ def test_every_number_of_the_report_is_in_results(experiment):
             values.append(float(obj))
 
     walk(res)
-    body = report[report.index("## Summary"):]
+    body = report[report.index("## Summary") :]
     body = re.sub(r"\]\([^)]*\)", "]", body)  # link targets (file names)
     missing = []
     for token in NUMBER.findall(body):
-        if not any(close(token, abs(v) if token[0] not in "+-" else v, scale)
-                   for v in values for scale in (1.0, 100.0)):
+        if not any(
+            close(token, abs(v) if token[0] not in "+-" else v, scale)
+            for v in values
+            for scale in (1.0, 100.0)
+        ):
             missing.append(token)
     assert not missing, missing
 
@@ -180,8 +218,12 @@ def test_results_are_the_held_out_evaluations(experiment):
     out, res = experiment["out"], experiment["results"]
     earlier = 0
     for e in res["levels"]:
-        kw = {"level": e["level"], "episodes": EPISODES, "seed": 0,
-              "scenario": str(experiment["scenario"])}
+        kw = {
+            "level": e["level"],
+            "episodes": EPISODES,
+            "seed": 0,
+            "scenario": str(experiment["scenario"]),
+        }
         for name in ("random", "pursuit-speed"):
             again = evaluate(name, **kw)
             assert again["mar"] == e["baselines"][name]["mar"]
@@ -189,8 +231,9 @@ def test_results_are_the_held_out_evaluations(experiment):
         for run in e["runs"]:
             assert run["test"]["seed"] == 0
             for model in ("best_model.zip", "final_model.zip"):
-                mar = evaluate("sac", **kw, policy=AgentPolicy(load_agent(
-                    out / run["run_dir"] / model)))["mar"]
+                mar = evaluate(
+                    "sac", **kw, policy=AgentPolicy(load_agent(out / run["run_dir"] / model))
+                )["mar"]
                 if model == "best_model.zip":
                     assert mar == run["test"]["mar"]
                 elif run["best"]["timesteps"] < run["timesteps"]:  # another model
@@ -210,7 +253,7 @@ def test_curves_are_block_means_over_seeds(experiment):
             per_seed.append([json.loads(ln)["mean_reward"] for ln in lines])
         n = min(map(len, per_seed))
         assert c["episodes_per_seed"] == n and c["episode"][-1] == n
-        first = [np.mean(s[:min(n, 40)]) for s in per_seed]
+        first = [np.mean(s[: min(n, 40)]) for s in per_seed]
         assert c["mar"]["mean"][0] == pytest.approx(np.mean(first))
         assert c["mar"]["min"][0] == pytest.approx(min(first))
         assert c["mar"]["max"][0] == pytest.approx(max(first))
@@ -267,8 +310,11 @@ def test_report_compares_with_the_paper_and_each_baseline(experiment):
                 continue
             shown = round(100 * c["difference"], 1)
             rel = "above" if shown > 0 else "below" if shown < 0 else "equal to"
-            assert (f"{abs(shown):.1f} pp {rel} {c['baseline']} (" in text
-                    if rel != "equal to" else f"equal to {c['baseline']} (" in text)
+            assert (
+                f"{abs(shown):.1f} pp {rel} {c['baseline']} (" in text
+                if rel != "equal to"
+                else f"equal to {c['baseline']} (" in text
+            )
 
 
 # --------------------------------------------------------------------------- the plan
@@ -292,10 +338,17 @@ def test_partial_report_after_each_level(tmp_path, monkeypatch):
     import fdm_explorer.learning.train as training
 
     (tmp_path / "short.toml").write_text(SHORT)
-    cfg = training.config_from(scenario=str(tmp_path / "short.toml"), n_envs=4,
-                               net_arch=(16, 16), batch_size=32, learning_starts=200,
-                               buffer_size=2000, log_every=200, eval_every=0,
-                               checkpoint_every=0)
+    cfg = training.config_from(
+        scenario=str(tmp_path / "short.toml"),
+        n_envs=4,
+        net_arch=(16, 16),
+        batch_size=32,
+        learning_starts=200,
+        buffer_size=2000,
+        log_every=200,
+        eval_every=0,
+        checkpoint_every=0,
+    )
     plan = rep.make_plan(cfg, levels=[1, 3], seeds=1, steps=400, episodes=4)
     real = training.train
 
@@ -316,35 +369,49 @@ def test_partial_report_after_each_level(tmp_path, monkeypatch):
     assert run["best"] is None and run["test"]["episodes"] == 4  # eval_every 0: final model
 
 
-@pytest.mark.parametrize(("args", "needle"), [
-    (["--levels", "5"], "invalid choice: 5"),
-    (["--levels", "1", "1"], "each once"),
-    (["--seeds", "0"], "--seeds: 0 is out of range"),
-    (["--episodes", "0"], "--episodes: 0 is out of range"),
-    (["--jobs", "0"], "--jobs: 0 is out of range"),
-    (["--steps", "10", "--paper-scale"], "not allowed with argument --steps"),
-    (["--hyperparams", "level=2"], "reproduce sets level, seed and steps"),
-    (["--hyperparams", "cycle_s=0.5"], "flies each level's cycle"),
-    (["--config", "CYCLE"], "each level's own operating cycle"),
-    (["--hyperparams", "n_envs=0"], "n_envs"),
-    (["--out-dir", "FILE/sub"], "cannot be written"),
-    (["--out-dir", "FULL"], "is not empty"),
-    (["--jobs", "2", "--out-dir", "FULL"], "is not empty"),  # no plan.json: not a Ray run's
-    (["--jobs", "2", "--address", "auto"], "--jobs sizes the local Ray"),
-    (["--out-dir", "FILE"], "is a file"),
-])
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--levels", "5"], "invalid choice: 5"),
+        (["--levels", "1", "1"], "each once"),
+        (["--seeds", "0"], "--seeds: 0 is out of range"),
+        (["--episodes", "0"], "--episodes: 0 is out of range"),
+        (["--jobs", "0"], "--jobs: 0 is out of range"),
+        (["--steps", "10", "--paper-scale"], "not allowed with argument --steps"),
+        (["--hyperparams", "level=2"], "reproduce sets level, seed and steps"),
+        (["--hyperparams", "cycle_s=0.5"], "flies each level's cycle"),
+        (["--config", "CYCLE"], "each level's own operating cycle"),
+        (["--hyperparams", "n_envs=0"], "n_envs"),
+        (["--out-dir", "FILE/sub"], "cannot be written"),
+        (["--out-dir", "FULL"], "is not empty"),
+        (["--jobs", "2", "--out-dir", "FULL"], "is not empty"),  # no plan.json: not a Ray run's
+        (["--jobs", "2", "--address", "auto"], "--jobs sizes the local Ray"),
+        (["--out-dir", "FILE"], "is a file"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(tmp_path, monkeypatch, args, needle):
     monkeypatch.chdir(tmp_path)  # the default --out-dir would be ./runs/reproduce
     (tmp_path / "FILE").write_text("x")
     (tmp_path / "FULL").mkdir()
     (tmp_path / "FULL" / "old.txt").write_text("x")
     (tmp_path / "CYCLE").write_text("cycle_s = 0.5\n")
-    args = [str(tmp_path / a) if a in ("FILE/sub", "FULL", "FILE", "CYCLE") else a
-            for a in args]
+    args = [str(tmp_path / a) if a in ("FILE/sub", "FULL", "FILE", "CYCLE") else a for a in args]
     before = sorted(p.name for p in tmp_path.iterdir())
     # a tiny experiment, should the check be missing (later flags replace these)
-    tiny = ["--levels", "1", "--seeds", "1", "--steps", "64", "--episodes", "2",
-            "--no-progress", "--hyperparams", "n_envs=2", "eval_episodes=2"]
+    tiny = [
+        "--levels",
+        "1",
+        "--seeds",
+        "1",
+        "--steps",
+        "64",
+        "--episodes",
+        "2",
+        "--no-progress",
+        "--hyperparams",
+        "n_envs=2",
+        "eval_episodes=2",
+    ]
     rc, out, err = run_cli(["reproduce", *tiny, *args])
     assert rc == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and needle in err, err
@@ -389,8 +456,9 @@ def test_jobs_runs_on_a_local_ray_and_the_same_command_continues(experiment, tmp
         clock = ("train_s", "test_s", "wall_s")  # how long it took this time
         for old, new in zip(experiment["results"]["levels"], res["levels"], strict=True):
             assert without(new["sac"], clock) == without(old["sac"], clock)
-            assert [without(r["test"], clock) for r in new["runs"]] == \
-                [without(r["test"], clock) for r in old["runs"]]
+            assert [without(r["test"], clock) for r in new["runs"]] == [
+                without(r["test"], clock) for r in old["runs"]
+            ]
     assert (runs[0] / "experiment_run.json").is_file()
 
 
@@ -404,8 +472,12 @@ def test_a_folder_of_another_plan_is_refused(experiment, tmp_path):
     args[args.index("--episodes") + 1] = "4"
     rc, _, err = run_cli(args)
     assert rc == 2
-    assert err.count("\n") == 1 and "holds an experiment of another plan (episodes: 8 " \
-        "there, 4 now): rerun its own command to continue it" in err
+    assert (
+        err.count("\n") == 1
+        and "holds an experiment of another plan (episodes: 8 "
+        "there, 4 now): rerun its own command to continue it"
+        in err
+    )
 
 
 def test_jobs_without_ray_says_how_to_install(tmp_path, monkeypatch):
@@ -414,8 +486,10 @@ def test_jobs_without_ray_says_how_to_install(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray: ImportError
     rc, _, err = run_cli(["reproduce", "--jobs", "2", "--out-dir", str(tmp_path / "o")])
     assert rc == 2 and err.count("\n") == 1
-    assert "--jobs 2 runs the trainings as Ray tasks, and Ray is not installed: pip install " \
+    assert (
+        "--jobs 2 runs the trainings as Ray tasks, and Ray is not installed: pip install "
         "fdm-explorer[sweep]" in err
+    )
     assert not (tmp_path / "o").exists()
 
 
@@ -429,8 +503,19 @@ def test_ctrl_c_on_ray_prints_the_command_that_continues(tmp_path, monkeypatch):
     monkeypatch.setattr(pool, "ray_map", interrupted)
     lines: list[str] = []
     with pytest.raises(KeyboardInterrupt):
-        on_ray.run_tasks(print, [(1,)], ["t"], out=tmp_path / "o b", address=None, cpus=1,
-                         retries=0, done=print, command=["fdm-explorer", "reproduce",
-                                                         "--jobs", "2"], log=lines.append)
-    assert lines == [f"interrupted; the finished runs are kept, continue with: fdm-explorer "
-                     f"reproduce --jobs 2 --out-dir '{tmp_path / 'o b'}'"]
+        on_ray.run_tasks(
+            print,
+            [(1,)],
+            ["t"],
+            out=tmp_path / "o b",
+            address=None,
+            cpus=1,
+            retries=0,
+            done=print,
+            command=["fdm-explorer", "reproduce", "--jobs", "2"],
+            log=lines.append,
+        )
+    assert lines == [
+        f"interrupted; the finished runs are kept, continue with: fdm-explorer "
+        f"reproduce --jobs 2 --out-dir '{tmp_path / 'o b'}'"
+    ]

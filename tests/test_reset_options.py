@@ -27,16 +27,14 @@ def short_scenario(duration_s: float):
 
 # Options that must be rejected, with the words the one-line message must contain.
 BAD_OPTIONS = [
-    ({"ucav_stat": (P0, V0)}, ["unknown reset option 'ucav_stat'", "ucav_state",
-                               "target_state"]),
-    ({"ucav_state": ([0.0, math.nan, 3000.0], V0)}, ["'ucav_state'", "pos_m", "nan",
-                                                       "finite"]),
-    ({"ucav_state": (P0, [250.0, math.inf, 0.0])}, ["'ucav_state'", "vel_mps", "inf",
-                                                      "finite"]),
+    ({"ucav_stat": (P0, V0)}, ["unknown reset option 'ucav_stat'", "ucav_state", "target_state"]),
+    ({"ucav_state": ([0.0, math.nan, 3000.0], V0)}, ["'ucav_state'", "pos_m", "nan", "finite"]),
+    ({"ucav_state": (P0, [250.0, math.inf, 0.0])}, ["'ucav_state'", "vel_mps", "inf", "finite"]),
     ({"target_state": (T0, [-math.inf, 0.0, 0.0])}, ["'target_state'", "vel_mps", "-inf"]),
-    ({"ucav_state": ([7500.5, 0.0, 3000.0], V0)}, ["'ucav_state'", "(7500.5, 0, 3000)",
-                                                     "outside the map", "[-7500, 7500]",
-                                                     "[500, 8000]"]),
+    (
+        {"ucav_state": ([7500.5, 0.0, 3000.0], V0)},
+        ["'ucav_state'", "(7500.5, 0, 3000)", "outside the map", "[-7500, 7500]", "[500, 8000]"],
+    ),
     ({"ucav_state": ([0.0, -7600.0, 3000.0], V0)}, ["'ucav_state'", "-7600", "outside"]),
     ({"ucav_state": ([0.0, 0.0, 499.0], V0)}, ["'ucav_state'", "499", "[500, 8000]"]),
     ({"target_state": ([0.0, 0.0, 8000.5], V0)}, ["'target_state'", "8000.5", "outside"]),
@@ -45,8 +43,10 @@ BAD_OPTIONS = [
     ({"ucav_state": P0}, ["'ucav_state'", "pair (pos_m, vel_mps)"]),
     ({"ucav_state": ("east", V0)}, ["'ucav_state'", "pos_m", "'east'", "array of numbers"]),
     # the target holds its speed (300 m/s): another start speed would be replaced silently
-    ({"target_state": (T0, [250.0, 0.0, 0.0])}, ["'target_state'", "250 m/s",
-                                                  "'random' target flies at 300 m/s"]),
+    (
+        {"target_state": (T0, [250.0, 0.0, 0.0])},
+        ["'target_state'", "250 m/s", "'random' target flies at 300 m/s"],
+    ),
     ({"target_state": (T0, [0.0, 0.0, 0.0])}, ["'target_state'", "speed 0 m/s"]),
     ({"ucav_state": (P0, [500.0, 0.0, 0.0])}, ["'ucav_state'", "500 m/s", "v_max_mps"]),
 ]
@@ -83,8 +83,10 @@ def test_map_faces_are_inclusive(dynamics, make_env):
     """A start on the map's corner faces is accepted (both back ends)."""
     env = make_env(dynamics=dynamics)
     hw = env.scenario.map.half_width_m
-    for pos, vel in (([hw, -hw, 500.0], [-240.0, 180.0, 0.0]),
-                     ([-hw, hw, 8000.0], [240.0, -180.0, 0.0])):
+    for pos, vel in (
+        ([hw, -hw, 500.0], [-240.0, 180.0, 0.0]),
+        ([-hw, hw, 8000.0], [240.0, -180.0, 0.0]),
+    ):
         env.reset(seed=0, options={"ucav_state": (pos, vel), "target_state": (pos, vel)})
         np.testing.assert_allclose(env.state()["ucav_pos_m"], pos, atol=0.5)
         np.testing.assert_array_equal(env.state()["target_pos_m"], pos)
@@ -125,10 +127,13 @@ def test_jsbsim_start_speed_outside_envelope_names_the_option(speed, make_env):
     assert "[120, 400]" in msg
 
 
-@pytest.mark.parametrize("change, words", [
-    ({"map": {"h_max_m": 20000.0}}, ["start heights [1000, 19500] m", "15240"]),
-    ({"origin": {"ground_alt_m": 9000.0}}, ["start heights [1000, 7500] m", "(6, 6240]"]),
-])
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        ({"map": {"h_max_m": 20000.0}}, ["start heights [1000, 19500] m", "15240"]),
+        ({"origin": {"ground_alt_m": 9000.0}}, ["start heights [1000, 7500] m", "(6, 6240]"]),
+    ],
+)
 def test_jsbsim_scenario_band_above_ceiling_fails_at_construction(change, words):
     """A spawn band the F-16 cannot start in (its ceiling is an altitude above sea level)
     fails when the env is built."""
@@ -215,8 +220,7 @@ def test_vector_reset_options_place_and_partial_reset(dynamics):
         pos = np.array([[0.0, 0.0, 3000.0], [1000.0, 0.0, 4000.0], [0.0, -1000.0, 5000.0]])
         vel = np.tile(V0, (3, 1))
         tgt = pos + [0.0, 1500.0, 0.0]
-        _, info = envs.reset(seed=0, options={"ucav_state": (pos, vel),
-                                              "target_state": (tgt, vel)})
+        _, info = envs.reset(seed=0, options={"ucav_state": (pos, vel), "target_state": (tgt, vel)})
         np.testing.assert_allclose(sim.ucav.pos_m, pos, atol=0.5)
         np.testing.assert_allclose(info["distance_m"], 1500.0, atol=0.5)
         envs.step(np.zeros((3, 3), dtype=np.float32))
@@ -233,19 +237,27 @@ def test_vector_reset_options_place_and_partial_reset(dynamics):
         envs.close()
 
 
-@pytest.mark.parametrize("options, words", [
-    ({"seed": 3}, ["unknown reset option 'seed'", "reset_mask", "ucav_state"]),
-    ({"reset_mask": [True, False, True]}, ["'reset_mask'", "numpy bool array", "(3,)",
-                                           "list"]),
-    ({"reset_mask": np.array([1, 0, 1])}, ["'reset_mask'", "dtype int64"]),
-    ({"reset_mask": np.array([True, False])}, ["'reset_mask'", "shape (2,)"]),
-    ({"reset_mask": np.zeros(3, dtype=bool)}, ["'reset_mask'", "at least one True"]),
-    ({"ucav_state": (np.zeros((2, 3)) + P0, np.zeros((2, 3)) + V0)},
-     ["'ucav_state'", "shape (2, 3)", "(3, 3)"]),
-    ({"reset_mask": np.array([True, False, True]),
-      "target_state": (np.array([P0, [0.0, 0.0, 9000.0]]), np.array([V0, V0]))},
-     ["'target_state'", "episode 2", "9000", "outside the map"]),
-])
+@pytest.mark.parametrize(
+    "options, words",
+    [
+        ({"seed": 3}, ["unknown reset option 'seed'", "reset_mask", "ucav_state"]),
+        ({"reset_mask": [True, False, True]}, ["'reset_mask'", "numpy bool array", "(3,)", "list"]),
+        ({"reset_mask": np.array([1, 0, 1])}, ["'reset_mask'", "dtype int64"]),
+        ({"reset_mask": np.array([True, False])}, ["'reset_mask'", "shape (2,)"]),
+        ({"reset_mask": np.zeros(3, dtype=bool)}, ["'reset_mask'", "at least one True"]),
+        (
+            {"ucav_state": (np.zeros((2, 3)) + P0, np.zeros((2, 3)) + V0)},
+            ["'ucav_state'", "shape (2, 3)", "(3, 3)"],
+        ),
+        (
+            {
+                "reset_mask": np.array([True, False, True]),
+                "target_state": (np.array([P0, [0.0, 0.0, 9000.0]]), np.array([V0, V0])),
+            },
+            ["'target_state'", "episode 2", "9000", "outside the map"],
+        ),
+    ],
+)
 @pytest.mark.parametrize("dynamics", DYNAMICS)
 def test_vector_bad_reset_options_rejected_and_nothing_changes(dynamics, options, words):
     envs = _vec(dynamics)
@@ -258,8 +270,7 @@ def test_vector_bad_reset_options_rejected_and_nothing_changes(dynamics, options
             envs.reset(seed=1, options=options)
         msg = str(err.value)
         assert "\n" not in msg and all(w in msg for w in words), msg
-        for a, b in zip(before, (sim.ucav.pos_m, sim.target.pos_m, sim.step_count),
-                        strict=True):
+        for a, b in zip(before, (sim.ucav.pos_m, sim.target.pos_m, sim.step_count), strict=True):
             np.testing.assert_array_equal(a, b)
     finally:
         envs.close()
@@ -286,8 +297,10 @@ def test_vector_rejected_reset_keeps_the_random_stream(dynamics):
         for envs in (a, b):
             envs.reset(seed=4)
         with pytest.raises(ValueError, match="target_state"):
-            a.reset(seed=1, options={"target_state": (np.array([P0, [0.0, 0.0, 0.0]]),
-                                                      np.array([V0, V0]))})
+            a.reset(
+                seed=1,
+                options={"target_state": (np.array([P0, [0.0, 0.0, 0.0]]), np.array([V0, V0]))},
+            )
         np.testing.assert_array_equal(a.reset()[0], b.reset()[0])
     finally:
         a.close()

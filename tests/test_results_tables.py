@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("results_tables",
-                                              ROOT / "scripts" / "results_tables.py")
+spec = importlib.util.spec_from_file_location(
+    "results_tables", ROOT / "scripts" / "results_tables.py"
+)
 rt = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(rt)
 
@@ -28,8 +29,10 @@ def test_a_changed_report_changes_the_page():
     found = rt.tables()
     import re
 
-    changed = {**found, "tracking": re.sub(r"\*\*[0-9.]+%\*\*", "**12.3%**",
-                                           found["tracking"], count=1)}
+    changed = {
+        **found,
+        "tracking": re.sub(r"\*\*[0-9.]+%\*\*", "**12.3%**", found["tracking"], count=1),
+    }
     assert changed["tracking"] != found["tracking"]  # a SAC cell is there to change
     assert rt.rewrite(text, changed) != text
 
@@ -40,13 +43,32 @@ def test_a_missing_marker_is_named():
 
 
 def test_the_paper_sweep_table_reads_the_results_table():
-    rows = [{"status": "ok", "kind": "sac", "level": "3", "policy": "sac",
-             "tracking_success_rate": str(v), "capture_rate": "1.0"} for v in (0.9, 0.95, 1.0)]
-    rows += [{"status": "ok", "kind": "baseline", "level": "3", "policy": p,
-              "tracking_success_rate": str(v), "capture_rate": "1.0"}
-             for p, v in (("pn", 0.3), ("pursuit", 0.97), ("pursuit-speed", 0.97))]
+    rows = [
+        {
+            "status": "ok",
+            "kind": "sac",
+            "level": "3",
+            "policy": "sac",
+            "tracking_success_rate": str(v),
+            "capture_rate": "1.0",
+        }
+        for v in (0.9, 0.95, 1.0)
+    ]
+    rows += [
+        {
+            "status": "ok",
+            "kind": "baseline",
+            "level": "3",
+            "policy": p,
+            "tracking_success_rate": str(v),
+            "capture_rate": "1.0",
+        }
+        for p, v in (("pn", 0.3), ("pursuit", 0.97), ("pursuit-speed", 0.97))
+    ]
     rows.append({**rows[0], "status": "failed", "tracking_success_rate": "0.0"})  # not counted
     table = rt.paper_sweep_table(rows)
-    assert "| 3 (0.4 s) | 3 | 95.0% [90.0%, 100.0%] | 100.0% [100.0%, 100.0%] | pursuit, " \
+    assert (
+        "| 3 (0.4 s) | 3 | 95.0% [90.0%, 100.0%] | 100.0% [100.0%, 100.0%] | pursuit, "
         "pursuit-speed (97.0%) |" in table
+    )
     assert "| 1 (" not in table  # a level without runs has no row

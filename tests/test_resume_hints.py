@@ -21,9 +21,23 @@ from fdm_explorer.learning import callbacks  # noqa: E402
 #: A tiny run: level 1 episodes of 40 steps, 4 envs, 2 x 16 networks, a checkpoint every
 #: 400 steps, no held-out evaluation (with --scenario SHORT).
 SHORT = 'name = "short"\n[episode]\nduration_s = 40.0\n'
-FLAGS = ["--level", "1", "--n-envs", "4", "--eval-every", "0", "--checkpoint-every", "400",
-         "--no-progress", "--hyperparams", "net_arch=[16,16]", "batch_size=32",
-         "learning_starts=200", "buffer_size=20000", "log_every=200"]
+FLAGS = [
+    "--level",
+    "1",
+    "--n-envs",
+    "4",
+    "--eval-every",
+    "0",
+    "--checkpoint-every",
+    "400",
+    "--no-progress",
+    "--hyperparams",
+    "net_arch=[16,16]",
+    "batch_size=32",
+    "learning_starts=200",
+    "buffer_size=20000",
+    "log_every=200",
+]
 
 
 @pytest.fixture(scope="module")
@@ -99,23 +113,24 @@ def test_a_run_stopped_before_its_first_checkpoint_goes_on(tmp_path, monkeypatch
     assert [r["from_step"] for r in history["resumes"]] == [0]
 
 
-@pytest.mark.parametrize(("name", "damage", "needle"), [
-    ("run.json", lambda t: t[: len(t) // 2], "run.json"),
-    ("config.toml", lambda t: t + "\n= not toml\n", "config.toml"),
-    ("episodes.jsonl", lambda t: t[: len(t) - 20], "episodes.jsonl"),
-])
+@pytest.mark.parametrize(
+    ("name", "damage", "needle"),
+    [
+        ("run.json", lambda t: t[: len(t) // 2], "run.json"),
+        ("config.toml", lambda t: t + "\n= not toml\n", "config.toml"),
+        ("episodes.jsonl", lambda t: t[: len(t) - 20], "episodes.jsonl"),
+    ],
+)
 def test_a_damaged_run_file_is_refused_and_kept(finished, tmp_path, name, damage, needle):
     run_dir = copy_of(finished, tmp_path)
     path = run_dir / name
     assert path.stat().st_size > 40
     path.write_text(damage(path.read_text()))
-    before = {p: p.read_bytes() for p in run_dir.rglob("*")
-              if p.is_file() and p.name != ".lock"}
+    before = {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file() and p.name != ".lock"}
     rc, _, err = run_cli(["train", "--resume", str(run_dir), "--steps", "800"])
     assert rc == 2, err
     assert len(err.strip().splitlines()) == 1 and needle in err and "--config" not in err, err
-    after = {p: p.read_bytes() for p in run_dir.rglob("*")
-             if p.is_file() and p.name != ".lock"}
+    after = {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file() and p.name != ".lock"}
     assert after == before  # nothing replaced, nothing written
 
 

@@ -38,8 +38,14 @@ def level3():
     """The level-3 agent on the 1000 held-out test episodes of its report."""
     path = agent(3)
     report = json.loads(path.with_suffix(".json").read_text())
-    got = evaluate(path.stem, level=3, target="random", episodes=report["test_episodes"],
-                   seed=report["test_seed"], policy=AgentPolicy(load_agent(path)))
+    got = evaluate(
+        path.stem,
+        level=3,
+        target="random",
+        episodes=report["test_episodes"],
+        seed=report["test_seed"],
+        policy=AgentPolicy(load_agent(path)),
+    )
     return report, got
 
 
@@ -74,9 +80,21 @@ def test_the_jsbsim_agent_ships_with_its_report():
     rows = rep["evaluations"]["random-aircraft"]
     assert [r["policy"] for r in rows] == [*BASELINES, JSBSIM_AGENT.stem]
     for r in rows:
-        assert (r["dynamics"], r["scenario"], r["level"], r["episodes"], r["seed"],
-                r["target"]) == ("jsbsim", "explorer-f16", 3, rep["test_episodes"],
-                                 rep["test_seed"], "random-aircraft")
+        assert (
+            r["dynamics"],
+            r["scenario"],
+            r["level"],
+            r["episodes"],
+            r["seed"],
+            r["target"],
+        ) == (
+            "jsbsim",
+            "explorer-f16",
+            3,
+            rep["test_episodes"],
+            rep["test_seed"],
+            "random-aircraft",
+        )
     assert rep["test_episodes"] >= 1000
     # the clamp (n_f + 0.1 g) holds for the agent; against random-aircraft two guidance
     # laws break it at worst (pursuit-speed 8.75 g, pursuit-bound 8.64 g: README, Known
@@ -99,11 +117,15 @@ def test_the_jsbsim_report_is_what_the_agent_flies():
     rep = json.loads(JSBSIM_AGENT.with_suffix(".json").read_text())
     first = rep["first_episodes"]
     sc, prof = resolve("jsbsim", level=3, scenario="explorer-f16")
-    eps, _ = run_episodes(AgentPolicy(load_agent(JSBSIM_AGENT)), sc, prof, "jsbsim",
-                          len(first), rep["test_seed"])
+    eps, _ = run_episodes(
+        AgentPolicy(load_agent(JSBSIM_AGENT)), sc, prof, "jsbsim", len(first), rep["test_seed"]
+    )
     for want, got in zip(first, eps, strict=True):
-        assert (got["captured"], got["termination"], got["steps"]) == \
-            (want["captured"], want["termination"], want["steps"])
+        assert (got["captured"], got["termination"], got["steps"]) == (
+            want["captured"],
+            want["termination"],
+            want["steps"],
+        )
         for key in ("hold_ratio", "mean_distance_m", "final_distance_m", "nz_max_abs"):
             assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-9), key
 
@@ -114,8 +136,7 @@ def test_demo_on_jsbsim_flies_the_shipped_jsbsim_agent(tmp_path, capsys):
     from fdm_explorer.cli import main
 
     figure = tmp_path / "demo.png"
-    assert main(["demo", "--dynamics", "jsbsim", "--episodes", "1", "--figure",
-                 str(figure)]) == 0
+    assert main(["demo", "--dynamics", "jsbsim", "--episodes", "1", "--figure", str(figure)]) == 0
     out = capsys.readouterr().out
     assert "trained agent" in out and "sac-jsbsim-level3" in out and "explorer-f16" in out
     assert "beside the best guidance baseline, pursuit-bound" in out  # the fair one

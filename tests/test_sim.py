@@ -51,8 +51,13 @@ def test_ucav_leaves_each_face_within_one_cycle(start, vel, make_env):
     the face after one cycle and keeps opening from it."""
     env = make_env(target="straight")
     task: TrackingTask = env.sim.task
-    env.reset(seed=0, options={"ucav_state": (start, vel),
-                               "target_state": ([0.0, 0.0, 4000.0], [300.0, 0.0, 0.0])})
+    env.reset(
+        seed=0,
+        options={
+            "ucav_state": (start, vel),
+            "target_state": ([0.0, 0.0, 4000.0], [300.0, 0.0, 0.0]),
+        },
+    )
     face = int(np.argmin(task.face_distances(np.array([start]))[0]))
     for k in range(4):
         env.step(np.zeros(3, dtype=np.float32))

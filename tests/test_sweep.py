@@ -35,8 +35,6 @@ y = "pursuit-speed"
 """
 
 
-
-
 def parse(text: str, **kw):
     import tomllib
 
@@ -45,16 +43,21 @@ def parse(text: str, **kw):
 
 def test_grid_is_the_product_seed_last_with_stable_ids():
     s = parse(GOOD)
-    assert [t.id for t in s.trials] == ["level1-seed0", "level1-seed1", "level2-seed0",
-                                        "level2-seed1"]
+    assert [t.id for t in s.trials] == [
+        "level1-seed0",
+        "level1-seed1",
+        "level2-seed0",
+        "level2-seed1",
+    ]
     assert [t.config.level for t in s.trials] == [1, 1, 2, 2]
     assert all(t.config.steps == 400 and t.config.n_envs == 4 for t in s.trials)
     assert {t.task for t in s.trials} == {"level 1", "level 2"}
     specs = grid.specs(s)
     assert [x["id"] for x in specs if x["kind"] == "baseline"] == [
-        "baseline-pursuit-speed-level1", "baseline-pursuit-speed-level2"]
-    assert s.compare == ({"x": "sac", "y": "pursuit-speed",
-                          "metric": "tracking_success_rate"},)
+        "baseline-pursuit-speed-level1",
+        "baseline-pursuit-speed-level2",
+    ]
+    assert s.compare == ({"x": "sac", "y": "pursuit-speed", "metric": "tracking_success_rate"},)
 
 
 def test_budget_per_level_and_override():
@@ -73,26 +76,31 @@ def test_method_axes_and_comparison_by_axis_values():
         parse(GOOD.replace("level = [1, 2]", "learning_rate = [1e-3, 3e-4]"))
 
 
-@pytest.mark.parametrize("change, message", [
-    (("level = [1, 2]", "level = [1, 7]"), r"\[axes\] level = 7: .*level"),
-    (("level = [1, 2]", "level = 2"), r"\[axes\] level = 2 must be a non-empty list"),
-    (("level = [1, 2]", "level = [1, 1]"), "repeats a value"),
-    (("level = [1, 2]", "lernrate = [1]"), r"unknown training setting\(s\) lernrate"),
-    (("seed = [0, 1]\n", ""), r"\[axes\] seed is missing"),
-    (("n_envs = 4", "n_envs = 0"), r"\[train\] .*n_envs"),
-    (("n_envs = 4", "steps = 5"), r"\[train\] steps: the sweep sets it"),
-    (("steps = 400", "steps = 0"), r"\[budget\] steps 0 must be an integer"),
-    (("steps = 400", "steps = {1 = 100}"), "no budget for level 2"),
-    (("episodes = 8", "episodes = 0"), r"\[test\] episodes 0"),
-    (("seed = 3\n", "seed = -1\n"), r"\[test\] seed -1"),
-    (('"pursuit-speed"]', '"pursuit-sped"]'), "unknown policy 'pursuit-sped'"),
-    (('y = "pursuit-speed"', 'y = "pn"'), r"y = 'pn' is not 'sac' nor a baseline"),
-    (('y = "pursuit-speed"', 'y = "random"\nmetric = "bha"'), "metric 'bha' is not one of"),
-    (("name = \"t\"", "name = \"a b\""), "name = 'a b' must be"),
-    (("[test]", "[tset]"), "unknown key 'tset'"),
-    (("level = [1, 2]", 'scenario = ["explorer", "/no/such.toml"]'),
-     r"task scenario=/no/such.toml: .*/no/such.toml"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (("level = [1, 2]", "level = [1, 7]"), r"\[axes\] level = 7: .*level"),
+        (("level = [1, 2]", "level = 2"), r"\[axes\] level = 2 must be a non-empty list"),
+        (("level = [1, 2]", "level = [1, 1]"), "repeats a value"),
+        (("level = [1, 2]", "lernrate = [1]"), r"unknown training setting\(s\) lernrate"),
+        (("seed = [0, 1]\n", ""), r"\[axes\] seed is missing"),
+        (("n_envs = 4", "n_envs = 0"), r"\[train\] .*n_envs"),
+        (("n_envs = 4", "steps = 5"), r"\[train\] steps: the sweep sets it"),
+        (("steps = 400", "steps = 0"), r"\[budget\] steps 0 must be an integer"),
+        (("steps = 400", "steps = {1 = 100}"), "no budget for level 2"),
+        (("episodes = 8", "episodes = 0"), r"\[test\] episodes 0"),
+        (("seed = 3\n", "seed = -1\n"), r"\[test\] seed -1"),
+        (('"pursuit-speed"]', '"pursuit-sped"]'), "unknown policy 'pursuit-sped'"),
+        (('y = "pursuit-speed"', 'y = "pn"'), r"y = 'pn' is not 'sac' nor a baseline"),
+        (('y = "pursuit-speed"', 'y = "random"\nmetric = "bha"'), "metric 'bha' is not one of"),
+        (('name = "t"', 'name = "a b"'), "name = 'a b' must be"),
+        (("[test]", "[tset]"), "unknown key 'tset'"),
+        (
+            ("level = [1, 2]", 'scenario = ["explorer", "/no/such.toml"]'),
+            r"task scenario=/no/such.toml: .*/no/such.toml",
+        ),
+    ],
+)
 def test_bad_values_are_one_line_naming_the_key(change, message):
     with pytest.raises(ValueError, match=message) as exc:
         parse(GOOD.replace(*change))
@@ -116,7 +124,8 @@ def test_stats_match_rliable_and_are_reproducible():
         x[0, 0] = y[0, 0]  # a tie
         assert st.iqm(x) == pytest.approx(metrics.aggregate_iqm(x), abs=1e-12)
         assert st.improvement(x, y) == pytest.approx(
-            metrics.probability_of_improvement(x, y), abs=1e-12)
+            metrics.probability_of_improvement(x, y), abs=1e-12
+        )
     scores = {"a": rng.random((5, 2)), "b": np.array([[0.5, 0.7]])}
     np.random.seed(5)  # noqa: NPY002 (rliable resamples from numpy's global generator)
     first = st.iqm_mean(scores)
@@ -153,10 +162,15 @@ def test_condition_stats_have_an_all_row_only_over_several_tasks():
     pytest.importorskip("rliable")
     from fdm_explorer.sweeps.stats import condition_stats
 
-    rows = [{"method": m, "task": t, "seed": s, "status": "ok", "x": 0.1 * s + 0.05 * len(t)}
-            for m in ("sac", "pursuit") for t in ("level1", "level22") for s in range(3)]
-    one = condition_stats([r for r in rows if r["task"] == "level1"], ["sac", "pursuit"],
-                          ["level1"], "x")
+    rows = [
+        {"method": m, "task": t, "seed": s, "status": "ok", "x": 0.1 * s + 0.05 * len(t)}
+        for m in ("sac", "pursuit")
+        for t in ("level1", "level22")
+        for s in range(3)
+    ]
+    one = condition_stats(
+        [r for r in rows if r["task"] == "level1"], ["sac", "pursuit"], ["level1"], "x"
+    )
     assert [(e["method"], e["task"]) for e in one] == [("sac", "level1"), ("pursuit", "level1")]
     two = condition_stats(rows, ["sac"], ["level1", "level22"], "x")
     assert [e["task"] for e in two] == ["level1", "level22", "all"]
@@ -199,21 +213,26 @@ def test_a_folder_of_another_sweep_is_refused_naming_what_differs(tmp_path):
     prepare_out(out, parse(commented), {})
     reordered = GOOD.replace("[train]\nn_envs = 4\n", "") + "[train]\nn_envs = 4\n"
     prepare_out(out, parse(reordered), {})
-    with pytest.raises(ValueError, match=r"holds another sweep \(\[test\] episodes: 8 before, "
-                                         r"9 now\)") as exc:
+    with pytest.raises(
+        ValueError,
+        match=r"holds another sweep \(\[test\] episodes: 8 before, "
+        r"9 now\)",
+    ) as exc:
         prepare_out(out, parse(GOOD.replace("episodes = 8", "episodes = 9")), {})
     assert "\n" not in str(exc.value)
     with pytest.raises(ValueError, match=r"\[budget\] steps: 400 before, 10 now"):
         prepare_out(out, parse(GOOD, steps=10), {"steps": 10})
     with pytest.raises(ValueError, match=r"\[train\] learning_rate: 0.001 before, 0.0003 now"):
-        prepare_out(out, parse(GOOD.replace("n_envs = 4", "n_envs = 4\nlearning_rate = 3e-4")),
-                    {})
+        prepare_out(out, parse(GOOD.replace("n_envs = 4", "n_envs = 4\nlearning_rate = 3e-4")), {})
     assert (out / "sweep.toml").read_text() == GOOD  # the file as first given, kept
 
 
 def test_a_train_seed_beside_the_seed_axis_is_refused():
-    with pytest.raises(ValueError, match=r"\[train\] seed: the training seeds are \[axes\] "
-                                         "seed") as exc:
+    with pytest.raises(
+        ValueError,
+        match=r"\[train\] seed: the training seeds are \[axes\] "
+        "seed",
+    ) as exc:
         parse(GOOD.replace("n_envs = 4", "n_envs = 4\nseed = 7"))
     assert str(exc.value).startswith("sweep file t.toml") and "\n" not in str(exc.value)
 
@@ -234,13 +253,16 @@ def test_table_has_a_row_per_task_pending_until_recorded(tmp_path):
     assert rows[1]["level"] == 1 and rows[1]["seed"] == 1
 
 
-@pytest.mark.parametrize("code", [
-    "import fdm_explorer",
-    "import gymnasium as gym, fdm_explorer; gym.make('fdm_explorer/Explorer-v0')",
-    "from fdm_explorer.cli import build_parser; build_parser()",
-    "from fdm_explorer.learning import train",
-    "from fdm_explorer.evaluation import runner",
-])
+@pytest.mark.parametrize(
+    "code",
+    [
+        "import fdm_explorer",
+        "import gymnasium as gym, fdm_explorer; gym.make('fdm_explorer/Explorer-v0')",
+        "from fdm_explorer.cli import build_parser; build_parser()",
+        "from fdm_explorer.learning import train",
+        "from fdm_explorer.evaluation import runner",
+    ],
+)
 def test_the_package_does_not_import_ray_or_rliable(code):
     check = textwrap.dedent(f"""
         import sys
@@ -251,16 +273,22 @@ def test_the_package_does_not_import_ray_or_rliable(code):
     subprocess.run([sys.executable, "-c", check], check=True)
 
 
-LINKED = GOOD.replace("level = [1, 2]", """\
+LINKED = GOOD.replace(
+    "level = [1, 2]",
+    """\
 backend = [{name = "twin", dynamics = "kinematic", aircraft = "f16-twin"},
-           {name = "paper", dynamics = "kinematic", aircraft = "paper-ucav"}]""").replace(
-    "[train]", '[train]\nscenario = "explorer-f16"\nlevel = 3')
+           {name = "paper", dynamics = "kinematic", aircraft = "paper-ucav"}]""",
+).replace("[train]", '[train]\nscenario = "explorer-f16"\nlevel = 3')
 
 
 def test_a_linked_axis_sets_its_settings_together():
     s = parse(LINKED)
-    assert [t.id for t in s.trials] == ["backend=twin-seed0", "backend=twin-seed1",
-                                        "backend=paper-seed0", "backend=paper-seed1"]
+    assert [t.id for t in s.trials] == [
+        "backend=twin-seed0",
+        "backend=twin-seed1",
+        "backend=paper-seed0",
+        "backend=paper-seed1",
+    ]
     assert [t.config.aircraft for t in s.trials] == ["f16-twin"] * 2 + ["paper-ucav"] * 2
     assert s.task_axes == ["backend"] and s.trials[0].task == "backend=twin"
     assert [x["cpus"] for x in grid.specs(s)][:4] == [1, 1, 1, 1]
@@ -272,41 +300,53 @@ def test_a_linked_axis_sets_its_settings_together():
     with pytest.raises(ValueError, match="task backend=paper: unknown aircraft profile"):
         parse(LINKED.replace('"paper-ucav"', '"no-such-aircraft"'))
     with pytest.raises(ValueError, match="every value a table"):
-        parse(LINKED.replace('{name = "paper", dynamics = "kinematic", aircraft = '
-                             '"paper-ucav"}', '"paper"'))
+        parse(
+            LINKED.replace(
+                '{name = "paper", dynamics = "kinematic", aircraft = "paper-ucav"}', '"paper"'
+            )
+        )
 
 
 def test_test_on_flies_every_policy_on_each_test_task():
-    text = GOOD.replace("level = [1, 2]", 'target = ["random", "weave"]').replace(
-        "episodes = 8", 'episodes = 8\non = [{name = "weave", target = "weave"}, '
-                        '{name = "evasive", target = "evasive"}]').replace(
-        'x = "sac"', 'x = {target = "random"}')
+    text = (
+        GOOD.replace("level = [1, 2]", 'target = ["random", "weave"]')
+        .replace(
+            "episodes = 8",
+            'episodes = 8\non = [{name = "weave", target = "weave"}, '
+            '{name = "evasive", target = "evasive"}]',
+        )
+        .replace('x = "sac"', 'x = {target = "random"}')
+    )
     s = parse(text)
     assert s.compare[0]["x"] == "sac (target=random)"
     assert s.task_axes == [] and s.method_axes == ["target"]
     t = s.trials[0]
     assert t.method == "sac (target=random)"
     assert [(n, c["target"], k) for n, c, k in t.tests] == [
-        ("weave", "weave", "on weave"), ("evasive", "evasive", "on evasive")]
+        ("weave", "weave", "on weave"),
+        ("evasive", "evasive", "on evasive"),
+    ]
     base = [x for x in grid.specs(s) if x["kind"] == "baseline"]
     assert [(x["id"], x["tests"][0]["config"]["target"]) for x in base] == [
         ("baseline-pursuit-speed-on-weave", "weave"),
-        ("baseline-pursuit-speed-on-evasive", "evasive")]
+        ("baseline-pursuit-speed-on-evasive", "evasive"),
+    ]
     with pytest.raises(ValueError, match=r"\[test\] on 'x': give task settings only"):
-        parse(text.replace('{name = "weave", target = "weave"}',
-                           '{name = "x", learning_rate = 0.1}'))
+        parse(
+            text.replace('{name = "weave", target = "weave"}', '{name = "x", learning_rate = 0.1}')
+        )
     with pytest.raises(ValueError, match=r"\[test\] on 'x': .*target"):
-        parse(text.replace('{name = "weave", target = "weave"}',
-                           '{name = "x", target = "wobble"}'))
+        parse(text.replace('{name = "weave", target = "weave"}', '{name = "x", target = "wobble"}'))
 
 
-@pytest.mark.parametrize("name, trials, tasks", [("smoke", 4, 8), ("paper", 20, 44),
-                                                 ("fidelity", 6, 10), ("targets", 12, 24)])
+@pytest.mark.parametrize(
+    "name, trials, tasks",
+    [("smoke", 4, 8), ("paper", 20, 44), ("fidelity", 6, 10), ("targets", 12, 24)],
+)
 def test_the_shipped_sweeps_parse(name, trials, tasks):
     from pathlib import Path
 
-    s = grid.load_sweep(Path(__file__).resolve().parents[1] / "scripts" / "sweeps"
-                        / f"{name}.toml")
+    s = grid.load_sweep(Path(__file__).resolve().parents[1] / "scripts" / "sweeps" / f"{name}.toml")
     assert len(s.trials) == trials and len(grid.specs(s)) == tasks
     assert s.compare
 
@@ -315,11 +355,21 @@ def test_progress_live_on_a_terminal_plain_lines_elsewhere():
     from fdm_explorer.sweeps.execute import Tally
     from fdm_explorer.sweeps.progress import View, status_line
 
-    t = Tally(total=8, skipped=2, done=3, failed=1, retried=2, running=2,
-              walls=[10.0, 20.0, 30.0], best=(0.75, "level3-seed1"), slots=2)
+    t = Tally(
+        total=8,
+        skipped=2,
+        done=3,
+        failed=1,
+        retried=2,
+        running=2,
+        walls=[10.0, 20.0, 30.0],
+        best=(0.75, "level3-seed1"),
+        slots=2,
+    )
     line = status_line(t)
-    assert line.startswith("done 5/8 (2 before), running 2, failed 1, retried 2; best "
-                           "level3-seed1 (75.0% tracking);")
+    assert line.startswith(
+        "done 5/8 (2 before), running 2, failed 1, retried 2; best level3-seed1 (75.0% tracking);"
+    )
     assert line.endswith("ETA 20 s")  # 2 left x 20 s mean / 2 CPUs
 
     class Tty(io.StringIO):
@@ -354,20 +404,29 @@ def test_report_of_a_partial_sweep_reads_every_number_from_the_table(tmp_path, m
     prepare_out(tmp_path, s, {})
     specs = {x["id"]: x for x in grid.specs(s)}
     (tmp_path / "records").mkdir()
-    for tid, track in (("level1-seed0", 0.25), ("level1-seed1", 0.75),
-                       ("baseline-pursuit-speed-level1", 1.0)):
+    for tid, track in (
+        ("level1-seed0", 0.25),
+        ("level1-seed1", 0.75),
+        ("baseline-pursuit-speed-level1", 1.0),
+    ):
         spec = specs[tid]
-        row = {**tr.base_row(spec, spec.get("policy", "sac"), spec["tests"][0]),
-               "status": "ok", "attempts": 1, "host": "h", "wall_s": 1.0,
-               "tracking_success_rate": track, "capture_rate": track / 2, "mar": -track}
+        row = {
+            **tr.base_row(spec, spec.get("policy", "sac"), spec["tests"][0]),
+            "status": "ok",
+            "attempts": 1,
+            "host": "h",
+            "wall_s": 1.0,
+            "tracking_success_rate": track,
+            "capture_rate": track / 2,
+            "mar": -track,
+        }
         write_json(tr.record_path(tmp_path, tid), {"status": "ok", "rows": [row]})
     write_table(tmp_path, s)
     report = write_report(tmp_path).read_text()
     assert "Finished: 3 of 6; not run yet: level2-seed0, level2-seed1" in report
     assert "| sac | level 1 | 2 | 50.0 % [25.0 %, 75.0 %] | 50.0 % [25.0 %, 75.0 %] |" in report
     assert "| pursuit-speed | level 1 | 1 | 100.0 % [100.0 %, 100.0 %] |" in report
-    assert "| sac | pursuit-speed | tracking_success_rate | 1 | 0.000 [0.000, 0.000] |" \
-        in report
+    assert "| sac | pursuit-speed | tracking_success_rate | 1 | 0.000 [0.000, 0.000] |" in report
     assert write_report(tmp_path).read_text() == report
     monkeypatch.setitem(sys.modules, "rliable", None)
     monkeypatch.setitem(sys.modules, "rliable.library", None)

@@ -50,8 +50,6 @@ episodes = 4
 """
 
 
-
-
 def lines(path: Path) -> list[dict]:
     return [json.loads(ln) for ln in path.read_text().splitlines()] if path.is_file() else []
 
@@ -63,8 +61,11 @@ def kill_after_checkpoint(out: Path, tid: str, killed: dict, timeout: float = 24
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         starts = [a for a in lines(rec) if "pid" in a]
-        if starts and (rd / "checkpoints" / "latest").exists() \
-                and not (out / "records" / f"{tid}.json").exists():
+        if (
+            starts
+            and (rd / "checkpoints" / "latest").exists()
+            and not (out / "records" / f"{tid}.json").exists()
+        ):
             os.kill(starts[-1]["pid"], signal.SIGKILL)
             killed["pid"] = starts[-1]["pid"]
             return
@@ -72,8 +73,9 @@ def kill_after_checkpoint(out: Path, tid: str, killed: dict, timeout: float = 24
 
 
 @pytest.mark.slow
-def test_a_killed_worker_is_retried_and_resumes_and_a_failing_trial_is_recorded(tmp_path,
-                                                                               monkeypatch):
+def test_a_killed_worker_is_retried_and_resumes_and_a_failing_trial_is_recorded(
+    tmp_path, monkeypatch
+):
     """A bad init_model is refused before Ray starts (test_sweep_guard.py); here the
     driver's checks are skipped, so that it fails at run time: a ValueError, recorded and
     not retried (no retry changes bad input), while the killed worker is retried."""
@@ -86,8 +88,20 @@ def test_a_killed_worker_is_retried_and_resumes_and_a_failing_trial_is_recorded(
     victim = "init_model=none-seed0"
     watcher = threading.Thread(target=kill_after_checkpoint, args=(out, victim, killed))
     watcher.start()
-    rc, stdout, stderr = run_cli(["sweep", str(sweep), "--out-dir", str(out), "--cpus", "2",
-                                  "--no-dashboard", "--no-progress", "--retries", "1"])
+    rc, stdout, stderr = run_cli(
+        [
+            "sweep",
+            str(sweep),
+            "--out-dir",
+            str(out),
+            "--cpus",
+            "2",
+            "--no-dashboard",
+            "--no-progress",
+            "--retries",
+            "1",
+        ]
+    )
     watcher.join()
     assert "pid" in killed, "the trial finished before it could be killed"
     assert rc == 1, stderr  # two trials failed
@@ -117,23 +131,40 @@ def test_a_killed_worker_is_retried_and_resumes_and_a_failing_trial_is_recorded(
 @pytest.mark.slow
 def test_ctrl_c_stops_cleanly_and_prints_the_command_that_continues(tmp_path):
     sweep = tmp_path / "s.toml"
-    sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=1200)
-                     + 'on = [{name = "own", target = "random"}, {name = "weave", '
-                       'target = "weave"}]\n')
+    sweep.write_text(
+        SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=1200)
+        + 'on = [{name = "own", target = "random"}, {name = "weave", '
+        'target = "weave"}]\n'
+    )
     out = tmp_path / "out"
-    args = ["sweep", str(sweep), "--out-dir", str(out), "--cpus", "2", "--no-dashboard",
-            "--no-progress"]
+    args = [
+        "sweep",
+        str(sweep),
+        "--out-dir",
+        str(out),
+        "--cpus",
+        "2",
+        "--no-dashboard",
+        "--no-progress",
+    ]
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     # (preexec: Ctrl-C as a terminal gives it; a suite run as a background job of a
     # non-interactive shell starts its children with SIGINT ignored, and the sweep then
     # never sees the Ctrl-C and finishes: seen in a fresh-clone CI run)
-    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", *args], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fdm_explorer.cli", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
         end = time.monotonic() + 240
-        while time.monotonic() < end and not (out / "trials" / "seed0" / "checkpoints"
-                                               / "latest").exists():
+        while (
+            time.monotonic() < end
+            and not (out / "trials" / "seed0" / "checkpoints" / "latest").exists()
+        ):
             time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
@@ -150,8 +181,11 @@ def test_ctrl_c_stops_cleanly_and_prints_the_command_that_continues(tmp_path):
         rows = list(csv.DictReader(fh))
     # each trial flew both test tasks ([test] on), one row each
     assert [(r["trial"], r["test"], r["status"]) for r in rows] == [
-        ("seed0", "own", "ok"), ("seed0", "weave", "ok"), ("seed1", "own", "ok"),
-        ("seed1", "weave", "ok")]
+        ("seed0", "own", "ok"),
+        ("seed0", "weave", "ok"),
+        ("seed1", "own", "ok"),
+        ("seed1", "weave", "ok"),
+    ]
     assert [r["task"] for r in rows] == ["on own", "on weave"] * 2
     assert any(r["resumed_from_step"] for r in rows)  # continued from a checkpoint
     report = (out / "report.md").read_text()
@@ -166,10 +200,24 @@ def test_a_ray_client_address_runs_the_sweep_through_the_client_server(tmp_path)
     sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=200))
     out = tmp_path / "out"
     with ray_head(client=True) as head:
-        proc = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "sweep", str(sweep),
-                               "--out-dir", str(out), "--no-progress", "--address",
-                               head.address], env=ENV, capture_output=True, text=True,
-                              timeout=400)
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "fdm_explorer.cli",
+                "sweep",
+                str(sweep),
+                "--out-dir",
+                str(out),
+                "--no-progress",
+                "--address",
+                head.address,
+            ],
+            env=ENV,
+            capture_output=True,
+            text=True,
+            timeout=400,
+        )
         assert proc.returncode == 0, proc.stderr
         assert "2 trained or evaluated now" in proc.stdout
         rows = list(csv.DictReader((out / "results.csv").open()))
@@ -223,19 +271,44 @@ def test_reproduce_on_a_cluster_survives_a_killed_worker(tmp_path):
     with ray_head() as head:
         watcher = threading.Thread(target=kill)
         watcher.start()
-        rc, stdout, err = run_cli([
-            "reproduce", "--levels", "1", "--seeds", "2", "--steps", "2400", "--episodes",
-            "4", "--out-dir", str(out), "--address", head.address, "--no-progress",
-            "--hyperparams", f"scenario={tmp_path / 'short.toml'}", "n_envs=4",
-            "net_arch=[16,16]", "batch_size=32", "learning_starts=200", "buffer_size=4000",
-            "log_every=200", "eval_every=1200", "eval_episodes=2", "checkpoint_every=200"])
+        rc, stdout, err = run_cli(
+            [
+                "reproduce",
+                "--levels",
+                "1",
+                "--seeds",
+                "2",
+                "--steps",
+                "2400",
+                "--episodes",
+                "4",
+                "--out-dir",
+                str(out),
+                "--address",
+                head.address,
+                "--no-progress",
+                "--hyperparams",
+                f"scenario={tmp_path / 'short.toml'}",
+                "n_envs=4",
+                "net_arch=[16,16]",
+                "batch_size=32",
+                "learning_starts=200",
+                "buffer_size=4000",
+                "log_every=200",
+                "eval_every=1200",
+                "eval_episodes=2",
+                "checkpoint_every=200",
+            ]
+        )
         watcher.join()
     assert "pid" in killed, "the run finished before it could be killed"
     assert rc == 0, err
     assert "level 1 seed 0: attempt 1 failed (WorkerCrashedError" in err and "retrying" in err
     results = json.loads((out / "results.json").read_text())
-    assert results["complete"] and [r["timesteps"] for r in results["levels"][0]["runs"]] \
-        == [2400, 2400]
+    assert results["complete"] and [r["timesteps"] for r in results["levels"][0]["runs"]] == [
+        2400,
+        2400,
+    ]
     run = json.loads((run_dir / "run.json").read_text())
     assert run["resumes"][0]["from_step"] >= 200
     assert "level 1" in (out / "report.md").read_text()
@@ -246,14 +319,29 @@ def test_sigterm_stops_like_ctrl_c_and_a_second_sweep_is_refused_meanwhile(tmp_p
     sweep = tmp_path / "s.toml"
     sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=1200))
     out = tmp_path / "out"
-    args = ["sweep", str(sweep), "--out-dir", str(out), "--cpus", "2", "--no-dashboard",
-            "--no-progress"]
-    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", *args], env=ENV,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    args = [
+        "sweep",
+        str(sweep),
+        "--out-dir",
+        str(out),
+        "--cpus",
+        "2",
+        "--no-dashboard",
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fdm_explorer.cli", *args],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         end = time.monotonic() + 240
-        while time.monotonic() < end and not (out / "trials" / "seed0" / "checkpoints"
-                                               / "latest").exists():
+        while (
+            time.monotonic() < end
+            and not (out / "trials" / "seed0" / "checkpoints" / "latest").exists()
+        ):
             time.sleep(0.05)
         rc, _, err = run_cli(args)  # the same sweep again while the first runs
         assert rc == 2 and err.count("\n") == 1, err
@@ -277,16 +365,21 @@ def test_sigterm_stops_like_ctrl_c_and_a_second_sweep_is_refused_meanwhile(tmp_p
 @pytest.mark.slow
 def test_a_trial_asking_more_cpus_than_the_cluster_is_refused_before_any_runs(tmp_path):
     sweep = tmp_path / "s.toml"
-    sweep.write_text(SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=200)
-                     + "[resources]\ncpus = 3\n")
+    sweep.write_text(
+        SWEEP.replace('init_model = ["", "{bad}"]\n', "").format(steps=200)
+        + "[resources]\ncpus = 3\n"
+    )
     out = tmp_path / "out"
     with ray_head() as head:
         t0 = time.monotonic()
-        rc, _, err = run_cli(["sweep", str(sweep), "--out-dir", str(out), "--no-progress",
-                              "--address", head.address])
+        rc, _, err = run_cli(
+            ["sweep", str(sweep), "--out-dir", str(out), "--no-progress", "--address", head.address]
+        )
         waited = time.monotonic() - t0
         assert head.process.poll() is None
     assert rc == 2 and err.count("\n") == 1, err
-    assert f"ask for 3 CPUs each ([resources] cpus, or a linked axis value's cpus), more " \
-           f"than the cluster at {head.address}'s 2" in err
+    assert (
+        f"ask for 3 CPUs each ([resources] cpus, or a linked axis value's cpus), more "
+        f"than the cluster at {head.address}'s 2" in err
+    )
     assert not out.exists(), waited

@@ -24,6 +24,7 @@ from fdm_explorer.sweeps import trial as tr
 @pytest.fixture
 def no_ray(monkeypatch):
     """Starting or joining Ray fails the test."""
+
     def refuse(*args, **kwargs):
         raise AssertionError("Ray was started")
 
@@ -42,6 +43,7 @@ def one_line(err: str) -> str:
 
 
 # ------------------------------------------------------------------ 3: the folder's lock
+
 
 def test_a_second_sweep_on_a_locked_folder_is_exit_2_naming_the_holder(tmp_path, no_ray):
     from fdm_explorer.sweeps.folder import SweepLock
@@ -65,8 +67,9 @@ def test_a_refused_sweep_leaves_no_folder_and_a_free_lock(tmp_path, no_ray):
 
     out = tmp_path / "new" / "o"
     big = GOOD.replace("[test]", "[resources]\ncpus = 64\n[test]")
-    rc, _, err = run_cli(["sweep", str(sweep_file(tmp_path, big)), "--out-dir", str(out),
-                          "--cpus", "2"])
+    rc, _, err = run_cli(
+        ["sweep", str(sweep_file(tmp_path, big)), "--out-dir", str(out), "--cpus", "2"]
+    )
     assert rc == 2 and not (tmp_path / "new").exists(), err
     prepare_out(out, parse(GOOD), {})
     before = sorted(p.name for p in out.iterdir())
@@ -96,6 +99,7 @@ def test_a_trial_folder_is_emptied_only_holding_its_lock(tmp_path):
 
 # ------------------------------------------------------------------ 4: report's checks
 
+
 def finished_folder(out: Path) -> None:
     """A sweep folder of GOOD with every task finished (records written by hand)."""
     from fdm_explorer.files import write_json
@@ -106,11 +110,19 @@ def finished_folder(out: Path) -> None:
     (out / "records").mkdir()
     for i, spec in enumerate(grid.specs(s)):
         track = 0.2 + 0.1 * i
-        row = {**tr.base_row(spec, spec.get("policy", "sac"), spec["tests"][0]),
-               "status": "ok", "attempts": 1, "host": "h", "wall_s": 1.0,
-               "tracking_success_rate": track, "capture_rate": track / 2, "mar": -track}
-        write_json(tr.record_path(out, spec["id"]), {"status": "ok", "trial": spec["id"],
-                                                      "rows": [row]})
+        row = {
+            **tr.base_row(spec, spec.get("policy", "sac"), spec["tests"][0]),
+            "status": "ok",
+            "attempts": 1,
+            "host": "h",
+            "wall_s": 1.0,
+            "tracking_success_rate": track,
+            "capture_rate": track / 2,
+            "mar": -track,
+        }
+        write_json(
+            tr.record_path(out, spec["id"]), {"status": "ok", "trial": spec["id"], "rows": [row]}
+        )
     write_table(out, s)
 
 
@@ -126,24 +138,40 @@ def _set_cell(text: str, row: int, name: str, value: str) -> str:
     return "\n".join(",".join(ln) for ln in lines) + "\n"
 
 
-@pytest.mark.parametrize("damage, message", [
-    (lambda t: "", r"results.csv is empty \(no header row\)"),
-    (lambda t: t.splitlines()[0] + "\n", r"results.csv has no row for trial 'level1-seed0'"),
-    (lambda t: _drop_column(t, "tracking_success_rate"),
-     r"results.csv: header row: column 'tracking_success_rate' is missing"),
-    (lambda t: t + t.splitlines()[-1] + "\n",
-     r"results.csv: row 7 \(line 8\): trial 'baseline-pursuit-speed-level2' appears again "
-     r"\(row 6\)"),
-    (lambda t: t[:len(t) - len(t.splitlines()[-1]) // 2 - 1],
-     r"results.csv: row 6 \(line 7\) has \d+ of \d+ columns \(a truncated or damaged file\)"),
-    (lambda t: _set_cell(t, 2, "mar", "abc"), r"row 2 \(line 3\), column 'mar': 'abc' is not a "
-                                              "number"),
-    (lambda t: _set_cell(t, 3, "capture_rate", "inf"),
-     r"row 3 \(line 4\), column 'capture_rate': inf is not finite"),
-    (lambda t: _set_cell(t, 1, "method", "sac (lr=1)"),
-     r"row 1 \(line 2\), column 'method': 'sac \(lr=1\)', the plan's 'sac'"),
-    (lambda t: _set_cell(t, 2, "status", "done"), r"row 2 \(line 3\), column 'status': 'done'"),
-])
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda t: "", r"results.csv is empty \(no header row\)"),
+        (lambda t: t.splitlines()[0] + "\n", r"results.csv has no row for trial 'level1-seed0'"),
+        (
+            lambda t: _drop_column(t, "tracking_success_rate"),
+            r"results.csv: header row: column 'tracking_success_rate' is missing",
+        ),
+        (
+            lambda t: t + t.splitlines()[-1] + "\n",
+            r"results.csv: row 7 \(line 8\): trial 'baseline-pursuit-speed-level2' appears again "
+            r"\(row 6\)",
+        ),
+        (
+            lambda t: t[: len(t) - len(t.splitlines()[-1]) // 2 - 1],
+            r"results.csv: row 6 \(line 7\) has \d+ of \d+ columns \(a truncated or damaged file\)",
+        ),
+        (
+            lambda t: _set_cell(t, 2, "mar", "abc"),
+            r"row 2 \(line 3\), column 'mar': 'abc' is not a "
+            "number",
+        ),
+        (
+            lambda t: _set_cell(t, 3, "capture_rate", "inf"),
+            r"row 3 \(line 4\), column 'capture_rate': inf is not finite",
+        ),
+        (
+            lambda t: _set_cell(t, 1, "method", "sac (lr=1)"),
+            r"row 1 \(line 2\), column 'method': 'sac \(lr=1\)', the plan's 'sac'",
+        ),
+        (lambda t: _set_cell(t, 2, "status", "done"), r"row 2 \(line 3\), column 'status': 'done'"),
+    ],
+)
 def test_report_refuses_a_damaged_results_csv_naming_file_row_column(tmp_path, damage, message):
     pytest.importorskip("rliable")
     finished_folder(tmp_path)
@@ -186,6 +214,7 @@ def test_a_missing_metric_is_reported_as_missing_not_refused(tmp_path):
 
 # ------------------------------------------------------------------ 5: damaged trials
 
+
 def trained_folder(out: Path) -> tuple[Path, dict]:
     """GOOD's folder with trial level1-seed0 finished: its run directory's files (by hand)
     and a record with their sha256, as a worker writes it."""
@@ -198,28 +227,40 @@ def trained_folder(out: Path) -> tuple[Path, dict]:
     rd.mkdir(parents=True)
     (out / "records").mkdir()
     (rd / "best_model.zip").write_bytes(b"a model")
-    (rd / "evaluations.json").write_text('{"history": [{"timesteps": 200, '
-                                         '"tracking_success_rate": 0.5}]}')
-    row = {**tr.base_row(spec, "sac", spec["tests"][0]), "status": "ok", "attempts": 1,
-           "host": "h", "model": "best_model.zip", "tracking_success_rate": 0.5,
-           "capture_rate": 0.25, "mar": -0.5}
+    (rd / "evaluations.json").write_text(
+        '{"history": [{"timesteps": 200, "tracking_success_rate": 0.5}]}'
+    )
+    row = {
+        **tr.base_row(spec, "sac", spec["tests"][0]),
+        "status": "ok",
+        "attempts": 1,
+        "host": "h",
+        "model": "best_model.zip",
+        "tracking_success_rate": 0.5,
+        "capture_rate": 0.25,
+        "mar": -0.5,
+    }
     rec = tr._record(out, spec["id"], [row], 1.0, rd)
     return rd, rec
 
 
-@pytest.mark.parametrize("damage, why", [
-    (lambda rd: __import__("shutil").rmtree(rd), "best_model.zip is missing"),
-    (lambda rd: (rd / "best_model.zip").write_bytes(b"a mode1"), "best_model.zip is damaged"),
-    (lambda rd: (rd / "evaluations.json").write_text("garbage"), "evaluations.json is damaged"),
-])
-def test_a_rerun_runs_a_finished_trial_with_missing_or_damaged_files_again(tmp_path,
-                                                                           monkeypatch, damage,
-                                                                           why):
+@pytest.mark.parametrize(
+    "damage, why",
+    [
+        (lambda rd: __import__("shutil").rmtree(rd), "best_model.zip is missing"),
+        (lambda rd: (rd / "best_model.zip").write_bytes(b"a mode1"), "best_model.zip is damaged"),
+        (lambda rd: (rd / "evaluations.json").write_text("garbage"), "evaluations.json is damaged"),
+    ],
+)
+def test_a_rerun_runs_a_finished_trial_with_missing_or_damaged_files_again(
+    tmp_path, monkeypatch, damage, why
+):
     rd, rec = trained_folder(tmp_path)
     assert tr.damaged(tmp_path, rec) is None
     damage(rd)
     notes: list[str] = []
     ran: list[str] = []
+
     class FakeRay:
         def shutdown(self):
             pass
@@ -248,22 +289,32 @@ def test_report_says_which_learning_curves_it_leaves_out(tmp_path):
     (rd / "evaluations.json").write_text("garbage")
     rc, _, err = run_cli(["report", str(tmp_path)])
     assert rc == 0
-    assert "warning: report: learning curves leave out 1 finished trial(s): level1-seed0 (" \
-        in one_line(err) and "evaluations.json is damaged" in err
-    assert "learning curves leave out 1 finished trial(s): level1-seed0" in \
-        (tmp_path / "report.md").read_text()
+    assert (
+        "warning: report: learning curves leave out 1 finished trial(s): level1-seed0 ("
+        in one_line(err)
+        and "evaluations.json is damaged" in err
+    )
+    assert (
+        "learning curves leave out 1 finished trial(s): level1-seed0"
+        in (tmp_path / "report.md").read_text()
+    )
 
 
 # ------------------------------------------------------------------ 7: CPUs
 
+
 def test_a_trial_asking_more_cpus_than_the_local_ray_is_refused_before_it(tmp_path, no_ray):
     text = GOOD.replace("[test]", "[resources]\ncpus = 3\n[test]")
     out = tmp_path / "o"
-    rc, _, err = run_cli(["sweep", str(sweep_file(tmp_path, text)), "--out-dir", str(out),
-                          "--cpus", "2"])
+    rc, _, err = run_cli(
+        ["sweep", str(sweep_file(tmp_path, text)), "--out-dir", str(out), "--cpus", "2"]
+    )
     assert rc == 2 and not out.exists()
-    assert "4 task(s) (level1-seed0, level1-seed1, level2-seed0 and 1 more) ask for 3 CPUs " \
-           "each" in one_line(err) and "more than the local Ray (--cpus)'s 2" in err
+    assert (
+        "4 task(s) (level1-seed0, level1-seed1, level2-seed0 and 1 more) ask for 3 CPUs each"
+        in one_line(err)
+        and "more than the local Ray (--cpus)'s 2" in err
+    )
 
 
 def test_on_a_cluster_that_may_grow_waiting_trials_are_said_once(tmp_path, monkeypatch):
@@ -276,9 +327,11 @@ def test_on_a_cluster_that_may_grow_waiting_trials_are_said_once(tmp_path, monke
     specs = grid.specs(parse(GOOD.replace("[test]", "[resources]\ncpus = 8\n[test]")))
     said: list[str] = []
     cluster.check_cpus(specs, 4, "the cluster at h:1", said.append, grows=True)
-    assert said == ["4 task(s) (level1-seed0, level1-seed1, level2-seed0 and 1 more) ask for "
-                    "up to 8 CPUs each, more than the cluster at h:1's 4 now: they wait until "
-                    "the cluster grows (its autoscaler)"]
+    assert said == [
+        "4 task(s) (level1-seed0, level1-seed1, level2-seed0 and 1 more) ask for "
+        "up to 8 CPUs each, more than the cluster at h:1's 4 now: they wait until "
+        "the cluster grows (its autoscaler)"
+    ]
     with pytest.raises(ValueError, match="they would wait forever"):
         cluster.check_cpus(specs, 4, "the cluster at h:1", said.append, grows=False)
     cluster.check_cpus(specs, 8, "the cluster at h:1", said.append, grows=False)
@@ -287,26 +340,40 @@ def test_on_a_cluster_that_may_grow_waiting_trials_are_said_once(tmp_path, monke
 
 # ------------------------------------------------------------------ 8: --address
 
+
 def closed_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]  # closed again: connections are refused
 
 
-@pytest.mark.parametrize("address, message", [
-    ("not an address", "'not an address' is no Ray address"),
-    ("127.0.0.1:99999", "is no Ray address"),
-    ("127.0.0.1", "is no Ray address"),
-    ("127.0.0.1:{port}", "--address 127.0.0.1:{port}: cannot reach a Ray cluster at "
-                         "127.0.0.1:{port} within 10 s"),
-    ("ray://127.0.0.1:{port}", "--address ray://127.0.0.1:{port}: cannot reach"),
-])
-def test_a_bad_address_is_one_line_exit_2_and_nothing_written(tmp_path, no_ray, address,
-                                                               message):
+@pytest.mark.parametrize(
+    "address, message",
+    [
+        ("not an address", "'not an address' is no Ray address"),
+        ("127.0.0.1:99999", "is no Ray address"),
+        ("127.0.0.1", "is no Ray address"),
+        (
+            "127.0.0.1:{port}",
+            "--address 127.0.0.1:{port}: cannot reach a Ray cluster at "
+            "127.0.0.1:{port} within 10 s",
+        ),
+        ("ray://127.0.0.1:{port}", "--address ray://127.0.0.1:{port}: cannot reach"),
+    ],
+)
+def test_a_bad_address_is_one_line_exit_2_and_nothing_written(tmp_path, no_ray, address, message):
     port = closed_port()
     out = tmp_path / "o"
-    rc, stdout, err = run_cli(["sweep", str(sweep_file(tmp_path)), "--out-dir", str(out),
-                               "--address", address.format(port=port)])
+    rc, stdout, err = run_cli(
+        [
+            "sweep",
+            str(sweep_file(tmp_path)),
+            "--out-dir",
+            str(out),
+            "--address",
+            address.format(port=port),
+        ]
+    )
     assert rc == 2 and stdout == "" and message.format(port=port) in one_line(err)
     assert not out.exists()
 
@@ -330,8 +397,10 @@ def test_reach_waits_at_most_its_stated_timeout(monkeypatch):
 
 # ------------------------------------------------------------------ 9: SIGTERM and ray.init
 
+
 def test_init_ray_keeps_the_sweeps_sigterm_handler():
     """ray.init installs its own SIGTERM handler (sys.exit): the sweep's comes back."""
+
     def ours(signum, frame):
         pass
 
@@ -352,16 +421,23 @@ def test_init_ray_keeps_the_sweeps_sigterm_handler():
 
 # ------------------------------------------------------------------ 10: checked before Ray
 
-@pytest.mark.parametrize("axis, message", [
-    ('init_model = ["/nonexistent.zip"]', "model file '/nonexistent.zip' does not exist"),
-    ('cycle_s = [0.4001]', "does not divide the agent step tau = 0.4001 s"),
-])
-def test_a_value_train_refuses_is_exit_2_before_ray_and_before_writing(tmp_path, no_ray,
-                                                                        axis, message):
+
+@pytest.mark.parametrize(
+    "axis, message",
+    [
+        ('init_model = ["/nonexistent.zip"]', "model file '/nonexistent.zip' does not exist"),
+        ("cycle_s = [0.4001]", "does not divide the agent step tau = 0.4001 s"),
+    ],
+)
+def test_a_value_train_refuses_is_exit_2_before_ray_and_before_writing(
+    tmp_path, no_ray, axis, message
+):
     text = GOOD.replace("level = [1, 2]", f"level = [1]\n{axis}")
     if "cycle_s" in axis:
-        text = text.replace("n_envs = 4", 'n_envs = 4\ndynamics = "jsbsim"\n'
-                                          'scenario = "explorer-f16"\naircraft = "f16"')
+        text = text.replace(
+            "n_envs = 4",
+            'n_envs = 4\ndynamics = "jsbsim"\nscenario = "explorer-f16"\naircraft = "f16"',
+        )
     out = tmp_path / "o"
     rc, _, err = run_cli(["sweep", str(sweep_file(tmp_path, text)), "--out-dir", str(out)])
     assert rc == 2 and not out.exists(), err
@@ -377,8 +453,9 @@ class RayTaskError(Exception):
         self.cause = cause
 
 
-@pytest.mark.parametrize("cause, retried", [(ValueError("bad input"), False),
-                                            (RuntimeError("flaky"), True)])
+@pytest.mark.parametrize(
+    "cause, retried", [(ValueError("bad input"), False), (RuntimeError("flaky"), True)]
+)
 def test_a_validation_error_is_not_retried(tmp_path, cause, retried):
     class FakeRay:
         def get(self, ref):
@@ -387,17 +464,25 @@ def test_a_validation_error_is_not_retried(tmp_path, cause, retried):
     spec = grid.specs(parse(GOOD))[0]
     submitted: list[str] = []
     tally = execute.Tally(total=1)
-    line = execute._collect(FakeRay(), None, spec, tmp_path, 2, {spec["id"]: 1}, tally,
-                            lambda s: submitted.append(s["id"]))
+    line = execute._collect(
+        FakeRay(),
+        None,
+        spec,
+        tmp_path,
+        2,
+        {spec["id"]: 1},
+        tally,
+        lambda s: submitted.append(s["id"]),
+    )
     assert bool(submitted) == retried and tally.failed == (not retried)
     if not retried:
-        assert line.endswith("failed after 1 attempt(s): ValueError: bad input (a validation "
-                             "error: not retried)")
+        assert line.endswith(
+            "failed after 1 attempt(s): ValueError: bad input (a validation error: not retried)"
+        )
         assert tr.attempts(tmp_path, spec["id"])[-1]["error"] == "ValueError: bad input"
 
 
-def test_a_slow_join_is_said_once_it_takes_longer_than_the_stated_timeout(tmp_path,
-                                                                         monkeypatch):
+def test_a_slow_join_is_said_once_it_takes_longer_than_the_stated_timeout(tmp_path, monkeypatch):
     """An address that answers TCP but is no Ray GCS keeps ``ray.init`` waiting (over
     100 s seen with Ray 2.61): past the stated timeout one line says so."""
     import time
@@ -411,9 +496,11 @@ def test_a_slow_join_is_said_once_it_takes_longer_than_the_stated_timeout(tmp_pa
     said: list[str] = []
     specs = grid.specs(parse(GOOD))
     execute._connect(specs, "127.0.0.1:6379", None, False, execute.Tally(total=6), said.append)
-    assert said == ["still joining the Ray cluster at 127.0.0.1:6379 after 0.05 s (it "
-                    "answered, but is it a Ray cluster's GCS port? Ray itself waits minutes; "
-                    "Ctrl-C stops it)"]
+    assert said == [
+        "still joining the Ray cluster at 127.0.0.1:6379 after 0.05 s (it "
+        "answered, but is it a Ray cluster's GCS port? Ray itself waits minutes; "
+        "Ctrl-C stops it)"
+    ]
     said.clear()
     monkeypatch.setattr(execute, "init_ray", lambda *a: (False, 2))
     execute._connect(specs, "127.0.0.1:6379", None, False, execute.Tally(total=6), said.append)

@@ -20,16 +20,26 @@ from cli_runner import run_cli  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "scripts" / "sweeps" / "smoke.toml"
 TRIALS = ["level1-seed0", "level1-seed1", "level2-seed0", "level2-seed1"]
-BASELINES = ["baseline-pursuit-speed-level1", "baseline-random-level1",
-             "baseline-pursuit-speed-level2", "baseline-random-level2"]
+BASELINES = [
+    "baseline-pursuit-speed-level1",
+    "baseline-random-level1",
+    "baseline-pursuit-speed-level2",
+    "baseline-random-level2",
+]
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-
-
 def sweep_args(out: Path) -> list[str]:
-    return ["sweep", str(SMOKE), "--out-dir", str(out), "--cpus", "2", "--no-dashboard",
-            "--no-progress"]
+    return [
+        "sweep",
+        str(SMOKE),
+        "--out-dir",
+        str(out),
+        "--cpus",
+        "2",
+        "--no-dashboard",
+        "--no-progress",
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +66,12 @@ def test_every_trial_and_baseline_has_its_row(smoke):
         assert 0.0 <= float(r["capture_rate"]) <= 1.0 and r["mar"] != ""
         assert float(r["wall_s"]) > 0 and r["host"] and r["attempts"] == "1"
     sac = [r for r in rows if r["kind"] == "sac"]
-    assert [(r["level"], r["seed"]) for r in sac] == [("1", "0"), ("1", "1"), ("2", "0"),
-                                                      ("2", "1")]
+    assert [(r["level"], r["seed"]) for r in sac] == [
+        ("1", "0"),
+        ("1", "1"),
+        ("2", "0"),
+        ("2", "1"),
+    ]
     assert {r["timesteps"] for r in sac} == {"400"}
     for t in TRIALS:  # a normal run directory each, resumable with train --resume
         rd = smoke["out"] / "trials" / t
@@ -71,24 +85,35 @@ def test_report_intervals_are_ordered_and_figures_valid(smoke):
     import matplotlib.image as mpimg
 
     report = (smoke["out"] / "report.md").read_text()
-    rows = re.findall(r"^\| (\S[^|]*) \| (level \d|all) \| (\d+) \| (.+?) \[(.+?), (.+?)\] \| "
-                      r"(.+?) \[(.+?), (.+?)\] \|$", report, re.M)
+    rows = re.findall(
+        r"^\| (\S[^|]*) \| (level \d|all) \| (\d+) \| (.+?) \[(.+?), (.+?)\] \| "
+        r"(.+?) \[(.+?), (.+?)\] \|$",
+        report,
+        re.M,
+    )
     assert len(rows) == 3 * 9  # 3 metrics x 3 methods x (2 levels + all)
     for r in rows:
         iqm, lo, hi, mean, mlo, mhi = (float(v.rstrip(" %")) for v in r[3:])
         assert lo <= iqm <= hi and mlo <= mean <= mhi, r
     assert "| sac | pursuit-speed | tracking_success_rate | 2 |" in report
     figures = re.findall(r"\]\(([^)]+\.png)\)", report)
-    assert sorted(figures) == ["curves_level_1.png", "curves_level_2.png",
-                               "profile_capture_rate.png", "profile_tracking_success_rate.png"]
+    assert sorted(figures) == [
+        "curves_level_1.png",
+        "curves_level_2.png",
+        "profile_capture_rate.png",
+        "profile_tracking_success_rate.png",
+    ]
     for name in figures:
         path = smoke["out"] / name
         assert path.read_bytes()[:8] == PNG and path.stat().st_size > 10_000
         img = mpimg.imread(path)
         assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 300
     # numbers come from results.csv: SAC's level-1 tracking mean is its two seeds' mean
-    sac1 = [float(r["tracking_success_rate"]) for r in table(smoke["out"])
-            if r["kind"] == "sac" and r["level"] == "1"]
+    sac1 = [
+        float(r["tracking_success_rate"])
+        for r in table(smoke["out"])
+        if r["kind"] == "sac" and r["level"] == "1"
+    ]
     line = next(r for r in rows if r[0] == "sac" and r[1] == "level 1")
     assert float(line[6].rstrip(" %")) == pytest.approx(100 * sum(sac1) / 2, abs=0.051)
 
@@ -103,8 +128,7 @@ def test_a_finished_sweep_again_trains_nothing_and_writes_the_same_report(smoke)
     rc, stdout, stderr = run_cli(sweep_args(out))
     assert rc == 0, stderr
     assert "0 trained or evaluated now, 8 finished before" in stdout
-    assert {p: p.stat().st_mtime_ns for p in (out / "trials").rglob("*")
-            if p.is_file()} == before
+    assert {p: p.stat().st_mtime_ns for p in (out / "trials").rglob("*") if p.is_file()} == before
     assert {p: p.read_bytes() for p in (out / "records").iterdir()} == records
     assert (out / "results.csv").read_bytes() == csv_text
     assert (out / "report.md").read_bytes() == report

@@ -39,8 +39,14 @@ def test_weave_level_constant_speed_turns_both_ways():
     """``weave``: stays level at its speed and turns left and right within one period."""
     period = 40.0
     steps = int(period / TAU)
-    ps, vs = fly("weave", [-5000.0, 0.0, 4000.0], [200.0, 0.0, 0.0], steps,
-                 weave_period_s=period, speed_mps=200.0)
+    ps, vs = fly(
+        "weave",
+        [-5000.0, 0.0, 4000.0],
+        [200.0, 0.0, 0.0],
+        steps,
+        weave_period_s=period,
+        speed_mps=200.0,
+    )
     assert (np.abs(ps[:, :2]) < MAP.half_width_m).all()  # clear of the walls
     np.testing.assert_allclose(vs[:, 2], 0.0, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(vs, axis=1), 200.0, rtol=1e-12)
@@ -87,8 +93,11 @@ def test_evasive_is_slower_than_paper_ucav(scenario, profile):
 
 def on_a_face(ps: np.ndarray) -> np.ndarray:
     """(steps,) bool: the position is on a map face."""
-    return ((np.abs(ps[:, :2]) >= MAP.half_width_m - 1e-9).any(axis=1)
-            | (ps[:, 2] <= MAP.h_min_m + 1e-6) | (ps[:, 2] >= MAP.h_max_m - 1e-6))
+    return (
+        (np.abs(ps[:, :2]) >= MAP.half_width_m - 1e-9).any(axis=1)
+        | (ps[:, 2] <= MAP.h_min_m + 1e-6)
+        | (ps[:, 2] >= MAP.h_max_m - 1e-6)
+    )
 
 
 def test_random_flies_at_its_speed_and_is_seeded():
@@ -134,8 +143,11 @@ def test_random_actions_are_random_turns():
     """The random model draws lateral and normal fractions uniformly from [-1, 1); no
     tangential command (its speed is held)."""
     tgt = Target(TargetConfig(model="random"), 500, TAU, MAP)
-    tgt.reset(np.zeros((500, 3)) + [0.0, 0.0, 4000.0], np.tile([300.0, 0.0, 0.0], (500, 1)),
-              np.random.default_rng(0))
+    tgt.reset(
+        np.zeros((500, 3)) + [0.0, 0.0, 4000.0],
+        np.tile([300.0, 0.0, 0.0], (500, 1)),
+        np.random.default_rng(0),
+    )
     a = tgt.action(np.zeros(500), np.zeros((500, 3))).copy()
     turn = a[:, [0, 2]]
     assert turn.min() >= -1.0 and turn.max() < 1.0
@@ -148,8 +160,9 @@ def test_random_actions_are_random_turns():
 def test_targets_slide_along_a_wall_not_into_it(model):
     """A target flown into the east wall at 45 deg stays on the map, loses only the
     outward part of its velocity and slides north along the wall."""
-    ps, vs = fly(model, [7400.0, 0.0, 4000.0], [212.1, 212.1, 0.0], 6, speed_mps=300.0,
-                 weave_amplitude=0.0)
+    ps, vs = fly(
+        model, [7400.0, 0.0, 4000.0], [212.1, 212.1, 0.0], 6, speed_mps=300.0, weave_amplitude=0.0
+    )
     assert ps[-1, 0] == MAP.half_width_m
     assert vs[-1, 0] == pytest.approx(0.0, abs=1e-9)
     assert ps[-1, 1] > ps[1, 1] + 4 * 0.9 * 300.0 * TAU  # moving along the wall
@@ -159,8 +172,9 @@ def test_targets_slide_along_a_wall_not_into_it(model):
 @pytest.mark.parametrize("model", ["random", "straight", "weave", "evasive"])
 def test_targets_stay_in_map(model):
     """Every model obeys the clip rule: it never leaves the map."""
-    ps, _ = fly(model, [7000.0, 7000.0, 7800.0], [212.0, 212.0, 0.0], 60,
-                ucav_pos=(0.0, 0.0, 4000.0))
+    ps, _ = fly(
+        model, [7000.0, 7000.0, 7800.0], [212.0, 212.0, 0.0], 60, ucav_pos=(0.0, 0.0, 4000.0)
+    )
     assert (np.abs(ps[:, :2]) <= MAP.half_width_m).all()
     assert ((ps[:, 2] >= MAP.h_min_m) & (ps[:, 2] <= MAP.h_max_m)).all()
 
@@ -225,8 +239,13 @@ def test_random_aircraft_levels_off_above_the_floor_and_below_the_ceiling():
     cfg = TargetConfig(model="random-aircraft")
     g = np.radians(40.0)
     for h0, sign in ((F16_MAP.h_min_m + 2500.0, -1.0), (F16_MAP.h_max_m - 2500.0, 1.0)):
-        ps, vs = fly("random-aircraft", [0.0, 0.0, h0],
-                     [300.0 * np.cos(g), 0.0, sign * 300.0 * np.sin(g)], 200, seed=4)
+        ps, vs = fly(
+            "random-aircraft",
+            [0.0, 0.0, h0],
+            [300.0 * np.cos(g), 0.0, sign * 300.0 * np.sin(g)],
+            200,
+            seed=4,
+        )
         clear = np.minimum(ps[:, 2] - F16_MAP.h_min_m, F16_MAP.h_max_m - ps[:, 2])
         assert clear.min() >= cfg.face_margin_m, (h0, clear.min())
 
@@ -280,9 +299,13 @@ def test_random_aircraft_start_near_the_floor_or_ceiling_starts_level():
     g = np.radians(30.0)
     lo, hi = F16_MAP.h_min_m, F16_MAP.h_max_m
     pos = np.array([[0.0, 0.0, lo + 1000.0], [0.0, 0.0, hi - 1000.0], [0.0, 0.0, 4000.0]])
-    vel = np.array([[0.0, 300.0 * np.cos(g), -300.0 * np.sin(g)],
-                    [300.0 * np.cos(g), 0.0, 300.0 * np.sin(g)],
-                    [0.0, 300.0 * np.cos(g), -300.0 * np.sin(g)]])
+    vel = np.array(
+        [
+            [0.0, 300.0 * np.cos(g), -300.0 * np.sin(g)],
+            [300.0 * np.cos(g), 0.0, 300.0 * np.sin(g)],
+            [0.0, 300.0 * np.cos(g), -300.0 * np.sin(g)],
+        ]
+    )
     _, v2 = Target(TargetConfig(model="random-aircraft"), 3, TAU, F16_MAP).start_states(pos, vel)
     np.testing.assert_allclose(v2[:2, 2], 0.0, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(v2, axis=1), 300.0, rtol=1e-12)
@@ -378,13 +401,13 @@ def test_random_aircraft_flies_the_random_draws_within_n_f():
     f_nor = out["random"][:, 2] * G_MPS2 * (cfg.n_f - 1.0) + G_MPS2
     inside = np.hypot(lat, f_nor) <= cfg.n_f * G_MPS2
     assert 0.2 < inside.mean() < 0.95
-    np.testing.assert_allclose(out["random-aircraft"][inside], out["random"][inside],
-                               atol=1e-12)
+    np.testing.assert_allclose(out["random-aircraft"][inside], out["random"][inside], atol=1e-12)
     lat2 = out["random-aircraft"][:, 0] * G_MPS2 * np.sqrt(cfg.n_f**2 - 1.0)
     f_nor2 = out["random-aircraft"][:, 2] * G_MPS2 * (cfg.n_f - 1.0) + G_MPS2
     np.testing.assert_allclose(np.hypot(lat2, f_nor2)[~inside], cfg.n_f * G_MPS2, rtol=1e-9)
-    np.testing.assert_allclose(np.arctan2(f_nor2, lat2)[~inside],
-                               np.arctan2(f_nor, lat)[~inside], atol=1e-9)
+    np.testing.assert_allclose(
+        np.arctan2(f_nor2, lat2)[~inside], np.arctan2(f_nor, lat)[~inside], atol=1e-9
+    )
 
 
 def test_random_aircraft_needs_a_map_it_can_turn_in():
@@ -403,12 +426,15 @@ def test_random_aircraft_needs_a_map_it_can_turn_in():
 
 # ------------------------------------------------------------------ mixture
 
-def mixture_kinds(seed: int, episodes: int, resets: int = 1, n: int | None = None,
-                  **weights: float) -> np.ndarray:
+
+def mixture_kinds(
+    seed: int, episodes: int, resets: int = 1, n: int | None = None, **weights: float
+) -> np.ndarray:
     """The models drawn (``Target.kind``) for ``resets`` masked resets of the first row of
     a mixture target of ``n`` rows (``episodes`` rows reset at once when n is None)."""
-    cfg = TargetConfig(model="mixture", mixture=weights or {"random": 1.0, "weave": 1.0,
-                                                            "evasive": 1.0})
+    cfg = TargetConfig(
+        model="mixture", mixture=weights or {"random": 1.0, "weave": 1.0, "evasive": 1.0}
+    )
     rows = episodes if n is None else n
     tgt = Target(cfg, rows, TAU, MAP)
     rng = np.random.default_rng(seed)
@@ -459,20 +485,24 @@ def test_mixture_rows_fly_their_model():
     ucav = np.tile([0.0, -3000.0, 4000.0], (n, 1))  # behind: away is straight on
     for k in range(20):
         tgt.step(np.full(n, k * TAU), ucav)
-    np.testing.assert_allclose(tgt.vel_mps[straight], [[0.0, 300.0, 0.0]] * straight.sum(),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        tgt.vel_mps[straight], [[0.0, 300.0, 0.0]] * straight.sum(), atol=1e-9
+    )
     np.testing.assert_allclose(np.linalg.norm(tgt.vel_mps[evasive], axis=1), 200.0, rtol=1e-9)
     assert (tgt.pos_m[evasive, 1] > 1000.0).all()
 
 
-@pytest.mark.parametrize("mixture, message", [
-    ({"random": -1.0}, r"target\.mixture\.random = -1\.0 must be a finite weight >= 0"),
-    ({"random": "x"}, r"target\.mixture\.random = 'x' must be a finite weight"),
-    ({"wobble": 1.0}, r"target\.mixture: unknown model 'wobble' \(allowed: random, "),
-    ({"random-aircraft": 1.0}, r"unknown model 'random-aircraft'"),
-    ({"random": 0.0, "weave": 0}, r"target\.mixture: every weight is 0"),
-    ({}, r"target\.mixture is empty"),
-])
+@pytest.mark.parametrize(
+    "mixture, message",
+    [
+        ({"random": -1.0}, r"target\.mixture\.random = -1\.0 must be a finite weight >= 0"),
+        ({"random": "x"}, r"target\.mixture\.random = 'x' must be a finite weight"),
+        ({"wobble": 1.0}, r"target\.mixture: unknown model 'wobble' \(allowed: random, "),
+        ({"random-aircraft": 1.0}, r"unknown model 'random-aircraft'"),
+        ({"random": 0.0, "weave": 0}, r"target\.mixture: every weight is 0"),
+        ({}, r"target\.mixture is empty"),
+    ],
+)
 def test_mixture_bad_weights_refused_in_one_line(mixture, message):
     from fdm_explorer.config import Scenario
 
@@ -489,15 +519,54 @@ def test_mixture_target_trains_and_evaluates(tmp_path):
     from fdm_explorer.cli import main
 
     out = tmp_path / "run"
-    assert main(["train", "--target", "mixture", "--steps", "400", "--level", "1",
-                 "--n-envs", "4", "--eval-every", "400", "--eval-episodes", "4",
-                 "--checkpoint-every", "400", "--no-progress", "--hyperparams",
-                 "net_arch=[16,16]", "batch_size=32", "learning_starts=200",
-                 "buffer_size=20000", "--run-dir", str(out)]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--target",
+                "mixture",
+                "--steps",
+                "400",
+                "--level",
+                "1",
+                "--n-envs",
+                "4",
+                "--eval-every",
+                "400",
+                "--eval-episodes",
+                "4",
+                "--checkpoint-every",
+                "400",
+                "--no-progress",
+                "--hyperparams",
+                "net_arch=[16,16]",
+                "batch_size=32",
+                "learning_starts=200",
+                "buffer_size=20000",
+                "--run-dir",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert 'target = "mixture"' in (out / "config.toml").read_text()
     model = out / "best_model.zip"
-    assert main(["evaluate", "--model", str(model), "--target", "mixture", "--episodes", "4",
-                 "--seed", "0"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--model",
+                str(model),
+                "--target",
+                "mixture",
+                "--episodes",
+                "4",
+                "--seed",
+                "0",
+            ]
+        )
+        == 0
+    )
 
 
 def test_mixture_in_the_environment_is_fixed_by_the_reset_seed():

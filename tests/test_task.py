@@ -19,13 +19,15 @@ V_MAX = 300.0
 
 
 def task(n: int = 1) -> TrackingTask:
-    return TrackingTask(MAP, v_max_mps=V_MAX, target_speed_mps=300.0, capture_distance_m=3000.0,
-                        tau_s=TAU, n=n)
+    return TrackingTask(
+        MAP, v_max_mps=V_MAX, target_speed_mps=300.0, capture_distance_m=3000.0, tau_s=TAU, n=n
+    )
 
 
 def observe(u_pos, u_vel, t_pos, t_vel):
-    obs, rel, dist, reward = task().observe(*(np.array([x], dtype=float)
-                                              for x in (u_pos, u_vel, t_pos, t_vel)))
+    obs, rel, dist, reward = task().observe(
+        *(np.array([x], dtype=float) for x in (u_pos, u_vel, t_pos, t_vel))
+    )
     return obs[0].copy(), rel[0].copy(), float(dist[0]), float(reward[0])
 
 
@@ -91,10 +93,20 @@ def test_observation_components():
     u_pos, u_vel = [1500.0, -3000.0, 2000.0], [100.0, -200.0, 30.0]
     t_pos, t_vel = [4500.0, 0.0, 5000.0], [-300.0, 0.0, 0.0]
     obs, rel, _, _ = observe(u_pos, u_vel, t_pos, t_vel)
-    expected = [3000 / W, 3000 / W, 3000 / H,
-                -400 / V_MAX, 200 / V_MAX, -30 / V_MAX,
-                1500 / W + 0.5, -3000 / W + 0.5, (2000 - 500) / H,
-                100 / V_MAX, -200 / V_MAX, 30 / V_MAX]
+    expected = [
+        3000 / W,
+        3000 / W,
+        3000 / H,
+        -400 / V_MAX,
+        200 / V_MAX,
+        -30 / V_MAX,
+        1500 / W + 0.5,
+        -3000 / W + 0.5,
+        (2000 - 500) / H,
+        100 / V_MAX,
+        -200 / V_MAX,
+        30 / V_MAX,
+    ]
     np.testing.assert_allclose(obs, expected, rtol=1e-6)
     np.testing.assert_allclose(rel, [3000.0, 3000.0, 3000.0])
 
@@ -108,12 +120,21 @@ def test_same_point_no_nan():
 
 
 FACE_POINTS = {  # a point on each face, mid-way along the others
-    "x+": [MAP.half_width_m, 0.0, 4250.0], "x-": [-MAP.half_width_m, 0.0, 4250.0],
-    "y+": [0.0, MAP.half_width_m, 4250.0], "y-": [0.0, -MAP.half_width_m, 4250.0],
-    "floor": [0.0, 0.0, MAP.h_min_m], "ceiling": [0.0, 0.0, MAP.h_max_m],
+    "x+": [MAP.half_width_m, 0.0, 4250.0],
+    "x-": [-MAP.half_width_m, 0.0, 4250.0],
+    "y+": [0.0, MAP.half_width_m, 4250.0],
+    "y-": [0.0, -MAP.half_width_m, 4250.0],
+    "floor": [0.0, 0.0, MAP.h_min_m],
+    "ceiling": [0.0, 0.0, MAP.h_max_m],
 }
-INWARD = {"x+": [-1, 0, 0], "x-": [1, 0, 0], "y+": [0, -1, 0], "y-": [0, 1, 0],
-          "floor": [0, 0, 1], "ceiling": [0, 0, -1]}
+INWARD = {
+    "x+": [-1, 0, 0],
+    "x-": [1, 0, 0],
+    "y+": [0, -1, 0],
+    "y-": [0, 1, 0],
+    "floor": [0, 0, 1],
+    "ceiling": [0, 0, -1],
+}
 
 
 def reward_at(u_pos) -> float:
@@ -129,16 +150,30 @@ def test_boundary_term_ramps_over_one_cycle_before_each_face(face):
     ramp = V_MAX * TAU
     on = np.array(FACE_POINTS[face])
     inward = np.array(INWARD[face], dtype=float)
-    for depth, cost in ((2 * ramp, 0.0), (ramp, 0.0), (ramp / 2, -0.5), (ramp / 4, -0.75),
-                        (0.0, -1.0), (-100.0, -1.0)):
+    for depth, cost in (
+        (2 * ramp, 0.0),
+        (ramp, 0.0),
+        (ramp / 2, -0.5),
+        (ramp / 4, -0.75),
+        (0.0, -1.0),
+        (-100.0, -1.0),
+    ):
         p = on + depth * inward
         assert reward_at(p) - 1.0 == pytest.approx(cost, abs=1e-12), (face, depth)
         assert task().boundary_term(p[None, :])[0] == pytest.approx(cost, abs=1e-12)
 
 
-@pytest.mark.parametrize("faces", [("x+", "y+"), ("x-", "y-"), ("x+", "ceiling"),
-                                   ("y-", "floor"), ("x+", "y-", "ceiling"),
-                                   ("x-", "y+", "floor")])
+@pytest.mark.parametrize(
+    "faces",
+    [
+        ("x+", "y+"),
+        ("x-", "y-"),
+        ("x+", "ceiling"),
+        ("y-", "floor"),
+        ("x+", "y-", "ceiling"),
+        ("x-", "y+", "floor"),
+    ],
+)
 def test_boundary_term_sums_over_faces_in_a_corner(faces):
     """A corner costs every face it touches (authors' code), not only the nearest one:
     -1 per face on it, and the ramps add up near it."""
@@ -151,16 +186,20 @@ def test_boundary_term_sums_over_faces_in_a_corner(faces):
     near = p + sum(0.5 * ramp * np.array(INWARD[f], dtype=float) for f in faces)
     assert reward_at(near) - 1.0 == pytest.approx(-0.5 * len(faces))
     t = task()
-    assert t.boundary_term(np.array([p, near])) == pytest.approx([-len(faces),
-                                                                  -0.5 * len(faces)])
+    assert t.boundary_term(np.array([p, near])) == pytest.approx([-len(faces), -0.5 * len(faces)])
     assert reward_at(p) >= REWARD_MIN
 
 
 def test_on_face_flag():
     """``on_face`` marks a UCAV on or beyond a face, not one a metre inside."""
     t = task(3)
-    pos = np.array([FACE_POINTS["ceiling"], [0.0, 0.0, MAP.h_max_m - 1.0],
-                    [MAP.half_width_m + 5.0, 0.0, 4250.0]])
+    pos = np.array(
+        [
+            FACE_POINTS["ceiling"],
+            [0.0, 0.0, MAP.h_max_m - 1.0],
+            [MAP.half_width_m + 5.0, 0.0, 4250.0],
+        ]
+    )
     vel = np.tile(EAST, (3, 1))
     t.observe(pos, vel, pos, vel)
     assert t.on_face.tolist() == [True, False, True]
@@ -180,8 +219,9 @@ def test_reward_includes_boundary_term():
 
 def test_obs_box_matches_target_speed():
     """Relative velocity bound is 1 + target speed / v_max; the rest is [-1, 1] / [0, 1]."""
-    t = TrackingTask(MAP, v_max_mps=300.0, target_speed_mps=150.0, capture_distance_m=3000.0,
-                     tau_s=TAU, n=1)
+    t = TrackingTask(
+        MAP, v_max_mps=300.0, target_speed_mps=150.0, capture_distance_m=3000.0, tau_s=TAU, n=1
+    )
     np.testing.assert_allclose(t.obs_high[3:6], 1.5)
     np.testing.assert_allclose(t.obs_low[6:9], 0.0)
     assert (t.obs_high[[0, 1, 2, 6, 7, 8, 9, 10, 11]] == 1.0).all()

@@ -19,7 +19,7 @@ from fdm_explorer.sim.task import OBS_SIZE, OBS_SIZE_AIRCRAFT, TrackingTask
 MAP = MapConfig()
 HW = MAP.half_width_m
 MID_H = 0.5 * (MAP.h_min_m + MAP.h_max_m)  # 4250 m
-V_MAX, N_F = 300.0, 8.0                      # the paper's UCAV
+V_MAX, N_F = 300.0, 8.0  # the paper's UCAV
 #: turn radius at v_max and full overload: where the "turn" ramp starts [m]
 L_TURN = V_MAX**2 / (G_MPS2 * math.sqrt(N_F**2 - 1.0))
 PENALTY = 7.0
@@ -78,12 +78,13 @@ def _fly(env: ExplorerEnv, steps: int, seed: int) -> tuple[np.ndarray, np.ndarra
 def test_default_task_section_is_bit_identical_to_none(tmp_path, make_env, boundary):
     """A scenario file without ``[task]`` and one with the paper's values written out fly
     bit-identical observations (12 values) and rewards under random actions."""
-    body = (f'name = "x"\n[map]\nboundary = "{boundary}"\n[episode]\nduration_s = 40.0\n')
+    body = f'name = "x"\n[map]\nboundary = "{boundary}"\n[episode]\nduration_s = 40.0\n'
     plain = tmp_path / "plain.toml"
     plain.write_text(body)
     full = tmp_path / "full.toml"
-    full.write_text(body + '[task]\nobservation = "paper"\nterminal_penalty = 0.0\n'
-                    'boundary_shaping = "cycle"\n')
+    full.write_text(
+        body + '[task]\nobservation = "paper"\nterminal_penalty = 0.0\nboundary_shaping = "cycle"\n'
+    )
     assert load_scenario(plain).task == load_scenario(full).task == TaskConfig()
     a = _fly(make_env(scenario=plain), 300, seed=3)
     b = _fly(make_env(scenario=full), 300, seed=3)
@@ -115,8 +116,9 @@ def test_terminal_penalty_on_the_step_that_leaves_the_map(make_env):
     nothing; the episode's return and mean reward include it."""
     base = scenario().replace(map={"boundary": "terminate"}, target={"model": "straight"})
     r0, term0, m0 = _episode(make_env(scenario=base), EDGE)
-    r1, term1, m1 = _episode(make_env(scenario=base.replace(task={"terminal_penalty": PENALTY})),
-                             EDGE)
+    r1, term1, m1 = _episode(
+        make_env(scenario=base.replace(task={"terminal_penalty": PENALTY})), EDGE
+    )
     assert term0 and term1 and m1["termination"] == "out_of_bounds"
     assert len(r0) == len(r1) == m1["steps"] >= 2
     assert np.array_equal(r1[:-1], r0[:-1])
@@ -159,10 +161,10 @@ def test_no_terminal_penalty_on_time_limit_or_clip(make_env):
     """Truncation by the time limit, and an episode held on a face by the ``clip`` rule,
     are not penalised: every reward is the same as without the penalty."""
     short = {"duration_s": 4.0}
-    for boundary, ucav in (("terminate", ([0.0, 0.0, MID_H], [300.0, 0.0, 0.0])),
-                           ("clip", EDGE)):
-        base = scenario().replace(map={"boundary": boundary}, episode=short,
-                                  target={"model": "straight"})
+    for boundary, ucav in (("terminate", ([0.0, 0.0, MID_H], [300.0, 0.0, 0.0])), ("clip", EDGE)):
+        base = scenario().replace(
+            map={"boundary": boundary}, episode=short, target={"model": "straight"}
+        )
         r0, term0, _ = _episode(make_env(scenario=base), ucav)
         pen = base.replace(task={"terminal_penalty": PENALTY})
         r1, term1, m1 = _episode(make_env(scenario=pen), ucav)
@@ -201,11 +203,14 @@ def test_terminal_penalty_in_the_vector_env():
 @pytest.mark.jsbsim
 def test_terminal_penalty_jsbsim_leaving_the_map(make_env):
     """The F-16 on JSBSim flown out of the map: its leaving step gets -P more."""
-    base = scenario().replace(episode={"duration_s": 8.0}, target={"model": "straight"},
-                              map={"boundary": "terminate"})
+    base = scenario().replace(
+        episode={"duration_s": 8.0}, target={"model": "straight"}, map={"boundary": "terminate"}
+    )
     ucav = ([HW - 300.0, 0.0, MID_H], [250.0, 0.0, 0.0])
-    runs = [_episode(make_env(scenario=sc, dynamics="jsbsim"), ucav, steps=20)
-            for sc in (base, base.replace(task={"terminal_penalty": PENALTY}))]
+    runs = [
+        _episode(make_env(scenario=sc, dynamics="jsbsim"), ucav, steps=20)
+        for sc in (base, base.replace(task={"terminal_penalty": PENALTY}))
+    ]
     (r0, _, _), (r1, term1, m1) = runs
     assert term1 and m1["termination"] == "out_of_bounds"
     assert len(r0) == len(r1)
@@ -217,9 +222,17 @@ def test_terminal_penalty_jsbsim_leaving_the_map(make_env):
 
 
 def turn_task(n: int = 1, shaping: str = "turn") -> TrackingTask:
-    return TrackingTask(MAP, v_max_mps=V_MAX, target_speed_mps=300.0, capture_distance_m=3000.0,
-                        tau_s=0.4, n=n, options=TaskConfig(boundary_shaping=shaping),
-                        n_f=N_F, n_g=8.0)
+    return TrackingTask(
+        MAP,
+        v_max_mps=V_MAX,
+        target_speed_mps=300.0,
+        capture_distance_m=3000.0,
+        tau_s=0.4,
+        n=n,
+        options=TaskConfig(boundary_shaping=shaping),
+        n_f=N_F,
+        n_g=8.0,
+    )
 
 
 #: per face (x+, x-, y+, y-, floor, ceiling): the outward normal and a direction along it
@@ -241,8 +254,9 @@ def at_face(face: str, s: float) -> np.ndarray:
     return centre + normal * (reach - s)
 
 
-def cost(face: str, s: float, direction: str, speed: float = V_MAX,
-         shaping: str = "turn") -> tuple[float, float]:
+def cost(
+    face: str, s: float, direction: str, speed: float = V_MAX, shaping: str = "turn"
+) -> tuple[float, float]:
     """The boundary cost (>= 0) at ``s`` from ``face`` flying ``toward``/``away``/``along``
     it: (from :meth:`TrackingTask.boundary_term`, from the reward kernel)."""
     normal, along = (np.array(v) for v in FACES[face])
@@ -259,6 +273,7 @@ def test_turn_shaping_each_face(face):
     """Each face responds: no cost far from it in any direction; flying along it the cost
     starts at the turn radius L; flying at it costs more than flying away at the same
     distance; flying away beyond L costs nothing; kernel and boundary_term agree."""
+
     def c(s, d):
         a, b = cost(face, s, d)
         assert a == pytest.approx(b, abs=1e-12)
@@ -299,9 +314,17 @@ def test_turn_shaping_ramp_is_the_level_turn_radius_at_a_small_load_factor():
     ``1 - (s - R) / R``."""
     n_f, v = 2.0, 200.0
     radius = v**2 / (G_MPS2 * math.tan(math.acos(1.0 / n_f)))
-    t = TrackingTask(MAP, v_max_mps=v, target_speed_mps=v, capture_distance_m=3000.0,
-                     tau_s=0.4, n=1, options=TaskConfig(boundary_shaping="turn"), n_f=n_f,
-                     n_g=8.0)
+    t = TrackingTask(
+        MAP,
+        v_max_mps=v,
+        target_speed_mps=v,
+        capture_distance_m=3000.0,
+        tau_s=0.4,
+        n=1,
+        options=TaskConfig(boundary_shaping="turn"),
+        n_f=n_f,
+        n_g=8.0,
+    )
     along, toward = np.array([[0.0, v, 0.0]]), np.array([[v, 0.0, 0.0]])
     for frac in (0.2, 0.5, 0.9):
         pos = at_face("x+", frac * radius)[None, :]
@@ -362,8 +385,10 @@ def test_turn_shaping_through_the_env(make_env):
 def odd_ucav(tmp_path_factory) -> str:
     """A point mass with other limits than the shipped profiles' 8 g (n_f 5, n_g 3)."""
     path = tmp_path_factory.mktemp("aircraft") / "odd-ucav.toml"
-    path.write_text('name = "odd-ucav"\nn_f = 5.0\nn_g = 3.0\nv_max_mps = 300.0\n'
-                    'v_min_mps = 100.0\ninitial_speed_mps = 250.0\n')
+    path.write_text(
+        'name = "odd-ucav"\nn_f = 5.0\nn_g = 3.0\nv_max_mps = 300.0\n'
+        "v_min_mps = 100.0\ninitial_speed_mps = 250.0\n"
+    )
     return str(path)
 
 
@@ -376,9 +401,16 @@ def _speed_term(speed: float, profile) -> float:
     return 2.0 * (speed - profile.v_min_mps) / (profile.v_max_mps - profile.v_min_mps) - 1.0
 
 
-@pytest.mark.parametrize("dynamics, climb_deg, odd", [
-    ("kinematic", 0.0, False), ("jsbsim", 0.0, False), ("kinematic", 30.0, False),
-    ("kinematic", -20.0, False), ("kinematic", 30.0, True)])
+@pytest.mark.parametrize(
+    "dynamics, climb_deg, odd",
+    [
+        ("kinematic", 0.0, False),
+        ("jsbsim", 0.0, False),
+        ("kinematic", 30.0, False),
+        ("kinematic", -20.0, False),
+        ("kinematic", 30.0, True),
+    ],
+)
 def test_aircraft_observation_at_the_start(make_env, dynamics, climb_deg, odd, odd_ucav):
     """Straight flight at the start (no acceleration yet): the specific force is 1 g up,
     i.e. g cos(gamma) normal and g sin(gamma) tangential on a climb angle gamma (the
@@ -387,11 +419,11 @@ def test_aircraft_observation_at_the_start(make_env, dynamics, climb_deg, odd, o
     assert env.observation_space.shape == (OBS_SIZE_AIRCRAFT,)
     speed, gam = 250.0, math.radians(climb_deg)
     vel = [0.0, speed * math.cos(gam), speed * math.sin(gam)]
-    obs, _ = env.reset(seed=0, options={"ucav_state": ([0.0, 0.0, MID_H], vel),
-                                        "target_state": TARGET})
+    obs, _ = env.reset(
+        seed=0, options={"ucav_state": ([0.0, 0.0, MID_H], vel), "target_state": TARGET}
+    )
     p = env.profile
-    want = [0.0, math.cos(gam) / p.n_f, math.sin(gam) / p.n_g, _speed_term(speed, p),
-            0.0, 0.0, 0.0]
+    want = [0.0, math.cos(gam) / p.n_f, math.sin(gam) / p.n_g, _speed_term(speed, p), 0.0, 0.0, 0.0]
     np.testing.assert_allclose(obs[12:], want, atol=1e-6)
 
 
@@ -406,15 +438,17 @@ def test_aircraft_observation_level_turn(make_env, n, right, odd, odd_ucav):
     n_f = env.profile.n_f
     lat = math.sqrt(n**2 - 1.0) / math.sqrt(n_f**2 - 1.0)  # fraction of the lateral bound
     action = np.array([lat if right else -lat, 0.0, 0.0], dtype=np.float32)
-    env.reset(seed=0, options={"ucav_state": ([0.0, 0.0, MID_H], [300.0, 0.0, 0.0]),
-                               "target_state": TARGET})
+    env.reset(
+        seed=0,
+        options={"ucav_state": ([0.0, 0.0, MID_H], [300.0, 0.0, 0.0]), "target_state": TARGET},
+    )
     for _ in range(5):
         v0 = env.state()["ucav_vel_mps"]
         obs, *_ = env.step(action)
         v1 = env.state()["ucav_vel_mps"]
         turn_z = np.cross(v0, v1)[2]
         assert (turn_z < 0) == right  # clockwise seen from above: a right turn
-        assert abs(v1[2]) < 1e-9      # level
+        assert abs(v1[2]) < 1e-9  # level
         sign = 1.0 if right else -1.0
         assert obs[12] == pytest.approx(sign * math.sqrt(n**2 - 1.0) / n_f, rel=0.02)
         assert obs[13] == pytest.approx(1.0 / n_f, rel=0.02)
@@ -486,11 +520,14 @@ def test_aircraft_observation_jsbsim_level_turn(make_env, lateral):
     4 s its lateral value has the point mass's sign and, the autopilot having rolled and
     pulled, about its size (lateral * sqrt(n_f^2 - 1) / n_f), with a normal value above
     1 g's."""
-    sc = load_scenario("explorer-f16").replace(episode={"duration_s": 8.0},
-                                               target={"model": "straight"})
+    sc = load_scenario("explorer-f16").replace(
+        episode={"duration_s": 8.0}, target={"model": "straight"}
+    )
     env = make_env(scenario=sc, dynamics="jsbsim")
-    env.reset(seed=0, options={"ucav_state": ([0.0, 0.0, MID_H], [250.0, 0.0, 0.0]),
-                               "target_state": TARGET})
+    env.reset(
+        seed=0,
+        options={"ucav_state": ([0.0, 0.0, MID_H], [250.0, 0.0, 0.0]), "target_state": TARGET},
+    )
     action = np.array([lateral, 0.0, 0.0], dtype=np.float32)
     v0 = env.state()["ucav_vel_mps"]
     for _ in range(10):

@@ -15,19 +15,22 @@ from fdm_explorer.policies.baselines import make_baseline
 from fdm_explorer.sim.engine import TrackingSim
 
 
-@pytest.mark.parametrize("vel, acc, want", [
-    ((0.0, 250.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),            # north, level
-    ((250.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, math.pi / 2)),    # east
-    ((0.0, -250.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, math.pi)),       # south
-    # heading north, pulling right (east) at 1 g: 45 deg right wing down
-    ((0.0, 250.0, 0.0), (G_MPS2, 0.0, 0.0), (math.pi / 4, 0.0, 0.0)),
-    # heading east, turning left (north) at sqrt(3) g: 60 deg left wing down
-    ((250.0, 0.0, 0.0), (0.0, math.sqrt(3) * G_MPS2, 0.0), (-math.pi / 3, 0.0, math.pi / 2)),
-    # climbing at 30 deg, no turn
-    ((0.0, 250.0 * math.cos(math.pi / 6), 125.0), (0.0, 0.0, 0.0), (0.0, math.pi / 6, 0.0)),
-    # a push-over through -1 g of specific force: inverted
-    ((0.0, 250.0, 0.0), (0.0, 0.0, -2.0 * G_MPS2), (math.pi, 0.0, 0.0)),
-])
+@pytest.mark.parametrize(
+    "vel, acc, want",
+    [
+        ((0.0, 250.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),  # north, level
+        ((250.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, math.pi / 2)),  # east
+        ((0.0, -250.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, math.pi)),  # south
+        # heading north, pulling right (east) at 1 g: 45 deg right wing down
+        ((0.0, 250.0, 0.0), (G_MPS2, 0.0, 0.0), (math.pi / 4, 0.0, 0.0)),
+        # heading east, turning left (north) at sqrt(3) g: 60 deg left wing down
+        ((250.0, 0.0, 0.0), (0.0, math.sqrt(3) * G_MPS2, 0.0), (-math.pi / 3, 0.0, math.pi / 2)),
+        # climbing at 30 deg, no turn
+        ((0.0, 250.0 * math.cos(math.pi / 6), 125.0), (0.0, 0.0, 0.0), (0.0, math.pi / 6, 0.0)),
+        # a push-over through -1 g of specific force: inverted
+        ((0.0, 250.0, 0.0), (0.0, 0.0, -2.0 * G_MPS2), (math.pi, 0.0, 0.0)),
+    ],
+)
 def test_derived_attitude(vel, acc, want):
     roll, pitch, yaw = derived_attitude(np.array(vel), np.array(acc))
     assert abs(math.remainder(roll - want[0], 2 * math.pi)) < 1e-9
@@ -77,12 +80,14 @@ def test_kinematic_samples_follow_the_constant_acceleration():
             vel = v0 if frac == 0.0 else sim.ucav.vel_mps[0]
             assert np.allclose(s.vel_ned_mps, (vel[1], vel[0], -vel[2]), atol=1e-9)
         q = s.pos_m
-        lat, lon, alt = map_to_geodetic(np.array([q[0]]), np.array([q[1]]), np.array([q[2]]),
-                                        sc.origin)
+        lat, lon, alt = map_to_geodetic(
+            np.array([q[0]]), np.array([q[1]]), np.array([q[2]]), sc.origin
+        )
         assert abs(s.lat_deg - lat[0]) < 1e-8 and abs(s.lon_deg - lon[0]) < 1e-8  # ~1 mm
         assert s.alt_m == pytest.approx(alt[0]) and s.height_m == q[2]
         assert s.distance_m == pytest.approx(
-            np.linalg.norm(np.array(s.target_pos_m) - np.array(s.pos_m)))
+            np.linalg.norm(np.array(s.target_pos_m) - np.array(s.pos_m))
+        )
     assert sampler.at(t_end + 5.0).time_s == t_end + 5.0  # clamped to the cycle's end
     assert sampler.at(t_end + 5.0).pos_m == pytest.approx(tuple(sim.ucav.pos_m[0]))
 

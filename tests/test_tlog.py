@@ -40,8 +40,13 @@ def ucav(t: float) -> tuple[float, float, float, float, float]:
     """East, north [m], east, north velocity [m/s], heading [deg] on the circle at ``t``."""
     a = OMEGA_RPS * t
     ve, vn = -SPEED_MPS * math.sin(a), SPEED_MPS * math.cos(a)
-    return (RADIUS_M * math.cos(a), RADIUS_M * math.sin(a), ve, vn,
-            math.degrees(math.atan2(ve, vn)) % 360.0)
+    return (
+        RADIUS_M * math.cos(a),
+        RADIUS_M * math.sin(a),
+        ve,
+        vn,
+        math.degrees(math.atan2(ve, vn)) % 360.0,
+    )
 
 
 def target(t: float) -> tuple[float, float, float]:
@@ -58,8 +63,10 @@ def write_log(path: Path, clock_rate: float = 1.0) -> Counter:
     vehicle's own log; 2: a ground station's wall clock with the simulation at half
     speed). Returns the number of messages written per type."""
     m = dialect()
-    links = {"vehicle": m.MAVLink(None, srcSystem=1, srcComponent=1),
-             "gcs": m.MAVLink(None, srcSystem=255, srcComponent=190)}
+    links = {
+        "vehicle": m.MAVLink(None, srcSystem=1, srcComponent=1),
+        "gcs": m.MAVLink(None, srcSystem=255, srcComponent=190),
+    }
     written: Counter = Counter()
     frames: list[tuple[float, bytes]] = []
 
@@ -72,19 +79,44 @@ def write_log(path: Path, clock_rate: float = 1.0) -> Counter:
     def adsb(t: float, heading_cdeg: int = 0) -> None:
         e, n, h = target(t)
         lat, lon, alt = geodetic(e, n, h)
-        put(t, m.MAVLink_adsb_vehicle_message(
-            0xABCDE, round(lat * 1e7), round(lon * 1e7), m.ADSB_ALTITUDE_TYPE_GEOMETRIC,
-            round(alt * 1e3), heading_cdeg, round(math.hypot(*TARGET_VEL_MPS[:2]) * 100),
-            round(TARGET_VEL_MPS[2] * 100), b"TARGET", m.ADSB_EMITTER_TYPE_HIGHLY_MANUV, 1,
-            0x1FF, 0))
+        put(
+            t,
+            m.MAVLink_adsb_vehicle_message(
+                0xABCDE,
+                round(lat * 1e7),
+                round(lon * 1e7),
+                m.ADSB_ALTITUDE_TYPE_GEOMETRIC,
+                round(alt * 1e3),
+                heading_cdeg,
+                round(math.hypot(*TARGET_VEL_MPS[:2]) * 100),
+                round(TARGET_VEL_MPS[2] * 100),
+                b"TARGET",
+                m.ADSB_EMITTER_TYPE_HIGHLY_MANUV,
+                1,
+                0x1FF,
+                0,
+            ),
+        )
 
     def text(t: float, body: str, ident: int = 0, seq: int = 0) -> None:
         put(t, m.MAVLink_statustext_message(m.MAV_SEVERITY_INFO, body.encode(), ident, seq))
 
     adsb(-0.2, heading_cdeg=65535)  # before any time (anchored to the first), heading unknown
-    put(0.0, m.MAVLink_home_position_message(
-        round(HOME.lat_deg * 1e7), round(HOME.lon_deg * 1e7), round(HOME.ground_alt_m * 1e3),
-        0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0))
+    put(
+        0.0,
+        m.MAVLink_home_position_message(
+            round(HOME.lat_deg * 1e7),
+            round(HOME.lon_deg * 1e7),
+            round(HOME.ground_alt_m * 1e3),
+            0.0,
+            0.0,
+            0.0,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+        ),
+    )
     text(0.0, "episode 0 start seed 0")
     n_steps = round(DURATION_S * RATE_HZ)
     for k in range(n_steps + 1):
@@ -93,21 +125,49 @@ def write_log(path: Path, clock_rate: float = 1.0) -> Counter:
             text(t, "episode 0 end after 10.0 s")
             text(t, "episode 1 start seed 1")
         if k % RATE_HZ == 0:
-            put(t, m.MAVLink_heartbeat_message(m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_GENERIC,
-                                               0, 0, m.MAV_STATE_ACTIVE, 3))
+            put(
+                t,
+                m.MAVLink_heartbeat_message(
+                    m.MAV_TYPE_FIXED_WING, m.MAV_AUTOPILOT_GENERIC, 0, 0, m.MAV_STATE_ACTIVE, 3
+                ),
+            )
             put(t, m.MAVLink_sys_status_message(0, 0, 0, 500, 12000, -1, -1, 0, 0, 0, 0, 0, 0))
         e, n, ve, vn, hdg = ucav(t)
         lat, lon, alt = geodetic(e, n, HEIGHT_M)
-        put(t, m.MAVLink_global_position_int_message(
-            round(t * 1e3), round(lat * 1e7), round(lon * 1e7), round(alt * 1e3),
-            round(HEIGHT_M * 1e3), round(vn * 100), round(ve * 100), 0, round(hdg * 100)))
-        put(t, m.MAVLink_attitude_message(round(t * 1e3), 0.3 * math.sin(t), 0.05 * math.cos(t),
-                                          math.radians(hdg), 0.0, 0.0, 0.0))
+        put(
+            t,
+            m.MAVLink_global_position_int_message(
+                round(t * 1e3),
+                round(lat * 1e7),
+                round(lon * 1e7),
+                round(alt * 1e3),
+                round(HEIGHT_M * 1e3),
+                round(vn * 100),
+                round(ve * 100),
+                0,
+                round(hdg * 100),
+            ),
+        )
+        put(
+            t,
+            m.MAVLink_attitude_message(
+                round(t * 1e3),
+                0.3 * math.sin(t),
+                0.05 * math.cos(t),
+                math.radians(hdg),
+                0.0,
+                0.0,
+                0.0,
+            ),
+        )
         if k % (RATE_HZ // 2) == 0:
             adsb(t + 0.05)
         if k % RATE_HZ == 0:
-            put(t + 0.07, m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID,
-                                                      0, 0, 0, 3), who="gcs")
+            put(
+                t + 0.07,
+                m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3),
+                who="gcs",
+            )
         if k == round(LONG_TEXT_S * RATE_HZ):
             text(LONG_TEXT_S, LONG_TEXT[:50], ident=7, seq=0)
             text(LONG_TEXT_S + 0.01, LONG_TEXT[50:], ident=7, seq=1)
@@ -131,6 +191,7 @@ def tracks(log):
 
 
 # -- read_tlog ------------------------------------------------------------------------
+
 
 def test_read_tlog_gives_every_frame_with_its_stamp(log):
     path, written = log
@@ -163,8 +224,11 @@ def test_read_tlog_skips_garbage_and_a_cut_frame(log, tmp_path):
 
 def test_read_tlog_a_foreign_message_alone_is_no_tlog(tmp_path):
     m = dialect()
-    beat = bytearray(m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, 0, 0, 0, 0, 3)
-                     .pack(m.MAVLink(None, srcSystem=255, srcComponent=190)))
+    beat = bytearray(
+        m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, 0, 0, 0, 0, 3).pack(
+            m.MAVLink(None, srcSystem=255, srcComponent=190)
+        )
+    )
     beat[7:10] = (50_000).to_bytes(3, "little")  # a message id outside the common dialect
     path = tmp_path / "foreign.tlog"
     with TlogWriter(path) as log:
@@ -173,10 +237,16 @@ def test_read_tlog_a_foreign_message_alone_is_no_tlog(tmp_path):
         read_tlog(path)
     with TlogWriter(path) as log:
         log.write(START_US, beat)
-        log.write(START_US + 1, m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, 0, 0, 0, 0, 3)
-                  .pack(m.MAVLink(None, srcSystem=255, srcComponent=190)))
+        log.write(
+            START_US + 1,
+            m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, 0, 0, 0, 0, 3).pack(
+                m.MAVLink(None, srcSystem=255, srcComponent=190)
+            ),
+        )
     assert [(us, msg.get_type()) for us, msg in read_tlog(path)] == [
-        (START_US, "UNKNOWN_50000"), (START_US + 1, "HEARTBEAT")]
+        (START_US, "UNKNOWN_50000"),
+        (START_US + 1, "HEARTBEAT"),
+    ]
 
 
 def test_read_tlog_reads_signed_frames(tmp_path):
@@ -192,15 +262,19 @@ def test_read_tlog_reads_signed_frames(tmp_path):
             assert frame[2] & m.MAVLINK_IFLAG_SIGNED
             log.write(START_US + i, frame)
     assert [(us, msg.get_type()) for us, msg in read_tlog(path)] == [
-        (START_US + i, "HEARTBEAT") for i in range(3)]
+        (START_US + i, "HEARTBEAT") for i in range(3)
+    ]
 
 
-@pytest.mark.parametrize(("content", "match"), [
-    (None, "no such file"),
-    (b"", "no MAVLink message in its 0 bytes"),
-    (b"time,lat,lon\n0.0,47.0,8.5\n" * 20, "no MAVLink message in its 520 bytes"),
-    ("dir", "not a file"),
-])
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [
+        (None, "no such file"),
+        (b"", "no MAVLink message in its 0 bytes"),
+        (b"time,lat,lon\n0.0,47.0,8.5\n" * 20, "no MAVLink message in its 520 bytes"),
+        ("dir", "not a file"),
+    ],
+)
 def test_read_tlog_bad_files_one_line_error(tmp_path, content, match):
     path = tmp_path / "x.tlog"
     if content == "dir":
@@ -215,6 +289,7 @@ def test_read_tlog_bad_files_one_line_error(tmp_path, content, match):
 
 
 # -- tlog_tracks ----------------------------------------------------------------------
+
 
 def test_vehicle_track_is_the_circle(tracks):
     v = tracks["vehicle"]
@@ -293,9 +368,13 @@ def test_other_systems_make_no_track(log):
 
 def test_statustext_and_episodes(tracks):
     s = tracks["statustext"]
-    assert list(s["text"]) == ["episode 0 start seed 0", "episode 0 end after 10.0 s",
-                               "episode 1 start seed 1", LONG_TEXT,
-                               "episode 1 end after 10.0 s"]
+    assert list(s["text"]) == [
+        "episode 0 start seed 0",
+        "episode 0 end after 10.0 s",
+        "episode 1 start seed 1",
+        LONG_TEXT,
+        "episode 1 end after 10.0 s",
+    ]
     np.testing.assert_allclose(s["time_s"], [0.0, 10.0, 10.0, LONG_TEXT_S, 20.0], atol=1e-9)
     np.testing.assert_array_equal(s["episode"], [0, 0, 1, 1, 1])
     ep = tracks["episodes"]
@@ -307,8 +386,13 @@ def test_statustext_and_episodes(tracks):
     tgt = tracks["target"]
     # -1 before the first start and after the last end (the ADS-B report 50 ms after it)
     np.testing.assert_array_equal(
-        tgt["episode"], np.select([tgt["time_s"] < 0.0, tgt["time_s"] < EPISODE_S,
-                                   tgt["time_s"] < DURATION_S], [-1, 0, 1], -1))
+        tgt["episode"],
+        np.select(
+            [tgt["time_s"] < 0.0, tgt["time_s"] < EPISODE_S, tgt["time_s"] < DURATION_S],
+            [-1, 0, 1],
+            -1,
+        ),
+    )
     assert tgt["episode"][-1] == -1
     assert tracks["home"] == pytest.approx({"lat_deg": 47.0, "lon_deg": 8.5, "alt_m": 500.0})
 
@@ -327,14 +411,20 @@ def test_a_log_ending_inside_a_chunked_text_keeps_the_chunks(tmp_path):
     link = m.MAVLink(None, srcSystem=1, srcComponent=1)
     path = tmp_path / "chunk.tlog"
     with TlogWriter(path) as log:
-        log.write(START_US, m.MAVLink_statustext_message(
-            m.MAV_SEVERITY_WARNING, LONG_TEXT[:50].encode(), 3, 0).pack(link))
+        log.write(
+            START_US,
+            m.MAVLink_statustext_message(
+                m.MAV_SEVERITY_WARNING, LONG_TEXT[:50].encode(), 3, 0
+            ).pack(link),
+        )
     s = tlog_tracks(path)["statustext"]
     assert list(s["text"]) == [LONG_TEXT[:50]] and list(s["severity"]) == [4]
     with TlogWriter(path) as log:  # a 50-character text, then another under the same id
         for i, body in enumerate((LONG_TEXT[:50], "next")):
-            log.write(START_US + i, m.MAVLink_statustext_message(
-                m.MAV_SEVERITY_INFO, body.encode(), 3, 0).pack(link))
+            log.write(
+                START_US + i,
+                m.MAVLink_statustext_message(m.MAV_SEVERITY_INFO, body.encode(), 3, 0).pack(link),
+            )
     assert list(tlog_tracks(path)["statustext"]["text"]) == [LONG_TEXT[:50], "next"]
     assert s["time_s"][0] == 0.0  # no message with a time: the tlog time since the first
 
@@ -346,6 +436,7 @@ def test_tracks_bad_ids_one_line_error(log, bad):
 
 
 # -- scripts/tlog_figure.py -----------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def figure_script():
@@ -374,8 +465,11 @@ def test_figure_map_is_metres_at_equal_aspect_with_tangent_arrows(figure_script,
         assert ax_map.get_aspect() == 1.0
         ucav_lines = [ln for ln in ax_map.lines if ln.get_label() == "UCAV"]
         assert len(ucav_lines) == 1  # episode 0 labelled; episode 1 is a second line
-        runs = [ln for ln in ax_map.lines if ln.get_color() == figure_script.UCAV_COLOR
-                and len(ln.get_xdata()) > 1]
+        runs = [
+            ln
+            for ln in ax_map.lines
+            if ln.get_color() == figure_script.UCAV_COLOR and len(ln.get_xdata()) > 1
+        ]
         assert len(runs) == 2
         x = np.concatenate([ln.get_xdata() for ln in runs])
         y = np.concatenate([ln.get_ydata() for ln in runs])
@@ -386,8 +480,11 @@ def test_figure_map_is_metres_at_equal_aspect_with_tangent_arrows(figure_script,
         assert len(ucav_q.U) == 5  # t = 0, 5, 10, 15, 20 s
         pos = ucav_q.XY
         # on the circle the heading is the tangent, counter-clockwise
-        np.testing.assert_allclose(pos[:, 0] * ucav_q.U + pos[:, 1] * ucav_q.V, 0.0,
-                                   atol=1e-3 * RADIUS_M * np.hypot(ucav_q.U, ucav_q.V).max())
+        np.testing.assert_allclose(
+            pos[:, 0] * ucav_q.U + pos[:, 1] * ucav_q.V,
+            0.0,
+            atol=1e-3 * RADIUS_M * np.hypot(ucav_q.U, ucav_q.V).max(),
+        )
         assert np.all(pos[:, 0] * ucav_q.V - pos[:, 1] * ucav_q.U > 0)
         target_q = quivers[1]
         assert len(target_q.U) == 5  # 0.05, 5.05, ..., 20.05 s (t = -0.2 s: heading unknown)
@@ -413,17 +510,23 @@ def test_figure_title_counts(figure_script, tracks):
     assert "1/1 (vehicle)" in title
 
 
-@pytest.mark.parametrize(("args", "match"), [
-    (["missing.tlog"], "no such file"),
-    (["empty.tlog"], "no MAVLink message in its 0 bytes"),
-    (["text.tlog"], "no MAVLink message"),
-    (["LOG", "--system", "255", "--component", "190"],
-     "no GLOBAL_POSITION_INT from system 255 component 190 (sources: 1/1, 255/190"),
-    (["LOG", "--out", "figure.xyz"], "unknown figure type '.xyz'"),
-    (["LOG", "--out", "nodir/figure.png"], "no directory"),
-])
-def test_figure_script_bad_input_one_line(figure_script, log, tmp_path, capsys, monkeypatch,
-                                          args, match):
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["missing.tlog"], "no such file"),
+        (["empty.tlog"], "no MAVLink message in its 0 bytes"),
+        (["text.tlog"], "no MAVLink message"),
+        (
+            ["LOG", "--system", "255", "--component", "190"],
+            "no GLOBAL_POSITION_INT from system 255 component 190 (sources: 1/1, 255/190",
+        ),
+        (["LOG", "--out", "figure.xyz"], "unknown figure type '.xyz'"),
+        (["LOG", "--out", "nodir/figure.png"], "no directory"),
+    ],
+)
+def test_figure_script_bad_input_one_line(
+    figure_script, log, tmp_path, capsys, monkeypatch, args, match
+):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "empty.tlog").write_bytes(b"")
     (tmp_path / "text.tlog").write_text("not a log\n" * 10)
@@ -447,8 +550,10 @@ def test_figure_script_bad_option_values(figure_script, log, capsys):
 
 def test_figure_script_names_the_unit_of_each_bad_value(figure_script, log, capsys):
     """The arrow spacing is in seconds, the resolution is not."""
-    for bad, expected in ((["--arrow-s", "nan"], "nan s must be"),
-                          (["--dpi", "-1"], "argument --dpi: -1 must be")):
+    for bad, expected in (
+        (["--arrow-s", "nan"], "nan s must be"),
+        (["--dpi", "-1"], "argument --dpi: -1 must be"),
+    ):
         with pytest.raises(SystemExit) as exit_:
             figure_script.main([str(log[0]), "--out", "x.png", *bad])
         assert exit_.value.code == 2

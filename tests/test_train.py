@@ -34,13 +34,37 @@ from fdm_explorer.learning.vec_env import SB3VecEnv  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 #: A tiny run: level 1 (400 steps per episode), 4 envs, 2 x 16 networks.
-TINY = {"level": 1, "n_envs": 4, "net_arch": (16, 16), "batch_size": 32,
-        "learning_starts": 200, "buffer_size": 20_000, "log_every": 200, "eval_every": 1000,
-        "eval_episodes": 8, "checkpoint_every": 1000}
-TINY_FLAGS = ["--level", "1", "--n-envs", "4", "--eval-every", "1000", "--eval-episodes", "8",
-              "--checkpoint-every", "1000", "--no-progress", "--hyperparams",
-              "net_arch=[16,16]", "batch_size=32", "learning_starts=200", "buffer_size=20000",
-              "log_every=200"]
+TINY = {
+    "level": 1,
+    "n_envs": 4,
+    "net_arch": (16, 16),
+    "batch_size": 32,
+    "learning_starts": 200,
+    "buffer_size": 20_000,
+    "log_every": 200,
+    "eval_every": 1000,
+    "eval_episodes": 8,
+    "checkpoint_every": 1000,
+}
+TINY_FLAGS = [
+    "--level",
+    "1",
+    "--n-envs",
+    "4",
+    "--eval-every",
+    "1000",
+    "--eval-episodes",
+    "8",
+    "--checkpoint-every",
+    "1000",
+    "--no-progress",
+    "--hyperparams",
+    "net_arch=[16,16]",
+    "batch_size=32",
+    "learning_starts=200",
+    "buffer_size=20000",
+    "log_every=200",
+]
 
 
 def tiny(**changes: object) -> training.TrainConfig:
@@ -73,34 +97,49 @@ def test_sb3_defaults_file_matches_stable_baselines3():
     """The shipped reference set is SB3's own SAC defaults (read from SAC's signature)."""
     sig = inspect.signature(SAC.__init__).parameters
     cfg = training.load_config("sb3-defaults")
-    for name in ("learning_rate", "buffer_size", "learning_starts", "batch_size", "tau",
-                 "gamma", "train_freq", "gradient_steps", "ent_coef", "target_entropy"):
+    for name in (
+        "learning_rate",
+        "buffer_size",
+        "learning_starts",
+        "batch_size",
+        "tau",
+        "gamma",
+        "train_freq",
+        "gradient_steps",
+        "ent_coef",
+        "target_entropy",
+    ):
         assert getattr(cfg, name) == sig[name].default, name
     assert cfg.net_arch == (256, 256) and cfg.n_envs == 1  # SB3's SAC MlpPolicy, one env
     assert training.config_from(**training.SB3_DEFAULTS) == cfg
 
 
-@pytest.mark.parametrize(("changes", "needle"), [
-    ({"learning_rate": 0.0}, "learning_rate"),
-    ({"learning_rate": float("nan")}, "learning_rate"),
-    ({"gamma": 1.5}, "gamma"),
-    ({"n_envs": 0}, "n_envs"),
-    ({"steps": 2.5}, "steps"),
-    ({"batch_size": True}, "batch_size"),
-    ({"net_arch": (0, 16)}, "net_arch"),
-    ({"net_arch": ()}, "net_arch"),
-    ({"ent_coef": "often"}, "ent_coef"),
-    ({"ent_coef": -1.0}, "ent_coef = -1.0 must be a number >= 0, 'auto' or 'auto_<initial"),
-    ({"stop_tracking": 0.9, "eval_every": 0}, "stop_tracking = 0.9 can never trigger with "
-                                              "eval_every = 0"),
-    ({"ent_coef": "auto_x"}, "ent_coef"),
-    ({"dynamics": "xplane"}, "dynamics"),
-    ({"target": "ghost"}, "target"),
-    ({"level": 7}, "level"),
-    ({"batch_size": 512, "buffer_size": 100}, "batch_size"),
-    ({"stop_tracking": 2.0}, "stop_tracking"),
-    ({"colour": "red"}, "colour"),
-])
+@pytest.mark.parametrize(
+    ("changes", "needle"),
+    [
+        ({"learning_rate": 0.0}, "learning_rate"),
+        ({"learning_rate": float("nan")}, "learning_rate"),
+        ({"gamma": 1.5}, "gamma"),
+        ({"n_envs": 0}, "n_envs"),
+        ({"steps": 2.5}, "steps"),
+        ({"batch_size": True}, "batch_size"),
+        ({"net_arch": (0, 16)}, "net_arch"),
+        ({"net_arch": ()}, "net_arch"),
+        ({"ent_coef": "often"}, "ent_coef"),
+        ({"ent_coef": -1.0}, "ent_coef = -1.0 must be a number >= 0, 'auto' or 'auto_<initial"),
+        (
+            {"stop_tracking": 0.9, "eval_every": 0},
+            "stop_tracking = 0.9 can never trigger with eval_every = 0",
+        ),
+        ({"ent_coef": "auto_x"}, "ent_coef"),
+        ({"dynamics": "xplane"}, "dynamics"),
+        ({"target": "ghost"}, "target"),
+        ({"level": 7}, "level"),
+        ({"batch_size": 512, "buffer_size": 100}, "batch_size"),
+        ({"stop_tracking": 2.0}, "stop_tracking"),
+        ({"colour": "red"}, "colour"),
+    ],
+)
 def test_bad_settings_are_one_line_errors(changes, needle):
     with pytest.raises(ValueError, match=needle) as info:
         training.config_from(**changes)
@@ -136,12 +175,15 @@ def test_config_file_round_trip_and_overrides(tmp_path):
     assert training.parse_override("ent_coef=auto") == ("ent_coef", "auto")
 
 
-@pytest.mark.parametrize(("text", "needle"), [
-    ("learning_rate = [", "not valid TOML"),
-    ("[sac]\nlearning_rate = 1e-3\n", "unexpected table"),
-    ("lr = 1e-3\n", "unknown training setting"),
-    ("gamma = -1\n", "gamma"),
-])
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("learning_rate = [", "not valid TOML"),
+        ("[sac]\nlearning_rate = 1e-3\n", "unexpected table"),
+        ("lr = 1e-3\n", "unknown training setting"),
+        ("gamma = -1\n", "gamma"),
+    ],
+)
 def test_bad_config_files_name_the_file(tmp_path, text, needle):
     path = tmp_path / "bad.toml"
     path.write_text(text)
@@ -155,8 +197,18 @@ def test_cli_precedence_flags_over_hyperparams_over_config(tmp_path):
     from fdm_explorer.cli.train import train_config
 
     (tmp_path / "c.toml").write_text("learning_rate = 2e-4\nn_envs = 8\nseed = 3\n")
-    args = build_parser().parse_args(["train", "--config", str(tmp_path / "c.toml"),
-                                      "--hyperparams", "n_envs=6", "seed=4", "--seed", "5"])
+    args = build_parser().parse_args(
+        [
+            "train",
+            "--config",
+            str(tmp_path / "c.toml"),
+            "--hyperparams",
+            "n_envs=6",
+            "seed=4",
+            "--seed",
+            "5",
+        ]
+    )
     cfg = train_config(args)
     assert (cfg.learning_rate, cfg.n_envs, cfg.seed) == (2e-4, 6, 5)
 
@@ -164,10 +216,38 @@ def test_cli_precedence_flags_over_hyperparams_over_config(tmp_path):
 # --------------------------------------------------------------------------- command-line options
 
 #: Values tried on every training option: each is accepted or refused alike.
-OPTION_SAMPLES = ("0", "1", "3", "-1", "7", "1e3", "2.5e5", "2.5", "0.5", "1e-3", "4096", "4097",
-                  "4294967295", "4294967296", "1000000000", "1000000001", "nan", "inf", "-0.1",
-                  "", "ten", "kinematic", "jsbsim", "weave", "terminate", "tracking", "mar",
-                  "explorer", "f16", "model.zip")
+OPTION_SAMPLES = (
+    "0",
+    "1",
+    "3",
+    "-1",
+    "7",
+    "1e3",
+    "2.5e5",
+    "2.5",
+    "0.5",
+    "1e-3",
+    "4096",
+    "4097",
+    "4294967295",
+    "4294967296",
+    "1000000000",
+    "1000000001",
+    "nan",
+    "inf",
+    "-0.1",
+    "",
+    "ten",
+    "kinematic",
+    "jsbsim",
+    "weave",
+    "terminate",
+    "tracking",
+    "mar",
+    "explorer",
+    "f16",
+    "model.zip",
+)
 
 
 def _takes(action, text: str) -> tuple[str, str]:
@@ -207,19 +287,47 @@ def test_setting_options_are_the_command_lines():
         theirs = today[dest]
         for attr in ("option_strings", "default", "metavar", "nargs", "help", "required"):
             assert getattr(ours, attr) == getattr(theirs, attr), (dest, attr)
-        assert (None if ours.choices is None else list(ours.choices)) == \
-            (None if theirs.choices is None else list(theirs.choices)), dest
+        assert (None if ours.choices is None else list(ours.choices)) == (
+            None if theirs.choices is None else list(theirs.choices)
+        ), dest
         for text in OPTION_SAMPLES:
             assert _takes(ours, text) == _takes(theirs, text), (dest, text)
-    argv = ["--tau", "0.5", "--n-envs", "8", "--select-on", "mar", "--seed", "1e3",
-            "--stop-tracking", "0.9", "--init-model", "m.zip", "--level", "2"]
+    argv = [
+        "--tau",
+        "0.5",
+        "--n-envs",
+        "8",
+        "--select-on",
+        "mar",
+        "--seed",
+        "1e3",
+        "--stop-tracking",
+        "0.9",
+        "--init-model",
+        "m.zip",
+        "--level",
+        "2",
+    ]
     args = train_p.parse_args(argv)
-    want = {cli_train.TRAIN_FLAGS[k]: v for k, v in vars(args).items()
-            if k in cli_train.TRAIN_FLAGS and v is not None}
-    assert settings.changes_from_args(args) == want == settings.changes_from_args(
-        parser.parse_args(argv))
-    assert want == {"cycle_s": 0.5, "n_envs": 8, "select_on": "mar", "seed": 1000,
-                    "stop_tracking": 0.9, "init_model": "m.zip", "level": 2}
+    want = {
+        cli_train.TRAIN_FLAGS[k]: v
+        for k, v in vars(args).items()
+        if k in cli_train.TRAIN_FLAGS and v is not None
+    }
+    assert (
+        settings.changes_from_args(args)
+        == want
+        == settings.changes_from_args(parser.parse_args(argv))
+    )
+    assert want == {
+        "cycle_s": 0.5,
+        "n_envs": 8,
+        "select_on": "mar",
+        "seed": 1000,
+        "stop_tracking": 0.9,
+        "init_model": "m.zip",
+        "level": 2,
+    }
     assert settings.changes_from_args(parser.parse_args([])) == {}
 
 
@@ -320,9 +428,16 @@ def tiny_run(tmp_path_factory):
 
 def test_run_directory_holds_what_the_docs_say(tiny_run):
     run_dir, cfg, result = tiny_run
-    for name in ("config.toml", "run.json", "episodes.jsonl", "evaluations.json",
-                 "best_model.zip", "best_model.json", "final_model.zip",
-                 "checkpoints/latest"):
+    for name in (
+        "config.toml",
+        "run.json",
+        "episodes.jsonl",
+        "evaluations.json",
+        "best_model.zip",
+        "best_model.json",
+        "final_model.zip",
+        "checkpoints/latest",
+    ):
         assert (run_dir / name).is_file(), name
     assert training.load_config(run_dir / "config.toml") == cfg
     assert result["timesteps"] == 2400
@@ -338,8 +453,7 @@ def test_run_directory_holds_what_the_docs_say(tiny_run):
     assert [e["timesteps"] for e in hist["history"]] == [1000, 2000, 2400]
     assert all(e["episodes"] == 8 for e in hist["history"])
     best = json.loads((run_dir / "best_model.json").read_text())
-    assert best["tracking_success_rate"] == max(
-        e["tracking_success_rate"] for e in hist["history"])
+    assert best["tracking_success_rate"] == max(e["tracking_success_rate"] for e in hist["history"])
     assert best["timesteps"] in [e["timesteps"] for e in hist["history"]]
 
 
@@ -348,12 +462,30 @@ def test_select_on_orders_the_evaluations_as_named():
     mean distance), then tracking success and MAR; ``tracking`` is the default."""
     from fdm_explorer.learning.callbacks import score
 
-    a = {"tracking_success_rate": 0.9, "capture_rate": 0.95, "mar": 0.3, "hold_ratio": 0.8,
-         "mean_distance_m": 2000.0, "terminations": {"time_limit": 45, "out_of_bounds": 5}}
-    b = {"tracking_success_rate": 0.8, "capture_rate": 1.0, "mar": 0.4, "hold_ratio": 0.9,
-         "mean_distance_m": 1500.0, "terminations": {"time_limit": 50}}
-    better = {"tracking": a, "capture": b, "mar": b, "hold": b, "distance": b,
-              "in_bounds_tracking": b}
+    a = {
+        "tracking_success_rate": 0.9,
+        "capture_rate": 0.95,
+        "mar": 0.3,
+        "hold_ratio": 0.8,
+        "mean_distance_m": 2000.0,
+        "terminations": {"time_limit": 45, "out_of_bounds": 5},
+    }
+    b = {
+        "tracking_success_rate": 0.8,
+        "capture_rate": 1.0,
+        "mar": 0.4,
+        "hold_ratio": 0.9,
+        "mean_distance_m": 1500.0,
+        "terminations": {"time_limit": 50},
+    }
+    better = {
+        "tracking": a,
+        "capture": b,
+        "mar": b,
+        "hold": b,
+        "distance": b,
+        "in_bounds_tracking": b,
+    }
     assert set(better) == set(training.SELECT_ON)
     for sel, want in better.items():
         other = b if want is a else a
@@ -384,36 +516,53 @@ def test_best_model_is_tracking_first_by_default(tmp_path, monkeypatch):
     from fdm_explorer.evaluation import runner
 
     real = runner.evaluate
-    made = iter([{"capture_rate": 1.0, "tracking_success_rate": 0.8, "mar": 0.5},
-                 {"capture_rate": 0.5, "tracking_success_rate": 0.9, "mar": 0.1}])
+    made = iter(
+        [
+            {"capture_rate": 1.0, "tracking_success_rate": 0.8, "mar": 0.5},
+            {"capture_rate": 0.5, "tracking_success_rate": 0.9, "mar": 0.1},
+        ]
+    )
 
     def rigged(*args, **kwargs):
-        return {**real(*args, **kwargs), **next(made, {"capture_rate": 0.0,
-                                                        "tracking_success_rate": 0.0})}
+        return {
+            **real(*args, **kwargs),
+            **next(made, {"capture_rate": 0.0, "tracking_success_rate": 0.0}),
+        }
 
     monkeypatch.setattr(runner, "evaluate", rigged)
     run_dir = tmp_path / "r"
     training.train(tiny(steps=2000, eval_every=1000, checkpoint_every=0), run_dir)
     hist = json.loads((run_dir / "evaluations.json").read_text())["history"]
     assert [(e["timesteps"], e["tracking_success_rate"]) for e in hist[:2]] == [
-        (1000, 0.8), (2000, 0.9)]
+        (1000, 0.8),
+        (2000, 0.9),
+    ]
     best = json.loads((run_dir / "best_model.json").read_text())
     assert (best["select_on"], best["timesteps"], best["capture_rate"]) == ("tracking", 2000, 0.5)
 
 
 #: The documented orders of select_on (docs/f16-task.md, "Model selection"), their keys
 #: compared one after the other.
-SELECT_ORDERS = {"tracking": ("tracking", "capture", "mar"),
-                 "capture": ("capture", "tracking", "mar"), "mar": ("mar", "tracking"),
-                 "hold": ("hold", "tracking", "mar"),
-                 "in_bounds_tracking": ("in_bounds", "tracking", "mar"),
-                 "distance": ("distance", "tracking", "mar")}
+SELECT_ORDERS = {
+    "tracking": ("tracking", "capture", "mar"),
+    "capture": ("capture", "tracking", "mar"),
+    "mar": ("mar", "tracking"),
+    "hold": ("hold", "tracking", "mar"),
+    "in_bounds_tracking": ("in_bounds", "tracking", "mar"),
+    "distance": ("distance", "tracking", "mar"),
+}
 
 
 def _evaluation(better: tuple[str, ...] = (), worse: tuple[str, ...] = ()) -> dict:
     """An evaluation entry, better or worse than the middle one in the named measures."""
-    e = {"tracking_success_rate": 0.5, "capture_rate": 0.5, "mar": 0.5, "hold_ratio": 0.5,
-         "mean_distance_m": 2000.0, "terminations": {"time_limit": 48, "out_of_bounds": 2}}
+    e = {
+        "tracking_success_rate": 0.5,
+        "capture_rate": 0.5,
+        "mar": 0.5,
+        "hold_ratio": 0.5,
+        "mean_distance_m": 2000.0,
+        "terminations": {"time_limit": 48, "out_of_bounds": 2},
+    }
     for names, d in ((better, 1), (worse, -1)):
         for name in names:
             if name == "distance":
@@ -421,8 +570,11 @@ def _evaluation(better: tuple[str, ...] = (), worse: tuple[str, ...] = ()) -> di
             elif name == "in_bounds":
                 e["terminations"] = {"time_limit": 48 + d, "out_of_bounds": 2 - d}
             else:
-                key = {"tracking": "tracking_success_rate", "capture": "capture_rate",
-                       "hold": "hold_ratio"}.get(name, name)
+                key = {
+                    "tracking": "tracking_success_rate",
+                    "capture": "capture_rate",
+                    "hold": "hold_ratio",
+                }.get(name, name)
                 e[key] += 0.1 * d
     return e
 
@@ -436,7 +588,7 @@ def test_select_on_breaks_ties_in_its_documented_order(sel):
     order = SELECT_ORDERS[sel]
     assert set(SELECT_ORDERS) == set(training.SELECT_ON)
     for i in range(1, len(order)):
-        rest = order[i + 1:]
+        rest = order[i + 1 :]
         a = _evaluation(better=(order[i],), worse=rest)
         b = _evaluation(better=rest, worse=(order[i],))
         assert score(a, sel) > score(b, sel), (sel, order[i])
@@ -453,11 +605,22 @@ def test_a_later_equal_evaluation_keeps_the_earlier_best_model(tmp_path, monkeyp
     from fdm_explorer.learning import callbacks
 
     made = {1000: 0.5, 2000: 0.5, 3000: 0.6}
-    monkeypatch.setattr(callbacks.HeldOutEvaluation, "_run", lambda self, t: {
-        "timesteps": t, "tracking_success_rate": made[t], "capture_rate": 0.5, "mar": 0.1,
-        "bha_mean": 0.0, "mean_distance_m": 100.0, "hold_ratio": 0.1, "face_share": 0.0,
-        "episode_return": 0.0,
-        "terminations": {"time_limit": 8}})
+    monkeypatch.setattr(
+        callbacks.HeldOutEvaluation,
+        "_run",
+        lambda self, t: {
+            "timesteps": t,
+            "tracking_success_rate": made[t],
+            "capture_rate": 0.5,
+            "mar": 0.1,
+            "bha_mean": 0.0,
+            "mean_distance_m": 100.0,
+            "hold_ratio": 0.1,
+            "face_share": 0.0,
+            "episode_return": 0.0,
+            "terminations": {"time_limit": 8},
+        },
+    )
     chosen = []
 
     class Record(BaseCallback):
@@ -465,8 +628,9 @@ def test_a_later_equal_evaluation_keeps_the_earlier_best_model(tmp_path, monkeyp
             chosen.append(self.parent.best["timesteps"])
             return True
 
-    ev = callbacks.HeldOutEvaluation(tiny(), tmp_path, callbacks.TrainingClock(),
-                                     callback_on_new_best=Record())
+    ev = callbacks.HeldOutEvaluation(
+        tiny(), tmp_path, callbacks.TrainingClock(), callback_on_new_best=Record()
+    )
     ev.init_callback(SimpleNamespace(logger=Logger(None, []), num_timesteps=0))
     for t in made:
         ev.evaluate(t)
@@ -474,10 +638,19 @@ def test_a_later_equal_evaluation_keeps_the_earlier_best_model(tmp_path, monkeyp
     assert ev.best["timesteps"] == 3000
 
 
-@pytest.mark.parametrize("change", [{"steps": 9000}, {"eval_every": 5000}, {"eval_episodes": 2},
-                                    {"checkpoint_every": 3000}, {"log_every": 400},
-                                    {"stop_tracking": 0.8}, {"max_wall_s": 60.0},
-                                    {"torch_threads": 2}])
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"steps": 9000},
+        {"eval_every": 5000},
+        {"eval_episodes": 2},
+        {"checkpoint_every": 3000},
+        {"log_every": 400},
+        {"stop_tracking": 0.8},
+        {"max_wall_s": 60.0},
+        {"torch_threads": 2},
+    ],
+)
 def test_resume_accepts_each_documented_schedule_change(change, tmp_path):
     """Each setting docs/training.md lists as changeable on resume is accepted alone;
     a setting that changes what is learnt (the seed) is refused."""
@@ -506,10 +679,21 @@ def test_tensorboard_has_the_papers_quantities(tiny_run):
     ea = EventAccumulator(str(run_dir / "tb" / "SAC_1"))
     ea.Reload()
     tags = set(ea.Tags()["scalars"])
-    for tag in ("rollout/ep_rew_mean", "paper/capture_rate", "paper/tracking_success_rate",
-                "paper/mar", "paper/bha", "paper/mean_distance_m", "train/actor_loss",
-                "train/critic_loss", "train/ent_coef", "time/fps", "eval/capture_rate",
-                "eval/tracking_success_rate", "eval/mar"):
+    for tag in (
+        "rollout/ep_rew_mean",
+        "paper/capture_rate",
+        "paper/tracking_success_rate",
+        "paper/mar",
+        "paper/bha",
+        "paper/mean_distance_m",
+        "train/actor_loss",
+        "train/critic_loss",
+        "train/ent_coef",
+        "time/fps",
+        "eval/capture_rate",
+        "eval/tracking_success_rate",
+        "eval/mar",
+    ):
         assert tag in tags, tag
     steps = [s for s, _ in scalars(run_dir, "time/fps")]
     assert steps == list(range(200, 2401, 200))
@@ -534,8 +718,10 @@ def test_training_and_validation_never_fly_an_evaluate_seed(tmp_path, monkeypatc
 
     monkeypatch.setattr(TrackingSim, "reset", watched)
     run_dir = tmp_path / "r"
-    assert main(["train", "--steps", "1000", *TINY_FLAGS, "--seed", "1", "--run-dir",
-                 str(run_dir)]) == 0
+    assert (
+        main(["train", "--steps", "1000", *TINY_FLAGS, "--seed", "1", "--run-dir", str(run_dir)])
+        == 0
+    )
     before_resume = len(flown)
     assert main(["train", "--resume", str(run_dir), "--steps", "1200", "--no-progress"]) == 0
     assert len(flown) > before_resume  # the resume's episodes and its validation
@@ -565,8 +751,9 @@ def test_training_is_bit_identical_for_a_seed(tiny_run, tmp_path):
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), name
     assert (run_dir / "episodes.jsonl").read_bytes() == (again / "episodes.jsonl").read_bytes()
     walls = ("wall_s", "train_wall_s")
-    assert [{k: v for k, v in e.items() if k not in walls} for e in result["evaluations"]] == \
-        [{k: v for k, v in e.items() if k not in walls} for e in other["evaluations"]]
+    assert [{k: v for k, v in e.items() if k not in walls} for e in result["evaluations"]] == [
+        {k: v for k, v in e.items() if k not in walls} for e in other["evaluations"]
+    ]
     assert result["gradient_steps"] == other["gradient_steps"] > 0
     bufs = []
     for d in (run_dir, again):
@@ -590,8 +777,11 @@ def test_a_run_directory_in_use_is_refused_naming_its_holder(tmp_path, tiny_run)
     run_dir = tmp_path / "busy"
     lock = training.lock_run_dir(run_dir)  # as a training process holds it
     try:
-        with pytest.raises(ValueError, match=r"is in use by another training \(pid "
-                                             rf"{os.getpid()} since "):
+        with pytest.raises(
+            ValueError,
+            match=r"is in use by another training \(pid "
+            rf"{os.getpid()} since ",
+        ):
             training.train(tiny(steps=400), run_dir)
         assert [p.name for p in run_dir.iterdir()] == [training.LOCK_FILE]
         done, _, _ = tiny_run
@@ -625,13 +815,16 @@ def test_resume_of_a_finished_run_extends_it(tmp_path, capsys):
     assert main(["train", "--resume", str(run_dir), "--steps", "2400"]) == 0
     # the wall clock printed is run.json's (the run's in all), beside this command's own
     result = json.loads((run_dir / "run.json").read_text())["result"]
-    assert (f"the run's training {result['train_wall_s']:.1f} s + validation "
-            f"{result['eval_wall_s']:.1f} s since it began") in capsys.readouterr().out
+    assert (
+        f"the run's training {result['train_wall_s']:.1f} s + validation "
+        f"{result['eval_wall_s']:.1f} s since it began"
+    ) in capsys.readouterr().out
     final = SAC.load(run_dir / "final_model.zip", device="cpu")
     assert final.num_timesteps == 2400
     resumes = json.loads((run_dir / "run.json").read_text())["resumes"]  # the refused one: no
     assert [(r["from_step"], r["to_step"], r["command"]) for r in resumes] == [
-        (1600, 2400, ["fdm-explorer", "train", "--resume", str(run_dir), "--steps", "2400"])]
+        (1600, 2400, ["fdm-explorer", "train", "--resume", str(run_dir), "--steps", "2400"])
+    ]
     assert resumes[0]["at"].startswith(time.strftime("%Y-", time.gmtime()))
     ckpt, state = training.latest_checkpoint(run_dir)
     assert state["timesteps"] == 2400 and buffer_transitions(ckpt, 4) == 2400
@@ -639,10 +832,13 @@ def test_resume_of_a_finished_run_extends_it(tmp_path, capsys):
     assert steps == list(range(200, 2401, 200))  # one curve: no gap, no restart
 
 
-@pytest.mark.parametrize(("argv", "needle"), [
-    (["--level", "2"], "only --steps"),
-    (["--hyperparams", "gamma=0.9"], "only --steps"),
-])
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--level", "2"], "only --steps"),
+        (["--hyperparams", "gamma=0.9"], "only --steps"),
+    ],
+)
 def test_resume_refuses_new_settings(tmp_path, capsys, argv, needle):
     assert main(["train", "--resume", str(tmp_path), *argv]) == 2
     assert needle in capsys.readouterr().err
@@ -651,8 +847,9 @@ def test_resume_refuses_new_settings(tmp_path, capsys, argv, needle):
 def test_resume_of_a_run_without_checkpoint_is_one_line(tmp_path, capsys):
     assert main(["train", "--resume", str(tmp_path)]) == 2
     assert "no config.toml" in capsys.readouterr().err
-    training.write_config(tiny(steps=400, eval_every=0, checkpoint_every=400),
-                          tmp_path / "config.toml")  # stopped before its first checkpoint:
+    training.write_config(
+        tiny(steps=400, eval_every=0, checkpoint_every=400), tmp_path / "config.toml"
+    )  # stopped before its first checkpoint:
     assert main(["train", "--resume", str(tmp_path)]) == 0  # trained again from step 0
     assert "training it again from step 0" in capsys.readouterr().err
 
@@ -687,12 +884,20 @@ def test_checkpoints_record_their_files_checksums_and_configuration(two_checkpoi
     assert training.config_from(**state["config"]) == tiny(steps=2000, eval_every=0)
 
 
-@pytest.mark.parametrize(("name", "how"), [
-    ("model.zip", "truncated"), ("replay_buffer.pkl", "truncated"), ("rng.pkl", "truncated"),
-    ("state.json", "truncated"), ("model.zip", "missing"), ("replay_buffer.pkl", "flipped"),
-])
-def test_a_damaged_newest_checkpoint_falls_back_with_one_line(two_checkpoints, tmp_path,
-                                                              capsys, name, how):
+@pytest.mark.parametrize(
+    ("name", "how"),
+    [
+        ("model.zip", "truncated"),
+        ("replay_buffer.pkl", "truncated"),
+        ("rng.pkl", "truncated"),
+        ("state.json", "truncated"),
+        ("model.zip", "missing"),
+        ("replay_buffer.pkl", "flipped"),
+    ],
+)
+def test_a_damaged_newest_checkpoint_falls_back_with_one_line(
+    two_checkpoints, tmp_path, capsys, name, how
+):
     """Each file of the newest checkpoint damaged in turn: the resume goes on from the
     previous one and says so in one stderr line naming the file and the steps lost."""
     run_dir = tmp_path / "r"
@@ -710,7 +915,8 @@ def test_a_damaged_newest_checkpoint_falls_back_with_one_line(two_checkpoints, t
     assert (run_dir / "checkpoints" / "damaged-step-000000002000").is_dir()  # kept aside
     resumes = json.loads((run_dir / "run.json").read_text())["resumes"]
     assert [(r["from_step"], r["passed_over"][0]["checkpoint"]) for r in resumes] == [
-        (1000, "step-000000002000")]
+        (1000, "step-000000002000")
+    ]
 
 
 def _as_before_checksums(run_dir: Path) -> None:
@@ -741,13 +947,19 @@ def test_checkpoints_without_checksums_still_load(two_checkpoints, tmp_path, cap
     assert "1,000 steps lost" in err and len(err.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize(("edit", "names"), [
-    ({"n_envs": 8}, ["n_envs (4 -> 8)"]),
-    ({"net_arch": (32, 32), "gamma": 0.9}, ["net_arch ([16, 16] -> [32, 32])",
-                                            "gamma (0.99 -> 0.9)"]),
-])
+@pytest.mark.parametrize(
+    ("edit", "names"),
+    [
+        ({"n_envs": 8}, ["n_envs (4 -> 8)"]),
+        (
+            {"net_arch": (32, 32), "gamma": 0.9},
+            ["net_arch ([16, 16] -> [32, 32])", "gamma (0.99 -> 0.9)"],
+        ),
+    ],
+)
 def test_resume_refuses_a_changed_config_before_building_anything(
-        two_checkpoints, tmp_path, capsys, monkeypatch, edit, names):
+    two_checkpoints, tmp_path, capsys, monkeypatch, edit, names
+):
     """config.toml edited after the run: the resume is refused (exit 2, one line naming
     each changed setting) before an env or a model is built."""
     run_dir = tmp_path / "r"
@@ -767,37 +979,45 @@ def test_resume_refuses_a_changed_config_before_building_anything(
 
 
 def test_resume_of_an_older_checkpoint_checks_what_its_model_records(
-        two_checkpoints, tmp_path, capsys, monkeypatch):
+    two_checkpoints, tmp_path, capsys, monkeypatch
+):
     """A checkpoint without a stored configuration (an older version's): n_envs, net_arch
     and the SAC numbers its model.zip records are compared with config.toml."""
     run_dir = tmp_path / "r"
     shutil.copytree(two_checkpoints, run_dir)
     _as_before_checksums(run_dir)
     cfg = training.load_config(run_dir / "config.toml")
-    training.write_config(cfg.replace(n_envs=8, net_arch=(32, 32), gamma=0.9),
-                          run_dir / "config.toml")
+    training.write_config(
+        cfg.replace(n_envs=8, net_arch=(32, 32), gamma=0.9), run_dir / "config.toml"
+    )
     monkeypatch.setattr(training, "make_env", None)  # (never reached)
     assert main(["train", "--resume", str(run_dir), "--steps", "3000", "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "config.toml differs from the configuration" in err[0], err
-    assert all(n in err[0] for n in ("n_envs (4 -> 8)", "net_arch ([16, 16] -> [32, 32])",
-                                     "gamma (0.99 -> 0.9)")), err[0]
+    assert all(
+        n in err[0]
+        for n in ("n_envs (4 -> 8)", "net_arch ([16, 16] -> [32, 32])", "gamma (0.99 -> 0.9)")
+    ), err[0]
 
 
 def test_resume_accepts_a_changed_schedule(two_checkpoints):
     """Evaluations, checkpoints, logs and stops may be rescheduled for the rest of a run."""
     ckpt, state = training.latest_checkpoint(two_checkpoints)
     cfg = training.config_from(**state["config"])
-    training.check_resume_config(cfg.replace(eval_every=5000, eval_episodes=2, steps=9000,
-                                             checkpoint_every=3000, torch_threads=2),
-                                 state, ckpt, two_checkpoints)
+    training.check_resume_config(
+        cfg.replace(
+            eval_every=5000, eval_episodes=2, steps=9000, checkpoint_every=3000, torch_threads=2
+        ),
+        state,
+        ckpt,
+        two_checkpoints,
+    )
     with pytest.raises(ValueError, match=r"in seed \(0 -> 1\):"):
         training.check_resume_config(cfg.replace(seed=1), state, ckpt, two_checkpoints)
 
 
 @pytest.mark.slow
-def test_a_full_disk_names_the_file_and_keeps_the_last_checkpoint(tmp_path, capsys,
-                                                                   monkeypatch):
+def test_a_full_disk_names_the_file_and_keeps_the_last_checkpoint(tmp_path, capsys, monkeypatch):
     """The disk fills up while the second checkpoint's replay buffer is written: exit 1,
     one line naming the file, no partial folder left, the first checkpoint intact."""
     import errno
@@ -851,8 +1071,12 @@ sys.exit(main(sys.argv[1:]))
 def _train_process(args: list[str], script: str | None = None) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     code = script or "import sys; from fdm_explorer.cli import main; sys.exit(main(sys.argv[1:]))"
-    return subprocess.Popen([sys.executable, "-c", code, "train", *args], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return subprocess.Popen(
+        [sys.executable, "-c", code, "train", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
 
 
 def _check_resumed(run_dir: Path, total: int) -> None:
@@ -891,9 +1115,20 @@ def test_sigkill_mid_run_then_resume(tmp_path):
     killed_at = training.latest_checkpoint(run_dir)[1]["timesteps"]
     assert 2000 <= killed_at < total
     assert not (run_dir / "final_model.zip").exists()
-    done = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "train", "--resume",
-                           str(run_dir), "--no-progress"], env={**os.environ,
-                           "PYTHONPATH": str(ROOT)}, capture_output=True, text=True)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fdm_explorer.cli",
+            "train",
+            "--resume",
+            str(run_dir),
+            "--no-progress",
+        ],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        text=True,
+    )
     assert done.returncode == 0, done.stderr
     _check_resumed(run_dir, total)
 
@@ -906,8 +1141,9 @@ def test_sigkill_mid_checkpoint_write_then_resume(tmp_path):
     Every other moment of the write: tests/test_checkpoint.py."""
     run_dir = tmp_path / "r"
     total = 3200
-    proc = _train_process(["--steps", str(total), *TINY_FLAGS, "--run-dir", str(run_dir)],
-                          script=KILL_IN_CHECKPOINT)
+    proc = _train_process(
+        ["--steps", str(total), *TINY_FLAGS, "--run-dir", str(run_dir)], script=KILL_IN_CHECKPOINT
+    )
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == -signal.SIGKILL, err
     assert b"killed at line" in err  # in the middle of the second checkpoint's write
@@ -927,20 +1163,37 @@ def _default_sigint() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("sig", "status", "how"), [
-    (signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted"),
-])
-def test_sigterm_and_ctrl_c_keep_the_checkpoint_and_say_how_to_resume(tmp_path, sig,
-                                                                     status, how):
+@pytest.mark.parametrize(
+    ("sig", "status", "how"),
+    [
+        (signal.SIGTERM, 143, "terminated (SIGTERM)"),
+        (signal.SIGINT, 130, "interrupted"),
+    ],
+)
+def test_sigterm_and_ctrl_c_keep_the_checkpoint_and_say_how_to_resume(tmp_path, sig, status, how):
     """SIGTERM (a scheduler's, ``docker stop``'s) ends a training as Ctrl-C does: the last
     checkpoint kept, ONE stderr line with the resume command; exit 143 (130 for Ctrl-C).
     The signal is sent once the run has written its first checkpoint (watched, no sleep)."""
     run_dir = tmp_path / "r"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", "train", "--steps",
-                             "400000", *TINY_FLAGS, "--run-dir", str(run_dir)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=_default_sigint)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "fdm_explorer.cli",
+            "train",
+            "--steps",
+            "400000",
+            *TINY_FLAGS,
+            "--run-dir",
+            str(run_dir),
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,
+    )
     try:
         deadline = time.time() + 120
         while not (run_dir / "checkpoints" / "latest").exists():
@@ -958,7 +1211,8 @@ def test_sigterm_and_ctrl_c_keep_the_checkpoint_and_say_how_to_resume(tmp_path, 
     assert out == ""
     assert err.strip().splitlines() == [
         f"fdm-explorer: {how}: continue the training from step {at:,} with: fdm-explorer "
-        f"train --resume {run_dir}"], err
+        f"train --resume {run_dir}"
+    ], err
     assert 1000 <= at < 400000 and not (run_dir / "final_model.zip").exists()
 
 
@@ -966,9 +1220,18 @@ def test_trains_on_the_jsbsim_back_end_too(tmp_path):
     """A few steps of the F-16 (8 s episodes of level 3): the same run directory."""
     short = tmp_path / "short.toml"
     short.write_text('name = "short"\n[episode]\nduration_s = 8.0\n')
-    cfg = tiny(dynamics="jsbsim", level=3, scenario=str(short), n_envs=2, steps=120,
-               learning_starts=40, eval_every=80, eval_episodes=2, checkpoint_every=80,
-               log_every=40)
+    cfg = tiny(
+        dynamics="jsbsim",
+        level=3,
+        scenario=str(short),
+        n_envs=2,
+        steps=120,
+        learning_starts=40,
+        eval_every=80,
+        eval_episodes=2,
+        checkpoint_every=80,
+        log_every=40,
+    )
     r = training.train(cfg, tmp_path / "r")
     assert r["timesteps"] == 120
     hist = json.loads((tmp_path / "r" / "evaluations.json").read_text())["history"]
@@ -988,19 +1251,53 @@ def test_jsbsim_envs_in_worker_processes_through_the_console_script(tmp_path):
     run_dir = tmp_path / "r"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     args = [sys.executable, "-m", "fdm_explorer.cli", "train"]
-    res = subprocess.run([*args, "--dynamics", "jsbsim", "--level", "3", "--scenario",
-                          str(short), "--n-envs", "4", "--workers", "2", "--steps", "80",
-                          "--eval-every", "80", "--eval-episodes", "2", "--checkpoint-every",
-                          "40", "--no-progress", "--json", "--run-dir", str(run_dir),
-                          "--hyperparams", "net_arch=[16,16]", "batch_size=16",
-                          "learning_starts=20", "log_every=40"],
-                         env=env, capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [
+            *args,
+            "--dynamics",
+            "jsbsim",
+            "--level",
+            "3",
+            "--scenario",
+            str(short),
+            "--n-envs",
+            "4",
+            "--workers",
+            "2",
+            "--steps",
+            "80",
+            "--eval-every",
+            "80",
+            "--eval-episodes",
+            "2",
+            "--checkpoint-every",
+            "40",
+            "--no-progress",
+            "--json",
+            "--run-dir",
+            str(run_dir),
+            "--hyperparams",
+            "net_arch=[16,16]",
+            "batch_size=16",
+            "learning_starts=20",
+            "log_every=40",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["timesteps"] == 80
     cfg = tomllib.loads((run_dir / "config.toml").read_text())
     assert cfg["workers"] == 2 and cfg["n_envs"] == 4 and cfg["dynamics"] == "jsbsim"
-    for name in ("run.json", "episodes.jsonl", "evaluations.json", "best_model.zip",
-                 "final_model.zip"):
+    for name in (
+        "run.json",
+        "episodes.jsonl",
+        "evaluations.json",
+        "best_model.zip",
+        "final_model.zip",
+    ):
         assert (run_dir / name).is_file(), name
     with (training.latest_checkpoint(run_dir)[0] / "rng.pkl").open("rb") as fh:
         env_states = pickle.load(fh)["env"]
@@ -1078,13 +1375,21 @@ def test_fine_tuning_starts_from_the_loaded_model(tmp_path, source_model):
     """Before the first update (learning_starts > steps) the run's networks -- actor,
     critics, target critics -- and entropy coefficient are the source model's; its warm-up
     flew the source policy's stochastic actions (~0.905 +- 0.02), not uniform ones."""
-    cfg = tiny(steps=400, learning_starts=1000, eval_every=0, checkpoint_every=0,
-               init_model=str(source_model))
+    cfg = tiny(
+        steps=400,
+        learning_starts=1000,
+        eval_every=0,
+        checkpoint_every=0,
+        init_model=str(source_model),
+    )
     training.train(cfg, tmp_path / "r")
     src, got = _state(source_model), _state(tmp_path / "r" / "final_model.zip")
     assert set(src) == set(got) and any(k.startswith("critic_target") for k in got)
-    assert {"actor.optimizer.0.exp_avg", "critic.optimizer.0.exp_avg",
-            "ent_coef.optimizer.0.exp_avg"} <= set(got)
+    assert {
+        "actor.optimizer.0.exp_avg",
+        "critic.optimizer.0.exp_avg",
+        "ent_coef.optimizer.0.exp_avg",
+    } <= set(got)
     for key in src:
         np.testing.assert_array_equal(got[key], src[key], err_msg=key)
     fresh = _state_of_fresh(tiny())
@@ -1108,8 +1413,13 @@ def test_fine_tuning_updates_from_the_loaded_model(tmp_path, source_model):
     and the run records the source: run.json and config.toml (path, sha256)."""
     from fdm_explorer.learning.finetune import file_sha256
 
-    cfg = tiny(steps=400, learning_starts=200, eval_every=0, checkpoint_every=0,
-               init_model=str(source_model))
+    cfg = tiny(
+        steps=400,
+        learning_starts=200,
+        eval_every=0,
+        checkpoint_every=0,
+        init_model=str(source_model),
+    )
     r = training.train(cfg, tmp_path / "r")
     assert r["gradient_steps"] > 0
     src, got = _state(source_model), _state(tmp_path / "r" / "final_model.zip")
@@ -1117,31 +1427,62 @@ def test_fine_tuning_updates_from_the_loaded_model(tmp_path, source_model):
     # 100 Adam updates of lr 1e-3 move a weight by 0.1 at most: it started at the source's
     assert np.abs(got["actor.mu.bias"] - src["actor.mu.bias"]).max() < 0.11
     run = json.loads((tmp_path / "r" / "run.json").read_text())
-    assert run["init_model"] == {"path": str(source_model.resolve()),
-                                 "sha256": file_sha256(source_model)}
+    assert run["init_model"] == {
+        "path": str(source_model.resolve()),
+        "sha256": file_sha256(source_model),
+    }
     text = (tmp_path / "r" / "config.toml").read_text()
     assert f"init_model sha256: {file_sha256(source_model)}" in text
-    assert training.load_config(tmp_path / "r" / "config.toml").init_model == \
-        str(source_model.resolve())
+    assert training.load_config(tmp_path / "r" / "config.toml").init_model == str(
+        source_model.resolve()
+    )
 
 
 def test_resume_of_a_fine_tuning_run_keeps_the_policy_warm_up(tmp_path, source_model):
     """Killed (here: stopped) at 400 of its steps, resumed to 800, still before
     learning_starts: every buffered action is the source policy's."""
     run_dir = tmp_path / "r"
-    flags = ["--level", "1", "--n-envs", "4", "--eval-every", "0", "--checkpoint-every", "400",
-             "--no-progress", "--hyperparams", "net_arch=[16,16]", "batch_size=32",
-             "learning_starts=2000", "buffer_size=20000", "log_every=200"]
-    assert main(["train", "--steps", "400", *flags, "--run-dir", str(run_dir),
-                 "--init-model", str(source_model)]) == 0
+    flags = [
+        "--level",
+        "1",
+        "--n-envs",
+        "4",
+        "--eval-every",
+        "0",
+        "--checkpoint-every",
+        "400",
+        "--no-progress",
+        "--hyperparams",
+        "net_arch=[16,16]",
+        "batch_size=32",
+        "learning_starts=2000",
+        "buffer_size=20000",
+        "log_every=200",
+    ]
+    assert (
+        main(
+            [
+                "train",
+                "--steps",
+                "400",
+                *flags,
+                "--run-dir",
+                str(run_dir),
+                "--init-model",
+                str(source_model),
+            ]
+        )
+        == 0
+    )
     assert main(["train", "--resume", str(run_dir), "--steps", "800"]) == 0
     ckpt, state = training.latest_checkpoint(run_dir)
     assert state["timesteps"] == 800
     actions = _buffer_actions(ckpt)
     assert actions.shape == (800, 3)
     assert np.all(np.abs(actions - SOURCE_MEAN) < 0.15)  # uniform would fill [-1, 1]
-    np.testing.assert_array_equal(_state(run_dir / "final_model.zip")["actor.mu.bias"],
-                                  _state(source_model)["actor.mu.bias"])
+    np.testing.assert_array_equal(
+        _state(run_dir / "final_model.zip")["actor.mu.bias"], _state(source_model)["actor.mu.bias"]
+    )
 
 
 def _model_with_spaces(path: Path, obs: int, act: int) -> Path:
@@ -1160,27 +1501,61 @@ def _text_file(path: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize(("make", "words"), [
-    (lambda d: _model_with_spaces(d / "m.zip", 5, 3), ["does not fit", "(5,) / (3,)",
-                                                       "(12,) / (3,)"]),
-    (lambda d: _model_with_spaces(d / "m.zip", 12, 2), ["does not fit", "(12,) / (2,)",
-                                                        "(12,) / (3,)"]),
-    (lambda d: d / "none.zip", ["does not exist", "none.zip"]),
-    (lambda d: _text_file(d / "m.zip"), ["not a zip file"]),
-])
+@pytest.mark.parametrize(
+    ("make", "words"),
+    [
+        (
+            lambda d: _model_with_spaces(d / "m.zip", 5, 3),
+            ["does not fit", "(5,) / (3,)", "(12,) / (3,)"],
+        ),
+        (
+            lambda d: _model_with_spaces(d / "m.zip", 12, 2),
+            ["does not fit", "(12,) / (2,)", "(12,) / (3,)"],
+        ),
+        (lambda d: d / "none.zip", ["does not exist", "none.zip"]),
+        (lambda d: _text_file(d / "m.zip"), ["not a zip file"]),
+    ],
+)
 def test_bad_init_model_is_one_line_and_writes_nothing(tmp_path, capsys, make, words):
     path = make(tmp_path)
     run_dir = tmp_path / "r"
-    assert main(["train", "--steps", "400", *TINY_FLAGS, "--run-dir", str(run_dir),
-                 "--init-model", str(path)]) == 2
+    assert (
+        main(
+            [
+                "train",
+                "--steps",
+                "400",
+                *TINY_FLAGS,
+                "--run-dir",
+                str(run_dir),
+                "--init-model",
+                str(path),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and all(w in err[0] for w in words), err
     assert not run_dir.exists()
 
 
 def test_init_model_of_other_networks_is_one_line(tmp_path, capsys, source_model):
-    assert main(["train", "--steps", "400", *TINY_FLAGS, "net_arch=[32,32]", "--run-dir",
-                 str(tmp_path / "r"), "--init-model", str(source_model)]) == 2
+    assert (
+        main(
+            [
+                "train",
+                "--steps",
+                "400",
+                *TINY_FLAGS,
+                "net_arch=[32,32]",
+                "--run-dir",
+                str(tmp_path / "r"),
+                "--init-model",
+                str(source_model),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "net_arch [16, 16]" in err[0] and "[32, 32]" in err[0], err
 
@@ -1188,11 +1563,23 @@ def test_init_model_of_other_networks_is_one_line(tmp_path, capsys, source_model
 @pytest.mark.slow
 def test_init_model_through_the_console_script(tmp_path, source_model):
     run_dir = tmp_path / "r"
-    proc = _train_process(["--steps", "200", *TINY_FLAGS, "learning_starts=1000",
-                           "--run-dir", str(run_dir), "--init-model", str(source_model)])
+    proc = _train_process(
+        [
+            "--steps",
+            "200",
+            *TINY_FLAGS,
+            "learning_starts=1000",
+            "--run-dir",
+            str(run_dir),
+            "--init-model",
+            str(source_model),
+        ]
+    )
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err.decode()
-    assert json.loads((run_dir / "run.json").read_text())["init_model"]["path"] == \
-        str(source_model.resolve())
-    np.testing.assert_array_equal(_state(run_dir / "final_model.zip")["actor.mu.bias"],
-                                  _state(source_model)["actor.mu.bias"])
+    assert json.loads((run_dir / "run.json").read_text())["init_model"]["path"] == str(
+        source_model.resolve()
+    )
+    np.testing.assert_array_equal(
+        _state(run_dir / "final_model.zip")["actor.mu.bias"], _state(source_model)["actor.mu.bias"]
+    )

@@ -42,8 +42,9 @@ def _buffer(run_dir):
 @pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_stored_transitions_are_the_ones_the_workers_flew(tmp_path, workers):
-    cfg = tiny(steps=1800, checkpoint_every=0, eval_every=0, collection="overlapped",
-               workers=workers)
+    cfg = tiny(
+        steps=1800, checkpoint_every=0, eval_every=0, collection="overlapped", workers=workers
+    )
     training.train(cfg, tmp_path / "r")
     buf = _buffer(tmp_path / "r")
     n = buf.pos
@@ -52,10 +53,11 @@ def test_stored_transitions_are_the_ones_the_workers_flew(tmp_path, workers):
     # share in its own env seeded as that worker: every stored obs, reward, end and next
     # obs comes back (actions of another step, or a shifted obs, would not)
     seed = training.TRAIN_SEED_OFFSET + cfg.seed
-    envs = [(lo, hi, ExplorerVectorEnv(num_envs=hi - lo, level=cfg.level))
-            for lo, hi in split_envs(cfg.n_envs, workers)]
-    obs = np.concatenate([e.reset(seed=worker_seed(seed, lo, hi))[0]
-                          for lo, hi, e in envs])
+    envs = [
+        (lo, hi, ExplorerVectorEnv(num_envs=hi - lo, level=cfg.level))
+        for lo, hi in split_envs(cfg.n_envs, workers)
+    ]
+    obs = np.concatenate([e.reset(seed=worker_seed(seed, lo, hi))[0] for lo, hi, e in envs])
     for t in range(n):
         np.testing.assert_array_equal(buf.observations[t], obs, err_msg=f"obs {t}")
         parts = [e.step(buf.actions[t, lo:hi]) for lo, hi, e in envs]
@@ -75,8 +77,7 @@ def test_stored_transitions_are_the_ones_the_workers_flew(tmp_path, workers):
 
 
 @pytest.mark.slow
-def test_updates_run_while_the_workers_step_and_match_the_serial_count(tmp_path,
-                                                                       monkeypatch):
+def test_updates_run_while_the_workers_step_and_match_the_serial_count(tmp_path, monkeypatch):
     inside = []
     real = sb3_internals.OverlappedUpdates.run_pending
 
@@ -87,8 +88,7 @@ def test_updates_run_while_the_workers_step_and_match_the_serial_count(tmp_path,
 
     monkeypatch.setattr(sb3_internals.OverlappedUpdates, "run_pending", run_pending)
     serial = training.train(tiny(steps=1000, eval_every=0), tmp_path / "s")
-    over = training.train(tiny(steps=1000, eval_every=0, collection="overlapped"),
-                          tmp_path / "o")
+    over = training.train(tiny(steps=1000, eval_every=0, collection="overlapped"), tmp_path / "o")
     assert over["gradient_steps"] == serial["gradient_steps"] > 0
     during = [flying for pending, flying in inside if pending]
     assert len(during) >= serial["gradient_steps"] // 2 - 1  # all but the last batch's
@@ -104,8 +104,9 @@ def test_resume_keeps_the_collection_and_refuses_a_change(tmp_path, capsys):
     run_dir = tmp_path / "r"
     assert training.train(tiny(steps=1000, collection="overlapped"), run_dir)
     text = (run_dir / "config.toml").read_text()
-    (run_dir / "config.toml").write_text(text.replace('collection = "overlapped"',
-                                                      'collection = "serial"'))
+    (run_dir / "config.toml").write_text(
+        text.replace('collection = "overlapped"', 'collection = "serial"')
+    )
     with pytest.raises(ValueError, match=r"collection \(overlapped -> serial\)"):
         training.resume(run_dir, steps=1400)
     (run_dir / "config.toml").write_text(text)
@@ -131,9 +132,20 @@ def test_sigkill_mid_run_then_resume_overlapped(tmp_path):
     proc.wait()
     killed_at = training.latest_checkpoint(run_dir)[1]["timesteps"]
     assert 2000 <= killed_at < total
-    done = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "train", "--resume",
-                           str(run_dir), "--no-progress"], env={**os.environ,
-                           "PYTHONPATH": str(ROOT)}, capture_output=True, text=True)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fdm_explorer.cli",
+            "train",
+            "--resume",
+            str(run_dir),
+            "--no-progress",
+        ],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        text=True,
+    )
     assert done.returncode == 0, done.stderr
     _check_resumed(run_dir, total)
     assert tomllib.loads((run_dir / "config.toml").read_text())["collection"] == "overlapped"
@@ -144,17 +156,34 @@ def _default_sigint() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("sig", "status", "how"), [
-    (signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted"),
-])
-def test_sigterm_and_ctrl_c_overlapped_keep_the_checkpoint_and_resume(tmp_path, sig, status,
-                                                                      how):
+@pytest.mark.parametrize(
+    ("sig", "status", "how"),
+    [
+        (signal.SIGTERM, 143, "terminated (SIGTERM)"),
+        (signal.SIGINT, 130, "interrupted"),
+    ],
+)
+def test_sigterm_and_ctrl_c_overlapped_keep_the_checkpoint_and_resume(tmp_path, sig, status, how):
     run_dir = tmp_path / "r"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "fdm_explorer.cli", "train", "--steps",
-                             "400000", *OVERLAP_FLAGS, "--run-dir", str(run_dir)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=_default_sigint)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "fdm_explorer.cli",
+            "train",
+            "--steps",
+            "400000",
+            *OVERLAP_FLAGS,
+            "--run-dir",
+            str(run_dir),
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,
+    )
     try:
         deadline = time.time() + 180
         while not (run_dir / "checkpoints" / "latest").exists():
@@ -172,10 +201,25 @@ def test_sigterm_and_ctrl_c_overlapped_keep_the_checkpoint_and_resume(tmp_path, 
     assert out == ""
     assert err.strip().splitlines() == [
         f"fdm-explorer: {how}: continue the training from step {at:,} with: fdm-explorer "
-        f"train --resume {run_dir}"], err
+        f"train --resume {run_dir}"
+    ], err
     # and the resume command it names works, overlapped again
-    done = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "train", "--resume",
-                           str(run_dir), "--steps", str(at + 400), "--no-progress"], env=env,
-                          capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fdm_explorer.cli",
+            "train",
+            "--resume",
+            str(run_dir),
+            "--steps",
+            str(at + 400),
+            "--no-progress",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     assert training.latest_checkpoint(run_dir)[1]["timesteps"] == at + 400

@@ -29,23 +29,38 @@ SHORT = 'name = "short"\n[episode]\nduration_s = 8.0\n'
 #: The F-16 scenario's stand-in: the same map and episodes under another name.
 SHORT_F16 = SHORT.replace('"short"', '"short-f16"')
 #: The twin's stand-in: a point mass unlike paper-ucav (faster, 6 g).
-TWIN = ('name = "twin"\ndescription = "stand-in"\nn_f = 6.0\nn_g = 6.0\nv_max_mps = 340.0\n'
-        'v_min_mps = 100.0\ninitial_speed_mps = 250.0\n')
-TINY = ["n_envs=2", "net_arch=[16,16]", "batch_size=16", "learning_starts=20",
-        "buffer_size=2000", "log_every=20", "eval_every=0", "checkpoint_every=0"]
+TWIN = (
+    'name = "twin"\ndescription = "stand-in"\nn_f = 6.0\nn_g = 6.0\nv_max_mps = 340.0\n'
+    "v_min_mps = 100.0\ninitial_speed_mps = 250.0\n"
+)
+TINY = [
+    "n_envs=2",
+    "net_arch=[16,16]",
+    "batch_size=16",
+    "learning_starts=20",
+    "buffer_size=2000",
+    "log_every=20",
+    "eval_every=0",
+    "checkpoint_every=0",
+]
 STEPS = {"a": 80, "b": 80, "c": 40, "d": 40}
 EPISODES = 4
-
-
 
 
 def names(scenario: Path) -> list[str]:
     """The stand-in names: ``scenario`` for arm a, ``short-f16.toml`` and ``twin.toml``
     beside it."""
-    return ["--paper-scenario", str(scenario), "--f16-scenario",
-            str(scenario.with_name("short-f16.toml")),
-            "--twin-aircraft", str(scenario.with_name("twin.toml")), "--episodes",
-            str(EPISODES), "--no-progress"]
+    return [
+        "--paper-scenario",
+        str(scenario),
+        "--f16-scenario",
+        str(scenario.with_name("short-f16.toml")),
+        "--twin-aircraft",
+        str(scenario.with_name("twin.toml")),
+        "--episodes",
+        str(EPISODES),
+        "--no-progress",
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -55,14 +70,26 @@ def study(tmp_path_factory):
     (root / "twin.toml").write_text(TWIN)
     (root / "short-f16.toml").write_text(SHORT_F16)
     out = root / "out"
-    args = ["transfer", "--out-dir", str(out), *names(root / "short.toml"),
-            *[x for k, v in STEPS.items() for x in (f"--steps-{k}", str(v))],
-            "--hyperparams", *TINY]
+    args = [
+        "transfer",
+        "--out-dir",
+        str(out),
+        *names(root / "short.toml"),
+        *[x for k, v in STEPS.items() for x in (f"--steps-{k}", str(v))],
+        "--hyperparams",
+        *TINY,
+    ]
     rc, stdout, stderr = run_cli(args)
     assert rc == 0, stderr
-    return {"root": root, "out": out, "args": args, "stdout": stdout,
-            "results": json.loads((out / "results.json").read_text()),
-            "report": (out / "report.md").read_text(), "scenario": root / "short.toml"}
+    return {
+        "root": root,
+        "out": out,
+        "args": args,
+        "stdout": stdout,
+        "results": json.loads((out / "results.json").read_text()),
+        "report": (out / "report.md").read_text(),
+        "scenario": root / "short.toml",
+    }
 
 
 def test_writes_results_report_and_figure(study):
@@ -80,15 +107,19 @@ def test_writes_results_report_and_figure(study):
             assert e["episodes"] == EPISODES
             assert e["scenario"] == "short-f16"  # one test scenario for every agent
             cells = [tr.fmt(kind, e[key]) for key, _, kind in trr.METRICS]
-            assert f"| {a['key']}: {a['label']} | {e['backend']} | " + " | ".join(cells) \
-                in report
+            assert f"| {a['key']}: {a['label']} | {e['backend']} | " + " | ".join(cells) in report
     assert [a["dynamics"] for a in res["arms"]] == ["kinematic", "kinematic", "jsbsim", "jsbsim"]
-    assert [a["aircraft"] for a in res["arms"]] == ["paper-ucav", str(study["root"] / "twin.toml"),
-                                                    "f16", "f16"]
-    assert {(e["dynamics"], e["aircraft"]) for a in res["arms"] for e in a["evaluations"]} \
-        == {("kinematic", "twin"), ("jsbsim", "f16")}
-    assert {e["dynamics"] for a in res["arms"] for e in a["evaluations"]} == {"kinematic",
-                                                                              "jsbsim"}
+    assert [a["aircraft"] for a in res["arms"]] == [
+        "paper-ucav",
+        str(study["root"] / "twin.toml"),
+        "f16",
+        "f16",
+    ]
+    assert {(e["dynamics"], e["aircraft"]) for a in res["arms"] for e in a["evaluations"]} == {
+        ("kinematic", "twin"),
+        ("jsbsim", "f16"),
+    }
+    assert {e["dynamics"] for a in res["arms"] for e in a["evaluations"]} == {"kinematic", "jsbsim"}
 
 
 def test_each_arm_trains_its_budget_and_the_cost_is_its_runs(study):
@@ -97,8 +128,9 @@ def test_each_arm_trains_its_budget_and_the_cost_is_its_runs(study):
         run = json.loads((out / arm["run_dir"] / "run.json").read_text())
         assert arm["cost"]["timesteps"] == run["result"]["timesteps"] == STEPS[key]
         assert arm["cost"]["gradient_steps"] == run["result"]["gradient_steps"] > 0
-        assert arm["cost"]["train_s"] == pytest.approx(run["result"]["train_wall_s"]
-                                                       + run["result"]["eval_wall_s"])
+        assert arm["cost"]["train_s"] == pytest.approx(
+            run["result"]["train_wall_s"] + run["result"]["eval_wall_s"]
+        )
         assert run["command"][:2] == ["fdm-explorer", "train"]
         assert shlex.join(run["command"]) == arm["train_command"]
     cfg = json.loads((out / "arm-c" / "run.json").read_text())
@@ -110,22 +142,37 @@ def test_each_arm_trains_its_budget_and_the_cost_is_its_runs(study):
 def test_the_fine_tuned_arm_starts_from_the_twins_agent(study):
     out, arms = study["out"], {a["key"]: a for a in study["results"]["arms"]}
     run = json.loads((out / "arm-d" / "run.json").read_text())
-    assert run["init_model"] == {"path": str((out / "arm-b" / "best_model.zip").resolve()),
-                                 "sha256": arms["b"]["model_sha256"]}
+    assert run["init_model"] == {
+        "path": str((out / "arm-b" / "best_model.zip").resolve()),
+        "sha256": arms["b"]["model_sha256"],
+    }
     assert arms["d"]["init_from"] == "b" and "--init-model" in arms["d"]["train_command"]
 
 
 def test_results_are_a_separate_evaluate_of_the_saved_models(study):
     for arm in study["results"]["arms"]:
         twin = str(study["root"] / "twin.toml")
-        for e, (dynamics, aircraft) in zip(arm["evaluations"], (("kinematic", twin),
-                                                                 ("jsbsim", "f16")), strict=True):
-            s = evaluate("sac", dynamics=dynamics, aircraft=aircraft, level=3, target="random",
-                         episodes=EPISODES, seed=0,
-                         scenario=str(study["root"] / "short-f16.toml"),
-                         policy=AgentPolicy(load_agent(arm["model"])))
-            for key in ("capture_rate", "tracking_success_rate", "mean_distance_m",
-                        "nz_max_abs", "mar"):
+        for e, (dynamics, aircraft) in zip(
+            arm["evaluations"], (("kinematic", twin), ("jsbsim", "f16")), strict=True
+        ):
+            s = evaluate(
+                "sac",
+                dynamics=dynamics,
+                aircraft=aircraft,
+                level=3,
+                target="random",
+                episodes=EPISODES,
+                seed=0,
+                scenario=str(study["root"] / "short-f16.toml"),
+                policy=AgentPolicy(load_agent(arm["model"])),
+            )
+            for key in (
+                "capture_rate",
+                "tracking_success_rate",
+                "mean_distance_m",
+                "nz_max_abs",
+                "mar",
+            ):
                 assert e[key] == s[key], (arm["key"], e["backend"], key)
             assert e["out_of_bounds"] == s["terminations"].get("out_of_bounds", 0) / EPISODES
             assert e["crashed"] == s["terminations"].get("crashed", 0) / EPISODES
@@ -137,27 +184,45 @@ def test_reused_models_and_baselines(study, tmp_path):
     first = {a["key"]: a for a in study["results"]["arms"]}
     out = tmp_path / "out"
     models = [x for k, a in first.items() for x in (f"--model-{k}", a["model"])]
-    rc, _, err = run_cli(["transfer", "--out-dir", str(out), *names(study["scenario"]),
-                          *models, "--baselines", "--hyperparams", *TINY])
+    rc, _, err = run_cli(
+        [
+            "transfer",
+            "--out-dir",
+            str(out),
+            *names(study["scenario"]),
+            *models,
+            "--baselines",
+            "--hyperparams",
+            *TINY,
+        ]
+    )
     assert rc == 0, err
     res = json.loads((out / "results.json").read_text())
-    assert sorted(p.name for p in out.iterdir()) == [tr.EVALUATIONS_FILE, "plan.json",
-                                                     "report.md", "results.json",
-                                                     "transfer.png"]  # no arm trained
+    assert sorted(p.name for p in out.iterdir()) == [
+        tr.EVALUATIONS_FILE,
+        "plan.json",
+        "report.md",
+        "results.json",
+        "transfer.png",
+    ]  # no arm trained
     for a in res["arms"]:
         assert not a["trained"] and a["cost"] == first[a["key"]]["cost"]
         for e, f in zip(a["evaluations"], first[a["key"]]["evaluations"], strict=True):
-            assert {k: v for k, v in e.items() if k != "wall_s"} == \
-                {k: v for k, v in f.items() if k != "wall_s"}
+            assert {k: v for k, v in e.items() if k != "wall_s"} == {
+                k: v for k, v in f.items() if k != "wall_s"
+            }
     assert [b["policy"] for b in res["baselines"]] == list(BASELINES)
-    assert all([e["backend"] for e in b["evaluations"]] == ["twin", "jsbsim"]
-               for b in res["baselines"])
+    assert all(
+        [e["backend"] for e in b["evaluations"]] == ["twin", "jsbsim"] for b in res["baselines"]
+    )
     report = (out / "report.md").read_text()
     for b in res["baselines"]:
         for e in b["evaluations"]:
             cells = [tr.fmt(kind, e[key]) for key, _, kind in trr.METRICS]
-            assert f"| {b['policy']} (baseline, short-f16) | {e['backend']} | " \
-                + " | ".join(cells) in report
+            assert (
+                f"| {b['policy']} (baseline, short-f16) | {e['backend']} | " + " | ".join(cells)
+                in report
+            )
     # each evaluation keeps its episodes' outcomes; the report pairs every arm with the
     # best guidance law of its back end on them
     for e in [e for a in res["arms"] for e in a["evaluations"]]:
@@ -175,9 +240,21 @@ def test_a_shipped_agent_flies_its_own_episode_count(study, tmp_path):
     first = {a["key"]: a for a in study["results"]["arms"]}
     out = tmp_path / "out"
     models = [x for k, a in first.items() for x in (f"--model-{k}", a["model"])]
-    rc, stdout, err = run_cli(["transfer", "--out-dir", str(out), *names(study["scenario"]),
-                               *models, "--shipped", f"mine={first['b']['model']}",
-                               "--shipped-episodes", "6", "--hyperparams", *TINY])
+    rc, stdout, err = run_cli(
+        [
+            "transfer",
+            "--out-dir",
+            str(out),
+            *names(study["scenario"]),
+            *models,
+            "--shipped",
+            f"mine={first['b']['model']}",
+            "--shipped-episodes",
+            "6",
+            "--hyperparams",
+            *TINY,
+        ]
+    )
     assert rc == 0, err
     res = json.loads((out / "results.json").read_text())
     (row,) = res["shipped"]
@@ -188,17 +265,38 @@ def test_a_shipped_agent_flies_its_own_episode_count(study, tmp_path):
     scen = load_scenario(str(study["scenario"].with_name("short-f16.toml")))
     for e in row["evaluations"]:
         assert e["episodes"] == 6
-        dyn, ac = ("kinematic", str(study["root"] / "twin.toml")) if e["backend"] == "twin" \
+        dyn, ac = (
+            ("kinematic", str(study["root"] / "twin.toml"))
+            if e["backend"] == "twin"
             else ("jsbsim", "f16")
-        ref = evaluate("sac", dynamics=dyn, level=3, episodes=6, seed=0, scenario=scen,
-                       aircraft=ac, model=first["b"]["model"])
+        )
+        ref = evaluate(
+            "sac",
+            dynamics=dyn,
+            level=3,
+            episodes=6,
+            seed=0,
+            scenario=scen,
+            aircraft=ac,
+            model=first["b"]["model"],
+        )
         assert e["tracking_success_rate"] == ref["tracking_success_rate"]
         assert e["mean_distance_m"] == ref["mean_distance_m"]
     assert "### Shipped agents (6 episodes of seed 0" in (out / "report.md").read_text()
     assert "mine: twin" in stdout
-    rc, _, err = run_cli(["transfer", "--out-dir", str(tmp_path / "o2"),
-                          *names(study["scenario"]), *models, "--shipped",
-                          str(tmp_path / "none.zip"), "--hyperparams", *TINY])
+    rc, _, err = run_cli(
+        [
+            "transfer",
+            "--out-dir",
+            str(tmp_path / "o2"),
+            *names(study["scenario"]),
+            *models,
+            "--shipped",
+            str(tmp_path / "none.zip"),
+            "--hyperparams",
+            *TINY,
+        ]
+    )
     assert rc == 2 and "none.zip" in err and len(err.strip().splitlines()) == 1
 
 
@@ -215,10 +313,23 @@ def test_a_model_without_its_run_has_no_cost(study, tmp_path):
 def test_a_shipped_agent_has_the_cost_of_its_report(tmp_path):
     """A shipped agent (no run directory) takes its cost from the report beside it."""
     (tmp_path / "agent.zip").write_bytes(b"")
-    (tmp_path / "agent.json").write_text(json.dumps({"training": {
-        "timesteps": 400, "gradient_steps": 24, "train_wall_s": 1.5, "eval_wall_s": 0.5}}))
-    assert provenance.model_cost(tmp_path / "agent.zip") == {"timesteps": 400, "gradient_steps": 24,
-                                                     "train_s": 2.0}
+    (tmp_path / "agent.json").write_text(
+        json.dumps(
+            {
+                "training": {
+                    "timesteps": 400,
+                    "gradient_steps": 24,
+                    "train_wall_s": 1.5,
+                    "eval_wall_s": 0.5,
+                }
+            }
+        )
+    )
+    assert provenance.model_cost(tmp_path / "agent.zip") == {
+        "timesteps": 400,
+        "gradient_steps": 24,
+        "train_s": 2.0,
+    }
 
 
 BAD = {
@@ -231,8 +342,10 @@ BAD = {
     "unknown scenario": (["--f16-scenario", "moon"], ["moon"]),
     "per-arm setting": (["--hyperparams", "dynamics=jsbsim"], ["dynamics", "per arm"]),
     "workers 0": (["--workers", "0"], ["--workers", "0"]),
-    "other networks": (["--model-b", "{model}", "--hyperparams", "net_arch=[32,32]"],
-                       ["--model-b", "net_arch [16, 16]", "[32, 32]"]),
+    "other networks": (
+        ["--model-b", "{model}", "--hyperparams", "net_arch=[32,32]"],
+        ["--model-b", "net_arch [16, 16]", "[32, 32]"],
+    ),
     "out dir not empty": (["--out-dir", "{tmp}"], ["--out-dir", "not empty"]),
 }
 
@@ -241,9 +354,10 @@ BAD = {
 def test_bad_input_is_one_line_and_writes_nothing(case, study, tmp_path):
     argv, words = BAD[case]
     (tmp_path / "file.txt").write_text("not a model")
-    argv = [a.replace("{tmp}", str(tmp_path)).replace("{model}",
-                                                      study["results"]["arms"][1]["model"])
-            for a in argv]
+    argv = [
+        a.replace("{tmp}", str(tmp_path)).replace("{model}", study["results"]["arms"][1]["model"])
+        for a in argv
+    ]
     out = tmp_path / "out"
     base = ["transfer", *names(study["scenario"])]
     if "--out-dir" not in argv:
@@ -256,9 +370,15 @@ def test_bad_input_is_one_line_and_writes_nothing(case, study, tmp_path):
 
 
 def test_a_non_empty_out_dir_is_refused_by_the_library_too(study):
-    s = tr.make_study(tr.config_from(), arms=tr.default_arms(
-        paper_scenario=str(study["scenario"]), f16_scenario=str(study["scenario"]),
-        twin_aircraft="paper-ucav"), backends=tr.default_backends(twin_aircraft="paper-ucav"))
+    s = tr.make_study(
+        tr.config_from(),
+        arms=tr.default_arms(
+            paper_scenario=str(study["scenario"]),
+            f16_scenario=str(study["scenario"]),
+            twin_aircraft="paper-ucav",
+        ),
+        backends=tr.default_backends(twin_aircraft="paper-ucav"),
+    )
     before = sorted(p.name for p in study["out"].iterdir())
     with pytest.raises(ValueError, match="holds an experiment of another plan"):
         tr.transfer(s, study["out"])
@@ -273,8 +393,9 @@ def test_a_non_empty_out_dir_is_refused_by_the_library_too(study):
 
 def _snapshot(out: Path) -> dict[str, int]:
     """Modification times of every training and model file under ``out``."""
-    return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in out.glob("arm-*/**/*")
-            if p.is_file()}
+    return {
+        str(p.relative_to(out)): p.stat().st_mtime_ns for p in out.glob("arm-*/**/*") if p.is_file()
+    }
 
 
 def test_the_same_command_on_a_finished_folder_trains_and_flies_nothing(study, tmp_path):
@@ -327,8 +448,8 @@ def test_an_interrupted_study_continues_where_it_stopped(study, tmp_path):
         old = next(a for a in study["results"]["arms"] if a["key"] == key)
         assert arms[key]["evaluations"] == old["evaluations"]
     now = path.read_text().splitlines()
-    assert now[:len(lines)] == [*lines[:-1], lines[-1][:40]]  # kept as it was
-    got = [json.loads(x) for x in now[len(lines):]]
+    assert now[: len(lines)] == [*lines[:-1], lines[-1][:40]]  # kept as it was
+    got = [json.loads(x) for x in now[len(lines) :]]
     assert len(got) == 2 and all(arms["d"]["model_sha256"] in g["key"] for g in got)
 
 
@@ -380,10 +501,19 @@ def test_workers_reach_evaluate_where_it_takes_them(monkeypatch):
     """``--workers`` is passed to ``evaluate`` when its signature has ``workers`` (the
     parallel JSBSim evaluation), and left out when it does not."""
     seen: list[dict] = []
-    summary = {"episodes": 2, "scenario": "s", "dynamics": "jsbsim", "aircraft": "f16",
-               "seed": 0, "capture_rate": 0.5, "tracking_success_rate": 0.5,
-               "mean_distance_m": 1.0, "nz_max_abs": 2.0, "mar": 0.1,
-               "terminations": {"out_of_bounds": 1, "time_limit": 1}}
+    summary = {
+        "episodes": 2,
+        "scenario": "s",
+        "dynamics": "jsbsim",
+        "aircraft": "f16",
+        "seed": 0,
+        "capture_rate": 0.5,
+        "tracking_success_rate": 0.5,
+        "mean_distance_m": 1.0,
+        "nz_max_abs": 2.0,
+        "mar": 0.1,
+        "terminations": {"out_of_bounds": 1, "time_limit": 1},
+    }
 
     def with_workers(name, *, workers=None, **kwargs):
         seen.append({"workers": workers, **kwargs})
@@ -415,7 +545,10 @@ def test_a_reused_model_reports_its_own_runs_provenance(study, tmp_path):
     first = {a["key"]: a for a in study["results"]["arms"]}
     entry = tr.reused_entry(arms["c"], Path(first["b"]["model"]))
     assert (entry["dynamics"], entry["aircraft"], entry["scenario"]) == (
-        "kinematic", first["b"]["aircraft"], first["b"]["scenario"])
+        "kinematic",
+        first["b"]["aircraft"],
+        first["b"]["scenario"],
+    )
     assert entry["specified"]["dynamics"] == "jsbsim" and entry["cost"] == first["b"]["cost"]
     d = tr.reused_entry(arms["d"], Path(first["d"]["model"]))
     assert d["dynamics"] == "jsbsim"
@@ -425,8 +558,12 @@ def test_a_reused_model_reports_its_own_runs_provenance(study, tmp_path):
     assert tr.reused_entry(arms["a"], lone)["dynamics"] == "unknown"
     res = copy.deepcopy(study["results"])
     old = res["arms"][2]
-    entry.update(model=first["b"]["model"], model_sha256=old["model_sha256"],
-                 cumulative_cost=entry["cost"], evaluations=old["evaluations"])
+    entry.update(
+        model=first["b"]["model"],
+        model_sha256=old["model_sha256"],
+        cumulative_cost=entry["cost"],
+        evaluations=old["evaluations"],
+    )
     res["arms"][2] = entry
     report = trr.report_markdown(res)
     row = next(x for x in report.splitlines() if x.startswith("| c | "))

@@ -41,9 +41,15 @@ def test_after_runs_a_task_once_its_dependency_is_done_and_drops_it_on_failure(t
     mark = str(tmp_path / "mark")
     got: dict[int, str] = {}
     with pytest.raises(RuntimeError) as exc:
-        ray_map(task, [("write", mark), ("read", mark), ("fail", mark), ("read", mark)],
-                address=None, cpus=2, retries=0, done=got.__setitem__,
-                after=[None, 0, None, 2])
+        ray_map(
+            task,
+            [("write", mark), ("read", mark), ("fail", mark), ("read", mark)],
+            address=None,
+            cpus=2,
+            retries=0,
+            done=got.__setitem__,
+            after=[None, 0, None, 2],
+        )
     assert got == {0: "wrote", 1: "done"}  # task 1 ran after task 0 wrote the file
     assert "task 3: RuntimeError: no" in str(exc.value)
     assert "task 4: not run (task 3 failed)" in str(exc.value)
@@ -56,11 +62,19 @@ def test_transfer_on_a_cluster_trains_the_arms_as_ray_tasks(tmp_path):
     (root / "short-f16.toml").write_text(SHORT_F16)
     out = root / "out"
     with ray_head() as head:
-        rc, stdout, err = run_cli([
-            "transfer", "--out-dir", str(out), "--address", head.address,
-            *names(root / "short.toml"),
-            *[x for k, v in STEPS.items() for x in (f"--steps-{k}", str(v))],
-            "--hyperparams", *TINY])
+        rc, stdout, err = run_cli(
+            [
+                "transfer",
+                "--out-dir",
+                str(out),
+                "--address",
+                head.address,
+                *names(root / "short.toml"),
+                *[x for k, v in STEPS.items() for x in (f"--steps-{k}", str(v))],
+                "--hyperparams",
+                *TINY,
+            ]
+        )
     assert rc == 0, err
     for key in "abcd":
         assert f"arm {key} trained (Ray task)" in err
@@ -71,10 +85,13 @@ def test_transfer_on_a_cluster_trains_the_arms_as_ray_tasks(tmp_path):
         assert arms[key]["trained"] and arms[key]["cost"]["timesteps"] >= steps
         assert [e["episodes"] for e in arms[key]["evaluations"]] == [EPISODES, EPISODES]
     b, d = (json.loads((out / f"arm-{k}" / "run.json").read_text()) for k in "bd")
-    assert d["init_model"] == {"path": str((out / "arm-b" / "best_model.zip").resolve()),
-                               "sha256": arms["b"]["model_sha256"]}
-    assert (out / "arm-b" / "best_model.zip").stat().st_mtime \
-        <= (out / "arm-d" / "config.toml").stat().st_mtime  # d started once b was done
+    assert d["init_model"] == {
+        "path": str((out / "arm-b" / "best_model.zip").resolve()),
+        "sha256": arms["b"]["model_sha256"],
+    }
+    assert (out / "arm-b" / "best_model.zip").stat().st_mtime <= (
+        out / "arm-d" / "config.toml"
+    ).stat().st_mtime  # d started once b was done
     assert "arm d (twin, fine-tuned on JSBSim)" in stdout
 
 
@@ -83,7 +100,15 @@ def test_transfer_address_without_ray_says_how_to_install(tmp_path, monkeypatch)
     (tmp_path / "short.toml").write_text(SHORT)
     (tmp_path / "twin.toml").write_text(TWIN)
     (tmp_path / "short-f16.toml").write_text(SHORT_F16)
-    rc, _, err = run_cli(["transfer", "--address", "auto", "--out-dir", str(tmp_path / "o"),
-                          *names(tmp_path / "short.toml")])
+    rc, _, err = run_cli(
+        [
+            "transfer",
+            "--address",
+            "auto",
+            "--out-dir",
+            str(tmp_path / "o"),
+            *names(tmp_path / "short.toml"),
+        ]
+    )
     assert rc == 2 and err.count("\n") == 1 and "pip install fdm-explorer[sweep]" in err
     assert not (tmp_path / "o").exists()

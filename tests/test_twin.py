@@ -33,9 +33,11 @@ ALTS = TABLE["altitude_m"]
 MID = ALTS.index(4250.0)
 #: the shipped table reduced to the whole-vector lag model: its middle altitude's tables,
 #: no roll before pull, no protection
-PLAIN = {k: (v[MID] if k in ("n_max_g", "f_tan_max_mps2", "f_tan_min_mps2") else v)
-         for k, v in TABLE.items()
-         if k not in ROLL_PULL_KEYS and k not in PROTECTION_KEYS and k != "altitude_m"}
+PLAIN = {
+    k: (v[MID] if k in ("n_max_g", "f_tan_max_mps2", "f_tan_min_mps2") else v)
+    for k, v in TABLE.items()
+    if k not in ROLL_PULL_KEYS and k not in PROTECTION_KEYS and k != "altitude_m"
+}
 TAU = 0.4
 #: a map large enough that nothing here reaches a face [m]
 BIG = MapConfig(half_width_m=1e6, h_min_m=0.0, h_max_m=1e5, boundary="terminate")
@@ -66,8 +68,9 @@ def test_twin_profile_loads_with_its_envelope():
     env = p.envelope
     assert isinstance(env, KinematicEnvelope)
     assert len(env.n_max_g) == len(env.altitude_m) == len(env.f_tan_max_mps2)
-    for n_max, f_max, f_min in zip(env.n_max_g, env.f_tan_max_mps2, env.f_tan_min_mps2,
-                                   strict=True):  # per altitude
+    for n_max, f_max, f_min in zip(
+        env.n_max_g, env.f_tan_max_mps2, env.f_tan_min_mps2, strict=True
+    ):  # per altitude
         assert len(n_max) == len(env.speed_mps) == len(f_max) == len(f_min)
         assert all(len(r) == len(env.load_g) for r in f_min)
     assert env.roll_pull and env.protected
@@ -87,21 +90,35 @@ def _bad_rows(key: str, shorter: bool) -> list:
 BAD = {
     "unknown key": (dict(drag=1.0), "unknown key 'drag'"),
     "missing key": (dict(n_max_g=None), "missing key 'n_max_g'"),
-    "speed grid": (dict(speed_mps=[120.0, 140.0, 140.0] + TABLE["speed_mps"][3:]),
-                   "kinematic.speed_mps must increase strictly"),
-    "load grid": (dict(load_g=[1.0, 3.0, 2.0] + TABLE["load_g"][3:]),
-                  "kinematic.load_g must increase strictly"),
-    "n_max length": (dict(n_max_g=PLAIN["n_max_g"][:-1]),
-                     f"kinematic.n_max_g must be a list of {len(TABLE['speed_mps'])} finite"),
-    "row count": (dict(f_tan_max_mps2=_bad_rows("f_tan_max_mps2", False)),
-                  "kinematic.f_tan_max_mps2 must have one row per speed"),
-    "row length": (dict(f_tan_min_mps2=_bad_rows("f_tan_min_mps2", True)),
-                   "kinematic.f_tan_min_mps2[3] must be a list of 8 finite numbers"),
-    "min > max": (dict(f_tan_min_mps2=[[x + 20.0 for x in r] for r in PLAIN["f_tan_min_mps2"]]),
-                  "f_tan_min_mps2 must be <= f_tan_max_mps2"),
+    "speed grid": (
+        dict(speed_mps=[120.0, 140.0, 140.0] + TABLE["speed_mps"][3:]),
+        "kinematic.speed_mps must increase strictly",
+    ),
+    "load grid": (
+        dict(load_g=[1.0, 3.0, 2.0] + TABLE["load_g"][3:]),
+        "kinematic.load_g must increase strictly",
+    ),
+    "n_max length": (
+        dict(n_max_g=PLAIN["n_max_g"][:-1]),
+        f"kinematic.n_max_g must be a list of {len(TABLE['speed_mps'])} finite",
+    ),
+    "row count": (
+        dict(f_tan_max_mps2=_bad_rows("f_tan_max_mps2", False)),
+        "kinematic.f_tan_max_mps2 must have one row per speed",
+    ),
+    "row length": (
+        dict(f_tan_min_mps2=_bad_rows("f_tan_min_mps2", True)),
+        "kinematic.f_tan_min_mps2[3] must be a list of 8 finite numbers",
+    ),
+    "min > max": (
+        dict(f_tan_min_mps2=[[x + 20.0 for x in r] for r in PLAIN["f_tan_min_mps2"]]),
+        "f_tan_min_mps2 must be <= f_tan_max_mps2",
+    ),
     "nan": (dict(n_max_g=[math.nan] + PLAIN["n_max_g"][1:]), "kinematic.n_max_g must be a list"),
-    "inf": (dict(speed_mps=TABLE["speed_mps"][:-1] + [math.inf]),
-            "kinematic.speed_mps must be a list"),
+    "inf": (
+        dict(speed_mps=TABLE["speed_mps"][:-1] + [math.inf]),
+        "kinematic.speed_mps must be a list",
+    ),
     "bool in a list": (dict(load_g=[True] + TABLE["load_g"][1:]), "kinematic.load_g must be"),
     "bool lag": (dict(response_lag_s=True), "response_lag_s = True must be a number in [0, 10]"),
     "negative lag": (dict(response_lag_s=-0.1), "response_lag_s = -0.1 must be a number"),
@@ -143,8 +160,7 @@ def test_bad_envelope_in_a_profile_file_is_one_line(tmp_path):
 # ------------------------------------------------------------------ the envelope in flight
 
 
-def twin_dynamics(n: int, lag: float | None = None, tab: dict | None = None
-                  ) -> KinematicDynamics:
+def twin_dynamics(n: int, lag: float | None = None, tab: dict | None = None) -> KinematicDynamics:
     """``n`` twins: the shipped one, or (``lag`` or ``tab`` given) the whole-vector lag
     model of ``tab`` (default the shipped table without its roll-before-pull keys)."""
     env = load_aircraft("f16-twin").envelope
@@ -152,8 +168,9 @@ def twin_dynamics(n: int, lag: float | None = None, tab: dict | None = None
         tab = {k: v for k, v in (tab or PLAIN).items() if k not in ROLL_PULL_KEYS}
         env = KinematicEnvelope.from_table({**tab, "response_lag_s": lag or 0.0}, "twin")
     p = load_aircraft("f16-twin")
-    return KinematicDynamics(n, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps,
-                             map_cfg=BIG, clip=False, envelope=env)
+    return KinematicDynamics(
+        n, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps, map_cfg=BIG, clip=False, envelope=env
+    )
 
 
 def _envelope_at(speed: np.ndarray, load: np.ndarray, tab: dict) -> tuple[np.ndarray, ...]:
@@ -164,16 +181,25 @@ def _envelope_at(speed: np.ndarray, load: np.ndarray, tab: dict) -> tuple[np.nda
     out = []
     for key in ("f_tan_min_mps2", "f_tan_max_mps2"):
         t = np.array(tab[key])
-        out.append(np.array([np.interp(v, sp, [np.interp(n, ld, row) for row in t])
-                             for v, n in zip(speed, load, strict=True)]))
+        out.append(
+            np.array(
+                [
+                    np.interp(v, sp, [np.interp(n, ld, row) for row in t])
+                    for v, n in zip(speed, load, strict=True)
+                ]
+            )
+        )
     return n_max, out[0], out[1]
 
 
 #: the twin's table on grids that end inside the flown speeds and load factors: 160-300
 #: m/s and 1-5 g (the envelope is held at the grids' ends beyond them)
-INNER = {"speed_mps": PLAIN["speed_mps"][2:10], "load_g": PLAIN["load_g"][:5],
-         "n_max_g": PLAIN["n_max_g"][2:10],
-         **{k: [r[:5] for r in PLAIN[k][2:10]] for k in ("f_tan_max_mps2", "f_tan_min_mps2")}}
+INNER = {
+    "speed_mps": PLAIN["speed_mps"][2:10],
+    "load_g": PLAIN["load_g"][:5],
+    "n_max_g": PLAIN["n_max_g"][2:10],
+    **{k: [r[:5] for r in PLAIN[k][2:10]] for k in ("f_tan_max_mps2", "f_tan_min_mps2")},
+}
 
 
 @pytest.mark.parametrize("tab", [PLAIN, INNER], ids=["shipped", "inner grids"])
@@ -205,8 +231,9 @@ def test_twin_stays_in_its_envelope_under_random_commands(tab):
         assert (load[ok] <= n_max[ok] + 1e-6).all()
         assert (f_tan[ok] >= lo[ok] - 1e-6).all() and (f_tan[ok] <= hi[ok] + 1e-6).all()
         at_n_max += int(np.isclose(load, n_max, atol=1e-6).sum())
-        at_f_edge += int((np.isclose(f_tan, lo, atol=1e-6) | np.isclose(f_tan, hi, atol=1e-6))
-                         .sum())
+        at_f_edge += int(
+            (np.isclose(f_tan, lo, atol=1e-6) | np.isclose(f_tan, hi, atol=1e-6)).sum()
+        )
     assert at_n_max > 0.5 * n * steps
     assert at_f_edge > 0.3 * n * steps
 
@@ -230,8 +257,9 @@ def test_twin_lag_is_first_order(lag):
     cmd = np.array([[3.0, 0.0, 0.0]])  # along the velocity: f_tan = 3 m/s^2 < f_max
     for k in range(1, 5):
         dyn.step(cmd)
-        assert dyn.acc_mps2[0, 0] == pytest.approx(3.0 * (1.0 - math.exp(-k * TAU / lag)),
-                                                   rel=1e-9), k
+        assert dyn.acc_mps2[0, 0] == pytest.approx(
+            3.0 * (1.0 - math.exp(-k * TAU / lag)), rel=1e-9
+        ), k
         assert np.abs(dyn.acc_mps2[0, 1:]).max() < 1e-9
     dyn.reset(np.array([[0.0, 0.0, 5e4]]), np.array([[250.0, 0.0, 0.0]]))
     dyn.step(np.zeros((1, 3)))
@@ -255,24 +283,42 @@ ROLL_BAD = {
     "out of range": (dict(roll_rate_dps=0.0), "kinematic.roll_rate_dps = 0.0 must be a number"),
     "not a number": (dict(push_max_g="2"), "kinematic.push_max_g = '2' must be a number"),
     "a bool": (dict(tangential_lag_s=True), "kinematic.tangential_lag_s = True must be"),
-    "rate at n_max": (dict(roll_rate_at_n_max_dps=TABLE["roll_rate_dps"] + 1.0),
-                      "roll_rate_at_n_max_dps must be <= roll_rate_dps"),
-    "altitude grid": (dict(altitude_m=list(reversed(ALTS))),
-                      "kinematic.altitude_m must increase strictly"),
-    "tables per altitude": (dict(n_max_g=TABLE["n_max_g"][:-1]),
-                            f"kinematic.n_max_g must have one table per altitude ({len(ALTS)})"),
-    "one altitude's row": (dict(f_tan_max_mps2=TABLE["f_tan_max_mps2"][:1]
-                                + [TABLE["f_tan_max_mps2"][1][:-1]] + TABLE["f_tan_max_mps2"][2:]),
-                           "kinematic.f_tan_max_mps2[1] must have one row per speed"),
-    "altitude min > max": (dict(f_tan_min_mps2=[[[x + 20.0 for x in r] for r in t]
-                                                for t in TABLE["f_tan_min_mps2"]]),
-                           "f_tan_min_mps2[0] must be <= f_tan_max_mps2[0]"),
-    "altitudes without roll": (dict(**{k: None for k in ROLL_PULL_KEYS}),
-                               "kinematic.altitude_m needs the roll-before-pull keys"),
-    "some protection keys": (dict(v_protect_lead_s=None),
-                             "missing key 'v_protect_lead_s' (the energy protection needs"),
-    "protection range": (dict(gamma_max_at_v_min_deg=-100.0),
-                         "kinematic.gamma_max_at_v_min_deg = -100.0 must be a number in"),
+    "rate at n_max": (
+        dict(roll_rate_at_n_max_dps=TABLE["roll_rate_dps"] + 1.0),
+        "roll_rate_at_n_max_dps must be <= roll_rate_dps",
+    ),
+    "altitude grid": (
+        dict(altitude_m=list(reversed(ALTS))),
+        "kinematic.altitude_m must increase strictly",
+    ),
+    "tables per altitude": (
+        dict(n_max_g=TABLE["n_max_g"][:-1]),
+        f"kinematic.n_max_g must have one table per altitude ({len(ALTS)})",
+    ),
+    "one altitude's row": (
+        dict(
+            f_tan_max_mps2=TABLE["f_tan_max_mps2"][:1]
+            + [TABLE["f_tan_max_mps2"][1][:-1]]
+            + TABLE["f_tan_max_mps2"][2:]
+        ),
+        "kinematic.f_tan_max_mps2[1] must have one row per speed",
+    ),
+    "altitude min > max": (
+        dict(f_tan_min_mps2=[[[x + 20.0 for x in r] for r in t] for t in TABLE["f_tan_min_mps2"]]),
+        "f_tan_min_mps2[0] must be <= f_tan_max_mps2[0]",
+    ),
+    "altitudes without roll": (
+        dict(**{k: None for k in ROLL_PULL_KEYS}),
+        "kinematic.altitude_m needs the roll-before-pull keys",
+    ),
+    "some protection keys": (
+        dict(v_protect_lead_s=None),
+        "missing key 'v_protect_lead_s' (the energy protection needs",
+    ),
+    "protection range": (
+        dict(gamma_max_at_v_min_deg=-100.0),
+        "kinematic.gamma_max_at_v_min_deg = -100.0 must be a number in",
+    ),
 }
 
 
@@ -318,7 +364,7 @@ def test_twin_pulls_along_its_lift_faster_than_it_rolls():
             dyn.step(np.stack([[0.0, 0.0, (n - 1.0) * G_MPS2], want]))
             f = _perp_accel(dyn, v0)
             pull = (np.linalg.norm(f[0]) / G_MPS2 - 1.0) / (n - 1.0)  # fraction of the pull
-            turn = float(f[1] @ want) / float(want @ want)           # ... of the turn
+            turn = float(f[1] @ want) / float(want @ want)  # ... of the turn
             out.append((pull, turn, float(np.linalg.norm(f[1])) / G_MPS2))
         return out
 
@@ -340,11 +386,22 @@ def test_twin_turn_keeps_its_energy():
     centripetal force forward and the CA chord adds |a|^2 tau / (2 v): both would speed
     it up (the whole-vector lag of 1 s: +100 m/s, to v_max)."""
     zero = [[[0.0] * len(r) for r in t] for t in TABLE["f_tan_max_mps2"]]
-    tab = {**TABLE, "f_tan_max_mps2": zero, "f_tan_min_mps2": zero,
-           "n_max_g": [[8.0] * len(r) for r in TABLE["n_max_g"]]}
+    tab = {
+        **TABLE,
+        "f_tan_max_mps2": zero,
+        "f_tan_min_mps2": zero,
+        "n_max_g": [[8.0] * len(r) for r in TABLE["n_max_g"]],
+    }
     p = load_aircraft("f16-twin")
-    dyn = KinematicDynamics(1, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps, map_cfg=BIG,
-                            clip=False, envelope=KinematicEnvelope.from_table(tab, "twin"))
+    dyn = KinematicDynamics(
+        1,
+        TAU,
+        v_max_mps=p.v_max_mps,
+        v_min_mps=p.v_min_mps,
+        map_cfg=BIG,
+        clip=False,
+        envelope=KinematicEnvelope.from_table(tab, "twin"),
+    )
     dyn.reset(np.array([[0.0, 0.0, 5e4]]), np.array([[0.0, 300.0, 0.0]]))
     n = 7.0
     e0 = 0.5 * 300.0**2 + G_MPS2 * 5e4
@@ -407,10 +464,28 @@ def test_paper_profile_is_the_plain_ca_step(clip):
     for _ in range(20):
         cmd = rng.normal(scale=60.0, size=(n, 3))
         dyn.step(cmd)
-        ca_step_rows(p_ec, v, a, cmd, np.zeros(n), np.full(n, 300.0), TAU, m.earth_radius_m,
-                     lim, pos_m, nz, ny)
-        for mine, ref in ((dyn.p_ec, p_ec), (dyn.vel_mps, v), (dyn.acc_mps2, a),
-                          (dyn.pos_m, pos_m), (dyn.nz, nz), (dyn.ny, ny)):
+        ca_step_rows(
+            p_ec,
+            v,
+            a,
+            cmd,
+            np.zeros(n),
+            np.full(n, 300.0),
+            TAU,
+            m.earth_radius_m,
+            lim,
+            pos_m,
+            nz,
+            ny,
+        )
+        for mine, ref in (
+            (dyn.p_ec, p_ec),
+            (dyn.vel_mps, v),
+            (dyn.acc_mps2, a),
+            (dyn.pos_m, pos_m),
+            (dyn.nz, nz),
+            (dyn.ny, ny),
+        ):
             assert np.array_equal(mine, ref)
 
 
@@ -420,8 +495,13 @@ def test_twin_flies_the_f16_scenario(make_env):
     env = make_env(scenario=load_scenario("explorer-f16").replace(target={"model": "straight"}))
     assert env.profile.name == "f16-twin" and env.sim.ucav.envelope is not None
     h = 4250.0
-    env.reset(seed=0, options={"ucav_state": ([0.0, 0.0, h], [150.0, 0.0, 0.0]),
-                               "target_state": ([3000.0, 0.0, h], [300.0, 0.0, 0.0])})
+    env.reset(
+        seed=0,
+        options={
+            "ucav_state": ([0.0, 0.0, h], [150.0, 0.0, 0.0]),
+            "target_state": ([3000.0, 0.0, h], [300.0, 0.0, 0.0]),
+        },
+    )
     for _ in range(15):
         env.step(np.array([1.0, 0.0, 0.0], dtype=np.float32))
     speed = float(np.linalg.norm(env.state()["ucav_vel_mps"]))
@@ -453,8 +533,16 @@ def model19(tmp_path_factory) -> Path:
     from stable_baselines3 import SAC
 
     path = tmp_path_factory.mktemp("agents") / "sac19.zip"
-    SAC("MlpPolicy", Box19(), policy_kwargs={"net_arch": [8, 8]}, buffer_size=100,
-        learning_starts=0, batch_size=8, device="cpu", seed=0).save(path)
+    SAC(
+        "MlpPolicy",
+        Box19(),
+        policy_kwargs={"net_arch": [8, 8]},
+        buffer_size=100,
+        learning_starts=0,
+        batch_size=8,
+        device="cpu",
+        seed=0,
+    ).save(path)
     return path
 
 
@@ -503,8 +591,15 @@ def test_twin_load_ceiling_follows_the_altitude():
     zero = [[[0.0] * len(r) for r in t] for t in TABLE["f_tan_max_mps2"]]
     tab = {**TABLE, "f_tan_max_mps2": zero, "f_tan_min_mps2": zero}
     p = load_aircraft("f16-twin")
-    dyn = KinematicDynamics(n, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps, map_cfg=BIG,
-                            clip=False, envelope=KinematicEnvelope.from_table(tab, "twin"))
+    dyn = KinematicDynamics(
+        n,
+        TAU,
+        v_max_mps=p.v_max_mps,
+        v_min_mps=p.v_min_mps,
+        map_cfg=BIG,
+        clip=False,
+        envelope=KinematicEnvelope.from_table(tab, "twin"),
+    )
     dyn.reset(np.column_stack([np.zeros(n), np.zeros(n), hs]), np.tile([0.0, 280.0, 0.0], (n, 1)))
     _full_pull(dyn, 12)
     row = [float(np.interp(280.0, TABLE["speed_mps"], r)) for r in TABLE["n_max_g"]]
@@ -521,13 +616,21 @@ def test_twin_energy_protection_turns_a_slow_climb_down():
     v = 150.0 * np.array([[0.0, math.cos(math.pi / 6), 0.5]] * 2)
     free = load_aircraft("f16-twin").envelope
     plain = KinematicEnvelope.from_table(
-        {k: val for k, val in TABLE.items() if k not in PROTECTION_KEYS}, "twin")
+        {k: val for k, val in TABLE.items() if k not in PROTECTION_KEYS}, "twin"
+    )
     assert free.protected and not plain.protected
     gam = {}
     for name, env in (("protected", free), ("free", plain)):
         p = load_aircraft("f16-twin")
-        dyn = KinematicDynamics(2, TAU, v_max_mps=p.v_max_mps, v_min_mps=p.v_min_mps,
-                                map_cfg=BIG, clip=False, envelope=env)
+        dyn = KinematicDynamics(
+            2,
+            TAU,
+            v_max_mps=p.v_max_mps,
+            v_min_mps=p.v_min_mps,
+            map_cfg=BIG,
+            clip=False,
+            envelope=env,
+        )
         dyn.reset(np.tile([0.0, 0.0, 4250.0], (2, 1)), v)
         for _ in range(8):
             u = dyn.vel_mps / np.linalg.norm(dyn.vel_mps, axis=1, keepdims=True)

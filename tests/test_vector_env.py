@@ -39,9 +39,12 @@ def test_same_seed_same_batch_and_matches_single_env_starts() -> None:
 
 
 def test_same_step_autoreset_reports_final_obs_and_metrics() -> None:
-    envs = gym.make_vec(fdm_explorer.ENV_ID, num_envs=3, tau=1.0,
-                        scenario=fdm_explorer.config.load_scenario().replace(
-                            episode={"duration_s": 5.0}))
+    envs = gym.make_vec(
+        fdm_explorer.ENV_ID,
+        num_envs=3,
+        tau=1.0,
+        scenario=fdm_explorer.config.load_scenario().replace(episode={"duration_s": 5.0}),
+    )
     envs.reset(seed=0)
     act = np.zeros((3, 3), dtype=np.float32)
     for _ in range(5):
@@ -77,21 +80,32 @@ RUN_STEPS = 34
 def _spread_starts():
     """Sub-envs 0 and 1 leave the map early (flying east at 250 m/s from x = 7400 / 7000 m:
     after ~2 / ~6 steps), 2 and 3 fly out their time limit: episodes of different lengths."""
-    pos = np.array([[7400.0, 0.0, 3000.0], [7000.0, 1000.0, 4000.0],
-                    [0.0, 0.0, 3000.0], [-2000.0, 2000.0, 5000.0]])
+    pos = np.array(
+        [
+            [7400.0, 0.0, 3000.0],
+            [7000.0, 1000.0, 4000.0],
+            [0.0, 0.0, 3000.0],
+            [-2000.0, 2000.0, 5000.0],
+        ]
+    )
     vel = np.tile([250.0, 0.0, 0.0], (N_ENVS, 1))
     return {"ucav_state": (pos, vel), "target_state": (pos * [0.5, 0.5, 1.0], vel * 1.2)}
 
 
 def _make(dynamics: str, mode: AutoresetMode):
-    return gym.make_vec(fdm_explorer.ENV_ID, num_envs=N_ENVS, dynamics=dynamics,
-                        boundary="terminate", autoreset_mode=mode,
-                        scenario=fdm_explorer.config.load_scenario().replace(
-                            episode={"duration_s": SHORT_S}))
+    return gym.make_vec(
+        fdm_explorer.ENV_ID,
+        num_envs=N_ENVS,
+        dynamics=dynamics,
+        boundary="terminate",
+        autoreset_mode=mode,
+        scenario=fdm_explorer.config.load_scenario().replace(episode={"duration_s": SHORT_S}),
+    )
 
 
-@pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP,
-                                  AutoresetMode.DISABLED])
+@pytest.mark.parametrize(
+    "mode", [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED]
+)
 @pytest.mark.parametrize("dynamics", DYNAMICS)
 def test_every_episode_reports_its_metrics_exactly_once(dynamics, mode):
     """Several full episodes of different lengths per sub-env: each episode end carries
@@ -172,12 +186,16 @@ def test_autoreset_mode_by_value(mode):
 
 def test_default_mode_is_same_step():
     assert gym.make_vec(fdm_explorer.ENV_ID, num_envs=2).metadata["autoreset_mode"] is (
-        AutoresetMode.SAME_STEP)
+        AutoresetMode.SAME_STEP
+    )
 
 
 def test_unsupported_autoreset_mode_rejected():
-    with pytest.raises(ValueError, match=r"autoreset_mode 'next_step' is not supported "
-                                         r"\(allowed: AutoresetMode.NEXT_STEP \('NextStep'\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"autoreset_mode 'next_step' is not supported "
+        r"\(allowed: AutoresetMode.NEXT_STEP \('NextStep'\)",
+    ):
         gym.make_vec(fdm_explorer.ENV_ID, num_envs=2, autoreset_mode="next_step")
 
 
@@ -195,9 +213,17 @@ def test_next_step_partial_reset_cancels_pending_autoreset():
     assert envs.unwrapped.sim.step_count[0] == 1
 
 
-@pytest.mark.parametrize("dynamics, num_envs", [("kinematic", 0), ("kinematic", "2"),
-                                                ("kinematic", 2.5), ("kinematic", True),
-                                                ("kinematic", 10**7), ("jsbsim", 10**5)])
+@pytest.mark.parametrize(
+    "dynamics, num_envs",
+    [
+        ("kinematic", 0),
+        ("kinematic", "2"),
+        ("kinematic", 2.5),
+        ("kinematic", True),
+        ("kinematic", 10**7),
+        ("jsbsim", 10**5),
+    ],
+)
 def test_bad_num_envs_one_line(dynamics, num_envs) -> None:
     """A non-integer, non-positive or memory-exhausting num_envs is a one-line ValueError
     before anything is allocated."""

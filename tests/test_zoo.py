@@ -30,9 +30,14 @@ def zoo(module: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
         head = ["fdm_explorer.zoo", module]
     else:
         head = [f"rl_zoo3.{module}", "--gym-packages", "fdm_explorer", "--num-threads", "1"]
-    return subprocess.run([sys.executable, "-m", *head, "--algo", "sac", "--env",
-                           fdm_explorer.ENV_ID, *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", *head, "--algo", "sac", "--env", fdm_explorer.ENV_ID, *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 def test_zoo_hyperparameters_are_the_projects_settings():
@@ -42,8 +47,18 @@ def test_zoo_hyperparameters_are_the_projects_settings():
     assert set(conf) == set(fdm_explorer.ENV_IDS)
     trained = json.loads((AGENTS_DIR / "sac-kinematic-level3.json").read_text())["config"]
     for env_id, hp in conf.items():
-        for key in ("n_envs", "learning_rate", "buffer_size", "learning_starts", "batch_size",
-                    "tau", "gamma", "train_freq", "gradient_steps", "ent_coef"):
+        for key in (
+            "n_envs",
+            "learning_rate",
+            "buffer_size",
+            "learning_starts",
+            "batch_size",
+            "tau",
+            "gamma",
+            "train_freq",
+            "gradient_steps",
+            "ent_coef",
+        ):
             assert hp[key] == trained[key], (env_id, key)
         arch = "net_arch=[" + ",".join(str(n) for n in trained["net_arch"]) + "]"
         assert arch in hp["policy_kwargs"].replace(" ", ""), (env_id, hp["policy_kwargs"])
@@ -55,17 +70,32 @@ def test_zoo_trains_enjoys_with_rendering_and_records_a_video(tmp_path):
     pytest.importorskip("moviepy", reason="moviepy (the 'video' extra) is not installed")
     import imageio_ffmpeg
 
-    out = zoo("train", "--conf-file", str(CONF), "-n", "300", "--seed", "0", "-f", "logs",
-              "--eval-freq", "-1", "--hyperparams", "n_envs:2", "learning_starts:100",
-              cwd=tmp_path)
+    out = zoo(
+        "train",
+        "--conf-file",
+        str(CONF),
+        "-n",
+        "300",
+        "--seed",
+        "0",
+        "-f",
+        "logs",
+        "--eval-freq",
+        "-1",
+        "--hyperparams",
+        "n_envs:2",
+        "learning_starts:100",
+        cwd=tmp_path,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     # enjoy without --no-render: render_mode="human", headless here (one line says so)
     out = zoo("enjoy", "-f", "logs", "--exp-id", "1", "-n", "40", cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-2000:]
     said = [ln for ln in out.stderr.splitlines() if "render_mode='human'" in ln]
     assert len(said) == 1, out.stderr[-2000:]
-    out = zoo("record_video", "-f", "logs", "--exp-id", "1", "-n", "40", "-o", "videos",
-              cwd=tmp_path)
+    out = zoo(
+        "record_video", "-f", "logs", "--exp-id", "1", "-n", "40", "-o", "videos", cwd=tmp_path
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     videos = list((tmp_path / "videos").rglob("*.mp4"))
     assert len(videos) == 1, list((tmp_path / "videos").rglob("*"))
@@ -74,9 +104,16 @@ def test_zoo_trains_enjoys_with_rendering_and_records_a_video(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("stem", ["sac-kinematic-level1", "sac-kinematic-level2",
-                                  "sac-kinematic-level3", "sac-kinematic-level4",
-                                  "sac-jsbsim-level3"])
+@pytest.mark.parametrize(
+    "stem",
+    [
+        "sac-kinematic-level1",
+        "sac-kinematic-level2",
+        "sac-kinematic-level3",
+        "sac-kinematic-level4",
+        "sac-jsbsim-level3",
+    ],
+)
 def test_plain_sb3_evaluate_policy_matches_fdm_explorer_evaluate(stem):
     """SAC.load + evaluate_policy on gym.make(the id its report names) gives the episode
     return that ``fdm-explorer evaluate --model --env`` reports, within the spread (three
@@ -92,13 +129,31 @@ def test_plain_sb3_evaluate_policy_matches_fdm_explorer_evaluate(stem):
     env = Monitor(gym.make(env_id, level=level))
     env.reset(seed=123)
     model = SAC.load(path, device="cpu")
-    returns, _ = evaluate_policy(model, env, n_eval_episodes=n_sb3, deterministic=True,
-                                 return_episode_rewards=True)
+    returns, _ = evaluate_policy(
+        model, env, n_eval_episodes=n_sb3, deterministic=True, return_episode_rewards=True
+    )
     env.close()
-    out = subprocess.run([sys.executable, "-m", "fdm_explorer.cli", "evaluate", "--model",
-                          str(path), "--env", env_id, "--level", str(level), "--episodes",
-                          str(n_ours), "--json"], capture_output=True, text=True,
-                         timeout=900, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fdm_explorer.cli",
+            "evaluate",
+            "--model",
+            str(path),
+            "--env",
+            env_id,
+            "--level",
+            str(level),
+            "--episodes",
+            str(n_ours),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     assert out.returncode == 0, out.stderr
     s = json.loads(out.stdout)
     assert s["dynamics"] == ("jsbsim" if "jsbsim" in stem else "kinematic")

@@ -58,13 +58,33 @@ from fdm_explorer.cli.options import (
     shipped_scenario,
 )
 
-__all__ = ["COMMANDS", "DEMO_BASELINE", "DEMO_POLICY", "DEMO_SCENARIO", "TRACEBACK_ENV",
-           "OneLineParser", "build_parser", "int_text", "main"]
+__all__ = [
+    "COMMANDS",
+    "DEMO_BASELINE",
+    "DEMO_POLICY",
+    "DEMO_SCENARIO",
+    "TRACEBACK_ENV",
+    "OneLineParser",
+    "build_parser",
+    "int_text",
+    "main",
+]
 
 #: The subcommands, in the order ``--help`` lists them: each module's ``add_parser`` adds
 #: its parser (whose ``func`` default is the module's ``run``).
-COMMANDS = (demo, evaluate, baselines, compare, plot, replay, train, reproduce, transfer,
-            sweep, report)
+COMMANDS = (
+    demo,
+    evaluate,
+    baselines,
+    compare,
+    plot,
+    replay,
+    train,
+    reproduce,
+    transfer,
+    sweep,
+    report,
+)
 
 DESCRIPTION = """\
 UCAV moving-target tracking (Chen et al., ICIG 2019, the "Explorer" map) on the paper's
@@ -86,13 +106,24 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``fdm-explorer`` argument parser: ``--version`` and the :data:`COMMANDS`."""
     ex = shipped_scenario()
     description = "\n\n".join(
-        textwrap.fill(" ".join(par.split()), 88) for par in DESCRIPTION.format(
+        textwrap.fill(" ".join(par.split()), 88)
+        for par in DESCRIPTION.format(
             level=ex.episode.level, target=ex.target.model, boundary=ex.map.boundary
-        ).split("\n\n"))
-    parser = OneLineParser(prog="fdm-explorer", description=description, epilog=EPILOG,
-                           formatter_class=FORMATTER, allow_abbrev=False)
-    parser.add_argument("--version", action="version", version=f"fdm-explorer {__version__}",
-                        help="print the version and exit")
+        ).split("\n\n")
+    )
+    parser = OneLineParser(
+        prog="fdm-explorer",
+        description=description,
+        epilog=EPILOG,
+        formatter_class=FORMATTER,
+        allow_abbrev=False,
+    )
+    parser.add_argument(
+        "--version",
+        action="version",
+        version=f"fdm-explorer {__version__}",
+        help="print the version and exit",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for command in COMMANDS:
         command.add_parser(sub)
@@ -153,8 +184,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif _is_worker_error(exc):
             say(exc)
         else:
-            say(f"{type(exc).__name__}: {exc} (a bug: rerun with {TRACEBACK_ENV}=1 for the "
-                "traceback and please report it)", prefix="internal error")
+            say(
+                f"{type(exc).__name__}: {exc} (a bug: rerun with {TRACEBACK_ENV}=1 for the "
+                "traceback and please report it)",
+                prefix="internal error",
+            )
         return EXIT_FAILURE
 
 

@@ -26,14 +26,23 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     scenario_options(p, shipped_scenario(), episodes=1000, scenario_help=MODEL_TASK_HELP)
     workers_option(p)
     per_episode_option(p)
-    p.add_argument("--model", action=Once, metavar="PATH", default=None,
-                   help="also fly this trained SAC agent (model .zip) on the same episodes, "
-                        "in the last column (default: none)")
+    p.add_argument(
+        "--model",
+        action=Once,
+        metavar="PATH",
+        default=None,
+        help="also fly this trained SAC agent (model .zip) on the same episodes, "
+        "in the last column (default: none)",
+    )
     out = p.add_mutually_exclusive_group()
-    out.add_argument("--markdown", action="store_true",
-                     help="print the table as Markdown (default: off)")
-    out.add_argument("--json", action="store_true",
-                     help="print a JSON list, one object per policy (default: off)")
+    out.add_argument(
+        "--markdown", action="store_true", help="print the table as Markdown (default: off)"
+    )
+    out.add_argument(
+        "--json",
+        action="store_true",
+        help="print a JSON list, one object per policy (default: off)",
+    )
     p.set_defaults(func=run)
     return p
 

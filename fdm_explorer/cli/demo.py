@@ -40,24 +40,45 @@ DEMO_SCENARIO = {"kinematic": "explorer", "jsbsim": "explorer-f16"}
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """The ``demo`` subcommand and its options."""
-    p = add_command(subparsers, "demo", "fly the shipped SAC agent of the level beside the "
-                    "best guidance baseline (" + ", ".join(
-                        f"{v} on {k}" for k, v in DEMO_BASELINE.items())
-                    + ") on the same episodes, print their metrics and draw episode 0")
-    scenario_options(p, shipped_scenario(), episodes=20, scenario_help=(
-        "scenario name (in fdm_explorer/scenarios) or path to a scenario TOML file (default: "
-        + ", ".join(f"{v} for {k}" for k, v in DEMO_SCENARIO.items())
-        + ": the task each back end's shipped agent learned)"))
-    p.add_argument("--model", action=Once, default=None, metavar="PATH",
-                   help="SB3 SAC zip to fly instead (default: data/agents/sac-<dynamics>-"
-                        "level<L>.zip; the baseline alone when none ships)")
-    p.add_argument("--figure", default="out/demo_trajectory.png", metavar="PATH",
-                   help="trajectory figure to write, " + "/".join(FIGURE_FORMATS)
-                        + " (default: %(default)s)")
-    p.add_argument("--offboard", action="store_true",
-                   help="fly the acceleration setpoints of a MAVLink peer "
-                        "(SET_POSITION_TARGET_LOCAL_NED) instead of a policy (needs --mavlink; "
-                        "default: off)")
+    p = add_command(
+        subparsers,
+        "demo",
+        "fly the shipped SAC agent of the level beside the "
+        "best guidance baseline ("
+        + ", ".join(f"{v} on {k}" for k, v in DEMO_BASELINE.items())
+        + ") on the same episodes, print their metrics and draw episode 0",
+    )
+    scenario_options(
+        p,
+        shipped_scenario(),
+        episodes=20,
+        scenario_help=(
+            "scenario name (in fdm_explorer/scenarios) or path to a scenario TOML file (default: "
+            + ", ".join(f"{v} for {k}" for k, v in DEMO_SCENARIO.items())
+            + ": the task each back end's shipped agent learned)"
+        ),
+    )
+    p.add_argument(
+        "--model",
+        action=Once,
+        default=None,
+        metavar="PATH",
+        help="SB3 SAC zip to fly instead (default: data/agents/sac-<dynamics>-"
+        "level<L>.zip; the baseline alone when none ships)",
+    )
+    p.add_argument(
+        "--figure",
+        default="out/demo_trajectory.png",
+        metavar="PATH",
+        help="trajectory figure to write, " + "/".join(FIGURE_FORMATS) + " (default: %(default)s)",
+    )
+    p.add_argument(
+        "--offboard",
+        action="store_true",
+        help="fly the acceleration setpoints of a MAVLink peer "
+        "(SET_POSITION_TARGET_LOCAL_NED) instead of a policy (needs --mavlink; "
+        "default: off)",
+    )
     ground_options(p)
     p.set_defaults(func=run)
     return p
@@ -112,8 +133,15 @@ def run(args: argparse.Namespace) -> int:
         return fly(args, sc, prof, figure, ground, agent_path, agent)
 
 
-def fly(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure: Path,
-        ground: Any, agent_path: Path | None, agent: Any) -> int:
+def fly(
+    args: argparse.Namespace,
+    sc: Scenario,
+    prof: AircraftProfile,
+    figure: Path,
+    ground: Any,
+    agent_path: Path | None,
+    agent: Any,
+) -> int:
     """Fly the agent (or the offboard peer) and the baseline side by side, print their
     metrics and draw episode 0 of each."""
     from fdm_explorer.evaluation.side_by_side import fly_side_by_side
@@ -131,31 +159,41 @@ def fly(args: argparse.Namespace, sc: Scenario, prof: AircraftProfile, figure: P
     ground.set_what(f"{flown[0][0]} on {args.dynamics}")
     t0 = time.perf_counter()
     say_live(args.episodes, sc, ground)
-    results = fly_side_by_side(flown, sc, prof, args.dynamics, args.episodes, args.seed,
-                               stream=ground.stream)
+    results = fly_side_by_side(
+        flown, sc, prof, args.dynamics, args.episodes, args.seed, stream=ground.stream
+    )
     summaries = [s for s, _ in results]
-    what = (f"trained agent {agent_path} beside the best guidance baseline, {baseline}"
-            if agent_path is not None else
-            "the acceleration setpoints of a MAVLink peer (offboard)" if args.offboard else
-            f"policy {baseline} (no trained agent ships for the {args.dynamics} back end "
-            f"at level {sc.episode.level})")
+    what = (
+        f"trained agent {agent_path} beside the best guidance baseline, {baseline}"
+        if agent_path is not None
+        else "the acceleration setpoints of a MAVLink peer (offboard)"
+        if args.offboard
+        else f"policy {baseline} (no trained agent ships for the {args.dynamics} back end "
+        f"at level {sc.episode.level})"
+    )
     if ground.stream is not None:
         what += f"; {flown[0][0]} streamed"
-    print(f"fdm-explorer demo: {what}; {flown_in_words(summaries[0])}; {args.episodes} "
-          f"episodes each in {time.perf_counter() - t0:.1f} s")
+    print(
+        f"fdm-explorer demo: {what}; {flown_in_words(summaries[0])}; {args.episodes} "
+        f"episodes each in {time.perf_counter() - t0:.1f} s"
+    )
     print(metrics_table(summaries))
     for s in summaries:
         print(f"terminations ({s['policy']}):", s["terminations"])
     from fdm_explorer.reports.plots import plot_trajectories
 
-    firsts = [(f"UCAV ({name})", traj) for (name, _), (_, traj) in
-              zip(flown, results, strict=True)]
-    caught = ", ".join(f"{name}: {traj.metrics['captured']}" for (name, _), (_, traj) in
-                       zip(flown, results, strict=True))
-    path = plot_trajectories(firsts, sc.map, figure,
-                             title=f"{sc.name}, level {sc.episode.level}, episode 0 "
-                                   f"(captured - {caught})",
-                             capture_distance_m=sc.episode.capture_distance_m)
+    firsts = [(f"UCAV ({name})", traj) for (name, _), (_, traj) in zip(flown, results, strict=True)]
+    caught = ", ".join(
+        f"{name}: {traj.metrics['captured']}"
+        for (name, _), (_, traj) in zip(flown, results, strict=True)
+    )
+    path = plot_trajectories(
+        firsts,
+        sc.map,
+        figure,
+        title=f"{sc.name}, level {sc.episode.level}, episode 0 (captured - {caught})",
+        capture_distance_m=sc.episode.capture_distance_m,
+    )
     print(f"trajectory figure: {path}")
     for line in ground.summary():
         print(line)

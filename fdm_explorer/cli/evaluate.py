@@ -37,23 +37,36 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """The ``evaluate`` subcommand and its options."""
     from fdm_explorer.policies.baselines import BASELINES
 
-    p = add_command(subparsers, "evaluate",
-                    "evaluate one guidance policy or a trained agent over many episodes")
+    p = add_command(
+        subparsers, "evaluate", "evaluate one guidance policy or a trained agent over many episodes"
+    )
     who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--policy", choices=BASELINES,
-                     help="the guidance policy to fly (no default: give --policy, --model or "
-                          "--offboard)")
-    who.add_argument("--model", action=Once, metavar="PATH",
-                     help="a trained SAC agent to fly instead, a model .zip (SAC.save) such as "
-                          "RUN_DIR/best_model.zip (no default)")
-    who.add_argument("--offboard", action="store_true",
-                     help="fly the acceleration setpoints of a MAVLink peer instead (needs "
-                          "--mavlink; no default: give --policy, --model or --offboard)")
+    who.add_argument(
+        "--policy",
+        choices=BASELINES,
+        help="the guidance policy to fly (no default: give --policy, --model or --offboard)",
+    )
+    who.add_argument(
+        "--model",
+        action=Once,
+        metavar="PATH",
+        help="a trained SAC agent to fly instead, a model .zip (SAC.save) such as "
+        "RUN_DIR/best_model.zip (no default)",
+    )
+    who.add_argument(
+        "--offboard",
+        action="store_true",
+        help="fly the acceleration setpoints of a MAVLink peer instead (needs "
+        "--mavlink; no default: give --policy, --model or --offboard)",
+    )
     scenario_options(p, shipped_scenario(), episodes=100, scenario_help=MODEL_TASK_HELP)
     workers_option(p)
     per_episode_option(p)
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object instead of the table (default: off)")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object instead of the table (default: off)",
+    )
     ground_options(p)
     p.set_defaults(func=run)
     return p
@@ -85,8 +98,10 @@ def evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
     sc, prof = resolve_options(args, args.dynamics)
     check_work(args.episodes, sc, args.dynamics)
     if args.workers not in (None, 1):
-        raise ValueError(f"--workers {args.workers}: a live run (--mavlink, --acmi) flies in "
-                         "this process: leave --workers out")
+        raise ValueError(
+            f"--workers {args.workers}: a live run (--mavlink, --acmi) flies in "
+            "this process: leave --workers out"
+        )
     if args.per_episode is not None:
         check_per_episode(args)
     agent = load_model(args.model) if args.model is not None else None
@@ -99,8 +114,14 @@ def evaluate_live(args: argparse.Namespace) -> dict[str, Any]:
             name, policy, model = args.policy, None, None
         ground.set_what(f"{name} on {args.dynamics}")
         say_live(args.episodes, sc, ground)
-        s = evaluate_one(args, name, model, policy=policy, stream=ground.stream,
-                         keep_episodes=args.per_episode is not None)
+        s = evaluate_one(
+            args,
+            name,
+            model,
+            policy=policy,
+            stream=ground.stream,
+            keep_episodes=args.per_episode is not None,
+        )
         for line in ground.summary():
             say(line, prefix="ground")
     if args.per_episode is not None:

@@ -55,19 +55,31 @@ class Once(argparse.Action):
     """An option that may be given once: a second value is refused (one line, exit 2)
     rather than silently replacing the first, e.g. ``--model A --model B``."""
 
-    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
-                 values: Any, option_string: str | None = None) -> None:
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
         before = getattr(namespace, self.dest, None)
         if before is not None and before != self.default:
-            raise argparse.ArgumentError(self, f"given twice ({before} and {values}): the "
-                                               "command takes one; give it once")
+            raise argparse.ArgumentError(
+                self, f"given twice ({before} and {values}): the command takes one; give it once"
+            )
         setattr(namespace, self.dest, values)
 
 
 def add_command(subparsers: Any, name: str, summary: str) -> argparse.ArgumentParser:
     """The parser of subcommand ``name`` (``summary``: its one-line help and description)."""
-    return subparsers.add_parser(name, help=summary, description=textwrap.fill(summary, 80),
-                                 epilog=EPILOG, formatter_class=FORMATTER, allow_abbrev=False)
+    return subparsers.add_parser(
+        name,
+        help=summary,
+        description=textwrap.fill(summary, 80),
+        epilog=EPILOG,
+        formatter_class=FORMATTER,
+        allow_abbrev=False,
+    )
 
 
 def say(message: object, prefix: str = "error") -> None:
@@ -79,21 +91,27 @@ def say(message: object, prefix: str = "error") -> None:
 # --------------------------------------------------------------------------- types
 
 
-
-
 # --------------------------------------------------------------------------- options
 
 
 #: ``--scenario``'s help in a command with ``--model`` (left out: the model's task).
-MODEL_TASK_HELP = ("scenario name (in fdm_explorer/scenarios) or path to a scenario TOML file "
-                   "(default: with --model, the task the agent was trained on, read from its "
-                   "report or run directory; else explorer)")
+MODEL_TASK_HELP = (
+    "scenario name (in fdm_explorer/scenarios) or path to a scenario TOML file "
+    "(default: with --model, the task the agent was trained on, read from its "
+    "report or run directory; else explorer)"
+)
 
 
-def scenario_options(p: argparse.ArgumentParser, ex: Scenario, *, episodes: int,
-                     dynamics: bool = True, boundary_default: str | None = None,
-                     aircraft_default: str | None = None,
-                     scenario_help: str | None = None) -> None:
+def scenario_options(
+    p: argparse.ArgumentParser,
+    ex: Scenario,
+    *,
+    episodes: int,
+    dynamics: bool = True,
+    boundary_default: str | None = None,
+    aircraft_default: str | None = None,
+    scenario_help: str | None = None,
+) -> None:
     """The scenario options; ``ex`` (the shipped scenario) gives the defaults quoted.
     ``scenario_help``: ``--scenario`` defaults to ``None`` (the command picks the scenario,
     see :func:`apply_model_task`) and says so in this help."""
@@ -101,52 +119,108 @@ def scenario_options(p: argparse.ArgumentParser, ex: Scenario, *, episodes: int,
 
     taus = ", ".join(f"{ex.episode.level_tau_s[k]:g}" for k in LEVELS)
     if dynamics:
-        p.add_argument("--dynamics", choices=DYNAMICS, default="kinematic", action=Given,
-                       help="dynamics back end: the paper's point mass or JSBSim's F-16 "
-                            "(default: %(default)s; the --env id's)")
-        p.add_argument("--env", choices=ENV_IDS, default=None, metavar="ID",
-                       help="the registered task id to fly, which sets --dynamics and "
-                            "--scenario: " + ", ".join(ENV_IDS) + " (default: none)")
-    p.add_argument("--scenario", default=None if scenario_help else "explorer",
-                   metavar="NAME_OR_TOML", action=Given,
-                   help=scenario_help or "scenario name (in fdm_explorer/scenarios) or path "
-                                         "to a scenario TOML file (default: %(default)s)")
-    p.add_argument("--level", type=int, choices=[int(k) for k in LEVELS], default=None,
-                   help=f"difficulty, sets the operating cycle tau ({ex.name}: {taus} s) "
-                        f"(default: the scenario's, {ex.episode.level} in {ex.name})")
-    p.add_argument("--tau", type=tau_seconds, default=None, metavar="SECONDS",
-                   help="operating cycle [s]; overrides --level's (default: the level's)")
-    p.add_argument("--target", choices=TARGET_MODELS, default=None,
-                   help=f"target motion (default: the scenario's, {ex.target.model} in "
-                        f"{ex.name})")
+        p.add_argument(
+            "--dynamics",
+            choices=DYNAMICS,
+            default="kinematic",
+            action=Given,
+            help="dynamics back end: the paper's point mass or JSBSim's F-16 "
+            "(default: %(default)s; the --env id's)",
+        )
+        p.add_argument(
+            "--env",
+            choices=ENV_IDS,
+            default=None,
+            metavar="ID",
+            help="the registered task id to fly, which sets --dynamics and "
+            "--scenario: " + ", ".join(ENV_IDS) + " (default: none)",
+        )
+    p.add_argument(
+        "--scenario",
+        default=None if scenario_help else "explorer",
+        metavar="NAME_OR_TOML",
+        action=Given,
+        help=scenario_help
+        or "scenario name (in fdm_explorer/scenarios) or path "
+        "to a scenario TOML file (default: %(default)s)",
+    )
+    p.add_argument(
+        "--level",
+        type=int,
+        choices=[int(k) for k in LEVELS],
+        default=None,
+        help=f"difficulty, sets the operating cycle tau ({ex.name}: {taus} s) "
+        f"(default: the scenario's, {ex.episode.level} in {ex.name})",
+    )
+    p.add_argument(
+        "--tau",
+        type=tau_seconds,
+        default=None,
+        metavar="SECONDS",
+        help="operating cycle [s]; overrides --level's (default: the level's)",
+    )
+    p.add_argument(
+        "--target",
+        choices=TARGET_MODELS,
+        default=None,
+        help=f"target motion (default: the scenario's, {ex.target.model} in {ex.name})",
+    )
     if boundary_default is None:
-        p.add_argument("--boundary", choices=BOUNDARY_RULES, default=None,
-                       help="map rule: clip (the paper's, kinematic only) or terminate "
-                            "(leaving the map ends the episode) (default: the scenario's, "
-                            f"{ex.map.boundary} in {ex.name}; terminate for jsbsim)")
-        p.add_argument("--aircraft", default=None, metavar="NAME_OR_TOML",
-                       help="aircraft profile name (in aircraft/) or TOML path (default: "
-                            f"the scenario's, {ex.aircraft} in {ex.name}; "
-                            f"{DEFAULT_AIRCRAFT['jsbsim']} for jsbsim)")
+        p.add_argument(
+            "--boundary",
+            choices=BOUNDARY_RULES,
+            default=None,
+            help="map rule: clip (the paper's, kinematic only) or terminate "
+            "(leaving the map ends the episode) (default: the scenario's, "
+            f"{ex.map.boundary} in {ex.name}; terminate for jsbsim)",
+        )
+        p.add_argument(
+            "--aircraft",
+            default=None,
+            metavar="NAME_OR_TOML",
+            help="aircraft profile name (in aircraft/) or TOML path (default: "
+            f"the scenario's, {ex.aircraft} in {ex.name}; "
+            f"{DEFAULT_AIRCRAFT['jsbsim']} for jsbsim)",
+        )
     else:
-        p.add_argument("--boundary", choices=BOUNDARY_RULES, default=boundary_default,
-                       help="map rule of both back ends; JSBSim cannot fly clip "
-                            "(default: %(default)s)")
-        p.add_argument("--aircraft", default=aircraft_default, metavar="NAME_OR_TOML",
-                       help="aircraft profile flown by both back ends, name or TOML path "
-                            "(default: %(default)s)")
-    p.add_argument("--episodes", type=int_in(1, MAX_EPISODES), default=episodes,
-                   help=f"episodes per policy, 1 to {MAX_EPISODES:,} (default: %(default)s)")
-    p.add_argument("--seed", type=int_in(0, MAX_SEED), default=0,
-                   help=f"seed of the initial states and random policies, 0 to {MAX_SEED} "
-                        "(default: %(default)s)")
+        p.add_argument(
+            "--boundary",
+            choices=BOUNDARY_RULES,
+            default=boundary_default,
+            help="map rule of both back ends; JSBSim cannot fly clip (default: %(default)s)",
+        )
+        p.add_argument(
+            "--aircraft",
+            default=aircraft_default,
+            metavar="NAME_OR_TOML",
+            help="aircraft profile flown by both back ends, name or TOML path "
+            "(default: %(default)s)",
+        )
+    p.add_argument(
+        "--episodes",
+        type=int_in(1, MAX_EPISODES),
+        default=episodes,
+        help=f"episodes per policy, 1 to {MAX_EPISODES:,} (default: %(default)s)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int_in(0, MAX_SEED),
+        default=0,
+        help=f"seed of the initial states and random policies, 0 to {MAX_SEED} "
+        "(default: %(default)s)",
+    )
 
 
 class Given(argparse.Action):
     """A plain option that also records that it was given (``<dest>_given``)."""
 
-    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
-                 values: Any, option_string: str | None = None) -> None:
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
         setattr(namespace, self.dest, values)
         setattr(namespace, f"{self.dest}_given", True)
 
@@ -192,8 +266,14 @@ def apply_model_task(args: argparse.Namespace) -> None:
         return
     task, where = found
     used = []
-    for key, dest in (("scenario", "scenario"), ("level", "level"), ("target", "target"),
-                      ("boundary", "boundary"), ("cycle_s", "tau"), ("aircraft", "aircraft")):
+    for key, dest in (
+        ("scenario", "scenario"),
+        ("level", "level"),
+        ("target", "target"),
+        ("boundary", "boundary"),
+        ("cycle_s", "tau"),
+        ("aircraft", "aircraft"),
+    ):
         if key not in task or getattr(args, dest, None) is not None:
             continue
         if key in ("aircraft", "boundary") and task.get("dynamics") != args.dynamics:
@@ -201,8 +281,11 @@ def apply_model_task(args: argparse.Namespace) -> None:
         setattr(args, dest, task[key])
         used.append(f"{'--tau' if dest == 'tau' else '--' + dest} {task[key]}")
     if used:
-        print(f"fdm-explorer: {model} flies the task it was trained on ({where}): "
-              f"{' '.join(used)} (name any of them to fly another)", file=sys.stderr)
+        print(
+            f"fdm-explorer: {model} flies the task it was trained on ({where}): "
+            f"{' '.join(used)} (name any of them to fly another)",
+            file=sys.stderr,
+        )
     args.scenario = args.scenario or "explorer"
 
 
@@ -210,20 +293,30 @@ def workers_option(p: argparse.ArgumentParser, what: str | None = None) -> None:
     """``--workers N``: processes flying the episodes (the result does not depend on N)."""
     from fdm_explorer.evaluation.runner import MAX_WORKERS
 
-    p.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=None, metavar="N",
-                   help=(what or "processes flying the episodes") + "; the same seed gives "
-                        "the same episodes for any N; 1 flies in this process (default: "
-                        "every core, at most one per chunk of 8 episodes, for jsbsim; 1 for "
-                        "kinematic, whose batched core is fast already)")
+    p.add_argument(
+        "--workers",
+        type=int_in(1, MAX_WORKERS),
+        default=None,
+        metavar="N",
+        help=(what or "processes flying the episodes") + "; the same seed gives "
+        "the same episodes for any N; 1 flies in this process (default: "
+        "every core, at most one per chunk of 8 episodes, for jsbsim; 1 for "
+        "kinematic, whose batched core is fast already)",
+    )
 
 
 def per_episode_option(p: argparse.ArgumentParser) -> None:
     """``--per-episode PATH.csv``: one row per episode flown (every policy of the run)."""
-    p.add_argument("--per-episode", action=Once, metavar="PATH.csv", default=None,
-                   help="also write one CSV row per episode: episode index, seed, policy, "
-                        "termination and every metric of the summary (the folder must "
-                        "exist; episode i of a seed is the same episode in every run, so "
-                        "two policies' rows pair up; default: none)")
+    p.add_argument(
+        "--per-episode",
+        action=Once,
+        metavar="PATH.csv",
+        default=None,
+        help="also write one CSV row per episode: episode index, seed, policy, "
+        "termination and every metric of the summary (the folder must "
+        "exist; episode i of a seed is the same episode in every run, so "
+        "two policies' rows pair up; default: none)",
+    )
 
 
 def ground_options(p: argparse.ArgumentParser, *, replay: bool = False) -> None:
@@ -231,27 +324,51 @@ def ground_options(p: argparse.ArgumentParser, *, replay: bool = False) -> None:
     from fdm_explorer.ground.mavlink.vehicle import DEFAULT_URL
 
     g = p.add_argument_group("ground tools (MAVLink, Tacview)")
-    g.add_argument("--mavlink", default=None, metavar="URL",
-                   help="stream the episodes as MAVLink 2 vehicle 1:1 on this pymavlink "
-                        f"connection string, e.g. {DEFAULT_URL} (QGroundControl's port) "
-                        "(default: off)")
-    g.add_argument("--speed", default=None, metavar="X",
-                   help="pace: X times real time, or 'max' for as fast as it goes (default: 1 "
-                        "with --mavlink, max for --acmi alone)")
-    g.add_argument("--tlog", default=None, metavar="PATH",
-                   help="record every MAVLink message sent and received in this .tlog "
-                        "(needs --mavlink; default: none)")
-    g.add_argument("--signing-key", default=None, metavar="FILE",
-                   help="MAVLink 2 signing with the 32-byte key in FILE (64 hex digits): "
-                        "telemetry signed, unsigned or badly signed input dropped (default: "
-                        "off)")
+    g.add_argument(
+        "--mavlink",
+        default=None,
+        metavar="URL",
+        help="stream the episodes as MAVLink 2 vehicle 1:1 on this pymavlink "
+        f"connection string, e.g. {DEFAULT_URL} (QGroundControl's port) "
+        "(default: off)",
+    )
+    g.add_argument(
+        "--speed",
+        default=None,
+        metavar="X",
+        help="pace: X times real time, or 'max' for as fast as it goes (default: 1 "
+        "with --mavlink, max for --acmi alone)",
+    )
+    g.add_argument(
+        "--tlog",
+        default=None,
+        metavar="PATH",
+        help="record every MAVLink message sent and received in this .tlog "
+        "(needs --mavlink; default: none)",
+    )
+    g.add_argument(
+        "--signing-key",
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing with the 32-byte key in FILE (64 hex digits): "
+        "telemetry signed, unsigned or badly signed input dropped (default: "
+        "off)",
+    )
     if not replay:
-        g.add_argument("--offboard-timeout", type=float, default=None, metavar="SECONDS",
-                       help="with --offboard: zero acceleration command after this long "
-                            "(wall clock) without a setpoint (default: 1)")
-    g.add_argument("--acmi", default=None, metavar="PATH",
-                   help="write the episodes as a Tacview ACMI 2.2 text recording "
-                        "(default: none)")
+        g.add_argument(
+            "--offboard-timeout",
+            type=float,
+            default=None,
+            metavar="SECONDS",
+            help="with --offboard: zero acceleration command after this long "
+            "(wall clock) without a setpoint (default: 1)",
+        )
+    g.add_argument(
+        "--acmi",
+        default=None,
+        metavar="PATH",
+        help="write the episodes as a Tacview ACMI 2.2 text recording (default: none)",
+    )
 
 
 def command_line(args: argparse.Namespace) -> list[str]:

@@ -14,16 +14,31 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """The ``plot`` subcommand and its options."""
     from fdm_explorer.reports.figures import FIGURES, MAX_PLOT_EPISODES
 
-    p = add_command(subparsers, "plot", "draw the figures of a training run directory as "
-                    "PNG: " + ", ".join(FIGURES))
+    p = add_command(
+        subparsers,
+        "plot",
+        "draw the figures of a training run directory as PNG: " + ", ".join(FIGURES),
+    )
     p.add_argument("run_dir", metavar="RUN_DIR", help="what fdm-explorer train wrote")
-    p.add_argument("--out-dir", default=None, metavar="DIR",
-                   help="folder of the figures (default: RUN_DIR/figures)")
-    p.add_argument("--episodes", type=int_in(1, MAX_PLOT_EPISODES), default=3,
-                   help="evaluation episodes the run's model flies for the trajectory "
-                        f"figure, 1 to {MAX_PLOT_EPISODES} (default: %(default)s)")
-    p.add_argument("--seed", type=int_in(0, MAX_SEED), default=0,
-                   help="seed of those (held-out) episodes (default: %(default)s)")
+    p.add_argument(
+        "--out-dir",
+        default=None,
+        metavar="DIR",
+        help="folder of the figures (default: RUN_DIR/figures)",
+    )
+    p.add_argument(
+        "--episodes",
+        type=int_in(1, MAX_PLOT_EPISODES),
+        default=3,
+        help="evaluation episodes the run's model flies for the trajectory "
+        f"figure, 1 to {MAX_PLOT_EPISODES} (default: %(default)s)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int_in(0, MAX_SEED),
+        default=0,
+        help="seed of those (held-out) episodes (default: %(default)s)",
+    )
     p.set_defaults(func=run)
     return p
 

@@ -13,10 +13,17 @@ from fdm_explorer.cli.options import add_command, ground_options
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """The ``replay`` subcommand and its options."""
-    p = add_command(subparsers, "replay", "stream a recorded .tlog again as a MAVLink vehicle "
-                    "(QGroundControl, MAVProxy), and/or turn it into a Tacview recording")
-    p.add_argument("tlog_in", metavar="PATH.tlog",
-                   help="the log to replay (what --tlog wrote, or a ground station's)")
+    p = add_command(
+        subparsers,
+        "replay",
+        "stream a recorded .tlog again as a MAVLink vehicle "
+        "(QGroundControl, MAVProxy), and/or turn it into a Tacview recording",
+    )
+    p.add_argument(
+        "tlog_in",
+        metavar="PATH.tlog",
+        help="the log to replay (what --tlog wrote, or a ground station's)",
+    )
     ground_options(p, replay=True)
     p.set_defaults(func=run)
     return p
@@ -28,15 +35,24 @@ def run(args: argparse.Namespace) -> int:
     from fdm_explorer.ground.tools import GroundTools
 
     if args.mavlink is None and args.acmi is None:
-        raise ValueError("replay needs --mavlink URL (stream it) or --acmi PATH (write it "
-                         "for Tacview), or both")
+        raise ValueError(
+            "replay needs --mavlink URL (stream it) or --acmi PATH (write it for Tacview), or both"
+        )
     GroundTools.check_flags(args.mavlink, args.tlog, args.signing_key)  # before the log
     rec = load_recording(args.tlog_in)
-    with ground_tools(args, None, None, "replay", replay_of=rec,
-                      title=f"fdm-explorer replay of {Path(args.tlog_in).name}") as ground:
+    with ground_tools(
+        args,
+        None,
+        None,
+        "replay",
+        replay_of=rec,
+        title=f"fdm-explorer replay of {Path(args.tlog_in).name}",
+    ) as ground:
         done = replay(rec, vehicle=ground.vehicle, acmi=ground.acmi, speed=ground.pace)
-    print(f"replayed {args.tlog_in}: {done['episodes']} episodes, {done['sim_s']:.1f} s "
-          f"recorded in {done['wall_s']:.1f} s")
+    print(
+        f"replayed {args.tlog_in}: {done['episodes']} episodes, {done['sim_s']:.1f} s "
+        f"recorded in {done['wall_s']:.1f} s"
+    )
     for line in ground.summary():
         print(line)
     return 0

@@ -12,10 +12,14 @@ from fdm_explorer.cli.options import add_command, say
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """The ``report`` subcommand and its options."""
-    p = add_command(subparsers, "report", "write a sweep's report.md and figures (IQM and "
-                    "mean with stratified-bootstrap intervals, performance profiles, "
-                    "learning curves, probability of improvement) from its results.csv "
-                    "(needs pip install fdm-explorer[sweep])")
+    p = add_command(
+        subparsers,
+        "report",
+        "write a sweep's report.md and figures (IQM and "
+        "mean with stratified-bootstrap intervals, performance profiles, "
+        "learning curves, probability of improvement) from its results.csv "
+        "(needs pip install fdm-explorer[sweep])",
+    )
     p.add_argument("dir", metavar="DIR", help="the --out-dir folder of fdm-explorer sweep")
     p.set_defaults(func=run, argv=None)
     return p

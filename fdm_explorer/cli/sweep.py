@@ -30,33 +30,72 @@ MAX_RETRIES = 100
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """The ``sweep`` subcommand and its options."""
-    p = add_command(subparsers, "sweep", "run a sweep file's grid of trainings (each "
-                    "evaluated on held-out seeds) and its baselines on Ray, locally or on a "
-                    "cluster; rerun to continue it; then its report (needs "
-                    "pip install fdm-explorer[sweep])")
-    p.add_argument("sweep", metavar="SWEEP.toml",
-                   help="the sweep file (scripts/sweeps/*.toml; format: docs/sweeps.md)")
-    p.add_argument("--out-dir", required=True, metavar="DIR", dest="out",
-                   help="the sweep's folder: new, empty, or this sweep's (continued); on a "
-                        "cluster a path every node reaches")
-    p.add_argument("--address", default=None, metavar="ADDR", type=address_text,
-                   help="join a running Ray cluster: auto, HOST:PORT or ray://HOST:PORT, "
-                        f"which must answer within {CONNECT_TIMEOUT_S:g} s (default: start "
-                        "a local Ray on --cpus and stop it at the end)")
-    p.add_argument("--cpus", type=int_in(1, 4096), default=None, metavar="N",
-                   help="CPUs of the local Ray (default: this machine's, "
-                        f"{os.cpu_count()})")
-    p.add_argument("--retries", type=int_in(0, MAX_RETRIES), default=2, metavar="K",
-                   help="attempts after a trial's first failure, each resuming from its "
-                        "last checkpoint (default: %(default)s)")
-    p.add_argument("--steps", type=int_in(1, 10**9), default=None, metavar="N",
-                   help="override the file's budget: N env steps per trial (kept in "
-                        "DIR/sweep.json; default: the file's [budget])")
-    p.add_argument("--dashboard", action=argparse.BooleanOptionalAction, default=None,
-                   help="the local Ray's dashboard (default: Ray's: on where installed)")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="a live status line on stderr (default: when stderr is a terminal; "
-                        "else one plain line per finished task)")
+    p = add_command(
+        subparsers,
+        "sweep",
+        "run a sweep file's grid of trainings (each "
+        "evaluated on held-out seeds) and its baselines on Ray, locally or on a "
+        "cluster; rerun to continue it; then its report (needs "
+        "pip install fdm-explorer[sweep])",
+    )
+    p.add_argument(
+        "sweep",
+        metavar="SWEEP.toml",
+        help="the sweep file (scripts/sweeps/*.toml; format: docs/sweeps.md)",
+    )
+    p.add_argument(
+        "--out-dir",
+        required=True,
+        metavar="DIR",
+        dest="out",
+        help="the sweep's folder: new, empty, or this sweep's (continued); on a "
+        "cluster a path every node reaches",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        type=address_text,
+        help="join a running Ray cluster: auto, HOST:PORT or ray://HOST:PORT, "
+        f"which must answer within {CONNECT_TIMEOUT_S:g} s (default: start "
+        "a local Ray on --cpus and stop it at the end)",
+    )
+    p.add_argument(
+        "--cpus",
+        type=int_in(1, 4096),
+        default=None,
+        metavar="N",
+        help=f"CPUs of the local Ray (default: this machine's, {os.cpu_count()})",
+    )
+    p.add_argument(
+        "--retries",
+        type=int_in(0, MAX_RETRIES),
+        default=2,
+        metavar="K",
+        help="attempts after a trial's first failure, each resuming from its "
+        "last checkpoint (default: %(default)s)",
+    )
+    p.add_argument(
+        "--steps",
+        type=int_in(1, 10**9),
+        default=None,
+        metavar="N",
+        help="override the file's budget: N env steps per trial (kept in "
+        "DIR/sweep.json; default: the file's [budget])",
+    )
+    p.add_argument(
+        "--dashboard",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the local Ray's dashboard (default: Ray's: on where installed)",
+    )
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="a live status line on stderr (default: when stderr is a terminal; "
+        "else one plain line per finished task)",
+    )
     p.set_defaults(func=run, argv=None)
     return p
 
@@ -64,8 +103,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def continue_command(args: argparse.Namespace) -> str:
     """The command that continues this sweep (what Ctrl-C prints)."""
     cmd = ["fdm-explorer", "sweep", args.sweep, "--out-dir", args.out]
-    for flag, value in (("--address", args.address), ("--cpus", args.cpus),
-                        ("--retries", args.retries), ("--steps", args.steps)):
+    for flag, value in (
+        ("--address", args.address),
+        ("--cpus", args.cpus),
+        ("--retries", args.retries),
+        ("--steps", args.steps),
+    ):
         if value is not None:
             cmd += [flag, str(value)]
     return shlex.join(cmd)
@@ -94,8 +137,11 @@ def run(args: argparse.Namespace) -> int:
         if os.environ.get(TRACEBACK_ENV, "") not in ("", "0"):
             raise
         how = "terminated (SIGTERM)" if terms else "interrupted"
-        print(f"fdm-explorer: {how}: finished trials are kept, unfinished ones resume from "
-              f"their checkpoints; continue with: {continue_command(args)}", file=sys.stderr)
+        print(
+            f"fdm-explorer: {how}: finished trials are kept, unfinished ones resume from "
+            f"their checkpoints; continue with: {continue_command(args)}",
+            file=sys.stderr,
+        )
         return EXIT_TERMINATED if terms else EXIT_INTERRUPTED
 
 
@@ -134,17 +180,28 @@ def _locked(args: argparse.Namespace, sweep: Any, out: Path) -> int:
         nonlocal wrote
         wrote = True
         write_out(out, sweep, overrides)
-        say(f"{sweep.name}: {len(sweep.trials)} trials, "
+        say(
+            f"{sweep.name}: {len(sweep.trials)} trials, "
             f"{len(sweep.trials) and len(sweep.tasks()) * len(sweep.baselines)} baseline "
-            f"evaluations; {sweep.cpus} CPU(s) per trial; writing {out}", prefix="sweep")
+            f"evaluations; {sweep.cpus} CPU(s) per trial; writing {out}",
+            prefix="sweep",
+        )
 
     view = None
     try:
         check_out(out, sweep, overrides)
         view = View(live=args.progress)
-        tally = run_sweep(sweep, out, address=args.address, cpus=args.cpus,
-                          retries=args.retries, dashboard=args.dashboard, view=view,
-                          start=start, note=lambda text: say(text, prefix="sweep"))
+        tally = run_sweep(
+            sweep,
+            out,
+            address=args.address,
+            cpus=args.cpus,
+            retries=args.retries,
+            dashboard=args.dashboard,
+            view=view,
+            start=start,
+            note=lambda text: say(text, prefix="sweep"),
+        )
         view.close()
         from fdm_explorer.sweeps.report import write_report
 
@@ -153,7 +210,9 @@ def _locked(args: argparse.Namespace, sweep: Any, out: Path) -> int:
         if view is not None:
             view.close()
         lock.release(undo=not wrote)
-    print(f"{tally.done} trained or evaluated now, {tally.skipped} finished before, "
-          f"{tally.failed} failed, {tally.retried} retried; results: {out / 'results.csv'}; "
-          f"report: {report}")
+    print(
+        f"{tally.done} trained or evaluated now, {tally.skipped} finished before, "
+        f"{tally.failed} failed, {tally.retried} retried; results: {out / 'results.csv'}; "
+        f"report: {report}"
+    )
     return EXIT_FAILURE if tally.failed else 0

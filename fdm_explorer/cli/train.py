@@ -37,8 +37,12 @@ from fdm_explorer.learning.settings import FLAGS as TRAIN_FLAGS  # flag dest -> 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """The ``train`` subcommand and its options."""
-    p = add_command(subparsers, "train", "train a Soft Actor-Critic agent (stable-baselines3): "
-                    "checkpoints, held-out evaluation, TensorBoard")
+    p = add_command(
+        subparsers,
+        "train",
+        "train a Soft Actor-Critic agent (stable-baselines3): "
+        "checkpoints, held-out evaluation, TensorBoard",
+    )
     train_flags(p, shipped_scenario())
     p.set_defaults(func=run, argv=None)
     return p
@@ -50,23 +54,45 @@ def train_flags(p: argparse.ArgumentParser, ex: Scenario) -> None:
     from fdm_explorer.learning.settings import add_arguments
 
     add_arguments(p, ex)  # one option per setting, from TrainConfig's field metadata
-    p.add_argument("--config", default=None, metavar="TOML_OR_NAME",
-                   help="hyper-parameter file: flat TOML keys named as the settings (a run's "
-                        "config.toml, or a shipped set: sb3-defaults) (default: none, the "
-                        "project's settings)")
-    p.add_argument("--hyperparams", nargs="+", default=None, metavar="NAME=VALUE",
-                   help="override settings, e.g. learning_rate=1e-3 net_arch=[64,64] "
-                        "(after --config, before the named flags) (default: none)")
-    p.add_argument("--run-dir", default=None, metavar="DIR",
-                   help="run directory to create (default: runs/sac-<dynamics>-level<L>-"
-                        "<target>-seed<S>, numbered if taken)")
-    p.add_argument("--resume", default=None, metavar="RUN_DIR",
-                   help="continue this run from its last checkpoint to its total steps "
-                        "(default: start a new run)")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="progress bar on stderr (default: when stderr is a terminal)")
-    p.add_argument("--json", action="store_true",
-                   help="print the result as one JSON object (default: off)")
+    p.add_argument(
+        "--config",
+        default=None,
+        metavar="TOML_OR_NAME",
+        help="hyper-parameter file: flat TOML keys named as the settings (a run's "
+        "config.toml, or a shipped set: sb3-defaults) (default: none, the "
+        "project's settings)",
+    )
+    p.add_argument(
+        "--hyperparams",
+        nargs="+",
+        default=None,
+        metavar="NAME=VALUE",
+        help="override settings, e.g. learning_rate=1e-3 net_arch=[64,64] "
+        "(after --config, before the named flags) (default: none)",
+    )
+    p.add_argument(
+        "--run-dir",
+        default=None,
+        metavar="DIR",
+        help="run directory to create (default: runs/sac-<dynamics>-level<L>-"
+        "<target>-seed<S>, numbered if taken)",
+    )
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="RUN_DIR",
+        help="continue this run from its last checkpoint to its total steps "
+        "(default: start a new run)",
+    )
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="progress bar on stderr (default: when stderr is a terminal)",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print the result as one JSON object (default: off)"
+    )
 
 
 def train_config(args: argparse.Namespace) -> Any:
@@ -129,12 +155,17 @@ def _stopped(run_dir: Path, exc: KeyboardInterrupt) -> int:
     found = training.latest_checkpoint(run_dir) if run_dir.is_dir() else None
     how = "terminated (SIGTERM)" if terminated else "interrupted"
     resume = f"fdm-explorer train --resume {shlex.quote(str(run_dir))}"
-    print(f"fdm-explorer: {how}" + (
-        f": continue the training from step {found[1]['timesteps']:,} with: {resume}"
-        if found is not None else
-        f" before the first checkpoint: train it again from step 0 with: {resume}"
-        if (run_dir / "config.toml").is_file() else
-        " before anything was written: run the same command again"), file=sys.stderr)
+    print(
+        f"fdm-explorer: {how}"
+        + (
+            f": continue the training from step {found[1]['timesteps']:,} with: {resume}"
+            if found is not None
+            else f" before the first checkpoint: train it again from step 0 with: {resume}"
+            if (run_dir / "config.toml").is_file()
+            else " before anything was written: run the same command again"
+        ),
+        file=sys.stderr,
+    )
     return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
 
 
@@ -145,14 +176,28 @@ def run(args: argparse.Namespace) -> int:
     progress = progress_bars(args)
     t0 = time.perf_counter()
     if args.resume is not None:
-        given = [f"--{k.replace('_', '-')}" for k in TRAIN_FLAGS
-                 if k != "steps" and getattr(args, k) is not None]
+        given = [
+            f"--{k.replace('_', '-')}"
+            for k in TRAIN_FLAGS
+            if k != "steps" and getattr(args, k) is not None
+        ]
         if args.config or args.hyperparams or args.run_dir or given:
-            raise ValueError("--resume continues a run with its own configuration: only "
-                             "--steps (a new total) may be given with it, not "
-                             + " ".join(given + [f for f, v in (("--config", args.config),
-                                        ("--hyperparams", args.hyperparams),
-                                        ("--run-dir", args.run_dir)) if v]))
+            raise ValueError(
+                "--resume continues a run with its own configuration: only "
+                "--steps (a new total) may be given with it, not "
+                + " ".join(
+                    given
+                    + [
+                        f
+                        for f, v in (
+                            ("--config", args.config),
+                            ("--hyperparams", args.hyperparams),
+                            ("--run-dir", args.run_dir),
+                        )
+                        if v
+                    ]
+                )
+            )
         run_dir = Path(args.resume)
     else:
         cfg = train_config(args)
@@ -160,8 +205,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         with sigterm_as_interrupt():
             if args.resume is not None:
-                result = training.resume(run_dir, steps=args.steps, progress=progress,
-                                         command=command_line(args))
+                result = training.resume(
+                    run_dir, steps=args.steps, progress=progress, command=command_line(args)
+                )
             else:
                 command = command_line(args)
                 result = training.train(cfg, run_dir, progress=progress, command=command)
@@ -174,17 +220,30 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(result, default=str))
         return 0
     best = result["best"] or {}
-    print(f"trained {result['timesteps']:,} steps ({result['episodes']} episodes, "
-          f"{result['gradient_steps']:,} gradient steps)"
-          + (" (stopped: max_wall_s)" if result["out_of_time"] else " (stopped at "
-             "--stop-tracking)" if result["stopped_early"] else ""))
-    print(f"wall clock: {result['wall_s']:.1f} s this command; the run's training "
-          f"{result['train_wall_s']:.1f} s + validation {result['eval_wall_s']:.1f} s "
-          + ("since it began " if args.resume is not None else "")
-          + "(run.json's result: train_wall_s, eval_wall_s)")
+    print(
+        f"trained {result['timesteps']:,} steps ({result['episodes']} episodes, "
+        f"{result['gradient_steps']:,} gradient steps)"
+        + (
+            " (stopped: max_wall_s)"
+            if result["out_of_time"]
+            else " (stopped at --stop-tracking)"
+            if result["stopped_early"]
+            else ""
+        )
+    )
+    print(
+        f"wall clock: {result['wall_s']:.1f} s this command; the run's training "
+        f"{result['train_wall_s']:.1f} s + validation {result['eval_wall_s']:.1f} s "
+        + ("since it began " if args.resume is not None else "")
+        + "(run.json's result: train_wall_s, eval_wall_s)"
+    )
     if best:
-        print(f"best held-out evaluation at {best['timesteps']:,} steps: tracking success "
-              f"{best['tracking_success_rate']:.1%}, capture {best['capture_rate']:.1%}")
-    print(f"run directory: {run_dir}  (models: best_model.zip, final_model.zip; "
-          f"tensorboard --logdir {run_dir / 'tb'})")
+        print(
+            f"best held-out evaluation at {best['timesteps']:,} steps: tracking success "
+            f"{best['tracking_success_rate']:.1%}, capture {best['capture_rate']:.1%}"
+        )
+    print(
+        f"run directory: {run_dir}  (models: best_model.zip, final_model.zip; "
+        f"tensorboard --logdir {run_dir / 'tb'})"
+    )
     return 0

@@ -14,9 +14,15 @@ from fdm_explorer.config.scenario import Scenario, check_fits, load_scenario
 DEFAULT_AIRCRAFT = {"kinematic": None, "jsbsim": "f16"}  # None: the scenario's profile
 
 
-def build_scenario(scenario: str | Path | Scenario = "explorer", *, level: int | None = None,
-                   tau: float | None = None, target: str | None = None,
-                   boundary: str | None = None, dynamics: str = "kinematic") -> Scenario:
+def build_scenario(
+    scenario: str | Path | Scenario = "explorer",
+    *,
+    level: int | None = None,
+    tau: float | None = None,
+    target: str | None = None,
+    boundary: str | None = None,
+    dynamics: str = "kinematic",
+) -> Scenario:
     """Load a scenario and apply the keyword overrides shared by the env and the CLI.
 
     ``None`` keeps the scenario's value. ``tau`` [s] overrides the level's cycle. The
@@ -28,9 +34,11 @@ def build_scenario(scenario: str | Path | Scenario = "explorer", *, level: int |
     if dynamics not in DYNAMICS:
         raise ValueError(f"unknown dynamics {dynamics!r} (available: {', '.join(DYNAMICS)})")
     if boundary == "clip" and dynamics == "jsbsim":
-        raise ValueError("boundary 'clip' is not available with dynamics 'jsbsim' (a real "
-                         "aircraft cannot be clipped to the map): use 'terminate' or leave "
-                         "boundary unset")
+        raise ValueError(
+            "boundary 'clip' is not available with dynamics 'jsbsim' (a real "
+            "aircraft cannot be clipped to the map): use 'terminate' or leave "
+            "boundary unset"
+        )
     if isinstance(scenario, Scenario):
         sc = scenario
     elif isinstance(scenario, (str, Path)):
@@ -54,14 +62,20 @@ def build_scenario(scenario: str | Path | Scenario = "explorer", *, level: int |
     return sc.replace(**changes) if changes else sc
 
 
-def resolve(dynamics: str = "kinematic", level: int | None = None, target: str | None = None,
-            tau: float | None = None, aircraft: str | None = None,
-            scenario: str | Scenario = "explorer",
-            boundary: str | None = None) -> tuple[Scenario, AircraftProfile]:
+def resolve(
+    dynamics: str = "kinematic",
+    level: int | None = None,
+    target: str | None = None,
+    tau: float | None = None,
+    aircraft: str | None = None,
+    scenario: str | Scenario = "explorer",
+    boundary: str | None = None,
+) -> tuple[Scenario, AircraftProfile]:
     """Scenario and aircraft profile exactly as the env would build them, checked to fit
     together (:func:`~fdm_explorer.config.check_fits`); ``None`` keeps the scenario's."""
-    sc = build_scenario(scenario, level=level, tau=tau, target=target, boundary=boundary,
-                        dynamics=dynamics)
+    sc = build_scenario(
+        scenario, level=level, tau=tau, target=target, boundary=boundary, dynamics=dynamics
+    )
     prof = load_aircraft(aircraft or DEFAULT_AIRCRAFT[dynamics] or sc.aircraft)
     check_fits(sc, prof)
     return sc, prof

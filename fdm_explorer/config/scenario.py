@@ -32,7 +32,7 @@ from fdm_explorer.config.schema import build, read_toml, spec
 class MapConfig:
     """The Explorer map (SPEC §2): a square centred on the origin and an altitude band."""
 
-    half_width_m: float = spec(100.0, 1e6, default=7500.0)   # x, y in [-hw, hw]
+    half_width_m: float = spec(100.0, 1e6, default=7500.0)  # x, y in [-hw, hw]
     h_min_m: float = spec(0.0, 1e5, default=500.0)
     h_max_m: float = spec(0.0, 1e5, default=8000.0)
     earth_radius_m: float = spec(1e5, 1e8, default=6_371_000.0)
@@ -41,19 +41,24 @@ class MapConfig:
 
     def _check(self, where: str) -> None:
         if self.h_max_m <= self.h_min_m:
-            raise ValueError(f"{where}.h_max_m = {self.h_max_m:g} must be > "
-                             f"h_min_m = {self.h_min_m:g}")
+            raise ValueError(
+                f"{where}.h_max_m = {self.h_max_m:g} must be > h_min_m = {self.h_min_m:g}"
+            )
         if 2 * self.spawn_margin_m >= min(self.width_m, self.height_m):
-            raise ValueError(f"{where}.spawn_margin_m = {self.spawn_margin_m:g} leaves no room "
-                             f"to place aircraft in the map (must be < half of min(width "
-                             f"{self.width_m:g}, altitude band {self.height_m:g}) m)")
+            raise ValueError(
+                f"{where}.spawn_margin_m = {self.spawn_margin_m:g} leaves no room "
+                f"to place aircraft in the map (must be < half of min(width "
+                f"{self.width_m:g}, altitude band {self.height_m:g}) m)"
+            )
         corner = math.sqrt(2.0) * self.half_width_m
         if corner > MAX_CORNER_FRACTION_OF_R * self.earth_radius_m:
             limit = MAX_CORNER_FRACTION_OF_R * self.earth_radius_m / math.sqrt(2.0)
-            raise ValueError(f"{where}.half_width_m = {self.half_width_m:g} is too wide for "
-                             f"earth_radius_m = {self.earth_radius_m:g}: the map's corner must "
-                             f"be within {MAX_CORNER_FRACTION_OF_R:g} R of its centre "
-                             f"(half_width_m <= {limit:.0f})")
+            raise ValueError(
+                f"{where}.half_width_m = {self.half_width_m:g} is too wide for "
+                f"earth_radius_m = {self.earth_radius_m:g}: the map's corner must "
+                f"be within {MAX_CORNER_FRACTION_OF_R:g} R of its centre "
+                f"(half_width_m <= {limit:.0f})"
+            )
 
     @property
     def width_m(self) -> float:
@@ -87,7 +92,8 @@ class EpisodeConfig:
     duration_s: float = spec(0.0, 1e5, lo_open=True, default=400.0)
     level: int = spec(1, 4, default=3)
     level_tau_s: dict[str, float] = field(
-        default_factory=lambda: {"1": 1.0, "2": 0.8, "3": 0.4, "4": 0.2})
+        default_factory=lambda: {"1": 1.0, "2": 0.8, "3": 0.4, "4": 0.2}
+    )
     tau_s: float = spec(0.0, MAX_TAU_S, default=0.0)
     capture_distance_m: float = spec(0.0, 1e6, lo_open=True, default=3000.0)
     success_hold_ratio: float = spec(0.0, 1.0, default=0.9)
@@ -98,24 +104,34 @@ class EpisodeConfig:
         if keys != set(LEVELS):
             wrong = sorted(keys - set(LEVELS)) or sorted(set(LEVELS) - keys)
             what = "unknown" if keys - set(LEVELS) else "missing"
-            raise ValueError(f"{where}.level_tau_s: {what} level {wrong[0]!r} (give the cycle of "
-                             f"each level {', '.join(LEVELS)}, e.g. {{ \"1\" = 1.0, ... }})")
+            raise ValueError(
+                f"{where}.level_tau_s: {what} level {wrong[0]!r} (give the cycle of "
+                f'each level {", ".join(LEVELS)}, e.g. {{ "1" = 1.0, ... }})'
+            )
         for key, tau in self.level_tau_s.items():
-            if (isinstance(tau, bool) or not isinstance(tau, (int, float))
-                    or not 0 < tau <= MAX_TAU_S):
-                raise ValueError(f"{where}.level_tau_s.{key} = {tau!r} is out of range "
-                                 f"(0, {MAX_TAU_S:g}] s")
+            if (
+                isinstance(tau, bool)
+                or not isinstance(tau, (int, float))
+                or not 0 < tau <= MAX_TAU_S
+            ):
+                raise ValueError(
+                    f"{where}.level_tau_s.{key} = {tau!r} is out of range (0, {MAX_TAU_S:g}] s"
+                )
         tau = self.cycle_s
-        source = f"tau_s = {self.tau_s:g}" if self.tau_s > 0 else (
-            f"level {self.level}: tau = {tau:g}")
+        source = (
+            f"tau_s = {self.tau_s:g}" if self.tau_s > 0 else (f"level {self.level}: tau = {tau:g}")
+        )
         if self.duration_s < tau:
-            raise ValueError(f"{where}.duration_s = {self.duration_s:g} is shorter than one "
-                             f"cycle ({source} s)")
+            raise ValueError(
+                f"{where}.duration_s = {self.duration_s:g} is shorter than one cycle ({source} s)"
+            )
         steps = self.duration_s / tau
         if steps > MAX_EPISODE_STEPS:
-            raise ValueError(f"{where}.duration_s = {self.duration_s:g} at {source} s makes "
-                             f"{steps:.3g} steps per episode, more than the limit "
-                             f"{MAX_EPISODE_STEPS:,} (use a larger tau or a shorter duration)")
+            raise ValueError(
+                f"{where}.duration_s = {self.duration_s:g} at {source} s makes "
+                f"{steps:.3g} steps per episode, more than the limit "
+                f"{MAX_EPISODE_STEPS:,} (use a larger tau or a shorter duration)"
+            )
 
     @property
     def cycle_s(self) -> float:
@@ -145,23 +161,31 @@ class TargetConfig:
     face_hysteresis_m: float = spec(0.0, 1e5, default=300.0)
     # mixture: each episode flies one of these models, drawn with these (relative) weights
     mixture: dict[str, float] = field(
-        default_factory=lambda: {"random": 1.0, "weave": 1.0, "evasive": 1.0})
+        default_factory=lambda: {"random": 1.0, "weave": 1.0, "evasive": 1.0}
+    )
 
     def _check(self, where: str) -> None:
         # every weight is checked, whatever the model: a bad value is never kept unseen
         for key, weight in self.mixture.items():
             if key not in MIXTURE_COMPONENTS:
-                raise ValueError(f"{where}.mixture: unknown model {key!r} (allowed: "
-                                 f"{', '.join(MIXTURE_COMPONENTS)})")
-            if (isinstance(weight, bool) or not isinstance(weight, (int, float))
-                    or not math.isfinite(weight) or weight < 0):
-                raise ValueError(f"{where}.mixture.{key} = {weight!r} must be a finite "
-                                 "weight >= 0")
+                raise ValueError(
+                    f"{where}.mixture: unknown model {key!r} (allowed: "
+                    f"{', '.join(MIXTURE_COMPONENTS)})"
+                )
+            if (
+                isinstance(weight, bool)
+                or not isinstance(weight, (int, float))
+                or not math.isfinite(weight)
+                or weight < 0
+            ):
+                raise ValueError(f"{where}.mixture.{key} = {weight!r} must be a finite weight >= 0")
         if self.model != "mixture":
             return
         if not self.mixture:
-            raise ValueError(f"{where}.mixture is empty (give each model's weight, e.g. "
-                             "{ random = 1.0, weave = 1.0, evasive = 1.0 })")
+            raise ValueError(
+                f"{where}.mixture is empty (give each model's weight, e.g. "
+                "{ random = 1.0, weave = 1.0, evasive = 1.0 })"
+            )
         if not sum(self.mixture.values()) > 0:
             raise ValueError(f"{where}.mixture: every weight is 0 (at least one must be > 0)")
 
@@ -212,29 +236,39 @@ class Scenario:
     def _check(self, where: str) -> None:
         m, ep, tg = self.map, self.episode, self.target
         if ep.capture_distance_m >= m.diagonal_m:
-            raise ValueError(f"{where} episode.capture_distance_m = {ep.capture_distance_m:g} "
-                             f"must be < the map's diagonal {m.diagonal_m:.0f} m (map.half_width_m"
-                             ", h_min_m, h_max_m): every start would be a capture")
+            raise ValueError(
+                f"{where} episode.capture_distance_m = {ep.capture_distance_m:g} "
+                f"must be < the map's diagonal {m.diagonal_m:.0f} m (map.half_width_m"
+                ", h_min_m, h_max_m): every start would be a capture"
+            )
         if tg.model == "random-aircraft":
             lat = G_MPS2 * math.sqrt(tg.n_f**2 - 1.0)
             radius = tg.speed_mps**2 / lat
-            room = 2.0 * radius + tg.face_margin_m + 2.0 * tg.speed_mps * ep.cycle_s \
+            room = (
+                2.0 * radius
+                + tg.face_margin_m
+                + 2.0 * tg.speed_mps * ep.cycle_s
                 + tg.face_hysteresis_m
+            )
             if room >= m.half_width_m:
                 raise ValueError(
                     f"{where} the random-aircraft target needs map.half_width_m > {room:.0f} m "
                     f"(two turn radii {radius:.0f} m at target.speed_mps = {tg.speed_mps:g} "
                     f"and n_f = {tg.n_f:g}, plus face_margin_m, 2 cycles of travel and "
-                    f"face_hysteresis_m), got {m.half_width_m:g} m")
+                    f"face_hysteresis_m), got {m.half_width_m:g} m"
+                )
             if 2.0 * tg.face_margin_m >= m.h_max_m - m.h_min_m:
                 raise ValueError(
                     f"{where} target.face_margin_m = {tg.face_margin_m:g} must be under half "
                     f"the altitude band ({0.5 * (m.h_max_m - m.h_min_m):g} m): the "
-                    "random-aircraft target keeps that far from the floor and the ceiling")
+                    "random-aircraft target keeps that far from the floor and the ceiling"
+                )
         if "weave" in tg.components and tg.weave_period_s < 2.0 * ep.cycle_s:
-            raise ValueError(f"{where} target.weave_period_s = {tg.weave_period_s:g} must be >= "
-                             f"2 cycles (2 tau = {2.0 * ep.cycle_s:g} s) or the weave is "
-                             "sampled below its Nyquist rate")
+            raise ValueError(
+                f"{where} target.weave_period_s = {tg.weave_period_s:g} must be >= "
+                f"2 cycles (2 tau = {2.0 * ep.cycle_s:g} s) or the weave is "
+                "sampled below its Nyquist rate"
+            )
 
     def replace(self, **sections: Mapping[str, Any]) -> Scenario:
         """Copy with some fields changed, validated: ``replace(episode={"level": 2})``."""
@@ -263,7 +297,8 @@ def check_fits(scenario: Scenario, profile: AircraftProfile) -> None:
             f"aircraft '{profile.name}' v_max_mps = {profile.v_max_mps:g} x tau = "
             f"{scenario.episode.cycle_s:g} s = {ramp:g} m of travel per cycle must be < half "
             f"the map's smallest extent ({room:g} m, scenario '{scenario.name}' map): use a "
-            f"smaller tau (< {room / profile.v_max_mps:.3g} s) or a larger map")
+            f"smaller tau (< {room / profile.v_max_mps:.3g} s) or a larger map"
+        )
 
 
 def to_table(obj: Any) -> dict[str, Any]:
@@ -280,8 +315,10 @@ def load_scenario(name_or_path: str | Path = "explorer") -> Scenario:
         folder = Path(__file__).resolve().parents[1] / "scenarios"
         avail = sorted(p.stem for p in folder.glob("*.toml"))
         if str(name_or_path) not in avail:
-            raise ValueError(f"unknown scenario {str(name_or_path)!r} (available: "
-                             f"{', '.join(avail)}, or the path of a .toml file)")
+            raise ValueError(
+                f"unknown scenario {str(name_or_path)!r} (available: "
+                f"{', '.join(avail)}, or the path of a .toml file)"
+            )
         path = folder / f"{name_or_path}.toml"
     if not path.is_file():
         raise ValueError(f"scenario file not found: {path}")

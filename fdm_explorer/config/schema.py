@@ -16,15 +16,30 @@ from pathlib import Path
 from typing import Any, get_args, get_type_hints
 
 
-def spec(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-         hi_open: bool = False, choices: tuple[Any, ...] | None = None,
-         default: Any = dataclasses.MISSING, default_factory: Any = dataclasses.MISSING,
-         help: str | None = None, unit: str | None = None) -> Any:  # noqa: A002 (argparse's word)
+def spec(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    choices: tuple[Any, ...] | None = None,
+    default: Any = dataclasses.MISSING,
+    default_factory: Any = dataclasses.MISSING,
+    help: str | None = None,
+    unit: str | None = None,
+) -> Any:  # noqa: A002 (argparse's word)
     """A dataclass field with its allowed range (closed unless ``*_open``) or choices, and
     what a user reads of it: ``help`` (one sentence) and ``unit`` (e.g. ``"s"``, ``"m"``;
     None: dimensionless). Everything lives in the field's ``metadata``."""
-    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "choices": choices,
-            "help": help, "unit": unit}
+    meta = {
+        "lo": lo,
+        "hi": hi,
+        "lo_open": lo_open,
+        "hi_open": hi_open,
+        "choices": choices,
+        "help": help,
+        "unit": unit,
+    }
     if default_factory is not dataclasses.MISSING:
         return field(default_factory=default_factory, metadata=meta)
     if default is dataclasses.MISSING:
@@ -50,9 +65,16 @@ def interval(text: str, *, help: str | None = None, unit: str | None = None) -> 
         except ValueError:
             return tok  # a symbol, resolved at check time
 
-    meta = {"lo": bound(lo_s), "hi": bound(hi_s), "lo_open": text[0] == "(",
-            "hi_open": text[-1] == ")", "choices": None, "help": help, "unit": unit,
-            "interval": text}
+    meta = {
+        "lo": bound(lo_s),
+        "hi": bound(hi_s),
+        "lo_open": text[0] == "(",
+        "hi_open": text[-1] == ")",
+        "choices": None,
+        "help": help,
+        "unit": unit,
+        "interval": text,
+    }
     return field(metadata=meta)
 
 
@@ -90,8 +112,13 @@ def allowed(meta: Mapping[str, Any]) -> str:
     return f" (allowed: {range_text(meta)})" if has else ""
 
 
-def check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str,
-                symbols: Mapping[str, float] | None = None) -> Any:
+def check_value(
+    value: Any,
+    typ: Any,
+    meta: Mapping[str, Any],
+    where: str,
+    symbols: Mapping[str, float] | None = None,
+) -> Any:
     """``value`` of a field of type ``typ`` (float, int, str or bool) checked against its
     metadata (:func:`spec`, :func:`interval`; ``symbols`` resolve an interval's symbolic
     bounds); a bad one raises a one-line ``ValueError`` that starts with ``where`` (the
@@ -120,10 +147,13 @@ def check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str,
         bad_hi = hi is not None and (value >= hi if meta.get("hi_open") else value > hi)
         if bad_lo or bad_hi:
             symbolic = any(isinstance(meta.get(k), str) for k in ("lo", "hi"))
-            resolved = (f" = [{-math.inf if lo is None else lo:g}, "
-                        f"{math.inf if hi is None else hi:g}] for "
-                        + ", ".join(f"{k} = {v:g}" for k, v in (symbols or {}).items())
-                        if symbolic and symbols else "")
+            resolved = (
+                f" = [{-math.inf if lo is None else lo:g}, "
+                f"{math.inf if hi is None else hi:g}] for "
+                + ", ".join(f"{k} = {v:g}" for k, v in (symbols or {}).items())
+                if symbolic and symbols
+                else ""
+            )
             shown = f"{value:g}" if meta.get("interval") else repr(value)  # gains read as %g
             raise ValueError(f"{where} = {shown} is out of range {range_text(meta)}{resolved}")
     return value
@@ -149,8 +179,9 @@ def build(cls: type, table: Mapping[str, Any], where: str) -> Any:
         name = f"{where}{sep}{f.name}"
         typ = hints[f.name]
         if f.name not in table:
-            has_default = (f.default is not dataclasses.MISSING
-                           or f.default_factory is not dataclasses.MISSING)
+            has_default = (
+                f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+            )
             if has_default:
                 continue
             raise ValueError(f"{name} is missing{allowed(f.metadata)}")
@@ -200,6 +231,7 @@ def int_text(text: str) -> int:
 
 def int_in(lo: int, hi: int) -> Any:
     """An argparse type: an integer in ``[lo, hi]`` (exponent form allowed: ``1e6``)."""
+
     def parse(text: str) -> int:
         try:
             value = int_text(text)
@@ -208,6 +240,7 @@ def int_in(lo: int, hi: int) -> Any:
         if not lo <= value <= hi:
             raise argparse.ArgumentTypeError(f"{value} is out of range [{lo}, {hi:,}]")
         return value
+
     return parse
 
 
@@ -225,6 +258,7 @@ def positive_number(unit: str = "", hint: str = "") -> Any:
         if not (math.isfinite(value) and value > 0):
             raise argparse.ArgumentTypeError(f"{text}{suffix} must be a finite number > 0{tail}")
         return value
+
     return parse
 
 

@@ -35,8 +35,10 @@ def validate_action(action: np.ndarray | list | tuple, n: int) -> np.ndarray:
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"action = {action!r} is not an array of numbers (lateral, "
-                         "tangential, normal) in [-1, 1]") from None
+        raise ValueError(
+            f"action = {action!r} is not an array of numbers (lateral, "
+            "tangential, normal) in [-1, 1]"
+        ) from None
     if a.shape == (n, 3) or (n == 1 and a.shape == (3,)):
         out = np.empty((n, 3))
         if _clip_rows(a.reshape(n, 3), out):
@@ -46,14 +48,18 @@ def validate_action(action: np.ndarray | list | tuple, n: int) -> np.ndarray:
             a = a.reshape(1, 3)
         else:
             want = "(3,)" if n == 1 else f"({n}, 3)"
-            raise ValueError(f"action has shape {a.shape}, expected {want} "
-                             f"(lateral, tangential, normal) in [-1, 1]")
+            raise ValueError(
+                f"action has shape {a.shape}, expected {want} "
+                f"(lateral, tangential, normal) in [-1, 1]"
+            )
     if not np.isfinite(a).all():
         bad = np.argwhere(~np.isfinite(a))[0]
         name = ACTION_NAMES[bad[-1]]
         where = f"action[{bad[0]}]" if n > 1 else "action"
-        raise ValueError(f"{where} has a non-finite {name} component ({a[tuple(bad)]}); "
-                         "actions must be finite numbers in [-1, 1]")
+        raise ValueError(
+            f"{where} has a non-finite {name} component ({a[tuple(bad)]}); "
+            "actions must be finite numbers in [-1, 1]"
+        )
     return np.clip(a, -1.0, 1.0)
 
 
@@ -70,8 +76,9 @@ def _clip_rows(action: np.ndarray, out: np.ndarray) -> bool:
 
 
 @kernel
-def accel_enu_rows(action: np.ndarray, vel_enu: np.ndarray, n_f: np.ndarray, n_g: np.ndarray,
-                   out: np.ndarray) -> None:
+def accel_enu_rows(
+    action: np.ndarray, vel_enu: np.ndarray, n_f: np.ndarray, n_g: np.ndarray, out: np.ndarray
+) -> None:
     """Row kernel of the command layer: ``out[i] = C_i (action[i] * a_max_i)``.
 
     ``n_f``/``n_g`` hold one overload pair per row.
@@ -87,8 +94,9 @@ def accel_enu_rows(action: np.ndarray, vel_enu: np.ndarray, n_f: np.ndarray, n_g
         out[i, 2] = tan * st + nor * ct
 
 
-def accel_bounds(sin_theta: np.ndarray, cos_theta: np.ndarray, n_f: float | np.ndarray,
-                 n_g: float | np.ndarray) -> np.ndarray:
+def accel_bounds(
+    sin_theta: np.ndarray, cos_theta: np.ndarray, n_f: float | np.ndarray, n_g: float | np.ndarray
+) -> np.ndarray:
     """Per-axis acceleration bounds ``(N, 3)`` [m/s^2]: (lateral, tangential, normal)."""
     out = np.empty((sin_theta.shape[0], 3))
     out[:, 0] = G_MPS2 * np.sqrt(np.square(n_f) - 1.0)
@@ -107,16 +115,21 @@ class AccelerationCommand:
         n_f_arr = np.asarray(n_f, dtype=float)
         n_g_arr = np.asarray(n_g, dtype=float)
         if np.any(n_f_arr < 1.0) or np.any(n_g_arr <= 1.0):
-            raise ValueError(f"overloads must be n_f >= 1 and n_g > 1 (so that a_max_tan > 0), "
-                             f"got n_f={n_f}, n_g={n_g}")
+            raise ValueError(
+                f"overloads must be n_f >= 1 and n_g > 1 (so that a_max_tan > 0), "
+                f"got n_f={n_f}, n_g={n_g}"
+            )
         self.n_f = n_f
         self.n_g = n_g
         self._rows: tuple[int, np.ndarray, np.ndarray] | None = None
 
     def _row_limits(self, m: int) -> tuple[np.ndarray, np.ndarray]:
         if self._rows is None or self._rows[0] != m:
-            self._rows = (m, np.broadcast_to(np.asarray(self.n_f, dtype=float), (m,)).copy(),
-                          np.broadcast_to(np.asarray(self.n_g, dtype=float), (m,)).copy())
+            self._rows = (
+                m,
+                np.broadcast_to(np.asarray(self.n_f, dtype=float), (m,)).copy(),
+                np.broadcast_to(np.asarray(self.n_g, dtype=float), (m,)).copy(),
+            )
         return self._rows[1], self._rows[2]
 
     def bounds(self, vel_enu: np.ndarray) -> np.ndarray:
@@ -134,8 +147,9 @@ class AccelerationCommand:
         accel_enu_rows(action, vel_enu, n_f, n_g, out)
         return out
 
-    def to_action(self, accel_enu: np.ndarray, vel_enu: np.ndarray, *,
-                  keep_turn_direction: bool = False) -> np.ndarray:
+    def to_action(
+        self, accel_enu: np.ndarray, vel_enu: np.ndarray, *, keep_turn_direction: bool = False
+    ) -> np.ndarray:
         """Inverse: a desired local-frame acceleration -> the action that best gives it.
 
         Each component is clipped to [-1, 1]; with ``keep_turn_direction`` the
@@ -152,8 +166,9 @@ class AccelerationCommand:
         return np.clip(act, -1.0, 1.0)
 
 
-def accel_command_enu(action: np.ndarray, vel_enu: np.ndarray, n_f: float,
-                      n_g: float) -> np.ndarray:
+def accel_command_enu(
+    action: np.ndarray, vel_enu: np.ndarray, n_f: float, n_g: float
+) -> np.ndarray:
     """Functional form: validate ``action`` (N, 3), then return ``a_enu`` (N, 3) [m/s^2]."""
     vel = np.atleast_2d(np.asarray(vel_enu, dtype=float))
     a = validate_action(action, vel.shape[0])

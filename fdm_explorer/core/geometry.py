@@ -85,22 +85,28 @@ def constraint_frame(vel_enu: np.ndarray) -> np.ndarray:
     return c
 
 
-def constraint_to_local(a_c: np.ndarray, sin_t: np.ndarray, cos_t: np.ndarray,
-                        sin_p: np.ndarray, cos_p: np.ndarray,
-                        out: np.ndarray | None = None) -> np.ndarray:
+def constraint_to_local(
+    a_c: np.ndarray,
+    sin_t: np.ndarray,
+    cos_t: np.ndarray,
+    sin_p: np.ndarray,
+    cos_p: np.ndarray,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
     """``C @ a_c`` for a batch, from the frame angles (no 3x3 matrices built)."""
     lat, tan, nor = a_c[:, 0], a_c[:, 1], a_c[:, 2]
     if out is None:
         out = np.empty_like(a_c)
-    horiz = tan * cos_t - nor * sin_t          # along-heading horizontal part
+    horiz = tan * cos_t - nor * sin_t  # along-heading horizontal part
     out[:, 0] = lat * sin_p + horiz * cos_p
     out[:, 1] = horiz * sin_p - lat * cos_p
     out[:, 2] = tan * sin_t + nor * cos_t
     return out
 
 
-def local_to_constraint(a_enu: np.ndarray, sin_t: np.ndarray, cos_t: np.ndarray,
-                        sin_p: np.ndarray, cos_p: np.ndarray) -> np.ndarray:
+def local_to_constraint(
+    a_enu: np.ndarray, sin_t: np.ndarray, cos_t: np.ndarray, sin_p: np.ndarray, cos_p: np.ndarray
+) -> np.ndarray:
     """``C.T @ a_enu`` for a batch: (lateral, tangential, normal) components."""
     ax, ay, az = a_enu[:, 0], a_enu[:, 1], a_enu[:, 2]
     horiz = ax * cos_p + ay * sin_p
@@ -127,8 +133,9 @@ def h_from_xyz(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, radius_m: floa
 # ------------------------------------------------------------------ geodetic
 
 
-def map_to_geodetic(x_m: np.ndarray, y_m: np.ndarray, h_m: np.ndarray,
-                    origin: OriginConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def map_to_geodetic(
+    x_m: np.ndarray, y_m: np.ndarray, h_m: np.ndarray, origin: OriginConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Map frame -> WGS-84 ``(lat_deg, lon_deg, alt_m)``.
 
     ``x, y`` are the east/north coordinates (pymap3d ENU) of the ground point under
@@ -140,17 +147,20 @@ def map_to_geodetic(x_m: np.ndarray, y_m: np.ndarray, h_m: np.ndarray,
     y = np.asarray(y_m, dtype=float)
     up = np.zeros_like(x)
     for _ in range(3):
-        lat, lon, alt = pymap3d.enu2geodetic(x, y, up, origin.lat_deg, origin.lon_deg,
-                                             origin.ground_alt_m)
+        lat, lon, alt = pymap3d.enu2geodetic(
+            x, y, up, origin.lat_deg, origin.lon_deg, origin.ground_alt_m
+        )
         up = up - (np.asarray(alt) - origin.ground_alt_m)
     return np.asarray(lat), np.asarray(lon), origin.ground_alt_m + np.asarray(h_m, dtype=float)
 
 
-def geodetic_to_map(lat_deg: np.ndarray, lon_deg: np.ndarray, alt_m: np.ndarray,
-                    origin: OriginConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def geodetic_to_map(
+    lat_deg: np.ndarray, lon_deg: np.ndarray, alt_m: np.ndarray, origin: OriginConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """WGS-84 -> map frame ``(x_m, y_m, h_m)``, the inverse of :func:`map_to_geodetic`."""
-    e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, origin.ground_alt_m, origin.lat_deg,
-                                   origin.lon_deg, origin.ground_alt_m)
+    e, n, _ = pymap3d.geodetic2enu(
+        lat_deg, lon_deg, origin.ground_alt_m, origin.lat_deg, origin.lon_deg, origin.ground_alt_m
+    )
     return np.asarray(e), np.asarray(n), np.asarray(alt_m, dtype=float) - origin.ground_alt_m
 
 

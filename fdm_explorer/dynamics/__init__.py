@@ -13,10 +13,15 @@ def make_dynamics(name: str, n: int, scenario: Scenario, profile: AircraftProfil
     """Build back end ``name`` for ``n`` UCAVs of ``profile`` in ``scenario``."""
     tau = scenario.episode.cycle_s
     if name == "kinematic":
-        return KinematicDynamics(n, tau, v_max_mps=profile.v_max_mps,
-                                 v_min_mps=profile.v_min_mps, map_cfg=scenario.map,
-                                 clip=scenario.map.boundary == "clip",
-                                 envelope=profile.envelope)
+        return KinematicDynamics(
+            n,
+            tau,
+            v_max_mps=profile.v_max_mps,
+            v_min_mps=profile.v_min_mps,
+            map_cfg=scenario.map,
+            clip=scenario.map.boundary == "clip",
+            envelope=profile.envelope,
+        )
     if name == "jsbsim":
         from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
 

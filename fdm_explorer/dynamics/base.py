@@ -13,8 +13,8 @@ class Status(enum.IntEnum):
     """Per-aircraft outcome of a dynamics step."""
 
     OK = 0
-    CRASHED = 1        # ground contact
-    DIVERGED = 2       # NaN/inf or an absurd state from the FDM
+    CRASHED = 1  # ground contact
+    DIVERGED = 2  # NaN/inf or an absurd state from the FDM
     OUT_OF_BOUNDS = 3  # left the map (boundary rule "terminate", or a back end that cannot clip)
 
 
@@ -42,8 +42,10 @@ def check_mask(mask: np.ndarray | None, n: int, name: str = "reset mask") -> np.
         return None
     arr = np.asarray(mask)
     if arr.dtype != np.bool_ or arr.shape != (n,):
-        raise ValueError(f"{name} must be a bool array of shape ({n},), got dtype {arr.dtype} "
-                         f"and shape {arr.shape}")
+        raise ValueError(
+            f"{name} must be a bool array of shape ({n},), got dtype {arr.dtype} "
+            f"and shape {arr.shape}"
+        )
     return arr
 
 
@@ -61,8 +63,10 @@ def mask_rows(values: np.ndarray, n: int, mask: np.ndarray | None, name: str) ->
     if arr.shape == (n, 3):
         return arr[mask]
     if arr.shape != (k, 3):
-        raise ValueError(f"{name} has shape {arr.shape}, expected ({n}, 3) or ({k}, 3) "
-                         f"(one row per aircraft, or per reset aircraft of the mask)")
+        raise ValueError(
+            f"{name} has shape {arr.shape}, expected ({n}, 3) or ({k}, 3) "
+            f"(one row per aircraft, or per reset aircraft of the mask)"
+        )
     return arr
 
 
@@ -94,8 +98,7 @@ class Dynamics(Protocol):
     ny: np.ndarray
     status: np.ndarray
 
-    def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray,
-              mask: np.ndarray | None = None) -> None:
+    def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray, mask: np.ndarray | None = None) -> None:
         """Place aircraft ``mask`` (``(n,)`` bool; all when None) at ``pos_m`` flying
         ``vel_mps``; their status becomes OK, the other aircraft are untouched.
 

@@ -48,8 +48,9 @@ def straight_roll_state(vel: np.ndarray) -> np.ndarray:
     u = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
     up = np.array([0.0, 0.0, 1.0]) - u[:, 2:3] * u
     norm = np.linalg.norm(up, axis=1)
-    d = np.where(norm[:, None] > 1e-9, up / np.maximum(norm, 1e-300)[:, None],
-                 np.array([1.0, 0.0, 0.0]))
+    d = np.where(
+        norm[:, None] > 1e-9, up / np.maximum(norm, 1e-300)[:, None], np.array([1.0, 0.0, 0.0])
+    )
     return np.column_stack([d, norm, u[:, 2] * G_MPS2])
 
 
@@ -81,9 +82,17 @@ def bilinear(table: np.ndarray, i: int, wi: float, j: int, wj: float) -> float:
 
 
 @kernel
-def envelope_rows(a_cmd: np.ndarray, vel: np.ndarray, speeds: np.ndarray, loads: np.ndarray,
-                  n_max: np.ndarray, f_max: np.ndarray, f_min: np.ndarray, alpha: float,
-                  a_reached: np.ndarray) -> None:
+def envelope_rows(
+    a_cmd: np.ndarray,
+    vel: np.ndarray,
+    speeds: np.ndarray,
+    loads: np.ndarray,
+    n_max: np.ndarray,
+    f_max: np.ndarray,
+    f_min: np.ndarray,
+    alpha: float,
+    a_reached: np.ndarray,
+) -> None:
     """Row kernel of the envelope (module docstring): the command ``a_cmd`` (ENU [m/s^2])
     limited to the load factor ``n_max(v)`` and the tangential specific force
     ``[f_min(v, n), f_max(v, n)]``, then ``a_reached += alpha (limited - a_reached)``."""
@@ -122,10 +131,22 @@ ROLL_PULL_SUBSTEPS = 8
 
 
 @kernel
-def roll_pull_rows(a_cmd: np.ndarray, vel: np.ndarray, height: np.ndarray, alts: np.ndarray,
-                   speeds: np.ndarray, loads: np.ndarray, n_max: np.ndarray, f_max: np.ndarray,
-                   f_min: np.ndarray, par: np.ndarray, tau: float, v_min: np.ndarray,
-                   state: np.ndarray, a_out: np.ndarray) -> None:
+def roll_pull_rows(
+    a_cmd: np.ndarray,
+    vel: np.ndarray,
+    height: np.ndarray,
+    alts: np.ndarray,
+    speeds: np.ndarray,
+    loads: np.ndarray,
+    n_max: np.ndarray,
+    f_max: np.ndarray,
+    f_min: np.ndarray,
+    par: np.ndarray,
+    tau: float,
+    v_min: np.ndarray,
+    state: np.ndarray,
+    a_out: np.ndarray,
+) -> None:
     """Row kernel of the roll-before-pull response (module docstring, ``KinematicEnvelope``).
 
     The tables have a leading altitude dimension (``n_max[altitude, speed]``,
@@ -238,7 +259,7 @@ def roll_pull_rows(a_cmd: np.ndarray, vel: np.ndarray, height: np.ndarray, alts:
             # roll, then pull: the load above 1 g unloaded while the bank error is large
             ce = math.cos(err)
             if n_t > 1.0:
-                n_aim = 1.0 + (n_t - 1.0) * (ce ** power if ce > 0.0 else 0.0)
+                n_aim = 1.0 + (n_t - 1.0) * (ce**power if ce > 0.0 else 0.0)
             else:
                 n_aim = n_t
             dn_step = k_nz * (n_aim - n)

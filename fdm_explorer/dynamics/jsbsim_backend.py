@@ -199,8 +199,9 @@ class JsbsimDynamics:
         for j, i in enumerate(idx):
             self._reset_one(int(i), pos[j], vel[j])
 
-    def check_start(self, pos_m: np.ndarray, vel_mps: np.ndarray,
-                    rows: np.ndarray | None = None) -> None:
+    def check_start(
+        self, pos_m: np.ndarray, vel_mps: np.ndarray, rows: np.ndarray | None = None
+    ) -> None:
         """Raise a one-line ``ValueError`` unless every ``(k, 3)`` start state is finite and
         inside the start envelope (class docstring); ``rows`` labels them (default 0..k-1).
         Changes nothing."""
@@ -245,8 +246,15 @@ class JsbsimDynamics:
         self.nz[i] = nz
         self.ny[i] = craft.read_nodes["ny_g"].get_double_value()
 
-    def _set_start(self, craft: JsbsimAircraft, pos: np.ndarray, vel: np.ndarray,
-                   speed: float, gamma_deg: float, run_ic: bool = True) -> None:
+    def _set_start(
+        self,
+        craft: JsbsimAircraft,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        speed: float,
+        gamma_deg: float,
+        run_ic: bool = True,
+    ) -> None:
         """Put the FDM at the start ``(pos, vel)``, engine running, gear up, every control
         and trim command at zero: what the trim (full or fast) starts from. ``run_ic``
         False: JSBSim's reset does not evaluate the model (the fast path evaluates it)."""
@@ -297,8 +305,9 @@ class JsbsimDynamics:
         except jsbsim.TrimFailureError:
             return False
 
-    def _fast_trim(self, i: int, pos: np.ndarray, vel: np.ndarray, speed: float,
-                   gamma_deg: float) -> bool:
+    def _fast_trim(
+        self, i: int, pos: np.ndarray, vel: np.ndarray, speed: float, gamma_deg: float
+    ) -> bool:
         """The fast reset (:mod:`fdm_explorer.dynamics.jsbsim_trim`): the start as drawn,
         trimmed by Newton steps from its cell's cached trim; False (nothing to rely on in
         the FDM) when the cell has no trim or the steps do not converge."""
@@ -309,8 +318,10 @@ class JsbsimDynamics:
         def node_trim() -> np.ndarray | None:
             v_n, h_n, g_n = cache.node(key)
             g = math.radians(g_n)
-            if not (self.profile.v_min_mps <= v_n <= self.profile.v_max_mps
-                    and CRASH_HEIGHT_M < h_n <= self.start_h_max_m):
+            if not (
+                self.profile.v_min_mps <= v_n <= self.profile.v_max_mps
+                and CRASH_HEIGHT_M < h_n <= self.start_h_max_m
+            ):
                 return None
             n_vel = np.array([0.0, v_n * math.cos(g), v_n * math.sin(g)])
             self._set_start(craft, np.array([0.0, 0.0, h_n]), n_vel, v_n, g_n)
@@ -329,12 +340,19 @@ class JsbsimDynamics:
     def _state(self, i: int) -> tuple[float, float, float, float, float, float]:
         """Aircraft ``i``'s map position [m] and ENU velocity [m/s] as read from JSBSim."""
         s = self._aircraft[i].state_nodes
-        x, y, h = self._frame.to_map(s["lat_deg"].get_double_value(),
-                                     s["lon_deg"].get_double_value(),
-                                     s["alt_ft"].get_double_value() * M_PER_FT)
-        return (x, y, h, s["v_east_fps"].get_double_value() * M_PER_FT,
-                s["v_north_fps"].get_double_value() * M_PER_FT,
-                -s["v_down_fps"].get_double_value() * M_PER_FT)
+        x, y, h = self._frame.to_map(
+            s["lat_deg"].get_double_value(),
+            s["lon_deg"].get_double_value(),
+            s["alt_ft"].get_double_value() * M_PER_FT,
+        )
+        return (
+            x,
+            y,
+            h,
+            s["v_east_fps"].get_double_value() * M_PER_FT,
+            s["v_north_fps"].get_double_value() * M_PER_FT,
+            -s["v_down_fps"].get_double_value() * M_PER_FT,
+        )
 
     def _read_state(self, i: int) -> None:
         x, y, h, ve, vn, vu = self._state(i)
@@ -364,10 +382,12 @@ class JsbsimDynamics:
     def __reduce__(self) -> Any:
         """Copies and pickles are refused in one line: each aircraft is a live C++ JSBSim
         FDM, which cannot be copied (``copy.deepcopy``, ``pickle``, a forked snapshot)."""
-        raise TypeError("a JSBSim env (its dynamics) cannot be copied or pickled: each "
-                        "aircraft is a live JSBSim FDM (C++). Make another env instead "
-                        "(gym.make(..., dynamics='jsbsim')) and reset it with the same seed "
-                        "and options to fly the same episode")
+        raise TypeError(
+            "a JSBSim env (its dynamics) cannot be copied or pickled: each "
+            "aircraft is a live JSBSim FDM (C++). Make another env instead "
+            "(gym.make(..., dynamics='jsbsim')) and reset it with the same seed "
+            "and options to fly the same episode"
+        )
 
     def __deepcopy__(self, memo: dict[int, Any]) -> Any:
         return self.__reduce__()
@@ -378,8 +398,10 @@ class JsbsimDynamics:
         self._all_placed = bool(self._placed.all())
         if not self._all_placed:
             never = np.flatnonzero(~self._placed).tolist()
-            raise ResetNeeded(f"JsbsimDynamics.{what}: aircraft {never} were never reset "
-                              "(no initial state): call reset(pos_m, vel_mps) first")
+            raise ResetNeeded(
+                f"JsbsimDynamics.{what}: aircraft {never} were never reset "
+                "(no initial state): call reset(pos_m, vel_mps) first"
+            )
 
     @property
     def autopilots(self) -> list[Autopilot]:
@@ -427,11 +449,20 @@ class JsbsimDynamics:
         # the agent step; the values are the same IEEE operations)
         x, y, h, ve, vn, vu = self._state(i)
         isfinite = math.isfinite
-        finite = (isfinite(x) and isfinite(y) and isfinite(h) and isfinite(ve)
-                  and isfinite(vn) and isfinite(vu) and isfinite(nz_peak)
-                  and isfinite(ny_peak))
-        absurd = finite and (math.sqrt(ve * ve + vn * vn + vu * vu) > MAX_PLAUSIBLE_SPEED_MPS
-                             or h > MAX_PLAUSIBLE_HEIGHT_M)
+        finite = (
+            isfinite(x)
+            and isfinite(y)
+            and isfinite(h)
+            and isfinite(ve)
+            and isfinite(vn)
+            and isfinite(vu)
+            and isfinite(nz_peak)
+            and isfinite(ny_peak)
+        )
+        absurd = finite and (
+            math.sqrt(ve * ve + vn * vn + vu * vu) > MAX_PLAUSIBLE_SPEED_MPS
+            or h > MAX_PLAUSIBLE_HEIGHT_M
+        )
         if not finite or absurd:
             self.status[i] = _DIVERGED  # the last finite values are kept
             self.vel_mps[i] = v_start
@@ -440,8 +471,11 @@ class JsbsimDynamics:
         self.pos_m[i] = (x, y, h)
         self.vel_mps[i] = (ve, vn, vu)
         tau = self.tau_s
-        self.acc_mps2[i] = ((ve - v_start[0]) / tau, (vn - v_start[1]) / tau,
-                            (vu - v_start[2]) / tau)
+        self.acc_mps2[i] = (
+            (ve - v_start[0]) / tau,
+            (vn - v_start[1]) / tau,
+            (vu - v_start[2]) / tau,
+        )
         self.nz[i] = nz_peak
         self.ny[i] = ny_peak
         if crashed or h <= CRASH_HEIGHT_M:
@@ -462,8 +496,10 @@ class JsbsimDynamics:
         ``roll_rad``, ``pitch_rad``, ``yaw_rad`` (Euler angles of the body, NED, yaw from
         true north), ``airspeed_mps`` (true airspeed) and ``throttle`` (0..1)."""
         fdm = self._aircraft[i].fdm
-        return {"roll_rad": float(fdm["attitude/phi-rad"]),
-                "pitch_rad": float(fdm["attitude/theta-rad"]),
-                "yaw_rad": float(fdm["attitude/psi-rad"]),
-                "airspeed_mps": float(fdm["velocities/vtrue-kts"]) * M_PER_NMI / 3600.0,
-                "throttle": float(fdm["fcs/throttle-pos-norm"])}
+        return {
+            "roll_rad": float(fdm["attitude/phi-rad"]),
+            "pitch_rad": float(fdm["attitude/theta-rad"]),
+            "yaw_rad": float(fdm["attitude/psi-rad"]),
+            "airspeed_mps": float(fdm["velocities/vtrue-kts"]) * M_PER_NMI / 3600.0,
+            "throttle": float(fdm["fcs/throttle-pos-norm"]),
+        }

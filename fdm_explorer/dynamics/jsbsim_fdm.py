@@ -91,8 +91,10 @@ def canonical_ic_path() -> str:
         path = folder / CANONICAL_IC_FILE
         if path.is_file():
             return str(path)
-    raise ValueError(f"missing initial-condition file {CANONICAL_IC_FILE!r} in "
-                     f"{', '.join(str(d) for d in aircraft_dirs())}")
+    raise ValueError(
+        f"missing initial-condition file {CANONICAL_IC_FILE!r} in "
+        f"{', '.join(str(d) for d in aircraft_dirs())}"
+    )
 
 
 CANONICAL_IC_FILE = "canonical-ic.xml"
@@ -143,7 +145,8 @@ class MapFrame:
         self.ba2 = (ell.semiminor_axis / ell.semimajor_axis) ** 2
         self.ground_alt_m = origin.ground_alt_m
         self.ox, self.oy, self.oz = pymap3d.geodetic2ecef(
-            origin.lat_deg, origin.lon_deg, origin.ground_alt_m)
+            origin.lat_deg, origin.lon_deg, origin.ground_alt_m
+        )
         lat0, lon0 = np.radians(origin.lat_deg), np.radians(origin.lon_deg)
         self.c_lat0, self.s_lat0 = np.cos(lat0), np.sin(lat0)
         self.c_lon0, self.s_lon0 = np.cos(lon0), np.sin(lon0)
@@ -169,8 +172,13 @@ class LoopIO:
 
     min_height_m = CRASH_HEIGHT_M
 
-    def __init__(self, fdm: Any, read_nodes: dict[str, Any], write_nodes: tuple[Any, ...],
-                 lift_nodes: list[Any]) -> None:
+    def __init__(
+        self,
+        fdm: Any,
+        read_nodes: dict[str, Any],
+        write_nodes: tuple[Any, ...],
+        lift_nodes: list[Any],
+    ) -> None:
         r = read_nodes
         self.run = fdm.run
         self._bank = r["bank_rad"].get_double_value
@@ -193,8 +201,15 @@ class LoopIO:
     def read(self) -> tuple[float, float, float, float, float, float, float]:
         """(bank [rad], nz [g], ny [g], beta [rad], speed [m/s], roll surfaces' lift [g],
         height [m])."""
-        return (self._bank(), self._nz(), self._ny(), self._beta(),
-                self._vt() * M_PER_FT, self._lift() * self.inv_weight, self._h() * M_PER_FT)
+        return (
+            self._bank(),
+            self._nz(),
+            self._ny(),
+            self._beta(),
+            self._vt() * M_PER_FT,
+            self._lift() * self.inv_weight,
+            self._h() * M_PER_FT,
+        )
 
 
 class JsbsimAircraft:
@@ -218,15 +233,16 @@ class JsbsimAircraft:
             raise ValueError(f"JSBSim model {model!r} lacks properties {missing}")
         self.autopilot = autopilot
         lift = [pm.get_node(p, False) for p in DIRECT_LIFT_PROPS]
-        self.io = LoopIO(fdm, self.read_nodes, self.write_nodes,
-                          [node for node in lift if node])
+        self.io = LoopIO(fdm, self.read_nodes, self.write_nodes, [node for node in lift if node])
         self.get_qbar_psf = self.state_nodes["qbar_psf"].get_double_value
         self.trim_evaluator = TrimEvaluator(fdm)  # the fast reset's residuals
         # the compiled fast loop on this FDM's C++ objects, or None: the Python loop
         order = ("bank_rad", "nz_g", "ny_g", "beta_rad", "vt_fps", "h_agl_ft", "q_rad_s")
-        self.native = NativeLoop.build(fdm, [*(self.read_nodes[k] for k in order),
-                                             lift[0] if lift and lift[0] else None],
-                                       list(self.write_nodes))
+        self.native = NativeLoop.build(
+            fdm,
+            [*(self.read_nodes[k] for k in order), lift[0] if lift and lift[0] else None],
+            list(self.write_nodes),
+        )
 
     def fly(self, n_steps: int) -> tuple[float, float, float, float, bool]:
         """``n_steps`` FDM steps with the autopilot's loops closed (:meth:`Autopilot.fly`,
@@ -234,5 +250,4 @@ class JsbsimAircraft:
         self.io.update_weight()
         if self.native is None:
             return self.autopilot.fly(n_steps, self.io)
-        return self.native.fly(self.autopilot, n_steps, self.io.inv_weight,
-                               self.io.min_height_m)
+        return self.native.fly(self.autopilot, n_steps, self.io.inv_weight, self.io.min_height_m)

@@ -46,10 +46,12 @@ PYTHON_LOOP_ENV = "FDM_EXPLORER_PYTHON_LOOP"
 M_PER_FT = 0.3048
 INV_G = 1.0 / G_MPS2
 #: Mangled C++ symbols of the jsbsim extension module.
-SYMBOLS = {"run": "_ZN6JSBSim9FGFDMExec3RunEv",
-           "get": "_ZNK14SGPropertyNode14getDoubleValueEv",
-           "set": "_ZN14SGPropertyNode14setDoubleValueEd",
-           "sim_time": "_ZNK6JSBSim9FGFDMExec10GetSimTimeEv"}
+SYMBOLS = {
+    "run": "_ZN6JSBSim9FGFDMExec3RunEv",
+    "get": "_ZNK14SGPropertyNode14getDoubleValueEv",
+    "set": "_ZN14SGPropertyNode14setDoubleValueEd",
+    "sim_time": "_ZNK6JSBSim9FGFDMExec10GetSimTimeEv",
+}
 #: Word (8 bytes) of the Cython objects holding the C++ pointer: after the object header
 #: (refcount, type) an FGFDMExec holds baseptr then thisptr; an FGPropertyNode its
 #: vtable then its SGSharedPtr (one pointer).
@@ -76,8 +78,10 @@ def _find_functions() -> dict[str, int] | None:
     else:
         try:
             lib = ctypes.CDLL(jsbsim._jsbsim.__file__)
-            _functions = {k: ctypes.cast(getattr(lib, s), ctypes.c_void_p).value or 0
-                          for k, s in SYMBOLS.items()}
+            _functions = {
+                k: ctypes.cast(getattr(lib, s), ctypes.c_void_p).value or 0
+                for k, s in SYMBOLS.items()
+            }
         except (AttributeError, OSError) as exc:
             _why_not = f"jsbsim {jsbsim.__version__} does not export its C++ methods ({exc})"
         else:
@@ -134,35 +138,42 @@ if numba is not None:  # pragma: no branch
     @intrinsic
     def _run(typingctx: Any, fn: Any, this: Any) -> Any:
         """``((FGFDMExec*) this)->Run()`` through the address ``fn`` (result ignored)."""
+
         def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
             ptr = ir.IntType(8).as_pointer()
             f = builder.inttoptr(args[0], ir.FunctionType(ir.IntType(8), [ptr]).as_pointer())
             builder.call(f, [builder.inttoptr(args[1], ptr)])
             return context.get_dummy_value()
+
         return types.none(types.int64, types.int64), codegen
 
     @intrinsic
     def _get(typingctx: Any, fn: Any, this: Any) -> Any:
         """``((SGPropertyNode*) this)->getDoubleValue()`` through the address ``fn``."""
+
         def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
             ptr = ir.IntType(8).as_pointer()
             f = builder.inttoptr(args[0], ir.FunctionType(ir.DoubleType(), [ptr]).as_pointer())
             return builder.call(f, [builder.inttoptr(args[1], ptr)])
+
         return types.float64(types.int64, types.int64), codegen
 
     @intrinsic
     def _set(typingctx: Any, fn: Any, this: Any, value: Any) -> Any:
         """``((SGPropertyNode*) this)->setDoubleValue(value)`` through ``fn`` (result ignored)."""
+
         def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
             ptr = ir.IntType(8).as_pointer()
             fnty = ir.FunctionType(ir.IntType(8), [ptr, ir.DoubleType()])
             f = builder.inttoptr(args[0], fnty.as_pointer())
             builder.call(f, [builder.inttoptr(args[1], ptr), args[2]])
             return context.get_dummy_value()
+
         return types.none(types.int64, types.int64, types.float64), codegen
 
     _jit = numba.njit(cache=True, nogil=True)
 else:  # pragma: no cover
+
     def _jit(fn: Any) -> Any:
         return fn
 
@@ -173,17 +184,27 @@ else:  # pragma: no cover
 # speed brake. ``fn``: the addresses of Run, getDoubleValue, setDoubleValue. ``p``: the
 # constants of FastLoop.native_constants; ``s``: its state (in and out).
 
+
 @_jit
-def _read(get: int, ptr: np.ndarray, inv_w: float) -> tuple[float, float, float, float,
-                                                            float, float, float]:
+def _read(
+    get: int, ptr: np.ndarray, inv_w: float
+) -> tuple[float, float, float, float, float, float, float]:
     lift = _get(get, ptr[8]) if ptr[8] != 0 else 0.0
-    return (_get(get, ptr[1]), _get(get, ptr[2]), _get(get, ptr[3]), _get(get, ptr[4]),
-            _get(get, ptr[5]) * M_PER_FT, lift * inv_w, _get(get, ptr[6]) * M_PER_FT)
+    return (
+        _get(get, ptr[1]),
+        _get(get, ptr[2]),
+        _get(get, ptr[3]),
+        _get(get, ptr[4]),
+        _get(get, ptr[5]) * M_PER_FT,
+        lift * inv_w,
+        _get(get, ptr[6]) * M_PER_FT,
+    )
 
 
 @_jit
-def _roll(p: np.ndarray, bank: float, nz: float, nz_pred: float,
-          ail_auth: float) -> tuple[float, float, float]:
+def _roll(
+    p: np.ndarray, bank: float, nz: float, nz_pred: float, ail_auth: float
+) -> tuple[float, float, float]:
     """(bank error [rad], aileron, headroom authority): the roll block of FastLoop.fly."""
     pi = math.pi
     if p[0] != 0.0:  # vertical mode
@@ -197,8 +218,7 @@ def _roll(p: np.ndarray, bank: float, nz: float, nz_pred: float,
     load = ((nz if nz >= 0.0 else -nz) - 1.0) * inv_nf1
     ail_max = 1.0 - ail_drop * (0.0 if load < 0.0 else 1.0 if load > 1.0 else load)
     room = lim_hi - nz_pred
-    room = (1.0 if room >= ail_free_room else 0.0 if room < 0.0
-            else ail_per_room * room)
+    room = 1.0 if room >= ail_free_room else 0.0 if room < 0.0 else ail_per_room * room
     ail_back = p[34]
     ail_auth = room if room < ail_auth + ail_back else ail_auth + ail_back
     ail_max = ail_auth if ail_auth < ail_max else ail_max
@@ -207,8 +227,9 @@ def _roll(p: np.ndarray, bank: float, nz: float, nz_pred: float,
 
 
 @_jit
-def _pitch(p: np.ndarray, err: float, nz: float, nz_pred: float, nz_ref: float,
-           integ: float) -> tuple[float, float, float]:
+def _pitch(
+    p: np.ndarray, err: float, nz: float, nz_pred: float, nz_ref: float, integ: float
+) -> tuple[float, float, float]:
     """(nz reference, integrator, elevator): the pitch block of FastLoop.fly."""
     nz_base, nz_excess, unload_p, nz_step = p[9], p[10], p[11], p[12]
     kp, ki_dt, klim, ff, int_lim, lim_hi = p[13], p[14], p[15], p[16], p[17], p[18]
@@ -216,8 +237,13 @@ def _pitch(p: np.ndarray, err: float, nz: float, nz_pred: float, nz_ref: float,
     c = math.cos(err)
     nzt = nz_base + nz_excess * c**unload_p if nz_excess > 0.0 and c > 0.0 else nz_base
     nzt = lim_hi if nzt > lim_hi else nzt
-    nz_ref = (nz_ref - nz_step if nzt < nz_ref - nz_step
-              else nz_ref + nz_step if nzt > nz_ref + nz_step else nzt)
+    nz_ref = (
+        nz_ref - nz_step
+        if nzt < nz_ref - nz_step
+        else nz_ref + nz_step
+        if nzt > nz_ref + nz_step
+        else nzt
+    )
     e = nz_ref - nz
     u = ff * (nz_ref - 1.0) + kp * e + integ
     if nz_pred > lim_hi:
@@ -236,8 +262,9 @@ def _pitch(p: np.ndarray, err: float, nz: float, nz_pred: float, nz_ref: float,
 
 
 @_jit
-def _speed(p: np.ndarray, v_now: float, nz_ref: float, ref: float,
-           t_int: float) -> tuple[float, float, float, float]:
+def _speed(
+    p: np.ndarray, v_now: float, nz_ref: float, ref: float, t_int: float
+) -> tuple[float, float, float, float]:
     """(speed reference, throttle integrator, throttle, speed brake): FastLoop.fly's
     speed block."""
     speed_kp, speed_ki_dt, ref_step, ref_lo, ref_hi = p[24], p[25], p[26], p[27], p[28]
@@ -256,8 +283,9 @@ def _speed(p: np.ndarray, v_now: float, nz_ref: float, ref: float,
 
 
 @_jit
-def fly_kernel(ptr: np.ndarray, fn: np.ndarray, p: np.ndarray, s: np.ndarray,
-               n_steps: int) -> tuple[float, float, float, float, bool, int, float, float]:
+def fly_kernel(
+    ptr: np.ndarray, fn: np.ndarray, p: np.ndarray, s: np.ndarray, n_steps: int
+) -> tuple[float, float, float, float, bool, int, float, float]:
     """``n_steps`` FDM steps of FastLoop.fly; returns ``(nz_max, nz_min, ny_max, ny_min,
     stopped, steps done, last speed, first speed)`` and leaves the loop state in ``s``."""
     run, get, put = fn[0], fn[1], fn[2]
@@ -337,22 +365,29 @@ class NativeLoop:
         if fns is None or found is None or any(p == 0 for p in found[1][:7] + found[1][8:]):
             return None
         ptrs = np.array([found[0], *found[1]], dtype=np.int64)
-        return cls(ptrs, np.array([fns["run"], fns["get"], fns["set"]], dtype=np.int64),
-                   [fdm, *read_nodes, *write_nodes])
+        return cls(
+            ptrs,
+            np.array([fns["run"], fns["get"], fns["set"]], dtype=np.int64),
+            [fdm, *read_nodes, *write_nodes],
+        )
 
-    def fly(self, autopilot: Any, n_steps: int, inv_weight: float,
-            min_height_m: float) -> tuple[float, float, float, float, bool]:
+    def fly(
+        self, autopilot: Any, n_steps: int, inv_weight: float, min_height_m: float
+    ) -> tuple[float, float, float, float, bool]:
         """What ``autopilot.fly(n_steps, io)`` returns, and the same autopilot state after."""
         key = (autopilot, autopilot.gains, min_height_m)
-        if self._for is None or any(a is not b for a, b in zip(key[:2], self._for[:2],
-                                                               strict=True)) \
-                or key[2] != self._for[2]:
+        if (
+            self._for is None
+            or any(a is not b for a, b in zip(key[:2], self._for[:2], strict=True))
+            or key[2] != self._for[2]
+        ):
             self._p = np.array(autopilot.native_constants(n_steps, inv_weight, min_height_m))
             self._for = key
         p, s = self._p, self._s
         autopilot.native_fill(p, n_steps, inv_weight)
         s[:] = autopilot.native_state()
         nz_hi, nz_lo, ny_hi, ny_lo, stopped, n_done, v_now, v_start = fly_kernel(
-            self.ptrs, self.fns, p, s, n_steps)
+            self.ptrs, self.fns, p, s, n_steps
+        )
         autopilot.native_finish(s, n_done, v_now, v_start)
         return nz_hi, nz_lo, ny_hi, ny_lo, bool(stopped)

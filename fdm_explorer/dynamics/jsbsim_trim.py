@@ -41,17 +41,32 @@ import numpy as np
 #: The trim's controls as JSBSim properties (FGTrim tFull's, in its axis order); the first
 #: three go through the IC (alpha, beta, phi), the others through the FCS.
 IC_CONTROLS = {0: "ic/alpha-rad", 3: "ic/beta-rad", 4: "ic/phi-rad"}
-FCS_CONTROLS = {1: "fcs/throttle-cmd-norm", 2: "fcs/pitch-trim-cmd-norm",
-                5: "fcs/aileron-cmd-norm", 6: "fcs/rudder-cmd-norm"}
+FCS_CONTROLS = {
+    1: "fcs/throttle-cmd-norm",
+    2: "fcs/pitch-trim-cmd-norm",
+    5: "fcs/aileron-cmd-norm",
+    6: "fcs/rudder-cmd-norm",
+}
 #: Where each control's trimmed value is read after a full trim (the IC is not updated).
-TRIMMED_VALUES = ("aero/alpha-rad", "fcs/throttle-cmd-norm", "fcs/pitch-trim-cmd-norm",
-                  "aero/beta-rad", "attitude/phi-rad", "fcs/aileron-cmd-norm",
-                  "fcs/rudder-cmd-norm")
+TRIMMED_VALUES = (
+    "aero/alpha-rad",
+    "fcs/throttle-cmd-norm",
+    "fcs/pitch-trim-cmd-norm",
+    "aero/beta-rad",
+    "attitude/phi-rad",
+    "fcs/aileron-cmd-norm",
+    "fcs/rudder-cmd-norm",
+)
 #: The residuals each control nulls (FGTrim's state of that axis).
-RESIDUALS = ("accelerations/wdot-ft_sec2", "accelerations/udot-ft_sec2",
-             "accelerations/qdot-rad_sec2", None,  # heading minus ground track [rad]
-             "accelerations/vdot-ft_sec2", "accelerations/pdot-rad_sec2",
-             "accelerations/rdot-rad_sec2")
+RESIDUALS = (
+    "accelerations/wdot-ft_sec2",
+    "accelerations/udot-ft_sec2",
+    "accelerations/qdot-rad_sec2",
+    None,  # heading minus ground track [rad]
+    "accelerations/vdot-ft_sec2",
+    "accelerations/pdot-rad_sec2",
+    "accelerations/rdot-rad_sec2",
+)
 #: JSBSim's trim tolerances of those residuals (FGTrimAxis: 1e-3 for the translational
 #: accelerations [ft/s^2] and the heading axis [rad], 1e-4 for the rotational ones
 #: [rad/s^2]), over 10 (the heading axis's as JSBSim has it): the fast path stops tighter
@@ -87,8 +102,9 @@ class TrimEvaluator:
     def __init__(self, fdm: Any) -> None:
         self.fdm = fdm
         pm = fdm.get_property_manager()
-        self._res = [None if p is None else pm.get_node(p, False).get_double_value
-                     for p in RESIDUALS]
+        self._res = [
+            None if p is None else pm.get_node(p, False).get_double_value for p in RESIDUALS
+        ]
         self._psi = pm.get_node("attitude/psi-rad", False).get_double_value
         self._track = pm.get_node("flight-path/psi-gt-rad", False).get_double_value
 
@@ -137,15 +153,20 @@ class TrimCache:
         """The (speed [m/s], height [m], flight-path angle [deg]) of a cell's node."""
         return key[0] * CELL[0], key[1] * CELL[1], key[2] * CELL[2]
 
-    def cell(self, key: tuple[int, int, int], node_trim: Callable[[], np.ndarray | None],
-             evaluator: TrimEvaluator) -> tuple[np.ndarray, np.ndarray] | None:
+    def cell(
+        self,
+        key: tuple[int, int, int],
+        node_trim: Callable[[], np.ndarray | None],
+        evaluator: TrimEvaluator,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         if key not in self.cells:
             self.cells[key] = self._fill(node_trim, evaluator)
         return self.cells[key]
 
     @staticmethod
-    def _fill(node_trim: Callable[[], np.ndarray | None],
-              evaluator: TrimEvaluator) -> tuple[np.ndarray, np.ndarray] | None:
+    def _fill(
+        node_trim: Callable[[], np.ndarray | None], evaluator: TrimEvaluator
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         x0 = node_trim()
         if x0 is None:
             return None
@@ -162,8 +183,7 @@ class TrimCache:
         except np.linalg.LinAlgError:
             return None
 
-    def solve(self, x0: np.ndarray, inv_jac: np.ndarray,
-              evaluator: TrimEvaluator) -> bool:
+    def solve(self, x0: np.ndarray, inv_jac: np.ndarray, evaluator: TrimEvaluator) -> bool:
         """Chord-Newton from ``x0``; True when the residuals are within :data:`TOLERANCE`
         (the FDM is then left in that trimmed state)."""
         x = x0.copy()

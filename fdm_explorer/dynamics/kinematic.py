@@ -67,9 +67,9 @@ def ca_transition(tau_s: float) -> np.ndarray:
     """The 9x9 matrix ``Phi_CA`` acting on ``[p, v, a]`` (reference for tests)."""
     eye = np.eye(3)
     zero = np.zeros((3, 3))
-    return np.block([[eye, tau_s * eye, 0.5 * tau_s**2 * eye],
-                     [zero, eye, tau_s * eye],
-                     [zero, zero, eye]])
+    return np.block(
+        [[eye, tau_s * eye, 0.5 * tau_s**2 * eye], [zero, eye, tau_s * eye], [zero, zero, eye]]
+    )
 
 
 class KinematicDynamics:
@@ -77,9 +77,17 @@ class KinematicDynamics:
 
     can_clip = True
 
-    def __init__(self, n: int, tau_s: float, *, v_max_mps: float | np.ndarray,
-                 v_min_mps: float | np.ndarray = 0.0, map_cfg: MapConfig,
-                 clip: bool | None = None, envelope: KinematicEnvelope | None = None) -> None:
+    def __init__(
+        self,
+        n: int,
+        tau_s: float,
+        *,
+        v_max_mps: float | np.ndarray,
+        v_min_mps: float | np.ndarray = 0.0,
+        map_cfg: MapConfig,
+        clip: bool | None = None,
+        envelope: KinematicEnvelope | None = None,
+    ) -> None:
         if n < 1:
             raise ValueError(f"n = {n} aircraft: need at least 1")
         if not tau_s > 0:
@@ -91,8 +99,8 @@ class KinematicDynamics:
         self.map = map_cfg
         self.clip = (map_cfg.boundary == "clip") if clip is None else clip
         self.radius_m = map_cfg.earth_radius_m
-        self.p_ec = np.zeros((n, 3))    # Earth-centred position [m]
-        self.pos_m = np.zeros((n, 3))   # map frame (x, y, h) [m]
+        self.p_ec = np.zeros((n, 3))  # Earth-centred position [m]
+        self.pos_m = np.zeros((n, 3))  # map frame (x, y, h) [m]
         self.vel_mps = np.zeros((n, 3))
         self.acc_mps2 = np.zeros((n, 3))
         self.nz = np.ones(n)
@@ -114,15 +122,32 @@ class KinematicDynamics:
             if envelope.roll_pull:
                 e = envelope
                 t_lag = e.tangential_lag_s
-                prot = (e.v_protect_lead_s, e.v_protect_band_mps, e.nz_max_at_v_min_g,
-                        e.gamma_protect_band_mps, math.radians(e.gamma_max_at_v_min_deg),
-                        e.gamma_recovery_time_s, math.radians(e.gamma_push_rate_max_deg_s)
-                        ) if e.protected else (-1.0, 1.0, 0.0, 1.0, 0.0, 1.0, 1.0)
-                self._roll_par = np.array([
-                    math.radians(e.roll_rate_dps), math.radians(e.roll_rate_at_n_max_dps),
-                    e.roll_gain_per_s, e.roll_unload_power, e.nz_lag_s, e.nz_rate_gps,
-                    e.push_max_g, 1.0 if t_lag <= 0.0 else 1.0 - math.exp(-self.tau_s / t_lag),
-                    *prot])
+                prot = (
+                    (
+                        e.v_protect_lead_s,
+                        e.v_protect_band_mps,
+                        e.nz_max_at_v_min_g,
+                        e.gamma_protect_band_mps,
+                        math.radians(e.gamma_max_at_v_min_deg),
+                        e.gamma_recovery_time_s,
+                        math.radians(e.gamma_push_rate_max_deg_s),
+                    )
+                    if e.protected
+                    else (-1.0, 1.0, 0.0, 1.0, 0.0, 1.0, 1.0)
+                )
+                self._roll_par = np.array(
+                    [
+                        math.radians(e.roll_rate_dps),
+                        math.radians(e.roll_rate_at_n_max_dps),
+                        e.roll_gain_per_s,
+                        e.roll_unload_power,
+                        e.nz_lag_s,
+                        e.nz_rate_gps,
+                        e.push_max_g,
+                        1.0 if t_lag <= 0.0 else 1.0 - math.exp(-self.tau_s / t_lag),
+                        *prot,
+                    ]
+                )
                 self._roll_state = np.zeros((n, 5))  # lift direction, load, f_tan
                 tabs = (self._env_nmax, self._env_fmax, self._env_fmin)
                 if e.altitude_m is None:  # one set of tables: an altitude axis of one
@@ -132,8 +157,9 @@ class KinematicDynamics:
                     self._rp_alt = np.array(e.altitude_m)
                 self._rp_nmax, self._rp_fmax, self._rp_fmin = tabs
 
-    def check_start(self, pos_m: np.ndarray, vel_mps: np.ndarray,
-                    rows: np.ndarray | None = None) -> None:
+    def check_start(
+        self, pos_m: np.ndarray, vel_mps: np.ndarray, rows: np.ndarray | None = None
+    ) -> None:
         """One-line ``ValueError`` unless the speed of every ``(k, 3)`` start velocity is in
         ``[v_min, v_max]`` of its row (``rows``, default 0..k-1): a faster or slower start
         would be clamped silently at the first step. Changes nothing."""
@@ -144,11 +170,12 @@ class KinematicDynamics:
         bad = np.flatnonzero((speed < lo * (1.0 - SPEED_RTOL)) | (speed > hi * (1.0 + SPEED_RTOL)))
         if bad.size:
             j = int(bad[0])
-            raise ValueError(f"start speed {speed[j]:g} m/s of aircraft {int(r[j])} is outside "
-                             f"the profile's [v_min_mps, v_max_mps] = [{lo[j]:g}, {hi[j]:g}] m/s")
+            raise ValueError(
+                f"start speed {speed[j]:g} m/s of aircraft {int(r[j])} is outside "
+                f"the profile's [v_min_mps, v_max_mps] = [{lo[j]:g}, {hi[j]:g}] m/s"
+            )
 
-    def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray,
-              mask: np.ndarray | None = None) -> None:
+    def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray, mask: np.ndarray | None = None) -> None:
         idx = slice(None) if mask is None else mask
         pos = np.asarray(pos_m, dtype=float)
         pos = pos if mask is None else pos[mask] if pos.shape[0] == self.n else pos
@@ -170,25 +197,56 @@ class KinematicDynamics:
 
     def step(self, accel_cmd_enu: np.ndarray) -> None:
         if self.envelope is not None and self.envelope.roll_pull:
-            roll_pull_rows(accel_cmd_enu, self.vel_mps, self.pos_m[:, 2], self._rp_alt,
-                           self._env_speed, self._env_load, self._rp_nmax, self._rp_fmax,
-                           self._rp_fmin, self._roll_par, self.tau_s, self.v_min,
-                           self._roll_state, self._a_reached)
+            roll_pull_rows(
+                accel_cmd_enu,
+                self.vel_mps,
+                self.pos_m[:, 2],
+                self._rp_alt,
+                self._env_speed,
+                self._env_load,
+                self._rp_nmax,
+                self._rp_fmax,
+                self._rp_fmin,
+                self._roll_par,
+                self.tau_s,
+                self.v_min,
+                self._roll_state,
+                self._a_reached,
+            )
             accel_cmd_enu = self._a_reached
         elif self.envelope is not None:
-            envelope_rows(accel_cmd_enu, self.vel_mps, self._env_speed, self._env_load,
-                          self._env_nmax, self._env_fmax, self._env_fmin, self._env_alpha,
-                          self._a_reached)
+            envelope_rows(
+                accel_cmd_enu,
+                self.vel_mps,
+                self._env_speed,
+                self._env_load,
+                self._env_nmax,
+                self._env_fmax,
+                self._env_fmin,
+                self._env_alpha,
+                self._a_reached,
+            )
             accel_cmd_enu = self._a_reached
-        ca_step_rows(self.p_ec, self.vel_mps, self.acc_mps2, accel_cmd_enu, self.v_min,
-                     self.v_max, self.tau_s, self.radius_m, self._clip_lim, self.pos_m,
-                     self.nz, self.ny)
-
+        ca_step_rows(
+            self.p_ec,
+            self.vel_mps,
+            self.acc_mps2,
+            accel_cmd_enu,
+            self.v_min,
+            self.v_max,
+            self.tau_s,
+            self.radius_m,
+            self._clip_lim,
+            self.pos_m,
+            self.nz,
+            self.ny,
+        )
 
 
 @kernel
-def speed_in_band(vx: float, vy: float, vz: float, lo: float,
-                  hi: float) -> tuple[float, float, float]:
+def speed_in_band(
+    vx: float, vy: float, vz: float, lo: float, hi: float
+) -> tuple[float, float, float]:
     """``(vx, vy, vz)`` rescaled along its direction into speeds ``[lo, hi]`` (a zero
     vector stays zero): a zero component, such as the outward part at a face, stays zero."""
     s = math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -202,10 +260,20 @@ def speed_in_band(vx: float, vy: float, vz: float, lo: float,
 
 
 @kernel
-def ca_step_rows(p_ec: np.ndarray, vel: np.ndarray, acc: np.ndarray, a_cmd: np.ndarray,
-                 v_min: np.ndarray, v_max: np.ndarray, tau: float, radius: float,
-                 clip_lim: np.ndarray, pos_m: np.ndarray, nz: np.ndarray,
-                 ny: np.ndarray) -> None:
+def ca_step_rows(
+    p_ec: np.ndarray,
+    vel: np.ndarray,
+    acc: np.ndarray,
+    a_cmd: np.ndarray,
+    v_min: np.ndarray,
+    v_max: np.ndarray,
+    tau: float,
+    radius: float,
+    clip_lim: np.ndarray,
+    pos_m: np.ndarray,
+    nz: np.ndarray,
+    ny: np.ndarray,
+) -> None:
     """Row kernel: CA update, speed clamp, load factors and the clip map rule, in place.
 
     ``clip_lim[i] = (half_width, h_min, h_max)`` for rows that clip, NaN for rows that don't.

@@ -169,31 +169,43 @@ class ExplorerEnv(gym.Env):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": RENDER_FPS}
 
-    def __init__(self, dynamics: str = "kinematic", level: int | None = None,
-                 target: str | None = None, tau: float | None = None,
-                 aircraft: str | None = None, scenario: str | Path | Scenario = "explorer",
-                 boundary: str | None = None, render_mode: str | None = None) -> None:
+    def __init__(
+        self,
+        dynamics: str = "kinematic",
+        level: int | None = None,
+        target: str | None = None,
+        tau: float | None = None,
+        aircraft: str | None = None,
+        scenario: str | Path | Scenario = "explorer",
+        boundary: str | None = None,
+        render_mode: str | None = None,
+    ) -> None:
         if dynamics not in DYNAMICS:
             raise ValueError(f"unknown dynamics {dynamics!r} (available: {', '.join(DYNAMICS)})")
         self.render_mode = check_render_mode(render_mode)
-        self.scenario = build_scenario(scenario, level=level, tau=tau, target=target,
-                                       boundary=boundary, dynamics=dynamics)
+        self.scenario = build_scenario(
+            scenario, level=level, tau=tau, target=target, boundary=boundary, dynamics=dynamics
+        )
         name = aircraft or DEFAULT_AIRCRAFT[dynamics] or self.scenario.aircraft
         self.profile = load_aircraft(name)
         self.sim = TrackingSim(self.scenario, self.profile, dynamics, 1)
         self.tau_s = self.sim.tau_s
         self.max_steps = self.sim.max_steps
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
-        self.observation_space = spaces.Box(self.sim.task.obs_low, self.sim.task.obs_high,
-                                            shape=(self.sim.task.obs_size,),
-                                                   dtype=np.float32)
+        self.observation_space = spaces.Box(
+            self.sim.task.obs_low,
+            self.sim.task.obs_high,
+            shape=(self.sim.task.obs_size,),
+            dtype=np.float32,
+        )
         self._view: EpisodeView | None = None  # the episode as drawn (a render mode only)
         self._window: HumanWindow | None = None
         # why step() must raise ResetNeeded, or None
         self._needs_reset: str | None = "ExplorerEnv.step before reset(): call reset() first"
 
-    def reset(self, *, seed: int | None = None,
-              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode; ``options`` may place the aircraft: ``{"ucav_state": (pos_m,
         vel_mps), "target_state": (pos_m, vel_mps)}``, arrays of shape (3,) or (1, 3).
 
@@ -230,24 +242,32 @@ class ExplorerEnv(gym.Env):
         }
         if res.episode_metrics:
             info["episode_metrics"] = res.episode_metrics[0]
-            self._needs_reset = ("ExplorerEnv.step: the episode has ended: call reset() "
-                                 "before stepping again")
+            self._needs_reset = (
+                "ExplorerEnv.step: the episode has ended: call reset() before stepping again"
+            )
         if self._view is not None:
             end = res.episode_metrics[0].get("termination", "") if res.episode_metrics else ""
-            self._view.add(self.state(), d, float(res.reward[0]), info["time_s"],
-                           info["in_track"], str(end))
+            self._view.add(
+                self.state(), d, float(res.reward[0]), info["time_s"], info["in_track"], str(end)
+            )
             if self._window is not None:
                 self._window.show(self._view.frame())
-        return (res.obs[0], float(res.reward[0]), bool(res.terminated[0]),
-                bool(res.truncated[0]), info)
+        return (
+            res.obs[0],
+            float(res.reward[0]),
+            bool(res.terminated[0]),
+            bool(res.truncated[0]),
+            info,
+        )
 
     def _start_view(self, distance_m: float) -> None:
         if self._view is None:
             spec_id = self.spec.id if self.spec is not None else "ExplorerEnv"
             title = f"{spec_id.split('/')[-1]} {self.sim.dynamics_name}"
             ep = self.scenario.episode
-            self._view = EpisodeView(self.scenario.map, ep.capture_distance_m,
-                                     self.max_steps, title)
+            self._view = EpisodeView(
+                self.scenario.map, ep.capture_distance_m, self.max_steps, title
+            )
             if self.render_mode == "human":
                 self._window = HumanWindow(spec_id)
         self._view.start(self.state(), distance_m)
@@ -261,8 +281,10 @@ class ExplorerEnv(gym.Env):
         window is drawn at every reset and step already; returns None. Without a render
         mode, or before the first reset, returns None."""
         if self.render_mode is None:
-            gym.logger.warn("ExplorerEnv.render() without a render_mode: make the env with "
-                            "render_mode='rgb_array' or 'human'")
+            gym.logger.warn(
+                "ExplorerEnv.render() without a render_mode: make the env with "
+                "render_mode='rgb_array' or 'human'"
+            )
             return None
         if self._view is None:
             return None
@@ -272,10 +294,12 @@ class ExplorerEnv(gym.Env):
 
     def state(self) -> dict[str, np.ndarray]:
         """Current UCAV and target states (map frame positions, ENU velocities), copies."""
-        return {"ucav_pos_m": self.sim.ucav.pos_m[0].copy(),
-                "ucav_vel_mps": self.sim.ucav.vel_mps[0].copy(),
-                "target_pos_m": self.sim.target.pos_m[0].copy(),
-                "target_vel_mps": self.sim.target.vel_mps[0].copy()}
+        return {
+            "ucav_pos_m": self.sim.ucav.pos_m[0].copy(),
+            "ucav_vel_mps": self.sim.ucav.vel_mps[0].copy(),
+            "target_pos_m": self.sim.target.pos_m[0].copy(),
+            "target_vel_mps": self.sim.target.vel_mps[0].copy(),
+        }
 
     def close(self) -> None:
         if self._window is not None:

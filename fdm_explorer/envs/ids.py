@@ -29,8 +29,11 @@ from fdm_explorer.envs.explorer import ExplorerEnv
 from fdm_explorer.envs.vector import ExplorerVectorEnv
 
 #: id -> (dynamics, scenario) it makes by default.
-TASK_DEFAULTS = {ENV_ID: ("kinematic", "explorer"), F16_ID: ("jsbsim", "explorer-f16"),
-                 F16_TWIN_ID: ("kinematic", "explorer-f16")}
+TASK_DEFAULTS = {
+    ENV_ID: ("kinematic", "explorer"),
+    F16_ID: ("jsbsim", "explorer-f16"),
+    F16_TWIN_ID: ("kinematic", "explorer-f16"),
+}
 #: The ids that fix their back end and observation (the others take any).
 FIXED_IDS = (F16_ID, F16_TWIN_ID)
 
@@ -50,12 +53,16 @@ def check_task(env_id: str, dynamics: str, observation: str) -> None:
         return
     want_dyn = TASK_DEFAULTS[env_id][0]
     if dynamics != want_dyn:
-        raise ValueError(f"{env_id} flies dynamics={want_dyn!r}: dynamics={dynamics!r} "
-                         f"contradicts it (use {env_id_for(dynamics, observation)})")
+        raise ValueError(
+            f"{env_id} flies dynamics={want_dyn!r}: dynamics={dynamics!r} "
+            f"contradicts it (use {env_id_for(dynamics, observation)})"
+        )
     if observation != "aircraft":
-        raise ValueError(f"{env_id} gives the 19-value 'aircraft' observation: a scenario "
-                         f"of task.observation = {observation!r} contradicts it (use "
-                         f"{ENV_ID} with that scenario)")
+        raise ValueError(
+            f"{env_id} gives the 19-value 'aircraft' observation: a scenario "
+            f"of task.observation = {observation!r} contradicts it (use "
+            f"{ENV_ID} with that scenario)"
+        )
 
 
 def _task_kwargs(env_id: str, kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -96,4 +103,3 @@ class ExplorerF16TwinVectorEnv(ExplorerF16VectorEnv):
     """``gym.make_vec("fdm_explorer/ExplorerF16Twin-v0", num_envs=N)``."""
 
     env_id = F16_TWIN_ID
-

@@ -109,8 +109,9 @@ def _worker(conn: Connection, num_envs: int, env_kwargs: dict[str, Any]) -> None
     try:
         from fdm_explorer.envs.vector import ExplorerVectorEnv
 
-        env = ExplorerVectorEnv(num_envs=num_envs, autoreset_mode=AutoresetMode.SAME_STEP,
-                                **env_kwargs)
+        env = ExplorerVectorEnv(
+            num_envs=num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs
+        )
         conn.send(("ok", None))
         step_cpu_s = 0.0  # CPU time in env.step (benchmarks: "step_cpu")
         while True:
@@ -125,9 +126,15 @@ def _worker(conn: Connection, num_envs: int, env_kwargs: dict[str, Any]) -> None
                 seed, options = arg
                 out = env.reset(seed=seed, options=options)
             elif cmd == "observe":
-                out = (env.sim.task.observe(env.sim.ucav.pos_m, env.sim.ucav.vel_mps,
-                                            env.sim.target.pos_m, env.sim.target.vel_mps)[0]
-                       .copy(), {"distance_m": env._distance_m()})
+                out = (
+                    env.sim.task.observe(
+                        env.sim.ucav.pos_m,
+                        env.sim.ucav.vel_mps,
+                        env.sim.target.pos_m,
+                        env.sim.target.vel_mps,
+                    )[0].copy(),
+                    {"distance_m": env._distance_m()},
+                )
             elif cmd == "get_rng_state":
                 out = env.get_rng_state()
             elif cmd == "set_rng_state":
@@ -160,21 +167,31 @@ class ParallelVectorEnv:
     render_mode = None
 
     def __init__(self, num_envs: int, workers: int = 2, **env_kwargs: Any) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
-                or num_envs < 1:
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or num_envs < 1
+        ):
             raise ValueError(f"num_envs = {num_envs!r} must be an integer >= 1")
-        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) \
-                or not 1 <= workers <= num_envs:
-            raise ValueError(f"workers = {workers!r} must be an integer in [1, {num_envs}] "
-                             f"(num_envs {num_envs})")
+        if (
+            isinstance(workers, bool)
+            or not isinstance(workers, (int, np.integer))
+            or not 1 <= workers <= num_envs
+        ):
+            raise ValueError(
+                f"workers = {workers!r} must be an integer in [1, {num_envs}] (num_envs {num_envs})"
+            )
         if mp.current_process().daemon:
-            raise ValueError(f"workers = {workers}: this is a daemonic worker process (e.g. "
-                             "of reproduce --jobs), which may start no processes: use 1 "
-                             "(and collection serial: the envs in this process)")
+            raise ValueError(
+                f"workers = {workers}: this is a daemonic worker process (e.g. "
+                "of reproduce --jobs), which may start no processes: use 1 "
+                "(and collection serial: the envs in this process)"
+            )
         mode = env_kwargs.pop("autoreset_mode", AutoresetMode.SAME_STEP)
         if AutoresetMode(mode) != AutoresetMode.SAME_STEP:
-            raise ValueError(f"ParallelVectorEnv supports autoreset_mode SAME_STEP only, got "
-                             f"{mode}")
+            raise ValueError(
+                f"ParallelVectorEnv supports autoreset_mode SAME_STEP only, got {mode}"
+            )
         from fdm_explorer.envs.vector import ExplorerVectorEnv
 
         # built here too: bad options fail in this process, and the spaces come from it
@@ -186,8 +203,7 @@ class ParallelVectorEnv:
         self.single_observation_space = probe.single_observation_space
         self.single_action_space = probe.single_action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space: spaces.Space[Any] = batch_space(self.single_action_space,
-                                                           self.num_envs)
+        self.action_space: spaces.Space[Any] = batch_space(self.single_action_space, self.num_envs)
         self.scenario, self.profile = probe.scenario, probe.profile
         self.closed = False
         self._in_flight = False  # step_send done, step_recv not yet
@@ -197,8 +213,12 @@ class ParallelVectorEnv:
         try:
             for k, (lo, hi) in enumerate(self.ranges):
                 parent, child = ctx.Pipe()
-                p = ctx.Process(target=_worker, args=(child, hi - lo, env_kwargs),
-                                daemon=True, name=f"fdm-explorer-env-{k}")
+                p = ctx.Process(
+                    target=_worker,
+                    args=(child, hi - lo, env_kwargs),
+                    daemon=True,
+                    name=f"fdm-explorer-env-{k}",
+                )
                 with sigint_held():
                     p.start()
                     self._conns.append(parent)
@@ -222,8 +242,7 @@ class ParallelVectorEnv:
             conn = self._conns[k]
             try:
                 if not conn.poll(REPLY_TIMEOUT_S):
-                    raise WorkerError(f"{self._what(k)} did not answer in "
-                                      f"{REPLY_TIMEOUT_S:g} s")
+                    raise WorkerError(f"{self._what(k)} did not answer in {REPLY_TIMEOUT_S:g} s")
                 status, value = conn.recv()
             except (EOFError, OSError):
                 self._procs[k].join(1.0)
@@ -255,8 +274,9 @@ class ParallelVectorEnv:
 
     # ---------------------------------------------------------------- env API
 
-    def reset(self, *, seed: int | None = None,
-              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start new episodes (all, or ``options["reset_mask"]``); sub-environment ``j`` is
         seeded ``seed + j`` whatever the workers (:func:`worker_seed`). ``ucav_state`` /
         ``target_state`` rows are ``(n, 3)`` (split by sub-environment) or ``(k, 3)`` for
@@ -267,10 +287,16 @@ class ParallelVectorEnv:
 
         opts = check_option_keys(options, VECTOR_RESET_OPTIONS)
         mask = opts.pop("reset_mask", None)
-        if mask is not None and not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_
-                                     and mask.shape == (self.num_envs,) and mask.any()):
-            raise ValueError(f"reset option 'reset_mask' must be a numpy bool array of shape "
-                             f"({self.num_envs},) with at least one True")
+        if mask is not None and not (
+            isinstance(mask, np.ndarray)
+            and mask.dtype == np.bool_
+            and mask.shape == (self.num_envs,)
+            and mask.any()
+        ):
+            raise ValueError(
+                f"reset option 'reset_mask' must be a numpy bool array of shape "
+                f"({self.num_envs},) with at least one True"
+            )
         states = {}
         for key, value in opts.items():
             if not (isinstance(value, tuple | list) and len(value) == 2):
@@ -291,10 +317,12 @@ class ParallelVectorEnv:
                 if pos.shape[:1] == (self.num_envs,) and self.num_envs != k_reset:
                     sub[key] = (pos[lo:hi], vel[lo:hi])
                 elif pos.shape[:1] == (k_reset,):
-                    sub[key] = (pos[row:row + n_k], vel[row:row + n_k])
+                    sub[key] = (pos[row : row + n_k], vel[row : row + n_k])
                 else:
-                    raise ValueError(f"reset option {key!r} arrays must have {self.num_envs} "
-                                     f"or {k_reset} rows, got shape {pos.shape}")
+                    raise ValueError(
+                        f"reset option {key!r} arrays must have {self.num_envs} "
+                        f"or {k_reset} rows, got shape {pos.shape}"
+                    )
             row += n_k
             self._send(k, "reset", (worker_seed(seed, lo, hi), sub or None))
             sent.append(k)
@@ -302,8 +330,9 @@ class ParallelVectorEnv:
         obs = np.concatenate([r[0] for r in replies])
         return obs, {"distance_m": np.concatenate([r[1]["distance_m"] for r in replies])}
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                 np.ndarray, dict[str, Any]]:
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Advance every sub-environment one cycle (``actions`` (n, 3)), SAME_STEP
         autoreset; the workers' results concatenated (see the module docstring)."""
         self.step_send(actions)
@@ -321,15 +350,15 @@ class ParallelVectorEnv:
             self._send(k, "step", a[lo:hi])
         self._in_flight = True
 
-    def step_recv(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                 dict[str, Any]]:
+    def step_recv(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """The results of the step :meth:`step_send` started (waiting for them)."""
         if not self._in_flight:
             raise RuntimeError("ParallelVectorEnv.step_recv called without step_send")
         self._in_flight = False
         replies = self._gather(range(self.workers))
-        obs, reward, terminated, truncated = (np.concatenate([r[i] for r in replies])
-                                              for i in range(4))
+        obs, reward, terminated, truncated = (
+            np.concatenate([r[i] for r in replies]) for i in range(4)
+        )
         infos: dict[str, Any] = {}
         for key in replies[0][4]:
             if key in _MASKED or key.lstrip("_") in _MASKED:

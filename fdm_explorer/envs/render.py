@@ -35,16 +35,19 @@ INK, GRID = (40, 40, 40), (215, 215, 210)
 def check_render_mode(render_mode: str | None) -> str | None:
     """``render_mode`` if it is None or one of :data:`RENDER_MODES`; one-line error else."""
     if render_mode is not None and render_mode not in RENDER_MODES:
-        raise ValueError(f"render_mode {render_mode!r} is not supported (allowed: None, "
-                         f"{', '.join(repr(m) for m in RENDER_MODES)})")
+        raise ValueError(
+            f"render_mode {render_mode!r} is not supported (allowed: None, "
+            f"{', '.join(repr(m) for m in RENDER_MODES)})"
+        )
     return render_mode
 
 
 class EpisodeView:
     """The current episode as the renderer needs it, and the frame drawn from it."""
 
-    def __init__(self, map_cfg: MapConfig, capture_distance_m: float, max_steps: int,
-                 title: str) -> None:
+    def __init__(
+        self, map_cfg: MapConfig, capture_distance_m: float, max_steps: int, title: str
+    ) -> None:
         self.map = map_cfg
         self.capture_m = capture_distance_m
         self.max_steps = max_steps
@@ -65,8 +68,10 @@ class EpisodeView:
         self.font = ImageFont.load_default(size=14)
         self.small = ImageFont.load_default(size=11)
         side_km = 2.0 * map_cfg.half_width_m / 1000.0
-        self.scale = (f"map {side_km:g} km x {side_km:g} km from above, north up; altitude "
-                      f"{map_cfg.h_min_m:g}-{map_cfg.h_max_m:g} m")
+        self.scale = (
+            f"map {side_km:g} km x {side_km:g} km from above, north up; altitude "
+            f"{map_cfg.h_min_m:g}-{map_cfg.h_max_m:g} m"
+        )
 
     def start(self, state: dict[str, np.ndarray], distance_m: float) -> None:
         """A new episode from its first state (:meth:`ExplorerEnv.state`)."""
@@ -79,8 +84,15 @@ class EpisodeView:
         self.end = ""
         self._add(state, distance_m)
 
-    def add(self, state: dict[str, np.ndarray], distance_m: float, reward: float,
-            time_s: float, in_track: bool, end: str = "") -> None:
+    def add(
+        self,
+        state: dict[str, np.ndarray],
+        distance_m: float,
+        reward: float,
+        time_s: float,
+        in_track: bool,
+        end: str = "",
+    ) -> None:
         """One step: the state after it, its reward, and how the episode ended (or "")."""
         self.steps += 1
         self.reward = reward
@@ -108,14 +120,16 @@ class EpisodeView:
         lo, hi = self.map.h_min_m, self.map.h_max_m
         return MAP_Y0 + MAP_PX * (1.0 - (h - lo) / (hi - lo))
 
-    def _aircraft(self, pos: tuple[float, float, float], vel: np.ndarray,
-                  colour: tuple[int, int, int]) -> None:
+    def _aircraft(
+        self, pos: tuple[float, float, float], vel: np.ndarray, colour: tuple[int, int, int]
+    ) -> None:
         x, y = self._px(pos[0], pos[1])
         heading = np.arctan2(vel[1], vel[0])
         c, s = np.cos(heading), np.sin(heading)
         pts = [(12.0, 0.0), (-7.0, 6.0), (-3.0, 0.0), (-7.0, -6.0)]
-        self.draw.polygon([(x + c * u - s * v, y - (s * u + c * v)) for u, v in pts],
-                          fill=colour, outline=INK)
+        self.draw.polygon(
+            [(x + c * u - s * v, y - (s * u + c * v)) for u, v in pts], fill=colour, outline=INK
+        )
 
     def frame(self) -> np.ndarray:
         """The current frame, ``(HEIGHT, WIDTH, 3)`` uint8 (a new array each call)."""
@@ -140,8 +154,12 @@ class EpisodeView:
             self._aircraft(self.target[-1], self.target_vel, TARGET_COLOUR)
             self._aircraft(self.ucav[-1], self.ucav_vel, UCAV_COLOUR)
         # the map panel clips what it holds (the capture circle reaches past the faces)
-        for box in ((0, 0, WIDTH, MAP_Y0 - 1), (0, y1 + 1, WIDTH, HEIGHT),
-                    (0, 0, MAP_X0 - 1, HEIGHT), (x1 + 1, 0, WIDTH, HEIGHT)):
+        for box in (
+            (0, 0, WIDTH, MAP_Y0 - 1),
+            (0, y1 + 1, WIDTH, HEIGHT),
+            (0, 0, MAP_X0 - 1, HEIGHT),
+            (x1 + 1, 0, WIDTH, HEIGHT),
+        ):
             d.rectangle(box, fill=BACKGROUND)
         d.rectangle((MAP_X0, MAP_Y0, x1, y1), outline=INK, width=2)
         d.rectangle((ALT_X0, MAP_Y0, ALT_X0 + ALT_W, y1), outline=INK, width=1)
@@ -204,9 +222,12 @@ class HumanWindow:
         if self.headless:
             if not _warned_headless:
                 _warned_headless = True
-                print(f"fdm-explorer: render_mode='human' shows no window (matplotlib's "
-                      f"back end {self.backend!r} is not interactive: no display?); use "
-                      "render_mode='rgb_array' for frames", file=sys.stderr)
+                print(
+                    f"fdm-explorer: render_mode='human' shows no window (matplotlib's "
+                    f"back end {self.backend!r} is not interactive: no display?); use "
+                    "render_mode='rgb_array' for frames",
+                    file=sys.stderr,
+                )
             return
         import matplotlib.pyplot as plt
 

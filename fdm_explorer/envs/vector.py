@@ -86,8 +86,7 @@ def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
         return AutoresetMode(mode)
     except ValueError:
         allowed = ", ".join(f"AutoresetMode.{m.name} ({m.value!r})" for m in AutoresetMode)
-        raise ValueError(f"autoreset_mode {mode!r} is not supported (allowed: {allowed})") \
-            from None
+        raise ValueError(f"autoreset_mode {mode!r} is not supported (allowed: {allowed})") from None
 
 
 def check_env_seed(seed: Any, n: int) -> int | list[int]:
@@ -95,8 +94,7 @@ def check_env_seed(seed: Any, n: int) -> int | list[int]:
     ``seed + j``, as Gymnasium's vector envs do) or a list of ``n`` of them."""
     if isinstance(seed, (list, tuple)):
         if len(seed) != n:
-            raise ValueError(f"reset seed: a list of {len(seed)} seeds for {n} "
-                             "sub-environments")
+            raise ValueError(f"reset seed: a list of {len(seed)} seeds for {n} sub-environments")
         return [check_seed(s, "reset seed") for s in seed]  # type: ignore[misc]
     return check_seed(seed, "reset seed")  # type: ignore[return-value]
 
@@ -107,28 +105,43 @@ class ExplorerVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, dynamics: str = "kinematic", level: int | None = None,
-                 target: str | None = None, tau: float | None = None,
-                 aircraft: str | None = None, scenario: str | Path | Scenario = "explorer",
-                 boundary: str | None = None, render_mode: str | None = None,
-                 autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP,
-                 fast_reset: bool = False) -> None:
+    def __init__(
+        self,
+        num_envs: int = 1,
+        dynamics: str = "kinematic",
+        level: int | None = None,
+        target: str | None = None,
+        tau: float | None = None,
+        aircraft: str | None = None,
+        scenario: str | Path | Scenario = "explorer",
+        boundary: str | None = None,
+        render_mode: str | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP,
+        fast_reset: bool = False,
+    ) -> None:
         if dynamics not in DYNAMICS:
             raise ValueError(f"unknown dynamics {dynamics!r} (available: {', '.join(DYNAMICS)})")
         limit = MAX_NUM_ENVS[dynamics]
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
-                or not 1 <= num_envs <= limit:
-            raise ValueError(f"num_envs = {num_envs!r} must be an integer in [1, {limit:,}] "
-                             f"for dynamics {dynamics!r}")
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or not 1 <= num_envs <= limit
+        ):
+            raise ValueError(
+                f"num_envs = {num_envs!r} must be an integer in [1, {limit:,}] "
+                f"for dynamics {dynamics!r}"
+            )
         num_envs = int(num_envs)
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r} is not supported")
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
-        self.scenario = build_scenario(scenario, level=level, tau=tau, target=target,
-                                       boundary=boundary, dynamics=dynamics)
-        self.profile = load_aircraft(aircraft or DEFAULT_AIRCRAFT[dynamics]
-                                     or self.scenario.aircraft)
+        self.scenario = build_scenario(
+            scenario, level=level, tau=tau, target=target, boundary=boundary, dynamics=dynamics
+        )
+        self.profile = load_aircraft(
+            aircraft or DEFAULT_AIRCRAFT[dynamics] or self.scenario.aircraft
+        )
         self.num_envs = num_envs
         self.sim = TrackingSim(self.scenario, self.profile, dynamics, num_envs)
         if fast_reset and hasattr(self.sim.ucav, "fast_reset"):
@@ -137,24 +150,27 @@ class ExplorerVectorEnv(VectorEnv):
             # no trim, and nothing to change
             self.sim.ucav.fast_reset = True
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(self.sim.task.obs_low, self.sim.task.obs_high,
-                                                   shape=(self.sim.task.obs_size,),
-                                                   dtype=np.float32)
+        self.single_observation_space = spaces.Box(
+            self.sim.task.obs_low,
+            self.sim.task.obs_high,
+            shape=(self.sim.task.obs_size,),
+            dtype=np.float32,
+        )
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.render_mode = None
         self._ended = np.zeros(num_envs, dtype=bool)  # DISABLED: ended, not yet reset
         self._autoreset = np.zeros(num_envs, dtype=bool)  # NEXT_STEP: reset at next step
 
-    def reset(self, *, seed: int | None = None,
-              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start new episodes (all, or ``options["reset_mask"]``); see the module docstring."""
         opts = check_option_keys(options, VECTOR_RESET_OPTIONS)
         mask = self._check_reset_mask(opts.pop("reset_mask")) if "reset_mask" in opts else None
         mask, ucav, tgt = self.sim.check_reset(mask, **opts)
         rows = range(self.num_envs) if mask is None else np.flatnonzero(mask).tolist()
-        gens = None if seed is None else gym_generators(check_env_seed(seed, self.num_envs),
-                                                        rows)
+        gens = None if seed is None else gym_generators(check_env_seed(seed, self.num_envs), rows)
         obs = self.sim.reset(gens, mask, ucav_state=ucav, target_state=tgt)
         rows = slice(None) if mask is None else mask
         self._ended[rows] = False
@@ -184,10 +200,14 @@ class ExplorerVectorEnv(VectorEnv):
         """Gymnasium's ``reset_mask`` rules, as one-line ``ValueError``s."""
         n = self.num_envs
         if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,)):
-            got = (f"dtype {mask.dtype} and shape {mask.shape}" if isinstance(mask, np.ndarray)
-                   else type(mask).__name__)
-            raise ValueError(f"reset option 'reset_mask' must be a numpy bool array of shape "
-                             f"({n},), got {got}")
+            got = (
+                f"dtype {mask.dtype} and shape {mask.shape}"
+                if isinstance(mask, np.ndarray)
+                else type(mask).__name__
+            )
+            raise ValueError(
+                f"reset option 'reset_mask' must be a numpy bool array of shape ({n},), got {got}"
+            )
         if not mask.any():
             raise ValueError(f"reset option 'reset_mask' = {mask} must have at least one True")
         return mask
@@ -195,19 +215,20 @@ class ExplorerVectorEnv(VectorEnv):
     def _distance_m(self) -> np.ndarray:
         """UCAV-target distance (n,) [m] of the current states, as a step reports it."""
         s = self.sim
-        return s.task.observe(s.ucav.pos_m, s.ucav.vel_mps, s.target.pos_m,
-                              s.target.vel_mps)[2].copy()
+        return s.task.observe(s.ucav.pos_m, s.ucav.vel_mps, s.target.pos_m, s.target.vel_mps)[
+            2
+        ].copy()
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                 np.ndarray, dict[str, Any]]:
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Advance every sub-environment one cycle (``actions`` (n, 3)); autoreset as the
         mode says. Raises ``ValueError`` for a bad action (nothing advances) and
         ``ResetNeeded`` before ``reset()`` (DISABLED: while an ended one is not reset)."""
         self._check_can_step()
         res = self.sim.step(actions)
         obs, reward, terminated, truncated = res.obs, res.reward, res.terminated, res.truncated
-        restart = self._autoreset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP \
-            else None
+        restart = self._autoreset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
         if restart is not None and restart.any():
             # the episodes that ended at the last step start now (their step was discarded)
             obs[restart] = self.sim.reset(mask=restart)[restart]
@@ -215,8 +236,11 @@ class ExplorerVectorEnv(VectorEnv):
             terminated[restart] = truncated[restart] = False
             self._autoreset[restart] = False
             res.distance_m[restart] = self._distance_m()[restart]
-        infos: dict[str, Any] = {"distance_m": res.distance_m, "nz": self.sim.ucav.nz.copy(),
-                                 "ny": self.sim.ucav.ny.copy()}
+        infos: dict[str, Any] = {
+            "distance_m": res.distance_m,
+            "nz": self.sim.ucav.nz.copy(),
+            "ny": self.sim.ucav.ny.copy(),
+        }
         done = terminated | truncated
         if done.any():
             metrics = np.empty(self.num_envs, dtype=object)
@@ -238,13 +262,17 @@ class ExplorerVectorEnv(VectorEnv):
     def _check_can_step(self) -> None:
         if not self.sim.started.all():
             rows = np.flatnonzero(~self.sim.started).tolist()
-            raise ResetNeeded(f"ExplorerVectorEnv.step: sub-environments {rows} were never "
-                              "reset: call reset() first")
+            raise ResetNeeded(
+                f"ExplorerVectorEnv.step: sub-environments {rows} were never "
+                "reset: call reset() first"
+            )
         if self._ended.any():
             rows = np.flatnonzero(self._ended).tolist()
-            raise ResetNeeded(f"ExplorerVectorEnv.step: sub-environments {rows} have ended "
-                              "their episodes (autoreset_mode DISABLED): call "
-                              "reset(options={'reset_mask': mask}) for them first")
+            raise ResetNeeded(
+                f"ExplorerVectorEnv.step: sub-environments {rows} have ended "
+                "their episodes (autoreset_mode DISABLED): call "
+                "reset(options={'reset_mask': mask}) for them first"
+            )
 
     def close_extras(self, **kwargs: Any) -> None:
         close = getattr(self.sim.ucav, "close", None)

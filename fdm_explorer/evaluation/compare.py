@@ -62,9 +62,15 @@ def divergence(a: Trajectory, b: Trajectory, times_s: tuple[float, ...]) -> list
     return out
 
 
-def setups(*, scenario: str | Scenario = "explorer", level: int | None = None,
-           target: str | None = None, tau: float | None = None, aircraft: str = "f16",
-           boundary: str = "terminate") -> dict[str, tuple[Scenario, AircraftProfile]]:
+def setups(
+    *,
+    scenario: str | Scenario = "explorer",
+    level: int | None = None,
+    target: str | None = None,
+    tau: float | None = None,
+    aircraft: str = "f16",
+    boundary: str = "terminate",
+) -> dict[str, tuple[Scenario, AircraftProfile]]:
     """Scenario and profile of each back end, checked before anything flies.
 
     Both back ends must fly the same map rule, so ``clip`` (which JSBSim cannot fly) is
@@ -72,21 +78,29 @@ def setups(*, scenario: str | Scenario = "explorer", level: int | None = None,
     profile without a ``[jsbsim]`` table or an FDM rate that does not divide tau fails
     now, not after the kinematic runs.
     """
-    out = {dyn: resolve(dyn, level, target, tau, aircraft, scenario, boundary)
-           for dyn in BACKENDS}
+    out = {dyn: resolve(dyn, level, target, tau, aircraft, scenario, boundary) for dyn in BACKENDS}
     rules = {dyn: sc.map.boundary for dyn, (sc, _) in out.items()}
     if len(set(rules.values())) != 1:
-        raise ValueError(f"the back ends would fly different map rules {rules}: pass "
-                         "boundary='terminate'")
+        raise ValueError(
+            f"the back ends would fly different map rules {rules}: pass boundary='terminate'"
+        )
     make_dynamics("jsbsim", 1, *out["jsbsim"])
     return out
 
 
-def compare_dynamics(policies: list[str], *, scenario: str | Scenario = "explorer",
-                     level: int | None = None, target: str | None = None,
-                     tau: float | None = None, episodes: int = 200, seed: int = 0,
-                     aircraft: str = "f16", boundary: str = "terminate",
-                     workers: int | None = None) -> dict[str, Any]:
+def compare_dynamics(
+    policies: list[str],
+    *,
+    scenario: str | Scenario = "explorer",
+    level: int | None = None,
+    target: str | None = None,
+    tau: float | None = None,
+    episodes: int = 200,
+    seed: int = 0,
+    aircraft: str = "f16",
+    boundary: str = "terminate",
+    workers: int | None = None,
+) -> dict[str, Any]:
     """Fly every policy through both back ends; returns a JSON-ready result.
 
     ``workers``: processes flying the JSBSim episodes (None: every core, at most one per
@@ -99,26 +113,43 @@ def compare_dynamics(policies: list[str], *, scenario: str | Scenario = "explore
     """
     if len(set(policies)) != len(policies) or not policies:
         raise ValueError(f"policies must be distinct and at least one, got {policies}")
-    runs = setups(scenario=scenario, level=level, target=target, tau=tau, aircraft=aircraft,
-                  boundary=boundary)
+    runs = setups(
+        scenario=scenario, level=level, target=target, tau=tau, aircraft=aircraft, boundary=boundary
+    )
     sc0 = runs["kinematic"][0]
     result: dict[str, Any] = {
-        "scenario": sc0.name, "level": sc0.episode.level, "tau_s": sc0.episode.cycle_s,
-        "target": sc0.target.model, "episodes": episodes, "seed": seed, "aircraft": aircraft,
+        "scenario": sc0.name,
+        "level": sc0.episode.level,
+        "tau_s": sc0.episode.cycle_s,
+        "target": sc0.target.model,
+        "episodes": episodes,
+        "seed": seed,
+        "aircraft": aircraft,
         "boundary": sc0.map.boundary,
-        "backends": {dyn: {"boundary": sc.map.boundary, "aircraft": prof.name,
-                           "tau_s": sc.episode.cycle_s} for dyn, (sc, prof) in runs.items()},
-        "divergence_times_s": list(DIVERGENCE_TIMES_S), "policies": {}}
+        "backends": {
+            dyn: {"boundary": sc.map.boundary, "aircraft": prof.name, "tau_s": sc.episode.cycle_s}
+            for dyn, (sc, prof) in runs.items()
+        },
+        "divergence_times_s": list(DIVERGENCE_TIMES_S),
+        "policies": {},
+    }
     for name in policies:
         per: dict[str, Any] = {}
         trajs: dict[str, list[Trajectory]] = {}
         for dyn in BACKENDS:
             sc, prof = runs[dyn]
-            w = 1 if dyn != "jsbsim" else workers or default_workers(dyn, episodes,
-                                                                      COMPARE_CHUNK)
-            eps, trs = run_episodes(PolicySource(baseline=name, seed=seed), sc, prof, dyn,
-                                    episodes, seed, record=episodes, chunk=COMPARE_CHUNK,
-                                    workers=w)
+            w = 1 if dyn != "jsbsim" else workers or default_workers(dyn, episodes, COMPARE_CHUNK)
+            eps, trs = run_episodes(
+                PolicySource(baseline=name, seed=seed),
+                sc,
+                prof,
+                dyn,
+                episodes,
+                seed,
+                record=episodes,
+                chunk=COMPARE_CHUNK,
+                workers=w,
+            )
             s = summarize(eps)
             rms = np.mean([accel_error_rms(t) for t in trs], axis=0)
             per[dyn] = {
@@ -127,17 +158,24 @@ def compare_dynamics(policies: list[str], *, scenario: str | Scenario = "explore
                 "mean_distance_m": s["mean_distance_m"],
                 "mean_length_s": float(np.mean([e["steps"] for e in eps]) * sc.episode.cycle_s),
                 "nz_max_abs": s["nz_max_abs"],
-                "accel_error_rms_mps2": {"lateral": float(rms[0]), "tangential": float(rms[1]),
-                                         "normal": float(rms[2])},
+                "accel_error_rms_mps2": {
+                    "lateral": float(rms[0]),
+                    "tangential": float(rms[1]),
+                    "normal": float(rms[2]),
+                },
                 "terminations": s["terminations"],
             }
             trajs[dyn] = trs
-        div = np.array([[np.nan if d is None else d for d in
-                         divergence(a, b, DIVERGENCE_TIMES_S)]
-                        for a, b in zip(trajs["kinematic"], trajs["jsbsim"], strict=True)])
+        div = np.array(
+            [
+                [np.nan if d is None else d for d in divergence(a, b, DIVERGENCE_TIMES_S)]
+                for a, b in zip(trajs["kinematic"], trajs["jsbsim"], strict=True)
+            ]
+        )
         per["divergence_median_m"] = [
             float(np.median(col[~np.isnan(col)])) if (~np.isnan(col)).any() else None
-            for col in div.reshape(-1, len(DIVERGENCE_TIMES_S)).T]
+            for col in div.reshape(-1, len(DIVERGENCE_TIMES_S)).T
+        ]
         per["example"] = {dyn: trajs[dyn][0] for dyn in BACKENDS}
         result["policies"][name] = per
     return result
@@ -145,26 +183,33 @@ def compare_dynamics(policies: list[str], *, scenario: str | Scenario = "explore
 
 def comparison_table(result: dict[str, Any]) -> str:
     """A Markdown table of :func:`compare_dynamics`'s result."""
-    lines = ["| policy | back end | capture | tracking success | mean distance [m] | "
-             "mean length [s] | max abs nz [g] | accel RMS error lat/tan/nor [m/s^2] | "
-             "terminations |",
-             "|---|---|---:|---:|---:|---:|---:|---|---|"]
+    lines = [
+        "| policy | back end | capture | tracking success | mean distance [m] | "
+        "mean length [s] | max abs nz [g] | accel RMS error lat/tan/nor [m/s^2] | "
+        "terminations |",
+        "|---|---|---:|---:|---:|---:|---:|---|---|",
+    ]
     for name, per in result["policies"].items():
         for dyn in BACKENDS:
             r = per[dyn]
             e = r["accel_error_rms_mps2"]
             terms = ", ".join(f"{k} {v}" for k, v in sorted(r["terminations"].items()))
-            lines.append(f"| {name} | {dyn} | {r['capture_rate']:.1%} | "
-                         f"{r['tracking_success_rate']:.1%} | {r['mean_distance_m']:.0f} | "
-                         f"{r['mean_length_s']:.0f} | {r['nz_max_abs']:.2f} | "
-                         f"{e['lateral']:.1f} / {e['tangential']:.1f} / {e['normal']:.1f} | "
-                         f"{terms} |")
+            lines.append(
+                f"| {name} | {dyn} | {r['capture_rate']:.1%} | "
+                f"{r['tracking_success_rate']:.1%} | {r['mean_distance_m']:.0f} | "
+                f"{r['mean_length_s']:.0f} | {r['nz_max_abs']:.2f} | "
+                f"{e['lateral']:.1f} / {e['tangential']:.1f} / {e['normal']:.1f} | "
+                f"{terms} |"
+            )
     lines.append("")
     times = result["divergence_times_s"]
     lines.append("| policy | " + " | ".join(f"t = {t:g} s" for t in times) + " |")
     lines.append("|---|" + "---:|" * len(times))
     for name, per in result["policies"].items():
         cells = ["n/a" if x is None else f"{x:.0f}" for x in per["divergence_median_m"]]
-        lines.append(f"| {name} (median UCAV separation kinematic vs JSBSim [m]) | "
-                     + " | ".join(cells) + " |")
+        lines.append(
+            f"| {name} (median UCAV separation kinematic vs JSBSim [m]) | "
+            + " | ".join(cells)
+            + " |"
+        )
     return "\n".join(lines)

@@ -26,10 +26,23 @@ from typing import Any
 from fdm_explorer.files import atomic_write_text
 
 #: The metric columns, in order (each a key of an episode's metrics dict).
-METRIC_COLUMNS = ("captured", "tracking_success", "time_to_capture_s", "hold_ratio",
-                  "in_track_at_end", "steps", "episode_return", "mean_reward",
-                  "mean_distance_m", "final_distance_m", "bha_mean", "nz_max_abs",
-                  "ny_max_abs", "control_effort", "face_share")
+METRIC_COLUMNS = (
+    "captured",
+    "tracking_success",
+    "time_to_capture_s",
+    "hold_ratio",
+    "in_track_at_end",
+    "steps",
+    "episode_return",
+    "mean_reward",
+    "mean_distance_m",
+    "final_distance_m",
+    "bha_mean",
+    "nz_max_abs",
+    "ny_max_abs",
+    "control_effort",
+    "face_share",
+)
 #: Every column of the file, in order.
 COLUMNS = ("episode", "seed", "policy", "termination", *METRIC_COLUMNS)
 #: Columns read back as booleans / integers (the rest of the metrics as floats).
@@ -47,12 +60,20 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
-def rows(episodes: Sequence[dict[str, Any]], *, seed: int, policy: str,
-         first: int = 0) -> list[dict[str, str]]:
+def rows(
+    episodes: Sequence[dict[str, Any]], *, seed: int, policy: str, first: int = 0
+) -> list[dict[str, str]]:
     """The CSV rows of ``episodes`` (their metrics dicts, in episode order from ``first``)."""
-    return [{"episode": str(first + i), "seed": str(seed), "policy": policy,
-             "termination": str(e["termination"]),
-             **{k: _cell(e[k]) for k in METRIC_COLUMNS}} for i, e in enumerate(episodes)]
+    return [
+        {
+            "episode": str(first + i),
+            "seed": str(seed),
+            "policy": policy,
+            "termination": str(e["termination"]),
+            **{k: _cell(e[k]) for k in METRIC_COLUMNS},
+        }
+        for i, e in enumerate(episodes)
+    ]
 
 
 def to_csv(runs: Iterable[list[dict[str, str]]]) -> str:
@@ -77,8 +98,10 @@ def read(path: str | Path) -> list[dict[str, Any]]:
     with path.open(newline="") as fh:
         reader = csv.DictReader(fh)
         if tuple(reader.fieldnames or ()) != COLUMNS:
-            raise ValueError(f"{path}: not a per-episode CSV (its header is "
-                             f"{reader.fieldnames}, expected {', '.join(COLUMNS)})")
+            raise ValueError(
+                f"{path}: not a per-episode CSV (its header is "
+                f"{reader.fieldnames}, expected {', '.join(COLUMNS)})"
+            )
         out = []
         for line, row in enumerate(reader, start=2):
             try:

@@ -55,16 +55,16 @@ class PolicySource:
 
     def __post_init__(self) -> None:
         if (self.baseline is None) == (self.model is None):
-            raise ValueError("PolicySource needs exactly one of baseline (a name) or model "
-                             "(a path)")
+            raise ValueError(
+                "PolicySource needs exactly one of baseline (a name) or model (a path)"
+            )
 
     def check(self, scenario: Scenario, profile: AircraftProfile) -> Policy:
         """Build it once here, before any worker starts (one-line ``ValueError`` for an
         unknown name or a bad model file); returns the policy of the first episode."""
         return self.build(scenario, profile, 0, 1)
 
-    def build(self, scenario: Scenario, profile: AircraftProfile, lo: int,
-              hi: int) -> Policy:
+    def build(self, scenario: Scenario, profile: AircraftProfile, lo: int, hi: int) -> Policy:
         """The policy flying episodes ``lo .. hi - 1`` (a chunk, one row each)."""
         if self.baseline is not None:
             policy = make_baseline(self.baseline, scenario, profile, seed=self.seed)
@@ -86,8 +86,11 @@ def default_workers(dynamics: str, episodes: int, chunk: int | None = None) -> i
 
 def check_workers(workers: Any, flag: str = "workers") -> int:
     """``workers`` as an int in [1, :data:`MAX_WORKERS`]; one-line ``ValueError`` else."""
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) \
-            or not 1 <= workers <= MAX_WORKERS:
+    if (
+        isinstance(workers, bool)
+        or not isinstance(workers, (int, np.integer))
+        or not 1 <= workers <= MAX_WORKERS
+    ):
         raise ValueError(f"{flag} = {workers!r} must be an integer in [1, {MAX_WORKERS}]")
     return int(workers)
 
@@ -110,8 +113,9 @@ class Trajectory:
         return {k: np.asarray(v) for k, v in self.__dict__.items() if isinstance(v, list)}
 
 
-def initial_states(scenario: Scenario, profile: AircraftProfile, episodes: int,
-                   seed: int) -> dict[str, np.ndarray]:
+def initial_states(
+    scenario: Scenario, profile: AircraftProfile, episodes: int, seed: int
+) -> dict[str, np.ndarray]:
     """The initial UCAV/target states of episodes ``0 .. episodes - 1`` of ``seed``
     (back-end free): what the evaluation flies, each episode from its own generator."""
     sim = TrackingSim(scenario, profile, "kinematic", 1)
@@ -134,13 +138,22 @@ def check_policy_fits(policy: Policy, scenario: Scenario, dynamics: str = "kinem
             f"({scenario.task.observation!r}): fly it on {env_id_for(dynamics, layout)} "
             f"(--env; in Python, gym.make of that id) or a scenario whose [task] "
             f"observation is {layout!r} (e.g. --scenario "
-            f"{'explorer-f16' if layout == 'aircraft' else 'explorer'})")
+            f"{'explorer-f16' if layout == 'aircraft' else 'explorer'})"
+        )
 
 
-def _fly_range(policy: Policy | PolicySource, scenario: Scenario, profile: AircraftProfile,
-               dynamics: str, seed: int, lo_range: int,
-               hi_range: int, chunk: int, record: int, stream: Any = None
-               ) -> tuple[list[dict[str, Any]], list[Trajectory]]:
+def _fly_range(
+    policy: Policy | PolicySource,
+    scenario: Scenario,
+    profile: AircraftProfile,
+    dynamics: str,
+    seed: int,
+    lo_range: int,
+    hi_range: int,
+    chunk: int,
+    record: int,
+    stream: Any = None,
+) -> tuple[list[dict[str, Any]], list[Trajectory]]:
     """Fly the chunks of episodes ``lo_range .. hi_range - 1`` (chunk-aligned); record the
     first ``record`` episodes of the whole run that fall in the range. ``stream`` (a
     :class:`~fdm_explorer.ground.live.LiveStream`, chunks of one episode) is shown each step."""
@@ -224,8 +237,9 @@ def _worker_main(conn: Connection, args: tuple[Any, ...]) -> None:
         conn.close()
 
 
-def _run_workers(tasks: list[tuple[Any, ...]], ranges: list[tuple[int, int]]
-                 ) -> list[tuple[list[dict[str, Any]], list[Trajectory]]]:
+def _run_workers(
+    tasks: list[tuple[Any, ...]], ranges: list[tuple[int, int]]
+) -> list[tuple[list[dict[str, Any]], list[Trajectory]]]:
     """Run one spawned process per task; their results in task order. The first failure
     (or Ctrl-C in the parent) terminates the others and raises :class:`WorkerError`
     (``KeyboardInterrupt``)."""
@@ -236,8 +250,9 @@ def _run_workers(tasks: list[tuple[Any, ...]], ranges: list[tuple[int, int]]
     try:
         for k, task in enumerate(tasks):
             parent, child = ctx.Pipe(duplex=False)
-            p = ctx.Process(target=_worker_main, args=(child, task), daemon=True,
-                            name=f"fdm-explorer-eval-{k}")
+            p = ctx.Process(
+                target=_worker_main, args=(child, task), daemon=True, name=f"fdm-explorer-eval-{k}"
+            )
             with sigint_held():
                 p.start()
                 procs.append(p)
@@ -272,10 +287,19 @@ def _run_workers(tasks: list[tuple[Any, ...]], ranges: list[tuple[int, int]]
     return [out[k] for k in range(len(tasks))]
 
 
-def run_episodes(policy: Policy | PolicySource, scenario: Scenario, profile: AircraftProfile,
-                 dynamics: str, episodes: int, seed: int, *, record: int = 0,
-                 chunk: int | None = None, workers: int = 1, stream: Any = None
-                 ) -> tuple[list[dict[str, Any]], list[Trajectory]]:
+def run_episodes(
+    policy: Policy | PolicySource,
+    scenario: Scenario,
+    profile: AircraftProfile,
+    dynamics: str,
+    episodes: int,
+    seed: int,
+    *,
+    record: int = 0,
+    chunk: int | None = None,
+    workers: int = 1,
+    stream: Any = None,
+) -> tuple[list[dict[str, Any]], list[Trajectory]]:
     """Fly ``episodes`` episodes; returns their metrics and the trajectories of the first
     ``record`` of them. ``chunk`` episodes are stepped together (default per back end).
 
@@ -300,17 +324,23 @@ def run_episodes(policy: Policy | PolicySource, scenario: Scenario, profile: Air
     else:
         check_policy_fits(policy, scenario, dynamics)
     if not isinstance(policy, PolicySource) and len(ranges) > 1:
-        raise ValueError(f"workers = {workers} needs a PolicySource (a baseline name or a "
-                         f"model path) that each process can build, not a "
-                         f"{type(policy).__name__} object")
+        raise ValueError(
+            f"workers = {workers} needs a PolicySource (a baseline name or a "
+            f"model path) that each process can build, not a "
+            f"{type(policy).__name__} object"
+        )
     if len(ranges) > 1 and mp.current_process().daemon:
-        raise ValueError(f"workers = {workers}: this is a daemonic worker process, which may "
-                         "start no processes: use workers = 1")
+        raise ValueError(
+            f"workers = {workers}: this is a daemonic worker process, which may "
+            "start no processes: use workers = 1"
+        )
     if len(ranges) == 1:
-        return _fly_range(policy, scenario, profile, dynamics, seed, 0, episodes,
-                          chunk, record, stream)
-    tasks = [(policy, scenario, profile, dynamics, seed, lo, hi, chunk, record)
-             for lo, hi in ranges]
+        return _fly_range(
+            policy, scenario, profile, dynamics, seed, 0, episodes, chunk, record, stream
+        )
+    tasks = [
+        (policy, scenario, profile, dynamics, seed, lo, hi, chunk, record) for lo, hi in ranges
+    ]
     results: list[dict[str, Any]] = []
     trajs: list[Trajectory] = []
     for eps, trs in _run_workers(tasks, ranges):
@@ -319,13 +349,24 @@ def run_episodes(policy: Policy | PolicySource, scenario: Scenario, profile: Air
     return results, trajs
 
 
-def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None = None,
-             target: str | None = None, episodes: int = 100, seed: int = 0,
-             scenario: str | Scenario = "explorer", aircraft: str | None = None,
-             tau: float | None = None, boundary: str | None = None,
-             policy: Policy | None = None, model: str | None = None,
-             workers: int | None = None, stream: Any = None,
-             keep_episodes: bool = False) -> dict[str, Any]:
+def evaluate(
+    policy_name: str,
+    *,
+    dynamics: str = "kinematic",
+    level: int | None = None,
+    target: str | None = None,
+    episodes: int = 100,
+    seed: int = 0,
+    scenario: str | Scenario = "explorer",
+    aircraft: str | None = None,
+    tau: float | None = None,
+    boundary: str | None = None,
+    policy: Policy | None = None,
+    model: str | None = None,
+    workers: int | None = None,
+    stream: Any = None,
+    keep_episodes: bool = False,
+) -> dict[str, Any]:
     """Evaluate a baseline (by name), a trained agent (``model``, the path of its zip,
     loaded in each worker) or a given ``policy`` object (flown in this process) and
     return the summary dict.
@@ -347,8 +388,10 @@ def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None
     if policy is not None:
         source = policy
         if workers not in (None, 1):
-            raise ValueError(f"workers = {workers!r}: a policy object flies in this process "
-                             "(give a baseline name or a model path for more workers)")
+            raise ValueError(
+                f"workers = {workers!r}: a policy object flies in this process "
+                "(give a baseline name or a model path for more workers)"
+            )
         workers = 1
     elif model is not None:
         source = PolicySource(model=str(model), name=policy_name)
@@ -361,20 +404,32 @@ def evaluate(policy_name: str, *, dynamics: str = "kinematic", level: int | None
         workers = default_workers(dynamics, episodes, chunk)
     workers = check_workers(workers)
     used = len(split_ranges(episodes, chunk, workers))
-    eps, _ = run_episodes(source, sc, prof, dynamics, episodes, seed, workers=workers,
-                          stream=stream)
+    eps, _ = run_episodes(
+        source, sc, prof, dynamics, episodes, seed, workers=workers, stream=stream
+    )
     summary = summarize(eps)
-    summary.update({"policy": policy_name, "scenario": sc.name, "dynamics": dynamics,
-                    "level": sc.episode.level, "tau_s": sc.episode.cycle_s,
-                    "target": sc.target.model, "boundary": sc.map.boundary, "seed": seed,
-                    "aircraft": prof.name, "workers": used})
+    summary.update(
+        {
+            "policy": policy_name,
+            "scenario": sc.name,
+            "dynamics": dynamics,
+            "level": sc.episode.level,
+            "tau_s": sc.episode.cycle_s,
+            "target": sc.target.model,
+            "boundary": sc.map.boundary,
+            "seed": seed,
+            "aircraft": prof.name,
+            "workers": used,
+        }
+    )
     if keep_episodes:
         summary["per_episode"] = eps
     return summary
 
 
-def fly_target_alone(scenario: str | Scenario, target: str, episodes: int, seed: int,
-                     level: int = 3) -> dict[str, np.ndarray]:
+def fly_target_alone(
+    scenario: str | Scenario, target: str, episodes: int, seed: int, level: int = 3
+) -> dict[str, np.ndarray]:
     """The target model ``target`` flown alone for one episode from each of the
     evaluation's starts of ``seed`` (what ``evaluate --seed`` flies): per cycle (rows)
     and episode (columns) the distance to the nearest map face [m], the perpendicular
@@ -392,14 +447,25 @@ def fly_target_alone(scenario: str | Scenario, target: str, episodes: int, seed:
         v0 = tg.vel_mps.copy()
         tg.step(np.full(episodes, step * sim.tau_s), sim.ucav.pos_m)
         p = tg.pos_m
-        near.append(np.column_stack([m.half_width_m - np.abs(p[:, 0]),
-                                     m.half_width_m - np.abs(p[:, 1]), p[:, 2] - m.h_min_m,
-                                     m.h_max_m - p[:, 2]]).min(axis=1))
+        near.append(
+            np.column_stack(
+                [
+                    m.half_width_m - np.abs(p[:, 0]),
+                    m.half_width_m - np.abs(p[:, 1]),
+                    p[:, 2] - m.h_min_m,
+                    m.h_max_m - p[:, 2],
+                ]
+            ).min(axis=1)
+        )
         f = tg.dyn.acc_mps2 + [0.0, 0.0, G_MPS2]
         s0 = np.linalg.norm(v0, axis=1, keepdims=True)
         u = np.divide(v0, s0, out=np.zeros_like(v0), where=s0 > 1.0)
         perp = f - np.sum(f * u, axis=1, keepdims=True) * u
         force.append(np.linalg.norm(perp, axis=1) / G_MPS2)
         speed.append(np.linalg.norm(tg.vel_mps, axis=1))
-    return {"near_m": np.array(near), "force_g": np.array(force),
-            "speed_mps": np.array(speed), "n_f": np.float64(sc.target.n_f)}
+    return {
+        "near_m": np.array(near),
+        "force_g": np.array(force),
+        "speed_mps": np.array(speed),
+        "n_f": np.float64(sc.target.n_f),
+    }

@@ -43,8 +43,9 @@ def int_ok(value: Any, lo: int, hi: int) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and lo <= value <= hi
 
 
-def check_int(what: str, value: Any, lo: int, hi: int, note: str = "",
-              thousands: bool = True) -> None:
+def check_int(
+    what: str, value: Any, lo: int, hi: int, note: str = "", thousands: bool = True
+) -> None:
     """One-line ``ValueError`` ``"<what> <value> must be an integer in [lo, hi]<note>"``
     unless :func:`int_ok`; ``thousands``: ``hi`` written with thousands separators."""
     if not int_ok(value, lo, hi):
@@ -61,16 +62,19 @@ def check_episodes(what: str, episodes: Any) -> None:
 def check_test_seed(what: str, seed: Any) -> None:
     """A held-out test seed: an integer in ``[0, MAX_TEST_SEED]``, below the validation
     seeds (one-line ``ValueError`` naming ``what``, e.g. ``--test-seed``)."""
-    check_int(what, seed, 0, MAX_TEST_SEED, " (below the validation seeds 2**31 + seed)",
-              thousands=False)
+    check_int(
+        what, seed, 0, MAX_TEST_SEED, " (below the validation seeds 2**31 + seed)", thousands=False
+    )
 
 
 def check_eval_seed(eval_seed: int | None, test_seed: int) -> None:
     """A training configuration's ``eval_seed`` must not be the test seed: model selection
     and the reported test would fly the same episodes (one-line ``ValueError``)."""
     if eval_seed is not None and eval_seed == test_seed:
-        raise ValueError(f"training setting eval_seed = {eval_seed} is the test seed: "
-                         "model selection and the reported test would fly the same episodes")
+        raise ValueError(
+            f"training setting eval_seed = {eval_seed} is the test seed: "
+            "model selection and the reported test would fly the same episodes"
+        )
 
 
 # --------------------------------------------------------------------------- output folders
@@ -92,8 +96,10 @@ def check_out_dir(out_dir: str | Path) -> Path:
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out-dir {str(out)!r} is a file, not a directory")
     if out.is_dir() and any(out.iterdir()):
-        raise ValueError(f"--out-dir {str(out)!r} is not empty: name a new or empty folder "
-                         "(its runs and report would be mixed with these)")
+        raise ValueError(
+            f"--out-dir {str(out)!r} is not empty: name a new or empty folder "
+            "(its runs and report would be mixed with these)"
+        )
     return out
 
 
@@ -108,10 +114,12 @@ def now_iso() -> str:
 def run_header(command: Sequence[str] | None) -> dict[str, Any]:
     """The first keys of a study's ``results.json``: the command line, when, the package
     versions and the machine."""
-    return {"command": shlex.join(command) if command else None,
-            "created": now_iso(),
-            "versions": versions(),
-            "machine": {"cpus": os.cpu_count(), "platform": platform.platform()}}
+    return {
+        "command": shlex.join(command) if command else None,
+        "created": now_iso(),
+        "versions": versions(),
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+    }
 
 
 # --------------------------------------------------------------------------- evaluation
@@ -142,8 +150,7 @@ class EvalSpec:
     keep_episodes: bool = False
 
 
-def evaluate_spec(spec: EvalSpec, *, drop: Sequence[str] = (),
-                  **added: Any) -> dict[str, Any]:
+def evaluate_spec(spec: EvalSpec, *, drop: Sequence[str] = (), **added: Any) -> dict[str, Any]:
     """Fly ``spec`` with :func:`fdm_explorer.evaluation.runner.evaluate` and return its
     summary with the fields ``added`` and ``wall_s`` (the wall time of the evaluation [s]),
     then without the keys ``drop`` (e.g. ``mar_blocks``, or ``wall_s`` for a report that
@@ -176,10 +183,15 @@ def stats(values: Sequence[float | None]) -> dict[str, Any]:
     values that are not None; ``values`` as given."""
     v = [float(x) for x in values if x is not None]
     if not v:
-        return {"mean": None, "std": None, "min": None, "max": None, "n": 0,
-                "values": list(values)}
-    return {"mean": float(np.mean(v)), "std": float(np.std(v, ddof=1)) if len(v) > 1 else None,
-            "min": min(v), "max": max(v), "n": len(v), "values": list(values)}
+        return {"mean": None, "std": None, "min": None, "max": None, "n": 0, "values": list(values)}
+    return {
+        "mean": float(np.mean(v)),
+        "std": float(np.std(v, ddof=1)) if len(v) > 1 else None,
+        "min": min(v),
+        "max": max(v),
+        "n": len(v),
+        "values": list(values),
+    }
 
 
 def wilson_interval(p: float, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -200,9 +212,14 @@ def fmt(kind: str, value: float | None) -> str:
     whole seconds; ``n/a`` for None."""
     if value is None:
         return "n/a"
-    return {"rate": f"{100.0 * value:.1f} %", "ratio": f"{value:.3f}", "time": f"{value:.1f}",
-            "distance": f"{value:,.0f}", "count": f"{value:,.0f}",
-            "wall": f"{value:.0f}"}[kind]
+    return {
+        "rate": f"{100.0 * value:.1f} %",
+        "ratio": f"{value:.3f}",
+        "time": f"{value:.1f}",
+        "distance": f"{value:,.0f}",
+        "count": f"{value:,.0f}",
+        "wall": f"{value:.0f}",
+    }[kind]
 
 
 def write_results(results: dict[str, Any], report: str, out: Path) -> None:

@@ -39,6 +39,9 @@ def seed_curves(run_dirs: Sequence[Path]) -> dict[str, Any] | None:
     curves: dict[str, Any] = {"episode": ends, "episodes_per_seed": n}
     for name, key in (("mar", "mean_reward"), ("bha", "bha_mean")):
         blocks = np.array([mar_blocks([e[key] for e in seed_eps[:n]]) for seed_eps in eps])
-        curves[name] = {"mean": blocks.mean(axis=0).tolist(), "min": blocks.min(axis=0).tolist(),
-                        "max": blocks.max(axis=0).tolist()}
+        curves[name] = {
+            "mean": blocks.mean(axis=0).tolist(),
+            "min": blocks.min(axis=0).tolist(),
+            "max": blocks.max(axis=0).tolist(),
+        }
     return curves

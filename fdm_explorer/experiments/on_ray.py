@@ -46,15 +46,19 @@ def check_continue_dir(out_dir: str | Path, plan: dict[str, Any]) -> Path:
     try:
         old = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        raise ValueError(f"--out-dir {str(out)!r}: {PLAN_FILE} cannot be read ({exc}); "
-                         "name a new or empty folder") from None
+        raise ValueError(
+            f"--out-dir {str(out)!r}: {PLAN_FILE} cannot be read ({exc}); "
+            "name a new or empty folder"
+        ) from None
     new = comparable(plan)
     old = {k: v for k, v in old.items() if k not in FREE_KEYS} if isinstance(old, dict) else {}
     if old != new:
         key = next((k for k in new if old.get(k) != new[k]), None) or next(iter(old), "plan")
-        raise ValueError(f"--out-dir {str(out)!r} holds an experiment of another plan ({key}: "
-                         f"{old.get(key)!r} there, {new.get(key)!r} now): rerun its own command "
-                         "to continue it, or name a new or empty folder")
+        raise ValueError(
+            f"--out-dir {str(out)!r} holds an experiment of another plan ({key}: "
+            f"{old.get(key)!r} there, {new.get(key)!r} now): rerun its own command "
+            "to continue it, or name a new or empty folder"
+        )
     return out
 
 
@@ -92,10 +96,19 @@ def continue_command(command: Sequence[str] | None, out: Path) -> str:
     return shlex.join(argv)
 
 
-def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]],
-              labels: Sequence[str], *, out: Path, address: str | None, cpus: int | None,
-              retries: int, done: Callable[[Any], None], command: Sequence[str] | None,
-              log: Callable[[str], None] | None) -> None:
+def run_tasks(
+    fn: Callable[..., Any],
+    tasks: Sequence[tuple[Any, ...]],
+    labels: Sequence[str],
+    *,
+    out: Path,
+    address: str | None,
+    cpus: int | None,
+    retries: int,
+    done: Callable[[Any], None],
+    command: Sequence[str] | None,
+    log: Callable[[str], None] | None,
+) -> None:
     """``fn(*task)`` for every task as Ray tasks (:func:`fdm_explorer.sweeps.pool.ray_map`),
     each result recorded (:func:`record`) and handed to ``done``; on Ctrl-C ``log`` gets
     the command that continues."""
@@ -106,12 +119,22 @@ def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]],
         done(result)
 
     try:
-        ray_map(fn, tasks, address=address, cpus=cpus, retries=retries, done=arrived,
-                log=log, labels=labels)
+        ray_map(
+            fn,
+            tasks,
+            address=address,
+            cpus=cpus,
+            retries=retries,
+            done=arrived,
+            log=log,
+            labels=labels,
+        )
     except KeyboardInterrupt:
         if log is not None:
-            log(f"interrupted; the finished runs are kept, continue with: "
-                f"{continue_command(command, out)}")
+            log(
+                f"interrupted; the finished runs are kept, continue with: "
+                f"{continue_command(command, out)}"
+            )
         raise
 
 

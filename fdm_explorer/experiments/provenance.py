@@ -38,8 +38,11 @@ def model_cost(path: Path) -> dict[str, Any] | None:
     # train_s / validation_s)
     train_s = result.get("train_wall_s", result.get("train_s", 0.0))
     eval_s = result.get("eval_wall_s", result.get("validation_s", 0.0))
-    return {"timesteps": result["timesteps"], "gradient_steps": result.get("gradient_steps"),
-            "train_s": float(train_s) + float(eval_s)}
+    return {
+        "timesteps": result["timesteps"],
+        "gradient_steps": result.get("gradient_steps"),
+        "train_s": float(train_s) + float(eval_s),
+    }
 
 
 def model_provenance(path: Path) -> dict[str, Any] | None:
@@ -58,9 +61,13 @@ def model_provenance(path: Path) -> dict[str, Any] | None:
     except (OSError, ValueError, AttributeError):
         init = None
     init_path = init.get("path") if isinstance(init, dict) else cfg.init_model
-    return {"dynamics": cfg.dynamics, "aircraft": cfg.aircraft or f"{cfg.dynamics} default",
-            "scenario": cfg.scenario, "init_model": init_path,
-            "source": str(run_dir / "config.toml")}
+    return {
+        "dynamics": cfg.dynamics,
+        "aircraft": cfg.aircraft or f"{cfg.dynamics} default",
+        "scenario": cfg.scenario,
+        "init_model": init_path,
+        "source": str(run_dir / "config.toml"),
+    }
 
 
 def report_provenance(path: Path) -> dict[str, Any] | None:
@@ -78,7 +85,10 @@ def report_provenance(path: Path) -> dict[str, Any] | None:
     except (OSError, ValueError, AttributeError):
         init = None
     dynamics = task.get("dynamics", "kinematic")
-    return {"dynamics": dynamics, "aircraft": task.get("aircraft") or f"{dynamics} default",
-            "scenario": task["scenario"],
-            "init_model": init.get("path") if isinstance(init, dict) else init,
-            "source": str(where)}
+    return {
+        "dynamics": dynamics,
+        "aircraft": task.get("aircraft") or f"{dynamics} default",
+        "scenario": task["scenario"],
+        "init_model": init.get("path") if isinstance(init, dict) else init,
+        "source": str(where),
+    }

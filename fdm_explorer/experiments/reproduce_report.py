@@ -16,19 +16,23 @@ from typing import Any
 from fdm_explorer.experiments.common import fmt
 
 #: Test metrics of the tables: key, label, kind (see :func:`~fdm_explorer.experiments.common.fmt`).
-TEST_METRICS = (("capture_rate", "capture rate", "rate"),
-                ("tracking_success_rate", "tracking success", "rate"),
-                ("hold_ratio", "hold ratio", "ratio"),
-                ("time_to_capture_s", "time to capture [s]", "time"),
-                ("mean_distance_m", "mean distance [m]", "distance"),
-                ("mar", "MAR", "ratio"),
-                ("bha_mean", "BHA", "ratio"))
+TEST_METRICS = (
+    ("capture_rate", "capture rate", "rate"),
+    ("tracking_success_rate", "tracking success", "rate"),
+    ("hold_ratio", "hold ratio", "ratio"),
+    ("time_to_capture_s", "time to capture [s]", "time"),
+    ("mean_distance_m", "mean distance [m]", "distance"),
+    ("mar", "MAR", "ratio"),
+    ("bha_mean", "BHA", "ratio"),
+)
 #: Training figures of a run: key, label, kind.
-RUN_METRICS = (("timesteps", "env steps", "count"),
-               ("episodes", "training episodes", "count"),
-               ("train_s", "training wall [s]", "wall"),
-               ("test_s", "test wall [s]", "time"),
-               ("best_validation_tracking", "best validation tracking success", "rate"))
+RUN_METRICS = (
+    ("timesteps", "env steps", "count"),
+    ("episodes", "training episodes", "count"),
+    ("train_s", "training wall [s]", "wall"),
+    ("test_s", "test wall [s]", "time"),
+    ("best_validation_tracking", "best validation tracking success", "rate"),
+)
 
 # --------------------------------------------------------------------------- the report
 
@@ -41,6 +45,7 @@ def _spread(kind: str, s: dict[str, Any]) -> str:
         return fmt(kind, s["mean"])
     unit = {"rate": 100.0}.get(kind, 1.0)
     digits = {"rate": 1, "ratio": 3, "time": 1}.get(kind, 0)
+
     def num(x: float) -> str:
         return f"{unit * x:,.{digits}f}"
 
@@ -74,28 +79,44 @@ def _level_section(e: dict[str, Any]) -> list[str]:
         cells = [fmt(kind, b.get(key)) for key, _, kind in TEST_METRICS] + ["-", "-"]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     test = e["runs"][0]["test"]
-    lines += ["", f"Held-out test: {test['episodes']:,} episodes of seed {test['seed']} per "
-              "policy, the same episodes for every policy. SAC: mean ± standard deviation "
-              "[min, max] over seeds (rates in %, their spread in percentage points); "
-              "training wall: the whole training run, its validation included.", ""]
-    head = [label for _, label, _ in RUN_METRICS] + ["test tracking success",
-                                                      "test capture rate"]
+    lines += [
+        "",
+        f"Held-out test: {test['episodes']:,} episodes of seed {test['seed']} per "
+        "policy, the same episodes for every policy. SAC: mean ± standard deviation "
+        "[min, max] over seeds (rates in %, their spread in percentage points); "
+        "training wall: the whole training run, its validation included.",
+        "",
+    ]
+    head = [label for _, label, _ in RUN_METRICS] + ["test tracking success", "test capture rate"]
     lines += ["| seed | " + " | ".join(head) + " |", "|---:|" + "---:|" * len(head)]
     for r in e["runs"]:
         cells = [fmt(kind, r[key]) for key, _, kind in RUN_METRICS]
-        cells += [fmt("rate", r["test"]["tracking_success_rate"]),
-                  fmt("rate", r["test"]["capture_rate"])]
+        cells += [
+            fmt("rate", r["test"]["tracking_success_rate"]),
+            fmt("rate", r["test"]["capture_rate"]),
+        ]
         lines.append(f"| [{r['seed']}]({r['run_dir']}/) | " + " | ".join(cells) + " |")
     lines.append("")
     if e["figures"]:
         first = e["runs"][0]
-        lines.append(f"Seed {first['seed']}'s model on the first test episodes: "
-                     + ", ".join(f"[{Path(p).stem}]({p})" for p in e["figures"]))
-        lines += [""] + [f"![{Path(p).stem}]({p})" for p in e["figures"]
-                         if Path(p).stem in ("trajectories", "map")] + [""]
+        lines.append(
+            f"Seed {first['seed']}'s model on the first test episodes: "
+            + ", ".join(f"[{Path(p).stem}]({p})" for p in e["figures"])
+        )
+        lines += (
+            [""]
+            + [
+                f"![{Path(p).stem}]({p})"
+                for p in e["figures"]
+                if Path(p).stem in ("trajectories", "map")
+            ]
+            + [""]
+        )
     else:
-        lines += ["No figures of this level's runs: its first seed finished no training "
-                  "episode.", ""]
+        lines += [
+            "No figures of this level's runs: its first seed finished no training episode.",
+            "",
+        ]
     return lines
 
 
@@ -111,10 +132,13 @@ def _vs_baselines(e: dict[str, Any]) -> list[str]:
         for c in rows:
             rel = _relation(c["difference"], kind)
             gap = "" if rel == "equal to" else f"{_pp(c['difference'])} "
-            parts.append(f"{gap}{rel} {c['baseline']} ({fmt(kind, c['value'])}; better on "
-                         f"{c['seeds_better']} of {c['seeds']} seeds)")
-        lines.append(f"  - SAC's {label}, {fmt(kind, rows[0]['sac'])}, is " + ", ".join(parts)
-                     + ".")
+            parts.append(
+                f"{gap}{rel} {c['baseline']} ({fmt(kind, c['value'])}; better on "
+                f"{c['seeds_better']} of {c['seeds']} seeds)"
+            )
+        lines.append(
+            f"  - SAC's {label}, {fmt(kind, rows[0]['sac'])}, is " + ", ".join(parts) + "."
+        )
     return lines
 
 
@@ -125,55 +149,93 @@ def _comparison_section(results: dict[str, Any]) -> list[str]:
     paper = results["paper"]
     ref = f"{100.0 * paper['success_rate']:.2f} %"  # as the paper prints it
     if pc is None:
-        lines.append(f"Level {paper['level']}, the paper's, was not run: no comparison with "
-                     f"its {ref}.")
+        lines.append(
+            f"Level {paper['level']}, the paper's, was not run: no comparison with its {ref}."
+        )
     else:
-        text = (f"The paper reports a success rate above {ref} at level {pc['level']} after "
-                f"{paper['episodes']:,} training episodes. Here SAC trained "
-                f"{fmt('count', pc['timesteps'])} env steps "
-                f"({fmt('count', pc['episodes'])} training episodes, mean over seeds) per "
-                "seed at that level.")
-        for key, what in (("capture_rate", "capture rate (the paper's \"success\": the "
-                                           "target reached within the capture distance)"),
-                          ("tracking_success_rate", "stricter tracking success (captured, "
-                                                    "and still in track at the end and for "
-                                                    "the required share of the time since)")):
+        text = (
+            f"The paper reports a success rate above {ref} at level {pc['level']} after "
+            f"{paper['episodes']:,} training episodes. Here SAC trained "
+            f"{fmt('count', pc['timesteps'])} env steps "
+            f"({fmt('count', pc['episodes'])} training episodes, mean over seeds) per "
+            "seed at that level."
+        )
+        for key, what in (
+            (
+                "capture_rate",
+                'capture rate (the paper\'s "success": the '
+                "target reached within the capture distance)",
+            ),
+            (
+                "tracking_success_rate",
+                "stricter tracking success (captured, "
+                "and still in track at the end and for "
+                "the required share of the time since)",
+            ),
+        ):
             s = pc[key]
-            rng = (f" (mean of {s['n']} seeds, range {fmt('rate', s['min'])} to "
-                   f"{fmt('rate', s['max'])})" if s["n"] > 1 else "")
+            rng = (
+                f" (mean of {s['n']} seeds, range {fmt('rate', s['min'])} to "
+                f"{fmt('rate', s['max'])})"
+                if s["n"] > 1
+                else ""
+            )
             rel = _relation(s["difference"], "rate")
             gap = "" if rel == "equal to" else f"{_pp(s['difference'])} "
-            text += (f" Its {what} is {fmt('rate', s['mean'])}{rng}, {gap}{rel} {ref}; "
-                     f"{s['seeds_at_or_above']} of {s['n']} seeds reach {ref}.")
+            text += (
+                f" Its {what} is {fmt('rate', s['mean'])}{rng}, {gap}{rel} {ref}; "
+                f"{s['seeds_at_or_above']} of {s['n']} seeds reach {ref}."
+            )
         lines.append(text)
     lines += ["", "### With the baselines", ""]
     for e in results["levels"]:
         lines.append(f"- Level {e['level']} (tau {e['tau_s']:g} s):")
         lines += _vs_baselines(e)
-    lines += ["", "Best policy per metric (SAC by its mean over seeds; lower is better for "
-              "the mean distance and BHA, higher for the others):", "",
-              "| level | metric | best | its value | SAC | SAC - best |",
-              "|---:|---|---|---:|---:|---:|"]
+    lines += [
+        "",
+        "Best policy per metric (SAC by its mean over seeds; lower is better for "
+        "the mean distance and BHA, higher for the others):",
+        "",
+        "| level | metric | best | its value | SAC | SAC - best |",
+        "|---:|---|---|---:|---:|---:|",
+    ]
     for e in results["levels"]:
         for b in e["best"]:
             label, kind = labels[b["metric"]]
             diff = b["difference"]
-            d = "n/a" if diff is None else (f"{100.0 * diff:+.1f} pp" if kind == "rate"
-                                            else f"{diff:+.3f}" if kind == "ratio"
-                                            else f"{diff:+,.1f}" if kind == "time"
-                                            else f"{diff:+,.0f}")
-            lines.append(f"| {e['level']} | {label} | {', '.join(b['best'])} | "
-                         f"{fmt(kind, b['value'])} "
-                         f"| {fmt(kind, b['sac'])} | {d} |")
+            d = (
+                "n/a"
+                if diff is None
+                else (
+                    f"{100.0 * diff:+.1f} pp"
+                    if kind == "rate"
+                    else f"{diff:+.3f}"
+                    if kind == "ratio"
+                    else f"{diff:+,.1f}"
+                    if kind == "time"
+                    else f"{diff:+,.0f}"
+                )
+            )
+            lines.append(
+                f"| {e['level']} | {label} | {', '.join(b['best'])} | "
+                f"{fmt(kind, b['value'])} "
+                f"| {fmt(kind, b['sac'])} | {d} |"
+            )
     wins: dict[str, list[str]] = {}
     for e in results["levels"]:
         b = next((b for b in e["best"] if b["metric"] == "tracking_success_rate"), None)
         if b is not None:
             wins.setdefault(" and ".join(b["best"]), []).append(str(e["level"]))
     if wins:
-        lines += ["", "Highest tracking success: " + "; ".join(
-            f"{who} at level{'s' if len(lv) > 1 else ''} {', '.join(lv)}"
-            for who, lv in wins.items()) + "."]
+        lines += [
+            "",
+            "Highest tracking success: "
+            + "; ".join(
+                f"{who} at level{'s' if len(lv) > 1 else ''} {', '.join(lv)}"
+                for who, lv in wins.items()
+            )
+            + ".",
+        ]
     return lines + [""]
 
 
@@ -187,48 +249,74 @@ def report_markdown(results: dict[str, Any]) -> str:
     lines = ["# SAC on the Explorer tracking task: the paper's experiment", ""]
     if results["command"]:
         lines += ["```", results["command"], "```", ""]
-    lines += [f"Started {results['created']}, finished {results.get('finished', '-')}; "
-              f"wall time {results.get('wall_s', 0.0):,.0f} s on {m['cpus']} CPUs "
-              f"({m['platform']}); estimated beforehand {plan['estimate_s']:,.0f} s.", "",
-              "Versions: " + ", ".join(f"{k} {val}" for k, val in v.items()) + ".", ""]
+    lines += [
+        f"Started {results['created']}, finished {results.get('finished', '-')}; "
+        f"wall time {results.get('wall_s', 0.0):,.0f} s on {m['cpus']} CPUs "
+        f"({m['platform']}); estimated beforehand {plan['estimate_s']:,.0f} s.",
+        "",
+        "Versions: " + ", ".join(f"{k} {val}" for k, val in v.items()) + ".",
+        "",
+    ]
     if not results["complete"]:
-        lines += [f"**Partial report: level{'s' if len(done) > 1 else ''} "
-                  f"{', '.join(map(str, done))} of {', '.join(map(str, plan['levels']))} "
-                  "done.**", ""]
-    budget = {"default": "the default budget", "paper-scale": "the paper's budget "
-              f"({results['paper']['episodes']:,} episodes' worth of steps per level)",
-              "steps": "--steps"}[plan["budget"]]
+        lines += [
+            f"**Partial report: level{'s' if len(done) > 1 else ''} "
+            f"{', '.join(map(str, done))} of {', '.join(map(str, plan['levels']))} "
+            "done.**",
+            "",
+        ]
+    budget = {
+        "default": "the default budget",
+        "paper-scale": "the paper's budget "
+        f"({results['paper']['episodes']:,} episodes' worth of steps per level)",
+        "steps": "--steps",
+    }[plan["budget"]]
     changed = ", ".join(f"{k} {json.dumps(val)}" for k, val in plan["changed"].items())
-    lines += [f"Setup: at each level, {len(plan['seeds'])} SAC runs (seeds "
-              f"{', '.join(map(str, plan['seeds']))}) of "
-              + ", ".join(f"{plan['steps'][str(lv)]:,} (level {lv})" for lv in plan["levels"])
-              + f" env steps ({budget}), {plan['total_steps']:,} in all; the project's "
-              "training settings" + (f" except {changed}" if changed else "")
-              + " (each run's config.toml has them all)"
-              + (f"; {plan['jobs']} runs at a time, one torch thread each" if plan["jobs"] > 1
-                 else "")
-              + ". Each run keeps its best model on "
-              "the validation episodes, which then flies the held-out test episodes that "
-              "every baseline flies too.", ""]
-    lines += ["## Summary", "", "| level | tau [s] | SAC tracking success | SAC capture rate "
-              "| best baseline (tracking success) |", "|---:|---:|---:|---:|---|"]
+    lines += [
+        f"Setup: at each level, {len(plan['seeds'])} SAC runs (seeds "
+        f"{', '.join(map(str, plan['seeds']))}) of "
+        + ", ".join(f"{plan['steps'][str(lv)]:,} (level {lv})" for lv in plan["levels"])
+        + f" env steps ({budget}), {plan['total_steps']:,} in all; the project's "
+        "training settings"
+        + (f" except {changed}" if changed else "")
+        + " (each run's config.toml has them all)"
+        + (f"; {plan['jobs']} runs at a time, one torch thread each" if plan["jobs"] > 1 else "")
+        + ". Each run keeps its best model on "
+        "the validation episodes, which then flies the held-out test episodes that "
+        "every baseline flies too.",
+        "",
+    ]
+    lines += [
+        "## Summary",
+        "",
+        "| level | tau [s] | SAC tracking success | SAC capture rate "
+        "| best baseline (tracking success) |",
+        "|---:|---:|---:|---:|---|",
+    ]
     for e in results["levels"]:
         name, b = max(e["baselines"].items(), key=lambda kv: kv[1]["tracking_success_rate"])
-        lines.append(f"| {e['level']} | {e['tau_s']:g} | "
-                     f"{_spread('rate', e['sac']['tracking_success_rate'])} | "
-                     f"{_spread('rate', e['sac']['capture_rate'])} | {name} "
-                     f"({fmt('rate', b['tracking_success_rate'])}) |")
+        lines.append(
+            f"| {e['level']} | {e['tau_s']:g} | "
+            f"{_spread('rate', e['sac']['tracking_success_rate'])} | "
+            f"{_spread('rate', e['sac']['capture_rate'])} | {name} "
+            f"({fmt('rate', b['tracking_success_rate'])}) |"
+        )
     lines.append("")
     figs = results.get("figures") or {}
     if figs:
         block = results["mar_block_episodes"]
-        lines += [f"Training curves (mean of {block}-episode blocks, every level; line: mean "
-                  "over seeds, band: min to max), as the paper's MAR and BHA figures:", ""]
+        lines += [
+            f"Training curves (mean of {block}-episode blocks, every level; line: mean "
+            "over seeds, band: min to max), as the paper's MAR and BHA figures:",
+            "",
+        ]
         lines += [f"![{name}]({path})" for name, path in figs.items()] + [""]
     for e in results["levels"]:
         lines += _level_section(e)
     lines += _comparison_section(results)
-    lines += ["All numbers above are in [results.json](results.json); each run directory "
-              "holds its configuration, training log, evaluations, models and TensorBoard "
-              "events.", ""]
+    lines += [
+        "All numbers above are in [results.json](results.json); each run directory "
+        "holds its configuration, training log, evaluations, models and TensorBoard "
+        "events.",
+        "",
+    ]
     return "\n".join(lines)

@@ -30,9 +30,9 @@ def arm_task(study: Study, arm: Arm, out: str, init: str | None) -> tuple[str, d
     return str(path), entry
 
 
-def arm_agents(study: Study, out: Path, *, address: str, retries: int,
-               log: Callable[[str], None] | None = None
-               ) -> dict[str, tuple[Path, dict[str, Any]]]:
+def arm_agents(
+    study: Study, out: Path, *, address: str, retries: int, log: Callable[[str], None] | None = None
+) -> dict[str, tuple[Path, dict[str, Any]]]:
     """Every arm's agent and results entry, by arm key: the given models' here, the others
     trained as Ray tasks on the cluster at ``address``."""
     from fdm_explorer.sweeps.pool import ray_map
@@ -57,6 +57,15 @@ def arm_agents(study: Study, out: Path, *, address: str, retries: int,
             log(f"arm {keys[i]} trained (Ray task); {result[0]}")
 
     if tasks:
-        ray_map(arm_task, tasks, address=address, cpus=None, retries=retries, done=done,
-                log=log, labels=[f"arm {k}" for k in keys], after=after)
+        ray_map(
+            arm_task,
+            tasks,
+            address=address,
+            cpus=None,
+            retries=retries,
+            done=done,
+            log=log,
+            labels=[f"arm {k}" for k in keys],
+            after=after,
+        )
     return agents

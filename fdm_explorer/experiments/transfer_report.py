@@ -13,13 +13,15 @@ from fdm_explorer.experiments.common import fmt
 
 #: Evaluation metrics of the report: key, label, kind
 #: (:func:`~fdm_explorer.experiments.common.fmt`).
-METRICS = (("tracking_success_rate", "tracking success", "rate"),
-           ("capture_rate", "capture rate", "rate"),
-           ("out_of_bounds", "out of bounds", "rate"),
-           ("crashed", "crashed", "rate"),
-           ("mean_distance_m", "mean distance [m]", "distance"),
-           ("nz_max_abs", "max abs nz [g]", "time"),
-           ("mar", "MAR", "ratio"))
+METRICS = (
+    ("tracking_success_rate", "tracking success", "rate"),
+    ("capture_rate", "capture rate", "rate"),
+    ("out_of_bounds", "out of bounds", "rate"),
+    ("crashed", "crashed", "rate"),
+    ("mean_distance_m", "mean distance [m]", "distance"),
+    ("nz_max_abs", "max abs nz [g]", "time"),
+    ("mar", "MAR", "ratio"),
+)
 
 
 def cost_text(cost: dict[str, Any] | None) -> str:
@@ -45,20 +47,33 @@ def plot_transfer(results: dict[str, Any], path: Path) -> Path:
     width = 0.8 / len(backends)
     x = np.arange(len(arms))
     for j, b in enumerate(backends):
-        vals = [100.0 * next(e["tracking_success_rate"] for e in a["evaluations"]
-                             if e["backend"] == b["key"]) for a in arms]
+        vals = [
+            100.0
+            * next(e["tracking_success_rate"] for e in a["evaluations"] if e["backend"] == b["key"])
+            for a in arms
+        ]
         bars = ax.bar(x + (j - (len(backends) - 1) / 2) * width, vals, width, label=b["label"])
         ax.bar_label(bars, fmt="%.1f", fontsize=8)
-    labels = [f"{a['key']}: {a['label']}\n" + cost_text(a["cost"]).replace(", ", "\n")
-              + (f"\n(with {a['init_from']}: " + cost_text(a["cumulative_cost"]) + ")"
-                 if a["init_from"] else "") for a in arms]
+    labels = [
+        f"{a['key']}: {a['label']}\n"
+        + cost_text(a["cost"]).replace(", ", "\n")
+        + (
+            f"\n(with {a['init_from']}: " + cost_text(a["cumulative_cost"]) + ")"
+            if a["init_from"]
+            else ""
+        )
+        for a in arms
+    ]
     ax.set_xticks(x, labels, fontsize=8)
     ax.set_ylabel("tracking success [%]")
     ax.set_ylim(0, 105)
     st = results["study"]
-    ax.set_title(f"Transfer, level {st['level']}, {_target_text(st['target'])}: "
-                 f"{st['episodes']:,} "
-                 f"held-out episodes (seed {results['study']['test_seed']}) per bar", fontsize=9)
+    ax.set_title(
+        f"Transfer, level {st['level']}, {_target_text(st['target'])}: "
+        f"{st['episodes']:,} "
+        f"held-out episodes (seed {results['study']['test_seed']}) per bar",
+        fontsize=9,
+    )
     ax.legend(fontsize=8)
     fig.tight_layout()
     return save_figure(fig, path)
@@ -70,48 +85,69 @@ def _target_text(target: str | None) -> str:
 
 
 def _row(name: str, e: dict[str, Any], cost: str = "") -> str:
-    return (f"| {name} | {e['backend']} | " + " | ".join(fmt(kind, e[key])
-                                                         for key, _, kind in METRICS)
-            + (f" | {cost} |" if cost else " |"))
+    return (
+        f"| {name} | {e['backend']} | "
+        + " | ".join(fmt(kind, e[key]) for key, _, kind in METRICS)
+        + (f" | {cost} |" if cost else " |")
+    )
 
 
 def report_markdown(results: dict[str, Any]) -> str:
     """The report of ``results`` (what :func:`~fdm_explorer.experiments.transfer.transfer`
     returns / ``results.json``)."""
     st = results["study"]
-    lines = [f"# Transfer study: kinematic models and JSBSim's F-16 (level {st['level']}, "
-             f"{_target_text(st['target'])})", ""]
+    lines = [
+        f"# Transfer study: kinematic models and JSBSim's F-16 (level {st['level']}, "
+        f"{_target_text(st['target'])})",
+        "",
+    ]
     if results["command"]:
         lines += ["```", results["command"], "```", ""]
-    lines += [f"Started {results['created']}, finished {results.get('finished', '-')}; wall "
-              f"time {results.get('wall_s', 0.0):,.0f} s on {results['machine']['cpus']} CPUs "
-              f"({results['machine']['platform']}).", "",
-              "Versions: " + ", ".join(f"{k} {v}" for k, v in results["versions"].items())
-              + ".", ""]
+    lines += [
+        f"Started {results['created']}, finished {results.get('finished', '-')}; wall "
+        f"time {results.get('wall_s', 0.0):,.0f} s on {results['machine']['cpus']} CPUs "
+        f"({results['machine']['platform']}).",
+        "",
+        "Versions: " + ", ".join(f"{k} {v}" for k, v in results["versions"].items()) + ".",
+        "",
+    ]
     if not results["complete"]:
         lines += ["**Partial report: the study has not finished.**", ""]
     changed = ", ".join(f"{k} {json.dumps(v)}" for k, v in st["changed"].items())
-    lines += ["## Arms", "", "Training settings: the project's" + (f" except {changed}" if
-              changed else "") + "; each arm's agent is its validation-selected best model. "
-              "Cost: the arm's own training run (wall-clock: training and its validation); "
-              "cumulative: with the run it was fine-tuned from.", "",
-              "| arm | trained on | dynamics | aircraft | scenario | from | env steps | "
-              "gradient steps | wall [s] | cumulative env steps | cumulative wall [s] |",
-              "|---|---|---|---|---|---|---:|---:|---:|---:|---:|"]
+    lines += [
+        "## Arms",
+        "",
+        "Training settings: the project's"
+        + (f" except {changed}" if changed else "")
+        + "; each arm's agent is its validation-selected best model. "
+        "Cost: the arm's own training run (wall-clock: training and its validation); "
+        "cumulative: with the run it was fine-tuned from.",
+        "",
+        "| arm | trained on | dynamics | aircraft | scenario | from | env steps | "
+        "gradient steps | wall [s] | cumulative env steps | cumulative wall [s] |",
+        "|---|---|---|---|---|---|---:|---:|---:|---:|---:|",
+    ]
     for a in results["arms"]:
         c, cc = a["cost"] or {}, a["cumulative_cost"] or {}
-        lines.append(f"| {a['key']} | {a['label']} | {a['dynamics']} | {a['aircraft']} | "
-                     f"{a['scenario']} | {_source(a)} | "
-                     f"{fmt('count', c.get('timesteps'))} | "
-                     f"{fmt('count', c.get('gradient_steps'))} | {fmt('wall', c.get('train_s'))}"
-                     f" | {fmt('count', cc.get('timesteps'))} | {fmt('wall', cc.get('train_s'))} |")
-    lines += ["", f"## Held-out test ({st['episodes']:,} episodes of seed {st['test_seed']}, "
-              "the same initial states for every agent and back end)", "",
-              f"Every agent flies the test scenario {st['baseline_scenario']!r} with the "
-              "observation layout it was trained with; out of bounds and crashed are shares "
-              "of the episodes.", "",
-              "| agent | back end | " + " | ".join(label for _, label, _ in METRICS) + " |",
-              "|---|---|" + "---:|" * len(METRICS)]
+        lines.append(
+            f"| {a['key']} | {a['label']} | {a['dynamics']} | {a['aircraft']} | "
+            f"{a['scenario']} | {_source(a)} | "
+            f"{fmt('count', c.get('timesteps'))} | "
+            f"{fmt('count', c.get('gradient_steps'))} | {fmt('wall', c.get('train_s'))}"
+            f" | {fmt('count', cc.get('timesteps'))} | {fmt('wall', cc.get('train_s'))} |"
+        )
+    lines += [
+        "",
+        f"## Held-out test ({st['episodes']:,} episodes of seed {st['test_seed']}, "
+        "the same initial states for every agent and back end)",
+        "",
+        f"Every agent flies the test scenario {st['baseline_scenario']!r} with the "
+        "observation layout it was trained with; out of bounds and crashed are shares "
+        "of the episodes.",
+        "",
+        "| agent | back end | " + " | ".join(label for _, label, _ in METRICS) + " |",
+        "|---|---|" + "---:|" * len(METRICS),
+    ]
     for a in results["arms"]:
         for e in a["evaluations"]:
             lines.append(_row(f"{a['key']}: {a['label']}", e))
@@ -119,12 +155,16 @@ def report_markdown(results: dict[str, Any]) -> str:
         for e in b["evaluations"]:
             lines.append(_row(f"{b['policy']} (baseline, {e['scenario']})", e))
     if results.get("shipped"):
-        lines += ["", f"### Shipped agents ({st['shipped_episodes']:,} episodes of seed "
-                  f"{st['test_seed']}, those of `evaluate --episodes "
-                  f"{st['shipped_episodes']} --seed {st['test_seed']}`: episodes nest, so "
-                  f"their first {st['episodes']:,} are the episodes above)", "",
-                  "| agent | back end | " + " | ".join(label for _, label, _ in METRICS)
-                  + " |", "|---|---|" + "---:|" * len(METRICS)]
+        lines += [
+            "",
+            f"### Shipped agents ({st['shipped_episodes']:,} episodes of seed "
+            f"{st['test_seed']}, those of `evaluate --episodes "
+            f"{st['shipped_episodes']} --seed {st['test_seed']}`: episodes nest, so "
+            f"their first {st['episodes']:,} are the episodes above)",
+            "",
+            "| agent | back end | " + " | ".join(label for _, label, _ in METRICS) + " |",
+            "|---|---|" + "---:|" * len(METRICS),
+        ]
         for a in results["shipped"]:
             for e in a["evaluations"]:
                 lines.append(_row(f"{a['label']} ({cost_text(a['cost'])})", e))
@@ -134,16 +174,29 @@ def report_markdown(results: dict[str, Any]) -> str:
     lines += ["## Training commands", ""]
     for a in results["arms"]:
         if a["train_command"]:
-            lines += [f"Arm {a['key']} ({a['label']}), run directory "
-                      f"[{a['run_dir']}]({a['run_dir']}/):", "", "```", a["train_command"],
-                      "```", ""]
+            lines += [
+                f"Arm {a['key']} ({a['label']}), run directory [{a['run_dir']}]({a['run_dir']}/):",
+                "",
+                "```",
+                a["train_command"],
+                "```",
+                "",
+            ]
         else:
             prov = a.get("provenance")
-            made = (f"; its run trained it on {prov['dynamics']}, {prov['aircraft']}, "
-                    f"{prov['scenario']} ({prov['source']})") if prov else \
-                "; its run is unknown (no config.toml or JSON report beside it)"
-            lines += [f"Arm {a['key']} ({a['label']}): not trained here, the given model "
-                      f"`{a['model']}` (sha256 {a['model_sha256'][:16]}...){made}.", ""]
+            made = (
+                (
+                    f"; its run trained it on {prov['dynamics']}, {prov['aircraft']}, "
+                    f"{prov['scenario']} ({prov['source']})"
+                )
+                if prov
+                else "; its run is unknown (no config.toml or JSON report beside it)"
+            )
+            lines += [
+                f"Arm {a['key']} ({a['label']}): not trained here, the given model "
+                f"`{a['model']}` (sha256 {a['model_sha256'][:16]}...){made}.",
+                "",
+            ]
     lines += ["All numbers above are in [results.json](results.json).", ""]
     return "\n".join(lines)
 
@@ -159,8 +212,10 @@ def paired_lines(results: dict[str, Any]) -> list[str]:
         out = e.get("outcomes")
         if not out:
             return None
-        return [{"tracking_success": t, "mean_reward": r} for t, r in
-                zip(out["tracking_success"], out["mean_reward"], strict=True)]
+        return [
+            {"tracking_success": t, "mean_reward": r}
+            for t, r in zip(out["tracking_success"], out["mean_reward"], strict=True)
+        ]
 
     best: dict[str, tuple[str, list[dict[str, Any]]]] = {}
     for b in results.get("baselines", []):
@@ -169,8 +224,11 @@ def paired_lines(results: dict[str, Any]) -> list[str]:
         for e in b["evaluations"]:
             have = best.get(e["backend"])
             r = rows(e)
-            if r is not None and (have is None or e["tracking_success_rate"] >
-                                  sum(x["tracking_success"] for x in have[1]) / len(have[1])):
+            if r is not None and (
+                have is None
+                or e["tracking_success_rate"]
+                > sum(x["tracking_success"] for x in have[1]) / len(have[1])
+            ):
                 best[e["backend"]] = (b["policy"], r)
     lines = []
     for a in results["arms"]:
@@ -182,9 +240,15 @@ def paired_lines(results: dict[str, Any]) -> list[str]:
             lines.append(f"- on {e['backend']}: {in_words(c)}")
     if not lines:
         return []
-    return ["### Paired against the best guidance law", "",
-            "Each arm and the guidance law of the highest tracking success on the same back "
-            "end, episode by episode:", "", *lines, ""]
+    return [
+        "### Paired against the best guidance law",
+        "",
+        "Each arm and the guidance law of the highest tracking success on the same back "
+        "end, episode by episode:",
+        "",
+        *lines,
+        "",
+    ]
 
 
 def _source(arm: dict[str, Any]) -> str:
@@ -204,34 +268,48 @@ def _findings(results: dict[str, Any]) -> list[str]:
     arms = {a["key"]: a for a in results["arms"]}
     lines = []
     for b in results["study"]["backends"]:
-        scored = [(v, k) for k, a in arms.items()
-                  if (v := _tracking(a, b["key"])) is not None]
+        scored = [(v, k) for k, a in arms.items() if (v := _tracking(a, b["key"])) is not None]
         if scored:
             top = max(v for v, _ in scored)
             best = [k for v, k in scored if v == top]
-            lines.append(f"- On {b['label']}, the highest tracking success is arm"
-                         f"{'s' if len(best) > 1 else ''} {', '.join(best)}'s "
-                         f"({fmt('rate', top)}).")
+            lines.append(
+                f"- On {b['label']}, the highest tracking success is arm"
+                f"{'s' if len(best) > 1 else ''} {', '.join(best)}'s "
+                f"({fmt('rate', top)})."
+            )
     d = next((a for a in arms.values() if a["init_from"]), None)
-    c = next((a for a in arms.values() if a["dynamics"] == d["dynamics"] and not a["init_from"]),
-             None) if d else None
-    bk = next((b["key"] for b in results["study"]["backends"]
-               if d and b["dynamics"] == d["dynamics"]), None)
+    c = (
+        next(
+            (a for a in arms.values() if a["dynamics"] == d["dynamics"] and not a["init_from"]),
+            None,
+        )
+        if d
+        else None
+    )
+    bk = next(
+        (b["key"] for b in results["study"]["backends"] if d and b["dynamics"] == d["dynamics"]),
+        None,
+    )
     dv, cv = (_tracking(a, bk) if a else None for a in (d, c))
     if d and c and dv is not None and cv is not None:
         diff = round(100.0 * (dv - cv), 1)
         rel = "above" if diff > 0 else "below" if diff < 0 else "equal to"
         cost = ""
         if d["cost"] and c["cost"]:
-            cost = (f", with {fmt('count', d['cost']['timesteps'])} env steps on {bk} against "
-                    f"{fmt('count', c['cost']['timesteps'])}")
-        lines.append(f"- Fine-tuned arm {d['key']} on {bk}: {fmt('rate', dv)}, "
-                     f"{abs(diff):.1f} pp {rel} arm {c['key']} trained there from scratch "
-                     f"({fmt('rate', cv)}){cost}.")
+            cost = (
+                f", with {fmt('count', d['cost']['timesteps'])} env steps on {bk} against "
+                f"{fmt('count', c['cost']['timesteps'])}"
+            )
+        lines.append(
+            f"- Fine-tuned arm {d['key']} on {bk}: {fmt('rate', dv)}, "
+            f"{abs(diff):.1f} pp {rel} arm {c['key']} trained there from scratch "
+            f"({fmt('rate', cv)}){cost}."
+        )
     return lines + ([""] if lines else [])
 
 
 def _tracking(arm: dict[str, Any], backend: str | None) -> float | None:
     """The arm's tracking success on ``backend`` (None if not evaluated there yet)."""
-    return next((e["tracking_success_rate"] for e in arm["evaluations"]
-                 if e["backend"] == backend), None)
+    return next(
+        (e["tracking_success_rate"] for e in arm["evaluations"] if e["backend"] == backend), None
+    )

@@ -47,9 +47,20 @@ from fdm_explorer.files import naming_errors
 from fdm_explorer.ground.acmi_reader import FILE_TYPE, AcmiObject, read_acmi
 from fdm_explorer.ground.telemetry import Sample, wrap_2pi
 
-__all__ = ["ALT_DECIMALS", "ANGLE_DECIMALS", "EPISODE_GAP_S", "FILE_TYPE", "FILE_VERSION",
-           "LONLAT_DECIMALS", "TIME_DECIMALS", "AcmiObject", "AcmiRecorder", "escape_text",
-           "outcome_text", "read_acmi"]
+__all__ = [
+    "ALT_DECIMALS",
+    "ANGLE_DECIMALS",
+    "EPISODE_GAP_S",
+    "FILE_TYPE",
+    "FILE_VERSION",
+    "LONLAT_DECIMALS",
+    "TIME_DECIMALS",
+    "AcmiObject",
+    "AcmiRecorder",
+    "escape_text",
+    "outcome_text",
+    "read_acmi",
+]
 
 #: The format version written.
 FILE_VERSION = "2.2"
@@ -107,15 +118,13 @@ def outcome_text(episode: int, metrics: dict[str, Any]) -> str:
     if "captured" in metrics:
         if metrics["captured"]:
             t = metrics.get("time_to_capture_s")
-            parts.append("captured" + (f" at {t:.1f} s" if isinstance(t, (int, float))
-                                       else ""))
+            parts.append("captured" + (f" at {t:.1f} s" if isinstance(t, (int, float)) else ""))
         else:
             parts.append("not captured")
     if "hold_ratio" in metrics and metrics.get("captured", True):
         parts.append(f"hold ratio {float(metrics['hold_ratio']):.3f}")
     if "tracking_success" in metrics:
-        parts.append("tracking success" if metrics["tracking_success"]
-                     else "no tracking success")
+        parts.append("tracking success" if metrics["tracking_success"] else "no tracking success")
     if "final_distance_m" in metrics:
         parts.append(f"final distance {float(metrics['final_distance_m']):.0f} m")
     if "mean_reward" in metrics:
@@ -137,15 +146,15 @@ class _Episode:
     episode: int
     ucav_id: int
     target_id: int
-    offset_s: float                # its start on the file's timeline
+    offset_s: float  # its start on the file's timeline
     what: str
     target_name: str
-    written: int = 0               # samples written
+    written: int = 0  # samples written
     last_time_s: float = -math.inf  # the last sample received (episode time)
     next_due_s: float = -math.inf  # the next decimation time (episode time; the first
-                                   # sample is always due)
+    # sample is always due)
     pending: Sample | None = None  # the last sample received, if not written
-    end_s: float = 0.0             # its last frame on the timeline
+    end_s: float = 0.0  # its last frame on the timeline
 
 
 class AcmiRecorder:
@@ -163,17 +172,28 @@ class AcmiRecorder:
     A non-finite value of a sample is written as an empty field (Tacview: unchanged).
     """
 
-    def __init__(self, path: str | Path, *, title: str = "fdm-explorer tracking episodes",
-                 aircraft: str = "F-16C", rate_hz: float = 10.0,
-                 reference_time: datetime | None = None, author: str | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        title: str = "fdm-explorer tracking episodes",
+        aircraft: str = "F-16C",
+        rate_hz: float = 10.0,
+        reference_time: datetime | None = None,
+        author: str | None = None,
+    ) -> None:
         if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
-            raise ValueError(f"ACMI rate_hz = {rate_hz!r}: must be a finite number > 0 "
-                             "(frames per second of simulated time)")
+            raise ValueError(
+                f"ACMI rate_hz = {rate_hz!r}: must be a finite number > 0 "
+                "(frames per second of simulated time)"
+            )
         if reference_time is None:
             reference_time = datetime.now(UTC).replace(microsecond=0)
         elif not isinstance(reference_time, datetime) or reference_time.utcoffset() is None:
-            raise ValueError(f"ACMI reference_time = {reference_time!r}: must be a "
-                             "timezone-aware datetime (e.g. tzinfo=datetime.UTC)")
+            raise ValueError(
+                f"ACMI reference_time = {reference_time!r}: must be a "
+                "timezone-aware datetime (e.g. tzinfo=datetime.UTC)"
+            )
         self.path = Path(path)
         self.aircraft = str(aircraft)
         self.rate_hz = float(rate_hz)
@@ -182,10 +202,10 @@ class AcmiRecorder:
         self._file = self._open(self.path)
         self._closed = False
         self._reference: tuple[int, int] | None = None  # (lon, lat) [deg]
-        self._frame: str | None = None                   # the last time frame written
+        self._frame: str | None = None  # the last time frame written
         self._frame_s = -math.inf
         self._next_id = 1
-        self._end_s: float | None = None                 # the last episode's end
+        self._end_s: float | None = None  # the last episode's end
         self._ep: _Episode | None = None
         self.episodes = 0
         self._line(f"FileType={FILE_TYPE}")
@@ -203,8 +223,7 @@ class AcmiRecorder:
             if path.name.lower().endswith(".zip.acmi"):
                 self._zip = zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED)
                 member = path.name[: -len(".zip.acmi")] + ".txt.acmi"
-                return io.TextIOWrapper(self._zip.open(member, "w"), encoding="utf-8",
-                                        newline="\n")
+                return io.TextIOWrapper(self._zip.open(member, "w"), encoding="utf-8", newline="\n")
             return open(path, "w", encoding="utf-8", newline="\n")  # noqa: SIM115 (close())
         except OSError as exc:
             if self._zip is not None:
@@ -232,8 +251,7 @@ class AcmiRecorder:
 
     def _lonlat(self, lon_deg: float, lat_deg: float) -> tuple[str, str]:
         ref_lon, ref_lat = self._reference or (0, 0)
-        return (_num(lon_deg - ref_lon, LONLAT_DECIMALS), _num(lat_deg - ref_lat,
-                                                               LONLAT_DECIMALS))
+        return (_num(lon_deg - ref_lon, LONLAT_DECIMALS), _num(lat_deg - ref_lat, LONLAT_DECIMALS))
 
     def _write(self, ep: _Episode, s: Sample) -> None:
         """One sample as a frame of both objects."""
@@ -243,14 +261,20 @@ class AcmiRecorder:
         first = ep.written == 0
         lon, lat = self._lonlat(s.lon_deg, s.lat_deg)
         roll = math.degrees(math.remainder(s.roll_rad, 2.0 * math.pi))
-        att = (f"{_num(roll, ANGLE_DECIMALS)}|{_num(math.degrees(s.pitch_rad), ANGLE_DECIMALS)}"
-               f"|{_heading(s.yaw_rad)}")
-        u = (f"{ep.ucav_id:x},T={lon}|{lat}|{_num(s.alt_m, ALT_DECIMALS)}|{att}"
-             f",TAS={_num(s.airspeed_mps, ALT_DECIMALS)},Throttle={_num(s.throttle, 3)}")
+        att = (
+            f"{_num(roll, ANGLE_DECIMALS)}|{_num(math.degrees(s.pitch_rad), ANGLE_DECIMALS)}"
+            f"|{_heading(s.yaw_rad)}"
+        )
+        u = (
+            f"{ep.ucav_id:x},T={lon}|{lat}|{_num(s.alt_m, ALT_DECIMALS)}|{att}"
+            f",TAS={_num(s.airspeed_mps, ALT_DECIMALS)},Throttle={_num(s.throttle, 3)}"
+        )
         if first:
-            u += (f",Name={escape_text(self.aircraft)},Type=Air+FixedWing"
-                  f",CallSign=UCAV {ep.episode},Pilot={escape_text(ep.what)}"
-                  f",Group=Episode {ep.episode},Color=Blue,Coalition=Allies")
+            u += (
+                f",Name={escape_text(self.aircraft)},Type=Air+FixedWing"
+                f",CallSign=UCAV {ep.episode},Pilot={escape_text(ep.what)}"
+                f",Group=Episode {ep.episode},Color=Blue,Coalition=Allies"
+            )
         self._line(u)
         lon, lat = self._lonlat(s.target_lon_deg, s.target_lat_deg)
         tg = f"{ep.target_id:x},T={lon}|{lat}|{_num(s.target_alt_m, ALT_DECIMALS)}"
@@ -258,13 +282,17 @@ class AcmiRecorder:
         horiz = math.hypot(vn, ve)
         if math.hypot(horiz, vd) > MIN_SPEED_FOR_DIRECTION_MPS:
             pitch = math.degrees(math.atan2(-vd, horiz))
-            tg += (f"|0|{_num(pitch, ANGLE_DECIMALS)}|{_heading(s.target_course_rad)}"
-                   if horiz > MIN_SPEED_FOR_DIRECTION_MPS
-                   else f"|0|{_num(pitch, ANGLE_DECIMALS)}|")
+            tg += (
+                f"|0|{_num(pitch, ANGLE_DECIMALS)}|{_heading(s.target_course_rad)}"
+                if horiz > MIN_SPEED_FOR_DIRECTION_MPS
+                else f"|0|{_num(pitch, ANGLE_DECIMALS)}|"
+            )
         if first:
-            tg += (f",Name={escape_text(ep.target_name)},Type=Air+FixedWing"
-                   f",CallSign=Target {ep.episode},Group=Episode {ep.episode}"
-                   f",Color=Red,Coalition=Enemies")
+            tg += (
+                f",Name={escape_text(ep.target_name)},Type=Air+FixedWing"
+                f",CallSign=Target {ep.episode},Group=Episode {ep.episode}"
+                f",Color=Red,Coalition=Enemies"
+            )
         self._line(tg)
         ep.written += 1
 
@@ -273,18 +301,28 @@ class AcmiRecorder:
     def begin_episode(self, episode: int, scenario: Scenario, what: str) -> None:
         """Episode ``episode`` of ``scenario`` starts, flown by ``what`` (policy, back end)."""
         if self._ep is not None:
-            raise ValueError(f"ACMI: episode {episode} begins while episode "
-                             f"{self._ep.episode} has not ended (call end_episode first)")
+            raise ValueError(
+                f"ACMI: episode {episode} begins while episode "
+                f"{self._ep.episode} has not ended (call end_episode first)"
+            )
         if self._reference is None:
             origin = scenario.origin
             self._reference = (round(origin.lon_deg), round(origin.lat_deg))
-            self._line(f"0,ReferenceLongitude={self._reference[0]}"
-                       f",ReferenceLatitude={self._reference[1]}")
+            self._line(
+                f"0,ReferenceLongitude={self._reference[0]},ReferenceLatitude={self._reference[1]}"
+            )
         offset = 0.0 if self._end_s is None else self._end_s + EPISODE_GAP_S
         ucav_id, target_id = self._next_id, self._next_id + 1
         self._next_id += 2
-        self._ep = _Episode(int(episode), ucav_id, target_id, offset, str(what),
-                            f"Target ({scenario.target.model})", end_s=offset)
+        self._ep = _Episode(
+            int(episode),
+            ucav_id,
+            target_id,
+            offset,
+            str(what),
+            f"Target ({scenario.target.model})",
+            end_s=offset,
+        )
         self._time(offset)
         self._global("Event", "Bookmark|" + _event_text(f"Episode {episode}: {what}"))
 
@@ -293,12 +331,16 @@ class AcmiRecorder:
         ep = self._ep
         if ep is None or s.episode != ep.episode:
             now = "no episode" if ep is None else f"episode {ep.episode}"
-            raise ValueError(f"ACMI: a sample of episode {s.episode} while {now} is "
-                             "being recorded (begin_episode first)")
+            raise ValueError(
+                f"ACMI: a sample of episode {s.episode} while {now} is "
+                "being recorded (begin_episode first)"
+            )
         if not s.time_s >= ep.last_time_s:
-            raise ValueError(f"ACMI: sample at {s.time_s!r} s of episode {ep.episode} comes "
-                             f"after one at {ep.last_time_s:g} s (samples must be in time "
-                             "order)")
+            raise ValueError(
+                f"ACMI: sample at {s.time_s!r} s of episode {ep.episode} comes "
+                f"after one at {ep.last_time_s:g} s (samples must be in time "
+                "order)"
+            )
         ep.last_time_s = s.time_s
         if s.time_s < ep.next_due_s - _TIME_TOL_S:
             ep.pending = s

@@ -20,10 +20,12 @@ from typing import Any
 FILE_TYPE = "text/acmi/tacview"
 
 #: Fields of ``T=`` by their count (Tacview's four forms).
-_T_FIELDS = {3: ("lon", "lat", "alt"),
-             5: ("lon", "lat", "alt", "u", "v"),
-             6: ("lon", "lat", "alt", "roll", "pitch", "yaw"),
-             9: ("lon", "lat", "alt", "roll", "pitch", "yaw", "u", "v", "heading")}
+_T_FIELDS = {
+    3: ("lon", "lat", "alt"),
+    5: ("lon", "lat", "alt", "u", "v"),
+    6: ("lon", "lat", "alt", "roll", "pitch", "yaw"),
+    9: ("lon", "lat", "alt", "roll", "pitch", "yaw", "u", "v", "heading"),
+}
 
 
 @dataclass
@@ -36,8 +38,17 @@ class AcmiObject:
     """
 
     props: dict[str, str] = field(default_factory=dict)
-    states: list[tuple[float, float | None, float | None, float | None, float | None,
-                       float | None, float | None]] = field(default_factory=list)
+    states: list[
+        tuple[
+            float,
+            float | None,
+            float | None,
+            float | None,
+            float | None,
+            float | None,
+            float | None,
+        ]
+    ] = field(default_factory=list)
     first_s: float | None = None
     removed_s: float | None = None
 
@@ -75,8 +86,9 @@ def _read_text(path: Path) -> str:
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise ValueError(f"ACMI {str(path)!r} is not UTF-8 text ({exc.reason} at byte "
-                         f"{exc.start})") from None
+        raise ValueError(
+            f"ACMI {str(path)!r} is not UTF-8 text ({exc.reason} at byte {exc.start})"
+        ) from None
 
 
 def _lines(text: str) -> list[tuple[int, str]]:
@@ -142,9 +154,14 @@ def read_acmi(path: str | Path) -> dict[str, Any]:
                 key, _, value = prop.partition("=")
                 if key == "Event":
                     kind, *rest = value.split("|")
-                    events.append({"time_s": now, "type": kind,
-                                   "ids": [_object_id(x, where) for x in rest[:-1] if x],
-                                   "text": rest[-1] if rest else ""})
+                    events.append(
+                        {
+                            "time_s": now,
+                            "type": kind,
+                            "ids": [_object_id(x, where) for x in rest[:-1] if x],
+                            "text": rest[-1] if rest else "",
+                        }
+                    )
                 else:
                     glob[key] = value
             continue
@@ -154,21 +171,34 @@ def read_acmi(path: str | Path) -> dict[str, Any]:
             if not eq:
                 raise ValueError(f"{where}: property {prop!r} has no '='")
             if key == "T":
-                obj.states.append((now, *_transform(value, raw_t.setdefault(
-                    oid, [None] * 6), where)))
+                obj.states.append(
+                    (now, *_transform(value, raw_t.setdefault(oid, [None] * 6), where))
+                )
             else:
                 obj.props[key] = value
     if len(header) < 2:
-        raise ValueError(f"ACMI {str(p)!r}: no 'FileType=' / 'FileVersion=' header "
-                         "(not a text ACMI file)")
+        raise ValueError(
+            f"ACMI {str(p)!r}: no 'FileType=' / 'FileVersion=' header (not a text ACMI file)"
+        )
     ref_lon = float(glob.get("ReferenceLongitude", 0.0))
     ref_lat = float(glob.get("ReferenceLatitude", 0.0))
     for obj in objects.values():
-        obj.states = [(t, None if lon is None else lon + ref_lon,
-                       None if lat is None else lat + ref_lat, *rest)
-                      for t, lon, lat, *rest in obj.states]  # type: ignore[misc]
-    return {"header": header, "global": glob, "frames": frames, "events": events,
-            "objects": objects}
+        obj.states = [
+            (
+                t,
+                None if lon is None else lon + ref_lon,
+                None if lat is None else lat + ref_lat,
+                *rest,
+            )
+            for t, lon, lat, *rest in obj.states
+        ]  # type: ignore[misc]
+    return {
+        "header": header,
+        "global": glob,
+        "frames": frames,
+        "events": events,
+        "objects": objects,
+    }
 
 
 def _header_line(line: str, header: dict[str, str], where: str) -> None:
@@ -177,8 +207,10 @@ def _header_line(line: str, header: dict[str, str], where: str) -> None:
     key, eq, value = line.partition("=")
     want = "FileType" if not header else "FileVersion"
     if key.strip() != want or not eq:
-        raise ValueError(f"{where}: expected the header line '{want}=...' of a text "
-                         f"ACMI file, found {line[:60]!r}")
+        raise ValueError(
+            f"{where}: expected the header line '{want}=...' of a text "
+            f"ACMI file, found {line[:60]!r}"
+        )
     header[want] = value.strip()
     if want == "FileType" and header[want] != FILE_TYPE:
         raise ValueError(f"{where}: FileType={header[want]!r}, expected {FILE_TYPE!r}")
@@ -199,14 +231,12 @@ def _transform(value: str, last: list[float | None], where: str) -> tuple[float 
     fields = value.split("|")
     names = _T_FIELDS.get(len(fields))
     if names is None:
-        raise ValueError(f"{where}: T={value!r} has {len(fields)} fields (3, 5, 6 or 9 "
-                         "expected)")
+        raise ValueError(f"{where}: T={value!r} has {len(fields)} fields (3, 5, 6 or 9 expected)")
     slots = ("lon", "lat", "alt", "roll", "pitch", "yaw")
     for name, text in zip(names, fields, strict=True):
         if name in slots and text.strip():
             try:
                 last[slots.index(name)] = float(text)
             except ValueError:
-                raise ValueError(f"{where}: T field {name} = {text!r} is not a number") \
-                    from None
+                raise ValueError(f"{where}: T field {name} = {text!r} is not a number") from None
     return tuple(last)

@@ -61,8 +61,10 @@ def check_speed(text: str | float, flag: str = "--speed") -> float:
     except (TypeError, ValueError):
         value = math.nan
     if not (math.isfinite(value) and 1e-3 <= value <= 1e6):
-        raise ValueError(f"{flag} {text!r} must be a number of times real time in "
-                         "[0.001, 1e6] or 'max' (as fast as it goes)")
+        raise ValueError(
+            f"{flag} {text!r} must be a number of times real time in "
+            "[0.001, 1e6] or 'max' (as fast as it goes)"
+        )
     return value
 
 
@@ -124,12 +126,16 @@ class PaceMeter:
             return None
         if math.isinf(speed):
             return f"pace: {overall:.1f}x real time (as fast as it goes)"
-        slow = "" if self.slowest is None else (
-            f"; slowest {PACE_WINDOW_S:g} s: {self.slowest:.1f}x")
+        slow = (
+            "" if self.slowest is None else (f"; slowest {PACE_WINDOW_S:g} s: {self.slowest:.1f}x")
+        )
         if overall < PACE_TOLERANCE * speed or (
-                self.slowest is not None and self.slowest < PACE_TOLERANCE * speed):
-            return (f"pace: {overall:.1f}x real time, below the {speed:g}x requested (the "
-                    f"machine could not keep up{slow})")
+            self.slowest is not None and self.slowest < PACE_TOLERANCE * speed
+        ):
+            return (
+                f"pace: {overall:.1f}x real time, below the {speed:g}x requested (the "
+                f"machine could not keep up{slow})"
+            )
         return f"pace: {overall:.1f}x real time ({speed:g}x requested{slow})"
 
 
@@ -137,8 +143,12 @@ class Pacer:
     """Maps the simulated clock onto the wall clock at ``speed`` times real time;
     :attr:`meter` measures the pace flown."""
 
-    def __init__(self, speed: float, poller: Callable[[float], None] | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        speed: float,
+        poller: Callable[[float], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.clock = clock
         self.poller = poller
         self._speed = check_speed(speed)
@@ -208,9 +218,15 @@ class LiveStream:
     vehicle's input); ``what`` names what flies, for the sinks' episode messages.
     """
 
-    def __init__(self, scenario: Scenario, sinks: Sequence[SampleSink], *,
-                 speed: float = 1.0, poller: Callable[[float], None] | None = None,
-                 what: str = "") -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        sinks: Sequence[SampleSink],
+        *,
+        speed: float = 1.0,
+        poller: Callable[[float], None] | None = None,
+        what: str = "",
+    ) -> None:
         self.scenario = scenario
         self.sinks = list(sinks)
         self.pacer = Pacer(speed, poller)
@@ -218,9 +234,9 @@ class LiveStream:
         self.what = what
         self.sim: Any = None
         self.episode = -1
-        self.boot_s = 0.0         # simulated time of the stream's clock (all episodes)
+        self.boot_s = 0.0  # simulated time of the stream's clock (all episodes)
         self._episode_boot_s = 0.0
-        self._next_tick_s = 0.0   # episode time of the next sample
+        self._next_tick_s = 0.0  # episode time of the next sample
 
     # the hooks of run_episodes -------------------------------------------------------
 

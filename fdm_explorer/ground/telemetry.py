@@ -50,25 +50,25 @@ class Sample:
     """
 
     episode: int
-    time_s: float                  # simulated time since the episode's start
+    time_s: float  # simulated time since the episode's start
     pos_m: tuple[float, float, float]
     lat_deg: float
     lon_deg: float
-    alt_m: float                   # WGS-84 height, shown as altitude above mean sea level
-    height_m: float                # above the map's ground (the origin, "home")
+    alt_m: float  # WGS-84 height, shown as altitude above mean sea level
+    height_m: float  # above the map's ground (the origin, "home")
     vel_ned_mps: tuple[float, float, float]
     roll_rad: float
     pitch_rad: float
     yaw_rad: float
     airspeed_mps: float
-    throttle: float                # 0..1
+    throttle: float  # 0..1
     target_pos_m: tuple[float, float, float]
     target_lat_deg: float
     target_lon_deg: float
     target_alt_m: float
     target_vel_ned_mps: tuple[float, float, float]
     distance_m: float
-    boot_s: float = 0.0            # simulated time since the stream started (all episodes)
+    boot_s: float = 0.0  # simulated time since the stream started (all episodes)
 
     @property
     def groundspeed_mps(self) -> float:
@@ -124,8 +124,8 @@ def derived_attitude(vel_enu: np.ndarray, acc_enu: np.ndarray) -> tuple[float, f
         yaw, sp, cp = math.pi / 2.0, 0.0, 1.0
     st, ct = vz / speed, horiz / speed
     fx, fy, fz = float(acc_enu[0]), float(acc_enu[1]), float(acc_enu[2]) + G_MPS2
-    f_lat = fx * sp - fy * cp                      # along X_c (right, horizontal)
-    f_nor = fz * ct - (fx * cp + fy * sp) * st     # along Z_c (upward normal)
+    f_lat = fx * sp - fy * cp  # along X_c (right, horizontal)
+    f_nor = fz * ct - (fx * cp + fy * sp) * st  # along Z_c (upward normal)
     roll = math.atan2(f_lat, f_nor) if (f_lat or f_nor) else 0.0
     return roll, pitch, yaw
 
@@ -140,7 +140,7 @@ class _Ends:
     target_pos: np.ndarray
     target_vel: np.ndarray
     acc: np.ndarray
-    attitude: tuple[float, float, float] | None   # JSBSim's (roll, pitch, yaw)
+    attitude: tuple[float, float, float] | None  # JSBSim's (roll, pitch, yaw)
     airspeed_mps: float | None
     throttle: float
     geo: np.ndarray | None = None  # (2, 2, 3): UCAV/target x lat/lon x (at, d/dx, d/dy)
@@ -150,8 +150,9 @@ class _Ends:
 GEO_STEP_M = 1.0
 
 
-def _geo_linearisation(ucav_pos: np.ndarray, target_pos: np.ndarray,
-                       origin: OriginConfig) -> np.ndarray:
+def _geo_linearisation(
+    ucav_pos: np.ndarray, target_pos: np.ndarray, origin: OriginConfig
+) -> np.ndarray:
     """Latitude and longitude [deg] of both bodies and their derivatives along map x and
     y [deg/m], from one :func:`map_to_geodetic` call. Within a cycle (at most a few
     hundred metres from an end) the linearised position is off by about
@@ -164,19 +165,31 @@ def _geo_linearisation(ucav_pos: np.ndarray, target_pos: np.ndarray,
     out = np.empty((2, 2, 3))
     for b in range(2):
         for k, v in enumerate((lat, lon)):
-            out[b, k] = (v[0, b], (v[1, b] - v[0, b]) / GEO_STEP_M,
-                         (v[2, b] - v[0, b]) / GEO_STEP_M)
+            out[b, k] = (
+                v[0, b],
+                (v[1, b] - v[0, b]) / GEO_STEP_M,
+                (v[2, b] - v[0, b]) / GEO_STEP_M,
+            )
     return out
 
 
-def _hermite(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, dt: float,
-             s: float) -> tuple[np.ndarray, np.ndarray]:
+def _hermite(
+    p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, dt: float, s: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Position and velocity at fraction ``s`` of a cycle of ``dt`` seconds."""
     s2, s3 = s * s, s * s * s
-    pos = ((2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * dt * v0
-           + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * dt * v1)
-    vel = ((6 * s2 - 6 * s) * p0 / dt + (3 * s2 - 4 * s + 1) * v0
-           + (-6 * s2 + 6 * s) * p1 / dt + (3 * s2 - 2 * s) * v1)
+    pos = (
+        (2 * s3 - 3 * s2 + 1) * p0
+        + (s3 - 2 * s2 + s) * dt * v0
+        + (-2 * s3 + 3 * s2) * p1
+        + (s3 - s2) * dt * v1
+    )
+    vel = (
+        (6 * s2 - 6 * s) * p0 / dt
+        + (3 * s2 - 4 * s + 1) * v0
+        + (-6 * s2 + 6 * s) * p1 / dt
+        + (3 * s2 - 2 * s) * v1
+    )
     return pos, vel
 
 
@@ -213,9 +226,18 @@ class EpisodeSampler:
             att, airspeed = None, None
             throttle = 0.5 * (float(sim.last_action[i, 1]) + 1.0)
         pos, tpos = sim.ucav.pos_m[i].copy(), sim.target.pos_m[i].copy()
-        return _Ends(time_s, pos, sim.ucav.vel_mps[i].copy(), tpos,
-                     sim.target.vel_mps[i].copy(), sim.ucav.acc_mps2[i].copy(), att, airspeed,
-                     throttle, _geo_linearisation(pos, tpos, self.origin))
+        return _Ends(
+            time_s,
+            pos,
+            sim.ucav.vel_mps[i].copy(),
+            tpos,
+            sim.target.vel_mps[i].copy(),
+            sim.ucav.acc_mps2[i].copy(),
+            att,
+            airspeed,
+            throttle,
+            _geo_linearisation(pos, tpos, self.origin),
+        )
 
     def start(self, sim: Any, episode: int) -> None:
         """The episode has just been reset."""
@@ -245,8 +267,7 @@ class EpisodeSampler:
             pos, vel, tpos, tvel = c.pos, c.vel, c.target_pos, c.target_vel
         else:
             pos, vel = _hermite(p.pos, p.vel, c.pos, c.vel, dt, s)
-            tpos, tvel = _hermite(p.target_pos, p.target_vel, c.target_pos, c.target_vel,
-                                  dt, s)
+            tpos, tvel = _hermite(p.target_pos, p.target_vel, c.target_pos, c.target_vel, dt, s)
         if c.attitude is not None:
             a0 = p.attitude if p.attitude is not None else c.attitude
             roll = _lerp_angle(a0[0], c.attitude[0], s)
@@ -269,16 +290,24 @@ class EpisodeSampler:
         vn, ve, vd = (float(c) for c in enu_to_ned(vel))
         tn, te, td = (float(c) for c in enu_to_ned(tvel))
         return Sample(
-            episode=self.episode, time_s=float(time_s),
+            episode=self.episode,
+            time_s=float(time_s),
             pos_m=(float(pos[0]), float(pos[1]), float(pos[2])),
-            lat_deg=float(lat[0]), lon_deg=float(lon[0]), alt_m=float(alt[0]),
+            lat_deg=float(lat[0]),
+            lon_deg=float(lon[0]),
+            alt_m=float(alt[0]),
             height_m=float(pos[2]),
             vel_ned_mps=(vn, ve, vd),
-            roll_rad=float(roll), pitch_rad=float(pitch), yaw_rad=float(yaw),
-            airspeed_mps=airspeed, throttle=float(min(1.0, max(0.0, c.throttle))),
+            roll_rad=float(roll),
+            pitch_rad=float(pitch),
+            yaw_rad=float(yaw),
+            airspeed_mps=airspeed,
+            throttle=float(min(1.0, max(0.0, c.throttle))),
             target_pos_m=(float(tpos[0]), float(tpos[1]), float(tpos[2])),
-            target_lat_deg=float(lat[1]), target_lon_deg=float(lon[1]),
+            target_lat_deg=float(lat[1]),
+            target_lon_deg=float(lon[1]),
             target_alt_m=float(alt[1]),
             target_vel_ned_mps=(tn, te, td),
             distance_m=float(np.linalg.norm(tpos - pos)),
-            boot_s=self.boot_offset_s + float(time_s))
+            boot_s=self.boot_offset_s + float(time_s),
+        )

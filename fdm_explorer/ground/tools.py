@@ -54,16 +54,26 @@ class GroundTools:
         title: the Tacview recording's title.
     """
 
-    def __init__(self, scenario: Scenario | None, profile: AircraftProfile | None,
-                 dynamics: str, *, mavlink: str | None = None, tlog: str | Path | None = None,
-                 signing_key: str | Path | None = None, offboard: bool = False,
-                 offboard_timeout_s: float | None = None, acmi: str | Path | None = None,
-                 speed: float | str | None = None, what: str = "",
-                 on_log: Callable[[str], None] | None = None,
-                 replay_of: Any = None, title: str | None = None) -> None:
+    def __init__(
+        self,
+        scenario: Scenario | None,
+        profile: AircraftProfile | None,
+        dynamics: str,
+        *,
+        mavlink: str | None = None,
+        tlog: str | Path | None = None,
+        signing_key: str | Path | None = None,
+        offboard: bool = False,
+        offboard_timeout_s: float | None = None,
+        acmi: str | Path | None = None,
+        speed: float | str | None = None,
+        what: str = "",
+        on_log: Callable[[str], None] | None = None,
+        replay_of: Any = None,
+        title: str | None = None,
+    ) -> None:
         self.check_flags(mavlink, tlog, signing_key, offboard, offboard_timeout_s)
-        pace = (1.0 if mavlink is not None else math.inf) if speed is None \
-            else check_speed(speed)
+        pace = (1.0 if mavlink is not None else math.inf) if speed is None else check_speed(speed)
         self.pace = pace
         self.vehicle: Any = None
         self.acmi: Any = None
@@ -76,8 +86,9 @@ class GroundTools:
 
         timeout = OFFBOARD_TIMEOUT_S if offboard_timeout_s is None else offboard_timeout_s
         if not (math.isfinite(timeout) and 0.05 <= timeout <= 3600.0):
-            raise ValueError(f"--offboard-timeout {timeout!r} must be a number of seconds "
-                             "in [0.05, 3600]")
+            raise ValueError(
+                f"--offboard-timeout {timeout!r} must be a number of seconds in [0.05, 3600]"
+            )
         key = None
         if mavlink is not None:
             check_url(mavlink)
@@ -92,9 +103,19 @@ class GroundTools:
             recorded = {"params": replay_params(replay_of, pace), "origin": replay_of.origin}
         try:  # everything is checked: open them
             if mavlink is not None:
-                self.vehicle = Vehicle(mavlink, scenario, profile, dynamics, tlog=tlog,
-                                       signing_key=key, offboard=offboard, speed=pace,
-                                       offboard_timeout_s=timeout, on_log=on_log, **recorded)
+                self.vehicle = Vehicle(
+                    mavlink,
+                    scenario,
+                    profile,
+                    dynamics,
+                    tlog=tlog,
+                    signing_key=key,
+                    offboard=offboard,
+                    speed=pace,
+                    offboard_timeout_s=timeout,
+                    on_log=on_log,
+                    **recorded,
+                )
             if acmi is not None:
                 from fdm_explorer.ground.acmi import AcmiRecorder
 
@@ -106,18 +127,31 @@ class GroundTools:
         if scenario is None:  # a replay paces itself (fdm_explorer.ground.mavlink.replay)
             return
         sinks = [s for s in (self.vehicle, self.acmi) if s is not None]
-        self.stream = LiveStream(scenario, sinks, speed=pace, what=what,
-                                 poller=self.vehicle.poll if self.vehicle else None)
+        self.stream = LiveStream(
+            scenario,
+            sinks,
+            speed=pace,
+            what=what,
+            poller=self.vehicle.poll if self.vehicle else None,
+        )
         if self.vehicle is not None:
             self.vehicle.on_speed = self._set_speed
             self.stream.pacer.on_pace = self.vehicle.report_pace
 
     @staticmethod
-    def check_flags(mavlink: str | None, tlog: Any = None, signing_key: Any = None,
-                    offboard: bool = False, offboard_timeout_s: float | None = None) -> None:
+    def check_flags(
+        mavlink: str | None,
+        tlog: Any = None,
+        signing_key: Any = None,
+        offboard: bool = False,
+        offboard_timeout_s: float | None = None,
+    ) -> None:
         """One-line ``ValueError`` for an option without the one it needs."""
-        for flag, value in (("--tlog", tlog), ("--signing-key", signing_key),
-                            ("--offboard", offboard or None)):
+        for flag, value in (
+            ("--tlog", tlog),
+            ("--signing-key", signing_key),
+            ("--offboard", offboard or None),
+        ):
             if value is not None and mavlink is None:
                 raise ValueError(f"{flag} needs --mavlink URL (the link it belongs to)")
         if offboard_timeout_s is not None and not offboard:
@@ -138,14 +172,15 @@ class GroundTools:
 
     def summary(self) -> list[str]:
         out = []
-        if self.stream is not None and (pace := self.stream.pacer.meter.summary(
-                self.stream.pacer.speed)) is not None:
+        if (
+            self.stream is not None
+            and (pace := self.stream.pacer.meter.summary(self.stream.pacer.speed)) is not None
+        ):
             out.append(pace)  # (the pace flown, against the one requested)
         if self.vehicle is not None:
             out.append(f"mavlink: {self.vehicle.summary()}")
             if self.vehicle.tlog is not None:
-                out.append(f"tlog: {self.vehicle.tlog.path} ({self.vehicle.tlog.frames} "
-                           "frames)")
+                out.append(f"tlog: {self.vehicle.tlog.path} ({self.vehicle.tlog.frames} frames)")
         if self.acmi is not None:
             out.append(f"tacview recording: {self.acmi.path}")
         return out

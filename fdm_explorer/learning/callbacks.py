@@ -41,11 +41,26 @@ from fdm_explorer.learning.settings import SELECT_ON, TrainConfig
 #: Episodes in the rolling window of the progress bar and ``rollout/*`` logs (SB3's 100).
 ROLLING_EPISODES = 100
 #: The episode metrics the rolling window keeps (and checkpoints carry over).
-WINDOW_KEYS = ("captured", "tracking_success", "episode_return", "mean_reward", "steps",
-               "bha_mean", "mean_distance_m", "hold_ratio")
+WINDOW_KEYS = (
+    "captured",
+    "tracking_success",
+    "episode_return",
+    "mean_reward",
+    "steps",
+    "bha_mean",
+    "mean_distance_m",
+    "hold_ratio",
+)
 #: The evaluation summary's keys that ``best_model.json`` records.
-BEST_KEYS = ("timesteps", "tracking_success_rate", "capture_rate", "mar", "hold_ratio",
-             "mean_distance_m", "terminations")
+BEST_KEYS = (
+    "timesteps",
+    "tracking_success_rate",
+    "capture_rate",
+    "mar",
+    "hold_ratio",
+    "mean_distance_m",
+    "terminations",
+)
 
 
 def next_multiple(t: int, every: int) -> int:
@@ -102,8 +117,10 @@ class TrainingClock(BaseCallback):
         self.start()
 
     def _on_step(self) -> bool:
-        if self.max_wall_s is not None and \
-                self.train_wall_s + time.perf_counter() - self._t_last > self.max_wall_s:
+        if (
+            self.max_wall_s is not None
+            and self.train_wall_s + time.perf_counter() - self._t_last > self.max_wall_s
+        ):
             self.out_of_time = True
         return not self.out_of_time
 
@@ -204,10 +221,18 @@ class HeldOutEvaluation(EventCallback):
     the new ``best`` and calls ``callback_on_new_best``; ``callback_after_eval`` is called
     after each, and stops the run by returning False."""
 
-    def __init__(self, cfg: TrainConfig, run_dir: Path, clock: TrainingClock, *,
-                 history: list[dict] | None = None, best: dict[str, Any] | None = None,
-                 eval_wall_s: float = 0.0, callback_on_new_best: BaseCallback | None = None,
-                 callback_after_eval: BaseCallback | None = None) -> None:
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        run_dir: Path,
+        clock: TrainingClock,
+        *,
+        history: list[dict] | None = None,
+        best: dict[str, Any] | None = None,
+        eval_wall_s: float = 0.0,
+        callback_on_new_best: BaseCallback | None = None,
+        callback_after_eval: BaseCallback | None = None,
+    ) -> None:
         super().__init__(callback_after_eval, verbose=0)
         self.callback_on_new_best = callback_on_new_best
         if callback_on_new_best is not None:
@@ -240,19 +265,39 @@ class HeldOutEvaluation(EventCallback):
         """The last evaluation, unless the run stopped at one (``stop_tracking``, not
         ``max_wall_s``) or just had one."""
         t = int(self.model.num_timesteps)
-        if self.cfg.eval_every and (not self.history or self.history[-1]["timesteps"] < t) \
-                and (not self.stopped or self.clock.out_of_time):
+        if (
+            self.cfg.eval_every
+            and (not self.history or self.history[-1]["timesteps"] < t)
+            and (not self.stopped or self.clock.out_of_time)
+        ):
             self.evaluate(t)
 
     def evaluate(self, t: int) -> None:
         """Evaluate the policy at step ``t``, record it, and call the child callbacks."""
         entry = self._run(t)
         self.history.append(entry)
-        atomic_write_text(self.run_dir / "evaluations.json", json.dumps(
-            {"seed": self.cfg.validation_seed, "episodes": self.cfg.eval_episodes,
-             "history": self.history}, indent=1, default=json_default))
-        for key in ("capture_rate", "tracking_success_rate", "mar", "episode_return", "bha_mean",
-                    "mean_distance_m", "hold_ratio", "face_share"):
+        atomic_write_text(
+            self.run_dir / "evaluations.json",
+            json.dumps(
+                {
+                    "seed": self.cfg.validation_seed,
+                    "episodes": self.cfg.eval_episodes,
+                    "history": self.history,
+                },
+                indent=1,
+                default=json_default,
+            ),
+        )
+        for key in (
+            "capture_rate",
+            "tracking_success_rate",
+            "mar",
+            "episode_return",
+            "bha_mean",
+            "mean_distance_m",
+            "hold_ratio",
+            "face_share",
+        ):
             self.logger.record(f"eval/{key}", entry[key])
         sel = self.cfg.select_on
         if self.best is None or score(entry, sel) > score(self.best, sel):
@@ -271,17 +316,29 @@ class HeldOutEvaluation(EventCallback):
 
         cfg = self.cfg
         t0 = time.perf_counter()
-        summary = evaluate(f"sac@{t}", dynamics=cfg.dynamics, level=cfg.level,
-                           target=cfg.target, episodes=cfg.eval_episodes,
-                           seed=cfg.validation_seed, scenario=cfg.scenario,
-                           aircraft=cfg.aircraft, tau=cfg.cycle_s, boundary=cfg.boundary,
-                           policy=AgentPolicy(self.model))
+        summary = evaluate(
+            f"sac@{t}",
+            dynamics=cfg.dynamics,
+            level=cfg.level,
+            target=cfg.target,
+            episodes=cfg.eval_episodes,
+            seed=cfg.validation_seed,
+            scenario=cfg.scenario,
+            aircraft=cfg.aircraft,
+            tau=cfg.cycle_s,
+            boundary=cfg.boundary,
+            policy=AgentPolicy(self.model),
+        )
         summary.pop("mar_blocks", None)
         self.eval_wall_s += time.perf_counter() - t0
         train_wall_s = self.clock.train_wall_s
-        return {"timesteps": t, "wall_s": train_wall_s + self.eval_wall_s,
-                "train_wall_s": train_wall_s, "gradient_steps": gradient_steps(self.model),
-                **summary}
+        return {
+            "timesteps": t,
+            "wall_s": train_wall_s + self.eval_wall_s,
+            "train_wall_s": train_wall_s,
+            "gradient_steps": gradient_steps(self.model),
+            **summary,
+        }
 
 
 class SaveBestModel(BaseCallback):
@@ -333,8 +390,9 @@ class Checkpoints(BaseCallback):
     ``state()`` every ``every`` steps (0: none) and at the end of training, once the episode
     log it counts is on disk."""
 
-    def __init__(self, run_dir: Path, every: int, episodes: EpisodeLog,
-                 state: Callable[[], dict[str, Any]]) -> None:
+    def __init__(
+        self, run_dir: Path, every: int, episodes: EpisodeLog, state: Callable[[], dict[str, Any]]
+    ) -> None:
         super().__init__(verbose=0)
         self.run_dir, self.every = run_dir, every
         self.episodes, self.state = episodes, state
@@ -365,8 +423,9 @@ class ProgressBar(BaseCallback):
     """A tqdm bar of the run's steps with the rolling capture, tracking success and reward
     (and the last evaluation's tracking success)."""
 
-    def __init__(self, total: int, level: int, episodes: EpisodeLog,
-                 evaluation: HeldOutEvaluation) -> None:
+    def __init__(
+        self, total: int, level: int, episodes: EpisodeLog, evaluation: HeldOutEvaluation
+    ) -> None:
         super().__init__(verbose=0)
         self.total, self.level = total, level
         self.episodes, self.evaluation = episodes, evaluation
@@ -376,9 +435,15 @@ class ProgressBar(BaseCallback):
     def _on_training_start(self) -> None:
         from tqdm.auto import tqdm
 
-        self.bar = tqdm(total=self.total, initial=int(self.model.num_timesteps), unit="step",
-                        unit_scale=True, dynamic_ncols=True, smoothing=0.1,
-                        desc=f"SAC level {self.level}")
+        self.bar = tqdm(
+            total=self.total,
+            initial=int(self.model.num_timesteps),
+            unit="step",
+            unit_scale=True,
+            dynamic_ncols=True,
+            smoothing=0.1,
+            desc=f"SAC level {self.level}",
+        )
 
     def _on_step(self) -> bool:
         self.bar.update(self.training_env.num_envs)
@@ -390,8 +455,9 @@ class ProgressBar(BaseCallback):
                 f"capture {log.mean('captured'):.0%} "
                 f"track {log.mean('tracking_success'):.0%} "
                 f"reward {log.mean('mean_reward'):+.3f}"
-                + (f" | eval track {history[-1]['tracking_success_rate']:.0%}"
-                   if history else ""), refresh=False)
+                + (f" | eval track {history[-1]['tracking_success_rate']:.0%}" if history else ""),
+                refresh=False,
+            )
         return True
 
     def close(self) -> None:
@@ -406,26 +472,46 @@ class RunCallbacks(CallbackList):
     model, checkpoints, progress bar. Between rollouts and at the end the clock stops
     while the others work."""
 
-    def __init__(self, cfg: TrainConfig, run_dir: Path, state: dict[str, Any] | None = None,
-                 progress: bool = False) -> None:
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        run_dir: Path,
+        state: dict[str, Any] | None = None,
+        progress: bool = False,
+    ) -> None:
         state = state or {}
         self.run_dir, self.config = run_dir, cfg.to_dict()
         self.clock = TrainingClock(float(state.get("train_wall_s", 0.0)), cfg.max_wall_s)
-        self.episodes = EpisodeLog(run_dir / "episodes.jsonl", int(state.get("episodes", 0)),
-                                   state.get("window", []))
+        self.episodes = EpisodeLog(
+            run_dir / "episodes.jsonl", int(state.get("episodes", 0)), state.get("window", [])
+        )
         stop = None if cfg.stop_tracking is None else StopOnTrackingSuccess(cfg.stop_tracking)
         self.evaluation = HeldOutEvaluation(
-            cfg, run_dir, self.clock, history=state.get("evaluations", []),
+            cfg,
+            run_dir,
+            self.clock,
+            history=state.get("evaluations", []),
             best=read_best(run_dir) or state.get("best"),
             eval_wall_s=float(state.get("eval_wall_s", 0.0)),
-            callback_on_new_best=SaveBestModel(run_dir), callback_after_eval=stop)
-        self.progress = ProgressBar(cfg.total_steps, cfg.level, self.episodes,
-                                    self.evaluation) if progress else None
-        super().__init__([
-            self.clock, self.episodes, TensorBoardPoints(cfg.log_every, self.episodes, self.clock),
-            self.evaluation, SaveFinalModel(run_dir, self.evaluation),
-            Checkpoints(run_dir, cfg.checkpoint_every, self.episodes, self.state),
-            *([self.progress] if self.progress else [])])
+            callback_on_new_best=SaveBestModel(run_dir),
+            callback_after_eval=stop,
+        )
+        self.progress = (
+            ProgressBar(cfg.total_steps, cfg.level, self.episodes, self.evaluation)
+            if progress
+            else None
+        )
+        super().__init__(
+            [
+                self.clock,
+                self.episodes,
+                TensorBoardPoints(cfg.log_every, self.episodes, self.clock),
+                self.evaluation,
+                SaveFinalModel(run_dir, self.evaluation),
+                Checkpoints(run_dir, cfg.checkpoint_every, self.episodes, self.state),
+                *([self.progress] if self.progress else []),
+            ]
+        )
 
     def _on_rollout_start(self) -> None:
         self.clock.pause()
@@ -438,23 +524,33 @@ class RunCallbacks(CallbackList):
 
     def state(self) -> dict[str, Any]:
         """What a checkpoint carries over (``state.json``, less its ``timesteps``)."""
-        return {"episodes": self.episodes.episodes, "evaluations": self.evaluation.history,
-                "best": self.evaluation.best, "train_wall_s": self.clock.train_wall_s,
-                "eval_wall_s": self.evaluation.eval_wall_s,
-                "window": list(self.episodes.window),
-                "gradient_steps": gradient_steps(self.model), "config": self.config}
+        return {
+            "episodes": self.episodes.episodes,
+            "evaluations": self.evaluation.history,
+            "best": self.evaluation.best,
+            "train_wall_s": self.clock.train_wall_s,
+            "eval_wall_s": self.evaluation.eval_wall_s,
+            "window": list(self.episodes.window),
+            "gradient_steps": gradient_steps(self.model),
+            "config": self.config,
+        }
 
     def summary(self) -> dict[str, Any]:
         """The run's result: steps, episodes, gradient steps, best evaluation, wall-clock
         [s], the evaluations, and whether it stopped early (``stop_tracking`` or
         ``max_wall_s``) or out of time (``max_wall_s``)."""
-        return {"timesteps": int(self.model.num_timesteps), "episodes": self.episodes.episodes,
-                "gradient_steps": gradient_steps(self.model), "best": self.evaluation.best,
-                "train_wall_s": self.clock.train_wall_s,
-                "eval_wall_s": self.evaluation.eval_wall_s,
-                "evaluations": self.evaluation.history, "run_dir": str(self.run_dir),
-                "stopped_early": self.evaluation.stopped or self.clock.out_of_time,
-                "out_of_time": self.clock.out_of_time}
+        return {
+            "timesteps": int(self.model.num_timesteps),
+            "episodes": self.episodes.episodes,
+            "gradient_steps": gradient_steps(self.model),
+            "best": self.evaluation.best,
+            "train_wall_s": self.clock.train_wall_s,
+            "eval_wall_s": self.evaluation.eval_wall_s,
+            "evaluations": self.evaluation.history,
+            "run_dir": str(self.run_dir),
+            "stopped_early": self.evaluation.stopped or self.clock.out_of_time,
+            "out_of_time": self.clock.out_of_time,
+        }
 
     def close(self) -> None:
         """Close the episode log and the progress bar (however the run ended)."""

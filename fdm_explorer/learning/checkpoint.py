@@ -66,10 +66,13 @@ def rng_states(model: Any, env: Any) -> dict[str, Any]:
     the env's (its episode starts)."""
     import torch
 
-    return {"python": random.getstate(), "numpy": np.random.get_state(),  # noqa: NPY002 (SB3 seeds it)
-            "torch": torch.get_rng_state(),
-            "action_space": model.action_space.np_random.bit_generator.state,
-            "env": env.rng_state()}
+    return {
+        "python": random.getstate(),
+        "numpy": np.random.get_state(),  # noqa: NPY002 (SB3 seeds it)
+        "torch": torch.get_rng_state(),
+        "action_space": model.action_space.np_random.bit_generator.state,
+        "env": env.rng_state(),
+    }
 
 
 def restore_rng_states(states: dict[str, Any], model: Any, env: Any) -> None:
@@ -114,8 +117,12 @@ def write_checkpoint(run_dir: Path, model: Any, env: Any, state: dict[str, Any])
         atomic_write_text(work / name, dumps({**state, "timesteps": step, "files": files}))
     except OSError as exc:  # e.g. the disk full: name the file, leave no partial folder
         shutil.rmtree(work, ignore_errors=True)
-        raise OSError(exc.errno, f"cannot write checkpoint {final.name} ({exc.strerror or exc}"
-                      "; the previous checkpoint is kept)", str(final / name)) from exc
+        raise OSError(
+            exc.errno,
+            f"cannot write checkpoint {final.name} ({exc.strerror or exc}"
+            "; the previous checkpoint is kept)",
+            str(final / name),
+        ) from exc
     shutil.rmtree(final, ignore_errors=True)
     os.replace(work, final)
     fsync_dir(root)
@@ -152,8 +159,9 @@ def verify(ckpt: Path) -> dict[str, Any]:
         if not (ckpt / name).is_file():
             raise DamagedCheckpoint(ckpt / name, "missing")
         if isinstance(sums, dict) and file_sha256(ckpt / name) != sums.get(name):
-            raise DamagedCheckpoint(ckpt / name, "damaged (its sha256 is not the one "
-                                                 "state.json recorded)")
+            raise DamagedCheckpoint(
+                ckpt / name, "damaged (its sha256 is not the one state.json recorded)"
+            )
     return state
 
 
@@ -174,8 +182,10 @@ def candidates(run_dir: Path) -> list[Path]:
     return out
 
 
-def latest_checkpoint(run_dir: Path, skipped: list[Skipped] | None = None,
-                      ) -> tuple[Path, dict[str, Any]] | None:
+def latest_checkpoint(
+    run_dir: Path,
+    skipped: list[Skipped] | None = None,
+) -> tuple[Path, dict[str, Any]] | None:
     """The newest complete, verified checkpoint of ``run_dir`` and its state (None if there
     is none); the damaged ones passed over on the way are appended to ``skipped`` (and
     those already in it are passed over)."""
@@ -196,8 +206,10 @@ def skipped_note(skipped: list[Skipped], resumed_at: int) -> str:
     newest = max((s.timesteps for s in skipped if s.timesteps is not None), default=None)
     lost = f"{newest - resumed_at:,} steps lost" if newest is not None else "steps lost"
     what = "; ".join(f"{s.path.name}: {s.reason}" for s in skipped)
-    return (f"checkpoint(s) passed over as damaged ({what}; kept as damaged-step-*): "
-            f"resuming from step {resumed_at:,} ({lost})")
+    return (
+        f"checkpoint(s) passed over as damaged ({what}; kept as damaged-step-*): "
+        f"resuming from step {resumed_at:,} ({lost})"
+    )
 
 
 def restore(ckpt: Path, sac_class: Any, env: Any) -> Any:
@@ -232,9 +244,11 @@ def check_lines(path: Path, keep: int) -> None:
     bad = next((i for i, line in enumerate(lines[:keep]) if not _json_line(line)), None)
     if len(lines) - 1 < keep or bad is not None:
         at = bad if bad is not None else len(lines) - 1
-        raise ValueError(f"{str(path)!r} is damaged: line {at + 1} of the {keep:,} the "
-                         "checkpoint counted is missing or not JSON (a truncated log): put "
-                         "the file back to resume")
+        raise ValueError(
+            f"{str(path)!r} is damaged: line {at + 1} of the {keep:,} the "
+            "checkpoint counted is missing or not JSON (a truncated log): put "
+            "the file back to resume"
+        )
 
 
 def _json_line(line: bytes) -> bool:

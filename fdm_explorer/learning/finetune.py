@@ -47,23 +47,28 @@ def networks(policy_kwargs: dict[str, Any]) -> tuple[list[int] | Any, str | None
     return (list(arch) if isinstance(arch, (list, tuple)) else arch), name
 
 
-def check_init_model(path: str | Path, env: Any, net_arch: tuple[int, ...],
-                     activation: str) -> dict[str, Any]:
+def check_init_model(
+    path: str | Path, env: Any, net_arch: tuple[int, ...], activation: str
+) -> dict[str, Any]:
     """The checked class parameters of the model file ``path`` for fine-tuning on ``env``
     with networks ``net_arch`` / ``activation``; one-line ``ValueError`` otherwise."""
     name = str(path)
     data = read_model_data(Path(path))
     obs, act = data["observation_space"], data["action_space"]
     if obs.shape != env.observation_space.shape or act.shape != env.action_space.shape:
-        raise ValueError(f"init model {name!r} does not fit the environment: its observation "
-                         f"/ action shapes are {_shape(obs)} / {_shape(act)}, the "
-                         f"environment's {_shape(env.observation_space)} / "
-                         f"{_shape(env.action_space)}")
+        raise ValueError(
+            f"init model {name!r} does not fit the environment: its observation "
+            f"/ action shapes are {_shape(obs)} / {_shape(act)}, the "
+            f"environment's {_shape(env.observation_space)} / "
+            f"{_shape(env.action_space)}"
+        )
     arch, act_name = networks(data.get("policy_kwargs") or {})
     if arch != list(net_arch) or act_name != activation:
-        raise ValueError(f"init model {name!r} has networks net_arch {arch}, activation "
-                         f"{act_name}, the configuration net_arch {list(net_arch)}, activation "
-                         f"{activation}: set net_arch / activation to the model's")
+        raise ValueError(
+            f"init model {name!r} has networks net_arch {arch}, activation "
+            f"{act_name}, the configuration net_arch {list(net_arch)}, activation "
+            f"{activation}: set net_arch / activation to the model's"
+        )
     return data
 
 
@@ -79,8 +84,9 @@ def init_from(model: SAC, path: str | Path) -> None:
         model.actor.optimizer.load_state_dict(params["actor.optimizer"])
         model.critic.optimizer.load_state_dict(params["critic.optimizer"])
     except LOAD_ERRORS as exc:
-        raise ValueError(f"init model {name!r} cannot be loaded into the new model "
-                         f"({error_text(exc)})") from None
+        raise ValueError(
+            f"init model {name!r} cannot be loaded into the new model ({error_text(exc)})"
+        ) from None
     variables = variables or {}
     if model.ent_coef_optimizer is None:  # a fixed ent_coef: the configuration's
         return

@@ -21,17 +21,21 @@ def check_work(cfg: TrainConfig, model: Any, run_dir: Path) -> None:
     replay buffer each checkpoint writes (its arrays' size; there is one at the end at
     least) exceeds the free space of the file system ``run_dir`` goes on."""
     if cfg.steps < cfg.n_envs:
-        print(f"fdm-explorer: warning: steps {cfg.steps:,} is less than n_envs "
-              f"{cfg.n_envs:,}: one step of every env trains {cfg.total_steps:,} steps",
-              file=sys.stderr)
+        print(
+            f"fdm-explorer: warning: steps {cfg.steps:,} is less than n_envs "
+            f"{cfg.n_envs:,}: one step of every env trains {cfg.total_steps:,} steps",
+            file=sys.stderr,
+        )
     buffer = model.replay_buffer
     size = sum(v.nbytes for v in vars(buffer).values() if hasattr(v, "nbytes"))
     where = next(p for p in (run_dir, *run_dir.absolute().parents) if p.exists())
     free = shutil.disk_usage(where).free
     if size > free:
-        raise ValueError(f"buffer_size {cfg.buffer_size:,}: the replay buffer each checkpoint "
-                         f"writes takes {size / 1e9:.2f} GB, more than the {free / 1e9:.2f} GB "
-                         f"free on {where}: lower buffer_size or free some space")
+        raise ValueError(
+            f"buffer_size {cfg.buffer_size:,}: the replay buffer each checkpoint "
+            f"writes takes {size / 1e9:.2f} GB, more than the {free / 1e9:.2f} GB "
+            f"free on {where}: lower buffer_size or free some space"
+        )
 
 
 def load_run_config(run_dir: Path) -> TrainConfig:
@@ -42,16 +46,21 @@ def load_run_config(run_dir: Path) -> TrainConfig:
         return load_config(path)
     except ValueError as exc:
         why = str(exc).replace(f"--config {str(path)!r}", "").strip(" :")
-        raise ValueError(f"--resume {str(run_dir)!r}: the run's configuration {str(path)!r} "
-                         f"{why}: put it back (or start a new run)") from None
+        raise ValueError(
+            f"--resume {str(run_dir)!r}: the run's configuration {str(path)!r} "
+            f"{why}: put it back (or start a new run)"
+        ) from None
 
 
 def record_steps(run_dir: Path, cfg: TrainConfig) -> None:
     """Write the new total of ``cfg`` into the run's ``config.toml`` (its last note kept)."""
     path = run_dir / "config.toml"
     lines = path.read_text().splitlines()
-    note = lines[-1][2:] if len(lines) > 1 and lines[-1].startswith("# ") and not \
-        lines[-1].startswith("# unset") else None
+    note = (
+        lines[-1][2:]
+        if len(lines) > 1 and lines[-1].startswith("# ") and not lines[-1].startswith("# unset")
+        else None
+    )
     write_config(cfg, path, note=note)
 
 
@@ -64,11 +73,15 @@ def read_run_record(run_dir: Path) -> dict[str, Any]:
     except FileNotFoundError:
         return {}
     except (OSError, ValueError) as exc:
-        raise ValueError(f"the run's record {str(path)!r} cannot be read ({exc}): put it "
-                         "back, or move it aside to go on without the run's history") from None
+        raise ValueError(
+            f"the run's record {str(path)!r} cannot be read ({exc}): put it "
+            "back, or move it aside to go on without the run's history"
+        ) from None
     if not isinstance(run, dict):
-        raise ValueError(f"the run's record {str(path)!r} is not a JSON object: put it back, "
-                         "or move it aside to go on without the run's history")
+        raise ValueError(
+            f"the run's record {str(path)!r} is not a JSON object: put it back, "
+            "or move it aside to go on without the run's history"
+        )
     return run
 
 
@@ -83,6 +96,8 @@ def record_result(run_dir: Path, summary: dict[str, Any]) -> None:
     """Add the run's cost so far to run.json (``result``: env steps, episodes, gradient
     steps, training and validation wall-clock [s]), e.g. for ``fdm-explorer transfer``."""
     run = read_run_record(run_dir)
-    run["result"] = {k: summary[k] for k in ("timesteps", "episodes", "gradient_steps",
-                                             "train_wall_s", "eval_wall_s")}
+    run["result"] = {
+        k: summary[k]
+        for k in ("timesteps", "episodes", "gradient_steps", "train_wall_s", "eval_wall_s")
+    }
     atomic_write_text(run_dir / "run.json", json.dumps(run, indent=2))

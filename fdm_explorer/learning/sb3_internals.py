@@ -52,8 +52,9 @@ class PolicyWarmupSAC(SAC):
     gradient updates still wait for ``learning_starts`` steps (the fine-tuning SAC of
     :mod:`fdm_explorer.learning.finetune`)."""
 
-    def _sample_action(self, learning_starts: int, action_noise: Any = None,
-                       n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    def _sample_action(
+        self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
         # SB3 samples the action space while num_timesteps < learning_starts: 0 makes
         # every step, warm-up included, sample the policy.
         return super()._sample_action(0, action_noise, n_envs)

@@ -59,8 +59,15 @@ SELECT_ON = {
 }
 
 
-def setting(lo: float | None = None, hi: float | None = None, *, flag: str | None = None,
-            metavar: str | None = None, flag_type: Any = None, **spec_args: Any) -> Any:
+def setting(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    flag: str | None = None,
+    metavar: str | None = None,
+    flag_type: Any = None,
+    **spec_args: Any,
+) -> Any:
     """A field of :class:`TrainConfig`: its :func:`~fdm_explorer.config.schema.spec` (range
     or choices, default, help, unit) and how ``fdm-explorer train`` exposes it as an option:
     ``flag``, the option's dest (``"n_envs"`` for ``--n-envs``; None: a ``--hyperparams`` /
@@ -74,9 +81,10 @@ def setting(lo: float | None = None, hi: float | None = None, *, flag: str | Non
     return dataclasses.field(default=f.default, metadata=meta)
 
 
-_SELECT_HELP = ("what picks best_model.zip among the held-out evaluations, compared first "
-                "(then tracking success, MAR): "
-                + ", ".join(f"{k} ({v[0]})" for k, v in SELECT_ON.items()))
+_SELECT_HELP = (
+    "what picks best_model.zip among the held-out evaluations, compared first "
+    "(then tracking success, MAR): " + ", ".join(f"{k} ({v[0]})" for k, v in SELECT_ON.items())
+)
 
 
 @dataclass(frozen=True)
@@ -85,103 +93,211 @@ class TrainConfig:
     metadata (:func:`setting`) holds its range or choices, unit, help and option."""
 
     # task (None: the scenario's value)
-    dynamics: str = setting(choices=DYNAMICS, default="kinematic", flag="dynamics",
-                            help="dynamics back end")
-    level: int = setting(int(min(LEVELS)), int(max(LEVELS)), choices=tuple(map(int, LEVELS)),
-                         default=3, flag="level", help="difficulty level")
-    target: str | None = setting(choices=TARGET_MODELS, default=None, flag="target",
-                                 help="target motion (default: the scenario's, "
-                                      "{scenario.target.model})")
-    scenario: str = setting(default="explorer", flag="scenario", metavar="NAME_OR_TOML",
-                            help="scenario name or TOML path")
-    boundary: str | None = setting(choices=BOUNDARY_RULES, default=None, flag="boundary",
-                                   help="map rule (default: the scenario's)")
-    aircraft: str | None = setting(default=None, flag="aircraft", metavar="NAME_OR_TOML",
-                                   help="aircraft profile (default: the back end's)")
-    cycle_s: float | None = setting(0.0, 60.0, lo_open=True, default=None, unit="s",
-                                    flag="tau", metavar="SECONDS", flag_type=tau_seconds,
-                                    help="operating cycle [s], overrides --level's (setting "
-                                         "cycle_s; default: the level's)")
-    seed: int = setting(0, 2**32 - 1, default=0, flag="seed",
-                        help="seed of the networks, the warm-up and the training episodes")
-    steps: int = setting(1, MAX_STEPS, default=300_000, unit="steps", flag="steps",
-                         help="environment steps in total (default: {default:,}); with "
-                              "--resume a new total")  # rounded up to a multiple of n_envs
+    dynamics: str = setting(
+        choices=DYNAMICS, default="kinematic", flag="dynamics", help="dynamics back end"
+    )
+    level: int = setting(
+        int(min(LEVELS)),
+        int(max(LEVELS)),
+        choices=tuple(map(int, LEVELS)),
+        default=3,
+        flag="level",
+        help="difficulty level",
+    )
+    target: str | None = setting(
+        choices=TARGET_MODELS,
+        default=None,
+        flag="target",
+        help="target motion (default: the scenario's, {scenario.target.model})",
+    )
+    scenario: str = setting(
+        default="explorer",
+        flag="scenario",
+        metavar="NAME_OR_TOML",
+        help="scenario name or TOML path",
+    )
+    boundary: str | None = setting(
+        choices=BOUNDARY_RULES,
+        default=None,
+        flag="boundary",
+        help="map rule (default: the scenario's)",
+    )
+    aircraft: str | None = setting(
+        default=None,
+        flag="aircraft",
+        metavar="NAME_OR_TOML",
+        help="aircraft profile (default: the back end's)",
+    )
+    cycle_s: float | None = setting(
+        0.0,
+        60.0,
+        lo_open=True,
+        default=None,
+        unit="s",
+        flag="tau",
+        metavar="SECONDS",
+        flag_type=tau_seconds,
+        help="operating cycle [s], overrides --level's (setting cycle_s; default: the level's)",
+    )
+    seed: int = setting(
+        0,
+        2**32 - 1,
+        default=0,
+        flag="seed",
+        help="seed of the networks, the warm-up and the training episodes",
+    )
+    steps: int = setting(
+        1,
+        MAX_STEPS,
+        default=300_000,
+        unit="steps",
+        flag="steps",
+        help="environment steps in total (default: {default:,}); with --resume a new total",
+    )  # rounded up to a multiple of n_envs
     # environments
     n_envs: int = setting(1, 4096, default=32, flag="n_envs", help="episodes stepped together")
     # SAC (stable-baselines3 names)
-    learning_rate: float = setting(0.0, 1.0, lo_open=True, default=1e-3,
-                                   help="Adam's learning rate (actor, critics, ent_coef)")
-    buffer_size: int = setting(1, 10**8, default=300_000, unit="transitions",
-                               help="replay buffer capacity")
-    learning_starts: int = setting(0, MAX_STEPS, default=5_000, unit="steps",
-                                   help="warm-up steps (random actions) before any update")
-    batch_size: int = setting(1, 65_536, default=256, unit="transitions",
-                              help="minibatch of one gradient step")
-    tau: float = setting(0.0, 1.0, lo_open=True, default=0.005,
-                         help="soft-update rate of the target critics (not the cycle)")
+    learning_rate: float = setting(
+        0.0, 1.0, lo_open=True, default=1e-3, help="Adam's learning rate (actor, critics, ent_coef)"
+    )
+    buffer_size: int = setting(
+        1, 10**8, default=300_000, unit="transitions", help="replay buffer capacity"
+    )
+    learning_starts: int = setting(
+        0,
+        MAX_STEPS,
+        default=5_000,
+        unit="steps",
+        help="warm-up steps (random actions) before any update",
+    )
+    batch_size: int = setting(
+        1, 65_536, default=256, unit="transitions", help="minibatch of one gradient step"
+    )
+    tau: float = setting(
+        0.0,
+        1.0,
+        lo_open=True,
+        default=0.005,
+        help="soft-update rate of the target critics (not the cycle)",
+    )
     gamma: float = setting(0.0, 1.0, default=0.99, help="discount factor per cycle")
-    train_freq: int = setting(1, 10**6, default=1, unit="batch steps",
-                              help="batch steps (of n_envs environment steps) between updates")
+    train_freq: int = setting(
+        1,
+        10**6,
+        default=1,
+        unit="batch steps",
+        help="batch steps (of n_envs environment steps) between updates",
+    )
     gradient_steps: int = setting(1, 10**4, default=2, help="gradient steps per update")
-    ent_coef: str | float = setting(default="auto",
-                                    help="entropy coefficient: >= 0, 'auto' (learned) or "
-                                         "'auto_<initial value>'")
-    target_entropy: str | float = setting(default="auto",
-                                          help="entropy target of a learned ent_coef: a "
-                                               "number or 'auto' (-(action dimensions))")
-    net_arch: tuple[int, ...] = setting(default=(128, 128),
-                                        help="hidden layer widths of the actor and critics")
-    activation: str = setting(choices=ACTIVATIONS, default="relu",
-                              help="activation of the hidden layers")
-    torch_threads: int = setting(0, 1024, default=1,
-                                 help="torch threads, 0: torch's default (all cores); 1 is "
-                                      "robust on a shared CPU")
-    workers: int = setting(1, 4096, default=1, flag="workers", metavar="N",
-                           help="processes stepping the --n-envs episodes, at most n_envs; "
-                                "worth it for jsbsim; the episodes depend on (seed, N) "
-                                "(default: {default}, in this process)")
-    collection: str = setting(choices=COLLECTION, default="serial", flag="collection",
-                              help="serial: the env steps, then SAC's updates; overlapped: "
-                                   "env worker processes (--workers of them, 1 included) "
-                                   "fly the next batch while SAC updates, on actions of "
-                                   "the policy before those updates")
-    reset_trim: str = setting(choices=RESET_TRIMS, default="fast",
-                              help="JSBSim resets of the training episodes: fast (trimmed "
-                                   "by Newton steps from cached cell trims, the full trim's "
-                                   "episodes within docs/jsbsim.md's tolerance) or full "
-                                   "(JSBSim's full trim each reset, as evaluate flies)")
+    ent_coef: str | float = setting(
+        default="auto", help="entropy coefficient: >= 0, 'auto' (learned) or 'auto_<initial value>'"
+    )
+    target_entropy: str | float = setting(
+        default="auto",
+        help="entropy target of a learned ent_coef: a number or 'auto' (-(action dimensions))",
+    )
+    net_arch: tuple[int, ...] = setting(
+        default=(128, 128), help="hidden layer widths of the actor and critics"
+    )
+    activation: str = setting(
+        choices=ACTIVATIONS, default="relu", help="activation of the hidden layers"
+    )
+    torch_threads: int = setting(
+        0,
+        1024,
+        default=1,
+        help="torch threads, 0: torch's default (all cores); 1 is robust on a shared CPU",
+    )
+    workers: int = setting(
+        1,
+        4096,
+        default=1,
+        flag="workers",
+        metavar="N",
+        help="processes stepping the --n-envs episodes, at most n_envs; "
+        "worth it for jsbsim; the episodes depend on (seed, N) "
+        "(default: {default}, in this process)",
+    )
+    collection: str = setting(
+        choices=COLLECTION,
+        default="serial",
+        flag="collection",
+        help="serial: the env steps, then SAC's updates; overlapped: "
+        "env worker processes (--workers of them, 1 included) "
+        "fly the next batch while SAC updates, on actions of "
+        "the policy before those updates",
+    )
+    reset_trim: str = setting(
+        choices=RESET_TRIMS,
+        default="fast",
+        help="JSBSim resets of the training episodes: fast (trimmed "
+        "by Newton steps from cached cell trims, the full trim's "
+        "episodes within docs/jsbsim.md's tolerance) or full "
+        "(JSBSim's full trim each reset, as evaluate flies)",
+    )
     # evaluation, checkpoints, logs
-    eval_every: int = setting(0, MAX_STEPS, default=20_000, unit="steps", flag="eval_every",
-                              metavar="STEPS",
-                              help="held-out evaluation every STEPS steps, 0: none")
-    eval_episodes: int = setting(1, 100_000, default=200, flag="eval_episodes",
-                                 help="episodes per evaluation")
-    eval_seed: int | None = setting(0, 2**63 - 1, default=None,
-                                    help="seed of the held-out evaluation (default: "
-                                         "EVAL_SEED_OFFSET + seed)")
-    checkpoint_every: int = setting(0, MAX_STEPS, default=50_000, unit="steps",
-                                    flag="checkpoint_every", metavar="STEPS",
-                                    help="checkpoint (model, replay buffer, RNG states) every "
-                                         "STEPS steps")  # 0: only at the end
-    log_every: int = setting(1, MAX_STEPS, default=5_000, unit="steps",
-                             help="steps between TensorBoard points")
-    stop_tracking: float | None = setting(0.0, 1.0, default=None, flag="stop_tracking",
-                                          metavar="RATE", flag_type=float,
-                                          help="stop once a held-out evaluation reaches this "
-                                               "tracking-success rate (default: train all "
-                                               "--steps)")
-    select_on: str = setting(choices=tuple(SELECT_ON), default="tracking", flag="select_on",
-                             help=_SELECT_HELP)
-    max_wall_s: float | None = setting(0.0, 1e7, lo_open=True, default=None, unit="s",
-                                       help="stop after this training wall-clock (default: "
-                                            "no limit)")
+    eval_every: int = setting(
+        0,
+        MAX_STEPS,
+        default=20_000,
+        unit="steps",
+        flag="eval_every",
+        metavar="STEPS",
+        help="held-out evaluation every STEPS steps, 0: none",
+    )
+    eval_episodes: int = setting(
+        1, 100_000, default=200, flag="eval_episodes", help="episodes per evaluation"
+    )
+    eval_seed: int | None = setting(
+        0,
+        2**63 - 1,
+        default=None,
+        help="seed of the held-out evaluation (default: EVAL_SEED_OFFSET + seed)",
+    )
+    checkpoint_every: int = setting(
+        0,
+        MAX_STEPS,
+        default=50_000,
+        unit="steps",
+        flag="checkpoint_every",
+        metavar="STEPS",
+        help="checkpoint (model, replay buffer, RNG states) every STEPS steps",
+    )  # 0: only at the end
+    log_every: int = setting(
+        1, MAX_STEPS, default=5_000, unit="steps", help="steps between TensorBoard points"
+    )
+    stop_tracking: float | None = setting(
+        0.0,
+        1.0,
+        default=None,
+        flag="stop_tracking",
+        metavar="RATE",
+        flag_type=float,
+        help="stop once a held-out evaluation reaches this "
+        "tracking-success rate (default: train all "
+        "--steps)",
+    )
+    select_on: str = setting(
+        choices=tuple(SELECT_ON), default="tracking", flag="select_on", help=_SELECT_HELP
+    )
+    max_wall_s: float | None = setting(
+        0.0,
+        1e7,
+        lo_open=True,
+        default=None,
+        unit="s",
+        help="stop after this training wall-clock (default: no limit)",
+    )
     # fine-tuning: start from this trained SAC model zip (None: fresh networks)
-    init_model: str | None = setting(default=None, flag="init_model", metavar="PATH",
-                                     help="fine-tune: start from this trained SAC model .zip "
-                                          "(networks, their optimiser states, entropy "
-                                          "coefficient; its warm-up flies that policy; spaces "
-                                          "and net_arch must match) (default: fresh networks)")
+    init_model: str | None = setting(
+        default=None,
+        flag="init_model",
+        metavar="PATH",
+        help="fine-tune: start from this trained SAC model .zip "
+        "(networks, their optimiser states, entropy "
+        "coefficient; its warm-up flies that policy; spaces "
+        "and net_arch must match) (default: fresh networks)",
+    )
 
     def __post_init__(self) -> None:
         check_config(self)
@@ -211,10 +327,20 @@ class TrainConfig:
 #: Adam 3e-4, 1e6 buffer, 100 warm-up steps, torch's threads): the reference of
 #: ``scripts/bench_train.py``.
 SB3_DEFAULTS: dict[str, Any] = {
-    "n_envs": 1, "learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 100,
-    "batch_size": 256, "tau": 0.005, "gamma": 0.99, "train_freq": 1, "gradient_steps": 1,
-    "ent_coef": "auto", "target_entropy": "auto", "net_arch": (256, 256),
-    "activation": "relu", "torch_threads": 0,
+    "n_envs": 1,
+    "learning_rate": 3e-4,
+    "buffer_size": 1_000_000,
+    "learning_starts": 100,
+    "batch_size": 256,
+    "tau": 0.005,
+    "gamma": 0.99,
+    "train_freq": 1,
+    "gradient_steps": 1,
+    "ent_coef": "auto",
+    "target_entropy": "auto",
+    "net_arch": (256, 256),
+    "activation": "relu",
+    "torch_threads": 0,
 }
 
 _FIELDS = {f.name: f for f in fields(TrainConfig)}
@@ -243,8 +369,10 @@ def _check_rank(f: dataclasses.Field) -> int:
 
 #: The range-checked settings as (field, type, may be None), in the order of the checks
 #: (the first bad one is reported).
-_CHECKED = [(f, *_TYPES[f.name]) for f in sorted(
-    (f for f in _FIELDS.values() if _TYPES[f.name][0] is not None), key=_check_rank)]
+_CHECKED = [
+    (f, *_TYPES[f.name])
+    for f in sorted((f for f in _FIELDS.values() if _TYPES[f.name][0] is not None), key=_check_rank)
+]
 
 
 def _bad(name: str, value: Any, what: str) -> ValueError:
@@ -279,11 +407,16 @@ def check_config(cfg: TrainConfig) -> None:
             raise _bad(f.name, v, _expected(f.metadata, typ))
     _check_entropy(cfg)
     arch = cfg.net_arch
-    if not (isinstance(arch, tuple) and 1 <= len(arch) <= 8
-            and all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= 4096
-                    for w in arch)):
-        raise _bad("net_arch", list(arch) if isinstance(arch, tuple) else arch,
-                   "must be a list of 1 to 8 layer widths in [1, 4096]")
+    if not (
+        isinstance(arch, tuple)
+        and 1 <= len(arch) <= 8
+        and all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= 4096 for w in arch)
+    ):
+        raise _bad(
+            "net_arch",
+            list(arch) if isinstance(arch, tuple) else arch,
+            "must be a list of 1 to 8 layer widths in [1, 4096]",
+        )
     _check_bounds(cfg)
 
 
@@ -293,34 +426,59 @@ def _check_entropy(cfg: TrainConfig) -> None:
     for name in ("ent_coef", "target_entropy"):
         v = getattr(cfg, name)
         if isinstance(v, str):
-            if v == "auto" or (name == "ent_coef" and v.startswith("auto_")
-                               and _is_positive(v[5:])):
+            if v == "auto" or (
+                name == "ent_coef" and v.startswith("auto_") and _is_positive(v[5:])
+            ):
                 continue
-            raise _bad(name, v, "must be a number, 'auto'" + (" or 'auto_<initial value>'"
-                                                              if name == "ent_coef" else ""))
-        if name == "ent_coef" and not isinstance(v, bool) and isinstance(v, (int, float)) \
-                and math.isfinite(v) and v < 0:
-            raise _bad(name, v, "must be a number >= 0, 'auto' or 'auto_<initial value>' "
-                                "(e.g. auto_0.1)")
+            raise _bad(
+                name,
+                v,
+                "must be a number, 'auto'"
+                + (" or 'auto_<initial value>'" if name == "ent_coef" else ""),
+            )
+        if (
+            name == "ent_coef"
+            and not isinstance(v, bool)
+            and isinstance(v, (int, float))
+            and math.isfinite(v)
+            and v < 0
+        ):
+            raise _bad(
+                name, v, "must be a number >= 0, 'auto' or 'auto_<initial value>' (e.g. auto_0.1)"
+            )
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise _bad(name, v, "must be a finite number or 'auto'"
-                       + (" or 'auto_<initial value>'" if name == "ent_coef" else ""))
+            raise _bad(
+                name,
+                v,
+                "must be a finite number or 'auto'"
+                + (" or 'auto_<initial value>'" if name == "ent_coef" else ""),
+            )
 
 
 def _check_bounds(cfg: TrainConfig) -> None:
     """The settings that bound each other."""
     if cfg.stop_tracking is not None and cfg.eval_every == 0:
-        raise _bad("stop_tracking", cfg.stop_tracking, "can never trigger with eval_every = 0 "
-                   "(it stops at a periodic evaluation): set eval_every > 0 or leave it out")
+        raise _bad(
+            "stop_tracking",
+            cfg.stop_tracking,
+            "can never trigger with eval_every = 0 "
+            "(it stops at a periodic evaluation): set eval_every > 0 or leave it out",
+        )
     if cfg.buffer_size < cfg.n_envs:
-        raise _bad("buffer_size", cfg.buffer_size, f"is smaller than n_envs {cfg.n_envs} "
-                   "(SB3 keeps buffer_size / n_envs steps of each env)")
+        raise _bad(
+            "buffer_size",
+            cfg.buffer_size,
+            f"is smaller than n_envs {cfg.n_envs} "
+            "(SB3 keeps buffer_size / n_envs steps of each env)",
+        )
     if cfg.workers > cfg.n_envs:
-        raise _bad("workers", cfg.workers, f"is more than n_envs {cfg.n_envs} (each worker "
-                   "process steps at least one env)")
+        raise _bad(
+            "workers",
+            cfg.workers,
+            f"is more than n_envs {cfg.n_envs} (each worker process steps at least one env)",
+        )
     if cfg.batch_size > cfg.buffer_size:
-        raise _bad("batch_size", cfg.batch_size, f"is larger than buffer_size "
-                   f"{cfg.buffer_size}")
+        raise _bad("batch_size", cfg.batch_size, f"is larger than buffer_size {cfg.buffer_size}")
 
 
 def _is_positive(text: str) -> bool:
@@ -336,8 +494,7 @@ def _coerce(name: str, value: Any) -> Any:
     if name == "net_arch" and isinstance(value, list):
         return tuple(value)
     typ = _TYPES[name][0] if name in _TYPES else None
-    if typ is int and isinstance(value, float) and math.isfinite(value) \
-            and value.is_integer():
+    if typ is int and isinstance(value, float) and math.isfinite(value) and value.is_integer():
         return int(value)
     if typ is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
@@ -348,10 +505,12 @@ def config_from(base: TrainConfig | None = None, **changes: Any) -> TrainConfig:
     """``base`` (default: the defaults) with ``changes``; unknown names are one-line errors."""
     unknown = sorted(set(changes) - set(_FIELDS))
     if unknown:
-        raise ValueError(f"unknown training setting(s) {', '.join(unknown)} (known: "
-                         f"{', '.join(_FIELDS)})")
-    values = base.to_dict() if base is not None else \
-        {f.name: f.default for f in fields(TrainConfig)}
+        raise ValueError(
+            f"unknown training setting(s) {', '.join(unknown)} (known: {', '.join(_FIELDS)})"
+        )
+    values = (
+        base.to_dict() if base is not None else {f.name: f.default for f in fields(TrainConfig)}
+    )
     values.update({k: _coerce(k, v) for k, v in changes.items()})
     values["net_arch"] = _coerce("net_arch", values["net_arch"])
     return TrainConfig(**values)
@@ -367,8 +526,10 @@ def load_config(source: str | Path, base: TrainConfig | None = None) -> TrainCon
             path = shipped
         else:
             names = ", ".join(sorted(p.stem for p in HYPERPARAMS_DIR.glob("*.toml")))
-            raise ValueError(f"--config {source!r}: no such file or shipped hyper-parameter "
-                             f"set (shipped: {names})")
+            raise ValueError(
+                f"--config {source!r}: no such file or shipped hyper-parameter "
+                f"set (shipped: {names})"
+            )
     try:
         with path.open("rb") as fh:
             data = tomllib.load(fh)
@@ -383,8 +544,10 @@ def load_config(source: str | Path, base: TrainConfig | None = None) -> TrainCon
     data.pop("versions", None)
     nested = [k for k, v in data.items() if isinstance(v, dict)]
     if nested:
-        raise ValueError(f"--config {str(path)!r}: unexpected table(s) {', '.join(nested)} "
-                         "(settings are top-level keys)")
+        raise ValueError(
+            f"--config {str(path)!r}: unexpected table(s) {', '.join(nested)} "
+            "(settings are top-level keys)"
+        )
     try:
         return config_from(base, **data)
     except ValueError as exc:
@@ -426,8 +589,9 @@ def write_config(cfg: TrainConfig, path: Path, note: str | None = None) -> None:
 
 #: The settings ``fdm-explorer train`` takes as options: option dest -> setting name (in
 #: the order of the fields), from the fields' ``flag`` metadata.
-FLAGS: dict[str, str] = {f.metadata["flag"]: f.name for f in _FIELDS.values()
-                         if f.metadata.get("flag")}
+FLAGS: dict[str, str] = {
+    f.metadata["flag"]: f.name for f in _FIELDS.values() if f.metadata.get("flag")
+}
 
 
 def _option(f: dataclasses.Field, scenario: Any) -> dict[str, Any]:
@@ -463,12 +627,16 @@ def add_arguments(parser: argparse.ArgumentParser, scenario: Any = None) -> None
 
         scenario = load_scenario("explorer")
     for dest, name in FLAGS.items():
-        parser.add_argument(f"--{dest.replace('_', '-')}", dest=dest,
-                            **_option(_FIELDS[name], scenario))
+        parser.add_argument(
+            f"--{dest.replace('_', '-')}", dest=dest, **_option(_FIELDS[name], scenario)
+        )
 
 
 def changes_from_args(args: argparse.Namespace) -> dict[str, Any]:
     """The settings given as options in ``args`` (those of :func:`add_arguments` not None),
     by setting name: ``config_from(cfg, **changes_from_args(args))``."""
-    return {name: getattr(args, dest) for dest, name in FLAGS.items()
-            if getattr(args, dest, None) is not None}
+    return {
+        name: getattr(args, dest)
+        for dest, name in FLAGS.items()
+        if getattr(args, dest, None) is not None
+    }

@@ -80,11 +80,30 @@ from fdm_explorer.learning.settings import (
 
 #: The names of the settings and checkpoint modules that callers read from here too.
 __all__ = [
-    "ACTIVATIONS", "EVAL_SEED_OFFSET", "HYPERPARAMS_DIR", "KEEP_CHECKPOINTS", "LOCK_FILE",
-    "MAX_STEPS", "SB3_DEFAULTS", "SELECT_ON", "TRAIN_SEED_OFFSET",
-    "TB_FOLDER", "TrainConfig", "check_config", "config_from", "latest_checkpoint", "load_config",
-    "lock_run_dir", "make_env", "make_model", "parse_override", "resume", "train", "versions",
-    "write_checkpoint", "write_config",
+    "ACTIVATIONS",
+    "EVAL_SEED_OFFSET",
+    "HYPERPARAMS_DIR",
+    "KEEP_CHECKPOINTS",
+    "LOCK_FILE",
+    "MAX_STEPS",
+    "SB3_DEFAULTS",
+    "SELECT_ON",
+    "TRAIN_SEED_OFFSET",
+    "TB_FOLDER",
+    "TrainConfig",
+    "check_config",
+    "config_from",
+    "latest_checkpoint",
+    "load_config",
+    "lock_run_dir",
+    "make_env",
+    "make_model",
+    "parse_override",
+    "resume",
+    "train",
+    "versions",
+    "write_checkpoint",
+    "write_config",
 ]
 
 #: The TensorBoard events' folder in a run directory (SB3's name for a first SAC run).
@@ -100,18 +119,30 @@ def make_env(cfg: TrainConfig, num_envs: int | None = None) -> Any:
     from fdm_explorer.learning.vec_env import SB3VecEnv
 
     n = num_envs or cfg.n_envs
-    return SB3VecEnv.make(n, workers=min(cfg.workers, n),
-                          processes=cfg.collection == "overlapped", dynamics=cfg.dynamics,
-                          level=cfg.level, target=cfg.target, tau=cfg.cycle_s,
-                          aircraft=cfg.aircraft, scenario=cfg.scenario, boundary=cfg.boundary,
-                          fast_reset=cfg.reset_trim == "fast")
+    return SB3VecEnv.make(
+        n,
+        workers=min(cfg.workers, n),
+        processes=cfg.collection == "overlapped",
+        dynamics=cfg.dynamics,
+        level=cfg.level,
+        target=cfg.target,
+        tau=cfg.cycle_s,
+        aircraft=cfg.aircraft,
+        scenario=cfg.scenario,
+        boundary=cfg.boundary,
+        fast_reset=cfg.reset_trim == "fast",
+    )
 
 
 def _policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
     import torch
 
-    act = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh, "elu": torch.nn.ELU,
-           "leaky_relu": torch.nn.LeakyReLU}[cfg.activation]
+    act = {
+        "relu": torch.nn.ReLU,
+        "tanh": torch.nn.Tanh,
+        "elu": torch.nn.ELU,
+        "leaky_relu": torch.nn.LeakyReLU,
+    }[cfg.activation]
     return {"net_arch": list(cfg.net_arch), "activation_fn": act}
 
 
@@ -125,8 +156,7 @@ def _sac_class(cfg: TrainConfig) -> Any:
     from fdm_explorer.learning.sb3_internals import PolicyWarmupSAC, overlapped
 
     sac = PolicyWarmupSAC if cfg.init_model is not None else SAC
-    return _OVERLAPPED.setdefault(sac, overlapped(sac)) if cfg.collection == "overlapped" \
-        else sac
+    return _OVERLAPPED.setdefault(sac, overlapped(sac)) if cfg.collection == "overlapped" else sac
 
 
 #: The overlapped SAC classes made so far (one per base class: SB3 loads by class).
@@ -137,12 +167,24 @@ def make_model(cfg: TrainConfig, env: Any) -> Any:
     """A fresh SB3 SAC of ``cfg`` on ``env`` (CPU); with ``init_model`` its networks,
     optimiser states and entropy coefficient are the model file's
     (:func:`fdm_explorer.learning.finetune.init_from`)."""
-    model = _sac_class(cfg)("MlpPolicy", env, learning_rate=cfg.learning_rate,
-                buffer_size=cfg.buffer_size, learning_starts=cfg.learning_starts,
-                batch_size=cfg.batch_size, tau=cfg.tau, gamma=cfg.gamma,
-                train_freq=cfg.train_freq, gradient_steps=cfg.gradient_steps,
-                ent_coef=cfg.ent_coef, target_entropy=cfg.target_entropy,
-                policy_kwargs=_policy_kwargs(cfg), seed=cfg.seed, device="cpu", verbose=0)
+    model = _sac_class(cfg)(
+        "MlpPolicy",
+        env,
+        learning_rate=cfg.learning_rate,
+        buffer_size=cfg.buffer_size,
+        learning_starts=cfg.learning_starts,
+        batch_size=cfg.batch_size,
+        tau=cfg.tau,
+        gamma=cfg.gamma,
+        train_freq=cfg.train_freq,
+        gradient_steps=cfg.gradient_steps,
+        ent_coef=cfg.ent_coef,
+        target_entropy=cfg.target_entropy,
+        policy_kwargs=_policy_kwargs(cfg),
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+    )
     env.seed(TRAIN_SEED_OFFSET + cfg.seed)  # training episodes: never an evaluate seed
     if cfg.init_model is not None:
         from fdm_explorer.learning.finetune import init_from
@@ -170,20 +212,22 @@ def lock_run_dir(run_dir: Path, flag: str = "--run-dir") -> Any:
         run_dir.mkdir(parents=True, exist_ok=True)
         fh = open(run_dir / LOCK_FILE, "a+")  # noqa: SIM115 (held for the run's life)
     except OSError as exc:
-        raise ValueError(f"{flag} {str(run_dir)!r}: cannot write there "
-                         f"({exc.strerror or exc})") from None
+        raise ValueError(
+            f"{flag} {str(run_dir)!r}: cannot write there ({exc.strerror or exc})"
+        ) from None
     try:
         fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         fh.seek(0)
         holder = " ".join(fh.read().split()) or "another process"
         fh.close()
-        raise ValueError(f"{flag} {str(run_dir)!r} is in use by another training ({holder}): "
-                         "wait for it to end, or name another --run-dir") from None
+        raise ValueError(
+            f"{flag} {str(run_dir)!r} is in use by another training ({holder}): "
+            "wait for it to end, or name another --run-dir"
+        ) from None
     fh.seek(0)
     fh.truncate()
-    fh.write(f"pid {os.getpid()} since "
-             f"{_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}\n")
+    fh.write(f"pid {os.getpid()} since {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}\n")
     fh.flush()
     return fh
 
@@ -192,12 +236,19 @@ def _check_run_dir(run_dir: Path) -> None:
     if run_dir.exists() and not run_dir.is_dir():
         raise ValueError(f"--run-dir {str(run_dir)!r} is a file, not a directory")
     if run_dir.is_dir() and any(p.name != LOCK_FILE for p in run_dir.iterdir()):
-        raise ValueError(f"--run-dir {str(run_dir)!r} already holds a run: continue it with "
-                         "--resume, or name another --run-dir")
+        raise ValueError(
+            f"--run-dir {str(run_dir)!r} already holds a run: continue it with "
+            "--resume, or name another --run-dir"
+        )
 
 
-def train(cfg: TrainConfig, run_dir: str | Path, *, progress: bool = False,
-          command: list[str] | None = None) -> dict[str, Any]:
+def train(
+    cfg: TrainConfig,
+    run_dir: str | Path,
+    *,
+    progress: bool = False,
+    command: list[str] | None = None,
+) -> dict[str, Any]:
     """Train a new agent into ``run_dir`` (which must not hold a run); returns the summary
     of :func:`_run` (final timesteps, best evaluation, wall-clock)."""
     run_dir = Path(run_dir)
@@ -215,8 +266,9 @@ def train(cfg: TrainConfig, run_dir: str | Path, *, progress: bool = False,
         lock.close()
 
 
-def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
-                  command: list[str] | None) -> dict[str, Any]:
+def _train_locked(
+    cfg: TrainConfig, run_dir: Path, *, progress: bool, command: list[str] | None
+) -> dict[str, Any]:
     from fdm_explorer.learning.sb3_internals import tensorboard_logger
 
     cfg_env = make_env(cfg)  # checks the scenario options before anything is written
@@ -231,13 +283,24 @@ def _train_locked(cfg: TrainConfig, run_dir: Path, *, progress: bool,
         cfg_env.close()
         raise
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_config(cfg, run_dir / "config.toml",
-                 note=f"init_model sha256: {init['sha256']}" if init else None)
-    atomic_write_text(run_dir / "run.json", json.dumps({
-        "command": command or [], "versions": versions(),
-        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "collection": cfg.collection, "workers": cfg.workers, "reset_trim": cfg.reset_trim,
-        **({"init_model": init} if init else {})}, indent=2))
+    write_config(
+        cfg, run_dir / "config.toml", note=f"init_model sha256: {init['sha256']}" if init else None
+    )
+    atomic_write_text(
+        run_dir / "run.json",
+        json.dumps(
+            {
+                "command": command or [],
+                "versions": versions(),
+                "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+                "collection": cfg.collection,
+                "workers": cfg.workers,
+                "reset_trim": cfg.reset_trim,
+                **({"init_model": init} if init else {}),
+            },
+            indent=2,
+        ),
+    )
     model.set_logger(tensorboard_logger(run_dir / TB_FOLDER))
     (run_dir / "episodes.jsonl").touch()
     return _run(cfg, run_dir, model, cfg_env, state=None, progress=progress)
@@ -257,15 +320,21 @@ def _check_init_model(cfg: TrainConfig, env: Any) -> tuple[TrainConfig, dict[str
     return cfg.replace(init_model=path), {"path": path, "sha256": file_sha256(path)}
 
 
-def resume(run_dir: str | Path, *, steps: int | None = None, progress: bool = False,
-           command: list[str] | None = None) -> dict[str, Any]:
+def resume(
+    run_dir: str | Path,
+    *,
+    steps: int | None = None,
+    progress: bool = False,
+    command: list[str] | None = None,
+) -> dict[str, Any]:
     """Continue the run in ``run_dir`` from its newest complete checkpoint to its total step
     count (or ``steps``). Episodes in flight at the checkpoint start anew. run.json's
     ``resumes`` records each (when, from which step, ``command``, checkpoints passed over)."""
     run_dir = Path(run_dir)
     if not (run_dir / "config.toml").is_file():
-        raise ValueError(f"--resume {str(run_dir)!r}: not a training run directory (no "
-                         "config.toml)")
+        raise ValueError(
+            f"--resume {str(run_dir)!r}: not a training run directory (no config.toml)"
+        )
     lock = lock_run_dir(run_dir, "--resume")
     try:
         return _resume_locked(run_dir, steps=steps, progress=progress, command=command)
@@ -273,8 +342,9 @@ def resume(run_dir: str | Path, *, steps: int | None = None, progress: bool = Fa
         lock.close()
 
 
-def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
-                   command: list[str] | None) -> dict[str, Any]:
+def _resume_locked(
+    run_dir: Path, *, steps: int | None, progress: bool, command: list[str] | None
+) -> dict[str, Any]:
     from fdm_explorer.learning.sb3_internals import tensorboard_logger
 
     cfg = load_run_config(run_dir)
@@ -298,23 +368,38 @@ def _resume_locked(run_dir: Path, *, steps: int | None, progress: bool,
         record_steps(run_dir, cfg)
     if skipped:
         _set_aside(skipped, int(state["timesteps"]))
-        print(f"fdm-explorer: warning: {skipped_note(skipped, int(state['timesteps']))}",
-              file=sys.stderr)
+        print(
+            f"fdm-explorer: warning: {skipped_note(skipped, int(state['timesteps']))}",
+            file=sys.stderr,
+        )
     # the points after the checkpoint were logged by the lost steps: TensorBoard drops them
-    model.set_logger(tensorboard_logger(run_dir / TB_FOLDER,
-                                        purge_step=int(state["timesteps"]) + 1))
+    model.set_logger(
+        tensorboard_logger(run_dir / TB_FOLDER, purge_step=int(state["timesteps"]) + 1)
+    )
     truncate_lines(run_dir / "episodes.jsonl", int(state["episodes"]))
-    record_resume(run_dir, {
-        "at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "from_step": int(state["timesteps"]), "to_step": cfg.total_steps,
-        "collection": cfg.collection, "command": command or [], **({"passed_over": [
-            {"checkpoint": s.path.name, "reason": s.reason} for s in skipped]}
-            if skipped else {})})
+    record_resume(
+        run_dir,
+        {
+            "at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "from_step": int(state["timesteps"]),
+            "to_step": cfg.total_steps,
+            "collection": cfg.collection,
+            "command": command or [],
+            **(
+                {"passed_over": [{"checkpoint": s.path.name, "reason": s.reason} for s in skipped]}
+                if skipped
+                else {}
+            ),
+        },
+    )
     return _run(cfg, run_dir, model, env, state=state, progress=progress)
 
 
-def _restore_newest(run_dir: Path, cfg: TrainConfig, skipped: list[Skipped],
-                    ) -> tuple[Path, dict[str, Any], Any, Any] | None:
+def _restore_newest(
+    run_dir: Path,
+    cfg: TrainConfig,
+    skipped: list[Skipped],
+) -> tuple[Path, dict[str, Any], Any, Any] | None:
     """The newest checkpoint of ``run_dir`` that verifies and loads (those passed over are
     appended to ``skipped``), its state, its model and the env it runs on (built once the
     checkpoint's configuration matched ``cfg``: :func:`check_resume_config`); None for a
@@ -327,14 +412,19 @@ def _restore_newest(run_dir: Path, cfg: TrainConfig, skipped: list[Skipped],
                 return None  # the run stopped before its first checkpoint
             if found is None:
                 why = "every checkpoint is damaged: " + "; ".join(
-                    f"{s.path.name}: {s.reason}" for s in skipped)
-                raise ValueError(f"--resume {str(run_dir)!r}: no complete checkpoint to "
-                                 f"resume from ({why}): start it again")
+                    f"{s.path.name}: {s.reason}" for s in skipped
+                )
+                raise ValueError(
+                    f"--resume {str(run_dir)!r}: no complete checkpoint to "
+                    f"resume from ({why}): start it again"
+                )
             ckpt, state = found
             if state["timesteps"] >= cfg.total_steps:
-                raise ValueError(f"--resume {str(run_dir)!r}: the run is complete "
-                                 f"({state['timesteps']:,} of {cfg.total_steps:,} steps); "
-                                 "pass a larger --steps to go on")
+                raise ValueError(
+                    f"--resume {str(run_dir)!r}: the run is complete "
+                    f"({state['timesteps']:,} of {cfg.total_steps:,} steps); "
+                    "pass a larger --steps to go on"
+                )
             check_resume_config(cfg, state, ckpt, run_dir)  # before anything is built
             if env is None:
                 _set_threads(cfg)
@@ -351,14 +441,18 @@ def _restore_newest(run_dir: Path, cfg: TrainConfig, skipped: list[Skipped],
         raise
 
 
-def _restart(run_dir: Path, cfg: TrainConfig, *, progress: bool,
-             command: list[str] | None) -> dict[str, Any]:
+def _restart(
+    run_dir: Path, cfg: TrainConfig, *, progress: bool, command: list[str] | None
+) -> dict[str, Any]:
     """A run stopped before its first checkpoint, trained again from step 0 in its own
     folder with its own configuration (run.json's history kept, the resume recorded)."""
     from fdm_explorer.learning.sb3_internals import tensorboard_logger
 
-    print(f"fdm-explorer: {run_dir} stopped before its first checkpoint: training it again "
-          "from step 0", file=sys.stderr)
+    print(
+        f"fdm-explorer: {run_dir} stopped before its first checkpoint: training it again "
+        "from step 0",
+        file=sys.stderr,
+    )
     env = make_env(cfg)
     if cfg.init_model is not None:
         cfg, _ = _check_init_model(cfg, env)
@@ -366,9 +460,15 @@ def _restart(run_dir: Path, cfg: TrainConfig, *, progress: bool,
     model = make_model(cfg, env)
     model.set_logger(tensorboard_logger(run_dir / TB_FOLDER, purge_step=1))
     truncate_lines(run_dir / "episodes.jsonl", 0)
-    record_resume(run_dir, {"at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-                             "from_step": 0, "to_step": cfg.total_steps,
-                             "command": command or []})
+    record_resume(
+        run_dir,
+        {
+            "at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "from_step": 0,
+            "to_step": cfg.total_steps,
+            "command": command or [],
+        },
+    )
     return _run(cfg, run_dir, model, env, state=None, progress=progress)
 
 
@@ -386,12 +486,19 @@ def _set_aside(skipped: list[Skipped], resumed_at: int) -> None:
 #: Settings a resume may find changed in ``config.toml``: the total (``--steps``) and the
 #: schedule of evaluations, checkpoints, logs and stops, and the torch threads; none of them
 #: changes the networks, the envs or what SAC learns from. Any other change is refused.
-RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "checkpoint_every", "log_every",
-                     "stop_tracking", "max_wall_s", "torch_threads")
+RESUMABLE_CHANGES = (
+    "steps",
+    "eval_every",
+    "eval_episodes",
+    "checkpoint_every",
+    "log_every",
+    "stop_tracking",
+    "max_wall_s",
+    "torch_threads",
+)
 
 
-def check_resume_config(cfg: TrainConfig, state: dict[str, Any], ckpt: Path,
-                        run_dir: Path) -> None:
+def check_resume_config(cfg: TrainConfig, state: dict[str, Any], ckpt: Path, run_dir: Path) -> None:
     """A one-line ``ValueError`` naming the settings in which the run's ``config.toml``
     differs from the configuration its checkpoint was trained with (``state['config']``;
     for a checkpoint of an older version, without it, those its ``model.zip`` records:
@@ -405,13 +512,18 @@ def check_resume_config(cfg: TrainConfig, state: dict[str, Any], ckpt: Path,
             return
     else:
         then = _model_settings(ckpt / "model.zip")
-    diff = [f"{k} ({then[k]!r} -> {now[k]!r})".replace("'", "") for k in now
-            if k in then and k not in RESUMABLE_CHANGES and now[k] != then[k]]
+    diff = [
+        f"{k} ({then[k]!r} -> {now[k]!r})".replace("'", "")
+        for k in now
+        if k in then and k not in RESUMABLE_CHANGES and now[k] != then[k]
+    ]
     if diff:
-        raise ValueError(f"--resume {str(run_dir)!r}: config.toml differs from the "
-                         f"configuration checkpoint {ckpt.name} was trained with, in "
-                         f"{', '.join(diff)}: put those settings back to resume, or start "
-                         f"a new run (--config {run_dir / 'config.toml'})")
+        raise ValueError(
+            f"--resume {str(run_dir)!r}: config.toml differs from the "
+            f"configuration checkpoint {ckpt.name} was trained with, in "
+            f"{', '.join(diff)}: put those settings back to resume, or start "
+            f"a new run (--config {run_dir / 'config.toml'})"
+        )
 
 
 def _model_settings(path: Path) -> dict[str, Any]:
@@ -426,8 +538,15 @@ def _model_settings(path: Path) -> dict[str, Any]:
         return {}
     arch, act = networks(data.get("policy_kwargs") or {})
     out: dict[str, Any] = {"net_arch": list(arch), "activation": act}
-    for k in ("n_envs", "gamma", "tau", "batch_size", "buffer_size", "learning_starts",
-              "gradient_steps"):
+    for k in (
+        "n_envs",
+        "gamma",
+        "tau",
+        "batch_size",
+        "buffer_size",
+        "learning_starts",
+        "gradient_steps",
+    ):
         if isinstance(data.get(k), (int, float)):
             out[k] = data[k]
     return out
@@ -447,8 +566,14 @@ def _set_threads(cfg: TrainConfig) -> None:
     torch.set_num_threads(cfg.torch_threads or _torch_default_threads())
 
 
-def _run(cfg: TrainConfig, run_dir: Path, model: Any, env: Any, state: dict[str, Any] | None,
-         progress: bool) -> dict[str, Any]:
+def _run(
+    cfg: TrainConfig,
+    run_dir: Path,
+    model: Any,
+    env: Any,
+    state: dict[str, Any] | None,
+    progress: bool,
+) -> dict[str, Any]:
     """``model.learn`` to ``cfg.total_steps`` with the run's callbacks (the last evaluation,
     final model and checkpoint at its end), then the result into run.json."""
     from fdm_explorer.learning.callbacks import RunCallbacks
@@ -458,8 +583,13 @@ def _run(cfg: TrainConfig, run_dir: Path, model: Any, env: Any, state: dict[str,
     if cfg.collection == "overlapped":  # the deferred updates run while the workers step
         env.between_steps = model.run_pending
     try:
-        model.learn(total_timesteps=remaining, callback=callbacks, log_interval=None,
-                    reset_num_timesteps=state is None, progress_bar=False)
+        model.learn(
+            total_timesteps=remaining,
+            callback=callbacks,
+            log_interval=None,
+            reset_num_timesteps=state is None,
+            progress_bar=False,
+        )
         record_result(run_dir, callbacks.summary())
     finally:
         callbacks.close()

@@ -38,8 +38,7 @@ class SB3VecEnv(VecEnv):
 
     def __init__(self, env: ExplorerVectorEnv | ParallelVectorEnv) -> None:
         if env.autoreset_mode != AutoresetMode.SAME_STEP:
-            raise ValueError(f"SB3VecEnv needs autoreset_mode SAME_STEP, got "
-                             f"{env.autoreset_mode}")
+            raise ValueError(f"SB3VecEnv needs autoreset_mode SAME_STEP, got {env.autoreset_mode}")
         self.env = env
         self._actions: np.ndarray | None = None
         #: Called by :meth:`step` between handing the actions to the worker processes and
@@ -50,8 +49,9 @@ class SB3VecEnv(VecEnv):
         super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
 
     @classmethod
-    def make(cls, num_envs: int, workers: int = 1, processes: bool = False,
-             **env_kwargs: Any) -> SB3VecEnv:
+    def make(
+        cls, num_envs: int, workers: int = 1, processes: bool = False, **env_kwargs: Any
+    ) -> SB3VecEnv:
         """Build the vector env with ``ExplorerVectorEnv``'s keyword arguments, in this
         process (``workers`` 1, ``processes`` False) or split over ``workers`` processes
         (``processes``: one worker process even for ``workers`` 1, so that this process
@@ -133,13 +133,19 @@ class SB3VecEnv(VecEnv):
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         setattr(self.env, attr_name, value)
 
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
-                   **method_kwargs: Any) -> list[Any]:
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
         result = getattr(self.env, method_name)(*method_args, **method_kwargs)
         return [result] * self._count(indices)
 
-    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper],
-                       indices: VecEnvIndices = None) -> list[bool]:
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
         return [False] * self._count(indices)
 
     def get_images(self) -> Sequence[np.ndarray | None]:

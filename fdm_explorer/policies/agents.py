@@ -53,8 +53,15 @@ MODEL_MEMBERS = ("data", "policy.pth")
 AGENTS_DIR = agents_dir()
 #: Errors SB3's loader raises for a damaged file (torch's readers of a ``.pth`` member, the
 #: zip reader, missing keys of the saved data); anything else is a bug and surfaces.
-LOAD_ERRORS = (RuntimeError, ValueError, KeyError, EOFError, struct.error,
-                pickle.UnpicklingError, zipfile.BadZipFile)
+LOAD_ERRORS = (
+    RuntimeError,
+    ValueError,
+    KeyError,
+    EOFError,
+    struct.error,
+    pickle.UnpicklingError,
+    zipfile.BadZipFile,
+)
 
 
 def _first_member(path: Path) -> str | None:
@@ -78,7 +85,7 @@ def error_text(exc: BaseException, limit: int = 100) -> str:
 def _space_text(space: Any) -> str:
     if isinstance(space, spaces.Box):
         lo, hi = np.unique(space.low), np.unique(space.high)
-        bounds = (f"{lo[0]:g}, {hi[0]:g}, " if len(lo) == 1 and len(hi) == 1 else "")
+        bounds = f"{lo[0]:g}, {hi[0]:g}, " if len(lo) == 1 and len(hi) == 1 else ""
         return f"Box({bounds}{space.shape}, {space.dtype})"
     return repr(space)
 
@@ -98,10 +105,15 @@ def read_model_data(path: Path) -> dict[str, Any]:
     if size == 0:
         raise ValueError(f"model file {name!r} is empty (0 bytes)")
     if not is_zip:
-        what = ("a truncated or damaged zip (no central directory)" if first is not None
-                else "not a zip file")
-        raise ValueError(f"model file {name!r} is {what}: a model is the .zip written by "
-                         "stable-baselines3's SAC.save")
+        what = (
+            "a truncated or damaged zip (no central directory)"
+            if first is not None
+            else "not a zip file"
+        )
+        raise ValueError(
+            f"model file {name!r} is {what}: a model is the .zip written by "
+            "stable-baselines3's SAC.save"
+        )
     try:
         with zipfile.ZipFile(path) as archive:
             names = archive.namelist()
@@ -110,16 +122,21 @@ def read_model_data(path: Path) -> dict[str, Any]:
     except (zipfile.BadZipFile, EOFError, OSError, NotImplementedError) as exc:
         raise ValueError(f"model file {name!r} is a damaged zip ({exc})") from None
     if bad is not None:
-        raise ValueError(f"model file {name!r} is a damaged zip (member {bad!r} fails its "
-                         "CRC check)")
+        raise ValueError(
+            f"model file {name!r} is a damaged zip (member {bad!r} fails its CRC check)"
+        )
     missing = [m for m in MODEL_MEMBERS if m not in names]
     if missing:
         if first is not None and first not in names:
-            raise ValueError(f"model file {name!r} is a truncated or damaged zip (its first "
-                             f"member {first!r} is not in its directory)")
-        raise ValueError(f"model file {name!r} is not a stable-baselines3 model (no "
-                         f"{' or '.join(repr(m) for m in missing)} member; it holds "
-                         f"{', '.join(names[:5]) or 'nothing'}{', ...' if len(names) > 5 else ''})")
+            raise ValueError(
+                f"model file {name!r} is a truncated or damaged zip (its first "
+                f"member {first!r} is not in its directory)"
+            )
+        raise ValueError(
+            f"model file {name!r} is not a stable-baselines3 model (no "
+            f"{' or '.join(repr(m) for m in missing)} member; it holds "
+            f"{', '.join(names[:5]) or 'nothing'}{', ...' if len(names) > 5 else ''})"
+        )
     assert raw is not None
     with warnings.catch_warnings():  # SB3 warns of objects it cannot unpickle: checked below
         warnings.simplefilter("ignore")
@@ -129,14 +146,21 @@ def read_model_data(path: Path) -> dict[str, Any]:
                 raise ValueError("not a JSON object")
             data = json_to_data(text)
         except (ValueError, pickle.UnpicklingError, EOFError, ImportError) as exc:
-            raise ValueError(f"model file {name!r} is damaged: its 'data' member is not "
-                             f"stable-baselines3's JSON ({error_text(exc)})") from None
+            raise ValueError(
+                f"model file {name!r} is damaged: its 'data' member is not "
+                f"stable-baselines3's JSON ({error_text(exc)})"
+            ) from None
     policy_class = data.get("policy_class")
     if not (isinstance(policy_class, type) and issubclass(policy_class, SACPolicy)):
-        what = (f"{policy_class.__module__}.{policy_class.__name__}"
-                if isinstance(policy_class, type) else "none that can be read")
-        raise ValueError(f"model file {name!r} is not a SAC model (its policy class is {what}; "
-                         "expected a stable_baselines3 SACPolicy)")
+        what = (
+            f"{policy_class.__module__}.{policy_class.__name__}"
+            if isinstance(policy_class, type)
+            else "none that can be read"
+        )
+        raise ValueError(
+            f"model file {name!r} is not a SAC model (its policy class is {what}; "
+            "expected a stable_baselines3 SACPolicy)"
+        )
     for key in ("observation_space", "action_space"):
         if not isinstance(data.get(key), spaces.Space):
             raise ValueError(f"model file {name!r} is damaged: its {key} cannot be read")
@@ -149,15 +173,23 @@ def _check_spaces(name: str, obs_space: spaces.Space, act_space: spaces.Space) -
     and a model may fly another target model or aircraft than it was trained on."""
     want_act = spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32)
     shapes = {(size,) for size in OBS_SIZES.values()}
-    if not (isinstance(obs_space, spaces.Box) and obs_space.shape in shapes
-            and obs_space.dtype == np.float32):
-        want = " or ".join(f"Box(({size},), float32) ({layout!r})"
-                           for layout, size in OBS_SIZES.items())
-        raise ValueError(f"model file {name!r} does not fit the environment: observation "
-                         f"space expected {want}, got {_space_text(obs_space)}")
+    if not (
+        isinstance(obs_space, spaces.Box)
+        and obs_space.shape in shapes
+        and obs_space.dtype == np.float32
+    ):
+        want = " or ".join(
+            f"Box(({size},), float32) ({layout!r})" for layout, size in OBS_SIZES.items()
+        )
+        raise ValueError(
+            f"model file {name!r} does not fit the environment: observation "
+            f"space expected {want}, got {_space_text(obs_space)}"
+        )
     if act_space != want_act:
-        raise ValueError(f"model file {name!r} does not fit the environment: action space "
-                         f"expected {_space_text(want_act)}, got {_space_text(act_space)}")
+        raise ValueError(
+            f"model file {name!r} does not fit the environment: action space "
+            f"expected {_space_text(want_act)}, got {_space_text(act_space)}"
+        )
 
 
 def agent_env_id(path: str | Path, obs_size: int | None = None) -> str:
@@ -189,8 +221,9 @@ def check_env_fits(name: str, obs_size: int, env_id: str, env: Any) -> None:
         from fdm_explorer.envs.ids import TASK_DEFAULTS
 
         if env not in TASK_DEFAULTS:
-            raise ValueError(f"env {env!r} is not one of the registered ids "
-                             f"({', '.join(TASK_DEFAULTS)})")
+            raise ValueError(
+                f"env {env!r} is not one of the registered ids ({', '.join(TASK_DEFAULTS)})"
+            )
         have: int | None = OBS_SIZES[load_scenario(TASK_DEFAULTS[env][1]).task.observation]
         what = env
     else:
@@ -200,9 +233,11 @@ def check_env_fits(name: str, obs_size: int, env_id: str, env: Any) -> None:
         have = space.shape[-1] if isinstance(space, spaces.Box) and space.shape else None
     if have != obs_size:
         layout = next((k for k, v in OBS_SIZES.items() if v == obs_size), "?")
-        raise ValueError(f"model file {name!r} takes {obs_size} observations ({layout!r}) but "
-                         f"{what} gives {have}: make its env with "
-                         f"gymnasium.make({env_id!r})")
+        raise ValueError(
+            f"model file {name!r} takes {obs_size} observations ({layout!r}) but "
+            f"{what} gives {have}: make its env with "
+            f"gymnasium.make({env_id!r})"
+        )
 
 
 def load_agent(path: str | Path, env: Any = None) -> SAC:
@@ -227,8 +262,10 @@ def load_agent(path: str | Path, env: Any = None) -> SAC:
             warnings.simplefilter("ignore")  # SB3's notes on unpicklable schedules
             model = SAC.load(p, device="cpu")
     except LOAD_ERRORS as exc:
-        raise ValueError(f"model file {str(p)!r} is damaged: stable-baselines3 cannot load "
-                         f"it ({error_text(exc)})") from None
+        raise ValueError(
+            f"model file {str(p)!r} is damaged: stable-baselines3 cannot load "
+            f"it ({error_text(exc)})"
+        ) from None
     return model
 
 
@@ -261,12 +298,15 @@ def load_policy(path: str | Path, name: str | None = None, env: Any = None) -> A
             warnings.simplefilter("ignore")
             _, params, _ = load_from_zip_file(p, device="cpu")
             kwargs = {**(data.get("policy_kwargs") or {}), "optimizer_class": NoOptimizer}
-            policy = data["policy_class"](data["observation_space"], data["action_space"],
-                                          lambda _: 0.0, **kwargs)
+            policy = data["policy_class"](
+                data["observation_space"], data["action_space"], lambda _: 0.0, **kwargs
+            )
             policy.load_state_dict(params["policy"])
     except (*LOAD_ERRORS, TypeError) as exc:
-        raise ValueError(f"model file {str(p)!r} is damaged: stable-baselines3 cannot load "
-                         f"it ({error_text(exc)})") from None
+        raise ValueError(
+            f"model file {str(p)!r} is damaged: stable-baselines3 cannot load "
+            f"it ({error_text(exc)})"
+        ) from None
     return AgentPolicy(policy, name=name or p.stem, env_id=env_id)
 
 
@@ -302,9 +342,11 @@ class AgentPolicy:
         single = o.ndim == 1
         batch = o.reshape(1, -1) if single else o
         if batch.ndim != 2 or batch.shape[1] != self.obs_size:
-            raise ValueError(f"observations must have shape (n, {self.obs_size}) or "
-                             f"({self.obs_size},), got {o.shape}: agent {self.name!r} flies "
-                             f"on gymnasium.make({self.env_id!r})")
+            raise ValueError(
+                f"observations must have shape (n, {self.obs_size}) or "
+                f"({self.obs_size},), got {o.shape}: agent {self.name!r} flies "
+                f"on gymnasium.make({self.env_id!r})"
+            )
         threads = torch.get_num_threads()
         torch.set_num_threads(INFERENCE_THREADS)
         try:
@@ -315,8 +357,13 @@ class AgentPolicy:
         out = np.clip(a.numpy().astype(np.float32, copy=False), -1.0, 1.0)
         return out[0] if single else out
 
-    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, None]:
+    def predict(
+        self,
+        obs: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
         """stable-baselines3 signature (always deterministic)."""
         return self.act(obs), None
 
@@ -331,10 +378,10 @@ def shipped_agent_path(dynamics: str = "kinematic", level: int = 3) -> Path:
     path = AGENTS_DIR / f"sac-{dynamics}-level{level}.zip"
     if not path.is_file():
         have = sorted(p.name for p in AGENTS_DIR.glob("*.zip")) if AGENTS_DIR.is_dir() else []
-        raise ValueError(f"no shipped agent {path.name} in {AGENTS_DIR} (shipped: "
-                         f"{', '.join(have) or 'none'})")
+        raise ValueError(
+            f"no shipped agent {path.name} in {AGENTS_DIR} (shipped: {', '.join(have) or 'none'})"
+        )
     return path
-
 
 
 def set_torch_threads(n: int) -> int:

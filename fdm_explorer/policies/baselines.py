@@ -81,8 +81,9 @@ class Policy(Protocol):
 class _Base:
     name = "base"
 
-    def __init__(self, scenario: Scenario, profile: AircraftProfile,
-                 seed: int | None = None) -> None:
+    def __init__(
+        self, scenario: Scenario, profile: AircraftProfile, seed: int | None = None
+    ) -> None:
         m = scenario.map
         self.scale_rel = np.array([m.width_m, m.width_m, m.height_m])
         self.v_max = profile.v_max_mps
@@ -114,8 +115,10 @@ class _Base:
         if rows is None:
             return getattr(self.rng, method)((n, 3))
         if len(rows) != n:
-            raise ValueError(f"policy {self.name!r}: a batch of {n} observations, but "
-                             f"seed_rows gave {len(rows)} generators")
+            raise ValueError(
+                f"policy {self.name!r}: a batch of {n} observations, but "
+                f"seed_rows gave {len(rows)} generators"
+            )
         return np.array([getattr(g, method)(3) for g in rows])
 
     def decode(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -143,8 +146,7 @@ class _Base:
     max_elevation_tan = float(np.tan(np.radians(30.0)))
     escape_buffer_m = 300.0
 
-    def escape(self, own: np.ndarray, vel: np.ndarray,
-               accel: np.ndarray) -> np.ndarray:
+    def escape(self, own: np.ndarray, vel: np.ndarray, accel: np.ndarray) -> np.ndarray:
         """Override ``accel`` where a face is too close to turn away from later.
 
         A face at distance ``s`` approached at angle ``alpha`` from its normal needs
@@ -159,12 +161,15 @@ class _Base:
         radius = speed[:, 0] ** 2 / self.turn_accel
         urgent = np.zeros(len(vel), dtype=bool)
         for axis in range(3):
-            for sign, dist in ((1.0, self.box_hi[axis] - own[:, axis]),
-                               (-1.0, own[:, axis] - self.box_lo[axis])):
+            for sign, dist in (
+                (1.0, self.box_hi[axis] - own[:, axis]),
+                (-1.0, own[:, axis] - self.box_lo[axis]),
+            ):
                 cos_a = np.clip(sign * v_hat[:, axis], 0.0, 1.0)
                 need = radius * (1.0 - np.sqrt(1.0 - cos_a**2))
                 urgent |= (cos_a > 0.0) & (
-                    dist < 1.5 * need + 2.0 * speed[:, 0] * self.tau_s + self.escape_buffer_m)
+                    dist < 1.5 * need + 2.0 * speed[:, 0] * self.tau_s + self.escape_buffer_m
+                )
         if not urgent.any():
             return accel
         # turn toward the middle of the map (handles corners: one face's escape never
@@ -188,8 +193,13 @@ class _Base:
     def _act(self, obs: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
-    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, None]:
+    def predict(
+        self,
+        obs: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
         """stable-baselines3 signature."""
         return self.act(obs).astype(np.float32), None
 
@@ -212,15 +222,16 @@ class _Base:
         if self.keep_inside:
             flat = (cos[:, 0] < 0) & ~behind
             if flat.any():
-                right = np.stack([v_hat[flat, 1], -v_hat[flat, 0], np.zeros(int(flat.sum()))],
-                                 axis=1)
-                side = np.where(np.sum(right * d_hat[flat], axis=1, keepdims=True) < 0,
-                                -1.0, 1.0)
+                right = np.stack(
+                    [v_hat[flat, 1], -v_hat[flat, 0], np.zeros(int(flat.sum()))], axis=1
+                )
+                side = np.where(np.sum(right * d_hat[flat], axis=1, keepdims=True) < 0, -1.0, 1.0)
                 perp[flat] = side * right
                 p_norm[flat] = np.linalg.norm(perp[flat], axis=1, keepdims=True)
         if behind.any():
-            perp[behind] = np.stack([v_hat[behind, 1], -v_hat[behind, 0],
-                                     np.zeros(int(behind.sum()))], axis=1)
+            perp[behind] = np.stack(
+                [v_hat[behind, 1], -v_hat[behind, 0], np.zeros(int(behind.sum()))], axis=1
+            )
             p_norm[behind] = np.linalg.norm(perp[behind], axis=1, keepdims=True)
         perp = np.divide(perp, p_norm, out=np.zeros_like(perp), where=p_norm > 1e-12)
         angle = np.arccos(cos)
@@ -291,7 +302,7 @@ class ProportionalNavigation(_Base):
 
 class PursuitSpeedPolicy(_Base):
     name = "pursuit-speed"
-    hold_fraction = 0.3      # settle at 30 % of the capture distance
+    hold_fraction = 0.3  # settle at 30 % of the capture distance
     speed_gain_per_s = 0.05  # extra speed [m/s] per metre beyond the hold distance
     max_lead_s = 10.0
 
@@ -315,17 +326,18 @@ class PursuitBoundPolicy(PursuitSpeedPolicy):
     """Lead pursuit with speed control that keeps inside the map (module docstring)."""
 
     name = "pursuit-bound"
-    sustain_margin_g = 0.5     # the load factor it plans its turns at: n_f - this
-    blend_start_m = 1400.0     # begin blending toward the escape turn at this clearance...
-    blend_full_m = 900.0       # ...and fly it fully at this one (both + 2 cycles of travel)
-    side_tie_m = 300.0         # turns clearing within this of each other: the pursuit's side
+    sustain_margin_g = 0.5  # the load factor it plans its turns at: n_f - this
+    blend_start_m = 1400.0  # begin blending toward the escape turn at this clearance...
+    blend_full_m = 900.0  # ...and fly it fully at this one (both + 2 cycles of travel)
+    side_tie_m = 300.0  # turns clearing within this of each other: the pursuit's side
     vertical_margin_m = 700.0  # level off when a pull-out would end this close to h limits
-    climb_away_deg = 5.0       # then climb (descend) away at this flight path
-    cruise_speed_mps = 360.0   # speed held at most (the target's speed near a face)
-    response_lag_s = 1.0       # straight flight before a turn bites (a profile's own lag first)
+    climb_away_deg = 5.0  # then climb (descend) away at this flight path
+    cruise_speed_mps = 360.0  # speed held at most (the target's speed near a face)
+    response_lag_s = 1.0  # straight flight before a turn bites (a profile's own lag first)
 
-    def __init__(self, scenario: Scenario, profile: AircraftProfile,
-                 seed: int | None = None) -> None:
+    def __init__(
+        self, scenario: Scenario, profile: AircraftProfile, seed: int | None = None
+    ) -> None:
         super().__init__(scenario, profile, seed)
         self.n_plan = max(1.05, profile.n_f - self.sustain_margin_g)
         self.half_width = scenario.map.half_width_m
@@ -352,8 +364,11 @@ class PursuitBoundPolicy(PursuitSpeedPolicy):
         pursuit_side = np.where(np.sum(accel * right, axis=1) >= 0.0, 1.0, -1.0)
         side = np.where(np.abs(clear[:, 0] - clear[:, 1]) < self.side_tie_m, pursuit_side, side)
         travel = 2.0 * speed[:, 0] * self.tau_s
-        w = np.clip((self.blend_start_m + travel - best)
-                    / (self.blend_start_m - self.blend_full_m), 0.0, 1.0)
+        w = np.clip(
+            (self.blend_start_m + travel - best) / (self.blend_start_m - self.blend_full_m),
+            0.0,
+            1.0,
+        )
         if not self.keep_inside:  # under clip a face costs nothing: pursuit-speed's law
             w[:] = 0.0
         # heading at the map's centre already: the escape is to fly on straight
@@ -363,9 +378,9 @@ class PursuitBoundPolicy(PursuitSpeedPolicy):
         at_centre = np.sum(head * to_c, axis=1) >= np.cos(np.radians(10.0)) * dist_c
         gamma = np.arctan2(st, ct)
         up = np.stack([-st * cp, -st * sp, ct], axis=1)  # the constraint frame's normal
-        a_esc = (side * np.where(at_centre, 0.0, self.plan_lat))[:, None] * right \
-            + (np.clip(-gamma * speed[:, 0] / self.tau_s, -self.turn_accel,
-                       self.turn_accel))[:, None] * up
+        a_esc = (side * np.where(at_centre, 0.0, self.plan_lat))[:, None] * right + (
+            np.clip(-gamma * speed[:, 0] / self.tau_s, -self.turn_accel, self.turn_accel)
+        )[:, None] * up
         accel = (1.0 - w)[:, None] * accel + w[:, None] * a_esc
         a = self.command.to_action(accel, vel, keep_turn_direction=self.keep_inside)
         # floor and ceiling: level off, then climb or descend away
@@ -385,8 +400,9 @@ class PursuitBoundPolicy(PursuitSpeedPolicy):
         a[:, 1] = np.clip((want - speed[:, 0]) / (bound_tan * self.tau_s), -1.0, 1.0)
         return a
 
-    def _vertical(self, h: np.ndarray, speed: np.ndarray, st: np.ndarray,
-                  ct: np.ndarray) -> np.ndarray:
+    def _vertical(
+        self, h: np.ndarray, speed: np.ndarray, st: np.ndarray, ct: np.ndarray
+    ) -> np.ndarray:
         """+1 where a pull-out at the planning load factor (after one cycle) would end
         within ``vertical_margin_m`` of the floor, -1 of the ceiling, else 0."""
         gamma = np.arctan2(st, ct)
@@ -400,13 +416,22 @@ class PursuitBoundPolicy(PursuitSpeedPolicy):
         return out
 
 
-_POLICIES = {cls.name: cls for cls in (RandomPolicy, UniformPolicy, PursuitPolicy,
-                                      ProportionalNavigation, PursuitSpeedPolicy,
-                                      PursuitBoundPolicy)}
+_POLICIES = {
+    cls.name: cls
+    for cls in (
+        RandomPolicy,
+        UniformPolicy,
+        PursuitPolicy,
+        ProportionalNavigation,
+        PursuitSpeedPolicy,
+        PursuitBoundPolicy,
+    )
+}
 
 
-def make_baseline(name: str, scenario: Scenario, profile: AircraftProfile,
-                  seed: int | None = None) -> _Base:
+def make_baseline(
+    name: str, scenario: Scenario, profile: AircraftProfile, seed: int | None = None
+) -> _Base:
     """A baseline policy by name (see :data:`BASELINES`)."""
     try:
         cls = _POLICIES[name]

@@ -26,8 +26,10 @@ def check_model_path(path: str | Path) -> Path:
     if not p.exists():
         raise ValueError(f"model file {str(path)!r} does not exist")
     if p.is_dir():
-        raise ValueError(f"model file {str(path)!r} is a directory: give the .zip file "
-                         "(e.g. RUN_DIR/best_model.zip)")
+        raise ValueError(
+            f"model file {str(path)!r} is a directory: give the .zip file "
+            "(e.g. RUN_DIR/best_model.zip)"
+        )
     return p
 
 

@@ -1,2 +1,1 @@
-"""Tables, figures and plots drawn from evaluation results (``tables``, ``plots``, ``figures``).
-"""
+"""Tables, figures and plots drawn from evaluation results (``tables``, ``plots``, ``figures``)."""

@@ -49,8 +49,10 @@ def _run_dir(run_dir: str | Path) -> Path:
     if not path.exists():
         raise ValueError(f"run directory {str(path)!r} does not exist")
     if not path.is_dir():
-        raise ValueError(f"run directory {str(path)!r} is not a directory (give the folder "
-                         "that fdm-explorer train wrote, e.g. runs/NAME)")
+        raise ValueError(
+            f"run directory {str(path)!r} is not a directory (give the folder "
+            "that fdm-explorer train wrote, e.g. runs/NAME)"
+        )
     return path
 
 
@@ -73,8 +75,15 @@ def run_scenario(run_dir: str | Path) -> tuple[str, Any, Any]:
     kw = {k: cfg.get(k) for k in SCENARIO_KEYS}
     dynamics = kw["dynamics"] or "kinematic"
     try:
-        sc, prof = resolve(dynamics, kw["level"], kw["target"], kw["cycle_s"], kw["aircraft"],
-                           kw["scenario"] or "explorer", kw["boundary"])
+        sc, prof = resolve(
+            dynamics,
+            kw["level"],
+            kw["target"],
+            kw["cycle_s"],
+            kw["aircraft"],
+            kw["scenario"] or "explorer",
+            kw["boundary"],
+        )
     except ValueError as exc:
         raise ValueError(f"{Path(run_dir) / 'config.toml'}: {exc}") from None
     return dynamics, sc, prof
@@ -103,8 +112,10 @@ def read_episodes(run_dir: str | Path) -> list[dict[str, Any]]:
             raise ValueError(f"{path} line {number} is not JSON ({exc.msg})") from None
         bad = [k for k in CURVE_KEYS if not (isinstance(rec, dict) and _finite(rec.get(k)))]
         if bad:
-            raise ValueError(f"{path} line {number} has no finite {', '.join(bad)} (each line "
-                             "is one training episode's metrics)")
+            raise ValueError(
+                f"{path} line {number} has no finite {', '.join(bad)} (each line "
+                "is one training episode's metrics)"
+            )
         out.append(rec)
     if not out:
         raise ValueError(f"{path} holds no training episodes yet")
@@ -112,8 +123,7 @@ def read_episodes(run_dir: str | Path) -> list[dict[str, Any]]:
 
 
 def _finite(value: Any) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value))
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def run_model_path(run_dir: str | Path) -> Path:
@@ -132,18 +142,25 @@ def run_model_path(run_dir: str | Path) -> Path:
         named = ckpt / latest.read_text().strip() / "model.zip"
         if named.is_file():
             return named
-    steps = [(int(m.group(1)), p) for p in ckpt.glob("step-*")
-             if (m := re.fullmatch(r"step-(\d+)", p.name)) and (p / "model.zip").is_file()]
+    steps = [
+        (int(m.group(1)), p)
+        for p in ckpt.glob("step-*")
+        if (m := re.fullmatch(r"step-(\d+)", p.name)) and (p / "model.zip").is_file()
+    ]
     if steps:
         return max(steps)[1] / "model.zip"
-    raise ValueError(f"no model in run directory {str(run)!r} (looked for best_model.zip, "
-                     "final_model.zip and checkpoints/*/model.zip)")
+    raise ValueError(
+        f"no model in run directory {str(run)!r} (looked for best_model.zip, "
+        "final_model.zip and checkpoints/*/model.zip)"
+    )
 
 
 def _blocks(episodes: list[dict[str, Any]], key: str) -> tuple[list[int], list[float]]:
     """Training episode (1-based count) at the end of each block, and the block means."""
-    ends = [min(i + MAR_BLOCK_EPISODES, len(episodes))
-            for i in range(0, len(episodes), MAR_BLOCK_EPISODES)]
+    ends = [
+        min(i + MAR_BLOCK_EPISODES, len(episodes))
+        for i in range(0, len(episodes), MAR_BLOCK_EPISODES)
+    ]
     ends = [int(episodes[e - 1].get("episode", e - 1)) + 1 for e in ends]
     return ends, mar_blocks([e[key] for e in episodes])
 
@@ -156,17 +173,22 @@ def _episode_label(i: int, seed: int, m: dict[str, Any]) -> str:
     return f"seed {seed}, episode {i}: {how}, {m['termination']}"
 
 
-def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, episodes: int = 3,
-             seed: int = 0) -> list[Path]:
+def plot_run(
+    run_dir: str | Path, out_dir: str | Path | None = None, episodes: int = 3, seed: int = 0
+) -> list[Path]:
     """Write the :data:`FIGURES` of a run into ``out_dir`` (default ``RUN_DIR/figures``)
     and return their paths. ``episodes`` evaluation episodes of ``seed`` are flown for the
     trajectory figures. Everything is checked (one-line ``ValueError``) before anything
     flies or is written; the heavy modules (torch, matplotlib) are imported after the
     run directory's files are checked, so a wrong path is refused at once."""
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or not (
-            1 <= episodes <= MAX_PLOT_EPISODES):
-        raise ValueError(f"episodes must be an integer in [1, {MAX_PLOT_EPISODES}], got "
-                         f"{episodes!r}")
+    if (
+        isinstance(episodes, bool)
+        or not isinstance(episodes, int)
+        or not (1 <= episodes <= MAX_PLOT_EPISODES)
+    ):
+        raise ValueError(
+            f"episodes must be an integer in [1, {MAX_PLOT_EPISODES}], got {episodes!r}"
+        )
     run = _run_dir(run_dir)
     eps = read_episodes(run)
     dynamics, sc, prof = run_scenario(run)
@@ -187,31 +209,61 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, episodes: i
 
     name = run.resolve().name
     steps = eps[-1].get("timesteps")
-    what = f"{name}: {len(eps)} training episodes" + (f", {steps:,} env steps"
-                                                      if isinstance(steps, int) else "")
+    what = f"{name}: {len(eps)} training episodes" + (
+        f", {steps:,} env steps" if isinstance(steps, int) else ""
+    )
     block = f"mean of {MAR_BLOCK_EPISODES}-episode blocks"
     paths = []
     x, y = _blocks(eps, "mean_reward")
-    paths.append(plot_block_curve(x, y, out / FIGURES[0], "MAR (mean reward per step)",
-                                  title=f"{what} ({block})",
-                                  per_episode=[e["mean_reward"] for e in eps]))
+    paths.append(
+        plot_block_curve(
+            x,
+            y,
+            out / FIGURES[0],
+            "MAR (mean reward per step)",
+            title=f"{what} ({block})",
+            per_episode=[e["mean_reward"] for e in eps],
+        )
+    )
     x, y = _blocks(eps, "bha_mean")
-    paths.append(plot_block_curve(x, y, out / FIGURES[1], "BHA (mean behaviour angle / pi)",
-                                  title=f"{what} ({block})",
-                                  per_episode=[e["bha_mean"] for e in eps],
-                                  reference=(0.5, "0.5: no preference")))
+    paths.append(
+        plot_block_curve(
+            x,
+            y,
+            out / FIGURES[1],
+            "BHA (mean behaviour angle / pi)",
+            title=f"{what} ({block})",
+            per_episode=[e["bha_mean"] for e in eps],
+            reference=(0.5, "0.5: no preference"),
+        )
+    )
 
     results, trajs = run_episodes(policy, sc, prof, dynamics, episodes, seed, record=episodes)
-    flown = (f"{name} ({model_path.name}), {dynamics}, level {sc.episode.level}, target "
-             f"{sc.target.model}, map rule {sc.map.boundary}")
+    flown = (
+        f"{name} ({model_path.name}), {dynamics}, level {sc.episode.level}, target "
+        f"{sc.target.model}, map rule {sc.map.boundary}"
+    )
     d_th = sc.episode.capture_distance_m
-    paths.append(plot_episodes(trajs, sc.map, out / FIGURES[2],
-                               labels=[_episode_label(i, seed, m) for i, m in enumerate(results)],
-                               title=f"{flown}: tracks (o start, s end; numbers: altitude km)",
-                               capture_distance_m=d_th))
+    paths.append(
+        plot_episodes(
+            trajs,
+            sc.map,
+            out / FIGURES[2],
+            labels=[_episode_label(i, seed, m) for i, m in enumerate(results)],
+            title=f"{flown}: tracks (o start, s end; numbers: altitude km)",
+            capture_distance_m=d_th,
+        )
+    )
     shown = next((i for i, m in enumerate(results) if m["captured"]), 0)
     tr = trajs[shown]
-    paths.append(plot_map_view(tr, sc.map, out / FIGURES[3], d_th,
-                               instant=capture_instant(tr, d_th),
-                               title=f"{flown}\nseed {seed}, episode {shown}"))
+    paths.append(
+        plot_map_view(
+            tr,
+            sc.map,
+            out / FIGURES[3],
+            d_th,
+            instant=capture_instant(tr, d_th),
+            title=f"{flown}\nseed {seed}, episode {shown}",
+        )
+    )
     return paths

@@ -39,12 +39,23 @@ def mcnemar(a: Sequence[bool], b: Sequence[bool]) -> dict[str, Any]:
     b_only = int(np.count_nonzero(~x & y))
     n = a_only + b_only
     p = 1.0 if n == 0 else float(binomtest(a_only, n, 0.5).pvalue)
-    return {"a_only": a_only, "b_only": b_only, "both": int(np.count_nonzero(x & y)),
-            "neither": int(np.count_nonzero(~x & ~y)), "p_value": p}
+    return {
+        "a_only": a_only,
+        "b_only": b_only,
+        "both": int(np.count_nonzero(x & y)),
+        "neither": int(np.count_nonzero(~x & ~y)),
+        "p_value": p,
+    }
 
 
-def paired_bootstrap(a: Sequence[float], b: Sequence[float], *, n_boot: int = N_BOOT,
-                     level: float = LEVEL, seed: int = 0) -> dict[str, float]:
+def paired_bootstrap(
+    a: Sequence[float],
+    b: Sequence[float],
+    *,
+    n_boot: int = N_BOOT,
+    level: float = LEVEL,
+    seed: int = 0,
+) -> dict[str, float]:
     """The mean difference ``mean(a - b)`` and its percentile bootstrap interval at
     ``level``, the episodes resampled with replacement (``n_boot`` times, seeded)."""
     d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
@@ -58,35 +69,47 @@ def paired_bootstrap(a: Sequence[float], b: Sequence[float], *, n_boot: int = N_
     return {"diff": float(d.mean()), "lo": float(lo), "hi": float(hi), "level": level}
 
 
-def compare(a_rows: Sequence[dict[str, Any]], b_rows: Sequence[dict[str, Any]],
-            a_name: str, b_name: str) -> dict[str, Any]:
+def compare(
+    a_rows: Sequence[dict[str, Any]], b_rows: Sequence[dict[str, Any]], a_name: str, b_name: str
+) -> dict[str, Any]:
     """``a`` against ``b`` on the same episodes: McNemar on ``tracking_success``, and the
     paired bootstrap of the difference in tracking success and in mean reward (MAR).
     One-line ``ValueError`` if the runs are not the same episodes (count, or a row's
     ``(seed, episode)`` where the rows have them)."""
     if len(a_rows) != len(b_rows):
-        raise ValueError(f"{a_name} flew {len(a_rows)} episodes and {b_name} "
-                         f"{len(b_rows)}: a paired comparison needs the same episodes")
+        raise ValueError(
+            f"{a_name} flew {len(a_rows)} episodes and {b_name} "
+            f"{len(b_rows)}: a paired comparison needs the same episodes"
+        )
     for i, (x, y) in enumerate(zip(a_rows, b_rows, strict=True)):
         if (x.get("seed"), x.get("episode")) != (y.get("seed"), y.get("episode")):
-            raise ValueError(f"row {i}: {a_name}'s episode ({x.get('seed')}, "
-                             f"{x.get('episode')}) is not {b_name}'s ({y.get('seed')}, "
-                             f"{y.get('episode')})")
+            raise ValueError(
+                f"row {i}: {a_name}'s episode ({x.get('seed')}, "
+                f"{x.get('episode')}) is not {b_name}'s ({y.get('seed')}, "
+                f"{y.get('episode')})"
+            )
     ta = [bool(r["tracking_success"]) for r in a_rows]
     tb = [bool(r["tracking_success"]) for r in b_rows]
-    return {"a": a_name, "b": b_name, "episodes": len(a_rows),
-            "mcnemar_tracking": mcnemar(ta, tb),
-            "tracking_diff": paired_bootstrap(ta, tb),
-            "mar_diff": paired_bootstrap([r["mean_reward"] for r in a_rows],
-                                         [r["mean_reward"] for r in b_rows])}
+    return {
+        "a": a_name,
+        "b": b_name,
+        "episodes": len(a_rows),
+        "mcnemar_tracking": mcnemar(ta, tb),
+        "tracking_diff": paired_bootstrap(ta, tb),
+        "mar_diff": paired_bootstrap(
+            [r["mean_reward"] for r in a_rows], [r["mean_reward"] for r in b_rows]
+        ),
+    }
 
 
 def in_words(c: dict[str, Any]) -> str:
     """One sentence of :func:`compare`'s result, for a report."""
     t, m, mc = c["tracking_diff"], c["mar_diff"], c["mcnemar_tracking"]
     pct = int(round(100 * t["level"]))
-    return (f"`{c['a']}` - `{c['b']}` on the same {c['episodes']} episodes: tracking success "
-            f"{100 * t['diff']:+.1f} points [{100 * t['lo']:+.1f}, {100 * t['hi']:+.1f}], "
-            f"MAR {m['diff']:+.4f} [{m['lo']:+.4f}, {m['hi']:+.4f}] ({pct} % paired "
-            f"bootstrap); McNemar p = {mc['p_value']:.3g} (`{c['a']}` alone tracked in "
-            f"{mc['a_only']}, `{c['b']}` alone in {mc['b_only']})")
+    return (
+        f"`{c['a']}` - `{c['b']}` on the same {c['episodes']} episodes: tracking success "
+        f"{100 * t['diff']:+.1f} points [{100 * t['lo']:+.1f}, {100 * t['hi']:+.1f}], "
+        f"MAR {m['diff']:+.4f} [{m['lo']:+.4f}, {m['hi']:+.4f}] ({pct} % paired "
+        f"bootstrap); McNemar p = {mc['p_value']:.3g} (`{c['a']}` alone tracked in "
+        f"{mc['a_only']}, `{c['b']}` alone in {mc['b_only']})"
+    )

@@ -23,15 +23,26 @@ def _track(ax: plt.Axes, pos_km: np.ndarray, color: str, label: str, marks: int)
     ax.plot(pos_km[0, 0], pos_km[0, 1], "o", color=color, ms=6)
     ax.plot(pos_km[-1, 0], pos_km[-1, 1], "s", color=color, ms=6)
     for k in np.linspace(0, len(pos_km) - 1, marks).astype(int)[1:-1]:
-        ax.annotate(f"{pos_km[k, 2]:.1f}", pos_km[k, :2], fontsize=7, color=color,
-                    xytext=(3, 3), textcoords="offset points")
+        ax.annotate(
+            f"{pos_km[k, 2]:.1f}",
+            pos_km[k, :2],
+            fontsize=7,
+            color=color,
+            xytext=(3, 3),
+            textcoords="offset points",
+        )
 
 
 _COLORS = ["tab:blue", "tab:green", "tab:purple", "tab:orange"]
 
 
-def _top_view(ax: plt.Axes, trajs: Sequence[tuple[str, Trajectory]], map_cfg: MapConfig,
-              marks: int, legend: str = "upper right") -> None:
+def _top_view(
+    ax: plt.Axes,
+    trajs: Sequence[tuple[str, Trajectory]],
+    map_cfg: MapConfig,
+    marks: int,
+    legend: str = "upper right",
+) -> None:
     """Target (of the first trajectory) and UCAV tracks over the map's square, in km."""
     _track(ax, np.asarray(trajs[0][1].target_pos_m) / 1000.0, "tab:red", "target", marks)
     for (label, tr), c in zip(trajs, _COLORS, strict=False):
@@ -46,28 +57,34 @@ def _top_view(ax: plt.Axes, trajs: Sequence[tuple[str, Trajectory]], map_cfg: Ma
     ax.grid(alpha=0.3)
 
 
-def _distance_panel(ax: plt.Axes, trajs: Sequence[tuple[str, Trajectory]],
-                    capture_distance_m: float | None) -> None:
+def _distance_panel(
+    ax: plt.Axes, trajs: Sequence[tuple[str, Trajectory]], capture_distance_m: float | None
+) -> None:
     for (label, tr), c in zip(trajs, _COLORS, strict=False):
         ax.plot(tr.time_s, np.asarray(tr.distance_m) / 1000.0, color=c, label=label)
     if capture_distance_m:
-        ax.axhline(capture_distance_m / 1000.0, color="gray", ls="--", lw=1,
-                   label="capture distance")
+        ax.axhline(
+            capture_distance_m / 1000.0, color="gray", ls="--", lw=1, label="capture distance"
+        )
     ax.set_xlabel("time [s]")
     ax.set_ylabel("UCAV-target distance [km]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
 
 
-def plot_trajectories(trajs: Sequence[tuple[str, Trajectory]], map_cfg: MapConfig,
-                      path: str | Path, title: str = "", marks: int = 6,
-                      capture_distance_m: float | None = None) -> Path:
+def plot_trajectories(
+    trajs: Sequence[tuple[str, Trajectory]],
+    map_cfg: MapConfig,
+    path: str | Path,
+    title: str = "",
+    marks: int = 6,
+    capture_distance_m: float | None = None,
+) -> Path:
     """Top view of UCAV and target tracks, altitude [km] written along each track.
 
     ``trajs`` pairs a label with a trajectory; the target is drawn from the first one.
     """
-    fig, (ax, ax_d) = plt.subplots(1, 2, figsize=(12, 5.5),
-                                   gridspec_kw={"width_ratios": [1.15, 1]})
+    fig, (ax, ax_d) = plt.subplots(1, 2, figsize=(12, 5.5), gridspec_kw={"width_ratios": [1.15, 1]})
     _top_view(ax, trajs, map_cfg, marks)
     ax.set_title("tracks (o start, s end; numbers: altitude km)")
     _distance_panel(ax_d, trajs, capture_distance_m)
@@ -77,8 +94,14 @@ def plot_trajectories(trajs: Sequence[tuple[str, Trajectory]], map_cfg: MapConfi
     return save_figure(fig, path)
 
 
-def _finish_curve(fig: plt.Figure, ax: plt.Axes, ylabel: str,
-                  reference: tuple[float, str] | None, title: str, path: str | Path) -> Path:
+def _finish_curve(
+    fig: plt.Figure,
+    ax: plt.Axes,
+    ylabel: str,
+    reference: tuple[float, str] | None,
+    title: str,
+    path: str | Path,
+) -> Path:
     """The common end of a learning-curve figure: reference line, labels, legend, file."""
     if reference is not None:
         ax.axhline(reference[0], color="gray", ls="--", lw=1, label=reference[1])
@@ -102,9 +125,16 @@ def save_figure(fig: plt.Figure, path: str | Path, dpi: int = 110) -> Path:
     return path
 
 
-def plot_episodes(trajs: Sequence[Trajectory], map_cfg: MapConfig, path: str | Path,
-                  labels: Sequence[str] | None = None, title: str = "", marks: int = 6,
-                  capture_distance_m: float | None = None, per_row: int = 4) -> Path:
+def plot_episodes(
+    trajs: Sequence[Trajectory],
+    map_cfg: MapConfig,
+    path: str | Path,
+    labels: Sequence[str] | None = None,
+    title: str = "",
+    marks: int = 6,
+    capture_distance_m: float | None = None,
+    per_row: int = 4,
+) -> Path:
     """One column per episode (like the paper's Fig. 8): the top view of UCAV and target
     with the altitude [km] written along each track, and the distance over time below."""
     n = len(trajs)
@@ -113,8 +143,13 @@ def plot_episodes(trajs: Sequence[Trajectory], map_cfg: MapConfig, path: str | P
     labels = list(labels) if labels is not None else [f"episode {i}" for i in range(n)]
     cols = min(n, per_row)
     rows = math.ceil(n / cols)
-    fig, axes = plt.subplots(2 * rows, cols, figsize=(4.6 * cols, 6.4 * rows), squeeze=False,
-                             gridspec_kw={"height_ratios": [1.6, 0.8] * rows})
+    fig, axes = plt.subplots(
+        2 * rows,
+        cols,
+        figsize=(4.6 * cols, 6.4 * rows),
+        squeeze=False,
+        gridspec_kw={"height_ratios": [1.6, 0.8] * rows},
+    )
     for k in range(rows * cols):
         ax, ax_d = axes[2 * (k // cols), k % cols], axes[2 * (k // cols) + 1, k % cols]
         if k >= n:
@@ -130,17 +165,28 @@ def plot_episodes(trajs: Sequence[Trajectory], map_cfg: MapConfig, path: str | P
     return save_figure(fig, path)
 
 
-def plot_block_curve(episode_end: Sequence[int], values: Sequence[float], path: str | Path,
-                     ylabel: str, title: str = "",
-                     per_episode: Sequence[float] | None = None,
-                     reference: tuple[float, str] | None = None) -> Path:
+def plot_block_curve(
+    episode_end: Sequence[int],
+    values: Sequence[float],
+    path: str | Path,
+    ylabel: str,
+    title: str = "",
+    per_episode: Sequence[float] | None = None,
+    reference: tuple[float, str] | None = None,
+) -> Path:
     """A learning curve: block means ``values`` at the training episode each block ends on
     (``episode_end``), over the per-episode values (faint) if given, and a horizontal
     ``reference`` (value, label) line."""
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     if per_episode is not None:
-        ax.plot(np.arange(1, len(per_episode) + 1), per_episode, color="tab:blue", lw=0.6,
-                alpha=0.25, label="episode")
+        ax.plot(
+            np.arange(1, len(per_episode) + 1),
+            per_episode,
+            color="tab:blue",
+            lw=0.6,
+            alpha=0.25,
+            label="episode",
+        )
     ax.plot(episode_end, values, "o-", color="tab:blue", ms=4, lw=1.6, label="block mean")
     return _finish_curve(fig, ax, ylabel, reference, title, path)
 
@@ -152,15 +198,25 @@ def capture_instant(traj: Trajectory, capture_distance_m: float) -> int:
     return int(inside[0]) if len(inside) else int(np.argmin(d))
 
 
-def plot_map_view(traj: Trajectory, map_cfg: MapConfig, path: str | Path,
-                  capture_distance_m: float, instant: int | None = None,
-                  title: str = "") -> Path:
+def plot_map_view(
+    traj: Trajectory,
+    map_cfg: MapConfig,
+    path: str | Path,
+    capture_distance_m: float,
+    instant: int | None = None,
+    title: str = "",
+) -> Path:
     """Write :func:`map_view_figure` to ``path``."""
     return save_figure(map_view_figure(traj, map_cfg, capture_distance_m, instant, title), path)
 
 
-def map_view_figure(traj: Trajectory, map_cfg: MapConfig, capture_distance_m: float,
-                    instant: int | None = None, title: str = "") -> plt.Figure:
+def map_view_figure(
+    traj: Trajectory,
+    map_cfg: MapConfig,
+    capture_distance_m: float,
+    instant: int | None = None,
+    title: str = "",
+) -> plt.Figure:
     """The 3-D map (like the paper's Fig. 1): the map's box, the UCAV's and the target's
     tracks, both aircraft at step ``instant`` (default :func:`capture_instant`) and the
     capture sphere of radius ``capture_distance_m`` around the target there (km axes)."""
@@ -186,13 +242,25 @@ def map_view_figure(traj: Trajectory, map_cfg: MapConfig, capture_distance_m: fl
     ax.scatter(*t[k], color="tab:red", s=40, depthshade=False)
     r = capture_distance_m / 1000.0
     th, ph = np.meshgrid(np.linspace(0.0, 2.0 * np.pi, 36), np.linspace(0.0, np.pi, 18))
-    ax.plot_surface(t[k, 0] + r * np.cos(th) * np.sin(ph), t[k, 1] + r * np.sin(th) * np.sin(ph),
-                    t[k, 2] + r * np.cos(ph), color="tab:red", alpha=0.15, linewidth=0)
+    ax.plot_surface(
+        t[k, 0] + r * np.cos(th) * np.sin(ph),
+        t[k, 1] + r * np.sin(th) * np.sin(ph),
+        t[k, 2] + r * np.cos(ph),
+        color="tab:red",
+        alpha=0.15,
+        linewidth=0,
+    )
     d_k = traj.distance_m[k]
     where = "inside" if d_k <= capture_distance_m else "outside"
-    ax.plot([u[k, 0], t[k, 0]], [u[k, 1], t[k, 1]], [u[k, 2], t[k, 2]], "k:", lw=1,
-            label=f"t = {traj.time_s[k]:.0f} s: d = {d_k / 1000.0:.2f} km, {where} the "
-                  f"capture sphere (d_th = {r:g} km)")
+    ax.plot(
+        [u[k, 0], t[k, 0]],
+        [u[k, 1], t[k, 1]],
+        [u[k, 2], t[k, 2]],
+        "k:",
+        lw=1,
+        label=f"t = {traj.time_s[k]:.0f} s: d = {d_k / 1000.0:.2f} km, {where} the "
+        f"capture sphere (d_th = {r:g} km)",
+    )
     ax.scatter(*u[0], color="tab:blue", marker="^", s=25, depthshade=False, label="starts")
     ax.scatter(*t[0], color="tab:red", marker="^", s=25, depthshade=False)
     ax.set_xlim(-hw, hw)
@@ -208,16 +276,19 @@ def map_view_figure(traj: Trajectory, map_cfg: MapConfig, capture_distance_m: fl
     return fig
 
 
-def plot_seed_bands(curves: Sequence[tuple[str, dict[str, Sequence[float]]]], path: str | Path,
-                    ylabel: str, title: str = "",
-                    reference: tuple[float, str] | None = None) -> Path:
+def plot_seed_bands(
+    curves: Sequence[tuple[str, dict[str, Sequence[float]]]],
+    path: str | Path,
+    ylabel: str,
+    title: str = "",
+    reference: tuple[float, str] | None = None,
+) -> Path:
     """Learning curves over seeds, one colour per curve: the mean over seeds as a line and
     the band between the seeds' min and max. Each curve is ``(label, {"episode": x,
     "mean": ..., "min": ..., "max": ...})``, ``x`` the training episode each block ends on."""
     fig, ax = plt.subplots(figsize=(8.0, 4.6))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for (label, c), color in zip(curves, colors * (1 + len(curves) // len(colors)),
-                                 strict=False):
+    for (label, c), color in zip(curves, colors * (1 + len(curves) // len(colors)), strict=False):
         x = np.asarray(c["episode"], dtype=float)
         ax.fill_between(x, c["min"], c["max"], color=color, alpha=0.2, lw=0)
         ax.plot(x, c["mean"], "o-", color=color, ms=3, lw=1.6, label=label)

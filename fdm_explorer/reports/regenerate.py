@@ -37,15 +37,26 @@ ROOT = Path(__file__).resolve().parents[2]
 MANIFEST = ROOT / "data" / "regenerate.json"
 
 #: Package code that flies a kinematic evaluation (JSBSim's modules left out).
-KINEMATIC_CODE = ("fdm_explorer/config/*.py", "fdm_explorer/core/*.py", "fdm_explorer/sim/*.py",
-                  "fdm_explorer/policies/*.py", "fdm_explorer/evaluation/*.py",
-                  "fdm_explorer/dynamics/__init__.py", "fdm_explorer/dynamics/base.py",
-                  "fdm_explorer/dynamics/envelope.py", "fdm_explorer/dynamics/kinematic.py",
-                  "fdm_explorer/scenarios/*.toml", "aircraft/*.toml",
-                  "fdm_explorer/reports/paired.py")
+KINEMATIC_CODE = (
+    "fdm_explorer/config/*.py",
+    "fdm_explorer/core/*.py",
+    "fdm_explorer/sim/*.py",
+    "fdm_explorer/policies/*.py",
+    "fdm_explorer/evaluation/*.py",
+    "fdm_explorer/dynamics/__init__.py",
+    "fdm_explorer/dynamics/base.py",
+    "fdm_explorer/dynamics/envelope.py",
+    "fdm_explorer/dynamics/kinematic.py",
+    "fdm_explorer/scenarios/*.toml",
+    "aircraft/*.toml",
+    "fdm_explorer/reports/paired.py",
+)
 #: ... and a JSBSim one.
-JSBSIM_CODE = (*KINEMATIC_CODE, "fdm_explorer/dynamics/jsbsim_*.py",
-               "fdm_explorer/dynamics/autopilot/*.py")
+JSBSIM_CODE = (
+    *KINEMATIC_CODE,
+    "fdm_explorer/dynamics/jsbsim_*.py",
+    "fdm_explorer/dynamics/autopilot/*.py",
+)
 
 
 @dataclass(frozen=True)
@@ -64,49 +75,166 @@ class Step:
 
 
 STEPS: tuple[Step, ...] = (
-    Step("kinematic-agents", ("{python}", "scripts/make_agents.py", "--refly"),
-         ("scripts/make_agents.py", "data/agents/sac-kinematic-level*.zip", *KINEMATIC_CODE),
-         ("data/agents/sac-kinematic-level*.json",), check="kinematic-agents"),
-    Step("jsbsim-agent", ("{python}", "scripts/make_jsbsim_agent.py", "--refly",
-                          "--episodes", "1000", "--workers", "2"),
-         ("scripts/make_jsbsim_agent.py", "data/agents/sac-jsbsim-level3.zip", *JSBSIM_CODE),
-         ("data/agents/sac-jsbsim-level3.json",), check="jsbsim-agent"),
-    Step("agents-report", ("{python}", "scripts/make_agents.py", "--report-only"),
-         ("data/agents/sac-*-level*.json", "scripts/make_agents.py"),
-         ("data/agents/REPORT.md",)),
-    Step("target-faces", ("{python}", "scripts/target_faces.py", "--scenario", "explorer-f16",
-                          "--episodes", "1000", "--seed", "0", "--json",
-                          "data/f16/target-faces.json"),
-         ("scripts/target_faces.py", *KINEMATIC_CODE),
-         ("data/f16/target-faces.json", "data/f16/target-faces.txt"),
-         check="target-faces", stdout="data/f16/target-faces.txt"),
-    Step("compare-dynamics", ("{python}", "-m", "fdm_explorer.cli", "compare-dynamics",
-                              "--scenario", "explorer-f16", "--level", "3", "--episodes", "200",
-                              "--seed", "0", "--workers", "2", "--json-out",
-                              "data/compare-dynamics-level3.json", "--figure",
-                              "data/compare-dynamics-level3.png"),
-         JSBSIM_CODE, ("data/compare-dynamics-level3.json", "data/compare-dynamics-level3.png")),
-    Step("nz-envelope", ("{python}", "scripts/nz_envelope.py", "--scenario", "explorer-f16",
-                         "--policies", "bang,bang-held,roll-pull", "--episodes", "200"),
-         ("scripts/nz_envelope.py", *JSBSIM_CODE), ("data/nz-envelope.txt",),
-         stdout="data/nz-envelope.txt"),
-    Step("nz-search", ("{python}", "scripts/nz_search.py", "--episodes", "16",
-                       "--generations", "12", "--es-evals", "400"),
-         ("scripts/nz_search.py", *JSBSIM_CODE), ("data/nz-search.txt",),
-         stdout="data/nz-search.txt"),
-    Step("results-tables", ("{python}", "scripts/results_tables.py"),
-         ("scripts/results_tables.py", "data/agents/sac-kinematic-level*.json",
-          "data/sweep-paper/results.csv"), ("docs/results.md",)),
-    Step("transfer", ("{python}", "-m", "fdm_explorer.cli", "transfer", "--out-dir",
-                      "runs/transfer", "--model-a", "data/agents/sac-kinematic-level3.zip",
-                      "--shipped", "data/agents/sac-jsbsim-level3.zip", "--episodes", "200",
-                      "--test-seed", "0", "--baselines", "--workers", "2"),
-         ("fdm_explorer/experiments/*.py", *JSBSIM_CODE), ("data/transfer/results.json",),
-         trains=True),
-    Step("sweep-paper", ("{python}", "-m", "fdm_explorer.cli", "sweep", "scripts/sweeps/paper.toml",
-                         "--out-dir", "runs/sweep-paper", "--no-progress"),
-         ("scripts/sweeps/paper.toml", "fdm_explorer/sweeps/*.py", "fdm_explorer/learning/*.py",
-          *KINEMATIC_CODE), ("data/sweep-paper/results.csv",), trains=True),
+    Step(
+        "kinematic-agents",
+        ("{python}", "scripts/make_agents.py", "--refly"),
+        ("scripts/make_agents.py", "data/agents/sac-kinematic-level*.zip", *KINEMATIC_CODE),
+        ("data/agents/sac-kinematic-level*.json",),
+        check="kinematic-agents",
+    ),
+    Step(
+        "jsbsim-agent",
+        (
+            "{python}",
+            "scripts/make_jsbsim_agent.py",
+            "--refly",
+            "--episodes",
+            "1000",
+            "--workers",
+            "2",
+        ),
+        ("scripts/make_jsbsim_agent.py", "data/agents/sac-jsbsim-level3.zip", *JSBSIM_CODE),
+        ("data/agents/sac-jsbsim-level3.json",),
+        check="jsbsim-agent",
+    ),
+    Step(
+        "agents-report",
+        ("{python}", "scripts/make_agents.py", "--report-only"),
+        ("data/agents/sac-*-level*.json", "scripts/make_agents.py"),
+        ("data/agents/REPORT.md",),
+    ),
+    Step(
+        "target-faces",
+        (
+            "{python}",
+            "scripts/target_faces.py",
+            "--scenario",
+            "explorer-f16",
+            "--episodes",
+            "1000",
+            "--seed",
+            "0",
+            "--json",
+            "data/f16/target-faces.json",
+        ),
+        ("scripts/target_faces.py", *KINEMATIC_CODE),
+        ("data/f16/target-faces.json", "data/f16/target-faces.txt"),
+        check="target-faces",
+        stdout="data/f16/target-faces.txt",
+    ),
+    Step(
+        "compare-dynamics",
+        (
+            "{python}",
+            "-m",
+            "fdm_explorer.cli",
+            "compare-dynamics",
+            "--scenario",
+            "explorer-f16",
+            "--level",
+            "3",
+            "--episodes",
+            "200",
+            "--seed",
+            "0",
+            "--workers",
+            "2",
+            "--json-out",
+            "data/compare-dynamics-level3.json",
+            "--figure",
+            "data/compare-dynamics-level3.png",
+        ),
+        JSBSIM_CODE,
+        ("data/compare-dynamics-level3.json", "data/compare-dynamics-level3.png"),
+    ),
+    Step(
+        "nz-envelope",
+        (
+            "{python}",
+            "scripts/nz_envelope.py",
+            "--scenario",
+            "explorer-f16",
+            "--policies",
+            "bang,bang-held,roll-pull",
+            "--episodes",
+            "200",
+        ),
+        ("scripts/nz_envelope.py", *JSBSIM_CODE),
+        ("data/nz-envelope.txt",),
+        stdout="data/nz-envelope.txt",
+    ),
+    Step(
+        "nz-search",
+        (
+            "{python}",
+            "scripts/nz_search.py",
+            "--episodes",
+            "16",
+            "--generations",
+            "12",
+            "--es-evals",
+            "400",
+        ),
+        ("scripts/nz_search.py", *JSBSIM_CODE),
+        ("data/nz-search.txt",),
+        stdout="data/nz-search.txt",
+    ),
+    Step(
+        "results-tables",
+        ("{python}", "scripts/results_tables.py"),
+        (
+            "scripts/results_tables.py",
+            "data/agents/sac-kinematic-level*.json",
+            "data/sweep-paper/results.csv",
+        ),
+        ("docs/results.md",),
+    ),
+    Step(
+        "transfer",
+        (
+            "{python}",
+            "-m",
+            "fdm_explorer.cli",
+            "transfer",
+            "--out-dir",
+            "runs/transfer",
+            "--model-a",
+            "data/agents/sac-kinematic-level3.zip",
+            "--shipped",
+            "data/agents/sac-jsbsim-level3.zip",
+            "--episodes",
+            "200",
+            "--test-seed",
+            "0",
+            "--baselines",
+            "--workers",
+            "2",
+        ),
+        ("fdm_explorer/experiments/*.py", *JSBSIM_CODE),
+        ("data/transfer/results.json",),
+        trains=True,
+    ),
+    Step(
+        "sweep-paper",
+        (
+            "{python}",
+            "-m",
+            "fdm_explorer.cli",
+            "sweep",
+            "scripts/sweeps/paper.toml",
+            "--out-dir",
+            "runs/sweep-paper",
+            "--no-progress",
+        ),
+        (
+            "scripts/sweeps/paper.toml",
+            "fdm_explorer/sweeps/*.py",
+            "fdm_explorer/learning/*.py",
+            *KINEMATIC_CODE,
+        ),
+        ("data/sweep-paper/results.csv",),
+        trains=True,
+    ),
 )
 BY_NAME = {s.name: s for s in STEPS}
 
@@ -131,8 +259,7 @@ def load_manifest() -> dict[str, Any]:
     try:
         data = json.loads(MANIFEST.read_text())
     except ValueError:
-        raise SystemExit(f"regenerate: {MANIFEST} is not valid JSON: restore it from "
-                         "git") from None
+        raise SystemExit(f"regenerate: {MANIFEST} is not valid JSON: restore it from git") from None
     return data if isinstance(data.get("steps"), dict) else {"steps": {}}
 
 
@@ -150,8 +277,9 @@ def state(step: Step, manifest: dict[str, Any]) -> str:
         return "never run"
     if rec.get("deferred"):
         return "deferred"
-    ok = (rec.get("inputs_sha256") == digest(step.inputs)
-          and rec.get("outputs_sha256") == digest(step.outputs))
+    ok = rec.get("inputs_sha256") == digest(step.inputs) and rec.get("outputs_sha256") == digest(
+        step.outputs
+    )
     return "current" if ok else "stale"
 
 
@@ -169,12 +297,16 @@ def run_step(step: Step, manifest: dict[str, Any]) -> float:
         out = subprocess.run(cmd, cwd=ROOT, check=False)
     wall = time.perf_counter() - t0
     if out.returncode != 0:
-        raise SystemExit(f"regenerate: {step.name} failed (exit {out.returncode}) after "
-                         f"{wall:.0f} s: {shown}")
+        raise SystemExit(
+            f"regenerate: {step.name} failed (exit {out.returncode}) after {wall:.0f} s: {shown}"
+        )
     manifest["steps"][step.name] = {
         "command": shown + (f" > {step.stdout}" if step.stdout else ""),
-        "inputs_sha256": digest(step.inputs), "outputs_sha256": digest(step.outputs),
-        "wall_s": round(wall, 1), "date": datetime.now(UTC).isoformat(timespec="seconds")}
+        "inputs_sha256": digest(step.inputs),
+        "outputs_sha256": digest(step.outputs),
+        "wall_s": round(wall, 1),
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
     save_manifest(manifest)
     print(f"regenerate: {step.name}: {wall:.1f} s", flush=True)
     return wall
@@ -183,16 +315,31 @@ def run_step(step: Step, manifest: dict[str, Any]) -> float:
 # ------------------------------------------------------------------------------ checks
 
 
-def _equal(name: str, shipped: dict[str, Any], got: dict[str, Any],
-           keys: tuple[str, ...]) -> list[str]:
-    return [f"{name}: {k} shipped {shipped.get(k)!r}, flown {got.get(k)!r}"
-            for k in keys if shipped.get(k) != got.get(k)]
+def _equal(
+    name: str, shipped: dict[str, Any], got: dict[str, Any], keys: tuple[str, ...]
+) -> list[str]:
+    return [
+        f"{name}: {k} shipped {shipped.get(k)!r}, flown {got.get(k)!r}"
+        for k in keys
+        if shipped.get(k) != got.get(k)
+    ]
 
 
-SUMMARY_KEYS = ("episodes", "capture_rate", "tracking_success_rate", "hold_ratio",
-                "time_to_capture_s", "mar", "episode_return", "mean_distance_m",
-                "final_distance_m", "bha_mean",
-                "nz_max_abs", "face_share", "terminations")
+SUMMARY_KEYS = (
+    "episodes",
+    "capture_rate",
+    "tracking_success_rate",
+    "hold_ratio",
+    "time_to_capture_s",
+    "mar",
+    "episode_return",
+    "mean_distance_m",
+    "final_distance_m",
+    "bha_mean",
+    "nz_max_abs",
+    "face_share",
+    "terminations",
+)
 
 
 def check_kinematic_agents() -> list[str]:
@@ -203,12 +350,20 @@ def check_kinematic_agents() -> list[str]:
     rep = json.loads(path.read_text())
     rows = rep["evaluations"]["random"]
     sac = rows[-1]
-    law = max((r for r in rows[:-1] if r["policy"] not in ("random", "uniform")),
-              key=lambda r: r["tracking_success_rate"])
+    law = max(
+        (r for r in rows[:-1] if r["policy"] not in ("random", "uniform")),
+        key=lambda r: r["tracking_success_rate"],
+    )
     problems = []
     for row, kw in ((sac, {"model": str(ROOT / sac["model"])}), (law, {})):
-        got = evaluate(row["policy"], level=3, target="random", episodes=rep["test_episodes"],
-                       seed=rep["test_seed"], **kw)
+        got = evaluate(
+            row["policy"],
+            level=3,
+            target="random",
+            episodes=rep["test_episodes"],
+            seed=rep["test_seed"],
+            **kw,
+        )
         problems += _equal(f"{path.name} {row['policy']}", row, got, SUMMARY_KEYS)
     return problems
 
@@ -222,10 +377,19 @@ def check_jsbsim_agent() -> list[str]:
     rep = json.loads(path.read_text())
     first = rep["first_episodes"][:4]
     sc, prof = resolve("jsbsim", level=3, scenario="explorer-f16")
-    eps, _ = run_episodes(load_policy(path.with_suffix(".zip"), name="sac"), sc, prof,
-                          "jsbsim", len(first), rep["test_seed"])
-    return [p for i, (w, g) in enumerate(zip(first, eps, strict=True))
-            for p in _equal(f"{path.name} episode {i}", w, g, tuple(w))]
+    eps, _ = run_episodes(
+        load_policy(path.with_suffix(".zip"), name="sac"),
+        sc,
+        prof,
+        "jsbsim",
+        len(first),
+        rep["test_seed"],
+    )
+    return [
+        p
+        for i, (w, g) in enumerate(zip(first, eps, strict=True))
+        for p in _equal(f"{path.name} episode {i}", w, g, tuple(w))
+    ]
 
 
 def check_target_faces() -> list[str]:
@@ -235,16 +399,28 @@ def check_target_faces() -> list[str]:
     rec = json.loads((ROOT / "data" / "f16" / "target-faces.json").read_text())
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "faces.json"
-        cmd = [sys.executable, "scripts/target_faces.py", "--scenario", "explorer-f16",
-               "--episodes", "1000", "--seed", "0", "--json", str(out)]
+        cmd = [
+            sys.executable,
+            "scripts/target_faces.py",
+            "--scenario",
+            "explorer-f16",
+            "--episodes",
+            "1000",
+            "--seed",
+            "0",
+            "--json",
+            str(out),
+        ]
         subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
         got = json.loads(out.read_text())
     return [] if got == rec else ["data/f16/target-faces.json differs from what flies now"]
 
 
 CHECKS: dict[str, Callable[[], list[str]]] = {
-    "kinematic-agents": check_kinematic_agents, "jsbsim-agent": check_jsbsim_agent,
-    "target-faces": check_target_faces}
+    "kinematic-agents": check_kinematic_agents,
+    "jsbsim-agent": check_jsbsim_agent,
+    "target-faces": check_target_faces,
+}
 
 
 def check(manifest: dict[str, Any]) -> int:
@@ -255,51 +431,71 @@ def check(manifest: dict[str, Any]) -> int:
             continue
         rec = manifest["steps"].get(step.name, {})
         if rec.get("deferred"):
-            print(f"regenerate --check: {step.name}: DEFERRED, not checked: "
-                  f"{rec['deferred']}")
+            print(f"regenerate --check: {step.name}: DEFERRED, not checked: {rec['deferred']}")
             continue
         t0 = time.perf_counter()
         found = CHECKS[step.check]()
         wall = time.perf_counter() - t0
-        print(f"regenerate --check: {step.name}: {'ok' if not found else 'DIFFERS'} "
-              f"({wall:.1f} s)", flush=True)
+        print(
+            f"regenerate --check: {step.name}: {'ok' if not found else 'DIFFERS'} ({wall:.1f} s)",
+            flush=True,
+        )
         problems += found
     for p in problems:
         print(f"  {p}")
     if problems:
-        print("regenerate --check: shipped data differs from what the code flies: run "
-              "python -m fdm_explorer.reports.regenerate")
+        print(
+            "regenerate --check: shipped data differs from what the code flies: run "
+            "python -m fdm_explorer.reports.regenerate"
+        )
     return 1 if problems else 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m fdm_explorer.reports.regenerate",
-                                 description=__doc__.split("\n\n")[0])
-    ap.add_argument("steps", nargs="*", metavar="STEP",
-                    help=f"steps to run even if current (default: every non-training step "
-                         f"that is not current); one of: {', '.join(BY_NAME)}")
+    ap = argparse.ArgumentParser(
+        prog="python -m fdm_explorer.reports.regenerate", description=__doc__.split("\n\n")[0]
+    )
+    ap.add_argument(
+        "steps",
+        nargs="*",
+        metavar="STEP",
+        help=f"steps to run even if current (default: every non-training step "
+        f"that is not current); one of: {', '.join(BY_NAME)}",
+    )
     how = ap.add_mutually_exclusive_group()
-    how.add_argument("--check", action="store_true",
-                     help="fly each step's fast subset again and compare (writes nothing)")
+    how.add_argument(
+        "--check",
+        action="store_true",
+        help="fly each step's fast subset again and compare (writes nothing)",
+    )
     how.add_argument("--list", action="store_true", help="each step's state")
-    how.add_argument("--defer", metavar="STEP", choices=list(BY_NAME),
-                     help="record that STEP's shipped files are older than the code")
+    how.add_argument(
+        "--defer",
+        metavar="STEP",
+        choices=list(BY_NAME),
+        help="record that STEP's shipped files are older than the code",
+    )
     ap.add_argument("--reason", help="with --defer: why (one line, kept in the manifest)")
     args = ap.parse_args(argv)
     unknown = [s for s in args.steps if s not in BY_NAME]
     if unknown:
         ap.error(f"unknown step {unknown[0]!r} (steps: {', '.join(BY_NAME)})")
     if not (ROOT / "scripts").is_dir():
-        ap.error(f"{ROOT} is not a checkout of fdm-explorer (no scripts/): regenerate "
-                 "writes the checkout's data/")
+        ap.error(
+            f"{ROOT} is not a checkout of fdm-explorer (no scripts/): regenerate "
+            "writes the checkout's data/"
+        )
     manifest = load_manifest()
     if args.check:
         return check(manifest)
     if args.list:
         for step in STEPS:
             rec = manifest["steps"].get(step.name, {})
-            extra = f": {rec['deferred']}" if rec.get("deferred") else (
-                f" (last {rec['wall_s']} s, {rec['date']})" if rec else "")
+            extra = (
+                f": {rec['deferred']}"
+                if rec.get("deferred")
+                else (f" (last {rec['wall_s']} s, {rec['date']})" if rec else "")
+            )
             print(f"{step.name:18s} {state(step, manifest)}{extra}")
         return 0
     if args.defer:
@@ -310,12 +506,15 @@ def main(argv: list[str] | None = None) -> int:
         save_manifest(manifest)
         return 0
     chosen = [BY_NAME[s] for s in args.steps] or [
-        s for s in STEPS if not s.trains and state(s, manifest) != "current"]
+        s for s in STEPS if not s.trains and state(s, manifest) != "current"
+    ]
     total = 0.0
     for step in chosen:
         total += run_step(step, manifest)
-    print(f"regenerate: {len(chosen)} step(s) in {total:.1f} s"
-          + ("" if chosen else " (everything is current)"))
+    print(
+        f"regenerate: {len(chosen)} step(s) in {total:.1f} s"
+        + ("" if chosen else " (everything is current)")
+    )
     return 0
 
 

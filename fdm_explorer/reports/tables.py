@@ -34,20 +34,23 @@ def metrics_table(summaries: Sequence[dict[str, Any]], markdown: bool = False) -
     rows = [[label] + [_fmt(fmt, s.get(key)) for s in summaries] for label, key, fmt in ROWS]
     rows.append(["episodes"] + [str(s["episodes"]) for s in summaries])
     if markdown:
-        out = ["| metric | " + " | ".join(heads) + " |",
-               "|---|" + "---:|" * len(heads)]
+        out = ["| metric | " + " | ".join(heads) + " |", "|---|" + "---:|" * len(heads)]
         out += ["| " + " | ".join(r) + " |" for r in rows]
         return "\n".join(out)
     width = max(len(r[0]) for r in rows)
     cols = [max(len(h), *(len(r[i + 1]) for r in rows)) for i, h in enumerate(heads)]
     out = [" " * width + "  " + "  ".join(h.rjust(c) for h, c in zip(heads, cols, strict=True))]
-    out += [r[0].ljust(width) + "  " + "  ".join(v.rjust(c) for v, c in
-                                                 zip(r[1:], cols, strict=True)) for r in rows]
+    out += [
+        r[0].ljust(width) + "  " + "  ".join(v.rjust(c) for v, c in zip(r[1:], cols, strict=True))
+        for r in rows
+    ]
     return "\n".join(out)
 
 
 def flown_in_words(s: dict[str, Any]) -> str:
     """What an evaluation flew (the run keys of its summary ``s``), in words."""
-    return (f"scenario {s['scenario']}, {s['dynamics']} back end ({s['aircraft']}), level "
-            f"{s['level']} (tau {s['tau_s']:g} s), target {s['target']}, map rule "
-            f"{s['boundary']}, seed {s['seed']}")
+    return (
+        f"scenario {s['scenario']}, {s['dynamics']} back end ({s['aircraft']}), level "
+        f"{s['level']} (tau {s['tau_s']:g} s), target {s['target']}, map rule "
+        f"{s['boundary']}, seed {s['seed']}"
+    )

@@ -36,15 +36,17 @@ STATE_OPTIONS = ("ucav_state", "target_state")
 State = tuple[np.ndarray, np.ndarray]
 
 
-def check_option_keys(options: Mapping[str, Any] | None,
-                      allowed: tuple[str, ...] = STATE_OPTIONS) -> dict[str, Any]:
+def check_option_keys(
+    options: Mapping[str, Any] | None, allowed: tuple[str, ...] = STATE_OPTIONS
+) -> dict[str, Any]:
     """``reset(options=...)`` as a new dict (the caller's is not changed); one-line
     ``ValueError`` for a non-mapping or an unknown key, naming the allowed keys."""
     if options is None:
         return {}
     if not isinstance(options, Mapping):
-        raise ValueError(f"reset options = {options!r} must be a dict with keys "
-                         f"{', '.join(allowed)}")
+        raise ValueError(
+            f"reset options = {options!r} must be a dict with keys {', '.join(allowed)}"
+        )
     unknown = [key for key in options if key not in allowed]
     if unknown:
         raise ValueError(f"unknown reset option {unknown[0]!r} (allowed: {', '.join(allowed)})")
@@ -55,8 +57,9 @@ def _fmt(row: np.ndarray) -> str:
     return "(" + ", ".join(f"{x:g}" for x in row) + ")"
 
 
-def check_state(name: str, state: Any, n: int, mask: np.ndarray | None,
-                map_cfg: MapConfig) -> State:
+def check_state(
+    name: str, state: Any, n: int, mask: np.ndarray | None, map_cfg: MapConfig
+) -> State:
     """Validate the start state option ``name`` = ``(pos_m, vel_mps)`` of a reset of the
     episodes ``mask`` (``(n,)`` bool, all when None) and return it as two ``(k, 3)``
     float arrays (k reset episodes).
@@ -78,29 +81,40 @@ def check_state(name: str, state: Any, n: int, mask: np.ndarray | None,
         try:
             arr = np.asarray(raw, dtype=np.float64)
         except (TypeError, ValueError):
-            raise ValueError(f"reset option {name!r}: {part} = {raw!r} is not an array of "
-                             f"numbers of shape {allowed}") from None
+            raise ValueError(
+                f"reset option {name!r}: {part} = {raw!r} is not an array of "
+                f"numbers of shape {allowed}"
+            ) from None
         if arr.shape not in shapes:
-            raise ValueError(f"reset option {name!r}: {part} has shape {arr.shape}, "
-                             f"expected {allowed}")
+            raise ValueError(
+                f"reset option {name!r}: {part} has shape {arr.shape}, expected {allowed}"
+            )
         arr = arr.reshape(-1, 3)
         if arr.shape[0] != k:  # (n, 3) with a mask of fewer rows
             arr = arr[mask]
         bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
         if bad.size:
             j = int(bad[0])
-            raise ValueError(f"reset option {name!r}: {part} of episode {int(rows[j])} = "
-                             f"{_fmt(arr[j])} must be finite")
+            raise ValueError(
+                f"reset option {name!r}: {part} of episode {int(rows[j])} = "
+                f"{_fmt(arr[j])} must be finite"
+            )
         out.append(arr)
     pos = out[0]
     hw, h_lo, h_hi = map_cfg.half_width_m, map_cfg.h_min_m, map_cfg.h_max_m
-    outside = ((np.abs(pos[:, 0]) > hw) | (np.abs(pos[:, 1]) > hw) | (pos[:, 2] < h_lo)
-               | (pos[:, 2] > h_hi))
+    outside = (
+        (np.abs(pos[:, 0]) > hw)
+        | (np.abs(pos[:, 1]) > hw)
+        | (pos[:, 2] < h_lo)
+        | (pos[:, 2] > h_hi)
+    )
     if outside.any():
         j = int(np.flatnonzero(outside)[0])
-        raise ValueError(f"reset option {name!r}: pos_m of episode {int(rows[j])} = "
-                         f"{_fmt(pos[j])} is outside the map (x, y in [{-hw:g}, {hw:g}] m, "
-                         f"h in [{h_lo:g}, {h_hi:g}] m)")
+        raise ValueError(
+            f"reset option {name!r}: pos_m of episode {int(rows[j])} = "
+            f"{_fmt(pos[j])} is outside the map (x, y in [{-hw:g}, {hw:g}] m, "
+            f"h in [{h_lo:g}, {h_hi:g}] m)"
+        )
     return out[0], out[1]
 
 
@@ -108,11 +122,11 @@ def check_state(name: str, state: Any, n: int, mask: np.ndarray | None,
 class StepResult:
     """What one batched step returns; arrays have a leading axis ``n``."""
 
-    obs: np.ndarray          # (n, obs_size) float32
-    reward: np.ndarray       # (n,)
-    terminated: np.ndarray   # (n,) bool
-    truncated: np.ndarray    # (n,) bool
-    distance_m: np.ndarray   # (n,)
+    obs: np.ndarray  # (n, obs_size) float32
+    reward: np.ndarray  # (n,)
+    terminated: np.ndarray  # (n,) bool
+    truncated: np.ndarray  # (n,) bool
+    distance_m: np.ndarray  # (n,)
     accel_cmd_enu: np.ndarray  # (n, 3) commanded acceleration [m/s^2]
     episode_metrics: dict[int, dict[str, Any]]  # finished episode index -> metrics
 
@@ -120,8 +134,15 @@ class StepResult:
 class TrackingSim:
     """``n`` UCAV-target episodes advanced together by :meth:`step`."""
 
-    def __init__(self, scenario: Scenario, profile: AircraftProfile, dynamics: str, n: int,
-                 *, dynamics_obj: Dynamics | None = None) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        profile: AircraftProfile,
+        dynamics: str,
+        n: int,
+        *,
+        dynamics_obj: Dynamics | None = None,
+    ) -> None:
         self.scenario = scenario
         self.profile = profile
         self.dynamics_name = dynamics
@@ -133,12 +154,18 @@ class TrackingSim:
         self.ucav = dynamics_obj or make_dynamics(dynamics, n, scenario, profile)
         self.command = AccelerationCommand(profile.n_f, profile.n_g)
         self.target = Target(scenario.target, n, self.tau_s, scenario.map)
-        self.task = TrackingTask(scenario.map, v_max_mps=profile.v_max_mps,
-                                 target_speed_mps=self.target.speed_mps,
-                                 capture_distance_m=ep.capture_distance_m,
-                                 tau_s=self.tau_s, n=n, options=scenario.task,
-                                 n_f=profile.n_f, n_g=profile.n_g,
-                                 v_min_mps=profile.v_min_mps)
+        self.task = TrackingTask(
+            scenario.map,
+            v_max_mps=profile.v_max_mps,
+            target_speed_mps=self.target.speed_mps,
+            capture_distance_m=ep.capture_distance_m,
+            tau_s=self.tau_s,
+            n=n,
+            options=scenario.task,
+            n_f=profile.n_f,
+            n_g=profile.n_g,
+            v_min_mps=profile.v_min_mps,
+        )
         self.terminal_penalty = scenario.task.terminal_penalty
         self.last_action = np.zeros((n, 3))  # the action of the last step (0 after a reset)
         self.stats = EpisodeStats(n, ep.capture_distance_m, self.tau_s, ep.success_hold_ratio)
@@ -179,13 +206,15 @@ class TrackingSim:
         heading = -np.pi + (2.0 * np.pi) * u[:, 3]
         gmax = np.radians(self.scenario.episode.initial_flight_path_max_deg)
         gamma = -gmax + (2.0 * gmax) * u[:, 4]
-        vel = speed_mps * np.stack([np.cos(gamma) * np.cos(heading),
-                                    np.cos(gamma) * np.sin(heading), np.sin(gamma)], axis=1)
+        vel = speed_mps * np.stack(
+            [np.cos(gamma) * np.cos(heading), np.cos(gamma) * np.sin(heading), np.sin(gamma)],
+            axis=1,
+        )
         return pos, vel
 
-    def check_reset(self, mask: np.ndarray | None = None, *, ucav_state: Any = None,
-                    target_state: Any = None) -> tuple[np.ndarray | None, State | None,
-                                                       State | None]:
+    def check_reset(
+        self, mask: np.ndarray | None = None, *, ucav_state: Any = None, target_state: Any = None
+    ) -> tuple[np.ndarray | None, State | None, State | None]:
         """Validate the arguments of :meth:`reset` without changing anything; returns them
         normalised: ``(mask, ucav_state, target_state)`` with ``(k, 3)`` arrays.
 
@@ -195,10 +224,12 @@ class TrackingSim:
         """
         mask = check_mask(mask, self.n)
         m = self.scenario.map
-        u = None if ucav_state is None else check_state("ucav_state", ucav_state, self.n,
-                                                         mask, m)
-        t = None if target_state is None else check_state("target_state", target_state,
-                                                           self.n, mask, m)
+        u = None if ucav_state is None else check_state("ucav_state", ucav_state, self.n, mask, m)
+        t = (
+            None
+            if target_state is None
+            else check_state("target_state", target_state, self.n, mask, m)
+        )
         rows = np.arange(self.n) if mask is None else np.flatnonzero(mask)
         check_start = getattr(self.ucav, "check_start", None)
         if u is not None and check_start is not None:
@@ -213,11 +244,13 @@ class TrackingSim:
             bad = np.flatnonzero(off > TARGET_SPEED_RTOL * want)
             if bad.size:
                 j = int(bad[0])
-                raise ValueError(f"reset option 'target_state': vel_mps of episode "
-                                 f"{int(rows[j])} has speed {speed[j]:.9g} m/s, but the "
-                                 f"{self.target.model!r} target flies at {want:g} m/s "
-                                 f"(scenario target speed; accepted within a relative "
-                                 f"{TARGET_SPEED_RTOL:g}, then rescaled to it)")
+                raise ValueError(
+                    f"reset option 'target_state': vel_mps of episode "
+                    f"{int(rows[j])} has speed {speed[j]:.9g} m/s, but the "
+                    f"{self.target.model!r} target flies at {want:g} m/s "
+                    f"(scenario target speed; accepted within a relative "
+                    f"{TARGET_SPEED_RTOL:g}, then rescaled to it)"
+                )
             near = off > SPEED_RTOL * want  # e.g. float32 arithmetic: onto the exact speed
             if near.any():
                 vel = t[1].copy()
@@ -225,9 +258,14 @@ class TrackingSim:
                 t = (t[0], vel)
         return mask, u, t
 
-    def reset(self, rng: Any = None, mask: np.ndarray | None = None,
-              *, ucav_state: State | None = None,
-              target_state: State | None = None) -> np.ndarray:
+    def reset(
+        self,
+        rng: Any = None,
+        mask: np.ndarray | None = None,
+        *,
+        ucav_state: State | None = None,
+        target_state: State | None = None,
+    ) -> np.ndarray:
         """Start new episodes for ``mask`` (all when None); returns the ``(n, 12)`` observation.
 
         ``rng``: the reset rows' random generators (:mod:`fdm_explorer.sim.streams`): a
@@ -240,8 +278,9 @@ class TrackingSim:
         Every argument is checked first (:meth:`check_reset`): a rejected reset changes
         nothing, the random generators included.
         """
-        mask, ucav_state, target_state = self.check_reset(mask, ucav_state=ucav_state,
-                                                          target_state=target_state)
+        mask, ucav_state, target_state = self.check_reset(
+            mask, ucav_state=ucav_state, target_state=target_state
+        )
         rows = range(self.n) if mask is None else np.flatnonzero(mask).tolist()
         if rng is not None:
             for r, g in zip(rows, row_generators(rng, len(rows)), strict=True):
@@ -277,8 +316,14 @@ class TrackingSim:
         return view
 
     def _observe(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return self.task.observe(self.ucav.pos_m, self.ucav.vel_mps, self.target.pos_m,
-                                 self.target.vel_mps, self.ucav.acc_mps2, self.last_action)
+        return self.task.observe(
+            self.ucav.pos_m,
+            self.ucav.vel_mps,
+            self.target.pos_m,
+            self.target.vel_mps,
+            self.ucav.acc_mps2,
+            self.last_action,
+        )
 
     # ---------------------------------------------------------------- step
 
@@ -292,8 +337,9 @@ class TrackingSim:
         """
         if not self._all_started:
             never = np.flatnonzero(~self._started).tolist()
-            raise ResetNeeded(f"TrackingSim.step: episodes {never} were never reset: call "
-                              "reset() first")
+            raise ResetNeeded(
+                f"TrackingSim.step: episodes {never} were never reset: call reset() first"
+            )
         act = validate_action(action, self.n)
         a_cmd = self.command.to_enu(act, self.ucav.vel_mps)
         self.target.step(self.step_count * self.tau_s, self.ucav.pos_m)
@@ -306,8 +352,9 @@ class TrackingSim:
         if self.terminal_penalty:  # an episode ended out of bounds, crashed or diverged
             reward[status != _OK] -= self.terminal_penalty
         # BHA: the command against the line of sight after the move (authors' code)
-        self.stats.update(reward, dist, a_cmd, rel, act, self.ucav.nz, self.ucav.ny,
-                          self.task.on_face)
+        self.stats.update(
+            reward, dist, a_cmd, rel, act, self.ucav.nz, self.ucav.ny, self.task.on_face
+        )
         terminated = np.empty(self.n, dtype=bool)
         truncated = np.empty(self.n, dtype=bool)
         finished: dict[int, dict[str, Any]] = {}
@@ -315,8 +362,9 @@ class TrackingSim:
             for i in np.flatnonzero(terminated | truncated):
                 word = TERMINATION_WORDS.get(Status(status[i]), "time_limit")
                 finished[int(i)] = self.stats.episode(int(i), word)
-        return StepResult(obs.copy(), reward.copy(), terminated, truncated, dist.copy(), a_cmd,
-                          finished)
+        return StepResult(
+            obs.copy(), reward.copy(), terminated, truncated, dist.copy(), a_cmd, finished
+        )
 
     def _flag_out_of_map(self, status: np.ndarray) -> None:
         m = self.scenario.map
@@ -330,19 +378,29 @@ _OUT_OF_BOUNDS = int(Status.OUT_OF_BOUNDS)
 
 
 @kernel
-def flag_out_of_map(pos: np.ndarray, half_width: float, h_min: float, h_max: float,
-                    status: np.ndarray) -> None:
+def flag_out_of_map(
+    pos: np.ndarray, half_width: float, h_min: float, h_max: float, status: np.ndarray
+) -> None:
     """Status OK rows whose position ``(x, y, h)`` is outside the map become OUT_OF_BOUNDS
     (the faces themselves are inside)."""
     for i in range(pos.shape[0]):
-        if status[i] == _OK and (abs(pos[i, 0]) > half_width or abs(pos[i, 1]) > half_width
-                                 or pos[i, 2] < h_min or pos[i, 2] > h_max):
+        if status[i] == _OK and (
+            abs(pos[i, 0]) > half_width
+            or abs(pos[i, 1]) > half_width
+            or pos[i, 2] < h_min
+            or pos[i, 2] > h_max
+        ):
             status[i] = _OUT_OF_BOUNDS
 
 
 @kernel
-def advance_rows(step_count: np.ndarray, status: np.ndarray, max_steps: int,
-                 terminated: np.ndarray, truncated: np.ndarray) -> bool:
+def advance_rows(
+    step_count: np.ndarray,
+    status: np.ndarray,
+    max_steps: int,
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+) -> bool:
     """Count the step; set terminated (status not OK) / truncated (time limit). Any done?"""
     any_done = False
     for i in range(step_count.shape[0]):

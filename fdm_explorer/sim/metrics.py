@@ -45,16 +45,25 @@ def bha_of(ax: float, ay: float, az: float, lx: float, ly: float, lz: float) -> 
 
 
 @kernel
-def update_rows(sums: np.ndarray, counts: np.ndarray, reward: np.ndarray, dist: np.ndarray,
-                accel: np.ndarray, los: np.ndarray, action: np.ndarray, nz: np.ndarray,
-                ny: np.ndarray, on_face: np.ndarray, d_th: float) -> None:
+def update_rows(
+    sums: np.ndarray,
+    counts: np.ndarray,
+    reward: np.ndarray,
+    dist: np.ndarray,
+    accel: np.ndarray,
+    los: np.ndarray,
+    action: np.ndarray,
+    nz: np.ndarray,
+    ny: np.ndarray,
+    on_face: np.ndarray,
+    d_th: float,
+) -> None:
     """Row kernel of :meth:`EpisodeStats.update`."""
     for i in range(sums.shape[0]):
         counts[i, 0] += 1
         sums[i, 0] += reward[i]
         sums[i, 1] += dist[i]
-        sums[i, 2] += bha_of(accel[i, 0], accel[i, 1], accel[i, 2],
-                             los[i, 0], los[i, 1], los[i, 2])
+        sums[i, 2] += bha_of(accel[i, 0], accel[i, 1], accel[i, 2], los[i, 0], los[i, 1], los[i, 2])
         sums[i, 3] += action[i, 0] ** 2 + action[i, 1] ** 2 + action[i, 2] ** 2
         sums[i, 4] = dist[i]
         sums[i, 5] = max(sums[i, 5], abs(nz[i]))
@@ -76,16 +85,16 @@ def behaviour_angle(accel_enu: np.ndarray, los_m: np.ndarray) -> np.ndarray:
     nl = np.sqrt(np.einsum("ij,ij->i", los_m, los_m))
     den = na * nl
     ok = den > 1e-12
-    cos = np.divide(np.einsum("ij,ij->i", accel_enu, los_m), den, out=np.zeros_like(den),
-                    where=ok)
+    cos = np.divide(np.einsum("ij,ij->i", accel_enu, los_m), den, out=np.zeros_like(den), where=ok)
     return np.where(ok, np.arccos(np.clip(cos, -1.0, 1.0)) * (1.0 / np.pi), 0.5)
 
 
 class EpisodeStats:
     """Running sums for ``n`` concurrent episodes."""
 
-    def __init__(self, n: int, capture_distance_m: float, tau_s: float,
-                 success_hold_ratio: float) -> None:
+    def __init__(
+        self, n: int, capture_distance_m: float, tau_s: float, success_hold_ratio: float
+    ) -> None:
         self.n = n
         self.d_th = capture_distance_m
         self.tau_s = tau_s
@@ -103,13 +112,32 @@ class EpisodeStats:
         self.counts[idx] = 0
         self.counts[idx, 1] = -1
 
-    def update(self, reward: np.ndarray, distance_m: np.ndarray, accel_cmd_enu: np.ndarray,
-               los_m: np.ndarray, action: np.ndarray, nz: np.ndarray, ny: np.ndarray,
-               on_face: np.ndarray) -> None:
+    def update(
+        self,
+        reward: np.ndarray,
+        distance_m: np.ndarray,
+        accel_cmd_enu: np.ndarray,
+        los_m: np.ndarray,
+        action: np.ndarray,
+        nz: np.ndarray,
+        ny: np.ndarray,
+        on_face: np.ndarray,
+    ) -> None:
         """Add one step: ``los_m`` is the line of sight (target - UCAV) after the move,
         ``on_face`` (n,) bool whether the UCAV ended the step on a map face."""
-        update_rows(self.sums, self.counts, reward, distance_m, accel_cmd_enu, los_m, action,
-                    nz, ny, on_face, self.d_th)
+        update_rows(
+            self.sums,
+            self.counts,
+            reward,
+            distance_m,
+            accel_cmd_enu,
+            los_m,
+            action,
+            nz,
+            ny,
+            on_face,
+            self.d_th,
+        )
 
     def episode(self, i: int, termination: str) -> dict[str, Any]:
         """The finished episode ``i``'s metrics as a plain dict (JSON-ready)."""
@@ -124,8 +152,12 @@ class EpisodeStats:
             "time_to_capture_s": capture_step * self.tau_s if captured else None,
             "hold_ratio": float(hold),
             "in_track_at_end": in_track_end,
-            "tracking_success": bool(captured and in_track_end and hold >= self.success_hold
-                                     and termination == "time_limit"),
+            "tracking_success": bool(
+                captured
+                and in_track_end
+                and hold >= self.success_hold
+                and termination == "time_limit"
+            ),
             "steps": n_steps,
             "episode_return": float(s[0]),
             "mean_reward": float(s[0] / steps),
@@ -146,7 +178,7 @@ def mar_blocks(mean_rewards: Sequence[float], block: int = MAR_BLOCK_EPISODES) -
     The last, partial block is averaged over the episodes it has.
     """
     r = np.asarray(mean_rewards, dtype=float)
-    return [float(r[i:i + block].mean()) for i in range(0, len(r), block)]
+    return [float(r[i : i + block].mean()) for i in range(0, len(r), block)]
 
 
 def summarize(episodes: Iterable[dict[str, Any]]) -> dict[str, Any]:

@@ -42,8 +42,9 @@ def check_seed(seed: Any, what: str = "seed") -> int | None:
     return int(seed)
 
 
-def episode_generator(seed: int | None, episode: int,
-                      stream: int = ENV_STREAM) -> np.random.Generator:
+def episode_generator(
+    seed: int | None, episode: int, stream: int = ENV_STREAM
+) -> np.random.Generator:
     """The generator of episode ``episode`` of ``seed`` (fresh entropy when ``seed`` is
     None): ``SeedSequence(seed, spawn_key=(episode, stream))``."""
     if seed is None:
@@ -51,8 +52,9 @@ def episode_generator(seed: int | None, episode: int,
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(episode, stream)))
 
 
-def episode_generators(seed: int | None, lo: int, hi: int,
-                       stream: int = ENV_STREAM) -> list[np.random.Generator]:
+def episode_generators(
+    seed: int | None, lo: int, hi: int, stream: int = ENV_STREAM
+) -> list[np.random.Generator]:
     """:func:`episode_generator` of episodes ``lo .. hi - 1``."""
     return [episode_generator(seed, i, stream) for i in range(lo, hi)]
 
@@ -71,8 +73,10 @@ def check_row_states(states: Any, n: int) -> None:
     vector env's checkpoint: one per sub-environment)."""
     if not isinstance(states, list) or len(states) != n:
         got = f"{len(states)} states" if isinstance(states, list) else type(states).__name__
-        raise ValueError(f"RNG states of another layout ({got}) cannot restore {n} "
-                         "sub-environments: one state per sub-environment expected")
+        raise ValueError(
+            f"RNG states of another layout ({got}) cannot restore {n} "
+            "sub-environments: one state per sub-environment expected"
+        )
 
 
 def row_generators(rng: Any, k: int, what: str = "rng") -> list[np.random.Generator]:
@@ -83,6 +87,8 @@ def row_generators(rng: Any, k: int, what: str = "rng") -> list[np.random.Genera
         return rng.spawn(k)
     gens = list(rng)
     if len(gens) != k or not all(isinstance(g, np.random.Generator) for g in gens):
-        raise ValueError(f"{what} must be a numpy Generator or a sequence of {k} of them "
-                         f"(one per reset episode), got {len(gens)} items")
+        raise ValueError(
+            f"{what} must be a numpy Generator or a sequence of {k} of them "
+            f"(one per reset episode), got {len(gens)} items"
+        )
     return gens

@@ -85,17 +85,21 @@ class Target:
         self.n = n
         self.tau_s = tau_s
         self.components = cfg.components
-        speeds = [cfg.evasive_speed_mps if m == "evasive" else cfg.speed_mps
-                  for m in self.components]
+        speeds = [
+            cfg.evasive_speed_mps if m == "evasive" else cfg.speed_mps for m in self.components
+        ]
         self._speeds = np.array(speeds)
-        weights = np.array([cfg.mixture[m] for m in self.components]) \
-            if cfg.model == "mixture" else np.ones(1)
+        weights = (
+            np.array([cfg.mixture[m] for m in self.components])
+            if cfg.model == "mixture"
+            else np.ones(1)
+        )
         self._cum = np.cumsum(weights) / weights.sum()
         self.kind = np.zeros(n, dtype=np.int8)  # mixture: each row's model (components index)
         self.speed_mps = float(max(speeds))
-        self.dyn = KinematicDynamics(n, tau_s, v_max_mps=self.speed_mps,
-                                     v_min_mps=self.speed_mps,
-                                     map_cfg=map_cfg, clip=True)
+        self.dyn = KinematicDynamics(
+            n, tau_s, v_max_mps=self.speed_mps, v_min_mps=self.speed_mps, map_cfg=map_cfg, clip=True
+        )
         self.command = AccelerationCommand(cfg.n_f, cfg.n_g)
         self.phase = np.zeros(n)
         self._action = np.zeros((n, 3))
@@ -116,8 +120,9 @@ class Target:
     def vel_mps(self) -> np.ndarray:
         return self.dyn.vel_mps
 
-    def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray, rng: Any,
-              mask: np.ndarray | None = None) -> None:
+    def reset(
+        self, pos_m: np.ndarray, vel_mps: np.ndarray, rng: Any, mask: np.ndarray | None = None
+    ) -> None:
         """Start the targets of ``mask`` (all when None) at ``(pos_m, vel_mps)`` of the reset
         rows; ``rng``: those rows' generators, or one whose spawned children they get
         (:func:`~fdm_explorer.sim.streams.row_generators`). Each
@@ -149,8 +154,9 @@ class Target:
         at[rows] += 1
         return out
 
-    def _draw_components(self, pos_m: np.ndarray, vel_mps: np.ndarray, u: np.ndarray,
-                         mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    def _draw_components(
+        self, pos_m: np.ndarray, vel_mps: np.ndarray, u: np.ndarray, mask: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``mixture``: the model of each reset row from its uniform draw ``u`` (k,), its
         speed set and the start velocities scaled to it; returns the starts of the reset
         rows."""
@@ -158,8 +164,7 @@ class Target:
         vel = np.array(vel_mps, dtype=float)
         if mask is not None and vel.shape[0] == self.n:
             pos, vel = pos[mask], vel[mask]
-        kind = np.minimum(np.searchsorted(self._cum, u, side="right"),
-                          len(self.components) - 1)
+        kind = np.minimum(np.searchsorted(self._cum, u, side="right"), len(self.components) - 1)
         idx = slice(None) if mask is None else mask
         self.kind[idx] = kind
         speed = self._speeds[kind]
@@ -169,8 +174,7 @@ class Target:
         vel *= np.divide(speed, norm, out=np.ones_like(norm), where=norm > 0)[:, None]
         return pos, vel
 
-    def start_states(self, pos_m: np.ndarray, vel_mps: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
+    def start_states(self, pos_m: np.ndarray, vel_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The model's starts from drawn ``(k, 3)`` states: ``random-aircraft`` turns a start
         without room to turn toward the map's centre (module docstring); every other model
         (and every start with room) is returned as drawn. Draws nothing."""
@@ -178,9 +182,17 @@ class Target:
             return pos_m, vel_mps
         vel = np.array(vel_mps, dtype=float)
         m = self.dyn.map
-        _aircraft_starts(np.asarray(pos_m, dtype=float), vel, self.cfg.n_f, m.half_width_m,
-                         m.h_min_m, m.h_max_m, self.cfg.face_margin_m,
-                         self.cfg.face_hysteresis_m, self.tau_s)
+        _aircraft_starts(
+            np.asarray(pos_m, dtype=float),
+            vel,
+            self.cfg.n_f,
+            m.half_width_m,
+            m.h_min_m,
+            m.h_max_m,
+            self.cfg.face_margin_m,
+            self.cfg.face_hysteresis_m,
+            self.tau_s,
+        )
         return pos_m, vel
 
     def action(self, t_s: np.ndarray, ucav_pos_m: np.ndarray) -> np.ndarray:
@@ -193,15 +205,27 @@ class Target:
         elif self.model == "random-aircraft":  # the same draws, flown within n_f, off the faces
             a[:] = self._turns(self._all)
             m = self.dyn.map
-            _aircraft_rows(self.pos_m, self.vel_mps, a, self.cfg.n_f, m.half_width_m,
-                           m.h_min_m, m.h_max_m, self.cfg.face_margin_m,
-                           self.cfg.face_hysteresis_m, self.tau_s, self.side, self.climb)
+            _aircraft_rows(
+                self.pos_m,
+                self.vel_mps,
+                a,
+                self.cfg.n_f,
+                m.half_width_m,
+                m.h_min_m,
+                m.h_max_m,
+                self.cfg.face_margin_m,
+                self.cfg.face_hysteresis_m,
+                self.tau_s,
+                self.side,
+                self.climb,
+            )
         elif self.model == "straight":
             a[:] = 0.0
         elif self.model == "weave":
             a[:] = 0.0
             a[:, 0] = self.cfg.weave_amplitude * np.sin(
-                2.0 * np.pi * t_s / self.cfg.weave_period_s + self.phase)
+                2.0 * np.pi * t_s / self.cfg.weave_period_s + self.phase
+            )
         else:  # evasive: accelerate along the away-from-UCAV direction
             a[:] = self._evasive(slice(None), ucav_pos_m)
         return a
@@ -231,7 +255,8 @@ class Target:
                 a[rows] = self._turns(rows)
             elif model == "weave":
                 a[rows, 0] = self.cfg.weave_amplitude * np.sin(
-                    2.0 * np.pi * t_s[rows] / self.cfg.weave_period_s + self.phase[rows])
+                    2.0 * np.pi * t_s[rows] / self.cfg.weave_period_s + self.phase[rows]
+                )
             else:
                 a[rows] = self._evasive(rows, ucav_pos_m)
         return a
@@ -252,8 +277,16 @@ def _to_signed(a: np.ndarray) -> None:
 
 
 @kernel
-def escape_clearance(x: float, y: float, cos_p: float, sin_p: float, side: float,
-                     radius: float, half_width: float, lead: float = 0.0) -> float:
+def escape_clearance(
+    x: float,
+    y: float,
+    cos_p: float,
+    sin_p: float,
+    side: float,
+    radius: float,
+    half_width: float,
+    lead: float = 0.0,
+) -> float:
     """Least clearance [m] from the side faces (``|x|, |y| <= half_width``) of a level turn
     of ``radius`` to ``side`` (+1 right, -1 left) from ``(x, y)`` heading ``(cos_p,
     sin_p)``, flown after ``lead`` metres straight on (the levelling-off) until it heads
@@ -286,15 +319,24 @@ def _level_off_run(speed: float, sin_t: float, cos_t: float, n_f: float) -> floa
 
 
 @kernel
-def _floor_ceiling_near(h: float, speed: float, sin_t: float, cos_t: float, n_f: float,
-                        h_lo: float, h_hi: float, margin: float, tau: float) -> int:
+def _floor_ceiling_near(
+    h: float,
+    speed: float,
+    sin_t: float,
+    cos_t: float,
+    n_f: float,
+    h_lo: float,
+    h_hi: float,
+    margin: float,
+    tau: float,
+) -> int:
     """Would a full pull-out after one more cycle of the worst normal command end within
     ``margin`` of the floor ``h_lo`` (1) or the ceiling ``h_hi`` (-1)? 0: neither."""
     if speed <= 0.0:
         return 0
     gamma = math.atan2(sin_t, cos_t)
     d_gamma = G_MPS2 * (n_f - cos_t) * tau / speed  # one cycle of the full normal command
-    r_v = speed * speed / (G_MPS2 * (n_f - 1.0))     # pull-out radius (at least the real one)
+    r_v = speed * speed / (G_MPS2 * (n_f - 1.0))  # pull-out radius (at least the real one)
     h_next = h + speed * tau * sin_t
     g_dn = gamma - d_gamma
     low = h_next - (r_v * (1.0 - math.cos(g_dn)) if g_dn < 0.0 else 0.0)
@@ -308,9 +350,20 @@ def _floor_ceiling_near(h: float, speed: float, sin_t: float, cos_t: float, n_f:
 
 
 @kernel
-def _aircraft_rows(pos: np.ndarray, vel: np.ndarray, act: np.ndarray, n_f: float,
-                   half_width: float, h_lo: float, h_hi: float, margin: float, hyst: float,
-                   tau: float, side: np.ndarray, climb: np.ndarray) -> None:
+def _aircraft_rows(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    act: np.ndarray,
+    n_f: float,
+    half_width: float,
+    h_lo: float,
+    h_hi: float,
+    margin: float,
+    hyst: float,
+    tau: float,
+    side: np.ndarray,
+    climb: np.ndarray,
+) -> None:
     """Row kernel of ``random-aircraft`` (module docstring): ``act`` holds the random draws
     in [-1, 1) (lateral, 0, normal) and becomes the flown action; ``side`` is the escape
     turn held per row (0 none, +1 right, -1 left) and ``climb`` the vertical guard held
@@ -352,9 +405,9 @@ def _aircraft_rows(pos: np.ndarray, vel: np.ndarray, act: np.ndarray, n_f: float
         if side[i] != 0 and speed > 0.0:  # the held turn, until heading at the centre
             s = float(side[i])
             err = math.atan2(-y, -x) - math.atan2(sin_p, cos_p)  # centre's bearing - heading
-            turn = (-s * err) % (2.0 * math.pi)                 # still to turn on this side
+            turn = (-s * err) % (2.0 * math.pi)  # still to turn on this side
             if turn > 2.0 * math.pi - 2.0 * lat_max * tau / speed:
-                turn -= 2.0 * math.pi                            # just past it: come back
+                turn -= 2.0 * math.pi  # just past it: come back
             if x == 0.0 and y == 0.0:
                 turn = 0.0
             a_lat = min(max(s * turn * speed / tau, -lat_max), lat_max)
@@ -380,9 +433,17 @@ def _aircraft_rows(pos: np.ndarray, vel: np.ndarray, act: np.ndarray, n_f: float
 
 
 @kernel
-def _aircraft_starts(pos: np.ndarray, vel: np.ndarray, n_f: float, half_width: float,
-                     h_lo: float, h_hi: float, margin: float, hyst: float,
-                     tau: float) -> None:
+def _aircraft_starts(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    n_f: float,
+    half_width: float,
+    h_lo: float,
+    h_hi: float,
+    margin: float,
+    hyst: float,
+    tau: float,
+) -> None:
     """``random-aircraft`` starts, in place: a start whose better escape turn is within the
     release clearance heads at the map's centre; one near the floor or ceiling starts
     level."""
@@ -393,14 +454,15 @@ def _aircraft_starts(pos: np.ndarray, vel: np.ndarray, n_f: float, half_width: f
         sin_t, cos_t, sin_p, cos_p = frame_of(vx, vy, vz)
         x, y = pos[i, 0], pos[i, 1]
         changed = False
-        if _floor_ceiling_near(pos[i, 2], speed, sin_t, cos_t, n_f, h_lo, h_hi, margin,
-                               tau) != 0:
+        if _floor_ceiling_near(pos[i, 2], speed, sin_t, cos_t, n_f, h_lo, h_hi, margin, tau) != 0:
             sin_t, cos_t = 0.0, 1.0
             changed = True
         radius = speed * speed / lat_max
         lead = _level_off_run(speed, sin_t, cos_t, n_f)
-        best = max(escape_clearance(x, y, cos_p, sin_p, 1.0, radius, half_width, lead),
-                   escape_clearance(x, y, cos_p, sin_p, -1.0, radius, half_width, lead))
+        best = max(
+            escape_clearance(x, y, cos_p, sin_p, 1.0, radius, half_width, lead),
+            escape_clearance(x, y, cos_p, sin_p, -1.0, radius, half_width, lead),
+        )
         d = math.sqrt(x * x + y * y)
         if best < margin + 2.0 * speed * tau + hyst and d > 0.0:
             cos_p, sin_p = -x / d, -y / d
@@ -413,8 +475,9 @@ def _aircraft_starts(pos: np.ndarray, vel: np.ndarray, n_f: float, half_width: f
 
 
 @kernel
-def escape_clearances(pos: np.ndarray, vel: np.ndarray, n_f: float, half_width: float,
-                      lag_s: float, out: np.ndarray) -> None:
+def escape_clearances(
+    pos: np.ndarray, vel: np.ndarray, n_f: float, half_width: float, lag_s: float, out: np.ndarray
+) -> None:
     """Batched :func:`escape_clearance` at load factor ``n_f``: ``out[i] = (right, left)``,
     the least side-face clearance [m] of each full-rate level escape turn of aircraft ``i``
     (levelling off first, and flying straight on for ``lag_s`` of response before the
@@ -426,7 +489,9 @@ def escape_clearances(pos: np.ndarray, vel: np.ndarray, n_f: float, half_width: 
         sin_t, cos_t, sin_p, cos_p = frame_of(vx, vy, vz)
         radius = speed * speed / lat_max
         lead = _level_off_run(speed, sin_t, cos_t, n_f) + speed * lag_s
-        out[i, 0] = escape_clearance(pos[i, 0], pos[i, 1], cos_p, sin_p, 1.0, radius,
-                                     half_width, lead)
-        out[i, 1] = escape_clearance(pos[i, 0], pos[i, 1], cos_p, sin_p, -1.0, radius,
-                                     half_width, lead)
+        out[i, 0] = escape_clearance(
+            pos[i, 0], pos[i, 1], cos_p, sin_p, 1.0, radius, half_width, lead
+        )
+        out[i, 1] = escape_clearance(
+            pos[i, 0], pos[i, 1], cos_p, sin_p, -1.0, radius, half_width, lead
+        )

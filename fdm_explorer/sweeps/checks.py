@@ -17,8 +17,18 @@ from fdm_explorer.sweeps.grid import REPORTED, Sweep, specs
 
 #: The settings that decide what :func:`check_trials` builds (trials equal in these are
 #: checked once).
-CHECKED = ("dynamics", "level", "target", "cycle_s", "aircraft", "scenario", "boundary",
-           "init_model", "net_arch", "activation")
+CHECKED = (
+    "dynamics",
+    "level",
+    "target",
+    "cycle_s",
+    "aircraft",
+    "scenario",
+    "boundary",
+    "init_model",
+    "net_arch",
+    "activation",
+)
 
 
 def check_config(cfg: Any) -> None:
@@ -52,9 +62,19 @@ def check_trials(sweep: Sweep, where: str) -> None:
 
 
 #: Columns of results.csv that hold numbers (with every metric column): empty or finite.
-NUMERIC = ("attempts", "retries", "wall_s", "train_s", "eval_s", "resumed_from_step",
-           "timesteps", "episodes_trained", "run_train_wall_s", "best_validation_step",
-           "best_validation_tracking")
+NUMERIC = (
+    "attempts",
+    "retries",
+    "wall_s",
+    "train_s",
+    "eval_s",
+    "resumed_from_step",
+    "timesteps",
+    "episodes_trained",
+    "run_train_wall_s",
+    "best_validation_step",
+    "best_validation_tracking",
+)
 STATUSES = ("ok", "failed", "pending")
 
 
@@ -70,8 +90,10 @@ def read_results(out: Path, sweep: Sweep) -> list[dict[str, Any]]:
     path = out / RESULTS
     if not path.is_file():
         raise ValueError(f"{str(out)!r} has no {RESULTS}: run its sweep first")
-    fix = (f"; the report is left as it was (rerun fdm-explorer sweep {out / 'sweep.toml'} "
-           f"--out-dir {out} to write {RESULTS} again from the trials' records)")
+    fix = (
+        f"; the report is left as it was (rerun fdm-explorer sweep {out / 'sweep.toml'} "
+        f"--out-dir {out} to write {RESULTS} again from the trials' records)"
+    )
     text = path.read_bytes().decode("utf-8", errors="surrogateescape")
     reader = csv.reader(io.StringIO(text, newline=""))
     table = _rows(reader, path, fix)
@@ -91,27 +113,35 @@ def read_results(out: Path, sweep: Sweep) -> list[dict[str, Any]]:
     for n, (line, cells) in enumerate(body, start=1):
         where = f"{path}: row {n} (line {line})"
         if len(cells) != len(header):
-            raise ValueError(f"{where} has {len(cells)} of {len(header)} columns (a truncated "
-                             f"or damaged file){fix}")
+            raise ValueError(
+                f"{where} has {len(cells)} of {len(header)} columns (a truncated "
+                f"or damaged file){fix}"
+            )
         for col, value in zip(header, cells, strict=True):
             if any("\udc80" <= ch <= "\udcff" for ch in value):
                 raise ValueError(f"{where}, column {col!r}: not UTF-8 text{fix}")
         row = dict(zip(header, cells, strict=True))
         key = (row["trial"], row["test"])
         if key not in plan:
-            raise ValueError(f"{where}, column 'trial': {row['trial']!r}"
-                             + (f" (test {row['test']!r})" if row["test"] else "")
-                             + f" is no task of the sweep's plan{fix}")
+            raise ValueError(
+                f"{where}, column 'trial': {row['trial']!r}"
+                + (f" (test {row['test']!r})" if row["test"] else "")
+                + f" is no task of the sweep's plan{fix}"
+            )
         if key in seen:
-            raise ValueError(f"{where}: trial {row['trial']!r} appears again (row {seen[key]})"
-                             f"{fix}")
+            raise ValueError(
+                f"{where}: trial {row['trial']!r} appears again (row {seen[key]}){fix}"
+            )
         seen[key] = n
         _check_row(row, plan[key], header, [*HEAD, *sweep.axes], fixed, where, fix)
         out_rows.append({k: value_of(v) for k, v in row.items()})
     for (tid, test), _ in plan.items():
         if (tid, test) not in seen:
-            raise ValueError(f"{path} has no row for trial {tid!r}"
-                             + (f" (test {test!r})" if test else "") + f"{fix}")
+            raise ValueError(
+                f"{path} has no row for trial {tid!r}"
+                + (f" (test {test!r})" if test else "")
+                + f"{fix}"
+            )
     return out_rows
 
 
@@ -127,9 +157,15 @@ def _rows(reader: Any, path: Path, fix: str) -> list[tuple[int, list[str]]]:
     return rows
 
 
-def _check_row(row: dict[str, str], planned: tuple[dict[str, Any], dict[str, Any]],
-               header: list[str], settings: list[str], fixed: list[str], where: str,
-               fix: str) -> None:
+def _check_row(
+    row: dict[str, str],
+    planned: tuple[dict[str, Any], dict[str, Any]],
+    header: list[str],
+    settings: list[str],
+    fixed: list[str],
+    where: str,
+    fix: str,
+) -> None:
     from fdm_explorer.sweeps.table import cell
     from fdm_explorer.sweeps.trial import base_row
 
@@ -137,11 +173,13 @@ def _check_row(row: dict[str, str], planned: tuple[dict[str, Any], dict[str, Any
     want = {k: cell(v) for k, v in base_row(spec, spec.get("policy", "sac"), test).items()}
     for col in settings:
         if row[col] != want.get(col, ""):
-            raise ValueError(f"{where}, column {col!r}: {row[col]!r}, the plan's "
-                             f"{want.get(col, '')!r}{fix}")
+            raise ValueError(
+                f"{where}, column {col!r}: {row[col]!r}, the plan's {want.get(col, '')!r}{fix}"
+            )
     if row["status"] not in STATUSES:
-        raise ValueError(f"{where}, column 'status': {row['status']!r} is not one of "
-                         f"{', '.join(STATUSES)}{fix}")
+        raise ValueError(
+            f"{where}, column 'status': {row['status']!r} is not one of {', '.join(STATUSES)}{fix}"
+        )
     for col in [*NUMERIC, *(c for c in header if c not in fixed)]:
         value = row[col]
         if value == "":
@@ -151,5 +189,7 @@ def _check_row(row: dict[str, str], planned: tuple[dict[str, Any], dict[str, Any
         except ValueError:
             raise ValueError(f"{where}, column {col!r}: {value!r} is not a number{fix}") from None
         if not math.isfinite(number):
-            raise ValueError(f"{where}, column {col!r}: {value} is not finite (an empty cell "
-                             f"marks a missing value){fix}")
+            raise ValueError(
+                f"{where}, column {col!r}: {value} is not finite (an empty cell "
+                f"marks a missing value){fix}"
+            )

@@ -45,7 +45,8 @@ def address_text(text: str) -> str:
     if m is None or (port is None and not m["client"]) or (port and not 1 <= int(port) <= 65535):
         raise argparse.ArgumentTypeError(
             f"{text!r} is no Ray address: give auto, HOST:PORT (a cluster's GCS, e.g. "
-            "10.0.0.1:6379) or ray://HOST:PORT (its Ray Client server)")
+            "10.0.0.1:6379) or ray://HOST:PORT (its Ray Client server)"
+        )
     return text
 
 
@@ -68,16 +69,20 @@ def reach(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> str:
 
             target = canonicalize_bootstrap_address_or_die("auto")
         except Exception as exc:  # ConnectionError: none found; anything Ray raises
-            raise ValueError(f"--address auto: no running Ray cluster found on this machine "
-                             f"({' '.join(str(exc).split())[:200]}): start one with ray start "
-                             "--head, or give its HOST:PORT") from None
+            raise ValueError(
+                f"--address auto: no running Ray cluster found on this machine "
+                f"({' '.join(str(exc).split())[:200]}): start one with ray start "
+                "--head, or give its HOST:PORT"
+            ) from None
     host, port = host_port(target)
     try:
         socket.create_connection((host, port), timeout=timeout_s).close()
     except OSError as exc:
         why = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
-        raise ValueError(f"--address {address}: cannot reach a Ray cluster at {host}:{port} "
-                         f"within {timeout_s:g} s ({why}); nothing was written") from None
+        raise ValueError(
+            f"--address {address}: cannot reach a Ray cluster at {host}:{port} "
+            f"within {timeout_s:g} s ({why}); nothing was written"
+        ) from None
     return target
 
 
@@ -92,8 +97,13 @@ def local_cpus(cpus: int | None) -> int:
     return cpus or os.cpu_count() or 1
 
 
-def check_cpus(specs: Sequence[dict[str, Any]], total: int, where: str,
-               say: Callable[[str], None] | None = None, grows: bool = False) -> None:
+def check_cpus(
+    specs: Sequence[dict[str, Any]],
+    total: int,
+    where: str,
+    say: Callable[[str], None] | None = None,
+    grows: bool = False,
+) -> None:
     """Refuse (one-line ``ValueError``) a task asking for more CPUs than ``total`` (the
     Ray's: ``where`` says whose); on a cluster that ``grows``, say once (``say``) which
     tasks wait for it and what they ask for instead."""
@@ -101,12 +111,17 @@ def check_cpus(specs: Sequence[dict[str, Any]], total: int, where: str,
     if not big:
         return
     most = max(big, key=lambda s: s["cpus"])
-    names = ", ".join(s["id"] for s in big[:3]) + (f" and {len(big) - 3} more"
-                                                    if len(big) > 3 else "")
+    names = ", ".join(s["id"] for s in big[:3]) + (
+        f" and {len(big) - 3} more" if len(big) > 3 else ""
+    )
     if grows and say is not None:
-        say(f"{len(big)} task(s) ({names}) ask for up to {most['cpus']} CPUs each, more than "
-            f"{where}'s {total} now: they wait until the cluster grows (its autoscaler)")
+        say(
+            f"{len(big)} task(s) ({names}) ask for up to {most['cpus']} CPUs each, more than "
+            f"{where}'s {total} now: they wait until the cluster grows (its autoscaler)"
+        )
         return
-    raise ValueError(f"{len(big)} task(s) ({names}) ask for {most['cpus']} CPUs each "
-                     f"([resources] cpus, or a linked axis value's cpus), more than {where}'s "
-                     f"{total}: they would wait forever; ask for at most {total}")
+    raise ValueError(
+        f"{len(big)} task(s) ({names}) ask for {most['cpus']} CPUs each "
+        f"([resources] cpus, or a linked axis value's cpus), more than {where}'s "
+        f"{total}: they would wait forever; ask for at most {total}"
+    )

@@ -88,8 +88,12 @@ class Tally:
         return sum(self.walls) / len(self.walls) * left / max(1, self.slots)
 
 
-def init_ray(ray: Any, address: str | None, cpus: int | None, dashboard: bool | None,
-             ) -> tuple[bool, int]:
+def init_ray(
+    ray: Any,
+    address: str | None,
+    cpus: int | None,
+    dashboard: bool | None,
+) -> tuple[bool, int]:
     """Start a local Ray (``cpus``) or join ``address``; ``(started here, cluster CPUs)``.
     A local Ray's workers inherit this process's environment (``PYTHONPATH`` included); a
     cluster's nodes need the package installed. A SIGTERM handler of this process (the
@@ -121,11 +125,18 @@ def init_ray(ray: Any, address: str | None, cpus: int | None, dashboard: bool | 
     return started, int(ray.cluster_resources().get("CPU", 1))
 
 
-def run_sweep(sweep: Sweep, out: Path, *, address: str | None = None, cpus: int | None = None,
-              retries: int = 0, dashboard: bool | None = False,
-              view: Callable[[Tally, str | None], None] | None = None,
-              start: Callable[[], None] | None = None,
-              note: Callable[[str], None] | None = None) -> Tally:
+def run_sweep(
+    sweep: Sweep,
+    out: Path,
+    *,
+    address: str | None = None,
+    cpus: int | None = None,
+    retries: int = 0,
+    dashboard: bool | None = False,
+    view: Callable[[Tally, str | None], None] | None = None,
+    start: Callable[[], None] | None = None,
+    note: Callable[[str], None] | None = None,
+) -> Tally:
     """Run every unfinished task of ``sweep`` into ``out`` (see the module's doc); returns
     the counts. A finished trial whose files are missing or damaged (:func:`trial.damaged
     <fdm_explorer.sweeps.trial.damaged>`) is run again, its folder set aside, and ``note``
@@ -151,9 +162,11 @@ def run_sweep(sweep: Sweep, out: Path, *, address: str | None = None, cpus: int 
         for tid, why in redo.items():
             _redo(out, tid, why)
         if redo and note is not None:
-            note(f"{len(redo)} finished trial(s) run again, their files missing or damaged: "
-                 + "; ".join(f"{tid} ({why})" for tid, why in redo.items())
-                 + f" (what was left of them is in {out / 'set-aside'})")
+            note(
+                f"{len(redo)} finished trial(s) run again, their files missing or damaged: "
+                + "; ".join(f"{tid} ({why})" for tid, why in redo.items())
+                + f" (what was left of them is in {out / 'set-aside'})"
+            )
         _note_best(tally, out, sweep)
         write_table(out, sweep)
         if todo:
@@ -164,8 +177,14 @@ def run_sweep(sweep: Sweep, out: Path, *, address: str | None = None, cpus: int 
     return tally
 
 
-def _connect(todo: list[dict[str, Any]], address: str | None, cpus: int | None,
-             dashboard: bool | None, tally: Tally, note: Callable[[str], None] | None) -> Any:
+def _connect(
+    todo: list[dict[str, Any]],
+    address: str | None,
+    cpus: int | None,
+    dashboard: bool | None,
+    tally: Tally,
+    note: Callable[[str], None] | None,
+) -> Any:
     """Ray, started or joined for ``todo`` once its CPUs are checked (see run_sweep)."""
     ray = require("ray")
     if address is None:
@@ -174,10 +193,15 @@ def _connect(todo: list[dict[str, Any]], address: str | None, cpus: int | None,
         address = reach(address)
     slow = None
     if address is not None and note is not None:  # an open port that is no Ray GCS: say so
-        slow = threading.Timer(cluster.CONNECT_TIMEOUT_S, note, [
-            f"still joining the Ray cluster at {address} after {cluster.CONNECT_TIMEOUT_S:g} s "
-            "(it answered, but is it a Ray cluster's GCS port? Ray itself waits minutes; "
-            "Ctrl-C stops it)"])
+        slow = threading.Timer(
+            cluster.CONNECT_TIMEOUT_S,
+            note,
+            [
+                f"still joining the Ray cluster at {address} after {cluster.CONNECT_TIMEOUT_S:g} s "
+                "(it answered, but is it a Ray cluster's GCS port? Ray itself waits minutes; "
+                "Ctrl-C stops it)"
+            ],
+        )
         slow.daemon = True
         slow.start()
     try:
@@ -201,13 +225,21 @@ def _redo(out: Path, tid: str, why: str) -> None:
 
     rd = tr.run_dir(out, tid)
     aside = set_aside(out, tid, rd) if rd.exists() else None
-    tr.append_record(out, tid, {"at": tr.now_iso(), "run_again": why,
-                                "set_aside": str(aside) if aside else None})
+    tr.append_record(
+        out, tid, {"at": tr.now_iso(), "run_again": why, "set_aside": str(aside) if aside else None}
+    )
     tr.record_path(out, tid).unlink(missing_ok=True)
 
 
-def _drive(ray: Any, todo: list[dict[str, Any]], out: Path, sweep: Sweep, retries: int,
-           tally: Tally, view: Callable[[Tally, str | None], None] | None) -> None:
+def _drive(
+    ray: Any,
+    todo: list[dict[str, Any]],
+    out: Path,
+    sweep: Sweep,
+    retries: int,
+    tally: Tally,
+    view: Callable[[Tally, str | None], None] | None,
+) -> None:
     task = ray.remote(max_retries=0, retry_exceptions=False)(_run_spec)
     tries: dict[str, int] = {}
     inflight: dict[Any, dict[str, Any]] = {}
@@ -240,9 +272,16 @@ def _drive(ray: Any, todo: list[dict[str, Any]], out: Path, sweep: Sweep, retrie
         raise
 
 
-def _collect(ray: Any, ref: Any, spec: dict[str, Any], out: Path, retries: int,
-             tries: dict[str, int], tally: Tally, submit: Callable[[dict[str, Any]], None],
-             ) -> str:
+def _collect(
+    ray: Any,
+    ref: Any,
+    spec: dict[str, Any],
+    out: Path,
+    retries: int,
+    tries: dict[str, int],
+    tally: Tally,
+    submit: Callable[[dict[str, Any]], None],
+) -> str:
     """One finished Ray task: its row, or its failure recorded (and retried); the line
     the view prints."""
     tid = spec["id"]
@@ -256,8 +295,9 @@ def _collect(ray: Any, ref: Any, spec: dict[str, Any], out: Path, retries: int,
         tr.record_failure(out, spec, err, attempt, final)
         if final:
             tally.failed += 1
-            return (f"{tid}: failed after {tries[tid]} attempt(s): {err}"
-                    + (" (a validation error: not retried)" if invalid else ""))
+            return f"{tid}: failed after {tries[tid]} attempt(s): {err}" + (
+                " (a validation error: not retried)" if invalid else ""
+            )
         tally.retried += 1
         submit(spec)
         return f"{tid}: attempt {tries[tid] - 1} failed ({err}); retrying"
@@ -265,9 +305,11 @@ def _collect(ray: Any, ref: Any, spec: dict[str, Any], out: Path, retries: int,
     tally.walls.append(float(row.get("wall_s") or 0.0))
     metric = row["rows"][0].get("tracking_success_rate")
     resumed = row["rows"][0].get("resumed_from_step")
-    return (f"{tid}: done in {row.get('wall_s', 0):.0f} s on {row.get('host')}"
-            + (f", resumed from step {resumed:,}" if resumed else "")
-            + (f"; tracking success {metric:.1%}" if isinstance(metric, float) else ""))
+    return (
+        f"{tid}: done in {row.get('wall_s', 0):.0f} s on {row.get('host')}"
+        + (f", resumed from step {resumed:,}" if resumed else "")
+        + (f"; tracking success {metric:.1%}" if isinstance(metric, float) else "")
+    )
 
 
 def _note_best(tally: Tally, out: Path, sweep: Sweep) -> None:

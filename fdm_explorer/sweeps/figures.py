@@ -13,15 +13,15 @@ import numpy as np
 from fdm_explorer.reports.plots import save_figure
 
 
-def plot_profiles(profiles: dict[str, np.ndarray], taus: np.ndarray, path: Path,
-                  name: str) -> Path:
+def plot_profiles(profiles: dict[str, np.ndarray], taus: np.ndarray, path: Path, name: str) -> Path:
     """One line per method: the share of its runs (all tasks) scoring above each value."""
     import matplotlib.pyplot as plt
     from rliable import plot_utils
 
     fig, ax = plt.subplots(figsize=(7.0, 4.4))
-    plot_utils.plot_performance_profiles(profiles, taus, ax=ax, xlabel=f"{name} (tau)",
-                                         ylabel="share of runs scoring > tau")
+    plot_utils.plot_performance_profiles(
+        profiles, taus, ax=ax, xlabel=f"{name} (tau)", ylabel="share of runs scoring > tau"
+    )
     ax.legend(list(profiles), fontsize=8, loc="lower left")
     ax.set_title(f"performance profile: {name}", fontsize=10)
     fig.tight_layout()

@@ -46,20 +46,25 @@ class SweepLock:
             self.fh = open(out / LOCK, "a+")  # noqa: SIM115 (held for the sweep's life)
         except OSError as exc:
             self._undo()
-            raise ValueError(f"--out-dir {str(out)!r}: cannot write there "
-                             f"({exc.strerror or exc})") from None
+            raise ValueError(
+                f"--out-dir {str(out)!r}: cannot write there ({exc.strerror or exc})"
+            ) from None
         try:
             fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             self.fh.seek(0)
             holder = " ".join(self.fh.read().split()) or "another process"
             self.fh.close()
-            raise ValueError(f"--out-dir {str(out)!r} is in use by another sweep ({holder}): "
-                             "wait for it to end, or name another --out-dir") from None
+            raise ValueError(
+                f"--out-dir {str(out)!r} is in use by another sweep ({holder}): "
+                "wait for it to end, or name another --out-dir"
+            ) from None
         self.fh.seek(0)
         self.fh.truncate()
-        self.fh.write(f"fdm-explorer sweep, pid {os.getpid()} on {socket.gethostname()} "
-                      f"since {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}\n")
+        self.fh.write(
+            f"fdm-explorer sweep, pid {os.getpid()} on {socket.gethostname()} "
+            f"since {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}\n"
+        )
         self.fh.flush()
 
     def _undo(self) -> None:
@@ -83,11 +88,17 @@ def plan_of(sweep: Sweep) -> dict[str, Any]:
     aside): the trials and baselines, their settings, budget, test episodes and CPUs."""
     plan: dict[str, Any] = {f"[axes] {k}": v for k, v in sweep.axes.items()}
     plan.update({f"[train] {k}": v for k, v in sweep.base.to_dict().items() if k != "steps"})
-    plan.update({"[budget] steps": sweep.steps, "[test] seed": sweep.test_seed,
-                 "[test] episodes": sweep.test_episodes,
-                 "[test] on": [{"name": n, **o} for n, o in sweep.tests],
-                 "[resources] cpus": sweep.cpus, "baselines": list(sweep.baselines),
-                 "[[compare]]": list(sweep.compare)})
+    plan.update(
+        {
+            "[budget] steps": sweep.steps,
+            "[test] seed": sweep.test_seed,
+            "[test] episodes": sweep.test_episodes,
+            "[test] on": [{"name": n, **o} for n, o in sweep.tests],
+            "[resources] cpus": sweep.cpus,
+            "baselines": list(sweep.baselines),
+            "[[compare]]": list(sweep.compare),
+        }
+    )
     return plan
 
 
@@ -117,19 +128,24 @@ def check_out(out: Path, sweep: Sweep, overrides: dict[str, Any]) -> bool:
             before = json.loads(meta.read_text()) if meta.is_file() else {}
             old = load_sweep(grid, steps=(before.get("overrides") or {}).get("steps"))
         except (OSError, ValueError) as exc:
-            raise ValueError(f"--out-dir {str(out)!r} holds a sweep whose {GRID} or "
-                             f"{GRID_JSON} no longer reads ({' '.join(str(exc).split())}): "
-                             "name a new --out-dir") from None
+            raise ValueError(
+                f"--out-dir {str(out)!r} holds a sweep whose {GRID} or "
+                f"{GRID_JSON} no longer reads ({' '.join(str(exc).split())}): "
+                "name a new --out-dir"
+            ) from None
         changes = plan_changes(old, sweep)
         if changes:
             more = f" (and {len(changes) - 3} more)" if len(changes) > 3 else ""
-            raise ValueError(f"--out-dir {str(out)!r} holds another sweep ({'; '.join(changes[:3])}"
-                             f"{more}): continue it with fdm-explorer sweep {grid} --out-dir "
-                             f"{out}, or name a new --out-dir")
+            raise ValueError(
+                f"--out-dir {str(out)!r} holds another sweep ({'; '.join(changes[:3])}"
+                f"{more}): continue it with fdm-explorer sweep {grid} --out-dir "
+                f"{out}, or name a new --out-dir"
+            )
         return True
     if out.is_dir() and any(p.name != LOCK for p in out.iterdir()):
-        raise ValueError(f"--out-dir {str(out)!r} is not empty and holds no sweep: name a new or "
-                         "empty folder")
+        raise ValueError(
+            f"--out-dir {str(out)!r} is not empty and holds no sweep: name a new or empty folder"
+        )
     return False
 
 
@@ -142,10 +158,13 @@ def write_out(out: Path, sweep: Sweep, overrides: dict[str, Any]) -> None:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / GRID, sweep.text)
     except OSError as exc:
-        raise ValueError(f"--out-dir {str(out)!r}: cannot write there ({exc.strerror or exc})"
-                         ) from None
-    write_json(out / GRID_JSON, {"name": sweep.name, "overrides": overrides,
-                                 "trials": [t.id for t in sweep.trials]})
+        raise ValueError(
+            f"--out-dir {str(out)!r}: cannot write there ({exc.strerror or exc})"
+        ) from None
+    write_json(
+        out / GRID_JSON,
+        {"name": sweep.name, "overrides": overrides, "trials": [t.id for t in sweep.trials]},
+    )
 
 
 def set_aside(out: Path, tid: str, run: Path) -> Path:

@@ -72,8 +72,11 @@ from fdm_explorer.learning.settings import MAX_STEPS, TrainConfig, config_from
 #: Training settings that say what is flown (a condition's task), not how it is learned.
 TASK_AXES = ("dynamics", "level", "target", "scenario", "boundary", "aircraft", "cycle_s")
 #: The metrics the report takes statistics of (results.csv columns), with their labels.
-REPORTED = {"tracking_success_rate": "tracking success", "capture_rate": "capture rate",
-            "mar": "MAR"}
+REPORTED = {
+    "tracking_success_rate": "tracking success",
+    "capture_rate": "capture rate",
+    "mar": "MAR",
+}
 #: Settings the sweep sets itself: a sweep file may not put them on an axis or in [train].
 SET_BY_SWEEP = ("steps",)
 #: Top-level keys and tables of a sweep file.
@@ -136,8 +139,11 @@ class Sweep:
     def task_axes(self) -> list[str]:
         """Task axes not set by a ``[test] on`` task (those are what a method trained on)."""
         tested = {k for _, over in self.tests for k in over}
-        return [a for a in self.axes if a != "seed" and self._sets(a) <= set(TASK_AXES)
-                and not self._sets(a) & tested]
+        return [
+            a
+            for a in self.axes
+            if a != "seed" and self._sets(a) <= set(TASK_AXES) and not self._sets(a) & tested
+        ]
 
     @property
     def method_axes(self) -> list[str]:
@@ -157,8 +163,9 @@ def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
     """Read and check the sweep file ``path``; ``steps`` overrides its budget (every trial)."""
     path = Path(path)
     table = read_toml(path, "sweep")
-    return parse_sweep(table, where=f"sweep file {path}", name=path.stem,
-                       text=path.read_text(), steps=steps)
+    return parse_sweep(
+        table, where=f"sweep file {path}", name=path.stem, text=path.read_text(), steps=steps
+    )
 
 
 def _table(raw: Mapping[str, Any], key: str, where: str) -> dict[str, Any]:
@@ -168,38 +175,55 @@ def _table(raw: Mapping[str, Any], key: str, where: str) -> dict[str, Any]:
     return dict(value)
 
 
-def parse_sweep(raw: Mapping[str, Any], *, where: str = "sweep", name: str = "sweep",
-                text: str = "", steps: int | None = None) -> Sweep:
+def parse_sweep(
+    raw: Mapping[str, Any],
+    *,
+    where: str = "sweep",
+    name: str = "sweep",
+    text: str = "",
+    steps: int | None = None,
+) -> Sweep:
     """A :class:`Sweep` from a sweep file's table (see the module's doc)."""
     unknown = sorted(set(raw) - set(KEYS))
     if unknown:
         raise ValueError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(KEYS)})")
     name = raw.get("name", name)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]{1,64}", name):
-        raise ValueError(f"{where}: name = {name!r} must be 1 to 64 letters, digits, '.', "
-                         "'_' or '-'")
+        raise ValueError(
+            f"{where}: name = {name!r} must be 1 to 64 letters, digits, '.', '_' or '-'"
+        )
     base = _base(_table(raw, "train", where), where)
     axes = _axes(_table(raw, "axes", where), base, where)
     budget = _budget(_table(raw, "budget", where), axes, base, where, steps)
     test = _table(raw, "test", where)
     extra = sorted(set(test) - {"seed", "episodes", "on"})
     if extra:
-        raise ValueError(f"{where}: [test] unknown key {extra[0]!r} (known: seed, episodes, "
-                         "on)")
+        raise ValueError(f"{where}: [test] unknown key {extra[0]!r} (known: seed, episodes, on)")
     tests = _tests(test.get("on", []), base, where)
     test_seed, episodes = test.get("seed", 0), test.get("episodes", 100)
     check_test_seed(f"{where}: [test] seed", test_seed)
     check_int(f"{where}: [test] episodes", episodes, 1, MAX_EPISODES)
     res = _table(raw, "resources", where)
     if set(res) - {"cpus"}:
-        raise ValueError(f"{where}: [resources] unknown key {sorted(set(res) - {'cpus'})[0]!r}"
-                         " (known: cpus)")
+        raise ValueError(
+            f"{where}: [resources] unknown key {sorted(set(res) - {'cpus'})[0]!r} (known: cpus)"
+        )
     cpus = res.get("cpus", 1)
     check_int(f"{where}: [resources] cpus", cpus, 1, MAX_TRIAL_CPUS, thousands=False)
     baselines = _baselines(raw.get("baselines", []), where)
-    sweep = Sweep(name=name, axes=axes, base=base, steps=budget, test_seed=test_seed,
-                  test_episodes=episodes, cpus=cpus, baselines=baselines, compare=(),
-                  text=text, tests=tests)
+    sweep = Sweep(
+        name=name,
+        axes=axes,
+        base=base,
+        steps=budget,
+        test_seed=test_seed,
+        test_episodes=episodes,
+        cpus=cpus,
+        baselines=baselines,
+        compare=(),
+        text=text,
+        tests=tests,
+    )
     trials = _trials(sweep, where)
     for t in trials:
         check_eval_seed(t.config.eval_seed, test_seed)
@@ -216,8 +240,15 @@ def _check_tasks(sweep: Sweep, where: str) -> None:
 
     for task, c in sweep.tasks().items():
         try:
-            resolve(c["dynamics"], c["level"], c["target"], c["cycle_s"], c["aircraft"],
-                    c["scenario"], c["boundary"])
+            resolve(
+                c["dynamics"],
+                c["level"],
+                c["target"],
+                c["cycle_s"],
+                c["aircraft"],
+                c["scenario"],
+                c["boundary"],
+            )
         except ValueError as exc:
             raise ValueError(f"{where}: task {task}: {exc}") from None
 
@@ -227,8 +258,9 @@ def _base(train: dict[str, Any], where: str) -> TrainConfig:
         if key in SET_BY_SWEEP:
             raise ValueError(f"{where}: [train] {key}: the sweep sets it ([budget] steps)")
     if "seed" in train:  # [axes] seed is required and would silently win
-        raise ValueError(f"{where}: [train] seed: the training seeds are [axes] seed: "
-                         "give them there only")
+        raise ValueError(
+            f"{where}: [train] seed: the training seeds are [axes] seed: give them there only"
+        )
     try:
         return config_from(**{k: _none(v) for k, v in train.items()})
     except (TypeError, ValueError) as exc:
@@ -252,8 +284,10 @@ def _tests(on: Any, base: TrainConfig, where: str) -> tuple[tuple[str, dict[str,
         over = {k: _none(v) for k, v in t.items() if k != "name"}
         bad = [k for k in over if k not in TASK_AXES]
         if bad or not over:
-            raise ValueError(f"{where}: [test] on {t['name']!r}: give task settings only "
-                             f"({', '.join(TASK_AXES)})" + (f", not {bad[0]!r}" if bad else ""))
+            raise ValueError(
+                f"{where}: [test] on {t['name']!r}: give task settings only "
+                f"({', '.join(TASK_AXES)})" + (f", not {bad[0]!r}" if bad else "")
+            )
         try:
             config_from(base, **over)
         except ValueError as exc:
@@ -279,8 +313,9 @@ def _clean(exc: BaseException) -> str:
 
 def _axes(axes: dict[str, Any], base: TrainConfig, where: str) -> dict[str, list[Any]]:
     if "seed" not in axes:
-        raise ValueError(f"{where}: [axes] seed is missing: give the training seeds, e.g. "
-                         "seed = [0, 1, 2]")
+        raise ValueError(
+            f"{where}: [axes] seed is missing: give the training seeds, e.g. seed = [0, 1, 2]"
+        )
     out: dict[str, list[Any]] = {}
     for key, values in axes.items():
         if key in SET_BY_SWEEP:
@@ -292,11 +327,17 @@ def _axes(axes: dict[str, Any], base: TrainConfig, where: str) -> dict[str, list
         linked = isinstance(values[0], Mapping)
         for v in values:
             if linked != isinstance(v, Mapping):
-                raise ValueError(f"{where}: [axes] {key}: every value a table (a linked "
-                                 "axis) or none")
+                raise ValueError(
+                    f"{where}: [axes] {key}: every value a table (a linked axis) or none"
+                )
             if linked and "cpus" in v:
-                check_int(f"{where}: [axes] {key} {value_text(v)}: cpus", v["cpus"], 1,
-                          MAX_TRIAL_CPUS, thousands=False)
+                check_int(
+                    f"{where}: [axes] {key} {value_text(v)}: cpus",
+                    v["cpus"],
+                    1,
+                    MAX_TRIAL_CPUS,
+                    thousands=False,
+                )
             try:
                 config_from(base, **changes_of(key, v))
             except (TypeError, ValueError) as exc:
@@ -305,14 +346,21 @@ def _axes(axes: dict[str, Any], base: TrainConfig, where: str) -> dict[str, list
     return {k: out[k] for k in [*[a for a in out if a != "seed"], "seed"]}  # seed last
 
 
-def _budget(budget: dict[str, Any], axes: dict[str, list[Any]], base: TrainConfig,
-            where: str, override: int | None) -> dict[int, int] | int:
+def _budget(
+    budget: dict[str, Any],
+    axes: dict[str, list[Any]],
+    base: TrainConfig,
+    where: str,
+    override: int | None,
+) -> dict[int, int] | int:
     if override is not None:
         check_int("--steps", override, 1, MAX_STEPS)
         return override
     if set(budget) - {"steps"} or "steps" not in budget:
-        raise ValueError(f"{where}: [budget] needs steps (env steps per trial, or a table "
-                         "of them per level) and nothing else")
+        raise ValueError(
+            f"{where}: [budget] needs steps (env steps per trial, or a table "
+            "of them per level) and nothing else"
+        )
     steps = budget["steps"]
     if isinstance(steps, Mapping):
         levels = axes.get("level", [base.level])
@@ -336,12 +384,15 @@ def _baselines(value: Any, where: str) -> tuple[str, ...]:
     if value == "all":
         return tuple(BASELINES)
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ValueError(f"{where}: baselines = {value!r} must be \"all\" or a list of "
-                         f"names ({', '.join(BASELINES)})")
+        raise ValueError(
+            f'{where}: baselines = {value!r} must be "all" or a list of '
+            f"names ({', '.join(BASELINES)})"
+        )
     bad = [v for v in value if v not in BASELINES]
     if bad:
-        raise ValueError(f"{where}: baselines: unknown policy {bad[0]!r} (available: "
-                         f"{', '.join(BASELINES)})")
+        raise ValueError(
+            f"{where}: baselines: unknown policy {bad[0]!r} (available: {', '.join(BASELINES)})"
+        )
     if len(set(value)) != len(value):
         raise ValueError(f"{where}: baselines = {value!r} repeats a name")
     return tuple(value)
@@ -352,8 +403,7 @@ def value_text(value: Any) -> str:
     if value is None or value == "":
         return "none"
     if isinstance(value, Mapping):
-        return str(value.get("name") or "+".join(f"{k}={value_text(v)}"
-                                                 for k, v in value.items()))
+        return str(value.get("name") or "+".join(f"{k}={value_text(v)}" for k, v in value.items()))
     if isinstance(value, list):
         return "x".join(map(str, value))
     if isinstance(value, float):
@@ -371,8 +421,7 @@ def slug(parts: list[str]) -> str:
 
 def label(values: Mapping[str, Any], keys: list[str]) -> str:
     """``key=value`` of ``keys`` (``level`` written ``level 3``), or ``all`` for none."""
-    parts = [f"level {values[k]}" if k == "level" else f"{k}={value_text(values[k])}"
-             for k in keys]
+    parts = [f"level {values[k]}" if k == "level" else f"{k}={value_text(values[k])}" for k in keys]
     return ", ".join(parts) or "all"
 
 
@@ -380,8 +429,7 @@ def _trials(sweep: Sweep, where: str) -> list[Trial]:
     keys = list(sweep.axes)
     combos = list(itertools.product(*sweep.axes.values()))
     if len(combos) > MAX_TRIALS:
-        raise ValueError(f"{where}: [axes] make {len(combos):,} trials, more than "
-                         f"{MAX_TRIALS:,}")
+        raise ValueError(f"{where}: [axes] make {len(combos):,} trials, more than {MAX_TRIALS:,}")
     trials, seen = [], set()
     for combo in combos:
         values = dict(zip(keys, combo, strict=True))
@@ -392,20 +440,34 @@ def _trials(sweep: Sweep, where: str) -> list[Trial]:
             cfg = config_from(sweep.base, **changes, steps=steps)
         except ValueError as exc:
             raise ValueError(f"{where}: trial {values}: {exc}") from None
-        tid = slug([f"{k}{value_text(v)}" if k in ("level", "seed") else
-                     f"{k}={value_text(v)}" for k, v in values.items()])
+        tid = slug(
+            [
+                f"{k}{value_text(v)}" if k in ("level", "seed") else f"{k}={value_text(v)}"
+                for k, v in values.items()
+            ]
+        )
         if tid in seen:
             raise ValueError(f"{where}: two trials would share the id {tid!r}")
         seen.add(tid)
-        method = "sac" + (f" ({label(values, sweep.method_axes)})" if sweep.method_axes
-                          else "")
-        trials.append(Trial(id=tid, values=values, config=cfg, method=method,
-                            tests=_test_tasks(sweep, values, cfg, where)))
+        method = "sac" + (f" ({label(values, sweep.method_axes)})" if sweep.method_axes else "")
+        trials.append(
+            Trial(
+                id=tid,
+                values=values,
+                config=cfg,
+                method=method,
+                tests=_test_tasks(sweep, values, cfg, where),
+            )
+        )
     return trials
 
 
-def _test_tasks(sweep: Sweep, values: dict[str, Any], cfg: TrainConfig, where: str,
-                ) -> tuple[tuple[str, dict[str, Any], str], ...]:
+def _test_tasks(
+    sweep: Sweep,
+    values: dict[str, Any],
+    cfg: TrainConfig,
+    where: str,
+) -> tuple[tuple[str, dict[str, Any], str], ...]:
     own = label(values, sweep.task_axes)
     if not sweep.tests:
         return (("", cfg.to_dict(), own),)
@@ -444,22 +506,33 @@ def method_of(side: Any, sweep: Sweep, where: str) -> str:
         if side == "sac":
             methods = sorted({t.method for t in sweep.trials})
             if len(methods) > 1:
-                raise ValueError(f"{where} = 'sac' is ambiguous: the sweep trains "
-                                 f"{len(methods)} methods; name one by its axis values, e.g. "
-                                 f"{{{sweep.method_axes[0]} = ...}}")
+                raise ValueError(
+                    f"{where} = 'sac' is ambiguous: the sweep trains "
+                    f"{len(methods)} methods; name one by its axis values, e.g. "
+                    f"{{{sweep.method_axes[0]} = ...}}"
+                )
             return methods[0]
-        raise ValueError(f"{where} = {side!r} is not 'sac' nor a baseline of the sweep "
-                         f"({', '.join(sweep.baselines) or 'none'})")
+        raise ValueError(
+            f"{where} = {side!r} is not 'sac' nor a baseline of the sweep "
+            f"({', '.join(sweep.baselines) or 'none'})"
+        )
     if isinstance(side, Mapping):
         bad = [k for k in side if k not in sweep.method_axes]
         if bad:
-            raise ValueError(f"{where}: {bad[0]!r} is not a method axis of the sweep "
-                             f"({', '.join(sweep.method_axes) or 'none'})")
-        chosen = {t.method for t in sweep.trials
-                  if all(value_text(t.values[k]) == value_text(v) for k, v in side.items())}
+            raise ValueError(
+                f"{where}: {bad[0]!r} is not a method axis of the sweep "
+                f"({', '.join(sweep.method_axes) or 'none'})"
+            )
+        chosen = {
+            t.method
+            for t in sweep.trials
+            if all(value_text(t.values[k]) == value_text(v) for k, v in side.items())
+        }
         if len(chosen) != 1:
-            raise ValueError(f"{where} = {dict(side)!r} selects {len(chosen)} methods: give "
-                             "a value of every method axis, each one on its axis")
+            raise ValueError(
+                f"{where} = {dict(side)!r} selects {len(chosen)} methods: give "
+                "a value of every method axis, each one on its axis"
+            )
         return chosen.pop()
     raise ValueError(f"{where} = {side!r} must be 'sac', a baseline or a table of axis values")
 
@@ -476,10 +549,19 @@ def specs(sweep: Sweep) -> list[dict[str, Any]]:
     """What each Ray task gets: the trials, then one baseline evaluation per baseline and
     task (plain dicts: they travel to the workers)."""
     test = {"seed": sweep.test_seed, "episodes": sweep.test_episodes}
-    out = [{"id": t.id, "kind": "sac", "values": t.values, "config": t.config.to_dict(),
-            "method": t.method, "test": test, "cpus": trial_cpus(sweep, t),
-            "tests": [{"name": n, "config": c, "task": k} for n, c, k in t.tests]}
-           for t in sweep.trials]
+    out = [
+        {
+            "id": t.id,
+            "kind": "sac",
+            "values": t.values,
+            "config": t.config.to_dict(),
+            "method": t.method,
+            "test": test,
+            "cpus": trial_cpus(sweep, t),
+            "tests": [{"name": n, "config": c, "task": k} for n, c, k in t.tests],
+        }
+        for t in sweep.trials
+    ]
     firsts: dict[str, Trial] = {}
     for t in sweep.trials:
         for _, _, task in t.tests:
@@ -490,7 +572,17 @@ def specs(sweep: Sweep) -> list[dict[str, Any]]:
         parts = [f"{k}{value_text(v)}" for k, v in task_values.items()]
         for name in sweep.baselines:
             tid = slug(["baseline", name, *parts, *([f"on-{name_}"] if name_ else [])])
-            out.append({"id": tid, "kind": "baseline", "policy": name, "values": task_values,
-                        "config": cfg, "method": name, "test": test, "cpus": 1,
-                        "tests": [{"name": name_, "config": cfg, "task": task}]})
+            out.append(
+                {
+                    "id": tid,
+                    "kind": "baseline",
+                    "policy": name,
+                    "values": task_values,
+                    "config": cfg,
+                    "method": name,
+                    "test": test,
+                    "cpus": 1,
+                    "tests": [{"name": name_, "config": cfg, "task": task}],
+                }
+            )
     return out

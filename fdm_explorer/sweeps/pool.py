@@ -14,8 +14,9 @@ from typing import Any
 from fdm_explorer.sweeps.execute import error_line, init_ray, require
 
 
-def train_or_resume(cfg: Any, run_dir: Path, *, progress: bool = False,
-                    command: list[str] | None = None) -> dict[str, Any]:
+def train_or_resume(
+    cfg: Any, run_dir: Path, *, progress: bool = False, command: list[str] | None = None
+) -> dict[str, Any]:
     """:func:`fdm_explorer.learning.train.train` into ``run_dir``, or, where an earlier
     attempt left a checkpoint there, ``resume`` from it; a completed training is not
     trained again (its summary read back from run.json and best_model.json)."""
@@ -36,11 +37,18 @@ def train_or_resume(cfg: Any, run_dir: Path, *, progress: bool = False,
     return {**run["result"], "best": best, "stopped_early": False, "out_of_time": False}
 
 
-def ray_map(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], *,
-            address: str | None, cpus: int | None, retries: int,
-            done: Callable[[int, Any], None], log: Callable[[str], None] | None = None,
-            labels: Sequence[str] | None = None,
-            after: Sequence[int | None] | None = None) -> None:
+def ray_map(
+    fn: Callable[..., Any],
+    tasks: Sequence[tuple[Any, ...]],
+    *,
+    address: str | None,
+    cpus: int | None,
+    retries: int,
+    done: Callable[[int, Any], None],
+    log: Callable[[str], None] | None = None,
+    labels: Sequence[str] | None = None,
+    after: Sequence[int | None] | None = None,
+) -> None:
     """``fn(*tasks[i])`` for every ``i`` as Ray tasks on a local Ray of ``cpus`` CPUs or
     the cluster at ``address``; ``done(i, result)`` in the order they finish. ``after[i]
     = j``: task ``i`` is submitted once task ``j`` (an earlier one) is done (a dependent
@@ -98,5 +106,6 @@ def ray_map(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], *,
     finally:
         ray.shutdown()
     if failed:
-        raise RuntimeError(f"{len(failed)} task(s) failed after {retries + 1} attempt(s): "
-                           + "; ".join(failed))
+        raise RuntimeError(
+            f"{len(failed)} task(s) failed after {retries + 1} attempt(s): " + "; ".join(failed)
+        )

@@ -17,9 +17,11 @@ def status_line(t: Tally) -> str:
     eta = t.eta_s()
     best = f"; best {t.best[1]} ({t.best[0]:.1%} tracking)" if t.best else ""
     left = "" if eta is None else f"; ETA {_duration(eta)}"
-    return (f"done {t.done + t.skipped}/{t.total} ({t.skipped} before), running {t.running}, "
-            f"failed {t.failed}, retried {t.retried}{best}; "
-            f"{_duration(time.perf_counter() - t.started)} elapsed{left}")
+    return (
+        f"done {t.done + t.skipped}/{t.total} ({t.skipped} before), running {t.running}, "
+        f"failed {t.failed}, retried {t.retried}{best}; "
+        f"{_duration(time.perf_counter() - t.started)} elapsed{left}"
+    )
 
 
 def _duration(s: float) -> str:
@@ -43,8 +45,9 @@ class View:
             from rich.console import Console
             from rich.live import Live
 
-            self.live = Live("", console=Console(file=self.stream), refresh_per_second=2,
-                             transient=True)
+            self.live = Live(
+                "", console=Console(file=self.stream), refresh_per_second=2, transient=True
+            )
             self.live.start()
 
     def __call__(self, tally: Tally, line: str | None) -> None:
@@ -53,8 +56,9 @@ class View:
                 self.live.console.print(f"sweep: {line}", highlight=False)
             self.live.update(f"sweep: {status_line(tally)}")
         elif line:
-            print(f"fdm-explorer: sweep: {line} [{status_line(tally)}]",
-                  file=self.stream, flush=True)
+            print(
+                f"fdm-explorer: sweep: {line} [{status_line(tally)}]", file=self.stream, flush=True
+            )
 
     def close(self) -> None:
         if self.live is not None:

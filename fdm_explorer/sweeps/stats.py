@@ -37,30 +37,36 @@ def _state() -> np.random.RandomState:
     return np.random.RandomState(BOOTSTRAP_SEED)
 
 
-def _intervals(scores: dict[str, Any], func: Callable[..., np.ndarray],
-               ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+def _intervals(
+    scores: dict[str, Any],
+    func: Callable[..., np.ndarray],
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     library = _rly()
     saved = np.random.get_state()  # noqa: NPY002 (rliable uses the legacy global RNG)
     np.random.seed(BOOTSTRAP_SEED)  # noqa: NPY002 (rliable 1.2 resamples from it)
     try:
         with warnings.catch_warnings():  # arch: "random_state is deprecated" (rliable's)
             warnings.simplefilter("ignore", FutureWarning)
-            return library.get_interval_estimates(scores, func, reps=REPS,
-                                                  confidence_interval_size=CONFIDENCE,
-                                                  random_state=_state())
+            return library.get_interval_estimates(
+                scores, func, reps=REPS, confidence_interval_size=CONFIDENCE, random_state=_state()
+            )
     finally:
         np.random.set_state(saved)  # noqa: NPY002
 
 
-def matrix(rows: Sequence[dict[str, Any]], method: str, tasks: Sequence[str],
-           metric: str) -> np.ndarray | None:
+def matrix(
+    rows: Sequence[dict[str, Any]], method: str, tasks: Sequence[str], metric: str
+) -> np.ndarray | None:
     """The scores of ``method`` as rliable takes them, runs x tasks (a task's runs in seed
     order); None if a task has no finished run or the tasks' run counts differ (a
     stratified bootstrap needs the same runs per task)."""
     cols = []
     for task in tasks:
-        vals = [r[metric] for r in sorted(_ok(rows, method, task), key=_seed)
-                if r.get(metric) is not None]
+        vals = [
+            r[metric]
+            for r in sorted(_ok(rows, method, task), key=_seed)
+            if r.get(metric) is not None
+        ]
         if not vals:
             return None
         cols.append(vals)
@@ -70,8 +76,7 @@ def matrix(rows: Sequence[dict[str, Any]], method: str, tasks: Sequence[str],
 
 
 def _ok(rows: Sequence[dict[str, Any]], method: str, task: str) -> list[dict[str, Any]]:
-    return [r for r in rows if r["method"] == method and r["task"] == task
-            and r["status"] == "ok"]
+    return [r for r in rows if r["method"] == method and r["task"] == task and r["status"] == "ok"]
 
 
 def _seed(row: dict[str, Any]) -> float:
@@ -85,7 +90,7 @@ def iqm(scores: np.ndarray) -> float:
     (tests/test_sweep.py holds the two equal)."""
     x = np.sort(np.asarray(scores, dtype=float), axis=None)
     cut = int(0.25 * x.size)
-    return float(np.mean(x[cut:x.size - cut]))
+    return float(np.mean(x[cut : x.size - cut]))
 
 
 def improvement(x: np.ndarray, y: np.ndarray) -> float:
@@ -102,6 +107,7 @@ def iqm_mean(scores: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
     """For each key: ``iqm``, ``iqm_lo``, ``iqm_hi``, ``mean``, ``mean_lo``, ``mean_hi``
     and ``n`` (runs x tasks) of its runs-x-tasks scores; a single run (a baseline) has
     the interval of its value."""
+
     def func(s: np.ndarray) -> np.ndarray:
         return np.array([iqm(s), np.mean(s)])
 
@@ -112,29 +118,34 @@ def iqm_mean(scores: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
     out = {}
     for key, s in scores.items():
         (q, mean), (lo, hi) = point[key], ci[key]
-        out[key] = {"iqm": float(q), "iqm_lo": float(lo[0]), "iqm_hi": float(hi[0]),
-                    "mean": float(mean), "mean_lo": float(lo[1]), "mean_hi": float(hi[1]),
-                    "n": int(s.size)}
+        out[key] = {
+            "iqm": float(q),
+            "iqm_lo": float(lo[0]),
+            "iqm_hi": float(hi[0]),
+            "mean": float(mean),
+            "mean_lo": float(lo[1]),
+            "mean_hi": float(hi[1]),
+            "n": int(s.size),
+        }
     return out
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
     """P(X > Y) of two runs-x-tasks score matrices (the same tasks) with its interval."""
     point, ci = _intervals({"xy": (x, y)}, lambda a, b: np.array([improvement(a, b)]))
-    return {"p": float(point["xy"][0]), "lo": float(ci["xy"][0][0]),
-            "hi": float(ci["xy"][1][0])}
+    return {"p": float(point["xy"][0]), "lo": float(ci["xy"][0][0]), "hi": float(ci["xy"][1][0])}
 
 
 def profiles(scores: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The score distribution of each key at :data:`PROFILE_TAUS`: the share of its runs
     (over all tasks) scoring above each threshold (rliable's performance profile)."""
     library = _rly()
-    return {k: np.asarray(library.score_distributions(s, PROFILE_TAUS))
-            for k, s in scores.items()}
+    return {k: np.asarray(library.score_distributions(s, PROFILE_TAUS)) for k, s in scores.items()}
 
 
-def condition_stats(rows: Sequence[dict[str, Any]], methods: Sequence[str],
-                    tasks: Sequence[str], metric: str) -> list[dict[str, Any]]:
+def condition_stats(
+    rows: Sequence[dict[str, Any]], methods: Sequence[str], tasks: Sequence[str], metric: str
+) -> list[dict[str, Any]]:
     """One entry per (method, task) with finished runs, then per method over all tasks
     (``task`` ``all``, where the tasks' run counts agree and there is more than one)."""
     scores: dict[str, np.ndarray] = {}
@@ -148,5 +159,4 @@ def condition_stats(rows: Sequence[dict[str, Any]], methods: Sequence[str],
     if not scores:
         return []
     got = iqm_mean(scores)
-    return [{"method": keys[k][0], "task": keys[k][1], "metric": metric, **got[k]}
-            for k in scores]
+    return [{"method": keys[k][0], "task": keys[k][1], "metric": metric, **got[k]} for k in scores]

@@ -29,9 +29,23 @@ from fdm_explorer.sweeps.grid import REPORTED, Sweep, load_sweep, specs, value_t
 RESULTS = "results.csv"
 #: The columns before the axes, and those after them before the metrics.
 HEAD = ("trial", "kind", "policy", "method", "task", "test")
-COSTS = ("status", "attempts", "retries", "error", "wall_s", "train_s", "eval_s", "host",
-         "resumed_from_step", "timesteps", "episodes_trained", "run_train_wall_s",
-         "best_validation_step", "best_validation_tracking", "model")
+COSTS = (
+    "status",
+    "attempts",
+    "retries",
+    "error",
+    "wall_s",
+    "train_s",
+    "eval_s",
+    "host",
+    "resumed_from_step",
+    "timesteps",
+    "episodes_trained",
+    "run_train_wall_s",
+    "best_validation_step",
+    "best_validation_tracking",
+    "model",
+)
 
 
 def prepare_out(out: Path, sweep: Sweep, overrides: dict[str, Any]) -> None:
@@ -46,8 +60,10 @@ def open_sweep(out: Path) -> Sweep:
     """The sweep a folder holds (its ``sweep.toml`` with the overrides it was run with)."""
     grid = out / GRID
     if not grid.is_file():
-        raise ValueError(f"{str(out)!r} holds no sweep (no {GRID}): give the --out-dir folder "
-                         "of fdm-explorer sweep")
+        raise ValueError(
+            f"{str(out)!r} holds no sweep (no {GRID}): give the --out-dir folder "
+            "of fdm-explorer sweep"
+        )
     meta = json.loads((out / GRID_JSON).read_text()) if (out / GRID_JSON).is_file() else {}
     sweep = load_sweep(grid, steps=(meta.get("overrides") or {}).get("steps"))
     if meta.get("name"):
@@ -62,13 +78,21 @@ def rows(out: Path, sweep: Sweep) -> list[dict[str, Any]]:
         try:
             rec = json.loads(tr.record_path(out, spec["id"]).read_text())
         except (OSError, ValueError):
-            rec = {"status": "pending",
-                   "attempts": sum(1 for a in tr.attempts(out, spec["id"]) if "pid" in a)}
+            rec = {
+                "status": "pending",
+                "attempts": sum(1 for a in tr.attempts(out, spec["id"]) if "pid" in a),
+            }
         rows = rec.get("rows") if rec.get("status") == "ok" else None
         if not rows:
-            rows = [{**tr.base_row(spec, spec.get("policy", "sac"), test),
-                     "status": rec.get("status"), "attempts": rec.get("attempts"),
-                     "error": rec.get("error")} for test in spec["tests"]]
+            rows = [
+                {
+                    **tr.base_row(spec, spec.get("policy", "sac"), test),
+                    "status": rec.get("status"),
+                    "attempts": rec.get("attempts"),
+                    "error": rec.get("error"),
+                }
+                for test in spec["tests"]
+            ]
         for row in rows:
             if isinstance(row.get("attempts"), int):
                 row["retries"] = max(0, row["attempts"] - 1)

@@ -34,8 +34,19 @@ from typing import Any
 from fdm_explorer.files import atomic_write_text, dumps, write_json
 
 #: Summary keys of an evaluation that are no metric (they say what was flown).
-NOT_METRICS = ("policy", "scenario", "dynamics", "aircraft", "target", "boundary", "seed",
-               "workers", "level", "tau_s", "wall_s")
+NOT_METRICS = (
+    "policy",
+    "scenario",
+    "dynamics",
+    "aircraft",
+    "target",
+    "boundary",
+    "seed",
+    "workers",
+    "level",
+    "tau_s",
+    "wall_s",
+)
 
 
 def now_iso() -> str:
@@ -135,8 +146,9 @@ def file_hashes(rd: Path) -> dict[str, str]:
     from fdm_explorer.learning.checkpoint import file_sha256
     from fdm_explorer.learning.train import LOCK_FILE
 
-    return {p.name: file_sha256(p) for p in sorted(rd.iterdir())
-            if p.is_file() and p.name != LOCK_FILE}
+    return {
+        p.name: file_sha256(p) for p in sorted(rd.iterdir()) if p.is_file() and p.name != LOCK_FILE
+    }
 
 
 def damaged(out: Path, rec: dict[str, Any]) -> str | None:
@@ -169,8 +181,18 @@ def run_trial(spec: dict[str, Any], out: str) -> dict[str, Any]:
     rd = run_dir(out_p, tid)
     state, step = training_state(rd, cfg.total_steps)
     n = sum(1 for a in attempts(out_p, tid) if "pid" in a) + 1
-    append_record(out_p, tid, {"attempt": n, "pid": os.getpid(), "host": socket.gethostname(),
-                               "at": now_iso(), "found": state, "from_step": step})
+    append_record(
+        out_p,
+        tid,
+        {
+            "attempt": n,
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "at": now_iso(),
+            "found": state,
+            "from_step": step,
+        },
+    )
     t0 = time.perf_counter()
     _train(cfg, rd, state)
     train_s = time.perf_counter() - t0
@@ -180,33 +202,51 @@ def run_trial(spec: dict[str, Any], out: str) -> dict[str, Any]:
     run = json.loads((rd / "run.json").read_text())
     result = run.get("result", {})
     best = _best(rd)
-    common = {"status": "ok", "attempts": n,
-              "resumed_from_step": step if state == "resume" else None,
-              "host": socket.gethostname(), "train_s": round(train_s, 3),
-              "run_train_wall_s": result.get("train_wall_s"),
-              "timesteps": result.get("timesteps"),
-              "episodes_trained": result.get("episodes"),
-              "best_validation_step": best.get("timesteps"),
-              "best_validation_tracking": best.get("tracking_success_rate"),
-              "model": model.name}
+    common = {
+        "status": "ok",
+        "attempts": n,
+        "resumed_from_step": step if state == "resume" else None,
+        "host": socket.gethostname(),
+        "train_s": round(train_s, 3),
+        "run_train_wall_s": result.get("train_wall_s"),
+        "timesteps": result.get("timesteps"),
+        "episodes_trained": result.get("episodes"),
+        "best_validation_step": best.get("timesteps"),
+        "best_validation_tracking": best.get("tracking_success_rate"),
+        "model": model.name,
+    }
     rows = []
     for test in spec["tests"]:
-        got = evaluate_task(test["config"], "sac", spec["test"], model=str(model),
-                            workers=spec["cpus"])
-        rows.append({**base_row(spec, "sac", test), **common,
-                     "eval_s": round(got.pop("wall_s"), 3), **metrics_of(got)})
+        got = evaluate_task(
+            test["config"], "sac", spec["test"], model=str(model), workers=spec["cpus"]
+        )
+        rows.append(
+            {
+                **base_row(spec, "sac", test),
+                **common,
+                "eval_s": round(got.pop("wall_s"), 3),
+                **metrics_of(got),
+            }
+        )
     return _record(out_p, tid, rows, time.perf_counter() - t0, rd)
 
 
-def _record(out: Path, tid: str, rows: list[dict[str, Any]], wall_s: float,
-            rd: Path | None = None) -> dict[str, Any]:
+def _record(
+    out: Path, tid: str, rows: list[dict[str, Any]], wall_s: float, rd: Path | None = None
+) -> dict[str, Any]:
     """Write the finished trial's record (its rows, each with the trial's wall time, and
     the sha256 of its run directory ``rd``'s files)."""
     for r in rows:
         r["wall_s"] = round(wall_s, 3)
-    rec = {"status": "ok", "trial": tid, "attempts": rows[0]["attempts"],
-           "host": rows[0]["host"], "wall_s": round(wall_s, 3), "rows": rows,
-           **({"files": file_hashes(rd)} if rd is not None else {})}
+    rec = {
+        "status": "ok",
+        "trial": tid,
+        "attempts": rows[0]["attempts"],
+        "host": rows[0]["host"],
+        "wall_s": round(wall_s, 3),
+        "rows": rows,
+        **({"files": file_hashes(rd)} if rd is not None else {}),
+    }
     write_json(record_path(out, tid), rec)
     return rec
 
@@ -219,55 +259,89 @@ def _best(rd: Path) -> dict[str, Any]:
     return best if isinstance(best, dict) else {}
 
 
-def evaluate_task(config: dict[str, Any], name: str, test: dict[str, int], *,
-                  model: str | None = None, workers: int = 1) -> dict[str, Any]:
+def evaluate_task(
+    config: dict[str, Any],
+    name: str,
+    test: dict[str, int],
+    *,
+    model: str | None = None,
+    workers: int = 1,
+) -> dict[str, Any]:
     """``name`` (a baseline, or ``model``'s agent) on the held-out test episodes of the task
     of ``config`` (a TrainConfig's dict), timed (``wall_s``)."""
     from fdm_explorer.evaluation.runner import evaluate
 
     t0 = time.perf_counter()
-    s = evaluate(name, dynamics=config["dynamics"], level=config["level"],
-                 target=config["target"], episodes=test["episodes"], seed=test["seed"],
-                 scenario=config["scenario"], aircraft=config["aircraft"],
-                 tau=config["cycle_s"], boundary=config["boundary"], model=model,
-                 workers=workers)
+    s = evaluate(
+        name,
+        dynamics=config["dynamics"],
+        level=config["level"],
+        target=config["target"],
+        episodes=test["episodes"],
+        seed=test["seed"],
+        scenario=config["scenario"],
+        aircraft=config["aircraft"],
+        tau=config["cycle_s"],
+        boundary=config["boundary"],
+        model=model,
+        workers=workers,
+    )
     s["wall_s"] = time.perf_counter() - t0
     return s
 
 
 def metrics_of(summary: dict[str, Any]) -> dict[str, Any]:
     """The scalar metrics of an evaluation summary (the results table's metric columns)."""
-    return {k: v for k, v in sorted(summary.items()) if k not in NOT_METRICS
-            and (v is None or isinstance(v, (int, float))) and not isinstance(v, bool)}
+    return {
+        k: v
+        for k, v in sorted(summary.items())
+        if k not in NOT_METRICS
+        and (v is None or isinstance(v, (int, float)))
+        and not isinstance(v, bool)
+    }
 
 
 def base_row(spec: dict[str, Any], policy: str, test: dict[str, Any]) -> dict[str, Any]:
     """The settings part of a result row: id, kind, policy, method, (test) task, the test
     task's name and the axis values."""
-    return {"trial": spec["id"], "kind": spec["kind"], "policy": policy,
-            "method": spec["method"], "task": test["task"], "test": test["name"],
-            **spec["values"]}
+    return {
+        "trial": spec["id"],
+        "kind": spec["kind"],
+        "policy": policy,
+        "method": spec["method"],
+        "task": test["task"],
+        "test": test["name"],
+        **spec["values"],
+    }
 
 
 def run_baseline(spec: dict[str, Any], out: str) -> dict[str, Any]:
     """One baseline on one task's held-out episodes; writes and returns its result row."""
     out_p = Path(out)
     n = sum(1 for a in attempts(out_p, spec["id"]) if "pid" in a) + 1
-    append_record(out_p, spec["id"], {"attempt": n, "pid": os.getpid(),
-                                      "host": socket.gethostname(), "at": now_iso()})
+    append_record(
+        out_p,
+        spec["id"],
+        {"attempt": n, "pid": os.getpid(), "host": socket.gethostname(), "at": now_iso()},
+    )
     t0 = time.perf_counter()
     rows = []
     for test in spec["tests"]:
-        got = evaluate_task(test["config"], spec["policy"], spec["test"],
-                            workers=spec["cpus"])
-        rows.append({**base_row(spec, spec["policy"], test), "status": "ok", "attempts": n,
-                     "host": socket.gethostname(), "eval_s": round(got.pop("wall_s"), 3),
-                     **metrics_of(got)})
+        got = evaluate_task(test["config"], spec["policy"], spec["test"], workers=spec["cpus"])
+        rows.append(
+            {
+                **base_row(spec, spec["policy"], test),
+                "status": "ok",
+                "attempts": n,
+                "host": socket.gethostname(),
+                "eval_s": round(got.pop("wall_s"), 3),
+                **metrics_of(got),
+            }
+        )
     return _record(out_p, spec["id"], rows, time.perf_counter() - t0)
 
 
-def record_failure(out: Path, spec: dict[str, Any], error: str, attempt: int,
-                   final: bool) -> None:
+def record_failure(out: Path, spec: dict[str, Any], error: str, attempt: int, final: bool) -> None:
     """The driver's record of a failed attempt; ``final``: no attempt is left, the trial's
     record says ``failed`` with this error."""
     append_record(out, spec["id"], {"attempt": attempt, "at": now_iso(), "error": error})

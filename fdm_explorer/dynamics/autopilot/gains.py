@@ -105,8 +105,9 @@ class AutopilotGains:
     gamma_push_rate_max_deg_s: float = interval("(0, inf)")
 
     @classmethod
-    def from_mapping(cls, d: Mapping[str, float], profile_name: str = "f16", *,
-                     n_f: float | None = None) -> AutopilotGains:
+    def from_mapping(
+        cls, d: Mapping[str, float], profile_name: str = "f16", *, n_f: float | None = None
+    ) -> AutopilotGains:
         """Validate a raw ``[autopilot]`` table.
 
         Raises a one-line ValueError on an unknown, missing or non-finite gain, or one
@@ -124,12 +125,17 @@ class AutopilotGains:
         if missing:
             raise ValueError(f"{where}: missing autopilot gain(s) {', '.join(missing)}")
         symbols = {"n_f": n_f} if n_f is not None else None
-        values = {f.name: check_value(d[f.name], float, f.metadata,
-                                      f"{where}: autopilot gain {f.name!r}", symbols)
-                  for f in dataclasses.fields(cls)}
+        values = {
+            f.name: check_value(
+                d[f.name], float, f.metadata, f"{where}: autopilot gain {f.name!r}", symbols
+            )
+            for f in dataclasses.fields(cls)
+        }
         gains = cls(**values)
         if gains.nz_gain_scale_min > gains.nz_gain_scale_max:
-            raise ValueError(f"{where}: autopilot gain 'nz_gain_scale_min' = "
-                             f"{gains.nz_gain_scale_min:g} must be <= nz_gain_scale_max = "
-                             f"{gains.nz_gain_scale_max:g}")
+            raise ValueError(
+                f"{where}: autopilot gain 'nz_gain_scale_min' = "
+                f"{gains.nz_gain_scale_min:g} must be <= nz_gain_scale_max = "
+                f"{gains.nz_gain_scale_max:g}"
+            )
         return gains

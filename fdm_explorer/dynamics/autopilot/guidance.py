@@ -86,7 +86,8 @@ class Guidance:
             f_perp_g = math.hypot(f_lat, f_nor) / G_MPS2
             if f_perp_g >= g.bank_hold_below_g:
                 self.bank_target_rad, self.nz_target_g = self._roll_and_pull(
-                    f_lat, f_nor, f_perp_g, ceiling)
+                    f_lat, f_nor, f_perp_g, ceiling
+                )
             else:
                 # direction of the required lift undefined: hold the bank target, signed nz
                 self.nz_target_g = math.copysign(f_perp_g, f_nor * math.cos(self.bank_target_rad))
@@ -95,7 +96,6 @@ class Guidance:
         self.speed_ref_mps = clip(
             self.speed_ref_mps, speed - g.speed_ref_window_mps, speed + g.speed_ref_window_mps
         )
-
 
     def _protection_limits(self, speed: float) -> tuple[float, float]:
         """The speed protection's limits at ``speed`` [m/s] (module docstring of
@@ -123,8 +123,15 @@ class Guidance:
         return ceiling, gamma_lim
 
     def _vertical_targets(
-        self, px: float, py: float, pz: float, ux: float, uy: float, uz: float,
-        lift_dir_enu: tuple[float, float, float] | None, ceiling: float,
+        self,
+        px: float,
+        py: float,
+        pz: float,
+        ux: float,
+        uy: float,
+        uz: float,
+        lift_dir_enu: tuple[float, float, float] | None,
+        ceiling: float,
     ) -> None:
         """Vertical mode: targets from the required perpendicular specific force ``p``
         [m/s^2] and the body's up axis ``lift_dir_enu`` (ENU), both made perpendicular to
@@ -146,17 +153,20 @@ class Guidance:
         lx, ly, lz = lx / norm, ly / norm, lz / norm
         f_up = (px * lx + py * ly + pz * lz) / G_MPS2  # along the up axis [g]
         # (up x p) . u: positive when p is to the right of the up axis (roll right)
-        f_side = ((ly * pz - lz * py) * ux + (lz * px - lx * pz) * uy
-                  + (lx * py - ly * px) * uz) / G_MPS2
+        f_side = (
+            (ly * pz - lz * py) * ux + (lz * px - lx * pz) * uy + (lx * py - ly * px) * uz
+        ) / G_MPS2
         f_perp_g = math.hypot(f_up, f_side)
         if f_perp_g < g.bank_hold_below_g:
             self.nz_target_g = f_up
         else:
             self.vertical_roll_err_rad, self.nz_target_g = self._roll_and_pull(
-                f_side, f_up, f_perp_g, ceiling)
+                f_side, f_up, f_perp_g, ceiling
+            )
 
-    def _roll_and_pull(self, f_side: float, f_up: float, f_perp_g: float,
-                       ceiling: float) -> tuple[float, float]:
+    def _roll_and_pull(
+        self, f_side: float, f_up: float, f_perp_g: float, ceiling: float
+    ) -> tuple[float, float]:
         """``(roll angle [rad], nz target [g])`` that give the perpendicular force with
         components ``f_side`` (to the right) and ``f_up`` (any one unit) and size
         ``f_perp_g`` [g]: a small downward force is pushed with negative nz rather than

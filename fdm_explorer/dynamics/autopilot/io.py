@@ -40,6 +40,7 @@ class HeldIO:
     def _setter(self, k: int) -> Callable[[float], None]:
         def put(x: float) -> None:
             self.out[k] = x
+
         return put
 
     def read(self) -> tuple[float, float, float, float, float, float, float]:

@@ -49,7 +49,11 @@ class FastLoop:
         self._nz_klim = scale * g.nz_limit_gain_per_g
 
     def step(
-        self, bank_rad: float, nz_g: float, beta_rad: float, speed_mps: float,
+        self,
+        bank_rad: float,
+        nz_g: float,
+        beta_rad: float,
+        speed_mps: float,
         direct_lift_g: float = 0.0,
     ) -> tuple[float, float, float, float, float]:
         """One inner-loop update (every FDM step), for tests and diagnostics.
@@ -64,8 +68,7 @@ class FastLoop:
         self.fly(1, io)
         return io.out[0], io.out[1], io.out[2], io.out[3], io.out[4]
 
-    def native_constants(self, n_steps: int, inv_weight: float,
-                         min_height_m: float) -> list[float]:
+    def native_constants(self, n_steps: int, inv_weight: float, min_height_m: float) -> list[float]:
         """The constants :meth:`fly` binds before its loop, as a list in the order of the
         compiled loop (:mod:`fdm_explorer.dynamics.jsbsim_native`): the same expressions,
         so that loop computes what :meth:`fly` does, bit for bit."""
@@ -73,19 +76,43 @@ class FastLoop:
         dt = self.dt_s
         nz_base = min(self.nz_target_g, 1.0)
         return [
-            1.0 if self.vertical_mode else 0.0, self.bank_target_rad, g.bank_kp_per_rad,
+            1.0 if self.vertical_mode else 0.0,
+            self.bank_target_rad,
+            g.bank_kp_per_rad,
             self.vertical_roll_err_rad,
-            g.vertical_roll_fraction * self.vertical_roll_err_rad
+            g.vertical_roll_fraction
+            * self.vertical_roll_err_rad
             / (math.pi * max(n_steps, 1) * dt),
-            self._aileron_drop, self._inv_nf_minus_1, g.aileron_per_g_headroom,
+            self._aileron_drop,
+            self._inv_nf_minus_1,
+            g.aileron_per_g_headroom,
             g.aileron_free_above_headroom_g,
-            nz_base, self.nz_target_g - nz_base, g.roll_unload_power, self._nz_step_g,
-            self._nz_kp, self._nz_ki_dt, self._nz_klim, g.nz_ff_per_g, g.nz_integrator_limit,
-            self._nz_limit_g, g.nz_limit_lead_s, self._nz_rate_alpha, 1.0 / dt,
-            g.nz_limit_q_lead_s, g.beta_kp_per_rad,
-            g.speed_kp_per_mps, g.speed_ki_per_mps_s * dt, self.speed_rate_mps2 * dt,
-            self._ref_lo, self._ref_hi, self._speedbrake_below, g.speedbrake_max_nz_g,
-            min_height_m, inv_weight, dt, g.aileron_recovery_per_s * dt,
+            nz_base,
+            self.nz_target_g - nz_base,
+            g.roll_unload_power,
+            self._nz_step_g,
+            self._nz_kp,
+            self._nz_ki_dt,
+            self._nz_klim,
+            g.nz_ff_per_g,
+            g.nz_integrator_limit,
+            self._nz_limit_g,
+            g.nz_limit_lead_s,
+            self._nz_rate_alpha,
+            1.0 / dt,
+            g.nz_limit_q_lead_s,
+            g.beta_kp_per_rad,
+            g.speed_kp_per_mps,
+            g.speed_ki_per_mps_s * dt,
+            self.speed_rate_mps2 * dt,
+            self._ref_lo,
+            self._ref_hi,
+            self._speedbrake_below,
+            g.speedbrake_max_nz_g,
+            min_height_m,
+            inv_weight,
+            dt,
+            g.aileron_recovery_per_s * dt,
         ]
 
     def native_fill(self, p: Any, n_steps: int, inv_weight: float) -> None:
@@ -110,14 +137,28 @@ class FastLoop:
 
     def native_state(self) -> list[float]:
         """The state :meth:`fly` carries from call to call, in the compiled loop's order."""
-        return [self.nz_ref_g, self.nz_integral, self.nz_prev_g, self.nz_rate_g_per_s,
-                self.throttle_integral, self.speed_ref_mps, self.aileron_authority]
+        return [
+            self.nz_ref_g,
+            self.nz_integral,
+            self.nz_prev_g,
+            self.nz_rate_g_per_s,
+            self.throttle_integral,
+            self.speed_ref_mps,
+            self.aileron_authority,
+        ]
 
     def native_finish(self, state: Any, n_done: int, v_now: float, v_start: float) -> None:
         """Take back :meth:`native_state` (``state``: a float64 array) after the compiled
         loop, as :meth:`fly` ends."""
-        (self.nz_ref_g, self.nz_integral, self.nz_prev_g, self.nz_rate_g_per_s,
-         self.throttle_integral, self.speed_ref_mps, self.aileron_authority) = state.tolist()
+        (
+            self.nz_ref_g,
+            self.nz_integral,
+            self.nz_prev_g,
+            self.nz_rate_g_per_s,
+            self.throttle_integral,
+            self.speed_ref_mps,
+            self.aileron_authority,
+        ) = state.tolist()
         if n_done > 0 and v_now == v_now:  # (not NaN)
             self.speed_trend_mps2 = (v_now - v_start) / (n_done * self.dt_s)
 
@@ -216,8 +257,7 @@ class FastLoop:
             load = ((nz if nz >= 0.0 else -nz) - 1.0) * inv_nf1
             ail_max = 1.0 - ail_drop * (0.0 if load < 0.0 else 1.0 if load > 1.0 else load)
             room = lim_hi - nz_pred
-            room = (1.0 if room >= ail_free_room else 0.0 if room < 0.0
-                    else ail_per_room * room)
+            room = 1.0 if room >= ail_free_room else 0.0 if room < 0.0 else ail_per_room * room
             # (falls at once, comes back at a limited rate: no relay at the headroom's edge)
             ail_auth = room if room < ail_auth + ail_back else ail_auth + ail_back
             ail_max = ail_auth if ail_auth < ail_max else ail_max
@@ -229,8 +269,13 @@ class FastLoop:
             nzt = nz_base + nz_excess * c**unload_p if nz_excess > 0.0 and c > 0.0 else nz_base
             nzt = lim_hi if nzt > lim_hi else nzt  # (a target set past the limit: the limit)
             # slew-limited reference (the F-16's nz is non-minimum-phase)
-            nz_ref = (nz_ref - nz_step if nzt < nz_ref - nz_step
-                      else nz_ref + nz_step if nzt > nz_ref + nz_step else nzt)
+            nz_ref = (
+                nz_ref - nz_step
+                if nzt < nz_ref - nz_step
+                else nz_ref + nz_step
+                if nzt > nz_ref + nz_step
+                else nzt
+            )
             e = nz_ref - nz
             u = ff * (nz_ref - 1.0) + kp * e + integ
             if nz_pred > lim_hi:  # g-limiter: nose down in proportion, integrator only unwinds

@@ -33,10 +33,13 @@ def mavutil() -> ModuleType:
     try:
         from pymavlink import mavutil as mu
     except ModuleNotFoundError as exc:
-        raise ValueError(f"MAVLink needs pymavlink ({exc}): pip install "
-                         "'fdm-explorer[mavlink]'") from None
-    if getattr(mu, "current_dialect", None) != DIALECT \
-            or getattr(mu.mavlink, "WIRE_PROTOCOL_VERSION", "") != "2.0":
+        raise ValueError(
+            f"MAVLink needs pymavlink ({exc}): pip install 'fdm-explorer[mavlink]'"
+        ) from None
+    if (
+        getattr(mu, "current_dialect", None) != DIALECT
+        or getattr(mu.mavlink, "WIRE_PROTOCOL_VERSION", "") != "2.0"
+    ):
         mu.set_dialect(DIALECT)
     return mu
 

@@ -41,9 +41,14 @@ class CommandProtocol:
             (:class:`~fdm_explorer.ground.mavlink.modes.Modes`: mode and arming).
     """
 
-    def __init__(self, send: Callable[[Any], None], schedule: StreamSchedule,
-                 requested: Callable[[int], Any], clock: Callable[[], float],
-                 more: dict[int, Callable[[list[float]], int]] | None = None) -> None:
+    def __init__(
+        self,
+        send: Callable[[Any], None],
+        schedule: StreamSchedule,
+        requested: Callable[[int], Any],
+        clock: Callable[[], float],
+        more: dict[int, Callable[[list[float]], int]] | None = None,
+    ) -> None:
         self._send = send
         self.more = dict(more or {})
         self.schedule = schedule
@@ -55,12 +60,13 @@ class CommandProtocol:
         return {"COMMAND_LONG": self.on_command_long, "COMMAND_INT": self.on_command_int}
 
     def on_command_long(self, msg: Any) -> None:
-        self.command(msg, [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
-                           msg.param6, msg.param7])
+        self.command(
+            msg,
+            [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7],
+        )
 
     def on_command_int(self, msg: Any) -> None:
-        self.command(msg, [msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y,
-                           msg.z])
+        self.command(msg, [msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z])
 
     def command(self, msg: Any, p: list[float]) -> None:
         """Answer command ``msg.command`` with parameters ``p`` (seven): its COMMAND_ACK
@@ -85,8 +91,11 @@ class CommandProtocol:
             result = mav.MAV_RESULT_ACCEPTED if reply is not None else mav.MAV_RESULT_DENIED
         elif cmd in self.more:
             result = self.more[cmd](p)
-        self._send(mav.MAVLink_command_ack_message(cmd, result, 0, 0, msg.get_srcSystem(),
-                                                   msg.get_srcComponent()))
+        self._send(
+            mav.MAVLink_command_ack_message(
+                cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+            )
+        )
         if reply is not None:
             self._send(reply)
 
@@ -106,7 +115,8 @@ class CommandProtocol:
             return None
         period = self.schedule.periods[name]
         return dialect().MAVLink_message_interval_message(
-            msg_id, int(period * 1e6) if period > 0 else -1)
+            msg_id, int(period * 1e6) if period > 0 else -1
+        )
 
 
 class MissionProtocol:
@@ -118,20 +128,28 @@ class MissionProtocol:
 
     def handlers(self) -> dict[str, Callable[[Any], None]]:
         """The message types handled, by name, and their handlers."""
-        return {"MISSION_REQUEST_LIST": self.on_request_list, "MISSION_COUNT": self.on_count,
-                "MISSION_CLEAR_ALL": self.on_clear_all,
-                "MISSION_REQUEST_INT": self.on_request_item,
-                "MISSION_REQUEST": self.on_request_item}
+        return {
+            "MISSION_REQUEST_LIST": self.on_request_list,
+            "MISSION_COUNT": self.on_count,
+            "MISSION_CLEAR_ALL": self.on_clear_all,
+            "MISSION_REQUEST_INT": self.on_request_item,
+            "MISSION_REQUEST": self.on_request_item,
+        }
 
     def _ack(self, msg: Any, result: int) -> None:
-        self._send(dialect().MAVLink_mission_ack_message(
-            msg.get_srcSystem(), msg.get_srcComponent(), result,
-            getattr(msg, "mission_type", 0)))
+        self._send(
+            dialect().MAVLink_mission_ack_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), result, getattr(msg, "mission_type", 0)
+            )
+        )
 
     def on_request_list(self, msg: Any) -> None:
         """An empty list of the type asked for."""
-        self._send(dialect().MAVLink_mission_count_message(
-            msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type))
+        self._send(
+            dialect().MAVLink_mission_count_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type
+            )
+        )
 
     def on_count(self, msg: Any) -> None:
         """An upload: no missions are flown."""
@@ -160,16 +178,19 @@ class TimeSync:
         """A PING request (target 0/0, MAVSDK's link check): answered to its sender with
         its ``seq`` and ``time_usec``, as PX4 does; a reply is not answered."""
         if msg.target_system == 0 and msg.target_component == 0:
-            self._send(dialect().MAVLink_ping_message(msg.time_usec, msg.seq,
-                                                      msg.get_srcSystem(),
-                                                      msg.get_srcComponent()))
+            self._send(
+                dialect().MAVLink_ping_message(
+                    msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()
+                )
+            )
 
     def on_timesync(self, msg: Any) -> None:
         if msg.tc1 == 0:  # a request: answer with our clock [ns], its ts1 echoed
             # (never 0 in tc1, which would read as a request again; pymavlink 2.4's
             # TIMESYNC has no target fields: the reply goes to every peer, as PX4's)
-            self._send(dialect().MAVLink_timesync_message(
-                max(1, int(round(self._clock() * 1e9))), msg.ts1))
+            self._send(
+                dialect().MAVLink_timesync_message(max(1, int(round(self._clock() * 1e9))), msg.ts1)
+            )
 
 
 class FileTransfer:

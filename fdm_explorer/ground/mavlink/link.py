@@ -53,9 +53,11 @@ def check_url(url: str, flag: str = "--mavlink") -> str:
     one-line ``ValueError`` otherwise."""
     m = re.fullmatch(r"([a-z]+):([^:\s]+):(\d{1,5})", str(url).strip())
     if m is None or m.group(1) not in URL_SCHEMES or not 0 < int(m.group(3)) < 65536:
-        raise ValueError(f"{flag} {url!r} must be a connection string SCHEME:HOST:PORT with "
-                         f"SCHEME one of {', '.join(URL_SCHEMES)} and PORT in 1-65535 "
-                         f"(e.g. {DEFAULT_URL}, where QGroundControl listens)")
+        raise ValueError(
+            f"{flag} {url!r} must be a connection string SCHEME:HOST:PORT with "
+            f"SCHEME one of {', '.join(URL_SCHEMES)} and PORT in 1-65535 "
+            f"(e.g. {DEFAULT_URL}, where QGroundControl listens)"
+        )
     return str(url).strip()
 
 
@@ -67,17 +69,19 @@ def open_connection(url: str) -> Any:
     try:  # pymavlink would drop every frame to a host it cannot resolve, silently
         socket.getaddrinfo(host, None)
     except OSError as exc:
-        raise ValueError(f"--mavlink {url!r}: host {host!r} cannot be resolved "
-                         f"({exc.strerror or exc})") from None
+        raise ValueError(
+            f"--mavlink {url!r}: host {host!r} cannot be resolved ({exc.strerror or exc})"
+        ) from None
     try:  # pymavlink print()s its retries ("Connection refused sleeping"): kept out of
         # stdout (--json) and stderr, whose one line says why the link did not open
         with contextlib.redirect_stdout(io.StringIO()):
-            conn = mavutil().mavlink_connection(url, source_system=SYSTEM_ID,
-                                                source_component=COMPONENT_ID,
-                                                robust_parsing=True)
+            conn = mavutil().mavlink_connection(
+                url, source_system=SYSTEM_ID, source_component=COMPONENT_ID, robust_parsing=True
+            )
     except Exception as exc:  # noqa: BLE001 (socket, resolver, tcp refusal: one line)
-        raise ValueError(f"--mavlink {url!r}: cannot open it "
-                         f"({type(exc).__name__}: {exc})") from None
+        raise ValueError(
+            f"--mavlink {url!r}: cannot open it ({type(exc).__name__}: {exc})"
+        ) from None
     conn.mav.robust_parsing = True
     return conn
 
@@ -115,9 +119,15 @@ class Link:
             raised ``exc`` (counted; the run goes on).
     """
 
-    def __init__(self, url: str, clock_us: Callable[[], int], *,
-                 tlog: str | Path | None = None, signing_key: bytes | None = None,
-                 on_error: Callable[[str, Exception], None] | None = None) -> None:
+    def __init__(
+        self,
+        url: str,
+        clock_us: Callable[[], int],
+        *,
+        tlog: str | Path | None = None,
+        signing_key: bytes | None = None,
+        on_error: Callable[[str, Exception], None] | None = None,
+    ) -> None:
         self.url = check_url(url)
         self.conn = open_connection(self.url)
         self.mav = self.conn.mav
@@ -225,8 +235,7 @@ class Link:
                     self.bad_frames += 1
                     self.bad_reasons["truncated frame"] += 1
                 reset_parser(self.mav)
-            if got >= INPUT_BUDGET_BYTES or (
-                    got and time.perf_counter() - start >= INPUT_BUDGET_S):
+            if got >= INPUT_BUDGET_BYTES or (got and time.perf_counter() - start >= INPUT_BUDGET_S):
                 return  # (datagrams of no whole frame: time checked per datagram too)
             try:
                 data = self.conn.recv(INPUT_BUDGET_BYTES)
@@ -267,8 +276,7 @@ class Link:
         if isinstance(msg, self._unknown):
             self.bad_frames += 1
             self.bad_reasons["unknown message id"] += 1
-        elif kind in self._limits \
-                and now - self._answered.get(key, -math.inf) < self._limits[kind]:
+        elif kind in self._limits and now - self._answered.get(key, -math.inf) < self._limits[kind]:
             self.bad_reasons[f"{kind} repeated"] += 1  # no amplification
         else:
             if kind in self._limits:

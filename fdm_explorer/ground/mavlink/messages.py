@@ -27,14 +27,22 @@ from fdm_explorer.ground.telemetry import Sample
 
 #: Default period [s, simulated] of each streamed message (HEARTBEAT: wall clock).
 STREAM_PERIODS_S = {
-    "SYS_STATUS": 1.0, "GPS_RAW_INT": 0.2, "GLOBAL_POSITION_INT": 0.1,
-    "LOCAL_POSITION_NED": 0.1, "ATTITUDE": 0.05, "VFR_HUD": 0.25, "HOME_POSITION": 2.0,
-    "ADSB_VEHICLE": 0.5, "EXTENDED_SYS_STATE": 1.0, "GPS_GLOBAL_ORIGIN": 4.0,
+    "SYS_STATUS": 1.0,
+    "GPS_RAW_INT": 0.2,
+    "GLOBAL_POSITION_INT": 0.1,
+    "LOCAL_POSITION_NED": 0.1,
+    "ATTITUDE": 0.05,
+    "VFR_HUD": 0.25,
+    "HOME_POSITION": 2.0,
+    "ADSB_VEHICLE": 0.5,
+    "EXTENDED_SYS_STATE": 1.0,
+    "GPS_GLOBAL_ORIGIN": 4.0,
     "SYSTEM_TIME": 1.0,
 }
 #: The streamed messages that are the vehicle's own (no sample needed).
-VEHICLE_STREAMS = frozenset({"SYS_STATUS", "HOME_POSITION", "EXTENDED_SYS_STATE",
-                             "GPS_GLOBAL_ORIGIN", "SYSTEM_TIME"})
+VEHICLE_STREAMS = frozenset(
+    {"SYS_STATUS", "HOME_POSITION", "EXTENDED_SYS_STATE", "GPS_GLOBAL_ORIGIN", "SYSTEM_TIME"}
+)
 #: Fastest period a ground station may ask for [s]: the stream's tick (ATTITUDE's 20 Hz).
 MIN_STREAM_PERIOD_S = 0.05
 #: The target's 24-bit ICAO address (a self-assigned, non-allocated one) and callsign.
@@ -84,8 +92,16 @@ def global_position_int(s: Sample) -> Any:
     [cm/s] and the course over the ground."""
     vn, ve, vd = s.vel_ned_mps
     return dialect().MAVLink_global_position_int_message(
-        time_boot_ms(s.boot_s), degE7(s.lat_deg), degE7(s.lon_deg), mm(s.alt_m),
-        mm(s.height_m), cm16(vn), cm16(ve), cm16(vd), cdeg(s.course_rad))
+        time_boot_ms(s.boot_s),
+        degE7(s.lat_deg),
+        degE7(s.lon_deg),
+        mm(s.alt_m),
+        mm(s.height_m),
+        cm16(vn),
+        cm16(ve),
+        cm16(vd),
+        cdeg(s.course_rad),
+    )
 
 
 def local_position_ned(s: Sample) -> Any:
@@ -93,8 +109,7 @@ def local_position_ned(s: Sample) -> Any:
     y east = map x, z down = -h) [m] and the velocity NED [m/s]."""
     x, y, z = (float(c) for c in enu_to_ned(s.pos_m))
     vn, ve, vd = s.vel_ned_mps
-    return dialect().MAVLink_local_position_ned_message(time_boot_ms(s.boot_s), x, y, z,
-                                                        vn, ve, vd)
+    return dialect().MAVLink_local_position_ned_message(time_boot_ms(s.boot_s), x, y, z, vn, ve, vd)
 
 
 def body_rates(s: Sample, prev: Sample | None) -> tuple[float, float, float]:
@@ -115,18 +130,28 @@ def attitude(s: Sample, prev: Sample | None = None) -> Any:
     """ATTITUDE: roll, pitch, yaw in ``[-pi, pi]`` [rad] and the body rates from the
     previous sample (:func:`body_rates`)."""
     p, q, r = body_rates(s, prev)
-    return dialect().MAVLink_attitude_message(time_boot_ms(s.boot_s), s.roll_rad,
-                                              s.pitch_rad,
-                                              math.remainder(s.yaw_rad, 2 * math.pi), p, q, r)
+    return dialect().MAVLink_attitude_message(
+        time_boot_ms(s.boot_s),
+        s.roll_rad,
+        s.pitch_rad,
+        math.remainder(s.yaw_rad, 2 * math.pi),
+        p,
+        q,
+        r,
+    )
 
 
 def vfr_hud(s: Sample) -> Any:
     """VFR_HUD: airspeed, ground speed [m/s], heading [deg], throttle [%], altitude (MSL)
     and climb [m/s]."""
-    return dialect().MAVLink_vfr_hud_message(s.airspeed_mps, s.groundspeed_mps,
-                                             int(math.degrees(s.yaw_rad)) % 360,
-                                             int(round(100.0 * s.throttle)), s.alt_m,
-                                             s.climb_mps)
+    return dialect().MAVLink_vfr_hud_message(
+        s.airspeed_mps,
+        s.groundspeed_mps,
+        int(math.degrees(s.yaw_rad)) % 360,
+        int(round(100.0 * s.throttle)),
+        s.alt_m,
+        s.climb_mps,
+    )
 
 
 def gps_raw_int(s: Sample) -> Any:
@@ -134,9 +159,22 @@ def gps_raw_int(s: Sample) -> Any:
     mav = dialect()
     lat, lon, alt_mm = degE7(s.lat_deg), degE7(s.lon_deg), mm(s.alt_m)
     return mav.MAVLink_gps_raw_int_message(
-        int(round(s.boot_s * 1e6)), mav.GPS_FIX_TYPE_3D_FIX, lat, lon, alt_mm, 100, 100,
-        min(UINT16_MAX - 1, int(round(s.groundspeed_mps * 100.0))), cdeg(s.course_rad), 12,
-        alt_mm, 500, 500, 10, 100)
+        int(round(s.boot_s * 1e6)),
+        mav.GPS_FIX_TYPE_3D_FIX,
+        lat,
+        lon,
+        alt_mm,
+        100,
+        100,
+        min(UINT16_MAX - 1, int(round(s.groundspeed_mps * 100.0))),
+        cdeg(s.course_rad),
+        12,
+        alt_mm,
+        500,
+        500,
+        10,
+        100,
+    )
 
 
 def adsb_vehicle(s: Sample) -> Any:
@@ -145,15 +183,30 @@ def adsb_vehicle(s: Sample) -> Any:
     callsign flagged valid."""
     mav = dialect()
     tn, te, td = s.target_vel_ned_mps
-    flags = (mav.ADSB_FLAGS_VALID_COORDS | mav.ADSB_FLAGS_VALID_ALTITUDE
-             | mav.ADSB_FLAGS_VALID_HEADING | mav.ADSB_FLAGS_VALID_VELOCITY
-             | mav.ADSB_FLAGS_VALID_CALLSIGN | mav.ADSB_FLAGS_SIMULATED
-             | mav.ADSB_FLAGS_VERTICAL_VELOCITY_VALID)
+    flags = (
+        mav.ADSB_FLAGS_VALID_COORDS
+        | mav.ADSB_FLAGS_VALID_ALTITUDE
+        | mav.ADSB_FLAGS_VALID_HEADING
+        | mav.ADSB_FLAGS_VALID_VELOCITY
+        | mav.ADSB_FLAGS_VALID_CALLSIGN
+        | mav.ADSB_FLAGS_SIMULATED
+        | mav.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
+    )
     return mav.MAVLink_adsb_vehicle_message(
-        TARGET_ICAO, degE7(s.target_lat_deg), degE7(s.target_lon_deg),
-        mav.ADSB_ALTITUDE_TYPE_GEOMETRIC, mm(s.target_alt_m), cdeg(s.target_course_rad),
-        min(UINT16_MAX - 1, int(round(math.hypot(tn, te) * 100.0))), cm16(-td),
-        ascii_bytes(TARGET_CALLSIGN), mav.ADSB_EMITTER_TYPE_UAV, 0, flags, 0)
+        TARGET_ICAO,
+        degE7(s.target_lat_deg),
+        degE7(s.target_lon_deg),
+        mav.ADSB_ALTITUDE_TYPE_GEOMETRIC,
+        mm(s.target_alt_m),
+        cdeg(s.target_course_rad),
+        min(UINT16_MAX - 1, int(round(math.hypot(tn, te) * 100.0))),
+        cm16(-td),
+        ascii_bytes(TARGET_CALLSIGN),
+        mav.ADSB_EMITTER_TYPE_UAV,
+        0,
+        flags,
+        0,
+    )
 
 
 #: The streamed messages made of a sample alone, by name: ``encoder(sample, previous)``.
@@ -176,10 +229,14 @@ def heartbeat(*, in_episode: bool, offboard: bool) -> Any:
     ``offboard`` (a peer flies), active during an episode (standby between)."""
     mav = dialect()
     state = mav.MAV_STATE_ACTIVE if in_episode else mav.MAV_STATE_STANDBY
-    return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_FIXED_WING, mav.MAV_AUTOPILOT_PX4,
-                                         modes.base_mode(),
-                                         modes.OFFBOARD if offboard else modes.MISSION,
-                                         state, 3)
+    return mav.MAVLink_heartbeat_message(
+        mav.MAV_TYPE_FIXED_WING,
+        mav.MAV_AUTOPILOT_PX4,
+        modes.base_mode(),
+        modes.OFFBOARD if offboard else modes.MISSION,
+        state,
+        3,
+    )
 
 
 def sys_status(received: int, bad_frames: int) -> Any:
@@ -189,43 +246,73 @@ def sys_status(received: int, bad_frames: int) -> Any:
     (voltage ``UINT16_MAX``, current and remaining -1); ``drop_rate_comm`` [c%] and
     ``errors_comm`` from the frames received and dropped."""
     mav = dialect()
-    sensors = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-               | mav.MAV_SYS_STATUS_SENSOR_3D_MAG | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-               | mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-               | mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-               | mav.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-               | mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-               | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mav.MAV_SYS_STATUS_AHRS
-               | mav.MAV_SYS_STATUS_GEOFENCE  # the map is the fence, never breached
-               | mav.MAV_SYS_STATUS_PREARM_CHECK)  # armable (MAVSDK's health.is_armable)
+    sensors = (
+        mav.MAV_SYS_STATUS_SENSOR_3D_GYRO
+        | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+        | mav.MAV_SYS_STATUS_SENSOR_3D_MAG
+        | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+        | mav.MAV_SYS_STATUS_SENSOR_GPS
+        | mav.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+        | mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+        | mav.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+        | mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+        | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+        | mav.MAV_SYS_STATUS_AHRS
+        | mav.MAV_SYS_STATUS_GEOFENCE  # the map is the fence, never breached
+        | mav.MAV_SYS_STATUS_PREARM_CHECK
+    )  # armable (MAVSDK's health.is_armable)
     # battery not sent (MAVLink's markers): voltage UINT16_MAX, current -1, remaining -1
     got = received + bad_frames
     drop = 0 if got == 0 else min(10_000, int(10_000 * bad_frames / got))
-    return mav.MAVLink_sys_status_message(sensors, sensors, sensors, 0, UINT16_MAX, -1, -1,
-                                          drop, min(UINT16_MAX, bad_frames), 0, 0, 0, 0)
+    return mav.MAVLink_sys_status_message(
+        sensors,
+        sensors,
+        sensors,
+        0,
+        UINT16_MAX,
+        -1,
+        -1,
+        drop,
+        min(UINT16_MAX, bad_frames),
+        0,
+        0,
+        0,
+        0,
+    )
 
 
 def home_position(origin: OriginConfig, boot_s: float) -> Any:
     """HOME_POSITION: the scenario's origin on the ground, stamped ``boot_s`` [s]."""
     return dialect().MAVLink_home_position_message(
-        degE7(origin.lat_deg), degE7(origin.lon_deg), mm(origin.ground_alt_m), 0.0, 0.0, 0.0,
-        [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(boot_s * 1e6))
+        degE7(origin.lat_deg),
+        degE7(origin.lon_deg),
+        mm(origin.ground_alt_m),
+        0.0,
+        0.0,
+        0.0,
+        [1.0, 0.0, 0.0, 0.0],
+        0.0,
+        0.0,
+        0.0,
+        int(boot_s * 1e6),
+    )
 
 
 def extended_sys_state() -> Any:
     """EXTENDED_SYS_STATE: a fixed wing (``MAV_VTOL_STATE_FW``) in the air (every
     episode starts and ends airborne)."""
     mav = dialect()
-    return mav.MAVLink_extended_sys_state_message(mav.MAV_VTOL_STATE_FW,
-                                                  mav.MAV_LANDED_STATE_IN_AIR)
+    return mav.MAVLink_extended_sys_state_message(
+        mav.MAV_VTOL_STATE_FW, mav.MAV_LANDED_STATE_IN_AIR
+    )
 
 
 def gps_global_origin(origin: OriginConfig, boot_s: float) -> Any:
     """GPS_GLOBAL_ORIGIN: the map's origin on the ground (the local frame's origin),
     stamped ``boot_s`` [s]."""
     return dialect().MAVLink_gps_global_origin_message(
-        degE7(origin.lat_deg), degE7(origin.lon_deg), mm(origin.ground_alt_m),
-        int(boot_s * 1e6))
+        degE7(origin.lat_deg), degE7(origin.lon_deg), mm(origin.ground_alt_m), int(boot_s * 1e6)
+    )
 
 
 def system_time(unix_us: int, boot_s: float) -> Any:
@@ -252,7 +339,8 @@ def ftp_nak(request: Any) -> Any | None:
     payload[2:6] = [session, FTP_NAK, 1, opcode]  # session, opcode, size, req_opcode
     payload[12] = FTP_ERR_UNKNOWN_COMMAND
     return dialect().MAVLink_file_transfer_protocol_message(
-        0, request.get_srcSystem(), request.get_srcComponent(), payload)
+        0, request.get_srcSystem(), request.get_srcComponent(), payload
+    )
 
 
 def autopilot_version() -> Any:
@@ -260,24 +348,31 @@ def autopilot_version() -> Any:
     encoding bit, since every parameter is a float32 whose bytes and C cast agree) and the
     package's version as a development build."""
     mav = dialect()
-    caps = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-            | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
+    caps = (
+        mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+        | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+        | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    )
     nums = [int(x) for x in re.findall(r"\d+", __version__)[:3]] + [0, 0, 0]
     sw = (nums[0] << 24) | (nums[1] << 16) | (nums[2] << 8) | mav.FIRMWARE_VERSION_TYPE_DEV
-    return mav.MAVLink_autopilot_version_message(caps, sw, 0, 0, 0, [0] * 8, [0] * 8,
-                                                 [0] * 8, 0, 0, 0, [0] * 18)
+    return mav.MAVLink_autopilot_version_message(
+        caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0, [0] * 18
+    )
 
 
 def statustext(text: str, severity: int, ident: int) -> list[Any]:
     """STATUSTEXT of ``text``: one message, or chunks of :data:`STATUSTEXT_LEN`
     characters sharing the nonzero ``ident`` (MAVLink 2), ``chunk_seq`` counting."""
     data = ascii_bytes(text)
-    chunks = [data[i:i + STATUSTEXT_LEN] for i in range(0, len(data), STATUSTEXT_LEN)]
+    chunks = [data[i : i + STATUSTEXT_LEN] for i in range(0, len(data), STATUSTEXT_LEN)]
     ident = ident if len(chunks) > 1 else 0
     mav = dialect()
-    return [mav.MAVLink_statustext_message(severity, chunk, ident, k)
-            for k, chunk in enumerate(chunks or [b""])]
+    return [
+        mav.MAVLink_statustext_message(severity, chunk, ident, k)
+        for k, chunk in enumerate(chunks or [b""])
+    ]
 
 
 # ------------------------------------------------------------------ the schedule
@@ -341,8 +436,7 @@ class WallClockLimit:
     it (:meth:`due_pending`) after the episode, once its ceiling allows, so that the
     last state of an episode reaches the ground station too."""
 
-    def __init__(self, schedule: StreamSchedule, exempt: frozenset[str] = frozenset()
-                 ) -> None:
+    def __init__(self, schedule: StreamSchedule, exempt: frozenset[str] = frozenset()) -> None:
         self.schedule = schedule
         self.exempt = exempt
         self.pending: dict[str, Any] = {}  # name -> the latest message held back

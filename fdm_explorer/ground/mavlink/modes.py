@@ -41,10 +41,26 @@ from typing import Any
 from fdm_explorer.ground.mavlink import dialect
 
 #: PX4's custom main modes (``px4_custom_mode.h``) and the AUTO sub modes used here.
-PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO",
-                  6: "OFFBOARD", 7: "STABILIZED", 8: "RATTITUDE"}
-PX4_AUTO_SUB_MODES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL",
-                      6: "LAND", 8: "FOLLOWME", 9: "PRECLAND"}
+PX4_MAIN_MODES = {
+    1: "MANUAL",
+    2: "ALTCTL",
+    3: "POSCTL",
+    4: "AUTO",
+    5: "ACRO",
+    6: "OFFBOARD",
+    7: "STABILIZED",
+    8: "RATTITUDE",
+}
+PX4_AUTO_SUB_MODES = {
+    1: "READY",
+    2: "TAKEOFF",
+    3: "LOITER",
+    4: "MISSION",
+    5: "RTL",
+    6: "LAND",
+    8: "FOLLOWME",
+    9: "PRECLAND",
+}
 PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD = 4, 6
 PX4_SUB_AUTO_MISSION = 4
 
@@ -73,9 +89,13 @@ def mode_name(custom: int) -> str:
 def base_mode() -> int:
     """The heartbeat's base mode: custom mode, armed, PX4's flags of an autonomous mode."""
     mav = dialect()
-    return (mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_SAFETY_ARMED
-            | mav.MAV_MODE_FLAG_AUTO_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED
-            | mav.MAV_MODE_FLAG_STABILIZE_ENABLED)
+    return (
+        mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        | mav.MAV_MODE_FLAG_SAFETY_ARMED
+        | mav.MAV_MODE_FLAG_AUTO_ENABLED
+        | mav.MAV_MODE_FLAG_GUIDED_ENABLED
+        | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+    )
 
 
 class Modes:
@@ -83,8 +103,9 @@ class Modes:
     requests; ``statustext(text, severity, key)`` tells the ground station why a request
     was refused."""
 
-    def __init__(self, offboard: bool,
-                 statustext: Callable[[str, int | None, str | None], None]) -> None:
+    def __init__(
+        self, offboard: bool, statustext: Callable[[str, int | None, str | None], None]
+    ) -> None:
         self.offboard = offboard
         self.custom_mode = OFFBOARD if offboard else MISSION
         self._statustext = statustext
@@ -97,8 +118,10 @@ class Modes:
     def commands(self) -> dict[int, Callable[[list[float]], int]]:
         """The commands answered here, by ``MAV_CMD``: ``handler(params) -> MAV_RESULT``."""
         mav = dialect()
-        return {mav.MAV_CMD_DO_SET_MODE: self.on_do_set_mode,
-                mav.MAV_CMD_COMPONENT_ARM_DISARM: self.on_arm_disarm}
+        return {
+            mav.MAV_CMD_DO_SET_MODE: self.on_do_set_mode,
+            mav.MAV_CMD_COMPONENT_ARM_DISARM: self.on_arm_disarm,
+        }
 
     def handlers(self) -> dict[str, Callable[[Any], None]]:
         """The message types handled, by name, and their handlers."""
@@ -110,8 +133,10 @@ class Modes:
         if not (math.isfinite(base) and math.isfinite(custom)):
             return "mode refused: base or custom mode not finite"
         if not int(base) & dialect().MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            return (f"mode refused: base mode {int(base)} lacks "
-                    "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED (PX4 custom modes only)")
+            return (
+                f"mode refused: base mode {int(base)} lacks "
+                "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED (PX4 custom modes only)"
+            )
         want = int(custom) & 0xFFFF0000
         if want == self.custom_mode:
             return None
@@ -119,10 +144,14 @@ class Modes:
         if want == OFFBOARD:
             return "mode OFFBOARD refused: offboard control is off (run with --offboard)"
         if want == MISSION:
-            return ("mode MISSION refused: an external peer flies this run (--offboard), "
-                    "the mode is OFFBOARD")
-        return (f"mode {name} refused: this run flies {self.name} only (MISSION: the "
-                "policy; OFFBOARD: a peer, with --offboard)")
+            return (
+                "mode MISSION refused: an external peer flies this run (--offboard), "
+                "the mode is OFFBOARD"
+            )
+        return (
+            f"mode {name} refused: this run flies {self.name} only (MISSION: the "
+            "policy; OFFBOARD: a peer, with --offboard)"
+        )
 
     def on_do_set_mode(self, p: list[float]) -> int:
         """``MAV_CMD_DO_SET_MODE`` (param1 base mode, param2 PX4 main mode, param3 sub
@@ -152,9 +181,15 @@ class Modes:
         if p[0] == 1.0:
             return mav.MAV_RESULT_ACCEPTED
         if p[0] != 0.0:
-            self._statustext(f"arm/disarm refused: param1 {p[0]:g} is neither 1 (arm) nor 0 "
-                             "(disarm)", mav.MAV_SEVERITY_WARNING, "arm-refused")
+            self._statustext(
+                f"arm/disarm refused: param1 {p[0]:g} is neither 1 (arm) nor 0 (disarm)",
+                mav.MAV_SEVERITY_WARNING,
+                "arm-refused",
+            )
             return mav.MAV_RESULT_DENIED
-        self._statustext("disarm refused: the aircraft is in flight (it is armed for the "
-                         "whole run)", mav.MAV_SEVERITY_WARNING, "disarm-refused")
+        self._statustext(
+            "disarm refused: the aircraft is in flight (it is armed for the whole run)",
+            mav.MAV_SEVERITY_WARNING,
+            "disarm-refused",
+        )
         return mav.MAV_RESULT_DENIED

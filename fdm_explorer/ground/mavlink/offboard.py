@@ -48,10 +48,14 @@ OFFBOARD_TIMEOUT_S = 1.0
 VELOCITY_GAIN_PER_S = 1.0
 POSITION_GAIN_PER_S = 0.2
 #: The fields of each group, with their ``type_mask`` ignore bits (bit k ignores field k).
-GROUPS = {"position": ("x", "y", "z"), "velocity": ("vx", "vy", "vz"),
-          "acceleration": ("afx", "afy", "afz")}
-FIELD_BITS = {f: 1 << k for k, f in enumerate(("x", "y", "z", "vx", "vy", "vz", "afx", "afy",
-                                                "afz"))}
+GROUPS = {
+    "position": ("x", "y", "z"),
+    "velocity": ("vx", "vy", "vz"),
+    "acceleration": ("afx", "afy", "afz"),
+}
+FIELD_BITS = {
+    f: 1 << k for k, f in enumerate(("x", "y", "z", "vx", "vy", "vz", "afx", "afy", "afz"))
+}
 FORCE_BIT, YAW_BIT, YAW_RATE_BIT = 1 << 9, 1 << 10, 1 << 11
 
 
@@ -72,15 +76,18 @@ def used_groups(mask: int) -> tuple[list[str], str | None]:
         on = [f for f in fields if not mask & FIELD_BITS[f]]
         if on and len(on) < 3:
             off = [f for f in fields if f not in on]
-            return used, (f"type_mask 0x{mask:04x} uses {', '.join(on)} but ignores "
-                          f"{', '.join(off)}: a {group} needs all three fields or none")
+            return used, (
+                f"type_mask 0x{mask:04x} uses {', '.join(on)} but ignores "
+                f"{', '.join(off)}: a {group} needs all three fields or none"
+            )
         if on:
             used.append(group)
     if mask & FORCE_BIT:
         return used, f"type_mask 0x{mask:04x} asks for a force: only accelerations are flown"
     if not used:
-        return used, (f"type_mask 0x{mask:04x} ignores every position, velocity and "
-                      "acceleration field")
+        return used, (
+            f"type_mask 0x{mask:04x} ignores every position, velocity and acceleration field"
+        )
     return used, None
 
 
@@ -91,8 +98,10 @@ def setpoint_rejection(msg: Any) -> str | None:
     if msg.coordinate_frame != mav.MAV_FRAME_LOCAL_NED:
         name = mav.enums["MAV_FRAME"].get(msg.coordinate_frame)
         name = f" ({name.name})" if name is not None else ""
-        return (f"frame {msg.coordinate_frame}{name}: only MAV_FRAME_LOCAL_NED "
-                f"({mav.MAV_FRAME_LOCAL_NED}) is flown")
+        return (
+            f"frame {msg.coordinate_frame}{name}: only MAV_FRAME_LOCAL_NED "
+            f"({mav.MAV_FRAME_LOCAL_NED}) is flown"
+        )
     used, why = used_groups(int(msg.type_mask))
     if why is not None:
         return why
@@ -108,8 +117,12 @@ def setpoint_of(msg: Any) -> Setpoint:
     used, _ = used_groups(int(msg.type_mask))
 
     def vec(group: str) -> np.ndarray | None:
-        return (np.array([getattr(msg, f) for f in GROUPS[group]], dtype=float)
-                if group in used else None)
+        return (
+            np.array([getattr(msg, f) for f in GROUPS[group]], dtype=float)
+            if group in used
+            else None
+        )
+
     return Setpoint(vec("position"), vec("velocity"), vec("acceleration"))
 
 
@@ -118,18 +131,17 @@ def asks_for_yaw(msg: Any) -> bool:
     return bool(~int(msg.type_mask) & (YAW_BIT | YAW_RATE_BIT))
 
 
-def outer_loop(sp: Setpoint, pos_ned: np.ndarray, vel_ned: np.ndarray, v_min: float,
-               v_max: float) -> np.ndarray:
+def outer_loop(
+    sp: Setpoint, pos_ned: np.ndarray, vel_ned: np.ndarray, v_min: float, v_max: float
+) -> np.ndarray:
     """The acceleration [m/s^2, NED] that flies ``sp`` from position ``pos_ned`` and
     velocity ``vel_ned`` (see the module docstring; speeds [m/s] of the envelope)."""
     acc = np.zeros(3) if sp.acc is None else sp.acc
     v_sp = sp.vel
     if sp.pos is not None:
-        v_dem = (np.zeros(3) if v_sp is None else v_sp) + POSITION_GAIN_PER_S * (
-            sp.pos - pos_ned)
+        v_dem = (np.zeros(3) if v_sp is None else v_sp) + POSITION_GAIN_PER_S * (sp.pos - pos_ned)
         speed = float(np.linalg.norm(v_dem))
-        v_sp = (vel_ned if speed < 1e-9
-                else v_dem * (min(max(speed, v_min), v_max) / speed))
+        v_sp = vel_ned if speed < 1e-9 else v_dem * (min(max(speed, v_min), v_max) / speed)
     if v_sp is None:
         return acc
     return acc + VELOCITY_GAIN_PER_S * (v_sp - vel_ned)
@@ -148,10 +160,14 @@ class Offboard:
             :attr:`clock`.
     """
 
-    def __init__(self, enabled: bool, in_episode: Callable[[], bool],
-                 timeout_s: Callable[[], float],
-                 statustext: Callable[[str, int | None, str | None], None],
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        enabled: bool,
+        in_episode: Callable[[], bool],
+        timeout_s: Callable[[], float],
+        statustext: Callable[[str, int | None, str | None], None],
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.enabled = enabled
         self.clock = clock
         self._in_episode = in_episode
@@ -183,20 +199,27 @@ class Offboard:
         """Accept or reject one SET_POSITION_TARGET_LOCAL_NED."""
         warn = dialect().MAV_SEVERITY_WARNING
         if not self.enabled:
-            self._statustext("setpoint ignored: not in offboard mode (start with --offboard)",
-                             warn, "sp-off")
+            self._statustext(
+                "setpoint ignored: not in offboard mode (start with --offboard)", warn, "sp-off"
+            )
             self.rejected += 1
             return
         why = setpoint_rejection(msg)
         if why is not None:
             self.rejected += 1  # (one STATUSTEXT key per reason, whatever its mask)
-            self._statustext(f"setpoint rejected: {why}", warn,
-                             "sp-" + re.sub(r"0x[0-9a-f]+|[-+.\w]+ is not", "", why))
+            self._statustext(
+                f"setpoint rejected: {why}",
+                warn,
+                "sp-" + re.sub(r"0x[0-9a-f]+|[-+.\w]+ is not", "", why),
+            )
             return
         if asks_for_yaw(msg) and not self._warned_yaw:
             self._warned_yaw = True
-            self._statustext("setpoint: yaw and yaw rate are not flown (the heading follows "
-                             "the velocity)", warn, None)
+            self._statustext(
+                "setpoint: yaw and yaw rate are not flown (the heading follows the velocity)",
+                warn,
+                None,
+            )
         self.setpoint = setpoint_of(msg)
         self._setpoint_s = self.clock()
         if self._timed_out and self._in_episode():
@@ -209,17 +232,21 @@ class Offboard:
         timeout = self._timeout_s()
         if self.setpoint is None or self.clock() - self._setpoint_s > timeout:
             if not self._timed_out or self.setpoint is None:
-                what = ("no setpoint yet" if self.setpoint is None
-                        else f"no setpoint for {timeout:g} s")
-                self._statustext(f"offboard: {what}: zero acceleration command",
-                                 dialect().MAV_SEVERITY_WARNING,
-                                 "sp-none" if self.setpoint is None else "sp-timeout")
+                what = (
+                    "no setpoint yet" if self.setpoint is None else f"no setpoint for {timeout:g} s"
+                )
+                self._statustext(
+                    f"offboard: {what}: zero acceleration command",
+                    dialect().MAV_SEVERITY_WARNING,
+                    "sp-none" if self.setpoint is None else "sp-timeout",
+                )
             self._timed_out = True
             return None
         return self.setpoint
 
-    def accel_ned(self, pos_ned: np.ndarray, vel_ned: np.ndarray, v_min: float,
-                  v_max: float) -> np.ndarray:
+    def accel_ned(
+        self, pos_ned: np.ndarray, vel_ned: np.ndarray, v_min: float, v_max: float
+    ) -> np.ndarray:
         """The acceleration command ``(3,)`` [m/s^2, NED] now (:func:`outer_loop` of
         :meth:`current`; zero without a setpoint in force)."""
         sp = self.current()
@@ -228,7 +255,12 @@ class Offboard:
     def action(self, sim: Any) -> np.ndarray:
         """The action ``(1, 3)`` of :meth:`accel_ned` for aircraft 0 of ``sim``."""
         vel_enu = sim.ucav.vel_mps[:1]
-        accel_ned = self.accel_ned(enu_to_ned(sim.ucav.pos_m[0]), enu_to_ned(vel_enu[0]),
-                                   sim.profile.v_min_mps, sim.profile.v_max_mps)
-        return sim.command.to_action(ned_to_enu(accel_ned)[None, :], vel_enu,
-                                     keep_turn_direction=True)
+        accel_ned = self.accel_ned(
+            enu_to_ned(sim.ucav.pos_m[0]),
+            enu_to_ned(vel_enu[0]),
+            sim.profile.v_min_mps,
+            sim.profile.v_max_mps,
+        )
+        return sim.command.to_action(
+            ned_to_enu(accel_ned)[None, :], vel_enu, keep_turn_direction=True
+        )

@@ -33,7 +33,7 @@ PARAM_LIST_EVERY_S = 1.0
 MIN_SPEED = 1e-3
 #: Largest integer a float32 holds exactly (and all below it): an integer-valued
 #: parameter's bound.
-FLOAT32_EXACT_INT = 2 ** 24
+FLOAT32_EXACT_INT = 2**24
 
 
 @dataclass
@@ -50,10 +50,13 @@ class Param:
     doc: str = ""
 
     def __post_init__(self) -> None:
-        if self.integer and not (float(self.value).is_integer()
-                                 and abs(self.value) <= FLOAT32_EXACT_INT):
-            raise ValueError(f"parameter {self.name} = {self.value!r} must be an integer "
-                             f"of at most {FLOAT32_EXACT_INT} in magnitude (float32-exact)")
+        if self.integer and not (
+            float(self.value).is_integer() and abs(self.value) <= FLOAT32_EXACT_INT
+        ):
+            raise ValueError(
+                f"parameter {self.name} = {self.value!r} must be an integer "
+                f"of at most {FLOAT32_EXACT_INT} in magnitude (float32-exact)"
+            )
 
     @property
     def param_type(self) -> int:
@@ -61,8 +64,14 @@ class Param:
         return dialect().MAV_PARAM_TYPE_REAL32
 
 
-def vehicle_params(scenario: Scenario, profile: AircraftProfile, dynamics: str, *,
-                   speed: float, offboard_timeout_s: float) -> list[Param]:
+def vehicle_params(
+    scenario: Scenario,
+    profile: AircraftProfile,
+    dynamics: str,
+    *,
+    speed: float,
+    offboard_timeout_s: float,
+) -> list[Param]:
     """The parameters a ground station sees: the scenario's main settings, read-only
     (changing them mid-episode would change the task under the policy), and the two a
     ground station may set: ``SIM_SPEED`` (times real time, 0 = as fast as it goes) and
@@ -87,10 +96,26 @@ def vehicle_params(scenario: Scenario, profile: AircraftProfile, dynamics: str, 
         ("ORIGIN_ALT_M", o.ground_alt_m, False, "origin ground altitude [m]"),
     ]
     params = [Param(n, float(v), True, integer=i, doc=d) for n, v, i, d in ro]
-    params.append(Param("SIM_SPEED", 0.0 if math.isinf(speed) else float(speed), False,
-                        0.0, 1e6, doc="times real time, 0 = as fast as it goes"))
-    params.append(Param("OFFB_TIMEOUT", float(offboard_timeout_s), False, 0.05, 3600.0,
-                        doc="offboard setpoint timeout [s of wall clock]"))
+    params.append(
+        Param(
+            "SIM_SPEED",
+            0.0 if math.isinf(speed) else float(speed),
+            False,
+            0.0,
+            1e6,
+            doc="times real time, 0 = as fast as it goes",
+        )
+    )
+    params.append(
+        Param(
+            "OFFB_TIMEOUT",
+            float(offboard_timeout_s),
+            False,
+            0.05,
+            3600.0,
+            doc="offboard setpoint timeout [s of wall clock]",
+        )
+    )
     params.append(pace_param())
     return params
 
@@ -99,15 +124,15 @@ def pace_param() -> Param:
     """``SIM_PACE``: the pace flown [times real time], measured over the last seconds of
     wall clock (:class:`~fdm_explorer.ground.live.PaceMeter`), read-only; 0 until
     measured."""
-    return Param("SIM_PACE", 0.0, True, doc="pace flown, times real time (measured; 0: not "
-                 "yet)")
+    return Param("SIM_PACE", 0.0, True, doc="pace flown, times real time (measured; 0: not yet)")
 
 
 def param_value(params: list[Param], k: int) -> Any:
     """PARAM_VALUE of parameter ``k`` of ``params`` (its index and the count)."""
     p = params[k]
-    return dialect().MAVLink_param_value_message(ascii_bytes(p.name), float(p.value),
-                                                 p.param_type, len(params), k)
+    return dialect().MAVLink_param_value_message(
+        ascii_bytes(p.name), float(p.value), p.param_type, len(params), k
+    )
 
 
 def refusal(p: Param, value: float, param_type: int | None = None) -> str | None:
@@ -117,12 +142,16 @@ def refusal(p: Param, value: float, param_type: int | None = None) -> str | None
     if p.read_only:
         return f"{p.name} is read-only during a run"
     if param_type is not None and param_type != mav.MAV_PARAM_TYPE_REAL32:
-        return (f"{p.name} is REAL32 (type {mav.MAV_PARAM_TYPE_REAL32}): PARAM_SET of type "
-                f"{param_type} refused")
+        return (
+            f"{p.name} is REAL32 (type {mav.MAV_PARAM_TYPE_REAL32}): PARAM_SET of type "
+            f"{param_type} refused"
+        )
     if not (math.isfinite(value) and p.lo <= value <= p.hi) or (
-            p.name == "SIM_SPEED" and 0.0 < value < MIN_SPEED):
-        allowed = (f"0 or {MIN_SPEED:g} to {p.hi:g}" if p.name == "SIM_SPEED"
-                   else f"{p.lo:g} to {p.hi:g}")
+        p.name == "SIM_SPEED" and 0.0 < value < MIN_SPEED
+    ):
+        allowed = (
+            f"0 or {MIN_SPEED:g} to {p.hi:g}" if p.name == "SIM_SPEED" else f"{p.lo:g} to {p.hi:g}"
+        )
         return f"{p.name} = {value:g} refused: allowed {allowed}"
     if p.integer and not float(value).is_integer():
         return f"{p.name} = {value:g} refused: an integer is needed"
@@ -141,9 +170,14 @@ class ParamProtocol:
         on_set: called with the parameter after a set was accepted.
     """
 
-    def __init__(self, params: list[Param], send: Callable[[Any], None],
-                 statustext: Callable[[str, int, str], None], on_log: Callable[[str], None],
-                 on_set: Callable[[Param], None]) -> None:
+    def __init__(
+        self,
+        params: list[Param],
+        send: Callable[[Any], None],
+        statustext: Callable[[str, int, str], None],
+        on_log: Callable[[str], None],
+        on_set: Callable[[Param], None],
+    ) -> None:
         self.params = params
         self._index = {p.name: k for k, p in enumerate(params)}
         self._send = send
@@ -153,8 +187,11 @@ class ParamProtocol:
 
     def handlers(self) -> dict[str, Callable[[Any], None]]:
         """The message types answered, by name, and their handlers."""
-        return {"PARAM_REQUEST_LIST": self.on_request_list,
-                "PARAM_REQUEST_READ": self.on_request_read, "PARAM_SET": self.on_set}
+        return {
+            "PARAM_REQUEST_LIST": self.on_request_list,
+            "PARAM_REQUEST_READ": self.on_request_read,
+            "PARAM_SET": self.on_set,
+        }
 
     def index(self, name: str) -> int:
         """The index of parameter ``name`` (``KeyError`` if there is none)."""
@@ -173,8 +210,10 @@ class ParamProtocol:
         """One parameter, by index (``param_index >= 0``) or by name."""
         k = msg.param_index if msg.param_index >= 0 else self._index.get(msg.param_id)
         if k is None or not 0 <= k < len(self.params):
-            self._log(f"PARAM_REQUEST_READ of unknown parameter {msg.param_id!r} "
-                      f"(index {msg.param_index}) ignored")
+            self._log(
+                f"PARAM_REQUEST_READ of unknown parameter {msg.param_id!r} "
+                f"(index {msg.param_index}) ignored"
+            )
             return
         self._send(param_value(self.params, k))
 
@@ -185,16 +224,23 @@ class ParamProtocol:
         k = self._index.get(msg.param_id)
         if k is None:
             self._statustext(f"PARAM_SET: no parameter {msg.param_id}", warn, "param-unknown")
-            self._send(mav.MAVLink_param_error_message(
-                msg.get_srcSystem(), msg.get_srcComponent(), ascii_bytes(msg.param_id), -1,
-                mav.MAV_PARAM_ERROR_DOES_NOT_EXIST))
+            self._send(
+                mav.MAVLink_param_error_message(
+                    msg.get_srcSystem(),
+                    msg.get_srcComponent(),
+                    ascii_bytes(msg.param_id),
+                    -1,
+                    mav.MAV_PARAM_ERROR_DOES_NOT_EXIST,
+                )
+            )
             return
         p = self.params[k]
         value = float(msg.param_value)
         why = refusal(p, value, msg.param_type)
         if why is not None:
-            kind = ("ro" if p.read_only else "type" if "PARAM_SET of type" in why
-                    else "value")  # (one STATUSTEXT key per kind of refusal)
+            kind = (
+                "ro" if p.read_only else "type" if "PARAM_SET of type" in why else "value"
+            )  # (one STATUSTEXT key per kind of refusal)
             self._statustext(why, warn, f"param-{kind}-{p.name}")
         else:
             p.value = value

@@ -59,9 +59,9 @@ class Damage:
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self.pending: list[int] = []   # offsets of bad runs not yet followed by a message
-        self.bad_at: list[int] = []    # offsets of bad runs inside the log
-        self.back_at: list[int] = []   # message numbers whose stamp is before the last one
+        self.pending: list[int] = []  # offsets of bad runs not yet followed by a message
+        self.bad_at: list[int] = []  # offsets of bad runs inside the log
+        self.back_at: list[int] = []  # message numbers whose stamp is before the last one
         self.last_us: int | None = None
         self.messages = 0
 
@@ -80,14 +80,20 @@ class Damage:
         """A one-line ``ValueError`` naming the damaged span, if any."""
         parts = []
         if self.bad_at:
-            parts.append(f"{len(self.bad_at)} byte runs failing their CRC between bytes "
-                         f"{self.bad_at[0]:,} and {self.bad_at[-1]:,}")
+            parts.append(
+                f"{len(self.bad_at)} byte runs failing their CRC between bytes "
+                f"{self.bad_at[0]:,} and {self.bad_at[-1]:,}"
+            )
         if self.back_at:
-            parts.append(f"time going back at {len(self.back_at)} messages, between message "
-                         f"{self.back_at[0]:,} and {self.back_at[-1]:,} of {self.messages:,}")
+            parts.append(
+                f"time going back at {len(self.back_at)} messages, between message "
+                f"{self.back_at[0]:,} and {self.back_at[-1]:,} of {self.messages:,}"
+            )
         if parts:
-            raise ValueError(f"tlog {str(self.path)!r} is damaged: {' and '.join(parts)}; "
-                             "nothing replayed (replay a sound copy, or cut the span out)")
+            raise ValueError(
+                f"tlog {str(self.path)!r} is damaged: {' and '.join(parts)}; "
+                "nothing replayed (replay a sound copy, or cut the span out)"
+            )
 
 
 def load_recording(path: str | Path) -> Recording:
@@ -95,11 +101,15 @@ def load_recording(path: str | Path) -> Recording:
     vehicle's telemetry."""
     p = Path(path)
     if not p.is_file():
-        raise ValueError(f"tlog {str(path)!r} not found (give the .tlog that --tlog wrote or "
-                         "a ground station recorded)")
+        raise ValueError(
+            f"tlog {str(path)!r} not found (give the .tlog that --tlog wrote or "
+            "a ground station recorded)"
+        )
     if p.suffix.lower() != ".tlog":
-        raise ValueError(f"tlog {str(path)!r}: name a .tlog file (MAVLink frames, each after "
-                         "an 8-byte timestamp)")
+        raise ValueError(
+            f"tlog {str(path)!r}: name a .tlog file (MAVLink frames, each after "
+            "an 8-byte timestamp)"
+        )
     rec = Recording(p)
     t0: float | None = None
     damage = Damage(p)
@@ -114,9 +124,11 @@ def load_recording(path: str | Path) -> Recording:
                 rec.params[str(msg.param_id)] = float(msg.param_value)
                 continue
             if kind == "HOME_POSITION" and rec.origin is None:
-                rec.origin = OriginConfig(lat_deg=msg.latitude / 1e7,
-                                          lon_deg=msg.longitude / 1e7,
-                                          ground_alt_m=msg.altitude / 1000.0)
+                rec.origin = OriginConfig(
+                    lat_deg=msg.latitude / 1e7,
+                    lon_deg=msg.longitude / 1e7,
+                    ground_alt_m=msg.altitude / 1000.0,
+                )
             if kind not in REPLAYED:
                 rec.others += 1
                 continue
@@ -126,21 +138,37 @@ def load_recording(path: str | Path) -> Recording:
         raise ValueError(f"tlog {str(path)!r} cannot be read ({exc})") from None
     damage.check()  # before anything streams or is written
     if not any(m.get_type() == "GLOBAL_POSITION_INT" for _, m in rec.items):
-        raise ValueError(f"tlog {str(path)!r} holds no GLOBAL_POSITION_INT from system "
-                         f"{SYSTEM_ID} component {COMPONENT_ID}: nothing to replay")
+        raise ValueError(
+            f"tlog {str(path)!r} holds no GLOBAL_POSITION_INT from system "
+            f"{SYSTEM_ID} component {COMPONENT_ID}: nothing to replay"
+        )
     if rec.origin is None:  # no home recorded: the first position's ground point
         first = next(m for _, m in rec.items if m.get_type() == "GLOBAL_POSITION_INT")
-        rec.origin = OriginConfig(lat_deg=first.lat / 1e7, lon_deg=first.lon / 1e7,
-                                  ground_alt_m=(first.alt - first.relative_alt) / 1000.0)
+        rec.origin = OriginConfig(
+            lat_deg=first.lat / 1e7,
+            lon_deg=first.lon / 1e7,
+            ground_alt_m=(first.alt - first.relative_alt) / 1000.0,
+        )
     return rec
 
 
 def replay_params(rec: Recording, speed: float) -> list[Param]:
     """The replaying vehicle's parameters: the log's, read-only, and ``SIM_SPEED``."""
-    params = [Param(name, value, True) for name, value in sorted(rec.params.items())
-              if name not in ("SIM_SPEED", "SIM_PACE")]
-    params.append(Param("SIM_SPEED", 0.0 if math.isinf(speed) else float(speed), False, 0.0,
-                        1e6, doc="times real time, 0 = as fast as it goes"))
+    params = [
+        Param(name, value, True)
+        for name, value in sorted(rec.params.items())
+        if name not in ("SIM_SPEED", "SIM_PACE")
+    ]
+    params.append(
+        Param(
+            "SIM_SPEED",
+            0.0 if math.isinf(speed) else float(speed),
+            False,
+            0.0,
+            1e6,
+            doc="times real time, 0 = as fast as it goes",
+        )
+    )
     params.append(pace_param())  # (this replay's pace, not the logged run's)
     return params
 
@@ -176,23 +204,34 @@ class SampleBuilder:
         tx, ty, th = (float(v) for v in geodetic_to_map(tlat, tlon, talt, self.origin))
         hdg = math.radians(a.heading / 100.0)
         hv = a.hor_velocity / 100.0
-        roll, pitch, yaw = ((self.att.roll, self.att.pitch, self.att.yaw % (2 * math.pi))
-                            if self.att is not None else (0.0, 0.0,
-                                                          math.radians(g.hdg / 100.0)))
+        roll, pitch, yaw = (
+            (self.att.roll, self.att.pitch, self.att.yaw % (2 * math.pi))
+            if self.att is not None
+            else (0.0, 0.0, math.radians(g.hdg / 100.0))
+        )
         vel = (g.vx / 100.0, g.vy / 100.0, g.vz / 100.0)
         return Sample(
-            episode=self.episode, time_s=time_s - self.episode_start_s, pos_m=(x, y, h),
-            lat_deg=lat, lon_deg=lon, alt_m=alt, height_m=g.relative_alt / 1000.0,
-            vel_ned_mps=vel, roll_rad=float(roll), pitch_rad=float(pitch),
+            episode=self.episode,
+            time_s=time_s - self.episode_start_s,
+            pos_m=(x, y, h),
+            lat_deg=lat,
+            lon_deg=lon,
+            alt_m=alt,
+            height_m=g.relative_alt / 1000.0,
+            vel_ned_mps=vel,
+            roll_rad=float(roll),
+            pitch_rad=float(pitch),
             yaw_rad=float(yaw),
-            airspeed_mps=float(self.hud.airspeed) if self.hud is not None
-            else math.hypot(*vel),
+            airspeed_mps=float(self.hud.airspeed) if self.hud is not None else math.hypot(*vel),
             throttle=float(self.hud.throttle) / 100.0 if self.hud is not None else 0.0,
-            target_pos_m=(tx, ty, th), target_lat_deg=tlat, target_lon_deg=tlon,
+            target_pos_m=(tx, ty, th),
+            target_lat_deg=tlat,
+            target_lon_deg=tlon,
             target_alt_m=talt,
-            target_vel_ned_mps=(hv * math.cos(hdg), hv * math.sin(hdg),
-                                -a.ver_velocity / 100.0),
-            distance_m=math.dist((x, y, h), (tx, ty, th)), boot_s=time_s)
+            target_vel_ned_mps=(hv * math.cos(hdg), hv * math.sin(hdg), -a.ver_velocity / 100.0),
+            distance_m=math.dist((x, y, h), (tx, ty, th)),
+            boot_s=time_s,
+        )
 
 
 class _RecordedScenario:
@@ -206,8 +245,9 @@ class _RecordedScenario:
         self.name = "replay"
 
 
-def replay(rec: Recording, *, vehicle: Any = None, acmi: Any = None,
-           speed: float = 1.0) -> dict[str, Any]:
+def replay(
+    rec: Recording, *, vehicle: Any = None, acmi: Any = None, speed: float = 1.0
+) -> dict[str, Any]:
     """Stream ``rec`` through ``vehicle`` and/or into ``acmi`` at ``speed``; returns what
     was sent (messages, episodes, simulated and wall seconds)."""
     pacer = Pacer(speed, vehicle.poll if vehicle is not None else None)
@@ -252,5 +292,9 @@ def replay(rec: Recording, *, vehicle: Any = None, acmi: Any = None,
             acmi.sample(s)
     if acmi is not None and open_episode is not None:
         acmi.end_episode(open_episode, {})
-    return {"messages": sent, "episodes": len(episodes), "sim_s": rec.duration_s,
-            "wall_s": time.monotonic() - wall0}
+    return {
+        "messages": sent,
+        "episodes": len(episodes),
+        "sim_s": rec.duration_s,
+        "wall_s": time.monotonic() - wall0,
+    }

@@ -49,8 +49,10 @@ _HASH_BYTES = 6
 _IFLAG_SIGNED = 0x01
 _MAGIC_V2 = 0xFD
 _KEY_FILE_MAX_BYTES = 4096  # a key file is 64 hex digits; anything this long is not one
-_KEY_FORM = f"exactly {2 * KEY_BYTES} hex digits (the {KEY_BYTES}-byte secret key; " \
-            "no passphrases or other forms)"
+_KEY_FORM = (
+    f"exactly {2 * KEY_BYTES} hex digits (the {KEY_BYTES}-byte secret key; "
+    "no passphrases or other forms)"
+)
 
 
 def signing_timestamp(unix_time_s: float) -> int:
@@ -66,28 +68,35 @@ def load_signing_key(path: str | Path) -> bytes:
         with open(path, "rb") as f:
             data = f.read(_KEY_FILE_MAX_BYTES + 1)
     except FileNotFoundError:
-        raise ValueError(f"signing key file {path} does not exist; it must hold "
-                         f"{_KEY_FORM}") from None
+        raise ValueError(
+            f"signing key file {path} does not exist; it must hold {_KEY_FORM}"
+        ) from None
     except OSError as exc:
-        raise ValueError(f"signing key file {path} cannot be read ({exc.strerror or exc}); "
-                         f"it must hold {_KEY_FORM}") from None
+        raise ValueError(
+            f"signing key file {path} cannot be read ({exc.strerror or exc}); "
+            f"it must hold {_KEY_FORM}"
+        ) from None
     if len(data) > _KEY_FILE_MAX_BYTES:
-        raise ValueError(f"signing key file {path} is over {_KEY_FILE_MAX_BYTES} bytes; "
-                         f"it must hold {_KEY_FORM}")
+        raise ValueError(
+            f"signing key file {path} is over {_KEY_FILE_MAX_BYTES} bytes; it must hold {_KEY_FORM}"
+        )
     try:
         text = data.decode("ascii").strip()
     except UnicodeDecodeError:
-        raise ValueError(f"signing key file {path} holds non-ASCII bytes; it must hold "
-                         f"{_KEY_FORM}") from None
+        raise ValueError(
+            f"signing key file {path} holds non-ASCII bytes; it must hold {_KEY_FORM}"
+        ) from None
     if not text:
         raise ValueError(f"signing key file {path} is empty; it must hold {_KEY_FORM}")
     bad = next((c for c in text if c not in "0123456789abcdefABCDEF"), None)
     if bad is not None:
-        raise ValueError(f"signing key file {path} holds {bad!r}, not a hex digit; it must "
-                         f"hold {_KEY_FORM}")
+        raise ValueError(
+            f"signing key file {path} holds {bad!r}, not a hex digit; it must hold {_KEY_FORM}"
+        )
     if len(text) != 2 * KEY_BYTES:
-        raise ValueError(f"signing key file {path} holds {len(text)} hex digits; it must "
-                         f"hold {_KEY_FORM}")
+        raise ValueError(
+            f"signing key file {path} holds {len(text)} hex digits; it must hold {_KEY_FORM}"
+        )
     return bytes.fromhex(text)
 
 
@@ -100,11 +109,13 @@ def write_signing_key(path: str | Path, key: bytes | None = None) -> bytes:
     try:
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     except FileExistsError:
-        raise ValueError(f"signing key file {path} already exists; remove it or choose "
-                         "another path") from None
+        raise ValueError(
+            f"signing key file {path} already exists; remove it or choose another path"
+        ) from None
     except OSError as exc:
-        raise ValueError(f"signing key file {path} cannot be created "
-                         f"({exc.strerror or exc})") from None
+        raise ValueError(
+            f"signing key file {path} cannot be created ({exc.strerror or exc})"
+        ) from None
     with os.fdopen(fd, "w") as f:
         f.write(key.hex() + "\n")
     return key
@@ -134,9 +145,14 @@ def is_dropped(msg: Any) -> bool:
     return msg.get_type() == "BAD_DATA" and getattr(msg, "reason", None) == DROPPED_REASON
 
 
-def enable_signing(mav: Any, key: bytes, *, link_id: int = 0,
-                   initial_timestamp: int | None = None,
-                   clock: Callable[[], float] | None = time.time) -> SigningStats:
+def enable_signing(
+    mav: Any,
+    key: bytes,
+    *,
+    link_id: int = 0,
+    initial_timestamp: int | None = None,
+    clock: Callable[[], float] | None = time.time,
+) -> SigningStats:
     """Sign what ``mav`` sends and accept only verified signed frames; returns the live
     counters.
 
@@ -179,17 +195,24 @@ def enable_signing(mav: Any, key: bytes, *, link_id: int = 0,
     """
     mav = getattr(mav, "mav", mav)
     if not hasattr(mav, "signing") or not hasattr(mav, "decode"):
-        raise ValueError(f"enable_signing needs a pymavlink MAVLink object or mavutil "
-                         f"connection, got {type(mav).__name__}")
+        raise ValueError(
+            f"enable_signing needs a pymavlink MAVLink object or mavutil "
+            f"connection, got {type(mav).__name__}"
+        )
     key = _checked_key(key)
     if isinstance(link_id, bool) or not isinstance(link_id, int) or not 0 <= link_id <= 255:
         raise ValueError(f"signing link id must be an integer in 0..255, got {link_id!r}")
     if initial_timestamp is None:
         initial_timestamp = signing_timestamp(time.time() if clock is None else clock())
-    elif isinstance(initial_timestamp, bool) or not isinstance(initial_timestamp, int) \
-            or not 0 <= initial_timestamp <= TIMESTAMP_MAX:
-        raise ValueError("signing initial_timestamp must be an integer in 0..2**48-1 "
-                         f"[10 us since 2015-01-01 UTC], got {initial_timestamp!r}")
+    elif (
+        isinstance(initial_timestamp, bool)
+        or not isinstance(initial_timestamp, int)
+        or not 0 <= initial_timestamp <= TIMESTAMP_MAX
+    ):
+        raise ValueError(
+            "signing initial_timestamp must be an integer in 0..2**48-1 "
+            f"[10 us since 2015-01-01 UTC], got {initial_timestamp!r}"
+        )
 
     signing = mav.signing
     signing.secret_key = key
@@ -218,8 +241,9 @@ class VerifyFirst:
     link, wrapped by :meth:`decode`.
     """
 
-    def __init__(self, signing: Any, stats: SigningStats,
-                 stock_decode: Callable[[bytearray], Any]) -> None:
+    def __init__(
+        self, signing: Any, stats: SigningStats, stock_decode: Callable[[bytearray], Any]
+    ) -> None:
         self.signing = signing
         self.stats = stats
         self._stock_decode = stock_decode
@@ -235,21 +259,26 @@ class VerifyFirst:
         expected = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-_HASH_BYTES])).digest()
         if not hmac.compare_digest(expected[:_HASH_BYTES], signature[7:]):
             stats.dropped_bad_signature += 1
-            stats.last_drop = (f"bad signature (link {link}, system {src_system}, "
-                               f"component {src_component})")
+            stats.last_drop = (
+                f"bad signature (link {link}, system {src_system}, component {src_component})"
+            )
             return False
         stream = (link, src_system, src_component)
         last = signing.stream_timestamps.get(stream)
         if last is not None and timestamp <= last:
             stats.dropped_replay += 1
-            stats.last_drop = (f"replayed or old timestamp {timestamp} <= {last} (link {link}, "
-                               f"system {src_system}, component {src_component})")
+            stats.last_drop = (
+                f"replayed or old timestamp {timestamp} <= {last} (link {link}, "
+                f"system {src_system}, component {src_component})"
+            )
             return False
         if last is None and timestamp + NEW_STREAM_WINDOW < signing.timestamp:
             stats.dropped_replay += 1
-            stats.last_drop = (f"new stream over a minute behind: timestamp {timestamp} < "
-                               f"{signing.timestamp} - {NEW_STREAM_WINDOW} (link {link}, "
-                               f"system {src_system}, component {src_component})")
+            stats.last_drop = (
+                f"new stream over a minute behind: timestamp {timestamp} < "
+                f"{signing.timestamp} - {NEW_STREAM_WINDOW} (link {link}, "
+                f"system {src_system}, component {src_component})"
+            )
             return False
         signing.stream_timestamps[stream] = timestamp
         signing.timestamp = max(signing.timestamp, timestamp)
@@ -277,8 +306,11 @@ class VerifyFirst:
         mavlink = self._mavlink
         msg = self._stock_decode(msgbuf)
         if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_UNKNOWN:
-            signed = msgbuf[0] == _MAGIC_V2 and msgbuf[2] & _IFLAG_SIGNED \
+            signed = (
+                msgbuf[0] == _MAGIC_V2
+                and msgbuf[2] & _IFLAG_SIGNED
                 and len(msgbuf) > _SIGNATURE_BLOCK_BYTES
+            )
             if not signed:
                 self.stats.dropped_unsigned += 1
                 self.stats.last_drop = "unsigned message of an unknown id"
@@ -288,8 +320,9 @@ class VerifyFirst:
         return msg
 
 
-def _clocked_send(stock_send: Callable[..., None], signing: Any,
-                  clock: Callable[[], float]) -> Callable[..., None]:
+def _clocked_send(
+    stock_send: Callable[..., None], signing: Any, clock: Callable[[], float]
+) -> Callable[..., None]:
     """``stock_send`` (pymavlink's ``MAVLink.send``) moving the signing timestamp up to
     ``clock()`` [Unix s] first."""
 
@@ -302,7 +335,6 @@ def _clocked_send(stock_send: Callable[..., None], signing: Any,
 
 def _checked_key(key: bytes) -> bytes:
     if not isinstance(key, bytes | bytearray) or len(key) != KEY_BYTES:
-        size = f"{len(key)} bytes" if isinstance(key, bytes | bytearray) \
-            else type(key).__name__
+        size = f"{len(key)} bytes" if isinstance(key, bytes | bytearray) else type(key).__name__
         raise ValueError(f"a MAVLink signing key is {KEY_BYTES} bytes, got {size}")
     return bytes(key)

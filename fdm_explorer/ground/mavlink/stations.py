@@ -21,8 +21,9 @@ class GroundStations:
     ``on_new(system, component)`` is called at a station's first heartbeat (or its first
     after it was lost)."""
 
-    def __init__(self, on_log: Callable[[str], None],
-                 on_new: Callable[[int, int], None] | None = None) -> None:
+    def __init__(
+        self, on_log: Callable[[str], None], on_new: Callable[[int, int], None] | None = None
+    ) -> None:
         self._log = on_log
         self._on_new = on_new
         self.seen: dict[tuple[int, int], float] = {}  # (sys, comp) -> last heartbeat [s]
@@ -49,8 +50,10 @@ class GroundStations:
         for key, seen in self.seen.items():
             if key not in self._lost and now - seen > GCS_TIMEOUT_S:
                 self._lost.add(key)
-                self._log(f"ground station system {key[0]} component {key[1]} silent for "
-                          f"{GCS_TIMEOUT_S:g} s")
+                self._log(
+                    f"ground station system {key[0]} component {key[1]} silent for "
+                    f"{GCS_TIMEOUT_S:g} s"
+                )
 
     @property
     def present(self) -> list[tuple[int, int]]:

@@ -69,8 +69,9 @@ US_PER_S = 1_000_000
 _EPISODE_TEXT = re.compile(r"episode (\d+) (start|end)\b")
 
 
-def read_tlog(path: str | Path, on_bad: Callable[[int], None] | None = None
-              ) -> Iterator[tuple[int, Any]]:
+def read_tlog(
+    path: str | Path, on_bad: Callable[[int], None] | None = None
+) -> Iterator[tuple[int, Any]]:
     """Every MAVLink message of the ``.tlog`` at ``path`` with its tlog time [us since epoch].
 
     Frames pymavlink cannot decode (``BAD_DATA``: a broken or foreign byte run) are
@@ -98,9 +99,11 @@ def read_tlog(path: str | Path, on_bad: Callable[[int], None] | None = None
         while not head or isinstance(head[-1], mu.mavlink.MAVLink_unknown):
             msg = _next_message(conn, on_bad)
             if msg is None:
-                raise ValueError(f"tlog {str(path)!r}: no MAVLink message in its "
-                                 f"{path.stat().st_size} bytes (not a .tlog: 8-byte big-endian "
-                                 "microsecond stamps, each before a MAVLink frame)")
+                raise ValueError(
+                    f"tlog {str(path)!r}: no MAVLink message in its "
+                    f"{path.stat().st_size} bytes (not a .tlog: 8-byte big-endian "
+                    "microsecond stamps, each before a MAVLink frame)"
+                )
             head.append(msg)
     except BaseException:
         conn.close()
@@ -127,8 +130,9 @@ def _stamp_us(msg: Any) -> int:
     return round(msg._timestamp * US_PER_S)
 
 
-def _messages(conn: Any, head: list[Any], on_bad: Callable[[int], None] | None
-              ) -> Iterator[tuple[int, Any]]:
+def _messages(
+    conn: Any, head: list[Any], on_bad: Callable[[int], None] | None
+) -> Iterator[tuple[int, Any]]:
     try:
         yield from ((_stamp_us(msg), msg) for msg in head)
         while (msg := _next_message(conn, on_bad)) is not None:
@@ -198,8 +202,12 @@ class TrackBuilder:
         self.me = (system, component)
         self.counts: dict[str, int] = {}
         self.sources: dict[tuple[int, int], dict[str, int]] = {}
-        self.rows: dict[str, list[tuple]] = {"vehicle": [], "attitude": [], "target": [],
-                                             "statustext": []}
+        self.rows: dict[str, list[tuple]] = {
+            "vehicle": [],
+            "attitude": [],
+            "target": [],
+            "statustext": [],
+        }
         self.anchors: list[tuple[int, float]] = []  # (tlog us, vehicle time s)
         self.episodes: dict[int, list] = {}  # episode -> [start (stamp, anchor), end]
         self.episode = -1
@@ -227,23 +235,45 @@ class TrackBuilder:
         anchor = len(self.anchors) - 1  # index of the latest anchor (-1: none yet)
         episode = self.episode
         if kind == "GLOBAL_POSITION_INT":
-            self.rows["vehicle"].append((
-                stamp, boot_ms * S_PER_MS, episode, msg.lat * DEG_PER_DEGE7,
-                msg.lon * DEG_PER_DEGE7, msg.alt * M_PER_MM, msg.relative_alt * M_PER_MM,
-                (msg.vx * MPS_PER_CMPS, msg.vy * MPS_PER_CMPS, msg.vz * MPS_PER_CMPS),
-                _cdeg(msg.hdg)))
+            self.rows["vehicle"].append(
+                (
+                    stamp,
+                    boot_ms * S_PER_MS,
+                    episode,
+                    msg.lat * DEG_PER_DEGE7,
+                    msg.lon * DEG_PER_DEGE7,
+                    msg.alt * M_PER_MM,
+                    msg.relative_alt * M_PER_MM,
+                    (msg.vx * MPS_PER_CMPS, msg.vy * MPS_PER_CMPS, msg.vz * MPS_PER_CMPS),
+                    _cdeg(msg.hdg),
+                )
+            )
         elif kind == "ATTITUDE":
-            self.rows["attitude"].append((stamp, boot_ms * S_PER_MS, episode, msg.roll,
-                                          msg.pitch, msg.yaw))
+            self.rows["attitude"].append(
+                (stamp, boot_ms * S_PER_MS, episode, msg.roll, msg.pitch, msg.yaw)
+            )
         elif kind == "ADSB_VEHICLE":
-            self.rows["target"].append((
-                stamp, anchor, episode, msg.lat * DEG_PER_DEGE7, msg.lon * DEG_PER_DEGE7,
-                msg.altitude * M_PER_MM, _cdeg(msg.heading), msg.hor_velocity * MPS_PER_CMPS,
-                msg.ver_velocity * MPS_PER_CMPS, msg.ICAO_address, _text(msg.callsign)))
+            self.rows["target"].append(
+                (
+                    stamp,
+                    anchor,
+                    episode,
+                    msg.lat * DEG_PER_DEGE7,
+                    msg.lon * DEG_PER_DEGE7,
+                    msg.altitude * M_PER_MM,
+                    _cdeg(msg.heading),
+                    msg.hor_velocity * MPS_PER_CMPS,
+                    msg.ver_velocity * MPS_PER_CMPS,
+                    msg.ICAO_address,
+                    _text(msg.callsign),
+                )
+            )
         elif kind == "HOME_POSITION":
-            self.home = {"lat_deg": msg.latitude * DEG_PER_DEGE7,
-                         "lon_deg": msg.longitude * DEG_PER_DEGE7,
-                         "alt_m": msg.altitude * M_PER_MM}
+            self.home = {
+                "lat_deg": msg.latitude * DEG_PER_DEGE7,
+                "lon_deg": msg.longitude * DEG_PER_DEGE7,
+                "alt_m": msg.altitude * M_PER_MM,
+            }
         elif kind == "STATUSTEXT":
             self._statustext(stamp, anchor, msg)
 
@@ -289,31 +319,58 @@ class TrackBuilder:
             self.anchors.append((self.first_us, 0.0))
         anchored = self._anchored
         tracks: dict[str, Any] = {
-            "vehicle": _columns(rows["vehicle"], ("time_us", "time_s", "episode", "lat_deg",
-                                                  "lon_deg", "alt_m", "relative_alt_m",
-                                                  "vel_ned_mps", "heading_deg")),
-            "attitude": _columns(rows["attitude"], ("time_us", "time_s", "episode",
-                                                    "roll_rad", "pitch_rad", "yaw_rad")),
+            "vehicle": _columns(
+                rows["vehicle"],
+                (
+                    "time_us",
+                    "time_s",
+                    "episode",
+                    "lat_deg",
+                    "lon_deg",
+                    "alt_m",
+                    "relative_alt_m",
+                    "vel_ned_mps",
+                    "heading_deg",
+                ),
+            ),
+            "attitude": _columns(
+                rows["attitude"],
+                ("time_us", "time_s", "episode", "roll_rad", "pitch_rad", "yaw_rad"),
+            ),
         }
         target = [(s, anchored(s, a), *rest) for s, a, *rest in rows["target"]]
-        tracks["target"] = _columns(target, ("time_us", "time_s", "episode", "lat_deg",
-                                             "lon_deg", "alt_m", "heading_deg",
-                                             "hor_speed_mps", "climb_mps", "icao_address",
-                                             "callsign"))
+        tracks["target"] = _columns(
+            target,
+            (
+                "time_us",
+                "time_s",
+                "episode",
+                "lat_deg",
+                "lon_deg",
+                "alt_m",
+                "heading_deg",
+                "hor_speed_mps",
+                "climb_mps",
+                "icao_address",
+                "callsign",
+            ),
+        )
         texts = sorted(rows["statustext"], key=lambda r: r[0])
         texts = [(s, anchored(s, a), *rest) for s, a, *rest in texts]
-        tracks["statustext"] = _columns(texts, ("time_us", "time_s", "episode", "severity",
-                                                "text"))
+        tracks["statustext"] = _columns(texts, ("time_us", "time_s", "episode", "severity", "text"))
         eps = self.episodes
         order = sorted(eps)
         tracks["episodes"] = {
             "episode": np.array(order, dtype=int),
             "start_s": np.array([anchored(*eps[k][0]) for k in order], dtype=float),
-            "end_s": np.array([math.nan if eps[k][1] is None else anchored(*eps[k][1])
-                               for k in order], dtype=float),
+            "end_s": np.array(
+                [math.nan if eps[k][1] is None else anchored(*eps[k][1]) for k in order],
+                dtype=float,
+            ),
         }
-        tracks.update(home=self.home, counts=self.counts, sources=self.sources,
-                      messages=self.messages)
+        tracks.update(
+            home=self.home, counts=self.counts, sources=self.sources, messages=self.messages
+        )
         return tracks
 
 

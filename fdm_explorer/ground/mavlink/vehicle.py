@@ -73,7 +73,6 @@ The :class:`Vehicle` composes one module per protocol, as MAVProxy does:
 :mod:`~fdm_explorer.ground.mavlink.stations` (the ground stations heard).
 """
 
-
 from __future__ import annotations
 
 import logging
@@ -126,11 +125,27 @@ from fdm_explorer.ground.mavlink.params import (
 from fdm_explorer.ground.mavlink.stations import GCS_TIMEOUT_S, GroundStations
 from fdm_explorer.ground.telemetry import Sample
 
-__all__ = ["COMPONENT_ID", "DEFAULT_URL", "GCS_TIMEOUT_S", "HEARTBEAT_PERIOD_S",
-           "INPUT_BUDGET_BYTES", "INPUT_BUDGET_S", "MIN_SPEED", "OFFBOARD_TIMEOUT_S",
-           "PARAM_LIST_EVERY_S", "STATUSTEXT_EVERY_S", "STREAM_PERIODS_S", "SYSTEM_ID",
-           "URL_SCHEMES", "WALL_CEILING_HZ", "WALL_MAX_HZ", "Param", "Vehicle", "check_url",
-           "vehicle_params"]
+__all__ = [
+    "COMPONENT_ID",
+    "DEFAULT_URL",
+    "GCS_TIMEOUT_S",
+    "HEARTBEAT_PERIOD_S",
+    "INPUT_BUDGET_BYTES",
+    "INPUT_BUDGET_S",
+    "MIN_SPEED",
+    "OFFBOARD_TIMEOUT_S",
+    "PARAM_LIST_EVERY_S",
+    "STATUSTEXT_EVERY_S",
+    "STREAM_PERIODS_S",
+    "SYSTEM_ID",
+    "URL_SCHEMES",
+    "WALL_CEILING_HZ",
+    "WALL_MAX_HZ",
+    "Param",
+    "Vehicle",
+    "check_url",
+    "vehicle_params",
+]
 
 log = logging.getLogger("fdm_explorer.ground.mavlink")
 
@@ -167,14 +182,25 @@ class Vehicle(LinkState):
             :meth:`poll` reads it (a test that counts what each poll reads).
     """
 
-    def __init__(self, url: str, scenario: Scenario | None, profile: AircraftProfile | None,
-                 dynamics: str, *, tlog: str | Path | None = None,
-                 params: list[Param] | None = None, origin: OriginConfig | None = None,
-                 signing_key: bytes | None = None, offboard: bool = False,
-                 speed: float = 1.0, offboard_timeout_s: float = OFFBOARD_TIMEOUT_S,
-                 on_speed: Callable[[float], None] | None = None,
-                 on_log: Callable[[str], None] | None = None,
-                 wall_clock_limit: bool = True, idle_input: bool = True) -> None:
+    def __init__(
+        self,
+        url: str,
+        scenario: Scenario | None,
+        profile: AircraftProfile | None,
+        dynamics: str,
+        *,
+        tlog: str | Path | None = None,
+        params: list[Param] | None = None,
+        origin: OriginConfig | None = None,
+        signing_key: bytes | None = None,
+        offboard: bool = False,
+        speed: float = 1.0,
+        offboard_timeout_s: float = OFFBOARD_TIMEOUT_S,
+        on_speed: Callable[[float], None] | None = None,
+        on_log: Callable[[str], None] | None = None,
+        wall_clock_limit: bool = True,
+        idle_input: bool = True,
+    ) -> None:
         self.url = check_url(url)
         self.mav_mod = dialect()
         self.scenario = scenario
@@ -189,11 +215,13 @@ class Vehicle(LinkState):
             self.params = params
             self.origin = origin
         else:
-            self.params = vehicle_params(scenario, profile, dynamics, speed=speed,
-                                         offboard_timeout_s=offboard_timeout_s)
+            self.params = vehicle_params(
+                scenario, profile, dynamics, speed=speed, offboard_timeout_s=offboard_timeout_s
+            )
             self.origin = scenario.origin
-        self.link = Link(self.url, self.now_us, tlog=tlog, signing_key=signing_key,
-                         on_error=self._unhandled)
+        self.link = Link(
+            self.url, self.now_us, tlog=tlog, signing_key=signing_key, on_error=self._unhandled
+        )
         self.epoch_us = int(time.time() * 1e6)
         self.boot_s = 0.0
         self.in_episode = False
@@ -203,31 +231,45 @@ class Vehicle(LinkState):
         self._said: dict[str, float] = {}
         self._statustext_id = 0
         self.schedule = StreamSchedule()
-        self.wall_limit = (WallClockLimit(self.schedule, OFFBOARD_STREAMS if offboard
-                                          else frozenset()) if wall_clock_limit else None)
-        self.param_protocol = ParamProtocol(self.params, self.send, self.statustext, self._log,
-                                            self._param_set)
-        self.offboard_control = Offboard(offboard, lambda: self.in_episode,
-                                         lambda: self.param("OFFB_TIMEOUT"), self.statustext)
+        self.wall_limit = (
+            WallClockLimit(self.schedule, OFFBOARD_STREAMS if offboard else frozenset())
+            if wall_clock_limit
+            else None
+        )
+        self.param_protocol = ParamProtocol(
+            self.params, self.send, self.statustext, self._log, self._param_set
+        )
+        self.offboard_control = Offboard(
+            offboard, lambda: self.in_episode, lambda: self.param("OFFB_TIMEOUT"), self.statustext
+        )
         self.modes = Modes(offboard, self.statustext)
         self.stations = GroundStations(self._log, on_new=self._greet)
-        for protocol in (self.stations, self.param_protocol, MissionProtocol(self.send),
-                         FileTransfer(self.send),
-                         TimeSync(self.send, lambda: self.boot_s),
-                         CommandProtocol(self.send, self.schedule, self.requested,
-                                         lambda: self.boot_s, self.modes.commands()),
-                         self.modes, self.offboard_control):
+        for protocol in (
+            self.stations,
+            self.param_protocol,
+            MissionProtocol(self.send),
+            FileTransfer(self.send),
+            TimeSync(self.send, lambda: self.boot_s),
+            CommandProtocol(
+                self.send, self.schedule, self.requested, lambda: self.boot_s, self.modes.commands()
+            ),
+            self.modes,
+            self.offboard_control,
+        ):
             self.link.handle(protocol.handlers())
         self.link.limit("PARAM_REQUEST_LIST", PARAM_LIST_EVERY_S)
         self._last_poll = time.monotonic()
         self.idle_input = idle_input
         self._stop_beat = threading.Event()  # the heartbeat's own thread: 1 Hz wall clock
-        self._beat = threading.Thread(target=self._beat_loop, name="mavlink-heartbeat",
-                                      daemon=True)  # between episodes and until exit too
+        self._beat = threading.Thread(
+            target=self._beat_loop, name="mavlink-heartbeat", daemon=True
+        )  # between episodes and until exit too
         self._beat.start()
-        self._log(f"vehicle {SYSTEM_ID}:{COMPONENT_ID} streaming MAVLink 2 to {self.url}"
-                  + (" (signed, link id 0)" if self.signing is not None else "")
-                  + (f", log {tlog}" if tlog is not None else ""))
+        self._log(
+            f"vehicle {SYSTEM_ID}:{COMPONENT_ID} streaming MAVLink 2 to {self.url}"
+            + (" (signed, link id 0)" if self.signing is not None else "")
+            + (f", log {tlog}" if tlog is not None else "")
+        )
 
     @property
     def periods(self) -> dict[str, float]:
@@ -273,8 +315,13 @@ class Vehicle(LinkState):
         """The value in force of parameter ``name``."""
         return self.param_protocol.value(name)
 
-    def statustext(self, text: str, severity: int | None = None, key: str | None = None,
-                   every_s: float = STATUSTEXT_EVERY_S) -> None:
+    def statustext(
+        self,
+        text: str,
+        severity: int | None = None,
+        key: str | None = None,
+        every_s: float = STATUSTEXT_EVERY_S,
+    ) -> None:
         """Send ``text`` as STATUSTEXT (chunked beyond 50 characters) and log it; with
         ``key``, at most once per ``every_s`` [s, wall clock] per key."""
         if key is not None:
@@ -294,15 +341,23 @@ class Vehicle(LinkState):
         PACE_TOLERANCE` times ``speed``, a STATUSTEXT says so (once per
         :data:`PACE_SAID_EVERY_S`)."""
         self.param_protocol.params[self.param_protocol.index("SIM_PACE")].value = float(
-            np.float32(pace))
+            np.float32(pace)
+        )
         if math.isfinite(speed) and pace < PACE_TOLERANCE * speed:
-            self.statustext(f"pace {pace:.1f}x real time, below the {speed:g}x requested "
-                            "(SIM_SPEED): the machine cannot keep up",
-                            self.mav_mod.MAV_SEVERITY_WARNING, "pace-slow", PACE_SAID_EVERY_S)
+            self.statustext(
+                f"pace {pace:.1f}x real time, below the {speed:g}x requested "
+                "(SIM_SPEED): the machine cannot keep up",
+                self.mav_mod.MAV_SEVERITY_WARNING,
+                "pace-slow",
+                PACE_SAID_EVERY_S,
+            )
 
     def _unhandled(self, kind: str, exc: Exception) -> None:
-        self.statustext(f"{kind} not handled: {type(exc).__name__}: {exc}",
-                        self.mav_mod.MAV_SEVERITY_ERROR, key=f"err-{kind}")
+        self.statustext(
+            f"{kind} not handled: {type(exc).__name__}: {exc}",
+            self.mav_mod.MAV_SEVERITY_ERROR,
+            key=f"err-{kind}",
+        )
 
     def _param_set(self, p: Param) -> None:
         if p.name == "SIM_SPEED" and self.on_speed is not None:
@@ -316,8 +371,7 @@ class Vehicle(LinkState):
         self._prev_sample = None
         if self.wall_limit is not None:
             self.wall_limit.pending.clear()  # (the last episode's)
-        self.statustext(f"episode {episode} start: {what}" if what else
-                        f"episode {episode} start")
+        self.statustext(f"episode {episode} start: {what}" if what else f"episode {episode} start")
         self._heartbeat(force=True)  # (the new state at once, as at the episode's end)
 
     def sample(self, s: Sample) -> None:
@@ -381,8 +435,11 @@ class Vehicle(LinkState):
             try:
                 self._heartbeat_if_due()
                 self._send_pending(time.monotonic())
-                if self.idle_input and not self.in_episode and (
-                        time.monotonic() - self._last_poll >= IDLE_POLL_AFTER_S):
+                if (
+                    self.idle_input
+                    and not self.in_episode
+                    and (time.monotonic() - self._last_poll >= IDLE_POLL_AFTER_S)
+                ):
                     with self.link.lock:
                         self.link.read()
             except Exception:  # noqa: BLE001 (a closed link at exit: nothing to beat)
@@ -416,8 +473,7 @@ class Vehicle(LinkState):
         if msg_id == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return self.autopilot_version()
         name = self.schedule.streamed(msg_id)
-        if name in messages.VEHICLE_STREAMS or (name is not None
-                                                 and self.sample_now is not None):
+        if name in messages.VEHICLE_STREAMS or (name is not None and self.sample_now is not None):
             return self.telemetry(name, self.sample_now)
         return None
 
@@ -445,18 +501,23 @@ class Vehicle(LinkState):
 
     def summary(self) -> str:
         """One line: what was sent, received and dropped."""
-        parts = [f"sent {sum(self.sent.values())} messages",
-                 f"received {sum(self.received.values())}"]
+        parts = [
+            f"sent {sum(self.sent.values())} messages",
+            f"received {sum(self.received.values())}",
+        ]
         if self.link.decimated:
-            parts.append(f"{sum(self.link.decimated.values())} more logged only "
-                         "(wall-clock ceilings)")
+            parts.append(
+                f"{sum(self.link.decimated.values())} more logged only (wall-clock ceilings)"
+            )
         if self.bad_frames:
             parts.append(f"dropped {self.bad_frames} bad frames")
         if self.signing is not None and self.signing.dropped:
             g = self.signing
-            parts.append(f"dropped {g.dropped} unsigned or badly signed ({g.dropped_unsigned} "
-                         f"unsigned, {g.dropped_bad_signature} bad signature, "
-                         f"{g.dropped_replay} replayed)")
+            parts.append(
+                f"dropped {g.dropped} unsigned or badly signed ({g.dropped_unsigned} "
+                f"unsigned, {g.dropped_bad_signature} bad signature, "
+                f"{g.dropped_replay} replayed)"
+            )
         if self.rejected_setpoints:
             parts.append(f"rejected {self.rejected_setpoints} setpoints")
         gcs = ", ".join(f"{s}:{c}" for s, c in self.stations.seen) or "none"
