@@ -45,6 +45,7 @@ from fdm_explorer.learning.finetune import file_sha256
 from fdm_explorer.policies.agents import load_policy
 from fdm_explorer.policies.baselines import BASELINES
 from fdm_explorer.portable import relative_paths
+from fdm_explorer.reports.regenerate import JSBSIM_CODE, digest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = "explorer-f16"
@@ -77,8 +78,10 @@ def _spec(name: str, agent: Path | None, episodes: int, seed: int, workers: int 
 
 
 def _evaluate(name: str, agent: Path | None, args: argparse.Namespace) -> dict:
-    """One policy on the held-out JSBSim episodes, printed as it ends."""
-    s = evaluate_spec(_spec(name, agent, args.episodes, args.seed, args.workers))
+    """One policy on the held-out JSBSim episodes (its ``per_episode`` kept, for the paired
+    test), printed as it ends."""
+    spec = replace(_spec(name, agent, args.episodes, args.seed, args.workers), keep_episodes=True)
+    s = evaluate_spec(spec)
     s["wall_s"] = round(s["wall_s"], 1)
     oob = termination_share(s, "out_of_bounds")
     print(
@@ -127,6 +130,12 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--run", default=None, help="the training run directory")
     ap.add_argument(
+        "--pipeline",
+        default=None,
+        help="the pipeline record (pipeline.json of python -m fdm_explorer.experiments."
+        "pipeline) whose last stage is --run: its stages go in the report's 'pipeline'",
+    )
+    ap.add_argument(
         "--check",
         action="store_true",
         help="fly the shipped agent again on its report's test episodes and "
@@ -158,21 +167,29 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def fill_cache(args: argparse.Namespace, model: Path) -> tuple[dict[str, Any], str]:
-    """Every wanted policy's evaluation in ``--cache`` (flown unless a matching row is
-    there; the cache rewritten after each): the cache and the agent's row key."""
+def cache_key(args: argparse.Namespace) -> dict[str, Any]:
+    """What a cached evaluation must match to be reused: the test episodes, the task, and
+    the sha256 of the package code that flies them (a change to it flies everything again)."""
     sc, _ = resolve("jsbsim", level=3, scenario=SCENARIO)
-    key = {
+    return {
         "episodes": args.episodes,
         "seed": args.seed,
         "scenario": SCENARIO,
         "target": sc.target.model,
+        "code_sha256": digest(JSBSIM_CODE),
     }
+
+
+def fill_cache(args: argparse.Namespace, model: Path | None) -> tuple[dict[str, Any], str]:
+    """Every wanted policy's evaluation in ``--cache`` (flown unless a row of the same
+    episodes, code and, for the agent, model sha256 is there; the cache rewritten after
+    each): the cache and the agent's row key."""
+    key = cache_key(args)
     cache = Path(args.cache)
     cached = json.loads(cache.read_text()) if cache.is_file() else {}
     if cached.get("key") != key:
         cached = {"key": key, "rows": {}}
-    agent_key = f"agent:{file_sha256(model)}"
+    agent_key = "" if model is None else f"agent:{file_sha256(model)}"
     wanted = args.only.split(",") if args.only else [*BASELINES, "agent"]
     for name in wanted:
         if name != "agent" and name not in BASELINES:
@@ -187,6 +204,19 @@ def fill_cache(args: argparse.Namespace, model: Path) -> tuple[dict[str, Any], s
             cache.parent.mkdir(parents=True, exist_ok=True)
             write_json(cache, cached)
     return cached, agent_key
+
+
+def test_rows(args: argparse.Namespace, model: Path, agent: Path) -> tuple[list, dict]:
+    """Every baseline's test row and the agent's (last, flown from ``model``, named by the
+    shipped ``agent``), without wall times, and the agent against the best law, paired."""
+    cached, agent_key = fill_cache(args, model)
+    rows = [dict(cached["rows"][name]) for name in BASELINES]
+    rows.append(dict(cached["rows"][agent_key], policy=AGENT, model=str(agent.relative_to(ROOT))))
+    for r in rows:
+        r.pop("wall_s", None)
+        r["per_episode"] = list(r["per_episode"])
+    paired = paired_against_best(rows)
+    return rows, paired
 
 
 def agent_report(
@@ -263,22 +293,35 @@ def main() -> int:
         return check(Path(args.out), args.workers)
     if args.refly:
         return refly(args)
+    if args.only and "agent" not in args.only.split(","):
+        fill_cache(args, None)  # baselines only: no run needed
+        return 0
     if args.run is None:
-        raise SystemExit("--run RUN_DIR is needed (or --check)")
+        raise SystemExit("--run RUN_DIR is needed (or --check, --refly, --only LAWS)")
     run = Path(args.run)
     model = run / "best_model.zip"
     if not model.is_file():
         raise SystemExit(f"{model}: no such file (is {run} a training run directory?)")
-    cached, agent_key = fill_cache(args, model)
+    pipeline = None
+    if args.pipeline is not None:
+        try:
+            pipeline = json.loads(Path(args.pipeline).read_text())["stages"]
+        except (OSError, ValueError, KeyError) as exc:
+            raise SystemExit(f"--pipeline {args.pipeline}: not a pipeline record ({exc})") from None
     if args.only:
+        fill_cache(args, model)
         return 0
     out = Path(args.out)
     agent = out / f"{AGENT}.zip"
+    rows, paired = test_rows(args, model, agent)
     shutil.copyfile(model, agent)
-    sac = dict(cached["rows"][agent_key], model=str(agent.relative_to(ROOT)))
-    rows = [cached["rows"][name] for name in BASELINES] + [sac]
-    write_json(out / f"{AGENT}.json", agent_report(args, run, agent, rows))
+    report = agent_report(args, run, agent, rows)
+    report["paired"] = {report["config"]["target"]: paired}
+    if pipeline is not None:
+        report["pipeline"] = pipeline
+    write_json(out / f"{AGENT}.json", report)
     write_report(out)
+    sac = rows[-1]
     print(
         f"shipped {agent}: on {args.episodes} JSBSim test episodes tracking success "
         f"{sac['tracking_success_rate']:.1%}, capture {sac['capture_rate']:.1%}, out of "
@@ -288,20 +331,16 @@ def main() -> int:
 
 
 def refly(args: argparse.Namespace) -> int:
-    """The shipped agent and every baseline flown again on the test episodes; the report's
-    training record kept; ``paired``: the agent against the best law, episode by episode."""
+    """The shipped agent and every baseline flown again on the test episodes (rows of
+    ``--cache`` flown by the same code reused); the report's training record kept;
+    ``paired``: the agent against the best law, episode by episode."""
     out = Path(args.out)
     agent = out / f"{AGENT}.zip"
     path = agent.with_suffix(".json")
     report = json.loads(path.read_text())
-    names = [*BASELINES, AGENT]
-    rows = []
-    for name in names:
-        spec = _spec(name, agent if name == AGENT else None, args.episodes, args.seed, args.workers)
-        rows.append(evaluate_spec(replace(spec, keep_episodes=True), drop=("wall_s",)))
-    rows[-1]["model"] = str(agent.relative_to(ROOT))
+    rows, paired = test_rows(args, agent, agent)
     sc, prof = resolve("jsbsim", level=3, scenario=SCENARIO)
-    report["paired"] = {sc.target.model: paired_against_best(rows)}
+    report["paired"] = {sc.target.model: paired}
     report["evaluations"] = {sc.target.model: rows}
     eps, _ = run_episodes(
         load_policy(agent, name="sac"), sc, prof, "jsbsim", FIRST_EPISODES, args.seed

@@ -12,8 +12,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "fdm_explorer"
-MAX_MODULE_LINES = 500
-MAX_FUNCTION_LINES = 80
+#: Sizes in statements (``ast.stmt`` nodes), not lines: ``ruff format`` puts one argument a
+#: line, so a line count would measure the formatter. These are the largest a module and a
+#: function had when the limits were 500 and 80 lines of the compact style.
+MAX_MODULE_STATEMENTS = 320
+MAX_FUNCTION_STATEMENTS = 64
 #: Hot loops that stay one function, each with a comment in its docstring saying why.
 HOT_LOOPS = {
     "fdm_explorer.dynamics.autopilot.loop:FastLoop.fly": "stays one function",
@@ -121,11 +124,16 @@ def test_no_private_name_crosses_a_module():
     assert not bad, "private names across modules:\n" + "\n".join(bad)
 
 
+def statements(node: ast.AST) -> int:
+    """The statements in ``node``, itself left out."""
+    return sum(isinstance(n, ast.stmt) for n in ast.walk(node)) - isinstance(node, ast.stmt)
+
+
 def test_modules_and_functions_stay_readable():
     long_modules = [
-        f"{name}: {p.read_text().count(chr(10))} lines"
-        for name, p in MODULES.items()
-        if p.read_text().count("\n") > MAX_MODULE_LINES
+        f"{name}: {statements(tree)} statements"
+        for name, tree in TREES.items()
+        if statements(tree) > MAX_MODULE_STATEMENTS
     ]
     long_functions = []
     for name, tree in TREES.items():
@@ -136,18 +144,20 @@ def test_modules_and_functions_stay_readable():
                     walk(child, f"{prefix}{child.name}.")
                 elif isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
                     key = f"{name}:{prefix}{child.name}"
-                    size = child.end_lineno - child.lineno + 1
+                    size = statements(child)
                     if key in HOT_LOOPS:
                         assert HOT_LOOPS[key] in (ast.get_docstring(child) or ""), (
                             f"{key}: a hot loop says in its docstring why it stays whole"
                         )
-                    elif size > MAX_FUNCTION_LINES:
-                        long_functions.append(f"{key}: {size} lines")
+                    elif size > MAX_FUNCTION_STATEMENTS:
+                        long_functions.append(f"{key}: {size} statements")
                     walk(child, f"{prefix}{child.name}.")
 
         walk(tree, "")
-    assert not long_modules, f"modules over {MAX_MODULE_LINES} lines: {long_modules}"
-    assert not long_functions, f"functions over {MAX_FUNCTION_LINES} lines: {long_functions}"
+    assert not long_modules, f"modules over {MAX_MODULE_STATEMENTS} statements: {long_modules}"
+    assert not long_functions, (
+        f"functions over {MAX_FUNCTION_STATEMENTS} statements: {long_functions}"
+    )
 
 
 def test_hot_loops_exist():
