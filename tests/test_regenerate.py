@@ -99,3 +99,45 @@ def test_every_step_names_inputs_that_exist_and_the_checkout_has_them():
         assert rg.files_of(step.inputs), step.name
         assert step.command[0] == "{python}"
     assert sys.executable
+
+
+MODULE = '''"""A module."""
+
+
+def f(x: float, y: int = 2) -> float:
+    """Scaled."""
+    return x * y  # twice
+'''
+
+
+@pytest.mark.parametrize(
+    "same",
+    [
+        MODULE.replace("    return x * y  # twice", "    return (\n        x * y\n    )"),
+        MODULE.replace('"""Scaled."""', '"""Scaled by ``y``: a longer docstring."""'),
+        MODULE.replace("x: float, y: int = 2) -> float", "x, y=2)"),
+        MODULE.replace('"""A module."""\n', ""),
+    ],
+)
+def test_form_alone_leaves_a_step_current(tmp_path, same):
+    """Formatting, comments, docstrings and annotations do not change what a module
+    computes, so they do not change its digest."""
+    a, b = tmp_path / "a.py", tmp_path / "b.py"
+    a.write_text(MODULE)
+    b.write_text(same)
+    assert rg.behaviour(a) == rg.behaviour(b)
+
+
+@pytest.mark.parametrize(
+    "other",
+    [
+        MODULE.replace("y: int = 2", "y: int = 3"),
+        MODULE.replace("x * y", "x + y"),
+        MODULE.replace('    """Scaled."""\n', '    """Scaled."""\n    print(x)\n'),
+    ],
+)
+def test_a_change_of_behaviour_makes_it_stale(tmp_path, other):
+    a, b = tmp_path / "a.py", tmp_path / "b.py"
+    a.write_text(MODULE)
+    b.write_text(other)
+    assert rg.behaviour(a) != rg.behaviour(b)

@@ -96,11 +96,22 @@ def test_the_jsbsim_agent_ships_with_its_report():
             "random-aircraft",
         )
     assert rep["test_episodes"] >= 1000
-    # the clamp (n_f + 0.1 g) holds for the agent; against random-aircraft two guidance
-    # laws break it at worst (pursuit-speed 8.75 g, pursuit-bound 8.64 g: README, Known
-    # limits), none by more than 1 g
-    assert rows[-1]["nz_max_abs"] <= 8.0 + 0.1
-    assert all(r["nz_max_abs"] <= 8.0 + 1.0 for r in rows)
+    # the clamp (n_f + 0.1 g) holds for every policy on the 1000 test episodes
+    assert all(r["nz_max_abs"] <= 8.0 + 0.1 for r in rows), [r["nz_max_abs"] for r in rows]
+    assert rep["paired"]["random-aircraft"]["a"] == JSBSIM_AGENT.stem
+
+
+def test_the_jsbsim_agent_comes_from_nothing_through_its_recorded_pipeline():
+    """Every stage of the pipeline that made it is recorded; the first takes no agent and
+    each later one starts from the model the one before it kept."""
+    rep = json.loads(JSBSIM_AGENT.with_suffix(".json").read_text())
+    stages = rep["pipeline"]
+    assert stages and all({"command", "init_model", "steps", "wall_s"} <= set(s) for s in stages)
+    assert stages[0]["init_model"] is None and "--init-model" not in stages[0]["command"]
+    for before, stage in zip(stages, stages[1:], strict=False):
+        assert stage["init_model"]["path"].endswith(f"{before['run_dir']}/best_model.zip")
+    assert rep["run"].endswith(stages[-1]["run_dir"])
+    assert rep["init_model"] == stages[-1]["init_model"]
 
 
 @pytest.mark.slow

@@ -509,36 +509,45 @@ def test_best_model_follows_select_on(tmp_path):
     assert 'select_on = "mar"' in (run_dir / "config.toml").read_text()
 
 
-def test_best_model_is_tracking_first_by_default(tmp_path, monkeypatch):
-    """Two evaluations whose orders disagree: the first captures every target but tracks
-    fewer (capture 1.0, tracking 0.8), the second tracks more (0.5, 0.9). The default
-    (``tracking``) keeps the second as the best model."""
+@pytest.mark.parametrize(
+    ("alpha", "made", "kept"),
+    [
+        # the plain order (select_alpha 0): tracking first, though capture and MAR disagree
+        (0.0, [(1.0, 0.8, 0.5), (0.5, 0.9, 0.1)], (2000, 0.5)),
+        # the default: 3 of 200 against 0 of 200 is noise, so MAR decides
+        (0.05, [(0.2, 0.015, -2.3), (0.1, 0.0, -0.03)], (2000, 0.1)),
+        # ... but a measured gain in tracking wins over MAR
+        (0.05, [(0.2, 0.05, -0.1), (0.9, 0.75, -0.5)], (2000, 0.9)),
+    ],
+)
+def test_the_best_model_is_picked_by_the_recorded_rule(tmp_path, monkeypatch, alpha, made, kept):
+    """Two rigged evaluations of 200 episodes each (capture, tracking, MAR): the run keeps
+    the one its ``select_alpha`` rule picks, and records the rule in best_model.json."""
     from fdm_explorer.evaluation import runner
 
     real = runner.evaluate
-    made = iter(
+    rows = iter(
         [
-            {"capture_rate": 1.0, "tracking_success_rate": 0.8, "mar": 0.5},
-            {"capture_rate": 0.5, "tracking_success_rate": 0.9, "mar": 0.1},
+            {"capture_rate": c, "tracking_success_rate": t, "mar": m, "episodes": 200}
+            for c, t, m in made
         ]
     )
 
     def rigged(*args, **kwargs):
         return {
             **real(*args, **kwargs),
-            **next(made, {"capture_rate": 0.0, "tracking_success_rate": 0.0}),
+            **next(rows, {"capture_rate": 0.0, "tracking_success_rate": 0.0, "mar": -9.0}),
         }
 
     monkeypatch.setattr(runner, "evaluate", rigged)
     run_dir = tmp_path / "r"
-    training.train(tiny(steps=2000, eval_every=1000, checkpoint_every=0), run_dir)
+    cfg = tiny(steps=2000, eval_every=1000, checkpoint_every=0).replace(select_alpha=alpha)
+    training.train(cfg, run_dir)
     hist = json.loads((run_dir / "evaluations.json").read_text())["history"]
-    assert [(e["timesteps"], e["tracking_success_rate"]) for e in hist[:2]] == [
-        (1000, 0.8),
-        (2000, 0.9),
-    ]
+    assert [e["tracking_success_rate"] for e in hist[:2]] == [t for _, t, _ in made]
     best = json.loads((run_dir / "best_model.json").read_text())
-    assert (best["select_on"], best["timesteps"], best["capture_rate"]) == ("tracking", 2000, 0.5)
+    assert (best["select_on"], best["select_alpha"]) == ("tracking", alpha)
+    assert (best["timesteps"], best["capture_rate"]) == kept
 
 
 #: The documented orders of select_on (docs/f16-task.md, "Model selection"), their keys

@@ -22,7 +22,6 @@ agree, and at the end of training; the clock does not count that time.
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from collections import deque
@@ -36,7 +35,8 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Event
 from fdm_explorer.files import atomic_save_model, atomic_write_text, dumps, json_default
 from fdm_explorer.learning.checkpoint import write_checkpoint
 from fdm_explorer.learning.sb3_internals import gradient_steps
-from fdm_explorer.learning.settings import SELECT_ON, TrainConfig
+from fdm_explorer.learning.selection import replaces, score  # noqa: F401 (score: re-export)
+from fdm_explorer.learning.settings import TrainConfig
 
 #: Episodes in the rolling window of the progress bar and ``rollout/*`` logs (SB3's 100).
 ROLLING_EPISODES = 100
@@ -54,6 +54,7 @@ WINDOW_KEYS = (
 #: The evaluation summary's keys that ``best_model.json`` records.
 BEST_KEYS = (
     "timesteps",
+    "episodes",
     "tracking_success_rate",
     "capture_rate",
     "mar",
@@ -66,21 +67,6 @@ BEST_KEYS = (
 def next_multiple(t: int, every: int) -> int:
     """The first multiple of ``every`` after step ``t`` (0 when ``every`` is 0: never)."""
     return (t // every + 1) * every if every else 0
-
-
-def score(entry: dict[str, Any], select_on: str = "tracking") -> tuple[float, ...]:
-    """The ``select_on`` order (:data:`~fdm_explorer.learning.settings.SELECT_ON`) of an
-    evaluation ``entry``: larger is better."""
-    out = []
-    for key in SELECT_ON[select_on]:
-        if key == "in_bounds_rate":
-            n = max(1, sum(entry.get("terminations", {}).values()))
-            out.append(1.0 - entry.get("terminations", {}).get("out_of_bounds", 0) / n)
-        elif key == "mean_distance_m":
-            out.append(-entry.get(key, math.inf))
-        else:  # (a best model of an older run may lack a key: it then loses)
-            out.append(entry.get(key, -math.inf))
-    return tuple(out)
 
 
 def read_best(run_dir: Path) -> dict[str, Any] | None:
@@ -299,9 +285,14 @@ class HeldOutEvaluation(EventCallback):
             "face_share",
         ):
             self.logger.record(f"eval/{key}", entry[key])
-        sel = self.cfg.select_on
-        if self.best is None or score(entry, sel) > score(self.best, sel):
-            self.best = {**{k: entry[k] for k in BEST_KEYS}, "select_on": sel}
+        sel, alpha = self.cfg.select_on, self.cfg.select_alpha
+        earlier = self.history[:-1]
+        if replaces(entry, self.best, earlier, sel, alpha, self.cfg.eval_episodes):
+            self.best = {
+                **{k: entry[k] for k in BEST_KEYS if k in entry},
+                "select_on": sel,
+                "select_alpha": alpha,
+            }
             if self.callback_on_new_best is not None:
                 self.callback_on_new_best.on_step()
         self.logger.record("eval/best_tracking_success_rate", self.best["tracking_success_rate"])

@@ -8,6 +8,8 @@ from __future__ import annotations
 import json
 import shutil
 import sys
+import tomllib
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -43,13 +45,16 @@ def load_run_config(run_dir: Path) -> TrainConfig:
     ``ValueError`` naming that file, not ``--config`` (which a resume does not take)."""
     path = run_dir / "config.toml"
     try:
-        return load_config(path)
+        cfg = load_config(path)
     except ValueError as exc:
         why = str(exc).replace(f"--config {str(path)!r}", "").strip(" :")
         raise ValueError(
             f"--resume {str(run_dir)!r}: the run's configuration {str(path)!r} "
             f"{why}: put it back (or start a new run)"
         ) from None
+    if "select_alpha" not in tomllib.loads(path.read_text()):
+        cfg = replace(cfg, select_alpha=0.0)  # a run from before the rule keeps its own
+    return cfg
 
 
 def record_steps(run_dir: Path, cfg: TrainConfig) -> None:

@@ -280,6 +280,17 @@ class TrainConfig:
     select_on: str = setting(
         choices=tuple(SELECT_ON), default="tracking", flag="select_on", help=_SELECT_HELP
     )
+    select_alpha: float = setting(
+        0.0,
+        0.5,
+        default=0.05,
+        flag="select_alpha",
+        metavar="P",
+        flag_type=float,
+        help="a new evaluation replaces the best only when its rate (select_on's first) is "
+        "higher by a one-sided Fisher exact test at this level, or not lower and its MAR "
+        "higher (fdm_explorer.learning.selection); 0: the plain key order",
+    )
     max_wall_s: float | None = setting(
         0.0,
         1e7,

@@ -22,6 +22,7 @@ more of CPU (their commands are in ``data/README.md``).
 from __future__ import annotations
 
 import argparse
+import ast
 import hashlib
 import json
 import subprocess
@@ -245,11 +246,35 @@ def files_of(globs: tuple[str, ...]) -> list[Path]:
     return sorted(found)
 
 
+def behaviour(path: Path) -> bytes:
+    """What of a file can change a number: a Python module's syntax tree without its
+    docstrings and its functions' annotations (so formatting, comments, docstrings and
+    type hints leave a step current); any other file's bytes."""
+    if path.suffix != ".py":
+        return path.read_bytes()
+    tree = ast.parse(path.read_text(), str(path))
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (
+            isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
+            and body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(body[0].value, ast.Constant)
+            and isinstance(body[0].value.value, str)
+        ):
+            node.body = body[1:] or [ast.Pass()]
+        if isinstance(node, ast.arg):
+            node.annotation = None
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            node.returns = None
+    return ast.dump(tree).encode()
+
+
 def digest(globs: tuple[str, ...]) -> str:
-    """sha256 over the files of ``globs``: their paths (relative) and contents."""
+    """sha256 over the files of ``globs``: their paths (relative) and :func:`behaviour`."""
     h = hashlib.sha256()
     for p in files_of(globs):
-        h.update(str(p.relative_to(ROOT)).encode() + b"\0" + p.read_bytes() + b"\0")
+        h.update(str(p.relative_to(ROOT)).encode() + b"\0" + behaviour(p) + b"\0")
     return h.hexdigest()
 
 
