@@ -35,6 +35,8 @@ def test_the_shipped_f16_pipeline_takes_no_existing_agent():
     assert not stages[0].from_previous
     assert all("--init-model" not in s.train for s in stages)
     assert "--steps" in stages[0].train
+    # it trains on the task's own target (the scenario's random-aircraft), as it is tested
+    assert "--target" not in stages[0].train
 
 
 @pytest.mark.parametrize(
