@@ -3,8 +3,10 @@
 Reads ``data/agents/sac-jsbsim-level3.json`` (written by ``scripts/make_jsbsim_agent.py``:
 the agent and every baseline on the same held-out JSBSim episodes) and prints one
 Markdown row per policy: tracking success with its 95 % Wilson interval, capture, out of
-bounds, hold ratio, mean distance and the worst |nz|. Every number is the report's; the
-intervals say how far the episodes' spread reaches (1000 episodes: about +-2 points).
+bounds, hold ratio, mean distance and the worst |nz|, then the agent against the best
+guidance law on the same episodes (McNemar's exact test and a paired bootstrap interval,
+the report's ``paired``). Every number is the report's; the intervals say how far the
+episodes' spread reaches (1000 episodes: about +-2 points).
 
 Usage: ``python scripts/f16_results.py [--report data/agents/sac-jsbsim-level3.json]``
 """
@@ -16,6 +18,7 @@ import json
 from pathlib import Path
 
 from fdm_explorer.experiments.common import termination_share, wilson_interval
+from fdm_explorer.reports.paired import in_words
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,6 +39,9 @@ def table(report: dict) -> str:
             f"{r['capture_rate']:.1%} | {oob:.1%} | {r['hold_ratio']:.3f} | "
             f"{r['mean_distance_m']:.0f} | {r['nz_max_abs']:.2f} |"
         )
+    paired = report.get("paired")
+    if paired:
+        out += ["", in_words(next(iter(paired.values())))]
     return "\n".join(out)
 
 

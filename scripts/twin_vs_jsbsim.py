@@ -32,6 +32,8 @@ from pathlib import Path
 from fdm_explorer.evaluation.runner import evaluate
 from fdm_explorer.experiments.common import termination_share
 from fdm_explorer.files import write_json
+from fdm_explorer.learning.finetune import file_sha256
+from fdm_explorer.reports.regenerate import JSBSIM_CODE, digest
 
 BASELINES = ("pursuit-speed", "pursuit-bound")
 
@@ -47,7 +49,8 @@ def rates(summary: dict) -> dict[str, float]:
 
 
 def cached_row(cache: dict, key: str, seed: int, where: str) -> dict:
-    """The cache's summary for ``key`` (a baseline, or ``agent:`` for the agent's row)."""
+    """The cache's summary for ``key`` (a baseline, or ``agent:<sha256>`` for the agent's
+    row; ``agent:`` for its only agent row)."""
     rows = cache.get("rows", {})
     if key == "agent:":
         agents = [k for k in rows if k.startswith("agent:")]
@@ -79,6 +82,12 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None, help="also write the table here")
     args = ap.parse_args()
     cache = json.loads(args.jsbsim_cache.read_text()) if args.jsbsim_cache else None
+    code = (cache or {}).get("key", {}).get("code_sha256")
+    if code is not None and code != digest(JSBSIM_CODE):
+        raise SystemExit(
+            f"{args.jsbsim_cache}: its rows were flown by other code than this checkout's "
+            "(run python scripts/make_jsbsim_agent.py --refly first)"
+        )
     policies = [(name, name, None) for name in BASELINES]
     policies.append((f"agent:{args.model}", "sac", str(args.model)))
     out = []
@@ -87,7 +96,7 @@ def main() -> None:
         common = dict(scenario=args.scenario, seed=args.seed, model=model, workers=args.workers)
         twin = rates(evaluate(policy, dynamics="kinematic", episodes=args.episodes, **common))
         if cache is not None:
-            key = "agent:" if model is not None else label
+            key = f"agent:{file_sha256(Path(model))}" if model is not None else label
             jsb = rates(cached_row(cache, key, args.seed, str(args.jsbsim_cache)))
         else:
             jsb = rates(

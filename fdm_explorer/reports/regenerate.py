@@ -15,6 +15,9 @@ step can be *deferred* (``--defer STEP --reason TEXT``: its shipped files are kn
 older than the code, e.g. a JSBSim re-fly that needs more CPU than a session has); it is
 then reported, not checked, until it runs again.
 
+``twin-vs-jsbsim`` reads JSBSim's rows from ``runs/jsbsim-evaluations.json``, which the
+``jsbsim-agent`` step (before it) fills and keys by the code that flew them.
+
 Steps that train (``transfer``, ``sweep-paper``) run only when named: each is an hour or
 more of CPU (their commands are in ``data/README.md``).
 """
@@ -97,6 +100,26 @@ STEPS: tuple[Step, ...] = (
         ("scripts/make_jsbsim_agent.py", "data/agents/sac-jsbsim-level3.zip", *JSBSIM_CODE),
         ("data/agents/sac-jsbsim-level3.json",),
         check="jsbsim-agent",
+    ),
+    Step(
+        "twin-vs-jsbsim",
+        (
+            "{python}",
+            "scripts/twin_vs_jsbsim.py",
+            "--model",
+            "data/agents/sac-jsbsim-level3.zip",
+            "--episodes",
+            "1000",
+            "--seed",
+            "0",
+            "--jsbsim-cache",
+            "runs/jsbsim-evaluations.json",
+            "--json",
+            "data/f16/twin-vs-jsbsim.json",
+        ),
+        ("scripts/twin_vs_jsbsim.py", "data/agents/sac-jsbsim-level3.zip", *JSBSIM_CODE),
+        ("data/f16/twin-vs-jsbsim.json", "data/f16/twin-vs-jsbsim.txt"),
+        stdout="data/f16/twin-vs-jsbsim.txt",
     ),
     Step(
         "agents-report",
