@@ -8,7 +8,8 @@ guidance law on the same episodes (McNemar's exact test and a paired bootstrap i
 the report's ``paired``). Every number is the report's; the intervals say how far the
 episodes' spread reaches (1000 episodes: about +-2 points).
 
-Usage: ``python scripts/f16_results.py [--report data/agents/sac-jsbsim-level3.json]``
+Usage: ``python scripts/f16_results.py [--report data/agents/sac-jsbsim-level3.json]
+[--pipeline]`` (``--pipeline``: also the stages that made the agent and its validation).
 """
 
 from __future__ import annotations
@@ -45,9 +46,42 @@ def table(report: dict) -> str:
     return "\n".join(out)
 
 
+def pipeline_table(report: dict) -> str:
+    """The stages that made the agent (the report's ``pipeline``) and its validation
+    curve (``validation``: the run's periodic held-out evaluations, never test episodes)."""
+    out = [
+        "| stage | command | starts from | env steps | wall time [s] |",
+        "|---|---|---|---:|---:|",
+    ]
+    for st in report.get("pipeline", []):
+        init = st["init_model"]["path"] if st["init_model"] else "fresh networks"
+        out.append(
+            f"| {st['name']} | `{st['command']}` | {init} | {st['steps']:,} | {st['wall_s']:.0f} |"
+        )
+    v = report["validation"]
+    out += [
+        "",
+        f"Validation ({v['episodes']} episodes of seed {v['seed']} at each evaluation; "
+        f"`best_model.zip` is the one at {report['best_model']['timesteps']:,} steps):",
+        "",
+        "| env steps | tracking success | capture | out of bounds | MAR |",
+        "|---:|---:|---:|---:|---:|",
+    ]
+    for e in v["history"]:
+        oob = e["terminations"].get("out_of_bounds", 0) / v["episodes"]
+        out.append(
+            f"| {e['timesteps']:,} | {e['tracking_success_rate']:.1%} | "
+            f"{e['capture_rate']:.1%} | {oob:.1%} | {e['mar']:.3f} |"
+        )
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--report", default=str(ROOT / "data" / "agents" / "sac-jsbsim-level3.json"))
+    ap.add_argument(
+        "--pipeline", action="store_true", help="also the pipeline's stages and validation"
+    )
     args = ap.parse_args()
     rep = json.loads(Path(args.report).read_text())
     print(
@@ -56,6 +90,9 @@ def main() -> None:
         f"{rep['test_seed']}), every policy on the same episodes:\n"
     )
     print(table(rep))
+    if args.pipeline:
+        print()
+        print(pipeline_table(rep))
 
 
 if __name__ == "__main__":
