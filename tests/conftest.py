@@ -31,30 +31,12 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "jsbsim: a test that flies the JSBSim back end")
 
 
-#: Tests of the ground tools marked ``slow`` from here (their files are the ground
-#: station's: a real peer, a live demo streamed for seconds), by file name: every test of
-#: the file (None) or those named. ``make test`` leaves them out, ``make test-slow`` runs them.
-SLOW_GROUND = {
-    "test_mavproxy_peer.py": None,
-    "test_mavsdk.py": None,
-    "test_mavsdk_peer.py": None,
-    "test_mavlink.py": {"test_demo_streams_answers_params_within_2_s_and_exits_0"},
-    "test_offboard.py": {"test_script_flies_a_live_demo_closer_than_doing_nothing"},
-}
-
-
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark every test parametrized with ``dynamics='jsbsim'`` as ``jsbsim``, and those of
-    :data:`SLOW_GROUND` as ``slow``."""
+    """Mark every test parametrized with ``dynamics='jsbsim'`` as ``jsbsim``."""
     for item in items:
         params = getattr(item, "callspec", None)
         if params is not None and params.params.get("dynamics") == "jsbsim":
             item.add_marker(pytest.mark.jsbsim)
-        file = item.path.name
-        if file in SLOW_GROUND or file.startswith("test_mavsdk"):
-            names = SLOW_GROUND.get(file)
-            if names is None or item.originalname in names:
-                item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture(scope="session")

@@ -72,6 +72,7 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+@pytest.mark.slow
 def test_demo_streams_answers_params_within_2_s_and_exits_0(gcs, tmp_path):
     """``fdm-explorer demo --episodes 1 --speed 20 --mavlink udpout:127.0.0.1:PORT``:
     MAVLink 2 frames from 1:1, a PARAM_REQUEST_LIST answered within 2 s, exit 0 at the end

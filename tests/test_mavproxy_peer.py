@@ -30,6 +30,9 @@ from fdm_explorer.cli import DEMO_SCENARIO
 from fdm_explorer.config import load_aircraft, load_scenario
 from fdm_explorer.ground.mavlink.vehicle import OFFBOARD_TIMEOUT_S, vehicle_params
 
+#: A real MAVProxy process per test: ``make test`` leaves these out.
+pytestmark = pytest.mark.slow
+
 #: How long MAVProxy may take to start (imports, modules) and to fetch parameters [s].
 START_TIMEOUT_S = 30.0
 FETCH_TIMEOUT_S = 15.0

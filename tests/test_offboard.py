@@ -504,6 +504,7 @@ LIVE = (
 )
 
 
+@pytest.mark.slow
 def test_script_flies_a_live_demo_closer_than_doing_nothing(tmp_path):
     """``offboard_pursuit.py`` against ``fdm-explorer demo --offboard`` (paced, live):
     its setpoints are flown, the episode ends closer to the target than a zero command
