@@ -7,32 +7,62 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-#: The head's script: prints the address to join, runs until its stdin is closed.
+#: The Ray Client server's script (argv: GCS address, port): ``ray.util.client.server`` in
+#: proxy mode, what ``ray start --head`` runs on port 10001, but with each client's own
+#: server on a port the OS picks: Ray draws those from one fixed range (23000-24000) that
+#: every Ray Client server on the machine shares, so two of them starting together took the
+#: same port and one failed ("Starting Ray client server failed").
+PROXY = """\
+import socket, sys
+from ray.util.client.server import proxier, server
+
+assert callable(getattr(proxier.ProxyManager, "_get_unused_port", None)), "Ray changed"
+
+
+def os_port(self, family=socket.AF_INET):
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.bind(("", 0))
+        return s.getsockname()[1]
+
+
+proxier.ProxyManager._get_unused_port = os_port
+sys.argv = ["ray.util.client.server", "--address", sys.argv[1], "--host", "127.0.0.1",
+            "--port", sys.argv[2], "--mode", "proxy"]
+server.main()
+"""
+
+#: The head's script (argv: gcs|client, temp dir): prints the address to join, runs until
+#: its stdin is closed. A Ray of its own (``address="local"``: never one found on the
+#: machine) under its own temp dir, so that other Rays here do not matter.
 HEAD = """\
 import socket, subprocess, sys, time, ray
-ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
+         _temp_dir=sys.argv[2])
 gcs = ray.get_runtime_context().gcs_address
 server = None
-if sys.argv[1] == "client":  # a Ray Client server, as ray start --head runs on port 10001
+for attempt in range(3 if sys.argv[1] == "client" else 0):  # a port another may take first
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    server = subprocess.Popen([sys.executable, "-m", "ray.util.client.server", "--address",
-                               gcs, "--host", "127.0.0.1", "--port", str(port), "--mode",
-                               "proxy"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    server = subprocess.Popen([sys.executable, "-c", sys.argv[3], gcs, str(port)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     end = time.monotonic() + 120
-    while time.monotonic() < end:
+    while time.monotonic() < end and server.poll() is None:
         try:
             socket.create_connection(("127.0.0.1", port), timeout=1).close()
             break
         except OSError:
             time.sleep(0.2)
-    gcs = f"ray://127.0.0.1:{port}"
+    if server.poll() is None:
+        gcs = f"ray://127.0.0.1:{port}"
+        break
 print(gcs, flush=True)
 sys.stdin.read()  # until the test closes it
 if server is not None:
@@ -55,23 +85,33 @@ class Head:
 @contextlib.contextmanager
 def ray_head(*, client: bool = False) -> Iterator[Head]:
     """A 2-CPU Ray head for the block; ``client``: joined through a Ray Client server
-    (``address`` is then ``ray://127.0.0.1:PORT``), else by its GCS address."""
-    proc = subprocess.Popen(
-        [sys.executable, "-c", HEAD, "client" if client else "gcs"],
-        env=ENV,
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-    )
+    (``address`` is then ``ray://127.0.0.1:PORT``), else by its GCS address. Its temp dir
+    (sessions, logs) is removed at the end, and kept, named on stderr, where the block
+    failed."""
+    temp_dir = tempfile.mkdtemp(prefix="ray-")
+    failed = True
+    with open(os.path.join(temp_dir, "head.err"), "w") as err:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", HEAD, "client" if client else "gcs", temp_dir, PROXY],
+            env=ENV,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=err,
+            text=True,
+        )
     try:
         address = proc.stdout.readline().strip()
-        assert address, "the Ray head did not start"
-        assert address.startswith("ray://") == client, address
+        assert address, f"the Ray head did not start (see {temp_dir}/head.err)"
+        assert address.startswith("ray://") == client, (address, temp_dir)
         yield Head(proc, address)
+        failed = False
     finally:
         proc.stdin.close()
         try:
             proc.wait(timeout=60)
         except subprocess.TimeoutExpired:
             proc.kill()
+        if failed:
+            print(f"ray_head: the Ray head's logs are kept in {temp_dir}", file=sys.stderr)
+        else:
+            shutil.rmtree(temp_dir, ignore_errors=True)

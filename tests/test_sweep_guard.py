@@ -419,6 +419,25 @@ def test_init_ray_keeps_the_sweeps_sigterm_handler():
         signal.signal(signal.SIGTERM, old)
 
 
+def test_a_local_sweep_starts_its_own_ray_beside_others(monkeypatch):
+    """No ``--address``: a Ray of its own, even where ``RAY_ADDRESS`` names another (as
+    Ray resolves the address ``ray.init`` is given; ``None`` there means start one)."""
+    from ray._private.services import canonicalize_bootstrap_address
+
+    joined = []
+
+    class FakeRay:
+        def init(self, **kwargs):
+            joined.append(canonicalize_bootstrap_address(kwargs.get("address")))
+
+        def cluster_resources(self):
+            return {"CPU": 2.0}
+
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:6379")
+    assert execute.init_ray(FakeRay(), None, 2, False) == (True, 2)
+    assert joined == [None]
+
+
 # ------------------------------------------------------------------ 10: checked before Ray
 
 

@@ -118,7 +118,8 @@ def init_ray(
             ray.init(address=address, **kwargs)
         started = False
     else:
-        ray.init(num_cpus=local_cpus(cpus), include_dashboard=dashboard, **kwargs)
+        # "local": a Ray of its own, never one RAY_ADDRESS or `ray start` left on the machine
+        ray.init(address="local", num_cpus=local_cpus(cpus), include_dashboard=dashboard, **kwargs)
         started = True
     if callable(before):
         signal.signal(signal.SIGTERM, before)
