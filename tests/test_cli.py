@@ -982,25 +982,50 @@ SLOW_REFUSALS = {
 }
 
 
-@pytest.mark.parametrize("case", SLOW_REFUSALS)
-def test_bad_input_that_needs_no_model_is_refused_before_torch(case, tmp_path):
-    """A wrong path is refused (exit 2, one line) before torch or matplotlib is imported:
-    at once, not after seconds of imports (issue 17, item 11)."""
-    argv = [a.replace("{tmp}", str(tmp_path)) for a in SLOW_REFUSALS[case]]
-    code = (
-        "import sys, json; from fdm_explorer.cli import main; rc = main(sys.argv[1:]); "
-        "print(json.dumps([rc, 'torch' in sys.modules, 'matplotlib.pyplot' in "
-        "sys.modules]))"
-    )
+#: Runs each case (argv lists by name, JSON in argv[1]) through ``main`` in turn in this
+#: fresh interpreter; prints, per case, its status, its stderr and whether torch and
+#: matplotlib.pyplot were imported by then.
+REFUSE_IN_TURN = """\
+import contextlib, io, json, sys
+from fdm_explorer.cli import main
+got = {}
+for case, argv in json.loads(sys.argv[1]).items():
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        try:
+            rc = main(argv)
+        except SystemExit as exc:
+            rc = exc.code
+    got[case] = [rc, err.getvalue(), "torch" in sys.modules, "matplotlib.pyplot" in sys.modules]
+print(json.dumps(got))
+"""
+
+
+@pytest.fixture(scope="module")
+def refused_in_turn(tmp_path_factory) -> tuple[dict[str, list], str]:
+    """The :data:`SLOW_REFUSALS` in one fresh interpreter, one after another (one start
+    for all): ``({case: [status, stderr, torch imported, pyplot imported]}, the rest of
+    its stderr)``. A case that imported torch shows it, and so do the cases after it."""
+    tmp = tmp_path_factory.mktemp("refusals")
+    cases = {c: [a.replace("{tmp}", str(tmp)) for a in v] for c, v in SLOW_REFUSALS.items()}
     done = subprocess.run(
-        [sys.executable, "-c", code, *argv],
+        [sys.executable, "-c", REFUSE_IN_TURN, json.dumps(cases)],
         capture_output=True,
         text=True,
         timeout=120,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
-    rc, torch_loaded, mpl_loaded = json.loads(done.stdout.strip().splitlines()[-1])
-    assert rc == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1]), done.stderr
+
+
+@pytest.mark.parametrize("case", SLOW_REFUSALS)
+def test_bad_input_that_needs_no_model_is_refused_before_torch(case, refused_in_turn):
+    """A wrong path is refused (exit 2, one line) before torch or matplotlib is imported:
+    at once, not after seconds of imports (issue 17, item 11)."""
+    got, rest = refused_in_turn
+    rc, err, torch_loaded, mpl_loaded = got[case]
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and rest == "", (err, rest)
     assert not torch_loaded and not mpl_loaded, case
 
 

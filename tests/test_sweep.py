@@ -6,6 +6,7 @@ imports Ray or rliable)."""
 from __future__ import annotations
 
 import io
+import json
 import subprocess
 import sys
 import textwrap
@@ -253,24 +254,41 @@ def test_table_has_a_row_per_task_pending_until_recorded(tmp_path):
     assert rows[1]["level"] == 1 and rows[1]["seed"] == 1
 
 
-@pytest.mark.parametrize(
-    "code",
-    [
-        "import fdm_explorer",
-        "import gymnasium as gym, fdm_explorer; gym.make('fdm_explorer/Explorer-v0')",
-        "from fdm_explorer.cli import build_parser; build_parser()",
-        "from fdm_explorer.learning import train",
-        "from fdm_explorer.evaluation import runner",
-    ],
-)
-def test_the_package_does_not_import_ray_or_rliable(code):
-    check = textwrap.dedent(f"""
-        import sys
-        {code}
-        bad = [m for m in ("ray", "rliable", "arch", "pandas") if m in sys.modules]
-        assert not bad, bad
+#: What must not pull in Ray or rliable (nor what only they need).
+LIGHT_IMPORTS = [
+    "import fdm_explorer",
+    "import gymnasium as gym, fdm_explorer; gym.make('fdm_explorer/Explorer-v0')",
+    "from fdm_explorer.cli import build_parser; build_parser()",
+    "from fdm_explorer.learning import train",
+    "from fdm_explorer.evaluation import runner",
+]
+
+
+@pytest.fixture(scope="module")
+def imported_in_turn() -> dict[str, list[str]]:
+    """Each of :data:`LIGHT_IMPORTS` run in turn in one fresh interpreter (one start for
+    all): the heavy modules loaded by then. One that loaded Ray shows it, and so do the
+    ones after it."""
+    check = textwrap.dedent("""
+        import json, sys
+        got = {}
+        for code in json.loads(sys.argv[1]):
+            exec(code, {})
+            got[code] = [m for m in ("ray", "rliable", "arch", "pandas") if m in sys.modules]
+        print(json.dumps(got))
     """)
-    subprocess.run([sys.executable, "-c", check], check=True)
+    done = subprocess.run(
+        [sys.executable, "-c", check, json.dumps(LIGHT_IMPORTS)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("code", LIGHT_IMPORTS)
+def test_the_package_does_not_import_ray_or_rliable(code, imported_in_turn):
+    assert imported_in_turn[code] == []
 
 
 LINKED = GOOD.replace(
