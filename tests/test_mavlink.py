@@ -290,7 +290,16 @@ def test_flight_modes_and_arming(gcs, offboard):
     with a STATUSTEXT saying why; arm accepted (armed already), disarm denied."""
     mod = gcs.mod
     sc, prof = short()
-    v = Vehicle(gcs.url, sc, prof, "kinematic", offboard=offboard, on_log=lambda text: None)
+    clock = [0.0]  # the rate limit's wall clock, moved on by the test
+    v = Vehicle(
+        gcs.url,
+        sc,
+        prof,
+        "kinematic",
+        offboard=offboard,
+        on_log=lambda text: None,
+        clock=lambda: clock[0],
+    )
     try:
         v.poll()
         hb = gcs.wait_for("HEARTBEAT", 2.0)
@@ -323,10 +332,10 @@ def test_flight_modes_and_arming(gcs, offboard):
             if offboard
             else "OFFBOARD refused: offboard control is off (run with --offboard)"
         ) in text
-        time.sleep(1.05)  # (one STATUSTEXT per reason per second)
+        clock[0] += 1.05  # (one STATUSTEXT per reason per second)
         result, text = answer(custom, 2, 0)
         assert result == mod.MAV_RESULT_DENIED and "mode ALTCTL refused" in text
-        time.sleep(1.05)
+        clock[0] += 1.05
         result, text = answer(0, 6, 0)
         assert result == mod.MAV_RESULT_DENIED and "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED" in text
         got = ask(

@@ -180,6 +180,7 @@ class Vehicle(LinkState):
         idle_input: outside an episode, read the input from the heartbeat's thread once
             the run has not polled for :data:`IDLE_POLL_AFTER_S`; False: only
             :meth:`poll` reads it (a test that counts what each poll reads).
+        clock: the wall clock [s] of the STATUSTEXT rate limit (a test's, not to wait).
     """
 
     def __init__(
@@ -200,8 +201,9 @@ class Vehicle(LinkState):
         on_log: Callable[[str], None] | None = None,
         wall_clock_limit: bool = True,
         idle_input: bool = True,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        self.url = check_url(url)
+        self.url, self.clock = check_url(url), clock
         self.mav_mod = dialect()
         self.scenario = scenario
         self.profile = profile
@@ -325,7 +327,7 @@ class Vehicle(LinkState):
         """Send ``text`` as STATUSTEXT (chunked beyond 50 characters) and log it; with
         ``key``, at most once per ``every_s`` [s, wall clock] per key."""
         if key is not None:
-            now = time.monotonic()
+            now = self.clock()
             if now - self._said.get(key, -math.inf) < every_s:
                 return
             self._said[key] = now
