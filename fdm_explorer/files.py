@@ -1,18 +1,22 @@
 """Writing files so that nothing is lost: atomic replacement with fsync (a crash leaves the
 old content or the new, never a torn file) and the JSON encoding every result file uses
-(numpy scalars and arrays as plain numbers). The one place the package writes result files
-from; training, experiments and scripts all call these."""
+(numpy scalars and arrays as plain numbers), and a study's run record: its output folder,
+run header and result files. The one place the package writes result files from; training,
+experiments, sweeps and scripts all call these."""
 
 from __future__ import annotations
 
+import datetime as _dt
 import errno
 import json
 import os
+import platform
+import shlex
 import shutil
 import stat
 import sys
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
@@ -203,3 +207,52 @@ def versions() -> dict[str, str]:
             out[key] = "not installed"
     out["python"] = sys.version.split()[0]
     return out
+
+
+# --------------------------------------------------------------------------- run records
+
+
+def numbered_out_dir(root: Path, name: str) -> Path:
+    """``root/name``, or ``root/name-2``, ``-3``... when that one holds files (the default
+    output folder of an experiment)."""
+    path, k = root / name, 1
+    while path.exists() and (not path.is_dir() or any(path.iterdir())):
+        k += 1
+        path = root / f"{name}-{k}"
+    return path
+
+
+def check_out_dir(out_dir: str | Path) -> Path:
+    """The output folder must not exist yet or be empty (one-line ``ValueError``)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out-dir {str(out)!r} is a file, not a directory")
+    if out.is_dir() and any(out.iterdir()):
+        raise ValueError(
+            f"--out-dir {str(out)!r} is not empty: name a new or empty folder "
+            "(its runs and report would be mixed with these)"
+        )
+    return out
+
+
+def now_iso() -> str:
+    """The current UTC time, ISO 8601 to the second (``2026-01-31T12:00:00+00:00``)."""
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def run_header(command: Sequence[str] | None) -> dict[str, Any]:
+    """The first keys of a study's ``results.json``: the command line, when, the package
+    versions and the machine."""
+    return {
+        "command": shlex.join(command) if command else None,
+        "created": now_iso(),
+        "versions": versions(),
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+    }
+
+
+def write_results(results: dict[str, Any], report: str, out: Path) -> None:
+    """``results.json`` (``results``) and ``report.md`` (``report``) into ``out``, each
+    replaced atomically."""
+    for name, text in (("results.json", dumps(results, indent=1)), ("report.md", report)):
+        atomic_write_text(out / name, text + ("\n" if not text.endswith("\n") else ""))

@@ -15,7 +15,7 @@ import argparse
 import json
 from pathlib import Path
 
-from fdm_explorer.experiments.common import termination_share, wilson_interval
+from fdm_explorer.reports.summary import termination_share, wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
 

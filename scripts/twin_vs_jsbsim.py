@@ -30,8 +30,8 @@ import time
 from pathlib import Path
 
 from fdm_explorer.evaluation.runner import evaluate
-from fdm_explorer.experiments.common import termination_share
 from fdm_explorer.files import write_json
+from fdm_explorer.reports.summary import termination_share
 
 BASELINES = ("pursuit-speed", "pursuit-bound")
 

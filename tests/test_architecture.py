@@ -1,5 +1,6 @@
 """The package's layout rules, checked on its source (no import of the package needed):
-no import cycle between modules, no private name crossing a module boundary, modules and
+no import cycle between modules, package-to-package imports (lazy ones included) only along
+the allowed edges of :data:`ALLOWED`, no private name crossing a module boundary, modules and
 functions of a readable size (the documented hot loops excepted), stable-baselines3 and
 torch only where learning lives, scripts importing the installed package."""
 
@@ -21,6 +22,36 @@ HOT_LOOPS = {
 }
 #: Where stable-baselines3 and torch may be imported: learning, and loading a trained agent.
 SB3_PLACES = ("fdm_explorer.learning", "fdm_explorer.policies.agents")
+#: The package-to-package imports allowed (a unit is a subpackage or a top-level module;
+#: ``fdm_explorer`` is the package's own ``__init__``: version and env ids). Imports inside
+#: functions count too. Any import along an edge not listed fails; the list is a DAG, so
+#: two packages never depend on each other (e.g. experiments use sweeps, never the reverse).
+ALLOWED = {
+    "fdm_explorer": set(),
+    "config": set(),
+    "core": {"config"},
+    "dynamics": {"config", "core"},
+    "sim": {"config", "core", "dynamics"},
+    "envs": {"fdm_explorer", "config", "dynamics", "sim"},
+    "policies": {"config", "core", "envs", "sim"},
+    "files": {"fdm_explorer"},
+    "portable": set(),
+    "zoo": {"fdm_explorer"},
+    "evaluation": {"config", "core", "dynamics", "envs", "files", "policies", "sim"},
+    "protocol": {"evaluation"},
+    "reports": {"config", "evaluation", "files", "policies", "sim"},
+    "learning": {"config", "envs", "evaluation", "files", "policies"},
+    "ground": {"fdm_explorer", "config", "core", "files"},
+    "sweeps": {"config", "evaluation", "files", "learning", "policies", "protocol", "reports"},
+    "experiments": {
+        *("config", "evaluation", "files", "learning", "policies", "portable", "protocol"),
+        *("reports", "sim", "sweeps"),
+    },
+    "cli": {
+        *("fdm_explorer", "config", "dynamics", "envs", "evaluation", "experiments", "files"),
+        *("ground", "learning", "policies", "reports", "sweeps"),
+    },
+}
 
 
 def module_name(path: Path) -> str:
@@ -88,6 +119,53 @@ def test_no_import_cycle():
     for name in sorted(graph):
         if name not in state:
             visit(name)
+
+
+def unit(module: str) -> str:
+    """The package unit of a module: its subpackage or top-level module (``fdm_explorer``
+    for the package's ``__init__``)."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else parts[0]
+
+
+def package_edges() -> dict[tuple[str, str], list[str]]:
+    """``(from unit, to unit)`` -> the ``module:line`` of each import along it."""
+    edges: dict[tuple[str, str], list[str]] = {}
+    for name in MODULES:
+        for mod, _, line in imports(name):
+            a, b = unit(name), unit(mod)
+            if a != b:
+                edges.setdefault((a, b), []).append(f"{name}:{line}")
+    return edges
+
+
+def test_packages_import_only_along_the_allowed_edges():
+    units = {unit(m) for m in MODULES}
+    assert units == set(ALLOWED), f"units without a row in ALLOWED: {units ^ set(ALLOWED)}"
+    bad = [
+        f"{a} -> {b} ({', '.join(where)})"
+        for (a, b), where in sorted(package_edges().items())
+        if b not in ALLOWED[a]
+    ]
+    assert not bad, "package imports outside ALLOWED:\n" + "\n".join(bad)
+
+
+def test_the_allowed_package_graph_is_one_way():
+    """ALLOWED is a DAG: no unit may reach itself, so no two packages use each other."""
+    done: set[str] = set()
+
+    def visit(node: str, path: tuple[str, ...]) -> None:
+        if node in path:
+            pytest.fail("ALLOWED has a cycle: " + " -> ".join((*path[path.index(node) :], node)))
+        if node in done:
+            return
+        for dep in sorted(ALLOWED[node]):
+            assert dep in ALLOWED, f"ALLOWED[{node!r}] names {dep!r}, not a unit"
+            visit(dep, (*path, node))
+        done.add(node)
+
+    for node in sorted(ALLOWED):
+        visit(node, ())
 
 
 def test_no_private_name_crosses_a_module():

@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.experiments.common import check_out_dir
+from fdm_explorer.files import check_out_dir
 
 #: The plan of a continuable experiment, in its output folder.
 PLAN_FILE = "plan.json"

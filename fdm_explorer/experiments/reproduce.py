@@ -44,26 +44,28 @@ from typing import Any
 
 from fdm_explorer.config import LEVELS
 from fdm_explorer.experiments import on_ray
-from fdm_explorer.experiments.common import (
+from fdm_explorer.experiments.curves import read_training_episodes, seed_curves
+from fdm_explorer.experiments.reproduce_report import RUN_METRICS, TEST_METRICS, report_markdown
+from fdm_explorer.files import (
+    check_out_dir,
+    now_iso,
+    numbered_out_dir,
+    run_header,
+    write_results,
+)
+from fdm_explorer.learning.train import MAX_STEPS, TrainConfig, config_from
+from fdm_explorer.protocol import (
     MAX_EPISODES,
     EvalSpec,
     check_eval_seed,
     check_int,
-    check_out_dir,
     check_test_seed,
     evaluate_spec,
     int_ok,
-    now_iso,
-    numbered_out_dir,
-    run_header,
-    stats,
-    write_results,
 )
-from fdm_explorer.experiments.common import MAX_TEST_SEED as MAX_TEST_SEED  # read by the CLI
-from fdm_explorer.experiments.common import fmt as fmt  # read by the CLI
-from fdm_explorer.experiments.curves import read_training_episodes, seed_curves
-from fdm_explorer.experiments.reproduce_report import RUN_METRICS, TEST_METRICS, report_markdown
-from fdm_explorer.learning.train import MAX_STEPS, TrainConfig, config_from
+from fdm_explorer.protocol import MAX_TEST_SEED as MAX_TEST_SEED  # read by the CLI
+from fdm_explorer.reports.summary import fmt as fmt  # read by the CLI
+from fdm_explorer.reports.summary import stats
 from fdm_explorer.sim.metrics import MAR_BLOCK_EPISODES
 
 #: Environment steps per run, by level: 4 levels x 3 seeds in about 27 min on 2 cores.

@@ -13,9 +13,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.experiments.common import fmt
+from fdm_explorer.reports.summary import fmt
 
-#: Test metrics of the tables: key, label, kind (see :func:`~fdm_explorer.experiments.common.fmt`).
+#: Test metrics of the tables: key, label, kind (see :func:`~fdm_explorer.reports.summary.fmt`).
 TEST_METRICS = (
     ("capture_rate", "capture rate", "rate"),
     ("tracking_success_rate", "tracking success", "rate"),

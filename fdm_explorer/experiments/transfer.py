@@ -50,23 +50,19 @@ from pathlib import Path
 from typing import Any
 
 from fdm_explorer.experiments import on_ray
-from fdm_explorer.experiments.common import (
+from fdm_explorer.experiments.provenance import model_cost, model_provenance
+from fdm_explorer.experiments.transfer_report import cost_text, plot_transfer, report_markdown
+from fdm_explorer.files import now_iso, numbered_out_dir, run_header, write_results
+from fdm_explorer.learning.train import MAX_STEPS, TrainConfig, config_from
+from fdm_explorer.protocol import (
     EvalSpec,
     check_episodes,
     check_eval_seed,
     check_int,
     check_test_seed,
     evaluate_spec,
-    fmt,
-    now_iso,
-    numbered_out_dir,
-    run_header,
-    termination_share,
-    write_results,
 )
-from fdm_explorer.experiments.provenance import model_cost, model_provenance
-from fdm_explorer.experiments.transfer_report import cost_text, plot_transfer, report_markdown
-from fdm_explorer.learning.train import MAX_STEPS, TrainConfig, config_from
+from fdm_explorer.reports.summary import fmt, termination_share
 
 #: Level and target motion of the study (None: each scenario's own target).
 LEVEL, TARGET = 3, None

@@ -9,10 +9,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.experiments.common import fmt
+from fdm_explorer.reports.summary import fmt
 
 #: Evaluation metrics of the report: key, label, kind
-#: (:func:`~fdm_explorer.experiments.common.fmt`).
+#: (:func:`~fdm_explorer.reports.summary.fmt`).
 METRICS = (
     ("tracking_success_rate", "tracking success", "rate"),
     ("capture_rate", "capture rate", "rate"),

@@ -61,13 +61,13 @@ from pathlib import Path
 from typing import Any
 
 from fdm_explorer.config.schema import read_toml
-from fdm_explorer.experiments.common import (
+from fdm_explorer.learning.settings import MAX_STEPS, TrainConfig, config_from
+from fdm_explorer.protocol import (
     MAX_EPISODES,
     check_eval_seed,
     check_int,
     check_test_seed,
 )
-from fdm_explorer.learning.settings import MAX_STEPS, TrainConfig, config_from
 
 #: Training settings that say what is flown (a condition's task), not how it is learned.
 TASK_AXES = ("dynamics", "level", "target", "scenario", "boundary", "aircraft", "cycle_s")
