@@ -494,13 +494,13 @@ def test_jobs_without_ray_says_how_to_install(tmp_path, monkeypatch):
 
 
 def test_ctrl_c_on_ray_prints_the_command_that_continues(tmp_path, monkeypatch):
-    import fdm_explorer.sweeps.pool as pool
+    import fdm_explorer.sweeps.execute as execute
     from fdm_explorer.experiments import on_ray
 
     def interrupted(*a, **kw):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pool, "ray_map", interrupted)
+    monkeypatch.setattr(execute, "ray_map", interrupted)
     lines: list[str] = []
     with pytest.raises(KeyboardInterrupt):
         on_ray.run_tasks(

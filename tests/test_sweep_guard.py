@@ -457,29 +457,37 @@ class RayTaskError(Exception):
     "cause, retried", [(ValueError("bad input"), False), (RuntimeError("flaky"), True)]
 )
 def test_a_validation_error_is_not_retried(tmp_path, cause, retried):
-    class FakeRay:
-        def get(self, ref):
-            raise RayTaskError(cause)
+    """Through the one driver (an in-process stand-in for Ray): a trial's ValueError is
+    final on its first attempt, another error is retried."""
+    from test_sweep_driver import FakeRay
 
     spec = grid.specs(parse(GOOD))[0]
-    submitted: list[str] = []
     tally = execute.Tally(total=1)
-    line = execute._collect(
-        FakeRay(),
-        None,
-        spec,
-        tmp_path,
-        2,
-        {spec["id"]: 1},
-        tally,
-        lambda s: submitted.append(s["id"]),
+    lines: list[str | None] = []
+
+    def trial(spec: dict, out: str) -> dict:
+        raise cause
+
+    ray = FakeRay(wrap=RayTaskError)
+    execute.drive(
+        ray,
+        trial,
+        {spec["id"]: (spec, str(tmp_path))},
+        retries=2,
+        done=lambda k, r: None,
+        failed=lambda k, exc, n, final: execute._failure_line(spec, exc, n, final, tmp_path, tally),
+        view=lambda n, line: lines.append(line),
     )
-    assert bool(submitted) == retried and tally.failed == (not retried)
+    assert len(ray.calls) == (3 if retried else 1) and tally.failed == 1
+    assert tally.retried == (2 if retried else 0)
     if not retried:
-        assert line.endswith(
+        assert lines[-1].endswith(
             "failed after 1 attempt(s): ValueError: bad input (a validation error: not retried)"
         )
         assert tr.attempts(tmp_path, spec["id"])[-1]["error"] == "ValueError: bad input"
+    else:
+        assert f"{spec['id']}: attempt 1 failed (RuntimeError: flaky); retrying" in lines
+        assert lines[-1].endswith("failed after 3 attempt(s): RuntimeError: flaky")
 
 
 def test_a_slow_join_is_said_once_it_takes_longer_than_the_stated_timeout(tmp_path, monkeypatch):

@@ -1,5 +1,5 @@
 """``fdm-explorer transfer --address``: the arms as Ray tasks on a running cluster, arm d a
-dependent task (after arm b); and :func:`fdm_explorer.sweeps.pool.ray_map`'s ``after``.
+dependent task (after arm b); and :func:`fdm_explorer.sweeps.execute.ray_map`'s ``after``.
 
 The tiny study of ``tests/test_transfer.py`` (its stand-in names), on a 2-CPU Ray head
 started for the test: ~40 s.
@@ -22,7 +22,7 @@ from test_transfer import EPISODES, SHORT, SHORT_F16, STEPS, TINY, TWIN, names, 
 
 
 def test_after_runs_a_task_once_its_dependency_is_done_and_drops_it_on_failure(tmp_path):
-    from fdm_explorer.sweeps.pool import ray_map
+    from fdm_explorer.sweeps.execute import ray_map
 
     def write(path: str) -> str:  # (nested: pickled by value for the Ray workers)
         time.sleep(1.5)

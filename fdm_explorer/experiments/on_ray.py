@@ -6,7 +6,7 @@ and, in each run directory, ``experiment_run.json``: the finished run's record (
 summary and held-out evaluation), written when its task returns. Rerunning the same
 command with the same ``--out-dir`` accepts that folder when its plan is the same: the
 finished runs are read back (nothing trained or evaluated again), the others resume from
-their last checkpoint (:func:`fdm_explorer.sweeps.pool.train_or_resume`). Any other
+their last checkpoint (:func:`fdm_explorer.sweeps.trial.train_or_resume`). Any other
 non-empty folder, or one of another plan, is refused in one line.
 """
 
@@ -109,10 +109,10 @@ def run_tasks(
     command: Sequence[str] | None,
     log: Callable[[str], None] | None,
 ) -> None:
-    """``fn(*task)`` for every task as Ray tasks (:func:`fdm_explorer.sweeps.pool.ray_map`),
+    """``fn(*task)`` for every task as Ray tasks (:func:`fdm_explorer.sweeps.execute.ray_map`),
     each result recorded (:func:`record`) and handed to ``done``; on Ctrl-C ``log`` gets
     the command that continues."""
-    from fdm_explorer.sweeps.pool import ray_map
+    from fdm_explorer.sweeps.execute import ray_map
 
     def arrived(_: int, result: Any) -> None:
         record(out, result[1])

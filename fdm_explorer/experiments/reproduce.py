@@ -299,7 +299,7 @@ def reproduce(
     With ``plan.jobs`` = 1 and no ``address`` the runs train here one after the other,
     into a new or empty ``out_dir``. With ``plan.jobs`` > 1 they are Ray tasks on a local
     Ray of that many CPUs (no progress bars), with ``address`` Ray tasks on that cluster
-    (:func:`fdm_explorer.sweeps.pool.ray_map`): a failed or killed run is retried up to
+    (:func:`fdm_explorer.sweeps.execute.ray_map`): a failed or killed run is retried up to
     ``retries`` times, resuming from its last checkpoint, and ``out_dir`` may be the folder
     of an earlier run of the same plan, whose finished runs are kept
     (:mod:`fdm_explorer.experiments.on_ray`). The report is written as soon as all runs of
@@ -398,8 +398,8 @@ def _on_ray(
 
 def _run_task_resumable(*args: Any) -> tuple[int, dict[str, Any]]:
     """:func:`_run` as a Ray task, its training resumed from a checkpoint a killed attempt
-    left (:func:`fdm_explorer.sweeps.pool.train_or_resume`): ``(level, run)``."""
-    from fdm_explorer.sweeps.pool import train_or_resume
+    left (:func:`fdm_explorer.sweeps.trial.train_or_resume`): ``(level, run)``."""
+    from fdm_explorer.sweeps.trial import train_or_resume
 
     return args[1], _run(*args, trainer=train_or_resume)
 

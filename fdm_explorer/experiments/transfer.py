@@ -34,7 +34,7 @@ rewritten after each arm and each evaluation (marked partial until the end).
 ``plan.json`` holds the study before anything trains, ``evaluations.jsonl`` one line per
 finished evaluation. The same command with the same ``--out-dir`` keeps the finished arms
 (a completed training is read back, not trained again), resumes an interrupted one from
-its newest checkpoint (:func:`fdm_explorer.sweeps.pool.train_or_resume`), keeps every
+its newest checkpoint (:func:`fdm_explorer.sweeps.trial.train_or_resume`), keeps every
 evaluation on record whose model is the same file (sha256) and flies only the others; a
 folder of another study is refused in one line naming the first difference.
 """
@@ -448,10 +448,10 @@ def arm_agent(
     trainer: Callable[..., Any] | None = None,
 ) -> tuple[Path, dict[str, Any]]:
     """The agent of ``arm`` (its given model, else trained into ``OUT/arm-<key>/`` by
-    ``trainer``, default :func:`~fdm_explorer.sweeps.pool.train_or_resume`: a completed
+    ``trainer``, default :func:`~fdm_explorer.sweeps.trial.train_or_resume`: a completed
     training read back, an interrupted one resumed; from the agent of the arm it
     fine-tunes, in ``paths``) and its results entry so far."""
-    from fdm_explorer.sweeps.pool import train_or_resume
+    from fdm_explorer.sweeps.trial import train_or_resume
 
     train = trainer or train_or_resume
     if arm.key in study.models:

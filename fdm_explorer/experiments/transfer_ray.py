@@ -2,9 +2,9 @@
 each arm to train is one task of one CPU (its JSBSim workers, ``--workers``, inside it),
 arms a to c at once, and a fine-tuning arm (``d``: arm ``b``'s agent fine-tuned on
 JSBSim) a dependent task, submitted once the arm it starts from is done
-(:func:`fdm_explorer.sweeps.pool.ray_map`'s ``after``). A failed or killed training is
+(:func:`fdm_explorer.sweeps.execute.ray_map`'s ``after``). A failed or killed training is
 retried up to ``retries`` times, resuming from its last checkpoint
-(:func:`fdm_explorer.sweeps.pool.train_or_resume`); ``OUT`` must be on a file system every
+(:func:`fdm_explorer.sweeps.trial.train_or_resume`); ``OUT`` must be on a file system every
 node reaches. The evaluations then run in the driver, as the local study's.
 """
 
@@ -20,7 +20,7 @@ from fdm_explorer.experiments.transfer import Arm, Study, agent_path, arm_agent,
 def arm_task(study: Study, arm: Arm, out: str, init: str | None) -> tuple[str, dict[str, Any]]:
     """One arm's training (a Ray task): ``(agent path, results entry)``. ``init``: the
     given model of the arm it fine-tunes, else that arm's agent in ``out``."""
-    from fdm_explorer.sweeps.pool import train_or_resume
+    from fdm_explorer.sweeps.trial import train_or_resume
 
     root = Path(out)
     paths = {}
@@ -35,7 +35,7 @@ def arm_agents(
 ) -> dict[str, tuple[Path, dict[str, Any]]]:
     """Every arm's agent and results entry, by arm key: the given models' here, the others
     trained as Ray tasks on the cluster at ``address``."""
-    from fdm_explorer.sweeps.pool import ray_map
+    from fdm_explorer.sweeps.execute import ray_map
 
     agents: dict[str, tuple[Path, dict[str, Any]]] = {}
     tasks: list[tuple[Any, ...]] = []

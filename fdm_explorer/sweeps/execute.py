@@ -1,5 +1,8 @@
-"""Running a sweep on Ray: every trial and every baseline evaluation a Ray task with the
-CPUs the sweep file asks for, the finished ones skipped, a failed one retried.
+"""The package's one Ray driver (:func:`drive`), and a sweep run on it: every trial and
+every baseline evaluation a Ray task with the CPUs the sweep file asks for, the finished
+ones skipped, a failed one retried. The experiments that keep their own plan
+(``reproduce --jobs``, ``transfer --address``) run their trainings on it too
+(:func:`ray_map`).
 
 The driver (this process) submits every unfinished task at once and lets Ray schedule
 them on the cluster's free CPUs; it waits on them with ``ray.wait`` and writes each
@@ -22,7 +25,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -231,6 +234,137 @@ def _redo(out: Path, tid: str, why: str) -> None:
     tr.record_path(out, tid).unlink(missing_ok=True)
 
 
+def drive(
+    ray: Any,
+    fn: Callable[..., Any],
+    jobs: Mapping[Hashable, tuple[Any, ...]],
+    *,
+    retries: int,
+    done: Callable[[Hashable, Any], str | None],
+    failed: Callable[[Hashable, BaseException, int, bool], str | None],
+    cpus: Mapping[Hashable, float] | None = None,
+    names: Mapping[Hashable, str] | None = None,
+    after: Mapping[Hashable, Hashable] | None = None,
+    view: Callable[[int, str | None], None] | None = None,
+) -> list[Hashable]:
+    """The one Ray driver: ``fn(*jobs[k])`` for every key as a Ray task (``cpus[k]`` CPUs,
+    default 1; Ray name ``names[k]``), ``after[k] = j``: submitted once job ``j`` is done
+    (a fine-tuning of ``j``'s model). Retries are the driver's (tasks have
+    ``max_retries=0``): a failed attempt (the task's exception, or its worker killed) is
+    handed to ``failed(k, exc, attempts, final)`` and submitted again unless ``final``:
+    out of attempts (``retries`` + 1), or the task's own error a ``ValueError`` (bad input,
+    which no retry changes). ``done(k, result)`` gets each result as it arrives. Each
+    returns the line ``view(running, line)`` is told (with ``None`` once a second while
+    waiting). Ctrl-C cancels the tasks in flight and is raised on. Returns the keys not
+    run because a job they wait on failed, in order."""
+    task = ray.remote(max_retries=0, retry_exceptions=False)(fn)
+    waits = dict(after or {})
+    tries: dict[Hashable, int] = {}
+    inflight: dict[Any, Hashable] = {}
+    skipped: list[Hashable] = []
+    say = view or (lambda running, line: None)
+
+    def submit(key: Hashable) -> None:
+        tries[key] = tries.get(key, 0) + 1
+        opts: dict[str, Any] = {"num_cpus": (cpus or {}).get(key, 1)}
+        if names is not None:
+            opts["name"] = names[key]
+        inflight[task.options(**opts).remote(*jobs[key])] = key
+
+    def dependents(j: Hashable) -> list[Hashable]:
+        return [k for k in jobs if k in waits and waits[k] == j]
+
+    def drop(j: Hashable) -> None:  # j failed for good: what waits on it is not run
+        for k in dependents(j):
+            skipped.append(k)
+            drop(k)
+
+    for key in jobs:
+        if waits.get(key) is None:
+            submit(key)
+    say(len(inflight), None)
+    try:
+        while inflight:
+            ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
+            for ref in ready:
+                key = inflight.pop(ref)
+                try:
+                    result = ray.get(ref)
+                except Exception as exc:  # the task's exception, or its worker died
+                    invalid = isinstance(getattr(exc, "cause", None), ValueError)
+                    final = invalid or tries[key] > retries
+                    line = failed(key, exc, tries[key], final)
+                    if final:
+                        drop(key)
+                    else:
+                        submit(key)
+                else:
+                    line = done(key, result)
+                    for k in dependents(key):
+                        submit(k)
+                say(len(inflight), line)
+            if not ready:
+                say(len(inflight), None)
+    except KeyboardInterrupt:
+        for ref in inflight:
+            ray.cancel(ref, force=True)
+        raise
+    return skipped
+
+
+def ray_map(
+    fn: Callable[..., Any],
+    tasks: Sequence[tuple[Any, ...]],
+    *,
+    address: str | None,
+    cpus: int | None,
+    retries: int,
+    done: Callable[[int, Any], None],
+    log: Callable[[str], None] | None = None,
+    labels: Sequence[str] | None = None,
+    after: Sequence[int | None] | None = None,
+) -> None:
+    """:func:`drive` for the experiments that keep their own plan and report
+    (``reproduce --jobs``, ``transfer --address``): ``fn(*tasks[i])`` on a local Ray of
+    ``cpus`` CPUs or the cluster at ``address``, ``done(i, result)`` as each finishes,
+    ``after[i] = j``: task ``i`` once task ``j`` is done. A task out of attempts raises
+    ``RuntimeError`` naming its error (and the tasks not run for it) once the others
+    finished; ``labels`` name the tasks in those lines (default: ``task <i + 1>``)."""
+    ray = require("ray")
+    init_ray(ray, address, cpus, False)
+    label = list(labels) if labels is not None else [f"task {i + 1}" for i in range(len(tasks))]
+    errors: list[str] = []
+
+    def arrived(i: Any, result: Any) -> None:
+        done(i, result)
+
+    def failed(i: Any, exc: BaseException, attempt: int, final: bool) -> None:
+        err = error_line(exc)
+        if final:
+            errors.append(f"{label[i]}: {err}")
+        elif log is not None:
+            log(f"{label[i]}: attempt {attempt} failed ({err}); retrying")
+
+    waits = {i: a for i, a in enumerate(after or []) if a is not None}
+    try:
+        skipped = drive(
+            ray,
+            fn,
+            dict(enumerate(tasks)),
+            retries=retries,
+            done=arrived,
+            failed=failed,
+            after=waits,
+        )
+    finally:
+        ray.shutdown()
+    lines = errors + [f"{label[i]}: not run ({label[waits[i]]} failed)" for i in skipped]
+    if lines:
+        raise RuntimeError(
+            f"{len(lines)} task(s) failed after {retries + 1} attempt(s): " + "; ".join(lines)
+        )
+
+
 def _drive(
     ray: Any,
     todo: list[dict[str, Any]],
@@ -240,67 +374,56 @@ def _drive(
     tally: Tally,
     view: Callable[[Tally, str | None], None] | None,
 ) -> None:
-    task = ray.remote(max_retries=0, retry_exceptions=False)(_run_spec)
-    tries: dict[str, int] = {}
-    inflight: dict[Any, dict[str, Any]] = {}
+    """The sweep's tasks on :func:`drive`: each result row written, each failure
+    recorded in the trial's attempts, ``results.csv`` rewritten after every result."""
+    by_id = {s["id"]: s for s in todo}
 
-    def submit(spec: dict[str, Any]) -> None:
-        tries[spec["id"]] = tries.get(spec["id"], 0) + 1
-        ref = task.options(num_cpus=spec["cpus"], name=spec["id"]).remote(spec, str(out))
-        inflight[ref] = spec
+    def after_each(line: str) -> str:
+        write_table(out, sweep)
+        _note_best(tally, out, sweep)
+        return line
 
-    for spec in todo:
-        submit(spec)
-    tally.running = len(inflight)
-    say = view or (lambda t, line: None)
-    say(tally, None)
-    try:
-        while inflight:
-            ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
-            for ref in ready:
-                spec = inflight.pop(ref)
-                line = _collect(ray, ref, spec, out, retries, tries, tally, submit)
-                write_table(out, sweep)
-                _note_best(tally, out, sweep)
-                tally.running = len(inflight)
-                say(tally, line)
-            if not ready:
-                say(tally, None)
-    except KeyboardInterrupt:
-        for ref in inflight:
-            ray.cancel(ref, force=True)
-        raise
+    def running(n: int, line: str | None) -> None:
+        tally.running = n
+        if view is not None:
+            view(tally, line)
+
+    drive(
+        ray,
+        _run_spec,
+        {tid: (spec, str(out)) for tid, spec in by_id.items()},
+        retries=retries,
+        done=lambda tid, row: after_each(_row_line(tally, str(tid), row)),
+        failed=lambda tid, exc, n, final: after_each(
+            _failure_line(by_id[str(tid)], exc, n, final, out, tally)
+        ),
+        cpus={tid: spec["cpus"] for tid, spec in by_id.items()},
+        names={tid: tid for tid in by_id},
+        view=running,
+    )
 
 
-def _collect(
-    ray: Any,
-    ref: Any,
-    spec: dict[str, Any],
-    out: Path,
-    retries: int,
-    tries: dict[str, int],
-    tally: Tally,
-    submit: Callable[[dict[str, Any]], None],
+def _failure_line(
+    spec: dict[str, Any], exc: BaseException, tries: int, final: bool, out: Path, tally: Tally
 ) -> str:
-    """One finished Ray task: its row, or its failure recorded (and retried); the line
-    the view prints."""
+    """A trial's failed attempt recorded in its attempts (and counted); the line the view
+    prints."""
     tid = spec["id"]
-    try:
-        row = ray.get(ref)
-    except Exception as exc:  # the trial's exception or Ray's (worker crashed)
-        err = error_line(exc)
-        invalid = isinstance(getattr(exc, "cause", None), ValueError)  # bad input: stays bad
-        final = invalid or tries[tid] > retries
-        attempt = max(tries[tid], sum(1 for a in tr.attempts(out, tid) if "pid" in a))
-        tr.record_failure(out, spec, err, attempt, final)
-        if final:
-            tally.failed += 1
-            return f"{tid}: failed after {tries[tid]} attempt(s): {err}" + (
-                " (a validation error: not retried)" if invalid else ""
-            )
-        tally.retried += 1
-        submit(spec)
-        return f"{tid}: attempt {tries[tid] - 1} failed ({err}); retrying"
+    err = error_line(exc)
+    invalid = isinstance(getattr(exc, "cause", None), ValueError)
+    attempt = max(tries, sum(1 for a in tr.attempts(out, tid) if "pid" in a))
+    tr.record_failure(out, spec, err, attempt, final)
+    if final:
+        tally.failed += 1
+        return f"{tid}: failed after {tries} attempt(s): {err}" + (
+            " (a validation error: not retried)" if invalid else ""
+        )
+    tally.retried += 1
+    return f"{tid}: attempt {tries} failed ({err}); retrying"
+
+
+def _row_line(tally: Tally, tid: str, row: dict[str, Any]) -> str:
+    """A finished trial counted; the line the view prints."""
     tally.done += 1
     tally.walls.append(float(row.get("wall_s") or 0.0))
     metric = row["rows"][0].get("tracking_success_rate")

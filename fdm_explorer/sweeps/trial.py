@@ -140,6 +140,27 @@ def _train(cfg: Any, rd: Path, state: str) -> dict[str, Any] | None:
     return None
 
 
+def train_or_resume(
+    cfg: Any, run_dir: Path, *, progress: bool = False, command: list[str] | None = None
+) -> dict[str, Any]:
+    """:func:`fdm_explorer.learning.train.train` into ``run_dir``, or, where an earlier
+    attempt left a checkpoint there, ``resume`` from it; a completed training is not
+    trained again (its summary read back from run.json and best_model.json). The
+    trainer of the experiments' Ray tasks (``reproduce --jobs``, ``transfer --address``)."""
+    from fdm_explorer.learning.train import resume, train
+
+    state, _ = training_state(run_dir, cfg.total_steps)
+    if state == "resume":
+        return resume(run_dir, progress=progress, command=command)
+    if state == "new":
+        clear_run_dir(run_dir)  # an attempt that left no checkpoint: nothing to keep
+        return train(cfg, run_dir, progress=progress, command=command)
+    run = json.loads((run_dir / "run.json").read_text())
+    best_path = run_dir / "best_model.json"
+    best = json.loads(best_path.read_text()) if best_path.is_file() else None
+    return {**run["result"], "best": best, "stopped_early": False, "out_of_time": False}
+
+
 def file_hashes(rd: Path) -> dict[str, str]:
     """The sha256 of each file at the top level of the run directory ``rd`` (its lock
     aside; ``checkpoints/`` and ``tb/`` are not the result)."""
