@@ -71,7 +71,8 @@ class EvalSpec:
     :class:`~fdm_explorer.config.Scenario`; ``level``, ``target`` and ``boundary`` of None
     keep the scenario's) and episodes (``episodes`` of ``seed``), with ``workers``
     processes (None: :func:`~fdm_explorer.evaluation.runner.evaluate`'s default);
-    ``keep_episodes``: the summary keeps ``per_episode`` (for paired comparisons)."""
+    ``keep_episodes``: the summary keeps ``per_episode`` (for paired comparisons); ``tau``:
+    the cycle time [s] (None: the scenario's)."""
 
     name: str
     dynamics: str = "kinematic"
@@ -86,10 +87,14 @@ class EvalSpec:
     model: str | None = None
     workers: int | None = None
     keep_episodes: bool = False
+    tau: float | None = None
 
 
 def evaluate_spec(spec: EvalSpec, *, drop: Sequence[str] = (), **added: Any) -> dict[str, Any]:
-    """Fly ``spec`` with :func:`fdm_explorer.evaluation.runner.evaluate` and return its
+    """The package's one wrapper of :func:`fdm_explorer.evaluation.runner.evaluate` (the
+    experiments, the sweep's trials and training's validation all call it).
+
+    Fly ``spec`` with :func:`fdm_explorer.evaluation.runner.evaluate` and return its
     summary with the fields ``added`` and ``wall_s`` (the wall time of the evaluation [s]),
     then without the keys ``drop`` (e.g. ``mar_blocks``, or ``wall_s`` for a report that
     does not record it). ``workers`` is passed only when set and where the installed

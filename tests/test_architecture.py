@@ -40,7 +40,7 @@ ALLOWED = {
     "evaluation": {"config", "core", "dynamics", "envs", "files", "policies", "sim"},
     "protocol": {"evaluation"},
     "reports": {"config", "evaluation", "files", "policies", "sim"},
-    "learning": {"config", "envs", "evaluation", "files", "policies"},
+    "learning": {"config", "envs", "files", "policies", "protocol"},
     "ground": {"fdm_explorer", "config", "core", "files"},
     "sweeps": {"config", "evaluation", "files", "learning", "policies", "protocol", "reports"},
     "experiments": {
@@ -166,6 +166,47 @@ def test_the_allowed_package_graph_is_one_way():
 
     for node in sorted(ALLOWED):
         visit(node, ())
+
+
+#: Where :func:`fdm_explorer.evaluation.runner.evaluate` is called: the one wrapper every
+#: experiment, sweep trial and training validation flies through (protocol.evaluate_spec),
+#: the ``evaluate`` command's options (cli.common) and the check of shipped data.
+EVALUATE_PLACES = {
+    "fdm_explorer.evaluation",
+    "fdm_explorer.evaluation.runner",
+    "fdm_explorer.protocol",
+    "fdm_explorer.cli.common",
+    "fdm_explorer.reports.regenerate",
+}
+
+
+def test_evaluate_is_wrapped_in_one_place():
+    runner = "fdm_explorer.evaluation.runner"
+    bad = []
+    for name, tree in TREES.items():
+        if name in EVALUATE_PLACES:
+            continue
+        bad += [
+            f"{name}:{line} imports evaluate"
+            for mod, names, line in imports(name)
+            if mod in (runner, "fdm_explorer.evaluation") and "evaluate" in names
+        ]
+        aliases = {
+            a.asname or a.name
+            for node in ast.walk(tree)
+            if isinstance(node, ast.ImportFrom) and node.module == "fdm_explorer.evaluation"
+            for a in node.names
+            if a.name == "runner"
+        }
+        bad += [
+            f"{name}:{node.lineno} calls runner.evaluate"
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Attribute)
+            and node.attr == "evaluate"
+            and isinstance(node.value, ast.Name)
+            and node.value.id in aliases
+        ]
+    assert not bad, "evaluate() called outside EVALUATE_PLACES:\n" + "\n".join(bad)
 
 
 def test_no_private_name_crosses_a_module():

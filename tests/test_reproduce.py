@@ -433,7 +433,8 @@ def without(d: dict, keys: tuple[str, ...]) -> dict:
 
 
 def test_jobs_runs_on_a_local_ray_and_the_same_command_continues(experiment, tmp_path):
-    """``--jobs 2``'s runs are Ray tasks (plan.json and each run's record written); the
+    """``--jobs 2``'s runs are Ray tasks (plan.json and each run's record in the sweep's
+    resume store, records/); the
     same command into that folder trains nothing again: a run whose record is missing is
     evaluated again from its finished training, the others read back, the same numbers."""
     import shutil
@@ -443,8 +444,10 @@ def test_jobs_runs_on_a_local_ray_and_the_same_command_continues(experiment, tmp
     assert json.loads((out / "plan.json").read_text())["episodes"] == EPISODES
     runs = sorted(out.glob("level*/seed*"))
     assert len(runs) == len(LEVELS) * SEEDS
-    assert all((r / "experiment_run.json").is_file() for r in runs)
-    (runs[0] / "experiment_run.json").unlink()  # its task lost after training, say
+    records = [out / "records" / f"{r.parent.name}-{r.name}.json" for r in runs]
+    assert all(json.loads(p.read_text())["status"] == "ok" for p in records)
+    assert not list(out.glob("level*/seed*/experiment_run.json"))  # no second store
+    records[0].unlink()  # its task lost after training, say
     stamps = {r: (r / "final_model.zip").stat().st_mtime_ns for r in runs}
     for kept in (3, 4):
         rc, _, err = rerun_into(experiment, out)
@@ -459,7 +462,7 @@ def test_jobs_runs_on_a_local_ray_and_the_same_command_continues(experiment, tmp
             assert [without(r["test"], clock) for r in new["runs"]] == [
                 without(r["test"], clock) for r in old["runs"]
             ]
-    assert (runs[0] / "experiment_run.json").is_file()
+    assert json.loads(records[0].read_text())["run"]["run_dir"] == "level1/seed0"
 
 
 def test_a_folder_of_another_plan_is_refused(experiment, tmp_path):

@@ -199,8 +199,8 @@ def test_reused_models_and_baselines(study, tmp_path):
     assert rc == 0, err
     res = json.loads((out / "results.json").read_text())
     assert sorted(p.name for p in out.iterdir()) == [
-        tr.EVALUATIONS_FILE,
         "plan.json",
+        "records",
         "report.md",
         "results.json",
         "transfer.png",
@@ -391,6 +391,14 @@ def test_a_non_empty_out_dir_is_refused_by_the_library_too(study):
     assert [p.name for p in other.iterdir()] == ["notes.txt"]
 
 
+def _records(out: Path) -> dict[str, tuple[int, str]]:
+    """The evaluation records of a study folder: modification time and text, by name."""
+    return {
+        p.name: (p.stat().st_mtime_ns, p.read_text())
+        for p in sorted((out / "records").glob(f"{tr.EVALUATIONS}-*.json"))
+    }
+
+
 def _snapshot(out: Path) -> dict[str, int]:
     """Modification times of every training and model file under ``out``."""
     return {
@@ -400,19 +408,19 @@ def _snapshot(out: Path) -> dict[str, int]:
 
 def test_the_same_command_on_a_finished_folder_trains_and_flies_nothing(study, tmp_path):
     """Rerunning the study's command on its folder continues it: every arm's training is
-    read back and every evaluation read from ``evaluations.jsonl``, so the same results."""
+    read back and every evaluation read from its record (records/), so the same results."""
     import shutil
 
     out = tmp_path / "out"
     shutil.copytree(study["out"], out)
     before = _snapshot(out)
-    lines = (out / tr.EVALUATIONS_FILE).read_text().splitlines()
-    assert len(lines) == 2 * 4  # 4 arms x 2 back ends
+    records = _records(out)
+    assert len(records) == 2 * 4  # 4 arms x 2 back ends
     args = [out if a == str(study["out"]) else a for a in study["args"]]
     rc, _, stderr = run_cli([str(a) for a in args])
     assert rc == 0, stderr
     assert _snapshot(out) == before  # nothing trained again
-    assert (out / tr.EVALUATIONS_FILE).read_text().splitlines() == lines  # nothing flown
+    assert _records(out) == records  # nothing flown
     res = json.loads((out / "results.json").read_text())
     for a, b in zip(res["arms"], study["results"]["arms"], strict=True):
         assert a["evaluations"] == b["evaluations"] and a["cost"] == b["cost"]
@@ -421,9 +429,9 @@ def test_the_same_command_on_a_finished_folder_trains_and_flies_nothing(study, t
 
 
 def test_an_interrupted_study_continues_where_it_stopped(study, tmp_path):
-    """Arm d lost (as a kill before its first checkpoint leaves it) and the last
-    evaluation's line torn: the rerun trains arm d alone and flies again only the
-    evaluations of arm d's new model, keeping the others."""
+    """Arm d lost (as a kill before its first checkpoint leaves it) and one of arm a's
+    evaluation records torn: the rerun trains arm d alone and flies again only the
+    evaluations of arm d's new model and the torn one, keeping the others."""
     import shutil
 
     out = tmp_path / "out"
@@ -431,9 +439,11 @@ def test_an_interrupted_study_continues_where_it_stopped(study, tmp_path):
     shutil.rmtree(out / "arm-d")
     (out / "arm-d").mkdir()
     (out / "arm-d" / "config.toml").write_text("# a training that never got going\n")
-    path = out / tr.EVALUATIONS_FILE
-    lines = path.read_text().splitlines()
-    path.write_text("\n".join(lines[:-1]) + "\n" + lines[-1][:40])  # torn mid-line
+    before = _records(out)
+    sha_a = next(a["model_sha256"] for a in study["results"]["arms"] if a["key"] == "a")
+    torn = next(n for n, (_, text) in before.items() if sha_a in json.loads(text)["key"])
+    rec = out / "records" / torn
+    rec.write_text(rec.read_text()[:40])  # one of arm a's evaluations torn mid-write
     kept = {k: v for k, v in _snapshot(out).items() if not k.startswith("arm-d")}
     args = [out if a == str(study["out"]) else a for a in study["args"]]
     rc, _, stderr = run_cli([str(a) for a in args])
@@ -444,13 +454,22 @@ def test_an_interrupted_study_continues_where_it_stopped(study, tmp_path):
     assert res["complete"] and arms["d"]["cost"]["timesteps"] == STEPS["d"]
     run = json.loads((out / "arm-d" / "run.json").read_text())
     assert run["init_model"]["sha256"] == arms["b"]["model_sha256"]
-    for key in "abc":  # kept: the same evaluations
+    for key in "abc":  # kept, or (arm a's torn one) flown again: the same evaluations
         old = next(a for a in study["results"]["arms"] if a["key"] == key)
-        assert arms[key]["evaluations"] == old["evaluations"]
-    now = path.read_text().splitlines()
-    assert now[: len(lines)] == [*lines[:-1], lines[-1][:40]]  # kept as it was
-    got = [json.loads(x) for x in now[len(lines) :]]
+        assert [_no_wall(e) for e in arms[key]["evaluations"]] == [
+            _no_wall(e) for e in old["evaluations"]
+        ]
+    now = _records(out)
+    assert {n: v for n, v in now.items() if n in before and n != torn} == {
+        n: v for n, v in before.items() if n != torn
+    }  # the others kept as they were
+    assert json.loads(now[torn][1])["status"] == "ok"  # the torn one recorded again
+    got = [json.loads(text) for n, (_, text) in now.items() if n not in before]
     assert len(got) == 2 and all(arms["d"]["model_sha256"] in g["key"] for g in got)
+
+
+def _no_wall(entry: dict) -> dict:
+    return {k: v for k, v in entry.items() if k != "wall_s"}
 
 
 def test_a_fine_tuning_arm_whose_start_was_trained_again_is_refused(study, tmp_path):

@@ -2,8 +2,9 @@
 N CPUs, ``reproduce --address ADDR`` on a cluster), continuably.
 
 The folder of such a run holds ``plan.json`` (the plan, written before the first training)
-and, in each run directory, ``experiment_run.json``: the finished run's record (training
-summary and held-out evaluation), written when its task returns. Rerunning the same
+and, in ``records/``, each finished run's record (training summary and held-out
+evaluation), written when its task returns, in the sweep's resume store
+(:mod:`fdm_explorer.sweeps.trial`). Rerunning the same
 command with the same ``--out-dir`` accepts that folder when its plan is the same: the
 finished runs are read back (nothing trained or evaluated again), the others resume from
 their last checkpoint (:func:`fdm_explorer.sweeps.trial.train_or_resume`). Any other
@@ -19,11 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from fdm_explorer.files import check_out_dir
+from fdm_explorer.sweeps import trial
 
 #: The plan of a continuable experiment, in its output folder.
 PLAN_FILE = "plan.json"
-#: A finished run's record, in its run directory.
-RUN_FILE = "experiment_run.json"
 #: Plan keys that may differ between the first command and the one that continues it (how
 #: many runs at a time, and the estimate that follows from it).
 FREE_KEYS = ("jobs", "estimate_s")
@@ -70,22 +70,22 @@ def start(out: Path, plan: dict[str, Any]) -> None:
     write_json(out / PLAN_FILE, comparable(plan))
 
 
+def run_id(run_dir: str) -> str:
+    """A run's id in the resume store: its run directory's path, ``/`` as ``-``
+    (``level1/seed0``: ``level1-seed0``)."""
+    return run_dir.replace("/", "-")
+
+
 def finished_run(out: Path, run_dir: str) -> dict[str, Any] | None:
-    """The record a finished run left in ``out / run_dir``, or None."""
-    path = out / run_dir / RUN_FILE
-    if not path.is_file():
-        return None
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None  # torn or unreadable: run (resume) it again
+    """The record of the finished run of ``out / run_dir``, or None (none, or unreadable:
+    run, resume, it again)."""
+    rec = trial.finished(out, run_id(run_dir))
+    return rec.get("run") if rec is not None else None
 
 
 def record(out: Path, run: dict[str, Any]) -> None:
-    """Write a finished run's record into its run directory."""
-    from fdm_explorer.files import write_json
-
-    write_json(out / run["run_dir"] / RUN_FILE, run)
+    """Record a finished run (:func:`fdm_explorer.sweeps.trial.write_record`)."""
+    trial.write_record(out, run_id(run["run_dir"]), {"run": run})
 
 
 def continue_command(command: Sequence[str] | None, out: Path) -> str:
@@ -136,35 +136,3 @@ def run_tasks(
                 f"{continue_command(command, out)}"
             )
         raise
-
-
-class Memo:
-    """Results kept on disk, one JSON line each (``path``): :meth:`get` returns the result
-    recorded under ``key``, else computes it, appends it and returns it; so a command run
-    again on its folder computes only what an earlier one did not finish. A line torn by a
-    kill is skipped (computed again)."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.done: dict[str, Any] = {}
-        try:
-            text = path.read_text()
-        except OSError:
-            text = ""
-        if text and not text.endswith("\n"):  # torn by a kill: the next line starts anew
-            with path.open("a") as f:
-                f.write("\n")
-        for line in text.splitlines():
-            try:
-                item = json.loads(line)
-                self.done[item["key"]] = item["result"]
-            except (ValueError, KeyError, TypeError):
-                continue
-
-    def get(self, key: dict[str, Any], compute: Callable[[], Any]) -> Any:
-        k = json.dumps(key, sort_keys=True)
-        if k not in self.done:
-            self.done[k] = compute()
-            with self.path.open("a") as f:
-                f.write(json.dumps({"key": k, "result": self.done[k]}) + "\n")
-        return self.done[k]

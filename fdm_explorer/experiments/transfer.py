@@ -31,12 +31,13 @@ each arm on each back end; the training cost in the labels). Both JSON and repor
 rewritten after each arm and each evaluation (marked partial until the end).
 
 ``OUT`` is continuable (as ``reproduce``'s on Ray, :mod:`fdm_explorer.experiments.on_ray`):
-``plan.json`` holds the study before anything trains, ``evaluations.jsonl`` one line per
-finished evaluation. The same command with the same ``--out-dir`` keeps the finished arms
-(a completed training is read back, not trained again), resumes an interrupted one from
-its newest checkpoint (:func:`fdm_explorer.sweeps.trial.train_or_resume`), keeps every
-evaluation on record whose model is the same file (sha256) and flies only the others; a
-folder of another study is refused in one line naming the first difference.
+``plan.json`` holds the study before anything trains, ``records/`` one record per finished
+evaluation (the sweep's resume store, :func:`fdm_explorer.sweeps.trial.record_once`). The
+same command with the same ``--out-dir`` keeps the finished arms (a completed training is
+read back, not trained again), resumes an interrupted one from its newest checkpoint
+(:func:`fdm_explorer.sweeps.trial.train_or_resume`), keeps every evaluation on record
+whose model is the same file (sha256) and flies only the others; a folder of another
+study is refused in one line naming the first difference.
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ from fdm_explorer.protocol import (
     evaluate_spec,
 )
 from fdm_explorer.reports.summary import fmt, termination_share
+from fdm_explorer.sweeps.trial import record_once
 
 #: Level and target motion of the study (None: each scenario's own target).
 LEVEL, TARGET = 3, None
@@ -73,8 +75,8 @@ DEFAULT_EPISODES = 200
 DEFAULT_SHIPPED_EPISODES = 1000
 #: Environment steps per arm.
 DEFAULT_STEPS = {"a": 300_000, "b": 300_000, "c": 300_000, "d": 150_000}
-#: The finished evaluations of a study's folder, one JSON line each (what continues it).
-EVALUATIONS_FILE = "evaluations.jsonl"
+#: The kind of a study folder's records of its finished evaluations (what continues it).
+EVALUATIONS = "evaluation"
 #: Training settings the study sets per arm: a base configuration may not fix them.
 PER_ARM_SETTINGS = (
     "dynamics",
@@ -534,13 +536,12 @@ def _transfer(
     agents: Callable[[Study, Path], dict[str, tuple[Path, dict[str, Any]]]] | None,
 ) -> dict[str, Any]:
     t0 = time.perf_counter()
-    memo = on_ray.Memo(out / EVALUATIONS_FILE)
 
     def flown(
         name: str, b: Backend, path: Path | None = None, episodes: int | None = None
     ) -> dict[str, Any]:
-        """One evaluation, read back from ``evaluations.jsonl`` if an earlier command on
-        this folder flew it (the same policy, back end, test episodes and model file)."""
+        """One evaluation, read back from its record if an earlier command on this folder
+        flew it (the same policy, back end, test episodes and model file)."""
         key = {
             "policy": name,
             "backend": b.__dict__,
@@ -549,8 +550,11 @@ def _transfer(
             "seed": study.test_seed,
             "model_sha256": None if path is None else _sha256(path),
         }
-        return memo.get(
-            key, lambda: _evaluate(study, name, study.baseline_scenario, b, path, episodes)
+        return record_once(
+            out,
+            EVALUATIONS,
+            key,
+            lambda: _evaluate(study, name, study.baseline_scenario, b, path, episodes),
         )
 
     results: dict[str, Any] = {

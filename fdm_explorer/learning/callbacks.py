@@ -311,12 +311,12 @@ class HeldOutEvaluation(EventCallback):
 
     def _run(self, t: int) -> dict[str, Any]:
         """The evaluation entry of step ``t`` (steps, wall-clock and the summary)."""
-        from fdm_explorer.evaluation.runner import evaluate
         from fdm_explorer.policies.agents import AgentPolicy
+        from fdm_explorer.protocol import EvalSpec, evaluate_spec
 
         cfg = self.cfg
         t0 = time.perf_counter()
-        summary = evaluate(
+        spec = EvalSpec(
             f"sac@{t}",
             dynamics=cfg.dynamics,
             level=cfg.level,
@@ -329,7 +329,7 @@ class HeldOutEvaluation(EventCallback):
             boundary=cfg.boundary,
             policy=AgentPolicy(self.model),
         )
-        summary.pop("mar_blocks", None)
+        summary = evaluate_spec(spec, drop=("mar_blocks", "wall_s"))
         self.eval_wall_s += time.perf_counter() - t0
         train_wall_s = self.clock.train_wall_s
         return {

@@ -13,6 +13,10 @@ with ``train --resume``); ``DIR/records/`` holds the sweep's own records of it:
   (``failed``, its last error): :func:`finished` reads it, :func:`damaged` checks the
   files against it.
 
+These records are the package's one resume store: the experiments that keep their own
+plan (``reproduce --jobs``, ``transfer``) record each finished run and evaluation here
+too (:func:`write_record`, :func:`record_once`), in their own folder's ``records/``.
+
 A trial found with a checkpoint resumes from it (a worker killed mid-trial costs at most
 the steps since its last checkpoint); a run directory without any checkpoint starts
 again (its folder emptied holding its lock: never while another process trains in it);
@@ -22,16 +26,18 @@ else ``final_model.zip``) then flies the sweep's held-out test episodes.
 
 from __future__ import annotations
 
-import datetime as _dt
+import hashlib
 import json
 import os
 import shutil
 import socket
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from fdm_explorer.files import atomic_write_text, dumps, write_json
+from fdm_explorer.files import atomic_write_text, dumps, now_iso, write_json
+from fdm_explorer.protocol import EvalSpec, evaluate_spec
 
 #: Summary keys of an evaluation that are no metric (they say what was flown).
 NOT_METRICS = (
@@ -49,10 +55,6 @@ NOT_METRICS = (
 )
 
 
-def now_iso() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-
-
 def run_dir(out: Path, tid: str) -> Path:
     return out / "trials" / tid
 
@@ -68,6 +70,29 @@ def finished(out: Path, tid: str) -> dict[str, Any] | None:
     except (OSError, ValueError):
         return None
     return row if isinstance(row, dict) and row.get("status") == "ok" else None
+
+
+def write_record(out: Path, tid: str, rec: dict[str, Any]) -> dict[str, Any]:
+    """Record ``tid`` finished (status ``ok``) with the fields of ``rec``, atomically;
+    returns the record :func:`finished` reads back."""
+    rec = {"status": "ok", "trial": tid, **rec}
+    path = record_path(out, tid)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_json(path, rec)
+    return rec
+
+
+def record_once(out: Path, kind: str, key: dict[str, Any], compute: Callable[[], Any]) -> Any:
+    """``compute()``'s result for ``key`` (JSON), recorded once under ``out``: read back from
+    the record ``<kind>-<sha256 of key>`` when one finished, else computed and recorded
+    (an unreadable record is computed again). So a command run again on its folder
+    computes only what an earlier one did not finish."""
+    text = json.dumps(key, sort_keys=True)
+    tid = f"{kind}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
+    rec = finished(out, tid)
+    if rec is None or rec.get("key") != text:
+        rec = write_record(out, tid, {"key": text, "result": compute()})
+    return rec["result"]
 
 
 def attempts(out: Path, tid: str) -> list[dict[str, Any]]:
@@ -238,8 +263,8 @@ def run_trial(spec: dict[str, Any], out: str) -> dict[str, Any]:
     }
     rows = []
     for test in spec["tests"]:
-        got = evaluate_task(
-            test["config"], "sac", spec["test"], model=str(model), workers=spec["cpus"]
+        got = evaluate_spec(
+            test_spec(test["config"], "sac", spec["test"], model=str(model), workers=spec["cpus"])
         )
         rows.append(
             {
@@ -259,17 +284,17 @@ def _record(
     the sha256 of its run directory ``rd``'s files)."""
     for r in rows:
         r["wall_s"] = round(wall_s, 3)
-    rec = {
-        "status": "ok",
-        "trial": tid,
-        "attempts": rows[0]["attempts"],
-        "host": rows[0]["host"],
-        "wall_s": round(wall_s, 3),
-        "rows": rows,
-        **({"files": file_hashes(rd)} if rd is not None else {}),
-    }
-    write_json(record_path(out, tid), rec)
-    return rec
+    return write_record(
+        out,
+        tid,
+        {
+            "attempts": rows[0]["attempts"],
+            "host": rows[0]["host"],
+            "wall_s": round(wall_s, 3),
+            "rows": rows,
+            **({"files": file_hashes(rd)} if rd is not None else {}),
+        },
+    )
 
 
 def _best(rd: Path) -> dict[str, Any]:
@@ -280,20 +305,17 @@ def _best(rd: Path) -> dict[str, Any]:
     return best if isinstance(best, dict) else {}
 
 
-def evaluate_task(
+def test_spec(
     config: dict[str, Any],
     name: str,
     test: dict[str, int],
     *,
     model: str | None = None,
     workers: int = 1,
-) -> dict[str, Any]:
+) -> EvalSpec:
     """``name`` (a baseline, or ``model``'s agent) on the held-out test episodes of the task
-    of ``config`` (a TrainConfig's dict), timed (``wall_s``)."""
-    from fdm_explorer.evaluation.runner import evaluate
-
-    t0 = time.perf_counter()
-    s = evaluate(
+    of ``config`` (a TrainConfig's dict), for :func:`~fdm_explorer.protocol.evaluate_spec`."""
+    return EvalSpec(
         name,
         dynamics=config["dynamics"],
         level=config["level"],
@@ -307,8 +329,6 @@ def evaluate_task(
         model=model,
         workers=workers,
     )
-    s["wall_s"] = time.perf_counter() - t0
-    return s
 
 
 def metrics_of(summary: dict[str, Any]) -> dict[str, Any]:
@@ -348,7 +368,9 @@ def run_baseline(spec: dict[str, Any], out: str) -> dict[str, Any]:
     t0 = time.perf_counter()
     rows = []
     for test in spec["tests"]:
-        got = evaluate_task(test["config"], spec["policy"], spec["test"], workers=spec["cpus"])
+        got = evaluate_spec(
+            test_spec(test["config"], spec["policy"], spec["test"], workers=spec["cpus"])
+        )
         rows.append(
             {
                 **base_row(spec, spec["policy"], test),
