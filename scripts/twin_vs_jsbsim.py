@@ -30,10 +30,10 @@ import time
 from pathlib import Path
 
 from fdm_explorer.evaluation.runner import evaluate
-from fdm_explorer.experiments.common import termination_share
 from fdm_explorer.files import write_json
 from fdm_explorer.learning.finetune import file_sha256
 from fdm_explorer.reports.regenerate import JSBSIM_CODE, digest
+from fdm_explorer.reports.summary import termination_share
 
 BASELINES = ("pursuit-speed", "pursuit-bound")
 

@@ -44,26 +44,28 @@ from typing import Any
 
 from fdm_explorer.config import LEVELS
 from fdm_explorer.experiments import on_ray
-from fdm_explorer.experiments.common import (
+from fdm_explorer.experiments.curves import read_training_episodes, seed_curves
+from fdm_explorer.experiments.reproduce_report import RUN_METRICS, TEST_METRICS, report_markdown
+from fdm_explorer.files import (
+    check_out_dir,
+    now_iso,
+    numbered_out_dir,
+    run_header,
+    write_results,
+)
+from fdm_explorer.learning.train import MAX_STEPS, TrainConfig, config_from
+from fdm_explorer.protocol import (
     MAX_EPISODES,
     EvalSpec,
     check_eval_seed,
     check_int,
-    check_out_dir,
     check_test_seed,
     evaluate_spec,
     int_ok,
-    now_iso,
-    numbered_out_dir,
-    run_header,
-    stats,
-    write_results,
 )
-from fdm_explorer.experiments.common import MAX_TEST_SEED as MAX_TEST_SEED  # read by the CLI
-from fdm_explorer.experiments.common import fmt as fmt  # read by the CLI
-from fdm_explorer.experiments.curves import read_training_episodes, seed_curves
-from fdm_explorer.experiments.reproduce_report import RUN_METRICS, TEST_METRICS, report_markdown
-from fdm_explorer.learning.train import MAX_STEPS, TrainConfig, config_from
+from fdm_explorer.protocol import MAX_TEST_SEED as MAX_TEST_SEED  # read by the CLI
+from fdm_explorer.reports.summary import fmt as fmt  # read by the CLI
+from fdm_explorer.reports.summary import stats
 from fdm_explorer.sim.metrics import MAR_BLOCK_EPISODES
 
 #: Environment steps per run, by level: 4 levels x 3 seeds in about 27 min on 2 cores.
@@ -297,7 +299,7 @@ def reproduce(
     With ``plan.jobs`` = 1 and no ``address`` the runs train here one after the other,
     into a new or empty ``out_dir``. With ``plan.jobs`` > 1 they are Ray tasks on a local
     Ray of that many CPUs (no progress bars), with ``address`` Ray tasks on that cluster
-    (:func:`fdm_explorer.sweeps.pool.ray_map`): a failed or killed run is retried up to
+    (:func:`fdm_explorer.sweeps.execute.ray_map`): a failed or killed run is retried up to
     ``retries`` times, resuming from its last checkpoint, and ``out_dir`` may be the folder
     of an earlier run of the same plan, whose finished runs are kept
     (:mod:`fdm_explorer.experiments.on_ray`). The report is written as soon as all runs of
@@ -396,8 +398,8 @@ def _on_ray(
 
 def _run_task_resumable(*args: Any) -> tuple[int, dict[str, Any]]:
     """:func:`_run` as a Ray task, its training resumed from a checkpoint a killed attempt
-    left (:func:`fdm_explorer.sweeps.pool.train_or_resume`): ``(level, run)``."""
-    from fdm_explorer.sweeps.pool import train_or_resume
+    left (:func:`fdm_explorer.sweeps.trial.train_or_resume`): ``(level, run)``."""
+    from fdm_explorer.sweeps.trial import train_or_resume
 
     return args[1], _run(*args, trainer=train_or_resume)
 
