@@ -42,7 +42,11 @@ def table(report: dict) -> str:
         )
     paired = report.get("paired")
     if paired:
-        out += ["", in_words(next(iter(paired.values())))]
+        best = next(iter(paired.values()))
+        out += ["", in_words(best) + "."]
+        laws = next(iter(report.get("paired_laws", {}).values()), {})
+        if best["b"] != "pursuit-bound" and "pursuit-bound" in laws:
+            out += ["", in_words(laws["pursuit-bound"]) + "."]
     return "\n".join(out)
 
 

@@ -45,6 +45,7 @@ from fdm_explorer.learning.finetune import file_sha256
 from fdm_explorer.policies.agents import load_policy
 from fdm_explorer.policies.baselines import BASELINES
 from fdm_explorer.portable import relative_paths
+from fdm_explorer.reports.paired import compare
 from fdm_explorer.reports.regenerate import JSBSIM_CODE, digest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -206,17 +207,23 @@ def fill_cache(args: argparse.Namespace, model: Path | None) -> tuple[dict[str, 
     return cached, agent_key
 
 
-def test_rows(args: argparse.Namespace, model: Path, agent: Path) -> tuple[list, dict]:
+def test_rows(args: argparse.Namespace, model: Path, agent: Path) -> tuple[list, dict, dict]:
     """Every baseline's test row and the agent's (last, flown from ``model``, named by the
-    shipped ``agent``), without wall times, and the agent against the best law, paired."""
+    shipped ``agent``), without wall times; the agent against the best law, paired; and
+    against each guidance law by name."""
     cached, agent_key = fill_cache(args, model)
     rows = [dict(cached["rows"][name]) for name in BASELINES]
     rows.append(dict(cached["rows"][agent_key], policy=AGENT, model=str(agent.relative_to(ROOT))))
     for r in rows:
         r.pop("wall_s", None)
         r["per_episode"] = list(r["per_episode"])
+    laws = {
+        r["policy"]: compare(rows[-1]["per_episode"], r["per_episode"], AGENT, r["policy"])
+        for r in rows[:-1]
+        if r["policy"] not in ("random", "uniform")
+    }
     paired = paired_against_best(rows)
-    return rows, paired
+    return rows, paired, laws
 
 
 def agent_report(
@@ -313,10 +320,11 @@ def main() -> int:
         return 0
     out = Path(args.out)
     agent = out / f"{AGENT}.zip"
-    rows, paired = test_rows(args, model, agent)
+    rows, paired, laws = test_rows(args, model, agent)
     shutil.copyfile(model, agent)
     report = agent_report(args, run, agent, rows)
     report["paired"] = {report["config"]["target"]: paired}
+    report["paired_laws"] = {report["config"]["target"]: laws}
     if pipeline is not None:
         report["pipeline"] = pipeline
     write_json(out / f"{AGENT}.json", report)
@@ -338,9 +346,10 @@ def refly(args: argparse.Namespace) -> int:
     agent = out / f"{AGENT}.zip"
     path = agent.with_suffix(".json")
     report = json.loads(path.read_text())
-    rows, paired = test_rows(args, agent, agent)
+    rows, paired, laws = test_rows(args, agent, agent)
     sc, prof = resolve("jsbsim", level=3, scenario=SCENARIO)
     report["paired"] = {sc.target.model: paired}
+    report["paired_laws"] = {sc.target.model: laws}
     report["evaluations"] = {sc.target.model: rows}
     eps, _ = run_episodes(
         load_policy(agent, name="sac"), sc, prof, "jsbsim", FIRST_EPISODES, args.seed

@@ -82,7 +82,8 @@ def test_stages_chain_through_their_recorded_models_and_a_second_run_keeps_them(
     best_a = out / "a" / "best_model.zip"
     assert b["init_model"]["path"] == str(best_a)
     assert b["init_model"]["sha256"] == hashlib.sha256(best_a.read_bytes()).hexdigest()
-    assert "--init-model" in b["command"] and b["steps"] == 200
+    assert isinstance(b["command"], str) and b["steps"] == 200
+    assert "--init-model" in b["command"] and "--init-model" not in a["command"]
     assert json.loads((out / "pipeline.json").read_text()) == record
     stamp = (out / "b" / "final_model.zip").stat().st_mtime_ns
     again = run_pipeline(str(tmp_path / "p.toml"), out)  # both complete: nothing trains

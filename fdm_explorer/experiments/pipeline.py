@@ -127,10 +127,11 @@ def run_pipeline(source: str, out_dir: Path) -> dict[str, Any]:
             print(f"pipeline stage {stage.name}: {time.perf_counter() - t0:.0f} s", flush=True)
         run = _run_record(run_dir) or {}
         result = run.get("result") or {}
+        command = run.get("command") or first  # run.json keeps it as its argv
         record["stages"].append(
             {
                 "name": stage.name,
-                "command": run.get("command") or shlex.join(first),
+                "command": command if isinstance(command, str) else shlex.join(command),
                 "init_model": run.get("init_model"),
                 "steps": result.get("timesteps"),
                 "wall_s": round(
