@@ -44,6 +44,10 @@ ACTIVATIONS = ("relu", "tanh", "elu", "leaky_relu")
 #: How the training collects its transitions (``collection``): ``serial`` (step, then
 #: update) or ``overlapped`` (the workers step while SAC updates).
 COLLECTION = ("serial", "overlapped")
+#: SAC's gradient steps (``sac_update``): ``sb3`` (stable-baselines3's ``SAC.train``) or
+#: ``lean`` (the same update with less work per step on a CPU, equal to float rounding:
+#: :class:`fdm_explorer.learning.sb3_internals.LeanUpdates`).
+SAC_UPDATES = ("sb3", "lean")
 #: The JSBSim resets of training episodes (``reset_trim``).
 RESET_TRIMS = ("fast", "full")
 #: What picks the best model among the periodic held-out evaluations (``select_on``): each
@@ -226,6 +230,14 @@ class TrainConfig:
         "env worker processes (--workers of them, 1 included) "
         "fly the next batch while SAC updates, on actions of "
         "the policy before those updates",
+    )
+    sac_update: str = setting(
+        choices=SAC_UPDATES,
+        default="sb3",
+        flag="sac_update",
+        help="SAC's gradient steps: sb3 (stable-baselines3's own) or lean (the same "
+        "losses with fused Adam and target updates, a gather-only replay sample and "
+        "no critic weight gradients in the actor loss; equal to float rounding)",
     )
     reset_trim: str = setting(
         choices=RESET_TRIMS,

@@ -8,8 +8,9 @@ A run directory (:func:`train`) holds:
 
 - ``config.toml``: the resolved configuration (``--config`` reads it back: the run again);
 - ``run.json``: command line, package versions, start time, how it collects (``collection``,
-  ``workers``, ``reset_trim``; config.toml holds them for a resume), each resume
-  (``resumes``: ``at``, ``from_step``, ``to_step``, ``collection``, ``command``,
+  ``workers``, ``reset_trim``) and updates (``sac_update``; config.toml holds them for a
+  resume), each resume (``resumes``: ``at``, ``from_step``, ``to_step``, ``collection``,
+  ``sac_update``, ``command``,
   checkpoints ``passed_over``), and at
   the end ``result``
   (env steps, episodes, gradient steps, training / validation wall-clock [s]); for a fine-tuning run
@@ -150,17 +151,23 @@ def _sac_class(cfg: TrainConfig) -> Any:
     """SB3's SAC; for a fine-tuning run (``init_model``) the SAC whose warm-up flies the
     loaded policy (:class:`fdm_explorer.learning.sb3_internals.PolicyWarmupSAC`); with
     ``collection = "overlapped"`` either with its updates run while the env workers step
-    (:class:`~fdm_explorer.learning.sb3_internals.OverlappedUpdates`)."""
+    (:class:`~fdm_explorer.learning.sb3_internals.OverlappedUpdates`); with ``sac_update =
+    "lean"`` with :class:`~fdm_explorer.learning.sb3_internals.LeanUpdates`' gradient
+    steps."""
     from stable_baselines3 import SAC
 
-    from fdm_explorer.learning.sb3_internals import PolicyWarmupSAC, overlapped
+    from fdm_explorer.learning.sb3_internals import PolicyWarmupSAC, lean, overlapped
 
     sac = PolicyWarmupSAC if cfg.init_model is not None else SAC
-    return _OVERLAPPED.setdefault(sac, overlapped(sac)) if cfg.collection == "overlapped" else sac
+    if cfg.sac_update == "lean":
+        sac = _MADE.setdefault(("lean", sac), lean(sac))
+    if cfg.collection == "overlapped":
+        sac = _MADE.setdefault(("overlapped", sac), overlapped(sac))
+    return sac
 
 
-#: The overlapped SAC classes made so far (one per base class: SB3 loads by class).
-_OVERLAPPED: dict[type, type] = {}
+#: The SAC classes made so far, by (what was added, base class): SB3 loads by class.
+_MADE: dict[tuple[str, type], type] = {}
 
 
 def make_model(cfg: TrainConfig, env: Any) -> Any:
@@ -296,6 +303,7 @@ def _train_locked(
                 "collection": cfg.collection,
                 "workers": cfg.workers,
                 "reset_trim": cfg.reset_trim,
+                "sac_update": cfg.sac_update,
                 **({"init_model": init} if init else {}),
             },
             indent=2,
@@ -384,6 +392,7 @@ def _resume_locked(
             "from_step": int(state["timesteps"]),
             "to_step": cfg.total_steps,
             "collection": cfg.collection,
+            "sac_update": cfg.sac_update,
             "command": command or [],
             **(
                 {"passed_over": [{"checkpoint": s.path.name, "reason": s.reason} for s in skipped]}
