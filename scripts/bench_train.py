@@ -17,7 +17,13 @@ method); it is resolved to one evaluation interval.
 Usage: ``python scripts/bench_train.py [--level 3] [--seeds 0] [--bar 0.95]
 [--max-wall 1800] [--arms sb3-defaults project project-overlapped] [--json-out PATH]``.
 ``project-overlapped`` is ``project`` with ``collection = "overlapped"`` (issue 29: the same
-env steps to the bar within the seeds' spread?).
+env steps to the bar within the seeds' spread?). ``lean`` is ``project`` with ``sac_update =
+"lean"`` (the same gradient steps, less work each); ``lean-utd32`` that with 1 gradient step
+per batch step (update-to-data 1/32), ``lean-64envs`` with 64 envs per batch step (issue 29
+item 5: <= 0.5x project's wall-clock to the bar). Arms run in the order given, each seed in
+turn: ``--arms project lean-utd32 project lean-utd32`` alternates them under the same load,
+and each ``lean*`` arm's wall-clock to the bar is printed against ``project``'s, by
+alternation (the i-th run of one against the i-th of the other) and as means.
 Aim (issue 7): the project's settings reach 0.95 at level 3 in under 5 minutes on a 2-core
 machine, at least 2x sooner than SB3's defaults.
 """
@@ -43,7 +49,13 @@ ARMS = {
     "sb3-defaults": training.SB3_DEFAULTS,
     "project": {},
     "project-overlapped": {"collection": "overlapped"},
+    # issue 29 item 5: the kinematic learner at <= 0.5x project's wall-clock to the bar
+    "lean": {"sac_update": "lean"},
+    "lean-utd32": {"sac_update": "lean", "gradient_steps": 1},
+    "lean-64envs": {"sac_update": "lean", "n_envs": 64},
 }
+#: The arms whose wall-clock to the bar is compared with ``project``'s (issue 29 item 5).
+AGAINST_PROJECT = ("lean", "lean-utd32", "lean-64envs")
 #: The arms run when --arms is not given (project-overlapped: issue 29's comparison).
 DEFAULT_ARMS = ["sb3-defaults", "project"]
 
@@ -93,6 +105,31 @@ def _fmt_s(v: float | None, bound: float | None = None) -> str:
     return f"{v:.0f} s"
 
 
+def against_project(rows: list[dict[str, Any]], arm: str) -> str:
+    """``arm``'s wall-clock to the bar against ``project``'s: each pair of runs in the order
+    they ran (the same seed, the same stretch of machine load), then the means."""
+    mine = [r for r in rows if r["arm"] == arm]
+    base = [r for r in rows if r["arm"] == "project"]
+    pairs = []
+    for m, b in zip(mine, base, strict=False):
+        if m["wall_to_bar_s"] is None or b["wall_to_bar_s"] is None:
+            pairs.append(f"seed {m['seed']}: not both reached")
+        else:
+            pairs.append(
+                f"seed {m['seed']}: {m['wall_to_bar_s'] / b['wall_to_bar_s']:.2f}x "
+                f"({m['wall_to_bar_s']:.0f} s / {b['wall_to_bar_s']:.0f} s, env steps "
+                f"{m['steps_to_bar']:,} / {b['steps_to_bar']:,})"
+            )
+    walls = [r["wall_to_bar_s"] for r in mine + base]
+    if None in walls or not mine or not base:
+        mean = "means: not all reached"
+    else:
+        a = statistics.fmean(r["wall_to_bar_s"] for r in mine)
+        b = statistics.fmean(r["wall_to_bar_s"] for r in base)
+        mean = f"means {a:.0f} s / {b:.0f} s = {a / b:.2f}x"
+    return f"{arm} / project wall-clock to bar: " + "; ".join(pairs) + f"; {mean}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--level", type=int, default=3)
@@ -134,7 +171,8 @@ def main() -> None:
                     f"{r['grad_steps_per_s']:6.0f} grad-steps/s | bar "
                     f"{_fmt_s(r['wall_to_bar_s'], r['train_wall_s'])} at "
                     f"{r['steps_to_bar'] or r['timesteps']:,} steps | best "
-                    f"{r['best_tracking']:.3f} at {r['best_at_steps']:,}",
+                    f"{r['best_tracking']:.3f} at {r['best_at_steps']:,} | load "
+                    + " ".join(f"{x:.2f}" for x in os.getloadavg()),
                     flush=True,
                 )
     finally:
@@ -174,6 +212,9 @@ def main() -> None:
                     f"{o:,.0f} / {p:,.0f}; project's seeds {min(spread):,.0f}-"
                     f"{max(spread):,.0f})"
                 )
+    for arm in AGAINST_PROJECT:
+        if arm in args.arms and "project" in args.arms:
+            print(against_project(rows, arm))
     if args.json_out:
         Path(args.json_out).write_text(json.dumps({"args": vars(args), "runs": rows}, indent=1))
 

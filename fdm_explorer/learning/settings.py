@@ -234,7 +234,6 @@ class TrainConfig:
     sac_update: str = setting(
         choices=SAC_UPDATES,
         default="sb3",
-        flag="sac_update",
         help="SAC's gradient steps: sb3 (stable-baselines3's own) or lean (the same "
         "losses with fused Adam and target updates, a gather-only replay sample and "
         "no critic weight gradients in the actor loss; equal to float rounding)",
