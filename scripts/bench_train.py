@@ -10,9 +10,10 @@ Trains from scratch, on the same seeds and the same held-out validation episodes
 evaluating both every ``--eval-every`` env steps on ``--eval-episodes`` held-out episodes,
 and stops each run when the held-out tracking-success rate first reaches ``--bar`` (or at
 ``--max-wall`` seconds of training). Prints for each: env-steps/s, gradient steps/s, the
-training wall-clock and the env steps until the bar was first reached, and the ratio of
-the two. Wall-clock counts training only (the evaluations are the measurement, not the
-method); it is resolved to one evaluation interval.
+training wall-clock (and this process's CPU time in it: the figure to compare on a shared
+machine) and the env steps until the bar was first reached, and the ratio of the two.
+Wall-clock counts training only (the evaluations are the measurement, not the method); it
+is resolved to one evaluation interval.
 
 Usage: ``python scripts/bench_train.py [--level 3] [--seeds 0] [--bar 0.95]
 [--max-wall 1800] [--arms sb3-defaults project project-overlapped] [--json-out PATH]``.
@@ -86,6 +87,7 @@ def run_arm(
         "seed": seed,
         "reached": hit is not None,
         "wall_to_bar_s": hit["train_wall_s"] if hit else None,
+        "cpu_to_bar_s": hit.get("train_cpu_s") if hit else None,
         "steps_to_bar": hit["timesteps"] if hit else None,
         "env_steps_per_s": res["timesteps"] / res["train_wall_s"],
         "grad_steps_per_s": res["gradient_steps"] / res["train_wall_s"],
@@ -117,7 +119,8 @@ def against_project(rows: list[dict[str, Any]], arm: str) -> str:
         else:
             pairs.append(
                 f"seed {m['seed']}: {m['wall_to_bar_s'] / b['wall_to_bar_s']:.2f}x "
-                f"({m['wall_to_bar_s']:.0f} s / {b['wall_to_bar_s']:.0f} s, env steps "
+                f"({m['wall_to_bar_s']:.0f} s / {b['wall_to_bar_s']:.0f} s; CPU "
+                f"{m['cpu_to_bar_s'] / b['cpu_to_bar_s']:.2f}x; env steps "
                 f"{m['steps_to_bar']:,} / {b['steps_to_bar']:,})"
             )
     walls = [r["wall_to_bar_s"] for r in mine + base]
@@ -126,7 +129,12 @@ def against_project(rows: list[dict[str, Any]], arm: str) -> str:
     else:
         a = statistics.fmean(r["wall_to_bar_s"] for r in mine)
         b = statistics.fmean(r["wall_to_bar_s"] for r in base)
-        mean = f"means {a:.0f} s / {b:.0f} s = {a / b:.2f}x"
+        ca = statistics.fmean(r["cpu_to_bar_s"] for r in mine)
+        cb = statistics.fmean(r["cpu_to_bar_s"] for r in base)
+        mean = (
+            f"means {a:.0f} s / {b:.0f} s = {a / b:.2f}x "
+            f"(CPU {ca:.0f} s / {cb:.0f} s = {ca / cb:.2f}x)"
+        )
     return f"{arm} / project wall-clock to bar: " + "; ".join(pairs) + f"; {mean}"
 
 
@@ -169,7 +177,8 @@ def main() -> None:
                     f"{arm:18s} seed {seed} ({torch.get_num_threads()} torch threads): "
                     f"{r['env_steps_per_s']:8.0f} env-steps/s "
                     f"{r['grad_steps_per_s']:6.0f} grad-steps/s | bar "
-                    f"{_fmt_s(r['wall_to_bar_s'], r['train_wall_s'])} at "
+                    f"{_fmt_s(r['wall_to_bar_s'], r['train_wall_s'])} "
+                    f"({_fmt_s(r['cpu_to_bar_s'])} CPU) at "
                     f"{r['steps_to_bar'] or r['timesteps']:,} steps | best "
                     f"{r['best_tracking']:.3f} at {r['best_at_steps']:,} | load "
                     + " ".join(f"{x:.2f}" for x in os.getloadavg()),

@@ -750,7 +750,7 @@ def test_training_is_bit_identical_for_a_seed(tiny_run, tmp_path):
         b = SAC.load(again / name, device="cpu").policy.state_dict()
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), name
     assert (run_dir / "episodes.jsonl").read_bytes() == (again / "episodes.jsonl").read_bytes()
-    walls = ("wall_s", "train_wall_s")
+    walls = ("wall_s", "train_wall_s", "train_cpu_s")
     assert [{k: v for k, v in e.items() if k not in walls} for e in result["evaluations"]] == [
         {k: v for k, v in e.items() if k not in walls} for e in other["evaluations"]
     ]

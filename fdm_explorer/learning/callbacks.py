@@ -93,25 +93,30 @@ def read_best(run_dir: Path) -> dict[str, Any] | None:
 
 
 class TrainingClock(BaseCallback):
-    """The wall-clock of the training steps [s] (:class:`RunCallbacks` stops it while the
-    other callbacks work between rollouts); stops the run past ``max_wall_s``."""
+    """The wall-clock of the training steps [s] and this process's CPU time in them
+    (``train_cpu_s``: what a comparison on a shared machine reads; :class:`RunCallbacks`
+    stops both while the other callbacks work between rollouts); stops the run past
+    ``max_wall_s``."""
 
-    def __init__(self, train_wall_s: float = 0.0, max_wall_s: float | None = None) -> None:
+    def __init__(
+        self, train_wall_s: float = 0.0, max_wall_s: float | None = None, train_cpu_s: float = 0.0
+    ) -> None:
         super().__init__(verbose=0)
-        self.train_wall_s = train_wall_s
+        self.train_wall_s, self.train_cpu_s = train_wall_s, train_cpu_s
         self.max_wall_s = max_wall_s
         self.out_of_time = False
-        self._t_last = time.perf_counter()
+        self.start()
 
     def pause(self) -> None:
-        """Add the time since the last :meth:`start` to ``train_wall_s``."""
-        now = time.perf_counter()
+        """Add the time since the last :meth:`start` to ``train_wall_s`` (``train_cpu_s``)."""
+        now, cpu = time.perf_counter(), time.process_time()
         self.train_wall_s += now - self._t_last
-        self._t_last = now
+        self.train_cpu_s += cpu - self._cpu_last
+        self._t_last, self._cpu_last = now, cpu
 
     def start(self) -> None:
         """Count from now."""
-        self._t_last = time.perf_counter()
+        self._t_last, self._cpu_last = time.perf_counter(), time.process_time()
 
     def _on_training_start(self) -> None:
         self.start()
@@ -336,6 +341,7 @@ class HeldOutEvaluation(EventCallback):
             "timesteps": t,
             "wall_s": train_wall_s + self.eval_wall_s,
             "train_wall_s": train_wall_s,
+            "train_cpu_s": self.clock.train_cpu_s,
             "gradient_steps": gradient_steps(self.model),
             **summary,
         }
@@ -481,7 +487,11 @@ class RunCallbacks(CallbackList):
     ) -> None:
         state = state or {}
         self.run_dir, self.config = run_dir, cfg.to_dict()
-        self.clock = TrainingClock(float(state.get("train_wall_s", 0.0)), cfg.max_wall_s)
+        self.clock = TrainingClock(
+            float(state.get("train_wall_s", 0.0)),
+            cfg.max_wall_s,
+            float(state.get("train_cpu_s", 0.0)),
+        )
         self.episodes = EpisodeLog(
             run_dir / "episodes.jsonl", int(state.get("episodes", 0)), state.get("window", [])
         )
@@ -529,6 +539,7 @@ class RunCallbacks(CallbackList):
             "evaluations": self.evaluation.history,
             "best": self.evaluation.best,
             "train_wall_s": self.clock.train_wall_s,
+            "train_cpu_s": self.clock.train_cpu_s,
             "eval_wall_s": self.evaluation.eval_wall_s,
             "window": list(self.episodes.window),
             "gradient_steps": gradient_steps(self.model),
@@ -545,6 +556,7 @@ class RunCallbacks(CallbackList):
             "gradient_steps": gradient_steps(self.model),
             "best": self.evaluation.best,
             "train_wall_s": self.clock.train_wall_s,
+            "train_cpu_s": self.clock.train_cpu_s,
             "eval_wall_s": self.evaluation.eval_wall_s,
             "evaluations": self.evaluation.history,
             "run_dir": str(self.run_dir),
