@@ -94,6 +94,7 @@ def run_arm(
         "timesteps": res["timesteps"],
         "gradient_steps": res["gradient_steps"],
         "train_wall_s": res["train_wall_s"],
+        "train_cpu_s": res.get("train_cpu_s"),
         "process_wall_s": wall,
         "best_tracking": best["tracking_success_rate"],
         "best_at_steps": best["timesteps"],
@@ -125,7 +126,15 @@ def against_project(rows: list[dict[str, Any]], arm: str) -> str:
             )
     walls = [r["wall_to_bar_s"] for r in mine + base]
     if None in walls or not mine or not base:
-        mean = "means: not all reached"
+        per = (
+            [r["train_cpu_s"] / r["timesteps"] for r in mine],
+            [r["train_cpu_s"] / r["timesteps"] for r in base],
+        )
+        mean = (
+            "means: not all reached; training CPU per env step "
+            f"{1e3 * statistics.fmean(per[0]):.3f} / {1e3 * statistics.fmean(per[1]):.3f} ms = "
+            f"{statistics.fmean(per[0]) / statistics.fmean(per[1]):.2f}x"
+        )
     else:
         a = statistics.fmean(r["wall_to_bar_s"] for r in mine)
         b = statistics.fmean(r["wall_to_bar_s"] for r in base)
@@ -176,7 +185,8 @@ def main() -> None:
                 print(
                     f"{arm:18s} seed {seed} ({torch.get_num_threads()} torch threads): "
                     f"{r['env_steps_per_s']:8.0f} env-steps/s "
-                    f"{r['grad_steps_per_s']:6.0f} grad-steps/s | bar "
+                    f"{r['grad_steps_per_s']:6.0f} grad-steps/s "
+                    f"({r['timesteps'] / r['train_cpu_s']:.0f} env-steps/CPU-s) | bar "
                     f"{_fmt_s(r['wall_to_bar_s'], r['train_wall_s'])} "
                     f"({_fmt_s(r['cpu_to_bar_s'])} CPU) at "
                     f"{r['steps_to_bar'] or r['timesteps']:,} steps | best "
