@@ -10,14 +10,21 @@ Trains from scratch, on the same seeds and the same held-out validation episodes
 evaluating both every ``--eval-every`` env steps on ``--eval-episodes`` held-out episodes,
 and stops each run when the held-out tracking-success rate first reaches ``--bar`` (or at
 ``--max-wall`` seconds of training). Prints for each: env-steps/s, gradient steps/s, the
-training wall-clock and the env steps until the bar was first reached, and the ratio of
-the two. Wall-clock counts training only (the evaluations are the measurement, not the
-method); it is resolved to one evaluation interval.
+training wall-clock (and this process's CPU time in it: the figure to compare on a shared
+machine) and the env steps until the bar was first reached, and the ratio of the two.
+Wall-clock counts training only (the evaluations are the measurement, not the method); it
+is resolved to one evaluation interval.
 
 Usage: ``python scripts/bench_train.py [--level 3] [--seeds 0] [--bar 0.95]
 [--max-wall 1800] [--arms sb3-defaults project project-overlapped] [--json-out PATH]``.
 ``project-overlapped`` is ``project`` with ``collection = "overlapped"`` (issue 29: the same
-env steps to the bar within the seeds' spread?).
+env steps to the bar within the seeds' spread?). ``lean`` is ``project`` with ``sac_update =
+"lean"`` (the same gradient steps, less work each); ``lean-utd32`` that with 1 gradient step
+per batch step (update-to-data 1/32), ``lean-64envs`` with 64 envs per batch step (issue 29
+item 5: <= 0.5x project's wall-clock to the bar). Arms run in the order given, each seed in
+turn: ``--arms project lean-utd32 project lean-utd32`` alternates them under the same load,
+and each ``lean*`` arm's wall-clock to the bar is printed against ``project``'s, by
+alternation (the i-th run of one against the i-th of the other) and as means.
 Aim (issue 7): the project's settings reach 0.95 at level 3 in under 5 minutes on a 2-core
 machine, at least 2x sooner than SB3's defaults.
 """
@@ -43,7 +50,13 @@ ARMS = {
     "sb3-defaults": training.SB3_DEFAULTS,
     "project": {},
     "project-overlapped": {"collection": "overlapped"},
+    # issue 29 item 5: the kinematic learner at <= 0.5x project's wall-clock to the bar
+    "lean": {"sac_update": "lean"},
+    "lean-utd32": {"sac_update": "lean", "gradient_steps": 1},
+    "lean-64envs": {"sac_update": "lean", "n_envs": 64},
 }
+#: The arms whose wall-clock to the bar is compared with ``project``'s (issue 29 item 5).
+AGAINST_PROJECT = ("lean", "lean-utd32", "lean-64envs")
 #: The arms run when --arms is not given (project-overlapped: issue 29's comparison).
 DEFAULT_ARMS = ["sb3-defaults", "project"]
 
@@ -74,12 +87,14 @@ def run_arm(
         "seed": seed,
         "reached": hit is not None,
         "wall_to_bar_s": hit["train_wall_s"] if hit else None,
+        "cpu_to_bar_s": hit.get("train_cpu_s") if hit else None,
         "steps_to_bar": hit["timesteps"] if hit else None,
         "env_steps_per_s": res["timesteps"] / res["train_wall_s"],
         "grad_steps_per_s": res["gradient_steps"] / res["train_wall_s"],
         "timesteps": res["timesteps"],
         "gradient_steps": res["gradient_steps"],
         "train_wall_s": res["train_wall_s"],
+        "train_cpu_s": res.get("train_cpu_s"),
         "process_wall_s": wall,
         "best_tracking": best["tracking_success_rate"],
         "best_at_steps": best["timesteps"],
@@ -91,6 +106,45 @@ def _fmt_s(v: float | None, bound: float | None = None) -> str:
     if v is None:
         return f"> {bound:.0f} s (not reached)" if bound is not None else "n/a"
     return f"{v:.0f} s"
+
+
+def against_project(rows: list[dict[str, Any]], arm: str) -> str:
+    """``arm``'s wall-clock to the bar against ``project``'s: each pair of runs in the order
+    they ran (the same seed, the same stretch of machine load), then the means."""
+    mine = [r for r in rows if r["arm"] == arm]
+    base = [r for r in rows if r["arm"] == "project"]
+    pairs = []
+    for m, b in zip(mine, base, strict=False):
+        if m["wall_to_bar_s"] is None or b["wall_to_bar_s"] is None:
+            pairs.append(f"seed {m['seed']}: not both reached")
+        else:
+            pairs.append(
+                f"seed {m['seed']}: {m['wall_to_bar_s'] / b['wall_to_bar_s']:.2f}x "
+                f"({m['wall_to_bar_s']:.0f} s / {b['wall_to_bar_s']:.0f} s; CPU "
+                f"{m['cpu_to_bar_s'] / b['cpu_to_bar_s']:.2f}x; env steps "
+                f"{m['steps_to_bar']:,} / {b['steps_to_bar']:,})"
+            )
+    walls = [r["wall_to_bar_s"] for r in mine + base]
+    if None in walls or not mine or not base:
+        per = (
+            [r["train_cpu_s"] / r["timesteps"] for r in mine],
+            [r["train_cpu_s"] / r["timesteps"] for r in base],
+        )
+        mean = (
+            "means: not all reached; training CPU per env step "
+            f"{1e3 * statistics.fmean(per[0]):.3f} / {1e3 * statistics.fmean(per[1]):.3f} ms = "
+            f"{statistics.fmean(per[0]) / statistics.fmean(per[1]):.2f}x"
+        )
+    else:
+        a = statistics.fmean(r["wall_to_bar_s"] for r in mine)
+        b = statistics.fmean(r["wall_to_bar_s"] for r in base)
+        ca = statistics.fmean(r["cpu_to_bar_s"] for r in mine)
+        cb = statistics.fmean(r["cpu_to_bar_s"] for r in base)
+        mean = (
+            f"means {a:.0f} s / {b:.0f} s = {a / b:.2f}x "
+            f"(CPU {ca:.0f} s / {cb:.0f} s = {ca / cb:.2f}x)"
+        )
+    return f"{arm} / project wall-clock to bar: " + "; ".join(pairs) + f"; {mean}"
 
 
 def main() -> None:
@@ -131,10 +185,13 @@ def main() -> None:
                 print(
                     f"{arm:18s} seed {seed} ({torch.get_num_threads()} torch threads): "
                     f"{r['env_steps_per_s']:8.0f} env-steps/s "
-                    f"{r['grad_steps_per_s']:6.0f} grad-steps/s | bar "
-                    f"{_fmt_s(r['wall_to_bar_s'], r['train_wall_s'])} at "
+                    f"{r['grad_steps_per_s']:6.0f} grad-steps/s "
+                    f"({r['timesteps'] / r['train_cpu_s']:.0f} env-steps/CPU-s) | bar "
+                    f"{_fmt_s(r['wall_to_bar_s'], r['train_wall_s'])} "
+                    f"({_fmt_s(r['cpu_to_bar_s'])} CPU) at "
                     f"{r['steps_to_bar'] or r['timesteps']:,} steps | best "
-                    f"{r['best_tracking']:.3f} at {r['best_at_steps']:,}",
+                    f"{r['best_tracking']:.3f} at {r['best_at_steps']:,} | load "
+                    + " ".join(f"{x:.2f}" for x in os.getloadavg()),
                     flush=True,
                 )
     finally:
@@ -174,6 +231,9 @@ def main() -> None:
                     f"{o:,.0f} / {p:,.0f}; project's seeds {min(spread):,.0f}-"
                     f"{max(spread):,.0f})"
                 )
+    for arm in AGAINST_PROJECT:
+        if arm in args.arms and "project" in args.arms:
+            print(against_project(rows, arm))
     if args.json_out:
         Path(args.json_out).write_text(json.dumps({"args": vars(args), "runs": rows}, indent=1))
 
