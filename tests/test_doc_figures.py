@@ -123,3 +123,43 @@ def test_relative_paths_strips_the_root_inside_strings(tmp_path):
         "n": 3,
         "list": [".", "/elsewhere/y.zip"],
     }
+
+
+def test_f16_clamp_and_aims_figures_are_the_shipped_data():
+    """The worst |Nz| the README and limits.md state (over the report's 7000 JSBSim
+    episodes, and of the adversarial search), and limits.md's figures of the agent."""
+    rep = json.loads((DATA / "agents" / "sac-jsbsim-level3.json").read_text())
+    rows = {r["policy"]: r for r in rep["evaluations"]["random-aircraft"]}
+    worst = max(r["nz_max_abs"] for r in rows.values())
+    search = max(
+        float(m)
+        for m in re.findall(
+            r"^\S.*?\s\d+\s+([\d.]+)\s+[\d.]+\s", (DATA / "nz-search.txt").read_text(), re.M
+        )
+    )
+    readme, limits = text("README.md"), text("docs/limits.md")
+    assert f"(worst {worst:.2f} g" in readme and f"({search:.2f} g," in readme
+    assert f"the worst is {worst:.2f} g" in limits and f"finds at most {search:.2f} g" in limits
+    sac = rows["sac-jsbsim-level3"]
+    diff = rep["paired_laws"]["random-aircraft"]["pursuit-bound"]["tracking_diff"]["diff"]
+    twin = json.loads((DATA / "f16" / "twin-vs-jsbsim.json").read_text())["rows"][-1]["twin"]
+    oob = sac["terminations"].get("out_of_bounds", 0) / sac["episodes"]
+    for want in (
+        f"tracks in {pct(sac['tracking_success_rate'])} of 1000",
+        f"{100 * diff:.1f} points ahead of `pursuit-bound`",
+        f"({pct(sac['capture_rate'])})",
+        f"({pct(oob)})",
+        f"({pct(twin['tracking'])} on the twin",
+        f"({pct(rep['best_model']['tracking_success_rate'])} there)",
+    ):
+        assert want in limits, want
+
+
+def test_the_f16_pipeline_and_validation_tables_are_the_shipped_report():
+    spec = importlib.util.spec_from_file_location(
+        "f16_results", ROOT / "scripts" / "f16_results.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rep = json.loads((DATA / "agents" / "sac-jsbsim-level3.json").read_text())
+    assert mod.pipeline_table(rep) in (ROOT / "docs" / "f16-task.md").read_text()
