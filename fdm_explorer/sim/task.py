@@ -1,76 +1,12 @@
 """The tracking task (SPEC §7): observation and reward, batched over ``n`` episodes.
 
-Observation (12 values, float32, normalised to about [-1, 1]):
-
-====== ============================================== ===============
-index  meaning                                         range
-====== ============================================== ===============
-0-2    (target - UCAV) (dx, dy) / map width, dh /       [-1, 1]
-       altitude band height
-3-5    (target - UCAV) velocity / UCAV v_max            [-v_rel, v_rel]
-6-8    UCAV position x/W + 0.5, y/W + 0.5,              [0, 1]
-       (h - h_min) / band height
-9-11   UCAV velocity (east, north, up) / v_max          [-1, 1]
-====== ============================================== ===============
-
-with ``v_rel = 1 + target_speed / v_max``. Values are clipped to the observation box
-(a JSBSim aircraft may overshoot v_max or the map by a little before it is stopped).
-
-With the scenario's ``task.observation = "aircraft"`` (``OBS_SIZE_AIRCRAFT`` = 19 values)
-seven follow, all in [-1, 1], computed the same way for both back ends from what the
-dynamics report (the mean acceleration over the last cycle, the velocity, the action):
-
-====== ============================================== ===============
-12     lateral specific force / (g n_f) over the last   [-1, 1]
-       cycle (right positive; with 13: load factor and
-       bank angle)
-13     upward normal specific force / (g n_f)           [-1, 1]
-14     tangential specific force / (g n_g) (thrust      [-1, 1]
-       minus drag)
-15     speed in the envelope, 2 (v - v_min) /           [-1, 1]
-       (v_max - v_min) - 1
-16-18  the last action (lateral, tangential, normal);   [-1, 1]
-       0 at the start
-====== ============================================== ===============
-
-The specific force is ``f = a - g_vec`` (``g_vec = (0, 0, -g)``) in the velocity frame of
-SPEC section 3; a point mass and an aircraft in coordinated flight with bank ``phi`` and
-load factor ``n`` both give ``(n g sin(phi), n g cos(phi))`` for (12, 13). An aircraft
-needs them because it cannot change its acceleration at once: it must roll before it
-pulls, and its thrust and drag move with speed.
-
-Reward, with ``d`` the UCAV-target distance and ``d_th`` the capture distance:
-
-- ``d <= d_th``: ``1 - d / d_th`` in [0, 1];
-- ``d > d_th``: ``-|(dx / W, dy / W, dh / H)|`` in [-sqrt(3), 0);
-- plus the boundary term: ``-sum_f clip(1 - s_f / (v_max * tau), 0, 1)`` over the six
-  map faces ``f``, ``s_f`` the distance to face ``f`` (negative beyond it): each face
-  ramps from 0 to -1 over the last cycle of travel before it, and a corner costs every
-  face it touches, as in the authors' code (down to -3 in a corner of the map).
-
-The reward lies in ``[REWARD_MIN, 1]``, ``REWARD_MIN = -sqrt(3) - 3`` (the largest distance
-penalty in a corner of three faces): opposite faces never cost together, since
-:func:`~fdm_explorer.config.check_fits` keeps a cycle of travel under half the map's
-smallest extent.
-
-Task options (the scenario's ``[task]`` table; the defaults are the paper's and change
-nothing above):
-
-- ``boundary_shaping = "turn"``: each face costs ``clip(1 - (s_f - d_f) / L, 0, 1)``
-  instead, with ``L = v_max^2 / (g sqrt(n_f^2 - 1))`` the turn radius at v_max and full
-  overload (2.2 km for the F-16 profile, 1.2 km for the paper's UCAV) and ``d_f = R(v) (1 -
-  cos(alpha_f))`` the room a turn at the current speed needs to come parallel to a face
-  approached at angle ``alpha_f`` (0 when flying away from it): the cost rises while there
-  is still room to turn. A ramp of one cycle of travel (160 m at level 3) is far shorter
-  than an aircraft's turn, so the paper's term warns when it is too late. Opposite faces
-  can then cost together in a small map; the reward stays >= ``-sqrt(3) - 6``.
-- ``terminal_penalty = P``: the step that ends an episode out of bounds, crashed or
-  diverged gets ``-P`` more (:class:`~fdm_explorer.sim.engine.TrackingSim`): without it, under
-  the ``terminate`` rule, an agent whose rewards are negative gains by leaving early.
-
-:meth:`TrackingTask.observe` also flags the UCAVs on (or beyond) a map face, for the
-share-of-steps-on-a-face metric.
-"""
+:class:`TrackingTask` turns the UCAV's and the target's states into the observation
+(``OBS_SIZE`` = 12 values, or ``OBS_SIZE_AIRCRAFT`` = 19 with ``task.observation =
+"aircraft"``; float32, clipped to about [-1, 1]) and the reward (in ``[REWARD_MIN, 1]``;
+the scenario's ``[task]`` table adds ``boundary_shaping`` and ``terminal_penalty``).
+:meth:`TrackingTask.observe` also flags the UCAVs on (or beyond) a map face. The
+observation's indices, the reward's terms and the options are in docs/environment.md
+("Observation and reward in full")."""
 
 from __future__ import annotations
 

@@ -1,77 +1,13 @@
 """The simulation as a MAVLink vehicle: telemetry out, ground-station protocol, offboard in.
 
-A :class:`Vehicle` is a :class:`~fdm_explorer.ground.telemetry.SampleSink`: fed the samples of
-a live run (:class:`~fdm_explorer.ground.live.LiveStream`), it streams, as system 1 component 1
-in MAVLink 2 (common dialect), at rates like an autopilot's (:data:`STREAM_PERIODS_S`,
-simulated time; changed by ``MAV_CMD_SET_MESSAGE_INTERVAL``). The tlog keeps those rates;
-on the wire each stream is held to a wall-clock ceiling
-(:class:`~fdm_explorer.ground.mavlink.messages.WallClockLimit`: ATTITUDE and
-GLOBAL_POSITION_INT at most :data:`WALL_CEILING_HZ` 50 Hz, the others their rate and at
-most :data:`WALL_MAX_HZ` 10 Hz), so ``--speed X`` never drowns a ground station; the
-heartbeat has its own thread (1 Hz of wall clock, between episodes and until
-:meth:`Vehicle.close` too):
-
-====================  ======  ====================================================
-message               rate    content
-====================  ======  ====================================================
-HEARTBEAT             1 Hz    fixed wing, PX4, armed, mode MISSION or OFFBOARD,
-                              active during an episode (standby between episodes);
-                              wall clock, so a ground station at any ``--speed``
-                              keeps the link
-SYS_STATUS            1 Hz    sensors present and healthy (geofence, pre-arm check
-                              included); battery not sent; input frames dropped
-EXTENDED_SYS_STATE    1 Hz    fixed wing, in the air
-SYSTEM_TIME           1 Hz    the vehicle's clock (start wall time + simulated time)
-GPS_GLOBAL_ORIGIN     0.25 Hz the map's origin on the ground (also on request and at
-                              a ground station's first heartbeat, with home)
-GPS_RAW_INT           5 Hz    3-D fix, position, ground speed, course
-GLOBAL_POSITION_INT   10 Hz   position, altitude, height above home, velocity NED
-LOCAL_POSITION_NED    10 Hz   map frame as NED about the origin (x north = map y)
-ATTITUDE              20 Hz   roll, pitch, yaw and body rates
-VFR_HUD               4 Hz    airspeed, ground speed, heading, throttle, climb
-HOME_POSITION         0.5 Hz  the scenario's origin on the ground (also on request)
-ADSB_VEHICLE          2 Hz    the target (callsign TARGET, simulated, geometric
-                              altitude; coordinates, altitude, heading, horizontal
-                              and vertical velocity and callsign flagged valid)
-====================  ======  ====================================================
-
-Time fields (``time_boot_ms``, ``time_usec``) are the simulated time since the run
-started. A ground station is answered as ArduPilot or PX4 SITL would: the parameter
-protocol over :func:`vehicle_params` (the scenario's settings, read-only; ``SIM_SPEED``
-and ``OFFB_TIMEOUT`` writable), ``AUTOPILOT_VERSION`` through ``MAV_CMD_REQUEST_MESSAGE`` (and
-``MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES``; ``PROTOCOL_VERSION`` is not in the common
-dialect of pymavlink, so its request is unsupported, as on ArduPilot), ``HOME_POSITION``, message
-intervals, ``TIMESYNC``, an empty mission list (uploads refused), a NAK to every
-FILE_TRANSFER_PROTOCOL request (no FTP: clients fall back to the parameter protocol at
-once), and ``COMMAND_ACK``
-``MAV_RESULT_UNSUPPORTED`` for any other command. A ground station's heartbeat is noticed
-and logged; no listener at all is normal.
-
-Input is read when the run polls (:meth:`Vehicle.poll`; outside an episode also by the
-heartbeat's thread once the run has not polled for :data:`IDLE_POLL_AFTER_S`): per read at most
-:data:`INPUT_BUDGET_S` of work plus the message in hand, and :data:`INPUT_BUDGET_BYTES`
-plus one datagram; what is left waits for the next poll. Garbage, floods, truncated
-frames, bad CRCs, unknown message ids and values no handler expects cost that bounded
-time and are counted (``SYS_STATUS.errors_comm``), never raised; a parameter list is
-answered at most once per :data:`PARAM_LIST_EVERY_S` per sender (no amplification).
-
-Modes (:mod:`~fdm_explorer.ground.mavlink.modes`): declared as PX4, AUTO/MISSION while
-the policy flies, OFFBOARD with ``offboard=True``; arming accepted, other modes refused.
-Offboard (:mod:`~fdm_explorer.ground.mavlink.offboard`): ``SET_POSITION_TARGET_LOCAL_NED``
-position, velocity and acceleration setpoints in ``MAV_FRAME_LOCAL_NED`` flown through
-the shared action (an outer loop; the overload limits apply), rejections said in a
-STATUSTEXT; with no setpoint for ``OFFB_TIMEOUT`` s of wall clock, zero acceleration.
-
-Signing (``signing_key``): :mod:`fdm_explorer.ground.mavlink.signing`, link id 0; unsigned or
-badly signed input is dropped and counted, telemetry is signed.
-
-The :class:`Vehicle` composes one module per protocol, as MAVProxy does:
-:mod:`~fdm_explorer.ground.mavlink.link` (socket, bounded parser, dispatch, send, tlog),
-:mod:`~fdm_explorer.ground.mavlink.messages` (the encoders and the stream schedule),
-:mod:`~fdm_explorer.ground.mavlink.params`, :mod:`~fdm_explorer.ground.mavlink.commands`
-(commands, mission, time sync), :mod:`~fdm_explorer.ground.mavlink.offboard` and
-:mod:`~fdm_explorer.ground.mavlink.stations` (the ground stations heard).
-"""
+A :class:`Vehicle` is a :class:`~fdm_explorer.ground.telemetry.SampleSink`: fed the samples
+of a live run (:class:`~fdm_explorer.ground.live.LiveStream`), it streams MAVLink 2 (common
+dialect, system 1 component 1) at an autopilot's rates (:data:`STREAM_PERIODS_S`, simulated
+time; on the wire at most :data:`WALL_CEILING_HZ` / :data:`WALL_MAX_HZ`), answers a ground
+station as PX4 SITL would (parameters, commands, modes, offboard setpoints, signing) and reads
+input only when the run polls (:meth:`Vehicle.poll`), within :data:`INPUT_BUDGET_S` and
+:data:`INPUT_BUDGET_BYTES`; bad input is counted, never raised. One module per protocol, as
+in MAVProxy. The messages, rates and protocol are in docs/ground-tools.md."""
 
 from __future__ import annotations
 
