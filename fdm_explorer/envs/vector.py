@@ -3,57 +3,11 @@
 A native :class:`gymnasium.vector.VectorEnv` over the batched core (:class:`TrackingSim`),
 not N copies of the single env: one numba kernel call advances every episode (one
 FGFDMExec per sub-environment for ``dynamics="jsbsim"``). Same spaces, reward and keyword
-arguments as :class:`~fdm_explorer.envs.explorer.ExplorerEnv`, plus ``autoreset_mode`` and
-``fast_reset`` (JSBSim: resets trimmed from cached trims,
-:mod:`fdm_explorer.dynamics.jsbsim_trim`; default False, JSBSim's full trim).
-
-## Autoreset modes
-
-``gymnasium.make_vec(ID, num_envs=N, autoreset_mode=AutoresetMode.NEXT_STEP)`` (the enum
-or its value, ``"NextStep"``). Gymnasium passes ``make_vec``'s keyword arguments to a
-``vector_entry_point``; its ``vector_kwargs=`` is refused for such envs (``gymnasium.error.
-Error``, Gymnasium PR #952). ``metadata["autoreset_mode"]`` is the mode in use.
-
-- ``SAME_STEP`` (default): a sub-environment whose episode ends is reset within the same
-  ``step``; the returned observation is the new episode's first one, the last observation
-  of the finished episode is in ``infos["final_obs"]``.
-- ``NEXT_STEP`` (what ``gymnasium.wrappers.vector.NormalizeObservation`` needs): the step
-  that ends an episode returns its last observation; the next ``step`` resets that
-  sub-environment (its action is ignored) and returns the new episode's first
-  observation with reward 0 and ``terminated = truncated = False``.
-- ``DISABLED``: ended sub-environments stay ended; ``step`` raises ``ResetNeeded`` until
-  they are reset with ``reset(options={"reset_mask": mask})``.
-
-In every mode the step that ends an episode carries its metrics (exactly once per
-episode): ``infos["episode_metrics"]``, an object array valid where
-``infos["_episode_metrics"]`` is True (see :mod:`fdm_explorer.sim.metrics`).
-
-## Info keys
-
-- ``step``: ``distance_m``, ``nz``, ``ny`` (n,) arrays [m, g] of this step (NEXT_STEP:
-  of the new episode's start for the sub-environments it resets); ``episode_metrics`` /
-  ``_episode_metrics`` when an episode ends; SAME_STEP adds ``final_obs`` / ``_final_obs``.
-- ``reset``: ``distance_m`` (n,) after the reset, every sub-environment.
-
-## Reset options
-
-``reset(seed=None, options=None)``: ``seed`` as Gymnasium's vector envs take it, an int
-``s`` (sub-environment ``j`` is seeded ``s + j``, so it flies what ``ExplorerEnv.reset(seed=s
-+ j)`` flies) or a list of one seed per sub-environment; each sub-environment's later
-episodes come from its own generator (:mod:`fdm_explorer.sim.streams`). ``options`` keys:
-
-- ``reset_mask``: (n,) bool numpy array with at least one True (Gymnasium's partial
-  reset): only those sub-environments start new episodes (the others keep flying);
-  without it, all do.
-- ``ucav_state`` / ``target_state``: ``(pos_m, vel_mps)`` that replace the random draw,
-  arrays of shape ``(n, 3)`` (rows outside ``reset_mask`` ignored) or ``(k, 3)`` for the
-  ``k`` reset sub-environments in order.
-
-Unknown keys and bad values raise a one-line ``ValueError`` before anything changes
-(:meth:`fdm_explorer.sim.engine.TrackingSim.check_reset`). ``step`` before ``reset()`` raises
-:class:`~fdm_explorer.dynamics.base.ResetNeeded` (a ``gymnasium.error.ResetNeeded`` and a
-``ValueError``).
-"""
+arguments as :class:`~fdm_explorer.envs.explorer.ExplorerEnv`, plus ``autoreset_mode``
+(``SAME_STEP`` by default, ``NEXT_STEP``, ``DISABLED``) and ``fast_reset`` (JSBSim: resets
+from cached trims, default False). ``reset(seed=s)`` seeds sub-environment ``j`` with
+``s + j``; ``options`` take ``reset_mask`` and ``(n, 3)`` start states. The modes, info
+keys and reset options are in docs/environment.md."""
 
 from __future__ import annotations
 

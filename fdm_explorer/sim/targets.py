@@ -1,57 +1,11 @@
 """Target motion (SPEC §6): a point mass flown by a simple behaviour, in both back ends.
 
-Each model chooses an action in ``[-1, 1]^3`` every cycle, turned into an acceleration
-by the same command layer as the UCAV's (with the target's own overloads) and
-integrated by the same CA model. The target always obeys the ``clip`` map rule (it is
-the UCAV whose leaving the map may end an episode): at a face its outward velocity is
-removed, so it slides along the face or turns off it.
-
-Every model holds its speed (``speed_mps``; ``evasive_speed_mps`` for the evader): the
-CA model's speed clamp and floor both sit at that speed, and so does the velocity rebuilt
-at a map face (its outward part removed, the rest rescaled to that speed along the face).
-Only a target flown square into a face (nothing left along it) or into a corner stops
-there for a cycle; the next cycle's speed floor restores its speed along its track.
-
-- ``random``: the paper's target: a random turn each cycle, lateral and normal command
-  fractions drawn uniformly from ``[-1, 1)``, at constant speed.
-- ``straight``: zero action: constant velocity at ``speed_mps``.
-- ``weave``: periodic turns, lateral command ``amplitude * sin(2 pi t / period + phase)``
-  with a random phase; constant speed.
-- ``evasive``: turns away from the UCAV at full speed ``evasive_speed_mps`` (slower
-  than the UCAV, or it could never be caught).
-- ``mixture``: each episode flies one of the models of ``target.mixture`` (model ->
-  weight; ``random``, ``straight``, ``weave``, ``evasive``), drawn at its reset from the
-  episode's random generator with probability weight / sum of weights, so a seed fixes
-  the sequence of models. A row flies its model's speed (the evader's own); the target's
-  ``speed_mps`` (the observation's scale, the start draw) is the fastest component's, a
-  start then scaled to the drawn model's speed. ``kind`` holds each row's model (an index
-  into ``components``).
-- ``random-aircraft``: the paper's random manoeuvres flown as an aircraft would fly them
-  in a bounded map (the default of the ``explorer-f16`` task, SPEC §6). Each cycle the
-  lateral and normal fractions are drawn as ``random``'s, then held to a perpendicular
-  specific force (lateral and normal together, gravity included) of at most ``n_f`` g
-  (``random`` lets both reach full at once: ~1.3 ``n_f``). Two guards keep it off the
-  faces, both within the same ``n_f``:
-
-  * side faces: it predicts its two full-rate level turns (radius ``v^2 / (g sqrt(n_f^2 -
-    1))``), each flown after levelling off (straight on meanwhile) until it heads at the
-    map's centre, and their least clearance from the side faces. When the better one
-    would come within ``face_margin_m`` plus two cycles of travel (``2 v tau``) of a
-    face it flies that turn, levelling off as it turns, and then straight at the centre;
-    it holds that side until the better turn clears the faces by ``face_hysteresis_m``
-    more, then flies free again.
-  * floor and ceiling: when a full pull-out after one more cycle of the worst random
-    command (radius ``v^2 / (g (n_f - 1))``) would end within ``face_margin_m`` of the
-    floor or the ceiling, it levels off (dead-beat, at most the full normal command) and
-    then climbs (descends) away at :data:`RETURN_FLIGHT_PATH_DEG` until it is
-    ``face_hysteresis_m`` further off.
-
-  Starts: a drawn start whose better turn is already within the release clearance heads
-  at the map's centre instead (and starts level when the floor or ceiling is near), so
-  it starts with room to turn; the draw itself (and every other model's) is unchanged.
-  It never relies on the ``clip`` rule below (``scripts/target_faces.py`` counts face
-  contacts: none in 1000 level-3 episodes of ``explorer-f16``).
-"""
+Each model (``random``, ``straight``, ``weave``, ``evasive``, ``mixture``,
+``random-aircraft``) chooses an action in ``[-1, 1]^3`` every cycle, turned into an
+acceleration by the UCAV's command layer (with the target's own overloads) and integrated
+by the same CA model, at the model's constant speed. The target always obeys the ``clip``
+map rule (only the UCAV's leaving the map may end an episode). What each model flies is in
+docs/environment.md ("Target models") and, for ``random-aircraft``, docs/f16-task.md."""
 
 from __future__ import annotations
 
