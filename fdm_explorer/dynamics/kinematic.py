@@ -1,51 +1,13 @@
 """The paper's point-mass model (SPEC §4): constant acceleration over each cycle.
 
-State ``X = [p, v, a]`` per aircraft, in the paper's Earth-centred Cartesian form (the
-map at the pole of a sphere of radius R; local axes x east, y north, z up), and::
-
-    X_{k+1} = Phi_CA X_k,   Phi_CA = [[I, tau I, tau^2/2 I], [0, I, tau I], [0, 0, I]]
-
-After the velocity update the speed is kept in ``[v_min, v_max]``: above v_max the
-velocity is rescaled (the paper's rule); below v_min (0 in the paper's profile) the part
-across the old velocity is kept and the along-track part restored, so the speed floor
-never inflates a turn beyond the overload bounds. The effective acceleration
-``a = (v_{k+1} - v_k) / tau`` replaces the command, so position, velocity and
-acceleration satisfy ``Phi_CA`` exactly away from the map faces.
-
-With ``clip=True`` (the paper's map rule) x, y are then clamped to the map and h to the
-altitude band, and, as in the authors' code, the velocity of each clamped axis is rebuilt
-from the clamped displacement, ``v_{k+1} = (p_{k+1, clipped} - p_k) / tau``: its outward
-part disappears, so an aircraft slides along a face or turns off it within one cycle; it
-never sticks to it. The stored acceleration becomes ``(v_{k+1} - v_k) / tau`` (the face
-included); the load factors ``nz``/``ny`` are those of the flown command, before the face.
-Without clipping the caller checks the map (rule ``terminate``).
-
-The rebuilt speed is then kept in ``[v_min, v_max]`` (rescaled, its direction kept, so
-the outward part stays zero): with the paper's position update (below) the clipped
-displacement over tau can exceed the new velocity's component, so the bare rebuild can
-leave a face faster than v_max (up to 6.1 % over, in 391 k of the 11.6 M clipped steps of
-the shipped kinematic agents' 72 report evaluations; the authors' ``p += v_{k+1} tau``
-cannot). Until 18 Dec 2026 the project kept the bare rebuild; the shipped agents' reports
-were then flown again (``python scripts/make_agents.py --refly``): of their 84 evaluations
-(4 levels x 3 targets x SAC and 6 baselines) every one changed, the SAC agents' tracking
-success by at most 0.006, the baselines' by up to 0.075 (``pn``, which flies along the
-faces), capture rates by up to 0.018 (the random policy).
-
-Position update: the paper's ``Phi_CA`` moves the position by ``v_k tau + a tau^2 / 2``
-(the mean of the old and new velocity times tau); the authors' code moves it by
-``v_{k+1} tau``. The two differ by ``|v_{k+1} - v_k| tau / 2 <= v_max tau`` per cycle
-(reached only by a full reversal; for an overload-limited command it is at most
-``|a| tau^2 / 2``, under 11.3 m at level 3 with the paper's 8 g box). The project keeps
-the paper's form.
-
-A profile with a ``[kinematic]`` envelope (``f16-twin``, the F-16's kinematic twin) first
-limits each command to what that aircraft can do and flies its response (roll before pull,
-lags): :mod:`fdm_explorer.dynamics.envelope`. The paper's profile has none: the command
-goes to ``Phi_CA`` as it is.
-
-One call advances ``n`` independent aircraft (arrays of shape (n, 3)); a single
-environment is the case n = 1 of the same code.
-"""
+State ``X = [p, v, a]`` per aircraft (local axes x east, y north, z up), advanced by
+``X_{k+1} = Phi_CA X_k``; the speed is then kept in ``[v_min, v_max]`` and the effective
+acceleration ``(v_{k+1} - v_k) / tau`` replaces the command. With ``clip=True`` (the
+paper's map rule) positions are clamped to the map and a clamped axis's velocity rebuilt
+from the clamped displacement (then kept in the speed range); without it the caller checks
+the map (``terminate``). A profile with a ``[kinematic]`` envelope first limits each
+command to what that aircraft can do (:mod:`fdm_explorer.dynamics.envelope`). One call
+advances ``n`` aircraft (arrays (n, 3)); docs/environment.md gives the rules in full."""
 
 from __future__ import annotations
 

@@ -1,56 +1,13 @@
 """Guidance baselines with the same action contract as a learned policy.
 
-Every policy maps a batch of observations ``(n, 12)`` to actions ``(n, 3)`` in
-``[-1, 1]^3`` (a single ``(12,)`` observation gives a ``(3,)`` action) and offers the
-stable-baselines3 ``predict`` signature, so evaluation treats SAC and the baselines
-alike. The baselines read only the observation (decoded with the task's scales) and
-express their guidance law as a desired acceleration, turned into an action by the
-inverse of the shared command layer.
-
-Where leaving the map ends the episode (the ``terminate`` rule, always for JSBSim) the
-guided laws aim at the target's position held inside the map by a margin of one turn
-radius plus one cycle of travel at the UCAV's current speed, ``v^2 / (g (n_f - 1)) +
-v tau`` (capped at 40 % of the map's extent): a target pressed against a face is
-followed from inside instead of through it; the aim's elevation is also limited to
-+-30 deg, so that circling a close aim point happens in the horizontal plane; a UCAV
-too close to a face to turn away later turns away at full rate (:meth:`_Base.escape`);
-and saturated turns keep their direction (lateral and normal scaled
-together). Under ``clip`` they aim at the target itself. These keep-inside rules are
-simple and leave many episodes ``out_of_bounds`` (docs/results.md, the comparison): the
-baselines are references, not a solution of the bounded task.
-
-- ``random``: the paper's reference, the authors' benchmark agent: each cycle a random
-  direction (uniform on the sphere, in the constraint frame's physical acceleration
-  space) at the full magnitude of the overload box along it, i.e. where the ray leaves
-  the ``a_max`` box: one action component is always +-1.
-- ``uniform``: each action component drawn uniformly from [-1, 1] (a weaker, smaller
-  random reference: the mean command is a third of the box).
-- ``pursuit``: pure pursuit: turn the velocity onto the line of sight as fast as the
-  overloads allow (dead-beat over one cycle), full thrust.
-- ``pn``: proportional navigation ``a = N * V_c * (omega x los^)`` (N = 4) while the
-  target is inside a +-60 deg cone ahead; pure-pursuit turns outside it (PN alone cannot
-  bring a target from behind into view); full thrust.
-- ``pursuit-speed``: lead pursuit (aim at the target's position predicted over the
-  time to go, at most 10 s ahead) that also regulates speed: it flies at the target's
-  speed plus a term proportional to the distance beyond 30 % of the capture distance,
-  so it settles on the target instead of overshooting it.
-- ``pursuit-bound``: ``pursuit-speed`` that knows the map (the fair baseline of the
-  bounded F-16 task). Each cycle it predicts its two level escape turns at the
-  load factor it can sustain (``n_f - sustain_margin_g``: radius ``v^2 / (g sqrt(n^2 -
-  1))``, levelling off first, each flown until it heads at the map's centre; the target
-  model's own prediction, :func:`~fdm_explorer.sim.targets.escape_clearances`) and their
-  least clearance ``C`` from the side faces, after flying straight on for the airframe's
-  response lag (the twin's fitted lag, else ``response_lag_s``). Below ``blend_start_m``
-  (plus two cycles of travel) it blends its pursuit command toward the better turn, all
-  the way at ``blend_full_m``; the turn's side follows the pursuit's own turn when both
-  clear alike. It levels off (then climbs or descends away) when a pull-out at that load
-  factor would end within ``vertical_margin_m`` of the floor or the ceiling, and it
-  holds its speed to at most ``cruise_speed_mps`` (blending down to the target's speed
-  near a face), because the radius of its turns grows with the square of its speed.
-  Under ``clip`` (a face costs nothing) it flies ``pursuit-speed``'s law. Its gains were
-  tuned on selection seeds (``scripts/tune_pursuit_bound.py``), never on the test
-  episodes.
-"""
+Every policy maps observations ``(n, 12)`` to actions ``(n, 3)`` in ``[-1, 1]^3`` (a
+``(12,)`` observation gives a ``(3,)`` action) and offers stable-baselines3's ``predict``
+signature, so evaluation treats SAC and the baselines alike. They read only the
+observation and turn a desired acceleration into an action through the inverse of the
+shared command layer; under ``terminate`` they aim at the target held inside the map and
+turn away from a face they are too close to (:meth:`_Base.escape`). The policies
+(``random``, ``uniform``, ``pursuit``, ``pn``, ``pursuit-speed``, ``pursuit-bound``) are
+described in docs/results.md and, for ``pursuit-bound``, docs/f16-task.md."""
 
 from __future__ import annotations
 

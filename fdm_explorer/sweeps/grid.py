@@ -1,54 +1,14 @@
 """The sweep file (``fdm-explorer sweep SWEEP.toml``): a grid of training trials, the
 baselines flown on the same held-out episodes, and the comparisons the report tests.
 
-A sweep file is TOML::
-
-    name = "smoke"                       # optional (default: the file's stem)
-    baselines = ["pursuit-speed"]        # or "all", or [] (default: [])
-
-    [axes]                               # every value a list: the trials are their product
-    seed = [0, 1]                        # required: the training seeds
-    level = [1, 3]                       # any training setting (TrainConfig's names)
-
-    [train]                              # fixed settings of every trial (TrainConfig)
-    n_envs = 4
-
-    [budget]
-    steps = 400                          # env steps per trial, or per level: {1 = 150000, ...}
-
-    [test]                               # the held-out test episodes of every policy
-    seed = 0
-    episodes = 8
-    # on = [{name = "weave", target = "weave"}, {name = "evasive", target = "evasive"}]
-
-    [resources]
-    cpus = 1                             # CPUs a trial asks Ray for (its env workers)
-
-    [[compare]]                          # probability of improvement in the report
-    x = "sac"                            # "sac", a baseline, or a table of axis values
-    y = "pursuit-speed"                  # (e.g. {init_model = ""}: fresh networks)
-    metric = "tracking_success_rate"     # default
-
-Axes are either *task* axes (:data:`TASK_AXES`: what is flown: back end, level, target,
-scenario...) or *method* axes (the other training settings: what is learned with);
-``seed`` is neither. A condition of the report is a method on a task; its seeds are the
-runs that the statistics are taken over. An optional setting (default None, e.g.
-``init_model``, ``target``) is written ``""`` on an axis for None.
-
-An axis whose values are tables is a *linked* axis: each table sets several settings
-together (``backend = [{name = "twin", dynamics = "kinematic", aircraft = "f16-twin"},
-{name = "jsbsim", dynamics = "jsbsim", aircraft = "f16", cpus = 4}]``; ``name`` labels
-it, ``cpus`` overrides ``[resources] cpus`` for its trials). It is a task axis if it sets
-task settings only.
-
-``[test] on`` (a list of tables, each a ``name`` and task settings) flies every trained
-model and every baseline on each of those test tasks instead of its own: e.g. agents
-trained on one target, tested on each. The task of a condition is then the test task,
-and the swept task axes that a test task sets become part of the method (what it was
-trained on).
-
-Every bad value is a one-line ``ValueError`` naming the file, the table and the key.
-"""
+A sweep file is TOML: ``[axes]`` (every value a list, the trials are their product;
+``seed`` required; a list of tables is a *linked* axis), ``[train]``, ``[budget]``,
+``[test]`` (``on`` for other test tasks), ``[resources]`` and ``[[compare]]``. Axes are
+*task* axes (:data:`TASK_AXES`: what is flown) or *method* axes (what is learned with); a
+condition of the report is a method on a task, its seeds the runs its statistics are taken
+over. An optional setting is written ``""`` on an axis for None. Every bad value is a
+one-line ``ValueError`` naming the file, the table and the key. The format, with an
+example, is in docs/sweeps.md."""
 
 from __future__ import annotations
 
