@@ -30,41 +30,12 @@ class KinematicEnvelope:
     """A point mass's real envelope (the ``[kinematic]`` table of a profile, e.g. the F-16's
     kinematic twin ``f16-twin``), applied by the kinematic back end to every command.
 
-    The tangential specific force (thrust minus drag along the velocity) is limited to
-    ``[f_tan_min(v, n), f_tan_max(v, n)]`` [m/s^2], bilinear in the speed ``v`` and the
-    load factor ``n`` (clamped to the grids' ends), instead of the paper's ``+-n_g g``
-    box; the load factor to ``n_max(v)`` [g]; and the acceleration reached follows the
-    limited command through a first-order lag ``response_lag_s`` [s] (0: none).
-
-    Roll before pull (optional, all of :data:`ROLL_PULL_KEYS` or none): the perpendicular
-    specific force is no longer lagged as a vector but flown as an aircraft flies it, a
-    load factor along a lift direction about the velocity. The lift direction rolls onto the
-    commanded one at ``roll_gain_per_s`` x the bank error, at most ``roll_rate_dps`` at 1 g
-    falling linearly to ``roll_rate_at_n_max_dps`` at ``n_max(v)`` (the F-16's roll authority
-    shrinks under load); while it rolls, the commanded load above 1 g is unloaded by
-    ``cos(bank error) ** roll_unload_power``; the load factor follows its target through a
-    first-order lag ``nz_lag_s`` [s] slew-limited to ``nz_rate_gps`` [g/s]; a small
-    downward force (at most ``push_max_g``) is pushed with negative load instead of rolled
-    inverted; the tangential specific force follows through ``tangential_lag_s`` [s].
-    ``response_lag_s`` then is only the turn onset a planner assumes (what
-    ``pursuit-bound`` plans with).
-
-    Altitudes (optional, roll before pull only): with ``altitude_m`` (a strictly increasing
-    grid [m]) ``n_max_g`` holds one row per altitude and each ``f_tan`` table one
-    [speed][load] table per altitude, interpolated linearly in the height (clamped to the
-    grid's ends): the F-16's sustained load factor at 280 m/s falls from ~7.5 g at 1.5 km
-    to ~5.6 g at 7 km.
-
-    Energy protection (optional, roll before pull only, all of :data:`PROTECTION_KEYS` or
-    none): the JSBSim autopilot's speed floor, on the speed predicted
-    ``v_protect_lead_s`` ahead (decelerating only, at the last cycle's rate). The load
-    ceiling ramps down to ``nz_max_at_v_min_g`` over the ``v_protect_band_mps`` above the
-    profile's v_min, and the flight-path angle is limited: the limit ramps from +90 deg at
-    ``v_min + gamma_protect_band_mps`` to ``gamma_max_at_v_min_deg`` at v_min, and above it
-    the command's upward force is cut so that the flight path turns down at
-    ``(gamma - limit) / gamma_recovery_time_s``, at most ``gamma_push_rate_max_deg_s``
-    (without it a slow agent's climb carries the twin through the ceiling).
-    """
+    The tangential specific force is limited to ``[f_tan_min(v, n), f_tan_max(v, n)]``
+    [m/s^2] (bilinear in speed and load factor) and the load factor to ``n_max(v)`` [g],
+    instead of the paper's box; the response follows through ``response_lag_s`` [s]. Optional
+    groups, all keys or none: roll before pull (:data:`ROLL_PULL_KEYS`), tables per altitude
+    (``altitude_m``) and the autopilot's energy protection (:data:`PROTECTION_KEYS`). Each
+    key's meaning is in docs/f16-task.md ("The F-16's kinematic twin against JSBSim")."""
 
     response_lag_s: float
     speed_mps: tuple[float, ...]

@@ -2,36 +2,13 @@
 with several seeds, evaluated on held-out episodes beside the random policy and the
 guidance baselines, and written up as one Markdown report with its figures.
 
-For each level ``L`` and seed ``s`` (``0 .. seeds - 1``), :func:`fdm_explorer.learning.train.train`
-trains the base configuration with ``level=L, seed=s`` and the level's budget into
-``OUT/level<L>/seed<s>/`` (a normal run directory). The run's ``best_model.zip`` (chosen
-on the validation episodes) then flies ``episodes`` held-out test episodes of
-``test_seed``; every policy of :data:`fdm_explorer.policies.baselines.BASELINES` flies the same
-episodes once per level. Training episodes fly seeds >= 2**32, validation 2**31 + s, test
-seeds are < 2**31: no reported number comes from an episode used for training or model
-selection.
-
-``OUT`` holds:
-
-- ``report.md``: command, versions, date, wall time; per level the table of SAC (mean ±
-  standard deviation [min, max] over seeds) beside the baselines, the training table and
-  a comparison with the paper and the baselines, written from the numbers;
-- ``results.json``: everything in the report (the report is :func:`report_markdown` of it);
-- ``mar_curves.png``, ``bha_curves.png``: MAR and BHA of the training episodes in blocks
-  of 40, every level, mean over seeds with the min-max band (the paper's Figs. 6, 7);
-- ``level<L>/seed<first>/figures/``: :func:`fdm_explorer.reports.figures.plot_run` of the first
-  seed of each level (trajectories, Fig. 8; map view, Fig. 1).
-
-After each level the report and ``results.json`` are rewritten (marked partial until the
-last level is done), so an interrupted experiment keeps what it finished.
-
-Budgets (environment steps per run): :data:`DEFAULT_STEPS` finishes four levels x three
-seeds in about half an hour on a 2-core CPU (:meth:`Plan.estimate_s`), one run after the
-other; ``jobs=2`` trains two runs side by side as Ray tasks on a local Ray of 2 CPUs, one
-torch thread each, in about half that (and continuably: :func:`reproduce`).
-``paper_scale`` trains :data:`PAPER_EPISODES` episodes' worth of steps per level, as the
-paper did.
-"""
+Each level ``L`` and seed ``s`` trains into ``OUT/level<L>/seed<s>/`` (a normal run
+directory); its ``best_model.zip`` and every baseline fly the same ``episodes`` test
+episodes of ``test_seed`` (test seeds < 2**31, below validation and training seeds).
+``OUT`` holds ``report.md`` (written from ``results.json``, :func:`report_markdown`),
+``mar_curves.png``, ``bha_curves.png`` and the first seed's figures per level, rewritten
+after each level (marked partial until the end). Budgets: :data:`DEFAULT_STEPS`, or
+``paper_scale`` (:data:`PAPER_EPISODES` episodes per level); ``jobs=2`` trains on Ray."""
 
 from __future__ import annotations
 

@@ -1,44 +1,14 @@
 """The transfer study (``fdm-explorer transfer``): does a policy trained on a kinematic
 model fly JSBSim's F-16, and does fine-tuning on JSBSim pay?
 
-Four SAC arms at level 3, each against its scenario's own target (``explorer``: the
-paper's ``random``; ``explorer-f16``: ``random-aircraft``, the fair target of the bounded
-F-16 task) (:func:`default_arms`, a table of :class:`Arm`, so every scenario and aircraft
-name is a parameter):
-
-- ``a``: trained on the paper's kinematic model (scenario ``explorer``, ``paper-ucav``);
-- ``b``: trained on the F-16's kinematic twin (kinematic, ``f16-twin``, ``explorer-f16``);
-- ``c``: trained on JSBSim from scratch (jsbsim, ``f16``, ``explorer-f16``);
-- ``d``: ``b``'s agent fine-tuned on JSBSim (``TrainConfig.init_model``).
-
-Each arm trains with :func:`fdm_explorer.learning.train.train` into ``OUT/arm-<key>/`` (its
-validation-selected ``best_model.zip`` is its agent; ``d`` starts from ``b``'s), or
-reuses a given model (``models``): its cost then comes from the ``run.json`` beside it
-(``result``, else the newest checkpoint's state), else it is unknown, and what it reports
-the arm was trained on (dynamics, aircraft, scenario, the model it started from) is what
-that run's ``config.toml`` and ``run.json`` say (:func:`reused_entry`), not the arm's.
-Every agent then
-flies the same held-out episodes (``episodes`` of ``test_seed``) on each back end of
-:func:`default_backends` (the twin and JSBSim) in one test scenario,
-``baseline_scenario`` (``explorer-f16``: its map, spawn band and rules, so the same
-initial states for every agent), each agent with the observation layout it was trained
-with (the paper agent sees the paper's 12 values). ``baselines`` adds the guidance
-baselines on both back ends in the same scenario.
-
-``OUT`` holds ``results.json`` (every number), ``report.md`` (written from it, with the
-command line and each arm's training command) and ``transfer.png`` (tracking success of
-each arm on each back end; the training cost in the labels). Both JSON and report are
-rewritten after each arm and each evaluation (marked partial until the end).
-
-``OUT`` is continuable (as ``reproduce``'s on Ray, :mod:`fdm_explorer.experiments.on_ray`):
-``plan.json`` holds the study before anything trains, ``records/`` one record per finished
-evaluation (the sweep's resume store, :func:`fdm_explorer.sweeps.trial.record_once`). The
-same command with the same ``--out-dir`` keeps the finished arms (a completed training is
-read back, not trained again), resumes an interrupted one from its newest checkpoint
-(:func:`fdm_explorer.sweeps.trial.train_or_resume`), keeps every evaluation on record
-whose model is the same file (sha256) and flies only the others; a folder of another
-study is refused in one line naming the first difference.
-"""
+Four SAC arms at level 3 (:func:`default_arms`): ``a`` trained on the paper's kinematic
+model, ``b`` on the F-16's kinematic twin, ``c`` on JSBSim from scratch, ``d`` ``b``'s
+agent fine-tuned on JSBSim. Each trains into ``OUT/arm-<key>/`` (or reuses a given model,
+its cost and provenance read from its run, :func:`reused_entry`), then every agent (and
+with ``baselines`` the guidance baselines) flies the same held-out episodes on each back
+end of :func:`default_backends` in ``baseline_scenario``. ``OUT`` holds ``results.json``,
+``report.md`` and ``transfer.png``, rewritten as arms finish, and continues when run again
+(docs/cli.md, "reproduce and transfer on Ray"); the study is in docs/f16-task.md."""
 
 from __future__ import annotations
 

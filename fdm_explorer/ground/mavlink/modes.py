@@ -1,36 +1,11 @@
 """Flight modes and arming: what the heartbeat declares, what a ground station may ask.
 
 The vehicle declares itself ``MAV_AUTOPILOT_PX4`` with PX4's custom modes (main mode in
-bits 16-23 of ``custom_mode``, sub mode in bits 24-31, as PX4's ``px4_custom_mode.h``),
-because that is what ground stations name without guessing:
-
-==============================  ===============  ==================  ===============
-who flies                       PX4 custom mode  MAVSDK flight_mode  MAVProxy, QGC
-==============================  ===============  ==================  ===============
-the policy (no ``--offboard``)  AUTO / MISSION   ``MISSION``         MISSION, Mission
-an external peer (--offboard)   OFFBOARD         ``OFFBOARD``        OFFBOARD, Offboard
-==============================  ===============  ==================  ===============
-
-(``MAV_AUTOPILOT_GENERIC`` would leave MAVProxy naming the modes from ArduPlane's table,
-and MAVSDK decodes custom modes as PX4's anyway.) The base mode carries
-``MAV_MODE_FLAG_CUSTOM_MODE_ENABLED``, armed, and PX4's flags of an autonomous mode (auto,
-guided, stabilized). The mode is fixed for the run by ``--offboard``:
-
-- ``MAV_CMD_DO_SET_MODE`` (and the SET_MODE message) to the mode in force is accepted
-  (MAVSDK's ``offboard.start()`` under ``--offboard``); any other mode is refused with
-  ``MAV_RESULT_DENIED`` and a STATUSTEXT saying why (OFFBOARD without ``--offboard``, the
-  policy's MISSION while a peer flies, a mode this vehicle has not);
-- ``MAV_CMD_COMPONENT_ARM_DISARM``: arming is accepted (the aircraft is armed and flying
-  throughout, as PX4 answers an arm of an armed vehicle); disarming is refused (denied,
-  with a STATUSTEXT: an aircraft in flight), as PX4 refuses a disarm in the air.
-
-What declaring PX4 makes clients do was checked against what the vehicle has: MAVSDK asks
-for the PX4 modes above only through ``MAV_CMD_DO_SET_MODE``, sets integer parameters as
-``INT32`` (every parameter here is read-only or REAL32: refused with a STATUSTEXT, never a
-time-out), asks for HOLD before arming in MISSION (refused, said: its ``action.arm()``
-then reports the denial; in OFFBOARD it arms at once); MAVProxy names the modes from
-PX4's table; both fetch parameters by the parameter protocol once FTP is NAKed.
-"""
+bits 16-23 of ``custom_mode``, sub mode in bits 24-31): AUTO / MISSION while the policy
+flies, OFFBOARD under ``--offboard``, fixed for the run. ``MAV_CMD_DO_SET_MODE`` (and
+SET_MODE) to the mode in force is accepted, any other refused (``MAV_RESULT_DENIED`` and a
+STATUSTEXT); arming is accepted, disarming refused, as PX4 answers in the air. How
+MAVSDK, MAVProxy and QGroundControl see this is in docs/ground-tools.md ("Flight modes")."""
 
 from __future__ import annotations
 
