@@ -2,33 +2,13 @@
 fly, per agent step, before the CA update of :mod:`fdm_explorer.dynamics.kinematic`.
 
 A profile with a ``[kinematic]`` envelope (:class:`~fdm_explorer.config.KinematicEnvelope`,
-e.g. ``f16-twin``, the F-16's kinematic twin) first limits each command to what that
-aircraft can do (:func:`envelope_rows`): its load factor to ``n_max(v)``, its tangential
-specific force to what thrust and drag allow at that speed and load factor, and the
-acceleration then follows the limited command through a first-order lag. The paper's
-profile has none: the command goes to ``Phi_CA`` as it is.
-
-With the envelope's roll-before-pull keys (``KinematicEnvelope.roll_pull``, the F-16's twin)
-the lag is replaced by :func:`roll_pull_rows`, the response of an aircraft that turns its
-lift: the perpendicular specific force is a load factor ``n`` along a lift direction
-``d`` across the velocity (``d`` carried from cycle to cycle, made perpendicular to each
-new velocity). Over ``ROLL_PULL_SUBSTEPS`` substeps of the cycle ``d`` rolls about the
-velocity toward the command's direction at ``roll_gain_per_s`` x the bank error, at most
-the roll rate (``roll_rate_dps`` at 1 g down to ``roll_rate_at_n_max_dps`` at
-``n_max(v)``), while the load target above 1 g is unloaded by ``cos(bank error) **
-roll_unload_power`` (roll, then pull); ``n`` follows it through ``nz_lag_s``, slewed at
-most ``nz_rate_gps``; a downward force of at most ``push_max_g`` is pushed (negative
-``n``) instead of rolled inverted. The tangential specific force, limited as above at the
-load reached, follows through ``tangential_lag_s`` in the velocity frame. The flown
-acceleration is the substeps' mean. With ``altitude_m`` the tables are interpolated
-linearly in the height (the F-16's sustained pull falls by ~2 g from 1 to 7.5 km); with
-the protection keys the autopilot's speed floor acts on the command first (near v_min, on
-the speed predicted ahead, the load ceiling ramps down and a climb above the flight-path
-limit is pushed down). A lag of the whole ENU vector (the plain model) keeps
-the old direction of a turning aircraft's centripetal force, which tilts forward: at 7 g
-and 300 m/s with a 1 s lag ~15 m/s^2 of spurious thrust, what made the first twin
-~50 m/s too fast after 10 s of manoeuvres (``scripts/make_twin.py``).
-"""
+e.g. ``f16-twin``) first limits each command to what that aircraft can do
+(:func:`envelope_rows`: load factor ``n_max(v)``, tangential specific force within thrust
+and drag), then flies the response: a first-order lag, or with the roll-before-pull keys
+:func:`roll_pull_rows`, a lift direction rolled about the velocity and a load factor
+built along it over ``ROLL_PULL_SUBSTEPS`` substeps (the flown acceleration is their
+mean). Tables per altitude and the autopilot's energy protection apply when given. The
+keys are in docs/f16-task.md ("The F-16's kinematic twin against JSBSim")."""
 
 from __future__ import annotations
 

@@ -1,34 +1,12 @@
 """The fast reset of a JSBSim aircraft: the trim solved by Newton steps from a cached one.
 
-JSBSim's full trim (``do_trim(1)``) starts every control at the middle of its range and
-finds the seven trim controls one axis at a time, hundreds of model evaluations (11-14 ms
-of CPU for the F-16, ``scripts/bench_jsbsim.py``). A reset does not need that search: the
-trim of a start differs little from the trim of a nearby start. So a :class:`TrimCache`
-keeps, per cell of (speed, height, flight-path angle), the full trim's solution at the
-cell's node (flown north at the map origin) and the Jacobian of the trim residuals there
-(finite differences, once).
-A reset at any start in the cell then:
-
-1. sets the exact start (position, speed, heading, flight path: nothing snapped to the
-   node) and the node's trim controls, beta at 0 (:data:`ACTIVE`);
-2. takes chord-Newton steps ``x -= J^-1 r(x)`` on the six other controls until their
-   residuals are within a tenth of JSBSim's own trim tolerance (:data:`TOLERANCE`), each an
-   evaluation of the model with integration suspended and trim status on, as JSBSim's
-   trim evaluates it (its turbine then gives the steady thrust of the throttle);
-3. gives up after :data:`MAX_ITERATIONS` steps (the caller then runs the full trim).
-
-Controls and residuals are those of JSBSim's full trim (``FGTrim`` mode ``tFull``): alpha
-(wdot), throttle (udot), pitch trim (qdot), beta (heading minus ground track), phi (vdot),
-aileron (pdot), rudder (rdot). Speed and height are set as drawn and no control moves
-them; the residuals end at or below what the full trim leaves (its tolerance is 10x
-wider), so the episode that follows is the full trim's to what those residuals allow
-(``tests/test_jsbsim_fast_reset.py`` states and checks the tolerance).
-
-Every step is a deterministic function of the start: the node's trim is the full trim's
-(bit-identical whatever was flown before) and its Jacobian is computed from it in a fixed
-order, so a fast reset does not depend on what the FDM flew before, nor on which cell was
-filled first.
-"""
+A :class:`TrimCache` keeps, per cell of (speed, height, flight-path angle), JSBSim's full
+trim at the cell's node and the Jacobian of the trim residuals there. A reset at any start
+in the cell sets the exact start and the node's controls, takes chord-Newton steps on the
+full trim's controls until the residuals are within :data:`TOLERANCE`, and gives up after
+:data:`MAX_ITERATIONS` (the caller then runs the full trim). Every step is a deterministic
+function of the start, whatever the FDM flew before. The method, its tolerance and its
+cost are in docs/jsbsim.md (``tests/test_jsbsim_fast_reset.py`` checks the tolerance)."""
 
 from __future__ import annotations
 

@@ -1,34 +1,12 @@
 """Tacview flight recordings: episodes written as ACMI 2.2 text (``.acmi``).
 
 :class:`AcmiRecorder` is a :class:`~fdm_explorer.ground.telemetry.SampleSink`: it takes the
-samples of :class:`~fdm_explorer.ground.telemetry.EpisodeSampler` and writes a file that Tacview
-(and other ACMI readers) replays:
-
-- **header**: ``FileType=text/acmi/tacview``, ``FileVersion=2.2`` and the recording's
-  global properties (object ``0``): ``ReferenceTime`` (UTC), ``RecordingTime``, ``Title``,
-  ``DataSource``, ``DataRecorder``, ``Author`` (if given) and ``ReferenceLongitude`` /
-  ``ReferenceLatitude``: the first episode's map origin in whole degrees. Positions are
-  written relative to them, as Tacview recommends (shorter lines, full precision);
-- **time frames** ``#<seconds>`` since ``ReferenceTime``, increasing. Episodes follow one
-  another on this timeline, :data:`EPISODE_GAP_S` apart; an episode's samples are
-  decimated to ``rate_hz`` of simulated time (its first and last sample always kept);
-- **objects**, new ids for each episode: the UCAV ``T=lon|lat|alt|roll|pitch|yaw``
-  (degrees, metres; yaw is the true heading) with ``TAS`` [m/s] and ``Throttle`` (0..1),
-  blue; the target ``T=lon|lat|alt|roll|pitch|yaw`` with wings level, pitch the
-  flight-path angle and yaw its course (a point mass has no attitude of its own), red.
-  Both are removed (``-<id>``) at the episode's last sample;
-- **events**: a ``Bookmark`` at each episode's start naming the episode and ``what``
-  flew it, a ``Message`` at its end with its outcome (from the metrics present), and
-  ``LeftArea`` / ``Destroyed`` for an episode that ended out of bounds / crashed.
-
-The file is UTF-8 without byte-order mark, with ``\\n`` line ends. In text properties a
-comma is escaped as ``\\,`` and a line break becomes a space (one line per statement). A
-path ending in ``.zip.acmi`` is written as Tacview's compressed form: a zip archive holding
-the text as one ``.txt.acmi`` member.
-
-:func:`read_acmi` parses such files back (used by the tests, handy for scripts); it lives in
-:mod:`fdm_explorer.ground.acmi_reader` and is imported here.
-"""
+samples of :class:`~fdm_explorer.ground.telemetry.EpisodeSampler` and writes a file that
+Tacview (and other ACMI readers) replays: per episode the UCAV and the target as objects
+(positions relative to the first map origin, decimated to ``rate_hz``), a bookmark at its
+start and its outcome at its end. A path ending in ``.zip.acmi`` is written compressed.
+:func:`read_acmi` (from :mod:`fdm_explorer.ground.acmi_reader`) parses such files back.
+What the file holds is in docs/ground-tools.md ("Tacview")."""
 
 from __future__ import annotations
 

@@ -3,30 +3,11 @@
 The simulation advances one agent cycle ``tau`` at a time; ground tools (MAVLink,
 Tacview) want a smooth stream at their own rates. :class:`EpisodeSampler` keeps the
 states at both ends of the last cycle and gives :class:`Sample` objects at any time in
-between:
-
-- **positions and velocities**: the cubic Hermite curve through both ends' positions and
-  velocities: exact at the cycle ends for either back end, and within centimetres of
-  the kinematic back end's constant-acceleration path in between (SPEC §4; it moves over
-  the sphere, whose height bends a straight line by about ``x^2 / 2R``);
-- **attitude**: JSBSim's own Euler angles where it flies (interpolated over the cycle,
-  angles unwrapped); for the point-mass model derived from the motion, as a coordinated
-  aircraft would fly it: yaw is the track angle, pitch the flight-path angle (no angle of
-  attack is modelled) and roll the bank that puts the lift on the lateral load, the
-  angle of the specific force ``a - g`` about the velocity, measured from the upward
-  normal ``Z_c`` towards the right ``X_c`` (SPEC §2). Rolled past 90 deg is a pull
-  through negative g.
-- **geodetic**: WGS-84 through the scenario's origin with
-  :func:`~fdm_explorer.core.geometry.map_to_geodetic`, the conversion of the JSBSim back end
-  (exact at the cycle ends, linearised about the nearer end in between: ~1 mm);
-  ``alt_m`` is that height (the geoid is not modelled: it is given as the altitude above
-  mean sea level) and ``height_m`` the height above the map's ground (the origin's
-  altitude), the ground station's "relative altitude" above home.
-
-No wind blows: airspeed is the speed through the air for JSBSim (true airspeed) and the
-speed for the point mass. ``throttle`` is JSBSim's throttle position, for the point mass
-the tangential command mapped from ``[-1, 1]`` to ``[0, 1]``.
-"""
+between: positions and velocities on the cubic Hermite curve through both ends, JSBSim's
+attitude (or, for the point mass, that of a coordinated aircraft flying the motion), and
+WGS-84 coordinates through the scenario's origin (``alt_m`` the height, ``height_m`` above
+the map's ground). No wind blows; ``throttle`` is in ``[0, 1]``. docs/ground-tools.md
+("The pace" and the message tables) says how the tools see them."""
 
 from __future__ import annotations
 

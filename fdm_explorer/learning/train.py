@@ -1,34 +1,13 @@
 """Train a Soft Actor-Critic agent (stable-baselines3) on the tracking task (SPEC §8).
 
 :func:`train` starts a run of a :class:`~fdm_explorer.learning.settings.TrainConfig` (the
-settings, their files and checks: :mod:`fdm_explorer.learning.settings`); :func:`resume`
-continues one from its newest checkpoint (:mod:`fdm_explorer.learning.checkpoint`).
-
-A run directory (:func:`train`) holds:
-
-- ``config.toml``: the resolved configuration (``--config`` reads it back: the run again);
-- ``run.json``: command line, package versions, start time, how it collects (``collection``,
-  ``workers``, ``reset_trim``; config.toml holds them for a resume), each resume
-  (``resumes``: ``at``, ``from_step``, ``to_step``, ``collection``, ``command``,
-  checkpoints ``passed_over``), and at
-  the end ``result``
-  (env steps, episodes, gradient steps, training / validation wall-clock [s]); for a fine-tuning run
-  (``init_model``: the networks start from that trained model, see
-  :mod:`fdm_explorer.learning.finetune`) the model's absolute path and sha256 (also in config.toml);
-- ``episodes.jsonl``: one line per finished training episode (``episode``, ``timesteps``
-  and the metrics of :meth:`fdm_explorer.sim.metrics.EpisodeStats.episode`);
-- ``evaluations.json``: the periodic held-out evaluations (``seed``, ``episodes``,
-  ``history``: ``timesteps``, ``wall_s``, ``train_wall_s`` and the evaluation summary);
-- ``best_model.zip`` / ``best_model.json``: the best evaluated policy (by tracking success,
-  then capture rate, then MAR); ``final_model.zip``: the policy at the end;
-- ``tb/SAC_1/``: TensorBoard events (SB3's ``train/*`` beside ``rollout/*``, ``paper/*``,
-  ``eval/*`` and ``time/*``);
-- ``checkpoints/step-<T>/``: model, replay buffer, RNG states and progress, written
-  atomically every ``checkpoint_every`` steps (``checkpoints/latest`` names the newest).
-
-Seeds: see :mod:`fdm_explorer.learning.settings` (training episodes and the periodic
-evaluation never fly a seed of ``fdm-explorer evaluate``).
-"""
+settings, their files, checks and seeds: :mod:`fdm_explorer.learning.settings`);
+:func:`resume` continues one from its newest checkpoint
+(:mod:`fdm_explorer.learning.checkpoint`). A run directory holds ``config.toml`` (the run
+again with ``--config``), ``run.json`` (command, versions, resumes, ``result``),
+``episodes.jsonl``, ``evaluations.json``, ``best_model.zip`` / ``best_model.json`` (best
+by tracking success, then capture rate, then MAR), ``final_model.zip``, ``tb/SAC_1/`` and
+``checkpoints/step-<T>/`` (``checkpoints/latest`` the newest); docs/training.md has them."""
 
 from __future__ import annotations
 
