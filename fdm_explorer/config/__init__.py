@@ -1,29 +1,14 @@
 """Typed configuration: the scenario (map, episode, target) and the aircraft profiles.
 
-Both are TOML files. A scenario lives in ``fdm_explorer/scenarios/`` (or any path);
-aircraft profiles live in the repository's ``aircraft/`` folder (installed with the
-package). Every value is checked at load: an unknown key, a wrong type, a value out of
-range or values that do not fit together fail at once with one line naming the fields
-and what is allowed, e.g.::
-
-    ValueError: scenario 'explorer': episode.level = 7 is out of range [1, 4]
-
-Missing keys: a scenario file may leave out any key (or whole section); it then takes
-the default of the dataclasses below, which are the values of the shipped
-``scenarios/explorer.toml`` (a test keeps the two equal). An aircraft profile must give
-``n_f``, ``n_g`` and ``v_max_mps`` (and ``model`` in a ``[jsbsim]`` table); a missing
-one fails with one line naming it. ``name`` defaults to the file's stem.
-
-Combinations that are each in range but do not fit together are rejected too (see
-:data:`MAX_CORNER_FRACTION_OF_R`, :data:`MAX_EPISODE_STEPS` and :func:`check_fits`).
-
-Values the paper does not print (SPEC: *reconstructed*) live here, not in code.
-
-The package: :mod:`~fdm_explorer.config.schema` (the one validator),
-:mod:`~fdm_explorer.config.constants`, :mod:`~fdm_explorer.config.aircraft` (profiles) and
-:mod:`~fdm_explorer.config.scenario` (scenarios, loaded and resolved); their public names
-are importable from here.
-"""
+Both are TOML files: a scenario in ``fdm_explorer/scenarios/`` (or any path), aircraft
+profiles in the repository's ``aircraft/`` folder. Every value is checked at load; an
+unknown key, a wrong type, a value out of range or values that do not fit together
+(:func:`check_fits`) fail at once with one line naming the fields, e.g.
+``ValueError: scenario 'explorer': episode.level = 7 is out of range [1, 4]``. A scenario
+may leave out any key (the dataclasses' defaults are ``scenarios/explorer.toml``'s); a
+profile must give ``n_f``, ``n_g`` and ``v_max_mps``. Values the paper does not print
+(SPEC: *reconstructed*) live here, not in code; the public names of :mod:`.schema`,
+:mod:`.constants`, :mod:`.aircraft` and :mod:`.scenario` are importable from here."""
 
 from fdm_explorer.config.aircraft import (
     PROTECTION_KEYS,

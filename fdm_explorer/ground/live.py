@@ -1,27 +1,13 @@
 """Episodes flown live for ground tools: sampling, pacing and the input poll.
 
-:class:`LiveStream` plugs into :func:`fdm_explorer.evaluation.runner.run_episodes` (``stream=``):
-the episodes are then flown one at a time and, after every agent step, the stream hands
-its sinks (the MAVLink vehicle, a Tacview recorder) a :class:`~fdm_explorer.ground.telemetry.
-Sample` every :data:`TICK_S` of simulated time of the cycle just flown, each at its
-wall-clock time:
-
-- ``speed`` = 1 (the default of the command line): real time; ``speed`` = X: X times
-  real time; ``speed`` = ``math.inf`` (``--speed max``): as fast as it goes.
-- The simulated clock of the stream (``boot_s``) runs on across episodes, with
-  :data:`EPISODE_GAP_S` between them, so a ground station never sees time go backwards.
-- While it waits for the wall clock the stream polls its ``poller`` (the MAVLink
-  vehicle's input); at ``--speed max`` it polls once per agent step without waiting.
-- The pace flown is measured (:class:`PaceMeter`: simulated over wall-clock time, over
-  the last :data:`PACE_WINDOW_S` of wall clock); each new measure goes to ``on_pace``
-  (the vehicle's read-only ``SIM_PACE`` and, when below the requested pace by more than
-  :data:`PACE_TOLERANCE`, its STATUSTEXT), and the run's summary says it
-  (:meth:`PaceMeter.summary`).
-
-The cycle is computed first and then shown: the action of a step is chosen at the
-wall-clock time of the step's start, from what the policy (or an offboard peer) knew
-then, and the samples of the cycle follow at their times.
-"""
+:class:`LiveStream` plugs into :func:`fdm_explorer.evaluation.runner.run_episodes`
+(``stream=``): episodes are flown one at a time and after every agent step the stream
+hands its sinks (the MAVLink vehicle, a Tacview recorder) a
+:class:`~fdm_explorer.ground.telemetry.Sample` every :data:`TICK_S` of simulated time, each
+at its wall-clock time for ``speed`` X (``math.inf``: as fast as it goes). Its clock runs
+on across episodes (:data:`EPISODE_GAP_S` apart); it polls its ``poller`` while it waits;
+:class:`PaceMeter` measures the pace flown. The cycle is computed first, then shown.
+docs/ground-tools.md ("The pace") says what a user sees."""
 
 from __future__ import annotations
 

@@ -1,28 +1,14 @@
 """One trial of a sweep, as a Ray worker runs it (no Ray here: plain functions of the
 sweep's folder, which every node must reach).
 
-``DIR/trials/<id>/`` is the trial's run directory (``fdm-explorer train``'s, resumable
-with ``train --resume``); ``DIR/records/`` holds the sweep's own records of it:
-
-- ``<id>.attempts.jsonl``: one line per attempt as it starts (``attempt``, ``pid`` and
-  ``host`` of the worker process, ``at``, what it found: ``new``, ``resume`` from step,
-  ``trained``), and one per failure the driver saw (``error``);
-- ``<id>.json``: the trial's record once it finished (status ``ok``, ``rows``: its
-  result row per test task, ``files``: the sha256 of each file of its run directory's
-  top level: models, config.toml, run.json, evaluations.json...) or ran out of attempts
-  (``failed``, its last error): :func:`finished` reads it, :func:`damaged` checks the
-  files against it.
-
-These records are the package's one resume store: the experiments that keep their own
-plan (``reproduce --jobs``, ``transfer``) record each finished run and evaluation here
-too (:func:`write_record`, :func:`record_once`), in their own folder's ``records/``.
-
-A trial found with a checkpoint resumes from it (a worker killed mid-trial costs at most
-the steps since its last checkpoint); a run directory without any checkpoint starts
-again (its folder emptied holding its lock: never while another process trains in it);
-a completed training is only evaluated. The selected model (``best_model.zip``,
-else ``final_model.zip``) then flies the sweep's held-out test episodes.
-"""
+``DIR/trials/<id>/`` is the trial's run directory (resumable with ``train --resume``);
+``DIR/records/`` holds ``<id>.attempts.jsonl`` (one line per attempt and failure) and
+``<id>.json`` (the finished record: status, result rows, sha256 of the run's files;
+:func:`finished` reads it, :func:`damaged` checks the files). These records are the
+package's one resume store: ``reproduce --jobs`` and ``transfer`` record here too
+(:func:`write_record`, :func:`record_once`). A trial resumes from its checkpoint, starts
+again without one, and is only evaluated once trained; its selected model then flies the
+sweep's test episodes. The folder is described in docs/sweeps.md."""
 
 from __future__ import annotations
 

@@ -1,31 +1,14 @@
 """Offboard control: SET_POSITION_TARGET_LOCAL_NED setpoints flown through the shared command.
 
-A setpoint in ``MAV_FRAME_LOCAL_NED`` (the vehicle's LOCAL_POSITION_NED frame: x north,
-y east, z down about the origin) may use its position, its velocity and its acceleration
-fields, each group all three or none (:func:`setpoint_rejection`); MAVSDK's
-``set_acceleration_ned``, ``set_velocity_ned``, ``set_position_ned`` and their
-combinations send such masks. Every setpoint becomes one acceleration [m/s^2, NED] by a
-stated outer loop (:func:`outer_loop`), as PX4's controllers take position and velocity
-as feed-forward to the next loop:
-
-- position ``p_sp``: a velocity demand ``v_sp = v_ff + K_p (p_sp - p)``, its speed held to
-  the aircraft's envelope ``[v_min, v_max]`` (a fixed wing flies through a point, it
-  cannot stop on it), :data:`POSITION_GAIN_PER_S`;
-- velocity ``v_sp`` (sent, or from the position loop): ``a = a_ff + K_v (v_sp - v)``,
-  :data:`VELOCITY_GAIN_PER_S`;
-- acceleration ``a_ff`` alone: flown as sent.
-
-The acceleration goes through the shared action
-(:meth:`~fdm_explorer.core.command.AccelerationCommand.to_action`, turn direction kept), so
-the overload limits apply to every kind of setpoint. Yaw and yaw rate are not flown (a
-fixed wing's heading follows its velocity; said once in a STATUSTEXT). A setpoint that
-cannot be flown is rejected with a STATUSTEXT naming the field (the frame, a group used in
-part, a force, a value that is not finite).
-
-``OFFB_TIMEOUT`` is wall-clock time (:attr:`Offboard.clock`, ``time.monotonic``): with no
-accepted setpoint for that long the command is zero acceleration, said in a STATUSTEXT, at
-any ``--speed`` (a peer sending at 20 Hz of wall clock keeps control at ``--speed 20``).
-"""
+A setpoint in ``MAV_FRAME_LOCAL_NED`` (x north, y east, z down about the origin) may use
+its position, velocity and acceleration fields, each group all three or none
+(:func:`setpoint_rejection`, as MAVSDK's ``set_*_ned`` send them). :func:`outer_loop`
+turns it into one acceleration [m/s^2, NED] (position gain :data:`POSITION_GAIN_PER_S`,
+velocity gain :data:`VELOCITY_GAIN_PER_S`, feed-forward as in PX4), flown through the
+shared action, so the overload limits apply. Yaw is not flown; a setpoint that cannot be
+flown is rejected with a STATUSTEXT naming the field. With no accepted setpoint for
+``OFFB_TIMEOUT`` s of wall clock (:attr:`Offboard.clock`) the command is zero acceleration.
+docs/ground-tools.md ("Fly it from outside") has the loop in full."""
 
 from __future__ import annotations
 
