@@ -1,26 +1,13 @@
 """The figures of a training run directory (``fdm-explorer plot RUN_DIR``), as PNG.
 
-From what ``fdm-explorer train`` writes (docs/training.md, the run directory):
-
-- ``mar.png``: the mean accumulated reward against training episodes, each point the mean
-  of a block of :data:`~fdm_explorer.sim.metrics.MAR_BLOCK_EPISODES` (40) episodes' mean
-  rewards, from ``episodes.jsonl`` (the paper's Fig. 6);
-- ``bha.png``: the mean behaviour angle in the same blocks (Fig. 7);
-- ``trajectories.png``: top views of the first evaluation episodes of a seed (held-out:
-  evaluation seeds are < 2**32, training episodes fly seeds >= 2**32) flown by the run's
-  model, altitude written along the tracks (Fig. 8);
-- ``map.png``: the 3-D map with both aircraft's tracks of one of those episodes (the first
-  with a capture, else the first) and the capture sphere of radius ``d_th`` around the
-  target at the first capture, else at the closest approach (Fig. 1).
-
-The model is the run's ``best_model.zip``, else ``final_model.zip``, else the latest
-checkpoint's ``model.zip``; the scenario it flies is the run's ``config.toml`` (keys
-``dynamics``, ``level``, ``target``, ``scenario``, ``boundary``, ``aircraft`` and
-``cycle_s``, the operating cycle [s]; ``tau`` there is SAC's soft-update rate, not the
-cycle). A key left out takes the default (the scenario's value, the kinematic back end).
-A block shorter than 40 episodes (the last one, or a tiny run's only one) is drawn as the
-mean of the episodes it has.
-"""
+From what ``fdm-explorer train`` writes (docs/training.md, the run directory): ``mar.png``
+and ``bha.png``, the mean accumulated reward and behaviour angle in blocks of
+:data:`~fdm_explorer.sim.metrics.MAR_BLOCK_EPISODES` training episodes (the paper's Figs.
+6, 7); ``trajectories.png``, top views of the first held-out evaluation episodes (Fig. 8);
+``map.png``, the 3-D map of one of them with the capture sphere (Fig. 1). The model is the
+run's ``best_model.zip``, else ``final_model.zip``, else the latest checkpoint's; the
+scenario it flies is the run's ``config.toml`` (``cycle_s`` the cycle; ``tau`` there is
+SAC's soft-update rate), a key left out taking its default."""
 
 from __future__ import annotations
 

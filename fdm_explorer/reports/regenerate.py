@@ -1,26 +1,13 @@
 """Every shipped number from one command: ``python -m fdm_explorer.reports.regenerate``.
 
-Each file under ``data/`` (and the docs tables written from them) is made by one step
-below, which runs the step's command from the checkout's root. A step is up to date when
-the sha256 of its inputs (its script, its model files and the package code that flies
-it, see :data:`STEPS`) and of its outputs are those recorded in ``data/regenerate.json``
-when it last ran; ``regenerate`` runs the steps that are not (or those named), in order,
-and prints each one's wall time. ``--list`` shows each step's state.
-
-``--check`` (what CI runs) trains and writes nothing: for each step with a fast subset it
-flies that subset again and compares it with what is shipped, figure by figure (the
-level-3 agent and the best law on their 1000 test episodes, the first JSBSim test
-episodes of the F-16 agent, the targets' face statistics); exit 1 on any difference. A
-step can be *deferred* (``--defer STEP --reason TEXT``: its shipped files are known to be
-older than the code, e.g. a JSBSim re-fly that needs more CPU than a session has); it is
-then reported, not checked, until it runs again.
-
-``twin-vs-jsbsim`` reads JSBSim's rows from ``runs/jsbsim-evaluations.json``, which the
-``jsbsim-agent`` step (before it) fills and keys by the code that flew them.
-
-Steps that train (``transfer``, ``sweep-paper``) run only when named: each is an hour or
-more of CPU (their commands are in ``data/README.md``).
-"""
+Each file under ``data/`` (and the docs tables written from them) is made by one step of
+:data:`STEPS`, run from the checkout's root. A step is up to date when the sha256 of its
+inputs (script, models, the package code that flies it) and outputs are those recorded in
+``data/regenerate.json``; ``regenerate`` runs the others (or those named) in order, and
+``--list`` shows each step's state. ``--check`` (CI) writes nothing: it flies each step's
+fast subset again and compares it figure by figure (exit 1 on a difference); a step
+``--defer``-ed is reported, not checked. Steps that train (``transfer``, ``sweep-paper``)
+run only when named (their commands are in ``data/README.md``)."""
 
 from __future__ import annotations
 

@@ -36,20 +36,9 @@ class Autopilot(Guidance, FastLoop):
         v_min_mps, v_max_mps: speed limits [m/s] the autopilot protects.
         dt_s: FDM step [s] (the inner loops' sample time).
 
-    Load-factor protection (every FDM step; docs/autopilot.md): the nz reference stops at
-    the g-limit ``n_f - nz_limit_margin_g``; a g-limiter adds nose-down (nose-up) elevator
-    in proportion to the watched load's excess over ``+-`` that limit and freezes the nz
-    integrator; the roll authority shrinks with the g headroom (at once; it comes back at
-    ``aileron_recovery_per_s``) and the speed brake stays in at high g. Measured, this
-    holds ``|Nz| <= n_f + 0.1 g`` (``NZ_TOL_G`` in the tests).
-
-    Speed protection (docs/autopilot.md): the speed reference stays within
-    ``[v_min + speed_ref_margin_mps, v_max - speed_ref_margin_mps]`` (full afterburner below
-    that floor); on the speed predicted ``v_protect_lead_s`` ahead, the nz ceiling ramps
-    down to ``nz_max_at_v_min_g`` and the flight-path angle limit down to
-    ``gamma_max_at_v_min_deg`` as it approaches v_min, so sustained hard turns and steep
-    climbs cannot bleed the speed below v_min.
-    """
+    It protects the load factor (``|Nz| <= n_f + 0.1 g``, ``NZ_TOL_G`` in the tests) and the
+    speed (the reference within the speed limits, less at high load and near v_min); the
+    protections are in docs/autopilot.md."""
 
     def __init__(
         self, gains: AutopilotGains, n_f: float, v_min_mps: float, v_max_mps: float, dt_s: float
