@@ -1,24 +1,13 @@
 """The ``fdm-explorer`` command line: ``demo``, ``evaluate``, ``baselines``, ``compare-dynamics``,
 ``replay``, ``train``, ``plot``, ``reproduce``, ``transfer``, ``sweep``, ``report``.
 
-Every subcommand takes the scenario options (``--scenario``, ``--level``, ``--tau``,
-``--target``, ``--boundary``, ``--aircraft``, ``--episodes``, ``--seed``); a value left out
-is the scenario's. Flag names mean one thing everywhere: ``--json`` prints JSON to stdout,
-``--json-out PATH`` writes it to a file, ``--figure PATH`` names the figure written.
-
-Errors: bad input (an option or configuration value out of range, an unknown name, an
-output path that cannot be written, checked before anything flies) ends with one line
-``fdm-explorer: error: ...`` on stderr and exit status 2; a failure while running (a
-file system or JSBSim error) one line and status 1; Ctrl-C one line and status 130. An
-unexpected exception (a bug) prints one line too, with the hint to rerun with
-``FDM_EXPLORER_TRACEBACK=1`` set, which shows the full traceback of any error.
-
-Layout: this module holds :func:`main` (the error contract), the parser and
-:data:`COMMANDS`, the table of subcommand modules; each of those (``cli/demo.py``...) has
-``add_parser(subparsers)`` and ``run(args) -> int`` side by side. The options several
-commands share are in :mod:`fdm_explorer.cli.options`, the checks made before anything
-flies in :mod:`fdm_explorer.cli.common`.
-"""
+This module holds :func:`main` (the error contract of docs/cli.md: exit 2 for bad input,
+1 for a failure while running, 130 on Ctrl-C, one line each; ``FDM_EXPLORER_TRACEBACK=1``
+shows the traceback), the parser and :data:`COMMANDS`, the table of subcommand modules;
+each of those (``cli/demo.py``...) has ``add_parser(subparsers)`` and ``run(args) -> int``.
+The options several commands share (the scenario options, ``--json``, ``--json-out``,
+``--figure``) are in :mod:`fdm_explorer.cli.options`, the checks made before anything
+flies in :mod:`fdm_explorer.cli.common`."""
 
 from __future__ import annotations
 

@@ -3,22 +3,12 @@ kernel that calls JSBSim's C++ directly (``FGFDMExec::Run``,
 ``SGPropertyNode::getDoubleValue`` / ``setDoubleValue``), so an FDM step costs the FDM's
 own time and no Python.
 
-The Python loop costs ~5-6 us per FDM step (a third of the bare ``fdm.run()``: the
-reads, writes and arithmetic in the interpreter); the kernel does the same arithmetic in
-the same order on the same IEEE doubles (numba without fastmath: no reassociation, no
-fused multiply-add; ``cos`` and ``pow`` from the same libm), so a trajectory is
-bit-for-bit the Python loop's (``tests/test_jsbsim_native.py`` compares them state by state).
-
-How it reaches the C++: the jsbsim wheel exports the three methods' symbols (found with
-ctypes in its extension module); the C++ object behind a Python ``FGFDMExec`` or
-``FGPropertyNode`` is read from the Cython object (``thisptr``), located and checked by
-:func:`native_pointers` against the Python API before it is used: ``FGFDMExec`` holds it
-twice (``baseptr == thisptr``) and ``GetSimTime`` through it must give
-``get_sim_time()``; two Python nodes of one property must hold one pointer, and its
-``getDoubleValue`` must give ``get_double_value()``. Where anything does not hold (another
-jsbsim build, no numba, ``FDM_EXPLORER_NO_JIT=1``, ``FDM_EXPLORER_PYTHON_LOOP=1``) the
-back end flies the Python loop (:func:`native_available` says which and why).
-"""
+The kernel does the Python loop's arithmetic in the same order on the same doubles (no
+fastmath), so a trajectory is bit-for-bit the Python loop's (``tests/test_jsbsim_native.py``).
+The C++ objects are read from the Cython objects and checked by :func:`native_pointers`
+against the Python API before use; where anything does not hold (another jsbsim build, no
+numba, ``FDM_EXPLORER_NO_JIT=1``, ``FDM_EXPLORER_PYTHON_LOOP=1``) the back end flies the
+Python loop (:func:`native_available` says why). docs/benchmarks.md gives its cost."""
 
 from __future__ import annotations
 

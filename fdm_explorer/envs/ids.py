@@ -1,24 +1,14 @@
 """The registered task ids: one per task, each giving the observation its agents expect.
 
-- ``fdm_explorer/Explorer-v0``: the paper's task (``explorer``), 12 observations
-  (``paper``), kinematic by default; the agents ``sac-kinematic-level<L>``;
+- ``fdm_explorer/Explorer-v0``: the paper's task (``explorer``), 12 observations, kinematic
+  by default, every argument of :class:`~fdm_explorer.envs.explorer.ExplorerEnv`;
 - ``fdm_explorer/ExplorerF16-v0``: the F-16 task (``explorer-f16``) on JSBSim, 19
-  observations (``aircraft``); the agent ``sac-jsbsim-level3``;
-- ``fdm_explorer/ExplorerF16Twin-v0``: the same task on the F-16's kinematic twin
-  (aircraft ``f16-twin``), 19 observations.
+  observations (``aircraft``);
+- ``fdm_explorer/ExplorerF16Twin-v0``: the same task on the kinematic twin ``f16-twin``.
 
-``Explorer-v0`` is the paper's task and takes every argument of
-:class:`~fdm_explorer.envs.explorer.ExplorerEnv` (``dynamics="jsbsim"`` flies the paper's
-12-value task on the F-16). The two F-16 ids fix the back end and the 19-value
-``aircraft`` observation: following Gymnasium's convention that an id names one task,
-``gym.make`` with a ``dynamics`` or a scenario that contradicts them is refused in one line
-naming the id that fits (:func:`check_task`). They take the other arguments (level,
-target, tau, aircraft, boundary, a scenario of the ``aircraft`` observation such as the
-ablations in ``data/ablation/``).
-
-:func:`env_id_for` names the id of a back end and an observation layout: what an agent
-of that layout must be flown on.
-"""
+The F-16 ids fix the back end and the observation: a ``dynamics`` or scenario that
+contradicts them is refused in one line naming the id that fits (:func:`check_task`).
+:func:`env_id_for` names the id an agent of a back end and observation layout flies on."""
 
 from __future__ import annotations
 

@@ -1,24 +1,12 @@
 """Per-episode metrics (SPEC §7) accumulated step by step for ``n`` episodes, and summaries.
 
-Per episode:
-
-- ``captured``: ``d <= d_th`` reached before the time limit (the paper's "success");
-- ``time_to_capture_s``: simulated time of the first step in capture (None if never);
-- ``hold_ratio``: share of the steps from capture on with ``d <= d_th`` (0 if never);
-- ``tracking_success``: captured, still in track when the 400 s run out (an episode ended
-  by leaving the map, a crash or a divergence is no success) and ``hold_ratio >= 0.9``;
-- ``mean_reward``, ``episode_return``, ``mean_distance_m``, ``final_distance_m``;
-- ``bha_mean``: mean behaviour angle ``arccos(u . n) / pi`` in [0, 1] with ``u`` the unit
-  acceleration command and ``n`` the unit line of sight to the target after the move (as
-  the authors compute it); < 0.5 means toward the target. Where either is undefined (zero
-  command, UCAV on the target) the step counts 0.5;
-- ``face_share``: share of the steps that end with the UCAV on a map face (or beyond it,
-  the last step of an ``out_of_bounds`` episode); under ``clip`` the authors' random
-  agent spends ~7.5 % of its steps there;
-- ``nz_max_abs``, ``ny_max_abs``: largest achieved load factors [g];
-- ``control_effort``: mean squared action norm per step;
-- ``termination``: ``time_limit``, ``out_of_bounds``, ``crashed`` or ``diverged``.
-"""
+Per episode: ``captured``, ``time_to_capture_s``, ``hold_ratio``, ``tracking_success``
+(captured, still in track at the time limit and ``hold_ratio >= 0.9``), ``mean_reward``,
+``episode_return``, ``mean_distance_m``, ``final_distance_m``, ``bha_mean`` (behaviour
+angle in [0, 1], < 0.5 toward the target), ``face_share``, ``nz_max_abs`` /
+``ny_max_abs`` [g], ``control_effort`` and ``termination`` (``time_limit``,
+``out_of_bounds``, ``crashed`` or ``diverged``). Their definitions are in
+docs/environment.md ("Episode metrics")."""
 
 from __future__ import annotations
 
