@@ -4,22 +4,12 @@ ones skipped, a failed one retried. The experiments that keep their own plan
 (``reproduce --jobs``, ``transfer --address``) run their trainings on it too
 (:func:`ray_map`).
 
-The driver (this process) submits every unfinished task at once and lets Ray schedule
-them on the cluster's free CPUs; it waits on them with ``ray.wait`` and writes each
-result row as it arrives. Retries are the driver's, not Ray's (tasks have
-``max_retries=0``): a failed attempt (an exception in the trial, or its worker process
-killed: ``WorkerCrashedError``) is recorded with its error in the trial's attempts record
-and submitted again, up to ``retries`` more times; the new attempt resumes the training
-from its last checkpoint. A trial whose own error is a ``ValueError`` (bad input, which
-no retry changes; the sweep command checks every trial's configuration before Ray
-starts, so this is rare) is not retried. A trial out of attempts is recorded ``failed``
-and the others go on. ``results.csv`` is rewritten from the records after every result.
-
-With no ``address`` a local Ray starts on ``cpus`` CPUs (default: this machine's) and is
-shut down at the end; ``address`` (``auto``, ``HOST:PORT``, ``ray://HOST:PORT``) joins a
-running cluster and leaves it running. The sweep folder must then be on a file system
-that every node reaches under the same path (see docs/sweeps.md).
-"""
+The driver submits every unfinished task at once, waits on them with ``ray.wait`` and
+writes each result row as it arrives (``results.csv`` rewritten from the records). Retries
+are the driver's (``max_retries=0``): a failed attempt is recorded and resubmitted up to
+``retries`` times, resuming from its checkpoint; a ``ValueError`` is not retried. With no
+``address`` a local Ray starts on ``cpus`` CPUs; an ``address`` joins a running cluster
+(docs/sweeps.md)."""
 
 from __future__ import annotations
 
