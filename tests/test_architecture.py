@@ -292,6 +292,36 @@ def test_hot_loops_exist():
             )
 
 
+#: The longest module or class docstring, in lines: a docstring says what the module or
+#: class is for and how to use it; reference tables, measurements and history live in docs/.
+MAX_DOCSTRING_LINES = 22
+#: Docstrings that are a manual on purpose: Gymnasium documents an env in its class
+#: docstring (``help(env)``), and tests/test_config.py checks the numbers it quotes.
+DOCSTRING_MANUALS = {"fdm_explorer.envs.explorer:ExplorerEnv"}
+
+
+def docstring_lines() -> dict[str, int]:
+    """Lines of every module and class docstring of the package, by ``module[:Class]``."""
+    found = {}
+    for mod, tree in TREES.items():
+        nodes = [(mod, tree)]
+        nodes += [(f"{mod}:{n.name}", n) for n in ast.walk(tree) if isinstance(n, ast.ClassDef)]
+        for key, node in nodes:
+            doc = ast.get_docstring(node)
+            if doc:
+                found[key] = len(doc.splitlines())
+    return found
+
+
+def test_module_and_class_docstrings_stay_short():
+    found = docstring_lines()
+    assert DOCSTRING_MANUALS <= set(found), "a docstring manual names a real class"
+    long = {
+        k: n for k, n in found.items() if n > MAX_DOCSTRING_LINES and k not in DOCSTRING_MANUALS
+    }
+    assert not long, f"docstrings over {MAX_DOCSTRING_LINES} lines (move detail to docs/): {long}"
+
+
 def test_sb3_and_torch_only_where_learning_lives():
     bad = []
     for name, tree in TREES.items():

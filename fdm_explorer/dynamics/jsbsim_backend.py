@@ -66,24 +66,16 @@ class JsbsimDynamics:
             ``profile.autopilot`` the raw gains).
         geo: geodetic origin of the map frame.
         root_dir: JSBSim data root; default ``jsbsim.get_default_root_dir()``.
-
-        start_heights_m: ``(lowest, highest)`` height [m] the caller will start aircraft at
-            (e.g. the scenario's spawn band); checked against the start envelope here, so
-            that a band the aircraft can never be flown in fails at construction.
+        start_heights_m: ``(lowest, highest)`` height [m] the caller will start aircraft at,
+            checked against the start envelope (:meth:`check_start`) at construction.
         fast_reset: reset by the fast path (:attr:`fast_reset`) instead of the full trim.
 
     Arrays (float64, updated in place): ``pos_m`` (n, 3) map ENU [m] (h above the map's
-    ground), ``vel_mps`` (n, 3) ENU [m/s], ``acc_mps2`` (n, 3) mean ENU acceleration over
-    the last agent step [m/s^2], ``nz``/``ny`` (n,) max-|.| signed load factors over the
-    last agent step [g], ``status`` (n,) int8 :class:`Status`.
-
-    Start envelope (:meth:`check_start`, every :meth:`reset`): height above the map's
-    ground in ``(CRASH_HEIGHT_M, start_h_max_m]`` (``start_h_max_m``: the profile's
-    ``jsbsim.ceiling_m`` above sea level less ``geo.ground_alt_m``, at most
-    ``MAX_PLAUSIBLE_HEIGHT_M``) and speed in the profile's ``[v_min_mps, v_max_mps]``.
-    Construction also checks ``start_heights_m`` and the profile's start speed against it.
-    :meth:`step` before every aircraft has been reset once raises :class:`ResetNeeded`.
-    """
+    ground), ``vel_mps`` (n, 3) [m/s], ``acc_mps2`` (n, 3) mean acceleration over the last
+    agent step [m/s^2], ``nz``/``ny`` (n,) signed peak load factors [g], ``status`` (n,) int8
+    :class:`Status`. Starts must lie in the start envelope (height in ``(CRASH_HEIGHT_M,
+    start_h_max_m]``, below the profile's ceiling; speed in its range); :meth:`step` before
+    every aircraft has been reset once raises :class:`ResetNeeded`."""
 
     can_clip = False  # a real aircraft cannot be clipped to the map
 
