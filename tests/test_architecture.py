@@ -294,7 +294,7 @@ def test_hot_loops_exist():
 
 #: The longest module or class docstring, in lines: a docstring says what the module or
 #: class is for and how to use it; reference tables, measurements and history live in docs/.
-MAX_DOCSTRING_LINES = 22
+MAX_DOCSTRING_LINES = 19
 #: Docstrings that are a manual on purpose: Gymnasium documents an env in its class
 #: docstring (``help(env)``), and tests/test_config.py checks the numbers it quotes.
 DOCSTRING_MANUALS = {"fdm_explorer.envs.explorer:ExplorerEnv"}

@@ -2,22 +2,13 @@
 
 :class:`ParallelVectorEnv` holds ``num_envs`` sub-environments as ``workers`` spawned
 processes, each stepping one :class:`~fdm_explorer.envs.vector.ExplorerVectorEnv` of its
-share (SAME_STEP autoreset) behind a pipe, as SB3's ``SubprocVecEnv`` does with one env
-per process. It has ExplorerVectorEnv's SAME_STEP interface (``reset(seed=, options=)``,
-``step(actions)``, the spaces, ``num_envs``), with the workers' arrays concatenated in
-order and their object arrays (``episode_metrics``, ``final_obs`` and their ``_`` masks)
-merged, so :class:`~fdm_explorer.learning.vec_env.SB3VecEnv` steps it unchanged.
-
-Seeding: ``reset(seed=s)`` seeds sub-environment ``j`` with ``s + j`` whatever the
-workers (:func:`worker_seed`, Gymnasium's rule), so a run flies the episodes of an
-in-process ExplorerVectorEnv seeded with ``s`` (each sub-environment
-draws its own stream). Worker ``k`` holds sub-environments ``split_envs(n, w)[k]``.
-
-Worth it for JSBSim (~0.7 ms per agent step and FDM); the kinematic back end steps 32
-envs in microseconds, far less than a pipe round trip. :meth:`ParallelVectorEnv.step_send`
-and :meth:`~ParallelVectorEnv.step_recv` split a step, so that this process can work
-(SAC's updates, ``collection = "overlapped"``) while the workers fly it.
-"""
+share behind a pipe, as SB3's ``SubprocVecEnv`` does. It has ExplorerVectorEnv's SAME_STEP
+interface, the workers' arrays concatenated in order, so
+:class:`~fdm_explorer.learning.vec_env.SB3VecEnv` steps it unchanged. ``reset(seed=s)``
+seeds sub-environment ``j`` with ``s + j`` whatever the workers (:func:`worker_seed`).
+:meth:`~ParallelVectorEnv.step_send` and :meth:`~ParallelVectorEnv.step_recv` split a step,
+so this process can work while the workers fly it. Worth it for JSBSim, not for the
+kinematic back end (docs/benchmarks.md)."""
 
 from __future__ import annotations
 

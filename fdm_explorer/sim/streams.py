@@ -1,23 +1,13 @@
 """Random streams: one generator per episode slot, so an episode's draws are its own.
 
 SPEC §7: episode ``i`` of seed ``s`` is fixed by ``(s, i)`` alone. Every random draw of an
-episode (the UCAV's and the target's start, a mixture's model, a weave's phase, a random
-target's turns) comes from the generator of its row of the batch, never from one shared
-by the batch; so the same episode comes out whatever else is flown beside it (episode
-count, chunk, worker processes).
-
-Two ways to give the rows their generators:
-
-* an evaluation: episode ``i`` of seed ``s`` draws from :func:`episode_generator` ``(s,
-  i)``, numpy's ``SeedSequence(s, spawn_key=(i, stream))`` (the ``i``-th independent
-  child stream of ``s``, as ``SeedSequence(s).spawn`` gives it); a baseline policy's own
-  draws (``random``, ``uniform``) use ``stream`` :data:`POLICY_STREAM` of the same
-  episode, so they nest too;
-* a vector env: Gymnasium's rule, ``reset(seed=s)`` seeds sub-environment ``j`` with
-  ``s + j`` (``gymnasium.utils.seeding.np_random``), so sub-environment ``j`` of a vector
-  env flies what ``ExplorerEnv.reset(seed=s + j)`` flies, and each sub-environment's
-  later episodes come from its own generator.
-"""
+episode (starts, a mixture's model, a weave's phase, a random target's turns) comes from
+its row's generator, so the same episode comes out whatever is flown beside it. An
+evaluation's episode ``i`` draws from :func:`episode_generator` ``(s, i)``
+(``SeedSequence(s, spawn_key=(i, stream))``; a baseline's own draws use
+:data:`POLICY_STREAM`); a vector env follows Gymnasium: ``reset(seed=s)`` seeds
+sub-environment ``j`` with ``s + j``, each then drawing its later episodes from its own
+generator."""
 
 from __future__ import annotations
 

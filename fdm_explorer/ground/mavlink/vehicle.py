@@ -100,24 +100,17 @@ class Vehicle(LinkState):
 
     Args:
         url: pymavlink connection string (:func:`check_url`).
-        scenario, profile, dynamics: what flies (parameters, home, messages); a replay
-            gives ``scenario = profile = None`` and the ``params`` and ``origin`` (home) of
-            its log instead.
-        tlog: path of a ``.tlog`` recording every frame sent and received, stamped with
-            the vehicle's clock (the wall time of the start plus the simulated time).
+        scenario, profile, dynamics: what flies (parameters, home, messages); a replay gives
+            ``scenario = profile = None`` and the ``params`` and ``origin`` of its log.
+        tlog: path of a ``.tlog`` recording every frame sent and received.
         signing_key: 32-byte MAVLink 2 secret key (signing on, link id 0).
         offboard: fly ``SET_POSITION_TARGET_LOCAL_NED`` setpoints (mode OFFBOARD).
-        speed: the run's pace (``SIM_SPEED``); ``on_speed`` is called when a ground
-            station sets it.
+        speed: the run's pace (``SIM_SPEED``); ``on_speed`` is called when a station sets it.
         on_log: where the vehicle's log lines go (default: the module logger).
-        wall_clock_limit: hold each stream to its wall-clock ceiling on the wire
-            (:class:`~fdm_explorer.ground.mavlink.messages.WallClockLimit`); False sends
-            every due message, at any ``--speed`` (a peer that takes any rate: a test's).
-        idle_input: outside an episode, read the input from the heartbeat's thread once
-            the run has not polled for :data:`IDLE_POLL_AFTER_S`; False: only
-            :meth:`poll` reads it (a test that counts what each poll reads).
-        clock: the wall clock [s] of the STATUSTEXT rate limit (a test's, not to wait).
-    """
+        wall_clock_limit: hold each stream to its wall-clock ceiling (False: send every due
+            message at any ``--speed``); idle_input: outside an episode, read the input from
+            the heartbeat's thread after :data:`IDLE_POLL_AFTER_S` (False: only :meth:`poll`);
+            clock: the wall clock [s] of the STATUSTEXT rate limit (tests set these)."""
 
     def __init__(
         self,
