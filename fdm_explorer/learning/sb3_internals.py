@@ -15,9 +15,8 @@ where SB3 has no public API for what the run needs. Everything else uses SB3's p
   the other, with no hook between a step's ``step_async`` and its ``step_wait``; the
   overlapped SAC defers ``train`` (SB3 calls it by keyword) to the next env step, where
   the env's ``between_steps`` runs it (:class:`fdm_explorer.learning.vec_env.SB3VecEnv`).
-- :func:`lean`: SAC's ``train`` (the gradient steps) rewritten for a small MLP on a CPU
-  (``sac_update = "lean"``): :class:`LeanUpdates`; its replay sample reads SB3's buffer
-  arrays (:func:`lean_sample`).
+- :func:`lean`: SAC's gradient steps for a small MLP on a CPU (``sac_update = "lean"``,
+  :class:`LeanUpdates`), sampling SB3's buffer arrays directly (:func:`lean_sample`).
 """
 
 from __future__ import annotations
