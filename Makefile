@@ -1,6 +1,6 @@
 # Entry points; each creates and fills .venv on first use (pinned by constraints.txt).
 #   make demo      - the main job: fly the best available policy, print metrics, draw a track
-#   make test      - lint (ruff) and the test suite less its slow tests (minutes)
+#   make test      - lint (ruff, mypy) and the test suite less its slow tests (minutes)
 #   make test-slow - the slow tests only (SIGKILL runs, full re-flies, real ground peers)
 #   make test-all  - both (what CI runs: .ci/run)
 #   make check-data - fly a fast subset of every shipped number again and compare (CI too)
@@ -30,6 +30,7 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy fdm_explorer
 
 test: lint
 	$(BIN)/pytest -m "not slow"
