@@ -28,7 +28,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from gymnasium import spaces
@@ -36,7 +36,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 #: How worker processes start: 'spawn' (JSBSim and torch do not survive ``fork``).
-MP_CONTEXT = "spawn"
+MP_CONTEXT: Final = "spawn"
 #: Seconds to wait for a worker to stop on close() before it is killed.
 JOIN_TIMEOUT_S = 10.0
 #: Seconds to wait for a worker to answer one command (building an FDM takes ~0.1 s each).

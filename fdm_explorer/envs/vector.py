@@ -172,9 +172,9 @@ class ExplorerVectorEnv(VectorEnv):
         rows = range(self.num_envs) if mask is None else np.flatnonzero(mask).tolist()
         gens = None if seed is None else gym_generators(check_env_seed(seed, self.num_envs), rows)
         obs = self.sim.reset(gens, mask, ucav_state=ucav, target_state=tgt)
-        rows = slice(None) if mask is None else mask
-        self._ended[rows] = False
-        self._autoreset[rows] = False
+        sel = slice(None) if mask is None else mask
+        self._ended[sel] = False
+        self._autoreset[sel] = False
         return obs, {"distance_m": self._distance_m()}
 
     def get_rng_state(self) -> list[Any]:

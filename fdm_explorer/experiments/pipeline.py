@@ -53,7 +53,7 @@ def load_pipeline(source: str) -> tuple[Path, list[Stage]]:
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"pipeline {str(path)!r}: not TOML ({exc})") from None
-    stages = []
+    stages: list[Stage] = []
     for i, s in enumerate(raw.get("stage", [])):
         name, train, init = s.get("name"), s.get("train"), s.get("init")
         if not isinstance(name, str) or not name or "/" in name:

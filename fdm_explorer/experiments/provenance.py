@@ -36,8 +36,8 @@ def model_cost(path: Path) -> dict[str, Any] | None:
         return None
     # (run.json and checkpoints say train_wall_s / eval_wall_s, a shipped agent's report
     # train_s / validation_s)
-    train_s = result.get("train_wall_s", result.get("train_s", 0.0))
-    eval_s = result.get("eval_wall_s", result.get("validation_s", 0.0))
+    train_s: Any = result.get("train_wall_s", result.get("train_s", 0.0))
+    eval_s: Any = result.get("eval_wall_s", result.get("validation_s", 0.0))
     return {
         "timesteps": result["timesteps"],
         "gradient_steps": result.get("gradient_steps"),

@@ -396,12 +396,19 @@ def _on_ray(
         set_torch_threads(threads)
 
 
-def _run_task_resumable(*args: Any) -> tuple[int, dict[str, Any]]:
+def _run_task_resumable(
+    plan: Plan,
+    level: int,
+    seed: int,
+    out: Path,
+    progress: bool,
+    command: Sequence[str] | None,
+) -> tuple[int, dict[str, Any]]:
     """:func:`_run` as a Ray task, its training resumed from a checkpoint a killed attempt
     left (:func:`fdm_explorer.sweeps.trial.train_or_resume`): ``(level, run)``."""
     from fdm_explorer.sweeps.trial import train_or_resume
 
-    return args[1], _run(*args, trainer=train_or_resume)
+    return level, _run(plan, level, seed, out, progress, command, trainer=train_or_resume)
 
 
 def _baselines(plan: Plan, level: int) -> dict[str, dict[str, Any]]:

@@ -389,7 +389,9 @@ def _evaluate(
     if path is not None:
         from fdm_explorer.policies.agents import load_agent
 
-        size = int(load_agent(path).observation_space.shape[0])
+        shape = load_agent(path).observation_space.shape
+        assert shape is not None  # a Box
+        size = int(shape[0])
         layout = next(k for k, v in OBS_SIZES.items() if v == size)
         test = test.replace(task={"observation": layout})
     s = evaluate_spec(

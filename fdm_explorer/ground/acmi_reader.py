@@ -188,10 +188,13 @@ def read_acmi(path: str | Path) -> dict[str, Any]:
                 t,
                 None if lon is None else lon + ref_lon,
                 None if lat is None else lat + ref_lat,
-                *rest,
+                alt,
+                roll,
+                pitch,
+                yaw,
             )
-            for t, lon, lat, *rest in obj.states
-        ]  # type: ignore[misc]
+            for t, lon, lat, alt, roll, pitch, yaw in obj.states
+        ]
     return {
         "header": header,
         "global": glob,
@@ -225,7 +228,11 @@ def _object_id(text: str, where: str) -> int:
         raise ValueError(f"{where}: bad object id {text!r} (hexadecimal expected)") from None
 
 
-def _transform(value: str, last: list[float | None], where: str) -> tuple[float | None, ...]:
+#: ``(lon, lat, alt, roll, pitch, yaw)``, None where not yet given.
+_Six = tuple[float | None, float | None, float | None, float | None, float | None, float | None]
+
+
+def _transform(value: str, last: list[float | None], where: str) -> _Six:
     """``(lon, lat, alt, roll, pitch, yaw)`` of a ``T=`` value; ``last`` holds the previous
     values (updated), which empty fields keep."""
     fields = value.split("|")
@@ -239,4 +246,5 @@ def _transform(value: str, last: list[float | None], where: str) -> tuple[float 
                 last[slots.index(name)] = float(text)
             except ValueError:
                 raise ValueError(f"{where}: T field {name} = {text!r} is not a number") from None
-    return tuple(last)
+    lon, lat, alt, roll, pitch, yaw = last
+    return lon, lat, alt, roll, pitch, yaw

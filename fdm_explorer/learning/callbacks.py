@@ -295,6 +295,7 @@ class HeldOutEvaluation(EventCallback):
             }
             if self.callback_on_new_best is not None:
                 self.callback_on_new_best.on_step()
+        assert self.best is not None  # the first evaluation is the first best
         self.logger.record("eval/best_tracking_success_rate", self.best["tracking_success_rate"])
         self.logger.dump(step=t)
         if self.callback is not None and not self._on_event():
@@ -342,6 +343,7 @@ class SaveBestModel(BaseCallback):
 
     def _on_step(self) -> bool:
         atomic_save_model(self.model, self.run_dir / "best_model.zip")
+        assert isinstance(self.parent, HeldOutEvaluation)  # SB3 sets the callback's parent
         atomic_write_text(self.run_dir / "best_model.json", json.dumps(self.parent.best))
         return True
 
@@ -355,6 +357,7 @@ class StopOnTrackingSuccess(BaseCallback):
         self.threshold = threshold
 
     def _on_step(self) -> bool:
+        assert isinstance(self.parent, HeldOutEvaluation)  # SB3 sets the callback's parent
         return self.parent.history[-1]["tracking_success_rate"] < self.threshold
 
 

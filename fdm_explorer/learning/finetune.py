@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import torch
 from stable_baselines3 import SAC
@@ -79,7 +79,8 @@ def init_from(model: SAC, path: str | Path) -> None:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            _, params, variables = load_from_zip_file(path, device="cpu", load_data=False)
+            _, loaded, variables = load_from_zip_file(path, device="cpu", load_data=False)
+        params = cast(dict[str, Any], loaded)  # state dicts (SB3 types them as tensors)
         model.policy.load_state_dict(params["policy"])
         model.actor.optimizer.load_state_dict(params["actor.optimizer"])
         model.critic.optimizer.load_state_dict(params["critic.optimizer"])
@@ -90,6 +91,7 @@ def init_from(model: SAC, path: str | Path) -> None:
     variables = variables or {}
     if model.ent_coef_optimizer is None:  # a fixed ent_coef: the configuration's
         return
+    assert model.log_ent_coef is not None  # SB3 makes it with ent_coef_optimizer
     with torch.no_grad():
         if "log_ent_coef" in variables:
             model.log_ent_coef.copy_(variables["log_ent_coef"].reshape(model.log_ent_coef.shape))

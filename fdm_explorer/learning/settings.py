@@ -390,7 +390,7 @@ def _bad(name: str, value: Any, what: str) -> ValueError:
     return ValueError(f"training setting {name} = {value!r} {what}")
 
 
-def _expected(meta: Any, typ: type) -> str:
+def _expected(meta: Any, typ: type | None) -> str:
     """What a range-checked setting must be, as its error message says it."""
     lo, hi = meta["lo"], meta["hi"]
     if typ is int:

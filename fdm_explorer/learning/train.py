@@ -311,6 +311,7 @@ def _check_init_model(cfg: TrainConfig, env: Any) -> tuple[TrainConfig, dict[str
     sha256); one-line ``ValueError`` if the file is no SAC model fitting ``env``."""
     from fdm_explorer.learning.finetune import check_init_model
 
+    assert cfg.init_model is not None  # called only for a run with an init model
     try:
         check_init_model(cfg.init_model, env, cfg.net_arch, cfg.activation)
     except ValueError:
@@ -433,7 +434,7 @@ def _restore_newest(
                 return ckpt, state, restore(ckpt, _sac_class(cfg), env), env
             except DamagedCheckpoint as exc:
                 if "files" in state:  # its files verified: no damage but a real failure
-                    raise exc.__cause__ from None
+                    raise (exc.__cause__ or exc) from None
                 skipped.append(Skipped(ckpt, step_of(ckpt), f"{exc.path.name} {exc.reason}"))
     except BaseException:
         if env is not None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -17,6 +18,9 @@ import numpy as np  # noqa: E402
 from fdm_explorer.config import MapConfig  # noqa: E402
 from fdm_explorer.evaluation.runner import Trajectory  # noqa: E402
 
+if TYPE_CHECKING:
+    from matplotlib.typing import LegendLocType
+
 
 def _track(ax: plt.Axes, pos_km: np.ndarray, color: str, label: str, marks: int) -> None:
     ax.plot(pos_km[:, 0], pos_km[:, 1], color=color, lw=1.4, label=label)
@@ -25,7 +29,7 @@ def _track(ax: plt.Axes, pos_km: np.ndarray, color: str, label: str, marks: int)
     for k in np.linspace(0, len(pos_km) - 1, marks).astype(int)[1:-1]:
         ax.annotate(
             f"{pos_km[k, 2]:.1f}",
-            pos_km[k, :2],
+            (pos_km[k, 0], pos_km[k, 1]),
             fontsize=7,
             color=color,
             xytext=(3, 3),
@@ -41,7 +45,7 @@ def _top_view(
     trajs: Sequence[tuple[str, Trajectory]],
     map_cfg: MapConfig,
     marks: int,
-    legend: str = "upper right",
+    legend: LegendLocType = "upper right",
 ) -> None:
     """Target (of the first trajectory) and UCAV tracks over the map's square, in km."""
     _track(ax, np.asarray(trajs[0][1].target_pos_m) / 1000.0, "tab:red", "target", marks)

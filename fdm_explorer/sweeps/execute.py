@@ -28,7 +28,7 @@ import time
 from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from fdm_explorer.sweeps import cluster
 from fdm_explorer.sweeps import trial as tr
@@ -235,19 +235,23 @@ def _redo(out: Path, tid: str, why: str) -> None:
     tr.record_path(out, tid).unlink(missing_ok=True)
 
 
+#: A job's key in :func:`drive`.
+K = TypeVar("K", bound=Hashable)
+
+
 def drive(
     ray: Any,
     fn: Callable[..., Any],
-    jobs: Mapping[Hashable, tuple[Any, ...]],
+    jobs: Mapping[K, tuple[Any, ...]],
     *,
     retries: int,
-    done: Callable[[Hashable, Any], str | None],
-    failed: Callable[[Hashable, BaseException, int, bool], str | None],
-    cpus: Mapping[Hashable, float] | None = None,
-    names: Mapping[Hashable, str] | None = None,
-    after: Mapping[Hashable, Hashable] | None = None,
+    done: Callable[[K, Any], str | None],
+    failed: Callable[[K, BaseException, int, bool], str | None],
+    cpus: Mapping[K, float] | None = None,
+    names: Mapping[K, str] | None = None,
+    after: Mapping[K, K] | None = None,
     view: Callable[[int, str | None], None] | None = None,
-) -> list[Hashable]:
+) -> list[K]:
     """The one Ray driver: ``fn(*jobs[k])`` for every key as a Ray task (``cpus[k]`` CPUs,
     default 1; Ray name ``names[k]``), ``after[k] = j``: submitted once job ``j`` is done
     (a fine-tuning of ``j``'s model). Retries are the driver's (tasks have
@@ -260,22 +264,22 @@ def drive(
     run because a job they wait on failed, in order."""
     task = ray.remote(max_retries=0, retry_exceptions=False)(fn)
     waits = dict(after or {})
-    tries: dict[Hashable, int] = {}
-    inflight: dict[Any, Hashable] = {}
-    skipped: list[Hashable] = []
+    tries: dict[K, int] = {}
+    inflight: dict[Any, K] = {}
+    skipped: list[K] = []
     say = view or (lambda running, line: None)
 
-    def submit(key: Hashable) -> None:
+    def submit(key: K) -> None:
         tries[key] = tries.get(key, 0) + 1
         opts: dict[str, Any] = {"num_cpus": (cpus or {}).get(key, 1)}
         if names is not None:
             opts["name"] = names[key]
         inflight[task.options(**opts).remote(*jobs[key])] = key
 
-    def dependents(j: Hashable) -> list[Hashable]:
+    def dependents(j: K) -> list[K]:
         return [k for k in jobs if k in waits and waits[k] == j]
 
-    def drop(j: Hashable) -> None:  # j failed for good: what waits on it is not run
+    def drop(j: K) -> None:  # j failed for good: what waits on it is not run
         for k in dependents(j):
             skipped.append(k)
             drop(k)

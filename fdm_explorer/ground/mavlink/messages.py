@@ -19,6 +19,8 @@ import re
 from collections.abc import Callable, Iterator
 from typing import Any
 
+import numpy as np
+
 from fdm_explorer import __version__
 from fdm_explorer.config import OriginConfig
 from fdm_explorer.core.geometry import enu_to_ned
@@ -107,7 +109,7 @@ def global_position_int(s: Sample) -> Any:
 def local_position_ned(s: Sample) -> Any:
     """LOCAL_POSITION_NED: the map frame as NED about the origin (x north = map y,
     y east = map x, z down = -h) [m] and the velocity NED [m/s]."""
-    x, y, z = (float(c) for c in enu_to_ned(s.pos_m))
+    x, y, z = (float(c) for c in enu_to_ned(np.asarray(s.pos_m)))
     vn, ve, vd = s.vel_ned_mps
     return dialect().MAVLink_local_position_ned_message(time_boot_ms(s.boot_s), x, y, z, vn, ve, vd)
 

@@ -71,7 +71,7 @@ class Setpoint:
 def used_groups(mask: int) -> tuple[list[str], str | None]:
     """The groups ``mask`` uses, and why it cannot be flown (a group used in part, none
     used, a force), None if it can."""
-    used = []
+    used: list[str] = []
     for group, fields in GROUPS.items():
         on = [f for f in fields if not mask & FIELD_BITS[f]]
         if on and len(on) < 3:

@@ -250,11 +250,14 @@ def replay(
 ) -> dict[str, Any]:
     """Stream ``rec`` through ``vehicle`` and/or into ``acmi`` at ``speed``; returns what
     was sent (messages, episodes, simulated and wall seconds)."""
+    origin = rec.origin
+    if origin is None:
+        raise ValueError("the recording has no origin (read it with load_recording)")
     pacer = Pacer(speed, vehicle.poll if vehicle is not None else None)
     if vehicle is not None:
         vehicle.on_speed = lambda v: setattr(pacer, "speed", v)
         pacer.on_pace = vehicle.report_pace
-    builder = SampleBuilder(rec.origin) if acmi is not None else None
+    builder = SampleBuilder(origin) if acmi is not None else None
     episodes: set[int] = set()
     open_episode: int | None = None
     sent = 0
@@ -272,7 +275,7 @@ def replay(
                 open_episode = n
                 if builder is not None:
                     builder.episode, builder.episode_start_s = n, t
-                    acmi.begin_episode(n, _RecordedScenario(rec.origin), str(msg.text))
+                    acmi.begin_episode(n, _RecordedScenario(origin), str(msg.text))
             elif open_episode == n:
                 open_episode = None
                 if acmi is not None:
@@ -288,7 +291,7 @@ def replay(
             if open_episode is None and not episodes:  # a log without episode texts
                 episodes.add(0)
                 open_episode = 0
-                acmi.begin_episode(0, _RecordedScenario(rec.origin), "replay")
+                acmi.begin_episode(0, _RecordedScenario(origin), "replay")
             acmi.sample(s)
     if acmi is not None and open_episode is not None:
         acmi.end_episode(open_episode, {})

@@ -238,7 +238,7 @@ class TrackBuilder:
             self.rows["vehicle"].append(
                 (
                     stamp,
-                    boot_ms * S_PER_MS,
+                    msg.time_boot_ms * S_PER_MS,
                     episode,
                     msg.lat * DEG_PER_DEGE7,
                     msg.lon * DEG_PER_DEGE7,
@@ -250,7 +250,7 @@ class TrackBuilder:
             )
         elif kind == "ATTITUDE":
             self.rows["attitude"].append(
-                (stamp, boot_ms * S_PER_MS, episode, msg.roll, msg.pitch, msg.yaw)
+                (stamp, msg.time_boot_ms * S_PER_MS, episode, msg.roll, msg.pitch, msg.yaw)
             )
         elif kind == "ADSB_VEHICLE":
             self.rows["target"].append(
@@ -290,7 +290,7 @@ class TrackBuilder:
                 self.episodes[self.episode] = [(stamp, anchor), None]
             elif match and int(match.group(1)) in self.episodes:
                 self.episodes[int(match.group(1))][1] = (stamp, anchor)
-            entry = [stamp, anchor, self.episode, msg.severity, text]
+            entry: list[Any] | None = [stamp, anchor, self.episode, msg.severity, text]
             if match and match.group(2) == "end":
                 self.episode = -1
         else:

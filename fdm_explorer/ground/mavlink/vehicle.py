@@ -387,7 +387,7 @@ class Vehicle(LinkState):
                 msg = self.telemetry(name, s)  # ceiling per stream, wall clock
                 wire = limit is None or limit.admit(name, now)
                 self.link.send(msg, wire=wire)
-                if not wire:
+                if not wire and limit is not None:
                     limit.hold(name, msg)
 
     def _send_pending(self, now: float) -> None:
@@ -461,7 +461,10 @@ class Vehicle(LinkState):
             return messages.extended_sys_state()
         if name == "SYSTEM_TIME":
             return messages.system_time(self.now_us(), self.boot_s)
-        return messages.SAMPLE_ENCODERS[name](s, self._prev_sample)
+        encode = messages.SAMPLE_ENCODERS[name]
+        if s is None:
+            raise ValueError(f"telemetry {name!r} needs a sample")
+        return encode(s, self._prev_sample)
 
     def _greet(self, system: int, component: int) -> None:
         """A ground station heard for the first time: home and the map's origin now."""
