@@ -28,7 +28,7 @@ import signal
 import sys
 import textwrap
 from collections.abc import Sequence
-from typing import Any
+from typing import NoReturn
 
 from fdm_explorer import __version__
 from fdm_explorer.cli import (
@@ -98,7 +98,7 @@ Options left out take the scenario's values (the shipped scenario 'explorer': le
 class OneLineParser(argparse.ArgumentParser):
     """An argument parser whose errors are one line (no usage block), exit status 2."""
 
-    def error(self, message: str) -> Any:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 

@@ -188,7 +188,7 @@ def build(cls: type, table: Mapping[str, Any], where: str) -> Any:
         value = table[f.name]
         typ = next((t for t in get_args(typ) if dataclasses.is_dataclass(t)), typ)
         if dataclasses.is_dataclass(typ):
-            kwargs[f.name] = build(typ, value, name)
+            kwargs[f.name] = build(typ, value, name)  # type: ignore[arg-type]
         elif typ in (float, int, str, bool):
             kwargs[f.name] = check_value(value, typ, f.metadata, name)
         else:  # free-form table, validated by the component that owns it

@@ -20,7 +20,7 @@ JIT_ENABLED = os.environ.get("FDM_EXPLORER_NO_JIT", "") in ("", "0")
 try:  # pragma: no cover - exercised by whichever configuration runs
     import numba as _numba
 except ImportError:  # pragma: no cover
-    _numba = None
+    _numba = None  # type: ignore[assignment]
     JIT_ENABLED = False
 
 

@@ -159,7 +159,7 @@ class JsbsimDynamics:
         h_top = self.start_h_max_m
         if h_top <= CRASH_HEIGHT_M:
             raise ValueError(
-                f"{where}: ceiling_m = {p.jsbsim.ceiling_m:g} m above sea level is at or below "
+                f"{where}: ceiling_m = {p.jsbsim.ceiling_m:g} m above sea level is at or below "  # type: ignore[union-attr]
                 f"the ground (ground_alt_m = {self.geo.ground_alt_m:g} m): no start height"
             )
         if start_heights_m is not None:
@@ -226,7 +226,7 @@ class JsbsimDynamics:
                 what = "at or below ground contact" if h <= CRASH_HEIGHT_M else "above the ceiling"
                 raise ValueError(
                     f"{where}: height h = {h:g} m is {what} (allowed: {self._height_range()} m "
-                    f"above the map ground, ceiling_m = {p.jsbsim.ceiling_m:g} m above sea level)"
+                    f"above the map ground, ceiling_m = {p.jsbsim.ceiling_m:g} m above sea level)"  # type: ignore[union-attr]
                 )
 
     def _reset_one(self, i: int, pos: np.ndarray, vel: np.ndarray) -> None:
@@ -237,14 +237,14 @@ class JsbsimDynamics:
             self._set_start(craft, pos, vel, speed, gamma_deg)
             self.trimmed[i] = self._full_trim(craft.fdm)
         fdm = craft.fdm
-        nz = craft.read_nodes["nz_g"].get_double_value()
+        nz = craft.read_nodes["nz_g"].get_double_value()  # type: ignore[union-attr]
         craft.autopilot.reset(speed, float(fdm["fcs/throttle-cmd-norm"]), nz)
         self.status[i] = _OK
         self._placed[i] = True
         self._read_state(i)
         self.acc_mps2[i] = 0.0
         self.nz[i] = nz
-        self.ny[i] = craft.read_nodes["ny_g"].get_double_value()
+        self.ny[i] = craft.read_nodes["ny_g"].get_double_value()  # type: ignore[union-attr]
 
     def _set_start(
         self,
@@ -290,7 +290,7 @@ class JsbsimDynamics:
         fdm["gear/gear-cmd-norm"] = 0.0
         fdm["gear/gear-pos-norm"] = 0.0
         for node in craft.write_nodes:
-            node.set_double_value(0.0)
+            node.set_double_value(0.0)  # type: ignore[union-attr]
         for prop in TRIM_PROPS:  # the trim starts from zero trims, not the last episode's
             fdm[prop] = 0.0
 
@@ -341,17 +341,17 @@ class JsbsimDynamics:
         """Aircraft ``i``'s map position [m] and ENU velocity [m/s] as read from JSBSim."""
         s = self._aircraft[i].state_nodes
         x, y, h = self._frame.to_map(
-            s["lat_deg"].get_double_value(),
-            s["lon_deg"].get_double_value(),
-            s["alt_ft"].get_double_value() * M_PER_FT,
+            s["lat_deg"].get_double_value(),  # type: ignore[union-attr]
+            s["lon_deg"].get_double_value(),  # type: ignore[union-attr]
+            s["alt_ft"].get_double_value() * M_PER_FT,  # type: ignore[union-attr]
         )
         return (
             x,
             y,
             h,
-            s["v_east_fps"].get_double_value() * M_PER_FT,
-            s["v_north_fps"].get_double_value() * M_PER_FT,
-            -s["v_down_fps"].get_double_value() * M_PER_FT,
+            s["v_east_fps"].get_double_value() * M_PER_FT,  # type: ignore[union-attr]
+            s["v_north_fps"].get_double_value() * M_PER_FT,  # type: ignore[union-attr]
+            -s["v_down_fps"].get_double_value() * M_PER_FT,  # type: ignore[union-attr]
         )
 
     def _read_state(self, i: int) -> None:
@@ -422,9 +422,9 @@ class JsbsimDynamics:
         """The body's up axis (-z_body, the positive-nz lift direction) in ENU: a vector
         that stays well defined in vertical flight, where the Euler bank does not."""
         s = self._aircraft[i].state_nodes
-        phi = self._aircraft[i].read_nodes["bank_rad"].get_double_value()
-        theta = s["theta_rad"].get_double_value()
-        psi = s["psi_rad"].get_double_value()
+        phi = self._aircraft[i].read_nodes["bank_rad"].get_double_value()  # type: ignore[union-attr]
+        theta = s["theta_rad"].get_double_value()  # type: ignore[union-attr]
+        psi = s["psi_rad"].get_double_value()  # type: ignore[union-attr]
         sf, cf = math.sin(phi), math.cos(phi)
         st, ct = math.sin(theta), math.cos(theta)
         sp, cp = math.sin(psi), math.cos(psi)

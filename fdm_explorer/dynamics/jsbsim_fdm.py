@@ -234,7 +234,7 @@ class JsbsimAircraft:
         self.autopilot = autopilot
         lift = [pm.get_node(p, False) for p in DIRECT_LIFT_PROPS]
         self.io = LoopIO(fdm, self.read_nodes, self.write_nodes, [node for node in lift if node])
-        self.get_qbar_psf = self.state_nodes["qbar_psf"].get_double_value
+        self.get_qbar_psf = self.state_nodes["qbar_psf"].get_double_value  # type: ignore[union-attr]
         self.trim_evaluator = TrimEvaluator(fdm)  # the fast reset's residuals
         # the compiled fast loop on this FDM's C++ objects, or None: the Python loop
         order = ("bank_rad", "nz_g", "ny_g", "beta_rad", "vt_fps", "h_agl_ft", "q_rad_s")

@@ -128,23 +128,23 @@ class KinematicDynamics:
                         e.v_protect_band_mps,
                         e.nz_max_at_v_min_g,
                         e.gamma_protect_band_mps,
-                        math.radians(e.gamma_max_at_v_min_deg),
+                        math.radians(e.gamma_max_at_v_min_deg),  # type: ignore[arg-type]
                         e.gamma_recovery_time_s,
-                        math.radians(e.gamma_push_rate_max_deg_s),
+                        math.radians(e.gamma_push_rate_max_deg_s),  # type: ignore[arg-type]
                     )
                     if e.protected
                     else (-1.0, 1.0, 0.0, 1.0, 0.0, 1.0, 1.0)
                 )
                 self._roll_par = np.array(
                     [
-                        math.radians(e.roll_rate_dps),
-                        math.radians(e.roll_rate_at_n_max_dps),
+                        math.radians(e.roll_rate_dps),  # type: ignore[arg-type]
+                        math.radians(e.roll_rate_at_n_max_dps),  # type: ignore[arg-type]
                         e.roll_gain_per_s,
                         e.roll_unload_power,
                         e.nz_lag_s,
                         e.nz_rate_gps,
                         e.push_max_g,
-                        1.0 if t_lag <= 0.0 else 1.0 - math.exp(-self.tau_s / t_lag),
+                        1.0 if t_lag <= 0.0 else 1.0 - math.exp(-self.tau_s / t_lag),  # type: ignore[operator]
                         *prot,
                     ]
                 )
@@ -152,7 +152,7 @@ class KinematicDynamics:
                 tabs = (self._env_nmax, self._env_fmax, self._env_fmin)
                 if e.altitude_m is None:  # one set of tables: an altitude axis of one
                     self._rp_alt = np.zeros(1)
-                    tabs = tuple(t[None] for t in tabs)
+                    tabs = tuple(t[None] for t in tabs)  # type: ignore[assignment]
                 else:
                     self._rp_alt = np.array(e.altitude_m)
                 self._rp_nmax, self._rp_fmax, self._rp_fmin = tabs

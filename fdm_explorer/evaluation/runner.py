@@ -192,7 +192,7 @@ def _fly_range(
                     tr.distance_m.append(float(res.distance_m[j]))
                     tr.accel_cmd_enu.append(res.accel_cmd_enu[j].copy())
                     tr.accel_enu.append(sim.ucav.acc_mps2[j].copy())
-                    tr.vel_before_mps.append(vel_before[j])
+                    tr.vel_before_mps.append(vel_before[j])  # type: ignore[index]
                     tr.nz.append(float(sim.ucav.nz[j]))
                 for i, m in res.episode_metrics.items():
                     done.setdefault(i, m)
@@ -264,15 +264,15 @@ def _run_workers(
                 lo, hi = ranges[k]
                 what = f"evaluation worker {k + 1} of {len(tasks)} (episodes {lo}-{hi - 1})"
                 try:
-                    msg = c.recv()
+                    msg = c.recv()  # type: ignore[call-arg, union-attr]
                 except EOFError:
                     procs[k].join(5.0)
                     raise WorkerError(f"{what} died (exit code {procs[k].exitcode})") from None
                 finally:
-                    c.close()
+                    c.close()  # type: ignore[union-attr]
                 if msg[0] != "ok":
                     raise WorkerError(f"{what} failed: {msg[1]}")
-                out[k] = (msg[1], msg[2])
+                out[k] = (msg[1], msg[2])  # type: ignore[assignment]
     finally:
         for p in procs:
             if p.is_alive() and len(out) < len(tasks):
@@ -467,5 +467,5 @@ def fly_target_alone(
         "near_m": np.array(near),
         "force_g": np.array(force),
         "speed_mps": np.array(speed),
-        "n_f": np.float64(sc.target.n_f),
+        "n_f": np.float64(sc.target.n_f),  # type: ignore[dict-item]
     }

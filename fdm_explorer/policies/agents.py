@@ -329,7 +329,7 @@ class AgentPolicy:
         self.name = name
         self.policy = model.policy if isinstance(model, SAC) else model
         #: observation size the model was trained on (12: ``paper``, 19: ``aircraft``)
-        self.obs_size = int(self.policy.observation_space.shape[0])
+        self.obs_size = int(self.policy.observation_space.shape[0])  # type: ignore[index]
         layout = next((k for k, v in OBS_SIZES.items() if v == self.obs_size), "paper")
         #: the registered id whose observation the model takes
         self.env_id = env_id or env_id_for("jsbsim", layout)

@@ -342,7 +342,7 @@ def run_step(step: Step, manifest: dict[str, Any]) -> float:
         if out.returncode == 0:
             (ROOT / step.stdout).write_text(out.stdout)
     else:
-        out = subprocess.run(cmd, cwd=ROOT, check=False)
+        out = subprocess.run(cmd, cwd=ROOT, check=False)  # type: ignore[assignment]
     wall = time.perf_counter() - t0
     if out.returncode != 0:
         raise SystemExit(
@@ -410,7 +410,7 @@ def check_kinematic_agents() -> list[str]:
             target="random",
             episodes=rep["test_episodes"],
             seed=rep["test_seed"],
-            **kw,
+            **kw,  # type: ignore[arg-type]
         )
         problems += _equal(f"{path.name} {row['policy']}", row, got, SUMMARY_KEYS)
     return problems

@@ -65,7 +65,7 @@ def gym_generators(seed: int | Sequence[int], rows: Sequence[int]) -> list[np.ra
     list of one seed per sub-environment."""
     if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
         return [seeding.np_random(int(seed) + int(j))[0] for j in rows]
-    return [seeding.np_random(int(seed[j]))[0] for j in rows]
+    return [seeding.np_random(int(seed[j]))[0] for j in rows]  # type: ignore[index]
 
 
 def check_row_states(states: Any, n: int) -> None:
