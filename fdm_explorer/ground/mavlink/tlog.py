@@ -290,13 +290,14 @@ class TrackBuilder:
                 self.episodes[self.episode] = [(stamp, anchor), None]
             elif match and int(match.group(1)) in self.episodes:
                 self.episodes[int(match.group(1))][1] = (stamp, anchor)
-            entry: list[Any] | None = [stamp, anchor, self.episode, msg.severity, text]
+            entry = [stamp, anchor, self.episode, msg.severity, text]
             if match and match.group(2) == "end":
                 self.episode = -1
         else:
-            entry = chunks.get(msg.id)
-            if entry is None:  # its first chunk is lost: start from this one
-                entry = [stamp, anchor, self.episode, msg.severity, ""]
+            pending = chunks.get(msg.id)
+            if pending is None:  # its first chunk is lost: start from this one
+                pending = [stamp, anchor, self.episode, msg.severity, ""]
+            entry = pending
             entry[4] += text
         if msg.id != 0 and len(text) == STATUSTEXT_CHUNK_CHARS:
             chunks[msg.id] = entry  # more to come
