@@ -238,7 +238,7 @@ class TrackBuilder:
             self.rows["vehicle"].append(
                 (
                     stamp,
-                    boot_ms * S_PER_MS,
+                    msg.time_boot_ms * S_PER_MS,
                     episode,
                     msg.lat * DEG_PER_DEGE7,
                     msg.lon * DEG_PER_DEGE7,
@@ -250,7 +250,7 @@ class TrackBuilder:
             )
         elif kind == "ATTITUDE":
             self.rows["attitude"].append(
-                (stamp, boot_ms * S_PER_MS, episode, msg.roll, msg.pitch, msg.yaw)
+                (stamp, msg.time_boot_ms * S_PER_MS, episode, msg.roll, msg.pitch, msg.yaw)
             )
         elif kind == "ADSB_VEHICLE":
             self.rows["target"].append(
@@ -294,9 +294,10 @@ class TrackBuilder:
             if match and match.group(2) == "end":
                 self.episode = -1
         else:
-            entry = chunks.get(msg.id)
-            if entry is None:  # its first chunk is lost: start from this one
-                entry = [stamp, anchor, self.episode, msg.severity, ""]
+            pending = chunks.get(msg.id)
+            if pending is None:  # its first chunk is lost: start from this one
+                pending = [stamp, anchor, self.episode, msg.severity, ""]
+            entry = pending
             entry[4] += text
         if msg.id != 0 and len(text) == STATUSTEXT_CHUNK_CHARS:
             chunks[msg.id] = entry  # more to come
