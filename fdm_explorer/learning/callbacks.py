@@ -91,6 +91,7 @@ class TrainingClock(BaseCallback):
         self.train_wall_s, self.train_cpu_s = train_wall_s, train_cpu_s
         self.max_wall_s = max_wall_s
         self.out_of_time = False
+        self._t_last, self._cpu_last = 0.0, 0.0
         self.start()
 
     def pause(self) -> None:

@@ -249,6 +249,7 @@ class LeanUpdates:
             target_q = data.rewards + (1 - data.dones) * self.gamma * next_q  # type: ignore[attr-defined]
         current_q = critic(data.observations, data.actions)
         critic_loss = 0.5 * sum(F.mse_loss(q, target_q) for q in current_q)
+        assert isinstance(critic_loss, torch.Tensor)  # (sum's start, 0, is never returned)
         losses["critic"].append(critic_loss.item())
         critic.optimizer.zero_grad()
         critic_loss.backward()

@@ -136,7 +136,7 @@ def _sac_class(cfg: TrainConfig) -> Any:
 
     from fdm_explorer.learning.sb3_internals import PolicyWarmupSAC, lean, overlapped
 
-    sac = PolicyWarmupSAC if cfg.init_model is not None else SAC
+    sac: type = PolicyWarmupSAC if cfg.init_model is not None else SAC
     if cfg.sac_update == "lean":
         sac = _MADE.setdefault(("lean", sac), lean(sac))
     if cfg.collection == "overlapped":
