@@ -11,7 +11,7 @@ rewritten here from ``data/agents/sac-kinematic-level<L>.json`` (made by
 - ``agents-level3``: the same with the level-3 agent beside them;
 - ``tracking``: tracking success at every level and target, every policy;
 - ``paper-sweep``: the paper's experiment as a sweep (``data/sweep-paper/results.csv``,
-  made by ``fdm-explorer sweep scripts/sweeps/paper.toml``): SAC's tracking success and
+  made by ``fdm-explorer sweep paper``): SAC's tracking success and
   capture rate per level over its seeds, beside the best baseline on the same episodes.
 
 Usage: ``python scripts/results_tables.py`` (rewrites the page; ``--check`` only says

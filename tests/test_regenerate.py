@@ -62,6 +62,44 @@ def test_a_step_runs_once_then_is_skipped_until_an_input_or_output_changes(tree,
     assert rg.main(["double"]) == 0 and runs(tree) == 4  # named: run even if current
 
 
+def publishing(tree: Path, monkeypatch, names: tuple[str, ...]) -> rg.Step:
+    """The fixture's step made to write ``runs/study/report.md`` and publish ``names``."""
+    (tree / "scripts" / "make.py").write_text(
+        "from pathlib import Path\n"
+        "d = Path('runs/study'); d.mkdir(parents=True, exist_ok=True)\n"
+        "(d / 'report.md').write_text('# study ' + Path('data/in.txt').read_text())\n"
+    )
+    step = rg.Step(
+        "double",
+        ("{python}", "scripts/make.py"),
+        ("scripts/make.py", "data/in.txt"),
+        ("data/study/report.md",),
+        publish=("runs/study", "data/study", names),
+    )
+    (tree / "data" / "study").mkdir()
+    monkeypatch.setattr(rg, "STEPS", (step,))
+    monkeypatch.setattr(rg, "BY_NAME", {"double": step})
+    return step
+
+
+def test_a_step_that_writes_a_run_folder_publishes_its_files_into_data(tree, monkeypatch):
+    publishing(tree, monkeypatch, ("report.md",))
+    assert rg.main([]) == 0
+    assert (tree / "data" / "study" / "report.md").read_text() == "# study 1\n"
+    rg.main([])  # current: the published file is the step's output
+    (tree / "data" / "in.txt").write_text("7\n")
+    assert rg.main([]) == 0
+    assert (tree / "data" / "study" / "report.md").read_text() == "# study 7\n"
+
+
+def test_a_file_the_step_did_not_write_stops_it_and_records_nothing(tree, monkeypatch):
+    publishing(tree, monkeypatch, ("report.md", "figure.png"))
+    with pytest.raises(SystemExit, match="double wrote no figure.png in runs/study"):
+        rg.main([])
+    assert not (tree / "data" / "regenerate.json").exists()
+    assert not (tree / "data" / "study" / "report.md").exists()  # nothing half-published
+
+
 def test_a_failing_step_stops_in_one_line_and_records_nothing(tree):
     (tree / "scripts" / "make.py").write_text("raise SystemExit(3)\n")
     with pytest.raises(SystemExit, match="double failed \\(exit 3\\)"):

@@ -16,6 +16,7 @@ import pytest
 from cli_runner import run_cli  # noqa: E402
 
 from fdm_explorer.sweeps import grid
+from fdm_explorer.sweeps.shipped import PRESETS
 
 GOOD = """\
 name = "t"
@@ -361,12 +362,16 @@ def test_test_on_flies_every_policy_on_each_test_task():
     "name, trials, tasks",
     [("smoke", 4, 8), ("paper", 20, 44), ("fidelity", 6, 10), ("targets", 12, 24)],
 )
-def test_the_shipped_sweeps_parse(name, trials, tasks):
-    from pathlib import Path
-
-    s = grid.load_sweep(Path(__file__).resolve().parents[1] / "scripts" / "sweeps" / f"{name}.toml")
+def test_the_shipped_sweeps_parse_by_name_and_by_path(name, trials, tasks):
+    s = grid.load_sweep(name)  # a preset, by name
     assert len(s.trials) == trials and len(grid.specs(s)) == tasks
     assert s.compare
+    assert grid.load_sweep(PRESETS / f"{name}.toml").trials == s.trials
+
+
+def test_an_unknown_sweep_name_is_one_line_naming_the_presets():
+    with pytest.raises(ValueError, match=r"sweep 'nosuch': no such file or preset \(shipped: "):
+        grid.load_sweep("nosuch")
 
 
 def test_progress_live_on_a_terminal_plain_lines_elsewhere():

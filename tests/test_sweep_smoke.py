@@ -1,5 +1,6 @@
-"""``scripts/sweeps/smoke.toml`` on a local Ray of 2 CPUs (no dashboard, shut down at the
-end): the results table, the report and its figures; then the finished sweep run again
+"""The ``smoke`` preset (``fdm_explorer/sweeps/presets/smoke.toml``) on a local Ray of 2
+CPUs (no dashboard, shut down at the end): the results table, the report and its figures;
+then the finished sweep run again
 trains nothing and writes the same report. ~1.5 min on a busy 2-core machine (Ray's start,
 each worker's first import and JIT, the report's bootstraps)."""
 
@@ -18,7 +19,7 @@ pytest.importorskip("stable_baselines3")
 from cli_runner import run_cli  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-SMOKE = ROOT / "scripts" / "sweeps" / "smoke.toml"
+SMOKE = ROOT / "fdm_explorer" / "sweeps" / "presets" / "smoke.toml"
 TRIALS = ["level1-seed0", "level1-seed1", "level2-seed0", "level2-seed1"]
 BASELINES = [
     "baseline-pursuit-speed-level1",

@@ -599,7 +599,13 @@ def test_a_shipped_agent_given_as_an_arm_has_its_reports_provenance_and_cost():
     assert kin is not None and (kin["dynamics"], kin["scenario"]) == ("kinematic", "explorer")
     assert kin["source"].endswith("sac-kinematic-level3.json")
     f16 = provenance.model_provenance(agents / "sac-jsbsim-level3.zip")
-    assert f16 is not None and (f16["dynamics"], f16["scenario"]) == ("jsbsim", "explorer-f16")
+    # trained on the twin (its report's train_config), flown on JSBSim (its config)
+    assert f16 is not None
+    assert (f16["dynamics"], f16["aircraft"], f16["scenario"]) == (
+        "kinematic",
+        "f16-twin",
+        "explorer-f16",
+    )
     training = json.loads((agents / "sac-jsbsim-level3.json").read_text())["training"]
     cost = provenance.model_cost(agents / "sac-jsbsim-level3.zip")
     assert cost is not None and cost["timesteps"] == training["timesteps"]

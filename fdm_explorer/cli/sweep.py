@@ -40,8 +40,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "sweep",
-        metavar="SWEEP.toml",
-        help="the sweep file (scripts/sweeps/*.toml; format: docs/sweeps.md)",
+        metavar="SWEEP",
+        help="a sweep file (format: docs/sweeps.md) or the name of a shipped one "
+        "(fdm_explorer/sweeps/presets/: fidelity, overlap, paper, smoke, targets)",
     )
     p.add_argument(
         "--out-dir",

@@ -9,6 +9,7 @@ back end, aircraft, scenario, the model it was fine-tuned from) and what it cost
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -82,8 +83,12 @@ def report_provenance(path: Path) -> dict[str, Any] | None:
     try:
         report = json.loads(where.read_text())
         init = report.get("init_model") or (report.get("config") or {}).get("init_model")
-    except (OSError, ValueError, AttributeError):
-        init = None
+        # the settings it was trained with (its ``config`` is the task it is flown on)
+        trained = tomllib.loads(report.get("train_config") or "")
+    except (OSError, ValueError, AttributeError, TypeError):
+        init, trained = None, {}
+    if trained.get("scenario"):
+        task = {k: trained[k] for k in ("dynamics", "aircraft", "scenario") if k in trained}
     dynamics = task.get("dynamics", "kinematic")
     return {
         "dynamics": dynamics,

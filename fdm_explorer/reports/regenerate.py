@@ -15,6 +15,7 @@ import argparse
 import ast
 import hashlib
 import json
+import shutil
 import subprocess
 import sys
 import time
@@ -63,6 +64,8 @@ class Step:
     trains: bool = False
     check: str | None = None
     stdout: str | None = None  # the file the command's standard output goes to
+    #: (folder the command writes, folder under data/, file names) copied once it succeeds
+    publish: tuple[str, str, tuple[str, ...]] | None = None
 
 
 STEPS: tuple[Step, ...] = (
@@ -211,8 +214,12 @@ STEPS: tuple[Step, ...] = (
             "runs/transfer",
             "--model-a",
             "data/agents/sac-kinematic-level3.zip",
-            "--shipped",
+            "--model-b",
             "data/agents/sac-jsbsim-level3.zip",
+            "--steps-c",
+            "500000",
+            "--steps-d",
+            "150000",
             "--episodes",
             "200",
             "--test-seed",
@@ -220,10 +227,20 @@ STEPS: tuple[Step, ...] = (
             "--baselines",
             "--workers",
             "2",
+            "--hyperparams",
+            "eval_every=50000",
+            "--no-progress",
         ),
-        ("fdm_explorer/experiments/*.py", *JSBSIM_CODE),
-        ("data/transfer/results.json",),
+        (
+            "fdm_explorer/experiments/*.py",
+            "fdm_explorer/learning/*.py",
+            "data/agents/sac-kinematic-level3.zip",
+            "data/agents/sac-jsbsim-level3.zip",
+            *JSBSIM_CODE,
+        ),
+        ("data/transfer/results.json", "data/transfer/report.md", "data/transfer/transfer.png"),
         trains=True,
+        publish=("runs/transfer", "data/transfer", ("report.md", "results.json", "transfer.png")),
     ),
     Step(
         "sweep-paper",
@@ -232,19 +249,32 @@ STEPS: tuple[Step, ...] = (
             "-m",
             "fdm_explorer.cli",
             "sweep",
-            "scripts/sweeps/paper.toml",
+            "paper",
             "--out-dir",
             "runs/sweep-paper",
             "--no-progress",
         ),
         (
-            "scripts/sweeps/paper.toml",
+            "fdm_explorer/sweeps/presets/paper.toml",
             "fdm_explorer/sweeps/*.py",
             "fdm_explorer/learning/*.py",
             *KINEMATIC_CODE,
         ),
-        ("data/sweep-paper/results.csv",),
+        ("data/sweep-paper/*.csv", "data/sweep-paper/*.md", "data/sweep-paper/*.png"),
         trains=True,
+        publish=(
+            "runs/sweep-paper",
+            "data/sweep-paper",
+            (
+                "report.md",
+                "results.csv",
+                "sweep.toml",
+                "sweep.json",
+                "profile_capture_rate.png",
+                "profile_tracking_success_rate.png",
+                *(f"curves_level_{n}.png" for n in (1, 2, 3, 4)),
+            ),
+        ),
     ),
 )
 BY_NAME = {s.name: s for s in STEPS}
@@ -335,6 +365,13 @@ def run_step(step: Step, manifest: dict[str, Any]) -> float:
         raise SystemExit(
             f"regenerate: {step.name} failed (exit {out.returncode}) after {wall:.0f} s: {shown}"
         )
+    if step.publish is not None:
+        src, dst, names = step.publish
+        missing = [n for n in names if not (ROOT / src / n).is_file()]
+        if missing:
+            raise SystemExit(f"regenerate: {step.name} wrote no {', '.join(missing)} in {src}")
+        for n in names:
+            shutil.copyfile(ROOT / src / n, ROOT / dst / n)
     manifest["steps"][step.name] = {
         "command": shown + (f" > {step.stdout}" if step.stdout else ""),
         "inputs_sha256": digest(step.inputs),

@@ -28,6 +28,7 @@ from fdm_explorer.protocol import (
     check_int,
     check_test_seed,
 )
+from fdm_explorer.sweeps.shipped import sweep_file
 
 #: Training settings that say what is flown (a condition's task), not how it is learned.
 TASK_AXES = ("dynamics", "level", "target", "scenario", "boundary", "aircraft", "cycle_s")
@@ -120,8 +121,9 @@ class Sweep:
 
 
 def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
-    """Read and check the sweep file ``path``; ``steps`` overrides its budget (every trial)."""
-    path = Path(path)
+    """Read and check the sweep file ``path`` (or a preset's name, :func:`sweep_file`);
+    ``steps`` overrides its budget (every trial)."""
+    path = sweep_file(path)
     table = read_toml(path, "sweep")
     return parse_sweep(
         table, where=f"sweep file {path}", name=path.stem, text=path.read_text(), steps=steps

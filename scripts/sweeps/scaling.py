@@ -4,8 +4,9 @@
 episodes) run by :func:`fdm_explorer.sweeps.execute.run_sweep` on a local Ray of 1 and of
 2 CPUs, against the same 8 trials run one after the other in this one process
 (:func:`fdm_explorer.sweeps.trial.run_trial`); the wall times include Ray's start and stop.
-``paper``: ``scripts/sweeps/paper.toml`` with ``--steps N`` on a local Ray of 1 and 2 CPUs
-(each in a fresh folder). Prints one JSON object and writes it to ``--json-out``.
+``paper``: the ``paper`` preset (``fdm_explorer/sweeps/presets/paper.toml``) with
+``--steps N`` on a local Ray of 1 and 2 CPUs (each in a fresh folder). Prints one JSON
+object and writes it to ``--json-out``.
 
 Usage::
 
@@ -25,6 +26,7 @@ from pathlib import Path
 
 from fdm_explorer.sweeps.execute import run_sweep
 from fdm_explorer.sweeps.grid import load_sweep, parse_sweep, specs
+from fdm_explorer.sweeps.shipped import PRESETS
 from fdm_explorer.sweeps.table import prepare_out
 from fdm_explorer.sweeps.trial import run_trial
 
@@ -47,7 +49,7 @@ steps = 64
 [test]
 episodes = 4
 """
-PAPER = Path(__file__).with_name("paper.toml")
+PAPER = PRESETS / "paper.toml"
 
 
 def timed_sweep(sweep, out: Path, cpus: int) -> float:
