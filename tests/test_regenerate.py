@@ -100,6 +100,20 @@ def test_a_file_the_step_did_not_write_stops_it_and_records_nothing(tree, monkey
     assert not (tree / "data" / "study" / "report.md").exists()  # nothing half-published
 
 
+def test_a_step_recorded_by_another_regenerate_meanwhile_is_kept(tree):
+    """Two regenerate commands at once (a long training step and a short one): the one
+    that ends last must not write back the manifest it read when it started."""
+    (tree / "scripts" / "make.py").write_text(
+        "import json\nfrom pathlib import Path\n"
+        "Path('data/out.txt').write_text('2')\n"
+        "m = Path('data/regenerate.json')\n"
+        "m.write_text(json.dumps({'steps': {'other': {'wall_s': 1.0}}}))\n"
+    )
+    assert rg.main([]) == 0
+    steps = json.loads((tree / "data" / "regenerate.json").read_text())["steps"]
+    assert set(steps) == {"other", "double"}
+
+
 def test_a_failing_step_stops_in_one_line_and_records_nothing(tree):
     (tree / "scripts" / "make.py").write_text("raise SystemExit(3)\n")
     with pytest.raises(SystemExit, match="double failed \\(exit 3\\)"):

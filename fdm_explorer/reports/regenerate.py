@@ -372,6 +372,7 @@ def run_step(step: Step, manifest: dict[str, Any]) -> float:
             raise SystemExit(f"regenerate: {step.name} wrote no {', '.join(missing)} in {src}")
         for n in names:
             shutil.copyfile(ROOT / src / n, ROOT / dst / n)
+    manifest.update(load_manifest())  # another regenerate may have recorded a step meanwhile
     manifest["steps"][step.name] = {
         "command": shown + (f" > {step.stdout}" if step.stdout else ""),
         "inputs_sha256": digest(step.inputs),
