@@ -47,7 +47,7 @@ data: $(STAMP)
 	$(BIN)/python -m fdm_explorer.reports.regenerate
 
 bench: $(STAMP)
-	$(BIN)/python scripts/bench_env.py
+	$(BIN)/python scripts/benchmarks/bench_env.py
 
 baselines: $(STAMP)
 	$(BIN)/fdm-explorer baselines --level 3 --target random --episodes 1000 --seed 0 --markdown

@@ -346,7 +346,7 @@ def test_sb3_and_torch_only_where_learning_lives():
 def test_scripts_import_the_installed_package():
     bad = [
         p.name
-        for p in sorted((ROOT / "scripts").glob("*.py"))
+        for p in sorted((ROOT / "scripts").rglob("*.py"))
         if "sys.path.insert" in p.read_text()
     ]
     assert not bad, f"scripts that edit sys.path: {bad}"

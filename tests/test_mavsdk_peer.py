@@ -7,7 +7,7 @@ MAVSDK listens on a free UDP port (``udpin://``) and the simulation streams to i
   mode, in-air state, health and every parameter read through MAVSDK's plugins hold the
   values the vehicle sent (its tlog) and holds (its parameters, integers included); its
   ``offboard.start()`` is refused with a reason (no ``--offboard``);
-- against ``evaluate --offboard --speed 20``: ``scripts/offboard_pursuit_mavsdk.py``
+- against ``evaluate --offboard --speed 20``: ``scripts/examples/offboard_pursuit_mavsdk.py``
   arms, starts offboard and flies the UCAV with velocity setpoints to a capture.
 
 Skipped, with the reason, only where ``import mavsdk`` fails (no wheel for the platform).
@@ -49,7 +49,7 @@ from fdm_explorer.ground.mavlink.vehicle import OFFBOARD_TIMEOUT_S, vehicle_para
 
 ROOT = Path(__file__).resolve().parent.parent
 CONSOLE = Path(sys.executable).parent / "fdm-explorer"
-SCRIPT = ROOT / "scripts" / "offboard_pursuit_mavsdk.py"
+SCRIPT = ROOT / "scripts" / "examples" / "offboard_pursuit_mavsdk.py"
 #: How long MAVSDK waits for the vehicle (the console script's start-up) [s].
 CONNECT_TIMEOUT_S = 90.0
 #: Longest run: a 400 s episode at 20 times real time (20 s) after its start-up.
@@ -256,7 +256,7 @@ def _script() -> Any:
 
 
 def test_mavsdk_flies_evaluate_offboard_to_a_capture(tmp_path: Path) -> None:
-    """``scripts/offboard_pursuit_mavsdk.py`` (MAVSDK) against ``evaluate --offboard
+    """``scripts/examples/offboard_pursuit_mavsdk.py`` (MAVSDK) against ``evaluate --offboard
     --speed 20``: arm accepted, offboard.start() accepted (the heartbeat says OFFBOARD),
     every setpoint MAVSDK's velocity mask, flown to a capture; OFFB_TIMEOUT in wall clock
     keeps the 20 Hz peer in control at 20 times real time."""

@@ -1,5 +1,5 @@
 """Offboard input: SET_POSITION_TARGET_LOCAL_NED acceleration setpoints flown through the
-shared command layer (limits, rejections, timeout), and ``scripts/offboard_pursuit.py``
+shared command layer (limits, rejections, timeout), and ``scripts/examples/offboard_pursuit.py``
 flying a live ``fdm-explorer demo --offboard`` from outside.
 
 The in-process tests run the vehicle at ``--speed max``: the input is then polled once
@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from gcs import Gcs  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "scripts" / "offboard_pursuit.py"
+SCRIPT = ROOT / "scripts" / "examples" / "offboard_pursuit.py"
 SEED = 3
 TAU_S = 0.4  # level 3
 #: type_mask ignoring position, velocity, yaw and yaw rate: acceleration used.
@@ -679,11 +679,11 @@ def test_velocity_and_position_setpoints_fly_through_the_outer_loop(kind):
 
 
 def test_mavsdk_script_bad_input_is_one_line(capsys):
-    """scripts/offboard_pursuit_mavsdk.py: a bad count or wait, or no vehicle within
+    """scripts/examples/offboard_pursuit_mavsdk.py: a bad count or wait, or no vehicle within
     --wait, is one line on stderr (exit 2 or 1), no traceback."""
     pytest.importorskip("mavsdk", reason="MAVSDK cannot be imported here")
     spec = importlib.util.spec_from_file_location(
-        "offboard_pursuit_mavsdk", ROOT / "scripts" / "offboard_pursuit_mavsdk.py"
+        "offboard_pursuit_mavsdk", ROOT / "scripts" / "examples" / "offboard_pursuit_mavsdk.py"
     )
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod

@@ -8,8 +8,8 @@ system 255, two episodes marked by STATUSTEXT, all packed by pymavlink and writt
 
 from __future__ import annotations
 
+import importlib.util
 import math
-import sys
 from collections import Counter
 from pathlib import Path
 
@@ -23,7 +23,7 @@ from fdm_explorer.core.geometry import geodetic_to_map, map_to_geodetic  # noqa:
 from fdm_explorer.ground.mavlink import dialect  # noqa: E402
 from fdm_explorer.ground.mavlink.tlog import TlogWriter, read_tlog, tlog_tracks  # noqa: E402
 
-SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
+FIGURE_SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "examples" / "tlog_figure.py"
 
 HOME = OriginConfig(lat_deg=47.0, lon_deg=8.5, ground_alt_m=500.0)
 START_US = 1_765_650_000_000_000  # the run's wall time at its start [us since epoch]
@@ -435,17 +435,16 @@ def test_tracks_bad_ids_one_line_error(log, bad):
         tlog_tracks(log[0], system=bad)
 
 
-# -- scripts/tlog_figure.py -----------------------------------------------------------
+# -- scripts/examples/tlog_figure.py -----------------------------------------------------------
 
 
 @pytest.fixture(scope="module")
 def figure_script():
-    sys.path.insert(0, str(SCRIPTS))
-    try:
-        import tlog_figure
-    finally:
-        sys.path.remove(str(SCRIPTS))
-    return tlog_figure
+    """The example script, loaded from its file (scripts/ is not a package)."""
+    spec = importlib.util.spec_from_file_location("tlog_figure", FIGURE_SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def test_figure_script_writes_a_png(figure_script, log, tmp_path, capsys):

@@ -4,7 +4,7 @@ frame (``render_mode="rgb_array"``) or live in a window (``render_mode="human"``
 
 :class:`EpisodeView` records the episode as the env steps (only when a render mode is
 set: rendering costs nothing when off) and draws a frame with PIL onto one reused image
-(a few milliseconds: ``scripts/bench_render.py`` prints it). :class:`HumanWindow` shows
+(a few milliseconds: ``scripts/benchmarks/bench_render.py`` prints it). :class:`HumanWindow` shows
 the frames in a matplotlib window; where matplotlib has no interactive back end (no
 display) it prints one line saying so, once, and shows nothing.
 """

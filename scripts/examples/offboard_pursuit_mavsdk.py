@@ -1,6 +1,6 @@
 """Fly the UCAV from outside with MAVSDK: pursuit as offboard velocity setpoints.
 
-The MAVSDK variant of ``scripts/offboard_pursuit.py`` (``pip install mavsdk``: the native
+The MAVSDK variant of ``scripts/examples/offboard_pursuit.py`` (``pip install mavsdk``: the native
 binding, v4 or later, asyncio API). It uses what a MAVSDK user has, as against PX4:
 
 - ``telemetry``: ``home()`` (HOME_POSITION), ``position_velocity_ned()`` (the vehicle's
@@ -22,7 +22,7 @@ vehicle's end-of-episode STATUSTEXTs and the closest distance seen.
 
 Usage (start the peer first; it listens where the vehicle streams)::
 
-    python scripts/offboard_pursuit_mavsdk.py --mavlink udpin://127.0.0.1:14551
+    python scripts/examples/offboard_pursuit_mavsdk.py --mavlink udpin://127.0.0.1:14551
     fdm-explorer evaluate --offboard --episodes 1 --speed 20 \\
         --mavlink udpout:127.0.0.1:14551
 """

@@ -1,7 +1,7 @@
 """A trained agent against a guidance law, as a user runs them: whole ``fdm-explorer
 evaluate`` processes, alternately, on the same 1000 episodes, quiet and under load.
 
-    python scripts/bench_inference.py [--rounds 3] [--episodes 1000] [--load 2]
+    python scripts/benchmarks/bench_inference.py [--rounds 3] [--episodes 1000] [--load 2]
 
 Each round runs ``evaluate --model data/agents/sac-kinematic-level3.zip`` and ``evaluate
 --policy pursuit`` (same level, target, seed and episodes) one after the other and prints
@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 MODEL = ROOT / "data" / "agents" / "sac-kinematic-level3.zip"
 
 

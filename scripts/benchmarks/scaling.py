@@ -10,8 +10,8 @@ object and writes it to ``--json-out``.
 
 Usage::
 
-    python scripts/sweeps/scaling.py overhead [--json-out FILE]
-    python scripts/sweeps/scaling.py paper --steps 10000 [--cpus 1 2] [--json-out FILE]
+    python scripts/benchmarks/scaling.py overhead [--json-out FILE]
+    python scripts/benchmarks/scaling.py paper --steps 10000 [--cpus 1 2] [--json-out FILE]
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ the sender's CPU, not the vehicle's work.
 
 Usage::
 
-    python scripts/bench_mavlink_input.py [--duration 400] [--cases random,heartbeat,...]
+    python scripts/benchmarks/bench_mavlink_input.py [--duration 400] [--cases random,heartbeat,...]
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ success, capture rate, MAR and episode return; and the Zoo's wall-clock as a rat
 ``fdm-explorer train``'s. The Zoo steps ``n_envs`` copies of the env (DummyVecEnv); the
 project's trainer steps one batched vector env.
 
-Usage: ``python scripts/bench_zoo.py [--steps 30000] [--episodes 200] [--keep DIR]``
+Usage: ``python scripts/benchmarks/bench_zoo.py [--steps 30000] [--episodes 200] [--keep DIR]``
 (``--steps 400000``: the shipped level-3 agent's budget, the paper's level).
 """
 
@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CONF = ROOT / "fdm_explorer" / "learning" / "hyperparams" / "zoo-sac.yml"
 ENV_ID = "fdm_explorer/Explorer-v0"
 

@@ -34,7 +34,8 @@ Usage: the vehicle streams to a fixed address (``udpout``, as to QGroundControl)
 peer listens there (``udpin``), answering to where the frames come from. Start the peer
 first, then the simulation::
 
-    python scripts/offboard_pursuit.py --mavlink udpin:127.0.0.1:14551 --law pn --episodes 2
+    python scripts/examples/offboard_pursuit.py --mavlink udpin:127.0.0.1:14551 \\
+        --law pn --episodes 2
     fdm-explorer demo --offboard --mavlink udpout:127.0.0.1:14551 --speed 5 --episodes 2
 
 (``fdm-explorer evaluate --offboard --mavlink udpout:127.0.0.1:14551 ...`` works alike.)

@@ -14,7 +14,7 @@ episodes. The title counts the messages per type and per source (system/componen
 
 Usage::
 
-    python scripts/tlog_figure.py PATH.tlog --out FIGURE.png [--arrow-s S]
+    python scripts/examples/tlog_figure.py PATH.tlog --out FIGURE.png [--arrow-s S]
         [--system 1] [--component 1]
 """
 

@@ -9,7 +9,7 @@ Prints, in one run:
 - the same for a bare numpy loop that only does the CA update ``p += tau v + tau^2/2 a;
   v += tau a`` on arrays of the same shape, and each env figure as a ratio to it.
 
-Usage: ``python scripts/bench_env.py [--seconds 3] [--sizes 1024]``. Aims (issue 2):
+Usage: ``python scripts/benchmarks/bench_env.py [--seconds 3] [--sizes 1024]``. Aims (issue 2):
 single env >= 20 000 steps/s, batched >= 2 000 000 env-steps/s at N = 1024.
 """
 

@@ -15,7 +15,7 @@ machine) and the env steps until the bar was first reached, and the ratio of the
 Wall-clock counts training only (the evaluations are the measurement, not the method); it
 is resolved to one evaluation interval.
 
-Usage: ``python scripts/bench_train.py [--level 3] [--seeds 0] [--bar 0.95]
+Usage: ``python scripts/benchmarks/bench_train.py [--level 3] [--seeds 0] [--bar 0.95]
 [--max-wall 1800] [--arms sb3-defaults project project-overlapped] [--json-out PATH]``.
 ``project-overlapped`` is ``project`` with ``collection = "overlapped"`` (issue 29: the same
 env steps to the bar within the seeds' spread?). ``lean`` is ``project`` with ``sac_update =

@@ -1,7 +1,8 @@
 """Where a training step's time goes: cProfile of the kinematic training (TrainConfig's
 defaults, level 3) for ``--steps`` env steps past the warm-up, SB3's update or the lean one.
 
-Usage: ``python scripts/profile_train.py [--sac-update sb3|lean] [--steps 20000] [--top 45]``.
+Usage: ``python scripts/benchmarks/profile_train.py [--sac-update sb3|lean] [--steps 20000]
+[--top 45]``.
 Prints the profile's wall time, then the ``--top`` functions by cumulative time and by own
 time. Under cProfile every Python call costs more: read the shares, not the totals.
 """

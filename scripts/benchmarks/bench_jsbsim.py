@@ -34,7 +34,7 @@ whole run (training workers included) fly the Python loop.
 
 Usage::
 
-    python scripts/bench_jsbsim.py [--agent-steps N] [--rounds R] [--python-loop]
+    python scripts/benchmarks/bench_jsbsim.py [--agent-steps N] [--rounds R] [--python-loop]
                                    [--train-steps N] [--train-workers 1,2]
                                    [--jsbgym-python PATH]
 """

@@ -14,7 +14,8 @@ evaluation figures, excluded from the step rates (measured after ``reset``).
 
 Usage::
 
-    python scripts/bench_workers.py [--episodes 64] [--n-envs 32] [--steps 150] [--workers N]
+    python scripts/benchmarks/bench_workers.py [--episodes 64] [--n-envs 32] [--steps 150]
+        [--workers N]
 """
 
 from __future__ import annotations

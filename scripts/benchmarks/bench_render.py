@@ -12,7 +12,7 @@ with ``--ids all``):
 - the step time with a render mode but no frame as a ratio to the step without one (what
   rendering costs when it is not asked for: 1.0 when it costs nothing).
 
-Usage: ``python scripts/bench_render.py [--steps 600] [--ids all]``.
+Usage: ``python scripts/benchmarks/bench_render.py [--steps 600] [--ids all]``.
 """
 
 from __future__ import annotations
