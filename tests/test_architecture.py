@@ -50,6 +50,11 @@ ALLOWED = {
         *("config", "evaluation", "files", "learning", "policies", "portable", "protocol"),
         *("reports", "sim", "sweeps"),
     },
+    # the steps that make the shipped data and the docs' tables: a top floor, used by none
+    "studies": {
+        *("fdm_explorer", "config", "core", "dynamics", "evaluation", "experiments", "files"),
+        *("learning", "policies", "portable", "protocol", "reports", "sim"),
+    },
     "cli": {
         *("fdm_explorer", "config", "dynamics", "envs", "evaluation", "experiments", "files"),
         *("ground", "learning", "policies", "reports", "sweeps"),

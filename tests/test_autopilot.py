@@ -4,16 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fdm_explorer.config import G_MPS2, load_aircraft
 from fdm_explorer.dynamics.autopilot import Autopilot, AutopilotGains
-
-SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
+from fdm_explorer.studies import autopilot_steps as steps
 
 
 @pytest.fixture(scope="module")
@@ -110,11 +107,6 @@ def test_inner_loop_signs(ap):
 
 
 def test_step_responses_meet_targets():
-    sys.path.insert(0, str(SCRIPTS))
-    try:
-        import autopilot_steps as steps
-    finally:
-        sys.path.remove(str(SCRIPTS))
     pytest.importorskip("jsbsim")
     dyn = steps.make_dynamics({})
     for kind, target in steps.TARGETS.items():
@@ -126,11 +118,6 @@ def test_step_responses_meet_targets():
 
 
 def test_step_metrics_on_known_signal():
-    sys.path.insert(0, str(SCRIPTS))
-    try:
-        import autopilot_steps as steps
-    finally:
-        sys.path.remove(str(SCRIPTS))
     t = np.linspace(0.0, 10.0, 10001)
     y = 1.0 - np.exp(-t)  # first order, time constant 1 s
     m = steps.step_metrics(t, y, 0.0, 1.0)

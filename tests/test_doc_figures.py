@@ -3,13 +3,14 @@ data they come from: a test here fails when the data changes and the text does n
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import re
 from pathlib import Path
 
 import pytest
+
+from fdm_explorer.studies import f16_results
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"
@@ -25,17 +26,13 @@ def pct(x: float) -> str:
 
 
 def f16_table() -> str:
-    spec = importlib.util.spec_from_file_location(
-        "f16_results", ROOT / "scripts" / "f16_results.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.table(json.loads((DATA / "agents" / "sac-jsbsim-level3.json").read_text()))
+    return f16_results.table(json.loads((DATA / "agents" / "sac-jsbsim-level3.json").read_text()))
 
 
 @pytest.mark.parametrize("doc", ["README.md", "docs/jsbsim.md"])
 def test_the_f16_results_table_is_the_shipped_reports(doc):
-    """The table is ``python scripts/f16_results.py``'s, from sac-jsbsim-level3.json."""
+    """The table is ``python -m fdm_explorer.studies.f16_results``'s, from
+    sac-jsbsim-level3.json."""
     assert f16_table() in (ROOT / doc).read_text()
 
 
@@ -156,10 +153,5 @@ def test_f16_clamp_and_aims_figures_are_the_shipped_data():
 
 
 def test_the_f16_pipeline_and_validation_tables_are_the_shipped_report():
-    spec = importlib.util.spec_from_file_location(
-        "f16_results", ROOT / "scripts" / "f16_results.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
     rep = json.loads((DATA / "agents" / "sac-jsbsim-level3.json").read_text())
-    assert mod.pipeline_table(rep) in (ROOT / "docs" / "f16-task.md").read_text()
+    assert f16_results.pipeline_table(rep) in (ROOT / "docs" / "f16-task.md").read_text()

@@ -1,24 +1,16 @@
 """The load-factor clamp under attack (issue 25): |Nz| <= n_f + 0.1 g on JSBSim for command
-sequences built to break it (``scripts/nz_search.py``, small here), for 200 episodes of
+sequences built to break it (:mod:`fdm_explorer.studies.nz_search`, small here), for 200 episodes of
 each guidance law, and the sustained full pull still reaching its load factor."""
 
 from __future__ import annotations
-
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("jsbsim")
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
-sys.path.insert(0, str(SCRIPTS))
-try:
-    import nz_envelope  # noqa: E402, F401 (imported here, where scripts/ is on the path)
-    import nz_search as ns  # noqa: E402
-finally:
-    sys.path.remove(str(SCRIPTS))
+from fdm_explorer.studies import nz_envelope  # noqa: E402
+from fdm_explorer.studies import nz_search as ns  # noqa: E402
 
 # |Ny| bound of the JSBSim tests (tests/test_jsbsim_backend.py: NY_MAX_G).
 NY_MAX_G = 2.5
@@ -80,9 +72,9 @@ def test_200_episodes_of_each_law_hold_the_clamp(search, law):
 
 
 def test_sustained_full_pull_keeps_its_load_factor(search):
-    """Normal = +1 held 3 s from level flight (``scripts/nz_envelope.py``'s figure, nz over
-    the last 1.2 s) reaches within 0.3 g of what it reached before the issue-25 clamp
-    (data/nz-envelope.txt), and stays within the clamp."""
+    """Normal = +1 held 3 s from level flight (:mod:`fdm_explorer.studies.nz_envelope`'s
+    figure, nz over the last 1.2 s) reaches within 0.3 g of what it reached before the
+    issue-25 clamp (data/nz-envelope.txt), and stays within the clamp."""
     got = {(v, h): nz for v, h, nz in nz_envelope.sustained_pull(search.prof)}
     for point, before in FULL_PULL_BEFORE_G.items():
         assert before - 0.3 <= got[point] <= search.limit_g, (point, got[point])

@@ -1,27 +1,19 @@
 """``docs/results.md``'s tables are the shipped agents' reports, as
-``scripts/results_tables.py`` writes them: a report flown again (``make_agents.py``) with
-the page left behind fails here."""
+:mod:`fdm_explorer.studies.results_tables` writes them: a report flown again
+(:mod:`fdm_explorer.studies.make_agents`) with the page left behind fails here."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location(
-    "results_tables", ROOT / "scripts" / "results_tables.py"
-)
-rt = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(rt)
+from fdm_explorer.studies import results_tables as rt
 
 
 def test_the_results_page_holds_the_reports_tables():
     text = rt.PAGE.read_text()
     found = rt.tables()
     assert set(found) == {"baselines-level3", "agents-level3", "tracking", "paper-sweep"}
-    assert rt.rewrite(text, found) == text, "run python scripts/results_tables.py"
+    assert rt.rewrite(text, found) == text, "run python -m fdm_explorer.studies.results_tables"
 
 
 def test_a_changed_report_changes_the_page():

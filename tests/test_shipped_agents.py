@@ -28,7 +28,10 @@ def test_every_level_ships_a_small_agent_with_its_report(level):
     assert path.stat().st_size < 2_000_000  # no replay buffer inside
     report = json.loads(path.with_suffix(".json").read_text())
     assert report["agent"] == path.name and report["config"]["level"] == level
-    assert report["command"].startswith("python scripts/make_agents.py")
+    # trained by make_agents (a script of scripts/ until it moved into the package)
+    assert report["command"].startswith(
+        ("python -m fdm_explorer.studies.make_agents", "python scripts/make_agents.py")
+    )
     model = load_agent(path)
     assert model.observation_space.shape == (12,)
 

@@ -1,6 +1,6 @@
 """Evaluation summaries as text: the metrics table (plain or Markdown) and what a run flew,
-in words. The ``fdm-explorer`` commands print these; ``scripts/make_agents.py`` writes the
-Markdown table into the agents' reports."""
+in words. The ``fdm-explorer`` commands print these; :mod:`fdm_explorer.studies.make_agents`
+writes the Markdown table into the agents' reports."""
 
 from __future__ import annotations
 

@@ -2,27 +2,20 @@
 
 Flies JSBSim episodes at level 3 with a random target (the env's episodes, via
 ``TrackingSim``) under command sequences meant to break the g-limit, and prints per policy:
-episodes, worst |Nz| over every FDM step (``JsbsimDynamics.nz`` is the max-|.| of each agent
-step's FDM steps) with the state at that agent step (speed, height, qbar, bank, step), worst
-|Ny|, and the share of episodes whose |Nz| passed n_f + 0.1 g. Policies:
+episodes, worst |Nz| over every FDM step with the state at that agent step (speed, height,
+qbar, bank, step), worst |Ny|, and the share of episodes whose |Nz| passed n_f + 0.1 g.
+Policies: ``bang`` (every action component +-1, drawn every agent step), ``bang-held``
+(each draw held 1-12 agent steps), ``roll-pull`` (lateral +-1 alternating every 1-4 agent
+steps with normal +1, tangential random +-1), the guidance baselines and any
+``--model PATH`` agents. Then flies the harsh hand-made starts no episode reaches by chance
+(dive pull-outs from 380 m/s; rolling dives with the speed brake out) and the
+sustained-pull figure: nz after holding normal = +1 for 3 s from level at a few
+speed/height points (the authority check: >= n_f - 0.5 g where the energy is there).
 
-* ``bang``: every action component +-1, drawn fresh every agent step;
-* ``bang-held``: the same, each draw held for 1-12 agent steps;
-* ``roll-pull``: lateral +-1 (alternating every 1-4 agent steps) with normal +1, tangential
-  random +-1 (saturated pulls during rolls);
-* the guidance baselines (``random``, ``uniform``, ``pursuit``, ``pn``, ``pursuit-speed``);
-* ``--model PATH`` agents (any number of ``--model``).
+Usage (the full measurement; ``--episodes`` is per policy, 8 x 125 = 1000 by default)::
 
-Then flies the harsh hand-made starts no episode reaches by chance (dive pull-outs from 380
-m/s, 30-70 deg nose down, low; rolling dives with the speed brake out) and the sustained-pull
-figure: nz reached after holding normal = +1 for 3 s, level start, at a few speed/height
-points (the authority check: >= n_f - 0.5 g where the energy is there).
-
-Usage (the full measurement, >= 1000 episodes; a few minutes on 2 cores)::
-
-    nice -n 10 python scripts/nz_envelope.py [--episodes 125] [--seed 0] [--model PATH ...]
-
-``--episodes`` is per policy (8 policies x 125 = 1000 by default).
+    nice -n 10 python -m fdm_explorer.studies.nz_envelope [--episodes 125] [--seed 0]
+        [--model PATH ...]
 """
 
 from __future__ import annotations

@@ -6,19 +6,17 @@ kinematic default aircraft ``f16-twin``, JSBSim flies ``f16``), it prints tracki
 success, capture and out-of-bounds rates on the twin and on JSBSim and the twin's
 difference in percentage points (twin - JSBSim). JSBSim's numbers come from
 ``--jsbsim-cache`` when given (the format of ``runs/jsbsim-evaluations.json``: ``rows`` ->
-policy name -> the summary of :func:`fdm_explorer.evaluation.runner.evaluate`, the agent's key
-starting with ``agent:``), else they are flown here (~1 s of one core per 1000-step
-episode and policy).
+policy name -> the summary of :func:`fdm_explorer.protocol.evaluate_spec`, the agent's key
+starting with ``agent:``), else they are flown here.
 
 Usage::
 
-    python scripts/twin_vs_jsbsim.py --model runs/f16-ft/best_model.zip \\
+    python -m fdm_explorer.studies.twin_vs_jsbsim --model runs/f16-ft/best_model.zip \\
         [--episodes 1000] [--seed 0] [--jsbsim-cache runs/jsbsim-evaluations.json] \\
         [--jsbsim-episodes N] [--workers 1] [--json out.json]
 
-``--jsbsim-episodes`` flies fewer JSBSim episodes than the twin's (the first N of the
-same seed) when no cache is given. A cached row must have been flown on the same seed
-(its ``seed``) and, unless it says otherwise, its own episode count is reported.
+``--jsbsim-episodes``: fewer JSBSim episodes (the first N of the same seed) when no cache
+is given. A cached row must have been flown on the same seed, and its own count is reported.
 """
 
 from __future__ import annotations
@@ -27,11 +25,12 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
-from fdm_explorer.evaluation.runner import evaluate
 from fdm_explorer.files import write_json
 from fdm_explorer.learning.finetune import file_sha256
+from fdm_explorer.protocol import EvalSpec, evaluate_spec
 from fdm_explorer.reports.regenerate import JSBSIM_CODE, digest
 from fdm_explorer.reports.summary import termination_share
 
@@ -93,20 +92,16 @@ def main() -> None:
     out = []
     t0 = time.perf_counter()
     for label, policy, model in policies:
-        common = dict(scenario=args.scenario, seed=args.seed, model=model, workers=args.workers)
-        twin = rates(evaluate(policy, dynamics="kinematic", episodes=args.episodes, **common))
+        spec = EvalSpec(
+            policy, scenario=args.scenario, seed=args.seed, model=model, workers=args.workers
+        )
+        twin = rates(evaluate_spec(replace(spec, dynamics="kinematic", episodes=args.episodes)))
         if cache is not None:
             key = f"agent:{file_sha256(Path(model))}" if model is not None else label
             jsb = rates(cached_row(cache, key, args.seed, str(args.jsbsim_cache)))
         else:
-            jsb = rates(
-                evaluate(
-                    policy,
-                    dynamics="jsbsim",
-                    episodes=args.jsbsim_episodes or args.episodes,
-                    **common,
-                )
-            )
+            episodes = args.jsbsim_episodes or args.episodes
+            jsb = rates(evaluate_spec(replace(spec, dynamics="jsbsim", episodes=episodes)))
         out.append({"policy": label, "twin": twin, "jsbsim": jsb})
         print(
             f"  {label}: twin {twin['tracking']:.1%} ({time.perf_counter() - t0:.0f} s)",

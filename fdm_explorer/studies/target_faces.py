@@ -15,7 +15,7 @@ limits instead (``fdm_explorer/sim/targets.py``). For each target this prints, o
   500 m) and elsewhere;
 - the speed's range [m/s].
 
-Usage: ``python scripts/target_faces.py [--scenario explorer-f16] [--episodes 1000]
+Usage: ``python -m fdm_explorer.studies.target_faces [--scenario explorer-f16] [--episodes 1000]
 [--targets random,random-aircraft] [--json PATH]``
 """
 
@@ -70,7 +70,7 @@ def main() -> None:
         rows[target] = summary(fly_target_alone(args.scenario, target, args.episodes, args.seed))
     print(
         f"# {args.scenario}, level 3: {args.episodes} episodes x 1000 steps, starts of "
-        f"seed {args.seed} (python scripts/target_faces.py --scenario {args.scenario} "
+        f"seed {args.seed} (python -m fdm_explorer.studies.target_faces --scenario {args.scenario} "
         f"--episodes {args.episodes} --seed {args.seed} --targets {args.targets})"
     )
     names = list(rows)

@@ -9,7 +9,7 @@ validation episode) beside every guidance baseline on the same episodes, for the
 weave and evasive targets; ``data/agents/sac-kinematic-level<L>.json`` holds the training
 summary and those evaluations, and ``data/agents/REPORT.md`` the tables.
 
-Usage: ``python scripts/make_agents.py [--levels 1 2 3 4] [--episodes 1000]``
+Usage: ``python -m fdm_explorer.studies.make_agents [--levels 1 2 3 4] [--episodes 1000]``
 (about 3 minutes of training per level on a quiet 2-core machine).
 ``--refly`` trains nothing: it flies the shipped ``data/agents/sac-kinematic-level<L>.zip``
 again beside the baselines (after a change to the model they fly) and keeps its report's
@@ -39,7 +39,7 @@ from fdm_explorer.policies.baselines import BASELINES
 from fdm_explorer.reports.paired import compare, in_words
 from fdm_explorer.reports.tables import metrics_table
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: Environment steps per level: ~1.5x what the level needed to first reach 0.95 held-out
 #: tracking success in our runs (level 3: ~200 k), the best model kept.
 STEPS = {1: 200_000, 2: 250_000, 3: 400_000, 4: 600_000}
@@ -120,7 +120,7 @@ def main() -> int:
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    command = shlex.join(["python", "scripts/make_agents.py", *sys.argv[1:]])
+    command = shlex.join(["python", "-m", "fdm_explorer.studies.make_agents", *sys.argv[1:]])
     if args.report_only:
         write_report(out)
         return 0
@@ -202,7 +202,8 @@ def write_report(out: Path) -> None:
     parts = [
         "# Shipped agents: held-out evaluation",
         "",
-        "Written by `scripts/make_agents.py` (and `scripts/make_jsbsim_agent.py`) from "
+        "Written by `python -m fdm_explorer.studies.make_agents` "
+        "(and `scripts/make_jsbsim_agent.py`) from "
         "the `sac-*-level*.json` files beside it; each section names the command that "
         "trained and evaluated its agent.",
         "",

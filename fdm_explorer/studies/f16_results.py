@@ -8,7 +8,7 @@ guidance law on the same episodes (McNemar's exact test and a paired bootstrap i
 the report's ``paired``). Every number is the report's; the intervals say how far the
 episodes' spread reaches (1000 episodes: about +-2 points).
 
-Usage: ``python scripts/f16_results.py [--report data/agents/sac-jsbsim-level3.json]
+Usage: ``python -m fdm_explorer.studies.f16_results [--report data/agents/sac-jsbsim-level3.json]
 [--pipeline]`` (``--pipeline``: also the stages that made the agent and its validation).
 """
 
@@ -21,7 +21,7 @@ from pathlib import Path
 from fdm_explorer.reports.paired import in_words
 from fdm_explorer.reports.summary import termination_share, wilson_interval
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def table(report: dict) -> str:

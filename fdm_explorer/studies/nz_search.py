@@ -1,33 +1,21 @@
 """Adversarial search for the JSBSim back end's load-factor clamp: command sequences that try
 to carry |Nz| past n_f + 0.1 g (and |Ny| past its bound), method by method.
 
-Every sequence is a list of agent-step actions in the command box ``[-1, 1]^3`` (lateral,
-tangential, normal; SPEC section 3) flown open-loop on ``JsbsimDynamics`` from a trimmed
-start; the figure of a sequence is the largest |Nz| (|Ny|) over every FDM step
-(``JsbsimDynamics.nz`` is each agent step's extreme). Methods:
-
-* ``law-worst``: the worst episode of each guidance law (pursuit, pn, pursuit-speed,
-  pursuit-bound, random) over ``--episodes`` JSBSim episodes of ``explorer-f16``, its
-  last 10-40 agent steps before its peak replayed from a trimmed start at the state it
-  had there, then a (1+1)-ES that perturbs the worst of those windows;
-* ``known-break``: the same ES from the sequences that broke the clamp before this fix
-  (``KNOWN_BREAKS``);
-* ``roll-reversal``: full lateral reversals every 1-6 agent steps with a full pull (or
-  a pull whose sign reverses with the roll), from level starts at 250-395 m/s;
-* ``qbar-pull``: full pulls, push-pulls and rolling pulls at the highest dynamic pressure
-  the map allows (395 m/s at its floor);
-* ``dive``: pull-outs, rolling pull-outs and braked rolling dives from 30-80 deg dives at
-  380 m/s;
-* ``es``: a (1+1)-ES over ``SEQ_STEPS``-step piecewise-constant sequences from random
-  starts (speed, height, flight path), maximising |Nz| (then |Ny| in a second run).
-
-Prints the worst |Nz| and |Ny| per method, beside the sustained full pull (normal = +1
-held 3 s from level; ``scripts/nz_envelope.py``'s figure) that the clamp must leave.
+Every sequence is a list of agent-step actions in the command box ``[-1, 1]^3`` flown
+open-loop on ``JsbsimDynamics`` from a trimmed start; its figure is the largest |Nz|
+(|Ny|) over every FDM step. Methods: ``law-worst`` (each guidance law's worst
+``explorer-f16`` episode, its last 10-40 agent steps replayed, then a (1+1)-ES around
+them), ``known-break`` (the same ES from ``KNOWN_BREAKS``), ``roll-reversal``,
+``qbar-pull`` (395 m/s at the map's floor), ``dive`` (30-80 deg at 380 m/s) and ``es``
+(a (1+1)-ES over ``SEQ_STEPS``-step sequences from random starts); docs/autopilot.md
+says what each found. Prints the worst |Nz| and |Ny| per method, beside the sustained
+full pull (:mod:`fdm_explorer.studies.nz_envelope`'s figure) that the clamp must leave.
 
 Usage (``--episodes 16 --generations 12 --es-evals 400``: 693 s on 2 shared cores,
 ``data/nz-search.txt``; the law episodes are most of it)::
 
-    nice -n 10 python scripts/nz_search.py [--episodes 100] [--es-evals 400] [--seed 0]
+    nice -n 10 python -m fdm_explorer.studies.nz_search [--episodes 100] [--es-evals 400]
+        [--seed 0]
 """
 
 from __future__ import annotations
@@ -485,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
     pull = search.fly([Case(*level(300.0, 3000.0), np.tile([0.0, 0.0, 1.0], (8, 1)))])[0]
     print(
         f"sustained full pull 300 m/s 3000 m (normal +1 for 3.2 s, max |Nz|): {pull.nz:.2f} g "
-        "(scripts/nz_envelope.py: nz over the last 1.2 s)"
+        "(fdm_explorer.studies.nz_envelope: nz over the last 1.2 s)"
     )
     print(f"search took {time.perf_counter() - t0:.0f} s")
     return 0

@@ -3,25 +3,11 @@
 Flies the F-16 profile (``aircraft/f16.toml``) trimmed at 3000 m and 250 m/s, sets the
 autopilot's targets directly (no acceleration command) and prints, for each loop, the
 10-90 % rise time, the overshoot (percent of the step) and the 5 % settling time, with
-the target each must meet (PASS/FAIL).
-
-Targets and why:
-
-* bank 0 -> 60 deg (nz target 2 g, a level turn): rise <= 0.8 s, overshoot <= 10 %,
-  settling <= 2.0 s. MIL-F-8785C Level 1 for a fighter (Class IV, Category A) asks for
-  a 90 deg bank change within 1.3 s, i.e. 60 deg in under 1 s; settling within five
-  0.4 s agent steps keeps the lift direction the learner asked for current.
-* nz 1 -> 4 g (wings level): rise <= 1.0 s, overshoot <= 10 % (0.3 g, the profile's
-  ``nz_margin_g``, so that a target at the ceiling ``n_f - nz_margin_g`` does not pass
-  n_f), settling <= 2.0 s (five agent steps). A fighter's short-period mode settles in
-  about a second; the F-16 FBW's own pitch-rate loop sits inside this one.
-* speed +10 m/s: rise <= 4.0 s, overshoot <= 20 %, settling <= 8.0 s. Thrust is slow:
-  the F100's spool-up takes seconds and the excess thrust gives well under 1 g, so the
-  speed loop is the slow outer loop; the tangential command is a slow channel anyway.
+the target each must meet (PASS/FAIL: :data:`TARGETS`; why those, docs/jsbsim.md).
 
 Usage::
 
-    python scripts/autopilot_steps.py [--plot FILE] [--gain key=value ...]
+    python -m fdm_explorer.studies.autopilot_steps [--plot FILE] [--gain key=value ...]
 """
 
 from __future__ import annotations

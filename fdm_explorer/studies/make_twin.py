@@ -2,29 +2,19 @@
 
 The twin is a point-mass profile for the kinematic back end (``KinematicEnvelope``): the
 F-16 profile's limits and speeds, plus what the F-16 flown by the project's autopilot
-actually does, measured here on JSBSim (``aircraft/f16.toml``):
+does, measured here on JSBSim (``aircraft/f16.toml``), at each of ``--altitudes``:
+``n_max_g``, the load factor a sustained full pull reaches at each speed;
+``f_tan_max_mps2`` / ``f_tan_min_mps2``, the tangential specific force (dv/dt in level
+flight) under the full forward / backward tangential command, at each speed and load
+factor; the roll-before-pull response keys, fitted by coordinate descent on the mean
+velocity error against JSBSim under ``--sequences`` random ``--seconds`` command
+sequences (the whole-vector lag's errors for each of ``--lags`` written beside them);
+``response_lag_s``, JSBSim's turn onset as a first-order lag; and the energy protection
+keys, the autopilot's gains of those names, copied. The file it writes says the command
+and the figures it measured (docs/f16-task.md). Usage::
 
-1. ``n_max_g``: the load factor a sustained full pull reaches at each speed (a level turn
-   commanded at n_f; the mean of the measured peaks after the roll-in);
-2. ``f_tan_max_mps2`` / ``f_tan_min_mps2``: the tangential specific force (thrust minus
-   drag, i.e. dv/dt in level flight) with the full forward / full backward tangential
-   command, at each speed and load factor;
-   both at each of ``--altitudes`` (``altitude_m``: the twin interpolates in height; the
-   F-16 sustains ~7.5 g at 280 m/s at 1.5 km, ~5.6 g at 7 km, and at 1 km accelerates
-   ~20 % harder than at 4 km, at 7.5 km ~25 % less);
-3. the response: the roll-before-pull keys (``KinematicEnvelope``), fitted by coordinate
-   descent on the mean velocity error against JSBSim under ``--sequences`` random
-   ``--seconds`` command sequences (half held 1-3 s, half small corrections); the
-   whole-vector lag's errors for each of ``--lags`` are written beside them;
-4. ``response_lag_s``: JSBSim's turn onset as a first-order lag (what ``pursuit-bound``
-   plans with);
-5. the energy protection keys: the autopilot's gains of those names, copied.
-
-Usage::
-
-    python scripts/make_twin.py [--out aircraft/f16-twin.toml] [--altitudes 1000 ... 7500]
-
-The file it writes says the command and the figures it measured.
+    python -m fdm_explorer.studies.make_twin [--out aircraft/f16-twin.toml]
+        [--altitudes 1000 ... 7500]
 """
 
 from __future__ import annotations
@@ -49,7 +39,7 @@ from fdm_explorer.dynamics.jsbsim_backend import JsbsimDynamics
 from fdm_explorer.dynamics.kinematic import KinematicDynamics
 from fdm_explorer.files import atomic_write_text
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 TAU_S = 0.4
 SPEEDS = tuple(float(v) for v in range(120, 401, 20))
 LOADS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
@@ -378,7 +368,8 @@ def twin_toml(args: argparse.Namespace, m: dict) -> str:
     )
     lines = [
         "# The JSBSim F-16's kinematic twin: a point mass with the F-16's measured envelope.",
-        f"# Made by `python scripts/make_twin.py` ({wall:.0f} s): JSBSim's F-16 flown by the",
+        f"# Made by `python -m fdm_explorer.studies.make_twin` ({wall:.0f} s): "
+        "JSBSim's F-16 flown by the",
         "# autopilot of aircraft/f16.toml, level turns at each speed and load factor at",
         f"# {heights} m. Rerun it when the autopilot changes.",
         "# Response: mean velocity error [m/s] against JSBSim over "

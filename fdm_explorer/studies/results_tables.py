@@ -2,7 +2,7 @@
 
 Each table sits between ``<!-- table:NAME -->`` and ``<!-- end:NAME -->`` in the page and is
 rewritten here from ``data/agents/sac-kinematic-level<L>.json`` (made by
-``scripts/make_agents.py``), so a report flown again cannot leave the page behind:
+``fdm_explorer/studies/make_agents.py``), so a report flown again cannot leave the page behind:
 ``tests/test_results_tables.py`` fails while the page differs from what this writes.
 
 - ``baselines-level3``: every guidance law, level 3, random target (the agent's report's
@@ -14,7 +14,7 @@ rewritten here from ``data/agents/sac-kinematic-level<L>.json`` (made by
   made by ``fdm-explorer sweep paper``): SAC's tracking success and
   capture rate per level over its seeds, beside the best baseline on the same episodes.
 
-Usage: ``python scripts/results_tables.py`` (rewrites the page; ``--check`` only says
+Usage: ``python -m fdm_explorer.studies.results_tables`` (rewrites the page; ``--check`` only says
 whether it is current, exit 1 if not).
 """
 
@@ -30,7 +30,7 @@ from typing import Any
 
 from fdm_explorer.reports.tables import metrics_table
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAGE = ROOT / "docs" / "results.md"
 AGENTS = ROOT / "data" / "agents"
 SWEEP = ROOT / "data" / "sweep-paper" / "results.csv"
@@ -125,7 +125,7 @@ def main() -> int:
     new = rewrite(text, tables())
     if args.check:
         if new != text:
-            print(f"{PAGE}: tables out of date: run python scripts/results_tables.py")
+            print(f"{PAGE}: tables out of date: run python -m fdm_explorer.studies.results_tables")
             return 1
         return 0
     PAGE.write_text(new)
