@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 from fdm_explorer.reports.paired import in_words
 from fdm_explorer.reports.summary import termination_share, wilson_interval
@@ -44,7 +45,7 @@ def table(report: dict) -> str:
     if paired:
         best = next(iter(paired.values()))
         out += ["", in_words(best) + "."]
-        laws = next(iter(report.get("paired_laws", {}).values()), {})
+        laws: dict[str, Any] = next(iter(report.get("paired_laws", {}).values()), {})
         if best["b"] != "pursuit-bound" and "pursuit-bound" in laws:
             out += ["", in_words(laws["pursuit-bound"]) + "."]
     return "\n".join(out)

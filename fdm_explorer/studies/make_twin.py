@@ -23,6 +23,7 @@ import argparse
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -158,7 +159,7 @@ def fit_lag(
     errors = {
         lag: twin_error(profile, scenario, {**plain, "response_lag_s": lag}, flown) for lag in lags
     }
-    best = min(errors, key=errors.get)
+    best = min(errors, key=errors.__getitem__)
     return best, errors
 
 
@@ -175,7 +176,7 @@ ROLL_START = {
     "push_max_g": 2.0,
     "tangential_lag_s": 1.0,
 }
-ROLL_GRID = {
+ROLL_GRID: dict[str, list[float]] = {
     "roll_rate_dps": [60, 80, 100, 120, 150, 180, 240],
     "roll_rate_at_n_max_dps": [0, 5, 10, 15, 20, 30, 45],
     "roll_gain_per_s": [1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 6.0],
@@ -297,7 +298,7 @@ def measure_twin(args: argparse.Namespace) -> dict:
     grids = {"speed_mps": list(SPEEDS), "load_g": list(LOADS)}
     mid = min(range(len(alts)), key=lambda a: abs(alts[a] - 4250.0))
     plain = {**grids, **per[mid]}
-    table = {
+    table: dict[str, Any] = {
         **grids,
         **({"altitude_m": alts} if len(alts) > 1 else {}),
         **{k: ([p[k] for p in per] if len(alts) > 1 else per[0][k]) for k in per[0]},

@@ -26,6 +26,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -66,10 +67,10 @@ class BangBang:
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         n = obs.shape[0]
-        if self.action is None or self.action.shape[0] != n:
+        if self.action is None or self.left is None or self.action.shape[0] != n:
             self.action = np.zeros((n, 3), dtype=np.float32)
             self.left = np.zeros(n, dtype=int)
-        new = self.left <= 0
+        new = np.less_equal(self.left, 0)
         k = int(new.sum())
         if k:
             draw = self.rng.choice([-1.0, 1.0], size=(k, 3)).astype(np.float32)
@@ -83,19 +84,19 @@ class BangBang:
 
 
 def fly_policy(
-    policy_factory: Callable[[int], object], episodes: int, seed: int, scenario: str = "explorer"
+    policy_factory: Callable[[int], Any], episodes: int, seed: int, scenario: str = "explorer"
 ) -> dict:
     """Fly ``episodes`` level-3 JSBSim episodes of ``scenario``; the load-factor extremes
     and where."""
     sc, prof = resolve("jsbsim", level=LEVEL, target="random", scenario=scenario)
-    worst = {"nz": 0.0, "ny": 0.0, "over": 0, "episodes": 0, "steps": 0, "at": None}
+    worst: dict[str, Any] = {"nz": 0.0, "ny": 0.0, "over": 0, "episodes": 0, "steps": 0, "at": None}
     for lo in range(0, episodes, CHUNK):
         hi = min(lo + CHUNK, episodes)
         n = hi - lo
         policy = policy_factory(seed + lo)
         sim = TrackingSim(sc, prof, "jsbsim", n)
         obs = sim.reset(episode_generators(seed, lo, hi))  # the evaluation's episodes
-        dyn = sim.ucav
+        dyn = cast(JsbsimDynamics, sim.ucav)
         live = np.ones(n, dtype=bool)
         ep_peak = np.zeros(n)
         step = 0
@@ -116,8 +117,8 @@ def fly_policy(
                     worst["at"] = (
                         v,
                         float(dyn.pos_m[j, 2]),
-                        dyn.property_value(j, "aero/qbar-psf") * PA_PER_PSF / 1e3,
-                        math.degrees(dyn.property_value(j, "attitude/phi-rad")),
+                        dyn.property_value(int(j), "aero/qbar-psf") * PA_PER_PSF / 1e3,
+                        math.degrees(dyn.property_value(int(j), "attitude/phi-rad")),
                         step,
                         lo + j,
                     )
@@ -223,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     sc, prof = resolve("jsbsim", level=LEVEL, target="random")
     scenarios: dict[str, str] = {}
-    factories: dict[str, Callable[[int], object]] = {
+    factories: dict[str, Callable[..., Any]] = {
         "bang": lambda s: BangBang(s, 1),
         "bang-held": lambda s: BangBang(s, 12),
         "roll-pull": lambda s: BangBang(s, 4, roll_pull=True),

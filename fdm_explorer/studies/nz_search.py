@@ -26,6 +26,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -167,7 +168,8 @@ def law_episodes(
         obs = sim.reset(episode_generators(seed, lo, hi))  # the evaluation's episodes
         live, at = np.ones(n, dtype=bool), np.zeros(n, dtype=int)
         peak, peak_y = np.zeros(n), np.zeros(n)
-        acts, track = [], []
+        acts: list[np.ndarray] = []
+        track: list[tuple[np.ndarray, np.ndarray]] = []
         while live.any() and (max_steps is None or len(acts) < max_steps):
             a = np.asarray(policy.act(obs), dtype=np.float64).reshape(n, 3)
             track.append((sim.ucav.pos_m.copy(), sim.ucav.vel_mps.copy()))
@@ -377,7 +379,8 @@ def es_random(
     def seq(genes: np.ndarray) -> np.ndarray:
         return np.repeat(genes, BLOCK, axis=0)[:SEQ_STEPS]
 
-    best = parent = None
+    best: Case | None = None
+    parent: Case | None = None
     gen = 0
     while search.evaluations < evaluations:
         if parent is None or gen % 4 == 0:  # restart: random starts and corners
@@ -391,13 +394,12 @@ def es_random(
                 for j in range(CHUNK)
             ]
         else:
+            genes = cast(np.ndarray, parent.genes)  # an "es" case's
             kids = [
                 (
                     parent.pos,
                     parent.vel,
-                    np.clip(
-                        parent.genes + sigma * rng.standard_normal(parent.genes.shape), -1.0, 1.0
-                    ),
+                    np.clip(genes + sigma * rng.standard_normal(genes.shape), -1.0, 1.0),
                 )
                 for _ in range(CHUNK)
             ]
@@ -408,7 +410,7 @@ def es_random(
         if best is None or getattr(parent, key) > getattr(best, key):
             best = parent
         gen += 1
-    return best
+    return cast(Case, best)
 
 
 def main(argv: list[str] | None = None) -> int:

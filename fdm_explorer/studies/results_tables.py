@@ -111,7 +111,11 @@ def rewrite(text: str, found: dict[str, str]) -> str:
         )
         if not pattern.search(text):
             raise ValueError(f"{PAGE.name}: no <!-- table:{name} --> ... <!-- end:{name} -->")
-        text = pattern.sub(lambda m, t=table: m.group(1) + t + "\n" + m.group(2), text)
+
+        def put(m: re.Match[str], t: str = table) -> str:
+            return m.group(1) + t + "\n" + m.group(2)
+
+        text = pattern.sub(put, text)
     return text
 
 

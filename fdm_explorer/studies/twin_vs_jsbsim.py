@@ -27,6 +27,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from fdm_explorer.files import write_json
 from fdm_explorer.learning.finetune import file_sha256
@@ -87,9 +88,9 @@ def main() -> None:
             f"{args.jsbsim_cache}: its rows were flown by other code than this checkout's "
             "(run python scripts/make_jsbsim_agent.py --refly first)"
         )
-    policies = [(name, name, None) for name in BASELINES]
+    policies: list[tuple[str, str, str | None]] = [(name, name, None) for name in BASELINES]
     policies.append((f"agent:{args.model}", "sac", str(args.model)))
-    out = []
+    out: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     for label, policy, model in policies:
         spec = EvalSpec(
