@@ -360,13 +360,25 @@ def test_test_on_flies_every_policy_on_each_test_task():
 
 @pytest.mark.parametrize(
     "name, trials, tasks",
-    [("smoke", 4, 8), ("paper", 20, 44), ("fidelity", 6, 10), ("targets", 12, 24)],
+    [
+        ("smoke", 4, 8),
+        ("paper", 20, 44),
+        ("fidelity", 6, 10),
+        ("targets", 12, 24),
+        ("overlap", 12, 14),
+        ("twin", 5, 7),
+    ],
 )
 def test_the_shipped_sweeps_parse_by_name_and_by_path(name, trials, tasks):
     s = grid.load_sweep(name)  # a preset, by name
     assert len(s.trials) == trials and len(grid.specs(s)) == tasks
     assert s.compare
     assert grid.load_sweep(PRESETS / f"{name}.toml").trials == s.trials
+
+
+def test_every_shipped_sweep_is_parsed_above():
+    listed = {"smoke", "paper", "fidelity", "targets", "overlap", "twin"}
+    assert {p.stem for p in PRESETS.glob("*.toml")} == listed
 
 
 def test_an_unknown_sweep_name_is_one_line_naming_the_presets():
