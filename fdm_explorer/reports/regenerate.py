@@ -64,7 +64,8 @@ class Step:
     trains: bool = False
     check: str | None = None
     stdout: str | None = None  # the file the command's standard output goes to
-    #: (folder the command writes, folder under data/, file names) copied once it succeeds
+    #: (folder the command writes, folder under data/, file paths under the first) copied
+    #: once it succeeds
     publish: tuple[str, str, tuple[str, ...]] | None = None
 
 
@@ -276,6 +277,52 @@ STEPS: tuple[Step, ...] = (
             ),
         ),
     ),
+    Step(
+        "sweep-twin",
+        (
+            "{python}",
+            "-m",
+            "fdm_explorer.cli",
+            "sweep",
+            "twin",
+            "--out-dir",
+            "runs/sweep-twin",
+            "--no-progress",
+        ),
+        (
+            "fdm_explorer/sweeps/presets/twin.toml",
+            "fdm_explorer/sweeps/*.py",
+            "fdm_explorer/learning/*.py",
+            *KINEMATIC_CODE,
+        ),
+        ("data/sweep-twin/*.csv", "data/sweep-twin/report.md", "data/sweep-twin/trials/*/*.json"),
+        trains=True,
+        publish=(
+            "runs/sweep-twin",
+            "data/sweep-twin",
+            (
+                "report.md",
+                "results.csv",
+                "sweep.toml",
+                "sweep.json",
+                "curves_level_3.png",
+                *(f"trials/seed{n}/evaluations.json" for n in range(5)),
+            ),
+        ),
+    ),
+    Step(
+        "twin-convergence",
+        (
+            "{python}",
+            "-m",
+            "fdm_explorer.reports.convergence",
+            "data/sweep-twin",
+            "--out",
+            "data/sweep-twin/convergence.md",
+        ),
+        ("fdm_explorer/reports/convergence.py", "data/sweep-twin/trials/*/evaluations.json"),
+        ("data/sweep-twin/convergence.md",),
+    ),
 )
 BY_NAME = {s.name: s for s in STEPS}
 
@@ -370,7 +417,8 @@ def run_step(step: Step, manifest: dict[str, Any]) -> float:
         missing = [n for n in names if not (ROOT / src / n).is_file()]
         if missing:
             raise SystemExit(f"regenerate: {step.name} wrote no {', '.join(missing)} in {src}")
-        for n in names:
+        for n in names:  # a name may be a path under src, kept under dst
+            (ROOT / dst / n).parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(ROOT / src / n, ROOT / dst / n)
     manifest.update(load_manifest())  # another regenerate may have recorded a step meanwhile
     manifest["steps"][step.name] = {
