@@ -4,7 +4,7 @@ measured rule (``select_alpha = 0.05``, fdm_explorer/learning/selection.py).
 
 Usage::
 
-    python scripts/selection_replay.py RUN_DIR [RUN_DIR ...]
+    python -m fdm_explorer.studies.selection_replay RUN_DIR [RUN_DIR ...]
 """
 
 from __future__ import annotations
