@@ -114,6 +114,26 @@ def test_a_step_recorded_by_another_regenerate_meanwhile_is_kept(tree):
     assert set(steps) == {"other", "double"}
 
 
+def test_a_step_that_reads_a_training_steps_files_waits_for_it(tree, monkeypatch, capsys):
+    """``make data`` on a fresh clone must not fail on a table of a sweep nobody ran yet."""
+    (tree / "scripts" / "train.py").write_text("from pathlib import Path\nPath('data/in.txt')")
+    trains = rg.Step("sweep", ("{python}", "scripts/train.py"), ("scripts/train.py",), (), True)
+    double = rg.Step(
+        "double",
+        ("{python}", "scripts/make.py"),
+        ("scripts/make.py",),
+        ("data/out.txt",),
+        after="sweep",
+    )
+    monkeypatch.setattr(rg, "STEPS", (trains, double))
+    monkeypatch.setattr(rg, "BY_NAME", {"sweep": trains, "double": double})
+    assert rg.main([]) == 0 and runs(tree) == 0  # waiting: not run, no failure
+    rg.main(["--list"])
+    assert "double             waiting for sweep" in capsys.readouterr().out
+    assert rg.main(["sweep"]) == 0  # the training step, named
+    assert rg.main([]) == 0 and runs(tree) == 1
+
+
 def test_a_failing_step_stops_in_one_line_and_records_nothing(tree):
     (tree / "scripts" / "make.py").write_text("raise SystemExit(3)\n")
     with pytest.raises(SystemExit, match="double failed \\(exit 3\\)"):

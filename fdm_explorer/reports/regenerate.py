@@ -6,8 +6,9 @@ inputs (script, models, the package code that flies it) and outputs are those re
 ``data/regenerate.json``; ``regenerate`` runs the others (or those named) in order, and
 ``--list`` shows each step's state. ``--check`` (CI) writes nothing: it flies each step's
 fast subset again and compares it figure by figure (exit 1 on a difference); a step
-``--defer``-ed is reported, not checked. Steps that train (``transfer``, ``sweep-paper``)
-run only when named (their commands are in ``data/README.md``)."""
+``--defer``-ed is reported, not checked. Steps that train (``transfer``, ``sweep-paper``,
+``sweep-twin``) run only when named, then copy their report into ``data/``; a step that
+reads one's files waits until it has run."""
 
 from __future__ import annotations
 
@@ -67,6 +68,9 @@ class Step:
     #: (folder the command writes, folder under data/, file paths under the first) copied
     #: once it succeeds
     publish: tuple[str, str, tuple[str, ...]] | None = None
+    #: the training step whose published files it reads: left out of a plain run until
+    #: that step has run
+    after: str | None = None
 
 
 STEPS: tuple[Step, ...] = (
@@ -339,6 +343,7 @@ STEPS: tuple[Step, ...] = (
         ),
         ("fdm_explorer/reports/convergence.py", "data/sweep-twin/trials/*/evaluations.json"),
         ("data/sweep-twin/convergence.md",),
+        after="sweep-twin",
     ),
 )
 BY_NAME = {s.name: s for s in STEPS}
@@ -399,9 +404,11 @@ def save_manifest(data: dict[str, Any]) -> None:
 
 
 def state(step: Step, manifest: dict[str, Any]) -> str:
-    """``current``, ``stale`` (inputs or outputs changed since it ran), ``deferred`` or
-    ``never run``."""
+    """``current``, ``stale`` (inputs or outputs changed since it ran), ``deferred``,
+    ``never run`` or ``waiting`` (for the training step named by its ``after``)."""
     rec = manifest["steps"].get(step.name)
+    if step.after is not None and step.after not in manifest["steps"]:
+        return "waiting"  # for the training step whose files it reads
     if rec is None:
         return "never run"
     if rec.get("deferred"):
@@ -635,7 +642,12 @@ def main(argv: list[str] | None = None) -> int:
                 if rec.get("deferred")
                 else (f" (last {rec['wall_s']} s, {rec['date']})" if rec else "")
             )
-            print(f"{step.name:18s} {state(step, manifest)}{extra}")
+            now = state(step, manifest)
+            if now == "waiting":
+                extra = (
+                    f" for {step.after} (python -m fdm_explorer.reports.regenerate {step.after})"
+                )
+            print(f"{step.name:18s} {now}{extra}")
         return 0
     if args.defer:
         if not args.reason:
@@ -645,7 +657,7 @@ def main(argv: list[str] | None = None) -> int:
         save_manifest(manifest)
         return 0
     chosen = [BY_NAME[s] for s in args.steps] or [
-        s for s in STEPS if not s.trains and state(s, manifest) != "current"
+        s for s in STEPS if not s.trains and state(s, manifest) not in ("current", "waiting")
     ]
     total = 0.0
     for step in chosen:
