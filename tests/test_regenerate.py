@@ -134,6 +134,20 @@ def test_a_step_that_reads_a_training_steps_files_waits_for_it(tree, monkeypatch
     assert rg.main([]) == 0 and runs(tree) == 1
 
 
+def test_named_steps_run_in_the_order_of_steps_not_of_the_command_line(tree, monkeypatch):
+    """A report step named before the step that rewrites its input would go stale at once."""
+    (tree / "scripts" / "first.py").write_text(
+        "from pathlib import Path\nPath('data/in.txt').write_text('4\\n')\n"
+    )
+    first = rg.Step("first", ("{python}", "scripts/first.py"), ("scripts/first.py",), ())
+    double = rg.BY_NAME["double"]
+    monkeypatch.setattr(rg, "STEPS", (first, double))
+    monkeypatch.setattr(rg, "BY_NAME", {"first": first, "double": double})
+    assert rg.main(["double", "first"]) == 0
+    assert (tree / "data" / "out.txt").read_text() == "8"  # double ran after first
+    assert rg.main([]) == 0 and runs(tree) == 1  # and is current
+
+
 def test_a_failing_step_stops_in_one_line_and_records_nothing(tree):
     (tree / "scripts" / "make.py").write_text("raise SystemExit(3)\n")
     with pytest.raises(SystemExit, match="double failed \\(exit 3\\)"):

@@ -656,7 +656,9 @@ def main(argv: list[str] | None = None) -> int:
         rec["deferred"] = f"{args.reason} ({datetime.now(UTC).date().isoformat()})"
         save_manifest(manifest)
         return 0
-    chosen = [BY_NAME[s] for s in args.steps] or [
+    named = set(args.steps)  # in STEPS' order, whatever the command line's: a step runs
+    # after those whose outputs it reads
+    chosen = [s for s in STEPS if s.name in named] or [
         s for s in STEPS if not s.trains and state(s, manifest) not in ("current", "waiting")
     ]
     total = 0.0
