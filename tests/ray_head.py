@@ -18,9 +18,12 @@ from pathlib import Path
 #: proxy mode, what ``ray start --head`` runs on port 10001, but with each client's own
 #: server on a port the OS picks: Ray draws those from one fixed range (23000-24000) that
 #: every Ray Client server on the machine shares, so two of them starting together took the
-#: same port and one failed ("Starting Ray client server failed").
+#: same port and one failed ("Starting Ray client server failed"). It runs with gRPC's fork
+#: support off (GRPC_ENABLE_FORK_SUPPORT=0): with it on, the client's server, forked from the
+#: proxy's gRPC threads, died of SIGSEGV (status -11, empty logs) before it started, in
+#: about 1 start in 5 beside another Ray on this 2-core machine, and in none of 8 with it off.
 PROXY = """\
-import socket, sys
+import socket, sys, threading
 from ray.util.client.server import proxier, server
 
 assert callable(getattr(proxier.ProxyManager, "_get_unused_port", None)), "Ray changed"
@@ -33,6 +36,20 @@ def os_port(self, family=socket.AF_INET):
 
 
 proxier.ProxyManager._get_unused_port = os_port
+_start = proxier.start_ray_client_server
+
+
+def start_logged(*args, **kwargs):  # each client's server's exit status, in this log
+    info = _start(*args, **kwargs)
+
+    def wait():
+        print("client's server exited with status", info.process.wait(), flush=True)
+
+    threading.Thread(target=wait, daemon=True).start()
+    return info
+
+
+proxier.start_ray_client_server = start_logged
 sys.argv = ["ray.util.client.server", "--address", sys.argv[1], "--host", "127.0.0.1",
             "--port", sys.argv[2], "--mode", "proxy"]
 server.main()
@@ -42,7 +59,7 @@ server.main()
 #: its stdin is closed. A Ray of its own (``address="local"``: never one found on the
 #: machine) under its own temp dir, so that other Rays here do not matter.
 HEAD = """\
-import socket, subprocess, sys, time, ray
+import os, socket, subprocess, sys, time, ray
 ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
          _temp_dir=sys.argv[2])
 gcs = ray.get_runtime_context().gcs_address
@@ -51,8 +68,10 @@ for attempt in range(3 if sys.argv[1] == "client" else 0):  # a port another may
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
+    log = open(f"{sys.argv[2]}/client-server-{attempt}.log", "w")  # kept on a failure
     server = subprocess.Popen([sys.executable, "-c", sys.argv[3], gcs, str(port)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                              stdout=log, stderr=subprocess.STDOUT,
+                              env={**os.environ, "GRPC_ENABLE_FORK_SUPPORT": "0"})
     end = time.monotonic() + 120
     while time.monotonic() < end and server.poll() is None:
         try:
