@@ -32,13 +32,19 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy fdm_explorer
 
+# pytest-xdist: one worker process per CPU (-n auto), each test file on one worker
+# (--dist loadfile: a module's fixtures are built once).
+XDIST = -n auto --dist loadfile
+
 test: lint
-	$(BIN)/pytest -m "not slow"
+	$(BIN)/pytest -m "not slow" $(XDIST)
 
 test-slow: $(STAMP)
-	$(BIN)/pytest -m slow
+	$(BIN)/pytest -m slow $(XDIST)
 
-test-all: test test-slow
+# Both in one run, so the workers share the slow files and the quick ones.
+test-all: lint
+	$(BIN)/pytest $(XDIST)
 
 check-data: $(STAMP)
 	$(BIN)/python -m fdm_explorer.reports.regenerate --check

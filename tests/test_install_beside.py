@@ -64,11 +64,15 @@ def test_constraints_pin_only_what_can_change_a_number():
     assert len(pins) == len(set(pins))
 
 
+#: What users install beside the project (one resolve for all: ~70 s here, against ~180 s
+#: for one resolve each, and the stronger claim).
+BESIDE = ("rl-zoo3==2.9.2", "mavsdk", "ray[default]")
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("requirement", ["rl-zoo3==2.9.2", "mavsdk", "ray[default]"])
-def test_the_project_resolves_beside(requirement):
-    """``pip install --dry-run -c constraints.txt REQUIREMENT`` resolves, with the
-    project and its extras in the same resolve (what a fresh clone installs)."""
-    out = resolve(".[test,rl,mavlink,sweep,video]", requirement)
+def test_the_project_resolves_beside_the_zoo_mavsdk_and_ray_default():
+    """``pip install --dry-run -c constraints.txt`` of the project with its extras (what a
+    fresh clone installs) and every package of :data:`BESIDE`, in one resolve."""
+    out = resolve(".[test,rl,mavlink,sweep,video]", *BESIDE)
     assert out.returncode == 0, (out.stdout + out.stderr)[-3000:]
     assert "Would install" in out.stdout

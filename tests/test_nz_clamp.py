@@ -1,6 +1,7 @@
 """The load-factor clamp under attack (issue 25): |Nz| <= n_f + 0.1 g on JSBSim for command
-sequences built to break it (:mod:`fdm_explorer.studies.nz_search`, small here), for 200 episodes of
-each guidance law, and the sustained full pull still reaching its load factor."""
+sequences built to break it (:mod:`fdm_explorer.studies.nz_search`, small here), for 40
+episodes of each guidance law and the shipped report's 1000, and the sustained full pull
+still reaching its load factor."""
 
 from __future__ import annotations
 
@@ -60,15 +61,28 @@ def test_search_seeded_from_the_worst_episode_of_each_law(search, law):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("law", ns.LAWS)
-def test_200_episodes_of_each_law_hold_the_clamp(search, law):
-    """200 full JSBSim episodes of ``explorer-f16`` per guidance law, flown as ``evaluate``
-    flies them (2 worker processes): |Nz| within n_f + 0.1 g on every FDM step."""
+def test_40_episodes_of_each_law_hold_the_clamp(search, law):
+    """40 full JSBSim episodes of ``explorer-f16`` per guidance law, from a seed no report
+    flies, as ``evaluate`` flies them (2 worker processes): |Nz| within n_f + 0.1 g on every
+    FDM step. (The shipped report's 1000 per policy are checked below, without flying.)"""
     from fdm_explorer.evaluation.runner import evaluate
 
-    s = evaluate(
-        law, dynamics="jsbsim", scenario="explorer-f16", episodes=200, seed=2025, workers=2
-    )
+    s = evaluate(law, dynamics="jsbsim", scenario="explorer-f16", episodes=40, seed=2025, workers=2)
     assert s["nz_max_abs"] <= search.limit_g, (law, s["nz_max_abs"], s["nz_max_abs_episode"])
+
+
+def test_the_shipped_jsbsim_report_holds_the_clamp_on_every_episode(search):
+    """The JSBSim report's 1000 test episodes of each law and of the agent (7000, flown by
+    this code: tests/test_regenerate.py holds its step current) stay within the clamp."""
+    import json
+    from pathlib import Path
+
+    rep = Path(__file__).resolve().parents[1] / "data" / "agents" / "sac-jsbsim-level3.json"
+    rows = json.loads(rep.read_text())["evaluations"]["random-aircraft"]
+    assert {r["policy"] for r in rows} >= {*ns.LAWS, "sac-jsbsim-level3"}
+    assert all(r["episodes"] == 1000 for r in rows)
+    worst = {r["policy"]: r["nz_max_abs"] for r in rows}
+    assert max(worst.values()) <= search.limit_g, worst
 
 
 def test_sustained_full_pull_keeps_its_load_factor(search):

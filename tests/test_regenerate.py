@@ -227,3 +227,23 @@ def test_a_change_of_behaviour_makes_it_stale(tmp_path, other):
     a.write_text(MODULE)
     b.write_text(other)
     assert rg.behaviour(a) != rg.behaviour(b)
+
+
+def test_check_fails_on_a_stale_step_and_on_one_never_run(tree, capsys):
+    """--check holds the shipped files to the code: a step whose input changed since it
+    ran, or one that never ran, fails it by name."""
+    assert rg.main(["--check"]) == 1
+    assert "double: NEVER RUN" in capsys.readouterr().out
+    assert rg.main([]) == 0 and rg.main(["--check"]) == 0
+    (tree / "data" / "in.txt").write_text("2\n")
+    assert rg.main(["--check"]) == 1
+    assert "double: STALE" in capsys.readouterr().out
+
+
+def test_the_shipped_data_is_current():
+    """Every step of the checkout is current (or waits on a training step), so every shipped
+    number is what this code flies, e.g. the JSBSim report's 7000 episodes' |Nz| that
+    tests/test_nz_clamp.py relies on."""
+    manifest = rg.load_manifest()
+    states = {s.name: rg.state(s, manifest) for s in rg.STEPS}
+    assert all(v in ("current", "waiting") for v in states.values()), states

@@ -577,8 +577,15 @@ CHECKS: dict[str, Callable[[], list[str]]] = {
 
 
 def check(manifest: dict[str, Any]) -> int:
-    """Fly every step's fast subset again; exit status 1 on any difference."""
+    """Fly every step's fast subset again; exit status 1 on any difference, and on any
+    step that is stale or never ran (its shipped files are then not what this code makes,
+    or not there)."""
     problems: list[str] = []
+    for step in STEPS:
+        now = state(step, manifest)
+        if now in ("stale", "never run"):
+            print(f"regenerate --check: {step.name}: {now.upper()}", flush=True)
+            problems.append(f"{step.name} is {now}: python -m fdm_explorer.reports.regenerate")
     for step in STEPS:
         if step.check is None:
             continue
