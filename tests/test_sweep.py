@@ -365,7 +365,8 @@ def test_test_on_flies_every_policy_on_each_test_task():
         ("paper", 20, 44),
         ("fidelity", 6, 10),
         ("targets", 12, 24),
-        ("overlap", 12, 14),
+        ("overlap", 6, 7),
+        ("overlap-twin", 6, 7),
         ("twin", 5, 7),
     ],
 )
@@ -377,8 +378,17 @@ def test_the_shipped_sweeps_parse_by_name_and_by_path(name, trials, tasks):
 
 
 def test_every_shipped_sweep_is_parsed_above():
-    listed = {"smoke", "paper", "fidelity", "targets", "overlap", "twin"}
+    listed = {"smoke", "paper", "fidelity", "targets", "overlap", "overlap-twin", "twin"}
     assert {p.stem for p in PRESETS.glob("*.toml")} == listed
+
+
+def test_the_sweep_commands_help_names_every_shipped_preset(capsys):
+    from fdm_explorer.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert all(p.stem in text for p in PRESETS.glob("*.toml")), text
 
 
 def test_an_unknown_sweep_name_is_one_line_naming_the_presets():

@@ -23,6 +23,7 @@ from fdm_explorer.cli.options import (
     say,
 )
 from fdm_explorer.sweeps.cluster import CONNECT_TIMEOUT_S, address_text
+from fdm_explorer.sweeps.shipped import preset_names
 
 #: Most retries of one trial.
 MAX_RETRIES = 100
@@ -42,7 +43,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "sweep",
         metavar="SWEEP",
         help="a sweep file (format: docs/sweeps.md) or the name of a shipped one "
-        "(fdm_explorer/sweeps/presets/: fidelity, overlap, paper, smoke, targets)",
+        f"(fdm_explorer/sweeps/presets/: {', '.join(preset_names())})",
     )
     p.add_argument(
         "--out-dir",
