@@ -23,7 +23,7 @@ from fdm_explorer.cli.options import (
     say,
 )
 from fdm_explorer.sweeps.cluster import CONNECT_TIMEOUT_S, address_text
-from fdm_explorer.sweeps.shipped import preset_names
+from fdm_explorer.sweeps.shipped import PRESETS
 
 #: Most retries of one trial.
 MAX_RETRIES = 100
@@ -31,6 +31,7 @@ MAX_RETRIES = 100
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """The ``sweep`` subcommand and its options."""
+    presets = sorted(f.stem for f in PRESETS.glob("*.toml"))
     p = add_command(
         subparsers,
         "sweep",
@@ -43,7 +44,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "sweep",
         metavar="SWEEP",
         help="a sweep file (format: docs/sweeps.md) or the name of a shipped one "
-        f"(fdm_explorer/sweeps/presets/: {', '.join(preset_names())})",
+        f"(fdm_explorer/sweeps/presets/: {', '.join(presets)})",
     )
     p.add_argument(
         "--out-dir",

@@ -73,6 +73,58 @@ class Step:
     after: str | None = None
 
 
+def sweep_step(preset: str, trials: tuple[str, ...]) -> Step:
+    """A shipped sweep (``fdm-explorer sweep PRESET`` into ``runs/sweep-PRESET``), its
+    report, table, figures and each trial's validation history published into
+    ``data/sweep-PRESET``."""
+    run, data = f"runs/sweep-{preset}", f"data/sweep-{preset}"
+    return Step(
+        f"sweep-{preset}",
+        ("{python}", "-m", "fdm_explorer.cli", "sweep", preset, "--out-dir", run, "--no-progress"),
+        (
+            f"fdm_explorer/sweeps/presets/{preset}.toml",
+            "fdm_explorer/sweeps/*.py",
+            "fdm_explorer/learning/*.py",
+            *KINEMATIC_CODE,
+        ),
+        (f"{data}/*.csv", f"{data}/report.md", f"{data}/*.png", f"{data}/trials/*/*.json"),
+        trains=True,
+        publish=(
+            run,
+            data,
+            (
+                "report.md",
+                "results.csv",
+                "sweep.toml",
+                "sweep.json",
+                "curves_all.png",
+                "profile_capture_rate.png",
+                "profile_tracking_success_rate.png",
+                *(f"trials/{t}/evaluations.json" for t in trials),
+            ),
+        ),
+    )
+
+
+def convergence_step(preset: str) -> Step:
+    """The steps to each validation bar of every trial of a shipped sweep's data."""
+    data = f"data/sweep-{preset}"
+    return Step(
+        f"{preset}-convergence",
+        (
+            "{python}",
+            "-m",
+            "fdm_explorer.reports.convergence",
+            data,
+            "--out",
+            f"{data}/convergence.md",
+        ),
+        ("fdm_explorer/reports/convergence.py", f"{data}/trials/*/evaluations.json"),
+        (f"{data}/convergence.md",),
+        after=f"sweep-{preset}",
+    )
+
+
 STEPS: tuple[Step, ...] = (
     Step(
         "kinematic-agents",
@@ -298,60 +350,13 @@ STEPS: tuple[Step, ...] = (
             ),
         ),
     ),
-    Step(
-        "sweep-twin",
-        (
-            "{python}",
-            "-m",
-            "fdm_explorer.cli",
-            "sweep",
-            "twin",
-            "--out-dir",
-            "runs/sweep-twin",
-            "--no-progress",
-        ),
-        (
-            "fdm_explorer/sweeps/presets/twin.toml",
-            "fdm_explorer/sweeps/*.py",
-            "fdm_explorer/learning/*.py",
-            *KINEMATIC_CODE,
-        ),
-        (
-            "data/sweep-twin/*.csv",
-            "data/sweep-twin/report.md",
-            "data/sweep-twin/*.png",
-            "data/sweep-twin/trials/*/*.json",
-        ),
-        trains=True,
-        publish=(
-            "runs/sweep-twin",
-            "data/sweep-twin",
-            (
-                "report.md",
-                "results.csv",
-                "sweep.toml",
-                "sweep.json",
-                "curves_all.png",
-                "profile_capture_rate.png",
-                "profile_tracking_success_rate.png",
-                *(f"trials/seed{n}/evaluations.json" for n in range(5)),
-            ),
-        ),
+    sweep_step("twin", tuple(f"seed{n}" for n in range(5))),
+    convergence_step("twin"),
+    sweep_step(
+        "overlap",
+        tuple(f"collection={c}-seed{n}" for c in ("serial", "overlapped") for n in range(3)),
     ),
-    Step(
-        "twin-convergence",
-        (
-            "{python}",
-            "-m",
-            "fdm_explorer.reports.convergence",
-            "data/sweep-twin",
-            "--out",
-            "data/sweep-twin/convergence.md",
-        ),
-        ("fdm_explorer/reports/convergence.py", "data/sweep-twin/trials/*/evaluations.json"),
-        ("data/sweep-twin/convergence.md",),
-        after="sweep-twin",
-    ),
+    convergence_step("overlap"),
 )
 BY_NAME = {s.name: s for s in STEPS}
 

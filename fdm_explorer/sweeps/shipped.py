@@ -9,11 +9,6 @@ from pathlib import Path
 PRESETS = Path(__file__).with_name("presets")
 
 
-def preset_names() -> list[str]:
-    """The names of the shipped sweep files, sorted."""
-    return sorted(p.stem for p in PRESETS.glob("*.toml"))
-
-
 def sweep_file(source: str | Path) -> Path:
     """The sweep file ``source`` names: a path to a ``.toml`` file, or the name of one of
     :data:`PRESETS`; a one-line ``ValueError`` naming the shipped ones otherwise."""
@@ -21,6 +16,6 @@ def sweep_file(source: str | Path) -> Path:
     if path.suffix != ".toml" and not path.exists():
         path = PRESETS / f"{source}.toml"
         if not path.is_file():
-            known = ", ".join(preset_names())
+            known = ", ".join(sorted(p.stem for p in PRESETS.glob("*.toml")))
             raise ValueError(f"sweep {str(source)!r}: no such file or preset (shipped: {known})")
     return path
