@@ -32,16 +32,11 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark every test parametrized with ``dynamics='jsbsim'`` as ``jsbsim``; and run the
-    files that hold slow tests first (each file's order kept), so that pytest-xdist's
-    workers (``--dist loadfile``: a file per worker) end on the short files together
-    rather than one of them on a long file alone."""
+    """Mark every test parametrized with ``dynamics='jsbsim'`` as ``jsbsim``."""
     for item in items:
         params = getattr(item, "callspec", None)
         if params is not None and params.params.get("dynamics") == "jsbsim":
             item.add_marker(pytest.mark.jsbsim)
-    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
-    items.sort(key=lambda item: item.path not in slow_files)  # stable: False first
 
 
 @pytest.fixture(scope="session")
