@@ -73,10 +73,12 @@ class Step:
     after: str | None = None
 
 
-def sweep_step(preset: str, trials: tuple[str, ...]) -> Step:
+def sweep_step(
+    preset: str, trials: tuple[str, ...], curves: tuple[str, ...] = ("curves_all.png",)
+) -> Step:
     """A shipped sweep (``fdm-explorer sweep PRESET`` into ``runs/sweep-PRESET``), its
-    report, table, figures and each trial's validation history published into
-    ``data/sweep-PRESET``."""
+    report, table, figures (its learning ``curves``: one per task) and the validation
+    history of each of ``trials`` published into ``data/sweep-PRESET``."""
     run, data = f"runs/sweep-{preset}", f"data/sweep-{preset}"
     return Step(
         f"sweep-{preset}",
@@ -97,7 +99,7 @@ def sweep_step(preset: str, trials: tuple[str, ...]) -> Step:
                 "results.csv",
                 "sweep.toml",
                 "sweep.json",
-                "curves_all.png",
+                *curves,
                 "profile_capture_rate.png",
                 "profile_tracking_success_rate.png",
                 *(f"trials/{t}/evaluations.json" for t in trials),
@@ -316,40 +318,7 @@ STEPS: tuple[Step, ...] = (
         trains=True,
         publish=("runs/transfer", "data/transfer", ("report.md", "results.json", "transfer.png")),
     ),
-    Step(
-        "sweep-paper",
-        (
-            "{python}",
-            "-m",
-            "fdm_explorer.cli",
-            "sweep",
-            "paper",
-            "--out-dir",
-            "runs/sweep-paper",
-            "--no-progress",
-        ),
-        (
-            "fdm_explorer/sweeps/presets/paper.toml",
-            "fdm_explorer/sweeps/*.py",
-            "fdm_explorer/learning/*.py",
-            *KINEMATIC_CODE,
-        ),
-        ("data/sweep-paper/*.csv", "data/sweep-paper/*.md", "data/sweep-paper/*.png"),
-        trains=True,
-        publish=(
-            "runs/sweep-paper",
-            "data/sweep-paper",
-            (
-                "report.md",
-                "results.csv",
-                "sweep.toml",
-                "sweep.json",
-                "profile_capture_rate.png",
-                "profile_tracking_success_rate.png",
-                *(f"curves_level_{n}.png" for n in (1, 2, 3, 4)),
-            ),
-        ),
-    ),
+    sweep_step("paper", (), tuple(f"curves_level_{n}.png" for n in (1, 2, 3, 4))),
     sweep_step("twin", tuple(f"seed{n}" for n in range(5))),
     convergence_step("twin"),
     sweep_step(
