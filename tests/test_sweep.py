@@ -366,7 +366,7 @@ def test_test_on_flies_every_policy_on_each_test_task():
         ("fidelity", 6, 10),
         ("targets", 12, 24),
         ("overlap", 6, 7),
-        ("overlap-twin", 6, 7),
+        ("overlap-twin", 10, 11),
         ("twin", 5, 7),
     ],
 )

@@ -164,3 +164,23 @@ def test_sac_update_default_and_bad_value():
     assert training.TrainConfig().sac_update == "sb3"
     with pytest.raises(ValueError, match="sac_update = 'fast' is not one of sb3, lean"):
         training.config_from(sac_update="fast")
+
+
+def test_the_fast_file_changes_only_the_cost_of_a_gradient_step():
+    """``--config fast`` (issue 29 item 5): the defaults' recipe (envs, update-to-data
+    ratio, learning rate, warm-up, buffer) with the lean update, 2 x 64 networks and
+    128-transition minibatches."""
+    fast, base = training.load_config("fast").to_dict(), training.TrainConfig().to_dict()
+    changed = {k: fast[k] for k in fast if fast[k] != base[k]}
+    assert changed == {"sac_update": "lean", "net_arch": [64, 64], "batch_size": 128}
+
+
+@pytest.mark.slow
+def test_a_fast_run_trains_those_networks(tmp_path):
+    from stable_baselines3 import SAC
+
+    training.train(training.load_config("fast", tiny(steps=600, eval_every=0)), tmp_path / "r")
+    model = SAC.load(tmp_path / "r" / "final_model.zip", device="cpu")
+    widths = [m.out_features for m in model.actor.latent_pi if hasattr(m, "out_features")]
+    assert widths == [64, 64] and model.batch_size == 128
+    assert json.loads((tmp_path / "r" / "run.json").read_text())["sac_update"] == "lean"

@@ -326,6 +326,11 @@ STEPS: tuple[Step, ...] = (
         tuple(f"collection={c}-seed{n}" for c in ("serial", "overlapped") for n in range(3)),
     ),
     convergence_step("overlap"),
+    sweep_step(
+        "overlap-twin",
+        tuple(f"collection={c}-seed{n}" for c in ("serial", "overlapped") for n in range(5)),
+    ),
+    convergence_step("overlap-twin"),
 )
 BY_NAME = {s.name: s for s in STEPS}
 

@@ -27,7 +27,10 @@ for a shared core does not count; every ratio is the median of the rounds' ratio
    were they free, from CPU times (the critical path: serial, env steps then updates;
    overlapped, the longer of the main process's updates and the busiest worker's env
    steps; and at most all the processes' CPU over the cores), against the bare loop's
-   CPU rate: on a shared machine the wall clock measures the load as much.
+   CPU rate: on a shared machine the wall clock measures the load as much. Each
+   ``--train-config NAME`` (e.g. ``fast``) times the same again with that hyper-parameter
+   file over the project's settings, each ``--train-hyperparams NAME=VALUE`` (e.g.
+   ``sac_update=lean``) with that one setting changed.
 
 The load average is printed beside the figures. ``FDM_EXPLORER_PYTHON_LOOP=1`` makes the
 whole run (training workers included) fly the Python loop.
@@ -36,6 +39,7 @@ Usage::
 
     python scripts/benchmarks/bench_jsbsim.py [--agent-steps N] [--rounds R] [--python-loop]
                                    [--train-steps N] [--train-workers 1,2]
+                                   [--train-config fast] [--train-hyperparams sac_update=lean]
                                    [--jsbgym-python PATH]
 """
 
@@ -281,17 +285,20 @@ def bench_training(
     steps: int,
     workers: int,
     collection: str = "serial",
+    base: Any = None,
 ) -> tuple[float, float, float, int, float, float]:
     """A SAC training run of ``steps`` env steps on JSBSim (``explorer-f16``, level 3, the
-    project's settings) with ``workers`` env processes and ``collection``: ``(env-steps/s
-    of training wall-clock, main-process CPU seconds in the vector env's steps (waiting
-    for the workers included), in SAC's updates, env steps taken)``. Wall-clock: training
-    only (no validation, no checkpoint but the last). CPU: of this process (serial with
-    one worker: it steps the envs itself); and, last, the busiest worker process's and all
-    workers' CPU seconds in their env steps (0 when the envs are in this process)."""
+    project's settings, or the ``TrainConfig`` ``base``) with ``workers`` env processes
+    and ``collection``: ``(env-steps/s of training wall-clock, main-process CPU seconds in
+    the vector env's steps (waiting for the workers included), in SAC's updates, env steps
+    taken)``. Wall-clock: training only (no validation, no checkpoint but the last). CPU:
+    of this process (serial with one worker: it steps the envs itself); and, last, the
+    busiest worker process's and all workers' CPU seconds in their env steps (0 when the
+    envs are in this process)."""
     from stable_baselines3 import SAC
 
     from fdm_explorer.envs.parallel import ParallelVectorEnv
+    from fdm_explorer.learning.sb3_internals import LeanUpdates
     from fdm_explorer.learning.train import config_from, train
     from fdm_explorer.learning.vec_env import SB3VecEnv
 
@@ -310,6 +317,7 @@ def bench_training(
         return run
 
     cfg = config_from(
+        base,
         dynamics="jsbsim",
         aircraft="f16",
         scenario="explorer-f16",
@@ -332,14 +340,16 @@ def bench_training(
         close(self, **kwargs)
 
     ParallelVectorEnv.close = close_counted  # type: ignore[method-assign]
-    step_wait, update = SB3VecEnv.step_wait, SAC.train
+    step_wait, update, lean = SB3VecEnv.step_wait, SAC.train, LeanUpdates.train
     SB3VecEnv.step_wait = timed(step_wait, "env")  # type: ignore[method-assign]
     SAC.train = timed(update, "update")  # type: ignore[method-assign] (overlapped: its super)
+    LeanUpdates.train = timed(lean, "update")  # type: ignore[method-assign] (never calls SAC's)
     try:
         with tempfile.TemporaryDirectory() as tmp:
             result = train(cfg, Path(tmp) / "run")
     finally:
         SB3VecEnv.step_wait, SAC.train = step_wait, update  # type: ignore[method-assign]
+        LeanUpdates.train = lean  # type: ignore[method-assign]
         ParallelVectorEnv.close = close  # type: ignore[method-assign]
     return (
         result["timesteps"] / result["train_wall_s"],
@@ -350,14 +360,35 @@ def bench_training(
     )
 
 
-def print_training(steps: int, workers: list[int], bare_wall: float, t_bare: float) -> None:
+def train_variants(configs: list[str], overrides: list[str]) -> list[tuple[str, Any]]:
+    """The settings the training is timed with: the project's, then each hyper-parameter
+    file of ``configs`` and each ``name=value`` of ``overrides`` over them, as (label,
+    ``TrainConfig`` or None for the project's)."""
+    from fdm_explorer.learning.settings import config_from, load_config, parse_override
+
+    variants: list[tuple[str, Any]] = [("the project's settings", None)]
+    variants += [(f"--config {name}", load_config(name)) for name in configs]
+    for text in overrides:
+        name, value = parse_override(text)
+        variants.append((text, config_from(**{name: value})))
+    return variants
+
+
+def print_training(
+    steps: int,
+    workers: list[int],
+    bare_wall: float,
+    t_bare: float,
+    variant: tuple[str, Any] = ("the project's settings", None),
+) -> None:
     """The training figures of :func:`bench_training`, serial then overlapped for each
     worker count, with their ratios to the bare loop (wall-clock, one core)."""
+    settings, base = variant
     for w in workers:
         rates, free = {}, {}
         for collection in ("serial", "overlapped"):
             rate, cpu_env, cpu_update, n, cpu_worker, cpu_workers = bench_training(
-                steps, w, collection
+                steps, w, collection, base
             )
             rates[collection] = rate
             # on this machine's cores, free, from CPU times (what the load average hides in
@@ -369,7 +400,7 @@ def print_training(steps: int, workers: list[int], bare_wall: float, t_bare: flo
             free[collection] = n / max(path, (main + cpu_workers) / CORES)
             aim = " (aim >= 0.9x)" if collection == "overlapped" else ""
             print(
-                f"SAC training on JSBSim, {w} env worker(s), {collection:10s} "
+                f"SAC training on JSBSim ({settings}), {w} env worker(s), {collection:10s} "
                 f"({steps} env steps): {rate:7.1f} env-steps/s wall clock = "
                 f"{rate * bare_wall:.2f}x the bare loop's {1.0 / bare_wall:.1f} "
                 f"agent-steps/s of one core{aim}; {load()}"
@@ -424,6 +455,22 @@ def main(argv: list[str] | None = None) -> int:
         help="env process counts of that training, comma-separated (default: 1, in-process)",
     )
     parser.add_argument(
+        "--train-config",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="also time that training with this hyper-parameter file (fdm-explorer train "
+        "--config NAME, e.g. fast) over the project's settings; repeatable",
+    )
+    parser.add_argument(
+        "--train-hyperparams",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="also time that training with this one setting changed (e.g. sac_update=lean); "
+        "repeatable, one variant each",
+    )
+    parser.add_argument(
         "--install-jsbgym",
         action="store_true",
         help="pip install jsbgym into the --jsbgym-python venv if missing",
@@ -435,6 +482,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--train-workers {args.train_workers!r}: expected counts like 1,2")
     if args.agent_steps < 1 or args.rounds < 1 or min(workers) < 1:
         parser.error("--agent-steps, --rounds and --train-workers must be >= 1")
+    try:
+        variants = train_variants(args.train_config, args.train_hyperparams)
+    except ValueError as exc:
+        parser.error(str(exc))
     if args.install_jsbgym and not os.path.exists(args.jsbgym_python):
         install_jsbgym(args.jsbgym_python)
     from fdm_explorer.dynamics.jsbsim_native import native_available
@@ -501,7 +552,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"({t_genv / (t_bare / steps):.2f}x our bare loop)"
             )
     if args.train_steps:
-        print_training(args.train_steps, workers, bench.median("bare", wall=True), t_bare)
+        for variant in variants:
+            print_training(
+                args.train_steps, workers, bench.median("bare", wall=True), t_bare, variant
+            )
     return 0
 
 

@@ -20,8 +20,11 @@ Usage: ``python scripts/benchmarks/bench_train.py [--level 3] [--seeds 0] [--bar
 ``project-overlapped`` is ``project`` with ``collection = "overlapped"`` (issue 29: the same
 env steps to the bar within the seeds' spread?). ``lean`` is ``project`` with ``sac_update =
 "lean"`` (the same gradient steps, less work each); ``lean-utd32`` that with 1 gradient step
-per batch step (update-to-data 1/32), ``lean-64envs`` with 64 envs per batch step (issue 29
-item 5: <= 0.5x project's wall-clock to the bar). Arms run in the order given, each seed in
+per batch step (update-to-data 1/32), ``lean-64envs`` with 64 envs per batch step,
+``lean-64net`` with 2 x 64 networks, ``lean-bs128`` with 128-transition minibatches,
+``lean-64net-bs128`` both, and ``fast`` the shipped hyper-parameter file of that recipe
+(``fdm-explorer train --config fast``; issue 29 item 5: <= 0.5x project's wall-clock to the
+bar). Arms run in the order given, each seed in
 turn: ``--arms project lean-utd32 project lean-utd32`` alternates them under the same load,
 and each ``lean*`` arm's wall-clock to the bar is printed against ``project``'s, by
 alternation (the i-th run of one against the i-th of the other) and as means.
@@ -39,12 +42,14 @@ import shutil
 import statistics
 import tempfile
 import time
+import tomllib
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from fdm_explorer.learning import train as training
+from fdm_explorer.learning.settings import HYPERPARAMS_DIR
 
 ARMS = {
     "sb3-defaults": training.SB3_DEFAULTS,
@@ -54,9 +59,21 @@ ARMS = {
     "lean": {"sac_update": "lean"},
     "lean-utd32": {"sac_update": "lean", "gradient_steps": 1},
     "lean-64envs": {"sac_update": "lean", "n_envs": 64},
+    "lean-64net": {"sac_update": "lean", "net_arch": (64, 64)},
+    "lean-bs128": {"sac_update": "lean", "batch_size": 128},
+    "lean-64net-bs128": {"sac_update": "lean", "net_arch": (64, 64), "batch_size": 128},
+    "lean-64net-utd32": {"sac_update": "lean", "net_arch": (64, 64), "gradient_steps": 1},
+    "lean-64net-bs128-64envs": {
+        "sac_update": "lean",
+        "net_arch": (64, 64),
+        "batch_size": 128,
+        "n_envs": 64,
+    },
+    # the shipped hyper-parameter file (fdm-explorer train --config fast)
+    "fast": tomllib.loads((HYPERPARAMS_DIR / "fast.toml").read_text()),
 }
 #: The arms whose wall-clock to the bar is compared with ``project``'s (issue 29 item 5).
-AGAINST_PROJECT = ("lean", "lean-utd32", "lean-64envs")
+AGAINST_PROJECT = tuple(a for a in ARMS if a.startswith("lean") or a == "fast")
 #: The arms run when --arms is not given (project-overlapped: issue 29's comparison).
 DEFAULT_ARMS = ["sb3-defaults", "project"]
 
