@@ -368,6 +368,7 @@ def test_test_on_flies_every_policy_on_each_test_task():
         ("overlap", 6, 7),
         ("overlap-twin", 10, 11),
         ("twin", 5, 7),
+        ("generalist", 20, 44),
     ],
 )
 def test_the_shipped_sweeps_parse_by_name_and_by_path(name, trials, tasks):
@@ -379,6 +380,7 @@ def test_the_shipped_sweeps_parse_by_name_and_by_path(name, trials, tasks):
 
 def test_every_shipped_sweep_is_parsed_above():
     listed = {"smoke", "paper", "fidelity", "targets", "overlap", "overlap-twin", "twin"}
+    listed |= {"generalist"}
     assert {p.stem for p in PRESETS.glob("*.toml")} == listed
 
 
