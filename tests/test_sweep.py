@@ -479,3 +479,10 @@ def test_report_of_a_partial_sweep_reads_every_number_from_the_table(tmp_path, m
     monkeypatch.setitem(sys.modules, "rliable.library", None)
     rc, _, err = run_cli(["report", str(tmp_path)])
     assert rc == 2 and err.count("\n") == 1 and "pip install fdm-explorer[sweep]" in err
+
+
+def test_the_start_line_gives_the_cpus_the_trials_ask():
+    from fdm_explorer.cli.sweep import cpus_per_trial
+
+    assert cpus_per_trial(grid.load_sweep("smoke")) == "1"
+    assert cpus_per_trial(grid.load_sweep("overlap-twin")) == "1-2"  # overlapped: 2

@@ -168,6 +168,15 @@ def _noting_sigterm(terms: list[int]) -> Iterator[None]:
         signal.signal(signal.SIGTERM, handler)
 
 
+def cpus_per_trial(sweep: Any) -> str:
+    """The CPUs the trials ask Ray for: ``"1"``, or a range (``"1-2"``) where an axis value
+    asks its own."""
+    from fdm_explorer.sweeps.grid import trial_cpus
+
+    asks = sorted({trial_cpus(sweep, t) for t in sweep.trials} or {sweep.cpus})
+    return str(asks[0]) if asks[0] == asks[-1] else f"{asks[0]}-{asks[-1]}"
+
+
 def _locked(args: argparse.Namespace, sweep: Any, out: Path) -> int:
     """The sweep, holding its folder's lock (removed with what it made when the sweep is
     refused before writing)."""
@@ -186,7 +195,7 @@ def _locked(args: argparse.Namespace, sweep: Any, out: Path) -> int:
         say(
             f"{sweep.name}: {len(sweep.trials)} trials, "
             f"{len(sweep.trials) and len(sweep.tasks()) * len(sweep.baselines)} baseline "
-            f"evaluations; {sweep.cpus} CPU(s) per trial; writing {out}",
+            f"evaluations; {cpus_per_trial(sweep)} CPU(s) per trial; writing {out}",
             prefix="sweep",
         )
 
