@@ -681,12 +681,13 @@ def _default_sigint() -> None:
 
 
 def _interrupt(
-    proc: subprocess.Popen, every_s: float = 10.0, timeout_s: float = 60.0
+    proc: subprocess.Popen, every_s: float = 30.0, timeout_s: float = 90.0
 ) -> tuple[str, str]:
     """Ctrl-C ``proc``, again every ``every_s`` while it runs, as a user would; its
     (stdout, stderr). (A Ctrl-C while workers start is held, not lost, since issue 17: the
     first one should do. Sent every 2 s, a second one landed in the exit of a process slow
-    to end on a loaded machine, past the CLI's handler: killed by SIGINT, status -2.)"""
+    to end on a loaded machine, past the CLI's handler: killed by SIGINT, status -2; every
+    10 s, once, beside a CI run and a sweep.)"""
     deadline = time.time() + timeout_s
     while True:
         proc.send_signal(signal.SIGINT)
