@@ -486,3 +486,15 @@ def test_the_start_line_gives_the_cpus_the_trials_ask():
 
     assert cpus_per_trial(grid.load_sweep("smoke")) == "1"
     assert cpus_per_trial(grid.load_sweep("overlap-twin")) == "1-2"  # overlapped: 2
+
+
+def test_the_generalist_sweep_trains_with_the_fast_settings():
+    """generalist.toml repeats fast.toml's settings (a sweep's [train] takes no file)."""
+    from fdm_explorer.learning import train as training
+
+    fast, base = training.load_config("fast").to_dict(), training.TrainConfig().to_dict()
+    changed = {k for k in fast if fast[k] != base[k]}
+    for t in grid.load_sweep("generalist").trials:
+        got = t.config.to_dict()
+        assert {k: got[k] for k in changed} == {k: fast[k] for k in changed}, t.id
+        assert got["target"] == "mixture"

@@ -42,14 +42,20 @@ import shutil
 import statistics
 import tempfile
 import time
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from fdm_explorer.learning import train as training
-from fdm_explorer.learning.settings import HYPERPARAMS_DIR
+
+
+def shipped_changes(name: str) -> dict[str, Any]:
+    """The settings a shipped hyper-parameter file (``--config NAME``) changes from the
+    defaults, read as ``fdm-explorer train`` reads it."""
+    cfg, base = training.load_config(name).to_dict(), training.TrainConfig().to_dict()
+    return {k: v for k, v in cfg.items() if v != base[k]}
+
 
 ARMS = {
     "sb3-defaults": training.SB3_DEFAULTS,
@@ -70,7 +76,7 @@ ARMS = {
         "n_envs": 64,
     },
     # the shipped hyper-parameter file (fdm-explorer train --config fast)
-    "fast": tomllib.loads((HYPERPARAMS_DIR / "fast.toml").read_text()),
+    "fast": shipped_changes("fast"),
 }
 #: The arms whose wall-clock to the bar is compared with ``project``'s (issue 29 item 5).
 AGAINST_PROJECT = tuple(a for a in ARMS if a.startswith("lean") or a == "fast")
